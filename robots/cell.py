@@ -1,0 +1,365 @@
+"""The cell model: what a cell file says about the robot, its tools, the part and the obstacles.
+
+Loading is three passes, each reporting every problem it finds, all as
+``FILE:LINE: field.path: what is wrong``: YAML syntax, structure (pydantic), then the
+semantic checks that need the whole file (ids, precedence, tools). See docs/formats.md.
+"""
+
+from __future__ import annotations
+
+import graphlib
+import math
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import yaml
+from pydantic import Field, ValidationError, field_validator, model_validator
+
+from robots.geometry import SHAPE_TYPES, Pose, Positive, Shape, Strict, Vec2, Vec3
+
+# Fixed-base arms of example-robot-data whose collision meshes trimesh reads (STL).
+SUPPORTED_ROBOTS = ("panda", "ur3", "ur5", "ur10", "xarm7")
+
+
+@dataclass(frozen=True)
+class Issue:
+    file: str
+    line: int | None
+    field: str
+    message: str
+
+    def __str__(self) -> str:
+        where = self.file if self.line is None else f"{self.file}:{self.line}"
+        return (
+            f"{where}: {self.field}: {self.message}" if self.field else f"{where}: {self.message}"
+        )
+
+
+class CellError(ValueError):
+    """A cell or part file that cannot be used; carries every problem found, not just the first."""
+
+    def __init__(self, issues: list[Issue]):
+        self.issues = issues
+        super().__init__("\n".join(str(i) for i in issues))
+
+
+class Task(Strict):
+    id: Annotated[str, Field(min_length=1)]
+    kind: Annotated[str, Field(min_length=1)]
+    tool: Annotated[str, Field(min_length=1)]
+    position: Vec3
+    normal: Vec3
+    x_axis: Vec3 | None = None
+    neighbors: list[str] = []
+    after: list[str] = []
+    attributes: dict[str, Annotated[float, Field(allow_inf_nan=False)]] = {}
+
+    @field_validator("normal")
+    @classmethod
+    def _nonzero(cls, v: tuple[float, float, float]) -> tuple[float, float, float]:
+        n = math.sqrt(sum(c * c for c in v))
+        if n < 1e-9:
+            raise ValueError("zero-length normal")
+        return (v[0] / n, v[1] / n, v[2] / n)
+
+    @model_validator(mode="after")
+    def _x_axis_not_along_normal(self) -> Task:
+        if self.x_axis is not None:
+            nx = math.sqrt(sum(c * c for c in self.x_axis))
+            dot = sum(a * b for a, b in zip(self.x_axis, self.normal, strict=True))
+            if nx < 1e-9 or abs(dot) > 0.999 * nx:
+                raise ValueError("x_axis must be non-zero and not parallel to the normal")
+        return self
+
+
+class Part(Strict):
+    id: Annotated[str, Field(min_length=1)]
+    pose: Pose = Pose()
+    geometry: Shape
+    tasks: Annotated[list[Task], Field(min_length=1)]
+    description: str = ""
+
+
+class PlacedShape(Strict):
+    geometry: Shape
+    pose: Pose = Pose()
+
+
+class Obstacle(PlacedShape):
+    name: Annotated[str, Field(min_length=1)]
+
+
+class Tool(Strict):
+    """An end effector: its TCP and collision shapes, both relative to the robot's flange."""
+
+    name: Annotated[str, Field(min_length=1)]
+    tcp: Pose
+    shapes: list[PlacedShape] = []
+
+
+class RobotSpec(Strict):
+    model: str | None = None
+    urdf: str | None = None
+    srdf: str | None = None
+    package_dirs: list[str] = []
+    base: Pose = Pose()
+    flange: str | None = None
+    home: list[float] | None = None
+    locked_joints: dict[str, float] | None = None
+    velocity_scaling: Annotated[float, Field(gt=0, le=1)] = 1.0
+    acceleration_scaling: Annotated[float, Field(gt=0, le=1)] = 1.0
+    acceleration_limits: list[Positive] | None = None
+
+    @field_validator("model")
+    @classmethod
+    def _known(cls, v: str | None) -> str | None:
+        if v is not None and v not in SUPPORTED_ROBOTS:
+            raise ValueError(f"unknown robot {v!r}; supported: {', '.join(SUPPORTED_ROBOTS)}")
+        return v
+
+    @model_validator(mode="after")
+    def _one_source(self) -> RobotSpec:
+        if (self.model is None) == (self.urdf is None):
+            raise ValueError("give exactly one of 'model' (example-robot-data) or 'urdf'")
+        return self
+
+
+class DepthSensor(Strict):
+    """A simulated depth camera; its optical frame looks along +z, x right, y down."""
+
+    name: Annotated[str, Field(min_length=1)]
+    type: Literal["depth"] = "depth"
+    pose: Pose
+    fov_deg: Vec2
+    resolution: tuple[Annotated[int, Field(gt=0, le=4096)], Annotated[int, Field(gt=0, le=4096)]]
+    range: Vec2
+    noise_std: Annotated[float, Field(ge=0)] = 0.0
+
+    @model_validator(mode="after")
+    def _sane(self) -> DepthSensor:
+        if not all(0 < f < 180 for f in self.fov_deg):
+            raise ValueError("fov_deg must lie strictly between 0 and 180")
+        if not 0 <= self.range[0] < self.range[1]:
+            raise ValueError("range must be [near, far] with 0 <= near < far")
+        return self
+
+
+class Bounds(Strict):
+    min: Vec3
+    max: Vec3
+
+    @model_validator(mode="after")
+    def _ordered(self) -> Bounds:
+        if any(lo >= hi for lo, hi in zip(self.min, self.max, strict=True)):
+            raise ValueError("bounds.min must be below bounds.max on every axis")
+        return self
+
+
+class UnknownSpace(Strict):
+    """How the planner treats space no sensor has seen (used by the observation model)."""
+
+    policy: Literal["conservative", "optimistic"] = "conservative"
+    voxel_size: Positive = 0.02
+    margin: Annotated[float, Field(ge=0)] = 0.0
+    bounds: Bounds | None = None
+
+
+class Cell(Strict):
+    name: Annotated[str, Field(min_length=1)]
+    robot: RobotSpec
+    tools: Annotated[list[Tool], Field(min_length=1)]
+    part: Part
+    obstacles: list[Obstacle] = []
+    hidden: list[Obstacle] = []
+    sensors: list[DepthSensor] = []
+    unknown_space: UnknownSpace = UnknownSpace()
+    source: str = Field(default="", exclude=True)
+
+    def tool(self, name: str) -> Tool:
+        return next(t for t in self.tools if t.name == name)
+
+
+# ----------------------------------------------------------------------------- loading
+
+
+def load_cell(path: str | Path) -> Cell:
+    """Read and fully validate a cell file; raise CellError listing every problem."""
+    path = Path(path)
+    data, lines = _read_yaml(path)
+    part = data.get("part") if isinstance(data, dict) else None
+    part_file: Path | None = None
+    if isinstance(part, dict) and "file" in part:
+        part_file = path.parent / str(part["file"])
+        overrides = {k: v for k, v in part.items() if k != "file"}
+        data["part"] = _part_with_overrides(load_part(part_file), overrides, path, lines)
+    cell = _validate(Cell, data, path, lines)
+    issues = list(_cell_issues(cell, path, lines, part_file))
+    if issues:
+        raise CellError(issues)
+    return cell.model_copy(update={"source": str(path.resolve())})
+
+
+def load_part(path: str | Path) -> Part:
+    """Read and validate a standalone part file (the ``part`` section of a cell on its own)."""
+    path = Path(path)
+    data, lines = _read_yaml(path)
+    part = _validate(Part, data, path, lines)
+    issues = list(_task_issues(part.tasks, "tasks", path, lines))
+    if issues:
+        raise CellError(issues)
+    return part
+
+
+def _part_with_overrides(part: Part, overrides: dict[str, Any], path: Path, lines) -> Part:
+    if not overrides:
+        return part
+    unknown = set(overrides) - {"pose"}
+    if unknown:
+        field = f"part.{sorted(unknown)[0]}"
+        raise CellError(
+            [Issue(path.name, lines.get(field), field, "only 'pose' may be given beside 'file'")]
+        )
+    pose = _validate(Pose, overrides["pose"], path, lines, prefix=("part", "pose"))
+    return part.model_copy(update={"pose": pose})
+
+
+def _read_yaml(path: Path) -> tuple[Any, dict[str, int]]:
+    try:
+        text = path.read_text()
+    except OSError as e:
+        raise CellError([Issue(str(path), None, "", f"cannot read file: {e.strerror}")]) from e
+    try:
+        node = yaml.compose(text, Loader=yaml.SafeLoader)
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        line = mark.line + 1 if mark is not None else None
+        problem = getattr(e, "problem", None) or str(e)
+        raise CellError([Issue(path.name, line, "", f"invalid YAML: {problem}")]) from e
+    if not isinstance(data, dict):
+        raise CellError([Issue(path.name, 1, "", "expected a mapping at the top level")])
+    return data, dict(_line_index(node, ()))
+
+
+def _line_index(node: yaml.Node | None, loc: tuple) -> Iterator[tuple[str, int]]:
+    """Map every field path in a composed YAML tree to its 1-based line."""
+    if node is None:
+        return
+    yield _dotted(loc), node.start_mark.line + 1
+    if isinstance(node, yaml.MappingNode):
+        for key, value in node.value:
+            yield from _line_index(value, (*loc, key.value))
+    elif isinstance(node, yaml.SequenceNode):
+        for i, value in enumerate(node.value):
+            yield from _line_index(value, (*loc, i))
+
+
+def _dotted(loc: Iterable[str | int]) -> str:
+    out = ""
+    for part in loc:
+        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
+    return out
+
+
+def _validate(model, data: Any, path: Path, lines: dict[str, int], prefix: tuple = ()):
+    try:
+        return model.model_validate(data, context={"base_dir": path.parent})
+    except ValidationError as e:
+        issues = []
+        for err in e.errors():
+            loc = (*prefix, *_without_union_tags(err["loc"], data, prefix))
+            field = _dotted(loc)
+            msg = err["msg"].removeprefix("Value error, ")
+            if err["type"] == "extra_forbidden":
+                msg = "unknown field"
+            issues.append(Issue(path.name, _nearest_line(lines, loc), field, msg))
+        raise CellError(issues) from e
+
+
+def _without_union_tags(loc: tuple, data: Any, prefix: tuple) -> tuple:
+    """Drop the shape-type tags pydantic puts in error paths (``geometry.box.size``)."""
+    out, node = [], data
+    for part in loc:
+        if isinstance(node, dict) and part in SHAPE_TYPES and part not in node:
+            continue
+        out.append(part)
+        try:
+            node = node[part]
+        except (KeyError, IndexError, TypeError):
+            node = None
+    return tuple(out)
+
+
+def _nearest_line(lines: dict[str, int], loc: tuple) -> int | None:
+    for n in range(len(loc), -1, -1):
+        line = lines.get(_dotted(loc[:n]))
+        if line is not None:
+            return line
+    return None
+
+
+def _issue(path: Path, lines: dict[str, int], loc: tuple, message: str) -> Issue:
+    return Issue(path.name, _nearest_line(lines, loc), _dotted(loc), message)
+
+
+def _task_issues(tasks: list[Task], prefix: str, path: Path, lines) -> Iterator[Issue]:
+    """Ids unique, references resolvable, precedence acyclic."""
+    base = tuple(prefix.split("."))
+    first: dict[str, int] = {}
+    for i, t in enumerate(tasks):
+        if t.id in first:
+            yield _issue(
+                path,
+                lines,
+                (*base, i, "id"),
+                f"duplicate task id {t.id!r} (first at {prefix}[{first[t.id]}])",
+            )
+        first.setdefault(t.id, i)
+    for i, t in enumerate(tasks):
+        for key in ("neighbors", "after"):
+            for k, ref in enumerate(getattr(t, key)):
+                if ref not in first:
+                    yield _issue(path, lines, (*base, i, key, k), f"unknown task id {ref!r}")
+                elif ref == t.id:
+                    yield _issue(path, lines, (*base, i, key, k), "a task cannot refer to itself")
+    graph = {t.id: {a for a in t.after if a in first and a != t.id} for t in tasks}
+    try:
+        tuple(graphlib.TopologicalSorter(graph).static_order())
+    except graphlib.CycleError as e:
+        cycle = " -> ".join(reversed(e.args[1]))
+        yield _issue(path, lines, (*base,), f"precedence cycle: {cycle}")
+
+
+def _cell_issues(cell: Cell, path: Path, lines, part_file: Path | None) -> Iterator[Issue]:
+    if part_file is None:
+        yield from _task_issues(cell.part.tasks, "part.tasks", path, lines)
+    tools = [t.name for t in cell.tools]
+    yield from _duplicates(tools, "tools", "tool name", path, lines)
+    for kind in ("obstacles", "hidden"):
+        yield from _duplicates([o.name for o in getattr(cell, kind)], kind, "name", path, lines)
+    yield from _duplicates([s.name for s in cell.sensors], "sensors", "sensor name", path, lines)
+    where = part_file.name if part_file else path.name
+    for i, t in enumerate(cell.part.tasks):
+        if t.tool not in tools:
+            field = f"{'' if part_file else 'part.'}tasks[{i}].tool"
+            yield Issue(
+                where,
+                None if part_file else lines.get(field),
+                field,
+                f"unknown tool {t.tool!r}; the cell's tools are {', '.join(tools)}",
+            )
+    spec = cell.robot
+    for key in ("urdf", "srdf"):
+        value = getattr(spec, key)
+        if value is not None and not (path.parent / value).is_file():
+            yield _issue(path, lines, ("robot", key), f"file not found: {path.parent / value}")
+
+
+def _duplicates(names: list[str], prefix: str, what: str, path: Path, lines) -> Iterator[Issue]:
+    seen: set[str] = set()
+    for i, name in enumerate(names):
+        if name in seen:
+            yield _issue(path, lines, (prefix, i, "name"), f"duplicate {what} {name!r}")
+        seen.add(name)

@@ -1,0 +1,219 @@
+"""Forward and inverse kinematics of the cell's robot.
+
+Single configurations go through pinocchio. ``BatchFK`` evaluates the same
+kinematic tree for thousands of configurations at once in numpy, because collision checking
+of batches is bound by per-call Python overhead, not by arithmetic; tests hold it to
+pinocchio's ``forwardKinematics``.
+
+A task pose constrains five degrees of freedom: the TCP position, and the tool's z axis
+pointing into the surface (along −normal). Rotation about the tool axis is free unless the
+task gives ``x_axis``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from robots.cell import Cell, Task
+from robots.robot import Robot
+
+_AXES = {"X": np.array([1.0, 0, 0]), "Y": np.array([0, 1.0, 0]), "Z": np.array([0, 0, 1.0])}
+
+
+@dataclass(frozen=True)
+class TaskTarget:
+    """A task pose in world coordinates: where the TCP goes and where the tool axis points."""
+
+    position: np.ndarray
+    axis: np.ndarray
+    x_axis: np.ndarray | None = None
+
+
+def task_target(cell: Cell, task: Task) -> TaskTarget:
+    part = cell.part.pose.se3()
+    x = None if task.x_axis is None else part.rotation @ np.asarray(task.x_axis)
+    return TaskTarget(
+        position=part.act(np.asarray(task.position)),
+        axis=-(part.rotation @ np.asarray(task.normal)),
+        x_axis=None if x is None else x / np.linalg.norm(x),
+    )
+
+
+def frame_pose(robot: Robot, q: np.ndarray, frame: int | str) -> pin.SE3:
+    """World pose of a frame (a tool's TCP is ``robot.tool_frames[name]``)."""
+    fid = robot.model.getFrameId(frame) if isinstance(frame, str) else frame
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, q)
+    return data.oMf[fid]
+
+
+def pose_error(pose: pin.SE3, target: TaskTarget) -> tuple[float, float]:
+    """Position error (m) and tool-axis error (rad; full rotation error when x is fixed)."""
+    dp = float(np.linalg.norm(target.position - pose.translation))
+    if target.x_axis is None:
+        c = np.clip(np.dot(pose.rotation[:, 2], target.axis), -1.0, 1.0)
+        return dp, float(np.arccos(c))
+    return dp, float(np.linalg.norm(pin.log3(_target_rotation(target) @ pose.rotation.T)))
+
+
+def _target_rotation(target: TaskTarget) -> np.ndarray:
+    from robots.geometry import rotation_aligning_z
+
+    return rotation_aligning_z(target.axis, target.x_axis)
+
+
+# ------------------------------------------------------------------------- batched FK
+
+
+@dataclass(frozen=True)
+class _JointStep:
+    """One joint as constants: M(q) = placement · motion(q), motion a turn or slide on axis."""
+
+    parent: int
+    idx_q: int
+    rotation: np.ndarray  # placement rotation R
+    translation: np.ndarray  # placement translation
+    r_k: np.ndarray  # R·K (K the axis' cross-product matrix), for Rodrigues' formula
+    r_kk: np.ndarray  # R·K²
+    slide: np.ndarray | None  # R·axis for prismatic joints, None for revolute
+
+
+def _joint_steps(model: pin.Model) -> list[_JointStep]:
+    steps = []
+    for j in range(1, model.njoints):
+        joint = model.joints[j]
+        kind = joint.shortname().removeprefix("JointModel")
+        if kind in ("RX", "RY", "RZ", "PX", "PY", "PZ"):
+            axis, revolute = _AXES[kind[1]], kind[0] == "R"
+        elif kind in ("RevoluteUnaligned", "PrismaticUnaligned"):
+            axis, revolute = np.asarray(joint.extract().axis, dtype=float), kind.startswith("R")
+        else:
+            raise ValueError(f"joint {model.names[j]!r}: type {kind} is not supported")
+        m = model.jointPlacements[j]
+        k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+        steps.append(
+            _JointStep(
+                parent=int(model.parents[j]),
+                idx_q=joint.idx_q,
+                rotation=m.rotation.copy(),
+                translation=m.translation.copy(),
+                r_k=m.rotation @ k,
+                r_kk=m.rotation @ k @ k,
+                slide=None if revolute else m.rotation @ axis,
+            )
+        )
+    return steps
+
+
+class BatchFK:
+    """The robot's kinematic tree as arrays, evaluated for many configurations at once."""
+
+    def __init__(self, robot: Robot):
+        self.steps = _joint_steps(robot.model)
+
+    def __call__(self, qs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """World rotations (B, njoints, 3, 3) and translations (B, njoints, 3) of all joints."""
+        b = qs.shape[0]
+        rot = np.empty((b, len(self.steps) + 1, 3, 3))
+        pos = np.empty((b, len(self.steps) + 1, 3))
+        rot[:, 0], pos[:, 0] = np.eye(3), 0.0
+        for j, s in enumerate(self.steps, start=1):
+            q = qs[:, s.idx_q]
+            rp, tp = rot[:, s.parent], pos[:, s.parent]
+            pos[:, j] = tp + rp @ s.translation
+            if s.slide is None:
+                sin, vers = np.sin(q)[:, None, None], (1 - np.cos(q))[:, None, None]
+                rot[:, j] = rp @ (s.rotation + sin * s.r_k + vers * s.r_kk)
+            else:
+                rot[:, j] = rp @ s.rotation
+                pos[:, j] += (rp @ s.slide) * q[:, None]
+        return rot, pos
+
+
+# ---------------------------------------------------------------------------------- IK
+
+
+@dataclass(frozen=True)
+class IKOptions:
+    seeds: int = 12
+    max_iterations: int = 150
+    position_tolerance: float = 1e-5
+    angle_tolerance: float = 1e-4
+    damping: float = 1e-3
+    max_step: float = 0.5
+    distinct: float = 1e-2
+    max_solutions: int = 4
+
+
+class IKSolver:
+    """Damped least squares from several seeds, clamped to the joint limits every step."""
+
+    def __init__(self, robot: Robot, tool: str, options: IKOptions | None = None):
+        self.robot = robot
+        self.frame = robot.tool_frames[tool]
+        self.options = options or IKOptions()
+        self._data = robot.model.createData()
+
+    def solve(
+        self, target: TaskTarget, reference: np.ndarray | None = None, seed: int = 0
+    ) -> list[np.ndarray]:
+        """Distinct solutions found, closest to ``reference`` (default: home) first."""
+        ref = self.robot.home if reference is None else reference
+        rng = np.random.default_rng(seed)
+        lo, hi = _sampling_box(self.robot)
+        seeds = [ref, *rng.uniform(lo, hi, size=(self.options.seeds - 1, self.robot.nq))]
+        found: list[np.ndarray] = []
+        for q0 in seeds:
+            q = self._descend(np.asarray(q0, dtype=float), target)
+            if q is not None and all(np.max(np.abs(q - f)) > self.options.distinct for f in found):
+                found.append(q)
+                if len(found) >= self.options.max_solutions:
+                    break
+        return sorted(found, key=lambda q: float(np.linalg.norm(q - ref)))
+
+    def _descend(self, q: np.ndarray, target: TaskTarget) -> np.ndarray | None:
+        o, model, data = self.options, self.robot.model, self._data
+        lam2 = o.damping**2
+        for _ in range(o.max_iterations):
+            pin.framesForwardKinematics(model, data, q)
+            pose = data.oMf[self.frame]
+            err, jac = self._residual(q, pose, target)
+            if (
+                np.linalg.norm(err[:3]) < o.position_tolerance
+                and np.linalg.norm(err[3:]) < o.angle_tolerance
+            ):
+                return q
+            dq = jac.T @ np.linalg.solve(jac @ jac.T + lam2 * np.eye(6), err)
+            step = np.max(np.abs(dq))
+            if step > o.max_step:
+                dq *= o.max_step / step
+            q = np.clip(q + dq, model.lowerPositionLimit, model.upperPositionLimit)
+        return None
+
+    def _residual(
+        self, q: np.ndarray, pose: pin.SE3, target: TaskTarget
+    ) -> tuple[np.ndarray, np.ndarray]:
+        jac = pin.computeFrameJacobian(
+            self.robot.model, self._data, q, self.frame, pin.LOCAL_WORLD_ALIGNED
+        )
+        ep = target.position - pose.translation
+        if target.x_axis is not None:
+            ew = pin.log3(_target_rotation(target) @ pose.rotation.T)
+            return np.concatenate([ep, ew]), jac
+        z = pose.rotation[:, 2]
+        cross = np.cross(z, target.axis)
+        s, c = np.linalg.norm(cross), np.dot(z, target.axis)
+        if s < 1e-12:
+            # Aligned, or exactly opposite: then any perpendicular axis turns it round.
+            cross, s = (np.zeros(3), 1.0) if c > 0 else (pose.rotation[:, 0], 1.0)
+        ew = np.arctan2(s, c) * cross / s
+        proj = np.eye(3) - np.outer(z, z)  # spin about the tool axis is free
+        return np.concatenate([ep, ew]), np.vstack([jac[:3], proj @ jac[3:]])
+
+
+def _sampling_box(robot: Robot) -> tuple[np.ndarray, np.ndarray]:
+    """Seed range: the joint limits, but at most one turn each way for ±2π joints."""
+    return np.maximum(robot.lower, -np.pi), np.minimum(robot.upper, np.pi)
