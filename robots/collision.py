@@ -1,10 +1,11 @@
 """The collision world: the robot's links and tool against the part and the cell, in python-fcl.
 
 Checking is two-phase. A vectorized broad phase over whole batches of configurations
-(numpy: batched forward kinematics, then the world-aligned boxes around every body) keeps
-only the (configuration, pair) combinations whose boxes overlap; python-fcl's exact narrow
-phase decides those. (fcl's own DynamicAABBTree managers do the same job one configuration
-at a time; tests/bench/bench_collision.py measures them side by side as the baseline.)
+(numpy: batched forward kinematics, world-aligned boxes, then a separating-axis test on the
+oriented boxes around every body) keeps only the (configuration, pair) combinations whose
+boxes overlap; python-fcl's exact narrow phase decides those. fcl's own DynamicAABBTree
+managers do the same job one configuration at a time; tests/bench/bench_collision.py
+measures them side by side as the baseline.
 
 Pairs checked: every moving robot body against every environment body, and robot bodies
 against each other except bodies on one link, links adjacent in the kinematic tree and
@@ -31,6 +32,10 @@ from robots.robot import Robot
 
 # Box tests get this much slack so that the narrow phase, not round-off, decides contacts.
 BROAD_PHASE_PAD = 1e-6
+# Below this many box-overlap candidates, fcl is cheaper than the vectorized box test.
+OBB_TEST_MIN_CANDIDATES = 32
+# Batches are cut into chunks this size so that the broad phase's arrays stay in cache.
+CHUNK = 1024
 
 
 @dataclass
@@ -66,7 +71,10 @@ class Contact:
 
 
 class CollisionWorld:
-    """A robot with one tool mounted, in a fixed environment."""
+    """A robot with one tool mounted, in a fixed environment.
+
+    Pairs are indexed in one space: robot bodies 0..G-1, environment bodies G..G+E-1.
+    """
 
     def __init__(self, robot: Robot, tool: str, environment: list[Body], cell: Cell):
         self.robot = robot
@@ -74,15 +82,25 @@ class CollisionWorld:
         self.fk = BatchFK(robot)
         self.robot_bodies = _robot_bodies(robot) + _tool_bodies(robot, cell, tool)
         self.env_bodies = environment
+        g = len(self.robot_bodies)
         moving = [i for i, b in enumerate(self.robot_bodies) if b.joint > 0]
-        self.env_pairs = np.array(
-            [(i, e) for i in moving for e in range(len(environment))], dtype=int
-        ).reshape(-1, 2)
-        self.self_pairs = _self_pairs(robot, self.robot_bodies)
+        env_pairs = [(i, g + e) for i in moving for e in range(len(environment))]
+        self.pairs = np.array(env_pairs + _self_pairs(robot, self.robot_bodies), dtype=int).reshape(
+            -1, 2
+        )
         self.static_contacts = self._static_contacts()
-        self._env_center = np.array([_world_box(b)[0] for b in environment]).reshape(-1, 3)
-        self._env_half = np.array([_world_box(b)[1] for b in environment]).reshape(-1, 3)
+        self._env_center = np.array(
+            [b.placement[:3, :3] @ b.center + b.placement[:3, 3] for b in environment]
+        ).reshape(-1, 3)
+        self._env_rot = np.array([b.placement[:3, :3] for b in environment]).reshape(-1, 3, 3)
+        self._joints = np.array([max(b.joint, 0) for b in self.robot_bodies])
+        self._place_rot = np.array([b.placement[:3, :3] for b in self.robot_bodies])
+        self._place_pos = np.array([b.placement[:3, 3] for b in self.robot_bodies])
+        self._local_center = np.array([b.center for b in self.robot_bodies])
+        self._half = np.array([b.half for b in [*self.robot_bodies, *environment]])
+        self._objects = [b.obj for b in self.robot_bodies] + [b.obj for b in environment]
         self._request = fcl.CollisionRequest()
+        self._order = self._pair_order()
 
     @classmethod
     def for_cell(
@@ -90,6 +108,10 @@ class CollisionWorld:
     ) -> CollisionWorld:
         """The planner's world (CAD: part and known obstacles) or, with hidden, the truth."""
         return cls(robot, tool, environment_bodies(cell, include_hidden), cell)
+
+    def pair_names(self, k: int) -> tuple[str, str]:
+        i, j = self.pairs[k]
+        return self._name(i), self._name(j)
 
     # -------------------------------------------------------------------- queries
 
@@ -99,38 +121,38 @@ class CollisionWorld:
     def valid_mask(self, qs: np.ndarray) -> np.ndarray:
         """True where a configuration is collision-free (joint limits are the caller's)."""
         qs = np.atleast_2d(np.asarray(qs, dtype=float))
-        rot, pos = self._body_poses(qs)
-        valid = np.ones(len(qs), dtype=bool)
-        for b, i, j in self._candidates(rot, pos):
-            if valid[b] and self._collide(rot[b], pos[b], i, j):
-                valid[b] = False
-        return valid
+        return np.concatenate(
+            [self._valid_chunk(qs[k : k + CHUNK]) for k in range(0, len(qs), CHUNK)]
+        )
 
     def collisions(self, q: np.ndarray) -> list[Contact]:
         """Every colliding pair at ``q``, by name."""
         rot, pos = self._body_poses(np.asarray(q, dtype=float)[None])
+        _, pairs = self._candidates(rot, pos)
         return [
-            Contact(self._name(i), self._name(j))
-            for _, i, j in self._candidates(rot, pos)
-            if self._collide(rot[0], pos[0], i, j)
+            Contact(*self.pair_names(k)) for k in pairs.tolist() if self._collide(rot[0], pos[0], k)
         ]
 
     def clearance(self, q: np.ndarray) -> Contact:
-        """The closest pair and its distance; 0 with the pair when something collides."""
+        """The closest pair and its distance; distance 0 with the pair when something collides."""
         hits = self.collisions(q)
         if hits:
             return hits[0]
         rot, pos = self._body_poses(np.asarray(q, dtype=float)[None])
-        pairs = self._all_pairs()
-        lower = self._box_gaps(rot[0], pos[0], pairs)
+        c, h = self._boxes(rot, pos)
+        gap = (
+            np.abs(c[0, self.pairs[:, 0]] - c[0, self.pairs[:, 1]])
+            - h[0, self.pairs[:, 0]]
+            - h[0, self.pairs[:, 1]]
+        )
+        lower = np.linalg.norm(np.maximum(gap, 0.0), axis=1)  # box gap: a lower bound on distance
         best = Contact("", "", float("inf"))
-        for k in np.argsort(lower):
+        for k in np.argsort(lower).tolist():
             if lower[k] >= best.distance:
                 break
-            i, j = pairs[k]
-            d = self._distance(rot[0], pos[0], i, j)
+            d = self._distance(rot[0], pos[0], k)
             if d < best.distance:
-                best = Contact(self._name(i), self._name(j), d)
+                best = Contact(*self.pair_names(k), d)
         return best
 
     def body_poses(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -141,7 +163,6 @@ class CollisionWorld:
     # ------------------------------------------------------------------- internals
 
     def _name(self, index: int) -> str:
-        """Robot bodies are 0..G-1, environment bodies G.. in pair indices."""
         g = len(self.robot_bodies)
         if index < g:
             b = self.robot_bodies[index]
@@ -150,79 +171,91 @@ class CollisionWorld:
 
     def _body_poses(self, qs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         jr, jp = self.fk(qs)
-        joints = np.array([b.joint if b.joint > 0 else 0 for b in self.robot_bodies])
-        pr = np.array([b.placement[:3, :3] for b in self.robot_bodies])
-        pp = np.array([b.placement[:3, 3] for b in self.robot_bodies])
-        r = jr[:, joints]
-        return r @ pr, jp[:, joints] + np.einsum("bgij,gj->bgi", r, pp)
+        r = jr[:, self._joints]
+        return r @ self._place_rot, jp[:, self._joints] + np.einsum(
+            "bgij,gj->bgi", r, self._place_pos
+        )
 
-    def _robot_boxes(self, rot: np.ndarray, pos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        centers = np.array([b.center for b in self.robot_bodies])
-        halves = np.array([b.half for b in self.robot_bodies])
-        c = pos + np.einsum("bgij,gj->bgi", rot, centers)
-        h = np.einsum("bgij,gj->bgi", np.abs(rot), halves)
-        return c, h
+    def _valid_chunk(self, qs: np.ndarray) -> np.ndarray:
+        rot, pos = self._body_poses(qs)
+        valid = np.ones(len(qs), dtype=bool)
+        configs, pairs = self._candidates(rot, pos)
+        for b, k in zip(configs.tolist(), pairs.tolist(), strict=True):
+            if valid[b] and self._collide(rot[b], pos[b], k):
+                valid[b] = False
+        return valid
 
-    def _candidates(self, rot: np.ndarray, pos: np.ndarray) -> list[tuple[int, int, int]]:
-        """(config, a, b) whose boxes overlap, a and b in pair indices, sorted by config."""
-        c, h = self._robot_boxes(rot, pos)
-        g = len(self.robot_bodies)
-        out: list[np.ndarray] = []
-        if len(self.env_pairs):
-            i, e = self.env_pairs[:, 0], self.env_pairs[:, 1]
-            gap = np.abs(c[:, i] - self._env_center[e]) - h[:, i] - self._env_half[e]
-            b, k = np.nonzero(np.all(gap <= BROAD_PHASE_PAD, axis=2))
-            out.append(np.column_stack([b, i[k], e[k] + g]))
-        if len(self.self_pairs):
-            i, j = self.self_pairs[:, 0], self.self_pairs[:, 1]
-            gap = np.abs(c[:, i] - c[:, j]) - h[:, i] - h[:, j]
-            b, k = np.nonzero(np.all(gap <= BROAD_PHASE_PAD, axis=2))
-            out.append(np.column_stack([b, i[k], j[k]]))
-        if not out:
-            return []
-        cand = np.concatenate(out)
-        return [tuple(x) for x in cand[np.argsort(cand[:, 0], kind="stable")].tolist()]
+    def _boxes(self, rot: np.ndarray, pos: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Oriented boxes of all bodies, robot then environment: centres, rotations, halves."""
+        b = len(rot)
+        c = pos + np.einsum("bgij,gj->bgi", rot, self._local_center)
+        env_c = np.broadcast_to(self._env_center, (b, *self._env_center.shape))
+        env_r = np.broadcast_to(self._env_rot, (b, *self._env_rot.shape))
+        return np.concatenate([c, env_c], axis=1), np.concatenate([rot, env_r], axis=1), self._half
 
-    def _place(self, rot: np.ndarray, pos: np.ndarray, index: int) -> fcl.CollisionObject:
-        g = len(self.robot_bodies)
-        if index >= g:
-            return self.env_bodies[index - g].obj
-        obj = self.robot_bodies[index].obj
-        obj.setRotation(rot[index])
-        obj.setTranslation(pos[index])
-        return obj
+    def _candidates(self, rot: np.ndarray, pos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(config, pair) whose boxes overlap; per config, the pairs likeliest to hit first.
 
-    def _collide(self, rot: np.ndarray, pos: np.ndarray, i: int, j: int) -> bool:
-        result = fcl.CollisionResult()
+        World-aligned boxes around the oriented ones cull most pairs cheaply; the exact
+        separating-axis test on the oriented boxes culls most of the rest, where there are
+        enough candidates to repay its fixed cost in numpy calls.
+        """
+        c, r, half = self._boxes(rot, pos)
+        aligned = np.einsum("bgij,gj->bgi", np.abs(r), half)
+        i, j = self.pairs[:, 0], self.pairs[:, 1]
+        gap = np.abs(c[:, i] - c[:, j]) - aligned[:, i] - aligned[:, j]
+        configs, pairs = np.nonzero(np.all(gap <= BROAD_PHASE_PAD, axis=2))
+        if len(pairs) > OBB_TEST_MIN_CANDIDATES:
+            i, j = i[pairs], j[pairs]
+            keep = obb_overlap(
+                c[configs, i], r[configs, i], half[i], c[configs, j], r[configs, j], half[j]
+            )
+            configs, pairs = configs[keep], pairs[keep]
+        order = np.lexsort((self._order[pairs], configs))
+        return configs[order], pairs[order]
+
+    def _collide(self, rot: np.ndarray, pos: np.ndarray, k: int) -> bool:
+        i, j = self.pairs[k]
         return (
-            fcl.collide(self._place(rot, pos, i), self._place(rot, pos, j), self._request, result)
+            fcl.collide(
+                self._placed(rot, pos, i),
+                self._placed(rot, pos, j),
+                self._request,
+                fcl.CollisionResult(),
+            )
             > 0
         )
 
-    def _distance(self, rot: np.ndarray, pos: np.ndarray, i: int, j: int) -> float:
+    def _distance(self, rot: np.ndarray, pos: np.ndarray, k: int) -> float:
+        i, j = self.pairs[k]
         result = fcl.DistanceResult()
         return float(
             fcl.distance(
-                self._place(rot, pos, i), self._place(rot, pos, j), fcl.DistanceRequest(), result
+                self._placed(rot, pos, i), self._placed(rot, pos, j), fcl.DistanceRequest(), result
             )
         )
 
-    def _all_pairs(self) -> np.ndarray:
-        g = len(self.robot_bodies)
-        env = self.env_pairs + np.array([0, g])
-        return np.concatenate([env, self.self_pairs]).astype(int)
+    def _placed(self, rot: np.ndarray, pos: np.ndarray, index: int) -> fcl.CollisionObject:
+        obj = self._objects[index]
+        if index < len(self.robot_bodies):
+            obj.setRotation(rot[index])
+            obj.setTranslation(pos[index])
+        return obj
 
-    def _box_gaps(self, rot: np.ndarray, pos: np.ndarray, pairs: np.ndarray) -> np.ndarray:
-        """A lower bound on each pair's distance: the gap between their world boxes."""
-        c, h = self._robot_boxes(rot[None], pos[None])
-        centers = np.concatenate([c[0], self._env_center])
-        halves = np.concatenate([h[0], self._env_half])
-        gap = (
-            np.abs(centers[pairs[:, 0]] - centers[pairs[:, 1]])
-            - halves[pairs[:, 0]]
-            - halves[pairs[:, 1]]
-        )
-        return np.linalg.norm(np.maximum(gap, 0.0), axis=1)
+    def _pair_order(self, samples: int = 512) -> np.ndarray:
+        """Rank pairs by how often they collide over random configurations (seeded).
+
+        Only the order of narrow-phase calls depends on it, never a result: a configuration is
+        settled by its first hit, so the likeliest pairs go first.
+        """
+        rng = np.random.default_rng(0)
+        lo, hi = np.maximum(self.robot.lower, -np.pi), np.minimum(self.robot.upper, np.pi)
+        rot, pos = self._body_poses(rng.uniform(lo, hi, size=(samples, self.robot.nq)))
+        self._order = np.zeros(len(self.pairs), dtype=int)
+        hits = np.zeros(len(self.pairs))
+        for b, k in zip(*(a.tolist() for a in self._candidates(rot, pos)), strict=True):
+            hits[k] += self._collide(rot[b], pos[b], k)
+        return np.argsort(np.argsort(-hits, kind="stable"))
 
     def _static_contacts(self) -> list[Contact]:
         out = []
@@ -321,7 +354,7 @@ def _tool_bodies(robot: Robot, cell: Cell, tool: str) -> list[Body]:
     return bodies
 
 
-def _self_pairs(robot: Robot, bodies: list[Body]) -> np.ndarray:
+def _self_pairs(robot: Robot, bodies: list[Body]) -> list[tuple[int, int]]:
     model = robot.model
     adjacent = {frozenset((j, int(model.parents[j]))) for j in range(1, model.njoints)}
     pairs = []
@@ -332,12 +365,30 @@ def _self_pairs(robot: Robot, bodies: list[Body]) -> np.ndarray:
         if frozenset((a.link, b.link)) in robot.disabled_link_pairs:
             continue
         pairs.append((i, k))
-    return np.array(pairs, dtype=int).reshape(-1, 2)
+    return pairs
 
 
-def _world_box(body: Body) -> tuple[np.ndarray, np.ndarray]:
-    r, t = body.placement[:3, :3], body.placement[:3, 3]
-    return r @ body.center + t, np.abs(r) @ body.half
+def obb_overlap(ca, ra, ha, cb, rb, hb, eps: float = 1e-6) -> np.ndarray:
+    """Separating-axis test for K pairs of oriented boxes (Gottschalk, Lin, Manocha 1996).
+
+    Centres (K, 3), rotations (K, 3, 3), half extents (K, 3); True where the boxes overlap.
+    ``eps`` pads the rotation terms against near-parallel axes, erring towards overlap.
+    """
+    r = np.einsum("kji,kjl->kil", ra, rb)  # B's axes in A's frame
+    t = np.einsum("kji,kj->ki", ra, cb - ca)  # B's centre in A's frame
+    ar = np.abs(r) + eps
+    sep = np.any(np.abs(t) > ha + np.einsum("kij,kj->ki", ar, hb), axis=1)
+    sep |= np.any(
+        np.abs(np.einsum("kji,kj->ki", r, t)) > hb + np.einsum("kji,kj->ki", ar, ha), axis=1
+    )
+    for i in range(3):
+        i1, i2 = (i + 1) % 3, (i + 2) % 3
+        for j in range(3):
+            j1, j2 = (j + 1) % 3, (j + 2) % 3
+            reach = ha[:, i1] * ar[:, i2, j] + ha[:, i2] * ar[:, i1, j]
+            reach += hb[:, j1] * ar[:, i, j2] + hb[:, j2] * ar[:, i, j1]
+            sep |= np.abs(t[:, i2] * r[:, i1, j] - t[:, i1] * r[:, i2, j]) > reach
+    return ~sep
 
 
 def _tf(m: np.ndarray) -> fcl.Transform:

@@ -94,7 +94,7 @@ def plate_part(spec: PlateSpec) -> dict:
     _link_neighbors(tasks, radius=1.6 * _typical_spacing(tasks))
     return {
         "id": spec.id,
-        "description": f"{lx * 1000:.0f} x {ly * 1000:.0f} mm plate, {spec.layout} layout, {len(tasks)} holes",
+        "description": f"{lx * 1e3:.0f}x{ly * 1e3:.0f} mm plate, {spec.layout}, {len(tasks)} holes",
         "geometry": {"type": "box", "size": [lx, ly, PLATE_THICKNESS]},
         "tasks": tasks,
     }
@@ -237,7 +237,7 @@ def mold_part(spec: MoldSpec, mesh_file: str) -> dict:
             t["after"] = [crest["id"]]  # the ply is anchored at the crest, then worked outwards
     return {
         "id": spec.id,
-        "description": f"{spec.shape} mold {lx * 1000:.0f} x {ly * 1000:.0f} mm, {len(tasks)} regions",
+        "description": f"{spec.shape} mold {lx * 1e3:.0f}x{ly * 1e3:.0f} mm, {len(tasks)} regions",
         "geometry": {"type": "mesh", "file": mesh_file},
         "tasks": tasks,
     }

@@ -20,6 +20,8 @@ import pinocchio as pin
 from robots.cell import Cell, Task
 from robots.robot import Robot
 
+# Batches smaller than this go through pinocchio: numpy's per-call cost dominates there.
+PINOCCHIO_BELOW = 4
 _AXES = {"X": np.array([1.0, 0, 0]), "Y": np.array([0, 1.0, 0]), "Z": np.array([0, 0, 1.0])}
 
 
@@ -112,11 +114,15 @@ class BatchFK:
     """The robot's kinematic tree as arrays, evaluated for many configurations at once."""
 
     def __init__(self, robot: Robot):
+        self.model = robot.model
+        self.data = robot.model.createData()
         self.steps = _joint_steps(robot.model)
 
     def __call__(self, qs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """World rotations (B, njoints, 3, 3) and translations (B, njoints, 3) of all joints."""
         b = qs.shape[0]
+        if b <= PINOCCHIO_BELOW:
+            return self._pinocchio(qs)
         rot = np.empty((b, len(self.steps) + 1, 3, 3))
         pos = np.empty((b, len(self.steps) + 1, 3))
         rot[:, 0], pos[:, 0] = np.eye(3), 0.0
@@ -130,6 +136,15 @@ class BatchFK:
             else:
                 rot[:, j] = rp @ s.rotation
                 pos[:, j] += (rp @ s.slide) * q[:, None]
+        return rot, pos
+
+    def _pinocchio(self, qs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        rot = np.empty((len(qs), self.model.njoints, 3, 3))
+        pos = np.empty((len(qs), self.model.njoints, 3))
+        for b, q in enumerate(qs):
+            pin.forwardKinematics(self.model, self.data, q)
+            for j, m in enumerate(self.data.oMi):
+                rot[b, j], pos[b, j] = m.rotation, m.translation
         return rot, pos
 
 

@@ -45,7 +45,9 @@ def reach_tasks(
                 task=task.id,
                 tool=task.tool,
                 solutions=[q for q, ok in zip(candidates, mask, strict=True) if ok],
-                rejected=[world.collisions(q) for q, ok in zip(candidates, mask, strict=True) if not ok],
+                rejected=[
+                    world.collisions(q) for q, ok in zip(candidates, mask, strict=True) if not ok
+                ],
             )
         )
     return out
