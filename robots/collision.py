@@ -60,7 +60,7 @@ class Body:
 
 @dataclass(frozen=True)
 class Contact:
-    """A colliding or closest pair, named as ``link/body`` for robot parts."""
+    """A colliding or closest pair of bodies, by name."""
 
     a: str
     b: str
@@ -139,12 +139,7 @@ class CollisionWorld:
         if hits:
             return hits[0]
         rot, pos = self._body_poses(np.asarray(q, dtype=float)[None])
-        c, h = self._boxes(rot, pos)
-        gap = (
-            np.abs(c[0, self.pairs[:, 0]] - c[0, self.pairs[:, 1]])
-            - h[0, self.pairs[:, 0]]
-            - h[0, self.pairs[:, 1]]
-        )
+        gap = self._aligned_gaps(*self._boxes(rot, pos))[0]
         lower = np.linalg.norm(np.maximum(gap, 0.0), axis=1)  # box gap: a lower bound on distance
         best = Contact("", "", float("inf"))
         for k in np.argsort(lower).tolist():
@@ -163,11 +158,12 @@ class CollisionWorld:
     # ------------------------------------------------------------------- internals
 
     def _name(self, index: int) -> str:
+        """A body as a person names it: the link (or ``tool:drill-5[1]``), or the obstacle."""
         g = len(self.robot_bodies)
-        if index < g:
-            b = self.robot_bodies[index]
-            return f"{b.link}/{b.name}"
-        return self.env_bodies[index - g].name
+        if index >= g:
+            return self.env_bodies[index - g].name
+        b = self.robot_bodies[index]
+        return f"tool:{b.name}" if b.link.startswith("tool:") else b.link
 
     def _body_poses(self, qs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         jr, jp = self.fk(qs)
@@ -193,6 +189,12 @@ class CollisionWorld:
         env_r = np.broadcast_to(self._env_rot, (b, *self._env_rot.shape))
         return np.concatenate([c, env_c], axis=1), np.concatenate([rot, env_r], axis=1), self._half
 
+    def _aligned_gaps(self, c: np.ndarray, r: np.ndarray, half: np.ndarray) -> np.ndarray:
+        """Per pair and axis, the gap between world-aligned boxes (B, P, 3); ≤ 0 is overlap."""
+        aligned = np.einsum("bgij,gj->bgi", np.abs(r), half)
+        i, j = self.pairs[:, 0], self.pairs[:, 1]
+        return np.abs(c[:, i] - c[:, j]) - aligned[:, i] - aligned[:, j]
+
     def _candidates(self, rot: np.ndarray, pos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(config, pair) whose boxes overlap; per config, the pairs likeliest to hit first.
 
@@ -201,12 +203,10 @@ class CollisionWorld:
         enough candidates to repay its fixed cost in numpy calls.
         """
         c, r, half = self._boxes(rot, pos)
-        aligned = np.einsum("bgij,gj->bgi", np.abs(r), half)
-        i, j = self.pairs[:, 0], self.pairs[:, 1]
-        gap = np.abs(c[:, i] - c[:, j]) - aligned[:, i] - aligned[:, j]
+        gap = self._aligned_gaps(c, r, half)
         configs, pairs = np.nonzero(np.all(gap <= BROAD_PHASE_PAD, axis=2))
         if len(pairs) > OBB_TEST_MIN_CANDIDATES:
-            i, j = i[pairs], j[pairs]
+            i, j = self.pairs[pairs, 0], self.pairs[pairs, 1]
             keep = obb_overlap(
                 c[configs, i], r[configs, i], half[i], c[configs, j], r[configs, j], half[j]
             )
@@ -263,7 +263,7 @@ class CollisionWorld:
             body.obj.setTransform(_tf(body.placement))
             for env in self.env_bodies:
                 if fcl.collide(body.obj, env.obj, fcl.CollisionRequest(), fcl.CollisionResult()):
-                    out.append(Contact(f"{body.link}/{body.name}", env.name))
+                    out.append(Contact(body.link, env.name))
         return out
 
 

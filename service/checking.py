@@ -1,0 +1,78 @@
+"""``cellseq check``: is a cell file usable, and which of its tasks can the robot reach?"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+from robots.cell import load_cell
+from robots.reachability import reach_tasks, worlds_for
+from robots.robot import load_robot
+
+
+@dataclass(frozen=True)
+class TaskCheck:
+    id: str
+    tool: str
+    reachable: bool
+    solutions: int  # collision-free IK solutions found
+    q: list[float] | None  # the one closest to home
+    clearance: float | None  # metres, at q
+    closest: str | None  # the pair at that clearance
+    rejected: list[list[str]]  # contacts of IK solutions that collide
+
+
+@dataclass(frozen=True)
+class CellCheck:
+    cell: str
+    file: str
+    robot: str
+    dof: int
+    part: str
+    tasks: list[TaskCheck]
+    static_contacts: list[str]  # base-fixed robot bodies touching the cell, not re-checked
+
+    @property
+    def reachable(self) -> int:
+        return sum(t.reachable for t in self.tasks)
+
+    def to_json(self) -> dict:
+        return {
+            **asdict(self),
+            "valid": True,
+            "reachable": self.reachable,
+            "task_count": len(self.tasks),
+        }
+
+
+def check_cell(path: str | Path) -> CellCheck:
+    """Validate the file (raises CellError) and solve IK with collision checks for each task."""
+    cell = load_cell(path)
+    robot = load_robot(cell)
+    worlds = worlds_for(robot, cell)
+    checks = []
+    for reach in reach_tasks(robot, cell, worlds):
+        best = reach.solutions[0] if reach.solutions else None
+        contact = worlds[reach.tool].clearance(best) if best is not None else None
+        checks.append(
+            TaskCheck(
+                id=reach.task,
+                tool=reach.tool,
+                reachable=reach.reachable,
+                solutions=len(reach.solutions),
+                q=None if best is None else [round(float(v), 6) for v in best],
+                clearance=None if contact is None else round(contact.distance, 6),
+                closest=None if contact is None else str(contact),
+                rejected=[[str(c) for c in contacts] for contacts in reach.rejected],
+            )
+        )
+    static = sorted({str(c) for w in worlds.values() for c in w.static_contacts})
+    return CellCheck(
+        cell=cell.name,
+        file=str(path),
+        robot=robot.name,
+        dof=robot.nq,
+        part=cell.part.id,
+        tasks=checks,
+        static_contacts=static,
+    )
