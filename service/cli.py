@@ -12,9 +12,8 @@ from rich.console import Console
 from rich.table import Table
 
 from robots.cell import CellError
+from robots.examplegen import CELLS
 from service.checking import CellCheck, check_cell
-
-EXAMPLE_CELLS = Path(__file__).resolve().parent.parent / "robots" / "cells"
 
 app = typer.Typer(
     help="Learn task orders from demonstrations and plan robot cell motions for them.",
@@ -60,7 +59,7 @@ def demo() -> None:
 
     Example: cellseq demo
     """
-    cells = sorted(EXAMPLE_CELLS.glob("*.yaml"))
+    cells = sorted(CELLS.glob("*.yaml"))
     for path in cells:
         out.rule(f"[bold]{path.name}")
         with out.status(f"checking {path.name}: IK and collisions for every task"):

@@ -1,0 +1,137 @@
+"""Collision checks per second for each example cell: single, batched, and an fcl baseline.
+
+The baseline is the straightforward python-fcl use: pinocchio FK per configuration, every
+robot body's transform set, a DynamicAABBTree manager of the robot against one of the
+cell, and the allowed self-collision pairs one by one. It answers the same question on the
+same geometry, so the ratio is like for like.
+
+Run: .venv/bin/python tests/bench/bench_collision.py
+"""
+
+from __future__ import annotations
+
+import time
+
+import fcl
+import numpy as np
+import pinocchio as pin
+from report import stamp, write_section
+
+from robots.cell import load_cell
+from robots.collision import CollisionWorld
+from robots.examplegen import CELLS
+from robots.kinematics import IKSolver, task_target
+from robots.robot import load_robot
+
+BATCH = 20_000
+SINGLE = 3_000
+
+
+def samples(world: CollisionWorld, cell, kind: str, n: int) -> np.ndarray:
+    robot, rng = world.robot, np.random.default_rng(0)
+    if kind == "uniform":
+        lo, hi = np.maximum(robot.lower, -np.pi), np.minimum(robot.upper, np.pi)
+        return rng.uniform(lo, hi, size=(n, robot.nq))
+    solver = IKSolver(robot, world.tool)
+    tasks = [t for t in cell.part.tasks if t.tool == world.tool][:10]
+    centres = np.array([solver.solve(task_target(cell, t), seed=k)[0] for k, t in enumerate(tasks)])
+    near = centres[rng.integers(len(centres), size=n)] + rng.normal(0, 0.15, size=(n, robot.nq))
+    return np.clip(near, robot.lower, robot.upper)
+
+
+class ManagerBaseline:
+    """python-fcl managers, one configuration at a time."""
+
+    def __init__(self, world: CollisionWorld):
+        self.world, self.robot = world, world.robot
+        self.data = self.robot.model.createData()
+        self.moving = [b for b in world.robot_bodies if b.joint > 0]
+        self.robot_manager = fcl.DynamicAABBTreeCollisionManager()
+        self.robot_manager.registerObjects([b.obj for b in self.moving])
+        self.robot_manager.setup()
+        self.env_manager = fcl.DynamicAABBTreeCollisionManager()
+        self.env_manager.registerObjects([b.obj for b in world.env_bodies])
+        self.env_manager.setup()
+        g = len(world.robot_bodies)
+        self.self_pairs = [
+            (world.robot_bodies[i], world.robot_bodies[j]) for i, j in world.pairs if j < g
+        ]
+
+    def is_valid(self, q: np.ndarray) -> bool:
+        pin.forwardKinematics(self.robot.model, self.data, q)
+        for b in self.moving:
+            m = self.data.oMi[b.joint].homogeneous @ b.placement
+            b.obj.setTransform(fcl.Transform(m[:3, :3], m[:3, 3]))
+        for b in (b for b in self.world.robot_bodies if b.joint <= 0):
+            b.obj.setTransform(fcl.Transform(b.placement[:3, :3], b.placement[:3, 3]))
+        self.robot_manager.update()
+        cdata = fcl.CollisionData()
+        self.robot_manager.collide(self.env_manager, cdata, fcl.defaultCollisionCallback)
+        if cdata.result.is_collision:
+            return False
+        request = fcl.CollisionRequest()
+        return not any(
+            fcl.collide(a.obj, b.obj, request, fcl.CollisionResult()) for a, b in self.self_pairs
+        )
+
+
+def rate(check, qs: np.ndarray) -> float:
+    """Configurations per second of ``check(qs)``."""
+    start = time.perf_counter()
+    check(qs)
+    return len(qs) / (time.perf_counter() - start)
+
+
+def main() -> None:
+    rows = []
+    for path in sorted(CELLS.glob("*.yaml")):
+        cell = load_cell(path)
+        robot = load_robot(cell)
+        tool = cell.part.tasks[0].tool
+        world = CollisionWorld.for_cell(robot, cell, tool)
+        baseline = ManagerBaseline(world)
+        for kind in ("uniform", "near tasks"):
+            qs = samples(world, cell, kind, BATCH)
+            mask = world.valid_mask(qs)
+            reference = np.array([baseline.is_valid(q) for q in qs[:SINGLE]])
+            assert (mask[:SINGLE] == reference).mean() > 0.995, "baseline and world disagree"
+            batched = max(rate(world.valid_mask, qs) for _ in range(3))
+            single = rate(lambda qs: [world.is_valid(q) for q in qs], qs[:SINGLE])  # noqa: B023
+            base = rate(lambda qs: [baseline.is_valid(q) for q in qs], qs[:SINGLE])  # noqa: B023
+            rows.append(
+                (cell.name, tool, kind, len(world.pairs), mask.mean(), batched, single, base)
+            )
+            print(
+                f"{cell.name:18} {kind:10} batched {batched:7.0f}/s  single {single:6.0f}/s", end=""
+            )
+            print(f"  fcl managers {base:6.0f}/s")
+    table = [
+        "| cell | tool | configurations | pairs | free | batched /s | single /s "
+        "| fcl managers /s | batched ÷ managers | single ÷ managers |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for name, tool, kind, pairs, free, batched, single, base in rows:
+        table.append(
+            f"| {name} | {tool} | {kind} | {pairs} | {free:.0%} | {batched:,.0f} | {single:,.0f} "
+            f"| {base:,.0f} | {batched / base:.1f}× | {single / base:.2f}× |"
+        )
+    body = "\n".join(
+        [
+            "## Collision checking",
+            "",
+            stamp("make bench  (tests/bench/bench_collision.py)"),
+            f"Batched: `CollisionWorld.valid_mask` over {BATCH:,} configurations, best of 3.",
+            f"Single: `is_valid` one configuration at a time, {SINGLE:,} calls. fcl managers: the",
+            "baseline in the script (pinocchio FK, fcl DynamicAABBTree robot-vs-cell manager,",
+            "self pairs one by one), on the same configurations, run side by side.",
+            "'near tasks': task IK solutions plus N(0, 0.15 rad) noise, where contacts are close",
+            "calls. Target: ≥ 50,000 /s.",
+            "",
+            *table,
+        ]
+    )
+    write_section("collision", body)
+
+
+if __name__ == "__main__":
+    main()
