@@ -243,14 +243,16 @@ def _read_yaml(path: Path) -> tuple[Any, dict[str, int]]:
     return data, dict(_line_index(node, ()))
 
 
-def _line_index(node: yaml.Node | None, loc: tuple) -> Iterator[tuple[str, int]]:
-    """Map every field path in a composed YAML tree to its 1-based line."""
+def _line_index(
+    node: yaml.Node | None, loc: tuple, line: int | None = None
+) -> Iterator[tuple[str, int]]:
+    """Map every field path in a composed YAML tree to its 1-based line (the key's line)."""
     if node is None:
         return
-    yield _dotted(loc), node.start_mark.line + 1
+    yield _dotted(loc), line or node.start_mark.line + 1
     if isinstance(node, yaml.MappingNode):
         for key, value in node.value:
-            yield from _line_index(value, (*loc, key.value))
+            yield from _line_index(value, (*loc, key.value), key.start_mark.line + 1)
     elif isinstance(node, yaml.SequenceNode):
         for i, value in enumerate(node.value):
             yield from _line_index(value, (*loc, i))
