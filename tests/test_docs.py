@@ -1,0 +1,30 @@
+"""The examples in docs/formats.md are real: they load as written."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+from robots.cell import load_cell, load_part
+from robots.examplegen import CELLS
+
+FORMATS = Path(__file__).resolve().parent.parent / "docs" / "formats.md"
+
+
+def yaml_blocks() -> list[str]:
+    return re.findall(r"```yaml\n(.*?)```", FORMATS.read_text(), re.S)
+
+
+def test_cell_example_loads(tmp_path: Path) -> None:
+    (tmp_path / "parts").symlink_to(CELLS / "parts")
+    path = tmp_path / "cell.yaml"
+    path.write_text(yaml_blocks()[0])
+    cell = load_cell(path)
+    assert cell.name == "ur5-drill-plate" and cell.hidden[0].name == "cable"
+
+
+def test_part_example_loads(tmp_path: Path) -> None:
+    path = tmp_path / "part.yaml"
+    path.write_text(yaml_blocks()[1])
+    part = load_part(path)
+    assert [t.id for t in part.tasks] == ["t0", "t1"] and part.tasks[1].after == ["t0"]
