@@ -133,8 +133,20 @@ class CollisionWorld:
             Contact(*self.pair_names(k)) for k in pairs.tolist() if self._collide(rot[0], pos[0], k)
         ]
 
-    def clearance(self, q: np.ndarray) -> Contact:
-        """The closest pair and its distance; distance 0 with the pair when something collides."""
+    def tool_part_pairs(self) -> frozenset[int]:
+        """Pairs of a tool shape and the part: in contact by design at a task pose."""
+        g = len(self.robot_bodies)
+        return frozenset(
+            k
+            for k, (i, j) in enumerate(self.pairs.tolist())
+            if self.robot_bodies[i].link.startswith("tool:")
+            and j >= g
+            and self.env_bodies[j - g].name.startswith("part:")
+        )
+
+    def clearance(self, q: np.ndarray, skip: frozenset[int] = frozenset()) -> Contact:
+        """The closest pair and its distance, pairs in ``skip`` aside; distance 0 with the pair
+        when something collides."""
         hits = self.collisions(q)
         if hits:
             return hits[0]
@@ -145,6 +157,8 @@ class CollisionWorld:
         for k in np.argsort(lower).tolist():
             if lower[k] >= best.distance:
                 break
+            if k in skip:
+                continue
             d = self._distance(rot[0], pos[0], k)
             if d < best.distance:
                 best = Contact(*self.pair_names(k), d)
@@ -243,19 +257,21 @@ class CollisionWorld:
         return obj
 
     def _pair_order(self, samples: int = 512) -> np.ndarray:
-        """Rank pairs by how often they collide over random configurations (seeded).
+        """Rank pairs by how often they collide when their boxes overlap (seeded samples).
 
         Only the order of narrow-phase calls depends on it, never a result: a configuration is
-        settled by its first hit, so the likeliest pairs go first.
+        settled by its first hit, so the candidates likeliest to be real hits go first.
         """
         rng = np.random.default_rng(0)
         lo, hi = np.maximum(self.robot.lower, -np.pi), np.minimum(self.robot.upper, np.pi)
         rot, pos = self._body_poses(rng.uniform(lo, hi, size=(samples, self.robot.nq)))
         self._order = np.zeros(len(self.pairs), dtype=int)
-        hits = np.zeros(len(self.pairs))
+        hits, seen = np.zeros(len(self.pairs)), np.zeros(len(self.pairs))
         for b, k in zip(*(a.tolist() for a in self._candidates(rot, pos)), strict=True):
             hits[k] += self._collide(rot[b], pos[b], k)
-        return np.argsort(np.argsort(-hits, kind="stable"))
+            seen[k] += 1
+        precision = (hits + 1) / (seen + 2)  # Laplace: unseen pairs rank in the middle
+        return np.argsort(np.argsort(-precision, kind="stable"))
 
     def _static_contacts(self) -> list[Contact]:
         out = []

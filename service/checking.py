@@ -17,7 +17,7 @@ class TaskCheck:
     reachable: bool
     solutions: int  # collision-free IK solutions found
     q: list[float] | None  # the one closest to home
-    clearance: float | None  # metres, at q
+    clearance: float | None  # metres, at q, to everything but the part under the tool
     closest: str | None  # the pair at that clearance
     rejected: list[list[str]]  # contacts of IK solutions that collide
 
@@ -53,7 +53,8 @@ def check_cell(path: str | Path) -> CellCheck:
     checks = []
     for reach in reach_tasks(robot, cell, worlds):
         best = reach.solutions[0] if reach.solutions else None
-        contact = worlds[reach.tool].clearance(best) if best is not None else None
+        world = worlds[reach.tool]
+        contact = None if best is None else world.clearance(best, skip=world.tool_part_pairs())
         checks.append(
             TaskCheck(
                 id=reach.task,

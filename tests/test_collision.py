@@ -181,3 +181,14 @@ def test_obb_overlap_against_sampled_points() -> None:
         inside = np.all(np.abs((pts - ca) @ ra) <= ha, axis=1).any()
         overlap = obb_overlap(ca[None], ra[None], ha[None], cb[None], rb[None], hb[None])[0]
         assert overlap or not inside
+
+
+def test_clearance_can_skip_the_designed_tool_contact(ur5, ur5_cell, ur5_world) -> None:
+    task = ur5_cell.part.tasks[0]
+    q = IKSolver(ur5, task.tool).solve(task_target(ur5_cell, task))[0]
+    tip = ur5_world.clearance(q)
+    assert tip.distance == pytest.approx(0.002, abs=2e-4) and tip.b.startswith("part:")
+    rest = ur5_world.clearance(q, skip=ur5_world.tool_part_pairs())
+    assert rest.distance > tip.distance and not (
+        rest.a.startswith("tool:") and rest.b.startswith("part:")
+    )
