@@ -1,0 +1,44 @@
+"""cellseq.sequencing: learn the order of work on a part from demonstrations, and plan orders.
+
+Sees the physical world only through arrays (`TaskSet`); never imports robots/ or service/.
+"""
+
+from sequencing.baselines import (
+    conditional_logit_scores,
+    nearest_neighbour_order,
+    nearest_neighbour_scores,
+    train_conditional_logit,
+)
+from sequencing.beam import BeamResult, ScoredOrder, beam_search, exact_best
+from sequencing.demonstrator import Demonstrator, write_demos
+from sequencing.features import DEFAULT_FEATURES, FeatureError, FeatureSpec
+from sequencing.maxent import TrainConfig, TrainingError, log_likelihood, next_task_scores, train
+from sequencing.model import Model, ModelFileError
+from sequencing.tasks import TaskSet, TaskSetError, check_order, schedulable
+
+__all__ = [
+    "DEFAULT_FEATURES",
+    "BeamResult",
+    "Demonstrator",
+    "FeatureError",
+    "FeatureSpec",
+    "Model",
+    "ModelFileError",
+    "ScoredOrder",
+    "TaskSet",
+    "TaskSetError",
+    "TrainConfig",
+    "TrainingError",
+    "beam_search",
+    "check_order",
+    "conditional_logit_scores",
+    "exact_best",
+    "log_likelihood",
+    "nearest_neighbour_order",
+    "nearest_neighbour_scores",
+    "next_task_scores",
+    "schedulable",
+    "train",
+    "train_conditional_logit",
+    "write_demos",
+]

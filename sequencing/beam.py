@@ -1,0 +1,294 @@
+"""Beam search for good orders on a (learned) reward, and the exact best order for small N.
+
+Beam states are partial orders (S, l), expanded together as one (B, N) array per step. Partial
+orders that reach the same state (S, l) have the same future, so only the best of them is
+kept (as in the DP); at the last step they are not merged, so the top k orders returned are
+distinct complete orders. Unreachable tasks, and tasks after them in precedence, are skipped
+and reported, never scheduled.
+
+Candidates are ranked by reward so far plus, for a linear reward, an optimistic bound on the
+pair reward still to come (`_FutureBound`). Without it the beam favours prefixes that take
+the cheap moves first and leave the expensive ones (a lone task of another tool) for later.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from sequencing.features import PartFeatures, SetState
+from sequencing.model import Model
+from sequencing.rewards import LinearReward
+from sequencing.rollout import advance, start, step_rewards
+from sequencing.softdp import best_order, compile_exact, path_value
+from sequencing.tasks import TaskSet
+
+
+@dataclass(frozen=True)
+class ScoredOrder:
+    order: np.ndarray  # task indices
+    ids: tuple[str, ...]
+    score: float  # total reward
+
+
+@dataclass(frozen=True)
+class BeamResult:
+    orders: list[ScoredOrder]  # best first
+    unreachable: tuple[str, ...]  # ids the reachability mask excludes
+    blocked: tuple[str, ...]  # reachable ids that must follow an unreachable one
+
+
+def _excluded(taskset: TaskSet, active: np.ndarray) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    reach = np.ones(taskset.n, dtype=bool) if taskset.reachable is None else taskset.reachable
+    unreachable = tuple(taskset.ids[i] for i in np.flatnonzero(~reach))
+    blocked = tuple(taskset.ids[i] for i in np.flatnonzero(reach & ~active))
+    return unreachable, blocked
+
+
+def _state_keys(done: np.ndarray, codes: np.ndarray) -> np.ndarray:
+    """A 64-bit hash of each done set (Zobrist: xor of per-task random codes)."""
+    return np.bitwise_xor.reduce(np.where(done, codes, np.uint64(0)), axis=1)
+
+
+LOOKAHEAD = 8
+WINDOW = 8
+MAX_PASSES = 4
+LABEL_FEATURES = {"tool_change": "tools", "kind_change": "kinds"}
+
+
+@dataclass(frozen=True)
+class _EntryBound:
+    """Each remaining task x is entered once, from a remaining task: at most max_y r(y, x).
+
+    Each task's `LOOKAHEAD` best predecessors are searched; when none of them remains, the
+    last of them still bounds the rest.
+    """
+
+    preds: np.ndarray  # (N, K) each task's best predecessors, best first
+    values: np.ndarray  # (N, K) their pair rewards into the task
+
+    @classmethod
+    def of(cls, pair_reward: np.ndarray) -> _EntryBound:
+        pair = pair_reward.copy()
+        np.fill_diagonal(pair, -np.inf)
+        k = max(1, min(LOOKAHEAD, len(pair) - 1))
+        preds = np.argsort(-pair, axis=0, kind="stable")[:k].T
+        return cls(preds, np.take_along_axis(pair.T, preds, axis=1))
+
+    @classmethod
+    def pair_of(cls, pair_reward: np.ndarray) -> tuple[_EntryBound, _EntryBound]:
+        """Bounds into each task and (on the transpose) out of each task."""
+        return cls.of(pair_reward), cls.of(pair_reward.T)
+
+    def per_task(self, todo: np.ndarray) -> np.ndarray:
+        """(B, N) best value into each remaining task from a remaining one (0 elsewhere)."""
+        free = todo[:, self.preds]  # (B, N, K)
+        first = np.argmax(free, axis=2)
+        best = self.values[np.arange(self.values.shape[0])[None, :], first]
+        best = np.where(free.any(axis=2), best, self.values[None, :, -1])
+        return np.where(todo & np.isfinite(best), best, 0.0)
+
+
+def _pair_bound(into: _EntryBound, out_of: _EntryBound, todo: np.ndarray) -> np.ndarray:
+    """(B, N) bound on the pair reward after the child that does a: min of entry and exit.
+
+    Entering: every remaining task but a is entered once, from a remaining task. Leaving: a
+    and every remaining task but the final one are left once, so all exits but the smallest
+    (over tasks other than a).
+    """
+    entry = into.per_task(todo)
+    exits = np.where(todo, out_of.per_task(todo), np.inf)
+    low = np.sort(exits, axis=1)[:, :2]
+    smallest_other = np.where(exits == low[:, :1], low[:, 1:2], low[:, :1])
+    finite = np.where(np.isfinite(exits), exits, 0.0)
+    leave = finite.sum(axis=1, keepdims=True) - np.where(
+        np.isfinite(smallest_other), smallest_other, 0.0
+    )
+    return np.minimum(entry.sum(axis=1, keepdims=True) - entry, leave)
+
+
+@dataclass(frozen=True)
+class _FutureBound:
+    """An optimistic bound on the pair reward still to come, for a linear reward.
+
+    Pair terms: the smaller of two bounds, the entry bound on the whole pair reward, and the
+    entry bound on the pair reward without label-change features (tool_change, kind_change,
+    when their weight is negative) plus a group bound for those: with D labels among the
+    remaining tasks, at least D - 1 changes are still to come after the next task, whichever
+    it is. Set terms: attr features by the rearrangement inequality; the other set features
+    have bounds that are the same for every state of a depth, so they do not change the
+    ranking and are left out.
+    """
+
+    whole: tuple[_EntryBound, _EntryBound]  # (into, out of) on the whole pair reward
+    rest: tuple[_EntryBound, _EntryBound]  # the same without the label-change features
+    labels: list[tuple[float, np.ndarray]]  # (weight, one-hot (N, L)) per label-change feature
+    attrs: list[tuple[float, np.ndarray]]  # (|weight|, sign(weight) * value) per attr feature
+    depth: int  # steps of a complete order
+
+    @classmethod
+    def of(cls, taskset: TaskSet, part: PartFeatures, reward: LinearReward) -> _FutureBound:
+        weights = reward.w_pair.detach().numpy()
+        rest = weights.copy()
+        labels = []
+        for name, field in LABEL_FEATURES.items():
+            if name in part.spec.pair_names:
+                col = part.spec.pair_names.index(name)
+                if weights[col] < 0:
+                    codes = np.unique(getattr(taskset, field), return_inverse=True)[1]
+                    onehot = np.eye(codes.max() + 1, dtype=np.int64)[codes]
+                    labels.append((float(weights[col]), onehot))
+                    rest[col] = 0.0
+        set_weights = reward.w_set.detach().numpy()
+        attr_cols = [i for i, n in enumerate(part.spec.set_names) if n.startswith("attr:")]
+        attrs = [
+            (abs(float(set_weights[i])), np.sign(set_weights[i]) * part.attr_set[:, j])
+            for j, i in enumerate(attr_cols)
+        ]
+        return cls(
+            whole=_EntryBound.pair_of(part.pair @ weights),
+            rest=_EntryBound.pair_of(part.pair @ rest),
+            labels=labels,
+            attrs=attrs,
+            depth=part.n_active,
+        )
+
+    def _attr_bound(self, todo: np.ndarray, weight: float, value: np.ndarray) -> np.ndarray:
+        """Rearrangement bound on an attr feature: best values in the earliest slots.
+
+        After the child does a, the remaining tasks fill slots whose remaining-fraction
+        weights q decrease with time; Σ value·q is largest with values sorted the same way.
+        """
+        b, n = todo.shape
+        left = int(todo[0].sum())
+        if left <= 1:
+            return np.zeros((b, n))
+        order = np.argsort(np.where(todo, -value, np.inf), axis=1, kind="stable")[:, :left]
+        u = value[order]  # (B, R) descending
+        start = self.depth - left + 1
+        slots = (self.depth - 1 - (start + np.arange(left - 1))) / max(self.depth - 1, 1)
+        early = np.concatenate([u[:, :-1] * slots, np.zeros((b, 1))], axis=1)
+        late = np.concatenate([np.zeros((b, 1)), u[:, 1:] * slots], axis=1)
+        before = np.cumsum(early, axis=1) - early
+        after = late.sum(axis=1, keepdims=True) - np.cumsum(late, axis=1)
+        out = np.zeros((b, n))
+        np.put_along_axis(out, order, weight * (before + after), axis=1)
+        return out
+
+    def children(self, todo: np.ndarray) -> np.ndarray:
+        """(B, N) bound for the child that does task a next, from parents' remaining tasks."""
+        if todo[0].sum() <= 1:
+            return np.zeros(todo.shape)
+        bound = _pair_bound(*self.whole, todo)
+        if self.labels:
+            split = _pair_bound(*self.rest, todo)
+            for weight, onehot in self.labels:
+                groups = ((todo.astype(np.int64) @ onehot) > 0).sum(axis=1, keepdims=True)
+                split = split + weight * np.maximum(groups - 1, 0)
+            bound = np.minimum(bound, split)
+        for weight, value in self.attrs:
+            bound = bound + self._attr_bound(todo, weight, value)
+        return bound
+
+
+def beam_search(
+    model: Model, taskset: TaskSet, width: int = 32, top_k: int = 1, window: int = WINDOW
+) -> BeamResult:
+    """The top_k orders found by a beam of the given width, best first, with total rewards.
+
+    Each returned order is then improved by `refine` with the given window (0: no refinement).
+    """
+    if width < 1 or top_k < 1:
+        raise ValueError(f"width and top_k must be ≥ 1, got width={width}, top_k={top_k}")
+    part = model.compile(taskset)
+    codes = np.random.default_rng(0).integers(0, 2**63, size=(2, part.n), dtype=np.uint64)
+    linear = isinstance(model.reward, LinearReward)
+    bound = _FutureBound.of(taskset, part, model.reward) if linear else None
+    roll = start(part, 1)
+    for step in range(part.n_active):
+        gain = step_rewards(part, model.reward, roll)
+        total = roll.score[:, None] + gain
+        rank = total
+        if bound is not None:
+            rank = total + bound.children(part.active & ~roll.sets.done)
+        rows, tasks = np.nonzero(np.isfinite(total))
+        order = np.argsort(-rank[rows, tasks], kind="stable")
+        rows, tasks = rows[order], tasks[order]
+        if step < part.n_active - 1:
+            keys = _state_keys(roll.sets.done, codes[0])[rows] ^ codes[0][tasks] ^ codes[1][tasks]
+            _, first = np.unique(keys, return_index=True)
+            keep = np.sort(first)[:width]
+        else:
+            keep = np.arange(min(len(rows), max(width, top_k)))
+        rows, tasks = rows[keep], tasks[keep]
+        roll = advance(part, roll, rows, tasks, gain[rows, tasks])
+    found: dict[tuple[int, ...], float] = {}
+    for i in np.argsort(-roll.score, kind="stable")[:top_k]:
+        order, score = roll.orders[i], float(roll.score[i])
+        if window > 1 and len(order) > 1:
+            order, score = refine(model, part, order, score, window)
+        found[tuple(order.tolist())] = score
+    ranked = sorted(found.items(), key=lambda kv: -kv[1])
+    unreachable, blocked = _excluded(taskset, part.active)
+    return BeamResult(
+        orders=[
+            ScoredOrder(np.array(o, dtype=np.int64), tuple(taskset.ids[j] for j in o), s)
+            for o, s in ranked
+        ],
+        unreachable=unreachable,
+        blocked=blocked,
+    )
+
+
+def refine(
+    model: Model, part: PartFeatures, order: np.ndarray, score: float, window: int = WINDOW
+) -> tuple[np.ndarray, float]:
+    """Improve an order by exact DP over sliding windows of `window` consecutive tasks.
+
+    Each window is re-ordered optimally given the tasks before it (their done set and the
+    last of them) and the task after it: a Held–Karp over 2^window sets. Windows overlap by
+    half. After the first pass only windows near a changed one are solved again, until none
+    improves (at most MAX_PASSES passes).
+    """
+    order = order.copy()
+    k_max = len(order)
+    stride = max(1, window // 2)
+    starts = np.arange(0, max(1, k_max - window + stride), stride)
+    dirty = np.ones(len(starts), dtype=bool)
+    for _ in range(MAX_PASSES):
+        changed = np.zeros(len(starts), dtype=bool)
+        base: SetState = part.empty(1)
+        done_to = 0
+        for i in np.flatnonzero(dirty):
+            s = int(starts[i])
+            stop = min(s + window, k_max)
+            for task in order[done_to:s]:
+                base = base.extend(np.zeros(1, dtype=np.int64), np.array([task]), part)
+            done_to = s
+            tasks = np.zeros(part.n, dtype=bool)
+            tasks[order[s:stop]] = True
+            ex = compile_exact(
+                part,
+                base=base,
+                tasks=tasks,
+                prev=int(order[s - 1]) if s else -1,
+                next_=int(order[stop]) if stop < k_max else -1,
+            )
+            best, value = best_order(model.reward, ex)
+            gain = value - path_value(model.reward, ex, order[s:stop])
+            if gain > 1e-9 * max(1.0, abs(score)):
+                order[s:stop] = best
+                score += gain
+                changed[i] = True
+        if not changed.any():
+            break
+        near = np.abs(starts[:, None] - starts[None, changed]) <= window
+        dirty = near.any(axis=1)
+    return order, score
+
+
+def exact_best(model: Model, taskset: TaskSet) -> ScoredOrder:
+    """The optimal order by max-product Held–Karp (small N: the lattice has 2^N sets)."""
+    order, score = best_order(model.reward, compile_exact(model.compile(taskset)))
+    return ScoredOrder(order, tuple(taskset.ids[j] for j in order), score)

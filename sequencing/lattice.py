@@ -1,0 +1,96 @@
+"""The subset lattice of a part: every precedence-feasible done set, layer by layer over |S|.
+
+Sets are int64 bitmasks over the lattice's own tasks (so at most 62 of them), each layer
+sorted so that a set's index is found by binary search. `parent[k][j, a]` is the index in
+layer k-1 of S_j minus {a} (-1 when a cannot have been the last task of S_j) and
+`child[k][m, a]` the index in layer k+1 of S_m plus {a} (-1 when a may not follow S_m). The DP
+passes in `softdp` gather along these. A lattice may sit on top of a fixed done set (`base`)
+and span only some tasks, for the windowed refinement in `beam`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from sequencing.features import PartFeatures, SetState
+
+MAX_BITS = 62
+
+
+class LatticeTooLarge(ValueError):
+    """The lattice would exceed the configured number of sets."""
+
+
+@dataclass(frozen=True)
+class Lattice:
+    masks: list[np.ndarray]
+    parent: list[np.ndarray]
+    child: list[np.ndarray]
+    sets: list[SetState]
+    bit: np.ndarray  # (N,) each task's bit, 0 for tasks outside the lattice
+
+    @property
+    def depth(self) -> int:
+        """Number of steps of a complete order (the schedulable tasks)."""
+        return len(self.masks) - 1
+
+    @property
+    def size(self) -> int:
+        return int(sum(len(m) for m in self.masks))
+
+    def index(self, k: int, masks: np.ndarray) -> np.ndarray:
+        """Indices in layer k of the given bitmasks, which must be feasible sets."""
+        return np.searchsorted(self.masks[k], masks)
+
+    def prefix_masks(self, orders: np.ndarray) -> np.ndarray:
+        """(D, T+1) bitmasks of the done sets before each step of each order (D, T)."""
+        d, t = orders.shape
+        out = np.zeros((d, t + 1), dtype=np.int64)
+        out[:, 1:] = np.bitwise_or.accumulate(self.bit[orders], axis=1)
+        return out
+
+
+def build_lattice(
+    part: PartFeatures,
+    max_sets: int = 2_000_000,
+    base: SetState | None = None,
+    tasks: np.ndarray | None = None,
+) -> Lattice:
+    """Enumerate the feasible sets of `tasks` (default: all schedulable) done after `base`.
+
+    Returns them with their parent/child maps and set states (which include `base`).
+    """
+    n = part.n
+    tasks = part.active if tasks is None else tasks
+    count = int(tasks.sum())
+    if count > MAX_BITS:
+        raise LatticeTooLarge(f"{count} tasks exceed the {MAX_BITS}-bit set encoding")
+    bit = np.zeros(n, dtype=np.int64)
+    bit[tasks] = np.int64(1) << np.arange(count, dtype=np.int64)
+    masks = [np.zeros(1, dtype=np.int64)]
+    sets = [part.empty(1) if base is None else base]
+    parent = [np.full((1, n), -1, dtype=np.int64)]
+    child: list[np.ndarray] = []
+    total = 1
+    for _ in range(count):
+        cur, state = masks[-1], sets[-1]
+        allowed = part.allowed(state) & tasks
+        cand = cur[:, None] | bit[None, :]
+        nxt = np.unique(cand[allowed])
+        total += nxt.size
+        if total > max_sets:
+            raise LatticeTooLarge(f"more than {max_sets} feasible sets; use the approximation")
+        child.append(np.where(allowed, np.searchsorted(nxt, cand), -1))
+        done = (nxt[:, None] & bit[None, :]) != 0
+        without = nxt[:, None] & ~bit[None, :]
+        pos = np.minimum(np.searchsorted(cur, without), cur.size - 1)
+        par = np.where(done & (cur[pos] == without), pos, -1)
+        first = np.argmax(par >= 0, axis=1)
+        rows = par[np.arange(nxt.size), first]
+        masks.append(nxt)
+        parent.append(par)
+        sets.append(state.extend(rows, first, part))
+    child.append(np.full((1, n), -1, dtype=np.int64))
+    return Lattice(masks=masks, parent=parent, child=child, sets=sets, bit=bit)

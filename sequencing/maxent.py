@@ -1,0 +1,266 @@
+"""MaxEnt inverse reinforcement learning (Ziebart 2008) across the demos of many parts.
+
+P(τ | part) = exp(R_ψ(τ)) / Z_ψ(part), R_ψ(τ) the sum of step rewards. Training maximises the
+mean log-likelihood per demo minus an L2 penalty with L-BFGS (float64). log Z is exact (soft
+Held–Karp over the subset lattice) for parts with at most `exact_limit` schedulable tasks and
+importance-sampled (`approx`) above it. Training runs in rounds; after each, the held-out demos'
+log-likelihood decides early stopping, and importance samples are re-drawn from the current
+reward.
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from sequencing.approx import SampledPart, draw_samples, log_partition_is
+from sequencing.features import DEFAULT_FEATURES, FeatureSpec, PartFeatures, compile_part
+from sequencing.model import Model
+from sequencing.rewards import Reward, make_reward
+from sequencing.rollout import advance, order_features, start, step_rewards
+from sequencing.softdp import ExactPart, compile_exact, log_partition, next_task_values
+from sequencing.tasks import TaskSet, check_order
+
+Demos = Mapping[str, Sequence[np.ndarray | Sequence[int]]]
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Training options. exact_limit None means 16 for the linear reward, 12 for the MLP."""
+
+    features: tuple[str, ...] = DEFAULT_FEATURES
+    reward: str = "linear"
+    hidden: int = 16
+    l2: float = 1e-3
+    max_rounds: int = 30
+    iters_per_round: int = 20
+    patience: int = 2
+    validation_fraction: float = 0.2
+    exact_limit: int | None = None
+    is_samples: int = 512
+    seed: int = 0
+
+    @property
+    def limit(self) -> int:
+        if self.exact_limit is not None:
+            return self.exact_limit
+        return 16 if self.reward == "linear" else 12
+
+
+class TrainingError(ValueError):
+    """The training data cannot be used (no demos, unknown part, ...)."""
+
+
+@dataclass
+class _Part:
+    taskset: TaskSet
+    features: PartFeatures
+    exact: ExactPart | None
+    train: tuple[torch.Tensor, torch.Tensor] | None
+    val: tuple[torch.Tensor, torch.Tensor] | None
+    samples: SampledPart | None = None
+
+
+def _stack(taskset: TaskSet, orders: Sequence[np.ndarray | Sequence[int]]) -> np.ndarray:
+    checked = [check_order(taskset, np.asarray(o)) for o in orders]
+    return np.stack(checked) if checked else np.zeros((0, 0), dtype=np.int64)
+
+
+def _tensors(part: PartFeatures, orders: np.ndarray) -> tuple[torch.Tensor, torch.Tensor] | None:
+    if not len(orders):
+        return None
+    pair, set_ = order_features(part, orders)
+    return torch.from_numpy(pair), torch.from_numpy(set_)
+
+
+def _split(demos: Demos, fraction: float, rng: np.random.Generator) -> tuple[Demos, Demos]:
+    pairs = [(pid, i) for pid, orders in demos.items() for i in range(len(orders))]
+    n_val = round(fraction * len(pairs)) if len(pairs) > 1 else 0
+    held = {pairs[i] for i in rng.permutation(len(pairs))[:n_val]}
+    train = {p: [o for i, o in enumerate(v) if (p, i) not in held] for p, v in demos.items()}
+    val = {p: [o for i, o in enumerate(v) if (p, i) in held] for p, v in demos.items()}
+    return train, val
+
+
+def _log_z(reward: Reward, part: _Part) -> torch.Tensor:
+    if part.exact is not None:
+        return log_partition(reward, part.exact)
+    assert part.samples is not None
+    return log_partition_is(reward, part.samples)
+
+
+def _mean_ll(reward: Reward, parts: list[_Part], which: str) -> tuple[torch.Tensor, int]:
+    total = torch.zeros((), dtype=torch.float64)
+    count = 0
+    for part in parts:
+        feats = part.train if which == "train" else part.val
+        if feats is None:
+            continue
+        n = feats[0].shape[0]
+        total = total + reward(*feats).sum() - n * _log_z(reward, part)
+        count += n
+    return total / max(count, 1), count
+
+
+def _lbfgs_step(
+    optimiser: torch.optim.LBFGS, reward: Reward, parts: list[_Part], l2: float
+) -> float:
+    """One L-BFGS call on −(mean train log-likelihood) + l2·‖θ‖²; returns the starting loss."""
+
+    def closure() -> torch.Tensor:
+        optimiser.zero_grad()
+        penalty = sum((p**2).sum() for p in reward.parameters())
+        loss = -_mean_ll(reward, parts, "train")[0] + l2 * penalty
+        loss.backward()
+        return loss
+
+    return float(optimiser.step(closure).detach())
+
+
+def _prepare(
+    tasksets: Sequence[TaskSet], train: Demos, val: Demos, spec: FeatureSpec, limit: int
+) -> list[_Part]:
+    by_id = {t.part_id: t for t in tasksets}
+    unknown = sorted((set(train) | set(val)) - set(by_id))
+    if unknown:
+        raise TrainingError(f"demos for unknown parts {unknown}")
+    parts = []
+    for ts in tasksets:
+        tr, va = _stack(ts, train.get(ts.part_id, [])), _stack(ts, val.get(ts.part_id, []))
+        if not len(tr) and not len(va):
+            continue
+        feats = compile_part(ts, spec)
+        exact = compile_exact(feats) if feats.n_active <= limit else None
+        parts.append(_Part(ts, feats, exact, _tensors(feats, tr), _tensors(feats, va)))
+    if not any(p.train is not None for p in parts):
+        raise TrainingError("no training demos")
+    return parts
+
+
+def train(
+    tasksets: Sequence[TaskSet],
+    demos: Demos,
+    config: TrainConfig = TrainConfig(),
+    validation: Demos | None = None,
+) -> Model:
+    """Fit a reward to demos (part_id -> orders of task indices) of the given parts.
+
+    Held-out demos for early stopping are `validation` if given, else a random
+    `config.validation_fraction` of `demos`.
+    """
+    rng = np.random.default_rng(config.seed)
+    spec = FeatureSpec(config.features)
+    if validation is None:
+        demos, validation = _split(demos, config.validation_fraction, rng)
+    parts = _prepare(tasksets, demos, validation, spec, config.limit)
+    reward = make_reward(
+        config.reward, len(spec.pair_names), len(spec.set_names), config.hidden, config.seed
+    )
+    approximate = [p for p in parts if p.exact is None]
+    best_state, best_val, stale, history = copy.deepcopy(reward.state_dict()), -np.inf, 0, []
+    optimiser = None
+    for _ in range(config.max_rounds):
+        for part in approximate:
+            part.samples = draw_samples(part.features, reward, config.is_samples, rng)
+        if optimiser is None or approximate:
+            optimiser = torch.optim.LBFGS(
+                reward.parameters(),
+                max_iter=config.iters_per_round,
+                history_size=20,
+                line_search_fn="strong_wolfe",
+                tolerance_grad=1e-10,
+                tolerance_change=1e-13,
+            )
+        loss = _lbfgs_step(optimiser, reward, parts, config.l2)
+        with torch.no_grad():
+            val_ll, n_val = _mean_ll(reward, parts, "val")
+        history.append({"loss": loss, "validation_ll": float(val_ll) if n_val else None})
+        if n_val and float(val_ll) > best_val + 1e-9:
+            best_state, best_val, stale = copy.deepcopy(reward.state_dict()), float(val_ll), 0
+        elif n_val:
+            stale += 1
+            if stale >= config.patience:
+                break
+        if not n_val and len(history) > 1 and abs(history[-2]["loss"] - loss) < 1e-10:
+            break
+    if best_val > -np.inf:
+        reward.load_state_dict(best_state)
+    with torch.no_grad():
+        train_ll, n_train = _mean_ll(reward, parts, "train")
+        val_ll, n_val = _mean_ll(reward, parts, "val")
+    model = Model(spec=spec, reward=reward, exact_limit=config.limit, is_samples=config.is_samples)
+    model.training = {
+        "reward": config.reward,
+        "l2": config.l2,
+        "rounds": len(history),
+        "train_log_likelihood_per_demo": float(train_ll),
+        "validation_log_likelihood_per_demo": float(val_ll) if n_val else None,
+        "estimator": {
+            "exact_parts": len(parts) - len(approximate),
+            "importance_sampled_parts": len(approximate),
+        },
+        "history": history,
+    }
+    model.data = {
+        "train_demos": n_train,
+        "validation_demos": n_val,
+        "parts": [
+            {
+                "part_id": p.taskset.part_id,
+                "tasks": p.taskset.n,
+                "schedulable": p.features.n_active,
+                "train_demos": 0 if p.train is None else int(p.train[0].shape[0]),
+                "validation_demos": 0 if p.val is None else int(p.val[0].shape[0]),
+                "estimator": "exact" if p.exact is not None else "importance_sampling",
+            }
+            for p in parts
+        ],
+    }
+    return model
+
+
+def log_likelihood(
+    model: Model, taskset: TaskSet, orders: Sequence[np.ndarray], seed: int = 0
+) -> np.ndarray:
+    """Log-likelihood of each demo under the model (importance-sampled log Z above the limit)."""
+    part = model.compile(taskset)
+    stacked = _stack(taskset, orders)
+    feats = _tensors(part, stacked)
+    if feats is None:
+        return np.zeros(0)
+    with torch.no_grad():
+        if part.n_active <= model.exact_limit:
+            log_z = log_partition(model.reward, compile_exact(part))
+        else:
+            samples = draw_samples(
+                part, model.reward, model.is_samples, np.random.default_rng(seed)
+            )
+            log_z = log_partition_is(model.reward, samples)
+        return (model.reward(*feats).sum(dim=-1) - log_z).numpy()
+
+
+def next_task_scores(model: Model, taskset: TaskSet, orders: Sequence[np.ndarray]) -> np.ndarray:
+    """(D, K, N) scores of each candidate next task along each demo's prefixes (-inf: not allowed).
+
+    Within the exact limit these are the MaxEnt soft Q-values (reward now plus soft value of
+    the rest); above it, the immediate reward alone.
+    """
+    part = model.compile(taskset)
+    stacked = _stack(taskset, orders)
+    if part.n_active <= model.exact_limit:
+        return next_task_values(model.reward, compile_exact(part), stacked)
+    return step_scores_along(part, model.reward, stacked)
+
+
+def step_scores_along(part: PartFeatures, reward: Reward, orders: np.ndarray) -> np.ndarray:
+    """(D, K, N) immediate rewards of every allowed next task along the given orders."""
+    d, k_max = orders.shape
+    roll, rows, out = start(part, d), np.arange(d), np.empty((d, k_max, part.n))
+    for t in range(k_max):
+        out[:, t] = step_rewards(part, reward, roll)
+        roll = advance(part, roll, rows, orders[:, t], np.zeros(d))
+    return out

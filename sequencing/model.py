@@ -1,0 +1,158 @@
+"""The learned sequencing model and its file format (JSON, so a database can keep it as a blob).
+
+Format version 1, one JSON object:
+
+    format          "cellseq.sequencing.model"
+    format_version  1
+    created_at      ISO-8601 UTC time of saving
+    features        {"names": [...], "layout": [...pair names, ...set names],
+                     "config": {"exact_limit": int, "is_samples": int}}
+    scaling         {feature name: how it is defined and scaled to [0, 1] per part}
+    reward          {"kind": "linear", "weights": {feature name: float}}
+                    or {"kind": "mlp", "hidden": H, "parameters": {"w1_pair": [[...]], ...}}
+    training        metrics of the training run (log-likelihoods, rounds, estimator, ...)
+    data            summary of the training data (parts, task counts, demo counts)
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from sequencing.features import FeatureError, FeatureSpec, PartFeatures, compile_part, describe
+from sequencing.rewards import DTYPE, LinearReward, MLPReward, Reward, load_state
+from sequencing.tasks import TaskSet
+
+FORMAT = "cellseq.sequencing.model"
+FORMAT_VERSION = 1
+
+
+class ModelFileError(ValueError):
+    """A model file is unreadable or malformed; the message names the file and the field."""
+
+
+@dataclass
+class Model:
+    spec: FeatureSpec
+    reward: Reward
+    exact_limit: int = 16
+    is_samples: int = 512
+    training: dict[str, Any] = field(default_factory=dict)
+    data: dict[str, Any] = field(default_factory=dict)
+
+    @classmethod
+    def linear(cls, weights: dict[str, float], exact_limit: int = 16) -> Model:
+        """A linear model with the given weights (e.g. a demonstrator's hidden reward)."""
+        spec = FeatureSpec(tuple(weights))
+        reward = LinearReward(len(spec.pair_names), len(spec.set_names))
+        reward.set_weights(torch.tensor([weights[n] for n in spec.layout], dtype=DTYPE))
+        return cls(spec=spec, reward=reward, exact_limit=exact_limit)
+
+    def compile(self, taskset: TaskSet) -> PartFeatures:
+        return compile_part(taskset, self.spec)
+
+    @property
+    def weights(self) -> dict[str, float]:
+        """Feature weights by name (linear reward only)."""
+        if not isinstance(self.reward, LinearReward):
+            raise TypeError("only a linear reward has one weight per feature")
+        return dict(zip(self.spec.layout, self.reward.weights.tolist(), strict=True))
+
+    def to_dict(self) -> dict[str, Any]:
+        if isinstance(self.reward, LinearReward):
+            reward: dict[str, Any] = {"kind": "linear", "weights": self.weights}
+        else:
+            reward = {
+                "kind": "mlp",
+                "hidden": int(self.reward.b1.numel()),
+                "parameters": self.reward.state(),
+            }
+        return {
+            "format": FORMAT,
+            "format_version": FORMAT_VERSION,
+            "created_at": datetime.now(UTC).isoformat(timespec="seconds"),
+            "features": {
+                "names": list(self.spec.names),
+                "layout": list(self.spec.layout),
+                "config": {"exact_limit": self.exact_limit, "is_samples": self.is_samples},
+            },
+            "scaling": {name: describe(name) for name in self.spec.layout},
+            "reward": reward,
+            "training": self.training,
+            "data": self.data,
+        }
+
+    def save(self, path: str | Path) -> None:
+        Path(path).write_text(json.dumps(self.to_dict(), indent=2) + "\n")
+
+    @classmethod
+    def load(cls, path: str | Path) -> Model:
+        try:
+            text = Path(path).read_text()
+        except OSError as exc:
+            raise ModelFileError(f"{path}: cannot read model file ({exc})") from exc
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise ModelFileError(f"{path}: not JSON ({exc})") from exc
+        return cls.from_dict(data, source=str(path))
+
+    @classmethod
+    def from_dict(cls, data: Any, source: str = "<model>") -> Model:
+        def fail(name: str, problem: str) -> ModelFileError:
+            return ModelFileError(f"{source}: field {name!r}: {problem}")
+
+        def get(obj: Any, key: str, kind: type | tuple[type, ...], name: str) -> Any:
+            if not isinstance(obj, dict) or key not in obj:
+                raise fail(name, "missing")
+            if not isinstance(obj[key], kind):
+                raise fail(name, f"expected {kind}, got {type(obj[key]).__name__}")
+            return obj[key]
+
+        if get(data, "format", str, "format") != FORMAT:
+            raise fail("format", f"expected {FORMAT!r}, got {data['format']!r}")
+        version = get(data, "format_version", int, "format_version")
+        if version != FORMAT_VERSION:
+            raise fail("format_version", f"unsupported version {version}")
+        features = get(data, "features", dict, "features")
+        names = get(features, "names", list, "features.names")
+        config = get(features, "config", dict, "features.config")
+        try:
+            spec = FeatureSpec(tuple(names))
+        except FeatureError as exc:
+            raise fail("features.names", str(exc)) from exc
+        reward_data = get(data, "reward", dict, "reward")
+        kind = get(reward_data, "kind", str, "reward.kind")
+        n_pair, n_set = len(spec.pair_names), len(spec.set_names)
+        if kind == "linear":
+            weights = get(reward_data, "weights", dict, "reward.weights")
+            missing = [n for n in spec.layout if n not in weights]
+            if missing or set(weights) != set(spec.layout):
+                raise fail("reward.weights", f"must have one weight per feature {spec.layout}")
+            if not all(isinstance(weights[n], int | float) for n in spec.layout):
+                raise fail("reward.weights", "weights must be numbers")
+            reward: Reward = LinearReward(n_pair, n_set)
+            reward.set_weights(torch.tensor([float(weights[n]) for n in spec.layout], dtype=DTYPE))
+        elif kind == "mlp":
+            hidden = get(reward_data, "hidden", int, "reward.hidden")
+            reward = MLPReward(n_pair, n_set, hidden)
+            params = get(reward_data, "parameters", dict, "reward.parameters")
+            try:
+                load_state(reward, params)
+            except (TypeError, ValueError) as exc:
+                raise fail("reward.parameters", str(exc)) from exc
+        else:
+            raise fail("reward.kind", f"expected 'linear' or 'mlp', got {kind!r}")
+        return cls(
+            spec=spec,
+            reward=reward,
+            exact_limit=get(config, "exact_limit", int, "features.config.exact_limit"),
+            is_samples=get(config, "is_samples", int, "features.config.is_samples"),
+            training=get(data, "training", dict, "training"),
+            data=get(data, "data", dict, "data"),
+        )
