@@ -5,10 +5,15 @@ immediate reward, see `rollout.sample_sequential`), and
 
     log Ẑ(ψ) = logsumexp_i (R_ψ(τ_i) - log q(τ_i)) - log M.
 
+Ẑ is unbiased for Z, so log Ẑ is biased low (Jensen); the bias and spread against the exact
+pass are measured in tests/bench/bench_sequencing.py and reported in docs/benchmarks.md.
+
 With the samples held fixed, log Ẑ is a smooth function of ψ whose gradient is the
 self-normalised importance-weighted feature expectation, so L-BFGS can run on it between
-re-draws. Ẑ is unbiased for Z, so log Ẑ is biased low (Jensen); the bias and spread against the
-exact pass are measured in tests/bench/bench_sequencing.py and reported in docs/benchmarks.md.
+re-draws. Training adds the part's training demos to the samples (with their log q under
+the same proposal), as Guided Cost Learning does: without them the optimiser can raise the
+demos' reward in directions no sample covers and drive the estimated likelihood to +inf;
+with them each demo's log-likelihood is bounded by log q(demo) + log(M + D).
 """
 
 from __future__ import annotations
@@ -21,7 +26,7 @@ import torch
 
 from sequencing.features import PartFeatures
 from sequencing.rewards import Reward
-from sequencing.rollout import order_features, sample_sequential
+from sequencing.rollout import order_features, sample_sequential, sequential_log_prob
 
 
 @dataclass(frozen=True)
@@ -34,9 +39,17 @@ class SampledPart:
 
 
 def draw_samples(
-    part: PartFeatures, proposal: Reward, count: int, rng: np.random.Generator
+    part: PartFeatures,
+    proposal: Reward,
+    count: int,
+    rng: np.random.Generator,
+    demos: np.ndarray | None = None,
 ) -> SampledPart:
+    """count orders from the proposal, plus the given demos (D, K) if any."""
     orders, log_q = sample_sequential(part, proposal, count, rng)
+    if demos is not None and len(demos):
+        orders = np.concatenate([orders, demos])
+        log_q = np.concatenate([log_q, sequential_log_prob(part, proposal, demos)])
     pair, set_ = order_features(part, orders)
     return SampledPart(torch.from_numpy(pair), torch.from_numpy(set_), torch.from_numpy(log_q))
 

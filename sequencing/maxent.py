@@ -62,6 +62,7 @@ class _Part:
     exact: ExactPart | None
     train: tuple[torch.Tensor, torch.Tensor] | None
     val: tuple[torch.Tensor, torch.Tensor] | None
+    train_orders: np.ndarray
     samples: SampledPart | None = None
 
 
@@ -135,7 +136,7 @@ def _prepare(
             continue
         feats = compile_part(ts, spec)
         exact = compile_exact(feats) if feats.n_active <= limit else None
-        parts.append(_Part(ts, feats, exact, _tensors(feats, tr), _tensors(feats, va)))
+        parts.append(_Part(ts, feats, exact, _tensors(feats, tr), _tensors(feats, va), tr))
     if not any(p.train is not None for p in parts):
         raise TrainingError("no training demos")
     return parts
@@ -165,7 +166,9 @@ def train(
     optimiser = None
     for _ in range(config.max_rounds):
         for part in approximate:
-            part.samples = draw_samples(part.features, reward, config.is_samples, rng)
+            part.samples = draw_samples(
+                part.features, reward, config.is_samples, rng, part.train_orders
+            )
         if optimiser is None or approximate:
             optimiser = torch.optim.LBFGS(
                 reward.parameters(),

@@ -83,6 +83,18 @@ def order_features(part: PartFeatures, orders: np.ndarray) -> tuple[np.ndarray, 
 
 
 @torch.no_grad()
+def sequential_log_prob(part: PartFeatures, reward: Reward, orders: np.ndarray) -> np.ndarray:
+    """(D,) log-probability of given orders under step-by-step softmax of the reward."""
+    d, k_max = orders.shape
+    roll, rows, total = start(part, d), np.arange(d), np.zeros(d)
+    for t in range(k_max):
+        logits = step_rewards(part, reward, roll)
+        total += (logits - logsumexp(logits, axis=1, keepdims=True))[rows, orders[:, t]]
+        roll = advance(part, roll, rows, orders[:, t], np.zeros(d))
+    return total
+
+
+@torch.no_grad()
 def sample_sequential(
     part: PartFeatures, reward: Reward, count: int, rng: np.random.Generator
 ) -> tuple[np.ndarray, np.ndarray]:

@@ -15,7 +15,7 @@ class TaskSetError(ValueError):
 
 
 def _fail(part_id: str, name: str, problem: str) -> TaskSetError:
-    return TaskSetError(f"TaskSet {part_id!r}: field {name!r}: {problem}")
+    return TaskSetError(f"TaskSet {part_id!r}: field '{name}': {problem}")
 
 
 def _float_array(part_id: str, name: str, value: object, shape: tuple[int, ...]) -> np.ndarray:
