@@ -197,7 +197,8 @@ def beam_search(
 ) -> BeamResult:
     """The top_k orders found by a beam of the given width, best first, with total rewards.
 
-    Each returned order is then improved by `refine` with the given window (0: no refinement).
+    The best order is then improved by `refine` with the given window (0: no refinement);
+    the others are the next distinct orders of the final beam.
     """
     if width < 1 or top_k < 1:
         raise ValueError(f"width and top_k must be ≥ 1, got width={width}, top_k={top_k}")
@@ -223,12 +224,15 @@ def beam_search(
             keep = np.arange(min(len(rows), max(width, top_k)))
         rows, tasks = rows[keep], tasks[keep]
         roll = advance(part, roll, rows, tasks, gain[rows, tasks])
-    found: dict[tuple[int, ...], float] = {}
-    for i in np.argsort(-roll.score, kind="stable")[:top_k]:
-        order, score = roll.orders[i], float(roll.score[i])
-        if window > 1 and len(order) > 1:
-            order, score = refine(model, part, order, score, window)
-        found[tuple(order.tolist())] = score
+    ranked_rows = np.argsort(-roll.score, kind="stable")
+    best, best_score = roll.orders[ranked_rows[0]], float(roll.score[ranked_rows[0]])
+    if window > 1 and len(best) > 1:
+        best, best_score = refine(model, part, best, best_score, window)
+    found = {tuple(best.tolist()): best_score}
+    for i in ranked_rows[1:]:
+        if len(found) == top_k:
+            break
+        found.setdefault(tuple(roll.orders[i].tolist()), float(roll.score[i]))
     ranked = sorted(found.items(), key=lambda kv: -kv[1])
     unreachable, blocked = _excluded(taskset, part.active)
     return BeamResult(

@@ -90,7 +90,7 @@ def test_unknown_feature_and_missing_data_are_named(rng):
     with pytest.raises(FeatureError, match="unknown feature 'travle'"):
         FeatureSpec(("travle",))
     ts = random_plate(rng, 2, 2)
-    with pytest.raises(FeatureError, match="needs TaskSet.joint_cost"):
+    with pytest.raises(FeatureError, match=r"needs TaskSet\.joint_cost"):
         compile_part(ts, FeatureSpec(("joint_travel",)))
     with pytest.raises(FeatureError, match="needs attribute 'hardness'"):
         compile_part(ts, FeatureSpec(("attr:hardness",)))
