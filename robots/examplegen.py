@@ -23,6 +23,8 @@ import yaml
 CELLS = Path(__file__).parent / "cells"
 PLATE_TOP = 0.75 + 0.05  # table top plus fixture riser, metres
 MOLD_BASE = 0.75 + 0.02  # table top plus mold carrier
+MOLD_X = 0.45  # mold centre in front of the Panda
+PANDA_BASE = 0.9  # the Panda stands on a 15 cm pedestal: reaching down is its weak side
 
 
 # ------------------------------------------------------------------------------ plates
@@ -344,7 +346,7 @@ def panda_cell() -> dict:
         "name": "panda-layup-mold",
         "robot": {
             "model": "panda",
-            "base": {"xyz": [0.0, 0.0, 0.75]},
+            "base": {"xyz": [0.0, 0.0, PANDA_BASE]},
             "flange": "panda_hand_tcp",
             "home": [0.0, -0.4, 0.0, -2.3, 0.0, 1.9, 0.785],
             "velocity_scaling": 0.5,
@@ -380,21 +382,22 @@ def panda_cell() -> dict:
                 ],
             },
         ],
-        "part": {"file": "parts/molds/mold-a.yaml", "pose": {"xyz": [0.5, 0.0, MOLD_BASE]}},
+        "part": {"file": "parts/molds/mold-a.yaml", "pose": {"xyz": [MOLD_X, 0.0, MOLD_BASE]}},
         "obstacles": [
             _box("table", (1.4, 1.0, 0.05), (0.3, 0.0, 0.725)),
-            _box("carrier", (0.46, 0.40, 0.02), (0.5, 0.0, 0.76)),
-            _box("rail", (0.04, 0.40, 0.06), (0.78, 0.0, 0.80)),
+            _box("pedestal", (0.24, 0.24, PANDA_BASE - 0.75), (0.0, 0.0, (PANDA_BASE + 0.75) / 2)),
+            _box("carrier", (0.46, 0.40, 0.02), (MOLD_X, 0.0, 0.76)),
+            _box("rail", (0.04, 0.40, 0.06), (MOLD_X + 0.27, 0.0, 0.80)),
         ],
         "hidden": [
             {
                 "name": "vacuum-hose",
                 "geometry": {"type": "cylinder", "radius": 0.02, "length": 0.5},
-                "pose": {"xyz": [0.72, 0.28, 0.95], "rpy": [0.0, 0.0, 0.0]},
+                "pose": {"xyz": [MOLD_X + 0.17, 0.26, 1.0]},
             },
             _box("ply-stack", (0.12, 0.10, 0.05), (0.25, -0.33, 0.775)),
         ],
-        "sensors": [_sensor("cam-over", [0.9, -0.6, 1.6], [0.5, 0.0, MOLD_BASE])],
+        "sensors": [_sensor("cam-over", [MOLD_X + 0.45, -0.6, 1.6], [MOLD_X, 0.0, MOLD_BASE])],
         "unknown_space": {
             "policy": "conservative",
             "voxel_size": 0.02,

@@ -161,6 +161,7 @@ class IKOptions:
     max_step: float = 0.5
     distinct: float = 1e-2
     max_solutions: int = 4
+    limit_avoidance: float = 0.05  # gain of the null-space pull towards mid-range
 
 
 class IKSolver:
@@ -201,12 +202,19 @@ class IKSolver:
                 and np.linalg.norm(err[3:]) < o.angle_tolerance
             ):
                 return q
-            dq = jac.T @ np.linalg.solve(jac @ jac.T + lam2 * np.eye(6), err)
+            pinv = jac.T @ np.linalg.inv(jac @ jac.T + lam2 * np.eye(6))
+            dq = pinv @ err + (np.eye(model.nv) - pinv @ jac) @ self._away_from_limits(q)
             step = np.max(np.abs(dq))
             if step > o.max_step:
                 dq *= o.max_step / step
             q = np.clip(q + dq, model.lowerPositionLimit, model.upperPositionLimit)
         return None
+
+    def _away_from_limits(self, q: np.ndarray) -> np.ndarray:
+        """A gradient step on Σ((q - mid)/half-range)², for the task's null space: redundant
+        joints drift away from their limits, so motions from this solution do not stall there."""
+        lo, hi = self.robot.lower, self.robot.upper
+        return -self.options.limit_avoidance * (q - (lo + hi) / 2) / ((hi - lo) / 2) ** 2
 
     def _residual(
         self, q: np.ndarray, pose: pin.SE3, target: TaskTarget

@@ -3,7 +3,7 @@ name: panda-layup-mold
 robot:
   model: panda
   base:
-    xyz: [0.0, 0.0, 0.75]
+    xyz: [0.0, 0.0, 0.9]
   flange: panda_hand_tcp
   home: [0.0, -0.4, 0.0, -2.3, 0.0, 1.9, 0.785]
   velocity_scaling: 0.5
@@ -33,7 +33,7 @@ tools:
 part:
   file: parts/molds/mold-a.yaml
   pose:
-    xyz: [0.5, 0.0, 0.77]
+    xyz: [0.45, 0.0, 0.77]
 obstacles:
 - name: table
   geometry:
@@ -41,24 +41,29 @@ obstacles:
     size: [1.4, 1.0, 0.05]
   pose:
     xyz: [0.3, 0.0, 0.725]
+- name: pedestal
+  geometry:
+    type: box
+    size: [0.24, 0.24, 0.15000000000000002]
+  pose:
+    xyz: [0.0, 0.0, 0.825]
 - name: carrier
   geometry:
     type: box
     size: [0.46, 0.4, 0.02]
   pose:
-    xyz: [0.5, 0.0, 0.76]
+    xyz: [0.45, 0.0, 0.76]
 - name: rail
   geometry:
     type: box
     size: [0.04, 0.4, 0.06]
   pose:
-    xyz: [0.78, 0.0, 0.8]
+    xyz: [0.72, 0.0, 0.8]
 hidden:
 - name: vacuum-hose
   geometry: {type: cylinder, radius: 0.02, length: 0.5}
   pose:
-    xyz: [0.72, 0.28, 0.95]
-    rpy: [0.0, 0.0, 0.0]
+    xyz: [0.62, 0.26, 1.0]
 - name: ply-stack
   geometry:
     type: box
@@ -70,7 +75,7 @@ sensors:
   type: depth
   pose:
     xyz: [0.9, -0.6, 1.6]
-    rpy: [-2.42628, 0.0, 0.588]
+    rpy: [-2.40678, 0.0, 0.6435]
   fov_deg: [70.0, 55.0]
   resolution: [96, 72]
   range: [0.2, 3.0]

@@ -1,0 +1,255 @@
+"""Simulated cell validation: replay a timed plan in the ground-truth cell.
+
+The ground truth is the cell with its hidden obstacles, which the planner never saw. The
+replay runs at ``step`` (1 ms), finer where a joint would otherwise move more than
+``joint_step`` between samples. Positions and velocities between the stored samples come
+from cubic Hermite interpolation of the samples' q and qd (both continuous in a TOPPRA
+trajectory); accelerations, which TOPPRA makes piecewise constant in the path parameter and
+so discontinuous at its grid points, and the torques that follow from them are checked at
+the stored samples, where they are exact.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from robots.cell import Cell
+from robots.collision import CollisionWorld
+from robots.kinematics import pose_error, task_target
+from robots.robot import Robot
+from robots.timing import Trajectory
+
+SEGMENT_KINDS = ("transit", "approach", "retreat", "tool_change")
+
+
+@dataclass(frozen=True)
+class Segment:
+    """One timed piece of a plan; ``start``/``end`` are ``home`` or task ids."""
+
+    kind: str
+    start: str
+    end: str
+    tool: str
+    trajectory: Trajectory
+
+
+@dataclass(frozen=True)
+class Tolerances:
+    position: float = 1e-3  # m, TCP at the task
+    angle: float = np.radians(0.5)  # rad, tool axis at the task
+    limit_ratio: float = 1.01  # a limit holds when |value| / limit stays below this
+    continuity: float = 1e-6  # rad, between one segment's end and the next one's start
+
+
+@dataclass(frozen=True)
+class CollisionEvent:
+    segment: int
+    t_start: float  # plan time of the first colliding sample
+    t_end: float
+    a: str
+    b: str
+    hidden: bool  # the obstacle is one the planner could not see
+
+
+@dataclass(frozen=True)
+class LimitCheck:
+    quantity: str  # position, velocity, acceleration, torque
+    worst_ratio: float  # max |value| / limit over the plan (position: 1 + excursion / range)
+    joint: str
+    t: float
+
+    def holds(self, tolerance: float) -> bool:
+        return self.worst_ratio <= tolerance
+
+
+@dataclass
+class ValidationReport:
+    step: float
+    samples: int
+    cycle_time: float
+    collisions: list[CollisionEvent] = field(default_factory=list)
+    min_clearance: float = float("inf")
+    clearance_pair: str = ""
+    limits: list[LimitCheck] = field(default_factory=list)
+    task_pose_errors: list[str] = field(default_factory=list)
+    precedence_violations: list[str] = field(default_factory=list)
+    missing_tasks: list[str] = field(default_factory=list)
+    repeated_tasks: list[str] = field(default_factory=list)
+    unknown_tasks: list[str] = field(default_factory=list)
+    continuity_errors: list[str] = field(default_factory=list)
+    limit_tolerance: float = 1.01
+
+    @property
+    def valid(self) -> bool:
+        problems = (
+            self.collisions,
+            self.task_pose_errors,
+            self.precedence_violations,
+            self.missing_tasks,
+            self.repeated_tasks,
+            self.unknown_tasks,
+            self.continuity_errors,
+        )
+        return not any(problems) and all(c.holds(self.limit_tolerance) for c in self.limits)
+
+    def to_json(self) -> dict:
+        return {"valid": self.valid, **asdict(self)}
+
+
+def validate_plan(
+    robot: Robot,
+    cell: Cell,
+    segments: list[Segment],
+    step: float = 0.001,
+    joint_step: float = 0.005,
+    clearance_every: float = 0.05,
+    tolerances: Tolerances | None = None,
+) -> ValidationReport:
+    """Replay ``segments`` in the ground-truth cell and report everything that is wrong."""
+    tol = tolerances or Tolerances()
+    truth = {
+        tool: CollisionWorld.for_cell(robot, cell, tool, include_hidden=True)
+        for tool in {s.tool for s in segments}
+    }
+    hidden = {o.name for o in cell.hidden}
+    report = ValidationReport(
+        step=step, samples=0, cycle_time=sum(s.trajectory.duration for s in segments)
+    )
+    report.limit_tolerance = tol.limit_ratio
+    offset, fine, stored = 0.0, [], []
+    for k, seg in enumerate(segments):
+        t, q, qd = resample(seg.trajectory, step, joint_step)
+        report.samples += len(t)
+        _collisions(report, truth[seg.tool], k, offset + t, q, hidden)
+        _clearance(report, truth[seg.tool], q[:: max(1, round(clearance_every / step))])
+        fine.append((offset + t, q, qd))
+        tr = seg.trajectory
+        stored.append((offset + tr.t, tr.q, tr.qd, tr.qdd))
+        offset += tr.duration
+    report.limits = _limits(robot, fine, stored)
+    report.continuity_errors = _continuity(robot, segments, tol.continuity)
+    _tasks(report, robot, cell, segments, tol)
+    return report
+
+
+def resample(
+    traj: Trajectory, step: float, joint_step: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Positions and velocities every ``step`` s, finer where a joint would move more than
+    ``joint_step`` between samples."""
+    if traj.duration == 0.0:
+        return traj.t, traj.q, traj.qd
+    fastest = float(np.max(np.abs(traj.qd)))
+    dt = min(step, joint_step / fastest) if fastest > 0 else step
+    t = np.append(np.arange(0.0, traj.duration, dt), traj.duration)
+    return (t, *hermite(traj, t))
+
+
+def hermite(traj: Trajectory, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Cubic Hermite interpolation of the (q, qd) samples at times ``t``: q and qd."""
+    k = np.clip(np.searchsorted(traj.t, t, side="right") - 1, 0, len(traj.t) - 2)
+    h = (traj.t[k + 1] - traj.t[k])[:, None]
+    s = ((t - traj.t[k])[:, None]) / h
+    p0, p1 = traj.q[k], traj.q[k + 1]
+    m0, m1 = traj.qd[k] * h, traj.qd[k + 1] * h
+    h00, h10, h01, h11 = (
+        2 * s**3 - 3 * s**2 + 1,
+        s**3 - 2 * s**2 + s,
+        -2 * s**3 + 3 * s**2,
+        s**3 - s**2,
+    )
+    d00, d10, d01, d11 = 6 * s**2 - 6 * s, 3 * s**2 - 4 * s + 1, -6 * s**2 + 6 * s, 3 * s**2 - 2 * s
+    q = h00 * p0 + h10 * m0 + h01 * p1 + h11 * m1
+    qd = (d00 * p0 + d10 * m0 + d01 * p1 + d11 * m1) / h
+    return q, qd
+
+
+def _collisions(
+    report: ValidationReport, world: CollisionWorld, k: int, t, q, hidden: set[str]
+) -> None:
+    """One event per pair and run of consecutive colliding samples."""
+    bad = ~world.valid_mask(q)
+    if not bad.any():
+        return
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], bad.astype(int), [0]])))
+    for first, stop in zip(edges[::2], edges[1::2], strict=True):
+        for c in world.collisions(q[first]):
+            report.collisions.append(
+                CollisionEvent(k, float(t[first]), float(t[stop - 1]), c.a, c.b, c.b in hidden)
+            )
+
+
+def _clearance(report: ValidationReport, world: CollisionWorld, q: np.ndarray) -> None:
+    skip = world.tool_part_pairs()
+    for config in q:
+        c = world.clearance(config, skip=skip)
+        if c.distance < report.min_clearance:
+            report.min_clearance, report.clearance_pair = float(c.distance), str(c)
+
+
+def _limits(
+    robot: Robot, fine: list[tuple[np.ndarray, ...]], stored: list[tuple[np.ndarray, ...]]
+) -> list[LimitCheck]:
+    """Worst ratio to each limit: position and velocity over the fine replay, acceleration
+    and torque over the stored samples."""
+    t, q, qd = (np.concatenate([tr[i] for tr in fine]) for i in range(3))
+    ts, qs, qds, qdds = (np.concatenate([tr[i] for tr in stored]) for i in range(4))
+    data = robot.model.createData()
+    tau = np.array(
+        [pin.rnea(robot.model, data, a, b, c) for a, b, c in zip(qs, qds, qdds, strict=True)]
+    )
+    excursion = np.maximum(q - robot.upper, robot.lower - q).clip(min=0.0)
+    ratios = {
+        "position": (t, 1.0 + excursion / (robot.upper - robot.lower)),
+        "velocity": (t, np.abs(qd) / robot.velocity_limits),
+        "acceleration": (ts, np.abs(qdds) / robot.acceleration_limits),
+        "torque": (ts, np.abs(tau) / robot.effort_limits),
+    }
+    out = []
+    for name, (times, r) in ratios.items():
+        i, j = np.unravel_index(int(np.argmax(r)), r.shape)
+        out.append(LimitCheck(name, float(r[i, j]), robot.joint_names[j], float(times[i])))
+    return out
+
+
+def _continuity(robot: Robot, segments: list[Segment], tolerance: float) -> list[str]:
+    errors = []
+    for k in range(1, len(segments)):
+        gap = float(np.max(np.abs(segments[k].trajectory.q[0] - segments[k - 1].trajectory.q[-1])))
+        if gap > tolerance:
+            errors.append(f"segments[{k}] starts {gap:.4g} rad from where segments[{k - 1}] ends")
+    for k, seg in enumerate(segments):
+        for end, row in (("start", 0), ("end", -1)):
+            if np.max(np.abs(seg.trajectory.qd[row])) > 1e-6:
+                errors.append(f"segments[{k}] is not at rest at its {end}")
+    return errors
+
+
+def _tasks(
+    report: ValidationReport, robot: Robot, cell: Cell, segments: list[Segment], tol: Tolerances
+) -> None:
+    tasks = {t.id: t for t in cell.part.tasks}
+    done = [s.end for s in segments if s.kind == "approach"]
+    report.unknown_tasks = sorted({d for d in done if d not in tasks})
+    report.repeated_tasks = sorted({d for d in done if done.count(d) > 1})
+    report.missing_tasks = [t for t in tasks if t not in done]
+    position = {task: k for k, task in enumerate(done)}
+    for task in tasks.values():
+        for before in task.after:
+            if task.id in position and position.get(before, len(done)) > position[task.id]:
+                report.precedence_violations.append(f"{task.id} done before {before}")
+    for seg in (s for s in segments if s.kind == "approach" and s.end in tasks):
+        task = tasks[seg.end]
+        if seg.tool != task.tool:
+            report.task_pose_errors.append(f"{task.id}: done with {seg.tool}, needs {task.tool}")
+            continue
+        data = robot.model.createData()
+        pin.framesForwardKinematics(robot.model, data, seg.trajectory.q[-1])
+        dp, da = pose_error(data.oMf[robot.tool_frames[seg.tool]], task_target(cell, task))
+        if dp > tol.position or da > tol.angle:
+            report.task_pose_errors.append(
+                f"{task.id}: TCP {dp * 1000:.2f} mm, {np.degrees(da):.2f}° off the task pose"
+            )

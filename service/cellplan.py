@@ -1,0 +1,224 @@
+"""The cell plan: for a task order, every motion home → task 1 → … → task N → home, timed.
+
+Per task: the IK solution is chosen (among the collision-free ones whose straight approach
+works) so that joint travel over the whole order is least (a Viterbi pass over the
+solutions); the robot comes down a straight line along the normal from ``standoff`` above
+the task and goes back up the same line. Between tasks, OMPL plans the transit. A tool
+change happens at home: the robot returns there, dwells ``tool_change_time`` seconds, and
+leaves with the next tool.
+
+Every motion is timed by TOPPRA and the timed curve is checked again for collision: the
+smooth spline may leave the checked polyline. Where it collides, the path is densified
+(the spline then hugs the polyline) and retimed.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from robots.cartesian import approach_path
+from robots.cell import Cell
+from robots.collision import CollisionWorld
+from robots.kinematics import task_target
+from robots.motion import MotionOptions, densify, plan_motion
+from robots.reachability import reach_tasks, worlds_for
+from robots.robot import Robot
+from robots.sim import Segment
+from robots.timing import Trajectory, time_parameterize
+
+# Densify-and-retime spacings (rad) tried in turn when the timed curve leaves free space.
+RETIME_SPACINGS = (0.1, 0.03, 0.01)
+
+
+@dataclass(frozen=True)
+class PlanOptions:
+    motion: MotionOptions = field(default_factory=MotionOptions)
+    standoff: float = 0.05  # m above the task where the straight approach starts
+    dt: float = 0.004  # s between stored trajectory samples
+    torque_limits: bool = True
+    tool_change_time: float = 4.0  # s at home per tool change
+
+
+@dataclass(frozen=True)
+class PlannedSegment:
+    segment: Segment
+    planner: str  # OMPL planner, "direct", "linear" (approach/retreat) or "dwell"
+    planning_time: float = 0.0
+    timing_time: float = 0.0
+    retimes: int = 0
+
+
+@dataclass(frozen=True)
+class CellPlan:
+    cell: str
+    part: str
+    robot: str
+    joints: list[str]
+    order: list[str]
+    segments: list[PlannedSegment]
+
+    @property
+    def cycle_time(self) -> float:
+        return sum(s.segment.trajectory.duration for s in self.segments)
+
+    @property
+    def planning_time(self) -> float:
+        return sum(s.planning_time for s in self.segments)
+
+    @property
+    def timing_time(self) -> float:
+        return sum(s.timing_time for s in self.segments)
+
+
+class PlanningError(RuntimeError):
+    """The order cannot be planned; the message says which task or motion and why."""
+
+
+def plan_cell(
+    robot: Robot,
+    cell: Cell,
+    order: list[str],
+    options: PlanOptions | None = None,
+    worlds: dict[str, CollisionWorld] | None = None,
+) -> CellPlan:
+    """Plan and time the whole order in ``worlds`` (default: the cell as CAD knows it)."""
+    options = options or PlanOptions()
+    tasks = {t.id: t for t in cell.part.tasks}
+    unknown = [t for t in order if t not in tasks]
+    if unknown:
+        raise ValueError(f"order: unknown task ids {unknown}")
+    worlds = worlds or worlds_for(robot, cell)
+    approaches = _approaches(robot, cell, worlds, order, options.standoff)
+    chosen = _least_travel(
+        robot.home, [tasks[t].tool for t in order], [approaches[t] for t in order]
+    )
+    builder = _Builder(robot, worlds, options, tool=tasks[order[0]].tool)
+    for task_id, path in zip(order, chosen, strict=True):
+        tool = tasks[task_id].tool
+        if tool != builder.tool:
+            builder.transit(robot.home, "home")
+            builder.tool_change(tool)
+        builder.transit(path[0], f"above:{task_id}")
+        builder.add("approach", f"above:{task_id}", task_id, path, "linear")
+        builder.add("retreat", task_id, f"above:{task_id}", path[::-1], "linear")
+    builder.transit(robot.home, "home")
+    return CellPlan(
+        cell.name, cell.part.id, robot.name, robot.joint_names, list(order), builder.segments
+    )
+
+
+def _approaches(robot, cell, worlds, order, standoff) -> dict[str, list[np.ndarray]]:
+    """Per task, the joint paths of the straight approaches that work, one per IK solution."""
+    reach = {r.task: r for r in reach_tasks(robot, cell, worlds)}
+    tasks = {t.id: t for t in cell.part.tasks}
+    out = {}
+    for task_id in order:
+        r = reach[task_id]
+        if not r.reachable:
+            why = "; ".join(str(c) for c in r.rejected[0]) if r.rejected else "no IK solution"
+            raise PlanningError(f"task {task_id}: unreachable ({why})")
+        x_axis = task_target(cell, tasks[task_id]).x_axis
+        moves = [approach_path(worlds[r.tool], q, standoff, x_axis) for q in r.solutions]
+        paths = [m.path for m in moves if m.ok]
+        if not paths:
+            raise PlanningError(f"task {task_id}: no straight approach works ({moves[0].reason})")
+        out[task_id] = paths
+    return out
+
+
+def _least_travel(
+    home: np.ndarray, tools: list[str], options: list[list[np.ndarray]]
+) -> list[np.ndarray]:
+    """One approach per task minimising total joint travel (tool changes go through home)."""
+
+    def hop(a: np.ndarray, b: np.ndarray, change: bool) -> float:
+        return float(
+            np.linalg.norm(a - home) + np.linalg.norm(home - b) if change else np.linalg.norm(a - b)
+        )
+
+    cost = [np.array([hop(home, p[0], False) for p in options[0]])]
+    back: list[np.ndarray] = []
+    for k in range(1, len(options)):
+        change = tools[k] != tools[k - 1]
+        step = np.array([[hop(a[0], b[0], change) for b in options[k]] for a in options[k - 1]])
+        total = cost[-1][:, None] + step
+        back.append(np.argmin(total, axis=0))
+        cost.append(total.min(axis=0))
+    final = cost[-1] + np.array([hop(p[0], home, False) for p in options[-1]])
+    pick = [int(np.argmin(final))]
+    for b in reversed(back):
+        pick.append(int(b[pick[-1]]))
+    return [options[k][i] for k, i in enumerate(reversed(pick))]
+
+
+class _Builder:
+    """Appends timed segments, tracking where the robot is and which tool it holds."""
+
+    def __init__(
+        self, robot: Robot, worlds: dict[str, CollisionWorld], options: PlanOptions, tool: str
+    ):
+        self.robot, self.worlds, self.options, self.tool = robot, worlds, options, tool
+        self.q, self.at = robot.home.copy(), "home"
+        self.segments: list[PlannedSegment] = []
+
+    def transit(self, goal: np.ndarray, name: str) -> None:
+        """An OMPL motion from where the robot is to ``goal`` (a place called ``name``)."""
+        if np.allclose(goal, self.q, atol=1e-9):
+            self.at = name
+            return
+        result = plan_motion(self.worlds[self.tool], self.q, goal, self.options.motion)
+        if not result.ok:
+            raise PlanningError(
+                f"transit {self.at} -> {name} with {self.tool}: {result.describe()}"
+            )
+        self.add(
+            "transit",
+            self.at,
+            name,
+            result.path,
+            result.planner,
+            result.planning_time + result.simplify_time,
+        )
+
+    def tool_change(self, tool: str) -> None:
+        zeros = np.zeros((2, len(self.q)))
+        still = Trajectory(
+            np.array([0.0, self.options.tool_change_time]), np.array([self.q, self.q]), zeros, zeros
+        )
+        self.segments.append(
+            PlannedSegment(Segment("tool_change", "home", "home", tool, still), "dwell")
+        )
+        self.tool = tool
+
+    def add(
+        self,
+        kind: str,
+        start: str,
+        end: str,
+        path: np.ndarray,
+        planner: str,
+        planning_time: float = 0.0,
+    ) -> None:
+        """Time ``path`` and append it; the robot is then at its last configuration."""
+        began = time.perf_counter()
+        trajectory, retimes = self._timed(path)
+        timing_time = time.perf_counter() - began
+        segment = Segment(kind, start, end, self.tool, trajectory)
+        self.segments.append(PlannedSegment(segment, planner, planning_time, timing_time, retimes))
+        self.q, self.at = path[-1].copy(), end
+
+    def _timed(self, path: np.ndarray) -> tuple[Trajectory, int]:
+        world, resolution = self.worlds[self.tool], self.options.motion.resolution
+        candidates = [path, *(densify(path, spacing) for spacing in RETIME_SPACINGS)]
+        for retimes, candidate in enumerate(candidates):
+            trajectory = time_parameterize(
+                self.robot, candidate, self.options.dt, self.options.torque_limits
+            )
+            if np.all(world.valid_mask(densify(trajectory.q, resolution))):
+                return trajectory, retimes
+        raise PlanningError(
+            f"the timed motion from {self.at} with {self.tool} leaves free space even densified"
+        )
