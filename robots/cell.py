@@ -9,8 +9,7 @@ from __future__ import annotations
 
 import graphlib
 import math
-from collections.abc import Iterable, Iterator
-from dataclasses import dataclass
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -18,31 +17,14 @@ import yaml
 from pydantic import Field, ValidationError, field_validator, model_validator
 
 from robots.geometry import SHAPE_TYPES, Pose, Positive, Shape, Strict, Vec2, Vec3
+from robots.issues import FileError, Issue, dotted, nearest_line, validation_issues
 
 # Fixed-base arms of example-robot-data whose collision meshes trimesh reads (STL).
 SUPPORTED_ROBOTS = ("panda", "ur3", "ur5", "ur10", "xarm7")
 
 
-@dataclass(frozen=True)
-class Issue:
-    file: str
-    line: int | None
-    field: str
-    message: str
-
-    def __str__(self) -> str:
-        where = self.file if self.line is None else f"{self.file}:{self.line}"
-        return (
-            f"{where}: {self.field}: {self.message}" if self.field else f"{where}: {self.message}"
-        )
-
-
-class CellError(ValueError):
+class CellError(FileError):
     """A cell or part file that cannot be used; carries every problem found, not just the first."""
-
-    def __init__(self, issues: list[Issue]):
-        self.issues = issues
-        super().__init__("\n".join(str(i) for i in issues))
 
 
 class Task(Strict):
@@ -249,7 +231,7 @@ def _line_index(
     """Map every field path in a composed YAML tree to its 1-based line (the key's line)."""
     if node is None:
         return
-    yield _dotted(loc), line or node.start_mark.line + 1
+    yield dotted(loc), line or node.start_mark.line + 1
     if isinstance(node, yaml.MappingNode):
         for key, value in node.value:
             yield from _line_index(value, (*loc, key.value), key.start_mark.line + 1)
@@ -258,52 +240,15 @@ def _line_index(
             yield from _line_index(value, (*loc, i))
 
 
-def _dotted(loc: Iterable[str | int]) -> str:
-    out = ""
-    for part in loc:
-        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
-    return out
-
-
 def _validate(model, data: Any, path: Path, lines: dict[str, int], prefix: tuple = ()):
     try:
         return model.model_validate(data, context={"base_dir": path.parent})
     except ValidationError as e:
-        issues = []
-        for err in e.errors():
-            loc = (*prefix, *_without_union_tags(err["loc"], data, prefix))
-            field = _dotted(loc)
-            msg = err["msg"].removeprefix("Value error, ")
-            if err["type"] == "extra_forbidden":
-                msg = "unknown field"
-            issues.append(Issue(path.name, _nearest_line(lines, loc), field, msg))
-        raise CellError(issues) from e
-
-
-def _without_union_tags(loc: tuple, data: Any, prefix: tuple) -> tuple:
-    """Drop the shape-type tags pydantic puts in error paths (``geometry.box.size``)."""
-    out, node = [], data
-    for part in loc:
-        if isinstance(node, dict) and part in SHAPE_TYPES and part not in node:
-            continue
-        out.append(part)
-        try:
-            node = node[part]
-        except (KeyError, IndexError, TypeError):
-            node = None
-    return tuple(out)
-
-
-def _nearest_line(lines: dict[str, int], loc: tuple) -> int | None:
-    for n in range(len(loc), -1, -1):
-        line = lines.get(_dotted(loc[:n]))
-        if line is not None:
-            return line
-    return None
+        raise CellError(validation_issues(e, data, path.name, lines, prefix, SHAPE_TYPES)) from e
 
 
 def _issue(path: Path, lines: dict[str, int], loc: tuple, message: str) -> Issue:
-    return Issue(path.name, _nearest_line(lines, loc), _dotted(loc), message)
+    return Issue(path.name, nearest_line(lines, loc), dotted(loc), message)
 
 
 def _task_issues(tasks: list[Task], prefix: str, path: Path, lines) -> Iterator[Issue]:

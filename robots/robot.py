@@ -16,7 +16,8 @@ import example_robot_data
 import numpy as np
 import pinocchio as pin
 
-from robots.cell import Cell, CellError, Issue, RobotSpec, Tool
+from robots.cell import Cell, CellError, RobotSpec, Tool
+from robots.issues import Issue
 
 # What a cell may leave out for a known arm: where tools mount and which joints stay still.
 ROBOT_DEFAULTS: dict[str, dict] = {

@@ -96,7 +96,10 @@ class ValidationReport:
         return not any(problems) and all(c.holds(self.limit_tolerance) for c in self.limits)
 
     def to_json(self) -> dict:
-        return {"valid": self.valid, **asdict(self)}
+        out = {"valid": self.valid, **asdict(self)}
+        if not np.isfinite(self.min_clearance):
+            out["min_clearance"] = None  # nothing was replayed
+        return out
 
 
 def validate_plan(

@@ -5,15 +5,23 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, NoReturn
 
 import typer
 from rich.console import Console
 from rich.table import Table
 
-from robots.cell import CellError
-from robots.examplegen import CELLS
+from robots.cell import CellError, load_cell
+from robots.issues import FileError
+from robots.motion import PLANNERS, MotionOptions
+from robots.plots import plot_joints, plot_top_view
+from robots.robot import load_robot
+from robots.sim import ValidationReport, validate_plan
+from service.cellplan import PlanningError, PlanOptions, plan_cell
 from service.checking import CellCheck, check_cell
+from service.demo import run_demo
+from service.ordering import OrderError, resolve_order
+from service.planfile import PlanFileError, plan_segments, read_plan, write_plan
 
 app = typer.Typer(
     help="Learn task orders from demonstrations and plan robot cell motions for them.",
@@ -51,29 +59,183 @@ def check(
 
 
 @app.command()
-def demo() -> None:
-    """Run the main job on the shipped example cells.
+def plan(
+    cell: Annotated[Path, typer.Option("--cell", help="Cell YAML file.", show_default=False)],
+    out_file: Annotated[
+        Path, typer.Option("--out", help="Plan JSON to write.", show_default=False)
+    ],
+    order: Annotated[
+        str, typer.Option(help="nearest, or given:ID,ID,... (every task once).")
+    ] = "nearest",
+    planner: Annotated[
+        str, typer.Option(help=f"OMPL planner: {', '.join(PLANNERS)}.")
+    ] = "RRTConnect",
+    time_limit: Annotated[float, typer.Option(help="Seconds per motion for the planner.")] = 1.0,
+    seed: Annotated[int, typer.Option(help="OMPL random seed (>= 1).")] = 1,
+    as_json: JsonFlag = False,
+) -> None:
+    """Plan and time every motion for a task order: home, each task (straight approach and
+    retreat along its normal), home. Exits 1 when the order cannot be planned.
 
-    For now: load each example cell and print its robot, task count, reachable tasks and the
-    collision status at every task pose.
-
-    Example: cellseq demo
+    Example: cellseq plan --cell robots/cells/ur5-drill-plate.yaml --order nearest --out plan.json
     """
-    cells = sorted(CELLS.glob("*.yaml"))
-    for path in cells:
-        out.rule(f"[bold]{path.name}")
-        with out.status(f"checking {path.name}: IK and collisions for every task"):
-            report = check_cell(path)
-        _print_check(report, detail=True)
-    out.print(f"[green]{len(cells)} example cells checked.")
-
-
-def _fail_input(e: CellError, as_json: bool) -> None:
+    try:
+        model = load_cell(cell)
+        robot = load_robot(model)
+        tasks = resolve_order(order, model.part)
+        options = PlanOptions(
+            motion=MotionOptions(planner=planner, time_limit=time_limit, seed=seed)
+        )
+    except (CellError, OrderError, ValueError) as e:
+        _fail_input(e, as_json)
+    try:
+        result = plan_cell(robot, model, tasks, options)
+    except PlanningError as e:
+        _fail(str(e), as_json)
+    write_plan(result, out_file)
+    summary = {
+        "plan": str(out_file),
+        "order": result.order,
+        "cycle_time": round(result.cycle_time, 3),
+        "planning_time": round(result.planning_time, 3),
+        "timing_time": round(result.timing_time, 3),
+        "segments": len(result.segments),
+    }
     if as_json:
-        print(json.dumps({"valid": False, "errors": [str(i) for i in e.issues]}, indent=2))
-    for issue in e.issues:
-        print(issue, file=sys.stderr)
+        print(json.dumps(summary, indent=2))
+        return
+    out.print(f"order ({len(tasks)} tasks): {' '.join(result.order)}")
+    out.print(
+        f"{len(result.segments)} segments, cycle time [bold]{result.cycle_time:.1f} s[/], "
+        f"planning {result.planning_time:.2f} s, timing {result.timing_time:.2f} s -> {out_file}"
+    )
+
+
+@app.command()
+def validate(
+    plan_file: Annotated[Path, typer.Argument(help="Plan JSON file.", show_default=False)],
+    cell: Annotated[Path, typer.Option("--cell", help="Cell YAML file.", show_default=False)],
+    plots: Annotated[Path | None, typer.Option(help="Folder for PNG plots.")] = None,
+    as_json: JsonFlag = False,
+) -> None:
+    """Replay a plan in the ground-truth cell (hidden obstacles included) at 1 ms and report
+    collisions, clearance, limit ratios, task poses, precedence and cycle time.
+
+    Exits 0 for a valid plan, 1 for an invalid one, 2 for an unreadable plan or cell.
+
+    Example: cellseq validate plan.json --cell robots/cells/ur5-drill-plate.yaml --plots plots/
+    """
+    try:
+        model = load_cell(cell)
+        robot = load_robot(model)
+        record = read_plan(plan_file)
+        segments = plan_segments(record, robot, model, plan_file.name)
+    except (CellError, PlanFileError) as e:
+        _fail_input(e, as_json)
+    report = validate_plan(robot, model, segments)
+    if plots is not None:
+        plots.mkdir(parents=True, exist_ok=True)
+        plot_joints(robot, segments, plots / "joints.png")
+        plot_top_view(robot, model, segments, record.order, plots / "top_view.png")
+    if as_json:
+        print(json.dumps(report.to_json(), indent=2))
+    else:
+        _print_validation(report)
+    raise typer.Exit(0 if report.valid else 1)
+
+
+@app.command()
+def demo(
+    out_dir: Annotated[Path, typer.Option("--out", help="Report folder.")] = Path("out/demo"),
+) -> None:
+    """Run the main job on the shipped example cells: check every task, order the part
+    (nearest neighbour for now), plan and time every motion on the CAD model, validate on the
+    ground-truth cell, and write a report folder per cell (plan, validation, plots).
+
+    Example: cellseq demo --out out/demo
+    """
+    with out.status("starting") as status:
+        results = run_demo(out_dir, lambda msg: status.update(msg))
+    table = Table("cell", "robot", "part", "reachable", "cycle s", "plan s", "validation", "report")
+    for r in results:
+        if r.validation is None:
+            verdict, cycle, secs = f"[red]no plan: {r.failure}", "-", "-"
+        else:
+            verdict = (
+                "[green]valid" if r.validation.valid else f"[red]invalid: {_why(r.validation)}"
+            )
+            cycle, secs = f"{r.cycle_time:.1f}", f"{r.plan_seconds:.1f}"
+        table.add_row(
+            r.cell, r.robot, r.part, f"{r.reachable}/{r.tasks}", cycle, secs, verdict, str(r.folder)
+        )
+    out.print(table)
+
+
+def _fail_input(e: Exception, as_json: bool) -> NoReturn:
+    """Bad input: every problem on stderr, exit 2."""
+    lines = [str(i) for i in e.issues] if isinstance(e, FileError) else [str(e)]
+    if as_json:
+        print(json.dumps({"valid": False, "errors": lines}, indent=2))
+    for line in lines:
+        print(line, file=sys.stderr)
     raise typer.Exit(2)
+
+
+def _fail(message: str, as_json: bool) -> NoReturn:
+    if as_json:
+        print(json.dumps({"ok": False, "error": message}, indent=2))
+    print(message, file=sys.stderr)
+    raise typer.Exit(1)
+
+
+def _why(report: ValidationReport) -> str:
+    if report.collisions:
+        first = report.collisions[0]
+        hidden = " (hidden)" if first.hidden else ""
+        at = f"{first.a} <-> {first.b}{hidden} at {first.t_start:.2f} s"
+        return f"{len(report.collisions)} collisions, first {at}"
+    broken = [c.quantity for c in report.limits if not c.holds(report.limit_tolerance)]
+    problems = (
+        broken + report.task_pose_errors + report.precedence_violations + report.continuity_errors
+    )
+    problems += [f"missing {t}" for t in report.missing_tasks] + [
+        f"repeated {t}" for t in report.repeated_tasks
+    ]
+    return "; ".join(problems[:3])
+
+
+def _print_validation(report: ValidationReport) -> None:
+    verdict = "[green]VALID" if report.valid else "[red]INVALID"
+    step = f"{report.samples} samples at <= {report.step * 1000:g} ms"
+    out.print(f"{verdict}[/]  cycle time {report.cycle_time:.2f} s, {step}")
+    out.print(f"min clearance {report.min_clearance * 1000:.1f} mm ({report.clearance_pair})")
+    if report.collisions:
+        table = Table("segment", "from s", "to s", "robot", "obstacle", "hidden")
+        for c in report.collisions:
+            table.add_row(
+                str(c.segment),
+                f"{c.t_start:.3f}",
+                f"{c.t_end:.3f}",
+                c.a,
+                c.b,
+                "yes" if c.hidden else "",
+            )
+        out.print(table)
+    limits = Table("limit", "worst ratio", "joint", "at s")
+    for c in report.limits:
+        style = "" if c.holds(report.limit_tolerance) else "[red]"
+        limits.add_row(c.quantity, f"{style}{c.worst_ratio:.4f}", c.joint, f"{c.t:.3f}")
+    out.print(limits)
+    for label, items in (
+        ("task pose", report.task_pose_errors),
+        ("precedence", report.precedence_violations),
+        ("missing task", report.missing_tasks),
+        ("repeated task", report.repeated_tasks),
+        ("unknown task", report.unknown_tasks),
+        ("continuity", report.continuity_errors),
+    ):
+        for item in items:
+            out.print(f"[red]{label}:[/] {item}")
 
 
 def _print_check(report: CellCheck, detail: bool) -> None:

@@ -1,0 +1,107 @@
+"""PNG plots of a plan: joint profiles over time, and a top view of the cell with the tool path."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+import numpy as np
+import pinocchio as pin
+from matplotlib.figure import Figure
+from matplotlib.patches import Polygon
+from scipy.spatial import ConvexHull
+
+from robots.cell import Cell, Obstacle
+from robots.robot import Robot
+from robots.sim import Segment
+
+KIND_COLOURS = {
+    "transit": "tab:blue",
+    "approach": "tab:green",
+    "retreat": "tab:olive",
+    "tool_change": "tab:gray",
+}
+
+
+def plot_joints(robot: Robot, segments: list[Segment], path: Path) -> Path:
+    """Positions and velocities of every joint over the plan; velocity limits dashed."""
+    fig = Figure(figsize=(11, 6.5))
+    ax_q, ax_v = fig.subplots(2, 1, sharex=True)
+    offset = 0.0
+    colours = matplotlib.rcParams["axes.prop_cycle"].by_key()["color"]
+    for seg in segments:
+        tr = seg.trajectory
+        for j in range(robot.nq):
+            c = colours[j % len(colours)]
+            ax_q.plot(offset + tr.t, tr.q[:, j], color=c, lw=1)
+            ax_v.plot(offset + tr.t, tr.qd[:, j], color=c, lw=1)
+        offset += tr.duration
+    for j, name in enumerate(robot.joint_names):
+        c = colours[j % len(colours)]
+        ax_q.plot([], [], color=c, label=name)
+        ax_v.axhline(robot.velocity_limits[j], color=c, ls="--", lw=0.6)
+        ax_v.axhline(-robot.velocity_limits[j], color=c, ls="--", lw=0.6)
+    ax_q.set_ylabel("position (rad)")
+    ax_v.set_ylabel("velocity (rad/s)")
+    ax_v.set_xlabel("time (s)")
+    ax_q.legend(fontsize=7, ncol=4, loc="upper right")
+    ax_q.set_title("joint profiles (velocity limits dashed)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    return path
+
+
+def plot_top_view(
+    robot: Robot, cell: Cell, segments: list[Segment], order: list[str], path: Path
+) -> Path:
+    """The cell from above: obstacles (hidden ones dashed red), the part, the TCP path, and
+    the tasks numbered in the order they are done."""
+    fig = Figure(figsize=(8, 7))
+    ax = fig.subplots()
+    for obstacle in cell.obstacles:
+        _footprint(ax, obstacle, edge="0.35", face="0.85", style="-")
+    for obstacle in cell.hidden:
+        _footprint(
+            ax, obstacle, edge="tab:red", face="none", style="--", label=f"hidden: {obstacle.name}"
+        )
+    part = Obstacle(name=cell.part.id, geometry=cell.part.geometry, pose=cell.part.pose)
+    _footprint(ax, part, edge="tab:brown", face="wheat", style="-")
+    data = robot.model.createData()
+    for seg in segments:
+        frame = robot.tool_frames[seg.tool]
+        xy = []
+        for q in seg.trajectory.q[::3]:
+            pin.framesForwardKinematics(robot.model, data, q)
+            xy.append(data.oMf[frame].translation[:2].copy())
+        xy = np.array(xy)
+        ax.plot(xy[:, 0], xy[:, 1], color=KIND_COLOURS[seg.kind], lw=0.8, alpha=0.8)
+    tasks = {t.id: t for t in cell.part.tasks}
+    placement = cell.part.pose.se3()
+    for k, task_id in enumerate(order, start=1):
+        p = placement.act(np.asarray(tasks[task_id].position))
+        ax.plot(p[0], p[1], "o", color="black", ms=3)
+        ax.annotate(str(k), p[:2], textcoords="offset points", xytext=(3, 3), fontsize=7)
+    for kind, colour in KIND_COLOURS.items():
+        ax.plot([], [], color=colour, label=kind)
+    ax.plot(*robot.model.jointPlacements[1].translation[:2], "k^", ms=9, label=f"{robot.name} base")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title(f"{cell.name}: tool path and task order ({len(order)} tasks)")
+    ax.legend(fontsize=7, loc="upper left")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    return path
+
+
+def _footprint(
+    ax, obstacle: Obstacle, edge: str, face: str, style: str, label: str | None = None
+) -> None:
+    """The convex hull of the shape's vertices projected on the floor."""
+    mesh = obstacle.geometry.mesh()
+    m = obstacle.pose.matrix()
+    xy = (mesh.vertices @ m[:3, :3].T + m[:3, 3])[:, :2]
+    hull = xy[ConvexHull(xy).vertices]
+    ax.add_patch(
+        Polygon(hull, closed=True, edgecolor=edge, facecolor=face, ls=style, lw=1, label=label)
+    )
