@@ -7,8 +7,11 @@ distinct complete orders. Unreachable tasks, and tasks after them in precedence,
 and reported, never scheduled.
 
 Candidates are ranked by reward so far plus, for a linear reward, an optimistic bound on the
-pair reward still to come (`_FutureBound`). Without it the beam favours prefixes that take
-the cheap moves first and leave the expensive ones (a lone task of another tool) for later.
+reward still to come (`_FutureBound`). Without it the beam favours prefixes that take the
+cheap moves first and leave the expensive ones (a lone task of another tool) for later. A
+quarter of the beam is reserved for the best partial order of each distinct first task: the
+optimum often starts where the first moves look poor, and without the reserve the beam soon
+holds orders from a few starts only.
 """
 
 from __future__ import annotations
@@ -192,6 +195,15 @@ class _FutureBound:
         return bound
 
 
+def _diverse(starts: np.ndarray, width: int) -> np.ndarray:
+    """Indices (in rank order) of the candidates to keep: the best candidate of each of up to
+    width // 4 distinct first tasks, then the best of the rest up to width."""
+    _, first_of_start = np.unique(starts, return_index=True)
+    reserved = np.sort(first_of_start)[: width // 4]
+    rest = np.setdiff1d(np.arange(len(starts)), reserved, assume_unique=True)
+    return np.sort(np.concatenate([reserved, rest[: width - len(reserved)]]))
+
+
 def beam_search(
     model: Model, taskset: TaskSet, width: int = 32, top_k: int = 1, window: int = WINDOW
 ) -> BeamResult:
@@ -219,7 +231,9 @@ def beam_search(
         if step < part.n_active - 1:
             keys = _state_keys(roll.sets.done, codes[0])[rows] ^ codes[0][tasks] ^ codes[1][tasks]
             _, first = np.unique(keys, return_index=True)
-            keep = np.sort(first)[:width]
+            distinct = np.sort(first)
+            starts = roll.orders[rows[distinct], 0] if step else tasks[distinct]
+            keep = distinct[_diverse(starts, width)]
         else:
             keep = np.arange(min(len(rows), max(width, top_k)))
         rows, tasks = rows[keep], tasks[keep]

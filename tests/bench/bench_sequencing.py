@@ -1,0 +1,260 @@
+"""Sequencing benchmarks: exact MaxEnt gradient, importance-sampling error, beam search, and
+held-out accuracy of the learned model against the two baselines.
+
+All data are synthetic plates (sequencing.synthetic) with demos from the simulated
+Boltzmann demonstrator, so every figure can be regenerated from the seeds below.
+
+Run: .venv/bin/python tests/bench/bench_sequencing.py
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import resource
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+
+from report import stamp, write_section
+
+from sequencing.approx import draw_samples, log_partition_is
+from sequencing.baselines import (
+    conditional_logit_scores,
+    nearest_neighbour_order,
+    nearest_neighbour_scores,
+    train_conditional_logit,
+)
+from sequencing.beam import beam_search, exact_best
+from sequencing.demonstrator import Demonstrator
+from sequencing.maxent import TrainConfig, log_likelihood, next_task_scores, train
+from sequencing.metrics import kendall_tau, next_task_hits
+from sequencing.model import Model
+from sequencing.softdp import compile_exact, log_partition
+from sequencing.synthetic import random_plate
+
+THREADS = 2
+HIDDEN = {
+    "travel": -6.0,
+    "tool_change": -2.0,
+    "kind_change": -0.5,
+    "approach_change": -1.0,
+    "height_change": -1.0,
+    "axis_sweep": 1.0,
+    "nbr_done_frac": 1.0,
+    "dist_to_done": -2.0,
+    "attr:diameter": 1.5,
+}
+GRID = {8: (2, 4), 10: (2, 5), 12: (3, 4), 14: (2, 7), 16: (4, 4), 50: (5, 10), 250: (10, 25)}
+
+
+def _gradient_run(n: int, queue: mp.Queue) -> None:
+    """In a fresh process: compile time, gradient time (best of 3) and peak-RSS growth."""
+    torch.set_num_threads(THREADS)
+    model = Model.linear(HIDDEN)
+    part = model.compile(random_plate(np.random.default_rng(n), *GRID[n], precedence_edges=0))
+    start = time.perf_counter()
+    ex = compile_exact(part)
+    compile_s = time.perf_counter() - start
+    log_partition(model.reward, ex).backward()  # warm-up
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    times = []
+    for _ in range(3):
+        model.reward.zero_grad()
+        start = time.perf_counter()
+        log_partition(model.reward, ex).backward()
+        times.append(time.perf_counter() - start)
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    queue.put((n, ex.lattice.size, compile_s, min(times), (peak - before) / 1024, peak / 1024))
+
+
+def exact_gradient() -> str:
+    ctx = mp.get_context("spawn")
+    rows = []
+    for n in (8, 10, 12, 14, 16):
+        queue = ctx.Queue()
+        proc = ctx.Process(target=_gradient_run, args=(n, queue))
+        proc.start()
+        rows.append(queue.get())
+        proc.join()
+    lines = [
+        "| N | feasible sets | lattice build (s) | log Z + gradient (s) | peak RSS growth (MB) "
+        "| peak RSS (MB) |",
+        "| --- | --- | --- | --- | --- | --- |",
+    ]
+    for n, size, comp, grad, growth, peak in rows:
+        lines.append(f"| {n} | {size} | {comp:.3f} | {grad:.3f} | {growth:.0f} | {peak:.0f} |")
+    return "\n".join(lines)
+
+
+def importance_error(repeats: int = 20, samples: int = 512) -> str:
+    """log Ẑ - log Z over repeated draws, proposal = step softmax of the same reward."""
+    model = Model.linear(HIDDEN)
+    rng = np.random.default_rng(1)
+    lines = [
+        f"| N | exact log Z | bias of log Ẑ | std of log Ẑ | IS time (s), {samples} samples |",
+        "| --- | --- | --- | --- | --- |",
+    ]
+    for n in (8, 10, 12, 14, 16):
+        part = model.compile(random_plate(rng, *GRID[n], precedence_edges=2))
+        with torch.no_grad():
+            exact = float(log_partition(model.reward, compile_exact(part)))
+            errors, start = [], time.perf_counter()
+            for _ in range(repeats):
+                draws = draw_samples(part, model.reward, samples, rng)
+                errors.append(float(log_partition_is(model.reward, draws)) - exact)
+            took = (time.perf_counter() - start) / repeats
+        lines.append(
+            f"| {n} | {exact:.2f} | {np.mean(errors):+.3f} | {np.std(errors):.3f} | {took:.3f} |"
+        )
+    return "\n".join(lines)
+
+
+def beam_timing() -> str:
+    model = Model.linear(HIDDEN)
+    lines = [
+        "| N | beam only (s) | beam + window refinement (s) | score gain of refinement |",
+        "| --- | --- | --- | --- |",
+    ]
+    for n in (12, 50, 250):
+        ts = random_plate(np.random.default_rng(n), *GRID[n], precedence_edges=n // 10)
+        beam_search(model, ts, width=32)  # warm-up
+        timings = {}
+        scores = {}
+        for window in (0, 8):
+            best = np.inf
+            for _ in range(3):
+                start = time.perf_counter()
+                result = beam_search(model, ts, width=32, window=window)
+                best = min(best, time.perf_counter() - start)
+            timings[window], scores[window] = best, result.orders[0].score
+        lines.append(
+            f"| {n} | {timings[0]:.3f} | {timings[8]:.3f} | {scores[8] - scores[0]:+.3f} |"
+        )
+    return "\n".join(lines)
+
+
+def beam_optimality(instances: int = 200) -> str:
+    model = Model.linear(HIDDEN)
+    lines = [
+        "| tool layout | refinement | exact optimum found | mean gap | worst gap |",
+        "| --- | --- | --- | --- | --- |",
+    ]
+    for layout in ("rows", "random"):
+        rng = np.random.default_rng(99)
+        cases = [
+            random_plate(rng, 3, 4, precedence_edges=int(rng.integers(0, 4)), tool_layout=layout)
+            for _ in range(instances)
+        ]
+        best = [exact_best(model, ts).score for ts in cases]
+        for window in (0, 8):
+            got = [beam_search(model, ts, width=32, window=window).orders[0].score for ts in cases]
+            gaps = np.array([(b - g) / abs(b) for b, g in zip(best, got, strict=True)])
+            found = np.mean(gaps <= 1e-9 / np.abs(best))
+            label = "window 8" if window else "none"
+            lines.append(
+                f"| {layout} | {label} | {100 * found:.1f} % | {100 * gaps.mean():.2f} % "
+                f"| {100 * gaps.max():.2f} % |"
+            )
+    return "\n".join(lines)
+
+
+def _accuracy_world(seed: int) -> dict[str, float]:
+    rng = np.random.default_rng(seed)
+    demonstrator = Demonstrator(HIDDEN)
+    shapes = [(3, 3), (2, 5), (3, 4), (2, 6), (3, 3), (2, 5), (3, 4), (2, 4)]
+    parts = [
+        random_plate(rng, r, c, f"t{i}", precedence_edges=int(rng.integers(0, 3)))
+        for i, (r, c) in enumerate(shapes)
+    ]
+    demos = {p.part_id: list(demonstrator.sample(p, 25, rng)) for p in parts}
+    start = time.perf_counter()
+    irl = train(parts, demos, TrainConfig(features=tuple(HIDDEN), l2=1e-4))
+    train_s = time.perf_counter() - start
+    bc = train_conditional_logit(parts, demos, tuple(HIDDEN))
+    truth = demonstrator.model()
+    held = [
+        random_plate(rng, r, c, f"h{i}", precedence_edges=int(rng.integers(0, 3)))
+        for i, (r, c) in enumerate([(3, 4), (2, 5), (3, 3), (2, 6), (3, 4), (2, 5)])
+    ]
+    scorers = {
+        "MaxEnt IRL": lambda p, o: next_task_scores(irl, p, o),
+        "hidden reward": lambda p, o: next_task_scores(truth, p, o),
+        "conditional logit (BC)": lambda p, o: conditional_logit_scores(bc, p, o),
+        "nearest neighbour": nearest_neighbour_scores,
+    }
+    orderers = {
+        "MaxEnt IRL": lambda p: beam_search(irl, p, width=32).orders[0].order,
+        "hidden reward": lambda p: beam_search(truth, p, width=32).orders[0].order,
+        "conditional logit (BC)": lambda p: beam_search(bc, p, width=1, window=0).orders[0].order,
+        "nearest neighbour": nearest_neighbour_order,
+    }
+    out: dict[str, float] = {"train_s": train_s}
+    held_demos = {p.part_id: demonstrator.sample(p, 30, rng) for p in held}
+    for name, score in scorers.items():
+        hits = [
+            next_task_hits(score(p, held_demos[p.part_id]), held_demos[p.part_id]) for p in held
+        ]
+        out[f"{name}/next"] = sum(h for h, _ in hits) / sum(c for _, c in hits)
+        taus = [kendall_tau(orderers[name](p), d) for p in held for d in held_demos[p.part_id]]
+        out[f"{name}/tau"] = float(np.mean(taus))
+    for name, model in (("MaxEnt IRL", irl), ("hidden reward", truth)):
+        out[f"{name}/ll"] = float(
+            np.mean([log_likelihood(model, p, held_demos[p.part_id]).mean() for p in held])
+        )
+    return out
+
+
+def held_out_accuracy(seeds: tuple[int, ...] = (11, 12, 13)) -> str:
+    runs = [_accuracy_world(s) for s in seeds]
+    names = ["MaxEnt IRL", "hidden reward", "conditional logit (BC)", "nearest neighbour"]
+
+    def cell(key: str, fmt: str = "{:.1f}", scale: float = 100.0) -> str:
+        values = np.array([r[key] for r in runs]) * scale
+        return f"{fmt.format(values.mean())} ± {fmt.format(values.std())}"
+
+    lines = [
+        "| predictor | next-task accuracy (%) | Kendall τ of its order vs demos (×100) "
+        "| log-likelihood per demo |",
+        "| --- | --- | --- | --- |",
+    ]
+    for name in names:
+        ll = cell(f"{name}/ll", "{:.2f}", 1.0) if f"{name}/ll" in runs[0] else "–"
+        lines.append(f"| {name} | {cell(name + '/next')} | {cell(name + '/tau')} | {ll} |")
+    train_s = np.mean([r["train_s"] for r in runs])
+    lines.append("")
+    lines.append(
+        f"Mean ± std over seeds {list(seeds)}; each: 8 training parts (9–12 tasks) × 25 exact "
+        f"MaxEnt demos, 6 held-out parts × 30 demos; MaxEnt training took {train_s:.1f} s."
+    )
+    return "\n".join(lines)
+
+
+def main() -> None:
+    torch.set_num_threads(THREADS)
+    command = ".venv/bin/python tests/bench/bench_sequencing.py"
+    sections = [
+        (
+            "Exact MaxEnt gradient (linear reward, 9 features, no precedence: the full 2^N "
+            "lattice)",
+            exact_gradient(),
+        ),
+        ("Importance-sampled log Z against the exact pass (20 draws each)", importance_error()),
+        ("Beam search, width 32 (best of 3, after a warm-up run)", beam_timing()),
+        ("Beam optimality at N = 12, 200 instances, width 32", beam_optimality()),
+        ("Held-out parts: MaxEnt IRL against the baselines", held_out_accuracy()),
+    ]
+    body = [f"## Sequencing\n\n{stamp(command)} Torch threads: {THREADS}."]
+    for title, table in sections:
+        body.append(f"### {title}\n\n{table}")
+        print(f"## {title}\n{table}\n", flush=True)
+    write_section("sequencing", "\n\n".join(body))
+
+
+if __name__ == "__main__":
+    main()
