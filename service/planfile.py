@@ -182,6 +182,10 @@ def plan_segments(record: PlanRecord, robot: Robot, cell: Cell, file: str) -> li
         problems.append(
             Issue(file, None, "cell", f"plan is for cell {record.cell!r}, not {cell.name!r}")
         )
+    if record.part != cell.part.id:
+        problems.append(
+            Issue(file, None, "part", f"plan is for part {record.part!r}, not {cell.part.id!r}")
+        )
     if record.joints != robot.joint_names:
         problems.append(
             Issue(file, None, "joints", f"expected the robot's joints {robot.joint_names}")

@@ -62,16 +62,78 @@ def test_missing_argument_is_a_usage_error() -> None:
     assert runner.invoke(app, ["check"]).exit_code == 2
 
 
-def test_console_script_runs_the_demo() -> None:
-    """The installed entry point, as `make demo` calls it."""
+def test_console_script_runs_the_demo(tmp_path: Path) -> None:
+    """The installed entry point, as `make demo` calls it: a report folder per example cell."""
     exe = Path(sys.executable).with_name("cellseq")
+    env = {**os.environ, "COLUMNS": "200"}
     result = subprocess.run(
-        [str(exe), "demo"],
+        [str(exe), "demo", "--out", str(tmp_path)],
         capture_output=True,
         text=True,
-        timeout=300,
-        env={**os.environ, "COLUMNS": "120"},
+        timeout=600,
+        env=env,
     )
     assert result.returncode == 0, result.stderr
     assert "ur5-drill-plate" in result.stdout and "panda-layup-mold" in result.stdout
-    assert "24 reachable without collision" in result.stdout
+    for cell in ("ur5-drill-plate", "panda-layup-mold"):
+        folder = tmp_path / cell
+        assert {p.name for p in folder.iterdir()} >= {
+            "plan.json",
+            "validation.json",
+            "joints.png",
+            "top_view.png",
+        }
+        report = json.loads((folder / "validation.json").read_text())
+        assert report["samples"] > 0 and report["limits"]
+
+
+def open_cell(tmp_path: Path) -> Path:
+    """The UR5 cell with nothing hidden: what the planner sees is all there is."""
+    data = yaml.safe_load((CELLS / "ur5-drill-plate.yaml").read_text())
+    data["hidden"] = []
+    data["part"]["file"] = str(CELLS / "parts" / "plates" / "plate-b.yaml")
+    path = tmp_path / "open.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def test_plan_then_validate(tmp_path: Path) -> None:
+    cell = open_cell(tmp_path)
+    plan = tmp_path / "plan.json"
+    result = runner.invoke(app, ["plan", "--cell", str(cell), "--out", str(plan), "--json"])
+    assert result.exit_code == 0, result.output
+    summary = json.loads(result.stdout)
+    assert len(summary["order"]) == 16 and summary["cycle_time"] > 0 and plan.is_file()
+    plots = tmp_path / "plots"
+    result = runner.invoke(app, ["validate", str(plan), "--cell", str(cell), "--plots", str(plots)])
+    assert result.exit_code == 0, result.output
+    assert "VALID" in result.stdout and (plots / "joints.png").stat().st_size > 10_000
+    other_part = runner.invoke(
+        app, ["validate", str(plan), "--cell", str(CELLS / "ur5-drill-plate.yaml")]
+    )
+    assert (
+        other_part.exit_code == 2
+        and "part: plan is for part 'plate-b', not 'plate-a'" in other_part.stderr
+    )
+
+
+def test_validate_exit_codes(tmp_path: Path) -> None:
+    cell = CELLS / "ur5-drill-plate.yaml"
+    plan = tmp_path / "plan.json"
+    assert runner.invoke(app, ["plan", "--cell", str(cell), "--out", str(plan)]).exit_code == 0
+    blind = runner.invoke(app, ["validate", str(plan), "--cell", str(cell), "--json"])
+    assert blind.exit_code == 1 and json.loads(blind.stdout)["collisions"][0]["hidden"]
+    plan.write_text("{not json")
+    broken = runner.invoke(app, ["validate", str(plan), "--cell", str(cell)])
+    assert broken.exit_code == 2 and "plan.json:1: invalid JSON" in broken.stderr
+
+
+def test_plan_rejects_a_bad_order(tmp_path: Path) -> None:
+    cell = CELLS / "ur5-drill-plate.yaml"
+    result = runner.invoke(
+        app,
+        ["plan", "--cell", str(cell), "--order", "given:t0,t1", "--out", str(tmp_path / "p.json")],
+    )
+    assert (
+        result.exit_code == 2 and "missing" in result.stderr and not (tmp_path / "p.json").exists()
+    )

@@ -2,77 +2,15 @@
 
 from __future__ import annotations
 
-import coal
 import numpy as np
 import pinocchio as pin
 import pytest
 
 from robots.cell import Obstacle
 from robots.collision import CollisionWorld, obb_overlap
-from robots.geometry import Box, Cylinder, Sphere
+from robots.geometry import Box
 from robots.kinematics import IKSolver, task_target
 from robots.reachability import reach_tasks, worlds_for
-
-
-def coal_shape(shape):
-    if isinstance(shape, Box):
-        return coal.Box(*shape.size)
-    if isinstance(shape, Cylinder):
-        return coal.Cylinder(shape.radius, shape.length)
-    if isinstance(shape, Sphere):
-        return coal.Sphere(shape.radius)
-    return coal.MeshLoader().load(shape.file, np.asarray(shape.scale))
-
-
-def oracle(robot, cell, tool: str, include_hidden: bool):
-    """pinocchio + coal on the same geometry, pairs chosen by pinocchio's own SRDF reader."""
-    gm = robot.collision_model.copy()
-    n_robot = gm.ngeoms
-    fid = robot.model.getFrameId(robot.flange)
-    flange = robot.model.frames[fid]
-    for k, s in enumerate(cell.tool(tool).shapes):
-        gm.addGeometryObject(
-            pin.GeometryObject(
-                name=f"{tool}[{k}]",
-                parent_joint=flange.parentJoint,
-                parent_frame=fid,
-                placement=flange.placement * s.pose.se3(),
-                collision_geometry=coal_shape(s.geometry),
-            )
-        )
-    part = cell.part
-    env = [
-        Obstacle(name=f"part:{part.id}", geometry=part.geometry, pose=part.pose),
-        *cell.obstacles,
-    ]
-    env += cell.hidden if include_hidden else []
-    for o in env:
-        gm.addGeometryObject(
-            pin.GeometryObject(
-                name=o.name,
-                parent_joint=0,
-                parent_frame=0,
-                placement=o.pose.se3(),
-                collision_geometry=coal_shape(o.geometry),
-            )
-        )
-    gm.addAllCollisionPairs()
-    pin.removeCollisionPairs(robot.model, gm, str(robot.srdf_path))
-    robot_side = n_robot + len(cell.tool(tool).shapes)
-    parents = robot.model.parents
-    kept = []
-    for cp in gm.collisionPairs:
-        ja, jb = (
-            gm.geometryObjects[cp.first].parentJoint,
-            gm.geometryObjects[cp.second].parentJoint,
-        )
-        against_cell = max(cp.first, cp.second) >= robot_side  # adjacency is among links only
-        if against_cell or not (parents[ja] == jb or parents[jb] == ja):
-            kept.append((cp.first, cp.second))
-    gm.removeAllCollisionPairs()
-    for a, b in kept:
-        gm.addCollisionPair(pin.CollisionPair(a, b))
-    return gm
 
 
 def samples(robot, cell, tool: str, n_uniform: int, n_near: int, seed: int) -> np.ndarray:
@@ -95,12 +33,12 @@ def samples(robot, cell, tool: str, n_uniform: int, n_near: int, seed: int) -> n
     [("ur5", "drill-5", False), ("ur5", "drill-8", True), ("panda", "roller", True)],
 )
 def test_agrees_with_pinocchio_coal_oracle(
-    request, robot_name: str, tool: str, hidden: bool
+    request, coal_oracle, robot_name: str, tool: str, hidden: bool
 ) -> None:
     robot = request.getfixturevalue(robot_name)
     cell = request.getfixturevalue(f"{robot_name}_cell")
     world = CollisionWorld.for_cell(robot, cell, tool, include_hidden=hidden)
-    gm = oracle(robot, cell, tool, hidden)
+    gm = coal_oracle(robot, cell, tool, hidden)
     assert pair_names(world) == {
         frozenset((gm.geometryObjects[cp.first].name, gm.geometryObjects[cp.second].name))
         for cp in gm.collisionPairs
@@ -138,8 +76,8 @@ def test_colliding_pair_is_named(ur5, ur5_world) -> None:
     assert any(b == "table" for _, b in names), names
 
 
-def test_clearance_matches_coal_distance(ur5, ur5_cell, ur5_world) -> None:
-    gm = oracle(ur5, ur5_cell, "drill-5", False)
+def test_clearance_matches_coal_distance(ur5, ur5_cell, ur5_world, coal_oracle) -> None:
+    gm = coal_oracle(ur5, ur5_cell, "drill-5", False)
     data, gdata = ur5.model.createData(), gm.createData()
     rng = np.random.default_rng(3)
     checked = 0

@@ -38,7 +38,7 @@ from sequencing.model import Model
 from sequencing.softdp import compile_exact, log_partition
 from sequencing.synthetic import random_plate
 
-THREADS = 2
+THREADS = 1
 HIDDEN = {
     "travel": -6.0,
     "tool_change": -2.0,
@@ -54,23 +54,26 @@ GRID = {8: (2, 4), 10: (2, 5), 12: (3, 4), 14: (2, 7), 16: (4, 4), 50: (5, 10), 
 
 
 def _gradient_run(n: int, queue: mp.Queue) -> None:
-    """In a fresh process: compile time, gradient time (best of 3) and peak-RSS growth."""
+    """In a fresh process: lattice build time, gradient time (best of 3), peak-RSS growth.
+
+    The growth is the peak resident set after the gradients minus the one before the lattice
+    was built, so it covers the lattice, its feature tensors and the autograd graph.
+    """
     torch.set_num_threads(THREADS)
     model = Model.linear(HIDDEN)
     part = model.compile(random_plate(np.random.default_rng(n), *GRID[n], precedence_edges=0))
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     start = time.perf_counter()
     ex = compile_exact(part)
     compile_s = time.perf_counter() - start
-    log_partition(model.reward, ex).backward()  # warm-up
-    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     times = []
-    for _ in range(3):
+    for _ in range(4):
         model.reward.zero_grad()
         start = time.perf_counter()
         log_partition(model.reward, ex).backward()
         times.append(time.perf_counter() - start)
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    queue.put((n, ex.lattice.size, compile_s, min(times), (peak - before) / 1024, peak / 1024))
+    queue.put((n, ex.lattice.size, compile_s, min(times[1:]), (peak - before) / 1024, peak / 1024))
 
 
 def exact_gradient() -> str:
@@ -83,8 +86,8 @@ def exact_gradient() -> str:
         rows.append(queue.get())
         proc.join()
     lines = [
-        "| N | feasible sets | lattice build (s) | log Z + gradient (s) | peak RSS growth (MB) "
-        "| peak RSS (MB) |",
+        "| N | feasible sets | lattice build (s) | log Z + gradient (s) | memory for the pass (MB) "
+        "| process peak RSS (MB) |",
         "| --- | --- | --- | --- | --- | --- |",
     ]
     for n, size, comp, grad, growth, peak in rows:
@@ -249,7 +252,12 @@ def main() -> None:
         ("Beam optimality at N = 12, 200 instances, width 32", beam_optimality()),
         ("Held-out parts: MaxEnt IRL against the baselines", held_out_accuracy()),
     ]
-    body = [f"## Sequencing\n\n{stamp(command)} Torch threads: {THREADS}."]
+    body = [
+        f"## Sequencing\n\n{stamp(command)} Torch threads: {THREADS} (per-layer tensors are "
+        "small; a second thread mostly adds barrier waits, which dominate when the machine is "
+        "shared). Design budgets: exact gradient N = 12 ≤ 0.2 s, N = 16 ≤ 5 s; beam "
+        "N = 250, width 32 ≤ 1 s; gap to the exact optimum at N = 12 ≤ 1 %."
+    ]
     for title, table in sections:
         body.append(f"### {title}\n\n{table}")
         print(f"## {title}\n{table}\n", flush=True)

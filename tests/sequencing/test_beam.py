@@ -3,14 +3,16 @@
 from __future__ import annotations
 
 import dataclasses
+import itertools
 
 import numpy as np
 import pytest
 import torch
 from conftest import HIDDEN, feasible_orders, order_totals
 
-from sequencing.beam import beam_search, exact_best
+from sequencing.beam import _FutureBound, beam_search, exact_best
 from sequencing.model import Model
+from sequencing.rollout import order_features
 from sequencing.synthetic import random_plate
 from sequencing.tasks import check_order
 
@@ -90,3 +92,32 @@ def test_refinement_never_lowers_the_score(model, rng):
         refined = beam_search(model, ts, width=4).orders[0]
         check_order(ts, refined.order)
         assert refined.score >= plain.score - 1e-9
+
+
+@pytest.mark.parametrize(
+    "weights",
+    [
+        {"travel": -6.0, "tool_change": -2.0, "kind_change": -0.5, "axis_sweep": 1.0},
+        {"travel": -3.0, "approach_change": -1.0, "attr:diameter": 1.5},
+        {"height_change": 2.0, "attr:diameter": -1.0, "attr:curvature": 0.5},
+    ],
+)
+def test_ranking_bound_is_optimistic_for_pair_and_attr_rewards(weights, rng):
+    """The look-ahead never underestimates the best completion (set terms it covers)."""
+    model = Model.linear(weights)
+    for _ in range(6):
+        ts = random_plate(rng, 2, 3, tool_layout="random")
+        part = model.compile(ts)
+        bound = _FutureBound.of(ts, part, model.reward)
+        perm = rng.permutation(6)
+        depth = int(rng.integers(0, 4))
+        todo = np.ones(6, dtype=bool)
+        todo[perm[:depth]] = False
+        ahead = bound.children(todo[None])[0]
+        for a in np.flatnonzero(todo):
+            rest = [x for x in np.flatnonzero(todo) if x != a]
+            orders = np.array([[*perm[:depth], a, *p] for p in itertools.permutations(rest)])
+            with torch.no_grad():
+                pair, set_ = order_features(part, orders)
+                steps = model.reward(torch.from_numpy(pair), torch.from_numpy(set_)).numpy()
+            assert ahead[a] >= steps[:, depth + 1 :].sum(axis=1).max() - 1e-9

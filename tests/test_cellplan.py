@@ -1,0 +1,180 @@
+"""The cell plan end to end: planned on a world, validated on the ground truth."""
+
+from __future__ import annotations
+
+import itertools
+import json
+
+import numpy as np
+import pytest
+
+from robots.motion import densify
+from robots.reachability import worlds_for
+from robots.sim import Segment, validate_plan
+from robots.timing import Trajectory
+from service.cellplan import plan_cell
+from service.ordering import OrderError, resolve_order
+from service.planfile import PlanFileError, plan_segments, read_plan, write_plan
+
+
+@pytest.fixture(scope="module")
+def order(ur5_cell) -> list[str]:
+    return resolve_order("nearest", ur5_cell.part)
+
+
+@pytest.fixture(scope="module")
+def truth_plan(ur5, ur5_cell, order):
+    """Planned with the hidden obstacles known: what a fully observed cell gives."""
+    return plan_cell(ur5, ur5_cell, order, worlds=worlds_for(ur5, ur5_cell, include_hidden=True))
+
+
+@pytest.fixture(scope="module")
+def cad_plan(ur5, ur5_cell, order):
+    """Planned on the CAD model only: blind to the cable across the cell."""
+    return plan_cell(ur5, ur5_cell, order)
+
+
+def segments(plan) -> list[Segment]:
+    return [s.segment for s in plan.segments]
+
+
+def test_plan_visits_every_task_once_in_order(truth_plan, order) -> None:
+    approaches = [s.segment.end for s in truth_plan.segments if s.segment.kind == "approach"]
+    assert approaches == order
+    kinds = [s.segment.kind for s in truth_plan.segments]
+    assert kinds[0] == "transit" and kinds[-1] == "transit" and kinds.count("tool_change") >= 1
+    assert truth_plan.cycle_time == pytest.approx(
+        sum(s.segment.trajectory.duration for s in truth_plan.segments)
+    )
+
+
+def test_fully_observed_plan_validates(ur5, ur5_cell, truth_plan) -> None:
+    report = validate_plan(ur5, ur5_cell, segments(truth_plan))
+    assert report.valid, report.to_json()
+    assert report.step == 0.001 and report.samples > truth_plan.cycle_time / 0.001
+    assert report.min_clearance > 0 and not report.missing_tasks
+    assert all(c.worst_ratio <= 1.01 for c in report.limits)
+
+
+def test_planned_trajectories_pass_an_independent_dense_check(
+    ur5, ur5_cell, truth_plan, coal_oracle, coal_free
+) -> None:
+    oracles = {}
+    for planned in truth_plan.segments:
+        seg = planned.segment
+        gm = oracles.setdefault(seg.tool, coal_oracle(ur5, ur5_cell, seg.tool, True))
+        assert coal_free(ur5, gm, densify(seg.trajectory.q, 0.005)).all(), (
+            f"{seg.kind} {seg.start}->{seg.end}"
+        )
+
+
+def test_a_plan_through_a_hidden_obstacle_fails_and_names_it(ur5, ur5_cell, cad_plan) -> None:
+    report = validate_plan(ur5, ur5_cell, segments(cad_plan))
+    assert not report.valid
+    assert report.collisions and all(c.hidden for c in report.collisions)
+    assert {c.b for c in report.collisions} <= {o.name for o in ur5_cell.hidden}
+    first = report.collisions[0]
+    assert 0 <= first.t_start <= first.t_end <= report.cycle_time
+
+
+def test_precedence_and_completeness_are_checked(ur5, ur5_cell, truth_plan) -> None:
+    segs = segments(truth_plan)
+    first_task = next(k for k, s in enumerate(segs) if s.kind == "approach")
+    dropped = segs[:first_task] + segs[first_task + 2 :]  # the first task's approach and retreat
+    report = validate_plan(ur5, ur5_cell, dropped)
+    missing = segs[first_task].end
+    assert report.missing_tasks == [missing] and not report.valid
+    followers = [t.id for t in ur5_cell.part.tasks if missing in t.after]
+    assert report.precedence_violations == [f"{t} done before {missing}" for t in followers]
+
+
+def test_limit_violation_is_reported_with_its_ratio(ur5, ur5_cell, truth_plan) -> None:
+    segs = segments(truth_plan)
+    k = next(i for i, s in enumerate(segs) if s.kind == "transit" and s.trajectory.duration > 0.5)
+    tr = segs[k].trajectory
+    fast = Trajectory(tr.t / 2, tr.q, tr.qd * 2, tr.qdd * 4)  # the same path twice as fast
+    segs[k] = Segment(segs[k].kind, segs[k].start, segs[k].end, segs[k].tool, fast)
+    report = validate_plan(ur5, ur5_cell, segs)
+    velocity = next(c for c in report.limits if c.quantity == "velocity")
+    assert not report.valid and velocity.worst_ratio > 1.5
+
+
+def test_plan_file_round_trip(tmp_path, ur5, ur5_cell, truth_plan) -> None:
+    path = tmp_path / "plan.json"
+    write_plan(truth_plan, path)
+    record = read_plan(path)
+    assert record.order == truth_plan.order and record.schema_ == "cellseq.plan/v1"
+    back = plan_segments(record, ur5, ur5_cell, path.name)
+    report = validate_plan(ur5, ur5_cell, back)
+    assert report.valid and report.cycle_time == pytest.approx(truth_plan.cycle_time, abs=1e-5)
+
+
+@pytest.fixture()
+def plan_json(tmp_path, truth_plan):
+    path = tmp_path / "plan.json"
+    write_plan(truth_plan, path)
+    return path, json.loads(path.read_text())
+
+
+def edited(path, data) -> str:
+    path.write_text(json.dumps(data))
+    with pytest.raises(PlanFileError) as e:
+        read_plan(path)
+    return str(e.value)
+
+
+def test_corrupt_plan_files_get_clear_errors(plan_json) -> None:
+    path, data = plan_json
+    path.write_text(path.read_text()[:5000])
+    with pytest.raises(PlanFileError, match=r"plan.json:1: invalid JSON"):
+        read_plan(path)
+    assert "schema: Input should be 'cellseq.plan/v1'" in edited(
+        path, {**data, "schema": "cellseq.plan/v0"}
+    )
+    bad = json.loads(json.dumps(data))
+    del bad["segments"][2]["qd"]
+    assert "segments[2].qd: Field required" in edited(path, bad)
+    bad = json.loads(json.dumps(data))
+    bad["segments"][1]["q"][3] = bad["segments"][1]["q"][3][:-1]
+    assert "segments[1].q[3]: expected 6 numbers (one per joint), got 5" in edited(path, bad)
+    bad = json.loads(json.dumps(data))
+    bad["segments"][0]["t"][2] = bad["segments"][0]["t"][1]
+    assert "segments[0]: t must increase strictly" in edited(path, bad)
+    bad = json.loads(json.dumps(data))
+    bad["segments"][0]["q"][1][0] = "NaN"
+    assert "segments[0].q[1][0]: Input should be a finite number" in edited(path, bad)
+
+
+def test_plan_for_another_cell_is_refused(plan_json, ur5, ur5_cell, panda, panda_cell) -> None:
+    path, _ = plan_json
+    with pytest.raises(PlanFileError) as e:
+        plan_segments(read_plan(path), panda, panda_cell, path.name)
+    assert "plan.json: cell: plan is for cell 'ur5-drill-plate', not 'panda-layup-mold'" in str(
+        e.value
+    )
+
+
+def test_hand_edited_jump_is_caught_by_validation(plan_json, ur5, ur5_cell) -> None:
+    path, data = plan_json
+    data["segments"][3]["q"][10][0] += 0.5  # a hand edit: one sample half a radian off
+    path.write_text(json.dumps(data))
+    report = validate_plan(ur5, ur5_cell, plan_segments(read_plan(path), ur5, ur5_cell, path.name))
+    assert not report.valid
+
+
+def test_given_order_must_be_complete_and_respect_precedence(ur5_cell) -> None:
+    ids = [t.id for t in ur5_cell.part.tasks]
+    with pytest.raises(OrderError, match=r"missing \['t0'\]"):
+        resolve_order("given:" + ",".join(ids[1:]), ur5_cell.part)
+    bolt = next(t for t in ur5_cell.part.tasks if t.after)
+    early = [bolt.id] + [i for i in ids if i != bolt.id]
+    with pytest.raises(OrderError, match=f"{bolt.id} comes before"):
+        resolve_order("given:" + ",".join(early), ur5_cell.part)
+    with pytest.raises(OrderError, match=r"expected 'nearest' or 'given:ID,ID,\.\.\.'"):
+        resolve_order("shortest", ur5_cell.part)
+
+
+def test_timed_trajectories_are_continuous(truth_plan) -> None:
+    segs = segments(truth_plan)
+    for a, b in itertools.pairwise(segs):
+        assert np.allclose(a.trajectory.q[-1], b.trajectory.q[0], atol=1e-9)

@@ -1,0 +1,74 @@
+"""TOPPRA timing: limits held when sampled at 1 kHz, robust to awkward waypoints."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from robots.timing import time_parameterize
+
+
+def awkward_path(robot, rng: np.random.Generator) -> np.ndarray:
+    """A random walk with a duplicated waypoint and a nearly collinear one."""
+    walk = robot.home + np.cumsum(rng.normal(0, 0.35, size=(5, robot.nq)), axis=0)
+    walk = np.clip(walk, robot.lower + 0.1, robot.upper - 0.1)
+    collinear = (walk[1] + walk[2]) / 2 + 1e-7
+    return np.vstack([walk[:2], walk[1], collinear, walk[2:]])
+
+
+def ratios(robot, traj) -> dict[str, float]:
+    data = robot.model.createData()
+    tau = np.array(
+        [
+            pin.rnea(robot.model, data, q, v, a)
+            for q, v, a in zip(traj.q, traj.qd, traj.qdd, strict=True)
+        ]
+    )
+    return {
+        "velocity": float(np.max(np.abs(traj.qd) / robot.velocity_limits)),
+        "acceleration": float(np.max(np.abs(traj.qdd) / robot.acceleration_limits)),
+        "torque": float(np.max(np.abs(tau) / robot.effort_limits)),
+    }
+
+
+@pytest.mark.parametrize("robot_name", ["ur5", "panda"])
+def test_limits_hold_within_one_percent_at_1khz(request, robot_name: str) -> None:
+    robot = request.getfixturevalue(robot_name)
+    rng = np.random.default_rng(11)
+    worst = {"velocity": 0.0, "acceleration": 0.0, "torque": 0.0}
+    for _ in range(12):
+        traj = time_parameterize(robot, awkward_path(robot, rng), dt=0.001)
+        assert np.all(np.diff(traj.t) <= 0.001 + 1e-12)
+        for name, value in ratios(robot, traj).items():
+            worst[name] = max(worst[name], value)
+    assert all(v <= 1.01 for v in worst.values()), worst
+    assert worst["velocity"] > 0.9 or worst["acceleration"] > 0.9, "some limit should be active"
+
+
+def test_torque_limits_bind_when_efforts_are_low(ur5) -> None:
+    weak = replace(ur5, effort_limits=ur5.effort_limits * 0.3)
+    path = np.array([ur5.home, ur5.home + np.array([0.0, 1.0, -1.2, 0.4, 0.0, 0.0])])
+    free = time_parameterize(weak, path, dt=0.001, torque=False)
+    bound = time_parameterize(weak, path, dt=0.001, torque=True)
+    assert ratios(weak, free)["torque"] > 1.02, (
+        "the unconstrained trajectory must exceed the weak efforts"
+    )
+    assert ratios(weak, bound)["torque"] <= 1.01
+    assert bound.duration > free.duration
+
+
+def test_trajectory_passes_through_the_waypoints_at_rest_at_both_ends(ur5) -> None:
+    path = awkward_path(ur5, np.random.default_rng(3))
+    traj = time_parameterize(ur5, path, dt=0.001)
+    assert np.allclose(traj.q[0], path[0]) and np.allclose(traj.q[-1], path[-1])
+    assert np.allclose(traj.qd[0], 0, atol=1e-9) and np.allclose(traj.qd[-1], 0, atol=1e-9)
+    for waypoint in path:
+        assert np.min(np.max(np.abs(traj.q - waypoint), axis=1)) < 0.01
+
+
+def test_a_single_distinct_waypoint_is_a_still_trajectory(ur5) -> None:
+    traj = time_parameterize(ur5, np.array([ur5.home, ur5.home, ur5.home + 1e-9]))
+    assert traj.duration == 0.0 and np.allclose(traj.q, ur5.home)
