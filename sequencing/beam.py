@@ -54,7 +54,7 @@ def _state_keys(done: np.ndarray, codes: np.ndarray) -> np.ndarray:
     return np.bitwise_xor.reduce(np.where(done, codes, np.uint64(0)), axis=1)
 
 
-LOOKAHEAD = 8
+LOOKAHEAD = 4
 WINDOW = 8
 MAX_PASSES = 4
 LABEL_FEATURES = {"tool_change": "tools", "kind_change": "kinds"}
@@ -86,10 +86,9 @@ class _EntryBound:
 
     def per_task(self, todo: np.ndarray) -> np.ndarray:
         """(B, N) best value into each remaining task from a remaining one (0 elsewhere)."""
-        free = todo[:, self.preds]  # (B, N, K)
-        first = np.argmax(free, axis=2)
-        best = self.values[np.arange(self.values.shape[0])[None, :], first]
-        best = np.where(free.any(axis=2), best, self.values[None, :, -1])
+        free = todo[:, self.preds]  # (B, N, K); values are sorted, so the max is the first free
+        best = np.where(free, self.values[None], -np.inf).max(axis=2)
+        best = np.where(np.isneginf(best), self.values[None, :, -1], best)
         return np.where(todo & np.isfinite(best), best, 0.0)
 
 

@@ -23,10 +23,6 @@ class Rollout:
     orders: np.ndarray  # (M, t) tasks so far
     score: np.ndarray  # (M,) accumulated total (reward or log-probability)
 
-    @property
-    def size(self) -> int:
-        return len(self.last)
-
 
 def start(part: PartFeatures, m: int = 1) -> Rollout:
     return Rollout(
