@@ -28,14 +28,14 @@ from sequencing.softdp import best_order, compile_exact, path_value
 from sequencing.tasks import TaskSet
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class ScoredOrder:
     order: np.ndarray  # task indices
     ids: tuple[str, ...]
     score: float  # total reward
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class BeamResult:
     orders: list[ScoredOrder]  # best first
     unreachable: tuple[str, ...]  # ids the reachability mask excludes

@@ -67,9 +67,12 @@ def topological_order(precedence: np.ndarray) -> np.ndarray | None:
     return np.concatenate(order) if order else np.zeros(0, dtype=np.int64)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class TaskSet:
-    """One part's tasks. Arrays are copied, typed and made read-only on construction."""
+    """One part's tasks. Arrays are copied, typed and made read-only on construction.
+
+    Compared by identity (eq=False): element-wise array equality has no single truth value.
+    """
 
     part_id: str
     ids: tuple[str, ...]
