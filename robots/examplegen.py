@@ -392,8 +392,8 @@ def panda_cell() -> dict:
         "hidden": [
             {
                 "name": "vacuum-hose",
-                "geometry": {"type": "cylinder", "radius": 0.02, "length": 0.5},
-                "pose": {"xyz": [MOLD_X + 0.17, 0.26, 1.0]},
+                "geometry": {"type": "cylinder", "radius": 0.02, "length": 0.45},
+                "pose": {"xyz": [MOLD_X, 0.34, 1.3]},
             },
             _box("ply-stack", (0.12, 0.10, 0.05), (0.25, -0.33, 0.775)),
         ],

@@ -61,9 +61,9 @@ obstacles:
     xyz: [0.72, 0.0, 0.8]
 hidden:
 - name: vacuum-hose
-  geometry: {type: cylinder, radius: 0.02, length: 0.5}
+  geometry: {type: cylinder, radius: 0.02, length: 0.45}
   pose:
-    xyz: [0.62, 0.26, 1.0]
+    xyz: [0.45, 0.34, 1.3]
 - name: ply-stack
   geometry:
     type: box
