@@ -27,6 +27,11 @@ from sequencing.rollout import advance, start, step_rewards
 from sequencing.softdp import best_order, compile_exact, path_value
 from sequencing.tasks import TaskSet
 
+LOOKAHEAD = 4  # best predecessors searched per task by the ranking bound
+WINDOW = 8  # tasks per window of the DP refinement
+MAX_PASSES = 4  # refinement passes at most
+LABEL_FEATURES = {"tool_change": "tools", "kind_change": "kinds"}
+
 
 @dataclass(frozen=True, eq=False)
 class ScoredOrder:
@@ -52,12 +57,6 @@ def _excluded(taskset: TaskSet, active: np.ndarray) -> tuple[tuple[str, ...], tu
 def _state_keys(done: np.ndarray, codes: np.ndarray) -> np.ndarray:
     """A 64-bit hash of each done set (Zobrist: xor of per-task random codes)."""
     return np.bitwise_xor.reduce(np.where(done, codes, np.uint64(0)), axis=1)
-
-
-LOOKAHEAD = 4
-WINDOW = 8
-MAX_PASSES = 4
-LABEL_FEATURES = {"tool_change": "tools", "kind_change": "kinds"}
 
 
 @dataclass(frozen=True)
@@ -112,10 +111,10 @@ def _pair_bound(into: _EntryBound, out_of: _EntryBound, todo: np.ndarray) -> np.
 
 @dataclass(frozen=True)
 class _FutureBound:
-    """An optimistic bound on the pair reward still to come, for a linear reward.
+    """An optimistic bound on the reward still to come, for a linear reward.
 
-    Pair terms: the smaller of two bounds, the entry bound on the whole pair reward, and the
-    entry bound on the pair reward without label-change features (tool_change, kind_change,
+    Pair terms: the smaller of two bounds, the entry/exit bound on the whole pair reward, and
+    the entry/exit bound on the pair reward without label-change features (tool_change, kind_change,
     when their weight is negative) plus a group bound for those: with D labels among the
     remaining tasks, at least D - 1 changes are still to come after the next task, whichever
     it is. Set terms: attr features by the rearrangement inequality; the other set features
