@@ -161,8 +161,40 @@ def train(
     reward = make_reward(
         config.reward, len(spec.pair_names), len(spec.set_names), config.hidden, config.seed
     )
+    history = _fit(reward, parts, config, rng)
+    with torch.no_grad():
+        train_ll, n_train = _mean_ll(reward, parts, "train")
+        val_ll, n_val = _mean_ll(reward, parts, "val")
+    model = Model(spec=spec, reward=reward, exact_limit=config.limit, is_samples=config.is_samples)
+    n_approx = sum(p.exact is None for p in parts)
+    model.training = {
+        "reward": config.reward,
+        "l2": config.l2,
+        "rounds": len(history),
+        "train_log_likelihood_per_demo": float(train_ll),
+        "validation_log_likelihood_per_demo": float(val_ll) if n_val else None,
+        "estimator": {"exact_parts": len(parts) - n_approx, "importance_sampled_parts": n_approx},
+        "history": history,
+    }
+    model.data = {
+        "train_demos": n_train,
+        "validation_demos": n_val,
+        "parts": [_part_summary(p) for p in parts],
+    }
+    return model
+
+
+def _fit(
+    reward: Reward, parts: list[_Part], config: TrainConfig, rng: np.random.Generator
+) -> list[dict[str, float | None]]:
+    """Rounds of L-BFGS with early stopping on the held-out demos; leaves the best parameters.
+
+    Importance samples are re-drawn from the current reward at the start of each round, and
+    the optimiser restarted, since the objective changes with them.
+    """
     approximate = [p for p in parts if p.exact is None]
-    best_state, best_val, stale, history = copy.deepcopy(reward.state_dict()), -np.inf, 0, []
+    best_state, best_val, stale = copy.deepcopy(reward.state_dict()), -np.inf, 0
+    history: list[dict[str, float | None]] = []
     optimiser = None
     for _ in range(config.max_rounds):
         for part in approximate:
@@ -192,38 +224,18 @@ def train(
             break
     if best_val > -np.inf:
         reward.load_state_dict(best_state)
-    with torch.no_grad():
-        train_ll, n_train = _mean_ll(reward, parts, "train")
-        val_ll, n_val = _mean_ll(reward, parts, "val")
-    model = Model(spec=spec, reward=reward, exact_limit=config.limit, is_samples=config.is_samples)
-    model.training = {
-        "reward": config.reward,
-        "l2": config.l2,
-        "rounds": len(history),
-        "train_log_likelihood_per_demo": float(train_ll),
-        "validation_log_likelihood_per_demo": float(val_ll) if n_val else None,
-        "estimator": {
-            "exact_parts": len(parts) - len(approximate),
-            "importance_sampled_parts": len(approximate),
-        },
-        "history": history,
+    return history
+
+
+def _part_summary(part: _Part) -> dict[str, object]:
+    return {
+        "part_id": part.taskset.part_id,
+        "tasks": part.taskset.n,
+        "schedulable": part.features.n_active,
+        "train_demos": 0 if part.train is None else int(part.train[0].shape[0]),
+        "validation_demos": 0 if part.val is None else int(part.val[0].shape[0]),
+        "estimator": "exact" if part.exact is not None else "importance_sampling",
     }
-    model.data = {
-        "train_demos": n_train,
-        "validation_demos": n_val,
-        "parts": [
-            {
-                "part_id": p.taskset.part_id,
-                "tasks": p.taskset.n,
-                "schedulable": p.features.n_active,
-                "train_demos": 0 if p.train is None else int(p.train[0].shape[0]),
-                "validation_demos": 0 if p.val is None else int(p.val[0].shape[0]),
-                "estimator": "exact" if p.exact is not None else "importance_sampling",
-            }
-            for p in parts
-        ],
-    }
-    return model
 
 
 def log_likelihood(
