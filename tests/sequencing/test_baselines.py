@@ -5,7 +5,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-from conftest import HIDDEN
+from seqtest import HIDDEN
 
 from sequencing.baselines import (
     conditional_logit_scores,

@@ -8,7 +8,7 @@ import itertools
 import numpy as np
 import pytest
 import torch
-from conftest import HIDDEN, feasible_orders, order_totals
+from seqtest import HIDDEN, feasible_orders, order_totals
 
 from sequencing.beam import _FutureBound, beam_search, exact_best
 from sequencing.model import Model

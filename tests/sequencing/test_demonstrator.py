@@ -6,7 +6,7 @@ import json
 from datetime import datetime
 
 import pytest
-from conftest import HIDDEN
+from seqtest import HIDDEN
 
 from sequencing.demonstrator import Demonstrator, write_demos
 from sequencing.maxent import log_likelihood

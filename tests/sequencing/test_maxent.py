@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from conftest import HIDDEN
+from seqtest import HIDDEN
 
 from sequencing.approx import draw_samples, log_partition_is
 from sequencing.baselines import (

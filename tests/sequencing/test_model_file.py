@@ -8,7 +8,7 @@ import re
 import numpy as np
 import pytest
 import torch
-from conftest import HIDDEN, order_totals
+from seqtest import HIDDEN, order_totals
 
 from sequencing.demonstrator import Demonstrator
 from sequencing.maxent import TrainConfig, train

@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 import torch
-from conftest import HIDDEN, feasible_orders, order_totals
+from seqtest import HIDDEN, feasible_orders, order_totals
 
 from sequencing.features import FeatureSpec, compile_part
 from sequencing.rewards import DTYPE, LinearReward, MLPReward

@@ -1,0 +1,48 @@
+"""Helpers shared by the sequencing tests: hidden weights and brute-force enumeration.
+
+Named seqtest (not conftest) so that it cannot be confused with tests/conftest.py.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import torch
+
+from sequencing.features import PartFeatures
+from sequencing.rewards import Reward
+from sequencing.rollout import order_features
+from sequencing.tasks import TaskSet, schedulable
+
+HIDDEN = {
+    "travel": -6.0,
+    "tool_change": -2.0,
+    "kind_change": -0.5,
+    "approach_change": -1.0,
+    "height_change": -1.0,
+    "axis_sweep": 1.0,
+    "nbr_done_frac": 1.0,
+    "dist_to_done": -2.0,
+    "attr:diameter": 1.5,
+}
+
+
+def feasible_orders(taskset: TaskSet) -> np.ndarray:
+    """Every order of the schedulable tasks that honours precedence (brute force)."""
+    active = np.flatnonzero(schedulable(taskset))
+    before, after = np.nonzero(taskset.precedence)
+    keep = []
+    for perm in itertools.permutations(active.tolist()):
+        pos = np.full(taskset.n, -1)
+        pos[list(perm)] = np.arange(len(perm))
+        ok = (pos[before] < 0) | (pos[after] < 0) | (pos[before] < pos[after])
+        if ok.all():
+            keep.append(perm)
+    return np.array(keep, dtype=np.int64)
+
+
+def order_totals(part: PartFeatures, reward: Reward, orders: np.ndarray) -> torch.Tensor:
+    """Total reward of each order, differentiable in the reward's parameters."""
+    pair, set_ = order_features(part, orders)
+    return reward(torch.from_numpy(pair), torch.from_numpy(set_)).sum(dim=-1)
