@@ -27,10 +27,9 @@ from sequencing.rollout import advance, start, step_rewards
 from sequencing.softdp import best_order, compile_exact, path_value
 from sequencing.tasks import TaskSet
 
-LOOKAHEAD = 4  # best predecessors searched per task by the ranking bound
+LOOKAHEAD = 4  # best neighbours searched per task by the ranking bound
 WINDOW = 8  # tasks per window of the DP refinement
 MAX_PASSES = 4  # refinement passes at most
-LABEL_FEATURES = {"tool_change": "tools", "kind_change": "kinds"}
 
 
 @dataclass(frozen=True, eq=False)
@@ -60,100 +59,81 @@ def _state_keys(done: np.ndarray, codes: np.ndarray) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class _EntryBound:
-    """Each remaining task x is entered once, from a remaining task: at most max_y r(y, x).
+class _Neighbours:
+    """Each task's `LOOKAHEAD` best neighbours under the symmetrised pair reward max(r, rᵀ).
 
-    Each task's `LOOKAHEAD` best predecessors are searched; when none of them remains, the
-    last of them still bounds the rest.
+    Among the neighbours still to do, the last listed one bounds every unlisted one, so the
+    bound stays valid when all listed neighbours are done.
     """
 
-    preds: np.ndarray  # (N, K) each task's best predecessors, best first
-    values: np.ndarray  # (N, K) their pair rewards into the task
+    partners: np.ndarray  # (N, K) task indices, best first
+    values: np.ndarray  # (N, K) their symmetrised pair rewards
 
     @classmethod
-    def of(cls, pair_reward: np.ndarray) -> _EntryBound:
-        pair = pair_reward.copy()
-        np.fill_diagonal(pair, -np.inf)
-        k = max(1, min(LOOKAHEAD, len(pair) - 1))
-        preds = np.argsort(-pair, axis=0, kind="stable")[:k].T
-        return cls(preds, np.take_along_axis(pair.T, preds, axis=1))
+    def of(cls, pair_reward: np.ndarray) -> _Neighbours:
+        table = np.maximum(pair_reward, pair_reward.T)
+        np.fill_diagonal(table, -np.inf)
+        k = max(1, min(LOOKAHEAD, len(table) - 1))
+        partners = np.argsort(-table, axis=1, kind="stable")[:, :k]
+        return cls(partners, np.take_along_axis(table, partners, axis=1))
 
-    @classmethod
-    def pair_of(cls, pair_reward: np.ndarray) -> tuple[_EntryBound, _EntryBound]:
-        """Bounds into each task and (on the transpose) out of each task."""
-        return cls.of(pair_reward), cls.of(pair_reward.T)
+    def best_two(self, todo: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(B, N) best and second-best neighbour values among the tasks to do."""
+        first = np.full(todo.shape, -np.inf)
+        second = np.full(todo.shape, -np.inf)
+        for k in range(self.partners.shape[1]):  # K ≤ LOOKAHEAD passes over (B, N)
+            value = np.where(todo[:, self.partners[:, k]], self.values[None, :, k], -np.inf)
+            second = np.maximum(second, np.minimum(first, value))
+            first = np.maximum(first, value)
+        fallback = self.values[None, :, -1]
+        first = np.where(np.isneginf(first), fallback, first)
+        second = np.where(np.isneginf(second), fallback, second)
+        return np.where(todo, first, 0.0), np.where(todo, second, 0.0)
 
-    def per_task(self, todo: np.ndarray) -> np.ndarray:
-        """(B, N) best value into each remaining task from a remaining one (0 elsewhere)."""
-        free = todo[:, self.preds]  # (B, N, K); values are sorted, so the max is the first free
-        best = np.where(free, self.values[None], -np.inf).max(axis=2)
-        best = np.where(np.isneginf(best), self.values[None, :, -1], best)
-        return np.where(todo & np.isfinite(best), best, 0.0)
 
-
-def _pair_bound(into: _EntryBound, out_of: _EntryBound, todo: np.ndarray) -> np.ndarray:
-    """(B, N) bound on the pair reward after the child that does a: min of entry and exit.
-
-    Entering: every remaining task but a is entered once, from a remaining task. Leaving: a
-    and every remaining task but the final one are left once, so all exits but the smallest
-    (over tasks other than a).
-    """
-    entry = into.per_task(todo)
-    exits = np.where(todo, out_of.per_task(todo), np.inf)
-    low = np.sort(exits, axis=1)[:, :2]
-    smallest_other = np.where(exits == low[:, :1], low[:, 1:2], low[:, :1])
-    finite = np.where(np.isfinite(exits), exits, 0.0)
-    leave = finite.sum(axis=1, keepdims=True) - np.where(
-        np.isfinite(smallest_other), smallest_other, 0.0
-    )
-    return np.minimum(entry.sum(axis=1, keepdims=True) - entry, leave)
+def _smallest_other(values: np.ndarray, todo: np.ndarray) -> np.ndarray:
+    """(B, N): for each a, the smallest value over the other tasks to do (N ≥ 2; 0 if none)."""
+    masked = np.where(todo, values, np.inf)
+    low = np.sort(np.partition(masked, 1, axis=1)[:, :2], axis=1)
+    other = np.where(masked == low[:, :1], low[:, 1:2], low[:, :1])
+    return np.where(np.isfinite(other), other, 0.0)
 
 
 @dataclass(frozen=True)
 class _FutureBound:
-    """An optimistic bound on the reward still to come, for a linear reward.
+    """An optimistic bound on the reward of the rest of the order, for a linear reward.
 
-    Pair terms: the smaller of two bounds, the entry/exit bound on the whole pair reward, and
-    the entry/exit bound on the pair reward without label-change features (tool_change, kind_change,
-    when their weight is negative) plus a group bound for those: with D labels among the
-    remaining tasks, at least D - 1 changes are still to come after the next task, whichever
-    it is. Set terms: attr features by the rearrangement inequality; the other set features
-    have bounds that are the same for every state of a depth, so they do not change the
-    ranking and are left out.
+    Pair terms: after the child that does a, the path from a visits each remaining task once,
+    the interior ones with two distinct path neighbours and the final one with one. Its pair
+    reward is half the sum over tasks of their incident edges, so on the symmetrised reward
+    it is at most (T - b2(a) - min over x ≠ a of b2(x)) / 2, where b1 ≥ b2 are each task's
+    two best neighbour values among the tasks to do and T sums b1 + b2 over them. This sees
+    that the tasks at the ends of a row make good endpoints and that a lone task of another
+    tool is both entered and left with a change.
+    Set terms: attr features by the rearrangement inequality; the other set features have
+    bounds that are the same for every state of a depth, so they do not change the ranking
+    and are left out.
     """
 
-    whole: tuple[_EntryBound, _EntryBound]  # (into, out of) on the whole pair reward
-    rest: tuple[_EntryBound, _EntryBound]  # the same without the label-change features
-    labels: list[tuple[float, np.ndarray]]  # (weight, one-hot (N, L)) per label-change feature
+    near: _Neighbours
     attrs: list[tuple[float, np.ndarray]]  # (|weight|, sign(weight) * value) per attr feature
     depth: int  # steps of a complete order
 
     @classmethod
-    def of(cls, taskset: TaskSet, part: PartFeatures, reward: LinearReward) -> _FutureBound:
-        weights = reward.w_pair.detach().numpy()
-        rest = weights.copy()
-        labels = []
-        for name, field in LABEL_FEATURES.items():
-            if name in part.spec.pair_names:
-                col = part.spec.pair_names.index(name)
-                if weights[col] < 0:
-                    codes = np.unique(getattr(taskset, field), return_inverse=True)[1]
-                    onehot = np.eye(codes.max() + 1, dtype=np.int64)[codes]
-                    labels.append((float(weights[col]), onehot))
-                    rest[col] = 0.0
+    def of(cls, part: PartFeatures, reward: LinearReward) -> _FutureBound:
         set_weights = reward.w_set.detach().numpy()
         attr_cols = [i for i, n in enumerate(part.spec.set_names) if n.startswith("attr:")]
         attrs = [
             (abs(float(set_weights[i])), np.sign(set_weights[i]) * part.attr_set[:, j])
             for j, i in enumerate(attr_cols)
         ]
-        return cls(
-            whole=_EntryBound.pair_of(part.pair @ weights),
-            rest=_EntryBound.pair_of(part.pair @ rest),
-            labels=labels,
-            attrs=attrs,
-            depth=part.n_active,
-        )
+        pair_reward = part.pair @ reward.w_pair.detach().numpy()
+        return cls(near=_Neighbours.of(pair_reward), attrs=attrs, depth=part.n_active)
+
+    def _pair_bound(self, todo: np.ndarray) -> np.ndarray:
+        first, second = self.near.best_two(todo)
+        total = (first + second).sum(axis=1, keepdims=True)
+        return 0.5 * (total - second - _smallest_other(second, todo))
 
     def _attr_bound(self, todo: np.ndarray, weight: float, value: np.ndarray) -> np.ndarray:
         """Rearrangement bound on an attr feature: best values in the earliest slots.
@@ -163,8 +143,6 @@ class _FutureBound:
         """
         b, n = todo.shape
         left = int(todo[0].sum())
-        if left <= 1:
-            return np.zeros((b, n))
         order = np.argsort(np.where(todo, -value, np.inf), axis=1, kind="stable")[:, :left]
         u = value[order]  # (B, R) descending
         start = self.depth - left + 1
@@ -178,16 +156,10 @@ class _FutureBound:
         return out
 
     def children(self, todo: np.ndarray) -> np.ndarray:
-        """(B, N) bound for the child that does task a next, from parents' remaining tasks."""
+        """(B, N) bound for the child that does task a next, from parents' tasks to do."""
         if todo[0].sum() <= 1:
             return np.zeros(todo.shape)
-        bound = _pair_bound(*self.whole, todo)
-        if self.labels:
-            split = _pair_bound(*self.rest, todo)
-            for weight, onehot in self.labels:
-                groups = ((todo.astype(np.int64) @ onehot) > 0).sum(axis=1, keepdims=True)
-                split = split + weight * np.maximum(groups - 1, 0)
-            bound = np.minimum(bound, split)
+        bound = self._pair_bound(todo)
         for weight, value in self.attrs:
             bound = bound + self._attr_bound(todo, weight, value)
         return bound
@@ -215,7 +187,7 @@ def beam_search(
     part = model.compile(taskset)
     codes = np.random.default_rng(0).integers(0, 2**63, size=(2, part.n), dtype=np.uint64)
     linear = isinstance(model.reward, LinearReward)
-    bound = _FutureBound.of(taskset, part, model.reward) if linear else None
+    bound = _FutureBound.of(part, model.reward) if linear else None
     roll = start(part, 1)
     for step in range(part.n_active):
         gain = step_rewards(part, model.reward, roll)

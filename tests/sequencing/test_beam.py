@@ -108,7 +108,7 @@ def test_ranking_bound_is_optimistic_for_pair_and_attr_rewards(weights, rng):
     for _ in range(6):
         ts = random_plate(rng, 2, 3, tool_layout="random")
         part = model.compile(ts)
-        bound = _FutureBound.of(ts, part, model.reward)
+        bound = _FutureBound.of(part, model.reward)
         perm = rng.permutation(6)
         depth = int(rng.integers(0, 4))
         todo = np.ones(6, dtype=bool)
