@@ -148,6 +148,17 @@ class UnknownSpace(Strict):
     bounds: Bounds | None = None
 
 
+class Annotation(Strict):
+    """Human guidance: a keep-out zone or a sketched obstacle (added to what the planner
+    avoids), or a region declared free (clears sensed and unknown voxels inside it)."""
+
+    kind: Literal["keep_out", "free", "obstacle"]
+    name: Annotated[str, Field(min_length=1)]
+    geometry: Shape
+    pose: Pose = Pose()
+    note: str = ""
+
+
 class Cell(Strict):
     name: Annotated[str, Field(min_length=1)]
     robot: RobotSpec
@@ -157,6 +168,7 @@ class Cell(Strict):
     hidden: list[Obstacle] = []
     sensors: list[DepthSensor] = []
     unknown_space: UnknownSpace = UnknownSpace()
+    annotations: list[Annotation] = []
     source: str = Field(default="", exclude=True)
 
     def tool(self, name: str) -> Tool:
@@ -287,6 +299,9 @@ def _cell_issues(cell: Cell, path: Path, lines, part_file: Path | None) -> Itera
     for kind in ("obstacles", "hidden"):
         yield from _duplicates([o.name for o in getattr(cell, kind)], kind, "name", path, lines)
     yield from _duplicates([s.name for s in cell.sensors], "sensors", "sensor name", path, lines)
+    yield from _duplicates(
+        [a.name for a in cell.annotations], "annotations", "annotation name", path, lines
+    )
     where = part_file.name if part_file else path.name
     for i, t in enumerate(cell.part.tasks):
         if t.tool not in tools:

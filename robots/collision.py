@@ -29,6 +29,7 @@ from robots.cell import Cell, Obstacle
 from robots.geometry import Box, Cylinder, Shape, Sphere
 from robots.kinematics import BatchFK
 from robots.robot import Robot
+from robots.voxels import VoxelField
 
 # Box tests get this much slack so that the narrow phase, not round-off, decides contacts.
 BROAD_PHASE_PAD = 1e-6
@@ -76,9 +77,17 @@ class CollisionWorld:
     Pairs are indexed in one space: robot bodies 0..G-1, environment bodies G..G+E-1.
     """
 
-    def __init__(self, robot: Robot, tool: str, environment: list[Body], cell: Cell):
+    def __init__(
+        self,
+        robot: Robot,
+        tool: str,
+        environment: list[Body],
+        cell: Cell,
+        voxels: list[VoxelField] | None = None,
+    ):
         self.robot = robot
         self.tool = tool
+        self.voxels = [v for v in voxels or [] if v.count]
         self.fk = BatchFK(robot)
         self.robot_bodies = _robot_bodies(robot) + _tool_bodies(robot, cell, tool)
         self.env_bodies = environment
@@ -99,6 +108,7 @@ class CollisionWorld:
         self._local_center = np.array([b.center for b in self.robot_bodies])
         self._half = np.array([b.half for b in [*self.robot_bodies, *environment]])
         self._objects = [b.obj for b in self.robot_bodies] + [b.obj for b in environment]
+        self._moving = np.array([b.joint > 0 for b in self.robot_bodies])
         self._request = fcl.CollisionRequest()
         self._order = self._pair_order()
 
@@ -129,9 +139,12 @@ class CollisionWorld:
         """Every colliding pair at ``q``, by name."""
         rot, pos = self._body_poses(np.asarray(q, dtype=float)[None])
         _, pairs = self._candidates(rot, pos)
-        return [
+        hits = [
             Contact(*self.pair_names(k)) for k in pairs.tolist() if self._collide(rot[0], pos[0], k)
         ]
+        for grid, _, g in self._voxel_hits(rot, pos, np.ones(1, dtype=bool), first_only=False):
+            hits.append(Contact(self._name(g), grid.name))
+        return hits
 
     def tool_part_pairs(self) -> frozenset[int]:
         """Pairs of a tool shape and the part: in contact by design at a task pose."""
@@ -162,7 +175,7 @@ class CollisionWorld:
             d = self._distance(rot[0], pos[0], k)
             if d < best.distance:
                 best = Contact(*self.pair_names(k), d)
-        return best
+        return self._voxel_clearance(rot[0], pos[0], best)
 
     def body_poses(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """World rotations (G, 3, 3) and translations (G, 3) of the robot's bodies at ``q``."""
@@ -193,7 +206,65 @@ class CollisionWorld:
         for b, k in zip(configs.tolist(), pairs.tolist(), strict=True):
             if valid[b] and self._collide(rot[b], pos[b], k):
                 valid[b] = False
+        for _, b, _ in self._voxel_hits(rot, pos, valid, first_only=True):
+            valid[b] = False
         return valid
+
+    def _voxel_hits(self, rot: np.ndarray, pos: np.ndarray, alive: np.ndarray, first_only: bool):
+        """(voxel field, config, body) for moving bodies that hit voxel obstacles, configurations
+        in ``alive`` only; with ``first_only`` one hit per configuration is enough."""
+        if not self.voxels:
+            return
+        c = pos + np.einsum("bgij,gj->bgi", rot, self._local_center)
+        h = np.einsum("bgij,gj->bgi", np.abs(rot), self._half[: len(self.robot_bodies)])
+        alive = alive.copy()
+        for grid in self.voxels:
+            configs, bodies = np.nonzero(
+                grid.any_within(c - h, c + h) & self._moving & alive[:, None]
+            )
+            if not len(configs):
+                continue
+            lo, hi = (
+                c[configs, bodies] - h[configs, bodies],
+                c[configs, bodies] + h[configs, bodies],
+            )
+            blo, bhi = grid.centers - grid.halves, grid.centers + grid.halves
+            flag, box = np.nonzero(
+                np.all((blo[None] <= hi[:, None]) & (bhi[None] >= lo[:, None]), axis=2)
+            )
+            done = np.zeros(len(configs), dtype=bool)  # this (config, body) has a hit already
+            for f, k in zip(flag.tolist(), box.tolist(), strict=True):
+                b, g = int(configs[f]), int(bodies[f])
+                if done[f] or not alive[b]:
+                    continue
+                if fcl.collide(
+                    self._placed(rot[b], pos[b], g),
+                    grid.objects[k],
+                    self._request,
+                    fcl.CollisionResult(),
+                ):
+                    done[f] = True
+                    if first_only:
+                        alive[b] = False
+                    yield grid, b, g
+
+    def _voxel_clearance(self, rot: np.ndarray, pos: np.ndarray, best: Contact) -> Contact:
+        """Lower ``best`` to the nearest voxel box of any field, where one is nearer."""
+        for grid in self.voxels:
+            for g in np.flatnonzero(self._moving).tolist():
+                body = self.robot_bodies[g]
+                c = pos[g] + rot[g] @ body.center
+                h = np.abs(rot[g]) @ body.half
+                gap = np.linalg.norm(
+                    np.maximum(np.abs(grid.centers - c) - grid.halves - h, 0.0), axis=1
+                )
+                obj = self._placed(rot, pos, g)
+                for box in np.flatnonzero(gap < best.distance).tolist():
+                    result = fcl.DistanceResult()
+                    d = float(fcl.distance(obj, grid.objects[box], fcl.DistanceRequest(), result))
+                    if d < best.distance:
+                        best = Contact(self._name(g), grid.name, max(d, 0.0))
+        return best
 
     def _boxes(self, rot: np.ndarray, pos: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Oriented boxes of all bodies, robot then environment: centres, rotations, halves."""
@@ -289,13 +360,13 @@ class CollisionWorld:
 def environment_bodies(cell: Cell, include_hidden: bool = False) -> list[Body]:
     """The part and the known obstacles; the hidden ones too for the ground-truth world."""
     part = cell.part
-    bodies = [_env_body(f"part:{part.id}", part.geometry, part.pose.matrix())]
+    bodies = [env_body(f"part:{part.id}", part.geometry, part.pose.matrix())]
     obstacles: list[Obstacle] = [*cell.obstacles, *(cell.hidden if include_hidden else [])]
-    bodies += [_env_body(o.name, o.geometry, o.pose.matrix()) for o in obstacles]
+    bodies += [env_body(o.name, o.geometry, o.pose.matrix()) for o in obstacles]
     return bodies
 
 
-def _env_body(name: str, shape: Shape, pose: np.ndarray) -> Body:
+def env_body(name: str, shape: Shape, pose: np.ndarray) -> Body:
     mesh = shape.mesh()
     return Body(name, name, -1, pose, mesh, _fcl_shape(shape, mesh))
 

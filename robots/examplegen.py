@@ -312,7 +312,12 @@ def ur5_cell() -> dict:
             },
             _box("loose-clamp", (0.05, 0.05, 0.06), (0.27, -0.27, 0.78)),
         ],
-        "sensors": [_sensor("cam-front", [1.3, 0.0, 1.7], [0.5, 0.0, plate_z])],
+        "sensors": [
+            _sensor("cam-front", [1.3, 0.0, 1.7], [0.5, 0.0, plate_z]),
+            _sensor("cam-left", [0.5, -1.1, 1.5], [0.45, 0.0, 0.95]),
+            _sensor("cam-right", [0.5, 1.1, 1.5], [0.45, 0.0, 0.95]),
+            _sensor("cam-back", [-0.7, 0.0, 1.9], [0.3, 0.0, 0.9]),
+        ],
         "unknown_space": {
             "policy": "conservative",
             "voxel_size": 0.02,
@@ -397,7 +402,12 @@ def panda_cell() -> dict:
             },
             _box("ply-stack", (0.12, 0.10, 0.05), (0.25, -0.33, 0.775)),
         ],
-        "sensors": [_sensor("cam-over", [MOLD_X + 0.45, -0.6, 1.6], [MOLD_X, 0.0, MOLD_BASE])],
+        "sensors": [
+            _sensor("cam-over", [MOLD_X + 0.45, -0.6, 1.6], [MOLD_X, 0.0, MOLD_BASE]),
+            _sensor("cam-left", [MOLD_X, -1.1, 1.4], [MOLD_X - 0.05, 0.0, 1.0]),
+            _sensor("cam-right", [MOLD_X, 1.1, 1.4], [MOLD_X - 0.05, 0.0, 1.0]),
+            _sensor("cam-back", [-0.7, 0.0, 1.9], [0.3, 0.0, 0.95]),
+        ],
         "unknown_space": {
             "policy": "conservative",
             "voxel_size": 0.02,

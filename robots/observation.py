@@ -1,0 +1,246 @@
+"""What the planner may know of the cell: CAD geometry exactly, the rest only as sensed.
+
+Simulated depth cameras ray-cast the true scene (the part, the known obstacles, the hidden
+ones and the robot itself at its observation pose) with trimesh (Embree). Along every ray
+the voxels before the first return are free; the voxel of the return is occupied, unless
+the return is on the robot (self-filtering: it occludes, but is no obstacle). Views fuse by
+counting: a voxel any view saw occupied is occupied, else one any view saw through is free,
+else it is unknown.
+
+The planning obstacles are then: occupied voxels that known CAD geometry does not explain
+(the CAD bodies stay exact, as bodies), unknown voxels when the policy is conservative, the
+voxels the robot itself fills at the observation pose cleared (it is there, so nothing else
+is), annotated free regions cleared, all grown by the safety margin. Annotated keep-out
+zones and sketched obstacles join the CAD bodies.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import trimesh
+from scipy import ndimage
+
+from robots.cell import Annotation, Cell, DepthSensor
+from robots.collision import Body, CollisionWorld, env_body, environment_bodies
+from robots.robot import Robot
+from robots.voxels import VoxelField
+
+UNKNOWN, FREE, OCCUPIED = 0, 1, 2
+
+
+@dataclass
+class Observation:
+    """Evidence per voxel, fused over every view so far."""
+
+    origin: np.ndarray
+    size: float
+    shape: tuple[int, int, int]
+    free_hits: np.ndarray = field(init=False)
+    occupied_hits: np.ndarray = field(init=False)
+    views: list[str] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self.free_hits = np.zeros(self.shape, dtype=np.int32)
+        self.occupied_hits = np.zeros(self.shape, dtype=np.int32)
+
+    @classmethod
+    def for_cell(cls, cell: Cell) -> Observation:
+        space = cell.unknown_space
+        lo, hi = _bounds(cell)
+        shape = tuple(int(n) for n in np.ceil((hi - lo) / space.voxel_size))
+        return cls(origin=lo, size=space.voxel_size, shape=shape)
+
+    @property
+    def state(self) -> np.ndarray:
+        out = np.full(self.shape, UNKNOWN, dtype=np.uint8)
+        out[self.free_hits > 0] = FREE
+        out[self.occupied_hits > 0] = OCCUPIED
+        return out
+
+    def index(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Voxel indices of world points, and which points fall inside the grid."""
+        ijk = np.floor((points - self.origin) / self.size).astype(int)
+        inside = np.all((ijk >= 0) & (ijk < np.array(self.shape)), axis=1)
+        return ijk, inside
+
+    def integrate(self, sensor: DepthSensor, scene: Scene, rng: np.random.Generator) -> None:
+        """Fuse one depth view of ``scene``."""
+        origin, directions = camera_rays(sensor)
+        depth, on_robot = scene.cast(origin, directions, sensor.range[1])
+        if sensor.noise_std > 0:
+            depth = depth + rng.normal(0.0, sensor.noise_std, size=depth.shape)
+        near, far = sensor.range
+        hit = np.isfinite(depth) & (depth >= near)
+        reach = np.where(hit, depth - self.size / 2, far)
+        steps = np.arange(near, far, self.size / 2)
+        for s in steps:  # one sweep per ray depth step, all rays at once
+            alive = s < reach
+            if not alive.any():
+                break
+            self._count(self.free_hits, origin + s * directions[alive])
+        occupied = hit & ~on_robot
+        self._count(self.occupied_hits, origin + depth[occupied, None] * directions[occupied])
+        self.views.append(sensor.name)
+
+    def _count(self, counts: np.ndarray, points: np.ndarray) -> None:
+        ijk, inside = self.index(points)
+        ijk = ijk[inside]
+        np.add.at(counts, (ijk[:, 0], ijk[:, 1], ijk[:, 2]), 1)
+
+
+class Scene:
+    """The true scene as one mesh, remembering which faces belong to the robot."""
+
+    def __init__(self, cell: Cell, robot_meshes: list[trimesh.Trimesh]):
+        world = [
+            b.mesh.copy().apply_transform(b.placement)
+            for b in environment_bodies(cell, include_hidden=True)
+        ]
+        self.mesh = trimesh.util.concatenate([*world, *robot_meshes])
+        n_world = sum(len(m.faces) for m in world)
+        self.robot_face = np.arange(len(self.mesh.faces)) >= n_world
+        self._rays = trimesh.ray.ray_pyembree.RayMeshIntersector(self.mesh)
+
+    def cast(
+        self, origin: np.ndarray, directions: np.ndarray, far: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Distance to the first surface along each ray (inf beyond ``far``), and whether it
+        is the robot's."""
+        origins = np.broadcast_to(origin, directions.shape)
+        locations, rays, faces = self._rays.intersects_location(
+            origins, directions, multiple_hits=False
+        )
+        depth = np.full(len(directions), np.inf)
+        robot = np.zeros(len(directions), dtype=bool)
+        d = np.linalg.norm(locations - origin, axis=1)
+        keep = d <= far
+        depth[rays[keep]] = d[keep]
+        robot[rays[keep]] = self.robot_face[faces[keep]]
+        return depth, robot
+
+
+def camera_rays(sensor: DepthSensor) -> tuple[np.ndarray, np.ndarray]:
+    """Origin and unit directions of a pinhole camera's pixel rays (optical z forward)."""
+    w, h = sensor.resolution
+    fx, fy = (np.tan(np.radians(f) / 2) for f in sensor.fov_deg)
+    u = (np.arange(w) + 0.5) / w * 2 - 1
+    v = (np.arange(h) + 0.5) / h * 2 - 1
+    uu, vv = np.meshgrid(u * fx, v * fy)
+    local = np.stack([uu.ravel(), vv.ravel(), np.ones(uu.size)], axis=1)
+    local /= np.linalg.norm(local, axis=1, keepdims=True)
+    m = sensor.pose.matrix()
+    return m[:3, 3].copy(), local @ m[:3, :3].T
+
+
+def robot_meshes(world: CollisionWorld, q: np.ndarray) -> list[trimesh.Trimesh]:
+    """The robot's collision bodies as world meshes at ``q``."""
+    rot, pos = world.body_poses(q)
+    out = []
+    for b, r, p in zip(world.robot_bodies, rot, pos, strict=True):
+        m = np.eye(4)
+        m[:3, :3], m[:3, 3] = r, p
+        out.append(b.mesh.copy().apply_transform(m))
+    return out
+
+
+def observe(cell: Cell, world: CollisionWorld, q: np.ndarray, seed: int = 0) -> Observation:
+    """Fuse every sensor of the cell, the robot standing at ``q``."""
+    observation = Observation.for_cell(cell)
+    scene = Scene(cell, robot_meshes(world, q))
+    rng = np.random.default_rng(seed)
+    for sensor in cell.sensors:
+        observation.integrate(sensor, scene, rng)
+    return observation
+
+
+@dataclass(frozen=True)
+class ObservedModel:
+    """The planner's view: exact bodies plus voxel obstacles."""
+
+    bodies: list[Body]
+    voxels: list[VoxelField]
+    policy: str
+
+    def world(self, robot: Robot, cell: Cell, tool: str) -> CollisionWorld:
+        return CollisionWorld(robot, tool, self.bodies, cell, voxels=self.voxels)
+
+
+def observed_model(
+    cell: Cell,
+    observation: Observation,
+    robot_at_observation: list[trimesh.Trimesh],
+    policy: str | None = None,
+    annotations: list[Annotation] | None = None,
+) -> ObservedModel:
+    """CAD bodies, annotations, and the voxels the policy turns into obstacles."""
+    policy = policy or cell.unknown_space.policy
+    annotations = cell.annotations if annotations is None else annotations
+    state = observation.state
+    cad = [b.mesh.copy().apply_transform(b.placement) for b in environment_bodies(cell)]
+    explained = ndimage.binary_dilation(_rasterize(cad, observation))  # returns land beside CAD
+    cleared = ndimage.binary_dilation(_rasterize(robot_at_observation, observation), iterations=2)
+    free_zones = [_placed_mesh(a) for a in annotations if a.kind == "free"]
+    cleared |= _rasterize(free_zones, observation)
+    grow = int(np.ceil(cell.unknown_space.margin / observation.size))
+    fields = []
+    kinds = [("voxels:occupied", state == OCCUPIED)]
+    if policy == "conservative":
+        kinds.append(("voxels:unknown", state == UNKNOWN))
+    for name, mask in kinds:
+        mask = mask & ~explained & ~cleared
+        if grow:
+            mask = ndimage.binary_dilation(mask, iterations=grow) & ~explained
+        fields.append(VoxelField(name, mask, observation.origin, observation.size))
+    bodies = environment_bodies(cell)
+    bodies += [
+        env_body(f"{a.kind}:{a.name}", a.geometry, a.pose.matrix())
+        for a in annotations
+        if a.kind != "free"
+    ]
+    return ObservedModel(bodies, fields, policy)
+
+
+def _placed_mesh(a: Annotation) -> trimesh.Trimesh:
+    return a.geometry.mesh().apply_transform(a.pose.matrix())
+
+
+def _rasterize(meshes: list[trimesh.Trimesh], observation: Observation) -> np.ndarray:
+    """Voxels a (watertight) mesh touches: its surface passes through them, or their centre
+    lies inside it. Thin shapes (a 1 cm plate in 2 cm voxels) are caught by the surface."""
+    out = np.zeros(observation.shape, dtype=bool)
+    shape = np.array(observation.shape)
+    spacing = observation.size / 3
+    for m in meshes:
+        count = int(np.ceil(m.area / spacing**2))
+        points = np.vstack(
+            [
+                m.vertices,
+                trimesh.sample.sample_surface_even(m, count, radius=spacing / 2, seed=0)[0],
+            ]
+        )
+        ijk, inside = observation.index(points)
+        out[tuple(ijk[inside].T)] = True
+        lo = np.clip(
+            np.floor((m.bounds[0] - observation.origin) / observation.size).astype(int), 0, shape
+        )
+        hi = np.clip(
+            np.ceil((m.bounds[1] - observation.origin) / observation.size).astype(int), 0, shape
+        )
+        if np.any(hi <= lo):
+            continue
+        ijk = np.stack(
+            np.meshgrid(*(np.arange(a, b) for a, b in zip(lo, hi, strict=True)), indexing="ij"), -1
+        )
+        ijk = ijk.reshape(-1, 3)
+        inside = m.contains(observation.origin + (ijk + 0.5) * observation.size)
+        out[tuple(ijk[inside].T)] = True
+    return out
+
+
+def _bounds(cell: Cell) -> tuple[np.ndarray, np.ndarray]:
+    b = cell.unknown_space.bounds
+    if b is None:
+        raise ValueError(f"{cell.name}: unknown_space.bounds is needed to model sensed space")
+    return np.asarray(b.min, dtype=float), np.asarray(b.max, dtype=float)
