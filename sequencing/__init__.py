@@ -4,6 +4,7 @@ Sees the physical world only through arrays (`TaskSet`); never imports robots/ o
 """
 
 from sequencing.baselines import (
+    conditional_logit_order,
     conditional_logit_scores,
     nearest_neighbour_order,
     nearest_neighbour_scores,
@@ -31,6 +32,7 @@ __all__ = [
     "TrainingError",
     "beam_search",
     "check_order",
+    "conditional_logit_order",
     "conditional_logit_scores",
     "exact_best",
     "log_likelihood",

@@ -14,7 +14,7 @@ from sequencing.features import DEFAULT_FEATURES, FeatureSpec, PartFeatures, com
 from sequencing.maxent import Demos, step_scores_along
 from sequencing.model import Model
 from sequencing.rewards import LinearReward
-from sequencing.rollout import advance, start, step_features
+from sequencing.rollout import advance, start, step_features, step_rewards
 from sequencing.tasks import TaskSet, check_order
 
 
@@ -114,6 +114,16 @@ def train_conditional_logit(
     model = Model(spec=spec, reward=reward)
     model.training = {"objective": "conditional_logit", "l2": l2, "loss": loss, "steps": steps}
     return model
+
+
+def conditional_logit_order(model: Model, taskset: TaskSet) -> np.ndarray:
+    """The conditional-logit policy's own order: always its most likely next task."""
+    part = model.compile(taskset)
+    roll = start(part, 1)
+    for _ in range(part.n_active):
+        task = np.argmax(step_rewards(part, model.reward, roll), axis=1)
+        roll = advance(part, roll, np.zeros(1, dtype=np.int64), task, np.zeros(1))
+    return roll.orders[0]
 
 
 def conditional_logit_scores(model: Model, taskset: TaskSet, orders: np.ndarray) -> np.ndarray:

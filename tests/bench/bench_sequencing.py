@@ -25,6 +25,7 @@ from report import stamp, write_section
 
 from sequencing.approx import draw_samples, log_partition_is
 from sequencing.baselines import (
+    conditional_logit_order,
     conditional_logit_scores,
     nearest_neighbour_order,
     nearest_neighbour_scores,
@@ -194,7 +195,7 @@ def _accuracy_world(seed: int) -> dict[str, float]:
     orderers = {
         "MaxEnt IRL": lambda p: beam_search(irl, p, width=32).orders[0].order,
         "hidden reward": lambda p: beam_search(truth, p, width=32).orders[0].order,
-        "conditional logit (BC)": lambda p: beam_search(bc, p, width=1, window=0).orders[0].order,
+        "conditional logit (BC)": lambda p: conditional_logit_order(bc, p),
         "nearest neighbour": nearest_neighbour_order,
     }
     out: dict[str, float] = {"train_s": train_s}

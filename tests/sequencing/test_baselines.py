@@ -8,6 +8,7 @@ import numpy as np
 from seqtest import HIDDEN
 
 from sequencing.baselines import (
+    conditional_logit_order,
     conditional_logit_scores,
     nearest_neighbour_order,
     nearest_neighbour_scores,
@@ -51,3 +52,13 @@ def test_conditional_logit_learns_from_demos(rng):
     learned = next_task_accuracy(conditional_logit_scores(model, test, held), held)
     chance = next_task_accuracy(uniform + rng.random(uniform.shape) * 1e-6, held)
     assert learned > chance + 0.2
+
+
+def test_conditional_logit_order_follows_its_own_argmax(rng):
+    parts = [random_plate(rng, 2, 4, f"p{i}", precedence_edges=3) for i in range(2)]
+    demos = {p.part_id: Demonstrator(HIDDEN).sample(p, 10, rng) for p in parts}
+    model = train_conditional_logit(parts, demos, tuple(HIDDEN))
+    order = conditional_logit_order(model, parts[0])
+    check_order(parts[0], order)
+    scores = conditional_logit_scores(model, parts[0], order[None])[0]
+    assert (np.argmax(scores, axis=1) == order).all()
