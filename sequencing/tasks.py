@@ -9,6 +9,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+NORMAL_TOLERANCE = 1e-3  # |‖n‖ - 1| accepted, then normalised
+
 
 class TaskSetError(ValueError):
     """A TaskSet or a demonstration is malformed; the message names the part and the field."""
@@ -101,9 +103,12 @@ class TaskSet:
         set_(self, "ids", ids)
         set_(self, "positions", _float_array(pid, "positions", self.positions, (n, 3)))
         normals = _float_array(pid, "normals", self.normals, (n, 3))
-        bad = np.flatnonzero(np.abs(np.linalg.norm(normals, axis=1) - 1.0) > 1e-6)
+        length = np.linalg.norm(normals, axis=1)
+        bad = np.flatnonzero(np.abs(length - 1.0) > NORMAL_TOLERANCE)
         if bad.size:
             raise _fail(pid, "normals", f"not unit length for tasks {[ids[i] for i in bad[:5]]}")
+        normals = normals / length[:, None]  # rounded inputs (0.7071) become exactly unit
+        normals.setflags(write=False)
         set_(self, "normals", normals)
         set_(self, "tools", _str_tuple(pid, "tools", self.tools, n))
         set_(self, "kinds", _str_tuple(pid, "kinds", self.kinds, n))

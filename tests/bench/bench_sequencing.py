@@ -11,16 +11,10 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import resource
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import torch
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
-
 from report import stamp, write_section
 
 from sequencing.approx import draw_samples, log_partition_is

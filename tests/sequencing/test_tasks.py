@@ -38,6 +38,7 @@ def test_valid_taskset_is_read_only():
     [
         ("positions", np.zeros((4, 2)), "positions"),
         ("normals", np.ones((4, 3)), "normals"),
+        ("normals", np.tile([0.0, 0.0, 1.01], (4, 1)), "normals"),
         ("tools", ("a",) * 3, "tools"),
         ("kinds", ("drill", "drill", "", "drill"), "kinds"),
         ("adjacency", np.triu(np.ones((4, 4), dtype=bool), 1), "adjacency"),
@@ -100,3 +101,10 @@ def test_synthetic_plates_are_valid_and_vary_in_size(rng):
     spans = [np.ptp(p.positions, axis=0).max() for p in plates]
     assert max(spans) / min(spans) > 1.5
     assert all(p.adjacency.sum() == 2 * (3 * 3 + 2 * 4) for p in plates)
+
+
+def test_rounded_normals_are_accepted_and_normalised():
+    fields = _fields()
+    fields["normals"] = np.tile([0.7071, 0.0, 0.7071], (4, 1))
+    ts = TaskSet(**fields)
+    np.testing.assert_allclose(np.linalg.norm(ts.normals, axis=1), 1.0, atol=1e-15)
