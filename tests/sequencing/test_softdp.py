@@ -88,6 +88,25 @@ def test_gradient_equals_finite_differences(rng):
     np.testing.assert_allclose(analytic, numeric, atol=1e-7)
 
 
+def test_mlp_gradient_equals_finite_differences(rng):
+    ts = random_plate(rng, 2, 3, precedence_edges=1)
+    ex = compile_exact(compile_part(ts, SPEC))
+    reward = MLPReward(len(SPEC.pair_names), len(SPEC.set_names), 4, seed=7)
+    log_partition(reward, ex).backward()
+    eps = 1e-6
+    for param in (reward.w1_pair, reward.b1, reward.w2):
+        flat = param.data.view(-1)
+        for i in range(0, flat.numel(), max(1, flat.numel() // 5)):
+            values = []
+            for sign in (1, -1):
+                flat[i] += sign * eps
+                with torch.no_grad():
+                    values.append(float(log_partition(reward, ex)))
+                flat[i] -= sign * eps
+            numeric = (values[0] - values[1]) / (2 * eps)
+            assert abs(param.grad.view(-1)[i].item() - numeric) < 1e-7
+
+
 def test_gradient_is_expected_feature_count(rng):
     """∂ log Z / ∂w = E_P[Φ(τ)] over the enumerated orders, to 1e-9."""
     ts = random_plate(rng, 2, 3, precedence_edges=1)
