@@ -121,7 +121,7 @@ class CollisionWorld:
 
     def pair_names(self, k: int) -> tuple[str, str]:
         i, j = self.pairs[k]
-        return self._name(i), self._name(j)
+        return self.body_name(i), self.body_name(j)
 
     # -------------------------------------------------------------------- queries
 
@@ -143,7 +143,7 @@ class CollisionWorld:
             Contact(*self.pair_names(k)) for k in pairs.tolist() if self._collide(rot[0], pos[0], k)
         ]
         for grid, _, g in self._voxel_hits(rot, pos, np.ones(1, dtype=bool), first_only=False):
-            hits.append(Contact(self._name(g), grid.name))
+            hits.append(Contact(self.body_name(g), grid.name))
         return hits
 
     def tool_part_pairs(self) -> frozenset[int]:
@@ -184,7 +184,7 @@ class CollisionWorld:
 
     # ------------------------------------------------------------------- internals
 
-    def _name(self, index: int) -> str:
+    def body_name(self, index: int) -> str:
         """A body as a person names it: the link (or ``tool:drill-5[1]``), or the obstacle."""
         g = len(self.robot_bodies)
         if index >= g:
@@ -263,7 +263,7 @@ class CollisionWorld:
                     result = fcl.DistanceResult()
                     d = float(fcl.distance(obj, grid.objects[box], fcl.DistanceRequest(), result))
                     if d < best.distance:
-                        best = Contact(self._name(g), grid.name, max(d, 0.0))
+                        best = Contact(self.body_name(g), grid.name, max(d, 0.0))
         return best
 
     def _boxes(self, rot: np.ndarray, pos: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

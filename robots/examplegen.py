@@ -20,6 +20,8 @@ import numpy as np
 import trimesh
 import yaml
 
+from robots.geometry import look_at_rpy
+
 CELLS = Path(__file__).parent / "cells"
 PLATE_TOP = 0.75 + 0.05  # table top plus fixture riser, metres
 MOLD_BASE = 0.75 + 0.02  # table top plus mold carrier
@@ -248,17 +250,6 @@ def mold_part(spec: MoldSpec, mesh_file: str) -> dict:
 # ------------------------------------------------------------------------------- cells
 
 
-def look_at_rpy(eye: np.ndarray, target: np.ndarray) -> list[float]:
-    """rpy of a camera optical frame at ``eye`` looking at ``target`` (z forward, y down)."""
-    import pinocchio as pin
-
-    z = (target - eye) / np.linalg.norm(target - eye)
-    x = np.cross(z, [0.0, 0.0, 1.0])
-    x /= np.linalg.norm(x)
-    y = np.cross(z, x)
-    return [round(float(v), 5) for v in pin.rpy.matrixToRpy(np.column_stack([x, y, z]))]
-
-
 def _sensor(name: str, eye, target) -> dict:
     eye, target = np.asarray(eye, float), np.asarray(target, float)
     return {
@@ -398,7 +389,7 @@ def panda_cell() -> dict:
             {
                 "name": "vacuum-hose",
                 "geometry": {"type": "cylinder", "radius": 0.02, "length": 0.45},
-                "pose": {"xyz": [MOLD_X, 0.34, 1.3]},
+                "pose": {"xyz": [MOLD_X + 0.3, 0.3, 1.35]},
             },
             _box("ply-stack", (0.12, 0.10, 0.05), (0.25, -0.33, 0.775)),
         ],

@@ -129,3 +129,12 @@ def rotation_aligning_z(axis: np.ndarray, x_hint: np.ndarray | None = None) -> n
     x = x_hint - np.dot(x_hint, z) * z
     x /= np.linalg.norm(x)
     return np.column_stack([x, np.cross(z, x), z])
+
+
+def look_at_rpy(eye: np.ndarray, target: np.ndarray) -> list[float]:
+    """rpy of a camera optical frame at ``eye`` looking at ``target`` (z forward, y down)."""
+    z = (target - eye) / np.linalg.norm(target - eye)
+    x = np.cross(z, [0.0, 0.0, 1.0])
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    return [round(float(v), 5) for v in pin.rpy.matrixToRpy(np.column_stack([x, y, z]))]

@@ -12,6 +12,7 @@ from matplotlib.patches import Polygon
 from scipy.spatial import ConvexHull
 
 from robots.cell import Cell, Obstacle
+from robots.observation import UNKNOWN, Observation, ObservedModel
 from robots.robot import Robot
 from robots.sim import Segment
 
@@ -59,13 +60,11 @@ def plot_top_view(
     fig = Figure(figsize=(8, 7))
     ax = fig.subplots()
     for obstacle in cell.obstacles:
-        _footprint(ax, obstacle, edge="0.35", face="0.85", style="-")
+        _outline(ax, obstacle, (0, 1), "0.35", "-", face="0.85")
     for obstacle in cell.hidden:
-        _footprint(
-            ax, obstacle, edge="tab:red", face="none", style="--", label=f"hidden: {obstacle.name}"
-        )
+        _outline(ax, obstacle, (0, 1), "tab:red", "--", label=f"hidden: {obstacle.name}")
     part = Obstacle(name=cell.part.id, geometry=cell.part.geometry, pose=cell.part.pose)
-    _footprint(ax, part, edge="tab:brown", face="wheat", style="-")
+    _outline(ax, part, (0, 1), "tab:brown", "-", face="wheat")
     data = robot.model.createData()
     for seg in segments:
         frame = robot.tool_frames[seg.tool]
@@ -94,14 +93,71 @@ def plot_top_view(
     return path
 
 
-def _footprint(
-    ax, obstacle: Obstacle, edge: str, face: str, style: str, label: str | None = None
+def plot_observation(
+    cell: Cell, observation: Observation, model: ObservedModel, path: Path
+) -> Path:
+    """The planner's voxel model beside the ground truth, from above and from the side."""
+    fig = Figure(figsize=(12, 9))
+    axes = fig.subplots(2, 2)
+    lo = observation.origin
+    hi = lo + np.array(observation.shape) * observation.size
+    state = observation.state
+    sensed = next(
+        (v.mask for v in model.voxels if v.name == "voxels:occupied"), np.zeros(state.shape, bool)
+    )
+    views = (("top", 2, (0, 1), "x (m)", "y (m)"), ("side", 1, (0, 2), "x (m)", "z (m)"))
+    for row, (label, axis, (a, b), xl, yl) in enumerate(views):
+        extent = (lo[a], hi[a], lo[b], hi[b])
+        unknown = (state == UNKNOWN).mean(axis=axis).T  # share of the column never seen
+        blocked = sensed.any(axis=axis).T
+        picture = np.zeros((*unknown.shape, 4))
+        picture[..., :3] = 0.35
+        picture[..., 3] = 0.9 * unknown
+        picture[blocked] = (0.85, 0.1, 0.1, 0.9)
+        ax = axes[row, 0]
+        ax.imshow(picture, origin="lower", extent=extent, interpolation="nearest")
+        for o in cell.obstacles:
+            _outline(ax, o, (a, b), "0.2", "-")
+        unseen = "an obstacle" if model.policy == "conservative" else "free"
+        title = f"observed, {label}: red = sensed obstacle, grey = share unseen ({unseen})"
+        ax.set_title(title, fontsize=9)
+        ax = axes[row, 1]
+        for o in cell.obstacles:
+            _outline(ax, o, (a, b), "0.2", "-")
+        for o in cell.hidden:
+            _outline(ax, o, (a, b), "tab:red", "--")
+        part = Obstacle(name=cell.part.id, geometry=cell.part.geometry, pose=cell.part.pose)
+        _outline(axes[row, 0], part, (a, b), "tab:brown", "-")
+        _outline(ax, part, (a, b), "tab:brown", "-")
+        ax.set_title(f"ground truth, {label} (hidden obstacles dashed red)", fontsize=9)
+        for ax in axes[row]:
+            ax.set_xlim(lo[a], hi[a])
+            ax.set_ylim(lo[b], hi[b])
+            ax.set_aspect("equal")
+            ax.set_xlabel(xl)
+            ax.set_ylabel(yl)
+    fig.suptitle(
+        f"{cell.name}: {len(observation.views)} views ({', '.join(observation.views)})", fontsize=10
+    )
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    return path
+
+
+def _outline(
+    ax,
+    obstacle: Obstacle,
+    axes: tuple[int, int],
+    edge: str,
+    style: str,
+    face: str = "none",
+    label: str | None = None,
 ) -> None:
-    """The convex hull of the shape's vertices projected on the floor."""
+    """The convex hull of the shape's vertices projected on the plane of ``axes``."""
     mesh = obstacle.geometry.mesh()
     m = obstacle.pose.matrix()
-    xy = (mesh.vertices @ m[:3, :3].T + m[:3, 3])[:, :2]
-    hull = xy[ConvexHull(xy).vertices]
+    pts = (mesh.vertices @ m[:3, :3].T + m[:3, 3])[:, list(axes)]
+    hull = pts[ConvexHull(pts).vertices]
     ax.add_patch(
         Polygon(hull, closed=True, edgecolor=edge, facecolor=face, ls=style, lw=1, label=label)
     )

@@ -110,6 +110,19 @@ def plan_cell(
     )
 
 
+def replan_transit(
+    robot: Robot, worlds: dict[str, CollisionWorld], planned: PlannedSegment, options: PlanOptions
+) -> PlannedSegment:
+    """The same transit (same ends, same tool) planned and timed again in ``worlds``."""
+    seg = planned.segment
+    if seg.kind != "transit":
+        raise ValueError(f"only transits are replanned alone, not {seg.kind}")
+    builder = _Builder(robot, worlds, options, tool=seg.tool)
+    builder.q, builder.at = seg.trajectory.q[0].copy(), seg.start
+    builder.transit(seg.trajectory.q[-1], seg.end)
+    return builder.segments[-1]
+
+
 def _approaches(robot, cell, worlds, order, standoff) -> dict[str, list[np.ndarray]]:
     """Per task, the joint paths of the straight approaches that work, one per IK solution."""
     reach = {r.task: r for r in reach_tasks(robot, cell, worlds)}

@@ -63,7 +63,7 @@ hidden:
 - name: vacuum-hose
   geometry: {type: cylinder, radius: 0.02, length: 0.45}
   pose:
-    xyz: [0.45, 0.34, 1.3]
+    xyz: [0.75, 0.3, 1.35]
 - name: ply-stack
   geometry:
     type: box
