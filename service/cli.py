@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import sys
+from enum import StrEnum
 from pathlib import Path
 from typing import Annotated, NoReturn
 
@@ -20,6 +21,7 @@ from robots.sim import ValidationReport, validate_plan
 from service.cellplan import PlanningError, PlanOptions, plan_cell
 from service.checking import CellCheck, check_cell
 from service.demo import run_demo
+from service.observed import plan_observed
 from service.ordering import OrderError, resolve_order
 from service.planfile import PlanFileError, plan_segments, read_plan, write_plan
 
@@ -31,6 +33,17 @@ app = typer.Typer(
 )
 out = Console()
 err = Console(stderr=True)
+
+
+class Policy(StrEnum):
+    conservative = "conservative"
+    optimistic = "optimistic"
+
+
+class WorldModel(StrEnum):
+    observed = "observed"
+    cad = "cad"
+
 
 JsonFlag = Annotated[
     bool, typer.Option("--json", help="Print one JSON document instead of tables.")
@@ -72,10 +85,28 @@ def plan(
     ] = "RRTConnect",
     time_limit: Annotated[float, typer.Option(help="Seconds per motion for the planner.")] = 1.0,
     seed: Annotated[int, typer.Option(help="OMPL random seed (>= 1).")] = 1,
+    unknown_space: Annotated[
+        Policy | None,
+        typer.Option(
+            help="Unseen space: conservative = obstacle, optimistic = free. Default: the cell's."
+        ),
+    ] = None,
+    model_kind: Annotated[
+        WorldModel,
+        typer.Option(
+            "--model", help="observed: CAD + what the cameras see; cad: the CAD model alone."
+        ),
+    ] = WorldModel.observed,
+    reobserve: Annotated[
+        int, typer.Option(help="Re-observation rounds when validation meets the unseen.")
+    ] = 3,
     as_json: JsonFlag = False,
 ) -> None:
     """Plan and time every motion for a task order: home, each task (straight approach and
-    retreat along its normal), home. Exits 1 when the order cannot be planned.
+    retreat along its normal), home. The plan is made on the observed model (CAD geometry plus
+    the cameras' voxels, unseen space by policy), validated on the ground truth, and where it
+    meets something unseen the cell is looked at again and the motion replanned.
+    Exits 1 when the order cannot be planned.
 
     Example: cellseq plan --cell robots/cells/ur5-drill-plate.yaml --order nearest --out plan.json
     """
@@ -88,11 +119,17 @@ def plan(
         )
     except (CellError, OrderError, ValueError) as e:
         _fail_input(e, as_json)
+    observation = None
     try:
-        result = plan_cell(robot, model, tasks, options)
+        if model_kind is WorldModel.cad:
+            result = plan_cell(robot, model, tasks, options)
+        else:
+            policy = unknown_space.value if unknown_space else None
+            observed = plan_observed(robot, model, tasks, options, policy, max_rounds=reobserve)
+            result, observation = observed.plan, observed.summary()
     except PlanningError as e:
         _fail(str(e), as_json)
-    write_plan(result, out_file)
+    write_plan(result, out_file, observation)
     summary = {
         "plan": str(out_file),
         "order": result.order,
@@ -100,10 +137,13 @@ def plan(
         "planning_time": round(result.planning_time, 3),
         "timing_time": round(result.timing_time, 3),
         "segments": len(result.segments),
+        "observation": observation,
     }
     if as_json:
         print(json.dumps(summary, indent=2))
         return
+    if observation:
+        _print_observation(observation)
     out.print(f"order ({len(tasks)} tasks): {' '.join(result.order)}")
     out.print(
         f"{len(result.segments)} segments, cycle time [bold]{result.cycle_time:.1f} s[/], "
@@ -156,17 +196,37 @@ def demo(
     """
     with out.status("starting") as status:
         results = run_demo(out_dir, lambda msg: status.update(msg))
-    table = Table("cell", "robot", "part", "reachable", "cycle s", "plan s", "validation", "report")
+    table = Table(
+        "cell", "robot", "part", "reachable", "unseen", "cycle s", "plan s", "validation", "report"
+    )
     for r in results:
-        if r.validation is None:
-            verdict, cycle, secs = f"[red]no plan: {r.failure}", "-", "-"
-        else:
-            verdict = (
-                "[green]valid" if r.validation.valid else f"[red]invalid: {_why(r.validation)}"
+        if r.result is None:
+            table.add_row(
+                r.cell,
+                r.robot,
+                r.part,
+                f"{r.reachable}/{r.tasks}",
+                "-",
+                "-",
+                "-",
+                f"[red]no plan: {r.failure}",
+                "",
             )
-            cycle, secs = f"{r.cycle_time:.1f}", f"{r.plan_seconds:.1f}"
+            continue
+        report, rounds = r.result.validation, len(r.result.rounds)
+        verdict = "[green]valid" if report.valid else f"[red]invalid: {_why(report)}"
+        verdict += f" after {rounds} re-observations" if rounds else ""
+        cycle, secs = f"{r.result.plan.cycle_time:.1f}", f"{r.plan_seconds:.1f}"
         table.add_row(
-            r.cell, r.robot, r.part, f"{r.reachable}/{r.tasks}", cycle, secs, verdict, str(r.folder)
+            r.cell,
+            r.robot,
+            r.part,
+            f"{r.reachable}/{r.tasks}",
+            r.result.policy,
+            cycle,
+            secs,
+            verdict,
+            str(r.folder),
         )
     out.print(table)
 
@@ -202,6 +262,17 @@ def _why(report: ValidationReport) -> str:
         f"repeated {t}" for t in report.repeated_tasks
     ]
     return "; ".join(problems[:3])
+
+
+def _print_observation(observation: dict) -> None:
+    voxels = ", ".join(f"{k.removeprefix('voxels:')} {v}" for k, v in observation["voxels"].items())
+    views = len(observation["views"])
+    out.print(f"observed model ({observation['policy']}): {views} views, voxels: {voxels}")
+    for r in observation["reobservations"]:
+        met = f"segment {r['segment']} met {r['obstacle']} at {r['t']:.2f} s"
+        did = f"{r['view']} added {r['newly_occupied']} occupied voxels"
+        did += f"; replanned the {r['replanned']}"
+        out.print(f"  round {r['round']}: {met}; {did}")
 
 
 def _print_validation(report: ValidationReport) -> None:

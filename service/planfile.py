@@ -82,10 +82,11 @@ class PlanRecord(BaseModel):
     cycle_time: Annotated[float, Field(ge=0)]
     planning_time: Annotated[float, Field(ge=0)]
     timing_time: Annotated[float, Field(ge=0)]
+    observation: dict | None = None  # how the planner saw the cell (service.observed)
     segments: Annotated[list[SegmentRecord], Field(min_length=1)]
 
 
-def plan_record(plan: CellPlan) -> dict:
+def plan_record(plan: CellPlan, observation: dict | None = None) -> dict:
     """The JSON document of a plan."""
     return {
         "schema": SCHEMA,
@@ -98,6 +99,7 @@ def plan_record(plan: CellPlan) -> dict:
         "cycle_time": round(plan.cycle_time, 6),
         "planning_time": round(plan.planning_time, 6),
         "timing_time": round(plan.timing_time, 6),
+        "observation": observation,
         "segments": [_segment_record(s) for s in plan.segments],
     }
 
@@ -121,7 +123,7 @@ def _segment_record(planned) -> dict:
     }
 
 
-def write_plan(plan: CellPlan, path: str | Path) -> None:
+def write_plan(plan: CellPlan, path: str | Path, observation: dict | None = None) -> None:
     """Write atomically: a temporary file in the same folder, renamed over the target."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -131,7 +133,7 @@ def write_plan(plan: CellPlan, path: str | Path) -> None:
     os.fchmod(fd, 0o666 & ~umask)  # mkstemp makes it private; a plan is an ordinary file
     try:
         with os.fdopen(fd, "w") as f:
-            json.dump(plan_record(plan), f, separators=(",", ":"))
+            json.dump(plan_record(plan, observation), f, separators=(",", ":"))
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
