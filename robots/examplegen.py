@@ -308,6 +308,7 @@ def ur5_cell() -> dict:
             _sensor("cam-left", [0.5, -1.1, 1.5], [0.45, 0.0, 0.95]),
             _sensor("cam-right", [0.5, 1.1, 1.5], [0.45, 0.0, 0.95]),
             _sensor("cam-back", [-0.7, 0.0, 1.9], [0.3, 0.0, 0.9]),
+            _sensor("cam-top", [0.55, 0.05, 2.1], [0.5, 0.0, plate_z]),
         ],
         "unknown_space": {
             "policy": "conservative",
@@ -398,6 +399,7 @@ def panda_cell() -> dict:
             _sensor("cam-left", [MOLD_X, -1.1, 1.4], [MOLD_X - 0.05, 0.0, 1.0]),
             _sensor("cam-right", [MOLD_X, 1.1, 1.4], [MOLD_X - 0.05, 0.0, 1.0]),
             _sensor("cam-back", [-0.7, 0.0, 1.9], [0.3, 0.0, 0.95]),
+            _sensor("cam-top", [MOLD_X + 0.05, 0.05, 2.1], [MOLD_X, 0.0, MOLD_BASE]),
         ],
         "unknown_space": {
             "policy": "conservative",

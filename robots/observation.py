@@ -4,8 +4,8 @@ Simulated depth cameras ray-cast the true scene (the part, the known obstacles, 
 ones and the robot itself at its observation pose) with trimesh (Embree). Along every ray
 the voxels before the first return are free; the voxel of the return is occupied, unless
 the return is on the robot (self-filtering: it occludes, but is no obstacle). Views fuse by
-counting: a voxel any view saw occupied is occupied, else one any view saw through is free,
-else it is unknown.
+counting: a voxel any view saw occupied is occupied; one any view saw through is free, unless
+it touches an occupied one (it may straddle that surface); the rest is unknown.
 
 The planning obstacles are then: occupied voxels that known CAD geometry does not explain
 (the CAD bodies stay exact, as bodies), unknown voxels when the policy is conservative, the
@@ -54,9 +54,12 @@ class Observation:
 
     @property
     def state(self) -> np.ndarray:
+        """Occupied where any return landed; free where rays passed and no return landed in or
+        beside the voxel (a voxel beside a return may straddle the surface); else unknown."""
+        occupied = self.occupied_hits > 0
         out = np.full(self.shape, UNKNOWN, dtype=np.uint8)
-        out[self.free_hits > 0] = FREE
-        out[self.occupied_hits > 0] = OCCUPIED
+        out[(self.free_hits > 0) & ~ndimage.binary_dilation(occupied)] = FREE
+        out[occupied] = OCCUPIED
         return out
 
     def index(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -179,7 +182,13 @@ def observed_model(
     annotations = cell.annotations if annotations is None else annotations
     state = observation.state
     cad = [b.mesh.copy().apply_transform(b.placement) for b in environment_bodies(cell)]
-    explained = ndimage.binary_dilation(_rasterize(cad, observation))  # returns land beside CAD
+    cad_voxels = _rasterize(cad, observation)
+    explained = ndimage.binary_dilation(cad_voxels)  # returns on a CAD surface land beside it
+    # Seen-through voxels are unknown only for touching a return (see Observation.state);
+    # beside a return that CAD explains they are free.
+    seen_beside_cad = (observation.free_hits > 0) & ndimage.binary_dilation(
+        cad_voxels, iterations=2
+    )
     cleared = ndimage.binary_dilation(_rasterize(robot_at_observation, observation), iterations=2)
     free_zones = [_placed_mesh(a) for a in annotations if a.kind == "free"]
     cleared |= _rasterize(free_zones, observation)
@@ -189,7 +198,7 @@ def observed_model(
     if policy == "conservative":
         kinds.append(("voxels:unknown", state == UNKNOWN))
     for name, mask in kinds:
-        mask = mask & ~explained & ~cleared
+        mask = mask & ~explained & ~cleared & ~seen_beside_cad
         if grow:
             mask = ndimage.binary_dilation(mask, iterations=grow) & ~explained
         fields.append(VoxelField(name, mask, observation.origin, observation.size))
@@ -217,7 +226,7 @@ def _rasterize(meshes: list[trimesh.Trimesh], observation: Observation) -> np.nd
         points = np.vstack(
             [
                 m.vertices,
-                trimesh.sample.sample_surface_even(m, count, radius=spacing / 2, seed=0)[0],
+                trimesh.sample.sample_surface(m, 4 * count, seed=0)[0],
             ]
         )
         ijk, inside = observation.index(points)

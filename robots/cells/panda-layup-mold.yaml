@@ -107,6 +107,15 @@ sensors:
   resolution: [96, 72]
   range: [0.2, 3.0]
   noise_std: 0.002
+- name: cam-top
+  type: depth
+  pose:
+    xyz: [0.5, 0.05, 2.1]
+    rpy: [-3.08848, -0.0, 2.35619]
+  fov_deg: [70.0, 55.0]
+  resolution: [96, 72]
+  range: [0.2, 3.0]
+  noise_std: 0.002
 unknown_space:
   policy: conservative
   voxel_size: 0.02
