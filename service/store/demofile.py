@@ -1,0 +1,274 @@
+"""Reading and validating demo files (JSONL or CSV), every problem as ``FILE:LINE: field: ...``.
+
+Validation is plain Python over precomputed per-part lookups (task index, precedence edges),
+not sequencing's numpy `check_order`: at 100,000 lines the per-call array overhead would
+dominate the ingest.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import json
+import re
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+from robots.issues import Issue
+
+REQUIRED = ("part", "sequence", "demonstrator", "recorded_at")
+OPTIONAL = ("simulated", "sampler")
+KNOWN = frozenset(REQUIRED + OPTIONAL)
+CONTROL = re.compile(r"[\x00-\x1f\x7f]")
+CSV_SEPARATOR = re.compile(r"[;\s]+")
+MAX_LISTED = 8
+_compact = json.JSONEncoder(separators=(",", ":")).encode
+
+
+@dataclass(frozen=True)
+class PartRules:
+    """What a demo of one part must satisfy: every task once, `after` edges honoured."""
+
+    part_id: str
+    ids: tuple[str, ...]
+    index: dict[str, int]
+    after: tuple[tuple[str, tuple[str, ...]], ...]  # (task, the tasks it comes after)
+
+    @classmethod
+    def from_tasks(cls, part_id: str, tasks: Iterable[tuple[str, Iterable[str]]]) -> PartRules:
+        """From (task id, ids it comes after) pairs, as in a part file."""
+        pairs = [(tid, tuple(after)) for tid, after in tasks]
+        index = {tid: i for i, (tid, _) in enumerate(pairs)}
+        return cls(part_id, tuple(index), index, tuple((t, a) for t, a in pairs if a))
+
+
+@dataclass(frozen=True)
+class DemoRecord:
+    """A valid demo line, ready to store."""
+
+    part: str
+    sequence: list[str]
+    sequence_json: str  # the order as stored: a JSON array of task ids
+    demonstrator: str
+    recorded_at: datetime  # UTC
+    simulated: bool
+    sampler: str | None
+    line: int
+    content_hash: str
+
+
+def demo_hash(part: str, demonstrator: str, recorded_at: datetime, sequence_json: str) -> str:
+    """Identity of a demo: the same part, order, person and time is the same demo, whatever
+    file or line it came from. Fields are joined by a control character that validation keeps
+    out of part and demonstrator names, and the time is normalised to UTC."""
+    key = "\x1f".join((part, demonstrator, recorded_at.isoformat(), sequence_json))
+    return hashlib.sha256(key.encode()).hexdigest()
+
+
+def count_lines(path: Path) -> int:
+    """Newlines in the file (for a progress total), without decoding it."""
+    total = 0
+    with path.open("rb") as f:
+        while chunk := f.read(1 << 20):
+            total += chunk.count(b"\n")
+    return total
+
+
+def read_records(path: Path) -> Iterator[tuple[int, dict[str, Any] | Issue]]:
+    """(line, raw record or the problem that stops it being one) for each non-blank line."""
+    suffix = path.suffix.lower()
+    if suffix == ".jsonl":
+        return _jsonl(path)
+    if suffix == ".csv":
+        return _csv(path)
+    raise ValueError(f"{path}: unsupported demo file type {suffix!r} (expected .jsonl or .csv)")
+
+
+def _jsonl(path: Path) -> Iterator[tuple[int, dict[str, Any] | Issue]]:
+    name = str(path)
+    with path.open(encoding="utf-8") as f:
+        for line, raw in enumerate(f, 1):
+            if not raw.strip():
+                continue
+            try:
+                value = json.loads(raw)
+            except json.JSONDecodeError as e:
+                yield line, Issue(name, line, "", f"not valid JSON: {e.msg} (column {e.colno})")
+                continue
+            if not isinstance(value, dict):
+                got = type(value).__name__
+                yield line, Issue(name, line, "", f"expected a JSON object, got {got}")
+                continue
+            yield line, value
+
+
+def _csv(path: Path) -> Iterator[tuple[int, dict[str, Any] | Issue]]:
+    """Header row naming the columns; `sequence` holds task ids separated by ';' or spaces."""
+    name = str(path)
+    with path.open(encoding="utf-8", newline="") as f:
+        reader = csv.reader(f, strict=True)
+        try:
+            header = next(reader, None)
+        except csv.Error as e:
+            yield 1, Issue(name, 1, "", f"malformed CSV: {e}")
+            return
+        if header is None:
+            return
+        header = [h.strip() for h in header]
+        problems = [f"missing column {c!r}" for c in REQUIRED if c not in header]
+        problems += [f"unknown column {c!r}" for c in header if c not in REQUIRED + OPTIONAL]
+        if problems:
+            yield 1, Issue(name, 1, "header", "; ".join(problems))
+            return
+        while True:
+            line = reader.line_num + 1
+            try:
+                row = next(reader)
+            except StopIteration:
+                return
+            except csv.Error as e:
+                yield line, Issue(name, line, "", f"malformed CSV: {e}")
+                continue
+            if not any(cell.strip() for cell in row):
+                continue
+            if len(row) != len(header):
+                msg = f"expected {len(header)} fields ({','.join(header)}), got {len(row)}"
+                yield line, Issue(name, line, "", msg)
+                continue
+            record: dict[str, Any] = dict(zip(header, row, strict=True))
+            record["sequence"] = [t for t in CSV_SEPARATOR.split(record["sequence"]) if t]
+            if "simulated" in record:
+                record["simulated"] = _csv_bool(record["simulated"])
+            if record.get("sampler") == "":
+                del record["sampler"]
+            yield line, record
+
+
+def _csv_bool(text: str) -> bool | str:
+    value = text.strip().lower()
+    return {"true": True, "false": False, "": False}.get(value, text)
+
+
+def check_record(
+    record: dict[str, Any], file: str, line: int, rules_for: Callable[[str], PartRules | None]
+) -> DemoRecord | list[Issue]:
+    """The record as a DemoRecord, or every problem found in it."""
+    issues: list[Issue] = []
+
+    def bad(field: str, message: str) -> None:
+        issues.append(Issue(file, line, field, message))
+
+    if record.keys() - KNOWN:
+        for key in record.keys() - KNOWN:
+            bad(key, "unknown field")
+    if len(record.keys() & REQUIRED) < len(REQUIRED):
+        for key in REQUIRED:
+            if key not in record:
+                bad(key, "missing")
+    part = record.get("part")
+    demonstrator = record.get("demonstrator")
+    for key, value in (("part", part), ("demonstrator", demonstrator)):
+        if key in record and not (isinstance(value, str) and value.strip()):
+            bad(key, f"expected a non-empty string, got {_show(value)}")
+        elif isinstance(value, str) and CONTROL.search(value):
+            bad(key, f"must not contain control characters, got {_show(value)}")
+    recorded = _time(record["recorded_at"], bad) if "recorded_at" in record else None
+    simulated = record.get("simulated", False)
+    if not isinstance(simulated, bool):
+        bad("simulated", f"expected true or false, got {_show(simulated)}")
+    sampler = record.get("sampler")
+    if sampler is not None and not isinstance(sampler, str):
+        bad("sampler", f"expected a string, got {_show(sampler)}")
+    sequence = record.get("sequence")
+    if "sequence" in record and not isinstance(sequence, list):
+        bad("sequence", f"expected a list of task ids, got {_show(sequence)}")
+    elif isinstance(sequence, list):
+        typed = set(map(type, sequence)) <= {str}
+        for k, tid in enumerate(sequence if not typed else ()):
+            if type(tid) is not str:
+                bad(f"sequence[{k}]", f"expected a task id (string), got {_show(tid)}")
+        if typed and isinstance(part, str) and part.strip():
+            rules = rules_for(part)
+            if rules is None:
+                bad("part", f"unknown part {part!r}: not in the store and not given with --part")
+            else:
+                _check_order(sequence, rules, bad)
+    if issues:
+        return issues
+    assert isinstance(part, str) and isinstance(demonstrator, str) and recorded is not None
+    sequence_json = _compact(sequence)
+    return DemoRecord(
+        part=part,
+        sequence=sequence,  # type: ignore[arg-type]
+        sequence_json=sequence_json,
+        demonstrator=demonstrator,
+        recorded_at=recorded,
+        simulated=simulated,
+        sampler=sampler,
+        line=line,
+        content_hash=demo_hash(part, demonstrator, recorded, sequence_json),
+    )
+
+
+def _check_order(sequence: list[str], rules: PartRules, bad: Callable[[str, str], None]) -> None:
+    position = dict(zip(sequence, range(len(sequence)), strict=True))
+    complete = len(position) == len(sequence) and position.keys() == rules.index.keys()
+    if not complete:
+        position = _check_membership(sequence, rules, bad)
+    at = position.__getitem__
+    for task, before in rules.after:
+        if complete and max(map(at, before)) < at(task):
+            continue  # the common case, checked without a Python-level loop over edges
+        pa = position.get(task)
+        for b in before:
+            pb = position.get(b)
+            if pa is not None and pb is not None and pb > pa:
+                bad(
+                    f"sequence[{pb}]",
+                    f"task {b!r} must come before {task!r} "
+                    f"(sequence[{pa}]): precedence of part {rules.part_id!r}",
+                )
+
+
+def _check_membership(
+    sequence: list[str], rules: PartRules, bad: Callable[[str, str], None]
+) -> dict[str, int]:
+    """Unknown, repeated and missing task ids (the slow path, for a line known to be wrong);
+    the position of each known task's first occurrence."""
+    first: dict[str, int] = {}
+    for k, tid in enumerate(sequence):
+        if tid not in rules.index:
+            bad(f"sequence[{k}]", f"unknown task id {tid!r} for part {rules.part_id!r}")
+        elif tid in first:
+            bad(f"sequence[{k}]", f"task {tid!r} repeated (first at sequence[{first[tid]}])")
+        else:
+            first[tid] = k
+    missing = [tid for tid in rules.ids if tid not in first]
+    if missing:
+        listed = ", ".join(missing[:MAX_LISTED]) + (", ..." if len(missing) > MAX_LISTED else "")
+        bad("sequence", f"missing {len(missing)} of {len(rules.ids)} tasks: {listed}")
+    return first
+
+
+def _time(value: Any, bad: Callable[[str, str], None]) -> datetime | None:
+    expected = "expected an ISO-8601 time with a time zone (e.g. 2026-11-02T10:00:00Z)"
+    if not isinstance(value, str):
+        bad("recorded_at", f"{expected}, got {_show(value)}")
+        return None
+    try:
+        parsed = datetime.fromisoformat(value)
+    except ValueError:
+        bad("recorded_at", f"{expected}, got {value!r}")
+        return None
+    if parsed.tzinfo is None:
+        bad("recorded_at", f"{expected}, got {value!r} (no time zone)")
+        return None
+    return parsed.astimezone(UTC)
+
+
+def _show(value: Any) -> str:
+    text = json.dumps(value) if not isinstance(value, str) else repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."

@@ -1,0 +1,100 @@
+"""The store's schema as SQLAlchemy 2 declarative models. Alembic migrations create it.
+
+Parts and demos are immutable records keyed by content hash, so re-ingesting a file adds
+nothing; models are versioned per name and never overwritten.
+"""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Any
+
+from sqlalchemy import (
+    JSON,
+    Boolean,
+    DateTime,
+    Float,
+    ForeignKey,
+    Integer,
+    MetaData,
+    String,
+    Text,
+    UniqueConstraint,
+)
+from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
+
+NAMING = {
+    "ix": "ix_%(column_0_label)s",
+    "uq": "uq_%(table_name)s_%(column_0_name)s",
+    "fk": "fk_%(table_name)s_%(column_0_name)s_%(referred_table_name)s",
+    "pk": "pk_%(table_name)s",
+}
+
+
+class Base(DeclarativeBase):
+    metadata = MetaData(naming_convention=NAMING)
+
+
+class PartRow(Base):
+    """A part definition (the validated part file as JSON); its id is fixed to one content."""
+
+    __tablename__ = "parts"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    part_id: Mapped[str] = mapped_column(String(200), unique=True)
+    content_hash: Mapped[str] = mapped_column(String(64))
+    definition: Mapped[dict[str, Any]] = mapped_column(JSON)
+    tasks: Mapped[int] = mapped_column(Integer)
+    source_file: Mapped[str] = mapped_column(String(1000))
+    stored_at: Mapped[datetime] = mapped_column(DateTime(timezone=True))
+
+
+class DemoRow(Base):
+    """One demonstrated order of a part's task ids, with where it was read from."""
+
+    __tablename__ = "demos"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    part: Mapped[int] = mapped_column(ForeignKey("parts.id", ondelete="RESTRICT"), index=True)
+    sequence: Mapped[str] = mapped_column(Text)  # JSON array of task ids, as hashed
+    demonstrator: Mapped[str] = mapped_column(String(200), index=True)
+    recorded_at: Mapped[datetime] = mapped_column(DateTime(timezone=True))
+    simulated: Mapped[bool] = mapped_column(Boolean)
+    sampler: Mapped[str | None] = mapped_column(String(100))
+    source_file: Mapped[str] = mapped_column(String(1000))
+    source_line: Mapped[int] = mapped_column(Integer)
+    content_hash: Mapped[str] = mapped_column(String(64), unique=True)
+    ingested_at: Mapped[datetime] = mapped_column(DateTime(timezone=True))
+
+
+class ModelRow(Base):
+    """A trained model: the sections of its model file (format version 1) as columns."""
+
+    __tablename__ = "models"
+    __table_args__ = (UniqueConstraint("name", "version", name="uq_models_name_version"),)
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    name: Mapped[str] = mapped_column(String(200))
+    version: Mapped[int] = mapped_column(Integer)
+    format_version: Mapped[int] = mapped_column(Integer)
+    features: Mapped[dict[str, Any]] = mapped_column(JSON)
+    scaling: Mapped[dict[str, Any]] = mapped_column(JSON)
+    reward: Mapped[dict[str, Any]] = mapped_column(JSON)
+    metrics: Mapped[dict[str, Any]] = mapped_column(JSON)
+    data: Mapped[dict[str, Any]] = mapped_column(JSON)
+    training_summary: Mapped[dict[str, Any]] = mapped_column(JSON)
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True))
+
+
+class PlanRow(Base):
+    """An order planned for a part (by a stored model, or given), with its score."""
+
+    __tablename__ = "plans"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    part: Mapped[int] = mapped_column(ForeignKey("parts.id", ondelete="RESTRICT"), index=True)
+    model: Mapped[int | None] = mapped_column(ForeignKey("models.id", ondelete="RESTRICT"))
+    sequence: Mapped[list[str]] = mapped_column(JSON)
+    score: Mapped[float | None] = mapped_column(Float)
+    document: Mapped[dict[str, Any] | None] = mapped_column(JSON)
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True))

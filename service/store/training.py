@@ -1,0 +1,95 @@
+"""What `cellseq train` and `cellseq sequence` read from the store, and plans written back."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from collections import Counter
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from typing import Any
+
+import numpy as np
+from sqlalchemy import select
+
+from sequencing.tasks import TaskSet
+from service.store.db import Store, StoreError
+from service.store.modelstore import MODELS, parse_ref
+from service.store.parts import stored_parts
+from service.store.tables import DemoRow, PartRow, PlanRow
+from service.tasksets import part_taskset
+
+
+@dataclass(frozen=True)
+class TrainingData:
+    """Arguments for `sequencing.train`, and a summary to keep with the model."""
+
+    tasksets: list[TaskSet]
+    demos: dict[str, list[np.ndarray]]  # part id -> orders of task indices
+    summary: dict[str, Any]
+
+
+def load_training_data(store: Store, part_ids: list[str] | None = None) -> TrainingData:
+    """Every stored demo (of `part_ids`, or of all parts), as task-index orders per part.
+
+    The summary names the parts, demo and demonstrator counts, and a digest of the demos'
+    content hashes, so a stored model says exactly which data it was trained on.
+    """
+    with store.read() as conn:
+        parts = stored_parts(conn, part_ids)
+        missing = sorted(set(part_ids or ()) - set(parts))
+        if missing:
+            raise StoreError(f"parts not in the store: {', '.join(missing)}")
+        query = (
+            select(PartRow.part_id, DemoRow.sequence, DemoRow.demonstrator, DemoRow.content_hash)
+            .join(PartRow, DemoRow.part == PartRow.id)
+            .where(PartRow.part_id.in_(list(parts)))
+            .order_by(DemoRow.id)
+        )
+        rows = conn.execute(query).all()
+    tasksets = {pid: part_taskset(sp.part()) for pid, sp in sorted(parts.items())}
+    demos: dict[str, list[np.ndarray]] = {}
+    for r in rows:
+        demos.setdefault(r.part_id, []).append(tasksets[r.part_id].index_of(json.loads(r.sequence)))
+    digest = hashlib.sha256("".join(sorted(r.content_hash for r in rows)).encode()).hexdigest()
+    summary = {
+        "store": store.url,
+        "demos": len(rows),
+        "parts": {pid: len(v) for pid, v in sorted(demos.items())},
+        "demonstrators": dict(sorted(Counter(r.demonstrator for r in rows).items())),
+        "demos_digest": digest,
+    }
+    used = [ts for pid, ts in tasksets.items() if pid in demos]
+    return TrainingData(used, demos, summary)
+
+
+def save_plan(
+    store: Store,
+    part_id: str,
+    sequence: list[str],
+    model_ref: str | None = None,
+    score: float | None = None,
+    document: dict[str, Any] | None = None,
+) -> int:
+    """Record an order planned for a stored part (by a stored model, if given); its id."""
+    with store.write() as conn:
+        part = conn.scalar(select(PartRow.id).where(PartRow.part_id == part_id))
+        if part is None:
+            raise StoreError(f"part {part_id!r} is not in the store")
+        model = None
+        if model_ref is not None:
+            name, version = parse_ref(model_ref)
+            query = select(MODELS.c.id).where(MODELS.c.name == name)
+            query = query.where(MODELS.c.version == version) if version else query
+            model = conn.scalar(query.order_by(MODELS.c.version.desc()).limit(1))
+            if model is None:
+                raise StoreError(f"model {model_ref!r} is not in the store")
+        row = {
+            "part": part,
+            "model": model,
+            "sequence": sequence,
+            "score": score,
+            "document": document,
+            "created_at": datetime.now(UTC),
+        }
+        return conn.execute(PlanRow.__table__.insert().returning(PlanRow.id), row).scalar_one()
