@@ -18,6 +18,7 @@ from robots.motion import PLANNERS, MotionOptions
 from robots.plots import plot_joints, plot_top_view
 from robots.robot import load_robot
 from robots.sim import ValidationReport, validate_plan
+from service import store_cli
 from service.cellplan import PlanningError, PlanOptions, plan_cell
 from service.checking import CellCheck, check_cell
 from service.demo import run_demo
@@ -334,3 +335,6 @@ def _print_check(report: CellCheck, detail: bool) -> None:
             status, pair, clearance = "[yellow]no IK", "", "-"
         table.add_row(t.id, t.tool, status, str(t.solutions), clearance, pair)
     out.print(table)
+
+
+store_cli.register(app)
