@@ -76,7 +76,8 @@ class Observation:
             depth = depth + rng.normal(0.0, sensor.noise_std, size=depth.shape)
         near, far = sensor.range
         hit = np.isfinite(depth) & (depth >= near)
-        reach = np.where(hit, depth - self.size / 2, far)
+        too_close = np.isfinite(depth) & (depth < near)  # no reading at all, like a real camera
+        reach = np.where(hit, depth - self.size / 2, np.where(too_close, 0.0, far))
         steps = np.arange(near, far, self.size / 2)
         for s in steps:  # one sweep per ray depth step, all rays at once
             alive = s < reach

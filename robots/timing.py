@@ -26,7 +26,10 @@ ta.setup_logging("WARNING")
 DUPLICATE = 1e-7
 # The limits toppra sees are this fraction of the real ones: its grid discretization may
 # exceed them slightly between grid points, and the margin keeps dense samples within them.
+# Where the samples still exceed a real limit, the grid is doubled and the path retimed, at
+# most GRID_REFINEMENTS times.
 LIMIT_MARGIN = 0.99
+GRID_REFINEMENTS = 3
 
 
 @dataclass(frozen=True)
@@ -70,7 +73,17 @@ def time_parameterize(
     ]
     if torque:
         constraints.append(_torque_constraint(robot))
-    grid = np.linspace(0.0, 1.0, _grid_size(waypoints))
+    size = _grid_size(waypoints)
+    for _ in range(GRID_REFINEMENTS + 1):
+        trajectory = _solve(constraints, spline, size, dt)
+        if _worst_ratio(robot, trajectory, torque) <= 1.0:
+            break
+        size *= 2  # the grid was too coarse for this path's curvature: refine, retime
+    return trajectory
+
+
+def _solve(constraints, spline, size: int, dt: float) -> Trajectory:
+    grid = np.linspace(0.0, 1.0, size)
     instance = algo.TOPPRA(
         constraints, spline, gridpoints=grid, parametrizer="ParametrizeConstAccel"
     )
@@ -80,6 +93,24 @@ def time_parameterize(
     duration = float(timed.duration)
     t = np.append(np.arange(0.0, duration, dt), duration)
     return Trajectory(t, timed(t), timed(t, 1), timed(t, 2))
+
+
+def _worst_ratio(robot: Robot, traj: Trajectory, torque: bool) -> float:
+    """The largest |value| / limit over the samples, for every limit the timing enforces."""
+    worst = max(
+        float(np.max(np.abs(traj.qd) / robot.velocity_limits)),
+        float(np.max(np.abs(traj.qdd) / robot.acceleration_limits)),
+    )
+    if torque:
+        data = robot.model.createData()
+        tau = np.array(
+            [
+                pin.rnea(robot.model, data, q, v, a)
+                for q, v, a in zip(traj.q, traj.qd, traj.qdd, strict=True)
+            ]
+        )
+        worst = max(worst, float(np.max(np.abs(tau) / robot.effort_limits)))
+    return worst
 
 
 def _distinct(waypoints: np.ndarray) -> np.ndarray:

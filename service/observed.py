@@ -29,8 +29,17 @@ from robots.robot import Robot
 from robots.sim import ValidationReport, validate_plan
 from service.cellplan import CellPlan, PlanOptions, plan_cell, replan_transit
 
-# A re-observation camera looks at the contact from this far above and beside it (m).
+# A re-observation camera looks at the contact from this far above and beside it (m); it is
+# a copy of the cell's first camera, or of this one where the cell has none.
 REOBSERVE_OFFSET = np.array([0.25, 0.0, 0.6])
+DEFAULT_CAMERA = DepthSensor(
+    name="reobserve",
+    pose=Pose(),
+    fov_deg=(70.0, 55.0),
+    resolution=(96, 72),
+    range=(0.2, 3.0),
+    noise_std=0.002,
+)
 
 
 @dataclass(frozen=True)
@@ -102,7 +111,8 @@ def plan_observed(
             where = _contact_point(
                 robot, worlds[plan.segments[event.segment].segment.tool], plan, event
             )
-            view = _view_towards(cell.sensors[0], f"reobserve-{round_}-{k}", where)
+            template = cell.sensors[0] if cell.sensors else DEFAULT_CAMERA
+            view = _view_towards(template, f"reobserve-{round_}-{k}", where)
             observation.integrate(view, scene, rng)
             views.append((event, view))
         model = observed_model(cell, observation, robot_at_home, policy, annotations)

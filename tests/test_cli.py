@@ -120,7 +120,12 @@ def test_plan_then_validate(tmp_path: Path) -> None:
 def test_validate_exit_codes(tmp_path: Path) -> None:
     cell = CELLS / "ur5-drill-plate.yaml"
     plan = tmp_path / "plan.json"
-    assert runner.invoke(app, ["plan", "--cell", str(cell), "--out", str(plan)]).exit_code == 0
+    assert (
+        runner.invoke(
+            app, ["plan", "--cell", str(cell), "--model", "cad", "--out", str(plan)]
+        ).exit_code
+        == 0
+    )
     blind = runner.invoke(app, ["validate", str(plan), "--cell", str(cell), "--json"])
     assert blind.exit_code == 1 and json.loads(blind.stdout)["collisions"][0]["hidden"]
     plan.write_text("{not json")

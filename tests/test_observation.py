@@ -1,0 +1,255 @@
+"""The partially observable obstacle model: what the cameras see, and planning with it."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from robots.cartesian import approach_path
+from robots.cell import Annotation, Obstacle
+from robots.collision import CollisionWorld, environment_bodies
+from robots.geometry import Box, Cylinder, Pose, look_at_rpy
+from robots.kinematics import frame_pose
+from robots.motion import MotionOptions, densify, plan_motion
+from robots.observation import (
+    FREE,
+    OCCUPIED,
+    UNKNOWN,
+    Observation,
+    observe,
+    observed_model,
+    robot_meshes,
+)
+from robots.reachability import reach_tasks, worlds_for
+from robots.timing import time_parameterize
+from service.observed import plan_observed
+from service.ordering import resolve_order
+
+
+def camera(cell, name: str, eye, target):
+    eye, target = np.asarray(eye, float), np.asarray(target, float)
+    pose = Pose(xyz=tuple(eye), rpy=tuple(look_at_rpy(eye, target)))
+    return cell.sensors[0].model_copy(update={"name": name, "pose": pose})
+
+
+def deep_inside(mesh, points: np.ndarray, depth: float = 1e-3) -> np.ndarray:
+    """Inside by more than ``depth`` along every axis: a voxel centre lying on a face (the
+    grid and the cell share round numbers) is not counted either way."""
+    inside = np.ones(len(points), dtype=bool)
+    for axis in range(3):
+        for sign in (-1, 1):
+            nudged = points.copy()
+            nudged[:, axis] += sign * depth
+            inside &= mesh.contains(nudged)
+    return inside
+
+
+def voxels_of(observation: Observation, obstacle: Obstacle) -> tuple[np.ndarray, ...]:
+    """Indices of the voxels whose centres lie inside an obstacle."""
+    idx = np.indices(observation.shape).reshape(3, -1).T
+    centres = observation.origin + (idx + 0.5) * observation.size
+    mesh = obstacle.geometry.mesh().apply_transform(obstacle.pose.matrix())
+    return tuple(idx[mesh.contains(centres)].T)
+
+
+@pytest.fixture(scope="module")
+def observer(ur5, ur5_cell) -> CollisionWorld:
+    return CollisionWorld.for_cell(ur5, ur5_cell, "drill-5")
+
+
+def test_voxels_seen_free_are_free_in_the_truth(ur5, ur5_cell, panda, panda_cell) -> None:
+    for robot, cell in ((ur5, ur5_cell), (panda, panda_cell)):
+        world = CollisionWorld.for_cell(robot, cell, cell.part.tasks[0].tool)
+        for seed in range(3):
+            observation = observe(cell, world, robot.home, seed)
+            free = np.argwhere(observation.state == FREE)
+            centres = observation.origin + (free + 0.5) * observation.size
+            assert len(free) > 0.5 * np.prod(observation.shape), "the cameras see most of the cell"
+            for body in environment_bodies(cell, include_hidden=True):
+                mesh = body.mesh.copy().apply_transform(body.placement)
+                inside = deep_inside(mesh, centres)
+                assert not inside.any(), (
+                    f"{cell.name}: free voxels in {body.name}: {centres[inside][:3]}"
+                )
+
+
+def test_hidden_obstacle_behind_the_part_is_unknown_to_a_camera_in_front(
+    ur5, ur5_cell, observer
+) -> None:
+    """A tall part between the front camera and a box: the box stays unknown until a second
+    camera looks from behind."""
+    wall = Obstacle(
+        name="tall-part",
+        geometry=Box(type="box", size=(0.05, 0.4, 0.35)),
+        pose={"xyz": [0.6, 0.0, 0.925]},
+    )
+    hidden = Obstacle(
+        name="behind",
+        geometry=Box(type="box", size=(0.08, 0.1, 0.1)),
+        pose={"xyz": [0.5, 0.0, 0.8]},
+    )
+    front = camera(ur5_cell, "front", [1.4, 0.0, 1.0], [0.6, 0.0, 0.9])
+    cell = ur5_cell.model_copy(
+        update={"obstacles": [*ur5_cell.obstacles, wall], "hidden": [hidden], "sensors": [front]}
+    )
+    seen = observe(cell, observer, ur5.home)
+    inside = voxels_of(seen, hidden)
+    assert len(inside[0]) >= 4
+    assert np.all(seen.state[inside] == UNKNOWN), "occluded voxels must stay unknown, not free"
+    behind = camera(ur5_cell, "behind", [0.15, -0.45, 1.45], [0.45, 0.0, 0.86])
+    both = observe(cell.model_copy(update={"sensors": [front, behind]}), observer, ur5.home)
+    assert np.any(both.state[inside] == OCCUPIED) or np.any(
+        both.state[_shell(inside, both)] == OCCUPIED
+    )
+
+
+def _shell(inside, observation):
+    """The voxels around a set (returns land on an object's surface, not in its core)."""
+    mask = np.zeros(observation.shape, bool)
+    mask[inside] = True
+    from scipy import ndimage
+
+    return np.nonzero(ndimage.binary_dilation(mask) & ~mask)
+
+
+def test_policies_and_annotations_shape_the_planning_world(ur5, ur5_cell, observer) -> None:
+    observation = observe(ur5_cell, observer, ur5.home)
+    meshes = robot_meshes(observer, ur5.home)
+    optimistic = observed_model(ur5_cell, observation, meshes, "optimistic")
+    conservative = observed_model(ur5_cell, observation, meshes, "conservative")
+    assert [v.name for v in optimistic.voxels] == ["voxels:occupied"]
+    unknown = next(v for v in conservative.voxels if v.name == "voxels:unknown")
+    assert unknown.count > 0
+    lo = observation.origin + np.argwhere(unknown.mask).min(axis=0) * observation.size
+    hi = observation.origin + (np.argwhere(unknown.mask).max(axis=0) + 1) * observation.size
+    everything = Annotation(
+        kind="free",
+        name="all",
+        geometry=Box(type="box", size=tuple(hi - lo)),
+        pose={"xyz": list((lo + hi) / 2)},
+    )
+    keep_out = Annotation(
+        kind="keep_out",
+        name="operator",
+        geometry=Box(type="box", size=(0.3, 0.3, 0.3)),
+        pose={"xyz": [0.0, -0.6, 1.0]},
+    )
+    guided = observed_model(ur5_cell, observation, meshes, "conservative", [everything, keep_out])
+    assert all(v.count == 0 for v in guided.voxels), (
+        "a region declared free clears unknown and sensed voxels"
+    )
+    assert "keep_out:operator" in [b.name for b in guided.bodies]
+    world = guided.world(ur5, ur5_cell, "drill-5")
+    q = ur5.home.copy()
+    q[0] = -1.5  # swing towards the operator zone
+    assert any(c.b == "keep_out:operator" for c in world.collisions(q)) or world.is_valid(q)
+
+
+def test_cell_file_annotations_load(tmp_path) -> None:
+    import yaml
+
+    from robots.cell import load_cell
+    from robots.examplegen import CELLS
+
+    data = yaml.safe_load((CELLS / "ur5-drill-plate.yaml").read_text())
+    data["part"]["file"] = str(CELLS / "parts" / "plates" / "plate-a.yaml")
+    data["annotations"] = [
+        {
+            "kind": "keep_out",
+            "name": "door",
+            "geometry": {"type": "box", "size": [0.4, 0.1, 1.0]},
+            "pose": {"xyz": [0.0, 0.7, 1.2]},
+        },
+        {"kind": "free", "name": "door", "geometry": {"type": "sphere", "radius": 0.1}},
+    ]
+    path = tmp_path / "cell.yaml"
+    path.write_text(yaml.safe_dump(data))
+    from robots.cell import CellError
+
+    with pytest.raises(CellError, match=r"annotations\[1\].name: duplicate annotation name 'door'"):
+        load_cell(path)
+
+
+def clutter_in_the_way(robot, rng: np.random.Generator, problems, count: int) -> list[Obstacle]:
+    """Boxes and cylinders around the middle of the flange's path for some of the problems,
+    where a blind plan would go."""
+    out = []
+    for k in range(count):
+        qa, qb = problems[rng.integers(len(problems))]
+        centre = frame_pose(robot, (qa + qb) / 2, "tool0").translation + rng.uniform(-0.03, 0.03, 3)
+        if rng.random() < 0.5:
+            geometry = Box(type="box", size=tuple(rng.uniform(0.03, 0.06, 3)))
+        else:
+            geometry = Cylinder(
+                type="cylinder",
+                radius=float(rng.uniform(0.01, 0.025)),
+                length=float(rng.uniform(0.05, 0.12)),
+            )
+        pose = {"xyz": list(centre), "rpy": list(rng.uniform(-1, 1, 3))}
+        out.append(Obstacle(name=f"clutter-{k}", geometry=geometry, pose=pose))
+    return out
+
+
+def test_conservative_plans_never_meet_hidden_clutter(ur5, ur5_cell, observer) -> None:
+    """≥ 100 transits in cells with hidden clutter placed in their way, seen by the cell's
+    cameras: the conservative model's plans are free in the ground truth, while the same
+    problems planned blind (CAD alone) collide. The optimistic policy's collision rate is
+    measured in tests/bench/bench_observation.py."""
+    rng = np.random.default_rng(5)
+    starts = []
+    for reach in reach_tasks(ur5, ur5_cell, worlds_for(ur5, ur5_cell)):
+        if reach.tool == "drill-5" and reach.solutions:
+            move = approach_path(observer, reach.solutions[0], 0.05)
+            if move.ok:
+                starts.append(move.path[0])
+    planned = {"conservative": 0, "cad": 0}
+    collided = {"conservative": 0, "cad": 0}
+    options = MotionOptions(time_limit=0.5)
+    meshes = robot_meshes(observer, ur5.home)
+    for _ in range(26):
+        problems = [
+            tuple(starts[i] for i in rng.choice(len(starts), size=2, replace=False))
+            for _ in range(10)
+        ]
+        cell = ur5_cell.model_copy(update={"hidden": clutter_in_the_way(ur5, rng, problems[:2], 1)})
+        truth = CollisionWorld.for_cell(ur5, cell, "drill-5", include_hidden=True)
+        observation = observe(cell, observer, ur5.home, seed=int(rng.integers(1000)))
+        worlds = {
+            "conservative": observed_model(cell, observation, meshes, "conservative").world(
+                ur5, cell, "drill-5"
+            ),
+            "cad": observer,
+        }
+        for qa, qb in problems:
+            if not (truth.is_valid(qa) and truth.is_valid(qb)):
+                continue
+            for policy, world in worlds.items():
+                result = plan_motion(world, qa, qb, options)
+                if not result.ok:
+                    continue
+                planned[policy] += 1
+                trajectory = time_parameterize(ur5, result.path)
+                collided[policy] += not truth.valid_mask(densify(trajectory.q, 0.01)).all()
+    assert planned["conservative"] >= 100, planned
+    assert collided["conservative"] == 0, collided
+    assert collided["cad"] > 0, f"the clutter must be in the way: {collided} of {planned}"
+
+
+def test_unseen_obstacle_is_reobserved_and_the_segment_replanned(ur5, ur5_cell) -> None:
+    """No cameras, optimistic: the plan meets the hidden cable; a view of the contact finds
+    it and the colliding transit is planned again, now valid."""
+    cell = ur5_cell.model_copy(
+        update={"sensors": [], "hidden": [h for h in ur5_cell.hidden if h.name == "cable"]}
+    )
+    result = plan_observed(ur5, cell, resolve_order("nearest", cell.part), policy="optimistic")
+    assert result.first_validation.collisions and not result.first_validation.valid
+    assert (
+        result.rounds
+        and result.rounds[0].obstacle == "cable"
+        and result.rounds[0].newly_occupied > 0
+    )
+    assert result.rounds[0].replanned == "segment"
+    assert result.validation.valid, result.validation.to_json()
+    assert result.summary()["collisions_before_reobservation"] == len(
+        result.first_validation.collisions
+    )
