@@ -58,3 +58,53 @@ def write_jsonl(path: Path, records: list[dict]) -> Path:
 
 def plates(count: int = 3) -> list[Part]:
     return [load_part(p) for p in PLATES[:count]]
+
+
+def write_csv(path: Path, records: list[dict]) -> Path:
+    """The CSV form of demo records (docs/store.md): sequence ids separated by ';'."""
+    rows = ["part,demonstrator,recorded_at,sequence"]
+    rows += [
+        f"{r['part']},{r['demonstrator']},{r['recorded_at']},{';'.join(r['sequence'])}"
+        for r in records
+    ]
+    path.write_text("\n".join(rows) + "\n")
+    return path
+
+
+def counts(url: str) -> dict[str, int]:
+    """Rows per table, read through a fresh engine (what another process would see)."""
+    from sqlalchemy import create_engine, text
+
+    from service.store.db import resolve_url
+
+    engine = create_engine(resolve_url(url))
+    with engine.connect() as conn:
+        tables = ("parts", "demos", "models", "plans")
+        out = {t: conn.execute(text(f"SELECT count(*) FROM {t}")).scalar_one() for t in tables}
+    engine.dispose()
+    return out
+
+
+def snapshot(url: str) -> list[tuple]:
+    """Every demo and part row's identity, to compare a store before and after."""
+    from sqlalchemy import create_engine, text
+
+    from service.store.db import resolve_url
+
+    engine = create_engine(resolve_url(url))
+    with engine.connect() as conn:
+        demos = conn.execute(text("SELECT id, content_hash FROM demos ORDER BY id")).all()
+        parts = conn.execute(text("SELECT id, part_id, content_hash FROM parts ORDER BY id")).all()
+    engine.dispose()
+    return [tuple(r) for r in parts] + [tuple(r) for r in demos]
+
+
+def many_records(parts: list[Part], count: int, start: int = 0, per_part: int = 20) -> list[dict]:
+    """`count` distinct demos (records start .. start + count - 1 of one fixed series): sampled
+    orders reused, each record at its own second, so overlapping ranges share demos."""
+    base = demo_lines(parts, per_part, demonstrators=("op-1", "op-2", "op-3"))
+    out = []
+    for i in range(start, start + count):
+        when = (T0 + timedelta(seconds=i)).isoformat().replace("+00:00", "Z")
+        out.append({**base[i % len(base)], "recorded_at": when})
+    return out

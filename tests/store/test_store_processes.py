@@ -1,0 +1,95 @@
+"""Real `cellseq ingest` processes: killed mid-ingest, and two at once on overlapping files."""
+
+from __future__ import annotations
+
+import json
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from sqlalchemy.engine import make_url
+from storetest import PLATES, counts, many_records, plates, snapshot, write_jsonl
+
+from service.store import ingest, open_store
+
+CELLSEQ = str(Path(sys.executable).with_name("cellseq"))
+PARTS = [a for p in PLATES[:3] for a in ("--part", str(p))]
+
+
+def _ingest(path: Path, db_url: str) -> subprocess.Popen:
+    return subprocess.Popen(
+        [CELLSEQ, "ingest", str(path), *PARTS, "--db", db_url, "--json"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+
+
+def _writing(db_url: str) -> bool:
+    """True while another process holds an open write transaction on the store."""
+    url = make_url(db_url)
+    if url.get_backend_name() == "sqlite":
+        conn = sqlite3.connect(url.database, timeout=0, isolation_level=None)
+        try:
+            conn.execute("BEGIN IMMEDIATE")
+            conn.execute("ROLLBACK")
+            return False
+        except sqlite3.OperationalError:
+            return True
+        finally:
+            conn.close()
+    import psycopg
+
+    with psycopg.connect(db_url, autocommit=True) as conn:
+        return bool(
+            conn.execute(
+                "SELECT count(*) FROM pg_stat_activity WHERE datname = current_database() "
+                "AND pid <> pg_backend_pid() AND xact_start IS NOT NULL "
+                "AND query ILIKE 'INSERT INTO demos%'"
+            ).fetchone()[0]
+        )
+
+
+@pytest.fixture(scope="module")
+def parts():
+    return plates(3)
+
+
+def test_killed_ingest_leaves_the_store_as_it_was(db_url: str, tmp_path: Path, parts):
+    small = write_jsonl(tmp_path / "small.jsonl", many_records(parts, 50))
+    big = write_jsonl(tmp_path / "big.jsonl", many_records(parts, 40_000, start=50))
+    store = open_store(db_url)
+    assert ingest(store, small, PLATES[:3]).stored == 50
+    before = snapshot(db_url)
+    proc = _ingest(big, db_url)
+    deadline = time.monotonic() + 60
+    while not _writing(db_url):
+        assert proc.poll() is None, f"ingest ended before it was seen writing: {proc.stderr.read()}"
+        assert time.monotonic() < deadline, "ingest never started writing"
+        time.sleep(0.01)
+    time.sleep(0.1)  # inside the write phase (0.5 s or more for this file)
+    proc.send_signal(signal.SIGKILL)
+    assert proc.wait(timeout=30) == -signal.SIGKILL
+    assert snapshot(db_url) == before
+    # the store is usable, and nothing of the killed run is left to count as a duplicate
+    assert ingest(store, big).stored == 40_000
+    store.close()
+    assert counts(db_url)["demos"] == 40_050
+
+
+def test_two_ingests_at_once_store_each_demo_once(db_url: str, tmp_path: Path, parts):
+    a = write_jsonl(tmp_path / "a.jsonl", many_records(parts, 12_000))
+    b = write_jsonl(tmp_path / "b.jsonl", many_records(parts, 12_000, start=6_000))
+    procs = [_ingest(a, db_url), _ingest(b, db_url)]
+    results = [p.communicate(timeout=120) for p in procs]
+    for p, (_, errors) in zip(procs, results, strict=True):
+        assert p.returncode == 0, errors
+    reports = [json.loads(out) for out, _ in results]
+    assert sum(r["stored"] for r in reports) == 18_000
+    assert sum(r["duplicates"]["in_store"] for r in reports) == 6_000
+    assert sorted(p for r in reports for p in r["parts_added"]) == sorted(p.id for p in parts)
+    assert counts(db_url)["demos"] == 18_000 and counts(db_url)["parts"] == 3
