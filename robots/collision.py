@@ -109,6 +109,7 @@ class CollisionWorld:
         self._half = np.array([b.half for b in [*self.robot_bodies, *environment]])
         self._objects = [b.obj for b in self.robot_bodies] + [b.obj for b in environment]
         self._moving = np.array([b.joint > 0 for b in self.robot_bodies])
+        self._anchor = np.array([b.mesh.vertices[0] for b in self.robot_bodies])
         self._request = fcl.CollisionRequest()
         self._order = self._pair_order()
 
@@ -217,53 +218,34 @@ class CollisionWorld:
             return
         c = pos + np.einsum("bgij,gj->bgi", rot, self._local_center)
         h = np.einsum("bgij,gj->bgi", np.abs(rot), self._half[: len(self.robot_bodies)])
+        anchors = pos + np.einsum("bgij,gj->bgi", rot, self._anchor)  # a point on each body
         alive = alive.copy()
         for grid in self.voxels:
-            configs, bodies = np.nonzero(
-                grid.any_within(c - h, c + h) & self._moving & alive[:, None]
-            )
-            if not len(configs):
-                continue
-            lo, hi = (
-                c[configs, bodies] - h[configs, bodies],
-                c[configs, bodies] + h[configs, bodies],
-            )
-            blo, bhi = grid.centers - grid.halves, grid.centers + grid.halves
-            flag, box = np.nonzero(
-                np.all((blo[None] <= hi[:, None]) & (bhi[None] >= lo[:, None]), axis=2)
-            )
-            done = np.zeros(len(configs), dtype=bool)  # this (config, body) has a hit already
-            for f, k in zip(flag.tolist(), box.tolist(), strict=True):
-                b, g = int(configs[f]), int(bodies[f])
-                if done[f] or not alive[b]:
+            near = grid.any_within(c - h, c + h) & self._moving
+            inside = near & grid.contains(anchors)
+            for b, g in np.argwhere(near & alive[:, None]).tolist():
+                if not alive[b] and first_only:
                     continue
-                if fcl.collide(
+                hit = inside[b, g] or fcl.collide(
                     self._placed(rot[b], pos[b], g),
-                    grid.objects[k],
+                    grid.boundary,
                     self._request,
                     fcl.CollisionResult(),
-                ):
-                    done[f] = True
+                )
+                if hit:
                     if first_only:
                         alive[b] = False
                     yield grid, b, g
 
     def _voxel_clearance(self, rot: np.ndarray, pos: np.ndarray, best: Contact) -> Contact:
-        """Lower ``best`` to the nearest voxel box of any field, where one is nearer."""
+        """Lower ``best`` to the distance to any voxel field's surface, where that is nearer."""
         for grid in self.voxels:
             for g in np.flatnonzero(self._moving).tolist():
-                body = self.robot_bodies[g]
-                c = pos[g] + rot[g] @ body.center
-                h = np.abs(rot[g]) @ body.half
-                gap = np.linalg.norm(
-                    np.maximum(np.abs(grid.centers - c) - grid.halves - h, 0.0), axis=1
-                )
+                result = fcl.DistanceResult()
                 obj = self._placed(rot, pos, g)
-                for box in np.flatnonzero(gap < best.distance).tolist():
-                    result = fcl.DistanceResult()
-                    d = float(fcl.distance(obj, grid.objects[box], fcl.DistanceRequest(), result))
-                    if d < best.distance:
-                        best = Contact(self.body_name(g), grid.name, max(d, 0.0))
+                d = float(fcl.distance(obj, grid.boundary, fcl.DistanceRequest(), result))
+                if d < best.distance:
+                    best = Contact(self.body_name(g), grid.name, max(d, 0.0))
         return best
 
     def _boxes(self, rot: np.ndarray, pos: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

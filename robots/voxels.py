@@ -1,9 +1,11 @@
-"""Voxel obstacles for the collision world: a boolean grid, merged into boxes for python-fcl.
+"""Voxel obstacles for the collision world: a boolean grid and the surface that bounds it.
 
 Thousands of voxels would make thousands of collision pairs. Instead the grid answers "is
 any obstacle voxel inside this box?" in constant time from a summed-volume table, for every
-(configuration, robot body) at once; only where it says yes are the merged boxes
-(greedy box merging: runs along x, grown along y, then z) tested with python-fcl.
+(configuration, robot body) at once. Only where it says yes does python-fcl test the body
+against the voxels' boundary surface (one triangle mesh, one call); a body that crosses no
+boundary face is either clear of the voxels or wholly inside them, which one voxel lookup at
+any point of the body tells apart.
 """
 
 from __future__ import annotations
@@ -22,29 +24,20 @@ class VoxelField:
     mask: np.ndarray  # (nx, ny, nz) bool
     origin: np.ndarray  # world position of the grid's min corner
     size: float
-    boxes: np.ndarray = field(init=False)  # (M, 6) int: i0, j0, k0, i1, j1, k1 (exclusive)
-    centers: np.ndarray = field(init=False)
-    halves: np.ndarray = field(init=False)
-    objects: list[fcl.CollisionObject] = field(init=False)
+    boundary: fcl.CollisionObject = field(init=False)
     _sums: np.ndarray = field(init=False)
 
     def __post_init__(self) -> None:
         self.mask = np.asarray(self.mask, dtype=bool)
         self.origin = np.asarray(self.origin, dtype=float)
-        self.boxes = merge_boxes(self.mask)
-        lo = self.origin + self.boxes[:, :3] * self.size
-        hi = self.origin + self.boxes[:, 3:] * self.size
-        self.centers, self.halves = (lo + hi) / 2, (hi - lo) / 2
-        self.objects = [
-            fcl.CollisionObject(fcl.Box(*(2 * h)), fcl.Transform(c))
-            for c, h in zip(self.centers, self.halves, strict=True)
-        ]
-        self._sums = (
-            np.pad(self.mask.astype(np.int32), ((1, 0), (1, 0), (1, 0)))
-            .cumsum(0)
-            .cumsum(1)
-            .cumsum(2)
-        )
+        vertices, faces = boundary_surface(self.mask, self.origin, self.size)
+        model = fcl.BVHModel()
+        model.beginModel(len(vertices), len(faces))
+        model.addSubModel(vertices, faces)
+        model.endModel()
+        self.boundary = fcl.CollisionObject(model, fcl.Transform())
+        padded = np.pad(self.mask.astype(np.int32), ((1, 0), (1, 0), (1, 0)))
+        self._sums = padded.cumsum(0).cumsum(1).cumsum(2)
 
     @property
     def count(self) -> int:
@@ -60,35 +53,39 @@ class VoxelField:
         x0, y0, z0 = a[..., 0], a[..., 1], a[..., 2]
         x1, y1, z1 = b[..., 0], b[..., 1], b[..., 2]
         total = (
-            s[x1, y1, z1]
-            - s[x0, y1, z1]
-            - s[x1, y0, z1]
-            - s[x1, y1, z0]
-            + s[x0, y0, z1]
-            + s[x0, y1, z0]
-            + s[x1, y0, z0]
-            - s[x0, y0, z0]
-        )
+            s[x1, y1, z1] - s[x0, y1, z1] - s[x1, y0, z1] - s[x1, y1, z0]
+            + s[x0, y0, z1] + s[x0, y1, z0] + s[x1, y0, z0] - s[x0, y0, z0]
+        )  # fmt: skip
         return (total > 0) & ~empty
 
+    def contains(self, points: np.ndarray) -> np.ndarray:
+        """Whether world points (..., 3) lie in an obstacle voxel."""
+        ijk = np.floor((points - self.origin) / self.size).astype(int)
+        inside = np.all((ijk >= 0) & (ijk < np.array(self.mask.shape)), axis=-1)
+        out = np.zeros(points.shape[:-1], dtype=bool)
+        out[inside] = self.mask[tuple(ijk[inside].T)]
+        return out
 
-def merge_boxes(mask: np.ndarray) -> np.ndarray:
-    """Cover the true cells of ``mask`` with disjoint boxes, greedily (x runs, then y, then z)."""
-    left = mask.copy()
-    nx, ny, nz = mask.shape
-    out = []
-    for i, j, k in np.argwhere(mask):
-        if not left[i, j, k]:
-            continue
-        i1 = i + 1
-        while i1 < nx and left[i1, j, k]:
-            i1 += 1
-        j1 = j + 1
-        while j1 < ny and left[i:i1, j1, k].all():
-            j1 += 1
-        k1 = k + 1
-        while k1 < nz and left[i:i1, j:j1, k1].all():
-            k1 += 1
-        left[i:i1, j:j1, k:k1] = False
-        out.append((i, j, k, i1, j1, k1))
-    return np.array(out, dtype=int).reshape(-1, 6)
+
+def boundary_surface(
+    mask: np.ndarray, origin: np.ndarray, size: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Triangles of every voxel face between an obstacle voxel and a free one (or the grid's
+    edge): the closed surface of the voxel set."""
+    padded = np.pad(mask, 1)
+    quads = []
+    for axis in range(3):
+        u, v = [a for a in range(3) if a != axis]
+        for step in (-1, 1):
+            exposed = padded & ~np.roll(padded, -step, axis=axis)
+            idx = np.argwhere(exposed[1:-1, 1:-1, 1:-1]).astype(float)
+            corner = idx.copy()
+            corner[:, axis] += step > 0
+            du, dv = np.zeros(3), np.zeros(3)
+            du[u], dv[v] = 1.0, 1.0
+            quads.append(np.stack([corner, corner + du, corner + du + dv, corner + dv], axis=1))
+    quads = np.concatenate(quads) if quads else np.zeros((0, 4, 3))
+    vertices = origin + quads.reshape(-1, 3) * size
+    base = np.arange(len(quads))[:, None] * 4
+    faces = np.concatenate([base + np.array([0, 1, 2]), base + np.array([0, 2, 3])])
+    return vertices, faces.astype(np.int64)

@@ -31,6 +31,7 @@ from robots.timing import Trajectory, time_parameterize
 
 # Densify-and-retime spacings (rad) tried in turn when the timed curve leaves free space.
 RETIME_SPACINGS = (0.1, 0.03, 0.01)
+TRANSIT_ATTEMPTS = 3
 
 
 @dataclass(frozen=True)
@@ -178,23 +179,34 @@ class _Builder:
         self.segments: list[PlannedSegment] = []
 
     def transit(self, goal: np.ndarray, name: str) -> None:
-        """An OMPL motion from where the robot is to ``goal`` (a place called ``name``)."""
+        """An OMPL motion from where the robot is to ``goal`` (a place called ``name``).
+
+        A path OMPL checked at its resolution can still graze an obstacle between two checked
+        states; the timed check then finds it and no densifying helps, so the motion is
+        planned again (OMPL's random stream has moved on) up to TRANSIT_ATTEMPTS times.
+        """
         if np.allclose(goal, self.q, atol=1e-9):
             self.at = name
             return
-        result = plan_motion(self.worlds[self.tool], self.q, goal, self.options.motion)
-        if not result.ok:
-            raise PlanningError(
-                f"transit {self.at} -> {name} with {self.tool}: {result.describe()}"
-            )
-        self.add(
-            "transit",
-            self.at,
-            name,
-            result.path,
-            result.planner,
-            result.planning_time + result.simplify_time,
-        )
+        for attempt in range(TRANSIT_ATTEMPTS):
+            result = plan_motion(self.worlds[self.tool], self.q, goal, self.options.motion)
+            if not result.ok:
+                raise PlanningError(
+                    f"transit {self.at} -> {name} with {self.tool}: {result.describe()}"
+                )
+            try:
+                self.add(
+                    "transit",
+                    self.at,
+                    name,
+                    result.path,
+                    result.planner,
+                    result.planning_time + result.simplify_time,
+                )
+                return
+            except PlanningError:
+                if attempt == TRANSIT_ATTEMPTS - 1:
+                    raise
 
     def tool_change(self, tool: str) -> None:
         zeros = np.zeros((2, len(self.q)))

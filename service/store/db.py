@@ -27,6 +27,7 @@ from sqlalchemy.exc import ArgumentError, NoSuchModuleError
 ENV_VAR = "CELLSEQ_DB"
 MIGRATIONS = Path(__file__).parent / "migrations"
 BUSY_TIMEOUT_MS = 120_000
+CACHE_KIB = 64 * 1024  # page cache per connection: a 100k-demo ingest's indexes stay in memory
 _PG_MIGRATION_LOCK = 0x63656C6C  # any constant: serialises schema upgrades across processes
 
 
@@ -117,6 +118,7 @@ def _sqlite_setup(engine: Engine) -> None:
         cur.execute(f"PRAGMA busy_timeout={BUSY_TIMEOUT_MS}")
         cur.execute("PRAGMA journal_mode=WAL")
         cur.execute("PRAGMA synchronous=NORMAL")
+        cur.execute(f"PRAGMA cache_size=-{CACHE_KIB}")
         cur.close()
 
     @event.listens_for(engine, "begin")

@@ -63,7 +63,7 @@ class DemoRecord:
 def demo_hash(part: str, demonstrator: str, recorded_at: datetime, sequence_json: str) -> str:
     """Identity of a demo: the same part, order, person and time is the same demo, whatever
     file or line it came from. Fields are joined by a control character that validation keeps
-    out of part and demonstrator names, and the time is normalised to UTC."""
+    out of demonstrator names (the part is a known id, the time ISO-8601 in UTC)."""
     key = "\x1f".join((part, demonstrator, recorded_at.isoformat(), sequence_json))
     return hashlib.sha256(key.encode()).hexdigest()
 
@@ -91,12 +91,11 @@ def _jsonl(path: Path) -> Iterator[tuple[int, dict[str, Any] | Issue]]:
     name = str(path)
     with path.open(encoding="utf-8") as f:
         for line, raw in enumerate(f, 1):
-            if not raw.strip():
-                continue
             try:
                 value = json.loads(raw)
             except json.JSONDecodeError as e:
-                yield line, Issue(name, line, "", f"not valid JSON: {e.msg} (column {e.colno})")
+                if raw.strip():  # blank lines are allowed
+                    yield line, Issue(name, line, "", f"not valid JSON: {e.msg} (column {e.colno})")
                 continue
             if not isinstance(value, dict):
                 got = type(value).__name__
@@ -156,6 +155,54 @@ def check_record(
     record: dict[str, Any], file: str, line: int, rules_for: Callable[[str], PartRules | None]
 ) -> DemoRecord | list[Issue]:
     """The record as a DemoRecord, or every problem found in it."""
+    return _accept(record, line, rules_for) or _check(record, file, line, rules_for)
+
+
+def _accept(
+    record: dict[str, Any], line: int, rules_for: Callable[[str], PartRules | None]
+) -> DemoRecord | None:
+    """The record if it is valid, else None: the fast path for the common case, with no
+    problem reporting; `_check` then finds what is wrong."""
+    if len(record) < len(REQUIRED) or not KNOWN.issuperset(record):
+        return None
+    part, seq, who, when = (record.get(k) for k in REQUIRED)
+    simulated, sampler = record.get("simulated", False), record.get("sampler")
+    if not (type(part) is str and type(seq) is list and type(who) is str and type(when) is str):
+        return None
+    if type(simulated) is not bool or not (sampler is None or type(sampler) is str):
+        return None
+    if not who.strip() or CONTROL.search(who):
+        return None
+    rules = rules_for(part)
+    if rules is None:
+        return None
+    try:
+        position = dict(zip(seq, range(len(seq)), strict=True))
+    except TypeError:  # an unhashable entry; any other non-string one fails the key test
+        return None
+    if len(position) != len(seq) or position.keys() != rules.index.keys():
+        return None
+    at = position.__getitem__
+    for task, before in rules.after:
+        if max(map(at, before)) > at(task):
+            return None
+    try:
+        recorded = datetime.fromisoformat(when)
+    except ValueError:
+        return None
+    if recorded.tzinfo is None:
+        return None
+    recorded = recorded.astimezone(UTC)
+    sequence_json = _compact(seq)
+    return DemoRecord(
+        part, seq, sequence_json, who, recorded, simulated, sampler, line,
+        demo_hash(part, who, recorded, sequence_json),
+    )  # fmt: skip
+
+
+def _check(
+    record: dict[str, Any], file: str, line: int, rules_for: Callable[[str], PartRules | None]
+) -> DemoRecord | list[Issue]:
     issues: list[Issue] = []
 
     def bad(field: str, message: str) -> None:
@@ -173,7 +220,7 @@ def check_record(
     for key, value in (("part", part), ("demonstrator", demonstrator)):
         if key in record and not (isinstance(value, str) and value.strip()):
             bad(key, f"expected a non-empty string, got {_show(value)}")
-        elif isinstance(value, str) and CONTROL.search(value):
+        elif key == "demonstrator" and CONTROL.search(value):
             bad(key, f"must not contain control characters, got {_show(value)}")
     recorded = _time(record["recorded_at"], bad) if "recorded_at" in record else None
     simulated = record.get("simulated", False)
@@ -214,14 +261,8 @@ def check_record(
 
 
 def _check_order(sequence: list[str], rules: PartRules, bad: Callable[[str, str], None]) -> None:
-    position = dict(zip(sequence, range(len(sequence)), strict=True))
-    complete = len(position) == len(sequence) and position.keys() == rules.index.keys()
-    if not complete:
-        position = _check_membership(sequence, rules, bad)
-    at = position.__getitem__
+    position = _check_membership(sequence, rules, bad)
     for task, before in rules.after:
-        if complete and max(map(at, before)) < at(task):
-            continue  # the common case, checked without a Python-level loop over edges
         pa = position.get(task)
         for b in before:
             pb = position.get(b)
@@ -236,8 +277,8 @@ def _check_order(sequence: list[str], rules: PartRules, bad: Callable[[str, str]
 def _check_membership(
     sequence: list[str], rules: PartRules, bad: Callable[[str, str], None]
 ) -> dict[str, int]:
-    """Unknown, repeated and missing task ids (the slow path, for a line known to be wrong);
-    the position of each known task's first occurrence."""
+    """Unknown, repeated and missing task ids; the position of each known task's first
+    occurrence."""
     first: dict[str, int] = {}
     for k, tid in enumerate(sequence):
         if tid not in rules.index:

@@ -176,10 +176,8 @@ COLUMNS = (
     "recorded_at",
     "simulated",
     "sampler",
-    "source_file",
     "source_line",
     "content_hash",
-    "ingested_at",
 )
 
 
@@ -191,7 +189,7 @@ def _insert(
     progress: Progress | None,
 ) -> int:
     """Insert in batches (one transaction, the caller's); the number actually new."""
-    now = datetime.now(UTC)
+    constants = {"source_file": source, "ingested_at": datetime.now(UTC)}
     table = DemoRow.__table__
     stored = 0
     for i in range(0, len(records), BATCH):
@@ -203,14 +201,12 @@ def _insert(
                 r.recorded_at,
                 r.simulated,
                 r.sampler,
-                source,
                 r.line,
                 r.content_hash,
-                now,
             )
             for r in records[i : i + BATCH]
         ]
-        stored += bulk_insert_ignore(conn, table, "content_hash", COLUMNS, rows)
+        stored += bulk_insert_ignore(conn, table, "content_hash", COLUMNS, rows, constants)
         if progress:
             progress("storing", min(i + BATCH, len(records)), len(records))
     return stored
