@@ -220,7 +220,7 @@ def _check(
     for key, value in (("part", part), ("demonstrator", demonstrator)):
         if key in record and not (isinstance(value, str) and value.strip()):
             bad(key, f"expected a non-empty string, got {_show(value)}")
-        elif key == "demonstrator" and CONTROL.search(value):
+        elif key == "demonstrator" and isinstance(value, str) and CONTROL.search(value):
             bad(key, f"must not contain control characters, got {_show(value)}")
     recorded = _time(record["recorded_at"], bad) if "recorded_at" in record else None
     simulated = record.get("simulated", False)

@@ -68,6 +68,8 @@ def _mutate(kind: str, r: dict) -> dict | str:
         return {**r, "sequence": " ".join(seq)}
     if kind == "unknown field":
         return {**r, "operator": "op-1"}
+    if kind == "control character":
+        return {**r, "demonstrator": "op\u001f1"}
     if kind == "missing field":
         return {k: v for k, v in r.items() if k != "demonstrator"}
     if kind == "malformed JSON":
@@ -87,6 +89,7 @@ BAD = {
     "not a list": "bad.jsonl:2: sequence: expected a list of task ids, got '",
     "unknown field": "bad.jsonl:2: operator: unknown field",
     "missing field": "bad.jsonl:2: demonstrator: missing",
+    "control character": "bad.jsonl:2: demonstrator: must not contain control characters",
     "malformed JSON": "bad.jsonl:2: not valid JSON: ",
 }
 

@@ -1,0 +1,106 @@
+"""Ingest benchmark: a 100,000-demo JSONL file validated and stored in a fresh SQLite store.
+
+Demos come from the simulated Boltzmann demonstrator on the shipped plates and molds (12–60
+tasks), the sampled orders reused with a distinct time stamp per line so every line is a
+distinct demo. Timed: `service.store.ingest` as `cellseq ingest` calls it (part files read,
+every line validated, one transaction, commit), the same file again (all duplicates), and
+`--dry-run`. Target (design.md): at least 20,000 demos/s validated and stored.
+
+Run: .venv/bin/python tests/bench/bench_ingest.py
+"""
+
+from __future__ import annotations
+
+import json
+import statistics
+import tempfile
+import time
+from datetime import UTC, datetime, timedelta
+from pathlib import Path
+
+import numpy as np
+import torch
+from report import stamp, write_section
+
+from robots.cell import load_part
+from robots.examplegen import CELLS
+from sequencing.demonstrator import Demonstrator
+from service.store import ingest, open_store
+from service.tasksets import part_taskset
+
+DEMOS = 100_000
+PER_PART = 25
+REPEATS = 3
+TARGET = 20_000
+WEIGHTS = {"travel": -6.0, "tool_change": -2.0, "approach_change": -1.0, "dist_to_done": -2.0}
+PART_FILES = sorted((CELLS / "parts").glob("*/*.yaml"))
+
+
+def write_demo_file(path: Path) -> None:
+    rng = np.random.default_rng(0)
+    orders = []
+    for part in map(load_part, PART_FILES):
+        ts = part_taskset(part)
+        for order in Demonstrator(WEIGHTS, temperature=0.5).sample(ts, PER_PART, rng):
+            orders.append((part.id, [ts.ids[i] for i in order]))
+    t0 = datetime(2026, 11, 2, tzinfo=UTC)
+    with path.open("w") as f:
+        for i in range(DEMOS):
+            part, seq = orders[i % len(orders)]
+            when = (t0 + timedelta(seconds=i)).isoformat().replace("+00:00", "Z")
+            line = {
+                "part": part,
+                "sequence": seq,
+                "demonstrator": f"op-{i % 7}",
+                "recorded_at": when,
+            }
+            f.write(json.dumps(line) + "\n")
+
+
+def run(folder: Path, demos: Path, k: int) -> dict[str, float]:
+    store = open_store(str(folder / f"bench-{k}.db"))
+    times = {}
+    for case, kwargs in (("dry run", {"dry_run": True}), ("new store", {}), ("again", {})):
+        start = time.perf_counter()
+        report = ingest(store, demos, PART_FILES, **kwargs)
+        times[case] = time.perf_counter() - start
+        expected = {"dry run": 0, "new store": DEMOS, "again": 0}[case]
+        assert report.valid == DEMOS and report.stored == expected, (case, report.to_json())
+    store.close()
+    return times
+
+
+def main() -> None:
+    torch.set_num_threads(1)
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+        demos = folder / "demos.jsonl"
+        write_demo_file(demos)
+        size_mb = demos.stat().st_size / 1e6
+        runs = [run(folder, demos, k) for k in range(REPEATS)]
+    rows = []
+    for case, what in (
+        ("new store", "validated and stored (fresh SQLite file, one transaction)"),
+        ("again", "validated, every demo found already stored"),
+        ("dry run", "validated only (`--dry-run`)"),
+    ):
+        secs = statistics.median(r[case] for r in runs)
+        rows.append(f"| {what} | {DEMOS:,} | {secs:.2f} | {DEMOS / secs:,.0f} |")
+        print(f"{case}: {secs:.2f} s, {DEMOS / secs:,.0f} demos/s")
+    rate = DEMOS / statistics.median(r["new store"] for r in runs)
+    verdict = "meets" if rate >= TARGET else "misses"
+    command = ".venv/bin/python tests/bench/bench_ingest.py"
+    body = (
+        f"## Demo ingest\n\n{stamp(command)}\n\n"
+        f"A {DEMOS:,}-line JSONL file ({size_mb:.0f} MB) over the {len(PART_FILES)} shipped parts "
+        f"(12–60 tasks), parts given with `--part`; median of {REPEATS} runs, each on a new "
+        "SQLite store; times include reading the part files and the commit.\n\n"
+        "| ingest | demos | s | demos/s |\n| --- | ---: | ---: | ---: |\n"
+        + "\n".join(rows)
+        + f"\n\nTarget ≥ {TARGET:,} demos/s validated and stored: {verdict} it ({rate:,.0f}/s)."
+    )
+    write_section("ingest", body)
+
+
+if __name__ == "__main__":
+    main()
