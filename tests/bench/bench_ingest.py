@@ -58,6 +58,7 @@ def write_demo_file(path: Path) -> None:
 
 
 def run(folder: Path, demos: Path, k: int) -> dict[str, float]:
+    """One round of every case, each new store its own SQLite file."""
     store = open_store(str(folder / f"bench-{k}.db"))
     times = {}
     for case, kwargs in (("dry run", {"dry_run": True}), ("new store", {}), ("again", {})):
@@ -66,6 +67,14 @@ def run(folder: Path, demos: Path, k: int) -> dict[str, float]:
         times[case] = time.perf_counter() - start
         expected = {"dry run": 0, "new store": DEMOS, "again": 0}[case]
         assert report.valid == DEMOS and report.stored == expected, (case, report.to_json())
+    store.close()
+    store = open_store(str(folder / f"bench-{k}-parts.db"))
+    empty = folder / "empty.jsonl"
+    empty.write_text("")
+    ingest(store, empty, PART_FILES)
+    start = time.perf_counter()
+    assert ingest(store, demos).stored == DEMOS
+    times["parts stored"] = time.perf_counter() - start
     store.close()
     return times
 
@@ -81,6 +90,7 @@ def main() -> None:
     rows = []
     for case, what in (
         ("new store", "validated and stored (fresh SQLite file, one transaction)"),
+        ("parts stored", "the same, parts already in the store (no `--part` files to parse)"),
         ("again", "validated, every demo found already stored"),
         ("dry run", "validated only (`--dry-run`)"),
     ):
@@ -93,8 +103,9 @@ def main() -> None:
     body = (
         f"## Demo ingest\n\n{stamp(command)}\n\n"
         f"A {DEMOS:,}-line JSONL file ({size_mb:.0f} MB) over the {len(PART_FILES)} shipped parts "
-        f"(12–60 tasks), parts given with `--part`; median of {REPEATS} runs, each on a new "
-        "SQLite store; times include reading the part files and the commit.\n\n"
+        f"(12–60 tasks), parts given with `--part` unless said otherwise; median of {REPEATS} "
+        "runs, each on a new SQLite store; times include reading the part files (about 1 s of "
+        "YAML parsing for the 20 files) and the commit.\n\n"
         "| ingest | demos | s | demos/s |\n| --- | ---: | ---: | ---: |\n"
         + "\n".join(rows)
         + f"\n\nTarget ≥ {TARGET:,} demos/s validated and stored: {verdict} it ({rate:,.0f}/s)."
