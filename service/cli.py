@@ -8,20 +8,23 @@ from enum import StrEnum
 from pathlib import Path
 from typing import Annotated, NoReturn
 
+import torch
 import typer
 from rich.console import Console
 from rich.table import Table
 
-from robots.cell import CellError, load_cell
+from robots.cell import CellError, load_cell, load_part
 from robots.issues import FileError
 from robots.motion import PLANNERS, MotionOptions
 from robots.plots import plot_joints, plot_top_view
 from robots.robot import load_robot
 from robots.sim import ValidationReport, validate_plan
+from sequencing import DEFAULT_FEATURES, TrainConfig
 from service import store_cli
 from service.cellplan import PlanningError, PlanOptions, plan_cell
 from service.checking import CellCheck, check_cell
 from service.demo import run_demo
+from service.learning import load_model, order_part, train_from_files, with_part
 from service.observed import plan_observed
 from service.ordering import OrderError, resolve_order
 from service.planfile import PlanFileError, plan_segments, read_plan, write_plan
@@ -79,8 +82,15 @@ def plan(
         Path, typer.Option("--out", help="Plan JSON to write.", show_default=False)
     ],
     order: Annotated[
-        str, typer.Option(help="nearest, or given:ID,ID,... (every task once).")
+        str, typer.Option(help="nearest, learned (needs --model), or given:ID,ID,...")
     ] = "nearest",
+    model: Annotated[
+        Path | None, typer.Option(help="Model JSON from `cellseq train`, for --order learned.")
+    ] = None,
+    part: Annotated[
+        Path | None,
+        typer.Option(help="Plan this part file in the cell instead of the cell's part."),
+    ] = None,
     planner: Annotated[
         str, typer.Option(help=f"OMPL planner: {', '.join(PLANNERS)}.")
     ] = "RRTConnect",
@@ -92,11 +102,9 @@ def plan(
             help="Unseen space: conservative = obstacle, optimistic = free. Default: the cell's."
         ),
     ] = None,
-    model_kind: Annotated[
+    world: Annotated[
         WorldModel,
-        typer.Option(
-            "--model", help="observed: CAD + what the cameras see; cad: the CAD model alone."
-        ),
+        typer.Option(help="observed: CAD + what the cameras see; cad: the CAD model alone."),
     ] = WorldModel.observed,
     reobserve: Annotated[
         int, typer.Option(help="Re-observation rounds when validation meets the unseen.")
@@ -110,23 +118,28 @@ def plan(
     Exits 1 when the order cannot be planned.
 
     Example: cellseq plan --cell robots/cells/ur5-drill-plate.yaml --order nearest --out plan.json
+
+    Learned: cellseq plan --cell CELL.yaml --order learned --model model.json --out plan.json
     """
     try:
-        model = load_cell(cell)
-        robot = load_robot(model)
-        tasks = resolve_order(order, model.part)
+        cell_model = with_part(load_cell(cell), part)
+        robot = load_robot(cell_model)
+        learned = load_model(model) if model else None
+        tasks = resolve_order(order, cell_model.part, learned)
         options = PlanOptions(
             motion=MotionOptions(planner=planner, time_limit=time_limit, seed=seed)
         )
-    except (CellError, OrderError, ValueError) as e:
+    except (FileError, OrderError, ValueError) as e:
         _fail_input(e, as_json)
     observation = None
     try:
-        if model_kind is WorldModel.cad:
-            result = plan_cell(robot, model, tasks, options)
+        if world is WorldModel.cad:
+            result = plan_cell(robot, cell_model, tasks, options)
         else:
             policy = unknown_space.value if unknown_space else None
-            observed = plan_observed(robot, model, tasks, options, policy, max_rounds=reobserve)
+            observed = plan_observed(
+                robot, cell_model, tasks, options, policy, max_rounds=reobserve
+            )
             result, observation = observed.plan, observed.summary()
     except PlanningError as e:
         _fail(str(e), as_json)
@@ -150,6 +163,94 @@ def plan(
         f"{len(result.segments)} segments, cycle time [bold]{result.cycle_time:.1f} s[/], "
         f"planning {result.planning_time:.2f} s, timing {result.timing_time:.2f} s -> {out_file}"
     )
+
+
+@app.command()
+def train(
+    demos: Annotated[Path, typer.Option(help="Demo JSONL file.", show_default=False)],
+    parts: Annotated[
+        Path, typer.Option(help="Folder of the demos' part files.", show_default=False)
+    ],
+    out_file: Annotated[
+        Path, typer.Option("--out", help="Model JSON to write.", show_default=False)
+    ],
+    features: Annotated[
+        str, typer.Option(help="Comma-separated feature names (see docs/sequencing.md).")
+    ] = ",".join(DEFAULT_FEATURES),
+    reward: Annotated[str, typer.Option(help="linear or mlp.")] = "linear",
+    l2: Annotated[float, typer.Option(help="L2 regularization weight.")] = 1e-3,
+    seed: Annotated[int, typer.Option(help="Seed for the held-out split and sampling.")] = 0,
+    as_json: JsonFlag = False,
+) -> None:
+    """Learn a MaxEnt IRL reward over sequencing features from demonstrated orders.
+
+    Example: cellseq train --demos robots/cells/demos/plates.jsonl
+    --parts robots/cells/parts/plates --out plates.model.json
+    """
+    torch.set_num_threads(1)  # two cores: a second thread only contends
+    try:
+        config = TrainConfig(
+            features=tuple(f.strip() for f in features.split(",") if f.strip()),
+            reward=reward,
+            l2=l2,
+            seed=seed,
+        )
+        model = train_from_files(demos, parts, config)
+    except (FileError, ValueError) as e:
+        _fail_input(e, as_json)
+    model.save(out_file)
+    report = {
+        "model": str(out_file),
+        "features": list(model.spec.names),
+        "training": model.training,
+    }
+    if model.weights is not None:
+        report["weights"] = model.weights
+    if as_json:
+        print(json.dumps(report, indent=2, default=str))
+        return
+    out.print(f"trained on {demos} -> {out_file}")
+    if model.weights is not None:
+        table = Table("feature", "weight")
+        for name, weight in model.weights.items():
+            table.add_row(name, f"{weight:+.3f}")
+        out.print(table)
+    for key, value in model.training.items():
+        if isinstance(value, int | float | str):
+            out.print(f"{key}: {value}")
+
+
+@app.command()
+def sequence(
+    part: Annotated[Path, typer.Option(help="Part file to order.", show_default=False)],
+    model: Annotated[
+        Path, typer.Option(help="Model JSON from `cellseq train`.", show_default=False)
+    ],
+    beam: Annotated[int, typer.Option(help="Beam width.")] = 32,
+    top_k: Annotated[int, typer.Option(help="How many orders to list.")] = 3,
+    as_json: JsonFlag = False,
+) -> None:
+    """Order a part's tasks with a learned model: beam search, best orders with their rewards.
+
+    Example: cellseq sequence --part robots/cells/parts/plates/plate-a.yaml
+    --model plates.model.json --top-k 3
+    """
+    torch.set_num_threads(1)
+    try:
+        result = order_part(load_model(model), load_part(part), beam, top_k)
+    except (FileError, ValueError) as e:
+        _fail_input(e, as_json)
+    orders = [{"order": list(o.ids), "reward": round(float(o.score), 6)} for o in result.orders]
+    if as_json:
+        print(
+            json.dumps(
+                {"part": str(part), "orders": orders, "unreachable": list(result.unreachable)},
+                indent=2,
+            )
+        )
+        return
+    for k, o in enumerate(orders, start=1):
+        out.print(f"{k}. reward {o['reward']:.3f}: {' '.join(o['order'])}")
 
 
 @app.command()

@@ -1,26 +1,35 @@
-"""Where a task order comes from: ``nearest`` (greedy nearest neighbour) or ``given:ID,ID,…``."""
+"""Where a task order comes from: ``nearest`` (greedy nearest neighbour), ``learned`` (beam
+search on a trained model) or ``given:ID,ID,…``."""
 
 from __future__ import annotations
 
 from robots.cell import Part
+from sequencing import Model, beam_search
 from sequencing.baselines import nearest_neighbour_order
 from service.tasksets import part_taskset
+
+LEARNED_BEAM = 32
 
 
 class OrderError(ValueError):
     """An order that is not a usable permutation of the part's tasks."""
 
 
-def resolve_order(spec: str, part: Part) -> list[str]:
+def resolve_order(spec: str, part: Part, model: Model | None = None) -> list[str]:
     """The order ``spec`` names, checked: every task exactly once, precedence kept."""
     if spec == "nearest":
         taskset = part_taskset(part)
         return [taskset.ids[i] for i in nearest_neighbour_order(taskset)]
+    if spec == "learned":
+        if model is None:
+            raise OrderError("--order learned needs --model MODEL")
+        result = beam_search(model, part_taskset(part), width=LEARNED_BEAM)
+        return list(result.orders[0].ids)
     if spec.startswith("given:"):
         order = [t.strip() for t in spec.removeprefix("given:").split(",") if t.strip()]
         check_order(order, part)
         return order
-    raise OrderError(f"--order: expected 'nearest' or 'given:ID,ID,...', got {spec!r}")
+    raise OrderError(f"--order: expected 'nearest', 'learned' or 'given:ID,ID,...', got {spec!r}")
 
 
 def check_order(order: list[str], part: Part) -> None:

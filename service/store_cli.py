@@ -97,7 +97,9 @@ def ingest_command(
     demos: Annotated[Path, typer.Argument(help="Demo file, .jsonl or .csv.", show_default=False)],
     part: Annotated[
         list[Path] | None,
-        typer.Option("--part", help="Part YAML file the demos refer to (repeatable)."),
+        typer.Option(
+            "--part", help="Part YAML file, or a folder of them, the demos refer to (repeatable)."
+        ),
     ] = None,
     db: DbOption = None,
     dry_run: Annotated[

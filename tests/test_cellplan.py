@@ -170,7 +170,7 @@ def test_given_order_must_be_complete_and_respect_precedence(ur5_cell) -> None:
     early = [bolt.id] + [i for i in ids if i != bolt.id]
     with pytest.raises(OrderError, match=f"{bolt.id} comes before"):
         resolve_order("given:" + ",".join(early), ur5_cell.part)
-    with pytest.raises(OrderError, match=r"expected 'nearest' or 'given:ID,ID,\.\.\.'"):
+    with pytest.raises(OrderError, match=r"expected 'nearest', 'learned' or 'given:ID,ID,\.\.\.'"):
         resolve_order("shortest", ur5_cell.part)
 
 

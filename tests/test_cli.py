@@ -122,7 +122,7 @@ def test_validate_exit_codes(tmp_path: Path) -> None:
     plan = tmp_path / "plan.json"
     assert (
         runner.invoke(
-            app, ["plan", "--cell", str(cell), "--model", "cad", "--out", str(plan)]
+            app, ["plan", "--cell", str(cell), "--world", "cad", "--out", str(plan)]
         ).exit_code
         == 0
     )

@@ -39,10 +39,14 @@ def part_hash(part_id: str, tasks: list[dict[str, Any]]) -> str:
 
 
 def read_part_files(paths: list[Path]) -> list[PartFile]:
-    """Every given part file, validated; all problems of all files raised together."""
+    """Every given part file (a folder: its *.yaml files), validated; all problems of all
+    files raised together."""
     issues: list[Issue] = []
     parts: dict[str, PartFile] = {}
-    for path in paths:
+    files = [
+        f for p in paths for f in (sorted(Path(p).glob("*.yaml")) if Path(p).is_dir() else [p])
+    ]
+    for path in files:
         try:
             part = load_part(path)
         except CellError as e:

@@ -1,0 +1,144 @@
+"""From files to sequencing: part folders, demo JSONL, training, and ordering a new part.
+
+Demo lines are checked one by one and every problem is reported as ``FILE:LINE: field:
+problem`` before anything is trained, so a bad file never yields a half-informed model.
+"""
+
+from __future__ import annotations
+
+import json
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+
+from robots.cell import Cell, Part, load_part
+from robots.issues import FileError, Issue
+from sequencing import (
+    BeamResult,
+    Model,
+    TaskSet,
+    TaskSetError,
+    TrainConfig,
+    beam_search,
+    check_order,
+    train,
+)
+from service.tasksets import part_taskset
+
+
+class DemoFileError(FileError):
+    """A demo file with lines that cannot be used."""
+
+
+def load_parts(folder: str | Path) -> dict[str, Part]:
+    """Every part file (``*.yaml``) in a folder, by part id."""
+    folder = Path(folder)
+    paths = sorted(folder.glob("*.yaml"))
+    if not paths:
+        raise FileError([Issue(str(folder), None, "", "no part files (*.yaml) in this folder")])
+    parts: dict[str, Part] = {}
+    for path in paths:
+        part = load_part(path)
+        if part.id in parts:
+            raise FileError(
+                [Issue(path.name, None, "id", f"part id {part.id!r} is used by another file too")]
+            )
+        parts[part.id] = part
+    return parts
+
+
+def read_demos(path: str | Path, tasksets: dict[str, TaskSet]) -> dict[str, list[np.ndarray]]:
+    """Demo orders by part id, as task indices; every bad line is reported."""
+    path = Path(path)
+    try:
+        lines = path.read_text().splitlines()
+    except OSError as e:
+        raise DemoFileError([Issue(str(path), None, "", f"cannot read file: {e.strerror}")]) from e
+    demos: dict[str, list[np.ndarray]] = {}
+    issues = []
+    for number, text in enumerate(lines, start=1):
+        if not text.strip():
+            continue
+        try:
+            part_id, order = _demo(text, tasksets)
+        except ValueError as e:
+            field, _, message = str(e).partition(": ")
+            issues.append(Issue(path.name, number, field, message))
+            continue
+        demos.setdefault(part_id, []).append(order)
+    if issues:
+        raise DemoFileError(issues)
+    if not demos:
+        raise DemoFileError([Issue(path.name, None, "", "no demonstrations in the file")])
+    return demos
+
+
+def _demo(text: str, tasksets: dict[str, TaskSet]) -> tuple[str, np.ndarray]:
+    """One line as (part id, order); ValueError("field: problem") otherwise."""
+    try:
+        line = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise ValueError(f": invalid JSON ({e.msg})") from e
+    if not isinstance(line, dict):
+        raise ValueError(": expected a JSON object")
+    part_id, sequence = line.get("part"), line.get("sequence")
+    if not isinstance(part_id, str):
+        raise ValueError("part: expected a part id (string)")
+    if part_id not in tasksets:
+        raise ValueError(f"part: unknown part {part_id!r}")
+    if not isinstance(sequence, list) or not all(isinstance(t, str) for t in sequence):
+        raise ValueError("sequence: expected a list of task ids")
+    taskset = tasksets[part_id]
+    unknown = [t for t in sequence if t not in taskset.ids]
+    if unknown:
+        raise ValueError(f"sequence: unknown task ids {unknown}")
+    repeated = sorted(t for t, n in Counter(sequence).items() if n > 1)
+    if repeated:
+        raise ValueError(f"sequence: repeated task ids {repeated}")
+    try:
+        order = taskset.index_of(sequence)
+        check_order(taskset, order)
+    except TaskSetError as e:
+        raise ValueError(f"sequence: {str(e).split(': ', 2)[-1]}") from e
+    return part_id, order
+
+
+def train_from_files(demos: str | Path, parts: str | Path, config: TrainConfig) -> Model:
+    """Train on every demo in the file, over the part files in the folder."""
+    tasksets = {pid: part_taskset(p) for pid, p in load_parts(parts).items()}
+    orders = read_demos(demos, tasksets)
+    return train([tasksets[p] for p in orders], orders, config)
+
+
+def load_model(path: str | Path) -> Model:
+    """A model file from ``cellseq train``; a bad one raises naming the file and field."""
+    return Model.load(path)
+
+
+def with_part(cell: Cell, part_file: str | Path | None) -> Cell:
+    """The cell with another part of its family in the same place (``--part``)."""
+    if part_file is None:
+        return cell
+    part = load_part(part_file).model_copy(update={"pose": cell.part.pose})
+    tools = {t.name for t in cell.tools}
+    missing = sorted({t.tool for t in part.tasks} - tools)
+    if missing:
+        raise FileError(
+            [
+                Issue(
+                    Path(part_file).name,
+                    None,
+                    "tasks",
+                    f"tools {missing} are not in cell {cell.name}",
+                )
+            ]
+        )
+    return cell.model_copy(update={"part": part})
+
+
+def order_part(
+    model: Model, part: Part, width: int, top_k: int, reachable: np.ndarray | None = None
+) -> BeamResult:
+    """The model's best orders for a part (unreachable tasks left out and reported)."""
+    return beam_search(model, part_taskset(part, reachable=reachable), width=width, top_k=top_k)

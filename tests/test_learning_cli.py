@@ -1,0 +1,158 @@
+"""`cellseq train`, `cellseq sequence` and `cellseq plan --order learned` from files."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from robots.examplegen import CELLS
+from service.cli import app
+
+runner = CliRunner()
+PLATES = CELLS / "parts" / "plates"
+DEMOS = CELLS / "demos"
+
+
+@pytest.fixture(scope="module")
+def small_family(tmp_path_factory) -> tuple[Path, Path]:
+    """Two 16-hole plates and their shipped demos: small enough for the exact lattice."""
+    folder = tmp_path_factory.mktemp("family")
+    parts = folder / "parts"
+    parts.mkdir()
+    for pid in ("plate-b", "plate-h"):
+        (parts / f"{pid}.yaml").write_text((PLATES / f"{pid}.yaml").read_text())
+    lines = [
+        line
+        for line in (DEMOS / "plates.jsonl").read_text().splitlines()
+        if json.loads(line)["part"] in ("plate-b", "plate-h")
+    ]
+    demos = folder / "demos.jsonl"
+    demos.write_text("\n".join(lines) + "\n")
+    return parts, demos
+
+
+@pytest.fixture(scope="module")
+def model_file(small_family, tmp_path_factory) -> Path:
+    parts, demos = small_family
+    out = tmp_path_factory.mktemp("model") / "model.json"
+    result = runner.invoke(
+        app, ["train", "--demos", str(demos), "--parts", str(parts), "--out", str(out), "--json"]
+    )
+    assert result.exit_code == 0, result.output
+    report = json.loads(result.stdout)
+    assert report["weights"]["travel"] < 0 and report["weights"]["tool_change"] < 0, report[
+        "weights"
+    ]
+    return out
+
+
+def test_sequence_lists_complete_orders_best_first(model_file) -> None:
+    result = runner.invoke(
+        app,
+        [
+            "sequence",
+            "--part",
+            str(PLATES / "plate-a.yaml"),
+            "--model",
+            str(model_file),
+            "--top-k",
+            "3",
+            "--json",
+        ],
+    )
+    assert result.exit_code == 0, result.output
+    orders = json.loads(result.stdout)["orders"]
+    assert len(orders) == 3 and all(len(o["order"]) == 24 == len(set(o["order"])) for o in orders)
+    rewards = [o["reward"] for o in orders]
+    assert rewards == sorted(rewards, reverse=True)
+    first = orders[0]["order"]
+    tacks = {"t0", "t1", "t2", "t3"}
+    last_tack = max(first.index(t) for t in tacks)
+    assert all(first.index(h) > last_tack for h in first if h.startswith("c")), (
+        "bolt circle after the tacks"
+    )
+
+
+def test_plan_with_the_learned_order(model_file, tmp_path) -> None:
+    out = tmp_path / "plan.json"
+    args = [
+        "plan",
+        "--cell",
+        str(CELLS / "ur5-drill-plate.yaml"),
+        "--world",
+        "cad",
+        "--order",
+        "learned",
+        "--model",
+        str(model_file),
+        "--out",
+        str(out),
+        "--json",
+    ]
+    result = runner.invoke(app, args)
+    assert result.exit_code == 0, result.output
+    assert len(json.loads(result.stdout)["order"]) == 24
+
+
+def test_learned_order_needs_a_model(tmp_path) -> None:
+    args = [
+        "plan",
+        "--cell",
+        str(CELLS / "ur5-drill-plate.yaml"),
+        "--order",
+        "learned",
+        "--out",
+        str(tmp_path / "p.json"),
+    ]
+    result = runner.invoke(app, args)
+    assert result.exit_code == 2 and "--order learned needs --model MODEL" in result.stderr
+
+
+def test_bad_demo_lines_are_all_reported(small_family, tmp_path) -> None:
+    parts, demos = small_family
+    good = demos.read_text().splitlines()[0]
+    line = json.loads(good)
+    bad = [
+        good,
+        "{not json",
+        json.dumps({**line, "part": "plate-zz"}),
+        json.dumps({**line, "sequence": [*line["sequence"][:-1], "q9"]}),
+        json.dumps({**line, "sequence": line["sequence"][:-1]}),
+        json.dumps({**line, "sequence": [line["sequence"][0], *line["sequence"]]}),
+    ]
+    path = tmp_path / "bad.jsonl"
+    path.write_text("\n".join(bad) + "\n")
+    out = tmp_path / "model.json"
+    result = runner.invoke(
+        app, ["train", "--demos", str(path), "--parts", str(parts), "--out", str(out)]
+    )
+    assert result.exit_code == 2 and not out.exists()
+    err = result.stderr
+    assert "bad.jsonl:2: invalid JSON" in err
+    assert "bad.jsonl:3: part: unknown part 'plate-zz'" in err
+    assert "bad.jsonl:4: sequence: unknown task ids ['q9']" in err
+    assert "bad.jsonl:5: sequence:" in err and "bad.jsonl:6: sequence: repeated task ids" in err
+
+
+def test_a_precedence_violation_is_named(small_family, tmp_path) -> None:
+    parts, demos = small_family
+    line = json.loads(
+        next(x for x in demos.read_text().splitlines() if json.loads(x)["part"] == "plate-h")
+    )
+    sequence = line["sequence"]
+    circle = next(t for t in sequence if t.startswith("c"))
+    swapped = [circle, *[t for t in sequence if t != circle]]
+    path = tmp_path / "early.jsonl"
+    path.write_text(json.dumps({**line, "sequence": swapped}) + "\n")
+    result = runner.invoke(
+        app,
+        ["train", "--demos", str(path), "--parts", str(parts), "--out", str(tmp_path / "m.json")],
+    )
+    assert (
+        result.exit_code == 2
+        and "early.jsonl:1: sequence:" in result.stderr
+        and circle in result.stderr
+    )
