@@ -126,7 +126,7 @@ def _sqlite_setup(engine: Engine) -> None:
         conn.exec_driver_sql(f"BEGIN {conn.get_execution_options().get('sqlite_begin', '')}")
 
 
-def _config(conn: Connection | None = None) -> Config:
+def alembic_config(conn: Connection | None = None) -> Config:
     """Alembic's configuration, made in code: migrations run from the library, never by hand."""
     config = Config()
     config.set_main_option("script_location", str(MIGRATIONS))
@@ -136,7 +136,7 @@ def _config(conn: Connection | None = None) -> Config:
 
 
 def head_revision() -> str:
-    return ScriptDirectory.from_config(_config()).get_current_head() or ""
+    return ScriptDirectory.from_config(alembic_config()).get_current_head() or ""
 
 
 def current_revision(conn: Connection) -> str | None:
@@ -156,10 +156,10 @@ def upgrade_to_head(store: Store) -> None:
         if current == head:
             return
         try:
-            ScriptDirectory.from_config(_config()).get_revision(current)
+            ScriptDirectory.from_config(alembic_config()).get_revision(current)
         except ResolutionError as e:
             raise StoreError(
                 f"store {store.url} is at schema revision {current}, which this cellseq does not "
                 "know (made by a newer version?)"
             ) from e
-        command.upgrade(_config(conn), "head")
+        command.upgrade(alembic_config(conn), "head")

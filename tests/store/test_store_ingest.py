@@ -38,6 +38,16 @@ def test_ingest_stores_every_demo_once(db_url: str, tmp_path: Path, records: lis
     assert counts(db_url) == {"parts": 2, "demos": 12, "models": 0, "plans": 0}
 
 
+def test_part_folder_and_shipped_demo_sets(sqlite_url: str):
+    shipped = PLATE_A.parents[2] / "demos" / "plates.jsonl"
+    if not shipped.exists():
+        pytest.skip(f"no shipped demo set at {shipped}")
+    result = cellseq("ingest", shipped, "--part", PLATE_A.parent, "--db", sqlite_url, "--json")
+    assert result.exit_code == 0, result.output
+    report = json.loads(result.stdout)
+    assert report["stored"] == report["records"] > 0 and len(report["parts_added"]) == 10
+
+
 def test_csv_is_the_same_demos_as_jsonl(sqlite_url: str, tmp_path: Path, records: list[dict]):
     write_jsonl(tmp_path / "d.jsonl", records)
     csv = write_csv(tmp_path / "d.csv", records[:8] + records[:2])
