@@ -132,8 +132,9 @@ def ingest_command(
     )
     verb = "would store" if dry_run else "stored"
     out.print(
-        f"{verb} [bold]{report.stored if not dry_run else report.valid - dups}[/] new, "
-        f"{dups} duplicates ({detail}) in {report.seconds:.2f} s -> {store.url}"
+        f"{verb} [bold]{report.new}[/] new, {dups} duplicates ({detail}) "
+        f"in {report.seconds:.2f} s -> {store.url}",
+        soft_wrap=True,
     )
     if report.parts_added:
         out.print(f"parts added: {', '.join(report.parts_added)}")

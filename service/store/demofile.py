@@ -17,7 +17,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-from robots.issues import Issue
+from robots.issues import FileError, Issue
 
 REQUIRED = ("part", "sequence", "demonstrator", "recorded_at")
 OPTIONAL = ("simulated", "sampler")
@@ -84,7 +84,8 @@ def read_records(path: Path) -> Iterator[tuple[int, dict[str, Any] | Issue]]:
         return _jsonl(path)
     if suffix == ".csv":
         return _csv(path)
-    raise ValueError(f"{path}: unsupported demo file type {suffix!r} (expected .jsonl or .csv)")
+    msg = f"unsupported demo file type {suffix!r} (expected .jsonl or .csv)"
+    raise FileError([Issue(str(path), None, "", msg)])
 
 
 def _jsonl(path: Path) -> Iterator[tuple[int, dict[str, Any] | Issue]]:

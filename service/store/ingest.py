@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import time
 from collections import Counter
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
@@ -44,6 +44,11 @@ class IngestReport:
     dry_run: bool = False
     seconds: float = 0.0
 
+    @property
+    def new(self) -> int:
+        """Valid demos not yet in the store: those stored, or with --dry-run those that would be."""
+        return self.valid - self.duplicates_in_file - self.duplicates_in_store
+
     def to_json(self) -> dict[str, object]:
         return {
             "file": self.file,
@@ -52,6 +57,7 @@ class IngestReport:
             "valid": self.valid,
             "invalid_lines": self.invalid_lines,
             "stored": self.stored,
+            "new": self.new,
             "duplicates": {
                 "in_file": self.duplicates_in_file,
                 "in_store": self.duplicates_in_store,
@@ -66,7 +72,7 @@ class IngestReport:
 def ingest(
     store: Store,
     demo_file: Path,
-    part_files: list[Path] = (),  # type: ignore[assignment]
+    part_files: Sequence[Path] = (),
     dry_run: bool = False,
     skip_invalid: bool = False,
     progress: Progress | None = None,
@@ -132,19 +138,14 @@ def _validate(
                 report.invalid += [result] if isinstance(result, Issue) else result
             if progress and report.records % BATCH == 0:
                 progress("validating", line, total)
-    except (OSError, UnicodeDecodeError, ValueError) as e:
-        raise FileError([Issue(str(demo_file), None, "", _reason(e))]) from e
+    except OSError as e:
+        raise FileError([Issue(str(demo_file), None, "", f"cannot read: {e.strerror}")]) from e
+    except UnicodeDecodeError as e:
+        msg = f"not UTF-8 text ({e.reason} at byte {e.start})"
+        raise FileError([Issue(str(demo_file), None, "", msg)]) from e
     report.valid = len(records)
     report.per_part = dict(per_part)
     return records
-
-
-def _reason(e: Exception) -> str:
-    if isinstance(e, OSError):
-        return f"cannot read: {e.strerror or e}"
-    if isinstance(e, UnicodeDecodeError):
-        return f"not UTF-8 text ({e.reason} at byte {e.start})"
-    return str(e).split(": ", 1)[-1]
 
 
 def _unique(records: list[DemoRecord], report: IngestReport) -> list[DemoRecord]:

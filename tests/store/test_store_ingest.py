@@ -176,7 +176,7 @@ def test_dry_run_and_bad_parts_store_nothing(sqlite_url: str, tmp_path: Path, re
     demos = write_jsonl(tmp_path / "d.jsonl", records)
     result = cellseq("ingest", demos, "--part", PLATE_A, "--part", PLATE_B, "--dry-run",
                      "--db", sqlite_url, "--json")  # fmt: skip
-    assert result.exit_code == 0 and json.loads(result.stdout)["valid"] == 12
+    assert result.exit_code == 0 and json.loads(result.stdout)["new"] == 12
     assert counts(sqlite_url)["demos"] == 0 and counts(sqlite_url)["parts"] == 0
     broken = tmp_path / "broken.yaml"
     broken.write_text(PLATE_A.read_text().replace("normal: [0.0, 0.0, 1.0]", "normal: [0, 0]", 1))
