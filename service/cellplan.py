@@ -111,6 +111,23 @@ def plan_cell(
     )
 
 
+def plan_transit(
+    robot: Robot,
+    worlds: dict[str, CollisionWorld],
+    tool: str,
+    start: tuple[str, np.ndarray],
+    goal: tuple[str, np.ndarray],
+    options: PlanOptions,
+) -> PlannedSegment:
+    """One transit, planned, timed and re-checked as in a cell plan: (name, q) at each end."""
+    builder = _Builder(robot, worlds, options, tool=tool)
+    builder.at, builder.q = start[0], np.asarray(start[1], dtype=float).copy()
+    builder.transit(np.asarray(goal[1], dtype=float), goal[0])
+    if not builder.segments:
+        raise PlanningError(f"transit {start[0]} -> {goal[0]}: start and goal are the same")
+    return builder.segments[-1]
+
+
 def replan_transit(
     robot: Robot, worlds: dict[str, CollisionWorld], planned: PlannedSegment, options: PlanOptions
 ) -> PlannedSegment:
@@ -118,10 +135,8 @@ def replan_transit(
     seg = planned.segment
     if seg.kind != "transit":
         raise ValueError(f"only transits are replanned alone, not {seg.kind}")
-    builder = _Builder(robot, worlds, options, tool=seg.tool)
-    builder.q, builder.at = seg.trajectory.q[0].copy(), seg.start
-    builder.transit(seg.trajectory.q[-1], seg.end)
-    return builder.segments[-1]
+    ends = (seg.start, seg.trajectory.q[0]), (seg.end, seg.trajectory.q[-1])
+    return plan_transit(robot, worlds, seg.tool, *ends, options)
 
 
 def _approaches(robot, cell, worlds, order, standoff) -> dict[str, list[np.ndarray]]:

@@ -10,7 +10,7 @@ from robots.cell import Annotation, Obstacle
 from robots.collision import CollisionWorld, environment_bodies
 from robots.geometry import Box, Cylinder, Pose, look_at_rpy
 from robots.kinematics import frame_pose
-from robots.motion import MotionOptions, densify, plan_motion
+from robots.motion import MotionOptions, densify
 from robots.observation import (
     FREE,
     OCCUPIED,
@@ -21,7 +21,7 @@ from robots.observation import (
     robot_meshes,
 )
 from robots.reachability import reach_tasks, worlds_for
-from robots.timing import time_parameterize
+from service.cellplan import PlanningError, PlanOptions, plan_transit
 from service.observed import plan_observed
 from service.ordering import resolve_order
 
@@ -204,7 +204,7 @@ def test_conservative_plans_never_meet_hidden_clutter(ur5, ur5_cell, observer) -
                 starts.append(move.path[0])
     planned = {"conservative": 0, "cad": 0}
     collided = {"conservative": 0, "cad": 0}
-    options = MotionOptions(time_limit=0.5)
+    options = PlanOptions(motion=MotionOptions(time_limit=0.5))
     meshes = robot_meshes(observer, ur5.home)
     for _ in range(26):
         problems = [
@@ -224,11 +224,14 @@ def test_conservative_plans_never_meet_hidden_clutter(ur5, ur5_cell, observer) -
             if not (truth.is_valid(qa) and truth.is_valid(qb)):
                 continue
             for policy, world in worlds.items():
-                result = plan_motion(world, qa, qb, options)
-                if not result.ok:
+                try:  # as a cell plan plans a transit: OMPL, TOPPRA, the timed curve re-checked
+                    transit = plan_transit(
+                        ur5, {"drill-5": world}, "drill-5", ("a", qa), ("b", qb), options
+                    )
+                except PlanningError:
                     continue
                 planned[policy] += 1
-                trajectory = time_parameterize(ur5, result.path)
+                trajectory = transit.segment.trajectory
                 collided[policy] += not truth.valid_mask(densify(trajectory.q, 0.01)).all()
     assert planned["conservative"] >= 100, planned
     assert collided["conservative"] == 0, collided

@@ -57,7 +57,7 @@ class DemoRow(Base):
     id: Mapped[int] = mapped_column(Integer, primary_key=True)
     part: Mapped[int] = mapped_column(ForeignKey("parts.id", ondelete="RESTRICT"), index=True)
     sequence: Mapped[str] = mapped_column(Text)  # JSON array of task ids, as hashed
-    demonstrator: Mapped[str] = mapped_column(String(200), index=True)
+    demonstrator: Mapped[str] = mapped_column(String(200))
     recorded_at: Mapped[datetime] = mapped_column(DateTime(timezone=True))
     simulated: Mapped[bool] = mapped_column(Boolean)
     sampler: Mapped[str | None] = mapped_column(String(100))

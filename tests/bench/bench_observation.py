@@ -3,8 +3,9 @@
 Problems: transits between the UR5 cell's approach poses, in scenes whose hidden clutter is
 placed in the way of some of them (one object around the middle of a problem's flange path,
 two more at random over the work area); the cell's five cameras observe each scene with the
-robot at home. Each policy plans the same problems; every timed trajectory is then checked
-in the ground truth at 0.01 rad. Human-guided: the optimistic model plus every hidden object
+robot at home. Each policy plans the same problems as a cell plan would (OMPL, TOPPRA, the
+timed curve re-checked in the planning world); every timed trajectory is then checked in the
+ground truth at 0.01 rad. Human-guided: the optimistic model plus every hidden object
 sketched as an obstacle annotation (its bounding box, 1 cm larger), as a person would.
 
 Also: collision checks per second in the observed worlds against the CAD-only world (target:
@@ -26,17 +27,18 @@ from robots.collision import CollisionWorld
 from robots.examplegen import CELLS
 from robots.geometry import Box, Cylinder
 from robots.kinematics import IKSolver, frame_pose, task_target
-from robots.motion import MotionOptions, densify, plan_motion
+from robots.motion import MotionOptions, densify
 from robots.observation import observe, observed_model, robot_meshes
 from robots.reachability import reach_tasks, worlds_for
 from robots.robot import load_robot
-from robots.timing import time_parameterize
+from service.cellplan import PlanningError, PlanOptions, plan_transit
 from service.observed import plan_observed
 from service.ordering import resolve_order
 
 SCENES = 20
 PROBLEMS = 10
 POLICIES = ("conservative", "optimistic", "human-guided")
+OPTIONS = PlanOptions(motion=MotionOptions(time_limit=0.5))
 
 
 def obstacle_near(rng: np.random.Generator, centre: np.ndarray, k: int) -> Obstacle:
@@ -64,8 +66,13 @@ def sketch(obstacle: Obstacle) -> Annotation:
     )
 
 
-def problem_rows() -> list[dict]:
+def problem_rows(cameras: tuple[str, ...] | None) -> list[dict]:
+    """Every policy on the same problems; ``cameras`` names the views used (None: all)."""
     cell0 = load_cell(CELLS / "ur5-drill-plate.yaml")
+    if cameras is not None:
+        cell0 = cell0.model_copy(
+            update={"sensors": [s for s in cell0.sensors if s.name in cameras]}
+        )
     robot = load_robot(cell0)
     cad = CollisionWorld.for_cell(robot, cell0, "drill-5")
     starts = []
@@ -104,10 +111,19 @@ def problem_rows() -> list[dict]:
                 continue
             for policy, world in worlds.items():
                 began = time.perf_counter()
-                result = plan_motion(world, qa, qb, MotionOptions(time_limit=0.5))
-                row = {"policy": policy, "ok": result.ok, "plan_s": time.perf_counter() - began}
-                if result.ok:
-                    trajectory = time_parameterize(robot, result.path)
+                try:
+                    planned = plan_transit(
+                        robot, {"drill-5": world}, "drill-5", ("a", qa), ("b", qb), OPTIONS
+                    )
+                except PlanningError:
+                    planned = None
+                row = {
+                    "policy": policy,
+                    "ok": planned is not None,
+                    "plan_s": time.perf_counter() - began,
+                }
+                if planned is not None:
+                    trajectory = planned.segment.trajectory
                     dense = densify(trajectory.q, 0.01)
                     row["collides"] = not truth.valid_mask(dense).all()
                     row["length"] = float(np.sum(np.linalg.norm(np.diff(dense, axis=0), axis=1)))
@@ -182,21 +198,22 @@ def whole_orders() -> list[tuple]:
 
 
 def main() -> None:
-    rows = problem_rows()
     table = [
-        "| model | problems | success | collisions in validation | mean path rad | mean duration s | planning ms median |",
-        "|---|---|---|---|---|---|---|",
+        "| cameras | model | problems | success | collisions in validation | mean path rad | mean duration s | planning ms median |",
+        "|---|---|---|---|---|---|---|---|",
     ]
-    for policy in POLICIES:
-        mine = [r for r in rows if r["policy"] == policy]
-        ok = [r for r in mine if r["ok"]]
-        hits = sum(r["collides"] for r in ok)
-        table.append(
-            f"| {policy} | {len(mine)} | {len(ok) / len(mine):.0%} | {hits} ({hits / max(len(ok), 1):.1%} of plans) "
-            f"| {np.mean([r['length'] for r in ok]):.2f} | {np.mean([r['duration'] for r in ok]):.2f} "
-            f"| {np.median([r['plan_s'] for r in mine]) * 1000:.1f} |"
-        )
-        print(table[-1])
+    for label, cameras in (("all 5", None), ("front + top", ("cam-front", "cam-top"))):
+        rows = problem_rows(cameras)
+        for policy in POLICIES:
+            mine = [r for r in rows if r["policy"] == policy]
+            ok = [r for r in mine if r["ok"]]
+            hits = sum(r["collides"] for r in ok)
+            table.append(
+                f"| {label} | {policy} | {len(mine)} | {len(ok) / len(mine):.0%} | {hits} ({hits / max(len(ok), 1):.1%} of plans) "
+                f"| {np.mean([r['length'] for r in ok]):.2f} | {np.mean([r['duration'] for r in ok]):.2f} "
+                f"| {np.median([r['plan_s'] for r in mine]) * 1000:.1f} |"
+            )
+            print(table[-1])
     rates = ["| cell | model | CAD-only /s | observed /s | slowdown |", "|---|---|---|---|---|"]
     for name, policy, base, observed in check_rates():
         rates.append(
@@ -218,10 +235,10 @@ def main() -> None:
             "",
             stamp("make bench  (tests/bench/bench_observation.py)"),
             f"{SCENES} scenes × {PROBLEMS} transits in the UR5 cell with hidden clutter (one object in",
-            "the way of one problem, two at random), observed by the cell's five cameras; problems",
-            "whose ends collide in the ground truth are dropped. Collisions: timed trajectories",
-            "checked in the ground truth at 0.01 rad. Human-guided = optimistic + the hidden",
-            "objects sketched as box annotations.",
+            "the way of one problem, two at random), observed by all five cameras of the cell, or by",
+            "two; problems whose ends collide in the ground truth are dropped. Each policy plans as",
+            "a cell plan does; collisions: timed trajectories checked in the ground truth at",
+            "0.01 rad. Human-guided = optimistic + the hidden objects sketched as box annotations.",
             "",
             *table,
             "",

@@ -63,7 +63,6 @@ def upgrade() -> None:
         sa.UniqueConstraint("content_hash", name=op.f("uq_demos_content_hash")),
     )
     with op.batch_alter_table("demos", schema=None) as batch_op:
-        batch_op.create_index(batch_op.f("ix_demos_demonstrator"), ["demonstrator"], unique=False)
         batch_op.create_index(batch_op.f("ix_demos_part"), ["part"], unique=False)
 
     op.create_table(
@@ -94,7 +93,6 @@ def downgrade() -> None:
     op.drop_table("plans")
     with op.batch_alter_table("demos", schema=None) as batch_op:
         batch_op.drop_index(batch_op.f("ix_demos_part"))
-        batch_op.drop_index(batch_op.f("ix_demos_demonstrator"))
 
     op.drop_table("demos")
     op.drop_table("parts")
