@@ -208,10 +208,11 @@ def main() -> None:
             mine = [r for r in rows if r["policy"] == policy]
             ok = [r for r in mine if r["ok"]]
             hits = sum(r["collides"] for r in ok)
+            length = f"{np.mean([r['length'] for r in ok]):.2f}" if ok else "–"
+            duration = f"{np.mean([r['duration'] for r in ok]):.2f}" if ok else "–"
             table.append(
                 f"| {label} | {policy} | {len(mine)} | {len(ok) / len(mine):.0%} | {hits} ({hits / max(len(ok), 1):.1%} of plans) "
-                f"| {np.mean([r['length'] for r in ok]):.2f} | {np.mean([r['duration'] for r in ok]):.2f} "
-                f"| {np.median([r['plan_s'] for r in mine]) * 1000:.1f} |"
+                f"| {length} | {duration} | {np.median([r['plan_s'] for r in mine]) * 1000:.1f} |"
             )
             print(table[-1])
     rates = ["| cell | model | CAD-only /s | observed /s | slowdown |", "|---|---|---|---|---|"]
