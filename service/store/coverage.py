@@ -79,6 +79,7 @@ def transition_bins(
 ) -> tuple[np.ndarray, np.ndarray]:
     """(seen, possible): bool (F, F, 9), bin pair b_i * 3 + b_j of features i and j."""
     part = compile_part(taskset, spec)
+    orders = np.unique(orders, axis=0)  # repeats add no combination
     f = len(spec.layout)
     seen, possible = np.zeros((f, f, 9), bool), np.zeros((f, f, 9), bool)
     d, k = orders.shape
@@ -96,10 +97,16 @@ def transition_bins(
 
 
 def _mark(flags: np.ndarray, bins: np.ndarray) -> None:
-    """Set flags[i, j, b_i * 3 + b_j] for every row of bins (R, F)."""
-    combos = bins[:, :, None] * 3 + bins[:, None, :]  # (R, F, F)
-    for c in range(9):
-        flags[:, :, c] |= (combos == c).any(axis=0)
+    """Set flags[i, j, b_i * 3 + b_j] for every row of bins (R, F).
+
+    Rows are deduplicated first (as base-3 codes): only which bin combinations occur matters,
+    and a few hundred distinct rows stand for the hundreds of thousands of candidates."""
+    f = bins.shape[1]
+    codes = np.unique(bins @ (3 ** np.arange(f)))
+    rows = (codes[:, None] // 3 ** np.arange(f)) % 3  # (U, F)
+    combos = rows[:, :, None] * 3 + rows[:, None, :]  # (U, F, F)
+    i, j = np.indices((f, f))
+    flags[np.broadcast_to(i, combos.shape), np.broadcast_to(j, combos.shape), combos] = True
 
 
 def coverage(store: Store, features: tuple[str, ...] = DEFAULT_FEATURES) -> dict[str, Any]:
