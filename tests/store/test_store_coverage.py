@@ -11,9 +11,11 @@ import pytest
 from storetest import PLATES, demo_lines, plates, write_jsonl
 from typer.testing import CliRunner
 
+from sequencing.features import FeatureSpec
 from sequencing.metrics import kendall_tau
+from sequencing.tasks import TaskSet
 from service.cli import app
-from service.store.coverage import agreement
+from service.store.coverage import agreement, transition_bins
 
 runner = CliRunner()
 
@@ -55,3 +57,26 @@ def test_coverage_report(sqlite_url: str, tmp_path: Path):
     assert any(s["part"] == "plate-b" for s in report["demonstrate_next"])
     table = runner.invoke(app, ["demos", "coverage", "--db", sqlite_url])
     assert "plate-a" in table.stdout and "demonstrate next" in table.stdout
+
+
+def test_bin_pairs_seen_and_possible_on_a_row_of_three():
+    """Tasks at x = 0, 1, 2 (diameter 2), one tool; the demo goes 0, 1, 2. At its second step
+    it chose travel 0.5 (medium) over 1.0 (high); the third step is forced (medium)."""
+    n = 3
+    ts = TaskSet(
+        part_id="row",
+        ids=("a", "b", "c"),
+        positions=np.array([[0.0, 0, 0], [1.0, 0, 0], [2.0, 0, 0]]),
+        normals=np.tile([0.0, 0, 1], (n, 1)),
+        tools=("t",) * n,
+        kinds=("k",) * n,
+        adjacency=np.zeros((n, n), bool),
+        precedence=np.zeros((n, n), bool),
+        attributes={},
+    )
+    seen, possible = transition_bins(
+        ts, np.array([[0, 1, 2]]), FeatureSpec(("travel", "tool_change"))
+    )
+    medium_low, high_low = 1 * 3 + 0, 2 * 3 + 0  # (travel bin, tool_change bin)
+    assert np.flatnonzero(seen[0, 1]).tolist() == [medium_low]
+    assert np.flatnonzero(possible[0, 1]).tolist() == [medium_low, high_low]
