@@ -1,0 +1,1 @@
+"""The gRPC planning service: generated stubs (``gen``), worker pool, servicer, server, client."""

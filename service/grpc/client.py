@@ -1,0 +1,70 @@
+"""A small client for the Planner service: the generated stub plus error details."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import grpc
+from google.rpc import error_details_pb2
+from grpc_health.v1 import health_pb2, health_pb2_grpc
+from grpc_status import rpc_status
+
+from service.grpc.gen import planner_pb2 as pb
+from service.grpc.gen import planner_pb2_grpc as pb_grpc
+
+MAX_RECEIVE_BYTES = 256 << 20  # as the server's send limit: whole cell plans fit
+
+
+class PlannerClient:
+    """``with PlannerClient("127.0.0.1:50051") as c: c.plan_cell(pb.PlanCellRequest(...))``."""
+
+    def __init__(self, address: str):
+        self.channel = grpc.insecure_channel(
+            address, options=[("grpc.max_receive_message_length", MAX_RECEIVE_BYTES)]
+        )
+        self.stub = pb_grpc.PlannerStub(self.channel)
+
+    def __enter__(self) -> PlannerClient:
+        return self
+
+    def __exit__(self, *_) -> None:
+        self.channel.close()
+
+    def healthy(self, service: str = "", timeout: float = 5.0) -> bool:
+        check = health_pb2_grpc.HealthStub(self.channel).Check
+        reply = check(health_pb2.HealthCheckRequest(service=service), timeout=timeout)
+        return reply.status == health_pb2.HealthCheckResponse.SERVING
+
+    def plan_sequence(self, request: pb.PlanSequenceRequest, timeout: float | None = None):
+        return self.stub.PlanSequence(request, timeout=timeout)
+
+    def plan_motion(self, request: pb.PlanMotionRequest, timeout: float | None = None):
+        return self.stub.PlanMotion(request, timeout=timeout)
+
+    def validate(self, request: pb.ValidateRequest, timeout: float | None = None):
+        return self.stub.Validate(request, timeout=timeout)
+
+    def plan_cell(
+        self, request: pb.PlanCellRequest, timeout: float | None = None
+    ) -> Iterator[pb.PlanCellResponse]:
+        """The streamed progress events, then the plan; cancel() the result to stop it."""
+        return self.stub.PlanCell(request, timeout=timeout)
+
+    def final_plan(self, request: pb.PlanCellRequest, timeout: float | None = None) -> pb.CellPlan:
+        """PlanCell without the progress: the plan alone."""
+        *_, last = self.plan_cell(request, timeout)
+        return last.plan
+
+
+def field_violations(error: grpc.RpcError) -> list[tuple[str, str]]:
+    """The (field, description) pairs of an INVALID_ARGUMENT's google.rpc.BadRequest."""
+    status = rpc_status.from_call(error)
+    if status is None:
+        return []
+    out = []
+    for detail in status.details:
+        if detail.Is(error_details_pb2.BadRequest.DESCRIPTOR):
+            bad = error_details_pb2.BadRequest()
+            detail.Unpack(bad)
+            out += [(v.field, v.description) for v in bad.field_violations]
+    return out

@@ -1,0 +1,52 @@
+"""Generate the Python stubs from the .proto files with grpcio-tools.
+
+The stubs are committed (so the runtime image needs no protoc); tests/grpc checks that they
+match a fresh generation. Run ``python -m service.grpc.codegen`` after editing a .proto.
+"""
+
+from __future__ import annotations
+
+import re
+import tempfile
+from importlib import resources
+from pathlib import Path
+
+PROTO_ROOT = Path(__file__).resolve().parents[1] / "proto"
+GEN_DIR = Path(__file__).resolve().parent / "gen"
+PACKAGE = "service.grpc.gen"
+
+
+def generate(out_dir: Path) -> list[Path]:
+    """Write ``*_pb2.py``, ``*_pb2.pyi`` and ``*_pb2_grpc.py`` for every .proto into out_dir."""
+    from grpc_tools import protoc  # build-time only: grpcio-tools is a dev dependency
+
+    protos = sorted(str(p.relative_to(PROTO_ROOT)) for p in PROTO_ROOT.rglob("*.proto"))
+    well_known = str(resources.files("grpc_tools") / "_proto")
+    with tempfile.TemporaryDirectory() as raw:
+        args = [
+            "protoc",
+            f"-I{PROTO_ROOT}",
+            f"-I{well_known}",
+            f"--python_out={raw}",
+            f"--pyi_out={raw}",
+            f"--grpc_python_out={raw}",
+            *protos,
+        ]
+        if protoc.main(args) != 0:
+            raise RuntimeError(f"protoc failed: {' '.join(args)}")
+        written = []
+        for src in sorted(Path(raw).rglob("*_pb2*.py*")):
+            dst = out_dir / src.name
+            dst.write_text(_flatten_imports(src.read_text()))
+            written.append(dst)
+    return written
+
+
+def _flatten_imports(text: str) -> str:
+    """protoc imports ``cellseq.v1.x_pb2``; the stubs live flat in ``service.grpc.gen``."""
+    return re.sub(r"^from cellseq\.v1 import ", f"from {PACKAGE} import ", text, flags=re.M)
+
+
+if __name__ == "__main__":
+    for path in generate(GEN_DIR):
+        print(path.relative_to(Path.cwd()) if path.is_relative_to(Path.cwd()) else path)

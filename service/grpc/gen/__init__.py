@@ -1,0 +1,1 @@
+"""Stubs generated from ``service/proto`` by ``python -m service.grpc.codegen`` (committed)."""

@@ -1,0 +1,208 @@
+"""The work behind each RPC, run inside a worker process.
+
+Each job takes the serialized request, the seconds left before the caller's deadline (or
+None) and an ``emit`` callback for streamed messages, and returns the serialized response.
+Everything heavy (pinocchio models, OMPL, collision worlds) is built here, in function
+scope, and never crosses the process boundary.
+"""
+
+from __future__ import annotations
+
+import json
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+from service.grpc import convert
+from service.grpc import inputs as inp
+from service.grpc.gen import planner_pb2 as pb
+
+Emit = Callable[[bytes], None]
+DEFAULT_BEAM, DEFAULT_TOP_K, DEFAULT_ROUNDS = 32, 3, 3
+IK_FAILURES = ("unreachable", "no straight approach")
+
+
+def plan_sequence(data: bytes, budget: float | None, emit: Emit) -> bytes:
+    from service.learning import order_part
+
+    req = pb.PlanSequenceRequest.FromString(data)
+    began = time.perf_counter()
+    part = inp.part_from(req.part)
+    if part is None:
+        raise inp.invalid("part", "required: a part path, yaml or stored id")
+    model = inp.model_from(req.model)
+    if model is None:
+        raise inp.invalid("model", "required: a model path or stored ref")
+    width = req.options.beam_width or DEFAULT_BEAM
+    top_k = req.options.top_k or DEFAULT_TOP_K
+    result = order_part(model, part, width, top_k)
+    return pb.PlanSequenceResponse(
+        result_code=pb.RESULT_CODE_SUCCESS if result.orders else pb.RESULT_CODE_PLANNING_FAILED,
+        orders=[pb.ScoredOrder(task_ids=list(o.ids), reward=float(o.score)) for o in result.orders],
+        unreachable=list(result.unreachable),
+        timings=convert.timings(sequencing=time.perf_counter() - began),
+    ).SerializeToString()
+
+
+def plan_motion(data: bytes, budget: float | None, emit: Emit) -> bytes:
+    from robots.motion import plan_motion as motion
+    from robots.reachability import worlds_for
+    from robots.robot import load_robot
+    from robots.timing import TimingError, time_parameterize
+
+    req = pb.PlanMotionRequest.FromString(data)
+    options, capped = inp.planning_options(req.options, budget)
+    cell = inp.scaled(inp.cell_from(req.cell), req.options)
+    robot = load_robot(cell)
+    tools = {t.name for t in cell.tools}
+    tool = req.tool or cell.part.tasks[0].tool
+    if tool not in tools:
+        raise inp.invalid("tool", f"unknown tool {tool!r}; the cell has {sorted(tools)}")
+    start = convert.as_array(inp.joints(req.start, robot.nq, "start"))
+    goal = convert.as_array(inp.joints(req.goal, robot.nq, "goal"))
+    result = motion(worlds_for(robot, cell)[tool], start, goal, options.motion)
+    out = pb.PlanMotionResponse(
+        result_code=convert.MOTION_CODES[result.status],
+        message="" if result.ok else result.describe(),
+        planner=result.planner,
+    )
+    if result.status.value == "no_solution" and capped:
+        out.result_code = pb.RESULT_CODE_TIMED_OUT
+    if not result.ok:
+        return out.SerializeToString()
+    began = time.perf_counter()
+    try:
+        traj = time_parameterize(robot, result.path)
+    except TimingError as e:
+        out.result_code, out.message = pb.RESULT_CODE_PLANNING_FAILED, f"timing: {e}"
+        return out.SerializeToString()
+    out.trajectory.CopyFrom(convert.trajectory(robot.joint_names, traj))
+    out.timings.extend(
+        convert.timings(planning=result.planning_time, timing=time.perf_counter() - began)
+    )
+    return out.SerializeToString()
+
+
+def plan_cell(data: bytes, budget: float | None, emit: Emit) -> bytes:
+    from robots.robot import load_robot
+    from robots.sim import validate_plan
+    from service.cellplan import PlanningError
+    from service.cellplan import plan_cell as plan_on_cad
+    from service.observed import plan_observed
+    from service.ordering import OrderError, resolve_order
+    from service.planfile import plan_record
+
+    req = pb.PlanCellRequest.FromString(data)
+    options, capped = inp.planning_options(req.options, budget)
+    cell = inp.with_part(inp.cell_from(req.cell), inp.part_from(req.part))
+    cell = inp.scaled(cell, req.options)
+    model = inp.model_from(req.model)
+    began = time.perf_counter()
+    try:
+        order = resolve_order(req.order or "nearest", cell.part, model)
+    except OrderError as e:
+        raise inp.invalid("order", str(e)) from e
+    sequencing = time.perf_counter() - began
+    _progress(emit, pb.STAGE_SEQUENCING, f"{len(order)} tasks: {' '.join(order)}", sequencing)
+    robot = load_robot(cell)
+    plan = pb.CellPlan(
+        cell=cell.name, part=cell.part.id, robot=robot.name, joint_names=robot.joint_names
+    )
+    began = time.perf_counter()
+    observation = None
+    try:
+        if req.world == pb.WORLD_MODEL_CAD:
+            result = plan_on_cad(robot, cell, order, options)
+            checked = time.perf_counter()
+            report = validate_plan(robot, cell, [s.segment for s in result.segments])
+            validation = time.perf_counter() - checked
+        else:
+            policy = {
+                pb.UNKNOWN_SPACE_POLICY_CONSERVATIVE: "conservative",
+                pb.UNKNOWN_SPACE_POLICY_OPTIMISTIC: "optimistic",
+            }.get(req.unknown_space)
+            rounds = req.max_reobservations or DEFAULT_ROUNDS
+            observed = plan_observed(robot, cell, order, options, policy, max_rounds=rounds)
+            result, report, observation = observed.plan, observed.validation, observed.summary()
+            validation = None
+    except PlanningError as e:
+        failed = any(w in str(e) for w in IK_FAILURES)
+        plan.result_code = (
+            pb.RESULT_CODE_NO_IK_SOLUTION if failed else pb.RESULT_CODE_PLANNING_FAILED
+        )
+        if capped and not failed:
+            plan.result_code = pb.RESULT_CODE_TIMED_OUT
+        plan.message, plan.order[:] = str(e), order
+        return pb.PlanCellResponse(plan=plan).SerializeToString()
+    wall = time.perf_counter() - began
+    n = len(result.segments)
+    for k, s in enumerate(result.segments):
+        what = f"{s.segment.kind} {s.segment.start} -> {s.segment.end} ({s.planner})"
+        _progress(emit, pb.STAGE_PLANNING, what, s.planning_time, k, n)
+    _progress(
+        emit, pb.STAGE_TIMING, f"cycle {result.cycle_time:.2f} s", result.timing_time, n - 1, n
+    )
+    if validation is None:  # plan_observed validated (and re-observed) inside
+        validation = wall - result.planning_time - result.timing_time
+    verdict = "valid" if report.valid else f"invalid: {len(report.collisions)} collisions"
+    _progress(emit, pb.STAGE_VALIDATION, verdict, validation)
+    plan.result_code = (
+        pb.RESULT_CODE_SUCCESS if report.valid else pb.RESULT_CODE_INVALID_MOTION_PLAN
+    )
+    plan.message = "" if report.valid else verdict
+    plan.order[:] = result.order
+    plan.segments.extend(convert.segment(robot.joint_names, s) for s in result.segments)
+    plan.cycle_time = result.cycle_time
+    plan.timings.extend(
+        convert.timings(
+            sequencing=sequencing,
+            planning=result.planning_time,
+            timing=result.timing_time,
+            validation=validation,
+        )
+    )
+    plan.validation_json = json.dumps(report.to_json())
+    plan.observation_json = json.dumps(observation) if observation else ""
+    plan.plan_json = json.dumps(plan_record(result, observation))
+    return pb.PlanCellResponse(plan=plan).SerializeToString()
+
+
+def validate(data: bytes, budget: float | None, emit: Emit) -> bytes:
+    from robots.robot import load_robot
+    from robots.sim import validate_plan
+    from service.planfile import PlanFileError, plan_segments, read_plan
+
+    req = pb.ValidateRequest.FromString(data)
+    cell = inp.cell_from(req.cell)
+    robot = load_robot(cell)
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "plan.json"
+        path.write_text(inp.document(req.plan_json, "plan_json"))
+        try:
+            segments = plan_segments(read_plan(path), robot, cell, path.name)
+        except PlanFileError as e:
+            raise inp.file_violations(e, "plan_json") from e
+    report = validate_plan(robot, cell, segments)
+    return pb.ValidateResponse(
+        valid=report.valid,
+        cycle_time=sum(s.trajectory.duration for s in segments),
+        report_json=json.dumps(report.to_json()),
+    ).SerializeToString()
+
+
+def _progress(
+    emit: Emit, stage: int, message: str, seconds: float, index: int = 0, count: int = 0
+) -> None:
+    event = pb.Progress(
+        stage=stage, message=message, seconds=seconds, segment_index=index, segment_count=count
+    )
+    emit(pb.PlanCellResponse(progress=event).SerializeToString())
+
+
+JOBS: dict[str, Callable[[bytes, float | None, Emit], bytes]] = {
+    "PlanSequence": plan_sequence,
+    "PlanMotion": plan_motion,
+    "PlanCell": plan_cell,
+    "Validate": validate,
+}

@@ -1,0 +1,96 @@
+"""The Planner servicer: admission, deadlines and cancellation here; the work in the pool."""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Iterator
+
+import grpc
+from google.protobuf import any_pb2
+from google.rpc import code_pb2, error_details_pb2, status_pb2
+from grpc_status import rpc_status
+
+from service.grpc.gen import planner_pb2 as pb
+from service.grpc.gen import planner_pb2_grpc as pb_grpc
+from service.grpc.pool import Abandoned, JobFailed, PoolFull, WorkerPool
+
+log = logging.getLogger("cellseq.grpc")
+
+STATUS = {
+    "invalid_argument": grpc.StatusCode.INVALID_ARGUMENT,
+    "not_found": grpc.StatusCode.NOT_FOUND,
+    "internal": grpc.StatusCode.INTERNAL,
+}
+
+
+class Planner(pb_grpc.PlannerServicer):
+    def __init__(self, pool: WorkerPool):
+        self.pool = pool
+
+    def PlanSequence(self, request, context):
+        return pb.PlanSequenceResponse.FromString(self._unary("PlanSequence", request, context))
+
+    def PlanMotion(self, request, context):
+        return pb.PlanMotionResponse.FromString(self._unary("PlanMotion", request, context))
+
+    def Validate(self, request, context):
+        return pb.ValidateResponse.FromString(self._unary("Validate", request, context))
+
+    def PlanCell(self, request, context) -> Iterator[pb.PlanCellResponse]:
+        for data in self._run("PlanCell", request, context):
+            yield pb.PlanCellResponse.FromString(data)
+
+    def _unary(self, job: str, request, context) -> bytes:
+        *_, response = self._run(job, request, context)
+        return response
+
+    def _run(self, job: str, request, context: grpc.ServicerContext) -> Iterator[bytes]:
+        """The job's messages; every failure ends the call with its status code."""
+        began = time.monotonic()
+        remaining = context.time_remaining()
+        deadline = None if remaining is None else began + remaining
+        outcome, detail = grpc.StatusCode.OK, ""
+        try:
+            yield from self.pool.run(job, request.SerializeToString(), deadline, context.is_active)
+        except PoolFull:
+            outcome, detail = grpc.StatusCode.RESOURCE_EXHAUSTED, "all workers busy, queue full"
+            context.abort(outcome, detail)
+        except Abandoned as e:
+            if e.reason == "deadline":
+                outcome, detail = grpc.StatusCode.DEADLINE_EXCEEDED, "deadline exceeded"
+            else:
+                outcome, detail = grpc.StatusCode.CANCELLED, "cancelled by the client"
+            context.abort(outcome, detail)
+        except JobFailed as e:
+            outcome, detail = STATUS[e.code], str(e)
+            if e.violations:
+                context.abort_with_status(rpc_status.to_status(_bad_request(str(e), e.violations)))
+            context.abort(outcome, detail)
+        finally:
+            log.info(
+                "rpc",
+                extra={
+                    "fields": {
+                        "method": job,
+                        "code": outcome.name,
+                        "seconds": round(time.monotonic() - began, 4),
+                        "peer": context.peer(),
+                        **({"detail": detail} if detail else {}),
+                    }
+                },
+            )
+
+
+def _bad_request(message: str, violations: list[tuple[str, str]]) -> status_pb2.Status:
+    details = error_details_pb2.BadRequest(
+        field_violations=[
+            error_details_pb2.BadRequest.FieldViolation(field=f, description=d)
+            for f, d in violations
+        ]
+    )
+    packed = any_pb2.Any()
+    packed.Pack(details)
+    return status_pb2.Status(
+        code=code_pb2.INVALID_ARGUMENT, message=message[:1000], details=[packed]
+    )
