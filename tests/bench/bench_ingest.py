@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import statistics
+import sys
 import tempfile
 import time
 from datetime import UTC, datetime, timedelta
@@ -27,6 +28,9 @@ from robots.examplegen import CELLS
 from sequencing.demonstrator import Demonstrator
 from service.store import ingest, open_store
 from service.tasksets import part_taskset
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "store"))
+from storetest import PostgresUnavailable, postgres_cluster
 
 DEMOS = 100_000
 PER_PART = 25
@@ -79,6 +83,26 @@ def run(folder: Path, demos: Path, k: int) -> dict[str, float]:
     return times
 
 
+def run_postgres(demos: Path) -> float | str:
+    """Median seconds for the fresh-store ingest on a local PostgreSQL, or why not measured."""
+    import psycopg
+
+    try:
+        with postgres_cluster(durable=True) as server:
+            times = []
+            for k in range(REPEATS):
+                with psycopg.connect(server, autocommit=True) as conn:
+                    conn.execute(f"CREATE DATABASE bench_{k}")
+                store = open_store(server.rsplit("/", 1)[0] + f"/bench_{k}")
+                start = time.perf_counter()
+                assert ingest(store, demos, PART_FILES).stored == DEMOS
+                times.append(time.perf_counter() - start)
+                store.close()
+            return statistics.median(times)
+    except PostgresUnavailable as e:
+        return str(e)
+
+
 def main() -> None:
     torch.set_num_threads(1)
     with tempfile.TemporaryDirectory() as tmp:
@@ -87,6 +111,7 @@ def main() -> None:
         write_demo_file(demos)
         size_mb = demos.stat().st_size / 1e6
         runs = [run(folder, demos, k) for k in range(REPEATS)]
+        postgres = run_postgres(demos)
     rows = []
     for case, what in (
         ("new store", "validated and stored (fresh SQLite file, one transaction)"),
@@ -97,6 +122,12 @@ def main() -> None:
         secs = statistics.median(r[case] for r in runs)
         rows.append(f"| {what} | {DEMOS:,} | {secs:.2f} | {DEMOS / secs:,.0f} |")
         print(f"{case}: {secs:.2f} s, {DEMOS / secs:,.0f} demos/s")
+    if isinstance(postgres, float):
+        what = "validated and stored in PostgreSQL 15 (local server, fsync on)"
+        rows.append(f"| {what} | {DEMOS:,} | {postgres:.2f} | {DEMOS / postgres:,.0f} |")
+        print(f"postgresql: {postgres:.2f} s, {DEMOS / postgres:,.0f} demos/s")
+    else:
+        print(f"postgresql not measured: {postgres}")
     rate = DEMOS / statistics.median(r["new store"] for r in runs)
     verdict = "meets" if rate >= TARGET else "misses"
     command = ".venv/bin/python tests/bench/bench_ingest.py"

@@ -9,69 +9,23 @@ from __future__ import annotations
 
 import itertools
 import os
-import shutil
-import socket
-import subprocess
-import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from storetest import PostgresUnavailable, postgres_cluster
 
-PG_BIN = Path(os.environ.get("CELLSEQ_PG_BIN", "/usr/lib/postgresql/15/bin"))
 _databases = itertools.count()
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def _as_postgres() -> list[str]:
-    return ["runuser", "-u", "postgres", "--"] if os.geteuid() == 0 else []
 
 
 @pytest.fixture(scope="session")
 def postgres_server() -> Iterator[str]:
     """URL of a PostgreSQL server started for this test session (its `postgres` database)."""
-    if not (PG_BIN / "initdb").exists():
-        pytest.skip(f"PostgreSQL tests skipped: no server at {PG_BIN} (apt-get install postgresql)")
-    if os.geteuid() == 0 and shutil.which("runuser") is None:
-        pytest.skip("PostgreSQL tests skipped: running as root and no runuser to drop to postgres")
-    base = Path(tempfile.mkdtemp(prefix="cellseq-pg-"))
-    data, sockets, log = base / "data", base / "sockets", base / "server.log"
-    sockets.mkdir()
-    if os.geteuid() == 0:
-        shutil.chown(base, "postgres")
-        shutil.chown(sockets, "postgres")
-    base.chmod(0o755)
-    port = _free_port()
-    run = _as_postgres()
     try:
-        subprocess.run(
-            [*run, PG_BIN / "initdb", "-D", data, "-A", "trust", "-U", "cellseq", "--no-sync"],
-            check=True,
-            capture_output=True,
-        )
-        options = f"-p {port} -k {sockets} -c listen_addresses=127.0.0.1 -c fsync=off"
-        subprocess.run(
-            [*run, PG_BIN / "pg_ctl", "-D", data, "-l", log, "-o", options, "-w", "start"],
-            check=True,
-            capture_output=True,
-        )
-    except (subprocess.CalledProcessError, OSError) as e:
-        detail = getattr(e, "stderr", b"") or b""
-        shutil.rmtree(base, ignore_errors=True)
-        pytest.skip(f"PostgreSQL tests skipped: server did not start: {e} {detail.decode()[-300:]}")
-    try:
-        yield f"postgresql://cellseq@127.0.0.1:{port}/postgres"
-    finally:
-        subprocess.run(
-            [*run, PG_BIN / "pg_ctl", "-D", data, "-m", "immediate", "-w", "stop"],
-            capture_output=True,
-        )
-        shutil.rmtree(base, ignore_errors=True)
+        with postgres_cluster() as url:
+            yield url
+    except PostgresUnavailable as e:
+        pytest.skip(f"PostgreSQL tests skipped: {e}")
 
 
 def _new_pg_database(server: str) -> str:

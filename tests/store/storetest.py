@@ -7,6 +7,13 @@ imports it too.
 from __future__ import annotations
 
 import json
+import os
+import shutil
+import socket
+import subprocess
+import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from datetime import UTC, datetime, timedelta
 from pathlib import Path
 
@@ -108,3 +115,55 @@ def many_records(parts: list[Part], count: int, start: int = 0, per_part: int = 
         when = (T0 + timedelta(seconds=i)).isoformat().replace("+00:00", "Z")
         out.append({**base[i % len(base)], "recorded_at": when})
     return out
+
+
+PG_BIN = Path(os.environ.get("CELLSEQ_PG_BIN", "/usr/lib/postgresql/15/bin"))
+
+
+class PostgresUnavailable(RuntimeError):
+    """No PostgreSQL server could be started here; the message says why."""
+
+
+@contextmanager
+def postgres_cluster(durable: bool = False) -> Iterator[str]:
+    """A PostgreSQL cluster in a temporary directory, on 127.0.0.1 at a free port (and a unix
+    socket in that directory); yields the URL of its `postgres` database, stops it after.
+    Not `durable`: fsync off, as tests need no crash safety of the server itself.
+
+    PostgreSQL refuses to run as root, so as root the cluster is made and run as the
+    `postgres` system user (runuser), in a directory it owns.
+    """
+    if not (PG_BIN / "initdb").exists():
+        raise PostgresUnavailable(f"no server at {PG_BIN} (apt-get install postgresql)")
+    root = os.geteuid() == 0
+    if root and shutil.which("runuser") is None:
+        raise PostgresUnavailable("running as root and no runuser to drop to postgres")
+    run = ["runuser", "-u", "postgres", "--"] if root else []
+    base = Path(tempfile.mkdtemp(prefix="cellseq-pg-"))
+    data, sockets, log = base / "data", base / "sockets", base / "server.log"
+    sockets.mkdir()
+    if root:
+        shutil.chown(base, "postgres")
+        shutil.chown(sockets, "postgres")
+    base.chmod(0o755)
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    options = f"-p {port} -k {sockets} -c listen_addresses=127.0.0.1"
+    options += "" if durable else " -c fsync=off"
+    try:
+        for command in (
+            [PG_BIN / "initdb", "-D", data, "-A", "trust", "-U", "cellseq", "--no-sync"],
+            [PG_BIN / "pg_ctl", "-D", data, "-l", log, "-o", options, "-w", "start"],
+        ):
+            subprocess.run([*run, *command], check=True, capture_output=True)
+    except (subprocess.CalledProcessError, OSError) as e:
+        detail = (getattr(e, "stderr", b"") or b"").decode()[-300:]
+        shutil.rmtree(base, ignore_errors=True)
+        raise PostgresUnavailable(f"server did not start: {e} {detail}") from e
+    try:
+        yield f"postgresql://cellseq@127.0.0.1:{port}/postgres"
+    finally:
+        stop = [PG_BIN / "pg_ctl", "-D", data, "-m", "immediate", "-w", "stop"]
+        subprocess.run([*run, *stop], capture_output=True)
+        shutil.rmtree(base, ignore_errors=True)
