@@ -20,7 +20,7 @@ from robots.plots import plot_joints, plot_top_view
 from robots.robot import load_robot
 from robots.sim import ValidationReport, validate_plan
 from sequencing import DEFAULT_FEATURES, TrainConfig
-from service import store_cli
+from service import serve_cli, store_cli
 from service.cellplan import PlanningError, PlanOptions, plan_cell
 from service.checking import CellCheck, check_cell
 from service.demo import run_demo
@@ -439,3 +439,4 @@ def _print_check(report: CellCheck, detail: bool) -> None:
 
 
 store_cli.register(app)
+serve_cli.register(app)
