@@ -1,0 +1,68 @@
+"""Helpers for the gRPC tests: a real server on a free loopback port, requests on the
+shipped cells."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+import yaml
+
+from service.grpc.client import PlannerClient
+from service.grpc.gen import planner_pb2 as pb
+from service.grpc.server import PlannerServer
+
+CELLS = Path(__file__).resolve().parents[2] / "robots" / "cells"
+UR5_CELL = CELLS / "ur5-drill-plate.yaml"
+PLATE_A = CELLS / "parts" / "plates" / "plate-a.yaml"
+HOME = [0.0, -1.9, 1.9, -1.571, -1.571, 0.0]
+GOAL = [0.5, -1.5, 1.5, -1.571, -1.571, 0.0]
+IN_TABLE = [0.0, 0.3, 0.0, -1.571, -1.571, 0.0]  # the arm down through the table
+
+
+@contextmanager
+def running(workers: int = 2, queue_size: int = 4) -> Iterator[tuple[PlannerServer, PlannerClient]]:
+    server = PlannerServer("127.0.0.1", 0, workers, queue_size)
+    port = server.start()
+    try:
+        with PlannerClient(f"127.0.0.1:{port}") as client:
+            yield server, client
+    finally:
+        server.stop(grace=2.0)
+
+
+def ur5() -> pb.CellSource:
+    return pb.CellSource(path=str(UR5_CELL))
+
+
+def small_part(tasks: int = 3) -> dict:
+    """plate-a cut to its first tasks (no neighbours, no precedence): a plan in a few seconds."""
+    doc = yaml.safe_load(PLATE_A.read_text())
+    kept = [
+        {k: v for k, v in t.items() if k not in ("neighbors", "after")}
+        for t in doc["tasks"][:tasks]
+    ]
+    return {**doc, "id": "plate-a-cut", "tasks": kept}
+
+
+def inline_cell(part: dict) -> pb.CellSource:
+    """The UR5 cell as text, with ``part`` inline in its place."""
+    doc = yaml.safe_load(UR5_CELL.read_text())
+    doc["part"] = {**part, "pose": doc["part"]["pose"]}
+    return pb.CellSource(yaml=yaml.safe_dump(doc))
+
+
+def full_cell_request() -> pb.PlanCellRequest:
+    """All 24 tasks of plate-a on the CAD model: several seconds of work."""
+    return pb.PlanCellRequest(cell=ur5(), world=pb.WORLD_MODEL_CAD)
+
+
+def eventually(condition: Callable[[], bool], timeout: float = 10.0) -> bool:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if condition():
+            return True
+        time.sleep(0.05)
+    return condition()

@@ -1,0 +1,103 @@
+"""Each RPC's normal path, through the generated client, against a real server."""
+
+from __future__ import annotations
+
+import itertools
+import json
+
+import numpy as np
+import pytest
+import yaml
+from grpc_reflection.v1alpha.proto_reflection_descriptor_database import (
+    ProtoReflectionDescriptorDatabase,
+)
+from grpctest import GOAL, HOME, IN_TABLE, PLATE_A, inline_cell, running, small_part, ur5
+
+from sequencing import Model
+from service.grpc.gen import planner_pb2 as pb
+
+
+@pytest.fixture(scope="module")
+def api():
+    with running(workers=2, queue_size=4) as (server, client):
+        yield server, client
+
+
+@pytest.fixture(scope="module")
+def client(api):
+    return api[1]
+
+
+def test_health_and_reflection_name_the_planner(client):
+    assert client.healthy("") and client.healthy("cellseq.v1.Planner")
+    services = ProtoReflectionDescriptorDatabase(client.channel).get_services()
+    assert "cellseq.v1.Planner" in services and "grpc.health.v1.Health" in services
+
+
+def test_plan_motion_returns_a_timed_trajectory_from_start_to_goal(client):
+    reply = client.plan_motion(pb.PlanMotionRequest(cell=ur5(), start=HOME, goal=GOAL), timeout=60)
+    assert reply.result_code == pb.RESULT_CODE_SUCCESS
+    traj = reply.trajectory
+    assert next(iter(traj.joint_names)) == "shoulder_pan_joint" and len(traj.joint_names) == 6
+    q = np.array([p.positions for p in traj.points])
+    np.testing.assert_allclose(q[0], HOME, atol=1e-9)
+    np.testing.assert_allclose(q[-1], GOAL, atol=1e-9)
+    t = np.array([p.time_from_start.ToNanoseconds() for p in traj.points]) * 1e-9
+    assert t[0] == 0 and np.all(np.diff(t) > 0)
+    assert np.allclose(traj.points[-1].velocities, 0, atol=1e-6)
+    assert {s.stage for s in reply.timings} == {"planning", "timing"}
+
+
+def test_plan_motion_into_the_table_is_goal_in_collision(client):
+    reply = client.plan_motion(
+        pb.PlanMotionRequest(cell=ur5(), start=HOME, goal=IN_TABLE), timeout=60
+    )
+    assert reply.result_code == pb.RESULT_CODE_GOAL_IN_COLLISION
+    assert "table" in reply.message and not reply.trajectory.points
+
+
+def test_plan_cell_streams_each_stage_then_a_valid_plan_that_validate_accepts(client):
+    cell = inline_cell(small_part(3))
+    request = pb.PlanCellRequest(cell=cell, order="given:t2,t0,t1")
+    messages = list(client.plan_cell(request, timeout=120))
+    *progress, last = messages
+    stages = [m.progress.stage for m in progress]
+    assert stages[0] == pb.STAGE_SEQUENCING and stages[-2:] == [
+        pb.STAGE_TIMING,
+        pb.STAGE_VALIDATION,
+    ]
+    planning = [m.progress for m in progress if m.progress.stage == pb.STAGE_PLANNING]
+    plan = last.plan
+    assert plan.result_code == pb.RESULT_CODE_SUCCESS, plan.message
+    assert list(plan.order) == ["t2", "t0", "t1"]
+    assert len(planning) == len(plan.segments) and planning[-1].segment_count == len(plan.segments)
+    # contiguous: each segment starts where the one before ended, at home at both ends
+    ends = [
+        (s.trajectory.points[0].positions, s.trajectory.points[-1].positions) for s in plan.segments
+    ]
+    np.testing.assert_allclose(ends[0][0], HOME, atol=1e-6)
+    np.testing.assert_allclose(ends[-1][1], HOME, atol=1e-6)
+    for (_, end), (start, _) in itertools.pairwise(ends):
+        np.testing.assert_allclose(start, end, atol=1e-6)
+    assert plan.cycle_time > 0 and json.loads(plan.validation_json)["valid"] is True
+    assert {t.stage for t in plan.timings} == {"sequencing", "planning", "timing", "validation"}
+    check = client.validate(pb.ValidateRequest(cell=cell, plan_json=plan.plan_json), timeout=60)
+    assert check.valid and check.cycle_time == pytest.approx(plan.cycle_time)
+
+
+def test_plan_sequence_returns_the_top_orders_best_first(client, tmp_path):
+    model_file = tmp_path / "model.json"
+    Model.linear({"travel": -5.0, "tool_change": -3.0}).save(model_file)
+    request = pb.PlanSequenceRequest(
+        part=pb.PartSource(path=str(PLATE_A)),
+        model=pb.ModelSource(path=str(model_file)),
+        options=pb.SequencingOptions(beam_width=16, top_k=2),
+    )
+    reply = client.plan_sequence(request, timeout=60)
+    assert reply.result_code == pb.RESULT_CODE_SUCCESS and len(reply.orders) == 2
+    tasks = yaml.safe_load(PLATE_A.read_text())["tasks"]
+    for order in reply.orders:
+        assert sorted(order.task_ids) == sorted(t["id"] for t in tasks)
+        at = {tid: k for k, tid in enumerate(order.task_ids)}
+        assert all(at[before] < at[t["id"]] for t in tasks for before in t.get("after", []))
+    assert reply.orders[0].reward >= reply.orders[1].reward
