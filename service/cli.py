@@ -111,11 +111,12 @@ def plan(
     ] = 3,
     as_json: JsonFlag = False,
 ) -> None:
-    """Plan and time every motion for a task order: home, each task (straight approach and
-    retreat along its normal), home. The plan is made on the observed model (CAD geometry plus
-    the cameras' voxels, unseen space by policy), validated on the ground truth, and where it
-    meets something unseen the cell is looked at again and the motion replanned.
-    Exits 1 when the order cannot be planned.
+    """Plan and time every motion for a task order, and write the plan JSON.
+
+    Home, each task (a straight approach and retreat along its normal), home. The plan is
+    made on the observed model (CAD geometry plus the cameras' voxels, unseen space by
+    policy), validated on the ground truth, and where it meets something unseen the cell is
+    looked at again and the motion replanned. Exits 1 when the order cannot be planned.
 
     Example: cellseq plan --cell robots/cells/ur5-drill-plate.yaml --order nearest --out plan.json
 
@@ -260,8 +261,10 @@ def validate(
     plots: Annotated[Path | None, typer.Option(help="Folder for PNG plots.")] = None,
     as_json: JsonFlag = False,
 ) -> None:
-    """Replay a plan in the ground-truth cell (hidden obstacles included) at 1 ms and report
-    collisions, clearance, limit ratios, task poses, precedence and cycle time.
+    """Replay a plan in the ground-truth cell at 1 ms and report what is wrong.
+
+    The truth includes the hidden obstacles. The report: collisions, clearance, limit
+    ratios, task poses, precedence, completeness and cycle time.
 
     Exits 0 for a valid plan, 1 for an invalid one, 2 for an unreadable plan or cell.
 
@@ -290,9 +293,12 @@ def validate(
 def demo(
     out_dir: Annotated[Path, typer.Option("--out", help="Report folder.")] = Path("out/demo"),
 ) -> None:
-    """Run the main job on the shipped example cells: check every task, order the part
-    (nearest neighbour for now), plan and time every motion on the CAD model, validate on the
-    ground-truth cell, and write a report folder per cell (plan, validation, plots).
+    """Run the main job on the shipped example cells, one report folder each.
+
+    For each cell: check every task, order the part (nearest neighbour), observe the cell
+    with its cameras, plan and time every motion on the observed model, validate on the
+    ground-truth cell (re-observing where the plan meets the unseen), and write the plan,
+    the validation and the plots.
 
     Example: cellseq demo --out out/demo
     """
