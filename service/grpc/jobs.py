@@ -14,7 +14,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from service.grpc import convert
+from service.grpc import convert, storejobs
 from service.grpc import inputs as inp
 from service.grpc.gen import planner_pb2 as pb
 
@@ -205,4 +205,7 @@ JOBS: dict[str, Callable[[bytes, float | None, Emit], bytes]] = {
     "PlanMotion": plan_motion,
     "PlanCell": plan_cell,
     "Validate": validate,
+    "IngestDemos": storejobs.ingest_demos,
+    "Train": storejobs.train,
+    "ListModels": storejobs.list_models,
 }

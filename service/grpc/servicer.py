@@ -28,6 +28,15 @@ class Planner(pb_grpc.PlannerServicer):
     def __init__(self, pool: WorkerPool):
         self.pool = pool
 
+    def IngestDemos(self, request, context):
+        return pb.IngestDemosResponse.FromString(self._unary("IngestDemos", request, context))
+
+    def Train(self, request, context):
+        return pb.TrainResponse.FromString(self._unary("Train", request, context))
+
+    def ListModels(self, request, context):
+        return pb.ListModelsResponse.FromString(self._unary("ListModels", request, context))
+
     def PlanSequence(self, request, context):
         return pb.PlanSequenceResponse.FromString(self._unary("PlanSequence", request, context))
 

@@ -1,0 +1,136 @@
+"""IngestDemos, Train and ListModels: the store (``$CELLSEQ_DB``) behind the API.
+
+Run in the worker processes like the planning jobs: ingest validates every line and
+training is CPU-bound. Each job opens the store and closes it again, so a worker holds no
+connection between requests.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+from robots.issues import FileError
+from service.grpc import inputs as inp
+from service.grpc.gen import planner_pb2 as pb
+from service.store.db import Store, StoreError, open_store
+
+PART_FILE = re.compile(r"^part-(\d+)\.yaml$")
+
+
+def ingest_demos(data: bytes, budget: float | None, emit) -> bytes:
+    from service.store.ingest import ingest
+
+    req = pb.IngestDemosRequest.FromString(data)
+    if not req.demos_jsonl.strip():
+        raise inp.invalid("demos_jsonl", "required: the demo file's text")
+    with tempfile.TemporaryDirectory() as tmp:
+        demos = Path(tmp) / "demos.jsonl"
+        demos.write_text(inp.document(req.demos_jsonl, "demos_jsonl"))
+        parts = []
+        for k, text in enumerate(req.part_yamls):
+            parts.append(Path(tmp) / f"part-{k}.yaml")
+            parts[-1].write_text(inp.document(text, f"part_yamls[{k}]"))
+        with _store() as store:
+            try:
+                report = ingest(store, demos, parts, req.dry_run, req.skip_invalid)
+            except FileError as e:
+                raise _ingest_violations(e) from e
+    return pb.IngestDemosResponse(
+        lines=report.records,
+        stored=report.stored,
+        duplicates=report.duplicates_in_file + report.duplicates_in_store,
+        invalid=report.invalid_lines,
+        parts_added=report.parts_added,
+        report_json=json.dumps(report.to_json()),
+    ).SerializeToString()
+
+
+def train(data: bytes, budget: float | None, emit) -> bytes:
+    from sequencing import DEFAULT_FEATURES, TrainConfig, TrainingError
+    from sequencing import train as fit
+    from service.store import modelstore
+    from service.store.training import load_training_data
+
+    req = pb.TrainRequest.FromString(data)
+    if not modelstore.NAME.match(req.name):
+        raise inp.invalid(
+            "name", "letters, digits, '.', '_', '-' (1 to 200), first a letter or digit"
+        )
+    if req.reward not in ("", "linear", "mlp"):
+        raise inp.invalid("reward", "linear or mlp")
+    config = TrainConfig(
+        features=tuple(req.features) or DEFAULT_FEATURES,
+        reward=req.reward or "linear",
+        seed=req.seed,
+    )
+    with _store() as store:
+        try:
+            training = load_training_data(store, list(req.part_ids) or None)
+        except StoreError as e:
+            raise inp.RequestError("not_found", f"part_ids: {e}") from e
+        if not training.demos:
+            raise inp.RequestError("not_found", "no stored demos for these parts")
+        try:
+            model = fit(training.tasksets, training.demos, config)
+        except (TrainingError, ValueError) as e:
+            raise inp.invalid("features", str(e)) from e
+        version = modelstore.save_model(store, model, req.name, training.summary)
+        info = next(m for m in modelstore.list_models(store) if m.ref == f"{req.name}@{version}")
+    return pb.TrainResponse(
+        model=_model(info),
+        training_json=json.dumps(model.training, default=str),
+        weights=model.weights or {},
+    ).SerializeToString()
+
+
+def list_models(data: bytes, budget: float | None, emit) -> bytes:
+    from service.store import modelstore
+
+    with _store() as store:
+        models = modelstore.list_models(store)
+    return pb.ListModelsResponse(models=[_model(m) for m in models]).SerializeToString()
+
+
+@contextmanager
+def _store() -> Iterator[Store]:
+    try:
+        store = open_store()
+    except StoreError as e:
+        raise inp.RequestError("internal", f"store: {e}") from e
+    try:
+        yield store
+    finally:
+        store.close()
+
+
+def _model(info) -> pb.Model:
+    out = pb.Model(
+        name=info.name,
+        version=info.version,
+        ref=info.ref,
+        created_at=info.created_at.isoformat(timespec="seconds"),
+        reward=info.reward,
+        features=info.features,
+        train_demos=info.train_demos,
+    )
+    if info.validation_log_likelihood is not None:
+        out.validation_log_likelihood = info.validation_log_likelihood
+    return out
+
+
+def _ingest_violations(error: FileError) -> inp.RequestError:
+    """Issues name the temporary files; violations name the request fields they came from."""
+    violations = []
+    for issue in error.issues:
+        found = PART_FILE.match(Path(issue.file).name)
+        where = f"part_yamls[{found.group(1)}]" if found else "demos_jsonl"
+        line = f"line {issue.line}: " if issue.line else ""
+        violations.append(
+            (f"{where}.{issue.field}" if issue.field else where, line + issue.message)
+        )
+    return inp.RequestError("invalid_argument", f"{len(violations)} problems", violations)
