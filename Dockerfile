@@ -1,0 +1,24 @@
+# cellseq planning service. Build: docker build -t cellseq .   Run: docker compose up
+FROM python:3.11-slim AS base
+ENV PYTHONDONTWRITEBYTECODE=1 PYTHONUNBUFFERED=1 PIP_NO_CACHE_DIR=1
+# libgl/libglib for trimesh's optional imports; libgomp for pinocchio and torch
+RUN apt-get update \
+    && apt-get install -y --no-install-recommends libgomp1 libglib2.0-0 \
+    && rm -rf /var/lib/apt/lists/*
+WORKDIR /app
+COPY pyproject.toml README.md ./
+COPY robots robots
+COPY sequencing sequencing
+COPY service service
+# The gRPC stubs are committed (service/grpc/gen), so the image needs no protoc.
+RUN pip install --extra-index-url https://download.pytorch.org/whl/cpu . \
+    && useradd --create-home --uid 10001 cellseq \
+    && mkdir /data && chown cellseq /data
+USER cellseq
+ENV CELLSEQ_DB=/data/cellseq.db
+EXPOSE 50051
+HEALTHCHECK --interval=10s --timeout=5s --start-period=60s --retries=3 \
+    CMD ["python", "-m", "service.grpc.healthcheck", "127.0.0.1:50051"]
+# SIGTERM: health goes NOT_SERVING, in-flight requests get --grace seconds to finish.
+STOPSIGNAL SIGTERM
+CMD ["cellseq", "serve", "--host", "0.0.0.0", "--port", "50051", "--workers", "2"]

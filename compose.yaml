@@ -1,0 +1,70 @@
+# cellseq planning service (docs/api.md, "Deployment").
+#
+#   docker compose up                       one service, SQLite store on a volume, :50051
+#   docker compose --profile scaled up      PostgreSQL store, 3 replicas behind Envoy, :8080
+#
+# Both publish on the host's loopback only.
+x-planner: &planner
+  build: .
+  image: cellseq:latest
+  stop_signal: SIGTERM
+  stop_grace_period: 40s  # beyond cellseq serve's 30 s drain
+  healthcheck:
+    test: ["CMD", "python", "-m", "service.grpc.healthcheck", "127.0.0.1:50051"]
+    interval: 10s
+    timeout: 5s
+    start_period: 60s
+    retries: 3
+
+services:
+  planner:
+    <<: *planner
+    environment:
+      CELLSEQ_DB: /data/cellseq.db
+    volumes:
+      - store:/data
+    ports:
+      - "127.0.0.1:50051:50051"
+
+  postgres:
+    profiles: [scaled]
+    image: postgres:17
+    environment:
+      POSTGRES_USER: cellseq
+      POSTGRES_PASSWORD: cellseq
+      POSTGRES_DB: cellseq
+    volumes:
+      - pgdata:/var/lib/postgresql/data
+    healthcheck:
+      test: ["CMD-SHELL", "pg_isready -U cellseq -d cellseq"]
+      interval: 5s
+      timeout: 3s
+      retries: 10
+
+  planner-pg:
+    <<: *planner
+    profiles: [scaled]
+    environment:
+      CELLSEQ_DB: postgresql://cellseq:cellseq@postgres:5432/cellseq
+    depends_on:
+      postgres:
+        condition: service_healthy
+    deploy:
+      replicas: 3
+
+  envoy:
+    profiles: [scaled]
+    image: envoyproxy/envoy:v1.32-latest
+    command: ["envoy", "-c", "/etc/envoy/envoy.yaml"]
+    volumes:
+      - ./deploy/envoy.yaml:/etc/envoy/envoy.yaml:ro
+    ports:
+      - "127.0.0.1:8080:8080"
+      - "127.0.0.1:9901:9901"
+    depends_on:
+      planner-pg:
+        condition: service_healthy
+
+volumes:
+  store:
+  pgdata:
