@@ -1,0 +1,46 @@
+"""8 concurrent clients for 60 s: every call answers OK. Run with ``pytest -m soak tests/grpc``."""
+
+from __future__ import annotations
+
+import time
+from concurrent.futures import ThreadPoolExecutor
+
+import pytest
+from grpctest import GOAL, HOME, PLATE_A, inline_cell, running, small_part, ur5
+
+from sequencing import Model
+from service.grpc.gen import planner_pb2 as pb
+
+CLIENTS, SECONDS = 8, 60.0
+
+
+@pytest.mark.soak
+def test_eight_clients_for_a_minute_get_no_errors(request, tmp_path):
+    if "soak" not in (request.config.option.markexpr or ""):
+        pytest.skip("a minute long: run with -m soak")
+    model = tmp_path / "model.json"
+    Model.linear({"travel": -5.0, "tool_change": -3.0}).save(model)
+    calls = [
+        lambda c: c.plan_motion(pb.PlanMotionRequest(cell=ur5(), start=HOME, goal=GOAL), 60),
+        lambda c: c.plan_sequence(
+            pb.PlanSequenceRequest(
+                part=pb.PartSource(path=str(PLATE_A)), model=pb.ModelSource(path=str(model))
+            ),
+            60,
+        ),
+        lambda c: c.final_plan(pb.PlanCellRequest(cell=inline_cell(small_part(2))), 120),
+    ]
+    with running(workers=2, queue_size=CLIENTS) as (server, client):
+        end = time.monotonic() + SECONDS
+
+        def loop(k: int) -> list[str]:
+            codes = []
+            while time.monotonic() < end:
+                reply = calls[(k + len(codes)) % len(calls)](client)
+                codes.append(pb.ResultCode.Name(getattr(reply, "result_code", 0)))
+            return codes
+
+        with ThreadPoolExecutor(CLIENTS) as pool:
+            results = [c for codes in pool.map(loop, range(CLIENTS)) for c in codes]
+        assert server.pool.stats().rejected == 0 and server.pool.stats().terminated == 0
+    assert len(results) >= CLIENTS and set(results) == {"RESULT_CODE_SUCCESS"}
