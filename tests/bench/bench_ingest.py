@@ -136,7 +136,8 @@ def main() -> None:
         f"A {DEMOS:,}-line JSONL file ({size_mb:.0f} MB) over the {len(PART_FILES)} shipped parts "
         f"(12–60 tasks), parts given with `--part` unless said otherwise; median of {REPEATS} "
         "runs, each on a new SQLite store; times include reading the part files (about 1 s of "
-        "YAML parsing for the 20 files) and the commit.\n\n"
+        "YAML parsing for the 20 files) and the commit. On this shared 2-core machine runs "
+        "differ by about ±15 %.\n\n"
         "| ingest | demos | s | demos/s |\n| --- | ---: | ---: | ---: |\n"
         + "\n".join(rows)
         + f"\n\nTarget ≥ {TARGET:,} demos/s validated and stored: {verdict} it ({rate:,.0f}/s)."
