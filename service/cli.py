@@ -13,7 +13,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from robots.cell import CellError, load_cell, load_part
+from robots.cell import CellError, load_cell
 from robots.issues import FileError
 from robots.motion import PLANNERS, MotionOptions
 from robots.plots import plot_joints, plot_top_view
@@ -24,10 +24,18 @@ from service import serve_cli, store_cli
 from service.cellplan import PlanningError, PlanOptions, plan_cell
 from service.checking import CellCheck, check_cell
 from service.demo import run_demo
-from service.learning import load_model, order_part, train_from_files, with_part
+from service.learning import (
+    order_part,
+    resolve_model,
+    resolve_part,
+    train_from_files,
+    train_from_store,
+    with_part,
+)
 from service.observed import plan_observed
 from service.ordering import OrderError, resolve_order
 from service.planfile import PlanFileError, plan_segments, read_plan, write_plan
+from service.store import StoreError, open_store, save_model
 
 app = typer.Typer(
     help="Learn task orders from demonstrations and plan robot cell motions for them.",
@@ -85,7 +93,8 @@ def plan(
         str, typer.Option(help="nearest, learned (needs --model), or given:ID,ID,...")
     ] = "nearest",
     model: Annotated[
-        Path | None, typer.Option(help="Model JSON from `cellseq train`, for --order learned.")
+        str | None,
+        typer.Option(help="Model JSON file or stored NAME[@VERSION], for --order learned."),
     ] = None,
     part: Annotated[
         Path | None,
@@ -125,7 +134,7 @@ def plan(
     try:
         cell_model = with_part(load_cell(cell), part)
         robot = load_robot(cell_model)
-        learned = load_model(model) if model else None
+        learned = resolve_model(model, None) if model else None
         tasks = resolve_order(order, cell_model.part, learned)
         options = PlanOptions(
             motion=MotionOptions(planner=planner, time_limit=time_limit, seed=seed)
@@ -168,13 +177,22 @@ def plan(
 
 @app.command()
 def train(
-    demos: Annotated[Path, typer.Option(help="Demo JSONL file.", show_default=False)],
+    demos: Annotated[
+        Path | None, typer.Option(help="Demo JSONL file (else: the store's demos).")
+    ] = None,
     parts: Annotated[
-        Path, typer.Option(help="Folder of the demos' part files.", show_default=False)
-    ],
-    out_file: Annotated[
-        Path, typer.Option("--out", help="Model JSON to write.", show_default=False)
-    ],
+        Path | None, typer.Option(help="Folder of the demos' part files (with --demos).")
+    ] = None,
+    out_file: Annotated[Path | None, typer.Option("--out", help="Model JSON to write.")] = None,
+    name: Annotated[
+        str | None, typer.Option(help="Store the model under this name (a new version).")
+    ] = None,
+    db: Annotated[
+        str | None, typer.Option(help="Store URL (default: $CELLSEQ_DB or the user store).")
+    ] = None,
+    part_ids: Annotated[
+        list[str] | None, typer.Option("--part", help="Train on these stored parts only.")
+    ] = None,
     features: Annotated[
         str, typer.Option(help="Comma-separated feature names (see docs/sequencing.md).")
     ] = ",".join(DEFAULT_FEATURES),
@@ -185,36 +203,46 @@ def train(
 ) -> None:
     """Learn a MaxEnt IRL reward over sequencing features from demonstrated orders.
 
+    From files (--demos and --parts) or from the store's demos (cellseq ingest); the model
+    goes to --out, to the store under --name (versioned, never overwritten), or both.
+
     Example: cellseq train --demos robots/cells/demos/plates.jsonl
     --parts robots/cells/parts/plates --out plates.model.json
     """
     torch.set_num_threads(1)  # two cores: a second thread only contends
     try:
+        if out_file is None and name is None:
+            raise ValueError("give --out MODEL.json, --name NAME, or both")
+        if (demos is None) != (parts is None):
+            raise ValueError("--demos and --parts go together")
         config = TrainConfig(
             features=tuple(f.strip() for f in features.split(",") if f.strip()),
             reward=reward,
             l2=l2,
             seed=seed,
         )
-        model = train_from_files(demos, parts, config)
-    except (FileError, ValueError) as e:
+        if demos is not None:
+            model, summary = train_from_files(demos, parts, config), {"demos_file": str(demos)}
+        else:
+            model, summary = train_from_store(db, part_ids or None, config)
+    except (FileError, StoreError, ValueError) as e:
         _fail_input(e, as_json)
-    model.save(out_file)
-    report = {
-        "model": str(out_file),
-        "features": list(model.spec.names),
-        "training": model.training,
-    }
+    report: dict = {"features": list(model.spec.names), "training": model.training, "data": summary}
+    if out_file is not None:
+        model.save(out_file)
+        report["model"] = str(out_file)
+    if name is not None:
+        report["stored"] = f"{name}@{save_model(open_store(db), model, name, summary)}"
     if model.weights is not None:
         report["weights"] = model.weights
     if as_json:
         print(json.dumps(report, indent=2, default=str))
         return
-    out.print(f"trained on {demos} -> {out_file}")
+    out.print(f"trained -> {report.get('model', '')} {report.get('stored', '')}".rstrip())
     if model.weights is not None:
         table = Table("feature", "weight")
-        for name, weight in model.weights.items():
-            table.add_row(name, f"{weight:+.3f}")
+        for feature, weight in model.weights.items():
+            table.add_row(feature, f"{weight:+.3f}")
         out.print(table)
     for key, value in model.training.items():
         if isinstance(value, int | float | str):
@@ -223,10 +251,13 @@ def train(
 
 @app.command()
 def sequence(
-    part: Annotated[Path, typer.Option(help="Part file to order.", show_default=False)],
-    model: Annotated[
-        Path, typer.Option(help="Model JSON from `cellseq train`.", show_default=False)
+    part: Annotated[
+        str, typer.Option(help="Part file, or the id of a stored part.", show_default=False)
     ],
+    model: Annotated[
+        str, typer.Option(help="Model JSON file, or a stored NAME[@VERSION].", show_default=False)
+    ],
+    db: Annotated[str | None, typer.Option(help="Store URL, for stored parts and models.")] = None,
     beam: Annotated[int, typer.Option(help="Beam width.")] = 32,
     top_k: Annotated[int, typer.Option(help="How many orders to list.")] = 3,
     as_json: JsonFlag = False,
@@ -238,15 +269,14 @@ def sequence(
     """
     torch.set_num_threads(1)
     try:
-        result = order_part(load_model(model), load_part(part), beam, top_k)
-    except (FileError, ValueError) as e:
+        result = order_part(resolve_model(model, db), resolve_part(part, db), beam, top_k)
+    except (FileError, StoreError, ValueError) as e:
         _fail_input(e, as_json)
     orders = [{"order": list(o.ids), "reward": round(float(o.score), 6)} for o in result.orders]
     if as_json:
         print(
             json.dumps(
-                {"part": str(part), "orders": orders, "unreachable": list(result.unreachable)},
-                indent=2,
+                {"part": part, "orders": orders, "unreachable": list(result.unreachable)}, indent=2
             )
         )
         return

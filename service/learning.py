@@ -24,6 +24,7 @@ from sequencing import (
     check_order,
     train,
 )
+from service import store
 from service.tasksets import part_taskset
 
 
@@ -104,6 +105,15 @@ def _demo(text: str, tasksets: dict[str, TaskSet]) -> tuple[str, np.ndarray]:
     return part_id, order
 
 
+def train_from_store(
+    db: str | None, part_ids: list[str] | None, config: TrainConfig
+) -> tuple[Model, dict]:
+    """Train on the store's demos (of ``part_ids``, or of every part); the model and a summary
+    of the data it saw."""
+    data = store.load_training_data(store.open_store(db), part_ids)
+    return train(data.tasksets, data.demos, config), data.summary
+
+
 def train_from_files(demos: str | Path, parts: str | Path, config: TrainConfig) -> Model:
     """Train on every demo in the file, over the part files in the folder."""
     tasksets = {pid: part_taskset(p) for pid, p in load_parts(parts).items()}
@@ -114,6 +124,20 @@ def train_from_files(demos: str | Path, parts: str | Path, config: TrainConfig) 
 def load_model(path: str | Path) -> Model:
     """A model file from ``cellseq train``; a bad one raises naming the file and field."""
     return Model.load(path)
+
+
+def resolve_model(spec: str, db: str | None) -> Model:
+    """A model file from ``cellseq train``, or else a stored ``NAME[@VERSION]``."""
+    if Path(spec).is_file():
+        return load_model(spec)
+    return store.load_model(store.open_store(db), spec)
+
+
+def resolve_part(spec: str, db: str | None) -> Part:
+    """A part file, or else the id of a part in the store."""
+    if Path(spec).is_file():
+        return load_part(spec)
+    return store.get_part(store.open_store(db), spec)
 
 
 def with_part(cell: Cell, part_file: str | Path | None) -> Cell:

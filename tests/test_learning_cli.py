@@ -156,3 +156,25 @@ def test_a_precedence_violation_is_named(small_family, tmp_path) -> None:
         and "early.jsonl:1: sequence:" in result.stderr
         and circle in result.stderr
     )
+
+
+def test_train_and_sequence_from_the_store(small_family, tmp_path) -> None:
+    parts, demos = small_family
+    db = f"sqlite:///{tmp_path / 'store.db'}"
+    ingest = runner.invoke(app, ["ingest", str(demos), "--part", str(parts), "--db", db])
+    assert ingest.exit_code == 0, ingest.output
+    for version in (1, 2):
+        trained = runner.invoke(app, ["train", "--db", db, "--name", "plates", "--json"])
+        assert trained.exit_code == 0, trained.output
+        report = json.loads(trained.stdout)
+        assert report["stored"] == f"plates@{version}" and report["data"]["demos"] == 40
+    result = runner.invoke(
+        app, ["sequence", "--part", "plate-h", "--model", "plates@1", "--db", db, "--json"]
+    )
+    assert result.exit_code == 0, result.output
+    order = json.loads(result.stdout)["orders"][0]["order"]
+    assert sorted(order) == sorted(json.loads(demos.read_text().splitlines()[-1])["sequence"])
+    missing = runner.invoke(
+        app, ["sequence", "--part", "plate-h", "--model", "plates@9", "--db", db]
+    )
+    assert missing.exit_code == 2 and "plates@9" in missing.stderr
