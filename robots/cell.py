@@ -19,6 +19,9 @@ from pydantic import Field, ValidationError, field_validator, model_validator
 from robots.geometry import SHAPE_TYPES, Pose, Positive, Shape, Strict, Vec2, Vec3
 from robots.issues import FileError, Issue, dotted, nearest_line, validation_issues
 
+# libyaml's loader where PyYAML was built with it (the wheels are): ten times the pure one.
+LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
 # Fixed-base arms of example-robot-data whose collision meshes trimesh reads (STL).
 SUPPORTED_ROBOTS = ("panda", "ur3", "ur5", "ur10", "xarm7")
 
@@ -225,8 +228,8 @@ def _read_yaml(path: Path) -> tuple[Any, dict[str, int]]:
     except OSError as e:
         raise CellError([Issue(str(path), None, "", f"cannot read file: {e.strerror}")]) from e
     try:
-        node = yaml.compose(text, Loader=yaml.SafeLoader)
-        data = yaml.safe_load(text)
+        node = yaml.compose(text, Loader=LOADER)
+        data = yaml.load(text, Loader=LOADER)
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
         line = mark.line + 1 if mark is not None else None

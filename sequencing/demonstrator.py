@@ -12,7 +12,7 @@ from __future__ import annotations
 import json
 from collections.abc import Sequence
 from dataclasses import dataclass
-from datetime import UTC, datetime
+from datetime import UTC, datetime, timedelta
 from pathlib import Path
 from typing import Any
 
@@ -72,17 +72,23 @@ def write_demos(
     jsonl_path = Path(jsonl_path)
     meta_path = Path(metadata_path) if metadata_path else jsonl_path.with_suffix(".meta.json")
     rng = np.random.default_rng(seed)
-    now = datetime.now(UTC).isoformat(timespec="seconds").replace("+00:00", "Z")
+    start = datetime.now(UTC).replace(microsecond=0)
+    now = start.isoformat().replace("+00:00", "Z")
     parts = []
+    line_number = 0
     with jsonl_path.open("w") as out:
         for ts in tasksets:
             sampler = demonstrator.sampler(ts)
             for order in demonstrator.sample(ts, per_part, rng):
+                # One second apart: a demo is identified by part, order, person and time, so
+                # two equal sampled orders stay two demos.
+                recorded = start + timedelta(seconds=line_number)
+                line_number += 1
                 line = {
                     "part": ts.part_id,
                     "sequence": [ts.ids[i] for i in order],
                     "demonstrator": demonstrator.label,
-                    "recorded_at": now,
+                    "recorded_at": recorded.isoformat().replace("+00:00", "Z"),
                     "simulated": True,
                     "sampler": sampler,
                 }

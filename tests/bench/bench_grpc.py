@@ -5,7 +5,7 @@ client), called through the generated client. PlanSequence orders plate-a (24 ta
 32, top 3) with a linear model; PlanCell plans a 3-task cut of plate-a in the UR5 cell on
 the observed model (observe, plan, time, validate), the whole stream read.
 
-Run: .venv/bin/python tests/bench/bench_grpc.py [--write]   (--write: into docs/benchmarks.md)
+Run: .venv/bin/python tests/bench/bench_grpc.py
 """
 
 from __future__ import annotations
@@ -79,8 +79,7 @@ def main() -> None:
         ]
     )
     print(table)
-    if "--write" in sys.argv:
-        write_section("grpc", table)
+    write_section("grpc", table)
 
 
 if __name__ == "__main__":
