@@ -54,7 +54,7 @@ static_resources:
           unhealthy_threshold: 2
           healthy_threshold: 1
           grpc_health_check:
-            service_name: cellseq.v1.Planner
+            service_name: cellseq.v1.PlannerService
 admin:
   address:
     socket_address: {address: 0.0.0.0, port_value: 9901}

@@ -22,7 +22,7 @@ class PlannerClient:
         self.channel = grpc.insecure_channel(
             address, options=[("grpc.max_receive_message_length", MAX_RECEIVE_BYTES)]
         )
-        self.stub = pb_grpc.PlannerStub(self.channel)
+        self.stub = pb_grpc.PlannerServiceStub(self.channel)
 
     def __enter__(self) -> PlannerClient:
         return self

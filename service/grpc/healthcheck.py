@@ -16,7 +16,7 @@ def main(argv: list[str]) -> int:
     address = argv[0] if argv else "127.0.0.1:50051"
     try:
         with PlannerClient(address) as client:
-            return 0 if client.healthy("cellseq.v1.Planner", timeout=3.0) else 1
+            return 0 if client.healthy("cellseq.v1.PlannerService", timeout=3.0) else 1
     except grpc.RpcError as e:
         print(f"{address}: {e.code().name}", file=sys.stderr)
         return 1

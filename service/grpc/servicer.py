@@ -24,7 +24,7 @@ STATUS = {
 }
 
 
-class Planner(pb_grpc.PlannerServicer):
+class Planner(pb_grpc.PlannerServiceServicer):
     def __init__(self, pool: WorkerPool):
         self.pool = pool
 

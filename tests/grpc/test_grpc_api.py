@@ -29,9 +29,9 @@ def client(api):
 
 
 def test_health_and_reflection_name_the_planner(client):
-    assert client.healthy("") and client.healthy("cellseq.v1.Planner")
+    assert client.healthy("") and client.healthy("cellseq.v1.PlannerService")
     services = ProtoReflectionDescriptorDatabase(client.channel).get_services()
-    assert "cellseq.v1.Planner" in services and "grpc.health.v1.Health" in services
+    assert "cellseq.v1.PlannerService" in services and "grpc.health.v1.Health" in services
 
 
 def test_plan_motion_returns_a_timed_trajectory_from_start_to_goal(client):

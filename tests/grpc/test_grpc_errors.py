@@ -79,6 +79,6 @@ def test_a_missing_server_file_is_not_found(client):
 def test_the_server_still_serves_after_every_refusal(client):
     test_unknown_task_ids_in_a_given_order_name_the_order_field(client)
     test_nan_joint_positions_name_each_bad_index(client)
-    assert client.healthy("cellseq.v1.Planner")
+    assert client.healthy("cellseq.v1.PlannerService")
     reply = client.plan_motion(pb.PlanMotionRequest(cell=ur5(), start=HOME, goal=GOAL), timeout=60)
     assert reply.result_code == pb.RESULT_CODE_SUCCESS

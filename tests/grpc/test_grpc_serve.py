@@ -51,7 +51,7 @@ def test_sigterm_drains_the_request_in_flight_then_exits(tmp_path):
             )
             assert next(call).progress.stage == pb.STAGE_SEQUENCING
             watch = health_pb2_grpc.HealthStub(client.channel).Watch(
-                health_pb2.HealthCheckRequest(service="cellseq.v1.Planner"), timeout=60
+                health_pb2.HealthCheckRequest(service="cellseq.v1.PlannerService"), timeout=60
             )
             assert next(watch).status == health_pb2.HealthCheckResponse.SERVING
             proc.send_signal(signal.SIGTERM)

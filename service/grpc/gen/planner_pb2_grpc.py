@@ -25,7 +25,7 @@ if _version_not_supported:
     )
 
 
-class PlannerStub:
+class PlannerServiceStub:
     """Planner sequences and plans robot cells. Transport errors use gRPC status codes
     (INVALID_ARGUMENT with google.rpc.BadRequest, NOT_FOUND, DEADLINE_EXCEEDED, CANCELLED,
     RESOURCE_EXHAUSTED); a request that was understood but cannot be planned answers OK with
@@ -39,43 +39,43 @@ class PlannerStub:
             channel: A grpc.Channel.
         """
         self.IngestDemos = channel.unary_unary(
-                '/cellseq.v1.Planner/IngestDemos',
+                '/cellseq.v1.PlannerService/IngestDemos',
                 request_serializer=cellseq_dot_v1_dot_planner__pb2.IngestDemosRequest.SerializeToString,
                 response_deserializer=cellseq_dot_v1_dot_planner__pb2.IngestDemosResponse.FromString,
                 _registered_method=True)
         self.Train = channel.unary_unary(
-                '/cellseq.v1.Planner/Train',
+                '/cellseq.v1.PlannerService/Train',
                 request_serializer=cellseq_dot_v1_dot_planner__pb2.TrainRequest.SerializeToString,
                 response_deserializer=cellseq_dot_v1_dot_planner__pb2.TrainResponse.FromString,
                 _registered_method=True)
         self.ListModels = channel.unary_unary(
-                '/cellseq.v1.Planner/ListModels',
+                '/cellseq.v1.PlannerService/ListModels',
                 request_serializer=cellseq_dot_v1_dot_planner__pb2.ListModelsRequest.SerializeToString,
                 response_deserializer=cellseq_dot_v1_dot_planner__pb2.ListModelsResponse.FromString,
                 _registered_method=True)
         self.PlanSequence = channel.unary_unary(
-                '/cellseq.v1.Planner/PlanSequence',
+                '/cellseq.v1.PlannerService/PlanSequence',
                 request_serializer=cellseq_dot_v1_dot_planner__pb2.PlanSequenceRequest.SerializeToString,
                 response_deserializer=cellseq_dot_v1_dot_planner__pb2.PlanSequenceResponse.FromString,
                 _registered_method=True)
         self.PlanMotion = channel.unary_unary(
-                '/cellseq.v1.Planner/PlanMotion',
+                '/cellseq.v1.PlannerService/PlanMotion',
                 request_serializer=cellseq_dot_v1_dot_planner__pb2.PlanMotionRequest.SerializeToString,
                 response_deserializer=cellseq_dot_v1_dot_planner__pb2.PlanMotionResponse.FromString,
                 _registered_method=True)
         self.PlanCell = channel.unary_stream(
-                '/cellseq.v1.Planner/PlanCell',
+                '/cellseq.v1.PlannerService/PlanCell',
                 request_serializer=cellseq_dot_v1_dot_planner__pb2.PlanCellRequest.SerializeToString,
                 response_deserializer=cellseq_dot_v1_dot_planner__pb2.PlanCellResponse.FromString,
                 _registered_method=True)
         self.Validate = channel.unary_unary(
-                '/cellseq.v1.Planner/Validate',
+                '/cellseq.v1.PlannerService/Validate',
                 request_serializer=cellseq_dot_v1_dot_planner__pb2.ValidateRequest.SerializeToString,
                 response_deserializer=cellseq_dot_v1_dot_planner__pb2.ValidateResponse.FromString,
                 _registered_method=True)
 
 
-class PlannerServicer:
+class PlannerServiceServicer:
     """Planner sequences and plans robot cells. Transport errors use gRPC status codes
     (INVALID_ARGUMENT with google.rpc.BadRequest, NOT_FOUND, DEADLINE_EXCEEDED, CANCELLED,
     RESOURCE_EXHAUSTED); a request that was understood but cannot be planned answers OK with
@@ -132,7 +132,7 @@ class PlannerServicer:
         raise NotImplementedError('Method not implemented!')
 
 
-def add_PlannerServicer_to_server(servicer, server):
+def add_PlannerServiceServicer_to_server(servicer, server):
     rpc_method_handlers = {
             'IngestDemos': grpc.unary_unary_rpc_method_handler(
                     servicer.IngestDemos,
@@ -171,13 +171,13 @@ def add_PlannerServicer_to_server(servicer, server):
             ),
     }
     generic_handler = grpc.method_handlers_generic_handler(
-            'cellseq.v1.Planner', rpc_method_handlers)
+            'cellseq.v1.PlannerService', rpc_method_handlers)
     server.add_generic_rpc_handlers((generic_handler,))
-    server.add_registered_method_handlers('cellseq.v1.Planner', rpc_method_handlers)
+    server.add_registered_method_handlers('cellseq.v1.PlannerService', rpc_method_handlers)
 
 
  # This class is part of an EXPERIMENTAL API.
-class Planner:
+class PlannerService:
     """Planner sequences and plans robot cells. Transport errors use gRPC status codes
     (INVALID_ARGUMENT with google.rpc.BadRequest, NOT_FOUND, DEADLINE_EXCEEDED, CANCELLED,
     RESOURCE_EXHAUSTED); a request that was understood but cannot be planned answers OK with
@@ -198,7 +198,7 @@ class Planner:
         return grpc.experimental.unary_unary(
             request,
             target,
-            '/cellseq.v1.Planner/IngestDemos',
+            '/cellseq.v1.PlannerService/IngestDemos',
             cellseq_dot_v1_dot_planner__pb2.IngestDemosRequest.SerializeToString,
             cellseq_dot_v1_dot_planner__pb2.IngestDemosResponse.FromString,
             options,
@@ -225,7 +225,7 @@ class Planner:
         return grpc.experimental.unary_unary(
             request,
             target,
-            '/cellseq.v1.Planner/Train',
+            '/cellseq.v1.PlannerService/Train',
             cellseq_dot_v1_dot_planner__pb2.TrainRequest.SerializeToString,
             cellseq_dot_v1_dot_planner__pb2.TrainResponse.FromString,
             options,
@@ -252,7 +252,7 @@ class Planner:
         return grpc.experimental.unary_unary(
             request,
             target,
-            '/cellseq.v1.Planner/ListModels',
+            '/cellseq.v1.PlannerService/ListModels',
             cellseq_dot_v1_dot_planner__pb2.ListModelsRequest.SerializeToString,
             cellseq_dot_v1_dot_planner__pb2.ListModelsResponse.FromString,
             options,
@@ -279,7 +279,7 @@ class Planner:
         return grpc.experimental.unary_unary(
             request,
             target,
-            '/cellseq.v1.Planner/PlanSequence',
+            '/cellseq.v1.PlannerService/PlanSequence',
             cellseq_dot_v1_dot_planner__pb2.PlanSequenceRequest.SerializeToString,
             cellseq_dot_v1_dot_planner__pb2.PlanSequenceResponse.FromString,
             options,
@@ -306,7 +306,7 @@ class Planner:
         return grpc.experimental.unary_unary(
             request,
             target,
-            '/cellseq.v1.Planner/PlanMotion',
+            '/cellseq.v1.PlannerService/PlanMotion',
             cellseq_dot_v1_dot_planner__pb2.PlanMotionRequest.SerializeToString,
             cellseq_dot_v1_dot_planner__pb2.PlanMotionResponse.FromString,
             options,
@@ -333,7 +333,7 @@ class Planner:
         return grpc.experimental.unary_stream(
             request,
             target,
-            '/cellseq.v1.Planner/PlanCell',
+            '/cellseq.v1.PlannerService/PlanCell',
             cellseq_dot_v1_dot_planner__pb2.PlanCellRequest.SerializeToString,
             cellseq_dot_v1_dot_planner__pb2.PlanCellResponse.FromString,
             options,
@@ -360,7 +360,7 @@ class Planner:
         return grpc.experimental.unary_unary(
             request,
             target,
-            '/cellseq.v1.Planner/Validate',
+            '/cellseq.v1.PlannerService/Validate',
             cellseq_dot_v1_dot_planner__pb2.ValidateRequest.SerializeToString,
             cellseq_dot_v1_dot_planner__pb2.ValidateResponse.FromString,
             options,
