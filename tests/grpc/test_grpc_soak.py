@@ -1,4 +1,5 @@
-"""8 concurrent clients for 60 s: every call answers OK. Run with ``pytest -m soak tests/grpc``."""
+"""8 concurrent clients for 60 s: every call answers OK (a minute of the default run;
+``pytest -m "not soak"`` leaves it out)."""
 
 from __future__ import annotations
 
@@ -15,9 +16,7 @@ CLIENTS, SECONDS = 8, 60.0
 
 
 @pytest.mark.soak
-def test_eight_clients_for_a_minute_get_no_errors(request, tmp_path):
-    if "soak" not in (request.config.option.markexpr or ""):
-        pytest.skip("a minute long: run with -m soak")
+def test_eight_clients_for_a_minute_get_no_errors(tmp_path):
     model = tmp_path / "model.json"
     Model.linear({"travel": -5.0, "tool_change": -3.0}).save(model)
     calls = [
