@@ -1,0 +1,68 @@
+"""grpcurl, the tool docs/api.md shows, lists and describes the service through reflection."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from service.grpc.server import PlannerServer
+
+GRPCURL = "github.com/fullstorydev/grpcurl/cmd/grpcurl@v1.9.4"
+BIN = Path.home() / ".cache" / "cellseq" / "bin"
+
+
+def grpcurl() -> str:
+    """grpcurl from the PATH, or built once with Go (the module proxy is reachable)."""
+    found = shutil.which("grpcurl") or shutil.which("grpcurl", path=str(BIN))
+    if found:
+        return found
+    if shutil.which("go") is None:
+        pytest.skip("grpcurl is not installed and there is no Go toolchain to build it")
+    BIN.mkdir(parents=True, exist_ok=True)
+    build = subprocess.run(
+        ["go", "install", GRPCURL],
+        env={**os.environ, "GOBIN": str(BIN)},
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    if build.returncode != 0:
+        pytest.skip(f"could not build grpcurl: {build.stderr.strip()[-300:]}")
+    return str(BIN / "grpcurl")
+
+
+def test_grpcurl_lists_and_describes_the_service() -> None:
+    tool = grpcurl()
+    server = PlannerServer("127.0.0.1", 0, 1, 2)
+    port = server.start()
+    try:
+        address = f"127.0.0.1:{port}"
+        listed = subprocess.run(
+            [tool, "-plaintext", address, "list"], capture_output=True, text=True, timeout=60
+        )
+        assert listed.returncode == 0, listed.stderr
+        assert {"cellseq.v1.PlannerService", "grpc.health.v1.Health"} <= set(listed.stdout.split())
+        described = subprocess.run(
+            [tool, "-plaintext", address, "describe", "cellseq.v1.PlannerService"],
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
+        assert described.returncode == 0, described.stderr
+        for rpc in (
+            "IngestDemos",
+            "Train",
+            "ListModels",
+            "PlanSequence",
+            "PlanMotion",
+            "PlanCell",
+            "Validate",
+        ):
+            assert f"rpc {rpc} " in described.stdout
+        assert "returns ( stream .cellseq.v1.PlanCellResponse )" in described.stdout
+    finally:
+        server.stop(grace=2.0)
