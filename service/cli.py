@@ -323,50 +323,46 @@ def validate(
 def demo(
     out_dir: Annotated[Path, typer.Option("--out", help="Report folder.")] = Path("out/demo"),
 ) -> None:
-    """Run the main job on the shipped example cells, one report folder each.
+    """Run the main job end to end on the shipped example families.
 
-    For each cell: check every task, order the part (nearest neighbour), observe the cell
-    with its cameras, plan and time every motion on the observed model, validate on the
-    ground-truth cell (re-observing where the plan meets the unseen), and write the plan,
-    the validation and the plots.
+    For each family: ingest the shipped simulated demos into a fresh store, train the MaxEnt
+    model, order the part of the example cell that no demo covered, plan and time every
+    motion on the observed model, validate on the ground-truth cell, and write a report
+    folder (plan, validation, summary, plots). The summary compares the learned order's
+    agreement with the demonstrator on that unseen part against nearest neighbour.
 
     Example: cellseq demo --out out/demo
     """
     with out.status("starting") as status:
-        results = run_demo(out_dir, lambda msg: status.update(msg))
+        runs = run_demo(out_dir, lambda msg: status.update(msg))
     table = Table(
-        "cell", "robot", "part", "reachable", "unseen", "cycle s", "plan s", "validation", "report"
+        "family",
+        "unseen part",
+        "next task: learned / NN",
+        "Kendall τ: learned / NN",
+        "cycle s",
+        "plan s",
+        "validation",
     )
-    for r in results:
+    for r in runs:
+        a = r.agreement
         if r.result is None:
-            table.add_row(
-                r.cell,
-                r.robot,
-                r.part,
-                f"{r.reachable}/{r.tasks}",
-                "-",
-                "-",
-                "-",
-                f"[red]no plan: {r.failure}",
-                "",
-            )
-            continue
-        report, rounds = r.result.validation, len(r.result.rounds)
-        verdict = "[green]valid" if report.valid else f"[red]invalid: {_why(report)}"
-        verdict += f" after {rounds} re-observations" if rounds else ""
-        cycle, secs = f"{r.result.plan.cycle_time:.1f}", f"{r.plan_seconds:.1f}"
+            verdict, cycle = f"[red]no plan: {r.failure}", "-"
+        else:
+            report = r.result.validation
+            verdict = "[green]valid" if report.valid else f"[red]invalid: {_why(report)}"
+            cycle = f"{r.result.plan.cycle_time:.1f}"
         table.add_row(
-            r.cell,
-            r.robot,
-            r.part,
-            f"{r.reachable}/{r.tasks}",
-            r.result.policy,
+            r.family,
+            f"{r.part} ({r.tasks} tasks)",
+            f"{a.next_task_learned:.0%} / {a.next_task_nearest:.0%}",
+            f"{a.tau_learned:+.2f} / {a.tau_nearest:+.2f}",
             cycle,
-            secs,
+            f"{r.seconds['plan_and_validate']:.1f}",
             verdict,
-            str(r.folder),
         )
     out.print(table)
+    out.print(f"reports: {', '.join(str(r.folder) for r in runs)}")
 
 
 def _fail_input(e: Exception, as_json: bool) -> NoReturn:

@@ -1,9 +1,12 @@
-"""The main job on the shipped example cells: check, order, observe, plan, validate, report.
+"""The main job, end to end, on the shipped example families.
 
-For each example cell: the tasks' reachability, a nearest-neighbour order, the plan on the
-observed model (CAD plus what the cameras see, unseen space by the cell's policy), and its
-validation against the ground-truth cell (hidden obstacles included), re-observing where it
-meets the unseen. Each cell gets a report folder: plan, validation and plots.
+For each family: a fresh store, the shipped (simulated) demonstrations ingested, a MaxEnt
+model trained on them, the part of the family's example cell — which no demonstration
+covered — ordered by the model, every motion planned and timed on the observed model, and
+the plan validated on the ground-truth cell. The report says how well the learned order
+agrees with the demonstrator's held-out demos on that unseen part, against the
+nearest-neighbour baseline, and writes a folder per family: plan, validation, summary,
+plots.
 """
 
 from __future__ import annotations
@@ -11,70 +14,185 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
+
+import numpy as np
+import torch
 
 from robots.cell import load_cell
 from robots.examplegen import CELLS
 from robots.plots import plot_joints, plot_observation, plot_top_view
-from robots.reachability import reach_tasks, worlds_for
 from robots.robot import load_robot
-from service.cellplan import PlanningError, PlanOptions
+from sequencing import TrainConfig, beam_search, nearest_neighbour_order, next_task_scores, train
+from sequencing.baselines import nearest_neighbour_scores
+from sequencing.metrics import kendall_tau, next_task_accuracy
+from service import store
+from service.cellplan import PlanningError
+from service.learning import read_demos
 from service.observed import ObservedPlan, plan_observed
-from service.ordering import resolve_order
 from service.planfile import write_plan
+from service.tasksets import part_taskset
+
+DEMOS = CELLS / "demos"
 
 
 @dataclass(frozen=True)
-class CellDemo:
+class Family:
+    """One example: a cell, the part folder, training demos and the unseen part's demos."""
+
+    name: str
+    cell: Path
+    parts: Path
+    demos: Path
+    heldout: Path
+
+
+FAMILIES = (
+    Family(
+        "plates",
+        CELLS / "ur5-drill-plate.yaml",
+        CELLS / "parts" / "plates",
+        DEMOS / "plates.jsonl",
+        DEMOS / "plates-heldout.jsonl",
+    ),
+    Family(
+        "molds",
+        CELLS / "panda-layup-mold.yaml",
+        CELLS / "parts" / "molds",
+        DEMOS / "molds.jsonl",
+        DEMOS / "molds-heldout.jsonl",
+    ),
+)
+
+
+@dataclass(frozen=True)
+class Agreement:
+    """How the learned model and the baseline match the demonstrator on the unseen part."""
+
+    demos: int
+    next_task_learned: float  # next-task accuracy given the demonstrator's prefix
+    next_task_nearest: float
+    tau_learned: float  # mean Kendall τ of the order each proposes against the demos
+    tau_nearest: float
+
+
+@dataclass(frozen=True)
+class FamilyRun:
+    family: str
     cell: str
-    robot: str
     part: str
     tasks: int
-    reachable: int
+    demos_stored: int
+    order: list[str]
+    agreement: Agreement
     result: ObservedPlan | None
-    plan_seconds: float | None
-    failure: str  # why there is no plan, when there is none
+    failure: str
+    seconds: dict[str, float]
     folder: Path
 
+    def summary(self) -> dict:
+        plan = self.result.plan if self.result else None
+        report = self.result.validation if self.result else None
+        return {
+            "family": self.family,
+            "cell": self.cell,
+            "unseen_part": self.part,
+            "tasks": self.tasks,
+            "demos_stored": self.demos_stored,
+            "order": self.order,
+            "agreement": asdict(self.agreement),
+            "cycle_time": plan.cycle_time if plan else None,
+            "valid": report.valid if report else False,
+            "failure": self.failure,
+            "seconds": self.seconds,
+        }
 
-def run_demo(out: Path, say: Callable[[str], None]) -> list[CellDemo]:
-    return [_one(path, out / path.stem, say) for path in sorted(CELLS.glob("*.yaml"))]
+
+def run_demo(
+    out: Path, say: Callable[[str], None], families: tuple[Family, ...] = FAMILIES
+) -> list[FamilyRun]:
+    torch.set_num_threads(1)  # two cores: a second torch thread only contends
+    return [_run(family, out / family.name, say) for family in families]
 
 
-def _one(path: Path, folder: Path, say: Callable[[str], None]) -> CellDemo:
+def _run(family: Family, folder: Path, say: Callable[[str], None]) -> FamilyRun:
     folder.mkdir(parents=True, exist_ok=True)
-    cell = load_cell(path)
+    seconds: dict[str, float] = {}
+    clock = time.perf_counter()
+    db = folder / "cellseq.db"
+    db.unlink(missing_ok=True)
+    box = store.open_store(f"sqlite:///{db}")
+    say(f"{family.name}: ingesting {family.demos.name} into a fresh store")
+    report = store.ingest(box, family.demos, part_files=sorted(family.parts.glob("*.yaml")))
+    seconds["ingest"] = _lap(clock)
+    cell = load_cell(family.cell)
+    unseen = cell.part
+    say(f"{family.name}: training on {report.stored} demos ({unseen.id} held out)")
+    clock = time.perf_counter()
+    data = store.load_training_data(box)
+    if unseen.id in data.demos:
+        raise ValueError(f"{family.demos}: demonstrations of {unseen.id} would not leave it unseen")
+    model = train(data.tasksets, data.demos, TrainConfig())
+    store.save_model(box, model, family.name, data.summary)
+    seconds["train"] = _lap(clock)
+    clock = time.perf_counter()
+    taskset = part_taskset(unseen)
+    order = list(beam_search(model, taskset, width=32).orders[0].ids)
+    seconds["sequence"] = _lap(clock)
+    agreement = _agreement(model, taskset, family.heldout)
+    say(f"{family.name}: observing, planning {len(order)} tasks, validating on the truth")
+    clock = time.perf_counter()
     robot = load_robot(cell)
-    say(f"{cell.name}: IK and collision checks for {len(cell.part.tasks)} tasks")
-    reachable = sum(r.reachable for r in reach_tasks(robot, cell, worlds_for(robot, cell)))
-    base = {
-        "cell": cell.name,
-        "robot": robot.name,
-        "part": cell.part.id,
-        "tasks": len(cell.part.tasks),
-    }
-    order = resolve_order("nearest", cell.part)
-    say(f"{cell.name}: observing, planning on the observed model, validating on the ground truth")
-    began = time.perf_counter()
     try:
-        result = plan_observed(robot, cell, order, PlanOptions())
+        result, failure = plan_observed(robot, cell, order), ""
     except PlanningError as e:
-        return CellDemo(
-            **base,
-            reachable=reachable,
-            result=None,
-            plan_seconds=None,
-            failure=str(e),
-            folder=folder,
-        )
-    seconds = time.perf_counter() - began
-    write_plan(result.plan, folder / "plan.json", result.summary())
-    (folder / "validation.json").write_text(json.dumps(result.validation.to_json(), indent=2))
-    segments = [s.segment for s in result.plan.segments]
-    plot_joints(robot, segments, folder / "joints.png")
-    plot_top_view(robot, cell, segments, order, folder / "top_view.png")
-    plot_observation(cell, result.observation, result.model, folder / "observation.png")
-    return CellDemo(
-        **base, reachable=reachable, result=result, plan_seconds=seconds, failure="", folder=folder
+        result, failure = None, str(e)
+    seconds["plan_and_validate"] = _lap(clock)
+    run = FamilyRun(
+        family.name,
+        cell.name,
+        unseen.id,
+        len(order),
+        report.stored,
+        order,
+        agreement,
+        result,
+        failure,
+        seconds,
+        folder,
     )
+    _write(run, robot, cell)
+    return run
+
+
+def _agreement(model, taskset, heldout: Path) -> Agreement:
+    demos = np.array(read_demos(heldout, {taskset.part_id: taskset})[taskset.part_id])
+    learned = np.array(beam_search(model, taskset, width=32).orders[0].order)
+    nearest = nearest_neighbour_order(taskset)
+    return Agreement(
+        demos=len(demos),
+        next_task_learned=next_task_accuracy(next_task_scores(model, taskset, demos), demos),
+        next_task_nearest=next_task_accuracy(nearest_neighbour_scores(taskset, demos), demos),
+        tau_learned=float(np.mean([kendall_tau(learned, d) for d in demos])),
+        tau_nearest=float(np.mean([kendall_tau(nearest, d) for d in demos])),
+    )
+
+
+def _write(run: FamilyRun, robot, cell) -> None:
+    (run.folder / "summary.json").write_text(json.dumps(run.summary(), indent=2))
+    if run.result is None:
+        return
+    plan = run.result.plan
+    write_plan(plan, run.folder / "plan.json", run.result.summary())
+    (run.folder / "validation.json").write_text(
+        json.dumps(run.result.validation.to_json(), indent=2)
+    )
+    segments = [s.segment for s in plan.segments]
+    plot_joints(robot, segments, run.folder / "joints.png")
+    plot_top_view(robot, cell, segments, plan.order, run.folder / "task_order.png")
+    plot_observation(cell, run.result.observation, run.result.model, run.folder / "observation.png")
+
+
+def _lap(start: float) -> float:
+    return round(time.perf_counter() - start, 2)
