@@ -38,3 +38,16 @@ def test_part_example_loads(tmp_path: Path) -> None:
     path.write_text(yaml_block("id: "))
     part = load_part(path)
     assert [t.id for t in part.tasks] == ["t0", "t1"] and part.tasks[1].after == ["t0"]
+
+
+def test_cli_reference_is_generated_from_the_cli(tmp_path: Path) -> None:
+    """docs/cli.md is typer's own rendering of the commands: regenerate with
+    `.venv/bin/typer service.cli utils docs --name cellseq --output docs/cli.md`."""
+    import subprocess
+    import sys
+
+    typer = Path(sys.executable).with_name("typer")
+    out = tmp_path / "cli.md"
+    cmd = [str(typer), "service.cli", "utils", "docs", "--name", "cellseq", "--output", str(out)]
+    subprocess.run(cmd, check=True, capture_output=True, timeout=120)
+    assert out.read_text() == (FORMATS.parent / "cli.md").read_text(), "docs/cli.md is stale"
