@@ -98,8 +98,8 @@ def stats(values: list[float]) -> str:
 def main() -> None:
     table = [
         "| planner | cell | world | segments | success | direct "
-        "| plan ms median / p95 / max | TOPPRA ms median / p95 / max |",
-        "|---|---|---|---|---|---|---|---|",
+        "| plan ms median | p95 | max | TOPPRA ms median | p95 | max |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for planner in ("RRTConnect", "PRM", "BITstar"):
         rows = segment_rows(MotionOptions(planner=planner, time_limit=1.0))
