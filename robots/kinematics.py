@@ -18,6 +18,7 @@ import numpy as np
 import pinocchio as pin
 
 from robots.cell import Cell, Task
+from robots.geometry import rotation_aligning_z
 from robots.robot import Robot
 
 # Batches smaller than this go through pinocchio: numpy's per-call cost dominates there.
@@ -62,8 +63,6 @@ def pose_error(pose: pin.SE3, target: TaskTarget) -> tuple[float, float]:
 
 
 def _target_rotation(target: TaskTarget) -> np.ndarray:
-    from robots.geometry import rotation_aligning_z
-
     return rotation_aligning_z(target.axis, target.x_axis)
 
 

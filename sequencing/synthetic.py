@@ -14,6 +14,20 @@ from sequencing.tasks import TaskSet
 
 DIAMETERS_MM = (4.0, 6.0, 8.0)
 
+# A plausible driller's hidden reward over the default features plus hole diameter, for the
+# simulated demonstrator that the tests and benchmarks learn from.
+HIDDEN_WEIGHTS: dict[str, float] = {
+    "travel": -6.0,
+    "tool_change": -2.0,
+    "kind_change": -0.5,
+    "approach_change": -1.0,
+    "height_change": -1.0,
+    "axis_sweep": 1.0,
+    "nbr_done_frac": 1.0,
+    "dist_to_done": -2.0,
+    "attr:diameter": 1.5,
+}
+
 
 def random_plate(
     rng: np.random.Generator,

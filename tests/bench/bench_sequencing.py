@@ -31,20 +31,10 @@ from sequencing.maxent import TrainConfig, log_likelihood, next_task_scores, tra
 from sequencing.metrics import kendall_tau, next_task_hits
 from sequencing.model import Model
 from sequencing.softdp import compile_exact, log_partition
-from sequencing.synthetic import random_plate
+from sequencing.synthetic import HIDDEN_WEIGHTS, random_plate
 
 THREADS = 1
-HIDDEN = {
-    "travel": -6.0,
-    "tool_change": -2.0,
-    "kind_change": -0.5,
-    "approach_change": -1.0,
-    "height_change": -1.0,
-    "axis_sweep": 1.0,
-    "nbr_done_frac": 1.0,
-    "dist_to_done": -2.0,
-    "attr:diameter": 1.5,
-}
+HIDDEN = HIDDEN_WEIGHTS
 GRID = {8: (2, 4), 10: (2, 5), 12: (3, 4), 14: (2, 7), 16: (4, 4), 50: (5, 10), 250: (10, 25)}
 
 

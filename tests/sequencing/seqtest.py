@@ -13,19 +13,10 @@ import torch
 from sequencing.features import PartFeatures
 from sequencing.rewards import Reward
 from sequencing.rollout import order_features
+from sequencing.synthetic import HIDDEN_WEIGHTS
 from sequencing.tasks import TaskSet, schedulable
 
-HIDDEN = {
-    "travel": -6.0,
-    "tool_change": -2.0,
-    "kind_change": -0.5,
-    "approach_change": -1.0,
-    "height_change": -1.0,
-    "axis_sweep": 1.0,
-    "nbr_done_frac": 1.0,
-    "dist_to_done": -2.0,
-    "attr:diameter": 1.5,
-}
+HIDDEN = HIDDEN_WEIGHTS
 
 
 def feasible_orders(taskset: TaskSet) -> np.ndarray:
