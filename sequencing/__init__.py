@@ -12,14 +12,14 @@ from sequencing.baselines import (
 )
 from sequencing.beam import BeamResult, ScoredOrder, beam_search, exact_best
 from sequencing.demonstrator import Demonstrator, write_demos
-from sequencing.features import DEFAULT_FEATURES, FeatureError, FeatureSpec
+from sequencing.features import BASE_FEATURES, FeatureError, FeatureSpec
 from sequencing.lattice import LatticeTooLarge
 from sequencing.maxent import TrainConfig, TrainingError, log_likelihood, next_task_scores, train
 from sequencing.model import Model, ModelFileError
 from sequencing.tasks import TaskSet, TaskSetError, check_order, schedulable
 
 __all__ = [
-    "DEFAULT_FEATURES",
+    "BASE_FEATURES",
     "BeamResult",
     "Demonstrator",
     "FeatureError",

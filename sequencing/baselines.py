@@ -10,7 +10,7 @@ from collections.abc import Sequence
 import numpy as np
 import torch
 
-from sequencing.features import DEFAULT_FEATURES, FeatureSpec, PartFeatures, compile_part
+from sequencing.features import BASE_FEATURES, FeatureSpec, PartFeatures, compile_part
 from sequencing.maxent import Demos, step_scores_along
 from sequencing.model import Model
 from sequencing.rewards import LinearReward
@@ -65,7 +65,7 @@ def _candidates(part: PartFeatures, orders: np.ndarray) -> tuple[np.ndarray, ...
 def train_conditional_logit(
     tasksets: Sequence[TaskSet],
     demos: Demos,
-    features: tuple[str, ...] = DEFAULT_FEATURES,
+    features: tuple[str, ...] = BASE_FEATURES,
     l2: float = 1e-3,
 ) -> Model:
     """Behaviour cloning: P(a | S, l) = softmax over allowed a of w·φ(S, l, a), fitted per step.

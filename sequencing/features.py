@@ -51,7 +51,7 @@ PARAM_SET_FEATURES: dict[str, str] = {
     "same total over every order; weighting it by what remains rewards doing high values "
     "early (positive weight) or late (negative weight).",
 }
-DEFAULT_FEATURES: tuple[str, ...] = (
+BASE_FEATURES: tuple[str, ...] = (
     "travel",
     "tool_change",
     "kind_change",
@@ -100,7 +100,7 @@ def describe(name: str) -> str:
 class FeatureSpec:
     """The chosen features, by name. φ is laid out as pair features then set features."""
 
-    names: tuple[str, ...] = DEFAULT_FEATURES
+    names: tuple[str, ...] = BASE_FEATURES
 
     def __post_init__(self) -> None:
         names = tuple(self.names)

@@ -18,7 +18,7 @@ import numpy as np
 import torch
 
 from sequencing.approx import SampledPart, draw_samples, log_partition_is
-from sequencing.features import DEFAULT_FEATURES, FeatureSpec, PartFeatures, compile_part
+from sequencing.features import BASE_FEATURES, FeatureSpec, PartFeatures, compile_part
 from sequencing.model import Model
 from sequencing.rewards import Reward, make_reward
 from sequencing.rollout import advance, order_features, start, step_rewards
@@ -32,7 +32,7 @@ Demos = Mapping[str, Sequence[np.ndarray | Sequence[int]]]
 class TrainConfig:
     """Training options. exact_limit None means 16 for the linear reward, 12 for the MLP."""
 
-    features: tuple[str, ...] = DEFAULT_FEATURES
+    features: tuple[str, ...] = BASE_FEATURES
     reward: str = "linear"
     hidden: int = 16
     l2: float = 1e-3

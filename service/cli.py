@@ -19,7 +19,7 @@ from robots.motion import PLANNERS, MotionOptions
 from robots.plots import plot_joints, plot_top_view
 from robots.robot import load_robot
 from robots.sim import ValidationReport, validate_plan
-from sequencing import DEFAULT_FEATURES, TrainConfig
+from sequencing import BASE_FEATURES, TrainConfig
 from service import serve_cli, store_cli
 from service.cellplan import PlanningError, PlanOptions, plan_cell
 from service.checking import CellCheck, check_cell
@@ -195,7 +195,7 @@ def train(
     ] = None,
     features: Annotated[
         str, typer.Option(help="Comma-separated feature names (see docs/sequencing.md).")
-    ] = ",".join(DEFAULT_FEATURES),
+    ] = ",".join(BASE_FEATURES),
     reward: Annotated[str, typer.Option(help="linear or mlp.")] = "linear",
     l2: Annotated[float, typer.Option(help="L2 regularization weight.")] = 1e-3,
     seed: Annotated[int, typer.Option(help="Seed for the held-out split and sampling.")] = 0,

@@ -25,7 +25,7 @@ import numpy as np
 from sqlalchemy import select
 
 from sequencing.baselines import nearest_neighbour_order
-from sequencing.features import DEFAULT_FEATURES, FeatureSpec, compile_part
+from sequencing.features import BASE_FEATURES, FeatureSpec, compile_part
 from sequencing.rollout import advance, start, step_features
 from sequencing.tasks import TaskSet
 from service.store.db import Store
@@ -109,7 +109,7 @@ def _mark(flags: np.ndarray, bins: np.ndarray) -> None:
     flags[np.broadcast_to(i, combos.shape), np.broadcast_to(j, combos.shape), combos] = True
 
 
-def coverage(store: Store, features: tuple[str, ...] = DEFAULT_FEATURES) -> dict[str, Any]:
+def coverage(store: Store, features: tuple[str, ...] = BASE_FEATURES) -> dict[str, Any]:
     """The coverage report (JSON-ready): counts, agreement, feature bin pairs, what to demo."""
     spec = FeatureSpec(features)
     with store.read() as conn:
