@@ -3,12 +3,19 @@
 Pair terms f(l, a) depend only on the last task l and the next task a, so a part's pair
 features are one N×N×Fp array. Set terms g(S, a) depend on the done set S and a; they are
 computed in batch for many sets at once from a `SetState`, which carries the running
-bookkeeping (processed-neighbour counts, distance to the done region) so that extending a set
-by one task is O(N), not O(N²).
+bookkeeping (processed-neighbour counts and weights, distance to the done region, sums and
+extremes of quantities over the done set) so that extending a set by one task is O(N).
 
-Every feature is scaled to [0, 1] per part (see `describe`), so that weights learned on one
-part transfer to parts of another size. The first step of an order has no last task: its pair
-features are all zero, and its set features are those of the empty done set.
+Features over a quantity (`sequencing.quantities`: a numeric attribute or a built-in ``@``
+geometric quantity) are named ``base:quantity``, e.g. ``rank:curvature`` or
+``attr:@centre``; ``cat_change:<name>`` compares a categorical attribute. A quantity a task
+lacks makes every feature over it 0 at that task ("off"), and a part that lacks it entirely
+has the feature off everywhere.
+
+Every feature is scaled per part (see `describe`) to [0, 1], or [-1, 1] for the signed
+``vs_*`` comparisons, so that weights learned on one part transfer to parts of another
+size. The first step of an order has no last task: its pair features are all zero, and its
+set features are those of the empty done set.
 """
 
 from __future__ import annotations
@@ -17,6 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sequencing.quantities import GEOMETRIC, grid_labels, is_quantity, quantity
 from sequencing.tasks import TaskSet, schedulable
 
 PAIR_FEATURES: dict[str, str] = {
@@ -31,6 +39,13 @@ PAIR_FEATURES: dict[str, str] = {
     "axis_sweep": "|cos| of the angle between the travel direction p_a - p_l and the part's "
     "principal axis (first principal component of the task positions); 1 for moves along "
     "the long axis, 0 across it. Markov in (l, a).",
+    "is_neighbour": "1 if a is an edge neighbour of l, else 0.",
+    "is_corner_neighbour": "1 if a touches l at a corner (corner neighbours), else 0.",
+    "edge_weight": "weight of the edge l-a (e.g. shared boundary length) divided by the "
+    "part's largest edge weight; 0 if not neighbours.",
+    "row_change": "1 if a lies in another row than l (rows: part-frame y coordinates that "
+    "agree within 0.35 of the typical task spacing), else 0.",
+    "col_change": "1 if a lies in another column than l (columns: x coordinates, as rows).",
 }
 SET_FEATURES: dict[str, str] = {
     "nbr_done_count": "number of a's neighbours already done, divided by the part's largest "
@@ -40,17 +55,40 @@ SET_FEATURES: dict[str, str] = {
     "nbr_done_frac": "fraction of a's neighbours already done (0 when a has none).",
     "dist_to_done": "distance from a to the nearest done task, divided by the part diameter; "
     "0 at the first step (empty done set).",
+    "on_frontier": "1 if a is an edge neighbour of a done task, else 0 (0 at the first step).",
+    "edge_done_share": "edge weight from a to its done neighbours over the total edge weight "
+    "of a (weighted nbr_done_frac; 0 when a has no neighbours).",
+    "corner_done_frac": "fraction of a's corner neighbours already done (0 when a has none).",
+    "dist_to_centroid": "distance from a to the centroid of the done tasks, divided by the "
+    "part diameter; 0 at the first step.",
 }
-PARAM_PAIR_FEATURES: dict[str, str] = {
-    "attr_change": "|v_a - v_l| for attribute v, divided by the attribute's range on the "
-    "part (0 when the attribute is constant).",
+QUANTITY_PAIR_FEATURES: dict[str, str] = {
+    "attr_change": "|q_a - q_l| for quantity q (scaled to [0, 1] on the part).",
 }
-PARAM_SET_FEATURES: dict[str, str] = {
-    "attr": "attribute value at a, min-max scaled on the part, times the remaining fraction "
-    "(N_s - 1 - |S|) / (N_s - 1) of the N_s schedulable tasks. The plain value at a sums to the "
-    "same total over every order; weighting it by what remains rewards doing high values "
-    "early (positive weight) or late (negative weight).",
+QUANTITY_SET_FEATURES: dict[str, str] = {
+    "attr": "quantity q at a times the remaining fraction (N_s - 1 - |S|) / (N_s - 1) of the "
+    "N_s schedulable tasks. The plain value at a sums to the same total over every order; "
+    "weighting it by what remains rewards doing high values early (positive weight) or late "
+    "(negative weight).",
+    "rank": "rank of q_a among the tasks that may come next, 0 for the lowest, 1 for the "
+    "highest (ties share the mean rank; 1 when a is the only one): 'the highest remaining "
+    "next' is a large weight on it.",
+    "frontier_rank": "rank of q_a, as `rank`, among the frontier: the tasks that may come next "
+    "and touch a done task (all that may come next when none touches one, as at the first "
+    "step); 0 for tasks off the frontier.",
+    "first": "q_a at the first step of the order, 0 at every other step: where orders start.",
+    "nbr_mean": "mean q over a's done edge neighbours (0 when none is done).",
+    "vs_done_mean": "q_a minus the mean of q over the done tasks (0 at the first step).",
+    "vs_done_max": "q_a minus the largest q over the done tasks (0 at the first step).",
+    "vs_done_min": "q_a minus the smallest q over the done tasks (0 at the first step).",
+    "vs_rest_mean": "q_a minus the mean of q over the tasks not yet done (a included).",
+    "vs_rest_max": "q_a minus the largest q over the tasks not yet done (0 when a is the largest).",
+    "vs_rest_min": "q_a minus the smallest q over the tasks not yet done.",
 }
+CATEGORY_PAIR_FEATURES: dict[str, str] = {
+    "cat_change": "1 if categorical attribute c differs between l and a (0 where either lacks it).",
+}
+# The fixed feature set used when features are named rather than chosen automatically.
 BASE_FEATURES: tuple[str, ...] = (
     "travel",
     "tool_change",
@@ -61,39 +99,67 @@ BASE_FEATURES: tuple[str, ...] = (
     "nbr_done_frac",
     "dist_to_done",
 )
+_DONE_STATS = ("vs_done_mean", "vs_done_max", "vs_done_min", "nbr_mean")
 
 
 class FeatureError(ValueError):
     """A feature name is unknown, or a TaskSet lacks the data a chosen feature needs."""
 
 
-def _split(name: str) -> tuple[str, str | None]:
+def split_name(name: str) -> tuple[str, str | None]:
+    """``"rank:curvature"`` -> ``("rank", "curvature")``; ``"travel"`` -> ``("travel", None)``."""
     base, sep, arg = name.partition(":")
     return (base, arg) if sep else (base, None)
 
 
 def is_pair_feature(name: str) -> bool:
-    base, arg = _split(name)
+    """Whether a feature is a pair term; raises FeatureError for an unknown name."""
+    base, arg = split_name(name)
     if arg is None and base in PAIR_FEATURES:
         return True
     if arg is None and base in SET_FEATURES:
         return False
-    if arg and base in PARAM_PAIR_FEATURES:
+    if arg is not None and base in CATEGORY_PAIR_FEATURES and arg:
         return True
-    if arg and base in PARAM_SET_FEATURES:
-        return False
+    if arg is not None and is_quantity(arg):
+        if base in QUANTITY_PAIR_FEATURES:
+            return True
+        if base in QUANTITY_SET_FEATURES:
+            return False
     known = sorted(PAIR_FEATURES) + sorted(SET_FEATURES)
-    params = [f"{p}:<attribute>" for p in (*PARAM_PAIR_FEATURES, *PARAM_SET_FEATURES)]
-    raise FeatureError(f"unknown feature {name!r}; known: {known + params}")
+    params = [f"{p}:<quantity>" for p in (*QUANTITY_PAIR_FEATURES, *QUANTITY_SET_FEATURES)]
+    raise FeatureError(
+        f"unknown feature {name!r}; known: {known + params + ['cat_change:<category>']} "
+        "(a quantity is an attribute name or one of @x @y @z @centre @boundary @corner @degree)"
+    )
 
 
 def describe(name: str) -> str:
     """The definition and scaling of a feature, as stored in model files."""
-    base, arg = _split(name)
-    table = {**PAIR_FEATURES, **SET_FEATURES, **PARAM_PAIR_FEATURES, **PARAM_SET_FEATURES}
+    base, arg = split_name(name)
     is_pair_feature(name)
+    table = {
+        **PAIR_FEATURES,
+        **SET_FEATURES,
+        **QUANTITY_PAIR_FEATURES,
+        **QUANTITY_SET_FEATURES,
+        **CATEGORY_PAIR_FEATURES,
+    }
     text = table[base]
-    return text.replace("attribute v", f"attribute {arg!r}") if arg else text
+    if arg is None:
+        return text
+    if base in CATEGORY_PAIR_FEATURES:
+        return text.replace("attribute c", f"attribute {arg!r}")
+    what = GEOMETRIC.get(arg, f"attribute {arg!r}, min-max scaled on the part")
+    return f"{text} Here q = {what}."
+
+
+def quantity_of(name: str) -> str | None:
+    """The quantity a ``base:quantity`` feature is over (None for other features)."""
+    base, arg = split_name(name)
+    if arg is not None and base in {**QUANTITY_PAIR_FEATURES, **QUANTITY_SET_FEATURES}:
+        return arg
+    return None
 
 
 @dataclass(frozen=True)
@@ -124,19 +190,20 @@ class FeatureSpec:
     def layout(self) -> tuple[str, ...]:
         return self.pair_names + self.set_names
 
+    @property
+    def stat_quantities(self) -> tuple[str, ...]:
+        """Quantities whose sums and extremes over the done set the set features need."""
+        found: list[str] = []
+        for name in self.set_names:
+            base, arg = split_name(name)
+            if base in _DONE_STATS and arg not in found:
+                found.append(arg or "")
+        return tuple(found)
+
 
 def _safe_div(num: np.ndarray, den: float | np.ndarray) -> np.ndarray:
     den = np.asarray(den, dtype=np.float64)
     return np.divide(num, den, out=np.zeros(np.broadcast(num, den).shape), where=den > 0)
-
-
-def _attribute(taskset: TaskSet, name: str, feature: str) -> np.ndarray:
-    if name not in taskset.attributes:
-        raise FeatureError(
-            f"feature {feature!r} needs attribute {name!r}, which part {taskset.part_id!r} "
-            f"lacks (it has {sorted(taskset.attributes)})"
-        )
-    return taskset.attributes[name]
 
 
 def principal_axis(positions: np.ndarray) -> np.ndarray:
@@ -148,8 +215,13 @@ def principal_axis(positions: np.ndarray) -> np.ndarray:
     return vt[0]
 
 
+def _label_change(labels: np.ndarray | tuple[str, ...]) -> np.ndarray:
+    codes = np.unique(np.asarray(labels), return_inverse=True)[1]
+    return (codes[:, None] != codes[None, :]).astype(np.float64)
+
+
 def _pair_feature(taskset: TaskSet, name: str, dist: np.ndarray, diam: float) -> np.ndarray:
-    base, arg = _split(name)
+    base, arg = split_name(name)
     pos = taskset.positions
     if base == "travel":
         return dist / diam
@@ -160,11 +232,10 @@ def _pair_feature(taskset: TaskSet, name: str, dist: np.ndarray, diam: float) ->
                 f"{taskset.part_id!r} lacks"
             )
         return _safe_div(taskset.joint_cost, taskset.joint_cost.max())
-    if base in ("tool_change", "kind_change"):
-        labels = np.unique(
-            taskset.tools if base == "tool_change" else taskset.kinds, return_inverse=True
-        )[1]
-        return (labels[:, None] != labels[None, :]).astype(np.float64)
+    if base == "tool_change":
+        return _label_change(taskset.tools)
+    if base == "kind_change":
+        return _label_change(taskset.kinds)
     if base == "approach_change":
         cos = np.clip(taskset.normals @ taskset.normals.T, -1.0, 1.0)
         return np.arccos(cos) / np.pi
@@ -173,37 +244,100 @@ def _pair_feature(taskset: TaskSet, name: str, dist: np.ndarray, diam: float) ->
     if base == "axis_sweep":
         delta = pos[None, :, :] - pos[:, None, :]
         return np.abs(_safe_div(delta @ principal_axis(pos), dist))
-    values = _attribute(taskset, arg or "", name)
-    return _safe_div(np.abs(values[None, :] - values[:, None]), np.ptp(values))
+    if base == "is_neighbour":
+        return taskset.adjacency.astype(np.float64)
+    if base == "is_corner_neighbour":
+        return taskset.corner_neighbours.astype(np.float64)
+    if base == "edge_weight":
+        weights = taskset.neighbour_weights
+        return _safe_div(weights, weights.max()) if weights.size else weights
+    if base in ("row_change", "col_change"):
+        return _label_change(grid_labels(pos, 1 if base == "row_change" else 0))
+    if base == "cat_change":
+        labels = np.asarray(taskset.categories.get(arg or "", ("",) * taskset.n))
+        present = labels != ""
+        return _label_change(labels) * (present[:, None] & present[None, :])
+    values = quantity(taskset, arg or "")
+    return np.nan_to_num(np.abs(values[None, :] - values[:, None]))
 
 
 @dataclass(frozen=True)
 class SetState:
     """Done sets in batch, with the bookkeeping the set features need.
 
-    done (M, N) bool; n_done (M,) int; nbr_count (M, N) processed neighbours of each task;
+    done (M, N) bool; n_done (M,); nbr_count (M, N) done edge neighbours of each task;
+    nbr_weight (M, N) their summed edge weights; corner_count (M, N) done corner neighbours;
     mindist (M, N) distance from each task to the nearest done task (inf for an empty set);
-    waiting (M, N) predecessors of each task not yet done (kept so that `allowed` needs no
-    matrix product per step).
+    waiting (M, N) predecessors of each task not yet done (so that `allowed` needs no
+    matrix product per step); pos_sum (M, 3) summed positions of the done tasks; q_sum,
+    q_count, q_max, q_min (M, Q) over the done tasks of the spec's stat quantities (missing
+    values skipped); nbr_q (M, N, Q) and nbr_q_count (M, N, Q) over each task's done
+    neighbours.
     """
 
     done: np.ndarray
     n_done: np.ndarray
     nbr_count: np.ndarray
+    nbr_weight: np.ndarray
+    corner_count: np.ndarray
     mindist: np.ndarray
     waiting: np.ndarray
+    pos_sum: np.ndarray
+    q_sum: np.ndarray
+    q_count: np.ndarray
+    q_max: np.ndarray
+    q_min: np.ndarray
+    nbr_q: np.ndarray
+    nbr_q_count: np.ndarray
 
     def extend(self, rows: np.ndarray, tasks: np.ndarray, part: PartFeatures) -> SetState:
         """The sets done[rows] ∪ {tasks}, one per entry of rows/tasks."""
         done = self.done[rows].copy()
         done[np.arange(len(rows)), tasks] = True
+        values = part.stats[tasks]  # (m, Q), NaN where missing
+        present = ~np.isnan(values)
+        filled = np.where(present, values, 0.0)
+        adjacent = part.adjacency[tasks][:, :, None]  # (m, N, 1)
         return SetState(
             done=done,
             n_done=self.n_done[rows] + 1,
             nbr_count=self.nbr_count[rows] + part.adjacency[tasks],
+            nbr_weight=self.nbr_weight[rows] + part.weights[tasks],
+            corner_count=self.corner_count[rows] + part.corners[tasks],
             mindist=np.minimum(self.mindist[rows], part.dist[tasks]),
             waiting=self.waiting[rows] - part.precedence[tasks],
+            pos_sum=self.pos_sum[rows] + part.positions[tasks],
+            q_sum=self.q_sum[rows] + filled,
+            q_count=self.q_count[rows] + present,
+            q_max=np.fmax(self.q_max[rows], values),
+            q_min=np.fmin(self.q_min[rows], values),
+            nbr_q=self.nbr_q[rows] + adjacent * filled[:, None, :],
+            nbr_q_count=self.nbr_q_count[rows] + adjacent * present[:, None, :],
         )
+
+
+def _ranks(values: np.ndarray, among: np.ndarray) -> np.ndarray:
+    """(M, N) rank of each task's value among the tasks marked in `among` (M, N), in [0, 1]:
+    0 lowest, 1 highest, ties the mean rank, 1 for a lone task; 0 where a is not marked or
+    its value is missing. O(M N) after one sort of the N values."""
+    valid = ~np.isnan(values)
+    marked = among & valid[None, :]
+    order = np.argsort(np.where(valid, values, np.inf), kind="stable")
+    sorted_vals = values[order]
+    new_group = np.concatenate([[True], sorted_vals[1:] != sorted_vals[:-1]])
+    group = np.cumsum(new_group) - 1
+    starts = np.flatnonzero(new_group)
+    counts = marked[:, order].astype(np.int64)
+    before = np.concatenate([np.zeros((len(counts), 1), np.int64), np.cumsum(counts, 1)], 1)
+    group_start = before[:, starts]  # (M, G) marked tasks below each group
+    group_end = np.concatenate([group_start[:, 1:], before[:, -1:]], axis=1)
+    below = group_start[:, group]  # (M, N) in sorted order
+    ties = group_end[:, group] - below - counts
+    total = before[:, -1:]
+    rank_sorted = np.where(total > 1, (below + 0.5 * ties) / np.maximum(total - 1, 1), 1.0)
+    out = np.zeros(counts.shape)
+    out[:, order] = np.where(counts > 0, rank_sorted, 0.0)
+    return out
 
 
 @dataclass(frozen=True)
@@ -214,10 +348,14 @@ class PartFeatures:
     pair: np.ndarray  # (N, N, Fp)
     active: np.ndarray  # (N,) schedulable tasks
     precedence: np.ndarray  # (N, N) int, precedence[i, j] = 1: i before j
-    adjacency: np.ndarray  # (N, N) float
+    adjacency: np.ndarray  # (N, N) float, edge neighbours
+    weights: np.ndarray  # (N, N) float, edge weights
+    corners: np.ndarray  # (N, N) float, corner neighbours
     dist: np.ndarray  # (N, N) metres
     diam: float
-    attr_set: np.ndarray  # (N, number of attr:<x> set features), min-max scaled
+    positions: np.ndarray  # (N, 3)
+    quantities: dict[str, np.ndarray]  # quantity name -> (N,) in [0, 1], NaN missing
+    stats: np.ndarray  # (N, Q) the spec's stat quantities
 
     @property
     def n(self) -> int:
@@ -227,44 +365,136 @@ class PartFeatures:
     def n_active(self) -> int:
         return int(self.active.sum())
 
+    @property
+    def attr_set(self) -> np.ndarray:
+        """(N, number of attr:<q> features) their quantities, missing as 0 (for beam bounds)."""
+        cols = [
+            np.nan_to_num(self.quantities[arg or ""])
+            for base, arg in map(split_name, self.spec.set_names)
+            if base == "attr"
+        ]
+        return np.stack(cols, axis=-1) if cols else np.zeros((self.n, 0))
+
     def empty(self, m: int = 1) -> SetState:
-        n = self.n
+        n, q = self.n, self.stats.shape[1]
+        zeros = np.zeros((m, n))
         return SetState(
             done=np.zeros((m, n), dtype=bool),
             n_done=np.zeros(m, dtype=np.int64),
-            nbr_count=np.zeros((m, n)),
+            nbr_count=zeros,
+            nbr_weight=zeros,
+            corner_count=zeros,
             mindist=np.full((m, n), np.inf),
             waiting=np.repeat(self.precedence.sum(axis=0)[None, :], m, axis=0),
+            pos_sum=np.zeros((m, 3)),
+            q_sum=np.zeros((m, q)),
+            q_count=np.zeros((m, q)),
+            q_max=np.full((m, q), np.nan),
+            q_min=np.full((m, q), np.nan),
+            nbr_q=np.zeros((m, n, q)),
+            nbr_q_count=np.zeros((m, n, q)),
         )
 
     def allowed(self, sets: SetState) -> np.ndarray:
         """(M, N): tasks that may come next: schedulable, not done, all predecessors done."""
         return self.active & ~sets.done & (sets.waiting == 0)
 
+    def frontier(self, sets: SetState, allowed: np.ndarray) -> np.ndarray:
+        """(M, N) allowed tasks touching a done task, or all allowed where none touches one."""
+        touching = allowed & (sets.nbr_count > 0)
+        return np.where(touching.any(axis=1, keepdims=True), touching, allowed)
+
     def set_features(self, sets: SetState) -> np.ndarray:
         """(M, N, Fs) set features g(S, a) for every set in the batch and every task a."""
         m, n = sets.done.shape
-        degree = self.adjacency.sum(axis=0)
-        columns = []
-        attr_col = 0
-        remaining = _safe_div(
-            self.n_active - 1 - sets.n_done.astype(np.float64), float(self.n_active - 1)
-        )
-        for name in self.spec.set_names:
-            base, _ = _split(name)
-            if base == "nbr_done_count":
-                columns.append(_safe_div(sets.nbr_count, degree.max()))
-            elif base == "nbr_done_frac":
-                columns.append(_safe_div(sets.nbr_count, degree[None, :]))
-            elif base == "dist_to_done":
-                near = np.where(np.isinf(sets.mindist), 0.0, sets.mindist)
-                columns.append(np.minimum(near / self.diam, 1.0))
-            else:
-                columns.append(self.attr_set[None, :, attr_col] * remaining[:, None])
-                attr_col += 1
-        if not columns:
+        if not self.spec.set_names:
             return np.zeros((m, n, 0))
-        return np.stack(columns, axis=-1)
+        context = _SetContext(self, sets)
+        return np.stack([context.column(name) for name in self.spec.set_names], axis=-1)
+
+
+class _SetContext:
+    """One batch of sets, with the shared intermediates (allowed, frontier) computed once."""
+
+    def __init__(self, part: PartFeatures, sets: SetState) -> None:
+        self.part, self.sets = part, sets
+        self.started = (sets.n_done > 0)[:, None]
+        self._allowed: np.ndarray | None = None
+        self._frontier: np.ndarray | None = None
+
+    @property
+    def allowed(self) -> np.ndarray:
+        if self._allowed is None:
+            self._allowed = self.part.allowed(self.sets)
+        return self._allowed
+
+    @property
+    def frontier(self) -> np.ndarray:
+        if self._frontier is None:
+            self._frontier = self.part.frontier(self.sets, self.allowed)
+        return self._frontier
+
+    def column(self, name: str) -> np.ndarray:
+        base, arg = split_name(name)
+        part, sets = self.part, self.sets
+        if arg is None:
+            return self._structure(base)
+        values = part.quantities[arg]
+        present = ~np.isnan(values)[None, :]
+        filled = np.nan_to_num(values)[None, :]
+        if base == "attr":
+            steps = float(part.n_active - 1)
+            remaining = _safe_div(steps - sets.n_done.astype(np.float64), steps)
+            return filled * remaining[:, None]
+        if base == "rank":
+            return _ranks(values, self.allowed)
+        if base == "frontier_rank":
+            return _ranks(values, self.frontier)
+        if base == "first":
+            return np.where(self.started, 0.0, filled)
+        if base.startswith("vs_rest"):
+            return np.where(present, filled - self._rest_stat(base, values), 0.0)
+        col = part.spec.stat_quantities.index(arg)
+        if base == "nbr_mean":
+            return _safe_div(sets.nbr_q[:, :, col], sets.nbr_q_count[:, :, col])
+        count = sets.q_count[:, col : col + 1]
+        stat = {
+            "vs_done_mean": _safe_div(sets.q_sum[:, col : col + 1], count),
+            "vs_done_max": sets.q_max[:, col : col + 1],
+            "vs_done_min": sets.q_min[:, col : col + 1],
+        }[base]
+        return np.where(present & (count > 0), filled - np.nan_to_num(stat), 0.0)
+
+    def _rest_stat(self, base: str, values: np.ndarray) -> np.ndarray:
+        """(M, 1) mean, max or min of a quantity over the tasks not yet done (0 if none)."""
+        rest = self.part.active & ~self.sets.done & ~np.isnan(values)[None, :]
+        filled = np.nan_to_num(values)[None, :]
+        if base == "vs_rest_mean":
+            return _safe_div((rest * filled).sum(1, keepdims=True), rest.sum(1, keepdims=True))
+        if base == "vs_rest_max":
+            stat = np.where(rest, filled, -np.inf).max(axis=1, keepdims=True)
+        else:
+            stat = np.where(rest, filled, np.inf).min(axis=1, keepdims=True)
+        return np.where(rest.any(axis=1, keepdims=True), stat, 0.0)
+
+    def _structure(self, base: str) -> np.ndarray:
+        part, sets = self.part, self.sets
+        if base == "nbr_done_count":
+            return _safe_div(sets.nbr_count, part.adjacency.sum(axis=0).max())
+        if base == "nbr_done_frac":
+            return _safe_div(sets.nbr_count, part.adjacency.sum(axis=0)[None, :])
+        if base == "dist_to_done":
+            near = np.where(np.isinf(sets.mindist), 0.0, sets.mindist)
+            return np.minimum(near / part.diam, 1.0)
+        if base == "on_frontier":
+            return (sets.nbr_count > 0).astype(np.float64)
+        if base == "edge_done_share":
+            return _safe_div(sets.nbr_weight, part.weights.sum(axis=0)[None, :])
+        if base == "corner_done_frac":
+            return _safe_div(sets.corner_count, part.corners.sum(axis=0)[None, :])
+        centroid = _safe_div(sets.pos_sum, sets.n_done[:, None].astype(np.float64))
+        gap = np.linalg.norm(part.positions[None, :, :] - centroid[:, None, :], axis=-1)
+        return np.where(self.started, np.minimum(gap / part.diam, 1.0), 0.0)
 
 
 def compile_part(taskset: TaskSet, spec: FeatureSpec) -> PartFeatures:
@@ -278,19 +508,20 @@ def compile_part(taskset: TaskSet, spec: FeatureSpec) -> PartFeatures:
         if spec.pair_names
         else np.zeros((n, n, 0))
     )
-    attrs = []
-    for name in spec.set_names:
-        base, arg = _split(name)
-        if base == "attr":
-            values = _attribute(taskset, arg or "", name)
-            attrs.append(_safe_div(values - values.min(), np.ptp(values)))
+    names = {quantity_of(f) for f in spec.set_names} - {None}
+    quantities = {q: quantity(taskset, q) for q in sorted(names)}  # type: ignore[type-var]
+    stats = [quantities[q] for q in spec.stat_quantities]
     return PartFeatures(
         spec=spec,
         pair=pair,
         active=schedulable(taskset),
         precedence=taskset.precedence.astype(np.int64),
         adjacency=taskset.adjacency.astype(np.float64),
+        weights=taskset.neighbour_weights,
+        corners=taskset.corner_neighbours.astype(np.float64),
         dist=dist,
         diam=diam,
-        attr_set=np.stack(attrs, axis=-1) if attrs else np.zeros((n, 0)),
+        positions=pos,
+        quantities=quantities,
+        stats=np.stack(stats, axis=-1) if stats else np.zeros((n, 0)),
     )

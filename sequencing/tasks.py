@@ -20,15 +20,18 @@ def _fail(part_id: str, name: str, problem: str) -> TaskSetError:
     return TaskSetError(f"TaskSet {part_id!r}: field '{name}': {problem}")
 
 
-def _float_array(part_id: str, name: str, value: object, shape: tuple[int, ...]) -> np.ndarray:
+def _float_array(
+    part_id: str, name: str, value: object, shape: tuple[int, ...], missing: bool = False
+) -> np.ndarray:
+    """A read-only float array; NaN is allowed (as 'missing') only where ``missing``."""
     try:
         arr = np.array(value, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, OverflowError) as exc:
         raise _fail(part_id, name, f"not numeric ({exc})") from exc
     if arr.shape != shape:
         raise _fail(part_id, name, f"expected shape {shape}, got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise _fail(part_id, name, "contains NaN or inf")
+    if np.isinf(arr).any() or (not missing and np.isnan(arr).any()):
+        raise _fail(part_id, name, "contains NaN or inf" if not missing else "contains inf")
     arr.setflags(write=False)
     return arr
 
@@ -52,6 +55,34 @@ def _str_tuple(part_id: str, name: str, value: object, n: int | None) -> tuple[s
     if n is not None and len(items) != n:
         raise _fail(part_id, name, f"expected {n} entries (one per task), got {len(items)}")
     return items
+
+
+def _categories(part_id: str, value: object, n: int) -> dict[str, tuple[str, ...]]:
+    """Categorical attributes: name -> one label per task, "" where a task lacks it."""
+    if not isinstance(value, dict):
+        raise _fail(part_id, "categories", "must be a dict of name -> labels")
+    out = {}
+    for key, labels in value.items():
+        if not isinstance(key, str) or not key:
+            raise _fail(part_id, "categories", f"category names must be strings, got {key!r}")
+        items = tuple(labels)
+        if len(items) != n or not all(isinstance(x, str) for x in items):
+            raise _fail(part_id, f"categories[{key!r}]", f"expected {n} strings, one per task")
+        out[key] = items
+    return out
+
+
+def _edge_weight(part_id: str, value: object, adjacency: np.ndarray) -> np.ndarray:
+    """Edge weights: symmetric, finite, > 0 exactly on the edge neighbours."""
+    n = len(adjacency)
+    weight = _float_array(part_id, "edge_weight", value, (n, n))
+    if not np.array_equal(weight, weight.T):
+        raise _fail(part_id, "edge_weight", "must be symmetric")
+    if (weight < 0).any():
+        raise _fail(part_id, "edge_weight", "must be non-negative")
+    if not np.array_equal(weight > 0, adjacency):
+        raise _fail(part_id, "edge_weight", "must be > 0 exactly where tasks are edge neighbours")
+    return weight
 
 
 def topological_order(precedence: np.ndarray) -> np.ndarray | None:
@@ -87,6 +118,9 @@ class TaskSet:
     attributes: dict[str, np.ndarray] = field(default_factory=dict)
     joint_cost: np.ndarray | None = None
     reachable: np.ndarray | None = None
+    edge_weight: np.ndarray | None = None
+    corner_adjacency: np.ndarray | None = None
+    categories: dict[str, tuple[str, ...]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if not isinstance(self.part_id, str) or not self.part_id:
@@ -128,8 +162,21 @@ class TaskSet:
         for key, value in self.attributes.items():
             if not isinstance(key, str) or not key:
                 raise _fail(pid, "attributes", f"attribute names must be strings, got {key!r}")
-            attrs[key] = _float_array(pid, f"attributes[{key!r}]", value, (n,))
+            attrs[key] = _float_array(pid, f"attributes[{key!r}]", value, (n,), missing=True)
         set_(self, "attributes", attrs)
+        set_(self, "categories", _categories(pid, self.categories, n))
+        if self.edge_weight is not None:
+            set_(self, "edge_weight", _edge_weight(pid, self.edge_weight, adjacency))
+        if self.corner_adjacency is not None:
+            corner = _bool_array(pid, "corner_adjacency", self.corner_adjacency, (n, n))
+            if not np.array_equal(corner, corner.T) or corner.diagonal().any():
+                raise _fail(pid, "corner_adjacency", "must be symmetric with a zero diagonal")
+            if (corner & adjacency).any():
+                i, j = np.argwhere(corner & adjacency)[0]
+                raise _fail(
+                    pid, "corner_adjacency", f"{ids[i]!r}-{ids[j]!r} is an edge neighbour too"
+                )
+            set_(self, "corner_adjacency", corner)
         if self.joint_cost is not None:
             cost = _float_array(pid, "joint_cost", self.joint_cost, (n, n))
             if (cost < 0).any():
@@ -141,6 +188,20 @@ class TaskSet:
     @property
     def n(self) -> int:
         return len(self.ids)
+
+    @property
+    def neighbour_weights(self) -> np.ndarray:
+        """(N, N) edge-neighbour weights: `edge_weight`, or 1 for every edge neighbour."""
+        if self.edge_weight is not None:
+            return self.edge_weight
+        return self.adjacency.astype(np.float64)
+
+    @property
+    def corner_neighbours(self) -> np.ndarray:
+        """(N, N) corner-contact neighbours (none when not given)."""
+        if self.corner_adjacency is not None:
+            return self.corner_adjacency
+        return np.zeros((self.n, self.n), dtype=bool)
 
     def index_of(self, task_ids: list[str] | tuple[str, ...]) -> np.ndarray:
         """Task indices for ids (as in a demo JSONL `sequence`); unknown ids raise."""

@@ -9,21 +9,29 @@ import pytest
 
 from sequencing.features import (
     PAIR_FEATURES,
+    QUANTITY_PAIR_FEATURES,
+    QUANTITY_SET_FEATURES,
     SET_FEATURES,
     FeatureError,
     FeatureSpec,
     compile_part,
     describe,
 )
+from sequencing.quantities import GEOMETRIC
 from sequencing.rollout import order_features
 from sequencing.synthetic import random_plate
+from sequencing.tasks import TaskSet
 
+QUANTITIES = ("diameter", "curvature", *GEOMETRIC)
 ALL = (
     *PAIR_FEATURES,
     *SET_FEATURES,
-    "attr:diameter",
-    "attr_change:diameter",
-    "attr:curvature",
+    *(
+        f"{base}:{q}"
+        for base in (*QUANTITY_PAIR_FEATURES, *QUANTITY_SET_FEATURES)
+        for q in QUANTITIES
+    ),
+    "cat_change:finish",
 )
 
 
@@ -38,8 +46,10 @@ def test_every_feature_is_in_unit_interval_and_described(rng):
     part = compile_part(ts, spec)
     assert part.pair.shape == (12, 12, len(spec.pair_names))
     pair, set_ = order_features(part, _orders(part, rng))
-    for values in (part.pair, pair, set_):
+    signed = np.array([n.startswith("vs_") for n in spec.set_names])
+    for values in (part.pair, pair, set_[..., ~signed]):
         assert values.min() >= 0.0 and values.max() <= 1.0 + 1e-12
+    assert set_[..., signed].min() >= -1.0 and set_[..., signed].max() <= 1.0
     assert all(describe(name) for name in spec.layout)
     assert spec.layout[: len(spec.pair_names)] == spec.pair_names
 
@@ -92,5 +102,73 @@ def test_unknown_feature_and_missing_data_are_named(rng):
     ts = random_plate(rng, 2, 2)
     with pytest.raises(FeatureError, match=r"needs TaskSet\.joint_cost"):
         compile_part(ts, FeatureSpec(("joint_travel",)))
-    with pytest.raises(FeatureError, match="needs attribute 'hardness'"):
-        compile_part(ts, FeatureSpec(("attr:hardness",)))
+
+    with pytest.raises(FeatureError, match="unknown feature 'rank:@middle'"):
+        FeatureSpec(("rank:@middle",))
+
+
+def test_a_missing_attribute_turns_its_features_off(rng):
+    """A part without the attribute, or a task without it, gets 0 from every feature over it."""
+    ts = random_plate(rng, 3, 3)
+    spec = FeatureSpec(("attr:hardness", "rank:hardness", "attr_change:hardness"))
+    part = compile_part(ts, spec)
+    assert not part.pair.any()
+    assert not part.set_features(part.empty(1)).any()
+    values = np.arange(ts.n, dtype=float)
+    values[0] = np.nan
+    holed = dataclasses.replace(ts, attributes={"hardness": values})
+    part = compile_part(holed, spec)
+    ranks = part.set_features(part.empty(1))[0, :, 1]
+    assert ranks[0] == 0 and ranks[-1] == 1 and not part.pair[0].any()
+
+
+def _line(values: list[float]) -> TaskSet:
+    """Tasks at x = 0, 1, 2, ... in a chain of edge neighbours, attribute v."""
+    n = len(values)
+    return TaskSet(
+        part_id="line",
+        ids=tuple(f"t{i}" for i in range(n)),
+        positions=np.array([[float(i), 0.0, 0.0] for i in range(n)]),
+        normals=np.tile([0.0, 0.0, 1.0], (n, 1)),
+        tools=("drill",) * n,
+        kinds=("drill",) * n,
+        adjacency=np.abs(np.arange(n)[:, None] - np.arange(n)[None, :]) == 1,
+        precedence=np.zeros((n, n), dtype=bool),
+        attributes={"v": np.array(values)},
+    )
+
+
+def test_done_set_features_on_a_hand_checked_line():
+    """v = 3 1 2 0 (scaled 1, 1/3, 2/3, 0); after t0 is done, t1..t3 may come next."""
+    names = (
+        "rank:v",
+        "frontier_rank:v",
+        "first:v",
+        "on_frontier",
+        "vs_done_mean:v",
+        "vs_rest_max:v",
+        "dist_to_centroid",
+    )
+    part = compile_part(_line([3.0, 1.0, 2.0, 0.0]), FeatureSpec(names))
+    start = part.set_features(part.empty(1))[0]
+    np.testing.assert_allclose(start[:, 0], [1.0, 1 / 3, 2 / 3, 0.0])  # rank among all four
+    np.testing.assert_allclose(start[:, 2], [1.0, 1 / 3, 2 / 3, 0.0])  # first step: the value
+    after = part.empty(1).extend(np.zeros(1, dtype=np.int64), np.array([0]), part)
+    got = part.set_features(after)[0]
+    np.testing.assert_allclose(got[1:, 0], [0.5, 1.0, 0.0])  # rank among t1, t2, t3
+    np.testing.assert_allclose(got[1:, 1], [1.0, 0.0, 0.0])  # only t1 touches t0
+    assert not got[:, 2].any()
+    np.testing.assert_allclose(got[1:, 3], [1.0, 0.0, 0.0])
+    np.testing.assert_allclose(got[1:, 4], [1 / 3 - 1, 2 / 3 - 1, -1.0])
+    np.testing.assert_allclose(got[1:, 5], [1 / 3 - 2 / 3, 0.0, -2 / 3])
+    np.testing.assert_allclose(got[1:, 6], [1 / 3, 2 / 3, 1.0])
+
+
+def test_rows_and_columns_of_a_grid():
+    ts = random_plate(np.random.default_rng(3), 3, 4)
+    grid = dataclasses.replace(
+        ts, positions=np.array([[c * 0.05, r * 0.04, 0.0] for r in range(3) for c in range(4)])
+    )
+    part = compile_part(grid, FeatureSpec(("row_change", "col_change")))
+    assert part.pair[0, 3, 0] == 0 and part.pair[0, 4, 0] == 1  # same row / next row
+    assert part.pair[0, 4, 1] == 0 and part.pair[0, 1, 1] == 1  # same column / next column

@@ -1,0 +1,117 @@
+"""Per-task scalar quantities that features compare: numeric attributes and built-in geometry.
+
+A quantity is one number per task, scaled to [0, 1] on its part, NaN where a task lacks it.
+Numeric attributes are min-max scaled over the tasks that carry them; a part that lacks an
+attribute altogether gives all NaN, so every feature over it is off (zero) on that part.
+Built-in geometric quantities are named with a leading ``@`` so that they never collide
+with a part's attribute names.
+
+Rows and columns (`grid_labels`) let features see whether two tasks lie in the same row of
+a hole or region grid, which rule-made orders (rows, serpentines) depend on.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sequencing.tasks import TaskSet
+
+GEOMETRIC: dict[str, str] = {
+    "@x": "part-frame x of the task, min-max scaled on the part",
+    "@y": "part-frame y of the task, min-max scaled on the part",
+    "@z": "part-frame z of the task, min-max scaled on the part",
+    "@centre": "distance from the centroid of the part's tasks, divided by the largest such "
+    "distance (0 at the centre, 1 for the farthest task)",
+    "@boundary": "distance to the nearest side of the x-y bounding box of the part's tasks, "
+    "divided by the largest such distance (0 on the boundary, 1 deepest inside)",
+    "@corner": "1 minus the distance to the nearest corner of the x-y bounding box of the "
+    "part's tasks divided by the largest such distance (1 at a corner)",
+    "@degree": "number of edge neighbours, divided by the part's largest (corners and edges "
+    "of a region mesh have few)",
+}
+GRID_TOLERANCE = 0.35  # coordinates within this share of the typical spacing share a row
+
+
+def _minmax(values: np.ndarray) -> np.ndarray:
+    """Scale to [0, 1] over the finite entries; a constant quantity becomes all zero."""
+    finite = np.isfinite(values)
+    if not finite.any():
+        return np.full(values.shape, np.nan)
+    low, high = values[finite].min(), values[finite].max()
+    span = high - low
+    scaled = (values - low) / span if span > 0 else np.zeros(values.shape)
+    return np.where(finite, scaled, np.nan)
+
+
+def _share_of_max(values: np.ndarray) -> np.ndarray:
+    top = values.max()
+    return values / top if top > 0 else np.zeros(values.shape)
+
+
+def _bbox_xy(positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    xy = positions[:, :2]
+    return xy.min(axis=0), xy.max(axis=0)
+
+
+def geometric(taskset: TaskSet, name: str) -> np.ndarray:
+    """A built-in geometric quantity (see `GEOMETRIC`) of every task, in [0, 1]."""
+    pos = taskset.positions
+    if name in ("@x", "@y", "@z"):
+        return _minmax(pos[:, "xyz".index(name[1])])
+    if name == "@centre":
+        return _share_of_max(np.linalg.norm(pos - pos.mean(axis=0), axis=1))
+    low, high = _bbox_xy(pos)
+    xy = pos[:, :2]
+    if name == "@boundary":
+        return _share_of_max(np.minimum(xy - low, high - xy).min(axis=1))
+    if name == "@corner":
+        corners = np.array([[low[0], low[1]], [low[0], high[1]], [high[0], low[1]], high])
+        near = np.linalg.norm(xy[:, None, :] - corners[None], axis=-1).min(axis=1)
+        return 1.0 - _share_of_max(near)
+    if name == "@degree":
+        return _share_of_max(taskset.adjacency.sum(axis=1).astype(np.float64))
+    raise KeyError(name)
+
+
+def quantity(taskset: TaskSet, name: str) -> np.ndarray:
+    """The named quantity of every task, in [0, 1], NaN where missing (see module doc)."""
+    if name.startswith("@"):
+        return geometric(taskset, name)
+    if name not in taskset.attributes:
+        return np.full(taskset.n, np.nan)
+    return _minmax(taskset.attributes[name])
+
+
+def is_quantity(name: str) -> bool:
+    """Whether a name can be a quantity: a built-in one, or any attribute name."""
+    return name in GEOMETRIC or (bool(name) and not name.startswith("@"))
+
+
+def typical_spacing(positions: np.ndarray) -> float:
+    """Median distance from each task to its nearest other task (0 for a single task)."""
+    if len(positions) < 2:
+        return 0.0
+    dist = np.linalg.norm(positions[:, None] - positions[None], axis=-1)
+    np.fill_diagonal(dist, np.inf)
+    return float(np.median(dist.min(axis=1)))
+
+
+def grid_labels(positions: np.ndarray, axis: int) -> np.ndarray:
+    """Row labels along one part-frame axis: tasks whose coordinate agrees within the grid
+    tolerance (a share of the typical spacing) share a label. Labels count up with the
+    coordinate."""
+    coord = positions[:, axis]
+    order = np.argsort(coord, kind="stable")
+    tol = GRID_TOLERANCE * typical_spacing(positions)
+    breaks = np.diff(coord[order]) > tol
+    labels = np.empty(len(coord), dtype=np.int64)
+    labels[order] = np.concatenate([[0], np.cumsum(breaks)])
+    return labels
+
+
+def is_grid(positions: np.ndarray, axis: int) -> bool:
+    """Whether the tasks form rows along an axis: at most half as many rows as tasks, and
+    some row holds three or more tasks."""
+    labels = grid_labels(positions, axis)
+    rows = labels.max() + 1
+    return bool(rows <= len(labels) / 2 and np.bincount(labels).max() >= 3)
