@@ -165,8 +165,8 @@ class Annotation(Strict):
 class Cell(Strict):
     name: Annotated[str, Field(min_length=1)]
     robot: RobotSpec
-    tools: Annotated[list[Tool], Field(min_length=1)]
-    part: Part
+    tools: list[Tool] = []  # none for a motion-only scene (robot and obstacles)
+    part: Part | None = None  # none for a motion-only scene
     obstacles: list[Obstacle] = []
     hidden: list[Obstacle] = []
     sensors: list[DepthSensor] = []
@@ -295,8 +295,9 @@ def _task_issues(tasks: list[Task], prefix: str, path: Path, lines) -> Iterator[
 
 
 def _cell_issues(cell: Cell, path: Path, lines, part_file: Path | None) -> Iterator[Issue]:
+    tasks = cell.part.tasks if cell.part else []
     if part_file is None:
-        yield from _task_issues(cell.part.tasks, "part.tasks", path, lines)
+        yield from _task_issues(tasks, "part.tasks", path, lines)
     tools = [t.name for t in cell.tools]
     yield from _duplicates(tools, "tools", "tool name", path, lines)
     for kind in ("obstacles", "hidden"):
@@ -306,7 +307,7 @@ def _cell_issues(cell: Cell, path: Path, lines, part_file: Path | None) -> Itera
         [a.name for a in cell.annotations], "annotations", "annotation name", path, lines
     )
     where = part_file.name if part_file else path.name
-    for i, t in enumerate(cell.part.tasks):
+    for i, t in enumerate(tasks):
         if t.tool not in tools:
             field = f"{'' if part_file else 'part.'}tasks[{i}].tool"
             yield Issue(

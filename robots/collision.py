@@ -25,6 +25,7 @@ import numpy as np
 import pinocchio as pin
 import trimesh
 
+from robots import certify
 from robots.cell import Cell, Obstacle
 from robots.geometry import Box, Cylinder, Shape, Sphere
 from robots.kinematics import BatchFK
@@ -72,7 +73,7 @@ class Contact:
 
 
 class CollisionWorld:
-    """A robot with one tool mounted, in a fixed environment.
+    """A robot with one tool mounted (or none: ``tool=None``), in a fixed environment.
 
     Pairs are indexed in one space: robot bodies 0..G-1, environment bodies G..G+E-1.
     """
@@ -80,7 +81,7 @@ class CollisionWorld:
     def __init__(
         self,
         robot: Robot,
-        tool: str,
+        tool: str | None,
         environment: list[Body],
         cell: Cell,
         voxels: list[VoxelField] | None = None,
@@ -112,10 +113,14 @@ class CollisionWorld:
         self._anchor = np.array([b.mesh.vertices[0] for b in self.robot_bodies])
         self._request = fcl.CollisionRequest()
         self._order = self._pair_order()
+        corners = [_box_corners(b) for b in self.robot_bodies]
+        joints = [b.joint for b in self.robot_bodies]
+        self.reach = certify.reach_radii(robot.model, joints, corners, robot.lower, robot.upper)
+        self.distance_pairs = self._distance_pairs()
 
     @classmethod
     def for_cell(
-        cls, robot: Robot, cell: Cell, tool: str, include_hidden: bool = False
+        cls, robot: Robot, cell: Cell, tool: str | None, include_hidden: bool = False
     ) -> CollisionWorld:
         """The planner's world (CAD: part and known obstacles) or, with hidden, the truth."""
         return cls(robot, tool, environment_bodies(cell, include_hidden), cell)
@@ -177,6 +182,22 @@ class CollisionWorld:
             if d < best.distance:
                 best = Contact(*self.pair_names(k), d)
         return self._voxel_clearance(rot[0], pos[0], best)
+
+    def distance_bounds(self, qs: np.ndarray, needs: np.ndarray) -> np.ndarray:
+        """Per configuration and distance pair (``distance_pairs``: the pairs, then every moving
+        body against each voxel field), a lower bound on the distance: the world-aligned box
+        gap where it reaches ``needs`` (B, D), else the exact distance (negative in contact).
+        """
+        rot, pos = self._body_poses(np.atleast_2d(np.asarray(qs, dtype=float)))
+        gap = self._aligned_gaps(*self._boxes(rot, pos))
+        out = np.zeros((len(rot), len(self.distance_pairs)))
+        p = len(self.pairs)
+        out[:, :p] = np.linalg.norm(np.maximum(gap, 0.0), axis=2)
+        for b, k in np.argwhere(out[:, :p] < needs[:, :p]).tolist():
+            out[b, k] = self._distance(rot[b], pos[b], k)
+        if self.voxels:
+            out[:, p:] = self._voxel_bounds(rot, pos, needs[:, p:])
+        return out
 
     def body_poses(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """World rotations (G, 3, 3) and translations (G, 3) of the robot's bodies at ``q``."""
@@ -247,6 +268,33 @@ class CollisionWorld:
                 if d < best.distance:
                     best = Contact(self.body_name(g), grid.name, max(d, 0.0))
         return best
+
+    def _voxel_bounds(self, rot: np.ndarray, pos: np.ndarray, needs: np.ndarray) -> np.ndarray:
+        """Distance lower bounds from moving bodies to voxel fields: ``need`` where no voxel
+        lies within ``need`` of the body's box, else the distance to the field's surface."""
+        moving = np.flatnonzero(self._moving)
+        c = pos[:, moving] + np.einsum("bgij,gj->bgi", rot[:, moving], self._local_center[moving])
+        h = np.einsum("bgij,gj->bgi", np.abs(rot[:, moving]), self._half[moving])
+        out = np.zeros(needs.shape)
+        for v, grid in enumerate(self.voxels):
+            cols = slice(v * len(moving), (v + 1) * len(moving))
+            need = needs[:, cols]
+            pad = (need + certify.SLACK)[..., None]
+            near = grid.any_within(c - h - pad, c + h + pad)
+            out[:, cols] = np.where(near, 0.0, need + certify.SLACK)
+            for b, m in np.argwhere(near).tolist():
+                obj = self._placed(rot[b], pos[b], int(moving[m]))
+                result = fcl.DistanceResult()
+                d = fcl.distance(obj, grid.boundary, fcl.DistanceRequest(), result)
+                out[b, v * len(moving) + m] = float(d)
+        return out
+
+    def _distance_pairs(self) -> np.ndarray:
+        """(D, 2) robot body indices of each distance pair; an obstacle or voxel field is G."""
+        g = len(self.robot_bodies)
+        pairs = np.minimum(self.pairs, g)
+        voxel = [(m, g) for _ in self.voxels for m in np.flatnonzero(self._moving).tolist()]
+        return np.concatenate([pairs, np.array(voxel, dtype=int).reshape(-1, 2)])
 
     def _boxes(self, rot: np.ndarray, pos: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Oriented boxes of all bodies, robot then environment: centres, rotations, halves."""
@@ -342,7 +390,7 @@ class CollisionWorld:
 def environment_bodies(cell: Cell, include_hidden: bool = False) -> list[Body]:
     """The part and the known obstacles; the hidden ones too for the ground-truth world."""
     part = cell.part
-    bodies = [env_body(f"part:{part.id}", part.geometry, part.pose.matrix())]
+    bodies = [env_body(f"part:{part.id}", part.geometry, part.pose.matrix())] if part else []
     obstacles: list[Obstacle] = [*cell.obstacles, *(cell.hidden if include_hidden else [])]
     bodies += [env_body(o.name, o.geometry, o.pose.matrix()) for o in obstacles]
     return bodies
@@ -403,7 +451,9 @@ def _from_coal(g: pin.GeometryObject) -> tuple[trimesh.Trimesh, fcl.CollisionGeo
     raise ValueError(f"collision geometry {g.name!r}: {type(geom).__name__} is not supported")
 
 
-def _tool_bodies(robot: Robot, cell: Cell, tool: str) -> list[Body]:
+def _tool_bodies(robot: Robot, cell: Cell, tool: str | None) -> list[Body]:
+    if tool is None:
+        return []
     flange = robot.model.frames[robot.model.getFrameId(robot.flange)]
     bodies = []
     for k, shape in enumerate(cell.tool(tool).shapes):
@@ -458,6 +508,13 @@ def obb_overlap(ca, ra, ha, cb, rb, hb, eps: float = 1e-6) -> np.ndarray:
             reach += hb[:, j1] * ar[:, i, j2] + hb[:, j2] * ar[:, i, j1]
             sep |= np.abs(t[:, i2] * r[:, i1, j] - t[:, i1] * r[:, i2, j]) > reach
     return ~sep
+
+
+def _box_corners(body: Body) -> np.ndarray:
+    """The 8 corners of a robot body's local box, in its joint's frame."""
+    signs = np.array(list(itertools.product((-1.0, 1.0), repeat=3)))
+    local = body.center + signs * body.half
+    return local @ body.placement[:3, :3].T + body.placement[:3, 3]
 
 
 def _tf(m: np.ndarray) -> fcl.Transform:

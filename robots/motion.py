@@ -1,11 +1,17 @@
 """Joint-space motion planning between two configurations with OMPL, checked by python-fcl.
 
-OMPL calls back into Python for every state and motion it checks, so motions are checked as
-one batch each: the straight joint-space segment is cut so that no joint moves more than
-``resolution`` between checked states, and the whole set goes through
-``CollisionWorld.valid_mask`` at once. The same check decides the direct connection tried
-before any planner runs (most transit motions in an open cell need none).
+Every motion the planner or the simplifier accepts, and the direct segment tried before any
+planner runs, passes two checks: states ``resolution`` apart go through
+``CollisionWorld.valid_mask`` as one batch (OMPL calls back into Python per motion, so one
+batch per motion, not one callback per state; most colliding motions are refused here), and
+then ``robots.certify`` proves the segment free between those states from clearances and a
+bound on how far the robot moves. The returned path is certified once more, segment by
+segment, so it is collision-free at any resolution.
 
+OMPL's random numbers come from one process-wide seed generator that hands each new
+sampler a seed; re-seeding it before each search makes the same request with the same seed
+give the same path in a long-running process. Searches in one process therefore take turns
+(a lock); the service runs each request in a worker process anyway.
 OMPL objects live only inside ``plan_motion``: nanobind reports objects that outlive the
 interpreter as leaks.
 """
@@ -13,6 +19,8 @@ interpreter as leaks.
 from __future__ import annotations
 
 import itertools
+import math
+import threading
 import time
 from dataclasses import dataclass, field
 from enum import StrEnum
@@ -22,12 +30,14 @@ from ompl import base as ob
 from ompl import geometric as og
 from ompl import util as ou
 
+from robots.certify import certify
 from robots.collision import CollisionWorld, Contact
 
 # The planners tests/test_motion.py exercises. The asymptotically optimal ones (PRMstar,
 # BITstar, InformedRRTstar) and PRM use the whole time limit, improving the path.
 PLANNERS = {
     "RRTConnect": og.RRTConnect,
+    "RRT": og.RRT,
     "PRM": og.PRM,
     "PRMstar": og.PRMstar,
     "BITstar": og.BITstar,
@@ -35,6 +45,14 @@ PLANNERS = {
 }
 
 ou.setLogLevel(ou.LOG_WARN)
+_SEEDING = threading.Lock()  # the seed generator is process-wide: one planner set up at a time
+
+MAX_TIME_LIMIT = 3600.0  # s: a longer limit is a typo (1e9 s), not a plan anyone waits for
+MAX_SEED = 2**32 - 1  # OMPL seeds are 32-bit
+# Chosen on tests/bench/bench_clutter.py (docs/benchmarks.md): OMPL's default RRTConnect range
+# (a fifth of the space's extent, 2–3 rad for the arms here) misses narrow passages in
+# clutter that 1 rad steps find.
+DEFAULT_RANGE = 1.0
 
 
 class MotionStatus(StrEnum):
@@ -48,30 +66,56 @@ class MotionStatus(StrEnum):
 
 @dataclass(frozen=True)
 class MotionOptions:
+    """How to plan one motion. Planner parameters a planner lacks are ignored by it."""
+
     planner: str = "RRTConnect"
-    time_limit: float = 1.0  # seconds for the planner (simplification comes after)
+    time_limit: float = 1.0  # s for the search; simplification has its own budget
     seed: int = 1
-    resolution: float = 0.02  # rad: the largest joint step between two checked states
+    resolution: float = 0.02  # rad: the largest joint step between two discretely checked states
     try_direct: bool = True
     simplify: bool = True
+    range: float | None = DEFAULT_RANGE  # rad: longest tree step (RRT*); None: OMPL's default
+    goal_bias: float = 0.05  # share of samples drawn at the goal (RRT, InformedRRTstar)
+    intermediate_states: bool = False  # keep the states inside each tree step (RRT family)
+    simplify_time: float = 0.5  # s: budget for simplification, checked between its passes
 
     def __post_init__(self) -> None:
+        problems = []
         if self.planner not in PLANNERS:
-            raise ValueError(f"planner: unknown {self.planner!r}; known: {', '.join(PLANNERS)}")
-        if self.time_limit <= 0 or self.resolution <= 0:
-            raise ValueError("time_limit and resolution must be positive")
-        if self.seed < 1:
-            raise ValueError("seed must be a positive integer (OMPL rejects 0)")
+            problems.append(f"planner: unknown {self.planner!r}; known: {', '.join(PLANNERS)}")
+        for name, top in (("time_limit", MAX_TIME_LIMIT), ("simplify_time", MAX_TIME_LIMIT)):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and 0 < value <= top):
+                problems.append(f"{name}: must be in (0, {top:g}] seconds, got {value!r}")
+        if not (math.isfinite(self.resolution) and 0 < self.resolution <= 0.5):
+            problems.append(f"resolution: must be in (0, 0.5] rad, got {self.resolution!r}")
+        if self.range is not None and not (math.isfinite(self.range) and self.range > 0):
+            problems.append(f"range: must be a positive number of radians, got {self.range!r}")
+        if not (math.isfinite(self.goal_bias) and 0 <= self.goal_bias <= 1):
+            problems.append(f"goal_bias: must be in [0, 1], got {self.goal_bias!r}")
+        if not 1 <= self.seed <= MAX_SEED:
+            problems.append(f"seed: must be in [1, {MAX_SEED}] (OMPL rejects 0), got {self.seed}")
+        if problems:
+            raise ValueError("; ".join(problems))
 
 
 @dataclass(frozen=True)
 class MotionResult:
+    """A planned motion or why there is none.
+
+    ``planning_time`` is the search: OMPL's solve, or for ``planner == "direct"`` the checks
+    of the straight segment; ``simplify_time`` the simplification; ``total_time`` all of
+    ``plan_motion`` (end checks, search, simplification, the final certificate).
+    """
+
     status: MotionStatus
     path: np.ndarray | None  # (K, nq) waypoints from start to goal
     planner: str  # "direct" when the straight segment was free
     planning_time: float = 0.0
     simplify_time: float = 0.0
     contacts: tuple[Contact, ...] = field(default=())
+    detail: str = ""  # for an end out of bounds: which joint and its limits
+    total_time: float = 0.0
 
     @property
     def ok(self) -> bool:
@@ -79,7 +123,9 @@ class MotionResult:
 
     def describe(self) -> str:
         what = self.status.value.replace("_", " ")
-        return f"{what}: {', '.join(map(str, self.contacts))}" if self.contacts else what
+        if self.contacts:
+            return f"{what}: {', '.join(map(str, self.contacts))}"
+        return f"{what}: {self.detail}" if self.detail else what
 
 
 def densify(path: np.ndarray, resolution: float) -> np.ndarray:
@@ -93,35 +139,103 @@ def densify(path: np.ndarray, resolution: float) -> np.ndarray:
 
 
 def path_is_free(world: CollisionWorld, path: np.ndarray, resolution: float) -> bool:
+    """Free at states ``resolution`` apart (not between them: see ``path_is_certified``)."""
     return bool(np.all(world.valid_mask(densify(path, resolution))))
+
+
+def path_is_certified(world: CollisionWorld, path: np.ndarray, resolution: float) -> bool:
+    """Free everywhere along the polyline: the discrete check, then each segment certified."""
+    return path_is_free(world, path, resolution) and all(
+        certify(world, a, b) for a, b in itertools.pairwise(np.atleast_2d(path))
+    )
 
 
 def plan_motion(
     world: CollisionWorld, start: np.ndarray, goal: np.ndarray, options: MotionOptions
 ) -> MotionResult:
-    """A collision-free joint path from ``start`` to ``goal``, or why there is none."""
-    robot = world.robot
-    for q, which in ((start, "START"), (goal, "GOAL")):
-        if not robot.within_limits(q):
-            return MotionResult(MotionStatus[f"{which}_OUT_OF_BOUNDS"], None, options.planner)
-        if not world.is_valid(q):
-            contacts = tuple(world.collisions(q))
-            return MotionResult(
-                MotionStatus[f"{which}_IN_COLLISION"], None, options.planner, contacts=contacts
-            )
+    """A certified collision-free joint path from ``start`` to ``goal``, or why there is none.
+
+    Raises ValueError naming ``start`` or ``goal`` when one is not ``nq`` finite numbers.
+    """
     began = time.perf_counter()
-    if options.try_direct and path_is_free(world, np.array([start, goal]), options.resolution):
-        return MotionResult(
-            MotionStatus.SUCCESS, np.array([start, goal]), "direct", time.perf_counter() - began
+    robot = world.robot
+    ends = {"start": _joints(start, robot.nq, "start"), "goal": _joints(goal, robot.nq, "goal")}
+    for which, q in ends.items():
+        outside = _outside(robot, q, which)
+        if outside:
+            status = MotionStatus[f"{which.upper()}_OUT_OF_BOUNDS"]
+            return MotionResult(status, None, options.planner, detail=outside)
+        if not world.is_valid(q):
+            return MotionResult(
+                MotionStatus[f"{which.upper()}_IN_COLLISION"],
+                None,
+                options.planner,
+                contacts=tuple(world.collisions(q)),
+            )
+    start, goal = ends["start"], ends["goal"]
+    if options.try_direct:
+        direct = np.array([start, goal])
+        if path_is_certified(world, direct, options.resolution):
+            spent = time.perf_counter() - began
+            return MotionResult(MotionStatus.SUCCESS, direct, "direct", spent, total_time=spent)
+    result = _plan_with_ompl(world, start, goal, options)
+    if result.ok and not path_is_certified(world, result.path, options.resolution):
+        # Every motion in it passed the validator; this guards against OMPL changing a path
+        # behind it (a bug to report, never a path to return).
+        result = MotionResult(
+            MotionStatus.NO_SOLUTION, None, options.planner, detail="path failed certification"
         )
-    return _plan_with_ompl(world, start, goal, options)
+    return _with_total(result, time.perf_counter() - began)
+
+
+def _joints(q, nq: int, name: str) -> np.ndarray:
+    q = np.asarray(q, dtype=float)
+    if q.shape != (nq,):
+        raise ValueError(f"{name}: expected {nq} joint positions, got shape {q.shape}")
+    bad = np.flatnonzero(~np.isfinite(q))
+    if len(bad):
+        raise ValueError(f"{name}[{int(bad[0])}]: must be a finite number, got {q[bad[0]]}")
+    return q
+
+
+def _outside(robot, q: np.ndarray, name: str, tol: float = 1e-9) -> str:
+    """Which joint of ``q`` is outside its limits, as a person reads it; '' if none."""
+    out = np.flatnonzero((q < robot.lower - tol) | (q > robot.upper + tol))
+    if not len(out):
+        return ""
+    i = int(out[0])
+    return (
+        f"{name}[{i}] ({robot.joint_names[i]}) = {q[i]:.6g} outside "
+        f"[{robot.lower[i]:.6g}, {robot.upper[i]:.6g}]"
+    )
+
+
+def _with_total(result: MotionResult, total: float) -> MotionResult:
+    return MotionResult(
+        result.status,
+        result.path,
+        result.planner,
+        result.planning_time,
+        result.simplify_time,
+        result.contacts,
+        result.detail,
+        total,
+    )
 
 
 def _plan_with_ompl(
     world: CollisionWorld, start: np.ndarray, goal: np.ndarray, options: MotionOptions
 ) -> MotionResult:
+    """OMPL under the seeding lock: its samplers are made, and seeded, as the search begins."""
+    with _SEEDING:
+        _reseed(options.seed)
+        return _search(world, start, goal, options)
+
+
+def _search(
+    world: CollisionWorld, start: np.ndarray, goal: np.ndarray, options: MotionOptions
+) -> MotionResult:
     robot, n = world.robot, world.robot.nq
-    _seed_once(options.seed)
     space = ob.RealVectorStateSpace(n)
     bounds = ob.RealVectorBounds(n)
     low, high = _planning_box(robot.lower, robot.upper, start, goal)
@@ -132,12 +246,12 @@ def _plan_with_ompl(
     setup = og.SimpleSetup(space)
     setup.setStateValidityChecker(lambda s: world.is_valid(_array(s, n)))
     info = setup.getSpaceInformation()
-    info.setMotionValidator(_BatchedMotionValidator(info, world, options.resolution, n))
+    info.setMotionValidator(_CertifyingMotionValidator(info, world, options.resolution, n))
     a, b = space.allocState(), space.allocState()
     for i in range(n):
         a[i], b[i] = float(start[i]), float(goal[i])
     setup.setStartAndGoalStates(a, b)
-    setup.setPlanner(PLANNERS[options.planner](info))
+    setup.setPlanner(_planner(info, options))
     began = time.perf_counter()
     setup.solve(options.time_limit)
     planning_time = time.perf_counter() - began
@@ -147,35 +261,61 @@ def _plan_with_ompl(
     simplify_time = 0.0
     if options.simplify:
         began = time.perf_counter()
-        _simplify(setup.getPathSimplifier(), solution)
+        _simplify(setup.getPathSimplifier(), solution, options.simplify_time)
         simplify_time = time.perf_counter() - began
     path = np.array([_array(solution.getState(k), n) for k in range(solution.getStateCount())])
     path[0], path[-1] = start, goal
     return MotionResult(MotionStatus.SUCCESS, path, options.planner, planning_time, simplify_time)
 
 
-class _BatchedMotionValidator(ob.MotionValidator):
-    """Checks a motion's interpolated states in one batch instead of one callback each."""
+def _planner(info: ob.SpaceInformation, options: MotionOptions) -> ob.Planner:
+    planner = PLANNERS[options.planner](info)
+    if options.range is not None and hasattr(planner, "setRange"):
+        planner.setRange(options.range)
+    if hasattr(planner, "setGoalBias"):
+        planner.setGoalBias(options.goal_bias)
+    if hasattr(planner, "setIntermediateStates"):
+        planner.setIntermediateStates(options.intermediate_states)
+    return planner
+
+
+def _reseed(seed: int) -> None:
+    """Re-seed OMPL's seed generator: every sampler made after this draws from ``seed``.
+
+    OMPL logs an error when the generator has been used before (samplers that already exist
+    keep their streams, which is what it warns about); none exist here, so it is silenced.
+    """
+    ou.setLogLevel(ou.LOG_NONE)
+    try:
+        ou.RNG.setSeed(seed)
+    finally:
+        ou.setLogLevel(ou.LOG_WARN)
+
+
+class _CertifyingMotionValidator(ob.MotionValidator):
+    """A motion is valid when its states ``resolution`` apart are free (one batch) and the
+    segment between them is certified free."""
 
     def __init__(self, info: ob.SpaceInformation, world: CollisionWorld, resolution: float, n: int):
         super().__init__(info)
         self.world, self.resolution, self.n = world, resolution, n
 
     def checkMotion(self, s1, s2, *_) -> bool:
-        return path_is_free(
-            self.world, np.array([_array(s1, self.n), _array(s2, self.n)]), self.resolution
-        )
+        ends = np.array([_array(s1, self.n), _array(s2, self.n)])
+        return path_is_certified(self.world, ends, self.resolution)
 
 
-def _simplify(simplifier: og.PathSimplifier, path: og.PathGeometric) -> None:
-    """Vertex reduction, rope shortcutting, then reduction again.
+def _simplify(simplifier: og.PathSimplifier, path: og.PathGeometric, budget: float) -> None:
+    """Vertex reduction, rope shortcutting, then reduction again, while the budget lasts.
 
     OMPL's full ``simplify`` adds B-spline smoothing and costs several times more; the time
     parameterization smooths the path anyway.
     """
-    simplifier.reduceVertices(path)
-    simplifier.ropeShortcutPath(path)
-    simplifier.reduceVertices(path)
+    deadline = time.perf_counter() + budget
+    for step in (simplifier.reduceVertices, simplifier.ropeShortcutPath, simplifier.reduceVertices):
+        if time.perf_counter() >= deadline:
+            return
+        step(path)
 
 
 def _planning_box(lower, upper, start, goal) -> tuple[np.ndarray, np.ndarray]:
@@ -191,13 +331,3 @@ def _planning_box(lower, upper, start, goal) -> tuple[np.ndarray, np.ndarray]:
 
 def _array(state, n: int) -> np.ndarray:
     return np.fromiter((state[i] for i in range(n)), dtype=float, count=n)
-
-
-_seeded: list[int] = []
-
-
-def _seed_once(seed: int) -> None:
-    """OMPL's seed can be set once per process, before its first random number."""
-    if not _seeded:
-        ou.RNG.setSeed(seed)
-        _seeded.append(seed)

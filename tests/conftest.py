@@ -68,7 +68,7 @@ def build_coal_oracle(robot, cell, tool: str, include_hidden: bool) -> pin.Geome
     n_robot = gm.ngeoms
     fid = robot.model.getFrameId(robot.flange)
     flange = robot.model.frames[fid]
-    for k, s in enumerate(cell.tool(tool).shapes):
+    for k, s in enumerate(cell.tool(tool).shapes if tool else []):
         gm.addGeometryObject(
             pin.GeometryObject(
                 name=f"{tool}[{k}]",
@@ -79,10 +79,8 @@ def build_coal_oracle(robot, cell, tool: str, include_hidden: bool) -> pin.Geome
             )
         )
     part = cell.part
-    env = [
-        Obstacle(name=f"part:{part.id}", geometry=part.geometry, pose=part.pose),
-        *cell.obstacles,
-    ]
+    env = [Obstacle(name=f"part:{part.id}", geometry=part.geometry, pose=part.pose)] if part else []
+    env += cell.obstacles
     env += cell.hidden if include_hidden else []
     for o in env:
         gm.addGeometryObject(
@@ -96,7 +94,7 @@ def build_coal_oracle(robot, cell, tool: str, include_hidden: bool) -> pin.Geome
         )
     gm.addAllCollisionPairs()
     pin.removeCollisionPairs(robot.model, gm, str(robot.srdf_path))
-    robot_side = n_robot + len(cell.tool(tool).shapes)
+    robot_side = n_robot + (len(cell.tool(tool).shapes) if tool else 0)
     parents = robot.model.parents
     kept = []
     for cp in gm.collisionPairs:
