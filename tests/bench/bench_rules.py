@@ -1,0 +1,277 @@
+"""Rule-demonstrator benchmark: can the learner pick out orders written as process rules (not as
+its own reward) from one demo per part, and apply them to held-out parts?
+
+Protocol (fixed): per family and rule, 6 training parts × 1 demo by the rule with swap noise
+p (0 or 0.1, sequencing.rules), and held-out parts of the same family (4 of the shipped ten,
+8 generated). Each method trains on the demos and orders the held-out parts; its order is
+compared with the rule's noiseless order there. Metrics are means over held-out parts, pooled
+over families. Seeds are fixed, so a run is reproducible.
+
+Run: .venv/bin/python tests/bench/bench_rules.py [--quick] [--rules A,B] [--families A,B]
+     [--no-write]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from report import stamp, write_section
+
+import sequencing
+from robots.cell import load_part
+from sequencing import partgen, rules
+from sequencing.metrics import exact_match, kendall_tau, position_accuracy
+from sequencing.tasks import TaskSet
+from service.tasksets import part_taskset
+
+PARTS = Path(__file__).resolve().parents[2] / "robots" / "cells" / "parts"
+TRAIN_PARTS = 6
+NOISE = (0.0, 0.1)
+TARGETS = (
+    "Targets (issue 11): position accuracy ≥ 0.8 averaged over rules and ≥ 0.6 for each rule, "
+    "τ ≥ 0.8, first task ≥ 90 %, training ≤ 60 s for 10 parts × 1 demo of up to 60 tasks."
+)
+
+
+# --- methods: the one place to change what is compared ---------------------------------------
+
+
+@dataclass(frozen=True)
+class Method:
+    """train(parts, demos) -> model (None: nothing to learn); order(model, part) -> order."""
+
+    train: Callable[[list[TaskSet], dict[str, list[np.ndarray]]], object] | None
+    order: Callable[[object, TaskSet], np.ndarray]
+    config: object = None  # methods with equal configs (by repr) share one training run
+
+
+def _maxent(config: sequencing.TrainConfig) -> Method:
+    return Method(
+        train=lambda parts, demos: sequencing.train(parts, demos, config),
+        order=lambda model, ts: sequencing.beam_search(model, ts).orders[0].order,
+        config=config,
+    )
+
+
+METHODS: dict[str, Method] = {
+    "cellseq defaults": _maxent(sequencing.TrainConfig()),
+    "previous defaults": _maxent(sequencing.TrainConfig(features=sequencing.BASE_FEATURES)),
+    "nearest neighbour": Method(None, lambda _, ts: sequencing.nearest_neighbour_order(ts)),
+    "conditional logit": Method(
+        sequencing.train_conditional_logit, sequencing.conditional_logit_order
+    ),
+}
+TRAINED = [name for name, m in METHODS.items() if m.train is not None]
+
+# --- families and rules ----------------------------------------------------------------------
+
+
+def _shipped(family: str) -> tuple[list[TaskSet], list[TaskSet]]:
+    parts = [part_taskset(load_part(p)) for p in sorted((PARTS / family).glob("*.yaml"))]
+    return parts[:TRAIN_PARTS], parts[TRAIN_PARTS:]
+
+
+def _generated(make: Callable[..., TaskSet], name: str, seed: int):
+    def build() -> tuple[list[TaskSet], list[TaskSet]]:
+        parts = [
+            make(np.random.default_rng(seed + k), part_id=f"{name}-{k}")
+            for k in range(TRAIN_PARTS + 8)
+        ]
+        return parts[:TRAIN_PARTS], parts[TRAIN_PARTS:]
+
+    return build
+
+
+FAMILIES: dict[str, Callable[[], tuple[list[TaskSet], list[TaskSet]]]] = {
+    "plates": lambda: _shipped("plates"),
+    "molds": lambda: _shipped("molds"),
+    "gen-molds": _generated(partgen.layup_mold, "gen-mold", 1000),
+    "gen-panels": _generated(partgen.fastener_panel, "gen-panel", 2000),
+}
+# The attribute the greedy rule follows on each family.
+GREEDY_ATTRIBUTE = {
+    "plates": "diameter",
+    "molds": "curvature",
+    "gen-molds": "curvature",
+    "gen-panels": "diameter",
+}
+RULES: dict[str, Callable[[str], rules.Rule]] = {
+    "greedy (highest attribute on the frontier)": lambda f: rules.greedy_attribute(
+        GREEDY_ATTRIBUTE[f]
+    ),
+    "centre-out": lambda f: rules.centre_out(),
+    "outside-in": lambda f: rules.centre_out(outward=False),
+    "serpentine rows along x": lambda f: rules.serpentine("x"),
+    "tool-grouped then nearest": lambda f: rules.tool_then_nearest(),
+    "corners/edges last": lambda f: rules.corners_last(),
+    "tack four extremes then fill": lambda f: rules.tack_then_fill(),
+}
+QUICK_RULES = ("greedy (highest attribute on the frontier)", "centre-out", "corners/edges last")
+QUICK_FAMILIES = ("molds", "gen-panels")
+
+# --- measuring -------------------------------------------------------------------------------
+
+
+def _scores(predicted: np.ndarray, reference: np.ndarray) -> np.ndarray:
+    """pos accuracy, τ, exact, first task."""
+    return np.array(
+        [
+            position_accuracy(predicted, reference),
+            kendall_tau(predicted, reference),
+            float(exact_match(predicted, reference)),
+            float(predicted[0] == reference[0]),
+        ]
+    )
+
+
+def run_cell(family: str, rule_key: str, noise: float) -> dict[str, tuple[np.ndarray, float]]:
+    """Per method: (held-out parts × 4 scores, training seconds) for one family, rule, noise."""
+    fi, ri = list(FAMILIES).index(family), list(RULES).index(rule_key)
+    rule = RULES[rule_key](family)
+    train_parts, held_out = FAMILIES[family]()
+    demos = {
+        ts.part_id: [rules.demonstrate(ts, rule, np.random.default_rng([fi, ri, k]), noise)]
+        for k, ts in enumerate(train_parts)
+    }
+    references = [rules.rule_order(ts, rule) for ts in held_out]
+    out: dict[str, tuple[np.ndarray, float]] = {}
+    shared: dict[str, tuple[object, float]] = {}  # one training run per distinct config
+    for name, method in METHODS.items():
+        model, seconds = None, 0.0
+        if method.train is not None:
+            key = repr(method.config) if method.config is not None else name
+            if key not in shared:
+                start = time.perf_counter()
+                trained = method.train(train_parts, demos)
+                shared[key] = (trained, time.perf_counter() - start)
+            model, seconds = shared[key]
+        scores = np.stack(
+            [
+                _scores(method.order(model, ts), ref)
+                for ts, ref in zip(held_out, references, strict=True)
+            ]
+        )
+        out[name] = (scores, seconds)
+    return out
+
+
+def training_at_target_size() -> dict[str, float]:
+    """Seconds to train each method on 10 generated molds of 48–60 regions × 1 demo."""
+    parts = [
+        partgen.layup_mold(np.random.default_rng(3000 + k), f"big-{k}", n_range=(48, 60))
+        for k in range(10)
+    ]
+    rule = rules.greedy_attribute("curvature")
+    demos = {ts.part_id: [rules.rule_order(ts, rule)] for ts in parts}
+    seconds = {}
+    for name in TRAINED:
+        start = time.perf_counter()
+        METHODS[name].train(parts, demos)
+        seconds[name] = time.perf_counter() - start
+    return seconds
+
+
+# --- the report ------------------------------------------------------------------------------
+
+
+def _cell(scores: np.ndarray) -> str:
+    pos, tau, exact, first = scores.mean(axis=0)
+    return f"{pos:.2f} · {tau:.2f} · {100 * exact:.0f} · {100 * first:.0f}"
+
+
+def render(results: dict, families: list[str], rule_keys: list[str], timing: dict | None) -> str:
+    names = list(METHODS)
+    head = "| rule | noise | " + " | ".join(names) + " |\n" + "| --- " * (2 + len(names)) + "|"
+    lines = [
+        "Each cell: position accuracy · Kendall τ · exact order % · first task % on the held-out "
+        "parts, against the rule's **noiseless** order; training demos carry the stated swap "
+        f"noise. Families: {', '.join(families)}; {TRAIN_PARTS} training parts × 1 demo each.",
+        "",
+        head,
+    ]
+    for noise in NOISE:
+        pooled = {name: [] for name in names}
+        for rule_key in rule_keys:
+            per_method = {
+                name: np.concatenate([results[f, rule_key, noise][name][0] for f in families])
+                for name in names
+            }
+            for name in names:
+                pooled[name].append(per_method[name].mean(axis=0, keepdims=True))
+            row = " | ".join(_cell(per_method[n]) for n in names)
+            lines.append(f"| {rule_key} | {noise:g} | {row} |")
+        mean = " | ".join(_cell(np.concatenate(pooled[n])) for n in names)
+        lines.append(f"| **mean over rules** | {noise:g} | {mean} |")
+    lines += ["", TARGETS, ""]
+    lines += [
+        "Position accuracy per family (noise 0 / 0.1):",
+        "",
+        "| rule | family | " + " | ".join(names) + " |",
+        "| --- " * (2 + len(names)) + "|",
+    ]
+    for rule_key in rule_keys:
+        for f in families:
+            cells = [
+                " / ".join(
+                    f"{results[f, rule_key, noise][n][0][:, 0].mean():.2f}" for noise in NOISE
+                )
+                for n in names
+            ]
+            lines.append(f"| {rule_key} | {f} | " + " | ".join(cells) + " |")
+    lines += ["", "Training seconds per run (6 parts × 1 demo; mean / max over runs):", ""]
+    for name in TRAINED:
+        secs = [r[name][1] for r in results.values()]
+        lines.append(f"- {name}: {np.mean(secs):.1f} / {np.max(secs):.1f} s")
+    if timing:
+        lines += ["", "At the target size (10 generated molds of 48–60 regions × 1 demo):", ""]
+        lines += [f"- {name}: {s:.1f} s" for name, s in timing.items()]
+    return "\n".join(lines)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="3 rules on 2 families")
+    parser.add_argument("--rules", help="comma-separated rule names (default: all)")
+    parser.add_argument("--families", help=f"comma-separated, from {', '.join(FAMILIES)}")
+    parser.add_argument("--no-write", action="store_true", help="print, leave docs alone")
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    rule_keys = args.rules.split(",") if args.rules else list(QUICK_RULES if args.quick else RULES)
+    families = (
+        args.families.split(",")
+        if args.families
+        else list(QUICK_FAMILIES if args.quick else FAMILIES)
+    )
+    unknown = [r for r in rule_keys if r not in RULES] + [f for f in families if f not in FAMILIES]
+    if unknown:
+        sys.exit(f"unknown rule or family {unknown}; rules: {list(RULES)}")
+    start = time.perf_counter()
+    results = {}
+    for f in families:
+        for rule_key in rule_keys:
+            for noise in NOISE:
+                results[f, rule_key, noise] = run_cell(f, rule_key, noise)
+                print(f"{f} / {rule_key} / {noise:g}: done at {time.perf_counter() - start:.0f} s",
+                      flush=True)  # fmt: skip
+    timing = None if args.quick else training_at_target_size()
+    table = render(results, families, rule_keys, timing)
+    command = " ".join([".venv/bin/python tests/bench/bench_rules.py", *sys.argv[1:]])
+    total = time.perf_counter() - start
+    section = (
+        f"## Rule demonstrators\n\n{stamp(command)} Torch threads: 1; the run took {total / 60:.1f} "
+        f"min.\n\n{table}"
+    )
+    print(section)
+    if not args.no_write:
+        write_section("rules", section)
+
+
+if __name__ == "__main__":
+    main()
