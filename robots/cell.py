@@ -13,17 +13,36 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-import yaml
 from pydantic import Field, ValidationError, field_validator, model_validator
 
-from robots.geometry import SHAPE_TYPES, Pose, Positive, Shape, Strict, Vec2, Vec3
+from robots.geometry import (
+    SHAPE_TYPES,
+    Number,
+    Point,
+    Pose,
+    Positive,
+    Shape,
+    Strict,
+    Vec2,
+    Vec3,
+)
 from robots.issues import FileError, Issue, dotted, nearest_line, validation_issues
-
-# libyaml's loader where PyYAML was built with it (the wheels are): ten times the pure one.
-LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+from robots.safeyaml import load_yaml
 
 # Fixed-base arms of example-robot-data whose collision meshes trimesh reads (STL).
 SUPPORTED_ROBOTS = ("panda", "ur3", "ur5", "ur10", "xarm7")
+
+# Physical bounds on cell-file numbers (docs/formats.md): beyond them a value is a typo, and
+# it would cost minutes of work or overflow downstream rather than plan anything.
+MAX_JOINT = 100.0  # rad or m: joint values; the robot's own limits are checked when loaded
+MAX_ACCELERATION = 1e4  # rad/s²
+MAX_SENSOR_RANGE = 20.0  # m: farther than any depth camera reads
+MAX_PIXELS = 1 << 20  # per depth image
+MIN_VOXEL, MAX_VOXEL = 0.005, 0.5  # m
+MAX_VOXELS = 8_000_000  # in the unknown-space grid (about 80 MB of counters)
+Joint = Annotated[Number, Field(ge=-MAX_JOINT, le=MAX_JOINT)]
+Scaling = Annotated[Number, Field(gt=0, le=1)]
+Pixels = Annotated[int, Field(strict=True, gt=0, le=4096)]
 
 
 class CellError(FileError):
@@ -34,17 +53,17 @@ class Task(Strict):
     id: Annotated[str, Field(min_length=1)]
     kind: Annotated[str, Field(min_length=1)]
     tool: Annotated[str, Field(min_length=1)]
-    position: Vec3
+    position: Point
     normal: Vec3
     x_axis: Vec3 | None = None
     neighbors: list[str] = []
     after: list[str] = []
-    attributes: dict[str, Annotated[float, Field(allow_inf_nan=False)]] = {}
+    attributes: dict[str, Annotated[Number, Field(ge=-1e6, le=1e6)]] = {}
 
     @field_validator("normal")
     @classmethod
     def _nonzero(cls, v: tuple[float, float, float]) -> tuple[float, float, float]:
-        n = math.sqrt(sum(c * c for c in v))
+        n = math.hypot(*v)
         if n < 1e-9:
             raise ValueError("zero-length normal")
         return (v[0] / n, v[1] / n, v[2] / n)
@@ -52,7 +71,7 @@ class Task(Strict):
     @model_validator(mode="after")
     def _x_axis_not_along_normal(self) -> Task:
         if self.x_axis is not None:
-            nx = math.sqrt(sum(c * c for c in self.x_axis))
+            nx = math.hypot(*self.x_axis)
             dot = sum(a * b for a, b in zip(self.x_axis, self.normal, strict=True))
             if nx < 1e-9 or abs(dot) > 0.999 * nx:
                 raise ValueError("x_axis must be non-zero and not parallel to the normal")
@@ -91,11 +110,11 @@ class RobotSpec(Strict):
     package_dirs: list[str] = []
     base: Pose = Pose()
     flange: str | None = None
-    home: list[float] | None = None
-    locked_joints: dict[str, float] | None = None
-    velocity_scaling: Annotated[float, Field(gt=0, le=1)] = 1.0
-    acceleration_scaling: Annotated[float, Field(gt=0, le=1)] = 1.0
-    acceleration_limits: list[Positive] | None = None
+    home: list[Joint] | None = None
+    locked_joints: dict[str, Joint] | None = None
+    velocity_scaling: Scaling = 1.0
+    acceleration_scaling: Scaling = 1.0
+    acceleration_limits: list[Annotated[Positive, Field(le=MAX_ACCELERATION)]] | None = None
 
     @field_validator("model")
     @classmethod
@@ -118,22 +137,26 @@ class DepthSensor(Strict):
     type: Literal["depth"] = "depth"
     pose: Pose
     fov_deg: Vec2
-    resolution: tuple[Annotated[int, Field(gt=0, le=4096)], Annotated[int, Field(gt=0, le=4096)]]
+    resolution: tuple[Pixels, Pixels]
     range: Vec2
-    noise_std: Annotated[float, Field(ge=0)] = 0.0
+    noise_std: Annotated[Number, Field(ge=0, le=1)] = 0.0
 
     @model_validator(mode="after")
     def _sane(self) -> DepthSensor:
         if not all(0 < f < 180 for f in self.fov_deg):
             raise ValueError("fov_deg must lie strictly between 0 and 180")
-        if not 0 <= self.range[0] < self.range[1]:
-            raise ValueError("range must be [near, far] with 0 <= near < far")
+        if not 0 <= self.range[0] < self.range[1] <= MAX_SENSOR_RANGE:
+            raise ValueError(
+                f"range must be [near, far] with 0 <= near < far <= {MAX_SENSOR_RANGE} m"
+            )
+        if self.resolution[0] * self.resolution[1] > MAX_PIXELS:
+            raise ValueError(f"resolution must have at most {MAX_PIXELS} pixels")
         return self
 
 
 class Bounds(Strict):
-    min: Vec3
-    max: Vec3
+    min: Point
+    max: Point
 
     @model_validator(mode="after")
     def _ordered(self) -> Bounds:
@@ -146,9 +169,21 @@ class UnknownSpace(Strict):
     """How the planner treats space no sensor has seen (used by the observation model)."""
 
     policy: Literal["conservative", "optimistic"] = "conservative"
-    voxel_size: Positive = 0.02
-    margin: Annotated[float, Field(ge=0)] = 0.0
+    voxel_size: Annotated[Number, Field(ge=MIN_VOXEL, le=MAX_VOXEL)] = 0.02
+    margin: Annotated[Number, Field(ge=0, le=1)] = 0.0
     bounds: Bounds | None = None
+
+    @model_validator(mode="after")
+    def _grid_size(self) -> UnknownSpace:
+        if self.bounds is not None:
+            sides = [hi - lo for lo, hi in zip(self.bounds.min, self.bounds.max, strict=True)]
+            voxels = math.prod(math.ceil(d / self.voxel_size) for d in sides)
+            if voxels > MAX_VOXELS:
+                raise ValueError(
+                    f"bounds at voxel_size {self.voxel_size} make {voxels} voxels; "
+                    f"at most {MAX_VOXELS} (a coarser voxel_size or smaller bounds)"
+                )
+        return self
 
 
 class Annotation(Strict):
@@ -225,34 +260,16 @@ def _part_with_overrides(part: Part, overrides: dict[str, Any], path: Path, line
 def _read_yaml(path: Path) -> tuple[Any, dict[str, int]]:
     try:
         text = path.read_text()
-    except OSError as e:
-        raise CellError([Issue(str(path), None, "", f"cannot read file: {e.strerror}")]) from e
+    except (OSError, UnicodeDecodeError) as e:
+        why = e.strerror if isinstance(e, OSError) else "not UTF-8 text"
+        raise CellError([Issue(str(path), None, "", f"cannot read file: {why}")]) from e
     try:
-        node = yaml.compose(text, Loader=LOADER)
-        data = yaml.load(text, Loader=LOADER)
-    except yaml.YAMLError as e:
-        mark = getattr(e, "problem_mark", None)
-        line = mark.line + 1 if mark is not None else None
-        problem = getattr(e, "problem", None) or str(e)
-        raise CellError([Issue(path.name, line, "", f"invalid YAML: {problem}")]) from e
+        data, lines = load_yaml(text, path.name)
+    except FileError as e:
+        raise CellError(e.issues) from e
     if not isinstance(data, dict):
         raise CellError([Issue(path.name, 1, "", "expected a mapping at the top level")])
-    return data, dict(_line_index(node, ()))
-
-
-def _line_index(
-    node: yaml.Node | None, loc: tuple, line: int | None = None
-) -> Iterator[tuple[str, int]]:
-    """Map every field path in a composed YAML tree to its 1-based line (the key's line)."""
-    if node is None:
-        return
-    yield dotted(loc), line or node.start_mark.line + 1
-    if isinstance(node, yaml.MappingNode):
-        for key, value in node.value:
-            yield from _line_index(value, (*loc, key.value), key.start_mark.line + 1)
-    elif isinstance(node, yaml.SequenceNode):
-        for i, value in enumerate(node.value):
-            yield from _line_index(value, (*loc, i))
+    return data, lines
 
 
 def _validate(model, data: Any, path: Path, lines: dict[str, int], prefix: tuple = ()):

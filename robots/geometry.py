@@ -7,6 +7,7 @@ on their frame; a cylinder's axis is its frame's z axis.
 
 from __future__ import annotations
 
+import functools
 import math
 from pathlib import Path
 from typing import Annotated, Literal
@@ -16,9 +17,17 @@ import pinocchio as pin
 import trimesh
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationInfo, field_validator
 
+# Bounds where physics puts them: a typo of 1e308 is refused here, naming its field, rather
+# than overflowing somewhere in the planner.
+MAX_EXTENT = 100.0  # m: positions and sizes; no robot cell is larger
+MIN_SIZE = 1e-4  # m: shape dimensions; below this a shape is a typo and meshes degenerate
+MAX_ANGLE = 4 * math.pi  # rad: rpy angles (two turns either way)
+MAX_COMPONENT = 1e6  # a direction's components, normalized after reading
 
-def _numbers(n: int):
-    """A validator for a list of exactly ``n`` finite numbers, with a message a person reads."""
+
+def _numbers(n: int, bound: float):
+    """A validator for a list of exactly ``n`` finite numbers of magnitude at most ``bound``,
+    with a message a person reads."""
 
     def check(value: object) -> tuple[float, ...]:
         if not isinstance(value, list | tuple):
@@ -29,17 +38,28 @@ def _numbers(n: int):
         for v in value:
             if isinstance(v, bool) or not isinstance(v, int | float):
                 raise ValueError(f"expected {n} numbers, got {v!r}")
-            if not math.isfinite(v):
+            if isinstance(v, float) and not math.isfinite(v):
                 raise ValueError(f"expected finite numbers, got {v!r}")
+            if abs(v) > bound:  # before float(): a huge int would overflow
+                raise ValueError(f"expected numbers within ±{bound:g}, got {_short(v)}")
             out.append(float(v))
         return tuple(out)
 
     return BeforeValidator(check)
 
 
-Vec2 = Annotated[tuple[float, float], _numbers(2)]
-Vec3 = Annotated[tuple[float, float, float], _numbers(3)]
-Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+def _short(v: float) -> str:
+    text = repr(v)
+    return text if len(text) <= 24 else f"{text[:12]}...({len(text)} digits)"
+
+
+Vec2 = Annotated[tuple[float, float], _numbers(2, MAX_COMPONENT)]
+Vec3 = Annotated[tuple[float, float, float], _numbers(3, MAX_COMPONENT)]
+Point = Annotated[tuple[float, float, float], _numbers(3, MAX_EXTENT)]
+Angles = Annotated[tuple[float, float, float], _numbers(3, MAX_ANGLE)]
+Number = Annotated[float, Field(strict=True, allow_inf_nan=False)]  # not a bool, not a string
+Positive = Annotated[float, Field(strict=True, gt=0, allow_inf_nan=False)]
+Length = Annotated[float, Field(strict=True, ge=MIN_SIZE, le=MAX_EXTENT, allow_inf_nan=False)]
 
 
 class Strict(BaseModel):
@@ -49,8 +69,8 @@ class Strict(BaseModel):
 
 
 class Pose(Strict):
-    xyz: Vec3 = (0.0, 0.0, 0.0)
-    rpy: Vec3 = (0.0, 0.0, 0.0)
+    xyz: Point = (0.0, 0.0, 0.0)
+    rpy: Angles = (0.0, 0.0, 0.0)
 
     def se3(self) -> pin.SE3:
         return pin.SE3(pin.rpy.rpyToMatrix(*self.rpy), np.array(self.xyz))
@@ -61,13 +81,13 @@ class Pose(Strict):
 
 class Box(Strict):
     type: Literal["box"]
-    size: Annotated[tuple[float, float, float], _numbers(3)]
+    size: Point
 
     @field_validator("size")
     @classmethod
     def _positive(cls, v: tuple[float, float, float]) -> tuple[float, float, float]:
-        if min(v) <= 0:
-            raise ValueError(f"box sides must be positive, got {list(v)}")
+        if min(v) < MIN_SIZE:
+            raise ValueError(f"box sides must be at least {MIN_SIZE} m, got {list(v)}")
         return v
 
     def mesh(self) -> trimesh.Trimesh:
@@ -76,8 +96,8 @@ class Box(Strict):
 
 class Cylinder(Strict):
     type: Literal["cylinder"]
-    radius: Positive
-    length: Positive
+    radius: Length
+    length: Length
 
     def mesh(self) -> trimesh.Trimesh:
         return trimesh.creation.cylinder(radius=self.radius, height=self.length, sections=32)
@@ -85,14 +105,21 @@ class Cylinder(Strict):
 
 class Sphere(Strict):
     type: Literal["sphere"]
-    radius: Positive
+    radius: Length
 
     def mesh(self) -> trimesh.Trimesh:
         return trimesh.creation.icosphere(subdivisions=3, radius=self.radius)
 
 
+MESH_SUFFIXES = (".stl", ".obj", ".ply", ".off")
+MAX_MESH_BYTES = 64 << 20  # a part's CAD mesh; far past this, loading alone takes minutes
+SCALE_RANGE = (1e-6, 1e3)  # µm to km per file unit
+
+
 class Mesh(Strict):
-    """A triangle mesh file (STL, OBJ, PLY), relative paths resolved against the cell file."""
+    """A triangle mesh file (STL, OBJ, PLY, OFF), relative paths resolved against the cell
+    file. The file is read when the cell is, so an unreadable mesh is a problem of the cell
+    file, reported with its field, not a failure halfway through planning."""
 
     type: Literal["mesh"]
     file: str
@@ -103,14 +130,46 @@ class Mesh(Strict):
     def _resolve(cls, v: str, info: ValidationInfo) -> str:
         base = (info.context or {}).get("base_dir")
         path = Path(v) if base is None else Path(base) / v
+        if path.suffix.lower() not in MESH_SUFFIXES:
+            known = ", ".join(MESH_SUFFIXES)
+            raise ValueError(f"unsupported mesh type {path.suffix!r}; use {known}")
         if not path.is_file():
-            raise ValueError(f"mesh file not found: {path}")
-        return str(path.resolve())
+            raise ValueError(f"mesh file not found: {v}")
+        stat = path.stat()
+        if stat.st_size > MAX_MESH_BYTES:
+            raise ValueError(f"mesh file {v} is larger than {MAX_MESH_BYTES} bytes")
+        resolved = str(path.resolve())
+        _read_mesh(resolved, stat.st_mtime_ns, stat.st_size)  # raises ValueError if unusable
+        return resolved
+
+    @field_validator("scale")
+    @classmethod
+    def _positive(cls, v: tuple[float, float, float]) -> tuple[float, float, float]:
+        lo, hi = SCALE_RANGE
+        if not all(lo <= c <= hi for c in v):
+            raise ValueError(f"scale factors must lie in [{lo:g}, {hi:g}], got {list(v)}")
+        return v
 
     def mesh(self) -> trimesh.Trimesh:
-        tm = trimesh.load(self.file, force="mesh")
+        stat = Path(self.file).stat()
+        tm = _read_mesh(self.file, stat.st_mtime_ns, stat.st_size).copy()
         tm.apply_scale(self.scale)
         return tm
+
+
+@functools.lru_cache(maxsize=64)
+def _read_mesh(path: str, mtime_ns: int, size: int) -> trimesh.Trimesh:
+    """The mesh in a file (cached per file version); ValueError when it holds no usable one."""
+    name = Path(path).name
+    try:
+        tm = trimesh.load(path, force="mesh")
+    except Exception as e:  # trimesh raises whatever its format readers raise
+        raise ValueError(f"cannot read mesh file {name}: {type(e).__name__}") from e
+    if not isinstance(tm, trimesh.Trimesh) or len(tm.faces) == 0:
+        raise ValueError(f"mesh file {name} holds no triangles")
+    if not np.all(np.isfinite(tm.vertices)) or np.abs(tm.vertices).max() > MAX_EXTENT * 1e3:
+        raise ValueError(f"mesh file {name} has vertices that are not finite or are too far out")
+    return tm
 
 
 Shape = Annotated[Box | Cylinder | Sphere | Mesh, Field(discriminator="type")]

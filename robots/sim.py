@@ -80,6 +80,7 @@ class ValidationReport:
     repeated_tasks: list[str] = field(default_factory=list)
     unknown_tasks: list[str] = field(default_factory=list)
     continuity_errors: list[str] = field(default_factory=list)
+    order_errors: list[str] = field(default_factory=list)  # the plan's stated order
     limit_tolerance: float = 1.01
 
     @property
@@ -92,6 +93,7 @@ class ValidationReport:
             self.repeated_tasks,
             self.unknown_tasks,
             self.continuity_errors,
+            self.order_errors,
         )
         return not any(problems) and all(c.holds(self.limit_tolerance) for c in self.limits)
 
@@ -110,8 +112,11 @@ def validate_plan(
     joint_step: float = 0.005,
     clearance_every: float = 0.05,
     tolerances: Tolerances | None = None,
+    order: list[str] | None = None,
 ) -> ValidationReport:
-    """Replay ``segments`` in the ground-truth cell and report everything that is wrong."""
+    """Replay ``segments`` in the ground-truth cell and report everything that is wrong;
+    ``order``, the task order a plan file states, is checked against the part and against
+    the tasks the segments do."""
     tol = tolerances or Tolerances()
     truth = {
         tool: CollisionWorld.for_cell(robot, cell, tool, include_hidden=True)
@@ -135,7 +140,30 @@ def validate_plan(
     report.limits = _limits(robot, fine, stored)
     report.continuity_errors = _continuity(robot, segments, tol.continuity)
     _tasks(report, robot, cell, segments, tol)
+    if order is not None:
+        report.order_errors = order_errors(order, cell, segments)
     return report
+
+
+def order_errors(order: list[str], cell: Cell, segments: list[Segment]) -> list[str]:
+    """Unknown, repeated and missing task ids in a stated order, and where it differs from
+    the order the approach segments do the tasks in."""
+    ids = {t.id for t in cell.part.tasks}
+    errors = [
+        f"order[{k}]: unknown task id {tid!r}" for k, tid in enumerate(order) if tid not in ids
+    ]
+    first: dict[str, int] = {}
+    for k, tid in enumerate(order):
+        if tid in first:
+            errors.append(f"order[{k}]: task {tid!r} repeated (first at order[{first[tid]}])")
+        first.setdefault(tid, k)
+    errors += [f"order: task {t.id!r} missing" for t in cell.part.tasks if t.id not in first]
+    done = [s.end for s in segments if s.kind == "approach"]
+    if not errors and done != order:
+        k = next((k for k, (a, b) in enumerate(zip(order, done, strict=False)) if a != b), None)
+        k = min(len(order), len(done)) if k is None else k
+        errors.append(f"order[{k}]: the segments do the tasks in another order than stated")
+    return errors
 
 
 def resample(
@@ -146,7 +174,9 @@ def resample(
     if traj.duration == 0.0:
         return traj.t, traj.q, traj.qd
     fastest = float(np.max(np.abs(traj.qd)))
-    dt = min(step, joint_step / fastest) if fastest > 0 else step
+    # Never finer than a tenth of the step: a joint that fast is far past its velocity
+    # limit, which the replay reports anyway, and an unbounded refinement has no end.
+    dt = max(min(step, joint_step / fastest), step / 10) if fastest > 0 else step
     t = np.append(np.arange(0.0, traj.duration, dt), traj.duration)
     return (t, *hermite(traj, t))
 

@@ -17,6 +17,7 @@ Format version 1, one JSON object:
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
@@ -30,6 +31,11 @@ from sequencing.tasks import TaskSet
 
 FORMAT = "cellseq.sequencing.model"
 FORMAT_VERSION = 1
+# Bounds on what a model file may ask for: past them reading it would take minutes or all
+# the memory, not sequence anything better.
+MAX_HIDDEN = 4096  # MLP units
+MAX_EXACT_LIMIT = 20  # tasks; exact search is exponential in it
+MAX_IS_SAMPLES = 1_000_000
 
 
 class ModelFileError(ValueError):
@@ -100,6 +106,8 @@ class Model:
             data = json.loads(text)
         except json.JSONDecodeError as exc:
             raise ModelFileError(f"{path}: not JSON ({exc})") from exc
+        except RecursionError:
+            raise ModelFileError(f"{path}: not a model file (JSON nested too deeply)") from None
         return cls.from_dict(data, source=str(path))
 
     @classmethod
@@ -122,6 +130,8 @@ class Model:
         features = get(data, "features", dict, "features")
         names = get(features, "names", list, "features.names")
         config = get(features, "config", dict, "features.config")
+        if not all(isinstance(n, str) for n in names):
+            raise fail("features.names", "expected feature names (strings)")
         try:
             spec = FeatureSpec(tuple(names))
         except FeatureError as exc:
@@ -134,25 +144,43 @@ class Model:
             missing = [n for n in spec.layout if n not in weights]
             if missing or set(weights) != set(spec.layout):
                 raise fail("reward.weights", f"must have one weight per feature {spec.layout}")
-            if not all(isinstance(weights[n], int | float) for n in spec.layout):
-                raise fail("reward.weights", "weights must be numbers")
+            if not all(_finite(weights[n]) for n in spec.layout):
+                raise fail("reward.weights", "weights must be finite numbers")
             reward: Reward = LinearReward(n_pair, n_set)
             reward.set_weights(torch.tensor([float(weights[n]) for n in spec.layout], dtype=DTYPE))
         elif kind == "mlp":
             hidden = get(reward_data, "hidden", int, "reward.hidden")
+            if not 1 <= hidden <= MAX_HIDDEN:
+                raise fail("reward.hidden", f"expected 1 to {MAX_HIDDEN} units, got {hidden}")
             reward = MLPReward(n_pair, n_set, hidden)
             params = get(reward_data, "parameters", dict, "reward.parameters")
             try:
                 load_state(reward, params)
-            except (TypeError, ValueError) as exc:
+            except (TypeError, ValueError, OverflowError, RuntimeError) as exc:
                 raise fail("reward.parameters", str(exc)) from exc
         else:
             raise fail("reward.kind", f"expected 'linear' or 'mlp', got {kind!r}")
+        exact_limit = get(config, "exact_limit", int, "features.config.exact_limit")
+        if not 0 <= exact_limit <= MAX_EXACT_LIMIT:  # exact search is exponential in it
+            raise fail("features.config.exact_limit", f"expected 0 to {MAX_EXACT_LIMIT}")
+        is_samples = get(config, "is_samples", int, "features.config.is_samples")
+        if not 1 <= is_samples <= MAX_IS_SAMPLES:
+            raise fail("features.config.is_samples", f"expected 1 to {MAX_IS_SAMPLES}")
         return cls(
             spec=spec,
             reward=reward,
-            exact_limit=get(config, "exact_limit", int, "features.config.exact_limit"),
-            is_samples=get(config, "is_samples", int, "features.config.is_samples"),
+            exact_limit=exact_limit,
+            is_samples=is_samples,
             training=get(data, "training", dict, "training"),
             data=get(data, "data", dict, "data"),
         )
+
+
+def _finite(value: Any) -> bool:
+    """A number (not a bool) that converts to a finite float."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return False
+    try:
+        return math.isfinite(float(value))
+    except OverflowError:  # an int beyond any float
+        return False

@@ -307,7 +307,7 @@ def validate(
         segments = plan_segments(record, robot, model, plan_file.name)
     except (CellError, PlanFileError) as e:
         _fail_input(e, as_json)
-    report = validate_plan(robot, model, segments)
+    report = validate_plan(robot, model, segments, order=record.order)
     if plots is not None:
         plots.mkdir(parents=True, exist_ok=True)
         plot_joints(robot, segments, plots / "joints.png")
@@ -390,7 +390,11 @@ def _why(report: ValidationReport) -> str:
         return f"{len(report.collisions)} collisions, first {at}"
     broken = [c.quantity for c in report.limits if not c.holds(report.limit_tolerance)]
     problems = (
-        broken + report.task_pose_errors + report.precedence_violations + report.continuity_errors
+        broken
+        + report.task_pose_errors
+        + report.precedence_violations
+        + report.continuity_errors
+        + report.order_errors
     )
     problems += [f"missing {t}" for t in report.missing_tasks] + [
         f"repeated {t}" for t in report.repeated_tasks
@@ -438,6 +442,7 @@ def _print_validation(report: ValidationReport) -> None:
         ("repeated task", report.repeated_tasks),
         ("unknown task", report.unknown_tasks),
         ("continuity", report.continuity_errors),
+        ("order", report.order_errors),
     ):
         for item in items:
             out.print(f"[red]{label}:[/] {item}")

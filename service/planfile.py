@@ -21,6 +21,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 from robots.cell import Cell
 from robots.issues import FileError, Issue, validation_issues
 from robots.robot import Robot
+from robots.safejson import TooDeep, load_json
 from robots.sim import SEGMENT_KINDS, Segment
 from robots.timing import Trajectory
 from service.cellplan import CellPlan
@@ -28,7 +29,22 @@ from service.cellplan import CellPlan
 SCHEMA = "cellseq.plan/v1"
 DECIMALS = 7  # rad, rad/s, rad/s²: far below every tolerance the validation applies
 
+# Bounds on what a plan may ask of the replay (docs/formats.md): the replay's work grows
+# with the plan's duration, so a small file must not claim hours of motion.
+MAX_SEGMENT_SECONDS = 300.0  # one motion or dwell; a tool change takes seconds
+MAX_CYCLE_SECONDS = 1800.0  # the whole plan; a 60-task plate takes about three minutes
+MAX_JOINT = 100.0  # rad (or m): far past any joint's limits, which validation then checks
+MAX_VELOCITY = 1e3  # rad/s
+MAX_ACCELERATION = 1e5  # rad/s²
+MAX_SECONDS = 1e6  # reported planning and timing times
+
 Finite = Annotated[float, Field(allow_inf_nan=False)]
+Seconds = Annotated[float, Field(ge=0, le=MAX_SECONDS, allow_inf_nan=False)]
+Row = list[Annotated[float, Field(ge=-MAX_JOINT, le=MAX_JOINT, allow_inf_nan=False)]]
+VelocityRow = list[Annotated[float, Field(ge=-MAX_VELOCITY, le=MAX_VELOCITY, allow_inf_nan=False)]]
+AccelerationRow = list[
+    Annotated[float, Field(ge=-MAX_ACCELERATION, le=MAX_ACCELERATION, allow_inf_nan=False)]
+]
 
 
 class PlanFileError(FileError):
@@ -43,14 +59,14 @@ class SegmentRecord(BaseModel):
     end: str
     tool: str
     planner: str = ""
-    planning_time: Annotated[float, Field(ge=0)] = 0.0
-    timing_time: Annotated[float, Field(ge=0)] = 0.0
-    retimes: Annotated[int, Field(ge=0)] = 0
-    duration: Annotated[float, Field(ge=0)]
+    planning_time: Seconds = 0.0
+    timing_time: Seconds = 0.0
+    retimes: Annotated[int, Field(ge=0, le=1000)] = 0
+    duration: Annotated[float, Field(ge=0, le=MAX_SEGMENT_SECONDS, allow_inf_nan=False)]
     t: Annotated[list[Finite], Field(min_length=1)]
-    q: list[list[Finite]]
-    qd: list[list[Finite]]
-    qdd: list[list[Finite]]
+    q: list[Row]
+    qd: list[VelocityRow]
+    qdd: list[AccelerationRow]
 
     @model_validator(mode="after")
     def _consistent(self) -> SegmentRecord:
@@ -79,11 +95,18 @@ class PlanRecord(BaseModel):
     joints: Annotated[list[str], Field(min_length=1)]
     order: list[str]
     created: dt.datetime
-    cycle_time: Annotated[float, Field(ge=0)]
-    planning_time: Annotated[float, Field(ge=0)]
-    timing_time: Annotated[float, Field(ge=0)]
+    cycle_time: Annotated[float, Field(ge=0, le=MAX_CYCLE_SECONDS, allow_inf_nan=False)]
+    planning_time: Seconds
+    timing_time: Seconds
     observation: dict | None = None  # how the planner saw the cell (service.observed)
     segments: Annotated[list[SegmentRecord], Field(min_length=1)]
+
+    @model_validator(mode="after")
+    def _bounded(self) -> PlanRecord:
+        total = sum(s.duration for s in self.segments)
+        if total > MAX_CYCLE_SECONDS:
+            raise ValueError(f"segments last {total:.1f} s in all; at most {MAX_CYCLE_SECONDS} s")
+        return self
 
 
 def plan_record(plan: CellPlan, observation: dict | None = None) -> dict:
@@ -144,9 +167,11 @@ def read_plan(path: str | Path) -> PlanRecord:
     """Parse and check a plan file on its own (not yet against a cell)."""
     path = Path(path)
     try:
-        data = json.loads(path.read_text())
+        data = load_json(path.read_bytes())
     except OSError as e:
         raise PlanFileError([Issue(str(path), None, "", f"cannot read file: {e.strerror}")]) from e
+    except TooDeep as e:
+        raise PlanFileError([Issue(path.name, None, "", str(e))]) from e
     except (json.JSONDecodeError, UnicodeDecodeError) as e:
         line = getattr(e, "lineno", None)
         raise PlanFileError(

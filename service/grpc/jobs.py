@@ -180,10 +180,11 @@ def validate(data: bytes, budget: float | None, emit: Emit) -> bytes:
         path = Path(tmp) / "plan.json"
         path.write_text(inp.document(req.plan_json, "plan_json"))
         try:
-            segments = plan_segments(read_plan(path), robot, cell, path.name)
+            record = read_plan(path)
+            segments = plan_segments(record, robot, cell, path.name)
         except PlanFileError as e:
             raise inp.file_violations(e, "plan_json") from e
-    report = validate_plan(robot, cell, segments)
+    report = validate_plan(robot, cell, segments, order=record.order)
     return pb.ValidateResponse(
         valid=report.valid,
         cycle_time=sum(s.trajectory.duration for s in segments),

@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from robots.issues import FileError, Issue
+from robots.safejson import TooDeep, load_json
 
 REQUIRED = ("part", "sequence", "demonstrator", "recorded_at")
 OPTIONAL = ("simulated", "sampler")
@@ -93,7 +94,10 @@ def _jsonl(path: Path) -> Iterator[tuple[int, dict[str, Any] | Issue]]:
     with path.open(encoding="utf-8") as f:
         for line, raw in enumerate(f, 1):
             try:
-                value = json.loads(raw)
+                value = load_json(raw)
+            except TooDeep as e:
+                yield line, Issue(name, line, "", f"not a demo record: {e}")
+                continue
             except json.JSONDecodeError as e:
                 if raw.strip():  # blank lines are allowed
                     yield line, Issue(name, line, "", f"not valid JSON: {e.msg} (column {e.colno})")
@@ -193,7 +197,10 @@ def _accept(
         return None
     if recorded.tzinfo is None:
         return None
-    recorded = recorded.astimezone(UTC)
+    try:
+        recorded = recorded.astimezone(UTC)
+    except OverflowError:  # a time zone that takes it past year 1 or 9999
+        return None
     sequence_json = _compact(seq)
     return DemoRecord(
         part, seq, sequence_json, who, recorded, simulated, sampler, line,
@@ -308,7 +315,11 @@ def _time(value: Any, bad: Callable[[str, str], None]) -> datetime | None:
     if parsed.tzinfo is None:
         bad("recorded_at", f"{expected}, got {value!r} (no time zone)")
         return None
-    return parsed.astimezone(UTC)
+    try:
+        return parsed.astimezone(UTC)
+    except OverflowError:
+        bad("recorded_at", f"{value!r} is outside the years 1 to 9999 in UTC")
+        return None
 
 
 def _show(value: Any) -> str:
