@@ -84,9 +84,14 @@ def load_robot(cell: Cell) -> Robot:
     spec = cell.robot
     base_dir = Path(cell.source).parent if cell.source else Path.cwd()
     urdf, srdf, package_dirs = _model_files(spec, base_dir)
-    model, collision = pin.buildModelsFromUrdf(
-        str(urdf), package_dirs=package_dirs, geometry_types=pin.GeometryType.COLLISION
-    )[:2]
+    try:
+        model, collision = pin.buildModelsFromUrdf(
+            str(urdf), package_dirs=package_dirs, geometry_types=pin.GeometryType.COLLISION
+        )[:2]
+    except (ValueError, RuntimeError) as e:  # pinocchio's message names the server's path
+        raise _robot_error(cell, "robot.urdf", f"{urdf.name} is not a usable URDF model") from e
+    if model.nq == 0:
+        raise _robot_error(cell, "robot.urdf", f"{urdf.name} has no moving joints")
     defaults = ROBOT_DEFAULTS.get(spec.model or "", {"flange": None, "locked_joints": {}})
     locked = spec.locked_joints if spec.locked_joints is not None else defaults["locked_joints"]
     model, collision = _lock_joints(model, collision, locked, cell.source)
@@ -106,7 +111,7 @@ def load_robot(cell: Cell) -> Robot:
         velocity_limits=model.velocityLimit * spec.velocity_scaling,
         acceleration_limits=_acceleration(spec, model, cell) * spec.acceleration_scaling,
         effort_limits=model.effortLimit.copy(),
-        disabled_link_pairs=_srdf_disabled_pairs(srdf) if srdf else frozenset(),
+        disabled_link_pairs=_srdf_disabled_pairs(srdf, cell) if srdf else frozenset(),
         urdf_path=urdf,
         srdf_path=srdf,
     )
@@ -198,8 +203,11 @@ def _acceleration(spec: RobotSpec, model: pin.Model, cell: Cell) -> np.ndarray:
     return ACCELERATION_PER_VELOCITY * model.velocityLimit
 
 
-def _srdf_disabled_pairs(srdf: Path) -> frozenset[frozenset[str]]:
-    root = ET.parse(srdf).getroot()
+def _srdf_disabled_pairs(srdf: Path, cell: Cell) -> frozenset[frozenset[str]]:
+    try:
+        root = ET.parse(srdf).getroot()
+    except ET.ParseError as e:
+        raise _robot_error(cell, "robot.srdf", f"{srdf.name} is not XML: {e}") from e
     return frozenset(
         frozenset((e.get("link1"), e.get("link2"))) for e in root.iter("disable_collisions")
     )

@@ -15,11 +15,17 @@ from pathlib import Path
 from robots.cell import Cell, CellError, Part, load_cell, load_part
 from robots.issues import FileError, Issue
 from robots.motion import PLANNERS, MotionOptions
-from sequencing import Model
+from robots.robot import Robot, load_robot
+from sequencing import Model, ModelFileError
 from service.cellplan import PlanOptions
 from service.grpc.gen import planner_pb2 as pb
 
 MAX_DOCUMENT_BYTES = 1 << 20  # an inline cell, part, plan or demo file; larger is refused
+# Bounds on request options (docs/api.md): past them a request asks for unbounded work.
+MIN_SCALING = 0.01  # velocity and acceleration scaling: 1 % of the robot's limits
+MAX_TIME_LIMIT = 60.0  # s of planner time per motion
+MAX_BEAM, MAX_TOP_K = 1024, 100
+MAX_REOBSERVATIONS = 10
 
 
 class RequestError(Exception):
@@ -27,7 +33,7 @@ class RequestError(Exception):
 
     def __init__(self, code: str, message: str, violations: Iterable[tuple[str, str]] = ()):
         super().__init__(message)
-        self.code = code  # "invalid_argument" or "not_found"
+        self.code = code  # "invalid_argument", "not_found", "failed_precondition", "unavailable"
         self.violations = list(violations)
 
 
@@ -69,8 +75,18 @@ def cell_from(source: pb.CellSource, field: str = "cell") -> Cell:
     raise invalid(field, "required: a cell path on the server or the cell's yaml")
 
 
-def part_from(source: pb.PartSource, field: str = "part") -> Part | None:
-    """The part the request names, or None when it names none."""
+def robot_for(cell: Cell, field: str = "cell") -> Robot:
+    """The cell's robot; what only loading it finds (a home of the wrong length, a file that
+    is no URDF) is a problem of the request's cell."""
+    try:
+        return load_robot(cell)
+    except CellError as e:
+        raise file_violations(e, field) from e
+
+
+def part_from(source: pb.PartSource, field: str = "part", geometry: bool = False) -> Part | None:
+    """The part the request names, or None when it names none; a stored part with its
+    geometry when ``geometry`` (for planning), else with its tasks alone (for sequencing)."""
     which = source.WhichOneof("source")
     try:
         if which == "path":
@@ -83,7 +99,7 @@ def part_from(source: pb.PartSource, field: str = "part") -> Part | None:
     except CellError as e:
         raise file_violations(e, f"{field}.{which}") from e
     if which == "stored_id":
-        return _stored_part(source.stored_id, f"{field}.stored_id")
+        return _stored_part(source.stored_id, f"{field}.stored_id", geometry)
     return None
 
 
@@ -104,8 +120,9 @@ def model_from(source: pb.ModelSource, field: str = "model") -> Model | None:
     if which == "path":
         try:
             return load_model(server_file(source.path, f"{field}.path"))
-        except FileError as e:
-            raise file_violations(e, f"{field}.path") from e
+        except ModelFileError as e:
+            reason = str(e).removeprefix(f"{source.path}: ")
+            raise invalid(f"{field}.path", f"not a usable model file: {reason}") from e
     if which == "ref":
         from service.store import modelstore
         from service.store.db import StoreError, open_store
@@ -118,6 +135,10 @@ def model_from(source: pb.ModelSource, field: str = "model") -> Model | None:
                 store.close()
         except StoreError as e:
             raise RequestError("not_found", f"{field}.ref: {e}") from e
+        except ModelFileError as e:  # its message names the store's URL: not for clients
+            raise RequestError(
+                "failed_precondition", f"{field}.ref: the stored model cannot be read"
+            ) from e
     return None
 
 
@@ -130,12 +151,17 @@ def planning_options(opts: pb.PlanningOptions, budget: float | None) -> tuple[Pl
             ("options.planner_id", f"unknown {planner!r}; known: {', '.join(PLANNERS)}")
         )
     limit = opts.time_limit or 1.0
-    if not math.isfinite(limit) or limit <= 0:
-        problems.append(("options.time_limit", "must be a positive number of seconds"))
+    if not (math.isfinite(limit) and 0 < limit <= MAX_TIME_LIMIT):
+        problems.append(
+            (
+                "options.time_limit",
+                f"must be a positive number of seconds, at most {MAX_TIME_LIMIT}",
+            )
+        )
     for name in ("velocity_scaling", "acceleration_scaling"):
         value = getattr(opts, name)
-        if value and not (math.isfinite(value) and 0 < value <= 1):
-            problems.append((f"options.{name}", "must be in (0, 1]"))
+        if value and not (math.isfinite(value) and MIN_SCALING <= value <= 1):
+            problems.append((f"options.{name}", f"must be in [{MIN_SCALING}, 1]"))
     if problems:
         raise RequestError(
             "invalid_argument", "; ".join(f"{f}: {d}" for f, d in problems), problems
@@ -175,18 +201,56 @@ def joints(values: Iterable[float], nq: int, field: str) -> list[float]:
     return values
 
 
-def _stored_part(part_id: str, field: str) -> Part:
+def sequencing_options(opts: pb.SequencingOptions, width: int, top_k: int) -> tuple[int, int]:
+    """Beam width and top k, the defaults where zero."""
+    width, top_k = opts.beam_width or width, opts.top_k or top_k
+    problems = [
+        (f"options.{name}", f"at most {bound}")
+        for name, value, bound in (("beam_width", width, MAX_BEAM), ("top_k", top_k, MAX_TOP_K))
+        if value > bound
+    ]
+    if problems:
+        raise RequestError(
+            "invalid_argument", "; ".join(f"{f}: {d}" for f, d in problems), problems
+        )
+    return width, top_k
+
+
+def enum_value(value: int, enum, field: str) -> int:
+    """An enum field's value, refused when the client sent a number the enum does not have
+    (proto3 keeps unknown numbers rather than rejecting them)."""
+    if value not in enum.values():
+        known = ", ".join(enum.keys())
+        raise invalid(field, f"unknown value {value}; known: {known}")
+    return value
+
+
+def reobservations(value: int, default: int) -> int:
+    if value > MAX_REOBSERVATIONS:
+        raise invalid("max_reobservations", f"at most {MAX_REOBSERVATIONS}")
+    return value or default
+
+
+def _stored_part(part_id: str, field: str, geometry: bool) -> Part:
     from service.store.db import StoreError, open_store
-    from service.store.parts import get_part
+    from service.store.parts import get_part, get_part_with_geometry
 
     try:
         store = open_store()
-        try:
-            return get_part(store, part_id)
-        finally:
-            store.close()
+    except StoreError as e:
+        raise RequestError("unavailable", "the store cannot be opened") from e
+    try:
+        if geometry:
+            return get_part_with_geometry(store, part_id)
+        return get_part(store, part_id)
     except StoreError as e:
         raise RequestError("not_found", f"{field}: {e}") from e
+    except CellError as e:
+        raise RequestError(
+            "failed_precondition", f"{field}: stored part {part_id!r} cannot be planned here: {e}"
+        ) from e
+    finally:
+        store.close()
 
 
 def _join(prefix: str, field: str) -> str:

@@ -28,14 +28,13 @@ def plan_sequence(data: bytes, budget: float | None, emit: Emit) -> bytes:
 
     req = pb.PlanSequenceRequest.FromString(data)
     began = time.perf_counter()
+    width, top_k = inp.sequencing_options(req.options, DEFAULT_BEAM, DEFAULT_TOP_K)
     part = inp.part_from(req.part)
     if part is None:
         raise inp.invalid("part", "required: a part path, yaml or stored id")
     model = inp.model_from(req.model)
     if model is None:
         raise inp.invalid("model", "required: a model path or stored ref")
-    width = req.options.beam_width or DEFAULT_BEAM
-    top_k = req.options.top_k or DEFAULT_TOP_K
     result = order_part(model, part, width, top_k)
     return pb.PlanSequenceResponse(
         result_code=pb.RESULT_CODE_SUCCESS if result.orders else pb.RESULT_CODE_PLANNING_FAILED,
@@ -48,13 +47,12 @@ def plan_sequence(data: bytes, budget: float | None, emit: Emit) -> bytes:
 def plan_motion(data: bytes, budget: float | None, emit: Emit) -> bytes:
     from robots.motion import plan_motion as motion
     from robots.reachability import worlds_for
-    from robots.robot import load_robot
     from robots.timing import TimingError, time_parameterize
 
     req = pb.PlanMotionRequest.FromString(data)
     options, capped = inp.planning_options(req.options, budget)
     cell = inp.scaled(inp.cell_from(req.cell), req.options)
-    robot = load_robot(cell)
+    robot = inp.robot_for(cell)
     tools = {t.name for t in cell.tools}
     tool = req.tool or cell.part.tasks[0].tool
     if tool not in tools:
@@ -85,7 +83,6 @@ def plan_motion(data: bytes, budget: float | None, emit: Emit) -> bytes:
 
 
 def plan_cell(data: bytes, budget: float | None, emit: Emit) -> bytes:
-    from robots.robot import load_robot
     from robots.sim import validate_plan
     from service.cellplan import PlanningError
     from service.cellplan import plan_cell as plan_on_cad
@@ -95,7 +92,10 @@ def plan_cell(data: bytes, budget: float | None, emit: Emit) -> bytes:
 
     req = pb.PlanCellRequest.FromString(data)
     options, capped = inp.planning_options(req.options, budget)
-    cell = inp.with_part(inp.cell_from(req.cell), inp.part_from(req.part))
+    world = inp.enum_value(req.world, pb.WorldModel, "world")
+    unknown = inp.enum_value(req.unknown_space, pb.UnknownSpacePolicy, "unknown_space")
+    rounds = inp.reobservations(req.max_reobservations, DEFAULT_ROUNDS)
+    cell = inp.with_part(inp.cell_from(req.cell), inp.part_from(req.part, geometry=True))
     cell = inp.scaled(cell, req.options)
     model = inp.model_from(req.model)
     began = time.perf_counter()
@@ -105,14 +105,14 @@ def plan_cell(data: bytes, budget: float | None, emit: Emit) -> bytes:
         raise inp.invalid("order", str(e)) from e
     sequencing = time.perf_counter() - began
     _progress(emit, pb.STAGE_SEQUENCING, f"{len(order)} tasks: {' '.join(order)}", sequencing)
-    robot = load_robot(cell)
+    robot = inp.robot_for(cell)
     plan = pb.CellPlan(
         cell=cell.name, part=cell.part.id, robot=robot.name, joint_names=robot.joint_names
     )
     began = time.perf_counter()
     observation = None
     try:
-        if req.world == pb.WORLD_MODEL_CAD:
+        if world == pb.WORLD_MODEL_CAD:
             result = plan_on_cad(robot, cell, order, options)
             checked = time.perf_counter()
             report = validate_plan(robot, cell, [s.segment for s in result.segments])
@@ -121,8 +121,7 @@ def plan_cell(data: bytes, budget: float | None, emit: Emit) -> bytes:
             policy = {
                 pb.UNKNOWN_SPACE_POLICY_CONSERVATIVE: "conservative",
                 pb.UNKNOWN_SPACE_POLICY_OPTIMISTIC: "optimistic",
-            }.get(req.unknown_space)
-            rounds = req.max_reobservations or DEFAULT_ROUNDS
+            }.get(unknown)
             observed = plan_observed(robot, cell, order, options, policy, max_rounds=rounds)
             result, report, observation = observed.plan, observed.validation, observed.summary()
             validation = None
@@ -169,13 +168,12 @@ def plan_cell(data: bytes, budget: float | None, emit: Emit) -> bytes:
 
 
 def validate(data: bytes, budget: float | None, emit: Emit) -> bytes:
-    from robots.robot import load_robot
     from robots.sim import validate_plan
     from service.planfile import PlanFileError, plan_segments, read_plan
 
     req = pb.ValidateRequest.FromString(data)
     cell = inp.cell_from(req.cell)
-    robot = load_robot(cell)
+    robot = inp.robot_for(cell)
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "plan.json"
         path.write_text(inp.document(req.plan_json, "plan_json"))

@@ -178,11 +178,17 @@ class WorkerPool:
         self._idle.put(fresh)  # its "ready" is skipped by the next job's reader
 
 
+DEADLINE_SLACK = 0.25  # s: gRPC ends a call at its deadline a moment before our clock says so
+
+
 def _check(deadline: float | None, is_active: Callable[[], bool]) -> None:
-    if not is_active():
-        raise Abandoned("cancelled")
+    """Raise Abandoned when the caller is gone: "deadline" when its deadline passed (gRPC
+    then also marks the call inactive), "cancelled" when it went away before."""
+    past = deadline is not None and time.monotonic() >= deadline - DEADLINE_SLACK
     if deadline is not None and time.monotonic() >= deadline:
         raise Abandoned("deadline")
+    if not is_active():
+        raise Abandoned("deadline" if past else "cancelled")
 
 
 def _serve(conn: Connection) -> None:

@@ -8,7 +8,7 @@ from collections.abc import Iterator
 
 import grpc
 from google.protobuf import any_pb2
-from google.rpc import code_pb2, error_details_pb2, status_pb2
+from google.rpc import error_details_pb2, status_pb2
 from grpc_status import rpc_status
 
 from service.grpc.gen import planner_pb2 as pb
@@ -20,8 +20,16 @@ log = logging.getLogger("cellseq.grpc")
 STATUS = {
     "invalid_argument": grpc.StatusCode.INVALID_ARGUMENT,
     "not_found": grpc.StatusCode.NOT_FOUND,
+    "failed_precondition": grpc.StatusCode.FAILED_PRECONDITION,
+    "unavailable": grpc.StatusCode.UNAVAILABLE,
     "internal": grpc.StatusCode.INTERNAL,
 }
+# Status message and details travel in the trailers, which clients cap (gRPC's default
+# metadata limit is 8 KiB): past these sizes a long error would reach the client as
+# RESOURCE_EXHAUSTED instead of itself.
+MAX_MESSAGE_CHARS = 500
+MAX_DETAILS_BYTES = 4096
+MAX_DESCRIPTION_CHARS = 300
 
 
 class Planner(pb_grpc.PlannerServiceServicer):
@@ -74,8 +82,9 @@ class Planner(pb_grpc.PlannerServiceServicer):
         except JobFailed as e:
             outcome, detail = STATUS[e.code], str(e)
             if e.violations:
-                context.abort_with_status(rpc_status.to_status(_bad_request(str(e), e.violations)))
-            context.abort(outcome, detail)
+                status = _bad_request(outcome, str(e), e.violations)
+                context.abort_with_status(rpc_status.to_status(status))
+            context.abort(outcome, _shortened(detail, MAX_MESSAGE_CHARS))
         finally:
             log.info(
                 "rpc",
@@ -91,15 +100,28 @@ class Planner(pb_grpc.PlannerServiceServicer):
             )
 
 
-def _bad_request(message: str, violations: list[tuple[str, str]]) -> status_pb2.Status:
-    details = error_details_pb2.BadRequest(
-        field_violations=[
-            error_details_pb2.BadRequest.FieldViolation(field=f, description=d)
-            for f, d in violations
-        ]
-    )
+def _bad_request(
+    code: grpc.StatusCode, message: str, violations: list[tuple[str, str]]
+) -> status_pb2.Status:
+    """The status with its google.rpc.BadRequest: every violation that fits the trailer
+    budget, and if some do not, a last one saying how many more there are."""
+    details = error_details_pb2.BadRequest()
+    for k, (f, d) in enumerate(violations):
+        violation = error_details_pb2.BadRequest.FieldViolation(
+            field=_shortened(f, MAX_DESCRIPTION_CHARS),
+            description=_shortened(d, MAX_DESCRIPTION_CHARS),
+        )
+        if details.ByteSize() + violation.ByteSize() > MAX_DETAILS_BYTES - 100:
+            rest = len(violations) - k
+            details.field_violations.add(field="", description=f"{rest} more problems not listed")
+            break
+        details.field_violations.append(violation)
     packed = any_pb2.Any()
     packed.Pack(details)
     return status_pb2.Status(
-        code=code_pb2.INVALID_ARGUMENT, message=message[:1000], details=[packed]
+        code=code.value[0], message=_shortened(message, MAX_MESSAGE_CHARS), details=[packed]
     )
+
+
+def _shortened(text: str, limit: int) -> str:
+    return text if len(text) <= limit else text[: limit - 14] + " … (truncated)"

@@ -8,6 +8,7 @@ connection between requests.
 from __future__ import annotations
 
 import json
+import logging
 import re
 import tempfile
 from collections.abc import Iterator
@@ -100,8 +101,9 @@ def list_models(data: bytes, budget: float | None, emit) -> bytes:
 def _store() -> Iterator[Store]:
     try:
         store = open_store()
-    except StoreError as e:
-        raise inp.RequestError("internal", f"store: {e}") from e
+    except StoreError as e:  # the server's fault, not the request's; the URL stays in the log
+        logging.getLogger("cellseq.grpc").error("store: %s", e)
+        raise inp.RequestError("unavailable", "the store cannot be opened") from e
     try:
         yield store
     finally:

@@ -14,10 +14,11 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+from pydantic import ValidationError
 from sqlalchemy import Connection, select
 
 from robots.cell import CellError, Part, Task, load_part
-from robots.issues import FileError, Issue
+from robots.issues import FileError, Issue, validation_issues
 from service.store.db import Store, StoreError
 from service.store.demofile import PartRules
 from service.store.sql import insert_ignore
@@ -145,3 +146,16 @@ def get_part(store: Store, part_id: str) -> Part:
     if found is None:
         raise StoreError(f"part {part_id!r} is not in the store")
     return found.part()
+
+
+def get_part_with_geometry(store: Store, part_id: str) -> Part:
+    """A stored part as a whole (pose, geometry, tasks), for planning; StoreError if unknown,
+    CellError if its geometry cannot be used on this machine (a mesh file not found here)."""
+    with store.read() as conn:
+        row = conn.execute(select(PartRow.definition).where(PartRow.part_id == part_id)).first()
+    if row is None:
+        raise StoreError(f"part {part_id!r} is not in the store")
+    try:
+        return Part.model_validate(row.definition)
+    except ValidationError as e:
+        raise CellError(validation_issues(e, row.definition, f"stored part {part_id}")) from e

@@ -1,0 +1,186 @@
+"""Each cause of INTERNAL that issue 13 found, now its own status with field violations; a
+stored part plans; long errors fit the trailers; deadlines are logged as deadlines."""
+
+from __future__ import annotations
+
+import json
+import logging
+
+import grpc
+import pytest
+import yaml
+from grpctest import CELLS, GOAL, HOME, PLATE_A, UR5_CELL, eventually, running, small_part, ur5
+
+from service.grpc.client import field_violations
+from service.grpc.gen import planner_pb2 as pb
+
+
+@pytest.fixture(scope="module")
+def client(tmp_path_factory):
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("CELLSEQ_DB", str(tmp_path_factory.mktemp("store") / "cellseq.db"))
+        with running(workers=1, queue_size=4) as (_, client):
+            yield client
+
+
+def _refused(call, code=grpc.StatusCode.INVALID_ARGUMENT) -> dict[str, str]:
+    with pytest.raises(grpc.RpcError) as caught:
+        call()
+    assert caught.value.code() == code, caught.value.details()
+    return dict(field_violations(caught.value))
+
+
+def _cell_doc() -> dict:
+    doc = yaml.safe_load(UR5_CELL.read_text())
+    doc["part"] = {**small_part(2), "pose": doc["part"]["pose"]}
+    return doc
+
+
+def _plan_cell(client, cell: pb.CellSource, **fields):
+    request = pb.PlanCellRequest(cell=cell, world=fields.pop("world", pb.WORLD_MODEL_CAD), **fields)
+    return lambda: client.final_plan(request, timeout=60)
+
+
+def _inline(doc: dict) -> pb.CellSource:
+    return pb.CellSource(yaml=yaml.safe_dump(doc))
+
+
+def test_a_model_path_that_is_no_model_file_is_invalid(client, tmp_path):
+    path = tmp_path / "model.json"
+    path.write_text('{"format": "something else"}')
+    request = pb.PlanSequenceRequest(
+        part=pb.PartSource(path=str(PLATE_A)), model=pb.ModelSource(path=str(path))
+    )
+    fields = _refused(lambda: client.plan_sequence(request, timeout=30))
+    assert "not a usable model file" in fields["model.path"]
+
+
+def test_a_tiny_velocity_scaling_is_invalid(client):
+    options = pb.PlanningOptions(velocity_scaling=1e-300)
+    request = pb.PlanMotionRequest(cell=ur5(), start=HOME, goal=GOAL, options=options)
+    assert "options.velocity_scaling" in _refused(lambda: client.plan_motion(request, timeout=30))
+
+
+def test_a_home_of_the_wrong_length_in_an_inline_cell_names_robot_home(client):
+    doc = _cell_doc()
+    doc["robot"]["home"] = [0.0, -1.9, 1.9]
+    fields = _refused(_plan_cell(client, _inline(doc)))
+    assert "expected 6 joint values" in fields["cell.robot.home"]
+
+
+@pytest.mark.parametrize(
+    ("edit", "field"),
+    [
+        (lambda d: d["unknown_space"].update(voxel_size=1e-6), "unknown_space.voxel_size"),
+        (lambda d: d["unknown_space"].update(voxel_size=1e308), "unknown_space.voxel_size"),
+        (lambda d: d["sensors"][0].update(range=[0.2, 1e300]), "sensors[0].range"),
+        (lambda d: d["robot"].update(home=[float("nan")] * 6), "robot.home[0]"),
+    ],
+)
+def test_numbers_past_their_physical_bounds_in_an_inline_cell(client, edit, field):
+    doc = _cell_doc()
+    edit(doc)
+    fields = _refused(_plan_cell(client, _inline(doc), world=pb.WORLD_MODEL_OBSERVED))
+    assert f"cell.yaml.{field}" in fields, fields
+
+
+def test_an_unsupported_mesh_type_names_the_geometry_file(client):
+    part = small_part(2)
+    part["geometry"] = {"type": "mesh", "file": "part.step"}
+    request = pb.PlanCellRequest(cell=ur5(), part=pb.PartSource(yaml=yaml.safe_dump(part)))
+    fields = _refused(lambda: client.final_plan(request, timeout=60))
+    assert "unsupported mesh type" in fields["part.yaml.geometry.file"]
+
+
+def test_a_urdf_that_is_no_urdf_names_robot_urdf_without_server_paths(client, tmp_path):
+    doc = _cell_doc()
+    doc["robot"] = {"urdf": "robot.urdf", "home": [0.0] * 6}
+    (tmp_path / "robot.urdf").write_text("<html>not a robot</html>")
+    (tmp_path / "cell.yaml").write_text(yaml.safe_dump(doc))
+    request = pb.PlanMotionRequest(
+        cell=pb.CellSource(path=str(tmp_path / "cell.yaml")), start=HOME, goal=GOAL
+    )
+    fields = _refused(lambda: client.plan_motion(request, timeout=30))
+    assert fields["cell.robot.urdf"] == "robot.urdf is not a usable URDF model"
+
+
+def test_deeply_nested_json_in_a_plan_or_demos_is_invalid(client):
+    deep = "[" * 50_000 + "]" * 50_000
+    request = pb.ValidateRequest(cell=ur5(), plan_json=deep)
+    assert "nested deeper" in _refused(lambda: client.validate(request, timeout=30))["plan_json"]
+    ingest = pb.IngestDemosRequest(demos_jsonl='{"part": ' + deep + "}\n", dry_run=True)
+    fields = _refused(lambda: client.stub.IngestDemos(ingest, timeout=30))
+    assert "nested deeper" in fields["demos_jsonl"]
+
+
+def test_a_recorded_at_that_overflows_is_invalid(client):
+    line = json.loads((CELLS / "demos" / "plates.jsonl").read_text().splitlines()[0])
+    line["recorded_at"] = "0001-01-01T00:00:00+05:00"
+    parts = [(CELLS / "parts" / "plates" / f"{line['part']}.yaml").read_text()]
+    request = pb.IngestDemosRequest(demos_jsonl=json.dumps(line), part_yamls=parts, dry_run=True)
+    fields = _refused(lambda: client.stub.IngestDemos(request, timeout=30))
+    assert "years 1 to 9999" in fields["demos_jsonl.recorded_at"]
+
+
+def test_enum_values_the_api_does_not_have_are_invalid(client):
+    fields = _refused(_plan_cell(client, ur5(), world=99))
+    assert "unknown value 99" in fields["world"]
+    fields = _refused(_plan_cell(client, ur5(), unknown_space=7))
+    assert "unknown value 7" in fields["unknown_space"]
+
+
+def test_a_huge_beam_is_invalid(client):
+    request = pb.PlanSequenceRequest(
+        part=pb.PartSource(path=str(PLATE_A)),
+        model=pb.ModelSource(ref="x"),
+        options=pb.SequencingOptions(beam_width=10**9),
+    )
+    assert "options.beam_width" in _refused(lambda: client.plan_sequence(request, timeout=30))
+
+
+def test_a_very_long_error_fits_the_trailers_and_counts_the_rest(client):
+    doc = _cell_doc()
+    doc["part"]["tasks"] = [
+        {"id": f"t{k}", "kind": "x" * 40, "tool": "t", "position": [0, 0, 0], "normal": [0, 0, 0]}
+        for k in range(3000)
+    ]
+    with pytest.raises(grpc.RpcError) as caught:
+        _plan_cell(client, _inline(doc))()
+    assert caught.value.code() == grpc.StatusCode.INVALID_ARGUMENT
+    assert len(caught.value.details()) <= 500
+    violations = field_violations(caught.value)
+    assert violations[0][0].startswith("cell.yaml.part.tasks[0]")
+    assert violations[-1][1].endswith("more problems not listed")
+
+
+def test_plan_cell_with_a_stored_part_plans_it(client):
+    part = small_part(2)
+    line = {
+        "part": part["id"],
+        "sequence": [t["id"] for t in part["tasks"]],
+        "demonstrator": "test",
+        "recorded_at": "2026-12-16T10:00:00Z",
+    }
+    client.stub.IngestDemos(
+        pb.IngestDemosRequest(demos_jsonl=json.dumps(line), part_yamls=[yaml.safe_dump(part)]),
+        timeout=60,
+    )
+    request = pb.PlanCellRequest(cell=ur5(), part=pb.PartSource(stored_id=part["id"]))
+    plan = client.final_plan(request, timeout=120)
+    assert plan.result_code == pb.RESULT_CODE_SUCCESS and plan.part == part["id"]
+    _refused(
+        lambda: client.final_plan(
+            pb.PlanCellRequest(cell=ur5(), part=pb.PartSource(stored_id="nope")), timeout=60
+        ),
+        grpc.StatusCode.NOT_FOUND,
+    )
+
+
+def test_a_deadline_expiry_is_logged_as_a_deadline(client, caplog):
+    request = pb.PlanCellRequest(cell=ur5(), world=pb.WORLD_MODEL_CAD)
+    with caplog.at_level(logging.INFO, logger="cellseq.grpc"):
+        _refused(lambda: client.final_plan(request, timeout=1.0), grpc.StatusCode.DEADLINE_EXCEEDED)
+        assert eventually(lambda: any(r.getMessage() == "rpc" for r in caplog.records))
+    [record] = [r for r in caplog.records if r.getMessage() == "rpc"]
+    assert record.fields["code"] == "DEADLINE_EXCEEDED"
+    assert record.fields["detail"] == "deadline exceeded"
