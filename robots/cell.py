@@ -1,0 +1,348 @@
+"""The cell model: what a cell file says about the robot, its tools, the part and the obstacles.
+
+Loading is three passes, each reporting every problem it finds, all as
+``FILE:LINE: field.path: what is wrong``: YAML syntax, structure (pydantic), then the
+semantic checks that need the whole file (ids, precedence, tools). See docs/formats.md.
+"""
+
+from __future__ import annotations
+
+import graphlib
+import math
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+from pydantic import Field, ValidationError, field_validator, model_validator
+
+from robots.geometry import (
+    SHAPE_TYPES,
+    Number,
+    Point,
+    Pose,
+    Positive,
+    Shape,
+    Strict,
+    Vec2,
+    Vec3,
+)
+from robots.issues import FileError, Issue, dotted, nearest_line, validation_issues
+from robots.safeyaml import load_yaml
+
+# Fixed-base arms of example-robot-data whose collision meshes trimesh reads (STL).
+SUPPORTED_ROBOTS = ("panda", "ur3", "ur5", "ur10", "xarm7")
+
+# Physical bounds on cell-file numbers (docs/formats.md): beyond them a value is a typo, and
+# it would cost minutes of work or overflow downstream rather than plan anything.
+MAX_JOINT = 100.0  # rad or m: joint values; the robot's own limits are checked when loaded
+MAX_ACCELERATION = 1e4  # rad/s²
+MAX_SENSOR_RANGE = 20.0  # m: farther than any depth camera reads
+MAX_PIXELS = 1 << 20  # per depth image
+MIN_VOXEL, MAX_VOXEL = 0.005, 0.5  # m
+MAX_VOXELS = 8_000_000  # in the unknown-space grid (about 80 MB of counters)
+Joint = Annotated[Number, Field(ge=-MAX_JOINT, le=MAX_JOINT)]
+Scaling = Annotated[Number, Field(ge=0.01, le=1)]  # of the robot's limits: 1 % at the least
+Pixels = Annotated[int, Field(strict=True, gt=0, le=4096)]
+
+
+class CellError(FileError):
+    """A cell or part file that cannot be used; carries every problem found, not just the first."""
+
+
+class Task(Strict):
+    id: Annotated[str, Field(min_length=1)]
+    kind: Annotated[str, Field(min_length=1)]
+    tool: Annotated[str, Field(min_length=1)]
+    position: Point
+    normal: Vec3
+    x_axis: Vec3 | None = None
+    neighbors: list[str] = []
+    after: list[str] = []
+    attributes: dict[str, Annotated[Number, Field(ge=-1e6, le=1e6)]] = {}
+
+    @field_validator("normal")
+    @classmethod
+    def _nonzero(cls, v: tuple[float, float, float]) -> tuple[float, float, float]:
+        n = math.hypot(*v)
+        if n < 1e-9:
+            raise ValueError("zero-length normal")
+        return (v[0] / n, v[1] / n, v[2] / n)
+
+    @model_validator(mode="after")
+    def _x_axis_not_along_normal(self) -> Task:
+        if self.x_axis is not None:
+            nx = math.hypot(*self.x_axis)
+            dot = sum(a * b for a, b in zip(self.x_axis, self.normal, strict=True))
+            if nx < 1e-9 or abs(dot) > 0.999 * nx:
+                raise ValueError("x_axis must be non-zero and not parallel to the normal")
+        return self
+
+
+class Part(Strict):
+    id: Annotated[str, Field(min_length=1)]
+    pose: Pose = Pose()
+    geometry: Shape
+    tasks: Annotated[list[Task], Field(min_length=1)]
+    description: str = ""
+
+
+class PlacedShape(Strict):
+    geometry: Shape
+    pose: Pose = Pose()
+
+
+class Obstacle(PlacedShape):
+    name: Annotated[str, Field(min_length=1)]
+
+
+class Tool(Strict):
+    """An end effector: its TCP and collision shapes, both relative to the robot's flange."""
+
+    name: Annotated[str, Field(min_length=1)]
+    tcp: Pose
+    shapes: list[PlacedShape] = []
+
+
+class RobotSpec(Strict):
+    model: str | None = None
+    urdf: str | None = None
+    srdf: str | None = None
+    package_dirs: list[str] = []
+    base: Pose = Pose()
+    flange: str | None = None
+    home: list[Joint] | None = None
+    locked_joints: dict[str, Joint] | None = None
+    velocity_scaling: Scaling = 1.0
+    acceleration_scaling: Scaling = 1.0
+    acceleration_limits: list[Annotated[Positive, Field(le=MAX_ACCELERATION)]] | None = None
+
+    @field_validator("model")
+    @classmethod
+    def _known(cls, v: str | None) -> str | None:
+        if v is not None and v not in SUPPORTED_ROBOTS:
+            raise ValueError(f"unknown robot {v!r}; supported: {', '.join(SUPPORTED_ROBOTS)}")
+        return v
+
+    @model_validator(mode="after")
+    def _one_source(self) -> RobotSpec:
+        if (self.model is None) == (self.urdf is None):
+            raise ValueError("give exactly one of 'model' (example-robot-data) or 'urdf'")
+        return self
+
+
+class DepthSensor(Strict):
+    """A simulated depth camera; its optical frame looks along +z, x right, y down."""
+
+    name: Annotated[str, Field(min_length=1)]
+    type: Literal["depth"] = "depth"
+    pose: Pose
+    fov_deg: Vec2
+    resolution: tuple[Pixels, Pixels]
+    range: Vec2
+    noise_std: Annotated[Number, Field(ge=0, le=1)] = 0.0
+
+    @model_validator(mode="after")
+    def _sane(self) -> DepthSensor:
+        if not all(0 < f < 180 for f in self.fov_deg):
+            raise ValueError("fov_deg must lie strictly between 0 and 180")
+        if not 0 <= self.range[0] < self.range[1] <= MAX_SENSOR_RANGE:
+            raise ValueError(
+                f"range must be [near, far] with 0 <= near < far <= {MAX_SENSOR_RANGE} m"
+            )
+        if self.resolution[0] * self.resolution[1] > MAX_PIXELS:
+            raise ValueError(f"resolution must have at most {MAX_PIXELS} pixels")
+        return self
+
+
+class Bounds(Strict):
+    min: Point
+    max: Point
+
+    @model_validator(mode="after")
+    def _ordered(self) -> Bounds:
+        if any(lo >= hi for lo, hi in zip(self.min, self.max, strict=True)):
+            raise ValueError("bounds.min must be below bounds.max on every axis")
+        return self
+
+
+class UnknownSpace(Strict):
+    """How the planner treats space no sensor has seen (used by the observation model)."""
+
+    policy: Literal["conservative", "optimistic"] = "conservative"
+    voxel_size: Annotated[Number, Field(ge=MIN_VOXEL, le=MAX_VOXEL)] = 0.02
+    margin: Annotated[Number, Field(ge=0, le=1)] = 0.0
+    bounds: Bounds | None = None
+
+    @model_validator(mode="after")
+    def _grid_size(self) -> UnknownSpace:
+        if self.bounds is not None:
+            sides = [hi - lo for lo, hi in zip(self.bounds.min, self.bounds.max, strict=True)]
+            voxels = math.prod(math.ceil(d / self.voxel_size) for d in sides)
+            if voxels > MAX_VOXELS:
+                raise ValueError(
+                    f"bounds at voxel_size {self.voxel_size} make {voxels} voxels; "
+                    f"at most {MAX_VOXELS} (a coarser voxel_size or smaller bounds)"
+                )
+        return self
+
+
+class Annotation(Strict):
+    """Human guidance: a keep-out zone or a sketched obstacle (added to what the planner
+    avoids), or a region declared free (clears sensed and unknown voxels inside it)."""
+
+    kind: Literal["keep_out", "free", "obstacle"]
+    name: Annotated[str, Field(min_length=1)]
+    geometry: Shape
+    pose: Pose = Pose()
+    note: str = ""
+
+
+class Cell(Strict):
+    name: Annotated[str, Field(min_length=1)]
+    robot: RobotSpec
+    tools: list[Tool] = []  # none for a motion-only scene (robot and obstacles)
+    part: Part | None = None  # none for a motion-only scene
+    obstacles: list[Obstacle] = []
+    hidden: list[Obstacle] = []
+    sensors: list[DepthSensor] = []
+    unknown_space: UnknownSpace = UnknownSpace()
+    annotations: list[Annotation] = []
+    source: str = Field(default="", exclude=True)
+
+    def tool(self, name: str) -> Tool:
+        return next(t for t in self.tools if t.name == name)
+
+
+# ----------------------------------------------------------------------------- loading
+
+
+def load_cell(path: str | Path) -> Cell:
+    """Read and fully validate a cell file; raise CellError listing every problem."""
+    path = Path(path)
+    data, lines = _read_yaml(path)
+    part = data.get("part") if isinstance(data, dict) else None
+    part_file: Path | None = None
+    if isinstance(part, dict) and "file" in part:
+        part_file = path.parent / str(part["file"])
+        overrides = {k: v for k, v in part.items() if k != "file"}
+        data["part"] = _part_with_overrides(load_part(part_file), overrides, path, lines)
+    cell = _validate(Cell, data, path, lines)
+    issues = list(_cell_issues(cell, path, lines, part_file))
+    if issues:
+        raise CellError(issues)
+    return cell.model_copy(update={"source": str(path.resolve())})
+
+
+def load_part(path: str | Path) -> Part:
+    """Read and validate a standalone part file (the ``part`` section of a cell on its own)."""
+    path = Path(path)
+    data, lines = _read_yaml(path)
+    part = _validate(Part, data, path, lines)
+    issues = list(_task_issues(part.tasks, "tasks", path, lines))
+    if issues:
+        raise CellError(issues)
+    return part
+
+
+def _part_with_overrides(part: Part, overrides: dict[str, Any], path: Path, lines) -> Part:
+    if not overrides:
+        return part
+    unknown = set(overrides) - {"pose"}
+    if unknown:
+        field = f"part.{sorted(unknown)[0]}"
+        raise CellError(
+            [Issue(path.name, lines.get(field), field, "only 'pose' may be given beside 'file'")]
+        )
+    pose = _validate(Pose, overrides["pose"], path, lines, prefix=("part", "pose"))
+    return part.model_copy(update={"pose": pose})
+
+
+def _read_yaml(path: Path) -> tuple[Any, dict[str, int]]:
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError) as e:
+        why = e.strerror if isinstance(e, OSError) else "not UTF-8 text"
+        raise CellError([Issue(str(path), None, "", f"cannot read file: {why}")]) from e
+    try:
+        data, lines = load_yaml(text, path.name)
+    except FileError as e:
+        raise CellError(e.issues) from e
+    if not isinstance(data, dict):
+        raise CellError([Issue(path.name, 1, "", "expected a mapping at the top level")])
+    return data, lines
+
+
+def _validate(model, data: Any, path: Path, lines: dict[str, int], prefix: tuple = ()):
+    try:
+        return model.model_validate(data, context={"base_dir": path.parent})
+    except ValidationError as e:
+        raise CellError(validation_issues(e, data, path.name, lines, prefix, SHAPE_TYPES)) from e
+
+
+def _issue(path: Path, lines: dict[str, int], loc: tuple, message: str) -> Issue:
+    return Issue(path.name, nearest_line(lines, loc), dotted(loc), message)
+
+
+def _task_issues(tasks: list[Task], prefix: str, path: Path, lines) -> Iterator[Issue]:
+    """Ids unique, references resolvable, precedence acyclic."""
+    base = tuple(prefix.split("."))
+    first: dict[str, int] = {}
+    for i, t in enumerate(tasks):
+        if t.id in first:
+            yield _issue(
+                path,
+                lines,
+                (*base, i, "id"),
+                f"duplicate task id {t.id!r} (first at {prefix}[{first[t.id]}])",
+            )
+        first.setdefault(t.id, i)
+    for i, t in enumerate(tasks):
+        for key in ("neighbors", "after"):
+            for k, ref in enumerate(getattr(t, key)):
+                if ref not in first:
+                    yield _issue(path, lines, (*base, i, key, k), f"unknown task id {ref!r}")
+                elif ref == t.id:
+                    yield _issue(path, lines, (*base, i, key, k), "a task cannot refer to itself")
+    graph = {t.id: {a for a in t.after if a in first and a != t.id} for t in tasks}
+    try:
+        tuple(graphlib.TopologicalSorter(graph).static_order())
+    except graphlib.CycleError as e:
+        cycle = " -> ".join(reversed(e.args[1]))
+        yield _issue(path, lines, (*base,), f"precedence cycle: {cycle}")
+
+
+def _cell_issues(cell: Cell, path: Path, lines, part_file: Path | None) -> Iterator[Issue]:
+    tasks = cell.part.tasks if cell.part else []
+    if part_file is None:
+        yield from _task_issues(tasks, "part.tasks", path, lines)
+    tools = [t.name for t in cell.tools]
+    yield from _duplicates(tools, "tools", "tool name", path, lines)
+    for kind in ("obstacles", "hidden"):
+        yield from _duplicates([o.name for o in getattr(cell, kind)], kind, "name", path, lines)
+    yield from _duplicates([s.name for s in cell.sensors], "sensors", "sensor name", path, lines)
+    yield from _duplicates(
+        [a.name for a in cell.annotations], "annotations", "annotation name", path, lines
+    )
+    where = part_file.name if part_file else path.name
+    for i, t in enumerate(tasks):
+        if t.tool not in tools:
+            field = f"{'' if part_file else 'part.'}tasks[{i}].tool"
+            yield Issue(
+                where,
+                None if part_file else lines.get(field),
+                field,
+                f"unknown tool {t.tool!r}; the cell's tools are {', '.join(tools)}",
+            )
+    spec = cell.robot
+    for key in ("urdf", "srdf"):
+        value = getattr(spec, key)
+        if value is not None and not (path.parent / value).is_file():
+            yield _issue(path, lines, ("robot", key), f"file not found: {path.parent / value}")
+
+
+def _duplicates(names: list[str], prefix: str, what: str, path: Path, lines) -> Iterator[Issue]:
+    seen: set[str] = set()
+    for i, name in enumerate(names):
+        if name in seen:
+            yield _issue(path, lines, (prefix, i, "name"), f"duplicate {what} {name!r}")
+        seen.add(name)
