@@ -103,6 +103,19 @@ class Tool(Strict):
     shapes: list[PlacedShape] = []
 
 
+class JointLimit(Strict):
+    """Position limits for one joint, narrowing its URDF limits (either bound may stay)."""
+
+    lower: Joint | None = None
+    upper: Joint | None = None
+
+    @model_validator(mode="after")
+    def _ordered(self) -> JointLimit:
+        if self.lower is not None and self.upper is not None and self.lower >= self.upper:
+            raise ValueError("lower must be below upper")
+        return self
+
+
 class RobotSpec(Strict):
     model: str | None = None
     urdf: str | None = None
@@ -112,6 +125,7 @@ class RobotSpec(Strict):
     flange: str | None = None
     home: list[Joint] | None = None
     locked_joints: dict[str, Joint] | None = None
+    joint_limits: dict[str, JointLimit] = {}  # per moving joint, within its URDF limits
     velocity_scaling: Scaling = 1.0
     acceleration_scaling: Scaling = 1.0
     acceleration_limits: list[Annotated[Positive, Field(le=MAX_ACCELERATION)]] | None = None

@@ -28,7 +28,7 @@ import pinocchio as pin
 MIN_STEP = 1e-5
 # m: the certificate demands this much more clearance than the motion bound, against the
 # tolerance of fcl's distance (GJK) and round-off.
-SLACK = 1e-5
+SLACK = 1e-4
 # m: exact distances are computed only for pairs whose box gap is below this (or below what
 # the segment needs, if less); farther pairs are certified by their box gap once the
 # segment is cut short enough, which is cheaper than exact distances for every pair.

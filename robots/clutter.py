@@ -196,7 +196,7 @@ def _table(rng: np.random.Generator) -> list[Obstacle]:
     size = (0.6, 1.2, 0.04)
     cy = rng.uniform(-0.2, 0.2)
     out = [_box("table", size, (near + size[0] / 2, cy, height - 0.02))]
-    for i in range(int(rng.integers(8, 15))):
+    for i in range(int(rng.integers(8, 21))):
         x, y = rng.uniform(near + 0.05, near + 0.55), rng.uniform(cy - 0.55, cy + 0.55)
         if rng.random() < 0.5:
             s = rng.uniform(0.04, 0.1, 3)

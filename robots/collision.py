@@ -36,6 +36,8 @@ from robots.voxels import VoxelField
 BROAD_PHASE_PAD = 1e-6
 # Below this many box-overlap candidates, fcl is cheaper than the vectorized box test.
 OBB_TEST_MIN_CANDIDATES = 32
+# A mesh whose hull exceeds its volume by less than this share counts as convex.
+HULL_EXACT = 1e-3
 # Batches are cut into chunks this size so that the broad phase's arrays stay in cache.
 CHUNK = 1024
 
@@ -53,11 +55,23 @@ class Body:
     center: np.ndarray = field(init=False)  # local box around the shape
     half: np.ndarray = field(init=False)
     obj: fcl.CollisionObject = field(init=False)
+    # For a mesh: its convex hull, whose distance (GJK) is several times cheaper than the
+    # mesh's (BVH) and a lower bound on it; exact when the mesh is convex. Else the shape.
+    convex: fcl.CollisionObject = field(init=False)
+    convex_exact: bool = field(init=False)
 
     def __post_init__(self) -> None:
         lo, hi = self.mesh.bounds
         self.center, self.half = (lo + hi) / 2, (hi - lo) / 2
         self.obj = fcl.CollisionObject(self.geometry, _tf(self.placement))
+        self.convex, self.convex_exact = self.obj, True
+        if isinstance(self.geometry, fcl.BVHModel):
+            hull = self.mesh.convex_hull
+            faces = np.hstack([np.full((len(hull.faces), 1), 3), hull.faces]).ravel()
+            shape = fcl.Convex(np.asarray(hull.vertices), len(hull.faces), faces)
+            self.convex = fcl.CollisionObject(shape, _tf(self.placement))
+            # Convex up to round-off (1 ‰ of volume): the mesh's distance would add nothing.
+            self.convex_exact = bool(hull.volume <= self.mesh.volume * (1 + HULL_EXACT))
 
 
 @dataclass(frozen=True)
@@ -194,7 +208,7 @@ class CollisionWorld:
         p = len(self.pairs)
         out[:, :p] = np.linalg.norm(np.maximum(gap, 0.0), axis=2)
         for b, k in np.argwhere(out[:, :p] < needs[:, :p]).tolist():
-            out[b, k] = self._distance(rot[b], pos[b], k)
+            out[b, k] = self._distance_bound(rot[b], pos[b], k, needs[b, k])
         if self.voxels:
             out[:, p:] = self._voxel_bounds(rot, pos, needs[:, p:])
         return out
@@ -350,8 +364,31 @@ class CollisionWorld:
             )
         )
 
-    def _placed(self, rot: np.ndarray, pos: np.ndarray, index: int) -> fcl.CollisionObject:
-        obj = self._objects[index]
+    def _distance_bound(self, rot: np.ndarray, pos: np.ndarray, k: int, need: float) -> float:
+        """The convex hulls' distance where it is exact or reaches ``need``, else the exact one."""
+        i, j = self.pairs[k]
+        a, b = self._body(i), self._body(j)
+        result = fcl.DistanceResult()
+        d = float(
+            fcl.distance(
+                self._placed(rot, pos, i, a.convex),
+                self._placed(rot, pos, j, b.convex),
+                fcl.DistanceRequest(),
+                result,
+            )
+        )
+        if d >= need or (a.convex_exact and b.convex_exact):
+            return d
+        return self._distance(rot, pos, k)
+
+    def _body(self, index: int) -> Body:
+        g = len(self.robot_bodies)
+        return self.robot_bodies[index] if index < g else self.env_bodies[index - g]
+
+    def _placed(
+        self, rot: np.ndarray, pos: np.ndarray, index: int, obj: fcl.CollisionObject | None = None
+    ) -> fcl.CollisionObject:
+        obj = self._objects[index] if obj is None else obj
         if index < len(self.robot_bodies):
             obj.setRotation(rot[index])
             obj.setTranslation(pos[index])

@@ -53,6 +53,7 @@ MAX_SEED = 2**32 - 1  # OMPL seeds are 32-bit
 # (a fifth of the space's extent, 2–3 rad for the arms here) misses narrow passages in
 # clutter that 1 rad steps find.
 DEFAULT_RANGE = 1.0
+COARSE = 8  # discrete checks: every 8th state first, the rest only if those are free
 
 
 class MotionStatus(StrEnum):
@@ -144,9 +145,18 @@ def path_is_free(world: CollisionWorld, path: np.ndarray, resolution: float) -> 
 
 
 def path_is_certified(world: CollisionWorld, path: np.ndarray, resolution: float) -> bool:
-    """Free everywhere along the polyline: the discrete check, then each segment certified."""
-    return path_is_free(world, path, resolution) and all(
-        certify(world, a, b) for a, b in itertools.pairwise(np.atleast_2d(path))
+    """Free everywhere along the polyline: the discrete check, then each segment certified.
+
+    The discrete check tries every ``COARSE``-th state first: most colliding motions are
+    refused there at a fraction of the cost of the whole batch.
+    """
+    dense = densify(path, resolution)
+    coarse = np.zeros(len(dense), dtype=bool)
+    coarse[::COARSE] = True
+    return (
+        bool(np.all(world.valid_mask(dense[coarse])))
+        and bool(np.all(world.valid_mask(dense[~coarse])))
+        and all(certify(world, a, b) for a, b in itertools.pairwise(np.atleast_2d(path)))
     )
 
 

@@ -95,6 +95,7 @@ def load_robot(cell: Cell) -> Robot:
     defaults = ROBOT_DEFAULTS.get(spec.model or "", {"flange": None, "locked_joints": {}})
     locked = spec.locked_joints if spec.locked_joints is not None else defaults["locked_joints"]
     model, collision = _lock_joints(model, collision, locked, cell.source)
+    _override_limits(model, spec.joint_limits, cell)
     flange = spec.flange or defaults["flange"]
     if flange is None or not model.existFrame(flange):
         raise _robot_error(cell, "robot.flange", f"no frame {flange!r} in {urdf.name}")
@@ -147,10 +148,33 @@ def _lock_joints(
                 [Issue(Path(source).name, None, f"robot.locked_joints.{name}", "no such joint")]
             )
         jid = model.getJointId(name)
-        q[model.joints[jid].idx_q] = value
+        i = model.joints[jid].idx_q
+        lo, hi = model.lowerPositionLimit[i], model.upperPositionLimit[i]
+        if not lo <= value <= hi:
+            field = f"robot.locked_joints.{name}"
+            message = f"{value:g} is outside the joint's limits [{lo:g}, {hi:g}]"
+            raise CellError([Issue(Path(source).name, None, field, message)])
+        q[i] = value
         ids.append(jid)
     reduced, (geom,) = pin.buildReducedModel(model, [collision], ids, q)
     return reduced, geom
+
+
+def _override_limits(model: pin.Model, limits: dict, cell: Cell) -> None:
+    """Narrow the position limits of moving joints as the cell says; never widen them."""
+    lower, upper = model.lowerPositionLimit.copy(), model.upperPositionLimit.copy()
+    for name, limit in limits.items():
+        field = f"robot.joint_limits.{name}"
+        if not model.existJointName(name):
+            raise _robot_error(cell, field, "no such moving joint (locked joints have none)")
+        i = model.joints[model.getJointId(name)].idx_q
+        lo = lower[i] if limit.lower is None else limit.lower
+        hi = upper[i] if limit.upper is None else limit.upper
+        if lo < lower[i] or hi > upper[i] or lo >= hi:
+            urdf = f"[{lower[i]:g}, {upper[i]:g}]"
+            raise _robot_error(cell, field, f"[{lo:g}, {hi:g}] must lie within the URDF's {urdf}")
+        lower[i], upper[i] = lo, hi
+    model.lowerPositionLimit, model.upperPositionLimit = lower, upper
 
 
 def _place_base(model: pin.Model, collision: pin.GeometryModel, base: pin.SE3) -> None:

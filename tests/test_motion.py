@@ -142,3 +142,17 @@ def test_approach_blocked_above_the_task_says_so(ur5, ur5_cell, ur5_world) -> No
     move = approach_path(world, q, standoff=0.05)
     assert not move.ok and move.reason == "the straight line collides"
     assert any(c.b == "lid" for c in move.contacts)
+
+
+def test_same_seed_same_path_in_one_process(blocked) -> None:
+    """Per-request seeding: a long-running process plans a repeated request identically."""
+    _, world, qa, qb = blocked
+
+    def path(seed: int) -> np.ndarray:
+        result = plan_motion(world, qa, qb, MotionOptions(seed=seed, try_direct=False))
+        assert result.ok, result.describe()
+        return result.path
+
+    first = path(7)
+    assert np.array_equal(path(3), path(3))
+    assert np.array_equal(path(7), first)

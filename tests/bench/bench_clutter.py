@@ -1,0 +1,211 @@
+"""Motion planning in clutter: cellseq's certified planner beside a plain OMPL + coal baseline.
+
+Problems: random layouts of shelf, cage, table and bin scenes (robots.clutter) for the Panda
+and the UR5, both ends grasp-like IK solutions inside the clutter, each checked valid. Each
+problem is planned by
+
+* ``cellseq``: ``plan_motion`` with its defaults (certified motions, range 1 rad);
+* ``baseline``: OMPL RRTConnect with its own defaults (range, discrete motion checks at the
+  same 0.02 rad), every state checked by pinocchio + coal, the same simplification;
+
+with a 10 s limit each. Every returned path is re-checked densely: at 0.001 rad by
+cellseq's world and at ``COAL_STEP`` by pinocchio + coal (the independent checker).
+
+Run: .venv/bin/python tests/bench/bench_clutter.py [--problems N]  (N is split evenly over
+the 2 robots × 4 scenes; --problems 64 takes a few minutes)
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+from ompl import base as ob
+from ompl import geometric as og
+from report import stamp, write_section
+
+from robots.clutter import KINDS, ROBOTS, TOOL, problems, scene
+from robots.collision import CollisionWorld
+from robots.motion import MotionOptions, _reseed, _simplify, densify, plan_motion
+from robots.robot import load_robot
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from conftest import build_coal_oracle, oracle_free
+
+TIME_LIMIT = 10.0
+DENSE_STEP = 0.001  # rad: cellseq's world re-check
+COAL_STEP = 0.005  # rad: the coal re-check (200 µs a state; 0.001 rad would take an hour)
+RESOLUTION = 0.02
+
+
+def baseline(arm, oracle, start: np.ndarray, goal: np.ndarray, seed: int):
+    """OMPL RRTConnect, defaults, discrete motion checks, coal validity: (path or None, s)."""
+    n = arm.nq
+    data, gdata = arm.model.createData(), oracle.createData()
+
+    def valid(state) -> bool:
+        q = np.fromiter((state[i] for i in range(n)), dtype=float, count=n)
+        return not pin.computeCollisions(arm.model, data, oracle, gdata, q, True)
+
+    _reseed(seed)
+    space = ob.RealVectorStateSpace(n)
+    bounds = ob.RealVectorBounds(n)
+    for i in range(n):
+        bounds.setLow(i, float(arm.lower[i]))
+        bounds.setHigh(i, float(arm.upper[i]))
+    space.setBounds(bounds)
+    setup = og.SimpleSetup(space)
+    setup.setStateValidityChecker(valid)
+    info = setup.getSpaceInformation()
+    info.setStateValidityCheckingResolution(RESOLUTION / space.getMaximumExtent())
+    a, b = space.allocState(), space.allocState()
+    for i in range(n):
+        a[i], b[i] = float(start[i]), float(goal[i])
+    setup.setStartAndGoalStates(a, b)
+    setup.setPlanner(og.RRTConnect(info))
+    began = time.perf_counter()
+    setup.solve(TIME_LIMIT)
+    if not setup.haveExactSolutionPath():
+        return None, time.perf_counter() - began
+    path = setup.getSolutionPath()
+    _simplify(setup.getPathSimplifier(), path, 0.5)
+    out = np.array([[path.getState(k)[i] for i in range(n)] for k in range(path.getStateCount())])
+    return out, time.perf_counter() - began
+
+
+def run(count: int) -> list[dict]:
+    per_group = max(1, count // (len(ROBOTS) * len(KINDS)))
+    rows = []
+    for robot, kind in itertools.product(ROBOTS, KINDS):
+        done = 0
+        for layout in itertools.count():
+            if done >= per_group:
+                break
+            found = list(problems(robot, kind, layout))[: per_group - done]
+            if not found:
+                continue
+            cell = found[0].cell
+            arm = load_robot(cell)
+            world = CollisionWorld.for_cell(arm, cell, TOOL)
+            oracle = build_coal_oracle(arm, cell, TOOL, False)
+            for k, p in enumerate(found):
+                seed = 1 + layout * 10 + k
+                began = time.perf_counter()
+                r = plan_motion(
+                    world, p.start, p.goal, MotionOptions(time_limit=TIME_LIMIT, seed=seed)
+                )
+                ours = (r.path if r.ok else None, time.perf_counter() - began)
+                for name, (path, seconds) in (
+                    ("cellseq", ours),
+                    ("baseline", baseline(arm, oracle, p.start, p.goal, seed)),
+                ):
+                    rows.append(_row(name, robot, kind, world, arm, oracle, path, seconds))
+                    rows[-1]["direct"] = name == "cellseq" and r.planner == "direct"
+                    print(
+                        f"  {name} {robot} {kind} {seconds:.2f} s ok={path is not None}", flush=True
+                    )
+                done += 1
+            print(f"{robot} {kind}: {done} problems", flush=True)
+    return rows
+
+
+def _row(name, robot, kind, world, arm, oracle, path, seconds) -> dict:
+    row = {"planner": name, "robot": robot, "kind": kind, "ok": path is not None, "s": seconds}
+    if path is not None:
+        row["hit"] = not world.valid_mask(densify(path, DENSE_STEP)).all()
+        row["coal_hit"] = not oracle_free(arm, oracle, densify(path, COAL_STEP)).all()
+        row["length"] = float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1)))
+    return row
+
+
+def state_check_us(count: int = 2000) -> tuple[float, float]:
+    """Single and batched state checks (µs) for the Panda in a table scene of 20 obstacles."""
+    for seed in itertools.count():
+        cell = scene("panda", "table", seed)
+        if len(cell.obstacles) >= 20:
+            break
+    arm = load_robot(cell)
+    world = CollisionWorld.for_cell(arm, cell, TOOL)
+    rng = np.random.default_rng(0)
+    qs = rng.uniform(np.maximum(arm.lower, -np.pi), np.minimum(arm.upper, np.pi), (count, arm.nq))
+    began = time.perf_counter()
+    for q in qs:
+        world.is_valid(q)
+    single = (time.perf_counter() - began) / count * 1e6
+    began = time.perf_counter()
+    world.valid_mask(qs)
+    return single, (time.perf_counter() - began) / count * 1e6
+
+
+def table(rows: list[dict]) -> list[str]:
+    out = [
+        "| planner | robot | scene | problems | solved ≤ 1 s | ≤ 10 s | direct "
+        "| median ms | p95 ms | max ms | dense re-check hits | coal hits | mean length rad |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    groups = [("all", "all"), *itertools.product(ROBOTS, KINDS)]
+    for planner in ("cellseq", "baseline"):
+        for robot, kind in groups:
+            g = [
+                r
+                for r in rows
+                if r["planner"] == planner
+                and robot in ("all", r["robot"])
+                and kind in ("all", r["kind"])
+            ]
+            if not g:
+                continue
+            ok = [r for r in g if r["ok"]]
+            ms = np.array([r["s"] for r in g]) * 1000
+            within = sum(r["ok"] and r["s"] <= 1.0 for r in g)
+            out.append(
+                f"| {planner} | {robot} | {kind} | {len(g)} | {within / len(g):.1%} "
+                f"| {len(ok) / len(g):.1%} | {sum(r.get('direct', False) for r in g) / len(g):.0%} "
+                f"| {np.median(ms):.0f} | {np.percentile(ms, 95):.0f} | {ms.max():.0f} "
+                f"| {sum(r['hit'] for r in ok)} | {sum(r['coal_hit'] for r in ok)} "
+                f"| {np.mean([r['length'] for r in ok]) if ok else float('nan'):.2f} |"
+            )
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--problems", type=int, default=512)
+    count = parser.parse_args().problems
+    rows = run(count)
+    lines = table(rows)
+    single, batched = state_check_us()
+    print("\n".join(lines))
+    print(f"state check: {single:.0f} µs single, {batched:.0f} µs batched")
+    body = "\n".join(
+        [
+            "## Motion planning in clutter",
+            "",
+            stamp(f"tests/bench/bench_clutter.py --problems {count}"),
+            "Random shelf, cage, table and bin layouts (`robots.clutter`) for the Panda and the",
+            "UR5; both ends of every problem are grasp-like IK solutions among the objects,",
+            "checked collision-free. 'cellseq' is `plan_motion` with its defaults (certified",
+            "motions, RRTConnect range 1 rad); 'baseline' is OMPL's RRTConnect with its default",
+            "range and discrete motion checks every 0.02 rad, each state checked by pinocchio +",
+            "coal, simplified the same way. Time limit 10 s; times are wall-clock per problem",
+            "including simplification (and, for cellseq, the end checks and the certificate).",
+            f"Every returned path is re-checked at {DENSE_STEP} rad by cellseq's world ('dense",
+            f"re-check hits': paths with a colliding state) and at {COAL_STEP} rad by",
+            "pinocchio + coal ('coal hits'). Length: the path's joint-space length.",
+            "",
+            *lines,
+            "",
+            f"State check, Panda among 20 obstacles (random configurations): {single:.0f} µs",
+            f"single (`is_valid`), {batched:.0f} µs per configuration batched (`valid_mask`).",
+        ]
+    )
+    write_section("clutter", body)
+
+
+if __name__ == "__main__":
+    main()
