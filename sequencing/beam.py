@@ -165,6 +165,17 @@ class _FutureBound:
         return bound
 
 
+def future_bound(model: Model, part: PartFeatures) -> tuple[np.ndarray, np.ndarray]:
+    """(N,) first-step rewards (-inf where a task may not start) and (N,) the look-ahead
+    bound on the pair and attr terms of the rest of the order after each first task; for a
+    linear reward."""
+    assert isinstance(model.reward, LinearReward)
+    roll = start(part, 1)
+    bound = _FutureBound.of(part, model.reward)
+    rest = bound.children(part.active[None, :] & ~roll.sets.done)
+    return step_rewards(part, model.reward, roll)[0], rest[0]
+
+
 def _diverse(starts: np.ndarray, width: int) -> np.ndarray:
     """Indices (in rank order) of the candidates to keep: the best candidate of each of up to
     width // 4 distinct first tasks, then the best of the rest up to width."""

@@ -20,7 +20,7 @@ set features are those of the empty done set.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -164,9 +164,16 @@ def quantity_of(name: str) -> str | None:
 
 @dataclass(frozen=True)
 class FeatureSpec:
-    """The chosen features, by name. φ is laid out as pair features then set features."""
+    """The chosen features, by name. φ is laid out as pair features then set features.
+
+    stat_quantities: the quantities whose sums and extremes over the done set the set
+    features need.
+    """
 
     names: tuple[str, ...] = BASE_FEATURES
+    pair_names: tuple[str, ...] = field(init=False, repr=False, compare=False)
+    set_names: tuple[str, ...] = field(init=False, repr=False, compare=False)
+    stat_quantities: tuple[str, ...] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         names = tuple(self.names)
@@ -174,31 +181,19 @@ class FeatureSpec:
             raise FeatureError("a feature spec needs at least one feature")
         if len(set(names)) != len(names):
             raise FeatureError(f"duplicate feature names in {names}")
-        for name in names:
-            is_pair_feature(name)
+        pair = tuple(n for n in names if is_pair_feature(n))
         object.__setattr__(self, "names", names)
-
-    @property
-    def pair_names(self) -> tuple[str, ...]:
-        return tuple(n for n in self.names if is_pair_feature(n))
-
-    @property
-    def set_names(self) -> tuple[str, ...]:
-        return tuple(n for n in self.names if not is_pair_feature(n))
+        object.__setattr__(self, "pair_names", pair)
+        object.__setattr__(self, "set_names", tuple(n for n in names if n not in pair))
+        stats: list[str] = []
+        for base, arg in map(split_name, self.set_names):
+            if base in _DONE_STATS and arg not in stats:
+                stats.append(arg or "")
+        object.__setattr__(self, "stat_quantities", tuple(stats))
 
     @property
     def layout(self) -> tuple[str, ...]:
         return self.pair_names + self.set_names
-
-    @property
-    def stat_quantities(self) -> tuple[str, ...]:
-        """Quantities whose sums and extremes over the done set the set features need."""
-        found: list[str] = []
-        for name in self.set_names:
-            base, arg = split_name(name)
-            if base in _DONE_STATS and arg not in found:
-                found.append(arg or "")
-        return tuple(found)
 
 
 def _safe_div(num: np.ndarray, den: float | np.ndarray) -> np.ndarray:
@@ -316,28 +311,48 @@ class SetState:
         )
 
 
-def _ranks(values: np.ndarray, among: np.ndarray) -> np.ndarray:
-    """(M, N) rank of each task's value among the tasks marked in `among` (M, N), in [0, 1]:
-    0 lowest, 1 highest, ties the mean rank, 1 for a lone task; 0 where a is not marked or
-    its value is missing. O(M N) after one sort of the N values."""
-    valid = ~np.isnan(values)
-    marked = among & valid[None, :]
-    order = np.argsort(np.where(valid, values, np.inf), kind="stable")
-    sorted_vals = values[order]
-    new_group = np.concatenate([[True], sorted_vals[1:] != sorted_vals[:-1]])
-    group = np.cumsum(new_group) - 1
-    starts = np.flatnonzero(new_group)
-    counts = marked[:, order].astype(np.int64)
-    before = np.concatenate([np.zeros((len(counts), 1), np.int64), np.cumsum(counts, 1)], 1)
-    group_start = before[:, starts]  # (M, G) marked tasks below each group
-    group_end = np.concatenate([group_start[:, 1:], before[:, -1:]], axis=1)
-    below = group_start[:, group]  # (M, N) in sorted order
-    ties = group_end[:, group] - below - counts
-    total = before[:, -1:]
-    rank_sorted = np.where(total > 1, (below + 0.5 * ties) / np.maximum(total - 1, 1), 1.0)
-    out = np.zeros(counts.shape)
-    out[:, order] = np.where(counts > 0, rank_sorted, 0.0)
-    return out
+@dataclass(frozen=True)
+class Quantity:
+    """A quantity of a part's tasks, with what the set features reuse at every step."""
+
+    values: np.ndarray  # (N,) in [0, 1], NaN missing
+    filled: np.ndarray  # (N,) missing as 0
+    present: np.ndarray  # (N,) bool
+    order: np.ndarray  # (N,) tasks by increasing value, missing last
+    group: np.ndarray  # (N,) tie group of each sorted position
+    starts: np.ndarray  # (G,) first sorted position of each group
+
+    @classmethod
+    def of(cls, values: np.ndarray) -> Quantity:
+        present = ~np.isnan(values)
+        order = np.argsort(np.where(present, values, np.inf), kind="stable")
+        sorted_vals = np.where(present, values, np.inf)[order]
+        new_group = np.concatenate([[True], sorted_vals[1:] != sorted_vals[:-1]])
+        return cls(
+            values=values,
+            filled=np.where(present, values, 0.0),
+            present=present,
+            order=order,
+            group=np.cumsum(new_group) - 1,
+            starts=np.flatnonzero(new_group),
+        )
+
+    def ranks(self, among: np.ndarray) -> np.ndarray:
+        """(M, N) rank of each task's value among the tasks marked in `among` (M, N), in
+        [0, 1]: 0 lowest, 1 highest, ties the mean rank, 1 for a lone task; 0 where a task is
+        not marked or lacks the value. O(M N): counts of marked tasks below each tie group."""
+        counts = (among & self.present[None, :])[:, self.order].astype(np.int64)
+        m = len(counts)
+        before = np.concatenate([np.zeros((m, 1), np.int64), np.cumsum(counts, 1)], axis=1)
+        group_start = before[:, self.starts]
+        group_end = np.concatenate([group_start[:, 1:], before[:, -1:]], axis=1)
+        below = group_start[:, self.group]
+        ties = group_end[:, self.group] - below - counts
+        total = before[:, -1:]
+        rank = np.where(total > 1, (below + 0.5 * ties) / np.maximum(total - 1, 1), 1.0)
+        out = np.empty(counts.shape)
+        out[:, self.order] = np.where(counts > 0, rank, 0.0)
+        return out
 
 
 @dataclass(frozen=True)
@@ -354,7 +369,7 @@ class PartFeatures:
     dist: np.ndarray  # (N, N) metres
     diam: float
     positions: np.ndarray  # (N, 3)
-    quantities: dict[str, np.ndarray]  # quantity name -> (N,) in [0, 1], NaN missing
+    quantities: dict[str, Quantity]
     stats: np.ndarray  # (N, Q) the spec's stat quantities
 
     @property
@@ -369,7 +384,7 @@ class PartFeatures:
     def attr_set(self) -> np.ndarray:
         """(N, number of attr:<q> features) their quantities, missing as 0 (for beam bounds)."""
         cols = [
-            np.nan_to_num(self.quantities[arg or ""])
+            self.quantities[arg or ""].filled
             for base, arg in map(split_name, self.spec.set_names)
             if base == "attr"
         ]
@@ -410,7 +425,10 @@ class PartFeatures:
         if not self.spec.set_names:
             return np.zeros((m, n, 0))
         context = _SetContext(self, sets)
-        return np.stack([context.column(name) for name in self.spec.set_names], axis=-1)
+        out = np.empty((m, n, len(self.spec.set_names)))
+        for i, name in enumerate(self.spec.set_names):
+            out[:, :, i] = context.column(name)
+        return out
 
 
 class _SetContext:
@@ -439,21 +457,20 @@ class _SetContext:
         part, sets = self.part, self.sets
         if arg is None:
             return self._structure(base)
-        values = part.quantities[arg]
-        present = ~np.isnan(values)[None, :]
-        filled = np.nan_to_num(values)[None, :]
+        q = part.quantities[arg]
+        present, filled = q.present[None, :], q.filled[None, :]
         if base == "attr":
             steps = float(part.n_active - 1)
             remaining = _safe_div(steps - sets.n_done.astype(np.float64), steps)
             return filled * remaining[:, None]
         if base == "rank":
-            return _ranks(values, self.allowed)
+            return q.ranks(self.allowed)
         if base == "frontier_rank":
-            return _ranks(values, self.frontier)
+            return q.ranks(self.frontier)
         if base == "first":
             return np.where(self.started, 0.0, filled)
         if base.startswith("vs_rest"):
-            return np.where(present, filled - self._rest_stat(base, values), 0.0)
+            return np.where(present, filled - self._rest_stat(base, q), 0.0)
         col = part.spec.stat_quantities.index(arg)
         if base == "nbr_mean":
             return _safe_div(sets.nbr_q[:, :, col], sets.nbr_q_count[:, :, col])
@@ -463,12 +480,12 @@ class _SetContext:
             "vs_done_max": sets.q_max[:, col : col + 1],
             "vs_done_min": sets.q_min[:, col : col + 1],
         }[base]
-        return np.where(present & (count > 0), filled - np.nan_to_num(stat), 0.0)
+        return np.where(present & (count > 0), filled - np.where(count > 0, stat, 0.0), 0.0)
 
-    def _rest_stat(self, base: str, values: np.ndarray) -> np.ndarray:
+    def _rest_stat(self, base: str, q: Quantity) -> np.ndarray:
         """(M, 1) mean, max or min of a quantity over the tasks not yet done (0 if none)."""
-        rest = self.part.active & ~self.sets.done & ~np.isnan(values)[None, :]
-        filled = np.nan_to_num(values)[None, :]
+        rest = self.part.active & ~self.sets.done & q.present[None, :]
+        filled = q.filled[None, :]
         if base == "vs_rest_mean":
             return _safe_div((rest * filled).sum(1, keepdims=True), rest.sum(1, keepdims=True))
         if base == "vs_rest_max":
@@ -509,8 +526,8 @@ def compile_part(taskset: TaskSet, spec: FeatureSpec) -> PartFeatures:
         else np.zeros((n, n, 0))
     )
     names = {quantity_of(f) for f in spec.set_names} - {None}
-    quantities = {q: quantity(taskset, q) for q in sorted(names)}  # type: ignore[type-var]
-    stats = [quantities[q] for q in spec.stat_quantities]
+    quantities = {q: Quantity.of(quantity(taskset, q)) for q in sorted(names)}  # type: ignore[type-var]
+    stats = [quantities[q].values for q in spec.stat_quantities]
     return PartFeatures(
         spec=spec,
         pair=pair,

@@ -18,41 +18,58 @@ import numpy as np
 import torch
 
 from sequencing.approx import SampledPart, draw_samples, log_partition_is
-from sequencing.features import BASE_FEATURES, FeatureSpec, PartFeatures, compile_part
+from sequencing.candidates import candidate_features
+from sequencing.features import FeatureSpec, PartFeatures, compile_part, quantity_of, split_name
 from sequencing.model import Model
-from sequencing.rewards import Reward, make_reward
+from sequencing.rewards import DTYPE, LinearReward, Reward, make_reward
 from sequencing.rollout import advance, order_features, start, step_rewards
+from sequencing.selection import Selection, select_features
 from sequencing.softdp import ExactPart, compile_exact, log_partition, next_task_values
 from sequencing.tasks import TaskSet, check_order
 
 Demos = Mapping[str, Sequence[np.ndarray | Sequence[int]]]
 
 
+class TrainingError(ValueError):
+    """The training data cannot be used (no demos, unknown part, unknown feature, ...)."""
+
+
 @dataclass(frozen=True)
 class TrainConfig:
-    """Training options. exact_limit None means 16 for the linear reward, 12 for the MLP."""
+    """Training options.
 
-    features: tuple[str, ...] = BASE_FEATURES
+    features None: build every candidate the parts support and choose among them
+    (`selection`); a tuple names the features. holdout: share of the demos held out for
+    early stopping (0: train on every demo). exact_limit None means 16 for the linear
+    reward, 12 for the MLP.
+    """
+
+    features: tuple[str, ...] | None = None
     reward: str = "linear"
     hidden: int = 16
     l2: float = 1e-3
     max_rounds: int = 30
     iters_per_round: int = 20
     patience: int = 2
-    validation_fraction: float = 0.2
+    holdout: float = 0.0
     exact_limit: int | None = None
     is_samples: int = 512
+    max_folds: int = 10
     seed: int = 0
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.holdout < 1.0:
+            raise TrainingError(f"holdout: must be in [0, 1), got {self.holdout}")
+        if self.l2 < 0 or not np.isfinite(self.l2):
+            raise TrainingError(f"l2: must be a finite number ≥ 0, got {self.l2}")
+        if self.max_folds < 2:
+            raise TrainingError(f"max_folds: must be ≥ 2, got {self.max_folds}")
 
     @property
     def limit(self) -> int:
         if self.exact_limit is not None:
             return self.exact_limit
         return 16 if self.reward == "linear" else 12
-
-
-class TrainingError(ValueError):
-    """The training data cannot be used (no demos, unknown part, ...)."""
 
 
 @dataclass
@@ -142,6 +159,34 @@ def _prepare(
     return parts
 
 
+def _named_quantities_exist(spec: FeatureSpec, tasksets: Sequence[TaskSet]) -> None:
+    """A named attribute that no training part carries is a typo, not a missing value."""
+    have = {name for ts in tasksets for name in ts.attributes}
+    cats = {name for ts in tasksets for name in ts.categories}
+    for name in spec.names:
+        q = quantity_of(name)
+        if q is not None and not q.startswith("@") and q not in have:
+            raise TrainingError(
+                f"feature {name!r}: no training part has attribute {q!r} (they have {sorted(have)})"
+            )
+        base, arg = split_name(name)
+        if base == "cat_change" and arg not in cats:
+            raise TrainingError(f"feature {name!r}: no training part has category {arg!r}")
+
+
+def _choose(
+    tasksets: Sequence[TaskSet], demos: Demos, config: TrainConfig
+) -> tuple[FeatureSpec, Selection | None]:
+    if config.features is not None:
+        spec = FeatureSpec(tuple(config.features))
+        _named_quantities_exist(spec, tasksets)
+        return spec, None
+    used = [ts for ts in tasksets if demos.get(ts.part_id)]
+    stacked = {ts.part_id: _stack(ts, demos[ts.part_id]) for ts in used}
+    selection = select_features(used, stacked, candidate_features(used), config.max_folds)
+    return FeatureSpec(selection.features), selection
+
+
 def train(
     tasksets: Sequence[TaskSet],
     demos: Demos,
@@ -150,17 +195,26 @@ def train(
 ) -> Model:
     """Fit a reward to demos (part_id -> orders of task indices) of the given parts.
 
-    Held-out demos for early stopping are `validation` if given, else a random
-    `config.validation_fraction` of `demos`.
+    Features are `config.features`, or chosen among the candidates the parts support
+    (`selection.select_features`), whose step-model weights start the MaxEnt fit. Held-out
+    demos for early stopping are `validation` if given, else a random `config.holdout` share
+    of `demos` (none by default).
     """
     rng = np.random.default_rng(config.seed)
-    spec = FeatureSpec(config.features)
+    if not any(len(v) for v in demos.values()):
+        raise TrainingError("no training demos")
+    unknown = sorted(set(demos) - {t.part_id for t in tasksets})
+    if unknown:
+        raise TrainingError(f"demos for unknown parts {unknown}")
+    spec, selection = _choose(tasksets, demos, config)
     if validation is None:
-        demos, validation = _split(demos, config.validation_fraction, rng)
+        demos, validation = _split(demos, config.holdout, rng)
     parts = _prepare(tasksets, demos, validation, spec, config.limit)
     reward = make_reward(
         config.reward, len(spec.pair_names), len(spec.set_names), config.hidden, config.seed
     )
+    if selection is not None and isinstance(reward, LinearReward):
+        reward.set_weights(torch.tensor([selection.weights[n] for n in spec.layout], dtype=DTYPE))
     history = _fit(reward, parts, config, rng)
     with torch.no_grad():
         train_ll, n_train = _mean_ll(reward, parts, "train")
@@ -170,10 +224,12 @@ def train(
     model.training = {
         "reward": config.reward,
         "l2": config.l2,
+        "holdout": config.holdout,
         "rounds": len(history),
         "train_log_likelihood_per_demo": float(train_ll),
         "validation_log_likelihood_per_demo": float(val_ll) if n_val else None,
         "estimator": {"exact_parts": len(parts) - n_approx, "importance_sampled_parts": n_approx},
+        "selection": selection.summary() if selection is not None else None,
         "history": history,
     }
     model.data = {

@@ -20,8 +20,9 @@ GEOMETRIC: dict[str, str] = {
     "@x": "part-frame x of the task, min-max scaled on the part",
     "@y": "part-frame y of the task, min-max scaled on the part",
     "@z": "part-frame z of the task, min-max scaled on the part",
-    "@centre": "distance from the centroid of the part's tasks, divided by the largest such "
-    "distance (0 at the centre, 1 for the farthest task)",
+    "@centre": "distance in the x-y plane from the centre of the x-y bounding box of the "
+    "part's tasks, divided by the largest such distance (0 at the centre, 1 for the "
+    "farthest task)",
     "@boundary": "distance to the nearest side of the x-y bounding box of the part's tasks, "
     "divided by the largest such distance (0 on the boundary, 1 deepest inside)",
     "@corner": "1 minus the distance to the nearest corner of the x-y bounding box of the "
@@ -58,10 +59,10 @@ def geometric(taskset: TaskSet, name: str) -> np.ndarray:
     pos = taskset.positions
     if name in ("@x", "@y", "@z"):
         return _minmax(pos[:, "xyz".index(name[1])])
-    if name == "@centre":
-        return _share_of_max(np.linalg.norm(pos - pos.mean(axis=0), axis=1))
     low, high = _bbox_xy(pos)
     xy = pos[:, :2]
+    if name == "@centre":
+        return _share_of_max(np.linalg.norm(xy - (low + high) / 2, axis=1))
     if name == "@boundary":
         return _share_of_max(np.minimum(xy - low, high - xy).min(axis=1))
     if name == "@corner":

@@ -38,7 +38,7 @@ def world():
     demonstrator = Demonstrator(HIDDEN)
     parts = _parts(rng, SHAPES, "train")
     demos = {p.part_id: list(demonstrator.sample(p, 25, rng)) for p in parts}
-    model = train(parts, demos, TrainConfig(features=FEATURES, l2=1e-4))
+    model = train(parts, demos, TrainConfig(features=FEATURES, l2=1e-4, holdout=0.2))
     held_out = _parts(rng, [(3, 4), (2, 5), (3, 3), (2, 6), (3, 4), (2, 5)], "new")
     held_demos = {p.part_id: demonstrator.sample(p, 30, rng) for p in held_out}
     return dict(

@@ -1,0 +1,242 @@
+"""Automatic feature choice: L1-regularised step choices, the strength by leave-one-part-out CV.
+
+Over dozens of candidate features and one demo per part, a full MaxEnt fit per candidate
+strength and fold would cost minutes. The choice is made on the per-step (conditional)
+likelihood of the demos, Π_t softmax_a(w·φ(S_t, l_t, a))[a_t], the locally normalised model
+whose step softmax is also MaxEnt's importance-sampling proposal: it is convex in w, so a
+path of strengths from the largest useful one (all weights zero) down to a thousandth of it
+is fitted with warm starts, each by L-BFGS-B on w = u − v, u, v ≥ 0 (the standard smooth
+form of the lasso). Each feature's penalty is scaled by how much it varies among the
+candidates of a step (its RMS deviation from the step mean), so that a first-task feature,
+which varies at one step only, is not penalised as if it varied at all of them. Parts are
+the folds (at most `max_folds`, parts grouped round-robin above that): the strength with the
+best held-out log-likelihood per step wins, and the features it keeps on all parts are the
+model's features. MaxEnt then refits their weights (`maxent.train`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+from scipy.optimize import minimize
+from threadpoolctl import threadpool_limits
+
+from sequencing.features import FeatureSpec, PartFeatures, compile_part
+from sequencing.rollout import advance, start, step_features
+from sequencing.tasks import TaskSet
+
+PATH_LENGTH = 8  # strengths on the path, geometric from λ_max down to λ_max × PATH_SPAN
+PATH_SPAN = 1e-3
+RIDGE = 1e-4  # a little L2 keeps separable (noise-free) demos from diverging at small λ
+
+
+@dataclass(frozen=True)
+class Choices:
+    """The steps of one part's demos that had a choice: every candidate's features."""
+
+    part_id: str
+    x: torch.Tensor  # (T, N, F), φ in FeatureSpec layout
+    allowed: torch.Tensor  # (T, N) bool
+    chosen: torch.Tensor  # (T,) task done at each step
+
+    @property
+    def steps(self) -> int:
+        return int(self.chosen.numel())
+
+
+def step_choices(part_id: str, part: PartFeatures, orders: np.ndarray) -> Choices:
+    """Features of every allowed next task along the demos, steps with one option dropped."""
+    d, k_max = orders.shape
+    roll, rows = start(part, d), np.arange(d)
+    xs, allowed, chosen = [], [], []
+    for t in range(k_max):
+        pair, set_ = step_features(part, roll)
+        ok = part.allowed(roll.sets)
+        keep = ok.sum(axis=1) > 1
+        xs.append(np.concatenate([pair, set_], axis=-1)[keep])
+        allowed.append(ok[keep])
+        chosen.append(orders[keep, t])
+        roll = advance(part, roll, rows, orders[:, t], np.zeros(d))
+    f = part.pair.shape[-1] + len(part.spec.set_names)
+    return Choices(
+        part_id=part_id,
+        x=torch.from_numpy(np.concatenate(xs) if xs else np.zeros((0, part.n, f))),
+        allowed=torch.from_numpy(
+            np.concatenate(allowed) if allowed else np.zeros((0, part.n), bool)
+        ),
+        chosen=torch.from_numpy(np.concatenate(chosen) if chosen else np.zeros(0, np.int64)),
+    )
+
+
+def _log_probs(choices: Choices, w: torch.Tensor) -> torch.Tensor:
+    logits = (choices.x @ w).masked_fill(~choices.allowed, float("-inf"))
+    return torch.log_softmax(logits, dim=-1).gather(1, choices.chosen[:, None])[:, 0]
+
+
+def _nll(data: Sequence[Choices], w: torch.Tensor) -> torch.Tensor:
+    """Mean negative log-likelihood per step over the parts' steps."""
+    total = sum(-_log_probs(c, w).sum() for c in data if c.steps)
+    return total / max(1, sum(c.steps for c in data))
+
+
+def penalty_scale(data: Sequence[Choices]) -> np.ndarray:
+    """(F,) RMS deviation of each feature from its step mean over the allowed candidates."""
+    sq = torch.zeros(data[0].x.shape[-1], dtype=torch.float64)
+    count = 0
+    for c in data:
+        mask = c.allowed[..., None].to(torch.float64)
+        mean = (c.x * mask).sum(1, keepdim=True) / mask.sum(1, keepdim=True)
+        sq += (((c.x - mean) * mask) ** 2).sum(dim=(0, 1))
+        count += int(c.allowed.sum())
+    return np.sqrt(sq.numpy() / max(count, 1))
+
+
+def lambda_max(data: Sequence[Choices], scale: np.ndarray) -> float:
+    """The smallest strength at which every weight is zero (the gradient at w = 0)."""
+    w = torch.zeros(len(scale), dtype=torch.float64, requires_grad=True)
+    _nll(data, w).backward()
+    grad = np.abs(w.grad.numpy())
+    live = scale > 0
+    return float((grad[live] / scale[live]).max()) if live.any() else 0.0
+
+
+def fit_l1(
+    data: Sequence[Choices], strength: float, scale: np.ndarray, start_w: np.ndarray
+) -> np.ndarray:
+    """argmin_w nll(w) + strength·Σ scale_f |w_f| + RIDGE·‖w‖², from start_w."""
+    f = len(scale)
+    dead = scale <= 0  # constant within every step: no signal, kept at zero
+
+    def objective(uv: np.ndarray) -> tuple[float, np.ndarray]:
+        t = torch.from_numpy(uv).requires_grad_(True)
+        w = t[:f] - t[f:]
+        loss = _nll(data, w) + RIDGE * (w**2).sum()
+        loss = loss + strength * (torch.from_numpy(scale) * (t[:f] + t[f:])).sum()
+        loss.backward()
+        return float(loss.detach()), t.grad.numpy().copy()
+
+    uv0 = np.concatenate([np.maximum(start_w, 0), np.maximum(-start_w, 0)])
+    bounds = [(0.0, 0.0) if dead[i % f] else (0.0, None) for i in range(2 * f)]
+    # L-BFGS-B's vector BLAS calls are tiny: a second thread only waits (6 ms a call on a
+    # loaded two-core machine, against microseconds on one thread).
+    with threadpool_limits(limits=1, user_api="blas"):
+        result = minimize(objective, uv0, jac=True, method="L-BFGS-B", bounds=bounds)
+    w = result.x[:f] - result.x[f:]
+    return np.where(np.abs(w) > 1e-8, w, 0.0)
+
+
+def fit_path(data: Sequence[Choices], strengths: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    """(L, F) weights along the strength path, each fit warm-started from the last."""
+    w = np.zeros(len(scale))
+    out = []
+    for strength in strengths:
+        w = fit_l1(data, float(strength), scale, w)
+        out.append(w)
+    return np.stack(out)
+
+
+def heldout(data: Sequence[Choices], w: np.ndarray) -> tuple[float, int, int]:
+    """(summed log-likelihood, steps, correct next-task predictions) of weights on data."""
+    wt = torch.from_numpy(w)
+    ll, steps, hits = 0.0, 0, 0
+    with torch.no_grad():
+        for c in data:
+            if not c.steps:
+                continue
+            ll += float(_log_probs(c, wt).sum())
+            logits = (c.x @ wt).masked_fill(~c.allowed, float("-inf"))
+            hits += int((logits.argmax(dim=1) == c.chosen).sum())
+            steps += c.steps
+    return ll, steps, hits
+
+
+def folds(part_ids: Sequence[str], max_folds: int) -> list[list[str]]:
+    """Leave-one-part-out folds; parts grouped round-robin when there are more than max."""
+    k = min(len(part_ids), max_folds)
+    return [list(part_ids[i::k]) for i in range(k)]
+
+
+@dataclass
+class Selection:
+    """The outcome of the choice: features kept, the strength, and the CV record."""
+
+    candidates: tuple[str, ...]
+    features: tuple[str, ...]
+    weights: dict[str, float]  # step-model weights of the kept features on all parts
+    strength: float
+    folds: list[list[str]]
+    path: list[dict[str, float]] = field(default_factory=list)
+    fold_weights: list[dict[str, float]] = field(default_factory=list)  # at the chosen λ
+
+    def summary(self) -> dict[str, object]:
+        return {
+            "method": "L1 step-choice path, leave-one-part-out CV on per-step log-likelihood",
+            "candidates": len(self.candidates),
+            "chosen": len(self.features),
+            "strength": self.strength,
+            "folds": len(self.folds),
+            "path": self.path,
+        }
+
+
+def select_features(
+    tasksets: Sequence[TaskSet],
+    demos: dict[str, np.ndarray],
+    candidates: tuple[str, ...],
+    max_folds: int = 10,
+) -> Selection:
+    """Choose among `candidates` on the demos (part id -> (D, K) orders), see module doc."""
+    spec = FeatureSpec(candidates)
+    data = {}
+    for ts in tasksets:
+        if ts.part_id in demos and len(demos[ts.part_id]):
+            data[ts.part_id] = step_choices(ts.part_id, compile_part(ts, spec), demos[ts.part_id])
+    every = list(data.values())
+    scale = penalty_scale(every)
+    top = lambda_max(every, scale)
+    strengths = top * np.geomspace(1.0, PATH_SPAN, PATH_LENGTH)
+    split = folds(list(data), max_folds) if len(data) > 1 else []
+    ll = np.zeros(PATH_LENGTH)
+    hits = np.zeros(PATH_LENGTH)
+    steps = 0
+    fold_paths = []
+    for held in split:
+        train = [c for pid, c in data.items() if pid not in held]
+        path = fit_path(train, strengths, scale)
+        fold_paths.append(path)
+        test = [data[pid] for pid in held]
+        for i, w in enumerate(path):
+            fold_ll, _, fold_hits = heldout(test, w)
+            ll[i] += fold_ll
+            hits[i] += fold_hits
+        steps += sum(c.steps for c in test)
+    full = fit_path(every, strengths, scale)
+    best = int(np.argmax(ll)) if split else PATH_LENGTH - 1
+    while best < PATH_LENGTH - 1 and not full[best].any():
+        best += 1  # nothing beat the uniform choice: keep the least-penalised features
+    layout = spec.layout
+    kept = [i for i in range(len(layout)) if full[best, i] != 0]
+    records = [
+        {
+            "strength": float(s),
+            "cv_log_likelihood_per_step": float(ll[i] / steps) if steps else None,
+            "cv_next_task_accuracy": float(hits[i] / steps) if steps else None,
+            "features": int((full[i] != 0).sum()),
+        }
+        for i, s in enumerate(strengths)
+    ]
+    return Selection(
+        candidates=candidates,
+        features=tuple(layout[i] for i in kept),
+        weights={layout[i]: float(full[best, i]) for i in kept},
+        strength=float(strengths[best]),
+        folds=split,
+        path=records,
+        fold_weights=[
+            {layout[i]: float(p[best, i]) for i in range(len(layout)) if p[best, i] != 0}
+            for p in fold_paths
+        ],
+    )

@@ -1,0 +1,154 @@
+"""The order for a part: the exact optimum of the reward where the lattice fits, else beam.
+
+Order invariance: the task list is first put in a canonical order (natural sort of the ids,
+so ``h2`` before ``h10``), the search runs on that, and indices are mapped back. The answer
+therefore never depends on the order tasks are listed in a part file; among exactly tied
+orders the exact pass and the beam keep the one found first in canonical order, and the
+returned list ranks equal rewards by shorter travel, then by the ids in natural order.
+
+Exact where computable: the precedence-feasible lattice is enumerated when its set features
+and per-layer reward tensors fit `EXACT_BYTES`; then the max-product Held–Karp pass gives the
+optimum. Beyond it beam search runs and, for a linear reward, reports an upper bound on the
+gap between its best order and the optimum (`gap_bound`).
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from sequencing.beam import BeamResult, ScoredOrder, beam_search, future_bound
+from sequencing.features import split_name
+from sequencing.lattice import LatticeTooLarge
+from sequencing.model import Model
+from sequencing.rewards import LinearReward
+from sequencing.softdp import best_order, compile_exact
+from sequencing.tasks import TaskSet
+
+EXACT_BYTES = 512 * 2**20  # memory the exact pass may use
+TIE = 1e-9  # relative reward difference below which two orders are tied
+
+
+@dataclass(frozen=True, eq=False)
+class SequenceResult:
+    orders: list[ScoredOrder]  # best first
+    method: str  # "exact" (the optimum) or "beam"
+    gap_bound: float | None  # beam: optimum minus best found is at most this (None: unknown)
+    unreachable: tuple[str, ...]
+    blocked: tuple[str, ...]
+
+
+def _natural_key(task_id: str) -> list[object]:
+    return [int(p) if p.isdigit() else p for p in re.split(r"(\d+)", task_id)]
+
+
+def canonical(taskset: TaskSet) -> tuple[TaskSet, np.ndarray]:
+    """The TaskSet with its tasks in natural id order, and perm: canonical i is original
+    perm[i]."""
+    perm = np.array(sorted(range(taskset.n), key=lambda i: _natural_key(taskset.ids[i])))
+    grid = np.ix_(perm, perm)
+
+    def square(a: np.ndarray | None) -> np.ndarray | None:
+        return None if a is None else a[grid]
+
+    permuted = replace(
+        taskset,
+        ids=tuple(taskset.ids[i] for i in perm),
+        positions=taskset.positions[perm],
+        normals=taskset.normals[perm],
+        tools=tuple(taskset.tools[i] for i in perm),
+        kinds=tuple(taskset.kinds[i] for i in perm),
+        adjacency=taskset.adjacency[grid],
+        precedence=taskset.precedence[grid],
+        attributes={k: v[perm] for k, v in taskset.attributes.items()},
+        categories={k: tuple(v[i] for i in perm) for k, v in taskset.categories.items()},
+        joint_cost=square(taskset.joint_cost),
+        reachable=None if taskset.reachable is None else taskset.reachable[perm],
+        edge_weight=square(taskset.edge_weight),
+        corner_adjacency=square(taskset.corner_adjacency),
+    )
+    return permuted, perm
+
+
+def _exact_sets(model: Model, taskset: TaskSet) -> int:
+    """Largest lattice the exact pass may build for this part within EXACT_BYTES."""
+    k = max(1, taskset.n)
+    features = len(model.spec.set_names) + k  # set features and one (K, K) reward slice
+    return max(1, EXACT_BYTES // (8 * k * features))
+
+
+def _travel(taskset: TaskSet, order: np.ndarray) -> float:
+    steps = np.diff(taskset.positions[order], axis=0)
+    return float(np.linalg.norm(steps, axis=1).sum())
+
+
+def _rank(taskset: TaskSet, orders: list[ScoredOrder]) -> list[ScoredOrder]:
+    """Best reward first; ties (within TIE) by shorter travel, then by ids in natural order."""
+    if not orders:
+        return orders
+    top = max(abs(o.score) for o in orders)
+    quantum = TIE * max(1.0, top)
+
+    def key(o: ScoredOrder) -> tuple[float, float, list[list[object]]]:
+        return (
+            -round(o.score / quantum),
+            _travel(taskset, o.order),
+            [_natural_key(t) for t in o.ids],
+        )
+
+    return sorted(orders, key=key)
+
+
+def _gap_bound(model: Model, taskset: TaskSet, best: float) -> float | None:
+    """Optimistic total reward minus `best`, for a linear reward (None otherwise).
+
+    Pair terms and attr features: the beam's admissible look-ahead bound from the empty set
+    after each possible first task; every other set feature: its largest weighted value at
+    each step after the first (rank, share and distance features lie in [0, 1], the
+    vs_* comparisons in [-1, 1]).
+    """
+    if not isinstance(model.reward, LinearReward):
+        return None
+    part = model.compile(taskset)
+    first, rest = future_bound(model, part)
+    per_step = 0.0
+    for name, w in zip(model.spec.set_names, model.reward.w_set.tolist(), strict=True):
+        base, _ = split_name(name)
+        if base == "attr":
+            continue
+        low = -1.0 if base.startswith("vs_") else 0.0
+        per_step += max(w * low, w)
+    bound = float(np.max(first + rest)) + per_step * max(0, part.n_active - 1)
+    return max(0.0, bound - best)
+
+
+def sequence_part(
+    model: Model, taskset: TaskSet, width: int = 32, top_k: int = 1
+) -> SequenceResult:
+    """The best orders of a part under the model (module doc), best first."""
+    ordered, perm = canonical(taskset)
+    part = model.compile(ordered)
+    beam: BeamResult = beam_search(model, ordered, width=width, top_k=max(top_k, 4))
+    found = list(beam.orders)
+    try:
+        ex = compile_exact(part, _exact_sets(model, ordered))
+    except LatticeTooLarge:
+        ex = None
+    if ex is not None:
+        order, score = best_order(model.reward, ex)
+        found = [ScoredOrder(order, tuple(ordered.ids[j] for j in order), score)] + [
+            o for o in found if not np.array_equal(o.order, order)
+        ]
+    exact = ex is not None
+    ranked = _rank(ordered, found)[:top_k]
+    back = [ScoredOrder(perm[o.order], o.ids, o.score) for o in ranked]
+    gap = 0.0 if exact else _gap_bound(model, ordered, back[0].score if back else 0.0)
+    return SequenceResult(
+        orders=back,
+        method="exact" if exact else "beam",
+        gap_bound=gap,
+        unreachable=beam.unreachable,
+        blocked=beam.blocked,
+    )
