@@ -211,6 +211,23 @@ class Annotation(Strict):
     note: str = ""
 
 
+class Planning(Strict):
+    """Motion planner settings (``robots.motion.MotionOptions``); absent keys keep its
+    defaults. Bounds as there: a 1e9 s time limit is a typo, not a plan to wait for."""
+
+    planner: Literal["RRTConnect", "RRT", "PRM", "PRMstar", "BITstar", "InformedRRTstar"] | None = (
+        None
+    )
+    time_limit: Annotated[Number, Field(gt=0, le=3600)] | None = None
+    seed: Annotated[int, Field(strict=True, ge=1, le=2**32 - 1)] | None = None
+    resolution: Annotated[Number, Field(gt=0, le=0.5)] | None = None
+    range: Annotated[Number, Field(gt=0, le=100)] | None = None
+    goal_bias: Annotated[Number, Field(ge=0, le=1)] | None = None
+    intermediate_states: bool | None = None
+    simplify: bool | None = None
+    simplify_time: Annotated[Number, Field(gt=0, le=3600)] | None = None
+
+
 class Cell(Strict):
     name: Annotated[str, Field(min_length=1)]
     robot: RobotSpec
@@ -221,6 +238,7 @@ class Cell(Strict):
     sensors: list[DepthSensor] = []
     unknown_space: UnknownSpace = UnknownSpace()
     annotations: list[Annotation] = []
+    planning: Planning = Planning()
     source: str = Field(default="", exclude=True)
 
     def tool(self, name: str) -> Tool:

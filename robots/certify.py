@@ -15,8 +15,8 @@ segment and compares that with the clearance at its ends (Quinlan's free bubbles
   turn, down to ``MIN_STEP``; a segment still not certified there is refused.
 
 Distances need not be exact: any lower bound that is large enough will do, so each pair's
-world-aligned box gap is used first and python-fcl's exact distance only where the box gap
-falls short (``CollisionWorld.distance_bounds``).
+world-aligned box gap is used first, then the convex hulls' distance (GJK), and python-fcl's
+exact mesh distance only where both fall short (``CollisionWorld.pair_bound``).
 """
 
 from __future__ import annotations
@@ -29,10 +29,6 @@ MIN_STEP = 1e-5
 # m: the certificate demands this much more clearance than the motion bound, against the
 # tolerance of fcl's distance (GJK) and round-off.
 SLACK = 1e-4
-# m: exact distances are computed only for pairs whose box gap is below this (or below what
-# the segment needs, if less); farther pairs are certified by their box gap once the
-# segment is cut short enough, which is cheaper than exact distances for every pair.
-EXACT_WITHIN = 0.1
 _UNIT = {"X": 0, "Y": 1, "Z": 2}
 
 
@@ -52,7 +48,7 @@ def reach_radii(
         chain = _chain(model, k)  # joint ids from the root to k
         far = np.max(np.linalg.norm(corners[g], axis=1))
         for pos, j in enumerate(chain):
-            axis, revolute = _axis(model, j)
+            axis, revolute = joint_axis(model, j)
             idx = model.joints[j].idx_q
             if not revolute:
                 r[g, idx] = 1.0
@@ -75,7 +71,8 @@ def _chain(model: pin.Model, k: int) -> list[int]:
     return out[::-1]
 
 
-def _axis(model: pin.Model, j: int) -> tuple[np.ndarray, bool]:
+def joint_axis(model: pin.Model, j: int) -> tuple[np.ndarray, bool]:
+    """Joint j's axis in its own frame, and whether it turns (else it slides)."""
     joint = model.joints[j]
     kind = joint.shortname().removeprefix("JointModel")
     if kind in ("RX", "RY", "RZ", "PX", "PY", "PZ"):
@@ -96,7 +93,7 @@ def _offset(model: pin.Model, i: int, lower, upper) -> float:
     travel of a prismatic parent."""
     length = float(np.linalg.norm(model.jointPlacements[i].translation))
     parent = int(model.parents[i])
-    if parent > 0 and not _axis(model, parent)[1]:
+    if parent > 0 and not joint_axis(model, parent)[1]:
         idx = model.joints[parent].idx_q
         length += max(abs(lower[idx]), abs(upper[idx]))
     return length
@@ -105,53 +102,85 @@ def _offset(model: pin.Model, i: int, lower, upper) -> float:
 def certify(world, a: np.ndarray, b: np.ndarray) -> bool:
     """True when the straight segment from ``a`` to ``b`` is collision-free at every point.
 
-    ``world`` is a ``CollisionWorld``; ``a`` and ``b`` must be collision-free states (the
-    caller's discrete check establishes it; a contact at either end fails here too).
+    ``world`` is a ``CollisionWorld``; ``a`` and ``b`` should be collision-free states (the
+    caller's discrete check establishes it; a contact found at any state fails here).
     """
     reach, pair_bodies = world.reach, world.distance_pairs
+    states: dict[bytes, _State] = {}
     pending = [(np.asarray(a, float), np.asarray(b, float))]
-    known: dict[bytes, np.ndarray] = {}
     while pending:
-        need = np.array([_need(reach, pair_bodies, a, b) for a, b in pending])
-        asked = np.minimum(need, EXACT_WITHIN)
-        ends = [(q, n) for (a, b), n in zip(pending, asked, strict=True) for q in (a, b)]
-        _bound(world, known, ends)
+        _add_states(world, states, [q for segment in pending for q in segment])
         split = []
-        for (a, b), n in zip(pending, need, strict=True):
-            da, db = known[a.tobytes()], known[b.tobytes()]
-            if np.min(da) <= 0 or np.min(db) <= 0:
+        for a, b in pending:
+            verdict = _segment(
+                world, states[a.tobytes()], states[b.tobytes()], reach, pair_bodies, a, b
+            )
+            if verdict is False:
                 return False
-            if np.all(da + db > n + SLACK):
-                continue
-            if np.max(np.abs(b - a)) < MIN_STEP:
-                return False
-            m = (a + b) / 2
-            split += [(a, m), (m, b)]
+            if verdict is None:
+                if np.max(np.abs(b - a)) < MIN_STEP:
+                    return False
+                m = (a + b) / 2
+                split += [(a, m), (m, b)]
         pending = split
     return True
 
 
-def _need(reach: np.ndarray, pair_bodies: np.ndarray, a: np.ndarray, b: np.ndarray):
+class _State:
+    """One configuration's body poses, per-pair distance lower bounds (refined lazily) and
+    per body and joint the farthest the body reaches from the joint's origin."""
+
+    def __init__(self, rot: np.ndarray, pos: np.ndarray, lower: np.ndarray, spans: np.ndarray):
+        self.rot, self.pos, self.lower, self.spans = rot, pos, lower, spans
+        self.refined = np.zeros(len(lower), dtype=bool)
+
+
+def _add_states(world, states: dict[bytes, _State], qs: list[np.ndarray]) -> None:
+    """Cheap bounds for the states not seen yet, in one batch."""
+    fresh = {q.tobytes(): q for q in qs if q.tobytes() not in states}
+    if fresh:
+        rot, pos, lower, spans = world.cheap_bounds(np.array(list(fresh.values())))
+        for i, key in enumerate(fresh):
+            states[key] = _State(rot[i], pos[i], lower[i], spans[i])
+
+
+def _segment(world, sa: _State, sb: _State, reach, pair_bodies, a, b) -> bool | None:
+    """True: certified; None: not with these ends (bisect); False: an end is in contact.
+
+    Pairs whose cheap bounds fall short are refined at both ends, closest first, and the
+    first that still falls short settles it: most segments that must be cut are cut after a
+    distance or two, not after every pair's.
+    """
+    need = _need(reach, np.minimum(sa.spans, sb.spans), pair_bodies, a, b) + SLACK
+    total = sa.lower + sb.lower
+    short = np.flatnonzero(total <= need)
+    for k in short[np.argsort(total[short])].tolist():
+        for s in (sa, sb):
+            if not s.refined[k]:
+                s.lower[k] = max(s.lower[k], world.pair_bound(s.rot, s.pos, k, need[k]))
+                s.refined[k] = True
+                if s.lower[k] <= 0:
+                    return False
+        if sa.lower[k] + sb.lower[k] <= need[k]:
+            return None
+    return True
+
+
+def _need(reach, spans, pair_bodies, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Per distance pair, how far its two bodies may approach each other along a → b."""
-    moves = np.append(reach @ np.abs(b - a), 0.0)  # the last slot: obstacles do not move
+    moves = np.append(body_motion(reach, spans, a, b), 0.0)  # the last slot: obstacles stay
     return moves[pair_bodies[:, 0]] + moves[pair_bodies[:, 1]]
 
 
-def _bound(world, known: dict[bytes, np.ndarray], ends) -> None:
-    """Distance lower bounds for the states not yet bounded well enough, in one batch.
+def body_motion(reach: np.ndarray, spans: np.ndarray, a: np.ndarray, b: np.ndarray):
+    """How far any point of each body (G,) can move along the straight segment a → b.
 
-    A bound computed for a larger need stays good for a smaller one, so each state is
-    bounded once, for the need of the first segment it ends.
+    Body g moves at most Σ_j |Δq_j|·M[g, j], M[g, j] bounding its points' distance from
+    joint j's axis along the whole segment: ``reach`` in any configuration, or the distance
+    from the joint's origin at an end (``spans``, the smaller of both ends) plus what the
+    joints beyond j can add (their |Δq|·reach), which is far tighter when the arm is folded.
     """
-    fresh: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
-    for q, n in ends:
-        key = q.tobytes()
-        if key not in known:
-            old = fresh.get(key)
-            fresh[key] = (q, n if old is None else np.maximum(old[1], n))
-    if not fresh:
-        return
-    qs = np.array([q for q, _ in fresh.values()])
-    needs = np.array([n for _, n in fresh.values()])
-    for key, d in zip(fresh, world.distance_bounds(qs, needs), strict=True):
-        known[key] = d
+    dq = np.abs(b - a)
+    w = reach * dq
+    beyond = np.cumsum(w[:, ::-1], axis=1)[:, ::-1] - w  # Σ over later joints of the chain
+    return np.minimum(reach, spans + beyond) @ dq

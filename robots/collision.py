@@ -36,6 +36,8 @@ from robots.voxels import VoxelField
 BROAD_PHASE_PAD = 1e-6
 # Below this many box-overlap candidates, fcl is cheaper than the vectorized box test.
 OBB_TEST_MIN_CANDIDATES = 32
+# m: voxel pairs farther apart than this get it as their cheap distance bound.
+VOXEL_CLEAR = 0.1
 # A mesh whose hull exceeds its volume by less than this share counts as convex.
 HULL_EXACT = 1e-3
 # Batches are cut into chunks this size so that the broad phase's arrays stay in cache.
@@ -131,6 +133,12 @@ class CollisionWorld:
         joints = [b.joint for b in self.robot_bodies]
         self.reach = certify.reach_radii(robot.model, joints, corners, robot.lower, robot.upper)
         self.distance_pairs = self._distance_pairs()
+        model = robot.model
+        self._q_joint = np.zeros(robot.nq, dtype=int)  # the joint each coordinate moves
+        self._revolute_q = np.zeros(robot.nq, dtype=bool)
+        for j in range(1, model.njoints):
+            self._q_joint[model.joints[j].idx_q] = j
+            self._revolute_q[model.joints[j].idx_q] = certify.joint_axis(model, j)[1]
 
     @classmethod
     def for_cell(
@@ -197,21 +205,61 @@ class CollisionWorld:
                 best = Contact(*self.pair_names(k), d)
         return self._voxel_clearance(rot[0], pos[0], best)
 
-    def distance_bounds(self, qs: np.ndarray, needs: np.ndarray) -> np.ndarray:
-        """Per configuration and distance pair (``distance_pairs``: the pairs, then every moving
-        body against each voxel field), a lower bound on the distance: the world-aligned box
-        gap where it reaches ``needs`` (B, D), else the exact distance (negative in contact).
+    def cheap_bounds(self, qs: np.ndarray) -> tuple[np.ndarray, ...]:
+        """For the certificate, per configuration: body poses (B, G, 3, 3), (B, G, 3); per
+        distance pair (``distance_pairs``: the pairs, then every moving body against each
+        voxel field) a cheap lower bound on its distance (B, D): the world-aligned box gap, for
+        voxels ``VOXEL_CLEAR`` where no voxel lies that near the body's box, else 0
+        (``pair_bound`` refines one); and per body and joint the farthest any point of the
+        body is from the joint's origin (B, G, nq; infinite for prismatic joints).
         """
-        rot, pos = self._body_poses(np.atleast_2d(np.asarray(qs, dtype=float)))
+        jr, jp = self.fk(np.atleast_2d(np.asarray(qs, dtype=float)))
+        rot, pos = self._poses_from(jr, jp)
+        centres = pos + np.einsum("bgij,gj->bgi", rot, self._local_center)
+        spans = np.linalg.norm(centres[:, :, None] - jp[:, None, self._q_joint], axis=3)
+        spans += np.linalg.norm(self._half[: len(self.robot_bodies)], axis=1)[None, :, None]
+        spans[:, :, ~self._revolute_q] = np.inf
         gap = self._aligned_gaps(*self._boxes(rot, pos))
         out = np.zeros((len(rot), len(self.distance_pairs)))
         p = len(self.pairs)
         out[:, :p] = np.linalg.norm(np.maximum(gap, 0.0), axis=2)
-        for b, k in np.argwhere(out[:, :p] < needs[:, :p]).tolist():
-            out[b, k] = self._distance_bound(rot[b], pos[b], k, needs[b, k])
+        moving = np.flatnonzero(self._moving)
         if self.voxels:
-            out[:, p:] = self._voxel_bounds(rot, pos, needs[:, p:])
-        return out
+            c = pos[:, moving] + np.einsum(
+                "bgij,gj->bgi", rot[:, moving], self._local_center[moving]
+            )
+            h = np.einsum("bgij,gj->bgi", np.abs(rot[:, moving]), self._half[moving]) + VOXEL_CLEAR
+            for v, grid in enumerate(self.voxels):
+                near = grid.any_within(c - h, c + h)
+                out[:, p + v * len(moving) : p + (v + 1) * len(moving)] = np.where(
+                    near, 0.0, VOXEL_CLEAR
+                )
+        return rot, pos, out, spans
+
+    def pair_bound(self, rot: np.ndarray, pos: np.ndarray, k: int, need: float) -> float:
+        """Distance pair ``k`` at one configuration's body poses: the convex hulls' distance
+        where it is exact or reaches ``need``, else the exact distance; negative in contact."""
+        p = len(self.pairs)
+        if k >= p:
+            moving = np.flatnonzero(self._moving)
+            grid = self.voxels[(k - p) // len(moving)]
+            obj = self._placed(rot, pos, int(moving[(k - p) % len(moving)]))
+            return float(
+                fcl.distance(obj, grid.boundary, fcl.DistanceRequest(), fcl.DistanceResult())
+            )
+        i, j = self.pairs[k]
+        a, b = self._body(i), self._body(j)
+        d = float(
+            fcl.distance(
+                self._placed(rot, pos, i, a.convex),
+                self._placed(rot, pos, j, b.convex),
+                fcl.DistanceRequest(),
+                fcl.DistanceResult(),
+            )
+        )
+        if d >= need or (a.convex_exact and b.convex_exact):
+            return d
+        return self._distance(rot, pos, k)
 
     def body_poses(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """World rotations (G, 3, 3) and translations (G, 3) of the robot's bodies at ``q``."""
@@ -229,7 +277,9 @@ class CollisionWorld:
         return f"tool:{b.name}" if b.link.startswith("tool:") else b.link
 
     def _body_poses(self, qs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        jr, jp = self.fk(qs)
+        return self._poses_from(*self.fk(qs))
+
+    def _poses_from(self, jr: np.ndarray, jp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         r = jr[:, self._joints]
         return r @ self._place_rot, jp[:, self._joints] + np.einsum(
             "bgij,gj->bgi", r, self._place_pos
@@ -282,26 +332,6 @@ class CollisionWorld:
                 if d < best.distance:
                     best = Contact(self.body_name(g), grid.name, max(d, 0.0))
         return best
-
-    def _voxel_bounds(self, rot: np.ndarray, pos: np.ndarray, needs: np.ndarray) -> np.ndarray:
-        """Distance lower bounds from moving bodies to voxel fields: ``need`` where no voxel
-        lies within ``need`` of the body's box, else the distance to the field's surface."""
-        moving = np.flatnonzero(self._moving)
-        c = pos[:, moving] + np.einsum("bgij,gj->bgi", rot[:, moving], self._local_center[moving])
-        h = np.einsum("bgij,gj->bgi", np.abs(rot[:, moving]), self._half[moving])
-        out = np.zeros(needs.shape)
-        for v, grid in enumerate(self.voxels):
-            cols = slice(v * len(moving), (v + 1) * len(moving))
-            need = needs[:, cols]
-            pad = (need + certify.SLACK)[..., None]
-            near = grid.any_within(c - h - pad, c + h + pad)
-            out[:, cols] = np.where(near, 0.0, need + certify.SLACK)
-            for b, m in np.argwhere(near).tolist():
-                obj = self._placed(rot[b], pos[b], int(moving[m]))
-                result = fcl.DistanceResult()
-                d = fcl.distance(obj, grid.boundary, fcl.DistanceRequest(), result)
-                out[b, v * len(moving) + m] = float(d)
-        return out
 
     def _distance_pairs(self) -> np.ndarray:
         """(D, 2) robot body indices of each distance pair; an obstacle or voxel field is G."""
@@ -363,23 +393,6 @@ class CollisionWorld:
                 self._placed(rot, pos, i), self._placed(rot, pos, j), fcl.DistanceRequest(), result
             )
         )
-
-    def _distance_bound(self, rot: np.ndarray, pos: np.ndarray, k: int, need: float) -> float:
-        """The convex hulls' distance where it is exact or reaches ``need``, else the exact one."""
-        i, j = self.pairs[k]
-        a, b = self._body(i), self._body(j)
-        result = fcl.DistanceResult()
-        d = float(
-            fcl.distance(
-                self._placed(rot, pos, i, a.convex),
-                self._placed(rot, pos, j, b.convex),
-                fcl.DistanceRequest(),
-                result,
-            )
-        )
-        if d >= need or (a.convex_exact and b.convex_exact):
-            return d
-        return self._distance(rot, pos, k)
 
     def _body(self, index: int) -> Body:
         g = len(self.robot_bodies)

@@ -30,6 +30,7 @@ from ompl import base as ob
 from ompl import geometric as og
 from ompl import util as ou
 
+from robots.cell import Planning
 from robots.certify import certify
 from robots.collision import CollisionWorld, Contact
 
@@ -79,6 +80,11 @@ class MotionOptions:
     goal_bias: float = 0.05  # share of samples drawn at the goal (RRT, InformedRRTstar)
     intermediate_states: bool = False  # keep the states inside each tree step (RRT family)
     simplify_time: float = 0.5  # s: budget for simplification, checked between its passes
+
+    @classmethod
+    def from_planning(cls, planning: Planning, **overrides) -> MotionOptions:
+        """A cell file's ``planning`` section, then ``overrides``, over the defaults."""
+        return cls(**{**planning.model_dump(exclude_none=True), **overrides})
 
     def __post_init__(self) -> None:
         problems = []

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from robots.cell import Obstacle
-from robots.certify import certify
+from robots.certify import body_motion, certify
 from robots.collision import CollisionWorld
 from robots.geometry import Box
 from robots.kinematics import frame_pose
@@ -32,6 +32,24 @@ def test_reach_radii_bound_every_vertex_motion(ur5_world) -> None:
             assert moved <= bound[g] + 1e-12, (body.name, moved, bound[g])
             worst = max(worst, moved / bound[g]) if bound[g] > 0 else worst
     assert worst > 0.3, "the bound is so loose it would make the certificate useless"
+
+
+def test_configuration_bound_holds_and_is_tighter(ur5_world) -> None:
+    """The bound from the ends' spans holds for every vertex and beats the global one."""
+    world, rng = ur5_world, np.random.default_rng(4)
+    lo, hi = np.maximum(world.robot.lower, -np.pi), np.minimum(world.robot.upper, np.pi)
+    tighter = []
+    for _ in range(200):
+        a = rng.uniform(lo, hi)
+        b = a + rng.normal(0.0, 0.2, world.robot.nq)
+        (ra, rb), (pa, pb), _, spans = world.cheap_bounds(np.array([a, b]))
+        bound = body_motion(world.reach, np.minimum(spans[0], spans[1]), a, b)
+        for g, body in enumerate(world.robot_bodies):
+            v = body.mesh.vertices
+            moved = np.linalg.norm((v @ rb[g].T + pb[g]) - (v @ ra[g].T + pa[g]), axis=1).max()
+            assert moved <= bound[g] + 1e-12, (body.name, moved, bound[g])
+        tighter.append(np.sum(bound) / np.sum(world.reach @ np.abs(b - a)))
+    assert np.mean(tighter) < 0.9
 
 
 @pytest.fixture(scope="module")

@@ -3,14 +3,15 @@
 from __future__ import annotations
 
 import time
+import typing
 
 import numpy as np
 import pytest
 
-from robots.cell import Cell, CellError, Obstacle, RobotSpec
+from robots.cell import Cell, CellError, Obstacle, Planning, RobotSpec, load_cell
 from robots.collision import CollisionWorld
 from robots.geometry import Box
-from robots.motion import MotionOptions, MotionStatus, plan_motion
+from robots.motion import PLANNERS, MotionOptions, MotionStatus, plan_motion
 from robots.robot import load_robot
 
 
@@ -114,3 +115,23 @@ def test_no_solution_returns_within_the_time_limit() -> None:
     result = plan_motion(world, start, goal, MotionOptions(time_limit=0.5))
     assert result.status is MotionStatus.NO_SOLUTION
     assert time.perf_counter() - began < 0.5 + 0.5
+
+
+def test_the_cell_planning_section_sets_the_options(tmp_path) -> None:
+    path = tmp_path / "scene.yaml"
+    path.write_text(
+        "name: s\nrobot: {model: ur5}\nplanning: {range: 0.5, goal_bias: 0.1, seed: 4}\n"
+    )
+    options = MotionOptions.from_planning(load_cell(path).planning, seed=9)
+    assert (options.range, options.goal_bias, options.seed) == (0.5, 0.1, 9)
+    assert options.time_limit == MotionOptions().time_limit
+    assert set(typing.get_args(Planning.model_fields["planner"].annotation)[0].__args__) == set(
+        PLANNERS
+    )
+
+
+def test_a_typo_in_the_planning_section_names_its_line(tmp_path) -> None:
+    path = tmp_path / "scene.yaml"
+    path.write_text("name: s\nrobot: {model: ur5}\nplanning:\n  time_limit: 1e9\n")
+    with pytest.raises(CellError, match=r"scene.yaml:4: planning.time_limit"):
+        load_cell(path)
