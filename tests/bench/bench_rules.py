@@ -8,12 +8,13 @@ compared with the rule's noiseless order there. Metrics are means over held-out 
 over families. Seeds are fixed, so a run is reproducible.
 
 Run: .venv/bin/python tests/bench/bench_rules.py [--quick] [--rules A,B] [--families A,B]
-     [--no-write]
+     [--methods A,B] [--no-write]
 """
 
 from __future__ import annotations
 
 import argparse
+import subprocess
 import sys
 import time
 from collections.abc import Callable
@@ -68,7 +69,7 @@ METHODS: dict[str, Method] = {
         sequencing.train_conditional_logit, sequencing.conditional_logit_order
     ),
 }
-TRAINED = [name for name, m in METHODS.items() if m.train is not None]
+DEMOS = "the demos themselves"
 
 # --- families and rules ----------------------------------------------------------------------
 
@@ -131,8 +132,11 @@ def _scores(predicted: np.ndarray, reference: np.ndarray) -> np.ndarray:
     )
 
 
-def run_cell(family: str, rule_key: str, noise: float) -> dict[str, tuple[np.ndarray, float]]:
-    """Per method: (held-out parts × 4 scores, training seconds) for one family, rule, noise."""
+def run_cell(
+    family: str, rule_key: str, noise: float, methods: dict[str, Method]
+) -> dict[str, tuple[np.ndarray, float]]:
+    """Per method: (held-out parts × 4 scores, training seconds) for one family, rule, noise;
+    under DEMOS the training demos against the rule's noiseless order on their own parts."""
     fi, ri = list(FAMILIES).index(family), list(RULES).index(rule_key)
     rule = RULES[rule_key](family)
     train_parts, held_out = FAMILIES[family]()
@@ -141,9 +145,10 @@ def run_cell(family: str, rule_key: str, noise: float) -> dict[str, tuple[np.nda
         for k, ts in enumerate(train_parts)
     }
     references = [rules.rule_order(ts, rule) for ts in held_out]
-    out: dict[str, tuple[np.ndarray, float]] = {}
+    own = [_scores(demos[ts.part_id][0], rules.rule_order(ts, rule)) for ts in train_parts]
+    out: dict[str, tuple[np.ndarray, float]] = {DEMOS: (np.stack(own), 0.0)}
     shared: dict[str, tuple[object, float]] = {}  # one training run per distinct config
-    for name, method in METHODS.items():
+    for name, method in methods.items():
         model, seconds = None, 0.0
         if method.train is not None:
             key = repr(method.config) if method.config is not None else name
@@ -162,7 +167,7 @@ def run_cell(family: str, rule_key: str, noise: float) -> dict[str, tuple[np.nda
     return out
 
 
-def training_at_target_size() -> dict[str, float]:
+def training_at_target_size(methods: dict[str, Method]) -> dict[str, float]:
     """Seconds to train each method on 10 generated molds of 48–60 regions × 1 demo."""
     parts = [
         partgen.layup_mold(np.random.default_rng(3000 + k), f"big-{k}", n_range=(48, 60))
@@ -171,10 +176,11 @@ def training_at_target_size() -> dict[str, float]:
     rule = rules.greedy_attribute("curvature")
     demos = {ts.part_id: [rules.rule_order(ts, rule)] for ts in parts}
     seconds = {}
-    for name in TRAINED:
-        start = time.perf_counter()
-        METHODS[name].train(parts, demos)
-        seconds[name] = time.perf_counter() - start
+    for name, method in methods.items():
+        if method.train is not None:
+            start = time.perf_counter()
+            method.train(parts, demos)
+            seconds[name] = time.perf_counter() - start
     return seconds
 
 
@@ -186,8 +192,33 @@ def _cell(scores: np.ndarray) -> str:
     return f"{pos:.2f} · {tau:.2f} · {100 * exact:.0f} · {100 * first:.0f}"
 
 
-def render(results: dict, families: list[str], rule_keys: list[str], timing: dict | None) -> str:
-    names = list(METHODS)
+def _verdicts(results: dict, name: str, rule_keys: list[str], families: list[str]) -> list[str]:
+    """One line per noise level: how `name` stands against the targets (training aside)."""
+    out = []
+    for noise in NOISE:
+        per_rule = np.array(
+            [
+                np.concatenate([results[f, r, noise][name][0] for f in families]).mean(axis=0)
+                for r in rule_keys
+            ]
+        )
+        pos, tau, _, first = per_rule.mean(axis=0)
+        checks = {
+            f"mean position accuracy {pos:.2f} ≥ 0.8": pos >= 0.8,
+            f"worst rule {per_rule[:, 0].min():.2f} ≥ 0.6": per_rule[:, 0].min() >= 0.6,
+            f"τ {tau:.2f} ≥ 0.8": tau >= 0.8,
+            f"first task {100 * first:.0f} % ≥ 90 %": first >= 0.9,
+        }
+        marks = "; ".join(f"{text} {'met' if ok else 'NOT met'}" for text, ok in checks.items())
+        out.append(f"- {name}, noise {noise:g}: {marks}.")
+    return ["", *out]
+
+
+def render(
+    results: dict, methods: dict[str, Method], families: list[str], rule_keys: list[str],
+    timing: dict | None,
+) -> str:  # fmt: skip
+    names = list(methods)
     head = "| rule | noise | " + " | ".join(names) + " |\n" + "| --- " * (2 + len(names)) + "|"
     lines = [
         "Each cell: position accuracy · Kendall τ · exact order % · first task % on the held-out "
@@ -209,7 +240,13 @@ def render(results: dict, families: list[str], rule_keys: list[str], timing: dic
             lines.append(f"| {rule_key} | {noise:g} | {row} |")
         mean = " | ".join(_cell(np.concatenate(pooled[n])) for n in names)
         lines.append(f"| **mean over rules** | {noise:g} | {mean} |")
-    lines += ["", TARGETS, ""]
+    for noise in NOISE[1:]:
+        own = np.concatenate([r[DEMOS][0] for (_, _, p), r in results.items() if p == noise])
+        lines.append(
+            f"\nAt noise {noise:g} the training demos themselves score {_cell(own)} against the "
+            "noiseless order on their own parts (how much the noise alone moves an order)."
+        )
+    lines += ["", TARGETS, *_verdicts(results, names[0], rule_keys, families), ""]
     lines += [
         "Position accuracy per family (noise 0 / 0.1):",
         "",
@@ -226,13 +263,26 @@ def render(results: dict, families: list[str], rule_keys: list[str], timing: dic
             ]
             lines.append(f"| {rule_key} | {f} | " + " | ".join(cells) + " |")
     lines += ["", "Training seconds per run (6 parts × 1 demo; mean / max over runs):", ""]
-    for name in TRAINED:
+    configs = [repr(m.config) for m in methods.values() if m.config is not None]
+    for name in (n for n, m in methods.items() if m.train is not None):
         secs = [r[name][1] for r in results.values()]
-        lines.append(f"- {name}: {np.mean(secs):.1f} / {np.max(secs):.1f} s")
+        note = ""
+        if configs.count(repr(methods[name].config)) > 1:
+            note = " (equal configs: one run shared by the methods that have it)"
+        lines.append(f"- {name}: {np.mean(secs):.1f} / {np.max(secs):.1f} s{note}")
     if timing:
         lines += ["", "At the target size (10 generated molds of 48–60 regions × 1 demo):", ""]
         lines += [f"- {name}: {s:.1f} s" for name, s in timing.items()]
     return "\n".join(lines)
+
+
+def _commit() -> str:
+    """The commit measured, marked when sequencing/ has uncommitted changes."""
+    root = Path(__file__).resolve().parents[2]
+    git = ["git", "-C", str(root)]
+    head = subprocess.run([*git, "rev-parse", "--short", "HEAD"], capture_output=True, text=True)
+    dirty = subprocess.run([*git, "status", "--porcelain", "sequencing"], capture_output=True)
+    return head.stdout.strip() + (" (sequencing/ modified)" if dirty.stdout.strip() else "")
 
 
 def main() -> None:
@@ -240,6 +290,7 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="3 rules on 2 families")
     parser.add_argument("--rules", help="comma-separated rule names (default: all)")
     parser.add_argument("--families", help=f"comma-separated, from {', '.join(FAMILIES)}")
+    parser.add_argument("--methods", help=f"comma-separated, from {', '.join(METHODS)}")
     parser.add_argument("--no-write", action="store_true", help="print, leave docs alone")
     args = parser.parse_args()
     torch.set_num_threads(1)
@@ -249,6 +300,10 @@ def main() -> None:
         if args.families
         else list(QUICK_FAMILIES if args.quick else FAMILIES)
     )
+    chosen = args.methods.split(",") if args.methods else list(METHODS)
+    if unknown := [m for m in chosen if m not in METHODS]:
+        sys.exit(f"unknown method {unknown}; methods: {list(METHODS)}")
+    methods = {name: METHODS[name] for name in chosen}
     unknown = [r for r in rule_keys if r not in RULES] + [f for f in families if f not in FAMILIES]
     if unknown:
         sys.exit(f"unknown rule or family {unknown}; rules: {list(RULES)}")
@@ -257,16 +312,16 @@ def main() -> None:
     for f in families:
         for rule_key in rule_keys:
             for noise in NOISE:
-                results[f, rule_key, noise] = run_cell(f, rule_key, noise)
+                results[f, rule_key, noise] = run_cell(f, rule_key, noise, methods)
                 print(f"{f} / {rule_key} / {noise:g}: done at {time.perf_counter() - start:.0f} s",
                       flush=True)  # fmt: skip
-    timing = None if args.quick else training_at_target_size()
-    table = render(results, families, rule_keys, timing)
+    timing = None if args.quick else training_at_target_size(methods)
+    table = render(results, methods, families, rule_keys, timing)
     command = " ".join([".venv/bin/python tests/bench/bench_rules.py", *sys.argv[1:]])
     total = time.perf_counter() - start
     section = (
-        f"## Rule demonstrators\n\n{stamp(command)} Torch threads: 1; the run took {total / 60:.1f} "
-        f"min.\n\n{table}"
+        f"## Rule demonstrators\n\n{stamp(command)} At commit {_commit()}; torch threads: 1; the "
+        f"run took {total / 60:.1f} min.\n\n{table}"
     )
     print(section)
     if not args.no_write:
