@@ -248,8 +248,11 @@ class Cell(Strict):
 # ----------------------------------------------------------------------------- loading
 
 
-def load_cell(path: str | Path) -> Cell:
-    """Read and fully validate a cell file; raise CellError listing every problem."""
+def load_cell(path: str | Path, scene: bool = False) -> Cell:
+    """Read and fully validate a cell file; raise CellError listing every problem.
+
+    Only a motion query (``scene``: a robot and obstacles) takes a file without a part.
+    """
     path = Path(path)
     data, lines = _read_yaml(path)
     part = data.get("part") if isinstance(data, dict) else None
@@ -260,6 +263,8 @@ def load_cell(path: str | Path) -> Cell:
         data["part"] = _part_with_overrides(load_part(part_file), overrides, path, lines)
     cell = _validate(Cell, data, path, lines)
     issues = list(_cell_issues(cell, path, lines, part_file))
+    if cell.part is None and not scene:
+        issues.append(Issue(path.name, None, "part", "required (a part and its tasks to plan)"))
     if issues:
         raise CellError(issues)
     return cell.model_copy(update={"source": str(path.resolve())})

@@ -122,7 +122,7 @@ def test_the_cell_planning_section_sets_the_options(tmp_path) -> None:
     path.write_text(
         "name: s\nrobot: {model: ur5}\nplanning: {range: 0.5, goal_bias: 0.1, seed: 4}\n"
     )
-    options = MotionOptions.from_planning(load_cell(path).planning, seed=9)
+    options = MotionOptions.from_planning(load_cell(path, scene=True).planning, seed=9)
     assert (options.range, options.goal_bias, options.seed) == (0.5, 0.1, 9)
     assert options.time_limit == MotionOptions().time_limit
     assert set(typing.get_args(Planning.model_fields["planner"].annotation)[0].__args__) == set(
@@ -134,4 +134,12 @@ def test_a_typo_in_the_planning_section_names_its_line(tmp_path) -> None:
     path = tmp_path / "scene.yaml"
     path.write_text("name: s\nrobot: {model: ur5}\nplanning:\n  time_limit: 1e9\n")
     with pytest.raises(CellError, match=r"scene.yaml:4: planning.time_limit"):
+        load_cell(path, scene=True)
+
+
+def test_only_a_motion_query_takes_a_file_without_a_part(tmp_path) -> None:
+    path = tmp_path / "scene.yaml"
+    path.write_text("name: s\nrobot: {model: ur5}\n")
+    assert load_cell(path, scene=True).part is None
+    with pytest.raises(CellError, match=r"scene.yaml: part: required"):
         load_cell(path)
