@@ -32,6 +32,7 @@ from service.learning import (
     train_from_store,
     with_part,
 )
+from service.motionquery import parse_joints, run_query
 from service.observed import plan_observed
 from service.ordering import OrderError, resolve_order
 from service.planfile import PlanFileError, plan_segments, read_plan, write_plan
@@ -173,6 +174,57 @@ def plan(
         f"{len(result.segments)} segments, cycle time [bold]{result.cycle_time:.1f} s[/], "
         f"planning {result.planning_time:.2f} s, timing {result.timing_time:.2f} s -> {out_file}"
     )
+
+
+@app.command("plan-motion")
+def plan_motion_command(
+    scene: Annotated[
+        Path, typer.Argument(help="Scene YAML: a cell file; part and tools optional.")
+    ],
+    start: Annotated[
+        str, typer.Option(help="Start joint values, comma-separated.", show_default=False)
+    ],
+    goal: Annotated[
+        str, typer.Option(help="Goal joint values, comma-separated.", show_default=False)
+    ],
+    tool: Annotated[str | None, typer.Option(help="Mount this tool of the scene.")] = None,
+    planner: Annotated[
+        str | None, typer.Option(help=f"OMPL planner: {', '.join(PLANNERS)}.")
+    ] = None,
+    time_limit: Annotated[float | None, typer.Option(help="Seconds for the search.")] = None,
+    seed: Annotated[int | None, typer.Option(help="Random seed (>= 1).")] = None,
+    range_: Annotated[float | None, typer.Option("--range", help="Longest tree step, rad.")] = None,
+    out_file: Annotated[
+        Path | None, typer.Option("--out", help="Write the result JSON here.")
+    ] = None,
+    as_json: JsonFlag = False,
+) -> None:
+    """Plan one collision-free joint motion in a scene of a robot and obstacles.
+
+    Options not given come from the scene's planning section, then the defaults
+    (docs/formats.md). The path is certified collision-free between its waypoints. Exits 1
+    when there is no motion (an end in collision or out of limits, or none found in time).
+
+    Example: cellseq plan-motion scene.yaml --start 0,-1.9,1.9,-1.57,-1.57,0
+    --goal 1,-1.5,1.5,-1.57,-1.57,0
+    """
+    overrides = {"planner": planner, "time_limit": time_limit, "seed": seed, "range": range_}
+    try:
+        ends = parse_joints(start, "--start"), parse_joints(goal, "--goal")
+        result = run_query(scene, *ends, tool, overrides)
+    except (FileError, ValueError) as e:
+        _fail_input(e, as_json)
+    if out_file is not None:
+        out_file.write_text(json.dumps(result, indent=2))
+    if as_json:
+        print(json.dumps(result, indent=2))
+    elif result["ok"]:
+        out.print(
+            f"{result['planner']}: {len(result['path'])} waypoints, planning "
+            f"{result['planning_time']:.3f} s, total {result['total_time']:.3f} s"
+        )
+    if not result["ok"]:
+        _fail(result["message"], as_json)
 
 
 @app.command()

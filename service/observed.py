@@ -77,6 +77,10 @@ class ObservedPlan:
         }
 
 
+# A cell without unknown_space.bounds has no voxel grid to observe into.
+OBSERVED_NEEDS_BOUNDS = "needed to plan on the observed model (the voxel grid's extent)"
+
+
 def plan_observed(
     robot: Robot,
     cell: Cell,

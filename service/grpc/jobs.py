@@ -45,8 +45,8 @@ def plan_sequence(data: bytes, budget: float | None, emit: Emit) -> bytes:
 
 
 def plan_motion(data: bytes, budget: float | None, emit: Emit) -> bytes:
+    from robots.collision import CollisionWorld
     from robots.motion import plan_motion as motion
-    from robots.reachability import worlds_for
     from robots.timing import TimingError, time_parameterize
 
     req = pb.PlanMotionRequest.FromString(data)
@@ -59,7 +59,8 @@ def plan_motion(data: bytes, budget: float | None, emit: Emit) -> bytes:
         raise inp.invalid("tool", f"unknown tool {tool!r}; the cell has {sorted(tools)}")
     start = convert.as_array(inp.joints(req.start, robot.nq, "start"))
     goal = convert.as_array(inp.joints(req.goal, robot.nq, "goal"))
-    result = motion(worlds_for(robot, cell)[tool], start, goal, options.motion)
+    world = CollisionWorld.for_cell(robot, cell, tool)  # any tool of the cell, not only the part's
+    result = motion(world, start, goal, options.motion)
     out = pb.PlanMotionResponse(
         result_code=convert.MOTION_CODES[result.status],
         message="" if result.ok else result.describe(),
@@ -86,7 +87,7 @@ def plan_cell(data: bytes, budget: float | None, emit: Emit) -> bytes:
     from robots.sim import validate_plan
     from service.cellplan import PlanningError
     from service.cellplan import plan_cell as plan_on_cad
-    from service.observed import plan_observed
+    from service.observed import OBSERVED_NEEDS_BOUNDS, plan_observed
     from service.ordering import OrderError, resolve_order
     from service.planfile import plan_record
 
@@ -97,6 +98,8 @@ def plan_cell(data: bytes, budget: float | None, emit: Emit) -> bytes:
     rounds = inp.reobservations(req.max_reobservations, DEFAULT_ROUNDS)
     cell = inp.with_part(inp.cell_from(req.cell), inp.part_from(req.part, geometry=True))
     cell = inp.scaled(cell, req.options)
+    if world != pb.WORLD_MODEL_CAD and cell.unknown_space.bounds is None:
+        raise inp.invalid("cell", f"unknown_space.bounds: {OBSERVED_NEEDS_BOUNDS}")
     model = inp.model_from(req.model)
     began = time.perf_counter()
     try:

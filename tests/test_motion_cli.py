@@ -1,0 +1,67 @@
+"""cellseq plan-motion: a motion query from a scene file of a robot and obstacles."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from service.cli import app
+
+runner = CliRunner()
+SCENE = """name: post
+robot: {model: ur5}
+planning: {time_limit: 2.0, seed: 3}
+obstacles:
+  - name: table
+    geometry: {type: box, size: [1, 1, 0.02]}
+    pose: {xyz: [0.5, 0, -0.011]}
+  - name: post
+    geometry: {type: cylinder, radius: 0.05, length: 1.0}
+    pose: {xyz: [0.45, 0.25, 0.5]}
+"""
+START, GOAL = "0,-1.9,1.9,-1.57,-1.57,0", "1.2,-1.2,1.5,-1.57,-1.57,0"
+
+
+@pytest.fixture
+def scene(tmp_path: Path) -> Path:
+    path = tmp_path / "scene.yaml"
+    path.write_text(SCENE)
+    return path
+
+
+def test_plan_motion_writes_a_path_from_start_to_goal(scene: Path, tmp_path: Path) -> None:
+    out = tmp_path / "motion.json"
+    result = runner.invoke(
+        app, ["plan-motion", str(scene), "--start", START, "--goal", GOAL, "--out", str(out)]
+    )
+    assert result.exit_code == 0, result.output
+    motion = json.loads(out.read_text())
+    assert motion["ok"] and len(motion["joints"]) == 6
+    path = np.array(motion["path"])
+    assert np.allclose(path[0], [float(v) for v in START.split(",")])
+    assert np.allclose(path[-1], [float(v) for v in GOAL.split(",")])
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--start", "0,0,nan,0,0,0", "--goal", GOAL], "--start[2]: must be a finite number"),
+        (["--start", START, "--goal", "1,2"], "goal: expected 6 joint positions"),
+        (["--start", START, "--goal", GOAL, "--time-limit", "0"], "time_limit: must be in"),
+        (["--start", START, "--goal", GOAL, "--tool", "drill"], "--tool: unknown 'drill'"),
+    ],
+)
+def test_bad_input_exits_2_naming_the_field(scene: Path, args: list[str], message: str) -> None:
+    result = runner.invoke(app, ["plan-motion", str(scene), *args])
+    assert result.exit_code == 2 and message in result.output
+
+
+def test_an_end_in_collision_exits_1_naming_the_pair(scene: Path) -> None:
+    into_table = "0,0.6,0,-1.57,-1.57,0"
+    result = runner.invoke(app, ["plan-motion", str(scene), "--start", START, "--goal", into_table])
+    assert result.exit_code == 1 and "goal in collision" in result.output
+    assert "table" in result.output
