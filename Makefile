@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint bench clean
+.PHONY: demo test lint bench fuzz clean
 
 $(STAMP): pyproject.toml
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -22,6 +22,13 @@ lint: $(STAMP)
 
 test: lint
 	$(BIN)/pytest
+
+# The long fuzz run (docs/benchmarks.md): FUZZ_CASES fresh cases per file parser, 5 % of
+# that per RPC; the default test run has a derandomized few of each.
+FUZZ_CASES ?= 10000
+fuzz: $(STAMP)
+	CELLSEQ_FUZZ_CASES=$(FUZZ_CASES) $(BIN)/pytest tests/fuzz -p no:cacheprovider -q \
+		--hypothesis-show-statistics --durations=0
 
 bench: $(STAMP)
 	@set -e; for b in tests/bench/bench_*.py; do echo "== $$b"; $(BIN)/python $$b; done

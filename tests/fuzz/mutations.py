@@ -149,12 +149,13 @@ def _dumps(doc: Any) -> str:
         return "[" * 3000 + "]" * 3000
 
 
-def fuzz_settings(short: int) -> settings:
+def fuzz_settings(short: int, long_share: float = 1.0) -> settings:
     """``short`` cases in the default run (derandomized: the same cases every run), or
-    $CELLSEQ_FUZZ_CASES fresh random ones (``make fuzz``). Time is checked by each test
-    against its stated bound, not by Hypothesis's deadline, which the shared CPU trips."""
+    ``long_share`` of $CELLSEQ_FUZZ_CASES fresh random ones (``make fuzz``). Time is checked
+    by each test against its stated bound, not by Hypothesis's deadline, which the shared
+    CPU trips."""
     return settings(
-        max_examples=LONG_CASES or short,
+        max_examples=max(1, round(LONG_CASES * long_share)) if LONG_CASES else short,
         derandomize=not LONG_CASES,
         deadline=None,
         database=None,

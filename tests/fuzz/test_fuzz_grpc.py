@@ -30,6 +30,7 @@ from service.grpc.jobs import JOBS
 DOCUMENTED = {"invalid_argument", "not_found", "failed_precondition", "unavailable"}
 BUDGET = 5.0  # s: the deadline the job is told about (caps each motion's planner time)
 STATED_SECONDS = {"PlanCell": 60.0, "Validate": 20.0}  # others: 15 s
+RPC_SHARE = 0.05  # of make fuzz's cases per parser: a valid PlanCell plans for seconds
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -208,7 +209,7 @@ def bases(files, small_cell, small_cell_doc, small_plan_doc, work_dir) -> dict:
 
 @pytest.mark.parametrize("rpc", list(REQUESTS))
 @given(data=st.data())
-@fuzz_settings(short=6)
+@fuzz_settings(short=6, long_share=RPC_SHARE)
 def test_requests_answer_or_are_refused_with_a_documented_status(rpc, data, files, bases) -> None:
     descriptor = REQUESTS[rpc].DESCRIPTOR
     request = data.draw(message(descriptor, files) | near(bases[rpc], files))
