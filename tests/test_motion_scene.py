@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import re
 import time
 import typing
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,6 +15,8 @@ from robots.collision import CollisionWorld
 from robots.geometry import Box
 from robots.motion import PLANNERS, MotionOptions, MotionStatus, plan_motion
 from robots.robot import load_robot
+
+FORMATS = Path(__file__).resolve().parent.parent / "docs" / "formats.md"
 
 
 def scene(**robot) -> Cell:
@@ -143,3 +147,12 @@ def test_only_a_motion_query_takes_a_file_without_a_part(tmp_path) -> None:
     assert load_cell(path, scene=True).part is None
     with pytest.raises(CellError, match=r"scene.yaml: part: required"):
         load_cell(path)
+
+
+def test_the_documented_planning_section_loads_with_the_defaults(tmp_path) -> None:
+    blocks = re.findall(r"```yaml\n(.*?)```", FORMATS.read_text(), re.S)
+    path = tmp_path / "scene.yaml"
+    path.write_text(
+        "name: s\nrobot: {model: ur5}\n" + next(b for b in blocks if b.startswith("planning:"))
+    )
+    assert MotionOptions.from_planning(load_cell(path, scene=True).planning) == MotionOptions()
