@@ -1,12 +1,13 @@
 """Joint-space motion planning between two configurations with OMPL, checked by python-fcl.
 
-Every motion the planner or the simplifier accepts, and the direct segment tried before any
-planner runs, passes two checks: states ``resolution`` apart go through
-``CollisionWorld.valid_mask`` as one batch (OMPL calls back into Python per motion, so one
-batch per motion, not one callback per state; most colliding motions are refused here), and
-then ``robots.certify`` proves the segment free between those states from clearances and a
-bound on how far the robot moves. The returned path is certified once more, segment by
-segment, so it is collision-free at any resolution.
+Two checks of a straight joint-space motion: the discrete one, states ``resolution`` apart
+through ``CollisionWorld.valid_mask`` as one batch (OMPL calls back into Python per motion,
+so one batch per motion, not one callback per state), and the certificate
+(``robots.certify``), which proves the segment free between those states from clearances
+and a bound on how far the robot moves. The direct segment tried before any planner runs and
+every path returned pass both, segment by segment, so a returned path is collision-free at
+any resolution. The search itself checks discretely; only when its path fails the
+certificate does a second search certify every motion it accepts.
 
 OMPL's random numbers come from one process-wide seed generator that hands each new
 sampler a seed; re-seeding it before each search makes the same request with the same seed
@@ -156,13 +157,17 @@ def path_is_certified(world: CollisionWorld, path: np.ndarray, resolution: float
     The discrete check tries every ``COARSE``-th state first: most colliding motions are
     refused there at a fraction of the cost of the whole batch.
     """
+    return _discrete_free(world, path, resolution) and all(
+        certify(world, a, b) for a, b in itertools.pairwise(np.atleast_2d(path))
+    )
+
+
+def _discrete_free(world: CollisionWorld, path: np.ndarray, resolution: float) -> bool:
     dense = densify(path, resolution)
     coarse = np.zeros(len(dense), dtype=bool)
     coarse[::COARSE] = True
-    return (
-        bool(np.all(world.valid_mask(dense[coarse])))
-        and bool(np.all(world.valid_mask(dense[~coarse])))
-        and all(certify(world, a, b) for a, b in itertools.pairwise(np.atleast_2d(path)))
+    return bool(np.all(world.valid_mask(dense[coarse]))) and bool(
+        np.all(world.valid_mask(dense[~coarse]))
     )
 
 
@@ -195,12 +200,6 @@ def plan_motion(
             spent = time.perf_counter() - began
             return MotionResult(MotionStatus.SUCCESS, direct, "direct", spent, total_time=spent)
     result = _plan_with_ompl(world, start, goal, options)
-    if result.ok and not path_is_certified(world, result.path, options.resolution):
-        # Every motion in it passed the validator; this guards against OMPL changing a path
-        # behind it (a bug to report, never a path to return).
-        result = MotionResult(
-            MotionStatus.NO_SOLUTION, None, options.planner, detail="path failed certification"
-        )
     return _with_total(result, time.perf_counter() - began)
 
 
@@ -242,14 +241,47 @@ def _with_total(result: MotionResult, total: float) -> MotionResult:
 def _plan_with_ompl(
     world: CollisionWorld, start: np.ndarray, goal: np.ndarray, options: MotionOptions
 ) -> MotionResult:
-    """OMPL under the seeding lock: its samplers are made, and seeded, as the search begins."""
+    """A search with discrete motion checks, its path then certified; only where that fails,
+    a second search, in what is left of the time limit, certifying every motion it accepts.
+
+    Certifying costs more than the discrete check, and most motions a search accepts never
+    reach its path; the path found discretely is nearly always certified as it is.
+    OMPL runs under the seeding lock: its samplers are made, and seeded, as a search begins.
+    """
     with _SEEDING:
+        began = time.perf_counter()
         _reseed(options.seed)
-        return _search(world, start, goal, options)
+        fast = _search(world, start, goal, options, False, options.time_limit)
+        if not fast.ok or path_is_certified(world, fast.path, options.resolution):
+            return fast
+        left = options.time_limit - (time.perf_counter() - began)
+        if left <= 0:
+            detail = "the path found is not free between its checks and no time is left"
+            return MotionResult(MotionStatus.NO_SOLUTION, None, options.planner, detail=detail)
+        _reseed(options.seed)
+        strict = _search(world, start, goal, options, True, left)
+    status, path, detail = strict.status, strict.path, ""
+    if strict.ok and not path_is_certified(world, strict.path, options.resolution):
+        # Every motion in it passed the certificate; this guards against OMPL changing a
+        # path behind the validator (a bug to report, never a path to return).
+        status, path, detail = MotionStatus.NO_SOLUTION, None, "path failed certification"
+    return MotionResult(
+        status,
+        path,
+        options.planner,
+        fast.planning_time + strict.planning_time,
+        fast.simplify_time + strict.simplify_time,
+        detail=detail,
+    )
 
 
 def _search(
-    world: CollisionWorld, start: np.ndarray, goal: np.ndarray, options: MotionOptions
+    world: CollisionWorld,
+    start: np.ndarray,
+    goal: np.ndarray,
+    options: MotionOptions,
+    certified: bool,
+    time_limit: float,
 ) -> MotionResult:
     robot, n = world.robot, world.robot.nq
     space = ob.RealVectorStateSpace(n)
@@ -262,14 +294,14 @@ def _search(
     setup = og.SimpleSetup(space)
     setup.setStateValidityChecker(lambda s: world.is_valid(_array(s, n)))
     info = setup.getSpaceInformation()
-    info.setMotionValidator(_CertifyingMotionValidator(info, world, options.resolution, n))
+    info.setMotionValidator(_MotionValidator(info, world, options.resolution, n, certified))
     a, b = space.allocState(), space.allocState()
     for i in range(n):
         a[i], b[i] = float(start[i]), float(goal[i])
     setup.setStartAndGoalStates(a, b)
     setup.setPlanner(_planner(info, options))
     began = time.perf_counter()
-    setup.solve(options.time_limit)
+    setup.solve(time_limit)
     planning_time = time.perf_counter() - began
     if not setup.haveExactSolutionPath():
         return MotionResult(MotionStatus.NO_SOLUTION, None, options.planner, planning_time)
@@ -308,17 +340,25 @@ def _reseed(seed: int) -> None:
         ou.setLogLevel(ou.LOG_WARN)
 
 
-class _CertifyingMotionValidator(ob.MotionValidator):
-    """A motion is valid when its states ``resolution`` apart are free (one batch) and the
-    segment between them is certified free."""
+class _MotionValidator(ob.MotionValidator):
+    """A motion is valid when its states ``resolution`` apart are free (one batch) and, if
+    ``certified``, the segment between them is certified free."""
 
-    def __init__(self, info: ob.SpaceInformation, world: CollisionWorld, resolution: float, n: int):
+    def __init__(
+        self,
+        info: ob.SpaceInformation,
+        world: CollisionWorld,
+        resolution: float,
+        n: int,
+        certified: bool,
+    ):
         super().__init__(info)
         self.world, self.resolution, self.n = world, resolution, n
+        self.check = path_is_certified if certified else _discrete_free
 
     def checkMotion(self, s1, s2, *_) -> bool:
         ends = np.array([_array(s1, self.n), _array(s2, self.n)])
-        return path_is_certified(self.world, ends, self.resolution)
+        return self.check(self.world, ends, self.resolution)
 
 
 def _simplify(simplifier: og.PathSimplifier, path: og.PathGeometric, budget: float) -> None:
