@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import copy
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import torch
@@ -40,8 +40,10 @@ class TrainConfig:
 
     features None: build every candidate the parts support and choose among them
     (`selection`); a tuple names the features. holdout: share of the demos held out for
-    early stopping (0: train on every demo). exact_limit None means 16 for the linear
-    reward, 12 for the MLP.
+    early stopping (0: train on every demo). refit_rounds: MaxEnt rounds after an automatic
+    choice, which starts from the step-model weights (more importance-sampled rounds
+    lowered held-out accuracy on the rule benchmark). exact_limit None means 16 for the
+    linear reward, 12 for the MLP.
     """
 
     features: tuple[str, ...] | None = None
@@ -55,6 +57,7 @@ class TrainConfig:
     exact_limit: int | None = None
     is_samples: int = 512
     max_folds: int = 10
+    refit_rounds: int = 1
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -215,6 +218,7 @@ def train(
     )
     if selection is not None and isinstance(reward, LinearReward):
         reward.set_weights(torch.tensor([selection.weights[n] for n in spec.layout], dtype=DTYPE))
+        config = replace(config, max_rounds=config.refit_rounds)
     history = _fit(reward, parts, config, rng)
     with torch.no_grad():
         train_ll, n_train = _mean_ll(reward, parts, "train")

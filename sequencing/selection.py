@@ -20,7 +20,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-import torch
 from scipy.optimize import minimize
 from threadpoolctl import threadpool_limits
 
@@ -30,75 +29,97 @@ from sequencing.tasks import TaskSet
 
 PATH_LENGTH = 8  # strengths on the path, geometric from λ_max down to λ_max × PATH_SPAN
 PATH_SPAN = 1e-3
+MAX_DEMOS_PER_PART = 5
 RIDGE = 1e-4  # a little L2 keeps separable (noise-free) demos from diverging at small λ
 
 
 @dataclass(frozen=True)
 class Choices:
-    """The steps of one part's demos that had a choice: every candidate's features."""
+    """The steps of one part's demos that had a choice: every candidate's features.
+
+    x holds the allowed candidates only, flattened: rows step_of[i] belong to step i's
+    softmax, so one matrix-vector product scores every candidate of every step.
+    """
 
     part_id: str
-    x: torch.Tensor  # (T, N, F), φ in FeatureSpec layout
-    allowed: torch.Tensor  # (T, N) bool
-    chosen: torch.Tensor  # (T,) task done at each step
-
-    @property
-    def steps(self) -> int:
-        return int(self.chosen.numel())
+    x: np.ndarray  # (C, F) features of the allowed candidates, φ in FeatureSpec layout
+    step_of: np.ndarray  # (C,) the step each candidate row belongs to (steps contiguous)
+    chosen_rows: np.ndarray  # (T,) row of the task done at each step
+    steps: int
+    starts: np.ndarray  # (T,) first row of each step
 
 
 def step_choices(part_id: str, part: PartFeatures, orders: np.ndarray) -> Choices:
     """Features of every allowed next task along the demos, steps with one option dropped."""
     d, k_max = orders.shape
     roll, rows = start(part, d), np.arange(d)
-    xs, allowed, chosen = [], [], []
+    blocks, step_of, chosen_rows = [], [], []
+    offset, step = 0, 0
     for t in range(k_max):
         pair, set_ = step_features(part, roll)
         ok = part.allowed(roll.sets)
-        keep = ok.sum(axis=1) > 1
-        xs.append(np.concatenate([pair, set_], axis=-1)[keep])
-        allowed.append(ok[keep])
-        chosen.append(orders[keep, t])
+        x = np.concatenate([pair, set_], axis=-1)
+        for j in np.flatnonzero(ok.sum(axis=1) > 1):
+            cands = np.flatnonzero(ok[j])
+            blocks.append(x[j, cands])
+            step_of.append(np.full(len(cands), step))
+            chosen_rows.append(offset + int(np.searchsorted(cands, orders[j, t])))
+            offset, step = offset + len(cands), step + 1
         roll = advance(part, roll, rows, orders[:, t], np.zeros(d))
     f = part.pair.shape[-1] + len(part.spec.set_names)
+    of = np.concatenate(step_of) if step_of else np.zeros(0, np.int64)
     return Choices(
         part_id=part_id,
-        x=torch.from_numpy(np.concatenate(xs) if xs else np.zeros((0, part.n, f))),
-        allowed=torch.from_numpy(
-            np.concatenate(allowed) if allowed else np.zeros((0, part.n), bool)
-        ),
-        chosen=torch.from_numpy(np.concatenate(chosen) if chosen else np.zeros(0, np.int64)),
+        x=np.concatenate(blocks) if blocks else np.zeros((0, f)),
+        step_of=of,
+        chosen_rows=np.array(chosen_rows, dtype=np.int64),
+        steps=step,
+        starts=np.flatnonzero(np.diff(of, prepend=-1)),
     )
 
 
-def _log_probs(choices: Choices, w: torch.Tensor) -> torch.Tensor:
-    logits = (choices.x @ w).masked_fill(~choices.allowed, float("-inf"))
-    return torch.log_softmax(logits, dim=-1).gather(1, choices.chosen[:, None])[:, 0]
+def _step_log_softmax(c: Choices, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per candidate row: log-probability within its step, and the probability."""
+    logits = c.x @ w
+    starts = c.starts
+    shifted = logits - np.maximum.reduceat(logits, starts)[c.step_of]
+    exp = np.exp(shifted)
+    logp = shifted - np.log(np.add.reduceat(exp, starts))[c.step_of]
+    return logp, np.exp(logp)
 
 
-def _nll(data: Sequence[Choices], w: torch.Tensor) -> torch.Tensor:
-    """Mean negative log-likelihood per step over the parts' steps."""
-    total = sum(-_log_probs(c, w).sum() for c in data if c.steps)
-    return total / max(1, sum(c.steps for c in data))
+def _nll_grad(data: Sequence[Choices], w: np.ndarray) -> tuple[float, np.ndarray]:
+    """Mean negative log-likelihood per step and its gradient: E_p[φ] − φ(chosen)."""
+    steps = max(1, sum(c.steps for c in data))
+    loss, grad = 0.0, np.zeros(len(w))
+    for c in data:
+        if not c.steps:
+            continue
+        logp, p = _step_log_softmax(c, w)
+        loss -= float(logp[c.chosen_rows].sum())
+        grad += p @ c.x - c.x[c.chosen_rows].sum(axis=0)
+    return loss / steps, grad / steps
 
 
 def penalty_scale(data: Sequence[Choices]) -> np.ndarray:
     """(F,) RMS deviation of each feature from its step mean over the allowed candidates."""
-    sq = torch.zeros(data[0].x.shape[-1], dtype=torch.float64)
+    sq = np.zeros(data[0].x.shape[1])
     count = 0
     for c in data:
-        mask = c.allowed[..., None].to(torch.float64)
-        mean = (c.x * mask).sum(1, keepdim=True) / mask.sum(1, keepdim=True)
-        sq += (((c.x - mean) * mask) ** 2).sum(dim=(0, 1))
-        count += int(c.allowed.sum())
-    return np.sqrt(sq.numpy() / max(count, 1))
+        if not c.steps:
+            continue
+        size = np.bincount(c.step_of, minlength=c.steps)[:, None]
+        mean = np.stack(
+            [np.bincount(c.step_of, weights=col, minlength=c.steps) for col in c.x.T], axis=1
+        )
+        sq += ((c.x - (mean / size)[c.step_of]) ** 2).sum(axis=0)
+        count += len(c.x)
+    return np.sqrt(sq / max(count, 1))
 
 
 def lambda_max(data: Sequence[Choices], scale: np.ndarray) -> float:
     """The smallest strength at which every weight is zero (the gradient at w = 0)."""
-    w = torch.zeros(len(scale), dtype=torch.float64, requires_grad=True)
-    _nll(data, w).backward()
-    grad = np.abs(w.grad.numpy())
+    grad = np.abs(_nll_grad(data, np.zeros(len(scale)))[1])
     live = scale > 0
     return float((grad[live] / scale[live]).max()) if live.any() else 0.0
 
@@ -111,17 +132,16 @@ def fit_l1(
     dead = scale <= 0  # constant within every step: no signal, kept at zero
 
     def objective(uv: np.ndarray) -> tuple[float, np.ndarray]:
-        t = torch.from_numpy(uv).requires_grad_(True)
-        w = t[:f] - t[f:]
-        loss = _nll(data, w) + RIDGE * (w**2).sum()
-        loss = loss + strength * (torch.from_numpy(scale) * (t[:f] + t[f:])).sum()
-        loss.backward()
-        return float(loss.detach()), t.grad.numpy().copy()
+        w = uv[:f] - uv[f:]
+        loss, grad = _nll_grad(data, w)
+        loss += RIDGE * float(w @ w) + strength * float(scale @ (uv[:f] + uv[f:]))
+        grad = grad + 2 * RIDGE * w
+        return loss, np.concatenate([grad + strength * scale, -grad + strength * scale])
 
     uv0 = np.concatenate([np.maximum(start_w, 0), np.maximum(-start_w, 0)])
     bounds = [(0.0, 0.0) if dead[i % f] else (0.0, None) for i in range(2 * f)]
-    # L-BFGS-B's vector BLAS calls are tiny: a second thread only waits (6 ms a call on a
-    # loaded two-core machine, against microseconds on one thread).
+    # L-BFGS-B's and the products' BLAS calls are small: a second thread only waits (6 ms
+    # a call on a loaded two-core machine, against microseconds on one thread).
     with threadpool_limits(limits=1, user_api="blas"):
         result = minimize(objective, uv0, jac=True, method="L-BFGS-B", bounds=bounds)
     w = result.x[:f] - result.x[f:]
@@ -140,16 +160,15 @@ def fit_path(data: Sequence[Choices], strengths: np.ndarray, scale: np.ndarray) 
 
 def heldout(data: Sequence[Choices], w: np.ndarray) -> tuple[float, int, int]:
     """(summed log-likelihood, steps, correct next-task predictions) of weights on data."""
-    wt = torch.from_numpy(w)
     ll, steps, hits = 0.0, 0, 0
-    with torch.no_grad():
-        for c in data:
-            if not c.steps:
-                continue
-            ll += float(_log_probs(c, wt).sum())
-            logits = (c.x @ wt).masked_fill(~c.allowed, float("-inf"))
-            hits += int((logits.argmax(dim=1) == c.chosen).sum())
-            steps += c.steps
+    for c in data:
+        if not c.steps:
+            continue
+        logp, _ = _step_log_softmax(c, w)
+        ll += float(logp[c.chosen_rows].sum())
+        best = np.maximum.reduceat(logp, c.starts)
+        hits += int((logp[c.chosen_rows] >= best - 1e-12).sum())
+        steps += c.steps
     return ll, steps, hits
 
 
@@ -188,12 +207,17 @@ def select_features(
     candidates: tuple[str, ...],
     max_folds: int = 10,
 ) -> Selection:
-    """Choose among `candidates` on the demos (part id -> (D, K) orders), see module doc."""
+    """Choose among `candidates` on the demos (part id -> (D, K) orders), see module doc.
+
+    At most `MAX_DEMOS_PER_PART` demos of a part (the first ones) enter the choice: with many
+    demos per part the per-step data is plentiful and its cost is linear in them.
+    """
     spec = FeatureSpec(candidates)
     data = {}
     for ts in tasksets:
         if ts.part_id in demos and len(demos[ts.part_id]):
-            data[ts.part_id] = step_choices(ts.part_id, compile_part(ts, spec), demos[ts.part_id])
+            orders = demos[ts.part_id][:MAX_DEMOS_PER_PART]
+            data[ts.part_id] = step_choices(ts.part_id, compile_part(ts, spec), orders)
     every = list(data.values())
     scale = penalty_scale(every)
     top = lambda_max(every, scale)

@@ -15,15 +15,15 @@ import numpy as np
 from robots.cell import Cell, Part, load_part
 from robots.issues import FileError, Issue
 from sequencing import (
-    BeamResult,
     Model,
     TaskSet,
     TaskSetError,
     TrainConfig,
-    beam_search,
     check_order,
     train,
 )
+from sequencing.evaluation import cross_validate
+from sequencing.sequencer import SequenceResult, sequence_part
 from service import store
 from service.tasksets import part_taskset
 
@@ -105,20 +105,27 @@ def _demo(text: str, tasksets: dict[str, TaskSet]) -> tuple[str, np.ndarray]:
     return part_id, order
 
 
-def train_from_store(
-    db: str | None, part_ids: list[str] | None, config: TrainConfig
-) -> tuple[Model, dict]:
-    """Train on the store's demos (of ``part_ids``, or of every part); the model and a summary
-    of the data it saw."""
-    data = store.load_training_data(store.open_store(db), part_ids)
-    return train(data.tasksets, data.demos, config), data.summary
+def data_from_store(db: str | None, part_ids: list[str] | None) -> store.TrainingData:
+    """The store's demos (of ``part_ids``, or of every part) and a summary of them."""
+    return store.load_training_data(store.open_store(db), part_ids)
 
 
-def train_from_files(demos: str | Path, parts: str | Path, config: TrainConfig) -> Model:
-    """Train on every demo in the file, over the part files in the folder."""
+def data_from_files(demos: str | Path, parts: str | Path) -> store.TrainingData:
+    """Every demo in the file, over the part files in the folder."""
     tasksets = {pid: part_taskset(p) for pid, p in load_parts(parts).items()}
     orders = read_demos(demos, tasksets)
-    return train([tasksets[p] for p in orders], orders, config)
+    summary = {"demos_file": str(demos), "demos": sum(len(v) for v in orders.values())}
+    return store.TrainingData([tasksets[p] for p in orders], orders, summary)
+
+
+def train_model(data: store.TrainingData, config: TrainConfig, cross_validation: bool) -> Model:
+    """Train on the data; with cross_validation, the held-out figures of the model and the
+    baselines on leave-one-part-out folds go into ``model.training["cross_validation"]``."""
+    model = train(data.tasksets, data.demos, config)
+    if cross_validation:
+        report = cross_validate(data.tasksets, data.demos, model, config, config.max_folds)
+        model.training["cross_validation"] = report
+    return model
 
 
 def load_model(path: str | Path) -> Model:
@@ -163,6 +170,44 @@ def with_part(cell: Cell, part_file: str | Path | None) -> Cell:
 
 def order_part(
     model: Model, part: Part, width: int, top_k: int, reachable: np.ndarray | None = None
-) -> BeamResult:
-    """The model's best orders for a part (unreachable tasks left out and reported)."""
-    return beam_search(model, part_taskset(part, reachable=reachable), width=width, top_k=top_k)
+) -> SequenceResult:
+    """The model's best orders for a part: the exact optimum where the lattice fits, else beam
+    (unreachable tasks left out and reported)."""
+    taskset = part_taskset(part, reachable=reachable)
+    return sequence_part(model, taskset, width=width, top_k=top_k)
+
+
+def training_report(model: Model, summary: dict) -> dict:
+    """What ``cellseq train`` reports: features, the reward (weights, or the MLP's shape),
+    likelihoods, the automatic choice and the cross-validated figures."""
+    training = model.training
+    n = len(model.spec.names)
+    if model.reward.kind == "linear":
+        weights = dict(sorted(model.weights.items(), key=lambda kv: -abs(kv[1])))
+        reward = {
+            "kind": "linear",
+            "description": f"linear reward, {n} features",
+            "weights": weights,
+        }
+    else:
+        hidden = model.reward.b1.numel()
+        count = sum(p.numel() for p in model.reward.parameters())
+        reward = {
+            "kind": "mlp",
+            "hidden": hidden,
+            "description": f"MLP reward: {n} features -> {hidden} tanh units -> 1, "
+            f"{count} parameters",
+        }
+    return {
+        "features": list(model.spec.names),
+        "reward": reward,
+        "likelihood": {
+            "train log-likelihood per demo": training["train_log_likelihood_per_demo"],
+            "held-out log-likelihood per demo": training["validation_log_likelihood_per_demo"],
+        },
+        "selection": training.get("selection"),
+        "cross_validation": training.get("cross_validation"),
+        "estimator": training["estimator"],
+        "rounds": training["rounds"],
+        "data": summary,
+    }

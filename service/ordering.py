@@ -1,11 +1,13 @@
-"""Where a task order comes from: ``nearest`` (greedy nearest neighbour), ``learned`` (beam
-search on a trained model) or ``given:ID,ID,…``."""
+"""Where a task order comes from: ``nearest`` (greedy nearest neighbour), ``learned`` (the
+exact optimum of a trained model's reward where computable, else beam search) or
+``given:ID,ID,…``."""
 
 from __future__ import annotations
 
 from robots.cell import Part
-from sequencing import Model, beam_search
+from sequencing import Model
 from sequencing.baselines import nearest_neighbour_order
+from sequencing.sequencer import sequence_part
 from service.tasksets import part_taskset
 
 LEARNED_BEAM = 32
@@ -23,8 +25,7 @@ def resolve_order(spec: str, part: Part, model: Model | None = None) -> list[str
     if spec == "learned":
         if model is None:
             raise OrderError("--order learned needs --model MODEL")
-        result = beam_search(model, part_taskset(part), width=LEARNED_BEAM)
-        return list(result.orders[0].ids)
+        return list(sequence_part(model, part_taskset(part), width=LEARNED_BEAM).orders[0].ids)
     if spec.startswith("given:"):
         order = [t.strip() for t in spec.removeprefix("given:").split(",") if t.strip()]
         check_order(order, part)

@@ -1,0 +1,125 @@
+"""How well a way of ordering reproduces demos on parts it was not trained on.
+
+`cross_validate` holds out one group of parts at a time (the same folds as the feature
+choice), trains on the rest, orders each held-out part and compares with its demos: next-task
+accuracy (given the expert's prefix), position accuracy, Kendall τ, exact-order and
+first-task rates. The learned model is retrained per fold on the features already chosen on
+all parts (the choice itself is not repeated per fold, which makes the figure slightly
+optimistic); nearest neighbour and the conditional logit on the same features run on the
+same folds.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import replace
+
+import numpy as np
+
+from sequencing.baselines import (
+    conditional_logit_order,
+    conditional_logit_scores,
+    nearest_neighbour_order,
+    nearest_neighbour_scores,
+    train_conditional_logit,
+)
+from sequencing.maxent import Demos, TrainConfig, next_task_scores, train
+from sequencing.metrics import exact_match, kendall_tau, next_task_hits, position_accuracy
+from sequencing.model import Model
+from sequencing.selection import folds
+from sequencing.sequencer import sequence_part
+from sequencing.tasks import TaskSet, check_order
+
+METRICS = ("next_task_accuracy", "position_accuracy", "kendall_tau", "exact", "first_task")
+# order(train parts, train demos) -> (predict order, next-task scores along demos)
+Method = Callable[
+    [Sequence[TaskSet], Demos],
+    tuple[Callable[[TaskSet], np.ndarray], Callable[[TaskSet, np.ndarray], np.ndarray]],
+]
+
+
+def order_scores(predicted: np.ndarray, demo: np.ndarray) -> dict[str, float]:
+    """Position accuracy, τ, exact match and first-task hit of one predicted order."""
+    return {
+        "position_accuracy": position_accuracy(predicted, demo),
+        "kendall_tau": kendall_tau(predicted, demo),
+        "exact": float(exact_match(predicted, demo)),
+        "first_task": float(predicted[0] == demo[0]),
+    }
+
+
+def _learned(config: TrainConfig) -> Method:
+    def fit(parts: Sequence[TaskSet], demos: Demos) -> tuple:
+        model = train(parts, demos, config)
+        return (
+            lambda ts: sequence_part(model, ts).orders[0].order,
+            lambda ts, orders: next_task_scores(model, ts, orders),
+        )
+
+    return fit
+
+
+def _nearest(parts: Sequence[TaskSet], demos: Demos) -> tuple:
+    return nearest_neighbour_order, nearest_neighbour_scores
+
+
+def _logit(features: tuple[str, ...]) -> Method:
+    def fit(parts: Sequence[TaskSet], demos: Demos) -> tuple:
+        model: Model = train_conditional_logit(parts, demos, features)
+        return (
+            lambda ts: conditional_logit_order(model, ts),
+            lambda ts, orders: conditional_logit_scores(model, ts, orders),
+        )
+
+    return fit
+
+
+def _score_fold(
+    predict: Callable[[TaskSet], np.ndarray],
+    scores: Callable[[TaskSet, np.ndarray], np.ndarray],
+    held: Sequence[TaskSet],
+    demos: Demos,
+) -> tuple[list[dict[str, float]], int, int]:
+    rows, hits, counted = [], 0, 0
+    for ts in held:
+        orders = np.stack([check_order(ts, np.asarray(o)) for o in demos[ts.part_id]])
+        predicted = predict(ts)
+        rows += [order_scores(predicted, demo) for demo in orders]
+        h, c = next_task_hits(scores(ts, orders), orders)
+        hits, counted = hits + h, counted + c
+    return rows, hits, counted
+
+
+def cross_validate(
+    tasksets: Sequence[TaskSet],
+    demos: Demos,
+    model: Model,
+    config: TrainConfig | None = None,
+    max_folds: int = 10,
+) -> dict[str, object] | None:
+    """{"folds", "demos", "methods": {learned, nearest_neighbour, conditional_logit: mean
+    held-out `METRICS`}} over the demos of every fold (module doc); None below two parts."""
+    used = [ts for ts in tasksets if len(demos.get(ts.part_id, []))]
+    if len(used) < 2:
+        return None
+    features = tuple(model.spec.names)
+    config = config or TrainConfig()
+    methods: dict[str, Method] = {
+        "learned": _learned(replace(config, features=features)),
+        "nearest_neighbour": _nearest,
+        "conditional_logit": _logit(features),
+    }
+    split = folds([ts.part_id for ts in used], max_folds)
+    results: dict[str, dict[str, float]] = {}
+    for name, method in methods.items():
+        rows, hits, counted = [], 0, 0
+        for held_ids in split:
+            train_parts = [ts for ts in used if ts.part_id not in held_ids]
+            held = [ts for ts in used if ts.part_id in held_ids]
+            train_demos = {ts.part_id: demos[ts.part_id] for ts in train_parts}
+            predict, scores = method(train_parts, train_demos)
+            fold_rows, h, c = _score_fold(predict, scores, held, demos)
+            rows, hits, counted = rows + fold_rows, hits + h, counted + c
+        summary = {key: float(np.mean([r[key] for r in rows])) for key in METRICS[1:]}
+        results[name] = {"next_task_accuracy": hits / counted if counted else 1.0, **summary}
+    return {"folds": len(split), "demos": len(rows), "methods": results}
