@@ -1,5 +1,6 @@
-"""JSON for input documents (plans, demo lines): nesting bounded, so a file of ten thousand
-brackets is refused with a message instead of a RecursionError in whatever reads it next."""
+"""JSON for input documents (plans, demo lines): nesting and number lengths bounded, so a
+file of ten thousand brackets or a 5,000-digit number is refused with a message instead of
+a RecursionError or ValueError in whatever reads it next."""
 
 from __future__ import annotations
 
@@ -7,24 +8,28 @@ import json
 from typing import Any
 
 MAX_DEPTH = 64  # nesting levels; a plan file uses four
+MAX_DIGITS = 1000  # in an integer; Python refuses to read past 4,300
 
 
-class TooDeep(ValueError):
-    """A document nested deeper than MAX_DEPTH levels."""
-
-    def __init__(self) -> None:
-        super().__init__(f"nested deeper than {MAX_DEPTH} levels")
+class BadDocument(ValueError):
+    """A document nested deeper than MAX_DEPTH levels or with an over-long integer."""
 
 
 def load_json(text: str | bytes) -> Any:
-    """``json.loads`` (raising its JSONDecodeError on bad syntax), or TooDeep."""
+    """``json.loads`` (raising its JSONDecodeError on bad syntax), or BadDocument."""
     try:
-        value = json.loads(text)
+        value = json.loads(text, parse_int=_integer)
     except RecursionError:
-        raise TooDeep() from None
+        raise BadDocument(f"nested deeper than {MAX_DEPTH} levels") from None
     if depth(value) > MAX_DEPTH:
-        raise TooDeep()
+        raise BadDocument(f"nested deeper than {MAX_DEPTH} levels")
     return value
+
+
+def _integer(digits: str) -> int:
+    if len(digits) > MAX_DIGITS:
+        raise BadDocument(f"an integer of {len(digits)} digits (at most {MAX_DIGITS})")
+    return int(digits)
 
 
 def depth(value: Any) -> int:

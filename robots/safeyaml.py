@@ -18,6 +18,8 @@ from robots.issues import FileError, Issue, dotted
 # libyaml's loader where PyYAML was built with it (the wheels are): ten times the pure one.
 LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 MAX_DEPTH = 64  # nesting levels; a cell file uses six
+MAX_DIGITS = 1000  # in an integer; Python refuses to read past 4,300
+INT_TAG = "tag:yaml.org,2002:int"
 
 
 def load_yaml(text: str, file: str) -> tuple[Any, dict[str, int]]:
@@ -69,7 +71,10 @@ def _index(root: yaml.Node | None, file: str) -> tuple[dict[str, int], list[Issu
             issues.append(Issue(file, line, field, f"nested deeper than {MAX_DEPTH} levels"))
             continue
         children = []
-        if isinstance(node, yaml.MappingNode):
+        if node.tag == INT_TAG and len(node.value) > MAX_DIGITS:
+            message = f"an integer of {len(node.value)} digits (at most {MAX_DIGITS})"
+            issues.append(Issue(file, line, field, message))
+        elif isinstance(node, yaml.MappingNode):
             first: dict[tuple[str, str], int] = {}
             for key, value in node.value:
                 at = key.start_mark.line + 1

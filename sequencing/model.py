@@ -104,7 +104,7 @@ class Model:
             raise ModelFileError(f"{path}: cannot read model file ({exc})") from exc
         try:
             data = json.loads(text)
-        except json.JSONDecodeError as exc:
+        except ValueError as exc:  # bad syntax, or an integer past Python's 4,300 digits
             raise ModelFileError(f"{path}: not JSON ({exc})") from exc
         except RecursionError:
             raise ModelFileError(f"{path}: not a model file (JSON nested too deeply)") from None

@@ -21,7 +21,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 from robots.cell import Cell
 from robots.issues import FileError, Issue, validation_issues
 from robots.robot import Robot
-from robots.safejson import TooDeep, load_json
+from robots.safejson import BadDocument, load_json
 from robots.sim import SEGMENT_KINDS, Segment
 from robots.timing import Trajectory
 from service.cellplan import CellPlan
@@ -170,7 +170,7 @@ def read_plan(path: str | Path) -> PlanRecord:
         data = load_json(path.read_bytes())
     except OSError as e:
         raise PlanFileError([Issue(str(path), None, "", f"cannot read file: {e.strerror}")]) from e
-    except TooDeep as e:
+    except BadDocument as e:
         raise PlanFileError([Issue(path.name, None, "", str(e))]) from e
     except (json.JSONDecodeError, UnicodeDecodeError) as e:
         line = getattr(e, "lineno", None)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from collections.abc import Iterator
 
 import grpc
@@ -13,15 +14,42 @@ from service.grpc.gen import planner_pb2 as pb
 from service.grpc.gen import planner_pb2_grpc as pb_grpc
 
 MAX_RECEIVE_BYTES = 256 << 20  # as the server's send limit: whole cell plans fit
+RETRY_BUFFER_BYTES = 8 << 20  # as the server's receive limit: every request can be retried
+
+# gRPC's own retries (docs/api.md): a request refused because every worker is busy
+# (RESOURCE_EXHAUSTED) or a replica that is going away (UNAVAILABLE) is sent again, after
+# the delay the server asks for (grpc-retry-pushback-ms) or else exponential backoff with
+# jitter. Any gRPC client can use the same service config.
+SERVICE_CONFIG = {
+    "methodConfig": [
+        {
+            "name": [{"service": "cellseq.v1.PlannerService"}],
+            "retryPolicy": {
+                "maxAttempts": 5,
+                "initialBackoff": "0.5s",
+                "maxBackoff": "10s",
+                "backoffMultiplier": 2,
+                "retryableStatusCodes": ["RESOURCE_EXHAUSTED", "UNAVAILABLE"],
+            },
+        }
+    ]
+}
 
 
 class PlannerClient:
     """``with PlannerClient("127.0.0.1:50051") as c: c.plan_cell(pb.PlanCellRequest(...))``."""
 
-    def __init__(self, address: str):
-        self.channel = grpc.insecure_channel(
-            address, options=[("grpc.max_receive_message_length", MAX_RECEIVE_BYTES)]
-        )
+    def __init__(self, address: str, retries: bool = True):
+        options = [("grpc.max_receive_message_length", MAX_RECEIVE_BYTES)]
+        if retries:
+            options += [
+                ("grpc.enable_retries", 1),
+                ("grpc.service_config", json.dumps(SERVICE_CONFIG)),
+                ("grpc.per_rpc_retry_buffer_size", RETRY_BUFFER_BYTES),
+            ]
+        else:
+            options += [("grpc.enable_retries", 0)]
+        self.channel = grpc.insecure_channel(address, options=options)
         self.stub = pb_grpc.PlannerServiceStub(self.channel)
 
     def __enter__(self) -> PlannerClient:
@@ -54,6 +82,17 @@ class PlannerClient:
         """PlanCell without the progress: the plan alone."""
         *_, last = self.plan_cell(request, timeout)
         return last.plan
+
+
+def retry_delay(error: grpc.RpcError) -> float | None:
+    """The seconds a RESOURCE_EXHAUSTED asks the client to wait (google.rpc.RetryInfo)."""
+    status = rpc_status.from_call(error)
+    for detail in status.details if status else ():
+        if detail.Is(error_details_pb2.RetryInfo.DESCRIPTOR):
+            info = error_details_pb2.RetryInfo()
+            detail.Unpack(info)
+            return info.retry_delay.ToTimedelta().total_seconds()
+    return None
 
 
 def field_violations(error: grpc.RpcError) -> list[tuple[str, str]]:

@@ -3,15 +3,21 @@
 Not concurrent.futures.ProcessPoolExecutor: its futures cannot be stopped once running, and
 killing one of its processes breaks the whole pool. Here each worker is a spawned process
 with its own pipe; a job whose caller went away (cancelled, past its deadline) has its
-process terminated and replaced, so the CPU is free for the next request at once.
+process terminated and replaced, so the CPU is free for the next request at once. The
+replacement takes work only once it has imported the planning stack, so no request waits
+on a process still starting.
+
+Admission is first come, first served: a request that finds every worker busy waits in a
+bounded line and is handed the next free worker in its turn; past the line it is refused
+at once with an estimate of when to try again.
 """
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import logging
 import multiprocessing as mp
-import queue
 import threading
 import time
 import traceback
@@ -21,10 +27,18 @@ from multiprocessing.connection import Connection
 
 log = logging.getLogger("cellseq.grpc.pool")
 POLL = 0.02  # s between checks of the caller while a job runs
+WAIT_POLL = 0.1  # s between checks of a waiting caller
+START_TIMEOUT = 120.0  # s for a worker to import the planning stack
+RETRY_BOUNDS = (0.5, 30.0)  # s: the retry delay a refused request is told
 
 
 class PoolFull(Exception):
-    """Every worker busy and the queue full."""
+    """Every worker busy and the queue full; ``retry_after`` estimates, in seconds, when a
+    place is likely free."""
+
+    def __init__(self, retry_after: float):
+        super().__init__(f"all workers busy, queue full; retry after {retry_after:.1f} s")
+        self.retry_after = retry_after
 
 
 class Abandoned(Exception):
@@ -50,6 +64,14 @@ class _Worker:
 
 
 @dataclass
+class _Ticket:
+    """A waiting request's place in line; the pool sets ``worker`` when its turn comes."""
+
+    worker: _Worker | None = None
+    turn: threading.Event = field(default_factory=threading.Event)
+
+
+@dataclass
 class PoolStats:
     """Counters tests and logs read."""
 
@@ -57,6 +79,7 @@ class PoolStats:
     running: int = 0
     rejected: int = 0
     terminated: int = 0  # workers killed because their caller went away
+    idle: int = 0  # ready workers without a job
     pids: list[int] = field(default_factory=list)
 
 
@@ -66,22 +89,26 @@ class WorkerPool:
             raise ValueError("workers must be >= 1 and queue_size >= 0")
         self.workers, self.queue_size = workers, queue_size
         self._ctx = mp.get_context("spawn")
-        self._idle: queue.Queue[_Worker] = queue.Queue()
+        self._idle: list[_Worker] = []
+        self._line: collections.deque[_Ticket] = collections.deque()
         self._all: dict[int, _Worker] = {}
         self._lock = threading.Lock()
         self._stats = PoolStats()
+        self._job_seconds = 1.0  # moving average of how long a job holds a worker
+        self._closed = False
 
-    def start(self, timeout: float = 120.0) -> None:
+    def start(self, timeout: float = START_TIMEOUT) -> None:
         """Start every worker and wait until each has imported the planning stack."""
         started = [self._spawn() for _ in range(self.workers)]
         for w in started:
-            if not w.conn.poll(timeout) or w.conn.recv() != ("ready",):
+            if not _ready(w, timeout):
                 raise RuntimeError(f"worker {w.process.pid} did not start")
-            self._idle.put(w)
+            self._release(w)
 
     def stats(self) -> PoolStats:
         with self._lock:
-            return PoolStats(**{**self._stats.__dict__, "pids": sorted(self._all)})
+            counts = {**self._stats.__dict__, "idle": len(self._idle), "pids": sorted(self._all)}
+            return PoolStats(**counts)
 
     def run(
         self, job: str, request: bytes, deadline: float | None, is_active: Callable[[], bool]
@@ -90,7 +117,7 @@ class WorkerPool:
         with self._lock:
             if self._stats.admitted >= self.workers + self.queue_size:
                 self._stats.rejected += 1
-                raise PoolFull()
+                raise PoolFull(self._retry_after())
             self._stats.admitted += 1
         try:
             worker = self._acquire(deadline, is_active)
@@ -99,9 +126,17 @@ class WorkerPool:
             with self._lock:
                 self._stats.admitted -= 1
 
+    def _retry_after(self) -> float:
+        """When the line will likely have moved by one (called under the lock): a job's
+        average time, times the requests ahead, over the workers serving them."""
+        ahead = self._stats.admitted - self.workers + 1
+        low, high = RETRY_BOUNDS
+        return min(max(self._job_seconds * ahead / self.workers, low), high)
+
     def close(self) -> None:
         """Stop every worker (after the server drained its requests)."""
         with self._lock:
+            self._closed = True
             workers = list(self._all.values())
             self._all.clear()
         for w in workers:
@@ -114,19 +149,41 @@ class WorkerPool:
                 w.process.join()
 
     def _acquire(self, deadline: float | None, is_active: Callable[[], bool]) -> _Worker:
-        while True:
-            _check(deadline, is_active)
+        """A free worker, in the order the requests came."""
+        with self._lock:
+            if self._idle and not self._line:
+                return self._idle.pop()
+            ticket = _Ticket()
+            self._line.append(ticket)
+        while not ticket.turn.wait(WAIT_POLL):
             try:
-                return self._idle.get(timeout=POLL * 5)
-            except queue.Empty:
-                continue
+                _check(deadline, is_active)
+            except Abandoned:
+                with self._lock:
+                    if ticket.worker is None:
+                        self._line.remove(ticket)
+                        raise
+                self._release(ticket.worker)  # handed a worker as the caller left
+                raise
+        assert ticket.worker is not None
+        return ticket.worker
+
+    def _release(self, worker: _Worker) -> None:
+        """Hand a free worker to the first request in line, else keep it idle."""
+        with self._lock:
+            if self._line:
+                ticket = self._line.popleft()
+                ticket.worker = worker
+                ticket.turn.set()
+            else:
+                self._idle.append(worker)
 
     def _drive(self, worker, job, request, deadline, is_active) -> Iterator[bytes]:
         budget = None if deadline is None else max(deadline - time.monotonic(), 0.0)
         worker.conn.send((job, request, budget))
         with self._lock:
             self._stats.running += 1
-        done = False
+        began, done = time.monotonic(), False
         try:
             while True:
                 if not worker.conn.poll(POLL):
@@ -149,8 +206,9 @@ class WorkerPool:
         finally:
             with self._lock:
                 self._stats.running -= 1
+                self._job_seconds = 0.8 * self._job_seconds + 0.2 * (time.monotonic() - began)
             if done:
-                self._idle.put(worker)
+                self._release(worker)
             else:  # abandoned mid-job (or the worker died): replace the process
                 self._replace(worker)
 
@@ -174,11 +232,32 @@ class WorkerPool:
             worker.process.kill()
             worker.process.join()
         log.info("worker replaced", extra={"fields": {"pid": worker.process.pid}})
+        threading.Thread(target=self._start_replacement, name="worker-start", daemon=True).start()
+
+    def _start_replacement(self) -> None:
+        """Spawn a worker and let it take work once it is ready (in the background: the
+        request that replaced its predecessor is not kept waiting for it)."""
         fresh = self._spawn()
-        self._idle.put(fresh)  # its "ready" is skipped by the next job's reader
+        if _ready(fresh, START_TIMEOUT) and not self._closed:
+            log.info("worker ready", extra={"fields": {"pid": fresh.process.pid}})
+            self._release(fresh)
+            return
+        with self._lock:
+            self._all.pop(fresh.process.pid, None)
+        fresh.process.kill()
+        fresh.process.join()
+        if not self._closed:
+            log.error("worker did not start", extra={"fields": {"pid": fresh.process.pid}})
 
 
 DEADLINE_SLACK = 0.25  # s: gRPC ends a call at its deadline a moment before our clock says so
+
+
+def _ready(worker: _Worker, timeout: float) -> bool:
+    try:
+        return worker.conn.poll(timeout) and worker.conn.recv() == ("ready",)
+    except (EOFError, OSError):  # it died while starting
+        return False
 
 
 def _check(deadline: float | None, is_active: Callable[[], bool]) -> None:

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import datetime as dt
 import logging
 import time
 from collections.abc import Iterator
+from dataclasses import dataclass
 
 import grpc
 from google.protobuf import any_pb2
@@ -70,9 +72,9 @@ class Planner(pb_grpc.PlannerServiceServicer):
         outcome, detail = grpc.StatusCode.OK, ""
         try:
             yield from self.pool.run(job, request.SerializeToString(), deadline, context.is_active)
-        except PoolFull:
-            outcome, detail = grpc.StatusCode.RESOURCE_EXHAUSTED, "all workers busy, queue full"
-            context.abort(outcome, detail)
+        except PoolFull as e:
+            outcome, detail = grpc.StatusCode.RESOURCE_EXHAUSTED, str(e)
+            context.abort_with_status(_retry_later(detail, e.retry_after))
         except Abandoned as e:
             if e.reason == "deadline":
                 outcome, detail = grpc.StatusCode.DEADLINE_EXCEEDED, "deadline exceeded"
@@ -121,6 +123,29 @@ def _bad_request(
     return status_pb2.Status(
         code=code.value[0], message=_shortened(message, MAX_MESSAGE_CHARS), details=[packed]
     )
+
+
+@dataclass(frozen=True)
+class _Status(grpc.Status):
+    code: grpc.StatusCode
+    details: str
+    trailing_metadata: tuple[tuple[str, str | bytes], ...]
+
+
+def _retry_later(message: str, seconds: float) -> grpc.Status:
+    """RESOURCE_EXHAUSTED telling the client when to retry twice over: google.rpc.RetryInfo
+    for clients that read details, and grpc-retry-pushback-ms, which gRPC's own retry
+    policy (the service config in docs/api.md) obeys."""
+    info = error_details_pb2.RetryInfo()
+    info.retry_delay.FromTimedelta(dt.timedelta(seconds=seconds))
+    packed = any_pb2.Any()
+    packed.Pack(info)
+    status = status_pb2.Status(
+        code=grpc.StatusCode.RESOURCE_EXHAUSTED.value[0], message=message, details=[packed]
+    )
+    encoded = rpc_status.to_status(status)
+    pushback = ("grpc-retry-pushback-ms", str(round(seconds * 1000)))
+    return _Status(encoded.code, encoded.details, (*encoded.trailing_metadata, pushback))
 
 
 def _shortened(text: str, limit: int) -> str:

@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from robots.issues import FileError, Issue
-from robots.safejson import TooDeep, load_json
+from robots.safejson import BadDocument, load_json
 
 REQUIRED = ("part", "sequence", "demonstrator", "recorded_at")
 OPTIONAL = ("simulated", "sampler")
@@ -95,7 +95,7 @@ def _jsonl(path: Path) -> Iterator[tuple[int, dict[str, Any] | Issue]]:
         for line, raw in enumerate(f, 1):
             try:
                 value = load_json(raw)
-            except TooDeep as e:
+            except BadDocument as e:
                 yield line, Issue(name, line, "", f"not a demo record: {e}")
                 continue
             except json.JSONDecodeError as e:

@@ -205,3 +205,18 @@ def test_cellseq_validate_reports_an_unknown_order_id_as_invalid(
     result = runner.invoke(app, ["validate", str(path), "--cell", small_cell.source])
     assert result.exit_code == 1, result.output
     assert "order[2]: unknown task id 't99'" in result.stdout
+
+
+def test_a_5000_digit_integer_is_a_clear_error_in_every_format(small_cell_doc, tmp_path) -> None:
+    digits = "9" * 5000
+    text = yaml.safe_dump(small_cell_doc).replace("voxel_size: 0.02", f"voxel_size: {digits}")
+    assert "unknown_space.voxel_size: an integer of 5000 digits" in _cell_error(text, tmp_path)
+    (tmp_path / "plan.json").write_text('{"cycle_time": ' + digits + "}")
+    with pytest.raises(PlanFileError, match="an integer of 5000 digits"):
+        read_plan(tmp_path / "plan.json")
+    (tmp_path / "demos.jsonl").write_text('{"part": ' + digits + "}\n")
+    [(_, issue)] = list(read_records(tmp_path / "demos.jsonl"))
+    assert "an integer of 5000 digits" in str(issue)
+    (tmp_path / "model.json").write_text(digits)
+    with pytest.raises(ModelFileError, match="not JSON"):
+        Model.load(tmp_path / "model.json")

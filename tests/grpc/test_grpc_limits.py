@@ -9,6 +9,7 @@ import grpc
 import pytest
 from grpctest import GOAL, HOME, eventually, full_cell_request, running, ur5
 
+from service.grpc.client import PlannerClient, retry_delay
 from service.grpc.gen import planner_pb2 as pb
 
 
@@ -66,9 +67,15 @@ def test_a_full_queue_answers_resource_exhausted(one_worker):
     next(running_call)  # on the worker
     queued = client.plan_cell(full_cell_request(), timeout=120)
     assert eventually(lambda: server.pool.stats().admitted == 2)
-    with pytest.raises(grpc.RpcError) as caught:
-        client.final_plan(full_cell_request(), timeout=30)
+    with (
+        PlannerClient(f"127.0.0.1:{server.port}", retries=False) as once,
+        pytest.raises(grpc.RpcError) as caught,
+    ):
+        once.final_plan(full_cell_request(), timeout=30)
     assert caught.value.code() == grpc.StatusCode.RESOURCE_EXHAUSTED
+    assert 0.5 <= retry_delay(caught.value) <= 30
+    pushback = dict(caught.value.trailing_metadata())["grpc-retry-pushback-ms"]
+    assert int(pushback) == round(retry_delay(caught.value) * 1000)
     assert server.pool.stats().rejected >= 1
     running_call.cancel()
     queued.cancel()

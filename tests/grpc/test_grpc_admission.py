@@ -1,0 +1,74 @@
+"""Admission that serves its clients: first come first served, a refusal that says when to
+retry and a client that does, and replacement workers that are ready before they work."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import grpc
+import pytest
+from grpctest import (
+    GOAL,
+    HOME,
+    eventually,
+    full_cell_request,
+    inline_cell,
+    running,
+    small_part,
+    ur5,
+)
+
+from service.grpc.client import PlannerClient
+from service.grpc.gen import planner_pb2 as pb
+
+
+def _motion() -> pb.PlanMotionRequest:
+    return pb.PlanMotionRequest(cell=ur5(), start=HOME, goal=GOAL)
+
+
+def test_waiting_requests_are_served_in_the_order_they_came():
+    with running(workers=1, queue_size=4) as (server, client):
+        busy = client.plan_cell(full_cell_request(), timeout=120)
+        next(busy)  # the worker is taken
+        finished: list[int] = []
+
+        def call(k: int) -> None:
+            client.plan_motion(_motion(), timeout=120)
+            finished.append(k)
+
+        threads = []
+        for k in range(3):
+            threads.append(threading.Thread(target=call, args=(k,)))
+            threads[-1].start()
+            assert eventually(lambda k=k: server.pool.stats().admitted == k + 2)
+        busy.cancel()
+        for t in threads:
+            t.join(120)
+        assert finished == [0, 1, 2]
+
+
+def test_a_refused_request_is_retried_by_the_client_until_served():
+    with running(workers=1, queue_size=0) as (server, client):
+        busy = client.plan_cell(
+            pb.PlanCellRequest(cell=inline_cell(small_part(3)), world=pb.WORLD_MODEL_CAD),
+            timeout=120,
+        )
+        next(busy)
+        reply = client.plan_motion(_motion(), timeout=120)  # refused first, then served
+        assert reply.result_code == pb.RESULT_CODE_SUCCESS
+        assert server.pool.stats().rejected >= 1
+        with PlannerClient(f"127.0.0.1:{server.port}", retries=False) as once:
+            assert once.plan_motion(_motion(), timeout=60).result_code == pb.RESULT_CODE_SUCCESS
+
+
+def test_a_replaced_worker_takes_work_only_when_ready():
+    with running(workers=2, queue_size=2) as (server, client):
+        with pytest.raises(grpc.RpcError) as caught:
+            client.final_plan(full_cell_request(), timeout=0.5)
+        assert caught.value.code() == grpc.StatusCode.DEADLINE_EXCEEDED
+        assert eventually(lambda: server.pool.stats().terminated == 1)
+        began = time.monotonic()
+        client.plan_motion(_motion(), timeout=60)  # the other, warm worker serves it
+        assert time.monotonic() - began < 3.0
+        assert eventually(lambda: server.pool.stats().idle == 2, timeout=60)
