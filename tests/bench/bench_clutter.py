@@ -197,6 +197,8 @@ def main() -> None:
             f"Every returned path is re-checked at {DENSE_STEP} rad by cellseq's world ('dense",
             f"re-check hits': paths with a colliding state) and at {COAL_STEP} rad by",
             "pinocchio + coal ('coal hits'). Length: the path's joint-space length.",
+            "Targets (issue 12): ≥ 99.5 % solved within 2 s, median ≤ 20 ms, p95 ≤ 300 ms per",
+            "problem, 0 re-check hits; a state check ≤ 20 µs.",
             "",
             *lines,
             "",
