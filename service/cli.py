@@ -19,21 +19,24 @@ from robots.motion import PLANNERS, MotionOptions
 from robots.plots import plot_joints, plot_top_view
 from robots.robot import load_robot
 from robots.sim import ValidationReport, validate_plan
-from sequencing import BASE_FEATURES, TrainConfig
+from sequencing import TrainConfig
+from sequencing.evaluation import METRICS as CV_METRICS
 from service import serve_cli, store_cli
 from service.cellplan import PlanningError, PlanOptions, plan_cell
 from service.checking import CellCheck, check_cell
 from service.demo import run_demo
 from service.learning import (
+    data_from_files,
+    data_from_store,
     order_part,
     resolve_model,
     resolve_part,
-    train_from_files,
-    train_from_store,
+    train_model,
+    training_report,
     with_part,
 )
 from service.motionquery import parse_joints, run_query
-from service.observed import plan_observed
+from service.observed import OBSERVED_NEEDS_BOUNDS, plan_observed
 from service.ordering import OrderError, resolve_order
 from service.planfile import PlanFileError, plan_segments, read_plan, write_plan
 from service.store import StoreError, open_store, save_model
@@ -134,6 +137,8 @@ def plan(
     """
     try:
         cell_model = with_part(load_cell(cell), part)
+        if world is WorldModel.observed and cell_model.unknown_space.bounds is None:
+            raise ValueError(f"{cell.name}: unknown_space.bounds: {OBSERVED_NEEDS_BOUNDS}")
         robot = load_robot(cell_model)
         learned = resolve_model(model, None) if model else None
         tasks = resolve_order(order, cell_model.part, learned)
@@ -246,17 +251,33 @@ def train(
         list[str] | None, typer.Option("--part", help="Train on these stored parts only.")
     ] = None,
     features: Annotated[
-        str, typer.Option(help="Comma-separated feature names (see docs/sequencing.md).")
-    ] = ",".join(BASE_FEATURES),
+        str | None,
+        typer.Option(
+            help="Comma-separated feature names (docs/sequencing.md). Default: chosen "
+            "automatically among every candidate the parts support."
+        ),
+    ] = None,
     reward: Annotated[str, typer.Option(help="linear or mlp.")] = "linear",
     l2: Annotated[float, typer.Option(help="L2 regularization weight.")] = 1e-3,
+    holdout: Annotated[
+        float, typer.Option(help="Share of the demos held out for early stopping (0: none).")
+    ] = 0.0,
+    cv: Annotated[
+        bool,
+        typer.Option(
+            "--cv/--no-cv",
+            help="Leave-one-part-out figures of the model and the baselines (retrains per fold).",
+        ),
+    ] = True,
     seed: Annotated[int, typer.Option(help="Seed for the held-out split and sampling.")] = 0,
     as_json: JsonFlag = False,
 ) -> None:
     """Learn a MaxEnt IRL reward over sequencing features from demonstrated orders.
 
     From files (--demos and --parts) or from the store's demos (cellseq ingest); the model
-    goes to --out, to the store under --name (versioned, never overwritten), or both.
+    goes to --out, to the store under --name (versioned, never overwritten), or both. One
+    demo per part is enough; without --features the features are chosen by leave-one-part-
+    out cross-validation.
 
     Example: cellseq train --demos robots/cells/demos/plates.jsonl
     --parts robots/cells/parts/plates --out plates.model.json
@@ -267,38 +288,50 @@ def train(
             raise ValueError("give --out MODEL.json, --name NAME, or both")
         if (demos is None) != (parts is None):
             raise ValueError("--demos and --parts go together")
-        config = TrainConfig(
-            features=tuple(f.strip() for f in features.split(",") if f.strip()),
-            reward=reward,
-            l2=l2,
-            seed=seed,
-        )
+        named = tuple(f.strip() for f in features.split(",") if f.strip()) if features else None
+        config = TrainConfig(features=named, reward=reward, l2=l2, holdout=holdout, seed=seed)
         if demos is not None:
-            model, summary = train_from_files(demos, parts, config), {"demos_file": str(demos)}
+            data = data_from_files(demos, parts)
         else:
-            model, summary = train_from_store(db, part_ids or None, config)
+            data = data_from_store(db, part_ids or None)
+        model = train_model(data, config, cv)
     except (FileError, StoreError, ValueError) as e:
         _fail_input(e, as_json)
-    report: dict = {"features": list(model.spec.names), "training": model.training, "data": summary}
+    report = training_report(model, data.summary)
     if out_file is not None:
         model.save(out_file)
         report["model"] = str(out_file)
     if name is not None:
-        report["stored"] = f"{name}@{save_model(open_store(db), model, name, summary)}"
-    if model.weights is not None:
-        report["weights"] = model.weights
+        report["stored"] = f"{name}@{save_model(open_store(db), model, name, data.summary)}"
     if as_json:
         print(json.dumps(report, indent=2, default=str))
         return
+    _print_training(report)
+
+
+def _print_training(report: dict) -> None:
     out.print(f"trained -> {report.get('model', '')} {report.get('stored', '')}".rstrip())
-    if model.weights is not None:
-        table = Table("feature", "weight")
-        for feature, weight in model.weights.items():
+    reward = report["reward"]
+    if reward["kind"] == "linear":
+        table = Table("feature", "weight", title=reward["description"])
+        for feature, weight in reward["weights"].items():
             table.add_row(feature, f"{weight:+.3f}")
         out.print(table)
-    for key, value in model.training.items():
-        if isinstance(value, int | float | str):
-            out.print(f"{key}: {value}")
+    else:
+        out.print(f"{reward['description']}; features: {', '.join(report['features'])}")
+    for key, value in report["likelihood"].items():
+        if value is not None:
+            out.print(f"{key}: {value:.3f}")
+    cv = report.get("cross_validation")
+    if cv:
+        table = Table(
+            "held out",
+            *(m.replace("_", " ") for m in CV_METRICS),
+            title=f"leave-one-part-out: {cv['folds']} folds, {cv['demos']} demos",
+        )
+        for method, values in cv["methods"].items():
+            table.add_row(method.replace("_", " "), *(f"{values[m]:.2f}" for m in CV_METRICS))
+        out.print(table)
 
 
 @app.command()
@@ -314,7 +347,12 @@ def sequence(
     top_k: Annotated[int, typer.Option(help="How many orders to list.")] = 3,
     as_json: JsonFlag = False,
 ) -> None:
-    """Order a part's tasks with a learned model: beam search, best orders with their rewards.
+    """Order a part's tasks with a learned model: the best orders with their rewards.
+
+    The exact optimum of the model's reward when the part's precedence-feasible subsets fit
+    in memory (about 16 unconstrained tasks), beam search beyond, with a bound on how far
+    below the optimum its order can be (linear rewards). The task list's order in the part
+    file never changes the answer; exactly tied orders go to the shorter travel.
 
     Example: cellseq sequence --part robots/cells/parts/plates/plate-a.yaml
     --model plates.model.json --top-k 3
@@ -325,13 +363,14 @@ def sequence(
     except (FileError, StoreError, ValueError) as e:
         _fail_input(e, as_json)
     orders = [{"order": list(o.ids), "reward": round(float(o.score), 6)} for o in result.orders]
+    search = {"method": result.method, "gap_bound": result.gap_bound}
     if as_json:
-        print(
-            json.dumps(
-                {"part": part, "orders": orders, "unreachable": list(result.unreachable)}, indent=2
-            )
-        )
+        report = {"part": part, **search, "orders": orders, "unreachable": list(result.unreachable)}
+        print(json.dumps(report, indent=2))
         return
+    gap = "" if result.gap_bound is None else f", optimum at most {result.gap_bound:.3f} higher"
+    how = "exact optimum" if result.method == "exact" else f"beam search{gap}"
+    out.print(f"{how}; unreachable: {', '.join(result.unreachable) or 'none'}")
     for k, o in enumerate(orders, start=1):
         out.print(f"{k}. reward {o['reward']:.3f}: {' '.join(o['order'])}")
 

@@ -18,7 +18,7 @@ DEMOS = CELLS / "demos"
 
 @pytest.fixture(scope="module")
 def small_family(tmp_path_factory) -> tuple[Path, Path]:
-    """Two 16-hole plates and their shipped demos: small enough for the exact lattice."""
+    """Two 16-hole plates and four of their shipped demos each: exact lattice, quick folds."""
     folder = tmp_path_factory.mktemp("family")
     parts = folder / "parts"
     parts.mkdir()
@@ -26,8 +26,12 @@ def small_family(tmp_path_factory) -> tuple[Path, Path]:
         (parts / f"{pid}.yaml").write_text((PLATES / f"{pid}.yaml").read_text())
     lines = [
         line
-        for line in (DEMOS / "plates.jsonl").read_text().splitlines()
-        if json.loads(line)["part"] in ("plate-b", "plate-h")
+        for pid in ("plate-b", "plate-h")
+        for line in [
+            x
+            for x in (DEMOS / "plates.jsonl").read_text().splitlines()
+            if json.loads(x)["part"] == pid
+        ][:4]
     ]
     demos = folder / "demos.jsonl"
     demos.write_text("\n".join(lines) + "\n")
@@ -43,10 +47,58 @@ def model_file(small_family, tmp_path_factory) -> Path:
     )
     assert result.exit_code == 0, result.output
     report = json.loads(result.stdout)
-    assert report["weights"]["travel"] < 0 and report["weights"]["tool_change"] < 0, report[
-        "weights"
-    ]
+    weights = report["reward"]["weights"]
+    assert set(weights) == set(report["features"]) and weights, report
+    assert report["selection"]["chosen"] == len(weights) <= report["selection"]["candidates"]
+    cv = report["cross_validation"]
+    assert cv["folds"] == 2 and cv["demos"] == 8
+    methods = cv["methods"]
+    assert set(methods) == {"learned", "nearest_neighbour", "conditional_logit"}
+    assert (
+        methods["learned"]["next_task_accuracy"]
+        > methods["nearest_neighbour"]["next_task_accuracy"]
+    ), methods
+    stored = json.loads(out.read_text())["training"]
+    assert stored["cross_validation"] == cv and stored["selection"]["chosen"] == len(weights)
     return out
+
+
+def test_named_features_and_the_mlp_reward_train_and_report(small_family, tmp_path) -> None:
+    parts, demos = small_family
+    common = ["train", "--demos", str(demos), "--parts", str(parts), "--no-cv", "--json"]
+    named = runner.invoke(
+        app, [*common, "--out", str(tmp_path / "n.json"), "--features", "travel,tool_change"]
+    )
+    assert named.exit_code == 0, named.output
+    report = json.loads(named.stdout)
+    assert report["reward"]["weights"]["travel"] < 0 and report["selection"] is None
+    mlp = runner.invoke(
+        app,
+        [*common, "--out", str(tmp_path / "m.json"), "--reward", "mlp", "--features", "travel"],
+    )
+    assert mlp.exit_code == 0, mlp.output
+    report = json.loads(mlp.stdout)
+    assert report["reward"]["kind"] == "mlp" and "tanh units" in report["reward"]["description"]
+    assert report["likelihood"]["train log-likelihood per demo"] < 0
+
+
+@pytest.mark.parametrize(
+    ("features", "message"),
+    [
+        ("travle", "unknown feature 'travle'"),
+        ("rank:hardness", "no training part has attribute 'hardness'"),
+    ],
+)
+def test_bad_feature_names_are_named(small_family, tmp_path, features, message) -> None:
+    parts, demos = small_family
+    result = runner.invoke(
+        app,
+        [
+            *("train", "--demos", str(demos), "--parts", str(parts)),
+            *("--out", str(tmp_path / "x.json"), "--features", features),
+        ],
+    )
+    assert result.exit_code == 2 and message in result.output, result.output
 
 
 def test_sequence_lists_complete_orders_best_first(model_file) -> None:
@@ -164,10 +216,10 @@ def test_train_and_sequence_from_the_store(small_family, tmp_path) -> None:
     ingest = runner.invoke(app, ["ingest", str(demos), "--part", str(parts), "--db", db])
     assert ingest.exit_code == 0, ingest.output
     for version in (1, 2):
-        trained = runner.invoke(app, ["train", "--db", db, "--name", "plates", "--json"])
+        trained = runner.invoke(app, ["train", "--db", db, "--name", "plates", "--no-cv", "--json"])
         assert trained.exit_code == 0, trained.output
         report = json.loads(trained.stdout)
-        assert report["stored"] == f"plates@{version}" and report["data"]["demos"] == 40
+        assert report["stored"] == f"plates@{version}" and report["data"]["demos"] == 8
     result = runner.invoke(
         app, ["sequence", "--part", "plate-h", "--model", "plates@1", "--db", db, "--json"]
     )
