@@ -20,7 +20,10 @@ from sequencing import Model, ModelFileError
 from service.cellplan import PlanOptions
 from service.grpc.gen import planner_pb2 as pb
 
-MAX_DOCUMENT_BYTES = 1 << 20  # an inline cell, part, plan or demo file; larger is refused
+MAX_DOCUMENT_BYTES = 1 << 20  # an inline cell, part or demo file; larger is refused
+# A plan: what PlanCell and `cellseq plan` make for a 60-task plate is 3.1 MB (4 ms samples);
+# with a 1 MiB cell beside it a Validate request stays within the 8 MiB a server receives.
+MAX_PLAN_BYTES = 6 << 20
 # Bounds on request options (docs/api.md): past them a request asks for unbounded work.
 MIN_SCALING = 0.01  # velocity and acceleration scaling: 1 % of the robot's limits
 MAX_TIME_LIMIT = 60.0  # s of planner time per motion
@@ -47,9 +50,9 @@ def file_violations(error: FileError, prefix: str) -> RequestError:
     return RequestError("invalid_argument", f"{prefix}: {error}", violations)
 
 
-def document(text: str, field: str) -> str:
-    if len(text.encode()) > MAX_DOCUMENT_BYTES:
-        raise invalid(field, f"larger than {MAX_DOCUMENT_BYTES} bytes")
+def document(text: str, field: str, limit: int = MAX_DOCUMENT_BYTES) -> str:
+    if len(text.encode()) > limit:
+        raise invalid(field, f"larger than {limit} bytes")
     return text
 
 

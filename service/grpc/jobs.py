@@ -179,7 +179,7 @@ def validate(data: bytes, budget: float | None, emit: Emit) -> bytes:
     robot = inp.robot_for(cell)
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "plan.json"
-        path.write_text(inp.document(req.plan_json, "plan_json"))
+        path.write_text(inp.document(req.plan_json, "plan_json", inp.MAX_PLAN_BYTES))
         try:
             record = read_plan(path)
             segments = plan_segments(record, robot, cell, path.name)
