@@ -52,7 +52,7 @@ def ingest_demos(data: bytes, budget: float | None, emit) -> bytes:
 
 
 def train(data: bytes, budget: float | None, emit) -> bytes:
-    from sequencing import BASE_FEATURES, TrainConfig, TrainingError
+    from sequencing import TrainConfig, TrainingError
     from sequencing import train as fit
     from service.store import modelstore
     from service.store.training import load_training_data
@@ -65,7 +65,7 @@ def train(data: bytes, budget: float | None, emit) -> bytes:
     if req.reward not in ("", "linear", "mlp"):
         raise inp.invalid("reward", "linear or mlp")
     config = TrainConfig(
-        features=tuple(req.features) or BASE_FEATURES,
+        features=tuple(req.features) or None,  # none named: chosen automatically
         reward=req.reward or "linear",
         seed=req.seed,
     )
