@@ -107,7 +107,7 @@ def _demo(text: str, tasksets: dict[str, TaskSet]) -> tuple[str, np.ndarray]:
 
 def data_from_store(db: str | None, part_ids: list[str] | None) -> store.TrainingData:
     """The store's demos (of ``part_ids``, or of every part) and a summary of them."""
-    return store.load_training_data(store.open_store(db), part_ids)
+    return store.load_training_data(store.open_store(db, must_exist=True), part_ids)
 
 
 def data_from_files(demos: str | Path, parts: str | Path) -> store.TrainingData:
@@ -137,14 +137,14 @@ def resolve_model(spec: str, db: str | None) -> Model:
     """A model file from ``cellseq train``, or else a stored ``NAME[@VERSION]``."""
     if Path(spec).is_file():
         return load_model(spec)
-    return store.load_model(store.open_store(db), spec)
+    return store.load_model(store.open_store(db, must_exist=True), spec)
 
 
 def resolve_part(spec: str, db: str | None) -> Part:
     """A part file, or else the id of a part in the store."""
     if Path(spec).is_file():
         return load_part(spec)
-    return store.get_part(store.open_store(db), spec)
+    return store.get_part(store.open_store(db, must_exist=True), spec)
 
 
 def with_part(cell: Cell, part_file: str | Path | None) -> Cell:

@@ -64,11 +64,12 @@ def register(app: typer.Typer) -> None:
 
 
 @contextmanager
-def _store(db: str | None, as_json: bool) -> Iterator[Store]:
-    """The open store; store errors mapped to exit codes (2 bad input, 1 failure)."""
+def _store(db: str | None, as_json: bool, must_exist: bool = True) -> Iterator[Store]:
+    """The open store (created only where `must_exist` is off: ingest); store errors mapped
+    to exit codes (2 bad input, 1 failure)."""
     store = None
     try:
-        store = open_store(db)
+        store = open_store(db, must_exist=must_exist)
         yield store
     except (FileError, StoreError) as e:
         _fail(e, as_json, 2)
@@ -117,7 +118,7 @@ def ingest_command(
 
     Example: cellseq ingest demos.jsonl --part robots/cells/parts/plates/plate-a.yaml
     """
-    with _store(db, as_json) as store, _progress(demos, as_json) as progress:
+    with _store(db, as_json, must_exist=False) as store, _progress(demos, as_json) as progress:
         report = ingest(store, demos, part or [], dry_run, skip_invalid, progress)
     if as_json:
         print(json.dumps(report.to_json(), indent=2))

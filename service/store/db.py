@@ -90,13 +90,21 @@ class Store:
         self.engine.dispose()
 
 
-def open_store(db: str | None = None, upgrade: bool = True) -> Store:
-    """Open (creating if needed) the store and bring its schema to the latest migration."""
+def open_store(db: str | None = None, upgrade: bool = True, must_exist: bool = False) -> Store:
+    """Open the store and bring its schema to the latest migration.
+
+    A SQLite file is created where missing unless `must_exist`: commands that only read
+    (train from the store, sequence a stored part, list models) pass it, so that nothing
+    appears at the default location unless a command was asked to store something.
+    """
     url = resolve_url(db)
     try:
         if url.get_backend_name() == "sqlite":
             if url.database and url.database != ":memory:":
-                Path(url.database).parent.mkdir(parents=True, exist_ok=True)
+                path = Path(url.database)
+                if must_exist and not path.is_file():
+                    raise StoreError(f"no store at {path} (cellseq ingest creates one; or --db)")
+                path.parent.mkdir(parents=True, exist_ok=True)
             engine = create_engine(url, connect_args={"timeout": BUSY_TIMEOUT_MS / 1000})
             _sqlite_setup(engine)
         else:
