@@ -8,6 +8,7 @@ semantic checks that need the whole file (ids, precedence, tools). See docs/form
 from __future__ import annotations
 
 import graphlib
+import json
 import math
 from collections.abc import Iterator
 from pathlib import Path
@@ -49,6 +50,19 @@ class CellError(FileError):
     """A cell or part file that cannot be used; carries every problem found, not just the first."""
 
 
+MAX_META_BYTES = 65536  # a part's or demo's free `meta` mapping, as JSON
+Label = Annotated[str, Field(min_length=1, max_length=200)]
+
+
+class Neighbor(Strict):
+    """A neighbouring task: sharing an edge (weight: e.g. the shared boundary length) or
+    touching at a corner."""
+
+    id: Annotated[str, Field(min_length=1)]
+    kind: Literal["edge", "corner"] = "edge"
+    weight: Annotated[Number, Field(gt=0, le=1e6)] = 1.0
+
+
 class Task(Strict):
     id: Annotated[str, Field(min_length=1)]
     kind: Annotated[str, Field(min_length=1)]
@@ -56,9 +70,17 @@ class Task(Strict):
     position: Point
     normal: Vec3
     x_axis: Vec3 | None = None
-    neighbors: list[str] = []
+    neighbors: list[Neighbor] = []
     after: list[str] = []
-    attributes: dict[str, Annotated[Number, Field(ge=-1e6, le=1e6)]] = {}
+    attributes: dict[str, Annotated[Number, Field(ge=-1e6, le=1e6)] | Label] = {}
+
+    @field_validator("neighbors", mode="before")
+    @classmethod
+    def _plain_ids(cls, v: Any) -> Any:
+        """A plain id is an edge neighbour of weight 1 (the short form)."""
+        if isinstance(v, list):
+            return [{"id": x} if isinstance(x, str) else x for x in v]
+        return v
 
     @field_validator("normal")
     @classmethod
@@ -79,11 +101,26 @@ class Task(Strict):
 
 
 class Part(Strict):
+    """A part: its tasks, and its geometry where a plan needs it (not for sequencing)."""
+
     id: Annotated[str, Field(min_length=1)]
     pose: Pose = Pose()
-    geometry: Shape
+    geometry: Shape | None = None
     tasks: Annotated[list[Task], Field(min_length=1)]
     description: str = ""
+    meta: dict[str, Any] = {}
+
+    @field_validator("meta")
+    @classmethod
+    def _meta_is_small_json(cls, v: dict[str, Any]) -> dict[str, Any]:
+        """Free provenance (who, CAD revision, source file): kept and returned as given."""
+        try:
+            size = len(json.dumps(v, allow_nan=False))
+        except (TypeError, ValueError) as e:
+            raise ValueError(f"must be plain JSON data (strings, numbers, lists, maps): {e}") from e
+        if size > MAX_META_BYTES:
+            raise ValueError(f"{size} bytes as JSON; at most {MAX_META_BYTES}")
+        return v
 
 
 class PlacedShape(Strict):
@@ -265,6 +302,10 @@ def load_cell(path: str | Path, scene: bool = False) -> Cell:
     issues = list(_cell_issues(cell, path, lines, part_file))
     if cell.part is None and not scene:
         issues.append(Issue(path.name, None, "part", "required (a part and its tasks to plan)"))
+    elif cell.part is not None and cell.part.geometry is None:
+        where = part_file.name if part_file else path.name
+        field = "geometry" if part_file else "part.geometry"
+        issues.append(Issue(where, None, field, "required in a cell (planning collides with it)"))
     if issues:
         raise CellError(issues)
     return cell.model_copy(update={"source": str(path.resolve())})
@@ -279,6 +320,13 @@ def load_part(path: str | Path) -> Part:
     if issues:
         raise CellError(issues)
     return part
+
+
+def is_part_file(path: str | Path) -> bool:
+    """Whether a file is a part on its own (tasks at the top level, no robot): `cellseq check`
+    takes both kinds. Unreadable files raise CellError."""
+    data, _ = _read_yaml(Path(path))
+    return "tasks" in data and "robot" not in data
 
 
 def _part_with_overrides(part: Part, overrides: dict[str, Any], path: Path, lines) -> Part:
@@ -334,18 +382,40 @@ def _task_issues(tasks: list[Task], prefix: str, path: Path, lines) -> Iterator[
             )
         first.setdefault(t.id, i)
     for i, t in enumerate(tasks):
-        for key in ("neighbors", "after"):
-            for k, ref in enumerate(getattr(t, key)):
-                if ref not in first:
-                    yield _issue(path, lines, (*base, i, key, k), f"unknown task id {ref!r}")
-                elif ref == t.id:
-                    yield _issue(path, lines, (*base, i, key, k), "a task cannot refer to itself")
+        refs = [("neighbors", k, n.id) for k, n in enumerate(t.neighbors)]
+        for key, k, ref in refs + [("after", k, a) for k, a in enumerate(t.after)]:
+            if ref not in first:
+                yield _issue(path, lines, (*base, i, key, k), f"unknown task id {ref!r}")
+            elif ref == t.id:
+                yield _issue(path, lines, (*base, i, key, k), "a task cannot refer to itself")
+    yield from _neighbor_issues(tasks, base, path, lines)
     graph = {t.id: {a for a in t.after if a in first and a != t.id} for t in tasks}
     try:
         tuple(graphlib.TopologicalSorter(graph).static_order())
     except graphlib.CycleError as e:
         cycle = " -> ".join(reversed(e.args[1]))
         yield _issue(path, lines, (*base,), f"precedence cycle: {cycle}")
+
+
+def _neighbor_issues(tasks: list[Task], base: tuple, path: Path, lines) -> Iterator[Issue]:
+    """A pair of tasks listed as neighbours twice must agree on the kind and the weight."""
+    said: dict[frozenset[str], tuple[str, float, int, int]] = {}
+    for i, t in enumerate(tasks):
+        for k, n in enumerate(t.neighbors):
+            pair = frozenset((t.id, n.id))
+            if len(pair) < 2:
+                continue
+            if pair in said and said[pair][:2] != (n.kind, n.weight):
+                kind, weight, j, m = said[pair]
+                where = f"{'.'.join(map(str, base))}[{j}].neighbors[{m}]"
+                yield _issue(
+                    path,
+                    lines,
+                    (*base, i, "neighbors", k),
+                    f"{t.id}-{n.id} is {n.kind} of weight {n.weight:g} here but {kind} of "
+                    f"weight {weight:g} at {where}",
+                )
+            said.setdefault(pair, (n.kind, n.weight, i, k))
 
 
 def _cell_issues(cell: Cell, path: Path, lines, part_file: Path | None) -> Iterator[Issue]:

@@ -1,13 +1,18 @@
-"""``cellseq check``: is a cell file usable, and which of its tasks can the robot reach?"""
+"""``cellseq check``: is a cell file usable, and which of its tasks can the robot reach? Is a
+part file usable on its own, and what will sequencing see of it?"""
 
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from robots.cell import load_cell
+import numpy as np
+
+from robots.cell import load_cell, load_part
 from robots.reachability import reach_tasks, worlds_for
 from robots.robot import load_robot
+from sequencing.candidates import candidate_features
+from service.tasksets import part_taskset
 
 
 @dataclass(frozen=True)
@@ -43,6 +48,51 @@ class CellCheck:
             "reachable": self.reachable,
             "task_count": len(self.tasks),
         }
+
+
+@dataclass(frozen=True)
+class PartCheck:
+    """A part file on its own: what sequencing will see of it."""
+
+    part: str
+    file: str
+    tasks: int
+    tools: list[str]
+    kinds: list[str]
+    attributes: dict[str, int]  # numeric attribute -> tasks that carry it
+    categories: dict[str, int]  # string attribute -> tasks that carry it
+    edge_neighbors: int  # pairs
+    corner_neighbors: int
+    weighted_edges: bool
+    precedence: int  # `after` edges
+    geometry: bool  # needed only where a plan collides with the part
+    meta: dict
+    candidate_features: int
+
+    def to_json(self) -> dict:
+        return {**asdict(self), "valid": True}
+
+
+def check_part(path: str | Path) -> PartCheck:
+    """Validate a part file (raises CellError naming every problem) and summarise it."""
+    part = load_part(path)
+    ts = part_taskset(part)
+    return PartCheck(
+        part=part.id,
+        file=str(path),
+        tasks=ts.n,
+        tools=sorted(set(ts.tools)),
+        kinds=sorted(set(ts.kinds)),
+        attributes={k: int((~np.isnan(v)).sum()) for k, v in ts.attributes.items()},
+        categories={k: sum(x != "" for x in v) for k, v in ts.categories.items()},
+        edge_neighbors=int(ts.adjacency.sum()) // 2,
+        corner_neighbors=int(ts.corner_neighbours.sum()) // 2,
+        weighted_edges=ts.edge_weight is not None,
+        precedence=int(ts.precedence.sum()),
+        geometry=part.geometry is not None,
+        meta=part.meta,
+        candidate_features=len(candidate_features([ts])),
+    )
 
 
 def check_cell(path: str | Path) -> CellCheck:

@@ -13,7 +13,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from robots.cell import CellError, load_cell
+from robots.cell import CellError, is_part_file, load_cell
 from robots.issues import FileError
 from robots.motion import PLANNERS, MotionOptions
 from robots.plots import plot_joints, plot_top_view
@@ -23,7 +23,7 @@ from sequencing import TrainConfig
 from sequencing.evaluation import METRICS as CV_METRICS
 from service import serve_cli, store_cli
 from service.cellplan import PlanningError, PlanOptions, plan_cell
-from service.checking import CellCheck, check_cell
+from service.checking import CellCheck, PartCheck, check_cell, check_part
 from service.demo import run_demo
 from service.learning import (
     data_from_files,
@@ -68,23 +68,47 @@ JsonFlag = Annotated[
 
 @app.command()
 def check(
-    cell: Annotated[Path, typer.Argument(help="Cell YAML file.", show_default=False)],
+    cell: Annotated[
+        Path, typer.Argument(help="Cell YAML file, or a part file.", show_default=False)
+    ],
     as_json: JsonFlag = False,
 ) -> None:
     """Validate a cell file and report, per task, whether the robot reaches it without collision.
 
+    A part file on its own (tasks, no robot) is validated for sequencing: every problem as
+    FILE:LINE: field: message, then what sequencing sees (attributes, neighbours, precedence,
+    candidate features). Geometry is needed only where the part is planned in a cell.
     Exits 0 when the file is valid (whatever the reachability), 2 when it is not.
 
     Example: cellseq check robots/cells/ur5-drill-plate.yaml --json
     """
     try:
-        report = check_cell(cell)
+        report = check_part(cell) if is_part_file(cell) else check_cell(cell)
     except CellError as e:
         _fail_input(e, as_json)
     if as_json:
         print(json.dumps(report.to_json(), indent=2))
+    elif isinstance(report, PartCheck):
+        _print_part_check(report)
     else:
         _print_check(report, detail=True)
+
+
+def _print_part_check(report: PartCheck) -> None:
+    out.print(f"[green]valid[/] part {report.part}: {report.tasks} tasks")
+    facts = {
+        "tools": ", ".join(report.tools),
+        "attributes": ", ".join(f"{k} ({n})" for k, n in report.attributes.items()) or "none",
+        "categories": ", ".join(f"{k} ({n})" for k, n in report.categories.items()) or "none",
+        "neighbours": f"{report.edge_neighbors} edge pairs"
+        + (" (weighted)" if report.weighted_edges else "")
+        + f", {report.corner_neighbors} corner pairs",
+        "precedence": f"{report.precedence} after-edges",
+        "geometry": "yes" if report.geometry else "none (sequencing only)",
+        "candidate features": str(report.candidate_features),
+    }
+    for key, value in facts.items():
+        out.print(f"  {key}: {value}")
 
 
 @app.command()
