@@ -312,9 +312,10 @@ def main() -> None:
     for f in families:
         for rule_key in rule_keys:
             for noise in NOISE:
-                results[f, rule_key, noise] = run_cell(f, rule_key, noise, methods)
-                print(f"{f} / {rule_key} / {noise:g}: done at {time.perf_counter() - start:.0f} s",
-                      flush=True)  # fmt: skip
+                cell = results[f, rule_key, noise] = run_cell(f, rule_key, noise, methods)
+                scores = ", ".join(f"{n} {_cell(cell[n][0])} ({cell[n][1]:.0f} s)" for n in methods)
+                elapsed = time.perf_counter() - start
+                print(f"{f} / {rule_key} / {noise:g} at {elapsed:.0f} s: {scores}", flush=True)
     timing = None if args.quick else training_at_target_size(methods)
     table = render(results, methods, families, rule_keys, timing)
     command = " ".join([".venv/bin/python tests/bench/bench_rules.py", *sys.argv[1:]])
