@@ -14,7 +14,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-from pydantic import Field, ValidationError, field_validator, model_validator
+from pydantic import Field, ValidationError, field_validator, model_serializer, model_validator
 
 from robots.geometry import (
     SHAPE_TYPES,
@@ -61,6 +61,14 @@ class Neighbor(Strict):
     id: Annotated[str, Field(min_length=1)]
     kind: Literal["edge", "corner"] = "edge"
     weight: Annotated[Number, Field(gt=0, le=1e6)] = 1.0
+
+    @model_serializer(mode="wrap")
+    def _short_form(self, handler: Any) -> Any:
+        """A plain edge neighbour is written back as its id, as in the file: stored parts
+        keep the content hash they had before neighbours had kinds and weights."""
+        if self.kind == "edge" and self.weight == 1.0:
+            return self.id
+        return handler(self)
 
 
 class Task(Strict):

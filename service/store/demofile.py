@@ -17,11 +17,12 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+from robots.cell import MAX_META_BYTES
 from robots.issues import FileError, Issue
 from robots.safejson import BadDocument, load_json
 
 REQUIRED = ("part", "sequence", "demonstrator", "recorded_at")
-OPTIONAL = ("simulated", "sampler")
+OPTIONAL = ("simulated", "sampler", "meta")
 KNOWN = frozenset(REQUIRED + OPTIONAL)
 CONTROL = re.compile(r"[\x00-\x1f\x7f]")
 CSV_SEPARATOR = re.compile(r"[;\s]+")
@@ -59,6 +60,7 @@ class DemoRecord:
     sampler: str | None
     line: int
     content_hash: str
+    meta: str | None = None  # the free `meta` mapping as compact JSON (not in the hash)
 
 
 def demo_hash(part: str, demonstrator: str, recorded_at: datetime, sequence_json: str) -> str:
@@ -168,7 +170,7 @@ def _accept(
 ) -> DemoRecord | None:
     """The record if it is valid, else None: the fast path for the common case, with no
     problem reporting; `_check` then finds what is wrong."""
-    if len(record) < len(REQUIRED) or not KNOWN.issuperset(record):
+    if len(record) < len(REQUIRED) or not KNOWN.issuperset(record) or "meta" in record:
         return None
     part, seq, who, when = (record.get(k) for k in REQUIRED)
     simulated, sampler = record.get("simulated", False), record.get("sampler")
@@ -237,6 +239,7 @@ def _check(
     sampler = record.get("sampler")
     if sampler is not None and not isinstance(sampler, str):
         bad("sampler", f"expected a string, got {_show(sampler)}")
+    meta = _meta(record["meta"], bad) if "meta" in record else None
     sequence = record.get("sequence")
     if "sequence" in record and not isinstance(sequence, list):
         bad("sequence", f"expected a list of task ids, got {_show(sequence)}")
@@ -265,7 +268,24 @@ def _check(
         sampler=sampler,
         line=line,
         content_hash=demo_hash(part, demonstrator, recorded, sequence_json),
+        meta=meta,
     )
+
+
+def _meta(value: Any, bad: Callable[[str, str], None]) -> str | None:
+    """A demo's free provenance mapping, as compact JSON; None (and a problem) otherwise."""
+    if not isinstance(value, dict):
+        bad("meta", f"expected a mapping, got {_show(value)}")
+        return None
+    try:
+        text = json.dumps(value, separators=(",", ":"), allow_nan=False)
+    except (TypeError, ValueError) as e:
+        bad("meta", f"must be plain JSON data: {e}")
+        return None
+    if len(text) > MAX_META_BYTES:
+        bad("meta", f"{len(text)} bytes as JSON; at most {MAX_META_BYTES}")
+        return None
+    return text
 
 
 def _check_order(sequence: list[str], rules: PartRules, bad: Callable[[str, str], None]) -> None:

@@ -179,6 +179,7 @@ COLUMNS = (
     "sampler",
     "source_line",
     "content_hash",
+    "meta",
 )
 
 
@@ -204,6 +205,7 @@ def _insert(
                 r.sampler,
                 r.line,
                 r.content_hash,
+                r.meta,
             )
             for r in records[i : i + BATCH]
         ]

@@ -71,6 +71,7 @@ class StoredPart:
     part_id: str
     content_hash: str
     tasks: list[dict[str, Any]]
+    meta: dict[str, Any]
 
     def rules(self) -> PartRules:
         return PartRules.from_tasks(self.part_id, ((t["id"], t["after"]) for t in self.tasks))
@@ -81,7 +82,7 @@ class StoredPart:
         The geometry may name a mesh file on another machine, and sequencing never reads it.
         """
         tasks = [Task.model_validate(t) for t in self.tasks]
-        return Part.model_construct(id=self.part_id, tasks=tasks)
+        return Part.model_construct(id=self.part_id, tasks=tasks, meta=self.meta)
 
 
 def stored_parts(conn: Connection, part_ids: list[str] | None = None) -> dict[str, StoredPart]:
@@ -90,7 +91,9 @@ def stored_parts(conn: Connection, part_ids: list[str] | None = None) -> dict[st
     if part_ids is not None:
         query = query.where(PartRow.part_id.in_(part_ids))
     return {
-        r.part_id: StoredPart(r.id, r.part_id, r.content_hash, r.definition["tasks"])
+        r.part_id: StoredPart(
+            r.id, r.part_id, r.content_hash, r.definition["tasks"], r.definition.get("meta", {})
+        )
         for r in conn.execute(query)
     }
 

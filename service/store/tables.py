@@ -65,6 +65,7 @@ class DemoRow(Base):
     source_line: Mapped[int] = mapped_column(Integer)
     content_hash: Mapped[str] = mapped_column(String(64), unique=True)
     ingested_at: Mapped[datetime] = mapped_column(DateTime(timezone=True))
+    meta: Mapped[str | None] = mapped_column(Text)  # the demo line's `meta`, compact JSON
 
 
 class ModelRow(Base):

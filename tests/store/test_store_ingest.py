@@ -6,10 +6,12 @@ import json
 from pathlib import Path
 
 import pytest
+import sqlalchemy as sa
 from storetest import PLATES, counts, demo_lines, plates, write_csv, write_jsonl
 from typer.testing import CliRunner
 
 from service.cli import app
+from service.store import get_part, open_store
 
 runner = CliRunner()
 PLATE_A, PLATE_B, PLATE_H = PLATES[0], PLATES[1], PLATES[7]  # plate-a and -h have precedence
@@ -208,3 +210,27 @@ def test_unreadable_input_and_bad_store_url(tmp_path: Path, sqlite_url: str):
     assert result.exit_code == 2 and "--db" in result.stderr
     result = cellseq("demos", "coverage", "--db", "postgresql://nobody@127.0.0.1:1/none")
     assert result.exit_code == 1 and "store failure" in result.stderr
+
+
+def test_demo_and_part_meta_are_stored_and_returned(sqlite_url: str, tmp_path: Path, records):
+    meta = {"operator": "op-17", "cell": "B2", "notes": ["second shift"]}
+    lines = [{**records[0], "meta": meta}, records[1]]
+    part = tmp_path / "plate-a.yaml"
+    part.write_text(PLATE_A.read_text() + "meta: {cad_revision: C, source: plate-a.step}\n")
+    stored = cellseq(
+        "ingest", write_jsonl(tmp_path / "d.jsonl", lines), "--part", part, "--db", sqlite_url
+    )
+    assert stored.exit_code == 0, stored.output
+    engine = sa.create_engine(sqlite_url)
+    with engine.connect() as conn:
+        kept = [r[0] for r in conn.execute(sa.text("SELECT meta FROM demos ORDER BY id"))]
+    assert [json.loads(m) if m else None for m in kept] == [meta, None]
+    back = get_part(open_store(sqlite_url, must_exist=True), "plate-a")
+    assert back.meta == {"cad_revision": "C", "source": "plate-a.step"}
+    bad = cellseq(
+        "ingest",
+        write_jsonl(tmp_path / "bad.jsonl", [{**records[2], "meta": ["not", "a", "map"]}]),
+        "--db",
+        sqlite_url,
+    )
+    assert bad.exit_code == 2 and "bad.jsonl:1: meta: expected a mapping" in bad.output
