@@ -11,13 +11,10 @@ import grpc
 from grpc_health.v1 import health, health_pb2, health_pb2_grpc
 from grpc_reflection.v1alpha import reflection
 
-from service.grpc.gen import planner_pb2 as pb
-from service.grpc.gen import planner_pb2_grpc as pb_grpc
 from service.grpc.pool import WorkerPool
-from service.grpc.servicer import Planner
+from service.grpc.servicer import SERVICE, Planner
 
 log = logging.getLogger("cellseq.grpc")
-SERVICE = pb.DESCRIPTOR.services_by_name["PlannerService"].full_name
 MAX_RECEIVE_BYTES = 8 << 20  # transport limit; inline documents have their own (1 MiB)
 MAX_SEND_BYTES = 256 << 20  # a long cell plan at 4 ms samples runs to tens of MB
 SPARE_THREADS = 8  # beyond the admitted jobs: health checks, reflection, rejections
@@ -44,7 +41,7 @@ class PlannerServer:
                 ("grpc.max_send_message_length", MAX_SEND_BYTES),
             ],
         )
-        pb_grpc.add_PlannerServiceServicer_to_server(Planner(self.pool), server)
+        Planner(self.pool).add_to(server)
         health_pb2_grpc.add_HealthServicer_to_server(self.health, server)
         reflection.enable_server_reflection(
             (SERVICE, health.SERVICE_NAME, reflection.SERVICE_NAME), server

@@ -10,14 +10,15 @@ from dataclasses import dataclass
 
 import grpc
 from google.protobuf import any_pb2
+from google.protobuf.message import DecodeError
 from google.rpc import error_details_pb2, status_pb2
 from grpc_status import rpc_status
 
 from service.grpc.gen import planner_pb2 as pb
-from service.grpc.gen import planner_pb2_grpc as pb_grpc
 from service.grpc.pool import Abandoned, JobFailed, PoolFull, WorkerPool
 
 log = logging.getLogger("cellseq.grpc")
+SERVICE = pb.DESCRIPTOR.services_by_name["PlannerService"].full_name
 
 STATUS = {
     "invalid_argument": grpc.StatusCode.INVALID_ARGUMENT,
@@ -34,35 +35,48 @@ MAX_DETAILS_BYTES = 4096
 MAX_DESCRIPTION_CHARS = 300
 
 
-class Planner(pb_grpc.PlannerServiceServicer):
+# The service's methods: the request type each must parse as, and whether it streams.
+METHODS = {
+    "IngestDemos": (pb.IngestDemosRequest, False),
+    "Train": (pb.TrainRequest, False),
+    "ListModels": (pb.ListModelsRequest, False),
+    "PlanSequence": (pb.PlanSequenceRequest, False),
+    "PlanMotion": (pb.PlanMotionRequest, False),
+    "PlanCell": (pb.PlanCellRequest, True),
+    "Validate": (pb.ValidateRequest, False),
+}
+
+
+class Planner:
+    """PlannerService on raw bytes: requests go to the workers as they came and responses
+    come back serialized by the workers, so nothing is parsed twice; a request that is no
+    valid message is INVALID_ARGUMENT here, not gRPC's INTERNAL "Exception deserializing"."""
+
     def __init__(self, pool: WorkerPool):
         self.pool = pool
 
-    def IngestDemos(self, request, context):
-        return pb.IngestDemosResponse.FromString(self._unary("IngestDemos", request, context))
+    def add_to(self, server: grpc.Server) -> None:
+        handlers = {}
+        for name, (_, streams) in METHODS.items():
+            if streams:
+                handlers[name] = grpc.unary_stream_rpc_method_handler(self._streaming(name))
+            else:
+                handlers[name] = grpc.unary_unary_rpc_method_handler(self._unary(name))
+        server.add_generic_rpc_handlers((grpc.method_handlers_generic_handler(SERVICE, handlers),))
+        server.add_registered_method_handlers(SERVICE, handlers)
 
-    def Train(self, request, context):
-        return pb.TrainResponse.FromString(self._unary("Train", request, context))
+    def _unary(self, job: str):
+        def call(request: bytes, context: grpc.ServicerContext) -> bytes:
+            *_, response = self._run(job, request, context)
+            return response
 
-    def ListModels(self, request, context):
-        return pb.ListModelsResponse.FromString(self._unary("ListModels", request, context))
+        return call
 
-    def PlanSequence(self, request, context):
-        return pb.PlanSequenceResponse.FromString(self._unary("PlanSequence", request, context))
+    def _streaming(self, job: str):
+        def call(request: bytes, context: grpc.ServicerContext) -> Iterator[bytes]:
+            yield from self._run(job, request, context)
 
-    def PlanMotion(self, request, context):
-        return pb.PlanMotionResponse.FromString(self._unary("PlanMotion", request, context))
-
-    def Validate(self, request, context):
-        return pb.ValidateResponse.FromString(self._unary("Validate", request, context))
-
-    def PlanCell(self, request, context) -> Iterator[pb.PlanCellResponse]:
-        for data in self._run("PlanCell", request, context):
-            yield pb.PlanCellResponse.FromString(data)
-
-    def _unary(self, job: str, request, context) -> bytes:
-        *_, response = self._run(job, request, context)
-        return response
+        return call
 
     def _run(self, job: str, request, context: grpc.ServicerContext) -> Iterator[bytes]:
         """The job's messages; every failure ends the call with its status code."""
@@ -71,7 +85,8 @@ class Planner(pb_grpc.PlannerServiceServicer):
         deadline = None if remaining is None else began + remaining
         outcome, detail = grpc.StatusCode.OK, ""
         try:
-            yield from self.pool.run(job, request.SerializeToString(), deadline, context.is_active)
+            _parsed(job, request, context)
+            yield from self.pool.run(job, request, deadline, context.is_active)
         except PoolFull as e:
             outcome, detail = grpc.StatusCode.RESOURCE_EXHAUSTED, str(e)
             context.abort_with_status(_retry_later(detail, e.retry_after))
@@ -100,6 +115,20 @@ class Planner(pb_grpc.PlannerServiceServicer):
                     }
                 },
             )
+
+
+def _parsed(job: str, request: bytes, context: grpc.ServicerContext) -> None:
+    kind = METHODS[job][0]
+    try:
+        kind.FromString(request)
+    except DecodeError:
+        name = kind.DESCRIPTOR.full_name
+        status = _bad_request(
+            grpc.StatusCode.INVALID_ARGUMENT,
+            f"request: not a valid {name} message",
+            [("request", f"not a valid {name} message")],
+        )
+        context.abort_with_status(rpc_status.to_status(status))
 
 
 def _bad_request(

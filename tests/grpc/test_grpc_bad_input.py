@@ -176,6 +176,12 @@ def test_plan_cell_with_a_stored_part_plans_it(client):
     )
 
 
+def test_bytes_that_are_no_request_message_are_invalid_not_internal(client):
+    raw = client.channel.unary_unary("/cellseq.v1.PlannerService/PlanMotion")
+    fields = _refused(lambda: raw(b"\x0a\x05abc", timeout=10))  # a field cut short
+    assert fields == {"request": "not a valid cellseq.v1.PlanMotionRequest message"}
+
+
 def test_a_deadline_expiry_is_logged_as_a_deadline(client, caplog):
     request = pb.PlanCellRequest(cell=ur5(), world=pb.WORLD_MODEL_CAD)
     with caplog.at_level(logging.INFO, logger="cellseq.grpc"):
