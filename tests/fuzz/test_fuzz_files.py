@@ -30,14 +30,15 @@ from service.planfile import PlanFileError, plan_segments, read_plan
 from service.store.db import open_store
 from service.store.ingest import ingest
 
-PARSE_SECONDS = 2.0  # stated bound for reading any one document (they take milliseconds)
-REPLAY_SECONDS = 10.0  # stated bound for replaying the small cell's plan (about 1 s)
+PARSE_SECONDS = 2.0  # stated CPU bound for reading any one document (they take milliseconds)
+REPLAY_SECONDS = 10.0  # stated CPU bound for replaying the small cell's plan (about 1 s)
 DEMOS = PLATE_A.parents[2] / "demos" / "plates.jsonl"
 
 
 def _within(began: float, bound: float) -> None:
-    took = time.perf_counter() - began
-    assert took < bound, f"took {took:.2f} s, stated bound {bound} s"
+    """CPU seconds, not wall time: the machine is shared, and what is bounded is the work."""
+    took = time.process_time() - began
+    assert took < bound, f"took {took:.2f} CPU s, stated bound {bound} s"
 
 
 @pytest.fixture(scope="module")
@@ -55,7 +56,7 @@ def mold_doc() -> dict:
 def test_cell_files(data, small_cell_doc, work_dir) -> None:
     path = work_dir / "cell.yaml"
     path.write_text(data.draw(yaml_documents(small_cell_doc)), encoding="utf-8", errors="replace")
-    began = time.perf_counter()
+    began = time.process_time()
     try:
         load_robot(load_cell(path))  # what `cellseq check` and `plan` do first
     except CellError as e:
@@ -70,7 +71,7 @@ def test_part_files(which, data, plate_doc, mold_doc, work_dir) -> None:
     path = work_dir / f"{which}.yaml"
     doc = plate_doc if which == "plate" else mold_doc
     path.write_text(data.draw(yaml_documents(doc)), encoding="utf-8", errors="replace")
-    began = time.perf_counter()
+    began = time.process_time()
     try:
         load_part(path)
     except CellError as e:
@@ -108,7 +109,7 @@ def test_demo_csv(data, demo_lines, store, work_dir) -> None:
 
 
 def _ingest_dry(store, path) -> None:
-    began = time.perf_counter()
+    began = time.process_time()
     try:
         ingest(store, path, [PLATE_A.parent / "plate-b.yaml"], dry_run=True)
     except FileError as e:
@@ -164,7 +165,7 @@ def test_model_files(data, model_doc, work_dir) -> None:
 
     path = work_dir / "model.json"
     path.write_text(data.draw(json_documents(model_doc)), encoding="utf-8", errors="replace")
-    began = time.perf_counter()
+    began = time.process_time()
     try:
         load_model(path)
     except (FileError, ModelFileError) as e:
@@ -179,7 +180,7 @@ def test_plan_files(data, small_plan_doc, small_cell, work_dir) -> None:
     robot = load_robot(small_cell)
     path = work_dir / "plan.json"
     path.write_text(data.draw(json_documents(small_plan_doc)), encoding="utf-8", errors="replace")
-    began = time.perf_counter()
+    began = time.process_time()
     try:
         record = read_plan(path)
         segments = plan_segments(record, robot, small_cell, path.name)
