@@ -9,9 +9,10 @@ is fitted with warm starts, each by L-BFGS-B on w = u − v, u, v ≥ 0 (the sta
 form of the lasso). Each feature's penalty is scaled by how much it varies among the
 candidates of a step (its RMS deviation from the step mean), so that a first-task feature,
 which varies at one step only, is not penalised as if it varied at all of them. Parts are
-the folds (at most `max_folds`, parts grouped round-robin above that): the strength with the
-best held-out log-likelihood per step wins, and the features it keeps on all parts are the
-model's features. MaxEnt then refits their weights (`maxent.train`).
+the folds (at most `max_folds`, parts grouped round-robin above that): the strongest penalty
+whose held-out log-likelihood per step is within one standard error of the best wins (the
+usual lasso rule), and the features it keeps on all parts are the model's features. MaxEnt
+then refits their weights (`maxent.train`).
 """
 
 from __future__ import annotations
@@ -172,6 +173,16 @@ def heldout(data: Sequence[Choices], w: np.ndarray) -> tuple[float, int, int]:
     return ll, steps, hits
 
 
+def one_standard_error(fold_ll: np.ndarray) -> int:
+    """The strongest penalty whose mean held-out log-likelihood is within one standard error
+    of the best (the usual lasso rule: as sparse as the folds cannot tell apart from the
+    best). fold_ll (folds, strengths), strengths from strongest to weakest."""
+    mean = fold_ll.mean(axis=0)
+    best = int(np.argmax(mean))
+    se = fold_ll[:, best].std(ddof=1) / np.sqrt(len(fold_ll)) if len(fold_ll) > 1 else 0.0
+    return int(np.flatnonzero(mean >= mean[best] - se)[0])
+
+
 def folds(part_ids: Sequence[str], max_folds: int) -> list[list[str]]:
     """Leave-one-part-out folds; parts grouped round-robin when there are more than max."""
     k = min(len(part_ids), max_folds)
@@ -223,22 +234,23 @@ def select_features(
     top = lambda_max(every, scale)
     strengths = top * np.geomspace(1.0, PATH_SPAN, PATH_LENGTH)
     split = folds(list(data), max_folds) if len(data) > 1 else []
-    ll = np.zeros(PATH_LENGTH)
+    fold_ll = np.zeros((len(split), PATH_LENGTH))  # per fold: log-likelihood per step
     hits = np.zeros(PATH_LENGTH)
     steps = 0
     fold_paths = []
-    for held in split:
+    for f, held in enumerate(split):
         train = [c for pid, c in data.items() if pid not in held]
         path = fit_path(train, strengths, scale)
         fold_paths.append(path)
         test = [data[pid] for pid in held]
         for i, w in enumerate(path):
-            fold_ll, _, fold_hits = heldout(test, w)
-            ll[i] += fold_ll
-            hits[i] += fold_hits
+            total, counted, correct = heldout(test, w)
+            fold_ll[f, i] = total / max(counted, 1)
+            hits[i] += correct
         steps += sum(c.steps for c in test)
     full = fit_path(every, strengths, scale)
-    best = int(np.argmax(ll)) if split else PATH_LENGTH - 1
+    best = one_standard_error(fold_ll) if split else PATH_LENGTH - 1
+    ll = fold_ll.mean(axis=0)
     while best < PATH_LENGTH - 1 and not full[best].any():
         best += 1  # nothing beat the uniform choice: keep the least-penalised features
     layout = spec.layout
@@ -246,7 +258,7 @@ def select_features(
     records = [
         {
             "strength": float(s),
-            "cv_log_likelihood_per_step": float(ll[i] / steps) if steps else None,
+            "cv_log_likelihood_per_step": float(ll[i]) if steps else None,
             "cv_next_task_accuracy": float(hits[i] / steps) if steps else None,
             "features": int((full[i] != 0).sum()),
         }

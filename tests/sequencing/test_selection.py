@@ -1,0 +1,64 @@
+"""Automatic feature choice: candidates from the parts, the L1 path, one demo per part."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from sequencing import TrainConfig, cross_validate, sequence_part, train
+from sequencing.candidates import candidate_features, candidate_quantities
+from sequencing.metrics import position_accuracy
+from sequencing.partgen import layup_mold
+from sequencing.rules import greedy_attribute, rule_order
+from sequencing.selection import one_standard_error
+from sequencing.synthetic import random_plate
+
+
+def test_candidates_come_from_what_the_parts_carry():
+    ts = random_plate(np.random.default_rng(0), 3, 4)
+    same_as_z = dataclasses.replace(
+        ts,
+        attributes={**ts.attributes, "height": ts.positions[:, 2].copy()},
+        categories={"finish": ("a", "b") * 6},
+    )
+    quantities = candidate_quantities([same_as_z])
+    assert "height" in quantities and "@z" not in quantities  # the attribute is kept
+    names = candidate_features([same_as_z])
+    for family in ("attr", "rank", "frontier_rank", "first", "vs_done_mean", "nbr_mean"):
+        assert f"{family}:diameter" in names
+    assert "rank:@centre" in names and "vs_done_mean:@centre" not in names
+    assert "cat_change:finish" in names and "is_neighbour" in names
+
+
+def test_the_one_standard_error_rule_prefers_the_sparser_path_point():
+    fold_ll = np.array([[-2.0, -1.02, -1.0], [-2.0, -1.1, -1.0], [-2.0, -1.0, -1.1]])
+    assert one_standard_error(fold_ll) == 1
+    assert one_standard_error(np.array([[-3.0, -2.0, -1.0], [-3.0, -2.0, -1.0]])) == 2
+
+
+@pytest.fixture(scope="module")
+def molds() -> list:
+    rng = np.random.default_rng(11)
+    return [layup_mold(rng, f"m{k}", (10, 12)) for k in range(8)]
+
+
+def test_one_demo_per_part_picks_out_a_greedy_rule(molds):
+    """Six molds × one demo of 'highest curvature next among the regions touching what is
+    draped'; the two held-out molds are ordered as the rule orders them."""
+    rule = greedy_attribute("curvature")
+    train_parts, held = molds[:6], molds[6:]
+    demos = {ts.part_id: [rule_order(ts, rule)] for ts in train_parts}
+    model = train(train_parts, demos, TrainConfig())
+    chosen = model.training["selection"]
+    assert chosen["chosen"] == len(model.spec.names) < chosen["candidates"]
+    assert any(n.endswith(":curvature") for n in model.spec.names), model.spec.names
+    for ts in held:
+        found = sequence_part(model, ts)
+        assert found.method == "exact"
+        assert position_accuracy(found.orders[0].order, rule_order(ts, rule)) >= 0.6
+    report = cross_validate(train_parts, demos, model, max_folds=3)
+    methods = report["methods"]
+    assert report["folds"] == 3 and report["demos"] == 6
+    assert methods["learned"]["kendall_tau"] > methods["nearest_neighbour"]["kendall_tau"]
