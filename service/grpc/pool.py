@@ -9,7 +9,8 @@ on a process still starting.
 
 Admission is first come, first served: a request that finds every worker busy waits in a
 bounded line and is handed the next free worker in its turn; past the line it is refused
-at once with an estimate of when to try again.
+at once with an estimate of when to try again, and its retry may wait in a second line of
+the same length.
 """
 
 from __future__ import annotations
@@ -95,6 +96,8 @@ class WorkerPool:
         self._lock = threading.Lock()
         self._stats = PoolStats()
         self._job_seconds = 1.0  # moving average of how long a job holds a worker
+        self._next_turn = 0.0  # time.monotonic() of the last turn given to a refused request
+        self._started: dict[int, float] = {}  # worker pid: when its current job began
         self._closed = False
 
     def start(self, timeout: float = START_TIMEOUT) -> None:
@@ -111,13 +114,23 @@ class WorkerPool:
             return PoolStats(**counts)
 
     def run(
-        self, job: str, request: bytes, deadline: float | None, is_active: Callable[[], bool]
+        self,
+        job: str,
+        request: bytes,
+        deadline: float | None,
+        is_active: Callable[[], bool],
+        attempt: int = 0,
     ) -> Iterator[bytes]:
-        """The job's streamed messages, then its response; ``deadline`` is time.monotonic()."""
+        """The job's streamed messages, then its response; ``deadline`` is time.monotonic(),
+        ``attempt`` how often the client was refused before (gRPC says so on a retry)."""
         with self._lock:
-            if self._stats.admitted >= self.workers + self.queue_size:
+            # A retry may wait in a second line as long as the first, so that a client
+            # refused once is served next time rather than losing its place again to
+            # clients whose calls just ended and who ask again at once.
+            limit = self.workers + self.queue_size * (2 if attempt else 1)
+            if self._stats.admitted >= limit:
                 self._stats.rejected += 1
-                raise PoolFull(self._retry_after())
+                raise PoolFull(self._retry_after(attempt))
             self._stats.admitted += 1
         try:
             worker = self._acquire(deadline, is_active)
@@ -126,12 +139,19 @@ class WorkerPool:
             with self._lock:
                 self._stats.admitted -= 1
 
-    def _retry_after(self) -> float:
-        """When the line will likely have moved by one (called under the lock): a job's
-        average time, times the requests ahead, over the workers serving them."""
-        ahead = self._stats.admitted - self.workers + 1
+    def _retry_after(self, attempt: int) -> float:
+        """When to come back (called under the lock). Each refused request is given its
+        own later turn, a job's time over the workers after the last one given: told all
+        the same delay, refused clients would all come back at once and most be refused
+        again. A job's time is its running average, or longer while the jobs running now
+        have taken longer; a client refused before waits twice as long each time, so that
+        its few attempts span the wait."""
+        now = time.monotonic()
+        running = [now - t for t in self._started.values()]
+        per_place = max(self._job_seconds, *running) / self.workers
+        self._next_turn = max(self._next_turn + per_place, now + per_place)
         low, high = RETRY_BOUNDS
-        return min(max(self._job_seconds * ahead / self.workers, low), high)
+        return min(max((self._next_turn - now) * 2 ** min(attempt, 4), low), high)
 
     def close(self) -> None:
         """Stop every worker (after the server drained its requests)."""
@@ -183,7 +203,8 @@ class WorkerPool:
         worker.conn.send((job, request, budget))
         with self._lock:
             self._stats.running += 1
-        began, done = time.monotonic(), False
+            began, done = time.monotonic(), False
+            self._started[worker.process.pid] = began
         try:
             while True:
                 if not worker.conn.poll(POLL):
@@ -206,6 +227,7 @@ class WorkerPool:
         finally:
             with self._lock:
                 self._stats.running -= 1
+                self._started.pop(worker.process.pid, None)
                 self._job_seconds = 0.8 * self._job_seconds + 0.2 * (time.monotonic() - began)
             if done:
                 self._release(worker)

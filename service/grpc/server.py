@@ -33,7 +33,7 @@ class PlannerServer:
     def start(self) -> int:
         """Start the workers, then serve; the bound port (a free one when port is 0)."""
         self.pool.start()
-        threads = self.pool.workers + self.pool.queue_size + SPARE_THREADS
+        threads = self.pool.workers + 2 * self.pool.queue_size + SPARE_THREADS  # and retries
         server = grpc.server(
             ThreadPoolExecutor(max_workers=threads, thread_name_prefix="rpc"),
             options=[

@@ -86,7 +86,7 @@ class Planner:
         outcome, detail = grpc.StatusCode.OK, ""
         try:
             _parsed(job, request, context)
-            yield from self.pool.run(job, request, deadline, context.is_active)
+            yield from self.pool.run(job, request, deadline, context.is_active, _attempt(context))
         except PoolFull as e:
             outcome, detail = grpc.StatusCode.RESOURCE_EXHAUSTED, str(e)
             context.abort_with_status(_retry_later(detail, e.retry_after))
@@ -115,6 +115,12 @@ class Planner:
                     }
                 },
             )
+
+
+def _attempt(context: grpc.ServicerContext) -> int:
+    """How many attempts of this call came before (gRPC's retries send the count)."""
+    sent = dict(context.invocation_metadata()).get("grpc-previous-rpc-attempts", "0")
+    return int(sent) if sent.isdigit() else 0
 
 
 def _parsed(job: str, request: bytes, context: grpc.ServicerContext) -> None:

@@ -3,8 +3,8 @@ error (whose message names the file), never anything else, and within its stated
 
 The documented errors are what the CLI turns into exit 2 with ``FILE:LINE: field: ...``:
 CellError for cell and part files, FileError for demo files, ModelFileError for model
-files, PlanFileError for plans. ``make fuzz`` runs 10,000 cases of each
-(docs/benchmarks.md); the default run a derandomized few.
+files, PlanFileError for plans. ``make fuzz`` runs 10,000 cases of each parser and 500
+plan replays (docs/benchmarks.md); the default run a derandomized few.
 """
 
 from __future__ import annotations
@@ -174,19 +174,33 @@ def test_model_files(data, model_doc, work_dir) -> None:
 
 
 @given(data=st.data())
-@fuzz_settings(short=12)
+@fuzz_settings(short=40)
 def test_plan_files(data, small_plan_doc, small_cell, work_dir) -> None:
-    """Read, fitted to the cell, and replayed: what `cellseq validate` does."""
+    """Read and fitted to the cell: what `cellseq validate` does before the replay."""
     robot = load_robot(small_cell)
     path = work_dir / "plan.json"
     path.write_text(data.draw(json_documents(small_plan_doc)), encoding="utf-8", errors="replace")
     began = time.process_time()
     try:
-        record = read_plan(path)
-        segments = plan_segments(record, robot, small_cell, path.name)
+        plan_segments(read_plan(path), robot, small_cell, path.name)
     except PlanFileError as e:
         assert str(e).startswith((path.name, str(path))), str(e)
-        _within(began, PARSE_SECONDS)
+    _within(began, PARSE_SECONDS)
+
+
+@given(data=st.data())
+@fuzz_settings(short=10, long_share=0.05)
+def test_plan_replays(data, small_plan_doc, small_cell, work_dir) -> None:
+    """Read, fitted and replayed, as `cellseq validate` does: fewer cases in the long run,
+    since a plan that reads is replayed for about a second."""
+    robot = load_robot(small_cell)
+    path = work_dir / "replayed.json"
+    path.write_text(data.draw(json_documents(small_plan_doc)), encoding="utf-8", errors="replace")
+    began = time.process_time()
+    try:
+        record = read_plan(path)
+        segments = plan_segments(record, robot, small_cell, path.name)
+    except PlanFileError:
         return
     validate_plan(robot, small_cell, segments, order=record.order)
     _within(began, REPLAY_SECONDS)
