@@ -40,7 +40,7 @@ def ingest_demos(data: bytes, budget: float | None, emit) -> bytes:
             try:
                 report = ingest(store, demos, parts, req.dry_run, req.skip_invalid)
             except FileError as e:
-                raise _ingest_violations(e) from e
+                raise _ingest_violations(e, Path(tmp)) from e
     return pb.IngestDemosResponse(
         lines=report.records,
         stored=report.stored,
@@ -125,14 +125,19 @@ def _model(info) -> pb.Model:
     return out
 
 
-def _ingest_violations(error: FileError) -> inp.RequestError:
-    """Issues name the temporary files; violations name the request fields they came from."""
+def _ingest_violations(error: FileError, folder: Path) -> inp.RequestError:
+    """Issues name the temporary files; violations name the request fields they came from,
+    also inside messages (no server path reaches the client)."""
+    temp_file = re.compile(re.escape(str(folder)) + r"/(?:part-(\d+)\.yaml|demos\.jsonl)")
     violations = []
     for issue in error.issues:
         found = PART_FILE.match(Path(issue.file).name)
         where = f"part_yamls[{found.group(1)}]" if found else "demos_jsonl"
         line = f"line {issue.line}: " if issue.line else ""
-        violations.append(
-            (f"{where}.{issue.field}" if issue.field else where, line + issue.message)
-        )
+        message = temp_file.sub(_field_of, issue.message)
+        violations.append((f"{where}.{issue.field}" if issue.field else where, line + message))
     return inp.RequestError("invalid_argument", f"{len(violations)} problems", violations)
+
+
+def _field_of(found: re.Match) -> str:
+    return f"part_yamls[{found.group(1)}]" if found.group(1) else "demos_jsonl"

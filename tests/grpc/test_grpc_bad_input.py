@@ -182,6 +182,21 @@ def test_bytes_that_are_no_request_message_are_invalid_not_internal(client):
     assert fields == {"request": "not a valid cellseq.v1.PlanMotionRequest message"}
 
 
+def test_ingest_errors_name_request_fields_not_server_paths(client):
+    part = yaml.safe_load(PLATE_A.read_text())
+    other = {**small_part(2), "id": part["id"]}  # the same id, other tasks
+    mold = (CELLS / "parts" / "molds" / "mold-a.yaml").read_text()  # its mesh is not sent
+    request = pb.IngestDemosRequest(
+        demos_jsonl="{}\n",
+        part_yamls=[yaml.safe_dump(part), yaml.safe_dump(other), mold],
+        dry_run=True,
+    )
+    fields = _refused(lambda: client.stub.IngestDemos(request, timeout=60))
+    assert "differently, in part_yamls[0]" in fields.get("part_yamls[1].id", ""), fields
+    assert fields["part_yamls[2].geometry.file"] == "line 4: mesh file not found: mold-a.stl"
+    assert not any("/tmp" in d for d in fields.values())
+
+
 def test_a_deadline_expiry_is_logged_as_a_deadline(client, caplog):
     request = pb.PlanCellRequest(cell=ur5(), world=pb.WORLD_MODEL_CAD)
     with caplog.at_level(logging.INFO, logger="cellseq.grpc"):
