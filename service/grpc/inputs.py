@@ -8,11 +8,14 @@ exactly like a cell file (line numbers included).
 from __future__ import annotations
 
 import math
+import os
 import tempfile
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 from robots.cell import Cell, CellError, Part, load_cell, load_part
+from robots.geometry import MESH_SUFFIXES
 from robots.issues import FileError, Issue
 from robots.motion import PLANNERS, MotionOptions
 from robots.robot import Robot, load_robot
@@ -20,6 +23,7 @@ from sequencing import Model, ModelFileError
 from service.cellplan import PlanOptions
 from service.grpc.gen import planner_pb2 as pb
 
+PARTS_DIR_ENV = "CELLSEQ_PARTS_DIR"  # meshes an operator allows inline parts to name
 MAX_DOCUMENT_BYTES = 1 << 20  # an inline cell, part or demo file; larger is refused
 # A plan: what PlanCell and `cellseq plan` make for a 60-task plate is 3.1 MB (4 ms samples);
 # with a 1 MiB cell beside it a Validate request stays within the 8 MiB a server receives.
@@ -56,6 +60,23 @@ def document(text: str, field: str, limit: int = MAX_DOCUMENT_BYTES) -> str:
     return text
 
 
+@contextmanager
+def request_folder() -> Iterator[Path]:
+    """A private temporary folder for a request's inline documents, with the meshes of the
+    operator's parts folder ($CELLSEQ_PARTS_DIR) linked in: an inline part names a mesh kept
+    on the server by its file name (``file: mold-a.stl``), and the part keeps the real path."""
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+        root = os.environ.get(PARTS_DIR_ENV)
+        if root:
+            if not Path(root).is_dir():
+                raise RequestError("unavailable", "the server's parts folder is missing")
+            for mesh in sorted(Path(root).iterdir()):
+                if mesh.is_file() and mesh.suffix.lower() in MESH_SUFFIXES:
+                    (folder / mesh.name).symlink_to(mesh.resolve())
+        yield folder
+
+
 def server_file(path: str, field: str) -> Path:
     found = Path(path)
     if not found.is_file():
@@ -69,8 +90,8 @@ def cell_from(source: pb.CellSource, field: str = "cell") -> Cell:
         if which == "path":
             return load_cell(server_file(source.path, f"{field}.path"))
         if which == "yaml":
-            with tempfile.TemporaryDirectory() as tmp:
-                path = Path(tmp) / "cell.yaml"
+            with request_folder() as folder:
+                path = folder / "cell.yaml"
                 path.write_text(document(source.yaml, f"{field}.yaml"))
                 return load_cell(path)
     except CellError as e:
@@ -95,8 +116,8 @@ def part_from(source: pb.PartSource, field: str = "part", geometry: bool = False
         if which == "path":
             return load_part(server_file(source.path, f"{field}.path"))
         if which == "yaml":
-            with tempfile.TemporaryDirectory() as tmp:
-                path = Path(tmp) / "part.yaml"
+            with request_folder() as folder:
+                path = folder / "part.yaml"
                 path.write_text(document(source.yaml, f"{field}.yaml"))
                 return load_part(path)
     except CellError as e:

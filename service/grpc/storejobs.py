@@ -10,7 +10,6 @@ from __future__ import annotations
 import json
 import logging
 import re
-import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -29,18 +28,18 @@ def ingest_demos(data: bytes, budget: float | None, emit) -> bytes:
     req = pb.IngestDemosRequest.FromString(data)
     if not req.demos_jsonl.strip():
         raise inp.invalid("demos_jsonl", "required: the demo file's text")
-    with tempfile.TemporaryDirectory() as tmp:
-        demos = Path(tmp) / "demos.jsonl"
+    with inp.request_folder() as tmp:
+        demos = tmp / "demos.jsonl"
         demos.write_text(inp.document(req.demos_jsonl, "demos_jsonl"))
         parts = []
         for k, text in enumerate(req.part_yamls):
-            parts.append(Path(tmp) / f"part-{k}.yaml")
+            parts.append(tmp / f"part-{k}.yaml")
             parts[-1].write_text(inp.document(text, f"part_yamls[{k}]"))
         with _store() as store:
             try:
                 report = ingest(store, demos, parts, req.dry_run, req.skip_invalid)
             except FileError as e:
-                raise _ingest_violations(e, Path(tmp)) from e
+                raise _ingest_violations(e, tmp) from e
     return pb.IngestDemosResponse(
         lines=report.records,
         stored=report.stored,
