@@ -43,7 +43,7 @@ class TrainConfig:
     early stopping (0: train on every demo). refit_rounds: MaxEnt rounds after an automatic
     choice, which starts from the step-model weights (more importance-sampled rounds
     lowered held-out accuracy on the rule benchmark). exact_limit None means 16 for the
-    linear reward, 12 for the MLP.
+    linear reward, 12 for the MLP, lower with many features (`limit`).
     """
 
     features: tuple[str, ...] | None = None
@@ -68,11 +68,15 @@ class TrainConfig:
         if self.max_folds < 2:
             raise TrainingError(f"max_folds: must be ≥ 2, got {self.max_folds}")
 
-    @property
-    def limit(self) -> int:
+    def limit(self, features: int) -> int:
+        """The exact limit for a reward over `features` features: `exact_limit`, else the
+        largest N ≤ 16 (12 for the MLP) whose lattice pass, O(2^N N² F), costs at most what
+        N = 16 with the 8 base features does."""
         if self.exact_limit is not None:
             return self.exact_limit
-        return 16 if self.reward == "linear" else 12
+        top = 16 if self.reward == "linear" else 12
+        budget = 2**16 * 16**2 * 8
+        return max(n for n in range(2, top + 1) if 2**n * n * n * max(features, 1) <= budget)
 
 
 @dataclass
@@ -212,7 +216,8 @@ def train(
     spec, selection = _choose(tasksets, demos, config)
     if validation is None:
         demos, validation = _split(demos, config.holdout, rng)
-    parts = _prepare(tasksets, demos, validation, spec, config.limit)
+    limit = config.limit(len(spec.names))
+    parts = _prepare(tasksets, demos, validation, spec, limit)
     reward = make_reward(
         config.reward, len(spec.pair_names), len(spec.set_names), config.hidden, config.seed
     )
@@ -223,7 +228,7 @@ def train(
     with torch.no_grad():
         train_ll, n_train = _mean_ll(reward, parts, "train")
         val_ll, n_val = _mean_ll(reward, parts, "val")
-    model = Model(spec=spec, reward=reward, exact_limit=config.limit, is_samples=config.is_samples)
+    model = Model(spec=spec, reward=reward, exact_limit=limit, is_samples=config.is_samples)
     n_approx = sum(p.exact is None for p in parts)
     model.training = {
         "reward": config.reward,

@@ -1,12 +1,13 @@
 """The main job, end to end, on the shipped example families.
 
 For each family: a fresh store, the shipped (simulated) demonstrations ingested, a MaxEnt
-model trained on them, the part of the family's example cell — which no demonstration
-covered — ordered by the model, every motion planned and timed on the observed model, and
-the plan validated on the ground-truth cell. The report says how well the learned order
-agrees with the demonstrator's held-out demos on that unseen part, against the
-nearest-neighbour baseline, and writes a folder per family: plan, validation, summary,
-plots.
+model trained on them (features chosen automatically; leave-one-part-out figures of the
+model and nearest neighbour over the training parts), the part of the family's example
+cell — which no demonstration covered — ordered by the model, every motion planned and
+timed on the observed model, and the plan validated on the ground-truth cell. The report
+says how well the learned order agrees with the demonstrator's held-out demos on that unseen
+part, against the nearest-neighbour baseline, and writes a folder per family: plan,
+validation, summary, plots.
 """
 
 from __future__ import annotations
@@ -24,12 +25,12 @@ from robots.cell import load_cell
 from robots.examplegen import CELLS
 from robots.plots import plot_joints, plot_observation, plot_top_view
 from robots.robot import load_robot
-from sequencing import TrainConfig, beam_search, nearest_neighbour_order, next_task_scores, train
+from sequencing import TrainConfig, nearest_neighbour_order, next_task_scores, sequence_part
 from sequencing.baselines import nearest_neighbour_scores
 from sequencing.metrics import kendall_tau, next_task_accuracy
 from service import store
 from service.cellplan import PlanningError
-from service.learning import read_demos
+from service.learning import read_demos, train_model
 from service.observed import ObservedPlan, plan_observed
 from service.planfile import write_plan
 from service.tasksets import part_taskset
@@ -86,6 +87,7 @@ class FamilyRun:
     demos_stored: int
     order: list[str]
     agreement: Agreement
+    cross_validation: dict | None  # leave-one-part-out figures over the training parts
     result: ObservedPlan | None
     failure: str
     seconds: dict[str, float]
@@ -102,6 +104,7 @@ class FamilyRun:
             "demos_stored": self.demos_stored,
             "order": self.order,
             "agreement": asdict(self.agreement),
+            "cross_validation": self.cross_validation,
             "cycle_time": plan.cycle_time if plan else None,
             "valid": report.valid if report else False,
             "failure": self.failure,
@@ -133,12 +136,12 @@ def _run(family: Family, folder: Path, say: Callable[[str], None]) -> FamilyRun:
     data = store.load_training_data(box)
     if unseen.id in data.demos:
         raise ValueError(f"{family.demos}: demonstrations of {unseen.id} would not leave it unseen")
-    model = train(data.tasksets, data.demos, TrainConfig())
+    model = train_model(data, TrainConfig(), cross_validation=True)
     store.save_model(box, model, family.name, data.summary)
     seconds["train"] = _lap(clock)
     clock = time.perf_counter()
     taskset = part_taskset(unseen)
-    order = list(beam_search(model, taskset, width=32).orders[0].ids)
+    order = list(sequence_part(model, taskset).orders[0].ids)
     seconds["sequence"] = _lap(clock)
     agreement = _agreement(model, taskset, family.heldout)
     say(f"{family.name}: observing, planning {len(order)} tasks, validating on the truth")
@@ -157,6 +160,7 @@ def _run(family: Family, folder: Path, say: Callable[[str], None]) -> FamilyRun:
         report.stored,
         order,
         agreement,
+        model.training["cross_validation"],
         result,
         failure,
         seconds,
@@ -168,7 +172,7 @@ def _run(family: Family, folder: Path, say: Callable[[str], None]) -> FamilyRun:
 
 def _agreement(model, taskset, heldout: Path) -> Agreement:
     demos = np.array(read_demos(heldout, {taskset.part_id: taskset})[taskset.part_id])
-    learned = np.array(beam_search(model, taskset, width=32).orders[0].order)
+    learned = np.array(sequence_part(model, taskset).orders[0].order)
     nearest = nearest_neighbour_order(taskset)
     return Agreement(
         demos=len(demos),
