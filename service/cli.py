@@ -455,6 +455,7 @@ def demo(
         "unseen part",
         "next task: learned / NN",
         "Kendall τ: learned / NN",
+        "CV τ: learned / NN",
         "cycle s",
         "plan s",
         "validation",
@@ -472,12 +473,22 @@ def demo(
             f"{r.part} ({r.tasks} tasks)",
             f"{a.next_task_learned:.0%} / {a.next_task_nearest:.0%}",
             f"{a.tau_learned:+.2f} / {a.tau_nearest:+.2f}",
+            _cv_tau(r.cross_validation),
             cycle,
             f"{r.seconds['plan_and_validate']:.1f}",
             verdict,
         )
     out.print(table)
     out.print(f"reports: {', '.join(str(r.folder) for r in runs)}")
+
+
+def _cv_tau(cv: dict | None) -> str:
+    """Leave-one-part-out Kendall τ of the learned order and of nearest neighbour."""
+    if not cv:
+        return "-"
+    methods = cv["methods"]
+    learned, nearest = methods["learned"], methods["nearest_neighbour"]
+    return f"{learned['kendall_tau']:+.2f} / {nearest['kendall_tau']:+.2f}"
 
 
 def _fail_input(e: Exception, as_json: bool) -> NoReturn:
