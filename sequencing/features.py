@@ -130,7 +130,8 @@ def is_pair_feature(name: str) -> bool:
     params = [f"{p}:<quantity>" for p in (*QUANTITY_PAIR_FEATURES, *QUANTITY_SET_FEATURES)]
     raise FeatureError(
         f"unknown feature {name!r}; known: {known + params + ['cat_change:<category>']} "
-        "(a quantity is an attribute name or one of @x @y @z @centre @boundary @corner @degree)"
+        "(a quantity is an attribute name or one of @x @y @z @centre @boundary @corner @degree "
+        "@extreme)"
     )
 
 

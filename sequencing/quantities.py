@@ -29,6 +29,8 @@ GEOMETRIC: dict[str, str] = {
     "part's tasks divided by the largest such distance (1 at a corner)",
     "@degree": "number of edge neighbours, divided by the part's largest (corners and edges "
     "of a region mesh have few)",
+    "@extreme": "1 for the task nearest each corner of the x-y bounding box of the part's "
+    "tasks (the extremes a sheet is tacked at), else 0",
 }
 GRID_TOLERANCE = 0.35  # coordinates within this share of the typical spacing share a row
 
@@ -69,6 +71,12 @@ def geometric(taskset: TaskSet, name: str) -> np.ndarray:
         corners = np.array([[low[0], low[1]], [low[0], high[1]], [high[0], low[1]], high])
         near = np.linalg.norm(xy[:, None, :] - corners[None], axis=-1).min(axis=1)
         return 1.0 - _share_of_max(near)
+    if name == "@extreme":
+        corners = np.array([[low[0], low[1]], [low[0], high[1]], [high[0], low[1]], high])
+        nearest = np.linalg.norm(xy[:, None, :] - corners[None], axis=-1).argmin(axis=0)
+        out = np.zeros(len(pos))
+        out[nearest] = 1.0
+        return out
     if name == "@degree":
         return _share_of_max(taskset.adjacency.sum(axis=1).astype(np.float64))
     raise KeyError(name)

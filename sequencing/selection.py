@@ -31,6 +31,7 @@ from sequencing.tasks import TaskSet
 PATH_LENGTH = 8  # strengths on the path, geometric from λ_max down to λ_max × PATH_SPAN
 PATH_SPAN = 1e-3
 MAX_DEMOS_PER_PART = 5
+MIN_SE_FOLDS = 5  # below this, the strength with the best mean (no one-standard-error rule)
 RIDGE = 1e-4  # a little L2 keeps separable (noise-free) demos from diverging at small λ
 
 
@@ -176,10 +177,13 @@ def heldout(data: Sequence[Choices], w: np.ndarray) -> tuple[float, int, int]:
 def one_standard_error(fold_ll: np.ndarray) -> int:
     """The strongest penalty whose mean held-out log-likelihood is within one standard error
     of the best (the usual lasso rule: as sparse as the folds cannot tell apart from the
-    best). fold_ll (folds, strengths), strengths from strongest to weakest."""
+    best; with fewer than MIN_SE_FOLDS folds, the best). fold_ll (folds, strengths),
+    strengths from strongest to weakest."""
     mean = fold_ll.mean(axis=0)
     best = int(np.argmax(mean))
-    se = fold_ll[:, best].std(ddof=1) / np.sqrt(len(fold_ll)) if len(fold_ll) > 1 else 0.0
+    if len(fold_ll) < MIN_SE_FOLDS:  # too few folds to estimate the error: the best mean
+        return best
+    se = fold_ll[:, best].std(ddof=1) / np.sqrt(len(fold_ll))
     return int(np.flatnonzero(mean >= mean[best] - se)[0])
 
 
@@ -221,14 +225,20 @@ def select_features(
     """Choose among `candidates` on the demos (part id -> (D, K) orders), see module doc.
 
     At most `MAX_DEMOS_PER_PART` demos of a part (the first ones) enter the choice: with many
-    demos per part the per-step data is plentiful and its cost is linear in them.
+    demos per part the per-step data is plentiful and its cost is linear in them. With a
+    single demonstrated part the folds are its demos.
     """
     spec = FeatureSpec(candidates)
+    shown = [ts for ts in tasksets if ts.part_id in demos and len(demos[ts.part_id])]
     data = {}
-    for ts in tasksets:
-        if ts.part_id in demos and len(demos[ts.part_id]):
-            orders = demos[ts.part_id][:MAX_DEMOS_PER_PART]
-            data[ts.part_id] = step_choices(ts.part_id, compile_part(ts, spec), orders)
+    for ts in shown:
+        orders = demos[ts.part_id][:MAX_DEMOS_PER_PART]
+        part = compile_part(ts, spec)
+        if len(shown) > 1:
+            data[ts.part_id] = step_choices(ts.part_id, part, orders)
+        else:  # one demonstrated part: its demos are the folds
+            for j in range(len(orders)):
+                data[f"{ts.part_id}#{j}"] = step_choices(ts.part_id, part, orders[j : j + 1])
     every = list(data.values())
     scale = penalty_scale(every)
     top = lambda_max(every, scale)

@@ -53,7 +53,20 @@ class Method:
     config: object = None  # methods with equal configs (by repr) share one training run
 
 
-def _maxent(config: sequencing.TrainConfig) -> Method:
+def _cellseq() -> Method:
+    """Today's defaults: features chosen automatically, the sequencer (exact or beam)."""
+    config = sequencing.TrainConfig()
+    return Method(
+        train=lambda parts, demos: sequencing.train(parts, demos, config),
+        order=lambda model, ts: sequencing.sequence_part(model, ts).orders[0].order,
+        config=config,
+    )
+
+
+def _previous() -> Method:
+    """The defaults before automatic choice: the base features, a fifth of the demos held out
+    for early stopping, beam search."""
+    config = sequencing.TrainConfig(features=sequencing.BASE_FEATURES, holdout=0.2)
     return Method(
         train=lambda parts, demos: sequencing.train(parts, demos, config),
         order=lambda model, ts: sequencing.beam_search(model, ts).orders[0].order,
@@ -62,8 +75,8 @@ def _maxent(config: sequencing.TrainConfig) -> Method:
 
 
 METHODS: dict[str, Method] = {
-    "cellseq defaults": _maxent(sequencing.TrainConfig()),
-    "previous defaults": _maxent(sequencing.TrainConfig(features=sequencing.BASE_FEATURES)),
+    "cellseq defaults": _cellseq(),
+    "previous defaults": _previous(),
     "nearest neighbour": Method(None, lambda _, ts: sequencing.nearest_neighbour_order(ts)),
     "conditional logit": Method(
         sequencing.train_conditional_logit, sequencing.conditional_logit_order

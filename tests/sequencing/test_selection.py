@@ -33,9 +33,10 @@ def test_candidates_come_from_what_the_parts_carry():
 
 
 def test_the_one_standard_error_rule_prefers_the_sparser_path_point():
-    fold_ll = np.array([[-2.0, -1.02, -1.0], [-2.0, -1.1, -1.0], [-2.0, -1.0, -1.1]])
+    fold_ll = np.array([[-2.0, -1.02, -1.0], [-2.0, -1.1, -1.0], [-2.0, -1.0, -1.1]] * 2)
     assert one_standard_error(fold_ll) == 1
-    assert one_standard_error(np.array([[-3.0, -2.0, -1.0], [-3.0, -2.0, -1.0]])) == 2
+    assert one_standard_error(fold_ll[:3]) == 2  # three folds: the best mean
+    assert one_standard_error(np.array([[-3.0, -2.0, -1.0]] * 5)) == 2
 
 
 @pytest.fixture(scope="module")
