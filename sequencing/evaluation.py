@@ -6,7 +6,8 @@ accuracy (given the expert's prefix), position accuracy, Kendall τ, exact-order
 first-task rates. The learned model is retrained per fold on the features already chosen on
 all parts (the choice itself is not repeated per fold, which makes the figure slightly
 optimistic); nearest neighbour and the conditional logit on the same features run on the
-same folds.
+same folds. Each fold retrains the model, so at most `max_folds` folds (default 5; parts
+grouped round-robin above that) bound the cost.
 """
 
 from __future__ import annotations
@@ -95,7 +96,7 @@ def cross_validate(
     demos: Demos,
     model: Model,
     config: TrainConfig | None = None,
-    max_folds: int = 10,
+    max_folds: int = 5,
 ) -> dict[str, object] | None:
     """{"folds", "demos", "methods": {learned, nearest_neighbour, conditional_logit: mean
     held-out `METRICS`}} over the demos of every fold (module doc); None below two parts."""

@@ -123,7 +123,7 @@ def train_model(data: store.TrainingData, config: TrainConfig, cross_validation:
     baselines on leave-one-part-out folds go into ``model.training["cross_validation"]``."""
     model = train(data.tasksets, data.demos, config)
     if cross_validation:
-        report = cross_validate(data.tasksets, data.demos, model, config, config.max_folds)
+        report = cross_validate(data.tasksets, data.demos, model, config)
         model.training["cross_validation"] = report
     return model
 
