@@ -85,3 +85,14 @@ def test_exact_ties_go_to_the_shorter_travel_then_the_ids():
     tied = [o for o in result.orders if o.score == pytest.approx(result.orders[0].score)]
     travel = [np.linalg.norm(np.diff(ts.positions[o.order], axis=0), axis=1).sum() for o in tied]
     assert travel == sorted(travel)
+
+
+def test_unreachable_tasks_are_left_out_and_reported_by_either_method():
+    model = Model.linear(HIDDEN)
+    for ts in PARTS.values():
+        reach = np.ones(ts.n, dtype=bool)
+        reach[[1, 5]] = False
+        result = sequence_part(model, dataclasses.replace(ts, reachable=reach))
+        assert set(result.unreachable) == {ts.ids[1], ts.ids[5]}
+        assert not {1, 5} & set(result.orders[0].order.tolist())
+        assert len(result.orders[0].order) == ts.n - 2 - len(result.blocked)
