@@ -44,16 +44,14 @@ def _natural_key(task_id: str) -> list[object]:
     return [int(p) if p.isdigit() else p for p in re.split(r"(\d+)", task_id)]
 
 
-def canonical(taskset: TaskSet) -> tuple[TaskSet, np.ndarray]:
-    """The TaskSet with its tasks in natural id order, and perm: canonical i is original
-    perm[i]."""
-    perm = np.array(sorted(range(taskset.n), key=lambda i: _natural_key(taskset.ids[i])))
+def permuted(taskset: TaskSet, perm: np.ndarray) -> TaskSet:
+    """The same part with its tasks listed in another order: new task i is old perm[i]."""
     grid = np.ix_(perm, perm)
 
     def square(a: np.ndarray | None) -> np.ndarray | None:
         return None if a is None else a[grid]
 
-    permuted = replace(
+    return replace(
         taskset,
         ids=tuple(taskset.ids[i] for i in perm),
         positions=taskset.positions[perm],
@@ -69,7 +67,13 @@ def canonical(taskset: TaskSet) -> tuple[TaskSet, np.ndarray]:
         edge_weight=square(taskset.edge_weight),
         corner_adjacency=square(taskset.corner_adjacency),
     )
-    return permuted, perm
+
+
+def canonical(taskset: TaskSet) -> tuple[TaskSet, np.ndarray]:
+    """The TaskSet with its tasks in natural id order, and perm: canonical i is original
+    perm[i]."""
+    perm = np.array(sorted(range(taskset.n), key=lambda i: _natural_key(taskset.ids[i])))
+    return permuted(taskset, perm), perm
 
 
 def _exact_sets(model: Model, taskset: TaskSet) -> int:

@@ -12,27 +12,11 @@ from seqtest import HIDDEN
 
 from sequencing.beam import beam_search, exact_best
 from sequencing.model import Model
-from sequencing.sequencer import _gap_bound, canonical, sequence_part
+from sequencing.sequencer import _gap_bound, canonical, permuted, sequence_part
 from sequencing.synthetic import random_plate
 from sequencing.tasks import TaskSet, check_order
 
 TIED = {"travel": -1.0}  # a grid plate under travel alone has many exactly tied orders
-
-
-def _permuted(ts: TaskSet, perm: np.ndarray) -> TaskSet:
-    """The same part with its task list in another order (as a reordered part file)."""
-    grid = np.ix_(perm, perm)
-    return dataclasses.replace(
-        ts,
-        ids=tuple(ts.ids[i] for i in perm),
-        positions=ts.positions[perm],
-        normals=ts.normals[perm],
-        tools=tuple(ts.tools[i] for i in perm),
-        kinds=tuple(ts.kinds[i] for i in perm),
-        adjacency=ts.adjacency[grid],
-        precedence=ts.precedence[grid],
-        attributes={k: v[perm] for k, v in ts.attributes.items()},
-    )
 
 
 def _regular(rows: int, cols: int, part_id: str, seed: int) -> TaskSet:
@@ -55,7 +39,7 @@ def test_the_order_does_not_depend_on_the_task_list_order(which, weights, seed):
     ts = PARTS[which]
     model = Model.linear(weights)
     reference = sequence_part(model, ts)
-    shuffled = _permuted(ts, np.random.default_rng(seed).permutation(ts.n))
+    shuffled = permuted(ts, np.random.default_rng(seed).permutation(ts.n))
     got = sequence_part(model, shuffled)
     assert got.orders[0].ids == reference.orders[0].ids
     assert got.method == reference.method
