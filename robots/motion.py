@@ -56,6 +56,10 @@ MAX_SEED = 2**32 - 1  # OMPL seeds are 32-bit
 # clutter that 1 rad steps find.
 DEFAULT_RANGE = 1.0
 COARSE = 8  # discrete checks: every 8th state first, the rest only if those are free
+# Planners that stop at their first path restart after this many motion checks, then twice
+# as many, ... (see _restarts); chosen on tests/bench/bench_clutter.py.
+RESTARTING = ("RRTConnect", "RRT")
+RESTART_CHECKS = 400
 
 
 class MotionStatus(StrEnum):
@@ -241,25 +245,22 @@ def _with_total(result: MotionResult, total: float) -> MotionResult:
 def _plan_with_ompl(
     world: CollisionWorld, start: np.ndarray, goal: np.ndarray, options: MotionOptions
 ) -> MotionResult:
-    """A search with discrete motion checks, its path then certified; only where that fails,
-    a second search, in what is left of the time limit, certifying every motion it accepts.
+    """Searches with discrete motion checks, the path then certified; only where that fails,
+    searches in what is left of the time limit that certify every motion they accept.
 
     Certifying costs more than the discrete check, and most motions a search accepts never
     reach its path; the path found discretely is nearly always certified as it is.
     OMPL runs under the seeding lock: its samplers are made, and seeded, as a search begins.
     """
+    deadline = time.perf_counter() + options.time_limit
     with _SEEDING:
-        began = time.perf_counter()
-        _reseed(options.seed)
-        fast = _search(world, start, goal, options, False, options.time_limit)
+        fast = _restarts(world, start, goal, options, False, deadline)
         if not fast.ok or path_is_certified(world, fast.path, options.resolution):
             return fast
-        left = options.time_limit - (time.perf_counter() - began)
-        if left <= 0:
+        if time.perf_counter() >= deadline:
             detail = "the path found is not free between its checks and no time is left"
             return MotionResult(MotionStatus.NO_SOLUTION, None, options.planner, detail=detail)
-        _reseed(options.seed)
-        strict = _search(world, start, goal, options, True, left)
+        strict = _restarts(world, start, goal, options, True, deadline)
     status, path, detail = strict.status, strict.path, ""
     if strict.ok and not path_is_certified(world, strict.path, options.resolution):
         # Every motion in it passed the certificate; this guards against OMPL changing a
@@ -275,14 +276,43 @@ def _plan_with_ompl(
     )
 
 
+def _restarts(
+    world: CollisionWorld,
+    start: np.ndarray,
+    goal: np.ndarray,
+    options: MotionOptions,
+    certified: bool,
+    deadline: float,
+) -> MotionResult:
+    """Planners that stop at their first path (RRTConnect, RRT) start afresh, from a seed of
+    their own, after ``RESTART_CHECKS`` motion checks, then twice as many, and so on.
+
+    Their times to a path in clutter are heavy-tailed: a tree that went astray seldom
+    recovers, a new one often succeeds at once. Counting checks, not seconds, keeps the
+    result reproducible; only the deadline depends on the machine.
+    """
+    budget = RESTART_CHECKS if options.planner in RESTARTING else math.inf
+    spent = 0.0
+    for attempt in itertools.count():
+        _reseed((options.seed - 1 + attempt * 7919) % MAX_SEED + 1)
+        result = _search(world, start, goal, options, certified, budget, deadline)
+        spent += result.planning_time
+        if result.ok or time.perf_counter() >= deadline:
+            break
+        budget *= 2
+    return MotionResult(result.status, result.path, options.planner, spent, result.simplify_time)
+
+
 def _search(
     world: CollisionWorld,
     start: np.ndarray,
     goal: np.ndarray,
     options: MotionOptions,
     certified: bool,
-    time_limit: float,
+    checks: float,
+    deadline: float,
 ) -> MotionResult:
+    """One OMPL search, stopped after ``checks`` motion checks or at ``deadline``."""
     robot, n = world.robot, world.robot.nq
     space = ob.RealVectorStateSpace(n)
     bounds = ob.RealVectorBounds(n)
@@ -294,14 +324,21 @@ def _search(
     setup = og.SimpleSetup(space)
     setup.setStateValidityChecker(lambda s: world.is_valid(_array(s, n)))
     info = setup.getSpaceInformation()
-    info.setMotionValidator(_MotionValidator(info, world, options.resolution, n, certified))
+    validator = _MotionValidator(info, world, options.resolution, n, certified)
+    info.setMotionValidator(validator)
     a, b = space.allocState(), space.allocState()
     for i in range(n):
         a[i], b[i] = float(start[i]), float(goal[i])
     setup.setStartAndGoalStates(a, b)
     setup.setPlanner(_planner(info, options))
     began = time.perf_counter()
-    setup.solve(time_limit)
+    if math.isinf(checks):  # PRM grows its roadmap in threads of its own: a time limit only
+        setup.solve(max(deadline - began, 0.0))
+    else:
+        stop = ob.PlannerTerminationCondition(
+            lambda: validator.calls >= checks or time.perf_counter() >= deadline
+        )
+        setup.solve(stop)
     planning_time = time.perf_counter() - began
     if not setup.haveExactSolutionPath():
         return MotionResult(MotionStatus.NO_SOLUTION, None, options.planner, planning_time)
@@ -355,8 +392,10 @@ class _MotionValidator(ob.MotionValidator):
         super().__init__(info)
         self.world, self.resolution, self.n = world, resolution, n
         self.check = path_is_certified if certified else _discrete_free
+        self.calls = 0
 
     def checkMotion(self, s1, s2, *_) -> bool:
+        self.calls += 1
         ends = np.array([_array(s1, self.n), _array(s2, self.n)])
         return self.check(self.world, ends, self.resolution)
 
