@@ -3,7 +3,8 @@
 Every numeric attribute and every built-in geometric quantity that varies on some part
 gives the quantity families (early/late, change from the last task, rank among the tasks
 that may come next and among the frontier, first-task value); numeric attributes also give
-the done-set and neighbour comparisons. Categorical attributes give same-as-last features.
+the done-set and neighbour comparisons. Categorical attributes give same-as-last features,
+and each tool an early/late feature (which tool group comes first).
 Structure features come in where the parts support them: adjacency (neighbour, frontier,
 done-neighbour share), edge weights, corner neighbours, rows and columns on grid-like parts,
 joint-space travel where every part has a joint cost matrix.
@@ -97,6 +98,8 @@ def candidate_features(tasksets: Sequence[TaskSet]) -> tuple[str, ...]:
         if not q.startswith("@"):
             families += ATTRIBUTE_FAMILIES + (("nbr_mean",) if adjacency else ())
         names += [f"{family}:{q}" for family in families]
+    if any(len(set(ts.tools)) > 1 for ts in tasksets):
+        names += [f"tool_early:{t}" for t in sorted({t for ts in tasksets for t in ts.tools})]
     categories = sorted({name for ts in tasksets for name in ts.categories})
     for name in categories:
         if any(len(set(ts.categories.get(name, ())) - {""}) > 1 for ts in tasksets):

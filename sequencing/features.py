@@ -85,6 +85,10 @@ QUANTITY_SET_FEATURES: dict[str, str] = {
     "vs_rest_max": "q_a minus the largest q over the tasks not yet done (0 when a is the largest).",
     "vs_rest_min": "q_a minus the smallest q over the tasks not yet done.",
 }
+TOOL_SET_FEATURES: dict[str, str] = {
+    "tool_early": "1 if a uses tool t, times the remaining fraction (as `attr`): a positive "
+    "weight does that tool's tasks early, a negative one late (which tool group comes first).",
+}
 CATEGORY_PAIR_FEATURES: dict[str, str] = {
     "cat_change": "1 if categorical attribute c differs between l and a (0 where either lacks it).",
 }
@@ -121,6 +125,8 @@ def is_pair_feature(name: str) -> bool:
         return False
     if arg is not None and base in CATEGORY_PAIR_FEATURES and arg:
         return True
+    if arg is not None and base in TOOL_SET_FEATURES and arg:
+        return False
     if arg is not None and is_quantity(arg):
         if base in QUANTITY_PAIR_FEATURES:
             return True
@@ -128,8 +134,9 @@ def is_pair_feature(name: str) -> bool:
             return False
     known = sorted(PAIR_FEATURES) + sorted(SET_FEATURES)
     params = [f"{p}:<quantity>" for p in (*QUANTITY_PAIR_FEATURES, *QUANTITY_SET_FEATURES)]
+    params += ["cat_change:<category>", "tool_early:<tool>"]
     raise FeatureError(
-        f"unknown feature {name!r}; known: {known + params + ['cat_change:<category>']} "
+        f"unknown feature {name!r}; known: {known + params} "
         "(a quantity is an attribute name or one of @x @y @z @centre @boundary @corner @degree "
         "@extreme)"
     )
@@ -145,10 +152,13 @@ def describe(name: str) -> str:
         **QUANTITY_PAIR_FEATURES,
         **QUANTITY_SET_FEATURES,
         **CATEGORY_PAIR_FEATURES,
+        **TOOL_SET_FEATURES,
     }
     text = table[base]
     if arg is None:
         return text
+    if base in TOOL_SET_FEATURES:
+        return text.replace("tool t", f"tool {arg!r}")
     if base in CATEGORY_PAIR_FEATURES:
         return text.replace("attribute c", f"attribute {arg!r}")
     what = GEOMETRIC.get(arg, f"attribute {arg!r}, min-max scaled on the part")
@@ -458,9 +468,9 @@ class _SetContext:
         part, sets = self.part, self.sets
         if arg is None:
             return self._structure(base)
-        q = part.quantities[arg]
+        q = part.quantities[f"tool={arg}" if base == "tool_early" else arg]
         present, filled = q.present[None, :], q.filled[None, :]
-        if base == "attr":
+        if base in ("attr", "tool_early"):
             steps = float(part.n_active - 1)
             remaining = _safe_div(steps - sets.n_done.astype(np.float64), steps)
             return filled * remaining[:, None]
@@ -528,6 +538,10 @@ def compile_part(taskset: TaskSet, spec: FeatureSpec) -> PartFeatures:
     )
     names = {quantity_of(f) for f in spec.set_names} - {None}
     quantities = {q: Quantity.of(quantity(taskset, q)) for q in sorted(names)}  # type: ignore[type-var]
+    tools = np.asarray(taskset.tools)
+    for base, arg in map(split_name, spec.set_names):
+        if base == "tool_early":
+            quantities[f"tool={arg}"] = Quantity.of((tools == arg).astype(np.float64))
     stats = [quantities[q].values for q in spec.stat_quantities]
     return PartFeatures(
         spec=spec,

@@ -172,3 +172,13 @@ def test_rows_and_columns_of_a_grid():
     part = compile_part(grid, FeatureSpec(("row_change", "col_change")))
     assert part.pair[0, 3, 0] == 0 and part.pair[0, 4, 0] == 1  # same row / next row
     assert part.pair[0, 4, 1] == 0 and part.pair[0, 1, 1] == 1  # same column / next column
+
+
+def test_tool_early_marks_one_tools_tasks_by_what_remains():
+    ts = random_plate(np.random.default_rng(0), 3, 4)
+    tool = ts.tools[0]
+    part = compile_part(ts, FeatureSpec((f"tool_early:{tool}",)))
+    start = part.set_features(part.empty(1))[0, :, 0]
+    np.testing.assert_array_equal(start, [float(t == tool) for t in ts.tools])
+    after = part.empty(1).extend(np.zeros(1, dtype=np.int64), np.array([0]), part)
+    np.testing.assert_allclose(part.set_features(after)[0, :, 0], start * 10 / 11)
