@@ -26,6 +26,7 @@ from robots.geometry import (
     Strict,
     Vec2,
     Vec3,
+    is_file,
 )
 from robots.issues import FileError, Issue, dotted, nearest_line, validation_issues
 from robots.safeyaml import load_yaml
@@ -451,7 +452,7 @@ def _cell_issues(cell: Cell, path: Path, lines, part_file: Path | None) -> Itera
     spec = cell.robot
     for key in ("urdf", "srdf"):
         value = getattr(spec, key)
-        if value is not None and not (path.parent / value).is_file():
+        if value is not None and not is_file(path.parent / value):
             yield _issue(path, lines, ("robot", key), f"file not found: {path.parent / value}")
 
 

@@ -133,7 +133,7 @@ class Mesh(Strict):
         if path.suffix.lower() not in MESH_SUFFIXES:
             known = ", ".join(MESH_SUFFIXES)
             raise ValueError(f"unsupported mesh type {path.suffix!r}; use {known}")
-        if not path.is_file():
+        if not is_file(path):
             raise ValueError(f"mesh file not found: {v}")
         stat = path.stat()
         if stat.st_size > MAX_MESH_BYTES:
@@ -155,6 +155,15 @@ class Mesh(Strict):
         tm = _read_mesh(self.file, stat.st_mtime_ns, stat.st_size).copy()
         tm.apply_scale(self.scale)
         return tm
+
+
+def is_file(path: Path) -> bool:
+    """Whether ``path`` names a file; False also for a name no file system takes (too long,
+    a NUL byte), which Path.is_file raises on."""
+    try:
+        return path.is_file()
+    except (OSError, ValueError):
+        return False
 
 
 @functools.lru_cache(maxsize=64)

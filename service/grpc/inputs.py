@@ -15,7 +15,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from robots.cell import Cell, CellError, Part, load_cell, load_part
-from robots.geometry import MESH_SUFFIXES
+from robots.geometry import MESH_SUFFIXES, is_file
 from robots.issues import FileError, Issue
 from robots.motion import PLANNERS, MotionOptions
 from robots.robot import Robot, load_robot
@@ -79,7 +79,7 @@ def request_folder() -> Iterator[Path]:
 
 def server_file(path: str, field: str) -> Path:
     found = Path(path)
-    if not found.is_file():
+    if not is_file(found):
         raise RequestError("not_found", f"{field}: no file {path!r} on the server")
     return found
 

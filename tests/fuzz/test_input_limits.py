@@ -220,3 +220,12 @@ def test_a_5000_digit_integer_is_a_clear_error_in_every_format(small_cell_doc, t
     (tmp_path / "model.json").write_text(digits)
     with pytest.raises(ModelFileError, match="not JSON"):
         Model.load(tmp_path / "model.json")
+
+
+def test_file_names_no_file_system_takes_are_not_found(small_cell_doc, tmp_path) -> None:
+    doc = json.loads(json.dumps(small_cell_doc))
+    doc["part"]["geometry"] = {"type": "mesh", "file": "m" * 5000 + ".stl"}
+    assert "part.geometry.file: mesh file not found" in _cell_error(doc, tmp_path)
+    doc = json.loads(json.dumps(small_cell_doc))
+    doc["robot"] = {"urdf": "r" * 5000 + ".urdf", "home": [0.0] * 6}
+    assert "robot.urdf: file not found" in _cell_error(doc, tmp_path)
