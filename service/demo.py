@@ -36,6 +36,7 @@ from service.planfile import write_plan
 from service.tasksets import part_taskset
 
 DEMOS = CELLS / "demos"
+DEMO_FOLDS = 3  # each fold retrains on 20 demos of each other part: three keep the demo short
 
 
 @dataclass(frozen=True)
@@ -136,7 +137,7 @@ def _run(family: Family, folder: Path, say: Callable[[str], None]) -> FamilyRun:
     data = store.load_training_data(box)
     if unseen.id in data.demos:
         raise ValueError(f"{family.demos}: demonstrations of {unseen.id} would not leave it unseen")
-    model = train_model(data, TrainConfig(), cross_validation=True)
+    model = train_model(data, TrainConfig(), cross_validation=True, folds=DEMO_FOLDS)
     store.save_model(box, model, family.name, data.summary)
     seconds["train"] = _lap(clock)
     clock = time.perf_counter()

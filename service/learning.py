@@ -118,12 +118,15 @@ def data_from_files(demos: str | Path, parts: str | Path) -> store.TrainingData:
     return store.TrainingData([tasksets[p] for p in orders], orders, summary)
 
 
-def train_model(data: store.TrainingData, config: TrainConfig, cross_validation: bool) -> Model:
+def train_model(
+    data: store.TrainingData, config: TrainConfig, cross_validation: bool, folds: int = 5
+) -> Model:
     """Train on the data; with cross_validation, the held-out figures of the model and the
-    baselines on leave-one-part-out folds go into ``model.training["cross_validation"]``."""
+    baselines on leave-one-part-out folds (at most `folds`, each retrains) go into
+    ``model.training["cross_validation"]``."""
     model = train(data.tasksets, data.demos, config)
     if cross_validation:
-        report = cross_validate(data.tasksets, data.demos, model, config)
+        report = cross_validate(data.tasksets, data.demos, model, config, folds)
         model.training["cross_validation"] = report
     return model
 
@@ -133,16 +136,24 @@ def load_model(path: str | Path) -> Model:
     return Model.load(path)
 
 
+def _is_file(spec: str) -> bool:
+    """Whether a command-line value names an existing file (names the OS refuses do not)."""
+    try:
+        return Path(spec).is_file()
+    except (OSError, ValueError):  # too long for the file system, or a NUL byte
+        return False
+
+
 def resolve_model(spec: str, db: str | None) -> Model:
     """A model file from ``cellseq train``, or else a stored ``NAME[@VERSION]``."""
-    if Path(spec).is_file():
+    if _is_file(spec):
         return load_model(spec)
     return store.load_model(store.open_store(db, must_exist=True), spec)
 
 
 def resolve_part(spec: str, db: str | None) -> Part:
     """A part file, or else the id of a part in the store."""
-    if Path(spec).is_file():
+    if _is_file(spec):
         return load_part(spec)
     return store.get_part(store.open_store(db, must_exist=True), spec)
 

@@ -230,3 +230,10 @@ def test_train_and_sequence_from_the_store(small_family, tmp_path) -> None:
         app, ["sequence", "--part", "plate-h", "--model", "plates@9", "--db", db]
     )
     assert missing.exit_code == 2 and "plates@9" in missing.stderr
+
+
+def test_names_the_os_refuses_are_ids_not_crashes(tmp_path) -> None:
+    db = f"sqlite:///{tmp_path / 'none.db'}"
+    for name in ("x" * 5000, "a\x00b"):
+        result = runner.invoke(app, ["sequence", "--part", name, "--model", name, "--db", db])
+        assert result.exit_code == 2 and "no store at" in result.output, result.output
