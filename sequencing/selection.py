@@ -203,7 +203,6 @@ class Selection:
     strength: float
     folds: list[list[str]]
     path: list[dict[str, float]] = field(default_factory=list)
-    fold_weights: list[dict[str, float]] = field(default_factory=list)  # at the chosen λ
 
     def summary(self) -> dict[str, object]:
         return {
@@ -247,11 +246,9 @@ def select_features(
     fold_ll = np.zeros((len(split), PATH_LENGTH))  # per fold: log-likelihood per step
     hits = np.zeros(PATH_LENGTH)
     steps = 0
-    fold_paths = []
     for f, held in enumerate(split):
         train = [c for pid, c in data.items() if pid not in held]
         path = fit_path(train, strengths, scale)
-        fold_paths.append(path)
         test = [data[pid] for pid in held]
         for i, w in enumerate(path):
             total, counted, correct = heldout(test, w)
@@ -281,8 +278,4 @@ def select_features(
         strength=float(strengths[best]),
         folds=split,
         path=records,
-        fold_weights=[
-            {layout[i]: float(p[best, i]) for i in range(len(layout)) if p[best, i] != 0}
-            for p in fold_paths
-        ],
     )
