@@ -5,7 +5,13 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint bench fuzz clean
+.PHONY: demo test lint bench fuzz clean system
+
+# Debian packages the tests start for real: the PostgreSQL server of the store tests, the
+# gRPC load balancer of the deployment test, the browser of the page tests. Installed when
+# missing (as root, or through sudo); elsewhere the tests that need them skip and say why.
+DEBIAN_PACKAGES := postgresql nginx chromium
+SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
 $(STAMP): pyproject.toml
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -20,8 +26,19 @@ lint: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 
-test: lint
+test: lint system
 	$(BIN)/pytest
+
+system:
+	@missing=$$(for p in $(DEBIAN_PACKAGES); do \
+		dpkg-query -W -f='$${Status}' $$p 2>/dev/null | grep -q 'ok installed' || echo $$p; \
+	done); \
+	if [ -z "$$missing" ]; then exit 0; fi; \
+	if ! command -v apt-get >/dev/null; then \
+		echo "not a Debian system: install $$missing yourself (tests that need them skip)"; exit 0; fi; \
+	echo "installing Debian packages: $$missing"; \
+	$(SUDO) apt-get update -qq && \
+	DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq --no-install-recommends $$missing
 
 # The long fuzz run (docs/benchmarks.md): FUZZ_CASES fresh cases per file parser, 5 % of
 # that per RPC; the default test run has a derandomized few of each.
