@@ -1,12 +1,13 @@
 # cellseq planning service. Build: docker build -t cellseq .   Run: docker compose up
 FROM python:3.11-slim AS base
 ENV PYTHONDONTWRITEBYTECODE=1 PYTHONUNBUFFERED=1 PIP_NO_CACHE_DIR=1
-# libgl/libglib for trimesh's optional imports; libgomp for pinocchio and torch
+# libgl/libglib for trimesh's optional imports; libgomp for pinocchio and torch; g++ for the
+# compiled state checker (setup.py)
 RUN apt-get update \
-    && apt-get install -y --no-install-recommends libgomp1 libglib2.0-0 \
+    && apt-get install -y --no-install-recommends libgomp1 libglib2.0-0 g++ \
     && rm -rf /var/lib/apt/lists/*
 WORKDIR /app
-COPY pyproject.toml README.md ./
+COPY pyproject.toml setup.py README.md ./
 COPY robots robots
 COPY sequencing sequencing
 COPY service service

@@ -25,7 +25,7 @@ import numpy as np
 import pinocchio as pin
 import trimesh
 
-from robots import certify
+from robots import certify, statecheck
 from robots.cell import Cell, Obstacle
 from robots.geometry import Box, Cylinder, Shape, Sphere
 from robots.kinematics import BatchFK
@@ -101,6 +101,7 @@ class CollisionWorld:
         environment: list[Body],
         cell: Cell,
         voxels: list[VoxelField] | None = None,
+        native: bool = True,
     ):
         self.robot = robot
         self.tool = tool
@@ -129,6 +130,20 @@ class CollisionWorld:
         self._anchor = np.array([b.mesh.vertices[0] for b in self.robot_bodies])
         self._request = fcl.CollisionRequest()
         self._order = self._pair_order()
+        # The compiled checker (robots.statecheck) answers state and motion queries for
+        # worlds of shapes and meshes; worlds with voxel fields, or native=False (its tests'
+        # second opinion), check through python-fcl.
+        self.native = (
+            statecheck.build(
+                robot.model,
+                robot.nq,
+                self.robot_bodies,
+                environment,
+                self.pairs[np.argsort(self._order)],
+            )
+            if native and not self.voxels
+            else None
+        )
         corners = [_box_corners(b) for b in self.robot_bodies]
         joints = [b.joint for b in self.robot_bodies]
         self.reach = certify.reach_radii(robot.model, joints, corners, robot.lower, robot.upper)
@@ -142,10 +157,15 @@ class CollisionWorld:
 
     @classmethod
     def for_cell(
-        cls, robot: Robot, cell: Cell, tool: str | None, include_hidden: bool = False
+        cls,
+        robot: Robot,
+        cell: Cell,
+        tool: str | None,
+        include_hidden: bool = False,
+        native: bool = True,
     ) -> CollisionWorld:
         """The planner's world (CAD: part and known obstacles) or, with hidden, the truth."""
-        return cls(robot, tool, environment_bodies(cell, include_hidden), cell)
+        return cls(robot, tool, environment_bodies(cell, include_hidden), cell, native=native)
 
     def pair_names(self, k: int) -> tuple[str, str]:
         i, j = self.pairs[k]
@@ -154,11 +174,15 @@ class CollisionWorld:
     # -------------------------------------------------------------------- queries
 
     def is_valid(self, q: np.ndarray) -> bool:
+        if self.native is not None:
+            return self.native.valid(np.asarray(q, dtype=float))
         return bool(self.valid_mask(np.asarray(q, dtype=float)[None])[0])
 
     def valid_mask(self, qs: np.ndarray) -> np.ndarray:
         """True where a configuration is collision-free (joint limits are the caller's)."""
         qs = np.atleast_2d(np.asarray(qs, dtype=float))
+        if self.native is not None:
+            return self.native.valid_mask(qs)
         return np.concatenate(
             [self._valid_chunk(qs[k : k + CHUNK]) for k in range(0, len(qs), CHUNK)]
         )

@@ -167,6 +167,8 @@ def path_is_certified(world: CollisionWorld, path: np.ndarray, resolution: float
 
 
 def _discrete_free(world: CollisionWorld, path: np.ndarray, resolution: float) -> bool:
+    if world.native is not None:  # the same states, in the same order, in one C++ call
+        return world.native.path_free(np.atleast_2d(path), resolution, COARSE)
     dense = densify(path, resolution)
     coarse = np.zeros(len(dense), dtype=bool)
     coarse[::COARSE] = True

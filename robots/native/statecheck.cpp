@@ -1,0 +1,263 @@
+// Collision checks of robot configurations in C++: forward kinematics, a box broad phase and
+// coal's narrow phase, with no Python call per state or per pair.
+//
+// robots/statecheck.py builds a Checker from a CollisionWorld (the same joints, bodies,
+// placements and pairs, pairs likeliest-to-hit first) and uses it for states and straight
+// motions; python-fcl stays the library of the world's distances and the certificate.
+
+#include <coal/BVH/BVH_model.h>
+#include <coal/collision.h>
+#include <coal/shape/geometric_shapes.h>
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include <Eigen/Geometry>
+#include <algorithm>
+#include <cmath>
+#include <memory>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+namespace py = pybind11;
+using Mat3 = Eigen::Matrix3d;
+using Vec3 = Eigen::Vector3d;
+template <typename T>
+using Array = py::array_t<T, py::array::c_style | py::array::forcecast>;
+
+namespace {
+
+// Box tests get this much slack so that the narrow phase, not round-off, decides contacts.
+constexpr double kPad = 1e-6;
+
+struct Joint {
+  int parent, idx_q;
+  bool revolute;
+  Mat3 rot;  // placement in the parent joint's frame
+  Vec3 trans, axis;
+};
+
+struct Body {
+  int joint;  // -1: fixed in the world
+  Mat3 rot;   // placement in the joint's frame (or the world)
+  Vec3 trans, center, half;  // center, half: the body's local box
+  std::shared_ptr<coal::CollisionGeometry> geometry;
+};
+
+void require(bool ok, const std::string& what) {
+  if (!ok) throw std::invalid_argument(what);
+}
+
+std::shared_ptr<coal::CollisionGeometry> make_geometry(const std::string& kind,
+                                                       const std::vector<double>& p,
+                                                       const Array<double>& vertices,
+                                                       const Array<int>& faces) {
+  auto count = [&](size_t n) {
+    require(p.size() == n, kind + ": expected " + std::to_string(n) + " parameters");
+  };
+  if (kind == "box") return count(3), std::make_shared<coal::Box>(p[0], p[1], p[2]);
+  if (kind == "sphere") return count(1), std::make_shared<coal::Sphere>(p[0]);
+  if (kind == "cylinder") return count(2), std::make_shared<coal::Cylinder>(p[0], p[1]);
+  if (kind == "capsule") return count(2), std::make_shared<coal::Capsule>(p[0], p[1]);
+  require(kind == "mesh", "unknown shape kind " + kind);
+  require(vertices.ndim() == 2 && vertices.shape(1) == 3, "mesh: vertices must be (V, 3)");
+  require(faces.ndim() == 2 && faces.shape(1) == 3, "mesh: faces must be (F, 3)");
+  auto v = vertices.unchecked<2>();
+  auto f = faces.unchecked<2>();
+  std::vector<coal::Vec3s> points(v.shape(0));
+  for (py::ssize_t i = 0; i < v.shape(0); ++i) points[i] = coal::Vec3s(v(i, 0), v(i, 1), v(i, 2));
+  std::vector<coal::Triangle> triangles(f.shape(0));
+  for (py::ssize_t i = 0; i < f.shape(0); ++i) {
+    for (int k = 0; k < 3; ++k)
+      require(f(i, k) >= 0 && f(i, k) < v.shape(0), "mesh: face index out of range");
+    triangles[i] = coal::Triangle(f(i, 0), f(i, 1), f(i, 2));
+  }
+  auto mesh = std::make_shared<coal::BVHModel<coal::OBBRSS>>();
+  mesh->beginModel(static_cast<unsigned>(triangles.size()), static_cast<unsigned>(points.size()));
+  mesh->addSubModel(points, triangles);
+  mesh->endModel();
+  return mesh;
+}
+
+Mat3 mat3(const Array<double>& a) {
+  require(a.size() == 9, "a rotation must be 3x3");
+  const double* d = a.data();
+  Mat3 m;
+  m << d[0], d[1], d[2], d[3], d[4], d[5], d[6], d[7], d[8];
+  return m;
+}
+
+Vec3 vec3(const Array<double>& a) {
+  require(a.size() == 3, "a vector must have 3 entries");
+  return Vec3(a.data()[0], a.data()[1], a.data()[2]);
+}
+
+class Checker {
+ public:
+  explicit Checker(int nq) : nq_(nq), request_(coal::NO_REQUEST, 1) {
+    joints_.push_back(Joint{-1, -1, false, Mat3::Identity(), Vec3::Zero(), Vec3::Zero()});
+  }
+
+  // Joints in pinocchio's order, after the universe (joint 0): parent, first coordinate,
+  // placement and axis in the joint's own frame.
+  void add_joint(int parent, int idx_q, bool revolute, const Array<double>& rot,
+                 const Array<double>& trans, const Array<double>& axis) {
+    require(parent >= 0 && parent < static_cast<int>(joints_.size()), "joint: bad parent");
+    require(idx_q >= 0 && idx_q < nq_, "joint: bad idx_q");
+    joints_.push_back(Joint{parent, idx_q, revolute, mat3(rot), vec3(trans), vec3(axis)});
+  }
+
+  // A body on a joint (robot, joint >= 0) or fixed in the world (joint = -1); returns its index.
+  int add_body(int joint, const Array<double>& rot, const Array<double>& trans,
+               const Array<double>& center, const Array<double>& half, const std::string& kind,
+               const std::vector<double>& params, const Array<double>& vertices,
+               const Array<int>& faces) {
+    require(joint >= -1 && joint < static_cast<int>(joints_.size()), "body: bad joint");
+    bodies_.push_back(Body{joint, mat3(rot), vec3(trans), vec3(center), vec3(half),
+                           make_geometry(kind, params, vertices, faces)});
+    return static_cast<int>(bodies_.size()) - 1;
+  }
+
+  // The pairs to check, in the order to check them.
+  void set_pairs(const Array<int>& pairs) {
+    require(pairs.ndim() == 2 && pairs.shape(1) == 2, "pairs must be (P, 2)");
+    auto p = pairs.unchecked<2>();
+    pairs_.clear();
+    colliders_.clear();
+    for (py::ssize_t k = 0; k < p.shape(0); ++k) {
+      int a = p(k, 0), b = p(k, 1);
+      require(a >= 0 && b >= 0 && a < n_bodies() && b < n_bodies(), "pair: bad body");
+      pairs_.emplace_back(a, b);
+      colliders_.emplace_back(bodies_[a].geometry.get(), bodies_[b].geometry.get());
+    }
+    rot_.resize(bodies_.size());
+    pos_.resize(bodies_.size());
+    lo_.resize(bodies_.size());
+    hi_.resize(bodies_.size());
+    joint_rot_.resize(joints_.size());
+    joint_pos_.resize(joints_.size());
+    joint_rot_[0].setIdentity();  // the universe
+    joint_pos_[0].setZero();
+    for (size_t i = 0; i < bodies_.size(); ++i)
+      if (bodies_[i].joint < 0) place(i, Mat3::Identity(), Vec3::Zero());
+    ready_ = true;
+  }
+
+  bool valid(const Array<double>& q) {
+    require(ready_, "set_pairs first");
+    require(q.ndim() == 1 && q.shape(0) == nq_, "q must have nq entries");
+    return free(q.data());
+  }
+
+  py::array_t<bool> valid_mask(const Array<double>& qs) {
+    require(ready_, "set_pairs first");
+    require(qs.ndim() == 2 && qs.shape(1) == nq_, "qs must be (B, nq)");
+    py::array_t<bool> out(qs.shape(0));
+    auto o = out.mutable_unchecked<1>();
+    for (py::ssize_t b = 0; b < qs.shape(0); ++b) o(b) = free(qs.data() + b * nq_);
+    return out;
+  }
+
+  // True when the polyline's states no more than ``resolution`` apart on any joint (both
+  // ends of every segment included) are all free; every ``coarse``-th state is tried first.
+  bool path_free(const Array<double>& path, double resolution, int coarse) {
+    require(ready_, "set_pairs first");
+    require(path.ndim() == 2 && path.shape(1) == nq_ && path.shape(0) >= 1, "path must be (K, nq)");
+    require(resolution > 0 && coarse >= 1, "resolution and coarse must be positive");
+    std::vector<double> dense = densify(path.data(), path.shape(0), resolution);
+    size_t n = dense.size() / nq_;
+    for (size_t i = 0; i < n; i += coarse)
+      if (!free(dense.data() + i * nq_)) return false;
+    for (size_t i = 0; i < n; ++i)
+      if (i % coarse && !free(dense.data() + i * nq_)) return false;
+    return true;
+  }
+
+  int n_bodies() const { return static_cast<int>(bodies_.size()); }
+
+ private:
+  int nq_;
+  bool ready_ = false;
+  std::vector<Joint> joints_;
+  std::vector<Body> bodies_;
+  std::vector<std::pair<int, int>> pairs_;
+  std::vector<coal::ComputeCollision> colliders_;
+  coal::CollisionRequest request_;
+  coal::CollisionResult result_;
+  std::vector<Mat3> joint_rot_, rot_;
+  std::vector<Vec3> joint_pos_, pos_, lo_, hi_;
+
+  // The same states as robots.motion.densify: per segment, ceil(max |Δq| / resolution) steps.
+  std::vector<double> densify(const double* path, py::ssize_t k, double resolution) const {
+    std::vector<double> out(path, path + nq_);
+    for (py::ssize_t s = 1; s < k; ++s) {
+      const double *a = path + (s - 1) * nq_, *b = path + s * nq_;
+      double longest = 0;
+      for (int i = 0; i < nq_; ++i) longest = std::max(longest, std::abs(b[i] - a[i]));
+      long steps = std::max(1L, static_cast<long>(std::ceil(longest / resolution)));
+      for (long t = 1; t <= steps; ++t) {
+        double f = static_cast<double>(t) / steps;
+        for (int i = 0; i < nq_; ++i) out.push_back(a[i] + f * (b[i] - a[i]));
+      }
+    }
+    return out;
+  }
+
+  void place(size_t i, const Mat3& jr, const Vec3& jp) {
+    const Body& body = bodies_[i];
+    rot_[i] = jr * body.rot;
+    pos_[i] = jp + jr * body.trans;
+    Vec3 c = pos_[i] + rot_[i] * body.center;
+    Vec3 h = rot_[i].cwiseAbs() * body.half;
+    lo_[i] = c - h;
+    hi_[i] = c + h;
+  }
+
+  bool free(const double* q) {
+    for (size_t j = 1; j < joints_.size(); ++j) {
+      const Joint& jt = joints_[j];
+      const Mat3& rp = joint_rot_[jt.parent];
+      joint_pos_[j] = joint_pos_[jt.parent] + rp * jt.trans;
+      Mat3 r = rp * jt.rot;
+      double v = q[jt.idx_q];
+      if (jt.revolute) {
+        joint_rot_[j] = r * Eigen::AngleAxisd(v, jt.axis).toRotationMatrix();
+      } else {
+        joint_rot_[j] = r;
+        joint_pos_[j] += r * jt.axis * v;
+      }
+    }
+    for (size_t i = 0; i < bodies_.size(); ++i)
+      if (bodies_[i].joint >= 0) place(i, joint_rot_[bodies_[i].joint], joint_pos_[bodies_[i].joint]);
+    for (size_t k = 0; k < pairs_.size(); ++k) {
+      auto [a, b] = pairs_[k];
+      if ((lo_[a].array() - hi_[b].array() > kPad).any() ||
+          (lo_[b].array() - hi_[a].array() > kPad).any())
+        continue;
+      result_.clear();
+      coal::Transform3s ta(rot_[a], pos_[a]), tb(rot_[b], pos_[b]);
+      if (colliders_[k](ta, tb, request_, result_)) return false;
+    }
+    return true;
+  }
+};
+
+}  // namespace
+
+PYBIND11_MODULE(_statecheck, m) {
+  m.doc() = "Forward kinematics, box broad phase and coal narrow phase for robot states.";
+  py::class_<Checker>(m, "Checker")
+      .def(py::init<int>(), py::arg("nq"))
+      .def("add_joint", &Checker::add_joint, py::arg("parent"), py::arg("idx_q"),
+           py::arg("revolute"), py::arg("rot"), py::arg("trans"), py::arg("axis"))
+      .def("add_body", &Checker::add_body, py::arg("joint"), py::arg("rot"), py::arg("trans"),
+           py::arg("center"), py::arg("half"), py::arg("kind"), py::arg("params"),
+           py::arg("vertices"), py::arg("faces"))
+      .def("set_pairs", &Checker::set_pairs, py::arg("pairs"))
+      .def("valid", &Checker::valid, py::arg("q"))
+      .def("valid_mask", &Checker::valid_mask, py::arg("qs"))
+      .def("path_free", &Checker::path_free, py::arg("path"), py::arg("resolution"),
+           py::arg("coarse"))
+      .def_property_readonly("n_bodies", &Checker::n_bodies);
+}

@@ -1,0 +1,66 @@
+"""The compiled state checker (robots/native/statecheck.cpp) built from a collision world's
+joints, bodies and pairs.
+
+It answers the same question as the world's python-fcl route, whether a configuration
+collides, without a Python call per state or per pair: forward kinematics, world-aligned
+boxes and coal's narrow phase in one C++ call per state, per batch or per straight motion.
+That is the planner's inner loop; distances, contact names and the certificate stay in
+python-fcl. tests/test_statecheck.py holds both routes to the same answers.
+"""
+
+from __future__ import annotations
+
+import coal  # noqa: F401  loads libcoal.so, which the extension links against (see setup.py)
+import fcl
+import numpy as np
+import pinocchio as pin
+
+from robots._statecheck import Checker
+from robots.certify import joint_axis
+
+_NO_VERTICES = np.zeros((0, 3))
+_NO_FACES = np.zeros((0, 3), dtype=np.int32)
+
+
+def build(model: pin.Model, nq: int, robot_bodies, env_bodies, pairs: np.ndarray) -> Checker:
+    """A checker of ``pairs`` (indices into robot bodies, then environment bodies, in the
+    order to check them) for a robot of pinocchio ``model``; bodies are ``collision.Body``."""
+    checker = Checker(nq)
+    for j in range(1, model.njoints):
+        axis, revolute = joint_axis(model, j)
+        m = model.jointPlacements[j]
+        checker.add_joint(
+            int(model.parents[j]), model.joints[j].idx_q, revolute, m.rotation, m.translation, axis
+        )
+    for body in robot_bodies:
+        _add(checker, max(body.joint, 0), body)
+    for body in env_bodies:
+        _add(checker, -1, body)
+    checker.set_pairs(np.asarray(pairs, dtype=np.int32).reshape(-1, 2))
+    return checker
+
+
+def _add(checker: Checker, joint: int, body) -> None:
+    kind, params, vertices, faces = _shape(body)
+    p = body.placement
+    checker.add_body(
+        joint, p[:3, :3], p[:3, 3], body.center, body.half, kind, params, vertices, faces
+    )
+
+
+def _shape(body) -> tuple[str, list[float], np.ndarray, np.ndarray]:
+    """The body's python-fcl geometry as the extension takes it: meshes from the same
+    triangles python-fcl was given (``body.mesh``)."""
+    g = body.geometry
+    if isinstance(g, fcl.Box):
+        return "box", [float(v) for v in g.side], _NO_VERTICES, _NO_FACES
+    if isinstance(g, fcl.Sphere):
+        return "sphere", [float(g.radius)], _NO_VERTICES, _NO_FACES
+    if isinstance(g, fcl.Cylinder):
+        return "cylinder", [float(g.radius), float(g.lz)], _NO_VERTICES, _NO_FACES
+    if isinstance(g, fcl.Capsule):
+        return "capsule", [float(g.radius), float(g.lz)], _NO_VERTICES, _NO_FACES
+    if isinstance(g, fcl.BVHModel):
+        mesh = body.mesh
+        return "mesh", [], np.asarray(mesh.vertices), np.asarray(mesh.faces, dtype=np.int32)
+    raise ValueError(f"body {body.name!r}: {type(g).__name__} has no compiled counterpart")

@@ -1,0 +1,93 @@
+"""The compiled state checker against the python-fcl route of the same collision world."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+from robots.clutter import TOOL, problems, scene
+from robots.collision import CollisionWorld
+from robots.motion import densify
+from robots.robot import load_robot
+
+
+def _configurations(robot, centres: np.ndarray, n_uniform: int, n_near: int, seed: int):
+    """Uniform configurations and ones scattered around ``centres`` (close calls)."""
+    rng = np.random.default_rng(seed)
+    lo, hi = np.maximum(robot.lower, -np.pi), np.minimum(robot.upper, np.pi)
+    near = centres[rng.integers(len(centres), size=n_near)]
+    near = np.clip(near + rng.normal(0, 0.05, size=near.shape), robot.lower, robot.upper)
+    return np.vstack([rng.uniform(lo, hi, size=(n_uniform, robot.nq)), near])
+
+
+def _clutter(robot_name: str, kind: str, min_obstacles: int):
+    for seed in itertools.count():
+        cell = scene(robot_name, kind, seed)
+        if len(cell.obstacles) >= min_obstacles:
+            found = list(problems(robot_name, kind, seed, per_layout=3))
+            if found:
+                ends = np.array([q for p in found for q in (p.start, p.goal)])
+                return cell, TOOL, ends
+
+
+def _example(cell, tool: str):
+    from robots.kinematics import IKSolver, task_target
+
+    robot = load_robot(cell)
+    solver = IKSolver(robot, tool)
+    tasks = [t for t in cell.part.tasks if t.tool == tool][:6]
+    ends = [s for k, t in enumerate(tasks) for s in solver.solve(task_target(cell, t), seed=k)[:1]]
+    return cell, tool, np.array(ends)
+
+
+@pytest.mark.parametrize(
+    ("case", "n_uniform", "n_near"),
+    [("panda-table", 3000, 2000), ("ur5-shelf", 2000, 1500), ("panda-cell", 1000, 1000)],
+)
+def test_agrees_with_python_fcl(request, case: str, n_uniform: int, n_near: int) -> None:
+    """10,500 configurations over the three cases, every answer the same as python-fcl's."""
+    if case == "panda-table":
+        cell, tool, ends = _clutter("panda", "table", 20)
+    elif case == "ur5-shelf":
+        cell, tool, ends = _clutter("ur5", "shelf", 15)
+    else:
+        cell, tool, ends = _example(request.getfixturevalue("panda_cell"), "roller")
+    robot = load_robot(cell)
+    fast = CollisionWorld.for_cell(robot, cell, tool, include_hidden=True)
+    slow = CollisionWorld.for_cell(robot, cell, tool, include_hidden=True, native=False)
+    assert fast.native is not None and slow.native is None
+    qs = _configurations(robot, ends, n_uniform, n_near, seed=len(case))
+    expected = slow.valid_mask(qs)
+    assert 0.1 < expected.mean() < 0.95, "the sample should hold both answers in number"
+    got = fast.valid_mask(qs)
+    assert np.array_equal(got, expected), f"{int((got != expected).sum())} disagreements"
+    singles = np.array([fast.is_valid(q) for q in qs[:500]])
+    assert np.array_equal(singles, expected[:500])
+
+
+def test_motions_agree_with_the_python_route() -> None:
+    """A straight motion is free in C++ exactly when all its densified states are free."""
+    cell, tool, ends = _clutter("panda", "shelf", 10)
+    robot = load_robot(cell)
+    fast = CollisionWorld.for_cell(robot, cell, tool)
+    slow = CollisionWorld.for_cell(robot, cell, tool, native=False)
+    rng = np.random.default_rng(3)
+    outcomes = []
+    for _ in range(150):
+        a, b = ends[rng.integers(len(ends), size=2)]
+        b = np.clip(b + rng.normal(0, 0.3, size=b.shape), robot.lower, robot.upper)
+        path = np.array([a, (a + b) / 2 + rng.normal(0, 0.1, size=a.shape), b])
+        path = np.clip(path, robot.lower, robot.upper)
+        expected = bool(slow.valid_mask(densify(path, 0.02)).all())
+        assert fast.native.path_free(path, 0.02, 8) == expected
+        outcomes.append(expected)
+    assert 0 < sum(outcomes) < len(outcomes)
+
+
+def test_bad_arguments_are_value_errors(ur5_world: CollisionWorld) -> None:
+    with pytest.raises(ValueError, match="nq"):
+        ur5_world.native.valid(np.zeros(3))
+    with pytest.raises(ValueError, match="resolution"):
+        ur5_world.native.path_free(np.zeros((2, 6)), 0.0, 8)
