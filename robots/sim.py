@@ -20,7 +20,7 @@ from robots.cell import Cell
 from robots.collision import CollisionWorld
 from robots.kinematics import pose_error, task_target
 from robots.robot import Robot
-from robots.timing import Trajectory
+from robots.trajectory import Trajectory
 
 SEGMENT_KINDS = ("transit", "approach", "retreat", "tool_change")
 

@@ -10,8 +10,6 @@ spline parameterizer overshoots them.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 import pinocchio as pin
 import toppra as ta
@@ -19,6 +17,7 @@ import toppra.algorithm as algo
 import toppra.constraint as constraint
 
 from robots.robot import Robot
+from robots.trajectory import Trajectory
 
 ta.setup_logging("WARNING")
 
@@ -30,25 +29,6 @@ DUPLICATE = 1e-7
 # most GRID_REFINEMENTS times.
 LIMIT_MARGIN = 0.99
 GRID_REFINEMENTS = 3
-
-
-@dataclass(frozen=True)
-class Trajectory:
-    """Samples of a timed joint trajectory, at rest at both ends."""
-
-    t: np.ndarray  # (M,)
-    q: np.ndarray  # (M, nq)
-    qd: np.ndarray
-    qdd: np.ndarray
-
-    @property
-    def duration(self) -> float:
-        return float(self.t[-1])
-
-    @classmethod
-    def still(cls, q: np.ndarray) -> Trajectory:
-        zeros = np.zeros((1, len(q)))
-        return cls(np.zeros(1), np.array([q]), zeros, zeros.copy())
 
 
 class TimingError(RuntimeError):

@@ -1,24 +1,46 @@
 """cellseq.sequencing: learn the order of work on a part from demonstrations, and plan orders.
 
 Sees the physical world only through arrays (`TaskSet`); never imports robots/ or service/.
+The names below load on first use (PEP 562): the learner imports torch, and a caller that
+only reads task sets or catches an error should not wait for it.
 """
 
-from sequencing.baselines import (
-    conditional_logit_order,
-    conditional_logit_scores,
-    nearest_neighbour_order,
-    nearest_neighbour_scores,
-    train_conditional_logit,
-)
-from sequencing.beam import BeamResult, ScoredOrder, beam_search, exact_best
-from sequencing.demonstrator import Demonstrator, write_demos
-from sequencing.evaluation import cross_validate
-from sequencing.features import BASE_FEATURES, FeatureError, FeatureSpec
-from sequencing.lattice import LatticeTooLarge
-from sequencing.maxent import TrainConfig, TrainingError, log_likelihood, next_task_scores, train
-from sequencing.model import Model, ModelFileError
-from sequencing.sequencer import SequenceResult, sequence_part
-from sequencing.tasks import TaskSet, TaskSetError, check_order, schedulable
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+_EXPORTS = {
+    "conditional_logit_order": "baselines",
+    "conditional_logit_scores": "baselines",
+    "nearest_neighbour_order": "baselines",
+    "nearest_neighbour_scores": "baselines",
+    "train_conditional_logit": "baselines",
+    "BeamResult": "beam",
+    "ScoredOrder": "beam",
+    "beam_search": "beam",
+    "exact_best": "beam",
+    "Demonstrator": "demonstrator",
+    "write_demos": "demonstrator",
+    "ModelFileError": "errors",
+    "cross_validate": "evaluation",
+    "BASE_FEATURES": "features",
+    "FeatureError": "features",
+    "FeatureSpec": "features",
+    "LatticeTooLarge": "lattice",
+    "TrainConfig": "maxent",
+    "TrainingError": "maxent",
+    "log_likelihood": "maxent",
+    "next_task_scores": "maxent",
+    "train": "maxent",
+    "Model": "model",
+    "SequenceResult": "sequencer",
+    "sequence_part": "sequencer",
+    "TaskSet": "tasks",
+    "TaskSetError": "tasks",
+    "check_order": "tasks",
+    "schedulable": "tasks",
+}
 
 __all__ = [
     "BASE_FEATURES",
@@ -51,3 +73,40 @@ __all__ = [
     "train_conditional_logit",
     "write_demos",
 ]
+
+if TYPE_CHECKING:
+    from sequencing.baselines import (
+        conditional_logit_order,
+        conditional_logit_scores,
+        nearest_neighbour_order,
+        nearest_neighbour_scores,
+        train_conditional_logit,
+    )
+    from sequencing.beam import BeamResult, ScoredOrder, beam_search, exact_best
+    from sequencing.demonstrator import Demonstrator, write_demos
+    from sequencing.errors import ModelFileError
+    from sequencing.evaluation import cross_validate
+    from sequencing.features import BASE_FEATURES, FeatureError, FeatureSpec
+    from sequencing.lattice import LatticeTooLarge
+    from sequencing.maxent import (
+        TrainConfig,
+        TrainingError,
+        log_likelihood,
+        next_task_scores,
+        train,
+    )
+    from sequencing.model import Model
+    from sequencing.sequencer import SequenceResult, sequence_part
+    from sequencing.tasks import TaskSet, TaskSetError, check_order, schedulable
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _EXPORTS:
+        raise AttributeError(f"module 'sequencing' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"sequencing.{_EXPORTS[name]}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_EXPORTS))

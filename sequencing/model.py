@@ -25,6 +25,7 @@ from typing import Any
 
 import torch
 
+from sequencing.errors import ModelFileError
 from sequencing.features import FeatureError, FeatureSpec, PartFeatures, compile_part, describe
 from sequencing.rewards import DTYPE, LinearReward, MLPReward, Reward, load_state
 from sequencing.tasks import TaskSet
@@ -36,10 +37,6 @@ FORMAT_VERSION = 1
 MAX_HIDDEN = 4096  # MLP units
 MAX_EXACT_LIMIT = 20  # tasks; exact search is exponential in it
 MAX_IS_SAMPLES = 1_000_000
-
-
-class ModelFileError(ValueError):
-    """A model file is unreadable or malformed; the message names the file and the field."""
 
 
 @dataclass

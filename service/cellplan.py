@@ -27,7 +27,8 @@ from robots.motion import MotionOptions, densify, plan_motion
 from robots.reachability import reach_tasks, worlds_for
 from robots.robot import Robot
 from robots.sim import Segment
-from robots.timing import Trajectory, time_parameterize
+from robots.timing import time_parameterize
+from robots.trajectory import Trajectory
 
 # Densify-and-retime spacings (rad) tried in turn when the timed curve leaves free space.
 RETIME_SPACINGS = (0.1, 0.03, 0.01)

@@ -1,4 +1,9 @@
-"""The ``cellseq`` command line. Exit codes: 0 ok, 1 failure, 2 bad usage or bad input."""
+"""The ``cellseq`` command line. Exit codes: 0 ok, 1 failure, 2 bad usage or bad input.
+
+Each command imports what it uses inside its body: torch, OMPL, matplotlib, trimesh and the
+store cost seconds to import, and ``cellseq --help`` or a scripted ``cellseq check`` should
+not pay for the planner or the learner (tests/test_cli_startup.py holds this).
+"""
 
 from __future__ import annotations
 
@@ -6,40 +11,18 @@ import json
 import sys
 from enum import StrEnum
 from pathlib import Path
-from typing import Annotated, NoReturn
+from typing import TYPE_CHECKING, Annotated, NoReturn
 
-import torch
 import typer
 from rich.console import Console
 from rich.table import Table
 
-from robots.cell import CellError, is_part_file, load_cell
 from robots.issues import FileError
-from robots.motion import PLANNERS, MotionOptions
-from robots.plots import plot_joints, plot_top_view
-from robots.robot import load_robot
-from robots.sim import ValidationReport, validate_plan
-from sequencing import TrainConfig
-from sequencing.evaluation import METRICS as CV_METRICS
 from service import serve_cli, store_cli
-from service.cellplan import PlanningError, PlanOptions, plan_cell
-from service.checking import CellCheck, PartCheck, check_cell, check_part
-from service.demo import run_demo
-from service.learning import (
-    data_from_files,
-    data_from_store,
-    order_part,
-    resolve_model,
-    resolve_part,
-    train_model,
-    training_report,
-    with_part,
-)
-from service.motionquery import parse_joints, run_query
-from service.observed import OBSERVED_NEEDS_BOUNDS, plan_observed
-from service.ordering import OrderError, resolve_order
-from service.planfile import PlanFileError, plan_segments, read_plan, write_plan
-from service.store import StoreError, open_store, save_model
+
+if TYPE_CHECKING:
+    from robots.sim import ValidationReport
+    from service.checking import CellCheck, PartCheck
 
 app = typer.Typer(
     help="Learn task orders from demonstrations and plan robot cell motions for them.",
@@ -60,6 +43,10 @@ class WorldModel(StrEnum):
     observed = "observed"
     cad = "cad"
 
+
+# Spelled out rather than read from robots.motion, which imports OMPL; an unknown name's
+# error lists robots.motion.PLANNERS.
+PLANNER_HELP = "RRTConnect, RRT, PRM, PRMstar, BITstar or InformedRRTstar"
 
 JsonFlag = Annotated[
     bool, typer.Option("--json", help="Print one JSON document instead of tables.")
@@ -82,6 +69,9 @@ def check(
 
     Example: cellseq check robots/cells/ur5-drill-plate.yaml --json
     """
+    from robots.cell import CellError, is_part_file
+    from service.checking import PartCheck, check_cell, check_part
+
     try:
         report = check_part(cell) if is_part_file(cell) else check_cell(cell)
     except CellError as e:
@@ -128,9 +118,7 @@ def plan(
         Path | None,
         typer.Option(help="Plan this part file in the cell instead of the cell's part."),
     ] = None,
-    planner: Annotated[
-        str, typer.Option(help=f"OMPL planner: {', '.join(PLANNERS)}.")
-    ] = "RRTConnect",
+    planner: Annotated[str, typer.Option(help=f"OMPL planner: {PLANNER_HELP}.")] = "RRTConnect",
     time_limit: Annotated[float, typer.Option(help="Seconds per motion for the planner.")] = 1.0,
     seed: Annotated[int, typer.Option(help="OMPL random seed (>= 1).")] = 1,
     unknown_space: Annotated[
@@ -159,6 +147,15 @@ def plan(
 
     Learned: cellseq plan --cell CELL.yaml --order learned --model model.json --out plan.json
     """
+    from robots.cell import load_cell
+    from robots.motion import MotionOptions
+    from robots.robot import load_robot
+    from service.cellplan import PlanningError, PlanOptions, plan_cell
+    from service.learning import resolve_model, with_part
+    from service.observed import OBSERVED_NEEDS_BOUNDS, plan_observed
+    from service.ordering import OrderError, resolve_order
+    from service.planfile import write_plan
+
     try:
         cell_model = with_part(load_cell(cell), part)
         if world is WorldModel.observed and cell_model.unknown_space.bounds is None:
@@ -217,9 +214,7 @@ def plan_motion_command(
         str, typer.Option(help="Goal joint values, comma-separated.", show_default=False)
     ],
     tool: Annotated[str | None, typer.Option(help="Mount this tool of the scene.")] = None,
-    planner: Annotated[
-        str | None, typer.Option(help=f"OMPL planner: {', '.join(PLANNERS)}.")
-    ] = None,
+    planner: Annotated[str | None, typer.Option(help=f"OMPL planner: {PLANNER_HELP}.")] = None,
     time_limit: Annotated[float | None, typer.Option(help="Seconds for the search.")] = None,
     seed: Annotated[int | None, typer.Option(help="Random seed (>= 1).")] = None,
     range_: Annotated[float | None, typer.Option("--range", help="Longest tree step, rad.")] = None,
@@ -237,6 +232,8 @@ def plan_motion_command(
     Example: cellseq plan-motion scene.yaml --start 0,-1.9,1.9,-1.57,-1.57,0
     --goal 1,-1.5,1.5,-1.57,-1.57,0
     """
+    from service.motionquery import parse_joints, run_query
+
     overrides = {"planner": planner, "time_limit": time_limit, "seed": seed, "range": range_}
     try:
         ends = parse_joints(start, "--start"), parse_joints(goal, "--goal")
@@ -306,6 +303,12 @@ def train(
     Example: cellseq train --demos robots/cells/demos/plates.jsonl
     --parts robots/cells/parts/plates --out plates.model.json
     """
+    import torch
+
+    from sequencing import TrainConfig
+    from service.learning import data_from_files, data_from_store, train_model, training_report
+    from service.store import StoreError, open_store, save_model
+
     torch.set_num_threads(1)  # two cores: a second thread only contends
     try:
         if out_file is None and name is None:
@@ -334,6 +337,8 @@ def train(
 
 
 def _print_training(report: dict) -> None:
+    from sequencing.evaluation import METRICS as CV_METRICS
+
     out.print(f"trained -> {report.get('model', '')} {report.get('stored', '')}".rstrip())
     reward = report["reward"]
     if reward["kind"] == "linear":
@@ -381,6 +386,11 @@ def sequence(
     Example: cellseq sequence --part robots/cells/parts/plates/plate-a.yaml
     --model plates.model.json --top-k 3
     """
+    import torch
+
+    from service.learning import order_part, resolve_model, resolve_part
+    from service.store import StoreError
+
     torch.set_num_threads(1)
     try:
         result = order_part(resolve_model(model, db), resolve_part(part, db), beam, top_k)
@@ -415,6 +425,11 @@ def validate(
 
     Example: cellseq validate plan.json --cell robots/cells/ur5-drill-plate.yaml --plots plots/
     """
+    from robots.cell import CellError, load_cell
+    from robots.robot import load_robot
+    from robots.sim import validate_plan
+    from service.planfile import PlanFileError, plan_segments, read_plan
+
     try:
         model = load_cell(cell)
         robot = load_robot(model)
@@ -424,6 +439,8 @@ def validate(
         _fail_input(e, as_json)
     report = validate_plan(robot, model, segments, order=record.order)
     if plots is not None:
+        from robots.plots import plot_joints, plot_top_view
+
         plots.mkdir(parents=True, exist_ok=True)
         plot_joints(robot, segments, plots / "joints.png")
         plot_top_view(robot, model, segments, record.order, plots / "top_view.png")
@@ -448,6 +465,8 @@ def demo(
 
     Example: cellseq demo --out out/demo
     """
+    from service.demo import run_demo
+
     with out.status("starting") as status:
         runs = run_demo(out_dir, lambda msg: status.update(msg))
     table = Table(

@@ -13,7 +13,7 @@ import math
 import os
 import tempfile
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import TYPE_CHECKING, Annotated, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
@@ -23,8 +23,10 @@ from robots.issues import FileError, Issue, validation_issues
 from robots.robot import Robot
 from robots.safejson import BadDocument, load_json
 from robots.sim import SEGMENT_KINDS, Segment
-from robots.timing import Trajectory
-from service.cellplan import CellPlan
+from robots.trajectory import Trajectory
+
+if TYPE_CHECKING:  # planning imports OMPL; reading a plan must not
+    from service.cellplan import CellPlan
 
 SCHEMA = "cellseq.plan/v1"
 DECIMALS = 7  # rad, rad/s, rad/s²: far below every tolerance the validation applies

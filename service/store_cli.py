@@ -11,27 +11,18 @@ import sys
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Annotated, Any, NoReturn
+from typing import TYPE_CHECKING, Annotated, Any, NoReturn
 
 import typer
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
-from sqlalchemy.exc import SQLAlchemyError
 
 from robots.issues import FileError
-from sequencing.model import ModelFileError
-from service.store import (
-    Store,
-    StoreError,
-    coverage,
-    export_model,
-    ingest,
-    list_models,
-    open_store,
-    show_model,
-)
-from service.store.demofile import count_lines
+from sequencing.errors import ModelFileError
+
+if TYPE_CHECKING:  # the store imports SQLAlchemy, Alembic and trimesh: loaded per command
+    from service.store import Store
 
 PROGRESS_LINES = 20_000  # show a progress bar from this many lines on
 
@@ -67,6 +58,10 @@ def register(app: typer.Typer) -> None:
 def _store(db: str | None, as_json: bool, must_exist: bool = True) -> Iterator[Store]:
     """The open store (created only where `must_exist` is off: ingest); store errors mapped
     to exit codes (2 bad input, 1 failure)."""
+    from sqlalchemy.exc import SQLAlchemyError
+
+    from service.store import StoreError, open_store
+
     store = None
     try:
         store = open_store(db, must_exist=must_exist)
@@ -81,6 +76,8 @@ def _store(db: str | None, as_json: bool, must_exist: bool = True) -> Iterator[S
 
 
 def _fail(e: Exception, as_json: bool, code: int) -> NoReturn:
+    from sqlalchemy.exc import SQLAlchemyError
+
     if isinstance(e, FileError):
         lines = [str(i) for i in e.issues]
     elif isinstance(e, SQLAlchemyError):
@@ -119,6 +116,8 @@ def ingest_command(
     Example: cellseq ingest demos.jsonl --part robots/cells/parts/plates/plate-a.yaml
     """
     with _store(db, as_json, must_exist=False) as store, _progress(demos, as_json) as progress:
+        from service.store import ingest
+
         report = ingest(store, demos, part or [], dry_run, skip_invalid, progress)
     if as_json:
         print(json.dumps(report.to_json(), indent=2))
@@ -145,6 +144,8 @@ def ingest_command(
 def _progress(demos: Path, as_json: bool) -> Iterator[Callable[[str, int, int], None] | None]:
     """A rich progress bar on stderr for large files; None (no bar) otherwise."""
     try:
+        from service.store.demofile import count_lines
+
         large = count_lines(demos) >= PROGRESS_LINES
     except OSError:
         large = False
@@ -175,6 +176,8 @@ def coverage_command(db: DbOption = None, as_json: JsonFlag = False) -> None:
     Example: cellseq demos coverage --json
     """
     with _store(db, as_json) as store:
+        from service.store.coverage import coverage
+
         report = coverage(store)
     if as_json:
         print(json.dumps(report, indent=2))
@@ -229,6 +232,8 @@ def models_list(db: DbOption = None, as_json: JsonFlag = False) -> None:
     Example: cellseq models list
     """
     with _store(db, as_json) as store:
+        from service.store import list_models
+
         infos = list_models(store)
     if as_json:
         print(json.dumps([i.to_json() for i in infos], indent=2))
@@ -258,6 +263,8 @@ def models_show(ref: RefArgument, db: DbOption = None, as_json: JsonFlag = False
     Example: cellseq models show plates@2
     """
     with _store(db, as_json) as store:
+        from service.store import show_model
+
         shown = show_model(store, ref)
     if as_json:
         print(json.dumps(shown, indent=2))
@@ -291,6 +298,8 @@ def models_export(
     Example: cellseq models export plates@2 --out plates-2.json
     """
     with _store(db, as_json) as store:
+        from service.store import export_model
+
         info = export_model(store, ref, out_file)
     if as_json:
         print(json.dumps({**info.to_json(), "file": str(out_file)}, indent=2))

@@ -11,7 +11,7 @@ import pytest
 from robots.motion import densify
 from robots.reachability import worlds_for
 from robots.sim import Segment, validate_plan
-from robots.timing import Trajectory
+from robots.trajectory import Trajectory
 from service.cellplan import plan_cell
 from service.ordering import OrderError, resolve_order
 from service.planfile import PlanFileError, plan_segments, read_plan, write_plan

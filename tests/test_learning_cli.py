@@ -82,6 +82,23 @@ def test_named_features_and_the_mlp_reward_train_and_report(small_family, tmp_pa
     assert report["likelihood"]["train log-likelihood per demo"] < 0
 
 
+def test_mlp_reward_reports_held_out_likelihood_and_cross_validation(small_family, tmp_path):
+    """What an MLP reward can report: its shape, train and held-out likelihood, CV metrics."""
+    parts, demos = small_family
+    args = ["train", "--demos", str(demos), "--parts", str(parts), "--reward", "mlp"]
+    args += ["--features", "travel,tool_change", "--holdout", "0.25", "--out", str(tmp_path / "m")]
+    result = runner.invoke(app, [*args, "--json"])
+    assert result.exit_code == 0, result.output
+    report = json.loads(result.stdout)
+    assert report["likelihood"]["held-out log-likelihood per demo"] < 0
+    cv = report["cross_validation"]
+    assert cv["folds"] == 2 and set(cv["methods"]) >= {"learned", "nearest_neighbour"}
+    assert 0 <= cv["methods"]["learned"]["next_task_accuracy"] <= 1
+    table = runner.invoke(app, args)  # the table form says the same
+    assert table.exit_code == 0, table.output
+    assert "tanh units" in table.stdout and "leave-one-part-out: 2 folds" in table.stdout
+
+
 @pytest.mark.parametrize(
     ("features", "message"),
     [

@@ -6,7 +6,7 @@ import numpy as np
 from google.protobuf.duration_pb2 import Duration
 
 from robots.motion import MotionStatus
-from robots.timing import Trajectory
+from robots.trajectory import Trajectory
 from service.cellplan import PlannedSegment
 from service.grpc.gen import planner_pb2 as pb
 

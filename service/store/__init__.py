@@ -1,22 +1,33 @@
 """The store: parts, demos, trained models and plans in SQLite (default) or PostgreSQL.
 
 See docs/store.md. Opening a store upgrades its schema to the latest Alembic migration.
+Models and training data load on first use (PEP 562): they need the learner (torch), and
+ingesting demos should not wait for it.
 """
 
-from service.store.coverage import coverage
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
 from service.store.db import Store, StoreError, default_path, open_store, resolve_url
 from service.store.ingest import IngestReport, ingest
-from service.store.modelstore import (
-    ModelInfo,
-    export_model,
-    list_models,
-    load_model,
-    parse_ref,
-    save_model,
-    show_model,
-)
 from service.store.parts import get_part
-from service.store.training import TrainingData, load_training_data, save_plan
+
+# Loaded on first use: both import the learner (torch). Coverage is imported from
+# service.store.coverage, whose name would otherwise be both module and function here.
+_LAZY = {
+    "ModelInfo": "modelstore",
+    "export_model": "modelstore",
+    "list_models": "modelstore",
+    "load_model": "modelstore",
+    "parse_ref": "modelstore",
+    "save_model": "modelstore",
+    "show_model": "modelstore",
+    "TrainingData": "training",
+    "load_training_data": "training",
+    "save_plan": "training",
+}
 
 __all__ = [
     "IngestReport",
@@ -24,7 +35,6 @@ __all__ = [
     "Store",
     "StoreError",
     "TrainingData",
-    "coverage",
     "default_path",
     "export_model",
     "get_part",
@@ -39,3 +49,27 @@ __all__ = [
     "save_plan",
     "show_model",
 ]
+
+if TYPE_CHECKING:
+    from service.store.modelstore import (
+        ModelInfo,
+        export_model,
+        list_models,
+        load_model,
+        parse_ref,
+        save_model,
+        show_model,
+    )
+    from service.store.training import TrainingData, load_training_data, save_plan
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _LAZY:
+        raise AttributeError(f"module 'service.store' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"service.store.{_LAZY[name]}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY))

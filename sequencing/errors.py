@@ -1,0 +1,5 @@
+"""Errors a caller catches without importing the learner (torch comes with sequencing.model)."""
+
+
+class ModelFileError(ValueError):
+    """A model file is unreadable or malformed; the message names the file and the field."""

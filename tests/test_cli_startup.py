@@ -1,0 +1,95 @@
+"""The command line imports only what a command uses (issue 17).
+
+Each case runs `cellseq` in a fresh interpreter and reads which heavy packages it loaded:
+`--help` must not pay for the learner, the planner or the plotting, and checking, ingesting
+or validating must not either. tests/bench/bench_cli_startup.py measures the seconds.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from robots.examplegen import CELLS
+
+UR5_CELL = CELLS / "ur5-drill-plate.yaml"
+DEMOS, PLATES = CELLS / "demos", CELLS / "parts" / "plates"
+LEARNER_PLANNER_PLOTS = ("torch", "ompl", "matplotlib")
+
+# Runs the CLI, then prints the heavy packages it imported, whatever its exit code.
+RUN_AND_REPORT = """
+import atexit, sys
+heavy = sys.argv[1].split(",")
+atexit.register(lambda: print("LOADED=" + ",".join(m for m in heavy if m in sys.modules)))
+sys.argv = ["cellseq", *sys.argv[2:]]
+from service.cli import app
+app()
+"""
+
+
+def loaded(args: list[str], heavy: tuple[str, ...] = LEARNER_PLANNER_PLOTS) -> tuple[int, set]:
+    """Exit code of `cellseq ARGS` and which of `heavy` it imported."""
+    proc = subprocess.run(
+        [sys.executable, "-c", RUN_AND_REPORT, ",".join(heavy), *args],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    line = [x for x in proc.stdout.splitlines() if x.startswith("LOADED=")]
+    assert line, proc.stdout + proc.stderr
+    return proc.returncode, {m for m in line[-1].removeprefix("LOADED=").split(",") if m}
+
+
+def test_importing_the_cli_loads_no_learner_planner_or_plots() -> None:
+    code = "import sys, service.cli; print(sorted(m for m in %r if m in sys.modules))"
+    heavy = (*LEARNER_PLANNER_PLOTS, "trimesh", "pinocchio", "sqlalchemy", "toppra")
+    out = subprocess.run(
+        [sys.executable, "-c", code % (heavy,)], capture_output=True, text=True, check=True
+    )
+    assert out.stdout.strip() == "[]"
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["--help"],
+        ["train", "--help"],
+        ["plan", "--help"],
+        ["models", "list", "--help"],
+        ["check", str(UR5_CELL)],
+        ["check", str(CELLS / "parts" / "molds" / "mold-a.yaml")],
+        ["ingest", "--dry-run", str(DEMOS / "plates.jsonl"), "--part", str(PLATES)],
+    ],
+    ids=["help", "train-help", "plan-help", "models-help", "check-cell", "check-part", "ingest"],
+)
+def test_commands_load_only_what_they_use(args: list[str]) -> None:
+    code, heavy = loaded(args)
+    assert code == 0 and heavy == set()
+
+
+@pytest.fixture(scope="module")
+def cad_plan(tmp_path_factory) -> Path:
+    """A plan of the UR5 cell on its CAD model, made by the installed `cellseq` script."""
+    plan = tmp_path_factory.mktemp("plan") / "plan.json"
+    cellseq = Path(sys.executable).with_name("cellseq")
+    args = ["plan", "--cell", str(UR5_CELL), "--world", "cad"]
+    made = subprocess.run(
+        [str(cellseq), *args, "--out", str(plan)], capture_output=True, text=True, timeout=300
+    )
+    assert made.returncode == 0, made.stderr
+    return plan
+
+
+def test_validate_loads_no_learner_planner_or_plots(cad_plan: Path) -> None:
+    code, heavy = loaded(["validate", str(cad_plan), "--cell", str(UR5_CELL)])
+    assert code in (0, 1) and heavy == set()
+
+
+def test_validate_loads_matplotlib_when_it_draws(cad_plan: Path, tmp_path: Path) -> None:
+    """The guard is not vacuous: the same command asked for plots does load it."""
+    args = ["validate", str(cad_plan), "--cell", str(UR5_CELL)]
+    _, heavy = loaded([*args, "--plots", str(tmp_path / "plots")])
+    assert heavy == {"matplotlib"}
