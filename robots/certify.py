@@ -103,8 +103,11 @@ def certify(world, a: np.ndarray, b: np.ndarray) -> bool:
     """True when the straight segment from ``a`` to ``b`` is collision-free at every point.
 
     ``world`` is a ``CollisionWorld``; ``a`` and ``b`` should be collision-free states (the
-    caller's discrete check establishes it; a contact found at any state fails here).
+    caller's discrete check establishes it; a contact found at any state fails here). Its
+    compiled checker, where it has one, runs the same steps on coal's distances.
     """
+    if world.native is not None:
+        return world.native.certify(np.asarray(a, float), np.asarray(b, float))
     reach, pair_bodies = world.reach, world.distance_pairs
     states: dict[bytes, _State] = {}
     pending = [(np.asarray(a, float), np.asarray(b, float))]

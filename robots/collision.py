@@ -130,20 +130,6 @@ class CollisionWorld:
         self._anchor = np.array([b.mesh.vertices[0] for b in self.robot_bodies])
         self._request = fcl.CollisionRequest()
         self._order = self._pair_order()
-        # The compiled checker (robots.statecheck) answers state and motion queries for
-        # worlds of shapes and meshes; worlds with voxel fields, or native=False (its tests'
-        # second opinion), check through python-fcl.
-        self.native = (
-            statecheck.build(
-                robot.model,
-                robot.nq,
-                self.robot_bodies,
-                environment,
-                self.pairs[np.argsort(self._order)],
-            )
-            if native and not self.voxels
-            else None
-        )
         corners = [_box_corners(b) for b in self.robot_bodies]
         joints = [b.joint for b in self.robot_bodies]
         self.reach = certify.reach_radii(robot.model, joints, corners, robot.lower, robot.upper)
@@ -154,6 +140,23 @@ class CollisionWorld:
         for j in range(1, model.njoints):
             self._q_joint[model.joints[j].idx_q] = j
             self._revolute_q[model.joints[j].idx_q] = certify.joint_axis(model, j)[1]
+        # The compiled checker (robots.statecheck) answers state, motion and certificate
+        # queries for worlds of shapes and meshes; worlds with voxel fields, or native=False
+        # (its tests' second opinion), go through python-fcl.
+        self.native = (
+            statecheck.build(
+                model,
+                robot.nq,
+                self.robot_bodies,
+                environment,
+                self.pairs[np.argsort(self._order)],
+                self.reach,
+                self._revolute_q,
+                self._q_joint,
+            )
+            if native and not self.voxels
+            else None
+        )
 
     @classmethod
     def for_cell(

@@ -16,15 +16,26 @@ import numpy as np
 import pinocchio as pin
 
 from robots._statecheck import Checker
-from robots.certify import joint_axis
+from robots.certify import MIN_STEP, SLACK, joint_axis
 
 _NO_VERTICES = np.zeros((0, 3))
 _NO_FACES = np.zeros((0, 3), dtype=np.int32)
 
 
-def build(model: pin.Model, nq: int, robot_bodies, env_bodies, pairs: np.ndarray) -> Checker:
+def build(
+    model: pin.Model,
+    nq: int,
+    robot_bodies,
+    env_bodies,
+    pairs: np.ndarray,
+    reach: np.ndarray,
+    revolute_q: np.ndarray,
+    q_joint: np.ndarray,
+) -> Checker:
     """A checker of ``pairs`` (indices into robot bodies, then environment bodies, in the
-    order to check them) for a robot of pinocchio ``model``; bodies are ``collision.Body``."""
+    order to check them) for a robot of pinocchio ``model``; bodies are ``collision.Body``.
+    Its certificate takes the world's ``reach`` radii and per coordinate whether it turns
+    and which joint moves it, with robots.certify's slack and shortest step."""
     checker = Checker(nq)
     for j in range(1, model.njoints):
         axis, revolute = joint_axis(model, j)
@@ -37,14 +48,30 @@ def build(model: pin.Model, nq: int, robot_bodies, env_bodies, pairs: np.ndarray
     for body in env_bodies:
         _add(checker, -1, body)
     checker.set_pairs(np.asarray(pairs, dtype=np.int32).reshape(-1, 2))
+    checker.set_certificate(reach, revolute_q, np.asarray(q_joint, dtype=np.int32), SLACK, MIN_STEP)
     return checker
 
 
 def _add(checker: Checker, joint: int, body) -> None:
     kind, params, vertices, faces = _shape(body)
+    hull_vertices, hull_faces = _NO_VERTICES, _NO_FACES
+    if kind == "mesh":  # the hull python-fcl's Convex was made of
+        hull = body.mesh.convex_hull
+        hull_vertices, hull_faces = np.asarray(hull.vertices), np.asarray(hull.faces, np.int32)
     p = body.placement
     checker.add_body(
-        joint, p[:3, :3], p[:3, 3], body.center, body.half, kind, params, vertices, faces
+        joint,
+        p[:3, :3],
+        p[:3, 3],
+        body.center,
+        body.half,
+        kind,
+        params,
+        vertices,
+        faces,
+        hull_vertices,
+        hull_faces,
+        body.convex_exact,
     )
 
 

@@ -91,3 +91,30 @@ def test_bad_arguments_are_value_errors(ur5_world: CollisionWorld) -> None:
         ur5_world.native.valid(np.zeros(3))
     with pytest.raises(ValueError, match="resolution"):
         ur5_world.native.path_free(np.zeros((2, 6)), 0.0, 8)
+
+
+def test_certificates_agree_with_the_python_route() -> None:
+    """The C++ certificate (coal distances) and robots.certify's own (python-fcl) reach the
+    same verdicts, and every segment it certifies is free at 0.001 rad by python-fcl."""
+    from robots.certify import certify
+
+    cell, tool, ends = _clutter("ur5", "shelf", 15)
+    robot = load_robot(cell)
+    fast = CollisionWorld.for_cell(robot, cell, tool)
+    slow = CollisionWorld.for_cell(robot, cell, tool, native=False)
+    rng = np.random.default_rng(5)
+    verdicts = []
+    while len(verdicts) < 120:
+        a = np.clip(
+            ends[rng.integers(len(ends))] + rng.normal(0, 0.05, robot.nq), robot.lower, robot.upper
+        )
+        b = np.clip(a + rng.normal(0, 0.15, robot.nq), robot.lower, robot.upper)
+        if not (slow.is_valid(a) and slow.is_valid(b)):
+            continue
+        ours = certify(fast, a, b)
+        verdicts.append((ours, certify(slow, a, b)))
+        if ours:
+            assert slow.valid_mask(densify(np.array([a, b]), 0.001)).all()
+    same = sum(x == y for x, y in verdicts)
+    assert same >= 0.97 * len(verdicts), verdicts
+    assert 0 < sum(x for x, _ in verdicts) < len(verdicts)

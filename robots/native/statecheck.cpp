@@ -1,12 +1,15 @@
 // Collision checks of robot configurations in C++: forward kinematics, a box broad phase and
-// coal's narrow phase, with no Python call per state or per pair.
+// coal's narrow phase, with no Python call per state or per pair; and the segment certificate
+// of robots/certify.py (the same bounds, the same bisection) on coal's distances.
 //
 // robots/statecheck.py builds a Checker from a CollisionWorld (the same joints, bodies,
-// placements and pairs, pairs likeliest-to-hit first) and uses it for states and straight
-// motions; python-fcl stays the library of the world's distances and the certificate.
+// placements and pairs, pairs likeliest-to-hit first) and uses it for states, straight
+// motions and certificates; python-fcl stays the library of contact names and clearances.
 
 #include <coal/BVH/BVH_model.h>
 #include <coal/collision.h>
+#include <coal/distance.h>
+#include <coal/shape/convex.h>
 #include <coal/shape/geometric_shapes.h>
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
@@ -15,6 +18,7 @@
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <memory>
 #include <stdexcept>
 #include <string>
@@ -43,10 +47,45 @@ struct Body {
   Mat3 rot;   // placement in the joint's frame (or the world)
   Vec3 trans, center, half;  // center, half: the body's local box
   std::shared_ptr<coal::CollisionGeometry> geometry;
+  // Its convex hull (the shape itself for primitives): a cheaper distance that bounds the
+  // real one from below, equal to it when ``hull_exact``.
+  std::shared_ptr<coal::CollisionGeometry> hull;
+  bool hull_exact;
 };
+
+// One configuration as the certificate sees it: body poses, per pair a distance lower bound
+// (refined lazily) and per body and coordinate how far the body reaches from that joint.
+struct State {
+  std::vector<Mat3> rot;
+  std::vector<Vec3> pos;
+  std::vector<double> lower, spans;
+  std::vector<char> refined;
+};
+
+enum class Verdict { kFree, kSplit, kContact };
 
 void require(bool ok, const std::string& what) {
   if (!ok) throw std::invalid_argument(what);
+}
+
+std::shared_ptr<coal::CollisionGeometry> make_hull(const Array<double>& vertices,
+                                                   const Array<int>& faces) {
+  require(vertices.ndim() == 2 && vertices.shape(1) == 3 && vertices.shape(0) >= 4,
+          "hull: vertices must be (V >= 4, 3)");
+  require(faces.ndim() == 2 && faces.shape(1) == 3, "hull: faces must be (F, 3)");
+  auto v = vertices.unchecked<2>();
+  auto f = faces.unchecked<2>();
+  auto points = std::make_shared<std::vector<coal::Vec3s>>();
+  for (py::ssize_t i = 0; i < v.shape(0); ++i) points->emplace_back(v(i, 0), v(i, 1), v(i, 2));
+  auto triangles = std::make_shared<std::vector<coal::Triangle>>();
+  for (py::ssize_t i = 0; i < f.shape(0); ++i) {
+    for (int k = 0; k < 3; ++k)
+      require(f(i, k) >= 0 && f(i, k) < v.shape(0), "hull: face index out of range");
+    triangles->emplace_back(f(i, 0), f(i, 1), f(i, 2));
+  }
+  return std::make_shared<coal::Convex<coal::Triangle>>(points, static_cast<unsigned>(v.shape(0)),
+                                                        triangles,
+                                                        static_cast<unsigned>(f.shape(0)));
 }
 
 std::shared_ptr<coal::CollisionGeometry> make_geometry(const std::string& kind,
@@ -108,14 +147,21 @@ class Checker {
     joints_.push_back(Joint{parent, idx_q, revolute, mat3(rot), vec3(trans), vec3(axis)});
   }
 
-  // A body on a joint (robot, joint >= 0) or fixed in the world (joint = -1); returns its index.
+  // A body on a joint (robot, joint >= 0) or fixed in the world (joint = -1), robot bodies
+  // first; returns its index. A mesh comes with its convex hull (hull_vertices, hull_faces).
   int add_body(int joint, const Array<double>& rot, const Array<double>& trans,
                const Array<double>& center, const Array<double>& half, const std::string& kind,
                const std::vector<double>& params, const Array<double>& vertices,
-               const Array<int>& faces) {
+               const Array<int>& faces, const Array<double>& hull_vertices,
+               const Array<int>& hull_faces, bool hull_exact) {
     require(joint >= -1 && joint < static_cast<int>(joints_.size()), "body: bad joint");
-    bodies_.push_back(Body{joint, mat3(rot), vec3(trans), vec3(center), vec3(half),
-                           make_geometry(kind, params, vertices, faces)});
+    require(joint == -1 || bodies_.empty() || bodies_.back().joint >= 0,
+            "body: robot bodies come before the environment's");
+    auto geometry = make_geometry(kind, params, vertices, faces);
+    auto hull = kind == "mesh" ? make_hull(hull_vertices, hull_faces) : geometry;
+    bodies_.push_back(Body{joint, mat3(rot), vec3(trans), vec3(center), vec3(half), geometry,
+                           hull, kind != "mesh" || hull_exact});
+    if (joint >= 0) n_robot_ = static_cast<int>(bodies_.size());
     return static_cast<int>(bodies_.size()) - 1;
   }
 
@@ -130,6 +176,9 @@ class Checker {
       require(a >= 0 && b >= 0 && a < n_bodies() && b < n_bodies(), "pair: bad body");
       pairs_.emplace_back(a, b);
       colliders_.emplace_back(bodies_[a].geometry.get(), bodies_[b].geometry.get());
+      distances_.emplace_back(bodies_[a].geometry.get(), bodies_[b].geometry.get());
+      hull_distances_.emplace_back(bodies_[a].hull.get(), bodies_[b].hull.get());
+      slot_.emplace_back(std::min(a, n_robot_), std::min(b, n_robot_));
     }
     rot_.resize(bodies_.size());
     pos_.resize(bodies_.size());
@@ -174,11 +223,45 @@ class Checker {
     return true;
   }
 
+  // The certificate's constants: reach (G, nq) as robots.certify.reach_radii, per coordinate
+  // whether its joint turns and which joint it is, the slack and the shortest bisection step.
+  void set_certificate(const Array<double>& reach, const Array<bool>& revolute,
+                       const Array<int>& q_joint, double slack, double min_step) {
+    require(reach.ndim() == 2 && reach.shape(0) == n_robot_ && reach.shape(1) == nq_,
+            "reach must be (robot bodies, nq)");
+    require(revolute.size() == nq_ && q_joint.size() == nq_, "revolute, q_joint: nq entries");
+    reach_.assign(reach.data(), reach.data() + reach.size());
+    revolute_.assign(revolute.data(), revolute.data() + nq_);
+    q_joint_.assign(q_joint.data(), q_joint.data() + nq_);
+    for (int j : q_joint_)
+      require(j > 0 && j < static_cast<int>(joints_.size()), "q_joint: bad joint");
+    slack_ = slack;
+    min_step_ = min_step;
+    certifying_ = true;
+  }
+
+  // True when the straight segment a -> b is collision-free at every point (robots.certify).
+  bool certify(const Array<double>& a, const Array<double>& b) {
+    require(ready_ && certifying_, "set_pairs and set_certificate first");
+    require(a.size() == nq_ && b.size() == nq_, "a, b must have nq entries");
+    std::vector<double> qa(a.data(), a.data() + nq_), qb(b.data(), b.data() + nq_);
+    State sa = state(qa.data()), sb = state(qb.data());
+    return certify_segment(sa, sb, qa, qb);
+  }
+
   int n_bodies() const { return static_cast<int>(bodies_.size()); }
 
  private:
-  int nq_;
-  bool ready_ = false;
+  int nq_, n_robot_ = 0;
+  bool ready_ = false, certifying_ = false;
+  std::vector<coal::ComputeDistance> distances_, hull_distances_;
+  std::vector<std::pair<int, int>> slot_;  // per pair: robot bodies, the environment as G
+  std::vector<double> reach_;
+  std::vector<char> revolute_;
+  std::vector<int> q_joint_;
+  double slack_ = 0, min_step_ = 0;
+  coal::DistanceRequest distance_request_;
+  coal::DistanceResult distance_result_;
   std::vector<Joint> joints_;
   std::vector<Body> bodies_;
   std::vector<std::pair<int, int>> pairs_;
@@ -214,7 +297,7 @@ class Checker {
     hi_[i] = c + h;
   }
 
-  bool free(const double* q) {
+  void pose(const double* q) {
     for (size_t j = 1; j < joints_.size(); ++j) {
       const Joint& jt = joints_[j];
       const Mat3& rp = joint_rot_[jt.parent];
@@ -230,6 +313,10 @@ class Checker {
     }
     for (size_t i = 0; i < bodies_.size(); ++i)
       if (bodies_[i].joint >= 0) place(i, joint_rot_[bodies_[i].joint], joint_pos_[bodies_[i].joint]);
+  }
+
+  bool free(const double* q) {
+    pose(q);
     for (size_t k = 0; k < pairs_.size(); ++k) {
       auto [a, b] = pairs_[k];
       if ((lo_[a].array() - hi_[b].array() > kPad).any() ||
@@ -241,23 +328,125 @@ class Checker {
     }
     return true;
   }
+
+  // ----------------------------------------------------------------- the certificate
+
+  State state(const double* q) {
+    pose(q);
+    State s;
+    s.rot = rot_;
+    s.pos = pos_;
+    s.lower.resize(pairs_.size());
+    s.refined.assign(pairs_.size(), 0);
+    for (size_t k = 0; k < pairs_.size(); ++k) {  // world-aligned box gaps
+      auto [a, b] = pairs_[k];
+      Vec3 gap = (lo_[a] - hi_[b]).cwiseMax(lo_[b] - hi_[a]).cwiseMax(0.0);
+      s.lower[k] = gap.norm();
+    }
+    s.spans.resize(static_cast<size_t>(n_robot_) * nq_);
+    for (int g = 0; g < n_robot_; ++g) {
+      Vec3 centre = (lo_[g] + hi_[g]) / 2;
+      double extent = bodies_[g].half.norm();
+      for (int i = 0; i < nq_; ++i)
+        s.spans[g * nq_ + i] = revolute_[i]
+                                   ? (centre - joint_pos_[q_joint_[i]]).norm() + extent
+                                   : std::numeric_limits<double>::infinity();
+    }
+    return s;
+  }
+
+  // robots.certify.body_motion: how far any point of each robot body moves along a -> b,
+  // then a last slot of 0 for the environment.
+  std::vector<double> body_motion(const State& sa, const State& sb, const std::vector<double>& a,
+                                  const std::vector<double>& b) const {
+    std::vector<double> dq(nq_), moves(n_robot_ + 1, 0.0);
+    for (int i = 0; i < nq_; ++i) dq[i] = std::abs(b[i] - a[i]);
+    for (int g = 0; g < n_robot_; ++g) {
+      const double* r = reach_.data() + g * nq_;
+      double beyond = 0;  // Σ over later coordinates of reach·|Δq|
+      for (int i = nq_ - 1; i >= 0; --i) {
+        double span = std::min(sa.spans[g * nq_ + i], sb.spans[g * nq_ + i]);
+        moves[g] += std::min(r[i], span + beyond) * dq[i];
+        beyond += r[i] * dq[i];
+      }
+    }
+    return moves;
+  }
+
+  double distance(const std::vector<coal::ComputeDistance>& which, const State& s, int k) {
+    auto [a, b] = pairs_[k];
+    distance_result_.clear();
+    coal::Transform3s ta(s.rot[a], s.pos[a]), tb(s.rot[b], s.pos[b]);
+    return which[k](ta, tb, distance_request_, distance_result_);
+  }
+
+  // CollisionWorld.pair_bound: the hulls' distance where exact or large enough, else exact.
+  double pair_bound(const State& s, int k, double need) {
+    double d = distance(hull_distances_, s, k);
+    auto [a, b] = pairs_[k];
+    if (d >= need || (bodies_[a].hull_exact && bodies_[b].hull_exact)) return d;
+    return distance(distances_, s, k);
+  }
+
+  // robots.certify._segment: pairs short of clearance refined at both ends, closest first.
+  Verdict segment(State& sa, State& sb, const std::vector<double>& a,
+                  const std::vector<double>& b) {
+    std::vector<double> moves = body_motion(sa, sb, a, b);
+    std::vector<std::pair<double, int>> short_pairs;
+    std::vector<double> need(pairs_.size());
+    for (size_t k = 0; k < pairs_.size(); ++k) {
+      need[k] = moves[slot_[k].first] + moves[slot_[k].second] + slack_;
+      double total = sa.lower[k] + sb.lower[k];
+      if (total <= need[k]) short_pairs.emplace_back(total, static_cast<int>(k));
+    }
+    std::sort(short_pairs.begin(), short_pairs.end());
+    for (auto [total, k] : short_pairs) {
+      for (State* s : {&sa, &sb}) {
+        if (s->refined[k]) continue;
+        s->lower[k] = std::max(s->lower[k], pair_bound(*s, k, need[k]));
+        s->refined[k] = 1;
+        if (s->lower[k] <= 0) return Verdict::kContact;
+      }
+      if (sa.lower[k] + sb.lower[k] <= need[k]) return Verdict::kSplit;
+    }
+    return Verdict::kFree;
+  }
+
+  bool certify_segment(State& sa, State& sb, const std::vector<double>& a,
+                       const std::vector<double>& b) {
+    Verdict v = segment(sa, sb, a, b);
+    if (v != Verdict::kSplit) return v == Verdict::kFree;
+    double longest = 0;
+    std::vector<double> m(nq_);
+    for (int i = 0; i < nq_; ++i) {
+      longest = std::max(longest, std::abs(b[i] - a[i]));
+      m[i] = (a[i] + b[i]) / 2;
+    }
+    if (longest < min_step_) return false;
+    State sm = state(m.data());
+    return certify_segment(sa, sm, a, m) && certify_segment(sm, sb, m, b);
+  }
 };
 
 }  // namespace
 
 PYBIND11_MODULE(_statecheck, m) {
-  m.doc() = "Forward kinematics, box broad phase and coal narrow phase for robot states.";
+  m.doc() = "Collision checks and segment certificates of robot configurations (coal).";
   py::class_<Checker>(m, "Checker")
       .def(py::init<int>(), py::arg("nq"))
       .def("add_joint", &Checker::add_joint, py::arg("parent"), py::arg("idx_q"),
            py::arg("revolute"), py::arg("rot"), py::arg("trans"), py::arg("axis"))
       .def("add_body", &Checker::add_body, py::arg("joint"), py::arg("rot"), py::arg("trans"),
            py::arg("center"), py::arg("half"), py::arg("kind"), py::arg("params"),
-           py::arg("vertices"), py::arg("faces"))
+           py::arg("vertices"), py::arg("faces"), py::arg("hull_vertices"), py::arg("hull_faces"),
+           py::arg("hull_exact"))
       .def("set_pairs", &Checker::set_pairs, py::arg("pairs"))
       .def("valid", &Checker::valid, py::arg("q"))
       .def("valid_mask", &Checker::valid_mask, py::arg("qs"))
       .def("path_free", &Checker::path_free, py::arg("path"), py::arg("resolution"),
            py::arg("coarse"))
+      .def("set_certificate", &Checker::set_certificate, py::arg("reach"), py::arg("revolute"),
+           py::arg("q_joint"), py::arg("slack"), py::arg("min_step"))
+      .def("certify", &Checker::certify, py::arg("a"), py::arg("b"))
       .def_property_readonly("n_bodies", &Checker::n_bodies);
 }
