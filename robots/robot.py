@@ -83,7 +83,7 @@ def load_robot(cell: Cell) -> Robot:
     """Build the cell's robot: URDF + SRDF, locked joints removed, base placed, tools framed."""
     spec = cell.robot
     base_dir = Path(cell.source).parent if cell.source else Path.cwd()
-    urdf, srdf, package_dirs = _model_files(spec, base_dir)
+    urdf, srdf, package_dirs = model_files(spec, base_dir)
     try:
         model, collision = pin.buildModelsFromUrdf(
             str(urdf), package_dirs=package_dirs, geometry_types=pin.GeometryType.COLLISION
@@ -118,7 +118,8 @@ def load_robot(cell: Cell) -> Robot:
     )
 
 
-def _model_files(spec: RobotSpec, base_dir: Path) -> tuple[Path, Path | None, list[str]]:
+def model_files(spec: RobotSpec, base_dir: Path) -> tuple[Path, Path | None, list[str]]:
+    """The robot's URDF, SRDF (or None) and the folders its package:// paths resolve in."""
     if spec.model is not None:
         loader = example_robot_data.robots_loader.ROBOTS[spec.model]
         root = Path(example_robot_data.getModelPath(loader.path))
