@@ -3,9 +3,13 @@
 from __future__ import annotations
 
 import json
-from collections.abc import Iterator
+import time
+import uuid
+from collections.abc import Callable, Iterator
 
 import grpc
+from google.longrunning import operations_pb2, operations_pb2_grpc
+from google.protobuf import duration_pb2
 from google.rpc import error_details_pb2
 from grpc_health.v1 import health_pb2, health_pb2_grpc
 from grpc_status import rpc_status
@@ -23,7 +27,10 @@ RETRY_BUFFER_BYTES = 8 << 20  # as the server's receive limit: every request can
 SERVICE_CONFIG = {
     "methodConfig": [
         {
-            "name": [{"service": "cellseq.v1.PlannerService"}],
+            "name": [
+                {"service": "cellseq.v1.PlannerService"},
+                {"service": "google.longrunning.Operations"},
+            ],
             "retryPolicy": {
                 "maxAttempts": 5,
                 "initialBackoff": "0.5s",
@@ -51,6 +58,7 @@ class PlannerClient:
             options += [("grpc.enable_retries", 0)]
         self.channel = grpc.insecure_channel(address, options=options)
         self.stub = pb_grpc.PlannerServiceStub(self.channel)
+        self.operations = operations_pb2_grpc.OperationsStub(self.channel)
 
     def __enter__(self) -> PlannerClient:
         return self
@@ -82,6 +90,86 @@ class PlannerClient:
         """PlanCell without the progress: the plan alone."""
         *_, last = self.plan_cell(request, timeout)
         return last.plan
+
+    def train(self, request: pb.TrainRequest, timeout: float = 30.0) -> operations_pb2.Operation:
+        """Start training (a long-running operation); a request id is added when there is
+        none, so that a retry of a call whose answer was lost does not train twice."""
+        if not request.request_id:
+            stamped = pb.TrainRequest()
+            stamped.CopyFrom(request)
+            stamped.request_id = str(uuid.uuid4())
+            request = stamped
+        return self.stub.Train(request, timeout=timeout)
+
+    def start_plan_cell(
+        self, request: pb.PlanCellRequest, timeout: float = 30.0
+    ) -> operations_pb2.Operation:
+        """PlanCell as a long-running operation."""
+        start = pb.StartPlanCellRequest(request=request, request_id=str(uuid.uuid4()))
+        return self.stub.StartPlanCell(start, timeout=timeout)
+
+    def operation(self, name: str, timeout: float = 30.0) -> operations_pb2.Operation:
+        return self.operations.GetOperation(
+            operations_pb2.GetOperationRequest(name=name), timeout=timeout
+        )
+
+    def wait(
+        self,
+        name: str,
+        timeout: float | None = None,
+        changed: Callable[[operations_pb2.Operation], None] | None = None,
+    ) -> operations_pb2.Operation:
+        """The operation once done (or as it is after ``timeout`` seconds), asking the
+        server again after each of its waits; ``changed`` sees each new progress (the
+        server is then asked every 2 s, else every 20 s)."""
+        end = None if timeout is None else time.monotonic() + timeout
+        seen, longest = None, 20.0 if changed is None else 2.0
+        while True:
+            left = None if end is None else end - time.monotonic()
+            step = longest if left is None else min(left, longest)
+            if step < 0.05:  # no time left to wait: as it is now
+                op = self.operation(name)
+            else:
+                wait = duration_pb2.Duration()
+                wait.FromNanoseconds(int(step * 1e9))
+                request = operations_pb2.WaitOperationRequest(name=name, timeout=wait)
+                op = self.operations.WaitOperation(request, timeout=step + 10.0)
+            if changed is not None and op.metadata.value != seen:
+                seen = op.metadata.value
+                changed(op)
+            if op.done or (end is not None and time.monotonic() >= end):
+                return op
+
+    def cancel(self, name: str, timeout: float = 30.0) -> None:
+        self.operations.CancelOperation(
+            operations_pb2.CancelOperationRequest(name=name), timeout=timeout
+        )
+
+    def list_operations(
+        self, done: bool | None = None, page_size: int = 0, page_token: str = ""
+    ) -> operations_pb2.ListOperationsResponse:
+        request = operations_pb2.ListOperationsRequest(
+            name="operations",
+            filter="" if done is None else f"done={str(done).lower()}",
+            page_size=page_size,
+            page_token=page_token,
+        )
+        return self.operations.ListOperations(request, timeout=30.0)
+
+
+def metadata(op: operations_pb2.Operation) -> pb.OperationMetadata:
+    """An operation's OperationMetadata (state, progress, times)."""
+    out = pb.OperationMetadata()
+    op.metadata.Unpack(out)
+    return out
+
+
+def response(op: operations_pb2.Operation, kind):
+    """A done operation's response as ``kind`` (pb.TrainResponse, pb.CellPlan)."""
+    out = kind()
+    if not op.response.Unpack(out):
+        raise ValueError(f"{op.name}: the response is a {op.response.type_url}, not {kind}")
+    return out
 
 
 def retry_delay(error: grpc.RpcError) -> float | None:

@@ -11,6 +11,8 @@ import tempfile
 from importlib import resources
 from pathlib import Path
 
+from google.api import annotations_pb2
+
 PROTO_ROOT = Path(__file__).resolve().parents[1] / "proto"
 GEN_DIR = Path(__file__).resolve().parent / "gen"
 PACKAGE = "service.grpc.gen"
@@ -22,11 +24,13 @@ def generate(out_dir: Path) -> list[Path]:
 
     protos = sorted(str(p.relative_to(PROTO_ROOT)) for p in PROTO_ROOT.rglob("*.proto"))
     well_known = str(resources.files("grpc_tools") / "_proto")
-    with tempfile.TemporaryDirectory() as raw:
+    with tempfile.TemporaryDirectory() as raw, tempfile.TemporaryDirectory() as extra:
         args = [
             "protoc",
             f"-I{PROTO_ROOT}",
             f"-I{well_known}",
+            f"-I{_googleapis(Path(extra))}",
+            f"-I{Path(annotations_pb2.__file__).parents[2]}",  # google/api, google/rpc
             f"--python_out={raw}",
             f"--pyi_out={raw}",
             f"--grpc_python_out={raw}",
@@ -40,6 +44,16 @@ def generate(out_dir: Path) -> list[Path]:
             dst.write_text(_flatten_imports(src.read_text()))
             written.append(dst)
     return written
+
+
+def _googleapis(folder: Path) -> Path:
+    """google/longrunning/operations.proto at its import path: googleapis-common-protos ships
+    it (and its Python module, registered under that path) as operations_proto.proto."""
+    shipped = resources.files("google.longrunning") / "operations_proto.proto"
+    target = folder / "google" / "longrunning" / "operations.proto"
+    target.parent.mkdir(parents=True)
+    target.write_text(shipped.read_text())
+    return folder
 
 
 def _flatten_imports(text: str) -> str:

@@ -113,16 +113,10 @@ class WorkerPool:
             counts = {**self._stats.__dict__, "idle": len(self._idle), "pids": sorted(self._all)}
             return PoolStats(**counts)
 
-    def run(
-        self,
-        job: str,
-        request: bytes,
-        deadline: float | None,
-        is_active: Callable[[], bool],
-        attempt: int = 0,
-    ) -> Iterator[bytes]:
-        """The job's streamed messages, then its response; ``deadline`` is time.monotonic(),
-        ``attempt`` how often the client was refused before (gRPC says so on a retry)."""
+    def reserve(self, attempt: int = 0) -> None:
+        """Admit a request now or refuse it (PoolFull); ``run(..., reserved=True)`` then
+        uses the place. A long-running operation is admitted when it is started, so that a
+        refusal reaches the call that started it."""
         with self._lock:
             # A retry may wait in a second line as long as the first, so that a client
             # refused once is served next time rather than losing its place again to
@@ -132,12 +126,48 @@ class WorkerPool:
                 self._stats.rejected += 1
                 raise PoolFull(self._retry_after(attempt))
             self._stats.admitted += 1
+
+    def run(
+        self,
+        job: str,
+        request: bytes,
+        deadline: float | None,
+        is_active: Callable[[], bool],
+        attempt: int = 0,
+        reserved: bool = False,
+        started: Callable[[], None] | None = None,
+    ) -> Iterator[bytes]:
+        """The job's streamed messages, then its response; ``deadline`` is time.monotonic(),
+        ``attempt`` how often the client was refused before (gRPC says so on a retry)."""
+        for _, data in self.events(job, request, deadline, is_active, attempt, reserved, started):
+            yield data
+
+    def events(
+        self,
+        job: str,
+        request: bytes,
+        deadline: float | None,
+        is_active: Callable[[], bool],
+        attempt: int = 0,
+        reserved: bool = False,
+        started: Callable[[], None] | None = None,
+    ) -> Iterator[tuple[str, bytes]]:
+        """As ``run``, each message with its kind ("progress" or "result"); ``started`` is
+        called (it must not raise) when a worker takes the job."""
+        if not reserved:
+            self.reserve(attempt)
         try:
             worker = self._acquire(deadline, is_active)
+            if started is not None:
+                started()
             yield from self._drive(worker, job, request, deadline, is_active)
         finally:
-            with self._lock:
-                self._stats.admitted -= 1
+            self.unreserve()
+
+    def unreserve(self) -> None:
+        """Give back a place ``reserve`` took (the job ended, or never ran)."""
+        with self._lock:
+            self._stats.admitted -= 1
 
     def _retry_after(self, attempt: int) -> float:
         """When to come back (called under the lock). Each refused request is given its
@@ -198,7 +228,7 @@ class WorkerPool:
             else:
                 self._idle.append(worker)
 
-    def _drive(self, worker, job, request, deadline, is_active) -> Iterator[bytes]:
+    def _drive(self, worker, job, request, deadline, is_active) -> Iterator[tuple[str, bytes]]:
         budget = None if deadline is None else max(deadline - time.monotonic(), 0.0)
         worker.conn.send((job, request, budget))
         with self._lock:
@@ -216,10 +246,10 @@ class WorkerPool:
                     raise JobFailed("internal", f"worker {worker.process.pid} died", []) from None
                 kind = message[0]
                 if kind == "progress":
-                    yield message[1]
+                    yield kind, message[1]
                 elif kind == "result":
                     done = True
-                    yield message[1]
+                    yield kind, message[1]
                     return
                 elif kind == "error":
                     done = True

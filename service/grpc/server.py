@@ -11,8 +11,9 @@ import grpc
 from grpc_health.v1 import health, health_pb2, health_pb2_grpc
 from grpc_reflection.v1alpha import reflection
 
+from service.grpc.operations import MAX_WAITERS, OperationManager
 from service.grpc.pool import WorkerPool
-from service.grpc.servicer import SERVICE, Planner
+from service.grpc.servicer import OPERATIONS, SERVICE, Operations, Planner
 
 log = logging.getLogger("cellseq.grpc")
 MAX_RECEIVE_BYTES = 8 << 20  # transport limit; inline documents have their own (1 MiB)
@@ -26,6 +27,7 @@ class PlannerServer:
     ):
         self.host, self.port = host, port
         self.pool = WorkerPool(workers, queue_size)
+        self.operations = OperationManager(self.pool)
         self.health = health.HealthServicer()
         self._server: grpc.Server | None = None
         self._stopped = threading.Event()
@@ -33,7 +35,8 @@ class PlannerServer:
     def start(self) -> int:
         """Start the workers, then serve; the bound port (a free one when port is 0)."""
         self.pool.start()
-        threads = self.pool.workers + 2 * self.pool.queue_size + SPARE_THREADS  # and retries
+        # admitted jobs and retries, waiting WaitOperation calls, and health checks, ...
+        threads = self.pool.workers + 2 * self.pool.queue_size + MAX_WAITERS + SPARE_THREADS
         server = grpc.server(
             ThreadPoolExecutor(max_workers=threads, thread_name_prefix="rpc"),
             options=[
@@ -41,10 +44,11 @@ class PlannerServer:
                 ("grpc.max_send_message_length", MAX_SEND_BYTES),
             ],
         )
-        Planner(self.pool).add_to(server)
+        Planner(self.pool, self.operations).add_to(server)
+        Operations(self.operations).add_to(server)
         health_pb2_grpc.add_HealthServicer_to_server(self.health, server)
         reflection.enable_server_reflection(
-            (SERVICE, health.SERVICE_NAME, reflection.SERVICE_NAME), server
+            (SERVICE, OPERATIONS, health.SERVICE_NAME, reflection.SERVICE_NAME), server
         )
         self.port = server.add_insecure_port(f"{self.host}:{self.port}")
         if self.port == 0:
@@ -62,14 +66,18 @@ class PlannerServer:
         return self.port
 
     def stop(self, grace: float = 30.0) -> None:
-        """Health to NOT_SERVING, refuse new calls, let in-flight ones finish, stop the workers."""
+        """Health to NOT_SERVING, refuse new calls, let in-flight ones and running operations
+        finish (those still running after ``grace`` end ABORTED), stop the workers."""
         if self._server is None or self._stopped.is_set():
             return
         self._stopped.set()
         self.health.enter_graceful_shutdown()
         log.info("draining", extra={"fields": {"grace_seconds": grace}})
-        self._server.stop(grace).wait()
+        drained = self._server.stop(grace)
+        self.operations.stop(grace)
+        drained.wait()
         self.pool.close()
+        self.operations.close()
         log.info("stopped")
 
     def serve_forever(self, grace: float = 30.0) -> None:

@@ -9,42 +9,34 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 
 import grpc
-from google.protobuf import any_pb2
+from google.longrunning import operations_pb2
+from google.protobuf import any_pb2, empty_pb2
 from google.protobuf.message import DecodeError
 from google.rpc import error_details_pb2, status_pb2
 from grpc_status import rpc_status
 
+from service.grpc.errors import MAX_MESSAGE_CHARS, STATUS, bad_request, shortened
 from service.grpc.gen import planner_pb2 as pb
+from service.grpc.operations import OperationError, OperationManager
 from service.grpc.pool import Abandoned, JobFailed, PoolFull, WorkerPool
 
 log = logging.getLogger("cellseq.grpc")
 SERVICE = pb.DESCRIPTOR.services_by_name["PlannerService"].full_name
+OPERATIONS = operations_pb2.DESCRIPTOR.services_by_name["Operations"].full_name
 
-STATUS = {
-    "invalid_argument": grpc.StatusCode.INVALID_ARGUMENT,
-    "not_found": grpc.StatusCode.NOT_FOUND,
-    "failed_precondition": grpc.StatusCode.FAILED_PRECONDITION,
-    "unavailable": grpc.StatusCode.UNAVAILABLE,
-    "internal": grpc.StatusCode.INTERNAL,
-}
-# Status message and details travel in the trailers, which clients cap (gRPC's default
-# metadata limit is 8 KiB): past these sizes a long error would reach the client as
-# RESOURCE_EXHAUSTED instead of itself.
-MAX_MESSAGE_CHARS = 500
-MAX_DETAILS_BYTES = 4096
-MAX_DESCRIPTION_CHARS = 300
-
-
-# The service's methods: the request type each must parse as, and whether it streams.
+# The service's methods: the request type each must parse as, and how it answers: "unary",
+# "stream", or "operation" (a google.longrunning.Operation at once, the work in background).
 METHODS = {
-    "IngestDemos": (pb.IngestDemosRequest, False),
-    "Train": (pb.TrainRequest, False),
-    "ListModels": (pb.ListModelsRequest, False),
-    "PlanSequence": (pb.PlanSequenceRequest, False),
-    "PlanMotion": (pb.PlanMotionRequest, False),
-    "PlanCell": (pb.PlanCellRequest, True),
-    "Validate": (pb.ValidateRequest, False),
+    "IngestDemos": (pb.IngestDemosRequest, "unary"),
+    "Train": (pb.TrainRequest, "operation"),
+    "ListModels": (pb.ListModelsRequest, "unary"),
+    "PlanSequence": (pb.PlanSequenceRequest, "unary"),
+    "PlanMotion": (pb.PlanMotionRequest, "unary"),
+    "PlanCell": (pb.PlanCellRequest, "stream"),
+    "StartPlanCell": (pb.StartPlanCellRequest, "operation"),
+    "Validate": (pb.ValidateRequest, "unary"),
 }
+OPERATION_KINDS = {"Train": "Train", "StartPlanCell": "PlanCell"}  # RPC: operations.KINDS key
 
 
 class Planner:
@@ -52,14 +44,16 @@ class Planner:
     come back serialized by the workers, so nothing is parsed twice; a request that is no
     valid message is INVALID_ARGUMENT here, not gRPC's INTERNAL "Exception deserializing"."""
 
-    def __init__(self, pool: WorkerPool):
-        self.pool = pool
+    def __init__(self, pool: WorkerPool, operations: OperationManager):
+        self.pool, self.operations = pool, operations
 
     def add_to(self, server: grpc.Server) -> None:
         handlers = {}
-        for name, (_, streams) in METHODS.items():
-            if streams:
+        for name, (_, answers) in METHODS.items():
+            if answers == "stream":
                 handlers[name] = grpc.unary_stream_rpc_method_handler(self._streaming(name))
+            elif answers == "operation":
+                handlers[name] = grpc.unary_unary_rpc_method_handler(self._operation(name))
             else:
                 handlers[name] = grpc.unary_unary_rpc_method_handler(self._unary(name))
         server.add_generic_rpc_handlers((grpc.method_handlers_generic_handler(SERVICE, handlers),))
@@ -78,6 +72,24 @@ class Planner:
 
         return call
 
+    def _operation(self, method: str):
+        def call(request: bytes, context: grpc.ServicerContext) -> bytes:
+            began, outcome, detail = time.monotonic(), grpc.StatusCode.OK, ""
+            try:
+                _parsed(METHODS[method][0], request, context)
+                kind = OPERATION_KINDS[method]
+                return self.operations.start(kind, request, _attempt(context)).SerializeToString()
+            except PoolFull as e:
+                outcome, detail = grpc.StatusCode.RESOURCE_EXHAUSTED, str(e)
+                context.abort_with_status(_retry_later(detail, e.retry_after))
+            except OperationError as e:
+                outcome, detail = e.code, str(e)
+                _abort(context, e)
+            finally:
+                _log(method, outcome, began, context, detail)
+
+        return call
+
     def _run(self, job: str, request, context: grpc.ServicerContext) -> Iterator[bytes]:
         """The job's messages; every failure ends the call with its status code."""
         began = time.monotonic()
@@ -85,7 +97,7 @@ class Planner:
         deadline = None if remaining is None else began + remaining
         outcome, detail = grpc.StatusCode.OK, ""
         try:
-            _parsed(job, request, context)
+            _parsed(METHODS[job][0], request, context)
             yield from self.pool.run(job, request, deadline, context.is_active, _attempt(context))
         except PoolFull as e:
             outcome, detail = grpc.StatusCode.RESOURCE_EXHAUSTED, str(e)
@@ -99,22 +111,94 @@ class Planner:
         except JobFailed as e:
             outcome, detail = STATUS[e.code], str(e)
             if e.violations:
-                status = _bad_request(outcome, str(e), e.violations)
+                status = bad_request(outcome, str(e), e.violations)
                 context.abort_with_status(rpc_status.to_status(status))
-            context.abort(outcome, _shortened(detail, MAX_MESSAGE_CHARS))
+            context.abort(outcome, shortened(detail, MAX_MESSAGE_CHARS))
         finally:
-            log.info(
-                "rpc",
-                extra={
-                    "fields": {
-                        "method": job,
-                        "code": outcome.name,
-                        "seconds": round(time.monotonic() - began, 4),
-                        "peer": context.peer(),
-                        **({"detail": detail} if detail else {}),
-                    }
-                },
-            )
+            _log(job, outcome, began, context, detail)
+
+
+class Operations:
+    """google.longrunning.Operations for every operation in the store (any replica's)."""
+
+    CALLS = {
+        "GetOperation": operations_pb2.GetOperationRequest,
+        "WaitOperation": operations_pb2.WaitOperationRequest,
+        "CancelOperation": operations_pb2.CancelOperationRequest,
+        "DeleteOperation": operations_pb2.DeleteOperationRequest,
+        "ListOperations": operations_pb2.ListOperationsRequest,
+    }
+
+    def __init__(self, manager: OperationManager):
+        self.manager = manager
+
+    def add_to(self, server: grpc.Server) -> None:
+        handlers = {
+            name: grpc.unary_unary_rpc_method_handler(self._handler(name)) for name in self.CALLS
+        }
+        server.add_generic_rpc_handlers(
+            (grpc.method_handlers_generic_handler(OPERATIONS, handlers),)
+        )
+        server.add_registered_method_handlers(OPERATIONS, handlers)
+
+    def _handler(self, name: str):
+        kind = self.CALLS[name]
+
+        def call(request: bytes, context: grpc.ServicerContext) -> bytes:
+            began, outcome, detail = time.monotonic(), grpc.StatusCode.OK, ""
+            try:
+                parsed = _parsed(kind, request, context)
+                return self._answer(name, parsed, context).SerializeToString()
+            except OperationError as e:
+                outcome, detail = e.code, str(e)
+                _abort(context, e)
+            finally:
+                _log(name, outcome, began, context, detail)
+
+        return call
+
+    def _answer(self, name: str, request, context: grpc.ServicerContext):
+        m = self.manager
+        if name == "GetOperation":
+            return m.get(request.name)
+        if name == "WaitOperation":
+            timeout = request.timeout.ToTimedelta().total_seconds() or None
+            remaining = context.time_remaining()
+            if remaining is not None:  # answer before the caller's deadline, not after it
+                timeout = min(timeout or remaining, max(remaining - 0.5, 0.0))
+            return m.wait(request.name, timeout, context.is_active)
+        if name == "CancelOperation":
+            m.cancel(request.name)
+            return empty_pb2.Empty()
+        if name == "DeleteOperation":
+            m.delete(request.name)
+            return empty_pb2.Empty()
+        return m.list(request)
+
+
+def _abort(context: grpc.ServicerContext, error: OperationError) -> None:
+    if error.field:
+        message = f"{error.field}: {error}"
+        status = bad_request(error.code, message, [(error.field, str(error))])
+        context.abort_with_status(rpc_status.to_status(status))
+    context.abort(error.code, shortened(str(error), MAX_MESSAGE_CHARS))
+
+
+def _log(
+    method: str, outcome: grpc.StatusCode, began: float, context: grpc.ServicerContext, detail: str
+) -> None:
+    log.info(
+        "rpc",
+        extra={
+            "fields": {
+                "method": method,
+                "code": outcome.name,
+                "seconds": round(time.monotonic() - began, 4),
+                "peer": context.peer(),
+                **({"detail": detail} if detail else {}),
+            }
+        },
+    )
 
 
 def _attempt(context: grpc.ServicerContext) -> int:
@@ -123,41 +207,18 @@ def _attempt(context: grpc.ServicerContext) -> int:
     return int(sent) if sent.isdigit() else 0
 
 
-def _parsed(job: str, request: bytes, context: grpc.ServicerContext) -> None:
-    kind = METHODS[job][0]
+def _parsed(kind, request: bytes, context: grpc.ServicerContext):
+    """The request as a ``kind`` message, or the call ends INVALID_ARGUMENT."""
     try:
-        kind.FromString(request)
+        return kind.FromString(request)
     except DecodeError:
         name = kind.DESCRIPTOR.full_name
-        status = _bad_request(
+        status = bad_request(
             grpc.StatusCode.INVALID_ARGUMENT,
             f"request: not a valid {name} message",
             [("request", f"not a valid {name} message")],
         )
         context.abort_with_status(rpc_status.to_status(status))
-
-
-def _bad_request(
-    code: grpc.StatusCode, message: str, violations: list[tuple[str, str]]
-) -> status_pb2.Status:
-    """The status with its google.rpc.BadRequest: every violation that fits the trailer
-    budget, and if some do not, a last one saying how many more there are."""
-    details = error_details_pb2.BadRequest()
-    for k, (f, d) in enumerate(violations):
-        violation = error_details_pb2.BadRequest.FieldViolation(
-            field=_shortened(f, MAX_DESCRIPTION_CHARS),
-            description=_shortened(d, MAX_DESCRIPTION_CHARS),
-        )
-        if details.ByteSize() + violation.ByteSize() > MAX_DETAILS_BYTES - 100:
-            rest = len(violations) - k
-            details.field_violations.add(field="", description=f"{rest} more problems not listed")
-            break
-        details.field_violations.append(violation)
-    packed = any_pb2.Any()
-    packed.Pack(details)
-    return status_pb2.Status(
-        code=code.value[0], message=_shortened(message, MAX_MESSAGE_CHARS), details=[packed]
-    )
 
 
 @dataclass(frozen=True)
@@ -181,7 +242,3 @@ def _retry_later(message: str, seconds: float) -> grpc.Status:
     encoded = rpc_status.to_status(status)
     pushback = ("grpc-retry-pushback-ms", str(round(seconds * 1000)))
     return _Status(encoded.code, encoded.details, (*encoded.trailing_metadata, pushback))
-
-
-def _shortened(text: str, limit: int) -> str:
-    return text if len(text) <= limit else text[: limit - 14] + " … (truncated)"

@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import logging
 import re
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -51,8 +52,10 @@ def ingest_demos(data: bytes, budget: float | None, emit) -> bytes:
 
 
 def train(data: bytes, budget: float | None, emit) -> bytes:
+    """Train on the stored demos; runs as a long-running operation, each stage reported."""
     from sequencing import TrainConfig, TrainingError
     from sequencing import train as fit
+    from sequencing.evaluation import cross_validate
     from service.store import modelstore
     from service.store.training import load_training_data
 
@@ -68,6 +71,12 @@ def train(data: bytes, budget: float | None, emit) -> bytes:
         reward=req.reward or "linear",
         seed=req.seed,
     )
+    began = time.perf_counter()
+
+    def progress(stage: int, message: str) -> None:
+        seconds = time.perf_counter() - began
+        emit(pb.Progress(stage=stage, message=message, seconds=seconds).SerializeToString())
+
     with _store() as store:
         try:
             training = load_training_data(store, list(req.part_ids) or None)
@@ -75,12 +84,21 @@ def train(data: bytes, budget: float | None, emit) -> bytes:
             raise inp.RequestError("not_found", f"part_ids: {e}") from e
         if not training.demos:
             raise inp.RequestError("not_found", "no stored demos for these parts")
+        demos = sum(len(v) for v in training.demos.values())
+        progress(pb.STAGE_LOADING, f"{demos} demos of {len(training.demos)} parts")
         try:
             model = fit(training.tasksets, training.demos, config)
         except (TrainingError, ValueError) as e:
             raise inp.invalid("features", str(e)) from e
+        progress(pb.STAGE_TRAINING, f"features: {', '.join(model.spec.names)}")
+        if req.cross_validation:
+            report = cross_validate(training.tasksets, training.demos, model, config)
+            model.training["cross_validation"] = report
+            folds = report["folds"] if report else 0
+            progress(pb.STAGE_CROSS_VALIDATION, f"{folds} leave-one-part-out folds")
         version = modelstore.save_model(store, model, req.name, training.summary)
         info = next(m for m in modelstore.list_models(store) if m.ref == f"{req.name}@{version}")
+        progress(pb.STAGE_STORING, f"stored {info.ref}")
     return pb.TrainResponse(
         model=_model(info),
         training_json=json.dumps(model.training, default=str),

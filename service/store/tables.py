@@ -16,6 +16,7 @@ from sqlalchemy import (
     Float,
     ForeignKey,
     Integer,
+    LargeBinary,
     MetaData,
     String,
     Text,
@@ -99,3 +100,40 @@ class PlanRow(Base):
     score: Mapped[float | None] = mapped_column(Float)
     document: Mapped[dict[str, Any] | None] = mapped_column(JSON)
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True))
+
+
+class MeshRow(Base):
+    """A part's mesh file, stored with the part so that any server plans it (keyed by the
+    SHA-256 of its bytes: the same mesh uploaded twice is stored once)."""
+
+    __tablename__ = "meshes"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    content_hash: Mapped[str] = mapped_column(String(64), unique=True)
+    suffix: Mapped[str] = mapped_column(String(10))  # .stl, .obj, .ply, .off: how to read it
+    size: Mapped[int] = mapped_column(Integer)
+    data: Mapped[bytes] = mapped_column(LargeBinary)
+    stored_at: Mapped[datetime] = mapped_column(DateTime(timezone=True))
+
+
+class OperationRow(Base):
+    """A long-running operation (gRPC Train, StartPlanCell): kept in the store so that any
+    replica answers for it. Progress, response and error are the service's serialized
+    messages, opaque here."""
+
+    __tablename__ = "operations"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    name: Mapped[str] = mapped_column(String(100), unique=True)
+    method: Mapped[str] = mapped_column(String(50))
+    request_id: Mapped[str | None] = mapped_column(String(100), unique=True)
+    request_hash: Mapped[str] = mapped_column(String(64))
+    state: Mapped[str] = mapped_column(String(20))  # queued running succeeded failed cancelled
+    runner: Mapped[str] = mapped_column(String(200))  # host:pid of the server running it
+    cancel_requested: Mapped[bool] = mapped_column(Boolean)
+    progress: Mapped[bytes | None] = mapped_column(LargeBinary)
+    response: Mapped[bytes | None] = mapped_column(LargeBinary)
+    error: Mapped[bytes | None] = mapped_column(LargeBinary)
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True))
+    updated_at: Mapped[datetime] = mapped_column(DateTime(timezone=True))
+    ended_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))

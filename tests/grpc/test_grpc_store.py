@@ -9,7 +9,7 @@ import grpc
 import pytest
 from grpctest import CELLS, running
 
-from service.grpc.client import field_violations
+from service.grpc.client import field_violations, response
 from service.grpc.gen import planner_pb2 as pb
 
 PARTS = ("plate-b", "plate-h")  # 16 holes each: the exact lattice trains in seconds
@@ -43,7 +43,9 @@ def test_ingest_train_list_then_sequence_a_stored_part(client):
     again = client.stub.IngestDemos(pb.IngestDemosRequest(demos_jsonl=demos), timeout=120)
     assert again.stored == 0 and again.duplicates == stored.stored
 
-    trained = client.stub.Train(pb.TrainRequest(name="plates"), timeout=300)
+    trained = response(
+        client.wait(client.train(pb.TrainRequest(name="plates")).name, 300), pb.TrainResponse
+    )
     assert trained.model.ref == "plates@1" and trained.model.train_demos > 0
     assert set(trained.weights) == set(trained.model.features)
     listed = client.stub.ListModels(pb.ListModelsRequest(), timeout=30)

@@ -1,6 +1,8 @@
 import datetime
 
+from google.longrunning import operations_pb2 as _operations_pb2
 from google.protobuf import duration_pb2 as _duration_pb2
+from google.protobuf import timestamp_pb2 as _timestamp_pb2
 from google.protobuf.internal import containers as _containers
 from google.protobuf.internal import enum_type_wrapper as _enum_type_wrapper
 from google.protobuf import descriptor as _descriptor
@@ -51,6 +53,19 @@ class Stage(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
     STAGE_PLANNING: _ClassVar[Stage]
     STAGE_TIMING: _ClassVar[Stage]
     STAGE_VALIDATION: _ClassVar[Stage]
+    STAGE_LOADING: _ClassVar[Stage]
+    STAGE_TRAINING: _ClassVar[Stage]
+    STAGE_CROSS_VALIDATION: _ClassVar[Stage]
+    STAGE_STORING: _ClassVar[Stage]
+
+class OperationState(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
+    __slots__ = ()
+    OPERATION_STATE_UNSPECIFIED: _ClassVar[OperationState]
+    OPERATION_STATE_QUEUED: _ClassVar[OperationState]
+    OPERATION_STATE_RUNNING: _ClassVar[OperationState]
+    OPERATION_STATE_SUCCEEDED: _ClassVar[OperationState]
+    OPERATION_STATE_FAILED: _ClassVar[OperationState]
+    OPERATION_STATE_CANCELLED: _ClassVar[OperationState]
 RESULT_CODE_UNSPECIFIED: ResultCode
 RESULT_CODE_SUCCESS: ResultCode
 RESULT_CODE_PLANNING_FAILED: ResultCode
@@ -78,6 +93,16 @@ STAGE_SEQUENCING: Stage
 STAGE_PLANNING: Stage
 STAGE_TIMING: Stage
 STAGE_VALIDATION: Stage
+STAGE_LOADING: Stage
+STAGE_TRAINING: Stage
+STAGE_CROSS_VALIDATION: Stage
+STAGE_STORING: Stage
+OPERATION_STATE_UNSPECIFIED: OperationState
+OPERATION_STATE_QUEUED: OperationState
+OPERATION_STATE_RUNNING: OperationState
+OPERATION_STATE_SUCCEEDED: OperationState
+OPERATION_STATE_FAILED: OperationState
+OPERATION_STATE_CANCELLED: OperationState
 
 class CellSource(_message.Message):
     __slots__ = ("path", "yaml")
@@ -176,16 +201,26 @@ class StageTiming(_message.Message):
     def __init__(self, stage: _Optional[str] = ..., seconds: _Optional[float] = ...) -> None: ...
 
 class IngestDemosRequest(_message.Message):
-    __slots__ = ("demos_jsonl", "part_yamls", "dry_run", "skip_invalid")
+    __slots__ = ("demos_jsonl", "part_yamls", "dry_run", "skip_invalid", "meshes")
     DEMOS_JSONL_FIELD_NUMBER: _ClassVar[int]
     PART_YAMLS_FIELD_NUMBER: _ClassVar[int]
     DRY_RUN_FIELD_NUMBER: _ClassVar[int]
     SKIP_INVALID_FIELD_NUMBER: _ClassVar[int]
+    MESHES_FIELD_NUMBER: _ClassVar[int]
     demos_jsonl: str
     part_yamls: _containers.RepeatedScalarFieldContainer[str]
     dry_run: bool
     skip_invalid: bool
-    def __init__(self, demos_jsonl: _Optional[str] = ..., part_yamls: _Optional[_Iterable[str]] = ..., dry_run: _Optional[bool] = ..., skip_invalid: _Optional[bool] = ...) -> None: ...
+    meshes: _containers.RepeatedCompositeFieldContainer[MeshFile]
+    def __init__(self, demos_jsonl: _Optional[str] = ..., part_yamls: _Optional[_Iterable[str]] = ..., dry_run: _Optional[bool] = ..., skip_invalid: _Optional[bool] = ..., meshes: _Optional[_Iterable[_Union[MeshFile, _Mapping]]] = ...) -> None: ...
+
+class MeshFile(_message.Message):
+    __slots__ = ("name", "data")
+    NAME_FIELD_NUMBER: _ClassVar[int]
+    DATA_FIELD_NUMBER: _ClassVar[int]
+    name: str
+    data: bytes
+    def __init__(self, name: _Optional[str] = ..., data: _Optional[bytes] = ...) -> None: ...
 
 class IngestDemosResponse(_message.Message):
     __slots__ = ("lines", "stored", "duplicates", "invalid", "parts_added", "report_json")
@@ -204,18 +239,22 @@ class IngestDemosResponse(_message.Message):
     def __init__(self, lines: _Optional[int] = ..., stored: _Optional[int] = ..., duplicates: _Optional[int] = ..., invalid: _Optional[int] = ..., parts_added: _Optional[_Iterable[str]] = ..., report_json: _Optional[str] = ...) -> None: ...
 
 class TrainRequest(_message.Message):
-    __slots__ = ("name", "part_ids", "reward", "features", "seed")
+    __slots__ = ("name", "part_ids", "reward", "features", "seed", "cross_validation", "request_id")
     NAME_FIELD_NUMBER: _ClassVar[int]
     PART_IDS_FIELD_NUMBER: _ClassVar[int]
     REWARD_FIELD_NUMBER: _ClassVar[int]
     FEATURES_FIELD_NUMBER: _ClassVar[int]
     SEED_FIELD_NUMBER: _ClassVar[int]
+    CROSS_VALIDATION_FIELD_NUMBER: _ClassVar[int]
+    REQUEST_ID_FIELD_NUMBER: _ClassVar[int]
     name: str
     part_ids: _containers.RepeatedScalarFieldContainer[str]
     reward: str
     features: _containers.RepeatedScalarFieldContainer[str]
     seed: int
-    def __init__(self, name: _Optional[str] = ..., part_ids: _Optional[_Iterable[str]] = ..., reward: _Optional[str] = ..., features: _Optional[_Iterable[str]] = ..., seed: _Optional[int] = ...) -> None: ...
+    cross_validation: bool
+    request_id: str
+    def __init__(self, name: _Optional[str] = ..., part_ids: _Optional[_Iterable[str]] = ..., reward: _Optional[str] = ..., features: _Optional[_Iterable[str]] = ..., seed: _Optional[int] = ..., cross_validation: _Optional[bool] = ..., request_id: _Optional[str] = ...) -> None: ...
 
 class TrainResponse(_message.Message):
     __slots__ = ("model", "training_json", "weights")
@@ -393,6 +432,32 @@ class PlanCellResponse(_message.Message):
     progress: Progress
     plan: CellPlan
     def __init__(self, progress: _Optional[_Union[Progress, _Mapping]] = ..., plan: _Optional[_Union[CellPlan, _Mapping]] = ...) -> None: ...
+
+class StartPlanCellRequest(_message.Message):
+    __slots__ = ("request", "request_id")
+    REQUEST_FIELD_NUMBER: _ClassVar[int]
+    REQUEST_ID_FIELD_NUMBER: _ClassVar[int]
+    request: PlanCellRequest
+    request_id: str
+    def __init__(self, request: _Optional[_Union[PlanCellRequest, _Mapping]] = ..., request_id: _Optional[str] = ...) -> None: ...
+
+class OperationMetadata(_message.Message):
+    __slots__ = ("method", "state", "create_time", "update_time", "end_time", "progress", "cancel_requested")
+    METHOD_FIELD_NUMBER: _ClassVar[int]
+    STATE_FIELD_NUMBER: _ClassVar[int]
+    CREATE_TIME_FIELD_NUMBER: _ClassVar[int]
+    UPDATE_TIME_FIELD_NUMBER: _ClassVar[int]
+    END_TIME_FIELD_NUMBER: _ClassVar[int]
+    PROGRESS_FIELD_NUMBER: _ClassVar[int]
+    CANCEL_REQUESTED_FIELD_NUMBER: _ClassVar[int]
+    method: str
+    state: OperationState
+    create_time: _timestamp_pb2.Timestamp
+    update_time: _timestamp_pb2.Timestamp
+    end_time: _timestamp_pb2.Timestamp
+    progress: Progress
+    cancel_requested: bool
+    def __init__(self, method: _Optional[str] = ..., state: _Optional[_Union[OperationState, str]] = ..., create_time: _Optional[_Union[datetime.datetime, _timestamp_pb2.Timestamp, _Mapping]] = ..., update_time: _Optional[_Union[datetime.datetime, _timestamp_pb2.Timestamp, _Mapping]] = ..., end_time: _Optional[_Union[datetime.datetime, _timestamp_pb2.Timestamp, _Mapping]] = ..., progress: _Optional[_Union[Progress, _Mapping]] = ..., cancel_requested: _Optional[bool] = ...) -> None: ...
 
 class ValidateRequest(_message.Message):
     __slots__ = ("cell", "plan_json")

@@ -4,6 +4,7 @@ import grpc
 import warnings
 
 from service.grpc.gen import planner_pb2 as cellseq_dot_v1_dot_planner__pb2
+from google.longrunning import operations_pb2 as google_dot_longrunning_dot_operations__pb2
 
 GRPC_GENERATED_VERSION = '1.81.1'
 GRPC_VERSION = grpc.__version__
@@ -46,7 +47,7 @@ class PlannerServiceStub:
         self.Train = channel.unary_unary(
                 '/cellseq.v1.PlannerService/Train',
                 request_serializer=cellseq_dot_v1_dot_planner__pb2.TrainRequest.SerializeToString,
-                response_deserializer=cellseq_dot_v1_dot_planner__pb2.TrainResponse.FromString,
+                response_deserializer=google_dot_longrunning_dot_operations__pb2.Operation.FromString,
                 _registered_method=True)
         self.ListModels = channel.unary_unary(
                 '/cellseq.v1.PlannerService/ListModels',
@@ -67,6 +68,11 @@ class PlannerServiceStub:
                 '/cellseq.v1.PlannerService/PlanCell',
                 request_serializer=cellseq_dot_v1_dot_planner__pb2.PlanCellRequest.SerializeToString,
                 response_deserializer=cellseq_dot_v1_dot_planner__pb2.PlanCellResponse.FromString,
+                _registered_method=True)
+        self.StartPlanCell = channel.unary_unary(
+                '/cellseq.v1.PlannerService/StartPlanCell',
+                request_serializer=cellseq_dot_v1_dot_planner__pb2.StartPlanCellRequest.SerializeToString,
+                response_deserializer=google_dot_longrunning_dot_operations__pb2.Operation.FromString,
                 _registered_method=True)
         self.Validate = channel.unary_unary(
                 '/cellseq.v1.PlannerService/Validate',
@@ -90,7 +96,8 @@ class PlannerServiceServicer:
         raise NotImplementedError('Method not implemented!')
 
     def Train(self, request, context):
-        """Learn a reward from every stored demo and store it as the next version of a model.
+        """Learn a reward from every stored demo and store it as the next version of a model: a
+        long-running operation (google.longrunning.Operations: Get, Wait, Cancel, List, Delete).
         """
         context.set_code(grpc.StatusCode.UNIMPLEMENTED)
         context.set_details('Method not implemented!')
@@ -124,6 +131,14 @@ class PlannerServiceServicer:
         context.set_details('Method not implemented!')
         raise NotImplementedError('Method not implemented!')
 
+    def StartPlanCell(self, request, context):
+        """PlanCell as a long-running operation, for plans a client should not wait on (large
+        parts): progress in the operation's metadata, the CellPlan as its response.
+        """
+        context.set_code(grpc.StatusCode.UNIMPLEMENTED)
+        context.set_details('Method not implemented!')
+        raise NotImplementedError('Method not implemented!')
+
     def Validate(self, request, context):
         """Replay a plan in the ground-truth cell (hidden obstacles included).
         """
@@ -142,7 +157,7 @@ def add_PlannerServiceServicer_to_server(servicer, server):
             'Train': grpc.unary_unary_rpc_method_handler(
                     servicer.Train,
                     request_deserializer=cellseq_dot_v1_dot_planner__pb2.TrainRequest.FromString,
-                    response_serializer=cellseq_dot_v1_dot_planner__pb2.TrainResponse.SerializeToString,
+                    response_serializer=google_dot_longrunning_dot_operations__pb2.Operation.SerializeToString,
             ),
             'ListModels': grpc.unary_unary_rpc_method_handler(
                     servicer.ListModels,
@@ -163,6 +178,11 @@ def add_PlannerServiceServicer_to_server(servicer, server):
                     servicer.PlanCell,
                     request_deserializer=cellseq_dot_v1_dot_planner__pb2.PlanCellRequest.FromString,
                     response_serializer=cellseq_dot_v1_dot_planner__pb2.PlanCellResponse.SerializeToString,
+            ),
+            'StartPlanCell': grpc.unary_unary_rpc_method_handler(
+                    servicer.StartPlanCell,
+                    request_deserializer=cellseq_dot_v1_dot_planner__pb2.StartPlanCellRequest.FromString,
+                    response_serializer=google_dot_longrunning_dot_operations__pb2.Operation.SerializeToString,
             ),
             'Validate': grpc.unary_unary_rpc_method_handler(
                     servicer.Validate,
@@ -227,7 +247,7 @@ class PlannerService:
             target,
             '/cellseq.v1.PlannerService/Train',
             cellseq_dot_v1_dot_planner__pb2.TrainRequest.SerializeToString,
-            cellseq_dot_v1_dot_planner__pb2.TrainResponse.FromString,
+            google_dot_longrunning_dot_operations__pb2.Operation.FromString,
             options,
             channel_credentials,
             insecure,
@@ -336,6 +356,33 @@ class PlannerService:
             '/cellseq.v1.PlannerService/PlanCell',
             cellseq_dot_v1_dot_planner__pb2.PlanCellRequest.SerializeToString,
             cellseq_dot_v1_dot_planner__pb2.PlanCellResponse.FromString,
+            options,
+            channel_credentials,
+            insecure,
+            call_credentials,
+            compression,
+            wait_for_ready,
+            timeout,
+            metadata,
+            _registered_method=True)
+
+    @staticmethod
+    def StartPlanCell(request,
+            target,
+            options=(),
+            channel_credentials=None,
+            call_credentials=None,
+            insecure=False,
+            compression=None,
+            wait_for_ready=None,
+            timeout=None,
+            metadata=None):
+        return grpc.experimental.unary_unary(
+            request,
+            target,
+            '/cellseq.v1.PlannerService/StartPlanCell',
+            cellseq_dot_v1_dot_planner__pb2.StartPlanCellRequest.SerializeToString,
+            google_dot_longrunning_dot_operations__pb2.Operation.FromString,
             options,
             channel_credentials,
             insecure,

@@ -1,0 +1,177 @@
+"""Train and StartPlanCell as long-running operations (google.longrunning.Operations): progress
+and result, cancel, errors, unknown names, and answers from any replica on the same store."""
+
+from __future__ import annotations
+
+import json
+import time
+from datetime import timedelta
+
+import grpc
+import pytest
+from google.longrunning import operations_pb2
+from google.rpc import code_pb2
+from grpctest import CELLS, eventually, full_cell_request, running
+from sqlalchemy import update
+
+from service.grpc.client import PlannerClient, field_violations, metadata, response
+from service.grpc.gen import planner_pb2 as pb
+from service.grpc.operations import RENEW_SECONDS, SILENT_LIMIT
+from service.grpc.server import PlannerServer
+from service.store import operations as records
+from service.store.db import open_store
+
+PARTS = ("plate-b", "plate-h")  # 16 holes each: the exact lattice trains in seconds
+
+
+@pytest.fixture(scope="module")
+def served(tmp_path_factory):
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("CELLSEQ_DB", str(tmp_path_factory.mktemp("store") / "cellseq.db"))
+        with running(workers=1, queue_size=4) as (server, client):
+            lines = (CELLS / "demos" / "plates.jsonl").read_text().splitlines()
+            demos = "\n".join(x for x in lines if json.loads(x)["part"] in PARTS) + "\n"
+            parts = [(CELLS / "parts" / "plates" / f"{p}.yaml").read_text() for p in PARTS]
+            request = pb.IngestDemosRequest(demos_jsonl=demos, part_yamls=parts)
+            client.stub.IngestDemos(request, timeout=120)
+            yield server, client
+
+
+def _code(call) -> grpc.StatusCode:
+    with pytest.raises(grpc.RpcError) as caught:
+        call()
+    return caught.value.code()
+
+
+def _state(client: PlannerClient, name: str) -> int:
+    return metadata(client.operation(name)).state
+
+
+def test_train_is_an_operation_with_progress_and_the_model_as_its_response(served):
+    _, client = served
+    started = client.train(pb.TrainRequest(name="plates", cross_validation=True))
+    assert started.name.startswith("operations/") and not started.done
+    assert metadata(started).method == "Train"
+    stages = []
+    done = client.wait(
+        started.name, timeout=300, changed=lambda op: stages.append(metadata(op).progress.stage)
+    )
+    assert done.done and done.WhichOneof("result") == "response", done.error
+    trained = response(done, pb.TrainResponse)
+    assert trained.model.ref.startswith("plates@") and trained.model.train_demos > 0
+    assert "cross_validation" in json.loads(trained.training_json)
+    final = metadata(done)
+    assert final.state == pb.OPERATION_STATE_SUCCEEDED
+    assert final.progress.stage == pb.STAGE_STORING and final.end_time.seconds > 0
+    assert stages[-1] == pb.STAGE_STORING
+    # listed among the done ones, not among the running ones
+    assert started.name in [op.name for op in client.list_operations(done=True).operations]
+    assert started.name not in [op.name for op in client.list_operations(done=False).operations]
+
+
+def test_a_retry_with_the_same_request_id_gets_the_same_operation(served):
+    _, client = served
+    request = pb.TrainRequest(name="again", part_ids=["plate-b"], request_id="retry-7")
+    first = client.train(request)
+    second = client.train(request)
+    assert second.name == first.name
+    other = pb.TrainRequest(name="other", request_id="retry-7")
+    with pytest.raises(grpc.RpcError) as caught:
+        client.train(other)
+    assert caught.value.code() == grpc.StatusCode.INVALID_ARGUMENT
+    assert field_violations(caught.value)[0][0] == "request_id"
+    assert client.wait(first.name, timeout=300).done
+
+
+def test_unknown_names_are_not_found_and_bad_requests_invalid(served):
+    _, client = served
+    name = "operations/0123456789abcdef0123456789abcdef"
+    ops = client.operations
+    assert _code(lambda: client.operation(name)) == grpc.StatusCode.NOT_FOUND
+    assert _code(lambda: client.wait(name, timeout=1)) == grpc.StatusCode.NOT_FOUND
+    assert _code(lambda: client.cancel(name)) == grpc.StatusCode.NOT_FOUND
+    delete = operations_pb2.DeleteOperationRequest(name=name)
+    assert _code(lambda: ops.DeleteOperation(delete, timeout=10)) == grpc.StatusCode.NOT_FOUND
+    assert _code(lambda: client.operation("")) == grpc.StatusCode.INVALID_ARGUMENT
+    bad = operations_pb2.ListOperationsRequest(filter="method=Train")
+    assert _code(lambda: ops.ListOperations(bad, timeout=10)) == grpc.StatusCode.INVALID_ARGUMENT
+    token = operations_pb2.ListOperationsRequest(page_token="zz")
+    assert _code(lambda: ops.ListOperations(token, timeout=10)) == grpc.StatusCode.INVALID_ARGUMENT
+
+
+def test_cancel_stops_the_work_and_frees_the_worker(served):
+    server, client = served
+    before = server.pool.stats().terminated
+    op = client.start_plan_cell(full_cell_request())
+    assert eventually(lambda: _state(client, op.name) == pb.OPERATION_STATE_RUNNING, 60)
+    delete = operations_pb2.DeleteOperationRequest(name=op.name)
+    code = _code(lambda: client.operations.DeleteOperation(delete, timeout=10))
+    assert code == grpc.StatusCode.FAILED_PRECONDITION  # still running
+    client.cancel(op.name)
+    done = client.wait(op.name, timeout=30)
+    assert done.done and done.error.code == code_pb2.CANCELLED
+    assert metadata(done).state == pb.OPERATION_STATE_CANCELLED
+    assert metadata(done).cancel_requested
+    assert server.pool.stats().terminated == before + 1  # its worker was stopped
+    client.operations.DeleteOperation(delete, timeout=10)
+    assert _code(lambda: client.operation(op.name)) == grpc.StatusCode.NOT_FOUND
+
+
+def test_a_refused_plan_is_the_operations_error_with_its_field_violations(served):
+    _, client = served
+    request = pb.PlanCellRequest(cell=full_cell_request().cell, order="given:nope")
+    done = client.wait(client.start_plan_cell(request).name, timeout=120)
+    assert done.done and done.error.code == code_pb2.INVALID_ARGUMENT
+    assert metadata(done).state == pb.OPERATION_STATE_FAILED
+    assert "order" in done.error.message and done.error.details
+
+
+def test_pages_of_operations(served):
+    _, client = served
+    first = client.list_operations(page_size=1)
+    assert len(first.operations) == 1 and first.next_page_token
+    second = client.list_operations(page_size=1, page_token=first.next_page_token)
+    assert second.operations[0].name != first.operations[0].name
+
+
+def test_an_operation_whose_server_stopped_renewing_is_aborted(served):
+    _, client = served
+    store = open_store()
+    try:
+        record, _ = records.create(store, "operations/gone", "Train", "elsewhere:1", None, "x")
+        with store.write() as conn:
+            old = records.now() - SILENT_LIMIT - timedelta(seconds=1)
+            conn.execute(
+                update(records.TABLE)
+                .where(records.TABLE.c.name == record.name)
+                .values(state="running", updated_at=old)
+            )
+    finally:
+        store.close()
+    op = client.operation("operations/gone")
+    assert op.done and op.error.code == code_pb2.ABORTED
+    assert metadata(op).state == pb.OPERATION_STATE_FAILED
+
+
+def test_another_replica_answers_cancels_and_a_stopping_one_aborts(served):
+    _, first = served
+    other = PlannerServer("127.0.0.1", 0, 1, 2)  # the same store ($CELLSEQ_DB)
+    port = other.start()
+    try:
+        with PlannerClient(f"127.0.0.1:{port}") as second:
+            op = first.start_plan_cell(full_cell_request())
+            assert eventually(lambda: _state(second, op.name) == pb.OPERATION_STATE_RUNNING, 60)
+            began = time.monotonic()
+            second.cancel(op.name)  # asked of the replica that does not run it
+            done = second.wait(op.name, timeout=30)
+            assert done.error.code == code_pb2.CANCELLED
+            assert time.monotonic() - began < RENEW_SECONDS + 5
+            # a replica stopped with an operation running: the operation ends ABORTED
+            running_there = second.start_plan_cell(full_cell_request())
+            assert eventually(
+                lambda: _state(first, running_there.name) == pb.OPERATION_STATE_RUNNING, 60
+            )
+    finally:
+        other.stop(grace=0.5)
+    aborted = first.operation(running_there.name)
+    assert aborted.done and aborted.error.code == code_pb2.ABORTED
