@@ -14,8 +14,10 @@ from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
+from pydantic import ValidationError
+
 from robots.cell import Cell, CellError, Part, load_cell, load_part
-from robots.geometry import MESH_SUFFIXES, is_file
+from robots.geometry import MESH_SUFFIXES, Mesh, is_file
 from robots.issues import FileError, Issue
 from robots.motion import PLANNERS, MotionOptions
 from robots.robot import Robot, load_robot
@@ -25,6 +27,8 @@ from service.grpc.gen import planner_pb2 as pb
 
 PARTS_DIR_ENV = "CELLSEQ_PARTS_DIR"  # meshes an operator allows inline parts to name
 MAX_DOCUMENT_BYTES = 1 << 20  # an inline cell, part or demo file; larger is refused
+# Meshes sent with IngestDemos: each at most 6 MiB, as many as fit the 8 MiB request.
+MAX_MESH_UPLOAD_BYTES = 6 << 20
 # A plan: what PlanCell and `cellseq plan` make for a 60-task plate is 3.1 MB (4 ms samples);
 # with a 1 MiB cell beside it a Validate request stays within the 8 MiB a server receives.
 MAX_PLAN_BYTES = 6 << 20
@@ -75,6 +79,41 @@ def request_folder() -> Iterator[Path]:
                 if mesh.is_file() and mesh.suffix.lower() in MESH_SUFFIXES:
                     (folder / mesh.name).symlink_to(mesh.resolve())
         yield folder
+
+
+def mesh_files(sent: Iterable[pb.MeshFile], folder: Path) -> None:
+    """Write the meshes a request sent into its folder, under the names its parts give
+    (replacing the operator's file of that name), each checked to be a mesh it can read."""
+    problems, names = [], set()
+    for k, mesh in enumerate(sent):
+        field = f"meshes[{k}]"
+        name = mesh.name
+        if not name or Path(name).name != name or name.startswith("."):
+            problems.append((f"{field}.name", "a file name without folders, such as mold-b.stl"))
+            continue
+        if Path(name).suffix.lower() not in MESH_SUFFIXES:
+            known = ", ".join(MESH_SUFFIXES)
+            problems.append((f"{field}.name", f"unsupported mesh type; use {known}"))
+            continue
+        if name in names:
+            problems.append((f"{field}.name", f"{name!r} sent twice"))
+            continue
+        names.add(name)
+        if len(mesh.data) > MAX_MESH_UPLOAD_BYTES:
+            problems.append((f"{field}.data", f"larger than {MAX_MESH_UPLOAD_BYTES} bytes"))
+            continue
+        path = folder / name
+        path.unlink(missing_ok=True)
+        path.write_bytes(mesh.data)
+        try:
+            Mesh.model_validate({"type": "mesh", "file": name}, context={"base_dir": folder})
+        except ValidationError as e:
+            reason = "; ".join(err["msg"].removeprefix("Value error, ") for err in e.errors())
+            problems.append((f"{field}.data", reason))
+    if problems:
+        raise RequestError(
+            "invalid_argument", "; ".join(f"{f}: {d}" for f, d in problems), problems
+        )
 
 
 def server_file(path: str, field: str) -> Path:

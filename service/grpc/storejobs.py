@@ -32,6 +32,7 @@ def ingest_demos(data: bytes, budget: float | None, emit) -> bytes:
     with inp.request_folder() as tmp:
         demos = tmp / "demos.jsonl"
         demos.write_text(inp.document(req.demos_jsonl, "demos_jsonl"))
+        inp.mesh_files(req.meshes, tmp)
         parts = []
         for k, text in enumerate(req.part_yamls):
             parts.append(tmp / f"part-{k}.yaml")

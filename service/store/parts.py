@@ -3,6 +3,7 @@
 The hash covers the part id and its tasks (ids, kinds, tools, positions, normals, neighbours,
 precedence, attributes): what a demo is checked against and what sequencing sees. Geometry is
 stored but left out of the hash, since a mesh path differs between checkouts of the same part.
+A mesh file is stored with its part (service.store.meshes), so that any server plans it.
 """
 
 from __future__ import annotations
@@ -18,7 +19,9 @@ from pydantic import ValidationError
 from sqlalchemy import Connection, select
 
 from robots.cell import CellError, Part, Task, load_part
+from robots.geometry import Mesh
 from robots.issues import FileError, Issue, validation_issues
+from service.store import meshes
 from service.store.db import Store, StoreError
 from service.store.demofile import PartRules
 from service.store.sql import insert_ignore
@@ -118,13 +121,14 @@ def conflicts(given: list[PartFile], stored: dict[str, StoredPart]) -> list[Issu
 
 
 def put_parts(conn: Connection, given: list[PartFile]) -> tuple[dict[str, int], list[str]]:
-    """Store the parts not yet stored; their primary keys by id, and the ids added."""
+    """Store the parts not yet stored (with their mesh files); their primary keys by id, and
+    the ids added."""
     now = datetime.now(UTC)
     rows = [
         {
             "part_id": pf.part.id,
             "content_hash": pf.content_hash,
-            "definition": pf.part.model_dump(mode="json"),
+            "definition": _definition(conn, pf.part),
             "tasks": len(pf.part.tasks),
             "source_file": pf.source,
             "stored_at": now,
@@ -158,7 +162,24 @@ def get_part_with_geometry(store: Store, part_id: str) -> Part:
         row = conn.execute(select(PartRow.definition).where(PartRow.part_id == part_id)).first()
     if row is None:
         raise StoreError(f"part {part_id!r} is not in the store")
+    definition = dict(row.definition)
+    geometry = definition.get("geometry") or {}
+    if str(geometry.get("file", "")).startswith(meshes.PREFIX):
+        try:
+            local = meshes.local_copy(store, geometry["file"])
+        except StoreError as e:
+            issue = Issue(f"stored part {part_id}", None, "geometry.file", str(e))
+            raise CellError([issue]) from e
+        definition["geometry"] = {**geometry, "file": str(local)}
     try:
-        return Part.model_validate(row.definition)
+        return Part.model_validate(definition)
     except ValidationError as e:
-        raise CellError(validation_issues(e, row.definition, f"stored part {part_id}")) from e
+        raise CellError(validation_issues(e, definition, f"stored part {part_id}")) from e
+
+
+def _definition(conn: Connection, part: Part) -> dict[str, Any]:
+    """The part as stored: a mesh file's path replaced by the stored copy's reference."""
+    definition = part.model_dump(mode="json")
+    if isinstance(part.geometry, Mesh):
+        definition["geometry"]["file"] = meshes.put_mesh(conn, Path(part.geometry.file))
+    return definition
