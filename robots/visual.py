@@ -4,12 +4,15 @@ The planner works with collision geometry; a person checking a plan wants to rec
 arm, so pictures use the visual meshes (COLLADA for the example-robot-data arms, with their
 material colours). Each mesh is baked into the coordinates of the robot frame it hangs on,
 by name, so the cell's robot (locked joints folded in, base placed) poses it with
-``frame_placements``. Meshes are decimated to a face budget per link with trimesh's
-quadric decimation (fast-simplification): the eye does not need 30,000 faces per link.
+``frame_placements``. Meshes are decimated towards a face budget per link with trimesh's
+quadric decimation (fast-simplification): the eye does not need 30,000 faces per link. The
+budget is a target: the decimation stops short of it where a collapse would fold the
+surface (the UR5's upper arm keeps 8,000 of its 29,000 faces for a target of 4,000).
 """
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -38,17 +41,25 @@ class VisualMesh:
 def robot_visuals(
     cell: Cell, robot: Robot, faces_per_link: int = FACES_PER_LINK
 ) -> list[VisualMesh]:
-    """The robot's visual meshes, grouped by link and colour, decimated to the budget."""
+    """The robot's visual meshes, grouped by link and colour, decimated towards the budget;
+    only links the cell's model keeps (a locked joint's link stays, folded in)."""
     base_dir = Path(cell.source).parent if cell.source else Path.cwd()
     urdf, _, package_dirs = model_files(cell.robot, base_dir)
+    meshes = _visuals(str(urdf), tuple(package_dirs), faces_per_link)
+    return [m for m in meshes if robot.model.existFrame(m.frame)]
+
+
+@functools.lru_cache(maxsize=8)
+def _visuals(
+    urdf: str, package_dirs: tuple[str, ...], faces_per_link: int
+) -> tuple[VisualMesh, ...]:
+    """Read and decimate once per URDF (seconds for the example arms' COLLADA meshes)."""
     full, visual = pin.buildModelsFromUrdf(
-        str(urdf), package_dirs=package_dirs, geometry_types=pin.GeometryType.VISUAL
+        urdf, package_dirs=list(package_dirs), geometry_types=pin.GeometryType.VISUAL
     )[:2]
     by_frame: dict[str, list[tuple[trimesh.Trimesh, tuple]]] = {}
     for g in visual.geometryObjects:
         frame = full.frames[g.parentFrame]
-        if not robot.model.existFrame(frame.name):
-            continue  # a link the cell's model does not keep
         offset = (frame.placement.inverse() * g.placement).homogeneous
         for mesh, color in _colored_meshes(g):
             mesh.apply_transform(offset)
@@ -56,7 +67,7 @@ def robot_visuals(
     out = []
     for frame, parts in by_frame.items():
         out += _merge_and_decimate(frame, parts, faces_per_link)
-    return out
+    return tuple(out)
 
 
 def frame_placements(robot: Robot, frames: list[str], qs: np.ndarray) -> np.ndarray:
@@ -120,5 +131,8 @@ def _merge_and_decimate(
         target = max(MIN_FACES, round(budget * len(mesh.faces) / total))
         if len(mesh.faces) > target:
             mesh = mesh.simplify_quadric_decimation(face_count=target)
-        out.append(VisualMesh(frame, np.asarray(mesh.vertices), np.asarray(mesh.faces), color))
+        vertices, faces = np.array(mesh.vertices), np.array(mesh.faces)
+        vertices.setflags(write=False)  # shared by every caller through the cache
+        faces.setflags(write=False)
+        out.append(VisualMesh(frame, vertices, faces, color))
     return out

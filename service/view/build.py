@@ -18,8 +18,8 @@ from robots.robot import Robot, load_robot
 from robots.sim import Segment, ValidationReport
 from service.planfile import PlanFileError, PlanRecord, plan_segments, read_plan
 from service.view.page import render_html
-from service.view.scene import VoxelLayer, VoxelView, build_scene
-from service.view.validation import ValidationRecord, read_validation, validation_from
+from service.view.scene import VoxelLayer, VoxelView, build_scene, validation_marks
+from service.view.validation import read_validation, validation_from
 
 
 def voxel_view(observation: Observation, model: ObservedModel, note: str = "") -> VoxelView:
@@ -70,7 +70,10 @@ def view_from_files(
     if plan_file is not None:
         record = read_plan(plan_file)
         segments = fitted_segments(record, robot, cell, plan_file.name)
-    validation = read_validation(validation_file) if validation_file is not None else None
+    marks = None
+    if validation_file is not None:  # checked before the slow steps below
+        record_v = read_validation(validation_file)
+        marks = validation_marks(robot, cell, segments, record_v, validation_file.name)
     voxels = observed_at_home(robot, cell, record.observation if record else None)
     if record is not None and record.observation is None:
         voxels = None  # planned on CAD alone: the planner saw no voxels
@@ -84,10 +87,9 @@ def view_from_files(
         robot,
         segments,
         record.order if record else None,
-        validation,
+        marks,
         voxels,
         [s.planner for s in record.segments] if record else None,
-        validation_file.name if validation_file else "validation",
         sources,
     )
     return render_html(scene, page_title(cell))
@@ -116,8 +118,9 @@ def view_of_plan(
     voxels: VoxelView | None = None,
 ) -> str:
     """The page for a plan just made and validated, without files in between."""
-    validation: ValidationRecord = validation_from(report.to_json(), "validation")
-    scene = build_scene(cell, robot, segments, order, validation, voxels, planners)
+    record = validation_from(report.to_json(), "validation")
+    marks = validation_marks(robot, cell, segments, record, "validation")
+    scene = build_scene(cell, robot, segments, order, marks, voxels, planners)
     return render_html(scene, page_title(cell))
 
 

@@ -120,16 +120,12 @@ def build_scene(
     robot: Robot,
     segments: list[Segment] | None = None,
     order: list[str] | None = None,
-    validation: ValidationRecord | None = None,
+    marks: dict | None = None,
     voxels: VoxelView | None = None,
     planners: list[str] | None = None,
-    validation_file: str = "validation",
     sources: dict[str, str] | None = None,
 ) -> Scene:
-    """The view's document. A validation needs the plan it reports on; one that does not
-    fit it raises ViewInputError naming ``validation_file`` and the field."""
-    if validation is not None and not segments:
-        raise ViewInputError([Issue(validation_file, None, "", "a validation needs its plan")])
+    """The view's document; ``marks`` from ``validation_marks`` of the same plan."""
     buffers = _Buffers()
     meshes = _Meshes(buffers)
     visuals = robot_visuals(cell, robot)
@@ -156,9 +152,7 @@ def build_scene(
         "sensors": _sensors(cell),
     }
     doc["plan"] = _plan(robot, cell, segments, frames, planners, buffers)
-    doc["validation"] = (
-        _marks(robot, cell, segments, validation, validation_file) if validation else None
-    )
+    doc["validation"] = marks
     doc["voxels"] = _voxels(voxels, buffers) if voxels else None
     doc["meshes"] = meshes.records
     doc["bounds"] = _bounds(cell, robot)
@@ -305,15 +299,18 @@ def _samples(segments: list[Segment], planners: list[str] | None):
     return np.concatenate(times), np.concatenate(qs), tools, records
 
 
-def _marks(
+def validation_marks(
     robot: Robot,
     cell: Cell,
-    segments: list[Segment],
+    segments: list[Segment] | None,
     record: ValidationRecord,
     file: str,
 ) -> dict:
     """The report's verdict and its places: the closest approach found again along the same
-    samples (its distance must be the report's), and each collision's contact point."""
+    samples (its distance must be the report's), and each collision's contact point. A
+    report that does not fit the plan raises ViewInputError naming ``file`` and the field."""
+    if not segments:
+        raise ViewInputError([Issue(file, None, "", "a validation needs the plan it validates")])
     issues = fit_issues(record, file, [s.trajectory.duration for s in segments])
     worlds = {
         tool: CollisionWorld.for_cell(robot, cell, tool, include_hidden=True)

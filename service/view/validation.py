@@ -30,7 +30,7 @@ Name = Annotated[str, Field(min_length=1, max_length=500)]
 
 
 class _Record(BaseModel):
-    model_config = ConfigDict(extra="allow", frozen=True)
+    model_config = ConfigDict(extra="allow", frozen=True, strict=True)
 
 
 class CollisionRecord(_Record):

@@ -11,6 +11,7 @@ const KIND_COLORS = {
   transit: "#2f6fd0",
   tool_change: "#9b4dca",
 };
+const OTHER_KIND = "#5a6270"; // a segment kind this view does not know
 const VOXEL_COLORS = { occupied: "#e8772e", unknown: "#7a6fd6" };
 const SPEEDS = [0.25, 0.5, 1, 2, 4];
 
@@ -128,6 +129,32 @@ class View {
     this.camera.updateProjectionMatrix();
   }
 
+  setLayer(name, visible) {
+    this.layers[name].visible = visible; // CSS2DRenderer hides the labels of hidden groups
+  }
+
+  // The screen rectangle (CSS pixels in the view) that the named layers cover now.
+  screenBox(names) {
+    const box = new THREE.Box3();
+    for (const name of names) box.expandByObject(this.layers[name], true);
+    const r = this.renderer.domElement.getBoundingClientRect();
+    const out = { left: Infinity, top: Infinity, right: -Infinity, bottom: -Infinity };
+    for (let k = 0; k < 8; k++) {
+      const v = new THREE.Vector3(
+        k & 1 ? box.max.x : box.min.x,
+        k & 2 ? box.max.y : box.min.y,
+        k & 4 ? box.max.z : box.min.z,
+      ).project(this.camera);
+      const x = ((v.x + 1) / 2) * r.width;
+      const y = ((1 - v.y) / 2) * r.height;
+      out.left = Math.min(out.left, x);
+      out.right = Math.max(out.right, x);
+      out.top = Math.min(out.top, y);
+      out.bottom = Math.max(out.bottom, y);
+    }
+    return out;
+  }
+
   mesh(id, color, options) {
     return new THREE.Mesh(this.geometries[id], material(color, options));
   }
@@ -236,7 +263,7 @@ class View {
         points.push(new THREE.Vector3(tcp[3 * i], tcp[3 * i + 1], tcp[3 * i + 2]));
       }
       if (points.length < 2) continue;
-      const color = KIND_COLORS[s.kind] || "#444444";
+      const color = KIND_COLORS[s.kind] || OTHER_KIND;
       path.add(
         new THREE.Line(
           new THREE.BufferGeometry().setFromPoints(points),
@@ -421,15 +448,14 @@ class View {
       box.type = "checkbox";
       box.checked = group.visible;
       box.dataset.layer = key;
-      box.onchange = () => {
-        group.visible = box.checked;
-        if (key === "labels") this.labels.domElement.style.display = box.checked ? "" : "none";
-      };
+      box.onchange = () => this.setLayer(key, box.checked);
       row.append(box, text);
     }
     if (d.voxels && d.voxels.note) add("div", d.voxels.note, "muted");
     add("h2", "Segments");
-    for (const [kind, color] of Object.entries(KIND_COLORS)) {
+    const kinds = new Set([...Object.keys(KIND_COLORS), ...this.segments.map((s) => s.kind)]);
+    for (const kind of kinds) {
+      const color = KIND_COLORS[kind] || OTHER_KIND;
       const row = add("label");
       const sw = document.createElement("span");
       sw.className = "swatch";
@@ -480,7 +506,7 @@ class View {
       const div = document.createElement("div");
       div.style.left = `${(100 * s.t0) / total}%`;
       div.style.width = `${(100 * (s.t1 - s.t0)) / total}%`;
-      div.style.background = KIND_COLORS[s.kind] || "#444";
+      div.style.background = KIND_COLORS[s.kind] || OTHER_KIND;
       div.title = `${s.kind} ${s.start} → ${s.end} (${s.tool})`;
       track.appendChild(div);
     }
@@ -598,7 +624,6 @@ class View {
         ? `segment ${k + 1}/${this.segments.length}: ${seg.kind.replace("_", " ")} ${seg.start} → ${seg.end} (${seg.tool}${seg.planner ? ", " + seg.planner : ""})`
         : "";
     }
-    this.dirty = true;
   }
 
   frame(now) {
@@ -644,9 +669,12 @@ async function main() {
       pause: () => view.pause(),
       layers: () => Object.keys(view.layers),
       show: (name, visible) => {
-        view.layers[name].visible = visible;
+        view.setLayer(name, visible);
+        const box = document.querySelector(`input[data-layer="${name}"]`);
+        if (box) box.checked = visible;
         view.frame(performance.now());
       },
+      screenBox: (names) => view.screenBox(names),
     };
     document.body.dataset.ready = "true";
   } catch (e) {
