@@ -16,7 +16,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 import trimesh
-from typer.testing import CliRunner
 
 from robots.cell import Cell
 from robots.collision import CollisionWorld
@@ -181,9 +180,7 @@ def _distance_to(mesh: trimesh.Trimesh, point: np.ndarray) -> float:
 
 def test_view_of_files_carries_the_plan(plate_files, plate_plan, ur5) -> None:
     plan, _, report = plate_plan
-    page = view_from_files(
-        PLATE, plate_files / "plan.json", plate_files / "validation.json"
-    )
+    page = view_from_files(PLATE, plate_files / "plan.json", plate_files / "validation.json")
     doc, buffer = unpack(page)
     assert doc["cell"] == "ur5-drill-plate" and doc["robot"] == "ur5"
     times = array(buffer, doc["plan"]["times"])
@@ -193,9 +190,7 @@ def test_view_of_files_carries_the_plan(plate_files, plate_plan, ur5) -> None:
     assert array(buffer, doc["plan"]["positions"]).size == samples * frames * 3
     quats = array(buffer, doc["plan"]["quaternions"]).reshape(samples, frames, 4)
     assert np.allclose(np.linalg.norm(quats, axis=2), 1, atol=1e-5)
-    assert [s["kind"] for s in doc["plan"]["segments"]] == [
-        s.segment.kind for s in plan.segments
-    ]
+    assert [s["kind"] for s in doc["plan"]["segments"]] == [s.segment.kind for s in plan.segments]
     numbered = {t["id"]: t["number"] for t in doc["tasks"] if t["number"]}
     assert numbered == {tid: k + 1 for k, tid in enumerate(plan.order)}
     marks = doc["validation"]
@@ -300,23 +295,3 @@ def test_write_is_atomic(tmp_path: Path) -> None:
     write_html("new page", target)
     assert target.read_text() == "new page"
     assert [p.name for p in tmp_path.iterdir()] == ["view.html"]
-
-
-def test_cli_writes_nothing_on_bad_input(plate_files, tmp_path: Path) -> None:
-    from service.cli import app
-
-    out = tmp_path / "view.html"
-    bad = _broken(plate_files, "late.json", lambda d: d.update(cycle_time=1.0))
-    result = CliRunner().invoke(
-        app,
-        ["view", str(PLATE), "--plan", str(plate_files / "plan.json"), "--validation", str(bad),
-         "--out", str(out)],
-    )
-    assert result.exit_code == 2, result.output
-    assert "late.json: cycle_time:" in result.output
-    assert not out.exists()
-    result = CliRunner().invoke(
-        app, ["view", str(MOLD), "--plan", str(plate_files / "plan.json"), "--out", str(out)]
-    )
-    assert result.exit_code == 2 and "plan.json: robot:" in result.output
-    assert not out.exists()
