@@ -116,6 +116,7 @@ class View {
     this.controls = new OrbitControls(this.camera, this.renderer.domElement);
     this.controls.target.copy(target);
     this.controls.update();
+    this.controls.addEventListener("change", () => (this.dirty = true));
     this.resize();
     window.addEventListener("resize", () => this.resize());
   }
@@ -127,10 +128,12 @@ class View {
     this.labels.setSize(w, h);
     this.camera.aspect = w / Math.max(h, 1);
     this.camera.updateProjectionMatrix();
+    this.dirty = true;
   }
 
   setLayer(name, visible) {
     this.layers[name].visible = visible; // CSS2DRenderer hides the labels of hidden groups
+    this.dirty = true;
   }
 
   // The screen rectangle (CSS pixels in the view) that the named layers cover now.
@@ -624,8 +627,10 @@ class View {
         ? `segment ${k + 1}/${this.segments.length}: ${seg.kind.replace("_", " ")} ${seg.start} → ${seg.end} (${seg.tool}${seg.planner ? ", " + seg.planner : ""})`
         : "";
     }
+    this.dirty = true;
   }
 
+  // Draws only when something changed: a software-rendered page stays idle when still.
   frame(now) {
     if (this.playing) {
       const dt = (now - this.last) / 1000;
@@ -635,6 +640,8 @@ class View {
       if (t >= this.duration) this.pause();
     }
     this.controls.update();
+    if (!this.dirty) return;
+    this.dirty = false;
     this.renderer.render(this.scene, this.camera);
     this.labels.render(this.scene, this.camera);
     this.rendered = (this.rendered || 0) + 1;
@@ -646,6 +653,7 @@ async function main() {
   try {
     const { doc, array } = await unpack();
     const view = new View(doc, array);
+    view.dirty = true;
     const loop = (now) => {
       view.frame(now);
       requestAnimationFrame(loop);
