@@ -7,7 +7,7 @@ cell — which no demonstration covered — ordered by the model, every motion p
 timed on the observed model, and the plan validated on the ground-truth cell. The report
 says how well the learned order agrees with the demonstrator's held-out demos on that unseen
 part, against the nearest-neighbour baseline, and writes a folder per family: plan,
-validation, summary, plots.
+validation, summary, plots and the 3-D view of the plan (view.html).
 """
 
 from __future__ import annotations
@@ -34,6 +34,8 @@ from service.learning import read_demos, train_model
 from service.observed import ObservedPlan, plan_observed
 from service.planfile import write_plan
 from service.tasksets import part_taskset
+from service.view.build import view_of_observed
+from service.view.page import write_html
 
 DEMOS = CELLS / "demos"
 DEMO_FOLDS = 3  # each fold retrains on 20 demos of each other part: three keep the demo short
@@ -197,6 +199,7 @@ def _write(run: FamilyRun, robot, cell) -> None:
     plot_joints(robot, segments, run.folder / "joints.png")
     plot_top_view(robot, cell, segments, plan.order, run.folder / "task_order.png")
     plot_observation(cell, run.result.observation, run.result.model, run.folder / "observation.png")
+    write_html(view_of_observed(robot, cell, run.result), run.folder / "view.html")
 
 
 def _lap(start: float) -> float:

@@ -54,8 +54,10 @@ def test_pipeline_end_to_end_beats_nearest_neighbour(tmp_path: Path) -> None:
         "joints.png",
         "task_order.png",
         "observation.png",
+        "view.html",
         "cellseq.db",
     }
+    assert (folder / "view.html").stat().st_size <= 20 << 20  # issue 15: a reasonable file
     summary = json.loads((folder / "summary.json").read_text())
     assert summary["valid"] and summary["unseen_part"] == "plate-b"
     assert any("training on 40 demos" in m for m in messages), messages
