@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from robots.cell import Cell, Obstacle, PlacedShape, RobotSpec, Tool
+from robots.certify import joint_axis
 from robots.collision import CollisionWorld
 from robots.geometry import Box, Cylinder, Pose
 from robots.kinematics import IKOptions, IKSolver, TaskTarget
@@ -90,12 +91,27 @@ def _valid_ends(
     for _ in range(12 * count):
         position, axis = _TARGETS[kind](world, rng)
         for q in solver.solve(TaskTarget(position, axis), seed=int(rng.integers(1 << 30))):
+            q = _within_half_turn(arm, q)
             if world.is_valid(q):
                 yield q
                 found += 1
                 break
         if found == count:
             return
+
+
+def _within_half_turn(arm: Robot, q: np.ndarray) -> np.ndarray:
+    """The same pose with each revolute joint turned by whole turns into [-π, π) where its
+    limits allow. IK lands anywhere in a ±2π range, and ends a turn apart can be
+    unreachable from each other: a UR5 shoulder going from -1.3 to 3.8 rad must point the
+    arm straight down (π/2) on the way, into the floor."""
+    model = arm.model
+    revolute = np.zeros(arm.nq, dtype=bool)
+    for j in range(1, model.njoints):
+        revolute[model.joints[j].idx_q] = joint_axis(model, j)[1]
+    wrapped = (q + np.pi) % (2 * np.pi) - np.pi
+    keep = revolute & (wrapped >= arm.lower) & (wrapped <= arm.upper)
+    return np.where(keep, wrapped, q)
 
 
 def _box(name: str, size, xyz) -> Obstacle:
