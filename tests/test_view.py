@@ -5,12 +5,9 @@ every bad input refused naming its file and field before anything is written.
 
 from __future__ import annotations
 
-import base64
-import gzip
 import hashlib
 import json
 import re
-import struct
 from pathlib import Path
 
 import numpy as np
@@ -28,7 +25,7 @@ from robots.visual import FACES_PER_LINK, frame_placements, robot_visuals
 from service.cellplan import plan_cell
 from service.planfile import PlanFileError, write_plan
 from service.view.build import view_from_files, view_of_plan
-from service.view.page import write_html
+from service.view.page import scene_of, write_html
 from service.view.validation import ViewInputError
 
 VENDOR = Path(__file__).parents[1] / "service" / "view" / "vendor" / "three"
@@ -37,11 +34,8 @@ MOLD = CELLS / "panda-layup-mold.yaml"
 
 
 def unpack(page: str) -> tuple[dict, bytes]:
-    """The scene document and buffer inside a page, read as viewer.js reads them."""
-    text = re.search(r'id="cellseq-scene">([^<]*)<', page).group(1)
-    packed = gzip.decompress(base64.b64decode(text))
-    (length,) = struct.unpack("<I", packed[:4])
-    return json.loads(packed[4 : 4 + length]), packed[4 + length :]
+    scene = scene_of(page)
+    return scene.doc, scene.data
 
 
 def array(buffer: bytes, ref: dict) -> np.ndarray:

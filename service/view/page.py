@@ -58,6 +58,16 @@ def payload(scene: Scene) -> str:
     return base64.b64encode(gzip.compress(packed, compresslevel=9, mtime=0)).decode()
 
 
+def scene_of(page: str) -> Scene:
+    """The scene inside a page, read back as viewer.js reads it (for tests and tools)."""
+    found = re.search(r'id="cellseq-scene">([^<]*)<', page)
+    if found is None:
+        raise ValueError("not a cellseq view page: no scene in it")
+    packed = gzip.decompress(base64.b64decode(found.group(1)))
+    (length,) = struct.unpack("<I", packed[:4])
+    return Scene(json.loads(packed[4 : 4 + length]), packed[4 + length :])
+
+
 def render_html(scene: Scene, title: str) -> str:
     viewer = _static("static/viewer.js")
     if "</script" in viewer.lower():

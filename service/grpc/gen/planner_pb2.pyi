@@ -362,7 +362,7 @@ class PlanMotionResponse(_message.Message):
     def __init__(self, result_code: _Optional[_Union[ResultCode, str]] = ..., message: _Optional[str] = ..., planner: _Optional[str] = ..., trajectory: _Optional[_Union[JointTrajectory, _Mapping]] = ..., timings: _Optional[_Iterable[_Union[StageTiming, _Mapping]]] = ...) -> None: ...
 
 class PlanCellRequest(_message.Message):
-    __slots__ = ("cell", "part", "order", "model", "options", "world", "unknown_space", "max_reobservations")
+    __slots__ = ("cell", "part", "order", "model", "options", "world", "unknown_space", "max_reobservations", "view")
     CELL_FIELD_NUMBER: _ClassVar[int]
     PART_FIELD_NUMBER: _ClassVar[int]
     ORDER_FIELD_NUMBER: _ClassVar[int]
@@ -371,6 +371,7 @@ class PlanCellRequest(_message.Message):
     WORLD_FIELD_NUMBER: _ClassVar[int]
     UNKNOWN_SPACE_FIELD_NUMBER: _ClassVar[int]
     MAX_REOBSERVATIONS_FIELD_NUMBER: _ClassVar[int]
+    VIEW_FIELD_NUMBER: _ClassVar[int]
     cell: CellSource
     part: PartSource
     order: str
@@ -379,7 +380,8 @@ class PlanCellRequest(_message.Message):
     world: WorldModel
     unknown_space: UnknownSpacePolicy
     max_reobservations: int
-    def __init__(self, cell: _Optional[_Union[CellSource, _Mapping]] = ..., part: _Optional[_Union[PartSource, _Mapping]] = ..., order: _Optional[str] = ..., model: _Optional[_Union[ModelSource, _Mapping]] = ..., options: _Optional[_Union[PlanningOptions, _Mapping]] = ..., world: _Optional[_Union[WorldModel, str]] = ..., unknown_space: _Optional[_Union[UnknownSpacePolicy, str]] = ..., max_reobservations: _Optional[int] = ...) -> None: ...
+    view: bool
+    def __init__(self, cell: _Optional[_Union[CellSource, _Mapping]] = ..., part: _Optional[_Union[PartSource, _Mapping]] = ..., order: _Optional[str] = ..., model: _Optional[_Union[ModelSource, _Mapping]] = ..., options: _Optional[_Union[PlanningOptions, _Mapping]] = ..., world: _Optional[_Union[WorldModel, str]] = ..., unknown_space: _Optional[_Union[UnknownSpacePolicy, str]] = ..., max_reobservations: _Optional[int] = ..., view: _Optional[bool] = ...) -> None: ...
 
 class Progress(_message.Message):
     __slots__ = ("stage", "message", "segment_index", "segment_count", "seconds")
@@ -396,7 +398,7 @@ class Progress(_message.Message):
     def __init__(self, stage: _Optional[_Union[Stage, str]] = ..., message: _Optional[str] = ..., segment_index: _Optional[int] = ..., segment_count: _Optional[int] = ..., seconds: _Optional[float] = ...) -> None: ...
 
 class CellPlan(_message.Message):
-    __slots__ = ("result_code", "message", "cell", "part", "robot", "joint_names", "order", "segments", "cycle_time", "timings", "validation_json", "observation_json", "plan_json")
+    __slots__ = ("result_code", "message", "cell", "part", "robot", "joint_names", "order", "segments", "cycle_time", "timings", "validation_json", "observation_json", "plan_json", "view_html")
     RESULT_CODE_FIELD_NUMBER: _ClassVar[int]
     MESSAGE_FIELD_NUMBER: _ClassVar[int]
     CELL_FIELD_NUMBER: _ClassVar[int]
@@ -410,6 +412,7 @@ class CellPlan(_message.Message):
     VALIDATION_JSON_FIELD_NUMBER: _ClassVar[int]
     OBSERVATION_JSON_FIELD_NUMBER: _ClassVar[int]
     PLAN_JSON_FIELD_NUMBER: _ClassVar[int]
+    VIEW_HTML_FIELD_NUMBER: _ClassVar[int]
     result_code: ResultCode
     message: str
     cell: str
@@ -423,7 +426,8 @@ class CellPlan(_message.Message):
     validation_json: str
     observation_json: str
     plan_json: str
-    def __init__(self, result_code: _Optional[_Union[ResultCode, str]] = ..., message: _Optional[str] = ..., cell: _Optional[str] = ..., part: _Optional[str] = ..., robot: _Optional[str] = ..., joint_names: _Optional[_Iterable[str]] = ..., order: _Optional[_Iterable[str]] = ..., segments: _Optional[_Iterable[_Union[Segment, _Mapping]]] = ..., cycle_time: _Optional[float] = ..., timings: _Optional[_Iterable[_Union[StageTiming, _Mapping]]] = ..., validation_json: _Optional[str] = ..., observation_json: _Optional[str] = ..., plan_json: _Optional[str] = ...) -> None: ...
+    view_html: str
+    def __init__(self, result_code: _Optional[_Union[ResultCode, str]] = ..., message: _Optional[str] = ..., cell: _Optional[str] = ..., part: _Optional[str] = ..., robot: _Optional[str] = ..., joint_names: _Optional[_Iterable[str]] = ..., order: _Optional[_Iterable[str]] = ..., segments: _Optional[_Iterable[_Union[Segment, _Mapping]]] = ..., cycle_time: _Optional[float] = ..., timings: _Optional[_Iterable[_Union[StageTiming, _Mapping]]] = ..., validation_json: _Optional[str] = ..., observation_json: _Optional[str] = ..., plan_json: _Optional[str] = ..., view_html: _Optional[str] = ...) -> None: ...
 
 class PlanCellResponse(_message.Message):
     __slots__ = ("progress", "plan")
