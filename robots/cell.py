@@ -190,12 +190,22 @@ class RobotSpec(Strict):
         return self
 
 
+class SensorMount(Strict):
+    """A camera carried by the robot: the link (a frame of the robot model) it rides on and
+    its optical frame's pose in that link's frame."""
+
+    link: Annotated[str, Field(min_length=1)]
+    pose: Pose = Pose()
+
+
 class DepthSensor(Strict):
-    """A simulated depth camera; its optical frame looks along +z, x right, y down."""
+    """A simulated depth camera; its optical frame looks along +z, x right, y down. Fixed in
+    the cell (``pose``, in the world) or carried by the robot (``mount``)."""
 
     name: Annotated[str, Field(min_length=1)]
     type: Literal["depth"] = "depth"
-    pose: Pose
+    pose: Pose | None = None
+    mount: SensorMount | None = None
     fov_deg: Vec2
     resolution: tuple[Pixels, Pixels]
     range: Vec2
@@ -203,6 +213,10 @@ class DepthSensor(Strict):
 
     @model_validator(mode="after")
     def _sane(self) -> DepthSensor:
+        if (self.pose is None) == (self.mount is None):
+            raise ValueError(
+                "give exactly one of 'pose' (a fixed camera) or 'mount' (on the robot)"
+            )
         if not all(0 < f < 180 for f in self.fov_deg):
             raise ValueError("fov_deg must lie strictly between 0 and 180")
         if not 0 <= self.range[0] < self.range[1] <= MAX_SENSOR_RANGE:

@@ -1,17 +1,23 @@
 """What the planner may know of the cell: CAD geometry exactly, the rest only as sensed.
 
 Simulated depth cameras ray-cast the true scene (the part, the known obstacles, the hidden
-ones and the robot itself at its observation pose) with trimesh (Embree). Along every ray
-the voxels before the first return are free; the voxel of the return is occupied, unless
-the return is on the robot (self-filtering: it occludes, but is no obstacle). Views fuse by
-counting: a voxel any view saw occupied is occupied; one any view saw through is free, unless
-it touches an occupied one (it may straddle that surface); the rest is unknown.
+ones and the robot itself at its observation pose) with trimesh (Embree); a camera fixed in
+the cell looks from its pose, one mounted on a robot link from where that link is at the
+robot's configuration. Along every ray the voxels before the first return are free; the
+voxel of the return is occupied, unless the return is on the robot (self-filtering: it
+occludes, but is no obstacle). Views fuse by counting: a voxel any view saw occupied is
+occupied; one any view saw through is free, unless it touches an occupied one (it may
+straddle that surface); the rest is unknown.
 
-The planning obstacles are then: occupied voxels that known CAD geometry does not explain
-(the CAD bodies stay exact, as bodies), unknown voxels when the policy is conservative, the
-voxels the robot itself fills at the observation pose cleared (it is there, so nothing else
-is), annotated free regions cleared, all grown by the safety margin. Annotated keep-out
-zones and sketched obstacles join the CAD bodies.
+Each return is also compared with the depth the CAD model predicts along its ray (the same
+camera rendered in the CAD scene): one that differs by more than the sensor noise allows
+(EXPLAINED_SIGMAS standard deviations) is unexplained, something CAD lacks, however close to
+a CAD surface it lies. The planning obstacles are then: voxels with unexplained returns (the
+CAD bodies stay exact, as bodies), unknown voxels when the policy is conservative (except in
+the layer against CAD surfaces, which rays cannot carve), the voxels the robot itself fills
+at the observation pose cleared (it is there, so nothing else is), annotated free regions
+cleared, all grown by the safety margin. Annotated keep-out zones and sketched obstacles
+join the CAD bodies.
 """
 
 from __future__ import annotations
@@ -24,10 +30,16 @@ from scipy import ndimage
 
 from robots.cell import Annotation, Cell, DepthSensor
 from robots.collision import Body, CollisionWorld, env_body, environment_bodies
+from robots.kinematics import frame_pose
 from robots.robot import Robot
 from robots.voxels import VoxelField
 
 UNKNOWN, FREE, OCCUPIED = 0, 1, 2
+# A return within this many noise standard deviations of the CAD-predicted depth is CAD's
+# own surface: at 5 σ a noise-only return is called unexplained about once in two million
+# rays, while anything standing 5 σ (1 cm at 2 mm noise) off a CAD surface is seen.
+EXPLAINED_SIGMAS = 5.0
+EXPLAINED_FLOOR = 1e-3  # m: a noiseless camera still differs from CAD by float rounding
 
 
 @dataclass
@@ -39,11 +51,13 @@ class Observation:
     shape: tuple[int, int, int]
     free_hits: np.ndarray = field(init=False)
     occupied_hits: np.ndarray = field(init=False)
+    unexplained_hits: np.ndarray = field(init=False)  # returns CAD's depth does not predict
     views: list[str] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         self.free_hits = np.zeros(self.shape, dtype=np.int32)
         self.occupied_hits = np.zeros(self.shape, dtype=np.int32)
+        self.unexplained_hits = np.zeros(self.shape, dtype=np.int32)
 
     @classmethod
     def for_cell(cls, cell: Cell) -> Observation:
@@ -68,10 +82,18 @@ class Observation:
         inside = np.all((ijk >= 0) & (ijk < np.array(self.shape)), axis=1)
         return ijk, inside
 
-    def integrate(self, sensor: DepthSensor, scene: Scene, rng: np.random.Generator) -> None:
-        """Fuse one depth view of ``scene``."""
-        origin, directions = camera_rays(sensor)
+    def integrate(
+        self,
+        sensor: DepthSensor,
+        scene: Scene,
+        rng: np.random.Generator,
+        pose: np.ndarray | None = None,
+        label: str = "",
+    ) -> None:
+        """Fuse one depth view of ``scene`` from ``pose`` (default: a fixed camera's own)."""
+        origin, directions = camera_rays(sensor, pose)
         depth, on_robot = scene.cast(origin, directions, sensor.range[1])
+        expected = scene.expected(origin, directions, sensor.range[1])
         if sensor.noise_std > 0:
             depth = depth + rng.normal(0.0, sensor.noise_std, size=depth.shape)
         near, far = sensor.range
@@ -86,7 +108,27 @@ class Observation:
             self._count(self.free_hits, origin + s * directions[alive])
         occupied = hit & ~on_robot
         self._count(self.occupied_hits, origin + depth[occupied, None] * directions[occupied])
-        self.views.append(sensor.name)
+        tolerance = max(EXPLAINED_SIGMAS * sensor.noise_std, EXPLAINED_FLOOR)
+        with np.errstate(invalid="ignore"):  # inf - inf: neither sees anything
+            unexplained = occupied & ~(np.abs(depth - expected) <= tolerance)
+        self._count(
+            self.unexplained_hits, origin + depth[unexplained, None] * directions[unexplained]
+        )
+        self.views.append(f"{sensor.name}@{label}" if label else sensor.name)
+
+    def integrate_all(
+        self,
+        sensors: list[DepthSensor],
+        scene: Scene,
+        robot: Robot,
+        q: np.ndarray,
+        rng: np.random.Generator,
+        label: str = "",
+    ) -> None:
+        """Fuse a view of every sensor, the robot standing at ``q`` (as ``scene`` shows it);
+        ``label`` names the stop in each view's name."""
+        for sensor in sensors:
+            self.integrate(sensor, scene, rng, sensor_pose(sensor, robot, q), label)
 
     def _count(self, counts: np.ndarray, points: np.ndarray) -> None:
         ijk, inside = self.index(points)
@@ -95,38 +137,73 @@ class Observation:
 
 
 class Scene:
-    """The true scene as one mesh, remembering which faces belong to the robot."""
+    """The true scene as one mesh, remembering which faces belong to the robot, and the CAD
+    scene (part and known obstacles) that predicts what each ray should see."""
 
-    def __init__(self, cell: Cell, robot_meshes: list[trimesh.Trimesh]):
+    def __init__(self, cell: Cell, robot_meshes: list[trimesh.Trimesh], _cad=None):
         world = [
             b.mesh.copy().apply_transform(b.placement)
             for b in environment_bodies(cell, include_hidden=True)
         ]
+        self.cell = cell
         self.mesh = trimesh.util.concatenate([*world, *robot_meshes])
         n_world = sum(len(m.faces) for m in world)
         self.robot_face = np.arange(len(self.mesh.faces)) >= n_world
         self._rays = trimesh.ray.ray_pyembree.RayMeshIntersector(self.mesh)
+        if _cad is None:
+            cad = [b.mesh.copy().apply_transform(b.placement) for b in environment_bodies(cell)]
+            _cad = trimesh.ray.ray_pyembree.RayMeshIntersector(trimesh.util.concatenate(cad))
+        self._cad = _cad
+
+    def with_robot(self, robot_meshes: list[trimesh.Trimesh]) -> Scene:
+        """The same cell with the robot standing elsewhere (the CAD scene is shared)."""
+        return Scene(self.cell, robot_meshes, self._cad)
 
     def cast(
         self, origin: np.ndarray, directions: np.ndarray, far: float
     ) -> tuple[np.ndarray, np.ndarray]:
         """Distance to the first surface along each ray (inf beyond ``far``), and whether it
         is the robot's."""
-        origins = np.broadcast_to(origin, directions.shape)
-        locations, rays, faces = self._rays.intersects_location(
-            origins, directions, multiple_hits=False
-        )
-        depth = np.full(len(directions), np.inf)
+        depth, faces = first_hits(self._rays, origin, directions, far)
         robot = np.zeros(len(directions), dtype=bool)
-        d = np.linalg.norm(locations - origin, axis=1)
-        keep = d <= far
-        depth[rays[keep]] = d[keep]
-        robot[rays[keep]] = self.robot_face[faces[keep]]
+        seen = faces >= 0
+        robot[seen] = self.robot_face[faces[seen]]
         return depth, robot
 
+    def expected(self, origin: np.ndarray, directions: np.ndarray, far: float) -> np.ndarray:
+        """The depth CAD predicts along each ray (inf where it predicts nothing)."""
+        return first_hits(self._cad, origin, directions, far)[0]
 
-def camera_rays(sensor: DepthSensor) -> tuple[np.ndarray, np.ndarray]:
-    """Origin and unit directions of a pinhole camera's pixel rays (optical z forward)."""
+
+def first_hits(
+    intersector, origin: np.ndarray, directions: np.ndarray, far: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Distance to the first surface along each ray (inf beyond ``far``) and its face (-1)."""
+    origins = np.broadcast_to(origin, directions.shape)
+    locations, rays, faces = intersector.intersects_location(
+        origins, directions, multiple_hits=False
+    )
+    depth = np.full(len(directions), np.inf)
+    face = np.full(len(directions), -1, dtype=np.int64)
+    d = np.linalg.norm(locations - origin, axis=1)
+    keep = d <= far
+    depth[rays[keep]] = d[keep]
+    face[rays[keep]] = faces[keep]
+    return depth, face
+
+
+def sensor_pose(sensor: DepthSensor, robot: Robot, q: np.ndarray) -> np.ndarray:
+    """The camera's optical frame in the world (4×4): fixed, or carried by its link at ``q``."""
+    if sensor.mount is None:
+        return sensor.pose.matrix()
+    return frame_pose(robot, q, sensor.mount.link).homogeneous @ sensor.mount.pose.matrix()
+
+
+def camera_rays(
+    sensor: DepthSensor, pose: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Origin and unit directions of a pinhole camera's pixel rays (optical z forward), the
+    camera at ``pose`` (default: a fixed camera's own)."""
     w, h = sensor.resolution
     fx, fy = (np.tan(np.radians(f) / 2) for f in sensor.fov_deg)
     u = (np.arange(w) + 0.5) / w * 2 - 1
@@ -134,8 +211,11 @@ def camera_rays(sensor: DepthSensor) -> tuple[np.ndarray, np.ndarray]:
     uu, vv = np.meshgrid(u * fx, v * fy)
     local = np.stack([uu.ravel(), vv.ravel(), np.ones(uu.size)], axis=1)
     local /= np.linalg.norm(local, axis=1, keepdims=True)
-    m = sensor.pose.matrix()
-    return m[:3, 3].copy(), local @ m[:3, :3].T
+    if pose is None:
+        if sensor.pose is None:
+            raise ValueError(f"sensor {sensor.name!r} rides on the robot: give its pose")
+        pose = sensor.pose.matrix()
+    return pose[:3, 3].copy(), local @ pose[:3, :3].T
 
 
 def robot_meshes(world: CollisionWorld, q: np.ndarray) -> list[trimesh.Trimesh]:
@@ -153,9 +233,7 @@ def observe(cell: Cell, world: CollisionWorld, q: np.ndarray, seed: int = 0) -> 
     """Fuse every sensor of the cell, the robot standing at ``q``."""
     observation = Observation.for_cell(cell)
     scene = Scene(cell, robot_meshes(world, q))
-    rng = np.random.default_rng(seed)
-    for sensor in cell.sensors:
-        observation.integrate(sensor, scene, rng)
+    observation.integrate_all(cell.sensors, scene, world.robot, q, np.random.default_rng(seed))
     return observation
 
 
@@ -182,26 +260,29 @@ def observed_model(
     policy = policy or cell.unknown_space.policy
     annotations = cell.annotations if annotations is None else annotations
     state = observation.state
-    cad = [b.mesh.copy().apply_transform(b.placement) for b in environment_bodies(cell)]
-    cad_voxels = _rasterize(cad, observation)
-    explained = ndimage.binary_dilation(cad_voxels)  # returns on a CAD surface land beside it
+    cad_voxels = cad_mask(cell, observation)
+    beside_cad = ndimage.binary_dilation(cad_voxels)  # rays stop at CAD: never carved free
+    unexplained = observation.unexplained_hits > 0
     # Seen-through voxels are unknown only for touching a return (see Observation.state);
-    # beside a return that CAD explains they are free.
-    seen_beside_cad = (observation.free_hits > 0) & ndimage.binary_dilation(
-        cad_voxels, iterations=2
+    # beside returns that CAD explains, and no other, they are free.
+    seen_beside_cad = (
+        (observation.free_hits > 0)
+        & ndimage.binary_dilation(cad_voxels, iterations=2)
+        & ~ndimage.binary_dilation(unexplained)
     )
     cleared = ndimage.binary_dilation(_rasterize(robot_at_observation, observation), iterations=2)
     free_zones = [_placed_mesh(a) for a in annotations if a.kind == "free"]
     cleared |= _rasterize(free_zones, observation)
     grow = int(np.ceil(cell.unknown_space.margin / observation.size))
     fields = []
-    kinds = [("voxels:occupied", state == OCCUPIED)]
+    kinds = [("voxels:occupied", unexplained & ~cleared)]
     if policy == "conservative":
-        kinds.append(("voxels:unknown", state == UNKNOWN))
+        kinds.append(
+            ("voxels:unknown", (state == UNKNOWN) & ~beside_cad & ~cleared & ~seen_beside_cad)
+        )
     for name, mask in kinds:
-        mask = mask & ~explained & ~cleared & ~seen_beside_cad
         if grow:
-            mask = ndimage.binary_dilation(mask, iterations=grow) & ~explained
+            mask = mask | (ndimage.binary_dilation(mask, iterations=grow) & ~beside_cad)
         fields.append(VoxelField(name, mask, observation.origin, observation.size))
     bodies = environment_bodies(cell)
     bodies += [
@@ -210,6 +291,27 @@ def observed_model(
         if a.kind != "free"
     ]
     return ObservedModel(bodies, fields, policy)
+
+
+_CAD_MASKS: dict[tuple, np.ndarray] = {}
+
+
+def cad_mask(cell: Cell, observation: Observation) -> np.ndarray:
+    """The voxels CAD bodies touch, computed once per cell geometry and grid (a model is
+    rebuilt after every view; the CAD does not move)."""
+    bodies = environment_bodies(cell)
+    key = (
+        tuple(observation.origin.tolist()),
+        observation.size,
+        observation.shape,
+        tuple((b.name, b.mesh.identifier_hash, b.placement.tobytes()) for b in bodies),
+    )
+    if key not in _CAD_MASKS:
+        if len(_CAD_MASKS) >= 8:
+            _CAD_MASKS.pop(next(iter(_CAD_MASKS)))
+        cad = [b.mesh.copy().apply_transform(b.placement) for b in bodies]
+        _CAD_MASKS[key] = _rasterize(cad, observation)
+    return _CAD_MASKS[key]
 
 
 def _placed_mesh(a: Annotation) -> trimesh.Trimesh:

@@ -101,6 +101,10 @@ def load_robot(cell: Cell) -> Robot:
         raise _robot_error(cell, "robot.flange", f"no frame {flange!r} in {urdf.name}")
     _place_base(model, collision, spec.base.se3())
     tool_frames = {t.name: _add_tool_frame(model, flange, t) for t in cell.tools}
+    for i, sensor in enumerate(cell.sensors):
+        if sensor.mount is not None and not model.existFrame(sensor.mount.link):
+            field, link = f"sensors[{i}].mount.link", sensor.mount.link
+            raise _robot_error(cell, field, f"no frame {link!r} in {urdf.name}")
     home = _home(spec, model, cell)
     return Robot(
         name=spec.model or urdf.stem,

@@ -22,7 +22,8 @@ from robots.kinematics import pose_error, task_target
 from robots.robot import Robot
 from robots.trajectory import Trajectory
 
-SEGMENT_KINDS = ("transit", "approach", "retreat", "tool_change")
+# A view is a motion to where a camera on the robot looks, ending at rest while it captures.
+SEGMENT_KINDS = ("transit", "approach", "retreat", "tool_change", "view")
 
 
 @dataclass(frozen=True)
@@ -82,6 +83,8 @@ class ValidationReport:
     continuity_errors: list[str] = field(default_factory=list)
     order_errors: list[str] = field(default_factory=list)  # the plan's stated order
     limit_tolerance: float = 1.01
+    views: list[str] = field(default_factory=list)  # where the plan stops to look
+    view_time: float = 0.0  # s of the cycle spent moving to views and capturing
 
     @property
     def valid(self) -> bool:
@@ -127,6 +130,8 @@ def validate_plan(
         step=step, samples=0, cycle_time=sum(s.trajectory.duration for s in segments)
     )
     report.limit_tolerance = tol.limit_ratio
+    report.views = [s.end for s in segments if s.kind == "view"]
+    report.view_time = sum(s.trajectory.duration for s in segments if s.kind == "view")
     offset, fine, stored = 0.0, [], []
     for k, seg in enumerate(segments):
         t, q, qd = resample(seg.trajectory, step, joint_step)

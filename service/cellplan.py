@@ -10,12 +10,17 @@ leaves with the next tool.
 Every motion is timed by TOPPRA and the timed curve is checked again for collision: the
 smooth spline may leave the checked polyline. Where it collides, the path is densified
 (the spline then hugs the polyline) and retimed.
+
+With a view taker (``service.views``), a task or transit the worlds refuse is not given up at
+once: the view taker may move the robot to look (view segments in the plan), rebuild the
+worlds from what it saw, and the planning resumes from where the robot then stands.
 """
 
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 
@@ -79,25 +84,43 @@ class PlanningError(RuntimeError):
     """The order cannot be planned; the message says which task or motion and why."""
 
 
+class ViewTaker(Protocol):
+    """Looks where the worlds block a motion (``service.views.ActiveViews``): appends the
+    view motions to the builder and gives it the worlds rebuilt from what it saw; False
+    when it has nothing (more) to look at."""
+
+    def reveal_motion(self, builder: _Builder, goal: np.ndarray, name: str) -> bool: ...
+
+    def reveal_tasks(self, builder: _Builder, tasks: list[str]) -> bool: ...
+
+
 def plan_cell(
     robot: Robot,
     cell: Cell,
     order: list[str],
     options: PlanOptions | None = None,
     worlds: dict[str, CollisionWorld] | None = None,
+    views: ViewTaker | None = None,
 ) -> CellPlan:
-    """Plan and time the whole order in ``worlds`` (default: the cell as CAD knows it)."""
+    """Plan and time the whole order in ``worlds`` (default: the cell as CAD knows it),
+    letting ``views`` look where they block a task or a transit."""
     options = options or PlanOptions()
     tasks = {t.id: t for t in cell.part.tasks}
     unknown = [t for t in order if t not in tasks]
     if unknown:
         raise ValueError(f"order: unknown task ids {unknown}")
-    worlds = worlds or worlds_for(robot, cell)
-    approaches = _approaches(robot, cell, worlds, order, options.standoff)
+    builder = _Builder(
+        robot, worlds or worlds_for(robot, cell), options, tool=tasks[order[0]].tool, views=views
+    )
+    approaches, blocked = _approaches(robot, cell, builder.worlds, order, options.standoff)
+    while blocked:  # looked at from home, before the first task
+        if views is None or not views.reveal_tasks(builder, list(blocked)):
+            raise PlanningError(next(iter(blocked.values())))
+        again, blocked = _approaches(robot, cell, builder.worlds, list(blocked), options.standoff)
+        approaches.update(again)
     chosen = _least_travel(
         robot.home, [tasks[t].tool for t in order], [approaches[t] for t in order]
     )
-    builder = _Builder(robot, worlds, options, tool=tasks[order[0]].tool)
     for task_id, path in zip(order, chosen, strict=True):
         tool = tasks[task_id].tool
         if tool != builder.tool:
@@ -121,12 +144,26 @@ def plan_transit(
     options: PlanOptions,
 ) -> PlannedSegment:
     """One transit, planned, timed and re-checked as in a cell plan: (name, q) at each end."""
-    builder = _Builder(robot, worlds, options, tool=tool)
+    segments = plan_transit_looking(robot, worlds, tool, start, goal, options)
+    if len(segments) != 1:
+        raise PlanningError(f"transit {start[0]} -> {goal[0]}: start and goal are the same")
+    return segments[0]
+
+
+def plan_transit_looking(
+    robot: Robot,
+    worlds: dict[str, CollisionWorld],
+    tool: str,
+    start: tuple[str, np.ndarray],
+    goal: tuple[str, np.ndarray],
+    options: PlanOptions,
+    views: ViewTaker | None = None,
+) -> list[PlannedSegment]:
+    """A transit as in a cell plan, with the view motions ``views`` took on the way first."""
+    builder = _Builder(robot, worlds, options, tool=tool, views=views)
     builder.at, builder.q = start[0], np.asarray(start[1], dtype=float).copy()
     builder.transit(np.asarray(goal[1], dtype=float), goal[0])
-    if not builder.segments:
-        raise PlanningError(f"transit {start[0]} -> {goal[0]}: start and goal are the same")
-    return builder.segments[-1]
+    return builder.segments
 
 
 def replan_transit(
@@ -140,23 +177,28 @@ def replan_transit(
     return plan_transit(robot, worlds, seg.tool, *ends, options)
 
 
-def _approaches(robot, cell, worlds, order, standoff) -> dict[str, list[np.ndarray]]:
-    """Per task, the joint paths of the straight approaches that work, one per IK solution."""
-    reach = {r.task: r for r in reach_tasks(robot, cell, worlds)}
+def _approaches(
+    robot, cell, worlds, order, standoff
+) -> tuple[dict[str, list[np.ndarray]], dict[str, str]]:
+    """Per task of ``order``, the joint paths of the straight approaches that work, one per
+    IK solution; and the tasks with none, each with why."""
     tasks = {t.id: t for t in cell.part.tasks}
-    out = {}
+    reach = {r.task: r for r in reach_tasks(robot, cell, worlds)}
+    out, blocked = {}, {}
     for task_id in order:
         r = reach[task_id]
         if not r.reachable:
             why = "; ".join(str(c) for c in r.rejected[0]) if r.rejected else "no IK solution"
-            raise PlanningError(f"task {task_id}: unreachable ({why})")
+            blocked[task_id] = f"task {task_id}: unreachable ({why})"
+            continue
         x_axis = task_target(cell, tasks[task_id]).x_axis
         moves = [approach_path(worlds[r.tool], q, standoff, x_axis) for q in r.solutions]
         paths = [m.path for m in moves if m.ok]
         if not paths:
-            raise PlanningError(f"task {task_id}: no straight approach works ({moves[0].reason})")
+            blocked[task_id] = f"task {task_id}: no straight approach works ({moves[0].reason})"
+            continue
         out[task_id] = paths
-    return out
+    return out, blocked
 
 
 def _least_travel(
@@ -188,14 +230,31 @@ class _Builder:
     """Appends timed segments, tracking where the robot is and which tool it holds."""
 
     def __init__(
-        self, robot: Robot, worlds: dict[str, CollisionWorld], options: PlanOptions, tool: str
+        self,
+        robot: Robot,
+        worlds: dict[str, CollisionWorld],
+        options: PlanOptions,
+        tool: str,
+        views: ViewTaker | None = None,
     ):
         self.robot, self.worlds, self.options, self.tool = robot, worlds, options, tool
+        self.views = views
         self.q, self.at = robot.home.copy(), "home"
         self.segments: list[PlannedSegment] = []
 
     def transit(self, goal: np.ndarray, name: str) -> None:
-        """An OMPL motion from where the robot is to ``goal`` (a place called ``name``).
+        """A motion from where the robot is to ``goal`` (a place called ``name``); where the
+        worlds refuse it, the view taker may look and the motion is tried again from the
+        view."""
+        while True:
+            try:
+                return self._transit(goal, name)
+            except PlanningError:
+                if self.views is None or not self.views.reveal_motion(self, goal, name):
+                    raise
+
+    def _transit(self, goal: np.ndarray, name: str) -> None:
+        """An OMPL motion from where the robot is to ``goal``.
 
         A path OMPL checked at its resolution can still graze an obstacle between two checked
         states; the timed check then finds it and no densifying helps, so the motion is

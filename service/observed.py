@@ -1,7 +1,9 @@
 """Planning in a cell seen only in part: plan on the observed model, validate on the truth.
 
 The planner's worlds are the CAD bodies plus what the cell's cameras saw, with unknown space
-treated by the policy. The plan is then replayed in the ground-truth cell; every collision
+treated by the policy. Under the conservative policy, with a camera on the robot, a task or
+transit that only unknown space blocks sends the robot to look first (``service.views``): the
+views are motions of the plan. The plan is then replayed in the ground-truth cell; every collision
 with something the planner could not see sends a further camera view to the place of the
 contact, the model is rebuilt, and the colliding transit is planned again (a colliding
 approach or retreat replans the whole order, since its task pose may change). The rounds
@@ -28,6 +30,7 @@ from robots.observation import (
 from robots.robot import Robot
 from robots.sim import ValidationReport, validate_plan
 from service.cellplan import CellPlan, PlanOptions, plan_cell, replan_transit
+from service.views import VIEW_BUDGET, ActiveViews, ViewTaken
 
 # A re-observation camera looks at the contact from this far above and beside it (m); it is
 # a copy of the cell's first camera, or of this one where the cell has none.
@@ -64,6 +67,7 @@ class ObservedPlan:
     observation: Observation
     first_validation: ValidationReport  # before any re-observation
     rounds: list[Reobservation] = field(default_factory=list)
+    views_taken: list[ViewTaken] = field(default_factory=list)  # active views, in plan order
 
     def summary(self) -> dict:
         """What the plan file records of how the plan saw the cell."""
@@ -74,6 +78,8 @@ class ObservedPlan:
             "voxels": {v.name: v.count for v in self.model.voxels},
             "collisions_before_reobservation": len(self.first_validation.collisions),
             "reobservations": [r.__dict__ for r in self.rounds],
+            "views_taken": [v.__dict__ for v in self.views_taken],
+            "view_time": round(sum(v.duration for v in self.views_taken), 6),
         }
 
 
@@ -90,20 +96,34 @@ def plan_observed(
     annotations: list[Annotation] | None = None,
     max_rounds: int = 3,
     seed: int = 0,
+    view_budget: int | None = None,
 ) -> ObservedPlan:
-    """Observe, plan, validate; re-observe and replan where the plan met the unseen."""
+    """Observe, plan (looking first where unknown space blocks the way, within
+    ``view_budget`` views: by default VIEW_BUDGET with a camera on the robot and the
+    conservative policy, else none), validate; re-observe and replan where the plan met the
+    unseen."""
     options = options or PlanOptions()
     policy = policy or cell.unknown_space.policy
     tools = sorted({t.tool for t in cell.part.tasks})
     observer = CollisionWorld.for_cell(robot, cell, tools[0])
     robot_at_home = robot_meshes(observer, robot.home)
     observation = observe(cell, observer, robot.home, seed)
+    scene = Scene(cell, robot_at_home)
+    if view_budget is None:
+        mounted = any(s.mount is not None for s in cell.sensors)
+        view_budget = VIEW_BUDGET if mounted and policy == "conservative" else 0
+    views = None
+    if view_budget > 0:
+        views = ActiveViews(
+            robot, cell, observation, scene, robot_at_home, options, annotations, view_budget, seed
+        )
     model = observed_model(cell, observation, robot_at_home, policy, annotations)
     worlds = {tool: model.world(robot, cell, tool) for tool in tools}
-    plan = plan_cell(robot, cell, order, options, worlds)
+    plan = plan_cell(robot, cell, order, options, worlds, views)
+    model = observed_model(cell, observation, robot_at_home, policy, annotations)
+    worlds = {tool: model.world(robot, cell, tool) for tool in tools}
     report = first = validate_plan(robot, cell, _segments(plan))
     rounds: list[Reobservation] = []
-    scene = Scene(cell, robot_at_home)
     rng = np.random.default_rng(seed + 1)
     for round_ in range(1, max_rounds + 1):
         events = _first_event_per_segment(report)
@@ -130,7 +150,8 @@ def plan_observed(
             for e, v in views
         ]
         report = validate_plan(robot, cell, _segments(plan))
-    return ObservedPlan(plan, report, policy, model, observation, first, rounds)
+    taken = views.taken if views else []
+    return ObservedPlan(plan, report, policy, model, observation, first, rounds, taken)
 
 
 def _segments(plan: CellPlan):
@@ -165,7 +186,7 @@ def _contact_point(robot: Robot, world: CollisionWorld, plan: CellPlan, event) -
 def _view_towards(template: DepthSensor, name: str, target: np.ndarray) -> DepthSensor:
     eye = target + REOBSERVE_OFFSET
     pose = Pose(xyz=tuple(float(v) for v in eye), rpy=tuple(look_at_rpy(eye, target)))
-    return template.model_copy(update={"name": name, "pose": pose})
+    return template.model_copy(update={"name": name, "pose": pose, "mount": None})
 
 
 def _newly_occupied(before: dict[str, np.ndarray], model: ObservedModel) -> int:

@@ -120,8 +120,9 @@ def test_policies_and_annotations_shape_the_planning_world(ur5, ur5_cell, observ
     assert [v.name for v in optimistic.voxels] == ["voxels:occupied"]
     unknown = next(v for v in conservative.voxels if v.name == "voxels:unknown")
     assert unknown.count > 0
-    lo = observation.origin + np.argwhere(unknown.mask).min(axis=0) * observation.size
-    hi = observation.origin + (np.argwhere(unknown.mask).max(axis=0) + 1) * observation.size
+    every = np.argwhere(np.logical_or.reduce([v.mask for v in conservative.voxels]))
+    lo = observation.origin + every.min(axis=0) * observation.size
+    hi = observation.origin + (every.max(axis=0) + 1) * observation.size
     everything = Annotation(
         kind="free",
         name="all",

@@ -1,0 +1,217 @@
+"""Next-best views: where a camera on the robot should look to reveal what blocks a motion.
+
+A motion the conservative model refuses only for unknown space has a blocked region: the
+unknown voxels the robot's bodies would pass through along the path the optimistic model
+allows. Much of it is often the robot's own shadow: space the fixed cameras cannot see past
+the arm. Candidate view configurations are of two kinds: a mounted camera's optical axis
+aimed at parts of the region from a few distances (damped least squares on the point
+``distance`` ahead of the camera, from the current configuration and random seeds), and
+small moves from the current configuration, which shift the arm's shadow. Each is scored by
+the expected volume of the region that all cameras would see with the robot standing there
+(the fixed ones too: every stop captures with every camera): their rays are marched through
+the voxel model up to the first known surface (CAD, voxels with unexplained returns, the
+robot itself at that configuration), and an unknown voxel of the region counts with the
+probability that the unknown voxels the ray crossed before it were all empty (each is
+taken to be, independently, with ``SEE_THROUGH``). Only configurations free in the
+conservative model (known-free space) are candidates; which of them the robot can reach
+through known-free space is for the caller's motion planner to say, best first.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+import trimesh
+from scipy import ndimage
+
+from robots.cell import Cell, DepthSensor
+from robots.collision import CollisionWorld, environment_bodies
+from robots.observation import (
+    UNKNOWN,
+    Observation,
+    camera_rays,
+    first_hits,
+    robot_meshes,
+    sensor_pose,
+)
+from robots.robot import Robot
+from robots.voxels import boundary_surface
+
+SEE_THROUGH = 0.8  # chance that an unknown voxel a ray crosses is empty
+DISTANCES = (0.35, 0.55)  # m from the camera to the point it is aimed at
+TARGETS = 3  # points of the blocked region aimed at
+RANDOM_SEEDS = 1  # random starts of the aiming, besides the current configuration
+RAY_STRIDE = 2  # every second pixel in each direction when scoring
+LOCAL_MOVES = (0.1, 0.25, 0.5)  # rad: standard deviations of the small moves sampled
+LOCAL_SAMPLES = 8  # small moves per standard deviation
+SURFACE_SPACING = 0.01  # m between the sample points of a robot body's surface
+
+
+@dataclass(frozen=True)
+class View:
+    """A configuration from which ``sensor`` is expected to see ``gain`` m³ of the region."""
+
+    sensor: DepthSensor
+    q: np.ndarray
+    pose: np.ndarray  # camera's optical frame in the world
+    gain: float
+    target: np.ndarray
+
+
+class BodySamples:
+    """Points on each robot body's surface (body frame), to find the voxels it passes."""
+
+    def __init__(self, world: CollisionWorld):
+        self.world = world
+        self.points = []
+        for body in world.robot_bodies:
+            count = max(32, int(body.mesh.area / SURFACE_SPACING**2))
+            surface = trimesh.sample.sample_surface(body.mesh, count, seed=0)[0]
+            self.points.append(np.vstack([body.mesh.vertices, surface]))
+
+    def voxels(self, configs: np.ndarray, observation: Observation) -> np.ndarray:
+        """The voxels the robot's bodies touch at any of ``configs`` (one voxel of slack)."""
+        touched = np.zeros(observation.shape, dtype=bool)
+        for q in np.atleast_2d(configs):
+            rot, pos = self.world.body_poses(q)
+            for pts, r, p in zip(self.points, rot, pos, strict=True):
+                ijk, inside = observation.index(pts @ r.T + p)
+                touched[tuple(ijk[inside].T)] = True
+        return ndimage.binary_dilation(touched)
+
+
+def known_surfaces(cell: Cell, obstacles: np.ndarray, observation: Observation):
+    """A ray intersector for what the model knows to be solid: CAD and sensed obstacles."""
+    meshes = [b.mesh.copy().apply_transform(b.placement) for b in environment_bodies(cell)]
+    if obstacles.any():
+        vertices, faces = boundary_surface(obstacles, observation.origin, observation.size)
+        meshes.append(trimesh.Trimesh(vertices, faces, process=False))
+    return trimesh.ray.ray_pyembree.RayMeshIntersector(trimesh.util.concatenate(meshes))
+
+
+def chance_seen(
+    observation: Observation,
+    state: np.ndarray,
+    occluders: list,
+    sensor: DepthSensor,
+    pose: np.ndarray,
+    region: np.ndarray,
+) -> np.ndarray:
+    """Per voxel (flattened), the chance that a view from ``pose`` sees it, for the unknown
+    voxels of ``region`` (0 elsewhere); ``occluders`` are ray intersectors of known surfaces."""
+    origin, directions = camera_rays(sensor, pose)
+    w, h = sensor.resolution
+    directions = directions.reshape(h, w, 3)[::RAY_STRIDE, ::RAY_STRIDE].reshape(-1, 3)
+    near, far = sensor.range
+    depth = np.min([first_hits(o, origin, directions, far)[0] for o in occluders], axis=0)
+    steps = np.arange(near, far, observation.size / 2)
+    points = origin + steps[None, :, None] * directions[:, None, :]
+    alive = steps[None, :] < np.minimum(depth, far)[:, None]
+    ijk, inside = observation.index(points.reshape(-1, 3))
+    inside = inside.reshape(alive.shape) & alive
+    flat = np.zeros(alive.shape, dtype=np.int64)
+    flat[inside] = np.ravel_multi_index(tuple(ijk.reshape(*alive.shape, 3)[inside].T), state.shape)
+    unknown = inside & (state.ravel()[flat] == UNKNOWN)
+    crossed = np.cumsum(unknown, axis=1) - unknown  # samples, two per voxel
+    chance = SEE_THROUGH ** (crossed / 2)
+    wanted = unknown & region.ravel()[flat]
+    best = np.zeros(state.size)
+    np.maximum.at(best, flat[wanted], chance[wanted])
+    return best
+
+
+def look_at(
+    robot: Robot,
+    sensor: DepthSensor,
+    target: np.ndarray,
+    distance: float,
+    start: np.ndarray,
+    iterations: int = 80,
+    tolerance: float = 0.01,
+) -> np.ndarray | None:
+    """A configuration whose mounted camera has ``target`` on its optical axis, ``distance``
+    ahead (damped least squares from ``start``), or None."""
+    model, data = robot.model, robot.model.createData()
+    frame = model.getFrameId(sensor.mount.link)
+    mount = sensor.mount.pose.matrix()
+    ahead = mount[:3, :3] @ np.array([0.0, 0.0, distance]) + mount[:3, 3]  # in the link
+    q = np.array(start, dtype=float)
+    for _ in range(iterations):
+        pin.framesForwardKinematics(model, data, q)
+        link = data.oMf[frame]
+        arm = link.rotation @ ahead
+        error = target - (link.translation + arm)
+        if np.linalg.norm(error) < tolerance:
+            return q
+        jac = pin.computeFrameJacobian(model, data, q, frame, pin.LOCAL_WORLD_ALIGNED)
+        point = jac[:3] - pin.skew(arm) @ jac[3:]  # velocity of the aimed-at point
+        dq = point.T @ np.linalg.solve(point @ point.T + 1e-4 * np.eye(3), error)
+        step = np.max(np.abs(dq))
+        if step > 0.3:
+            dq *= 0.3 / step
+        q = np.clip(q + dq, robot.lower, robot.upper)
+    return None
+
+
+def aim_points(region: np.ndarray, observation: Observation, count: int = TARGETS) -> np.ndarray:
+    """Up to ``count`` voxel centres spread over the region: the one nearest its centroid,
+    then each farthest from those picked."""
+    centres = observation.origin + (np.argwhere(region) + 0.5) * observation.size
+    picked = [centres[np.argmin(np.linalg.norm(centres - centres.mean(axis=0), axis=1))]]
+    while len(picked) < min(count, len(centres)):
+        gaps = np.min([np.linalg.norm(centres - p, axis=1) for p in picked], axis=0)
+        picked.append(centres[np.argmax(gaps)])
+    return np.array(picked)
+
+
+def view_candidates(
+    robot: Robot,
+    cell: Cell,
+    world: CollisionWorld,
+    observation: Observation,
+    obstacles: np.ndarray,
+    region: np.ndarray,
+    q_now: np.ndarray,
+    rng: np.random.Generator,
+) -> list[View]:
+    """Views of ``region`` from configurations free in ``world``, most expected gain first
+    (views expected to see nothing left out). Without a camera on the robot: none."""
+    mounted = [s for s in cell.sensors if s.mount is not None]
+    if not mounted or not region.any():
+        return []
+    starts = [q_now, *rng.uniform(robot.lower, robot.upper, (RANDOM_SEEDS, robot.nq))]
+    found: list[tuple[DepthSensor, np.ndarray, np.ndarray]] = []
+    for sensor in mounted:
+        for target in aim_points(region, observation):
+            for distance in DISTANCES:
+                for start in starts:
+                    q = look_at(robot, sensor, target, distance, start)
+                    if q is not None:
+                        found.append((sensor, q, target))
+    centre = aim_points(region, observation, 1)[0]
+    for sigma in LOCAL_MOVES:
+        moves = q_now + rng.normal(0.0, sigma, (LOCAL_SAMPLES, robot.nq))
+        found += [(mounted[0], q, centre) for q in np.clip(moves, robot.lower, robot.upper)]
+    free = world.valid_mask(np.array([q for _, q, _ in found]))
+    state = observation.state
+    known = known_surfaces(cell, obstacles, observation)
+    views = []
+    for (sensor, q, target), ok in zip(found, free, strict=True):
+        if not ok:
+            continue
+        body = trimesh.util.concatenate(robot_meshes(world, q))
+        occluders = [known, trimesh.ray.ray_pyembree.RayMeshIntersector(body)]
+        best = np.max(
+            [
+                chance_seen(observation, state, occluders, s, sensor_pose(s, robot, q), region)
+                for s in cell.sensors
+            ],
+            axis=0,
+        )
+        gain = float(best.sum() * observation.size**3)
+        if gain > 0:
+            views.append(View(sensor, q, sensor_pose(sensor, robot, q), gain, target))
+    # Equal gains: the view nearer the robot's configuration first (less to move).
+    return sorted(views, key=lambda v: (-v.gain, float(np.linalg.norm(v.q - q_now))))

@@ -1,0 +1,318 @@
+"""Active views and CAD-depth differencing under partial observability.
+
+Transit problems in the UR5 cell with hidden clutter: the scenes of bench_observation.py
+(same generator, same seed: one object in the way of one problem, two at random) and
+scenes whose clutter lies within 2 cm of a CAD surface (on the table, the riser, beside a
+clamp or the back stop). The robot stands at the start of each problem; the cameras
+(per camera set) observe with it there, its own volume there is known free. Per policy:
+the ground-truth planner (CAD and hidden objects exactly), conservative, optimistic, and
+conservative + active views (with the wrist camera). Every segment a plan has (view
+motions included) is checked in the ground truth at 0.01 rad; success counts the problems
+the ground-truth planner solves.
+
+Detection: hidden objects within 2 cm of a CAD surface, all fixed cameras, robot at home: a
+scene counts as detected when an obstacle voxel of the model lies on or beside the object;
+CAD-depth differencing (robots.observation) against the one-voxel proximity rule it
+replaced (returns within a voxel of a CAD surface dropped).
+
+Run: nice -n 10 .venv/bin/python tests/bench/bench_views.py [--scenes N] [--near-scenes N]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+from bench_observation import OPTIONS, obstacle_near
+from report import stamp, write_section
+from scipy import ndimage
+
+from robots.cartesian import approach_path
+from robots.cell import DepthSensor, Obstacle, load_cell
+from robots.collision import CollisionWorld
+from robots.examplegen import CELLS
+from robots.geometry import Box, Cylinder
+from robots.kinematics import frame_pose
+from robots.motion import densify
+from robots.observation import (
+    OCCUPIED,
+    Observation,
+    Scene,
+    cad_mask,
+    observed_model,
+    robot_meshes,
+)
+from robots.reachability import reach_tasks, worlds_for
+from robots.robot import load_robot
+from service.cellplan import PlanningError, plan_transit_looking
+from service.views import ActiveViews
+
+PROBLEMS = 10
+FIXED_TWO = ("cam-front", "cam-top")
+CAMERA_SETS = {
+    "all fixed": (None, False),
+    "two fixed": (FIXED_TWO, False),
+    "two fixed + wrist": (FIXED_TWO, True),
+    "wrist only": ((), True),
+}
+# Near-CAD clutter: (x, y) ranges on a CAD top surface at height z (m).
+SURFACES = (
+    ("table", (0.15, 0.9), (-0.45, 0.45), 0.75),
+    ("riser", (0.32, 0.68), (-0.14, 0.14), 0.80),
+    ("plate", (0.34, 0.66), (-0.15, 0.15), 0.81),
+)
+
+
+def wrist_camera(cell) -> DepthSensor:
+    """The wrist camera of the example cell (robots/examplegen.py), or one like it."""
+    mounted = [s for s in cell.sensors if s.mount is not None]
+    if mounted:
+        return mounted[0]
+    return DepthSensor(
+        name="cam-wrist",
+        mount={"link": "tool0", "pose": {"xyz": [0.0, -0.07, 0.03], "rpy": [-0.17, 0.0, 0.0]}},
+        fov_deg=(80.0, 60.0),
+        resolution=(96, 72),
+        range=(0.1, 1.5),
+        noise_std=0.002,
+    )
+
+
+def with_cameras(cell, fixed: tuple[str, ...] | None, wrist: bool):
+    sensors = [s for s in cell.sensors if s.mount is None]
+    if fixed is not None:
+        sensors = [s for s in sensors if s.name in fixed]
+    if wrist:
+        sensors.append(wrist_camera(cell))
+    return cell.model_copy(update={"sensors": sensors})
+
+
+def near_cad(rng: np.random.Generator, k: int) -> Obstacle:
+    """A box or cylinder resting 0–2 cm above a CAD top surface."""
+    _, xs, ys, z = SURFACES[rng.integers(len(SURFACES))]
+    gap = rng.uniform(0.0, 0.02)
+    if rng.random() < 0.5:
+        size = rng.uniform(0.03, 0.07, 3)
+        geometry, half = Box(type="box", size=tuple(size)), size[2] / 2
+    else:
+        radius, length = float(rng.uniform(0.01, 0.03)), float(rng.uniform(0.04, 0.12))
+        geometry, half = Cylinder(type="cylinder", radius=radius, length=length), length / 2
+    centre = [rng.uniform(*xs), rng.uniform(*ys), z + gap + half]
+    return Obstacle(
+        name=f"near-{k}", geometry=geometry, pose={"xyz": centre, "rpy": [0, 0, rng.uniform(-3, 3)]}
+    )
+
+
+def scenes(robot, starts, count: int, near: bool) -> list[tuple[list[Obstacle], list]]:
+    """(hidden objects, problems) per scene; the first family as bench_observation.py."""
+    rng = np.random.default_rng(11 if not near else 23)
+    out = []
+    for _ in range(count):
+        problems = [
+            tuple(starts[i] for i in rng.choice(len(starts), size=2, replace=False))
+            for _ in range(PROBLEMS)
+        ]
+        if near:
+            hidden = [near_cad(rng, k) for k in range(3)]
+        else:
+            qa, qb = problems[0]
+            middle = frame_pose(robot, (qa + qb) / 2, "tool0").translation
+            hidden = [obstacle_near(rng, middle, 0)]
+            hidden += [
+                obstacle_near(rng, rng.uniform([0.25, -0.35, 0.9], [0.75, 0.35, 1.3]), k)
+                for k in (1, 2)
+            ]
+        out.append((hidden, problems))
+    return out
+
+
+def solve(robot, cell, truth, qa, qb, policy: str, seed: int) -> dict:
+    """One problem under one policy: observe with the robot at ``qa``, plan, check."""
+    began = time.perf_counter()
+    views = None
+    if policy == "truth":
+        worlds = {"drill-5": truth}
+    else:
+        at_start = robot_meshes(truth, qa)
+        scene = Scene(cell, at_start)
+        observation = Observation.for_cell(cell)
+        observation.integrate_all(cell.sensors, scene, robot, qa, np.random.default_rng(seed))
+        model_policy = "optimistic" if policy == "optimistic" else "conservative"
+        model = observed_model(cell, observation, at_start, model_policy)
+        worlds = {"drill-5": model.world(robot, cell, "drill-5")}
+        if policy == "conservative + views":
+            views = ActiveViews(robot, cell, observation, scene, at_start, OPTIONS, seed=seed)
+    try:
+        segments = plan_transit_looking(
+            robot, worlds, "drill-5", ("a", qa), ("b", qb), OPTIONS, views
+        )
+    except PlanningError:
+        segments = None
+    row = {"ok": segments is not None, "plan_s": time.perf_counter() - began}
+    row["views"] = len(views.taken) if views else 0
+    if segments is not None:
+        row["collides"] = any(
+            not truth.valid_mask(densify(s.segment.trajectory.q, 0.01)).all() for s in segments
+        )
+        row["duration"] = sum(s.segment.trajectory.duration for s in segments)
+    return row
+
+
+def transit_rows(near: bool, count: int) -> list[dict]:
+    cell0 = load_cell(CELLS / "ur5-drill-plate.yaml")
+    robot = load_robot(with_cameras(cell0, None, True))
+    cad = CollisionWorld.for_cell(robot, cell0, "drill-5")
+    starts = []
+    for reach in reach_tasks(robot, cell0, worlds_for(robot, cell0)):
+        if reach.tool == "drill-5" and reach.solutions:
+            move = approach_path(cad, reach.solutions[0], 0.05)
+            if move.ok:
+                starts.append(move.path[0])
+    rows = []
+    for s, (hidden, problems) in enumerate(scenes(robot, starts, count, near)):
+        base = cell0.model_copy(update={"hidden": hidden})
+        truth = CollisionWorld.for_cell(robot, base, "drill-5", include_hidden=True)
+        for p, (qa, qb) in enumerate(problems):
+            if not (truth.is_valid(qa) and truth.is_valid(qb)):
+                continue
+            reference = solve(robot, base, truth, qa, qb, "truth", 0)
+            rows.append({"set": "-", "policy": "ground truth", "id": (s, p), **reference})
+            for label, (fixed, wrist) in CAMERA_SETS.items():
+                cell = with_cameras(base, fixed, wrist)
+                policies = ["conservative", "optimistic"]
+                if wrist:
+                    policies.append("conservative + views")
+                for policy in policies:
+                    row = solve(robot, cell, truth, qa, qb, policy, 100 * s + p)
+                    rows.append({"set": label, "policy": policy, "id": (s, p), **row})
+            print(f"scene {s} problem {p}: {rows[-1]}", flush=True)
+    return rows
+
+
+def transit_table(rows: list[dict]) -> list[str]:
+    truth = {r["id"]: r for r in rows if r["policy"] == "ground truth"}
+    solvable = {k for k, r in truth.items() if r["ok"]}
+    table = [
+        "| cameras | policy | solvable problems | solved (of ground truth) | collisions in validation "
+        "| views per problem (max) | added cycle s (mean) | planning s median |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    keys = [("-", "ground truth")] + [
+        (label, policy)
+        for label, (_, wrist) in CAMERA_SETS.items()
+        for policy in ("conservative", "optimistic", *(("conservative + views",) if wrist else ()))
+    ]
+    for label, policy in keys:
+        mine = [r for r in rows if r["set"] == label and r["policy"] == policy]
+        if not mine:
+            continue
+        fair = [r for r in mine if r["id"] in solvable]
+        solved = [r for r in fair if r["ok"]]
+        hits = sum(r["collides"] for r in mine if r["ok"])
+        views = [r["views"] for r in mine]
+        added = [r["duration"] - truth[r["id"]]["duration"] for r in solved]
+        table.append(
+            f"| {label} | {policy} | {len(fair)} | {len(solved) / max(len(fair), 1):.0%} "
+            f"| {hits} | {np.mean(views):.2f} ({max(views)}) "
+            f"| {np.mean(added) if added else 0:+.2f} | {np.median([r['plan_s'] for r in mine]):.2f} |"
+        )
+    return table
+
+
+def detection(count: int) -> list[str]:
+    """Hidden objects near CAD: seen by differencing, by the proximity rule."""
+    cell0 = load_cell(CELLS / "ur5-drill-plate.yaml")
+    robot = load_robot(cell0)
+    cad = CollisionWorld.for_cell(robot, cell0, "drill-5")
+    rng = np.random.default_rng(31)
+    at_home = robot_meshes(cad, robot.home)
+    table = [
+        "| cameras | scenes | detected, CAD-depth differencing | detected, one-voxel proximity rule |",
+        "|---|---|---|---|",
+    ]
+    found = {label: [0, 0] for label in ("all fixed", "two fixed")}
+    for _ in range(count):
+        hidden = [near_cad(rng, 0)]
+        for label, fixed in (("all fixed", None), ("two fixed", FIXED_TWO)):
+            cell = with_cameras(cell0.model_copy(update={"hidden": hidden}), fixed, False)
+            observation = Observation.for_cell(cell)
+            observation.integrate_all(
+                cell.sensors,
+                Scene(cell, at_home),
+                robot,
+                robot.home,
+                np.random.default_rng(int(rng.integers(1000))),
+            )
+            model = observed_model(cell, observation, at_home, "optimistic")
+            sensed = next(v.mask for v in model.voxels if v.name == "voxels:occupied")
+            proximity = (observation.state == OCCUPIED) & ~ndimage.binary_dilation(
+                cad_mask(cell, observation)
+            )
+            mesh = hidden[0].geometry.mesh().apply_transform(hidden[0].pose.matrix())
+            near = ndimage.binary_dilation(_touched(mesh, observation))
+            found[label][0] += bool((sensed & near).any())
+            found[label][1] += bool((proximity & near).any())
+    for label, (new, old) in found.items():
+        table.append(f"| {label} | {count} | {new / count:.0%} | {old / count:.0%} |")
+        print(table[-1], flush=True)
+    return table
+
+
+def _touched(mesh, observation: Observation) -> np.ndarray:
+    """Voxels a mesh's surface passes through."""
+    out = np.zeros(observation.shape, dtype=bool)
+    points = np.vstack([mesh.vertices, mesh.sample(2000, seed=0)])
+    ijk, inside = observation.index(points)
+    out[tuple(ijk[inside].T)] = True
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--scenes", type=int, default=20, help="bench_observation scenes")
+    parser.add_argument("--near-scenes", type=int, default=10, help="near-CAD clutter scenes")
+    parser.add_argument("--detection-scenes", type=int, default=60)
+    parser.add_argument("--no-write", action="store_true", help="print, leave the docs be")
+    args = parser.parse_args()
+    detected = detection(args.detection_scenes)
+    tables = {}
+    for name, near, count in (
+        ("clutter in the way", False, args.scenes),
+        ("clutter within 2 cm of CAD", True, args.near_scenes),
+    ):
+        began = time.perf_counter()
+        tables[name] = transit_table(transit_rows(near, count))
+        print("\n".join(tables[name]), f"\n{time.perf_counter() - began:.0f} s", flush=True)
+    body = [
+        "## Active views and CAD-depth differencing",
+        "",
+        stamp(
+            "nice -n 10 .venv/bin/python tests/bench/bench_views.py "
+            f"--scenes {args.scenes} --near-scenes {args.near_scenes} "
+            f"--detection-scenes {args.detection_scenes}"
+        ),
+        "UR5 cell, transits between approach poses; the robot stands at the start and the",
+        "cameras observe with it there. Camera sets: all five fixed cameras, two (front, top),",
+        "two + the wrist camera (`cam-wrist`, on `tool0`), the wrist camera alone.",
+        "Success counts the problems the ground-truth planner solves; collisions: every",
+        "segment (view motions too) checked in the ground truth at 0.01 rad; added cycle:",
+        "the plan's duration (views included) minus the ground-truth plan's.",
+        "",
+    ]
+    for name, table in tables.items():
+        body += [f"{name.capitalize()}:", "", *table, ""]
+    body += [
+        "Hidden objects within 2 cm of a CAD surface (table, riser, plate), robot at home:",
+        "detected when an obstacle voxel lies on or beside the object.",
+        "",
+        *detected,
+    ]
+    if args.no_write:
+        print("\n".join(body))
+    else:
+        write_section("views", "\n".join(body))
+
+
+if __name__ == "__main__":
+    main()

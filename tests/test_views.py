@@ -1,0 +1,112 @@
+"""A camera on the robot, CAD-depth differencing, and views taken before moving into the unseen."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import yaml
+
+from robots.cell import CellError, DepthSensor, Obstacle, load_cell
+from robots.examplegen import CELLS
+from robots.geometry import Box
+from robots.kinematics import frame_pose
+from robots.observation import (
+    Observation,
+    Scene,
+    observe,
+    observed_model,
+    robot_meshes,
+    sensor_pose,
+)
+from robots.robot import load_robot
+
+WRIST = {
+    "name": "cam-wrist",
+    "type": "depth",
+    "mount": {"link": "tool0", "pose": {"xyz": [0.0, -0.07, 0.03], "rpy": [-0.17, 0.0, 0.0]}},
+    "fov_deg": [80.0, 60.0],
+    "resolution": [96, 72],
+    "range": [0.1, 1.5],
+    "noise_std": 0.002,
+}
+
+
+def cell_file(tmp_path, sensors: list[dict]):
+    data = yaml.safe_load((CELLS / "ur5-drill-plate.yaml").read_text())
+    data["part"]["file"] = str(CELLS / "parts" / "plates" / "plate-a.yaml")
+    data["sensors"] = sensors
+    path = tmp_path / "cell.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return path
+
+
+def test_a_mounted_camera_loads_and_rides_its_link(tmp_path, ur5) -> None:
+    cell = load_cell(cell_file(tmp_path, [WRIST]))
+    robot = load_robot(cell)
+    camera = cell.sensors[0]
+    q = ur5.home.copy()
+    for delta in (0.0, 0.4):
+        q[0] = ur5.home[0] + delta
+        expected = frame_pose(robot, q, "tool0").homogeneous @ camera.mount.pose.matrix()
+        np.testing.assert_allclose(sensor_pose(camera, robot, q), expected, atol=1e-12)
+    moved = sensor_pose(camera, robot, q)[:3, 3] - sensor_pose(camera, robot, ur5.home)[:3, 3]
+    assert np.linalg.norm(moved) > 0.1, "turning the base moves the wrist camera"
+
+
+def test_a_sensor_needs_a_pose_or_a_mount_and_a_real_link(tmp_path) -> None:
+    both = {**WRIST, "pose": {"xyz": [1, 0, 1]}}
+    with pytest.raises(CellError, match=r"sensors\[0\].*exactly one of 'pose'.*'mount'"):
+        load_cell(cell_file(tmp_path, [both]))
+    neither = {k: v for k, v in WRIST.items() if k != "mount"}
+    with pytest.raises(CellError, match=r"sensors\[0\].*exactly one of 'pose'"):
+        load_cell(cell_file(tmp_path, [neither]))
+    nowhere = {**WRIST, "mount": {"link": "elbow_of_nothing"}}
+    cell = load_cell(cell_file(tmp_path, [nowhere]))
+    with pytest.raises(CellError, match=r"sensors\[0\]\.mount\.link: no frame 'elbow_of_nothing'"):
+        load_robot(cell)
+
+
+def test_cad_alone_leaves_no_unexplained_return(ur5, ur5_cell, ur5_world) -> None:
+    """Noisy depth of the CAD scene: every return is explained (within 5 σ of CAD's depth),
+    so nothing but CAD is an obstacle."""
+    cell = ur5_cell.model_copy(update={"hidden": []})
+    for seed in range(3):
+        observation = observe(cell, ur5_world, ur5.home, seed)
+        assert observation.occupied_hits.sum() > 5_000
+        assert observation.unexplained_hits.sum() == 0
+
+
+def test_an_object_within_a_voxel_of_the_table_is_an_obstacle(ur5, ur5_cell, ur5_world) -> None:
+    """A 1.5 cm high box lying on the table: every voxel it touches is beside the table's, so
+    the one-voxel proximity rule dropped it; its returns stand out of the table's depth by
+    more than the noise, so the model keeps them."""
+    flat = Obstacle(
+        name="spanner",
+        geometry=Box(type="box", size=(0.12, 0.04, 0.015)),
+        pose={"xyz": [0.3, -0.3, 0.7575]},
+    )
+    cell = ur5_cell.model_copy(update={"hidden": [flat]})
+    observation = observe(cell, ur5_world, ur5.home, seed=1)
+    model = observed_model(cell, observation, robot_meshes(ur5_world, ur5.home), "optimistic")
+    sensed = next(v for v in model.voxels if v.name == "voxels:occupied")
+    centres = observation.origin + (np.argwhere(sensed.mask) + 0.5) * observation.size
+    near = np.all(np.abs(centres - [0.3, -0.3, 0.76]) < [0.08, 0.04, 0.03], axis=1)
+    assert near.sum() >= 3, f"{near.sum()} obstacle voxels at the spanner"
+    world = model.world(ur5, cell, "drill-5")
+    assert any(v.name == "voxels:occupied" for v in world.voxels)
+
+
+def test_fixed_and_mounted_views_fuse_into_one_observation(ur5, ur5_cell, ur5_world) -> None:
+    camera = DepthSensor.model_validate(WRIST)
+    cell = ur5_cell.model_copy(update={"sensors": [camera]})
+    scene = Scene(cell, robot_meshes(ur5_world, ur5.home))
+    observation = Observation.for_cell(cell)
+    rng = np.random.default_rng(0)
+    observation.integrate_all(cell.sensors, scene, ur5, ur5.home, rng, label="home")
+    seen_home = observation.free_hits > 0
+    q = ur5.home.copy()
+    q[0] += 0.6
+    moved = scene.with_robot(robot_meshes(ur5_world, q))
+    observation.integrate_all(cell.sensors, moved, ur5, q, rng, label="turned")
+    assert observation.views == ["cam-wrist@home", "cam-wrist@turned"]
+    assert ((observation.free_hits > 0) & ~seen_home).sum() > 500, "the second view adds space"
