@@ -1,7 +1,10 @@
 # cellseq planning service (docs/api.md, "Deployment").
 #
 #   docker compose up                       one service, SQLite store on a volume, :50051
-#   docker compose --profile scaled up      PostgreSQL store, 3 replicas behind Envoy, :8080
+#   docker compose --profile scaled up      PostgreSQL store, 3 replicas behind nginx, :8080
+#
+# The scaled profile runs as processes in tests/deploy/test_scaled_deployment.py (the same
+# deploy/nginx.conf), since the development machines have no Docker engine.
 #
 # Both publish on the host's loopback only.
 x-planner: &planner
@@ -49,21 +52,22 @@ services:
     depends_on:
       postgres:
         condition: service_healthy
+    restart: unless-stopped  # a replica that dies comes back; nginx then sends it calls again
     deploy:
       replicas: 3
 
-  envoy:
+  nginx:
     profiles: [scaled]
-    image: envoyproxy/envoy:v1.32-latest
-    command: ["envoy", "-c", "/etc/envoy/envoy.yaml"]
+    image: nginx:1.22.1  # the version the deployment test runs (Debian 12's nginx)
     volumes:
-      - ./deploy/envoy.yaml:/etc/envoy/envoy.yaml:ro
+      - ./deploy/nginx.conf:/etc/nginx/nginx.conf:ro
+      - ./deploy/planners.conf:/etc/nginx/planners.conf:ro
     ports:
       - "127.0.0.1:8080:8080"
-      - "127.0.0.1:9901:9901"
     depends_on:
       planner-pg:
         condition: service_healthy
+    restart: unless-stopped
 
 volumes:
   store:

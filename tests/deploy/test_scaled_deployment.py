@@ -1,0 +1,287 @@
+"""The scaled deployment of compose.yaml (profile "scaled") run as processes, since there is
+no Docker engine here: a PostgreSQL server, three ``cellseq serve`` replicas on it, and
+nginx in front with deploy/nginx.conf as compose mounts it (only its published port and
+planners.conf, the replicas' addresses, are this machine's).
+
+Under load from retrying clients one replica is killed (SIGKILL, it and its workers): no
+call is lost, nginx takes the replica out (passive checks: its failed calls) and back in
+once it is restarted (as Docker's restart policy would), and an operation the killed
+replica was running is reported ABORTED by the others.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Iterator
+from contextlib import ExitStack, contextmanager
+from pathlib import Path
+
+import grpc
+import pytest
+import yaml
+from google.rpc import code_pb2
+
+from service.grpc.client import PlannerClient, metadata, response
+from service.grpc.gen import planner_pb2 as pb
+from service.grpc.operations import SILENT_LIMIT
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "store"))
+from storetest import PostgresUnavailable, postgres_cluster
+
+ROOT = Path(__file__).resolve().parents[2]
+CELLS = ROOT / "robots" / "cells"
+CELLSEQ = Path(sys.executable).parent / "cellseq"
+NGINX = shutil.which("nginx") or "/usr/sbin/nginx"
+PUBLISHED = "listen 8080 http2;"  # the line of deploy/nginx.conf that compose publishes
+REPLICAS = 3
+CLIENTS = 6
+PHASE_SECONDS = 12.0
+HOME = [0.0, -1.9, 1.9, -1.571, -1.571, 0.0]
+GOAL = [0.5, -1.5, 1.5, -1.571, -1.571, 0.0]
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class Replica:
+    """One ``cellseq serve`` process (with its workers, in its own process group)."""
+
+    def __init__(self, port: int, env: dict[str, str], log: Path):
+        self.port, self.env, self.log = port, env, log
+        self.proc: subprocess.Popen | None = None
+
+    def start(self) -> None:
+        command = [str(CELLSEQ), "serve", "--port", str(self.port), "--workers", "1"]
+        with self.log.open("a") as log:
+            self.proc = subprocess.Popen(
+                [*command, "--grace", "5"], env=self.env, stderr=log, start_new_session=True
+            )
+
+    def wait_serving(self, timeout: float = 180.0) -> None:
+        end = time.monotonic() + timeout
+        with PlannerClient(f"127.0.0.1:{self.port}", retries=False) as client:
+            while time.monotonic() < end:
+                assert self.proc is not None and self.proc.poll() is None, self.log.read_text()
+                try:
+                    if client.healthy("cellseq.v1.PlannerService", timeout=1.0):
+                        return
+                except grpc.RpcError:
+                    time.sleep(0.3)
+        raise AssertionError(f"replica :{self.port} never served")
+
+    def kill(self) -> None:
+        """SIGKILL to the replica and its workers: a crash, nothing drains."""
+        assert self.proc is not None
+        os.killpg(self.proc.pid, signal.SIGKILL)
+        self.proc.wait(10)
+
+    def stop(self) -> None:
+        if self.proc is not None and self.proc.poll() is None:
+            os.killpg(self.proc.pid, signal.SIGTERM)
+            try:
+                self.proc.wait(30)
+            except subprocess.TimeoutExpired:
+                os.killpg(self.proc.pid, signal.SIGKILL)
+                self.proc.wait(10)
+
+
+@contextmanager
+def nginx(folder: Path, port: int, replicas: list[Replica]) -> Iterator[Path]:
+    """nginx with deploy/nginx.conf, listening on ``port``; yields its access log."""
+    if not Path(NGINX).exists():
+        pytest.skip("nginx is not installed (make test installs it: DEBIAN_PACKAGES)")
+    folder.mkdir()
+    config = (ROOT / "deploy" / "nginx.conf").read_text()
+    assert config.count(PUBLISHED) == 1, "deploy/nginx.conf's listen line changed"
+    (folder / "nginx.conf").write_text(config.replace(PUBLISHED, f"listen {port} http2;"))
+    compose_servers = (ROOT / "deploy" / "planners.conf").read_text()
+    options = re.search(r"server planner-pg:50051 (.*);", compose_servers).group(1)
+    (folder / "planners.conf").write_text(
+        "".join(f"server 127.0.0.1:{r.port} {options};\n" for r in replicas)
+    )
+    access = folder / "access.log"
+    command = [NGINX, "-p", str(folder), "-c", str(folder / "nginx.conf"), "-e", "stderr"]
+    command += ["-g", f"pid {folder / 'nginx.pid'}; daemon off;"]
+    with access.open("w") as out, (folder / "error.log").open("w") as err:
+        proc = subprocess.Popen(
+            command,
+            stdout=out,
+            stderr=err,
+        )
+    try:
+        end = time.monotonic() + 10
+        while time.monotonic() < end:
+            with socket.socket() as s:
+                if s.connect_ex(("127.0.0.1", port)) == 0:
+                    break
+            assert proc.poll() is None, (folder / "error.log").read_text()
+            time.sleep(0.1)
+        yield access
+    finally:
+        proc.send_signal(signal.SIGQUIT)
+        proc.wait(10)
+
+
+class Load:
+    """Clients calling through the balancer until stopped, each call retried by the client's
+    retry policy; every call that still fails is kept."""
+
+    def __init__(self, address: str, requests: list):
+        self.address, self.requests = address, requests
+        self.served, self.failed = 0, []
+        self._stop = threading.Event()
+        self._lock = threading.Lock()
+        self._threads = [threading.Thread(target=self._client, args=(k,)) for k in range(CLIENTS)]
+
+    def __enter__(self) -> Load:
+        for t in self._threads:
+            t.start()
+        return self
+
+    def __exit__(self, *_) -> None:
+        self._stop.set()
+        for t in self._threads:
+            t.join(120)
+
+    def _client(self, k: int) -> None:
+        with PlannerClient(self.address) as client:
+            n = k
+            while not self._stop.is_set():
+                call, request = self.requests[n % len(self.requests)]
+                n += 1
+                try:
+                    getattr(client.stub, call)(request, timeout=60)
+                    with self._lock:
+                        self.served += 1
+                except grpc.RpcError as e:
+                    with self._lock:
+                        self.failed.append(f"{call}: {e.code().name} {e.details()}")
+
+
+def _log_lines(access: Path, start: int) -> list[str]:
+    with access.open() as f:
+        f.seek(start)
+        return f.read().splitlines()
+
+
+def _served_by(lines: list[str], port: int) -> int:
+    """Calls a replica answered itself (its address alone in the upstream field, HTTP 200)."""
+    pattern = re.compile(rf'" 200 grpc_status=0 upstream=127\.0\.0\.1:{port} ')
+    return sum(bool(pattern.search(line)) for line in lines)
+
+
+def _tried(lines: list[str], port: int) -> int:
+    return sum(f"127.0.0.1:{port}" in line.split("upstream=", 1)[-1] for line in lines)
+
+
+@pytest.fixture
+def deployment(tmp_path):
+    try:
+        cluster = postgres_cluster()
+        url = cluster.__enter__()
+    except PostgresUnavailable as e:
+        pytest.skip(f"no PostgreSQL server: {e}")
+    with ExitStack() as stack:
+        stack.callback(cluster.__exit__, None, None, None)
+        env = {**os.environ, "CELLSEQ_DB": url, "XDG_CACHE_HOME": str(tmp_path / "cache")}
+        replicas = [
+            Replica(_free_port(), env, tmp_path / f"replica-{k}.log") for k in range(REPLICAS)
+        ]
+        for r in replicas:
+            stack.callback(r.stop)
+            r.start()
+        for r in replicas:
+            r.wait_serving()
+        port = _free_port()
+        access = stack.enter_context(nginx(tmp_path / "nginx", port, replicas))
+        yield f"127.0.0.1:{port}", replicas, access
+
+
+def test_the_topology_is_the_one_compose_deploys():
+    compose = yaml.safe_load((ROOT / "compose.yaml").read_text())
+    services = compose["services"]
+    assert services["planner-pg"]["deploy"]["replicas"] == REPLICAS
+    assert services["planner-pg"]["environment"]["CELLSEQ_DB"].startswith("postgresql://")
+    mounts = {m.split(":")[0]: m.split(":")[1] for m in services["nginx"]["volumes"]}
+    assert mounts == {
+        "./deploy/nginx.conf": "/etc/nginx/nginx.conf",
+        "./deploy/planners.conf": "/etc/nginx/planners.conf",  # included beside it
+    }
+    assert services["nginx"]["ports"] == ["127.0.0.1:8080:8080"]  # PUBLISHED
+
+
+@pytest.mark.deploy
+def test_a_replica_killed_under_load_loses_no_call_and_comes_back(deployment):
+    address, replicas, access = deployment
+    victim = replicas[1]
+    with PlannerClient(address) as client:
+        # the store behind the balancer: parts and demos in, a model trained as an operation
+        lines = (CELLS / "demos" / "plates.jsonl").read_text().splitlines()
+        demos = "\n".join(x for x in lines if json.loads(x)["part"] == "plate-b") + "\n"
+        part = (CELLS / "parts" / "plates" / "plate-b.yaml").read_text()
+        client.stub.IngestDemos(
+            pb.IngestDemosRequest(demos_jsonl=demos, part_yamls=[part]), timeout=120
+        )
+        trained = client.wait(client.train(pb.TrainRequest(name="plates")).name, timeout=300)
+        assert response(trained, pb.TrainResponse).model.ref == "plates@1", trained.error
+    cell = pb.CellSource(path=str(CELLS / "ur5-drill-plate.yaml"))
+    requests = [
+        (
+            "PlanSequence",
+            pb.PlanSequenceRequest(
+                part=pb.PartSource(stored_id="plate-b"),
+                model=pb.ModelSource(ref="plates"),
+                options=pb.SequencingOptions(top_k=1),
+            ),
+        ),
+        ("PlanMotion", pb.PlanMotionRequest(cell=cell, start=HOME, goal=GOAL)),
+        ("ListModels", pb.ListModelsRequest()),
+    ]
+    with Load(address, requests) as load, PlannerClient(address) as client:
+        time.sleep(PHASE_SECONDS)
+        before = _log_lines(access, 0)
+        assert all(_served_by(before, r.port) > 0 for r in replicas), "not balanced"
+        # an operation the victim runs (started on it directly), still running at the kill
+        with PlannerClient(f"127.0.0.1:{victim.port}") as direct:
+            request = pb.PlanCellRequest(cell=cell, world=pb.WORLD_MODEL_CAD)
+            orphan = direct.start_plan_cell(request).name
+        running = pb.OPERATION_STATE_RUNNING
+        end = time.monotonic() + 60
+        while metadata(client.operation(orphan)).state != running and time.monotonic() < end:
+            time.sleep(0.2)
+        killed_at = access.stat().st_size
+        victim.kill()
+        time.sleep(PHASE_SECONDS)
+        down = _log_lines(access, killed_at)
+        victim.start()
+        victim.wait_serving()
+        back_at = access.stat().st_size
+        time.sleep(PHASE_SECONDS)
+        after = _log_lines(access, back_at)
+        aborted = client.wait(orphan, timeout=SILENT_LIMIT.total_seconds() + 30)
+    print(
+        f"served {load.served} calls, {len(load.failed)} failed; while the replica was down"
+        f" nginx tried it {_tried(down, victim.port)} times in {PHASE_SECONDS:.0f} s"
+    )
+    assert load.failed == [], load.failed[:5]
+    assert load.served > 100
+    # out while dead: at most an in-flight call and one probe per fail_timeout (5 s) reach it
+    assert _served_by(down, victim.port) == 0
+    assert _tried(down, victim.port) <= 2 + PHASE_SECONDS / 5 + 1
+    assert len(down) > 20  # the other replicas served meanwhile
+    # back in once restarted
+    assert _served_by(after, victim.port) > 0
+    # the operation it was running: ended by the others once it stopped renewing it
+    assert aborted.done and aborted.error.code == code_pb2.ABORTED
