@@ -16,7 +16,7 @@ from pathlib import Path
 
 from pydantic import ValidationError
 
-from robots.cell import Cell, CellError, Part, load_cell, load_part
+from robots.cell import Cell, CellError, Part, Planning, load_cell, load_part
 from robots.geometry import MESH_SUFFIXES, Mesh, is_file
 from robots.issues import FileError, Issue
 from robots.motion import PLANNERS, MotionOptions
@@ -123,16 +123,17 @@ def server_file(path: str, field: str) -> Path:
     return found
 
 
-def cell_from(source: pb.CellSource, field: str = "cell") -> Cell:
+def cell_from(source: pb.CellSource, field: str = "cell", scene: bool = False) -> Cell:
+    """The request's cell; with ``scene`` a motion query's scene may have no part."""
     which = source.WhichOneof("source")
     try:
         if which == "path":
-            return load_cell(server_file(source.path, f"{field}.path"))
+            return load_cell(server_file(source.path, f"{field}.path"), scene=scene)
         if which == "yaml":
             with request_folder() as folder:
                 path = folder / "cell.yaml"
                 path.write_text(document(source.yaml, f"{field}.yaml"))
-                return load_cell(path)
+                return load_cell(path, scene=scene)
     except CellError as e:
         raise file_violations(e, f"{field}.{which}") from e
     raise invalid(field, "required: a cell path on the server or the cell's yaml")
@@ -205,15 +206,22 @@ def model_from(source: pb.ModelSource, field: str = "model") -> Model | None:
     return None
 
 
-def planning_options(opts: pb.PlanningOptions, budget: float | None) -> tuple[PlanOptions, bool]:
-    """The plan options, and whether the deadline (``budget`` seconds) capped the time limit."""
+def planning_options(
+    opts: pb.PlanningOptions, budget: float | None, planning: Planning | None = None
+) -> tuple[PlanOptions, bool]:
+    """The plan options, and whether the deadline (``budget`` seconds) capped the time limit.
+
+    Fields the request leaves at zero (or unset) come from the cell's ``planning`` section,
+    then from MotionOptions' defaults.
+    """
     problems = []
-    planner = opts.planner_id or "RRTConnect"
+    base = planning.model_dump(exclude_none=True) if planning is not None else {}
+    planner = opts.planner_id or base.get("planner", "RRTConnect")
     if planner not in PLANNERS:
         problems.append(
             ("options.planner_id", f"unknown {planner!r}; known: {', '.join(PLANNERS)}")
         )
-    limit = opts.time_limit or 1.0
+    limit = opts.time_limit or min(base.get("time_limit", 1.0), MAX_TIME_LIMIT)
     if not (math.isfinite(limit) and 0 < limit <= MAX_TIME_LIMIT):
         problems.append(
             (
@@ -230,10 +238,22 @@ def planning_options(opts: pb.PlanningOptions, budget: float | None) -> tuple[Pl
             "invalid_argument", "; ".join(f"{f}: {d}" for f, d in problems), problems
         )
     capped = budget is not None and budget < limit
-    motion = MotionOptions(
-        planner=planner, time_limit=min(limit, budget) if capped else limit, seed=opts.seed or 1
-    )
+    overrides = {"planner": planner, "time_limit": min(limit, budget) if capped else limit}
+    overrides |= {k: getattr(opts, k) for k in _ZERO_IS_DEFAULT if getattr(opts, k)}
+    overrides |= {k: getattr(opts, k) for k in _OPTIONAL if opts.HasField(k)}
+    try:
+        motion = MotionOptions(**{**base, **overrides})
+    except ValueError as e:  # "field: problem; field: problem", MotionOptions' names
+        found = [p.split(": ", 1) for p in str(e).split("; ")]
+        violations = [(f"options.{_PROTO_NAMES.get(f, f)}", d) for f, d in found]
+        raise RequestError("invalid_argument", f"options: {e}", violations) from e
     return PlanOptions(motion=motion), capped
+
+
+# PlanningOptions fields as MotionOptions takes them: left at zero, or unset, means default.
+_ZERO_IS_DEFAULT = ("seed", "range", "simplify_time", "resolution")
+_OPTIONAL = ("goal_bias", "intermediate_states", "simplify")
+_PROTO_NAMES = {"planner": "planner_id"}
 
 
 def scaled(cell: Cell, opts: pb.PlanningOptions) -> Cell:

@@ -50,12 +50,13 @@ def plan_motion(data: bytes, budget: float | None, emit: Emit) -> bytes:
     from robots.timing import TimingError, time_parameterize
 
     req = pb.PlanMotionRequest.FromString(data)
-    options, capped = inp.planning_options(req.options, budget)
-    cell = inp.scaled(inp.cell_from(req.cell), req.options)
+    began = time.perf_counter()
+    cell = inp.scaled(inp.cell_from(req.cell, scene=True), req.options)
+    options, capped = inp.planning_options(req.options, budget, cell.planning)
     robot = inp.robot_for(cell)
     tools = {t.name for t in cell.tools}
-    tool = req.tool or cell.part.tasks[0].tool
-    if tool not in tools:
+    tool = req.tool or (cell.part.tasks[0].tool if cell.part else None)
+    if tool is not None and tool not in tools:
         raise inp.invalid("tool", f"unknown tool {tool!r}; the cell has {sorted(tools)}")
     start = convert.as_array(inp.joints(req.start, robot.nq, "start"))
     goal = convert.as_array(inp.joints(req.goal, robot.nq, "goal"))
@@ -70,15 +71,21 @@ def plan_motion(data: bytes, budget: float | None, emit: Emit) -> bytes:
         out.result_code = pb.RESULT_CODE_TIMED_OUT
     if not result.ok:
         return out.SerializeToString()
-    began = time.perf_counter()
+    timing_began = time.perf_counter()
     try:
         traj = time_parameterize(robot, result.path)
     except TimingError as e:
         out.result_code, out.message = pb.RESULT_CODE_PLANNING_FAILED, f"timing: {e}"
         return out.SerializeToString()
     out.trajectory.CopyFrom(convert.trajectory(robot.joint_names, traj))
+    timed = time.perf_counter()
     out.timings.extend(
-        convert.timings(planning=result.planning_time, timing=time.perf_counter() - began)
+        convert.timings(
+            planning=result.planning_time,
+            simplification=result.simplify_time,
+            timing=timed - timing_began,
+            total=timed - began,
+        )
     )
     return out.SerializeToString()
 
@@ -92,12 +99,12 @@ def plan_cell(data: bytes, budget: float | None, emit: Emit) -> bytes:
     from service.planfile import plan_record
 
     req = pb.PlanCellRequest.FromString(data)
-    options, capped = inp.planning_options(req.options, budget)
     world = inp.enum_value(req.world, pb.WorldModel, "world")
     unknown = inp.enum_value(req.unknown_space, pb.UnknownSpacePolicy, "unknown_space")
     rounds = inp.reobservations(req.max_reobservations, DEFAULT_ROUNDS)
     cell = inp.with_part(inp.cell_from(req.cell), inp.part_from(req.part, geometry=True))
     cell = inp.scaled(cell, req.options)
+    options, capped = inp.planning_options(req.options, budget, cell.planning)
     if world != pb.WORLD_MODEL_CAD and cell.unknown_space.bounds is None:
         raise inp.invalid("cell", f"unknown_space.bounds: {OBSERVED_NEEDS_BOUNDS}")
     model = inp.model_from(req.model)

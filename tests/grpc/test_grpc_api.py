@@ -45,7 +45,7 @@ def test_plan_motion_returns_a_timed_trajectory_from_start_to_goal(client):
     t = np.array([p.time_from_start.ToNanoseconds() for p in traj.points]) * 1e-9
     assert t[0] == 0 and np.all(np.diff(t) > 0)
     assert np.allclose(traj.points[-1].velocities, 0, atol=1e-6)
-    assert {s.stage for s in reply.timings} == {"planning", "timing"}
+    assert {s.stage for s in reply.timings} == {"planning", "simplification", "timing", "total"}
 
 
 def test_plan_motion_into_the_table_is_goal_in_collision(client):

@@ -131,18 +131,30 @@ class ModelSource(_message.Message):
     def __init__(self, path: _Optional[str] = ..., ref: _Optional[str] = ...) -> None: ...
 
 class PlanningOptions(_message.Message):
-    __slots__ = ("planner_id", "time_limit", "velocity_scaling", "acceleration_scaling", "seed")
+    __slots__ = ("planner_id", "time_limit", "velocity_scaling", "acceleration_scaling", "seed", "range", "goal_bias", "intermediate_states", "simplify", "simplify_time", "resolution")
     PLANNER_ID_FIELD_NUMBER: _ClassVar[int]
     TIME_LIMIT_FIELD_NUMBER: _ClassVar[int]
     VELOCITY_SCALING_FIELD_NUMBER: _ClassVar[int]
     ACCELERATION_SCALING_FIELD_NUMBER: _ClassVar[int]
     SEED_FIELD_NUMBER: _ClassVar[int]
+    RANGE_FIELD_NUMBER: _ClassVar[int]
+    GOAL_BIAS_FIELD_NUMBER: _ClassVar[int]
+    INTERMEDIATE_STATES_FIELD_NUMBER: _ClassVar[int]
+    SIMPLIFY_FIELD_NUMBER: _ClassVar[int]
+    SIMPLIFY_TIME_FIELD_NUMBER: _ClassVar[int]
+    RESOLUTION_FIELD_NUMBER: _ClassVar[int]
     planner_id: str
     time_limit: float
     velocity_scaling: float
     acceleration_scaling: float
     seed: int
-    def __init__(self, planner_id: _Optional[str] = ..., time_limit: _Optional[float] = ..., velocity_scaling: _Optional[float] = ..., acceleration_scaling: _Optional[float] = ..., seed: _Optional[int] = ...) -> None: ...
+    range: float
+    goal_bias: float
+    intermediate_states: bool
+    simplify: bool
+    simplify_time: float
+    resolution: float
+    def __init__(self, planner_id: _Optional[str] = ..., time_limit: _Optional[float] = ..., velocity_scaling: _Optional[float] = ..., acceleration_scaling: _Optional[float] = ..., seed: _Optional[int] = ..., range: _Optional[float] = ..., goal_bias: _Optional[float] = ..., intermediate_states: _Optional[bool] = ..., simplify: _Optional[bool] = ..., simplify_time: _Optional[float] = ..., resolution: _Optional[float] = ...) -> None: ...
 
 class SequencingOptions(_message.Message):
     __slots__ = ("beam_width", "top_k")
