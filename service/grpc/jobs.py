@@ -175,19 +175,10 @@ def plan_cell(data: bytes, budget: float | None, emit: Emit) -> bytes:
     plan.observation_json = json.dumps(observation) if observation else ""
     plan.plan_json = json.dumps(plan_record(result, observation))
     if req.view:
-        plan.view_html = _view(robot, cell, result, report, observed)
+        from service.view.build import view_of_cell_plan
+
+        plan.view_html = view_of_cell_plan(robot, cell, result, report, observed)
     return pb.PlanCellResponse(plan=plan).SerializeToString()
-
-
-def _view(robot, cell, result, report, observed) -> str:
-    """The 3-D view page of a plan just made (with the planner's voxels when observed)."""
-    from service.view.build import view_of_observed, view_of_plan
-
-    if observed is not None:
-        return view_of_observed(robot, cell, observed)
-    segments = [s.segment for s in result.segments]
-    planners = [s.planner for s in result.segments]
-    return view_of_plan(robot, cell, segments, result.order, report, planners)
 
 
 def validate(data: bytes, budget: float | None, emit: Emit) -> bytes:

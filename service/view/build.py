@@ -15,7 +15,7 @@ from robots.issues import Issue
 from robots.observation import UNKNOWN, Observation, ObservedModel, observe, observed_model
 from robots.observation import robot_meshes as meshes_at
 from robots.robot import Robot, load_robot
-from robots.sim import Segment, ValidationReport
+from robots.sim import Segment, ValidationReport, validate_plan
 from service.planfile import PlanFileError, PlanRecord, plan_segments, read_plan
 from service.view.page import render_html
 from service.view.scene import VoxelLayer, VoxelView, build_scene, validation_marks
@@ -58,10 +58,16 @@ def page_title(cell: Cell) -> str:
 
 
 def view_from_files(
-    cell_file: Path, plan_file: Path | None = None, validation_file: Path | None = None
+    cell_file: Path,
+    plan_file: Path | None = None,
+    validation_file: Path | None = None,
+    part_file: Path | None = None,
 ) -> str:
-    """The page for a cell file, optionally a plan file and its validation file."""
-    cell = load_cell(cell_file)
+    """The page for a cell file (its part replaced by ``part_file`` as in `cellseq plan
+    --part`), optionally a plan file and its validation file."""
+    from service.learning import with_part  # the part's tools checked as `plan --part` does
+
+    cell = with_part(load_cell(cell_file), part_file)
     robot = load_robot(cell)
     segments, record = None, None
     if validation_file is not None and plan_file is None:
@@ -78,6 +84,8 @@ def view_from_files(
     if record is not None and record.observation is None:
         voxels = None  # planned on CAD alone: the planner saw no voxels
     sources = {"cell": str(cell_file)}
+    if part_file is not None:
+        sources["part"] = str(part_file)
     if plan_file is not None:
         sources["plan"] = str(plan_file)
     if validation_file is not None:
@@ -143,3 +151,16 @@ def view_of_observed(robot: Robot, cell: Cell, observed) -> str:
         [s.planner for s in plan.segments],
         voxels,
     )
+
+
+def view_of_cell_plan(robot: Robot, cell: Cell, plan, report=None, observed=None) -> str:
+    """The page of a ``service.cellplan.CellPlan``: of its observed run (``observed``, a
+    ``service.observed.ObservedPlan``) where it had one, else of the plan with ``report``
+    (validated here on the ground truth when not given)."""
+    if observed is not None:
+        return view_of_observed(robot, cell, observed)
+    segments = [s.segment for s in plan.segments]
+    if report is None:
+        report = validate_plan(robot, cell, segments, order=plan.order)
+    planners = [s.planner for s in plan.segments]
+    return view_of_plan(robot, cell, segments, plan.order, report, planners)
