@@ -6,7 +6,8 @@ allows. Much of it is often the robot's own shadow: space the fixed cameras cann
 the arm. Candidate view configurations are of two kinds: a mounted camera's optical axis
 aimed at parts of the region from a few distances (damped least squares on the point
 ``distance`` ahead of the camera, from the current configuration and random seeds), and
-small moves from the current configuration, which shift the arm's shadow. Each is scored by
+small moves from the current configuration (random, and one joint at a time: a wrist turning
+in place), which shift the arm's shadow or turn the camera. Each is scored by
 the expected volume of the region that all cameras would see with the robot standing there
 (the fixed ones too: every stop captures with every camera): their rays are marched through
 the voxel model up to the first known surface (CAD, voxels with unexplained returns, the
@@ -46,6 +47,7 @@ RANDOM_SEEDS = 1  # random starts of the aiming, besides the current configurati
 RAY_STRIDE = 2  # every second pixel in each direction when scoring
 LOCAL_MOVES = (0.1, 0.25, 0.5)  # rad: standard deviations of the small moves sampled
 LOCAL_SAMPLES = 8  # small moves per standard deviation
+JOINT_MOVES = (-0.8, -0.3, 0.3, 0.8)  # rad: one joint alone (a wrist turning in place)
 SURFACE_SPACING = 0.01  # m between the sample points of a robot body's surface
 
 
@@ -194,6 +196,11 @@ def view_candidates(
     for sigma in LOCAL_MOVES:
         moves = q_now + rng.normal(0.0, sigma, (LOCAL_SAMPLES, robot.nq))
         found += [(mounted[0], q, centre) for q in np.clip(moves, robot.lower, robot.upper)]
+    for joint in range(robot.nq):
+        for delta in JOINT_MOVES:
+            q = q_now.copy()
+            q[joint] = np.clip(q[joint] + delta, robot.lower[joint], robot.upper[joint])
+            found.append((mounted[0], q, centre))
     free = world.valid_mask(np.array([q for _, q, _ in found]))
     state = observation.state
     known = known_surfaces(cell, obstacles, observation)

@@ -4,7 +4,8 @@ Problems: random layouts of shelf, cage, table and bin scenes (robots.clutter) f
 and the UR5, both ends grasp-like IK solutions inside the clutter, each checked valid. Each
 problem is planned by
 
-* ``cellseq``: ``plan_motion`` with its defaults (certified motions, range 1 rad);
+* ``cellseq``: ``plan_motion`` with its defaults (certified motions, range 1 rad), on the
+  collision world's compiled checker (robots.statecheck);
 * ``baseline``: OMPL RRTConnect with its own defaults (range, discrete motion checks at the
   same 0.02 rad), every state checked by pinocchio + coal, the same simplification;
 
@@ -19,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import itertools
+import os
 import sys
 import time
 from pathlib import Path
@@ -92,6 +94,7 @@ def run(count: int) -> list[dict]:
             cell = found[0].cell
             arm = load_robot(cell)
             world = CollisionWorld.for_cell(arm, cell, TOOL)
+            record = CollisionWorld.for_cell(arm, cell, TOOL, native=False)  # the re-check
             oracle = build_coal_oracle(arm, cell, TOOL, False)
             for k, p in enumerate(found):
                 seed = 1 + layout * 10 + k
@@ -104,7 +107,7 @@ def run(count: int) -> list[dict]:
                     ("cellseq", ours),
                     ("baseline", baseline(arm, oracle, p.start, p.goal, seed)),
                 ):
-                    rows.append(_row(name, robot, kind, world, arm, oracle, path, seconds))
+                    rows.append(_row(name, robot, kind, record, arm, oracle, path, seconds))
                     rows[-1]["direct"] = name == "cellseq" and r.planner == "direct"
                     print(
                         f"  {name} {robot} {kind} {seconds:.2f} s ok={path is not None}", flush=True
@@ -123,30 +126,37 @@ def _row(name, robot, kind, world, arm, oracle, path, seconds) -> dict:
     return row
 
 
-def state_check_us(count: int = 2000) -> tuple[float, float]:
-    """Single and batched state checks (µs) for the Panda in a table scene of 20 obstacles."""
+def state_check_us(count: int = 2000) -> dict[str, tuple[float, float]]:
+    """Single and batched state checks (µs) for the Panda in a table scene of 20 obstacles,
+    through the compiled checker and through the world's numpy + python-fcl route."""
     for seed in itertools.count():
         cell = scene("panda", "table", seed)
         if len(cell.obstacles) >= 20:
             break
     arm = load_robot(cell)
-    world = CollisionWorld.for_cell(arm, cell, TOOL)
     rng = np.random.default_rng(0)
     qs = rng.uniform(np.maximum(arm.lower, -np.pi), np.minimum(arm.upper, np.pi), (count, arm.nq))
-    began = time.perf_counter()
-    for q in qs:
-        world.is_valid(q)
-    single = (time.perf_counter() - began) / count * 1e6
-    began = time.perf_counter()
-    world.valid_mask(qs)
-    return single, (time.perf_counter() - began) / count * 1e6
+    out = {}
+    for name, native in (("compiled", True), ("numpy + python-fcl", False)):
+        world = CollisionWorld.for_cell(arm, cell, TOOL, native=native)
+        single = batched = np.inf
+        for _ in range(3):  # best of 3: the machine is shared
+            began = time.perf_counter()
+            for q in qs:
+                world.is_valid(q)
+            single = min(single, (time.perf_counter() - began) / count * 1e6)
+            began = time.perf_counter()
+            world.valid_mask(qs)
+            batched = min(batched, (time.perf_counter() - began) / count * 1e6)
+        out[name] = (single, batched)
+    return out
 
 
 def table(rows: list[dict]) -> list[str]:
     out = [
-        "| planner | robot | scene | problems | solved ≤ 1 s | ≤ 10 s | direct "
+        "| planner | robot | scene | problems | solved ≤ 1 s | ≤ 2 s | ≤ 10 s | direct "
         "| median ms | p95 ms | max ms | dense re-check hits | coal hits | mean length rad |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     groups = [("all", "all"), *itertools.product(ROBOTS, KINDS)]
     for planner in ("cellseq", "baseline"):
@@ -163,9 +173,10 @@ def table(rows: list[dict]) -> list[str]:
             ok = [r for r in g if r["ok"]]
             ms = np.array([r["s"] for r in g]) * 1000
             within = sum(r["ok"] and r["s"] <= 1.0 for r in g)
+            within2 = sum(r["ok"] and r["s"] <= 2.0 for r in g)
             out.append(
                 f"| {planner} | {robot} | {kind} | {len(g)} | {within / len(g):.1%} "
-                f"| {len(ok) / len(g):.1%} | {sum(r.get('direct', False) for r in g) / len(g):.0%} "
+                f"| {within2 / len(g):.1%} | {len(ok) / len(g):.1%} | {sum(r.get('direct', False) for r in g) / len(g):.0%} "
                 f"| {np.median(ms):.0f} | {np.percentile(ms, 95):.0f} | {ms.max():.0f} "
                 f"| {sum(r['hit'] for r in ok)} | {sum(r['coal_hit'] for r in ok)} "
                 f"| {np.mean([r['length'] for r in ok]) if ok else float('nan'):.2f} |"
@@ -177,11 +188,14 @@ def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--problems", type=int, default=512)
     count = parser.parse_args().problems
+    load_before = os.getloadavg()[1]
     rows = run(count)
     lines = table(rows)
-    single, batched = state_check_us()
+    load_after = os.getloadavg()[1]
+    checks = state_check_us()
     print("\n".join(lines))
-    print(f"state check: {single:.0f} µs single, {batched:.0f} µs batched")
+    print(checks)
+    (single, batched), (py_single, py_batched) = checks["compiled"], checks["numpy + python-fcl"]
     body = "\n".join(
         [
             "## Motion planning in clutter",
@@ -189,21 +203,30 @@ def main() -> None:
             stamp(f"tests/bench/bench_clutter.py --problems {count}"),
             "Random shelf, cage, table and bin layouts (`robots.clutter`) for the Panda and the",
             "UR5; both ends of every problem are grasp-like IK solutions among the objects,",
-            "checked collision-free. 'cellseq' is `plan_motion` with its defaults (certified",
-            "motions, RRTConnect range 1 rad); 'baseline' is OMPL's RRTConnect with its default",
+            "checked collision-free (IK's joint values turned by whole turns into [-π, π) where",
+            "the limits allow: the same poses, and no pair of ends a turn apart that no path",
+            "joins). 'cellseq' is `plan_motion` with its defaults (certified motions on the",
+            "compiled checker, RRTConnect range 1 rad); 'baseline' is OMPL's RRTConnect with its default",
             "range and discrete motion checks every 0.02 rad, each state checked by pinocchio +",
             "coal, simplified the same way. Time limit 10 s; times are wall-clock per problem",
             "including simplification (and, for cellseq, the end checks and the certificate).",
-            f"Every returned path is re-checked at {DENSE_STEP} rad by cellseq's world ('dense",
-            f"re-check hits': paths with a colliding state) and at {COAL_STEP} rad by",
+            f"Every returned path is re-checked at {DENSE_STEP} rad by the world's python-fcl route",
+            f"('dense re-check hits': paths with a colliding state) and at {COAL_STEP} rad by",
             "pinocchio + coal ('coal hits'). Length: the path's joint-space length.",
             "Targets (issue 12): ≥ 99.5 % solved within 2 s, median ≤ 20 ms, p95 ≤ 300 ms per",
             "problem, 0 re-check hits; a state check ≤ 20 µs.",
+            f"Machine shared with other work: 5-minute load average {load_before:.1f} before the",
+            f"run, {load_after:.1f} after it.",
             "",
             *lines,
             "",
-            f"State check, Panda among 20 obstacles (random configurations): {single:.0f} µs",
-            f"single (`is_valid`), {batched:.0f} µs per configuration batched (`valid_mask`).",
+            "State check, Panda among 20 obstacles (2,000 random configurations, best of 3):",
+            "",
+            "| route | single µs (`is_valid`) | batched µs per configuration (`valid_mask`) |",
+            "|---|---|---|",
+            f"| compiled (robots.statecheck) | {single:.1f} | {batched:.1f} |",
+            f"| numpy + python-fcl (`native=False`) | {py_single:.1f} | {py_batched:.1f} |",
+            f"| ratio | {py_single / single:.1f}× | {py_batched / batched:.1f}× |",
         ]
     )
     write_section("clutter", body)

@@ -1,5 +1,8 @@
 """Collision checks per second for each example cell: single, batched, and an fcl baseline.
 
+``CollisionWorld`` answers through its compiled checker (robots.statecheck); its numpy +
+python-fcl route (``native=False``) runs beside it on the same configurations.
+
 The baseline is the straightforward python-fcl use: pinocchio FK per configuration, every
 robot body's transform set, a DynamicAABBTree manager of the robot against one of the
 cell, and the allowed self-collision pairs one by one. It answers the same question on the
@@ -89,17 +92,30 @@ def main() -> None:
         robot = load_robot(cell)
         tool = cell.part.tasks[0].tool
         world = CollisionWorld.for_cell(robot, cell, tool)
+        python_route = CollisionWorld.for_cell(robot, cell, tool, native=False)
         baseline = ManagerBaseline(world)
         for kind in ("uniform", "near tasks"):
             qs = samples(world, cell, kind, BATCH)
             mask = world.valid_mask(qs)
             reference = np.array([baseline.is_valid(q) for q in qs[:SINGLE]])
             assert (mask[:SINGLE] == reference).mean() > 0.995, "baseline and world disagree"
+            assert (python_route.valid_mask(qs) == mask).all(), "compiled and python routes differ"
             batched = max(rate(world.valid_mask, qs) for _ in range(3))
+            numpy_fcl = max(rate(python_route.valid_mask, qs) for _ in range(3))
             single = rate(lambda qs: [world.is_valid(q) for q in qs], qs[:SINGLE])  # noqa: B023
             base = rate(lambda qs: [baseline.is_valid(q) for q in qs], qs[:SINGLE])  # noqa: B023
             rows.append(
-                (cell.name, tool, kind, len(world.pairs), mask.mean(), batched, single, base)
+                (
+                    cell.name,
+                    tool,
+                    kind,
+                    len(world.pairs),
+                    mask.mean(),
+                    batched,
+                    single,
+                    numpy_fcl,
+                    base,
+                )
             )
             print(
                 f"{cell.name:18} {kind:10} batched {batched:7.0f}/s  single {single:6.0f}/s", end=""
@@ -107,13 +123,15 @@ def main() -> None:
             print(f"  fcl managers {base:6.0f}/s")
     table = [
         "| cell | tool | configurations | pairs | free | batched /s | single /s "
-        "| fcl managers /s | batched ÷ managers | single ÷ managers |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| numpy + python-fcl batched /s | fcl managers /s | batched ÷ numpy route "
+        "| batched ÷ managers | single ÷ managers |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for name, tool, kind, pairs, free, batched, single, base in rows:
+    for name, tool, kind, pairs, free, batched, single, numpy_fcl, base in rows:
         table.append(
             f"| {name} | {tool} | {kind} | {pairs} | {free:.0%} | {batched:,.0f} | {single:,.0f} "
-            f"| {base:,.0f} | {batched / base:.1f}× | {single / base:.2f}× |"
+            f"| {numpy_fcl:,.0f} | {base:,.0f} | {batched / numpy_fcl:.1f}× | {batched / base:.1f}× "
+            f"| {single / base:.2f}× |"
         )
     body = "\n".join(
         [
@@ -121,6 +139,9 @@ def main() -> None:
             "",
             stamp("make bench  (tests/bench/bench_collision.py)"),
             f"Batched: `CollisionWorld.valid_mask` over {BATCH:,} configurations, best of 3.",
+            "It answers through the compiled checker (robots.statecheck); 'numpy + python-fcl':",
+            "the same world's own route (`native=False`: numpy broad phase, python-fcl narrow",
+            "phase), same configurations, same answers (asserted).",
             f"Single: `is_valid` one configuration at a time, {SINGLE:,} calls. fcl managers: the",
             "baseline in the script (pinocchio FK, fcl DynamicAABBTree robot-vs-cell manager,",
             "self pairs one by one), on the same configurations, run side by side.",

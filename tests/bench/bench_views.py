@@ -127,22 +127,28 @@ def scenes(robot, starts, count: int, near: bool) -> list[tuple[list[Obstacle], 
     return out
 
 
-def solve(robot, cell, truth, qa, qb, policy: str, seed: int) -> dict:
-    """One problem under one policy: observe with the robot at ``qa``, plan, check."""
-    began = time.perf_counter()
-    views = None
-    if policy == "truth":
-        worlds = {"drill-5": truth}
-    else:
-        at_start = robot_meshes(truth, qa)
-        scene = Scene(cell, at_start)
-        observation = Observation.for_cell(cell)
-        observation.integrate_all(cell.sensors, scene, robot, qa, np.random.default_rng(seed))
+def solve(robot, cell, truth, qa, qb, policies: list[str], seed: int) -> list[dict]:
+    """One problem under each policy, all planning on one observation made with the robot at
+    ``qa`` (the views policy last: its views add to it)."""
+    at_start = robot_meshes(truth, qa)
+    scene = Scene(cell, at_start)
+    observation = Observation.for_cell(cell)
+    observation.integrate_all(cell.sensors, scene, robot, qa, np.random.default_rng(seed))
+    rows = []
+    for policy in policies:
+        began = time.perf_counter()
         model_policy = "optimistic" if policy == "optimistic" else "conservative"
         model = observed_model(cell, observation, at_start, model_policy)
         worlds = {"drill-5": model.world(robot, cell, "drill-5")}
+        views = None
         if policy == "conservative + views":
             views = ActiveViews(robot, cell, observation, scene, at_start, OPTIONS, seed=seed)
+        rows.append(plan_and_check(robot, truth, worlds, qa, qb, views, began))
+    return rows
+
+
+def plan_and_check(robot, truth, worlds, qa, qb, views, began: float) -> dict:
+    """Plan the transit (with views if given), check every segment in the ground truth."""
     try:
         segments = plan_transit_looking(
             robot, worlds, "drill-5", ("a", qa), ("b", qb), OPTIONS, views
@@ -176,17 +182,23 @@ def transit_rows(near: bool, count: int) -> list[dict]:
         for p, (qa, qb) in enumerate(problems):
             if not (truth.is_valid(qa) and truth.is_valid(qb)):
                 continue
-            reference = solve(robot, base, truth, qa, qb, "truth", 0)
+            began = time.perf_counter()
+            reference = plan_and_check(robot, truth, {"drill-5": truth}, qa, qb, None, began)
             rows.append({"set": "-", "policy": "ground truth", "id": (s, p), **reference})
             for label, (fixed, wrist) in CAMERA_SETS.items():
                 cell = with_cameras(base, fixed, wrist)
                 policies = ["conservative", "optimistic"]
                 if wrist:
                     policies.append("conservative + views")
-                for policy in policies:
-                    row = solve(robot, cell, truth, qa, qb, policy, 100 * s + p)
+                solved = solve(robot, cell, truth, qa, qb, policies, 100 * s + p)
+                for policy, row in zip(policies, solved, strict=True):
                     rows.append({"set": label, "policy": policy, "id": (s, p), **row})
-            print(f"scene {s} problem {p}: {rows[-1]}", flush=True)
+            brief = " ".join(
+                f"{r['set']}/{r['policy']}:{'ok' if r['ok'] else '-'}{r['views'] or ''}"
+                for r in rows
+                if r["id"] == (s, p)
+            )
+            print(f"scene {s} problem {p}: {brief}", flush=True)
     return rows
 
 
