@@ -261,6 +261,10 @@ def _plan(
         "positions": buffers.add(placements[..., :3, 3], "f4"),
         "quaternions": buffers.add(quats, "f4"),
         "tcp": buffers.add(tcp, "f4") if tcp is not None else None,
+        "joints": robot.joint_names,
+        "lower": robot.lower.tolist(),
+        "upper": robot.upper.tolist(),
+        "q": buffers.add(qs, "f4"),
         "segments": records,
         "home_tool": first_tool,
     }

@@ -117,8 +117,49 @@ class View {
     this.controls.target.copy(target);
     this.controls.update();
     this.controls.addEventListener("change", () => (this.dirty = true));
+    this.home = { position: this.camera.position.clone(), target: target.clone() };
     this.resize();
     window.addEventListener("resize", () => this.resize());
+    this.tip = document.createElement("div");
+    this.tip.id = "tip";
+    host.appendChild(this.tip);
+    const ray = new THREE.Raycaster();
+    this.renderer.domElement.addEventListener("pointermove", (e) => {
+      const r = this.renderer.domElement.getBoundingClientRect();
+      const at = new THREE.Vector2(
+        ((e.clientX - r.left) / r.width) * 2 - 1,
+        -((e.clientY - r.top) / r.height) * 2 + 1,
+      );
+      ray.setFromCamera(at, this.camera);
+      const hit = ray.intersectObjects(this.pickable(), false)[0];
+      this.tip.textContent = hit ? this.nameOf(hit.object) : "";
+      this.tip.style.left = `${e.clientX - r.left + 12}px`;
+      this.tip.style.top = `${e.clientY - r.top + 12}px`;
+    });
+  }
+
+  // Meshes the pointer can name: the robot, the tool and the cell's bodies, when shown.
+  pickable() {
+    const names = ["robot", "tool", "part", "obstacles", "hidden", "annotations"];
+    const out = [];
+    for (const n of names) {
+      if (!this.layers[n] || !this.layers[n].visible) continue;
+      this.layers[n].traverseVisible((o) => o.isMesh && out.push(o));
+    }
+    return out;
+  }
+
+  nameOf(object) {
+    let o = object;
+    while (o && !o.userData.label) o = o.parent;
+    return o ? o.userData.label : "";
+  }
+
+  resetCamera() {
+    this.camera.position.copy(this.home.position);
+    this.controls.target.copy(this.home.target);
+    this.controls.update();
+    this.dirty = true;
   }
 
   resize() {
@@ -177,6 +218,7 @@ class View {
       m.matrixAutoUpdate = false;
       m.matrix.copy(matrix(body.matrix));
       m.name = body.name;
+      m.userData.label = `${body.name} (${body.kind.replace("_", " ")})`;
       const group = annotation ? groups.annotations : groups[body.kind];
       group.add(m);
       if (see) {
@@ -196,6 +238,7 @@ class View {
     this.frames = this.doc.frames.map((name) => {
       const g = new THREE.Group();
       g.name = name;
+      g.userData.label = `${name} (robot)`;
       robot.add(g);
       return g;
     });
@@ -207,6 +250,7 @@ class View {
     for (const tool of this.doc.tools) {
       const g = new THREE.Group();
       g.name = tool.name;
+      g.userData.label = `${tool.name} (tool)`;
       for (const shape of tool.shapes) {
         const m = this.mesh(shape.mesh, tool.color);
         m.matrixAutoUpdate = false;
@@ -226,6 +270,7 @@ class View {
     this.quaternions = this.array(plan.quaternions);
     this.segments = plan.segments;
     this.duration = plan.duration;
+    this.q = this.array(plan.q);
   }
 
   addTasks() {
@@ -424,6 +469,21 @@ class View {
         }
       }
     }
+    const plan = d.plan;
+    add("h2", "Joints (rad)");
+    const table = add("div");
+    table.className = "joints";
+    this.jointCells = plan.joints.map((name, k) => {
+      const row = document.createElement("div");
+      const label = document.createElement("span");
+      label.textContent = name;
+      const value = document.createElement("span");
+      value.className = "value";
+      row.title = `limits [${plan.lower[k].toFixed(3)}, ${plan.upper[k].toFixed(3)}]`;
+      row.append(label, value);
+      table.appendChild(row);
+      return value;
+    });
     add("h2", "Show");
     const names = {
       robot: "robot",
@@ -474,7 +534,7 @@ class View {
       row.append(sw, tool.name);
     }
     add("h2", "Keys");
-    add("div", "drag: orbit · right-drag: pan · wheel: zoom · space: play/pause · ←/→: a segment", "muted");
+    add("div", "drag: orbit · right-drag: pan · wheel: zoom · c: camera back · space: play/pause · ←/→: a segment · point at a body for its name", "muted");
     if (Object.keys(d.sources).length) {
       add("h2", "Files");
       for (const [k, f] of Object.entries(d.sources)) add("div", `${k}: ${f}`, "muted");
@@ -540,7 +600,9 @@ class View {
     }
     window.addEventListener("keydown", (e) => {
       if (e.target.tagName === "INPUT" && e.target.type !== "checkbox") return;
-      if (e.code === "Space") {
+      if (e.code === "KeyC") {
+        this.resetCamera();
+      } else if (e.code === "Space") {
         e.preventDefault();
         this.playing ? this.pause() : this.play();
       } else if (e.code === "ArrowRight" || e.code === "ArrowLeft") {
@@ -618,6 +680,16 @@ class View {
       const current = seg && seg.end === task.id && !done;
       element.classList.toggle("done", done);
       element.classList.toggle("current", !!current);
+    }
+    if (this.jointCells) {
+      const n = this.jointCells.length;
+      const { lower, upper } = this.doc.plan;
+      this.jointCells.forEach((cell, k) => {
+        const v = this.q[i * n + k] + a * (this.q[j * n + k] - this.q[i * n + k]);
+        const near = Math.min(v - lower[k], upper[k] - v) < 0.05 * (upper[k] - lower[k]);
+        cell.textContent = v.toFixed(3);
+        cell.classList.toggle("near-limit", near);
+      });
     }
     if (this.slider) this.slider.value = String(this.time);
     if (this.clock) this.clock.textContent = `${this.time.toFixed(2)} / ${this.duration.toFixed(2)} s`;
