@@ -5,7 +5,9 @@ mean log-likelihood per demo minus an L2 penalty with L-BFGS (float64). log Z is
 Held–Karp over the subset lattice) for parts with at most `exact_limit` schedulable tasks and
 importance-sampled (`approx`) above it. Training runs in rounds; after each, the held-out demos'
 log-likelihood decides early stopping, and importance samples are re-drawn from the current
-reward.
+reward. Expert preferences (`preferences`) add their Plackett–Luce log-likelihood over the
+order returns under the same reward, each factor worth `preference_weight` demo steps (chosen
+by cross-validation when not given); a part with preferences and no demos needs no log Z.
 """
 
 from __future__ import annotations
@@ -19,8 +21,23 @@ import torch
 
 from sequencing.approx import SampledPart, draw_samples, log_partition_is
 from sequencing.candidates import candidate_features
-from sequencing.features import FeatureSpec, PartFeatures, compile_part, quantity_of, split_name
+from sequencing.features import (
+    BASE_FEATURES,
+    FeatureSpec,
+    PartFeatures,
+    compile_part,
+    quantity_of,
+    split_name,
+)
 from sequencing.model import Model
+from sequencing.posterior import posterior_precision
+from sequencing.preferences import (
+    Preference,
+    WeightChoice,
+    by_part,
+    choose_weight,
+    comparisons_under,
+)
 from sequencing.rewards import DTYPE, LinearReward, Reward, make_reward
 from sequencing.rollout import advance, order_features, start, step_rewards
 from sequencing.selection import Selection, select_features
@@ -43,7 +60,9 @@ class TrainConfig:
     early stopping (0: train on every demo). refit_rounds: MaxEnt rounds after an automatic
     choice, which starts from the step-model weights (more importance-sampled rounds
     lowered held-out accuracy on the rule benchmark). exact_limit None means 16 for the
-    linear reward, 12 for the MLP, lower with many features (`limit`).
+    linear reward, 12 for the MLP, lower with many features (`limit`). preference_weight:
+    worth of one preference factor in demo steps; None chooses it by cross-validation
+    (`preferences.choose_weight`).
     """
 
     features: tuple[str, ...] | None = None
@@ -58,6 +77,7 @@ class TrainConfig:
     is_samples: int = 512
     max_folds: int = 10
     refit_rounds: int = 1
+    preference_weight: float | None = None
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -67,6 +87,9 @@ class TrainConfig:
             raise TrainingError(f"l2: must be a finite number ≥ 0, got {self.l2}")
         if self.max_folds < 2:
             raise TrainingError(f"max_folds: must be ≥ 2, got {self.max_folds}")
+        w = self.preference_weight
+        if w is not None and not (np.isfinite(w) and w >= 0):
+            raise TrainingError(f"preference_weight: must be a finite number ≥ 0, got {w}")
 
     def limit(self, features: int) -> int:
         """The exact limit for a reward over `features` features: `exact_limit`, else the
@@ -88,6 +111,45 @@ class _Part:
     val: tuple[torch.Tensor, torch.Tensor] | None
     train_orders: np.ndarray
     samples: SampledPart | None = None
+
+
+@dataclass
+class _Compared:
+    """A part's preferences: features of every compared order, and per Plackett–Luce factor
+    the chosen order and a mask of the orders it was chosen among."""
+
+    features: tuple[torch.Tensor, torch.Tensor]  # (M, K, Fp), (M, K, Fs)
+    chosen: torch.Tensor  # (C,) row of the chosen order
+    among: torch.Tensor  # (C, M) 0 where the order was among the choice, -inf elsewhere
+
+
+def _compare(taskset: TaskSet, prefs: Sequence[Preference], spec: FeatureSpec) -> _Compared:
+    part = compile_part(taskset, spec)
+    orders, chosen, masks, offset = [], [], [], 0
+    rows = sum(len(p.orders) for p in prefs)
+    for pref in prefs:
+        orders.append(pref.checked(taskset))
+        for best, among in pref.factors():
+            mask = np.full(rows, -np.inf)
+            mask[[offset + i for i in among]] = 0.0
+            chosen.append(offset + best)
+            masks.append(mask)
+        offset += len(pref.orders)
+    feats = _tensors(part, np.concatenate(orders))
+    assert feats is not None
+    return _Compared(feats, torch.tensor(chosen), torch.from_numpy(np.stack(masks)))
+
+
+def _preference_ll(reward: Reward, compared: list[_Compared]) -> tuple[torch.Tensor, int]:
+    """Summed Plackett–Luce log-likelihood of the preference factors, and their count."""
+    total = torch.zeros((), dtype=torch.float64)
+    count = 0
+    for c in compared:
+        returns = reward(*c.features).sum(dim=-1)
+        log_norm = torch.logsumexp(returns[None, :] + c.among, dim=1)
+        total = total + (returns[c.chosen] - log_norm).sum()
+        count += len(c.chosen)
+    return total, count
 
 
 def _stack(taskset: TaskSet, orders: Sequence[np.ndarray | Sequence[int]]) -> np.ndarray:
@@ -131,15 +193,34 @@ def _mean_ll(reward: Reward, parts: list[_Part], which: str) -> tuple[torch.Tens
     return total / max(count, 1), count
 
 
+def _objective(
+    reward: Reward, parts: list[_Part], compared: list[_Compared], weight: float
+) -> torch.Tensor:
+    """Mean train log-likelihood per demo plus `weight` × the preference log-likelihood per
+    demo (per preference factor when there are no demos)."""
+    demo_ll, demos = _mean_ll(reward, parts, "train")
+    if not compared:
+        return demo_ll
+    pref_ll, factors = _preference_ll(reward, compared)
+    if not demos:
+        return pref_ll / factors
+    return demo_ll + weight * pref_ll / demos
+
+
 def _lbfgs_step(
-    optimiser: torch.optim.LBFGS, reward: Reward, parts: list[_Part], l2: float
+    optimiser: torch.optim.LBFGS,
+    reward: Reward,
+    parts: list[_Part],
+    compared: list[_Compared],
+    config: TrainConfig,
 ) -> float:
-    """One L-BFGS call on −(mean train log-likelihood) + l2·‖θ‖²; returns the starting loss."""
+    """One L-BFGS call on −objective + l2·‖θ‖²; returns the starting loss."""
+    weight = config.preference_weight or 0.0
 
     def closure() -> torch.Tensor:
         optimiser.zero_grad()
         penalty = sum((p**2).sum() for p in reward.parameters())
-        loss = -_mean_ll(reward, parts, "train")[0] + l2 * penalty
+        loss = -_objective(reward, parts, compared, weight) + config.l2 * penalty
         loss.backward()
         return loss
 
@@ -161,8 +242,6 @@ def _prepare(
         feats = compile_part(ts, spec)
         exact = compile_exact(feats) if feats.n_active <= limit else None
         parts.append(_Part(ts, feats, exact, _tensors(feats, tr), _tensors(feats, va), tr))
-    if not any(p.train is not None for p in parts):
-        raise TrainingError("no training demos")
     return parts
 
 
@@ -182,16 +261,39 @@ def _named_quantities_exist(spec: FeatureSpec, tasksets: Sequence[TaskSet]) -> N
 
 
 def _choose(
-    tasksets: Sequence[TaskSet], demos: Demos, config: TrainConfig
-) -> tuple[FeatureSpec, Selection | None]:
-    if config.features is not None:
-        spec = FeatureSpec(tuple(config.features))
+    tasksets: Sequence[TaskSet],
+    demos: Demos,
+    prefs: Sequence[Preference],
+    config: TrainConfig,
+) -> tuple[FeatureSpec, Selection | None, WeightChoice | None]:
+    """Features (named, or chosen on demos and preferences) and the preference weight."""
+    shown = {pid for pid, orders in demos.items() if len(orders)} | {p.part_id for p in prefs}
+    used = [ts for ts in tasksets if ts.part_id in shown]
+    stacked = {ts.part_id: _stack(ts, demos[ts.part_id]) for ts in used if demos.get(ts.part_id)}
+    named = config.features
+    if named is None and not stacked:  # preferences alone: too little to choose among many
+        named = BASE_FEATURES
+    if named is not None:
+        spec = FeatureSpec(tuple(named))
         _named_quantities_exist(spec, tasksets)
-        return spec, None
-    used = [ts for ts in tasksets if demos.get(ts.part_id)]
-    stacked = {ts.part_id: _stack(ts, demos[ts.part_id]) for ts in used}
-    selection = select_features(used, stacked, candidate_features(used), config.max_folds)
-    return FeatureSpec(selection.features), selection
+    if not prefs or not stacked or config.preference_weight is not None:
+        selection = None
+        if named is None:
+            candidates = candidate_features(used)
+            comps = None
+            if prefs and config.preference_weight:
+                comps = comparisons_under(used, prefs, FeatureSpec(candidates))
+            weight = config.preference_weight or 0.0
+            selection = select_features(used, stacked, candidates, config.max_folds, comps, weight)
+            spec = FeatureSpec(selection.features)
+        return spec, selection, None
+    candidates = candidate_features(used) if named is None else tuple(named)
+    choice = choose_weight(
+        used, stacked, prefs, candidates, named is None, config.max_folds, config.seed
+    )
+    if choice.selection is not None:
+        spec = FeatureSpec(choice.selection.features)
+    return spec, choice.selection, choice
 
 
 def train(
@@ -199,35 +301,53 @@ def train(
     demos: Demos,
     config: TrainConfig = TrainConfig(),
     validation: Demos | None = None,
+    preferences: Sequence[Preference] = (),
+    initial: Model | None = None,
 ) -> Model:
-    """Fit a reward to demos (part_id -> orders of task indices) of the given parts.
+    """Fit a reward to demos (part_id -> orders of task indices) and preferences of the parts.
 
     Features are `config.features`, or chosen among the candidates the parts support
-    (`selection.select_features`), whose step-model weights start the MaxEnt fit. Held-out
-    demos for early stopping are `validation` if given, else a random `config.holdout` share
-    of `demos` (none by default).
+    (`selection.select_features`, preferences included), whose step-model weights start the
+    MaxEnt fit; with preferences alone (no demo anywhere) the base features. Held-out demos
+    for early stopping are `validation` if given, else a random `config.holdout` share of
+    `demos` (none by default). `initial`, a linear model over `config.features`, starts the
+    fit from its weights for `config.refit_rounds` rounds (`update`).
     """
     rng = np.random.default_rng(config.seed)
-    if not any(len(v) for v in demos.values()):
-        raise TrainingError("no training demos")
-    unknown = sorted(set(demos) - {t.part_id for t in tasksets})
+    if not any(len(v) for v in demos.values()) and not preferences:
+        raise TrainingError("no training demos or preferences")
+    known = {t.part_id for t in tasksets}
+    unknown = sorted((set(demos) | {p.part_id for p in preferences}) - known)
     if unknown:
-        raise TrainingError(f"demos for unknown parts {unknown}")
-    spec, selection = _choose(tasksets, demos, config)
+        raise TrainingError(f"demos or preferences for unknown parts {unknown}")
+    spec, selection, weight_choice = _choose(tasksets, demos, preferences, config)
+    if weight_choice is not None:
+        config = replace(config, preference_weight=weight_choice.weight)
     if validation is None:
         demos, validation = _split(demos, config.holdout, rng)
     limit = config.limit(len(spec.names))
     parts = _prepare(tasksets, demos, validation, spec, limit)
+    by_id = {t.part_id: t for t in tasksets}
+    compared = [
+        _compare(by_id[pid], of_part, spec) for pid, of_part in by_part(preferences).items()
+    ]
+    if not any(p.train is not None for p in parts) and not compared:
+        raise TrainingError("no training demos")
     reward = make_reward(
         config.reward, len(spec.pair_names), len(spec.set_names), config.hidden, config.seed
     )
     if selection is not None and isinstance(reward, LinearReward):
         reward.set_weights(torch.tensor([selection.weights[n] for n in spec.layout], dtype=DTYPE))
         config = replace(config, max_rounds=config.refit_rounds)
-    history = _fit(reward, parts, config, rng)
+    elif initial is not None and isinstance(reward, LinearReward):
+        start = initial.weights
+        reward.set_weights(torch.tensor([start[n] for n in spec.layout], dtype=DTYPE))
+        config = replace(config, max_rounds=config.refit_rounds)
+    history = _fit(reward, parts, compared, config, rng)
     with torch.no_grad():
         train_ll, n_train = _mean_ll(reward, parts, "train")
         val_ll, n_val = _mean_ll(reward, parts, "val")
+        pref_ll, n_factors = _preference_ll(reward, compared)
     model = Model(spec=spec, reward=reward, exact_limit=limit, is_samples=config.is_samples)
     n_approx = sum(p.exact is None for p in parts)
     model.training = {
@@ -235,22 +355,79 @@ def train(
         "l2": config.l2,
         "holdout": config.holdout,
         "rounds": len(history),
-        "train_log_likelihood_per_demo": float(train_ll),
+        "train_log_likelihood_per_demo": float(train_ll) if n_train else None,
         "validation_log_likelihood_per_demo": float(val_ll) if n_val else None,
         "estimator": {"exact_parts": len(parts) - n_approx, "importance_sampled_parts": n_approx},
         "selection": selection.summary() if selection is not None else None,
+        "preferences": _preference_summary(preferences, n_factors, pref_ll, config, weight_choice),
         "history": history,
     }
+    if isinstance(reward, LinearReward):
+        model.training["posterior"] = _posterior(model, tasksets, parts, preferences, config)
     model.data = {
         "train_demos": n_train,
         "validation_demos": n_val,
+        "preferences": len(preferences),
         "parts": [_part_summary(p) for p in parts],
     }
     return model
 
 
+def update(
+    model: Model,
+    tasksets: Sequence[TaskSet],
+    demos: Demos,
+    preferences: Sequence[Preference],
+    config: TrainConfig = TrainConfig(),
+) -> Model:
+    """The model refitted to demos and preferences with its features kept, from its weights:
+    the quick update between an expert's answers (`train` also re-chooses the features).
+    The preference weight is cross-validated on those features (cheap: no feature choice)."""
+    if not isinstance(model.reward, LinearReward):
+        raise TrainingError("an update refits a linear reward; retrain an MLP with `train`")
+    config = replace(config, features=model.spec.names, reward="linear")
+    return train(tasksets, demos, config, preferences=preferences, initial=model)
+
+
+def _posterior(
+    model: Model,
+    tasksets: Sequence[TaskSet],
+    parts: list[_Part],
+    prefs: Sequence[Preference],
+    config: TrainConfig,
+) -> dict[str, object]:
+    """The Laplace posterior of the weights (`posterior`), stored for active questions."""
+    demos = {p.taskset.part_id: p.train_orders for p in parts if len(p.train_orders)}
+    comps = [c for cs in comparisons_under(tasksets, prefs, model.spec).values() for c in cs]
+    weight = config.preference_weight or 0.0
+    precision = posterior_precision(model, tasksets, demos, comps, weight, config.l2)
+    return {"method": "Laplace on the step model", "precision": precision.round(9).tolist()}
+
+
+def _preference_summary(
+    prefs: Sequence[Preference],
+    factors: int,
+    log_likelihood: torch.Tensor,
+    config: TrainConfig,
+    choice: WeightChoice | None,
+) -> dict[str, object] | None:
+    if not prefs:
+        return None
+    return {
+        "count": len(prefs),
+        "factors": factors,
+        "weight": config.preference_weight,
+        "weight_choice": choice.summary() if choice is not None else None,
+        "train_log_likelihood_per_factor": float(log_likelihood) / max(factors, 1),
+    }
+
+
 def _fit(
-    reward: Reward, parts: list[_Part], config: TrainConfig, rng: np.random.Generator
+    reward: Reward,
+    parts: list[_Part],
+    compared: list[_Compared],
+    config: TrainConfig,
+    rng: np.random.Generator,
 ) -> list[dict[str, float | None]]:
     """Rounds of L-BFGS with early stopping on the held-out demos; leaves the best parameters.
 
@@ -275,7 +452,7 @@ def _fit(
                 tolerance_grad=1e-10,
                 tolerance_change=1e-13,
             )
-        loss = _lbfgs_step(optimiser, reward, parts, config.l2)
+        loss = _lbfgs_step(optimiser, reward, parts, compared, config)
         with torch.no_grad():
             val_ll, n_val = _mean_ll(reward, parts, "val")
         history.append({"loss": loss, "validation_ll": float(val_ll) if n_val else None})

@@ -17,15 +17,15 @@ then refits their weights (`maxent.train`).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.optimize import minimize
 from threadpoolctl import threadpool_limits
 
-from sequencing.features import FeatureSpec, PartFeatures, compile_part
-from sequencing.rollout import advance, start, step_features
+from sequencing.choices import Choices, Evidence, heldout, nll_grad, penalty_scale, step_choices
+from sequencing.features import FeatureSpec, compile_part
 from sequencing.tasks import TaskSet
 
 PATH_LENGTH = 8  # strengths on the path, geometric from λ_max down to λ_max × PATH_SPAN
@@ -35,107 +35,21 @@ MIN_SE_FOLDS = 5  # below this, the strength with the best mean (no one-standard
 RIDGE = 1e-4  # a little L2 keeps separable (noise-free) demos from diverging at small λ
 
 
-@dataclass(frozen=True)
-class Choices:
-    """The steps of one part's demos that had a choice: every candidate's features.
-
-    x holds the allowed candidates only, flattened: rows step_of[i] belong to step i's
-    softmax, so one matrix-vector product scores every candidate of every step.
-    """
-
-    part_id: str
-    x: np.ndarray  # (C, F) features of the allowed candidates, φ in FeatureSpec layout
-    step_of: np.ndarray  # (C,) the step each candidate row belongs to (steps contiguous)
-    chosen_rows: np.ndarray  # (T,) row of the task done at each step
-    steps: int
-    starts: np.ndarray  # (T,) first row of each step
-
-
-def step_choices(part_id: str, part: PartFeatures, orders: np.ndarray) -> Choices:
-    """Features of every allowed next task along the demos, steps with one option dropped."""
-    d, k_max = orders.shape
-    roll, rows = start(part, d), np.arange(d)
-    blocks, step_of, chosen_rows = [], [], []
-    offset, step = 0, 0
-    for t in range(k_max):
-        pair, set_ = step_features(part, roll)
-        ok = part.allowed(roll.sets)
-        x = np.concatenate([pair, set_], axis=-1)
-        for j in np.flatnonzero(ok.sum(axis=1) > 1):
-            cands = np.flatnonzero(ok[j])
-            blocks.append(x[j, cands])
-            step_of.append(np.full(len(cands), step))
-            chosen_rows.append(offset + int(np.searchsorted(cands, orders[j, t])))
-            offset, step = offset + len(cands), step + 1
-        roll = advance(part, roll, rows, orders[:, t], np.zeros(d))
-    f = part.pair.shape[-1] + len(part.spec.set_names)
-    of = np.concatenate(step_of) if step_of else np.zeros(0, np.int64)
-    return Choices(
-        part_id=part_id,
-        x=np.concatenate(blocks) if blocks else np.zeros((0, f)),
-        step_of=of,
-        chosen_rows=np.array(chosen_rows, dtype=np.int64),
-        steps=step,
-        starts=np.flatnonzero(np.diff(of, prepend=-1)),
-    )
-
-
-def _step_log_softmax(c: Choices, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per candidate row: log-probability within its step, and the probability."""
-    logits = c.x @ w
-    starts = c.starts
-    shifted = logits - np.maximum.reduceat(logits, starts)[c.step_of]
-    exp = np.exp(shifted)
-    logp = shifted - np.log(np.add.reduceat(exp, starts))[c.step_of]
-    return logp, np.exp(logp)
-
-
-def _nll_grad(data: Sequence[Choices], w: np.ndarray) -> tuple[float, np.ndarray]:
-    """Mean negative log-likelihood per step and its gradient: E_p[φ] − φ(chosen)."""
-    steps = max(1, sum(c.steps for c in data))
-    loss, grad = 0.0, np.zeros(len(w))
-    for c in data:
-        if not c.steps:
-            continue
-        logp, p = _step_log_softmax(c, w)
-        loss -= float(logp[c.chosen_rows].sum())
-        grad += p @ c.x - c.x[c.chosen_rows].sum(axis=0)
-    return loss / steps, grad / steps
-
-
-def penalty_scale(data: Sequence[Choices]) -> np.ndarray:
-    """(F,) RMS deviation of each feature from its step mean over the allowed candidates."""
-    sq = np.zeros(data[0].x.shape[1])
-    count = 0
-    for c in data:
-        if not c.steps:
-            continue
-        size = np.bincount(c.step_of, minlength=c.steps)[:, None]
-        mean = np.stack(
-            [np.bincount(c.step_of, weights=col, minlength=c.steps) for col in c.x.T], axis=1
-        )
-        sq += ((c.x - (mean / size)[c.step_of]) ** 2).sum(axis=0)
-        count += len(c.x)
-    return np.sqrt(sq / max(count, 1))
-
-
-def lambda_max(data: Sequence[Choices], scale: np.ndarray) -> float:
+def lambda_max(data: Evidence, scale: np.ndarray) -> float:
     """The smallest strength at which every weight is zero (the gradient at w = 0)."""
-    grad = np.abs(_nll_grad(data, np.zeros(len(scale)))[1])
+    grad = np.abs(nll_grad(data, np.zeros(len(scale)))[1])
     live = scale > 0
     return float((grad[live] / scale[live]).max()) if live.any() else 0.0
 
 
-def fit_l1(
-    data: Sequence[Choices], strength: float, scale: np.ndarray, start_w: np.ndarray
-) -> np.ndarray:
+def fit_l1(data: Evidence, strength: float, scale: np.ndarray, start_w: np.ndarray) -> np.ndarray:
     """argmin_w nll(w) + strength·Σ scale_f |w_f| + RIDGE·‖w‖², from start_w."""
     f = len(scale)
     dead = scale <= 0  # constant within every step: no signal, kept at zero
 
     def objective(uv: np.ndarray) -> tuple[float, np.ndarray]:
         w = uv[:f] - uv[f:]
-        loss, grad = _nll_grad(data, w)
+        loss, grad = nll_grad(data, w)
         loss += RIDGE * float(w @ w) + strength * float(scale @ (uv[:f] + uv[f:]))
         grad = grad + 2 * RIDGE * w
         return loss, np.concatenate([grad + strength * scale, -grad + strength * scale])
@@ -150,7 +64,7 @@ def fit_l1(
     return np.where(np.abs(w) > 1e-8, w, 0.0)
 
 
-def fit_path(data: Sequence[Choices], strengths: np.ndarray, scale: np.ndarray) -> np.ndarray:
+def fit_path(data: Evidence, strengths: np.ndarray, scale: np.ndarray) -> np.ndarray:
     """(L, F) weights along the strength path, each fit warm-started from the last."""
     w = np.zeros(len(scale))
     out = []
@@ -158,20 +72,6 @@ def fit_path(data: Sequence[Choices], strengths: np.ndarray, scale: np.ndarray) 
         w = fit_l1(data, float(strength), scale, w)
         out.append(w)
     return np.stack(out)
-
-
-def heldout(data: Sequence[Choices], w: np.ndarray) -> tuple[float, int, int]:
-    """(summed log-likelihood, steps, correct next-task predictions) of weights on data."""
-    ll, steps, hits = 0.0, 0, 0
-    for c in data:
-        if not c.steps:
-            continue
-        logp, _ = _step_log_softmax(c, w)
-        ll += float(logp[c.chosen_rows].sum())
-        best = np.maximum.reduceat(logp, c.starts)
-        hits += int((logp[c.chosen_rows] >= best - 1e-12).sum())
-        steps += c.steps
-    return ll, steps, hits
 
 
 def one_standard_error(fold_ll: np.ndarray) -> int:
@@ -215,31 +115,52 @@ class Selection:
         }
 
 
+def demo_choices(
+    tasksets: Sequence[TaskSet], demos: dict[str, np.ndarray], spec: FeatureSpec
+) -> dict[str, Choices]:
+    """The demos' steps under `spec`, keyed by part (by part#demo for a single part: its
+    demos are then the folds); at most MAX_DEMOS_PER_PART demos of a part, the first."""
+    shown = [ts for ts in tasksets if len(demos.get(ts.part_id, ()))]
+    data = {}
+    for ts in shown:
+        part = compile_part(ts, spec)
+        orders = demos[ts.part_id][:MAX_DEMOS_PER_PART]
+        if len(shown) > 1:
+            data[ts.part_id] = step_choices(ts.part_id, part, orders)
+        else:
+            for j in range(len(orders)):
+                data[f"{ts.part_id}#{j}"] = step_choices(ts.part_id, part, orders[j : j + 1])
+    return data
+
+
 def select_features(
     tasksets: Sequence[TaskSet],
     demos: dict[str, np.ndarray],
     candidates: tuple[str, ...],
     max_folds: int = 10,
+    comparisons: Mapping[str, Sequence[Choices]] | None = None,
+    weight: float = 0.0,
 ) -> Selection:
     """Choose among `candidates` on the demos (part id -> (D, K) orders), see module doc.
 
     At most `MAX_DEMOS_PER_PART` demos of a part (the first ones) enter the choice: with many
     demos per part the per-step data is plentiful and its cost is linear in them. With a
-    single demonstrated part the folds are its demos.
+    single demonstrated part the folds are its demos. `comparisons` (part id -> preference
+    factors under the candidates, `preferences.comparison_choices`), `weight` their worth in
+    demo steps, enter every fit (a part's with its fold; parts with preferences only always
+    train); the strength is judged on held-out demo steps.
     """
     spec = FeatureSpec(candidates)
-    shown = [ts for ts in tasksets if ts.part_id in demos and len(demos[ts.part_id])]
-    data = {}
-    for ts in shown:
-        orders = demos[ts.part_id][:MAX_DEMOS_PER_PART]
-        part = compile_part(ts, spec)
-        if len(shown) > 1:
-            data[ts.part_id] = step_choices(ts.part_id, part, orders)
-        else:  # one demonstrated part: its demos are the folds
-            for j in range(len(orders)):
-                data[f"{ts.part_id}#{j}"] = step_choices(ts.part_id, part, orders[j : j + 1])
-    every = list(data.values())
-    scale = penalty_scale(every)
+    compared = dict(comparisons or {}) if weight else {}
+    data = demo_choices(tasksets, demos, spec)
+
+    def evidence(keys: Sequence[str]) -> Evidence:
+        held_parts = set(data) - set(keys)
+        comps = [c for pid, cs in compared.items() if pid not in held_parts for c in cs]
+        return Evidence([data[k] for k in keys], comps, weight)
+
+    every = evidence(list(data))
+    scale = penalty_scale(every.all())
     top = lambda_max(every, scale)
     strengths = top * np.geomspace(1.0, PATH_SPAN, PATH_LENGTH)
     split = folds(list(data), max_folds) if len(data) > 1 else []
@@ -247,8 +168,7 @@ def select_features(
     hits = np.zeros(PATH_LENGTH)
     steps = 0
     for f, held in enumerate(split):
-        train = [c for pid, c in data.items() if pid not in held]
-        path = fit_path(train, strengths, scale)
+        path = fit_path(evidence([k for k in data if k not in held]), strengths, scale)
         test = [data[pid] for pid in held]
         for i, w in enumerate(path):
             total, counted, correct = heldout(test, w)

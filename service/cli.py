@@ -18,7 +18,7 @@ from rich.console import Console
 from rich.table import Table
 
 from robots.issues import FileError
-from service import serve_cli, store_cli
+from service import feedback_cli, serve_cli, store_cli
 
 if TYPE_CHECKING:
     from robots.sim import ValidationReport
@@ -621,4 +621,5 @@ def _print_check(report: CellCheck, detail: bool) -> None:
 
 
 store_cli.register(app)
+feedback_cli.register(app)
 serve_cli.register(app)

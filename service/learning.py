@@ -121,10 +121,10 @@ def data_from_files(demos: str | Path, parts: str | Path) -> store.TrainingData:
 def train_model(
     data: store.TrainingData, config: TrainConfig, cross_validation: bool, folds: int = 5
 ) -> Model:
-    """Train on the data; with cross_validation, the held-out figures of the model and the
-    baselines on leave-one-part-out folds (at most `folds`, each retrains) go into
-    ``model.training["cross_validation"]``."""
-    model = train(data.tasksets, data.demos, config)
+    """Train on the data's demos and preferences; with cross_validation, the held-out figures
+    of the model and the baselines on leave-one-part-out folds of the demonstrated parts (at
+    most `folds`, each retrains on demos) go into ``model.training["cross_validation"]``."""
+    model = train(data.tasksets, data.demos, config, preferences=data.preferences)
     if cross_validation:
         report = cross_validate(data.tasksets, data.demos, model, config, folds)
         model.training["cross_validation"] = report
@@ -217,6 +217,7 @@ def training_report(model: Model, summary: dict) -> dict:
             "held-out log-likelihood per demo": training["validation_log_likelihood_per_demo"],
         },
         "selection": training.get("selection"),
+        "preferences": training.get("preferences"),
         "cross_validation": training.get("cross_validation"),
         "estimator": training["estimator"],
         "rounds": training["rounds"],

@@ -84,21 +84,24 @@ def read_records(path: Path) -> Iterator[tuple[int, dict[str, Any] | Issue]]:
     """(line, raw record or the problem that stops it being one) for each non-blank line."""
     suffix = path.suffix.lower()
     if suffix == ".jsonl":
-        return _jsonl(path)
+        return jsonl_records(path)
     if suffix == ".csv":
         return _csv(path)
     msg = f"unsupported demo file type {suffix!r} (expected .jsonl or .csv)"
     raise FileError([Issue(str(path), None, "", msg)])
 
 
-def _jsonl(path: Path) -> Iterator[tuple[int, dict[str, Any] | Issue]]:
+def jsonl_records(
+    path: Path, what: str = "demo record"
+) -> Iterator[tuple[int, dict[str, Any] | Issue]]:
+    """(line, JSON object or its problem) per non-blank line of a JSONL file of `what`s."""
     name = str(path)
     with path.open(encoding="utf-8") as f:
         for line, raw in enumerate(f, 1):
             try:
                 value = load_json(raw)
             except BadDocument as e:
-                yield line, Issue(name, line, "", f"not a demo record: {e}")
+                yield line, Issue(name, line, "", f"not a {what}: {e}")
                 continue
             except json.JSONDecodeError as e:
                 if raw.strip():  # blank lines are allowed
@@ -229,31 +232,31 @@ def _check(
     demonstrator = record.get("demonstrator")
     for key, value in (("part", part), ("demonstrator", demonstrator)):
         if key in record and not (isinstance(value, str) and value.strip()):
-            bad(key, f"expected a non-empty string, got {_show(value)}")
+            bad(key, f"expected a non-empty string, got {show(value)}")
         elif key == "demonstrator" and isinstance(value, str) and CONTROL.search(value):
-            bad(key, f"must not contain control characters, got {_show(value)}")
-    recorded = _time(record["recorded_at"], bad) if "recorded_at" in record else None
+            bad(key, f"must not contain control characters, got {show(value)}")
+    recorded = check_time(record["recorded_at"], bad) if "recorded_at" in record else None
     simulated = record.get("simulated", False)
     if not isinstance(simulated, bool):
-        bad("simulated", f"expected true or false, got {_show(simulated)}")
+        bad("simulated", f"expected true or false, got {show(simulated)}")
     sampler = record.get("sampler")
     if sampler is not None and not isinstance(sampler, str):
-        bad("sampler", f"expected a string, got {_show(sampler)}")
-    meta = _meta(record["meta"], bad) if "meta" in record else None
+        bad("sampler", f"expected a string, got {show(sampler)}")
+    meta = check_meta(record["meta"], bad) if "meta" in record else None
     sequence = record.get("sequence")
     if "sequence" in record and not isinstance(sequence, list):
-        bad("sequence", f"expected a list of task ids, got {_show(sequence)}")
+        bad("sequence", f"expected a list of task ids, got {show(sequence)}")
     elif isinstance(sequence, list):
         typed = set(map(type, sequence)) <= {str}
         for k, tid in enumerate(sequence if not typed else ()):
             if type(tid) is not str:
-                bad(f"sequence[{k}]", f"expected a task id (string), got {_show(tid)}")
+                bad(f"sequence[{k}]", f"expected a task id (string), got {show(tid)}")
         if typed and isinstance(part, str) and part.strip():
             rules = rules_for(part)
             if rules is None:
                 bad("part", f"unknown part {part!r}: not in the store and not given with --part")
             else:
-                _check_order(sequence, rules, bad)
+                check_sequence(sequence, rules, bad)
     if issues:
         return issues
     assert isinstance(part, str) and isinstance(demonstrator, str) and recorded is not None
@@ -272,10 +275,10 @@ def _check(
     )
 
 
-def _meta(value: Any, bad: Callable[[str, str], None]) -> str | None:
+def check_meta(value: Any, bad: Callable[[str, str], None]) -> str | None:
     """A demo's free provenance mapping, as compact JSON; None (and a problem) otherwise."""
     if not isinstance(value, dict):
-        bad("meta", f"expected a mapping, got {_show(value)}")
+        bad("meta", f"expected a mapping, got {show(value)}")
         return None
     try:
         text = json.dumps(value, separators=(",", ":"), allow_nan=False)
@@ -288,44 +291,48 @@ def _meta(value: Any, bad: Callable[[str, str], None]) -> str | None:
     return text
 
 
-def _check_order(sequence: list[str], rules: PartRules, bad: Callable[[str, str], None]) -> None:
-    position = _check_membership(sequence, rules, bad)
+def check_sequence(
+    sequence: list[str], rules: PartRules, bad: Callable[[str, str], None], field: str = "sequence"
+) -> None:
+    """Every task of the part once, in an order its precedence allows; problems to `bad`."""
+    position = check_membership(sequence, rules, bad, field)
     for task, before in rules.after:
         pa = position.get(task)
         for b in before:
             pb = position.get(b)
             if pa is not None and pb is not None and pb > pa:
                 bad(
-                    f"sequence[{pb}]",
+                    f"{field}[{pb}]",
                     f"task {b!r} must come before {task!r} "
-                    f"(sequence[{pa}]): precedence of part {rules.part_id!r}",
+                    f"({field}[{pa}]): precedence of part {rules.part_id!r}",
                 )
 
 
-def _check_membership(
-    sequence: list[str], rules: PartRules, bad: Callable[[str, str], None]
+def check_membership(
+    sequence: list[str], rules: PartRules, bad: Callable[[str, str], None], field: str = "sequence"
 ) -> dict[str, int]:
     """Unknown, repeated and missing task ids; the position of each known task's first
     occurrence."""
     first: dict[str, int] = {}
     for k, tid in enumerate(sequence):
         if tid not in rules.index:
-            bad(f"sequence[{k}]", f"unknown task id {tid!r} for part {rules.part_id!r}")
+            bad(f"{field}[{k}]", f"unknown task id {tid!r} for part {rules.part_id!r}")
         elif tid in first:
-            bad(f"sequence[{k}]", f"task {tid!r} repeated (first at sequence[{first[tid]}])")
+            bad(f"{field}[{k}]", f"task {tid!r} repeated (first at {field}[{first[tid]}])")
         else:
             first[tid] = k
     missing = [tid for tid in rules.ids if tid not in first]
     if missing:
         listed = ", ".join(missing[:MAX_LISTED]) + (", ..." if len(missing) > MAX_LISTED else "")
-        bad("sequence", f"missing {len(missing)} of {len(rules.ids)} tasks: {listed}")
+        bad(field, f"missing {len(missing)} of {len(rules.ids)} tasks: {listed}")
     return first
 
 
-def _time(value: Any, bad: Callable[[str, str], None]) -> datetime | None:
+def check_time(value: Any, bad: Callable[[str, str], None]) -> datetime | None:
+    """`recorded_at` as a UTC time; None (and a problem) otherwise."""
     expected = "expected an ISO-8601 time with a time zone (e.g. 2026-11-02T10:00:00Z)"
     if not isinstance(value, str):
-        bad("recorded_at", f"{expected}, got {_show(value)}")
+        bad("recorded_at", f"{expected}, got {show(value)}")
         return None
     try:
         parsed = datetime.fromisoformat(value)
@@ -342,6 +349,7 @@ def _time(value: Any, bad: Callable[[str, str], None]) -> datetime | None:
         return None
 
 
-def _show(value: Any) -> str:
+def show(value: Any) -> str:
+    """A value as an error message quotes it: JSON, at most 40 characters."""
     text = json.dumps(value) if not isinstance(value, str) else repr(value)
     return text if len(text) <= 40 else text[:37] + "..."

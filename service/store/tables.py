@@ -69,6 +69,25 @@ class DemoRow(Base):
     meta: Mapped[str | None] = mapped_column(Text)  # the demo line's `meta`, compact JSON
 
 
+class PreferenceRow(Base):
+    """An expert's judgement over orders of a part: the orders compared (task ids), the
+    indices of the preferred ones best first, who, when, and why (comment)."""
+
+    __tablename__ = "preferences"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    part: Mapped[int] = mapped_column(ForeignKey("parts.id", ondelete="RESTRICT"), index=True)
+    orders: Mapped[str] = mapped_column(Text)  # JSON array of task-id arrays, as hashed
+    ranking: Mapped[str] = mapped_column(Text)  # JSON array of indices into orders, best first
+    reviewer: Mapped[str] = mapped_column(String(200))
+    recorded_at: Mapped[datetime] = mapped_column(DateTime(timezone=True))
+    comment: Mapped[str | None] = mapped_column(Text)
+    source: Mapped[str] = mapped_column(String(1000))  # file:line, or the interface it came by
+    content_hash: Mapped[str] = mapped_column(String(64), unique=True)
+    stored_at: Mapped[datetime] = mapped_column(DateTime(timezone=True))
+    meta: Mapped[str | None] = mapped_column(Text)
+
+
 class ModelRow(Base):
     """A trained model: the sections of its model file (format version 1) as columns."""
 

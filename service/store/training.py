@@ -5,18 +5,19 @@ from __future__ import annotations
 import hashlib
 import json
 from collections import Counter
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from typing import Any
 
 import numpy as np
 from sqlalchemy import select
 
+from sequencing.preferences import Preference
 from sequencing.tasks import TaskSet
 from service.store.db import Store, StoreError
 from service.store.modelstore import MODELS, parse_ref
 from service.store.parts import stored_parts
-from service.store.tables import DemoRow, PartRow, PlanRow
+from service.store.tables import DemoRow, PartRow, PlanRow, PreferenceRow
 from service.tasksets import part_taskset
 
 
@@ -27,13 +28,14 @@ class TrainingData:
     tasksets: list[TaskSet]
     demos: dict[str, list[np.ndarray]]  # part id -> orders of task indices
     summary: dict[str, Any]
+    preferences: list[Preference] = field(default_factory=list)
 
 
 def load_training_data(store: Store, part_ids: list[str] | None = None) -> TrainingData:
-    """Every stored demo (of `part_ids`, or of all parts), as task-index orders per part.
+    """Every stored demo and preference (of `part_ids`, or of all parts), as task indices.
 
-    The summary names the parts, demo and demonstrator counts, and a digest of the demos'
-    content hashes, so a stored model says exactly which data it was trained on.
+    The summary names the parts, demo, demonstrator and preference counts, and digests of
+    their content hashes, so a stored model says exactly which data it was trained on.
     """
     with store.read() as conn:
         parts = stored_parts(conn, part_ids)
@@ -47,10 +49,26 @@ def load_training_data(store: Store, part_ids: list[str] | None = None) -> Train
             .order_by(DemoRow.id)
         )
         rows = conn.execute(query).all()
+        judged = (
+            select(PartRow.part_id, PreferenceRow.orders, PreferenceRow.ranking)
+            .add_columns(PreferenceRow.content_hash)
+            .join(PartRow, PreferenceRow.part == PartRow.id)
+            .where(PartRow.part_id.in_(list(parts)))
+            .order_by(PreferenceRow.id)
+        )
+        pref_rows = conn.execute(judged).all()
     tasksets = {pid: part_taskset(sp.part()) for pid, sp in sorted(parts.items())}
     demos: dict[str, list[np.ndarray]] = {}
     for r in rows:
         demos.setdefault(r.part_id, []).append(tasksets[r.part_id].index_of(json.loads(r.sequence)))
+    prefs = [
+        Preference(
+            r.part_id,
+            tuple(tuple(tasksets[r.part_id].index_of(o).tolist()) for o in json.loads(r.orders)),
+            tuple(json.loads(r.ranking)),
+        )
+        for r in pref_rows
+    ]
     digest = hashlib.sha256("".join(sorted(r.content_hash for r in rows)).encode()).hexdigest()
     summary = {
         "store": store.url,
@@ -59,8 +77,13 @@ def load_training_data(store: Store, part_ids: list[str] | None = None) -> Train
         "demonstrators": dict(sorted(Counter(r.demonstrator for r in rows).items())),
         "demos_digest": digest,
     }
-    used = [ts for pid, ts in tasksets.items() if pid in demos]
-    return TrainingData(used, demos, summary)
+    if prefs:
+        hashes = "".join(sorted(r.content_hash for r in pref_rows))
+        summary["preferences"] = len(prefs)
+        summary["preferences_digest"] = hashlib.sha256(hashes.encode()).hexdigest()
+    judged_parts = {p.part_id for p in prefs}
+    used = [ts for pid, ts in tasksets.items() if pid in demos or pid in judged_parts]
+    return TrainingData(used, demos, summary, prefs)
 
 
 def save_plan(

@@ -1,0 +1,158 @@
+"""Softmax choices: the conditional-logit core that demo steps and preferences share.
+
+A demo step is a choice of the next task among the allowed ones, scored w·φ(S_t, l_t, a); a
+preference factor is a choice of an order among compared ones, scored w·Φ(τ) with
+Φ = Σ_t φ_t (`preferences`). Both are rows of one flattened matrix with a softmax per step,
+so one matrix-vector product scores all of them, and `Evidence` weighs the two kinds.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from sequencing.features import PartFeatures
+from sequencing.rollout import advance, start, step_features
+
+
+@dataclass(frozen=True)
+class Choices:
+    """The steps of one part's demos that had a choice: every candidate's features.
+
+    x holds the allowed candidates only, flattened: rows step_of[i] belong to step i's
+    softmax, so one matrix-vector product scores every candidate of every step.
+    """
+
+    part_id: str
+    x: np.ndarray  # (C, F) features of the allowed candidates, φ in FeatureSpec layout
+    step_of: np.ndarray  # (C,) the step each candidate row belongs to (steps contiguous)
+    chosen_rows: np.ndarray  # (T,) row of the task done at each step
+    steps: int
+    starts: np.ndarray  # (T,) first row of each step
+
+
+def step_choices(part_id: str, part: PartFeatures, orders: np.ndarray) -> Choices:
+    """Features of every allowed next task along the demos, steps with one option dropped."""
+    d, k_max = orders.shape
+    roll, rows = start(part, d), np.arange(d)
+    blocks, step_of, chosen_rows = [], [], []
+    offset, step = 0, 0
+    for t in range(k_max):
+        pair, set_ = step_features(part, roll)
+        ok = part.allowed(roll.sets)
+        x = np.concatenate([pair, set_], axis=-1)
+        for j in np.flatnonzero(ok.sum(axis=1) > 1):
+            cands = np.flatnonzero(ok[j])
+            blocks.append(x[j, cands])
+            step_of.append(np.full(len(cands), step))
+            chosen_rows.append(offset + int(np.searchsorted(cands, orders[j, t])))
+            offset, step = offset + len(cands), step + 1
+        roll = advance(part, roll, rows, orders[:, t], np.zeros(d))
+    f = part.pair.shape[-1] + len(part.spec.set_names)
+    of = np.concatenate(step_of) if step_of else np.zeros(0, np.int64)
+    return Choices(
+        part_id=part_id,
+        x=np.concatenate(blocks) if blocks else np.zeros((0, f)),
+        step_of=of,
+        chosen_rows=np.array(chosen_rows, dtype=np.int64),
+        steps=step,
+        starts=np.flatnonzero(np.diff(of, prepend=-1)),
+    )
+
+
+def _step_log_softmax(c: Choices, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per candidate row: log-probability within its step, and the probability."""
+    logits = c.x @ w
+    starts = c.starts
+    shifted = logits - np.maximum.reduceat(logits, starts)[c.step_of]
+    exp = np.exp(shifted)
+    logp = shifted - np.log(np.add.reduceat(exp, starts))[c.step_of]
+    return logp, np.exp(logp)
+
+
+def _summed_nll_grad(data: Sequence[Choices], w: np.ndarray) -> tuple[float, np.ndarray]:
+    """Summed negative log-likelihood of the choices and its gradient: E_p[φ] − φ(chosen)."""
+    loss, grad = 0.0, np.zeros(len(w))
+    for c in data:
+        if not c.steps:
+            continue
+        logp, p = _step_log_softmax(c, w)
+        loss -= float(logp[c.chosen_rows].sum())
+        grad += p @ c.x - c.x[c.chosen_rows].sum(axis=0)
+    return loss, grad
+
+
+@dataclass(frozen=True)
+class Evidence:
+    """Demo steps and preference factors; one factor counts as `weight` demo steps.
+
+    The loss is per demo step (per weighted factor when there are no demos), so strengths
+    and ridge keep their meaning whatever the mix.
+    """
+
+    steps: Sequence[Choices]
+    comparisons: Sequence[Choices] = ()
+    weight: float = 0.0
+
+    def count(self) -> float:
+        n = sum(c.steps for c in self.steps)
+        return float(n) if n else max(1.0, self.weight * sum(c.steps for c in self.comparisons))
+
+    def all(self) -> list[Choices]:
+        return [*self.steps, *self.comparisons] if self.weight else list(self.steps)
+
+
+def nll_grad(evidence: Evidence, w: np.ndarray) -> tuple[float, np.ndarray]:
+    """Negative log-likelihood per demo step and its gradient."""
+    loss, grad = _summed_nll_grad(evidence.steps, w)
+    if evidence.weight and evidence.comparisons:
+        extra, extra_grad = _summed_nll_grad(evidence.comparisons, w)
+        loss, grad = loss + evidence.weight * extra, grad + evidence.weight * extra_grad
+    return loss / evidence.count(), grad / evidence.count()
+
+
+def penalty_scale(data: Sequence[Choices]) -> np.ndarray:
+    """(F,) RMS deviation of each feature from its step mean over the allowed candidates."""
+    sq = np.zeros(data[0].x.shape[1])
+    count = 0
+    for c in data:
+        if not c.steps:
+            continue
+        size = np.bincount(c.step_of, minlength=c.steps)[:, None]
+        mean = np.stack(
+            [np.bincount(c.step_of, weights=col, minlength=c.steps) for col in c.x.T], axis=1
+        )
+        sq += ((c.x - (mean / size)[c.step_of]) ** 2).sum(axis=0)
+        count += len(c.x)
+    return np.sqrt(sq / max(count, 1))
+
+
+def heldout(data: Sequence[Choices], w: np.ndarray) -> tuple[float, int, int]:
+    """(summed log-likelihood, steps, correct next-task predictions) of weights on data."""
+    ll, steps, hits = 0.0, 0, 0
+    for c in data:
+        if not c.steps:
+            continue
+        logp, _ = _step_log_softmax(c, w)
+        ll += float(logp[c.chosen_rows].sum())
+        best = np.maximum.reduceat(logp, c.starts)
+        hits += int((logp[c.chosen_rows] >= best - 1e-12).sum())
+        steps += c.steps
+    return ll, steps, hits
+
+
+def fisher(data: Sequence[Choices], w: np.ndarray) -> np.ndarray:
+    """(F, F) Hessian of the summed negative log-likelihood: Σ_steps Cov_p(x)."""
+    f = len(w)
+    out = np.zeros((f, f))
+    for c in data:
+        if not c.steps:
+            continue
+        _, p = _step_log_softmax(c, w)
+        mean = np.stack(
+            [np.bincount(c.step_of, weights=p * col, minlength=c.steps) for col in c.x.T], axis=1
+        )
+        out += (c.x * p[:, None]).T @ c.x - mean.T @ mean
+    return out

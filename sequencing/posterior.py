@@ -1,0 +1,56 @@
+"""The Laplace posterior of a linear reward's weights, for active questions.
+
+Around the trained weights, on the step model (the convex surrogate the feature choice
+uses): precision = Σ_steps Cov_p(φ) over the demos + weight × Σ_factors Cov_p(Φ) over the
+preferences + the L2 prior (2 · l2 · demos, as the MaxEnt objective scales it). MaxEnt's own
+Hessian would need a second-order pass through log Z; the step model's is closed-form and
+the two agree where the demos' steps determine the weights.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from sequencing.choices import Choices, fisher
+from sequencing.model import Model
+from sequencing.rewards import LinearReward
+from sequencing.selection import demo_choices
+from sequencing.tasks import TaskSet
+
+
+class PosteriorError(ValueError):
+    """The model has no posterior to sample (a nonlinear reward, an older model file)."""
+
+
+def posterior_precision(
+    model: Model,
+    tasksets: Sequence[TaskSet],
+    demos: dict[str, np.ndarray],
+    comparisons: Sequence[Choices],
+    weight: float,
+    l2: float,
+) -> np.ndarray:
+    """(F, F) Laplace precision of the linear weights (module doc), model layout."""
+    assert isinstance(model.reward, LinearReward)
+    w = model.reward.weights.detach().numpy()
+    steps = list(demo_choices(tasksets, demos, model.spec).values())
+    precision = fisher(steps, w)
+    if weight and comparisons:
+        precision += weight * fisher(comparisons, w)
+    n_demos = max(1, sum(len(v) for v in demos.values()))
+    return precision + 2 * l2 * n_demos * np.eye(len(w))
+
+
+def posterior_samples(model: Model, count: int, rng: np.random.Generator) -> np.ndarray:
+    """(count, F) weights drawn from the model's stored Laplace posterior."""
+    if not isinstance(model.reward, LinearReward):
+        raise PosteriorError("active questions need a linear reward (its posterior is stored)")
+    stored = (model.training or {}).get("posterior")
+    if not stored:
+        raise PosteriorError("the model has no stored posterior: retrain it with this version")
+    precision = np.asarray(stored["precision"], dtype=float)
+    mean = model.reward.weights.detach().numpy()
+    cov = np.linalg.pinv(precision, hermitian=True)
+    return rng.multivariate_normal(mean, (cov + cov.T) / 2, size=count, method="eigh")

@@ -1,0 +1,196 @@
+"""Expert preferences over orders of a part, and their likelihood under the reward.
+
+A preference ranks some orders of one part, best first; orders it does not rank count as
+tied below the ranked ones (a pick of one among k ranks one). Its likelihood is
+Plackett–Luce over the order returns (Bradley–Terry for a pair):
+
+    P(ranking) = Π_i exp(R(τ_{r_i})) / Σ_{j ≥ i, or unranked} exp(R(τ_j)),
+
+R(τ) = Σ_t r(S_t, l_t, a_t), the exponent of MaxEnt's P(τ): the Boltzmann-rational expert who
+demonstrates also judges, so demos and preferences share one reward and one temperature.
+Each factor is a softmax choice among whole orders, so for a linear reward it has the form of
+a demo step with Φ(τ) = Σ_t φ_t in place of φ_t, and the step-model machinery of
+`selection` fits both (`comparison_choices`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from sequencing.choices import Choices, Evidence, heldout, penalty_scale
+from sequencing.features import FeatureSpec, PartFeatures, compile_part
+from sequencing.rollout import order_features
+from sequencing.selection import Selection, demo_choices, fit_l1, select_features
+from sequencing.tasks import TaskSet, check_order
+
+# Worth of one preference factor (one choice among compared orders) in demo steps, the
+# candidates of the cross-validated choice; 0 is "demos alone".
+PREFERENCE_WEIGHTS = (0.0, 2.0, 8.0, 32.0)
+DEFAULT_WEIGHT = 8.0  # with too few preferences to cross-validate
+MIN_CV_PREFERENCES = 3
+MAX_PREFERENCE_FOLDS = 5
+
+
+class PreferenceError(ValueError):
+    """A preference that cannot be one (too few orders, bad ranking, orders not permutations)."""
+
+
+@dataclass(frozen=True)
+class Preference:
+    """Orders of one part (task indices) and the indices of `orders` ranked best first."""
+
+    part_id: str
+    orders: tuple[tuple[int, ...], ...]
+    ranking: tuple[int, ...]
+
+    def __post_init__(self) -> None:
+        k = len(self.orders)
+        if k < 2:
+            raise PreferenceError(f"part {self.part_id}: a preference compares ≥ 2 orders")
+        if len(set(self.orders)) < k:
+            raise PreferenceError(f"part {self.part_id}: the same order is compared with itself")
+        if not self.ranking or len(set(self.ranking)) < len(self.ranking):
+            raise PreferenceError(f"part {self.part_id}: ranking must list distinct orders")
+        if any(not 0 <= r < k for r in self.ranking):
+            raise PreferenceError(f"part {self.part_id}: ranking indices must lie in [0, {k})")
+
+    @classmethod
+    def pick(cls, part_id: str, better: Sequence[int], worse: Sequence[int]) -> Preference:
+        """`better` preferred to `worse` (a Bradley–Terry pair)."""
+        return cls(part_id, (tuple(better), tuple(worse)), (0,))
+
+    def factors(self) -> list[tuple[int, list[int]]]:
+        """(chosen order, the orders it was chosen among) per Plackett–Luce factor."""
+        ranked = list(self.ranking)
+        rest = [i for i in range(len(self.orders)) if i not in ranked]
+        choices = len(ranked) if rest else len(ranked) - 1  # a full ranking's last is no choice
+        return [(r, ranked[i:] + rest) for i, r in enumerate(ranked[:choices])]
+
+    def checked(self, taskset: TaskSet) -> np.ndarray:
+        """(k, n) the orders as arrays, each a precedence-feasible permutation of the part."""
+        return np.stack([check_order(taskset, np.asarray(o)) for o in self.orders])
+
+
+def order_returns_features(part: PartFeatures, orders: np.ndarray) -> np.ndarray:
+    """(k, F) Φ(τ) = Σ_t φ_t of each order, pair then set features (the Choices layout)."""
+    pair, set_ = order_features(part, orders)
+    return np.concatenate([pair, set_], axis=-1).sum(axis=1)
+
+
+def comparison_choices(
+    part_id: str, part: PartFeatures, taskset: TaskSet, prefs: Sequence[Preference]
+) -> Choices:
+    """Every Plackett–Luce factor of a part's preferences as one softmax 'step' over Φ."""
+    blocks, step_of, chosen, offset = [], [], [], 0
+    for pref in prefs:
+        phi = order_returns_features(part, pref.checked(taskset))
+        for best, among in pref.factors():
+            rows = sorted(among)
+            blocks.append(phi[rows])
+            step_of.append(np.full(len(rows), len(chosen)))
+            chosen.append(offset + rows.index(best))
+            offset += len(rows)
+    f = part.pair.shape[-1] + len(part.spec.set_names)
+    of = np.concatenate(step_of) if step_of else np.zeros(0, np.int64)
+    return Choices(
+        part_id=part_id,
+        x=np.concatenate(blocks) if blocks else np.zeros((0, f)),
+        step_of=of,
+        chosen_rows=np.array(chosen, dtype=np.int64),
+        steps=len(chosen),
+        starts=np.flatnonzero(np.diff(of, prepend=-1)),
+    )
+
+
+def by_part(prefs: Sequence[Preference]) -> dict[str, list[Preference]]:
+    out: dict[str, list[Preference]] = {}
+    for p in prefs:
+        out.setdefault(p.part_id, []).append(p)
+    return out
+
+
+def comparisons_under(
+    tasksets: Sequence[TaskSet], prefs: Sequence[Preference], spec: FeatureSpec
+) -> dict[str, list[Choices]]:
+    """Part id -> one `comparison_choices` per preference of that part, under `spec`."""
+    by_id = {ts.part_id: ts for ts in tasksets}
+    out = {}
+    for part_id, of_part in by_part(prefs).items():
+        ts = by_id[part_id]
+        part = compile_part(ts, spec)
+        out[part_id] = [comparison_choices(part_id, part, ts, [p]) for p in of_part]
+    return out
+
+
+@dataclass
+class WeightChoice:
+    """The preference weight (worth of one preference factor in demo steps) and its record."""
+
+    weight: float
+    selection: Selection | None
+    folds: int
+    scores: dict[float, float]  # weight -> held-out log-likelihood per preference factor
+
+    def summary(self) -> dict[str, object]:
+        return {
+            "weight": self.weight,
+            "method": f"{self.folds}-fold CV over preferences, held-out log-likelihood per factor"
+            if self.folds
+            else f"default (fewer than {MIN_CV_PREFERENCES} preferences to cross-validate)",
+            "scores": {str(w): s for w, s in self.scores.items()},
+        }
+
+
+def choose_weight(
+    tasksets: Sequence[TaskSet],
+    demos: dict[str, np.ndarray],
+    prefs: Sequence[Preference],
+    candidates: tuple[str, ...],
+    select: bool,
+    max_folds: int = 10,
+    seed: int = 0,
+) -> WeightChoice:
+    """The weight among PREFERENCE_WEIGHTS that best predicts held-out preferences.
+
+    On the step model, as the feature choice: per weight, the features are chosen on demos
+    and every preference (`select`; else `candidates` are the features, ridge only), then each
+    fold refits at that strength without its preferences and scores them. Ties go to the
+    smaller weight; weight 0 (demos alone) competes. Fewer than MIN_CV_PREFERENCES: the
+    default weight, untested.
+    """
+    spec = FeatureSpec(candidates)
+    comps = comparisons_under(tasksets, prefs, spec)
+    if len(prefs) < MIN_CV_PREFERENCES:
+        chosen = (
+            select_features(tasksets, demos, candidates, max_folds, comps, DEFAULT_WEIGHT)
+            if select
+            else None
+        )
+        return WeightChoice(DEFAULT_WEIGHT, chosen, 0, {})
+    steps = list(demo_choices(tasksets, demos, spec).values())
+    flat = [c for cs in comps.values() for c in cs]
+    k = min(MAX_PREFERENCE_FOLDS, len(flat))
+    fold_of = np.random.default_rng(seed).permutation(len(flat)) % k
+    scores, selections = {}, {}
+    for weight in PREFERENCE_WEIGHTS:
+        chosen = (
+            select_features(tasksets, demos, candidates, max_folds, comps, weight)
+            if select
+            else None
+        )
+        selections[weight] = chosen
+        strength = chosen.strength if chosen else 0.0
+        start_w = np.array([chosen.weights.get(n, 0.0) if chosen else 0.0 for n in spec.layout])
+        scale = penalty_scale(Evidence(steps, flat, weight).all())
+        total, count = 0.0, 0
+        for f in range(k):
+            train = [c for c, g in zip(flat, fold_of, strict=True) if g != f]
+            w = fit_l1(Evidence(steps, train, weight), strength, scale, start_w)
+            ll, n, _ = heldout([c for c, g in zip(flat, fold_of, strict=True) if g == f], w)
+            total, count = total + ll, count + n
+        scores[weight] = total / max(count, 1)
+    best = max(PREFERENCE_WEIGHTS, key=lambda w: (scores[w], -w))
+    return WeightChoice(best, selections[best], k, scores)

@@ -1,0 +1,108 @@
+"""The expert in the loop: orders to review, the next question, an answer, the model updated.
+
+The pipeline stage behind `cellseq propose`, `cellseq ask`, `cellseq review` and the gRPC
+ProposeOrders / AskPreference / SubmitPreference calls. Parts and preferences are the
+store's; the answer is stored through `store.preferences.add_preference`, whose validation
+is the same as a preference file's, and the model is then refitted (`maxent.update`) on the
+store's demos and preferences with its features kept.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from typing import Any
+
+from robots.cell import Part
+from sequencing.maxent import TrainConfig, update
+from sequencing.model import Model
+from sequencing.proposals import Proposal, propose
+from sequencing.questions import Question, ask
+from service.store import Store, load_training_data
+from service.store.preferences import add_preference
+from service.tasksets import part_taskset
+
+TOP_CONTRIBUTIONS = 5  # features listed per proposal, by the size of their share
+
+
+def proposal_json(part: Part, proposal: Proposal) -> dict[str, Any]:
+    """A proposal as the CLI, the page and the API show it: task ids, return, the features
+    that drive it most (w_f · Φ_f, largest first; None for a nonlinear reward)."""
+    ids = [part.tasks[i].id for i in proposal.order]
+    drivers = None
+    if proposal.contributions is not None:
+        ranked = sorted(proposal.contributions.items(), key=lambda kv: -abs(kv[1]))
+        drivers = {name: round(value, 6) for name, value in ranked[:TOP_CONTRIBUTIONS]}
+    return {"order": ids, "reward": round(proposal.reward, 6), "contributions": drivers}
+
+
+def proposals_for(
+    model: Model, part: Part, k: int = 4, min_distance: float = 0.1, seed: int = 0
+) -> list[dict[str, Any]]:
+    """The k best meaningfully different orders of the part (`sequencing.proposals`)."""
+    found = propose(model, part_taskset(part), k=k, min_distance=min_distance, seed=seed)
+    return [proposal_json(part, p) for p in found]
+
+
+@dataclass(frozen=True)
+class QuestionView:
+    """A question about a part: two proposals, how much the answer should teach."""
+
+    part_id: str
+    first: dict[str, Any]
+    second: dict[str, Any]
+    information: float
+    p_first: float
+    strategy: str
+
+    @classmethod
+    def of(cls, part: Part, q: Question) -> QuestionView:
+        first, second = proposal_json(part, q.first), proposal_json(part, q.second)
+        return cls(q.part_id, first, second, q.information, q.p_first, q.strategy)
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "part": self.part_id,
+            "orders": [self.first, self.second],
+            "information": round(self.information, 6),
+            "p_first": round(self.p_first, 6),
+            "strategy": self.strategy,
+        }
+
+
+def question_for(model: Model, part: Part, strategy: str = "active", seed: int = 0) -> QuestionView:
+    """The pair of the part's proposals to put to the expert (`sequencing.questions`)."""
+    return QuestionView.of(part, ask(model, part_taskset(part), strategy=strategy, seed=seed))
+
+
+def answer(
+    store: Store,
+    part_id: str,
+    orders: list[list[str]],
+    ranking: list[int],
+    reviewer: str,
+    comment: str | None,
+    source: str,
+) -> tuple[bool, str]:
+    """Store an expert's answer now; (whether it was new, its content hash). A bad answer
+    (unknown part or task, not a permutation, an order against itself) raises FileError with
+    the field named, and nothing is stored."""
+    record: dict[str, Any] = {
+        "part": part_id,
+        "orders": orders,
+        "ranking": ranking,
+        "reviewer": reviewer,
+        "recorded_at": datetime.now(UTC).isoformat(),
+    }
+    if comment:
+        record["comment"] = comment
+    return add_preference(store, record, source)
+
+
+def updated_model(model: Model, store: Store, config: TrainConfig | None = None) -> Model:
+    """The model refitted on every stored demo and preference, its features kept."""
+    data = load_training_data(store)
+    known = {ts.part_id for ts in data.tasksets}
+    if not known:
+        return model
+    return update(model, data.tasksets, data.demos, data.preferences, config or TrainConfig())

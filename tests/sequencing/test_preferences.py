@@ -1,0 +1,154 @@
+"""Preferences over orders: validation, the Plackett–Luce likelihood, learning from them,
+diverse proposals and active questions."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from seqtest import HIDDEN
+
+from sequencing import Model, TrainConfig, sequence_part, train
+from sequencing.choices import heldout
+from sequencing.maxent import update
+from sequencing.preferences import (
+    PREFERENCE_WEIGHTS,
+    Preference,
+    PreferenceError,
+    comparison_choices,
+)
+from sequencing.proposals import kendall_distance, propose, returns
+from sequencing.questions import ask, information
+from sequencing.synthetic import random_plate
+
+FEATURES = tuple(HIDDEN)
+
+
+def plate(seed: int, rows: int = 3, cols: int = 3, part_id: str = "p"):
+    return random_plate(np.random.default_rng(seed), rows, cols, part_id=part_id)
+
+
+def random_orders(ts, count: int, rng) -> list[tuple[int, ...]]:
+    return [tuple(rng.permutation(ts.n).tolist()) for _ in range(count)]
+
+
+def true_preferences(parts, count: int, seed: int) -> list[Preference]:
+    """Pairs of random orders, the one with the higher return under HIDDEN preferred."""
+    truth, rng, prefs = Model.linear(HIDDEN), np.random.default_rng(seed), []
+    for k in range(count):
+        ts = parts[k % len(parts)]
+        a, b = random_orders(ts, 2, rng)
+        value, _ = returns(truth, truth.compile(ts), np.array([a, b]))
+        better, worse = (a, b) if value[0] >= value[1] else (b, a)
+        prefs.append(Preference.pick(ts.part_id, better, worse))
+    return prefs
+
+
+def agreement(model: Model, prefs: list[Preference], parts) -> float:
+    """Share of preferences whose preferred order the model gives the higher return."""
+    by_id = {ts.part_id: ts for ts in parts}
+    hits = 0
+    for p in prefs:
+        ts = by_id[p.part_id]
+        value, _ = returns(model, model.compile(ts), p.checked(ts))
+        hits += value[p.ranking[0]] > value[1 - p.ranking[0]]
+    return hits / len(prefs)
+
+
+@pytest.mark.parametrize(
+    ("orders", "ranking", "message"),
+    [
+        (((0, 1, 2),), (0,), "≥ 2 orders"),
+        (((0, 1, 2), (0, 1, 2)), (0,), "compared with itself"),
+        (((0, 1, 2), (2, 1, 0)), (0, 0), "distinct"),
+        (((0, 1, 2), (2, 1, 0)), (2,), "lie in [0, 2)"),
+        (((0, 1, 2), (2, 1, 0)), (), "distinct"),
+    ],
+)
+def test_a_preference_that_cannot_be_one_is_refused(orders, ranking, message) -> None:
+    with pytest.raises(PreferenceError, match=message.replace("[", r"\[").replace(")", r"\)")):
+        Preference("p", orders, ranking)
+
+
+def test_rankings_become_plackett_luce_factors() -> None:
+    orders = ((0, 1, 2), (2, 1, 0), (1, 0, 2))
+    assert Preference("p", orders[:2], (1,)).factors() == [(1, [1, 0])]
+    assert Preference("p", orders, (2, 0, 1)).factors() == [(2, [2, 0, 1]), (0, [0, 1])]
+    assert Preference("p", orders, (2,)).factors() == [(2, [2, 0, 1])]  # the rest tied below
+
+
+def test_the_likelihood_is_plackett_luce_over_order_returns() -> None:
+    ts = plate(0)
+    model = Model.linear(HIDDEN)
+    part = model.compile(ts)
+    orders = np.array(random_orders(ts, 3, np.random.default_rng(1)))
+    pref = Preference("p", tuple(map(tuple, orders.tolist())), (2, 0, 1))
+    value, _ = returns(model, part, orders)
+    expected = (value[2] - np.log(np.exp(value).sum())) + (
+        value[0] - np.log(np.exp(value[[0, 1]]).sum())
+    )
+    w = model.reward.weights.detach().numpy()
+    ll, factors, _ = heldout([comparison_choices("p", part, ts, [pref])], w)
+    assert factors == 2 and ll == pytest.approx(expected, rel=1e-9)
+
+
+def test_preferences_alone_teach_a_part_with_no_demos() -> None:
+    parts = [plate(s, part_id=f"p{s}") for s in range(3)]
+    prefs, unseen = true_preferences(parts, 60, seed=0), true_preferences(parts, 60, seed=1)
+    model = train(parts, {}, TrainConfig(features=FEATURES), preferences=prefs)
+    assert model.training["preferences"]["count"] == 60
+    assert model.training["train_log_likelihood_per_demo"] is None
+    assert agreement(model, unseen, parts) >= 0.85
+    untrained = Model.linear(dict.fromkeys(FEATURES, 0.0))
+    assert agreement(untrained, unseen, parts) == 0.0  # ties count as misses
+
+
+def test_preferences_added_to_demos_move_the_model_toward_the_judge() -> None:
+    """Demos of one reward, preferences of another: the preferences pull the model their way,
+    with the weight chosen by cross-validation."""
+    parts = [plate(s, part_id=f"p{s}") for s in range(4)]
+    rng = np.random.default_rng(2)
+    demos = {ts.part_id: [rng.permutation(ts.n)] for ts in parts}  # random demos: no signal
+    prefs, unseen = true_preferences(parts, 24, seed=3), true_preferences(parts, 40, seed=4)
+    config = TrainConfig(features=FEATURES)
+    alone = train(parts, demos, config)
+    both = train(parts, demos, config, preferences=prefs)
+    record = both.training["preferences"]
+    assert record["weight"] in PREFERENCE_WEIGHTS and record["weight_choice"]["scores"]
+    assert agreement(both, unseen, parts) > agreement(alone, unseen, parts) + 0.15
+
+
+def test_an_update_keeps_the_features_and_starts_from_the_weights() -> None:
+    parts = [plate(s, part_id=f"p{s}") for s in range(3)]
+    demos = {ts.part_id: [sequence_part(Model.linear(HIDDEN), ts).orders[0].order] for ts in parts}
+    model = train(parts, demos, TrainConfig(features=FEATURES))
+    prefs = true_preferences(parts, 6, seed=5)
+    updated = update(model, parts, demos, prefs)
+    assert updated.spec.names == model.spec.names
+    assert updated.training["preferences"]["count"] == 6
+    assert updated.training["posterior"]["precision"]
+
+
+def test_proposals_are_diverse_and_explained() -> None:
+    ts = plate(6, 3, 4)
+    model = Model.linear(HIDDEN)
+    found = propose(model, ts, k=4, min_distance=0.15)
+    assert len(found) == 4
+    assert np.array_equal(found[0].order, sequence_part(model, ts).orders[0].order)
+    assert [p.reward for p in found] == sorted((p.reward for p in found), reverse=True)
+    for i in range(4):
+        assert sum(found[i].contributions.values()) == pytest.approx(found[i].reward)
+        for j in range(i):
+            assert kendall_distance(found[i].order, found[j].order) >= 0.15
+
+
+def test_active_questions_pick_the_most_informative_pair() -> None:
+    parts = [plate(s, part_id=f"p{s}") for s in range(3)]
+    demos = {ts.part_id: [sequence_part(Model.linear(HIDDEN), ts).orders[0].order] for ts in parts}
+    model = train(parts, demos, TrainConfig(features=FEATURES))
+    active = ask(model, parts[0], "active", seed=0)
+    rand = ask(model, parts[0], "random", seed=0)
+    assert active.information >= rand.information and 0 < active.p_first < 1
+    assert not np.array_equal(active.first.order, active.second.order)
+    same = np.zeros((4, len(model.spec.layout)))
+    gain, p = information(same, np.ones(len(model.spec.layout)), np.zeros(len(model.spec.layout)))
+    assert gain == pytest.approx(0.0, abs=1e-12) and p == 0.5  # certain weights: nothing to learn
