@@ -156,3 +156,33 @@ def test_the_documented_planning_section_loads_with_the_defaults(tmp_path) -> No
         "name: s\nrobot: {model: ur5}\n" + next(b for b in blocks if b.startswith("planning:"))
     )
     assert MotionOptions.from_planning(load_cell(path, scene=True).planning) == MotionOptions()
+
+
+def test_a_robot_alone_is_a_scene_its_own_links_bound() -> None:
+    """No obstacles at all: only self-collision limits the motion, and it still does."""
+    cell = Cell(name="robot-alone", robot=RobotSpec(model="panda"))
+    arm = load_robot(cell)
+    world = CollisionWorld.for_cell(arm, cell, None)
+    rng = np.random.default_rng(2)
+    qs = rng.uniform(arm.lower, arm.upper, size=(2000, arm.nq))
+    valid = world.valid_mask(qs)
+    assert 0.5 < valid.mean() < 1.0, "self-collisions are checked, and most states are free"
+    start, goal = qs[valid][:2]
+    result = plan_motion(world, start, goal, MotionOptions(time_limit=5.0))
+    assert result.ok, result.describe()
+    bad = qs[~valid][0]
+    refused = plan_motion(world, start, bad, MotionOptions())
+    assert refused.status is MotionStatus.GOAL_IN_COLLISION and refused.contacts
+
+
+def test_a_zero_size_obstacle_names_its_field_and_line(tmp_path) -> None:
+    path = tmp_path / "scene.yaml"
+    path.write_text(
+        "name: s\nrobot: {model: panda}\nobstacles:\n  - name: flat\n"
+        "    geometry: {type: box, size: [0.0, 1.0, 1.0]}\n"
+    )
+    with pytest.raises(
+        CellError,
+        match=r"scene\.yaml:5: obstacles\[0\]\.geometry\.size: box sides must be at least 0\.0001",
+    ):
+        load_cell(path, scene=True)

@@ -29,7 +29,7 @@ PARTS_DIR_ENV = "CELLSEQ_PARTS_DIR"  # meshes an operator allows inline parts to
 MAX_DOCUMENT_BYTES = 1 << 20  # an inline cell, part or demo file; larger is refused
 # Meshes sent with IngestDemos: each at most 6 MiB, as many as fit the 8 MiB request.
 MAX_MESH_UPLOAD_BYTES = 6 << 20
-# A plan: what PlanCell and `cellseq plan` make for a 60-task plate is 3.1 MB (4 ms samples);
+# A plan: what PlanCell and `cellseq plan` make for a 60-task plate is 3.4 MB (4 ms samples);
 # with a 1 MiB cell beside it a Validate request stays within the 8 MiB a server receives.
 MAX_PLAN_BYTES = 6 << 20
 # Bounds on request options (docs/api.md): past them a request asks for unbounded work.

@@ -322,7 +322,7 @@ class OperationManager:
                 "filter",
             )
         token = request.page_token
-        if token and not token.isdigit():
+        if token and not (token.isascii() and token.isdigit() and len(token) <= 9):
             raise OperationError(
                 grpc.StatusCode.INVALID_ARGUMENT, "not a token this server gave", "page_token"
             )

@@ -57,6 +57,7 @@ def train(data: bytes, budget: float | None, emit) -> bytes:
     from sequencing import TrainConfig, TrainingError
     from sequencing import train as fit
     from sequencing.evaluation import cross_validate
+    from service.learning import training_report
     from service.store import modelstore
     from service.store.training import load_training_data
 
@@ -100,9 +101,10 @@ def train(data: bytes, budget: float | None, emit) -> bytes:
         version = modelstore.save_model(store, model, req.name, training.summary)
         info = next(m for m in modelstore.list_models(store) if m.ref == f"{req.name}@{version}")
         progress(pb.STAGE_STORING, f"stored {info.ref}")
+    report = {**training_report(model, training.summary), "stored": info.ref}
     return pb.TrainResponse(
         model=_model(info),
-        training_json=json.dumps(model.training, default=str),
+        training_json=json.dumps(report, default=str),  # what `cellseq train --json` prints
         weights=model.weights or {},
     ).SerializeToString()
 

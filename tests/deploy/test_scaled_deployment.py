@@ -222,6 +222,22 @@ def test_the_topology_is_the_one_compose_deploys():
     assert services["nginx"]["ports"] == ["127.0.0.1:8080:8080"]  # PUBLISHED
 
 
+def test_docker_compose_accepts_both_profiles():
+    """`docker compose config`, which needs the client alone (no engine)."""
+    if shutil.which("docker") is None:
+        pytest.skip("no docker client")
+    if subprocess.run(["docker", "compose", "version"], capture_output=True).returncode != 0:
+        pytest.skip("the docker client has no compose plugin")
+    for profile in ([], ["--profile", "scaled"]):
+        checked = subprocess.run(
+            ["docker", "compose", *profile, "config", "--quiet"],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+        )
+        assert checked.returncode == 0, checked.stderr
+
+
 @pytest.mark.deploy
 def test_a_replica_killed_under_load_loses_no_call_and_comes_back(deployment):
     address, replicas, access = deployment
