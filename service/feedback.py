@@ -83,16 +83,18 @@ def answer(
     reviewer: str,
     comment: str | None,
     source: str,
+    recorded_at: datetime | None = None,
 ) -> tuple[bool, str]:
-    """Store an expert's answer now; (whether it was new, its content hash). A bad answer
-    (unknown part or task, not a permutation, an order against itself) raises FileError with
-    the field named, and nothing is stored."""
+    """Store an expert's answer, judged at `recorded_at` (default now); (whether it was new,
+    its content hash: the same answer at the same time is stored once, so a retry adds
+    nothing). A bad answer (unknown part or task, not a permutation, an order against
+    itself) raises FileError with the field named, and nothing is stored."""
     record: dict[str, Any] = {
         "part": part_id,
         "orders": orders,
         "ranking": ranking,
         "reviewer": reviewer,
-        "recorded_at": datetime.now(UTC).isoformat(),
+        "recorded_at": (recorded_at or datetime.now(UTC)).isoformat(),
     }
     if comment:
         record["comment"] = comment
