@@ -166,7 +166,8 @@ def _insert(conn: Connection, r: PreferenceRecord, part_pk: int, source: str) ->
         "meta": r.meta,
     }
     table = PreferenceRow.__table__
-    return conn.execute(insert_ignore(conn, table, ["content_hash"]).values(row)).rowcount
+    statement = insert_ignore(conn, table, ["content_hash"]).values(row).returning(table.c.id)
+    return len(conn.execute(statement).all())  # PostgreSQL's rowcount is -1 here
 
 
 def _stored_hashes(conn: Connection, hashes: list[str]) -> set[str]:
@@ -183,7 +184,7 @@ def load_preferences(store: Store, part_ids: Sequence[str] | None = None) -> lis
     """Stored preferences (of `part_ids`, else all), oldest first."""
     with store.read() as conn:
         query = (
-            select(PreferenceRow, PartRow.part_id)
+            select(*PreferenceRow.__table__.c, PartRow.part_id)
             .join(PartRow, PreferenceRow.part == PartRow.id)
             .order_by(PreferenceRow.id)
         )
@@ -194,7 +195,7 @@ def load_preferences(store: Store, part_ids: Sequence[str] | None = None) -> lis
             query = query.where(PartRow.part_id.in_(list(part_ids)))
         return [
             StoredPreference(
-                part_id=part_id,
+                part_id=row.part_id,
                 orders=json.loads(row.orders),
                 ranking=json.loads(row.ranking),
                 reviewer=row.reviewer,
@@ -203,5 +204,5 @@ def load_preferences(store: Store, part_ids: Sequence[str] | None = None) -> lis
                 source=row.source,
                 content_hash=row.content_hash,
             )
-            for row, part_id in conn.execute(query).all()
+            for row in conn.execute(query).all()
         ]
