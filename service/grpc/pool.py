@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import collections
 import contextlib
+import importlib
 import logging
 import multiprocessing as mp
 import threading
@@ -29,6 +30,16 @@ from multiprocessing.connection import Connection
 log = logging.getLogger("cellseq.grpc.pool")
 POLL = 0.02  # s between checks of the caller while a job runs
 WAIT_POLL = 0.1  # s between checks of a waiting caller
+# What the jobs import on first use (the CLI loads the learner and the store lazily): a worker
+# imports it before it says it is ready, so no request pays for it.
+PRELOAD = (
+    "sequencing.maxent",
+    "sequencing.sequencer",
+    "service.learning",
+    "service.feedback",
+    "service.store.modelstore",
+    "service.store.training",
+)
 START_TIMEOUT = 120.0  # s for a worker to import the planning stack
 RETRY_BOUNDS = (0.5, 30.0)  # s: the retry delay a refused request is told
 
@@ -329,6 +340,8 @@ def _serve(conn: Connection) -> None:
     from service.grpc.inputs import RequestError
     from service.grpc.jobs import JOBS
 
+    for module in PRELOAD:
+        importlib.import_module(module)
     torch.set_num_threads(1)  # one job per core: a second thread only contends
     conn.send(("ready",))
     while (message := conn.recv()) is not None:
