@@ -26,7 +26,7 @@ from service.cellplan import plan_cell
 from service.planfile import PlanFileError, write_plan
 from service.view.build import view_from_files, view_of_plan
 from service.view.page import scene_of, write_html
-from service.view.validation import ViewInputError
+from service.view.validation import ViewInputError, fit_issues, validation_from
 
 VENDOR = Path(__file__).parents[1] / "service" / "view" / "vendor" / "three"
 PLATE = CELLS / "ur5-drill-plate.yaml"
@@ -274,6 +274,19 @@ def test_broken_validation_is_refused_by_field(plate_files, change, field) -> No
     with pytest.raises(ViewInputError) as e:
         view_from_files(PLATE, plate_files / "plan.json", path)
     assert f"bad-validation.json: {field}" in str(e.value)
+
+
+def test_report_of_the_plan_before_its_file_rounded_it_fits(plate_plan) -> None:
+    """`make demo` validates the plan in memory and writes the file, which rounds each time
+    stamp to 1e-7 s: over 200 segments the cycle times differ by microseconds, and still
+    fit; a millisecond off does not."""
+    _, _, report = plate_plan
+    record = validation_from(report.to_json(), "validation.json")
+    segments = 200
+    rounded = [(record.cycle_time + 200 * 4e-8) / segments] * segments
+    assert fit_issues(record, "validation.json", rounded) == []
+    later = [(record.cycle_time + 1e-3) / segments] * segments
+    assert [i.field for i in fit_issues(record, "validation.json", later)] == ["cycle_time"]
 
 
 def test_validation_that_is_not_json(plate_files) -> None:

@@ -32,7 +32,9 @@ SCHEMA = "cellseq.view/v1"
 SAMPLE_RATE = 30.0  # Hz: robot poses per second of plan; the viewer interpolates between
 FACES_PER_SHAPE = 20000  # a cell mesh (part, obstacle) beyond this is decimated
 MAX_COLLISION_MARKS = 200  # contact points drawn; the rest are counted
-CLEARANCE_TOLERANCE = 1e-6  # m: the report's closest approach against the one found again
+# m: the report's closest approach against the one found again (a plan file's joint values
+# are rounded to 1e-7 rad; another plan misses by far more)
+CLEARANCE_TOLERANCE = 1e-5
 DECIMALS = 6  # of numbers in the document (µm, µs)
 VOXEL_SURFACE_ABOVE = 20000  # voxels in a layer beyond which only its surface is sent
 

@@ -18,7 +18,9 @@ from robots.issues import FileError, Issue, validation_issues
 from robots.safejson import BadDocument, load_json
 
 MAX_VALIDATION_BYTES = 16 << 20  # a report lists events, not samples: far below this
-CYCLE_TOLERANCE = 1e-6  # s: the report's cycle time against the plan's
+# s per segment: the report's cycle time against the plan's. A plan file rounds its time
+# stamps (to 1e-7 s), a report made before writing it did not: `make demo` writes both.
+CYCLE_TOLERANCE = 1e-6
 
 
 class ViewInputError(FileError):
@@ -138,7 +140,8 @@ def fit_issues(record: ValidationRecord, file: str, durations: list[float]) -> l
     """Where a report cannot be of the plan whose segments last ``durations``."""
     issues = []
     cycle = sum(durations)
-    if not math.isclose(record.cycle_time, cycle, abs_tol=CYCLE_TOLERANCE):
+    tolerance = CYCLE_TOLERANCE * max(1, len(durations))
+    if not math.isclose(record.cycle_time, cycle, abs_tol=tolerance):
         message = (
             f"{record.cycle_time:.6g} s, but the plan lasts {cycle:.6g} s "
             "(a validation of another plan?)"
@@ -148,7 +151,7 @@ def fit_issues(record: ValidationRecord, file: str, durations: list[float]) -> l
         if c.segment >= len(durations):
             message = f"segment {c.segment}, but the plan has {len(durations)} segments"
             issues.append(Issue(file, None, f"collisions[{k}].segment", message))
-        elif c.t_end > cycle + CYCLE_TOLERANCE:
+        elif c.t_end > cycle + tolerance:
             message = f"{c.t_end:.6g} s is past the plan's end ({cycle:.6g} s)"
             issues.append(Issue(file, None, f"collisions[{k}].t_end", message))
     return issues
