@@ -290,14 +290,23 @@ def train(
             help="Leave-one-part-out figures of the model and the baselines (retrains per fold).",
         ),
     ] = True,
+    preference_weight: Annotated[
+        float | None,
+        typer.Option(
+            help="Worth of one stored preference choice in demo steps (default: chosen by "
+            "cross-validation among 0, 2, 8, 32).",
+            min=0.0,
+        ),
+    ] = None,
     seed: Annotated[int, typer.Option(help="Seed for the held-out split and sampling.")] = 0,
     as_json: JsonFlag = False,
 ) -> None:
     """Learn a MaxEnt IRL reward over sequencing features from demonstrated orders.
 
-    From files (--demos and --parts) or from the store's demos (cellseq ingest); the model
-    goes to --out, to the store under --name (versioned, never overwritten), or both. One
-    demo per part is enough; without --features the features are chosen by leave-one-part-
+    From files (--demos and --parts) or from the store's demos (cellseq ingest) and
+    preferences (cellseq prefer); the model goes to --out, to the store under --name
+    (versioned, never overwritten), or both. One demo per part is enough, and a part with
+    preferences needs none; without --features the features are chosen by leave-one-part-
     out cross-validation.
 
     Example: cellseq train --demos robots/cells/demos/plates.jsonl
@@ -316,7 +325,14 @@ def train(
         if (demos is None) != (parts is None):
             raise ValueError("--demos and --parts go together")
         named = tuple(f.strip() for f in features.split(",") if f.strip()) if features else None
-        config = TrainConfig(features=named, reward=reward, l2=l2, holdout=holdout, seed=seed)
+        config = TrainConfig(
+            features=named,
+            reward=reward,
+            l2=l2,
+            holdout=holdout,
+            preference_weight=preference_weight,
+            seed=seed,
+        )
         if demos is not None:
             data = data_from_files(demos, parts)
         else:
@@ -351,6 +367,15 @@ def _print_training(report: dict) -> None:
     for key, value in report["likelihood"].items():
         if value is not None:
             out.print(f"{key}: {value:.3f}")
+    prefs = report.get("preferences")
+    if prefs:
+        choice = prefs["weight_choice"]
+        how = "given" if choice is None else "cross-validated" if choice["scores"] else "default"
+        out.print(
+            f"preferences: {prefs['count']} ({prefs['factors']} choices), weight "
+            f"{prefs['weight']:g} demo steps each ({how}), log-likelihood per choice "
+            f"{prefs['train_log_likelihood_per_factor']:.3f}"
+        )
     cv = report.get("cross_validation")
     if cv:
         table = Table(
