@@ -115,3 +115,47 @@ def build_coal_oracle(robot, cell, tool: str, include_hidden: bool) -> pin.Geome
 def coal_free():
     """free(robot, geometry_model, qs) -> bool mask from the oracle."""
     return oracle_free
+
+
+@pytest.fixture(scope="session")
+def feedback_store(tmp_path_factory):
+    """A SQLite store for the expert-in-the-loop tests to copy: the shipped 16-hole plates
+    plate-b and plate-h cut to their first 10 tasks, two shipped demos of each (their orders
+    of those tasks) and a linear model trained on them, stored as plates@1 (a 10-task exact
+    lattice trains in seconds; 16 tasks take half a minute)."""
+    import json
+
+    import torch
+    import yaml
+
+    from sequencing import TrainConfig
+    from service.learning import train_model
+    from service.store import ingest, load_training_data, open_store, save_model
+
+    torch.set_num_threads(1)
+    folder = tmp_path_factory.mktemp("feedback")
+    kept: dict[str, list[str]] = {}
+    for part_id in ("plate-b", "plate-h"):
+        doc = yaml.safe_load((CELLS / "parts" / "plates" / f"{part_id}.yaml").read_text())
+        tasks = doc["tasks"][:10]
+        kept[part_id] = [t["id"] for t in tasks]
+        for t in tasks:
+            for relation in ("neighbors", "after"):
+                t[relation] = [n for n in t.get(relation, []) if n in kept[part_id]]
+        (folder / f"{part_id}.yaml").write_text(yaml.safe_dump({**doc, "tasks": tasks}))
+    demos = []
+    for line in (CELLS / "demos" / "plates.jsonl").read_text().splitlines():
+        demo = json.loads(line)
+        ids = kept.get(demo["part"], [])
+        if ids and sum(d["part"] == demo["part"] for d in demos) < 2:
+            demos.append({**demo, "sequence": [t for t in demo["sequence"] if t in ids]})
+    (folder / "demos.jsonl").write_text("".join(json.dumps(d) + "\n" for d in demos))
+    path = folder / "cellseq.db"
+    store = open_store(f"sqlite:///{path}")
+    try:
+        ingest(store, folder / "demos.jsonl", [folder / f"{p}.yaml" for p in kept])
+        data = load_training_data(store)
+        save_model(store, train_model(data, TrainConfig(), False), "plates", data.summary)
+    finally:
+        store.close()
+    return path

@@ -14,7 +14,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from service.grpc import convert, storejobs
+from service.grpc import convert, feedbackjobs, storejobs
 from service.grpc import inputs as inp
 from service.grpc.gen import planner_pb2 as pb
 
@@ -221,4 +221,7 @@ JOBS: dict[str, Callable[[bytes, float | None, Emit], bytes]] = {
     "IngestDemos": storejobs.ingest_demos,
     "Train": storejobs.train,
     "ListModels": storejobs.list_models,
+    "ProposeOrders": feedbackjobs.propose_orders,
+    "AskPreference": feedbackjobs.ask_preference,
+    "SubmitPreference": feedbackjobs.submit_preference,
 }

@@ -174,6 +174,9 @@ REQUESTS = {
     "IngestDemos": pb.IngestDemosRequest,
     "Train": pb.TrainRequest,
     "ListModels": pb.ListModelsRequest,
+    "ProposeOrders": pb.ProposeOrdersRequest,
+    "AskPreference": pb.AskPreferenceRequest,
+    "SubmitPreference": pb.SubmitPreferenceRequest,
 }
 
 
@@ -204,6 +207,21 @@ def bases(files, small_cell, small_cell_doc, small_plan_doc, work_dir) -> dict:
         ),
         "Train": pb.TrainRequest(name="plates"),
         "ListModels": pb.ListModelsRequest(),
+        "ProposeOrders": pb.ProposeOrdersRequest(
+            part=pb.PartSource(path=str(PLATE_A)),
+            model=pb.ModelSource(path=str(work_dir / "plates.model.json")),
+            count=2,
+        ),
+        "AskPreference": pb.AskPreferenceRequest(
+            part=pb.PartSource(path=str(PLATE_A)),
+            model=pb.ModelSource(path=str(work_dir / "plates.model.json")),
+        ),
+        "SubmitPreference": pb.SubmitPreferenceRequest(
+            part_id="plate-b",
+            orders=[pb.TaskOrder(task_ids=["t0", "t1"]), pb.TaskOrder(task_ids=["t1", "t0"])],
+            ranking=[0],
+            reviewer="fuzz",
+        ),
     }
 
 

@@ -34,6 +34,12 @@ class SegmentKind(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
     SEGMENT_KIND_RETREAT: _ClassVar[SegmentKind]
     SEGMENT_KIND_TOOL_CHANGE: _ClassVar[SegmentKind]
 
+class QuestionStrategy(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
+    __slots__ = ()
+    QUESTION_STRATEGY_UNSPECIFIED: _ClassVar[QuestionStrategy]
+    QUESTION_STRATEGY_ACTIVE: _ClassVar[QuestionStrategy]
+    QUESTION_STRATEGY_RANDOM: _ClassVar[QuestionStrategy]
+
 class WorldModel(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
     __slots__ = ()
     WORLD_MODEL_UNSPECIFIED: _ClassVar[WorldModel]
@@ -82,6 +88,9 @@ SEGMENT_KIND_TRANSIT: SegmentKind
 SEGMENT_KIND_APPROACH: SegmentKind
 SEGMENT_KIND_RETREAT: SegmentKind
 SEGMENT_KIND_TOOL_CHANGE: SegmentKind
+QUESTION_STRATEGY_UNSPECIFIED: QuestionStrategy
+QUESTION_STRATEGY_ACTIVE: QuestionStrategy
+QUESTION_STRATEGY_RANDOM: QuestionStrategy
 WORLD_MODEL_UNSPECIFIED: WorldModel
 WORLD_MODEL_OBSERVED: WorldModel
 WORLD_MODEL_CAD: WorldModel
@@ -344,6 +353,124 @@ class PlanSequenceResponse(_message.Message):
     unreachable: _containers.RepeatedScalarFieldContainer[str]
     timings: _containers.RepeatedCompositeFieldContainer[StageTiming]
     def __init__(self, result_code: _Optional[_Union[ResultCode, str]] = ..., orders: _Optional[_Iterable[_Union[ScoredOrder, _Mapping]]] = ..., unreachable: _Optional[_Iterable[str]] = ..., timings: _Optional[_Iterable[_Union[StageTiming, _Mapping]]] = ...) -> None: ...
+
+class ProposeOrdersRequest(_message.Message):
+    __slots__ = ("part", "model", "count", "min_distance", "seed")
+    PART_FIELD_NUMBER: _ClassVar[int]
+    MODEL_FIELD_NUMBER: _ClassVar[int]
+    COUNT_FIELD_NUMBER: _ClassVar[int]
+    MIN_DISTANCE_FIELD_NUMBER: _ClassVar[int]
+    SEED_FIELD_NUMBER: _ClassVar[int]
+    part: PartSource
+    model: ModelSource
+    count: int
+    min_distance: float
+    seed: int
+    def __init__(self, part: _Optional[_Union[PartSource, _Mapping]] = ..., model: _Optional[_Union[ModelSource, _Mapping]] = ..., count: _Optional[int] = ..., min_distance: _Optional[float] = ..., seed: _Optional[int] = ...) -> None: ...
+
+class FeatureContribution(_message.Message):
+    __slots__ = ("feature", "value")
+    FEATURE_FIELD_NUMBER: _ClassVar[int]
+    VALUE_FIELD_NUMBER: _ClassVar[int]
+    feature: str
+    value: float
+    def __init__(self, feature: _Optional[str] = ..., value: _Optional[float] = ...) -> None: ...
+
+class ProposedOrder(_message.Message):
+    __slots__ = ("task_ids", "reward", "contributions")
+    TASK_IDS_FIELD_NUMBER: _ClassVar[int]
+    REWARD_FIELD_NUMBER: _ClassVar[int]
+    CONTRIBUTIONS_FIELD_NUMBER: _ClassVar[int]
+    task_ids: _containers.RepeatedScalarFieldContainer[str]
+    reward: float
+    contributions: _containers.RepeatedCompositeFieldContainer[FeatureContribution]
+    def __init__(self, task_ids: _Optional[_Iterable[str]] = ..., reward: _Optional[float] = ..., contributions: _Optional[_Iterable[_Union[FeatureContribution, _Mapping]]] = ...) -> None: ...
+
+class ProposeOrdersResponse(_message.Message):
+    __slots__ = ("part_id", "orders", "timings")
+    PART_ID_FIELD_NUMBER: _ClassVar[int]
+    ORDERS_FIELD_NUMBER: _ClassVar[int]
+    TIMINGS_FIELD_NUMBER: _ClassVar[int]
+    part_id: str
+    orders: _containers.RepeatedCompositeFieldContainer[ProposedOrder]
+    timings: _containers.RepeatedCompositeFieldContainer[StageTiming]
+    def __init__(self, part_id: _Optional[str] = ..., orders: _Optional[_Iterable[_Union[ProposedOrder, _Mapping]]] = ..., timings: _Optional[_Iterable[_Union[StageTiming, _Mapping]]] = ...) -> None: ...
+
+class AskPreferenceRequest(_message.Message):
+    __slots__ = ("part", "model", "strategy", "seed")
+    PART_FIELD_NUMBER: _ClassVar[int]
+    MODEL_FIELD_NUMBER: _ClassVar[int]
+    STRATEGY_FIELD_NUMBER: _ClassVar[int]
+    SEED_FIELD_NUMBER: _ClassVar[int]
+    part: PartSource
+    model: ModelSource
+    strategy: QuestionStrategy
+    seed: int
+    def __init__(self, part: _Optional[_Union[PartSource, _Mapping]] = ..., model: _Optional[_Union[ModelSource, _Mapping]] = ..., strategy: _Optional[_Union[QuestionStrategy, str]] = ..., seed: _Optional[int] = ...) -> None: ...
+
+class Question(_message.Message):
+    __slots__ = ("part_id", "orders", "information", "p_first", "strategy")
+    PART_ID_FIELD_NUMBER: _ClassVar[int]
+    ORDERS_FIELD_NUMBER: _ClassVar[int]
+    INFORMATION_FIELD_NUMBER: _ClassVar[int]
+    P_FIRST_FIELD_NUMBER: _ClassVar[int]
+    STRATEGY_FIELD_NUMBER: _ClassVar[int]
+    part_id: str
+    orders: _containers.RepeatedCompositeFieldContainer[ProposedOrder]
+    information: float
+    p_first: float
+    strategy: QuestionStrategy
+    def __init__(self, part_id: _Optional[str] = ..., orders: _Optional[_Iterable[_Union[ProposedOrder, _Mapping]]] = ..., information: _Optional[float] = ..., p_first: _Optional[float] = ..., strategy: _Optional[_Union[QuestionStrategy, str]] = ...) -> None: ...
+
+class AskPreferenceResponse(_message.Message):
+    __slots__ = ("question", "timings")
+    QUESTION_FIELD_NUMBER: _ClassVar[int]
+    TIMINGS_FIELD_NUMBER: _ClassVar[int]
+    question: Question
+    timings: _containers.RepeatedCompositeFieldContainer[StageTiming]
+    def __init__(self, question: _Optional[_Union[Question, _Mapping]] = ..., timings: _Optional[_Iterable[_Union[StageTiming, _Mapping]]] = ...) -> None: ...
+
+class TaskOrder(_message.Message):
+    __slots__ = ("task_ids",)
+    TASK_IDS_FIELD_NUMBER: _ClassVar[int]
+    task_ids: _containers.RepeatedScalarFieldContainer[str]
+    def __init__(self, task_ids: _Optional[_Iterable[str]] = ...) -> None: ...
+
+class SubmitPreferenceRequest(_message.Message):
+    __slots__ = ("part_id", "orders", "ranking", "reviewer", "comment", "record_time", "model_ref", "strategy", "seed")
+    PART_ID_FIELD_NUMBER: _ClassVar[int]
+    ORDERS_FIELD_NUMBER: _ClassVar[int]
+    RANKING_FIELD_NUMBER: _ClassVar[int]
+    REVIEWER_FIELD_NUMBER: _ClassVar[int]
+    COMMENT_FIELD_NUMBER: _ClassVar[int]
+    RECORD_TIME_FIELD_NUMBER: _ClassVar[int]
+    MODEL_REF_FIELD_NUMBER: _ClassVar[int]
+    STRATEGY_FIELD_NUMBER: _ClassVar[int]
+    SEED_FIELD_NUMBER: _ClassVar[int]
+    part_id: str
+    orders: _containers.RepeatedCompositeFieldContainer[TaskOrder]
+    ranking: _containers.RepeatedScalarFieldContainer[int]
+    reviewer: str
+    comment: str
+    record_time: _timestamp_pb2.Timestamp
+    model_ref: str
+    strategy: QuestionStrategy
+    seed: int
+    def __init__(self, part_id: _Optional[str] = ..., orders: _Optional[_Iterable[_Union[TaskOrder, _Mapping]]] = ..., ranking: _Optional[_Iterable[int]] = ..., reviewer: _Optional[str] = ..., comment: _Optional[str] = ..., record_time: _Optional[_Union[datetime.datetime, _timestamp_pb2.Timestamp, _Mapping]] = ..., model_ref: _Optional[str] = ..., strategy: _Optional[_Union[QuestionStrategy, str]] = ..., seed: _Optional[int] = ...) -> None: ...
+
+class SubmitPreferenceResponse(_message.Message):
+    __slots__ = ("content_hash", "duplicate", "model", "next_question", "timings")
+    CONTENT_HASH_FIELD_NUMBER: _ClassVar[int]
+    DUPLICATE_FIELD_NUMBER: _ClassVar[int]
+    MODEL_FIELD_NUMBER: _ClassVar[int]
+    NEXT_QUESTION_FIELD_NUMBER: _ClassVar[int]
+    TIMINGS_FIELD_NUMBER: _ClassVar[int]
+    content_hash: str
+    duplicate: bool
+    model: Model
+    next_question: Question
+    timings: _containers.RepeatedCompositeFieldContainer[StageTiming]
+    def __init__(self, content_hash: _Optional[str] = ..., duplicate: _Optional[bool] = ..., model: _Optional[_Union[Model, _Mapping]] = ..., next_question: _Optional[_Union[Question, _Mapping]] = ..., timings: _Optional[_Iterable[_Union[StageTiming, _Mapping]]] = ...) -> None: ...
 
 class PlanMotionRequest(_message.Message):
     __slots__ = ("cell", "tool", "start", "goal", "options")

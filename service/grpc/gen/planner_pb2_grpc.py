@@ -59,6 +59,21 @@ class PlannerServiceStub:
                 request_serializer=cellseq_dot_v1_dot_planner__pb2.PlanSequenceRequest.SerializeToString,
                 response_deserializer=cellseq_dot_v1_dot_planner__pb2.PlanSequenceResponse.FromString,
                 _registered_method=True)
+        self.ProposeOrders = channel.unary_unary(
+                '/cellseq.v1.PlannerService/ProposeOrders',
+                request_serializer=cellseq_dot_v1_dot_planner__pb2.ProposeOrdersRequest.SerializeToString,
+                response_deserializer=cellseq_dot_v1_dot_planner__pb2.ProposeOrdersResponse.FromString,
+                _registered_method=True)
+        self.AskPreference = channel.unary_unary(
+                '/cellseq.v1.PlannerService/AskPreference',
+                request_serializer=cellseq_dot_v1_dot_planner__pb2.AskPreferenceRequest.SerializeToString,
+                response_deserializer=cellseq_dot_v1_dot_planner__pb2.AskPreferenceResponse.FromString,
+                _registered_method=True)
+        self.SubmitPreference = channel.unary_unary(
+                '/cellseq.v1.PlannerService/SubmitPreference',
+                request_serializer=cellseq_dot_v1_dot_planner__pb2.SubmitPreferenceRequest.SerializeToString,
+                response_deserializer=cellseq_dot_v1_dot_planner__pb2.SubmitPreferenceResponse.FromString,
+                _registered_method=True)
         self.PlanMotion = channel.unary_unary(
                 '/cellseq.v1.PlannerService/PlanMotion',
                 request_serializer=cellseq_dot_v1_dot_planner__pb2.PlanMotionRequest.SerializeToString,
@@ -117,6 +132,31 @@ class PlannerServiceServicer:
         context.set_details('Method not implemented!')
         raise NotImplementedError('Method not implemented!')
 
+    def ProposeOrders(self, request, context):
+        """The k best meaningfully different orders of a part under a model, each with its reward
+        and the features that drive it, for an engineer to review (`cellseq propose`).
+        """
+        context.set_code(grpc.StatusCode.UNIMPLEMENTED)
+        context.set_details('Method not implemented!')
+        raise NotImplementedError('Method not implemented!')
+
+    def AskPreference(self, request, context):
+        """The two proposals of a part whose comparison should teach the model most (expected
+        information gain over the reward's posterior), or a random pair (`cellseq ask`).
+        """
+        context.set_code(grpc.StatusCode.UNIMPLEMENTED)
+        context.set_details('Method not implemented!')
+        raise NotImplementedError('Method not implemented!')
+
+    def SubmitPreference(self, request, context):
+        """Store an engineer's answer (the orders compared, best first) in the store; with
+        model_ref, refit that model on every stored demo and preference, store the refit as its
+        next version and ask the next question under it.
+        """
+        context.set_code(grpc.StatusCode.UNIMPLEMENTED)
+        context.set_details('Method not implemented!')
+        raise NotImplementedError('Method not implemented!')
+
     def PlanMotion(self, request, context):
         """One collision-free, timed joint motion in a cell.
         """
@@ -168,6 +208,21 @@ def add_PlannerServiceServicer_to_server(servicer, server):
                     servicer.PlanSequence,
                     request_deserializer=cellseq_dot_v1_dot_planner__pb2.PlanSequenceRequest.FromString,
                     response_serializer=cellseq_dot_v1_dot_planner__pb2.PlanSequenceResponse.SerializeToString,
+            ),
+            'ProposeOrders': grpc.unary_unary_rpc_method_handler(
+                    servicer.ProposeOrders,
+                    request_deserializer=cellseq_dot_v1_dot_planner__pb2.ProposeOrdersRequest.FromString,
+                    response_serializer=cellseq_dot_v1_dot_planner__pb2.ProposeOrdersResponse.SerializeToString,
+            ),
+            'AskPreference': grpc.unary_unary_rpc_method_handler(
+                    servicer.AskPreference,
+                    request_deserializer=cellseq_dot_v1_dot_planner__pb2.AskPreferenceRequest.FromString,
+                    response_serializer=cellseq_dot_v1_dot_planner__pb2.AskPreferenceResponse.SerializeToString,
+            ),
+            'SubmitPreference': grpc.unary_unary_rpc_method_handler(
+                    servicer.SubmitPreference,
+                    request_deserializer=cellseq_dot_v1_dot_planner__pb2.SubmitPreferenceRequest.FromString,
+                    response_serializer=cellseq_dot_v1_dot_planner__pb2.SubmitPreferenceResponse.SerializeToString,
             ),
             'PlanMotion': grpc.unary_unary_rpc_method_handler(
                     servicer.PlanMotion,
@@ -302,6 +357,87 @@ class PlannerService:
             '/cellseq.v1.PlannerService/PlanSequence',
             cellseq_dot_v1_dot_planner__pb2.PlanSequenceRequest.SerializeToString,
             cellseq_dot_v1_dot_planner__pb2.PlanSequenceResponse.FromString,
+            options,
+            channel_credentials,
+            insecure,
+            call_credentials,
+            compression,
+            wait_for_ready,
+            timeout,
+            metadata,
+            _registered_method=True)
+
+    @staticmethod
+    def ProposeOrders(request,
+            target,
+            options=(),
+            channel_credentials=None,
+            call_credentials=None,
+            insecure=False,
+            compression=None,
+            wait_for_ready=None,
+            timeout=None,
+            metadata=None):
+        return grpc.experimental.unary_unary(
+            request,
+            target,
+            '/cellseq.v1.PlannerService/ProposeOrders',
+            cellseq_dot_v1_dot_planner__pb2.ProposeOrdersRequest.SerializeToString,
+            cellseq_dot_v1_dot_planner__pb2.ProposeOrdersResponse.FromString,
+            options,
+            channel_credentials,
+            insecure,
+            call_credentials,
+            compression,
+            wait_for_ready,
+            timeout,
+            metadata,
+            _registered_method=True)
+
+    @staticmethod
+    def AskPreference(request,
+            target,
+            options=(),
+            channel_credentials=None,
+            call_credentials=None,
+            insecure=False,
+            compression=None,
+            wait_for_ready=None,
+            timeout=None,
+            metadata=None):
+        return grpc.experimental.unary_unary(
+            request,
+            target,
+            '/cellseq.v1.PlannerService/AskPreference',
+            cellseq_dot_v1_dot_planner__pb2.AskPreferenceRequest.SerializeToString,
+            cellseq_dot_v1_dot_planner__pb2.AskPreferenceResponse.FromString,
+            options,
+            channel_credentials,
+            insecure,
+            call_credentials,
+            compression,
+            wait_for_ready,
+            timeout,
+            metadata,
+            _registered_method=True)
+
+    @staticmethod
+    def SubmitPreference(request,
+            target,
+            options=(),
+            channel_credentials=None,
+            call_credentials=None,
+            insecure=False,
+            compression=None,
+            wait_for_ready=None,
+            timeout=None,
+            metadata=None):
+        return grpc.experimental.unary_unary(
+            request,
+            target,
+            '/cellseq.v1.PlannerService/SubmitPreference',
+            cellseq_dot_v1_dot_planner__pb2.SubmitPreferenceRequest.SerializeToString,
+            cellseq_dot_v1_dot_planner__pb2.SubmitPreferenceResponse.FromString,
             options,
             channel_credentials,
             insecure,

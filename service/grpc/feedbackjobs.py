@@ -1,0 +1,210 @@
+"""ProposeOrders, AskPreference and SubmitPreference: the expert in the loop behind the API.
+
+Run in the worker processes like the other jobs (proposals sample the reward's policy, a
+refit is MaxEnt training). The work is `service.feedback`'s; here requests become its
+arguments and its errors become statuses naming request fields. An answer is checked in
+full (the part, the model to refit) before it is stored, so a refused call stores nothing.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import time
+from datetime import UTC
+
+from robots.issues import FileError
+from service.grpc import convert
+from service.grpc import inputs as inp
+from service.grpc.gen import planner_pb2 as pb
+from service.grpc.storejobs import _model, _store
+
+DEFAULT_COUNT, MAX_COUNT = 4, 20  # proposals per request, as `cellseq propose -k`
+STRATEGIES = {
+    pb.QUESTION_STRATEGY_UNSPECIFIED: "active",
+    pb.QUESTION_STRATEGY_ACTIVE: "active",
+    pb.QUESTION_STRATEGY_RANDOM: "random",
+}
+SOURCE = "grpc:SubmitPreference"  # the stored preference's source
+# A preference record's fields (service.store.preffile) as SubmitPreferenceRequest names them.
+_ORDER = re.compile(r"\borders\[(\d+)\](?:\[(\d+)\])?")
+_RECORD_FIELDS = {"part": "part_id", "recorded_at": "record_time", "preferred": "ranking"}
+
+
+def propose_orders(data: bytes, budget: float | None, emit) -> bytes:
+    from service.feedback import proposals_for
+
+    req = pb.ProposeOrdersRequest.FromString(data)
+    count = req.count or DEFAULT_COUNT
+    distance = req.min_distance if req.HasField("min_distance") else 0.1
+    problems = []
+    if count > MAX_COUNT:
+        problems.append(("count", f"at most {MAX_COUNT}"))
+    if not (math.isfinite(distance) and 0.0 <= distance <= 1.0):
+        problems.append(("min_distance", "must lie in [0, 1]"))
+    _refuse(problems)
+    part, model = _part_and_model(req.part, req.model)
+    began = time.perf_counter()
+    orders = proposals_for(model, part, count, distance, req.seed)
+    return pb.ProposeOrdersResponse(
+        part_id=part.id,
+        orders=[_proposed(o) for o in orders],
+        timings=convert.timings(proposing=time.perf_counter() - began),
+    ).SerializeToString()
+
+
+def ask_preference(data: bytes, budget: float | None, emit) -> bytes:
+    req = pb.AskPreferenceRequest.FromString(data)
+    strategy = STRATEGIES[inp.enum_value(req.strategy, pb.QuestionStrategy, "strategy")]
+    part, model = _part_and_model(req.part, req.model)
+    began = time.perf_counter()
+    question = _question(model, part, strategy, req.seed, "model")
+    return pb.AskPreferenceResponse(
+        question=question, timings=convert.timings(asking=time.perf_counter() - began)
+    ).SerializeToString()
+
+
+def submit_preference(data: bytes, budget: float | None, emit) -> bytes:
+    from sequencing import ModelFileError, TrainingError
+    from sequencing.rewards import LinearReward
+    from service.feedback import answer, updated_model
+    from service.store import modelstore
+    from service.store.db import StoreError
+    from service.store.parts import get_part
+    from service.store.training import load_training_data
+
+    req = pb.SubmitPreferenceRequest.FromString(data)
+    strategy = STRATEGIES[inp.enum_value(req.strategy, pb.QuestionStrategy, "strategy")]
+    if not req.part_id.strip():
+        raise inp.invalid("part_id", "required: the id of a stored part")
+    judged = None
+    if req.HasField("record_time"):
+        try:
+            judged = req.record_time.ToDatetime(tzinfo=UTC)
+        except (ValueError, OverflowError) as e:
+            raise inp.invalid("record_time", f"not a valid time: {e}") from e
+    with _store() as store:
+        try:
+            part = get_part(store, req.part_id)
+        except StoreError as e:
+            raise inp.RequestError("not_found", f"part_id: {e}") from e
+        model = name = None
+        if req.model_ref:
+            try:
+                name, _ = modelstore.parse_ref(req.model_ref)
+            except StoreError as e:
+                raise inp.invalid("model_ref", str(e)) from e
+            try:
+                model = modelstore.load_model(store, req.model_ref)
+            except StoreError as e:
+                raise inp.RequestError("not_found", f"model_ref: {e}") from e
+            except ModelFileError as e:  # its message names the store's URL: not for clients
+                raise inp.RequestError(
+                    "failed_precondition", "model_ref: the stored model cannot be read"
+                ) from e
+            if not isinstance(model.reward, LinearReward):
+                raise inp.RequestError(
+                    "failed_precondition",
+                    f"model_ref: {req.model_ref} has a nonlinear reward, which an answer does "
+                    "not refit (retrain it with Train); give no model_ref to store the answer",
+                )
+        began = time.perf_counter()
+        orders = [list(o.task_ids) for o in req.orders]
+        try:
+            new, digest = answer(
+                store,
+                req.part_id,
+                orders,
+                list(req.ranking),
+                req.reviewer,
+                req.comment or None,
+                SOURCE,
+                judged,
+            )
+        except FileError as e:
+            raise _answer_violations(e) from e
+        stored = time.perf_counter()
+        out = pb.SubmitPreferenceResponse(content_hash=digest, duplicate=not new)
+        out.timings.extend(convert.timings(storing=stored - began))
+        if model is None:
+            return out.SerializeToString()
+        try:
+            refit = updated_model(model, store)
+        except (TrainingError, ValueError) as e:
+            raise inp.RequestError(
+                "failed_precondition", f"model_ref: the answer is stored ({digest}); refit: {e}"
+            ) from e
+        version = modelstore.save_model(store, refit, name, load_training_data(store).summary)
+        info = next(m for m in modelstore.list_models(store) if m.ref == f"{name}@{version}")
+        updated = time.perf_counter()
+        out.model.CopyFrom(_model(info))
+        out.next_question.CopyFrom(_question(refit, part, strategy, req.seed, "model_ref"))
+        out.timings.extend(
+            convert.timings(updating=updated - stored, asking=time.perf_counter() - updated)
+        )
+    return out.SerializeToString()
+
+
+def _part_and_model(part_source: pb.PartSource, model_source: pb.ModelSource):
+    part = inp.part_from(part_source)
+    if part is None:
+        raise inp.invalid("part", "required: a part path, yaml or stored id")
+    model = inp.model_from(model_source)
+    if model is None:
+        raise inp.invalid("model", "required: a model path or stored ref")
+    return part, model
+
+
+def _question(model, part, strategy: str, seed: int, field: str) -> pb.Question:
+    from sequencing.posterior import PosteriorError
+    from sequencing.questions import QuestionError
+    from service.feedback import question_for
+
+    try:
+        view = question_for(model, part, strategy, seed)
+    except PosteriorError as e:
+        raise inp.RequestError("failed_precondition", f"{field}: {e}") from e
+    except QuestionError as e:
+        raise inp.RequestError("failed_precondition", f"part: {e}") from e
+    return pb.Question(
+        part_id=view.part_id,
+        orders=[_proposed(view.first), _proposed(view.second)],
+        information=view.information,
+        p_first=view.p_first,
+        strategy=pb.QUESTION_STRATEGY_RANDOM
+        if strategy == "random"
+        else pb.QUESTION_STRATEGY_ACTIVE,
+    )
+
+
+def _proposed(order: dict) -> pb.ProposedOrder:
+    """`service.feedback.proposal_json` as a message."""
+    shares = order["contributions"] or {}
+    return pb.ProposedOrder(
+        task_ids=order["order"],
+        reward=order["reward"],
+        contributions=[pb.FeatureContribution(feature=f, value=v) for f, v in shares.items()],
+    )
+
+
+def _request_field(name: str) -> str:
+    """A preference record's field path as the request names it: ``orders[1][3]`` is
+    ``orders[1].task_ids[3]``, ``part`` is ``part_id``."""
+
+    def task_ids(found: re.Match) -> str:
+        at = f"[{found.group(2)}]" if found.group(2) is not None else ""
+        return f"orders[{found.group(1)}].task_ids{at}"
+
+    return _RECORD_FIELDS.get(name, _ORDER.sub(task_ids, name))
+
+
+def _answer_violations(error: FileError) -> inp.RequestError:
+    violations = [(_request_field(i.field), _request_field(i.message)) for i in error.issues]
+    message = "; ".join(f"{f}: {d}" for f, d in violations)
+    return inp.RequestError("invalid_argument", message, violations)
+
+
+def _refuse(problems: list[tuple[str, str]]) -> None:
+    if problems:
+        message = "; ".join(f"{f}: {d}" for f, d in problems)
+        raise inp.RequestError("invalid_argument", message, problems)

@@ -1,0 +1,283 @@
+"""ProposeOrders, AskPreference and SubmitPreference against a real server on a store of two
+cut shipped plates with a trained model: proposals are permutations, best first, as far
+apart as asked (Kendall distance checked with scipy); an answer is stored, the model refitted
+and stored as its next version, the next question asked; every bad answer is refused with
+the right status and field, and stores nothing."""
+
+from __future__ import annotations
+
+import shutil
+from datetime import UTC, datetime
+
+import grpc
+import pytest
+from grpctest import running
+from scipy.stats import kendalltau
+
+from sequencing.model import Model
+from sequencing.synthetic import HIDDEN_WEIGHTS
+from service.grpc.client import field_violations
+from service.grpc.gen import planner_pb2 as pb
+from service.store import get_part, load_model, open_store
+from service.store.preferences import load_preferences
+
+PLATE_B = pb.PartSource(stored_id="plate-b")
+MODEL = pb.ModelSource(ref="plates")
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory, feedback_store):
+    path = tmp_path_factory.mktemp("store") / "cellseq.db"
+    shutil.copy(feedback_store, path)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("CELLSEQ_DB", str(path))  # the workers inherit it
+        with running(workers=1, queue_size=2) as (_, client):
+            yield client, f"sqlite:///{path}"
+
+
+def _stored(db: str) -> list:
+    store = open_store(db)
+    try:
+        return load_preferences(store, ["plate-b", "plate-h"])
+    finally:
+        store.close()
+
+
+def _tasks(db: str, part_id: str) -> list[str]:
+    store = open_store(db)
+    try:
+        return [t.id for t in get_part(store, part_id).tasks]
+    finally:
+        store.close()
+
+
+def _kendall_distance(a: list[str], b: list[str]) -> float:
+    """Share of task pairs ordered differently: (1 − τ) / 2 for permutations (no ties)."""
+    tau = kendalltau([a.index(t) for t in a], [b.index(t) for t in a]).statistic
+    return (1 - tau) / 2
+
+
+def test_proposals_are_different_orders_best_first(server):
+    client, db = server
+    reply = client.stub.ProposeOrders(
+        pb.ProposeOrdersRequest(part=PLATE_B, model=MODEL, count=3, min_distance=0.2), timeout=60
+    )
+    tasks = sorted(_tasks(db, "plate-b"))
+    orders = [list(o.task_ids) for o in reply.orders]
+    assert reply.part_id == "plate-b" and len(orders) == 3
+    assert all(sorted(o) == tasks for o in orders)
+    rewards = [o.reward for o in reply.orders]
+    assert rewards == sorted(rewards, reverse=True)
+    for i in range(3):
+        for j in range(i):
+            assert _kendall_distance(orders[i], orders[j]) >= 0.2
+    for o in reply.orders:
+        shares = [abs(c.value) for c in o.contributions]
+        assert 0 < len(shares) <= 5 and shares == sorted(shares, reverse=True)
+    again = client.stub.ProposeOrders(
+        pb.ProposeOrdersRequest(part=PLATE_B, model=MODEL, count=3, min_distance=0.2), timeout=60
+    )
+    assert [list(o.task_ids) for o in again.orders] == orders  # seeded: the same orders
+
+
+def test_an_active_question_is_a_pair_of_proposals(server):
+    client, _ = server
+    q = client.stub.AskPreference(pb.AskPreferenceRequest(part=PLATE_B, model=MODEL), timeout=60)
+    question = q.question
+    assert question.part_id == "plate-b" and len(question.orders) == 2
+    assert question.orders[0].task_ids != question.orders[1].task_ids
+    assert question.information > 0 and 0 < question.p_first < 1
+    assert question.strategy == pb.QUESTION_STRATEGY_ACTIVE
+    request = pb.AskPreferenceRequest(
+        part=PLATE_B, model=MODEL, strategy=pb.QUESTION_STRATEGY_RANDOM, seed=3
+    )
+    random = client.stub.AskPreference(request, timeout=60).question
+    assert random.strategy == pb.QUESTION_STRATEGY_RANDOM
+    assert random.information <= question.information + 1e-9  # active takes the best pair
+
+
+def test_an_answer_is_stored_refits_the_model_and_asks_again(server):
+    client, db = server
+    asked = client.stub.AskPreference(
+        pb.AskPreferenceRequest(part=PLATE_B, model=MODEL), timeout=60
+    ).question
+    before = len(_stored(db))
+    request = pb.SubmitPreferenceRequest(
+        part_id="plate-b",
+        orders=[pb.TaskOrder(task_ids=o.task_ids) for o in asked.orders],
+        ranking=[1],
+        reviewer="ada",
+        comment="corners last",
+        model_ref="plates",
+    )
+    request.record_time.FromDatetime(datetime(2026, 12, 16, 12, 0, tzinfo=UTC))
+    reply = client.stub.SubmitPreference(request, timeout=120)
+    assert not reply.duplicate and len(reply.content_hash) == 64
+    stored = _stored(db)
+    assert len(stored) == before + 1
+    last = stored[-1]
+    assert last.content_hash == reply.content_hash and last.ranking == [1]
+    assert last.orders == [list(o.task_ids) for o in asked.orders]
+    assert (last.reviewer, last.comment) == ("ada", "corners last")
+    assert reply.model.ref.startswith("plates@") and reply.model.version >= 2
+    store = open_store(db)
+    try:
+        refit = load_model(store, reply.model.ref)
+    finally:
+        store.close()
+    assert refit.training["preferences"]["count"] == len(stored)
+    assert len(reply.next_question.orders) == 2
+    assert {t.stage for t in reply.timings} == {"storing", "updating", "asking"}
+
+    request.model_ref = ""  # a retry of the same answer: stored once
+    again = client.stub.SubmitPreference(request, timeout=60)
+    assert again.duplicate and again.content_hash == reply.content_hash
+    assert len(_stored(db)) == len(stored)
+    assert not again.HasField("model") and not again.HasField("next_question")
+
+
+def _answer(db: str, **change) -> pb.SubmitPreferenceRequest:
+    tasks = _tasks(db, "plate-b")
+    fields = {
+        "part_id": "plate-b",
+        "orders": [pb.TaskOrder(task_ids=tasks), pb.TaskOrder(task_ids=tasks[::-1])],
+        "ranking": [0],
+        "reviewer": "ada",
+    }
+    return pb.SubmitPreferenceRequest(**(fields | change))
+
+
+def _swapped(tasks: list[str], i: int, j: int) -> list[str]:
+    out = list(tasks)
+    out[i], out[j] = out[j], out[i]
+    return out
+
+
+def _bad_answers(db: str) -> list[tuple[str, pb.SubmitPreferenceRequest, grpc.StatusCode, str]]:
+    tasks = _tasks(db, "plate-b")
+    h = _tasks(db, "plate-h")
+    # plate-h's drill-8 holes come after its four corner holes t0..t3 (its `after` lists)
+    late = next(k for k, t in enumerate(h) if t.startswith("c"))
+    early = h.index("t0")
+    invalid, not_found = grpc.StatusCode.INVALID_ARGUMENT, grpc.StatusCode.NOT_FOUND
+    return [
+        (
+            "unknown task",
+            _answer(
+                db,
+                orders=[pb.TaskOrder(task_ids=tasks), pb.TaskOrder(task_ids=[*tasks[:-1], "x9"])],
+            ),
+            invalid,
+            f"orders[1].task_ids[{len(tasks) - 1}]",
+        ),
+        (
+            "repeated task",
+            _answer(
+                db,
+                orders=[
+                    pb.TaskOrder(task_ids=[tasks[0], *tasks[:-1]]),
+                    pb.TaskOrder(task_ids=tasks),
+                ],
+            ),
+            invalid,
+            "orders[0].task_ids[1]",
+        ),
+        (
+            "missing tasks",
+            _answer(db, orders=[pb.TaskOrder(task_ids=tasks[:-2]), pb.TaskOrder(task_ids=tasks)]),
+            invalid,
+            "orders[0].task_ids",
+        ),
+        (
+            "precedence broken",
+            _answer(
+                db,
+                part_id="plate-h",
+                orders=[pb.TaskOrder(task_ids=h), pb.TaskOrder(task_ids=_swapped(h, early, late))],
+            ),
+            invalid,
+            f"orders[1].task_ids[{late}]",
+        ),
+        (
+            "an order against itself",
+            _answer(db, orders=[pb.TaskOrder(task_ids=tasks), pb.TaskOrder(task_ids=tasks)]),
+            invalid,
+            "orders[1].task_ids",
+        ),
+        ("one order", _answer(db, orders=[pb.TaskOrder(task_ids=tasks)]), invalid, "orders"),
+        ("ranking out of range", _answer(db, ranking=[2]), invalid, "ranking"),
+        ("ranked twice", _answer(db, ranking=[0, 0]), invalid, "ranking"),
+        ("no ranking", _answer(db, ranking=[]), invalid, "ranking"),
+        ("no reviewer", _answer(db, reviewer=" "), invalid, "reviewer"),
+        ("unknown part", _answer(db, part_id="plate-z"), not_found, ""),
+        ("no part", _answer(db, part_id=""), invalid, "part_id"),
+        ("unknown model", _answer(db, model_ref="molds@1"), not_found, ""),
+        ("bad model ref", _answer(db, model_ref="a@b"), invalid, "model_ref"),
+        ("unknown strategy", _answer(db, strategy=99), invalid, "strategy"),
+    ]
+
+
+def test_bad_answers_are_refused_and_store_nothing(server):
+    client, db = server
+    before = _stored(db)
+    for name, request, code, field in _bad_answers(db):
+        with pytest.raises(grpc.RpcError) as caught:
+            client.stub.SubmitPreference(request, timeout=60)
+        error = caught.value
+        assert error.code() == code, f"{name}: {error.code()} {error.details()}"
+        if field:
+            fields = [f for f, _ in field_violations(error)]
+            assert field in fields, f"{name}: {fields}"
+        else:
+            assert "not in the store" in error.details(), name
+    assert _stored(db) == before
+
+
+def test_bad_proposal_and_question_requests(server, tmp_path):
+    client, _ = server
+    no_posterior = tmp_path / "hidden.model.json"
+    Model.linear(HIDDEN_WEIGHTS).save(no_posterior)
+    cases = [
+        (
+            client.stub.ProposeOrders,
+            pb.ProposeOrdersRequest(part=PLATE_B, model=MODEL, count=21),
+            grpc.StatusCode.INVALID_ARGUMENT,
+            "count",
+        ),
+        (
+            client.stub.ProposeOrders,
+            pb.ProposeOrdersRequest(part=PLATE_B, model=MODEL, min_distance=1.5),
+            grpc.StatusCode.INVALID_ARGUMENT,
+            "min_distance",
+        ),
+        (
+            client.stub.ProposeOrders,
+            pb.ProposeOrdersRequest(part=pb.PartSource(stored_id="plate-z"), model=MODEL),
+            grpc.StatusCode.NOT_FOUND,
+            "",
+        ),
+        (
+            client.stub.ProposeOrders,
+            pb.ProposeOrdersRequest(model=MODEL),
+            grpc.StatusCode.INVALID_ARGUMENT,
+            "part",
+        ),
+        (
+            client.stub.AskPreference,
+            pb.AskPreferenceRequest(part=PLATE_B, model=pb.ModelSource(path=str(no_posterior))),
+            grpc.StatusCode.FAILED_PRECONDITION,
+            "",
+        ),
+        (
+            client.stub.AskPreference,
+            pb.AskPreferenceRequest(part=PLATE_B, model=pb.ModelSource(ref="nope")),
+            grpc.StatusCode.NOT_FOUND,
+            "",
+        ),
+    ]
+    for call, request, code, field in cases:
+        with pytest.raises(grpc.RpcError) as caught:
+            call(request, timeout=60)
+        assert caught.value.code() == code, caught.value.details()
+        if field:
+            assert field in [f for f, _ in field_violations(caught.value)]
