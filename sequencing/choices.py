@@ -32,13 +32,28 @@ class Choices:
     steps: int
     starts: np.ndarray  # (T,) first row of each step
 
+    @classmethod
+    def stack(
+        cls, part_id: str, blocks: Sequence[np.ndarray], chosen: Sequence[int], features: int
+    ) -> Choices:
+        """One step per block (its candidates' rows); `chosen` the row within each block."""
+        sizes = np.array([len(b) for b in blocks], dtype=np.int64)
+        starts = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64)
+        return cls(
+            part_id=part_id,
+            x=np.concatenate(blocks) if blocks else np.zeros((0, features)),
+            step_of=np.repeat(np.arange(len(blocks)), sizes),
+            chosen_rows=starts[: len(blocks)] + np.asarray(chosen, dtype=np.int64),
+            steps=len(blocks),
+            starts=starts if len(blocks) else np.zeros(0, np.int64),
+        )
+
 
 def step_choices(part_id: str, part: PartFeatures, orders: np.ndarray) -> Choices:
     """Features of every allowed next task along the demos, steps with one option dropped."""
     d, k_max = orders.shape
     roll, rows = start(part, d), np.arange(d)
-    blocks, step_of, chosen_rows = [], [], []
-    offset, step = 0, 0
+    blocks, chosen_rows = [], []
     for t in range(k_max):
         pair, set_ = step_features(part, roll)
         ok = part.allowed(roll.sets)
@@ -46,20 +61,10 @@ def step_choices(part_id: str, part: PartFeatures, orders: np.ndarray) -> Choice
         for j in np.flatnonzero(ok.sum(axis=1) > 1):
             cands = np.flatnonzero(ok[j])
             blocks.append(x[j, cands])
-            step_of.append(np.full(len(cands), step))
-            chosen_rows.append(offset + int(np.searchsorted(cands, orders[j, t])))
-            offset, step = offset + len(cands), step + 1
+            chosen_rows.append(int(np.searchsorted(cands, orders[j, t])))
         roll = advance(part, roll, rows, orders[:, t], np.zeros(d))
-    f = part.pair.shape[-1] + len(part.spec.set_names)
-    of = np.concatenate(step_of) if step_of else np.zeros(0, np.int64)
-    return Choices(
-        part_id=part_id,
-        x=np.concatenate(blocks) if blocks else np.zeros((0, f)),
-        step_of=of,
-        chosen_rows=np.array(chosen_rows, dtype=np.int64),
-        steps=step,
-        starts=np.flatnonzero(np.diff(of, prepend=-1)),
-    )
+    features = part.pair.shape[-1] + len(part.spec.set_names)
+    return Choices.stack(part_id, blocks, chosen_rows, features)
 
 
 def _step_log_softmax(c: Choices, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -84,25 +84,14 @@ def comparison_choices(
     part_id: str, part: PartFeatures, taskset: TaskSet, prefs: Sequence[Preference]
 ) -> Choices:
     """Every Plackett–Luce factor of a part's preferences as one softmax 'step' over Φ."""
-    blocks, step_of, chosen, offset = [], [], [], 0
+    blocks, chosen = [], []
     for pref in prefs:
         phi = order_returns_features(part, pref.checked(taskset))
         for best, among in pref.factors():
             rows = sorted(among)
             blocks.append(phi[rows])
-            step_of.append(np.full(len(rows), len(chosen)))
-            chosen.append(offset + rows.index(best))
-            offset += len(rows)
-    f = part.pair.shape[-1] + len(part.spec.set_names)
-    of = np.concatenate(step_of) if step_of else np.zeros(0, np.int64)
-    return Choices(
-        part_id=part_id,
-        x=np.concatenate(blocks) if blocks else np.zeros((0, f)),
-        step_of=of,
-        chosen_rows=np.array(chosen, dtype=np.int64),
-        steps=len(chosen),
-        starts=np.flatnonzero(np.diff(of, prepend=-1)),
-    )
+            chosen.append(rows.index(best))
+    return Choices.stack(part_id, blocks, chosen, part.pair.shape[-1] + len(part.spec.set_names))
 
 
 def by_part(prefs: Sequence[Preference]) -> dict[str, list[Preference]]:

@@ -19,6 +19,7 @@ from rich.table import Table
 
 from robots.issues import FileError
 from service import feedback_cli, serve_cli, store_cli
+from service.cli_errors import fail_input
 
 if TYPE_CHECKING:
     from robots.sim import ValidationReport
@@ -75,7 +76,7 @@ def check(
     try:
         report = check_part(cell) if is_part_file(cell) else check_cell(cell)
     except CellError as e:
-        _fail_input(e, as_json)
+        fail_input(e, as_json)
     if as_json:
         print(json.dumps(report.to_json(), indent=2))
     elif isinstance(report, PartCheck):
@@ -167,7 +168,7 @@ def plan(
             motion=MotionOptions(planner=planner, time_limit=time_limit, seed=seed)
         )
     except (FileError, OrderError, ValueError) as e:
-        _fail_input(e, as_json)
+        fail_input(e, as_json)
     observation = None
     try:
         if world is WorldModel.cad:
@@ -239,7 +240,7 @@ def plan_motion_command(
         ends = parse_joints(start, "--start"), parse_joints(goal, "--goal")
         result = run_query(scene, *ends, tool, overrides)
     except (FileError, ValueError) as e:
-        _fail_input(e, as_json)
+        fail_input(e, as_json)
     if out_file is not None:
         out_file.write_text(json.dumps(result, indent=2))
     if as_json:
@@ -339,7 +340,7 @@ def train(
             data = data_from_store(db, part_ids or None)
         model = train_model(data, config, cv)
     except (FileError, StoreError, ValueError) as e:
-        _fail_input(e, as_json)
+        fail_input(e, as_json)
     report = training_report(model, data.summary)
     if out_file is not None:
         model.save(out_file)
@@ -420,7 +421,7 @@ def sequence(
     try:
         result = order_part(resolve_model(model, db), resolve_part(part, db), beam, top_k)
     except (FileError, StoreError, ValueError) as e:
-        _fail_input(e, as_json)
+        fail_input(e, as_json)
     orders = [{"order": list(o.ids), "reward": round(float(o.score), 6)} for o in result.orders]
     search = {"method": result.method, "gap_bound": result.gap_bound}
     if as_json:
@@ -461,7 +462,7 @@ def validate(
         record = read_plan(plan_file)
         segments = plan_segments(record, robot, model, plan_file.name)
     except (CellError, PlanFileError) as e:
-        _fail_input(e, as_json)
+        fail_input(e, as_json)
     report = validate_plan(robot, model, segments, order=record.order)
     if plots is not None:
         from robots.plots import plot_joints, plot_top_view
@@ -533,16 +534,6 @@ def _cv_tau(cv: dict | None) -> str:
     methods = cv["methods"]
     learned, nearest = methods["learned"], methods["nearest_neighbour"]
     return f"{learned['kendall_tau']:+.2f} / {nearest['kendall_tau']:+.2f}"
-
-
-def _fail_input(e: Exception, as_json: bool) -> NoReturn:
-    """Bad input: every problem on stderr, exit 2."""
-    lines = [str(i) for i in e.issues] if isinstance(e, FileError) else [str(e)]
-    if as_json:
-        print(json.dumps({"valid": False, "errors": lines}, indent=2))
-    for line in lines:
-        print(line, file=sys.stderr)
-    raise typer.Exit(2)
 
 
 def _fail(message: str, as_json: bool) -> NoReturn:

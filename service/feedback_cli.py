@@ -7,14 +7,14 @@
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
-from typing import Annotated, Any, NoReturn
+from typing import Annotated, Any
 
 import typer
 from rich.console import Console
 
 from robots.issues import FileError
+from service.cli_errors import fail_input
 
 out = Console()
 
@@ -31,19 +31,13 @@ JsonFlag = Annotated[bool, typer.Option("--json", help="Print one JSON document 
 
 
 def register(app: typer.Typer) -> None:
-    """Add `propose`, `prefer` and `ask` to `app`."""
+    """Add `propose`, `prefer`, `ask` and `review` to `app`."""
+    from service.review.command import review_command
+
     app.command("propose")(propose_command)
     app.command("prefer")(prefer_command)
     app.command("ask")(ask_command)
-
-
-def _fail_input(e: Exception, as_json: bool) -> NoReturn:
-    lines = [str(i) for i in e.issues] if isinstance(e, FileError) else [str(e)]
-    if as_json:
-        print(json.dumps({"ok": False, "errors": lines}, indent=2))
-    for line in lines:
-        print(line, file=sys.stderr)
-    raise typer.Exit(2)
+    app.command("review")(review_command)
 
 
 def _print_orders(orders: list[dict[str, Any]]) -> None:
@@ -89,7 +83,7 @@ def propose_command(
         found = resolve_part(part, db)
         orders = proposals_for(resolve_model(model, db), found, k, min_distance, seed)
     except (FileError, StoreError, ValueError) as e:
-        _fail_input(e, as_json)
+        fail_input(e, as_json)
     if as_json:
         print(json.dumps({"part": found.id, "orders": orders}, indent=2))
         return
@@ -125,7 +119,7 @@ def prefer_command(
         finally:
             store.close()
     except (FileError, StoreError) as e:
-        _fail_input(e, as_json)
+        fail_input(e, as_json)
     if as_json:
         print(json.dumps(report.to_json(), indent=2))
         return
@@ -167,7 +161,7 @@ def ask_command(
         found = resolve_part(part, db)
         question = question_for(resolve_model(model, db), found, strategy, seed)
     except (FileError, StoreError, PosteriorError, QuestionError, ValueError) as e:
-        _fail_input(e, as_json)
+        fail_input(e, as_json)
     report = question.to_json()
     if as_json:
         print(json.dumps(report, indent=2))

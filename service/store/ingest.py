@@ -20,7 +20,7 @@ from sqlalchemy import Connection, select
 from robots.issues import FileError, Issue
 from service.store.db import Store
 from service.store.demofile import DemoRecord, PartRules, check_record, count_lines, read_records
-from service.store.parts import conflicts, put_parts, read_part_files, stored_parts
+from service.store.parts import put_parts, read_part_files, rules_of_given, stored_parts
 from service.store.sql import bulk_insert_ignore
 from service.store.tables import DemoRow
 
@@ -82,14 +82,7 @@ def ingest(
     given = read_part_files(list(part_files))
     report = IngestReport(file=str(demo_file), dry_run=dry_run)
     with store.read() as conn:
-        known = stored_parts(conn, [pf.part.id for pf in given])
-        bad_parts = conflicts(given, known)
-        if bad_parts:
-            raise FileError(bad_parts)
-        rules: dict[str, PartRules | None] = {
-            pf.part.id: PartRules.from_tasks(pf.part.id, ((t.id, t.after) for t in pf.part.tasks))
-            for pf in given
-        }
+        rules = rules_of_given(conn, given)
         records = _validate(conn, demo_file, rules, report, progress)
     if report.invalid and not skip_invalid:
         raise FileError(report.invalid)

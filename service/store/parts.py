@@ -120,6 +120,18 @@ def conflicts(given: list[PartFile], stored: dict[str, StoredPart]) -> list[Issu
     return issues
 
 
+def rules_of_given(conn: Connection, given: list[PartFile]) -> dict[str, PartRules | None]:
+    """What records of the given part files must satisfy, once they agree with the store
+    (a given part whose tasks differ from the stored one raises FileError)."""
+    bad = conflicts(given, stored_parts(conn, [pf.part.id for pf in given]))
+    if bad:
+        raise FileError(bad)
+    return {
+        pf.part.id: PartRules.from_tasks(pf.part.id, ((t.id, t.after) for t in pf.part.tasks))
+        for pf in given
+    }
+
+
 def put_parts(conn: Connection, given: list[PartFile]) -> tuple[dict[str, int], list[str]]:
     """Store the parts not yet stored (with their mesh files); their primary keys by id, and
     the ids added."""

@@ -20,7 +20,7 @@ from sqlalchemy import Connection, select
 from robots.issues import FileError, Issue
 from service.store.db import Store, StoreError
 from service.store.demofile import PartRules, jsonl_records
-from service.store.parts import conflicts, put_parts, read_part_files, stored_parts
+from service.store.parts import put_parts, read_part_files, rules_of_given, stored_parts
 from service.store.preffile import PreferenceRecord, check_preference
 from service.store.sql import insert_ignore
 from service.store.tables import PartRow, PreferenceRow
@@ -77,14 +77,7 @@ def ingest_preferences(
     given = read_part_files(list(part_files))
     report = PreferenceReport(file=str(path), dry_run=dry_run)
     with store.read() as conn:
-        known = stored_parts(conn, [pf.part.id for pf in given])
-        bad_parts = conflicts(given, known)
-        if bad_parts:
-            raise FileError(bad_parts)
-        rules: dict[str, PartRules | None] = {
-            pf.part.id: PartRules.from_tasks(pf.part.id, ((t.id, t.after) for t in pf.part.tasks))
-            for pf in given
-        }
+        rules = rules_of_given(conn, given)
         records = _validate(conn, path, rules, report)
     if report.invalid:
         raise FileError(report.invalid)
