@@ -184,6 +184,7 @@ class Checker {
     pos_.resize(bodies_.size());
     lo_.resize(bodies_.size());
     hi_.resize(bodies_.size());
+    centre_.resize(bodies_.size());
     joint_rot_.resize(joints_.size());
     joint_pos_.resize(joints_.size());
     joint_rot_[0].setIdentity();  // the universe
@@ -269,7 +270,7 @@ class Checker {
   coal::CollisionRequest request_;
   coal::CollisionResult result_;
   std::vector<Mat3> joint_rot_, rot_;
-  std::vector<Vec3> joint_pos_, pos_, lo_, hi_;
+  std::vector<Vec3> joint_pos_, pos_, lo_, hi_, centre_;
 
   // The same states as robots.motion.densify: per segment, ceil(max |Δq| / resolution) steps.
   std::vector<double> densify(const double* path, py::ssize_t k, double resolution) const {
@@ -291,10 +292,33 @@ class Checker {
     const Body& body = bodies_[i];
     rot_[i] = jr * body.rot;
     pos_[i] = jp + jr * body.trans;
-    Vec3 c = pos_[i] + rot_[i] * body.center;
+    centre_[i] = pos_[i] + rot_[i] * body.center;
     Vec3 h = rot_[i].cwiseAbs() * body.half;
-    lo_[i] = c - h;
-    hi_[i] = c + h;
+    lo_[i] = centre_[i] - h;
+    hi_[i] = centre_[i] + h;
+  }
+
+  // Separating-axis test of two bodies' oriented boxes (Gottschalk, Lin, Manocha 1996), as
+  // CollisionWorld's obb_overlap: rotation terms padded, erring towards overlap.
+  bool boxes_apart(int a, int b) const {
+    const Vec3 &ha = bodies_[a].half, &hb = bodies_[b].half;
+    Mat3 r = rot_[a].transpose() * rot_[b];
+    Vec3 t = rot_[a].transpose() * (centre_[b] - centre_[a]);
+    Mat3 ar = r.cwiseAbs().array() + kPad;
+    for (int i = 0; i < 3; ++i)
+      if (std::abs(t[i]) > ha[i] + ar.row(i).dot(hb) + kPad) return true;
+    for (int j = 0; j < 3; ++j)
+      if (std::abs(t.dot(r.col(j))) > hb[j] + ar.col(j).dot(ha) + kPad) return true;
+    for (int i = 0; i < 3; ++i) {
+      int i1 = (i + 1) % 3, i2 = (i + 2) % 3;
+      for (int j = 0; j < 3; ++j) {
+        int j1 = (j + 1) % 3, j2 = (j + 2) % 3;
+        double reach = ha[i1] * ar(i2, j) + ha[i2] * ar(i1, j) + hb[j1] * ar(i, j2) +
+                       hb[j2] * ar(i, j1);
+        if (std::abs(t[i2] * r(i1, j) - t[i1] * r(i2, j)) > reach + kPad) return true;
+      }
+    }
+    return false;
   }
 
   void pose(const double* q) {
@@ -320,7 +344,7 @@ class Checker {
     for (size_t k = 0; k < pairs_.size(); ++k) {
       auto [a, b] = pairs_[k];
       if ((lo_[a].array() - hi_[b].array() > kPad).any() ||
-          (lo_[b].array() - hi_[a].array() > kPad).any())
+          (lo_[b].array() - hi_[a].array() > kPad).any() || boxes_apart(a, b))
         continue;
       result_.clear();
       coal::Transform3s ta(rot_[a], pos_[a]), tb(rot_[b], pos_[b]);
