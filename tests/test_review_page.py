@@ -1,0 +1,196 @@
+"""The review page in a real browser: `cellseq review` on a copy of a small store (two cut
+shipped plates, their shipped demos, a trained model), Debian's chromium driven by
+Playwright clicks an order, adds a comment and submits; the preference is in the store, the
+model refitted and stored as its next version, the next question on the page. Then a ranking
+of four proposals, and answers the server must refuse (nothing stored)."""
+
+from __future__ import annotations
+
+import json
+import queue
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import threading
+import urllib.error
+import urllib.request
+from pathlib import Path
+
+import pytest
+
+from service.store import list_models, open_store
+from service.store.preferences import load_preferences
+
+CHROMIUM = Path("/usr/bin/chromium")
+ARGS = [  # no GPU, no network of its own: what a headless CI machine has
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-component-update",
+    "--disable-sync",
+]
+CELLSEQ = Path(sys.executable).with_name("cellseq")
+URL = re.compile(r"http://127\.0\.0\.1:\d+/")
+
+
+@pytest.fixture(scope="module")
+def browser():
+    if not CHROMIUM.exists():
+        pytest.skip("no chromium at /usr/bin/chromium (Debian's chromium; `make test` installs it)")
+    sync_api = pytest.importorskip("playwright.sync_api", reason="playwright is not installed")
+    with sync_api.sync_playwright() as p:
+        b = p.chromium.launch(executable_path=str(CHROMIUM), args=ARGS)
+        yield b
+        b.close()
+
+
+@pytest.fixture
+def review(tmp_path, feedback_store):
+    """`cellseq review` on a copy of the store: (page URL, store URL, the process)."""
+    path = tmp_path / "cellseq.db"
+    shutil.copy(feedback_store, path)
+    db = f"sqlite:///{path}"
+    command = [str(CELLSEQ), "review", "--db", db, "--part", "plate-b", "--model", "plates"]
+    proc = subprocess.Popen(
+        [*command, "--reviewer", "ada"],
+        stdout=subprocess.PIPE,
+        stderr=(tmp_path / "review.log").open("w"),
+        text=True,
+    )
+    lines: queue.Queue[str] = queue.Queue()
+    threading.Thread(target=lambda: [lines.put(x) for x in proc.stdout], daemon=True).start()
+    try:
+        found = URL.search(lines.get(timeout=120))
+        assert found, (tmp_path / "review.log").read_text()
+        yield found.group(0), db, proc
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        proc.wait(timeout=10)
+
+
+def _preferences(db: str) -> list:
+    store = open_store(db)
+    try:
+        return load_preferences(store, ["plate-b"])
+    finally:
+        store.close()
+
+
+def _versions(db: str) -> list[str]:
+    store = open_store(db)
+    try:
+        return [m.ref for m in list_models(store)]
+    finally:
+        store.close()
+
+
+def _post(url: str, body: bytes, headers: dict[str, str]) -> tuple[int, dict]:
+    request = urllib.request.Request(url, data=body, headers=headers, method="POST")
+    try:
+        with urllib.request.urlopen(request, timeout=30) as reply:
+            return reply.status, json.loads(reply.read())
+    except urllib.error.HTTPError as e:
+        text = e.read()
+        return e.code, json.loads(
+            text
+        ) if e.headers.get_content_type() == "application/json" else {}
+
+
+def test_an_engineer_picks_an_order_and_the_next_question_follows(browser, review):
+    from playwright.sync_api import expect
+
+    url, db, proc = review
+    page = browser.new_page(viewport={"width": 1280, "height": 900})
+    errors: list[str] = []
+    page.on("pageerror", lambda e: errors.append(f"page error: {e}"))
+    page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+    page.goto(url)
+    expect(page.locator("h1")).to_contain_text("plate-b")
+    expect(page.locator("#model")).to_have_text("plates@1")
+    cards = page.locator(".card")
+    expect(cards).to_have_count(2)
+    for k in range(2):  # each order drawn: 10 numbered tasks, 9 moves, the part's outline
+        svg = cards.nth(k).locator("svg")
+        expect(svg.locator("circle.task")).to_have_count(10)
+        expect(svg.locator("text.number")).to_have_count(10)
+        expect(svg.locator("line.move")).to_have_count(9)
+        expect(svg.locator("polygon.outline")).to_have_count(1)
+    shown = json.loads(page.locator("#shown").text_content())
+    numbers = cards.nth(1).locator("text.number").all_text_contents()
+    assert numbers == [str(k) for k in range(1, 11)]
+
+    submit = page.get_by_role("button", name="Submit answer")
+    expect(submit).to_be_disabled()
+    page.get_by_role("button", name="Choose order B").click()
+    expect(cards.nth(1)).to_have_class(re.compile(r"\branked\b"))
+    expect(cards.nth(1).locator(".rank")).to_have_text("best")
+    page.get_by_label("Comment (optional)").fill("B finishes a row before the next")
+    submit.click()
+    expect(page.locator("#model")).to_have_text("plates@2", timeout=120_000)  # reloaded
+
+    stored = _preferences(db)
+    assert len(stored) == 1
+    answer = stored[0]
+    assert answer.orders == shown and answer.ranking == [1]
+    assert (answer.reviewer, answer.comment, answer.source) == (
+        "ada",
+        "B finishes a row before the next",
+        "review page",
+    )
+    assert _versions(db) == ["plates@1", "plates@2"]
+    expect(page.locator("#answered")).to_have_text("1")
+    expect(page.locator(".card")).to_have_count(2)  # the next question
+    expect(page.get_by_role("button", name="Submit answer")).to_be_disabled()
+
+    page.goto(url + "?orders=4")  # rank four proposals: C best, then A
+    expect(page.locator(".card")).to_have_count(4)
+    ranked = json.loads(page.locator("#shown").text_content())
+    page.get_by_role("button", name="Choose order C").click()
+    page.get_by_role("button", name="Choose order A").click()
+    expect(page.locator(".card").nth(0).locator(".rank")).to_have_text("2nd")
+    page.get_by_role("button", name="Submit answer").click()
+    expect(page.locator("#model")).to_have_text("plates@3", timeout=120_000)
+    last = _preferences(db)[-1]
+    assert last.orders == ranked and last.ranking == [2, 0] and last.comment is None
+    assert errors == []
+    page.close()
+
+    same = json.dumps({"orders": [shown[0], shown[0]], "ranking": [0], "reviewer": "ada"})
+    answers = url + "api/answers"
+    status, reply = _post(answers, same.encode(), {"Content-Type": "application/json"})
+    assert status == 400 and reply["errors"][0].startswith("orders[1]: the same order")
+    assert _post(answers, same.encode(), {"Content-Type": "text/plain"})[0] == 415
+    elsewhere = {"Content-Type": "application/json", "Host": "example.com"}
+    assert _post(answers, same.encode(), elsewhere)[0] == 403
+    assert len(_preferences(db)) == 2
+    proc.send_signal(signal.SIGINT)
+    assert proc.wait(timeout=30) == 0
+
+
+def test_a_bad_answer_names_its_field(review):
+    url, db, _ = review
+    with urllib.request.urlopen(url + "api/question", timeout=60) as reply:
+        shown = json.loads(reply.read())
+    first, second = (o["order"] for o in shown["orders"])
+    cases = {
+        "unknown task": ([first, [*second[:-1], "x9"]], [0], "orders[1][9]"),
+        "not a permutation": ([first, [second[0], *second[:-1]]], [0], "orders[1][1]"),
+        "out of range": ([first, second], [5], "ranking"),
+    }
+    for name, (orders, ranking, field) in cases.items():
+        body = json.dumps({"orders": orders, "ranking": ranking, "reviewer": "ada"}).encode()
+        request = urllib.request.Request(
+            url + "api/answers", data=body, headers={"Content-Type": "application/json"}
+        )
+        with pytest.raises(urllib.error.HTTPError) as caught:
+            urllib.request.urlopen(request, timeout=30)
+        assert caught.value.code == 400, name
+        errors = json.loads(caught.value.read())["errors"]
+        assert any(e.startswith(f"{field}:") for e in errors), (name, errors)
+    assert _preferences(db) == []
