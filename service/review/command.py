@@ -41,7 +41,7 @@ def review_command(
         str, typer.Option(help="active (most informative pair) or random.")
     ] = "active",
 ) -> None:
-    """Serve a local web page to judge a part's proposed orders and teach the model.
+    """Serve a local web page to judge the proposed orders of a part and teach the model.
 
     The page draws the question's two orders (or four proposals to rank) side by side on the
     part from above; the engineer picks or ranks them and may comment. Each answer is stored
