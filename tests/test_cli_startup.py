@@ -52,18 +52,36 @@ def test_importing_the_cli_loads_no_learner_planner_or_plots() -> None:
     assert out.stdout.strip() == "[]"
 
 
+def command_paths() -> list[list[str]]:
+    """Every command of the CLI, groups' subcommands included, as the words that name it."""
+    import typer
+
+    from service.cli import app
+
+    def walk(cmd: object, path: list[str]) -> list[list[str]]:
+        subcommands = getattr(cmd, "commands", None)  # a group (typer vendors its click)
+        if subcommands:
+            return [p for name, sub in subcommands.items() for p in walk(sub, [*path, name])]
+        return [path]
+
+    return walk(typer.main.get_command(app), [])
+
+
+@pytest.mark.parametrize("path", command_paths(), ids=" ".join)
+def test_every_commands_help_loads_no_learner_planner_or_plots(path: list[str]) -> None:
+    code, heavy = loaded([*path, "--help"])
+    assert code == 0 and heavy == set()
+
+
 @pytest.mark.parametrize(
     "args",
     [
         ["--help"],
-        ["train", "--help"],
-        ["plan", "--help"],
-        ["models", "list", "--help"],
         ["check", str(UR5_CELL)],
         ["check", str(CELLS / "parts" / "molds" / "mold-a.yaml")],
         ["ingest", "--dry-run", str(DEMOS / "plates.jsonl"), "--part", str(PLATES)],
     ],
-    ids=["help", "train-help", "plan-help", "models-help", "check-cell", "check-part", "ingest"],
+    ids=["help", "check-cell", "check-part", "ingest"],
 )
 def test_commands_load_only_what_they_use(args: list[str]) -> None:
     code, heavy = loaded(args)
