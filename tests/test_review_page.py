@@ -20,6 +20,8 @@ from pathlib import Path
 
 import pytest
 
+from sequencing.model import Model
+from sequencing.synthetic import HIDDEN_WEIGHTS
 from service.store import list_models, open_store
 from service.store.preferences import load_preferences
 
@@ -194,3 +196,40 @@ def test_a_bad_answer_names_its_field(review):
         errors = json.loads(caught.value.read())["errors"]
         assert any(e.startswith(f"{field}:") for e in errors), (name, errors)
     assert _preferences(db) == []
+
+
+def test_review_refuses_what_it_cannot_serve(tmp_path, feedback_store):
+    """Exit 2 naming the problem, before serving anything."""
+    from typer.testing import CliRunner
+
+    from service.cli import app
+
+    path = tmp_path / "cellseq.db"
+    shutil.copy(feedback_store, path)
+    db = f"sqlite:///{path}"
+    runner = CliRunner()
+    cases = {
+        "plate-z|plates": "part 'plate-z' is not in the store",
+        "plate-b|molds": "model 'molds' is not in the store",
+        "plate-b|plates@7": "model 'plates@7' is not in the store (versions: 1)",
+    }
+    old = tmp_path / "hidden.model.json"  # weights alone: no posterior to ask with
+    Model.linear(HIDDEN_WEIGHTS).save(old)
+    cases[f"plate-b|{old}"] = "no stored posterior"
+    for spec, message in cases.items():
+        part, model = spec.split("|")
+        result = runner.invoke(app, ["review", "--db", db, "--part", part, "--model", model])
+        assert result.exit_code == 2 and message in result.stderr, (spec, result.output)
+    missing = runner.invoke(
+        app,
+        [
+            "review",
+            "--db",
+            f"sqlite:///{tmp_path / 'none.db'}",
+            "--part",
+            "plate-b",
+            "--model",
+            "plates",
+        ],
+    )
+    assert missing.exit_code == 2 and missing.stderr.strip()
