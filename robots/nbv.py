@@ -44,10 +44,10 @@ SEE_THROUGH = 0.8  # chance that an unknown voxel a ray crosses is empty
 DISTANCES = (0.35, 0.55)  # m from the camera to the point it is aimed at
 TARGETS = 3  # points of the blocked region aimed at
 RANDOM_SEEDS = 1  # random starts of the aiming, besides the current configuration
-RAY_STRIDE = 2  # every second pixel in each direction when scoring
+RAY_STRIDE = 3  # every third pixel in each direction when scoring
 LOCAL_MOVES = (0.1, 0.25, 0.5)  # rad: standard deviations of the small moves sampled
-LOCAL_SAMPLES = 8  # small moves per standard deviation
-JOINT_MOVES = (-0.8, -0.3, 0.3, 0.8)  # rad: one joint alone (a wrist turning in place)
+LOCAL_SAMPLES = 6  # small moves per standard deviation
+JOINT_MOVES = (-0.6, 0.6)  # rad: one joint alone (a wrist turning in place)
 SURFACE_SPACING = 0.01  # m between the sample points of a robot body's surface
 
 
@@ -108,9 +108,14 @@ def chance_seen(
     directions = directions.reshape(h, w, 3)[::RAY_STRIDE, ::RAY_STRIDE].reshape(-1, 3)
     near, far = sensor.range
     depth = np.min([first_hits(o, origin, directions, far)[0] for o in occluders], axis=0)
-    steps = np.arange(near, far, observation.size / 2)
+    enter, leave = _through_grid(observation, origin, directions)
+    stop = np.minimum(np.minimum(depth, far), leave)
+    if not np.any(stop > np.maximum(enter, near)):
+        return np.zeros(state.size)
+    first = max(near, float(enter.min()))
+    steps = np.arange(first, float(stop.max()), observation.size / 2)
     points = origin + steps[None, :, None] * directions[:, None, :]
-    alive = steps[None, :] < np.minimum(depth, far)[:, None]
+    alive = steps[None, :] < stop[:, None]
     ijk, inside = observation.index(points.reshape(-1, 3))
     inside = inside.reshape(alive.shape) & alive
     flat = np.zeros(alive.shape, dtype=np.int64)
@@ -122,6 +127,20 @@ def chance_seen(
     best = np.zeros(state.size)
     np.maximum.at(best, flat[wanted], chance[wanted])
     return best
+
+
+def _through_grid(
+    observation: Observation, origin: np.ndarray, directions: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per ray, the distances where it enters and leaves the voxel grid's box (slab test)."""
+    lo = observation.origin
+    hi = lo + np.array(observation.shape) * observation.size
+    with np.errstate(divide="ignore", invalid="ignore"):
+        a = (lo - origin) / directions
+        b = (hi - origin) / directions
+    enter = np.nanmax(np.minimum(a, b), axis=1).clip(min=0.0)
+    leave = np.nanmin(np.maximum(a, b), axis=1)
+    return enter, np.where(leave > enter, leave, 0.0)
 
 
 def look_at(

@@ -270,7 +270,7 @@ def observed_model(
         & ndimage.binary_dilation(cad_voxels, iterations=2)
         & ~ndimage.binary_dilation(unexplained)
     )
-    cleared = ndimage.binary_dilation(_rasterize(robot_at_observation, observation), iterations=2)
+    cleared = robot_cleared(robot_at_observation, observation).copy()
     free_zones = [_placed_mesh(a) for a in annotations if a.kind == "free"]
     cleared |= _rasterize(free_zones, observation)
     grow = int(np.ceil(cell.unknown_space.margin / observation.size))
@@ -294,6 +294,23 @@ def observed_model(
 
 
 _CAD_MASKS: dict[tuple, np.ndarray] = {}
+_ROBOT_MASKS: dict[tuple, np.ndarray] = {}
+
+
+def robot_cleared(meshes: list[trimesh.Trimesh], observation: Observation) -> np.ndarray:
+    """The voxels the robot fills at its observation pose and two around them: it is there,
+    so nothing else is (computed once per pose and grid; every view rebuilds the model)."""
+    key = (
+        tuple(observation.origin.tolist()),
+        observation.size,
+        observation.shape,
+        tuple(m.identifier_hash for m in meshes),
+    )
+    if key not in _ROBOT_MASKS:
+        if len(_ROBOT_MASKS) >= 8:
+            _ROBOT_MASKS.pop(next(iter(_ROBOT_MASKS)))
+        _ROBOT_MASKS[key] = ndimage.binary_dilation(_rasterize(meshes, observation), iterations=2)
+    return _ROBOT_MASKS[key]
 
 
 def cad_mask(cell: Cell, observation: Observation) -> np.ndarray:

@@ -41,7 +41,7 @@ from robots.trajectory import Trajectory
 from service.cellplan import PlanningError, PlanOptions
 
 VIEW_BUDGET = 16  # views per plan
-VIEWS_PER_BLOCK = 3  # views for one blocked motion (or the blocked tasks) before giving up
+VIEWS_PER_BLOCK = 6  # views for one blocked motion (or the blocked tasks) before giving up
 CAPTURE_TIME = 0.2  # s at rest at a view while the cameras capture
 REACH_TRIES = 4  # best views tried in turn until one is reachable through known-free space
 REGION_STEP = 0.05  # rad between the configurations whose bodies make the blocked region
@@ -85,7 +85,6 @@ class ActiveViews:
         self.robot_at_observation = robot_at_observation
         self.annotations = annotations
         self.budget = budget
-        self.tools = sorted({t.tool for t in cell.part.tasks}) if cell.part else []
         self.taken: list[ViewTaken] = []
         self._per_block: Counter[str] = Counter()
         self._rng = np.random.default_rng(seed)
@@ -104,14 +103,8 @@ class ActiveViews:
         )
         sensed = [v for v in self.model.voxels if v.name != "voxels:unknown"]
         self.optimistic = ObservedModel(self.model.bodies, sensed, "optimistic")
-        self.worlds = {t: self.model.world(self.robot, self.cell, t) for t in self.tools}
-        self._optimistic_worlds: dict = {}
-
-    def worlds_for_tool(self, tool: str):
-        """The conservative world of ``tool`` (built on first use for a tool outside the part)."""
-        if tool not in self.worlds:
-            self.worlds[tool] = self.model.world(self.robot, self.cell, tool)
-        return self.worlds[tool]
+        self.worlds = _Worlds(self.model, self.robot, self.cell)
+        self._optimistic_worlds = _Worlds(self.optimistic, self.robot, self.cell)
 
     def reveal_motion(self, builder, goal: np.ndarray, name: str) -> bool:
         """Look along the way from where the robot is to ``goal``, if unknown space is all
@@ -158,8 +151,6 @@ class ActiveViews:
         return len(self.taken) < self.budget and self._per_block[reason] < VIEWS_PER_BLOCK
 
     def _optimistic(self, tool: str):
-        if tool not in self._optimistic_worlds:
-            self._optimistic_worlds[tool] = self.optimistic.world(self.robot, self.cell, tool)
         return self._optimistic_worlds[tool]
 
     def _look(self, builder, configs: np.ndarray, reason: str, began: float) -> bool:
@@ -168,7 +159,7 @@ class ActiveViews:
         if unknown is None:
             return False
         tool = builder.tool
-        world = self.worlds_for_tool(tool)
+        world = self.worlds[tool]
         if tool not in self._samples:
             self._samples[tool] = BodySamples(world)
         region = self._samples[tool].voxels(configs, self.observation) & unknown
@@ -207,7 +198,7 @@ class ActiveViews:
                 self.cell.sensors, scene, self.robot, view.q, self._rng, label=name
             )
             self.rebuild()
-            builder.worlds = {**builder.worlds, **self.worlds}
+            builder.worlds = self.worlds
             revealed = int((region & (self.observation.state != UNKNOWN)).sum())
             self.taken.append(
                 ViewTaken(
@@ -225,6 +216,19 @@ class ActiveViews:
             )
             return True
         return False
+
+
+class _Worlds(dict):
+    """A model's collision world per tool, each built when first asked for (a rebuild after
+    every view should not build the worlds of tools the plan no longer needs)."""
+
+    def __init__(self, model: ObservedModel, robot: Robot, cell: Cell):
+        super().__init__()
+        self.model, self.robot, self.cell = model, robot, cell
+
+    def __missing__(self, tool: str):
+        self[tool] = self.model.world(self.robot, self.cell, tool)
+        return self[tool]
 
 
 def _hold(builder, seconds: float) -> None:

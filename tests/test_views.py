@@ -6,10 +6,13 @@ import numpy as np
 import pytest
 import yaml
 
+from robots.cartesian import approach_path
 from robots.cell import CellError, DepthSensor, Obstacle, load_cell
+from robots.collision import CollisionWorld
 from robots.examplegen import CELLS
 from robots.geometry import Box
-from robots.kinematics import frame_pose
+from robots.kinematics import IKSolver, frame_pose, task_target
+from robots.motion import MotionOptions, densify
 from robots.observation import (
     Observation,
     Scene,
@@ -19,6 +22,10 @@ from robots.observation import (
     sensor_pose,
 )
 from robots.robot import load_robot
+from robots.sim import validate_plan
+from service.cellplan import CellPlan, PlanningError, PlanOptions, plan_transit_looking
+from service.planfile import plan_record
+from service.views import ActiveViews
 
 WRIST = {
     "name": "cam-wrist",
@@ -110,3 +117,36 @@ def test_fixed_and_mounted_views_fuse_into_one_observation(ur5, ur5_cell, ur5_wo
     observation.integrate_all(cell.sensors, moved, ur5, q, rng, label="turned")
     assert observation.views == ["cam-wrist@home", "cam-wrist@turned"]
     assert ((observation.free_hits > 0) & ~seen_home).sum() > 500, "the second view adds space"
+
+
+def test_a_way_the_fixed_cameras_leave_unseen_is_looked_at_first(ur5, ur5_cell, ur5_world) -> None:
+    """Two fixed cameras leave the arm's way from home to a hole unseen (the conservative
+    model refuses the transit); with the wrist camera the robot looks first: view motions
+    through known-free space, each ending at rest, then the transit, all free in the ground
+    truth (hidden cable and clamp) and reported by the validation."""
+    fixed = [s for s in ur5_cell.sensors if s.name in ("cam-front", "cam-top")]
+    cell = ur5_cell.model_copy(update={"sensors": [*fixed, DepthSensor.model_validate(WRIST)]})
+    task = next(t for t in cell.part.tasks if t.id == "g000")
+    goal = IKSolver(ur5, "drill-5").solve(task_target(cell, task))[0]
+    goal = approach_path(ur5_world, goal, 0.05).path[0]
+    options = PlanOptions(motion=MotionOptions(time_limit=0.5))
+    at_home = robot_meshes(ur5_world, ur5.home)
+    observation = observe(cell, ur5_world, ur5.home)
+    views = ActiveViews(ur5, cell, observation, Scene(cell, at_home), at_home, options)
+    ends = ("home", ur5.home), ("above:g000", goal)
+    with pytest.raises(PlanningError, match="voxels:unknown"):
+        plan_transit_looking(ur5, views.worlds, "drill-5", *ends, options)
+    segments = plan_transit_looking(ur5, views.worlds, "drill-5", *ends, options, views)
+    kinds = [s.segment.kind for s in segments]
+    assert kinds == ["view"] * len(views.taken) + ["transit"] and views.taken, kinds
+    assert views.taken[0].revealed_voxels > 0, views.taken
+    assert observation.views[-1] == f"cam-wrist@{views.taken[-1].name}"
+    truth = CollisionWorld.for_cell(ur5, cell, "drill-5", include_hidden=True)
+    for s in segments:
+        assert truth.valid_mask(densify(s.segment.trajectory.q, 0.01)).all()
+    report = validate_plan(ur5, cell, [s.segment for s in segments])
+    assert not report.collisions and not report.continuity_errors
+    assert report.views == [v.name for v in views.taken]
+    assert report.view_time == pytest.approx(sum(v.duration for v in views.taken))
+    record = plan_record(CellPlan(cell.name, "p", ur5.name, ur5.joint_names, [], segments))
+    assert [s["kind"] for s in record["segments"]].count("view") == len(views.taken)

@@ -24,6 +24,7 @@ SEGMENT_KINDS = {
     "approach": pb.SEGMENT_KIND_APPROACH,
     "retreat": pb.SEGMENT_KIND_RETREAT,
     "tool_change": pb.SEGMENT_KIND_TOOL_CHANGE,
+    "view": pb.SEGMENT_KIND_VIEW,
 }
 
 

@@ -33,6 +33,7 @@ class SegmentKind(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
     SEGMENT_KIND_APPROACH: _ClassVar[SegmentKind]
     SEGMENT_KIND_RETREAT: _ClassVar[SegmentKind]
     SEGMENT_KIND_TOOL_CHANGE: _ClassVar[SegmentKind]
+    SEGMENT_KIND_VIEW: _ClassVar[SegmentKind]
 
 class QuestionStrategy(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
     __slots__ = ()
@@ -88,6 +89,7 @@ SEGMENT_KIND_TRANSIT: SegmentKind
 SEGMENT_KIND_APPROACH: SegmentKind
 SEGMENT_KIND_RETREAT: SegmentKind
 SEGMENT_KIND_TOOL_CHANGE: SegmentKind
+SEGMENT_KIND_VIEW: SegmentKind
 QUESTION_STRATEGY_UNSPECIFIED: QuestionStrategy
 QUESTION_STRATEGY_ACTIVE: QuestionStrategy
 QUESTION_STRATEGY_RANDOM: QuestionStrategy
