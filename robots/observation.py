@@ -22,6 +22,7 @@ join the CAD bodies.
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -304,7 +305,7 @@ def robot_cleared(meshes: list[trimesh.Trimesh], observation: Observation) -> np
         tuple(observation.origin.tolist()),
         observation.size,
         observation.shape,
-        tuple(m.identifier_hash for m in meshes),
+        hashlib.sha1(b"".join(m.vertices.tobytes() for m in meshes)).hexdigest(),
     )
     if key not in _ROBOT_MASKS:
         if len(_ROBOT_MASKS) >= 8:
