@@ -18,7 +18,7 @@ from rich.console import Console
 from rich.table import Table
 
 from robots.issues import FileError
-from service import feedback_cli, serve_cli, store_cli
+from service import feedback_cli, serve_cli, store_cli, view_cli
 from service.cli_errors import fail_input
 
 if TYPE_CHECKING:
@@ -135,6 +135,10 @@ def plan(
     reobserve: Annotated[
         int, typer.Option(help="Re-observation rounds when validation meets the unseen.")
     ] = 3,
+    view_file: Annotated[
+        Path | None,
+        typer.Option("--view", help="Also write the 3-D view of the plan (HTML) here."),
+    ] = None,
     as_json: JsonFlag = False,
 ) -> None:
     """Plan and time every motion for a task order, and write the plan JSON.
@@ -169,7 +173,7 @@ def plan(
         )
     except (FileError, OrderError, ValueError) as e:
         fail_input(e, as_json)
-    observation = None
+    observation = observed = None
     try:
         if world is WorldModel.cad:
             result = plan_cell(robot, cell_model, tasks, options)
@@ -182,8 +186,11 @@ def plan(
     except PlanningError as e:
         _fail(str(e), as_json)
     write_plan(result, out_file, observation)
+    if view_file is not None:
+        view_cli.write_plan_view(robot, cell_model, result, observed, view_file)
     summary = {
         "plan": str(out_file),
+        "view": str(view_file) if view_file else None,
         "order": result.order,
         "cycle_time": round(result.cycle_time, 3),
         "planning_time": round(result.planning_time, 3),
@@ -201,6 +208,8 @@ def plan(
         f"{len(result.segments)} segments, cycle time [bold]{result.cycle_time:.1f} s[/], "
         f"planning {result.planning_time:.2f} s, timing {result.timing_time:.2f} s -> {out_file}"
     )
+    if view_file is not None:
+        out.print(f"3-D view -> {view_file}")
 
 
 @app.command("plan-motion")
@@ -639,3 +648,4 @@ def _print_check(report: CellCheck, detail: bool) -> None:
 store_cli.register(app)
 feedback_cli.register(app)
 serve_cli.register(app)
+view_cli.register(app)

@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 from typing import Annotated
 
 import typer
+
+from service.cli_errors import fail_input
 
 
 def view(
@@ -48,12 +49,7 @@ def view(
     try:
         page = view_from_files(cell, plan, validation, part)
     except FileError as e:
-        lines = [str(i) for i in e.issues]
-        if as_json:
-            print(json.dumps({"ok": False, "errors": lines}, indent=2))
-        for line in lines:
-            print(line, file=sys.stderr)
-        raise typer.Exit(2) from None
+        fail_input(e, as_json)
     write_html(page, out_file)
     size = len(page.encode())
     if as_json:

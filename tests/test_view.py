@@ -13,6 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 import trimesh
+import yaml
+from typer.testing import CliRunner
 
 from robots.cell import Cell
 from robots.collision import CollisionWorld
@@ -302,3 +304,53 @@ def test_write_is_atomic(tmp_path: Path) -> None:
     write_html("new page", target)
     assert target.read_text() == "new page"
     assert [p.name for p in tmp_path.iterdir()] == ["view.html"]
+
+
+def test_cli_writes_nothing_on_bad_input(plate_files, tmp_path: Path) -> None:
+    from service.cli import app
+
+    out = tmp_path / "view.html"
+    bad = _broken(plate_files, "late.json", lambda d: d.update(cycle_time=1.0))
+    result = CliRunner().invoke(
+        app,
+        [
+            "view",
+            str(PLATE),
+            "--plan",
+            str(plate_files / "plan.json"),
+            "--validation",
+            str(bad),
+            "--out",
+            str(out),
+        ],
+    )
+    assert result.exit_code == 2, result.output
+    assert "late.json: cycle_time:" in result.output
+    assert not out.exists()
+    result = CliRunner().invoke(
+        app, ["view", str(MOLD), "--plan", str(plate_files / "plan.json"), "--out", str(out)]
+    )
+    assert result.exit_code == 2 and "plan.json: robot:" in result.output
+    assert not out.exists()
+
+
+def test_plan_writes_its_view(tmp_path: Path) -> None:
+    """`cellseq plan --view`: a plan of plate-a cut to two tasks, and its page."""
+    from service.cli import app
+
+    doc = yaml.safe_load((CELLS / "parts" / "plates" / "plate-a.yaml").read_text())
+    tasks = [
+        {k: v for k, v in t.items() if k not in ("neighbors", "after")} for t in doc["tasks"][:2]
+    ]
+    part = tmp_path / "cut.yaml"
+    part.write_text(yaml.safe_dump({**doc, "id": "plate-a-cut", "tasks": tasks}))
+    plan, view = tmp_path / "plan.json", tmp_path / "view.html"
+    args = ["plan", "--cell", str(PLATE), "--part", str(part), "--world", "cad"]
+    result = CliRunner().invoke(app, [*args, "--out", str(plan), "--view", str(view)])
+    assert result.exit_code == 0, result.output
+    page, _ = unpack(view.read_text())
+    record = json.loads(plan.read_text())
+    numbers = {t["id"]: t["number"] for t in page["tasks"]}
+    assert numbers == {tid: k + 1 for k, tid in enumerate(record["order"])}
+    assert page["part"] == "plate-a-cut" and page["validation"] is not None
+    assert page["plan"]["duration"] == pytest.approx(record["cycle_time"], abs=1e-5)
