@@ -6,13 +6,13 @@ the store and Flask when the command runs.
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
-from typing import Annotated, NoReturn
+from typing import Annotated
 
 import typer
 
 from robots.issues import FileError
+from service.cli_errors import fail_input
 
 
 def review_command(
@@ -61,20 +61,17 @@ def review_command(
 
     torch.set_num_threads(1)
     if strategy not in ("active", "random"):
-        _fail([f"--strategy: 'active' or 'random', got {strategy!r}"])
+        fail_input(ValueError(f"--strategy: 'active' or 'random', got {strategy!r}"), False)
     try:
         store = open_store(db, must_exist=True)
     except StoreError as e:
-        _fail([str(e)])
+        fail_input(e, False)
     try:
         session = _session(store, part, model, reviewer, strategy)
         session.shown()  # the first question: any problem with part or model shows here
-    except FileError as e:
+    except (FileError, StoreError, PosteriorError, QuestionError, ValueError) as e:
         store.close()
-        _fail([str(i) for i in e.issues])
-    except (StoreError, PosteriorError, QuestionError, ValueError) as e:
-        store.close()
-        _fail([str(e)])
+        fail_input(e, False)
     server = make_server("127.0.0.1", port, create_app(session), threaded=True)
     print(
         f"review page of part {part}, model {session.model_label}: "
@@ -128,9 +125,3 @@ def _is_file(spec: str) -> bool:
         return Path(spec).is_file()
     except (OSError, ValueError):  # a name the file system refuses: not a file
         return False
-
-
-def _fail(lines: list[str]) -> NoReturn:
-    for line in lines:
-        print(line, file=sys.stderr)
-    raise typer.Exit(2)
