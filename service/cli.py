@@ -119,9 +119,14 @@ def plan(
         Path | None,
         typer.Option(help="Plan this part file in the cell instead of the cell's part."),
     ] = None,
-    planner: Annotated[str, typer.Option(help=f"OMPL planner: {PLANNER_HELP}.")] = "RRTConnect",
-    time_limit: Annotated[float, typer.Option(help="Seconds per motion for the planner.")] = 1.0,
-    seed: Annotated[int, typer.Option(help="OMPL random seed (>= 1).")] = 1,
+    planner: Annotated[
+        str | None,
+        typer.Option(help=f"OMPL planner: {PLANNER_HELP}. Default: the cell's planning section."),
+    ] = None,
+    time_limit: Annotated[
+        float | None, typer.Option(help="Seconds per motion for the planner (default 1).")
+    ] = None,
+    seed: Annotated[int | None, typer.Option(help="OMPL random seed (>= 1; default 1).")] = None,
     unknown_space: Annotated[
         Policy | None,
         typer.Option(
@@ -168,9 +173,11 @@ def plan(
         robot = load_robot(cell_model)
         learned = resolve_model(model, None) if model else None
         tasks = resolve_order(order, cell_model.part, learned)
-        options = PlanOptions(
-            motion=MotionOptions(planner=planner, time_limit=time_limit, seed=seed)
+        chosen = {"planner": planner, "time_limit": time_limit, "seed": seed}
+        motion = MotionOptions.from_planning(
+            cell_model.planning, **{k: v for k, v in chosen.items() if v is not None}
         )
+        options = PlanOptions(motion=motion)
     except (FileError, OrderError, ValueError) as e:
         fail_input(e, as_json)
     observation = observed = None
@@ -228,6 +235,18 @@ def plan_motion_command(
     time_limit: Annotated[float | None, typer.Option(help="Seconds for the search.")] = None,
     seed: Annotated[int | None, typer.Option(help="Random seed (>= 1).")] = None,
     range_: Annotated[float | None, typer.Option("--range", help="Longest tree step, rad.")] = None,
+    goal_bias: Annotated[
+        float | None, typer.Option(help="Share of samples at the goal (RRT), [0, 1].")
+    ] = None,
+    intermediate_states: Annotated[
+        bool | None, typer.Option(help="Keep the states inside each tree step (RRT family).")
+    ] = None,
+    simplify_time: Annotated[
+        float | None, typer.Option(help="Seconds for simplifying the path found.")
+    ] = None,
+    resolution: Annotated[
+        float | None, typer.Option(help="Largest joint step between checked states, rad.")
+    ] = None,
     out_file: Annotated[
         Path | None, typer.Option("--out", help="Write the result JSON here.")
     ] = None,
@@ -244,7 +263,16 @@ def plan_motion_command(
     """
     from service.motionquery import parse_joints, run_query
 
-    overrides = {"planner": planner, "time_limit": time_limit, "seed": seed, "range": range_}
+    overrides = {
+        "planner": planner,
+        "time_limit": time_limit,
+        "seed": seed,
+        "range": range_,
+        "goal_bias": goal_bias,
+        "intermediate_states": intermediate_states,
+        "simplify_time": simplify_time,
+        "resolution": resolution,
+    }
     try:
         ends = parse_joints(start, "--start"), parse_joints(goal, "--goal")
         result = run_query(scene, *ends, tool, overrides)

@@ -6,6 +6,7 @@ overrides, as the options; the path returned is certified collision-free (robots
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -57,4 +58,5 @@ def run_query(
         "planning_time": result.planning_time,
         "simplify_time": result.simplify_time,
         "total_time": result.total_time,
+        "options": dataclasses.asdict(options),  # as planned: scene section, then overrides
     }

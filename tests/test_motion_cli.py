@@ -53,6 +53,10 @@ def test_plan_motion_writes_a_path_from_start_to_goal(scene: Path, tmp_path: Pat
         (["--start", START, "--goal", "1,2"], "goal: expected 6 joint positions"),
         (["--start", START, "--goal", GOAL, "--time-limit", "0"], "time_limit: must be in"),
         (["--start", START, "--goal", GOAL, "--tool", "drill"], "--tool: unknown 'drill'"),
+        (["--start", START, "--goal", GOAL, "--goal-bias", "2"], "goal_bias: must be in [0, 1]"),
+        (["--start", START, "--goal", GOAL, "--resolution", "1"], "resolution: must be in"),
+        (["--start", START, "--goal", GOAL, "--simplify-time", "0"], "simplify_time: must be"),
+        (["--start", START, "--goal", GOAL, "--time-limit", "1e9"], "time_limit: must be in"),
     ],
 )
 def test_bad_input_exits_2_naming_the_field(scene: Path, args: list[str], message: str) -> None:
@@ -65,3 +69,16 @@ def test_an_end_in_collision_exits_1_naming_the_pair(scene: Path) -> None:
     result = runner.invoke(app, ["plan-motion", str(scene), "--start", START, "--goal", into_table])
     assert result.exit_code == 1 and "goal in collision" in result.output
     assert "table" in result.output
+
+
+def test_planner_parameters_reach_the_planner(scene: Path, tmp_path: Path) -> None:
+    out = tmp_path / "motion.json"
+    args = ["--start", START, "--goal", GOAL, "--planner", "RRT", "--goal-bias", "0.3"]
+    args += ["--intermediate-states", "--resolution", "0.01", "--simplify-time", "0.2"]
+    result = runner.invoke(app, ["plan-motion", str(scene), *args, "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    motion = json.loads(out.read_text())
+    assert motion["ok"] and motion["planner"] in ("direct", "RRT")
+    chosen = {"planner": "RRT", "goal_bias": 0.3, "intermediate_states": True}
+    chosen |= {"resolution": 0.01, "simplify_time": 0.2}
+    assert {k: motion["options"][k] for k in chosen} == chosen
