@@ -18,7 +18,7 @@ from rich.console import Console
 from rich.table import Table
 
 from robots.issues import FileError
-from service import feedback_cli, serve_cli, store_cli, view_cli
+from service import feedback_cli, operations_cli, serve_cli, store_cli, view_cli
 from service.cli_errors import fail_input
 
 if TYPE_CHECKING:
@@ -337,6 +337,20 @@ def train(
         ),
     ] = None,
     seed: Annotated[int, typer.Option(help="Seed for the held-out split and sampling.")] = 0,
+    server: Annotated[
+        str | None,
+        typer.Option(
+            help="Train on this planning server's store instead (HOST:PORT, cellseq serve), "
+            "as a long-running operation: its progress, then the same report."
+        ),
+    ] = None,
+    detach: Annotated[
+        bool,
+        typer.Option(
+            help="With --server: print the operation's name and return at once "
+            "(cellseq operations wait NAME attaches again)."
+        ),
+    ] = False,
     as_json: JsonFlag = False,
 ) -> None:
     """Learn a MaxEnt IRL reward over sequencing features from demonstrated orders.
@@ -350,6 +364,17 @@ def train(
     Example: cellseq train --demos robots/cells/demos/plates.jsonl
     --parts robots/cells/parts/plates --out plates.model.json
     """
+    if server is not None:
+        from service.operations_cli import remote_train
+
+        local = {"--demos": demos, "--parts": parts, "--out": out_file, "--db": db}
+        local |= {"--preference-weight": preference_weight}
+        local |= {"--l2": l2 != 1e-3 or None, "--holdout": holdout or None}
+        given = [flag for flag, value in local.items() if value is not None]
+        if given:
+            fail_input(ValueError(f"--server trains on the server: not with {given}"), as_json)
+        remote_train(server, name, part_ids, features, reward, seed, cv, detach, as_json)
+        return
     import torch
 
     from sequencing import TrainConfig
@@ -677,3 +702,4 @@ store_cli.register(app)
 feedback_cli.register(app)
 serve_cli.register(app)
 view_cli.register(app)
+operations_cli.register(app)

@@ -120,8 +120,8 @@ class PlannerClient:
         changed: Callable[[operations_pb2.Operation], None] | None = None,
     ) -> operations_pb2.Operation:
         """The operation once done (or as it is after ``timeout`` seconds), asking the
-        server again after each of its waits; ``changed`` sees each new progress (the
-        server is then asked every 2 s, else every 20 s)."""
+        server again after each of its waits; ``changed`` sees each new state or progress
+        (the server is then asked every 2 s, else every 20 s)."""
         end = None if timeout is None else time.monotonic() + timeout
         seen, longest = None, 20.0 if changed is None else 2.0
         while True:
@@ -134,8 +134,10 @@ class PlannerClient:
                 wait.FromNanoseconds(int(step * 1e9))
                 request = operations_pb2.WaitOperationRequest(name=name, timeout=wait)
                 op = self.operations.WaitOperation(request, timeout=step + 10.0)
-            if changed is not None and op.metadata.value != seen:
-                seen = op.metadata.value
+            meta = metadata(op)
+            now = (meta.state, meta.progress.SerializeToString())
+            if changed is not None and now != seen:
+                seen = now
                 changed(op)
             if op.done or (end is not None and time.monotonic() >= end):
                 return op

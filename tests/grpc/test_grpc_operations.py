@@ -13,7 +13,9 @@ from google.longrunning import operations_pb2
 from google.rpc import code_pb2
 from grpctest import CELLS, eventually, full_cell_request, running
 from sqlalchemy import update
+from typer.testing import CliRunner
 
+from service.cli import app
 from service.grpc.client import PlannerClient, field_violations, metadata, response
 from service.grpc.gen import planner_pb2 as pb
 from service.grpc.operations import RENEW_SECONDS, SILENT_LIMIT
@@ -59,7 +61,8 @@ def test_train_is_an_operation_with_progress_and_the_model_as_its_response(serve
     assert done.done and done.WhichOneof("result") == "response", done.error
     trained = response(done, pb.TrainResponse)
     assert trained.model.ref.startswith("plates@") and trained.model.train_demos > 0
-    assert "cross_validation" in json.loads(trained.training_json)
+    report = json.loads(trained.training_json)  # as `cellseq train --json` prints it
+    assert report["stored"] == trained.model.ref and report["cross_validation"]["folds"] == 2
     final = metadata(done)
     assert final.state == pb.OPERATION_STATE_SUCCEEDED
     assert final.progress.stage == pb.STAGE_STORING and final.end_time.seconds > 0
@@ -175,3 +178,41 @@ def test_another_replica_answers_cancels_and_a_stopping_one_aborts(served):
         other.stop(grace=0.5)
     aborted = first.operation(running_there.name)
     assert aborted.done and aborted.error.code == code_pb2.ABORTED
+
+
+def test_cellseq_train_server_detaches_and_operations_wait_attaches(served):
+    server, _ = served
+    address = f"127.0.0.1:{server.port}"
+    cli = CliRunner()
+    train = ["train", "--server", address, "--name", "cli", "--part", "plate-b", "--no-cv"]
+    started = cli.invoke(app, [*train, "--detach"])
+    assert started.exit_code == 0, started.output
+    name = started.stdout.strip()
+    assert name.startswith("operations/")
+    listed = cli.invoke(app, ["operations", "list", "--server", address, "--json"])
+    assert name in [op["name"] for op in json.loads(listed.stdout)]
+    attached = cli.invoke(app, ["operations", "wait", name, "--server", address, "--json"])
+    assert attached.exit_code == 0, attached.output
+    done = json.loads(attached.stdout)
+    assert done["response"]["trainingJson"]["stored"] == "cli@1"
+    # attached from the start: progress on stderr, then the report `cellseq train` prints
+    followed = cli.invoke(app, train)
+    assert followed.exit_code == 0, followed.output
+    assert "stored cli@2" in followed.stderr and "cli@2" in followed.stdout
+    assert "feature" in followed.stdout and "weight" in followed.stdout
+
+
+def test_cellseq_operations_cancel_and_unknown_names(served):
+    server, client = served
+    address = f"127.0.0.1:{server.port}"
+    cli = CliRunner()
+    unknown = "operations/0123456789abcdef0123456789abcdef"
+    missing = cli.invoke(app, ["operations", "get", unknown, "--server", address])
+    assert missing.exit_code == 2 and "NOT_FOUND" in missing.stderr
+    op = client.start_plan_cell(full_cell_request())
+    cancelled = cli.invoke(app, ["operations", "cancel", op.name, "--server", address])
+    assert cancelled.exit_code == 0, cancelled.output
+    waited = cli.invoke(app, ["operations", "wait", op.name, "--server", address])
+    assert waited.exit_code == 1 and "CANCELLED" in waited.stderr
+    no_name = cli.invoke(app, ["train", "--server", address])
+    assert no_name.exit_code == 2 and "--name" in no_name.stderr
