@@ -32,11 +32,13 @@ from sequencing.features import (
 from sequencing.model import Model
 from sequencing.posterior import posterior_precision
 from sequencing.preferences import (
+    DEFAULT_WEIGHT,
     Preference,
     WeightChoice,
     by_part,
     choose_weight,
     comparisons_under,
+    step_weights,
 )
 from sequencing.rewards import DTYPE, LinearReward, Reward, make_reward
 from sequencing.rollout import advance, order_features, start, step_rewards
@@ -302,7 +304,7 @@ def train(
     config: TrainConfig = TrainConfig(),
     validation: Demos | None = None,
     preferences: Sequence[Preference] = (),
-    initial: Model | None = None,
+    initial: Mapping[str, float] | None = None,
 ) -> Model:
     """Fit a reward to demos (part_id -> orders of task indices) and preferences of the parts.
 
@@ -310,8 +312,8 @@ def train(
     (`selection.select_features`, preferences included), whose step-model weights start the
     MaxEnt fit; with preferences alone (no demo anywhere) the base features. Held-out demos
     for early stopping are `validation` if given, else a random `config.holdout` share of
-    `demos` (none by default). `initial`, a linear model over `config.features`, starts the
-    fit from its weights for `config.refit_rounds` rounds (`update`).
+    `demos` (none by default). `initial`, weights of a linear reward over `config.features`,
+    starts the fit there, for `config.max_rounds` rounds (`update`).
     """
     rng = np.random.default_rng(config.seed)
     if not any(len(v) for v in demos.values()) and not preferences:
@@ -340,9 +342,7 @@ def train(
         reward.set_weights(torch.tensor([selection.weights[n] for n in spec.layout], dtype=DTYPE))
         config = replace(config, max_rounds=config.refit_rounds)
     elif initial is not None and isinstance(reward, LinearReward):
-        start = initial.weights
-        reward.set_weights(torch.tensor([start[n] for n in spec.layout], dtype=DTYPE))
-        config = replace(config, max_rounds=config.refit_rounds)
+        reward.set_weights(torch.tensor([initial[n] for n in spec.layout], dtype=DTYPE))
     history = _fit(reward, parts, compared, config, rng)
     with torch.no_grad():
         train_ll, n_train = _mean_ll(reward, parts, "train")
@@ -380,13 +380,45 @@ def update(
     preferences: Sequence[Preference],
     config: TrainConfig = TrainConfig(),
 ) -> Model:
-    """The model refitted to demos and preferences with its features kept, from its weights:
-    the quick update between an expert's answers (`train` also re-chooses the features).
-    The preference weight is cross-validated on those features (cheap: no feature choice)."""
+    """The model refitted to demos and preferences with its features kept: the quick update
+    between an expert's answers (`train` also re-chooses the features).
+
+    It repeats the fit that made the model, restricted to its features, so that without
+    preferences it gives the model back: a model whose features were chosen is refitted on
+    the step model at the chosen strength (an L1 fit whose other weights were zero has the
+    same optimum on its features alone), then MaxEnt for `refit_rounds` rounds; a model of
+    named features runs MaxEnt from its weights. The preference weight is cross-validated on
+    those features (no feature choice: cheap).
+    """
     if not isinstance(model.reward, LinearReward):
         raise TrainingError("an update refits a linear reward; retrain an MLP with `train`")
-    config = replace(config, features=model.spec.names, reward="linear")
-    return train(tasksets, demos, config, preferences=preferences, initial=model)
+    names = tuple(model.spec.names)
+    chosen = (model.training or {}).get("selection")
+    strength = float(chosen["strength"]) if chosen else 0.0
+    shown = {pid for pid, orders in demos.items() if len(orders)}
+    used = [ts for ts in tasksets if ts.part_id in shown | {p.part_id for p in preferences}]
+    stacked = {ts.part_id: _stack(ts, demos[ts.part_id]) for ts in used if ts.part_id in shown}
+    choice = None
+    weight = config.preference_weight
+    if weight is None and preferences and stacked:
+        choice = choose_weight(
+            used, stacked, preferences, names, False, config.max_folds, config.seed, strength
+        )
+        weight = choice.weight
+    weight = DEFAULT_WEIGHT if weight is None else weight
+    if chosen and stacked:
+        start = step_weights(used, stacked, preferences, FeatureSpec(names), strength, weight)
+        rounds = config.refit_rounds
+    else:
+        start, rounds = model.weights, config.max_rounds
+    config = replace(
+        config, features=names, reward="linear", preference_weight=weight, max_rounds=rounds
+    )
+    updated = train(tasksets, demos, config, preferences=preferences, initial=start)
+    if choice is not None and updated.training["preferences"]:
+        updated.training["preferences"]["weight_choice"] = choice.summary()
+    updated.training["selection"] = chosen  # the choice the features came from
+    return updated
 
 
 def _posterior(

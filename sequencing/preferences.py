@@ -141,11 +141,12 @@ def choose_weight(
     select: bool,
     max_folds: int = 10,
     seed: int = 0,
+    strength: float = 0.0,
 ) -> WeightChoice:
     """The weight among PREFERENCE_WEIGHTS that best predicts held-out preferences.
 
     On the step model, as the feature choice: per weight, the features are chosen on demos
-    and every preference (`select`; else `candidates` are the features, ridge only), then each
+    and every preference (`select`; else `candidates` are the features, at `strength`), then each
     fold refits at that strength without its preferences and scores them. Ties go to the
     smaller weight; weight 0 (demos alone) competes. Fewer than MIN_CV_PREFERENCES: the
     default weight, untested.
@@ -171,15 +172,32 @@ def choose_weight(
             else None
         )
         selections[weight] = chosen
-        strength = chosen.strength if chosen else 0.0
+        at = chosen.strength if chosen else strength
         start_w = np.array([chosen.weights.get(n, 0.0) if chosen else 0.0 for n in spec.layout])
         scale = penalty_scale(Evidence(steps, flat, weight).all())
         total, count = 0.0, 0
         for f in range(k):
             train = [c for c, g in zip(flat, fold_of, strict=True) if g != f]
-            w = fit_l1(Evidence(steps, train, weight), strength, scale, start_w)
+            w = fit_l1(Evidence(steps, train, weight), at, scale, start_w)
             ll, n, _ = heldout([c for c, g in zip(flat, fold_of, strict=True) if g == f], w)
             total, count = total + ll, count + n
         scores[weight] = total / max(count, 1)
     best = max(PREFERENCE_WEIGHTS, key=lambda w: (scores[w], -w))
     return WeightChoice(best, selections[best], k, scores)
+
+
+def step_weights(
+    tasksets: Sequence[TaskSet],
+    demos: dict[str, np.ndarray],
+    prefs: Sequence[Preference],
+    spec: FeatureSpec,
+    strength: float,
+    weight: float,
+) -> dict[str, float]:
+    """The step model's weights over `spec` on demos and preferences at an L1 `strength`:
+    what the feature choice gives its features, for a refit that keeps them."""
+    steps = list(demo_choices(tasksets, demos, spec).values())
+    comps = [c for cs in comparisons_under(tasksets, prefs, spec).values() for c in cs]
+    evidence = Evidence(steps, comps, weight)
+    w = fit_l1(evidence, strength, penalty_scale(evidence.all()), np.zeros(len(spec.layout)))
+    return dict(zip(spec.layout, w.tolist(), strict=True))

@@ -128,6 +128,20 @@ def test_an_update_keeps_the_features_and_starts_from_the_weights() -> None:
     assert updated.training["posterior"]["precision"]
 
 
+def test_an_update_without_preferences_gives_the_model_back() -> None:
+    """The update repeats the fit that made the model (chosen features: the step model at
+    the chosen strength, then MaxEnt), so it adds nothing of its own."""
+    parts = [plate(s, 3, 4, part_id=f"p{s}") for s in range(3)]
+    truth = Model.linear(HIDDEN)
+    demos = {ts.part_id: [sequence_part(truth, ts).orders[0].order] for ts in parts}
+    model = train(parts, demos)
+    assert model.training["selection"] is not None
+    again = update(model, parts, demos, [])
+    assert again.spec.names == model.spec.names
+    for name, weight in model.weights.items():
+        assert again.weights[name] == pytest.approx(weight, abs=0.05 + 0.02 * abs(weight))
+
+
 def test_proposals_are_diverse_and_explained() -> None:
     ts = plate(6, 3, 4)
     model = Model.linear(HIDDEN)
