@@ -84,12 +84,14 @@ def train(data: bytes, budget: float | None, emit) -> bytes:
             training = load_training_data(store, list(req.part_ids) or None)
         except StoreError as e:
             raise inp.RequestError("not_found", f"part_ids: {e}") from e
-        if not training.demos:
-            raise inp.RequestError("not_found", "no stored demos for these parts")
+        if not training.demos and not training.preferences:
+            raise inp.RequestError("not_found", "no stored demos or preferences for these parts")
         demos = sum(len(v) for v in training.demos.values())
-        progress(pb.STAGE_LOADING, f"{demos} demos of {len(training.demos)} parts")
+        judged = len(training.preferences)
+        parts = len(training.tasksets)
+        progress(pb.STAGE_LOADING, f"{demos} demos and {judged} preferences of {parts} parts")
         try:
-            model = fit(training.tasksets, training.demos, config)
+            model = fit(training.tasksets, training.demos, config, preferences=training.preferences)
         except (TrainingError, ValueError) as e:
             raise inp.invalid("features", str(e)) from e
         progress(pb.STAGE_TRAINING, f"features: {', '.join(model.spec.names)}")

@@ -16,7 +16,7 @@ from scipy.stats import kendalltau
 
 from sequencing.model import Model
 from sequencing.synthetic import HIDDEN_WEIGHTS
-from service.grpc.client import field_violations
+from service.grpc.client import field_violations, response
 from service.grpc.gen import planner_pb2 as pb
 from service.store import get_part, load_model, open_store
 from service.store.preferences import load_preferences
@@ -134,6 +134,16 @@ def test_an_answer_is_stored_refits_the_model_and_asks_again(server):
     assert again.duplicate and again.content_hash == reply.content_hash
     assert len(_stored(db)) == len(stored)
     assert not again.HasField("model") and not again.HasField("next_question")
+
+    trained = response(
+        client.wait(client.train(pb.TrainRequest(name="judged")).name, 300), pb.TrainResponse
+    )
+    store = open_store(db)
+    try:
+        learned = load_model(store, trained.model.ref)
+    finally:
+        store.close()
+    assert learned.training["preferences"]["count"] == len(stored)  # Train reads them too
 
 
 def _answer(db: str, **change) -> pb.SubmitPreferenceRequest:

@@ -111,8 +111,9 @@ class PlannerServiceServicer:
         raise NotImplementedError('Method not implemented!')
 
     def Train(self, request, context):
-        """Learn a reward from every stored demo and store it as the next version of a model: a
-        long-running operation (google.longrunning.Operations: Get, Wait, Cancel, List, Delete).
+        """Learn a reward from every stored demo and preference and store it as the next version
+        of a model: a long-running operation (google.longrunning.Operations: Get, Wait, Cancel,
+        List, Delete).
         """
         context.set_code(grpc.StatusCode.UNIMPLEMENTED)
         context.set_details('Method not implemented!')
