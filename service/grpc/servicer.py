@@ -180,11 +180,13 @@ class Operations:
 
 
 def _abort(context: grpc.ServicerContext, error: OperationError) -> None:
-    if error.field:
-        message = f"{error.field}: {error}"
+    """The error's status; a request field at fault is named, in a BadRequest where the
+    request was malformed."""
+    message = f"{error.field}: {error}" if error.field else str(error)
+    if error.field and error.code == grpc.StatusCode.INVALID_ARGUMENT:
         status = bad_request(error.code, message, [(error.field, str(error))])
         context.abort_with_status(rpc_status.to_status(status))
-    context.abort(error.code, shortened(str(error), MAX_MESSAGE_CHARS))
+    context.abort(error.code, shortened(message, MAX_MESSAGE_CHARS))
 
 
 def _log(

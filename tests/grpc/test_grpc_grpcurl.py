@@ -45,7 +45,8 @@ def test_grpcurl_lists_and_describes_the_service() -> None:
             [tool, "-plaintext", address, "list"], capture_output=True, text=True, timeout=60
         )
         assert listed.returncode == 0, listed.stderr
-        assert {"cellseq.v1.PlannerService", "grpc.health.v1.Health"} <= set(listed.stdout.split())
+        services = {"cellseq.v1.PlannerService", "google.longrunning.Operations"}
+        assert services | {"grpc.health.v1.Health"} <= set(listed.stdout.split())
         described = subprocess.run(
             [tool, "-plaintext", address, "describe", "cellseq.v1.PlannerService"],
             capture_output=True,
@@ -60,9 +61,12 @@ def test_grpcurl_lists_and_describes_the_service() -> None:
             "PlanSequence",
             "PlanMotion",
             "PlanCell",
+            "StartPlanCell",
             "Validate",
         ):
             assert f"rpc {rpc} " in described.stdout
         assert "returns ( stream .cellseq.v1.PlanCellResponse )" in described.stdout
+        train = "rpc Train ( .cellseq.v1.TrainRequest ) returns ( .google.longrunning.Operation )"
+        assert train in described.stdout
     finally:
         server.stop(grace=2.0)
