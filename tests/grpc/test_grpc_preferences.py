@@ -291,3 +291,44 @@ def test_bad_proposal_and_question_requests(server, tmp_path):
         assert caught.value.code() == code, caught.value.details()
         if field:
             assert field in [f for f, _ in field_violations(caught.value)]
+
+
+def test_train_learns_from_preferences_alone(tmp_path, monkeypatch, feedback_store):
+    """A part nobody demonstrated, six answers about it: Train's job fits a reward on them."""
+    import json
+
+    from service.grpc.storejobs import train
+    from service.store.preferences import ingest_preferences
+
+    db = f"sqlite:///{feedback_store}"  # read only: plate-b as stored
+    tasks = _tasks(db, "plate-b")
+    part = tmp_path / "plate-b.yaml"
+    store = open_store(db)
+    try:
+        part.write_text(json.dumps(get_part(store, "plate-b").model_dump(mode="json")))
+    finally:
+        store.close()
+    lines = []
+    for k in range(6):  # the file's order preferred to a rotation of it
+        turned = tasks[k + 1 :] + tasks[: k + 1]
+        record = {"part": "plate-b", "orders": [tasks, turned], "preferred": 0, "reviewer": "ada"}
+        lines.append(json.dumps({**record, "recorded_at": f"2026-12-16T10:0{k}:00Z"}))
+    answers = tmp_path / "answers.jsonl"
+    answers.write_text("\n".join(lines) + "\n")
+    monkeypatch.setenv("CELLSEQ_DB", f"sqlite:///{tmp_path / 'judged.db'}")
+    store = open_store(None)
+    try:
+        assert ingest_preferences(store, answers, [part]).stored == 6
+    finally:
+        store.close()
+    events: list[str] = []
+    request = pb.TrainRequest(name="judged", features=["travel", "axis_sweep"])
+    reply = pb.TrainResponse.FromString(
+        train(
+            request.SerializeToString(),
+            None,
+            lambda e: events.append(pb.Progress.FromString(e).message),
+        )
+    )
+    assert events[0] == "0 demos and 6 preferences of 1 parts"
+    assert reply.model.ref == "judged@1" and set(reply.weights) == {"travel", "axis_sweep"}
