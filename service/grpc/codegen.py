@@ -18,19 +18,23 @@ GEN_DIR = Path(__file__).resolve().parent / "gen"
 PACKAGE = "service.grpc.gen"
 
 
-def generate(out_dir: Path) -> list[Path]:
-    """Write ``*_pb2.py``, ``*_pb2.pyi`` and ``*_pb2_grpc.py`` for every .proto into out_dir."""
+def generate(out_dir: Path, descriptor_set: Path | None = None) -> list[Path]:
+    """Write ``*_pb2.py``, ``*_pb2.pyi`` and ``*_pb2_grpc.py`` for every .proto into out_dir;
+    with ``descriptor_set``, also the FileDescriptorSet with every import (for buf lint)."""
     from grpc_tools import protoc  # build-time only: grpcio-tools is a dev dependency
 
     protos = sorted(str(p.relative_to(PROTO_ROOT)) for p in PROTO_ROOT.rglob("*.proto"))
     well_known = str(resources.files("grpc_tools") / "_proto")
     with tempfile.TemporaryDirectory() as raw, tempfile.TemporaryDirectory() as extra:
+        described = [] if descriptor_set is None else [f"--descriptor_set_out={descriptor_set}"]
         args = [
             "protoc",
             f"-I{PROTO_ROOT}",
             f"-I{well_known}",
             f"-I{_googleapis(Path(extra))}",
             f"-I{Path(annotations_pb2.__file__).parents[2]}",  # google/api, google/rpc
+            *described,
+            *(["--include_imports", "--include_source_info"] if described else []),
             f"--python_out={raw}",
             f"--pyi_out={raw}",
             f"--grpc_python_out={raw}",
@@ -62,5 +66,9 @@ def _flatten_imports(text: str) -> str:
 
 
 if __name__ == "__main__":
-    for path in generate(GEN_DIR):
+    import sys
+
+    # --descriptor-set PATH: also the descriptors buf lints (docs/api.md)
+    given = sys.argv[2] if len(sys.argv) > 2 and sys.argv[1] == "--descriptor-set" else None
+    for path in generate(GEN_DIR, Path(given) if given else None):
         print(path.relative_to(Path.cwd()) if path.is_relative_to(Path.cwd()) else path)

@@ -114,6 +114,8 @@ class PlannerServiceServicer:
         """Learn a reward from every stored demo and preference and store it as the next version
         of a model: a long-running operation (google.longrunning.Operations: Get, Wait, Cancel,
         List, Delete).
+        buf:lint:ignore RPC_REQUEST_RESPONSE_UNIQUE
+        buf:lint:ignore RPC_RESPONSE_STANDARD_NAME
         """
         context.set_code(grpc.StatusCode.UNIMPLEMENTED)
         context.set_details('Method not implemented!')
@@ -175,6 +177,8 @@ class PlannerServiceServicer:
     def StartPlanCell(self, request, context):
         """PlanCell as a long-running operation, for plans a client should not wait on (large
         parts): progress in the operation's metadata, the CellPlan as its response.
+        buf:lint:ignore RPC_REQUEST_RESPONSE_UNIQUE
+        buf:lint:ignore RPC_RESPONSE_STANDARD_NAME
         """
         context.set_code(grpc.StatusCode.UNIMPLEMENTED)
         context.set_details('Method not implemented!')
