@@ -46,9 +46,11 @@ from robots.observation import (
 from robots.reachability import reach_tasks, worlds_for
 from robots.robot import load_robot
 from service.cellplan import PlanningError, plan_transit_looking
-from service.views import ActiveViews
+from service.views import VIEW_BUDGET, ActiveViews
 
 PROBLEMS = 10
+# The wrist camera alone rarely finds known-free space to move in: fewer views keep the run short.
+WRIST_ONLY_BUDGET = 3
 FIXED_TWO = ("cam-front", "cam-top")
 CAMERA_SETS = {
     "all fixed": (None, False),
@@ -142,7 +144,11 @@ def solve(robot, cell, truth, qa, qb, policies: list[str], seed: int) -> list[di
         worlds = {"drill-5": model.world(robot, cell, "drill-5")}
         views = None
         if policy == "conservative + views":
-            views = ActiveViews(robot, cell, observation, scene, at_start, OPTIONS, seed=seed)
+            fixed = any(s.mount is None for s in cell.sensors)
+            budget = VIEW_BUDGET if fixed else WRIST_ONLY_BUDGET
+            views = ActiveViews(
+                robot, cell, observation, scene, at_start, OPTIONS, budget=budget, seed=seed
+            )
         rows.append(plan_and_check(robot, truth, worlds, qa, qb, views, began))
     return rows
 
@@ -309,7 +315,8 @@ def main() -> None:
         "two + the wrist camera (`cam-wrist`, on `tool0`), the wrist camera alone.",
         "Success counts the problems the ground-truth planner solves; collisions: every",
         "segment (view motions too) checked in the ground truth at 0.01 rad; added cycle:",
-        "the plan's duration (views included) minus the ground-truth plan's.",
+        "the plan's duration (views included) minus the ground-truth plan's. Views: at most",
+        f"{VIEW_BUDGET} per problem ({WRIST_ONLY_BUDGET} with the wrist camera alone), 6 per blocked motion.",
         "",
     ]
     for name, table in tables.items():
