@@ -15,6 +15,7 @@ import time
 import pytest
 import yaml
 from fuzzdocs import PLATE_A
+from google.protobuf import timestamp_pb2
 from google.protobuf.descriptor import FieldDescriptor as FD
 from hypothesis import given
 from hypothesis import strategies as st
@@ -78,6 +79,11 @@ def files(work_dir, small_cell, small_cell_doc, small_plan_doc) -> dict:
         ),
         "cellseq.v1.IngestDemosRequest.demos_jsonl": json_documents(json.loads(demo)),
         "cellseq.v1.IngestDemosRequest.part_yamls": st.lists(yaml_documents(part_doc), max_size=2),
+        "cellseq.v1.SubmitPreferenceRequest.record_time": st.builds(
+            timestamp_pb2.Timestamp,
+            seconds=st.integers(-(2**63), 2**63 - 1),
+            nanos=st.integers(-(2**31), 2**31 - 1),
+        ),
         # a home-length list often, so that planning is reached; any list sometimes
         "cellseq.v1.PlanMotionRequest.start": _joints(),
         "cellseq.v1.PlanMotionRequest.goal": _joints(),
