@@ -41,16 +41,24 @@ def observed_at_home(robot: Robot, cell: Cell, summary: dict | None) -> VoxelVie
     world = CollisionWorld.for_cell(robot, cell, cell.part.tasks[0].tool)
     observation = observe(cell, world, robot.home)
     model = observed_model(cell, observation, meshes_at(world, robot.home), policy)
-    note = f"Voxels: the cell's {len(cell.sensors)} cameras with the robot at home ({policy})."
+    views = len(observation.views)
+    note = f"Voxels: the cell's cameras, {views} views with the robot at home ({policy})."
     if summary:
-        extra = len(summary.get("views", [])) - len(observation.views)
-        if extra > 0:
-            note += f" The plan's {extra} later views are not replayed here."
+        planned = len(summary.get("views", []))
+        if planned != views:
+            note += (
+                f" The plan saw the cell in {planned} views: the views it took later are not"
+                " replayed here."
+            )
         counts = {v.name: int(v.count) for v in model.voxels}
         recorded = summary.get("voxels") or {}
         if recorded and recorded != counts:
-            note += f" The plan's model had {recorded}; this one {counts}."
+            note += f" The plan's model had {_counts(recorded)} voxels; this one {_counts(counts)}."
     return voxel_view(observation, model, note)
+
+
+def _counts(counts: dict[str, int]) -> str:
+    return ", ".join(f"{n} {name.removeprefix('voxels:')}" for name, n in counts.items())
 
 
 def page_title(cell: Cell) -> str:

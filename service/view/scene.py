@@ -131,7 +131,8 @@ def build_scene(
     buffers = _Buffers()
     meshes = _Meshes(buffers)
     visuals = robot_visuals(cell, robot)
-    frames = sorted({v.frame for v in visuals} | {robot.flange})
+    mounts = {s.mount.link for s in cell.sensors if s.mount is not None}
+    frames = sorted({v.frame for v in visuals} | {robot.flange} | mounts)
     doc: dict = {
         "schema": SCHEMA,
         "cell": cell.name,
@@ -151,7 +152,7 @@ def build_scene(
         "tools": _tools(cell, meshes),
         "bodies": _bodies(cell, meshes),
         "tasks": _tasks(cell, order),
-        "sensors": _sensors(cell),
+        "sensors": _sensors(cell, frames),
     }
     doc["plan"] = _plan(robot, cell, segments, frames, planners, buffers)
     doc["validation"] = marks
@@ -220,17 +221,18 @@ def _tasks(cell: Cell, order: list[str] | None) -> list[dict]:
     return out
 
 
-def _sensors(cell: Cell) -> list[dict]:
-    """The cameras fixed in the cell (one carried by the robot has no fixed pose)."""
+def _sensors(cell: Cell, frames: list[str]) -> list[dict]:
+    """The cameras: fixed in the cell (a placement in the world), or carried by a robot link
+    (``frame``, an index into ``frames``, and the placement in that link's frame)."""
     return [
         {
             "name": s.name,
-            "matrix": _matrix(s.pose.matrix()),
+            "frame": None if s.mount is None else frames.index(s.mount.link),
+            "matrix": _matrix((s.pose if s.mount is None else s.mount.pose).matrix()),
             "fov_deg": list(s.fov_deg),
             "range": list(s.range),
         }
         for s in cell.sensors
-        if getattr(s, "mount", None) is None and s.pose is not None
     ]
 
 

@@ -356,6 +356,7 @@ class View {
 
   addSensors() {
     const group = this.layer("cameras", false);
+    this.carried = [];
     for (const s of this.doc.sensors) {
       const depth = Math.min(0.25, s.range[1]);
       const x = Math.tan((s.fov_deg[0] * Math.PI) / 360) * depth;
@@ -376,7 +377,15 @@ class View {
       lines.matrixAutoUpdate = false;
       lines.matrix.copy(matrix(s.matrix));
       lines.name = s.name;
-      group.add(lines);
+      if (s.frame === null) {
+        group.add(lines);
+      } else {
+        // Carried by a robot link: follows that frame (see seek).
+        const carrier = new THREE.Group();
+        carrier.add(lines);
+        group.add(carrier);
+        this.carried.push({ carrier, frame: this.frames[s.frame] });
+      }
     }
   }
 
@@ -674,6 +683,10 @@ class View {
       g.visible = name === tool;
       g.position.copy(flange.position);
       g.quaternion.copy(flange.quaternion);
+    }
+    for (const { carrier, frame } of this.carried) {
+      carrier.position.copy(frame.position);
+      carrier.quaternion.copy(frame.quaternion);
     }
     for (const { task, element } of this.taskLabels) {
       const done = task.id in this.done && this.done[task.id] <= this.time + 1e-9;
