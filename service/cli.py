@@ -564,17 +564,19 @@ def demo(
         "Kendall τ: learned / NN",
         "CV τ: learned / NN",
         "cycle s",
+        "views (s)",
         "plan s",
         "validation",
     )
     for r in runs:
         a = r.agreement
         if r.result is None:
-            verdict, cycle = f"[red]no plan: {r.failure}", "-"
+            verdict, cycle, views = f"[red]no plan: {r.failure}", "-", "-"
         else:
             report = r.result.validation
             verdict = "[green]valid" if report.valid else f"[red]invalid: {_why(report)}"
             cycle = f"{r.result.plan.cycle_time:.1f}"
+            views = f"{len(report.views)} ({report.view_time:.1f})"
         table.add_row(
             r.family,
             f"{r.part} ({r.tasks} tasks)",
@@ -582,6 +584,7 @@ def demo(
             f"{a.tau_learned:+.2f} / {a.tau_nearest:+.2f}",
             _cv_tau(r.cross_validation),
             cycle,
+            views,
             f"{r.seconds['plan_and_validate']:.1f}",
             verdict,
         )
@@ -629,6 +632,9 @@ def _print_observation(observation: dict) -> None:
     voxels = ", ".join(f"{k.removeprefix('voxels:')} {v}" for k, v in observation["voxels"].items())
     views = len(observation["views"])
     out.print(f"observed model ({observation['policy']}): {views} views, voxels: {voxels}")
+    for v in observation.get("views_taken", []):
+        seen = f"revealed {v['revealed_voxels']} of {v['region_voxels']} unknown voxels"
+        out.print(f"  {v['name']} for {v['reason']}: {v['duration']:.2f} s, {seen}")
     for r in observation["reobservations"]:
         met = f"segment {r['segment']} met {r['obstacle']} at {r['t']:.2f} s"
         did = f"{r['view']} added {r['newly_occupied']} occupied voxels"
@@ -641,6 +647,8 @@ def _print_validation(report: ValidationReport) -> None:
     step = f"{report.samples} samples at <= {report.step * 1000:g} ms"
     out.print(f"{verdict}[/]  cycle time {report.cycle_time:.2f} s, {step}")
     out.print(f"min clearance {report.min_clearance * 1000:.1f} mm ({report.clearance_pair})")
+    if report.views:
+        out.print(f"{len(report.views)} views taken, {report.view_time:.2f} s of the cycle")
     if report.collisions:
         table = Table("segment", "from s", "to s", "robot", "obstacle", "hidden")
         for c in report.collisions:

@@ -109,6 +109,8 @@ class FamilyRun:
             "agreement": asdict(self.agreement),
             "cross_validation": self.cross_validation,
             "cycle_time": plan.cycle_time if plan else None,
+            "views_taken": len(report.views) if report else 0,  # stops to look (plan.json)
+            "view_time": report.view_time if report else 0.0,
             "valid": report.valid if report else False,
             "failure": self.failure,
             "seconds": self.seconds,
