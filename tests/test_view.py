@@ -239,6 +239,8 @@ def test_plan_of_another_cell_is_refused_by_field(plate_files) -> None:
     text = str(e.value)
     for field in ("plan.json: robot:", "plan.json: cell:", "plan.json: joints:"):
         assert field in text
+    # Every segment's tool is unknown there too: three named, the rest counted.
+    assert text.count(": unknown tool") == 3 and "more segments like these" in text
 
 
 def test_validation_needs_its_plan(plate_files) -> None:

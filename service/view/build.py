@@ -111,17 +111,31 @@ def view_from_files(
     return render_html(scene, page_title(cell))
 
 
+SEGMENT_ISSUES = 3  # a plan of another cell has a wrong tool in every segment: say a few
+
+
 def fitted_segments(record: PlanRecord, robot: Robot, cell: Cell, file: str) -> list[Segment]:
     """The plan's segments once it is known to be for this cell and robot."""
+    problems = []
     if record.robot != robot.name:
         message = f"plan is for robot {record.robot!r}, not {robot.name!r}"
-        problems = [Issue(file, None, "robot", message)]
-        try:
-            plan_segments(record, robot, cell, file)
-        except PlanFileError as e:
-            problems += e.issues
-        raise PlanFileError(problems)
-    return plan_segments(record, robot, cell, file)
+        problems.append(Issue(file, None, "robot", message))
+    try:
+        segments = plan_segments(record, robot, cell, file)
+    except PlanFileError as e:
+        problems += e.issues
+    if problems:
+        raise PlanFileError(_fewer_segment_issues(problems, file))
+    return segments
+
+
+def _fewer_segment_issues(issues: list[Issue], file: str) -> list[Issue]:
+    per_segment = [i for i in issues if i.field.startswith("segments[")]
+    if len(per_segment) <= SEGMENT_ISSUES:
+        return issues
+    rest = len(per_segment) - SEGMENT_ISSUES
+    kept = [i for i in issues if i not in per_segment[SEGMENT_ISSUES:]]
+    return [*kept, Issue(file, None, "segments", f"and {rest} more segments like these")]
 
 
 def view_of_plan(
