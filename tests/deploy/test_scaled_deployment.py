@@ -252,6 +252,14 @@ def test_a_replica_killed_under_load_loses_no_call_and_comes_back(deployment):
         )
         trained = client.wait(client.train(pb.TrainRequest(name="plates")).name, timeout=300)
         assert response(trained, pb.TrainResponse).model.ref == "plates@1", trained.error
+        for _ in range(2 * REPLICAS):  # any replica answers for it: the record is in the store
+            assert client.operation(trained.name).done
+    answered = {
+        line.split("upstream=", 1)[1].split()[0]
+        for line in _log_lines(access, 0)
+        if "/GetOperation " in line and " 200 grpc_status=0 " in line
+    }
+    assert len(answered) >= 2, answered
     cell = pb.CellSource(path=str(CELLS / "ur5-drill-plate.yaml"))
     requests = [
         (
