@@ -133,7 +133,10 @@ class PlannerClient:
                 wait = duration_pb2.Duration()
                 wait.FromNanoseconds(int(step * 1e9))
                 request = operations_pb2.WaitOperationRequest(name=name, timeout=wait)
+                began = time.monotonic()
                 op = self.operations.WaitOperation(request, timeout=step + 10.0)
+                if not op.done and time.monotonic() - began < step / 2:
+                    time.sleep(min(1.0, step / 2))  # a busy server answers at once: not again
             meta = metadata(op)
             now = (meta.state, meta.progress.SerializeToString())
             if changed is not None and now != seen:
