@@ -383,6 +383,16 @@ def validation_marks(
         "closest": closest,
         "collisions": collisions,
         "collisions_total": len(record.collisions),
+        "limits": [
+            {
+                "quantity": c.quantity,
+                "ratio": c.worst_ratio,
+                "joint": c.joint,
+                "t": c.t,
+                "holds": c.worst_ratio <= record.limit_tolerance,
+            }
+            for c in record.limits
+        ],
         "problems": record.problems(),
     }
 

@@ -469,6 +469,26 @@ class View {
           list.appendChild(li);
         }
       }
+      if (v.limits.length) {
+        const list = add("ul");
+        for (const c of v.limits) {
+          const li = document.createElement("li");
+          const a = document.createElement("a");
+          a.textContent = `t = ${c.t.toFixed(2)} s`;
+          a.onclick = () => this.seek(c.t);
+          // Position's ratio is 1 + the excursion past a limit over the joint's range.
+          const text =
+            c.quantity === "position"
+              ? c.ratio <= 1
+                ? "positions within the limits"
+                : `position ${(100 * (c.ratio - 1)).toFixed(1)} % of the range past a limit on ${c.joint} at `
+              : `${c.quantity} ${(100 * c.ratio).toFixed(0)} % of its limit on ${c.joint} at `;
+          li.append(text);
+          if (!(c.quantity === "position" && c.ratio <= 1)) li.append(a);
+          if (!c.holds) li.className = "verdict invalid";
+          list.appendChild(li);
+        }
+      }
       if (v.problems.length) {
         const list = add("ul");
         for (const p of v.problems) {
