@@ -6,7 +6,8 @@ planners.conf, the replicas' addresses, are this machine's).
 Under load from retrying clients one replica is killed (SIGKILL, it and its workers): no
 call is lost, nginx takes the replica out (passive checks: its failed calls) and back in
 once it is restarted (as Docker's restart policy would), and an operation the killed
-replica was running is reported ABORTED by the others.
+replica was running is reported ABORTED by the others. Then another replica drains
+(SIGTERM, a rolling update): no call is lost either.
 """
 
 from __future__ import annotations
@@ -86,6 +87,13 @@ class Replica:
         assert self.proc is not None
         os.killpg(self.proc.pid, signal.SIGKILL)
         self.proc.wait(10)
+
+    def drain(self) -> int:
+        """SIGTERM to the server alone, as `docker stop` sends it to the container's first
+        process: it drains and exits; its exit code."""
+        assert self.proc is not None
+        self.proc.send_signal(signal.SIGTERM)
+        return self.proc.wait(60)
 
     def stop(self) -> None:
         if self.proc is not None and self.proc.poll() is None:
@@ -294,12 +302,16 @@ def test_a_replica_killed_under_load_loses_no_call_and_comes_back(deployment):
         back_at = access.stat().st_size
         time.sleep(PHASE_SECONDS)
         after = _log_lines(access, back_at)
+        # a rolling update: another replica drains (SIGTERM) under the same load
+        drained = replicas[2].drain()
+        time.sleep(PHASE_SECONDS / 2)
         aborted = client.wait(orphan, timeout=SILENT_LIMIT.total_seconds() + 30)
     print(
         f"served {load.served} calls, {len(load.failed)} failed; while the replica was down"
         f" nginx tried it {_tried(down, victim.port)} times in {PHASE_SECONDS:.0f} s"
     )
     assert load.failed == [], load.failed[:5]
+    assert drained == 0
     assert load.served > 100
     # out while dead: at most an in-flight call and one probe per fail_timeout (5 s) reach it
     assert _served_by(down, victim.port) == 0
