@@ -39,6 +39,7 @@ def ingest_demos(data: bytes, budget: float | None, emit) -> bytes:
             parts[-1].write_text(inp.document(text, f"part_yamls[{k}]"))
         with _store() as store:
             try:
+                _meshes_named(req.meshes, parts)
                 report = ingest(store, demos, parts, req.dry_run, req.skip_invalid)
             except FileError as e:
                 raise _ingest_violations(e, tmp) from e
@@ -117,6 +118,28 @@ def list_models(data: bytes, budget: float | None, emit) -> bytes:
     with _store() as store:
         models = modelstore.list_models(store)
     return pb.ListModelsResponse(models=[_model(m) for m in models]).SerializeToString()
+
+
+def _meshes_named(sent, parts: list[Path]) -> None:
+    """Refuse a sent mesh that no part names (a file name mistyped, most likely): it would
+    not be stored. FileError when a part cannot be read, as ingest would raise."""
+    if not sent:
+        return
+    from robots.geometry import Mesh
+    from service.store.parts import read_part_files
+
+    named = {
+        Path(pf.part.geometry.file).name
+        for pf in read_part_files(parts)
+        if isinstance(pf.part.geometry, Mesh)
+    }
+    unused = [
+        (f"meshes[{k}].name", f"no part of part_yamls names {mesh.name!r}")
+        for k, mesh in enumerate(sent)
+        if mesh.name not in named
+    ]
+    if unused:
+        raise inp.RequestError("invalid_argument", "; ".join(d for _, d in unused), unused)
 
 
 @contextmanager

@@ -85,10 +85,12 @@ STL = (MOLDS / "mold-b.stl").read_bytes()
         (pb.MeshFile(name="../mold-b.stl", data=STL), "meshes[0].name", "without folders"),
         (pb.MeshFile(name="mold-b.step", data=STL), "meshes[0].name", "unsupported mesh type"),
         (pb.MeshFile(name="mold-b.stl", data=bytes(6 << 20) + b"x"), "meshes[0].data", "larger"),
+        (pb.MeshFile(name="mold-b.stl", data=STL), "meshes[1].name", "no part"),
     ],
 )
 def test_a_bad_upload_is_refused_naming_the_mesh(uploading, mesh, field, words):
-    [(got, description)] = _refused(uploading, _mold_b([mesh]))
+    sent = [mesh] if field.startswith("meshes[0]") else [mesh, pb.MeshFile(name="x.stl", data=STL)]
+    [(got, description)] = _refused(uploading, _mold_b(sent))
     assert got == field and words in description
 
 
