@@ -112,16 +112,17 @@ def plan_observed(
     if view_budget is None:
         mounted = any(s.mount is not None for s in cell.sensors)
         view_budget = VIEW_BUDGET if mounted and policy == "conservative" else 0
-    views = None
+    looker = None
     if view_budget > 0:
-        views = ActiveViews(
+        looker = ActiveViews(
             robot, cell, observation, scene, robot_at_home, options, annotations, view_budget, seed
         )
     model = observed_model(cell, observation, robot_at_home, policy, annotations)
     worlds = {tool: model.world(robot, cell, tool) for tool in tools}
-    plan = plan_cell(robot, cell, order, options, worlds, views)
-    model = observed_model(cell, observation, robot_at_home, policy, annotations)
-    worlds = {tool: model.world(robot, cell, tool) for tool in tools}
+    plan = plan_cell(robot, cell, order, options, worlds, looker)
+    if looker and looker.taken:  # the model as the views left it
+        model = observed_model(cell, observation, robot_at_home, policy, annotations)
+        worlds = {tool: model.world(robot, cell, tool) for tool in tools}
     report = first = validate_plan(robot, cell, _segments(plan))
     rounds: list[Reobservation] = []
     rng = np.random.default_rng(seed + 1)
@@ -142,7 +143,8 @@ def plan_observed(
         model = observed_model(cell, observation, robot_at_home, policy, annotations)
         worlds = {tool: model.world(robot, cell, tool) for tool in tools}
         gained = _newly_occupied(before, model)
-        plan, how = _replan(robot, cell, order, options, worlds, plan, [e.segment for e in events])
+        colliding = [e.segment for e in events]
+        plan, how = _replan(robot, cell, order, options, worlds, plan, colliding, looker)
         rounds += [
             Reobservation(
                 round_, e.segment, e.t_start, e.a, e.b, v.name, list(v.pose.xyz), gained, how
@@ -150,7 +152,7 @@ def plan_observed(
             for e, v in views
         ]
         report = validate_plan(robot, cell, _segments(plan))
-    taken = views.taken if views else []
+    taken = looker.taken if looker else []
     return ObservedPlan(plan, report, policy, model, observation, first, rounds, taken)
 
 
@@ -198,7 +200,7 @@ def _newly_occupied(before: dict[str, np.ndarray], model: ObservedModel) -> int:
 
 
 def _replan(
-    robot, cell, order, options, worlds, plan: CellPlan, colliding: list[int]
+    robot, cell, order, options, worlds, plan: CellPlan, colliding: list[int], looker
 ) -> tuple[CellPlan, str]:
     if all(plan.segments[k].segment.kind == "transit" for k in colliding):
         segments = list(plan.segments)
@@ -207,4 +209,7 @@ def _replan(
         return CellPlan(
             plan.cell, plan.part, plan.robot, plan.joints, plan.order, segments
         ), "segment"
-    return plan_cell(robot, cell, order, options, worlds), "whole order"
+    if looker:  # the new plan looks again, from what is now known, with its own budget
+        looker.rebuild()
+        looker.taken.clear()
+    return plan_cell(robot, cell, order, options, worlds, looker), "whole order"
