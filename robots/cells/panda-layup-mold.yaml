@@ -80,33 +80,6 @@ sensors:
   resolution: [96, 72]
   range: [0.2, 3.0]
   noise_std: 0.002
-- name: cam-left
-  type: depth
-  pose:
-    xyz: [0.45, -1.1, 1.4]
-    rpy: [-1.91924, 0.0, 0.04542]
-  fov_deg: [70.0, 55.0]
-  resolution: [96, 72]
-  range: [0.2, 3.0]
-  noise_std: 0.002
-- name: cam-right
-  type: depth
-  pose:
-    xyz: [0.45, 1.1, 1.4]
-    rpy: [-1.91924, -0.0, 3.09617]
-  fov_deg: [70.0, 55.0]
-  resolution: [96, 72]
-  range: [0.2, 3.0]
-  noise_std: 0.002
-- name: cam-back
-  type: depth
-  pose:
-    xyz: [-0.7, 0.0, 1.9]
-    rpy: [-2.33056, 0.0, -1.5708]
-  fov_deg: [70.0, 55.0]
-  resolution: [96, 72]
-  range: [0.2, 3.0]
-  noise_std: 0.002
 - name: cam-top
   type: depth
   pose:
@@ -115,6 +88,17 @@ sensors:
   fov_deg: [70.0, 55.0]
   resolution: [96, 72]
   range: [0.2, 3.0]
+  noise_std: 0.002
+- name: cam-wrist
+  type: depth
+  mount:
+    link: panda_hand_tcp
+    pose:
+      xyz: [0.08, 0.0, -0.06]
+      rpy: [0.0, -0.2, 0.0]
+  fov_deg: [80.0, 60.0]
+  resolution: [96, 72]
+  range: [0.1, 1.5]
   noise_std: 0.002
 unknown_space:
   policy: conservative
