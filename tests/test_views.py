@@ -13,6 +13,7 @@ from robots.examplegen import CELLS
 from robots.geometry import Box
 from robots.kinematics import IKSolver, frame_pose, task_target
 from robots.motion import MotionOptions, densify
+from robots.nbv import chance_seen, known_surfaces, look_at
 from robots.observation import (
     Observation,
     Scene,
@@ -150,3 +151,33 @@ def test_a_way_the_fixed_cameras_leave_unseen_is_looked_at_first(ur5, ur5_cell, 
     assert report.view_time == pytest.approx(sum(v.duration for v in views.taken))
     record = plan_record(CellPlan(cell.name, "p", ur5.name, ur5.joint_names, [], segments))
     assert [s["kind"] for s in record["segments"]].count("view") == len(views.taken)
+
+
+def test_look_at_aims_the_mounted_camera(ur5, ur5_cell) -> None:
+    camera = DepthSensor.model_validate(WRIST)
+    target = np.array([0.45, 0.1, 0.9])
+    q = look_at(ur5, camera, target, 0.45, ur5.home)
+    assert q is not None and ur5.within_limits(q)
+    pose = sensor_pose(camera, ur5, q)
+    aimed = pose[:3, 3] + 0.45 * pose[:3, 2]
+    assert np.linalg.norm(aimed - target) < 0.01
+
+
+def test_a_view_facing_the_unknown_region_is_worth_more(ur5, ur5_cell, ur5_world) -> None:
+    """All unknown: a camera looking at a region expects to see some of it (less behind the
+    unknown voxels its rays cross first), one looking away expects nothing."""
+    camera = DepthSensor.model_validate(WRIST)
+    observation = Observation.for_cell(ur5_cell)
+    state = observation.state  # all unknown
+    region = np.zeros(observation.shape, dtype=bool)
+    lo = np.floor((np.array([0.4, -0.1, 0.9]) - observation.origin) / observation.size).astype(int)
+    region[lo[0] : lo[0] + 5, lo[1] : lo[1] + 5, lo[2] : lo[2] + 5] = True
+    known = known_surfaces(ur5_cell, np.zeros(observation.shape, dtype=bool), observation)
+    facing = look_at(ur5, camera, np.array([0.45, -0.05, 0.95]), 0.45, ur5.home)
+    seen = chance_seen(
+        observation, state, [known], camera, sensor_pose(camera, ur5, facing), region
+    )
+    assert seen.sum() > 1 and seen.max() <= 1.0
+    assert np.all(seen[~region.ravel()] == 0)
+    away = sensor_pose(camera, ur5, facing) @ np.diag([1.0, -1.0, -1.0, 1.0])  # turned round
+    assert chance_seen(observation, state, [known], camera, away, region).sum() == 0
