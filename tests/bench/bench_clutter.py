@@ -46,7 +46,7 @@ RESOLUTION = 0.02
 
 
 def baseline(arm, oracle, start: np.ndarray, goal: np.ndarray, seed: int):
-    """OMPL RRTConnect, defaults, discrete motion checks, coal validity: (path or None, s)."""
+    """OMPL RRTConnect, defaults, discrete motion checks, coal validity: the path or None."""
     n = arm.nq
     data, gdata = arm.model.createData(), oracle.createData()
 
@@ -70,14 +70,21 @@ def baseline(arm, oracle, start: np.ndarray, goal: np.ndarray, seed: int):
         a[i], b[i] = float(start[i]), float(goal[i])
     setup.setStartAndGoalStates(a, b)
     setup.setPlanner(og.RRTConnect(info))
-    began = time.perf_counter()
     setup.solve(TIME_LIMIT)
     if not setup.haveExactSolutionPath():
-        return None, time.perf_counter() - began
+        return None
     path = setup.getSolutionPath()
     _simplify(setup.getPathSimplifier(), path, 0.5)
     out = np.array([[path.getState(k)[i] for i in range(n)] for k in range(path.getStateCount())])
-    return out, time.perf_counter() - began
+    return out
+
+
+def _timed(call):
+    """``call()``, its wall-clock and its CPU seconds (the machine is shared: CPU time is
+    what the work cost, wall-clock what a caller waited)."""
+    wall, cpu = time.perf_counter(), time.process_time()
+    out = call()
+    return out, time.perf_counter() - wall, time.process_time() - cpu
 
 
 def run(count: int) -> list[dict]:
@@ -98,16 +105,15 @@ def run(count: int) -> list[dict]:
             oracle = build_coal_oracle(arm, cell, TOOL, False)
             for k, p in enumerate(found):
                 seed = 1 + layout * 10 + k
-                began = time.perf_counter()
-                r = plan_motion(
-                    world, p.start, p.goal, MotionOptions(time_limit=TIME_LIMIT, seed=seed)
-                )
-                ours = (r.path if r.ok else None, time.perf_counter() - began)
-                for name, (path, seconds) in (
-                    ("cellseq", ours),
-                    ("baseline", baseline(arm, oracle, p.start, p.goal, seed)),
+                options = MotionOptions(time_limit=TIME_LIMIT, seed=seed)
+                r, *ours = _timed(lambda: plan_motion(world, p.start, p.goal, options))  # noqa: B023
+                theirs = _timed(lambda: baseline(arm, oracle, p.start, p.goal, seed))  # noqa: B023
+                for name, (path, seconds, cpu) in (
+                    ("cellseq", (r.path if r.ok else None, *ours)),
+                    ("baseline", theirs),
                 ):
                     rows.append(_row(name, robot, kind, record, arm, oracle, path, seconds))
+                    rows[-1]["cpu"] = cpu
                     rows[-1]["direct"] = name == "cellseq" and r.planner == "direct"
                     print(
                         f"  {name} {robot} {kind} {seconds:.2f} s ok={path is not None}", flush=True
@@ -155,8 +161,9 @@ def state_check_us(count: int = 2000) -> dict[str, tuple[float, float]]:
 def table(rows: list[dict]) -> list[str]:
     out = [
         "| planner | robot | scene | problems | solved ≤ 1 s | ≤ 2 s | ≤ 10 s | direct "
-        "| median ms | p95 ms | max ms | dense re-check hits | coal hits | mean length rad |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| median ms | p95 ms | max ms | CPU: ≤ 2 s | median ms | p95 ms | max ms "
+        "| dense re-check hits | coal hits | mean length rad |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     groups = [("all", "all"), *itertools.product(ROBOTS, KINDS)]
     for planner in ("cellseq", "baseline"):
@@ -172,12 +179,16 @@ def table(rows: list[dict]) -> list[str]:
                 continue
             ok = [r for r in g if r["ok"]]
             ms = np.array([r["s"] for r in g]) * 1000
+            cpu = np.array([r["cpu"] for r in g]) * 1000
+            cpu2 = sum(r["ok"] and r["cpu"] <= 2.0 for r in g)
             within = sum(r["ok"] and r["s"] <= 1.0 for r in g)
             within2 = sum(r["ok"] and r["s"] <= 2.0 for r in g)
             out.append(
                 f"| {planner} | {robot} | {kind} | {len(g)} | {within / len(g):.1%} "
                 f"| {within2 / len(g):.1%} | {len(ok) / len(g):.1%} | {sum(r.get('direct', False) for r in g) / len(g):.0%} "
                 f"| {np.median(ms):.0f} | {np.percentile(ms, 95):.0f} | {ms.max():.0f} "
+                f"| {cpu2 / len(g):.1%} | {np.median(cpu):.0f} | {np.percentile(cpu, 95):.0f} "
+                f"| {cpu.max():.0f} "
                 f"| {sum(r['hit'] for r in ok)} | {sum(r['coal_hit'] for r in ok)} "
                 f"| {np.mean([r['length'] for r in ok]) if ok else float('nan'):.2f} |"
             )
@@ -208,8 +219,10 @@ def main() -> None:
             "joins). 'cellseq' is `plan_motion` with its defaults (certified motions on the",
             "compiled checker, RRTConnect range 1 rad); 'baseline' is OMPL's RRTConnect with its default",
             "range and discrete motion checks every 0.02 rad, each state checked by pinocchio +",
-            "coal, simplified the same way. Time limit 10 s; times are wall-clock per problem",
-            "including simplification (and, for cellseq, the end checks and the certificate).",
+            "coal, simplified the same way. Time limit 10 s; times are per problem, including",
+            "simplification (and, for cellseq, the end checks and the certificate): wall-clock",
+            "first, then the process's CPU time ('CPU:'), which on a shared machine is what the",
+            "work cost where wall-clock includes waiting for a core.",
             f"Every returned path is re-checked at {DENSE_STEP} rad by the world's python-fcl route",
             f"('dense re-check hits': paths with a colliding state) and at {COAL_STEP} rad by",
             "pinocchio + coal ('coal hits'). Length: the path's joint-space length.",
