@@ -522,7 +522,7 @@ class View {
       hidden: "hidden obstacles (ground truth; the planner never saw them)",
       annotations: "annotations",
       tasks: "tasks",
-      labels: "task numbers (plan order)",
+      labels: this.segments.length ? "task numbers (plan order)" : "task ids",
       path: "tool path",
       cameras: "cameras",
       "validation marks": "closest approach and collisions",
