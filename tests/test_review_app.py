@@ -83,6 +83,10 @@ def test_a_model_file_is_refitted_in_the_server_only(app_on_a_model_file):
     assert page.status_code == 200 and b"refits are kept in this server only" in page.data
     shown = client.get("/api/question").get_json()
     orders = [o["order"] for o in shown["orders"]]
+    n = shown["common_start"]
+    assert orders[0][:n] == orders[1][:n] and orders[0][n] != orders[1][n]
+    if n:
+        assert f"agree on their first {n} task".encode() in page.data
     stored = client.post(
         "/api/answers", json={"orders": orders, "ranking": [1], "reviewer": "ada", "comment": ""}
     )

@@ -58,7 +58,14 @@ class ReviewSession:
             orders, extra = proposals_for(self.model, self.part, count), {"strategy": "ranking"}
         for k, o in enumerate(orders):
             o["svg"] = self.plan.svg(o["order"], f"order {chr(65 + k)} of part {self.part.id}")
-        return {"part": self.part.id, "model": self.model_label, "orders": orders, **extra}
+        agreed = _common_start([o["order"] for o in orders])
+        return {
+            "part": self.part.id,
+            "model": self.model_label,
+            "orders": orders,
+            "common_start": agreed,
+            **extra,
+        }
 
     def submit(
         self, orders: list[list[str]], ranking: list[int], reviewer: str, comment: str | None
@@ -89,3 +96,11 @@ class ReviewSession:
     def answered(self) -> int:
         """Preferences stored for this part (by anyone, from anywhere)."""
         return len(load_preferences(self.store, [self.part.id]))
+
+
+def _common_start(orders: list[list[str]]) -> int:
+    """How many first tasks all the orders share: where the engineer's eye should start."""
+    n = 0
+    while all(len(o) > n and o[n] == orders[0][n] for o in orders):
+        n += 1
+    return n
