@@ -113,7 +113,7 @@ def plan(
     ] = "nearest",
     model: Annotated[
         str | None,
-        typer.Option(help="Model JSON file or stored NAME[@VERSION], for --order learned."),
+        typer.Option(help="Model JSON file or stored NAME or NAME@VERSION, for --order learned."),
     ] = None,
     part: Annotated[
         Path | None,
@@ -457,7 +457,8 @@ def sequence(
         str, typer.Option(help="Part file, or the id of a stored part.", show_default=False)
     ],
     model: Annotated[
-        str, typer.Option(help="Model JSON file, or a stored NAME[@VERSION].", show_default=False)
+        str,
+        typer.Option(help="Model JSON file, or a stored NAME or NAME@VERSION.", show_default=False),
     ],
     db: Annotated[str | None, typer.Option(help="Store URL, for stored parts and models.")] = None,
     beam: Annotated[int, typer.Option(help="Beam width.")] = 32,

@@ -22,7 +22,10 @@ PartOption = Annotated[
     str, typer.Option(help="Part file, or the id of a stored part.", show_default=False)
 ]
 ModelOption = Annotated[
-    str, typer.Option(help="Model JSON file, or a stored NAME[@VERSION].", show_default=False)
+    str,
+    typer.Option(
+        help="Model JSON file, or a stored model: NAME or NAME@VERSION.", show_default=False
+    ),
 ]
 DbOption = Annotated[
     str | None, typer.Option(help="Store URL (default: $CELLSEQ_DB or the user store).")

@@ -67,9 +67,9 @@ def test_prefer_stores_each_preference_once(db_url: str, tmp_path: Path) -> None
 @pytest.mark.parametrize(
     ("change", "message"),
     [
-        (lambda r: r["orders"][1].__setitem__(0, "nope"), "orders[1][0]: unknown task id 'nope'"),
+        (lambda r: r["orders"][1].__setitem__(0, "x"), "orders[1][0]: unknown task id 'x'"),
         (lambda r: r["orders"][0].pop(), "orders[0]: missing 1 of"),
-        (lambda r: r["orders"].__setitem__(1, list(r["orders"][0])), "orders[1]: the same order as orders[0]"),
+        (lambda r: r["orders"].__setitem__(1, r["orders"][0][:]), "orders[1]: the same order as"),
         (lambda r: r.__setitem__("part", "plate-zz"), "part: unknown part 'plate-zz'"),
         (lambda r: r.__setitem__("preferred", 2), "preferred: indices must lie in 0..1"),
         (lambda r: r.__setitem__("ranking", [0]), "preferred: give exactly one of 'preferred'"),
@@ -89,7 +89,8 @@ def test_a_bad_preference_stores_nothing_and_names_the_field(
     assert f"answers.jsonl:3: {message}" in result.stderr, result.stderr
     store = open_store(sqlite_url)
     assert load_preferences(store) == []  # all or nothing: the good lines are not stored
-    with pytest.raises(Exception, match=r"nope|missing|same order|unknown part|indices|exactly"):
+    refused = r"unknown task|missing|same order|unknown part|indices|exactly"
+    with pytest.raises(Exception, match=refused):
         add_preference(store, lines[2] | {"part": lines[2]["part"]}, "test")
 
 
