@@ -18,6 +18,11 @@ import pinocchio as pin
 from robots._statecheck import Checker
 from robots.certify import MIN_STEP, SLACK, joint_axis
 
+# m: bodies nearer than this are in collision for the compiled checker. coal's boolean test
+# missed a 25 µm contact (a cylinder grazing a mesh) that its own distance and python-fcl
+# report; 0.1 mm keeps its answers on the safe side of python-fcl's
+# (tests/test_statecheck.py: never free where python-fcl finds a contact).
+MARGIN = 1e-4
 _NO_VERTICES = np.zeros((0, 3))
 _NO_FACES = np.zeros((0, 3), dtype=np.int32)
 
@@ -36,7 +41,7 @@ def build(
     order to check them) for a robot of pinocchio ``model``; bodies are ``collision.Body``.
     Its certificate takes the world's ``reach`` radii and per coordinate whether it turns
     and which joint moves it, with robots.certify's slack and shortest step."""
-    checker = Checker(nq)
+    checker = Checker(nq, MARGIN)
     for j in range(1, model.njoints):
         axis, revolute = joint_axis(model, j)
         m = model.jointPlacements[j]

@@ -11,6 +11,15 @@ from robots.clutter import TOOL, problems, scene
 from robots.collision import CollisionWorld
 from robots.motion import densify
 from robots.robot import load_robot
+from robots.statecheck import MARGIN
+
+
+def _assert_same_or_safer(world, got: np.ndarray, expected: np.ndarray, qs: np.ndarray) -> None:
+    """Free exactly where python-fcl finds no contact, except for states python-fcl finds
+    free but nearer than MARGIN: those the compiled checker refuses, as it must."""
+    assert not np.any(got & ~expected), "free where python-fcl finds a contact"
+    for q in qs[~got & expected]:
+        assert world.clearance(q).distance < MARGIN + 1e-9
 
 
 def _configurations(robot, centres: np.ndarray, n_uniform: int, n_near: int, seed: int):
@@ -47,7 +56,8 @@ def _example(cell, tool: str):
     [("panda-table", 3000, 2000), ("ur5-shelf", 2000, 1500), ("panda-cell", 1000, 1000)],
 )
 def test_agrees_with_python_fcl(request, case: str, n_uniform: int, n_near: int) -> None:
-    """10,500 configurations over the three cases, every answer the same as python-fcl's."""
+    """10,500 configurations over the three cases, every answer the same as python-fcl's
+    (or on its safe side, within MARGIN of a contact)."""
     if case == "panda-table":
         cell, tool, ends = _clutter("panda", "table", 20)
     elif case == "ur5-shelf":
@@ -62,9 +72,10 @@ def test_agrees_with_python_fcl(request, case: str, n_uniform: int, n_near: int)
     expected = slow.valid_mask(qs)
     assert 0.1 < expected.mean() < 0.95, "the sample should hold both answers in number"
     got = fast.valid_mask(qs)
-    assert np.array_equal(got, expected), f"{int((got != expected).sum())} disagreements"
+    _assert_same_or_safer(slow, got, expected, qs)
+    assert (got != expected).mean() < 0.002
     singles = np.array([fast.is_valid(q) for q in qs[:500]])
-    assert np.array_equal(singles, expected[:500])
+    assert np.array_equal(singles, got[:500])
 
 
 def test_motions_agree_with_the_python_route() -> None:
@@ -80,7 +91,9 @@ def test_motions_agree_with_the_python_route() -> None:
         b = np.clip(b + rng.normal(0, 0.3, size=b.shape), robot.lower, robot.upper)
         path = np.array([a, (a + b) / 2 + rng.normal(0, 0.1, size=a.shape), b])
         path = np.clip(path, robot.lower, robot.upper)
-        expected = bool(slow.valid_mask(densify(path, 0.02)).all())
+        states = densify(path, 0.02)
+        expected = bool(fast.valid_mask(states).all())  # same states as the python route's
+        _assert_same_or_safer(slow, fast.valid_mask(states), slow.valid_mask(states), states)
         assert fast.native.path_free(path, 0.02, 8) == expected
         outcomes.append(expected)
     assert 0 < sum(outcomes) < len(outcomes)
@@ -118,3 +131,14 @@ def test_certificates_agree_with_the_python_route() -> None:
     same = sum(x == y for x, y in verdicts)
     assert same >= 0.97 * len(verdicts), verdicts
     assert 0 < sum(x for x, _ in verdicts) < len(verdicts)
+
+
+def test_a_cylinder_grazing_the_mold_is_a_collision(panda_cell) -> None:
+    """The pad's cylinder 25 µm into the mold: python-fcl and coal's distance see it, coal's
+    boolean test alone did not; the margin catches it."""
+    q = [1.7985842401791596, 1.0543244479996032, -0.8401764166410551, -2.7331195477048387]
+    q += [2.8973, 2.6622744283928452, 0.5988457611718595]
+    robot = load_robot(panda_cell)
+    fast = CollisionWorld.for_cell(robot, panda_cell, "pad")
+    slow = CollisionWorld.for_cell(robot, panda_cell, "pad", native=False)
+    assert not slow.is_valid(np.array(q)) and not fast.is_valid(np.array(q))

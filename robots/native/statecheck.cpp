@@ -134,7 +134,12 @@ Vec3 vec3(const Array<double>& a) {
 
 class Checker {
  public:
-  explicit Checker(int nq) : nq_(nq), request_(coal::NO_REQUEST, 1) {
+  // ``margin``: bodies nearer than this count as colliding. coal's boolean collision test
+  // can miss contacts a few tens of µm deep that its distance and python-fcl find (a
+  // cylinder grazing a mesh); a margin above that keeps every answer on the safe side.
+  Checker(int nq, double margin) : nq_(nq), margin_(margin), request_(coal::NO_REQUEST, 1) {
+    require(margin >= 0, "margin must not be negative");
+    request_.security_margin = margin;
     joints_.push_back(Joint{-1, -1, false, Mat3::Identity(), Vec3::Zero(), Vec3::Zero()});
   }
 
@@ -254,6 +259,7 @@ class Checker {
 
  private:
   int nq_, n_robot_ = 0;
+  double margin_;
   bool ready_ = false, certifying_ = false;
   std::vector<coal::ComputeDistance> distances_, hull_distances_;
   std::vector<std::pair<int, int>> slot_;  // per pair: robot bodies, the environment as G
@@ -305,17 +311,18 @@ class Checker {
     Mat3 r = rot_[a].transpose() * rot_[b];
     Vec3 t = rot_[a].transpose() * (centre_[b] - centre_[a]);
     Mat3 ar = r.cwiseAbs().array() + kPad;
+    double pad = kPad + margin_;
     for (int i = 0; i < 3; ++i)
-      if (std::abs(t[i]) > ha[i] + ar.row(i).dot(hb) + kPad) return true;
+      if (std::abs(t[i]) > ha[i] + ar.row(i).dot(hb) + pad) return true;
     for (int j = 0; j < 3; ++j)
-      if (std::abs(t.dot(r.col(j))) > hb[j] + ar.col(j).dot(ha) + kPad) return true;
+      if (std::abs(t.dot(r.col(j))) > hb[j] + ar.col(j).dot(ha) + pad) return true;
     for (int i = 0; i < 3; ++i) {
       int i1 = (i + 1) % 3, i2 = (i + 2) % 3;
       for (int j = 0; j < 3; ++j) {
         int j1 = (j + 1) % 3, j2 = (j + 2) % 3;
         double reach = ha[i1] * ar(i2, j) + ha[i2] * ar(i1, j) + hb[j1] * ar(i, j2) +
                        hb[j2] * ar(i, j1);
-        if (std::abs(t[i2] * r(i1, j) - t[i1] * r(i2, j)) > reach + kPad) return true;
+        if (std::abs(t[i2] * r(i1, j) - t[i1] * r(i2, j)) > reach + pad) return true;
       }
     }
     return false;
@@ -343,8 +350,8 @@ class Checker {
     pose(q);
     for (size_t k = 0; k < pairs_.size(); ++k) {
       auto [a, b] = pairs_[k];
-      if ((lo_[a].array() - hi_[b].array() > kPad).any() ||
-          (lo_[b].array() - hi_[a].array() > kPad).any() || boxes_apart(a, b))
+      if ((lo_[a].array() - hi_[b].array() > kPad + margin_).any() ||
+          (lo_[b].array() - hi_[a].array() > kPad + margin_).any() || boxes_apart(a, b))
         continue;
       result_.clear();
       coal::Transform3s ta(rot_[a], pos_[a]), tb(rot_[b], pos_[b]);
@@ -457,7 +464,7 @@ class Checker {
 PYBIND11_MODULE(_statecheck, m) {
   m.doc() = "Collision checks and segment certificates of robot configurations (coal).";
   py::class_<Checker>(m, "Checker")
-      .def(py::init<int>(), py::arg("nq"))
+      .def(py::init<int, double>(), py::arg("nq"), py::arg("margin"))
       .def("add_joint", &Checker::add_joint, py::arg("parent"), py::arg("idx_q"),
            py::arg("revolute"), py::arg("rot"), py::arg("trans"), py::arg("axis"))
       .def("add_body", &Checker::add_body, py::arg("joint"), py::arg("rot"), py::arg("trans"),

@@ -99,7 +99,9 @@ def main() -> None:
             mask = world.valid_mask(qs)
             reference = np.array([baseline.is_valid(q) for q in qs[:SINGLE]])
             assert (mask[:SINGLE] == reference).mean() > 0.995, "baseline and world disagree"
-            assert (python_route.valid_mask(qs) == mask).all(), "compiled and python routes differ"
+            exact = python_route.valid_mask(qs)
+            assert not np.any(mask & ~exact), "compiled checker free where python-fcl collides"
+            assert (mask != exact).mean() < 0.002, "compiled checker far more conservative"
             batched = max(rate(world.valid_mask, qs) for _ in range(3))
             numpy_fcl = max(rate(python_route.valid_mask, qs) for _ in range(3))
             single = rate(lambda qs: [world.is_valid(q) for q in qs], qs[:SINGLE])  # noqa: B023
@@ -141,7 +143,8 @@ def main() -> None:
             f"Batched: `CollisionWorld.valid_mask` over {BATCH:,} configurations, best of 3.",
             "It answers through the compiled checker (robots.statecheck); 'numpy + python-fcl':",
             "the same world's own route (`native=False`: numpy broad phase, python-fcl narrow",
-            "phase), same configurations, same answers (asserted).",
+            "phase), same configurations, the same answers but for states within 0.1 mm of a",
+            "contact, which the compiled checker refuses (its margin; asserted).",
             f"Single: `is_valid` one configuration at a time, {SINGLE:,} calls. fcl managers: the",
             "baseline in the script (pinocchio FK, fcl DynamicAABBTree robot-vs-cell manager,",
             "self pairs one by one), on the same configurations, run side by side.",
