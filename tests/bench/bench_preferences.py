@@ -149,7 +149,7 @@ def render(results: dict, rule_keys: list[str]) -> str:
         gain = act[10] - act[0]
         ahead = all(act[c] >= rnd[c] for c in COUNTS)
         lines.append(
-            f"- {expert} expert: active +{gain:.2f} after 10 answers "
+            f"- {expert} expert: active {gain:+.2f} after 10 answers "
             f"({'met' if gain >= 0.15 else 'NOT met'}); active ahead of random at every count: "
             f"{'yes' if ahead else 'no'} ("
             + ", ".join(f"n={c}: {act[c] - rnd[c]:+.2f}" for c in COUNTS)
