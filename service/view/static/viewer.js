@@ -10,6 +10,7 @@ const KIND_COLORS = {
   retreat: "#e07b24",
   transit: "#2f6fd0",
   tool_change: "#9b4dca",
+  view: "#0f9b9b", // a stop where the cameras look (active views)
 };
 const OTHER_KIND = "#5a6270"; // a segment kind this view does not know
 const VOXEL_COLORS = { occupied: "#e8772e", unknown: "#7a6fd6" };
