@@ -193,11 +193,14 @@ def plan_motion(
             status = MotionStatus[f"{which.upper()}_OUT_OF_BOUNDS"]
             return MotionResult(status, None, options.planner, detail=outside)
         if not world.is_valid(q):
+            # No contact by python-fcl: within the compiled checker's margin of one, the
+            # closest pair then says where.
+            contacts = world.collisions(q) or [world.clearance(q)]
             return MotionResult(
                 MotionStatus[f"{which.upper()}_IN_COLLISION"],
                 None,
                 options.planner,
-                contacts=tuple(world.collisions(q)),
+                contacts=tuple(contacts),
             )
     start, goal = ends["start"], ends["goal"]
     if options.try_direct:

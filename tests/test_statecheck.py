@@ -142,3 +142,22 @@ def test_a_cylinder_grazing_the_mold_is_a_collision(panda_cell) -> None:
     fast = CollisionWorld.for_cell(robot, panda_cell, "pad")
     slow = CollisionWorld.for_cell(robot, panda_cell, "pad", native=False)
     assert not slow.is_valid(np.array(q)) and not fast.is_valid(np.array(q))
+
+
+def test_an_end_within_the_margin_is_in_collision_naming_the_closest_pair(ur5, ur5_cell):
+    """Bisect towards the table until python-fcl's clearance is below the margin: a free
+    state for python-fcl, an end in collision for the planner, naming the nearest pair."""
+    from robots.motion import MotionOptions, MotionStatus, plan_motion
+
+    fast = CollisionWorld.for_cell(ur5, ur5_cell, "drill-5")
+    slow = CollisionWorld.for_cell(ur5, ur5_cell, "drill-5", native=False)
+    free, hit = ur5.home.copy(), np.array([0.0, 0.3, 0.0, -1.571, -1.571, 0.0])
+    assert slow.is_valid(free) and not slow.is_valid(hit)
+    for _ in range(40):
+        mid = (free + hit) / 2
+        free, hit = (mid, hit) if slow.is_valid(mid) else (free, mid)
+    assert slow.clearance(free).distance < MARGIN and not fast.is_valid(free)
+    result = plan_motion(fast, free, ur5.home, MotionOptions())
+    assert result.status is MotionStatus.START_IN_COLLISION
+    near = slow.clearance(free)
+    assert f"{near.a} <-> {near.b}" in result.describe()
