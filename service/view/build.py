@@ -47,8 +47,8 @@ def observed_at_home(robot: Robot, cell: Cell, summary: dict | None) -> VoxelVie
         planned = len(summary.get("views", []))
         if planned != views:
             note += (
-                f" The plan saw the cell in {planned} views: the views it took later are not"
-                " replayed here."
+                f" The plan saw the cell in {planned} views, this model in {views}: views"
+                " taken while planning (re-observations, active views) are not replayed here."
             )
         counts = {v.name: int(v.count) for v in model.voxels}
         recorded = summary.get("voxels") or {}
