@@ -41,7 +41,8 @@ from robots.trajectory import Trajectory
 from service.cellplan import PlanningError, PlanOptions
 
 VIEW_BUDGET = 16  # views per plan
-VIEWS_PER_BLOCK = 6  # views for one blocked motion (or the blocked tasks) before giving up
+STALLED_PER_BLOCK = 3  # views that revealed little, for one blocked motion, before giving up
+STALLED = 0.05  # a view revealed little: under this share of the region's unknown voxels
 CAPTURE_TIME = 0.2  # s at rest at a view while the cameras capture
 REACH_TRIES = 4  # best views tried in turn until one is reachable through known-free space
 REGION_STEP = 0.05  # rad between the configurations whose bodies make the blocked region
@@ -86,7 +87,7 @@ class ActiveViews:
         self.annotations = annotations
         self.budget = budget
         self.taken: list[ViewTaken] = []
-        self._per_block: Counter[str] = Counter()
+        self._stalled: Counter[str] = Counter()  # per blocked motion or task set
         self._rng = np.random.default_rng(seed)
         self._samples: dict[str, BodySamples] = {}
         self.rebuild()
@@ -148,7 +149,7 @@ class ActiveViews:
         return self._look(builder, np.vstack(configs), reason, began)
 
     def _allowed(self, reason: str) -> bool:
-        return len(self.taken) < self.budget and self._per_block[reason] < VIEWS_PER_BLOCK
+        return len(self.taken) < self.budget and self._stalled[reason] < STALLED_PER_BLOCK
 
     def _optimistic(self, tool: str):
         return self._optimistic_worlds[tool]
@@ -179,7 +180,6 @@ class ActiveViews:
             builder.q,
             self._rng,
         )
-        self._per_block[reason] += 1
         name = f"view:{len(self.taken) + 1}"
         been = [np.array(v.q) for v in self.taken]
         fresh = [v for v in candidates if all(np.max(np.abs(v.q - b)) > NEW_VIEW for b in been)]
@@ -200,6 +200,7 @@ class ActiveViews:
             self.rebuild()
             builder.worlds = self.worlds
             revealed = int((region & (self.observation.state != UNKNOWN)).sum())
+            self._stalled[reason] += revealed < max(1, STALLED * region.sum())
             self.taken.append(
                 ViewTaken(
                     name=name,
@@ -215,6 +216,7 @@ class ActiveViews:
                 )
             )
             return True
+        self._stalled[reason] = STALLED_PER_BLOCK  # no reachable view: nothing more to try
         return False
 
 

@@ -46,7 +46,7 @@ from robots.observation import (
 from robots.reachability import reach_tasks, worlds_for
 from robots.robot import load_robot
 from service.cellplan import PlanningError, plan_transit_looking
-from service.views import VIEW_BUDGET, ActiveViews
+from service.views import STALLED, STALLED_PER_BLOCK, VIEW_BUDGET, ActiveViews
 
 PROBLEMS = 10
 # The wrist camera alone rarely finds known-free space to move in: fewer views keep the run short.
@@ -316,7 +316,8 @@ def main() -> None:
         "Success counts the problems the ground-truth planner solves; collisions: every",
         "segment (view motions too) checked in the ground truth at 0.01 rad; added cycle:",
         "the plan's duration (views included) minus the ground-truth plan's. Views: at most",
-        f"{VIEW_BUDGET} per problem ({WRIST_ONLY_BUDGET} with the wrist camera alone), 6 per blocked motion.",
+        f"{VIEW_BUDGET} per problem ({WRIST_ONLY_BUDGET} with the wrist camera alone); a motion is given up",
+        f"after {STALLED_PER_BLOCK} views that each revealed under {STALLED:.0%} of its unknown region.",
         "",
     ]
     for name, table in tables.items():
