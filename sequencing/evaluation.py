@@ -6,8 +6,9 @@ accuracy (given the expert's prefix), position accuracy, Kendall τ, exact-order
 first-task rates. The learned model is retrained per fold on the features already chosen on
 all parts (the choice itself is not repeated per fold, which makes the figure slightly
 optimistic); nearest neighbour and the conditional logit on the same features run on the
-same folds. Each fold retrains the model, so at most `max_folds` folds (default 5; parts
-grouped round-robin above that) bound the cost.
+same folds. Each fold refits the model the way it was fitted (`maxent.update`: for chosen
+features the step model at the chosen strength and one MaxEnt round, not a full MaxEnt run),
+so at most `max_folds` folds (default 5; parts grouped round-robin above that) bound the cost.
 """
 
 from __future__ import annotations
@@ -24,9 +25,10 @@ from sequencing.baselines import (
     nearest_neighbour_scores,
     train_conditional_logit,
 )
-from sequencing.maxent import Demos, TrainConfig, next_task_scores, train
+from sequencing.maxent import Demos, TrainConfig, next_task_scores, train, update
 from sequencing.metrics import exact_match, kendall_tau, next_task_hits, position_accuracy
 from sequencing.model import Model
+from sequencing.rewards import LinearReward
 from sequencing.selection import folds
 from sequencing.sequencer import sequence_part
 from sequencing.tasks import TaskSet, check_order
@@ -49,9 +51,15 @@ def order_scores(predicted: np.ndarray, demo: np.ndarray) -> dict[str, float]:
     }
 
 
-def _learned(config: TrainConfig) -> Method:
+def _learned(config: TrainConfig, trained: Model) -> Method:
+    """The model's own fit on a fold: `update` repeats it on the model's features (a linear
+    reward: the step model at the chosen strength, then the MaxEnt round), an MLP retrains."""
+
     def fit(parts: Sequence[TaskSet], demos: Demos) -> tuple:
-        model = train(parts, demos, config)
+        if isinstance(trained.reward, LinearReward):
+            model = update(trained, parts, demos, (), config)
+        else:
+            model = train(parts, demos, config)
         return (
             lambda ts: sequence_part(model, ts).orders[0].order,
             lambda ts, orders: next_task_scores(model, ts, orders),
@@ -106,7 +114,7 @@ def cross_validate(
     features = tuple(model.spec.names)
     config = config or TrainConfig()
     methods: dict[str, Method] = {
-        "learned": _learned(replace(config, features=features)),
+        "learned": _learned(replace(config, features=features), model),
         "nearest_neighbour": _nearest,
         "conditional_logit": _logit(features),
     }
