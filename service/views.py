@@ -18,6 +18,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections import Counter
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -25,6 +26,7 @@ import trimesh
 
 from robots.cartesian import approach_path
 from robots.cell import Annotation, Cell
+from robots.collision import CollisionWorld
 from robots.kinematics import IKSolver, task_target
 from robots.motion import MotionStatus, densify, plan_motion
 from robots.nbv import BodySamples, view_candidates
@@ -220,17 +222,26 @@ class ActiveViews:
         return False
 
 
-class _Worlds(dict):
-    """A model's collision world per tool, each built when first asked for (a rebuild after
-    every view should not build the worlds of tools the plan no longer needs)."""
+class _Worlds(Mapping):
+    """A model's collision world per tool of the part (and any other asked for), each built
+    when first asked for: a rebuild after every view should not build the worlds of tools
+    the plan no longer needs."""
 
     def __init__(self, model: ObservedModel, robot: Robot, cell: Cell):
-        super().__init__()
         self.model, self.robot, self.cell = model, robot, cell
+        self.tools = sorted({t.tool for t in cell.part.tasks}) if cell.part else []
+        self._built: dict[str, CollisionWorld] = {}
 
-    def __missing__(self, tool: str):
-        self[tool] = self.model.world(self.robot, self.cell, tool)
-        return self[tool]
+    def __getitem__(self, tool: str) -> CollisionWorld:
+        if tool not in self._built:
+            self._built[tool] = self.model.world(self.robot, self.cell, tool)
+        return self._built[tool]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self.tools)
+
+    def __len__(self) -> int:
+        return len(self.tools)
 
 
 def _hold(builder, seconds: float) -> None:

@@ -181,3 +181,16 @@ def test_a_view_facing_the_unknown_region_is_worth_more(ur5, ur5_cell, ur5_world
     assert np.all(seen[~region.ravel()] == 0)
     away = sensor_pose(camera, ur5, facing) @ np.diag([1.0, -1.0, -1.0, 1.0])  # turned round
     assert chance_seen(observation, state, [known], camera, away, region).sum() == 0
+
+
+def test_the_view_taker_offers_a_world_per_tool_of_the_part(panda, panda_cell) -> None:
+    """The cell plan solves IK for every tool the worlds list: after a view rebuilt them, the
+    worlds must still list the part's tools (each built when first used)."""
+    world = CollisionWorld.for_cell(panda, panda_cell, "roller")
+    at_home = robot_meshes(world, panda.home)
+    observation = observe(panda_cell, world, panda.home)
+    views = ActiveViews(
+        panda, panda_cell, observation, Scene(panda_cell, at_home), at_home, PlanOptions()
+    )
+    assert sorted(views.worlds) == ["pad", "roller"]
+    assert views.worlds["pad"].tool == "pad"
