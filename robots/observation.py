@@ -14,10 +14,10 @@ camera rendered in the CAD scene): one that differs by more than the sensor nois
 (EXPLAINED_SIGMAS standard deviations) is unexplained, something CAD lacks, however close to
 a CAD surface it lies. The planning obstacles are then: voxels with unexplained returns (the
 CAD bodies stay exact, as bodies), unknown voxels when the policy is conservative (except in
-the layer against CAD surfaces, which rays cannot carve), the voxels the robot itself fills
-at the observation pose cleared (it is there, so nothing else is), annotated free regions
-cleared, all grown by the safety margin. Annotated keep-out zones and sketched obstacles
-join the CAD bodies.
+the layer against CAD surfaces, which rays cannot carve) except where the robot itself
+stands at the observation pose (it is there, so nothing unseen is; what a camera saw beside
+it stays), annotated free regions cleared, all grown by the safety margin. Annotated
+keep-out zones and sketched obstacles join the CAD bodies.
 """
 
 from __future__ import annotations
@@ -271,12 +271,13 @@ def observed_model(
         & ndimage.binary_dilation(cad_voxels, iterations=2)
         & ~ndimage.binary_dilation(unexplained)
     )
-    cleared = robot_cleared(robot_at_observation, observation).copy()
     free_zones = [_placed_mesh(a) for a in annotations if a.kind == "free"]
-    cleared |= _rasterize(free_zones, observation)
+    declared = _rasterize(free_zones, observation)
+    # Unseen space about the robot is free (it stands there); what a camera saw is not.
+    cleared = robot_cleared(robot_at_observation, observation) | declared
     grow = int(np.ceil(cell.unknown_space.margin / observation.size))
     fields = []
-    kinds = [("voxels:occupied", unexplained & ~cleared)]
+    kinds = [("voxels:occupied", unexplained & ~declared)]
     if policy == "conservative":
         kinds.append(
             ("voxels:unknown", (state == UNKNOWN) & ~beside_cad & ~cleared & ~seen_beside_cad)
