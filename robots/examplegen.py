@@ -394,10 +394,13 @@ def panda_cell() -> dict:
             },
             _box("ply-stack", (0.12, 0.10, 0.05), (0.25, -0.33, 0.775)),
         ],
-        # Two fixed cameras leave the arm's way to much of the mold unseen (its own shadow):
-        # the camera on the hand looks before the robot moves there (service/views.py).
+        # The camera on the hand looks where the fixed ones leave the arm's way unseen, before
+        # the robot moves there (service/views.py).
         "sensors": [
             _sensor("cam-over", [MOLD_X + 0.45, -0.6, 1.6], [MOLD_X, 0.0, MOLD_BASE]),
+            _sensor("cam-left", [MOLD_X, -1.1, 1.4], [MOLD_X - 0.05, 0.0, 1.0]),
+            _sensor("cam-right", [MOLD_X, 1.1, 1.4], [MOLD_X - 0.05, 0.0, 1.0]),
+            _sensor("cam-back", [-0.7, 0.0, 1.9], [0.3, 0.0, 0.95]),
             _sensor("cam-top", [MOLD_X + 0.05, 0.05, 2.1], [MOLD_X, 0.0, MOLD_BASE]),
             {
                 "name": "cam-wrist",

@@ -80,6 +80,33 @@ sensors:
   resolution: [96, 72]
   range: [0.2, 3.0]
   noise_std: 0.002
+- name: cam-left
+  type: depth
+  pose:
+    xyz: [0.45, -1.1, 1.4]
+    rpy: [-1.91924, 0.0, 0.04542]
+  fov_deg: [70.0, 55.0]
+  resolution: [96, 72]
+  range: [0.2, 3.0]
+  noise_std: 0.002
+- name: cam-right
+  type: depth
+  pose:
+    xyz: [0.45, 1.1, 1.4]
+    rpy: [-1.91924, -0.0, 3.09617]
+  fov_deg: [70.0, 55.0]
+  resolution: [96, 72]
+  range: [0.2, 3.0]
+  noise_std: 0.002
+- name: cam-back
+  type: depth
+  pose:
+    xyz: [-0.7, 0.0, 1.9]
+    rpy: [-2.33056, 0.0, -1.5708]
+  fov_deg: [70.0, 55.0]
+  resolution: [96, 72]
+  range: [0.2, 3.0]
+  noise_std: 0.002
 - name: cam-top
   type: depth
   pose:
