@@ -3,6 +3,9 @@ independent collision oracle (pinocchio + coal) on the same geometry."""
 
 from __future__ import annotations
 
+import shutil
+from pathlib import Path
+
 import coal
 import numpy as np
 import pinocchio as pin
@@ -159,3 +162,32 @@ def feedback_store(tmp_path_factory):
     finally:
         store.close()
     return path
+
+
+# Browser tests: Debian's chromium driven by Playwright (its own browser download does not
+# work here). No GPU, no network of its own: what a headless CI machine has; WebGL runs in
+# software.
+CHROMIUM = Path("/usr/bin/chromium")
+CHROMIUM_ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-component-update",
+    "--disable-sync",
+]
+
+
+@pytest.fixture(scope="session")
+def browser():
+    """A headless chromium; the test skips with the reason where there is none."""
+    executable = str(CHROMIUM) if CHROMIUM.exists() else shutil.which("chromium")
+    if executable is None:
+        pytest.skip("no chromium at /usr/bin/chromium (Debian's chromium; `make test` installs it)")
+    sync_api = pytest.importorskip("playwright.sync_api", reason="playwright is not installed")
+    with sync_api.sync_playwright() as p:
+        b = p.chromium.launch(executable_path=executable, args=CHROMIUM_ARGS)
+        yield b
+        b.close()

@@ -25,30 +25,8 @@ from sequencing.synthetic import HIDDEN_WEIGHTS
 from service.store import list_models, open_store
 from service.store.preferences import load_preferences
 
-CHROMIUM = Path("/usr/bin/chromium")
-ARGS = [  # no GPU, no network of its own: what a headless CI machine has
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-background-networking",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-component-update",
-    "--disable-sync",
-]
 CELLSEQ = Path(sys.executable).with_name("cellseq")
 URL = re.compile(r"http://127\.0\.0\.1:\d+/")
-
-
-@pytest.fixture(scope="module")
-def browser():
-    if not CHROMIUM.exists():
-        pytest.skip("no chromium at /usr/bin/chromium (Debian's chromium; `make test` installs it)")
-    sync_api = pytest.importorskip("playwright.sync_api", reason="playwright is not installed")
-    with sync_api.sync_playwright() as p:
-        b = p.chromium.launch(executable_path=str(CHROMIUM), args=ARGS)
-        yield b
-        b.close()
 
 
 @pytest.fixture

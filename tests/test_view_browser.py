@@ -6,8 +6,6 @@ nowhere else; play advances the time; a layer toggles; the page logs no error.""
 from __future__ import annotations
 
 import io
-import shutil
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,31 +15,7 @@ from service.cellplan import plan_cell
 from service.view.build import view_of_plan
 from service.view.page import write_html
 
-CHROMIUM = Path("/usr/bin/chromium")
-# No GPU, no network of its own: what a headless CI machine has. WebGL runs in software.
-ARGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-background-networking",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-component-update",
-    "--disable-sync",
-]
 CHANGED = 30  # a pixel changed when a channel moves by more than this (of 255)
-
-
-@pytest.fixture(scope="module")
-def browser():
-    executable = str(CHROMIUM) if CHROMIUM.exists() else shutil.which("chromium")
-    if executable is None:
-        pytest.skip("no chromium at /usr/bin/chromium (Debian's chromium; `make test` installs it)")
-    sync_api = pytest.importorskip("playwright.sync_api", reason="playwright is not installed")
-    with sync_api.sync_playwright() as p:
-        b = p.chromium.launch(executable_path=executable, args=ARGS)
-        yield b
-        b.close()
 
 
 @pytest.fixture(scope="module")
