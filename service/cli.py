@@ -160,8 +160,9 @@ def plan(
     from robots.cell import load_cell
     from robots.motion import MotionOptions
     from robots.robot import load_robot
+    from service.cellpart import with_part
     from service.cellplan import PlanningError, PlanOptions, plan_cell
-    from service.learning import resolve_model, with_part
+    from service.learning import resolve_model
     from service.observed import OBSERVED_NEEDS_BOUNDS, plan_observed
     from service.ordering import OrderError, resolve_order
     from service.planfile import write_plan
@@ -502,13 +503,18 @@ def sequence(
 def validate(
     plan_file: Annotated[Path, typer.Argument(help="Plan JSON file.", show_default=False)],
     cell: Annotated[Path, typer.Option("--cell", help="Cell YAML file.", show_default=False)],
+    part: Annotated[
+        Path | None,
+        typer.Option(help="The part file the plan was made for (as `cellseq plan --part`)."),
+    ] = None,
     plots: Annotated[Path | None, typer.Option(help="Folder for PNG plots.")] = None,
     as_json: JsonFlag = False,
 ) -> None:
     """Replay a plan in the ground-truth cell at 1 ms and report what is wrong.
 
     The truth includes the hidden obstacles. The report: collisions, clearance, limit
-    ratios, task poses, precedence, completeness and cycle time.
+    ratios, task poses, precedence, completeness and cycle time. A plan made with
+    `cellseq plan --part P` is validated with the same `--part P`.
 
     Exits 0 for a valid plan, 1 for an invalid one, 2 for an unreadable plan or cell.
 
@@ -517,10 +523,11 @@ def validate(
     from robots.cell import CellError, load_cell
     from robots.robot import load_robot
     from robots.sim import validate_plan
+    from service.cellpart import with_part
     from service.planfile import PlanFileError, plan_segments, read_plan
 
     try:
-        model = load_cell(cell)
+        model = with_part(load_cell(cell), part)
         robot = load_robot(model)
         record = read_plan(plan_file)
         segments = plan_segments(record, robot, model, plan_file.name)

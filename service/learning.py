@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from robots.cell import Cell, Part, load_part
+from robots.cell import Part, load_part
 from robots.issues import FileError, Issue
 from sequencing import (
     Model,
@@ -156,27 +156,6 @@ def resolve_part(spec: str, db: str | None) -> Part:
     if _is_file(spec):
         return load_part(spec)
     return store.get_part(store.open_store(db, must_exist=True), spec)
-
-
-def with_part(cell: Cell, part_file: str | Path | None) -> Cell:
-    """The cell with another part of its family in the same place (``--part``)."""
-    if part_file is None:
-        return cell
-    part = load_part(part_file).model_copy(update={"pose": cell.part.pose})
-    tools = {t.name for t in cell.tools}
-    missing = sorted({t.tool for t in part.tasks} - tools)
-    if missing:
-        raise FileError(
-            [
-                Issue(
-                    Path(part_file).name,
-                    None,
-                    "tasks",
-                    f"tools {missing} are not in cell {cell.name}",
-                )
-            ]
-        )
-    return cell.model_copy(update={"part": part})
 
 
 def order_part(

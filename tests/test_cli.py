@@ -98,6 +98,11 @@ def test_plan_then_validate(tmp_path: Path) -> None:
         other_part.exit_code == 2
         and "part: plan is for part 'plate-b', not 'plate-a'" in other_part.stderr
     )
+    shipped, plate_b = CELLS / "ur5-drill-plate.yaml", CELLS / "parts" / "plates" / "plate-b.yaml"
+    args = ["validate", str(plan), "--cell", str(shipped), "--part", str(plate_b), "--json"]
+    same_part = runner.invoke(app, args)  # the shipped cell hides obstacles: valid or not
+    assert same_part.exit_code in (0, 1), same_part.output
+    assert json.loads(same_part.stdout)["valid"] == (same_part.exit_code == 0)
 
 
 def test_validate_exit_codes(tmp_path: Path) -> None:

@@ -73,7 +73,7 @@ def view_from_files(
 ) -> str:
     """The page for a cell file (its part replaced by ``part_file`` as in `cellseq plan
     --part`), optionally a plan file and its validation file."""
-    from service.learning import with_part  # the part's tools checked as `plan --part` does
+    from service.cellpart import with_part  # the part's tools checked as `plan --part` does
 
     cell = with_part(load_cell(cell_file), part_file)
     robot = load_robot(cell)

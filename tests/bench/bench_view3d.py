@@ -25,7 +25,7 @@ from report import stamp, write_section
 from robots.cell import load_cell
 from robots.examplegen import CELLS
 from robots.robot import load_robot
-from service.learning import with_part
+from service.cellpart import with_part
 from service.observed import plan_observed
 from service.ordering import resolve_order
 from service.planfile import write_plan
