@@ -262,6 +262,15 @@ def _named_quantities_exist(spec: FeatureSpec, tasksets: Sequence[TaskSet]) -> N
             raise TrainingError(f"feature {name!r}: no training part has category {arg!r}")
 
 
+def _judged(
+    tasksets: Sequence[TaskSet], demos: Demos, prefs: Sequence[Preference]
+) -> tuple[list[TaskSet], dict[str, np.ndarray]]:
+    """The parts with demos or preferences, and the demos stacked per demonstrated part."""
+    shown = {pid for pid, orders in demos.items() if len(orders)}
+    used = [ts for ts in tasksets if ts.part_id in shown | {p.part_id for p in prefs}]
+    return used, {ts.part_id: _stack(ts, demos[ts.part_id]) for ts in used if ts.part_id in shown}
+
+
 def _choose(
     tasksets: Sequence[TaskSet],
     demos: Demos,
@@ -269,9 +278,7 @@ def _choose(
     config: TrainConfig,
 ) -> tuple[FeatureSpec, Selection | None, WeightChoice | None]:
     """Features (named, or chosen on demos and preferences) and the preference weight."""
-    shown = {pid for pid, orders in demos.items() if len(orders)} | {p.part_id for p in prefs}
-    used = [ts for ts in tasksets if ts.part_id in shown]
-    stacked = {ts.part_id: _stack(ts, demos[ts.part_id]) for ts in used if demos.get(ts.part_id)}
+    used, stacked = _judged(tasksets, demos, prefs)
     named = config.features
     if named is None and not stacked:  # preferences alone: too little to choose among many
         named = BASE_FEATURES
@@ -395,9 +402,7 @@ def update(
     names = tuple(model.spec.names)
     chosen = (model.training or {}).get("selection")
     strength = float(chosen["strength"]) if chosen else 0.0
-    shown = {pid for pid, orders in demos.items() if len(orders)}
-    used = [ts for ts in tasksets if ts.part_id in shown | {p.part_id for p in preferences}]
-    stacked = {ts.part_id: _stack(ts, demos[ts.part_id]) for ts in used if ts.part_id in shown}
+    used, stacked = _judged(tasksets, demos, preferences)
     choice = None
     weight = config.preference_weight
     if weight is None and preferences and stacked:
