@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from robots.cell import Part, load_part
+from robots.geometry import is_file
 from robots.issues import FileError, Issue
 from sequencing import (
     Model,
@@ -136,24 +137,16 @@ def load_model(path: str | Path) -> Model:
     return Model.load(path)
 
 
-def _is_file(spec: str) -> bool:
-    """Whether a command-line value names an existing file (names the OS refuses do not)."""
-    try:
-        return Path(spec).is_file()
-    except (OSError, ValueError):  # too long for the file system, or a NUL byte
-        return False
-
-
 def resolve_model(spec: str, db: str | None) -> Model:
     """A model file from ``cellseq train``, or else a stored ``NAME[@VERSION]``."""
-    if _is_file(spec):
+    if is_file(Path(spec)):
         return load_model(spec)
     return store.load_model(store.open_store(db, must_exist=True), spec)
 
 
 def resolve_part(spec: str, db: str | None) -> Part:
     """A part file, or else the id of a part in the store."""
-    if _is_file(spec):
+    if is_file(Path(spec)):
         return load_part(spec)
     return store.get_part(store.open_store(db, must_exist=True), spec)
 

@@ -277,7 +277,8 @@ class OperationManager:
         if record.done or not self._waiters.acquire(blocking=False):
             return self._operation(record)
         try:
-            end = time.monotonic() + min(timeout or MAX_WAIT_SECONDS, MAX_WAIT_SECONDS)
+            wanted = MAX_WAIT_SECONDS if timeout is None else timeout  # 0: answer now
+            end = time.monotonic() + min(wanted, MAX_WAIT_SECONDS)
             while not record.done and time.monotonic() < end and is_active():
                 local = self._local.get(name)
                 pause = min(WAIT_POLL, max(end - time.monotonic(), 0.0))

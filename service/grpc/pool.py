@@ -145,12 +145,10 @@ class WorkerPool:
         deadline: float | None,
         is_active: Callable[[], bool],
         attempt: int = 0,
-        reserved: bool = False,
-        started: Callable[[], None] | None = None,
     ) -> Iterator[bytes]:
         """The job's streamed messages, then its response; ``deadline`` is time.monotonic(),
         ``attempt`` how often the client was refused before (gRPC says so on a retry)."""
-        for _, data in self.events(job, request, deadline, is_active, attempt, reserved, started):
+        for _, data in self.events(job, request, deadline, is_active, attempt):
             yield data
 
     def events(

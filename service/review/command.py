@@ -90,6 +90,7 @@ def review_command(
 def _session(store, part_id: str, spec: str, reviewer: str, strategy: str):
     """The ReviewSession of a stored part and a model file or stored model."""
     from robots.cell import CellError
+    from robots.geometry import is_file
     from sequencing.rewards import LinearReward
     from service.learning import load_model as load_model_file
     from service.review.drawing import PartPlan
@@ -102,7 +103,7 @@ def _session(store, part_id: str, spec: str, reviewer: str, strategy: str):
         drawn = get_part_with_geometry(store, part_id)  # the outline where the mesh is here
     except CellError:
         drawn = part
-    if _is_file(spec):
+    if is_file(Path(spec)):
         found, label, name = load_model_file(spec), spec, None
     else:
         found = load_model(store, spec)
@@ -118,10 +119,3 @@ def _session(store, part_id: str, spec: str, reviewer: str, strategy: str):
     return ReviewSession(
         store, part, PartPlan.of(drawn), found, label, name, reviewer=reviewer, strategy=strategy
     )
-
-
-def _is_file(spec: str) -> bool:
-    try:
-        return Path(spec).is_file()
-    except (OSError, ValueError):  # a name the file system refuses: not a file
-        return False

@@ -33,7 +33,7 @@ def cache_dir() -> Path:
 def put_mesh(conn: Connection, path: Path) -> str:
     """Store the mesh file (unless its content is stored already); its reference."""
     data = path.read_bytes()
-    digest = hashlib.sha256(data).hexdigest()
+    digest = _sha256(data)
     suffix = path.suffix.lower()
     row = {
         "content_hash": digest,
