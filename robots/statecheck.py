@@ -4,7 +4,8 @@ joints, bodies and pairs.
 It answers the same question as the world's python-fcl route, whether a configuration
 collides, without a Python call per state or per pair: forward kinematics, world-aligned
 boxes and coal's narrow phase in one C++ call per state, per batch or per straight motion.
-That is the planner's inner loop; distances, contact names and the certificate stay in
+That is the planner's inner loop, and the segment certificate with the hull and mesh
+distances it needs runs there too; contact names, clearances and voxel fields stay in
 python-fcl. tests/test_statecheck.py holds both routes to the same answers.
 """
 
