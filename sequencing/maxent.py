@@ -6,8 +6,9 @@ Held–Karp over the subset lattice) for parts with at most `exact_limit` schedu
 importance-sampled (`approx`) above it. Training runs in rounds; after each, the held-out demos'
 log-likelihood decides early stopping, and importance samples are re-drawn from the current
 reward. Expert preferences (`preferences`) add their Plackett–Luce log-likelihood over the
-order returns under the same reward, each factor worth `preference_weight` demo steps (chosen
-by cross-validation when not given); a part with preferences and no demos needs no log Z.
+order returns under the same reward scaled by the judge's rationality, each factor worth
+`preference_weight` demo steps (both chosen by cross-validation when not given); a part with
+preferences and no demos needs no log Z.
 """
 
 from __future__ import annotations
@@ -32,7 +33,9 @@ from sequencing.features import (
 from sequencing.model import Model
 from sequencing.posterior import posterior_precision
 from sequencing.preferences import (
+    DEFAULT_RATIONALITY,
     DEFAULT_WEIGHT,
+    RATIONALITIES,
     Preference,
     WeightChoice,
     by_part,
@@ -63,7 +66,8 @@ class TrainConfig:
     choice, which starts from the step-model weights (more importance-sampled rounds
     lowered held-out accuracy on the rule benchmark). exact_limit None means 16 for the
     linear reward, 12 for the MLP, lower with many features (`limit`). preference_weight:
-    worth of one preference factor in demo steps; None chooses it by cross-validation
+    worth of one preference factor in demo steps; judge_rationality: β of the judge's
+    answers (1 = as rational as the demonstrator); None chooses each by cross-validation
     (`preferences.choose_weight`).
     """
 
@@ -80,6 +84,7 @@ class TrainConfig:
     max_folds: int = 10
     refit_rounds: int = 1
     preference_weight: float | None = None
+    judge_rationality: float | None = None
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -92,6 +97,17 @@ class TrainConfig:
         w = self.preference_weight
         if w is not None and not (np.isfinite(w) and w >= 0):
             raise TrainingError(f"preference_weight: must be a finite number ≥ 0, got {w}")
+        b = self.judge_rationality
+        if b is not None and not (np.isfinite(b) and b > 0):
+            raise TrainingError(f"judge_rationality: must be a finite number > 0, got {b}")
+
+    def rationality(self) -> float:
+        """β when given, else the default a single choice falls back to."""
+        return DEFAULT_RATIONALITY if self.judge_rationality is None else self.judge_rationality
+
+    def rationalities(self) -> tuple[float, ...]:
+        """The βs cross-validation chooses among: the given one, else RATIONALITIES."""
+        return RATIONALITIES if self.judge_rationality is None else (self.judge_rationality,)
 
     def limit(self, features: int) -> int:
         """The exact limit for a reward over `features` features: `exact_limit`, else the
@@ -123,9 +139,12 @@ class _Compared:
     features: tuple[torch.Tensor, torch.Tensor]  # (M, K, Fp), (M, K, Fs)
     chosen: torch.Tensor  # (C,) row of the chosen order
     among: torch.Tensor  # (C, M) 0 where the order was among the choice, -inf elsewhere
+    rationality: float  # β: the judge's answers follow exp(β R)
 
 
-def _compare(taskset: TaskSet, prefs: Sequence[Preference], spec: FeatureSpec) -> _Compared:
+def _compare(
+    taskset: TaskSet, prefs: Sequence[Preference], spec: FeatureSpec, rationality: float
+) -> _Compared:
     part = compile_part(taskset, spec)
     orders, chosen, masks, offset = [], [], [], 0
     rows = sum(len(p.orders) for p in prefs)
@@ -139,7 +158,8 @@ def _compare(taskset: TaskSet, prefs: Sequence[Preference], spec: FeatureSpec) -
         offset += len(pref.orders)
     feats = _tensors(part, np.concatenate(orders))
     assert feats is not None
-    return _Compared(feats, torch.tensor(chosen), torch.from_numpy(np.stack(masks)))
+    masks_t = torch.from_numpy(np.stack(masks))
+    return _Compared(feats, torch.tensor(chosen), masks_t, rationality)
 
 
 def _preference_ll(reward: Reward, compared: list[_Compared]) -> tuple[torch.Tensor, int]:
@@ -147,7 +167,7 @@ def _preference_ll(reward: Reward, compared: list[_Compared]) -> tuple[torch.Ten
     total = torch.zeros((), dtype=torch.float64)
     count = 0
     for c in compared:
-        returns = reward(*c.features).sum(dim=-1)
+        returns = c.rationality * reward(*c.features).sum(dim=-1)
         log_norm = torch.logsumexp(returns[None, :] + c.among, dim=1)
         total = total + (returns[c.chosen] - log_norm).sum()
         count += len(c.chosen)
@@ -277,7 +297,8 @@ def _choose(
     prefs: Sequence[Preference],
     config: TrainConfig,
 ) -> tuple[FeatureSpec, Selection | None, WeightChoice | None]:
-    """Features (named, or chosen on demos and preferences) and the preference weight."""
+    """Features (named, or chosen on demos and preferences), the preference weight and the
+    judge's rationality (chosen together unless the weight is given)."""
     used, stacked = _judged(tasksets, demos, prefs)
     named = config.features
     if named is None and not stacked:  # preferences alone: too little to choose among many
@@ -291,15 +312,18 @@ def _choose(
             candidates = candidate_features(used)
             comps = None
             if prefs and config.preference_weight:
-                comps = comparisons_under(used, prefs, FeatureSpec(candidates))
+                comps = comparisons_under(
+                    used, prefs, FeatureSpec(candidates), config.rationality()
+                )
             weight = config.preference_weight or 0.0
             selection = select_features(used, stacked, candidates, config.max_folds, comps, weight)
             spec = FeatureSpec(selection.features)
         return spec, selection, None
     candidates = candidate_features(used) if named is None else tuple(named)
     choice = choose_weight(
-        used, stacked, prefs, candidates, named is None, config.max_folds, config.seed
-    )
+        used, stacked, prefs, candidates, named is None, config.max_folds, config.seed,
+        rationalities=config.rationalities(),
+    )  # fmt: skip
     if choice.selection is not None:
         spec = FeatureSpec(choice.selection.features)
     return spec, choice.selection, choice
@@ -331,14 +355,19 @@ def train(
         raise TrainingError(f"demos or preferences for unknown parts {unknown}")
     spec, selection, weight_choice = _choose(tasksets, demos, preferences, config)
     if weight_choice is not None:
-        config = replace(config, preference_weight=weight_choice.weight)
+        config = replace(
+            config,
+            preference_weight=weight_choice.weight,
+            judge_rationality=weight_choice.rationality,
+        )
     if validation is None:
         demos, validation = _split(demos, config.holdout, rng)
     limit = config.limit(len(spec.names))
     parts = _prepare(tasksets, demos, validation, spec, limit)
     by_id = {t.part_id: t for t in tasksets}
     compared = [
-        _compare(by_id[pid], of_part, spec) for pid, of_part in by_part(preferences).items()
+        _compare(by_id[pid], of_part, spec, config.rationality())
+        for pid, of_part in by_part(preferences).items()
     ]
     if not any(p.train is not None for p in parts) and not compared:
         raise TrainingError("no training demos")
@@ -404,21 +433,24 @@ def update(
     strength = float(chosen["strength"]) if chosen else 0.0
     used, stacked = _judged(tasksets, demos, preferences)
     choice = None
-    weight = config.preference_weight
+    weight, beta = config.preference_weight, config.rationality()
     if weight is None and preferences and stacked:
         choice = choose_weight(
-            used, stacked, preferences, names, False, config.max_folds, config.seed, strength
-        )
-        weight = choice.weight
+            used, stacked, preferences, names, False, config.max_folds, config.seed, strength,
+            config.rationalities(),
+        )  # fmt: skip
+        weight, beta = choice.weight, choice.rationality
     weight = DEFAULT_WEIGHT if weight is None else weight
     if chosen and stacked:
-        start = step_weights(used, stacked, preferences, FeatureSpec(names), strength, weight)
+        spec = FeatureSpec(names)
+        start = step_weights(used, stacked, preferences, spec, strength, weight, beta)
         rounds = config.refit_rounds
     else:
         start, rounds = model.weights, config.max_rounds
     config = replace(
-        config, features=names, reward="linear", preference_weight=weight, max_rounds=rounds
-    )
+        config, features=names, reward="linear", preference_weight=weight,
+        judge_rationality=beta, max_rounds=rounds,
+    )  # fmt: skip
     updated = train(tasksets, demos, config, preferences=preferences, initial=start)
     if choice is not None and updated.training["preferences"]:
         updated.training["preferences"]["weight_choice"] = choice.summary()
@@ -435,7 +467,8 @@ def _posterior(
 ) -> dict[str, object]:
     """The Laplace posterior of the weights (`posterior`), stored for active questions."""
     demos = {p.taskset.part_id: p.train_orders for p in parts if len(p.train_orders)}
-    comps = [c for cs in comparisons_under(tasksets, prefs, model.spec).values() for c in cs]
+    by = comparisons_under(tasksets, prefs, model.spec, config.rationality())
+    comps = [c for cs in by.values() for c in cs]
     weight = config.preference_weight or 0.0
     precision = posterior_precision(model, tasksets, demos, comps, weight, config.l2)
     return {"method": "Laplace on the step model", "precision": precision.round(9).tolist()}
@@ -454,6 +487,7 @@ def _preference_summary(
         "count": len(prefs),
         "factors": factors,
         "weight": config.preference_weight,
+        "rationality": config.rationality(),
         "weight_choice": choice.summary() if choice is not None else None,
         "train_log_likelihood_per_factor": float(log_likelihood) / max(factors, 1),
     }

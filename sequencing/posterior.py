@@ -1,7 +1,7 @@
 """The Laplace posterior of a linear reward's weights, for active questions.
 
 Around the trained weights, on the step model (the convex surrogate the feature choice
-uses): precision = Σ_steps Cov_p(φ) over the demos + weight × Σ_factors Cov_p(Φ) over the
+uses): precision = Σ_steps Cov_p(φ) over the demos + weight × Σ_factors Cov_p(βΦ) over the
 preferences + the L2 prior (2 · l2 · demos, as the MaxEnt objective scales it). MaxEnt's own
 Hessian would need a second-order pass through log Z; the step model's is closed-form and
 the two agree where the demos' steps determine the weights.

@@ -6,17 +6,19 @@ Plackett–Luce over the order returns (Bradley–Terry for a pair):
 
     P(ranking) = Π_i exp(R(τ_{r_i})) / Σ_{j ≥ i, or unranked} exp(R(τ_j)),
 
-R(τ) = Σ_t r(S_t, l_t, a_t), the exponent of MaxEnt's P(τ): the Boltzmann-rational expert who
-demonstrates also judges, so demos and preferences share one reward and one temperature.
-Each factor is a softmax choice among whole orders, so for a linear reward it has the form of
-a demo step with Φ(τ) = Σ_t φ_t in place of φ_t, and the step-model machinery of
-`selection` fits both (`comparison_choices`).
+R(τ) = Σ_t r(S_t, l_t, a_t), the exponent of MaxEnt's P(τ), scaled by the judge's
+rationality β: demos and preferences share one reward, but a judge picking between two long
+orders that differ little is less reliable than the demonstrator's every step, so β (1 = as
+rational as the demonstrator) is chosen with the weight by cross-validation (APReL's
+rationality coefficient). Each factor is a softmax choice among whole orders, so for a
+linear reward it has the form of a demo step with β Φ(τ), Φ = Σ_t φ_t, in place of φ_t, and
+the step-model machinery of `selection` fits both (`comparison_choices`).
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -30,6 +32,10 @@ from sequencing.tasks import TaskSet, check_order
 # candidates of the cross-validated choice; 0 is "demos alone".
 PREFERENCE_WEIGHTS = (0.0, 2.0, 8.0, 32.0)
 DEFAULT_WEIGHT = 8.0  # with too few preferences to cross-validate
+# The judge's rationality β, the candidates of the same choice: 1 trusts an answer as much
+# as the demonstrator's choices, 1/16 as an answer between orders a few nats apart.
+RATIONALITIES = (1.0, 0.25, 0.0625)
+DEFAULT_RATIONALITY = 1.0
 MIN_CV_PREFERENCES = 3
 MAX_PREFERENCE_FOLDS = 5
 
@@ -81,12 +87,16 @@ def order_returns_features(part: PartFeatures, orders: np.ndarray) -> np.ndarray
 
 
 def comparison_choices(
-    part_id: str, part: PartFeatures, taskset: TaskSet, prefs: Sequence[Preference]
+    part_id: str,
+    part: PartFeatures,
+    taskset: TaskSet,
+    prefs: Sequence[Preference],
+    rationality: float = DEFAULT_RATIONALITY,
 ) -> Choices:
-    """Every Plackett–Luce factor of a part's preferences as one softmax 'step' over Φ."""
+    """Every Plackett–Luce factor of a part's preferences as one softmax 'step' over β Φ."""
     blocks, chosen = [], []
     for pref in prefs:
-        phi = order_returns_features(part, pref.checked(taskset))
+        phi = rationality * order_returns_features(part, pref.checked(taskset))
         for best, among in pref.factors():
             rows = sorted(among)
             blocks.append(phi[rows])
@@ -102,7 +112,10 @@ def by_part(prefs: Sequence[Preference]) -> dict[str, list[Preference]]:
 
 
 def comparisons_under(
-    tasksets: Sequence[TaskSet], prefs: Sequence[Preference], spec: FeatureSpec
+    tasksets: Sequence[TaskSet],
+    prefs: Sequence[Preference],
+    spec: FeatureSpec,
+    rationality: float = DEFAULT_RATIONALITY,
 ) -> dict[str, list[Choices]]:
     """Part id -> one `comparison_choices` per preference of that part, under `spec`."""
     by_id = {ts.part_id: ts for ts in tasksets}
@@ -110,26 +123,34 @@ def comparisons_under(
     for part_id, of_part in by_part(prefs).items():
         ts = by_id[part_id]
         part = compile_part(ts, spec)
-        out[part_id] = [comparison_choices(part_id, part, ts, [p]) for p in of_part]
+        out[part_id] = [comparison_choices(part_id, part, ts, [p], rationality) for p in of_part]
     return out
+
+
+def _scaled(comps: Sequence[Choices], factor: float) -> list[Choices]:
+    """Comparisons under another rationality: β enters only as a factor on Φ."""
+    return [replace(c, x=c.x * factor) for c in comps]
 
 
 @dataclass
 class WeightChoice:
-    """The preference weight (worth of one preference factor in demo steps) and its record."""
+    """The preference weight (worth of one preference factor in demo steps) and the judge's
+    rationality, and their record."""
 
     weight: float
+    rationality: float
     selection: Selection | None
     folds: int
-    scores: dict[float, float]  # weight -> held-out log-likelihood per preference factor
+    scores: dict[tuple[float, float], float]  # (weight, β) -> held-out ll per factor
 
     def summary(self) -> dict[str, object]:
         return {
             "weight": self.weight,
+            "rationality": self.rationality,
             "method": f"{self.folds}-fold CV over preferences, held-out log-likelihood per factor"
             if self.folds
             else f"default (fewer than {MIN_CV_PREFERENCES} preferences to cross-validate)",
-            "scores": {str(w): s for w, s in self.scores.items()},
+            "scores": {f"weight {w:g}, rationality {b:g}": s for (w, b), s in self.scores.items()},
         }
 
 
@@ -142,14 +163,16 @@ def choose_weight(
     max_folds: int = 10,
     seed: int = 0,
     strength: float = 0.0,
+    rationalities: Sequence[float] = RATIONALITIES,
 ) -> WeightChoice:
-    """The weight among PREFERENCE_WEIGHTS that best predicts held-out preferences.
+    """The weight among PREFERENCE_WEIGHTS and the rationality among `rationalities` that
+    best predict held-out preferences.
 
     On the step model, as the feature choice: per weight, the features are chosen on demos
-    and every preference (`select`; else `candidates` are the features, at `strength`), then each
-    fold refits at that strength without its preferences and scores them. Ties go to the
-    smaller weight; weight 0 (demos alone) competes. Fewer than MIN_CV_PREFERENCES: the
-    default weight, untested.
+    and every preference at β = 1 (`select`; else `candidates` are the features, at
+    `strength`), then per β each fold refits at that strength without its preferences and
+    scores them under β. Ties go to the smaller weight, then the larger β; weight 0 (demos
+    alone) competes. Fewer than MIN_CV_PREFERENCES: the defaults, untested.
     """
     spec = FeatureSpec(candidates)
     comps = comparisons_under(tasksets, prefs, spec)
@@ -159,7 +182,8 @@ def choose_weight(
             if select
             else None
         )
-        return WeightChoice(DEFAULT_WEIGHT, chosen, 0, {})
+        beta = DEFAULT_RATIONALITY if DEFAULT_RATIONALITY in rationalities else rationalities[0]
+        return WeightChoice(DEFAULT_WEIGHT, beta, chosen, 0, {})
     steps = list(demo_choices(tasksets, demos, spec).values())
     flat = [c for cs in comps.values() for c in cs]
     k = min(MAX_PREFERENCE_FOLDS, len(flat))
@@ -174,16 +198,18 @@ def choose_weight(
         selections[weight] = chosen
         at = chosen.strength if chosen else strength
         start_w = np.array([chosen.weights.get(n, 0.0) if chosen else 0.0 for n in spec.layout])
-        scale = penalty_scale(Evidence(steps, flat, weight).all())
-        total, count = 0.0, 0
-        for f in range(k):
-            train = [c for c, g in zip(flat, fold_of, strict=True) if g != f]
-            w = fit_l1(Evidence(steps, train, weight), at, scale, start_w)
-            ll, n, _ = heldout([c for c, g in zip(flat, fold_of, strict=True) if g == f], w)
-            total, count = total + ll, count + n
-        scores[weight] = total / max(count, 1)
-    best = max(PREFERENCE_WEIGHTS, key=lambda w: (scores[w], -w))
-    return WeightChoice(best, selections[best], k, scores)
+        for beta in rationalities:
+            judged = _scaled(flat, beta)
+            scale = penalty_scale(Evidence(steps, judged, weight).all())
+            total, count = 0.0, 0
+            for f in range(k):
+                train = [c for c, g in zip(judged, fold_of, strict=True) if g != f]
+                w = fit_l1(Evidence(steps, train, weight), at, scale, start_w)
+                ll, n, _ = heldout([c for c, g in zip(judged, fold_of, strict=True) if g == f], w)
+                total, count = total + ll, count + n
+            scores[weight, beta] = total / max(count, 1)
+    best_w, best_b = max(scores, key=lambda wb: (scores[wb], -wb[0], wb[1]))
+    return WeightChoice(best_w, best_b, selections[best_w], k, scores)
 
 
 def step_weights(
@@ -193,11 +219,13 @@ def step_weights(
     spec: FeatureSpec,
     strength: float,
     weight: float,
+    rationality: float = DEFAULT_RATIONALITY,
 ) -> dict[str, float]:
     """The step model's weights over `spec` on demos and preferences at an L1 `strength`:
     what the feature choice gives its features, for a refit that keeps them."""
     steps = list(demo_choices(tasksets, demos, spec).values())
-    comps = [c for cs in comparisons_under(tasksets, prefs, spec).values() for c in cs]
+    by = comparisons_under(tasksets, prefs, spec, rationality)
+    comps = [c for cs in by.values() for c in cs]
     evidence = Evidence(steps, comps, weight)
     w = fit_l1(evidence, strength, penalty_scale(evidence.all()), np.zeros(len(spec.layout)))
     return dict(zip(spec.layout, w.tolist(), strict=True))

@@ -3,8 +3,9 @@
 The reward's uncertainty is the Laplace posterior stored with a trained linear model
 (`posterior`). A question is the pair among the
 part's diverse proposals that maximises the mutual information between the answer and the
-weights (BALD): H(E_w[p]) − E_w[H(p)], p = σ(w·(Φ(a) − Φ(b))) the Bradley–Terry chance that
-a is preferred, over posterior samples of w. The random baseline picks a pair uniformly.
+weights (BALD): H(E_w[p]) − E_w[H(p)], p = σ(β w·(Φ(a) − Φ(b))) the Bradley–Terry chance
+that a is preferred, over posterior samples of w, β the judge's rationality the model was
+fitted with (1 before any answer). The random baseline picks a pair uniformly.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import numpy as np
 
 from sequencing.model import Model
 from sequencing.posterior import posterior_samples
+from sequencing.preferences import DEFAULT_RATIONALITY
 from sequencing.proposals import Proposal, propose, returns
 from sequencing.tasks import TaskSet
 
@@ -42,11 +44,19 @@ def _entropy(p: np.ndarray) -> np.ndarray:
     return -(q * np.log(q) + (1 - q) * np.log(1 - q))
 
 
-def information(samples: np.ndarray, phi_a: np.ndarray, phi_b: np.ndarray) -> tuple[float, float]:
+def information(
+    samples: np.ndarray, phi_a: np.ndarray, phi_b: np.ndarray, rationality: float = 1.0
+) -> tuple[float, float]:
     """(mutual information of the answer with w, predictive P(a ≻ b))."""
-    p = 1.0 / (1.0 + np.exp(-(samples @ (phi_a - phi_b))))
+    p = 1.0 / (1.0 + np.exp(-rationality * (samples @ (phi_a - phi_b))))
     mean = float(p.mean())
     return float(_entropy(np.array(mean)) - _entropy(p).mean()), mean
+
+
+def judge_rationality(model: Model) -> float:
+    """β the model's preferences were fitted with; 1 (the demonstrator's) before any."""
+    prefs = (model.training or {}).get("preferences") or {}
+    return float(prefs.get("rationality") or DEFAULT_RATIONALITY)
 
 
 def ask(
@@ -67,7 +77,8 @@ def ask(
     draws = posterior_samples(model, samples, rng)
     _, phi = returns(model, model.compile(taskset), np.stack([p.order for p in offered]))
     pairs = list(itertools.combinations(range(len(offered)), 2))
-    scored = [(*information(draws, phi[i], phi[j]), i, j) for i, j in pairs]
+    beta = judge_rationality(model)
+    scored = [(*information(draws, phi[i], phi[j], beta), i, j) for i, j in pairs]
     if strategy == "active":
         gain, p_first, i, j = max(scored, key=lambda s: s[0])
     else:

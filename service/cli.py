@@ -337,6 +337,14 @@ def train(
             min=0.0,
         ),
     ] = None,
+    judge_rationality: Annotated[
+        float | None,
+        typer.Option(
+            help="How far the reviewers' answers follow the reward, 1 as far as the "
+            "demonstrators' choices (default: chosen with the weight among 1, 0.25, 0.0625).",
+            min=1e-6,
+        ),
+    ] = None,
     seed: Annotated[int, typer.Option(help="Seed for the held-out split and sampling.")] = 0,
     server: Annotated[
         str | None,
@@ -369,7 +377,10 @@ def train(
         from service.operations_cli import remote_train
 
         local = {"--demos": demos, "--parts": parts, "--out": out_file, "--db": db}
-        local |= {"--preference-weight": preference_weight}
+        local |= {
+            "--preference-weight": preference_weight,
+            "--judge-rationality": judge_rationality,
+        }
         local |= {"--l2": l2 != 1e-3 or None, "--holdout": holdout or None}
         given = [flag for flag, value in local.items() if value is not None]
         if given:
@@ -395,6 +406,7 @@ def train(
             l2=l2,
             holdout=holdout,
             preference_weight=preference_weight,
+            judge_rationality=judge_rationality,
             seed=seed,
         )
         if demos is not None:

@@ -9,15 +9,16 @@ from seqtest import HIDDEN
 
 from sequencing import Model, TrainConfig, sequence_part, train
 from sequencing.choices import heldout
-from sequencing.maxent import update
+from sequencing.maxent import TrainingError, update
 from sequencing.preferences import (
     PREFERENCE_WEIGHTS,
+    RATIONALITIES,
     Preference,
     PreferenceError,
     comparison_choices,
 )
 from sequencing.proposals import kendall_distance, propose, returns
-from sequencing.questions import ask, information
+from sequencing.questions import ask, information, judge_rationality
 from sequencing.synthetic import random_plate
 
 FEATURES = tuple(HIDDEN)
@@ -166,3 +167,35 @@ def test_active_questions_pick_the_most_informative_pair() -> None:
     same = np.zeros((4, len(model.spec.layout)))
     gain, p = information(same, np.ones(len(model.spec.layout)), np.zeros(len(model.spec.layout)))
     assert gain == pytest.approx(0.0, abs=1e-12) and p == 0.5  # certain weights: nothing to learn
+
+
+def test_the_judges_rationality_is_chosen_by_how_well_it_predicts_their_answers() -> None:
+    """Answers that follow the demonstrator's reward are trusted more than coin flips, which
+    are held near chance (the smallest β) and so cannot pull the reward away from the demos."""
+    parts = [plate(s, part_id=f"p{s}") for s in range(4)]
+    truth = Model.linear(HIDDEN)
+    demos = {ts.part_id: [sequence_part(truth, ts).orders[0].order] for ts in parts}
+    config = TrainConfig(features=FEATURES)
+    consistent, unseen = true_preferences(parts, 20, seed=6), true_preferences(parts, 40, seed=9)
+    rng = np.random.default_rng(7)
+    flips = [Preference(p.part_id, p.orders, (int(rng.integers(2)),)) for p in consistent]
+    trusted = train(parts, demos, config, preferences=consistent)
+    doubted = train(parts, demos, config, preferences=flips)
+    beta_trusted = trusted.training["preferences"]["rationality"]
+    assert doubted.training["preferences"]["rationality"] == min(RATIONALITIES) < beta_trusted
+    scores = doubted.training["preferences"]["weight_choice"]["scores"]
+    assert len(scores) == len(PREFERENCE_WEIGHTS) * len(RATIONALITIES)
+    alone = train(parts, demos, config)
+    assert agreement(doubted, unseen, parts) >= agreement(alone, unseen, parts) - 0.05
+
+
+def test_a_given_rationality_is_used_and_a_bad_one_refused() -> None:
+    parts = [plate(s, part_id=f"p{s}") for s in range(3)]
+    prefs = true_preferences(parts, 6, seed=8)
+    config = TrainConfig(features=FEATURES, preference_weight=2.0, judge_rationality=0.5)
+    model = train(parts, {}, config, preferences=prefs)
+    assert model.training["preferences"]["rationality"] == 0.5
+    assert judge_rationality(model) == 0.5
+    for bad in (0.0, -1.0, float("nan")):
+        with pytest.raises(TrainingError, match="judge_rationality"):
+            TrainConfig(judge_rationality=bad)
