@@ -5,7 +5,8 @@ unknown voxels the robot's bodies would pass through along the path the optimist
 allows. Much of it is often the robot's own shadow: space the fixed cameras cannot see past
 the arm. Candidate view configurations are of two kinds: a mounted camera's optical axis
 aimed at parts of the region from a few distances (damped least squares on the point
-``distance`` ahead of the camera, from the current configuration and random seeds), and
+``distance`` ahead of the camera, from the current configuration, seeds about it and random
+seeds; the known-free ones nearest the robot kept), and
 small moves from the current configuration (random, and one joint at a time: a wrist turning
 in place), which shift the arm's shadow or turn the camera. Each is scored by
 the expected volume of the region that all cameras would see with the robot standing there
@@ -41,9 +42,15 @@ from robots.robot import Robot
 from robots.voxels import boundary_surface
 
 SEE_THROUGH = 0.8  # chance that an unknown voxel a ray crosses is empty
-DISTANCES = (0.35, 0.55)  # m from the camera to the point it is aimed at
+DISTANCES = (0.25, 0.35, 0.55)  # m from the camera to the point it is aimed at
 TARGETS = 3  # points of the blocked region aimed at
-RANDOM_SEEDS = 1  # random starts of the aiming, besides the current configuration
+# Random starts of the aiming, besides the current configuration: most aimed configurations
+# meet the unknown or the robot itself, and with one start a region beside the shoulder was
+# never aimed at from known-free space.
+RANDOM_SEEDS = 8
+NEAR_SEEDS = 8  # starts about the current configuration (σ NEAR_SPREAD): known free nearby
+NEAR_SPREAD = 0.5  # rad
+AIMED_KEPT = 24  # known-free aimed configurations scored, the nearest the robot's first
 RAY_STRIDE = 3  # every third pixel in each direction when scoring
 LOCAL_MOVES = (0.1, 0.25, 0.5)  # rad: standard deviations of the small moves sampled
 LOCAL_SAMPLES = 6  # small moves per standard deviation
@@ -73,15 +80,16 @@ class BodySamples:
             surface = trimesh.sample.sample_surface(body.mesh, count, seed=0)[0]
             self.points.append(np.vstack([body.mesh.vertices, surface]))
 
-    def voxels(self, configs: np.ndarray, observation: Observation) -> np.ndarray:
-        """The voxels the robot's bodies touch at any of ``configs`` (one voxel of slack)."""
+    def voxels(self, configs: np.ndarray, observation: Observation, slack: int = 1) -> np.ndarray:
+        """The voxels the robot's bodies touch at any of ``configs``, grown by ``slack``
+        voxels (a body near a voxel's face may be refused for it)."""
         touched = np.zeros(observation.shape, dtype=bool)
         for q in np.atleast_2d(configs):
             rot, pos = self.world.body_poses(q)
             for pts, r, p in zip(self.points, rot, pos, strict=True):
                 ijk, inside = observation.index(pts @ r.T + p)
                 touched[tuple(ijk[inside].T)] = True
-        return ndimage.binary_dilation(touched)
+        return ndimage.binary_dilation(touched, iterations=slack) if slack else touched
 
 
 def known_surfaces(cell: Cell, obstacles: np.ndarray, observation: Observation):
@@ -187,6 +195,36 @@ def aim_points(region: np.ndarray, observation: Observation, count: int = TARGET
     return np.array(picked)
 
 
+def _aimed(
+    robot: Robot,
+    world: CollisionWorld,
+    mounted: list[DepthSensor],
+    targets: np.ndarray,
+    q_now: np.ndarray,
+    rng: np.random.Generator,
+) -> list[tuple[DepthSensor, np.ndarray, np.ndarray]]:
+    """Known-free configurations aiming a mounted camera at one of ``targets``: up to
+    AIMED_KEPT, the nearest ``q_now`` (the cheapest to reach) first."""
+    near = np.clip(
+        q_now + rng.normal(0.0, NEAR_SPREAD, (NEAR_SEEDS, robot.nq)), robot.lower, robot.upper
+    )
+    starts = [q_now, *near, *rng.uniform(robot.lower, robot.upper, (RANDOM_SEEDS, robot.nq))]
+    found = []
+    for sensor in mounted:
+        for target in targets:
+            for distance in DISTANCES:
+                for start in starts:
+                    q = look_at(robot, sensor, target, distance, start)
+                    if q is not None:
+                        found.append((sensor, q, target))
+    if not found:
+        return []
+    free = world.valid_mask(np.array([q for _, q, _ in found]))
+    kept = [f for f, ok in zip(found, free, strict=True) if ok]
+    kept.sort(key=lambda f: float(np.linalg.norm(f[1] - q_now)))
+    return kept[:AIMED_KEPT]
+
+
 def view_candidates(
     robot: Robot,
     cell: Cell,
@@ -202,15 +240,7 @@ def view_candidates(
     mounted = [s for s in cell.sensors if s.mount is not None]
     if not mounted or not region.any():
         return []
-    starts = [q_now, *rng.uniform(robot.lower, robot.upper, (RANDOM_SEEDS, robot.nq))]
-    found: list[tuple[DepthSensor, np.ndarray, np.ndarray]] = []
-    for sensor in mounted:
-        for target in aim_points(region, observation):
-            for distance in DISTANCES:
-                for start in starts:
-                    q = look_at(robot, sensor, target, distance, start)
-                    if q is not None:
-                        found.append((sensor, q, target))
+    found = _aimed(robot, world, mounted, aim_points(region, observation), q_now, rng)
     centre = aim_points(region, observation, 1)[0]
     for sigma in LOCAL_MOVES:
         moves = q_now + rng.normal(0.0, sigma, (LOCAL_SAMPLES, robot.nq))

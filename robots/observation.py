@@ -7,7 +7,7 @@ robot's configuration. Along every ray the voxels before the first return are fr
 voxel of the return is occupied, unless the return is on the robot (self-filtering: it
 occludes, but is no obstacle). Views fuse by counting: a voxel any view saw occupied is
 occupied; one any view saw through is free, unless it touches an occupied one (it may
-straddle that surface); the rest is unknown.
+straddle that surface) and no ray passed its very centre; the rest is unknown.
 
 Each return is also compared with the depth the CAD model predicts along its ray (the same
 camera rendered in the CAD scene): one that differs by more than the sensor noise allows
@@ -41,6 +41,12 @@ UNKNOWN, FREE, OCCUPIED = 0, 1, 2
 # rays, while anything standing 5 σ (1 cm at 2 mm noise) off a CAD surface is seen.
 EXPLAINED_SIGMAS = 5.0
 EXPLAINED_FLOOR = 1e-3  # m: a noiseless camera still differs from CAD by float rounding
+# A free ray sample this close to a voxel's centre (per axis, in voxels) lies within 0.22
+# voxel (4.3 mm at 2 cm) of it: a voxel beside a return is then free, its centre inside
+# something real only if a surface passes that near it unseen. Without this the rule "beside
+# a return: unknown" grew every sensed object by a voxel and hid goals 2-4 cm from clutter
+# for good (bench_views); 16 clutter scenes, all cameras: no free centre inside anything.
+CENTRE_BAND = 0.125
 
 
 @dataclass
@@ -53,12 +59,14 @@ class Observation:
     free_hits: np.ndarray = field(init=False)
     occupied_hits: np.ndarray = field(init=False)
     unexplained_hits: np.ndarray = field(init=False)  # returns CAD's depth does not predict
+    centre_hits: np.ndarray = field(init=False)  # free ray samples at a voxel's very centre
     views: list[str] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         self.free_hits = np.zeros(self.shape, dtype=np.int32)
         self.occupied_hits = np.zeros(self.shape, dtype=np.int32)
         self.unexplained_hits = np.zeros(self.shape, dtype=np.int32)
+        self.centre_hits = np.zeros(self.shape, dtype=np.int32)
 
     @classmethod
     def for_cell(cls, cell: Cell) -> Observation:
@@ -70,10 +78,12 @@ class Observation:
     @property
     def state(self) -> np.ndarray:
         """Occupied where any return landed; free where rays passed and no return landed in or
-        beside the voxel (a voxel beside a return may straddle the surface); else unknown."""
+        beside the voxel (a voxel beside a return may straddle the surface), or beside one
+        where a ray passed its centre; else unknown."""
         occupied = self.occupied_hits > 0
         out = np.full(self.shape, UNKNOWN, dtype=np.uint8)
         out[(self.free_hits > 0) & ~ndimage.binary_dilation(occupied)] = FREE
+        out[self.centre_hits > 0] = FREE
         out[occupied] = OCCUPIED
         return out
 
@@ -106,7 +116,7 @@ class Observation:
             alive = s < reach
             if not alive.any():
                 break
-            self._count(self.free_hits, origin + s * directions[alive])
+            self._count(self.free_hits, origin + s * directions[alive], centres=True)
         occupied = hit & ~on_robot
         self._count(self.occupied_hits, origin + depth[occupied, None] * directions[occupied])
         tolerance = max(EXPLAINED_SIGMAS * sensor.noise_std, EXPLAINED_FLOOR)
@@ -131,8 +141,14 @@ class Observation:
         for sensor in sensors:
             self.integrate(sensor, scene, rng, sensor_pose(sensor, robot, q), label)
 
-    def _count(self, counts: np.ndarray, points: np.ndarray) -> None:
+    def _count(self, counts: np.ndarray, points: np.ndarray, centres: bool = False) -> None:
+        """Add the points to ``counts`` per voxel (free samples: to ``centre_hits`` too,
+        those near their voxel's centre)."""
         ijk, inside = self.index(points)
+        if centres:
+            offset = (points - self.origin) / self.size - ijk - 0.5
+            central = inside & np.all(np.abs(offset) < CENTRE_BAND, axis=1)
+            np.add.at(self.centre_hits, tuple(ijk[central].T), 1)
         ijk = ijk[inside]
         np.add.at(counts, (ijk[:, 0], ijk[:, 1], ijk[:, 2]), 1)
 

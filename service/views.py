@@ -3,11 +3,13 @@
 Under the conservative policy unknown space is an obstacle, so a task or transit whose way
 no camera has seen is refused. ``ActiveViews`` is the cell plan's view taker for that case:
 if the optimistic model (unknown space free) allows the motion, the unknown voxels it would
-sweep are the blocked region; ``robots.nbv`` proposes configurations from which a mounted
-camera would see most of that region, and the best one reachable through known-free space
-(planned in the conservative model, timed and re-checked as every motion) is added to the
-plan as a view segment, ending at rest for ``CAPTURE_TIME`` while the cameras capture: the
-mounted ones from there, the fixed ones with the robot now standing there. The views are
+sweep are the blocked region (the goal's alone while unknown space refuses the goal: a way
+may go round what it has not seen, the goal cannot); ``robots.nbv`` proposes configurations
+from which a mounted camera would see most of that region, and the best one reachable
+through known-free space (planned in the conservative model, timed and re-checked as every
+motion) is added to the plan as a view segment, ending at rest for ``CAPTURE_TIME`` while
+the cameras capture: the mounted ones from there, the fixed ones with the robot now
+standing there. The views are
 rendered in the ground truth, fused into the same observation, the models rebuilt, and the
 plan resumes from the view, until the motion goes through or the budget is spent (then the
 plan fails as it would have without views: the robot never moves into what it has not seen).
@@ -47,6 +49,7 @@ STALLED_PER_BLOCK = 3  # views that revealed little, for one blocked motion, bef
 STALLED = 0.05  # a view revealed little: under this share of the region's unknown voxels
 CAPTURE_TIME = 0.2  # s at rest at a view while the cameras capture
 REACH_TRIES = 4  # best views tried in turn until one is reachable through known-free space
+CANDIDATE_ROUNDS = 2  # draws of candidate views before a blocked motion has no view
 REGION_STEP = 0.05  # rad between the configurations whose bodies make the blocked region
 NEW_VIEW = 0.2  # rad: a view this close (every joint) to one taken would see the same again
 WAY_TIME_FACTOR = 3  # × the motion time limit, for the way the optimistic model allows
@@ -119,6 +122,8 @@ class ActiveViews:
         longer = dataclasses.replace(
             self.options.motion, time_limit=WAY_TIME_FACTOR * self.options.motion.time_limit
         )
+        if self._unseen_only(builder.tool, goal):  # no way around an unseen goal: it first
+            return self._look(builder, goal[None], reason, began)
         way = plan_motion(self._optimistic(builder.tool), builder.q, goal, longer)
         if way.ok:
             path = way.path
@@ -127,6 +132,11 @@ class ActiveViews:
         else:  # an end in collision with what is known: no view helps
             return False
         return self._look(builder, densify(path, REGION_STEP), reason, began)
+
+    def _unseen_only(self, tool: str, q: np.ndarray) -> bool:
+        """Whether ``q`` is refused, and only for unknown space."""
+        hits = self.worlds[tool].collisions(q)
+        return bool(hits) and all(c.b == "voxels:unknown" for c in hits)
 
     def reveal_tasks(self, builder, tasks: list[str]) -> bool:
         """Look at the approaches of tasks the conservative model leaves unreachable."""
@@ -158,68 +168,79 @@ class ActiveViews:
 
     def _look(self, builder, configs: np.ndarray, reason: str, began: float) -> bool:
         """Choose a view of what ``configs`` would sweep, go there, capture, rebuild."""
-        unknown = next((v.mask for v in self.model.voxels if v.name == "voxels:unknown"), None)
-        if unknown is None:
-            return False
-        tool = builder.tool
-        world = self.worlds[tool]
-        if tool not in self._samples:
-            self._samples[tool] = BodySamples(world)
-        region = self._samples[tool].voxels(configs, self.observation) & unknown
+        region = self.blocked_region(builder.tool, configs)
         if not region.any():
             return False
+        world = self.worlds[builder.tool]
+        name = f"view:{len(self.taken) + 1}"
+        view = self._go_to_view(builder, world, region, name)
+        if view is None:
+            self._stalled[reason] = STALLED_PER_BLOCK  # no reachable view: nothing more to try
+            return False
+        _hold(builder, CAPTURE_TIME)
+        planning_time = time.perf_counter() - began
+        scene = self.scene.with_robot(robot_meshes(world, view.q))
+        self.observation.integrate_all(
+            self.cell.sensors, scene, self.robot, view.q, self._rng, label=name
+        )
+        self.rebuild()
+        builder.worlds = self.worlds
+        revealed = int((region & (self.observation.state != UNKNOWN)).sum())
+        self._stalled[reason] += revealed < max(1, STALLED * region.sum())
+        self.taken.append(
+            ViewTaken(
+                name=name,
+                reason=reason,
+                sensor=view.sensor.name,
+                q=[round(float(v), 6) for v in view.q],
+                camera=[round(float(v), 4) for v in view.pose[:3, 3]],
+                expected_m3=round(view.gain, 6),
+                region_voxels=int(region.sum()),
+                revealed_voxels=revealed,
+                duration=round(builder.segments[-1].segment.trajectory.duration, 6),
+                planning_time=round(planning_time, 4),
+            )
+        )
+        return True
+
+    def blocked_region(self, tool: str, configs: np.ndarray) -> np.ndarray:
+        """The voxels no camera has seen that refuse the robot at any of ``configs``: those
+        its bodies touch, or lie within the safety margin of. Not the margin grown about them,
+        which is known free: counting it would make every view look as if it revealed much,
+        and a blocked motion would never be given up as stalled."""
+        unknown = next((v.mask for v in self.model.voxels if v.name == "voxels:unknown"), None)
+        if unknown is None:
+            return np.zeros(self.observation.shape, dtype=bool)
+        if tool not in self._samples:
+            self._samples[tool] = BodySamples(self.worlds[tool])
+        grown = int(np.ceil(self.cell.unknown_space.margin / self.observation.size))
+        touched = self._samples[tool].voxels(configs, self.observation, slack=1 + grown)
+        return touched & unknown & (self.observation.state == UNKNOWN)
+
+    def _go_to_view(self, builder, world: CollisionWorld, region: np.ndarray, name: str):
+        """The best fresh view of ``region`` the robot reaches through known-free space, its
+        motion added to the plan; None if none in CANDIDATE_ROUNDS draws of candidates (the
+        aimed ones are random: a second draw often finds known-free space the first missed)."""
         sensed = np.logical_or.reduce(
             [v.mask for v in self.model.voxels if v.name == "voxels:occupied"]
             or [np.zeros(self.observation.shape, dtype=bool)]
         )
-        candidates = view_candidates(
-            self.robot,
-            self.cell,
-            world,
-            self.observation,
-            sensed,
-            region,
-            builder.q,
-            self._rng,
-        )
-        name = f"view:{len(self.taken) + 1}"
         been = [np.array(v.q) for v in self.taken]
-        fresh = [v for v in candidates if all(np.max(np.abs(v.q - b)) > NEW_VIEW for b in been)]
-        for view in fresh[:REACH_TRIES]:
-            motion = plan_motion(world, builder.q, view.q, self.options.motion)
-            if not motion.ok:
-                continue
-            try:
-                builder.add("view", builder.at, name, motion.path, motion.planner)
-            except PlanningError:  # the timed curve leaves known-free space
-                continue
-            _hold(builder, CAPTURE_TIME)
-            planning_time = time.perf_counter() - began
-            scene = self.scene.with_robot(robot_meshes(world, view.q))
-            self.observation.integrate_all(
-                self.cell.sensors, scene, self.robot, view.q, self._rng, label=name
+        for _ in range(CANDIDATE_ROUNDS):
+            candidates = view_candidates(
+                self.robot, self.cell, world, self.observation, sensed, region, builder.q, self._rng
             )
-            self.rebuild()
-            builder.worlds = self.worlds
-            revealed = int((region & (self.observation.state != UNKNOWN)).sum())
-            self._stalled[reason] += revealed < max(1, STALLED * region.sum())
-            self.taken.append(
-                ViewTaken(
-                    name=name,
-                    reason=reason,
-                    sensor=view.sensor.name,
-                    q=[round(float(v), 6) for v in view.q],
-                    camera=[round(float(v), 4) for v in view.pose[:3, 3]],
-                    expected_m3=round(view.gain, 6),
-                    region_voxels=int(region.sum()),
-                    revealed_voxels=revealed,
-                    duration=round(builder.segments[-1].segment.trajectory.duration, 6),
-                    planning_time=round(planning_time, 4),
-                )
-            )
-            return True
-        self._stalled[reason] = STALLED_PER_BLOCK  # no reachable view: nothing more to try
-        return False
+            fresh = [v for v in candidates if all(np.max(np.abs(v.q - b)) > NEW_VIEW for b in been)]
+            for view in fresh[:REACH_TRIES]:
+                motion = plan_motion(world, builder.q, view.q, self.options.motion)
+                if not motion.ok:
+                    continue
+                try:
+                    builder.add("view", builder.at, name, motion.path, motion.planner)
+                except PlanningError:  # the timed curve leaves known-free space
+                    continue
+                return view
+        return None
 
 
 class _Worlds(Mapping):

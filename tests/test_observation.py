@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy import ndimage
 
 from robots.cartesian import approach_path
 from robots.cell import Annotation, Obstacle
@@ -71,6 +72,21 @@ def test_voxels_seen_free_are_free_in_the_truth(ur5, ur5_cell, panda, panda_cell
                 assert not inside.any(), (
                     f"{cell.name}: free voxels in {body.name}: {centres[inside][:3]}"
                 )
+
+
+def test_a_voxel_beside_a_return_is_free_only_where_a_ray_passed_its_centre(
+    ur5, ur5_cell, observer
+) -> None:
+    """A voxel touching a return may straddle the surface: it is free only where a ray came
+    within CENTRE_BAND of its centre before its return (whether any free centre then lies
+    inside something real is the test above)."""
+    observation = observe(ur5_cell, observer, ur5.home)
+    beside = ndimage.binary_dilation(observation.occupied_hits > 0)
+    freed = (observation.state == FREE) & beside
+    assert freed.sum() > 100, "seen-through voxels beside surfaces are not all unknown"
+    assert np.all(observation.centre_hits[freed] > 0)
+    assert np.any(beside & (observation.free_hits > 0) & (observation.centre_hits == 0))
+    assert np.all(observation.state[beside & (observation.centre_hits == 0)] != FREE)
 
 
 def test_hidden_obstacle_behind_the_part_is_unknown_to_a_camera_in_front(

@@ -15,6 +15,7 @@ from robots.kinematics import IKSolver, frame_pose, task_target
 from robots.motion import MotionOptions, densify
 from robots.nbv import chance_seen, known_surfaces, look_at
 from robots.observation import (
+    UNKNOWN,
     Observation,
     Scene,
     observe,
@@ -194,3 +195,26 @@ def test_the_view_taker_offers_a_world_per_tool_of_the_part(panda, panda_cell) -
     )
     assert sorted(views.worlds) == ["pad", "roller"]
     assert views.worlds["pad"].tool == "pad"
+
+
+def test_the_blocked_region_is_unseen_space_not_its_margin(ur5, ur5_cell, ur5_world) -> None:
+    """With a safety margin the unknown obstacle field grows into known-free voxels; the
+    region a view is chosen for (and its reveal measured on) holds only the unseen ones,
+    all of them within the margin of the robot's bodies."""
+    fixed = [s for s in ur5_cell.sensors if s.name in ("cam-front", "cam-top")]
+    space = ur5_cell.unknown_space.model_copy(update={"margin": 0.04})
+    cell = ur5_cell.model_copy(
+        update={"sensors": [*fixed, DepthSensor.model_validate(WRIST)], "unknown_space": space}
+    )
+    at_home = robot_meshes(ur5_world, ur5.home)
+    observation = observe(cell, ur5_world, ur5.home)
+    views = ActiveViews(ur5, cell, observation, Scene(cell, at_home), at_home, PlanOptions())
+    task = next(t for t in cell.part.tasks if t.id == "g000")
+    goal = IKSolver(ur5, "drill-5").solve(task_target(cell, task))[0]
+    configs = densify(np.array([ur5.home, goal]), 0.05)
+    region = views.blocked_region("drill-5", configs)
+    field = next(v.mask for v in views.model.voxels if v.name == "voxels:unknown")
+    touched = views._samples["drill-5"].voxels(configs, observation, slack=3)
+    assert region.any()
+    assert np.all(observation.state[region] == UNKNOWN)
+    assert (field & touched & (observation.state != UNKNOWN)).any(), "the margin is in the field"
