@@ -8,7 +8,10 @@ clamp or the back stop). The robot stands at the start of each problem; the came
 the ground-truth planner (CAD and hidden objects exactly), conservative, optimistic, and
 conservative + active views (with the wrist camera). Every segment a plan has (view
 motions included) is checked in the ground truth at 0.01 rad; success counts the problems
-the ground-truth planner solves.
+the ground-truth planner solves; beside it, the share of those whose ends both stand at least
+a voxel from every hidden object (the ground truth plans with exact geometry; a voxel model
+cannot certify an end nearer clutter than its voxels). The failures of two fixed + wrist
+with views are tallied by cause (the planner's last refusal).
 
 Detection: hidden objects within 2 cm of a CAD surface, all fixed cameras, robot at home: a
 scene counts as detected when an obstacle voxel of the model lies on or beside the object;
@@ -24,6 +27,7 @@ import argparse
 import time
 
 import numpy as np
+import trimesh
 from bench_observation import OPTIONS, obstacle_near
 from report import stamp, write_section
 from scipy import ndimage
@@ -49,6 +53,8 @@ from service.cellplan import PlanningError, plan_transit_looking
 from service.views import STALLED, STALLED_PER_BLOCK, VIEW_BUDGET, ActiveViews
 
 PROBLEMS = 10
+VOXEL = 0.02  # m: the example cell's voxel size; no voxel model certifies an end nearer clutter
+VIEWS = ("two fixed + wrist", "conservative + views")  # the issue's target
 # The wrist camera alone rarely finds known-free space to move in: fewer views keep the run short.
 WRIST_ONLY_BUDGET = 3
 FIXED_TWO = ("cam-front", "cam-top")
@@ -155,13 +161,14 @@ def solve(robot, cell, truth, qa, qb, policies: list[str], seed: int) -> list[di
 
 def plan_and_check(robot, truth, worlds, qa, qb, views, began: float) -> dict:
     """Plan the transit (with views if given), check every segment in the ground truth."""
+    why = ""
     try:
         segments = plan_transit_looking(
             robot, worlds, "drill-5", ("a", qa), ("b", qb), OPTIONS, views
         )
-    except PlanningError:
-        segments = None
-    row = {"ok": segments is not None, "plan_s": time.perf_counter() - began}
+    except PlanningError as error:
+        segments, why = None, cause(str(error))
+    row = {"ok": segments is not None, "plan_s": time.perf_counter() - began, "why": why}
     row["views"] = len(views.taken) if views else 0
     if segments is not None:
         row["collides"] = any(
@@ -171,8 +178,36 @@ def plan_and_check(robot, truth, worlds, qa, qb, views, began: float) -> dict:
     return row
 
 
+def cause(message: str) -> str:
+    """Why a transit failed, from the planner's last refusal: which end (or the way), and
+    whether sensed clutter or unseen space refused it."""
+    for end in ("start", "goal"):
+        if f"{end} in collision" in message:
+            what = "beside sensed clutter" if "voxels:occupied" in message else "unseen"
+            return f"{end} {what}"
+    if "no solution" in message:
+        return "no way found"
+    return "timing left free space" if "leaves free space" in message else message
+
+
+def end_clearance(robot, truth: CollisionWorld, hidden: list[Obstacle], qs) -> float:
+    """The least distance (m) from the robot at any of ``qs`` to a hidden object."""
+    objects = trimesh.collision.CollisionManager()
+    for h in hidden:
+        objects.add_object(h.name, h.geometry.mesh().apply_transform(h.pose.matrix()))
+    gaps = []
+    for q in qs:
+        body = trimesh.collision.CollisionManager()
+        for k, mesh in enumerate(robot_meshes(truth, q)):
+            body.add_object(str(k), mesh)
+        gaps.append(body.min_distance_other(objects))
+    return float(min(gaps))
+
+
 def transit_rows(near: bool, count: int) -> list[dict]:
     cell0 = load_cell(CELLS / "ur5-drill-plate.yaml")
+    if cell0.unknown_space.voxel_size != VOXEL:
+        raise ValueError(f"VOXEL is {VOXEL} m, the cell's voxels {cell0.unknown_space.voxel_size}")
     robot = load_robot(with_cameras(cell0, None, True))
     cad = CollisionWorld.for_cell(robot, cell0, "drill-5")
     starts = []
@@ -190,6 +225,7 @@ def transit_rows(near: bool, count: int) -> list[dict]:
                 continue
             began = time.perf_counter()
             reference = plan_and_check(robot, truth, {"drill-5": truth}, qa, qb, None, began)
+            reference["clearance"] = end_clearance(robot, truth, hidden, (qa, qb))
             rows.append({"set": "-", "policy": "ground truth", "id": (s, p), **reference})
             for label, (fixed, wrist) in CAMERA_SETS.items():
                 cell = with_cameras(base, fixed, wrist)
@@ -211,10 +247,12 @@ def transit_rows(near: bool, count: int) -> list[dict]:
 def transit_table(rows: list[dict]) -> list[str]:
     truth = {r["id"]: r for r in rows if r["policy"] == "ground truth"}
     solvable = {k for k, r in truth.items() if r["ok"]}
+    clear = {k for k in solvable if truth[k]["clearance"] >= VOXEL}
     table = [
-        "| cameras | policy | solvable problems | solved (of ground truth) | collisions in validation "
+        "| cameras | policy | solvable problems | solved (of ground truth) "
+        f"| solved, ends ≥ {VOXEL * 100:.0f} cm from clutter | collisions in validation "
         "| views per problem (max) | added cycle s (mean) | planning s median |",
-        "|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     keys = [("-", "ground truth")] + [
         (label, policy)
@@ -227,13 +265,42 @@ def transit_table(rows: list[dict]) -> list[str]:
             continue
         fair = [r for r in mine if r["id"] in solvable]
         solved = [r for r in fair if r["ok"]]
+        spaced = [r for r in fair if r["id"] in clear]
+        spaced_ok = sum(r["ok"] for r in spaced) / max(len(spaced), 1)
         hits = sum(r["collides"] for r in mine if r["ok"])
         views = [r["views"] for r in mine]
         added = [r["duration"] - truth[r["id"]]["duration"] for r in solved]
         table.append(
             f"| {label} | {policy} | {len(fair)} | {len(solved) / max(len(fair), 1):.0%} "
-            f"| {hits} | {np.mean(views):.2f} ({max(views)}) "
+            f"| {spaced_ok:.0%} of {len(spaced)} | {hits} | {np.mean(views):.2f} ({max(views)}) "
             f"| {np.mean(added) if added else 0:+.2f} | {np.median([r['plan_s'] for r in mine]):.2f} |"
+        )
+    return table
+
+
+def cause_table(families: dict[str, list[dict]]) -> list[str]:
+    """Per family, the failures of two fixed + wrist with views among the ground-truth-solvable
+    problems, by cause, and how many of them had an end within a voxel of clutter."""
+    counts: dict[str, dict[str, list[int]]] = {}
+    for name, rows in families.items():
+        truth = {r["id"]: r for r in rows if r["policy"] == "ground truth"}
+        for r in rows:
+            if (r["set"], r["policy"]) != VIEWS or r["ok"] or not truth[r["id"]]["ok"]:
+                continue
+            tally = counts.setdefault(r["why"], {}).setdefault(name, [0, 0])
+            tally[0] += 1
+            tally[1] += truth[r["id"]]["clearance"] < VOXEL
+    names = list(families)
+    table = [
+        "| cause | " + " | ".join(names) + " |",
+        "|---|" + "---|" * len(names),
+    ]
+    for why in sorted(counts, key=lambda w: -sum(n for n, _ in counts[w].values())):
+        cells = [counts[why].get(n, [0, 0]) for n in names]
+        table.append(
+            f"| {why} | "
+            + " | ".join(f"{n} ({close} within {VOXEL * 100:.0f} cm)" for n, close in cells)
+            + " |"
         )
     return table
 
@@ -294,14 +361,17 @@ def main() -> None:
     parser.add_argument("--no-write", action="store_true", help="print, leave the docs be")
     args = parser.parse_args()
     detected = detection(args.detection_scenes)
-    tables = {}
+    tables, families = {}, {}
     for name, near, count in (
         ("clutter in the way", False, args.scenes),
         ("clutter within 2 cm of CAD", True, args.near_scenes),
     ):
         began = time.perf_counter()
-        tables[name] = transit_table(transit_rows(near, count))
+        families[name] = transit_rows(near, count)
+        tables[name] = transit_table(families[name])
         print("\n".join(tables[name]), f"\n{time.perf_counter() - began:.0f} s", flush=True)
+    causes = cause_table(families)
+    print("\n".join(causes), flush=True)
     body = [
         "## Active views and CAD-depth differencing",
         "",
@@ -322,6 +392,13 @@ def main() -> None:
     ]
     for name, table in tables.items():
         body += [f"{name.capitalize()}:", "", *table, ""]
+    body += [
+        "Why two fixed + wrist with views failed where the ground truth succeeded (the",
+        "planner's last refusal; in brackets, problems with an end within a voxel of clutter):",
+        "",
+        *causes,
+        "",
+    ]
     body += [
         "Hidden objects within 2 cm of a CAD surface (table, riser, plate), robot at home:",
         "detected when an obstacle voxel lies on or beside the object.",
