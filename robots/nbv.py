@@ -110,17 +110,30 @@ def chance_seen(
     region: np.ndarray,
 ) -> np.ndarray:
     """Per voxel (flattened), the chance that a view from ``pose`` sees it, for the unknown
-    voxels of ``region`` (0 elsewhere); ``occluders`` are ray intersectors of known surfaces."""
+    voxels of ``region`` (0 elsewhere); ``occluders`` are ray intersectors of known surfaces.
+    Only rays through the region's bounding box are cast and marched, and no further than
+    it: the others see none of it (most of a fixed camera's rays, for a region by the arm)."""
     origin, directions = camera_rays(sensor, pose)
     w, h = sensor.resolution
     directions = directions.reshape(h, w, 3)[::RAY_STRIDE, ::RAY_STRIDE].reshape(-1, 3)
     near, far = sensor.range
-    depth = np.min([first_hits(o, origin, directions, far)[0] for o in occluders], axis=0)
+    cells = np.argwhere(region)
+    if not len(cells):
+        return np.zeros(state.size)
+    box = (
+        observation.origin + np.array([cells.min(axis=0), cells.max(axis=0) + 1]) * observation.size
+    )
     enter, leave = _through_grid(observation, origin, directions)
-    stop = np.minimum(np.minimum(depth, far), leave)
+    first = max(near, float(enter.min()))  # where the samples start, as if every ray were cast
+    into, out_of = _through_box(*box, origin, directions)
+    through = (out_of > into) & (into < far)
+    directions, enter, leave = directions[through], enter[through], leave[through]
+    if not len(directions):
+        return np.zeros(state.size)
+    depth = np.min([first_hits(o, origin, directions, far)[0] for o in occluders], axis=0)
+    stop = np.minimum(np.minimum(np.minimum(depth, far), leave), out_of[through])
     if not np.any(stop > np.maximum(enter, near)):
         return np.zeros(state.size)
-    first = max(near, float(enter.min()))
     steps = np.arange(first, float(stop.max()), observation.size / 2)
     points = origin + steps[None, :, None] * directions[:, None, :]
     alive = steps[None, :] < stop[:, None]
@@ -140,9 +153,16 @@ def chance_seen(
 def _through_grid(
     observation: Observation, origin: np.ndarray, directions: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Per ray, the distances where it enters and leaves the voxel grid's box (slab test)."""
+    """Per ray, the distances where it enters and leaves the voxel grid's box."""
     lo = observation.origin
-    hi = lo + np.array(observation.shape) * observation.size
+    return _through_box(lo, lo + np.array(observation.shape) * observation.size, origin, directions)
+
+
+def _through_box(
+    lo: np.ndarray, hi: np.ndarray, origin: np.ndarray, directions: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per ray, the distances where it enters and leaves the box [lo, hi] (slab test; it
+    leaves at 0 if it misses the box)."""
     with np.errstate(divide="ignore", invalid="ignore"):
         a = (lo - origin) / directions
         b = (hi - origin) / directions

@@ -277,7 +277,8 @@ def observed_model(
     policy = policy or cell.unknown_space.policy
     annotations = cell.annotations if annotations is None else annotations
     state = observation.state
-    cad_voxels = cad_mask(cell, observation)
+    bodies = environment_bodies(cell)
+    cad_voxels = cad_mask(cell, observation, bodies)
     beside_cad = ndimage.binary_dilation(cad_voxels)  # rays stop at CAD: never carved free
     unexplained = observation.unexplained_hits > 0
     # Seen-through voxels are unknown only for touching a return (see Observation.state);
@@ -302,7 +303,6 @@ def observed_model(
         if grow:
             mask = mask | (ndimage.binary_dilation(mask, iterations=grow) & ~beside_cad)
         fields.append(VoxelField(name, mask, observation.origin, observation.size))
-    bodies = environment_bodies(cell)
     bodies += [
         env_body(f"{a.kind}:{a.name}", a.geometry, a.pose.matrix())
         for a in annotations
@@ -331,10 +331,11 @@ def robot_cleared(meshes: list[trimesh.Trimesh], observation: Observation) -> np
     return _ROBOT_MASKS[key]
 
 
-def cad_mask(cell: Cell, observation: Observation) -> np.ndarray:
+def cad_mask(cell: Cell, observation: Observation, bodies: list[Body] | None = None) -> np.ndarray:
     """The voxels CAD bodies touch, computed once per cell geometry and grid (a model is
-    rebuilt after every view; the CAD does not move)."""
-    bodies = environment_bodies(cell)
+    rebuilt after every view; the CAD does not move). ``bodies``: the cell's environment
+    bodies where the caller has them (building them builds their collision geometry)."""
+    bodies = environment_bodies(cell) if bodies is None else bodies
     key = (
         tuple(observation.origin.tolist()),
         observation.size,

@@ -113,16 +113,25 @@ def plan_observed(
         mounted = any(s.mount is not None for s in cell.sensors)
         view_budget = VIEW_BUDGET if mounted and policy == "conservative" else 0
     looker = None
-    if view_budget > 0:
+    if view_budget > 0:  # its model is the plan's, rebuilt with every view it takes
         looker = ActiveViews(
-            robot, cell, observation, scene, robot_at_home, options, annotations, view_budget, seed
+            robot,
+            cell,
+            observation,
+            scene,
+            robot_at_home,
+            options,
+            annotations,
+            view_budget,
+            seed,
+            policy,
         )
-    model = observed_model(cell, observation, robot_at_home, policy, annotations)
-    worlds = {tool: model.world(robot, cell, tool) for tool in tools}
-    plan = plan_cell(robot, cell, order, options, worlds, looker)
-    if looker and looker.taken:  # the model as the views left it
+        plan = plan_cell(robot, cell, order, options, looker.worlds, looker)
+        model, worlds = looker.model, looker.worlds  # as the views left them
+    else:
         model = observed_model(cell, observation, robot_at_home, policy, annotations)
         worlds = {tool: model.world(robot, cell, tool) for tool in tools}
+        plan = plan_cell(robot, cell, order, options, worlds)
     report = first = validate_plan(robot, cell, _segments(plan))
     rounds: list[Reobservation] = []
     rng = np.random.default_rng(seed + 1)

@@ -85,8 +85,10 @@ class ActiveViews:
         annotations: list[Annotation] | None = None,
         budget: int = VIEW_BUDGET,
         seed: int = 0,
+        policy: str = "conservative",
     ):
         self.robot, self.cell, self.options = robot, cell, options
+        self.policy = policy
         self.observation, self.scene = observation, scene
         self.robot_at_observation = robot_at_observation
         self.annotations = annotations
@@ -98,14 +100,12 @@ class ActiveViews:
         self.rebuild()
 
     def rebuild(self) -> None:
-        """The conservative model and worlds from the observation as it now stands, and the
-        optimistic ones (the same without unknown voxels) that say where the way may be."""
+        """The plan's model (its policy's) and worlds from the observation as it now stands,
+        and the optimistic ones (the same without unknown voxels) that say where the way may
+        be. Under the optimistic policy unknown space blocks nothing, and there is nothing to
+        look at."""
         self.model = observed_model(
-            self.cell,
-            self.observation,
-            self.robot_at_observation,
-            "conservative",
-            self.annotations,
+            self.cell, self.observation, self.robot_at_observation, self.policy, self.annotations
         )
         sensed = [v for v in self.model.voxels if v.name != "voxels:unknown"]
         self.optimistic = ObservedModel(self.model.bodies, sensed, "optimistic")
