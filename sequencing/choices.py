@@ -108,6 +108,15 @@ class Evidence:
     def all(self) -> list[Choices]:
         return [*self.steps, *self.comparisons] if self.weight else list(self.steps)
 
+    def scale(self) -> np.ndarray:
+        """`penalty_scale` with each comparison row counted `weight` times, as in the loss:
+        a comparison's Φ sums a whole order's steps, so counted once a row would move the
+        L1 penalties (and every weight) however little the preferences are worth."""
+        alone = not any(c.steps for c in self.steps)  # preferences alone set the scale
+        worth = 1.0 if alone else self.weight
+        counts = [1.0] * len(self.steps) + [worth] * len(self.comparisons)
+        return penalty_scale([*self.steps, *self.comparisons], counts)
+
 
 def nll_grad(evidence: Evidence, w: np.ndarray) -> tuple[float, np.ndarray]:
     """Negative log-likelihood per demo step and its gradient."""
@@ -118,19 +127,20 @@ def nll_grad(evidence: Evidence, w: np.ndarray) -> tuple[float, np.ndarray]:
     return loss / evidence.count(), grad / evidence.count()
 
 
-def penalty_scale(data: Sequence[Choices]) -> np.ndarray:
-    """(F,) RMS deviation of each feature from its step mean over the allowed candidates."""
+def penalty_scale(data: Sequence[Choices], counts: Sequence[float] | None = None) -> np.ndarray:
+    """(F,) RMS deviation of each feature from its step mean over the allowed candidates,
+    the rows of data[i] counted counts[i] times (default once)."""
     sq = np.zeros(data[0].x.shape[1])
-    count = 0
-    for c in data:
+    count = 0.0
+    for c, times in zip(data, counts or [1.0] * len(data), strict=True):
         if not c.steps:
             continue
         size = np.bincount(c.step_of, minlength=c.steps)[:, None]
         mean = np.stack(
             [np.bincount(c.step_of, weights=col, minlength=c.steps) for col in c.x.T], axis=1
         )
-        sq += ((c.x - (mean / size)[c.step_of]) ** 2).sum(axis=0)
-        count += len(c.x)
+        sq += times * ((c.x - (mean / size)[c.step_of]) ** 2).sum(axis=0)
+        count += times * len(c.x)
     return np.sqrt(sq / max(count, 1))
 
 

@@ -443,7 +443,9 @@ def update(
     weight = DEFAULT_WEIGHT if weight is None else weight
     if chosen and stacked:
         spec = FeatureSpec(names)
-        start = step_weights(used, stacked, preferences, spec, strength, weight, beta)
+        start = step_weights(
+            used, stacked, preferences, spec, strength, weight, beta, chosen.get("weights")
+        )
         rounds = config.refit_rounds
     else:
         start, rounds = model.weights, config.max_rounds

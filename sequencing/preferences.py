@@ -17,12 +17,12 @@ the step-model machinery of `selection` fits both (`comparison_choices`).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
 
-from sequencing.choices import Choices, Evidence, heldout, penalty_scale
+from sequencing.choices import Choices, Evidence, heldout
 from sequencing.features import FeatureSpec, PartFeatures, compile_part
 from sequencing.rollout import order_features
 from sequencing.selection import Selection, demo_choices, fit_l1, select_features
@@ -200,7 +200,7 @@ def choose_weight(
         start_w = np.array([chosen.weights.get(n, 0.0) if chosen else 0.0 for n in spec.layout])
         for beta in rationalities:
             judged = _scaled(flat, beta)
-            scale = penalty_scale(Evidence(steps, judged, weight).all())
+            scale = Evidence(steps, judged, weight).scale()
             total, count = 0.0, 0
             for f in range(k):
                 train = [c for c, g in zip(judged, fold_of, strict=True) if g != f]
@@ -220,12 +220,16 @@ def step_weights(
     strength: float,
     weight: float,
     rationality: float = DEFAULT_RATIONALITY,
+    start: Mapping[str, float] | None = None,
 ) -> dict[str, float]:
     """The step model's weights over `spec` on demos and preferences at an L1 `strength`:
-    what the feature choice gives its features, for a refit that keeps them."""
+    what the feature choice gives its features, for a refit that keeps them. From `start`
+    (the choice's own weights), so that without preferences the fit ends where it began
+    rather than wherever the optimiser's tolerance stops it from zero."""
     steps = list(demo_choices(tasksets, demos, spec).values())
     by = comparisons_under(tasksets, prefs, spec, rationality)
     comps = [c for cs in by.values() for c in cs]
     evidence = Evidence(steps, comps, weight)
-    w = fit_l1(evidence, strength, penalty_scale(evidence.all()), np.zeros(len(spec.layout)))
+    start_w = np.array([(start or {}).get(n, 0.0) for n in spec.layout])
+    w = fit_l1(evidence, strength, evidence.scale(), start_w)
     return dict(zip(spec.layout, w.tolist(), strict=True))

@@ -24,7 +24,7 @@ import numpy as np
 from scipy.optimize import minimize
 from threadpoolctl import threadpool_limits
 
-from sequencing.choices import Choices, Evidence, heldout, nll_grad, penalty_scale, step_choices
+from sequencing.choices import Choices, Evidence, heldout, nll_grad, step_choices
 from sequencing.features import FeatureSpec, compile_part
 from sequencing.tasks import TaskSet
 
@@ -110,6 +110,7 @@ class Selection:
             "candidates": len(self.candidates),
             "chosen": len(self.features),
             "strength": self.strength,
+            "weights": self.weights,
             "folds": len(self.folds),
             "path": self.path,
         }
@@ -160,7 +161,7 @@ def select_features(
         return Evidence([data[k] for k in keys], comps, weight)
 
     every = evidence(list(data))
-    scale = penalty_scale(every.all())
+    scale = every.scale()
     top = lambda_max(every, scale)
     strengths = top * np.geomspace(1.0, PATH_SPAN, PATH_LENGTH)
     split = folds(list(data), max_folds) if len(data) > 1 else []
