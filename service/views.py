@@ -9,10 +9,10 @@ from which a mounted camera would see most of that region, and the best one reac
 through known-free space (planned in the conservative model, timed and re-checked as every
 motion) is added to the plan as a view segment, ending at rest for ``CAPTURE_TIME`` while
 the cameras capture: the mounted ones from there, the fixed ones with the robot now
-standing there. The views are
-rendered in the ground truth, fused into the same observation, the models rebuilt, and the
-plan resumes from the view, until the motion goes through or the budget is spent (then the
-plan fails as it would have without views: the robot never moves into what it has not seen).
+standing there. The views are rendered in the ground truth, fused into the same
+observation, the models rebuilt, and the plan resumes from the view, until the motion goes
+through or the budget is spent (then the plan fails as it would have without views: the
+robot never moves into what it has not seen).
 """
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ from robots.cell import Annotation, Cell
 from robots.collision import CollisionWorld
 from robots.kinematics import IKSolver, task_target
 from robots.motion import MotionStatus, densify, plan_motion
-from robots.nbv import BodySamples, view_candidates
+from robots.nbv import BodySamples, View, view_candidates
 from robots.observation import (
     UNKNOWN,
     Observation,
@@ -217,7 +217,9 @@ class ActiveViews:
         touched = self._samples[tool].voxels(configs, self.observation, slack=1 + grown)
         return touched & unknown & (self.observation.state == UNKNOWN)
 
-    def _go_to_view(self, builder, world: CollisionWorld, region: np.ndarray, name: str):
+    def _go_to_view(
+        self, builder, world: CollisionWorld, region: np.ndarray, name: str
+    ) -> View | None:
         """The best fresh view of ``region`` the robot reaches through known-free space, its
         motion added to the plan; None if none in CANDIDATE_ROUNDS draws of candidates (the
         aimed ones are random: a second draw often finds known-free space the first missed)."""
