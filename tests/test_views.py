@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+
 import numpy as np
 import pytest
 import yaml
@@ -218,3 +220,32 @@ def test_the_blocked_region_is_unseen_space_not_its_margin(ur5, ur5_cell, ur5_wo
     assert region.any()
     assert np.all(observation.state[region] == UNKNOWN)
     assert (field & touched & (observation.state != UNKNOWN)).any(), "the margin is in the field"
+
+
+def test_an_unseen_goal_is_looked_at_before_the_way_to_it(ur5, ur5_cell, ur5_world) -> None:
+    """A way may go round what no camera has seen, a goal cannot: while unknown space alone
+    refuses the goal, the first view is chosen for the goal's unseen voxels, not the way's."""
+    fixed = [s for s in ur5_cell.sensors if s.name in ("cam-front", "cam-top")]
+    cell = ur5_cell.model_copy(update={"sensors": [*fixed, DepthSensor.model_validate(WRIST)]})
+    at_home = robot_meshes(ur5_world, ur5.home)
+    observation = observe(cell, ur5_world, ur5.home)
+    options = PlanOptions(motion=MotionOptions(time_limit=0.5))
+    views = ActiveViews(ur5, cell, observation, Scene(cell, at_home), at_home, options)
+    world = views.worlds["drill-5"]
+    goals = []
+    for task in cell.part.tasks:
+        for q in IKSolver(ur5, "drill-5").solve(task_target(cell, task)):
+            move = approach_path(ur5_world, q, 0.05)
+            hits = world.collisions(move.path[0]) if move.ok else []
+            if hits and all(c.b == "voxels:unknown" for c in hits):
+                goals.append(move.path[0])
+    assert goals, "two fixed cameras leave some approach pose unseen"
+    goal = goals[0]
+    region = views.blocked_region("drill-5", goal[None])
+    way = views.blocked_region("drill-5", densify(np.array([ur5.home, goal]), 0.05))
+    assert 0 < region.sum() < way.sum()
+    with contextlib.suppress(PlanningError):
+        plan_transit_looking(
+            ur5, views.worlds, "drill-5", ("home", ur5.home), ("g", goal), options, views
+        )
+    assert views.taken and views.taken[0].region_voxels == region.sum()
