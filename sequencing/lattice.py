@@ -13,6 +13,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import connected_components
 
 from sequencing.features import PartFeatures, SetState
 
@@ -52,6 +54,31 @@ class Lattice:
         return out
 
 
+def _more_sets_than(part: PartFeatures, tasks: np.ndarray, max_sets: int) -> bool:
+    """Whether the whole part's lattice holds more than max_sets sets, counted without
+    building it where precedence splits the tasks into independent groups: a feasible set is
+    one feasible set of each group, so the counts multiply (k unconstrained tasks alone make
+    2^k). Building a lattice far too large only to refuse it took 0.18 s of a 0.21 s
+    sequencing call on a 24-hole plate."""
+    idx = np.flatnonzero(tasks)
+    links = part.precedence[np.ix_(idx, idx)] > 0
+    groups, label = connected_components(csr_matrix(links | links.T), directed=False)
+    if groups == 1:
+        return False  # one group: only building it counts its sets
+    total = 1
+    for g in range(groups):
+        members = np.zeros_like(tasks)
+        members[idx[label == g]] = True
+        try:
+            size = sum(len(m) for m in build_lattice(part, max_sets // total, None, members).masks)
+        except LatticeTooLarge:
+            return True
+        total *= size
+        if total > max_sets:
+            return True
+    return False
+
+
 def build_lattice(
     part: PartFeatures,
     max_sets: int = 2_000_000,
@@ -67,6 +94,8 @@ def build_lattice(
     count = int(tasks.sum())
     if count > MAX_BITS:
         raise LatticeTooLarge(f"{count} tasks exceed the {MAX_BITS}-bit set encoding")
+    if base is None and _more_sets_than(part, tasks, max_sets):
+        raise LatticeTooLarge(f"more than {max_sets} feasible sets; use the approximation")
     bit = np.zeros(n, dtype=np.int64)
     bit[tasks] = np.int64(1) << np.arange(count, dtype=np.int64)
     masks = [np.zeros(1, dtype=np.int64)]

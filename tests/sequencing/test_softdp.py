@@ -10,6 +10,7 @@ import torch
 from seqtest import HIDDEN, feasible_orders, order_totals
 
 from sequencing.features import FeatureSpec, compile_part
+from sequencing.lattice import LatticeTooLarge, build_lattice
 from sequencing.rewards import DTYPE, LinearReward, MLPReward
 from sequencing.rollout import order_features
 from sequencing.softdp import (
@@ -175,3 +176,15 @@ def test_large_rewards_give_finite_values_and_gradients(rng):
     # at this scale the distribution is concentrated: log Z is within log(N!) of the max
     assert score <= float(log_z.detach()) <= score + np.log(float(np.prod(np.arange(1, 13))))
     assert np.isfinite(next_task_values(reward, ex, order[None])).any()
+
+
+@pytest.mark.parametrize("edges", [0, 3, 8])
+def test_a_lattice_too_large_is_refused_as_building_it_would(edges, rng):
+    """Independent precedence groups multiply their set counts, so a lattice far too large is
+    refused before it is built; the limit itself is where building it would stop."""
+    ts = random_plate(rng, 3, 4, precedence_edges=edges)
+    part = compile_part(ts, FeatureSpec(("travel",)))
+    size = sum(len(m) for m in build_lattice(part, 10**6).masks)
+    assert build_lattice(part, size).masks  # exactly at the limit: built
+    with pytest.raises(LatticeTooLarge):
+        build_lattice(part, size - 1)
