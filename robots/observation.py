@@ -14,9 +14,10 @@ camera rendered in the CAD scene): one that differs by more than the sensor nois
 (EXPLAINED_SIGMAS standard deviations) is unexplained, something CAD lacks, however close to
 a CAD surface it lies. The planning obstacles are then: voxels with unexplained returns (the
 CAD bodies stay exact, as bodies), unknown voxels when the policy is conservative (except in
-the layer against CAD surfaces, which rays cannot carve) except where the robot itself
-stands at the observation pose (it is there, so nothing unseen is; what a camera saw beside
-it stays), annotated free regions cleared, all grown by the safety margin. Annotated
+the layer against CAD surfaces, which rays cannot carve) except the voxels the robot fills
+at the observation pose and two voxels around them (`robot_cleared`: its own shadow counted
+free, which is not strictly conservative within those 4 cm; what a camera saw there
+stays), annotated free regions cleared, all grown by the safety margin. Annotated
 keep-out zones and sketched obstacles join the CAD bodies.
 """
 
@@ -290,7 +291,7 @@ def observed_model(
     )
     free_zones = [_placed_mesh(a) for a in annotations if a.kind == "free"]
     declared = _rasterize(free_zones, observation)
-    # Unseen space about the robot is free (it stands there); what a camera saw is not.
+    # Unseen space in and about the robot is free (`robot_cleared`); what a camera saw is not.
     cleared = robot_cleared(robot_at_observation, observation) | declared
     grow = int(np.ceil(cell.unknown_space.margin / observation.size))
     fields = []

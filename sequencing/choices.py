@@ -105,9 +105,6 @@ class Evidence:
         n = sum(c.steps for c in self.steps)
         return float(n) if n else max(1.0, self.weight * sum(c.steps for c in self.comparisons))
 
-    def all(self) -> list[Choices]:
-        return [*self.steps, *self.comparisons] if self.weight else list(self.steps)
-
     def scale(self) -> np.ndarray:
         """`penalty_scale` with each comparison row counted `weight` times, as in the loss:
         a comparison's Φ sums a whole order's steps, so counted once a row would move the

@@ -62,7 +62,7 @@ def family(seed: int = 5000) -> tuple[list[TaskSet], list[TaskSet], list[TaskSet
     return parts[:TRAIN_PARTS], parts[TRAIN_PARTS : TRAIN_PARTS + POOL], parts[-HELD_OUT:]
 
 
-def held_out_accuracy(model, parts: list[TaskSet], refs: dict[str, np.ndarray]) -> np.ndarray:
+def held_out_scores(model, parts: list[TaskSet], refs: dict[str, np.ndarray]) -> np.ndarray:
     """(position accuracy, Kendall τ) of the model's orders against the rule's, mean over parts."""
     scores = []
     for ts in parts:
@@ -95,8 +95,8 @@ def setup(rule_key: str) -> dict[str, object]:
     with_pool = sequencing.train(shown, {ts.part_id: [refs[ts.part_id]] for ts in shown})
     return {
         "train_parts": train_parts, "pool": pool, "held": held, "refs": refs, "demos": demos,
-        "base": base, "train_seconds": seconds, "score": held_out_accuracy(base, held, refs),
-        "ten_demos": held_out_accuracy(with_pool, held, refs),
+        "base": base, "train_seconds": seconds, "score": held_out_scores(base, held, refs),
+        "ten_demos": held_out_scores(with_pool, held, refs),
     }  # fmt: skip
 
 
@@ -126,7 +126,7 @@ def run(rule_key: str, expert: str, strategy: str, seed: int, setting: dict) -> 
         seconds["update"] += t1 - t0
         seconds["retrain"] += time.perf_counter() - t1
         for refit, m in (("update", model), ("retrain", retrained)):
-            scores[refit][count] = held_out_accuracy(m, held, refs)
+            scores[refit][count] = held_out_scores(m, held, refs)
             record = m.training["preferences"]
             chosen[refit] = (record["weight"], record["rationality"])
     return {"scores": scores, "seconds": seconds, "chosen": chosen}

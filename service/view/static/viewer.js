@@ -451,10 +451,7 @@ class View {
       if (v.closest) {
         const row = add("div");
         row.append(`closest ${(v.closest.distance * 1000).toFixed(1)} mm: ${v.closest.a} ↔ ${v.closest.b} at `);
-        const a = document.createElement("a");
-        a.textContent = `t = ${v.closest.t.toFixed(2)} s`;
-        a.onclick = () => this.seek(v.closest.t);
-        row.appendChild(a);
+        row.appendChild(this.timeLink(v.closest.t));
       } else if (v.clearance_pair) {
         add("div", `closest: ${v.clearance_pair} (in contact)`);
       }
@@ -463,10 +460,7 @@ class View {
         const list = add("ul");
         for (const c of v.collisions) {
           const li = document.createElement("li");
-          const a = document.createElement("a");
-          a.textContent = `t = ${c.t_start.toFixed(2)} s`;
-          a.onclick = () => this.seek(c.t_start);
-          li.append(a, ` ${c.a} ↔ ${c.b}${c.hidden ? " (hidden obstacle)" : ""}`);
+          li.append(this.timeLink(c.t_start), ` ${c.a} ↔ ${c.b}${c.hidden ? " (hidden obstacle)" : ""}`);
           list.appendChild(li);
         }
       }
@@ -474,9 +468,6 @@ class View {
         const list = add("ul");
         for (const c of v.limits) {
           const li = document.createElement("li");
-          const a = document.createElement("a");
-          a.textContent = `t = ${c.t.toFixed(2)} s`;
-          a.onclick = () => this.seek(c.t);
           // Position's ratio is 1 + the excursion past a limit over the joint's range.
           const text =
             c.quantity === "position"
@@ -485,7 +476,7 @@ class View {
                 : `position ${(100 * (c.ratio - 1)).toFixed(1)} % of the range past a limit on ${c.joint} at `
               : `${c.quantity} ${(100 * c.ratio).toFixed(0)} % of its limit on ${c.joint} at `;
           li.append(text);
-          if (!(c.quantity === "position" && c.ratio <= 1)) li.append(a);
+          if (!(c.quantity === "position" && c.ratio <= 1)) li.append(this.timeLink(c.t));
           if (!c.holds) li.className = "verdict invalid";
           list.appendChild(li);
         }
@@ -667,6 +658,14 @@ class View {
       else hi = mid - 1;
     }
     return lo;
+  }
+
+  /** A link that moves the robot to time t of the plan (validation marks). */
+  timeLink(t) {
+    const a = document.createElement("a");
+    a.textContent = `t = ${t.toFixed(2)} s`;
+    a.onclick = () => this.seek(t);
+    return a;
   }
 
   seek(t) {
