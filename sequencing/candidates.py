@@ -99,6 +99,7 @@ def candidate_features(tasksets: Sequence[TaskSet]) -> tuple[str, ...]:
             families += ATTRIBUTE_FAMILIES + (("nbr_mean",) if adjacency else ())
         names += [f"{family}:{q}" for family in families]
     if any(len(set(ts.tools)) > 1 for ts in tasksets):
+        names += [f"tool_start:{q}" for q in candidate_quantities(tasksets)]
         names += [f"tool_early:{t}" for t in sorted({t for ts in tasksets for t in ts.tools})]
     categories = sorted({name for ts in tasksets for name in ts.categories})
     for name in categories:

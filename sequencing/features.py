@@ -64,6 +64,8 @@ SET_FEATURES: dict[str, str] = {
 }
 QUANTITY_PAIR_FEATURES: dict[str, str] = {
     "attr_change": "|q_a - q_l| for quantity q (scaled to [0, 1] on the part).",
+    "tool_start": "q_a if a uses another tool than l (a tool group starts at a), else 0: "
+    "where each tool group begins, as `first` says where the order begins.",
 }
 QUANTITY_SET_FEATURES: dict[str, str] = {
     "attr": "quantity q at a times the remaining fraction (N_s - 1 - |S|) / (N_s - 1) of the "
@@ -137,8 +139,8 @@ def is_pair_feature(name: str) -> bool:
     params += ["cat_change:<category>", "tool_early:<tool>"]
     raise FeatureError(
         f"unknown feature {name!r}; known: {known + params} "
-        "(a quantity is an attribute name or one of @x @y @z @centre @boundary @corner @degree "
-        "@extreme)"
+        "(a quantity is an attribute name or one of @x @y @z @centre @boundary @corner @outline "
+        "@degree @extreme)"
     )
 
 
@@ -264,6 +266,8 @@ def _pair_feature(taskset: TaskSet, name: str, dist: np.ndarray, diam: float) ->
         present = labels != ""
         return _label_change(labels) * (present[:, None] & present[None, :])
     values = quantity(taskset, arg or "")
+    if base == "tool_start":
+        return _label_change(taskset.tools) * np.nan_to_num(values)[None, :]
     return np.nan_to_num(np.abs(values[None, :] - values[:, None]))
 
 

@@ -29,9 +29,14 @@ GEOMETRIC: dict[str, str] = {
     "part's tasks divided by the largest such distance (1 at a corner)",
     "@degree": "number of edge neighbours, divided by the part's largest (corners and edges "
     "of a region mesh have few)",
+    "@outline": "the widest angle in the x-y plane around the task with none of its 8 "
+    "nearest tasks in it (PCL's boundary angle criterion), divided by 360°: 0.125 "
+    "inside a square grid, 0.5 on the outline, 0.75 at a convex corner of it, whatever the "
+    "outline's shape",
     "@extreme": "1 for the task nearest each corner of the x-y bounding box of the part's "
     "tasks (the extremes a sheet is tacked at), else 0",
 }
+OUTLINE_NEIGHBOURS = 8  # PCL's boundary estimation looks at a handful of nearest points
 GRID_TOLERANCE = 0.35  # coordinates within this share of the typical spacing share a row
 
 
@@ -56,6 +61,20 @@ def _bbox_xy(positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return xy.min(axis=0), xy.max(axis=0)
 
 
+def _open_angle(xy: np.ndarray, k: int = OUTLINE_NEIGHBOURS) -> np.ndarray:
+    """Per point, the largest angle (degrees) between the directions to its k nearest
+    points: a point on the outline of a layout has a wide empty sector outward."""
+    if len(xy) < 2:
+        return np.full(len(xy), 360.0)
+    offsets = xy[None] - xy[:, None]
+    dist = np.linalg.norm(offsets, axis=2)
+    np.fill_diagonal(dist, np.inf)
+    nearest = np.argsort(dist, axis=1)[:, : min(k, len(xy) - 1)]
+    rows = np.arange(len(xy))[:, None]
+    angle = np.sort(np.degrees(np.arctan2(offsets[rows, nearest, 1], offsets[rows, nearest, 0])))
+    return np.diff(np.concatenate([angle, angle[:, :1] + 360.0], axis=1), axis=1).max(axis=1)
+
+
 def geometric(taskset: TaskSet, name: str) -> np.ndarray:
     """A built-in geometric quantity (see `GEOMETRIC`) of every task, in [0, 1]."""
     pos = taskset.positions
@@ -77,6 +96,8 @@ def geometric(taskset: TaskSet, name: str) -> np.ndarray:
         out = np.zeros(len(pos))
         out[nearest] = 1.0
         return out
+    if name == "@outline":
+        return _open_angle(xy) / 360.0
     if name == "@degree":
         return _share_of_max(taskset.adjacency.sum(axis=1).astype(np.float64))
     raise KeyError(name)

@@ -17,7 +17,7 @@ from sequencing.features import (
     compile_part,
     describe,
 )
-from sequencing.quantities import GEOMETRIC
+from sequencing.quantities import GEOMETRIC, quantity
 from sequencing.rollout import order_features
 from sequencing.synthetic import random_plate
 from sequencing.tasks import TaskSet
@@ -182,3 +182,33 @@ def test_tool_early_marks_one_tools_tasks_by_what_remains():
     np.testing.assert_array_equal(start, [float(t == tool) for t in ts.tools])
     after = part.empty(1).extend(np.zeros(1, dtype=np.int64), np.array([0]), part)
     np.testing.assert_allclose(part.set_features(after)[0, :, 0], start * 10 / 11)
+
+
+def test_tool_start_is_the_quantity_where_a_tool_group_begins():
+    ts = random_plate(np.random.default_rng(0), 3, 4)
+    part = compile_part(ts, FeatureSpec(("tool_start:@x",)))
+    x = quantity(ts, "@x")
+    other = np.array(ts.tools)[:, None] != np.array(ts.tools)[None, :]
+    assert other.any() and (~other).any()
+    np.testing.assert_allclose(part.pair[..., 0], np.where(other, x[None, :], 0.0))
+
+
+def test_outline_follows_the_layout_not_its_bounding_box():
+    """An L of grid points: the notch's inner corner is on the outline, though it lies deep
+    inside the bounding box (where @boundary calls it interior)."""
+    cells = [(c, r) for r in range(6) for c in range(6) if not (c >= 3 and r >= 3)]
+    ts = random_plate(np.random.default_rng(1), 1, len(cells))
+    ts = dataclasses.replace(ts, positions=np.array([[c, r, 0.0] for c, r in cells]) * 0.05)
+    outline, boundary = quantity(ts, "@outline"), quantity(ts, "@boundary")
+    at = {cell: k for k, cell in enumerate(cells)}
+    assert outline[at[0, 0]] == pytest.approx(0.75)  # a corner of the L
+    assert outline[at[0, 3]] == pytest.approx(0.5)  # on a side
+    on_outline = [
+        any((c + dc, r + dr) not in at for dc, dr in ((1, 0), (-1, 0), (0, 1), (0, -1)))
+        for c, r in cells
+    ]
+    assert np.all(outline[on_outline] >= 0.375)
+    inside = outline[~np.array(on_outline)]
+    assert np.all(inside <= 0.25)
+    assert np.median(inside) == pytest.approx(0.125)  # 8 neighbours 45° apart
+    assert boundary[at[3, 2]] > boundary[at[1, 1]]  # the bounding box calls it deeper inside
