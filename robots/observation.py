@@ -14,10 +14,12 @@ camera rendered in the CAD scene): one that differs by more than the sensor nois
 (EXPLAINED_SIGMAS standard deviations) is unexplained, something CAD lacks, however close to
 a CAD surface it lies. The planning obstacles are then: voxels with unexplained returns (the
 CAD bodies stay exact, as bodies), unknown voxels when the policy is conservative (except in
-the layer against CAD surfaces, which rays cannot carve) except the voxels the robot fills
-at the observation pose and two voxels around them (`robot_cleared`: its own shadow counted
-free, which is not strictly conservative within those 4 cm; what a camera saw there
-stays), annotated free regions cleared, all grown by the safety margin. Annotated
+the layer against CAD surfaces, which rays cannot carve) except the voxels the robot's own
+geometry touches at the observation pose (`robot_cleared`: its surface passes through them
+or their centre lies inside it, found exactly; it is there, so nothing else is, and its
+start stays valid), annotated free regions cleared, all grown by the safety margin. No
+voxel beyond the robot's body is cleared: the rest of its shadow is unknown like any other
+unseen space, an obstacle to the conservative policy until a camera sees it. Annotated
 keep-out zones and sketched obstacles join the CAD bodies.
 """
 
@@ -26,6 +28,7 @@ from __future__ import annotations
 import hashlib
 from dataclasses import dataclass, field
 
+import fcl
 import numpy as np
 import trimesh
 from scipy import ndimage
@@ -291,7 +294,7 @@ def observed_model(
     )
     free_zones = [_placed_mesh(a) for a in annotations if a.kind == "free"]
     declared = _rasterize(free_zones, observation)
-    # Unseen space in and about the robot is free (`robot_cleared`); what a camera saw is not.
+    # Unseen space the robot itself fills is free (`robot_cleared`); what a camera saw is not.
     cleared = robot_cleared(robot_at_observation, observation) | declared
     grow = int(np.ceil(cell.unknown_space.margin / observation.size))
     fields = []
@@ -317,8 +320,10 @@ _ROBOT_MASKS: dict[tuple, np.ndarray] = {}
 
 
 def robot_cleared(meshes: list[trimesh.Trimesh], observation: Observation) -> np.ndarray:
-    """The voxels the robot fills at its observation pose and two around them: it is there,
-    so nothing else is (computed once per pose and grid; every view rebuilds the model)."""
+    """The voxels the robot's own geometry touches at its observation pose, exactly (surface
+    through them or centre inside, `_rasterize` with ``exact``): it is there, so nothing else
+    is. No voxel beyond its body: unseen space a millimetre off it stays unknown (computed
+    once per pose and grid; every view rebuilds the model)."""
     key = (
         tuple(observation.origin.tolist()),
         observation.size,
@@ -328,7 +333,7 @@ def robot_cleared(meshes: list[trimesh.Trimesh], observation: Observation) -> np
     if key not in _ROBOT_MASKS:
         if len(_ROBOT_MASKS) >= 8:
             _ROBOT_MASKS.pop(next(iter(_ROBOT_MASKS)))
-        _ROBOT_MASKS[key] = ndimage.binary_dilation(_rasterize(meshes, observation), iterations=2)
+        _ROBOT_MASKS[key] = _rasterize(meshes, observation, exact=True)
     return _ROBOT_MASKS[key]
 
 
@@ -355,13 +360,23 @@ def _placed_mesh(a: Annotation) -> trimesh.Trimesh:
     return a.geometry.mesh().apply_transform(a.pose.matrix())
 
 
-def _rasterize(meshes: list[trimesh.Trimesh], observation: Observation) -> np.ndarray:
+def _rasterize(
+    meshes: list[trimesh.Trimesh], observation: Observation, exact: bool = False
+) -> np.ndarray:
     """Voxels a (watertight) mesh touches: its surface passes through them, or their centre
-    lies inside it. Thin shapes (a 1 cm plate in 2 cm voxels) are caught by the surface."""
+    lies inside it. Thin shapes (a 1 cm plate in 2 cm voxels) are caught by the surface.
+    The surface is found by sampling it (about 36 points per voxel face's area), which can
+    miss a voxel the surface only grazes, and "inside" by trimesh's ray test, which a ray
+    along a mesh's edge can fool at grid-aligned centres. With ``exact`` every voxel beside
+    one found is tested against the mesh's triangles as a box (python-fcl), so none is
+    missed, and a voxel the surface's voxels enclose is inside also where most of three ray
+    tests a hair from its centre say so (`_enclosed`; one test alone missed one in the UR5's
+    forearm)."""
     out = np.zeros(observation.shape, dtype=bool)
     shape = np.array(observation.shape)
     spacing = observation.size / 3
     for m in meshes:
+        surface = np.zeros(observation.shape, dtype=bool)
         count = int(np.ceil(m.area / spacing**2))
         points = np.vstack(
             [
@@ -370,21 +385,71 @@ def _rasterize(meshes: list[trimesh.Trimesh], observation: Observation) -> np.nd
             ]
         )
         ijk, inside = observation.index(points)
-        out[tuple(ijk[inside].T)] = True
+        surface[tuple(ijk[inside].T)] = True
         lo = np.clip(
             np.floor((m.bounds[0] - observation.origin) / observation.size).astype(int), 0, shape
         )
         hi = np.clip(
             np.ceil((m.bounds[1] - observation.origin) / observation.size).astype(int), 0, shape
         )
+        out |= surface
         if np.any(hi <= lo):
             continue
+        if exact:
+            surface |= _grazed(m, surface, observation, lo, hi)
+            out |= surface | _enclosed(m, surface, observation)
         ijk = np.stack(
             np.meshgrid(*(np.arange(a, b) for a, b in zip(lo, hi, strict=True)), indexing="ij"), -1
         )
         ijk = ijk.reshape(-1, 3)
         inside = m.contains(observation.origin + (ijk + 0.5) * observation.size)
         out[tuple(ijk[inside].T)] = True
+    return out
+
+
+def _enclosed(m: trimesh.Trimesh, surface: np.ndarray, observation: Observation) -> np.ndarray:
+    """Voxels the surface's voxels enclose (face-connected: a way out crosses the surface)
+    whose centre lies inside the mesh by the vote of three points a hair apart."""
+    holes = np.argwhere(ndimage.binary_fill_holes(surface) & ~surface)
+    out = np.zeros_like(surface)
+    if not len(holes):
+        return out
+    centres = observation.origin + (holes + 0.5) * observation.size
+    nudge = (
+        1e-4
+        * observation.size
+        * np.array([[0.0, 0.0, 0.0], [0.31, 0.53, 0.79], [-0.61, 0.37, -0.7]])
+    )
+    votes = sum(m.contains(centres + d).astype(int) for d in nudge)
+    out[tuple(holes[votes >= 2].T)] = True
+    return out
+
+
+def _grazed(
+    m: trimesh.Trimesh, touched: np.ndarray, observation: Observation, lo, hi
+) -> np.ndarray:
+    """Voxels next to ``touched`` (26-neighbours, within the mesh's box) that the mesh's
+    surface passes through: a surface is connected, so a voxel sampling missed is beside one
+    it found."""
+    shell = ndimage.binary_dilation(touched, structure=np.ones((3, 3, 3), dtype=bool))
+    box = np.zeros_like(touched)
+    box[lo[0] : hi[0], lo[1] : hi[1], lo[2] : hi[2]] = True
+    candidates = np.argwhere(shell & ~touched & box)
+    out = np.zeros_like(touched)
+    if not len(candidates):
+        return out
+    model = fcl.BVHModel()
+    model.beginModel(len(m.vertices), len(m.faces))
+    model.addSubModel(np.asarray(m.vertices, dtype=float), np.asarray(m.faces, dtype=np.int64))
+    model.endModel()
+    mesh = fcl.CollisionObject(model, fcl.Transform())
+    cube = fcl.Box(observation.size, observation.size, observation.size)
+    request = fcl.CollisionRequest()
+    for ijk in candidates:
+        centre = observation.origin + (ijk + 0.5) * observation.size
+        voxel = fcl.CollisionObject(cube, fcl.Transform(centre))
+        if fcl.collide(voxel, mesh, request, fcl.CollisionResult()):
+            out[tuple(ijk)] = True
     return out
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import fcl
 import numpy as np
 import pytest
 from scipy import ndimage
@@ -17,6 +18,7 @@ from robots.observation import (
     OCCUPIED,
     UNKNOWN,
     Observation,
+    _rasterize,
     observe,
     observed_model,
     robot_meshes,
@@ -160,6 +162,71 @@ def test_policies_and_annotations_shape_the_planning_world(ur5, ur5_cell, observ
     q = ur5.home.copy()
     q[0] = -1.5  # swing towards the operator zone
     assert any(c.b == "keep_out:operator" for c in world.collisions(q)) or world.is_valid(q)
+
+
+def _distance_to(meshes) -> callable:
+    """The distance from a point to the nearest of ``meshes`` (python-fcl)."""
+    bodies = []
+    for m in meshes:
+        model = fcl.BVHModel()
+        model.beginModel(len(m.vertices), len(m.faces))
+        model.addSubModel(m.vertices, m.faces)
+        model.endModel()
+        bodies.append(fcl.CollisionObject(model, fcl.Transform()))
+
+    def distance(point: np.ndarray) -> float:
+        probe = fcl.CollisionObject(fcl.Sphere(1e-4), fcl.Transform(point))
+        return min(
+            fcl.distance(probe, b, fcl.DistanceRequest(), fcl.DistanceResult()) for b in bodies
+        )
+
+    return distance
+
+
+def test_only_the_robots_own_volume_is_known_free(ur5, ur5_cell, observer) -> None:
+    """A 1 cm cube 2-4 cm from the robot's body at its observation pose, in its shadow from
+    the front and top cameras (neither sees it): its voxel stays unknown, so an obstacle to
+    the conservative model, and no configuration near the start that meets the cube in the
+    truth is valid in the model; the start itself is. (The robot's volume grown by two
+    voxels was once cleared: the cube stood in "free" space there.)"""
+    two = [s for s in ur5_cell.sensors if s.name in ("cam-front", "cam-top")]
+    cell = ur5_cell.model_copy(update={"hidden": [], "sensors": two})
+    meshes = robot_meshes(observer, ur5.home)
+    distance = _distance_to(meshes)
+    empty = observe(cell, observer, ur5.home)
+    own = _rasterize(meshes, empty, exact=True)  # the voxels the robot touches
+    near = (empty.state == UNKNOWN) & ~own & ndimage.binary_dilation(own, iterations=2)
+    rng = np.random.default_rng(0)
+    qs = ur5.home + rng.uniform(-0.2, 0.2, (3000, len(ur5.home)))
+    qs = qs[observer.valid_mask(qs)]
+    for ijk in np.argwhere(near):
+        centre = empty.origin + (ijk + 0.5) * empty.size
+        if centre[2] < 0.85 or not 0.02 <= distance(centre) <= 0.04:
+            continue  # by the table (CAD's layer, never an unknown obstacle) or not 2-4 cm
+        cube = Obstacle(
+            name="in-the-shadow",
+            geometry=Box(type="box", size=(0.01, 0.01, 0.01)),
+            pose={"xyz": [float(v) for v in centre]},
+        )
+        hidden = cell.model_copy(update={"hidden": [cube]})
+        seen = observe(hidden, observer, ur5.home)
+        if seen.state[tuple(ijk)] != UNKNOWN or seen.unexplained_hits.any():
+            continue  # a ray grazed it: not hidden
+        truth = CollisionWorld.for_cell(ur5, hidden, "drill-5", include_hidden=True)
+        meeting = qs[~truth.valid_mask(qs)]
+        if len(meeting):
+            break
+    else:
+        pytest.fail("no voxel of the robot's shadow 2-4 cm from it to hide a cube in")
+    model = observed_model(hidden, seen, meshes, "conservative")
+    unknown = next(v for v in model.voxels if v.name == "voxels:unknown")
+    assert unknown.contains(centre[None])[0], "unseen space beside the robot is not free"
+    world = model.world(ur5, hidden, "drill-5")
+    assert world.is_valid(ur5.home), "the robot's own volume at the start is known free"
+    assert not world.valid_mask(meeting).any(), (
+        f"{int(world.valid_mask(meeting).sum())} of {len(meeting)} configurations meeting the "
+        "unseen cube are valid in the conservative model"
+    )
 
 
 def test_cell_file_annotations_load(tmp_path) -> None:
