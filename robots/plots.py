@@ -21,6 +21,7 @@ KIND_COLOURS = {
     "approach": "tab:green",
     "retreat": "tab:olive",
     "tool_change": "tab:gray",
+    "view": "tab:cyan",  # a stop to look (service/views.py)
 }
 
 

@@ -609,6 +609,16 @@ def demo(
             verdict,
         )
     out.print(table)
+    for r in runs:  # the stops to look, which the narrow table's column only counts
+        if r.result is not None and r.result.views_taken:
+            taken = r.result.views_taken
+            seconds = sum(v.duration for v in taken)
+            why = "; ".join(f"{v.name} ({v.sensor}) for {v.reason}" for v in taken)
+            out.print(
+                f"{r.family}: {len(taken)} view{'s' * (len(taken) != 1)} taken, "
+                f"{seconds:.1f} s of the "
+                f"{r.result.plan.cycle_time:.1f} s cycle: {why}"
+            )
     out.print(f"reports: {', '.join(str(r.folder) for r in runs)}")
 
 

@@ -25,9 +25,12 @@ from robots.observation import (
     robot_meshes,
     sensor_pose,
 )
+from robots.plots import plot_top_view
 from robots.robot import load_robot
 from robots.sim import validate_plan
 from service.cellplan import CellPlan, PlanningError, PlanOptions, plan_transit_looking
+from service.observed import plan_observed
+from service.ordering import resolve_order
 from service.planfile import plan_record
 from service.views import ActiveViews
 
@@ -197,6 +200,23 @@ def test_the_view_taker_offers_a_world_per_tool_of_the_part(panda, panda_cell) -
     )
     assert sorted(views.worlds) == ["pad", "roller"]
     assert views.worlds["pad"].tool == "pad"
+
+
+def test_the_example_mold_cell_looks_before_it_moves(panda, panda_cell, tmp_path) -> None:
+    """Issue 16 item 5: in the shipped Panda cell the fixed cameras leave part of the way
+    unseen (the arm's own shadow at home is unknown, not free), so its plan stops to look
+    with the hand camera; the views are segments of the plan, checked in the ground truth
+    with the rest, and the plan is valid there. (make demo plans this cell.)"""
+    result = plan_observed(panda, panda_cell, resolve_order("nearest", panda_cell.part))
+    report = result.validation
+    assert result.views_taken, "the cameras leave the way seen: nothing to look at"
+    kinds = [s.segment.kind for s in result.plan.segments]
+    assert kinds.count("view") == len(result.views_taken) == len(report.views)
+    assert report.valid and not report.collisions, report.to_json()
+    assert report.view_time == pytest.approx(sum(v.duration for v in result.views_taken))
+    assert result.summary()["view_time"] > 0
+    segments = [s.segment for s in result.plan.segments]
+    plot_top_view(panda, panda_cell, segments, result.plan.order, tmp_path / "order.png")
 
 
 def test_the_blocked_region_is_unseen_space_not_its_margin(ur5, ur5_cell, ur5_world) -> None:
