@@ -15,6 +15,7 @@ from sqlalchemy import (
     DateTime,
     Float,
     ForeignKey,
+    Index,
     Integer,
     LargeBinary,
     MetaData,
@@ -141,6 +142,12 @@ class OperationRow(Base):
     messages, opaque here."""
 
     __tablename__ = "operations"
+    # Every status poll first ends the active operations whose server went silent, and the
+    # server purges ended ones past the retention: a week of them is ~580k rows to scan.
+    __table_args__ = (
+        Index("ix_operations_state_updated_at", "state", "updated_at"),
+        Index("ix_operations_ended_at", "ended_at"),
+    )
 
     id: Mapped[int] = mapped_column(Integer, primary_key=True)
     name: Mapped[str] = mapped_column(String(100), unique=True)
