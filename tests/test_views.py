@@ -127,11 +127,12 @@ def test_fixed_and_mounted_views_fuse_into_one_observation(ur5, ur5_cell, ur5_wo
 
 
 def test_a_way_the_fixed_cameras_leave_unseen_is_looked_at_first(ur5, ur5_cell, ur5_world) -> None:
-    """Two fixed cameras leave the arm's way from home to a hole unseen (the conservative
+    """Three fixed cameras leave the arm's way from home to a hole unseen (the conservative
     model refuses the transit); with the wrist camera the robot looks first: view motions
     through known-free space, each ending at rest, then the transit, all free in the ground
-    truth (hidden cable and clamp) and reported by the validation."""
-    fixed = [s for s in ur5_cell.sensors if s.name in ("cam-front", "cam-top")]
+    truth (hidden cable and clamp) and reported by the validation. (With two, front and
+    top, the arm's own shadow at home leaves it no known-free move to look from.)"""
+    fixed = [s for s in ur5_cell.sensors if s.name in ("cam-front", "cam-top", "cam-back")]
     cell = ur5_cell.model_copy(update={"sensors": [*fixed, DepthSensor.model_validate(WRIST)]})
     task = next(t for t in cell.part.tasks if t.id == "g000")
     goal = IKSolver(ur5, "drill-5").solve(task_target(cell, task))[0]
@@ -244,8 +245,9 @@ def test_the_blocked_region_is_unseen_space_not_its_margin(ur5, ur5_cell, ur5_wo
 
 def test_an_unseen_goal_is_looked_at_before_the_way_to_it(ur5, ur5_cell, ur5_world) -> None:
     """A way may go round what no camera has seen, a goal cannot: while unknown space alone
-    refuses the goal, the first view is chosen for the goal's unseen voxels, not the way's."""
-    fixed = [s for s in ur5_cell.sensors if s.name in ("cam-front", "cam-top")]
+    refuses the goal, the first view is chosen for the goal's unseen voxels, not the way's.
+    (Three fixed cameras: with two, the arm's own shadow at home leaves it no move.)"""
+    fixed = [s for s in ur5_cell.sensors if s.name in ("cam-front", "cam-top", "cam-back")]
     cell = ur5_cell.model_copy(update={"sensors": [*fixed, DepthSensor.model_validate(WRIST)]})
     at_home = robot_meshes(ur5_world, ur5.home)
     observation = observe(cell, ur5_world, ur5.home)
@@ -259,7 +261,7 @@ def test_an_unseen_goal_is_looked_at_before_the_way_to_it(ur5, ur5_cell, ur5_wor
             hits = world.collisions(move.path[0]) if move.ok else []
             if hits and all(c.b == "voxels:unknown" for c in hits):
                 goals.append(move.path[0])
-    assert goals, "two fixed cameras leave some approach pose unseen"
+    assert goals, "three fixed cameras leave some approach pose unseen"
     goal = goals[0]
     region = views.blocked_region("drill-5", goal[None])
     way = views.blocked_region("drill-5", densify(np.array([ur5.home, goal]), 0.05))
