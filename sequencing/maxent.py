@@ -20,6 +20,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 import torch
 
+from sequencing import decoding
 from sequencing.approx import SampledPart, draw_samples, log_partition_is
 from sequencing.candidates import candidate_features
 from sequencing.features import (
@@ -400,6 +401,10 @@ def train(
     }
     if isinstance(reward, LinearReward):
         model.training["posterior"] = _posterior(model, tasksets, parts, preferences, config)
+        steps = selection.weights if selection is not None else None
+        strength = selection.strength if selection is not None else 0.0
+        stacked = _judged(tasksets, demos, ())[1]
+        model.training["decoding"] = decoding.choose(model, tasksets, stacked, steps, strength)
     model.data = {
         "train_demos": n_train,
         "validation_demos": n_val,
@@ -457,6 +462,8 @@ def update(
     if choice is not None and updated.training["preferences"]:
         updated.training["preferences"]["weight_choice"] = choice.summary()
     updated.training["selection"] = chosen  # the choice the features came from
+    steps = start if chosen and stacked else None
+    updated.training["decoding"] = decoding.choose(updated, tasksets, stacked, steps, strength)
     return updated
 
 

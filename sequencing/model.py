@@ -163,14 +163,32 @@ class Model:
         is_samples = get(config, "is_samples", int, "features.config.is_samples")
         if not 1 <= is_samples <= MAX_IS_SAMPLES:
             raise fail("features.config.is_samples", f"expected 1 to {MAX_IS_SAMPLES}")
+        training = get(data, "training", dict, "training")
+        if training.get("decoding") is not None:
+            _check_decoding(training["decoding"], spec, fail)
         return cls(
             spec=spec,
             reward=reward,
             exact_limit=exact_limit,
             is_samples=is_samples,
-            training=get(data, "training", dict, "training"),
+            training=training,
             data=get(data, "data", dict, "data"),
         )
+
+
+def _check_decoding(decoding: Any, spec: FeatureSpec, fail: Any) -> None:
+    """training.decoding (`sequencing.decoding`): a policy, and step weights the sequencer
+    can use when it says "steps"."""
+    if not isinstance(decoding, dict) or decoding.get("policy") not in ("plan", "steps"):
+        raise fail("training.decoding.policy", "expected 'plan' or 'steps'")
+    weights = decoding.get("step_weights")
+    if weights is None and decoding["policy"] == "plan":
+        return
+    field = "training.decoding.step_weights"
+    if not isinstance(weights, dict) or set(weights) != set(spec.layout):
+        raise fail(field, f"must have one weight per feature {spec.layout}")
+    if not all(_finite(weights[n]) for n in spec.layout):
+        raise fail(field, "weights must be finite numbers")
 
 
 def _finite(value: Any) -> bool:

@@ -10,6 +10,9 @@ Exact where computable: the precedence-feasible lattice is enumerated when its s
 and per-layer reward tensors fit `EXACT_BYTES`; then the max-product Held–Karp pass gives the
 optimum. Beyond it beam search runs and, for a linear reward, reports an upper bound on the
 gap between its best order and the optimum (`gap_bound`).
+
+A model trained to read its demos step by step (`decoding`) puts its step model's greedy
+order first, the best whole orders after it; the gap is then that order's.
 """
 
 from __future__ import annotations
@@ -18,12 +21,15 @@ import re
 from dataclasses import dataclass, replace
 
 import numpy as np
+import torch
 
+from sequencing import decoding as decodings
 from sequencing.beam import BeamResult, ScoredOrder, beam_search, future_bound
-from sequencing.features import split_name
+from sequencing.features import PartFeatures, split_name
 from sequencing.lattice import LatticeTooLarge
 from sequencing.model import Model
 from sequencing.rewards import LinearReward
+from sequencing.rollout import order_features
 from sequencing.softdp import best_order, compile_exact
 from sequencing.tasks import TaskSet
 
@@ -34,8 +40,8 @@ TIE = 1e-9  # relative reward difference below which two orders are tied
 @dataclass(frozen=True, eq=False)
 class SequenceResult:
     orders: list[ScoredOrder]  # best first
-    method: str  # "exact" (the optimum) or "beam"
-    gap_bound: float | None  # beam: optimum minus best found is at most this (None: unknown)
+    method: str  # "exact" (the optimum), "beam", or "steps" (the step model's greedy order)
+    gap_bound: float | None  # optimum minus the first order's reward ≤ this (None: unknown)
     unreachable: tuple[str, ...]
     blocked: tuple[str, ...]
 
@@ -129,9 +135,16 @@ def _gap_bound(model: Model, taskset: TaskSet, best: float) -> float | None:
 
 
 def sequence_part(
-    model: Model, taskset: TaskSet, width: int = 32, top_k: int = 1
+    model: Model,
+    taskset: TaskSet,
+    width: int = 32,
+    top_k: int = 1,
+    decoding: str | None = None,
 ) -> SequenceResult:
-    """The best orders of a part under the model (module doc), best first."""
+    """The best orders of a part under the model (module doc), best first.
+
+    ``decoding``: "plan" (the best whole orders) or "steps" (the step model's greedy order
+    first, then the best whole orders; `decoding`); by default the model's own."""
     ordered, perm = canonical(taskset)
     part = model.compile(ordered)
     beam: BeamResult = beam_search(model, ordered, width=width, top_k=max(top_k, 4))
@@ -140,19 +153,40 @@ def sequence_part(
         ex = compile_exact(part, _exact_sets(model, ordered))
     except LatticeTooLarge:
         ex = None
+    optimum = None
     if ex is not None:
-        order, score = best_order(model.reward, ex)
-        found = [ScoredOrder(order, tuple(ordered.ids[j] for j in order), score)] + [
+        order, optimum = best_order(model.reward, ex)
+        found = [ScoredOrder(order, tuple(ordered.ids[j] for j in order), optimum)] + [
             o for o in found if not np.array_equal(o.order, order)
         ]
-    exact = ex is not None
-    ranked = _rank(ordered, found)[:top_k]
-    back = [ScoredOrder(perm[o.order], o.ids, o.score) for o in ranked]
-    gap = 0.0 if exact else _gap_bound(model, ordered, back[0].score if back else 0.0)
+    method = "exact" if ex is not None else "beam"
+    ranked = _rank(ordered, found)
+    if (decoding or decodings.policy(model)) == decodings.STEPS:
+        greedy = _step_first(model, ordered, part)
+        ranked = [greedy] + [o for o in ranked if not np.array_equal(o.order, greedy.order)]
+        method = decodings.STEPS
+    back = [ScoredOrder(perm[o.order], o.ids, o.score) for o in ranked[:top_k]]
+    first = back[0].score if back else 0.0
+    if method == "exact":
+        gap = 0.0
+    elif optimum is not None:  # the steps' order where the optimum is known
+        gap = max(optimum - first, 0.0)
+    else:
+        gap = _gap_bound(model, ordered, first)
     return SequenceResult(
         orders=back,
-        method="exact" if exact else "beam",
+        method=method,
         gap_bound=gap,
         unreachable=beam.unreachable,
         blocked=beam.blocked,
     )
+
+
+def _step_first(model: Model, taskset: TaskSet, part: PartFeatures) -> ScoredOrder:
+    """The step model's greedy order, scored by the model's reward like the others."""
+    weights = model.training["decoding"]["step_weights"]
+    order = decodings.step_order(model, taskset, weights)
+    pair, set_ = order_features(part, order[None])
+    with torch.no_grad():
+        score = float(model.reward(torch.from_numpy(pair), torch.from_numpy(set_)).sum())
+    return ScoredOrder(order, tuple(taskset.ids[j] for j in order), score)
