@@ -178,7 +178,7 @@ def select_features(
         steps += sum(c.steps for c in test)
     full = fit_path(every, strengths, scale)
     best = one_standard_error(fold_ll) if split else PATH_LENGTH - 1
-    ll = fold_ll.mean(axis=0)
+    ll = fold_ll.mean(axis=0) if split else np.full(PATH_LENGTH, np.nan)  # one part: no CV
     while best < PATH_LENGTH - 1 and not full[best].any():
         best += 1  # nothing beat the uniform choice: keep the least-penalised features
     layout = spec.layout
