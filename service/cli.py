@@ -443,6 +443,14 @@ def _print_training(report: dict) -> None:
     for key, value in report["likelihood"].items():
         if value is not None:
             out.print(f"{key}: {value:.3f}")
+    decoding = report.get("decoding")
+    if decoding and decoding["demo_accuracy"]:
+        accuracy = decoding["demo_accuracy"]
+        out.print(
+            f"orders: {'step by step' if decoding['policy'] == 'steps' else 'as a plan'} "
+            f"(position accuracy on the demos: plan {accuracy['plan']:.2f}, "
+            f"steps {accuracy['steps']:.2f}, a part left out)"
+        )
     prefs = report.get("preferences")
     if prefs:
         choice = prefs["weight_choice"]
@@ -482,8 +490,10 @@ def sequence(
 
     The exact optimum of the model's reward when the part's precedence-feasible subsets fit
     in memory (about 16 unconstrained tasks), beam search beyond, with a bound on how far
-    below the optimum its order can be (linear rewards). The task list's order in the part
-    file never changes the answer; exactly tied orders go to the shorter travel.
+    below the optimum its order can be (linear rewards). A model trained to follow its demos
+    step by step (their demonstrator chose the best next task, not the best whole order)
+    gives that greedy order first. The task list's order in the part file never changes the
+    answer; exactly tied orders go to the shorter travel.
 
     Example: cellseq sequence --part robots/cells/parts/plates/plate-a.yaml
     --model plates.model.json --top-k 3
@@ -505,7 +515,11 @@ def sequence(
         print(json.dumps(report, indent=2))
         return
     gap = "" if result.gap_bound is None else f", optimum at most {result.gap_bound:.3f} higher"
-    how = "exact optimum" if result.method == "exact" else f"beam search{gap}"
+    how = {
+        "exact": "exact optimum",
+        "beam": f"beam search{gap}",
+        "steps": f"step by step, as the demos were made (docs/sequencing.md, Decoding){gap}",
+    }[result.method]
     out.print(f"{how}; unreachable: {', '.join(result.unreachable) or 'none'}")
     for k, o in enumerate(orders, start=1):
         out.print(f"{k}. reward {o['reward']:.3f}: {' '.join(o['order'])}")

@@ -189,9 +189,17 @@ def training_report(model: Model, summary: dict) -> dict:
             "held-out log-likelihood per demo": training["validation_log_likelihood_per_demo"],
         },
         "selection": training.get("selection"),
+        "decoding": _decoding(training.get("decoding")),
         "preferences": training.get("preferences"),
         "cross_validation": training.get("cross_validation"),
         "estimator": training["estimator"],
         "rounds": training["rounds"],
         "data": summary,
     }
+
+
+def _decoding(chosen: dict | None) -> dict | None:
+    """How the model orders a part (a plan, or step by step) and why, without the weights."""
+    if not chosen:
+        return None
+    return {"policy": chosen["policy"], "demo_accuracy": chosen.get("demo_accuracy")}

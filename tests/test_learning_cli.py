@@ -50,6 +50,11 @@ def model_file(small_family, tmp_path_factory) -> Path:
     weights = report["reward"]["weights"]
     assert set(weights) == set(report["features"]) and weights, report
     assert report["selection"]["chosen"] == len(weights) <= report["selection"]["candidates"]
+    decoding = report["decoding"]
+    assert decoding["policy"] in ("plan", "steps") and set(decoding["demo_accuracy"]) == {
+        "plan",
+        "steps",
+    }
     cv = report["cross_validation"]
     assert cv["folds"] == 2 and cv["demos"] == 8
     methods = cv["methods"]
@@ -72,6 +77,7 @@ def test_named_features_and_the_mlp_reward_train_and_report(small_family, tmp_pa
     assert named.exit_code == 0, named.output
     report = json.loads(named.stdout)
     assert report["reward"]["weights"]["travel"] < 0 and report["selection"] is None
+    assert report["decoding"] == {"policy": "plan", "demo_accuracy": None}  # no step model
     mlp = runner.invoke(
         app,
         [*common, "--out", str(tmp_path / "m.json"), "--reward", "mlp", "--features", "travel"],
@@ -133,10 +139,12 @@ def test_sequence_lists_complete_orders_best_first(model_file) -> None:
         ],
     )
     assert result.exit_code == 0, result.output
-    orders = json.loads(result.stdout)["orders"]
+    report = json.loads(result.stdout)
+    orders = report["orders"]
     assert len(orders) == 3 and all(len(o["order"]) == 24 == len(set(o["order"])) for o in orders)
     rewards = [o["reward"] for o in orders]
-    assert rewards == sorted(rewards, reverse=True)
+    planned = rewards if report["method"] != "steps" else rewards[1:]  # the steps' order first
+    assert planned == sorted(planned, reverse=True)
     first = orders[0]["order"]
     tacks = {"t0", "t1", "t2", "t3"}
     last_tack = max(first.index(t) for t in tacks)
