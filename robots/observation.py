@@ -371,7 +371,8 @@ def _rasterize(
     one found is tested against the mesh's triangles as a box (python-fcl), so none is
     missed, and a voxel the surface's voxels enclose is inside also where most of three ray
     tests a hair from its centre say so (`_enclosed`; one test alone missed one in the UR5's
-    forearm)."""
+    forearm). Every inside test is `_inside`'s three fixed rays, which give the same answer on
+    every run (trimesh's re-casts unclear points in a direction drawn from OS entropy)."""
     out = np.zeros(observation.shape, dtype=bool)
     shape = np.array(observation.shape)
     spacing = observation.size / 3
@@ -402,7 +403,8 @@ def _rasterize(
             np.meshgrid(*(np.arange(a, b) for a, b in zip(lo, hi, strict=True)), indexing="ij"), -1
         )
         ijk = ijk.reshape(-1, 3)
-        inside = m.contains(observation.origin + (ijk + 0.5) * observation.size)
+        centres = observation.origin + (ijk + 0.5) * observation.size
+        inside = _inside(m, centres)
         out[tuple(ijk[inside].T)] = True
     return out
 
@@ -420,9 +422,25 @@ def _enclosed(m: trimesh.Trimesh, surface: np.ndarray, observation: Observation)
         * observation.size
         * np.array([[0.0, 0.0, 0.0], [0.31, 0.53, 0.79], [-0.61, 0.37, -0.7]])
     )
-    votes = sum(m.contains(centres + d).astype(int) for d in nudge)
+    votes = sum(_inside(m, centres + d).astype(int) for d in nudge)
     out[tuple(holes[votes >= 2].T)] = True
     return out
+
+
+RAY_DIRECTIONS = np.array([[0.4395, 0.6176, 0.6522], [-0.5774, 0.2113, 0.7887], [0.1, -0.7, 0.707]])
+
+
+def _inside(m: trimesh.Trimesh, points: np.ndarray) -> np.ndarray:
+    """Whether points lie inside a mesh: an odd count of crossings along most of three fixed
+    rays. trimesh's own test re-casts unclear points in a direction drawn from OS entropy,
+    so its answer there changed from run to run; this one does not."""
+    votes = np.zeros(len(points), dtype=int)
+    for direction in RAY_DIRECTIONS / np.linalg.norm(RAY_DIRECTIONS, axis=1, keepdims=True):
+        _, ray = m.ray.intersects_id(
+            points, np.tile(direction, (len(points), 1)), multiple_hits=True
+        )
+        votes += np.bincount(ray, minlength=len(points)) % 2
+    return votes >= 2
 
 
 def _grazed(

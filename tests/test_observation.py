@@ -5,6 +5,7 @@ from __future__ import annotations
 import fcl
 import numpy as np
 import pytest
+import trimesh
 from scipy import ndimage
 
 from robots.cartesian import approach_path
@@ -340,3 +341,22 @@ def test_unseen_obstacle_is_reobserved_and_the_segment_replanned(ur5, ur5_cell) 
     assert result.summary()["collisions_before_reobservation"] == len(
         result.first_validation.collisions
     )
+
+
+def test_the_inside_test_agrees_with_the_geometry_and_draws_nothing():
+    """Points in and about a box and a sphere, some on the box's symmetry planes (where one
+    ray runs along faces and edges): inside exactly where the geometry says, the same on
+    every call (trimesh's own test re-casts such points in a random direction)."""
+    from robots.observation import _inside
+
+    box = trimesh.creation.box((0.2, 0.1, 0.3))
+    grid = np.stack(np.meshgrid(*[np.linspace(-0.2, 0.2, 9)] * 3, indexing="ij"), -1).reshape(-1, 3)
+    truth = np.all(np.abs(grid) < [0.1, 0.05, 0.15], axis=1)
+    on_face = np.any(np.isclose(np.abs(grid), [0.1, 0.05, 0.15]), axis=1)
+    assert np.array_equal(_inside(box, grid)[~on_face], truth[~on_face])
+    sphere = trimesh.creation.icosphere(subdivisions=3, radius=0.1)
+    points = np.random.default_rng(0).uniform(-0.15, 0.15, (500, 3))
+    radius = np.linalg.norm(points, axis=1)
+    clear = np.abs(radius - 0.1) > 0.005  # off the faceted surface
+    assert np.array_equal(_inside(sphere, points)[clear], (radius < 0.1)[clear])
+    assert all(np.array_equal(_inside(box, grid), _inside(box, grid)) for _ in range(3))
