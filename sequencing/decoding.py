@@ -25,6 +25,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 import torch
 
+from sequencing.features import PartFeatures
 from sequencing.metrics import position_accuracy
 from sequencing.model import Model
 from sequencing.preferences import step_weights
@@ -48,10 +49,10 @@ def step_reward(model: Model, weights: Mapping[str, float]) -> LinearReward:
     return reward
 
 
-def step_order(model: Model, taskset: TaskSet, weights: Mapping[str, float]) -> np.ndarray:
-    """The greedy order of the step model: the best allowed next task at every step (ties to
-    the lowest index, so the caller's task order breaks them)."""
-    part = model.compile(taskset)
+def step_order(model: Model, part: PartFeatures, weights: Mapping[str, float]) -> np.ndarray:
+    """The greedy order of the step model on a part the model compiled: the best allowed
+    next task at every step (ties to the lowest index, so the caller's task order breaks
+    them)."""
     reward = step_reward(model, weights)
     roll = start(part, 1)
     for _ in range(part.n_active):
@@ -81,7 +82,7 @@ def choose(
         rest = {o.part_id: demos[o.part_id] for o in others}
         fold = step_weights(others, rest, (), model.spec, strength, 0.0, start=weights)
         planned = sequence_part(model, ts, decoding=PLAN).orders[0].order
-        greedy = step_order(model, ts, fold)
+        greedy = step_order(model, model.compile(ts), fold)
         plan += [position_accuracy(planned, d) for d in demos[ts.part_id]]
         steps += [position_accuracy(greedy, d) for d in demos[ts.part_id]]
     accuracy = {PLAN: float(np.mean(plan)), STEPS: float(np.mean(steps))}

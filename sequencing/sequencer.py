@@ -184,8 +184,10 @@ def sequence_part(
 
 def _step_first(model: Model, taskset: TaskSet, part: PartFeatures) -> ScoredOrder:
     """The step model's greedy order, scored by the model's reward like the others."""
-    weights = model.training["decoding"]["step_weights"]
-    order = decodings.step_order(model, taskset, weights)
+    weights = (model.training.get("decoding") or {}).get("step_weights")
+    if not weights:
+        raise ValueError("decoding 'steps': the model has no step model (named features)")
+    order = decodings.step_order(model, part, weights)
     pair, set_ = order_features(part, order[None])
     with torch.no_grad():
         score = float(model.reward(torch.from_numpy(pair), torch.from_numpy(set_)).sum())

@@ -51,7 +51,9 @@ def test_a_step_by_step_demonstrator_is_followed_step_by_step(greedy_model):
     assert all(r.method == STEPS for r in steps)
     for ts, result in zip(held, steps, strict=True):
         weights = chosen["step_weights"]
-        np.testing.assert_array_equal(result.orders[0].order, step_order(model, ts, weights))
+        np.testing.assert_array_equal(
+            result.orders[0].order, step_order(model, model.compile(ts), weights)
+        )
     followed = np.mean(
         [position_accuracy(r.orders[0].order, ref) for r, ref in zip(steps, refs, strict=True)]
     )
