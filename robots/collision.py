@@ -141,8 +141,8 @@ class CollisionWorld:
             self._q_joint[model.joints[j].idx_q] = j
             self._revolute_q[model.joints[j].idx_q] = certify.joint_axis(model, j)[1]
         # The compiled checker (robots.statecheck) answers state, motion and certificate
-        # queries for worlds of shapes and meshes; worlds with voxel fields, or native=False
-        # (its tests' second opinion), go through python-fcl.
+        # queries, voxel fields included; native=False (its tests' second opinion) goes
+        # through python-fcl.
         self.native = (
             statecheck.build(
                 model,
@@ -153,8 +153,10 @@ class CollisionWorld:
                 self.reach,
                 self._revolute_q,
                 self._q_joint,
+                self.voxels,
+                VOXEL_CLEAR,
             )
-            if native and not self.voxels
+            if native
             else None
         )
 

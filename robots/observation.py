@@ -51,6 +51,12 @@ EXPLAINED_FLOOR = 1e-3  # m: a noiseless camera still differs from CAD by float 
 # a return: unknown" grew every sensed object by a voxel and hid goals 2-4 cm from clutter
 # for good (bench_views); 16 clutter scenes, all cameras: no free centre inside anything.
 CENTRE_BAND = 0.125
+# m: a voxel the robot's surface comes this near is one it touches (`robot_cleared`). The
+# compiled checker counts contact within its margin (robots.statecheck.MARGIN, 0.1 mm), and
+# a cylinder's or sphere's mesh lies inside the shape by up to 0.5 % of its radius: without
+# this, a start whose surface happened to pass within 0.1 mm of an unseen voxel was in
+# collision with it, and could not move at all.
+ROBOT_PAD = 5e-4
 
 
 @dataclass
@@ -321,9 +327,10 @@ _ROBOT_MASKS: dict[tuple, np.ndarray] = {}
 
 def robot_cleared(meshes: list[trimesh.Trimesh], observation: Observation) -> np.ndarray:
     """The voxels the robot's own geometry touches at its observation pose, exactly (surface
-    through them or centre inside, `_rasterize` with ``exact``): it is there, so nothing else
-    is. No voxel beyond its body: unseen space a millimetre off it stays unknown (computed
-    once per pose and grid; every view rebuilds the model)."""
+    through them or within ``ROBOT_PAD`` of them, or centre inside, `_rasterize` with
+    ``exact``): it is there, so nothing else is. No voxel beyond its body: unseen space a
+    millimetre off it stays unknown (computed once per pose and grid; every view rebuilds
+    the model)."""
     key = (
         tuple(observation.origin.tolist()),
         observation.size,
@@ -397,7 +404,7 @@ def _rasterize(
         if np.any(hi <= lo):
             continue
         if exact:
-            surface |= _grazed(m, surface, observation, lo, hi)
+            surface |= _grazed(m, surface, observation, ROBOT_PAD)
             out |= surface | _enclosed(m, surface, observation)
         ijk = np.stack(
             np.meshgrid(*(np.arange(a, b) for a, b in zip(lo, hi, strict=True)), indexing="ij"), -1
@@ -444,11 +451,15 @@ def _inside(m: trimesh.Trimesh, points: np.ndarray) -> np.ndarray:
 
 
 def _grazed(
-    m: trimesh.Trimesh, touched: np.ndarray, observation: Observation, lo, hi
+    m: trimesh.Trimesh, touched: np.ndarray, observation: Observation, pad: float
 ) -> np.ndarray:
-    """Voxels next to ``touched`` (26-neighbours, within the mesh's box) that the mesh's
-    surface passes through: a surface is connected, so a voxel sampling missed is beside one
+    """Voxels next to ``touched`` (26-neighbours) that the mesh's surface passes through or
+    comes within ``pad`` of: a surface is connected, so a voxel sampling missed is beside one
     it found."""
+    shape = np.array(observation.shape)
+    lo = np.clip(np.floor((m.bounds[0] - pad - observation.origin) / observation.size), 0, shape)
+    hi = np.clip(np.ceil((m.bounds[1] + pad - observation.origin) / observation.size), 0, shape)
+    lo, hi = lo.astype(int), hi.astype(int)
     shell = ndimage.binary_dilation(touched, structure=np.ones((3, 3, 3), dtype=bool))
     box = np.zeros_like(touched)
     box[lo[0] : hi[0], lo[1] : hi[1], lo[2] : hi[2]] = True
@@ -461,7 +472,8 @@ def _grazed(
     model.addSubModel(np.asarray(m.vertices, dtype=float), np.asarray(m.faces, dtype=np.int64))
     model.endModel()
     mesh = fcl.CollisionObject(model, fcl.Transform())
-    cube = fcl.Box(observation.size, observation.size, observation.size)
+    side = observation.size + 2 * pad
+    cube = fcl.Box(side, side, side)
     request = fcl.CollisionRequest()
     for ijk in candidates:
         centre = observation.origin + (ijk + 0.5) * observation.size

@@ -5,8 +5,10 @@ It answers the same question as the world's python-fcl route, whether a configur
 collides, without a Python call per state or per pair: forward kinematics, world-aligned
 boxes and coal's narrow phase in one C++ call per state, per batch or per straight motion.
 That is the planner's inner loop, and the segment certificate with the hull and mesh
-distances it needs runs there too; contact names, clearances and voxel fields stay in
-python-fcl. tests/test_statecheck.py holds both routes to the same answers.
+distances it needs runs there too; voxel fields as well (the same grid lookups and the same
+boundary surface as robots.voxels; a mesh body's triangles tested against the voxels the
+grid says they cover). Contact names and clearances stay in python-fcl.
+tests/test_statecheck.py holds both routes to the same answers.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import pinocchio as pin
 
 from robots._statecheck import Checker
 from robots.certify import MIN_STEP, SLACK, joint_axis
+from robots.voxels import VoxelField
 
 # m: bodies nearer than this are in collision for the compiled checker. coal's boolean test
 # missed a 25 µm contact (a cylinder grazing a mesh) that its own distance and python-fcl
@@ -37,11 +40,15 @@ def build(
     reach: np.ndarray,
     revolute_q: np.ndarray,
     q_joint: np.ndarray,
+    voxels: list[VoxelField] = (),
+    voxel_clear: float = 0.0,
 ) -> Checker:
     """A checker of ``pairs`` (indices into robot bodies, then environment bodies, in the
-    order to check them) for a robot of pinocchio ``model``; bodies are ``collision.Body``.
-    Its certificate takes the world's ``reach`` radii and per coordinate whether it turns
-    and which joint moves it, with robots.certify's slack and shortest step."""
+    order to check them) and of every moving robot body against each voxel field, for a
+    robot of pinocchio ``model``; bodies are ``collision.Body``. Its certificate takes the
+    world's ``reach`` radii and per coordinate whether it turns and which joint moves it,
+    with robots.certify's slack and shortest step, and ``voxel_clear`` as a body's distance
+    bound to voxels where none lies that near its box."""
     checker = Checker(nq, MARGIN)
     for j in range(1, model.njoints):
         axis, revolute = joint_axis(model, j)
@@ -55,6 +62,10 @@ def build(
         _add(checker, -1, body)
     checker.set_pairs(np.asarray(pairs, dtype=np.int32).reshape(-1, 2))
     checker.set_certificate(reach, revolute_q, np.asarray(q_joint, dtype=np.int32), SLACK, MIN_STEP)
+    for field in voxels:
+        checker.add_voxels(
+            field.mask, field.origin, field.size, field.vertices, field.faces, voxel_clear
+        )
     return checker
 
 

@@ -24,18 +24,23 @@ class VoxelField:
     mask: np.ndarray  # (nx, ny, nz) bool
     origin: np.ndarray  # world position of the grid's min corner
     size: float
-    boundary: fcl.CollisionObject = field(init=False)
+    boundary: fcl.CollisionObject | None = field(init=False)  # None: no voxels, no surface
+    vertices: np.ndarray = field(init=False)  # the boundary's triangles (the compiled checker's)
+    faces: np.ndarray = field(init=False)
     _sums: np.ndarray = field(init=False)
 
     def __post_init__(self) -> None:
         self.mask = np.asarray(self.mask, dtype=bool)
         self.origin = np.asarray(self.origin, dtype=float)
+        self.boundary = None
         vertices, faces = boundary_surface(self.mask, self.origin, self.size)
-        model = fcl.BVHModel()
-        model.beginModel(len(vertices), len(faces))
-        model.addSubModel(vertices, faces)
-        model.endModel()
-        self.boundary = fcl.CollisionObject(model, fcl.Transform())
+        self.vertices, self.faces = vertices, faces
+        if len(faces):  # an empty BVH makes fcl print an error (collision worlds drop it)
+            model = fcl.BVHModel()
+            model.beginModel(len(vertices), len(faces))
+            model.addSubModel(vertices, faces)
+            model.endModel()
+            self.boundary = fcl.CollisionObject(model, fcl.Transform())
         padded = np.pad(self.mask.astype(np.int32), ((1, 0), (1, 0), (1, 0)))
         self._sums = padded.cumsum(0).cumsum(1).cumsum(2)
 

@@ -161,3 +161,73 @@ def test_an_end_within_the_margin_is_in_collision_naming_the_closest_pair(ur5, u
     assert result.status is MotionStatus.START_IN_COLLISION
     near = slow.clearance(free)
     assert f"{near.a} <-> {near.b}" in result.describe()
+
+
+def _observed_worlds(ur5, ur5_cell, cameras: tuple[str, ...] | None):
+    """The compiled and the python-fcl world of the UR5 cell's conservative model, the robot
+    at home and observed by ``cameras`` (all fixed ones: None): tens of thousands of unknown
+    voxels around the arm's own shadow, with two cameras."""
+    from robots.observation import Observation, Scene, observed_model, robot_meshes
+
+    sensors = [s for s in ur5_cell.sensors if s.mount is None]
+    if cameras is not None:
+        sensors = [s for s in sensors if s.name in cameras]
+    cell = ur5_cell.model_copy(update={"sensors": sensors})
+    cad = CollisionWorld.for_cell(ur5, cell, "drill-5")
+    at_home = robot_meshes(cad, ur5.home)
+    observation = Observation.for_cell(cell)
+    observation.integrate_all(
+        sensors, Scene(cell, at_home), ur5, ur5.home, np.random.default_rng(0)
+    )
+    model = observed_model(cell, observation, at_home, "conservative")
+    fast = CollisionWorld(ur5, "drill-5", model.bodies, cell, voxels=model.voxels)
+    slow = CollisionWorld(ur5, "drill-5", model.bodies, cell, voxels=model.voxels, native=False)
+    return fast, slow
+
+
+@pytest.mark.parametrize(
+    ("cameras", "spread", "differ"),
+    [(None, 0.1, 0.002), (("cam-front", "cam-top"), 0.01, 0.05)],
+)
+def test_voxel_worlds_agree_with_python_fcl(
+    ur5, ur5_cell, cameras, spread: float, differ: float
+) -> None:
+    """With voxel fields the compiled checker (triangles against the voxel grid) is never
+    free where python-fcl (the mesh against the voxels' surface) finds a contact; it refuses
+    only states within √3·MARGIN of one (each voxel grown by the margin along every axis);
+    and the robot's start, whose own voxels are the only known-free space about it, is free.
+    With two cameras the free states hug that space (0.01 rad about home), so more of them
+    are close calls."""
+    fast, slow = _observed_worlds(ur5, ur5_cell, cameras)
+    assert fast.native is not None and fast.voxels
+    assert fast.is_valid(ur5.home) and slow.is_valid(ur5.home)
+    rng = np.random.default_rng(7)
+    near = np.clip(ur5.home + rng.normal(0, spread, (2500, ur5.nq)), ur5.lower, ur5.upper)
+    qs = np.vstack([_configurations(ur5, ur5.home[None], 500, 0, seed=7), near])
+    expected = slow.valid_mask(qs)
+    assert 0.05 < expected.mean() < 0.95, "the sample should hold both answers in number"
+    got = fast.valid_mask(qs)
+    assert not np.any(got & ~expected), "free where python-fcl finds a contact"
+    for q in qs[~got & expected]:
+        assert slow.clearance(q).distance < np.sqrt(3) * MARGIN + 1e-9
+    assert (got != expected).mean() < differ
+
+
+def test_voxel_certificates_agree_with_the_python_route(ur5, ur5_cell) -> None:
+    """Segments about the start among unseen voxels: the compiled certificate and python-fcl's
+    reach the same verdicts, and every segment it certifies is free at 0.001 rad."""
+    from robots.certify import certify
+
+    fast, slow = _observed_worlds(ur5, ur5_cell, None)
+    rng = np.random.default_rng(11)
+    verdicts = []
+    while len(verdicts) < 40:
+        b = np.clip(ur5.home + rng.normal(0, 0.1, ur5.nq), ur5.lower, ur5.upper)
+        if not (fast.is_valid(b) and slow.is_valid(b)):
+            continue
+        ours = certify(fast, ur5.home, b)
+        verdicts.append((ours, certify(slow, ur5.home, b)))
+        if ours:
+            assert slow.valid_mask(densify(np.array([ur5.home, b]), 0.001)).all()
+    assert sum(x == y for x, y in verdicts) >= 0.95 * len(verdicts), verdicts
+    assert 0 < sum(x for x, _ in verdicts) < len(verdicts)

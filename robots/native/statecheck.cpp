@@ -4,7 +4,10 @@
 //
 // robots/statecheck.py builds a Checker from a CollisionWorld (the same joints, bodies,
 // placements and pairs, pairs likeliest-to-hit first) and uses it for states, straight
-// motions and certificates; python-fcl stays the library of contact names and clearances.
+// motions and certificates, voxel fields included (each moving body against the voxels:
+// the grid's summed-volume table, then a mesh's triangles against the voxels they cover, or
+// a primitive against the voxels' boundary surface); python-fcl stays the library of contact
+// names and clearances.
 
 #include <coal/BVH/BVH_model.h>
 #include <coal/collision.h>
@@ -17,7 +20,9 @@
 
 #include <Eigen/Geometry>
 #include <algorithm>
+#include <array>
 #include <cmath>
+#include <cstdint>
 #include <limits>
 #include <memory>
 #include <stdexcept>
@@ -51,6 +56,49 @@ struct Body {
   // real one from below, equal to it when ``hull_exact``.
   std::shared_ptr<coal::CollisionGeometry> hull;
   bool hull_exact;
+  Vec3 anchor;  // a point of the body (local frame): inside voxels if the body is wholly inside
+  // A mesh's triangles (local frame), for the test against voxels; none for a primitive.
+  std::vector<Vec3> vertices;
+  std::vector<std::array<int, 3>> triangles;
+};
+
+// Obstacle voxels of one kind (robots.voxels.VoxelField): the grid for "any voxel in this box?"
+// from a summed-volume table, the closed surface bounding the voxels for the narrow phase. A
+// body that crosses no face of it is wholly outside the voxels or wholly inside, which the
+// grid tells at one of its points (its anchor).
+struct Voxels {
+  int nx, ny, nz;
+  Vec3 origin;
+  double size;
+  std::vector<char> mask;      // nx * ny * nz, x slowest
+  std::vector<int64_t> sums;   // (nx + 1) * (ny + 1) * (nz + 1)
+  std::shared_ptr<coal::CollisionGeometry> surface;
+
+  int64_t sum(int x, int y, int z) const { return sums[(x * (ny + 1) + y) * (nz + 1) + z]; }
+
+  // Whether any obstacle voxel overlaps the world box [lo, hi].
+  bool any_within(const Vec3& lo, const Vec3& hi) const {
+    int a[3], b[3], n[3] = {nx, ny, nz};
+    for (int i = 0; i < 3; ++i) {
+      a[i] = std::clamp(static_cast<int>(std::floor((lo[i] - origin[i]) / size)), 0, n[i]);
+      b[i] = std::clamp(static_cast<int>(std::floor((hi[i] - origin[i]) / size)) + 1, 0, n[i]);
+      if (b[i] <= a[i]) return false;
+    }
+    int64_t total = sum(b[0], b[1], b[2]) - sum(a[0], b[1], b[2]) - sum(b[0], a[1], b[2]) -
+                    sum(b[0], b[1], a[2]) + sum(a[0], a[1], b[2]) + sum(a[0], b[1], a[2]) +
+                    sum(b[0], a[1], a[2]) - sum(a[0], a[1], a[2]);
+    return total > 0;
+  }
+
+  bool contains(const Vec3& p) const {
+    int i[3], n[3] = {nx, ny, nz};
+    for (int k = 0; k < 3; ++k) {
+      double f = std::floor((p[k] - origin[k]) / size);
+      if (f < 0 || f >= n[k]) return false;
+      i[k] = static_cast<int>(f);
+    }
+    return mask[(static_cast<size_t>(i[0]) * ny + i[1]) * nz + i[2]];
+  }
 };
 
 // One configuration as the certificate sees it: body poses, per pair a distance lower bound
@@ -132,6 +180,29 @@ Vec3 vec3(const Array<double>& a) {
   return Vec3(a.data()[0], a.data()[1], a.data()[2]);
 }
 
+// Whether triangle (a, b, c) and the axis-aligned box of centre ``centre`` and half-size
+// ``h`` overlap (closed sets): the separating-axis test of Akenine-Möller (2001), the box's
+// three axes, the triangle's normal and the nine edge cross products.
+bool triangle_box(Vec3 a, Vec3 b, Vec3 c, const Vec3& centre, double h) {
+  a -= centre;
+  b -= centre;
+  c -= centre;
+  const Vec3 e[3] = {b - a, c - b, a - c};
+  for (int i = 0; i < 3; ++i) {
+    double lo = std::min({a[i], b[i], c[i]}), hi = std::max({a[i], b[i], c[i]});
+    if (lo > h || hi < -h) return false;
+  }
+  for (const Vec3& edge : e)
+    for (int i = 0; i < 3; ++i) {
+      Vec3 axis = Vec3::Unit(i).cross(edge);
+      double pa = axis.dot(a), pb = axis.dot(b), pc = axis.dot(c);
+      double r = h * axis.cwiseAbs().sum();
+      if (std::min({pa, pb, pc}) > r || std::max({pa, pb, pc}) < -r) return false;
+    }
+  Vec3 n = e[0].cross(e[1]);
+  return std::abs(n.dot(a)) <= h * n.cwiseAbs().sum();
+}
+
 class Checker {
  public:
   // ``margin``: bodies nearer than this count as colliding. coal's boolean collision test
@@ -164,8 +235,19 @@ class Checker {
             "body: robot bodies come before the environment's");
     auto geometry = make_geometry(kind, params, vertices, faces);
     auto hull = kind == "mesh" ? make_hull(hull_vertices, hull_faces) : geometry;
+    Vec3 anchor = kind == "mesh" ? Vec3(vertices.at(0, 0), vertices.at(0, 1), vertices.at(0, 2))
+                                 : vec3(center);
     bodies_.push_back(Body{joint, mat3(rot), vec3(trans), vec3(center), vec3(half), geometry,
-                           hull, kind != "mesh" || hull_exact});
+                           hull, kind != "mesh" || hull_exact, anchor, {}, {}});
+    if (kind == "mesh" && joint > 0) {  // moving robot bodies meet voxels triangle by triangle
+      auto v = vertices.unchecked<2>();
+      auto f = faces.unchecked<2>();
+      Body& b = bodies_.back();
+      for (py::ssize_t i = 0; i < v.shape(0); ++i)
+        b.vertices.emplace_back(v(i, 0), v(i, 1), v(i, 2));
+      for (py::ssize_t i = 0; i < f.shape(0); ++i)
+        b.triangles.push_back({f(i, 0), f(i, 1), f(i, 2)});
+    }
     if (joint >= 0) n_robot_ = static_cast<int>(bodies_.size());
     return static_cast<int>(bodies_.size()) - 1;
   }
@@ -197,6 +279,48 @@ class Checker {
     for (size_t i = 0; i < bodies_.size(); ++i)
       if (bodies_[i].joint < 0) place(i, Mat3::Identity(), Vec3::Zero());
     ready_ = true;
+  }
+
+  // Obstacle voxels (robots.voxels.VoxelField), after set_pairs: ``mask`` (nx, ny, nz), the
+  // grid's min corner and pitch, and the triangles of the voxels' boundary surface. Every
+  // moving robot body is checked against them, and certified clear of them: each (body,
+  // voxels) is one more distance pair, ``clear`` its lower bound where no voxel lies that
+  // near the body's box (robots.collision.VOXEL_CLEAR).
+  void add_voxels(const Array<bool>& mask, const Array<double>& origin, double size,
+                  const Array<double>& vertices, const Array<int>& faces, double clear) {
+    require(ready_, "set_pairs first");
+    require(mask.ndim() == 3, "voxels: mask must be (nx, ny, nz)");
+    require(size > 0 && clear >= 0, "voxels: size must be positive, clear not negative");
+    require(faces.shape(0) > 0, "voxels: an empty field blocks nothing; leave it out");
+    Voxels v;
+    v.nx = static_cast<int>(mask.shape(0));
+    v.ny = static_cast<int>(mask.shape(1));
+    v.nz = static_cast<int>(mask.shape(2));
+    v.origin = vec3(origin);
+    v.size = size;
+    v.mask.assign(mask.data(), mask.data() + mask.size());
+    v.sums.assign(static_cast<size_t>(v.nx + 1) * (v.ny + 1) * (v.nz + 1), 0);
+    auto at = [&](int x, int y, int z) -> int64_t& {
+      return v.sums[(static_cast<size_t>(x) * (v.ny + 1) + y) * (v.nz + 1) + z];
+    };
+    for (int x = 1; x <= v.nx; ++x)
+      for (int y = 1; y <= v.ny; ++y)
+        for (int z = 1; z <= v.nz; ++z)
+          at(x, y, z) = v.mask[(static_cast<size_t>(x - 1) * v.ny + (y - 1)) * v.nz + (z - 1)] +
+                        at(x - 1, y, z) + at(x, y - 1, z) + at(x, y, z - 1) -
+                        at(x - 1, y - 1, z) - at(x - 1, y, z - 1) - at(x, y - 1, z - 1) +
+                        at(x - 1, y - 1, z - 1);
+    v.surface = make_geometry("mesh", {}, vertices, faces);
+    voxels_.push_back(std::move(v));
+    int f = static_cast<int>(voxels_.size()) - 1;
+    for (int g = 0; g < n_robot_; ++g) {
+      if (bodies_[g].joint <= 0) continue;
+      vpairs_.emplace_back(g, f);
+      vcolliders_.emplace_back(bodies_[g].geometry.get(), voxels_[f].surface.get());
+      vdistances_.emplace_back(bodies_[g].geometry.get(), voxels_[f].surface.get());
+      vhull_distances_.emplace_back(bodies_[g].hull.get(), voxels_[f].surface.get());
+    }
+    voxel_clear_ = clear;
   }
 
   bool valid(const Array<double>& q) {
@@ -275,6 +399,12 @@ class Checker {
   std::vector<coal::ComputeCollision> colliders_;
   coal::CollisionRequest request_;
   coal::CollisionResult result_;
+  std::vector<Voxels> voxels_;
+  std::vector<Vec3> world_;  // a mesh body's vertices at the current pose
+  std::vector<std::pair<int, int>> vpairs_;  // (moving robot body, voxel field)
+  std::vector<coal::ComputeCollision> vcolliders_;
+  std::vector<coal::ComputeDistance> vdistances_, vhull_distances_;
+  double voxel_clear_ = 0;
   std::vector<Mat3> joint_rot_, rot_;
   std::vector<Vec3> joint_pos_, pos_, lo_, hi_, centre_;
 
@@ -357,7 +487,56 @@ class Checker {
       coal::Transform3s ta(rot_[a], pos_[a]), tb(rot_[b], pos_[b]);
       if (colliders_[k](ta, tb, request_, result_)) return false;
     }
+    for (size_t k = 0; k < vpairs_.size(); ++k)
+      if (touches_voxels(k)) return false;
     return true;
+  }
+
+  // Body against voxels at the current pose: any voxel near its box, then inside them (its
+  // anchor in a voxel) or crossing their surface.
+  bool touches_voxels(size_t k) {
+    auto [g, f] = vpairs_[k];
+    const Voxels& v = voxels_[f];
+    Vec3 pad = Vec3::Constant(kPad + margin_);
+    if (!v.any_within(lo_[g] - pad, hi_[g] + pad)) return false;
+    if (v.contains(pos_[g] + rot_[g] * bodies_[g].anchor)) return true;
+    if (!bodies_[g].triangles.empty()) return triangles_touch(bodies_[g], v, g);
+    result_.clear();
+    coal::Transform3s tb(rot_[g], pos_[g]);
+    return vcolliders_[k](tb, coal::Transform3s::Identity(), request_, result_);
+  }
+
+  // Any triangle of a mesh body within ``margin_`` of an obstacle voxel (each voxel grown by
+  // the margin): through the grid, the voxels each triangle's box covers. Several times
+  // cheaper than coal's mesh against the voxels' surface, and the same answer where the
+  // body's surface meets the voxels (the anchor decides the rest).
+  bool triangles_touch(const Body& body, const Voxels& v, int g) {
+    world_.resize(body.vertices.size());
+    for (size_t i = 0; i < body.vertices.size(); ++i)
+      world_[i] = pos_[g] + rot_[g] * body.vertices[i];
+    double h = v.size / 2 + margin_;
+    int n[3] = {v.nx, v.ny, v.nz};
+    for (const auto& t : body.triangles) {
+      const Vec3 &a = world_[t[0]], &b = world_[t[1]], &c = world_[t[2]];
+      int lo[3], hi[3];
+      bool empty = false;
+      for (int i = 0; i < 3; ++i) {
+        double l = std::min({a[i], b[i], c[i]}) - margin_;
+        double u = std::max({a[i], b[i], c[i]}) + margin_;
+        lo[i] = std::max(0, static_cast<int>(std::floor((l - v.origin[i]) / v.size)));
+        hi[i] = std::min(n[i] - 1, static_cast<int>(std::floor((u - v.origin[i]) / v.size)));
+        empty |= hi[i] < lo[i];
+      }
+      if (empty) continue;
+      for (int x = lo[0]; x <= hi[0]; ++x)
+        for (int y = lo[1]; y <= hi[1]; ++y)
+          for (int z = lo[2]; z <= hi[2]; ++z) {
+            if (!v.mask[(static_cast<size_t>(x) * v.ny + y) * v.nz + z]) continue;
+            Vec3 centre = v.origin + (Vec3(x, y, z) + Vec3::Constant(0.5)) * v.size;
+            if (triangle_box(a, b, c, centre, h)) return true;
+          }
+    }
+    return false;
   }
 
   // ----------------------------------------------------------------- the certificate
@@ -367,12 +546,18 @@ class Checker {
     State s;
     s.rot = rot_;
     s.pos = pos_;
-    s.lower.resize(pairs_.size());
-    s.refined.assign(pairs_.size(), 0);
-    for (size_t k = 0; k < pairs_.size(); ++k) {  // world-aligned box gaps
+    size_t p = pairs_.size();
+    s.lower.resize(p + vpairs_.size());
+    s.refined.assign(p + vpairs_.size(), 0);
+    for (size_t k = 0; k < p; ++k) {  // world-aligned box gaps
       auto [a, b] = pairs_[k];
       Vec3 gap = (lo_[a] - hi_[b]).cwiseMax(lo_[b] - hi_[a]).cwiseMax(0.0);
       s.lower[k] = gap.norm();
+    }
+    for (size_t k = 0; k < vpairs_.size(); ++k) {  // no voxel within `clear` of the box
+      auto [g, f] = vpairs_[k];
+      Vec3 pad = Vec3::Constant(voxel_clear_);
+      s.lower[p + k] = voxels_[f].any_within(lo_[g] - pad, hi_[g] + pad) ? 0.0 : voxel_clear_;
     }
     s.spans.resize(static_cast<size_t>(n_robot_) * nq_);
     for (int g = 0; g < n_robot_; ++g) {
@@ -411,8 +596,22 @@ class Checker {
     return which[k](ta, tb, distance_request_, distance_result_);
   }
 
+  // Body to voxel surface (its distance to the voxels while it is outside them).
+  double voxel_distance(std::vector<coal::ComputeDistance>& which, const State& s, size_t k) {
+    int g = vpairs_[k].first;
+    distance_result_.clear();
+    coal::Transform3s tb(s.rot[g], s.pos[g]);
+    return which[k](tb, coal::Transform3s::Identity(), distance_request_, distance_result_);
+  }
+
   // CollisionWorld.pair_bound: the hulls' distance where exact or large enough, else exact.
   double pair_bound(const State& s, int k, double need) {
+    size_t p = pairs_.size();
+    if (static_cast<size_t>(k) >= p) {
+      double d = voxel_distance(vhull_distances_, s, k - p);
+      if (d >= need || bodies_[vpairs_[k - p].first].hull_exact) return d;
+      return voxel_distance(vdistances_, s, k - p);
+    }
     double d = distance(hull_distances_, s, k);
     auto [a, b] = pairs_[k];
     if (d >= need || (bodies_[a].hull_exact && bodies_[b].hull_exact)) return d;
@@ -424,9 +623,12 @@ class Checker {
                   const std::vector<double>& b) {
     std::vector<double> moves = body_motion(sa, sb, a, b);
     std::vector<std::pair<double, int>> short_pairs;
-    std::vector<double> need(pairs_.size());
-    for (size_t k = 0; k < pairs_.size(); ++k) {
-      need[k] = moves[slot_[k].first] + moves[slot_[k].second] + slack_;
+    size_t p = pairs_.size();
+    std::vector<double> need(p + vpairs_.size());
+    for (size_t k = 0; k < need.size(); ++k) {
+      need[k] = (k < p ? moves[slot_[k].first] + moves[slot_[k].second]
+                       : moves[vpairs_[k - p].first]) +
+                slack_;
       double total = sa.lower[k] + sb.lower[k];
       if (total <= need[k]) short_pairs.emplace_back(total, static_cast<int>(k));
     }
@@ -472,6 +674,8 @@ PYBIND11_MODULE(_statecheck, m) {
            py::arg("vertices"), py::arg("faces"), py::arg("hull_vertices"), py::arg("hull_faces"),
            py::arg("hull_exact"))
       .def("set_pairs", &Checker::set_pairs, py::arg("pairs"))
+      .def("add_voxels", &Checker::add_voxels, py::arg("mask"), py::arg("origin"),
+           py::arg("size"), py::arg("vertices"), py::arg("faces"), py::arg("clear"))
       .def("valid", &Checker::valid, py::arg("q"))
       .def("valid_mask", &Checker::valid_mask, py::arg("qs"))
       .def("path_free", &Checker::path_free, py::arg("path"), py::arg("resolution"),
