@@ -27,7 +27,7 @@ import trimesh
 
 from robots import certify, statecheck
 from robots.cell import Cell, Obstacle
-from robots.geometry import Box, Cylinder, Shape, Sphere
+from robots.geometry import Box, Cylinder, Shape, Sphere, inside_mesh
 from robots.kinematics import BatchFK
 from robots.robot import Robot
 from robots.voxels import VoxelField
@@ -340,16 +340,30 @@ class CollisionWorld:
             for b, g in np.argwhere(near & alive[:, None]).tolist():
                 if not alive[b] and first_only:
                     continue
-                hit = inside[b, g] or fcl.collide(
-                    self._placed(rot[b], pos[b], g),
-                    grid.boundary,
-                    self._request,
-                    fcl.CollisionResult(),
+                hit = (
+                    inside[b, g]
+                    or fcl.collide(
+                        self._placed(rot[b], pos[b], g),
+                        grid.boundary,
+                        self._request,
+                        fcl.CollisionResult(),
+                    )
+                    or self._holds(
+                        grid, rot[b, g], pos[b, g], c[b, g] - h[b, g], c[b, g] + h[b, g], g
+                    )
                 )
                 if hit:
                     if first_only:
                         alive[b] = False
                     yield grid, b, g
+
+    def _holds(self, grid: VoxelField, rot, pos, lo, hi, g: int) -> bool:
+        """Whether body ``g`` (placed at ``rot``, ``pos``, its world box [lo, hi]) holds a
+        connected set of the grid's voxels wholly inside: the set's anchor inside its mesh."""
+        centres = grid.anchors_within(lo, hi)
+        if not len(centres):
+            return False
+        return bool(inside_mesh(self.robot_bodies[g].mesh, (centres - pos) @ rot).any())
 
     def _voxel_clearance(self, rot: np.ndarray, pos: np.ndarray, best: Contact) -> Contact:
         """Lower ``best`` to the distance to any voxel field's surface, where that is nearer."""

@@ -35,6 +35,7 @@ from scipy import ndimage
 
 from robots.cell import Annotation, Cell, DepthSensor
 from robots.collision import Body, CollisionWorld, env_body, environment_bodies
+from robots.geometry import inside_mesh
 from robots.kinematics import frame_pose
 from robots.robot import Robot
 from robots.voxels import VoxelField
@@ -411,7 +412,7 @@ def _rasterize(
         )
         ijk = ijk.reshape(-1, 3)
         centres = observation.origin + (ijk + 0.5) * observation.size
-        inside = _inside(m, centres)
+        inside = inside_mesh(m, centres)
         out[tuple(ijk[inside].T)] = True
     return out
 
@@ -429,25 +430,9 @@ def _enclosed(m: trimesh.Trimesh, surface: np.ndarray, observation: Observation)
         * observation.size
         * np.array([[0.0, 0.0, 0.0], [0.31, 0.53, 0.79], [-0.61, 0.37, -0.7]])
     )
-    votes = sum(_inside(m, centres + d).astype(int) for d in nudge)
+    votes = sum(inside_mesh(m, centres + d).astype(int) for d in nudge)
     out[tuple(holes[votes >= 2].T)] = True
     return out
-
-
-RAY_DIRECTIONS = np.array([[0.4395, 0.6176, 0.6522], [-0.5774, 0.2113, 0.7887], [0.1, -0.7, 0.707]])
-
-
-def _inside(m: trimesh.Trimesh, points: np.ndarray) -> np.ndarray:
-    """Whether points lie inside a mesh: an odd count of crossings along most of three fixed
-    rays. trimesh's own test re-casts unclear points in a direction drawn from OS entropy,
-    so its answer there changed from run to run; this one does not."""
-    votes = np.zeros(len(points), dtype=int)
-    for direction in RAY_DIRECTIONS / np.linalg.norm(RAY_DIRECTIONS, axis=1, keepdims=True):
-        _, ray = m.ray.intersects_id(
-            points, np.tile(direction, (len(points), 1)), multiple_hits=True
-        )
-        votes += np.bincount(ray, minlength=len(points)) % 2
-    return votes >= 2
 
 
 def _grazed(

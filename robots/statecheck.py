@@ -64,7 +64,13 @@ def build(
     checker.set_certificate(reach, revolute_q, np.asarray(q_joint, dtype=np.int32), SLACK, MIN_STEP)
     for field in voxels:
         checker.add_voxels(
-            field.mask, field.origin, field.size, field.vertices, field.faces, voxel_clear
+            field.mask,
+            field.origin,
+            field.size,
+            field.vertices,
+            field.faces,
+            field.anchors.astype(np.int32),
+            voxel_clear,
         )
     return checker
 

@@ -3,9 +3,11 @@
 Thousands of voxels would make thousands of collision pairs. Instead the grid answers "is
 any obstacle voxel inside this box?" in constant time from a summed-volume table, for every
 (configuration, robot body) at once. Only where it says yes does python-fcl test the body
-against the voxels' boundary surface (one triangle mesh, one call); a body that crosses no
-boundary face is either clear of the voxels or wholly inside them, which one voxel lookup at
-any point of the body tells apart.
+against the voxels' boundary surface (one triangle mesh, one call). A body that crosses no
+boundary face is clear of the voxels, wholly inside them (one voxel lookup at any point of
+the body tells), or holds a connected set of them wholly inside itself (a small unseen
+pocket or a sensed bolt inside a link's volume: the set's anchor voxel has its centre
+inside the body). The last was missed until 2026-12-18: such a state counted free.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from dataclasses import dataclass, field
 
 import fcl
 import numpy as np
+from scipy import ndimage
 
 
 @dataclass
@@ -27,7 +30,11 @@ class VoxelField:
     boundary: fcl.CollisionObject | None = field(init=False)  # None: no voxels, no surface
     vertices: np.ndarray = field(init=False)  # the boundary's triangles (the compiled checker's)
     faces: np.ndarray = field(init=False)
+    # One voxel (i, j, k) of each connected set of voxels (26-neighbours): a set a body holds
+    # wholly inside, its surface meeting none of them, has this voxel's centre inside it.
+    anchors: np.ndarray = field(init=False)
     _sums: np.ndarray = field(init=False)
+    _anchor_sums: np.ndarray = field(init=False)
 
     def __post_init__(self) -> None:
         self.mask = np.asarray(self.mask, dtype=bool)
@@ -41,8 +48,14 @@ class VoxelField:
             model.addSubModel(vertices, faces)
             model.endModel()
             self.boundary = fcl.CollisionObject(model, fcl.Transform())
-        padded = np.pad(self.mask.astype(np.int32), ((1, 0), (1, 0), (1, 0)))
-        self._sums = padded.cumsum(0).cumsum(1).cumsum(2)
+        self._sums = _summed(self.mask)
+        labels, _ = ndimage.label(self.mask, structure=np.ones((3, 3, 3), dtype=bool))
+        flat = np.flatnonzero(labels)
+        _, first = np.unique(labels.ravel()[flat], return_index=True)
+        self.anchors = np.stack(np.unravel_index(flat[first], self.mask.shape), axis=1)
+        marked = np.zeros_like(self.mask)
+        marked[tuple(self.anchors.T)] = True
+        self._anchor_sums = _summed(marked)
 
     @property
     def count(self) -> int:
@@ -50,11 +63,23 @@ class VoxelField:
 
     def any_within(self, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
         """For world boxes [lo, hi] (..., 3): does any obstacle voxel overlap them?"""
+        return self._any(self._sums, lo, hi)
+
+    def anchors_within(self, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        """Centres (K, 3) of the anchor voxels the world box [lo, hi] overlaps."""
+        if not self._any(self._anchor_sums, lo, hi):
+            return np.zeros((0, 3))
+        a = np.clip(np.floor((lo - self.origin) / self.size).astype(int), 0, self.mask.shape)
+        b = np.clip(np.floor((hi - self.origin) / self.size).astype(int) + 1, 0, self.mask.shape)
+        ijk = self.anchors[np.all((self.anchors >= a) & (self.anchors < b), axis=1)]
+        return self.origin + (ijk + 0.5) * self.size
+
+    def _any(self, sums: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
         shape = np.array(self.mask.shape)
         a = np.clip(np.floor((lo - self.origin) / self.size).astype(int), 0, shape)
         b = np.clip(np.floor((hi - self.origin) / self.size).astype(int) + 1, 0, shape)
         empty = np.any(b <= a, axis=-1)
-        s = self._sums
+        s = sums
         x0, y0, z0 = a[..., 0], a[..., 1], a[..., 2]
         x1, y1, z1 = b[..., 0], b[..., 1], b[..., 2]
         total = (
@@ -70,6 +95,12 @@ class VoxelField:
         out = np.zeros(points.shape[:-1], dtype=bool)
         out[inside] = self.mask[tuple(ijk[inside].T)]
         return out
+
+
+def _summed(mask: np.ndarray) -> np.ndarray:
+    """Summed volumes of a boolean grid, a zero plane in front of each axis."""
+    padded = np.pad(mask.astype(np.int32), ((1, 0), (1, 0), (1, 0)))
+    return padded.cumsum(0).cumsum(1).cumsum(2)
 
 
 def boundary_surface(

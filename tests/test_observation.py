@@ -347,7 +347,7 @@ def test_the_inside_test_agrees_with_the_geometry_and_draws_nothing():
     """Points in and about a box and a sphere, some on the box's symmetry planes (where one
     ray runs along faces and edges): inside exactly where the geometry says, the same on
     every call (trimesh's own test re-casts such points in a random direction)."""
-    from robots.observation import _inside
+    from robots.geometry import inside_mesh as _inside
 
     box = trimesh.creation.box((0.2, 0.1, 0.3))
     grid = np.stack(np.meshgrid(*[np.linspace(-0.2, 0.2, 9)] * 3, indexing="ij"), -1).reshape(-1, 3)

@@ -231,3 +231,33 @@ def test_voxel_certificates_agree_with_the_python_route(ur5, ur5_cell) -> None:
             assert slow.valid_mask(densify(np.array([ur5.home, b]), 0.001)).all()
     assert sum(x == y for x, y in verdicts) >= 0.95 * len(verdicts), verdicts
     assert 0 < sum(x for x, _ in verdicts) < len(verdicts)
+
+
+def test_a_voxel_wholly_inside_a_link_is_a_collision(ur5, ur5_cell) -> None:
+    """A 1 cm obstacle voxel deep inside the forearm at home (a bolt the arm would swallow):
+    its surface meets no voxel and no point of it is in one, yet both routes refuse the
+    state; moved 10 cm off the arm, both accept it."""
+    from robots.collision import environment_bodies
+    from robots.observation import robot_meshes
+    from robots.voxels import VoxelField
+
+    cad = CollisionWorld.for_cell(ur5, ur5_cell, "drill-5")
+    forearm = next(
+        m
+        for m, b in zip(robot_meshes(cad, ur5.home), cad.robot_bodies, strict=True)
+        if b.link == "forearm_link"
+    )
+    rng = np.random.default_rng(0)
+    points = rng.uniform(*forearm.bounds, (4000, 3))
+    points = points[forearm.contains(points)]
+    surface = forearm.sample(20000, seed=1)
+    depth = np.array([np.min(np.linalg.norm(surface - p, axis=1)) for p in points[:300]])
+    deep = points[np.argmax(depth)]
+    assert depth.max() > 0.02, "the forearm should hold a 1 cm voxel with room to spare"
+    for offset, valid in ((np.zeros(3), False), (np.array([0.0, 0.0, 0.1]), True)):
+        voxel = VoxelField("voxels:bolt", np.ones((1, 1, 1), bool), deep + offset - 0.005, 0.01)
+        for native in (True, False):
+            world = CollisionWorld(
+                ur5, "drill-5", environment_bodies(ur5_cell), ur5_cell, [voxel], native
+            )
+            assert world.is_valid(ur5.home) is valid, (native, offset)

@@ -204,11 +204,15 @@ def test_the_view_taker_offers_a_world_per_tool_of_the_part(panda, panda_cell) -
 
 
 def test_the_example_mold_cell_looks_before_it_moves(panda, panda_cell, tmp_path) -> None:
-    """Issue 16 item 5: in the shipped Panda cell the fixed cameras leave part of the way
-    unseen (the arm's own shadow at home is unknown, not free), so its plan stops to look
-    with the hand camera; the views are segments of the plan, checked in the ground truth
-    with the rest, and the plan is valid there. (make demo plans this cell.)"""
-    result = plan_observed(panda, panda_cell, resolve_order("nearest", panda_cell.part))
+    """Issue 16 item 5: in the shipped Panda cell without its left camera the fixed cameras
+    leave part of the way unseen (the arm's own shadow at home is unknown, not free), so its
+    plan stops to look with the hand camera; the views are segments of the plan, checked in
+    the ground truth with the rest, and the plan is valid there. (With all five fixed
+    cameras make demo's nearest-neighbour plan of this cell has met no unseen way since the
+    voxel tests of 2026-12-18; whether a plan meets one turns on the way the planner draws.)"""
+    sensors = [s for s in panda_cell.sensors if s.name != "cam-left"]
+    cell = panda_cell.model_copy(update={"sensors": sensors})
+    result = plan_observed(panda, cell, resolve_order("nearest", cell.part))
     report = result.validation
     assert result.views_taken, "the cameras leave the way seen: nothing to look at"
     kinds = [s.segment.kind for s in result.plan.segments]
@@ -217,7 +221,7 @@ def test_the_example_mold_cell_looks_before_it_moves(panda, panda_cell, tmp_path
     assert report.view_time == pytest.approx(sum(v.duration for v in result.views_taken))
     assert result.summary()["view_time"] > 0
     segments = [s.segment for s in result.plan.segments]
-    plot_top_view(panda, panda_cell, segments, result.plan.order, tmp_path / "order.png")
+    plot_top_view(panda, cell, segments, result.plan.order, tmp_path / "order.png")
 
 
 def test_the_blocked_region_is_unseen_space_not_its_margin(ur5, ur5_cell, ur5_world) -> None:

@@ -60,35 +60,56 @@ struct Body {
   // A mesh's triangles (local frame), for the test against voxels; none for a primitive.
   std::vector<Vec3> vertices;
   std::vector<std::array<int, 3>> triangles;
+  std::string kind;  // box, sphere, cylinder, capsule or mesh
+  std::vector<double> params;
 };
 
 // Obstacle voxels of one kind (robots.voxels.VoxelField): the grid for "any voxel in this box?"
 // from a summed-volume table, the closed surface bounding the voxels for the narrow phase. A
-// body that crosses no face of it is wholly outside the voxels or wholly inside, which the
-// grid tells at one of its points (its anchor).
+// body whose surface meets no voxel is clear of them, wholly inside them (one of its points,
+// its anchor, in a voxel), or holds some of them wholly inside it: a connected set of voxels
+// is inside it when one voxel of the set (the set's anchor) has its centre inside it.
 struct Voxels {
   int nx, ny, nz;
   Vec3 origin;
   double size;
-  std::vector<char> mask;      // nx * ny * nz, x slowest
-  std::vector<int64_t> sums;   // (nx + 1) * (ny + 1) * (nz + 1)
+  std::vector<char> mask, anchors;        // nx * ny * nz, x slowest
+  std::vector<int64_t> sums, anchor_sums;  // (nx + 1) * (ny + 1) * (nz + 1)
   std::shared_ptr<coal::CollisionGeometry> surface;
 
-  int64_t sum(int x, int y, int z) const { return sums[(x * (ny + 1) + y) * (nz + 1) + z]; }
+  size_t at(int x, int y, int z) const { return (static_cast<size_t>(x) * ny + y) * nz + z; }
 
-  // Whether any obstacle voxel overlaps the world box [lo, hi].
-  bool any_within(const Vec3& lo, const Vec3& hi) const {
-    int a[3], b[3], n[3] = {nx, ny, nz};
+  Vec3 centre(int x, int y, int z) const {
+    return origin + (Vec3(x, y, z) + Vec3::Constant(0.5)) * size;
+  }
+
+  // The voxel index range [a, b) a world box [lo, hi] overlaps; false when empty.
+  bool range(const Vec3& lo, const Vec3& hi, int a[3], int b[3]) const {
+    int n[3] = {nx, ny, nz};
     for (int i = 0; i < 3; ++i) {
       a[i] = std::clamp(static_cast<int>(std::floor((lo[i] - origin[i]) / size)), 0, n[i]);
       b[i] = std::clamp(static_cast<int>(std::floor((hi[i] - origin[i]) / size)) + 1, 0, n[i]);
       if (b[i] <= a[i]) return false;
     }
-    int64_t total = sum(b[0], b[1], b[2]) - sum(a[0], b[1], b[2]) - sum(b[0], a[1], b[2]) -
-                    sum(b[0], b[1], a[2]) + sum(a[0], a[1], b[2]) + sum(a[0], b[1], a[2]) +
-                    sum(b[0], a[1], a[2]) - sum(a[0], a[1], a[2]);
+    return true;
+  }
+
+  static int64_t sum(const std::vector<int64_t>& s, int ny, int nz, int x, int y, int z) {
+    return s[(static_cast<size_t>(x) * (ny + 1) + y) * (nz + 1) + z];
+  }
+
+  // Whether the world box [lo, hi] overlaps a voxel set in ``table``'s summed volumes.
+  bool any_in(const std::vector<int64_t>& table, const Vec3& lo, const Vec3& hi) const {
+    int a[3], b[3];
+    if (!range(lo, hi, a, b)) return false;
+    auto s = [&](int x, int y, int z) { return sum(table, ny, nz, x, y, z); };
+    int64_t total = s(b[0], b[1], b[2]) - s(a[0], b[1], b[2]) - s(b[0], a[1], b[2]) -
+                    s(b[0], b[1], a[2]) + s(a[0], a[1], b[2]) + s(a[0], b[1], a[2]) +
+                    s(b[0], a[1], a[2]) - s(a[0], a[1], a[2]);
     return total > 0;
   }
+
+  bool any_within(const Vec3& lo, const Vec3& hi) const { return any_in(sums, lo, hi); }
 
   bool contains(const Vec3& p) const {
     int i[3], n[3] = {nx, ny, nz};
@@ -203,6 +224,61 @@ bool triangle_box(Vec3 a, Vec3 b, Vec3 c, const Vec3& centre, double h) {
   return std::abs(n.dot(a)) <= h * n.cwiseAbs().sum();
 }
 
+// Summed volumes of a 0/1 grid (nx, ny, nz), padded with a zero plane in front of each axis.
+std::vector<int64_t> summed(const std::vector<char>& mask, int nx, int ny, int nz) {
+  std::vector<int64_t> s(static_cast<size_t>(nx + 1) * (ny + 1) * (nz + 1), 0);
+  auto at = [&](int x, int y, int z) -> int64_t& {
+    return s[(static_cast<size_t>(x) * (ny + 1) + y) * (nz + 1) + z];
+  };
+  for (int x = 1; x <= nx; ++x)
+    for (int y = 1; y <= ny; ++y)
+      for (int z = 1; z <= nz; ++z)
+        at(x, y, z) = mask[(static_cast<size_t>(x - 1) * ny + (y - 1)) * nz + (z - 1)] +
+                      at(x - 1, y, z) + at(x, y - 1, z) + at(x, y, z - 1) - at(x - 1, y - 1, z) -
+                      at(x - 1, y, z - 1) - at(x, y - 1, z - 1) + at(x - 1, y - 1, z - 1);
+  return s;
+}
+
+// Crossings of the ray p + t·d (t > 0) with a triangle (Möller–Trumbore).
+bool ray_crosses(const Vec3& p, const Vec3& d, const Vec3& a, const Vec3& b, const Vec3& c) {
+  Vec3 e1 = b - a, e2 = c - a, h = d.cross(e2);
+  double det = e1.dot(h);
+  if (std::abs(det) < 1e-15) return false;
+  Vec3 s = p - a;
+  double u = s.dot(h) / det;
+  if (u < 0 || u > 1) return false;
+  Vec3 q = s.cross(e1);
+  double w = d.dot(q) / det;
+  if (w < 0 || u + w > 1) return false;
+  return e2.dot(q) / det > 0;
+}
+
+// Whether a point (the body's frame) lies inside the body: exactly for a primitive; for a
+// closed mesh by the parity of crossings along most of three fixed rays, as
+// robots.geometry.inside_mesh.
+bool inside(const Body& body, const Vec3& p) {
+  const std::vector<double>& k = body.params;
+  if (body.kind == "box") return std::abs(p[0]) <= k[0] / 2 && std::abs(p[1]) <= k[1] / 2 &&
+                                 std::abs(p[2]) <= k[2] / 2;
+  if (body.kind == "sphere") return p.norm() <= k[0];
+  if (body.kind == "cylinder") return p.head<2>().norm() <= k[0] && std::abs(p[2]) <= k[1] / 2;
+  if (body.kind == "capsule") {
+    double z = std::clamp(p[2], -k[1] / 2, k[1] / 2);
+    return (p - Vec3(0, 0, z)).norm() <= k[0];
+  }
+  static const Vec3 rays[3] = {Vec3(0.4395, 0.6176, 0.6522).normalized(),
+                               Vec3(-0.5774, 0.2113, 0.7887).normalized(),
+                               Vec3(0.1, -0.7, 0.707).normalized()};
+  int votes = 0;
+  for (const Vec3& d : rays) {
+    int crossings = 0;
+    for (const auto& t : body.triangles)
+      crossings += ray_crosses(p, d, body.vertices[t[0]], body.vertices[t[1]], body.vertices[t[2]]);
+    votes += crossings % 2;
+  }
+  return votes >= 2;
+}
+
 class Checker {
  public:
   // ``margin``: bodies nearer than this count as colliding. coal's boolean collision test
@@ -238,7 +314,7 @@ class Checker {
     Vec3 anchor = kind == "mesh" ? Vec3(vertices.at(0, 0), vertices.at(0, 1), vertices.at(0, 2))
                                  : vec3(center);
     bodies_.push_back(Body{joint, mat3(rot), vec3(trans), vec3(center), vec3(half), geometry,
-                           hull, kind != "mesh" || hull_exact, anchor, {}, {}});
+                           hull, kind != "mesh" || hull_exact, anchor, {}, {}, kind, params});
     if (kind == "mesh" && joint > 0) {  // moving robot bodies meet voxels triangle by triangle
       auto v = vertices.unchecked<2>();
       auto f = faces.unchecked<2>();
@@ -282,16 +358,19 @@ class Checker {
   }
 
   // Obstacle voxels (robots.voxels.VoxelField), after set_pairs: ``mask`` (nx, ny, nz), the
-  // grid's min corner and pitch, and the triangles of the voxels' boundary surface. Every
+  // grid's min corner and pitch, the triangles of the voxels' boundary surface and one voxel
+  // (i, j, k) of each connected set of them. Every
   // moving robot body is checked against them, and certified clear of them: each (body,
   // voxels) is one more distance pair, ``clear`` its lower bound where no voxel lies that
   // near the body's box (robots.collision.VOXEL_CLEAR).
   void add_voxels(const Array<bool>& mask, const Array<double>& origin, double size,
-                  const Array<double>& vertices, const Array<int>& faces, double clear) {
+                  const Array<double>& vertices, const Array<int>& faces,
+                  const Array<int>& anchors, double clear) {
     require(ready_, "set_pairs first");
     require(mask.ndim() == 3, "voxels: mask must be (nx, ny, nz)");
     require(size > 0 && clear >= 0, "voxels: size must be positive, clear not negative");
     require(faces.shape(0) > 0, "voxels: an empty field blocks nothing; leave it out");
+    require(anchors.ndim() == 2 && anchors.shape(1) == 3, "voxels: anchors must be (K, 3)");
     Voxels v;
     v.nx = static_cast<int>(mask.shape(0));
     v.ny = static_cast<int>(mask.shape(1));
@@ -299,17 +378,16 @@ class Checker {
     v.origin = vec3(origin);
     v.size = size;
     v.mask.assign(mask.data(), mask.data() + mask.size());
-    v.sums.assign(static_cast<size_t>(v.nx + 1) * (v.ny + 1) * (v.nz + 1), 0);
-    auto at = [&](int x, int y, int z) -> int64_t& {
-      return v.sums[(static_cast<size_t>(x) * (v.ny + 1) + y) * (v.nz + 1) + z];
-    };
-    for (int x = 1; x <= v.nx; ++x)
-      for (int y = 1; y <= v.ny; ++y)
-        for (int z = 1; z <= v.nz; ++z)
-          at(x, y, z) = v.mask[(static_cast<size_t>(x - 1) * v.ny + (y - 1)) * v.nz + (z - 1)] +
-                        at(x - 1, y, z) + at(x, y - 1, z) + at(x, y, z - 1) -
-                        at(x - 1, y - 1, z) - at(x - 1, y, z - 1) - at(x, y - 1, z - 1) +
-                        at(x - 1, y - 1, z - 1);
+    v.anchors.assign(v.mask.size(), 0);
+    auto a = anchors.unchecked<2>();
+    for (py::ssize_t i = 0; i < a.shape(0); ++i) {
+      require(a(i, 0) >= 0 && a(i, 0) < v.nx && a(i, 1) >= 0 && a(i, 1) < v.ny && a(i, 2) >= 0 &&
+                  a(i, 2) < v.nz && v.mask[v.at(a(i, 0), a(i, 1), a(i, 2))],
+              "voxels: an anchor must be an obstacle voxel");
+      v.anchors[v.at(a(i, 0), a(i, 1), a(i, 2))] = 1;
+    }
+    v.sums = summed(v.mask, v.nx, v.ny, v.nz);
+    v.anchor_sums = summed(v.anchors, v.nx, v.ny, v.nz);
     v.surface = make_geometry("mesh", {}, vertices, faces);
     voxels_.push_back(std::move(v));
     int f = static_cast<int>(voxels_.size()) - 1;
@@ -500,10 +578,29 @@ class Checker {
     Vec3 pad = Vec3::Constant(kPad + margin_);
     if (!v.any_within(lo_[g] - pad, hi_[g] + pad)) return false;
     if (v.contains(pos_[g] + rot_[g] * bodies_[g].anchor)) return true;
-    if (!bodies_[g].triangles.empty()) return triangles_touch(bodies_[g], v, g);
-    result_.clear();
-    coal::Transform3s tb(rot_[g], pos_[g]);
-    return vcolliders_[k](tb, coal::Transform3s::Identity(), request_, result_);
+    if (!bodies_[g].triangles.empty()) {
+      if (triangles_touch(bodies_[g], v, g)) return true;
+    } else {
+      result_.clear();
+      coal::Transform3s tb(rot_[g], pos_[g]);
+      if (vcolliders_[k](tb, coal::Transform3s::Identity(), request_, result_)) return true;
+    }
+    return holds_voxels(g, v);
+  }
+
+  // Whether a connected set of the voxels lies wholly inside body g (its surface meeting
+  // none of them): a set's anchor voxel within the body's box with its centre inside it.
+  bool holds_voxels(int g, const Voxels& v) const {
+    if (!v.any_in(v.anchor_sums, lo_[g], hi_[g])) return false;
+    int a[3], b[3];
+    v.range(lo_[g], hi_[g], a, b);
+    for (int x = a[0]; x < b[0]; ++x)
+      for (int y = a[1]; y < b[1]; ++y)
+        for (int z = a[2]; z < b[2]; ++z)
+          if (v.anchors[v.at(x, y, z)] &&
+              inside(bodies_[g], rot_[g].transpose() * (v.centre(x, y, z) - pos_[g])))
+            return true;
+    return false;
   }
 
   // Any triangle of a mesh body within ``margin_`` of an obstacle voxel (each voxel grown by
@@ -675,7 +772,8 @@ PYBIND11_MODULE(_statecheck, m) {
            py::arg("hull_exact"))
       .def("set_pairs", &Checker::set_pairs, py::arg("pairs"))
       .def("add_voxels", &Checker::add_voxels, py::arg("mask"), py::arg("origin"),
-           py::arg("size"), py::arg("vertices"), py::arg("faces"), py::arg("clear"))
+           py::arg("size"), py::arg("vertices"), py::arg("faces"), py::arg("anchors"),
+           py::arg("clear"))
       .def("valid", &Checker::valid, py::arg("q"))
       .def("valid_mask", &Checker::valid_mask, py::arg("qs"))
       .def("path_free", &Checker::path_free, py::arg("path"), py::arg("resolution"),

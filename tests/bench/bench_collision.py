@@ -21,13 +21,20 @@ import pinocchio as pin
 from report import stamp, write_section
 
 from robots.cell import load_cell
+from robots.certify import certify
 from robots.collision import CollisionWorld
 from robots.examplegen import CELLS
 from robots.kinematics import IKSolver, task_target
+from robots.observation import Observation, Scene, observed_model, robot_meshes
 from robots.robot import load_robot
 
 BATCH = 20_000
 SINGLE = 3_000
+SEGMENTS = 60  # certificates per voxel world
+# Observed models of the UR5 cell, the robot at home: (label, fixed cameras or None for all,
+# spread of the configurations about home in rad: with two cameras the known-free space is
+# little more than the arm's own voxels).
+VOXEL_CASES = (("all fixed", None, 0.1), ("front + top", ("cam-front", "cam-top"), 0.02))
 
 
 def samples(world: CollisionWorld, cell, kind: str, n: int) -> np.ndarray:
@@ -83,6 +90,61 @@ def rate(check, qs: np.ndarray) -> float:
     start = time.perf_counter()
     check(qs)
     return len(qs) / (time.perf_counter() - start)
+
+
+def voxel_worlds(cameras: tuple[str, ...] | None):
+    """The compiled and the python-fcl world of the UR5 cell's conservative observed model,
+    the robot at home seen by ``cameras`` (all fixed ones: None)."""
+    cell = load_cell(CELLS / "ur5-drill-plate.yaml")
+    sensors = [
+        s for s in cell.sensors if s.mount is None and (cameras is None or s.name in cameras)
+    ]
+    cell = cell.model_copy(update={"sensors": sensors})
+    robot = load_robot(cell)
+    at_home = robot_meshes(CollisionWorld.for_cell(robot, cell, "drill-5"), robot.home)
+    observation = Observation.for_cell(cell)
+    observation.integrate_all(
+        sensors, Scene(cell, at_home), robot, robot.home, np.random.default_rng(0)
+    )
+    model = observed_model(cell, observation, at_home, "conservative")
+    return tuple(
+        CollisionWorld(robot, "drill-5", model.bodies, cell, voxels=model.voxels, native=native)
+        for native in (True, False)
+    )
+
+
+def voxel_table() -> list[str]:
+    """State checks and certificates in observed models: compiled against python-fcl."""
+    table = [
+        "| cameras | unknown voxels | configurations | free | compiled batched /s "
+        "| numpy + python-fcl batched /s | ratio | certificates /s compiled | python-fcl | ratio |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for label, cameras, spread in VOXEL_CASES:
+        fast, slow = voxel_worlds(cameras)
+        robot, rng = fast.robot, np.random.default_rng(1)
+        qs = np.clip(
+            robot.home + rng.normal(0, spread, (BATCH, robot.nq)), robot.lower, robot.upper
+        )
+        mask, exact = fast.valid_mask(qs), slow.valid_mask(qs)
+        assert not np.any(mask & ~exact), "compiled checker free where python-fcl collides"
+        batched = max(rate(fast.valid_mask, qs) for _ in range(3))
+        numpy_fcl = rate(slow.valid_mask, qs)
+        ends = [b for b in qs[mask & exact]][:SEGMENTS]
+        timed = {}
+        for name, world in (("compiled", fast), ("python", slow)):
+            began = time.perf_counter()
+            verdicts = [certify(world, robot.home, b) for b in ends]
+            timed[name] = (len(ends) / (time.perf_counter() - began), verdicts)
+        unknown = next(v.count for v in fast.voxels if v.name == "voxels:unknown")
+        (cert_fast, _), (cert_slow, _) = timed["compiled"], timed["python"]
+        table.append(
+            f"| {label} | {unknown:,} | N(home, {spread} rad) | {mask.mean():.0%} "
+            f"| {batched:,.0f} | {numpy_fcl:,.0f} | {batched / numpy_fcl:.1f}× "
+            f"| {cert_fast:,.0f} | {cert_slow:,.0f} | {cert_fast / cert_slow:.1f}× |"
+        )
+        print(table[-1], flush=True)
+    return table
 
 
 def main() -> None:
@@ -152,6 +214,16 @@ def main() -> None:
             "calls. Target: ≥ 50,000 /s.",
             "",
             *table,
+            "",
+            "Observed models (voxel fields): the UR5 cell's conservative model with the robot at",
+            "home (unknown voxels are obstacles), seen by all five fixed cameras or by the front",
+            f"and top ones; {BATCH:,} configurations about home, batched as above (python-fcl",
+            "once); certificates: straight segments from home to the first",
+            f"{SEGMENTS} configurations both routes find free (`robots.certify.certify`).",
+            "Before the compiled checker took voxel fields, every observed model went the",
+            "python-fcl way.",
+            "",
+            *voxel_table(),
         ]
     )
     write_section("collision", body)
