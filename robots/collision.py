@@ -27,7 +27,7 @@ import trimesh
 
 from robots import certify, statecheck
 from robots.cell import Cell, Obstacle
-from robots.geometry import Box, Cylinder, Shape, Sphere, inside_mesh
+from robots.geometry import Box, Cylinder, Shape, Sphere
 from robots.kinematics import BatchFK
 from robots.robot import Robot
 from robots.voxels import VoxelField
@@ -363,7 +363,7 @@ class CollisionWorld:
         centres = grid.anchors_within(lo, hi)
         if not len(centres):
             return False
-        return bool(inside_mesh(self.robot_bodies[g].mesh, (centres - pos) @ rot).any())
+        return bool(statecheck.inside_mesh(self.robot_bodies[g].mesh, (centres - pos) @ rot).any())
 
     def _voxel_clearance(self, rot: np.ndarray, pos: np.ndarray, best: Contact) -> Contact:
         """Lower ``best`` to the distance to any voxel field's surface, where that is nearer."""

@@ -185,23 +185,6 @@ Shape = Annotated[Box | Cylinder | Sphere | Mesh, Field(discriminator="type")]
 SHAPE_TYPES = frozenset({"box", "cylinder", "sphere", "mesh"})
 
 
-RAY_DIRECTIONS = np.array([[0.4395, 0.6176, 0.6522], [-0.5774, 0.2113, 0.7887], [0.1, -0.7, 0.707]])
-
-
-def inside_mesh(m: trimesh.Trimesh, points: np.ndarray) -> np.ndarray:
-    """Whether points lie inside a closed mesh: an odd count of crossings along most of three
-    fixed rays. trimesh's own test re-casts unclear points in a direction drawn from OS
-    entropy, so its answer there changed from run to run; this one does not (the compiled
-    checker casts the same three rays)."""
-    votes = np.zeros(len(points), dtype=int)
-    for direction in RAY_DIRECTIONS / np.linalg.norm(RAY_DIRECTIONS, axis=1, keepdims=True):
-        _, ray = m.ray.intersects_id(
-            points, np.tile(direction, (len(points), 1)), multiple_hits=True
-        )
-        votes += np.bincount(ray, minlength=len(points)) % 2
-    return votes >= 2
-
-
 def rotation_aligning_z(axis: np.ndarray, x_hint: np.ndarray | None = None) -> np.ndarray:
     """A rotation whose z column is ``axis``; its x column follows ``x_hint`` where given.
 

@@ -35,9 +35,9 @@ from scipy import ndimage
 
 from robots.cell import Annotation, Cell, DepthSensor
 from robots.collision import Body, CollisionWorld, env_body, environment_bodies
-from robots.geometry import inside_mesh
 from robots.kinematics import frame_pose
 from robots.robot import Robot
+from robots.statecheck import inside_mesh
 from robots.voxels import VoxelField
 
 UNKNOWN, FREE, OCCUPIED = 0, 1, 2
@@ -284,7 +284,9 @@ def observed_model(
     policy: str | None = None,
     annotations: list[Annotation] | None = None,
 ) -> ObservedModel:
-    """CAD bodies, annotations, and the voxels the policy turns into obstacles."""
+    """CAD bodies, annotations, and the voxels the policy turns into obstacles.
+    ``robot_at_observation``: the robot's meshes where it stood for the views, and wherever
+    else it is known to have been since (nothing moves in the cell): its volume is free."""
     policy = policy or cell.unknown_space.policy
     annotations = cell.annotations if annotations is None else annotations
     state = observation.state
@@ -374,13 +376,13 @@ def _rasterize(
     """Voxels a (watertight) mesh touches: its surface passes through them, or their centre
     lies inside it. Thin shapes (a 1 cm plate in 2 cm voxels) are caught by the surface.
     The surface is found by sampling it (about 36 points per voxel face's area), which can
-    miss a voxel the surface only grazes, and "inside" by trimesh's ray test, which a ray
-    along a mesh's edge can fool at grid-aligned centres. With ``exact`` every voxel beside
-    one found is tested against the mesh's triangles as a box (python-fcl), so none is
-    missed, and a voxel the surface's voxels enclose is inside also where most of three ray
-    tests a hair from its centre say so (`_enclosed`; one test alone missed one in the UR5's
-    forearm). Every inside test is `_inside`'s three fixed rays, which give the same answer on
-    every run (trimesh's re-casts unclear points in a direction drawn from OS entropy)."""
+    miss a voxel the surface only grazes, and "inside" by a ray test, which a ray along a
+    mesh's edge can fool at grid-aligned centres. With ``exact`` every voxel beside one found
+    is tested against the mesh's triangles as a box (python-fcl, within ``ROBOT_PAD``), so
+    none is missed, and a voxel the surface's voxels enclose is inside also where most of
+    three ray tests a hair from its centre say so (`_enclosed`; one test alone missed one in
+    the UR5's forearm). Every inside test is `robots.statecheck.inside_mesh` (winding numbers
+    along three fixed rays, the compiled checker's own test)."""
     out = np.zeros(observation.shape, dtype=bool)
     shape = np.array(observation.shape)
     spacing = observation.size / 3

@@ -17,8 +17,10 @@ import coal  # noqa: F401  loads libcoal.so, which the extension links against (
 import fcl
 import numpy as np
 import pinocchio as pin
+import trimesh
 
 from robots._statecheck import Checker
+from robots._statecheck import inside_mesh as _inside_mesh
 from robots.certify import MIN_STEP, SLACK, joint_axis
 from robots.voxels import VoxelField
 
@@ -73,6 +75,17 @@ def build(
             voxel_clear,
         )
     return checker
+
+
+def inside_mesh(m: trimesh.Trimesh, points: np.ndarray) -> np.ndarray:
+    """Whether points lie inside a closed mesh: a winding number other than 0 along most of
+    three fixed rays, each ray against every triangle (the compiled checker's own test of a
+    body holding voxels). Not trimesh's test: its Embree ray loop dropped crossings (points
+    4 cm deep in the UR5 forearm came out outside) and it re-casts unclear points in a
+    direction drawn from OS entropy. Not the parity of crossings: a point inside two
+    overlapping shells of one mesh crosses an even number of faces."""
+    points = np.asarray(points, dtype=float).reshape(-1, 3)
+    return _inside_mesh(np.asarray(m.vertices, dtype=float), np.asarray(m.faces, np.int32), points)
 
 
 def _add(checker: Checker, joint: int, body) -> None:

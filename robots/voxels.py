@@ -3,11 +3,12 @@
 Thousands of voxels would make thousands of collision pairs. Instead the grid answers "is
 any obstacle voxel inside this box?" in constant time from a summed-volume table, for every
 (configuration, robot body) at once. Only where it says yes does python-fcl test the body
-against the voxels' boundary surface (one triangle mesh, one call). A body that crosses no
-boundary face is clear of the voxels, wholly inside them (one voxel lookup at any point of
-the body tells), or holds a connected set of them wholly inside itself (a small unseen
-pocket or a sensed bolt inside a link's volume: the set's anchor voxel has its centre
-inside the body). The last was missed until 2026-12-18: such a state counted free.
+against the voxels' boundary surface (one triangle mesh, one call; the compiled checker,
+robots.statecheck, tests a mesh body's triangles against the voxels instead). A body that
+crosses no boundary face is clear of the voxels, wholly inside them (one voxel lookup at
+any point of the body tells), or holds a connected set of them wholly inside itself (a
+small unseen pocket or a sensed bolt inside a link's volume: the set's anchor voxel has its
+centre inside the body). The last was missed until 2026-12-18: such a state counted free.
 """
 
 from __future__ import annotations

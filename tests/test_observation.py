@@ -347,16 +347,37 @@ def test_the_inside_test_agrees_with_the_geometry_and_draws_nothing():
     """Points in and about a box and a sphere, some on the box's symmetry planes (where one
     ray runs along faces and edges): inside exactly where the geometry says, the same on
     every call (trimesh's own test re-casts such points in a random direction)."""
-    from robots.geometry import inside_mesh as _inside
+    from robots.statecheck import inside_mesh
 
     box = trimesh.creation.box((0.2, 0.1, 0.3))
     grid = np.stack(np.meshgrid(*[np.linspace(-0.2, 0.2, 9)] * 3, indexing="ij"), -1).reshape(-1, 3)
     truth = np.all(np.abs(grid) < [0.1, 0.05, 0.15], axis=1)
     on_face = np.any(np.isclose(np.abs(grid), [0.1, 0.05, 0.15]), axis=1)
-    assert np.array_equal(_inside(box, grid)[~on_face], truth[~on_face])
+    assert np.array_equal(inside_mesh(box, grid)[~on_face], truth[~on_face])
     sphere = trimesh.creation.icosphere(subdivisions=3, radius=0.1)
     points = np.random.default_rng(0).uniform(-0.15, 0.15, (500, 3))
     radius = np.linalg.norm(points, axis=1)
     clear = np.abs(radius - 0.1) > 0.005  # off the faceted surface
-    assert np.array_equal(_inside(sphere, points)[clear], (radius < 0.1)[clear])
-    assert all(np.array_equal(_inside(box, grid), _inside(box, grid)) for _ in range(3))
+    assert np.array_equal(inside_mesh(sphere, points)[clear], (radius < 0.1)[clear])
+    assert all(np.array_equal(inside_mesh(box, grid), inside_mesh(box, grid)) for _ in range(3))
+
+
+def test_a_point_inside_two_overlapping_shells_is_inside():
+    """One mesh of two 6 cm boxes overlapping by 4 cm (closed, a volume by trimesh's test,
+    like URDF meshes made of overlapping parts): points in the overlap cross an even number
+    of faces, so a parity test calls them outside; the winding number does not."""
+    from robots.statecheck import inside_mesh
+
+    a = trimesh.creation.box((0.06, 0.06, 0.06))
+    b = trimesh.creation.box((0.06, 0.06, 0.06)).apply_translation([0.02, 0.0, 0.0])
+    both = trimesh.util.concatenate([a, b])
+    points = np.random.default_rng(1).uniform([-0.04, -0.04, -0.04], [0.06, 0.04, 0.04], (800, 3))
+    in_a = np.all(np.abs(points) < 0.03, axis=1)
+    in_b = np.all(np.abs(points - [0.02, 0.0, 0.0]) < 0.03, axis=1)
+    near = np.minimum(
+        np.min(np.abs(np.abs(points) - 0.03), axis=1),
+        np.min(np.abs(np.abs(points - [0.02, 0.0, 0.0]) - 0.03), axis=1),
+    )
+    clear = near > 1e-3
+    assert (in_a & in_b & clear).sum() > 50
+    assert np.array_equal(inside_mesh(both, points)[clear], (in_a | in_b)[clear])

@@ -239,23 +239,41 @@ std::vector<int64_t> summed(const std::vector<char>& mask, int nx, int ny, int n
   return s;
 }
 
-// Crossings of the ray p + t·d (t > 0) with a triangle (Möller–Trumbore).
-bool ray_crosses(const Vec3& p, const Vec3& d, const Vec3& a, const Vec3& b, const Vec3& c) {
+// The ray p + t·d (t > 0) against a triangle (Möller–Trumbore): 0 if it misses, else +1
+// where it leaves through the triangle's front (d along the normal), -1 where it enters.
+int ray_winding(const Vec3& p, const Vec3& d, const Vec3& a, const Vec3& b, const Vec3& c) {
   Vec3 e1 = b - a, e2 = c - a, h = d.cross(e2);
-  double det = e1.dot(h);
-  if (std::abs(det) < 1e-15) return false;
+  double det = e1.dot(h);  // = -d·(e1 × e2)
+  if (std::abs(det) < 1e-15) return 0;
   Vec3 s = p - a;
   double u = s.dot(h) / det;
-  if (u < 0 || u > 1) return false;
+  if (u < 0 || u > 1) return 0;
   Vec3 q = s.cross(e1);
   double w = d.dot(q) / det;
-  if (w < 0 || u + w > 1) return false;
-  return e2.dot(q) / det > 0;
+  if (w < 0 || u + w > 1 || e2.dot(q) / det <= 0) return 0;
+  return det < 0 ? 1 : -1;
 }
 
-// Whether a point (the body's frame) lies inside the body: exactly for a primitive; for a
-// closed mesh by the parity of crossings along most of three fixed rays, as
-// robots.geometry.inside_mesh.
+// Whether a point lies inside a closed triangle mesh: a winding number other than 0 along
+// most of three fixed rays (not the parity of crossings: a point inside two overlapping
+// shells of one mesh crosses an even number of faces).
+bool inside_triangles(const std::vector<Vec3>& vertices,
+                      const std::vector<std::array<int, 3>>& triangles, const Vec3& p) {
+  static const Vec3 rays[3] = {Vec3(0.4395, 0.6176, 0.6522).normalized(),
+                               Vec3(-0.5774, 0.2113, 0.7887).normalized(),
+                               Vec3(0.1, -0.7, 0.707).normalized()};
+  int votes = 0;
+  for (const Vec3& d : rays) {
+    int winding = 0;
+    for (const auto& t : triangles)
+      winding += ray_winding(p, d, vertices[t[0]], vertices[t[1]], vertices[t[2]]);
+    votes += winding != 0;
+  }
+  return votes >= 2;
+}
+
+// Whether a point (the body's frame) lies inside the body: exactly for a primitive, by
+// `inside_triangles` for a mesh.
 bool inside(const Body& body, const Vec3& p) {
   const std::vector<double>& k = body.params;
   if (body.kind == "box") return std::abs(p[0]) <= k[0] / 2 && std::abs(p[1]) <= k[1] / 2 &&
@@ -266,17 +284,7 @@ bool inside(const Body& body, const Vec3& p) {
     double z = std::clamp(p[2], -k[1] / 2, k[1] / 2);
     return (p - Vec3(0, 0, z)).norm() <= k[0];
   }
-  static const Vec3 rays[3] = {Vec3(0.4395, 0.6176, 0.6522).normalized(),
-                               Vec3(-0.5774, 0.2113, 0.7887).normalized(),
-                               Vec3(0.1, -0.7, 0.707).normalized()};
-  int votes = 0;
-  for (const Vec3& d : rays) {
-    int crossings = 0;
-    for (const auto& t : body.triangles)
-      crossings += ray_crosses(p, d, body.vertices[t[0]], body.vertices[t[1]], body.vertices[t[2]]);
-    votes += crossings % 2;
-  }
-  return votes >= 2;
+  return inside_triangles(body.vertices, body.triangles, p);
 }
 
 class Checker {
@@ -590,6 +598,8 @@ class Checker {
 
   // Whether a connected set of the voxels lies wholly inside body g (its surface meeting
   // none of them): a set's anchor voxel within the body's box with its centre inside it.
+  // (For a primitive coal already finds the voxels' surface inside the solid shape; the test
+  // is kept for every body alike.)
   bool holds_voxels(int g, const Voxels& v) const {
     if (!v.any_in(v.anchor_sums, lo_[g], hi_[g])) return false;
     int a[3], b[3];
@@ -606,7 +616,8 @@ class Checker {
   // Any triangle of a mesh body within ``margin_`` of an obstacle voxel (each voxel grown by
   // the margin): through the grid, the voxels each triangle's box covers. Several times
   // cheaper than coal's mesh against the voxels' surface, and the same answer where the
-  // body's surface meets the voxels (the anchor decides the rest).
+  // body's surface meets the voxels (a body wholly inside them meets them too: the anchor
+  // lookup before it is a shortcut; voxels wholly inside the body are `holds_voxels`').
   bool triangles_touch(const Body& body, const Voxels& v, int g) {
     world_.resize(body.vertices.size());
     for (size_t i = 0; i < body.vertices.size(); ++i)
@@ -760,8 +771,33 @@ class Checker {
 
 }  // namespace
 
+// `inside_triangles` for many points, for robots.statecheck.inside_mesh.
+py::array_t<bool> inside_mesh(const Array<double>& vertices, const Array<int>& faces,
+                              const Array<double>& points) {
+  require(vertices.ndim() == 2 && vertices.shape(1) == 3, "vertices must be (V, 3)");
+  require(faces.ndim() == 2 && faces.shape(1) == 3, "faces must be (F, 3)");
+  require(points.ndim() == 2 && points.shape(1) == 3, "points must be (P, 3)");
+  auto v = vertices.unchecked<2>();
+  auto f = faces.unchecked<2>();
+  auto p = points.unchecked<2>();
+  std::vector<Vec3> vs;
+  for (py::ssize_t i = 0; i < v.shape(0); ++i) vs.emplace_back(v(i, 0), v(i, 1), v(i, 2));
+  std::vector<std::array<int, 3>> ts;
+  for (py::ssize_t i = 0; i < f.shape(0); ++i) {
+    for (int k = 0; k < 3; ++k)
+      require(f(i, k) >= 0 && f(i, k) < v.shape(0), "face index out of range");
+    ts.push_back({f(i, 0), f(i, 1), f(i, 2)});
+  }
+  py::array_t<bool> out(p.shape(0));
+  auto o = out.mutable_unchecked<1>();
+  for (py::ssize_t i = 0; i < p.shape(0); ++i)
+    o(i) = inside_triangles(vs, ts, Vec3(p(i, 0), p(i, 1), p(i, 2)));
+  return out;
+}
+
 PYBIND11_MODULE(_statecheck, m) {
   m.doc() = "Collision checks and segment certificates of robot configurations (coal).";
+  m.def("inside_mesh", &inside_mesh, py::arg("vertices"), py::arg("faces"), py::arg("points"));
   py::class_<Checker>(m, "Checker")
       .def(py::init<int, double>(), py::arg("nq"), py::arg("margin"))
       .def("add_joint", &Checker::add_joint, py::arg("parent"), py::arg("idx_q"),
