@@ -18,12 +18,19 @@ scene counts as detected when an obstacle voxel of the model lies on or beside t
 CAD-depth differencing (robots.observation) against the one-voxel proximity rule it
 replaced (returns within a voxel of a CAD surface dropped).
 
+With ``--history`` every conservative policy runs a second time knowing what a cycle would
+know by then, which the problems above leave out: the cameras also looked with the robot at
+home (every plan begins there, `plan_observed`), and what the robot swept there and on the
+approach of the task it stands above (it has just drilled there and come back up) is free.
+
 Run: nice -n 10 .venv/bin/python tests/bench/bench_views.py [--scenes N] [--near-scenes N]
+[--history]
 """
 
 from __future__ import annotations
 
 import argparse
+import copy
 import time
 
 import numpy as np
@@ -53,6 +60,8 @@ from service.cellplan import PlanningError, plan_transit_looking
 from service.views import STALLED, STALLED_PER_BLOCK, VIEW_BUDGET, ActiveViews
 
 PROBLEMS = 10
+HISTORY = "with history"  # the policies that also know the cycle's past (--history)
+SWEEP_STEP = 0.01  # rad between the configurations whose volume the approach sweeps
 VOXEL = 0.02  # m: the example cell's voxel size; no voxel model certifies an end nearer clutter
 VIEWS = ("two fixed + wrist", "conservative + views")  # the issue's target
 # The wrist camera alone rarely finds known-free space to move in: fewer views keep the run short.
@@ -135,25 +144,37 @@ def scenes(robot, starts, count: int, near: bool) -> list[tuple[list[Obstacle], 
     return out
 
 
-def solve(robot, cell, truth, qa, qb, policies: list[str], seed: int) -> list[dict]:
+def solve(robot, cell, truth, qa, qb, approach, policies: list[str], seed: int) -> list[dict]:
     """One problem under each policy, all planning on one observation made with the robot at
-    ``qa`` (the views policy last: its views add to it)."""
+    ``qa`` (each views policy on its own copy: its views add to it). Policies ending in
+    HISTORY know what a cycle would have by then: the cameras' views with the robot at home
+    as well, and free what it has swept at home and on the task's approach (``approach``:
+    the task pose up to ``qa``), which it has just done."""
     at_start = robot_meshes(truth, qa)
     scene = Scene(cell, at_start)
     observation = Observation.for_cell(cell)
     observation.integrate_all(cell.sensors, scene, robot, qa, np.random.default_rng(seed))
+    past, been = observation, at_start
+    if any(p.endswith(HISTORY) for p in policies):
+        at_home = robot_meshes(truth, robot.home)
+        past = copy.deepcopy(observation)
+        home = Scene(cell, at_home)
+        past.integrate_all(cell.sensors, home, robot, robot.home, np.random.default_rng(seed + 1))
+        been = at_home + [m for q in approach for m in robot_meshes(truth, q)]
     rows = []
     for policy in policies:
         began = time.perf_counter()
-        model_policy = "optimistic" if policy == "optimistic" else "conservative"
-        model = observed_model(cell, observation, at_start, model_policy)
+        base, history, _ = policy.partition(f", {HISTORY}")
+        seen, known = (past, been) if history else (observation, at_start)
+        model_policy = "optimistic" if base == "optimistic" else "conservative"
+        model = observed_model(cell, seen, known, model_policy)
         worlds = {"drill-5": model.world(robot, cell, "drill-5")}
         views = None
-        if policy == "conservative + views":
+        if base == "conservative + views":
             fixed = any(s.mount is None for s in cell.sensors)
             budget = VIEW_BUDGET if fixed else WRIST_ONLY_BUDGET
             views = ActiveViews(
-                robot, cell, observation, scene, at_start, OPTIONS, budget=budget, seed=seed
+                robot, cell, copy.deepcopy(seen), scene, known, OPTIONS, budget=budget, seed=seed
             )
         rows.append(plan_and_check(robot, truth, worlds, qa, qb, views, began))
     return rows
@@ -204,18 +225,19 @@ def end_clearance(robot, truth: CollisionWorld, hidden: list[Obstacle], qs) -> f
     return float(min(gaps))
 
 
-def transit_rows(near: bool, count: int) -> list[dict]:
+def transit_rows(near: bool, count: int, history: bool = False) -> list[dict]:
     cell0 = load_cell(CELLS / "ur5-drill-plate.yaml")
     if cell0.unknown_space.voxel_size != VOXEL:
         raise ValueError(f"VOXEL is {VOXEL} m, the cell's voxels {cell0.unknown_space.voxel_size}")
     robot = load_robot(with_cameras(cell0, None, True))
     cad = CollisionWorld.for_cell(robot, cell0, "drill-5")
-    starts = []
+    starts, approaches = [], []
     for reach in reach_tasks(robot, cell0, worlds_for(robot, cell0)):
         if reach.tool == "drill-5" and reach.solutions:
             move = approach_path(cad, reach.solutions[0], 0.05)
             if move.ok:
                 starts.append(move.path[0])
+                approaches.append(densify(np.asarray(move.path), SWEEP_STEP))
     rows = []
     for s, (hidden, problems) in enumerate(scenes(robot, starts, count, near)):
         base = cell0.model_copy(update={"hidden": hidden})
@@ -223,6 +245,9 @@ def transit_rows(near: bool, count: int) -> list[dict]:
         for p, (qa, qb) in enumerate(problems):
             if not (truth.is_valid(qa) and truth.is_valid(qb)):
                 continue
+            approach = approaches[next(i for i, q in enumerate(starts) if q is qa)]
+            if history and not truth.valid_mask(np.vstack([approach, robot.home])).all():
+                continue  # the robot could not have stood at home or done the task below it
             began = time.perf_counter()
             reference = plan_and_check(robot, truth, {"drill-5": truth}, qa, qb, None, began)
             reference["clearance"] = end_clearance(robot, truth, hidden, (qa, qb))
@@ -232,7 +257,11 @@ def transit_rows(near: bool, count: int) -> list[dict]:
                 policies = ["conservative", "optimistic"]
                 if wrist:
                     policies.append("conservative + views")
-                solved = solve(robot, cell, truth, qa, qb, policies, 100 * s + p)
+                if history:
+                    policies += [
+                        f"{policy}, {HISTORY}" for policy in policies if policy != "optimistic"
+                    ]
+                solved = solve(robot, cell, truth, qa, qb, approach, policies, 100 * s + p)
                 for policy, row in zip(policies, solved, strict=True):
                     rows.append({"set": label, "policy": policy, "id": (s, p), **row})
             brief = " ".join(
@@ -257,7 +286,8 @@ def transit_table(rows: list[dict]) -> list[str]:
     keys = [("-", "ground truth")] + [
         (label, policy)
         for label, (_, wrist) in CAMERA_SETS.items()
-        for policy in ("conservative", "optimistic", *(("conservative + views",) if wrist else ()))
+        for base in ("conservative", "optimistic", *(("conservative + views",) if wrist else ()))
+        for policy in (base, f"{base}, {HISTORY}")
     ]
     for label, policy in keys:
         mine = [r for r in rows if r["set"] == label and r["policy"] == policy]
@@ -359,7 +389,15 @@ def main() -> None:
     parser.add_argument("--near-scenes", type=int, default=10, help="near-CAD clutter scenes")
     parser.add_argument("--detection-scenes", type=int, default=60)
     parser.add_argument("--no-write", action="store_true", help="print, leave the docs be")
+    parser.add_argument(
+        "--history",
+        action="store_true",
+        help=f"also each conservative policy '{HISTORY}': views from home too, home and the "
+        "task's approach known free; skips problems where either meets hidden clutter; implies "
+        "--no-write",
+    )
     args = parser.parse_args()
+    args.no_write |= args.history
     detected = detection(args.detection_scenes)
     tables, families = {}, {}
     for name, near, count in (
@@ -367,7 +405,7 @@ def main() -> None:
         ("clutter within 2 cm of CAD", True, args.near_scenes),
     ):
         began = time.perf_counter()
-        families[name] = transit_rows(near, count)
+        families[name] = transit_rows(near, count, args.history)
         tables[name] = transit_table(families[name])
         print("\n".join(tables[name]), f"\n{time.perf_counter() - began:.0f} s", flush=True)
     causes = cause_table(families)
