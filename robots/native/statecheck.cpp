@@ -623,26 +623,16 @@ class Checker {
     for (size_t i = 0; i < body.vertices.size(); ++i)
       world_[i] = pos_[g] + rot_[g] * body.vertices[i];
     double h = v.size / 2 + margin_;
-    int n[3] = {v.nx, v.ny, v.nz};
+    Vec3 pad = Vec3::Constant(margin_);
     for (const auto& t : body.triangles) {
       const Vec3 &a = world_[t[0]], &b = world_[t[1]], &c = world_[t[2]];
       int lo[3], hi[3];
-      bool empty = false;
-      for (int i = 0; i < 3; ++i) {
-        double l = std::min({a[i], b[i], c[i]}) - margin_;
-        double u = std::max({a[i], b[i], c[i]}) + margin_;
-        lo[i] = std::max(0, static_cast<int>(std::floor((l - v.origin[i]) / v.size)));
-        hi[i] = std::min(n[i] - 1, static_cast<int>(std::floor((u - v.origin[i]) / v.size)));
-        empty |= hi[i] < lo[i];
-      }
-      if (empty) continue;
-      for (int x = lo[0]; x <= hi[0]; ++x)
-        for (int y = lo[1]; y <= hi[1]; ++y)
-          for (int z = lo[2]; z <= hi[2]; ++z) {
-            if (!v.mask[(static_cast<size_t>(x) * v.ny + y) * v.nz + z]) continue;
-            Vec3 centre = v.origin + (Vec3(x, y, z) + Vec3::Constant(0.5)) * v.size;
-            if (triangle_box(a, b, c, centre, h)) return true;
-          }
+      if (!v.range(a.cwiseMin(b).cwiseMin(c) - pad, a.cwiseMax(b).cwiseMax(c) + pad, lo, hi))
+        continue;
+      for (int x = lo[0]; x < hi[0]; ++x)
+        for (int y = lo[1]; y < hi[1]; ++y)
+          for (int z = lo[2]; z < hi[2]; ++z)
+            if (v.mask[v.at(x, y, z)] && triangle_box(a, b, c, v.centre(x, y, z), h)) return true;
     }
     return false;
   }
