@@ -26,8 +26,12 @@ lint: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 
+# The suite on every core (pytest-xdist), a test file to a worker so that the servers and
+# stores a file's fixtures start are started once; TEST_WORKERS=0 runs it in one process.
+TEST_WORKERS ?= auto
+
 test: lint system
-	$(BIN)/pytest
+	$(BIN)/pytest -n $(TEST_WORKERS) --dist loadfile
 
 system:
 	@missing=$$(for p in $(DEBIAN_PACKAGES); do \
