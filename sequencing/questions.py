@@ -1,4 +1,4 @@
-"""Active questions: the pair of proposals whose answer is expected to teach the most.
+"""Active questions: the proposals whose answer is expected to teach the most.
 
 The reward's uncertainty is the Laplace posterior stored with a trained linear model
 (`posterior`). A question is the pair among the
@@ -6,6 +6,11 @@ part's diverse proposals that maximises the mutual information between the answe
 weights (BALD): H(E_w[p]) − E_w[H(p)], p = σ(β w·(Φ(a) − Φ(b))) the Bradley–Terry chance
 that a is preferred, over posterior samples of w, β the judge's rationality the model was
 fitted with (1 before any answer). The random baseline picks a pair uniformly.
+
+A ranking question is the same for k > 2 orders: the k proposals whose full ranking, a
+Plackett–Luce draw with the same β, shares the most information with w (exact over the k!
+rankings, so k ≤ MAX_RANKED). A ranking of 4 carries up to log2(24) ≈ 4.6 bits where a pick
+carries one, at the cost of the engineer comparing four drawings instead of two.
 """
 
 from __future__ import annotations
@@ -23,6 +28,7 @@ from sequencing.tasks import TaskSet
 
 SAMPLES = 128  # posterior samples per question
 PROPOSALS = 6  # proposals the pair is chosen among (15 pairs)
+MAX_RANKED = 5  # orders a ranking question weighs exactly (120 rankings)
 
 
 class QuestionError(ValueError):
@@ -39,18 +45,43 @@ class Question:
     strategy: str  # "active" or "random"
 
 
+@dataclass(frozen=True)
+class RankingQuestion:
+    part_id: str
+    proposals: tuple[Proposal, ...]  # best return first
+    information: float  # expected information gain of the full ranking, nats
+    strategy: str  # "active" or "random"
+
+
 def _entropy(p: np.ndarray) -> np.ndarray:
-    q = np.clip(p, 1e-12, 1 - 1e-12)
-    return -(q * np.log(q) + (1 - q) * np.log(1 - q))
+    q = np.clip(p, 1e-12, 1.0)
+    return -(q * np.log(q)).sum(axis=-1)
+
+
+def ranking_probabilities(
+    samples: np.ndarray, phi: np.ndarray, rationality: float = 1.0
+) -> tuple[np.ndarray, np.ndarray]:
+    """((k!, k) every ranking of the k orders, best first; (S, k!) its Plackett–Luce
+    probability under each sample of w)."""
+    perms = np.array(list(itertools.permutations(range(len(phi)))))
+    u = (rationality * (samples @ phi.T))[:, perms]  # (S, k!, k) utilities in ranked order
+    below = np.logaddexp.accumulate(u[..., ::-1], axis=-1)[..., ::-1]
+    return perms, np.exp((u - below).sum(axis=-1))
+
+
+def ranking_information(samples: np.ndarray, phi: np.ndarray, rationality: float = 1.0) -> float:
+    """Mutual information of the expert's ranking of the orders (rows of Φ) with w."""
+    _, p = ranking_probabilities(samples, phi, rationality)
+    return float(_entropy(p.mean(axis=0)) - _entropy(p).mean())
 
 
 def information(
     samples: np.ndarray, phi_a: np.ndarray, phi_b: np.ndarray, rationality: float = 1.0
 ) -> tuple[float, float]:
     """(mutual information of the answer with w, predictive P(a ≻ b))."""
-    p = 1.0 / (1.0 + np.exp(-rationality * (samples @ (phi_a - phi_b))))
-    mean = float(p.mean())
-    return float(_entropy(np.array(mean)) - _entropy(p).mean()), mean
+    perms, p = ranking_probabilities(samples, np.stack([phi_a, phi_b]), rationality)
+    mean = p.mean(axis=0)
+    return float(_entropy(mean) - _entropy(p).mean()), float(mean[perms[:, 0] == 0][0])
 
 
 def judge_rationality(model: Model) -> float:
@@ -68,14 +99,8 @@ def ask(
     seed: int = 0,
 ) -> Question:
     """The question to put to the expert about this part (module doc)."""
-    if strategy not in ("active", "random"):
-        raise QuestionError(f"strategy: 'active' or 'random', got {strategy!r}")
     rng = np.random.default_rng(seed)
-    offered = propose(model, taskset, k=proposals, seed=seed)
-    if len(offered) < 2:
-        raise QuestionError(f"part {taskset.part_id}: fewer than two orders to compare")
-    draws = posterior_samples(model, samples, rng)
-    _, phi = returns(model, model.compile(taskset), np.stack([p.order for p in offered]))
+    offered, draws, phi = _pool(model, taskset, strategy, proposals, samples, rng, seed)
     pairs = list(itertools.combinations(range(len(offered)), 2))
     beta = judge_rationality(model)
     scored = [(*information(draws, phi[i], phi[j], beta), i, j) for i, j in pairs]
@@ -84,3 +109,50 @@ def ask(
     else:
         gain, p_first, i, j = scored[int(rng.integers(len(scored)))]
     return Question(taskset.part_id, offered[i], offered[j], gain, p_first, strategy)
+
+
+def ask_ranking(
+    model: Model,
+    taskset: TaskSet,
+    k: int = 4,
+    strategy: str = "active",
+    proposals: int = PROPOSALS,
+    samples: int = SAMPLES,
+    seed: int = 0,
+) -> RankingQuestion:
+    """The k proposals to put to the expert to rank (module doc): among `proposals` diverse
+    ones (at least k), the k whose ranking is expected to teach the most, or k at random."""
+    if not 2 <= k <= MAX_RANKED:
+        raise QuestionError(f"orders to rank: 2 to {MAX_RANKED}, got {k}")
+    rng = np.random.default_rng(seed)
+    offered, draws, phi = _pool(model, taskset, strategy, max(proposals, k), samples, rng, seed)
+    beta = judge_rationality(model)
+    sets = list(itertools.combinations(range(len(offered)), min(k, len(offered))))
+    if strategy == "active":
+        best = max(sets, key=lambda s: ranking_information(draws, phi[list(s)], beta))
+    else:
+        best = sets[int(rng.integers(len(sets)))]
+    gain = ranking_information(draws, phi[list(best)], beta)
+    shown = tuple(offered[i] for i in best)  # proposals come best return first
+    return RankingQuestion(taskset.part_id, shown, gain, strategy)
+
+
+def _pool(
+    model: Model,
+    taskset: TaskSet,
+    strategy: str,
+    proposals: int,
+    samples: int,
+    rng: np.random.Generator,
+    seed: int,
+) -> tuple[list[Proposal], np.ndarray, np.ndarray]:
+    """The diverse proposals a question is chosen among, posterior samples of w, and the
+    proposals' summed features Φ."""
+    if strategy not in ("active", "random"):
+        raise QuestionError(f"strategy: 'active' or 'random', got {strategy!r}")
+    offered = propose(model, taskset, k=proposals, seed=seed)
+    if len(offered) < 2:
+        raise QuestionError(f"part {taskset.part_id}: fewer than two orders to compare")
+    draws = posterior_samples(model, samples, rng)
+    _, phi = returns(model, model.compile(taskset), np.stack([p.order for p in offered]))
+    return offered, draws, phi

@@ -17,7 +17,7 @@ from robots.cell import Part
 from sequencing.maxent import TrainConfig, update
 from sequencing.model import Model
 from sequencing.proposals import Proposal, propose
-from sequencing.questions import Question, ask
+from sequencing.questions import Question, ask, ask_ranking
 from service.store import Store, load_training_data
 from service.store.preferences import add_preference
 from service.tasksets import part_taskset
@@ -42,6 +42,20 @@ def proposals_for(
     """The k best meaningfully different orders of the part (`sequencing.proposals`)."""
     found = propose(model, part_taskset(part), k=k, min_distance=min_distance, seed=seed)
     return [proposal_json(part, p) for p in found]
+
+
+def ranking_for(
+    model: Model, part: Part, k: int = 4, strategy: str = "active", seed: int = 0
+) -> dict[str, Any]:
+    """The k of the part's proposals to rank (`sequencing.questions.ask_ranking`), as the
+    CLI, the page and the API show them."""
+    q = ask_ranking(model, part_taskset(part), k, strategy, seed=seed)
+    return {
+        "part": q.part_id,
+        "orders": [proposal_json(part, p) for p in q.proposals],
+        "information": round(q.information, 6),
+        "strategy": q.strategy,
+    }
 
 
 @dataclass(frozen=True)
@@ -73,6 +87,16 @@ class QuestionView:
 def question_for(model: Model, part: Part, strategy: str = "active", seed: int = 0) -> QuestionView:
     """The pair of the part's proposals to put to the expert (`sequencing.questions`)."""
     return QuestionView.of(part, ask(model, part_taskset(part), strategy=strategy, seed=seed))
+
+
+def question_json(
+    model: Model, part: Part, orders: int = 2, strategy: str = "active", seed: int = 0
+) -> dict[str, Any]:
+    """The question as the CLI, the page and the API show it: a pair to pick from
+    (`question_for`), or 3 to 5 orders to rank (`ranking_for`)."""
+    if orders == 2:
+        return question_for(model, part, strategy, seed).to_json()
+    return ranking_for(model, part, orders, strategy, seed)
 
 
 def answer(

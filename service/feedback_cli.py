@@ -139,11 +139,16 @@ def ask_command(
     strategy: Annotated[
         str, typer.Option(help="active (most informative pair) or random.")
     ] = "active",
+    orders: Annotated[
+        int,
+        typer.Option(help="Orders to compare: 2, a pick; 3 to 5, a ranking.", min=2, max=5),
+    ] = 2,
     seed: Annotated[int, typer.Option(help="Seed of the proposals and posterior samples.")] = 0,
     db: DbOption = None,
     as_json: JsonFlag = False,
 ) -> None:
-    """The question whose answer should teach the model most: two of the part's proposals.
+    """The question whose answer should teach the model most: two of the part's proposals
+    to pick from, or (--orders 3 to 5) that many to rank.
 
     Chosen by expected information gain over samples of the reward's posterior (active) or
     at random among the same proposals. Answer with a preference line (`cellseq prefer`) or
@@ -155,22 +160,26 @@ def ask_command(
 
     from sequencing.posterior import PosteriorError
     from sequencing.questions import QuestionError
-    from service.feedback import question_for
+    from service.feedback import question_json
     from service.learning import resolve_model, resolve_part
     from service.store import StoreError
 
     torch.set_num_threads(1)
     try:
         found = resolve_part(part, db)
-        question = question_for(resolve_model(model, db), found, strategy, seed)
+        report = question_json(resolve_model(model, db), found, orders, strategy, seed)
     except (FileError, StoreError, PosteriorError, QuestionError, ValueError) as e:
         fail_input(e, as_json)
-    report = question.to_json()
     if as_json:
         print(json.dumps(report, indent=2))
         return
-    out.print(
-        f"part {found.id}: which order is better? (expected information "
-        f"{report['information']:.3f} nats; the model gives the first {report['p_first']:.0%})"
-    )
+    gain = f"expected information {report['information']:.3f} nats"
+    if orders == 2:
+        out.print(
+            f"part {found.id}: which order is better? ({gain}; "
+            f"the model gives the first {report['p_first']:.0%})"
+        )
+    else:
+        count = len(report["orders"])  # fewer where the part has fewer distinct proposals
+        out.print(f"part {found.id}: rank these {count} orders, best first ({gain})")
     _print_orders(report["orders"])

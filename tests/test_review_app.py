@@ -100,6 +100,18 @@ def test_a_model_file_is_refitted_in_the_server_only(app_on_a_model_file):
     assert answer.ranking == [1] and answer.comment is None
 
 
+def test_up_to_five_orders_to_rank_are_the_most_informative_beyond_the_best(app_on_a_model_file):
+    client, _, _ = app_on_a_model_file
+    asked = client.get("/api/question?orders=4").get_json()
+    assert asked["strategy"] == "ranking" and asked["asked"] == "active"
+    assert len(asked["orders"]) == 4 and asked["information"] > 0
+    page = client.get("/?orders=4")
+    assert b"The 4 proposals whose ranking should teach the model most" in page.data
+    best = client.get("/api/question?orders=6").get_json()
+    assert "asked" not in best and len(best["orders"]) == 6
+    assert b"The 6 best proposals" in client.get("/?orders=6").data
+
+
 def test_the_app_refuses_what_it_should(app_on_a_model_file):
     client, _, store = app_on_a_model_file
     orders = [o["order"] for o in client.get("/api/question").get_json()["orders"]]

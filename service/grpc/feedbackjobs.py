@@ -56,9 +56,15 @@ def propose_orders(data: bytes, budget: float | None, emit) -> bytes:
 def ask_preference(data: bytes, budget: float | None, emit) -> bytes:
     req = pb.AskPreferenceRequest.FromString(data)
     strategy = STRATEGIES[inp.enum_value(req.strategy, pb.QuestionStrategy, "strategy")]
+    from sequencing.questions import MAX_RANKED
+
+    if req.orders == 1 or req.orders > MAX_RANKED:
+        raise inp.invalid(
+            "orders", f"0 or 2 (a pair) or 3 to {MAX_RANKED} (a ranking), got {req.orders}"
+        )
     part, model = _part_and_model(req.part, req.model)
     began = time.perf_counter()
-    question = _question(model, part, strategy, req.seed, "model")
+    question = _question(model, part, strategy, req.seed, "model", req.orders or 2)
     return pb.AskPreferenceResponse(
         question=question, timings=convert.timings(asking=time.perf_counter() - began)
     ).SerializeToString()
@@ -155,22 +161,22 @@ def _part_and_model(part_source: pb.PartSource, model_source: pb.ModelSource):
     return part, model
 
 
-def _question(model, part, strategy: str, seed: int, field: str) -> pb.Question:
+def _question(model, part, strategy: str, seed: int, field: str, orders: int = 2) -> pb.Question:
     from sequencing.posterior import PosteriorError
     from sequencing.questions import QuestionError
-    from service.feedback import question_for
+    from service.feedback import question_json
 
     try:
-        view = question_for(model, part, strategy, seed)
+        view = question_json(model, part, orders, strategy, seed)
     except PosteriorError as e:
         raise inp.RequestError("failed_precondition", f"{field}: {e}") from e
     except QuestionError as e:
         raise inp.RequestError("failed_precondition", f"part: {e}") from e
     return pb.Question(
-        part_id=view.part_id,
-        orders=[_proposed(view.first), _proposed(view.second)],
-        information=view.information,
-        p_first=view.p_first,
+        part_id=view["part"],
+        orders=[_proposed(o) for o in view["orders"]],
+        information=view["information"],
+        p_first=view.get("p_first", 0.0),
         strategy=pb.QUESTION_STRATEGY_RANDOM
         if strategy == "random"
         else pb.QUESTION_STRATEGY_ACTIVE,

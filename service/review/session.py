@@ -17,7 +17,8 @@ from typing import Any
 
 from robots.cell import Part
 from sequencing.model import Model
-from service.feedback import answer, proposals_for, question_for, updated_model
+from sequencing.questions import MAX_RANKED as MAX_ASKED
+from service.feedback import answer, proposals_for, question_json, updated_model
 from service.review.drawing import PartPlan
 from service.store import Store
 from service.store.preferences import load_preferences
@@ -41,7 +42,8 @@ class ReviewSession:
     _shown: dict[int, dict[str, Any]] = field(default_factory=dict)  # by count of orders
 
     def shown(self, count: int = 2) -> dict[str, Any]:
-        """What the page shows: the question (two orders) or `count` proposals to rank,
+        """What the page shows: the question (two orders), or `count` proposals to rank
+        (up to MAX_ASKED the ones whose ranking should teach most, beyond that the best),
         each order with its drawing; computed once per model."""
         if not 2 <= count <= MAX_RANKED:
             raise ValueError(f"orders: 2 to {MAX_RANKED}, got {count}")
@@ -51,9 +53,11 @@ class ReviewSession:
             return self._shown[count]
 
     def _ask(self, count: int) -> dict[str, Any]:
-        if count == 2:
-            view = question_for(self.model, self.part, self.strategy).to_json()
-            orders, extra = view.pop("orders"), view
+        if count <= MAX_ASKED:
+            extra = question_json(self.model, self.part, count, self.strategy)
+            orders = extra.pop("orders")
+            if count > 2:  # the page tells a ranking by its strategy
+                extra.update(asked=extra["strategy"], strategy="ranking")
         else:
             orders, extra = proposals_for(self.model, self.part, count), {"strategy": "ranking"}
         for k, o in enumerate(orders):

@@ -94,6 +94,13 @@ def test_an_active_question_is_a_pair_of_proposals(server):
     random = client.stub.AskPreference(request, timeout=60).question
     assert random.strategy == pb.QUESTION_STRATEGY_RANDOM
     assert random.information <= question.information + 1e-9  # active takes the best pair
+    ranking = client.stub.AskPreference(
+        pb.AskPreferenceRequest(part=PLATE_B, model=MODEL, orders=4), timeout=60
+    ).question
+    assert len({tuple(o.task_ids) for o in ranking.orders}) == 4 and ranking.p_first == 0
+    rewards = [o.reward for o in ranking.orders]
+    assert rewards == sorted(rewards, reverse=True)
+    assert ranking.information > question.information  # a ranking of four says more than a pick
 
 
 def test_an_answer_is_stored_refits_the_model_and_asks_again(server):
@@ -283,6 +290,12 @@ def test_bad_proposal_and_question_requests(server, tmp_path):
             pb.AskPreferenceRequest(part=PLATE_B, model=pb.ModelSource(ref="nope")),
             grpc.StatusCode.NOT_FOUND,
             "",
+        ),
+        (
+            client.stub.AskPreference,
+            pb.AskPreferenceRequest(part=PLATE_B, model=MODEL, orders=6),
+            grpc.StatusCode.INVALID_ARGUMENT,
+            "orders",
         ),
     ]
     for call, request, code, field in cases:

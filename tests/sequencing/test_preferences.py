@@ -18,7 +18,15 @@ from sequencing.preferences import (
     comparison_choices,
 )
 from sequencing.proposals import kendall_distance, propose, returns
-from sequencing.questions import ask, information, judge_rationality
+from sequencing.questions import (
+    MAX_RANKED,
+    QuestionError,
+    ask,
+    ask_ranking,
+    information,
+    judge_rationality,
+    ranking_information,
+)
 from sequencing.synthetic import random_plate
 
 FEATURES = tuple(HIDDEN)
@@ -183,6 +191,31 @@ def test_active_questions_pick_the_most_informative_pair() -> None:
     same = np.zeros((4, len(model.spec.layout)))
     gain, p = information(same, np.ones(len(model.spec.layout)), np.zeros(len(model.spec.layout)))
     assert gain == pytest.approx(0.0, abs=1e-12) and p == 0.5  # certain weights: nothing to learn
+
+
+def test_ranking_questions_weigh_every_ranking_of_the_proposals() -> None:
+    """A ranking of two is a pick; of four, the set whose Plackett–Luce ranking shares the
+    most information with the weights, and at least as much as any of its pairs."""
+    rng = np.random.default_rng(3)
+    samples, phi = rng.normal(size=(256, 3)), rng.normal(size=(4, 3))
+    assert ranking_information(samples, phi[:2]) == pytest.approx(
+        information(samples, phi[0], phi[1])[0]
+    )
+    four = ranking_information(samples, phi)
+    assert all(four >= information(samples, phi[i], phi[j])[0] for i in range(4) for j in range(i))
+    parts = [plate(s, part_id=f"p{s}") for s in range(3)]
+    demos = {ts.part_id: [sequence_part(Model.linear(HIDDEN), ts).orders[0].order] for ts in parts}
+    model = train(parts, demos, TrainConfig(features=FEATURES))
+    active = ask_ranking(model, parts[0], 4, "active", seed=0)
+    rand = ask_ranking(model, parts[0], 4, "random", seed=0)
+    assert len({tuple(p.order) for p in active.proposals}) == 4
+    assert [p.reward for p in active.proposals] == sorted(
+        (p.reward for p in active.proposals), reverse=True
+    )
+    assert active.information >= rand.information > 0
+    for bad in (1, MAX_RANKED + 1):
+        with pytest.raises(QuestionError, match="orders to rank"):
+            ask_ranking(model, parts[0], bad)
 
 
 def test_the_judges_rationality_is_chosen_by_how_well_it_predicts_their_answers() -> None:

@@ -123,3 +123,12 @@ def test_training_from_the_store_uses_preferences_even_without_demos(
     question = json.loads(asked.stdout)
     assert question["strategy"] == "active" and len(question["orders"]) == 2
     assert 0 <= question["information"] <= 0.6932  # at most ln 2 nats for a yes/no answer
+    ranked = cellseq("ask", "--part", "plate-b", "--model", "plates", "--db", sqlite_url,
+                     "--orders", "3", "--json")  # fmt: skip
+    assert ranked.exit_code == 0, ranked.output
+    question = json.loads(ranked.stdout)
+    assert len({tuple(o["order"]) for o in question["orders"]}) == 3
+    assert 0 <= question["information"] <= 1.7918  # at most ln 3! nats for a ranking of three
+    shown = cellseq("ask", "--part", "plate-b", "--model", "plates", "--db", sqlite_url,
+                    "--orders", "3")  # fmt: skip
+    assert shown.exit_code == 0 and "rank these 3 orders, best first" in shown.stdout

@@ -399,16 +399,18 @@ class ProposeOrdersResponse(_message.Message):
     def __init__(self, part_id: _Optional[str] = ..., orders: _Optional[_Iterable[_Union[ProposedOrder, _Mapping]]] = ..., timings: _Optional[_Iterable[_Union[StageTiming, _Mapping]]] = ...) -> None: ...
 
 class AskPreferenceRequest(_message.Message):
-    __slots__ = ("part", "model", "strategy", "seed")
+    __slots__ = ("part", "model", "strategy", "seed", "orders")
     PART_FIELD_NUMBER: _ClassVar[int]
     MODEL_FIELD_NUMBER: _ClassVar[int]
     STRATEGY_FIELD_NUMBER: _ClassVar[int]
     SEED_FIELD_NUMBER: _ClassVar[int]
+    ORDERS_FIELD_NUMBER: _ClassVar[int]
     part: PartSource
     model: ModelSource
     strategy: QuestionStrategy
     seed: int
-    def __init__(self, part: _Optional[_Union[PartSource, _Mapping]] = ..., model: _Optional[_Union[ModelSource, _Mapping]] = ..., strategy: _Optional[_Union[QuestionStrategy, str]] = ..., seed: _Optional[int] = ...) -> None: ...
+    orders: int
+    def __init__(self, part: _Optional[_Union[PartSource, _Mapping]] = ..., model: _Optional[_Union[ModelSource, _Mapping]] = ..., strategy: _Optional[_Union[QuestionStrategy, str]] = ..., seed: _Optional[int] = ..., orders: _Optional[int] = ...) -> None: ...
 
 class Question(_message.Message):
     __slots__ = ("part_id", "orders", "information", "p_first", "strategy")

@@ -145,7 +145,8 @@ class PlannerServiceServicer:
 
     def AskPreference(self, request, context):
         """The two proposals of a part whose comparison should teach the model most (expected
-        information gain over the reward's posterior), or a random pair (`cellseq ask`).
+        information gain over the reward's posterior), or a random pair; or, with `orders`,
+        the 3 to 5 proposals whose ranking should (`cellseq ask`).
         """
         context.set_code(grpc.StatusCode.UNIMPLEMENTED)
         context.set_details('Method not implemented!')
