@@ -14,18 +14,25 @@ scored on 16 held-out parts against the rule's noiseless order:
 - *retrain*: `sequencing.train` with the preferences, features re-chosen on demos and
   answers (what `cellseq train` does on the store).
 Two experts: `rule` prefers the order nearer the rule's own (Kendall τ; ties by a fair
-coin); `BT` answers at random with the Bradley–Terry chance σ(β (τ_a − τ_b)), β = 10. Every
-run is repeated over `--seeds` question and answer seeds (the means are over them). For
-scale, the same 10 pool parts each given one full demo instead of one answer
+coin); `BT` answers at random with the Bradley–Terry chance σ(β (τ_a − τ_b)), β = 10. Two
+kinds of answer, as the review page offers them: `pick`, one of a pair (`questions.ask`),
+and `rank`, a full ranking of 4 proposals (`questions.ask_ranking`; the rule expert sorts
+them by τ, ties at random, the BT expert draws a Plackett–Luce ranking with utilities β τ).
+Every run is repeated over `--seeds` question and answer seeds (the means are over them).
+For scale, the same 10 pool parts each given one full demo instead of one answer
 ("10 demos") bounds what 10 answers about them could teach this learner.
 
-    .venv/bin/python tests/bench/bench_preferences.py [--rules a,b] [--seeds 2] [--no-write]
+    .venv/bin/python tests/bench/bench_preferences.py [--rules a,b] [--answers pick,rank]
+        [--refits update,retrain] [--seeds 2] [--jobs 2] [--no-write]
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
+import multiprocessing
 import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
 
 import numpy as np
 import torch
@@ -36,7 +43,7 @@ from sequencing import partgen, rules
 from sequencing.maxent import update
 from sequencing.metrics import kendall_tau, position_accuracy
 from sequencing.preferences import Preference
-from sequencing.questions import ask
+from sequencing.questions import ask, ask_ranking
 from sequencing.tasks import TaskSet
 
 TRAIN_PARTS, POOL, HELD_OUT = 6, 10, 16
@@ -51,6 +58,8 @@ RULES = {
 EXPERTS = ("rule", "BT")
 STRATEGIES = ("active", "random")
 REFITS = ("update", "retrain")
+ANSWERS = ("pick", "rank")
+RANKED = 4  # proposals in a ranking question
 
 
 def family(seed: int = 5000) -> tuple[list[TaskSet], list[TaskSet], list[TaskSet]]:
@@ -81,6 +90,27 @@ def answer(expert: str, a: np.ndarray, b: np.ndarray, ref: np.ndarray, rng) -> b
     return bool(rng.random() < 1.0 / (1.0 + np.exp(-BETA * gap)))
 
 
+def rank(expert: str, orders: list[np.ndarray], ref: np.ndarray, rng) -> tuple[int, ...]:
+    """The expert's ranking of the orders, best first: by τ (ties at random) for the rule
+    expert, a Plackett–Luce draw (Gumbel-max) with utilities β τ for the BT expert."""
+    tau = np.array([kendall_tau(o, ref) for o in orders])
+    if expert == "rule":
+        return tuple(int(i) for i in np.lexsort((rng.random(len(tau)), -tau)))
+    return tuple(int(i) for i in np.argsort(-(BETA * tau + rng.gumbel(size=len(tau)))))
+
+
+def put(kind: str, expert: str, strategy: str, model, ts, ref, seed: int, rng) -> Preference:
+    """One question of the kind about the part, and the expert's answer to it."""
+    if kind == "pick":
+        q = ask(model, ts, strategy, seed=seed)
+        a, b = q.first.order, q.second.order
+        better, worse = (a, b) if answer(expert, a, b, ref, rng) else (b, a)
+        return Preference.pick(ts.part_id, better, worse)
+    orders = [p.order for p in ask_ranking(model, ts, RANKED, strategy, seed=seed).proposals]
+    ranking = rank(expert, orders, ref, rng)
+    return Preference(ts.part_id, tuple(tuple(int(t) for t in o) for o in orders), ranking)
+
+
 def setup(rule_key: str) -> dict[str, object]:
     """The rule's parts, references and demos, the model trained on them (shared by the
     experts and strategies of one rule), and the 10-demos reference."""
@@ -100,35 +130,42 @@ def setup(rule_key: str) -> dict[str, object]:
     }  # fmt: skip
 
 
-def run(rule_key: str, expert: str, strategy: str, seed: int, setting: dict) -> dict:
-    """Scores after each count of answers, per refit, for one expert, strategy and seed."""
+def run(
+    rule_key: str, kind: str, expert: str, strategy: str, seed: int, setting: dict, refits
+) -> dict:
+    """Scores after each count of answers, per refit, for one kind of answer, expert,
+    strategy and seed. Questions are asked under the updated model (the review page's
+    loop), or under the retrained one where only `retrain` is measured."""
     train_parts, pool, held = setting["train_parts"], setting["pool"], setting["held"]
     refs, demos, base = setting["refs"], setting["demos"], setting["base"]
     seconds = {"ask": 0.0, "update": 0.0, "retrain": 0.0}
-    scores = {refit: {0: setting["score"]} for refit in REFITS}
+    scores = {refit: {0: setting["score"]} for refit in refits}
     chosen: dict[str, tuple[float, float]] = {}  # refit -> (weight, β) at the last count
     model, prefs = base, []
-    rng = np.random.default_rng([list(RULES).index(rule_key), EXPERTS.index(expert), seed])
+    rng = np.random.default_rng(
+        [list(RULES).index(rule_key), ANSWERS.index(kind), EXPERTS.index(expert), seed]
+    )
     for count in COUNTS:
         while len(prefs) < count:
             ts = pool[len(prefs) % POOL]
             t0 = time.perf_counter()
-            q = ask(model, ts, strategy, seed=1000 * seed + len(prefs))
+            q_seed = 1000 * seed + len(prefs)
+            prefs.append(put(kind, expert, strategy, model, ts, refs[ts.part_id], q_seed, rng))
             seconds["ask"] += time.perf_counter() - t0
-            a, b = q.first.order, q.second.order
-            better, worse = (a, b) if answer(expert, a, b, refs[ts.part_id], rng) else (b, a)
-            prefs.append(Preference.pick(ts.part_id, better, worse))
         parts = train_parts + pool[: min(count, POOL)]
-        t0 = time.perf_counter()
-        model = update(base, parts, demos, prefs)
-        t1 = time.perf_counter()
-        retrained = sequencing.train(parts, demos, preferences=prefs)
-        seconds["update"] += t1 - t0
-        seconds["retrain"] += time.perf_counter() - t1
-        for refit, m in (("update", model), ("retrain", retrained)):
-            scores[refit][count] = held_out_scores(m, held, refs)
-            record = m.training["preferences"]
+        fitted = {}
+        for refit in refits:
+            t0 = time.perf_counter()
+            fitted[refit] = (
+                update(base, parts, demos, prefs)
+                if refit == "update"
+                else sequencing.train(parts, demos, preferences=prefs)
+            )
+            seconds[refit] += time.perf_counter() - t0
+            scores[refit][count] = held_out_scores(fitted[refit], held, refs)
+            record = fitted[refit].training["preferences"]
             chosen[refit] = (record["weight"], record["rationality"])
+        model = fitted.get("update", fitted.get("retrain"))
     return {"scores": scores, "seconds": seconds, "chosen": chosen}
 
 
@@ -137,110 +174,157 @@ def _mean(runs: list[dict], refit: str, count: int, metric: int = 0) -> float:
     return float(np.mean([r["scores"][refit][count][metric] for r in runs]))
 
 
-def _cell(runs: list[dict], refit: str, count: int) -> str:
-    return f"{_mean(runs, refit, count):.2f} · {_mean(runs, refit, count, 1):.2f}"
+def _pair(x) -> str:
+    return "{:.2f} · {:.2f}".format(*x)
 
 
-def render(results: dict, settings: dict, rule_keys: list[str], seeds: int) -> str:
+def _table(results: dict, settings: dict, rule_keys, kind: str, refit: str) -> list[str]:
     counts = (0, *COUNTS)
+    lines = [
+        "",
+        f"Answers *{kind}*, refit by *{refit}*:",
+        "",
+        "| rule | expert | questions | " + " | ".join(f"n = {c}" for c in counts) + " | 10 demos |",
+        "|" + "---|" * (4 + len(counts)),
+    ]
+    ten_mean = _pair(np.mean([settings[r]["ten_demos"] for r in rule_keys], axis=0))
+    for expert in EXPERTS:
+        for strategy in STRATEGIES:
+            per_rule = []
+            for r in rule_keys:
+                runs = results[r, kind, expert, strategy]
+                cells = [[_mean(runs, refit, c, m) for m in (0, 1)] for c in counts]
+                per_rule.append(cells)
+                row = " | ".join(_pair(x) for x in cells)
+                ten = _pair(settings[r]["ten_demos"])
+                lines.append(f"| {r} | {expert} | {strategy} | {row} | {ten} |")
+            mean = " | ".join(_pair(x) for x in np.mean(per_rule, axis=0))
+            lines.append(f"| **mean** | {expert} | {strategy} | {mean} | {ten_mean} |")
+    return lines
+
+
+def _verdict(results: dict, settings: dict, rule_keys, kind: str, refit: str, expert: str) -> str:
+    """Issue 14's two targets for one setting, in a line."""
+    act, rnd = (
+        {
+            c: np.mean([_mean(results[r, kind, expert, s], refit, c) for r in rule_keys])
+            for c in (0, *COUNTS)
+        }
+        for s in STRATEGIES
+    )
+    gain = act[10] - act[0]
+    ahead = all(act[c] >= rnd[c] for c in COUNTS)
+    tau = np.mean([_mean(results[r, kind, expert, "active"], refit, 10, 1) for r in rule_keys])
+    tau0 = np.mean([settings[r]["score"][1] for r in rule_keys])
+    return (
+        f"- {kind}, {refit}, {expert} expert: active {gain:+.2f} position accuracy "
+        f"({tau - tau0:+.2f} τ) after 10 answers ({'met' if gain >= 0.15 else 'NOT met'}); "
+        f"active ahead of random at every count: {'yes' if ahead else 'no'} ("
+        + ", ".join(f"n={c}: {act[c] - rnd[c]:+.2f}" for c in COUNTS)
+        + ")."
+    )
+
+
+def render(results: dict, settings: dict, rule_keys, kinds, refits, seeds: int, jobs: int) -> str:
+    command = f"python tests/bench/bench_preferences.py --seeds {seeds} --jobs {jobs}"
+    if tuple(kinds) != ANSWERS:
+        command += " --answers " + ",".join(kinds)
+    if tuple(refits) != REFITS:
+        command += " --refits " + ",".join(refits)
     lines = [
         "## The expert in the loop: active vs random questions",
         "",
-        stamp(f"python tests/bench/bench_preferences.py --seeds {seeds}"),
+        stamp(command),
         f"Held-out position accuracy · Kendall τ ({HELD_OUT} generated molds of 12–40 "
         f"regions, against the rule's noiseless order) after n answers about {POOL} new "
-        f"parts, mean of {seeds} "
-        "question and answer seeds; the model at 0 is trained on 6 parts × 1 noiseless rule "
-        "demo; '10 demos': the 10 new parts each given a full demo instead. Protocol in the "
-        "script's docstring. Target (issue 14): +0.15 with 10 active answers over the model "
-        "at 0, and active ahead of random at every count.",
+        f"parts, mean of {seeds} question and answer seeds; an answer is a pick of one of "
+        f"two orders or a ranking of {RANKED}; the model at 0 is trained on 6 parts × 1 "
+        "noiseless rule demo; '10 demos': the 10 new parts each given a full demo instead. "
+        "Protocol in the script's docstring. Target (issue 14): +0.15 with 10 active answers "
+        "over the model at 0, and active ahead of random at every count.",
     ]
-    for refit in REFITS:
-        lines += [
-            "",
-            f"Refit by *{refit}*:",
-            "",
-            "| rule | expert | questions | "
-            + " | ".join(f"n = {c}" for c in counts)
-            + " | 10 demos |",
-            "|" + "---|" * (4 + len(counts)),
-        ]
-        for expert in EXPERTS:
-            for strategy in STRATEGIES:
-                for r in rule_keys:
-                    runs = results[r, expert, strategy]
-                    cells = " | ".join(_cell(runs, refit, c) for c in counts)
-                    ten = "{:.2f} · {:.2f}".format(*settings[r]["ten_demos"])
-                    lines.append(f"| {r} | {expert} | {strategy} | {cells} | {ten} |")
-                per_rule = [
-                    [
-                        [_mean(results[r, expert, strategy], refit, c, m) for m in (0, 1)]
-                        for c in counts
-                    ]
-                    for r in rule_keys
-                ]
-                mean = " | ".join("{:.2f} · {:.2f}".format(*x) for x in np.mean(per_rule, axis=0))
-                ten = "{:.2f} · {:.2f}".format(
-                    *np.mean([settings[r]["ten_demos"] for r in rule_keys], axis=0)
-                )
-                lines.append(f"| **mean** | {expert} | {strategy} | {mean} | {ten} |")
+    for kind in kinds:
+        for refit in refits:
+            lines += _table(results, settings, rule_keys, kind, refit)
     lines.append("")
-    for refit in REFITS:
-        for expert in EXPERTS:
-            act, rnd = (
-                {
-                    c: np.mean([_mean(results[r, expert, s], refit, c) for r in rule_keys])
-                    for c in counts
-                }
-                for s in STRATEGIES
-            )
-            gain = act[10] - act[0]
-            ahead = all(act[c] >= rnd[c] for c in COUNTS)
-            tau = np.mean([_mean(results[r, expert, "active"], refit, 10, 1) for r in rule_keys])
-            tau0 = np.mean([settings[r]["score"][1] for r in rule_keys])
-            lines.append(
-                f"- {refit}, {expert} expert: active {gain:+.2f} position accuracy "
-                f"({tau - tau0:+.2f} τ) after 10 answers "
-                f"({'met' if gain >= 0.15 else 'NOT met'}); active ahead of random at every "
-                f"count: {'yes' if ahead else 'no'} ("
-                + ", ".join(f"n={c}: {act[c] - rnd[c]:+.2f}" for c in COUNTS)
-                + ")."
-            )
+    for kind in kinds:
+        for refit in refits:
+            for expert in EXPERTS:
+                lines.append(_verdict(results, settings, rule_keys, kind, refit, expert))
     ten = np.mean([settings[r]["ten_demos"] - settings[r]["score"] for r in rule_keys], axis=0)
     lines.append(
         f"- 10 demos instead of 10 answers: {ten[0]:+.2f} position accuracy, {ten[1]:+.2f} τ "
         "over the model at 0."
     )
-    timing = [run["seconds"] for runs in results.values() for run in runs]
-    per_ask = sum(t["ask"] for t in timing) / (len(timing) * COUNTS[-1])
-    per = {k: sum(t[k] for t in timing) / (len(timing) * len(COUNTS)) for k in REFITS}
     train_s = np.mean([s["train_seconds"] for s in settings.values()])
-    lines.append(
-        f"- Seconds: training {train_s:.1f} per rule, a question {per_ask:.2f}, an update "
-        f"{per['update']:.1f}, a retrain {per['retrain']:.1f} (mean)."
-    )
+    timing = f"- Seconds: training {train_s:.1f} per rule"
+    for kind in kinds:
+        runs = [run for key, rs in results.items() if key[1] == kind for run in rs]
+        per_ask = sum(r["seconds"]["ask"] for r in runs) / (len(runs) * COUNTS[-1])
+        per = {k: sum(r["seconds"][k] for r in runs) / (len(runs) * len(COUNTS)) for k in refits}
+        timing += f"; {kind}: a question {per_ask:.2f}, " + ", ".join(
+            f"{'an' if k == 'update' else 'a'} {k} {v:.1f}" for k, v in per.items()
+        )
+    lines.append(timing + f" (mean; {jobs} runs at once).")
     return "\n".join(lines)
+
+
+def _choice(raw: str | None, allowed: tuple[str, ...], name: str) -> list[str]:
+    chosen = raw.split(",") if raw else list(allowed)
+    bad = [c for c in chosen if c not in allowed]
+    if bad:
+        raise SystemExit(f"--{name}: unknown {', '.join(bad)} (choose from {', '.join(allowed)})")
+    return chosen
+
+
+@functools.cache
+def _setting(rule_key: str) -> dict[str, object]:
+    """A worker's `setup` of a rule, made once per process."""
+    torch.set_num_threads(1)
+    return setup(rule_key)
+
+
+def job(key: tuple[str, str, str, str], seed: int, refits: list[str]) -> tuple[dict, dict]:
+    """One run in a worker: (the rule's figures the report needs, the run)."""
+    setting = _setting(key[0])
+    summary = {k: setting[k] for k in ("score", "ten_demos", "train_seconds")}
+    return summary, run(*key, seed, setting, refits)
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--rules", help="Comma-separated rule names (default: all).")
+    ap.add_argument("--answers", help="Comma-separated kinds of answer: pick, rank (default both).")
+    ap.add_argument("--refits", help="Comma-separated refits: update, retrain (default both).")
     ap.add_argument("--seeds", type=int, default=2, help="Question and answer seeds per run.")
+    ap.add_argument("--jobs", type=int, default=1, help="Runs at once (processes).")
     ap.add_argument("--no-write", action="store_true")
     args = ap.parse_args()
-    torch.set_num_threads(1)
-    rule_keys = args.rules.split(",") if args.rules else list(RULES)
-    results, settings = {}, {}
-    for rule_key in rule_keys:
-        settings[rule_key] = setting = setup(rule_key)
-        print(rule_key, "base", setting["score"], "10 demos", setting["ten_demos"], flush=True)
-        for expert in EXPERTS:
-            for strategy in STRATEGIES:
-                runs = [run(rule_key, expert, strategy, s, setting) for s in range(args.seeds)]
-                results[rule_key, expert, strategy] = runs
-                for r in runs:
-                    print(rule_key, expert, strategy, r["scores"], r["chosen"], flush=True)
-    text = render(results, settings, rule_keys, args.seeds)
+    rule_keys = _choice(args.rules, tuple(RULES), "rules")
+    kinds = _choice(args.answers, ANSWERS, "answers")
+    refits = _choice(args.refits, REFITS, "refits")
+    keys = [
+        (r, kind, expert, strategy)
+        for r in rule_keys
+        for kind in kinds
+        for expert in EXPERTS
+        for strategy in STRATEGIES
+    ]
+    results: dict = {key: [None] * args.seeds for key in keys}
+    settings: dict = {}
+    spawn = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(args.jobs, mp_context=spawn) as pool:
+        running = {
+            pool.submit(job, key, seed, refits): (key, seed)
+            for key in keys
+            for seed in range(args.seeds)
+        }
+        for done in as_completed(running):
+            (key, seed), (summary, result) = running[done], done.result()
+            settings[key[0]] = summary
+            results[key][seed] = result
+            print(*key, seed, summary["score"], result["scores"], result["chosen"], flush=True)
+    text = render(results, settings, rule_keys, kinds, refits, args.seeds, args.jobs)
     print(text)
     if not args.no_write:
         write_section("preferences", text)
