@@ -56,15 +56,10 @@ def propose_orders(data: bytes, budget: float | None, emit) -> bytes:
 def ask_preference(data: bytes, budget: float | None, emit) -> bytes:
     req = pb.AskPreferenceRequest.FromString(data)
     strategy = STRATEGIES[inp.enum_value(req.strategy, pb.QuestionStrategy, "strategy")]
-    from sequencing.questions import MAX_RANKED
-
-    if req.orders == 1 or req.orders > MAX_RANKED:
-        raise inp.invalid(
-            "orders", f"0 or 2 (a pair) or 3 to {MAX_RANKED} (a ranking), got {req.orders}"
-        )
+    orders = _asked_orders(req.orders, "orders")
     part, model = _part_and_model(req.part, req.model)
     began = time.perf_counter()
-    question = _question(model, part, strategy, req.seed, "model", req.orders or 2)
+    question = _question(model, part, strategy, req.seed, "model", orders)
     return pb.AskPreferenceResponse(
         question=question, timings=convert.timings(asking=time.perf_counter() - began)
     ).SerializeToString()
@@ -81,6 +76,7 @@ def submit_preference(data: bytes, budget: float | None, emit) -> bytes:
 
     req = pb.SubmitPreferenceRequest.FromString(data)
     strategy = STRATEGIES[inp.enum_value(req.strategy, pb.QuestionStrategy, "strategy")]
+    next_orders = _asked_orders(req.next_orders, "next_orders")
     if not req.part_id.strip():
         raise inp.invalid("part_id", "required: the id of a stored part")
     judged = None
@@ -144,11 +140,22 @@ def submit_preference(data: bytes, budget: float | None, emit) -> bytes:
         info = next(m for m in modelstore.list_models(store) if m.ref == f"{name}@{version}")
         updated = time.perf_counter()
         out.model.CopyFrom(_model(info))
-        out.next_question.CopyFrom(_question(refit, part, strategy, req.seed, "model_ref"))
+        out.next_question.CopyFrom(
+            _question(refit, part, strategy, req.seed, "model_ref", next_orders)
+        )
         out.timings.extend(
             convert.timings(updating=updated - stored, asking=time.perf_counter() - updated)
         )
     return out.SerializeToString()
+
+
+def _asked_orders(value: int, field: str) -> int:
+    """How many orders a question shows (0: a pair), checked before anything is stored."""
+    from sequencing.questions import MAX_RANKED
+
+    if value == 1 or value > MAX_RANKED:
+        raise inp.invalid(field, f"0 or 2 (a pair) or 3 to {MAX_RANKED} (a ranking), got {value}")
+    return value or 2
 
 
 def _part_and_model(part_source: pb.PartSource, model_source: pb.ModelSource):

@@ -153,6 +153,28 @@ def test_an_answer_is_stored_refits_the_model_and_asks_again(server):
     assert learned.training["preferences"]["count"] == len(stored)  # Train reads them too
 
 
+def test_the_next_question_after_an_answer_can_be_a_ranking(server):
+    client, db = server
+    asked = client.stub.AskPreference(
+        pb.AskPreferenceRequest(part=PLATE_B, model=MODEL, orders=3), timeout=60
+    ).question
+    request = pb.SubmitPreferenceRequest(
+        part_id="plate-b",
+        orders=[pb.TaskOrder(task_ids=o.task_ids) for o in asked.orders],
+        ranking=[2, 0, 1],
+        reviewer="ada",
+        model_ref="plates",
+        next_orders=4,
+    )
+    request.record_time.FromDatetime(datetime(2026, 12, 22, 12, 0, tzinfo=UTC))
+    reply = client.stub.SubmitPreference(request, timeout=120)
+    assert _stored(db)[-1].ranking == [2, 0, 1]
+    ranked = [tuple(o.task_ids) for o in reply.next_question.orders]
+    assert len(set(ranked)) == 4 and reply.next_question.p_first == 0
+    rewards = [o.reward for o in reply.next_question.orders]
+    assert rewards == sorted(rewards, reverse=True)
+
+
 def _answer(db: str, **change) -> pb.SubmitPreferenceRequest:
     tasks = _tasks(db, "plate-b")
     fields = {
@@ -231,6 +253,8 @@ def _bad_answers(db: str) -> list[tuple[str, pb.SubmitPreferenceRequest, grpc.St
         ("unknown model", _answer(db, model_ref="molds@1"), not_found, ""),
         ("bad model ref", _answer(db, model_ref="a@b"), invalid, "model_ref"),
         ("unknown strategy", _answer(db, strategy=99), invalid, "strategy"),
+        ("six next orders", _answer(db, model_ref="plates", next_orders=6), invalid, "next_orders"),
+        ("one next order", _answer(db, model_ref="plates", next_orders=1), invalid, "next_orders"),
     ]
 
 

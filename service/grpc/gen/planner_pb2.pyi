@@ -441,7 +441,7 @@ class TaskOrder(_message.Message):
     def __init__(self, task_ids: _Optional[_Iterable[str]] = ...) -> None: ...
 
 class SubmitPreferenceRequest(_message.Message):
-    __slots__ = ("part_id", "orders", "ranking", "reviewer", "comment", "record_time", "model_ref", "strategy", "seed")
+    __slots__ = ("part_id", "orders", "ranking", "reviewer", "comment", "record_time", "model_ref", "strategy", "seed", "next_orders")
     PART_ID_FIELD_NUMBER: _ClassVar[int]
     ORDERS_FIELD_NUMBER: _ClassVar[int]
     RANKING_FIELD_NUMBER: _ClassVar[int]
@@ -451,6 +451,7 @@ class SubmitPreferenceRequest(_message.Message):
     MODEL_REF_FIELD_NUMBER: _ClassVar[int]
     STRATEGY_FIELD_NUMBER: _ClassVar[int]
     SEED_FIELD_NUMBER: _ClassVar[int]
+    NEXT_ORDERS_FIELD_NUMBER: _ClassVar[int]
     part_id: str
     orders: _containers.RepeatedCompositeFieldContainer[TaskOrder]
     ranking: _containers.RepeatedScalarFieldContainer[int]
@@ -460,7 +461,8 @@ class SubmitPreferenceRequest(_message.Message):
     model_ref: str
     strategy: QuestionStrategy
     seed: int
-    def __init__(self, part_id: _Optional[str] = ..., orders: _Optional[_Iterable[_Union[TaskOrder, _Mapping]]] = ..., ranking: _Optional[_Iterable[int]] = ..., reviewer: _Optional[str] = ..., comment: _Optional[str] = ..., record_time: _Optional[_Union[datetime.datetime, _timestamp_pb2.Timestamp, _Mapping]] = ..., model_ref: _Optional[str] = ..., strategy: _Optional[_Union[QuestionStrategy, str]] = ..., seed: _Optional[int] = ...) -> None: ...
+    next_orders: int
+    def __init__(self, part_id: _Optional[str] = ..., orders: _Optional[_Iterable[_Union[TaskOrder, _Mapping]]] = ..., ranking: _Optional[_Iterable[int]] = ..., reviewer: _Optional[str] = ..., comment: _Optional[str] = ..., record_time: _Optional[_Union[datetime.datetime, _timestamp_pb2.Timestamp, _Mapping]] = ..., model_ref: _Optional[str] = ..., strategy: _Optional[_Union[QuestionStrategy, str]] = ..., seed: _Optional[int] = ..., next_orders: _Optional[int] = ...) -> None: ...
 
 class SubmitPreferenceResponse(_message.Message):
     __slots__ = ("content_hash", "duplicate", "model", "next_question", "timings")
