@@ -22,8 +22,16 @@ Every run is repeated over `--seeds` question and answer seeds (the means are ov
 For scale, the same 10 pool parts each given one full demo instead of one answer
 ("10 demos") bounds what 10 answers about them could teach this learner.
 
+`--hidden` runs a diagnostic instead of the rules, in a table of its own: the expert's taste
+is a hidden linear reward over the learner's own base features (the synthetic driller's
+weights without the hole-diameter term), the reference and demos are its best orders, and
+the BT expert answers with σ(R(a) − R(b)) over its returns (a Plackett–Luce draw of them for
+a ranking), the rule expert by τ to its best order. Data from the learner's own model class:
+it says whether questions and updates work where the learner can express the expert, not how
+they do on real experts.
+
     .venv/bin/python tests/bench/bench_preferences.py [--rules a,b] [--answers pick,rank]
-        [--refits update,retrain] [--seeds 2] [--jobs 2] [--no-write]
+        [--refits update,retrain] [--seeds 2] [--jobs 2] [--hidden] [--no-write]
 """
 
 from __future__ import annotations
@@ -40,10 +48,14 @@ from report import stamp, write_section
 
 import sequencing
 from sequencing import partgen, rules
+from sequencing.demonstrator import Demonstrator
+from sequencing.features import BASE_FEATURES
 from sequencing.maxent import update
 from sequencing.metrics import kendall_tau, position_accuracy
 from sequencing.preferences import Preference
+from sequencing.proposals import returns
 from sequencing.questions import ask, ask_ranking
+from sequencing.synthetic import HIDDEN_WEIGHTS
 from sequencing.tasks import TaskSet
 
 TRAIN_PARTS, POOL, HELD_OUT = 6, 10, 16
@@ -55,6 +67,14 @@ RULES = {
     "tool-grouped then nearest": lambda: rules.tool_then_nearest(),
     "corners/edges last": lambda: rules.corners_last(),
 }
+# A diagnostic beside the rules: an expert whose taste is a linear reward over the learner's
+# own base features (the synthetic driller's weights without the hole-diameter term).
+REWARDS = {
+    "hidden reward in the learner's features": {
+        k: v for k, v in HIDDEN_WEIGHTS.items() if k in BASE_FEATURES
+    },
+}
+KEYS = (*RULES, *REWARDS)
 EXPERTS = ("rule", "BT")
 STRATEGIES = ("active", "random")
 REFITS = ("update", "retrain")
@@ -82,41 +102,58 @@ def held_out_scores(model, parts: list[TaskSet], refs: dict[str, np.ndarray]) ->
     return np.mean(scores, axis=0)
 
 
-def answer(expert: str, a: np.ndarray, b: np.ndarray, ref: np.ndarray, rng) -> bool:
-    """Whether the expert prefers a to b."""
-    gap = kendall_tau(a, ref) - kendall_tau(b, ref)
+def utilities(expert: str, orders: list[np.ndarray], ts: TaskSet, setting: dict) -> np.ndarray:
+    """What the expert ranks the orders by: τ to the reference order (rule expert); β τ, or
+    under a hidden reward its returns, for the Bradley–Terry expert."""
+    tau = np.array([kendall_tau(o, setting["refs"][ts.part_id]) for o in orders])
+    hidden = setting["hidden"]
+    if expert == "rule" or hidden is None:
+        return tau if expert == "rule" else BETA * tau
+    return returns(hidden, hidden.compile(ts), np.stack(orders))[0]
+
+
+def prefers_first(expert: str, utility: np.ndarray, rng) -> bool:
+    """Whether the expert prefers the first of two orders: the higher utility (ties by a
+    fair coin) for the rule expert, with chance σ(u_a − u_b) for the BT expert."""
+    gap = utility[0] - utility[1]
     if expert == "rule":
         return gap > 0 or (gap == 0 and bool(rng.random() < 0.5))
-    return bool(rng.random() < 1.0 / (1.0 + np.exp(-BETA * gap)))
+    return bool(rng.random() < 1.0 / (1.0 + np.exp(-gap)))
 
 
-def rank(expert: str, orders: list[np.ndarray], ref: np.ndarray, rng) -> tuple[int, ...]:
-    """The expert's ranking of the orders, best first: by τ (ties at random) for the rule
-    expert, a Plackett–Luce draw (Gumbel-max) with utilities β τ for the BT expert."""
-    tau = np.array([kendall_tau(o, ref) for o in orders])
+def rank(expert: str, utility: np.ndarray, rng) -> tuple[int, ...]:
+    """The expert's ranking, best first: by utility (ties at random) for the rule expert, a
+    Plackett–Luce draw (Gumbel-max) for the BT expert."""
     if expert == "rule":
-        return tuple(int(i) for i in np.lexsort((rng.random(len(tau)), -tau)))
-    return tuple(int(i) for i in np.argsort(-(BETA * tau + rng.gumbel(size=len(tau)))))
+        return tuple(int(i) for i in np.lexsort((rng.random(len(utility)), -utility)))
+    return tuple(int(i) for i in np.argsort(-(utility + rng.gumbel(size=len(utility)))))
 
 
-def put(kind: str, expert: str, strategy: str, model, ts, ref, seed: int, rng) -> Preference:
+def put(kind: str, expert: str, strategy: str, model, ts, setting, seed: int, rng) -> Preference:
     """One question of the kind about the part, and the expert's answer to it."""
     if kind == "pick":
         q = ask(model, ts, strategy, seed=seed)
         a, b = q.first.order, q.second.order
-        better, worse = (a, b) if answer(expert, a, b, ref, rng) else (b, a)
-        return Preference.pick(ts.part_id, better, worse)
+        first = prefers_first(expert, utilities(expert, [a, b], ts, setting), rng)
+        return Preference.pick(ts.part_id, *((a, b) if first else (b, a)))
     orders = [p.order for p in ask_ranking(model, ts, RANKED, strategy, seed=seed).proposals]
-    ranking = rank(expert, orders, ref, rng)
+    ranking = rank(expert, utilities(expert, orders, ts, setting), rng)
     return Preference(ts.part_id, tuple(tuple(int(t) for t in o) for o in orders), ranking)
 
 
 def setup(rule_key: str) -> dict[str, object]:
     """The rule's parts, references and demos, the model trained on them (shared by the
     experts and strategies of one rule), and the 10-demos reference."""
-    rule = RULES[rule_key]()
     train_parts, pool, held = family()
-    refs = {ts.part_id: rules.rule_order(ts, rule) for ts in train_parts + pool + held}
+    hidden = Demonstrator(REWARDS[rule_key]).model() if rule_key in REWARDS else None
+    if hidden is None:
+        rule = RULES[rule_key]()
+        refs = {ts.part_id: rules.rule_order(ts, rule) for ts in train_parts + pool + held}
+    else:
+        refs = {
+            ts.part_id: sequencing.sequence_part(hidden, ts).orders[0].order
+            for ts in train_parts + pool + held
+        }
     demos = {ts.part_id: [refs[ts.part_id]] for ts in train_parts}
     start = time.perf_counter()
     base = sequencing.train(train_parts, demos)
@@ -125,7 +162,7 @@ def setup(rule_key: str) -> dict[str, object]:
     with_pool = sequencing.train(shown, {ts.part_id: [refs[ts.part_id]] for ts in shown})
     return {
         "train_parts": train_parts, "pool": pool, "held": held, "refs": refs, "demos": demos,
-        "base": base, "train_seconds": seconds, "score": held_out_scores(base, held, refs),
+        "base": base, "train_seconds": seconds, "hidden": hidden, "score": held_out_scores(base, held, refs),
         "ten_demos": held_out_scores(with_pool, held, refs),
     }  # fmt: skip
 
@@ -143,14 +180,14 @@ def run(
     chosen: dict[str, tuple[float, float]] = {}  # refit -> (weight, β) at the last count
     model, prefs = base, []
     rng = np.random.default_rng(
-        [list(RULES).index(rule_key), ANSWERS.index(kind), EXPERTS.index(expert), seed]
+        [KEYS.index(rule_key), ANSWERS.index(kind), EXPERTS.index(expert), seed]
     )
     for count in COUNTS:
         while len(prefs) < count:
             ts = pool[len(prefs) % POOL]
             t0 = time.perf_counter()
             q_seed = 1000 * seed + len(prefs)
-            prefs.append(put(kind, expert, strategy, model, ts, refs[ts.part_id], q_seed, rng))
+            prefs.append(put(kind, expert, strategy, model, ts, setting, q_seed, rng))
             seconds["ask"] += time.perf_counter() - t0
         parts = train_parts + pool[: min(count, POOL)]
         fitted = {}
@@ -225,21 +262,27 @@ def _verdict(results: dict, settings: dict, rule_keys, kind: str, refit: str, ex
     )
 
 
-def render(results: dict, settings: dict, rule_keys, kinds, refits, seeds: int, jobs: int) -> str:
+def render(
+    results: dict, settings: dict, rule_keys, kinds, refits, seeds: int, jobs: int, hidden: bool
+) -> str:
     command = f"python tests/bench/bench_preferences.py --seeds {seeds} --jobs {jobs}"
+    if hidden:
+        command += " --hidden"
+    reference = "the hidden reward's best order" if hidden else "the rule's noiseless order"
     if tuple(kinds) != ANSWERS:
         command += " --answers " + ",".join(kinds)
     if tuple(refits) != REFITS:
         command += " --refits " + ",".join(refits)
     lines = [
-        "## The expert in the loop: active vs random questions",
+        "## The expert in the loop: "
+        + ("an expert in the learner's own family" if hidden else "active vs random questions"),
         "",
         stamp(command),
         f"Held-out position accuracy · Kendall τ ({HELD_OUT} generated molds of 12–40 "
-        f"regions, against the rule's noiseless order) after n answers about {POOL} new "
+        f"regions, against {reference}) after n answers about {POOL} new "
         f"parts, mean of {seeds} question and answer seeds; an answer is a pick of one of "
         f"two orders or a ranking of {RANKED}; the model at 0 is trained on 6 parts × 1 "
-        "noiseless rule demo; '10 demos': the 10 new parts each given a full demo instead. "
+        f"demo ({reference}); '10 demos': the 10 new parts each given a full demo instead. "
         "Protocol in the script's docstring. Target (issue 14): +0.15 with 10 active answers "
         "over the model at 0, and active ahead of random at every count.",
     ]
@@ -298,9 +341,15 @@ def main() -> None:
     ap.add_argument("--refits", help="Comma-separated refits: update, retrain (default both).")
     ap.add_argument("--seeds", type=int, default=2, help="Question and answer seeds per run.")
     ap.add_argument("--jobs", type=int, default=1, help="Runs at once (processes).")
+    ap.add_argument(
+        "--hidden",
+        action="store_true",
+        help="The diagnostic: an expert with a hidden reward in the learner's features, "
+        "instead of the rules (its own table).",
+    )
     ap.add_argument("--no-write", action="store_true")
     args = ap.parse_args()
-    rule_keys = _choice(args.rules, tuple(RULES), "rules")
+    rule_keys = _choice(args.rules, tuple(RULES), "rules") if not args.hidden else list(REWARDS)
     kinds = _choice(args.answers, ANSWERS, "answers")
     refits = _choice(args.refits, REFITS, "refits")
     keys = [
@@ -324,10 +373,10 @@ def main() -> None:
             settings[key[0]] = summary
             results[key][seed] = result
             print(*key, seed, summary["score"], result["scores"], result["chosen"], flush=True)
-    text = render(results, settings, rule_keys, kinds, refits, args.seeds, args.jobs)
+    text = render(results, settings, rule_keys, kinds, refits, args.seeds, args.jobs, args.hidden)
     print(text)
     if not args.no_write:
-        write_section("preferences", text)
+        write_section("preferences-hidden" if args.hidden else "preferences", text)
 
 
 if __name__ == "__main__":
