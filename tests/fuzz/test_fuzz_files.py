@@ -2,8 +2,8 @@
 error (whose message names the file), never anything else, and within its stated time.
 
 The documented errors are what the CLI turns into exit 2 with ``FILE:LINE: field: ...``:
-CellError for cell and part files, FileError for demo files, ModelFileError for model
-files, PlanFileError for plans. ``make fuzz`` runs 10,000 cases of each parser and 500
+CellError for cell and part files, FileError for demo and preference files, ModelFileError
+for model files, PlanFileError for plans. ``make fuzz`` runs 10,000 cases of each parser and 500
 plan replays (docs/benchmarks.md); the default run a derandomized few.
 """
 
@@ -29,6 +29,7 @@ from sequencing.model import Model, ModelFileError
 from service.planfile import PlanFileError, plan_segments, read_plan
 from service.store.db import open_store
 from service.store.ingest import ingest
+from service.store.preferences import ingest_preferences
 
 PARSE_SECONDS = 2.0  # stated CPU bound for reading any one document (they take milliseconds)
 REPLAY_SECONDS = 10.0  # stated CPU bound for replaying the small cell's plan (about 1 s)
@@ -106,6 +107,48 @@ def test_demo_csv(data, demo_lines, store, work_dir) -> None:
     path = work_dir / "demos.csv"
     path.write_text(data.draw(st.just(_csv(demo_lines)).flatmap(_mutated_csv)), errors="replace")
     _ingest_dry(store, path)
+
+
+@pytest.fixture(scope="module")
+def preference_lines() -> list[dict]:
+    """Three answers about plate-b over its demonstrated orders: a pick, a ranking of three
+    with a comment, and a pick with provenance."""
+    seqs = [json.loads(line)["sequence"] for line in DEMOS.read_text().splitlines()[:3]]
+    base = {"part": "plate-b", "reviewer": "eng-1"}
+    return [
+        base | {"orders": seqs[:2], "preferred": 1, "recorded_at": "2026-12-16T10:00:00Z"},
+        base
+        | {
+            "orders": seqs,
+            "ranking": [2, 0],
+            "comment": "big holes first",
+            "recorded_at": "2026-12-16T10:01:00+01:00",
+        },
+        base
+        | {"orders": seqs[1:], "preferred": 0, "recorded_at": "2026-12-16T10:02:00Z"}
+        | {"meta": {"page": "review", "seed": 3}},
+    ]
+
+
+def test_the_preference_document_fuzzed_is_valid(preference_lines, store, work_dir) -> None:
+    path = work_dir / "answers.jsonl"
+    path.write_text("".join(json.dumps(r) + "\n" for r in preference_lines), encoding="utf-8")
+    report = ingest_preferences(store, path, [PLATE_A.parent / "plate-b.yaml"], dry_run=True)
+    assert (report.valid, report.stored) == (3, 0)
+
+
+@given(data=st.data())
+@fuzz_settings(short=40)
+def test_preference_jsonl(data, preference_lines, store, work_dir) -> None:
+    path = work_dir / "answers.jsonl"
+    lines = data.draw(json_documents(preference_lines).map(_as_lines))
+    path.write_text(lines, encoding="utf-8", errors="replace")
+    began = time.process_time()
+    try:
+        ingest_preferences(store, path, [PLATE_A.parent / "plate-b.yaml"], dry_run=True)
+    except FileError as e:
+        assert str(e).startswith((path.name, str(path), "plate-b.yaml")), str(e)
+    _within(began, PARSE_SECONDS)
 
 
 def _ingest_dry(store, path) -> None:
