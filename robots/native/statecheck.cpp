@@ -25,6 +25,7 @@
 #include <cstdint>
 #include <limits>
 #include <memory>
+#include <optional>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -76,6 +77,7 @@ struct Voxels {
   std::vector<char> mask, anchors;        // nx * ny * nz, x slowest
   std::vector<int64_t> sums, anchor_sums;  // (nx + 1) * (ny + 1) * (nz + 1)
   std::shared_ptr<coal::CollisionGeometry> surface;
+  double clear = 0;  // a body's box with no voxel within this is this far from the field
 
   size_t at(int x, int y, int z) const { return (static_cast<size_t>(x) * ny + y) * nz + z; }
 
@@ -397,16 +399,20 @@ class Checker {
     v.sums = summed(v.mask, v.nx, v.ny, v.nz);
     v.anchor_sums = summed(v.anchors, v.nx, v.ny, v.nz);
     v.surface = make_geometry("mesh", {}, vertices, faces);
+    v.clear = clear;
     voxels_.push_back(std::move(v));
     int f = static_cast<int>(voxels_.size()) - 1;
     for (int g = 0; g < n_robot_; ++g) {
       if (bodies_[g].joint <= 0) continue;
       vpairs_.emplace_back(g, f);
-      vcolliders_.emplace_back(bodies_[g].geometry.get(), voxels_[f].surface.get());
+      if (bodies_[g].triangles.empty())  // mesh bodies test their triangles instead
+        vcolliders_.emplace_back(std::in_place, bodies_[g].geometry.get(),
+                                 voxels_[f].surface.get());
+      else
+        vcolliders_.emplace_back(std::nullopt);
       vdistances_.emplace_back(bodies_[g].geometry.get(), voxels_[f].surface.get());
       vhull_distances_.emplace_back(bodies_[g].hull.get(), voxels_[f].surface.get());
     }
-    voxel_clear_ = clear;
   }
 
   bool valid(const Array<double>& q) {
@@ -488,9 +494,8 @@ class Checker {
   std::vector<Voxels> voxels_;
   std::vector<Vec3> world_;  // a mesh body's vertices at the current pose
   std::vector<std::pair<int, int>> vpairs_;  // (moving robot body, voxel field)
-  std::vector<coal::ComputeCollision> vcolliders_;
+  std::vector<std::optional<coal::ComputeCollision>> vcolliders_;  // primitive bodies
   std::vector<coal::ComputeDistance> vdistances_, vhull_distances_;
-  double voxel_clear_ = 0;
   std::vector<Mat3> joint_rot_, rot_;
   std::vector<Vec3> joint_pos_, pos_, lo_, hi_, centre_;
 
@@ -591,7 +596,7 @@ class Checker {
     } else {
       result_.clear();
       coal::Transform3s tb(rot_[g], pos_[g]);
-      if (vcolliders_[k](tb, coal::Transform3s::Identity(), request_, result_)) return true;
+      if ((*vcolliders_[k])(tb, coal::Transform3s::Identity(), request_, result_)) return true;
     }
     return holds_voxels(g, v);
   }
@@ -654,8 +659,9 @@ class Checker {
     }
     for (size_t k = 0; k < vpairs_.size(); ++k) {  // no voxel within `clear` of the box
       auto [g, f] = vpairs_[k];
-      Vec3 pad = Vec3::Constant(voxel_clear_);
-      s.lower[p + k] = voxels_[f].any_within(lo_[g] - pad, hi_[g] + pad) ? 0.0 : voxel_clear_;
+      const Voxels& v = voxels_[f];
+      Vec3 pad = Vec3::Constant(v.clear);
+      s.lower[p + k] = v.any_within(lo_[g] - pad, hi_[g] + pad) ? 0.0 : v.clear;
     }
     s.spans.resize(static_cast<size_t>(n_robot_) * nq_);
     for (int g = 0; g < n_robot_; ++g) {
