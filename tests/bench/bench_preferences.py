@@ -162,7 +162,8 @@ def setup(rule_key: str) -> dict[str, object]:
     with_pool = sequencing.train(shown, {ts.part_id: [refs[ts.part_id]] for ts in shown})
     return {
         "train_parts": train_parts, "pool": pool, "held": held, "refs": refs, "demos": demos,
-        "base": base, "train_seconds": seconds, "hidden": hidden, "score": held_out_scores(base, held, refs),
+        "base": base, "hidden": hidden, "train_seconds": seconds,
+        "score": held_out_scores(base, held, refs),
         "ten_demos": held_out_scores(with_pool, held, refs),
     }  # fmt: skip
 
