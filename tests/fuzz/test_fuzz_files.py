@@ -13,6 +13,8 @@ import csv
 import io
 import json
 import time
+from collections.abc import Callable
+from pathlib import Path
 
 import pytest
 import yaml
@@ -95,10 +97,7 @@ def demo_lines() -> list[dict]:
 @given(data=st.data())
 @fuzz_settings(short=40)
 def test_demo_jsonl(data, demo_lines, store, work_dir) -> None:
-    path = work_dir / "demos.jsonl"
-    lines = data.draw(json_documents(demo_lines).map(_as_lines))
-    path.write_text(lines, encoding="utf-8", errors="replace")
-    _ingest_dry(store, path)
+    _ingest_dry(store, _fuzzed_jsonl(data, demo_lines, work_dir / "demos.jsonl"))
 
 
 @given(data=st.data())
@@ -140,21 +139,23 @@ def test_the_preference_document_fuzzed_is_valid(preference_lines, store, work_d
 @given(data=st.data())
 @fuzz_settings(short=40)
 def test_preference_jsonl(data, preference_lines, store, work_dir) -> None:
-    path = work_dir / "answers.jsonl"
-    lines = data.draw(json_documents(preference_lines).map(_as_lines))
+    path = _fuzzed_jsonl(data, preference_lines, work_dir / "answers.jsonl")
+    _ingest_dry(store, path, ingest_preferences)
+
+
+def _fuzzed_jsonl(data, records: list[dict], path: Path) -> Path:
+    """The records, mutated, written as JSONL at `path`."""
+    lines = data.draw(json_documents(records).map(_as_lines))
     path.write_text(lines, encoding="utf-8", errors="replace")
-    began = time.process_time()
-    try:
-        ingest_preferences(store, path, [PLATE_A.parent / "plate-b.yaml"], dry_run=True)
-    except FileError as e:
-        assert str(e).startswith((path.name, str(path), "plate-b.yaml")), str(e)
-    _within(began, PARSE_SECONDS)
+    return path
 
 
-def _ingest_dry(store, path) -> None:
+def _ingest_dry(store, path: Path, read: Callable = ingest) -> None:
+    """A dry-run ingest (demos, or `ingest_preferences`) against plate-b: its report or a
+    FileError naming the file, within the stated time."""
     began = time.process_time()
     try:
-        ingest(store, path, [PLATE_A.parent / "plate-b.yaml"], dry_run=True)
+        read(store, path, [PLATE_A.parent / "plate-b.yaml"], dry_run=True)
     except FileError as e:
         assert str(e).startswith((path.name, str(path), "plate-b.yaml")), str(e)
     _within(began, PARSE_SECONDS)
