@@ -129,10 +129,11 @@ def ask_ranking(
     beta = judge_rationality(model)
     sets = list(itertools.combinations(range(len(offered)), min(k, len(offered))))
     if strategy == "active":
-        best = max(sets, key=lambda s: ranking_information(draws, phi[list(s)], beta))
+        scored = [(ranking_information(draws, phi[list(s)], beta), s) for s in sets]
+        gain, best = max(scored, key=lambda t: t[0])
     else:
         best = sets[int(rng.integers(len(sets)))]
-    gain = ranking_information(draws, phi[list(best)], beta)
+        gain = ranking_information(draws, phi[list(best)], beta)
     shown = tuple(offered[i] for i in best)  # proposals come best return first
     return RankingQuestion(taskset.part_id, shown, gain, strategy)
 

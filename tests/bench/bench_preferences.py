@@ -283,7 +283,8 @@ def render(
         f"regions, against {reference}) after n answers about {POOL} new "
         f"parts, mean of {seeds} question and answer seeds; an answer is a pick of one of "
         f"two orders or a ranking of {RANKED}; the model at 0 is trained on 6 parts × 1 "
-        f"demo ({reference}); '10 demos': the 10 new parts each given a full demo instead. "
+        + ("demo (the hidden reward's best order)" if hidden else "noiseless rule demo")
+        + "; '10 demos': the 10 new parts each given a full demo instead. "
         "Protocol in the script's docstring. Target (issue 14): +0.15 with 10 active answers "
         "over the model at 0, and active ahead of random at every count.",
     ]
