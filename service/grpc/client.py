@@ -23,7 +23,10 @@ RETRY_BUFFER_BYTES = 8 << 20  # as the server's receive limit: every request can
 # gRPC's own retries (docs/api.md): a request refused because every worker is busy
 # (RESOURCE_EXHAUSTED) or a replica that is going away (UNAVAILABLE) is sent again, after
 # the delay the server asks for (grpc-retry-pushback-ms) or else exponential backoff with
-# jitter. Any gRPC client can use the same service config.
+# jitter. So is CANCELLED: a replica that drains ends the calls it had received but not yet
+# started with it (grpc/grpc#41785), and this service never sends it for a call it ran (it
+# cancels only calls whose client has gone); a cancel of the client's own is never retried.
+# Any gRPC client can use the same service config.
 SERVICE_CONFIG = {
     "methodConfig": [
         {
@@ -36,7 +39,7 @@ SERVICE_CONFIG = {
                 "initialBackoff": "0.5s",
                 "maxBackoff": "10s",
                 "backoffMultiplier": 2,
-                "retryableStatusCodes": ["RESOURCE_EXHAUSTED", "UNAVAILABLE"],
+                "retryableStatusCodes": ["RESOURCE_EXHAUSTED", "UNAVAILABLE", "CANCELLED"],
             },
         }
     ]

@@ -187,7 +187,7 @@ class WorkerPool:
         its few attempts span the wait."""
         now = time.monotonic()
         running = [now - t for t in self._started.values()]
-        per_place = max(self._job_seconds, *running) / self.workers
+        per_place = max([self._job_seconds, *running]) / self.workers
         self._next_turn = max(self._next_turn + per_place, now + per_place)
         low, high = RETRY_BOUNDS
         return min(max((self._next_turn - now) * 2 ** min(attempt, 4), low), high)

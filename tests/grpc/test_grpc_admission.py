@@ -1,10 +1,12 @@
 """Admission that serves its clients: first come first served, a refusal that says when to
-retry and a client that does, and replacement workers that are ready before they work."""
+retry and a client that does (also a call a draining server dropped), and replacement workers
+that are ready before they work."""
 
 from __future__ import annotations
 
 import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 
 import grpc
 import pytest
@@ -21,6 +23,7 @@ from grpctest import (
 
 from service.grpc.client import PlannerClient
 from service.grpc.gen import planner_pb2 as pb
+from service.grpc.pool import RETRY_BOUNDS, PoolFull, WorkerPool
 
 
 def _motion() -> pb.PlanMotionRequest:
@@ -60,6 +63,49 @@ def test_a_refused_request_is_retried_by_the_client_until_served():
         assert server.pool.stats().rejected >= 1
         with PlannerClient(f"127.0.0.1:{server.port}", retries=False) as once:
             assert once.plan_motion(_motion(), timeout=60).result_code == pb.RESULT_CODE_SUCCESS
+
+
+def test_a_request_refused_while_no_admitted_job_has_a_worker_yet_gets_a_delay():
+    """Every place taken by jobs still waiting (none running): the refusal says when to come
+    back (it was a TypeError, UNKNOWN to the client)."""
+    pool = WorkerPool(1, 1)  # not started: admission needs no worker
+    pool.reserve()
+    pool.reserve()
+    with pytest.raises(PoolFull) as refused:
+        pool.reserve()
+    assert RETRY_BOUNDS[0] <= refused.value.retry_after <= RETRY_BOUNDS[1]
+
+
+def test_a_call_a_draining_server_dropped_unstarted_is_retried():
+    """A server shutting down ends the calls it received but had not started with CANCELLED
+    (grpc/grpc#41785; the scaled deployment test met it behind nginx): the client sends the
+    call again. A real gRPC server whose first answer is that one."""
+    attempts: list[str] = []
+
+    def list_models(request: bytes, context: grpc.ServicerContext) -> bytes:
+        attempts.append(dict(context.invocation_metadata()).get("grpc-previous-rpc-attempts"))
+        if len(attempts) == 1:
+            context.abort(grpc.StatusCode.CANCELLED, "CANCELLED")
+        return pb.ListModelsResponse().SerializeToString()
+
+    methods = {"ListModels": grpc.unary_unary_rpc_method_handler(list_models)}
+    handler = grpc.method_handlers_generic_handler("cellseq.v1.PlannerService", methods)
+    server = grpc.server(ThreadPoolExecutor(max_workers=2), handlers=[handler])
+    port = server.add_insecure_port("127.0.0.1:0")
+    server.start()
+    try:
+        with PlannerClient(f"127.0.0.1:{port}") as client:
+            client.stub.ListModels(pb.ListModelsRequest(), timeout=30)
+        assert attempts == [None, "1"]
+        attempts.clear()
+        with (
+            PlannerClient(f"127.0.0.1:{port}", retries=False) as once,
+            pytest.raises(grpc.RpcError) as caught,
+        ):
+            once.stub.ListModels(pb.ListModelsRequest(), timeout=30)
+        assert caught.value.code() == grpc.StatusCode.CANCELLED
+    finally:
+        server.stop(0)
 
 
 def test_a_replaced_worker_takes_work_only_when_ready():
