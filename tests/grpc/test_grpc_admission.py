@@ -4,6 +4,7 @@ that are ready before they work."""
 
 from __future__ import annotations
 
+import collections
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -24,6 +25,8 @@ from grpctest import (
 from service.grpc.client import PlannerClient
 from service.grpc.gen import planner_pb2 as pb
 from service.grpc.pool import RETRY_BOUNDS, PoolFull, WorkerPool
+
+FLOOD_SECONDS = 3.0
 
 
 def _motion() -> pb.PlanMotionRequest:
@@ -74,6 +77,36 @@ def test_a_request_refused_while_no_admitted_job_has_a_worker_yet_gets_a_delay()
     with pytest.raises(PoolFull) as refused:
         pool.reserve()
     assert RETRY_BOUNDS[0] <= refused.value.retry_after <= RETRY_BOUNDS[1]
+
+
+def test_a_flood_of_calls_then_a_drain_gets_answers_and_refusals_only():
+    """Six clients without retries call one worker as fast as they can, a new connection a
+    call (as nginx's), and the server then drains: each call is answered, refused with a
+    delay, refused by a closed port, or dropped unstarted by the drain; never UNKNOWN."""
+    answers: list[str] = []  # list.append is atomic: no lock between the clients
+    stop = threading.Event()
+    with running(workers=1, queue_size=2) as (server, _):
+
+        def flood() -> None:
+            while not stop.is_set():
+                with PlannerClient(f"127.0.0.1:{server.port}", retries=False) as client:
+                    try:
+                        client.stub.ListModels(pb.ListModelsRequest(), timeout=10)
+                        answers.append("OK")
+                    except grpc.RpcError as e:
+                        answers.append(e.code().name)
+
+        clients = [threading.Thread(target=flood) for _ in range(6)]
+        for t in clients:
+            t.start()
+        time.sleep(FLOOD_SECONDS)
+        server.stop(grace=2.0)
+    stop.set()
+    for t in clients:
+        t.join(30)
+    codes = collections.Counter(answers)
+    assert codes["OK"] > 0 and codes["RESOURCE_EXHAUSTED"] > 0, codes
+    assert set(codes) <= {"OK", "RESOURCE_EXHAUSTED", "UNAVAILABLE", "CANCELLED"}, codes
 
 
 def test_a_call_a_draining_server_dropped_unstarted_is_retried():
