@@ -11,6 +11,7 @@ import sqlalchemy as sa
 from storetest import PLATES, demo_lines, plates, sample_orders, write_jsonl
 from typer.testing import CliRunner
 
+from sequencing.questions import MAX_RANKED
 from service.cli import app
 from service.store import load_training_data, open_store
 from service.store.preferences import add_preference, load_preferences
@@ -132,3 +133,13 @@ def test_training_from_the_store_uses_preferences_even_without_demos(
     shown = cellseq("ask", "--part", "plate-b", "--model", "plates", "--db", sqlite_url,
                     "--orders", "3")  # fmt: skip
     assert shown.exit_code == 0 and "rank these 3 orders, best first" in shown.stdout
+
+
+def test_ask_takes_as_many_orders_as_a_ranking_question_can_have(tmp_path: Path) -> None:
+    """The CLI's bound is written out (importing the questions would load torch at start-up):
+    it must stay the questions' own."""
+    store = tmp_path / "absent.db"
+    asked = {k: cellseq("ask", "--part", "p", "--model", "m", "--orders", k, "--db", store)
+             for k in (MAX_RANKED, MAX_RANKED + 1)}  # fmt: skip
+    assert "no store at" in asked[MAX_RANKED].output  # past the option's check
+    assert asked[MAX_RANKED + 1].exit_code == 2 and "'--orders'" in asked[MAX_RANKED + 1].output
