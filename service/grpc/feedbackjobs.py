@@ -17,7 +17,7 @@ from robots.issues import FileError
 from service.grpc import convert
 from service.grpc import inputs as inp
 from service.grpc.gen import planner_pb2 as pb
-from service.grpc.storejobs import _model, _store
+from service.grpc.storejobs import _model
 
 DEFAULT_COUNT, MAX_COUNT = 4, 20  # proposals per request, as `cellseq propose -k`
 STRATEGIES = {
@@ -85,7 +85,7 @@ def submit_preference(data: bytes, budget: float | None, emit) -> bytes:
             judged = req.record_time.ToDatetime(tzinfo=UTC)
         except (ValueError, OverflowError) as e:
             raise inp.invalid("record_time", f"not a valid time: {e}") from e
-    with _store() as store:
+    with inp.job_store() as store:
         try:
             part = get_part(store, req.part_id)
         except StoreError as e:

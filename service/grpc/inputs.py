@@ -7,12 +7,14 @@ exactly like a cell file (line numbers included).
 
 from __future__ import annotations
 
+import logging
 import math
 import os
 import tempfile
 from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from pydantic import ValidationError
 
@@ -24,6 +26,9 @@ from robots.robot import Robot, load_robot
 from sequencing import Model, ModelFileError
 from service.cellplan import PlanOptions
 from service.grpc.gen import planner_pb2 as pb
+
+if TYPE_CHECKING:
+    from service.store.db import Store
 
 PARTS_DIR_ENV = "CELLSEQ_PARTS_DIR"  # meshes an operator allows inline parts to name
 MAX_DOCUMENT_BYTES = 1 << 20  # an inline cell, part or demo file; larger is refused
@@ -189,20 +194,17 @@ def model_from(source: pb.ModelSource, field: str = "model") -> Model | None:
             raise invalid(f"{field}.path", f"not a usable model file: {reason}") from e
     if which == "ref":
         from service.store import modelstore
-        from service.store.db import StoreError, open_store
+        from service.store.db import StoreError
 
-        try:
-            store = open_store()
+        with job_store() as store:
             try:
                 return modelstore.load_model(store, source.ref)
-            finally:
-                store.close()
-        except StoreError as e:
-            raise RequestError("not_found", f"{field}.ref: {e}") from e
-        except ModelFileError as e:  # its message names the store's URL: not for clients
-            raise RequestError(
-                "failed_precondition", f"{field}.ref: the stored model cannot be read"
-            ) from e
+            except StoreError as e:
+                raise RequestError("not_found", f"{field}.ref: {e}") from e
+            except ModelFileError as e:  # its message names the store's URL: not for clients
+                raise RequestError(
+                    "failed_precondition", f"{field}.ref: the stored model cannot be read"
+                ) from e
     return None
 
 
@@ -314,26 +316,46 @@ def reobservations(value: int, default: int) -> int:
     return value or default
 
 
-def _stored_part(part_id: str, field: str, geometry: bool) -> Part:
+@contextmanager
+def job_store() -> Iterator[Store]:
+    """The server's store for one job. A store that cannot be opened (a bad URL, a database
+    that refuses the connection or is not one, a newer schema) or that fails under a query
+    (connection lost, locked past its timeout) is the server's trouble, not the request's:
+    UNAVAILABLE, its detail (which names the URL) in the log only."""
+    from sqlalchemy.exc import DBAPIError, OperationalError
+
     from service.store.db import StoreError, open_store
-    from service.store.parts import get_part, get_part_with_geometry
 
     try:
         store = open_store()
-    except StoreError as e:
+    except (StoreError, DBAPIError) as e:
+        logging.getLogger("cellseq.grpc").error("store: %s", e)
         raise RequestError("unavailable", "the store cannot be opened") from e
     try:
-        if geometry:
-            return get_part_with_geometry(store, part_id)
-        return get_part(store, part_id)
-    except StoreError as e:
-        raise RequestError("not_found", f"{field}: {e}") from e
-    except CellError as e:
-        raise RequestError(
-            "failed_precondition", f"{field}: stored part {part_id!r} cannot be planned here: {e}"
-        ) from e
+        yield store
+    except OperationalError as e:
+        logging.getLogger("cellseq.grpc").error("store: %s", e)
+        raise RequestError("unavailable", "the store is unavailable") from e
     finally:
         store.close()
+
+
+def _stored_part(part_id: str, field: str, geometry: bool) -> Part:
+    from service.store.db import StoreError
+    from service.store.parts import get_part, get_part_with_geometry
+
+    with job_store() as store:
+        try:
+            if geometry:
+                return get_part_with_geometry(store, part_id)
+            return get_part(store, part_id)
+        except StoreError as e:
+            raise RequestError("not_found", f"{field}: {e}") from e
+        except CellError as e:
+            raise RequestError(
+                "failed_precondition",
+                f"{field}: stored part {part_id!r} cannot be planned here: {e}",
+            ) from e
 
 
 def _join(prefix: str, field: str) -> str:

@@ -390,7 +390,7 @@ class OperationManager:
             if self._store is None:
                 try:
                     self._store = open_store()
-                except StoreError as e:  # the URL stays in the log, not in the answer
+                except (StoreError, SQLAlchemyError) as e:  # the URL stays in the log
                     log.error("store: %s", e)
                     raise OperationError(
                         grpc.StatusCode.UNAVAILABLE, "the store cannot be opened"

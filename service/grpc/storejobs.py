@@ -8,17 +8,14 @@ connection between requests.
 from __future__ import annotations
 
 import json
-import logging
 import re
 import time
-from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
 
 from robots.issues import FileError
 from service.grpc import inputs as inp
 from service.grpc.gen import planner_pb2 as pb
-from service.store.db import Store, StoreError, open_store
+from service.store.db import StoreError
 
 PART_FILE = re.compile(r"^part-(\d+)\.yaml$")
 
@@ -37,7 +34,7 @@ def ingest_demos(data: bytes, budget: float | None, emit) -> bytes:
         for k, text in enumerate(req.part_yamls):
             parts.append(tmp / f"part-{k}.yaml")
             parts[-1].write_text(inp.document(text, f"part_yamls[{k}]"))
-        with _store() as store:
+        with inp.job_store() as store:
             try:
                 _meshes_named(req.meshes, parts)
                 report = ingest(store, demos, parts, req.dry_run, req.skip_invalid)
@@ -80,7 +77,7 @@ def train(data: bytes, budget: float | None, emit) -> bytes:
         seconds = time.perf_counter() - began
         emit(pb.Progress(stage=stage, message=message, seconds=seconds).SerializeToString())
 
-    with _store() as store:
+    with inp.job_store() as store:
         try:
             training = load_training_data(store, list(req.part_ids) or None)
         except StoreError as e:
@@ -115,7 +112,7 @@ def train(data: bytes, budget: float | None, emit) -> bytes:
 def list_models(data: bytes, budget: float | None, emit) -> bytes:
     from service.store import modelstore
 
-    with _store() as store:
+    with inp.job_store() as store:
         models = modelstore.list_models(store)
     return pb.ListModelsResponse(models=[_model(m) for m in models]).SerializeToString()
 
@@ -140,19 +137,6 @@ def _meshes_named(sent, parts: list[Path]) -> None:
     ]
     if unused:
         raise inp.RequestError("invalid_argument", "; ".join(d for _, d in unused), unused)
-
-
-@contextmanager
-def _store() -> Iterator[Store]:
-    try:
-        store = open_store()
-    except StoreError as e:  # the server's fault, not the request's; the URL stays in the log
-        logging.getLogger("cellseq.grpc").error("store: %s", e)
-        raise inp.RequestError("unavailable", "the store cannot be opened") from e
-    try:
-        yield store
-    finally:
-        store.close()
 
 
 def _model(info) -> pb.Model:

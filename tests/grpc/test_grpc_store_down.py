@@ -1,0 +1,98 @@
+"""A store the server cannot use (a database that refuses connections, a file that is not
+a database) makes every call that needs it UNAVAILABLE, naming the store and not its URL,
+never INTERNAL or UNKNOWN; calls that do not need it are served."""
+
+from __future__ import annotations
+
+import socket
+
+import grpc
+import pytest
+from google.longrunning import operations_pb2
+from grpctest import CELLS, GOAL, HOME, running, ur5
+
+from service.grpc.client import PlannerClient
+from service.grpc.gen import planner_pb2 as pb
+
+PLATE_B = (CELLS / "parts" / "plates" / "plate-b.yaml").read_text()
+
+
+def _closed_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]  # nothing listens once it is closed
+
+
+def _refusing(tmp_path) -> str:
+    return f"postgresql://cellseq:secret@127.0.0.1:{_closed_port()}/cellseq"
+
+
+def _not_a_database(tmp_path) -> str:
+    path = tmp_path / "cellseq.db"
+    path.write_bytes(b"these are not the pages of an SQLite database\n" * 100)
+    return str(path)
+
+
+@pytest.fixture(scope="module", params=[_refusing, _not_a_database], ids=["refused", "garbage"])
+def broken(request, tmp_path_factory):
+    url = request.param(tmp_path_factory.mktemp("store"))
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("CELLSEQ_DB", url)
+        with (
+            running(workers=1, queue_size=2) as (server, _),
+            PlannerClient(f"127.0.0.1:{server.port}", retries=False) as client,
+        ):
+            yield client, url
+
+
+def _calls(client: PlannerClient | None) -> dict:
+    stored_part = pb.PartSource(stored_id="plate-b")
+    linear = pb.ModelSource(ref="plates")
+    order = pb.TaskOrder(task_ids=["a", "b"])
+    return {
+        "ListModels": lambda: client.stub.ListModels(pb.ListModelsRequest(), timeout=30),
+        "IngestDemos": lambda: client.stub.IngestDemos(
+            pb.IngestDemosRequest(
+                demos_jsonl='{"part": "plate-b", "order": ["h00"]}\n', part_yamls=[PLATE_B]
+            ),
+            timeout=30,
+        ),
+        "Train": lambda: client.train(pb.TrainRequest(name="plates")),
+        "GetOperation": lambda: client.operation("operations/0123"),
+        "ListOperations": lambda: client.operations.ListOperations(
+            operations_pb2.ListOperationsRequest(), timeout=30
+        ),
+        "PlanSequence, stored part": lambda: client.plan_sequence(
+            pb.PlanSequenceRequest(part=stored_part), timeout=30
+        ),
+        "PlanSequence, stored model": lambda: client.plan_sequence(
+            pb.PlanSequenceRequest(part=pb.PartSource(yaml=PLATE_B), model=linear),
+            timeout=30,
+        ),
+        "ProposeOrders": lambda: client.stub.ProposeOrders(
+            pb.ProposeOrdersRequest(part=stored_part), timeout=30
+        ),
+        "SubmitPreference": lambda: client.stub.SubmitPreference(
+            pb.SubmitPreferenceRequest(
+                part_id="plate-b", orders=[order, pb.TaskOrder(task_ids=["b", "a"])], ranking=[0]
+            ),
+            timeout=30,
+        ),
+    }
+
+
+@pytest.mark.parametrize("call", list(_calls(None)))  # names only: no call is made here
+def test_a_call_that_needs_the_store_is_unavailable(broken, call):
+    client, url = broken
+    with pytest.raises(grpc.RpcError) as caught:
+        _calls(client)[call]()
+    error = caught.value
+    assert error.code() == grpc.StatusCode.UNAVAILABLE, (error.code(), error.details())
+    assert "store" in error.details() and url not in error.details()
+    assert "secret" not in error.details()
+
+
+def test_a_call_without_the_store_is_served(broken):
+    client, _ = broken
+    reply = client.plan_motion(pb.PlanMotionRequest(cell=ur5(), start=HOME, goal=GOAL), 60)
+    assert reply.result_code == pb.RESULT_CODE_SUCCESS
