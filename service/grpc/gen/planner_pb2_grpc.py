@@ -129,7 +129,8 @@ class PlannerServiceServicer:
         raise NotImplementedError('Method not implemented!')
 
     def PlanSequence(self, request, context):
-        """Best task orders for a part under a learned model (beam search).
+        """Best task orders for a part under a learned model (exact where the part is small
+        enough, else beam search).
         """
         context.set_code(grpc.StatusCode.UNIMPLEMENTED)
         context.set_details('Method not implemented!')
