@@ -1,10 +1,15 @@
 """A store the server cannot use (a database that refuses connections, a file that is not
 a database) makes every call that needs it UNAVAILABLE, naming the store and not its URL,
-never INTERNAL or UNKNOWN; calls that do not need it are served."""
+never INTERNAL or UNKNOWN; calls that do not need it are served. A PostgreSQL database that
+drops its connections and refuses new ones for a while is UNAVAILABLE meanwhile and used
+again after, with no restart of the server."""
 
 from __future__ import annotations
 
 import socket
+import sys
+from collections.abc import Iterator
+from pathlib import Path
 
 import grpc
 import pytest
@@ -13,6 +18,9 @@ from grpctest import CELLS, GOAL, HOME, running, ur5
 
 from service.grpc.client import PlannerClient
 from service.grpc.gen import planner_pb2 as pb
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "store"))
+from storetest import PostgresUnavailable, postgres_cluster
 
 PLATE_B = (CELLS / "parts" / "plates" / "plate-b.yaml").read_text()
 
@@ -96,3 +104,39 @@ def test_a_call_without_the_store_is_served(broken):
     client, _ = broken
     reply = client.plan_motion(pb.PlanMotionRequest(cell=ur5(), start=HOME, goal=GOAL), 60)
     assert reply.result_code == pb.RESULT_CODE_SUCCESS
+
+
+@pytest.fixture
+def postgres_server() -> Iterator[str]:
+    try:
+        with postgres_cluster() as url:
+            yield url
+    except PostgresUnavailable as e:
+        pytest.skip(f"no PostgreSQL server: {e}")
+
+
+def test_a_database_that_goes_away_and_comes_back_is_used_again(postgres_server, monkeypatch):
+    import psycopg
+
+    with psycopg.connect(postgres_server, autocommit=True) as admin:
+        admin.execute("CREATE DATABASE cellseq")
+        monkeypatch.setenv("CELLSEQ_DB", postgres_server.rsplit("/", 1)[0] + "/cellseq")
+        with (
+            running(workers=1, queue_size=2) as (server, _),
+            PlannerClient(f"127.0.0.1:{server.port}", retries=False) as client,
+        ):
+            calls = _calls(client)
+            store_calls = ("ListModels", "ListOperations")  # a job's store, the server's
+            for name in store_calls:
+                calls[name]()
+            admin.execute("ALTER DATABASE cellseq ALLOW_CONNECTIONS false")
+            admin.execute(
+                "SELECT pg_terminate_backend(pid) FROM pg_stat_activity WHERE datname = 'cellseq'"
+            )
+            for name in store_calls:
+                with pytest.raises(grpc.RpcError) as caught:
+                    calls[name]()
+                assert caught.value.code() == grpc.StatusCode.UNAVAILABLE, name
+            admin.execute("ALTER DATABASE cellseq ALLOW_CONNECTIONS true")
+            for name in store_calls:
+                calls[name]()
