@@ -280,7 +280,7 @@ class Planning(Strict):
     )
     time_limit: Annotated[Number, Field(gt=0, le=3600)] | None = None
     seed: Annotated[int, Field(strict=True, ge=1, le=2**32 - 1)] | None = None
-    resolution: Annotated[Number, Field(gt=0, le=0.5)] | None = None
+    resolution: Annotated[Number, Field(ge=0.001, le=0.5)] | None = None
     range: Annotated[Number, Field(gt=0, le=100)] | None = None
     goal_bias: Annotated[Number, Field(ge=0, le=1)] | None = None
     intermediate_states: bool | None = None

@@ -51,6 +51,10 @@ _SEEDING = threading.Lock()  # the seed generator is process-wide: one planner s
 
 MAX_TIME_LIMIT = 3600.0  # s: a longer limit is a typo (1e9 s), not a plan anyone waits for
 MAX_SEED = 2**32 - 1  # OMPL seeds are 32-bit
+# rad between discretely checked states: finer than a milliradian asks for millions of
+# states a motion (2e-16 asked for 1e16 and ran out of memory); coarser than 0.5 misses
+# whole links between checks, which the certifier then has to make up for
+RESOLUTION_BOUNDS = (0.001, 0.5)
 # Chosen on tests/bench/bench_clutter.py (docs/benchmarks.md): OMPL's default RRTConnect range
 # (a fifth of the space's extent, 2–3 rad for the arms here) misses narrow passages in
 # clutter that 1 rad steps find.
@@ -99,8 +103,11 @@ class MotionOptions:
             value = getattr(self, name)
             if not (math.isfinite(value) and 0 < value <= top):
                 problems.append(f"{name}: must be in (0, {top:g}] seconds, got {value!r}")
-        if not (math.isfinite(self.resolution) and 0 < self.resolution <= 0.5):
-            problems.append(f"resolution: must be in (0, 0.5] rad, got {self.resolution!r}")
+        low, high = RESOLUTION_BOUNDS
+        if not (math.isfinite(self.resolution) and low <= self.resolution <= high):
+            problems.append(
+                f"resolution: must be in [{low:g}, {high:g}] rad, got {self.resolution!r}"
+            )
         if self.range is not None and not (math.isfinite(self.range) and self.range > 0):
             problems.append(f"range: must be a positive number of radians, got {self.range!r}")
         if not (math.isfinite(self.goal_bias) and 0 <= self.goal_bias <= 1):

@@ -88,6 +88,8 @@ def test_the_same_seed_gives_the_same_path_in_a_running_server(client):
         (pb.PlanningOptions(range=-1.0), "options.range"),
         (pb.PlanningOptions(goal_bias=1.5), "options.goal_bias"),
         (pb.PlanningOptions(resolution=2.0), "options.resolution"),
+        # the fuzz tests' case: 1e16 states to check ran out of memory (std::bad_alloc)
+        (pb.PlanningOptions(resolution=2.220446049250313e-16), "options.resolution"),
         (pb.PlanningOptions(simplify_time=float("nan")), "options.simplify_time"),
         (pb.PlanningOptions(time_limit=1e9), "options.time_limit"),
         (pb.PlanningOptions(planner_id="RRTStar"), "options.planner_id"),
