@@ -11,6 +11,7 @@ import grpc
 from grpc_health.v1 import health, health_pb2, health_pb2_grpc
 from grpc_reflection.v1alpha import reflection
 
+from service.grpc.decoding import RefuseUndecodable
 from service.grpc.operations import MAX_WAITERS, OperationManager
 from service.grpc.pool import WorkerPool
 from service.grpc.servicer import OPERATIONS, SERVICE, Operations, Planner
@@ -39,6 +40,7 @@ class PlannerServer:
         threads = self.pool.workers + 2 * self.pool.queue_size + MAX_WAITERS + SPARE_THREADS
         server = grpc.server(
             ThreadPoolExecutor(max_workers=threads, thread_name_prefix="rpc"),
+            interceptors=[RefuseUndecodable()],
             options=[
                 ("grpc.max_receive_message_length", MAX_RECEIVE_BYTES),
                 ("grpc.max_send_message_length", MAX_SEND_BYTES),

@@ -9,6 +9,8 @@ import logging
 import grpc
 import pytest
 import yaml
+from google.protobuf import descriptor_pool
+from grpc_reflection.v1alpha import reflection_pb2, reflection_pb2_grpc
 from grpctest import CELLS, GOAL, HOME, PLATE_A, UR5_CELL, eventually, running, small_part, ur5
 
 from service.grpc.client import field_violations
@@ -180,6 +182,38 @@ def test_bytes_that_are_no_request_message_are_invalid_not_internal(client):
     raw = client.channel.unary_unary("/cellseq.v1.PlannerService/PlanMotion")
     fields = _refused(lambda: raw(b"\x0a\x05abc", timeout=10))  # a field cut short
     assert fields == {"request": "not a valid cellseq.v1.PlanMotionRequest message"}
+
+
+def test_bytes_that_are_no_message_are_invalid_for_every_method_the_server_hosts(client):
+    """grpcio's own health and reflection servicers answered INTERNAL ("Exception
+    deserializing request!"); every method the server lists through reflection is tried."""
+    pool = descriptor_pool.Default()
+    tried = []
+    for name in _hosted_services(client):
+        for method in pool.FindServiceByName(name).methods:
+            path = f"/{name}/{method.name}"
+            kind = (
+                ("stream" if method.client_streaming else "unary")
+                + "_"
+                + ("stream" if method.server_streaming else "unary")
+            )
+            call = getattr(client.channel, kind)(path)
+            request = iter([b"\x0a\x05abc"]) if method.client_streaming else b"\x0a\x05abc"
+            with pytest.raises(grpc.RpcError) as caught:
+                answer = call(request, timeout=10)
+                list(answer) if method.server_streaming else answer
+            assert caught.value.code() == grpc.StatusCode.INVALID_ARGUMENT, (path, caught.value)
+            tried.append(path)
+    services = {path.split("/")[1] for path in tried}
+    assert {"grpc.health.v1.Health", "grpc.reflection.v1alpha.ServerReflection"} < services
+    assert "/grpc.health.v1.Health/Watch" in tried
+
+
+def _hosted_services(client) -> list[str]:
+    stub = reflection_pb2_grpc.ServerReflectionStub(client.channel)
+    asked = reflection_pb2.ServerReflectionRequest(list_services="")
+    (answer,) = stub.ServerReflectionInfo(iter([asked]), timeout=10)
+    return [s.name for s in answer.list_services_response.service]
 
 
 def test_ingest_errors_name_request_fields_not_server_paths(client):
