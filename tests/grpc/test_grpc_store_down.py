@@ -7,9 +7,6 @@ again after, with no restart of the server."""
 from __future__ import annotations
 
 import socket
-import sys
-from collections.abc import Iterator
-from pathlib import Path
 
 import grpc
 import pytest
@@ -18,9 +15,6 @@ from grpctest import CELLS, GOAL, HOME, running, ur5
 
 from service.grpc.client import PlannerClient
 from service.grpc.gen import planner_pb2 as pb
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "store"))
-from storetest import PostgresUnavailable, postgres_cluster
 
 PLATE_B = (CELLS / "parts" / "plates" / "plate-b.yaml").read_text()
 
@@ -104,15 +98,6 @@ def test_a_call_without_the_store_is_served(broken):
     client, _ = broken
     reply = client.plan_motion(pb.PlanMotionRequest(cell=ur5(), start=HOME, goal=GOAL), 60)
     assert reply.result_code == pb.RESULT_CODE_SUCCESS
-
-
-@pytest.fixture
-def postgres_server() -> Iterator[str]:
-    try:
-        with postgres_cluster() as url:
-            yield url
-    except PostgresUnavailable as e:
-        pytest.skip(f"no PostgreSQL server: {e}")
 
 
 def test_a_database_that_goes_away_and_comes_back_is_used_again(postgres_server, monkeypatch):

@@ -9,23 +9,12 @@ from __future__ import annotations
 
 import itertools
 import os
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from storetest import PostgresUnavailable, postgres_cluster
+from storetest import postgres_server  # noqa: F401 (a fixture)
 
 _databases = itertools.count()
-
-
-@pytest.fixture(scope="session")
-def postgres_server() -> Iterator[str]:
-    """URL of a PostgreSQL server started for this test session (its `postgres` database)."""
-    try:
-        with postgres_cluster() as url:
-            yield url
-    except PostgresUnavailable as e:
-        pytest.skip(f"PostgreSQL tests skipped: {e}")
 
 
 def _new_pg_database(server: str) -> str:
