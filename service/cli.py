@@ -19,13 +19,14 @@ from rich.table import Table
 
 from robots.issues import FileError
 from service import feedback_cli, operations_cli, serve_cli, store_cli, view_cli
-from service.cli_errors import fail_input
+from service.cli_errors import ReportStoreFailures, fail_input
 
 if TYPE_CHECKING:
     from robots.sim import ValidationReport
     from service.checking import CellCheck, PartCheck
 
 app = typer.Typer(
+    cls=ReportStoreFailures,
     help="Learn task orders from demonstrations and plan robot cell motions for them.",
     no_args_is_help=True,
     add_completion=False,

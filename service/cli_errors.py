@@ -1,4 +1,5 @@
-"""How every `cellseq` command reports bad input: each problem on stderr, exit 2."""
+"""How every `cellseq` command reports bad input (each problem on stderr, exit 2) and a
+store that fails under it (one line, exit 1)."""
 
 from __future__ import annotations
 
@@ -7,6 +8,7 @@ import sys
 from typing import NoReturn
 
 import typer
+from typer.core import TyperGroup
 
 from robots.issues import FileError
 
@@ -20,3 +22,28 @@ def fail_input(e: Exception, as_json: bool) -> NoReturn:
     for line in lines:
         print(line, file=sys.stderr)
     raise typer.Exit(2)
+
+
+def store_failure(e: Exception) -> str | None:
+    """The line that reports `e` when it is the store's database failing (SQLAlchemy's
+    errors: a refused connection, a file that is no database), else None. SQLAlchemy is
+    looked up, not imported: a command that never loaded it cannot have raised one."""
+    errors = sys.modules.get("sqlalchemy.exc")
+    if errors is None or not isinstance(e, errors.SQLAlchemyError):
+        return None
+    return f"store failure: {type(e).__name__}: {str(e).splitlines()[0]}"
+
+
+class ReportStoreFailures(TyperGroup):
+    """The commands' group: a store failure that a command did not report itself ends it
+    with its line on stderr and exit 1, not a traceback."""
+
+    def invoke(self, ctx):
+        try:
+            return super().invoke(ctx)
+        except Exception as e:
+            line = store_failure(e)
+            if line is None:
+                raise
+            print(line, file=sys.stderr)
+            raise typer.Exit(1) from e

@@ -20,6 +20,7 @@ from rich.table import Table
 
 from robots.issues import FileError
 from sequencing.errors import ModelFileError
+from service.cli_errors import store_failure
 
 if TYPE_CHECKING:  # the store imports SQLAlchemy, Alembic and trimesh: loaded per command
     from service.store import Store
@@ -76,14 +77,7 @@ def _store(db: str | None, as_json: bool, must_exist: bool = True) -> Iterator[S
 
 
 def _fail(e: Exception, as_json: bool, code: int) -> NoReturn:
-    from sqlalchemy.exc import SQLAlchemyError
-
-    if isinstance(e, FileError):
-        lines = [str(i) for i in e.issues]
-    elif isinstance(e, SQLAlchemyError):
-        lines = [f"store failure: {type(e).__name__}: {str(e).splitlines()[0]}"]
-    else:
-        lines = [str(e)]
+    lines = [str(i) for i in e.issues] if isinstance(e, FileError) else [store_failure(e) or str(e)]
     if as_json:
         print(json.dumps({"ok": False, "errors": lines}, indent=2))
     for line in lines:

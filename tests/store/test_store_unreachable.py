@@ -1,0 +1,48 @@
+"""A store database that cannot be used is one line naming the failure and exit 1 from
+every command that reads or writes the store, never a traceback: a PostgreSQL server that
+refuses the connection, and an SQLite file that is not a database."""
+
+from __future__ import annotations
+
+import socket
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from robots.examplegen import CELLS
+from service.cli import app
+
+DEMOS = CELLS / "demos" / "plates.jsonl"
+PARTS = CELLS / "parts" / "plates"
+COMMANDS = {
+    "ingest": ["ingest", DEMOS, "--part", PARTS],
+    "prefer": ["prefer", DEMOS],
+    "train": ["train", "--name", "plates"],
+    "models list": ["models", "list"],
+    "sequence": ["sequence", "--part", "plate-b", "--model", "plates"],
+    "propose": ["propose", "--part", "plate-b", "--model", "plates"],
+    "ask": ["ask", "--part", "plate-b", "--model", "plates"],
+    "demos coverage": ["demos", "coverage"],
+}
+
+
+def _refusing(tmp_path: Path) -> str:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]  # nothing listens there once it is closed
+    return f"postgresql://cellseq@127.0.0.1:{port}/cellseq"
+
+
+def _not_a_database(tmp_path: Path) -> str:
+    path = tmp_path / "cellseq.db"
+    path.write_bytes(b"these are not the pages of an SQLite database\n" * 100)
+    return str(path)
+
+
+@pytest.mark.parametrize("store", [_refusing, _not_a_database], ids=["refused", "garbage"])
+@pytest.mark.parametrize("command", list(COMMANDS))
+def test_a_store_that_cannot_be_used_is_one_line_and_exit_1(tmp_path, store, command):
+    result = CliRunner().invoke(app, [*map(str, COMMANDS[command]), "--db", store(tmp_path)])
+    assert result.exit_code == 1, (result.output, result.exception)
+    assert "store failure: " in result.output and "Traceback" not in result.output
