@@ -75,7 +75,8 @@ def create_app(session: ReviewSession, hosts: frozenset[str] = LOCAL_HOSTS) -> F
 
 def _count() -> int:
     raw = request.args.get("orders", "2")
-    if not raw.isdigit() or not 2 <= int(raw) <= MAX_RANKED:
+    # ASCII digits only: str.isdigit() also passes "²", which int() refuses
+    if not (raw.isascii() and raw.isdigit()) or not 2 <= int(raw) <= MAX_RANKED:
         abort(400, f"orders: a whole number from 2 to {MAX_RANKED}")
     return int(raw)
 
