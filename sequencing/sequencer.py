@@ -47,7 +47,9 @@ class SequenceResult:
 
 
 def _natural_key(task_id: str) -> list[object]:
-    return [int(p) if p.isdigit() else p for p in re.split(r"(\d+)", task_id)]
+    """Natural order, "h2" before "h10": the split's odd pieces are the runs of decimal
+    digits, which int() reads (str.isdigit() also passes "²", which int() refuses)."""
+    return [int(p) if k % 2 else p for k, p in enumerate(re.split(r"(\d+)", task_id))]
 
 
 def permuted(taskset: TaskSet, perm: np.ndarray) -> TaskSet:

@@ -80,3 +80,13 @@ def test_unreachable_tasks_are_left_out_and_reported_by_either_method():
         assert set(result.unreachable) == {ts.ids[1], ts.ids[5]}
         assert not {1, 5} & set(result.orders[0].order.tolist())
         assert len(result.orders[0].order) == ts.n - 2 - len(result.blocked)
+
+
+def test_task_ids_of_any_text_sort_naturally():
+    """Digits other than ASCII ones: "٣" is read as 3, "²" (a digit to str.isdigit(), which
+    int() refuses, and which crashed every sequencing of the part) stays text."""
+    plate = random_plate(np.random.default_rng(0), 2, 2)
+    taskset = dataclasses.replace(plate, ids=("h10", "²", "h2", "t٣"))
+    canon, perm = canonical(taskset)
+    assert list(canon.ids) == ["h2", "h10", "t٣", "²"]
+    assert [taskset.ids[i] for i in perm] == list(canon.ids)
