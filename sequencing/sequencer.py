@@ -48,8 +48,10 @@ class SequenceResult:
 
 def _natural_key(task_id: str) -> list[object]:
     """Natural order, "h2" before "h10": the split's odd pieces are the runs of decimal
-    digits, which int() reads (str.isdigit() also passes "²", which int() refuses)."""
-    return [int(p) if k % 2 else p for k, p in enumerate(re.split(r"(\d+)", task_id))]
+    digits, compared as numbers by their length without leading zeros, then their text (not
+    int(), which refuses more than 4,300 digits; nor str.isdigit(), which passes "²")."""
+    pieces = re.split(r"(\d+)", task_id)
+    return [(len(p.lstrip("0")), p.lstrip("0")) if k % 2 else p for k, p in enumerate(pieces)]
 
 
 def permuted(taskset: TaskSet, perm: np.ndarray) -> TaskSet:
@@ -80,7 +82,8 @@ def permuted(taskset: TaskSet, perm: np.ndarray) -> TaskSet:
 def canonical(taskset: TaskSet) -> tuple[TaskSet, np.ndarray]:
     """The TaskSet with its tasks in natural id order, and perm: canonical i is original
     perm[i]."""
-    perm = np.array(sorted(range(taskset.n), key=lambda i: _natural_key(taskset.ids[i])))
+    ids = taskset.ids  # the id itself breaks the ties of "h3", "h03" and "h٣"
+    perm = np.array(sorted(range(taskset.n), key=lambda i: (_natural_key(ids[i]), ids[i])))
     return permuted(taskset, perm), perm
 
 

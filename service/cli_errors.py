@@ -31,7 +31,8 @@ def store_failure(e: Exception) -> str | None:
     errors = sys.modules.get("sqlalchemy.exc")
     if errors is None or not isinstance(e, errors.SQLAlchemyError):
         return None
-    return f"store failure: {type(e).__name__}: {str(e).splitlines()[0]}"
+    first = (str(e).splitlines() or [""])[0]
+    return f"store failure: {type(e).__name__}: {first}".rstrip(": ")
 
 
 class ReportStoreFailures(TyperGroup):

@@ -117,7 +117,8 @@ def test_the_app_refuses_what_it_should(app_on_a_model_file):
     orders = [o["order"] for o in client.get("/api/question").get_json()["orders"]]
     answer = {"orders": orders, "ranking": [0], "reviewer": "ada"}
     assert client.get("/?orders=9").status_code == 400
-    assert client.get("/api/question?orders=²").status_code == 400  # a digit to isdigit()
+    for count in ("²", "9" * 5000):  # a digit to isdigit(); more digits than int() reads
+        assert client.get(f"/api/question?orders={count}").status_code == 400
     assert client.get("/", headers={"Host": "attacker.example"}).status_code == 403
     assert client.post("/api/answers", data="{}", content_type="text/plain").status_code == 415
     extra = client.post("/api/answers", json={**answer, "when": "now"})

@@ -209,7 +209,7 @@ def _log(
 def _attempt(context: grpc.ServicerContext) -> int:
     """How many attempts of this call came before (gRPC's retries send the count)."""
     sent = dict(context.invocation_metadata()).get("grpc-previous-rpc-attempts", "0")
-    return int(sent) if sent.isascii() and sent.isdigit() else 0
+    return int(sent) if sent.isascii() and sent.isdigit() and len(sent) <= 9 else 0
 
 
 def _parsed(kind, request: bytes, context: grpc.ServicerContext):

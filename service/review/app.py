@@ -75,8 +75,8 @@ def create_app(session: ReviewSession, hosts: frozenset[str] = LOCAL_HOSTS) -> F
 
 def _count() -> int:
     raw = request.args.get("orders", "2")
-    # ASCII digits only: str.isdigit() also passes "²", which int() refuses
-    if not (raw.isascii() and raw.isdigit()) or not 2 <= int(raw) <= MAX_RANKED:
+    # at most 2 ASCII digits: str.isdigit() also passes "²", and int() refuses 4,300 digits
+    if not (raw.isascii() and raw.isdigit() and len(raw) <= 2) or not 2 <= int(raw) <= MAX_RANKED:
         abort(400, f"orders: a whole number from 2 to {MAX_RANKED}")
     return int(raw)
 

@@ -56,7 +56,8 @@ class ModelInfo:
 def parse_ref(ref: str) -> tuple[str, int | None]:
     """``NAME`` -> (NAME, None); ``NAME@3`` -> (NAME, 3); StoreError otherwise."""
     name, at, version = ref.partition("@")
-    numbered = version.isascii() and version.isdigit()  # isdigit() alone passes "²"
+    # ASCII digits, at most 9 (isdigit() alone passes "²"; int() refuses 4,300 digits)
+    numbered = version.isascii() and version.isdigit() and len(version) <= 9
     if not NAME.match(name) or (at and not numbered) or (at and int(version) < 1):
         raise StoreError(f"model {ref!r}: expected NAME or NAME@VERSION (a version from 1)")
     return name, int(version) if at else None

@@ -25,9 +25,10 @@ ODD_NUMBERS = st.sampled_from(
     [0, -1, 99, 2**31, 2**63, HUGE_INT, -HUGE_INT, 1e308, -1e308, 1e-308, 5e-324, -0.0, 1e-6]
 )
 ODD_FLOATS = st.floats(allow_nan=True, allow_infinity=True)
-# "²" and "٣": digits to str.isdigit(), the first of which int() refuses
+# "²" and "٣": digits to str.isdigit(), the first of which int() refuses, as it refuses
+# more than 4,300 digits
 ODD_TEXT = st.text(max_size=12) | st.sampled_from(
-    ["", " ", "\x00", "é\u202e", "💥" * 50, "nan", "²", "h٣"]
+    ["", " ", "\x00", "é\u202e", "💥" * 50, "nan", "²", "h٣", "9" * 5000]
 )
 
 

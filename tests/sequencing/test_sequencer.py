@@ -83,10 +83,12 @@ def test_unreachable_tasks_are_left_out_and_reported_by_either_method():
 
 
 def test_task_ids_of_any_text_sort_naturally():
-    """Digits other than ASCII ones: "٣" is read as 3, "²" (a digit to str.isdigit(), which
-    int() refuses, and which crashed every sequencing of the part) stays text."""
-    plate = random_plate(np.random.default_rng(0), 2, 2)
-    taskset = dataclasses.replace(plate, ids=("h10", "²", "h2", "t٣"))
-    canon, perm = canonical(taskset)
-    assert list(canon.ids) == ["h2", "h10", "t٣", "²"]
-    assert [taskset.ids[i] for i in perm] == list(canon.ids)
+    """ "٣" is a digit run; "²" (a digit to str.isdigit(), which int() refuses) is text, and so
+    is nothing else: each crashed every sequencing of its part, as did a run of 5,000 digits
+    (int() reads at most 4,300). Equal numbers ("h03", "h3") go by their text."""
+    plate = random_plate(np.random.default_rng(0), 3, 3)
+    huge = "h" + "9" * 5000
+    ids = ("h10", "²", "h2", "t٣", huge, "h3", "h03", "t2", "h")
+    canon, perm = canonical(dataclasses.replace(plate, ids=ids))
+    assert list(canon.ids) == ["h", "h2", "h03", "h3", "h10", huge, "t2", "t٣", "²"]
+    assert [ids[i] for i in perm] == list(canon.ids)

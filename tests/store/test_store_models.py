@@ -44,7 +44,7 @@ def test_versions_are_never_overwritten(db_url: str):
     assert [m.ref for m in list_models(store)] == ["molds@1", "plates@1", "plates@2"]
     with pytest.raises(StoreError, match=r"model 'plates@3' is not in the store \(versions: 1, 2"):
         load_model(store, "plates@3")
-    for ref in ("plates@latest", "plates@²"):  # "²" passes str.isdigit(), not int()
+    for ref in ("plates@latest", "plates@²", "plates@" + "9" * 5000):  # int() refuses both
         with pytest.raises(StoreError, match="expected NAME or NAME@VERSION"):
             load_model(store, ref)
     store.close()
