@@ -7,6 +7,7 @@ import json
 import sys
 from typing import NoReturn
 
+import click
 import typer
 from typer.core import TyperGroup
 
@@ -35,16 +36,30 @@ def store_failure(e: Exception) -> str | None:
     return f"store failure: {type(e).__name__}: {first}".rstrip(": ")
 
 
+def fail(e: Exception, as_json: bool, code: int) -> NoReturn:
+    """A store command's failure: each problem (a FileError's issues, a store failure's line,
+    else the message) on stderr, with --json also {"ok": false, "errors": [...]} on stdout."""
+    lines = [str(i) for i in e.issues] if isinstance(e, FileError) else [store_failure(e) or str(e)]
+    if as_json:
+        print(json.dumps({"ok": False, "errors": lines}, indent=2))
+    for line in lines:
+        print(line, file=sys.stderr)
+    raise typer.Exit(code)
+
+
 class ReportStoreFailures(TyperGroup):
     """The commands' group: a store failure that a command did not report itself ends it
-    with its line on stderr and exit 1, not a traceback."""
+    as a store command's failure does (its line, the --json document, exit 1), not with a
+    traceback."""
 
-    def invoke(self, ctx):
+    def parse_args(self, ctx: click.Context, args: list[str]) -> list[str]:
+        ctx.meta["cellseq.json"] = "--json" in args  # read before the command consumes it
+        return super().parse_args(ctx, args)
+
+    def invoke(self, ctx: click.Context) -> object:
         try:
             return super().invoke(ctx)
         except Exception as e:
-            line = store_failure(e)
-            if line is None:
+            if store_failure(e) is None:
                 raise
-            print(line, file=sys.stderr)
-            raise typer.Exit(1) from e
+            fail(e, ctx.meta.get("cellseq.json", False), 1)

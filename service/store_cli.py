@@ -7,11 +7,10 @@
 from __future__ import annotations
 
 import json
-import sys
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated, Any, NoReturn
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 from rich.console import Console
@@ -20,7 +19,7 @@ from rich.table import Table
 
 from robots.issues import FileError
 from sequencing.errors import ModelFileError
-from service.cli_errors import store_failure
+from service.cli_errors import fail
 
 if TYPE_CHECKING:  # the store imports SQLAlchemy, Alembic and trimesh: loaded per command
     from service.store import Store
@@ -68,21 +67,12 @@ def _store(db: str | None, as_json: bool, must_exist: bool = True) -> Iterator[S
         store = open_store(db, must_exist=must_exist)
         yield store
     except (FileError, StoreError) as e:
-        _fail(e, as_json, 2)
+        fail(e, as_json, 2)
     except (SQLAlchemyError, ModelFileError) as e:
-        _fail(e, as_json, 1)
+        fail(e, as_json, 1)
     finally:
         if store is not None:
             store.close()
-
-
-def _fail(e: Exception, as_json: bool, code: int) -> NoReturn:
-    lines = [str(i) for i in e.issues] if isinstance(e, FileError) else [store_failure(e) or str(e)]
-    if as_json:
-        print(json.dumps({"ok": False, "errors": lines}, indent=2))
-    for line in lines:
-        print(line, file=sys.stderr)
-    raise typer.Exit(code)
 
 
 def ingest_command(

@@ -7,6 +7,7 @@ from __future__ import annotations
 import itertools
 import shutil
 import xml.etree.ElementTree as ET
+from pathlib import Path
 
 import pytest
 
@@ -126,3 +127,16 @@ def test_the_app_refuses_what_it_should(app_on_a_model_file):
     typed = client.post("/api/answers", json={**answer, "reviewer": 7})
     assert typed.get_json()["errors"] == ["reviewer: expected a string"]
     assert load_preferences(store, ["plate-b"]) == []
+
+
+def test_a_store_that_fails_under_the_page_is_a_503_naming_it(app_on_a_model_file):
+    client, _, store = app_on_a_model_file
+    orders = [o["order"] for o in client.get("/api/question").get_json()["orders"]]
+    store.engine.dispose()  # every connection to the file goes, then the file is no database
+    path = Path(store.engine.url.database)
+    for stale in path.parent.glob(path.name + "-*"):  # the WAL and its index
+        stale.unlink()
+    path.write_bytes(b"these are not the pages of an SQLite database\n" * 100)
+    failed = client.post("/api/answers", json={"orders": orders, "ranking": [0], "reviewer": "a"})
+    assert failed.status_code == 503, failed.get_data()
+    assert failed.get_json()["errors"][0].startswith("store failure: DatabaseError")

@@ -322,7 +322,8 @@ def job_store() -> Iterator[Store]:
     that refuses the connection or is not one, a newer schema) or that fails under a query
     (connection lost, locked past its timeout) is the server's trouble, not the request's:
     UNAVAILABLE, its detail (which names the URL) in the log only."""
-    from sqlalchemy.exc import DBAPIError, OperationalError
+    from sqlalchemy.exc import DBAPIError, DisconnectionError, InterfaceError, OperationalError
+    from sqlalchemy.exc import TimeoutError as PoolTimeout
 
     from service.store.db import StoreError, open_store
 
@@ -333,7 +334,7 @@ def job_store() -> Iterator[Store]:
         raise RequestError("unavailable", "the store cannot be opened") from e
     try:
         yield store
-    except OperationalError as e:
+    except (OperationalError, InterfaceError, DisconnectionError, PoolTimeout) as e:
         logging.getLogger("cellseq.grpc").error("store: %s", e)
         raise RequestError("unavailable", "the store is unavailable") from e
     finally:

@@ -7,6 +7,8 @@
                         201 {"new", "content_hash"}; 400 {"errors": ["field: problem"]}
     POST /api/update    the model refitted on everything stored: 200 {"model", "stored"}
 
+A store that fails under a call (its database gone) is 503 {"errors": ["store failure: ..."]}.
+
 Only JSON is accepted for the calls that change something, and only from a page this
 server served (Host a loopback name): another site open in the engineer's browser can send
 neither a cross-origin JSON request without a preflight (which gets no CORS answer) nor
@@ -18,8 +20,10 @@ from __future__ import annotations
 from typing import Any
 
 from flask import Flask, abort, jsonify, render_template, request
+from sqlalchemy.exc import SQLAlchemyError
 
 from robots.issues import FileError
+from service.cli_errors import store_failure
 from service.review.session import MAX_RANKED, ReviewSession
 
 LOCAL_HOSTS = frozenset({"127.0.0.1", "localhost", "[::1]", "::1"})
@@ -69,6 +73,10 @@ def create_app(session: ReviewSession, hosts: frozenset[str] = LOCAL_HOSTS) -> F
     def update() -> Any:
         _json_body()
         return jsonify(session.update())
+
+    @app.errorhandler(SQLAlchemyError)
+    def store_failed(e: SQLAlchemyError) -> Any:
+        return jsonify({"errors": [store_failure(e)]}), 503
 
     return app
 

@@ -113,7 +113,11 @@ def open_store(db: str | None = None, upgrade: bool = True, must_exist: bool = F
         raise StoreError(f"--db: unsupported database URL {url!r}: {e}") from e
     store = Store(engine)
     if upgrade:
-        upgrade_to_head(store)
+        try:
+            upgrade_to_head(store)
+        except BaseException:  # a database that cannot be used: no pool left behind
+            engine.dispose()
+            raise
     return store
 
 

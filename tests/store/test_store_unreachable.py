@@ -4,6 +4,7 @@ refuses the connection, and an SQLite file that is not a database."""
 
 from __future__ import annotations
 
+import json
 import socket
 from pathlib import Path
 
@@ -43,6 +44,11 @@ def _not_a_database(tmp_path: Path) -> str:
 @pytest.mark.parametrize("store", [_refusing, _not_a_database], ids=["refused", "garbage"])
 @pytest.mark.parametrize("command", list(COMMANDS))
 def test_a_store_that_cannot_be_used_is_one_line_and_exit_1(tmp_path, store, command):
-    result = CliRunner().invoke(app, [*map(str, COMMANDS[command]), "--db", store(tmp_path)])
-    assert result.exit_code == 1, (result.output, result.exception)
-    assert "store failure: " in result.output and "Traceback" not in result.output
+    args = [*map(str, COMMANDS[command]), "--db", store(tmp_path)]
+    result = CliRunner().invoke(app, args)
+    assert isinstance(result.exception, SystemExit), result.exception  # not a traceback
+    assert result.exit_code == 1 and "store failure: " in result.stderr, result.output
+    as_json = CliRunner().invoke(app, [*args, "--json"])
+    assert as_json.exit_code == 1 and isinstance(as_json.exception, SystemExit)
+    report = json.loads(as_json.stdout)
+    assert report["ok"] is False and report["errors"][0].startswith("store failure: ")
