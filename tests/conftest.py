@@ -1,9 +1,12 @@
-"""Shared fixtures: the shipped example cells, their robots and collision worlds, and an
-independent collision oracle (pinocchio + coal) on the same geometry."""
+"""Shared fixtures: the shipped example cells, their robots and collision worlds, an
+independent collision oracle (pinocchio + coal) on the same geometry, and a PostgreSQL
+server for the session."""
 
 from __future__ import annotations
 
 import shutil
+import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 import coal
@@ -191,3 +194,18 @@ def browser():
         b = p.chromium.launch(executable_path=executable, args=CHROMIUM_ARGS)
         yield b
         b.close()
+
+
+@pytest.fixture(scope="session")
+def postgres_server() -> Iterator[str]:
+    """URL of a PostgreSQL server started for this test session (its `postgres` database),
+    for the store tests and the gRPC ones that need one; where none can be started, the test
+    is skipped with the reason."""
+    sys.path.insert(0, str(Path(__file__).parent / "store"))
+    from storetest import PostgresUnavailable, postgres_cluster
+
+    try:
+        with postgres_cluster() as url:
+            yield url
+    except PostgresUnavailable as e:
+        pytest.skip(f"PostgreSQL tests skipped: {e}")

@@ -82,7 +82,9 @@ def test_a_request_refused_while_no_admitted_job_has_a_worker_yet_gets_a_delay()
 def test_a_flood_of_calls_then_a_drain_gets_answers_and_refusals_only():
     """Six clients without retries call one worker as fast as they can, a new connection a
     call (as nginx's), and the server then drains: each call is answered, refused with a
-    delay, refused by a closed port, or dropped unstarted by the drain; never UNKNOWN."""
+    delay, refused by a closed port, or dropped unstarted by the drain; never UNKNOWN. (How
+    many are refused depends on the machine's load; the refusal with no job running, which
+    raised, has its own test above.)"""
     answers: list[str] = []  # list.append is atomic: no lock between the clients
     stop = threading.Event()
     with running(workers=1, queue_size=2) as (server, _):
@@ -105,14 +107,15 @@ def test_a_flood_of_calls_then_a_drain_gets_answers_and_refusals_only():
     for t in clients:
         t.join(30)
     codes = collections.Counter(answers)
-    assert codes["OK"] > 0 and codes["RESOURCE_EXHAUSTED"] > 0, codes
+    assert codes["OK"] > 0, codes
     assert set(codes) <= {"OK", "RESOURCE_EXHAUSTED", "UNAVAILABLE", "CANCELLED"}, codes
 
 
-def test_a_call_a_draining_server_dropped_unstarted_is_retried():
+def test_a_call_ended_cancelled_before_any_answer_is_sent_again():
     """A server shutting down ends the calls it received but had not started with CANCELLED
-    (grpc/grpc#41785; the scaled deployment test met it behind nginx): the client sends the
-    call again. A real gRPC server whose first answer is that one."""
+    (grpc/grpc#41785; the scaled deployment test met it behind nginx), which a test cannot
+    time: here a real gRPC server ends the first attempt CANCELLED itself, before any
+    answer, which the client's retry policy treats the same way."""
     attempts: list[str] = []
 
     def list_models(request: bytes, context: grpc.ServicerContext) -> bytes:
@@ -137,6 +140,35 @@ def test_a_call_a_draining_server_dropped_unstarted_is_retried():
         ):
             once.stub.ListModels(pb.ListModelsRequest(), timeout=30)
         assert caught.value.code() == grpc.StatusCode.CANCELLED
+    finally:
+        server.stop(0)
+
+
+def test_a_call_the_client_cancels_is_not_sent_again():
+    """Retrying CANCELLED is for the server's: a cancel of the client's own ends the call."""
+    attempts: list[int] = []
+    release = threading.Event()
+
+    def list_models(request: bytes, context: grpc.ServicerContext) -> bytes:
+        attempts.append(1)
+        release.wait(10)
+        return pb.ListModelsResponse().SerializeToString()
+
+    methods = {"ListModels": grpc.unary_unary_rpc_method_handler(list_models)}
+    handler = grpc.method_handlers_generic_handler("cellseq.v1.PlannerService", methods)
+    server = grpc.server(ThreadPoolExecutor(max_workers=4), handlers=[handler])
+    port = server.add_insecure_port("127.0.0.1:0")
+    server.start()
+    try:
+        with PlannerClient(f"127.0.0.1:{port}") as client:
+            call = client.stub.ListModels.future(pb.ListModelsRequest(), timeout=30)
+            assert eventually(lambda: attempts == [1])
+            call.cancel()
+            release.set()
+            with pytest.raises(grpc.FutureCancelledError):
+                call.result()
+            time.sleep(1.0)  # the retry policy's first backoff is 0.5 s at most
+        assert attempts == [1]
     finally:
         server.stop(0)
 

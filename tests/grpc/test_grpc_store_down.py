@@ -6,6 +6,7 @@ again after, with no restart of the server."""
 
 from __future__ import annotations
 
+import os
 import socket
 
 import grpc
@@ -103,25 +104,33 @@ def test_a_call_without_the_store_is_served(broken):
 def test_a_database_that_goes_away_and_comes_back_is_used_again(postgres_server, monkeypatch):
     import psycopg
 
+    name = f"gone_{os.getpid()}"  # the session's server may serve other tests' databases
     with psycopg.connect(postgres_server, autocommit=True) as admin:
-        admin.execute("CREATE DATABASE cellseq")
-        monkeypatch.setenv("CELLSEQ_DB", postgres_server.rsplit("/", 1)[0] + "/cellseq")
-        with (
-            running(workers=1, queue_size=2) as (server, _),
-            PlannerClient(f"127.0.0.1:{server.port}", retries=False) as client,
-        ):
-            calls = _calls(client)
-            store_calls = ("ListModels", "ListOperations")  # a job's store, the server's
-            for name in store_calls:
-                calls[name]()
-            admin.execute("ALTER DATABASE cellseq ALLOW_CONNECTIONS false")
-            admin.execute(
-                "SELECT pg_terminate_backend(pid) FROM pg_stat_activity WHERE datname = 'cellseq'"
-            )
-            for name in store_calls:
-                with pytest.raises(grpc.RpcError) as caught:
-                    calls[name]()
-                assert caught.value.code() == grpc.StatusCode.UNAVAILABLE, name
-            admin.execute("ALTER DATABASE cellseq ALLOW_CONNECTIONS true")
-            for name in store_calls:
-                calls[name]()
+        admin.execute(f"CREATE DATABASE {name}")
+        monkeypatch.setenv("CELLSEQ_DB", postgres_server.rsplit("/", 1)[0] + f"/{name}")
+        try:
+            with (
+                running(workers=1, queue_size=2) as (server, _),
+                PlannerClient(f"127.0.0.1:{server.port}", retries=False) as client,
+            ):
+                calls = _calls(client)
+                store_calls = ("ListModels", "ListOperations")  # a job's store, the server's
+                for call in store_calls:
+                    calls[call]()
+                admin.execute(f"ALTER DATABASE {name} ALLOW_CONNECTIONS false")
+                # each backend waited for (up to 5 s): gone before the calls below
+                admin.execute(
+                    "SELECT pg_terminate_backend(pid, 5000) FROM pg_stat_activity"
+                    " WHERE datname = %s",
+                    (name,),
+                )
+                for call in store_calls:
+                    with pytest.raises(grpc.RpcError) as caught:
+                        calls[call]()
+                    assert caught.value.code() == grpc.StatusCode.UNAVAILABLE, call
+                admin.execute(f"ALTER DATABASE {name} ALLOW_CONNECTIONS true")
+                for call in store_calls:
+                    calls[call]()
+        finally:
+            admin.execute(f"ALTER DATABASE {name} ALLOW_CONNECTIONS true")
+            admin.execute(f"DROP DATABASE {name} WITH (FORCE)")

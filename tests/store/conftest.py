@@ -12,7 +12,6 @@ import os
 from pathlib import Path
 
 import pytest
-from storetest import postgres_server  # noqa: F401 (a fixture)
 
 _databases = itertools.count()
 

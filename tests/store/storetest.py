@@ -18,7 +18,6 @@ from datetime import UTC, datetime, timedelta
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from robots.cell import Part, load_part
 from robots.examplegen import CELLS
@@ -168,14 +167,3 @@ def postgres_cluster(durable: bool = False) -> Iterator[str]:
         stop = [PG_BIN / "pg_ctl", "-D", data, "-m", "immediate", "-w", "stop"]
         subprocess.run([*run, *stop], capture_output=True)
         shutil.rmtree(base, ignore_errors=True)
-
-
-@pytest.fixture(scope="session")
-def postgres_server() -> Iterator[str]:
-    """URL of a PostgreSQL server started for this test session (its `postgres` database);
-    the test is skipped, with the reason, where none can be started."""
-    try:
-        with postgres_cluster() as url:
-            yield url
-    except PostgresUnavailable as e:
-        pytest.skip(f"PostgreSQL tests skipped: {e}")
