@@ -271,6 +271,12 @@ class Annotation(Strict):
     note: str = ""
 
 
+# rad between a motion's discretely checked states: at 1 mrad a joint's full turn is 6,300
+# states, and finer steps only multiply them (2.2e-16 asked for 1e16 and ran out of
+# memory); past 0.5 rad the certifier does nearly all the work
+RESOLUTION_BOUNDS = (0.001, 0.5)
+
+
 class Planning(Strict):
     """Motion planner settings (``robots.motion.MotionOptions``); absent keys keep its
     defaults. Bounds as there: a 1e9 s time limit is a typo, not a plan to wait for."""
@@ -280,7 +286,9 @@ class Planning(Strict):
     )
     time_limit: Annotated[Number, Field(gt=0, le=3600)] | None = None
     seed: Annotated[int, Field(strict=True, ge=1, le=2**32 - 1)] | None = None
-    resolution: Annotated[Number, Field(ge=0.001, le=0.5)] | None = None
+    resolution: (
+        Annotated[Number, Field(ge=RESOLUTION_BOUNDS[0], le=RESOLUTION_BOUNDS[1])] | None
+    ) = None
     range: Annotated[Number, Field(gt=0, le=100)] | None = None
     goal_bias: Annotated[Number, Field(ge=0, le=1)] | None = None
     intermediate_states: bool | None = None

@@ -31,7 +31,7 @@ from ompl import base as ob
 from ompl import geometric as og
 from ompl import util as ou
 
-from robots.cell import Planning
+from robots.cell import RESOLUTION_BOUNDS, Planning
 from robots.certify import certify
 from robots.collision import CollisionWorld, Contact
 
@@ -51,10 +51,6 @@ _SEEDING = threading.Lock()  # the seed generator is process-wide: one planner s
 
 MAX_TIME_LIMIT = 3600.0  # s: a longer limit is a typo (1e9 s), not a plan anyone waits for
 MAX_SEED = 2**32 - 1  # OMPL seeds are 32-bit
-# rad between discretely checked states: finer than a milliradian asks for millions of
-# states a motion (2e-16 asked for 1e16 and ran out of memory); coarser than 0.5 misses
-# whole links between checks, which the certifier then has to make up for
-RESOLUTION_BOUNDS = (0.001, 0.5)
 # Chosen on tests/bench/bench_clutter.py (docs/benchmarks.md): OMPL's default RRTConnect range
 # (a fifth of the space's extent, 2–3 rad for the arms here) misses narrow passages in
 # clutter that 1 rad steps find.

@@ -24,8 +24,9 @@ RETRY_BUFFER_BYTES = 8 << 20  # as the server's receive limit: every request can
 # (RESOURCE_EXHAUSTED) or a replica that is going away (UNAVAILABLE) is sent again, after
 # the delay the server asks for (grpc-retry-pushback-ms) or else exponential backoff with
 # jitter. So is CANCELLED: a replica that drains ends the calls it had received but not yet
-# started with it (grpc/grpc#41785), and this service never sends it for a call it ran (it
-# cancels only calls whose client has gone); a cancel of the client's own is never retried.
+# started with it (grpc/grpc#41785). This service sends it for a call it ran only to a
+# client that has gone (a call still running when a drain's grace ends reaches the client
+# as UNAVAILABLE); a cancel of the client's own is never retried.
 # Any gRPC client can use the same service config.
 SERVICE_CONFIG = {
     "methodConfig": [

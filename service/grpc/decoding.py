@@ -10,6 +10,7 @@ interceptor decodes for them instead.
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator
+from typing import Any
 
 import grpc
 from grpc_status import rpc_status
@@ -21,7 +22,11 @@ class RefuseUndecodable(grpc.ServerInterceptor):
     """Wraps each handler that decodes its own requests so that a request that fails to
     decode ends the call INVALID_ARGUMENT (``google.rpc.BadRequest`` naming ``request``)."""
 
-    def intercept_service(self, continuation, handler_call_details):
+    def intercept_service(
+        self,
+        continuation: Callable[[grpc.HandlerCallDetails], grpc.RpcMethodHandler | None],
+        handler_call_details: grpc.HandlerCallDetails,
+    ) -> grpc.RpcMethodHandler | None:
         handler = continuation(handler_call_details)
         if handler is None or handler.request_deserializer is None:
             return handler
@@ -52,8 +57,13 @@ class RefuseUndecodable(grpc.ServerInterceptor):
         )
 
 
-def _decoder(deserialize: Callable[[bytes], object], method: str):
-    def decode(data: bytes, context: grpc.ServicerContext):
+Decode = Callable[[bytes, grpc.ServicerContext], Any]
+
+
+def _decoder(deserialize: Callable[[bytes], Any], method: str) -> Decode:
+    """``deserialize``, ending the call INVALID_ARGUMENT where it fails."""
+
+    def decode(data: bytes, context: grpc.ServicerContext) -> Any:
         try:
             return deserialize(data)
         except Exception:  # protobuf's DecodeError, or whatever a custom deserializer raises
@@ -66,6 +76,6 @@ def _decoder(deserialize: Callable[[bytes], object], method: str):
     return decode
 
 
-def _decoded(stream: Iterator[bytes], decode, context: grpc.ServicerContext) -> Iterator:
+def _decoded(stream: Iterator[bytes], decode: Decode, context: grpc.ServicerContext) -> Iterator:
     for data in stream:
         yield decode(data, context)
