@@ -41,6 +41,9 @@ def review(tmp_path, feedback_store):
         stdout=subprocess.PIPE,
         stderr=(tmp_path / "review.log").open("w"),
         text=True,
+        # Ctrl-C as from a terminal, even when the tests run where SIGINT is ignored (a
+        # background job of a script), which the command would inherit
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     lines: queue.Queue[str] = queue.Queue()
     threading.Thread(target=lambda: [lines.put(x) for x in proc.stdout], daemon=True).start()
