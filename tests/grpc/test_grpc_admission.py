@@ -7,7 +7,9 @@ from __future__ import annotations
 import collections
 import threading
 import time
+from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
+from contextlib import contextmanager
 
 import grpc
 import pytest
@@ -124,12 +126,7 @@ def test_a_call_ended_cancelled_before_any_answer_is_sent_again():
             context.abort(grpc.StatusCode.CANCELLED, "CANCELLED")
         return pb.ListModelsResponse().SerializeToString()
 
-    methods = {"ListModels": grpc.unary_unary_rpc_method_handler(list_models)}
-    handler = grpc.method_handlers_generic_handler("cellseq.v1.PlannerService", methods)
-    server = grpc.server(ThreadPoolExecutor(max_workers=2), handlers=[handler])
-    port = server.add_insecure_port("127.0.0.1:0")
-    server.start()
-    try:
+    with _list_models_server(list_models) as port:
         with PlannerClient(f"127.0.0.1:{port}") as client:
             client.stub.ListModels(pb.ListModelsRequest(), timeout=30)
         assert attempts == [None, "1"]
@@ -140,8 +137,6 @@ def test_a_call_ended_cancelled_before_any_answer_is_sent_again():
         ):
             once.stub.ListModels(pb.ListModelsRequest(), timeout=30)
         assert caught.value.code() == grpc.StatusCode.CANCELLED
-    finally:
-        server.stop(0)
 
 
 def test_a_call_the_client_cancels_is_not_sent_again():
@@ -154,12 +149,7 @@ def test_a_call_the_client_cancels_is_not_sent_again():
         release.wait(10)
         return pb.ListModelsResponse().SerializeToString()
 
-    methods = {"ListModels": grpc.unary_unary_rpc_method_handler(list_models)}
-    handler = grpc.method_handlers_generic_handler("cellseq.v1.PlannerService", methods)
-    server = grpc.server(ThreadPoolExecutor(max_workers=4), handlers=[handler])
-    port = server.add_insecure_port("127.0.0.1:0")
-    server.start()
-    try:
+    with _list_models_server(list_models) as port:
         with PlannerClient(f"127.0.0.1:{port}") as client:
             call = client.stub.ListModels.future(pb.ListModelsRequest(), timeout=30)
             assert eventually(lambda: attempts == [1])
@@ -169,6 +159,19 @@ def test_a_call_the_client_cancels_is_not_sent_again():
                 call.result()
             time.sleep(1.0)  # the retry policy's first backoff is 0.5 s at most
         assert attempts == [1]
+
+
+@contextmanager
+def _list_models_server(list_models) -> Iterator[int]:
+    """A real gRPC server whose PlannerService has ListModels alone, answered by
+    ``list_models``; its port."""
+    methods = {"ListModels": grpc.unary_unary_rpc_method_handler(list_models)}
+    handler = grpc.method_handlers_generic_handler("cellseq.v1.PlannerService", methods)
+    server = grpc.server(ThreadPoolExecutor(max_workers=4), handlers=[handler])
+    port = server.add_insecure_port("127.0.0.1:0")
+    server.start()
+    try:
+        yield port
     finally:
         server.stop(0)
 
