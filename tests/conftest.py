@@ -5,6 +5,7 @@ server for the session."""
 from __future__ import annotations
 
 import shutil
+import socket
 import sys
 from collections.abc import Iterator
 from pathlib import Path
@@ -209,3 +210,17 @@ def postgres_server() -> Iterator[str]:
             yield url
     except PostgresUnavailable as e:
         pytest.skip(f"PostgreSQL tests skipped: {e}")
+
+
+@pytest.fixture(scope="module", params=["refused", "garbage"])
+def unusable_store(request, tmp_path_factory) -> str:
+    """A store URL nothing can use: a PostgreSQL port nobody listens on (the URL carries a
+    password, "secret", that no answer may show), or an SQLite file that is not a database."""
+    if request.param == "refused":
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0))
+            port = s.getsockname()[1]  # nothing listens once it is closed
+        return f"postgresql://cellseq:secret@127.0.0.1:{port}/cellseq"
+    path = tmp_path_factory.mktemp("store") / "cellseq.db"
+    path.write_bytes(b"these are not the pages of an SQLite database\n" * 100)
+    return str(path)

@@ -7,7 +7,6 @@ again after, with no restart of the server."""
 from __future__ import annotations
 
 import os
-import socket
 
 import grpc
 import pytest
@@ -20,25 +19,9 @@ from service.grpc.gen import planner_pb2 as pb
 PLATE_B = (CELLS / "parts" / "plates" / "plate-b.yaml").read_text()
 
 
-def _closed_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]  # nothing listens once it is closed
-
-
-def _refusing(tmp_path) -> str:
-    return f"postgresql://cellseq:secret@127.0.0.1:{_closed_port()}/cellseq"
-
-
-def _not_a_database(tmp_path) -> str:
-    path = tmp_path / "cellseq.db"
-    path.write_bytes(b"these are not the pages of an SQLite database\n" * 100)
-    return str(path)
-
-
-@pytest.fixture(scope="module", params=[_refusing, _not_a_database], ids=["refused", "garbage"])
-def broken(request, tmp_path_factory):
-    url = request.param(tmp_path_factory.mktemp("store"))
+@pytest.fixture(scope="module")
+def broken(unusable_store):
+    url = unusable_store
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("CELLSEQ_DB", url)
         with (

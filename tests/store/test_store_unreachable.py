@@ -5,8 +5,6 @@ refuses the connection, and an SQLite file that is not a database."""
 from __future__ import annotations
 
 import json
-import socket
-from pathlib import Path
 
 import pytest
 from typer.testing import CliRunner
@@ -28,23 +26,9 @@ COMMANDS = {
 }
 
 
-def _refusing(tmp_path: Path) -> str:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]  # nothing listens there once it is closed
-    return f"postgresql://cellseq@127.0.0.1:{port}/cellseq"
-
-
-def _not_a_database(tmp_path: Path) -> str:
-    path = tmp_path / "cellseq.db"
-    path.write_bytes(b"these are not the pages of an SQLite database\n" * 100)
-    return str(path)
-
-
-@pytest.mark.parametrize("store", [_refusing, _not_a_database], ids=["refused", "garbage"])
 @pytest.mark.parametrize("command", list(COMMANDS))
-def test_a_store_that_cannot_be_used_is_one_line_and_exit_1(tmp_path, store, command):
-    args = [*map(str, COMMANDS[command]), "--db", store(tmp_path)]
+def test_a_store_that_cannot_be_used_is_one_line_and_exit_1(unusable_store, command):
+    args = [*map(str, COMMANDS[command]), "--db", unusable_store]
     result = CliRunner().invoke(app, args)
     assert isinstance(result.exception, SystemExit), result.exception  # not a traceback
     assert result.exit_code == 1 and "store failure: " in result.stderr, result.output
