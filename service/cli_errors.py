@@ -18,11 +18,7 @@ def fail_input(e: Exception, as_json: bool) -> NoReturn:
     """Every problem of `e` (a FileError's issues, else its message) on stderr, and with
     --json one document {"valid": false, "errors": [...]} on stdout; exit 2."""
     lines = [str(i) for i in e.issues] if isinstance(e, FileError) else [str(e)]
-    if as_json:
-        print(json.dumps({"valid": False, "errors": lines}, indent=2))
-    for line in lines:
-        print(line, file=sys.stderr)
-    raise typer.Exit(2)
+    _report(lines, as_json, "valid", 2)
 
 
 def store_failure(e: Exception) -> str | None:
@@ -40,8 +36,13 @@ def fail(e: Exception, as_json: bool, code: int) -> NoReturn:
     """A store command's failure: each problem (a FileError's issues, a store failure's line,
     else the message) on stderr, with --json also {"ok": false, "errors": [...]} on stdout."""
     lines = [str(i) for i in e.issues] if isinstance(e, FileError) else [store_failure(e) or str(e)]
+    _report(lines, as_json, "ok", code)
+
+
+def _report(lines: list[str], as_json: bool, verdict: str, code: int) -> NoReturn:
+    """Each line on stderr, with --json also {verdict: false, "errors": lines} on stdout."""
     if as_json:
-        print(json.dumps({"ok": False, "errors": lines}, indent=2))
+        print(json.dumps({verdict: False, "errors": lines}, indent=2))
     for line in lines:
         print(line, file=sys.stderr)
     raise typer.Exit(code)
