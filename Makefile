@@ -22,9 +22,11 @@ $(STAMP): pyproject.toml setup.py robots/native/statecheck.cpp
 demo: $(STAMP)
 	$(BIN)/cellseq demo
 
+# ruff, and the layer contracts of pyproject.toml's [tool.importlinter].
 lint: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
+	$(BIN)/lint-imports
 
 # The suite on every core (pytest-xdist), a test file to a worker so that the servers and
 # stores a file's fixtures start are started once; TEST_WORKERS=0 runs it in one process.
@@ -51,8 +53,9 @@ fuzz: $(STAMP)
 	CELLSEQ_FUZZ_CASES=$(FUZZ_CASES) $(BIN)/pytest tests/fuzz -p no:cacheprovider -q \
 		--hypothesis-show-statistics --durations=0
 
+# Every section of docs/benchmarks/ measured again with the command it records.
 bench: $(STAMP)
-	@set -e; for b in tests/bench/bench_*.py; do echo "== $$b"; $(BIN)/python $$b; done
+	$(BIN)/python tests/bench/run.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache

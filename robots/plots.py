@@ -14,14 +14,14 @@ from scipy.spatial import ConvexHull
 from robots.cell import Cell, Obstacle
 from robots.observation import UNKNOWN, Observation, ObservedModel
 from robots.robot import Robot
-from robots.sim import Segment
+from robots.validation import Segment
 
 KIND_COLOURS = {
     "transit": "tab:blue",
     "approach": "tab:green",
     "retreat": "tab:olive",
     "tool_change": "tab:gray",
-    "view": "tab:cyan",  # a stop to look (service/views.py)
+    "view": "tab:cyan",  # a stop to look (service/planning/activeviews.py)
 }
 
 

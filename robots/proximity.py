@@ -16,7 +16,7 @@ import fcl
 import numpy as np
 
 from robots.collision import CollisionWorld
-from robots.sim import Segment, hermite, resample
+from robots.validation import Segment, hermite, resample
 
 
 @dataclass(frozen=True)
@@ -61,7 +61,7 @@ def closest_approach(
     joint_step: float = 0.005,
     clearance_every: float = 0.05,
 ) -> Approach:
-    """The pair's nearest approach over the samples ``robots.sim.validate_plan`` checks
+    """The pair's nearest approach over the samples ``robots.validation.validate_plan`` checks
     clearance at (its defaults here), each segment in the world of its tool."""
     best = Approach(0.0, float("inf"), np.zeros(3), np.zeros(3))
     offset = 0.0

@@ -20,8 +20,6 @@ _EXPORTS = {
     "ScoredOrder": "beam",
     "beam_search": "beam",
     "exact_best": "beam",
-    "Demonstrator": "demonstrator",
-    "write_demos": "demonstrator",
     "ModelFileError": "errors",
     "cross_validate": "evaluation",
     "BASE_FEATURES": "features",
@@ -45,7 +43,6 @@ _EXPORTS = {
 __all__ = [
     "BASE_FEATURES",
     "BeamResult",
-    "Demonstrator",
     "FeatureError",
     "FeatureSpec",
     "LatticeTooLarge",
@@ -71,7 +68,6 @@ __all__ = [
     "sequence_part",
     "train",
     "train_conditional_logit",
-    "write_demos",
 ]
 
 if TYPE_CHECKING:
@@ -83,7 +79,6 @@ if TYPE_CHECKING:
         train_conditional_logit,
     )
     from sequencing.beam import BeamResult, ScoredOrder, beam_search, exact_best
-    from sequencing.demonstrator import Demonstrator, write_demos
     from sequencing.errors import ModelFileError
     from sequencing.evaluation import cross_validate
     from sequencing.features import BASE_FEATURES, FeatureError, FeatureSpec

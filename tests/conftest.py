@@ -15,9 +15,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from robots import EXAMPLE_CELLS as CELLS
 from robots.cell import Cell, Obstacle, load_cell
 from robots.collision import CollisionWorld
-from robots.examplegen import CELLS
 from robots.geometry import Box, Cylinder, Sphere
 from robots.robot import Robot, load_robot
 
@@ -132,14 +132,14 @@ def feedback_store(tmp_path_factory):
     lattice trains in seconds; 16 tasks take half a minute)."""
     import json
 
-    import torch
     import yaml
 
     from sequencing import TrainConfig
-    from service.learning import train_model
+    from sequencing.threads import set_torch_threads
+    from service.learning.training import train_model
     from service.store import ingest, load_training_data, open_store, save_model
 
-    torch.set_num_threads(1)
+    set_torch_threads()
     folder = tmp_path_factory.mktemp("feedback")
     kept: dict[str, list[str]] = {}
     for part_id in ("plate-b", "plate-h"):

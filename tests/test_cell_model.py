@@ -8,8 +8,8 @@ from pathlib import Path
 import pytest
 import yaml
 
+from robots import EXAMPLE_CELLS as CELLS
 from robots.cell import CellError, load_cell, load_part
-from robots.examplegen import CELLS
 from robots.robot import load_robot
 
 EXAMPLE_CELLS = sorted(CELLS.glob("*.yaml"))

@@ -10,11 +10,11 @@ import pytest
 
 from robots.motion import densify
 from robots.reachability import worlds_for
-from robots.sim import Segment, validate_plan
 from robots.trajectory import Trajectory
-from service.cellplan import plan_cell
-from service.ordering import OrderError, resolve_order
-from service.planfile import PlanFileError, plan_segments, read_plan, write_plan
+from robots.validation import Segment, validate_plan
+from service.learning.ordering import OrderError, resolve_order
+from service.planning.cellplan import plan_cell
+from service.planning.planfile import PlanFileError, plan_segments, read_plan, write_plan
 
 
 @pytest.fixture(scope="module")

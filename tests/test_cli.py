@@ -10,8 +10,8 @@ from pathlib import Path
 import yaml
 from typer.testing import CliRunner
 
-from robots.examplegen import CELLS
-from service.cli import app
+from robots import EXAMPLE_CELLS as CELLS
+from service.cli.app import app
 
 runner = CliRunner()
 

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from robots.examplegen import CELLS
+from robots import EXAMPLE_CELLS as CELLS
 
 UR5_CELL = CELLS / "ur5-drill-plate.yaml"
 DEMOS, PLATES = CELLS / "demos", CELLS / "parts" / "plates"
@@ -25,7 +25,7 @@ import atexit, sys
 heavy = sys.argv[1].split(",")
 atexit.register(lambda: print("LOADED=" + ",".join(m for m in heavy if m in sys.modules)))
 sys.argv = ["cellseq", *sys.argv[2:]]
-from service.cli import app
+from service.cli.app import app
 app()
 """
 
@@ -44,7 +44,7 @@ def loaded(args: list[str], heavy: tuple[str, ...] = LEARNER_PLANNER_PLOTS) -> t
 
 
 def test_importing_the_cli_loads_no_learner_planner_or_plots() -> None:
-    code = "import sys, service.cli; print(sorted(m for m in %r if m in sys.modules))"
+    code = "import sys, service.cli.app; print(sorted(m for m in %r if m in sys.modules))"
     heavy = (*LEARNER_PLANNER_PLOTS, "trimesh", "pinocchio", "sqlalchemy", "toppra")
     out = subprocess.run(
         [sys.executable, "-c", code % (heavy,)], capture_output=True, text=True, check=True
@@ -56,7 +56,7 @@ def command_paths() -> list[list[str]]:
     """Every command of the CLI, groups' subcommands included, as the words that name it."""
     import typer
 
-    from service.cli import app
+    from service.cli.app import app
 
     def walk(cmd: object, path: list[str]) -> list[list[str]]:
         subcommands = getattr(cmd, "commands", None)  # a group (typer vendors its click)

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import yaml
 
-from robots.examplegen import CELLS
-from service.demo import DEMOS, Family, run_demo
+from robots import EXAMPLE_CELLS as CELLS
+from service.demo.run import DEMOS, Family, run_demo
 
 PLATES = CELLS / "parts" / "plates"
 

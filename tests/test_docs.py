@@ -5,8 +5,8 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+from robots import EXAMPLE_CELLS as CELLS
 from robots.cell import load_cell, load_part
-from robots.examplegen import CELLS
 
 FORMATS = Path(__file__).resolve().parent.parent / "docs" / "formats.md"
 
@@ -42,12 +42,21 @@ def test_part_example_loads(tmp_path: Path) -> None:
 
 def test_cli_reference_is_generated_from_the_cli(tmp_path: Path) -> None:
     """docs/cli.md is typer's own rendering of the commands: regenerate with
-    `.venv/bin/typer service.cli utils docs --name cellseq --output docs/cli.md`."""
+    `.venv/bin/typer service.cli.app utils docs --name cellseq --output docs/cli.md`."""
     import subprocess
     import sys
 
     typer = Path(sys.executable).with_name("typer")
     out = tmp_path / "cli.md"
-    cmd = [str(typer), "service.cli", "utils", "docs", "--name", "cellseq", "--output", str(out)]
+    cmd = [
+        str(typer),
+        "service.cli.app",
+        "utils",
+        "docs",
+        "--name",
+        "cellseq",
+        "--output",
+        str(out),
+    ]
     subprocess.run(cmd, check=True, capture_output=True, timeout=120)
     assert out.read_text() == (FORMATS.parent / "cli.md").read_text(), "docs/cli.md is stale"

@@ -8,8 +8,8 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
-from robots.examplegen import CELLS
-from service.cli import app
+from robots import EXAMPLE_CELLS as CELLS
+from service.cli.app import app
 
 runner = CliRunner()
 PLATES = CELLS / "parts" / "plates"

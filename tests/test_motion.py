@@ -86,7 +86,7 @@ SEEDED_RUN = """
 import numpy as np
 from robots.cell import load_cell, Obstacle
 from robots.collision import CollisionWorld
-from robots.examplegen import CELLS
+from robots import EXAMPLE_CELLS as CELLS
 from robots.geometry import Sphere
 from robots.motion import MotionOptions, plan_motion
 from robots.robot import load_robot

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from robots.clutter import TOOL, problems
 from robots.collision import CollisionWorld
+from robots.examples.clutter import TOOL, problems
 from robots.motion import MotionOptions, densify, plan_motion
 from robots.robot import load_robot
 

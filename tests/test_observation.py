@@ -25,9 +25,9 @@ from robots.observation import (
     robot_meshes,
 )
 from robots.reachability import reach_tasks, worlds_for
-from service.cellplan import PlanningError, PlanOptions, plan_transit
-from service.observed import plan_observed
-from service.ordering import resolve_order
+from service.learning.ordering import resolve_order
+from service.planning.cellplan import PlanningError, PlanOptions, plan_transit
+from service.planning.observed import plan_observed
 
 
 def camera(cell, name: str, eye, target):
@@ -233,8 +233,8 @@ def test_only_the_robots_own_volume_is_known_free(ur5, ur5_cell, observer) -> No
 def test_cell_file_annotations_load(tmp_path) -> None:
     import yaml
 
+    from robots import EXAMPLE_CELLS as CELLS
     from robots.cell import load_cell
-    from robots.examplegen import CELLS
 
     data = yaml.safe_load((CELLS / "ur5-drill-plate.yaml").read_text())
     data["part"]["file"] = str(CELLS / "parts" / "plates" / "plate-a.yaml")

@@ -10,7 +10,7 @@ import yaml
 from typer.testing import CliRunner
 
 from robots.cell import CellError, load_part
-from service.cli import app
+from service.cli.app import app
 from service.tasksets import part_taskset
 
 runner = CliRunner()

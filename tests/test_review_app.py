@@ -11,13 +11,13 @@ from pathlib import Path
 
 import pytest
 
+from robots import EXAMPLE_CELLS as CELLS
 from robots.cell import load_part
-from robots.examplegen import CELLS
-from service.review.app import create_app
-from service.review.drawing import PAD, WIDTH, PartPlan
-from service.review.session import ReviewSession
 from service.store import export_model, get_part, list_models, open_store
 from service.store.preferences import load_preferences
+from service.web.review.app import create_app
+from service.web.review.drawing import PAD, WIDTH, PartPlan
+from service.web.review.session import ReviewSession
 
 SVG = "{http://www.w3.org/2000/svg}"
 
@@ -68,7 +68,7 @@ def app_on_a_model_file(tmp_path, feedback_store):
     store = open_store(f"sqlite:///{path}")
     model_file = tmp_path / "plates.model.json"
     export_model(store, "plates@1", model_file)
-    from service.learning import load_model
+    from service.learning.training import load_model
 
     part = get_part(store, "plate-b")
     session = ReviewSession(

@@ -21,7 +21,7 @@ from pathlib import Path
 import pytest
 
 from sequencing.model import Model
-from sequencing.synthetic import HIDDEN_WEIGHTS
+from sequencing.simulate.synthetic import HIDDEN_WEIGHTS
 from service.store import list_models, open_store
 from service.store.preferences import load_preferences
 
@@ -183,7 +183,7 @@ def test_review_refuses_what_it_cannot_serve(tmp_path, feedback_store):
     """Exit 2 naming the problem, before serving anything."""
     from typer.testing import CliRunner
 
-    from service.cli import app
+    from service.cli.app import app
 
     path = tmp_path / "cellseq.db"
     shutil.copy(feedback_store, path)

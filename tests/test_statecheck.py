@@ -7,8 +7,8 @@ import itertools
 import numpy as np
 import pytest
 
-from robots.clutter import TOOL, problems, scene
 from robots.collision import CollisionWorld
+from robots.examples.clutter import TOOL, problems, scene
 from robots.motion import densify
 from robots.robot import load_robot
 from robots.statecheck import MARGIN

@@ -16,21 +16,21 @@ import trimesh
 import yaml
 from typer.testing import CliRunner
 
+from robots import EXAMPLE_CELLS as CELLS
 from robots.cell import Cell
 from robots.collision import CollisionWorld
-from robots.examplegen import CELLS
 from robots.observation import robot_meshes
 from robots.proximity import closest_approach, configuration_at, nearest_points
 from robots.robot import Robot
-from robots.sim import validate_plan
+from robots.validation import validate_plan
 from robots.visual import FACES_PER_LINK, frame_placements, robot_visuals
-from service.cellplan import plan_cell
-from service.planfile import PlanFileError, write_plan
-from service.view.build import view_from_files, view_of_plan
-from service.view.page import scene_of, write_html
-from service.view.validation import ViewInputError, fit_issues, validation_from
+from service.planning.cellplan import plan_cell
+from service.planning.planfile import PlanFileError, write_plan
+from service.web.view3d.build import view_from_files, view_of_plan
+from service.web.view3d.page import scene_of, write_html
+from service.web.view3d.validation import ViewInputError, fit_issues, validation_from
 
-VENDOR = Path(__file__).parents[1] / "service" / "view" / "vendor" / "three"
+VENDOR = Path(__file__).parents[1] / "service" / "web" / "view3d" / "vendor" / "three"
 PLATE = CELLS / "ur5-drill-plate.yaml"
 MOLD = CELLS / "panda-layup-mold.yaml"
 
@@ -309,7 +309,7 @@ def test_write_is_atomic(tmp_path: Path) -> None:
 
 
 def test_cli_writes_nothing_on_bad_input(plate_files, tmp_path: Path) -> None:
-    from service.cli import app
+    from service.cli.app import app
 
     out = tmp_path / "view.html"
     bad = _broken(plate_files, "late.json", lambda d: d.update(cycle_time=1.0))
@@ -338,7 +338,7 @@ def test_cli_writes_nothing_on_bad_input(plate_files, tmp_path: Path) -> None:
 
 def test_plan_writes_its_view(tmp_path: Path) -> None:
     """`cellseq plan --view`: a plan of plate-a cut to two tasks, and its page."""
-    from service.cli import app
+    from service.cli.app import app
 
     doc = yaml.safe_load((CELLS / "parts" / "plates" / "plate-a.yaml").read_text())
     tasks = [

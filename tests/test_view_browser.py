@@ -10,10 +10,10 @@ import io
 import numpy as np
 import pytest
 
-from robots.sim import validate_plan
-from service.cellplan import plan_cell
-from service.view.build import view_of_plan
-from service.view.page import write_html
+from robots.validation import validate_plan
+from service.planning.cellplan import plan_cell
+from service.web.view3d.build import view_of_plan
+from service.web.view3d.page import write_html
 
 CHANGED = 30  # a pixel changed when a channel moves by more than this (of 255)
 

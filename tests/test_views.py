@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 import yaml
 
+from robots import EXAMPLE_CELLS as CELLS
 from robots.cartesian import approach_path
 from robots.cell import CellError, DepthSensor, Obstacle, load_cell
 from robots.collision import CollisionWorld
-from robots.examplegen import CELLS
 from robots.geometry import Box
 from robots.kinematics import IKSolver, frame_pose, task_target
 from robots.motion import MotionOptions, densify
@@ -27,12 +27,12 @@ from robots.observation import (
 )
 from robots.plots import plot_top_view
 from robots.robot import load_robot
-from robots.sim import validate_plan
-from service.cellplan import CellPlan, PlanningError, PlanOptions, plan_transit_looking
-from service.observed import plan_observed
-from service.ordering import resolve_order
-from service.planfile import plan_record
-from service.views import ActiveViews
+from robots.validation import validate_plan
+from service.learning.ordering import resolve_order
+from service.planning.activeviews import ActiveViews
+from service.planning.cellplan import CellPlan, PlanningError, PlanOptions, plan_transit_looking
+from service.planning.observed import plan_observed
+from service.planning.planfile import plan_record
 
 WRIST = {
     "name": "cam-wrist",

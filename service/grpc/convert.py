@@ -7,8 +7,8 @@ from google.protobuf.duration_pb2 import Duration
 
 from robots.motion import MotionStatus
 from robots.trajectory import Trajectory
-from service.cellplan import PlannedSegment
 from service.grpc.gen import planner_pb2 as pb
+from service.planning.cellplan import PlannedSegment
 
 MOTION_CODES = {
     MotionStatus.SUCCESS: pb.RESULT_CODE_SUCCESS,

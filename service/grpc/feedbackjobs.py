@@ -1,7 +1,7 @@
 """ProposeOrders, AskPreference and SubmitPreference: the expert in the loop behind the API.
 
 Run in the worker processes like the other jobs (proposals sample the reward's policy, a
-refit is MaxEnt training). The work is `service.feedback`'s; here requests become its
+refit is MaxEnt training). The work is `service.learning.feedback`'s; here requests become its
 arguments and its errors become statuses naming request fields. An answer is checked in
 full (the part, the model to refit) before it is stored, so a refused call stores nothing.
 """
@@ -32,7 +32,7 @@ _RECORD_FIELDS = {"part": "part_id", "recorded_at": "record_time", "preferred": 
 
 
 def propose_orders(data: bytes, budget: float | None, emit) -> bytes:
-    from service.feedback import proposals_for
+    from service.learning.feedback import proposals_for
 
     req = pb.ProposeOrdersRequest.FromString(data)
     count = req.count or DEFAULT_COUNT
@@ -68,7 +68,7 @@ def ask_preference(data: bytes, budget: float | None, emit) -> bytes:
 def submit_preference(data: bytes, budget: float | None, emit) -> bytes:
     from sequencing import ModelFileError, TrainingError
     from sequencing.rewards import LinearReward
-    from service.feedback import answer, updated_model
+    from service.learning.feedback import answer, updated_model
     from service.store import modelstore
     from service.store.db import StoreError
     from service.store.parts import get_part
@@ -171,7 +171,7 @@ def _part_and_model(part_source: pb.PartSource, model_source: pb.ModelSource):
 def _question(model, part, strategy: str, seed: int, field: str, orders: int = 2) -> pb.Question:
     from sequencing.posterior import PosteriorError
     from sequencing.questions import QuestionError
-    from service.feedback import question_json
+    from service.learning.feedback import question_json
 
     try:
         view = question_json(model, part, orders, strategy, seed)
@@ -191,7 +191,7 @@ def _question(model, part, strategy: str, seed: int, field: str, orders: int = 2
 
 
 def _proposed(order: dict) -> pb.ProposedOrder:
-    """`service.feedback.proposal_json` as a message."""
+    """`service.learning.feedback.proposal_json` as a message."""
     shares = order["contributions"] or {}
     return pb.ProposedOrder(
         task_ids=order["order"],

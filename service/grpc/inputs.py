@@ -24,8 +24,8 @@ from robots.issues import FileError, Issue
 from robots.motion import PLANNERS, MotionOptions
 from robots.robot import Robot, load_robot
 from sequencing import Model, ModelFileError
-from service.cellplan import PlanOptions
 from service.grpc.gen import planner_pb2 as pb
+from service.planning.cellplan import PlanOptions
 
 if TYPE_CHECKING:
     from service.store.db import Store
@@ -183,7 +183,7 @@ def with_part(cell: Cell, part: Part | None, field: str = "part") -> Cell:
 
 
 def model_from(source: pb.ModelSource, field: str = "model") -> Model | None:
-    from service.learning import load_model
+    from service.learning.training import load_model
 
     which = source.WhichOneof("source")
     if which == "path":

@@ -24,7 +24,7 @@ IK_FAILURES = ("unreachable", "no straight approach")
 
 
 def plan_sequence(data: bytes, budget: float | None, emit: Emit) -> bytes:
-    from service.learning import order_part
+    from service.learning.training import order_part
 
     req = pb.PlanSequenceRequest.FromString(data)
     began = time.perf_counter()
@@ -91,12 +91,12 @@ def plan_motion(data: bytes, budget: float | None, emit: Emit) -> bytes:
 
 
 def plan_cell(data: bytes, budget: float | None, emit: Emit) -> bytes:
-    from robots.sim import validate_plan
-    from service.cellplan import PlanningError
-    from service.cellplan import plan_cell as plan_on_cad
-    from service.observed import OBSERVED_NEEDS_BOUNDS, plan_observed
-    from service.ordering import OrderError, resolve_order
-    from service.planfile import plan_record
+    from robots.validation import validate_plan
+    from service.learning.ordering import OrderError, resolve_order
+    from service.planning.cellplan import PlanningError
+    from service.planning.cellplan import plan_cell as plan_on_cad
+    from service.planning.observed import OBSERVED_NEEDS_BOUNDS, plan_observed
+    from service.planning.planfile import plan_record
 
     req = pb.PlanCellRequest.FromString(data)
     world = inp.enum_value(req.world, pb.WorldModel, "world")
@@ -175,15 +175,15 @@ def plan_cell(data: bytes, budget: float | None, emit: Emit) -> bytes:
     plan.observation_json = json.dumps(observation) if observation else ""
     plan.plan_json = json.dumps(plan_record(result, observation))
     if req.view:
-        from service.view.build import view_of_cell_plan
+        from service.web.view3d.build import view_of_cell_plan
 
         plan.view_html = view_of_cell_plan(robot, cell, result, report, observed)
     return pb.PlanCellResponse(plan=plan).SerializeToString()
 
 
 def validate(data: bytes, budget: float | None, emit: Emit) -> bytes:
-    from robots.sim import validate_plan
-    from service.planfile import PlanFileError, plan_segments, read_plan
+    from robots.validation import validate_plan
+    from service.planning.planfile import PlanFileError, plan_segments, read_plan
 
     req = pb.ValidateRequest.FromString(data)
     cell = inp.cell_from(req.cell)

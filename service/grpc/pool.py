@@ -35,8 +35,8 @@ WAIT_POLL = 0.1  # s between checks of a waiting caller
 PRELOAD = (
     "sequencing.maxent",
     "sequencing.sequencer",
-    "service.learning",
-    "service.feedback",
+    "service.learning.training",
+    "service.learning.feedback",
     "service.store.modelstore",
     "service.store.training",
 )
@@ -275,7 +275,7 @@ class WorkerPool:
 
     def _spawn(self) -> _Worker:
         parent, child = self._ctx.Pipe()
-        process = self._ctx.Process(target=_serve, args=(child,), daemon=True)
+        process = self._ctx.Process(target=_serve, args=(child, self.workers), daemon=True)
         process.start()
         child.close()
         worker = _Worker(process, parent)
@@ -331,16 +331,15 @@ def _check(deadline: float | None, is_active: Callable[[], bool]) -> None:
         raise Abandoned("deadline" if past else "cancelled")
 
 
-def _serve(conn: Connection) -> None:
-    """A worker's loop: import once, then run jobs until told to stop."""
-    import torch
-
+def _serve(conn: Connection, workers: int) -> None:
+    """A worker's loop: import once, then run jobs until told to stop (one of ``workers``)."""
+    from sequencing.threads import set_torch_threads
     from service.grpc.inputs import RequestError
     from service.grpc.jobs import JOBS
 
     for module in PRELOAD:
         importlib.import_module(module)
-    torch.set_num_threads(1)  # one job per core: a second thread only contends
+    set_torch_threads(jobs=workers)
     conn.send(("ready",))
     while (message := conn.recv()) is not None:
         job, request, budget = message

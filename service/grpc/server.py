@@ -11,10 +11,10 @@ import grpc
 from grpc_health.v1 import health, health_pb2, health_pb2_grpc
 from grpc_reflection.v1alpha import reflection
 
-from service.grpc.decoding import RefuseUndecodable
 from service.grpc.operations import MAX_WAITERS, OperationManager
 from service.grpc.pool import WorkerPool
 from service.grpc.servicer import OPERATIONS, SERVICE, Operations, Planner
+from service.grpc.undecodable import RefuseUndecodable
 
 log = logging.getLogger("cellseq.grpc")
 MAX_RECEIVE_BYTES = 8 << 20  # transport limit; inline documents have their own (1 MiB)

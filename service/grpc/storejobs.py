@@ -55,7 +55,7 @@ def train(data: bytes, budget: float | None, emit) -> bytes:
     from sequencing import TrainConfig, TrainingError
     from sequencing import train as fit
     from sequencing.evaluation import cross_validate
-    from service.learning import training_report
+    from service.learning.training import training_report
     from service.store import modelstore
     from service.store.training import load_training_data
 

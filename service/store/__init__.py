@@ -1,8 +1,9 @@
 """The store: parts, demos, trained models and plans in SQLite (default) or PostgreSQL.
 
 See docs/store.md. Opening a store upgrades its schema to the latest Alembic migration.
-Models and training data load on first use (PEP 562): they need the learner (torch), and
-ingesting demos should not wait for it.
+Every name loads on first use (PEP 562): models and training data need the learner (torch),
+and ingesting demos should not wait for it; `service.store.failure`, which the CLI's error
+reporting imports, should not wait for SQLAlchemy.
 """
 
 from __future__ import annotations
@@ -10,13 +11,17 @@ from __future__ import annotations
 import importlib
 from typing import TYPE_CHECKING, Any
 
-from service.store.db import Store, StoreError, default_path, open_store, resolve_url
-from service.store.ingest import IngestReport, ingest
-from service.store.parts import get_part
-
-# Loaded on first use: both import the learner (torch). Coverage is imported from
-# service.store.coverage, whose name would otherwise be both module and function here.
+# Coverage is imported from service.store.coverage, whose name would otherwise be both module
+# and function here.
 _LAZY = {
+    "Store": "db",
+    "StoreError": "db",
+    "default_path": "db",
+    "open_store": "db",
+    "resolve_url": "db",
+    "IngestReport": "ingest",
+    "ingest": "ingest",
+    "get_part": "parts",
     "ModelInfo": "modelstore",
     "export_model": "modelstore",
     "list_models": "modelstore",
@@ -51,6 +56,8 @@ __all__ = [
 ]
 
 if TYPE_CHECKING:
+    from service.store.db import Store, StoreError, default_path, open_store, resolve_url
+    from service.store.ingest import IngestReport, ingest
     from service.store.modelstore import (
         ModelInfo,
         export_model,
@@ -60,6 +67,7 @@ if TYPE_CHECKING:
         save_model,
         show_model,
     )
+    from service.store.parts import get_part
     from service.store.training import TrainingData, load_training_data, save_plan
 
 

@@ -34,7 +34,7 @@ what they still take is the cell, the robot and the collision world they need (t
 pinocchio, python-fcl) and, for `validate`, the 1 ms replay itself."""
 HARNESS = (
     "import sys; sys.path.insert(0, sys.argv[1]); sys.argv = ['cellseq', *sys.argv[2:]]; "
-    "from service.cli import app; app()"
+    "from service.cli.app import app; app()"
 )
 
 

@@ -1,6 +1,6 @@
 """Motion planning in clutter: cellseq's certified planner beside a plain OMPL + coal baseline.
 
-Problems: random layouts of shelf, cage, table and bin scenes (robots.clutter) for the Panda
+Problems: random layouts of shelf, cage, table and bin scenes (robots.examples.clutter) for the Panda
 and the UR5, both ends grasp-like IK solutions inside the clutter, each checked valid. Each
 problem is planned by
 
@@ -31,8 +31,8 @@ from ompl import base as ob
 from ompl import geometric as og
 from report import stamp, write_section
 
-from robots.clutter import KINDS, ROBOTS, TOOL, problems, scene
 from robots.collision import CollisionWorld
+from robots.examples.clutter import KINDS, ROBOTS, TOOL, problems, scene
 from robots.motion import MotionOptions, _reseed, _simplify, densify, plan_motion
 from robots.robot import load_robot
 
@@ -212,7 +212,7 @@ def main() -> None:
             "## Motion planning in clutter",
             "",
             stamp(f"tests/bench/bench_clutter.py --problems {count}"),
-            "Random shelf, cage, table and bin layouts (`robots.clutter`) for the Panda and the",
+            "Random shelf, cage, table and bin layouts (`robots.examples.clutter`) for the Panda and the",
             "UR5; both ends of every problem are grasp-like IK solutions among the objects,",
             "checked collision-free (IK's joint values turned by whole turns into [-π, π) where",
             "the limits allow: the same poses, and no pair of ends a turn apart that no path",

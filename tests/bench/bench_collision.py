@@ -20,10 +20,10 @@ import numpy as np
 import pinocchio as pin
 from report import stamp, write_section
 
+from robots import EXAMPLE_CELLS as CELLS
 from robots.cell import load_cell
 from robots.certify import certify
 from robots.collision import CollisionWorld
-from robots.examplegen import CELLS
 from robots.kinematics import IKSolver, task_target
 from robots.observation import Observation, Scene, observed_model, robot_meshes
 from robots.robot import load_robot

@@ -20,12 +20,12 @@ from datetime import UTC, datetime, timedelta
 from pathlib import Path
 
 import numpy as np
-import torch
 from report import stamp, write_section
 
+from robots import EXAMPLE_CELLS as CELLS
 from robots.cell import load_part
-from robots.examplegen import CELLS
-from sequencing.demonstrator import Demonstrator
+from sequencing.simulate.demonstrator import Demonstrator
+from sequencing.threads import set_torch_threads
 from service.store import ingest, open_store
 from service.tasksets import part_taskset
 
@@ -104,7 +104,7 @@ def run_postgres(demos: Path) -> float | str:
 
 
 def main() -> None:
-    torch.set_num_threads(1)
+    set_torch_threads()
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         demos = folder / "demos.jsonl"

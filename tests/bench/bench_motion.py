@@ -15,16 +15,16 @@ import time
 import numpy as np
 from report import stamp, write_section
 
+from robots import EXAMPLE_CELLS as CELLS
 from robots.cartesian import approach_path
 from robots.cell import load_cell
-from robots.examplegen import CELLS
 from robots.motion import MotionOptions, plan_motion
 from robots.reachability import reach_tasks, worlds_for
 from robots.robot import load_robot
-from robots.sim import validate_plan
 from robots.timing import time_parameterize
-from service.cellplan import plan_cell
-from service.ordering import resolve_order
+from robots.validation import validate_plan
+from service.learning.ordering import resolve_order
+from service.planning.cellplan import plan_cell
 
 SEGMENTS_PER_WORLD = 60
 

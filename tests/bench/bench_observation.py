@@ -21,19 +21,19 @@ import time
 import numpy as np
 from report import stamp, write_section
 
+from robots import EXAMPLE_CELLS as CELLS
 from robots.cartesian import approach_path
 from robots.cell import Annotation, Obstacle, load_cell
 from robots.collision import CollisionWorld
-from robots.examplegen import CELLS
 from robots.geometry import Box, Cylinder
 from robots.kinematics import IKSolver, frame_pose, task_target
 from robots.motion import MotionOptions, densify
 from robots.observation import observe, observed_model, robot_meshes
 from robots.reachability import reach_tasks, worlds_for
 from robots.robot import load_robot
-from service.cellplan import PlanningError, PlanOptions, plan_transit
-from service.observed import plan_observed
-from service.ordering import resolve_order
+from service.learning.ordering import resolve_order
+from service.planning.cellplan import PlanningError, PlanOptions, plan_transit
+from service.planning.observed import plan_observed
 
 SCENES = 20
 PROBLEMS = 10

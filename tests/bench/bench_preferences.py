@@ -43,20 +43,20 @@ import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 
 import numpy as np
-import torch
 from report import stamp, write_section
 
 import sequencing
-from sequencing import partgen, rules
-from sequencing.demonstrator import Demonstrator
 from sequencing.features import BASE_FEATURES
 from sequencing.maxent import update
 from sequencing.metrics import kendall_tau, position_accuracy
 from sequencing.preferences import Preference
 from sequencing.proposals import returns
 from sequencing.questions import ask, ask_ranking
-from sequencing.synthetic import HIDDEN_WEIGHTS
+from sequencing.simulate import partgen, rules
+from sequencing.simulate.demonstrator import Demonstrator
+from sequencing.simulate.synthetic import HIDDEN_WEIGHTS
 from sequencing.tasks import TaskSet
+from sequencing.threads import set_torch_threads
 
 TRAIN_PARTS, POOL, HELD_OUT = 6, 10, 16
 COUNTS = (1, 5, 10, 20)
@@ -325,7 +325,7 @@ def _choice(raw: str | None, allowed: tuple[str, ...], name: str) -> list[str]:
 @functools.cache
 def _setting(rule_key: str) -> dict[str, object]:
     """A worker's `setup` of a rule, made once per process."""
-    torch.set_num_threads(1)
+    set_torch_threads()
     return setup(rule_key)
 
 

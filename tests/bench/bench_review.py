@@ -58,14 +58,10 @@ def family(folder: Path, tasks: int | None, per_part: int) -> tuple[list[Path], 
 
 
 def measure(tasks: int | None, per_part: int, rounds: int) -> dict[str, float]:
-    import torch
-
     from sequencing import TrainConfig
+    from sequencing.threads import set_torch_threads
     from service.grpc.gen import planner_pb2 as pb
-    from service.learning import train_model
-    from service.review.app import create_app
-    from service.review.drawing import PartPlan
-    from service.review.session import ReviewSession
+    from service.learning.training import train_model
     from service.store import (
         get_part,
         ingest,
@@ -75,8 +71,11 @@ def measure(tasks: int | None, per_part: int, rounds: int) -> dict[str, float]:
         save_model,
     )
     from service.store.parts import get_part_with_geometry
+    from service.web.review.app import create_app
+    from service.web.review.drawing import PartPlan
+    from service.web.review.session import ReviewSession
 
-    torch.set_num_threads(1)
+    set_torch_threads()
     times: dict[str, list[float]] = {}
 
     def took(name: str, began: float) -> None:

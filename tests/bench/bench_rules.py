@@ -2,7 +2,7 @@
 its own reward) from one demo per part, and apply them to held-out parts?
 
 Protocol (fixed): per family and rule, 6 training parts × 1 demo by the rule with swap noise
-p (0 or 0.1, sequencing.rules), and held-out parts of the same family (4 of the shipped ten,
+p (0 or 0.1, sequencing.simulate.rules), and held-out parts of the same family (4 of the shipped ten,
 8 generated). Each method trains on the demos and orders the held-out parts; its order is
 compared with the rule's noiseless order there. Metrics are means over held-out parts, pooled
 over families. Seeds are fixed, so a run is reproducible.
@@ -22,14 +22,14 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import torch
 from report import stamp, write_section
 
 import sequencing
 from robots.cell import load_part
-from sequencing import partgen, rules
 from sequencing.metrics import exact_match, kendall_tau, position_accuracy
+from sequencing.simulate import partgen, rules
 from sequencing.tasks import TaskSet
+from sequencing.threads import set_torch_threads
 from service.tasksets import part_taskset
 
 PARTS = Path(__file__).resolve().parents[2] / "robots" / "cells" / "parts"
@@ -306,7 +306,7 @@ def main() -> None:
     parser.add_argument("--methods", help=f"comma-separated, from {', '.join(METHODS)}")
     parser.add_argument("--no-write", action="store_true", help="print, leave docs alone")
     args = parser.parse_args()
-    torch.set_num_threads(1)
+    set_torch_threads()
     rule_keys = args.rules.split(",") if args.rules else list(QUICK_RULES if args.quick else RULES)
     families = (
         args.families.split(",")

@@ -1,7 +1,7 @@
 """Sequencing benchmarks: exact MaxEnt gradient, importance-sampling error, beam search, and
 held-out accuracy of the learned model against the two baselines.
 
-All data are synthetic plates (sequencing.synthetic) with demos from the simulated
+All data are synthetic plates (sequencing.simulate.synthetic) with demos from the simulated
 Boltzmann demonstrator, so every figure can be regenerated from the seeds below.
 
 Run: .venv/bin/python tests/bench/bench_sequencing.py
@@ -26,12 +26,12 @@ from sequencing.baselines import (
     train_conditional_logit,
 )
 from sequencing.beam import beam_search, exact_best
-from sequencing.demonstrator import Demonstrator
 from sequencing.maxent import TrainConfig, log_likelihood, next_task_scores, train
 from sequencing.metrics import kendall_tau, next_task_hits
 from sequencing.model import Model
+from sequencing.simulate.demonstrator import Demonstrator
+from sequencing.simulate.synthetic import HIDDEN_WEIGHTS, random_plate
 from sequencing.softdp import compile_exact, log_partition
-from sequencing.synthetic import HIDDEN_WEIGHTS, random_plate
 
 THREADS = 1
 HIDDEN = HIDDEN_WEIGHTS

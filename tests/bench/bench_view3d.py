@@ -22,15 +22,15 @@ from pathlib import Path
 
 from report import stamp, write_section
 
+from robots import EXAMPLE_CELLS as CELLS
 from robots.cell import load_cell
-from robots.examplegen import CELLS
 from robots.robot import load_robot
-from service.cellpart import with_part
-from service.observed import plan_observed
-from service.ordering import resolve_order
-from service.planfile import write_plan
-from service.view.build import view_from_files, view_of_observed
-from service.view.page import import_map
+from service.learning.ordering import resolve_order
+from service.planning.cellpart import with_part
+from service.planning.observed import plan_observed
+from service.planning.planfile import write_plan
+from service.web.view3d.build import view_from_files, view_of_observed
+from service.web.view3d.page import import_map
 
 PLANS = (
     ("ur5-drill-plate, plate-a", CELLS / "ur5-drill-plate.yaml", None),

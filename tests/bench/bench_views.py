@@ -39,10 +39,10 @@ from bench_observation import OPTIONS, obstacle_near
 from report import stamp, write_section
 from scipy import ndimage
 
+from robots import EXAMPLE_CELLS as CELLS
 from robots.cartesian import approach_path
 from robots.cell import DepthSensor, Obstacle, load_cell
 from robots.collision import CollisionWorld
-from robots.examplegen import CELLS
 from robots.geometry import Box, Cylinder
 from robots.kinematics import frame_pose
 from robots.motion import densify
@@ -56,8 +56,8 @@ from robots.observation import (
 )
 from robots.reachability import reach_tasks, worlds_for
 from robots.robot import load_robot
-from service.cellplan import PlanningError, plan_transit_looking
-from service.views import STALLED, STALLED_PER_BLOCK, VIEW_BUDGET, ActiveViews
+from service.planning.activeviews import STALLED, STALLED_PER_BLOCK, VIEW_BUDGET, ActiveViews
+from service.planning.cellplan import PlanningError, plan_transit_looking
 
 PROBLEMS = 10
 HISTORY = "with history"  # the policies that also know the cycle's past (--history)
@@ -82,7 +82,7 @@ SURFACES = (
 
 
 def wrist_camera(cell) -> DepthSensor:
-    """The wrist camera of the example cell (robots/examplegen.py), or one like it."""
+    """The wrist camera of the example cell (robots/examples/cells.py), or one like it."""
     mounted = [s for s in cell.sensors if s.mount is not None]
     if mounted:
         return mounted[0]

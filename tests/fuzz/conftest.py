@@ -42,8 +42,8 @@ def small_cell(small_cell_doc, work_dir):
 @pytest.fixture(scope="session")
 def small_plan_doc(small_cell) -> dict:
     """A plan of the small cell (CAD world), as its JSON document."""
-    from service.cellplan import plan_cell
-    from service.planfile import plan_record
+    from service.planning.cellplan import plan_cell
+    from service.planning.planfile import plan_record
 
     robot = load_robot(small_cell)
     order = [t.id for t in small_cell.part.tasks]

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import yaml
 
-from robots.examplegen import CELLS
+from robots import EXAMPLE_CELLS as CELLS
 
 PLATE_A = CELLS / "parts" / "plates" / "plate-a.yaml"
 MOLD_A = CELLS / "parts" / "molds" / "mold-a.yaml"

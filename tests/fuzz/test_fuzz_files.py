@@ -26,9 +26,9 @@ from mutations import fuzz_settings, json_documents, yaml_documents
 from robots.cell import CellError, load_cell, load_part
 from robots.issues import FileError
 from robots.robot import load_robot
-from robots.sim import validate_plan
+from robots.validation import validate_plan
 from sequencing.model import Model, ModelFileError
-from service.planfile import PlanFileError, plan_segments, read_plan
+from service.planning.planfile import PlanFileError, plan_segments, read_plan
 from service.store.db import open_store
 from service.store.ingest import ingest
 from service.store.preferences import ingest_preferences
@@ -197,7 +197,7 @@ def _mutated_csv(text: str) -> st.SearchStrategy[str]:
 
 @pytest.fixture(scope="module")
 def model_doc() -> dict:
-    from sequencing.synthetic import HIDDEN_WEIGHTS
+    from sequencing.simulate.synthetic import HIDDEN_WEIGHTS
 
     return Model.linear(HIDDEN_WEIGHTS).to_dict()
 
@@ -205,7 +205,7 @@ def model_doc() -> dict:
 @given(data=st.data())
 @fuzz_settings(short=40)
 def test_model_files(data, model_doc, work_dir) -> None:
-    from service.learning import load_model
+    from service.learning.training import load_model
 
     path = work_dir / "model.json"
     path.write_text(data.draw(json_documents(model_doc)), encoding="utf-8", errors="replace")

@@ -22,7 +22,7 @@ from hypothesis import strategies as st
 from mutations import ODD_FLOATS, ODD_TEXT, fuzz_settings, json_documents, yaml_documents
 
 from sequencing.model import Model
-from sequencing.synthetic import HIDDEN_WEIGHTS
+from sequencing.simulate.synthetic import HIDDEN_WEIGHTS
 from service.grpc.gen import planner_pb2 as pb
 from service.grpc.inputs import RequestError
 from service.grpc.jobs import JOBS

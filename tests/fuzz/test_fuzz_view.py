@@ -14,10 +14,10 @@ from hypothesis import strategies as st
 from mutations import fuzz_settings, json_documents
 
 from robots.robot import load_robot
-from robots.sim import validate_plan
-from service.planfile import plan_segments, read_plan
-from service.view.scene import validation_marks
-from service.view.validation import ViewInputError, read_validation
+from robots.validation import validate_plan
+from service.planning.planfile import plan_segments, read_plan
+from service.web.view3d.scene import validation_marks
+from service.web.view3d.validation import ViewInputError, read_validation
 
 # CPU seconds: reading is milliseconds; fitting finds the closest approach again along the
 # small plan's replay samples (a few hundred python-fcl distances).

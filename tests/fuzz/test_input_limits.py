@@ -15,10 +15,10 @@ from typer.testing import CliRunner
 
 from robots.cell import CellError, load_cell, load_part
 from robots.robot import load_robot
-from robots.sim import validate_plan
+from robots.validation import validate_plan
 from sequencing.model import Model, ModelFileError
-from service.cli import app
-from service.planfile import PlanFileError, plan_segments, read_plan
+from service.cli.app import app
+from service.planning.planfile import PlanFileError, plan_segments, read_plan
 from service.store.demofile import check_record, read_records
 
 runner = CliRunner()

@@ -15,7 +15,7 @@ from grpctest import CELLS, eventually, full_cell_request, running
 from sqlalchemy import update
 from typer.testing import CliRunner
 
-from service.cli import app
+from service.cli.app import app
 from service.grpc.client import PlannerClient, field_violations, metadata, response
 from service.grpc.gen import planner_pb2 as pb
 from service.grpc.operations import RENEW_SECONDS, SILENT_LIMIT

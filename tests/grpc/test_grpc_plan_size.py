@@ -10,7 +10,7 @@ import yaml
 from grpctest import CELLS, UR5_CELL, running
 from typer.testing import CliRunner
 
-from service.cli import app
+from service.cli.app import app
 from service.grpc.gen import planner_pb2 as pb
 from service.grpc.inputs import MAX_DOCUMENT_BYTES, MAX_PLAN_BYTES
 

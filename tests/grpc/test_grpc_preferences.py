@@ -15,7 +15,7 @@ from grpctest import running
 from scipy.stats import kendalltau
 
 from sequencing.model import Model
-from sequencing.synthetic import HIDDEN_WEIGHTS
+from sequencing.simulate.synthetic import HIDDEN_WEIGHTS
 from service.grpc.client import field_violations, response
 from service.grpc.gen import planner_pb2 as pb
 from service.store import get_part, load_model, open_store

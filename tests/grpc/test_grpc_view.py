@@ -9,7 +9,7 @@ import pytest
 from grpctest import inline_cell, running, small_part
 
 from service.grpc.gen import planner_pb2 as pb
-from service.view.page import scene_of
+from service.web.view3d.page import scene_of
 
 
 @pytest.fixture(scope="module")

@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import torch
+
+from sequencing.threads import set_torch_threads
 
 # The machine is shared with other work; one thread keeps timings and load predictable
 # (a second torch thread mostly adds barrier waits on these small per-layer tensors).
-torch.set_num_threads(1)
+set_torch_threads()
 
 
 @pytest.fixture

@@ -13,7 +13,7 @@ import torch
 from sequencing.features import PartFeatures
 from sequencing.rewards import Reward
 from sequencing.rollout import order_features
-from sequencing.synthetic import HIDDEN_WEIGHTS
+from sequencing.simulate.synthetic import HIDDEN_WEIGHTS
 from sequencing.tasks import TaskSet, schedulable
 
 HIDDEN = HIDDEN_WEIGHTS

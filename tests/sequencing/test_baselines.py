@@ -14,9 +14,9 @@ from sequencing.baselines import (
     nearest_neighbour_scores,
     train_conditional_logit,
 )
-from sequencing.demonstrator import Demonstrator
 from sequencing.metrics import next_task_accuracy
-from sequencing.synthetic import random_plate
+from sequencing.simulate.demonstrator import Demonstrator
+from sequencing.simulate.synthetic import random_plate
 from sequencing.tasks import check_order
 
 

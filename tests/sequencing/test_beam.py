@@ -13,7 +13,7 @@ from seqtest import HIDDEN, feasible_orders, order_totals
 from sequencing.beam import _FutureBound, beam_search, exact_best
 from sequencing.model import Model
 from sequencing.rollout import order_features
-from sequencing.synthetic import random_plate
+from sequencing.simulate.synthetic import random_plate
 from sequencing.tasks import check_order
 
 

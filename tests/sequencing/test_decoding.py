@@ -13,9 +13,9 @@ from sequencing.baselines import nearest_neighbour_order
 from sequencing.decoding import PLAN, STEPS, policy, step_order
 from sequencing.metrics import position_accuracy
 from sequencing.model import Model, ModelFileError
-from sequencing.partgen import layup_mold
-from sequencing.rules import demonstrate, greedy_attribute, rule_order
-from sequencing.synthetic import random_plate
+from sequencing.simulate.partgen import layup_mold
+from sequencing.simulate.rules import demonstrate, greedy_attribute, rule_order
+from sequencing.simulate.synthetic import random_plate
 
 
 def _plates(seed: int, count: int) -> list:

@@ -8,9 +8,9 @@ from datetime import datetime
 import pytest
 from seqtest import HIDDEN
 
-from sequencing.demonstrator import Demonstrator, write_demos
 from sequencing.maxent import log_likelihood
-from sequencing.synthetic import random_plate
+from sequencing.simulate.demonstrator import Demonstrator, write_demos
+from sequencing.simulate.synthetic import random_plate
 from sequencing.tasks import check_order
 
 

@@ -19,7 +19,7 @@ from sequencing.features import (
 )
 from sequencing.quantities import GEOMETRIC, quantity
 from sequencing.rollout import order_features
-from sequencing.synthetic import random_plate
+from sequencing.simulate.synthetic import random_plate
 from sequencing.tasks import TaskSet
 
 QUANTITIES = ("diameter", "curvature", *GEOMETRIC)

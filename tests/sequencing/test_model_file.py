@@ -10,10 +10,10 @@ import pytest
 import torch
 from seqtest import HIDDEN, order_totals
 
-from sequencing.demonstrator import Demonstrator
 from sequencing.maxent import TrainConfig, train
 from sequencing.model import FORMAT_VERSION, Model, ModelFileError
-from sequencing.synthetic import random_plate
+from sequencing.simulate.demonstrator import Demonstrator
+from sequencing.simulate.synthetic import random_plate
 
 
 @pytest.fixture(scope="module")

@@ -27,7 +27,7 @@ from sequencing.questions import (
     judge_rationality,
     ranking_information,
 )
-from sequencing.synthetic import random_plate
+from sequencing.simulate.synthetic import random_plate
 
 FEATURES = tuple(HIDDEN)
 

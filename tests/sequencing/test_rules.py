@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sequencing import partgen, rules
+from sequencing.simulate import partgen, rules
 from sequencing.tasks import TaskSet, check_order
 
 ALL_RULES = [

@@ -10,10 +10,10 @@ import pytest
 from sequencing import TrainConfig, cross_validate, sequence_part, train
 from sequencing.candidates import candidate_features, candidate_quantities
 from sequencing.metrics import position_accuracy
-from sequencing.partgen import layup_mold
-from sequencing.rules import greedy_attribute, rule_order
 from sequencing.selection import one_standard_error
-from sequencing.synthetic import random_plate
+from sequencing.simulate.partgen import layup_mold
+from sequencing.simulate.rules import greedy_attribute, rule_order
+from sequencing.simulate.synthetic import random_plate
 
 
 def test_candidates_come_from_what_the_parts_carry():

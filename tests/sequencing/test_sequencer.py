@@ -13,7 +13,7 @@ from seqtest import HIDDEN
 from sequencing.beam import beam_search, exact_best
 from sequencing.model import Model
 from sequencing.sequencer import _gap_bound, canonical, permuted, sequence_part
-from sequencing.synthetic import random_plate
+from sequencing.simulate.synthetic import random_plate
 from sequencing.tasks import TaskSet, check_order
 
 TIED = {"travel": -1.0}  # a grid plate under travel alone has many exactly tied orders

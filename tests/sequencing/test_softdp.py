@@ -13,6 +13,7 @@ from sequencing.features import FeatureSpec, compile_part
 from sequencing.lattice import LatticeTooLarge, build_lattice
 from sequencing.rewards import DTYPE, LinearReward, MLPReward
 from sequencing.rollout import order_features
+from sequencing.simulate.synthetic import random_plate
 from sequencing.softdp import (
     backward,
     best_order,
@@ -21,7 +22,6 @@ from sequencing.softdp import (
     next_task_values,
     sample_orders,
 )
-from sequencing.synthetic import random_plate
 
 SPEC = FeatureSpec((*HIDDEN, "nbr_done_count", "attr_change:diameter", "attr:curvature"))
 

@@ -7,7 +7,7 @@ import re
 import numpy as np
 import pytest
 
-from sequencing.synthetic import random_plate
+from sequencing.simulate.synthetic import random_plate
 from sequencing.tasks import TaskSet, TaskSetError, check_order, schedulable
 
 

@@ -19,9 +19,9 @@ from pathlib import Path
 
 import numpy as np
 
+from robots import EXAMPLE_CELLS as CELLS
 from robots.cell import Part, load_part
-from robots.examplegen import CELLS
-from sequencing.demonstrator import Demonstrator
+from sequencing.simulate.demonstrator import Demonstrator
 from service.tasksets import part_taskset
 
 PLATES = sorted((CELLS / "parts" / "plates").glob("*.yaml"))

@@ -14,7 +14,7 @@ from typer.testing import CliRunner
 from sequencing.features import FeatureSpec
 from sequencing.metrics import kendall_tau
 from sequencing.tasks import TaskSet
-from service.cli import app
+from service.cli.app import app
 from service.store.coverage import agreement, transition_bins
 
 runner = CliRunner()

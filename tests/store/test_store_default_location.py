@@ -6,8 +6,8 @@ import json
 
 from typer.testing import CliRunner
 
-from robots.examplegen import CELLS
-from service.cli import app
+from robots import EXAMPLE_CELLS as CELLS
+from service.cli.app import app
 from service.store.db import default_path
 
 runner = CliRunner()

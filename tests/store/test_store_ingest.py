@@ -10,7 +10,7 @@ import sqlalchemy as sa
 from storetest import PLATES, counts, demo_lines, plates, write_csv, write_jsonl
 from typer.testing import CliRunner
 
-from service.cli import app
+from service.cli.app import app
 from service.store import get_part, open_store
 
 runner = CliRunner()

@@ -7,7 +7,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import torch
 from storetest import PLATES, counts, demo_lines, plates, write_jsonl
 from typer.testing import CliRunner
 
@@ -15,7 +14,8 @@ from sequencing.beam import beam_search
 from sequencing.maxent import TrainConfig, train
 from sequencing.model import Model
 from sequencing.tasks import check_order
-from service.cli import app
+from sequencing.threads import set_torch_threads
+from service.cli.app import app
 from service.store import (
     StoreError,
     get_part,
@@ -51,7 +51,7 @@ def test_versions_are_never_overwritten(db_url: str):
 
 
 def test_train_from_the_store_then_sequence_a_stored_part(sqlite_url: str, tmp_path: Path):
-    torch.set_num_threads(1)
+    set_torch_threads()
     parts = [p for p in plates(8) if p.id in ("plate-b", "plate-h")]  # 16 tasks each: exact
     demos = write_jsonl(tmp_path / "d.jsonl", demo_lines(parts, 8))
     store = open_store(sqlite_url)

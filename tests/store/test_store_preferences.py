@@ -12,7 +12,7 @@ from storetest import PLATES, demo_lines, plates, sample_orders, write_jsonl
 from typer.testing import CliRunner
 
 from sequencing.questions import MAX_RANKED
-from service.cli import app
+from service.cli.app import app
 from service.store import load_training_data, open_store
 from service.store.preferences import add_preference, load_preferences
 

@@ -9,8 +9,8 @@ import json
 import pytest
 from typer.testing import CliRunner
 
-from robots.examplegen import CELLS
-from service.cli import app
+from robots import EXAMPLE_CELLS as CELLS
+from service.cli.app import app
 
 DEMOS = CELLS / "demos" / "plates.jsonl"
 PARTS = CELLS / "parts" / "plates"

@@ -1,0 +1,1 @@
+"""The `cellseq` command line: one module per command group, registered by `app`."""

@@ -1,0 +1,1 @@
+"""The main job end to end on the shipped example cells (`cellseq demo`), and its demo data."""

@@ -1,0 +1,1 @@
+"""Planning a cell: task order to IK, motions, timing and validation, on CAD or observed models."""

@@ -1,0 +1,282 @@
+"""Active views: look with the robot's camera before committing to a motion through the unseen.
+
+Under the conservative policy unknown space is an obstacle, so a task or transit whose way
+no camera has seen is refused. ``ActiveViews`` is the cell plan's view taker for that case:
+if the optimistic model (unknown space free) allows the motion, the unknown voxels it would
+sweep are the blocked region (the goal's alone while unknown space refuses the goal: a way
+may go round what it has not seen, the goal cannot); ``robots.nbv`` proposes configurations
+from which a mounted camera would see most of that region, and the best one reachable
+through known-free space (planned in the conservative model, timed and re-checked as every
+motion) is added to the plan as a view segment, ending at rest for ``CAPTURE_TIME`` while
+the cameras capture: the mounted ones from there, the fixed ones with the robot now
+standing there. The views are rendered in the ground truth, fused into the same
+observation, the models rebuilt, and the plan resumes from the view, until the motion goes
+through or the budget is spent (then the plan fails as it would have without views: the
+robot never moves into what it has not seen).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections import Counter
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass
+
+import numpy as np
+import trimesh
+
+from robots.cartesian import approach_path
+from robots.cell import Annotation, Cell
+from robots.collision import CollisionWorld
+from robots.kinematics import IKSolver, task_target
+from robots.motion import MotionStatus, densify, plan_motion
+from robots.nbv import BodySamples, View, view_candidates
+from robots.observation import (
+    UNKNOWN,
+    Observation,
+    ObservedModel,
+    Scene,
+    observed_model,
+    robot_meshes,
+)
+from robots.robot import Robot
+from robots.trajectory import Trajectory
+from service.planning.cellplan import PlanningError, PlanOptions
+
+VIEW_BUDGET = 16  # views per plan
+STALLED_PER_BLOCK = 3  # views that revealed little, for one blocked motion, before giving up
+STALLED = 0.05  # a view revealed little: under this share of the region's unknown voxels
+CAPTURE_TIME = 0.2  # s at rest at a view while the cameras capture
+REACH_TRIES = 4  # best views tried in turn until one is reachable through known-free space
+CANDIDATE_ROUNDS = 2  # draws of candidate views before a blocked motion has no view
+REGION_STEP = 0.05  # rad between the configurations whose bodies make the blocked region
+NEW_VIEW = 0.2  # rad: a view this close (every joint) to one taken would see the same again
+WAY_TIME_FACTOR = 3  # × the motion time limit, for the way the optimistic model allows
+
+
+@dataclass(frozen=True)
+class ViewTaken:
+    """One stop to look: what it was for, where, what it was expected to and did reveal."""
+
+    name: str  # the plan's place name of the view (the view segment's end)
+    reason: str  # the blocked motion or tasks
+    sensor: str
+    q: list[float]
+    camera: list[float]  # position of the camera in the world
+    expected_m3: float  # expected unknown volume of the blocked region seen
+    region_voxels: int  # unknown voxels of the blocked region before the view
+    revealed_voxels: int  # of those, known (free or occupied) after it
+    duration: float  # s: the motion there and the capture
+    planning_time: float  # s: choosing the view and planning the motion
+
+
+class ActiveViews:
+    """The view taker of one plan: the observation grows with every view it takes."""
+
+    def __init__(
+        self,
+        robot: Robot,
+        cell: Cell,
+        observation: Observation,
+        scene: Scene,
+        robot_at_observation: list[trimesh.Trimesh],
+        options: PlanOptions,
+        annotations: list[Annotation] | None = None,
+        budget: int = VIEW_BUDGET,
+        seed: int = 0,
+        policy: str = "conservative",
+    ):
+        self.robot, self.cell, self.options = robot, cell, options
+        self.policy = policy
+        self.observation, self.scene = observation, scene
+        self.robot_at_observation = robot_at_observation
+        self.annotations = annotations
+        self.budget = budget
+        self.taken: list[ViewTaken] = []
+        self._stalled: Counter[str] = Counter()  # per blocked motion or task set
+        self._rng = np.random.default_rng(seed)
+        self._samples: dict[str, BodySamples] = {}
+        self.rebuild()
+
+    def rebuild(self) -> None:
+        """The plan's model (its policy's) and worlds from the observation as it now stands,
+        and the optimistic ones (the same without unknown voxels) that say where the way may
+        be. Under the optimistic policy unknown space blocks nothing, and there is nothing to
+        look at."""
+        self.model = observed_model(
+            self.cell, self.observation, self.robot_at_observation, self.policy, self.annotations
+        )
+        sensed = [v for v in self.model.voxels if v.name != "voxels:unknown"]
+        self.optimistic = ObservedModel(self.model.bodies, sensed, "optimistic")
+        self.worlds = _Worlds(self.model, self.robot, self.cell)
+        self._optimistic_worlds = _Worlds(self.optimistic, self.robot, self.cell)
+
+    def reveal_motion(self, builder, goal: np.ndarray, name: str) -> bool:
+        """Look along the way from where the robot is to ``goal``, if unknown space is all
+        that blocks it."""
+        reason = f"transit to {name}"
+        if not self._allowed(reason):
+            return False
+        began = time.perf_counter()
+        longer = dataclasses.replace(
+            self.options.motion, time_limit=WAY_TIME_FACTOR * self.options.motion.time_limit
+        )
+        if self._unseen_only(builder.tool, goal):  # no way around an unseen goal: it first
+            return self._look(builder, goal[None], reason, began)
+        way = plan_motion(self._optimistic(builder.tool), builder.q, goal, longer)
+        if way.ok:
+            path = way.path
+        elif way.status is MotionStatus.NO_SOLUTION:  # the straight way, then
+            path = np.array([builder.q, goal])
+        else:  # an end in collision with what is known: no view helps
+            return False
+        return self._look(builder, densify(path, REGION_STEP), reason, began)
+
+    def _unseen_only(self, tool: str, q: np.ndarray) -> bool:
+        """Whether ``q`` is refused, and only for unknown space."""
+        hits = self.worlds[tool].collisions(q)
+        return bool(hits) and all(c.b == "voxels:unknown" for c in hits)
+
+    def reveal_tasks(self, builder, tasks: list[str]) -> bool:
+        """Look at the approaches of tasks the conservative model leaves unreachable."""
+        reason = f"tasks {', '.join(tasks)}"
+        if not self._allowed(reason):
+            return False
+        began = time.perf_counter()
+        by_id = {t.id: t for t in self.cell.part.tasks}
+        configs = []
+        for task_id in tasks:
+            task = by_id[task_id]
+            world = self._optimistic(task.tool)
+            target = task_target(self.cell, task)
+            solutions = IKSolver(self.robot, task.tool).solve(target)
+            for q in (q for q in solutions if world.is_valid(q)):
+                move = approach_path(world, q, self.options.standoff, target.x_axis)
+                if move.ok:
+                    configs.append(densify(move.path, REGION_STEP))
+                    break
+        if not configs:
+            return False
+        return self._look(builder, np.vstack(configs), reason, began)
+
+    def _allowed(self, reason: str) -> bool:
+        return len(self.taken) < self.budget and self._stalled[reason] < STALLED_PER_BLOCK
+
+    def _optimistic(self, tool: str):
+        return self._optimistic_worlds[tool]
+
+    def _look(self, builder, configs: np.ndarray, reason: str, began: float) -> bool:
+        """Choose a view of what ``configs`` would sweep, go there, capture, rebuild."""
+        region = self.blocked_region(builder.tool, configs)
+        if not region.any():
+            return False
+        world = self.worlds[builder.tool]
+        name = f"view:{len(self.taken) + 1}"
+        view = self._go_to_view(builder, world, region, name)
+        if view is None:
+            self._stalled[reason] = STALLED_PER_BLOCK  # no reachable view: nothing more to try
+            return False
+        _hold(builder, CAPTURE_TIME)
+        planning_time = time.perf_counter() - began
+        scene = self.scene.with_robot(robot_meshes(world, view.q))
+        self.observation.integrate_all(
+            self.cell.sensors, scene, self.robot, view.q, self._rng, label=name
+        )
+        self.rebuild()
+        builder.worlds = self.worlds
+        revealed = int((region & (self.observation.state != UNKNOWN)).sum())
+        self._stalled[reason] += revealed < max(1, STALLED * region.sum())
+        self.taken.append(
+            ViewTaken(
+                name=name,
+                reason=reason,
+                sensor=view.sensor.name,
+                q=[round(float(v), 6) for v in view.q],
+                camera=[round(float(v), 4) for v in view.pose[:3, 3]],
+                expected_m3=round(view.gain, 6),
+                region_voxels=int(region.sum()),
+                revealed_voxels=revealed,
+                duration=round(builder.segments[-1].segment.trajectory.duration, 6),
+                planning_time=round(planning_time, 4),
+            )
+        )
+        return True
+
+    def blocked_region(self, tool: str, configs: np.ndarray) -> np.ndarray:
+        """The voxels no camera has seen that refuse the robot at any of ``configs``: those
+        its bodies touch, or lie within the safety margin of. Not the margin grown about them,
+        which is known free: counting it would make every view look as if it revealed much,
+        and a blocked motion would never be given up as stalled."""
+        unknown = next((v.mask for v in self.model.voxels if v.name == "voxels:unknown"), None)
+        if unknown is None:
+            return np.zeros(self.observation.shape, dtype=bool)
+        if tool not in self._samples:
+            self._samples[tool] = BodySamples(self.worlds[tool])
+        grown = int(np.ceil(self.cell.unknown_space.margin / self.observation.size))
+        touched = self._samples[tool].voxels(configs, self.observation, slack=1 + grown)
+        return touched & unknown & (self.observation.state == UNKNOWN)
+
+    def _go_to_view(
+        self, builder, world: CollisionWorld, region: np.ndarray, name: str
+    ) -> View | None:
+        """The best fresh view of ``region`` the robot reaches through known-free space, its
+        motion added to the plan; None if none in CANDIDATE_ROUNDS draws of candidates (the
+        aimed ones are random: a second draw often finds known-free space the first missed)."""
+        sensed = np.logical_or.reduce(
+            [v.mask for v in self.model.voxels if v.name == "voxels:occupied"]
+            or [np.zeros(self.observation.shape, dtype=bool)]
+        )
+        been = [np.array(v.q) for v in self.taken]
+        for _ in range(CANDIDATE_ROUNDS):
+            candidates = view_candidates(
+                self.robot, self.cell, world, self.observation, sensed, region, builder.q, self._rng
+            )
+            fresh = [v for v in candidates if all(np.max(np.abs(v.q - b)) > NEW_VIEW for b in been)]
+            for view in fresh[:REACH_TRIES]:
+                motion = plan_motion(world, builder.q, view.q, self.options.motion)
+                if not motion.ok:
+                    continue
+                try:
+                    builder.add("view", builder.at, name, motion.path, motion.planner)
+                except PlanningError:  # the timed curve leaves known-free space
+                    continue
+                return view
+        return None
+
+
+class _Worlds(Mapping):
+    """A model's collision world per tool of the part (and any other asked for), each built
+    when first asked for: a rebuild after every view should not build the worlds of tools
+    the plan no longer needs."""
+
+    def __init__(self, model: ObservedModel, robot: Robot, cell: Cell):
+        self.model, self.robot, self.cell = model, robot, cell
+        self.tools = sorted({t.tool for t in cell.part.tasks}) if cell.part else []
+        self._built: dict[str, CollisionWorld] = {}
+
+    def __getitem__(self, tool: str) -> CollisionWorld:
+        if tool not in self._built:
+            self._built[tool] = self.model.world(self.robot, self.cell, tool)
+        return self._built[tool]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self.tools)
+
+    def __len__(self) -> int:
+        return len(self.tools)
+
+
+def _hold(builder, seconds: float) -> None:
+    """Extend the last segment by ``seconds`` at rest at its end."""
+    planned = builder.segments[-1]
+    tr = planned.segment.trajectory
+    zero = np.zeros((1, tr.q.shape[1]))
+    held = Trajectory(
+        np.append(tr.t, tr.t[-1] + seconds),
+        np.vstack([tr.q, tr.q[-1:]]),
+        np.vstack([tr.qd, zero]),
+        np.vstack([tr.qdd, zero]),
+    )
+    segment = dataclasses.replace(planned.segment, trajectory=held)
+    builder.segments[-1] = dataclasses.replace(planned, segment=segment)

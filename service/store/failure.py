@@ -1,0 +1,16 @@
+"""How a failing database is reported, in one line: for the CLI's errors and the review page."""
+
+from __future__ import annotations
+
+import sys
+
+
+def store_failure(e: Exception) -> str | None:
+    """The line that reports `e` when it is the store's database failing (SQLAlchemy's
+    errors: a refused connection, a file that is no database), else None. SQLAlchemy is
+    looked up, not imported: a command that never loaded it cannot have raised one."""
+    errors = sys.modules.get("sqlalchemy.exc")
+    if errors is None or not isinstance(e, errors.SQLAlchemyError):
+        return None
+    first = (str(e).splitlines() or [""])[0]
+    return f"store failure: {type(e).__name__}: {first}".rstrip(": ")
