@@ -14,7 +14,14 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-from pydantic import Field, ValidationError, field_validator, model_serializer, model_validator
+from pydantic import (
+    Field,
+    ValidationError,
+    ValidationInfo,
+    field_validator,
+    model_serializer,
+    model_validator,
+)
 
 from robots.geometry import (
     SHAPE_TYPES,
@@ -27,6 +34,8 @@ from robots.geometry import (
     Vec2,
     Vec3,
     is_file,
+    referenced,
+    resolving_references,
 )
 from robots.issues import FileError, Issue, dotted, nearest_line, validation_issues
 from robots.safeyaml import load_yaml
@@ -183,6 +192,19 @@ class RobotSpec(Strict):
             raise ValueError(f"unknown robot {v!r}; supported: {', '.join(SUPPORTED_ROBOTS)}")
         return v
 
+    @field_validator("urdf", "srdf", "package_dirs")
+    @classmethod
+    def _resolved(cls, v: Any, info: ValidationInfo) -> Any:
+        """Under a resolver (the server's), the files it allows, as absolute paths; else as
+        written, and robot.py reads them relative to the cell file."""
+        if v is None or not resolving_references():
+            return v
+        base = (info.context or {}).get("base_dir")
+        kind = "package_dir" if info.field_name == "package_dirs" else info.field_name
+        if isinstance(v, list):
+            return [str(referenced(base, d, kind)) for d in v]
+        return str(referenced(base, v, kind))
+
     @model_validator(mode="after")
     def _one_source(self) -> RobotSpec:
         if (self.model is None) == (self.urdf is None):
@@ -326,7 +348,10 @@ def load_cell(path: str | Path, scene: bool = False) -> Cell:
     part = data.get("part") if isinstance(data, dict) else None
     part_file: Path | None = None
     if isinstance(part, dict) and "file" in part:
-        part_file = path.parent / str(part["file"])
+        try:
+            part_file = referenced(path.parent, str(part["file"]), "part")
+        except ValueError as e:
+            raise CellError([_issue(path, lines, ("part", "file"), str(e))]) from e
         overrides = {k: v for k, v in part.items() if k != "file"}
         data["part"] = _part_with_overrides(load_part(part_file), overrides, path, lines)
     cell = _validate(Cell, data, path, lines)

@@ -9,6 +9,9 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from contextvars import ContextVar
 from pathlib import Path
 from typing import Annotated, Literal
 
@@ -116,6 +119,40 @@ MAX_MESH_BYTES = 64 << 20  # a part's CAD mesh; far past this, loading alone tak
 SCALE_RANGE = (1e-6, 1e3)  # µm to km per file unit
 
 
+# How a document's file reference (a part file, a mesh, the robot's URDF, SRDF or package
+# folder) becomes the file read. By default it is relative to the document, as written: the
+# CLI reads its user's own files. The server loads requests' documents under a resolver that
+# keeps every reference inside the folders it serves (service/grpc/inputs.py). A resolver
+# gets the referring document's folder (None: none), the reference and its kind ("part",
+# "mesh", "urdf", "srdf", "package_dir"), and raises ValueError, its message fit to show,
+# for a reference it refuses.
+Resolver = Callable[[Path | None, str, str], Path]
+_resolver: ContextVar[Resolver | None] = ContextVar("resolver", default=None)
+
+
+@contextmanager
+def resolving(resolver: Resolver) -> Iterator[None]:
+    """Every file reference the loaders meet within is resolved by ``resolver``."""
+    token = _resolver.set(resolver)
+    try:
+        yield
+    finally:
+        _resolver.reset(token)
+
+
+def resolving_references() -> bool:
+    """Whether a resolver is in force (the files it returns are absolute paths)."""
+    return _resolver.get() is not None
+
+
+def referenced(base: Path | None, reference: str, kind: str) -> Path:
+    """The file a document in folder ``base`` means by ``reference``."""
+    resolver = _resolver.get()
+    if resolver is not None:
+        return resolver(base, reference, kind)
+    return Path(reference) if base is None else base / reference
+
+
 class Mesh(Strict):
     """A triangle mesh file (STL, OBJ, PLY, OFF), relative paths resolved against the cell
     file. The file is read when the cell is, so an unreadable mesh is a problem of the cell
@@ -129,10 +166,11 @@ class Mesh(Strict):
     @classmethod
     def _resolve(cls, v: str, info: ValidationInfo) -> str:
         base = (info.context or {}).get("base_dir")
-        path = Path(v) if base is None else Path(base) / v
-        if path.suffix.lower() not in MESH_SUFFIXES:
+        suffix = Path(v).suffix
+        if suffix.lower() not in MESH_SUFFIXES:
             known = ", ".join(MESH_SUFFIXES)
-            raise ValueError(f"unsupported mesh type {path.suffix!r}; use {known}")
+            raise ValueError(f"unsupported mesh type {suffix!r}; use {known}")
+        path = referenced(None if base is None else Path(base), v, "mesh")
         if not is_file(path):
             raise ValueError(f"mesh file not found: {v}")
         stat = path.stat()
