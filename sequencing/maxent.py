@@ -20,9 +20,9 @@ from dataclasses import dataclass, replace
 import numpy as np
 import torch
 
-from sequencing import decoding
 from sequencing.approx import SampledPart, draw_samples, log_partition_is
 from sequencing.candidates import candidate_features
+from sequencing.decoding import PLAN, STEPS, step_order
 from sequencing.features import (
     BASE_FEATURES,
     FeatureSpec,
@@ -31,6 +31,7 @@ from sequencing.features import (
     quantity_of,
     split_name,
 )
+from sequencing.metrics import position_accuracy
 from sequencing.model import Model
 from sequencing.posterior import posterior_precision
 from sequencing.preferences import (
@@ -47,6 +48,7 @@ from sequencing.preferences import (
 from sequencing.rewards import DTYPE, LinearReward, Reward, make_reward
 from sequencing.rollout import advance, order_features, start, step_rewards
 from sequencing.selection import Selection, select_features
+from sequencing.sequencer import sequence_part
 from sequencing.softdp import ExactPart, compile_exact, log_partition, next_task_values
 from sequencing.tasks import TaskSet, check_order
 
@@ -404,7 +406,7 @@ def train(
         steps = selection.weights if selection is not None else None
         strength = selection.strength if selection is not None else 0.0
         stacked = _judged(tasksets, demos, ())[1]
-        model.training["decoding"] = decoding.choose(model, tasksets, stacked, steps, strength)
+        model.training["decoding"] = choose_decoding(model, tasksets, stacked, steps, strength)
     model.data = {
         "train_demos": n_train,
         "validation_demos": n_val,
@@ -463,8 +465,44 @@ def update(
         updated.training["preferences"]["weight_choice"] = choice.summary()
     updated.training["selection"] = chosen  # the choice the features came from
     steps = start if chosen and stacked else None
-    updated.training["decoding"] = decoding.choose(updated, tasksets, stacked, steps, strength)
+    updated.training["decoding"] = choose_decoding(updated, tasksets, stacked, steps, strength)
     return updated
+
+
+def choose_decoding(
+    model: Model,
+    tasksets: Sequence[TaskSet],
+    demos: Mapping[str, np.ndarray],
+    weights: Mapping[str, float] | None,
+    strength: float = 0.0,
+) -> dict[str, object]:
+    """The decoding (`decoding`) that reproduces the demos better, with the figures.
+
+    Each demonstrated part is decoded both ways, and the way whose orders agree with the
+    demos at more positions is kept: the step model refitted without that part (leave one
+    part out; a convex fit at the chosen strength, cheap), the plan with the model as trained
+    (a MaxEnt refit per part would cost a training run each). The plan has seen every demo,
+    the steps have not, so the steps must win against that head start. "plan" on a tie, with
+    fewer than two demonstrated parts, and for a model without a step model (named
+    features). The held-out effect is measured in docs/benchmarks.md ("Rule demonstrators").
+
+    ``demos``: the demos stacked per part; ``weights``: the step model's, at L1 ``strength``.
+    """
+    shown = [ts for ts in tasksets if ts.part_id in demos and len(demos[ts.part_id])]
+    if not weights or len(shown) < 2:
+        return {"policy": PLAN, "step_weights": dict(weights or {}) or None, "demo_accuracy": None}
+    plan, steps = [], []
+    for ts in shown:
+        others = [o for o in shown if o is not ts]
+        rest = {o.part_id: demos[o.part_id] for o in others}
+        fold = step_weights(others, rest, (), model.spec, strength, 0.0, start=weights)
+        planned = sequence_part(model, ts, decoding=PLAN).orders[0].order
+        greedy = step_order(model, model.compile(ts), fold)
+        plan += [position_accuracy(planned, d) for d in demos[ts.part_id]]
+        steps += [position_accuracy(greedy, d) for d in demos[ts.part_id]]
+    accuracy = {PLAN: float(np.mean(plan)), STEPS: float(np.mean(steps))}
+    chosen = STEPS if accuracy[STEPS] > accuracy[PLAN] else PLAN
+    return {"policy": chosen, "step_weights": dict(weights), "demo_accuracy": accuracy}
 
 
 def _posterior(
