@@ -21,13 +21,13 @@ _EXPORTS = {
     "beam_search": "beam",
     "exact_best": "beam",
     "ModelFileError": "errors",
+    "TrainingError": "errors",
     "cross_validate": "evaluation",
     "BASE_FEATURES": "features",
     "FeatureError": "features",
     "FeatureSpec": "features",
     "LatticeTooLarge": "lattice",
     "TrainConfig": "maxent",
-    "TrainingError": "maxent",
     "log_likelihood": "maxent",
     "next_task_scores": "maxent",
     "train": "maxent",
@@ -79,13 +79,12 @@ if TYPE_CHECKING:
         train_conditional_logit,
     )
     from sequencing.beam import BeamResult, ScoredOrder, beam_search, exact_best
-    from sequencing.errors import ModelFileError
+    from sequencing.errors import ModelFileError, TrainingError
     from sequencing.evaluation import cross_validate
     from sequencing.features import BASE_FEATURES, FeatureError, FeatureSpec
     from sequencing.lattice import LatticeTooLarge
     from sequencing.maxent import (
         TrainConfig,
-        TrainingError,
         log_likelihood,
         next_task_scores,
         train,

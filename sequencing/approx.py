@@ -26,7 +26,7 @@ import torch
 
 from sequencing.features import PartFeatures
 from sequencing.rewards import Reward
-from sequencing.rollout import order_features, sample_sequential, sequential_log_prob
+from sequencing.rollout import order_tensors, sample_sequential, sequential_log_prob
 
 
 @dataclass(frozen=True)
@@ -50,8 +50,7 @@ def draw_samples(
     if demos is not None and len(demos):
         orders = np.concatenate([orders, demos])
         log_q = np.concatenate([log_q, sequential_log_prob(part, proposal, demos)])
-    pair, set_ = order_features(part, orders)
-    return SampledPart(torch.from_numpy(pair), torch.from_numpy(set_), torch.from_numpy(log_q))
+    return SampledPart(*order_tensors(part, orders), torch.from_numpy(log_q))
 
 
 def log_partition_is(reward: Reward, samples: SampledPart) -> torch.Tensor:

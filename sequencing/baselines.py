@@ -11,11 +11,11 @@ import numpy as np
 import torch
 
 from sequencing.features import BASE_FEATURES, FeatureSpec, PartFeatures, compile_part
-from sequencing.maxent import Demos, step_scores_along
+from sequencing.maxent import step_scores_along
 from sequencing.model import Model
 from sequencing.rewards import LinearReward
 from sequencing.rollout import advance, start, step_features, step_rewards
-from sequencing.tasks import TaskSet, check_order
+from sequencing.tasks import Demos, TaskSet, check_orders
 
 
 def _nn_scores(part: PartFeatures, taskset: TaskSet, roll_last: np.ndarray) -> np.ndarray:
@@ -75,9 +75,8 @@ def train_conditional_logit(
     spec = FeatureSpec(features)
     batches = []
     for ts in tasksets:
-        orders = [check_order(ts, np.asarray(o)) for o in demos.get(ts.part_id, [])]
-        if orders:
-            stacked = np.stack(orders)
+        stacked = check_orders(ts, demos.get(ts.part_id, []))
+        if len(stacked):
             pair, set_, allowed = _candidates(compile_part(ts, spec), stacked)
             batches.append(
                 (

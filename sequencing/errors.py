@@ -3,3 +3,7 @@
 
 class ModelFileError(ValueError):
     """A model file is unreadable or malformed; the message names the file and the field."""
+
+
+class TrainingError(ValueError):
+    """The training data cannot be used (no demos, unknown part, unknown feature, ...)."""

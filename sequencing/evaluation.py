@@ -25,13 +25,13 @@ from sequencing.baselines import (
     nearest_neighbour_scores,
     train_conditional_logit,
 )
-from sequencing.maxent import Demos, TrainConfig, next_task_scores, train, update
+from sequencing.maxent import TrainConfig, next_task_scores, train, update
 from sequencing.metrics import exact_match, kendall_tau, next_task_hits, position_accuracy
 from sequencing.model import Model
 from sequencing.rewards import LinearReward
 from sequencing.selection import folds
 from sequencing.sequencer import sequence_part
-from sequencing.tasks import TaskSet, check_order
+from sequencing.tasks import Demos, TaskSet, check_orders
 
 METRICS = ("next_task_accuracy", "position_accuracy", "kendall_tau", "exact", "first_task")
 # order(train parts, train demos) -> (predict order, next-task scores along demos)
@@ -91,7 +91,7 @@ def _score_fold(
 ) -> tuple[list[dict[str, float]], int, int]:
     rows, hits, counted = [], 0, 0
     for ts in held:
-        orders = np.stack([check_order(ts, np.asarray(o)) for o in demos[ts.part_id]])
+        orders = check_orders(ts, demos[ts.part_id])
         predicted = predict(ts)
         rows += [order_scores(predicted, demo) for demo in orders]
         h, c = next_task_hits(scores(ts, orders), orders)

@@ -23,6 +23,7 @@ import torch
 from sequencing.approx import SampledPart, draw_samples, log_partition_is
 from sequencing.candidates import candidate_features
 from sequencing.decoding import PLAN, STEPS, step_order
+from sequencing.errors import TrainingError
 from sequencing.features import (
     BASE_FEATURES,
     FeatureSpec,
@@ -46,17 +47,11 @@ from sequencing.preferences import (
     step_weights,
 )
 from sequencing.rewards import DTYPE, LinearReward, Reward, make_reward
-from sequencing.rollout import advance, order_features, start, step_rewards
+from sequencing.rollout import advance, order_tensors, start, step_rewards
 from sequencing.selection import Selection, select_features
 from sequencing.sequencer import sequence_part
 from sequencing.softdp import ExactPart, compile_exact, log_partition, next_task_values
-from sequencing.tasks import TaskSet, check_order
-
-Demos = Mapping[str, Sequence[np.ndarray | Sequence[int]]]
-
-
-class TrainingError(ValueError):
-    """The training data cannot be used (no demos, unknown part, unknown feature, ...)."""
+from sequencing.tasks import Demos, TaskSet, check_orders
 
 
 @dataclass(frozen=True)
@@ -159,8 +154,7 @@ def _compare(
             chosen.append(offset + best)
             masks.append(mask)
         offset += len(pref.orders)
-    feats = _tensors(part, np.concatenate(orders))
-    assert feats is not None
+    feats = order_tensors(part, np.concatenate(orders))
     masks_t = torch.from_numpy(np.stack(masks))
     return _Compared(feats, torch.tensor(chosen), masks_t, rationality)
 
@@ -175,18 +169,6 @@ def _preference_ll(reward: Reward, compared: list[_Compared]) -> tuple[torch.Ten
         total = total + (returns[c.chosen] - log_norm).sum()
         count += len(c.chosen)
     return total, count
-
-
-def _stack(taskset: TaskSet, orders: Sequence[np.ndarray | Sequence[int]]) -> np.ndarray:
-    checked = [check_order(taskset, np.asarray(o)) for o in orders]
-    return np.stack(checked) if checked else np.zeros((0, 0), dtype=np.int64)
-
-
-def _tensors(part: PartFeatures, orders: np.ndarray) -> tuple[torch.Tensor, torch.Tensor] | None:
-    if not len(orders):
-        return None
-    pair, set_ = order_features(part, orders)
-    return torch.from_numpy(pair), torch.from_numpy(set_)
 
 
 def _split(demos: Demos, fraction: float, rng: np.random.Generator) -> tuple[Demos, Demos]:
@@ -261,12 +243,15 @@ def _prepare(
         raise TrainingError(f"demos for unknown parts {unknown}")
     parts = []
     for ts in tasksets:
-        tr, va = _stack(ts, train.get(ts.part_id, [])), _stack(ts, val.get(ts.part_id, []))
+        tr = check_orders(ts, train.get(ts.part_id, []))
+        va = check_orders(ts, val.get(ts.part_id, []))
         if not len(tr) and not len(va):
             continue
         feats = compile_part(ts, spec)
         exact = compile_exact(feats) if feats.n_active <= limit else None
-        parts.append(_Part(ts, feats, exact, _tensors(feats, tr), _tensors(feats, va), tr))
+        train_f = order_tensors(feats, tr) if len(tr) else None
+        val_f = order_tensors(feats, va) if len(va) else None
+        parts.append(_Part(ts, feats, exact, train_f, val_f, tr))
     return parts
 
 
@@ -291,7 +276,8 @@ def _judged(
     """The parts with demos or preferences, and the demos stacked per demonstrated part."""
     shown = {pid for pid, orders in demos.items() if len(orders)}
     used = [ts for ts in tasksets if ts.part_id in shown | {p.part_id for p in prefs}]
-    return used, {ts.part_id: _stack(ts, demos[ts.part_id]) for ts in used if ts.part_id in shown}
+    demonstrated = [ts for ts in used if ts.part_id in shown]
+    return used, {ts.part_id: check_orders(ts, demos[ts.part_id]) for ts in demonstrated}
 
 
 def _choose(
@@ -603,10 +589,10 @@ def log_likelihood(
 ) -> np.ndarray:
     """Log-likelihood of each demo under the model (importance-sampled log Z above the limit)."""
     part = model.compile(taskset)
-    stacked = _stack(taskset, orders)
-    feats = _tensors(part, stacked)
-    if feats is None:
+    stacked = check_orders(taskset, orders)
+    if not len(stacked):
         return np.zeros(0)
+    feats = order_tensors(part, stacked)
     with torch.no_grad():
         if part.n_active <= model.exact_limit:
             log_z = log_partition(model.reward, compile_exact(part))
@@ -625,7 +611,7 @@ def next_task_scores(model: Model, taskset: TaskSet, orders: Sequence[np.ndarray
     the rest); above it, the immediate reward alone.
     """
     part = model.compile(taskset)
-    stacked = _stack(taskset, orders)
+    stacked = check_orders(taskset, orders)
     if part.n_active <= model.exact_limit:
         return next_task_values(model.reward, compile_exact(part), stacked)
     return step_scores_along(part, model.reward, stacked)

@@ -78,6 +78,12 @@ def order_features(part: PartFeatures, orders: np.ndarray) -> tuple[np.ndarray, 
     return np.stack(pairs, axis=1), np.stack(sets, axis=1)
 
 
+def order_tensors(part: PartFeatures, orders: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
+    """`order_features` as the tensors a reward takes."""
+    pair, set_ = order_features(part, orders)
+    return torch.from_numpy(pair), torch.from_numpy(set_)
+
+
 @torch.no_grad()
 def sequential_log_prob(part: PartFeatures, reward: Reward, orders: np.ndarray) -> np.ndarray:
     """(D,) log-probability of given orders under step-by-step softmax of the reward."""

@@ -29,7 +29,7 @@ from sequencing.features import PartFeatures, split_name
 from sequencing.lattice import LatticeTooLarge
 from sequencing.model import Model
 from sequencing.rewards import LinearReward
-from sequencing.rollout import order_features
+from sequencing.rollout import order_tensors
 from sequencing.softdp import best_order, compile_exact
 from sequencing.tasks import TaskSet
 
@@ -193,7 +193,6 @@ def _step_first(model: Model, taskset: TaskSet, part: PartFeatures) -> ScoredOrd
     if not weights:
         raise ValueError("decoding 'steps': the model has no step model (named features)")
     order = decodings.step_order(model, part, weights)
-    pair, set_ = order_features(part, order[None])
     with torch.no_grad():
-        score = float(model.reward(torch.from_numpy(pair), torch.from_numpy(set_)).sum())
+        score = float(model.reward(*order_tensors(part, order[None])).sum())
     return ScoredOrder(order, tuple(taskset.ids[j] for j in order), score)

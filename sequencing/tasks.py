@@ -5,11 +5,14 @@ sequencing never sees the cell model; robots/ and service/ turn part YAML into a
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
 NORMAL_TOLERANCE = 1e-3  # |‖n‖ - 1| accepted, then normalised
+# Demonstrations: part id -> orders of that part's task indices.
+Demos = Mapping[str, Sequence[np.ndarray | Sequence[int]]]
 
 
 class TaskSetError(ValueError):
@@ -262,3 +265,9 @@ def check_order(taskset: TaskSet, order: np.ndarray | list[int]) -> np.ndarray:
             f"breaks precedence: {taskset.ids[i]!r} must come before {taskset.ids[j]!r}",
         )
     return arr
+
+
+def check_orders(taskset: TaskSet, orders: Sequence[np.ndarray | Sequence[int]]) -> np.ndarray:
+    """(D, K) the demonstrations validated (`check_order`) and stacked; (0, 0) for none."""
+    checked = [check_order(taskset, np.asarray(o)) for o in orders]
+    return np.stack(checked) if checked else np.zeros((0, 0), dtype=np.int64)
