@@ -34,16 +34,19 @@ from sequencing.features import (
 )
 from sequencing.metrics import position_accuracy
 from sequencing.model import Model
-from sequencing.posterior import posterior_precision
+from sequencing.posterior import posterior_record
 from sequencing.preferences import (
     DEFAULT_RATIONALITY,
     DEFAULT_WEIGHT,
     RATIONALITIES,
+    Compared,
     Preference,
     WeightChoice,
     by_part,
     choose_weight,
+    compare,
     comparisons_under,
+    preference_log_likelihood,
     step_weights,
 )
 from sequencing.rewards import DTYPE, LinearReward, Reward, make_reward
@@ -129,48 +132,6 @@ class _Part:
     samples: SampledPart | None = None
 
 
-@dataclass
-class _Compared:
-    """A part's preferences: features of every compared order, and per Plackett–Luce factor
-    the chosen order and a mask of the orders it was chosen among."""
-
-    features: tuple[torch.Tensor, torch.Tensor]  # (M, K, Fp), (M, K, Fs)
-    chosen: torch.Tensor  # (C,) row of the chosen order
-    among: torch.Tensor  # (C, M) 0 where the order was among the choice, -inf elsewhere
-    rationality: float  # β: the judge's answers follow exp(β R)
-
-
-def _compare(
-    taskset: TaskSet, prefs: Sequence[Preference], spec: FeatureSpec, rationality: float
-) -> _Compared:
-    part = compile_part(taskset, spec)
-    orders, chosen, masks, offset = [], [], [], 0
-    rows = sum(len(p.orders) for p in prefs)
-    for pref in prefs:
-        orders.append(pref.checked(taskset))
-        for best, among in pref.factors():
-            mask = np.full(rows, -np.inf)
-            mask[[offset + i for i in among]] = 0.0
-            chosen.append(offset + best)
-            masks.append(mask)
-        offset += len(pref.orders)
-    feats = order_tensors(part, np.concatenate(orders))
-    masks_t = torch.from_numpy(np.stack(masks))
-    return _Compared(feats, torch.tensor(chosen), masks_t, rationality)
-
-
-def _preference_ll(reward: Reward, compared: list[_Compared]) -> tuple[torch.Tensor, int]:
-    """Summed Plackett–Luce log-likelihood of the preference factors, and their count."""
-    total = torch.zeros((), dtype=torch.float64)
-    count = 0
-    for c in compared:
-        returns = c.rationality * reward(*c.features).sum(dim=-1)
-        log_norm = torch.logsumexp(returns[None, :] + c.among, dim=1)
-        total = total + (returns[c.chosen] - log_norm).sum()
-        count += len(c.chosen)
-    return total, count
-
-
 def _split(demos: Demos, fraction: float, rng: np.random.Generator) -> tuple[Demos, Demos]:
     pairs = [(pid, i) for pid, orders in demos.items() for i in range(len(orders))]
     n_val = round(fraction * len(pairs)) if len(pairs) > 1 else 0
@@ -201,14 +162,14 @@ def _mean_ll(reward: Reward, parts: list[_Part], which: str) -> tuple[torch.Tens
 
 
 def _objective(
-    reward: Reward, parts: list[_Part], compared: list[_Compared], weight: float
+    reward: Reward, parts: list[_Part], compared: list[Compared], weight: float
 ) -> torch.Tensor:
     """Mean train log-likelihood per demo plus `weight` × the preference log-likelihood per
     demo (per preference factor when there are no demos)."""
     demo_ll, demos = _mean_ll(reward, parts, "train")
     if not compared:
         return demo_ll
-    pref_ll, factors = _preference_ll(reward, compared)
+    pref_ll, factors = preference_log_likelihood(reward, compared)
     if not demos:
         return pref_ll / factors
     return demo_ll + weight * pref_ll / demos
@@ -218,7 +179,7 @@ def _lbfgs_step(
     optimiser: torch.optim.LBFGS,
     reward: Reward,
     parts: list[_Part],
-    compared: list[_Compared],
+    compared: list[Compared],
     config: TrainConfig,
 ) -> float:
     """One L-BFGS call on −objective + l2·‖θ‖²; returns the starting loss."""
@@ -355,7 +316,7 @@ def train(
     parts = _prepare(tasksets, demos, validation, spec, limit)
     by_id = {t.part_id: t for t in tasksets}
     compared = [
-        _compare(by_id[pid], of_part, spec, config.rationality())
+        compare(by_id[pid], of_part, spec, config.rationality())
         for pid, of_part in by_part(preferences).items()
     ]
     if not any(p.train is not None for p in parts) and not compared:
@@ -372,7 +333,7 @@ def train(
     with torch.no_grad():
         train_ll, n_train = _mean_ll(reward, parts, "train")
         val_ll, n_val = _mean_ll(reward, parts, "val")
-        pref_ll, n_factors = _preference_ll(reward, compared)
+        pref_ll, n_factors = preference_log_likelihood(reward, compared)
     model = Model(spec=spec, reward=reward, exact_limit=limit, is_samples=config.is_samples)
     n_approx = sum(p.exact is None for p in parts)
     model.training = {
@@ -388,7 +349,11 @@ def train(
         "history": history,
     }
     if isinstance(reward, LinearReward):
-        model.training["posterior"] = _posterior(model, tasksets, parts, preferences, config)
+        fitted = {p.taskset.part_id: p.train_orders for p in parts if len(p.train_orders)}
+        model.training["posterior"] = posterior_record(
+            model, tasksets, fitted, preferences, config.preference_weight or 0.0,
+            config.rationality(), config.l2,
+        )  # fmt: skip
         steps = selection.weights if selection is not None else None
         strength = selection.strength if selection is not None else 0.0
         stacked = _judged(tasksets, demos, ())[1]
@@ -491,22 +456,6 @@ def choose_decoding(
     return {"policy": chosen, "step_weights": dict(weights), "demo_accuracy": accuracy}
 
 
-def _posterior(
-    model: Model,
-    tasksets: Sequence[TaskSet],
-    parts: list[_Part],
-    prefs: Sequence[Preference],
-    config: TrainConfig,
-) -> dict[str, object]:
-    """The Laplace posterior of the weights (`posterior`), stored for active questions."""
-    demos = {p.taskset.part_id: p.train_orders for p in parts if len(p.train_orders)}
-    by = comparisons_under(tasksets, prefs, model.spec, config.rationality())
-    comps = [c for cs in by.values() for c in cs]
-    weight = config.preference_weight or 0.0
-    precision = posterior_precision(model, tasksets, demos, comps, weight, config.l2)
-    return {"method": "Laplace on the step model", "precision": precision.round(9).tolist()}
-
-
 def _preference_summary(
     prefs: Sequence[Preference],
     factors: int,
@@ -529,7 +478,7 @@ def _preference_summary(
 def _fit(
     reward: Reward,
     parts: list[_Part],
-    compared: list[_Compared],
+    compared: list[Compared],
     config: TrainConfig,
     rng: np.random.Generator,
 ) -> list[dict[str, float | None]]:

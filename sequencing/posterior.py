@@ -15,6 +15,7 @@ import numpy as np
 
 from sequencing.choices import Choices, fisher
 from sequencing.model import Model
+from sequencing.preferences import Preference, comparisons_under
 from sequencing.rewards import LinearReward
 from sequencing.selection import demo_choices
 from sequencing.tasks import TaskSet
@@ -41,6 +42,23 @@ def posterior_precision(
         precision += weight * fisher(comparisons, w)
     n_demos = max(1, sum(len(v) for v in demos.values()))
     return precision + 2 * l2 * n_demos * np.eye(len(w))
+
+
+def posterior_record(
+    model: Model,
+    tasksets: Sequence[TaskSet],
+    demos: dict[str, np.ndarray],
+    prefs: Sequence[Preference],
+    weight: float,
+    rationality: float,
+    l2: float,
+) -> dict[str, object]:
+    """The posterior as a trained model stores it (`posterior_samples` reads it back):
+    the precision on the demos and on the preferences judged at `rationality`."""
+    by = comparisons_under(tasksets, prefs, model.spec, rationality)
+    comps = [c for cs in by.values() for c in cs]
+    precision = posterior_precision(model, tasksets, demos, comps, weight, l2)
+    return {"method": "Laplace on the step model", "precision": precision.round(9).tolist()}
 
 
 def posterior_samples(model: Model, count: int, rng: np.random.Generator) -> np.ndarray:

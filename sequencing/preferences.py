@@ -12,7 +12,8 @@ orders that differ little is less reliable than the demonstrator's every step, s
 rational as the demonstrator) is chosen with the weight by cross-validation (APReL's
 rationality coefficient). Each factor is a softmax choice among whole orders, so for a
 linear reward it has the form of a demo step with β Φ(τ), Φ = Σ_t φ_t, in place of φ_t, and
-the step-model machinery of `selection` fits both (`comparison_choices`).
+the step-model machinery of `selection` fits both (`comparison_choices`); the MaxEnt fit
+scores the same factors under its own reward (`compare`, `preference_log_likelihood`).
 """
 
 from __future__ import annotations
@@ -21,10 +22,12 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
+import torch
 
 from sequencing.choices import Choices, Evidence, heldout
 from sequencing.features import FeatureSpec, PartFeatures, compile_part
-from sequencing.rollout import order_features
+from sequencing.rewards import Reward
+from sequencing.rollout import order_features, order_tensors
 from sequencing.selection import Selection, demo_choices, fit_l1, select_features
 from sequencing.tasks import TaskSet, check_order
 
@@ -125,6 +128,51 @@ def comparisons_under(
         part = compile_part(ts, spec)
         out[part_id] = [comparison_choices(part_id, part, ts, [p], rationality) for p in of_part]
     return out
+
+
+@dataclass
+class Compared:
+    """A part's preferences: features of every compared order, and per Plackett–Luce factor
+    the chosen order and a mask of the orders it was chosen among."""
+
+    features: tuple[torch.Tensor, torch.Tensor]  # (M, K, Fp), (M, K, Fs)
+    chosen: torch.Tensor  # (C,) row of the chosen order
+    among: torch.Tensor  # (C, M) 0 where the order was among the choice, -inf elsewhere
+    rationality: float  # β: the judge's answers follow exp(β R)
+
+
+def compare(
+    taskset: TaskSet, prefs: Sequence[Preference], spec: FeatureSpec, rationality: float
+) -> Compared:
+    """A part's preferences (at least one) as `preference_log_likelihood` scores them."""
+    part = compile_part(taskset, spec)
+    orders, chosen, masks, offset = [], [], [], 0
+    rows = sum(len(p.orders) for p in prefs)
+    for pref in prefs:
+        orders.append(pref.checked(taskset))
+        for best, among in pref.factors():
+            mask = np.full(rows, -np.inf)
+            mask[[offset + i for i in among]] = 0.0
+            chosen.append(offset + best)
+            masks.append(mask)
+        offset += len(pref.orders)
+    feats = order_tensors(part, np.concatenate(orders))
+    masks_t = torch.from_numpy(np.stack(masks))
+    return Compared(feats, torch.tensor(chosen), masks_t, rationality)
+
+
+def preference_log_likelihood(
+    reward: Reward, compared: Sequence[Compared]
+) -> tuple[torch.Tensor, int]:
+    """Summed Plackett–Luce log-likelihood of the preference factors, and their count."""
+    total = torch.zeros((), dtype=torch.float64)
+    count = 0
+    for c in compared:
+        returns = c.rationality * reward(*c.features).sum(dim=-1)
+        log_norm = torch.logsumexp(returns[None, :] + c.among, dim=1)
+        total = total + (returns[c.chosen] - log_norm).sum()
+        count += len(c.chosen)
+    return total, count
 
 
 def _scaled(comps: Sequence[Choices], factor: float) -> list[Choices]:
