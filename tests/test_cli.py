@@ -52,7 +52,7 @@ def test_check_invalid_file_as_json(tmp_path: Path) -> None:
     result = runner.invoke(app, ["check", str(bad), "--json"])
     assert result.exit_code == 2
     assert json.loads(result.stdout) == {
-        "valid": False,
+        "ok": False,
         "errors": ["empty.yaml:1: expected a mapping at the top level"],
     }
 

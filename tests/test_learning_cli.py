@@ -208,10 +208,11 @@ def test_bad_demo_lines_are_all_reported(small_family, tmp_path) -> None:
     )
     assert result.exit_code == 2 and not out.exists()
     err = result.stderr
-    assert "bad.jsonl:2: invalid JSON" in err
+    assert "bad.jsonl:2: not valid JSON" in err
     assert "bad.jsonl:3: part: unknown part 'plate-zz'" in err
-    assert "bad.jsonl:4: sequence: unknown task ids ['q9']" in err
-    assert "bad.jsonl:5: sequence:" in err and "bad.jsonl:6: sequence: repeated task ids" in err
+    assert "bad.jsonl:4: sequence[15]: unknown task id 'q9'" in err
+    assert "bad.jsonl:5: sequence: missing 1 of" in err
+    assert "bad.jsonl:6: sequence[1]: task" in err and "repeated (first at sequence[0])" in err
 
 
 def test_a_precedence_violation_is_named(small_family, tmp_path) -> None:
@@ -230,8 +231,8 @@ def test_a_precedence_violation_is_named(small_family, tmp_path) -> None:
     )
     assert (
         result.exit_code == 2
-        and "early.jsonl:1: sequence:" in result.stderr
-        and circle in result.stderr
+        and "early.jsonl:1: sequence[" in result.stderr
+        and f"must come before {circle!r}" in result.stderr
     )
 
 
@@ -262,3 +263,17 @@ def test_names_the_os_refuses_are_ids_not_crashes(tmp_path) -> None:
     for name in ("x" * 5000, "a\x00b"):
         result = runner.invoke(app, ["sequence", "--part", name, "--model", name, "--db", db])
         assert result.exit_code == 2 and "no store at" in result.output, result.output
+
+
+def test_deeply_nested_demo_json_is_a_bad_line(small_family, tmp_path) -> None:
+    """`train --demos` reads demos with the store's hardened reader: nesting that would
+    exhaust the recursion limit is that line's problem, not a RecursionError."""
+    parts, demos = small_family
+    path = tmp_path / "deep.jsonl"
+    path.write_text(demos.read_text().splitlines()[0] + "\n" + "[" * 100_000 + "]" * 100_000 + "\n")
+    out = tmp_path / "model.json"
+    result = runner.invoke(
+        app, ["train", "--demos", str(path), "--parts", str(parts), "--out", str(out)]
+    )
+    assert result.exit_code == 2 and not out.exists(), result.output
+    assert "deep.jsonl:2: not a demo record" in result.stderr

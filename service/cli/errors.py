@@ -1,5 +1,6 @@
 """How every `cellseq` command reports bad input (each problem on stderr, exit 2) and a
-store that fails under it (one line, exit 1)."""
+failure (a store that fails under it, a plan that cannot be made: exit 1). With --json both
+print one document, ``{"ok": false, "errors": [...]}``."""
 
 from __future__ import annotations
 
@@ -17,22 +18,27 @@ from service.store.failure import store_failure
 
 def fail_input(e: Exception, as_json: bool) -> NoReturn:
     """Every problem of `e` (a FileError's issues, else its message) on stderr, and with
-    --json one document {"valid": false, "errors": [...]} on stdout; exit 2."""
+    --json the failure document on stdout; exit 2."""
     lines = [str(i) for i in e.issues] if isinstance(e, FileError) else [str(e)]
-    _report(lines, as_json, "valid", 2)
+    _report(lines, as_json, 2)
 
 
-def fail(e: Exception, as_json: bool, code: int) -> NoReturn:
-    """A store command's failure: each problem (a FileError's issues, a store failure's line,
-    else the message) on stderr, with --json also {"ok": false, "errors": [...]} on stdout."""
-    lines = [str(i) for i in e.issues] if isinstance(e, FileError) else [store_failure(e) or str(e)]
-    _report(lines, as_json, "ok", code)
+def fail(e: Exception | str, as_json: bool, code: int = 1) -> NoReturn:
+    """A failure: each problem (a FileError's issues, a store failure's line, else the
+    message) on stderr, with --json also the failure document on stdout."""
+    if isinstance(e, str):
+        lines = [e]
+    elif isinstance(e, FileError):
+        lines = [str(i) for i in e.issues]
+    else:
+        lines = [store_failure(e) or str(e)]
+    _report(lines, as_json, code)
 
 
-def _report(lines: list[str], as_json: bool, verdict: str, code: int) -> NoReturn:
-    """Each line on stderr, with --json also {verdict: false, "errors": lines} on stdout."""
+def _report(lines: list[str], as_json: bool, code: int) -> NoReturn:
+    """Each line on stderr, with --json also {"ok": false, "errors": lines} on stdout."""
     if as_json:
-        print(json.dumps({verdict: False, "errors": lines}, indent=2))
+        print(json.dumps({"ok": False, "errors": lines}, indent=2))
     for line in lines:
         print(line, file=sys.stderr)
     raise typer.Exit(code)

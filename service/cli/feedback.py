@@ -11,26 +11,11 @@ from pathlib import Path
 from typing import Annotated, Any
 
 import typer
-from rich.console import Console
 
 from robots.issues import FileError
 from service.cli.errors import fail_input
-
-out = Console()
-
-PartOption = Annotated[
-    str, typer.Option(help="Part file, or the id of a stored part.", show_default=False)
-]
-ModelOption = Annotated[
-    str,
-    typer.Option(
-        help="Model JSON file, or a stored model: NAME or NAME@VERSION.", show_default=False
-    ),
-]
-DbOption = Annotated[
-    str | None, typer.Option(help="Store URL (default: $CELLSEQ_DB or the user store).")
-]
-JsonFlag = Annotated[bool, typer.Option("--json", help="Print one JSON document instead.")]
+from service.cli.options import DbOption, JsonFlag, ModelOption, PartOption
+from service.cli.render import out
 
 
 def register(app: typer.Typer) -> None:

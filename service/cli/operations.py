@@ -13,6 +13,7 @@ from typing import Annotated
 
 import typer
 
+from service.cli import render
 from service.cli.errors import fail_input
 
 ServerOption = Annotated[
@@ -162,9 +163,7 @@ def _print_result(op, method: str) -> None:
     from service.grpc.gen import planner_pb2 as pb
 
     if method == "Train":
-        from service.cli.app import _print_training
-
-        _print_training(json.loads(response(op, pb.TrainResponse).training_json))
+        render.print_training(json.loads(response(op, pb.TrainResponse).training_json))
         return
     plan = response(op, pb.CellPlan)
     print(

@@ -13,6 +13,7 @@ import typer
 
 from robots.issues import FileError
 from service.cli.errors import fail_input
+from service.cli.options import DbOption
 
 
 def review_command(
@@ -30,9 +31,7 @@ def review_command(
             show_default=False,
         ),
     ],
-    db: Annotated[
-        str | None, typer.Option(help="Store URL (default: $CELLSEQ_DB or the user store).")
-    ] = None,
+    db: DbOption = None,
     port: Annotated[
         int, typer.Option(help="Port on 127.0.0.1 (0: a free one, printed).", min=0, max=65535)
     ] = 0,

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+from pathlib import Path
 from typing import Annotated
 
 import typer
@@ -19,14 +21,66 @@ def serve(
     grace: Annotated[
         float, typer.Option(help="Seconds in-flight requests get to finish on SIGTERM.")
     ] = 30.0,
+    data_dir: Annotated[
+        Path | None,
+        typer.Option(
+            help="A folder whose cells/, parts/ and models/ subfolders (those it has) hold the "
+            "files requests may name by path (else $CELLSEQ_DATA_DIR). Without any folder, "
+            "requests send their documents inline.",
+            exists=True,
+            file_okay=False,
+            resolve_path=True,
+        ),
+    ] = None,
+    cells_dir: Annotated[
+        Path | None,
+        typer.Option(
+            help="Cell files and their robots' URDF and SRDF, instead of DATA_DIR/cells "
+            "(else $CELLSEQ_CELLS_DIR).",
+            exists=True,
+            file_okay=False,
+            resolve_path=True,
+        ),
+    ] = None,
+    parts_dir: Annotated[
+        Path | None,
+        typer.Option(
+            help="Part files and meshes, instead of DATA_DIR/parts (else $CELLSEQ_PARTS_DIR).",
+            exists=True,
+            file_okay=False,
+            resolve_path=True,
+        ),
+    ] = None,
+    models_dir: Annotated[
+        Path | None,
+        typer.Option(
+            help="Model files (cellseq train), instead of DATA_DIR/models "
+            "(else $CELLSEQ_MODELS_DIR).",
+            exists=True,
+            file_okay=False,
+            resolve_path=True,
+        ),
+    ] = None,
 ) -> None:
     """Serve the Planner API over gRPC, with health checking and reflection, until SIGTERM.
 
-    Example: cellseq serve --port 50051 --workers 2
+    The server reads files only inside the folders given here (docs/api.md, "Files").
+
+    Example: cellseq serve --port 50051 --workers 2 --data-dir /srv/cellseq
     """
     from service.grpc import logs
     from service.grpc.server import PlannerServer
 
+    # For service.grpc.inputs.Roots in the workers, which inherit the environment (its names
+    # are not imported from there: that module loads the planning stack, a gigabyte the
+    # server process does without).
+    folders = {
+        "CELLSEQ_DATA_DIR": data_dir,
+        "CELLSEQ_CELLS_DIR": cells_dir,
+        "CELLSEQ_PARTS_DIR": parts_dir,
+        "CELLSEQ_MODELS_DIR": models_dir,
+    }
+    os.environ.update({var: str(path) for var, path in folders.items() if path is not None})
     logs.configure()
     server = PlannerServer(host, port, workers, queue)
     server.start()

@@ -13,32 +13,19 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
-from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
 from robots.issues import FileError
 from sequencing.errors import ModelFileError
 from service.cli.errors import fail
+from service.cli.options import DbOption, JsonFlag
+from service.cli.render import err, out
 
 if TYPE_CHECKING:  # the store imports SQLAlchemy, Alembic and trimesh: loaded per command
     from service.store import Store
 
 PROGRESS_LINES = 20_000  # show a progress bar from this many lines on
-
-out = Console()
-err = Console(stderr=True)
-
-DbOption = Annotated[
-    str | None,
-    typer.Option(
-        "--db",
-        help="Store URL (sqlite:///FILE, postgresql://...) or SQLite file path. "
-        "Default: $CELLSEQ_DB, else ~/.local/share/cellseq/cellseq.db.",
-        show_default=False,
-    ),
-]
-JsonFlag = Annotated[bool, typer.Option("--json", help="Print one JSON document instead.")]
 
 
 def register(app: typer.Typer) -> None:

@@ -58,12 +58,13 @@ def view(
         print(f"view -> {out_file} ({size / 1e6:.1f} MB): open it in a browser")
 
 
-def write_plan_view(robot, cell, plan, observed, out_file: Path) -> int:
-    """`cellseq plan --view`: the page of the plan just made; its size in bytes."""
+def write_plan_view(robot, cell, run, out_file: Path) -> int:
+    """`cellseq plan --view`: the page of the plan just made and validated (a
+    `service.planning.validated.ValidatedPlan`); its size in bytes."""
     from service.web.view3d.build import view_of_cell_plan
     from service.web.view3d.page import write_html
 
-    page = view_of_cell_plan(robot, cell, plan, observed=observed)
+    page = view_of_cell_plan(robot, cell, run.plan, run.validation, run.observed)
     write_html(page, out_file)
     return len(page.encode())
 

@@ -21,18 +21,25 @@ from pathlib import Path
 import numpy as np
 
 from robots import EXAMPLE_CELLS
-from robots.cell import load_cell
+from robots.cell import Part, load_cell
 from robots.plots import plot_joints, plot_observation, plot_top_view
 from robots.robot import load_robot
-from sequencing import TrainConfig, nearest_neighbour_order, next_task_scores, sequence_part
+from sequencing import (
+    Model,
+    TrainConfig,
+    nearest_neighbour_order,
+    next_task_scores,
+    sequence_part,
+)
 from sequencing.baselines import nearest_neighbour_scores
 from sequencing.metrics import kendall_tau, next_task_accuracy
 from sequencing.threads import set_torch_threads
 from service import store
 from service.learning.training import read_demos, train_model
 from service.planning.cellplan import PlanningError
-from service.planning.observed import ObservedPlan, plan_observed
+from service.planning.observed import ObservedPlan
 from service.planning.planfile import write_plan
+from service.planning.validated import plan_and_validate
 from service.tasksets import part_taskset
 from service.web.view3d.build import view_of_observed
 from service.web.view3d.page import write_html
@@ -148,12 +155,12 @@ def _run(family: Family, folder: Path, say: Callable[[str], None]) -> FamilyRun:
     taskset = part_taskset(unseen)
     order = list(sequence_part(model, taskset).orders[0].ids)
     seconds["sequence"] = _lap(clock)
-    agreement = _agreement(model, taskset, family.heldout)
+    agreement = _agreement(model, unseen, family.heldout)
     say(f"{family.name}: observing, planning {len(order)} tasks, validating on the truth")
     clock = time.perf_counter()
     robot = load_robot(cell)
-    try:
-        result, failure = plan_observed(robot, cell, order), ""
+    try:  # the observed model's plan, validated and re-observed (plan_and_validate)
+        result, failure = plan_and_validate(robot, cell, order).observed, ""
     except PlanningError as e:
         result, failure = None, str(e)
     seconds["plan_and_validate"] = _lap(clock)
@@ -175,8 +182,10 @@ def _run(family: Family, folder: Path, say: Callable[[str], None]) -> FamilyRun:
     return run
 
 
-def _agreement(model, taskset, heldout: Path) -> Agreement:
-    demos = np.array(read_demos(heldout, {taskset.part_id: taskset})[taskset.part_id])
+def _agreement(model: Model, part: Part, heldout: Path) -> Agreement:
+    """How well the learned order and nearest neighbour agree with the held-out demos."""
+    taskset = part_taskset(part)
+    demos = np.array(read_demos(heldout, {part.id: part})[part.id])
     learned = np.array(sequence_part(model, taskset).orders[0].order)
     nearest = nearest_neighbour_order(taskset)
     return Agreement(

@@ -13,14 +13,22 @@ import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from service.grpc import convert, feedbackjobs, storejobs
 from service.grpc import inputs as inp
 from service.grpc.gen import planner_pb2 as pb
 
+if TYPE_CHECKING:
+    from robots.validation import ValidationReport
+    from service.planning.validated import ValidatedPlan
+
 Emit = Callable[[bytes], None]
 DEFAULT_BEAM, DEFAULT_TOP_K, DEFAULT_ROUNDS = 32, 3, 3
-IK_FAILURES = ("unreachable", "no straight approach")
+POLICIES = {
+    pb.UNKNOWN_SPACE_POLICY_CONSERVATIVE: "conservative",
+    pb.UNKNOWN_SPACE_POLICY_OPTIMISTIC: "optimistic",
+}
 
 
 def plan_sequence(data: bytes, budget: float | None, emit: Emit) -> bytes:
@@ -91,21 +99,23 @@ def plan_motion(data: bytes, budget: float | None, emit: Emit) -> bytes:
 
 
 def plan_cell(data: bytes, budget: float | None, emit: Emit) -> bytes:
-    from robots.validation import validate_plan
     from service.learning.ordering import OrderError, resolve_order
-    from service.planning.cellplan import PlanningError
-    from service.planning.cellplan import plan_cell as plan_on_cad
-    from service.planning.observed import OBSERVED_NEEDS_BOUNDS, plan_observed
-    from service.planning.planfile import plan_record
+    from service.planning.cellplan import PlanningError, TaskUnreachable
+    from service.planning.observed import OBSERVED_NEEDS_BOUNDS
+    from service.planning.validated import plan_and_validate
 
     req = pb.PlanCellRequest.FromString(data)
-    world = inp.enum_value(req.world, pb.WorldModel, "world")
-    unknown = inp.enum_value(req.unknown_space, pb.UnknownSpacePolicy, "unknown_space")
+    world = (
+        "cad"
+        if inp.enum_value(req.world, pb.WorldModel, "world") == pb.WORLD_MODEL_CAD
+        else "observed"
+    )
+    policy = POLICIES.get(inp.enum_value(req.unknown_space, pb.UnknownSpacePolicy, "unknown_space"))
     rounds = inp.reobservations(req.max_reobservations, DEFAULT_ROUNDS)
     cell = inp.with_part(inp.cell_from(req.cell), inp.part_from(req.part, geometry=True))
     cell = inp.scaled(cell, req.options)
     options, capped = inp.planning_options(req.options, budget, cell.planning)
-    if world != pb.WORLD_MODEL_CAD and cell.unknown_space.bounds is None:
+    if world == "observed" and cell.unknown_space.bounds is None:
         raise inp.invalid("cell", f"unknown_space.bounds: {OBSERVED_NEEDS_BOUNDS}")
     model = inp.model_from(req.model)
     began = time.perf_counter()
@@ -119,66 +129,66 @@ def plan_cell(data: bytes, budget: float | None, emit: Emit) -> bytes:
     plan = pb.CellPlan(
         cell=cell.name, part=cell.part.id, robot=robot.name, joint_names=robot.joint_names
     )
-    began = time.perf_counter()
-    observation = observed = None
     try:
-        if world == pb.WORLD_MODEL_CAD:
-            result = plan_on_cad(robot, cell, order, options)
-            checked = time.perf_counter()
-            report = validate_plan(robot, cell, [s.segment for s in result.segments])
-            validation = time.perf_counter() - checked
-        else:
-            policy = {
-                pb.UNKNOWN_SPACE_POLICY_CONSERVATIVE: "conservative",
-                pb.UNKNOWN_SPACE_POLICY_OPTIMISTIC: "optimistic",
-            }.get(unknown)
-            observed = plan_observed(robot, cell, order, options, policy, max_rounds=rounds)
-            result, report, observation = observed.plan, observed.validation, observed.summary()
-            validation = None
+        run = plan_and_validate(robot, cell, order, options, world, policy, rounds)
     except PlanningError as e:
-        failed = any(w in str(e) for w in IK_FAILURES)
         plan.result_code = (
-            pb.RESULT_CODE_NO_IK_SOLUTION if failed else pb.RESULT_CODE_PLANNING_FAILED
+            pb.RESULT_CODE_NO_IK_SOLUTION
+            if isinstance(e, TaskUnreachable)
+            else pb.RESULT_CODE_TIMED_OUT
+            if capped
+            else pb.RESULT_CODE_PLANNING_FAILED
         )
-        if capped and not failed:
-            plan.result_code = pb.RESULT_CODE_TIMED_OUT
         plan.message, plan.order[:] = str(e), order
         return pb.PlanCellResponse(plan=plan).SerializeToString()
-    wall = time.perf_counter() - began
-    n = len(result.segments)
+    _report_progress(emit, run)
+    _fill_plan(plan, run, robot.joint_names, sequencing)
+    if req.view:
+        from service.web.view3d.build import view_of_cell_plan
+
+        plan.view_html = view_of_cell_plan(robot, cell, run.plan, run.validation, run.observed)
+    return pb.PlanCellResponse(plan=plan).SerializeToString()
+
+
+def _report_progress(emit: Emit, run: ValidatedPlan) -> None:
+    """A planned cell's stages as progress events: each segment, the timing, the verdict."""
+    result, n = run.plan, len(run.plan.segments)
     for k, s in enumerate(result.segments):
         what = f"{s.segment.kind} {s.segment.start} -> {s.segment.end} ({s.planner})"
         _progress(emit, pb.STAGE_PLANNING, what, s.planning_time, k, n)
     _progress(
         emit, pb.STAGE_TIMING, f"cycle {result.cycle_time:.2f} s", result.timing_time, n - 1, n
     )
-    if validation is None:  # plan_observed validated (and re-observed) inside
-        validation = wall - result.planning_time - result.timing_time
-    verdict = "valid" if report.valid else f"invalid: {len(report.collisions)} collisions"
-    _progress(emit, pb.STAGE_VALIDATION, verdict, validation)
+    _progress(emit, pb.STAGE_VALIDATION, _verdict(run.validation), run.validation_time)
+
+
+def _verdict(report: ValidationReport) -> str:
+    return "valid" if report.valid else f"invalid: {len(report.collisions)} collisions"
+
+
+def _fill_plan(plan: pb.CellPlan, run: ValidatedPlan, joints: list[str], sequencing: float) -> None:
+    """The response's plan: result code, segments, timings and the JSON records."""
+    from service.planning.planfile import plan_record
+
+    result, report, observation = run.plan, run.validation, run.observation()
     plan.result_code = (
         pb.RESULT_CODE_SUCCESS if report.valid else pb.RESULT_CODE_INVALID_MOTION_PLAN
     )
-    plan.message = "" if report.valid else verdict
+    plan.message = "" if report.valid else _verdict(report)
     plan.order[:] = result.order
-    plan.segments.extend(convert.segment(robot.joint_names, s) for s in result.segments)
+    plan.segments.extend(convert.segment(joints, s) for s in result.segments)
     plan.cycle_time = result.cycle_time
     plan.timings.extend(
         convert.timings(
             sequencing=sequencing,
             planning=result.planning_time,
             timing=result.timing_time,
-            validation=validation,
+            validation=run.validation_time,
         )
     )
     plan.validation_json = json.dumps(report.to_json())
     plan.observation_json = json.dumps(observation) if observation else ""
     plan.plan_json = json.dumps(plan_record(result, observation))
-    if req.view:
-        from service.web.view3d.build import view_of_cell_plan
-
-        plan.view_html = view_of_cell_plan(robot, cell, result, report, observed)
-    return pb.PlanCellResponse(plan=plan).SerializeToString()
 
 
 def validate(data: bytes, budget: float | None, emit: Emit) -> bytes:

@@ -6,8 +6,6 @@ problem`` before anything is trained, so a bad file never yields a half-informed
 
 from __future__ import annotations
 
-import json
-from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -17,15 +15,13 @@ from robots.geometry import is_file
 from robots.issues import FileError, Issue
 from sequencing import (
     Model,
-    TaskSet,
-    TaskSetError,
     TrainConfig,
-    check_order,
     train,
 )
 from sequencing.evaluation import cross_validate
 from sequencing.sequencer import SequenceResult, sequence_part
 from service import store
+from service.store.demofile import DemoRecord, PartRules, checked_records
 from service.tasksets import part_taskset
 
 
@@ -50,60 +46,28 @@ def load_parts(folder: str | Path) -> dict[str, Part]:
     return parts
 
 
-def read_demos(path: str | Path, tasksets: dict[str, TaskSet]) -> dict[str, list[np.ndarray]]:
-    """Demo orders by part id, as task indices; every bad line is reported."""
+def read_demos(path: str | Path, parts: dict[str, Part]) -> dict[str, list[np.ndarray]]:
+    """Demo orders by part id, as task indices, read as `cellseq ingest` reads them
+    (service.store.demofile); DemoFileError with every bad line."""
     path = Path(path)
-    try:
-        lines = path.read_text().splitlines()
-    except OSError as e:
-        raise DemoFileError([Issue(str(path), None, "", f"cannot read file: {e.strerror}")]) from e
+    rules = {
+        pid: PartRules.from_tasks(pid, ((t.id, t.after) for t in p.tasks))
+        for pid, p in parts.items()
+    }
+    tasksets = {pid: part_taskset(p) for pid, p in parts.items()}
     demos: dict[str, list[np.ndarray]] = {}
-    issues = []
-    for number, text in enumerate(lines, start=1):
-        if not text.strip():
-            continue
-        try:
-            part_id, order = _demo(text, tasksets)
-        except ValueError as e:
-            field, _, message = str(e).partition(": ")
-            issues.append(Issue(path.name, number, field, message))
-            continue
-        demos.setdefault(part_id, []).append(order)
+    issues: list[Issue] = []
+    for _, result in checked_records(path, rules.get):
+        if isinstance(result, DemoRecord):
+            order = tasksets[result.part].index_of(result.sequence)
+            demos.setdefault(result.part, []).append(order)
+        else:
+            issues += result
     if issues:
         raise DemoFileError(issues)
     if not demos:
-        raise DemoFileError([Issue(path.name, None, "", "no demonstrations in the file")])
+        raise DemoFileError([Issue(str(path), None, "", "no demonstrations in the file")])
     return demos
-
-
-def _demo(text: str, tasksets: dict[str, TaskSet]) -> tuple[str, np.ndarray]:
-    """One line as (part id, order); ValueError("field: problem") otherwise."""
-    try:
-        line = json.loads(text)
-    except json.JSONDecodeError as e:
-        raise ValueError(f": invalid JSON ({e.msg})") from e
-    if not isinstance(line, dict):
-        raise ValueError(": expected a JSON object")
-    part_id, sequence = line.get("part"), line.get("sequence")
-    if not isinstance(part_id, str):
-        raise ValueError("part: expected a part id (string)")
-    if part_id not in tasksets:
-        raise ValueError(f"part: unknown part {part_id!r}")
-    if not isinstance(sequence, list) or not all(isinstance(t, str) for t in sequence):
-        raise ValueError("sequence: expected a list of task ids")
-    taskset = tasksets[part_id]
-    unknown = [t for t in sequence if t not in taskset.ids]
-    if unknown:
-        raise ValueError(f"sequence: unknown task ids {unknown}")
-    repeated = sorted(t for t, n in Counter(sequence).items() if n > 1)
-    if repeated:
-        raise ValueError(f"sequence: repeated task ids {repeated}")
-    try:
-        order = taskset.index_of(sequence)
-        check_order(taskset, order)
-    except TaskSetError as e:
-        raise ValueError(f"sequence: {str(e).split(': ', 2)[-1]}") from e
-    return part_id, order
 
 
 def data_from_store(db: str | None, part_ids: list[str] | None) -> store.TrainingData:
@@ -113,8 +77,9 @@ def data_from_store(db: str | None, part_ids: list[str] | None) -> store.Trainin
 
 def data_from_files(demos: str | Path, parts: str | Path) -> store.TrainingData:
     """Every demo in the file, over the part files in the folder."""
-    tasksets = {pid: part_taskset(p) for pid, p in load_parts(parts).items()}
-    orders = read_demos(demos, tasksets)
+    files = load_parts(parts)
+    tasksets = {pid: part_taskset(p) for pid, p in files.items()}
+    orders = read_demos(demos, files)
     summary = {"demos_file": str(demos), "demos": sum(len(v) for v in orders.values())}
     return store.TrainingData([tasksets[p] for p in orders], orders, summary)
 

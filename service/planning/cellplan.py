@@ -84,6 +84,11 @@ class PlanningError(RuntimeError):
     """The order cannot be planned; the message says which task or motion and why."""
 
 
+class TaskUnreachable(PlanningError):
+    """A task the robot cannot reach: no collision-free IK solution, or none with a straight
+    approach and retreat along its normal (gRPC's NO_IK_SOLUTION)."""
+
+
 class ViewTaker(Protocol):
     """Looks where the worlds block a motion (``service.planning.activeviews.ActiveViews``):
     appends the view motions to the builder and gives it the worlds rebuilt from what it saw; False
@@ -115,7 +120,7 @@ def plan_cell(
     approaches, blocked = _approaches(robot, cell, builder.worlds, order, options.standoff)
     while blocked:  # looked at from home, before the first task
         if views is None or not views.reveal_tasks(builder, list(blocked)):
-            raise PlanningError(next(iter(blocked.values())))
+            raise TaskUnreachable(next(iter(blocked.values())))
         again, blocked = _approaches(robot, cell, builder.worlds, list(blocked), options.standoff)
         approaches.update(again)
     chosen = _least_travel(

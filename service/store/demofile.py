@@ -72,12 +72,20 @@ def demo_hash(part: str, demonstrator: str, recorded_at: datetime, sequence_json
 
 
 def count_lines(path: Path) -> int:
-    """Newlines in the file (for a progress total), without decoding it."""
+    """Newlines in the file (for a progress total), without decoding it; FileError naming
+    a file that cannot be read."""
     total = 0
-    with path.open("rb") as f:
-        while chunk := f.read(1 << 20):
-            total += chunk.count(b"\n")
+    try:
+        with path.open("rb") as f:
+            while chunk := f.read(1 << 20):
+                total += chunk.count(b"\n")
+    except OSError as e:
+        raise _unreadable(path, e) from e
     return total
+
+
+def _unreadable(path: Path, e: OSError) -> FileError:
+    return FileError([Issue(str(path), None, "", f"cannot read: {e.strerror}")])
 
 
 def read_records(path: Path) -> Iterator[tuple[int, dict[str, Any] | Issue]]:
@@ -112,6 +120,27 @@ def jsonl_records(
                 yield line, Issue(name, line, "", f"expected a JSON object, got {got}")
                 continue
             yield line, value
+
+
+def checked_records(
+    path: Path, rules_for: Callable[[str], PartRules | None]
+) -> Iterator[tuple[int, DemoRecord | list[Issue]]]:
+    """(line, the valid demo or its problems) for each record of a demo file: what
+    `cellseq ingest` stores and `cellseq train --demos` learns from. A file that cannot be
+    read, or is not UTF-8, raises FileError naming it."""
+    name = str(path)
+    try:
+        for line, raw in read_records(path):
+            if isinstance(raw, Issue):
+                yield line, [raw]
+                continue
+            result = check_record(raw, name, line, rules_for)
+            yield line, result
+    except OSError as e:
+        raise _unreadable(path, e) from e
+    except UnicodeDecodeError as e:
+        msg = f"not UTF-8 text ({e.reason} at byte {e.start})"
+        raise FileError([Issue(name, None, "", msg)]) from e
 
 
 def _csv(path: Path) -> Iterator[tuple[int, dict[str, Any] | Issue]]:

@@ -19,7 +19,7 @@ from sqlalchemy import Connection, select
 
 from robots.issues import FileError, Issue
 from service.store.db import Store
-from service.store.demofile import DemoRecord, PartRules, check_record, count_lines, read_records
+from service.store.demofile import DemoRecord, PartRules, checked_records, count_lines
 from service.store.parts import put_parts, read_part_files, rules_of_given, stored_parts
 from service.store.sql import bulk_insert_ignore
 from service.store.tables import DemoRow
@@ -114,28 +114,19 @@ def _validate(
             rules[part_id] = found.rules() if found else None
         return rules[part_id]
 
-    try:
-        total = count_lines(demo_file)
-        lines = read_records(demo_file)
-        name = str(demo_file)
-        records: list[DemoRecord] = []
-        per_part: Counter[str] = Counter()
-        for line, raw in lines:
-            report.records += 1
-            result = raw if isinstance(raw, Issue) else check_record(raw, name, line, rules_for)
-            if isinstance(result, DemoRecord):
-                records.append(result)
-                per_part[result.part] += 1
-            else:
-                report.invalid_lines += 1
-                report.invalid += [result] if isinstance(result, Issue) else result
-            if progress and report.records % BATCH == 0:
-                progress("validating", line, total)
-    except OSError as e:
-        raise FileError([Issue(str(demo_file), None, "", f"cannot read: {e.strerror}")]) from e
-    except UnicodeDecodeError as e:
-        msg = f"not UTF-8 text ({e.reason} at byte {e.start})"
-        raise FileError([Issue(str(demo_file), None, "", msg)]) from e
+    total = count_lines(demo_file)
+    records: list[DemoRecord] = []
+    per_part: Counter[str] = Counter()
+    for line, result in checked_records(demo_file, rules_for):
+        report.records += 1
+        if isinstance(result, DemoRecord):
+            records.append(result)
+            per_part[result.part] += 1
+        else:
+            report.invalid_lines += 1
+            report.invalid += result
+        if progress and report.records % BATCH == 0:
+            progress("validating", line, total)
     report.valid = len(records)
     report.per_part = dict(per_part)
     return records

@@ -1,0 +1,249 @@
+"""How the commands print their results for a person (tables and lines on the terminal);
+``--json`` prints the same results as documents instead."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from rich.console import Console
+from rich.table import Table
+
+if TYPE_CHECKING:
+    from robots.validation import ValidationReport
+    from service.demo.run import FamilyRun
+    from service.planning.checks import CellCheck, PartCheck
+
+out = Console()
+err = Console(stderr=True)
+
+
+def print_check(report: CellCheck, detail: bool) -> None:
+    out.print(
+        f"cell [bold]{report.cell}[/]: robot {report.robot} ({report.dof} joints), "
+        f"part {report.part}, {len(report.tasks)} tasks, "
+        f"[bold]{report.reachable}[/] reachable without collision"
+    )
+    if report.static_contacts:
+        out.print(
+            f"fixed base contacts (expected, not re-checked): {', '.join(report.static_contacts)}"
+        )
+    if not detail:
+        return
+    table = Table(
+        "task", "tool", "status", "IK solutions", "clearance mm", "closest / colliding pair"
+    )
+    for t in report.tasks:
+        if t.reachable:
+            status, pair = "[green]free", t.closest or ""
+            clearance = f"{t.clearance * 1000:.1f}"
+        elif t.rejected:
+            status, pair, clearance = "[red]collides", "; ".join(t.rejected[0]), "-"
+        else:
+            status, pair, clearance = "[yellow]no IK", "", "-"
+        table.add_row(t.id, t.tool, status, str(t.solutions), clearance, pair)
+    out.print(table)
+
+
+def print_part_check(report: PartCheck) -> None:
+    out.print(f"[green]valid[/] part {report.part}: {report.tasks} tasks")
+    facts = {
+        "tools": ", ".join(report.tools),
+        "attributes": ", ".join(f"{k} ({n})" for k, n in report.attributes.items()) or "none",
+        "categories": ", ".join(f"{k} ({n})" for k, n in report.categories.items()) or "none",
+        "neighbours": f"{report.edge_neighbors} edge pairs"
+        + (" (weighted)" if report.weighted_edges else "")
+        + f", {report.corner_neighbors} corner pairs",
+        "precedence": f"{report.precedence} after-edges",
+        "geometry": "yes" if report.geometry else "none (sequencing only)",
+        "candidate features": str(report.candidate_features),
+    }
+    for key, value in facts.items():
+        out.print(f"  {key}: {value}")
+
+
+def print_training(report: dict) -> None:
+    from sequencing.evaluation import METRICS as CV_METRICS
+
+    out.print(f"trained -> {report.get('model', '')} {report.get('stored', '')}".rstrip())
+    reward = report["reward"]
+    if reward["kind"] == "linear":
+        table = Table("feature", "weight", title=reward["description"])
+        for feature, weight in reward["weights"].items():
+            table.add_row(feature, f"{weight:+.3f}")
+        out.print(table)
+    else:
+        out.print(f"{reward['description']}; features: {', '.join(report['features'])}")
+    for key, value in report["likelihood"].items():
+        if value is not None:
+            out.print(f"{key}: {value:.3f}")
+    decoding = report.get("decoding")
+    if decoding and decoding["demo_accuracy"]:
+        accuracy = decoding["demo_accuracy"]
+        out.print(
+            f"orders: {'step by step' if decoding['policy'] == 'steps' else 'as a plan'} "
+            f"(position accuracy on the demos: plan {accuracy['plan']:.2f}, "
+            f"steps {accuracy['steps']:.2f}, a part left out)"
+        )
+    prefs = report.get("preferences")
+    if prefs:
+        choice = prefs["weight_choice"]
+        how = "given" if choice is None else "cross-validated" if choice["scores"] else "default"
+        out.print(
+            f"preferences: {prefs['count']} ({prefs['factors']} choices), weight "
+            f"{prefs['weight']:g} demo steps each ({how}), log-likelihood per choice "
+            f"{prefs['train_log_likelihood_per_factor']:.3f}"
+        )
+    cv = report.get("cross_validation")
+    if cv:
+        table = Table(
+            "held out",
+            *(m.replace("_", " ") for m in CV_METRICS),
+            title=f"leave-one-part-out: {cv['folds']} folds, {cv['demos']} demos",
+        )
+        for method, values in cv["methods"].items():
+            table.add_row(method.replace("_", " "), *(f"{values[m]:.2f}" for m in CV_METRICS))
+        out.print(table)
+
+
+def print_observation(observation: dict) -> None:
+    voxels = ", ".join(f"{k.removeprefix('voxels:')} {v}" for k, v in observation["voxels"].items())
+    views = len(observation["views"])
+    out.print(f"observed model ({observation['policy']}): {views} views, voxels: {voxels}")
+    for v in observation.get("views_taken", []):
+        seen = f"revealed {v['revealed_voxels']} of {v['region_voxels']} unknown voxels"
+        out.print(f"  {v['name']} for {v['reason']}: {v['duration']:.2f} s, {seen}")
+    for r in observation["reobservations"]:
+        met = f"segment {r['segment']} met {r['obstacle']} at {r['t']:.2f} s"
+        did = f"{r['view']} added {r['newly_occupied']} occupied voxels"
+        did += f"; replanned the {r['replanned']}"
+        out.print(f"  round {r['round']}: {met}; {did}")
+
+
+def print_validation(report: ValidationReport) -> None:
+    verdict = "[green]VALID" if report.valid else "[red]INVALID"
+    step = f"{report.samples} samples at <= {report.step * 1000:g} ms"
+    out.print(f"{verdict}[/]  cycle time {report.cycle_time:.2f} s, {step}")
+    out.print(f"min clearance {report.min_clearance * 1000:.1f} mm ({report.clearance_pair})")
+    if report.views:
+        out.print(f"{len(report.views)} views taken, {report.view_time:.2f} s of the cycle")
+    if report.collisions:
+        table = Table("segment", "from s", "to s", "robot", "obstacle", "hidden")
+        for c in report.collisions:
+            table.add_row(
+                str(c.segment),
+                f"{c.t_start:.3f}",
+                f"{c.t_end:.3f}",
+                c.a,
+                c.b,
+                "yes" if c.hidden else "",
+            )
+        out.print(table)
+    limits = Table("limit", "worst ratio", "joint", "at s")
+    for c in report.limits:
+        style = "" if c.holds(report.limit_tolerance) else "[red]"
+        limits.add_row(c.quantity, f"{style}{c.worst_ratio:.4f}", c.joint, f"{c.t:.3f}")
+    out.print(limits)
+    for label, items in (
+        ("task pose", report.task_pose_errors),
+        ("precedence", report.precedence_violations),
+        ("missing task", report.missing_tasks),
+        ("repeated task", report.repeated_tasks),
+        ("unknown task", report.unknown_tasks),
+        ("continuity", report.continuity_errors),
+        ("order", report.order_errors),
+    ):
+        for item in items:
+            out.print(f"[red]{label}:[/] {item}")
+
+
+def why(report: ValidationReport) -> str:
+    if report.collisions:
+        first = report.collisions[0]
+        hidden = " (hidden)" if first.hidden else ""
+        at = f"{first.a} <-> {first.b}{hidden} at {first.t_start:.2f} s"
+        return f"{len(report.collisions)} collisions, first {at}"
+    broken = [c.quantity for c in report.limits if not c.holds(report.limit_tolerance)]
+    problems = (
+        broken
+        + report.task_pose_errors
+        + report.precedence_violations
+        + report.continuity_errors
+        + report.order_errors
+    )
+    problems += [f"missing {t}" for t in report.missing_tasks] + [
+        f"repeated {t}" for t in report.repeated_tasks
+    ]
+    return "; ".join(problems[:3])
+
+
+def cv_tau(cv: dict | None) -> str:
+    """Leave-one-part-out Kendall τ of the learned order and of nearest neighbour."""
+    if not cv:
+        return "-"
+    methods = cv["methods"]
+    learned, nearest = methods["learned"], methods["nearest_neighbour"]
+    return f"{learned['kendall_tau']:+.2f} / {nearest['kendall_tau']:+.2f}"
+
+
+def print_plan(summary: dict, report: ValidationReport) -> None:
+    """``cellseq plan``: how the plan saw the cell, the order, the times and the verdict."""
+    if summary["observation"]:
+        print_observation(summary["observation"])
+    order = summary["order"]
+    out.print(f"order ({len(order)} tasks): {' '.join(order)}")
+    out.print(
+        f"{summary['segments']} segments, cycle time [bold]{summary['cycle_time']:.1f} s[/], "
+        f"planning {summary['planning_time']:.2f} s, timing {summary['timing_time']:.2f} s, "
+        f"validation {summary['validation_time']:.2f} s -> {summary['plan']}"
+    )
+    verdict = "[green]valid[/]" if report.valid else f"[red]invalid[/]: {why(report)}"
+    out.print(f"in the ground-truth cell: {verdict}")
+    if summary["view"] is not None:
+        out.print(f"3-D view -> {summary['view']}")
+
+
+def print_demo(runs: list[FamilyRun]) -> None:
+    """The demo's families side by side, then the stops to look and the report folders."""
+    table = Table(
+        "family",
+        "unseen part",
+        "next task: learned / NN",
+        "Kendall τ: learned / NN",
+        "CV τ: learned / NN",
+        "cycle s",
+        "views (s)",
+        "plan s",
+        "validation",
+    )
+    for r in runs:
+        a = r.agreement
+        if r.result is None:
+            verdict, cycle, views = f"[red]no plan: {r.failure}", "-", "-"
+        else:
+            report = r.result.validation
+            verdict = "[green]valid" if report.valid else f"[red]invalid: {why(report)}"
+            cycle = f"{r.result.plan.cycle_time:.1f}"
+            views = f"{len(report.views)} ({report.view_time:.1f})"
+        table.add_row(
+            r.family,
+            f"{r.part} ({r.tasks} tasks)",
+            f"{a.next_task_learned:.0%} / {a.next_task_nearest:.0%}",
+            f"{a.tau_learned:+.2f} / {a.tau_nearest:+.2f}",
+            cv_tau(r.cross_validation),
+            cycle,
+            views,
+            f"{r.seconds['plan_and_validate']:.1f}",
+            verdict,
+        )
+    out.print(table)
+    for r in runs:  # the stops to look, which the narrow table's column only counts
+        if r.result is not None and r.result.views_taken:
+            taken = r.result.views_taken
+            seconds = sum(v.duration for v in taken)
+            reasons = "; ".join(f"{v.name} ({v.sensor}) for {v.reason}" for v in taken)
+            out.print(
+                f"{r.family}: {len(taken)} view{'s' * (len(taken) != 1)} taken, "
+                f"{seconds:.1f} s of the "
+                f"{r.result.plan.cycle_time:.1f} s cycle: {reasons}"
+            )
+    out.print(f"reports: {', '.join(str(r.folder) for r in runs)}")
