@@ -105,21 +105,57 @@ def train(
     Example: cellseq train --demos robots/cells/demos/plates.jsonl
     --parts robots/cells/parts/plates --out plates.model.json
     """
+    local = {"--demos": demos, "--parts": parts, "--out": out_file, "--db": db}
+    local |= {"--preference-weight": preference_weight, "--judge-rationality": judge_rationality}
+    local |= {"--l2": l2 != 1e-3 or None, "--holdout": holdout or None}
+    try:  # every argument checked before the learner (torch) is imported
+        _check_train_arguments(server, local, name)
+    except ValueError as e:
+        fail_input(e, as_json)
     if server is not None:
         from service.cli.operations import remote_train
 
-        local = {"--demos": demos, "--parts": parts, "--out": out_file, "--db": db}
-        local |= {
-            "--preference-weight": preference_weight,
-            "--judge-rationality": judge_rationality,
-        }
-        local |= {"--l2": l2 != 1e-3 or None, "--holdout": holdout or None}
-        given = [flag for flag, value in local.items() if value is not None]
-        if given:
-            fail_input(ValueError(f"--server trains on the server: not with {given}"), as_json)
         remote_train(server, name, part_ids, features, reward, seed, cv, detach, as_json)
         return
     from sequencing import TrainConfig
+
+    named = tuple(f.strip() for f in features.split(",") if f.strip()) if features else None
+    try:
+        config = TrainConfig(
+            features=named,
+            reward=reward,
+            l2=l2,
+            holdout=holdout,
+            preference_weight=preference_weight,
+            judge_rationality=judge_rationality,
+            seed=seed,
+        )
+    except ValueError as e:
+        fail_input(e, as_json)
+    report = _train_here(config, demos, parts, db, part_ids, cv, out_file, name, as_json)
+    if as_json:
+        print(json.dumps(report, indent=2, default=str))
+    else:
+        render.print_training(report)
+
+
+def _check_train_arguments(server: str | None, local: dict, name: str | None) -> None:
+    """ValueError for options that do not go together (``local``: the options that only
+    training in this process takes, None where not given)."""
+    if server is not None:
+        given = [flag for flag, value in local.items() if value is not None]
+        if given:
+            raise ValueError(f"--server trains on the server: not with {given}")
+        return
+    if local["--out"] is None and name is None:
+        raise ValueError("give --out MODEL.json, --name NAME, or both")
+    if (local["--demos"] is None) != (local["--parts"] is None):
+        raise ValueError("--demos and --parts go together")
+
+
+def _train_here(config, demos, parts, db, part_ids, cv, out_file, name, as_json) -> dict:
+    """Train in this process on the files or the store; save the model to ``out_file``
+    and/or the store under ``name``; the training report."""
     from sequencing.threads import set_torch_threads
     from service.learning.training import (
         data_from_files,
@@ -131,20 +167,6 @@ def train(
 
     set_torch_threads()
     try:
-        if out_file is None and name is None:
-            raise ValueError("give --out MODEL.json, --name NAME, or both")
-        if (demos is None) != (parts is None):
-            raise ValueError("--demos and --parts go together")
-        named = tuple(f.strip() for f in features.split(",") if f.strip()) if features else None
-        config = TrainConfig(
-            features=named,
-            reward=reward,
-            l2=l2,
-            holdout=holdout,
-            preference_weight=preference_weight,
-            judge_rationality=judge_rationality,
-            seed=seed,
-        )
         if demos is not None:
             data = data_from_files(demos, parts)
         else:
@@ -158,10 +180,7 @@ def train(
         report["model"] = str(out_file)
     if name is not None:
         report["stored"] = f"{name}@{save_model(open_store(db), model, name, data.summary)}"
-    if as_json:
-        print(json.dumps(report, indent=2, default=str))
-        return
-    render.print_training(report)
+    return report
 
 
 def sequence(

@@ -11,13 +11,17 @@ from __future__ import annotations
 import math
 import re
 import time
-from datetime import UTC
+from datetime import UTC, datetime
+from typing import TYPE_CHECKING
 
 from robots.issues import FileError
 from service.grpc import convert
 from service.grpc import inputs as inp
 from service.grpc.gen import planner_pb2 as pb
 from service.grpc.storejobs import _model
+
+if TYPE_CHECKING:
+    from sequencing.model import Model
 
 DEFAULT_COUNT, MAX_COUNT = 4, 20  # proposals per request, as `cellseq propose -k`
 STRATEGIES = {
@@ -66,50 +70,24 @@ def ask_preference(data: bytes, budget: float | None, emit) -> bytes:
 
 
 def submit_preference(data: bytes, budget: float | None, emit) -> bytes:
-    from sequencing import ModelFileError, TrainingError
-    from sequencing.rewards import LinearReward
-    from service.learning.feedback import answer, updated_model
+    from sequencing import TrainingError
+    from service.learning.feedback import answer, refit
     from service.store import modelstore
     from service.store.db import StoreError
     from service.store.parts import get_part
-    from service.store.training import load_training_data
 
     req = pb.SubmitPreferenceRequest.FromString(data)
     strategy = STRATEGIES[inp.enum_value(req.strategy, pb.QuestionStrategy, "strategy")]
     next_orders = _asked_orders(req.next_orders, "next_orders")
     if not req.part_id.strip():
         raise inp.invalid("part_id", "required: the id of a stored part")
-    judged = None
-    if req.HasField("record_time"):
-        try:
-            judged = req.record_time.ToDatetime(tzinfo=UTC)
-        except (ValueError, OverflowError) as e:
-            raise inp.invalid("record_time", f"not a valid time: {e}") from e
+    judged = _record_time(req)
     with inp.job_store() as store:
         try:
             part = get_part(store, req.part_id)
         except StoreError as e:
             raise inp.RequestError("not_found", f"part_id: {e}") from e
-        model = name = None
-        if req.model_ref:
-            try:
-                name, _ = modelstore.parse_ref(req.model_ref)
-            except StoreError as e:
-                raise inp.invalid("model_ref", str(e)) from e
-            try:
-                model = modelstore.load_model(store, req.model_ref)
-            except StoreError as e:
-                raise inp.RequestError("not_found", f"model_ref: {e}") from e
-            except ModelFileError as e:  # its message names the store's URL: not for clients
-                raise inp.RequestError(
-                    "failed_precondition", "model_ref: the stored model cannot be read"
-                ) from e
-            if not isinstance(model.reward, LinearReward):
-                raise inp.RequestError(
-                    "failed_precondition",
-                    f"model_ref: {req.model_ref} has a nonlinear reward, which an answer does "
-                    "not refit (retrain it with Train); give no model_ref to store the answer",
-                )
+        model, name = _refitted_model(store, req.model_ref) if req.model_ref else (None, None)
         began = time.perf_counter()
         orders = [list(o.task_ids) for o in req.orders]
         try:
@@ -131,22 +109,60 @@ def submit_preference(data: bytes, budget: float | None, emit) -> bytes:
         if model is None:
             return out.SerializeToString()
         try:
-            refit = updated_model(model, store)
+            updated_model, version = refit(model, store, name)
         except (TrainingError, ValueError) as e:
             raise inp.RequestError(
                 "failed_precondition", f"model_ref: the answer is stored ({digest}); refit: {e}"
             ) from e
-        version = modelstore.save_model(store, refit, name, load_training_data(store).summary)
         info = next(m for m in modelstore.list_models(store) if m.ref == f"{name}@{version}")
         updated = time.perf_counter()
         out.model.CopyFrom(_model(info))
         out.next_question.CopyFrom(
-            _question(refit, part, strategy, req.seed, "model_ref", next_orders)
+            _question(updated_model, part, strategy, req.seed, "model_ref", next_orders)
         )
         out.timings.extend(
             convert.timings(updating=updated - stored, asking=time.perf_counter() - updated)
         )
     return out.SerializeToString()
+
+
+def _record_time(req: pb.SubmitPreferenceRequest) -> datetime | None:
+    """When the answer was given, if the client says (else the server's clock)."""
+    if not req.HasField("record_time"):
+        return None
+    try:
+        return req.record_time.ToDatetime(tzinfo=UTC)
+    except (ValueError, OverflowError) as e:
+        raise inp.invalid("record_time", f"not a valid time: {e}") from e
+
+
+def _refitted_model(store, ref: str) -> tuple[Model, str]:
+    """The stored model an answer refits, and its name; a reward an answer cannot refit
+    (nonlinear) is refused before the answer is stored."""
+    from sequencing import ModelFileError
+    from sequencing.rewards import LinearReward
+    from service.store import modelstore
+    from service.store.db import StoreError
+
+    try:
+        name, _ = modelstore.parse_ref(ref)
+    except StoreError as e:
+        raise inp.invalid("model_ref", str(e)) from e
+    try:
+        model = modelstore.load_model(store, ref)
+    except StoreError as e:
+        raise inp.RequestError("not_found", f"model_ref: {e}") from e
+    except ModelFileError as e:  # its message names the store's URL: not for clients
+        raise inp.RequestError(
+            "failed_precondition", "model_ref: the stored model cannot be read"
+        ) from e
+    if not isinstance(model.reward, LinearReward):
+        raise inp.RequestError(
+            "failed_precondition",
+            f"model_ref: {ref} has a nonlinear reward, which an answer does "
+            "not refit (retrain it with Train); give no model_ref to store the answer",
+        )
+    return model, name
 
 
 def _asked_orders(value: int, field: str) -> int:

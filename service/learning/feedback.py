@@ -132,3 +132,14 @@ def updated_model(model: Model, store: Store, config: TrainConfig | None = None)
     if not known:
         return model
     return update(model, data.tasksets, data.demos, data.preferences, config or TrainConfig())
+
+
+def refit(model: Model, store: Store, name: str | None) -> tuple[Model, int | None]:
+    """After an answer: the model refitted on everything stored and, for a stored model's
+    ``name``, saved as that name's next version (returned; None for a model from a file)."""
+    from service.store.modelstore import save_model
+
+    updated = updated_model(model, store)
+    if name is None:
+        return updated, None
+    return updated, save_model(store, updated, name, load_training_data(store).summary)

@@ -18,7 +18,7 @@ from typing import Any
 from robots.cell import Part
 from sequencing.model import Model
 from sequencing.questions import MAX_RANKED as MAX_ASKED
-from service.learning.feedback import answer, proposals_for, question_json, updated_model
+from service.learning.feedback import answer, proposals_for, question_json, refit
 from service.store import Store
 from service.store.preferences import load_preferences
 from service.web.review.drawing import PartPlan
@@ -80,16 +80,12 @@ class ReviewSession:
     def update(self) -> dict[str, Any]:
         """Refit on everything stored, store the refit where the model came from the store,
         and forget the questions asked under the old model."""
-        from service.store import load_training_data, save_model
-
         began = time.perf_counter()
         with self._lock:
-            refit = updated_model(self.model, self.store)
-            if self.model_name is not None:
-                summary = load_training_data(self.store).summary
-                version = save_model(self.store, refit, self.model_name, summary)
+            self.model, version = refit(self.model, self.store, self.model_name)
+            if version is not None:
                 self.model_label = f"{self.model_name}@{version}"
-            self.model, self.updates = refit, self.updates + 1
+            self.updates += 1
             self._shown.clear()
         return {
             "model": self.model_label,

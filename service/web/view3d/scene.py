@@ -319,69 +319,21 @@ def validation_marks(
     report that does not fit the plan raises ViewInputError naming ``file`` and the field."""
     if not segments:
         raise ViewInputError([Issue(file, None, "", "a validation needs the plan it validates")])
-    issues = fit_issues(record, file, [s.trajectory.duration for s in segments])
     worlds = {
         tool: CollisionWorld.for_cell(robot, cell, tool, include_hidden=True)
         for tool in {s.tool for s in segments}
     }
-
-    def known(name: str) -> bool:
-        return any(bodies_named(w, name) for w in worlds.values())
-
-    pair = record.pair()
-    if pair:
-        for name in pair:
-            if not known(name):
-                message = f"no body {name!r} in cell {cell.name!r} (a report of another cell?)"
-                issues.append(Issue(file, None, "clearance_pair", message))
-    for k, c in enumerate(record.collisions):
-        for key in ("a", "b"):
-            name = getattr(c, key)
-            if not known(name):
-                message = f"no body {name!r} in cell {cell.name!r}"
-                issues.append(Issue(file, None, f"collisions[{k}].{key}", message))
+    issues = fit_issues(record, file, [s.trajectory.duration for s in segments])
+    issues += _unknown_bodies(record, worlds, cell.name, file)
     if issues:
         raise ViewInputError(issues)
-    closest = None
-    if pair and record.min_clearance is not None and record.min_clearance > 0:
-        found = closest_approach(worlds, segments, *pair, step=record.step)
-        if abs(found.distance - record.min_clearance) > CLEARANCE_TOLERANCE:
-            message = (
-                f"{record.min_clearance * 1000:.3f} mm, but {pair[0]} and {pair[1]} come "
-                f"within {found.distance * 1000:.3f} mm in this plan (a report of another plan?)"
-            )
-            raise ViewInputError([Issue(file, None, "min_clearance", message)])
-        closest = {
-            "t": found.t,
-            "distance": found.distance,
-            "a": pair[0],
-            "b": pair[1],
-            "points": [found.a.tolist(), found.b.tolist()],
-        }
-    offsets = np.concatenate([[0.0], np.cumsum([s.trajectory.duration for s in segments])])
-    collisions = []
-    for c in record.collisions[:MAX_COLLISION_MARKS]:
-        seg = segments[c.segment]
-        q = configuration_at(seg, c.t_start - offsets[c.segment])
-        point = contact_point(worlds[seg.tool], q, c.a, c.b)
-        collisions.append(
-            {
-                "segment": c.segment,
-                "t_start": c.t_start,
-                "t_end": c.t_end,
-                "a": c.a,
-                "b": c.b,
-                "hidden": c.hidden,
-                "point": point.tolist(),
-            }
-        )
     return {
         "valid": record.valid,
         "cycle_time": record.cycle_time,
         "min_clearance": record.min_clearance,
         "clearance_pair": record.clearance_pair,
-        "closest": closest,
-        "collisions": collisions,
+        "closest": _closest_mark(record, worlds, segments, file),
+        "collisions": _collision_marks(record, worlds, segments),
         "collisions_total": len(record.collisions),
         "limits": [
             {
@@ -395,6 +347,83 @@ def validation_marks(
         ],
         "problems": record.problems(),
     }
+
+
+def _unknown_bodies(
+    record: ValidationRecord, worlds: dict[str, CollisionWorld], cell: str, file: str
+) -> list[Issue]:
+    """The bodies the report names that the cell does not have (a report of another cell)."""
+
+    def known(name: str) -> bool:
+        return any(bodies_named(w, name) for w in worlds.values())
+
+    issues = [
+        Issue(
+            file,
+            None,
+            "clearance_pair",
+            f"no body {name!r} in cell {cell!r} (a report of another cell?)",
+        )
+        for name in record.pair() or ()
+        if not known(name)
+    ]
+    for k, c in enumerate(record.collisions):
+        for key in ("a", "b"):
+            if not known(getattr(c, key)):
+                message = f"no body {getattr(c, key)!r} in cell {cell!r}"
+                issues.append(Issue(file, None, f"collisions[{k}].{key}", message))
+    return issues
+
+
+def _closest_mark(
+    record: ValidationRecord,
+    worlds: dict[str, CollisionWorld],
+    segments: list[Segment],
+    file: str,
+) -> dict | None:
+    """The closest approach found again along the report's samples; ViewInputError when its
+    distance is not the report's (a report of another plan)."""
+    pair = record.pair()
+    if not pair or record.min_clearance is None or record.min_clearance <= 0:
+        return None
+    found = closest_approach(worlds, segments, *pair, step=record.step)
+    if abs(found.distance - record.min_clearance) > CLEARANCE_TOLERANCE:
+        message = (
+            f"{record.min_clearance * 1000:.3f} mm, but {pair[0]} and {pair[1]} come "
+            f"within {found.distance * 1000:.3f} mm in this plan (a report of another plan?)"
+        )
+        raise ViewInputError([Issue(file, None, "min_clearance", message)])
+    return {
+        "t": found.t,
+        "distance": found.distance,
+        "a": pair[0],
+        "b": pair[1],
+        "points": [found.a.tolist(), found.b.tolist()],
+    }
+
+
+def _collision_marks(
+    record: ValidationRecord, worlds: dict[str, CollisionWorld], segments: list[Segment]
+) -> list[dict]:
+    """Each reported collision (up to MAX_COLLISION_MARKS) with its contact point."""
+    offsets = np.concatenate([[0.0], np.cumsum([s.trajectory.duration for s in segments])])
+    marks = []
+    for c in record.collisions[:MAX_COLLISION_MARKS]:
+        seg = segments[c.segment]
+        q = configuration_at(seg, c.t_start - offsets[c.segment])
+        point = contact_point(worlds[seg.tool], q, c.a, c.b)
+        marks.append(
+            {
+                "segment": c.segment,
+                "t_start": c.t_start,
+                "t_end": c.t_end,
+                "a": c.a,
+                "b": c.b,
+                "hidden": c.hidden,
+                "point": point.tolist(),
+            }
+        )
+    return marks
 
 
 def _voxels(view: VoxelView, buffers: _Buffers) -> dict:
