@@ -36,6 +36,18 @@ class WorldModel(StrEnum):
 PLANNER_HELP = "RRTConnect, RRT, PRM, PRMstar, BITstar or InformedRRTstar"
 
 
+UnknownSpaceOption = Annotated[
+    Policy | None,
+    typer.Option(
+        help="Unseen space: conservative = obstacle, optimistic = free. Default: the cell's."
+    ),
+]
+WorldOption = Annotated[
+    WorldModel,
+    typer.Option(help="observed: CAD + what the cameras see; cad: the CAD model alone."),
+]
+
+
 def register(app: typer.Typer) -> None:
     """Add ``check``, ``plan``, ``plan-motion`` and ``validate`` to ``app``."""
     app.command()(check)
@@ -98,16 +110,8 @@ def plan(
         float | None, typer.Option(help="Seconds per motion for the planner (default 1).")
     ] = None,
     seed: Annotated[int | None, typer.Option(help="OMPL random seed (>= 1; default 1).")] = None,
-    unknown_space: Annotated[
-        Policy | None,
-        typer.Option(
-            help="Unseen space: conservative = obstacle, optimistic = free. Default: the cell's."
-        ),
-    ] = None,
-    world: Annotated[
-        WorldModel,
-        typer.Option(help="observed: CAD + what the cameras see; cad: the CAD model alone."),
-    ] = WorldModel.observed,
+    unknown_space: UnknownSpaceOption = None,
+    world: WorldOption = WorldModel.observed,
     reobserve: Annotated[
         int, typer.Option(help="Re-observation rounds when validation meets the unseen.")
     ] = 3,

@@ -18,6 +18,51 @@ from service.cli.errors import fail_input
 from service.cli.options import DbOption, JsonFlag, ModelOption, PartOption
 from service.cli.render import out
 
+FeaturesOption = Annotated[
+    str | None,
+    typer.Option(
+        help="Comma-separated feature names (docs/sequencing.md). Default: chosen "
+        "automatically among every candidate the parts support."
+    ),
+]
+CvFlag = Annotated[
+    bool,
+    typer.Option(
+        "--cv/--no-cv",
+        help="Leave-one-part-out figures of the model and the baselines (retrains per fold).",
+    ),
+]
+PreferenceWeightOption = Annotated[
+    float | None,
+    typer.Option(
+        help="Worth of one stored preference choice in demo steps (default: chosen by "
+        "cross-validation among 0, 2, 8, 32).",
+        min=0.0,
+    ),
+]
+JudgeRationalityOption = Annotated[
+    float | None,
+    typer.Option(
+        help="How far the reviewers' answers follow the reward, 1 as far as the "
+        "demonstrators' choices (default: chosen with the weight among 1, 0.25, 0.0625).",
+        min=1e-6,
+    ),
+]
+ServerOption = Annotated[
+    str | None,
+    typer.Option(
+        help="Train on this planning server's store instead (HOST:PORT, cellseq serve), "
+        "as a long-running operation: its progress, then the same report."
+    ),
+]
+DetachFlag = Annotated[
+    bool,
+    typer.Option(
+        help="With --server: print the operation's name and return at once "
+        "(cellseq operations wait NAME attaches again)."
+    ),
+]
+
 
 def register(app: typer.Typer) -> None:
     """Add ``train``, ``sequence`` and ``demo`` to ``app``."""
@@ -41,56 +86,18 @@ def train(
     part_ids: Annotated[
         list[str] | None, typer.Option("--part", help="Train on these stored parts only.")
     ] = None,
-    features: Annotated[
-        str | None,
-        typer.Option(
-            help="Comma-separated feature names (docs/sequencing.md). Default: chosen "
-            "automatically among every candidate the parts support."
-        ),
-    ] = None,
+    features: FeaturesOption = None,
     reward: Annotated[str, typer.Option(help="linear or mlp.")] = "linear",
     l2: Annotated[float, typer.Option(help="L2 regularization weight.")] = 1e-3,
     holdout: Annotated[
         float, typer.Option(help="Share of the demos held out for early stopping (0: none).")
     ] = 0.0,
-    cv: Annotated[
-        bool,
-        typer.Option(
-            "--cv/--no-cv",
-            help="Leave-one-part-out figures of the model and the baselines (retrains per fold).",
-        ),
-    ] = True,
-    preference_weight: Annotated[
-        float | None,
-        typer.Option(
-            help="Worth of one stored preference choice in demo steps (default: chosen by "
-            "cross-validation among 0, 2, 8, 32).",
-            min=0.0,
-        ),
-    ] = None,
-    judge_rationality: Annotated[
-        float | None,
-        typer.Option(
-            help="How far the reviewers' answers follow the reward, 1 as far as the "
-            "demonstrators' choices (default: chosen with the weight among 1, 0.25, 0.0625).",
-            min=1e-6,
-        ),
-    ] = None,
+    cv: CvFlag = True,
+    preference_weight: PreferenceWeightOption = None,
+    judge_rationality: JudgeRationalityOption = None,
     seed: Annotated[int, typer.Option(help="Seed for the held-out split and sampling.")] = 0,
-    server: Annotated[
-        str | None,
-        typer.Option(
-            help="Train on this planning server's store instead (HOST:PORT, cellseq serve), "
-            "as a long-running operation: its progress, then the same report."
-        ),
-    ] = None,
-    detach: Annotated[
-        bool,
-        typer.Option(
-            help="With --server: print the operation's name and return at once "
-            "(cellseq operations wait NAME attaches again)."
-        ),
-    ] = False,
+    server: ServerOption = None,
+    detach: DetachFlag = False,
     as_json: JsonFlag = False,
 ) -> None:
     """Learn a MaxEnt IRL reward over sequencing features from demonstrated orders.
