@@ -30,15 +30,9 @@ from scipy import ndimage
 
 from robots.cell import Cell, DepthSensor
 from robots.collision import CollisionWorld, environment_bodies
-from robots.observation import (
-    UNKNOWN,
-    Observation,
-    camera_rays,
-    first_hits,
-    robot_meshes,
-    sensor_pose,
-)
+from robots.observation import UNKNOWN, Observation
 from robots.robot import Robot
+from robots.sensors import camera_rays, first_hits, robot_meshes, sensor_pose
 from robots.voxels import boundary_surface
 
 SEE_THROUGH = 0.8  # chance that an unknown voxel a ray crosses is empty

@@ -1,26 +1,24 @@
 """What the planner may know of the cell: CAD geometry exactly, the rest only as sensed.
 
-Simulated depth cameras ray-cast the true scene (the part, the known obstacles, the hidden
-ones and the robot itself at its observation pose) with trimesh (Embree); a camera fixed in
-the cell looks from its pose, one mounted on a robot link from where that link is at the
-robot's configuration. Along every ray the voxels before the first return are free; the
-voxel of the return is occupied, unless the return is on the robot (self-filtering: it
-occludes, but is no obstacle). Views fuse by counting: a voxel any view saw occupied is
-occupied; one any view saw through is free, unless it touches an occupied one (it may
-straddle that surface) and no ray passed its very centre; the rest is unknown.
+Depth images (simulated ones: robots.sensors) are fused into per-voxel evidence. Along
+every ray the voxels before the first return are free; the voxel of the return is
+occupied, unless the return is on the robot (self-filtering: it occludes, but is no
+obstacle). Views fuse by counting: a voxel any view saw occupied is occupied; one any view
+saw through is free, unless it touches an occupied one (it may straddle that surface) and
+no ray passed its very centre; the rest is unknown.
 
-Each return is also compared with the depth the CAD model predicts along its ray (the same
-camera rendered in the CAD scene): one that differs by more than the sensor noise allows
-(EXPLAINED_SIGMAS standard deviations) is unexplained, something CAD lacks, however close to
-a CAD surface it lies. The planning obstacles are then: voxels with unexplained returns (the
-CAD bodies stay exact, as bodies), unknown voxels when the policy is conservative (except in
-the layer against CAD surfaces, which rays cannot carve) except the voxels the robot's own
-geometry touches at the observation pose (`robot_cleared`: its surface passes through them
-or their centre lies inside it, found exactly; it is there, so nothing else is, and its
-start stays valid), annotated free regions cleared, all grown by the safety margin. No
-voxel beyond the robot's body is cleared: the rest of its shadow is unknown like any other
-unseen space, an obstacle to the conservative policy until a camera sees it. Annotated
-keep-out zones and sketched obstacles join the CAD bodies.
+Each return is also compared with the depth the CAD model predicts along its ray: one that
+differs by more than the sensor noise allows (EXPLAINED_SIGMAS standard deviations) is
+unexplained, something CAD lacks, however close to a CAD surface it lies. The planning
+obstacles are then: voxels with unexplained returns (the CAD bodies stay exact, as bodies),
+unknown voxels when the policy is conservative (except in the layer against CAD surfaces,
+which rays cannot carve) except the voxels the robot's own geometry touches at the
+observation pose (`robot_cleared`: its surface passes through them or their centre lies
+inside it, found exactly; it is there, so nothing else is, and its start stays valid),
+annotated free regions cleared, all grown by the safety margin. No voxel beyond the robot's
+body is cleared: the rest of its shadow is unknown like any other unseen space, an obstacle
+to the conservative policy until a camera sees it. Annotated keep-out zones and sketched
+obstacles join the CAD bodies.
 """
 
 from __future__ import annotations
@@ -35,7 +33,6 @@ from scipy import ndimage
 
 from robots.cell import Annotation, Cell, DepthSensor
 from robots.collision import Body, CollisionWorld, env_body, environment_bodies
-from robots.kinematics import frame_pose
 from robots.robot import Robot
 from robots.statecheck import inside_mesh
 from robots.voxels import VoxelField
@@ -58,6 +55,21 @@ CENTRE_BAND = 0.125
 # this, a start whose surface happened to pass within 0.1 mm of an unseen voxel was in
 # collision with it, and could not move at all.
 ROBOT_PAD = 5e-4
+
+
+@dataclass(frozen=True)
+class DepthImage:
+    """One depth view as a camera returns it, per pixel ray: the depth of its first return
+    (noise included; inf where none lies within range), whether that return is on the robot,
+    and the depth CAD predicts along the ray (inf where it predicts nothing)."""
+
+    sensor: DepthSensor
+    origin: np.ndarray  # (3,): the camera's optical centre
+    directions: np.ndarray  # (N, 3) unit
+    depth: np.ndarray  # (N,)
+    on_robot: np.ndarray  # (N,) bool
+    expected: np.ndarray  # (N,)
+    label: str = ""  # the stop the view was taken at, for its name
 
 
 @dataclass
@@ -104,20 +116,15 @@ class Observation:
         inside = np.all((ijk >= 0) & (ijk < np.array(self.shape)), axis=1)
         return ijk, inside
 
-    def integrate(
-        self,
-        sensor: DepthSensor,
-        scene: Scene,
-        rng: np.random.Generator,
-        pose: np.ndarray | None = None,
-        label: str = "",
-    ) -> None:
-        """Fuse one depth view of ``scene`` from ``pose`` (default: a fixed camera's own)."""
-        origin, directions = camera_rays(sensor, pose)
-        depth, on_robot = scene.cast(origin, directions, sensor.range[1])
-        expected = scene.expected(origin, directions, sensor.range[1])
-        if sensor.noise_std > 0:
-            depth = depth + rng.normal(0.0, sensor.noise_std, size=depth.shape)
+    def integrate(self, *images: DepthImage) -> None:
+        """Fuse depth images, one view each."""
+        for image in images:
+            self._fuse(image)
+
+    def _fuse(self, image: DepthImage) -> None:
+        """Count one image's free samples and returns (module docstring) into the grid."""
+        sensor = image.sensor
+        origin, directions, depth = image.origin, image.directions, image.depth
         near, far = sensor.range
         hit = np.isfinite(depth) & (depth >= near)
         too_close = np.isfinite(depth) & (depth < near)  # no reading at all, like a real camera
@@ -128,29 +135,15 @@ class Observation:
             if not alive.any():
                 break
             self._count(self.free_hits, origin + s * directions[alive], centres=True)
-        occupied = hit & ~on_robot
+        occupied = hit & ~image.on_robot
         self._count(self.occupied_hits, origin + depth[occupied, None] * directions[occupied])
         tolerance = max(EXPLAINED_SIGMAS * sensor.noise_std, EXPLAINED_FLOOR)
         with np.errstate(invalid="ignore"):  # inf - inf: neither sees anything
-            unexplained = occupied & ~(np.abs(depth - expected) <= tolerance)
+            unexplained = occupied & ~(np.abs(depth - image.expected) <= tolerance)
         self._count(
             self.unexplained_hits, origin + depth[unexplained, None] * directions[unexplained]
         )
-        self.views.append(f"{sensor.name}@{label}" if label else sensor.name)
-
-    def integrate_all(
-        self,
-        sensors: list[DepthSensor],
-        scene: Scene,
-        robot: Robot,
-        q: np.ndarray,
-        rng: np.random.Generator,
-        label: str = "",
-    ) -> None:
-        """Fuse a view of every sensor, the robot standing at ``q`` (as ``scene`` shows it);
-        ``label`` names the stop in each view's name."""
-        for sensor in sensors:
-            self.integrate(sensor, scene, rng, sensor_pose(sensor, robot, q), label)
+        self.views.append(f"{sensor.name}@{image.label}" if image.label else sensor.name)
 
     def _count(self, counts: np.ndarray, points: np.ndarray, centres: bool = False) -> None:
         """Add the points to ``counts`` per voxel (free samples: to ``centre_hits`` too,
@@ -162,107 +155,6 @@ class Observation:
             np.add.at(self.centre_hits, tuple(ijk[central].T), 1)
         ijk = ijk[inside]
         np.add.at(counts, (ijk[:, 0], ijk[:, 1], ijk[:, 2]), 1)
-
-
-class Scene:
-    """The true scene as one mesh, remembering which faces belong to the robot, and the CAD
-    scene (part and known obstacles) that predicts what each ray should see."""
-
-    def __init__(self, cell: Cell, robot_meshes: list[trimesh.Trimesh], _cad=None):
-        world = [
-            b.mesh.copy().apply_transform(b.placement)
-            for b in environment_bodies(cell, include_hidden=True)
-        ]
-        self.cell = cell
-        self.mesh = trimesh.util.concatenate([*world, *robot_meshes])
-        n_world = sum(len(m.faces) for m in world)
-        self.robot_face = np.arange(len(self.mesh.faces)) >= n_world
-        self._rays = trimesh.ray.ray_pyembree.RayMeshIntersector(self.mesh)
-        if _cad is None:
-            cad = [b.mesh.copy().apply_transform(b.placement) for b in environment_bodies(cell)]
-            _cad = trimesh.ray.ray_pyembree.RayMeshIntersector(trimesh.util.concatenate(cad))
-        self._cad = _cad
-
-    def with_robot(self, robot_meshes: list[trimesh.Trimesh]) -> Scene:
-        """The same cell with the robot standing elsewhere (the CAD scene is shared)."""
-        return Scene(self.cell, robot_meshes, self._cad)
-
-    def cast(
-        self, origin: np.ndarray, directions: np.ndarray, far: float
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Distance to the first surface along each ray (inf beyond ``far``), and whether it
-        is the robot's."""
-        depth, faces = first_hits(self._rays, origin, directions, far)
-        robot = np.zeros(len(directions), dtype=bool)
-        seen = faces >= 0
-        robot[seen] = self.robot_face[faces[seen]]
-        return depth, robot
-
-    def expected(self, origin: np.ndarray, directions: np.ndarray, far: float) -> np.ndarray:
-        """The depth CAD predicts along each ray (inf where it predicts nothing)."""
-        return first_hits(self._cad, origin, directions, far)[0]
-
-
-def first_hits(
-    intersector, origin: np.ndarray, directions: np.ndarray, far: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """Distance to the first surface along each ray (inf beyond ``far``) and its face (-1)."""
-    origins = np.broadcast_to(origin, directions.shape)
-    locations, rays, faces = intersector.intersects_location(
-        origins, directions, multiple_hits=False
-    )
-    depth = np.full(len(directions), np.inf)
-    face = np.full(len(directions), -1, dtype=np.int64)
-    d = np.linalg.norm(locations - origin, axis=1)
-    keep = d <= far
-    depth[rays[keep]] = d[keep]
-    face[rays[keep]] = faces[keep]
-    return depth, face
-
-
-def sensor_pose(sensor: DepthSensor, robot: Robot, q: np.ndarray) -> np.ndarray:
-    """The camera's optical frame in the world (4×4): fixed, or carried by its link at ``q``."""
-    if sensor.mount is None:
-        return sensor.pose.matrix()
-    return frame_pose(robot, q, sensor.mount.link).homogeneous @ sensor.mount.pose.matrix()
-
-
-def camera_rays(
-    sensor: DepthSensor, pose: np.ndarray | None = None
-) -> tuple[np.ndarray, np.ndarray]:
-    """Origin and unit directions of a pinhole camera's pixel rays (optical z forward), the
-    camera at ``pose`` (default: a fixed camera's own)."""
-    w, h = sensor.resolution
-    fx, fy = (np.tan(np.radians(f) / 2) for f in sensor.fov_deg)
-    u = (np.arange(w) + 0.5) / w * 2 - 1
-    v = (np.arange(h) + 0.5) / h * 2 - 1
-    uu, vv = np.meshgrid(u * fx, v * fy)
-    local = np.stack([uu.ravel(), vv.ravel(), np.ones(uu.size)], axis=1)
-    local /= np.linalg.norm(local, axis=1, keepdims=True)
-    if pose is None:
-        if sensor.pose is None:
-            raise ValueError(f"sensor {sensor.name!r} rides on the robot: give its pose")
-        pose = sensor.pose.matrix()
-    return pose[:3, 3].copy(), local @ pose[:3, :3].T
-
-
-def robot_meshes(world: CollisionWorld, q: np.ndarray) -> list[trimesh.Trimesh]:
-    """The robot's collision bodies as world meshes at ``q``."""
-    rot, pos = world.body_poses(q)
-    out = []
-    for b, r, p in zip(world.robot_bodies, rot, pos, strict=True):
-        m = np.eye(4)
-        m[:3, :3], m[:3, 3] = r, p
-        out.append(b.mesh.copy().apply_transform(m))
-    return out
-
-
-def observe(cell: Cell, world: CollisionWorld, q: np.ndarray, seed: int = 0) -> Observation:
-    """Fuse every sensor of the cell, the robot standing at ``q``."""
-    observation = Observation.for_cell(cell)
-    scene = Scene(cell, robot_meshes(world, q))
-    observation.integrate_all(cell.sensors, scene, world.robot, q, np.random.default_rng(seed))
-    return observation
 
 
 @dataclass(frozen=True)

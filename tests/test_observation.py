@@ -20,11 +20,10 @@ from robots.observation import (
     UNKNOWN,
     Observation,
     _rasterize,
-    observe,
     observed_model,
-    robot_meshes,
 )
 from robots.reachability import reach_tasks, worlds_for
+from robots.sensors import observe, robot_meshes
 from service.learning.ordering import resolve_order
 from service.planning.cellplan import PlanningError, PlanOptions, plan_transit
 from service.planning.observed import plan_observed

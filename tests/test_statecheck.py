@@ -167,7 +167,8 @@ def _observed_worlds(ur5, ur5_cell, cameras: tuple[str, ...] | None):
     """The compiled and the python-fcl world of the UR5 cell's conservative model, the robot
     at home and observed by ``cameras`` (all fixed ones: None): tens of thousands of unknown
     voxels around the arm's own shadow, with two cameras."""
-    from robots.observation import Observation, Scene, observed_model, robot_meshes
+    from robots.observation import Observation, observed_model
+    from robots.sensors import Scene, robot_meshes
 
     sensors = [s for s in ur5_cell.sensors if s.mount is None]
     if cameras is not None:
@@ -176,8 +177,8 @@ def _observed_worlds(ur5, ur5_cell, cameras: tuple[str, ...] | None):
     cad = CollisionWorld.for_cell(ur5, cell, "drill-5")
     at_home = robot_meshes(cad, ur5.home)
     observation = Observation.for_cell(cell)
-    observation.integrate_all(
-        sensors, Scene(cell, at_home), ur5, ur5.home, np.random.default_rng(0)
+    observation.integrate(
+        *Scene(cell, at_home).capture_all(sensors, ur5, ur5.home, np.random.default_rng(0))
     )
     model = observed_model(cell, observation, at_home, "conservative")
     fast = CollisionWorld(ur5, "drill-5", model.bodies, cell, voxels=model.voxels)
@@ -238,7 +239,7 @@ def test_a_voxel_wholly_inside_a_link_is_a_collision(ur5, ur5_cell) -> None:
     its surface meets no voxel and no point of it is in one, yet both routes refuse the
     state; moved 10 cm off the arm, both accept it."""
     from robots.collision import environment_bodies
-    from robots.observation import robot_meshes
+    from robots.sensors import robot_meshes
     from robots.voxels import VoxelField
 
     cad = CollisionWorld.for_cell(ur5, ur5_cell, "drill-5")

@@ -19,9 +19,9 @@ from typer.testing import CliRunner
 from robots import EXAMPLE_CELLS as CELLS
 from robots.cell import Cell
 from robots.collision import CollisionWorld
-from robots.observation import robot_meshes
 from robots.proximity import closest_approach, configuration_at, nearest_points
 from robots.robot import Robot
+from robots.sensors import robot_meshes
 from robots.validation import validate_plan
 from robots.visual import FACES_PER_LINK, frame_placements, robot_visuals
 from service.planning.cellplan import plan_cell

@@ -16,17 +16,10 @@ from robots.geometry import Box
 from robots.kinematics import IKSolver, frame_pose, task_target
 from robots.motion import MotionOptions, densify
 from robots.nbv import chance_seen, known_surfaces, look_at
-from robots.observation import (
-    UNKNOWN,
-    Observation,
-    Scene,
-    observe,
-    observed_model,
-    robot_meshes,
-    sensor_pose,
-)
+from robots.observation import UNKNOWN, Observation, observed_model
 from robots.plots import plot_top_view
 from robots.robot import load_robot
+from robots.sensors import Scene, observe, robot_meshes, sensor_pose
 from robots.validation import validate_plan
 from service.learning.ordering import resolve_order
 from service.planning.activeviews import ActiveViews
@@ -116,12 +109,12 @@ def test_fixed_and_mounted_views_fuse_into_one_observation(ur5, ur5_cell, ur5_wo
     scene = Scene(cell, robot_meshes(ur5_world, ur5.home))
     observation = Observation.for_cell(cell)
     rng = np.random.default_rng(0)
-    observation.integrate_all(cell.sensors, scene, ur5, ur5.home, rng, label="home")
+    observation.integrate(*scene.capture_all(cell.sensors, ur5, ur5.home, rng, label="home"))
     seen_home = observation.free_hits > 0
     q = ur5.home.copy()
     q[0] += 0.6
     moved = scene.with_robot(robot_meshes(ur5_world, q))
-    observation.integrate_all(cell.sensors, moved, ur5, q, rng, label="turned")
+    observation.integrate(*moved.capture_all(cell.sensors, ur5, q, rng, label="turned"))
     assert observation.views == ["cam-wrist@home", "cam-wrist@turned"]
     assert ((observation.free_hits > 0) & ~seen_home).sum() > 500, "the second view adds space"
 

@@ -32,15 +32,9 @@ from robots.collision import CollisionWorld
 from robots.kinematics import IKSolver, task_target
 from robots.motion import MotionStatus, densify, plan_motion
 from robots.nbv import BodySamples, View, view_candidates
-from robots.observation import (
-    UNKNOWN,
-    Observation,
-    ObservedModel,
-    Scene,
-    observed_model,
-    robot_meshes,
-)
+from robots.observation import UNKNOWN, Observation, ObservedModel, observed_model
 from robots.robot import Robot
+from robots.sensors import Scene, robot_meshes
 from robots.trajectory import Trajectory
 from service.planning.cellplan import PlanningError, PlanOptions
 
@@ -180,8 +174,8 @@ class ActiveViews:
         _hold(builder, CAPTURE_TIME)
         planning_time = time.perf_counter() - began
         scene = self.scene.with_robot(robot_meshes(world, view.q))
-        self.observation.integrate_all(
-            self.cell.sensors, scene, self.robot, view.q, self._rng, label=name
+        self.observation.integrate(
+            *scene.capture_all(self.cell.sensors, self.robot, view.q, self._rng, label=name)
         )
         self.rebuild()
         builder.worlds = self.worlds

@@ -18,15 +18,9 @@ import numpy as np
 from robots.cell import Annotation, Cell, DepthSensor
 from robots.collision import CollisionWorld
 from robots.geometry import Pose, look_at_rpy
-from robots.observation import (
-    Observation,
-    ObservedModel,
-    Scene,
-    observe,
-    observed_model,
-    robot_meshes,
-)
+from robots.observation import Observation, ObservedModel, observed_model
 from robots.robot import Robot
+from robots.sensors import Scene, observe, robot_meshes
 from robots.validation import ValidationReport, validate_plan
 from service.planning.activeviews import VIEW_BUDGET, ActiveViews, ViewTaken
 from service.planning.cellplan import CellPlan, PlanOptions, plan_cell, replan_transit
@@ -146,7 +140,7 @@ def plan_observed(
             )
             template = cell.sensors[0] if cell.sensors else DEFAULT_CAMERA
             view = _view_towards(template, f"reobserve-{round_}-{k}", where)
-            observation.integrate(view, scene, rng)
+            observation.integrate(scene.capture(view, rng))
             views.append((event, view))
         model = observed_model(cell, observation, robot_at_home, policy, annotations)
         worlds = {tool: model.world(robot, cell, tool) for tool in tools}

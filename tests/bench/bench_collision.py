@@ -25,8 +25,9 @@ from robots.cell import load_cell
 from robots.certify import certify
 from robots.collision import CollisionWorld
 from robots.kinematics import IKSolver, task_target
-from robots.observation import Observation, Scene, observed_model, robot_meshes
+from robots.observation import Observation, observed_model
 from robots.robot import load_robot
+from robots.sensors import Scene, robot_meshes
 
 BATCH = 20_000
 SINGLE = 3_000
@@ -103,8 +104,8 @@ def voxel_worlds(cameras: tuple[str, ...] | None):
     robot = load_robot(cell)
     at_home = robot_meshes(CollisionWorld.for_cell(robot, cell, "drill-5"), robot.home)
     observation = Observation.for_cell(cell)
-    observation.integrate_all(
-        sensors, Scene(cell, at_home), robot, robot.home, np.random.default_rng(0)
+    observation.integrate(
+        *Scene(cell, at_home).capture_all(sensors, robot, robot.home, np.random.default_rng(0))
     )
     model = observed_model(cell, observation, at_home, "conservative")
     return tuple(

@@ -28,9 +28,10 @@ from robots.collision import CollisionWorld
 from robots.geometry import Box, Cylinder
 from robots.kinematics import IKSolver, frame_pose, task_target
 from robots.motion import MotionOptions, densify
-from robots.observation import observe, observed_model, robot_meshes
+from robots.observation import observed_model
 from robots.reachability import reach_tasks, worlds_for
 from robots.robot import load_robot
+from robots.sensors import observe, robot_meshes
 from service.learning.ordering import resolve_order
 from service.planning.cellplan import PlanningError, PlanOptions, plan_transit
 from service.planning.observed import plan_observed

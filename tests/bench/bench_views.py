@@ -46,16 +46,10 @@ from robots.collision import CollisionWorld
 from robots.geometry import Box, Cylinder
 from robots.kinematics import frame_pose
 from robots.motion import densify
-from robots.observation import (
-    OCCUPIED,
-    Observation,
-    Scene,
-    cad_mask,
-    observed_model,
-    robot_meshes,
-)
+from robots.observation import OCCUPIED, Observation, cad_mask, observed_model
 from robots.reachability import reach_tasks, worlds_for
 from robots.robot import load_robot
+from robots.sensors import Scene, robot_meshes
 from service.planning.activeviews import STALLED, STALLED_PER_BLOCK, VIEW_BUDGET, ActiveViews
 from service.planning.cellplan import PlanningError, plan_transit_looking
 
@@ -153,13 +147,14 @@ def solve(robot, cell, truth, qa, qb, approach, policies: list[str], seed: int) 
     at_start = robot_meshes(truth, qa)
     scene = Scene(cell, at_start)
     observation = Observation.for_cell(cell)
-    observation.integrate_all(cell.sensors, scene, robot, qa, np.random.default_rng(seed))
+    observation.integrate(*scene.capture_all(cell.sensors, robot, qa, np.random.default_rng(seed)))
     past, been = observation, at_start
     if any(p.endswith(HISTORY) for p in policies):
         at_home = robot_meshes(truth, robot.home)
         past = copy.deepcopy(observation)
         home = Scene(cell, at_home)
-        past.integrate_all(cell.sensors, home, robot, robot.home, np.random.default_rng(seed + 1))
+        rng = np.random.default_rng(seed + 1)
+        past.integrate(*home.capture_all(cell.sensors, robot, robot.home, rng))
         been = at_home + [m for q in approach for m in robot_meshes(truth, q)]
     rows = []
     for policy in policies:
@@ -352,12 +347,10 @@ def detection(count: int) -> list[str]:
         for label, fixed in (("all fixed", None), ("two fixed", FIXED_TWO)):
             cell = with_cameras(cell0.model_copy(update={"hidden": hidden}), fixed, False)
             observation = Observation.for_cell(cell)
-            observation.integrate_all(
-                cell.sensors,
-                Scene(cell, at_home),
-                robot,
-                robot.home,
-                np.random.default_rng(int(rng.integers(1000))),
+            observation.integrate(
+                *Scene(cell, at_home).capture_all(
+                    cell.sensors, robot, robot.home, np.random.default_rng(int(rng.integers(1000)))
+                )
             )
             model = observed_model(cell, observation, at_home, "optimistic")
             sensed = next(v.mask for v in model.voxels if v.name == "voxels:occupied")

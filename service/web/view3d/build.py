@@ -12,9 +12,10 @@ from pathlib import Path
 from robots.cell import Cell, load_cell
 from robots.collision import CollisionWorld
 from robots.issues import Issue
-from robots.observation import UNKNOWN, Observation, ObservedModel, observe, observed_model
-from robots.observation import robot_meshes as meshes_at
+from robots.observation import UNKNOWN, Observation, ObservedModel, observed_model
 from robots.robot import Robot, load_robot
+from robots.sensors import observe
+from robots.sensors import robot_meshes as meshes_at
 from robots.validation import Segment, ValidationReport, validate_plan
 from service.planning.planfile import PlanFileError, PlanRecord, plan_segments, read_plan
 from service.web.view3d.page import render_html
