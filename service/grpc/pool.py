@@ -33,7 +33,7 @@ WAIT_POLL = 0.1  # s between checks of a waiting caller
 # What the jobs import on first use (the CLI loads the learner and the store lazily): a worker
 # imports it before it says it is ready, so no request pays for it.
 PRELOAD = (
-    "sequencing.maxent",
+    "sequencing.training",
     "sequencing.sequencer",
     "service.learning.training",
     "service.learning.feedback",

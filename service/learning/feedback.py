@@ -14,10 +14,11 @@ from datetime import UTC, datetime
 from typing import Any
 
 from robots.cell import Part
-from sequencing.maxent import TrainConfig, update
 from sequencing.model import Model
 from sequencing.proposals import Proposal, propose
 from sequencing.questions import Question, ask, ask_ranking
+from sequencing.refit import update
+from sequencing.trainconfig import TrainConfig
 from service.store import Store, load_training_data
 from service.store.preferences import add_preference
 from service.tasksets import part_taskset

@@ -47,11 +47,11 @@ from report import stamp, write_section
 
 import sequencing
 from sequencing.features import BASE_FEATURES
-from sequencing.maxent import update
 from sequencing.metrics import kendall_tau, position_accuracy
 from sequencing.preferences import Preference
 from sequencing.proposals import returns
 from sequencing.questions import ask, ask_ranking
+from sequencing.refit import update
 from sequencing.simulate import partgen, rules
 from sequencing.simulate.demonstrator import Demonstrator
 from sequencing.simulate.synthetic import HIDDEN_WEIGHTS

@@ -26,12 +26,14 @@ from sequencing.baselines import (
     train_conditional_logit,
 )
 from sequencing.beam import beam_search, exact_best
-from sequencing.maxent import TrainConfig, log_likelihood, next_task_scores, train
 from sequencing.metrics import kendall_tau, next_task_hits
 from sequencing.model import Model
+from sequencing.scoring import log_likelihood, next_task_scores
 from sequencing.simulate.demonstrator import Demonstrator
 from sequencing.simulate.synthetic import HIDDEN_WEIGHTS, random_plate
 from sequencing.softdp import compile_exact, log_partition
+from sequencing.trainconfig import TrainConfig
+from sequencing.training import train
 
 THREADS = 1
 HIDDEN = HIDDEN_WEIGHTS

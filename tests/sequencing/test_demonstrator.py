@@ -8,7 +8,7 @@ from datetime import datetime
 import pytest
 from seqtest import HIDDEN
 
-from sequencing.maxent import log_likelihood
+from sequencing.scoring import log_likelihood
 from sequencing.simulate.demonstrator import Demonstrator, write_demos
 from sequencing.simulate.synthetic import random_plate
 from sequencing.tasks import check_order

@@ -13,12 +13,15 @@ from sequencing.baselines import (
     nearest_neighbour_scores,
     train_conditional_logit,
 )
-from sequencing.maxent import TrainConfig, TrainingError, log_likelihood, next_task_scores, train
+from sequencing.errors import TrainingError
 from sequencing.metrics import next_task_hits
+from sequencing.scoring import log_likelihood, next_task_scores
 from sequencing.simulate.demonstrator import Demonstrator
 from sequencing.simulate.synthetic import random_plate
 from sequencing.softdp import compile_exact, log_partition
 from sequencing.tasks import TaskSetError
+from sequencing.trainconfig import TrainConfig
+from sequencing.training import train
 
 SHAPES = [(3, 3), (2, 5), (3, 4), (2, 6), (3, 3), (2, 5), (3, 4), (2, 4)]
 FEATURES = tuple(HIDDEN)

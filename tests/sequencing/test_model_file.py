@@ -10,10 +10,11 @@ import pytest
 import torch
 from seqtest import HIDDEN, order_totals
 
-from sequencing.maxent import TrainConfig, train
 from sequencing.model import FORMAT_VERSION, Model, ModelFileError
 from sequencing.simulate.demonstrator import Demonstrator
 from sequencing.simulate.synthetic import random_plate
+from sequencing.trainconfig import TrainConfig
+from sequencing.training import train
 
 
 @pytest.fixture(scope="module")

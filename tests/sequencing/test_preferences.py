@@ -9,7 +9,7 @@ from seqtest import HIDDEN
 
 from sequencing import Model, TrainConfig, sequence_part, train
 from sequencing.choices import heldout
-from sequencing.maxent import TrainingError, update
+from sequencing.errors import TrainingError
 from sequencing.preferences import (
     PREFERENCE_WEIGHTS,
     RATIONALITIES,
@@ -27,6 +27,7 @@ from sequencing.questions import (
     judge_rationality,
     ranking_information,
 )
+from sequencing.refit import update
 from sequencing.simulate.synthetic import random_plate
 
 FEATURES = tuple(HIDDEN)

@@ -11,10 +11,11 @@ from storetest import PLATES, counts, demo_lines, plates, write_jsonl
 from typer.testing import CliRunner
 
 from sequencing.beam import beam_search
-from sequencing.maxent import TrainConfig, train
 from sequencing.model import Model
 from sequencing.tasks import check_order
 from sequencing.threads import set_torch_threads
+from sequencing.trainconfig import TrainConfig
+from sequencing.training import train
 from service.cli.app import app
 from service.store import (
     StoreError,

@@ -1,0 +1,61 @@
+"""What a trained model says of demonstrated orders: the log-likelihood of each, and the score
+of every candidate next task along them (the next-task accuracy of `evaluation`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import torch
+
+from sequencing.approx import draw_samples, log_partition_is
+from sequencing.features import PartFeatures
+from sequencing.model import Model
+from sequencing.rewards import Reward
+from sequencing.rollout import advance, order_tensors, start, step_rewards
+from sequencing.softdp import compile_exact, log_partition, next_task_values
+from sequencing.tasks import TaskSet, check_orders
+
+
+def log_likelihood(
+    model: Model, taskset: TaskSet, orders: Sequence[np.ndarray], seed: int = 0
+) -> np.ndarray:
+    """Log-likelihood of each demo under the model (importance-sampled log Z above the limit)."""
+    part = model.compile(taskset)
+    stacked = check_orders(taskset, orders)
+    if not len(stacked):
+        return np.zeros(0)
+    feats = order_tensors(part, stacked)
+    with torch.no_grad():
+        if part.n_active <= model.exact_limit:
+            log_z = log_partition(model.reward, compile_exact(part))
+        else:
+            samples = draw_samples(
+                part, model.reward, model.is_samples, np.random.default_rng(seed)
+            )
+            log_z = log_partition_is(model.reward, samples)
+        return (model.reward(*feats).sum(dim=-1) - log_z).numpy()
+
+
+def next_task_scores(model: Model, taskset: TaskSet, orders: Sequence[np.ndarray]) -> np.ndarray:
+    """(D, K, N) scores of each candidate next task along each demo's prefixes (-inf: not allowed).
+
+    Within the exact limit these are the MaxEnt soft Q-values (reward now plus soft value of
+    the rest); above it, the immediate reward alone.
+    """
+    part = model.compile(taskset)
+    stacked = check_orders(taskset, orders)
+    if part.n_active <= model.exact_limit:
+        return next_task_values(model.reward, compile_exact(part), stacked)
+    return step_scores_along(part, model.reward, stacked)
+
+
+def step_scores_along(part: PartFeatures, reward: Reward, orders: np.ndarray) -> np.ndarray:
+    """(D, K, N) immediate rewards of every allowed next task along the given orders."""
+    d, k_max = orders.shape
+    roll, rows, out = start(part, d), np.arange(d), np.empty((d, k_max, part.n))
+    for t in range(k_max):
+        out[:, t] = step_rewards(part, reward, roll)
+        roll = advance(part, roll, rows, orders[:, t], np.zeros(d))
+    return out
