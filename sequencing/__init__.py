@@ -27,17 +27,17 @@ _EXPORTS = {
     "FeatureError": "features",
     "FeatureSpec": "features",
     "LatticeTooLarge": "lattice",
-    "TrainConfig": "maxent",
-    "log_likelihood": "maxent",
-    "next_task_scores": "maxent",
-    "train": "maxent",
     "Model": "model",
+    "log_likelihood": "scoring",
+    "next_task_scores": "scoring",
     "SequenceResult": "sequencer",
     "sequence_part": "sequencer",
     "TaskSet": "tasks",
     "TaskSetError": "tasks",
     "check_order": "tasks",
     "schedulable": "tasks",
+    "TrainConfig": "trainconfig",
+    "train": "training",
 }
 
 __all__ = [
@@ -83,15 +83,12 @@ if TYPE_CHECKING:
     from sequencing.evaluation import cross_validate
     from sequencing.features import BASE_FEATURES, FeatureError, FeatureSpec
     from sequencing.lattice import LatticeTooLarge
-    from sequencing.maxent import (
-        TrainConfig,
-        log_likelihood,
-        next_task_scores,
-        train,
-    )
     from sequencing.model import Model
+    from sequencing.scoring import log_likelihood, next_task_scores
     from sequencing.sequencer import SequenceResult, sequence_part
     from sequencing.tasks import TaskSet, TaskSetError, check_order, schedulable
+    from sequencing.trainconfig import TrainConfig
+    from sequencing.training import train
 
 
 def __getattr__(name: str) -> Any:

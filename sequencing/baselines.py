@@ -11,10 +11,10 @@ import numpy as np
 import torch
 
 from sequencing.features import BASE_FEATURES, FeatureSpec, PartFeatures, compile_part
-from sequencing.maxent import step_scores_along
 from sequencing.model import Model
 from sequencing.rewards import LinearReward
 from sequencing.rollout import advance, start, step_features, step_rewards
+from sequencing.scoring import step_scores_along
 from sequencing.tasks import Demos, TaskSet, check_orders
 
 

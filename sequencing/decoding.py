@@ -10,7 +10,7 @@ the chosen strength, `selection`), followed greedily: at each step the allowed t
 highest w·φ(S, l, a), a conditional logit's most likely next task.
 
 Training decodes each demonstrated part both ways and keeps the reading whose orders agree
-with the demos at more positions (`maxent.choose_decoding`); the model carries that choice,
+with the demos at more positions (`training.choose_decoding`); the model carries that choice,
 which `policy` reads and the sequencer follows.
 """
 

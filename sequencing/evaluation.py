@@ -6,7 +6,7 @@ accuracy (given the expert's prefix), position accuracy, Kendall τ, exact-order
 first-task rates. The learned model is retrained per fold on the features already chosen on
 all parts (the choice itself is not repeated per fold, which makes the figure slightly
 optimistic); nearest neighbour and the conditional logit on the same features run on the
-same folds. Each fold refits the model the way it was fitted (`maxent.update`: for chosen
+same folds. Each fold refits the model the way it was fitted (`refit.update`: for chosen
 features the step model at the chosen strength and one MaxEnt round, not a full MaxEnt run),
 so at most `max_folds` folds (default 5; parts grouped round-robin above that) bound the cost.
 """
@@ -25,13 +25,16 @@ from sequencing.baselines import (
     nearest_neighbour_scores,
     train_conditional_logit,
 )
-from sequencing.maxent import TrainConfig, next_task_scores, train, update
 from sequencing.metrics import exact_match, kendall_tau, next_task_hits, position_accuracy
 from sequencing.model import Model
+from sequencing.refit import update
 from sequencing.rewards import LinearReward
+from sequencing.scoring import next_task_scores
 from sequencing.selection import folds
 from sequencing.sequencer import sequence_part
 from sequencing.tasks import Demos, TaskSet, check_orders
+from sequencing.trainconfig import TrainConfig
+from sequencing.training import train
 
 METRICS = ("next_task_accuracy", "position_accuracy", "kendall_tau", "exact", "first_task")
 # order(train parts, train demos) -> (predict order, next-task scores along demos)

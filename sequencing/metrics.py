@@ -57,5 +57,5 @@ def next_task_accuracy(scores: np.ndarray, demos: np.ndarray) -> float:
 
 
 def mean_log_likelihood(per_demo: np.ndarray) -> float:
-    """Mean log-likelihood per demo (from `maxent.log_likelihood`)."""
+    """Mean log-likelihood per demo (from `scoring.log_likelihood`)."""
     return float(np.mean(per_demo)) if len(per_demo) else 0.0

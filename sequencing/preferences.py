@@ -142,9 +142,22 @@ class Compared:
 
 
 def compare(
+    tasksets: Sequence[TaskSet],
+    prefs: Sequence[Preference],
+    spec: FeatureSpec,
+    rationality: float,
+) -> list[Compared]:
+    """The preferences as `preference_log_likelihood` scores them, one `Compared` a part."""
+    by_id = {ts.part_id: ts for ts in tasksets}
+    return [
+        _compared_part(by_id[part_id], of_part, spec, rationality)
+        for part_id, of_part in by_part(prefs).items()
+    ]
+
+
+def _compared_part(
     taskset: TaskSet, prefs: Sequence[Preference], spec: FeatureSpec, rationality: float
 ) -> Compared:
-    """A part's preferences (at least one) as `preference_log_likelihood` scores them."""
     part = compile_part(taskset, spec)
     orders, chosen, masks, offset = [], [], [], 0
     rows = sum(len(p.orders) for p in prefs)

@@ -12,7 +12,7 @@ which varies at one step only, is not penalised as if it varied at all of them. 
 the folds (at most `max_folds`, parts grouped round-robin above that): the strongest penalty
 whose held-out log-likelihood per step is within one standard error of the best wins (the
 usual lasso rule), and the features it keeps on all parts are the model's features. MaxEnt
-then refits their weights (`maxent.train`).
+then refits their weights (`training.train`).
 """
 
 from __future__ import annotations
