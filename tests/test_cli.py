@@ -98,11 +98,17 @@ def test_plan_then_validate(tmp_path: Path) -> None:
         other_part.exit_code == 2
         and "part: plan is for part 'plate-b', not 'plate-a'" in other_part.stderr
     )
-    shipped, plate_b = CELLS / "ur5-drill-plate.yaml", CELLS / "parts" / "plates" / "plate-b.yaml"
-    args = ["validate", str(plan), "--cell", str(shipped), "--part", str(plate_b), "--json"]
-    same_part = runner.invoke(app, args)  # the shipped cell hides obstacles: valid or not
-    assert same_part.exit_code in (0, 1), same_part.output
-    assert json.loads(same_part.stdout)["valid"] == (same_part.exit_code == 0)
+    # The open cell with plate-a in the part's place: --part plate-b puts the plan's part back,
+    # and the plan that was valid in the open cell is valid again.
+    data = yaml.safe_load(cell.read_text())
+    data["part"]["file"] = str(CELLS / "parts" / "plates" / "plate-a.yaml")
+    plate_a_cell = tmp_path / "open-plate-a.yaml"
+    plate_a_cell.write_text(yaml.safe_dump(data))
+    plate_b = CELLS / "parts" / "plates" / "plate-b.yaml"
+    args = ["validate", str(plan), "--cell", str(plate_a_cell), "--part", str(plate_b), "--json"]
+    same_part = runner.invoke(app, args)
+    assert same_part.exit_code == 0, same_part.output
+    assert json.loads(same_part.stdout)["valid"] is True
 
 
 def test_validate_exit_codes(tmp_path: Path) -> None:

@@ -78,7 +78,20 @@ def test_planner_parameters_reach_the_planner(scene: Path, tmp_path: Path) -> No
     result = runner.invoke(app, ["plan-motion", str(scene), *args, "--out", str(out)])
     assert result.exit_code == 0, result.output
     motion = json.loads(out.read_text())
-    assert motion["ok"] and motion["planner"] in ("direct", "RRT")
+    assert motion["ok"] and motion["planner"] == "RRT"  # the post blocks the straight segment
     chosen = {"planner": "RRT", "goal_bias": 0.3, "intermediate_states": True}
     chosen |= {"resolution": 0.01, "simplify_time": 0.2}
     assert {k: motion["options"][k] for k in chosen} == chosen
+    # The options steer OMPL's search: with the same seed and a short simplification, the
+    # same options find the same path, another goal bias or no intermediate states another.
+    def path(*options: str) -> list:
+        again = tmp_path / "again.json"
+        args = ["plan-motion", str(scene), "--start", START, "--goal", GOAL, "--planner", "RRT"]
+        args += ["--seed", "7", "--simplify-time", "0.001", *options, "--out", str(again)]
+        assert runner.invoke(app, args).exit_code == 0
+        return json.loads(again.read_text())["path"]
+
+    first = path("--goal-bias", "0.3", "--intermediate-states")
+    assert path("--goal-bias", "0.3", "--intermediate-states") == first
+    assert path("--goal-bias", "0.9", "--intermediate-states") != first
+    assert path("--goal-bias", "0.3") != first
