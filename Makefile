@@ -9,7 +9,8 @@ STAMP := $(VENV)/.installed
 
 # Debian packages the tests start for real: the PostgreSQL server of the store tests, the
 # gRPC load balancer of the deployment test, the browser of the page tests. Installed when
-# missing (as root, or through sudo); elsewhere the tests that need them skip and say why.
+# missing (as root, or through sudo); elsewhere the tests that need them skip and say why
+# (in CI they fail: see test).
 DEBIAN_PACKAGES := postgresql nginx chromium
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
@@ -32,8 +33,10 @@ lint: $(STAMP)
 # stores a file's fixtures start are started once; TEST_WORKERS=0 runs it in one process.
 TEST_WORKERS ?= auto
 
+# In CI ($CI set) a test whose system package is missing fails instead of skipping
+# (tests/systempkgs.py): the system target above has installed them.
 test: lint system
-	$(BIN)/pytest -n $(TEST_WORKERS) --dist loadfile
+	CELLSEQ_REQUIRE_SYSTEM=$(if $(CI),1,0) $(BIN)/pytest -n $(TEST_WORKERS) --dist loadfile
 
 system:
 	@missing=$$(for p in $(DEBIAN_PACKAGES); do \

@@ -14,6 +14,7 @@ import coal
 import numpy as np
 import pinocchio as pin
 import pytest
+from systempkgs import missing
 
 from robots import EXAMPLE_CELLS as CELLS
 from robots.cell import Cell, Obstacle, load_cell
@@ -189,8 +190,11 @@ def browser():
     """A headless chromium; the test skips with the reason where there is none."""
     executable = str(CHROMIUM) if CHROMIUM.exists() else shutil.which("chromium")
     if executable is None:
-        pytest.skip("no chromium at /usr/bin/chromium (Debian's chromium; `make test` installs it)")
-    sync_api = pytest.importorskip("playwright.sync_api", reason="playwright is not installed")
+        missing("no chromium at /usr/bin/chromium (Debian's chromium; `make test` installs it)")
+    try:
+        from playwright import sync_api
+    except ImportError:
+        missing("playwright is not installed (make test installs it: pyproject's dev extra)")
     with sync_api.sync_playwright() as p:
         b = p.chromium.launch(executable_path=executable, args=CHROMIUM_ARGS)
         yield b
@@ -209,7 +213,7 @@ def postgres_server() -> Iterator[str]:
         with postgres_cluster() as url:
             yield url
     except PostgresUnavailable as e:
-        pytest.skip(f"PostgreSQL tests skipped: {e}")
+        missing(f"PostgreSQL tests skipped: {e}")
 
 
 @pytest.fixture(scope="module", params=["refused", "garbage"])
