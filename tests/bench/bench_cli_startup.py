@@ -6,6 +6,7 @@ one unmeasured run. Cold: the page cache dropped before each run (root only; els
 so the packages' files are read from disk as on a first call after boot.
 
     .venv/bin/python tests/bench/bench_cli_startup.py [--before REV] [--runs 5] [--no-write]
+(docs/benchmarks/cli-startup.md)
 """
 
 from __future__ import annotations
@@ -21,17 +22,25 @@ import time
 from io import BytesIO
 from pathlib import Path
 
-from report import stamp, write_section
+from report import stamp, verdict, write_section
 
+SECTION = "cli-startup"
+MODULES = (
+    "service/cli",
+    "robots/__init__.py",
+    "sequencing/__init__.py",
+    "service/store/__init__.py",
+    "service/planning/checks.py",
+    "robots/validation.py",
+)
 ROOT = Path(__file__).resolve().parents[2]
 CELL = "robots/cells/ur5-drill-plate.yaml"
 # The revision before the lazy imports of issue 17.
 BEFORE = "a703c76"
-TARGET = """
-Target (issue 17): `--help` of the CLI and of each command ≤ 0.5 s — met. `check`, `ingest`
-and `validate` load neither torch, OMPL nor matplotlib (held by tests/test_cli_startup.py);
-what they still take is the cell, the robot and the collision world they need (trimesh,
-pinocchio, python-fcl) and, for `validate`, the 1 ms replay itself."""
+HELP_S = 0.5  # issue 17's target for every `--help`
+NOTE = """`check`, `ingest` and `validate` load neither torch, OMPL nor matplotlib (held by
+tests/test_cli_startup.py); what they still take is the cell, the robot and the collision
+world they need (trimesh, pinocchio, python-fcl) and, for `validate`, the 1 ms replay itself."""
 HARNESS = (
     "import sys; sys.path.insert(0, sys.argv[1]); sys.argv = ['cellseq', *sys.argv[2:]]; "
     "from service.cli.app import app; app()"
@@ -120,7 +129,7 @@ def main() -> None:
             print(label, {k: round(v, 3) for k, v in figures.items()}, flush=True)
     print(render(rows, args, cold))
     if not args.no_write:
-        write_section("cli-startup", render(rows, args, cold))
+        write_section(SECTION, render(rows, args, cold))
 
 
 def render(rows: list, args: argparse.Namespace, cold: bool) -> str:
@@ -129,7 +138,7 @@ def render(rows: list, args: argparse.Namespace, cold: bool) -> str:
     lines = [
         "## CLI start-up",
         "",
-        stamp("python tests/bench/bench_cli_startup.py"),
+        stamp(SECTION, MODULES),
         f"Median of {args.runs} runs, seconds from start to exit; `{args.before}` is the code "
         "before the lazy imports (issue 17), run from the same environment."
         + (" Cold: the page cache dropped before each run." if cold else " Cold runs need root."),
@@ -143,8 +152,19 @@ def render(rows: list, args: argparse.Namespace, cold: bool) -> str:
             b, n = f["before", k], f["now", k]
             cells += [f"{b:.2f}", f"{n:.2f}", f"{b / n:.1f}×"]
         lines.append(f"| `{label}` | " + " | ".join(cells) + " |")
-    lines += TARGET.splitlines()
+    lines += ["", help_target(rows, kinds), *NOTE.splitlines()]
     return "\n".join(lines)
+
+
+def help_target(rows: list, kinds: tuple[str, ...]) -> str:
+    """Issue 17's target against the slowest `--help` measured today, warm or cold."""
+    helps = [(label, f) for label, f in rows if label.endswith("--help")]
+    seconds, label, kind = max((f["now", k], label, k) for label, f in helps for k in kinds)
+    return (
+        f"Target (issue 17): `--help` of the CLI and of each command ≤ {HELP_S:g} s, measured "
+        f"on {' and '.join(f'`{name}`' for name, _ in helps)}: {verdict(seconds <= HELP_S)} "
+        f"(slowest `{label}`, {kind}: {seconds:.2f} s)."
+    )
 
 
 if __name__ == "__main__":

@@ -13,7 +13,7 @@ with a 10 s limit each. Every returned path is re-checked densely: at 0.001 rad 
 cellseq's world and at ``COAL_STEP`` by pinocchio + coal (the independent checker).
 
 Run: .venv/bin/python tests/bench/bench_clutter.py [--problems N]  (N is split evenly over
-the 2 robots × 4 scenes; --problems 64 takes a few minutes)
+the 2 robots × 4 scenes; --problems 64 takes a few minutes)  (docs/benchmarks/clutter.md)
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ import numpy as np
 import pinocchio as pin
 from ompl import base as ob
 from ompl import geometric as og
-from report import stamp, write_section
+from report import stamp, verdict, write_section
 
 from robots.collision import CollisionWorld
 from robots.examples.clutter import KINDS, ROBOTS, TOOL, problems, scene
@@ -39,6 +39,15 @@ from robots.robot import load_robot
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from conftest import build_coal_oracle, oracle_free
 
+SECTION = "clutter"
+MODULES = (
+    "robots/motion.py",
+    "robots/certify.py",
+    "robots/collision.py",
+    "robots/statecheck.py",
+    "robots/native/statecheck.cpp",
+    "robots/examples/clutter.py",
+)
 TIME_LIMIT = 10.0
 DENSE_STEP = 0.001  # rad: cellseq's world re-check
 COAL_STEP = 0.005  # rad: the coal re-check (200 µs a state; 0.001 rad would take an hour)
@@ -195,6 +204,27 @@ def table(rows: list[dict]) -> list[str]:
     return out
 
 
+def targets(rows: list[dict], single_us: float) -> str:
+    """Issue 12's targets for cellseq over all problems, each against its figure."""
+    mine = [r for r in rows if r["planner"] == "cellseq"]
+    ms = np.array([r["s"] for r in mine]) * 1000
+    within = sum(r["ok"] and r["s"] <= 2.0 for r in mine) / len(mine)
+    hits = sum(r["hit"] + r["coal_hit"] for r in mine if r["ok"])
+    median, p95 = np.median(ms), np.percentile(ms, 95)
+    checks = [
+        ("≥ 99.5 % solved within 2 s", within >= 0.995, f"{within:.1%}"),
+        ("median ≤ 20 ms", median <= 20, f"{median:.0f} ms"),
+        ("p95 ≤ 300 ms", p95 <= 300, f"{p95:.0f} ms"),
+        ("0 re-check hits", hits == 0, f"{hits}"),
+        ("a state check ≤ 20 µs", single_us <= 20, f"{single_us:.1f} µs single"),
+    ]
+    return (
+        "Targets (issue 12), cellseq, wall-clock: "
+        + "; ".join(f"{t}: {verdict(ok)} ({f})" for t, ok, f in checks)
+        + "."
+    )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--problems", type=int, default=512)
@@ -211,7 +241,7 @@ def main() -> None:
         [
             "## Motion planning in clutter",
             "",
-            stamp(f"tests/bench/bench_clutter.py --problems {count}"),
+            stamp(SECTION, MODULES),
             "Random shelf, cage, table and bin layouts (`robots.examples.clutter`) for the Panda and the",
             "UR5; both ends of every problem are grasp-like IK solutions among the objects,",
             "checked collision-free (IK's joint values turned by whole turns into [-π, π) where",
@@ -240,9 +270,11 @@ def main() -> None:
             f"| compiled (robots.statecheck) | {single:.1f} | {batched:.1f} |",
             f"| numpy + python-fcl (`native=False`) | {py_single:.1f} | {py_batched:.1f} |",
             f"| ratio | {py_single / single:.1f}× | {py_batched / batched:.1f}× |",
+            "",
+            targets(rows, single),
         ]
     )
-    write_section("clutter", body)
+    write_section(SECTION, body)
 
 
 if __name__ == "__main__":

@@ -8,7 +8,7 @@ robot body's transform set, a DynamicAABBTree manager of the robot against one o
 cell, and the allowed self-collision pairs one by one. It answers the same question on the
 same geometry, so the ratio is like for like.
 
-Run: .venv/bin/python tests/bench/bench_collision.py
+Run: .venv/bin/python tests/bench/bench_collision.py  (docs/benchmarks/collision.md)
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ import time
 import fcl
 import numpy as np
 import pinocchio as pin
-from report import stamp, write_section
+from report import stamp, verdict, write_section
 
 from robots import EXAMPLE_CELLS as CELLS
 from robots.cell import load_cell
@@ -29,6 +29,16 @@ from robots.observation import Observation, observed_model
 from robots.robot import load_robot
 from robots.sensors import Scene, robot_meshes
 
+SECTION = "collision"
+MODULES = (
+    "robots/collision.py",
+    "robots/statecheck.py",
+    "robots/native/statecheck.cpp",
+    "robots/certify.py",
+    "robots/voxels.py",
+    "robots/observation.py",
+)
+TARGET = 50_000  # configurations per second, batched
 BATCH = 20_000
 SINGLE = 3_000
 SEGMENTS = 60  # certificates per voxel world
@@ -148,6 +158,15 @@ def voxel_table() -> list[str]:
     return table
 
 
+def target_line(rows: list[tuple]) -> str:
+    """The batched-rate target against the slowest row."""
+    name, _, kind, _, _, batched, *_ = min(rows, key=lambda r: r[5])
+    return (
+        f"Target ≥ {TARGET:,} /s batched: {verdict(batched >= TARGET)} "
+        f"(slowest: {batched:,.0f} /s, {name}, {kind})."
+    )
+
+
 def main() -> None:
     rows = []
     for path in sorted(CELLS.glob("*.yaml")):
@@ -202,7 +221,7 @@ def main() -> None:
         [
             "## Collision checking",
             "",
-            stamp("make bench  (tests/bench/bench_collision.py)"),
+            stamp(SECTION, MODULES),
             f"Batched: `CollisionWorld.valid_mask` over {BATCH:,} configurations, best of 3.",
             "It answers through the compiled checker (robots.statecheck); 'numpy + python-fcl':",
             "the same world's own route (`native=False`: numpy broad phase, python-fcl narrow",
@@ -212,9 +231,11 @@ def main() -> None:
             "baseline in the script (pinocchio FK, fcl DynamicAABBTree robot-vs-cell manager,",
             "self pairs one by one), on the same configurations, run side by side.",
             "'near tasks': task IK solutions plus N(0, 0.15 rad) noise, where contacts are close",
-            "calls. Target: ≥ 50,000 /s.",
+            f"calls. Target: ≥ {TARGET:,} /s batched.",
             "",
             *table,
+            "",
+            target_line(rows),
             "",
             "Observed models (voxel fields): the UR5 cell's conservative model with the robot at",
             "home (unknown voxels are obstacles), seen by all five fixed cameras or by the front",
@@ -227,7 +248,7 @@ def main() -> None:
             *voxel_table(),
         ]
     )
-    write_section("collision", body)
+    write_section(SECTION, body)
 
 
 if __name__ == "__main__":

@@ -5,7 +5,7 @@ client), called through the generated client. PlanSequence orders plate-a (24 ta
 32, top 3) with a linear model; PlanCell plans a 3-task cut of plate-a in the UR5 cell on
 the observed model (observe, plan, time, validate), the whole stream read.
 
-Run: .venv/bin/python tests/bench/bench_grpc.py
+Run: .venv/bin/python tests/bench/bench_grpc.py  (docs/benchmarks/grpc.md)
 """
 
 from __future__ import annotations
@@ -25,6 +25,13 @@ from grpctest import PLATE_A, inline_cell, running, small_part
 from sequencing import Model
 from service.grpc.gen import planner_pb2 as pb
 
+SECTION = "grpc"
+MODULES = (
+    "service/grpc",
+    "sequencing/sequencer.py",
+    "service/planning/cellplan.py",
+    "service/planning/observed.py",
+)
 CONCURRENCY = (1, 4, 16)
 WORKERS = 2
 
@@ -70,7 +77,7 @@ def main() -> None:
         [
             "## gRPC service",
             "",
-            stamp("python tests/bench/bench_grpc.py"),
+            stamp(SECTION, MODULES),
             f"Server: {WORKERS} worker processes on loopback.",
             "",
             "| RPC | clients | requests | req/s | p50 s | p99 s |",
@@ -79,7 +86,7 @@ def main() -> None:
         ]
     )
     print(table)
-    write_section("grpc", table)
+    write_section(SECTION, table)
 
 
 if __name__ == "__main__":

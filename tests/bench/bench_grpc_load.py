@@ -8,7 +8,8 @@ call that still failed after its retries) per RPC, p50/p99 latency, how many att
 server refused (and the client retried), and the resident memory of the server and its
 workers in the first and the last minute.
 
-Run: .venv/bin/python tests/bench/bench_grpc_load.py [--clients 16] [--minutes 10] [--write]
+Run: .venv/bin/python tests/bench/bench_grpc_load.py [--clients 16] [--minutes 10] [--no-write]
+(docs/benchmarks/grpc.md, section grpc-load)
 """
 
 from __future__ import annotations
@@ -32,6 +33,15 @@ from grpctest import GOAL, HOME, PLATE_A, inline_cell, running, small_part, ur5
 from sequencing import Model
 from service.grpc.gen import planner_pb2 as pb
 
+SECTION = "grpc-load"
+AREA = "grpc"
+MODULES = (
+    "service/grpc",
+    "sequencing/sequencer.py",
+    "robots/motion.py",
+    "service/planning/cellplan.py",
+    "service/planning/observed.py",
+)
 WORKERS, QUEUE = 2, 8  # cellseq serve's defaults
 SAMPLE_EVERY = 5.0  # s between memory samples
 
@@ -52,7 +62,7 @@ def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--clients", type=int, default=16)
     parser.add_argument("--minutes", type=float, default=10.0)
-    parser.add_argument("--write", action="store_true", help="rewrite docs/benchmarks.md")
+    parser.add_argument("--no-write", action="store_true", help="print, leave the docs be")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         model = Path(tmp) / "model.json"
@@ -119,10 +129,7 @@ def main() -> None:
         [
             "## gRPC under sustained load",
             "",
-            stamp(
-                f"python tests/bench/bench_grpc_load.py --clients {args.clients} "
-                f"--minutes {args.minutes:g}"
-            ),
+            stamp(SECTION, MODULES),
             f"Server: {WORKERS} workers, queue {QUEUE}, loopback; {args.clients} clients, "
             "each calling the three RPCs in turn; the shipped client's retries on.",
             "",
@@ -136,8 +143,8 @@ def main() -> None:
         ]
     )
     print(table)
-    if args.write:
-        write_section("grpc-load", table)
+    if not args.no_write:
+        write_section(SECTION, table, AREA)
 
 
 if __name__ == "__main__":

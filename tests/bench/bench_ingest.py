@@ -6,7 +6,7 @@ distinct demo. Timed: `service.store.ingest` as `cellseq ingest` calls it (part 
 every line validated, one transaction, commit), the same file again (all duplicates), and
 `--dry-run`. Target (design.md): at least 20,000 demos/s validated and stored.
 
-Run: .venv/bin/python tests/bench/bench_ingest.py
+Run: .venv/bin/python tests/bench/bench_ingest.py  (docs/benchmarks/ingest.md)
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from datetime import UTC, datetime, timedelta
 from pathlib import Path
 
 import numpy as np
-from report import stamp, write_section
+from report import stamp, verdict, write_section
 
 from robots import EXAMPLE_CELLS as CELLS
 from robots.cell import load_part
@@ -32,6 +32,18 @@ from service.tasksets import part_taskset
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "store"))
 from storetest import PostgresUnavailable, postgres_cluster
 
+SECTION = "ingest"
+MODULES = (
+    "service/store/ingest.py",
+    "service/store/demofile.py",
+    "service/store/parts.py",
+    "service/store/db.py",
+    "service/store/tables.py",
+    "service/store/sql.py",
+    "robots/cell.py",
+    "robots/safejson.py",
+    "robots/safeyaml.py",
+)
 DEMOS = 100_000
 PER_PART = 25
 REPEATS = 3
@@ -112,6 +124,7 @@ def main() -> None:
         size_mb = demos.stat().st_size / 1e6
         runs = [run(folder, demos, k) for k in range(REPEATS)]
         postgres = run_postgres(demos)
+    median = {case: statistics.median(r[case] for r in runs) for case in runs[0]}
     rows = []
     for case, what in (
         ("new store", "validated and stored (fresh SQLite file, one transaction)"),
@@ -119,7 +132,7 @@ def main() -> None:
         ("again", "validated, every demo found already stored"),
         ("dry run", "validated only (`--dry-run`)"),
     ):
-        secs = statistics.median(r[case] for r in runs)
+        secs = median[case]
         rows.append(f"| {what} | {DEMOS:,} | {secs:.2f} | {DEMOS / secs:,.0f} |")
         print(f"{case}: {secs:.2f} s, {DEMOS / secs:,.0f} demos/s")
     if isinstance(postgres, float):
@@ -128,21 +141,22 @@ def main() -> None:
         print(f"postgresql: {postgres:.2f} s, {DEMOS / postgres:,.0f} demos/s")
     else:
         print(f"postgresql not measured: {postgres}")
-    rate = DEMOS / statistics.median(r["new store"] for r in runs)
-    verdict = "meets" if rate >= TARGET else "misses"
-    command = ".venv/bin/python tests/bench/bench_ingest.py"
+    rate = DEMOS / median["new store"]
+    spread = max((max(r[c] for r in runs) - min(r[c] for r in runs)) / median[c] for c in median)
     body = (
-        f"## Demo ingest\n\n{stamp(command)}\n\n"
+        f"## Demo ingest\n\n{stamp(SECTION, MODULES)}\n\n"
         f"A {DEMOS:,}-line JSONL file ({size_mb:.0f} MB) over the {len(PART_FILES)} shipped parts "
         f"(12–60 tasks), parts given with `--part` unless said otherwise; median of {REPEATS} "
-        "runs, each on a new SQLite store; times include reading the part files (about 1 s of "
-        "YAML parsing for the 20 files) and the commit. On this shared 2-core machine runs "
-        "differ by about ±15 %.\n\n"
+        "runs, each on a new SQLite store; times include reading the part files (the first two "
+        f"rows differ by {median['new store'] - median['parts stored']:.1f} s, mostly parsing "
+        f"the {len(PART_FILES)} files) and the commit. The runs of a case differed by up to "
+        f"{100 * spread:.0f} % of its median.\n\n"
         "| ingest | demos | s | demos/s |\n| --- | ---: | ---: | ---: |\n"
         + "\n".join(rows)
-        + f"\n\nTarget ≥ {TARGET:,} demos/s validated and stored: {verdict} it ({rate:,.0f}/s)."
+        + f"\n\nTarget ≥ {TARGET:,} demos/s validated and stored: {verdict(rate >= TARGET)} "
+        f"({rate:,.0f}/s)."
     )
-    write_section("ingest", body)
+    write_section(SECTION, body)
 
 
 if __name__ == "__main__":

@@ -5,7 +5,7 @@ task) of the example cells' parts, with the same tool, in the CAD world and in t
 ground-truth world (hidden obstacles known, so more clutter). Every start and goal is
 collision-free, so every segment is expected to have a solution.
 
-Run: .venv/bin/python tests/bench/bench_motion.py
+Run: .venv/bin/python tests/bench/bench_motion.py  (docs/benchmarks/motion.md)
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from report import stamp, write_section
+from report import stamp, verdict, write_section
 
 from robots import EXAMPLE_CELLS as CELLS
 from robots.cartesian import approach_path
@@ -26,7 +26,22 @@ from robots.validation import validate_plan
 from service.learning.ordering import resolve_order
 from service.planning.cellplan import plan_cell
 
+SECTION = "motion"
+MODULES = (
+    "robots/motion.py",
+    "robots/certify.py",
+    "robots/collision.py",
+    "robots/statecheck.py",
+    "robots/native/statecheck.cpp",
+    "robots/timing.py",
+    "robots/cartesian.py",
+    "robots/kinematics.py",
+    "robots/reachability.py",
+    "robots/validation.py",
+    "service/planning/cellplan.py",
+)
 SEGMENTS_PER_WORLD = 60
+PLAN_MS, TOPPRA_MS, END_TO_END_S = 10.0, 15.0, 10.0  # targets
 
 
 def approach_starts(robot, cell, worlds) -> dict[str, list[np.ndarray]]:
@@ -95,16 +110,37 @@ def stats(values: list[float]) -> str:
     return f"{np.median(ms):.1f} | {np.percentile(ms, 95):.1f} | {ms.max():.1f}"
 
 
+def targets(rows: list[dict], e2e: list[tuple[str, int, float, float, bool]]) -> str:
+    """RRTConnect's targets (its segments) and the end-to-end one, each against its figure."""
+    ok = [r for r in rows if r["ok"]]
+    median = float(np.median([r["plan"] for r in rows])) * 1000
+    toppra = max((r["timing"] for r in ok), default=float("inf")) * 1000
+    slowest = max(total for *_, total, _ in e2e)
+    checks = [
+        (f"RRTConnect median ≤ {PLAN_MS:g} ms", median <= PLAN_MS, f"{median:.1f} ms"),
+        ("100 % success", len(ok) == len(rows), f"{len(ok) / len(rows):.0%}"),
+        (f"TOPPRA ≤ {TOPPRA_MS:g} ms a segment", toppra <= TOPPRA_MS, f"max {toppra:.1f} ms"),
+        (
+            f"end to end ≤ {END_TO_END_S:g} s",
+            slowest <= END_TO_END_S,
+            f"slowest plan + validation {slowest:.2f} s",
+        ),
+    ]
+    return "Targets: " + "; ".join(f"{t}: {verdict(c)} ({f})" for t, c, f in checks) + "."
+
+
 def main() -> None:
     table = [
         "| planner | cell | world | segments | success | direct "
         "| plan ms median | p95 | max | TOPPRA ms median | p95 | max |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
+    rrt: list[dict] = []
     for planner in ("RRTConnect", "PRM", "BITstar"):
         rows = segment_rows(MotionOptions(planner=planner, time_limit=1.0))
         groups = [("all", "all", rows)]
         if planner == "RRTConnect":
+            rrt = rows
             groups += [
                 (c, w, [r for r in rows if r["cell"] == c and r["world"] == w])
                 for c in sorted({r["cell"] for r in rows})
@@ -120,14 +156,15 @@ def main() -> None:
             )
             print(table[-1])
     e2e = ["| cell | tasks | plan s | plan + validation s | valid |", "|---|---|---|---|---|"]
-    for name, n, planned, total, valid in end_to_end():
+    whole = end_to_end()
+    for name, n, planned, total, valid in whole:
         e2e.append(f"| {name} | {n} | {planned:.2f} | {total:.2f} | {'yes' if valid else 'no'} |")
         print(e2e[-1])
     body = "\n".join(
         [
             "## Motion planning, timing, end to end",
             "",
-            stamp("make bench  (tests/bench/bench_motion.py)"),
+            stamp(SECTION, MODULES),
             f"{SEGMENTS_PER_WORLD} random same-tool task-to-task transits per cell and world,",
             "between the approach poses 5 cm above the tasks; 'truth' plans with the hidden",
             "obstacles known.",
@@ -135,18 +172,21 @@ def main() -> None:
             "includes start/goal checks and simplification; TOPPRA time includes the torque",
             "constraint (pinocchio RNEA). Time limit 1 s per segment; the asymptotically optimal",
             "planners (PRM, BIT*) use all of it whenever the direct segment is blocked.",
-            "Targets: RRTConnect median ≤ 10 ms and 100 % success; TOPPRA ≤ 15 ms.",
+            f"Targets: RRTConnect median ≤ {PLAN_MS:g} ms and 100 % success; TOPPRA ≤ "
+            f"{TOPPRA_MS:g} ms.",
             "",
             *table,
             "",
             "End to end: load, nearest-neighbour order, IK, approaches, transits, timing (planned",
             "on the ground-truth world so the plan can be valid), then validation at 1 ms. Target",
-            "≤ 10 s for a 24-task part.",
+            f"≤ {END_TO_END_S:g} s for a 24-task part.",
             "",
             *e2e,
+            "",
+            targets(rrt, whole),
         ]
     )
-    write_section("motion", body)
+    write_section(SECTION, body)
 
 
 if __name__ == "__main__":

@@ -11,7 +11,7 @@ sketched as an obstacle annotation (its bounding box, 1 cm larger), as a person 
 Also: collision checks per second in the observed worlds against the CAD-only world (target:
 within 2×), and whole-order plans of both example cells per policy.
 
-Run: .venv/bin/python tests/bench/bench_observation.py
+Run: .venv/bin/python tests/bench/bench_observation.py  (docs/benchmarks/observation.md)
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from report import stamp, write_section
+from report import stamp, verdict, write_section
 
 from robots import EXAMPLE_CELLS as CELLS
 from robots.cartesian import approach_path
@@ -36,6 +36,18 @@ from service.learning.ordering import resolve_order
 from service.planning.cellplan import PlanningError, PlanOptions, plan_transit
 from service.planning.observed import plan_observed
 
+SECTION = "observation"
+MODULES = (
+    "robots/observation.py",
+    "robots/voxels.py",
+    "robots/collision.py",
+    "robots/statecheck.py",
+    "robots/native/statecheck.cpp",
+    "robots/motion.py",
+    "service/planning/cellplan.py",
+    "service/planning/observed.py",
+)
+SLOWDOWN = 2.0  # target: observed worlds' checks within this factor of the CAD-only world's
 SCENES = 20
 PROBLEMS = 10
 POLICIES = ("conservative", "optimistic", "human-guided")
@@ -217,7 +229,9 @@ def main() -> None:
             )
             print(table[-1])
     rates = ["| cell | model | CAD-only /s | observed /s | slowdown |", "|---|---|---|---|---|"]
-    for name, policy, base, observed in check_rates():
+    measured = check_rates()
+    worst = max(base / observed for *_, base, observed in measured)
+    for name, policy, base, observed in measured:
         rates.append(
             f"| {name} | {policy} | {base:,.0f} | {observed:,.0f} | {base / observed:.2f}× |"
         )
@@ -235,7 +249,7 @@ def main() -> None:
         [
             "## Partial observability",
             "",
-            stamp("make bench  (tests/bench/bench_observation.py)"),
+            stamp(SECTION, MODULES),
             f"{SCENES} scenes × {PROBLEMS} transits in the UR5 cell with hidden clutter (one object in",
             "the way of one problem, two at random), observed by all five cameras of the cell, or by",
             "two; problems whose ends collide in the ground truth are dropped. Each policy plans as",
@@ -249,13 +263,16 @@ def main() -> None:
             "",
             *rates,
             "",
+            f"Target: within {SLOWDOWN:g}× of the CAD-only world: {verdict(worst <= SLOWDOWN)} "
+            f"(worst {worst:.2f}×).",
+            "",
             "Whole orders (nearest neighbour) of the example cells, planned on the observed model",
             "and validated at 1 ms in the ground truth, re-observing where the plan met the unseen:",
             "",
             *orders,
         ]
     )
-    write_section("observation", body)
+    write_section(SECTION, body)
 
 
 if __name__ == "__main__":

@@ -4,12 +4,13 @@ operations is kept.
 Every GetOperation and ListOperations first ends the operations whose server stopped
 renewing them (`records.expire`: active and not renewed for 30 s), and the server purges
 the ended ones older than the retention (7 days) now and then. Under the sustained-load
-run's rate (576 calls in 10 min, docs/benchmarks.md) a week keeps about 580 000 ended
+run's rate (576 calls in 10 min, docs/benchmarks/grpc.md) a week keeps about 580 000 ended
 operations. This fills a store with that many ended rows and 20 running ones, then times
 `expire`, `get` by name and `purge` (nothing old enough to go), on SQLite and on a
 PostgreSQL 15 cluster of its own, after ANALYZE (the statistics autovacuum keeps).
 
     .venv/bin/python tests/bench/bench_operations.py [--rows 580000] [--no-write]
+(docs/benchmarks/operations.md)
 """
 
 from __future__ import annotations
@@ -31,6 +32,13 @@ from storetest import PostgresUnavailable, postgres_cluster
 from service.store import operations as records
 from service.store.db import Store, open_store
 
+SECTION = "operations"
+MODULES = (
+    "service/store/operations.py",
+    "service/store/migrations/versions",
+    "service/store/db.py",
+    "service/store/sql.py",
+)
 ACTIVE = 20
 REPEATS = 50
 
@@ -94,7 +102,7 @@ def main() -> None:
     lines = [
         "## The operations table at retention size",
         "",
-        stamp(f".venv/bin/python tests/bench/bench_operations.py --rows {args.rows}"),
+        stamp(SECTION, MODULES),
         "",
         f"{args.rows} ended operations and {ACTIVE} running ones; median of {REPEATS} calls.",
         "`expire` runs before every GetOperation and ListOperations.",
@@ -113,7 +121,7 @@ def main() -> None:
     text = "\n".join(lines)
     print(text)
     if not args.no_write:
-        write_section("operations", text)
+        write_section(SECTION, text)
 
 
 if __name__ == "__main__":

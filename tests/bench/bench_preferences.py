@@ -9,7 +9,7 @@ engineer reviews the robot's proposals for new parts: question k is about pool p
 (active) or uniformly (random) with the current model; the expert answers. At 1, 5, 10 and
 20 answers the model is refitted on the demos and every answer so far in two ways, each
 scored on 16 held-out parts against the rule's noiseless order:
-- *update*: `maxent.update`, features kept, preference weight cross-validated (what the
+- *update*: `sequencing.refit.update`, features kept, preference weight cross-validated (what the
   review page and SubmitPreference do between answers);
 - *retrain*: `sequencing.train` with the preferences, features re-chosen on demos and
   answers (what `cellseq train` does on the store).
@@ -32,6 +32,8 @@ they do on real experts.
 
     .venv/bin/python tests/bench/bench_preferences.py [--rules a,b] [--answers pick,rank]
         [--refits update,retrain] [--seeds 2] [--jobs 2] [--hidden] [--no-write]
+
+(docs/benchmarks/preferences.md: section preferences, and preferences-hidden for --hidden)
 """
 
 from __future__ import annotations
@@ -58,6 +60,8 @@ from sequencing.simulate.synthetic import HIDDEN_WEIGHTS
 from sequencing.tasks import TaskSet
 from sequencing.threads import set_torch_threads
 
+SECTIONS = {False: "preferences", True: "preferences-hidden"}  # by --hidden
+MODULES = ("sequencing",)  # the learner, its questions and refits, and the rule demonstrators
 TRAIN_PARTS, POOL, HELD_OUT = 6, 10, 16
 COUNTS = (1, 5, 10, 20)
 BETA = 10.0
@@ -266,19 +270,12 @@ def _verdict(results: dict, settings: dict, rule_keys, kind: str, refit: str, ex
 def render(
     results: dict, settings: dict, rule_keys, kinds, refits, seeds: int, jobs: int, hidden: bool
 ) -> str:
-    command = f"python tests/bench/bench_preferences.py --seeds {seeds} --jobs {jobs}"
-    if hidden:
-        command += " --hidden"
     reference = "the hidden reward's best order" if hidden else "the rule's noiseless order"
-    if tuple(kinds) != ANSWERS:
-        command += " --answers " + ",".join(kinds)
-    if tuple(refits) != REFITS:
-        command += " --refits " + ",".join(refits)
     lines = [
         "## The expert in the loop: "
         + ("an expert in the learner's own family" if hidden else "active vs random questions"),
         "",
-        stamp(command),
+        stamp(SECTIONS[hidden], MODULES),
         f"Held-out position accuracy · Kendall τ ({HELD_OUT} generated molds of 12–40 "
         f"regions, against {reference}) after n answers about {POOL} new "
         f"parts, mean of {seeds} question and answer seeds; an answer is a pick of one of "
@@ -378,7 +375,7 @@ def main() -> None:
     text = render(results, settings, rule_keys, kinds, refits, args.seeds, args.jobs, args.hidden)
     print(text)
     if not args.no_write:
-        write_section("preferences-hidden" if args.hidden else "preferences", text)
+        write_section(SECTIONS[args.hidden], text, "preferences")
 
 
 if __name__ == "__main__":

@@ -8,7 +8,7 @@ version; then SubmitPreference through a one-worker server, storing only and wit
 `model_ref` (store, refit, store the version, ask the next question). Medians of the rounds.
 The page is served by Flask's test client (no socket: loopback adds under a millisecond).
 
-    .venv/bin/python tests/bench/bench_review.py [--rounds 3] [--no-write]
+    .venv/bin/python tests/bench/bench_review.py [--rounds 3] [--no-write]  (docs/benchmarks/review.md)
 """
 
 from __future__ import annotations
@@ -30,6 +30,18 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests" / "grpc"))
 CELLS = ROOT / "robots" / "cells"
 PARTS = ("plate-b", "plate-h")
+SECTION = "review"
+MODULES = (
+    "service/web/review",
+    "service/learning/feedback.py",
+    "service/learning/training.py",
+    "service/grpc/feedbackjobs.py",
+    "service/store/preferences.py",
+    "service/store/modelstore.py",
+    "sequencing",
+)
+REFIT = "refit + store the version"
+LOOP = ("page, new question", "store an answer", REFIT)  # one answer's round trip on the page
 
 
 def family(folder: Path, tasks: int | None, per_part: int) -> tuple[list[Path], Path]:
@@ -143,6 +155,22 @@ def measure(tasks: int | None, per_part: int, rounds: int) -> dict[str, float]:
     return {name: statistics.median(values) for name, values in times.items()}
 
 
+def reading(small: dict, few: dict, many: dict) -> list[str]:
+    """What the figures say about the wait after an answer, computed from them."""
+    loop = sum(small[step] for step in LOOP)
+    by_size, by_data = few[REFIT] / small[REFIT], many[REFIT] / few[REFIT]
+    train = "train (features chosen)"
+    return [
+        f"The review tests cut the plates to 10 tasks, where an answer's round trip (a new "
+        f"question, the answer stored, the refit) takes {loop:.2f} s. The refit takes "
+        f"{by_size:.1f}× as long on the 16-task plates as on the 10-task cut (two demos each) "
+        f"and {by_data:.1f}× as long with twenty demos as with two (16 tasks): "
+        f"{small[REFIT]:.2f}, {few[REFIT]:.2f} and {many[REFIT]:.2f} s (training those "
+        f"models: {small[train]:.2f}, {few[train]:.2f} and {many[train]:.2f} s).",
+        "SubmitPreference with `model_ref` adds the next question (an ask) to the refit.",
+    ]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=3)
@@ -159,11 +187,11 @@ def main() -> None:
     lines = [
         "## The expert loop (review page, SubmitPreference)",
         "",
-        stamp(f"python tests/bench/bench_review.py --rounds {args.rounds}")
-        + f" Load average before: {load:.1f}.",
+        stamp(SECTION, MODULES) + f" Load average before: {load:.1f}.",
         "",
         "plate-b and plate-h (cut to their first 10 tasks, as the review tests do, or whole) "
-        "with the first of their shipped demos, a linear model trained on them (features chosen); "
+        "with the first of their shipped demos (2 or 20 each), a linear model trained on them "
+        "(features chosen); "
         "seconds, median of the rounds, and the ratio of the 16-task columns to the 10-task one.",
         "",
         "| step | " + " | ".join(sizes) + " | ratios |",
@@ -174,21 +202,11 @@ def main() -> None:
         ratios = " / ".join(f"{x / small:.1f}" for x in large)
         figures = " | ".join(f"{found[label][name]:.3f}" for label in sizes)
         lines.append(f"| {name} | {figures} | {ratios} |")
-    few, many = found["16 tasks, 2 demos each"], found["16 tasks, 20 demos each"]
-    refit = "refit + store the version"
-    lines += [
-        "",
-        "The review tests cut the plates to 10 tasks, where the whole loop takes about a second.",
-        "On the whole plates the wait after an answer is the refit, which depends on the data",
-        f"more than on the size: {few[refit]:.1f} s with two demos per part, {many[refit]:.1f} s",
-        "with twenty, on the same 16 tasks (training those models: "
-        f"{few['train (features chosen)']:.1f} s and {many['train (features chosen)']:.1f} s).",
-        "SubmitPreference with `model_ref` adds the next question (an ask) to the refit.",
-    ]
+    lines += ["", *reading(*found.values())]
     text = "\n".join(lines)
     print(text)
     if not args.no_write:
-        write_section("review", text)
+        write_section(SECTION, text)
 
 
 if __name__ == "__main__":

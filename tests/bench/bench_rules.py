@@ -8,13 +8,13 @@ compared with the rule's noiseless order there. Metrics are means over held-out 
 over families. Seeds are fixed, so a run is reproducible.
 
 Run: .venv/bin/python tests/bench/bench_rules.py [--quick] [--rules A,B] [--families A,B]
-     [--methods A,B] [--no-write]
+     [--methods A,B] [--section NAME] [--no-write]
+(docs/benchmarks/rules.md: section rules is the generated families, rules-shipped the shipped)
 """
 
 from __future__ import annotations
 
 import argparse
-import subprocess
 import sys
 import time
 from collections.abc import Callable
@@ -32,6 +32,8 @@ from sequencing.tasks import TaskSet
 from sequencing.threads import set_torch_threads
 from service.tasksets import part_taskset
 
+SECTION = "rules"
+MODULES = ("sequencing",)  # the whole learner, and the rule demonstrators and part generators
 PARTS = Path(__file__).resolve().parents[2] / "robots" / "cells" / "parts"
 TRAIN_PARTS = 6
 NOISE = (0.0, 0.1)
@@ -289,24 +291,18 @@ def render(
     return "\n".join(lines)
 
 
-def _commit() -> str:
-    """The commit measured, marked when sequencing/ has uncommitted changes."""
-    root = Path(__file__).resolve().parents[2]
-    git = ["git", "-C", str(root)]
-    head = subprocess.run([*git, "rev-parse", "--short", "HEAD"], capture_output=True, text=True)
-    dirty = subprocess.run([*git, "status", "--porcelain", "sequencing"], capture_output=True)
-    return head.stdout.strip() + (" (sequencing/ modified)" if dirty.stdout.strip() else "")
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="3 rules on 2 families")
     parser.add_argument("--rules", help="comma-separated rule names (default: all)")
     parser.add_argument("--families", help=f"comma-separated, from {', '.join(FAMILIES)}")
     parser.add_argument("--methods", help=f"comma-separated, from {', '.join(METHODS)}")
+    parser.add_argument(
+        "--section", default=SECTION, help=f"the section written (default {SECTION})"
+    )
     parser.add_argument("--no-write", action="store_true", help="print, leave docs alone")
     args = parser.parse_args()
-    set_torch_threads()
+    threads = set_torch_threads()
     rule_keys = args.rules.split(",") if args.rules else list(QUICK_RULES if args.quick else RULES)
     families = (
         args.families.split(",")
@@ -331,15 +327,15 @@ def main() -> None:
                 print(f"{f} / {rule_key} / {noise:g} at {elapsed:.0f} s: {scores}", flush=True)
     timing = None if args.quick else training_at_target_size(methods)
     table = render(results, methods, families, rule_keys, timing)
-    command = " ".join([".venv/bin/python tests/bench/bench_rules.py", *sys.argv[1:]])
     total = time.perf_counter() - start
+    title = "Rule demonstrators" + ("" if args.section == SECTION else f": {', '.join(families)}")
     section = (
-        f"## Rule demonstrators\n\n{stamp(command)} At commit {_commit()}; torch threads: 1; the "
-        f"run took {total / 60:.1f} min.\n\n{table}"
+        f"## {title}\n\n{stamp(args.section, MODULES)} Torch threads: {threads}; the run took "
+        f"{total / 60:.1f} min.\n\n{table}"
     )
     print(section)
     if not args.no_write:
-        write_section("rules", section)
+        write_section(args.section, section, "rules")
 
 
 if __name__ == "__main__":

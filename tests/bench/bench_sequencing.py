@@ -4,7 +4,7 @@ held-out accuracy of the learned model against the two baselines.
 All data are synthetic plates (sequencing.simulate.synthetic) with demos from the simulated
 Boltzmann demonstrator, so every figure can be regenerated from the seeds below.
 
-Run: .venv/bin/python tests/bench/bench_sequencing.py
+Run: .venv/bin/python tests/bench/bench_sequencing.py  (docs/benchmarks/sequencing.md)
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 import torch
-from report import stamp, write_section
+from report import stamp, verdict, write_section
 
 from sequencing.approx import draw_samples, log_partition_is
 from sequencing.baselines import (
@@ -35,6 +35,8 @@ from sequencing.softdp import compile_exact, log_partition
 from sequencing.trainconfig import TrainConfig
 from sequencing.training import train
 
+SECTION = "sequencing"
+MODULES = ("sequencing",)  # the exact pass, sampling, beam, training, baselines, the data
 THREADS = 1
 HIDDEN = HIDDEN_WEIGHTS
 GRID = {8: (2, 4), 10: (2, 5), 12: (3, 4), 14: (2, 7), 16: (4, 4), 50: (5, 10), 250: (10, 25)}
@@ -63,7 +65,8 @@ def _gradient_run(n: int, queue: mp.Queue) -> None:
     queue.put((n, ex.lattice.size, compile_s, min(times[1:]), (peak - before) / 1024, peak / 1024))
 
 
-def exact_gradient() -> str:
+def exact_gradient() -> tuple[str, dict[int, float]]:
+    """The table, and log Z + gradient seconds per N."""
     ctx = mp.get_context("spawn")
     rows = []
     for n in (8, 10, 12, 14, 16):
@@ -79,7 +82,7 @@ def exact_gradient() -> str:
     ]
     for n, size, comp, grad, growth, peak in rows:
         lines.append(f"| {n} | {size} | {comp:.3f} | {grad:.3f} | {growth:.0f} | {peak:.0f} |")
-    return "\n".join(lines)
+    return "\n".join(lines), {row[0]: row[3] for row in rows}
 
 
 def importance_error(repeats: int = 20, samples: int = 512) -> str:
@@ -105,7 +108,8 @@ def importance_error(repeats: int = 20, samples: int = 512) -> str:
     return "\n".join(lines)
 
 
-def beam_timing() -> str:
+def beam_timing() -> tuple[str, tuple[float, float]]:
+    """The table, and N = 250's seconds without and with refinement."""
     model = Model.linear(HIDDEN)
     lines = [
         "| N | beam only (s) | beam + window refinement (s) | score gain of refinement |",
@@ -126,15 +130,17 @@ def beam_timing() -> str:
         lines.append(
             f"| {n} | {timings[0]:.3f} | {timings[8]:.3f} | {scores[8] - scores[0]:+.3f} |"
         )
-    return "\n".join(lines)
+    return "\n".join(lines), (timings[0], timings[8])
 
 
-def beam_optimality(instances: int = 200) -> str:
+def beam_optimality(instances: int = 200) -> tuple[str, float]:
+    """The table, and the largest mean gap (a fraction) over layouts and refinements."""
     model = Model.linear(HIDDEN)
     lines = [
         "| tool layout | refinement | exact optimum found | mean gap | worst gap |",
         "| --- | --- | --- | --- | --- |",
     ]
+    worst = 0.0
     for layout in ("rows", "random"):
         rng = np.random.default_rng(99)
         cases = [
@@ -147,11 +153,12 @@ def beam_optimality(instances: int = 200) -> str:
             gaps = np.array([(b - g) / abs(b) for b, g in zip(best, got, strict=True)])
             found = np.mean(gaps <= 1e-9 / np.abs(best))
             label = "window 8" if window else "none"
+            worst = max(worst, float(gaps.mean()))
             lines.append(
                 f"| {layout} | {label} | {100 * found:.1f} % | {100 * gaps.mean():.2f} % "
                 f"| {100 * gaps.max():.2f} % |"
             )
-    return "\n".join(lines)
+    return "\n".join(lines), worst
 
 
 def _accuracy_world(seed: int) -> dict[str, float]:
@@ -225,30 +232,48 @@ def held_out_accuracy(seeds: tuple[int, ...] = (11, 12, 13)) -> str:
     return "\n".join(lines)
 
 
+def budgets(gradient: dict[int, float], beam: tuple[float, float], gap: float) -> str:
+    """The design budgets, each against its figure."""
+    checks = [
+        ("exact gradient N = 12 ≤ 0.2 s", gradient[12] <= 0.2, f"{gradient[12]:.3f} s"),
+        ("N = 16 ≤ 5 s", gradient[16] <= 5.0, f"{gradient[16]:.3f} s"),
+        (
+            "beam N = 250, width 32 ≤ 1 s (with refinement, the default)",
+            beam[1] <= 1.0,
+            f"{beam[1]:.3f} s; {beam[0]:.3f} s without",
+        ),
+        ("mean gap to the exact optimum at N = 12 ≤ 1 %", gap <= 0.01, f"worst {100 * gap:.2f} %"),
+    ]
+    met = (f"{label}: {verdict(ok)} ({figure})" for label, ok, figure in checks)
+    return "Budgets: " + "; ".join(met) + "."
+
+
 def main() -> None:
     torch.set_num_threads(THREADS)
-    command = ".venv/bin/python tests/bench/bench_sequencing.py"
+    gradient, gradient_s = exact_gradient()
+    beam, beam_s = beam_timing()
+    optimality, gap = beam_optimality()
     sections = [
         (
             "Exact MaxEnt gradient (linear reward, 9 features, no precedence: the full 2^N "
             "lattice)",
-            exact_gradient(),
+            gradient,
         ),
         ("Importance-sampled log Z against the exact pass (20 draws each)", importance_error()),
-        ("Beam search, width 32 (best of 3, after a warm-up run)", beam_timing()),
-        ("Beam optimality at N = 12, 200 instances, width 32", beam_optimality()),
+        ("Beam search, width 32 (best of 3, after a warm-up run)", beam),
+        ("Beam optimality at N = 12, 200 instances, width 32", optimality),
         ("Held-out parts: MaxEnt IRL against the baselines", held_out_accuracy()),
     ]
     body = [
-        f"## Sequencing\n\n{stamp(command)} Torch threads: {THREADS} (per-layer tensors are "
-        "small; a second thread mostly adds barrier waits, which dominate when the machine is "
-        "shared). Design budgets: exact gradient N = 12 ≤ 0.2 s, N = 16 ≤ 5 s; beam "
-        "N = 250, width 32 ≤ 1 s; gap to the exact optimum at N = 12 ≤ 1 %."
+        f"## Sequencing\n\n{stamp(SECTION, MODULES)} Torch threads: {THREADS} (per-layer tensors "
+        "are small; a second thread mostly adds barrier waits, which dominate when the machine "
+        "is shared).",
+        budgets(gradient_s, beam_s, gap),
     ]
     for title, table in sections:
         body.append(f"### {title}\n\n{table}")
         print(f"## {title}\n{table}\n", flush=True)
-    write_section("sequencing", "\n\n".join(body))
+    write_section(SECTION, "\n\n".join(body))
 
 
 if __name__ == "__main__":

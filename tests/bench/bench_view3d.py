@@ -8,7 +8,7 @@ the next do not), and from the files (`cellseq view`: cell, plan and validation 
 checked against each other, and the cell observed again for its voxels). Target: at most
 20 MB a page.
 
-Run: nice -n 10 .venv/bin/python tests/bench/bench_view3d.py
+Run: nice -n 10 .venv/bin/python tests/bench/bench_view3d.py  (docs/benchmarks/view3d.md)
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from report import stamp, write_section
+from report import stamp, verdict, write_section
 
 from robots import EXAMPLE_CELLS as CELLS
 from robots.cell import load_cell
@@ -41,6 +41,8 @@ PLANS = (
     ),
     ("panda-layup-mold, mold-a", CELLS / "panda-layup-mold.yaml", None),
 )
+SECTION = "view3d"
+MODULES = ("service/web/view3d", "robots/visual.py", "service/planning/observed.py")
 LIMIT_MB = 20.0
 
 
@@ -72,12 +74,11 @@ def main() -> None:
         )
         print(rows[-1], flush=True)
     largest = max(float(r.split("|")[k]) for r in rows for k in (5, 6))
-    verdict = "meets it" if largest <= LIMIT_MB else "misses it"
     write_section(
-        "view3d",
+        SECTION,
         f"""## The 3-D view's pages
 
-{stamp("nice -n 10 .venv/bin/python tests/bench/bench_view3d.py")}
+{stamp(SECTION, MODULES)}
 
 Pages of the example plans (nearest-neighbour order, planned on the observed model and
 validated on the truth). *page*: from the plan just made (`plan --view`, PlanCell, `make
@@ -93,7 +94,7 @@ by a factor of two or more with the load; sizes do not.
 | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |
 {chr(10).join(rows)}
 
-Target at most {LIMIT_MB:g} MB a page: {verdict} (largest {largest:.2f} MB).""",
+Target at most {LIMIT_MB:g} MB a page: {verdict(largest <= LIMIT_MB)} (largest {largest:.2f} MB).""",
     )
 
 

@@ -24,7 +24,7 @@ home (every plan begins there, `plan_observed`), and what the robot swept there 
 approach of the task it stands above (it has just drilled there and come back up) is free.
 
 Run: nice -n 10 .venv/bin/python tests/bench/bench_views.py [--scenes N] [--near-scenes N]
-[--history]
+[--history]  (docs/benchmarks/views.md)
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ import time
 import numpy as np
 import trimesh
 from bench_observation import OPTIONS, obstacle_near
-from report import stamp, write_section
+from report import stamp, verdict, write_section
 from scipy import ndimage
 
 from robots import EXAMPLE_CELLS as CELLS
@@ -57,7 +57,21 @@ PROBLEMS = 10
 HISTORY = "with history"  # the policies that also know the cycle's past (--history)
 SWEEP_STEP = 0.01  # rad between the configurations whose volume the approach sweeps
 VOXEL = 0.02  # m: the example cell's voxel size; no voxel model certifies an end nearer clutter
+SECTION = "views"
+MODULES = (
+    "robots/observation.py",
+    "robots/nbv.py",
+    "robots/voxels.py",
+    "robots/collision.py",
+    "robots/statecheck.py",
+    "robots/native/statecheck.cpp",
+    "robots/certify.py",
+    "robots/motion.py",
+    "service/planning/activeviews.py",
+    "service/planning/cellplan.py",
+)
 VIEWS = ("two fixed + wrist", "conservative + views")  # the issue's target
+TARGET = 0.95  # issue 16: share of the ground truth's solvable transits VIEWS solves, 0 collisions
 # The wrist camera alone rarely finds known-free space to move in: fewer views keep the run short.
 WRIST_ONLY_BUDGET = 3
 FIXED_TWO = ("cam-front", "cam-top")
@@ -303,6 +317,22 @@ def transit_table(rows: list[dict]) -> list[str]:
     return table
 
 
+def views_target(families: dict[str, list[dict]]) -> str:
+    """Issue 16's target for VIEWS, per family, against the figures of the tables above."""
+    parts, met = [], True
+    for name, rows in families.items():
+        solvable = {r["id"] for r in rows if r["policy"] == "ground truth" and r["ok"]}
+        mine = [r for r in rows if (r["set"], r["policy"]) == VIEWS]
+        share = sum(r["ok"] for r in mine if r["id"] in solvable) / max(len(solvable), 1)
+        hits = sum(r["collides"] for r in mine if r["ok"])
+        met &= share >= TARGET and hits == 0
+        parts.append(f"{name} {share:.0%}, {hits} collisions")
+    return (
+        f"Target (issue 16): {VIEWS[0]}, {VIEWS[1]}, solves ≥ {TARGET:.0%} of the transits the "
+        f"ground truth solves, with no collision: {verdict(met)} ({'; '.join(parts)})."
+    )
+
+
 def cause_table(families: dict[str, list[dict]]) -> list[str]:
     """Per family, the failures of two fixed + wrist with views among the ground-truth-solvable
     problems, by cause, and how many of them had an end within a voxel of clutter."""
@@ -406,11 +436,7 @@ def main() -> None:
     body = [
         "## Active views and CAD-depth differencing",
         "",
-        stamp(
-            "nice -n 10 .venv/bin/python tests/bench/bench_views.py "
-            f"--scenes {args.scenes} --near-scenes {args.near_scenes} "
-            f"--detection-scenes {args.detection_scenes}"
-        ),
+        stamp(SECTION, MODULES),
         "UR5 cell, transits between approach poses; the robot stands at the start and the",
         "cameras observe with it there. Camera sets: all five fixed cameras, two (front, top),",
         "two + the wrist camera (`cam-wrist`, on `tool0`), the wrist camera alone.",
@@ -422,7 +448,8 @@ def main() -> None:
         "",
     ]
     for name, table in tables.items():
-        body += [f"{name.capitalize()}:", "", *table, ""]
+        body += [f"{name[0].upper()}{name[1:]}:", "", *table, ""]
+    body += [views_target(families), ""]
     body += [
         "Why two fixed + wrist with views failed where the ground truth succeeded (the",
         "planner's last refusal; in brackets, problems with an end within a voxel of clutter):",
@@ -439,7 +466,7 @@ def main() -> None:
     if args.no_write:
         print("\n".join(body))
     else:
-        write_section("views", "\n".join(body))
+        write_section(SECTION, "\n".join(body))
 
 
 if __name__ == "__main__":
