@@ -45,6 +45,10 @@ WAIT_POLL = 0.5  # s between reads of the store while waiting on another replica
 MAX_WAITERS = 16  # WaitOperation calls held at once; past them Wait answers at once
 RETENTION = timedelta(days=7)  # ended operations are forgotten after this
 PAGE_SIZE, MAX_PAGE_SIZE = 50, 500
+# A listing shows each operation's name, state, metadata and error, never its response (a
+# finished StartPlanCell's is megabytes: GetOperation and WaitOperation return it), and a page
+# stops short of this size, well inside a client's default 4 MiB receive limit.
+MAX_PAGE_BYTES = 1 << 20
 REQUEST_ID = re.compile(r"^[A-Za-z0-9_-]{1,100}$")
 FILTERS = {"": None, "done=true": True, "done=false": False}
 STATES = {
@@ -331,11 +335,17 @@ class OperationManager:
         if request.page_size < 0:
             raise OperationError(grpc.StatusCode.INVALID_ARGUMENT, "negative", "page_size")
         self._expire()
-        found, after = self._db(records.page, int(token or 0), size, FILTERS[key])
-        return operations_pb2.ListOperationsResponse(
-            operations=[self._operation(r) for r in found],
-            next_page_token="" if after is None else str(after),
-        )
+        start = int(token or 0)
+        found, after = self._db(records.page, start, size, FILTERS[key])
+        listed = operations_pb2.ListOperationsResponse()
+        for k, record in enumerate(found):
+            op = self._operation(record)
+            if k and listed.ByteSize() + op.ByteSize() > MAX_PAGE_BYTES:
+                after = start + k  # the rest on the next page
+                break
+            listed.operations.append(op)
+        listed.next_page_token = "" if after is None else str(after)
+        return listed
 
     # -- helpers
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from datetime import UTC, datetime, timedelta
 
-from sqlalchemy import Row, delete, select, update
+from sqlalchemy import Row, delete, null, select, update
 from sqlalchemy.exc import IntegrityError
 
 from service.store.db import Store
@@ -89,8 +89,10 @@ def find(store: Store, request_id: str) -> OperationRecord | None:
 def page(
     store: Store, after: int, limit: int, done: bool | None = None
 ) -> tuple[list[OperationRecord], int | None]:
-    """Operations newest first, from the ``after``-th on; and where the next page starts."""
-    query = select(TABLE).order_by(TABLE.c.id.desc())
+    """Operations newest first, from the ``after``-th on, without their responses (a finished
+    plan's is megabytes: a listing reads only what it shows); and where the next page starts."""
+    columns = [c for c in TABLE.c if c.name != "response"]
+    query = select(*columns, null().label("response")).order_by(TABLE.c.id.desc())
     if done is not None:
         query = query.where(OperationRow.state.in_(ENDED if done else ACTIVE))
     with store.read() as conn:
