@@ -246,6 +246,7 @@ def test_write_section_stamps_places_and_indexes(tmp_path: Path, monkeypatch) ->
             "tests/bench/bench_clutter.py --problems 512",
             ["tests/bench/bench_clutter.py", "--problems", "512"],
         ),
+        ("A=1 python3.11 tests/bench/bench_grpc.py", ["env", "A=1", "tests/bench/bench_grpc.py"]),
     ],
 )
 def test_a_recorded_command_runs_again_as_recorded(command: str, expected: list[str]) -> None:

@@ -28,6 +28,7 @@ AREA_NOTE = (
 
 
 def docs_dir() -> Path:
+    """Where sections are written: docs/benchmarks/, or $CELLSEQ_BENCH_DOCS for a trial."""
     return Path(os.environ.get("CELLSEQ_BENCH_DOCS", DOCS))
 
 

@@ -22,11 +22,12 @@ from pathlib import Path
 from report import docs_dir
 from stale import BENCH, ROOT, Section, read_sections, script_of, unmeasured_scripts, write_index
 
-INTERPRETERS = ("python", "python3")
+Run = tuple[str, list[str]]  # what a run is for (section names), and its argv
 
 
 def argv_of(command: str) -> list[str] | None:
-    """The command as this interpreter runs it, or None if it runs no benchmark script."""
+    """The command as this interpreter runs it (a wrapper such as ``nice -n 10`` kept, leading
+    ``NAME=value`` words passed through ``env``), or None if it runs no benchmark script."""
     script = script_of(command)
     if (
         script is None
@@ -37,16 +38,16 @@ def argv_of(command: str) -> list[str] | None:
     words = shlex.split(command)
     at = words.index(script)
     before = words[:at]
-    if before and Path(before[-1]).name in INTERPRETERS:
+    if before and Path(before[-1]).name.startswith("python"):
         before = before[:-1]
+    if before and "=" in before[0]:
+        before = ["env", *before]
     return [*before, sys.executable, *words[at:]]
 
 
-def plan(
-    sections: Sequence[Section], only: Sequence[str] = ()
-) -> tuple[list[tuple[str, list[str]]], list[str]]:
-    """(what runs: label and argv, in order; what is reported instead: a line each)."""
-    runs: list[tuple[str, list[str]]] = []
+def plan(sections: Sequence[Section], only: Sequence[str] = ()) -> tuple[list[Run], list[str]]:
+    """What runs, in order, and what is reported instead (a line each)."""
+    runs: list[Run] = []
     reported: list[str] = []
     seen: dict[tuple[str, ...], int] = {}
     for s in sections:
