@@ -24,13 +24,27 @@ import stale  # noqa: E402
 # --- the real docs ----------------------------------------------------------------------------
 
 
+def full_history() -> bool:
+    """Whether this checkout has the history the sections' commits are in (not a shallow
+    clone, not an export without .git)."""
+    done = stale.git(stale.ROOT, "rev-parse", "--is-shallow-repository", check=False)
+    return done.returncode == 0 and done.stdout.strip() == "false"
+
+
 def test_every_section_has_provenance() -> None:
     sections = stale.read_sections()  # raises SectionError for a section without it
     assert sections, "docs/benchmarks/ has no sections"
     for s in sections:
         p = s.provenance
         assert p.date[:4].isdigit() and p.machine and p.command and p.modules, s.name
-        assert p.revision and stale.git(stale.ROOT, "cat-file", "-e", p.revision).returncode == 0
+
+
+def test_every_section_names_a_commit_of_the_history() -> None:
+    if not full_history():
+        pytest.skip("a shallow clone or no git history: the sections' commits are not here")
+    for s in stale.read_sections():
+        known = stale.git(stale.ROOT, "cat-file", "-e", f"{s.provenance.revision}^{{commit}}")
+        assert known.returncode == 0, f"{s.name}: commit {s.provenance.revision} unknown"
 
 
 def test_every_module_a_section_names_exists() -> None:
@@ -44,6 +58,8 @@ def test_the_index_lists_the_sections_as_they_are() -> None:
 
 
 def test_stale_sections_are_reported_not_failed() -> None:
+    if not full_history():
+        pytest.skip("a shallow clone or no git history: staleness needs the history")
     found = stale.stale_sections(stale.ROOT, stale.read_sections())
     for name, why in found.items():
         print(f"stale: {name}: {why}")

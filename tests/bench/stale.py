@@ -216,11 +216,12 @@ INDEX_HEAD = """# Benchmarks
 
 Written by `tests/bench/stale.py` (and again whenever a benchmark writes its section): do not
 edit. Each section below lives in its area file between `<!-- BEGIN name -->` and
-`<!-- END name -->` and is written only by the script its command names; the provenance
-comment inside it records the commit, date, machine, command and the modules measured.
-`make bench` (`tests/bench/run.py`) runs every command again. A section is **stale** when a
-module it measures changed in a commit after the one it was measured at (pure moves aside):
-its figures describe older code.
+`<!-- END name -->`, written by the script its command names (the sections migrated from the
+old notebook, docs/benchmarks.md, say how they came there); the provenance comment inside it
+records the commit, date, machine, command and the modules measured. `make bench`
+(`tests/bench/run.py`) runs every command again. A section is **stale** when a module it
+measures changed in a commit after the one it was measured at (pure moves aside): its figures
+describe older code. Text outside the sections is commentary written by hand.
 """
 
 
