@@ -86,9 +86,8 @@ demo`); *files*: `cellseq view` from the plan and validation files. Build second
 first page (it reads and decimates the robot's COLLADA meshes, once per process: plate-f
 comes after plate-a, whose UR5 meshes are then read), the median of the next two, and from
 the files (which also observes the cell for its voxels). Of each
-page {three:.2f} MB is three.js. Measured beside other sessions' work on the 2-core machine
-(load average {load:.1f} at the start, {os.getloadavg()[0]:.1f} at the end): times vary
-by a factor of two or more with the load; sizes do not.
+page {three:.2f} MB is three.js. Load average {load:.1f} at the start, {os.getloadavg()[0]:.1f}
+at the end: times vary with the load, sizes do not.
 
 | plan | tasks | segments | cycle s | page MB | files MB | first build s | next builds s | from files s |
 | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |
