@@ -28,8 +28,9 @@ import pinocchio as pin
 import trimesh
 from scipy import ndimage
 
+from robots.bodies import environment_bodies
 from robots.cell import Cell, DepthSensor
-from robots.collision import CollisionWorld, environment_bodies
+from robots.collision import CollisionWorld
 from robots.observation import UNKNOWN, Observation
 from robots.robot import Robot
 from robots.sensors import camera_rays, first_hits, robot_meshes, sensor_pose

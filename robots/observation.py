@@ -31,8 +31,9 @@ import numpy as np
 import trimesh
 from scipy import ndimage
 
+from robots.bodies import Body, bvh, env_body, environment_bodies
 from robots.cell import Annotation, Cell, DepthSensor
-from robots.collision import Body, CollisionWorld, env_body, environment_bodies
+from robots.collision import CollisionWorld
 from robots.robot import Robot
 from robots.statecheck import inside_mesh
 from robots.voxels import VoxelField
@@ -346,11 +347,7 @@ def _grazed(
     out = np.zeros_like(touched)
     if not len(candidates):
         return out
-    model = fcl.BVHModel()
-    model.beginModel(len(m.vertices), len(m.faces))
-    model.addSubModel(np.asarray(m.vertices, dtype=float), np.asarray(m.faces, dtype=np.int64))
-    model.endModel()
-    mesh = fcl.CollisionObject(model, fcl.Transform())
+    mesh = fcl.CollisionObject(bvh(m), fcl.Transform())
     side = observation.size + 2 * pad
     cube = fcl.Box(side, side, side)
     request = fcl.CollisionRequest()

@@ -15,8 +15,9 @@ import numpy as np
 import trimesh
 from trimesh.ray.ray_pyembree import RayMeshIntersector
 
+from robots.bodies import environment_bodies
 from robots.cell import Cell, DepthSensor
-from robots.collision import CollisionWorld, environment_bodies
+from robots.collision import CollisionWorld
 from robots.kinematics import frame_pose
 from robots.observation import DepthImage, Observation
 from robots.robot import Robot

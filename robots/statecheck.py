@@ -47,7 +47,7 @@ def build(
 ) -> Checker:
     """A checker of ``pairs`` (indices into robot bodies, then environment bodies, in the
     order to check them) and of every moving robot body against each voxel field, for a
-    robot of pinocchio ``model``; bodies are ``collision.Body``. Its certificate takes the
+    robot of pinocchio ``model``; bodies are ``bodies.Body``. Its certificate takes the
     world's ``reach`` radii and per coordinate whether it turns and which joint moves it,
     with robots.certify's slack and shortest step, and ``voxel_clear`` as a body's distance
     bound to voxels where none lies that near its box."""

@@ -6,8 +6,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from robots.broadphase import obb_overlap
 from robots.cell import Obstacle
-from robots.collision import CollisionWorld, obb_overlap
+from robots.collision import CollisionWorld
 from robots.geometry import Box
 from robots.kinematics import IKSolver, task_target
 from robots.reachability import reach_tasks, worlds_for

@@ -8,9 +8,10 @@ import pytest
 import trimesh
 from scipy import ndimage
 
+from robots.bodies import environment_bodies
 from robots.cartesian import approach_path
 from robots.cell import Annotation, Obstacle
-from robots.collision import CollisionWorld, environment_bodies
+from robots.collision import CollisionWorld
 from robots.geometry import Box, Cylinder, Pose, look_at_rpy
 from robots.kinematics import frame_pose
 from robots.motion import MotionOptions, densify

@@ -238,7 +238,7 @@ def test_a_voxel_wholly_inside_a_link_is_a_collision(ur5, ur5_cell) -> None:
     """A 1 cm obstacle voxel deep inside the forearm at home (a bolt the arm would swallow):
     its surface meets no voxel and no point of it is in one, yet both routes refuse the
     state; moved 10 cm off the arm, both accept it."""
-    from robots.collision import environment_bodies
+    from robots.bodies import environment_bodies
     from robots.sensors import robot_meshes
     from robots.voxels import VoxelField
 

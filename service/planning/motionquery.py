@@ -12,8 +12,9 @@ from pathlib import Path
 
 import numpy as np
 
+from robots.bodies import environment_bodies
 from robots.cell import load_cell
-from robots.collision import CollisionWorld, environment_bodies
+from robots.collision import CollisionWorld
 from robots.motion import MotionOptions, plan_motion
 from robots.robot import load_robot
 
