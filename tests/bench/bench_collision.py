@@ -32,6 +32,11 @@ from robots.sensors import Scene, robot_meshes
 SECTION = "collision"
 MODULES = (
     "robots/collision.py",
+    "robots/bodies.py",
+    "robots/broadphase.py",
+    "robots/narrowphase.py",
+    "robots/voxelcheck.py",
+    "robots/sensors.py",
     "robots/statecheck.py",
     "robots/native/statecheck.cpp",
     "robots/certify.py",
