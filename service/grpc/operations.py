@@ -151,17 +151,17 @@ class OperationManager:
             earlier = self._db(records.find, request_id)
             if earlier is not None:
                 return self._same_request(earlier, method, digest)
-        self.pool.reserve(attempt)
+        self.pool.reserve(kind.job, attempt)
         name = PREFIX + uuid.uuid4().hex
         try:
             record, new = self._db(
                 records.create, name, method, self.runner, request_id or None, digest
             )
         except BaseException:
-            self.pool.unreserve()
+            self.pool.unreserve(kind.job)
             raise
         if not new:  # the same request id, started a moment ago through another replica
-            self.pool.unreserve()
+            self.pool.unreserve(kind.job)
             return self._same_request(record, method, digest)
         local = _Local()
         thread = threading.Thread(

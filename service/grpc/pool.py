@@ -27,6 +27,8 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from multiprocessing.connection import Connection
 
+from service.grpc.admission import JobTimes, place_frees
+
 log = logging.getLogger("cellseq.grpc.pool")
 POLL = 0.02  # s between checks of the caller while a job runs
 WAIT_POLL = 0.1  # s between checks of a waiting caller
@@ -79,6 +81,7 @@ class _Worker:
 class _Ticket:
     """A waiting request's place in line; the pool sets ``worker`` when its turn comes."""
 
+    job: str
     worker: _Worker | None = None
     turn: threading.Event = field(default_factory=threading.Event)
 
@@ -106,9 +109,10 @@ class WorkerPool:
         self._all: dict[int, _Worker] = {}
         self._lock = threading.Lock()
         self._stats = PoolStats()
-        self._job_seconds = 1.0  # moving average of how long a job holds a worker
-        self._next_turn = 0.0  # time.monotonic() of the last turn given to a refused request
-        self._started: dict[int, float] = {}  # worker pid: when its current job began
+        self._times = JobTimes()  # each method's typical time on a worker
+        self._promised: list[float] = []  # time.monotonic() of the turns given to refusals
+        self._started: dict[int, tuple[str, float]] = {}  # worker pid: its job, when it began
+        self._reserved: collections.Counter[str] = collections.Counter()  # admitted, by job
         self._closed = False
 
     def start(self, timeout: float = START_TIMEOUT) -> None:
@@ -124,10 +128,10 @@ class WorkerPool:
             counts = {**self._stats.__dict__, "idle": len(self._idle), "pids": sorted(self._all)}
             return PoolStats(**counts)
 
-    def reserve(self, attempt: int = 0) -> None:
-        """Admit a request now or refuse it (PoolFull); ``run(..., reserved=True)`` then
-        uses the place. A long-running operation is admitted when it is started, so that a
-        refusal reaches the call that started it."""
+    def reserve(self, job: str, attempt: int = 0) -> None:
+        """Admit a request for ``job`` now or refuse it (PoolFull); ``run(..., reserved=True)``
+        then uses the place. A long-running operation is admitted when it is started, so that
+        a refusal reaches the call that started it."""
         with self._lock:
             # A retry may wait in a second line as long as the first, so that a client
             # refused once is served next time rather than losing its place again to
@@ -135,8 +139,9 @@ class WorkerPool:
             limit = self.workers + self.queue_size * (2 if attempt else 1)
             if self._stats.admitted >= limit:
                 self._stats.rejected += 1
-                raise PoolFull(self._retry_after(attempt))
+                raise PoolFull(self._retry_after())
             self._stats.admitted += 1
+            self._reserved[job] += 1
 
     def run(
         self,
@@ -164,33 +169,39 @@ class WorkerPool:
         """As ``run``, each message with its kind ("progress" or "result"); ``started`` is
         called (it must not raise) when a worker takes the job."""
         if not reserved:
-            self.reserve(attempt)
+            self.reserve(job, attempt)
         try:
-            worker = self._acquire(deadline, is_active)
+            worker = self._acquire(job, deadline, is_active)
             if started is not None:
                 started()
             yield from self._drive(worker, job, request, deadline, is_active)
         finally:
-            self.unreserve()
+            self.unreserve(job)
 
-    def unreserve(self) -> None:
-        """Give back a place ``reserve`` took (the job ended, or never ran)."""
+    def unreserve(self, job: str) -> None:
+        """Give back a place ``reserve`` took for ``job`` (the job ended, or never ran)."""
         with self._lock:
             self._stats.admitted -= 1
+            self._reserved[job] -= 1
 
-    def _retry_after(self, attempt: int) -> float:
-        """When to come back (called under the lock). Each refused request is given its
-        own later turn, a job's time over the workers after the last one given: told all
-        the same delay, refused clients would all come back at once and most be refused
-        again. A job's time is its running average, or longer while the jobs running now
-        have taken longer; a client refused before waits twice as long each time, so that
-        its few attempts span the wait."""
+    def _retry_after(self) -> float:
+        """When to come back (called under the lock): when a place should free for this
+        refusal, the earlier refusals whose turn has not come yet each taking one before
+        it (service.grpc.admission)."""
         now = time.monotonic()
-        running = [now - t for t in self._started.values()]
-        per_place = max([self._job_seconds, *running]) / self.workers
-        self._next_turn = max(self._next_turn + per_place, now + per_place)
+        self._promised = [t for t in self._promised if t > now]
+        running = [(job, now - began) for job, began in self._started.values()]
+        waiting = collections.Counter(self._reserved)
+        waiting.subtract(job for job, _ in running)
+        queued = [t.job for t in self._line]
+        waiting.subtract(queued)
+        # Admitted but neither running nor in line yet (between admission and the queue).
+        queued += [job for job, n in waiting.items() for _ in range(max(n, 0))]
+        wait = place_frees(self._times, self.workers, running, queued, len(self._promised))
         low, high = RETRY_BOUNDS
-        return min(max((self._next_turn - now) * 2 ** min(attempt, 4), low), high)
+        wait = min(max(wait, low), high)
+        self._promised.append(now + wait)
+        return wait
 
     def close(self) -> None:
         """Stop every worker (after the server drained its requests)."""
@@ -207,12 +218,12 @@ class WorkerPool:
                 w.process.kill()
                 w.process.join()
 
-    def _acquire(self, deadline: float | None, is_active: Callable[[], bool]) -> _Worker:
-        """A free worker, in the order the requests came."""
+    def _acquire(self, job: str, deadline: float | None, is_active: Callable[[], bool]) -> _Worker:
+        """A free worker for ``job``, in the order the requests came."""
         with self._lock:
             if self._idle and not self._line:
                 return self._idle.pop()
-            ticket = _Ticket()
+            ticket = _Ticket(job)
             self._line.append(ticket)
         while not ticket.turn.wait(WAIT_POLL):
             try:
@@ -243,7 +254,7 @@ class WorkerPool:
         with self._lock:
             self._stats.running += 1
             began, done = time.monotonic(), False
-            self._started[worker.process.pid] = began
+            self._started[worker.process.pid] = (job, began)
         try:
             while True:
                 if not worker.conn.poll(POLL):
@@ -267,7 +278,8 @@ class WorkerPool:
             with self._lock:
                 self._stats.running -= 1
                 self._started.pop(worker.process.pid, None)
-                self._job_seconds = 0.8 * self._job_seconds + 0.2 * (time.monotonic() - began)
+                if done:  # an abandoned job's time says nothing of its method
+                    self._times.ended(job, time.monotonic() - began)
             if done:
                 self._release(worker)
             else:  # abandoned mid-job (or the worker died): replace the process

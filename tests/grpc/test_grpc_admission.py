@@ -74,10 +74,10 @@ def test_a_request_refused_while_no_admitted_job_has_a_worker_yet_gets_a_delay()
     """Every place taken by jobs still waiting (none running): the refusal says when to come
     back (it was a TypeError, UNKNOWN to the client)."""
     pool = WorkerPool(1, 1)  # not started: admission needs no worker
-    pool.reserve()
-    pool.reserve()
+    pool.reserve("PlanMotion")
+    pool.reserve("PlanMotion")
     with pytest.raises(PoolFull) as refused:
-        pool.reserve()
+        pool.reserve("PlanMotion")
     assert RETRY_BOUNDS[0] <= refused.value.retry_after <= RETRY_BOUNDS[1]
 
 
