@@ -49,7 +49,7 @@ system:
 	$(SUDO) apt-get update -qq && \
 	DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq --no-install-recommends $$missing
 
-# The long fuzz run (docs/benchmarks.md): FUZZ_CASES fresh cases per file parser, 5 % of
+# The long fuzz run (docs/benchmarks/fuzz.md): FUZZ_CASES fresh cases per file parser, 5 % of
 # that per RPC; the default test run has a derandomized few of each.
 FUZZ_CASES ?= 10000
 fuzz: $(STAMP)

@@ -105,8 +105,7 @@ def train(
     From files (--demos and --parts) or from the store's demos (cellseq ingest) and
     preferences (cellseq prefer); the model goes to --out, to the store under --name
     (versioned, never overwritten), or both. A part needs one demo, or preferences; how well
-    a few demos teach a rule is measured, not promised (docs/benchmarks/, "Rule
-    demonstrators"). Without --features the features are chosen by leave-one-part-out
+    a few demos teach a rule is measured, not promised (docs/benchmarks/rules.md). Without --features the features are chosen by leave-one-part-out
     cross-validation.
 
     Example: cellseq train --demos robots/cells/demos/plates.jsonl

@@ -4,7 +4,7 @@ error (whose message names the file), never anything else, and within its stated
 The documented errors are what the CLI turns into exit 2 with ``FILE:LINE: field: ...``:
 CellError for cell and part files, FileError for demo and preference files, ModelFileError
 for model files, PlanFileError for plans. ``make fuzz`` runs 10,000 cases of each parser and 500
-plan replays (docs/benchmarks.md); the default run a derandomized few.
+plan replays (docs/benchmarks/fuzz.md); the default run a derandomized few.
 """
 
 from __future__ import annotations
