@@ -102,11 +102,11 @@ def train(
 ) -> None:
     """Learn a MaxEnt IRL reward over sequencing features from demonstrated orders.
 
-    From files (--demos and --parts) or from the store's demos (cellseq ingest) and
-    preferences (cellseq prefer); the model goes to --out, to the store under --name
-    (versioned, never overwritten), or both. A part needs one demo, or preferences; how well
-    a few demos teach a rule is measured, not promised (docs/benchmarks/rules.md). Without --features the features are chosen by leave-one-part-out
-    cross-validation.
+    From files (--demos and --parts) or from the store's demos (cellseq ingest) and preferences
+    (cellseq prefer); the model goes to --out, to the store under --name (versioned, never
+    overwritten), or both. A part needs one demo, or preferences; how well a few demos teach a rule
+    is measured, not promised (docs/benchmarks/rules.md). Without --features the features are chosen
+    by leave-one-part-out cross-validation.
 
     Example: cellseq train --demos robots/cells/demos/plates.jsonl
     --parts robots/cells/parts/plates --out plates.model.json
