@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import pytest
-
 from systempkgs import REQUIRE_ENV, missing
 
 
@@ -15,5 +14,5 @@ def test_missing_skips_outside_ci(monkeypatch: pytest.MonkeyPatch) -> None:
 
 def test_missing_fails_where_ci_requires_the_packages(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv(REQUIRE_ENV, "1")
-    with pytest.raises(pytest.fail.Exception, match="no nginx.*did its install fail"):
+    with pytest.raises(pytest.fail.Exception, match=r"no nginx.*did its install fail"):
         missing("no nginx")

@@ -37,7 +37,7 @@ from robots.motion import MotionOptions, _reseed, _simplify, densify, plan_motio
 from robots.robot import load_robot
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from conftest import build_coal_oracle, oracle_free
+from coaloracle import build_coal_oracle, oracle_free
 
 SECTION = "clutter"
 MODULES = (
