@@ -27,6 +27,7 @@ KNOWN = frozenset(REQUIRED + OPTIONAL)
 CONTROL = re.compile(r"[\x00-\x1f\x7f]")
 CSV_SEPARATOR = re.compile(r"[;\s]+")
 MAX_LISTED = 8
+MAX_NAME = 200  # characters of a demonstrator's or reviewer's name: the store's column
 _compact = json.JSONEncoder(separators=(",", ":")).encode
 
 
@@ -210,7 +211,7 @@ def _accept(
         return None
     if type(simulated) is not bool or not (sampler is None or type(sampler) is str):
         return None
-    if not who.strip() or CONTROL.search(who):
+    if not who.strip() or len(who) > MAX_NAME or CONTROL.search(who):
         return None
     rules = rules_for(part)
     if rules is None:
@@ -262,8 +263,8 @@ def _check(
     for key, value in (("part", part), ("demonstrator", demonstrator)):
         if key in record and not (isinstance(value, str) and value.strip()):
             bad(key, f"expected a non-empty string, got {show(value)}")
-        elif key == "demonstrator" and isinstance(value, str) and CONTROL.search(value):
-            bad(key, f"must not contain control characters, got {show(value)}")
+        elif key == "demonstrator" and isinstance(value, str):
+            check_name(value, key, bad)
     recorded = check_time(record["recorded_at"], bad) if "recorded_at" in record else None
     simulated = record.get("simulated", False)
     if not isinstance(simulated, bool):
@@ -302,6 +303,14 @@ def _check(
         content_hash=demo_hash(part, demonstrator, recorded, sequence_json),
         meta=meta,
     )
+
+
+def check_name(value: str, key: str, bad: Callable[[str, str], None]) -> None:
+    """A person's name as the store keeps it: no control characters, at most MAX_NAME."""
+    if CONTROL.search(value):
+        bad(key, f"must not contain control characters, got {show(value)}")
+    if len(value) > MAX_NAME:
+        bad(key, f"{len(value)} characters; at most {MAX_NAME}")
 
 
 def check_meta(value: Any, bad: Callable[[str, str], None]) -> str | None:

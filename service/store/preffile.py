@@ -26,9 +26,9 @@ from typing import Any
 
 from robots.issues import Issue
 from service.store.demofile import (
-    CONTROL,
     PartRules,
     check_meta,
+    check_name,
     check_sequence,
     check_time,
     show,
@@ -93,8 +93,8 @@ def check_preference(
     for key, value in (("part", part), ("reviewer", reviewer)):
         if key in record and not (isinstance(value, str) and value.strip()):
             bad(key, f"expected a non-empty string, got {show(value)}")
-    if isinstance(reviewer, str) and CONTROL.search(reviewer):
-        bad("reviewer", f"must not contain control characters, got {show(reviewer)}")
+    if isinstance(reviewer, str):
+        check_name(reviewer, "reviewer", bad)
     recorded = check_time(record["recorded_at"], bad) if "recorded_at" in record else None
     comment = record.get("comment")
     if comment is not None and not isinstance(comment, str):

@@ -82,6 +82,8 @@ def _mutate(kind: str, r: dict) -> dict | str:
         return {**r, "operator": "op-1"}
     if kind == "control character":
         return {**r, "demonstrator": "op\u001f1"}
+    if kind == "long name":
+        return {**r, "demonstrator": "o" * 201}
     if kind == "missing field":
         return {k: v for k, v in r.items() if k != "demonstrator"}
     if kind == "malformed JSON":
@@ -102,6 +104,7 @@ BAD = {
     "unknown field": "bad.jsonl:2: operator: unknown field",
     "missing field": "bad.jsonl:2: demonstrator: missing",
     "control character": "bad.jsonl:2: demonstrator: must not contain control characters",
+    "long name": "bad.jsonl:2: demonstrator: 201 characters; at most 200",
     "malformed JSON": "bad.jsonl:2: not valid JSON: ",
 }
 

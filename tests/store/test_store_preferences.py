@@ -75,9 +75,10 @@ def test_prefer_stores_each_preference_once(db_url: str, tmp_path: Path) -> None
         (lambda r: r.__setitem__("preferred", 2), "preferred: indices must lie in 0..1"),
         (lambda r: r.__setitem__("ranking", [0]), "preferred: give exactly one of 'preferred'"),
         (lambda r: r.pop("reviewer"), "reviewer: missing"),
+        (lambda r: r.__setitem__("reviewer", "e" * 201), "reviewer: 201 characters; at most 200"),
     ],
     ids=["unknown-task", "not-a-permutation", "self-comparison", "unknown-part", "index", "both",
-         "reviewer"],
+         "reviewer", "long-reviewer"],
 )  # fmt: skip
 def test_a_bad_preference_stores_nothing_and_names_the_field(
     sqlite_url: str, tmp_path: Path, change, message: str
@@ -90,7 +91,7 @@ def test_a_bad_preference_stores_nothing_and_names_the_field(
     assert f"answers.jsonl:3: {message}" in result.stderr, result.stderr
     store = open_store(sqlite_url)
     assert load_preferences(store) == []  # all or nothing: the good lines are not stored
-    refused = r"unknown task|missing|same order|unknown part|indices|exactly"
+    refused = r"unknown task|missing|same order|unknown part|indices|exactly|at most"
     with pytest.raises(Exception, match=refused):
         add_preference(store, lines[2] | {"part": lines[2]["part"]}, "test")
 
