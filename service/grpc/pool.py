@@ -304,6 +304,8 @@ class WorkerPool:
         if worker.process.is_alive():
             worker.process.kill()
             worker.process.join()
+        if self._closed:  # shutting down: no replacement
+            return
         log.info("worker replaced", extra={"fields": {"pid": worker.process.pid}})
         threading.Thread(target=self._start_replacement, name="worker-start", daemon=True).start()
 
