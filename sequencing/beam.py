@@ -197,8 +197,7 @@ def beam_search(
         raise ValueError(f"width and top_k must be ≥ 1, got width={width}, top_k={top_k}")
     part = model.compile(taskset)
     codes = np.random.default_rng(0).integers(0, 2**63, size=(2, part.n), dtype=np.uint64)
-    linear = isinstance(model.reward, LinearReward)
-    bound = _FutureBound.of(part, model.reward) if linear else None
+    bound = _FutureBound.of(part, model.reward) if isinstance(model.reward, LinearReward) else None
     roll = start(part, 1)
     for step in range(part.n_active):
         gain = step_rewards(part, model.reward, roll)

@@ -60,7 +60,7 @@ def candidate_quantities(tasksets: Sequence[TaskSet]) -> list[str]:
 
 
 def _structure(tasksets: Sequence[TaskSet]) -> list[str]:
-    def some(test: Callable[[TaskSet], bool]) -> bool:
+    def some(test: Callable[[TaskSet], object]) -> bool:  # the test's truth value counts
         return any(test(ts) for ts in tasksets)
 
     names = ["travel", "dist_to_done", "dist_to_centroid", "axis_sweep"]

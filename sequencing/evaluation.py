@@ -37,11 +37,9 @@ from sequencing.trainconfig import TrainConfig
 from sequencing.training import train
 
 METRICS = ("next_task_accuracy", "position_accuracy", "kendall_tau", "exact", "first_task")
-# order(train parts, train demos) -> (predict order, next-task scores along demos)
-Method = Callable[
-    [Sequence[TaskSet], Demos],
-    tuple[Callable[[TaskSet], np.ndarray], Callable[[TaskSet, np.ndarray], np.ndarray]],
-]
+# What a method fitted on a fold gives: (predict order, next-task scores along demos).
+Fitted = tuple[Callable[[TaskSet], np.ndarray], Callable[[TaskSet, np.ndarray], np.ndarray]]
+Method = Callable[[Sequence[TaskSet], Demos], Fitted]  # fitted on (train parts, train demos)
 
 
 def order_scores(predicted: np.ndarray, demo: np.ndarray) -> dict[str, float]:
@@ -58,7 +56,7 @@ def _learned(config: TrainConfig, trained: Model) -> Method:
     """The model's own fit on a fold: `update` repeats it on the model's features (a linear
     reward: the step model at the chosen strength, then the MaxEnt round), an MLP retrains."""
 
-    def fit(parts: Sequence[TaskSet], demos: Demos) -> tuple:
+    def fit(parts: Sequence[TaskSet], demos: Demos) -> Fitted:
         if isinstance(trained.reward, LinearReward):
             model = update(trained, parts, demos, (), config)
         else:
@@ -71,12 +69,12 @@ def _learned(config: TrainConfig, trained: Model) -> Method:
     return fit
 
 
-def _nearest(parts: Sequence[TaskSet], demos: Demos) -> tuple:
+def _nearest(parts: Sequence[TaskSet], demos: Demos) -> Fitted:
     return nearest_neighbour_order, nearest_neighbour_scores
 
 
 def _logit(features: tuple[str, ...]) -> Method:
-    def fit(parts: Sequence[TaskSet], demos: Demos) -> tuple:
+    def fit(parts: Sequence[TaskSet], demos: Demos) -> Fitted:
         model: Model = train_conditional_logit(parts, demos, features)
         return (
             lambda ts: conditional_logit_order(model, ts),
@@ -124,7 +122,8 @@ def cross_validate(
     split = folds([ts.part_id for ts in used], max_folds)
     results: dict[str, dict[str, float]] = {}
     for name, method in methods.items():
-        rows, hits, counted = [], 0, 0
+        rows: list[dict[str, float]] = []
+        hits, counted = 0, 0
         for held_ids in split:
             train_parts = [ts for ts in used if ts.part_id not in held_ids]
             held = [ts for ts in used if ts.part_id in held_ids]

@@ -540,8 +540,8 @@ def compile_part(taskset: TaskSet, spec: FeatureSpec) -> PartFeatures:
         if spec.pair_names
         else np.zeros((n, n, 0))
     )
-    names = {quantity_of(f) for f in spec.set_names} - {None}
-    quantities = {q: Quantity.of(quantity(taskset, q)) for q in sorted(names)}  # type: ignore[type-var]
+    names = {q for f in spec.set_names if (q := quantity_of(f)) is not None}
+    quantities = {q: Quantity.of(quantity(taskset, q)) for q in sorted(names)}
     tools = np.asarray(taskset.tools)
     for base, arg in map(split_name, spec.set_names):
         if base == "tool_early":

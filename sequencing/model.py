@@ -136,6 +136,7 @@ class Model:
         reward_data = get(data, "reward", dict, "reward")
         kind = get(reward_data, "kind", str, "reward.kind")
         n_pair, n_set = len(spec.pair_names), len(spec.set_names)
+        reward: Reward
         if kind == "linear":
             weights = get(reward_data, "weights", dict, "reward.weights")
             missing = [n for n in spec.layout if n not in weights]
@@ -143,7 +144,7 @@ class Model:
                 raise fail("reward.weights", f"must have one weight per feature {spec.layout}")
             if not all(_finite(weights[n]) for n in spec.layout):
                 raise fail("reward.weights", "weights must be finite numbers")
-            reward: Reward = LinearReward(n_pair, n_set)
+            reward = LinearReward(n_pair, n_set)
             reward.set_weights(torch.tensor([float(weights[n]) for n in spec.layout], dtype=DTYPE))
         elif kind == "mlp":
             hidden = get(reward_data, "hidden", int, "reward.hidden")

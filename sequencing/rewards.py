@@ -7,10 +7,15 @@ never materialises the full φ tensor for the linear reward.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from typing import Any
+
 import torch
 from torch import nn
 
 DTYPE = torch.float64
+# A parameter as `state()` writes it (`Tensor.tolist`): nested lists of floats, or a float.
+ParameterValues = float | list[Any]
 
 
 class LinearReward(nn.Module):
@@ -37,7 +42,7 @@ class LinearReward(nn.Module):
             self.w_pair.copy_(weights[:n_pair])
             self.w_set.copy_(weights[n_pair:])
 
-    def state(self) -> dict[str, list]:
+    def state(self) -> dict[str, ParameterValues]:
         return {"w_pair": self.w_pair.tolist(), "w_set": self.w_set.tolist()}
 
 
@@ -64,7 +69,7 @@ class MLPReward(nn.Module):
         hidden = torch.tanh(pair @ self.w1_pair + set_ @ self.w1_set + self.b1)
         return hidden @ self.w2 + self.b2
 
-    def state(self) -> dict[str, list]:
+    def state(self) -> dict[str, ParameterValues]:
         return {name: p.tolist() for name, p in self.named_parameters()}
 
 
@@ -79,7 +84,7 @@ def make_reward(kind: str, n_pair: int, n_set: int, hidden: int = 16, seed: int 
     raise ValueError(f"unknown reward kind {kind!r}; expected 'linear' or 'mlp'")
 
 
-def load_state(reward: Reward, state: dict[str, list]) -> None:
+def load_state(reward: Reward, state: Mapping[str, object]) -> None:
     """Fill a reward's parameters from `state()` output; raises KeyError/ValueError on mismatch."""
     params = dict(reward.named_parameters())
     if set(state) != set(params):

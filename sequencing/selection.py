@@ -102,7 +102,7 @@ class Selection:
     weights: dict[str, float]  # step-model weights of the kept features on all parts
     strength: float
     folds: list[list[str]]
-    path: list[dict[str, float]] = field(default_factory=list)
+    path: list[dict[str, float | None]] = field(default_factory=list)  # None: no CV
 
     def summary(self) -> dict[str, object]:
         return {

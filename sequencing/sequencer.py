@@ -172,6 +172,7 @@ def sequence_part(
         method = decodings.STEPS
     back = [ScoredOrder(perm[o.order], o.ids, o.score) for o in ranked[:top_k]]
     first = back[0].score if back else 0.0
+    gap: float | None
     if method == "exact":
         gap = 0.0
     elif optimum is not None:  # the steps' order where the optimum is known

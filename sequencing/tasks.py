@@ -5,8 +5,9 @@ sequencing never sees the cell model; robots/ and service/ turn part YAML into a
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import TypeGuard
 
 import numpy as np
 
@@ -51,9 +52,13 @@ def _bool_array(part_id: str, name: str, value: object, shape: tuple[int, ...]) 
     return arr
 
 
-def _str_tuple(part_id: str, name: str, value: object, n: int | None) -> tuple[str, ...]:
-    items = tuple(value)  # type: ignore[arg-type]
-    if not all(isinstance(x, str) and x for x in items):
+def _non_empty_strings(items: tuple[object, ...]) -> TypeGuard[tuple[str, ...]]:
+    return all(isinstance(x, str) and x for x in items)
+
+
+def _str_tuple(part_id: str, name: str, value: Iterable[object], n: int | None) -> tuple[str, ...]:
+    items = tuple(value)
+    if not _non_empty_strings(items):
         raise _fail(part_id, name, "every entry must be a non-empty string")
     if n is not None and len(items) != n:
         raise _fail(part_id, name, f"expected {n} entries (one per task), got {len(items)}")

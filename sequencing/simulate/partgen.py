@@ -14,6 +14,7 @@ Sizes and scales are random per part (0.4–3 m), so per-part scaling matters.
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Callable
 
 import numpy as np
 
@@ -55,7 +56,9 @@ def _ragged_grid(rng: np.random.Generator, n: int) -> np.ndarray:
     return keep
 
 
-def _surface(rng: np.random.Generator, length: float, width: float):
+def _surface(
+    rng: np.random.Generator, length: float, width: float
+) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
     """A random mold surface z(x, y): a dome, saddle or ridge plus 1–3 local bumps or pockets."""
     height = rng.uniform(0.05, 0.25) * length
     shape = rng.integers(3)
@@ -181,7 +184,8 @@ def fastener_panel(
     counts = 3 + rng.multinomial(n - 3 * n_clusters, np.ones(n_clusters) / n_clusters)
     diameters = rng.choice(DIAMETERS_MM, size=n_clusters)
     diameters[:2] = rng.choice(DIAMETERS_MM, size=2, replace=False)
-    xy, cluster, placed = [], [], []  # placed: (centre, radius) of the clusters so far
+    pieces, labels = [], []  # the holes of each cluster, the cluster of each hole
+    placed: list[tuple[np.ndarray, float]] = []  # (centre, radius) of the clusters so far
     for ci, count in enumerate(counts):
         # drawn at scale: fastener pitch 4-6 diameters on a 0.5 m panel
         pitch = rng.uniform(4, 6) * diameters[ci] * 1e-3 * length / 0.5
@@ -192,9 +196,9 @@ def fastener_panel(
             if all(np.linalg.norm(centre - c) > reach + r for c, r in placed):
                 break
         placed.append((centre, reach))
-        xy.append(centre + local)
-        cluster += [ci] * int(count)
-    xy, cluster = np.vstack(xy), np.array(cluster)
+        pieces.append(centre + local)
+        labels += [ci] * int(count)
+    xy, cluster = np.vstack(pieces), np.array(labels)
     radius = rng.uniform(1.5, 4.0) * width
     z = radius - np.sqrt(radius**2 - xy[:, 1] ** 2)
     normals = np.stack([np.zeros(n), -xy[:, 1], radius - z], axis=1) / radius
