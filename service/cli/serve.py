@@ -64,7 +64,8 @@ def serve(
 ) -> None:
     """Serve the Planner API over gRPC, with health checking and reflection, until SIGTERM.
 
-    The server reads files only inside the folders given here (docs/api.md, "Files").
+    The server reads files only inside the folders given here (docs/api.md, "Files on the
+    server").
 
     Example: cellseq serve --port 50051 --workers 2 --data-dir /srv/cellseq
     """

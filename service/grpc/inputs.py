@@ -3,6 +3,12 @@
 Runs inside the worker processes. Inline documents are written to a private temporary
 folder and read with the same loaders as the CLI, so a cell sent inline is validated
 exactly like a cell file (line numbers included).
+
+Files on the server are read only inside the folders its operator named (``Roots``): a
+request's path field and every file a document refers to go through one check
+(``inside``), which refuses with the same words whatever lies outside them, so that
+nothing there can be read or even probed for existence (docs/api.md, "Files on the
+server").
 """
 
 from __future__ import annotations
@@ -10,27 +16,50 @@ from __future__ import annotations
 import logging
 import math
 import os
+import stat
 import tempfile
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 from pydantic import ValidationError
 
 from robots.cell import Cell, CellError, Part, Planning, load_cell, load_part
-from robots.geometry import MESH_SUFFIXES, Mesh, is_file
+from robots.geometry import MESH_SUFFIXES, Mesh, resolving
 from robots.issues import FileError, Issue
 from robots.motion import PLANNERS, MotionOptions
 from robots.robot import Robot, load_robot
 from sequencing import Model, ModelFileError
 from service.grpc.gen import planner_pb2 as pb
+from service.planning import cellpart
 from service.planning.cellplan import PlanOptions
 
 if TYPE_CHECKING:
     from service.store.db import Store
 
-PARTS_DIR_ENV = "CELLSEQ_PARTS_DIR"  # meshes an operator allows inline parts to name
+# The folders a server reads files from (`cellseq serve --data-dir` and the rest set them
+# for the workers): each named alone, or else the subfolder of that name of the data folder.
+DATA_DIR_ENV = "CELLSEQ_DATA_DIR"
+FOLDER_ENV = {
+    "cells": "CELLSEQ_CELLS_DIR",
+    "parts": "CELLSEQ_PARTS_DIR",
+    "models": "CELLSEQ_MODELS_DIR",
+}
+# The folder each kind of file is named from: a request's path fields ("cell", "part",
+# "model") and the references inside documents (robots.geometry.Resolver's kinds).
+FOLDER_OF = {
+    "cell": "cells",
+    "urdf": "cells",
+    "srdf": "cells",
+    "package_dir": "cells",
+    "part": "parts",
+    "mesh": "parts",
+    "model": "models",
+}
+# A field path or description that quotes a document (a key, a value) is cut to this.
+MAX_FIELD_CHARS, MAX_QUOTE_CHARS = 120, 200
 MAX_DOCUMENT_BYTES = 1 << 20  # an inline cell, part or demo file; larger is refused
 # Meshes sent with IngestDemos: each at most 6 MiB, as many as fit the 8 MiB request.
 MAX_MESH_UPLOAD_BYTES = 6 << 20
@@ -58,9 +87,22 @@ def invalid(field: str, description: str) -> RequestError:
 
 
 def file_violations(error: FileError, prefix: str) -> RequestError:
-    """A loader's issues as violations: ``prefix.path.in.document`` and the line where known."""
-    violations = [(_join(prefix, i.field), _described(i)) for i in error.issues]
-    return RequestError("invalid_argument", f"{prefix}: {error}", violations)
+    """A loader's issues as violations: ``prefix.path.in.document`` and the line where known.
+    Never the file's name (a server path, or a temporary one), and each cut and escaped:
+    a field path or a message may quote the document."""
+    violations = [
+        (bounded(_join(prefix, i.field), MAX_FIELD_CHARS), bounded(_described(i), MAX_QUOTE_CHARS))
+        for i in error.issues
+    ]
+    return RequestError(
+        "invalid_argument", "; ".join(f"{f}: {d}" for f, d in violations), violations
+    )
+
+
+def bounded(text: str, limit: int) -> str:
+    """``text`` with what does not print escaped (as repr does), cut to ``limit``."""
+    escaped = "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
+    return escaped if len(escaped) <= limit else escaped[: limit - 1] + "…"
 
 
 def document(text: str, field: str, limit: int = MAX_DOCUMENT_BYTES) -> str:
@@ -69,26 +111,140 @@ def document(text: str, field: str, limit: int = MAX_DOCUMENT_BYTES) -> str:
     return text
 
 
+# ------------------------------------------------------------------- files on the server
+
+
+@dataclass(frozen=True)
+class Roots:
+    """The folders the server reads files from, resolved (None: that kind is not served)."""
+
+    cells: Path | None = None
+    parts: Path | None = None
+    models: Path | None = None
+
+    @classmethod
+    def from_env(cls, environ: Mapping[str, str] = os.environ) -> Roots:
+        """The folders the environment names; one it names that is not there is UNAVAILABLE
+        (the operator's mount is gone), a subfolder the data folder lacks is not served."""
+        data = environ.get(DATA_DIR_ENV)
+        if data and not Path(data).is_dir():
+            raise RequestError("unavailable", "the server's data folder is missing")
+        found: dict[str, Path | None] = {}
+        for name, variable in FOLDER_ENV.items():
+            folder = environ.get(variable)
+            if folder and not Path(folder).is_dir():
+                raise RequestError("unavailable", f"the server's {name} folder is missing")
+            if not folder and data and (Path(data) / name).is_dir():
+                folder = str(Path(data) / name)
+            found[name] = Path(os.path.realpath(folder)) if folder else None
+        return cls(**found)
+
+    def served(self) -> list[Path]:
+        return [r for r in (self.cells, self.parts, self.models) if r is not None]
+
+
+class OutOfBounds(ValueError):
+    """A reference the server does not read: outside its folders, or not a regular file."""
+
+
+class NotThere(ValueError):
+    """Inside the server's folders, no file of that name (or none it can open)."""
+
+
+def inside(start: Path, reference: str, roots: Sequence[Path], folder: bool = False) -> Path:
+    """The regular file (with ``folder``: the folder) ``reference`` names relative to
+    ``start``, symlinks followed, when it lies in one of ``roots`` (resolved folders).
+
+    OutOfBounds for an absolute path, a ``..`` out of the roots (checked on the text,
+    before the file system is asked anything), a symlink out of them, or anything but a
+    regular file (a device, a FIFO, a socket): one answer whether or not it exists.
+    NotThere for a name inside them that nothing has. The only check of a file a request
+    names: the request's path fields and the documents' references all come here.
+    """
+    if not reference or "\0" in reference or os.path.isabs(reference):
+        raise OutOfBounds
+    joined = Path(start) / reference
+    if not _within(Path(os.path.normpath(joined)), roots):
+        raise OutOfBounds
+    real = Path(os.path.realpath(joined))
+    if not _within(real, roots):
+        raise OutOfBounds
+    try:
+        mode = os.stat(real).st_mode
+    except OSError as e:  # missing, a loop, a name too long, a folder it may not enter
+        raise NotThere from e
+    if not (stat.S_ISDIR(mode) if folder else stat.S_ISREG(mode)):
+        raise OutOfBounds
+    return real
+
+
+def _within(path: Path, roots: Sequence[Path]) -> bool:
+    return any(path.is_relative_to(r) for r in roots)
+
+
+@dataclass(frozen=True)
+class ServedFiles:
+    """What one request may read: the server's folders, and the meshes the request sent
+    (in ``inline``, the request's private folder, which also holds its inline documents)."""
+
+    roots: Roots
+    inline: Path | None = None
+    sent: frozenset[str] = frozenset()
+
+    def path_field(self, kind: str, path: str, field: str) -> Path:
+        """A request's path field (kind "cell", "part" or "model"): a file relative to the
+        folder of its kind, which the path may not leave."""
+        name = FOLDER_OF[kind]
+        root = getattr(self.roots, name)
+        if root is None:
+            raise invalid(field, f"the server serves no {name} folder: send the document inline")
+        try:
+            return inside(root, path, [root])
+        except OutOfBounds as e:
+            refused = f"not a file the server serves: a path relative to its {name} folder"
+            raise invalid(field, f"{refused}, inside it") from e
+        except NotThere as e:
+            missing = f"{field}: no such file in the server's {name} folder"
+            raise RequestError("not_found", missing) from e
+
+    def __call__(self, base: Path | None, reference: str, kind: str) -> Path:
+        """A document's reference (robots.geometry.Resolver): relative to the document in
+        the server's folders, or for an inline document to the folder of its kind (a mesh
+        the request sent first); inside the server's folders either way."""
+        name = FOLDER_OF[kind]
+        if base is not None and base != self.inline:
+            start, where = Path(os.path.realpath(base)), "the document"
+            missing = "no such file relative to the document"
+        elif kind == "mesh" and reference in self.sent and self.inline is not None:
+            return self.inline / reference
+        else:
+            start, where = getattr(self.roots, name), f"the server's {name} folder"
+            missing = f"no such file in {where}"
+            if start is None:
+                raise ValueError(f"the server serves no {name} folder to name files from")
+        try:
+            return inside(start, reference, self.roots.served(), kind == "package_dir")
+        except OutOfBounds as e:
+            raise ValueError(
+                f"not a file the server serves: a path relative to {where}, inside its folders"
+            ) from e
+        except NotThere as e:
+            raise ValueError(missing) from e
+
+
 @contextmanager
-def request_folder() -> Iterator[Path]:
-    """A private temporary folder for a request's inline documents, with the meshes of the
-    operator's parts folder ($CELLSEQ_PARTS_DIR) linked in: an inline part names a mesh kept
-    on the server by its file name (``file: mold-a.stl``), and the part keeps the real path."""
+def request_files(sent: Iterable[pb.MeshFile] = ()) -> Iterator[ServedFiles]:
+    """The files a request may read, with a private temporary folder for its inline
+    documents and the meshes it sent (each checked to be a mesh)."""
+    roots = Roots.from_env()
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
-        root = os.environ.get(PARTS_DIR_ENV)
-        if root:
-            if not Path(root).is_dir():
-                raise RequestError("unavailable", "the server's parts folder is missing")
-            for mesh in sorted(Path(root).iterdir()):
-                if mesh.is_file() and mesh.suffix.lower() in MESH_SUFFIXES:
-                    (folder / mesh.name).symlink_to(mesh.resolve())
-        yield folder
+        yield ServedFiles(roots, folder, mesh_files(sent, folder))
 
 
-def mesh_files(sent: Iterable[pb.MeshFile], folder: Path) -> None:
+def mesh_files(sent: Iterable[pb.MeshFile], folder: Path) -> frozenset[str]:
     """Write the meshes a request sent into its folder, under the names its parts give
-    (replacing the operator's file of that name), each checked to be a mesh it can read."""
+    (which win over the parts folder's), each checked to be a mesh it can read; the names."""
     problems, names = [], set()
     for k, mesh in enumerate(sent):
         field = f"meshes[{k}]"
@@ -101,15 +257,13 @@ def mesh_files(sent: Iterable[pb.MeshFile], folder: Path) -> None:
             problems.append((f"{field}.name", f"unsupported mesh type; use {known}"))
             continue
         if name in names:
-            problems.append((f"{field}.name", f"{name!r} sent twice"))
+            problems.append((f"{field}.name", f"{bounded(repr(name), MAX_QUOTE_CHARS)} sent twice"))
             continue
         names.add(name)
         if len(mesh.data) > MAX_MESH_UPLOAD_BYTES:
             problems.append((f"{field}.data", f"larger than {MAX_MESH_UPLOAD_BYTES} bytes"))
             continue
-        path = folder / name
-        path.unlink(missing_ok=True)
-        path.write_bytes(mesh.data)
+        (folder / name).write_bytes(mesh.data)
         try:
             Mesh.model_validate({"type": "mesh", "file": name}, context={"base_dir": folder})
         except ValidationError as e:
@@ -119,29 +273,25 @@ def mesh_files(sent: Iterable[pb.MeshFile], folder: Path) -> None:
         raise RequestError(
             "invalid_argument", "; ".join(f"{f}: {d}" for f, d in problems), problems
         )
-
-
-def server_file(path: str, field: str) -> Path:
-    found = Path(path)
-    if not is_file(found):
-        raise RequestError("not_found", f"{field}: no file {path!r} on the server")
-    return found
+    return frozenset(names)
 
 
 def cell_from(source: pb.CellSource, field: str = "cell", scene: bool = False) -> Cell:
     """The request's cell; with ``scene`` a motion query's scene may have no part."""
     which = source.WhichOneof("source")
-    try:
+    if which not in ("path", "yaml"):
+        raise invalid(field, "required: a cell path on the server or the cell's yaml")
+    with request_files() as files:
         if which == "path":
-            return load_cell(server_file(source.path, f"{field}.path"), scene=scene)
-        if which == "yaml":
-            with request_folder() as folder:
-                path = folder / "cell.yaml"
-                path.write_text(document(source.yaml, f"{field}.yaml"))
+            path = files.path_field("cell", source.path, f"{field}.path")
+        else:
+            path = files.inline / "cell.yaml"
+            path.write_text(document(source.yaml, f"{field}.yaml"))
+        try:
+            with resolving(files):
                 return load_cell(path, scene=scene)
-    except CellError as e:
-        raise file_violations(e, f"{field}.{which}") from e
-    raise invalid(field, "required: a cell path on the server or the cell's yaml")
+        except CellError as e:
+            raise file_violations(e, f"{field}.{which}") from e
 
 
 def robot_for(cell: Cell, field: str = "cell") -> Robot:
@@ -157,29 +307,30 @@ def part_from(source: pb.PartSource, field: str = "part", geometry: bool = False
     """The part the request names, or None when it names none; a stored part with its
     geometry when ``geometry`` (for planning), else with its tasks alone (for sequencing)."""
     which = source.WhichOneof("source")
-    try:
-        if which == "path":
-            return load_part(server_file(source.path, f"{field}.path"))
-        if which == "yaml":
-            with request_folder() as folder:
-                path = folder / "part.yaml"
-                path.write_text(document(source.yaml, f"{field}.yaml"))
-                return load_part(path)
-    except CellError as e:
-        raise file_violations(e, f"{field}.{which}") from e
     if which == "stored_id":
         return _stored_part(source.stored_id, f"{field}.stored_id", geometry)
-    return None
+    if which not in ("path", "yaml"):
+        return None
+    with request_files() as files:
+        if which == "path":
+            path = files.path_field("part", source.path, f"{field}.path")
+        else:
+            path = files.inline / "part.yaml"
+            path.write_text(document(source.yaml, f"{field}.yaml"))
+        try:
+            with resolving(files):
+                return load_part(path)
+        except CellError as e:
+            raise file_violations(e, f"{field}.{which}") from e
 
 
 def with_part(cell: Cell, part: Part | None, field: str = "part") -> Cell:
-    """The cell with the request's part in the cell part's place (as ``cellseq plan --part``)."""
-    if part is None:
-        return cell
-    missing = sorted({t.tool for t in part.tasks} - {t.name for t in cell.tools})
-    if missing:
-        raise invalid(f"{field}.tasks", f"tools {missing} are not in cell {cell.name}")
-    return cell.model_copy(update={"part": part.model_copy(update={"pose": cell.part.pose})})
+    """The cell with the request's part in the cell part's place (as ``cellseq plan
+    --part``); a tool the cell lacks is a violation of ``field``."""
+    try:
+        return cellpart.with_part(cell, part)
+    except FileError as e:
+        raise file_violations(e, field) from e
 
 
 def model_from(source: pb.ModelSource, field: str = "model") -> Model | None:
@@ -187,10 +338,12 @@ def model_from(source: pb.ModelSource, field: str = "model") -> Model | None:
 
     which = source.WhichOneof("source")
     if which == "path":
+        path = ServedFiles(Roots.from_env()).path_field("model", source.path, f"{field}.path")
         try:
-            return load_model(server_file(source.path, f"{field}.path"))
-        except ModelFileError as e:
-            reason = str(e).removeprefix(f"{source.path}: ")
+            return load_model(path)
+        except ModelFileError as e:  # its message names the file: the request's path instead
+            reason = str(e).replace(str(path), source.path).removeprefix(f"{source.path}: ")
+            reason = bounded(reason, MAX_QUOTE_CHARS)
             raise invalid(f"{field}.path", f"not a usable model file: {reason}") from e
     if which == "ref":
         from service.store import modelstore

@@ -40,6 +40,7 @@ METHODS = {
     "Validate": (pb.ValidateRequest, "unary"),
 }
 OPERATION_KINDS = {"Train": "Train", "StartPlanCell": "PlanCell"}  # RPC: operations.KINDS key
+INTERNAL_MESSAGE = "internal error; the server's log has its traceback"
 
 
 class Planner:
@@ -116,6 +117,8 @@ class Planner:
             if e.violations:
                 status = bad_request(outcome, str(e), e.violations)
                 context.abort_with_status(rpc_status.to_status(status))
+            if outcome == grpc.StatusCode.INTERNAL:  # a bug's message may name server paths
+                context.abort(outcome, INTERNAL_MESSAGE)
             context.abort(outcome, shortened(detail, MAX_MESSAGE_CHARS))
         finally:
             _log(job, outcome, began, context, detail)

@@ -10,9 +10,11 @@ from __future__ import annotations
 import json
 import re
 import time
+from collections.abc import Iterable
 from pathlib import Path
 
-from robots.issues import FileError
+from robots.geometry import resolving
+from robots.issues import FileError, Issue
 from service.grpc import inputs as inp
 from service.grpc.gen import planner_pb2 as pb
 from service.store.db import StoreError
@@ -26,27 +28,33 @@ def ingest_demos(data: bytes, budget: float | None, emit) -> bytes:
     req = pb.IngestDemosRequest.FromString(data)
     if not req.demos_jsonl.strip():
         raise inp.invalid("demos_jsonl", "required: the demo file's text")
-    with inp.request_folder() as tmp:
+    with inp.request_files(req.meshes) as files:
+        tmp = files.inline
         demos = tmp / "demos.jsonl"
         demos.write_text(inp.document(req.demos_jsonl, "demos_jsonl"))
-        inp.mesh_files(req.meshes, tmp)
         parts = []
         for k, text in enumerate(req.part_yamls):
             parts.append(tmp / f"part-{k}.yaml")
             parts[-1].write_text(inp.document(text, f"part_yamls[{k}]"))
         with inp.job_store() as store:
             try:
-                _meshes_named(req.meshes, parts)
-                report = ingest(store, demos, parts, req.dry_run, req.skip_invalid)
+                with resolving(files):  # a part's mesh: one sent, or the server's parts folder
+                    _meshes_named(req.meshes, parts)
+                    report = ingest(store, demos, parts, req.dry_run, req.skip_invalid)
             except FileError as e:
-                raise _ingest_violations(e, tmp) from e
+                violations = _in_request_terms(e.issues, tmp)
+                raise inp.RequestError(
+                    "invalid_argument", f"{len(violations)} problems", violations
+                ) from e
+    # `cellseq ingest --json`'s report, naming the request's fields, not the temporary files
+    errors = [f"{f}: {d}" for f, d in _in_request_terms(report.invalid, tmp)]
     return pb.IngestDemosResponse(
         lines=report.records,
         stored=report.stored,
         duplicates=report.duplicates_in_file + report.duplicates_in_store,
         invalid=report.invalid_lines,
         parts_added=report.parts_added,
-        report_json=json.dumps(report.to_json()),
+        report_json=json.dumps({**report.to_json(), "file": "demos_jsonl", "errors": errors}),
     ).SerializeToString()
 
 
@@ -154,18 +162,19 @@ def _model(info) -> pb.Model:
     return out
 
 
-def _ingest_violations(error: FileError, folder: Path) -> inp.RequestError:
-    """Issues name the temporary files; violations name the request fields they came from,
-    also inside messages (no server path reaches the client)."""
+def _in_request_terms(issues: Iterable[Issue], folder: Path) -> list[tuple[str, str]]:
+    """Issues name the temporary files; these name the request fields they came from, also
+    inside messages (no server path reaches the client), cut and escaped as a loader's."""
     temp_file = re.compile(re.escape(str(folder)) + r"/(?:part-(\d+)\.yaml|demos\.jsonl)")
     violations = []
-    for issue in error.issues:
+    for issue in issues:
         found = PART_FILE.match(Path(issue.file).name)
         where = f"part_yamls[{found.group(1)}]" if found else "demos_jsonl"
         line = f"line {issue.line}: " if issue.line else ""
-        message = temp_file.sub(_field_of, issue.message)
-        violations.append((f"{where}.{issue.field}" if issue.field else where, line + message))
-    return inp.RequestError("invalid_argument", f"{len(violations)} problems", violations)
+        message = inp.bounded(line + temp_file.sub(_field_of, issue.message), inp.MAX_QUOTE_CHARS)
+        field = inp.bounded(f"{where}.{issue.field}" if issue.field else where, inp.MAX_FIELD_CHARS)
+        violations.append((field, message))
+    return violations
 
 
 def _field_of(found: re.Match) -> str:

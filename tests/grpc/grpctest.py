@@ -1,5 +1,6 @@
-"""Helpers for the gRPC tests: a real server on a free loopback port, requests on the
-shipped cells."""
+"""Helpers for the gRPC tests: a real server on a free loopback port, serving the shipped
+cells (robots/cells as its cells folder, robots/cells/parts as its parts folder), requests
+on them."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
+import pytest
 import yaml
 
 from service.grpc.client import PlannerClient
@@ -15,26 +17,66 @@ from service.grpc.gen import planner_pb2 as pb
 from service.grpc.server import PlannerServer
 
 CELLS = Path(__file__).resolve().parents[2] / "robots" / "cells"
+PARTS = CELLS / "parts"
 UR5_CELL = CELLS / "ur5-drill-plate.yaml"
-PLATE_A = CELLS / "parts" / "plates" / "plate-a.yaml"
+PLATE_A = PARTS / "plates" / "plate-a.yaml"
 HOME = [0.0, -1.9, 1.9, -1.571, -1.571, 0.0]
 GOAL = [0.5, -1.5, 1.5, -1.571, -1.571, 0.0]
 IN_TABLE = [0.0, 0.3, 0.0, -1.571, -1.571, 0.0]  # the arm down through the table
 
 
 @contextmanager
-def running(workers: int = 2, queue_size: int = 4) -> Iterator[tuple[PlannerServer, PlannerClient]]:
-    server = PlannerServer("127.0.0.1", 0, workers, queue_size)
-    port = server.start()
-    try:
-        with PlannerClient(f"127.0.0.1:{port}") as client:
-            yield server, client
-    finally:
-        server.stop(grace=2.0)
+def serving(
+    cells: Path | None = CELLS,
+    parts: Path | None = PARTS,
+    models: Path | None = None,
+    data: Path | None = None,
+) -> Iterator[None]:
+    """The folders a server started within reads files from (its workers inherit them, as
+    `cellseq serve --data-dir ... --cells-dir ... --parts-dir ... --models-dir ...` gives
+    them)."""
+    with pytest.MonkeyPatch.context() as mp:
+        for variable, folder in (
+            ("CELLSEQ_DATA_DIR", data),
+            ("CELLSEQ_CELLS_DIR", cells),
+            ("CELLSEQ_PARTS_DIR", parts),
+            ("CELLSEQ_MODELS_DIR", models),
+        ):
+            if folder is None:
+                mp.delenv(variable, raising=False)
+            else:
+                mp.setenv(variable, str(folder))
+        yield
+
+
+@contextmanager
+def running(
+    workers: int = 2,
+    queue_size: int = 4,
+    cells: Path | None = CELLS,
+    parts: Path | None = PARTS,
+    models: Path | None = None,
+    data: Path | None = None,
+) -> Iterator[tuple[PlannerServer, PlannerClient]]:
+    """A server serving ``cells``, ``parts``, ``models`` and ``data``'s subfolders (by
+    default the shipped cells)."""
+    with serving(cells, parts, models, data):
+        server = PlannerServer("127.0.0.1", 0, workers, queue_size)
+        port = server.start()
+        try:
+            with PlannerClient(f"127.0.0.1:{port}") as client:
+                yield server, client
+        finally:
+            server.stop(grace=2.0)
 
 
 def ur5() -> pb.CellSource:
-    return pb.CellSource(path=str(UR5_CELL))
+    return pb.CellSource(path=UR5_CELL.name)
+
+
+def part_path(part_file: Path = PLATE_A) -> pb.PartSource:
+    """A shipped part as a request names it: relative to the server's parts folder."""
+    return pb.PartSource(path=str(part_file.relative_to(PARTS)))
 
 
 def small_part(tasks: int = 3) -> dict:

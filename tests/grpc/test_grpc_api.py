@@ -11,15 +11,20 @@ import yaml
 from grpc_reflection.v1alpha.proto_reflection_descriptor_database import (
     ProtoReflectionDescriptorDatabase,
 )
-from grpctest import GOAL, HOME, IN_TABLE, PLATE_A, inline_cell, running, small_part, ur5
+from grpctest import GOAL, HOME, IN_TABLE, PLATE_A, inline_cell, part_path, running, small_part, ur5
 
 from sequencing import Model
 from service.grpc.gen import planner_pb2 as pb
 
 
 @pytest.fixture(scope="module")
-def api():
-    with running(workers=2, queue_size=4) as (server, client):
+def models(tmp_path_factory):
+    return tmp_path_factory.mktemp("models")
+
+
+@pytest.fixture(scope="module")
+def api(models):
+    with running(workers=2, queue_size=4, models=models) as (server, client):
         yield server, client
 
 
@@ -85,12 +90,11 @@ def test_plan_cell_streams_each_stage_then_a_valid_plan_that_validate_accepts(cl
     assert check.valid and check.cycle_time == pytest.approx(plan.cycle_time)
 
 
-def test_plan_sequence_returns_the_top_orders_best_first(client, tmp_path):
-    model_file = tmp_path / "model.json"
-    Model.linear({"travel": -5.0, "tool_change": -3.0}).save(model_file)
+def test_plan_sequence_returns_the_top_orders_best_first(client, models):
+    Model.linear({"travel": -5.0, "tool_change": -3.0}).save(models / "model.json")
     request = pb.PlanSequenceRequest(
-        part=pb.PartSource(path=str(PLATE_A)),
-        model=pb.ModelSource(path=str(model_file)),
+        part=part_path(PLATE_A),
+        model=pb.ModelSource(path="model.json"),
         options=pb.SequencingOptions(beam_width=16, top_k=2),
     )
     reply = client.plan_sequence(request, timeout=60)

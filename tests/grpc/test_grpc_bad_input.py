@@ -5,23 +5,46 @@ from __future__ import annotations
 
 import json
 import logging
+import shutil
+from pathlib import Path
 
 import grpc
 import pytest
 import yaml
 from google.protobuf import descriptor_pool
 from grpc_reflection.v1alpha import reflection_pb2, reflection_pb2_grpc
-from grpctest import CELLS, GOAL, HOME, PLATE_A, UR5_CELL, eventually, running, small_part, ur5
+from grpctest import (
+    CELLS,
+    GOAL,
+    HOME,
+    PLATE_A,
+    UR5_CELL,
+    eventually,
+    part_path,
+    running,
+    small_part,
+    ur5,
+)
 
 from service.grpc.client import field_violations
 from service.grpc.gen import planner_pb2 as pb
 
 
 @pytest.fixture(scope="module")
-def client(tmp_path_factory):
+def folders(tmp_path_factory) -> dict[str, Path]:
+    """The server's folders: a copy of the shipped cells that tests add files to, and a
+    models folder."""
+    data = tmp_path_factory.mktemp("data")
+    shutil.copytree(CELLS, data / "cells")
+    (data / "models").mkdir()
+    return {"cells": data / "cells", "parts": data / "cells" / "parts", "models": data / "models"}
+
+
+@pytest.fixture(scope="module")
+def client(tmp_path_factory, folders):
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("CELLSEQ_DB", str(tmp_path_factory.mktemp("store") / "cellseq.db"))
-        with running(workers=1, queue_size=4) as (_, client):
+        with running(workers=1, queue_size=4, **folders) as (_, client):
             yield client
 
 
@@ -47,12 +70,9 @@ def _inline(doc: dict) -> pb.CellSource:
     return pb.CellSource(yaml=yaml.safe_dump(doc))
 
 
-def test_a_model_path_that_is_no_model_file_is_invalid(client, tmp_path):
-    path = tmp_path / "model.json"
-    path.write_text('{"format": "something else"}')
-    request = pb.PlanSequenceRequest(
-        part=pb.PartSource(path=str(PLATE_A)), model=pb.ModelSource(path=str(path))
-    )
+def test_a_model_path_that_is_no_model_file_is_invalid(client, folders):
+    (folders["models"] / "model.json").write_text('{"format": "something else"}')
+    request = pb.PlanSequenceRequest(part=part_path(), model=pb.ModelSource(path="model.json"))
     fields = _refused(lambda: client.plan_sequence(request, timeout=30))
     assert "not a usable model file" in fields["model.path"]
 
@@ -94,13 +114,15 @@ def test_an_unsupported_mesh_type_names_the_geometry_file(client):
     assert "unsupported mesh type" in fields["part.yaml.geometry.file"]
 
 
-def test_a_urdf_that_is_no_urdf_names_robot_urdf_without_server_paths(client, tmp_path):
+def test_a_urdf_that_is_no_urdf_names_robot_urdf_without_server_paths(client, folders):
     doc = _cell_doc()
     doc["robot"] = {"urdf": "robot.urdf", "home": [0.0] * 6}
-    (tmp_path / "robot.urdf").write_text("<html>not a robot</html>")
-    (tmp_path / "cell.yaml").write_text(yaml.safe_dump(doc))
+    folder = folders["cells"] / "no-urdf"
+    folder.mkdir()
+    (folder / "robot.urdf").write_text("<html>not a robot</html>")
+    (folder / "cell.yaml").write_text(yaml.safe_dump(doc))
     request = pb.PlanMotionRequest(
-        cell=pb.CellSource(path=str(tmp_path / "cell.yaml")), start=HOME, goal=GOAL
+        cell=pb.CellSource(path="no-urdf/cell.yaml"), start=HOME, goal=GOAL
     )
     fields = _refused(lambda: client.plan_motion(request, timeout=30))
     assert fields["cell.robot.urdf"] == "robot.urdf is not a usable URDF model"
@@ -133,7 +155,7 @@ def test_enum_values_the_api_does_not_have_are_invalid(client):
 
 def test_a_huge_beam_is_invalid(client):
     request = pb.PlanSequenceRequest(
-        part=pb.PartSource(path=str(PLATE_A)),
+        part=part_path(),
         model=pb.ModelSource(ref="x"),
         options=pb.SequencingOptions(beam_width=10**9),
     )
@@ -219,7 +241,8 @@ def _hosted_services(client) -> list[str]:
 def test_ingest_errors_name_request_fields_not_server_paths(client):
     part = yaml.safe_load(PLATE_A.read_text())
     other = {**small_part(2), "id": part["id"]}  # the same id, other tasks
-    mold = (CELLS / "parts" / "molds" / "mold-a.yaml").read_text()  # its mesh is not sent
+    mold = (CELLS / "parts" / "molds" / "mold-a.yaml").read_text()  # its mesh is not sent,
+    # and the parts folder has it in molds/, not at its top
     request = pb.IngestDemosRequest(
         demos_jsonl="{}\n",
         part_yamls=[yaml.safe_dump(part), yaml.safe_dump(other), mold],
@@ -227,7 +250,8 @@ def test_ingest_errors_name_request_fields_not_server_paths(client):
     )
     fields = _refused(lambda: client.stub.IngestDemos(request, timeout=60))
     assert "differently, in part_yamls[0]" in fields.get("part_yamls[1].id", ""), fields
-    assert fields["part_yamls[2].geometry.file"] == "line 4: mesh file not found: mold-a.stl"
+    missing = "line 4: no such file in the server's parts folder"
+    assert fields["part_yamls[2].geometry.file"] == missing
     assert not any("/tmp" in d for d in fields.values())
 
 

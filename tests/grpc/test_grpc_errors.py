@@ -71,9 +71,11 @@ def test_an_oversized_inline_document_is_invalid_and_a_huge_message_is_refused(c
     )
 
 
-def test_a_missing_server_file_is_not_found(client):
-    request = pb.PlanMotionRequest(cell=pb.CellSource(path="/no/such/cell.yaml"))
+def test_a_missing_file_in_the_cells_folder_is_not_found_an_absolute_path_invalid(client):
+    request = pb.PlanMotionRequest(cell=pb.CellSource(path="no-such-cell.yaml"))
     _refused(lambda: client.plan_motion(request, timeout=30), grpc.StatusCode.NOT_FOUND)
+    request = pb.PlanMotionRequest(cell=pb.CellSource(path="/no/such/cell.yaml"))
+    assert list(_refused(lambda: client.plan_motion(request, timeout=30))) == ["cell.path"]
 
 
 def test_the_server_still_serves_after_every_refusal(client):

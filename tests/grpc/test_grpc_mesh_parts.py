@@ -1,6 +1,6 @@
 """Parts whose geometry is a mesh: sent inline, they name a mesh in the operator's parts
-folder ($CELLSEQ_PARTS_DIR) or one sent with them, are stored by IngestDemos (the mesh with
-them) and planned by PlanCell."""
+folder (--parts-dir) or one sent with them, are stored by IngestDemos (the mesh with them)
+and planned by PlanCell."""
 
 from __future__ import annotations
 
@@ -23,8 +23,7 @@ MOLDS = CELLS / "parts" / "molds"
 def client(tmp_path_factory):
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("CELLSEQ_DB", str(tmp_path_factory.mktemp("store") / "cellseq.db"))
-        mp.setenv("CELLSEQ_PARTS_DIR", str(MOLDS))
-        with running(workers=1, queue_size=2) as (_, client):
+        with running(workers=1, queue_size=2, parts=MOLDS) as (_, client):
             yield client
 
 
@@ -37,7 +36,7 @@ def test_a_mold_is_ingested_with_its_mesh_and_planned_from_the_store(client):
     )
     assert stored.parts_added == ["mold-b"] and stored.stored > 0
     request = pb.PlanCellRequest(
-        cell=pb.CellSource(path=str(CELLS / "panda-layup-mold.yaml")),
+        cell=pb.CellSource(path="panda-layup-mold.yaml"),
         part=pb.PartSource(stored_id="mold-b"),
         world=pb.WORLD_MODEL_CAD,
     )
@@ -54,8 +53,7 @@ def uploading(tmp_path_factory):
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("CELLSEQ_DB", str(tmp_path_factory.mktemp("upload-store") / "cellseq.db"))
         mp.setenv("XDG_CACHE_HOME", str(tmp_path_factory.mktemp("cache")))
-        mp.delenv("CELLSEQ_PARTS_DIR", raising=False)
-        with running(workers=1, queue_size=2) as (_, client):
+        with running(workers=1, queue_size=2, parts=None) as (_, client):
             yield client
 
 
@@ -96,7 +94,8 @@ def test_a_bad_upload_is_refused_naming_the_mesh(uploading, mesh, field, words):
 
 def test_a_part_whose_mesh_was_not_sent_names_its_file(uploading):
     found = _refused(uploading, _mold_b([]))
-    assert ("part_yamls[0].geometry.file", "mesh file not found: mold-b.stl") in [
+    missing = "the server serves no parts folder to name files from"
+    assert ("part_yamls[0].geometry.file", missing) in [
         (f, d.split(": ", 1)[-1] if d.startswith("line") else d) for f, d in found
     ]
 
@@ -115,7 +114,7 @@ def test_a_mold_uploaded_with_its_mesh_is_stored_and_planned_from_the_store(uplo
         store.close()
     assert geometry["geometry"]["file"].startswith("stored-mesh:") and data == STL
     request = pb.PlanCellRequest(
-        cell=pb.CellSource(path=str(CELLS / "panda-layup-mold.yaml")),
+        cell=pb.CellSource(path="panda-layup-mold.yaml"),
         part=pb.PartSource(stored_id="mold-b"),
         world=pb.WORLD_MODEL_CAD,
     )

@@ -7,7 +7,7 @@ import json
 
 import pytest
 import yaml
-from grpctest import CELLS, UR5_CELL, running
+from grpctest import CELLS, UR5_CELL, part_path, running, ur5
 from typer.testing import CliRunner
 
 from service.cli.app import app
@@ -40,8 +40,8 @@ def _validated(client, cell: pb.CellSource, plan_json: str) -> pb.ValidateRespon
 
 def test_a_plan_cell_plan_of_60_tasks_goes_to_validate(client, plate_f_cell):
     request = pb.PlanCellRequest(
-        cell=pb.CellSource(path=str(UR5_CELL)),
-        part=pb.PartSource(path=str(PLATE_F)),
+        cell=ur5(),
+        part=part_path(PLATE_F),
         world=pb.WORLD_MODEL_CAD,
     )
     plan = client.final_plan(request, timeout=600)

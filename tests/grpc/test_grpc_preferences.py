@@ -26,12 +26,17 @@ MODEL = pb.ModelSource(ref="plates")
 
 
 @pytest.fixture(scope="module")
-def server(tmp_path_factory, feedback_store):
+def models(tmp_path_factory):
+    return tmp_path_factory.mktemp("models")
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory, feedback_store, models):
     path = tmp_path_factory.mktemp("store") / "cellseq.db"
     shutil.copy(feedback_store, path)
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("CELLSEQ_DB", str(path))  # the workers inherit it
-        with running(workers=1, queue_size=2) as (_, client):
+        with running(workers=1, queue_size=2, models=models) as (_, client):
             yield client, f"sqlite:///{path}"
 
 
@@ -274,10 +279,9 @@ def test_bad_answers_are_refused_and_store_nothing(server):
     assert _stored(db) == before
 
 
-def test_bad_proposal_and_question_requests(server, tmp_path):
+def test_bad_proposal_and_question_requests(server, models):
     client, _ = server
-    no_posterior = tmp_path / "hidden.model.json"
-    Model.linear(HIDDEN_WEIGHTS).save(no_posterior)
+    Model.linear(HIDDEN_WEIGHTS).save(models / "hidden.model.json")
     cases = [
         (
             client.stub.ProposeOrders,
@@ -305,7 +309,7 @@ def test_bad_proposal_and_question_requests(server, tmp_path):
         ),
         (
             client.stub.AskPreference,
-            pb.AskPreferenceRequest(part=PLATE_B, model=pb.ModelSource(path=str(no_posterior))),
+            pb.AskPreferenceRequest(part=PLATE_B, model=pb.ModelSource(path="hidden.model.json")),
             grpc.StatusCode.FAILED_PRECONDITION,
             "",
         ),

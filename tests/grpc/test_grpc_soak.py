@@ -7,7 +7,7 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 
 import pytest
-from grpctest import GOAL, HOME, PLATE_A, inline_cell, running, small_part, ur5
+from grpctest import GOAL, HOME, inline_cell, part_path, running, small_part, ur5
 
 from sequencing import Model
 from service.grpc.gen import planner_pb2 as pb
@@ -17,19 +17,16 @@ CLIENTS, SECONDS = 8, 60.0
 
 @pytest.mark.soak
 def test_eight_clients_for_a_minute_get_no_errors(tmp_path):
-    model = tmp_path / "model.json"
-    Model.linear({"travel": -5.0, "tool_change": -3.0}).save(model)
+    Model.linear({"travel": -5.0, "tool_change": -3.0}).save(tmp_path / "model.json")
     calls = [
         lambda c: c.plan_motion(pb.PlanMotionRequest(cell=ur5(), start=HOME, goal=GOAL), 60),
         lambda c: c.plan_sequence(
-            pb.PlanSequenceRequest(
-                part=pb.PartSource(path=str(PLATE_A)), model=pb.ModelSource(path=str(model))
-            ),
+            pb.PlanSequenceRequest(part=part_path(), model=pb.ModelSource(path="model.json")),
             60,
         ),
         lambda c: c.final_plan(pb.PlanCellRequest(cell=inline_cell(small_part(2))), 120),
     ]
-    with running(workers=2, queue_size=CLIENTS) as (server, client):
+    with running(workers=2, queue_size=CLIENTS, models=tmp_path) as (server, client):
         end = time.monotonic() + SECONDS
 
         def loop(k: int) -> list[str]:

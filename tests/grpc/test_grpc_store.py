@@ -7,7 +7,7 @@ import json
 
 import grpc
 import pytest
-from grpctest import CELLS, running
+from grpctest import CELLS, part_path, running
 
 from service.grpc.client import field_violations, response
 from service.grpc.gen import planner_pb2 as pb
@@ -74,7 +74,7 @@ def test_a_demo_for_an_unknown_part_names_its_line(client):
 
 def test_an_unknown_stored_model_is_not_found(client):
     request = pb.PlanSequenceRequest(
-        part=pb.PartSource(path=str(CELLS / "parts" / "plates" / "plate-b.yaml")),
+        part=part_path(CELLS / "parts" / "plates" / "plate-b.yaml"),
         model=pb.ModelSource(ref="nope@3"),
     )
     with pytest.raises(grpc.RpcError) as caught:
