@@ -12,9 +12,14 @@ COPY robots robots
 COPY sequencing sequencing
 COPY service service
 # The gRPC stubs are committed (service/grpc/gen), so the image needs no protoc.
+# The service runs unprivileged; it writes only its store (/data), its mesh cache and
+# temporary files. /srv/cellseq is the folder of files requests may name by path (cells/,
+# parts/, models/; docs/api.md "Files on the server"), mounted read-only by compose.yaml and
+# left root's: empty unless mounted.
 RUN pip install --extra-index-url https://download.pytorch.org/whl/cpu . \
     && useradd --create-home --uid 10001 cellseq \
-    && mkdir /data && chown cellseq /data
+    && mkdir /data && chown cellseq /data \
+    && mkdir -p /srv/cellseq
 USER cellseq
 ENV CELLSEQ_DB=/data/cellseq.db
 EXPOSE 50051
@@ -22,4 +27,4 @@ HEALTHCHECK --interval=10s --timeout=5s --start-period=60s --retries=3 \
     CMD ["python", "-m", "service.grpc.healthcheck", "127.0.0.1:50051"]
 # SIGTERM: health goes NOT_SERVING, in-flight requests get --grace seconds to finish.
 STOPSIGNAL SIGTERM
-CMD ["cellseq", "serve", "--host", "0.0.0.0", "--port", "50051", "--workers", "2"]
+CMD ["cellseq", "serve", "--host", "0.0.0.0", "--port", "50051", "--workers", "2", "--data-dir", "/srv/cellseq"]

@@ -6,10 +6,16 @@
 # The scaled profile runs as processes in tests/deploy/test_scaled_deployment.py (the same
 # deploy/nginx.conf), since the development machines have no Docker engine.
 #
-# Both publish on the host's loopback only.
+# Both publish on the host's loopback only. The planners run as the image's unprivileged
+# user, without capabilities, and read request-named files only from the data folder
+# (CELLSEQ_DATA, default ./data: its cells/, parts/ and models/), mounted read-only at
+# /srv/cellseq, which the image's command serves (--data-dir).
 x-planner: &planner
   build: .
   image: cellseq:latest
+  user: "10001"
+  cap_drop: [ALL]
+  security_opt: ["no-new-privileges:true"]
   stop_signal: SIGTERM
   stop_grace_period: 40s  # beyond cellseq serve's 30 s drain
   healthcheck:
@@ -26,6 +32,7 @@ services:
       CELLSEQ_DB: /data/cellseq.db
     volumes:
       - store:/data
+      - ${CELLSEQ_DATA:-./data}:/srv/cellseq:ro
     ports:
       - "127.0.0.1:50051:50051"
 
@@ -49,6 +56,8 @@ services:
     profiles: [scaled]
     environment:
       CELLSEQ_DB: postgresql://cellseq:cellseq@postgres:5432/cellseq
+    volumes:
+      - ${CELLSEQ_DATA:-./data}:/srv/cellseq:ro
     depends_on:
       postgres:
         condition: service_healthy

@@ -65,6 +65,7 @@ class Replica:
 
     def start(self) -> None:
         command = [str(CELLSEQ), "serve", "--port", str(self.port), "--workers", "1"]
+        command += ["--cells-dir", str(CELLS), "--parts-dir", str(CELLS / "parts")]
         with self.log.open("a") as log:
             self.proc = subprocess.Popen(
                 [*command, "--grace", "5"], env=self.env, stderr=log, start_new_session=True
@@ -230,6 +231,23 @@ def test_the_topology_is_the_one_compose_deploys():
     assert services["nginx"]["ports"] == ["127.0.0.1:8080:8080"]  # PUBLISHED
 
 
+def test_the_planners_run_unprivileged_on_a_read_only_data_folder():
+    """The image's user is not root and its command serves /srv/cellseq alone
+    (--data-dir), which compose mounts read-only into every planner."""
+    dockerfile = (ROOT / "Dockerfile").read_text()
+    users = re.findall(r"^USER (\S+)$", dockerfile, re.M)
+    assert users and users[-1] not in ("root", "0")
+    command = json.loads(re.search(r"^CMD (\[.*\])$", dockerfile, re.M).group(1))
+    assert command[:2] == ["cellseq", "serve"]
+    assert command[command.index("--data-dir") + 1] == "/srv/cellseq"
+    services = yaml.safe_load((ROOT / "compose.yaml").read_text())["services"]
+    for name in ("planner", "planner-pg"):
+        mounts = [m.rsplit(":", 2) for m in services[name]["volumes"]]
+        assert ["/srv/cellseq", "ro"] in [m[1:] for m in mounts if len(m) == 3]
+        assert services[name]["user"] not in ("root", "0")
+        assert services[name]["cap_drop"] == ["ALL"]
+
+
 def test_docker_compose_accepts_both_profiles():
     """`docker compose config`, which needs the client alone (no engine)."""
     if shutil.which("docker") is None:
@@ -268,7 +286,7 @@ def test_a_replica_killed_under_load_loses_no_call_and_comes_back(deployment):
         if "/GetOperation " in line and " 200 grpc_status=0 " in line
     }
     assert len(answered) >= 2, answered
-    cell = pb.CellSource(path=str(CELLS / "ur5-drill-plate.yaml"))
+    cell = pb.CellSource(path="ur5-drill-plate.yaml")  # in the replicas' cells folder
     requests = [
         (
             "PlanSequence",
