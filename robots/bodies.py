@@ -15,7 +15,7 @@ import numpy as np
 import pinocchio as pin
 import trimesh
 
-from robots.cell import Cell, Obstacle
+from robots.cell import Cell, Obstacle, Part
 from robots.geometry import Box, Cylinder, Shape, Sphere
 from robots.robot import Robot
 
@@ -64,7 +64,7 @@ class Body:
 def environment_bodies(cell: Cell, include_hidden: bool = False) -> list[Body]:
     """The part and the known obstacles; the hidden ones too for the ground-truth world."""
     part = cell.part
-    bodies = [env_body(f"part:{part.id}", part.geometry, part.pose.matrix())] if part else []
+    bodies = [_part_body(part)] if part else []
     obstacles: list[Obstacle] = [*cell.obstacles, *(cell.hidden if include_hidden else [])]
     bodies += [env_body(o.name, o.geometry, o.pose.matrix()) for o in obstacles]
     return bodies
@@ -74,6 +74,13 @@ def env_body(name: str, shape: Shape, pose: np.ndarray) -> Body:
     """A body fixed in the world at ``pose``."""
     mesh = shape.mesh()
     return Body(name, name, -1, pose, mesh, _fcl_shape(shape, mesh))
+
+
+def _part_body(part: Part) -> Body:
+    """The part as a body: a loaded cell's part has its geometry (load_cell requires it)."""
+    if part.geometry is None:
+        raise ValueError(f"part {part.id!r} has no geometry to collide with")
+    return env_body(f"part:{part.id}", part.geometry, part.pose.matrix())
 
 
 def robot_bodies(robot: Robot) -> list[Body]:
@@ -149,7 +156,7 @@ def _from_coal(g: pin.GeometryObject) -> tuple[trimesh.Trimesh, fcl.CollisionGeo
         mesh = trimesh.creation.capsule(2 * geom.halfLength, geom.radius)
         return mesh, fcl.Capsule(geom.radius, 2 * geom.halfLength)
     if g.meshPath:
-        mesh = trimesh.load(g.meshPath, force="mesh")
+        mesh = trimesh.load_mesh(g.meshPath)
         mesh.apply_scale(np.asarray(g.meshScale))
         return mesh, bvh(mesh)
     raise ValueError(f"collision geometry {g.name!r}: {type(geom).__name__} is not supported")

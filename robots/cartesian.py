@@ -40,10 +40,12 @@ def approach_path(
     resolution: float = 0.01,
 ) -> LinearMove:
     """Joint path of the straight approach ending at ``q_task``; reverse it for the retreat."""
-    robot = world.robot
-    frame = robot.tool_frames[world.tool]
-    tracker = IKSolver(robot, world.tool, IKOptions(seeds=1, max_solutions=1))
-    fallback = IKSolver(robot, world.tool)  # seeded restarts, for where tracking stalls at a limit
+    robot, tool = world.robot, world.tool
+    if tool is None:
+        raise ValueError("approach_path needs a tool: the collision world has none mounted")
+    frame = robot.tool_frames[tool]
+    tracker = IKSolver(robot, tool, IKOptions(seeds=1, max_solutions=1))
+    fallback = IKSolver(robot, tool)  # seeded restarts, for where tracking stalls at a limit
     pose = frame_pose(robot, q_task, frame)
     axis = pose.rotation[:, 2].copy()
     path = [q_task]

@@ -200,7 +200,9 @@ class RobotSpec(Strict):
         if v is None or not resolving_references():
             return v
         base = (info.context or {}).get("base_dir")
-        kind = "package_dir" if info.field_name == "package_dirs" else info.field_name
+        name = info.field_name
+        assert name is not None  # a field validator always has its field
+        kind = "package_dir" if name == "package_dirs" else name
         if isinstance(v, list):
             return [str(referenced(base, d, kind)) for d in v]
         return str(referenced(base, v, kind))
@@ -333,6 +335,13 @@ class Cell(Strict):
 
     def tool(self, name: str) -> Tool:
         return next(t for t in self.tools if t.name == name)
+
+    def require_part(self) -> Part:
+        """The part, for what only a cell with one can do: plan, validate, reach its tasks
+        (a motion query's scene has none)."""
+        if self.part is None:
+            raise ValueError(f"cell {self.name!r} has no part")
+        return self.part
 
 
 # ----------------------------------------------------------------------------- loading

@@ -9,11 +9,11 @@ from __future__ import annotations
 
 import functools
 import math
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from contextvars import ContextVar
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import Annotated, Literal, cast
 
 import numpy as np
 import pinocchio as pin
@@ -244,3 +244,9 @@ def look_at_rpy(eye: np.ndarray, target: np.ndarray) -> list[float]:
     x /= np.linalg.norm(x)
     y = np.cross(z, x)
     return [round(float(v), 5) for v in pin.rpy.matrixToRpy(np.column_stack([x, y, z]))]
+
+
+def concatenate(meshes: Sequence[trimesh.Trimesh]) -> trimesh.Trimesh:
+    """The meshes as one. trimesh.util.concatenate returns a Trimesh for meshes (an empty one
+    for none) but is annotated to return any geometry, a path or a point cloud too."""
+    return cast(trimesh.Trimesh, trimesh.util.concatenate(meshes))

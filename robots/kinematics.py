@@ -36,7 +36,7 @@ class TaskTarget:
 
 
 def task_target(cell: Cell, task: Task) -> TaskTarget:
-    part = cell.part.pose.se3()
+    part = cell.require_part().pose.se3()
     x = None if task.x_axis is None else part.rotation @ np.asarray(task.x_axis)
     return TaskTarget(
         position=part.act(np.asarray(task.position)),
@@ -227,7 +227,7 @@ class IKSolver:
             return np.concatenate([ep, ew]), jac
         z = pose.rotation[:, 2]
         cross = np.cross(z, target.axis)
-        s, c = np.linalg.norm(cross), np.dot(z, target.axis)
+        s, c = float(np.linalg.norm(cross)), float(np.dot(z, target.axis))
         if s < 1e-12:
             # Aligned, or exactly opposite: then any perpendicular axis turns it round.
             cross, s = (np.zeros(3), 1.0) if c > 0 else (pose.rotation[:, 0], 1.0)

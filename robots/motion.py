@@ -263,14 +263,15 @@ def _plan_with_ompl(
     deadline = time.perf_counter() + options.time_limit
     with _SEEDING:
         fast = _restarts(world, start, goal, options, False, deadline)
-        if not fast.ok or path_is_certified(world, fast.path, options.resolution):
+        found = fast.path if fast.ok else None
+        if found is None or path_is_certified(world, found, options.resolution):
             return fast
         if time.perf_counter() >= deadline:
             detail = "the path found is not free between its checks and no time is left"
             return MotionResult(MotionStatus.NO_SOLUTION, None, options.planner, detail=detail)
         strict = _restarts(world, start, goal, options, True, deadline)
     status, path, detail = strict.status, strict.path, ""
-    if strict.ok and not path_is_certified(world, strict.path, options.resolution):
+    if strict.ok and path is not None and not path_is_certified(world, path, options.resolution):
         # Every motion in it passed the certificate; this guards against OMPL changing a
         # path behind the validator (a bug to report, never a path to return).
         status, path, detail = MotionStatus.NO_SOLUTION, None, "path failed certification"

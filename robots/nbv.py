@@ -27,10 +27,12 @@ import numpy as np
 import pinocchio as pin
 import trimesh
 from scipy import ndimage
+from trimesh.ray.ray_pyembree import RayMeshIntersector
 
 from robots.bodies import environment_bodies
 from robots.cell import Cell, DepthSensor
 from robots.collision import CollisionWorld
+from robots.geometry import concatenate
 from robots.observation import UNKNOWN, Observation
 from robots.robot import Robot
 from robots.sensors import camera_rays, first_hits, robot_meshes, sensor_pose
@@ -87,19 +89,21 @@ class BodySamples:
         return ndimage.binary_dilation(touched, iterations=slack) if slack else touched
 
 
-def known_surfaces(cell: Cell, obstacles: np.ndarray, observation: Observation):
+def known_surfaces(
+    cell: Cell, obstacles: np.ndarray, observation: Observation
+) -> RayMeshIntersector:
     """A ray intersector for what the model knows to be solid: CAD and sensed obstacles."""
     meshes = [b.mesh.copy().apply_transform(b.placement) for b in environment_bodies(cell)]
     if obstacles.any():
         vertices, faces = boundary_surface(obstacles, observation.origin, observation.size)
         meshes.append(trimesh.Trimesh(vertices, faces, process=False))
-    return trimesh.ray.ray_pyembree.RayMeshIntersector(trimesh.util.concatenate(meshes))
+    return RayMeshIntersector(concatenate(meshes))
 
 
 def chance_seen(
     observation: Observation,
     state: np.ndarray,
-    occluders: list,
+    occluders: list[RayMeshIntersector],
     sensor: DepthSensor,
     pose: np.ndarray,
     region: np.ndarray,
@@ -120,7 +124,7 @@ def chance_seen(
     )
     enter, leave = _through_grid(observation, origin, directions)
     first = max(near, float(enter.min()))  # where the samples start, as if every ray were cast
-    into, out_of = _through_box(*box, origin, directions)
+    into, out_of = _through_box(box[0], box[1], origin, directions)
     through = (out_of > into) & (into < far)
     directions, enter, leave = directions[through], enter[through], leave[through]
     if not len(directions):
@@ -177,6 +181,8 @@ def look_at(
 ) -> np.ndarray | None:
     """A configuration whose mounted camera has ``target`` on its optical axis, ``distance``
     ahead (damped least squares from ``start``), or None."""
+    if sensor.mount is None:
+        raise ValueError(f"sensor {sensor.name!r} is fixed in the cell: the robot cannot aim it")
     model, data = robot.model, robot.model.createData()
     frame = model.getFrameId(sensor.mount.link)
     mount = sensor.mount.pose.matrix()
@@ -272,8 +278,8 @@ def view_candidates(
     for (sensor, q, target), ok in zip(found, free, strict=True):
         if not ok:
             continue
-        body = trimesh.util.concatenate(robot_meshes(world, q))
-        occluders = [known, trimesh.ray.ray_pyembree.RayMeshIntersector(body)]
+        body = concatenate(robot_meshes(world, q))
+        occluders = [known, RayMeshIntersector(body)]
         best = np.max(
             [
                 chance_seen(observation, state, occluders, s, sensor_pose(s, robot, q), region)

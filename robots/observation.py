@@ -96,8 +96,8 @@ class Observation:
     def for_cell(cls, cell: Cell) -> Observation:
         space = cell.unknown_space
         lo, hi = _bounds(cell)
-        shape = tuple(int(n) for n in np.ceil((hi - lo) / space.voxel_size))
-        return cls(origin=lo, size=space.voxel_size, shape=shape)
+        nx, ny, nz = (int(n) for n in np.ceil((hi - lo) / space.voxel_size))
+        return cls(origin=lo, size=space.voxel_size, shape=(nx, ny, nz))
 
     @property
     def state(self) -> np.ndarray:

@@ -64,19 +64,19 @@ def plot_top_view(
         _outline(ax, obstacle, (0, 1), "0.35", "-", face="0.85")
     for obstacle in cell.hidden:
         _outline(ax, obstacle, (0, 1), "tab:red", "--", label=f"hidden: {obstacle.name}")
-    part = Obstacle(name=cell.part.id, geometry=cell.part.geometry, pose=cell.part.pose)
-    _outline(ax, part, (0, 1), "tab:brown", "-", face="wheat")
+    _outline(ax, _part_outline(cell), (0, 1), "tab:brown", "-", face="wheat")
     data = robot.model.createData()
     for seg in segments:
         frame = robot.tool_frames[seg.tool]
-        xy = []
+        points = []
         for q in seg.trajectory.q[::3]:
             pin.framesForwardKinematics(robot.model, data, q)
-            xy.append(data.oMf[frame].translation[:2].copy())
-        xy = np.array(xy)
+            points.append(data.oMf[frame].translation[:2].copy())
+        xy = np.array(points)
         ax.plot(xy[:, 0], xy[:, 1], color=KIND_COLOURS[seg.kind], lw=0.8, alpha=0.8)
-    tasks = {t.id: t for t in cell.part.tasks}
-    placement = cell.part.pose.se3()
+    part = cell.require_part()
+    tasks = {t.id: t for t in part.tasks}
+    placement = part.pose.se3()
     for k, task_id in enumerate(order, start=1):
         p = placement.act(np.asarray(tasks[task_id].position))
         ax.plot(p[0], p[1], "o", color="black", ms=3)
@@ -127,7 +127,7 @@ def plot_observation(
             _outline(ax, o, (a, b), "0.2", "-")
         for o in cell.hidden:
             _outline(ax, o, (a, b), "tab:red", "--")
-        part = Obstacle(name=cell.part.id, geometry=cell.part.geometry, pose=cell.part.pose)
+        part = _part_outline(cell)
         _outline(axes[row, 0], part, (a, b), "tab:brown", "-")
         _outline(ax, part, (a, b), "tab:brown", "-")
         ax.set_title(f"ground truth, {label} (hidden obstacles dashed red)", fontsize=9)
@@ -162,3 +162,11 @@ def _outline(
     ax.add_patch(
         Polygon(hull, closed=True, edgecolor=edge, facecolor=face, ls=style, lw=1, label=label)
     )
+
+
+def _part_outline(cell: Cell) -> Obstacle:
+    """The part, to draw as an obstacle is drawn (a loaded cell's part has its geometry)."""
+    part = cell.require_part()
+    if part.geometry is None:
+        raise ValueError(f"part {part.id!r} has no geometry to draw")
+    return Obstacle(name=part.id, geometry=part.geometry, pose=part.pose)

@@ -26,7 +26,7 @@ class TaskReach:
 
 def worlds_for(robot: Robot, cell: Cell, include_hidden: bool = False) -> dict[str, CollisionWorld]:
     """One collision world per tool the part's tasks use."""
-    tools = sorted({t.tool for t in cell.part.tasks})
+    tools = sorted({t.tool for t in cell.require_part().tasks})
     return {tool: CollisionWorld.for_cell(robot, cell, tool, include_hidden) for tool in tools}
 
 
@@ -36,7 +36,7 @@ def reach_tasks(
     """IK for every task of the part; solutions that collide are rejected with their contacts."""
     solvers = {tool: IKSolver(robot, tool) for tool in worlds}
     out = []
-    for k, task in enumerate(cell.part.tasks):
+    for k, task in enumerate(cell.require_part().tasks):
         world = worlds[task.tool]
         candidates = solvers[task.tool].solve(task_target(cell, task), reference, seed=k)
         mask = world.valid_mask(np.array(candidates)) if candidates else np.zeros(0, bool)

@@ -135,6 +135,7 @@ def model_files(spec: RobotSpec, base_dir: Path) -> tuple[Path, Path | None, lis
         )
         # URDF meshes are package://example-robot-data/robots/...: the share dir resolves them.
         return urdf.resolve(), srdf.resolve() if srdf else None, [str((root / "../..").resolve())]
+    assert spec.urdf is not None  # RobotSpec: exactly one of model and urdf
     urdf = (base_dir / spec.urdf).resolve()
     srdf = (base_dir / spec.srdf).resolve() if spec.srdf else None
     return urdf, srdf, [str((base_dir / d).resolve()) for d in spec.package_dirs]
@@ -237,9 +238,8 @@ def _srdf_disabled_pairs(srdf: Path, cell: Cell) -> frozenset[frozenset[str]]:
         root = ET.parse(srdf).getroot()
     except ET.ParseError as e:
         raise _robot_error(cell, "robot.srdf", f"{srdf.name} is not XML: {e}") from e
-    return frozenset(
-        frozenset((e.get("link1"), e.get("link2"))) for e in root.iter("disable_collisions")
-    )
+    links = ((e.get("link1"), e.get("link2")) for e in root.iter("disable_collisions"))
+    return frozenset(frozenset((a, b)) for a, b in links if a is not None and b is not None)
 
 
 def _robot_error(cell: Cell, field: str, message: str) -> CellError:

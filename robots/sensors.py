@@ -18,6 +18,7 @@ from trimesh.ray.ray_pyembree import RayMeshIntersector
 from robots.bodies import environment_bodies
 from robots.cell import Cell, DepthSensor
 from robots.collision import CollisionWorld
+from robots.geometry import concatenate
 from robots.kinematics import frame_pose
 from robots.observation import DepthImage, Observation
 from robots.robot import Robot
@@ -38,13 +39,13 @@ class Scene:
             for b in environment_bodies(cell, include_hidden=True)
         ]
         self.cell = cell
-        self.mesh = trimesh.util.concatenate([*world, *robot_meshes])
+        self.mesh = concatenate([*world, *robot_meshes])
         n_world = sum(len(m.faces) for m in world)
         self.robot_face = np.arange(len(self.mesh.faces)) >= n_world
         self._rays = RayMeshIntersector(self.mesh)
         if _cad is None:
             cad = [b.mesh.copy().apply_transform(b.placement) for b in environment_bodies(cell)]
-            _cad = RayMeshIntersector(trimesh.util.concatenate(cad))
+            _cad = RayMeshIntersector(concatenate(cad))
         self._cad = _cad
 
     def with_robot(self, robot_meshes: list[trimesh.Trimesh]) -> Scene:
@@ -113,9 +114,10 @@ def first_hits(
 
 def sensor_pose(sensor: DepthSensor, robot: Robot, q: np.ndarray) -> np.ndarray:
     """The camera's optical frame in the world (4×4): fixed, or carried by its link at ``q``."""
-    if sensor.mount is None:
-        return sensor.pose.matrix()
-    return frame_pose(robot, q, sensor.mount.link).homogeneous @ sensor.mount.pose.matrix()
+    if sensor.mount is not None:
+        return frame_pose(robot, q, sensor.mount.link).homogeneous @ sensor.mount.pose.matrix()
+    assert sensor.pose is not None  # DepthSensor: exactly one of pose and mount
+    return sensor.pose.matrix()
 
 
 def camera_rays(

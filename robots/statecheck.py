@@ -13,6 +13,8 @@ tests/test_statecheck.py holds both routes to the same answers.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import coal  # noqa: F401  loads libcoal.so, which the extension links against (see setup.py)
 import fcl
 import numpy as np
@@ -21,6 +23,7 @@ import trimesh
 
 from robots._statecheck import Checker
 from robots._statecheck import inside_mesh as _inside_mesh
+from robots.bodies import Body
 from robots.certify import MIN_STEP, SLACK, joint_axis
 from robots.voxels import VoxelField
 
@@ -36,18 +39,18 @@ _NO_FACES = np.zeros((0, 3), dtype=np.int32)
 def build(
     model: pin.Model,
     nq: int,
-    robot_bodies,
-    env_bodies,
+    robot_bodies: Sequence[Body],
+    env_bodies: Sequence[Body],
     pairs: np.ndarray,
     reach: np.ndarray,
     revolute_q: np.ndarray,
     q_joint: np.ndarray,
-    voxels: list[VoxelField] = (),
+    voxels: Sequence[VoxelField] = (),
     voxel_clear: float = 0.0,
 ) -> Checker:
     """A checker of ``pairs`` (indices into robot bodies, then environment bodies, in the
     order to check them) and of every moving robot body against each voxel field, for a
-    robot of pinocchio ``model``; bodies are ``bodies.Body``. Its certificate takes the
+    robot of pinocchio ``model``. Its certificate takes the
     world's ``reach`` radii and per coordinate whether it turns and which joint moves it,
     with robots.certify's slack and shortest step, and ``voxel_clear`` as a body's distance
     bound to voxels where none lies that near its box."""
@@ -88,7 +91,7 @@ def inside_mesh(m: trimesh.Trimesh, points: np.ndarray) -> np.ndarray:
     return _inside_mesh(np.asarray(m.vertices, dtype=float), np.asarray(m.faces, np.int32), points)
 
 
-def _add(checker: Checker, joint: int, body) -> None:
+def _add(checker: Checker, joint: int, body: Body) -> None:
     kind, params, vertices, faces = _shape(body)
     hull_vertices, hull_faces = _NO_VERTICES, _NO_FACES
     if kind == "mesh":  # the hull python-fcl's Convex was made of
@@ -111,7 +114,7 @@ def _add(checker: Checker, joint: int, body) -> None:
     )
 
 
-def _shape(body) -> tuple[str, list[float], np.ndarray, np.ndarray]:
+def _shape(body: Body) -> tuple[str, list[float], np.ndarray, np.ndarray]:
     """The body's python-fcl geometry as the extension takes it: meshes from the same
     triangles python-fcl was given (``body.mesh``)."""
     g = body.geometry

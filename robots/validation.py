@@ -132,7 +132,9 @@ def validate_plan(
     report.limit_tolerance = tol.limit_ratio
     report.views = [s.end for s in segments if s.kind == "view"]
     report.view_time = sum(s.trajectory.duration for s in segments if s.kind == "view")
-    offset, fine, stored = 0.0, [], []
+    offset = 0.0
+    fine: list[tuple[np.ndarray, ...]] = []  # replayed samples: t, q, qd
+    stored: list[tuple[np.ndarray, ...]] = []  # the trajectories' own: t, q, qd, qdd
     for k, seg in enumerate(segments):
         t, q, qd = resample(seg.trajectory, step, joint_step)
         report.samples += len(t)
@@ -153,7 +155,8 @@ def validate_plan(
 def order_errors(order: list[str], cell: Cell, segments: list[Segment]) -> list[str]:
     """Unknown, repeated and missing task ids in a stated order, and where it differs from
     the order the approach segments do the tasks in."""
-    ids = {t.id for t in cell.part.tasks}
+    tasks = cell.require_part().tasks
+    ids = {t.id for t in tasks}
     errors = [
         f"order[{k}]: unknown task id {tid!r}" for k, tid in enumerate(order) if tid not in ids
     ]
@@ -162,11 +165,11 @@ def order_errors(order: list[str], cell: Cell, segments: list[Segment]) -> list[
         if tid in first:
             errors.append(f"order[{k}]: task {tid!r} repeated (first at order[{first[tid]}])")
         first.setdefault(tid, k)
-    errors += [f"order: task {t.id!r} missing" for t in cell.part.tasks if t.id not in first]
+    errors += [f"order: task {t.id!r} missing" for t in tasks if t.id not in first]
     done = [s.end for s in segments if s.kind == "approach"]
     if not errors and done != order:
-        k = next((k for k, (a, b) in enumerate(zip(order, done, strict=False)) if a != b), None)
-        k = min(len(order), len(done)) if k is None else k
+        pairs = enumerate(zip(order, done, strict=False))
+        k = next((k for k, (a, b) in pairs if a != b), min(len(order), len(done)))
         errors.append(f"order[{k}]: the segments do the tasks in another order than stated")
     return errors
 
@@ -269,7 +272,7 @@ def _continuity(robot: Robot, segments: list[Segment], tolerance: float) -> list
 def _tasks(
     report: ValidationReport, robot: Robot, cell: Cell, segments: list[Segment], tol: Tolerances
 ) -> None:
-    tasks = {t.id: t for t in cell.part.tasks}
+    tasks = {t.id: t for t in cell.require_part().tasks}
     done = [s.end for s in segments if s.kind == "approach"]
     report.unknown_tasks = sorted({d for d in done if d not in tasks})
     report.repeated_tasks = sorted({d for d in done if done.count(d) > 1})

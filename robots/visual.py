@@ -21,6 +21,7 @@ import pinocchio as pin
 import trimesh
 
 from robots.cell import Cell
+from robots.geometry import concatenate
 from robots.robot import Robot, model_files
 
 FACES_PER_LINK = 4000  # triangles per link after decimation, shared among its colours
@@ -88,10 +89,10 @@ def _colored_meshes(g: pin.GeometryObject) -> list[tuple[trimesh.Trimesh, tuple]
     if not g.meshPath:
         return []  # primitives in a visual model: the example arms have none
     loaded = trimesh.load(g.meshPath)
+    pieces: list[tuple[trimesh.Trimesh, tuple]] = []  # none from a file of points or lines
     if isinstance(loaded, trimesh.Trimesh):
-        pieces = [(loaded, _color(loaded))]
-    else:
-        pieces = []
+        pieces.append((loaded, _color(loaded)))
+    elif isinstance(loaded, trimesh.Scene):
         for node in loaded.graph.nodes_geometry:
             transform, name = loaded.graph[node]
             mesh = loaded.geometry[name]
@@ -109,11 +110,12 @@ def _color(mesh: trimesh.Trimesh) -> tuple[float, float, float, float]:
     material = getattr(visual, "material", None)
     if material is not None and getattr(material, "main_color", None) is not None:
         rgba = np.asarray(material.main_color, dtype=float)
-    elif getattr(visual, "kind", None) in ("face", "vertex"):
+    elif isinstance(visual, trimesh.visual.ColorVisuals) and visual.kind in ("face", "vertex"):
         rgba = np.asarray(visual.main_color, dtype=float)
     else:
         return DEFAULT_COLOR
-    return tuple(round(float(c) / 255, 3) for c in rgba[:4])
+    r, g, b, a = (round(float(c) / 255, 3) for c in rgba[:4])
+    return r, g, b, a
 
 
 def _merge_and_decimate(
@@ -123,7 +125,7 @@ def _merge_and_decimate(
     groups: dict[tuple, list[trimesh.Trimesh]] = {}
     for mesh, color in parts:
         groups.setdefault(color, []).append(mesh)
-    merged = {c: trimesh.util.concatenate(ms) for c, ms in groups.items()}
+    merged = {c: concatenate(ms) for c, ms in groups.items()}
     total = sum(len(m.faces) for m in merged.values())
     out = []
     for color, mesh in merged.items():

@@ -110,7 +110,7 @@ def boundary_surface(
     """Triangles of every voxel face between an obstacle voxel and a free one (or the grid's
     edge): the closed surface of the voxel set."""
     padded = np.pad(mask, 1)
-    quads = []
+    exposed_quads: list[np.ndarray] = []  # per axis and side: (n, 4, 3) corners
     for axis in range(3):
         u, v = [a for a in range(3) if a != axis]
         for step in (-1, 1):
@@ -120,8 +120,10 @@ def boundary_surface(
             corner[:, axis] += step > 0
             du, dv = np.zeros(3), np.zeros(3)
             du[u], dv[v] = 1.0, 1.0
-            quads.append(np.stack([corner, corner + du, corner + du + dv, corner + dv], axis=1))
-    quads = np.concatenate(quads) if quads else np.zeros((0, 4, 3))
+            exposed_quads.append(
+                np.stack([corner, corner + du, corner + du + dv, corner + dv], axis=1)
+            )
+    quads = np.concatenate(exposed_quads) if exposed_quads else np.zeros((0, 4, 3))
     vertices = origin + quads.reshape(-1, 3) * size
     base = np.arange(len(quads))[:, None] * 4
     faces = np.concatenate([base + np.array([0, 1, 2]), base + np.array([0, 2, 3])])
