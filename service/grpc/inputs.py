@@ -226,7 +226,8 @@ class ServedFiles:
             return inside(start, reference, self.roots.served(), kind == "package_dir")
         except OutOfBounds as e:
             raise ValueError(
-                f"not a file the server serves: a path relative to {where}, inside its folders"
+                f"not a file the server serves: a path relative to {where} that stays "
+                "inside the server's folders"
             ) from e
         except NotThere as e:
             raise ValueError(missing) from e
