@@ -15,6 +15,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import trimesh
@@ -206,7 +207,8 @@ def mold_part(spec: MoldSpec, mesh_file: str) -> dict:
     xs = (np.arange(spec.cols) + 0.5) / spec.cols * lx - lx / 2
     ys = (np.arange(spec.rows) + 0.5) / spec.rows * ly - ly / 2
     eps = 1e-4
-    tasks, grid = [], {}
+    tasks: list[dict[str, Any]] = []
+    grid: dict[tuple[int, int], str] = {}
     for r, y in enumerate(ys):
         for c, x in enumerate(xs):
             zx = (z(x + eps, y) - z(x - eps, y)) / (2 * eps)
@@ -431,12 +433,12 @@ def write_all(root: Path = EXAMPLE_CELLS) -> list[Path]:
     written = []
     for spec in PLATES:
         written.append(_dump(root / "parts" / "plates" / f"{spec.id}.yaml", plate_part(spec)))
-    for spec in MOLDS:
-        stl = root / "parts" / "molds" / f"{spec.id}.stl"
+    for mold in MOLDS:
+        stl = root / "parts" / "molds" / f"{mold.id}.stl"
         stl.parent.mkdir(parents=True, exist_ok=True)
-        mold_mesh(spec).export(stl)
+        mold_mesh(mold).export(stl)
         written.append(stl)
-        written.append(_dump(stl.with_suffix(".yaml"), mold_part(spec, stl.name)))
+        written.append(_dump(stl.with_suffix(".yaml"), mold_part(mold, stl.name)))
     written.append(_dump(root / "ur5-drill-plate.yaml", ur5_cell()))
     written.append(_dump(root / "panda-layup-mold.yaml", panda_cell()))
     return written

@@ -34,12 +34,12 @@ TOOLS = {
         tcp=Pose(xyz=(0.0, 0.0, 0.15)),
         shapes=[
             PlacedShape(
-                geometry=Box(type="box", size=(0.08, 0.06, 0.1)), pose={"xyz": (0, 0, 0.05)}
+                geometry=Box(type="box", size=(0.08, 0.06, 0.1)), pose=Pose(xyz=(0.0, 0.0, 0.05))
             ),
             *(
                 PlacedShape(
                     geometry=Box(type="box", size=(0.015, 0.015, 0.05)),
-                    pose={"xyz": (0.0, y, 0.125)},
+                    pose=Pose(xyz=(0.0, y, 0.125)),
                 )
                 for y in (-0.03, 0.03)
             ),
@@ -114,17 +114,20 @@ def _within_half_turn(arm: Robot, q: np.ndarray) -> np.ndarray:
     return np.where(keep, wrapped, q)
 
 
+def _at(xyz) -> Pose:
+    x, y, z = map(float, xyz)
+    return Pose(xyz=(x, y, z))
+
+
 def _box(name: str, size, xyz) -> Obstacle:
-    return Obstacle(
-        name=name, geometry=Box(type="box", size=tuple(size)), pose={"xyz": tuple(map(float, xyz))}
-    )
+    return Obstacle(name=name, geometry=Box(type="box", size=tuple(size)), pose=_at(xyz))
 
 
 def _can(name: str, radius: float, height: float, xyz) -> Obstacle:
     return Obstacle(
         name=name,
         geometry=Cylinder(type="cylinder", radius=radius, length=height),
-        pose={"xyz": tuple(map(float, xyz))},
+        pose=_at(xyz),
     )
 
 
@@ -245,10 +248,10 @@ def _bin(rng: np.random.Generator) -> list[Obstacle]:
         out.append(_box(f"bin_x{s}", (t, ly + t, wall), (cx + s * lx / 2, cy, floor + wall / 2)))
         out.append(_box(f"bin_y{s}", (lx + t, t, wall), (cx, cy + s * ly / 2, floor + wall / 2)))
     for i in range(int(rng.integers(3, 7))):
-        s = rng.uniform(0.04, 0.09, 3)
+        size = rng.uniform(0.04, 0.09, 3)
         x = cx + rng.uniform(-0.4, 0.4) * lx
         y = cy + rng.uniform(-0.4, 0.4) * ly
-        out.append(_box(f"item{i}", s, (x, y, floor + t + s[2] / 2)))
+        out.append(_box(f"item{i}", size, (x, y, floor + t + size[2] / 2)))
     return out
 
 
