@@ -303,7 +303,7 @@ def _restarts(
     budget = RESTART_CHECKS if options.planner in RESTARTING else math.inf
     spent = 0.0
     for attempt in itertools.count():
-        _reseed((options.seed - 1 + attempt * 7919) % MAX_SEED + 1)
+        reseed((options.seed - 1 + attempt * 7919) % MAX_SEED + 1)
         result = _search(world, start, goal, options, certified, budget, deadline)
         spent += result.planning_time
         if result.ok or time.perf_counter() >= deadline:
@@ -355,7 +355,7 @@ def _search(
     simplify_time = 0.0
     if options.simplify:
         began = time.perf_counter()
-        _simplify(setup.getPathSimplifier(), solution, options.simplify_time)
+        simplify_path(setup.getPathSimplifier(), solution, options.simplify_time)
         simplify_time = time.perf_counter() - began
     path = np.array([_array(solution.getState(k), n) for k in range(solution.getStateCount())])
     path[0], path[-1] = start, goal
@@ -373,7 +373,7 @@ def _planner(info: ob.SpaceInformation, options: MotionOptions) -> ob.Planner:
     return planner
 
 
-def _reseed(seed: int) -> None:
+def reseed(seed: int) -> None:
     """Re-seed OMPL's seed generator: every sampler made after this draws from ``seed``.
 
     OMPL logs an error when the generator has been used before (samplers that already exist
@@ -409,7 +409,7 @@ class _MotionValidator(ob.MotionValidator):
         return self.check(self.world, ends, self.resolution)
 
 
-def _simplify(simplifier: og.PathSimplifier, path: og.PathGeometric, budget: float) -> None:
+def simplify_path(simplifier: og.PathSimplifier, path: og.PathGeometric, budget: float) -> None:
     """Vertex reduction, rope shortcutting, then reduction again, while the budget lasts.
 
     OMPL's full ``simplify`` adds B-spline smoothing and costs several times more; the time

@@ -33,7 +33,7 @@ from report import stamp, verdict, write_section
 
 from robots.collision import CollisionWorld
 from robots.examples.clutter import KINDS, ROBOTS, TOOL, problems, scene
-from robots.motion import MotionOptions, _reseed, _simplify, densify, plan_motion
+from robots.motion import MotionOptions, densify, plan_motion, reseed, simplify_path
 from robots.robot import load_robot
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -66,7 +66,7 @@ def baseline(arm, oracle, start: np.ndarray, goal: np.ndarray, seed: int):
         q = np.fromiter((state[i] for i in range(n)), dtype=float, count=n)
         return not pin.computeCollisions(arm.model, data, oracle, gdata, q, True)
 
-    _reseed(seed)
+    reseed(seed)
     space = ob.RealVectorStateSpace(n)
     bounds = ob.RealVectorBounds(n)
     for i in range(n):
@@ -86,7 +86,7 @@ def baseline(arm, oracle, start: np.ndarray, goal: np.ndarray, seed: int):
     if not setup.haveExactSolutionPath():
         return None
     path = setup.getSolutionPath()
-    _simplify(setup.getPathSimplifier(), path, 0.5)
+    simplify_path(setup.getPathSimplifier(), path, 0.5)
     out = np.array([[path.getState(k)[i] for i in range(n)] for k in range(path.getStateCount())])
     return out
 
