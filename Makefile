@@ -23,11 +23,13 @@ $(STAMP): pyproject.toml setup.py robots/native/statecheck.cpp
 demo: $(STAMP)
 	$(BIN)/cellseq demo
 
-# ruff, and the layer contracts of pyproject.toml's [tool.importlinter].
+# ruff, the layer contracts of pyproject.toml's [tool.importlinter], and mypy over robots/
+# and sequencing/ ([tool.mypy]).
 lint: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 	$(BIN)/lint-imports
+	$(BIN)/mypy robots sequencing
 
 # The suite on every core (pytest-xdist), a test file to a worker so that the servers and
 # stores a file's fixtures start are started once; TEST_WORKERS=0 runs it in one process.
