@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
@@ -37,6 +38,10 @@ FORMAT_VERSION = 1
 MAX_HIDDEN = 4096  # MLP units
 MAX_EXACT_LIMIT = 20  # tasks; exact search is exponential in it
 MAX_IS_SAMPLES = 1_000_000
+# `Model.from_dict`'s checks, whose errors name the file and the field: a field's error, and
+# a field of an object (its key, the type it must have, its name).
+Fail = Callable[[str, str], ModelFileError]
+Get = Callable[[Any, str, type | tuple[type, ...], str], Any]
 
 
 @dataclass
@@ -133,31 +138,7 @@ class Model:
             spec = FeatureSpec(tuple(names))
         except FeatureError as exc:
             raise fail("features.names", str(exc)) from exc
-        reward_data = get(data, "reward", dict, "reward")
-        kind = get(reward_data, "kind", str, "reward.kind")
-        n_pair, n_set = len(spec.pair_names), len(spec.set_names)
-        reward: Reward
-        if kind == "linear":
-            weights = get(reward_data, "weights", dict, "reward.weights")
-            missing = [n for n in spec.layout if n not in weights]
-            if missing or set(weights) != set(spec.layout):
-                raise fail("reward.weights", f"must have one weight per feature {spec.layout}")
-            if not all(_finite(weights[n]) for n in spec.layout):
-                raise fail("reward.weights", "weights must be finite numbers")
-            reward = LinearReward(n_pair, n_set)
-            reward.set_weights(torch.tensor([float(weights[n]) for n in spec.layout], dtype=DTYPE))
-        elif kind == "mlp":
-            hidden = get(reward_data, "hidden", int, "reward.hidden")
-            if not 1 <= hidden <= MAX_HIDDEN:
-                raise fail("reward.hidden", f"expected 1 to {MAX_HIDDEN} units, got {hidden}")
-            reward = MLPReward(n_pair, n_set, hidden)
-            params = get(reward_data, "parameters", dict, "reward.parameters")
-            try:
-                load_state(reward, params)
-            except (TypeError, ValueError, OverflowError, RuntimeError) as exc:
-                raise fail("reward.parameters", str(exc)) from exc
-        else:
-            raise fail("reward.kind", f"expected 'linear' or 'mlp', got {kind!r}")
+        reward = _read_reward(get(data, "reward", dict, "reward"), spec, get, fail)
         exact_limit = get(config, "exact_limit", int, "features.config.exact_limit")
         if not 0 <= exact_limit <= MAX_EXACT_LIMIT:  # exact search is exponential in it
             raise fail("features.config.exact_limit", f"expected 0 to {MAX_EXACT_LIMIT}")
@@ -177,7 +158,36 @@ class Model:
         )
 
 
-def _check_decoding(decoding: Any, spec: FeatureSpec, fail: Any) -> None:
+def _read_reward(reward_data: dict[str, Any], spec: FeatureSpec, get: Get, fail: Fail) -> Reward:
+    """The reward of a model file's "reward" object, each field checked (`Model.from_dict`'s
+    ``get`` and ``fail``)."""
+    kind = get(reward_data, "kind", str, "reward.kind")
+    n_pair, n_set = len(spec.pair_names), len(spec.set_names)
+    if kind == "linear":
+        weights = get(reward_data, "weights", dict, "reward.weights")
+        missing = [n for n in spec.layout if n not in weights]
+        if missing or set(weights) != set(spec.layout):
+            raise fail("reward.weights", f"must have one weight per feature {spec.layout}")
+        if not all(_finite(weights[n]) for n in spec.layout):
+            raise fail("reward.weights", "weights must be finite numbers")
+        linear = LinearReward(n_pair, n_set)
+        linear.set_weights(torch.tensor([float(weights[n]) for n in spec.layout], dtype=DTYPE))
+        return linear
+    if kind == "mlp":
+        hidden = get(reward_data, "hidden", int, "reward.hidden")
+        if not 1 <= hidden <= MAX_HIDDEN:
+            raise fail("reward.hidden", f"expected 1 to {MAX_HIDDEN} units, got {hidden}")
+        mlp = MLPReward(n_pair, n_set, hidden)
+        params = get(reward_data, "parameters", dict, "reward.parameters")
+        try:
+            load_state(mlp, params)
+        except (TypeError, ValueError, OverflowError, RuntimeError) as exc:
+            raise fail("reward.parameters", str(exc)) from exc
+        return mlp
+    raise fail("reward.kind", f"expected 'linear' or 'mlp', got {kind!r}")
+
+
+def _check_decoding(decoding: Any, spec: FeatureSpec, fail: Fail) -> None:
     """training.decoding (`sequencing.decoding`): a policy, and step weights the sequencer
     can use when it says "steps"."""
     if not isinstance(decoding, dict) or decoding.get("policy") not in ("plan", "steps"):

@@ -173,6 +173,32 @@ def _cluster(rng: np.random.Generator, count: int, pitch: float) -> np.ndarray:
     return local @ rot.T + rng.normal(0, 0.03 * pitch, local.shape)
 
 
+def _place_clusters(
+    rng: np.random.Generator,
+    counts: np.ndarray,
+    diameters: np.ndarray,
+    length: float,
+    width: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """(n, 2) hole positions and (n,) the cluster of each: clusters of `counts` holes, drawn
+    at scale (fastener pitch 4-6 diameters on a 0.5 m panel), clear of each other where the
+    panel has room."""
+    pieces, labels = [], []
+    placed: list[tuple[np.ndarray, float]] = []  # (centre, radius) of the clusters so far
+    for ci, count in enumerate(counts):
+        pitch = rng.uniform(4, 6) * diameters[ci] * 1e-3 * length / 0.5
+        local = _cluster(rng, int(count), pitch)
+        reach = np.linalg.norm(local, axis=1).max() + pitch
+        for _ in range(200):
+            centre = rng.uniform([-0.5 * length, -0.5 * width], [0.5 * length, 0.5 * width])
+            if all(np.linalg.norm(centre - c) > reach + r for c, r in placed):
+                break
+        placed.append((centre, reach))
+        pieces.append(centre + local)
+        labels += [ci] * int(count)
+    return np.vstack(pieces), np.array(labels)
+
+
 def fastener_panel(
     rng: np.random.Generator, part_id: str = "panel-gen", n_range: tuple[int, int] = (12, 60)
 ) -> TaskSet:
@@ -184,21 +210,7 @@ def fastener_panel(
     counts = 3 + rng.multinomial(n - 3 * n_clusters, np.ones(n_clusters) / n_clusters)
     diameters = rng.choice(DIAMETERS_MM, size=n_clusters)
     diameters[:2] = rng.choice(DIAMETERS_MM, size=2, replace=False)
-    pieces, labels = [], []  # the holes of each cluster, the cluster of each hole
-    placed: list[tuple[np.ndarray, float]] = []  # (centre, radius) of the clusters so far
-    for ci, count in enumerate(counts):
-        # drawn at scale: fastener pitch 4-6 diameters on a 0.5 m panel
-        pitch = rng.uniform(4, 6) * diameters[ci] * 1e-3 * length / 0.5
-        local = _cluster(rng, int(count), pitch)
-        reach = np.linalg.norm(local, axis=1).max() + pitch
-        for _ in range(200):  # clear of the clusters already placed, when there is room
-            centre = rng.uniform([-0.5 * length, -0.5 * width], [0.5 * length, 0.5 * width])
-            if all(np.linalg.norm(centre - c) > reach + r for c, r in placed):
-                break
-        placed.append((centre, reach))
-        pieces.append(centre + local)
-        labels += [ci] * int(count)
-    xy, cluster = np.vstack(pieces), np.array(labels)
+    xy, cluster = _place_clusters(rng, counts, diameters, length, width)
     radius = rng.uniform(1.5, 4.0) * width
     z = radius - np.sqrt(radius**2 - xy[:, 1] ** 2)
     normals = np.stack([np.zeros(n), -xy[:, 1], radius - z], axis=1) / radius
