@@ -82,6 +82,7 @@ def test_planner_parameters_reach_the_planner(scene: Path, tmp_path: Path) -> No
     chosen = {"planner": "RRT", "goal_bias": 0.3, "intermediate_states": True}
     chosen |= {"resolution": 0.01, "simplify_time": 0.2}
     assert {k: motion["options"][k] for k in chosen} == chosen
+
     # The options steer OMPL's search: with the same seed and a short simplification, the
     # same options find the same path, another goal bias or no intermediate states another.
     def path(*options: str) -> list:

@@ -1,10 +1,10 @@
 """The expert in the loop: orders to review, the next question, an answer, the model updated.
 
 The pipeline stage behind `cellseq propose`, `cellseq ask`, `cellseq review` and the gRPC
-ProposeOrders / AskPreference / SubmitPreference calls. Parts and preferences are the
-store's; the answer is stored through `store.preferences.add_preference`, whose validation
-is the same as a preference file's, and the model is then refitted (`maxent.update`) on the
-store's demos and preferences with its features kept.
+ProposeOrders / AskPreference / SubmitPreference calls. Parts and preferences are the store's; the
+answer is stored through `store.preferences.add_preference`, whose validation is the same as a
+preference file's, and the model is then refitted (`sequencing.refit.update`) on the store's demos
+and preferences with its features kept.
 """
 
 from __future__ import annotations
