@@ -51,9 +51,9 @@ _SEEDING = threading.Lock()  # the seed generator is process-wide: one planner s
 
 MAX_TIME_LIMIT = 3600.0  # s: a longer limit is a typo (1e9 s), not a plan anyone waits for
 MAX_SEED = 2**32 - 1  # OMPL seeds are 32-bit
-# Chosen on tests/bench/bench_clutter.py (docs/benchmarks.md): OMPL's default RRTConnect range
-# (a fifth of the space's extent, 2–3 rad for the arms here) misses narrow passages in
-# clutter that 1 rad steps find.
+# Chosen on tests/bench/bench_clutter.py (docs/benchmarks/clutter.md): OMPL's default
+# RRTConnect range (a fifth of the space's extent, 2–3 rad for the arms here) misses narrow
+# passages in clutter that 1 rad steps find.
 DEFAULT_RANGE = 1.0
 COARSE = 8  # discrete checks: every 8th state first, the rest only if those are free
 # Planners that stop at their first path restart after this many motion checks, then twice

@@ -6,7 +6,7 @@ immediate reward, see `rollout.sample_sequential`), and
     log Ẑ(ψ) = logsumexp_i (R_ψ(τ_i) - log q(τ_i)) - log M.
 
 Ẑ is unbiased for Z, so log Ẑ is biased low (Jensen); the bias and spread against the exact
-pass are measured in tests/bench/bench_sequencing.py and reported in docs/benchmarks.md.
+pass are measured in tests/bench/bench_sequencing.py and reported in docs/benchmarks/sequencing.md.
 
 With the samples held fixed, log Ẑ is a smooth function of ψ whose gradient is the
 self-normalised importance-weighted feature expectation, so L-BFGS can run on it between

@@ -274,7 +274,7 @@ def choose_decoding(
     (a MaxEnt refit per part would cost a training run each). The plan has seen every demo,
     the steps have not, so the steps must win against that head start. "plan" on a tie, with
     fewer than two demonstrated parts, and for a model without a step model (named
-    features). The held-out effect is measured in docs/benchmarks.md ("Rule demonstrators").
+    features). The held-out effect is measured in docs/benchmarks/rules.md.
 
     ``demos``: the demos stacked per part; ``weights``: the step model's, at L1 ``strength``.
     """
