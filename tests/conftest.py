@@ -70,7 +70,8 @@ def feedback_store(tmp_path_factory):
     from sequencing import TrainConfig
     from sequencing.threads import set_torch_threads
     from service.learning.training import train_model
-    from service.store import ingest, load_training_data, open_store, save_model
+    from service.store import load_training_data, open_store, save_model
+    from service.store.ingest import ingest
 
     set_torch_threads()
     folder = tmp_path_factory.mktemp("feedback")

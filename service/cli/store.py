@@ -87,7 +87,7 @@ def ingest_command(
     Example: cellseq ingest demos.jsonl --part robots/cells/parts/plates/plate-a.yaml
     """
     with _store(db, as_json, must_exist=False) as store, _progress(demos, as_json) as progress:
-        from service.store import ingest
+        from service.store.ingest import ingest
 
         report = ingest(store, demos, part or [], dry_run, skip_invalid, progress)
     if as_json:

@@ -40,6 +40,7 @@ from service.planning.cellplan import PlanningError
 from service.planning.observed import ObservedPlan
 from service.planning.planfile import write_plan
 from service.planning.validated import plan_and_validate
+from service.store.ingest import ingest
 from service.tasksets import part_taskset
 from service.web.view3d.build import view_of_observed
 from service.web.view3d.page import write_html
@@ -139,7 +140,7 @@ def _run(family: Family, folder: Path, say: Callable[[str], None]) -> FamilyRun:
     db.unlink(missing_ok=True)
     box = store.open_store(f"sqlite:///{db}")
     say(f"{family.name}: ingesting {family.demos.name} into a fresh store")
-    report = store.ingest(box, family.demos, part_files=sorted(family.parts.glob("*.yaml")))
+    report = ingest(box, family.demos, part_files=sorted(family.parts.glob("*.yaml")))
     seconds["ingest"] = _lap(clock)
     cell = load_cell(family.cell)
     unseen = cell.part

@@ -11,16 +11,15 @@ from __future__ import annotations
 import importlib
 from typing import TYPE_CHECKING, Any
 
-# Coverage is imported from service.store.coverage, whose name would otherwise be both module
-# and function here.
+# Coverage and ingest are imported from their modules (service.store.coverage,
+# service.store.ingest): each name would be both module and function here, and once the
+# module is imported the package's attribute is the module.
 _LAZY = {
     "Store": "db",
     "StoreError": "db",
     "default_path": "db",
     "open_store": "db",
     "resolve_url": "db",
-    "IngestReport": "ingest",
-    "ingest": "ingest",
     "get_part": "parts",
     "ModelInfo": "modelstore",
     "export_model": "modelstore",
@@ -35,7 +34,6 @@ _LAZY = {
 }
 
 __all__ = [
-    "IngestReport",
     "ModelInfo",
     "Store",
     "StoreError",
@@ -43,7 +41,6 @@ __all__ = [
     "default_path",
     "export_model",
     "get_part",
-    "ingest",
     "list_models",
     "load_model",
     "load_training_data",
@@ -57,7 +54,6 @@ __all__ = [
 
 if TYPE_CHECKING:
     from service.store.db import Store, StoreError, default_path, open_store, resolve_url
-    from service.store.ingest import IngestReport, ingest
     from service.store.modelstore import (
         ModelInfo,
         export_model,

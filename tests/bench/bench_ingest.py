@@ -26,7 +26,8 @@ from robots import EXAMPLE_CELLS as CELLS
 from robots.cell import load_part
 from sequencing.simulate.demonstrator import Demonstrator
 from sequencing.threads import set_torch_threads
-from service.store import ingest, open_store
+from service.store import open_store
+from service.store.ingest import ingest
 from service.tasksets import part_taskset
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "store"))

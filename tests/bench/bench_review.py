@@ -76,12 +76,12 @@ def measure(tasks: int | None, per_part: int, rounds: int) -> dict[str, float]:
     from service.learning.training import train_model
     from service.store import (
         get_part,
-        ingest,
         load_model,
         load_training_data,
         open_store,
         save_model,
     )
+    from service.store.ingest import ingest
     from service.store.parts import get_part_with_geometry
     from service.web.review.app import create_app
     from service.web.review.drawing import PartPlan

@@ -20,7 +20,6 @@ from service.cli.app import app
 from service.store import (
     StoreError,
     get_part,
-    ingest,
     list_models,
     load_model,
     load_training_data,
@@ -28,6 +27,7 @@ from service.store import (
     save_model,
     save_plan,
 )
+from service.store.ingest import ingest
 from service.tasksets import part_taskset
 
 runner = CliRunner()

@@ -14,7 +14,8 @@ import pytest
 from sqlalchemy.engine import make_url
 from storetest import PLATES, counts, many_records, plates, snapshot, write_jsonl
 
-from service.store import ingest, open_store
+from service.store import open_store
+from service.store.ingest import ingest
 
 CELLSEQ = str(Path(sys.executable).with_name("cellseq"))
 PARTS = [a for p in PLATES[:3] for a in ("--part", str(p))]
