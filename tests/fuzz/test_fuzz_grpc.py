@@ -32,12 +32,19 @@ DOCUMENTED = {"invalid_argument", "not_found", "failed_precondition", "unavailab
 BUDGET = 5.0  # s: the deadline the job is told about (caps each motion's planner time)
 STATED_SECONDS = {"PlanCell": 60.0, "Validate": 20.0}  # others: 15 s
 RPC_SHARE = 0.05  # of make fuzz's cases per parser: a valid PlanCell plans for seconds
+CELL_NAME = "small-cell.yaml"  # the small cell, in the work folder (tests/fuzz/conftest.py)
 
 
 @pytest.fixture(scope="module", autouse=True)
-def store(tmp_path_factory):
+def served(tmp_path_factory, work_dir):
+    """A fresh store, and the folders the jobs may read as a server's (docs/api.md, "Files
+    on the server"): the work folder for cells and models, the shipped plates for parts."""
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("CELLSEQ_DB", str(tmp_path_factory.mktemp("store") / "cellseq.db"))
+        mp.delenv("CELLSEQ_DATA_DIR", raising=False)
+        mp.setenv("CELLSEQ_CELLS_DIR", str(work_dir))
+        mp.setenv("CELLSEQ_MODELS_DIR", str(work_dir))
+        mp.setenv("CELLSEQ_PARTS_DIR", str(PLATE_A.parent))
         yield
 
 
@@ -48,20 +55,21 @@ def files(work_dir, small_cell, small_cell_doc, small_plan_doc) -> dict:
     Model.linear(HIDDEN_WEIGHTS).save(model)
     not_a_model = work_dir / "not-a-model.json"
     not_a_model.write_text(json.dumps({"format": "x"}))
-    paths = [str(p) for p in (PLATE_A, model, not_a_model, work_dir, "/etc/passwd")]
+    # Names inside the folders, and ways out of them (absolute, .., a folder).
+    paths = [PLATE_A.name, model.name, not_a_model.name, ".", "../x.yaml", "/etc/passwd"]
     part_doc = yaml.safe_load(PLATE_A.read_text())
     demo = (PLATE_A.parents[2] / "demos" / "plates.jsonl").read_text().splitlines()[0]
     plan = json.dumps(small_plan_doc)
     cell_text = yaml.safe_dump(small_cell_doc)
     return {
-        "cellseq.v1.CellSource.path": _mostly(st.just(small_cell.source), st.sampled_from(paths)),
+        "cellseq.v1.CellSource.path": _mostly(st.just(CELL_NAME), st.sampled_from(paths)),
         "cellseq.v1.CellSource.yaml": _mostly(st.just(cell_text), yaml_documents(small_cell_doc)),
-        "cellseq.v1.PartSource.path": _mostly(st.just(str(PLATE_A)), st.sampled_from(paths)),
+        "cellseq.v1.PartSource.path": _mostly(st.just(PLATE_A.name), st.sampled_from(paths)),
         "cellseq.v1.PartSource.yaml": _mostly(
             st.just(PLATE_A.read_text()), yaml_documents(part_doc)
         ),
         "cellseq.v1.PartSource.stored_id": st.sampled_from(["plate-b", "plate-a-cut"]) | ODD_TEXT,
-        "cellseq.v1.ModelSource.path": _mostly(st.just(str(model)), st.sampled_from(paths)),
+        "cellseq.v1.ModelSource.path": _mostly(st.just(model.name), st.sampled_from(paths)),
         "cellseq.v1.ModelSource.ref": st.sampled_from(["plates", "plates@1", "@", "a@b"])
         | ODD_TEXT,
         "cellseq.v1.PlanCellRequest.order": _mostly(
@@ -193,12 +201,12 @@ def bases(files, small_cell, small_cell_doc, small_plan_doc, work_dir) -> dict:
     demo = (PLATE_A.parents[2] / "demos" / "plates.jsonl").read_text().splitlines()[0]
     return {
         "PlanSequence": pb.PlanSequenceRequest(
-            part=pb.PartSource(path=str(PLATE_A)),
-            model=pb.ModelSource(path=str(work_dir / "plates.model.json")),
+            part=pb.PartSource(path=PLATE_A.name),
+            model=pb.ModelSource(path="plates.model.json"),
             options=pb.SequencingOptions(beam_width=4, top_k=1),
         ),
         "PlanMotion": pb.PlanMotionRequest(
-            cell=pb.CellSource(path=small_cell.source),
+            cell=pb.CellSource(path=CELL_NAME),
             start=home,
             goal=[home[0] + 0.5, *home[1:]],
         ),
@@ -206,7 +214,7 @@ def bases(files, small_cell, small_cell_doc, small_plan_doc, work_dir) -> dict:
             cell=pb.CellSource(yaml=yaml.safe_dump(small_cell_doc)), world=pb.WORLD_MODEL_CAD
         ),
         "Validate": pb.ValidateRequest(
-            cell=pb.CellSource(path=small_cell.source), plan_json=json.dumps(small_plan_doc)
+            cell=pb.CellSource(path=CELL_NAME), plan_json=json.dumps(small_plan_doc)
         ),
         "IngestDemos": pb.IngestDemosRequest(
             demos_jsonl=demo, part_yamls=[(PLATE_A.parent / "plate-b.yaml").read_text()]
@@ -214,13 +222,13 @@ def bases(files, small_cell, small_cell_doc, small_plan_doc, work_dir) -> dict:
         "Train": pb.TrainRequest(name="plates"),
         "ListModels": pb.ListModelsRequest(),
         "ProposeOrders": pb.ProposeOrdersRequest(
-            part=pb.PartSource(path=str(PLATE_A)),
-            model=pb.ModelSource(path=str(work_dir / "plates.model.json")),
+            part=pb.PartSource(path=PLATE_A.name),
+            model=pb.ModelSource(path="plates.model.json"),
             count=2,
         ),
         "AskPreference": pb.AskPreferenceRequest(
-            part=pb.PartSource(path=str(PLATE_A)),
-            model=pb.ModelSource(path=str(work_dir / "plates.model.json")),
+            part=pb.PartSource(path=PLATE_A.name),
+            model=pb.ModelSource(path="plates.model.json"),
         ),
         "SubmitPreference": pb.SubmitPreferenceRequest(
             part_id="plate-b",
@@ -248,3 +256,10 @@ def test_requests_answer_or_are_refused_with_a_documented_status(rpc, data, file
     took = time.perf_counter() - began
     bound = STATED_SECONDS.get(rpc, 15.0)
     assert took < bound, f"{rpc} took {took:.1f} s, stated bound {bound} s"
+
+
+@pytest.mark.parametrize("rpc", ["PlanSequence", "PlanMotion", "Validate", "ProposeOrders"])
+def test_the_valid_requests_the_fuzzer_varies_name_served_files(rpc, bases) -> None:
+    """The bases' paths name files inside the folders served, so that varying them fuzzes
+    the files' contents and not only the refusal of paths that leave the folders."""
+    JOBS[rpc](bases[rpc].SerializeToString(), BUDGET, lambda _: None)
