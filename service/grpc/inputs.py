@@ -70,6 +70,14 @@ MAX_PLAN_BYTES = 6 << 20
 MIN_SCALING = 0.01  # velocity and acceleration scaling: 1 % of the robot's limits
 MAX_TIME_LIMIT = 60.0  # s of planner time per motion
 MAX_BEAM, MAX_TOP_K = 1024, 100
+# Work bounded by a request's size before it starts (docs/api.md, "Limits"): a part of at
+# most MAX_TASKS tasks (the shipped families go to 60; a beam of 32 over 250 tasks takes 1–2 s
+# on two cores, and a 1000-task part held a worker for its whole deadline); a beam whose
+# width times the part's tasks is at most MAX_BEAM_WORK (250 tasks at width 64, 60 at 256);
+# at most MAX_INGEST_PARTS part files in one IngestDemos (500 copies of one took 18.5 s).
+MAX_TASKS = 250
+MAX_BEAM_WORK = 16_000
+MAX_INGEST_PARTS = 50
 MAX_REOBSERVATIONS = 10
 
 
@@ -290,9 +298,12 @@ def cell_from(source: pb.CellSource, field: str = "cell", scene: bool = False) -
             path.write_text(document(source.yaml, f"{field}.yaml"))
         try:
             with resolving(files):
-                return load_cell(path, scene=scene)
+                cell = load_cell(path, scene=scene)
         except CellError as e:
             raise file_violations(e, f"{field}.{which}") from e
+    if cell.part is not None:
+        sized(cell.part, f"{field}.{which}")
+    return cell
 
 
 def robot_for(cell: Cell, field: str = "cell") -> Robot:
@@ -320,9 +331,19 @@ def part_from(source: pb.PartSource, field: str = "part", geometry: bool = False
             path.write_text(document(source.yaml, f"{field}.yaml"))
         try:
             with resolving(files):
-                return load_part(path)
+                part = load_part(path)
         except CellError as e:
             raise file_violations(e, f"{field}.{which}") from e
+    return sized(part, f"{field}.{which}")
+
+
+def sized(part: Part, field: str) -> Part:
+    """The part, if the server plans and sequences parts of its size (MAX_TASKS)."""
+    if len(part.tasks) > MAX_TASKS:
+        raise invalid(
+            field, f"{len(part.tasks)} tasks; this server takes parts of at most {MAX_TASKS}"
+        )
+    return part
 
 
 def with_part(cell: Cell, part: Part | None, field: str = "part") -> Cell:
@@ -440,6 +461,14 @@ def joints(values: Iterable[float], nq: int, field: str) -> list[float]:
     return values
 
 
+def beam_for(part: Part, width: int, field: str = "options.beam_width") -> int:
+    """The beam width, if its work over the part is within MAX_BEAM_WORK."""
+    if width * len(part.tasks) > MAX_BEAM_WORK:
+        most = max(MAX_BEAM_WORK // len(part.tasks), 1)
+        raise invalid(field, f"{width} over {len(part.tasks)} tasks; at most {most} for this part")
+    return width
+
+
 def sequencing_options(opts: pb.SequencingOptions, width: int, top_k: int) -> tuple[int, int]:
     """Beam width and top k, the defaults where zero."""
     width, top_k = opts.beam_width or width, opts.top_k or top_k
@@ -502,8 +531,8 @@ def _stored_part(part_id: str, field: str, geometry: bool) -> Part:
     with job_store() as store:
         try:
             if geometry:
-                return get_part_with_geometry(store, part_id)
-            return get_part(store, part_id)
+                return sized(get_part_with_geometry(store, part_id), field)
+            return sized(get_part(store, part_id), field)
         except StoreError as e:
             raise RequestError("not_found", f"{field}: {e}") from e
         except CellError as e:

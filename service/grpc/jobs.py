@@ -43,7 +43,7 @@ def plan_sequence(data: bytes, budget: float | None, emit: Emit) -> bytes:
     model = inp.model_from(req.model)
     if model is None:
         raise inp.invalid("model", "required: a model path or stored ref")
-    result = order_part(model, part, width, top_k)
+    result = order_part(model, part, inp.beam_for(part, width), top_k)
     return pb.PlanSequenceResponse(
         result_code=pb.RESULT_CODE_SUCCESS if result.orders else pb.RESULT_CODE_PLANNING_FAILED,
         orders=[pb.ScoredOrder(task_ids=list(o.ids), reward=float(o.score)) for o in result.orders],

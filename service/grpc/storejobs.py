@@ -28,6 +28,9 @@ def ingest_demos(data: bytes, budget: float | None, emit) -> bytes:
     req = pb.IngestDemosRequest.FromString(data)
     if not req.demos_jsonl.strip():
         raise inp.invalid("demos_jsonl", "required: the demo file's text")
+    if len(req.part_yamls) > inp.MAX_INGEST_PARTS:
+        count = len(req.part_yamls)
+        raise inp.invalid("part_yamls", f"{count} part files; at most {inp.MAX_INGEST_PARTS}")
     with inp.request_files(req.meshes) as files:
         tmp = files.inline
         demos = tmp / "demos.jsonl"
