@@ -1,0 +1,43 @@
+"""Every Python snippet of docs/api.md runs as written against a real server (its address
+swapped for the test server's): the docs' examples are code that works."""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import pytest
+from grpctest import CELLS, running
+
+from service.grpc.gen import planner_pb2 as pb
+
+API_MD = Path(__file__).resolve().parents[2] / "docs" / "api.md"
+SNIPPETS = re.findall(r"```python\n(.*?)```", API_MD.read_text(), re.S)
+PARTS = ("plate-b", "plate-h")  # 16 holes each: the exact lattice trains in seconds
+
+
+@pytest.fixture(scope="module")
+def address(tmp_path_factory):
+    """A server on the shipped cells with the demos of two plates stored and a model
+    "plates" trained on them, as the snippets assume."""
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("CELLSEQ_DB", str(tmp_path_factory.mktemp("store") / "cellseq.db"))
+        with running(workers=2, queue_size=4) as (server, client):
+            lines = (CELLS / "demos" / "plates.jsonl").read_text().splitlines()
+            demos = "\n".join(x for x in lines if json.loads(x)["part"] in PARTS) + "\n"
+            parts = [(CELLS / "parts" / "plates" / f"{p}.yaml").read_text() for p in PARTS]
+            request = pb.IngestDemosRequest(demos_jsonl=demos, part_yamls=parts)
+            client.stub.IngestDemos(request, timeout=120)
+            client.wait(client.train(pb.TrainRequest(name="plates")).name, timeout=300)
+            yield f"127.0.0.1:{server.port}"
+
+
+def test_the_docs_have_python_snippets() -> None:
+    assert len(SNIPPETS) >= 3
+
+
+@pytest.mark.parametrize("snippet", SNIPPETS, ids=[f"snippet-{k}" for k in range(len(SNIPPETS))])
+def test_a_snippet_runs_as_written(snippet: str, address: str) -> None:
+    assert "127.0.0.1:50051" in snippet
+    exec(compile(snippet.replace("127.0.0.1:50051", address), str(API_MD), "exec"), {})
