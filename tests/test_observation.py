@@ -148,11 +148,15 @@ def test_policies_and_annotations_shape_the_planning_world(ur5, ur5_cell, observ
         geometry=Box(type="box", size=tuple(hi - lo)),
         pose={"xyz": list((lo + hi) / 2)},
     )
+    q = ur5.home.copy()
+    q[0] = -1.5  # swing towards the operator zone, which is where the wrist then is
+    _, positions = observer.body_poses(q)
+    wrist = next(k for k in range(len(positions)) if "wrist_3" in observer.body_name(k))
     keep_out = Annotation(
         kind="keep_out",
         name="operator",
         geometry=Box(type="box", size=(0.3, 0.3, 0.3)),
-        pose={"xyz": [0.0, -0.6, 1.0]},
+        pose={"xyz": [float(v) for v in positions[wrist]]},
     )
     guided = observed_model(ur5_cell, observation, meshes, "conservative", [everything, keep_out])
     assert all(v.count == 0 for v in guided.voxels), (
@@ -160,9 +164,8 @@ def test_policies_and_annotations_shape_the_planning_world(ur5, ur5_cell, observ
     )
     assert "keep_out:operator" in [b.name for b in guided.bodies]
     world = guided.world(ur5, ur5_cell, "drill-5")
-    q = ur5.home.copy()
-    q[0] = -1.5  # swing towards the operator zone
-    assert any(c.b == "keep_out:operator" for c in world.collisions(q)) or world.is_valid(q)
+    assert any(c.b == "keep_out:operator" for c in world.collisions(q)) and not world.is_valid(q)
+    assert not any(c.b == "keep_out:operator" for c in world.collisions(ur5.home))
 
 
 def _distance_to(meshes) -> callable:
