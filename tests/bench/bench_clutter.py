@@ -29,7 +29,7 @@ import numpy as np
 import pinocchio as pin
 from ompl import base as ob
 from ompl import geometric as og
-from report import stamp, verdict, write_section
+from report import COLLISION_CHECKER, stamp, verdict, write_section
 
 from robots.collision import CollisionWorld
 from robots.examples.clutter import KINDS, ROBOTS, TOOL, problems, scene
@@ -41,14 +41,8 @@ from coaloracle import build_coal_oracle, oracle_free
 
 SECTION = "clutter"
 MODULES = (
+    *COLLISION_CHECKER,
     "robots/motion.py",
-    "robots/certify.py",
-    "robots/collision.py",
-    "robots/bodies.py",
-    "robots/broadphase.py",
-    "robots/narrowphase.py",
-    "robots/statecheck.py",
-    "robots/native/statecheck.cpp",
     "robots/examples/clutter.py",
 )
 TIME_LIMIT = 10.0

@@ -18,7 +18,7 @@ import time
 import fcl
 import numpy as np
 import pinocchio as pin
-from report import stamp, verdict, write_section
+from report import COLLISION_CHECKER, stamp, verdict, write_section
 
 from robots import EXAMPLE_CELLS as CELLS
 from robots.cell import load_cell
@@ -31,15 +31,8 @@ from robots.sensors import Scene, robot_meshes
 
 SECTION = "collision"
 MODULES = (
-    "robots/collision.py",
-    "robots/bodies.py",
-    "robots/broadphase.py",
-    "robots/narrowphase.py",
-    "robots/voxelcheck.py",
+    *COLLISION_CHECKER,
     "robots/sensors.py",
-    "robots/statecheck.py",
-    "robots/native/statecheck.cpp",
-    "robots/certify.py",
     "robots/voxels.py",
     "robots/observation.py",
 )

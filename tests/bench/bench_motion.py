@@ -13,7 +13,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from report import stamp, verdict, write_section
+from report import COLLISION_CHECKER, stamp, verdict, write_section
 
 from robots import EXAMPLE_CELLS as CELLS
 from robots.cartesian import approach_path
@@ -28,14 +28,8 @@ from service.planning.cellplan import plan_cell
 
 SECTION = "motion"
 MODULES = (
+    *COLLISION_CHECKER,
     "robots/motion.py",
-    "robots/certify.py",
-    "robots/collision.py",
-    "robots/bodies.py",
-    "robots/broadphase.py",
-    "robots/narrowphase.py",
-    "robots/statecheck.py",
-    "robots/native/statecheck.cpp",
     "robots/timing.py",
     "robots/cartesian.py",
     "robots/kinematics.py",

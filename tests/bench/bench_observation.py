@@ -19,7 +19,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from report import stamp, verdict, write_section
+from report import COLLISION_CHECKER, stamp, verdict, write_section
 
 from robots import EXAMPLE_CELLS as CELLS
 from robots.cartesian import approach_path
@@ -38,16 +38,10 @@ from service.planning.observed import plan_observed
 
 SECTION = "observation"
 MODULES = (
+    *COLLISION_CHECKER,
     "robots/observation.py",
     "robots/voxels.py",
-    "robots/collision.py",
-    "robots/bodies.py",
-    "robots/broadphase.py",
-    "robots/narrowphase.py",
-    "robots/voxelcheck.py",
     "robots/sensors.py",
-    "robots/statecheck.py",
-    "robots/native/statecheck.cpp",
     "robots/motion.py",
     "service/planning/cellplan.py",
     "service/planning/observed.py",

@@ -36,7 +36,7 @@ import time
 import numpy as np
 import trimesh
 from bench_observation import OPTIONS, obstacle_near
-from report import stamp, verdict, write_section
+from report import COLLISION_CHECKER, stamp, verdict, write_section
 from scipy import ndimage
 
 from robots import EXAMPLE_CELLS as CELLS
@@ -59,18 +59,11 @@ SWEEP_STEP = 0.01  # rad between the configurations whose volume the approach sw
 VOXEL = 0.02  # m: the example cell's voxel size; no voxel model certifies an end nearer clutter
 SECTION = "views"
 MODULES = (
+    *COLLISION_CHECKER,
     "robots/observation.py",
     "robots/nbv.py",
     "robots/voxels.py",
-    "robots/collision.py",
-    "robots/bodies.py",
-    "robots/broadphase.py",
-    "robots/narrowphase.py",
-    "robots/voxelcheck.py",
     "robots/sensors.py",
-    "robots/statecheck.py",
-    "robots/native/statecheck.cpp",
-    "robots/certify.py",
     "robots/motion.py",
     "service/planning/activeviews.py",
     "service/planning/cellplan.py",

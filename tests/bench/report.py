@@ -20,6 +20,18 @@ from pathlib import Path
 
 from stale import BLOCK, DOCS, ROOT, Provenance, git, modules_digest, write_index
 
+# What every benchmark of collision checking or planning measures: the world and its checker.
+COLLISION_CHECKER = (
+    "robots/collision.py",
+    "robots/bodies.py",
+    "robots/broadphase.py",
+    "robots/narrowphase.py",
+    "robots/voxelcheck.py",
+    "robots/statecheck.py",
+    "robots/native/statecheck.cpp",
+    "robots/certify.py",
+)
+
 AREA_NOTE = (
     "Sections between `<!-- BEGIN name -->` and `<!-- END name -->` are written by the "
     "benchmark scripts in `tests/bench/`; which commit each was measured at, and whether it "
