@@ -18,11 +18,11 @@ import math
 import os
 import stat
 import tempfile
-from collections.abc import Iterable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, TypeVar
 
 from pydantic import ValidationError
 
@@ -38,6 +38,8 @@ from service.planning.cellplan import PlanOptions
 
 if TYPE_CHECKING:
     from service.store.db import Store
+
+T = TypeVar("T")
 
 # The folders a server reads files from (`cellseq serve --data-dir` and the rest set them
 # for the workers): each named alone, or else the subfolder of that name of the data folder.
@@ -290,17 +292,7 @@ def cell_from(source: pb.CellSource, field: str = "cell", scene: bool = False) -
     which = source.WhichOneof("source")
     if which not in ("path", "yaml"):
         raise invalid(field, "required: a cell path on the server or the cell's yaml")
-    with request_files() as files:
-        if which == "path":
-            path = files.path_field("cell", source.path, f"{field}.path")
-        else:
-            path = files.inline / "cell.yaml"
-            path.write_text(document(source.yaml, f"{field}.yaml"))
-        try:
-            with resolving(files):
-                cell = load_cell(path, scene=scene)
-        except CellError as e:
-            raise file_violations(e, f"{field}.{which}") from e
+    cell = _load(source, "cell", field, lambda path: load_cell(path, scene=scene))
     if cell.part is not None:
         sized(cell.part, f"{field}.{which}")
     return cell
@@ -323,18 +315,27 @@ def part_from(source: pb.PartSource, field: str = "part", geometry: bool = False
         return _stored_part(source.stored_id, f"{field}.stored_id", geometry)
     if which not in ("path", "yaml"):
         return None
+    return sized(_load(source, "part", field, load_part), f"{field}.{which}")
+
+
+def _load(
+    source: pb.CellSource | pb.PartSource, kind: str, field: str, loader: Callable[[Path], T]
+) -> T:
+    """A cell or part document the request names by ``path`` (in the served folder of its
+    ``kind``) or sends as ``yaml``, read by ``loader`` with its references kept inside the
+    served folders; its problems as violations of ``field.path`` or ``field.yaml``."""
+    which = source.WhichOneof("source")
     with request_files() as files:
         if which == "path":
-            path = files.path_field("part", source.path, f"{field}.path")
+            path = files.path_field(kind, source.path, f"{field}.path")
         else:
-            path = files.inline / "part.yaml"
+            path = files.inline / f"{kind}.yaml"
             path.write_text(document(source.yaml, f"{field}.yaml"))
         try:
             with resolving(files):
-                part = load_part(path)
+                return loader(path)
         except CellError as e:
             raise file_violations(e, f"{field}.{which}") from e
-    return sized(part, f"{field}.{which}")
 
 
 def sized(part: Part, field: str) -> Part:
