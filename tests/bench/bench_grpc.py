@@ -20,7 +20,7 @@ import numpy as np
 from report import stamp, write_section
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "grpc"))
-from grpctest import PLATE_A, inline_cell, running, small_part
+from grpctest import PARTS, PLATE_A, inline_cell, running, small_part
 
 from sequencing import Model
 from service.grpc.gen import planner_pb2 as pb
@@ -56,11 +56,12 @@ def main() -> None:
         model = Path(tmp) / "model.json"
         Model.linear({"travel": -5.0, "tool_change": -3.0}).save(model)
         sequence = pb.PlanSequenceRequest(
-            part=pb.PartSource(path=str(PLATE_A)), model=pb.ModelSource(path=str(model))
+            part=pb.PartSource(path=str(PLATE_A.relative_to(PARTS))),
+            model=pb.ModelSource(path=model.name),
         )
         cell = pb.PlanCellRequest(cell=inline_cell(small_part(3)))
         rows = []
-        with running(workers=WORKERS, queue_size=max(CONCURRENCY)) as (_, client):
+        with running(workers=WORKERS, queue_size=max(CONCURRENCY), models=Path(tmp)) as (_, client):
             client.plan_sequence(sequence, timeout=60)  # warm both workers' imports
             for name, call, per_client in (
                 ("PlanSequence", lambda: client.plan_sequence(sequence, timeout=120), 8),

@@ -6,9 +6,12 @@ The default server (2 workers, queue 8) on loopback; each client calls PlanSeque
 plate-a, observed model) in turn until the time is up. Reported: calls and failures (a
 call that still failed after its retries) per RPC, p50/p99 latency, how many attempts the
 server refused (and the client retried), and the resident memory of the server and its
-workers in the first and the last minute.
+workers in the first and the last minute. With --train, a long Train (cross-validated, on
+the shipped plates' demos) holds one worker from the start, the admission's hard case: the
+short calls' p95 should stay within 3× their p50 (issue 31).
 
-Run: .venv/bin/python tests/bench/bench_grpc_load.py [--clients 16] [--minutes 10] [--no-write]
+Run: .venv/bin/python tests/bench/bench_grpc_load.py [--clients 16] [--minutes 10] [--train]
+[--no-write]
 (docs/benchmarks/grpc.md, section grpc-load)
 """
 
@@ -28,9 +31,10 @@ import numpy as np
 from report import stamp, write_section
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "grpc"))
-from grpctest import GOAL, HOME, PLATE_A, inline_cell, running, small_part, ur5
+from grpctest import GOAL, HOME, PARTS, PLATE_A, inline_cell, running, small_part, ur5
 
 from sequencing import Model
+from service.grpc.client import metadata
 from service.grpc.gen import planner_pb2 as pb
 
 SECTION = "grpc-load"
@@ -58,18 +62,39 @@ def resident_mb(pids: list[int]) -> float:
     return total * 4096 / 1e6
 
 
+def start_train(client) -> tuple[str, float]:
+    """The shipped plates' demos stored, then a cross-validated Train started: one worker
+    busy for minutes. The operation's name and when it started."""
+    demos = (PARTS.parent / "demos" / "plates.jsonl").read_text()
+    parts = [p.read_text() for p in sorted((PARTS / "plates").glob("*.yaml"))]
+    client.stub.IngestDemos(pb.IngestDemosRequest(demos_jsonl=demos, part_yamls=parts), timeout=600)
+    started = client.train(pb.TrainRequest(name="plates", cross_validation=True))
+    return started.name, time.monotonic()
+
+
+def train_state(client, train: tuple[str, float]) -> str:
+    """How the Train beside the clients went: its seconds if it ended, else how long it ran."""
+    name, began = train
+    op = client.operation(name)
+    state = pb.OperationState.Name(metadata(op).state).removeprefix("OPERATION_STATE_").lower()
+    return f"a cross-validated Train of the plates ({state} after {time.monotonic() - began:.0f} s)"
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--clients", type=int, default=16)
     parser.add_argument("--minutes", type=float, default=10.0)
+    parser.add_argument("--train", action="store_true", help="a long Train beside the clients")
     parser.add_argument("--no-write", action="store_true", help="print, leave the docs be")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
+        os.environ["CELLSEQ_DB"] = str(Path(tmp) / "cellseq.db")  # the workers inherit it
         model = Path(tmp) / "model.json"
         Model.linear({"travel": -5.0, "tool_change": -3.0}).save(model)
         calls = {
             "PlanSequence": pb.PlanSequenceRequest(
-                part=pb.PartSource(path=str(PLATE_A)), model=pb.ModelSource(path=str(model))
+                part=pb.PartSource(path=str(PLATE_A.relative_to(PARTS))),
+                model=pb.ModelSource(path=model.name),
             ),
             "PlanMotion": pb.PlanMotionRequest(cell=ur5(), start=HOME, goal=GOAL),
             "PlanCell": pb.PlanCellRequest(cell=inline_cell(small_part(3))),
@@ -77,12 +102,13 @@ def main() -> None:
         latencies: dict[str, list[float]] = defaultdict(list)
         failures: dict[str, list[str]] = defaultdict(list)
         memory: list[tuple[float, float]] = []
-        with running(workers=WORKERS, queue_size=QUEUE) as (server, client):
+        with running(workers=WORKERS, queue_size=QUEUE, models=Path(tmp)) as (server, client):
             methods = {
                 "PlanSequence": lambda r: client.plan_sequence(r, timeout=600),
                 "PlanMotion": lambda r: client.plan_motion(r, timeout=600),
                 "PlanCell": lambda r: client.final_plan(r, timeout=600),
             }
+            train = start_train(client) if args.train else None
             began = time.monotonic()
             end = began + args.minutes * 60
             names = list(calls)
@@ -113,15 +139,17 @@ def main() -> None:
             for t in threads:
                 t.join()
             refused = server.pool.stats().rejected
+            trained = train_state(client, train) if train else ""
     first = [m for t, m in memory if t <= 60.0]
     last = [m for t, m in memory if t >= memory[-1][0] - 60.0]
     rows = []
     for name in names:
         lat = np.array(latencies[name])
-        p50, p99 = (np.percentile(lat, q) if len(lat) else float("nan") for q in (50, 99))
+        p50, p95, p99 = (np.percentile(lat, q) if len(lat) else float("nan") for q in (50, 95, 99))
+        within = "yes" if p95 <= 3 * p50 else "no"
         rows.append(
             f"| {name} | {len(lat) + len(failures[name])} | {len(failures[name])} | "
-            f"{p50:.2f} | {p99:.2f} |"
+            f"{p50:.2f} | {p95:.2f} | {p99:.2f} | {p95 / p50:.1f}× ({within}) |"
         )
         if failures[name]:
             print(name, "failed:", dict(Counter(failures[name])))
@@ -131,10 +159,11 @@ def main() -> None:
             "",
             stamp(SECTION, MODULES),
             f"Server: {WORKERS} workers, queue {QUEUE}, loopback; {args.clients} clients, "
-            "each calling the three RPCs in turn; the shipped client's retries on.",
+            "each calling the three RPCs in turn; the shipped client's retries on."
+            + (f" Beside them from the start: {trained}." if trained else ""),
             "",
-            "| RPC | calls | failed after retries | p50 s | p99 s |",
-            "|---|---|---|---|---|",
+            "| RPC | calls | failed after retries | p50 s | p95 s | p99 s | p95 ÷ p50 (within 3×) |",
+            "|---|---|---|---|---|---|---|",
             *rows,
             "",
             f"Attempts refused with RESOURCE_EXHAUSTED and retried: {refused}. Resident memory of "

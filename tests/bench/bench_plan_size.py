@@ -64,8 +64,8 @@ def measure(client, folder: Path) -> list[tuple[str, int, int, int | None, str]]
         part = CELLS / "parts" / "plates" / f"{name}.yaml"
         for world in (pb.WORLD_MODEL_CAD, pb.WORLD_MODEL_OBSERVED):
             request = pb.PlanCellRequest(
-                cell=pb.CellSource(path=str(UR5_CELL)),
-                part=pb.PartSource(path=str(part)),
+                cell=pb.CellSource(path=UR5_CELL.name),
+                part=pb.PartSource(path=str(part.relative_to(CELLS / "parts"))),
                 world=world,
             )
             plan = client.final_plan(request, timeout=900)
