@@ -284,7 +284,7 @@ def _check(
         if typed and isinstance(part, str) and part.strip():
             rules = rules_for(part)
             if rules is None:
-                bad("part", f"unknown part {part!r}: not in the store and not given with --part")
+                bad("part", f"unknown part {part!r}: neither stored nor among the part files given")
             else:
                 check_sequence(sequence, rules, bad)
     if issues:

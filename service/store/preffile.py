@@ -137,7 +137,7 @@ def _orders(
     named = isinstance(part, str) and bool(part.strip())
     rules = rules_for(part) if named else None
     if named and rules is None:
-        bad("part", f"unknown part {part!r}: not in the store and not given with --part")
+        bad("part", f"unknown part {part!r}: neither stored nor among the part files given")
     ok = True
     for i, order in enumerate(orders):
         field = f"orders[{i}]"

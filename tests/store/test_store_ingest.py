@@ -92,8 +92,8 @@ def _mutate(kind: str, r: dict) -> dict | str:
 
 
 BAD = {
-    "unknown part": "bad.jsonl:2: part: unknown part 'plate-zz': not in the store and not given "
-    "with --part",
+    "unknown part": "bad.jsonl:2: part: unknown part 'plate-zz': neither stored nor among the "
+    "part files given",
     "unknown task": "bad.jsonl:2: sequence[23]: unknown task id 'h99' for part 'plate-a'",
     "repeated task": "bad.jsonl:2: sequence[24]: task '{first}' repeated (first at sequence[0])",
     "missing tasks": "bad.jsonl:2: sequence: missing 2 of 24 tasks: ",
