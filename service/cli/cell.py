@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 from enum import StrEnum
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
@@ -19,6 +19,12 @@ from service.cli import render
 from service.cli.errors import fail, fail_input
 from service.cli.options import JsonFlag
 from service.cli.render import out
+
+if TYPE_CHECKING:
+    from robots.cell import Cell
+    from robots.robot import Robot
+    from service.planning.cellplan import PlanOptions
+    from service.planning.validated import ValidatedPlan
 
 
 class Policy(StrEnum):
@@ -161,7 +167,16 @@ def plan(
         render.print_plan(summary, run.validation)
 
 
-def _plan_inputs(cell, part, world, model, order, planner, time_limit, seed):
+def _plan_inputs(
+    cell: Path,
+    part: Path | None,
+    world: WorldModel,
+    model: str | None,
+    order: str,
+    planner: str | None,
+    time_limit: float | None,
+    seed: int | None,
+) -> tuple[Cell, Robot, list[str], PlanOptions]:
     """The cell (with ``--part``), its robot, the order and the options of ``cellseq plan``;
     ValueError or FileError for any that is unusable, before anything is planned."""
     from robots.cell import load_cell
@@ -186,7 +201,7 @@ def _plan_inputs(cell, part, world, model, order, planner, time_limit, seed):
     return cell_model, robot, tasks, PlanOptions(motion=motion)
 
 
-def _plan_summary(run, out_file: Path, view_file: Path | None) -> dict:
+def _plan_summary(run: ValidatedPlan, out_file: Path, view_file: Path | None) -> dict:
     """What ``cellseq plan`` reports of the plan it wrote (its --json document)."""
     result, report = run.plan, run.validation
     return {

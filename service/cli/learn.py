@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
@@ -17,6 +17,9 @@ from service.cli import render
 from service.cli.errors import fail_input
 from service.cli.options import DbOption, JsonFlag, ModelOption, PartOption
 from service.cli.render import out
+
+if TYPE_CHECKING:
+    from sequencing.trainconfig import TrainConfig
 
 FeaturesOption = Annotated[
     str | None,
@@ -159,7 +162,17 @@ def _check_train_arguments(server: str | None, local: dict, name: str | None) ->
         raise ValueError("--demos and --parts go together")
 
 
-def _train_here(config, demos, parts, db, part_ids, cv, out_file, name, as_json) -> dict:
+def _train_here(
+    config: TrainConfig,
+    demos: Path | None,
+    parts: Path | None,
+    db: str | None,
+    part_ids: list[str] | None,
+    cv: bool,
+    out_file: Path | None,
+    name: str | None,
+    as_json: bool,
+) -> dict:
     """Train in this process on the files or the store; save the model to ``out_file``
     and/or the store under ``name``; the training report."""
     from sequencing.threads import set_torch_threads

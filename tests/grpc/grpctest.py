@@ -4,6 +4,7 @@ on them."""
 
 from __future__ import annotations
 
+import json
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -108,3 +109,15 @@ def eventually(condition: Callable[[], bool], timeout: float = 10.0) -> bool:
             return True
         time.sleep(0.05)
     return condition()
+
+
+SMALL_PLATES = ("plate-b", "plate-h")  # 16 holes each: the exact lattice trains in seconds
+
+
+def store_small_plates(client: PlannerClient) -> None:
+    """Store the shipped demos of two small plates, and the plates, through IngestDemos."""
+    lines = (CELLS / "demos" / "plates.jsonl").read_text().splitlines()
+    demos = "\n".join(x for x in lines if json.loads(x)["part"] in SMALL_PLATES) + "\n"
+    parts = [(PARTS / "plates" / f"{p}.yaml").read_text() for p in SMALL_PLATES]
+    request = pb.IngestDemosRequest(demos_jsonl=demos, part_yamls=parts)
+    client.stub.IngestDemos(request, timeout=120)

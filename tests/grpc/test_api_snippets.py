@@ -3,18 +3,16 @@ swapped for the test server's): the docs' examples are code that works."""
 
 from __future__ import annotations
 
-import json
 import re
 from pathlib import Path
 
 import pytest
-from grpctest import CELLS, running
+from grpctest import running, store_small_plates
 
 from service.grpc.gen import planner_pb2 as pb
 
 API_MD = Path(__file__).resolve().parents[2] / "docs" / "api.md"
 SNIPPETS = re.findall(r"```python\n(.*?)```", API_MD.read_text(), re.S)
-PARTS = ("plate-b", "plate-h")  # 16 holes each: the exact lattice trains in seconds
 
 
 @pytest.fixture(scope="module")
@@ -24,11 +22,7 @@ def address(tmp_path_factory):
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("CELLSEQ_DB", str(tmp_path_factory.mktemp("store") / "cellseq.db"))
         with running(workers=2, queue_size=4) as (server, client):
-            lines = (CELLS / "demos" / "plates.jsonl").read_text().splitlines()
-            demos = "\n".join(x for x in lines if json.loads(x)["part"] in PARTS) + "\n"
-            parts = [(CELLS / "parts" / "plates" / f"{p}.yaml").read_text() for p in PARTS]
-            request = pb.IngestDemosRequest(demos_jsonl=demos, part_yamls=parts)
-            client.stub.IngestDemos(request, timeout=120)
+            store_small_plates(client)
             client.wait(client.train(pb.TrainRequest(name="plates")).name, timeout=300)
             yield f"127.0.0.1:{server.port}"
 

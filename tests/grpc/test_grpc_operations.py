@@ -11,7 +11,7 @@ import grpc
 import pytest
 from google.longrunning import operations_pb2
 from google.rpc import code_pb2
-from grpctest import CELLS, eventually, full_cell_request, running
+from grpctest import eventually, full_cell_request, running, store_small_plates
 from sqlalchemy import update
 from typer.testing import CliRunner
 
@@ -23,19 +23,13 @@ from service.grpc.server import PlannerServer
 from service.store import operations as records
 from service.store.db import open_store
 
-PARTS = ("plate-b", "plate-h")  # 16 holes each: the exact lattice trains in seconds
-
 
 @pytest.fixture(scope="module")
 def served(tmp_path_factory):
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("CELLSEQ_DB", str(tmp_path_factory.mktemp("store") / "cellseq.db"))
         with running(workers=1, queue_size=4) as (server, client):
-            lines = (CELLS / "demos" / "plates.jsonl").read_text().splitlines()
-            demos = "\n".join(x for x in lines if json.loads(x)["part"] in PARTS) + "\n"
-            parts = [(CELLS / "parts" / "plates" / f"{p}.yaml").read_text() for p in PARTS]
-            request = pb.IngestDemosRequest(demos_jsonl=demos, part_yamls=parts)
-            client.stub.IngestDemos(request, timeout=120)
+            store_small_plates(client)
             yield server, client
 
 
