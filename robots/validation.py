@@ -11,6 +11,7 @@ the stored samples, where they are exact.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
@@ -116,10 +117,12 @@ def validate_plan(
     clearance_every: float = 0.05,
     tolerances: Tolerances | None = None,
     order: list[str] | None = None,
+    progress: Callable[[int, int], None] | None = None,
 ) -> ValidationReport:
     """Replay ``segments`` in the ground-truth cell and report everything that is wrong;
     ``order``, the task order a plan file states, is checked against the part and against
-    the tasks the segments do."""
+    the tasks the segments do. ``progress``, if given, is called after each segment's
+    replay with (segments done, total), so a caller can show how far a long replay is."""
     tol = tolerances or Tolerances()
     truth = {
         tool: CollisionWorld.for_cell(robot, cell, tool, include_hidden=True)
@@ -144,6 +147,8 @@ def validate_plan(
         tr = seg.trajectory
         stored.append((offset + tr.t, tr.q, tr.qd, tr.qdd))
         offset += tr.duration
+        if progress is not None:
+            progress(k + 1, len(segments))
     report.limits = _limits(robot, fine, stored)
     report.continuity_errors = _continuity(robot, segments, tol.continuity)
     _tasks(report, robot, cell, segments, tol)
