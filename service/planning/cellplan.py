@@ -31,7 +31,7 @@ from robots.kinematics import task_target
 from robots.motion import MotionOptions, densify, plan_motion
 from robots.reachability import reach_tasks, worlds_for
 from robots.robot import Robot
-from robots.timing import time_parameterize
+from robots.timing import Timer
 from robots.trajectory import Trajectory
 from robots.validation import Segment
 
@@ -244,6 +244,7 @@ class _Builder:
     ):
         self.robot, self.worlds, self.options, self.tool = robot, worlds, options, tool
         self.views = views
+        self.timer = Timer(robot, options.torque_limits)  # its constraints built once
         self.q, self.at = robot.home.copy(), "home"
         self.segments: list[PlannedSegment] = []
 
@@ -319,9 +320,7 @@ class _Builder:
         world, resolution = self.worlds[self.tool], self.options.motion.resolution
         candidates = [path, *(densify(path, spacing) for spacing in RETIME_SPACINGS)]
         for retimes, candidate in enumerate(candidates):
-            trajectory = time_parameterize(
-                self.robot, candidate, self.options.dt, self.options.torque_limits
-            )
+            trajectory = self.timer(candidate, self.options.dt)
             if np.all(world.valid_mask(densify(trajectory.q, resolution))):
                 return trajectory, retimes
         raise PlanningError(
