@@ -8,6 +8,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from robots import timing
 from robots.timing import time_parameterize
 
 
@@ -72,3 +73,30 @@ def test_trajectory_passes_through_the_waypoints_at_rest_at_both_ends(ur5) -> No
 def test_a_single_distinct_waypoint_is_a_still_trajectory(ur5) -> None:
     traj = time_parameterize(ur5, np.array([ur5.home, ur5.home, ur5.home + 1e-9]))
     assert traj.duration == 0.0 and np.allclose(traj.q, ur5.home)
+
+
+def test_samples_are_toppras_constant_acceleration_parameterization(ur5) -> None:
+    """The array evaluation gives what toppra's own ParametrizeConstAccel gives."""
+    import toppra as ta
+    from toppra.parametrizer import ParametrizeConstAccel
+
+    path = awkward_path(ur5, np.random.default_rng(5))
+    waypoints = timing._distinct(path)
+    chord = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(waypoints, axis=0), axis=1))])
+    spline = ta.SplineInterpolator(chord / chord[-1], waypoints)
+    grid = np.linspace(0.0, 1.0, 80)
+    sd = np.sin(np.pi * grid) * (1.0 + 0.3 * np.cos(5 * grid))  # at rest at both ends
+    ours = timing._const_accel_samples(spline, grid, sd, dt=0.001)
+    theirs = ParametrizeConstAccel(spline, grid, sd)
+    assert np.isclose(ours.duration, theirs.duration)
+    for order, samples in enumerate((ours.q, ours.qd, ours.qdd)):
+        assert np.allclose(samples, theirs(ours.t, order), atol=1e-9)
+
+
+def test_one_timer_gives_each_path_what_a_fresh_one_gives(ur5) -> None:
+    rng = np.random.default_rng(8)
+    paths = [awkward_path(ur5, rng) for _ in range(3)]
+    timer = timing.Timer(ur5)
+    for path in paths + paths[:1]:
+        reused, fresh = timer(path, dt=0.002), time_parameterize(ur5, path, dt=0.002)
+        assert np.array_equal(reused.t, fresh.t) and np.array_equal(reused.qdd, fresh.qdd)
