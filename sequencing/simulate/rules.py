@@ -270,3 +270,125 @@ def tack_then_fill() -> Rule:
         return lambda done, last: (rank,)
 
     return Rule("tack-then-fill", prepare)
+
+
+# --- rules written for the benchmark from shop practice (issue 27) -----------------------------
+# Written from how drillers, laminators and fastener setters say they order work, without
+# reading the learner's features.
+
+
+def long_axis(taskset: TaskSet) -> int:
+    """0 (x) or 1 (y): the in-plane axis along which the tasks' bounding box is longer."""
+    low, high = _bounds(taskset)
+    extent = high - low
+    return 0 if extent[0] >= extent[1] else 1
+
+
+def bands(values: np.ndarray, gap: float) -> np.ndarray:
+    """Band index per task along one coordinate: sorted values start a new band where they
+    jump by more than `gap` (rows or columns of a pattern whose pitch is not uniform)."""
+    order = np.argsort(values, kind="stable")
+    jumps = np.diff(values[order]) > gap
+    band = np.empty(len(values), dtype=float)
+    band[order] = np.concatenate([[0], np.cumsum(jumps)])
+    return band
+
+
+def columns_across(taskset: TaskSet) -> tuple[np.ndarray, np.ndarray]:
+    """(column band along the long axis, coordinate across it) per task; a column is a band
+    across the long axis, split where the tasks are more than half a pitch apart."""
+    along = long_axis(taskset)
+    xy = taskset.positions[:, :2]
+    return bands(xy[:, along], 0.5 * spacing(taskset)), xy[:, 1 - along]
+
+
+def raster_columns() -> Rule:
+    """Columns across the long axis, in order from the datum end (low on the long axis), each
+    swept the same way, from the low side of the short axis: a typewriter raster, as with a
+    drill that is always fed from one side and brought back before the next column."""
+
+    def prepare(taskset: TaskSet) -> Keys:
+        column, across = columns_across(taskset)
+        return lambda done, last: (column, across)
+
+    return Rule("raster-columns", prepare)
+
+
+def hull_rings(taskset: TaskSet) -> np.ndarray:
+    """Ring per task, 0 outermost: the tasks on (within a quarter pitch of) the convex hull of
+    those not yet in a ring, peeled layer by layer; a last few in a line form the last ring."""
+    from scipy.spatial import ConvexHull
+
+    xy = taskset.positions[:, :2]
+    tolerance = 0.25 * spacing(taskset)
+    ring = np.full(taskset.n, -1.0)
+    left = np.arange(taskset.n)
+    k = 0
+    while left.size:
+        points = xy[left]
+        if left.size < 3 or np.linalg.matrix_rank(points - points.mean(axis=0), tol=1e-9) < 2:
+            ring[left] = k
+            break
+        equations = ConvexHull(points).equations  # a·p + b ≤ 0 inside
+        depth = -(points @ equations[:, :2].T + equations[:, 2]).max(axis=1)
+        on = depth <= tolerance
+        ring[left[on]] = k
+        left = left[~on]
+        k += 1
+    return ring
+
+
+def spiral_inward() -> Rule:
+    """The outline first, then the next ring in, and so on (rings by `hull_rings`), always
+    counter-clockwise about the part centre: the next task of a ring is the one the smallest
+    turn on from the last task (the first, the one nearest the datum corner), the way one fixes
+    a sheet's edge all round before working in."""
+
+    def prepare(taskset: TaskSet) -> Keys:
+        low, high = _bounds(taskset)
+        offset = taskset.positions[:, :2] - (low + high) / 2
+        angle = np.arctan2(offset[:, 1], offset[:, 0])
+        ring = hull_rings(taskset)
+
+        def keys(done: np.ndarray, last: int) -> tuple[np.ndarray, ...]:
+            if last < 0:
+                return ring, np.zeros(taskset.n)
+            return ring, np.mod(angle - angle[last], 2 * np.pi)
+
+        return keys
+
+    return Rule("spiral-inward", prepare)
+
+
+def alternate_ends() -> Rule:
+    """From both ends toward the middle: the next task is in the outermost column left (by
+    `columns_across`), at the low end and the high end of the long axis in turn (clamps or
+    temporary fasteners set from the ends inward so that the sheet cannot creep); within a
+    column, the task nearest the last one."""
+
+    def prepare(taskset: TaskSet) -> Keys:
+        column, _ = columns_across(taskset)
+
+        def keys(done: np.ndarray, last: int) -> tuple[np.ndarray, ...]:
+            sign = 1.0 if int(done.sum()) % 2 == 0 else -1.0
+            return (sign * column,)
+
+        return keys
+
+    return Rule("alternate-ends", prepare)
+
+
+def attribute_bands(attribute: str, bands_count: int = 3) -> Rule:
+    """Tasks in `bands_count` equal-count bands of `attribute`, the highest band first (the
+    most curved regions while the material is freshest, the largest holes first); within a
+    band, the nearest task, starting from the datum corner."""
+
+    def prepare(taskset: TaskSet) -> Keys:
+        if attribute not in taskset.attributes:
+            raise ValueError(f"part {taskset.part_id!r} has no attribute {attribute!r}")
+        value = np.nan_to_num(taskset.attributes[attribute], nan=-np.inf)
+        edges = np.quantile(value[np.isfinite(value)], np.linspace(0, 1, bands_count + 1)[1:-1])
+        band = -np.searchsorted(edges, value, side="right").astype(float)
+        return lambda done, last: (band,)
+
+    return Rule(f"bands-of-{attribute}", prepare)

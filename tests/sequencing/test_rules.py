@@ -19,6 +19,10 @@ ALL_RULES = [
     rules.tool_then_nearest(),
     rules.corners_last(),
     rules.tack_then_fill(),
+    rules.raster_columns(),
+    rules.spiral_inward(),
+    rules.alternate_ends(),
+    rules.attribute_bands("diameter"),
 ]
 
 
@@ -94,6 +98,56 @@ def test_tack_opposite_corners_then_fill():
     assert rules.rule_order(ts, rules.tack_then_fill()).tolist() == [0, 8, 6, 2, 1, 4, 3, 7, 5]
 
 
+def test_bands_split_where_values_jump():
+    values = np.array([0.0, 2.1, 0.2, 1.0, 2.0, 0.4])
+    assert rules.bands(values, 0.5).tolist() == [0, 2, 0, 1, 2, 0]
+
+
+def test_raster_columns_keep_their_direction():
+    ts = grid(3, 4)  # x is the long axis: columns are x = 0..3, each swept up in y
+    assert rules.rule_order(ts, rules.raster_columns()).tolist() == [
+        0,
+        4,
+        8,
+        1,
+        5,
+        9,
+        2,
+        6,
+        10,
+        3,
+        7,
+        11,
+    ]
+    tall = grid(4, 2)  # y is longer: columns are the rows y = 0..3, each swept along +x
+    assert rules.rule_order(tall, rules.raster_columns()).tolist() == [0, 1, 2, 3, 4, 5, 6, 7]
+
+
+def test_spiral_goes_round_the_outline_then_inward():
+    assert rules.hull_rings(grid(4, 5)).reshape(4, 5).tolist() == [
+        [0, 0, 0, 0, 0],
+        [0, 1, 1, 1, 0],
+        [0, 1, 1, 1, 0],
+        [0, 0, 0, 0, 0],
+    ]
+    # counter-clockwise from the datum corner: along the bottom, up the right, back along the
+    # top and down the left; then the inner ring from where the outer one ended
+    order = rules.rule_order(grid(3, 4), rules.spiral_inward())
+    assert order.tolist() == [0, 1, 2, 3, 7, 11, 10, 9, 8, 4, 5, 6]
+
+
+def test_alternate_ends_work_inward_from_both_ends():
+    order = rules.rule_order(grid(3, 4), rules.alternate_ends())
+    assert order.tolist() == [0, 3, 4, 7, 8, 11, 9, 10, 5, 6, 1, 2]
+
+
+def test_attribute_bands_highest_first_then_nearest():
+    ts = grid(2, 3, value=[1, 2, 3, 4, 5, 6])  # terciles {1, 2}, {3, 4}, {5, 6}
+    assert rules.rule_order(ts, rules.attribute_bands("value")).tolist() == [4, 5, 2, 3, 0, 1]
+    with pytest.raises(ValueError, match="no attribute 'curvature'"):
+        rules.rule_order(ts, rules.attribute_bands("curvature"))
+
+
 def test_precedence_makes_a_rule_wait():
     ts = with_precedence(grid(1, 5), [(4, 2)])  # the centre only after the right end
     assert rules.rule_order(ts, rules.centre_out()).tolist() == [1, 3, 4, 2, 0]
@@ -110,6 +164,8 @@ def test_generated_parts(make):
         for rule in ALL_RULES:
             if rule.name.startswith("greedy") and make is partgen.layup_mold:
                 rule = rules.greedy_attribute("curvature", "high" in rule.name)
+            if rule.name.startswith("bands") and make is partgen.layup_mold:
+                rule = rules.attribute_bands("curvature")
             order = rules.demonstrate(ts, rule, np.random.default_rng(seed), 0.3)
             check_order(ts, order)
     assert max(spans) > 2 * min(spans)  # scale varies per part
