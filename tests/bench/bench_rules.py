@@ -128,6 +128,11 @@ RULES: dict[str, Callable[[str], rules.Rule]] = {
     "tool-grouped then nearest": lambda f: rules.tool_then_nearest(),
     "corners/edges last": lambda f: rules.corners_last(),
     "tack four extremes then fill": lambda f: rules.tack_then_fill(),
+    # Written without seeing the learner's features (issue 27, item 5):
+    "raster columns from the datum end": lambda f: rules.raster_columns(),
+    "spiral inward": lambda f: rules.spiral_inward(),
+    "alternate ends inward": lambda f: rules.alternate_ends(),
+    "attribute bands, highest first": lambda f: rules.attribute_bands(GREEDY_ATTRIBUTE[f]),
 }
 QUICK_RULES = ("greedy (highest attribute on the frontier)", "centre-out", "corners/edges last")
 QUICK_FAMILIES = ("molds", "gen-panels")
