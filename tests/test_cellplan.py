@@ -162,10 +162,12 @@ def test_hand_edited_jump_is_caught_by_validation(plan_json, ur5, ur5_cell) -> N
     assert not report.valid
 
 
-def test_given_order_must_be_complete_and_respect_precedence(ur5_cell) -> None:
+def test_given_order_is_completed_and_must_respect_precedence(ur5_cell) -> None:
     ids = [t.id for t in ur5_cell.part.tasks]
-    with pytest.raises(OrderError, match=r"missing \['t0'\]"):
-        resolve_order("given:" + ",".join(ids[1:]), ur5_cell.part)
+    completed = resolve_order("given:t3,t1", ur5_cell.part)  # a prefix: nearest does the rest
+    assert completed[:2] == ["t3", "t1"] and sorted(completed) == sorted(ids)
+    with pytest.raises(OrderError, match="comes before t0, which must come first"):
+        resolve_order("given:" + ",".join(ids[1:]), ur5_cell.part)  # t0 is what the rest follow
     bolt = next(t for t in ur5_cell.part.tasks if t.after)
     early = [bolt.id] + [i for i in ids if i != bolt.id]
     with pytest.raises(OrderError, match=f"{bolt.id} comes before"):

@@ -18,9 +18,12 @@ from sequencing import (
     TrainConfig,
     train,
 )
+from sequencing.beam import ScoredOrder
 from sequencing.evaluation import cross_validate
 from sequencing.sequencer import SequenceResult, sequence_part
 from service import store
+from service.learning import storeids
+from service.learning.partfit import check_fit
 from service.store.demofile import DemoRecord, PartRules, checked_records
 from service.tasksets import part_taskset
 
@@ -103,26 +106,59 @@ def load_model(path: str | Path) -> Model:
 
 
 def resolve_model(spec: str, db: str | None) -> Model:
-    """A model file from ``cellseq train``, or else a stored ``NAME[@VERSION]``."""
+    """A model file from ``cellseq train``, or else a stored ``NAME[@VERSION]`` (StoreError
+    naming the nearest stored names where it is not stored)."""
     if is_file(Path(spec)):
         return load_model(spec)
-    return store.load_model(store.open_store(db, must_exist=True), spec)
+    found = store.open_store(db, must_exist=True)
+    storeids.check_model(found, spec)
+    return store.load_model(found, spec)
 
 
 def resolve_part(spec: str, db: str | None) -> Part:
-    """A part file, or else the id of a part in the store."""
+    """A part file, or else the id of a part in the store (StoreError naming the nearest
+    stored ids where it is not stored)."""
     if is_file(Path(spec)):
         return load_part(spec)
-    return store.get_part(store.open_store(db, must_exist=True), spec)
+    found = store.open_store(db, must_exist=True)
+    storeids.check_part(found, spec)
+    return store.get_part(found, spec)
 
 
 def order_part(
-    model: Model, part: Part, width: int, top_k: int, reachable: np.ndarray | None = None
+    model: Model,
+    part: Part,
+    width: int,
+    top_k: int,
+    reachable: np.ndarray | None = None,
+    decoding: str | None = None,
+    allow_missing: bool = False,
+    model_name: str = "the model",
 ) -> SequenceResult:
     """The model's best orders for a part: the exact optimum where the lattice fits, else beam
-    (unreachable tasks left out and reported)."""
+    (unreachable tasks left out and reported); ``decoding`` "plan" or "steps" instead of the
+    model's own. MissingFeatures when the part lacks what the model's features read (a model
+    of another family), unless ``allow_missing``."""
     taskset = part_taskset(part, reachable=reachable)
-    return sequence_part(model, taskset, width=width, top_k=top_k)
+    if not allow_missing:
+        check_fit(model_name, _read_features(model), taskset)
+    return sequence_part(model, taskset, width=width, top_k=top_k, decoding=decoding)
+
+
+def _read_features(model: Model) -> list[str]:
+    """The features the model's reward reads: a linear reward's with a weight, an MLP's all."""
+    if model.reward.kind != "linear":
+        return list(model.spec.names)
+    return [name for name, w in model.weights.items() if w != 0.0]
+
+
+def ranked(result: SequenceResult) -> list[tuple[ScoredOrder, bool]]:
+    """The result's orders best first by their reward, each with whether it is the order
+    the model's decoding chose (the first the sequencer returned: under step-by-step
+    decoding not always the best by reward)."""
+    chosen = result.orders[0] if result.orders else None
+    orders = sorted(result.orders, key=lambda o: -float(o.score))  # stable: ties keep rank
+    return [(o, o is chosen) for o in orders]
 
 
 def training_report(model: Model, summary: dict) -> dict:

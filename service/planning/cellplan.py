@@ -34,6 +34,7 @@ from robots.robot import Robot
 from robots.timing import Timer
 from robots.trajectory import Trajectory
 from robots.validation import Segment
+from service.planning.progress import report
 
 # Densify-and-retime spacings (rad) tried in turn when the timed curve leaves free space.
 RETIME_SPACINGS = (0.1, 0.03, 0.01)
@@ -126,7 +127,8 @@ def plan_cell(
     chosen = _least_travel(
         robot.home, [tasks[t].tool for t in order], [approaches[t] for t in order]
     )
-    for task_id, path in zip(order, chosen, strict=True):
+    report("planning", 0, len(order))
+    for k, (task_id, path) in enumerate(zip(order, chosen, strict=True)):
         tool = tasks[task_id].tool
         if tool != builder.tool:
             builder.transit(robot.home, "home")
@@ -134,6 +136,7 @@ def plan_cell(
         builder.transit(path[0], f"above:{task_id}")
         builder.add("approach", f"above:{task_id}", task_id, path, "linear")
         builder.add("retreat", task_id, f"above:{task_id}", path[::-1], "linear")
+        report("planning", k + 1, len(order))
     builder.transit(robot.home, "home")
     return CellPlan(
         cell.name, cell.part.id, robot.name, robot.joint_names, list(order), builder.segments
@@ -188,9 +191,11 @@ def _approaches(
     """Per task of ``order``, the joint paths of the straight approaches that work, one per
     IK solution; and the tasks with none, each with why."""
     tasks = {t.id: t for t in cell.part.tasks}
+    report("IK", 0, len(order))
     reach = {r.task: r for r in reach_tasks(robot, cell, worlds)}
     out, blocked = {}, {}
-    for task_id in order:
+    for k, task_id in enumerate(order):
+        report("IK", k, len(order))
         r = reach[task_id]
         if not r.reachable:
             why = "; ".join(str(c) for c in r.rejected[0]) if r.rejected else "no IK solution"
@@ -203,6 +208,7 @@ def _approaches(
             blocked[task_id] = f"task {task_id}: no straight approach works ({moves[0].reason})"
             continue
         out[task_id] = paths
+    report("IK", len(order), len(order))
     return out, blocked
 
 

@@ -1,0 +1,111 @@
+"""A command's arguments checked before anything heavy is imported.
+
+Loading a cell imports pinocchio and trimesh, ordering imports torch, planning OMPL: seconds
+each. A mistyped path, an unknown option value or an id the store does not have should fail
+at once (tests/test_cli_fast_failures.py holds every command to a second), so each command
+first runs the checks here, which need only the standard library, and the store's tables
+where an id must be looked up (service.learning.storeids).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+# What a value that names a file looks like: a stored id or NAME@VERSION has neither a
+# folder nor one of these endings.
+FILE_SUFFIXES = (".yaml", ".yml", ".json", ".jsonl", ".csv")
+
+# robots.motion.PLANNERS, spelled out: that module imports OMPL (tests/test_cli_fast_failures.py
+# holds the two equal).
+PLANNERS = ("RRTConnect", "RRT", "PRM", "PRMstar", "BITstar", "InformedRRTstar")
+ORDERS = ("nearest", "learned", "given:ID,ID,...")
+
+
+class ArgumentError(ValueError):
+    """A command-line argument that cannot be used; the message names the option."""
+
+
+def existing_file(path: Path, flag: str) -> Path:
+    """``path`` if it is a file; else ArgumentError "FLAG: no such file: PATH"."""
+    if _is(path, "file"):
+        return path
+    if _is(path, "dir"):
+        raise ArgumentError(f"{flag}: {path} is a folder, not a file")
+    raise ArgumentError(f"{flag}: no such file: {path}")
+
+
+def existing_folder(path: Path, flag: str) -> Path:
+    if _is(path, "dir"):
+        return path
+    if _is(path, "file"):
+        raise ArgumentError(f"{flag}: {path} is a file, not a folder")
+    raise ArgumentError(f"{flag}: no such folder: {path}")
+
+
+def writable_at(path: Path, flag: str) -> Path:
+    """``path`` if a file can be written there: its folder exists, and it is no folder."""
+    if _is(path, "dir"):
+        raise ArgumentError(f"{flag}: {path} is a folder; give a file name")
+    folder = path.parent
+    if not _is(folder, "dir"):
+        raise ArgumentError(f"{flag}: no such folder: {folder}")
+    return path
+
+
+def file_or_id(spec: str, flag: str, what: str) -> Path | None:
+    """The file ``spec`` names, or None where ``spec`` is an id for the store. A value that
+    looks like a path (a folder in it, or a file's ending) and names no file is "no such
+    file", not an id the store lacks: ``what`` says what an id would have been."""
+    path = Path(spec).expanduser()
+    if _is(path, "file"):
+        return path
+    if looks_like_path(spec):
+        raise ArgumentError(f"{flag}: no such file: {spec} (else give {what})")
+    return None
+
+
+def looks_like_path(spec: str) -> bool:
+    return (
+        "/" in spec
+        or "\\" in spec
+        or spec.startswith(("~", "."))
+        or Path(spec).suffix.lower() in FILE_SUFFIXES
+    )
+
+
+def order_kind(spec: str, has_model: bool) -> str:
+    """ "nearest", "learned" or "given" for an ``--order`` value; ArgumentError otherwise."""
+    if spec in ("nearest", "learned"):
+        if spec == "learned" and not has_model:
+            raise ArgumentError("--order learned needs --model MODEL")
+        return spec
+    if spec.startswith("given:"):
+        if not [t for t in spec.removeprefix("given:").split(",") if t.strip()]:
+            raise ArgumentError("--order given: needs task ids, e.g. given:h1,h2")
+        return "given"
+    raise ArgumentError(f"--order: expected {', '.join(ORDERS)}; got {spec!r}")
+
+
+def planner(name: str | None) -> None:
+    if name is not None and name not in PLANNERS:
+        raise ArgumentError(f"--planner: unknown {name!r}; known: {', '.join(PLANNERS)}")
+
+
+def positive(value: float | None, flag: str) -> None:
+    if value is not None and not (math.isfinite(value) and value > 0):
+        raise ArgumentError(f"{flag}: must be a positive number, got {value}")
+
+
+def at_least(value: int | None, low: int, flag: str) -> None:
+    if value is not None and value < low:
+        raise ArgumentError(f"{flag}: must be at least {low}, got {value}")
+
+
+def _is(path: Path, kind: str) -> bool:
+    """Whether ``path`` is a file (or folder); False also for a name no file system takes
+    (too long, a NUL byte), which Path.is_file raises on."""
+    try:
+        return path.is_file() if kind == "file" else path.is_dir()
+    except (OSError, ValueError):
+        return False
