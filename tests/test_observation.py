@@ -25,9 +25,7 @@ from robots.observation import (
 )
 from robots.reachability import reach_tasks, worlds_for
 from robots.sensors import observe, robot_meshes
-from service.learning.ordering import resolve_order
 from service.planning.cellplan import PlanningError, PlanOptions, plan_transit
-from service.planning.observed import plan_observed
 
 
 def camera(cell, name: str, eye, target):
@@ -324,26 +322,6 @@ def test_conservative_plans_never_meet_hidden_clutter(ur5, ur5_cell, observer) -
     assert planned["conservative"] >= 100, planned
     assert collided["conservative"] == 0, collided
     assert collided["cad"] > 0, f"the clutter must be in the way: {collided} of {planned}"
-
-
-def test_unseen_obstacle_is_reobserved_and_the_segment_replanned(ur5, ur5_cell) -> None:
-    """No cameras, optimistic: the plan meets the hidden cable; a view of the contact finds
-    it and the colliding transit is planned again, now valid."""
-    cell = ur5_cell.model_copy(
-        update={"sensors": [], "hidden": [h for h in ur5_cell.hidden if h.name == "cable"]}
-    )
-    result = plan_observed(ur5, cell, resolve_order("nearest", cell.part), policy="optimistic")
-    assert result.first_validation.collisions and not result.first_validation.valid
-    assert (
-        result.rounds
-        and result.rounds[0].obstacle == "cable"
-        and result.rounds[0].newly_occupied > 0
-    )
-    assert result.rounds[0].replanned == "segment"
-    assert result.validation.valid, result.validation.to_json()
-    assert result.summary()["collisions_before_reobservation"] == len(
-        result.first_validation.collisions
-    )
 
 
 def test_the_inside_test_agrees_with_the_geometry_and_draws_nothing():

@@ -24,8 +24,8 @@ from robots.validation import validate_plan
 from service.learning.ordering import resolve_order
 from service.planning.activeviews import ActiveViews
 from service.planning.cellplan import CellPlan, PlanningError, PlanOptions, plan_transit_looking
-from service.planning.observed import plan_observed
 from service.planning.planfile import plan_record
+from service.planning.validated import plan_and_validate
 
 WRIST = {
     "name": "cam-wrist",
@@ -205,8 +205,8 @@ def test_the_example_mold_cell_looks_before_it_moves(panda, panda_cell, tmp_path
     voxel tests of 2026-12-18; whether a plan meets one turns on the way the planner draws.)"""
     sensors = [s for s in panda_cell.sensors if s.name != "cam-left"]
     cell = panda_cell.model_copy(update={"sensors": sensors})
-    result = plan_observed(panda, cell, resolve_order("nearest", cell.part))
-    report = result.validation
+    run = plan_and_validate(panda, cell, resolve_order("nearest", cell.part))
+    result, report = run.observed, run.validation
     assert result.views_taken, "the cameras leave the way seen: nothing to look at"
     kinds = [s.segment.kind for s in result.plan.segments]
     assert kinds.count("view") == len(result.views_taken) == len(report.views)

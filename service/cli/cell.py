@@ -8,6 +8,7 @@ import, and ``cellseq --help`` or a scripted ``cellseq check`` should not pay fo
 from __future__ import annotations
 
 import json
+import time
 from enum import StrEnum
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
@@ -15,14 +16,16 @@ from typing import TYPE_CHECKING, Annotated
 import typer
 
 from robots.issues import FileError
-from service.cli import render
+from service.cli import preflight, progress, render
 from service.cli.errors import fail, fail_input
-from service.cli.options import JsonFlag
-from service.cli.render import out
+from service.cli.learn import AllowMissingFlag, Decoding, DecodingOption
+from service.cli.options import JsonFlag, QuietFlag
+from service.cli.render import out, plural
 
 if TYPE_CHECKING:
     from robots.cell import Cell
     from robots.robot import Robot
+    from sequencing import Model
     from service.planning.cellplan import PlanOptions
     from service.planning.validated import ValidatedPlan
 
@@ -37,9 +40,7 @@ class WorldModel(StrEnum):
     cad = "cad"
 
 
-# Spelled out rather than read from robots.motion, which imports OMPL; an unknown name's
-# error lists robots.motion.PLANNERS.
-PLANNER_HELP = "RRTConnect, RRT, PRM, PRMstar, BITstar or InformedRRTstar"
+PLANNER_HELP = ", ".join(preflight.PLANNERS)
 
 
 UnknownSpaceOption = Annotated[
@@ -77,6 +78,10 @@ def check(
 
     Example: cellseq check robots/cells/ur5-drill-plate.yaml --json
     """
+    try:
+        preflight.existing_file(cell, "CELL")
+    except preflight.ArgumentError as e:
+        fail_input(e, as_json)
     from robots.cell import CellError, is_part_file
     from service.planning.checks import PartCheck, check_cell, check_part
 
@@ -98,7 +103,11 @@ def plan(
         Path, typer.Option("--out", help="Plan JSON to write.", show_default=False)
     ],
     order: Annotated[
-        str, typer.Option(help="nearest, learned (needs --model), or given:ID,ID,...")
+        str,
+        typer.Option(
+            help="nearest (one tool at a time, the nearest task next), learned (needs "
+            "--model), or given:ID,ID,... (a prefix is completed by the model, else nearest)."
+        ),
     ] = "nearest",
     model: Annotated[
         str | None,
@@ -118,53 +127,137 @@ def plan(
     seed: Annotated[int | None, typer.Option(help="OMPL random seed (>= 1; default 1).")] = None,
     unknown_space: UnknownSpaceOption = None,
     world: WorldOption = WorldModel.observed,
-    reobserve: Annotated[
-        int, typer.Option(help="Re-observation rounds when validation meets the unseen.")
-    ] = 3,
     view_file: Annotated[
         Path | None,
         typer.Option("--view", help="Also write the 3-D view of the plan (HTML) here."),
     ] = None,
+    validation_file: Annotated[
+        Path | None,
+        typer.Option(
+            "--validation",
+            help="Also write the ground-truth validation here (as cellseq validate --json).",
+        ),
+    ] = None,
+    decoding: DecodingOption = None,
+    allow_missing_features: AllowMissingFlag = False,
+    quiet: QuietFlag = False,
     as_json: JsonFlag = False,
 ) -> None:
     """Plan and time every motion for a task order, and write the plan JSON.
 
     Home, each task (a straight approach and retreat along its normal), home. The plan is
     made on the observed model (CAD geometry plus the cameras' voxels, unseen space by
-    policy), validated on the ground truth, and where it meets something unseen the cell is
-    looked at again and the motion replanned. Exits 1 when the order cannot be planned.
+    policy); the finished plan is then validated on the simulated ground-truth cell, which
+    the planner never sees. The verdict is printed, and with --validation written, from
+    that one replay. Exits 1 when the order cannot be planned.
 
     Example: cellseq plan --cell robots/cells/ur5-drill-plate.yaml --order nearest --out plan.json
 
     Learned: cellseq plan --cell CELL.yaml --order learned --model model.json --out plan.json
     """
+    began = time.perf_counter()
+    try:  # every path and option before the planner (OMPL, pinocchio) or torch is imported
+        preflight.existing_file(cell, "--cell")
+        if part is not None:
+            preflight.existing_file(part, "--part")
+        kind = preflight.order_kind(order, model is not None)
+        if model is not None:
+            _model_exists(model, kind)
+        for given, flag in (
+            (out_file, "--out"),
+            (view_file, "--view"),
+            (validation_file, "--validation"),
+        ):
+            if given is not None:
+                preflight.writable_at(given, flag)
+        preflight.planner(planner)
+        preflight.positive(time_limit, "--time-limit")
+        preflight.at_least(seed, 1, "--seed")
+    except preflight.ArgumentError as e:
+        fail_input(e, as_json)
     from service.planning.cellplan import PlanningError
     from service.planning.planfile import write_plan
+    from service.planning.progress import reporting
     from service.planning.validated import plan_and_validate
 
-    try:
-        cell_model, robot, tasks, options = _plan_inputs(
-            cell, part, world, model, order, planner, time_limit, seed
-        )
-    except (FileError, ValueError) as e:
-        fail_input(e, as_json)
-    policy = unknown_space.value if unknown_space else None
-    try:
-        run = plan_and_validate(
-            robot, cell_model, tasks, options, world.value, policy, max_rounds=reobserve
-        )
-    except PlanningError as e:
-        fail(str(e), as_json)
-    write_plan(run.plan, out_file, run.observation())
-    if view_file is not None:
-        from service.cli.view import write_plan_view
+    clock = _Clock(began)
+    with progress.shown(quiet) as listener, reporting(listener):
+        clock.lap("imports")
+        try:
+            cell_model, robot, learned, options = _plan_inputs(
+                cell, part, world, model, planner, time_limit, seed
+            )
+            clock.lap("loading")
+            tasks = _order(order, cell_model, learned, decoding, allow_missing_features)
+            clock.lap("ordering")
+        except (FileError, ValueError) as e:
+            fail_input(e, as_json)
+        policy = unknown_space.value if unknown_space else None
+        try:
+            run = plan_and_validate(robot, cell_model, tasks, options, world.value, policy)
+        except PlanningError as e:
+            fail(str(e), as_json)
+        clock.split_plan(run)
+        write_plan(run.plan, out_file, run.observation())
+        if validation_file is not None:
+            _write_json(validation_file, run.validation.to_json())
+        if view_file is not None:
+            from service.cli.view import write_plan_view
 
-        write_plan_view(robot, cell_model, run, view_file)
-    summary = _plan_summary(run, out_file, view_file)
+            write_plan_view(robot, cell_model, run, view_file)
+        clock.lap("writing")
+    summary = _plan_summary(run, out_file, view_file, validation_file, clock.laps)
     if as_json:
         print(json.dumps(summary, indent=2))
     else:
         render.print_plan(summary, run.validation)
+
+
+class _Clock:
+    """Where a command's wall time went, lap by lap: the laps add up to the whole."""
+
+    def __init__(self, began: float):
+        self.began = self.last = began
+        self.laps: dict[str, float] = {}
+
+    def lap(self, name: str) -> None:
+        now = time.perf_counter()
+        self.laps[name] = self.laps.get(name, 0.0) + now - self.last
+        self.last = now
+
+    def split_plan(self, run: ValidatedPlan) -> None:
+        """The plan-and-validate lap in its parts: OMPL's planning, TOPPRA's timing and the
+        replay as the plan measured them, the rest (observing, IK, approaches, checks)."""
+        now = time.perf_counter()
+        plan = run.plan
+        known = {
+            "motion planning": plan.planning_time,
+            "timing": plan.timing_time,
+            "validation": run.validation_time,
+        }
+        self.laps["observing, IK and checks"] = max(now - self.last - sum(known.values()), 0.0)
+        self.laps.update(known)
+        self.last = now
+
+
+def _model_exists(model: str, order_kind: str) -> None:
+    """A --model given as a path must be a file; one given as an id must be in the store."""
+    if order_kind == "nearest":
+        raise preflight.ArgumentError("--model is for --order learned or a given: prefix")
+    if preflight.file_or_id(model, "--model", "a stored model, NAME or NAME@VERSION") is None:
+        from service.learning.storeids import StoreError, check_ids
+
+        try:
+            check_ids(None, None, model)
+        except StoreError as e:
+            raise preflight.ArgumentError(f"--model: {e}") from None
+
+
+def _write_json(path: Path, document: dict) -> None:
+    """Write atomically: a file on disk is never half a document."""
+    partial = path.with_name(f".{path.name}.partial")
+    partial.write_text(json.dumps(document, indent=2))
+    partial.replace(path)
 
 
 def _plan_inputs(
@@ -172,47 +265,66 @@ def _plan_inputs(
     part: Path | None,
     world: WorldModel,
     model: str | None,
-    order: str,
     planner: str | None,
     time_limit: float | None,
     seed: int | None,
-) -> tuple[Cell, Robot, list[str], PlanOptions]:
-    """The cell (with ``--part``), its robot, the order and the options of ``cellseq plan``;
+) -> tuple[Cell, Robot, Model | None, PlanOptions]:
+    """The cell (with ``--part``), its robot, the model and the options of ``cellseq plan``;
     ValueError or FileError for any that is unusable, before anything is planned."""
     from robots.cell import load_cell
     from robots.motion import MotionOptions
     from robots.robot import load_robot
-    from service.learning.ordering import resolve_order
-    from service.learning.training import resolve_model
     from service.planning.cellpart import with_part
     from service.planning.cellplan import PlanOptions
     from service.planning.observed import OBSERVED_NEEDS_BOUNDS
 
     cell_model = with_part(load_cell(cell), part)
     if world is WorldModel.observed and cell_model.unknown_space.bounds is None:
-        raise ValueError(f"{cell.name}: unknown_space.bounds: {OBSERVED_NEEDS_BOUNDS}")
+        raise ValueError(f"{cell}: unknown_space.bounds: {OBSERVED_NEEDS_BOUNDS}")
     robot = load_robot(cell_model)
-    learned = resolve_model(model, None) if model else None
-    tasks = resolve_order(order, cell_model.part, learned)
+    learned = None
+    if model is not None:
+        from service.learning.training import resolve_model
+
+        learned = resolve_model(model, None)
     chosen = {"planner": planner, "time_limit": time_limit, "seed": seed}
     motion = MotionOptions.from_planning(
         cell_model.planning, **{k: v for k, v in chosen.items() if v is not None}
     )
-    return cell_model, robot, tasks, PlanOptions(motion=motion)
+    return cell_model, robot, learned, PlanOptions(motion=motion)
 
 
-def _plan_summary(run: ValidatedPlan, out_file: Path, view_file: Path | None) -> dict:
+def _order(
+    spec: str, cell: Cell, model: Model | None, decoding: Decoding | None, allow_missing: bool
+) -> list[str]:
+    from service.learning.ordering import resolve_order
+
+    how = decoding.value if decoding else None
+    return resolve_order(spec, cell.require_part(), model, how, allow_missing)
+
+
+def _plan_summary(
+    run: ValidatedPlan,
+    out_file: Path,
+    view_file: Path | None,
+    validation_file: Path | None,
+    laps: dict[str, float],
+) -> dict:
     """What ``cellseq plan`` reports of the plan it wrote (its --json document)."""
     result, report = run.plan, run.validation
     return {
         "plan": str(out_file),
         "view": str(view_file) if view_file else None,
+        "validation": str(validation_file) if validation_file else None,
         "order": result.order,
         "cycle_time": round(result.cycle_time, 3),
         "planning_time": round(result.planning_time, 3),
         "timing_time": round(result.timing_time, 3),
         "validation_time": round(run.validation_time, 3),
+        "seconds": {k: round(v, 3) for k, v in laps.items()},
+        "wall_time": round(sum(laps.values()), 3),
         "segments": len(result.segments),
+        "tool_changes": sum(s.segment.kind == "tool_change" for s in result.segments),
         "valid": report.valid,
         "observation": run.observation(),
     }
@@ -245,6 +357,13 @@ def plan_motion_command(
     resolution: Annotated[
         float | None, typer.Option(help="Largest joint step between checked states, rad.")
     ] = None,
+    timed: Annotated[
+        bool,
+        typer.Option(
+            "--time/--no-time",
+            help="Also time the path (TOPPRA, the robot's limits), as gRPC PlanMotion does.",
+        ),
+    ] = False,
     out_file: Annotated[
         Path | None, typer.Option("--out", help="Write the result JSON here.")
     ] = None,
@@ -259,7 +378,17 @@ def plan_motion_command(
     Example: cellseq plan-motion scene.yaml --start 0,-1.9,1.9,-1.57,-1.57,0
     --goal 1,-1.5,1.5,-1.57,-1.57,0
     """
-    from service.planning.motionquery import parse_joints, run_query
+    try:
+        preflight.existing_file(scene, "SCENE")
+        preflight.planner(planner)
+        preflight.positive(time_limit, "--time-limit")
+        preflight.at_least(seed, 1, "--seed")
+        if out_file is not None:
+            preflight.writable_at(out_file, "--out")
+        ends = preflight.joints(start, "--start"), preflight.joints(goal, "--goal")
+    except preflight.ArgumentError as e:
+        fail_input(e, as_json)
+    from service.planning.motionquery import run_query
 
     overrides = {
         "planner": planner,
@@ -272,8 +401,7 @@ def plan_motion_command(
         "resolution": resolution,
     }
     try:
-        ends = parse_joints(start, "--start"), parse_joints(goal, "--goal")
-        result = run_query(scene, *ends, tool, overrides)
+        result = run_query(scene, *ends, tool, overrides, timed)
     except (FileError, ValueError) as e:
         fail_input(e, as_json)
     if out_file is not None:
@@ -283,9 +411,16 @@ def plan_motion_command(
     if as_json:
         print(json.dumps(result, indent=2))
     else:
+        timing = ""
+        if result.get("trajectory"):
+            timing = (
+                f"; timed: {result['trajectory']['duration']:.3f} s of motion "
+                f"(timing {result['timing_time']:.3f} s)"
+            )
         out.print(
-            f"{result['planner']}: {len(result['path'])} waypoints, planning "
-            f"{result['planning_time']:.3f} s, total {result['total_time']:.3f} s"
+            f"{result['planner']}: {plural(len(result['path']), 'waypoint')}, planning "
+            f"{result['planning_time']:.3f} s, total {result['total_time']:.3f} s{timing}",
+            highlight=False,
         )
 
 
@@ -297,6 +432,7 @@ def validate(
         typer.Option(help="The part file the plan was made for (as `cellseq plan --part`)."),
     ] = None,
     plots: Annotated[Path | None, typer.Option(help="Folder for PNG plots.")] = None,
+    quiet: QuietFlag = False,
     as_json: JsonFlag = False,
 ) -> None:
     """Replay a plan in the ground-truth cell at 1 ms and report what is wrong.
@@ -309,11 +445,19 @@ def validate(
 
     Example: cellseq validate plan.json --cell robots/cells/ur5-drill-plate.yaml --plots plots/
     """
+    try:  # before the cell's loader (pinocchio, trimesh) is imported
+        preflight.existing_file(plan_file, "PLAN_FILE")
+        preflight.existing_file(cell, "--cell")
+        if part is not None:
+            preflight.existing_file(part, "--part")
+    except preflight.ArgumentError as e:
+        fail_input(e, as_json)
     from robots.cell import CellError, load_cell
     from robots.robot import load_robot
     from robots.validation import validate_plan
     from service.planning.cellpart import with_part
     from service.planning.planfile import PlanFileError, plan_segments, read_plan
+    from service.planning.progress import counter, reporting
 
     try:
         model = with_part(load_cell(cell), part)
@@ -322,7 +466,10 @@ def validate(
         segments = plan_segments(record, robot, model, plan_file.name)
     except (CellError, PlanFileError) as e:
         fail_input(e, as_json)
-    report = validate_plan(robot, model, segments, order=record.order)
+    with progress.shown(quiet) as listener, reporting(listener):
+        report = validate_plan(
+            robot, model, segments, order=record.order, progress=counter("replay")
+        )
     if plots is not None:
         from robots.plots import plot_joints, plot_top_view
 

@@ -79,10 +79,12 @@ def print_training(report: dict) -> None:
     decoding = report.get("decoding")
     if decoding and decoding["demo_accuracy"]:
         accuracy = decoding["demo_accuracy"]
+        steps = decoding["policy"] == "steps"
+        why = "higher" if steps else "not higher: a plan unless steps do better"
         out.print(
-            f"orders: {'step by step' if decoding['policy'] == 'steps' else 'as a plan'} "
-            f"(position accuracy on the demos: plan {accuracy['plan']:.2f}, "
-            f"steps {accuracy['steps']:.2f}, a part left out)"
+            f"orders: {'step by step' if steps else 'as a plan'}; share of demo positions "
+            f"matched, a part left out: steps {accuracy['steps']:.3f} ({why}), "
+            f"plan {accuracy['plan']:.3f}"
         )
     prefs = report.get("preferences")
     if prefs:
@@ -105,6 +107,49 @@ def print_training(report: dict) -> None:
         out.print(table)
 
 
+def search_explained(method: str, gap: float | None) -> str:
+    """How the first (chosen) order was found and how far from the best it may be, in words."""
+    if method == "exact":
+        return "the exact optimum: no order of this part has a higher reward"
+    if method == "beam":
+        how = "beam search (too many tasks to search every order)"
+        if gap is None:
+            return f"{how}; how far from the best possible it is is not known (MLP reward)"
+        if gap == 0:
+            return f"{how}; it is proven the best possible"
+        return (
+            f"{how}; no order of this part can have a reward more than {gap:.3f} above it "
+            "(a bound, not an estimate: the true shortfall is usually far smaller)"
+        )
+    chosen = (
+        "step by step, the best next task at each step, as the model's demonstrators chose"
+        " (docs/sequencing.md, Decoding); --decoding plan picks the best whole order"
+    )
+    if gap is None:
+        return chosen
+    if gap == 0:
+        return f"{chosen}; here it is also the best whole order"
+    return f"{chosen}; its reward is at most {gap:.3f} below the best whole order's"
+
+
+def print_orders(
+    part: str, tasks: int, method: str, gap: float | None, orders: list[dict]
+) -> None:
+    """``cellseq sequence``: how the order was chosen, then the orders best first."""
+    out.print(f"part {part}, {plural(tasks, 'task')}: {search_explained(method, gap)}")
+    out.print("orders, best reward first (* the one the model chooses):", highlight=False)
+    for k, o in enumerate(orders, start=1):
+        mark = "*" if o["chosen"] else " "
+        out.print(
+            f"{mark}{k}. reward {o['reward']:.3f}: {' '.join(o['order'])}", highlight=False
+        )
+
+
+def plural(count: int, noun: str, many: str | None = None) -> str:
+    """"1 answer", "2 answers" (``many`` for an irregular plural)."""
+    return f"{count} {noun if count == 1 else many or noun + 's'}"
+
+
 def print_observation(observation: dict) -> None:
     voxels = ", ".join(f"{k.removeprefix('voxels:')} {v}" for k, v in observation["voxels"].items())
     views = len(observation["views"])
@@ -112,11 +157,6 @@ def print_observation(observation: dict) -> None:
     for v in observation.get("views_taken", []):
         seen = f"revealed {v['revealed_voxels']} of {v['region_voxels']} unknown voxels"
         out.print(f"  {v['name']} for {v['reason']}: {v['duration']:.2f} s, {seen}")
-    for r in observation["reobservations"]:
-        met = f"segment {r['segment']} met {r['obstacle']} at {r['t']:.2f} s"
-        did = f"{r['view']} added {r['newly_occupied']} occupied voxels"
-        did += f"; replanned the {r['replanned']}"
-        out.print(f"  round {r['round']}: {met}; {did}")
 
 
 def print_validation(report: ValidationReport) -> None:
@@ -190,14 +230,18 @@ def print_plan(summary: dict, report: ValidationReport) -> None:
     if summary["observation"]:
         print_observation(summary["observation"])
     order = summary["order"]
-    out.print(f"order ({len(order)} tasks): {' '.join(order)}")
+    changes = plural(summary["tool_changes"], "tool change")
+    out.print(f"order ({plural(len(order), 'task')}, {changes}): {' '.join(order)}")
     out.print(
-        f"{summary['segments']} segments, cycle time [bold]{summary['cycle_time']:.1f} s[/], "
-        f"planning {summary['planning_time']:.2f} s, timing {summary['timing_time']:.2f} s, "
-        f"validation {summary['validation_time']:.2f} s -> {summary['plan']}"
+        f"{plural(summary['segments'], 'segment')}, cycle time "
+        f"[bold]{summary['cycle_time']:.1f} s[/] -> {summary['plan']}"
     )
+    laps = ", ".join(f"{name} {seconds:.2f}" for name, seconds in summary["seconds"].items())
+    out.print(f"wall {summary['wall_time']:.2f} s: {laps}", highlight=False)
     verdict = "[green]valid[/]" if report.valid else f"[red]invalid[/]: {why(report)}"
     out.print(f"in the ground-truth cell: {verdict}")
+    if summary["validation"] is not None:
+        out.print(f"validation -> {summary['validation']}")
     if summary["view"] is not None:
         out.print(f"3-D view -> {summary['view']}")
 

@@ -37,12 +37,11 @@ from sequencing.threads import set_torch_threads
 from service import store
 from service.learning.training import read_demos, train_model
 from service.planning.cellplan import PlanningError
-from service.planning.observed import ObservedPlan
 from service.planning.planfile import write_plan
-from service.planning.validated import plan_and_validate
+from service.planning.validated import ValidatedPlan, plan_and_validate
 from service.store.ingest import ingest
 from service.tasksets import part_taskset
-from service.web.view3d.build import view_of_observed
+from service.web.view3d.build import view_of_cell_plan
 from service.web.view3d.page import write_html
 
 DEMOS = EXAMPLE_CELLS / "demos"
@@ -99,7 +98,7 @@ class FamilyRun:
     order: list[str]
     agreement: Agreement
     cross_validation: dict | None  # leave-one-part-out figures over the training parts
-    result: ObservedPlan | None
+    result: ValidatedPlan | None  # the observed model's plan and its ground-truth validation
     failure: str
     seconds: dict[str, float]
     folder: Path
@@ -160,8 +159,8 @@ def _run(family: Family, folder: Path, say: Callable[[str], None]) -> FamilyRun:
     say(f"{family.name}: observing, planning {len(order)} tasks, validating on the truth")
     clock = time.perf_counter()
     robot = load_robot(cell)
-    try:  # the observed model's plan, validated and re-observed (plan_and_validate)
-        result, failure = plan_and_validate(robot, cell, order).observed, ""
+    try:  # the observed model's plan, then its validation (plan_and_validate)
+        result, failure = plan_and_validate(robot, cell, order), ""
     except PlanningError as e:
         result, failure = None, str(e)
     seconds["plan_and_validate"] = _lap(clock)
@@ -203,15 +202,18 @@ def _write(run: FamilyRun, robot, cell) -> None:
     if run.result is None:
         return
     plan = run.result.plan
-    write_plan(plan, run.folder / "plan.json", run.result.summary())
+    write_plan(plan, run.folder / "plan.json", run.result.observation())
     (run.folder / "validation.json").write_text(
         json.dumps(run.result.validation.to_json(), indent=2)
     )
     segments = [s.segment for s in plan.segments]
     plot_joints(robot, segments, run.folder / "joints.png")
     plot_top_view(robot, cell, segments, plan.order, run.folder / "task_order.png")
-    plot_observation(cell, run.result.observation, run.result.model, run.folder / "observation.png")
-    write_html(view_of_observed(robot, cell, run.result), run.folder / "view.html")
+    observed = run.result.observed
+    assert observed is not None  # the demo plans on the observed model
+    plot_observation(cell, observed.observation, observed.model, run.folder / "observation.png")
+    page = view_of_cell_plan(robot, cell, plan, run.result.validation, observed)
+    write_html(page, run.folder / "view.html")
 
 
 def _lap(start: float) -> float:

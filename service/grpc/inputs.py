@@ -80,7 +80,6 @@ MAX_BEAM, MAX_TOP_K = 1024, 100
 MAX_TASKS = 250
 MAX_BEAM_WORK = 16_000
 MAX_INGEST_PARTS = 50
-MAX_REOBSERVATIONS = 10
 
 
 class RequestError(Exception):
@@ -492,12 +491,6 @@ def enum_value(value: int, enum, field: str) -> int:
         known = ", ".join(enum.keys())
         raise invalid(field, f"unknown value {value}; known: {known}")
     return value
-
-
-def reobservations(value: int, default: int) -> int:
-    if value > MAX_REOBSERVATIONS:
-        raise invalid("max_reobservations", f"at most {MAX_REOBSERVATIONS}")
-    return value or default
 
 
 @contextmanager

@@ -24,7 +24,7 @@ if TYPE_CHECKING:
     from service.planning.validated import ValidatedPlan
 
 Emit = Callable[[bytes], None]
-DEFAULT_BEAM, DEFAULT_TOP_K, DEFAULT_ROUNDS = 32, 3, 3
+DEFAULT_BEAM, DEFAULT_TOP_K = 32, 3
 POLICIES = {
     pb.UNKNOWN_SPACE_POLICY_CONSERVATIVE: "conservative",
     pb.UNKNOWN_SPACE_POLICY_OPTIMISTIC: "optimistic",
@@ -111,7 +111,6 @@ def plan_cell(data: bytes, budget: float | None, emit: Emit) -> bytes:
         else "observed"
     )
     policy = POLICIES.get(inp.enum_value(req.unknown_space, pb.UnknownSpacePolicy, "unknown_space"))
-    rounds = inp.reobservations(req.max_reobservations, DEFAULT_ROUNDS)
     cell = inp.with_part(inp.cell_from(req.cell), inp.part_from(req.part, geometry=True))
     cell = inp.scaled(cell, req.options)
     options, capped = inp.planning_options(req.options, budget, cell.planning)
@@ -130,7 +129,7 @@ def plan_cell(data: bytes, budget: float | None, emit: Emit) -> bytes:
         cell=cell.name, part=cell.part.id, robot=robot.name, joint_names=robot.joint_names
     )
     try:
-        run = plan_and_validate(robot, cell, order, options, world, policy, rounds)
+        run = plan_and_validate(robot, cell, order, options, world, policy)
     except PlanningError as e:
         plan.result_code = (
             pb.RESULT_CODE_NO_IK_SOLUTION

@@ -1,5 +1,8 @@
 """Plan an order, then validate the plan in the ground-truth cell: the one path that the CLI's
-``plan``, gRPC PlanCell and the demo take, on the CAD model or on the observed one."""
+``plan``, gRPC PlanCell and the demo take, on the CAD model or on the observed one.
+
+The plan is final before the replay starts: the validation is evaluation (what the real cell
+would have met), and nothing it finds goes back into the plan."""
 
 from __future__ import annotations
 
@@ -35,21 +38,17 @@ def plan_and_validate(
     options: PlanOptions | None = None,
     world: World = "observed",
     policy: str | None = None,
-    max_rounds: int = 3,
 ) -> ValidatedPlan:
-    """Plan ``order`` on the ``world`` model and replay it in the ground-truth cell.
+    """Plan ``order`` on the ``world`` model, then replay it in the ground-truth cell.
 
     Raises PlanningError (TaskUnreachable for a task no IK solution reaches) when the order
     cannot be planned."""
+    observed = None
     if world == "cad":
         plan = plan_cell(robot, cell, order, options)
-        began = time.perf_counter()
-        report = validate_plan(robot, cell, [s.segment for s in plan.segments])
-        return ValidatedPlan(plan, report, None, time.perf_counter() - began)
+    else:
+        observed = plan_observed(robot, cell, order, options, policy)
+        plan = observed.plan
     began = time.perf_counter()
-    observed = plan_observed(robot, cell, order, options, policy, max_rounds=max_rounds)
-    wall = time.perf_counter() - began
-    plan = observed.plan  # plan_observed validated (and re-observed) inside: the rest of its time
-    return ValidatedPlan(
-        plan, observed.validation, observed, wall - plan.planning_time - plan.timing_time
-    )
+    report = validate_plan(robot, cell, [s.segment for s in plan.segments])
+    return ValidatedPlan(plan, report, observed, time.perf_counter() - began)

@@ -34,7 +34,7 @@ from robots.robot import load_robot
 from robots.sensors import observe, robot_meshes
 from service.learning.ordering import resolve_order
 from service.planning.cellplan import PlanningError, PlanOptions, plan_transit
-from service.planning.observed import plan_observed
+from service.planning.validated import plan_and_validate
 
 SECTION = "observation"
 MODULES = (
@@ -193,14 +193,13 @@ def whole_orders() -> list[tuple]:
         order = resolve_order("nearest", cell.part)
         for policy in ("conservative", "optimistic"):
             began = time.perf_counter()
-            result = plan_observed(robot, cell, order, policy=policy)
+            result = plan_and_validate(robot, cell, order, policy=policy)
             seconds = time.perf_counter() - began
             out.append(
                 (
                     cell.name,
                     policy,
-                    len(result.first_validation.collisions),
-                    len(result.rounds),
+                    len(result.validation.collisions),
                     result.validation.valid,
                     result.plan.cycle_time,
                     seconds,
@@ -236,12 +235,12 @@ def main() -> None:
         )
         print(rates[-1])
     orders = [
-        "| cell | policy | collisions before re-observation | re-observation rounds | valid | cycle s | plan + validate s |",
-        "|---|---|---|---|---|---|---|",
+        "| cell | policy | collisions in validation | valid | cycle s | plan + validate s |",
+        "|---|---|---|---|---|---|",
     ]
-    for name, policy, before, rounds, valid, cycle, seconds in whole_orders():
+    for name, policy, collisions, valid, cycle, seconds in whole_orders():
         orders.append(
-            f"| {name} | {policy} | {before} | {rounds} | {'yes' if valid else 'no'} | {cycle:.1f} | {seconds:.1f} |"
+            f"| {name} | {policy} | {collisions} | {'yes' if valid else 'no'} | {cycle:.1f} | {seconds:.1f} |"
         )
         print(orders[-1])
     body = "\n".join(

@@ -27,8 +27,8 @@ from robots.cell import load_cell
 from robots.robot import load_robot
 from service.learning.ordering import resolve_order
 from service.planning.cellpart import with_part
-from service.planning.observed import plan_observed
 from service.planning.planfile import write_plan
+from service.planning.validated import plan_and_validate
 from service.web.view3d.build import view_from_files, view_of_observed
 from service.web.view3d.page import import_map
 
@@ -42,7 +42,7 @@ PLANS = (
     ("panda-layup-mold, mold-a", CELLS / "panda-layup-mold.yaml", None),
 )
 SECTION = "view3d"
-MODULES = ("service/web/view3d", "robots/visual.py", "service/planning/observed.py")
+MODULES = ("service/web/view3d", "robots/visual.py", "service/planning/validated.py")
 LIMIT_MB = 20.0
 
 
@@ -53,16 +53,17 @@ def main() -> None:
     for name, cell_file, part_file in PLANS:
         cell = with_part(load_cell(cell_file), part_file)
         robot = load_robot(cell)
-        observed = plan_observed(robot, cell, resolve_order("nearest", cell.part, None))
+        run = plan_and_validate(robot, cell, resolve_order("nearest", cell.part, None))
+        observed = run.observed
         builds = []
         for _ in range(3):
             began = time.perf_counter()
-            page = view_of_observed(robot, cell, observed)
+            page = view_of_observed(robot, cell, observed, run.validation)
             builds.append(time.perf_counter() - began)
         with tempfile.TemporaryDirectory() as tmp:
             plan_file, validation_file = Path(tmp) / "plan.json", Path(tmp) / "validation.json"
             write_plan(observed.plan, plan_file, observed.summary())
-            validation_file.write_text(json.dumps(observed.validation.to_json()))
+            validation_file.write_text(json.dumps(run.validation.to_json()))
             began = time.perf_counter()
             from_files = view_from_files(cell_file, plan_file, validation_file, part_file)
             files_s = time.perf_counter() - began

@@ -507,7 +507,7 @@ class PlanMotionResponse(_message.Message):
     def __init__(self, result_code: _Optional[_Union[ResultCode, str]] = ..., message: _Optional[str] = ..., planner: _Optional[str] = ..., trajectory: _Optional[_Union[JointTrajectory, _Mapping]] = ..., timings: _Optional[_Iterable[_Union[StageTiming, _Mapping]]] = ...) -> None: ...
 
 class PlanCellRequest(_message.Message):
-    __slots__ = ("cell", "part", "order", "model", "options", "world", "unknown_space", "max_reobservations", "view")
+    __slots__ = ("cell", "part", "order", "model", "options", "world", "unknown_space", "view")
     CELL_FIELD_NUMBER: _ClassVar[int]
     PART_FIELD_NUMBER: _ClassVar[int]
     ORDER_FIELD_NUMBER: _ClassVar[int]
@@ -515,7 +515,6 @@ class PlanCellRequest(_message.Message):
     OPTIONS_FIELD_NUMBER: _ClassVar[int]
     WORLD_FIELD_NUMBER: _ClassVar[int]
     UNKNOWN_SPACE_FIELD_NUMBER: _ClassVar[int]
-    MAX_REOBSERVATIONS_FIELD_NUMBER: _ClassVar[int]
     VIEW_FIELD_NUMBER: _ClassVar[int]
     cell: CellSource
     part: PartSource
@@ -524,9 +523,8 @@ class PlanCellRequest(_message.Message):
     options: PlanningOptions
     world: WorldModel
     unknown_space: UnknownSpacePolicy
-    max_reobservations: int
     view: bool
-    def __init__(self, cell: _Optional[_Union[CellSource, _Mapping]] = ..., part: _Optional[_Union[PartSource, _Mapping]] = ..., order: _Optional[str] = ..., model: _Optional[_Union[ModelSource, _Mapping]] = ..., options: _Optional[_Union[PlanningOptions, _Mapping]] = ..., world: _Optional[_Union[WorldModel, str]] = ..., unknown_space: _Optional[_Union[UnknownSpacePolicy, str]] = ..., max_reobservations: _Optional[int] = ..., view: _Optional[bool] = ...) -> None: ...
+    def __init__(self, cell: _Optional[_Union[CellSource, _Mapping]] = ..., part: _Optional[_Union[PartSource, _Mapping]] = ..., order: _Optional[str] = ..., model: _Optional[_Union[ModelSource, _Mapping]] = ..., options: _Optional[_Union[PlanningOptions, _Mapping]] = ..., world: _Optional[_Union[WorldModel, str]] = ..., unknown_space: _Optional[_Union[UnknownSpacePolicy, str]] = ..., view: _Optional[bool] = ...) -> None: ...
 
 class Progress(_message.Message):
     __slots__ = ("stage", "message", "segment_index", "segment_count", "seconds")

@@ -157,9 +157,9 @@ def view_of_plan(
     return render_html(scene, page_title(cell))
 
 
-def view_of_observed(robot: Robot, cell: Cell, observed) -> str:
-    """The page for a ``service.planning.observed.ObservedPlan``: its plan, validation and the voxel
-    model the planner ended with."""
+def view_of_observed(robot: Robot, cell: Cell, observed, report: ValidationReport) -> str:
+    """The page for a ``service.planning.observed.ObservedPlan``: its plan, its ``report`` (the
+    ground-truth validation, made after the plan) and the voxel model the planner ended with."""
     plan = observed.plan
     voxels = voxel_view(
         observed.observation,
@@ -172,7 +172,7 @@ def view_of_observed(robot: Robot, cell: Cell, observed) -> str:
         cell,
         [s.segment for s in plan.segments],
         plan.order,
-        observed.validation,
+        report,
         [s.planner for s in plan.segments],
         voxels,
     )
@@ -182,10 +182,10 @@ def view_of_cell_plan(robot: Robot, cell: Cell, plan, report=None, observed=None
     """The page of a ``service.planning.cellplan.CellPlan``: of its observed run (``observed``, a
     ``service.planning.observed.ObservedPlan``) where it had one, else of the plan with ``report``
     (validated here on the ground truth when not given)."""
-    if observed is not None:
-        return view_of_observed(robot, cell, observed)
     segments = [s.segment for s in plan.segments]
     if report is None:
         report = validate_plan(robot, cell, segments, order=plan.order)
+    if observed is not None:
+        return view_of_observed(robot, cell, observed, report)
     planners = [s.planner for s in plan.segments]
     return view_of_plan(robot, cell, segments, plan.order, report, planners)
