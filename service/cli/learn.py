@@ -7,19 +7,26 @@ command that fails on its arguments should say so at once.
 from __future__ import annotations
 
 import json
+from enum import StrEnum
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
 import typer
 
 from robots.issues import FileError
-from service.cli import render
+from service.cli import progress, render
 from service.cli.errors import fail_input
-from service.cli.options import DbOption, JsonFlag, ModelOption, PartOption
+from service.cli.options import DbOption, JsonFlag, ModelOption, PartOption, QuietFlag
 from service.cli.render import out
 
 if TYPE_CHECKING:
     from sequencing.trainconfig import TrainConfig
+
+
+class Decoding(StrEnum):
+    plan = "plan"
+    steps = "steps"
+
 
 FeaturesOption = Annotated[
     str | None,
@@ -56,6 +63,22 @@ ServerOption = Annotated[
     typer.Option(
         help="Train on this planning server's store instead (HOST:PORT, cellseq serve), "
         "as a long-running operation: its progress, then the same report."
+    ),
+]
+DecodingOption = Annotated[
+    Decoding | None,
+    typer.Option(
+        help="plan: the best whole order by the reward; steps: the best next task at each "
+        "step, as a model trained step by step reads its demos. Default: the model's own.",
+        show_default=False,
+    ),
+]
+AllowMissingFlag = Annotated[
+    bool,
+    typer.Option(
+        "--allow-missing-features",
+        help="Order a part that lacks attributes or tools the model's features read (they "
+        "are then off on it). Without it such a part is refused (exit 2).",
     ),
 ]
 DetachFlag = Annotated[
@@ -101,6 +124,7 @@ def train(
     seed: Annotated[int, typer.Option(help="Seed for the held-out split and sampling.")] = 0,
     server: ServerOption = None,
     detach: DetachFlag = False,
+    quiet: QuietFlag = False,
     as_json: JsonFlag = False,
 ) -> None:
     """Learn a MaxEnt IRL reward over sequencing features from demonstrated orders.
@@ -119,6 +143,7 @@ def train(
     local |= {"--l2": l2 != 1e-3 or None, "--holdout": holdout or None}
     try:  # every argument checked before the learner (torch) is imported
         _check_train_arguments(server, local, name)
+        _check_train_files(demos, parts, out_file, features)
     except ValueError as e:
         fail_input(e, as_json)
     if server is not None:
@@ -141,7 +166,10 @@ def train(
         )
     except ValueError as e:
         fail_input(e, as_json)
-    report = _train_here(config, demos, parts, db, part_ids, cv, out_file, name, as_json)
+    with progress.shown(quiet) as listener:
+        report = _train_here(
+            config, demos, parts, db, part_ids, cv, out_file, name, as_json, listener
+        )
     if as_json:
         print(json.dumps(report, indent=2, default=str))
     else:
@@ -162,6 +190,30 @@ def _check_train_arguments(server: str | None, local: dict, name: str | None) ->
         raise ValueError("--demos and --parts go together")
 
 
+def _check_train_files(
+    demos: Path | None, parts: Path | None, out_file: Path | None, features: str | None
+) -> None:
+    """ArgumentError for a demo file or part folder that is not there, an --out that cannot
+    be written, or a feature name sequencing does not know (sequencing.features needs no
+    learner)."""
+    from service.cli import preflight
+
+    if demos is not None:
+        preflight.existing_file(demos, "--demos")
+    if parts is not None:
+        preflight.existing_folder(parts, "--parts")
+    if out_file is not None:
+        preflight.writable_at(out_file, "--out")
+    if features:
+        from sequencing.features import FeatureError, is_pair_feature
+
+        for name in (f.strip() for f in features.split(",") if f.strip()):
+            try:
+                is_pair_feature(name)
+            except FeatureError as e:
+                raise preflight.ArgumentError(f"--features: {e}") from None
+
+
 def _train_here(
     config: TrainConfig,
     demos: Path | None,
@@ -172,9 +224,10 @@ def _train_here(
     out_file: Path | None,
     name: str | None,
     as_json: bool,
+    listener: progress.Listener | None = None,
 ) -> dict:
     """Train in this process on the files or the store; save the model to ``out_file``
-    and/or the store under ``name``; the training report."""
+    and/or the store under ``name``; the training report. ``listener`` sees the stages."""
     from sequencing.threads import set_torch_threads
     from service.learning.training import (
         data_from_files,
@@ -190,7 +243,7 @@ def _train_here(
             data = data_from_files(demos, parts)
         else:
             data = data_from_store(db, part_ids or None)
-        model = train_model(data, config, cv)
+        model = train_model(data, config, cv, progress=listener)
     except (FileError, StoreError, ValueError) as e:
         fail_input(e, as_json)
     report = training_report(model, data.summary)
@@ -206,46 +259,80 @@ def sequence(
     part: PartOption,
     model: ModelOption,
     db: DbOption = None,
-    beam: Annotated[int, typer.Option(help="Beam width.")] = 32,
-    top_k: Annotated[int, typer.Option(help="How many orders to list.")] = 3,
+    beam: Annotated[int, typer.Option(help="Beam width.", min=1)] = 32,
+    top_k: Annotated[int, typer.Option(help="How many orders to list.", min=1)] = 3,
+    decoding: DecodingOption = None,
+    allow_missing_features: AllowMissingFlag = False,
     as_json: JsonFlag = False,
 ) -> None:
     """Order a part's tasks with a learned model: the best orders with their rewards.
 
-    The exact optimum of the model's reward when the part's precedence-feasible subsets fit
-    in memory (about 16 unconstrained tasks), beam search beyond, with a bound on how far
-    below the optimum its order can be (linear rewards). A model trained to follow its demos
-    step by step (their demonstrator chose the best next task, not the best whole order)
-    gives that greedy order first. The task list's order in the part file never changes the
-    answer; exactly tied orders go to the shorter travel.
+    The orders are listed best first by the model's reward. The exact optimum when the
+    part's precedence-feasible subsets fit in memory (about 16 unconstrained tasks), beam
+    search beyond, with a bound on how far the best possible order's reward can lie above
+    the first listed (linear rewards). A model trained to follow its demos step by step
+    (their demonstrator chose the best next task, not the best whole order) chooses its
+    greedy order, marked in the list; --decoding plan chooses the best whole order instead.
+    The task list's order in the part file never changes the answer; exactly tied orders
+    go to the shorter travel.
 
     Example: cellseq sequence --part robots/cells/parts/plates/plate-a.yaml
     --model plates.model.json --top-k 3
     """
+    from service.cli.preflight import ArgumentError
+    from service.learning.storeids import StoreError, check_ids
+
+    try:  # paths, ids and options before the learner (torch) is imported
+        part_file, model_file = _part_and_model(part, model)
+        check_ids(db, None if part_file else part, None if model_file else model)
+    except (ArgumentError, StoreError) as e:
+        fail_input(e, as_json)
     from sequencing.threads import set_torch_threads
-    from service.learning.training import order_part, resolve_model, resolve_part
-    from service.store import StoreError
+    from service.learning.training import order_part, ranked, resolve_model, resolve_part
 
     set_torch_threads()
     try:
-        result = order_part(resolve_model(model, db), resolve_part(part, db), beam, top_k)
-    except (FileError, StoreError, ValueError) as e:
+        found = resolve_part(part, db)
+        result = order_part(
+            resolve_model(model, db),
+            found,
+            beam,
+            top_k,
+            decoding=decoding.value if decoding else None,
+            allow_missing=allow_missing_features,
+            model_name=model,
+        )
+    except (FileError, StoreError, ValueError) as e:  # partfit.MissingFeatures too
         fail_input(e, as_json)
-    orders = [{"order": list(o.ids), "reward": round(float(o.score), 6)} for o in result.orders]
-    search = {"method": result.method, "gap_bound": result.gap_bound}
+    orders = [
+        {"order": list(o.ids), "reward": round(float(o.score), 6), "chosen": chosen}
+        for o, chosen in ranked(result)
+    ]
     if as_json:
-        report = {"part": part, **search, "orders": orders, "unreachable": list(result.unreachable)}
+        report = {
+            "part": part,
+            "method": result.method,
+            "decoding": "steps" if result.method == "steps" else "plan",
+            "gap_bound": result.gap_bound,
+            "explained": render.search_explained(result.method, result.gap_bound),
+            "orders": orders,
+            "unreachable": list(result.unreachable),
+        }
         print(json.dumps(report, indent=2))
         return
-    gap = "" if result.gap_bound is None else f", optimum at most {result.gap_bound:.3f} higher"
-    how = {
-        "exact": "exact optimum",
-        "beam": f"beam search{gap}",
-        "steps": f"step by step, as the demos were made (docs/sequencing.md, Decoding){gap}",
-    }[result.method]
-    out.print(f"{how}; unreachable: {', '.join(result.unreachable) or 'none'}")
-    for k, o in enumerate(orders, start=1):
-        out.print(f"{k}. reward {o['reward']:.3f}: {' '.join(o['order'])}")
+    render.print_orders(found.id, len(found.tasks), result.method, result.gap_bound, orders)
+    if result.unreachable:
+        out.print(f"unreachable, left out: {', '.join(result.unreachable)}")
+
+
+def _part_and_model(part: str, model: str) -> tuple[Path | None, Path | None]:
+    """The part and model files named, None for each that is a stored id."""
+    from service.cli.preflight import file_or_id
+
+    return (
+        file_or_id(part, "--part", "the id of a stored part"),
+        file_or_id(model, "--model", "a stored model, NAME or NAME@VERSION"),
+    )
 
 
 def demo(

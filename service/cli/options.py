@@ -27,3 +27,11 @@ ModelOption = Annotated[
         help="Model JSON file, or a stored model: NAME or NAME@VERSION.", show_default=False
     ),
 ]
+QuietFlag = Annotated[
+    bool,
+    typer.Option(
+        "--quiet",
+        "-q",
+        help="No progress on stderr (a live display on a terminal, else a line per stage).",
+    ),
+]

@@ -102,6 +102,18 @@ def at_least(value: int | None, low: int, flag: str) -> None:
         raise ArgumentError(f"{flag}: must be at least {low}, got {value}")
 
 
+def joints(text: str, flag: str) -> list[float]:
+    """Comma-separated joint values; ArgumentError naming ``flag`` for anything else."""
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise ArgumentError(f"{flag}: expected comma-separated numbers, got {text!r}") from None
+    bad = [i for i, v in enumerate(values) if not math.isfinite(v)]
+    if bad:
+        raise ArgumentError(f"{flag}[{bad[0]}]: must be a finite number")
+    return values
+
+
 def _is(path: Path, kind: str) -> bool:
     """Whether ``path`` is a file (or folder); False also for a name no file system takes
     (too long, a NUL byte), which Path.is_file raises on."""

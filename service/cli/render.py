@@ -132,21 +132,21 @@ def search_explained(method: str, gap: float | None) -> str:
     return f"{chosen}; its reward is at most {gap:.3f} below the best whole order's"
 
 
-def print_orders(
-    part: str, tasks: int, method: str, gap: float | None, orders: list[dict]
-) -> None:
+def print_orders(part: str, tasks: int, method: str, gap: float | None, orders: list[dict]) -> None:
     """``cellseq sequence``: how the order was chosen, then the orders best first."""
     out.print(f"part {part}, {plural(tasks, 'task')}: {search_explained(method, gap)}")
     out.print("orders, best reward first (* the one the model chooses):", highlight=False)
     for k, o in enumerate(orders, start=1):
         mark = "*" if o["chosen"] else " "
         out.print(
-            f"{mark}{k}. reward {o['reward']:.3f}: {' '.join(o['order'])}", highlight=False
+            f"{mark}{k}. reward {o['reward']:.3f}: {' '.join(o['order'])}",
+            highlight=False,
+            soft_wrap=True,
         )
 
 
 def plural(count: int, noun: str, many: str | None = None) -> str:
-    """"1 answer", "2 answers" (``many`` for an irregular plural)."""
+    """ "1 answer", "2 answers" (``many`` for an irregular plural)."""
     return f"{count} {noun if count == 1 else many or noun + 's'}"
 
 
@@ -216,15 +216,6 @@ def why(report: ValidationReport) -> str:
     return "; ".join(problems[:3])
 
 
-def cv_tau(cv: dict | None) -> str:
-    """Leave-one-part-out Kendall τ of the learned order and of nearest neighbour."""
-    if not cv:
-        return "-"
-    methods = cv["methods"]
-    learned, nearest = methods["learned"], methods["nearest_neighbour"]
-    return f"{learned['kendall_tau']:+.2f} / {nearest['kendall_tau']:+.2f}"
-
-
 def print_plan(summary: dict, report: ValidationReport) -> None:
     """``cellseq plan``: how the plan saw the cell, the order, the times and the verdict."""
     if summary["observation"]:
@@ -247,20 +238,19 @@ def print_plan(summary: dict, report: ValidationReport) -> None:
 
 
 def print_demo(runs: list[FamilyRun]) -> None:
-    """The demo's families side by side, then the stops to look and the report folders."""
+    """The demo's families side by side, learned against the baselines, then the stops to
+    look and the report folders."""
+    from service.demo.run import comparison_lines
+
     table = Table(
         "family",
         "unseen part",
-        "next task: learned / NN",
-        "Kendall τ: learned / NN",
-        "CV τ: learned / NN",
         "cycle s",
         "views (s)",
         "plan s",
         "validation",
     )
     for r in runs:
-        a = r.agreement
         if r.result is None:
             verdict, cycle, views = f"[red]no plan: {r.failure}", "-", "-"
         else:
@@ -271,15 +261,14 @@ def print_demo(runs: list[FamilyRun]) -> None:
         table.add_row(
             r.family,
             f"{r.part} ({r.tasks} tasks)",
-            f"{a.next_task_learned:.0%} / {a.next_task_nearest:.0%}",
-            f"{a.tau_learned:+.2f} / {a.tau_nearest:+.2f}",
-            cv_tau(r.cross_validation),
             cycle,
             views,
             f"{r.seconds['plan_and_validate']:.1f}",
             verdict,
         )
     out.print(table)
+    for r in runs:  # learned beside the baselines (service.demo.run.comparison_lines)
+        out.print("\n".join(comparison_lines(r)), highlight=False)
     for r in runs:  # the stops to look, which the narrow table's column only counts
         if r.result is not None and r.result.views_taken:
             taken = r.result.views_taken

@@ -86,6 +86,15 @@ def ingest_command(
 
     Example: cellseq ingest demos.jsonl --part robots/cells/parts/plates/plate-a.yaml
     """
+    from service.cli.preflight import ArgumentError, existing_file
+
+    try:  # before the store and the part loader are imported
+        existing_file(demos, "DEMOS")
+        for given in part or []:
+            if not given.exists():
+                raise ArgumentError(f"--part: no such file or folder: {given}")
+    except ArgumentError as e:
+        fail(e, as_json, 2)
     with _store(db, as_json, must_exist=False) as store, _progress(demos, as_json) as progress:
         from service.store.ingest import ingest
 
@@ -234,6 +243,9 @@ def models_show(ref: RefArgument, db: DbOption = None, as_json: JsonFlag = False
     Example: cellseq models show plates@2
     """
     with _store(db, as_json) as store:
+        from service.learning.storeids import check_model
+
+        check_model(store, ref)  # from the tables, before the model's reader (torch) loads
         from service.store import show_model
 
         shown = show_model(store, ref)
@@ -269,6 +281,9 @@ def models_export(
     Example: cellseq models export plates@2 --out plates-2.json
     """
     with _store(db, as_json) as store:
+        from service.learning.storeids import check_model
+
+        check_model(store, ref)  # from the tables, before the model's reader (torch) loads
         from service.store import export_model
 
         info = export_model(store, ref, out_file)

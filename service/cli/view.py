@@ -42,6 +42,16 @@ def view(
     Example: cellseq view robots/cells/ur5-drill-plate.yaml --plan plan.json --validation
     validation.json --out view.html
     """
+    from service.cli import preflight
+
+    try:  # before the cell's loader (pinocchio, trimesh) is imported
+        preflight.existing_file(cell, "CELL")
+        for given, flag in ((plan, "--plan"), (validation, "--validation"), (part, "--part")):
+            if given is not None:
+                preflight.existing_file(given, flag)
+        preflight.writable_at(out_file, "--out")
+    except preflight.ArgumentError as e:
+        fail_input(e, as_json)
     from robots.issues import FileError
     from service.web.view3d.build import view_from_files
     from service.web.view3d.page import write_html

@@ -6,6 +6,7 @@ problem`` before anything is trained, so a bad file never yields a half-informed
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -26,6 +27,8 @@ from service.learning import storeids
 from service.learning.partfit import check_fit
 from service.store.demofile import DemoRecord, PartRules, checked_records
 from service.tasksets import part_taskset
+
+Progress = Callable[[str, int, int], None]  # (stage, done, total)
 
 
 class DemoFileError(FileError):
@@ -88,15 +91,25 @@ def data_from_files(demos: str | Path, parts: str | Path) -> store.TrainingData:
 
 
 def train_model(
-    data: store.TrainingData, config: TrainConfig, cross_validation: bool, folds: int = 5
+    data: store.TrainingData,
+    config: TrainConfig,
+    cross_validation: bool,
+    folds: int = 5,
+    progress: Progress | None = None,
 ) -> Model:
     """Train on the data's demos and preferences; with cross_validation, the held-out figures
     of the model and the baselines on leave-one-part-out folds of the demonstrated parts (at
-    most `folds`, each retrains on demos) go into ``model.training["cross_validation"]``."""
-    model = train(data.tasksets, data.demos, config, preferences=data.preferences)
+    most `folds`, each retrains on demos) go into ``model.training["cross_validation"]``.
+    ``progress`` sees the stages as progress(stage, done, total)."""
+    demos, preferences = data.demos, data.preferences
+    model = train(data.tasksets, demos, config, preferences=preferences)
     if cross_validation:
+        if progress is not None:
+            progress("cross-validation", 0, 1)
         report = cross_validate(data.tasksets, data.demos, model, config, folds)
         model.training["cross_validation"] = report
+        if progress is not None:
+            progress("cross-validation", 1, 1)
     return model
 
 

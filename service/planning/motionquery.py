@@ -7,7 +7,8 @@ overrides, as the options; the path returned is certified collision-free (robots
 from __future__ import annotations
 
 import dataclasses
-import math
+import time
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -16,25 +17,20 @@ from robots.bodies import environment_bodies
 from robots.cell import load_cell
 from robots.collision import CollisionWorld
 from robots.motion import MotionOptions, plan_motion
-from robots.robot import load_robot
-
-
-def parse_joints(text: str, field: str) -> np.ndarray:
-    """Comma-separated joint values; ValueError naming ``field`` for anything else."""
-    try:
-        values = [float(v) for v in text.split(",")]
-    except ValueError as e:
-        raise ValueError(f"{field}: expected comma-separated numbers, got {text!r}") from e
-    bad = [i for i, v in enumerate(values) if not math.isfinite(v)]
-    if bad:
-        raise ValueError(f"{field}[{bad[0]}]: must be a finite number")
-    return np.array(values)
+from robots.robot import Robot, load_robot
+from robots.timing import TimingError, time_parameterize
 
 
 def run_query(
-    scene: Path, start: np.ndarray, goal: np.ndarray, tool: str | None, overrides: dict
+    scene: Path,
+    start: Sequence[float],
+    goal: Sequence[float],
+    tool: str | None,
+    overrides: dict,
+    timed: bool = False,
 ) -> dict:
-    """Plan from ``start`` to ``goal`` in ``scene``; the JSON-ready result.
+    """Plan from ``start`` to ``goal`` in ``scene``; the JSON-ready result, with ``timed``
+    also the path timed by TOPPRA within the robot's limits (as gRPC PlanMotion answers).
 
     Raises CellError for a bad scene file and ValueError (naming the field) for bad ends,
     an unknown tool or out-of-range options.
@@ -48,8 +44,8 @@ def run_query(
     options = MotionOptions.from_planning(
         cell.planning, **{k: v for k, v in overrides.items() if v is not None}
     )
-    result = plan_motion(world, start, goal, options)
-    return {
+    result = plan_motion(world, np.asarray(start, float), np.asarray(goal, float), options)
+    found = {
         "ok": result.ok,
         "status": result.status.value,
         "message": "" if result.ok else result.describe(),
@@ -60,4 +56,27 @@ def run_query(
         "simplify_time": result.simplify_time,
         "total_time": result.total_time,
         "options": dataclasses.asdict(options),  # as planned: scene section, then overrides
+    }
+    if timed and result.ok:
+        found.update(_timed(robot, result.path))
+    return found
+
+
+def _timed(robot: Robot, path: np.ndarray) -> dict:
+    """The path timed (its samples and duration) and the seconds the timing took; a path
+    the timing cannot follow is a failed query, as gRPC's PLANNING_FAILED."""
+    began = time.perf_counter()
+    try:
+        trajectory = time_parameterize(robot, path)
+    except TimingError as e:
+        return {"ok": False, "status": "timing_failed", "message": f"timing: {e}"}
+    return {
+        "timing_time": time.perf_counter() - began,
+        "trajectory": {
+            "duration": trajectory.duration,
+            "t": trajectory.t.tolist(),
+            "q": trajectory.q.tolist(),
+            "qd": trajectory.qd.tolist(),
+            "qdd": trajectory.qdd.tolist(),
+        },
     }
