@@ -288,7 +288,13 @@ def sequence(
     except (ArgumentError, StoreError) as e:
         fail_input(e, as_json)
     from sequencing.threads import set_torch_threads
-    from service.learning.training import order_part, ranked, resolve_model, resolve_part
+    from service.learning.training import (
+        order_part,
+        ranked,
+        resolve_model,
+        resolve_part,
+        search_explained,
+    )
 
     set_torch_threads()
     try:
@@ -314,7 +320,7 @@ def sequence(
             "method": result.method,
             "decoding": "steps" if result.method == "steps" else "plan",
             "gap_bound": result.gap_bound,
-            "explained": render.search_explained(result.method, result.gap_bound),
+            "explained": search_explained(result.method, result.gap_bound),
             "orders": orders,
             "unreachable": list(result.unreachable),
         }

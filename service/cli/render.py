@@ -107,33 +107,10 @@ def print_training(report: dict) -> None:
         out.print(table)
 
 
-def search_explained(method: str, gap: float | None) -> str:
-    """How the first (chosen) order was found and how far from the best it may be, in words."""
-    if method == "exact":
-        return "the exact optimum: no order of this part has a higher reward"
-    if method == "beam":
-        how = "beam search (too many tasks to search every order)"
-        if gap is None:
-            return f"{how}; how far from the best possible it is is not known (MLP reward)"
-        if gap == 0:
-            return f"{how}; it is proven the best possible"
-        return (
-            f"{how}; no order of this part can have a reward more than {gap:.3f} above it "
-            "(a bound, not an estimate: the true shortfall is usually far smaller)"
-        )
-    chosen = (
-        "step by step, the best next task at each step, as the model's demonstrators chose"
-        " (docs/sequencing.md, Decoding); --decoding plan picks the best whole order"
-    )
-    if gap is None:
-        return chosen
-    if gap == 0:
-        return f"{chosen}; here it is also the best whole order"
-    return f"{chosen}; its reward is at most {gap:.3f} below the best whole order's"
-
-
 def print_orders(part: str, tasks: int, method: str, gap: float | None, orders: list[dict]) -> None:
     """``cellseq sequence``: how the order was chosen, then the orders best first."""
+    from service.learning.training import search_explained
+
     out.print(f"part {part}, {plural(tasks, 'task')}: {search_explained(method, gap)}")
     out.print("orders, best reward first (* the one the model chooses):", highlight=False)
     for k, o in enumerate(orders, start=1):

@@ -368,11 +368,13 @@ def model_from(source: pb.ModelSource, field: str = "model") -> Model | None:
             reason = bounded(reason, MAX_QUOTE_CHARS)
             raise invalid(f"{field}.path", f"not a usable model file: {reason}") from e
     if which == "ref":
+        from service.learning import storeids
         from service.store import modelstore
         from service.store.db import StoreError
 
         with job_store() as store:
             try:
+                storeids.check_model(store, source.ref)  # else the nearest stored names
                 return modelstore.load_model(store, source.ref)
             except StoreError as e:
                 raise RequestError("not_found", f"{field}.ref: {e}") from e
@@ -519,11 +521,13 @@ def job_store() -> Iterator[Store]:
 
 
 def _stored_part(part_id: str, field: str, geometry: bool) -> Part:
+    from service.learning import storeids
     from service.store.db import StoreError
     from service.store.parts import get_part, get_part_with_geometry
 
     with job_store() as store:
         try:
+            storeids.check_part(store, part_id)  # else the nearest stored ids
             if geometry:
                 return sized(get_part_with_geometry(store, part_id), field)
             return sized(get_part(store, part_id), field)

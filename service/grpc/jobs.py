@@ -11,13 +11,15 @@ from __future__ import annotations
 import json
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 from service.grpc import convert, feedbackjobs, storejobs
 from service.grpc import inputs as inp
 from service.grpc.gen import planner_pb2 as pb
+from service.grpc.streamed import Streamed
 
 if TYPE_CHECKING:
     from robots.validation import ValidationReport
@@ -32,24 +34,70 @@ POLICIES = {
 
 
 def plan_sequence(data: bytes, budget: float | None, emit: Emit) -> bytes:
-    from service.learning.training import order_part
+    from service.learning.training import order_part, ranked, search_explained
 
     req = pb.PlanSequenceRequest.FromString(data)
     began = time.perf_counter()
     width, top_k = inp.sequencing_options(req.options, DEFAULT_BEAM, DEFAULT_TOP_K)
+    decoding = _decoding(req.decoding)
     part = inp.part_from(req.part)
     if part is None:
         raise inp.invalid("part", "required: a part path, yaml or stored id")
     model = inp.model_from(req.model)
     if model is None:
         raise inp.invalid("model", "required: a model path or stored ref")
-    result = order_part(model, part, inp.beam_for(part, width), top_k)
-    return pb.PlanSequenceResponse(
+    with _fitting():
+        result = order_part(
+            model,
+            part,
+            inp.beam_for(part, width),
+            top_k,
+            decoding=decoding,
+            allow_missing=req.allow_missing_features,
+            model_name=_model_name(req.model),
+        )
+    listed = ranked(result)
+    out = pb.PlanSequenceResponse(
         result_code=pb.RESULT_CODE_SUCCESS if result.orders else pb.RESULT_CODE_PLANNING_FAILED,
-        orders=[pb.ScoredOrder(task_ids=list(o.ids), reward=float(o.score)) for o in result.orders],
+        orders=[pb.ScoredOrder(task_ids=list(o.ids), reward=float(o.score)) for o, _ in listed],
         unreachable=list(result.unreachable),
         timings=convert.timings(sequencing=time.perf_counter() - began),
-    ).SerializeToString()
+        method=result.method,
+        chosen=next((k for k, (_, chosen) in enumerate(listed) if chosen), 0),
+        explanation=search_explained(result.method, result.gap_bound),
+    )
+    if result.gap_bound is not None:
+        out.gap_bound = result.gap_bound
+    return out.SerializeToString()
+
+
+def _decoding(value: str) -> str | None:
+    if value not in ("", "plan", "steps"):
+        raise inp.invalid(
+            "decoding", f"'plan' or 'steps' (or empty: the model's own), not {value!r}"
+        )
+    return value or None
+
+
+def _model_name(source: pb.ModelSource) -> str:
+    """How a refusal names the request's model: its path or stored ref."""
+    return getattr(source, source.WhichOneof("source") or "ref") or "the model"
+
+
+@contextmanager
+def _fitting() -> Iterator[None]:
+    """A part that lacks what the model's features read is FAILED_PRECONDITION (the request
+    is well formed; the model and the part do not go together), naming what it lacks."""
+    from service.learning.partfit import MissingFeatures
+    from service.learning.training import NoStepModel
+
+    try:
+        yield
+    except MissingFeatures as e:
+        message = str(e).replace("--allow-missing-features", "allow_missing_features")
+        raise inp.RequestError("failed_precondition", message) from e
+    except NoStepModel as e:
+        raise inp.invalid("decoding", str(e)) from e
 
 
 def plan_motion(data: bytes, budget: float | None, emit: Emit) -> bytes:
@@ -102,6 +150,7 @@ def plan_cell(data: bytes, budget: float | None, emit: Emit) -> bytes:
     from service.learning.ordering import OrderError, resolve_order
     from service.planning.cellplan import PlanningError, TaskUnreachable
     from service.planning.observed import OBSERVED_NEEDS_BOUNDS
+    from service.planning.progress import reporting
     from service.planning.validated import plan_and_validate
 
     req = pb.PlanCellRequest.FromString(data)
@@ -118,8 +167,12 @@ def plan_cell(data: bytes, budget: float | None, emit: Emit) -> bytes:
         raise inp.invalid("cell", f"unknown_space.bounds: {OBSERVED_NEEDS_BOUNDS}")
     model = inp.model_from(req.model)
     began = time.perf_counter()
+    decoding = _decoding(req.decoding)
     try:
-        order = resolve_order(req.order or "nearest", cell.part, model)
+        with _fitting():
+            order = resolve_order(
+                req.order or "nearest", cell.part, model, decoding, req.allow_missing_features
+            )
     except OrderError as e:
         raise inp.invalid("order", str(e)) from e
     sequencing = time.perf_counter() - began
@@ -129,7 +182,8 @@ def plan_cell(data: bytes, budget: float | None, emit: Emit) -> bytes:
         cell=cell.name, part=cell.part.id, robot=robot.name, joint_names=robot.joint_names
     )
     try:
-        run = plan_and_validate(robot, cell, order, options, world, policy)
+        with reporting(Streamed(emit, began, PLAN_STAGES, _as_plan_message)):
+            run = plan_and_validate(robot, cell, order, options, world, policy)
     except PlanningError as e:
         plan.result_code = (
             pb.RESULT_CODE_NO_IK_SOLUTION
@@ -150,15 +204,26 @@ def plan_cell(data: bytes, budget: float | None, emit: Emit) -> bytes:
 
 
 def _report_progress(emit: Emit, run: ValidatedPlan) -> None:
-    """A planned cell's stages as progress events: each segment, the timing, the verdict."""
+    """The planned cell's summary, once it is validated: the cycle, then the verdict."""
     result, n = run.plan, len(run.plan.segments)
-    for k, s in enumerate(result.segments):
-        what = f"{s.segment.kind} {s.segment.start} -> {s.segment.end} ({s.planner})"
-        _progress(emit, pb.STAGE_PLANNING, what, s.planning_time, k, n)
-    _progress(
-        emit, pb.STAGE_TIMING, f"cycle {result.cycle_time:.2f} s", result.timing_time, n - 1, n
-    )
+    cycle = f"cycle {result.cycle_time:.2f} s, {n} segments"
+    _progress(emit, pb.STAGE_TIMING, cycle, result.timing_time)
     _progress(emit, pb.STAGE_VALIDATION, _verdict(run.validation), run.validation_time)
+
+
+# The stream's stage for each step of a cell plan (service.planning.progress's names).
+PLAN_STAGES = {
+    "observing": pb.STAGE_PLANNING,
+    "IK": pb.STAGE_PLANNING,
+    "planning": pb.STAGE_PLANNING,
+    "replay": pb.STAGE_VALIDATION,
+}
+
+
+def _as_plan_message(event: pb.Progress) -> bytes:
+    if event.step == "replay" and event.done:
+        event.segment_index, event.segment_count = event.done - 1, event.total
+    return pb.PlanCellResponse(progress=event).SerializeToString()
 
 
 def _verdict(report: ValidationReport) -> str:
@@ -213,12 +278,8 @@ def validate(data: bytes, budget: float | None, emit: Emit) -> bytes:
     ).SerializeToString()
 
 
-def _progress(
-    emit: Emit, stage: int, message: str, seconds: float, index: int = 0, count: int = 0
-) -> None:
-    event = pb.Progress(
-        stage=stage, message=message, seconds=seconds, segment_index=index, segment_count=count
-    )
+def _progress(emit: Emit, stage: int, message: str, seconds: float) -> None:
+    event = pb.Progress(stage=stage, message=message, seconds=seconds)
     emit(pb.PlanCellResponse(progress=event).SerializeToString())
 
 

@@ -99,12 +99,14 @@ def train(data: bytes, budget: float | None, emit) -> bytes:
         judged = len(training.preferences)
         parts = len(training.tasksets)
         progress(pb.STAGE_LOADING, f"{demos} demos and {judged} preferences of {parts} parts")
+        progress(pb.STAGE_TRAINING, "fitting the reward")
         try:
             model = fit(training.tasksets, training.demos, config, preferences=training.preferences)
         except (TrainingError, ValueError) as e:
             raise inp.invalid("features", str(e)) from e
         progress(pb.STAGE_TRAINING, f"features: {', '.join(model.spec.names)}")
         if req.cross_validation:
+            progress(pb.STAGE_CROSS_VALIDATION, "leave-one-part-out folds")
             report = cross_validate(training.tasksets, training.demos, model, config)
             model.training["cross_validation"] = report
             folds = report["folds"] if report else 0

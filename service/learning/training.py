@@ -31,6 +31,10 @@ from service.tasksets import part_taskset
 Progress = Callable[[str, int, int], None]  # (stage, done, total)
 
 
+class NoStepModel(ValueError):
+    """Step-by-step decoding asked of a model trained without a step model."""
+
+
 class DemoFileError(FileError):
     """A demo file with lines that cannot be used."""
 
@@ -153,6 +157,8 @@ def order_part(
     model's own. MissingFeatures when the part lacks what the model's features read (a model
     of another family), unless ``allow_missing``."""
     taskset = part_taskset(part, reachable=reachable)
+    if decoding == "steps" and not (model.training.get("decoding") or {}).get("step_weights"):
+        raise NoStepModel("decoding 'steps': this model has no step model (named features)")
     if not allow_missing:
         check_fit(model_name, _read_features(model), taskset)
     return sequence_part(model, taskset, width=width, top_k=top_k, decoding=decoding)
@@ -172,6 +178,31 @@ def ranked(result: SequenceResult) -> list[tuple[ScoredOrder, bool]]:
     chosen = result.orders[0] if result.orders else None
     orders = sorted(result.orders, key=lambda o: -float(o.score))  # stable: ties keep rank
     return [(o, o is chosen) for o in orders]
+
+
+def search_explained(method: str, gap: float | None) -> str:
+    """How the first (chosen) order was found and how far from the best it may be, in words."""
+    if method == "exact":
+        return "the exact optimum: no order of this part has a higher reward"
+    if method == "beam":
+        how = "beam search (too many tasks to search every order)"
+        if gap is None:
+            return f"{how}; how far from the best possible it is is not known (MLP reward)"
+        if gap == 0:
+            return f"{how}; it is proven the best possible"
+        return (
+            f"{how}; no order of this part can have a reward more than {gap:.3f} above it "
+            "(a bound, not an estimate: the true shortfall is usually far smaller)"
+        )
+    chosen = (
+        "step by step, the best next task at each step, as the model's demonstrators chose"
+        " (docs/sequencing.md, Decoding); --decoding plan picks the best whole order"
+    )
+    if gap is None:
+        return chosen
+    if gap == 0:
+        return f"{chosen}; here it is also the best whole order"
+    return f"{chosen}; its reward is at most {gap:.3f} below the best whole order's"
 
 
 def training_report(model: Model, summary: dict) -> dict:

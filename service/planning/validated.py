@@ -15,6 +15,8 @@ from robots.robot import Robot
 from robots.validation import ValidationReport, validate_plan
 from service.planning.cellplan import CellPlan, PlanOptions, plan_cell
 from service.planning.observed import ObservedPlan, plan_observed
+from service.planning.progress import counter
+from service.planning.progress import report as report_stage
 
 World = Literal["cad", "observed"]
 
@@ -47,8 +49,10 @@ def plan_and_validate(
     if world == "cad":
         plan = plan_cell(robot, cell, order, options)
     else:
+        report_stage("observing", 0, 0)  # the cameras, before the cell plan's stages
         observed = plan_observed(robot, cell, order, options, policy)
         plan = observed.plan
     began = time.perf_counter()
-    report = validate_plan(robot, cell, [s.segment for s in plan.segments])
+    segments = [s.segment for s in plan.segments]
+    report = validate_plan(robot, cell, segments, progress=counter("replay"))
     return ValidatedPlan(plan, report, observed, time.perf_counter() - began)

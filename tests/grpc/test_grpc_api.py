@@ -4,14 +4,27 @@ from __future__ import annotations
 
 import itertools
 import json
+import time
 
+import grpc
 import numpy as np
 import pytest
 import yaml
 from grpc_reflection.v1alpha.proto_reflection_descriptor_database import (
     ProtoReflectionDescriptorDatabase,
 )
-from grpctest import GOAL, HOME, IN_TABLE, PLATE_A, inline_cell, part_path, running, small_part, ur5
+from grpctest import (
+    GOAL,
+    HOME,
+    IN_TABLE,
+    PARTS,
+    PLATE_A,
+    inline_cell,
+    part_path,
+    running,
+    small_part,
+    ur5,
+)
 
 from sequencing import Model
 from service.grpc.gen import planner_pb2 as pb
@@ -75,7 +88,12 @@ def test_plan_cell_streams_each_stage_then_a_valid_plan_that_validate_accepts(cl
     plan = last.plan
     assert plan.result_code == pb.RESULT_CODE_SUCCESS, plan.message
     assert list(plan.order) == ["t2", "t0", "t1"]
-    assert len(planning) == len(plan.segments) and planning[-1].segment_count == len(plan.segments)
+    # each step as it went: observing, IK per task, planning per task, the replay per segment
+    assert {p.step for p in planning} == {"observing", "IK", "planning"}
+    assert (planning[-1].step, planning[-1].done, planning[-1].total) == ("planning", 3, 3)
+    replay = [m.progress for m in progress if m.progress.step == "replay"]
+    assert replay[-1].done == replay[-1].total == len(plan.segments)
+    assert replay[-1].segment_count == len(plan.segments)
     # contiguous: each segment starts where the one before ended, at home at both ends
     ends = [
         (s.trajectory.points[0].positions, s.trajectory.points[-1].positions) for s in plan.segments
@@ -88,6 +106,24 @@ def test_plan_cell_streams_each_stage_then_a_valid_plan_that_validate_accepts(cl
     assert {t.stage for t in plan.timings} == {"sequencing", "planning", "timing", "validation"}
     check = client.validate(pb.ValidateRequest(cell=cell, plan_json=plan.plan_json), timeout=60)
     assert check.valid and check.cycle_time == pytest.approx(plan.cycle_time)
+
+
+def test_plan_cell_reports_its_stages_as_they_happen(client):
+    """Issue 29, item 1: the stream's messages come over the call, not all at its end."""
+    request = pb.PlanCellRequest(cell=ur5(), world=pb.WORLD_MODEL_CAD)
+    began, arrived = time.perf_counter(), []
+    for message in client.plan_cell(request, timeout=600):
+        arrived.append((time.perf_counter() - began, message))
+    wall, (_, last) = arrived[-1][0], arrived[-1]
+    assert last.plan.result_code == pb.RESULT_CODE_SUCCESS, last.plan.message
+    steps = [(t, m.progress) for t, m in arrived[:-1] if m.progress.step]
+    planned = [t for t, p in steps if p.step == "planning"]
+    replayed = [t for t, p in steps if p.step == "replay"]
+    assert len(planned) >= 3 and len(replayed) >= 3
+    # the first task planned well before the end, the replay after the planning, its last
+    # message before the plan itself
+    assert planned[0] < 0.6 * wall and planned[-1] <= replayed[0] <= replayed[-1] <= wall
+    assert replayed[-1] - replayed[0] > 0.1 * (wall - planned[0]), [t for t, _ in steps]
 
 
 def test_plan_sequence_returns_the_top_orders_best_first(client, models):
@@ -105,3 +141,18 @@ def test_plan_sequence_returns_the_top_orders_best_first(client, models):
         at = {tid: k for k, tid in enumerate(order.task_ids)}
         assert all(at[before] < at[t["id"]] for t in tasks for before in t.get("after", []))
     assert reply.orders[0].reward >= reply.orders[1].reward
+    assert reply.method in ("exact", "beam") and reply.orders[reply.chosen] == reply.orders[0]
+    assert reply.HasField("gap_bound") and "beam search" in reply.explanation
+
+
+def test_plan_sequence_refuses_a_part_lacking_what_the_model_reads(client, models):
+    """Issue 29, item 4: a model over `diameter` asked to order a mold (none has it)."""
+    Model.linear({"travel": -5.0, "rank:diameter": 2.0}).save(models / "plates.json")
+    mold = part_path(PARTS / "molds" / "mold-a.yaml")
+    request = pb.PlanSequenceRequest(part=mold, model=pb.ModelSource(path="plates.json"))
+    with pytest.raises(grpc.RpcError) as refused:
+        client.plan_sequence(request, timeout=60)
+    assert refused.value.code() == grpc.StatusCode.FAILED_PRECONDITION
+    assert "attribute 'diameter' (rank:diameter)" in refused.value.details()
+    request.allow_missing_features = True
+    assert client.plan_sequence(request, timeout=60).result_code == pb.RESULT_CODE_SUCCESS

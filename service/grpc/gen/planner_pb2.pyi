@@ -327,14 +327,18 @@ class ListModelsResponse(_message.Message):
     def __init__(self, models: _Optional[_Iterable[_Union[Model, _Mapping]]] = ...) -> None: ...
 
 class PlanSequenceRequest(_message.Message):
-    __slots__ = ("part", "model", "options")
+    __slots__ = ("part", "model", "options", "decoding", "allow_missing_features")
     PART_FIELD_NUMBER: _ClassVar[int]
     MODEL_FIELD_NUMBER: _ClassVar[int]
     OPTIONS_FIELD_NUMBER: _ClassVar[int]
+    DECODING_FIELD_NUMBER: _ClassVar[int]
+    ALLOW_MISSING_FEATURES_FIELD_NUMBER: _ClassVar[int]
     part: PartSource
     model: ModelSource
     options: SequencingOptions
-    def __init__(self, part: _Optional[_Union[PartSource, _Mapping]] = ..., model: _Optional[_Union[ModelSource, _Mapping]] = ..., options: _Optional[_Union[SequencingOptions, _Mapping]] = ...) -> None: ...
+    decoding: str
+    allow_missing_features: bool
+    def __init__(self, part: _Optional[_Union[PartSource, _Mapping]] = ..., model: _Optional[_Union[ModelSource, _Mapping]] = ..., options: _Optional[_Union[SequencingOptions, _Mapping]] = ..., decoding: _Optional[str] = ..., allow_missing_features: _Optional[bool] = ...) -> None: ...
 
 class ScoredOrder(_message.Message):
     __slots__ = ("task_ids", "reward")
@@ -345,16 +349,24 @@ class ScoredOrder(_message.Message):
     def __init__(self, task_ids: _Optional[_Iterable[str]] = ..., reward: _Optional[float] = ...) -> None: ...
 
 class PlanSequenceResponse(_message.Message):
-    __slots__ = ("result_code", "orders", "unreachable", "timings")
+    __slots__ = ("result_code", "orders", "unreachable", "timings", "method", "chosen", "gap_bound", "explanation")
     RESULT_CODE_FIELD_NUMBER: _ClassVar[int]
     ORDERS_FIELD_NUMBER: _ClassVar[int]
     UNREACHABLE_FIELD_NUMBER: _ClassVar[int]
     TIMINGS_FIELD_NUMBER: _ClassVar[int]
+    METHOD_FIELD_NUMBER: _ClassVar[int]
+    CHOSEN_FIELD_NUMBER: _ClassVar[int]
+    GAP_BOUND_FIELD_NUMBER: _ClassVar[int]
+    EXPLANATION_FIELD_NUMBER: _ClassVar[int]
     result_code: ResultCode
     orders: _containers.RepeatedCompositeFieldContainer[ScoredOrder]
     unreachable: _containers.RepeatedScalarFieldContainer[str]
     timings: _containers.RepeatedCompositeFieldContainer[StageTiming]
-    def __init__(self, result_code: _Optional[_Union[ResultCode, str]] = ..., orders: _Optional[_Iterable[_Union[ScoredOrder, _Mapping]]] = ..., unreachable: _Optional[_Iterable[str]] = ..., timings: _Optional[_Iterable[_Union[StageTiming, _Mapping]]] = ...) -> None: ...
+    method: str
+    chosen: int
+    gap_bound: float
+    explanation: str
+    def __init__(self, result_code: _Optional[_Union[ResultCode, str]] = ..., orders: _Optional[_Iterable[_Union[ScoredOrder, _Mapping]]] = ..., unreachable: _Optional[_Iterable[str]] = ..., timings: _Optional[_Iterable[_Union[StageTiming, _Mapping]]] = ..., method: _Optional[str] = ..., chosen: _Optional[int] = ..., gap_bound: _Optional[float] = ..., explanation: _Optional[str] = ...) -> None: ...
 
 class ProposeOrdersRequest(_message.Message):
     __slots__ = ("part", "model", "count", "min_distance", "seed")
@@ -507,7 +519,7 @@ class PlanMotionResponse(_message.Message):
     def __init__(self, result_code: _Optional[_Union[ResultCode, str]] = ..., message: _Optional[str] = ..., planner: _Optional[str] = ..., trajectory: _Optional[_Union[JointTrajectory, _Mapping]] = ..., timings: _Optional[_Iterable[_Union[StageTiming, _Mapping]]] = ...) -> None: ...
 
 class PlanCellRequest(_message.Message):
-    __slots__ = ("cell", "part", "order", "model", "options", "world", "unknown_space", "view")
+    __slots__ = ("cell", "part", "order", "model", "options", "world", "unknown_space", "view", "decoding", "allow_missing_features")
     CELL_FIELD_NUMBER: _ClassVar[int]
     PART_FIELD_NUMBER: _ClassVar[int]
     ORDER_FIELD_NUMBER: _ClassVar[int]
@@ -516,6 +528,8 @@ class PlanCellRequest(_message.Message):
     WORLD_FIELD_NUMBER: _ClassVar[int]
     UNKNOWN_SPACE_FIELD_NUMBER: _ClassVar[int]
     VIEW_FIELD_NUMBER: _ClassVar[int]
+    DECODING_FIELD_NUMBER: _ClassVar[int]
+    ALLOW_MISSING_FEATURES_FIELD_NUMBER: _ClassVar[int]
     cell: CellSource
     part: PartSource
     order: str
@@ -524,21 +538,29 @@ class PlanCellRequest(_message.Message):
     world: WorldModel
     unknown_space: UnknownSpacePolicy
     view: bool
-    def __init__(self, cell: _Optional[_Union[CellSource, _Mapping]] = ..., part: _Optional[_Union[PartSource, _Mapping]] = ..., order: _Optional[str] = ..., model: _Optional[_Union[ModelSource, _Mapping]] = ..., options: _Optional[_Union[PlanningOptions, _Mapping]] = ..., world: _Optional[_Union[WorldModel, str]] = ..., unknown_space: _Optional[_Union[UnknownSpacePolicy, str]] = ..., view: _Optional[bool] = ...) -> None: ...
+    decoding: str
+    allow_missing_features: bool
+    def __init__(self, cell: _Optional[_Union[CellSource, _Mapping]] = ..., part: _Optional[_Union[PartSource, _Mapping]] = ..., order: _Optional[str] = ..., model: _Optional[_Union[ModelSource, _Mapping]] = ..., options: _Optional[_Union[PlanningOptions, _Mapping]] = ..., world: _Optional[_Union[WorldModel, str]] = ..., unknown_space: _Optional[_Union[UnknownSpacePolicy, str]] = ..., view: _Optional[bool] = ..., decoding: _Optional[str] = ..., allow_missing_features: _Optional[bool] = ...) -> None: ...
 
 class Progress(_message.Message):
-    __slots__ = ("stage", "message", "segment_index", "segment_count", "seconds")
+    __slots__ = ("stage", "message", "segment_index", "segment_count", "seconds", "step", "done", "total")
     STAGE_FIELD_NUMBER: _ClassVar[int]
     MESSAGE_FIELD_NUMBER: _ClassVar[int]
     SEGMENT_INDEX_FIELD_NUMBER: _ClassVar[int]
     SEGMENT_COUNT_FIELD_NUMBER: _ClassVar[int]
     SECONDS_FIELD_NUMBER: _ClassVar[int]
+    STEP_FIELD_NUMBER: _ClassVar[int]
+    DONE_FIELD_NUMBER: _ClassVar[int]
+    TOTAL_FIELD_NUMBER: _ClassVar[int]
     stage: Stage
     message: str
     segment_index: int
     segment_count: int
     seconds: float
-    def __init__(self, stage: _Optional[_Union[Stage, str]] = ..., message: _Optional[str] = ..., segment_index: _Optional[int] = ..., segment_count: _Optional[int] = ..., seconds: _Optional[float] = ...) -> None: ...
+    step: str
+    done: int
+    total: int
+    def __init__(self, stage: _Optional[_Union[Stage, str]] = ..., message: _Optional[str] = ..., segment_index: _Optional[int] = ..., segment_count: _Optional[int] = ..., seconds: _Optional[float] = ..., step: _Optional[str] = ..., done: _Optional[int] = ..., total: _Optional[int] = ...) -> None: ...
 
 class CellPlan(_message.Message):
     __slots__ = ("result_code", "message", "cell", "part", "robot", "joint_names", "order", "segments", "cycle_time", "timings", "validation_json", "observation_json", "plan_json", "view_html")
