@@ -41,6 +41,146 @@ namespace {
 // Box tests get this much slack so that the narrow phase, not round-off, decides contacts.
 constexpr double kPad = 1e-6;
 
+// The ray p + t·d (t > 0) against a triangle (Möller–Trumbore): 0 if it misses, else +1
+// where it leaves through the triangle's front (d along the normal), -1 where it enters.
+int ray_winding(const Vec3& p, const Vec3& d, const Vec3& a, const Vec3& b, const Vec3& c) {
+  Vec3 e1 = b - a, e2 = c - a, h = d.cross(e2);
+  double det = e1.dot(h);  // = -d·(e1 × e2)
+  if (std::abs(det) < 1e-15) return 0;
+  Vec3 s = p - a;
+  double u = s.dot(h) / det;
+  if (u < 0 || u > 1) return 0;
+  Vec3 q = s.cross(e1);
+  double w = d.dot(q) / det;
+  if (w < 0 || u + w > 1 || e2.dot(q) / det <= 0) return 0;
+  return det < 0 ? 1 : -1;
+}
+
+// A triangle mesh with a bounding-box tree over its triangles (its own frame): which
+// triangles a box or a ray can meet without testing them all. Leaves hold at most kLeaf
+// triangles; a node's box is its triangles' bounds grown by kGrow, so that round-off in a
+// test never drops a triangle the brute-force loop would have found.
+struct TriangleTree {
+  static constexpr int kLeaf = 4;
+  static constexpr double kGrow = 1e-9;
+  struct Node {
+    Vec3 lo, hi;
+    int left = -1, right = -1;  // children; -1 for a leaf
+    int first = 0, count = 0;   // a leaf's triangles: order[first, first + count)
+  };
+  std::vector<Vec3> vertices;
+  std::vector<std::array<int, 3>> triangles;  // in leaf order
+  std::vector<Node> nodes;                    // nodes[0] the root (none for no triangles)
+
+  TriangleTree() = default;
+  TriangleTree(std::vector<Vec3> v, std::vector<std::array<int, 3>> t)
+      : vertices(std::move(v)), triangles(std::move(t)) {
+    if (!triangles.empty()) split(0, static_cast<int>(triangles.size()));
+  }
+
+  bool empty() const { return triangles.empty(); }
+
+  Vec3 centroid(const std::array<int, 3>& t) const {
+    return (vertices[t[0]] + vertices[t[1]] + vertices[t[2]]) / 3;
+  }
+
+  // Builds the node of triangles [first, first + count) (median split on the widest axis of
+  // their centroids) and returns its index.
+  int split(int first, int count) {
+    int index = static_cast<int>(nodes.size());
+    nodes.emplace_back();
+    Vec3 lo = Vec3::Constant(std::numeric_limits<double>::infinity()), hi = -lo;
+    Vec3 clo = lo, chi = hi;
+    for (int i = first; i < first + count; ++i) {
+      for (int k : triangles[i]) {
+        lo = lo.cwiseMin(vertices[k]);
+        hi = hi.cwiseMax(vertices[k]);
+      }
+      Vec3 c = centroid(triangles[i]);
+      clo = clo.cwiseMin(c);
+      chi = chi.cwiseMax(c);
+    }
+    nodes[index].lo = lo - Vec3::Constant(kGrow);
+    nodes[index].hi = hi + Vec3::Constant(kGrow);
+    if (count <= kLeaf) {
+      nodes[index].first = first;
+      nodes[index].count = count;
+      return index;
+    }
+    int axis;
+    (chi - clo).maxCoeff(&axis);
+    auto begin = triangles.begin() + first, middle = begin + count / 2;
+    std::nth_element(begin, middle, begin + count, [&](const auto& a, const auto& b) {
+      return centroid(a)[axis] < centroid(b)[axis];
+    });
+    int left = split(first, count / 2);
+    int right = split(first + count / 2, count - count / 2);
+    nodes[index].left = left;
+    nodes[index].right = right;
+    return index;
+  }
+
+  // Calls ``leaf(first, count)`` for every leaf whose box ``keep(lo, hi)`` accepts, its
+  // ancestors' boxes accepted too; stops at the first leaf call that returns true.
+  template <typename Keep, typename Leaf>
+  bool any_leaf(Keep keep, Leaf leaf) const {
+    if (nodes.empty()) return false;
+    int stack[64], top = 0;
+    stack[top++] = 0;
+    while (top) {
+      const Node& n = nodes[stack[--top]];
+      if (!keep(n.lo, n.hi)) continue;
+      if (n.left < 0) {
+        if (leaf(n.first, n.count)) return true;
+      } else {
+        stack[top++] = n.left;
+        stack[top++] = n.right;
+      }
+    }
+    return false;
+  }
+
+  // The winding number of the ray p + t·d (t > 0) through the mesh: `ray_winding` summed
+  // over the triangles whose leaf box the ray meets (a slab test).
+  int winding(const Vec3& p, const Vec3& d) const {
+    Vec3 inv = d.cwiseInverse();
+    int total = 0;
+    any_leaf(
+        [&](const Vec3& lo, const Vec3& hi) {
+          double t0 = 0, t1 = std::numeric_limits<double>::infinity();
+          for (int i = 0; i < 3; ++i) {
+            double a = (lo[i] - p[i]) * inv[i], b = (hi[i] - p[i]) * inv[i];
+            t0 = std::max(t0, std::min(a, b));
+            t1 = std::min(t1, std::max(a, b));
+          }
+          return t0 <= t1;
+        },
+        [&](int first, int count) {
+          for (int i = first; i < first + count; ++i) {
+            const auto& t = triangles[i];
+            total += ray_winding(p, d, vertices[t[0]], vertices[t[1]], vertices[t[2]]);
+          }
+          return false;
+        });
+    return total;
+  }
+
+  // Whether a point lies inside the closed mesh: a winding number other than 0 along most
+  // of three fixed rays (not the parity of crossings: a point inside two overlapping shells
+  // of one mesh crosses an even number of faces).
+  bool inside(const Vec3& p) const {
+    static const Vec3 rays[3] = {Vec3(0.4395, 0.6176, 0.6522).normalized(),
+                                 Vec3(-0.5774, 0.2113, 0.7887).normalized(),
+                                 Vec3(0.1, -0.7, 0.707).normalized()};
+    if (nodes.empty() || (p.array() < nodes[0].lo.array()).any() ||
+        (p.array() > nodes[0].hi.array()).any())
+      return false;  // outside the mesh's bounds
+    int votes = 0;
+    for (const Vec3& d : rays) votes += winding(p, d) != 0;
+    return votes >= 2;
+  }
+};
+
 struct Joint {
   int parent, idx_q;
   bool revolute;
@@ -59,8 +199,7 @@ struct Body {
   bool hull_exact;
   Vec3 anchor;  // a point of the body (local frame): inside voxels if the body is wholly inside
   // A mesh's triangles (local frame), for the test against voxels; none for a primitive.
-  std::vector<Vec3> vertices;
-  std::vector<std::array<int, 3>> triangles;
+  TriangleTree tree;
   std::string kind;  // box, sphere, cylinder, capsule or mesh
   std::vector<double> params;
 };
@@ -241,41 +380,25 @@ std::vector<int64_t> summed(const std::vector<char>& mask, int nx, int ny, int n
   return s;
 }
 
-// The ray p + t·d (t > 0) against a triangle (Möller–Trumbore): 0 if it misses, else +1
-// where it leaves through the triangle's front (d along the normal), -1 where it enters.
-int ray_winding(const Vec3& p, const Vec3& d, const Vec3& a, const Vec3& b, const Vec3& c) {
-  Vec3 e1 = b - a, e2 = c - a, h = d.cross(e2);
-  double det = e1.dot(h);  // = -d·(e1 × e2)
-  if (std::abs(det) < 1e-15) return 0;
-  Vec3 s = p - a;
-  double u = s.dot(h) / det;
-  if (u < 0 || u > 1) return 0;
-  Vec3 q = s.cross(e1);
-  double w = d.dot(q) / det;
-  if (w < 0 || u + w > 1 || e2.dot(q) / det <= 0) return 0;
-  return det < 0 ? 1 : -1;
-}
-
-// Whether a point lies inside a closed triangle mesh: a winding number other than 0 along
-// most of three fixed rays (not the parity of crossings: a point inside two overlapping
-// shells of one mesh crosses an even number of faces).
-bool inside_triangles(const std::vector<Vec3>& vertices,
-                      const std::vector<std::array<int, 3>>& triangles, const Vec3& p) {
-  static const Vec3 rays[3] = {Vec3(0.4395, 0.6176, 0.6522).normalized(),
-                               Vec3(-0.5774, 0.2113, 0.7887).normalized(),
-                               Vec3(0.1, -0.7, 0.707).normalized()};
-  int votes = 0;
-  for (const Vec3& d : rays) {
-    int winding = 0;
-    for (const auto& t : triangles)
-      winding += ray_winding(p, d, vertices[t[0]], vertices[t[1]], vertices[t[2]]);
-    votes += winding != 0;
+// A mesh's vertices (V, 3) and faces (F, 3) as a triangle tree.
+TriangleTree triangle_tree(const Array<double>& vertices, const Array<int>& faces) {
+  require(vertices.ndim() == 2 && vertices.shape(1) == 3, "vertices must be (V, 3)");
+  require(faces.ndim() == 2 && faces.shape(1) == 3, "faces must be (F, 3)");
+  auto v = vertices.unchecked<2>();
+  auto f = faces.unchecked<2>();
+  std::vector<Vec3> vs;
+  for (py::ssize_t i = 0; i < v.shape(0); ++i) vs.emplace_back(v(i, 0), v(i, 1), v(i, 2));
+  std::vector<std::array<int, 3>> ts;
+  for (py::ssize_t i = 0; i < f.shape(0); ++i) {
+    for (int k = 0; k < 3; ++k)
+      require(f(i, k) >= 0 && f(i, k) < v.shape(0), "face index out of range");
+    ts.push_back({f(i, 0), f(i, 1), f(i, 2)});
   }
-  return votes >= 2;
+  return TriangleTree(std::move(vs), std::move(ts));
 }
 
 // Whether a point (the body's frame) lies inside the body: exactly for a primitive, by
-// `inside_triangles` for a mesh.
+// its triangle tree for a mesh.
 bool inside(const Body& body, const Vec3& p) {
   const std::vector<double>& k = body.params;
   if (body.kind == "box") return std::abs(p[0]) <= k[0] / 2 && std::abs(p[1]) <= k[1] / 2 &&
@@ -286,7 +409,7 @@ bool inside(const Body& body, const Vec3& p) {
     double z = std::clamp(p[2], -k[1] / 2, k[1] / 2);
     return (p - Vec3(0, 0, z)).norm() <= k[0];
   }
-  return inside_triangles(body.vertices, body.triangles, p);
+  return body.tree.inside(p);
 }
 
 class Checker {
@@ -324,16 +447,9 @@ class Checker {
     Vec3 anchor = kind == "mesh" ? Vec3(vertices.at(0, 0), vertices.at(0, 1), vertices.at(0, 2))
                                  : vec3(center);
     bodies_.push_back(Body{joint, mat3(rot), vec3(trans), vec3(center), vec3(half), geometry,
-                           hull, kind != "mesh" || hull_exact, anchor, {}, {}, kind, params});
-    if (kind == "mesh" && joint > 0) {  // moving robot bodies meet voxels triangle by triangle
-      auto v = vertices.unchecked<2>();
-      auto f = faces.unchecked<2>();
-      Body& b = bodies_.back();
-      for (py::ssize_t i = 0; i < v.shape(0); ++i)
-        b.vertices.emplace_back(v(i, 0), v(i, 1), v(i, 2));
-      for (py::ssize_t i = 0; i < f.shape(0); ++i)
-        b.triangles.push_back({f(i, 0), f(i, 1), f(i, 2)});
-    }
+                           hull, kind != "mesh" || hull_exact, anchor, {}, kind, params});
+    if (kind == "mesh" && joint > 0)  // moving robot bodies meet voxels triangle by triangle
+      bodies_.back().tree = triangle_tree(vertices, faces);
     if (joint >= 0) n_robot_ = static_cast<int>(bodies_.size());
     return static_cast<int>(bodies_.size()) - 1;
   }
@@ -405,7 +521,7 @@ class Checker {
     for (int g = 0; g < n_robot_; ++g) {
       if (bodies_[g].joint <= 0) continue;
       vpairs_.emplace_back(g, f);
-      if (bodies_[g].triangles.empty())  // mesh bodies test their triangles instead
+      if (bodies_[g].tree.empty())  // mesh bodies test their triangles instead
         vcolliders_.emplace_back(std::in_place, bodies_[g].geometry.get(),
                                  voxels_[f].surface.get());
       else
@@ -492,7 +608,6 @@ class Checker {
   coal::CollisionRequest request_;
   coal::CollisionResult result_;
   std::vector<Voxels> voxels_;
-  std::vector<Vec3> world_;  // a mesh body's vertices at the current pose
   std::vector<std::pair<int, int>> vpairs_;  // (moving robot body, voxel field)
   std::vector<std::optional<coal::ComputeCollision>> vcolliders_;  // primitive bodies
   std::vector<coal::ComputeDistance> vdistances_, vhull_distances_;
@@ -591,8 +706,8 @@ class Checker {
     Vec3 pad = Vec3::Constant(kPad + margin_);
     if (!v.any_within(lo_[g] - pad, hi_[g] + pad)) return false;
     if (v.contains(pos_[g] + rot_[g] * bodies_[g].anchor)) return true;
-    if (!bodies_[g].triangles.empty()) {
-      if (triangles_touch(bodies_[g], v, g)) return true;
+    if (!bodies_[g].tree.empty()) {
+      if (triangles_touch(bodies_[g].tree, v, g)) return true;
     } else {
       result_.clear();
       coal::Transform3s tb(rot_[g], pos_[g]);
@@ -619,27 +734,39 @@ class Checker {
   }
 
   // Any triangle of a mesh body within ``margin_`` of an obstacle voxel (each voxel grown by
-  // the margin): through the grid, the voxels each triangle's box covers. Several times
-  // cheaper than coal's mesh against the voxels' surface, and the same answer where the
-  // body's surface meets the voxels (a body wholly inside them meets them too: the anchor
-  // lookup before it is a shortcut; voxels wholly inside the body are `holds_voxels`').
-  bool triangles_touch(const Body& body, const Voxels& v, int g) {
-    world_.resize(body.vertices.size());
-    for (size_t i = 0; i < body.vertices.size(); ++i)
-      world_[i] = pos_[g] + rot_[g] * body.vertices[i];
+  // the margin): down the body's triangle tree, a node kept while its box, posed, has
+  // voxels near it (the summed-volume table), then each leaf triangle against the voxels
+  // its box covers. Several times cheaper than coal's mesh against the voxels' surface,
+  // and the same answer where the body's surface meets the voxels (a body wholly inside
+  // them meets them too: the anchor lookup before it is a shortcut; voxels wholly inside
+  // the body are `holds_voxels`').
+  bool triangles_touch(const TriangleTree& tree, const Voxels& v, int g) const {
+    const Mat3& r = rot_[g];
+    const Vec3& p = pos_[g];
+    Mat3 ar = r.cwiseAbs();
     double h = v.size / 2 + margin_;
-    Vec3 pad = Vec3::Constant(margin_);
-    for (const auto& t : body.triangles) {
-      const Vec3 &a = world_[t[0]], &b = world_[t[1]], &c = world_[t[2]];
-      int lo[3], hi[3];
-      if (!v.range(a.cwiseMin(b).cwiseMin(c) - pad, a.cwiseMax(b).cwiseMax(c) + pad, lo, hi))
-        continue;
-      for (int x = lo[0]; x < hi[0]; ++x)
-        for (int y = lo[1]; y < hi[1]; ++y)
-          for (int z = lo[2]; z < hi[2]; ++z)
-            if (v.mask[v.at(x, y, z)] && triangle_box(a, b, c, v.centre(x, y, z), h)) return true;
-    }
-    return false;
+    Vec3 pad = Vec3::Constant(margin_ + kPad);
+    return tree.any_leaf(
+        [&](const Vec3& lo, const Vec3& hi) {
+          Vec3 c = p + r * ((lo + hi) / 2), e = ar * ((hi - lo) / 2) + pad;
+          return v.any_within(c - e, c + e);
+        },
+        [&](int first, int count) {
+          for (int i = first; i < first + count; ++i) {
+            const auto& t = tree.triangles[i];
+            Vec3 a = p + r * tree.vertices[t[0]], b = p + r * tree.vertices[t[1]],
+                 c = p + r * tree.vertices[t[2]];
+            int lo[3], hi[3];
+            if (!v.range(a.cwiseMin(b).cwiseMin(c) - pad, a.cwiseMax(b).cwiseMax(c) + pad, lo, hi))
+              continue;
+            for (int x = lo[0]; x < hi[0]; ++x)
+              for (int y = lo[1]; y < hi[1]; ++y)
+                for (int z = lo[2]; z < hi[2]; ++z)
+                  if (v.mask[v.at(x, y, z)] && triangle_box(a, b, c, v.centre(x, y, z), h))
+                    return true;
+          }
+          return false;
+        });
   }
 
   // ----------------------------------------------------------------- the certificate
@@ -767,27 +894,15 @@ class Checker {
 
 }  // namespace
 
-// `inside_triangles` for many points, for robots.statecheck.inside_mesh.
+// `TriangleTree::inside` for many points, for robots.statecheck.inside_mesh.
 py::array_t<bool> inside_mesh(const Array<double>& vertices, const Array<int>& faces,
                               const Array<double>& points) {
-  require(vertices.ndim() == 2 && vertices.shape(1) == 3, "vertices must be (V, 3)");
-  require(faces.ndim() == 2 && faces.shape(1) == 3, "faces must be (F, 3)");
   require(points.ndim() == 2 && points.shape(1) == 3, "points must be (P, 3)");
-  auto v = vertices.unchecked<2>();
-  auto f = faces.unchecked<2>();
+  TriangleTree tree = triangle_tree(vertices, faces);
   auto p = points.unchecked<2>();
-  std::vector<Vec3> vs;
-  for (py::ssize_t i = 0; i < v.shape(0); ++i) vs.emplace_back(v(i, 0), v(i, 1), v(i, 2));
-  std::vector<std::array<int, 3>> ts;
-  for (py::ssize_t i = 0; i < f.shape(0); ++i) {
-    for (int k = 0; k < 3; ++k)
-      require(f(i, k) >= 0 && f(i, k) < v.shape(0), "face index out of range");
-    ts.push_back({f(i, 0), f(i, 1), f(i, 2)});
-  }
   py::array_t<bool> out(p.shape(0));
   auto o = out.mutable_unchecked<1>();
-  for (py::ssize_t i = 0; i < p.shape(0); ++i)
-    o(i) = inside_triangles(vs, ts, Vec3(p(i, 0), p(i, 1), p(i, 2)));
+  for (py::ssize_t i = 0; i < p.shape(0); ++i) o(i) = tree.inside(Vec3(p(i, 0), p(i, 1), p(i, 2)));
   return out;
 }
 
