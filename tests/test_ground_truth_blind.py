@@ -6,12 +6,13 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from robots.cell import Cell
-from robots.geometry import Pose
+from robots.cell import Cell, Obstacle
+from robots.geometry import Pose, Sphere
+from robots.kinematics import frame_pose
 from robots.robot import Robot
 from service.learning.ordering import resolve_order
 from service.planning.planfile import write_plan
-from service.planning.validated import plan_and_validate
+from service.planning.validated import ValidatedPlan, plan_and_validate
 
 # Wall-clock fields of a plan file: the only bytes two runs of one request may differ in.
 WALL_CLOCK = {"created", "planning_time", "timing_time"}
@@ -25,28 +26,41 @@ def _without_wall_clock(value):
     return value
 
 
-def _plan_bytes(robot: Robot, cell: Cell, path: Path) -> tuple[bytes, list[str]]:
-    """The plan file's bytes (wall clocks dropped) and the obstacles its validation met."""
+def _plan(robot: Robot, cell: Cell, path: Path) -> tuple[bytes, ValidatedPlan]:
+    """The plan file's bytes (wall clocks dropped) and the run."""
     run = plan_and_validate(robot, cell, resolve_order("nearest", cell.part), policy="optimistic")
     write_plan(run.plan, path, run.observation())
     record = _without_wall_clock(json.loads(path.read_text()))
-    met = sorted({e.b for e in run.validation.collisions})
-    return json.dumps(record, sort_keys=True).encode(), met
+    return json.dumps(record, sort_keys=True).encode(), run
+
+
+def _across_the_path(robot: Robot, run: ValidatedPlan) -> Pose:
+    """A place on the flange's way, halfway along the plan's longest transit."""
+    transits = [s.segment for s in run.plan.segments if s.segment.kind == "transit"]
+    longest = max(transits, key=lambda s: len(s.trajectory.q))
+    q = longest.trajectory.q[len(longest.trajectory.q) // 2]
+    return Pose(xyz=tuple(float(v) for v in frame_pose(robot, q, robot.flange).translation))
 
 
 def test_moving_unseen_hidden_obstacles_leaves_the_plan_byte_identical(
     ur5: Robot, ur5_cell: Cell, tmp_path: Path
 ) -> None:
-    """No cameras, so no view of the hidden cable whether it hangs across the plan's path or far
-    outside the cell: the two plans are the same bytes, and only the validation (evaluation, after
-    the plan) meets the cable. A planner that re-observed at the validation's contacts, as the old
-    re-observation rounds did, replans the first cell and fails this test."""
-    cable = next(h for h in ur5_cell.hidden if h.name == "cable")
-    far = cable.model_copy(update={"pose": Pose(xyz=(20.0, 20.0, 0.5))})
-    in_the_way = ur5_cell.model_copy(update={"sensors": [], "hidden": [cable]})
-    elsewhere = ur5_cell.model_copy(update={"sensors": [], "hidden": [far]})
-    plan_in_the_way, met = _plan_bytes(ur5, in_the_way, tmp_path / "in-the-way.json")
-    plan_elsewhere, met_elsewhere = _plan_bytes(ur5, elsewhere, tmp_path / "elsewhere.json")
-    assert met == ["cable"], f"the cable must be in the way for the test to mean anything: {met}"
-    assert met_elsewhere == []
-    assert plan_in_the_way == plan_elsewhere
+    """No cameras, so no view of a hidden ball whether it lies far outside the cell or across
+    the path the first plan took: the two plans are the same bytes, and only the validation
+    (evaluation, after the plan) meets the ball. A planner that re-observed at the
+    validation's contacts, as the old re-observation rounds did, replans around the ball and
+    fails this test."""
+    blind = ur5_cell.model_copy(update={"sensors": []})
+    far = Obstacle(
+        name="unseen-ball",
+        geometry=Sphere(type="sphere", radius=0.05),
+        pose=Pose(xyz=(20.0, 20.0, 0.5)),
+    )
+    elsewhere, run_elsewhere = _plan(
+        ur5, blind.model_copy(update={"hidden": [far]}), tmp_path / "a"
+    )
+    ball = far.model_copy(update={"pose": _across_the_path(ur5, run_elsewhere)})
+    in_the_way, run = _plan(ur5, blind.model_copy(update={"hidden": [ball]}), tmp_path / "b")
+    assert run_elsewhere.validation.valid
+    assert {e.b for e in run.validation.collisions} == {"unseen-ball"}
+    assert in_the_way == elsewhere
