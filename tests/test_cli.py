@@ -11,7 +11,10 @@ import yaml
 from typer.testing import CliRunner
 
 from robots import EXAMPLE_CELLS as CELLS
+from robots.cell import load_cell
+from sequencing.baselines import nearest_neighbour_order
 from service.cli.app import app
+from service.tasksets import part_taskset
 
 runner = CliRunner()
 
@@ -114,12 +117,13 @@ def test_plan_then_validate(tmp_path: Path) -> None:
 def test_validate_exit_codes(tmp_path: Path) -> None:
     cell = CELLS / "ur5-drill-plate.yaml"
     plan = tmp_path / "plan.json"
-    assert (
-        runner.invoke(
-            app, ["plan", "--cell", str(cell), "--world", "cad", "--out", str(plan)]
-        ).exit_code
-        == 0
-    )
+    # The Euclidean nearest-neighbour order, tools ignored: its CAD-only plan crosses the
+    # hidden cable the CAD model lacks (the tool-grouped `nearest` happens not to).
+    part = load_cell(cell).part
+    taskset = part_taskset(part)
+    order = "given:" + ",".join(taskset.ids[i] for i in nearest_neighbour_order(taskset))
+    args = ["plan", "--cell", str(cell), "--world", "cad", "--order", order, "--out", str(plan)]
+    assert runner.invoke(app, args).exit_code == 0
     blind = runner.invoke(app, ["validate", str(plan), "--cell", str(cell), "--json"])
     assert blind.exit_code == 1 and json.loads(blind.stdout)["collisions"][0]["hidden"]
     plan.write_text("{not json")
@@ -131,8 +135,7 @@ def test_plan_rejects_a_bad_order(tmp_path: Path) -> None:
     cell = CELLS / "ur5-drill-plate.yaml"
     result = runner.invoke(
         app,
-        ["plan", "--cell", str(cell), "--order", "given:t0,t1", "--out", str(tmp_path / "p.json")],
+        ["plan", "--cell", str(cell), "--order", "given:t0,zz", "--out", str(tmp_path / "p.json")],
     )
-    assert (
-        result.exit_code == 2 and "missing" in result.stderr and not (tmp_path / "p.json").exists()
-    )
+    assert result.exit_code == 2 and "unknown task ids ['zz']" in result.stderr
+    assert not (tmp_path / "p.json").exists()

@@ -227,7 +227,8 @@ class _Clock:
 
     def split_plan(self, run: ValidatedPlan) -> None:
         """The plan-and-validate lap in its parts: OMPL's planning, TOPPRA's timing and the
-        replay as the plan measured them, the rest (observing, IK, approaches, checks)."""
+        replay as the plan measured them, and the rest: IK and approaches, the cameras and
+        the observed model, the checks of the timed motions."""
         now = time.perf_counter()
         plan = run.plan
         known = {
@@ -235,7 +236,7 @@ class _Clock:
             "timing": plan.timing_time,
             "validation": run.validation_time,
         }
-        self.laps["observing, IK and checks"] = max(now - self.last - sum(known.values()), 0.0)
+        self.laps["IK and sensing"] = max(now - self.last - sum(known.values()), 0.0)
         self.laps.update(known)
         self.last = now
 

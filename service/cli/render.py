@@ -199,13 +199,14 @@ def print_plan(summary: dict, report: ValidationReport) -> None:
         print_observation(summary["observation"])
     order = summary["order"]
     changes = plural(summary["tool_changes"], "tool change")
-    out.print(f"order ({plural(len(order), 'task')}, {changes}): {' '.join(order)}")
+    tasks = plural(len(order), "task")
+    out.print(f"order ({tasks}, {changes}): {' '.join(order)}", soft_wrap=True)
     out.print(
         f"{plural(summary['segments'], 'segment')}, cycle time "
         f"[bold]{summary['cycle_time']:.1f} s[/] -> {summary['plan']}"
     )
     laps = ", ".join(f"{name} {seconds:.2f}" for name, seconds in summary["seconds"].items())
-    out.print(f"wall {summary['wall_time']:.2f} s: {laps}", highlight=False)
+    out.print(f"wall {summary['wall_time']:.2f} s: {laps}", highlight=False, soft_wrap=True)
     verdict = "[green]valid[/]" if report.valid else f"[red]invalid[/]: {why(report)}"
     out.print(f"in the ground-truth cell: {verdict}")
     if summary["validation"] is not None:
