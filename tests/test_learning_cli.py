@@ -143,14 +143,50 @@ def test_sequence_lists_complete_orders_best_first(model_file) -> None:
     orders = report["orders"]
     assert len(orders) == 3 and all(len(o["order"]) == 24 == len(set(o["order"])) for o in orders)
     rewards = [o["reward"] for o in orders]
-    planned = rewards if report["method"] != "steps" else rewards[1:]  # the steps' order first
-    assert planned == sorted(planned, reverse=True)
-    first = orders[0]["order"]
+    assert rewards == sorted(rewards, reverse=True)  # best first by the reward shown
+    chosen = [o for o in orders if o["chosen"]]
+    assert len(chosen) == 1 and (report["method"] == "steps" or chosen[0] is orders[0])
+    assert report["explained"] and report["decoding"] in ("plan", "steps")
+    first = chosen[0]["order"]
     tacks = {"t0", "t1", "t2", "t3"}
     last_tack = max(first.index(t) for t in tacks)
     assert all(first.index(h) > last_tack for h in first if h.startswith("c")), (
         "bolt circle after the tacks"
     )
+
+
+def test_decoding_plan_chooses_the_best_whole_order(model_file) -> None:
+    args = ["sequence", "--part", str(PLATES / "plate-b.yaml"), "--model", str(model_file)]
+    result = runner.invoke(app, [*args, "--decoding", "plan", "--json"])
+    assert result.exit_code == 0, result.output
+    report = json.loads(result.stdout)
+    assert report["method"] == "exact" and report["orders"][0]["chosen"]
+    assert report["explained"].startswith("the exact optimum")
+    text = runner.invoke(app, [*args, "--decoding", "plan"])
+    assert "orders, best reward first (* the one the model chooses)" in text.stdout
+    assert text.stdout.splitlines()[2].startswith("*1. reward ")
+
+
+def test_a_model_refuses_a_part_lacking_what_its_features_read(tmp_path) -> None:
+    """Issue 29, item 4: a plates model driven by `diameter` asked to order a mold."""
+    from sequencing import Model
+
+    model = tmp_path / "plates.json"
+    Model.linear({"travel": -5.0, "rank:diameter": 2.0, "tool_early:drill-5": 1.0}).save(model)
+    mold = str(CELLS / "parts" / "molds" / "mold-a.yaml")
+    args = ["sequence", "--part", mold, "--model", str(model)]
+    refused = runner.invoke(app, args)
+    assert refused.exit_code == 2
+    assert "attribute 'diameter' (rank:diameter); tool 'drill-5' (tool_early:drill-5)" in (
+        refused.stderr
+    )
+    assert "--allow-missing-features" in refused.stderr
+    allowed = runner.invoke(app, [*args, "--allow-missing-features", "--json"])
+    assert allowed.exit_code == 0, allowed.output
+    plate = runner.invoke(
+        app, ["sequence", "--part", str(PLATES / "plate-b.yaml"), "--model", str(model)]
+    )
+    assert plate.exit_code == 0, plate.output
 
 
 def test_plan_with_the_learned_order(model_file, tmp_path) -> None:
@@ -255,7 +291,13 @@ def test_train_and_sequence_from_the_store(small_family, tmp_path) -> None:
     missing = runner.invoke(
         app, ["sequence", "--part", "plate-h", "--model", "plates@9", "--db", db]
     )
-    assert missing.exit_code == 2 and "plates@9" in missing.stderr
+    assert missing.exit_code == 2 and "stored: plates@1, plates@2" in missing.stderr
+    mistyped = runner.invoke(
+        app, ["sequence", "--part", "plate-hh", "--model", "plates", "--db", db]
+    )
+    assert "part 'plate-hh' is not in the store; nearest stored: plate-h" in mistyped.stderr
+    no_file = runner.invoke(app, ["sequence", "--part", "plate-h.yaml", "--model", "x", "--db", db])
+    assert no_file.exit_code == 2 and "--part: no such file: plate-h.yaml" in no_file.stderr
 
 
 def test_names_the_os_refuses_are_ids_not_crashes(tmp_path) -> None:
