@@ -1,5 +1,8 @@
 """A simulated demonstrator: Boltzmann-rational over whole orders with hidden weights.
 
+For tests only: it is linear in the learner's own features, so a learner matching it shows
+little; the shipped example demos come from shop habits (`sequencing.simulate.habits`).
+
 P(τ) ∝ exp(w·Φ(τ) / T). Within the exact limit, demos are exact samples of this MaxEnt
 distribution (forward filtering, backward sampling over the subset lattice). Above it they are
 drawn step by step from softmax(w·φ(S, l, a) / T) over the allowed next tasks: a myopic
