@@ -6,6 +6,7 @@ inside tests, rendering and the compiled checker), placed on a robot joint or in
 
 from __future__ import annotations
 
+import functools
 import itertools
 from dataclasses import dataclass, field
 
@@ -156,7 +157,15 @@ def _from_coal(g: pin.GeometryObject) -> tuple[trimesh.Trimesh, fcl.CollisionGeo
         mesh = trimesh.creation.capsule(2 * geom.halfLength, geom.radius)
         return mesh, fcl.Capsule(geom.radius, 2 * geom.halfLength)
     if g.meshPath:
-        mesh = trimesh.load_mesh(g.meshPath)
-        mesh.apply_scale(np.asarray(g.meshScale))
-        return mesh, bvh(mesh)
+        return _mesh_file(g.meshPath, tuple(float(s) for s in g.meshScale))
     raise ValueError(f"collision geometry {g.name!r}: {type(geom).__name__} is not supported")
+
+
+@functools.lru_cache(maxsize=64)
+def _mesh_file(path: str, scale: tuple[float, ...]) -> tuple[trimesh.Trimesh, fcl.BVHModel]:
+    """A URDF mesh file, scaled, and its python-fcl hierarchy: read once a process, since
+    every collision world of a robot is built from the same files (reading and hulling them
+    was half the cost of a world). Shared: callers copy a body's mesh before moving it."""
+    mesh = trimesh.load_mesh(path)
+    mesh.apply_scale(np.asarray(scale))
+    return mesh, bvh(mesh)

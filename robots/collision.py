@@ -85,15 +85,19 @@ class CollisionWorld:
         self._broad = BroadPhase(self.robot_bodies, environment, self.pairs)
         self._narrow = NarrowPhase(self.robot_bodies, environment, self.pairs)
         self._voxels = VoxelCheck(self.voxels, self.robot_bodies, self._broad, self._narrow)
-        self._broad.order = self._pair_order()
         corners = [b.corners() for b in self.robot_bodies]
         joints = [b.joint for b in self.robot_bodies]
         self.reach = certify.reach_radii(robot.model, joints, corners, robot.lower, robot.upper)
         self.distance_pairs = self._distance_pairs()
         self._q_joint, self._revolute_q = _coordinate_joints(robot.model, robot.nq)
         # The compiled checker answers state, motion and certificate queries, voxel fields
-        # included; native=False (its tests' second opinion) goes through python-fcl.
-        self.native = self._compiled() if native else None
+        # included; native=False (its tests' second opinion) goes through python-fcl. Either
+        # way it ranks the pairs first.
+        checker = self._compiled()
+        self._broad.order = self._pair_order(checker)
+        self._native_pairs = np.argsort(self._broad.order)  # the checker's k: pair k here
+        checker.set_pairs(self.pairs[self._native_pairs])
+        self.native = checker if native else None
 
     @classmethod
     def for_cell(
@@ -173,6 +177,16 @@ class CollisionWorld:
                 best = Contact(self.body_name(g), grid.name, max(d, 0.0))
         return best
 
+    def clearances(self, qs: np.ndarray, skip: frozenset[int] = frozenset()) -> np.ndarray:
+        """Per configuration the smallest distance between pairs (``skip`` aside) and to the
+        voxels, 0 where one collides: from the compiled checker (coal's distances, python-fcl's
+        within round-off), one call for the batch; ``clearance`` names the pair."""
+        qs = np.atleast_2d(np.asarray(qs, dtype=float))
+        if self.native is None:
+            return np.array([self.clearance(q, skip).distance for q in qs])
+        skipped = np.isin(self._native_pairs, np.fromiter(skip, dtype=int, count=len(skip)))
+        return self.native.clearances(qs, skipped)
+
     def cheap_bounds(self, qs: np.ndarray) -> tuple[np.ndarray, ...]:
         """For the certificate, per configuration: body poses (B, G, 3, 3), (B, G, 3); per
         distance pair (``distance_pairs``: the pairs, then every moving body against each
@@ -244,19 +258,16 @@ class CollisionWorld:
         voxel = [(m, g) for _ in self.voxels for m in self._voxels.moving.tolist()]
         return np.concatenate([pairs, np.array(voxel, dtype=int).reshape(-1, 2)])
 
-    def _pair_order(self, samples: int = 512) -> np.ndarray:
-        """Rank pairs by how often they collide when their boxes overlap (seeded samples).
+    def _pair_order(self, checker: statecheck.Checker, samples: int = 512) -> np.ndarray:
+        """Rank pairs by how often they collide when their boxes overlap (seeded samples,
+        counted by the compiled ``checker``).
 
         Only the order of narrow-phase calls depends on it, never a result: a configuration is
         settled by its first hit, so the candidates likeliest to be real hits go first.
         """
         rng = np.random.default_rng(0)
         lo, hi = np.maximum(self.robot.lower, -np.pi), np.minimum(self.robot.upper, np.pi)
-        rot, pos = self._body_poses(rng.uniform(lo, hi, size=(samples, self.robot.nq)))
-        hits, seen = np.zeros(len(self.pairs)), np.zeros(len(self.pairs))
-        for b, k in zip(*(a.tolist() for a in self._broad.candidates(rot, pos)), strict=True):
-            hits[k] += self._narrow.collide(rot[b], pos[b], k)
-            seen[k] += 1
+        seen, hits = checker.pair_hits(rng.uniform(lo, hi, size=(samples, self.robot.nq))).T
         precision = (hits + 1) / (seen + 2)  # Laplace: unseen pairs rank in the middle
         return np.argsort(np.argsort(-precision, kind="stable"))
 
@@ -270,13 +281,13 @@ class CollisionWorld:
         return out
 
     def _compiled(self) -> statecheck.Checker:
-        """The compiled checker of this world's pairs, in the broad phase's order."""
+        """The compiled checker of this world's pairs (in their own order until ranked)."""
         return statecheck.build(
             self.robot.model,
             self.robot.nq,
             self.robot_bodies,
             self.env_bodies,
-            self.pairs[np.argsort(self._broad.order)],
+            self.pairs,
             self.reach,
             self._revolute_q,
             self._q_joint,

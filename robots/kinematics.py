@@ -190,19 +190,25 @@ class IKSolver:
         return sorted(found, key=lambda q: float(np.linalg.norm(q - ref)))
 
     def _descend(self, q: np.ndarray, target: TaskTarget) -> np.ndarray | None:
+        """Damped least squares from ``q``; None when it does not converge.
+
+        The step is Jᵀ(JJᵀ + λ²I)⁻¹e plus the null-space pull (I − J⁺J)g, written with one
+        6×6 solve for both (J⁺J g = Jᵀ(JJᵀ + λ²I)⁻¹Jg): a call of the tracker's line is a few
+        such iterations, and per-iteration overhead was the cost of IK.
+        """
         o, model, data = self.options, self.robot.model, self._data
-        lam2 = o.damping**2
+        damping = o.damping**2 * np.eye(6)
         for _ in range(o.max_iterations):
-            pin.framesForwardKinematics(model, data, q)
-            pose = data.oMf[self.frame]
-            err, jac = self._residual(q, pose, target)
+            jac = pin.computeFrameJacobian(model, data, q, self.frame, pin.LOCAL_WORLD_ALIGNED)
+            err, jac = self._residual(data.oMf[self.frame], target, jac)
             if (
                 np.linalg.norm(err[:3]) < o.position_tolerance
                 and np.linalg.norm(err[3:]) < o.angle_tolerance
             ):
                 return q
-            pinv = jac.T @ np.linalg.inv(jac @ jac.T + lam2 * np.eye(6))
-            dq = pinv @ err + (np.eye(model.nv) - pinv @ jac) @ self._away_from_limits(q)
+            pull = self._away_from_limits(q)
+            y = np.linalg.solve(jac @ jac.T + damping, np.column_stack([err, jac @ pull]))
+            dq = jac.T @ (y[:, 0] - y[:, 1]) + pull
             step = np.max(np.abs(dq))
             if step > o.max_step:
                 dq *= o.max_step / step
@@ -215,25 +221,31 @@ class IKSolver:
         lo, hi = self.robot.lower, self.robot.upper
         return -self.options.limit_avoidance * (q - (lo + hi) / 2) / ((hi - lo) / 2) ** 2
 
+    @staticmethod
     def _residual(
-        self, q: np.ndarray, pose: pin.SE3, target: TaskTarget
+        pose: pin.SE3, target: TaskTarget, jac: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
-        jac = pin.computeFrameJacobian(
-            self.robot.model, self._data, q, self.frame, pin.LOCAL_WORLD_ALIGNED
-        )
+        """The pose error (position, rotation) and the Jacobian of the constrained directions
+        (``jac``: the frame's, world-aligned at the frame)."""
         ep = target.position - pose.translation
         if target.x_axis is not None:
             ew = pin.log3(_target_rotation(target) @ pose.rotation.T)
             return np.concatenate([ep, ew]), jac
-        z = pose.rotation[:, 2]
-        cross = np.cross(z, target.axis)
-        s, c = float(np.linalg.norm(cross)), float(np.dot(z, target.axis))
+        z, axis = pose.rotation[:, 2], target.axis
+        cross = np.array(
+            [
+                z[1] * axis[2] - z[2] * axis[1],
+                z[2] * axis[0] - z[0] * axis[2],
+                z[0] * axis[1] - z[1] * axis[0],
+            ]
+        )
+        s, c = float(np.sqrt(cross @ cross)), float(z @ axis)
         if s < 1e-12:
             # Aligned, or exactly opposite: then any perpendicular axis turns it round.
             cross, s = (np.zeros(3), 1.0) if c > 0 else (pose.rotation[:, 0], 1.0)
         ew = np.arctan2(s, c) * cross / s
-        proj = np.eye(3) - np.outer(z, z)  # spin about the tool axis is free
-        return np.concatenate([ep, ew]), np.vstack([jac[:3], proj @ jac[3:]])
+        turn = jac[3:] - np.outer(z, z @ jac[3:])  # spin about the tool axis is free
+        return np.concatenate([ep, ew]), np.vstack([jac[:3], turn])
 
 
 def _sampling_box(robot: Robot) -> tuple[np.ndarray, np.ndarray]:

@@ -23,6 +23,9 @@ from robots.kinematics import pose_error, task_target
 from robots.robot import Robot
 from robots.trajectory import Trajectory
 
+# m: clearance samples the compiled checker ranks this near the least are measured again with
+# python-fcl (coal's and python-fcl's distances differ by round-off, far less than this).
+RECHECK = 1e-5
 # A view is a motion to where a camera on the robot looks, ending at rest while it captures.
 SEGMENT_KINDS = ("transit", "approach", "retreat", "tool_change", "view")
 
@@ -229,8 +232,14 @@ def _collisions(
 
 
 def _clearance(report: ValidationReport, world: CollisionWorld, q: np.ndarray) -> None:
+    """The closest approach over the samples ``q``: ranked by the compiled checker in one
+    call, the nearest (within ``RECHECK`` of the least) measured again by python-fcl, whose
+    figure and pair the report gives (the view finds the same approach with it)."""
     skip = world.tool_part_pairs()
-    for config in q:
+    ranked = world.clearances(q, skip)
+    if not len(ranked) or ranked.min() - RECHECK >= report.min_clearance:
+        return
+    for config in q[ranked <= ranked.min() + RECHECK]:
         c = world.clearance(config, skip=skip)
         if c.distance < report.min_clearance:
             report.min_clearance, report.clearance_pair = float(c.distance), str(c)

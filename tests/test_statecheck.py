@@ -262,3 +262,27 @@ def test_a_voxel_wholly_inside_a_link_is_a_collision(ur5, ur5_cell) -> None:
                 ur5, "drill-5", environment_bodies(ur5_cell), ur5_cell, [voxel], native
             )
             assert world.is_valid(ur5.home) is valid, (native, offset)
+
+
+@pytest.mark.parametrize("voxels", [False, True])
+def test_clearances_are_python_fcls(ur5, ur5_cell, voxels: bool) -> None:
+    """The compiled checker's clearance per configuration (coal) is python-fcl's (the
+    validation's figure, the tool-part pairs aside) within 1 µm, and 0 where it collides;
+    in an observed model too, voxel fields measured."""
+    if voxels:
+        fast, slow = _observed_worlds(ur5, ur5_cell, None)
+        spread = 0.1
+    else:
+        fast = CollisionWorld.for_cell(ur5, ur5_cell, "drill-5", include_hidden=True)
+        slow = CollisionWorld.for_cell(ur5, ur5_cell, "drill-5", True, native=False)
+        spread = 0.6
+    rng = np.random.default_rng(5)
+    qs = np.clip(ur5.home + rng.normal(0, spread, (150, ur5.nq)), ur5.lower, ur5.upper)
+    skip = fast.tool_part_pairs()
+    got = fast.clearances(qs, skip)
+    expected = np.array([slow.clearance(q, skip).distance for q in qs])
+    free = fast.valid_mask(qs)
+    assert 0.2 < free.mean() < 1.0, "the sample should hold both answers"
+    assert np.all(got[~free] == 0.0)
+    assert np.allclose(got[free], expected[free], atol=1e-6), np.abs(got - expected)[free].max()
+    assert np.array_equal(slow.clearances(qs, skip), expected)

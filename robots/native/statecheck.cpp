@@ -454,12 +454,15 @@ class Checker {
     return static_cast<int>(bodies_.size()) - 1;
   }
 
-  // The pairs to check, in the order to check them.
+  // The pairs to check, in the order to check them (again to reorder them: voxel fields stay).
   void set_pairs(const Array<int>& pairs) {
     require(pairs.ndim() == 2 && pairs.shape(1) == 2, "pairs must be (P, 2)");
     auto p = pairs.unchecked<2>();
     pairs_.clear();
     colliders_.clear();
+    distances_.clear();
+    hull_distances_.clear();
+    slot_.clear();
     for (py::ssize_t k = 0; k < p.shape(0); ++k) {
       int a = p(k, 0), b = p(k, 1);
       require(a >= 0 && b >= 0 && a < n_bodies() && b < n_bodies(), "pair: bad body");
@@ -546,6 +549,28 @@ class Checker {
     return out;
   }
 
+  // Per pair (P, 2): at how many of the configurations ``qs`` its boxes overlap, and at how
+  // many of those its bodies collide; for ranking the pairs (robots.collision).
+  py::array_t<int> pair_hits(const Array<double>& qs) {
+    require(ready_, "set_pairs first");
+    require(qs.ndim() == 2 && qs.shape(1) == nq_, "qs must be (B, nq)");
+    py::array_t<int> out({static_cast<py::ssize_t>(pairs_.size()), py::ssize_t{2}});
+    auto o = out.mutable_unchecked<2>();
+    for (size_t k = 0; k < pairs_.size(); ++k) o(k, 0) = o(k, 1) = 0;
+    for (py::ssize_t n = 0; n < qs.shape(0); ++n) {
+      pose(qs.data() + n * nq_);
+      for (size_t k = 0; k < pairs_.size(); ++k) {
+        auto [a, b] = pairs_[k];
+        if (apart(a, b)) continue;
+        ++o(k, 0);
+        result_.clear();
+        coal::Transform3s ta(rot_[a], pos_[a]), tb(rot_[b], pos_[b]);
+        o(k, 1) += colliders_[k](ta, tb, request_, result_) ? 1 : 0;
+      }
+    }
+    return out;
+  }
+
   // True when the polyline's states no more than ``resolution`` apart on any joint (both
   // ends of every segment included) are all free; every ``coarse``-th state is tried first.
   bool path_free(const Array<double>& path, double resolution, int coarse) {
@@ -576,6 +601,58 @@ class Checker {
     slack_ = slack;
     min_step_ = min_step;
     certifying_ = true;
+  }
+
+  // Per configuration of ``qs``, the smallest distance between the bodies of the pairs not
+  // flagged in ``skip`` (P, in the checker's pair order) and of each moving body and voxel
+  // field: pairs by their boxes' gap, the hulls' distance before the exact one; 0 where
+  // the configuration is not free (the margin included). What robots.validation ranks its
+  // clearance samples by: coal's distances, python-fcl's within round-off.
+  py::array_t<double> clearances(const Array<double>& qs, const Array<bool>& skip) {
+    require(ready_, "set_pairs first");
+    require(qs.ndim() == 2 && qs.shape(1) == nq_, "qs must be (B, nq)");
+    require(skip.ndim() == 1 && skip.shape(0) == static_cast<py::ssize_t>(pairs_.size()),
+            "skip must have one entry per pair");
+    const bool* skipped = skip.data();
+    py::array_t<double> out(qs.shape(0));
+    auto o = out.mutable_unchecked<1>();
+    std::vector<std::pair<double, int>> order;
+    for (py::ssize_t n = 0; n < qs.shape(0); ++n) {
+      o(n) = 0.0;
+      if (!free(qs.data() + n * nq_)) continue;  // posed at this configuration by free()
+      order.clear();
+      for (size_t k = 0; k < pairs_.size(); ++k) {
+        if (skipped[k]) continue;
+        auto [a, b] = pairs_[k];
+        order.emplace_back((lo_[a] - hi_[b]).cwiseMax(lo_[b] - hi_[a]).cwiseMax(0.0).norm(),
+                           static_cast<int>(k));
+      }
+      std::sort(order.begin(), order.end());
+      double best = std::numeric_limits<double>::infinity();
+      for (auto [gap, k] : order) {
+        if (gap >= best) break;
+        auto [a, b] = pairs_[k];
+        coal::Transform3s ta(rot_[a], pos_[a]), tb(rot_[b], pos_[b]);
+        distance_result_.clear();
+        double d = hull_distances_[k](ta, tb, distance_request_, distance_result_);
+        if (d < best && !(bodies_[a].hull_exact && bodies_[b].hull_exact)) {
+          distance_result_.clear();
+          d = distances_[k](ta, tb, distance_request_, distance_result_);
+        }
+        best = std::min(best, d);
+      }
+      for (size_t k = 0; k < vpairs_.size(); ++k) {
+        int g = vpairs_[k].first;
+        Vec3 pad = Vec3::Constant(std::min(best, 1e3));
+        if (!voxels_[vpairs_[k].second].any_within(lo_[g] - pad, hi_[g] + pad)) continue;
+        coal::Transform3s tb(rot_[g], pos_[g]);
+        distance_result_.clear();
+        best = std::min(best, vdistances_[k](tb, coal::Transform3s::Identity(), distance_request_,
+                                             distance_result_));
+      }
+      o(n) = std::max(best, 0.0);
+    }
+    return out;
   }
 
   // True when the straight segment a -> b is collision-free at every point (robots.certify).
@@ -664,6 +741,12 @@ class Checker {
     return false;
   }
 
+  // Whether two posed bodies' world-aligned or oriented boxes are apart (the margin kept).
+  bool apart(int a, int b) const {
+    return (lo_[a].array() - hi_[b].array() > kPad + margin_).any() ||
+           (lo_[b].array() - hi_[a].array() > kPad + margin_).any() || boxes_apart(a, b);
+  }
+
   void pose(const double* q) {
     for (size_t j = 1; j < joints_.size(); ++j) {
       const Joint& jt = joints_[j];
@@ -686,9 +769,7 @@ class Checker {
     pose(q);
     for (size_t k = 0; k < pairs_.size(); ++k) {
       auto [a, b] = pairs_[k];
-      if ((lo_[a].array() - hi_[b].array() > kPad + margin_).any() ||
-          (lo_[b].array() - hi_[a].array() > kPad + margin_).any() || boxes_apart(a, b))
-        continue;
+      if (apart(a, b)) continue;
       result_.clear();
       coal::Transform3s ta(rot_[a], pos_[a]), tb(rot_[b], pos_[b]);
       if (colliders_[k](ta, tb, request_, result_)) return false;
@@ -928,5 +1009,7 @@ PYBIND11_MODULE(_statecheck, m) {
       .def("set_certificate", &Checker::set_certificate, py::arg("reach"), py::arg("revolute"),
            py::arg("q_joint"), py::arg("slack"), py::arg("min_step"))
       .def("certify", &Checker::certify, py::arg("a"), py::arg("b"))
+      .def("clearances", &Checker::clearances, py::arg("qs"), py::arg("skip"))
+      .def("pair_hits", &Checker::pair_hits, py::arg("qs"))
       .def_property_readonly("n_bodies", &Checker::n_bodies);
 }
