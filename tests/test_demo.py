@@ -8,7 +8,7 @@ from pathlib import Path
 import yaml
 
 from robots import EXAMPLE_CELLS as CELLS
-from service.demo.run import DEMOS, Family, run_demo
+from service.demo.run import DEMOS, METHODS, TARGET_LEAD, Family, comparison_lines, run_demo
 
 PLATES = CELLS / "parts" / "plates"
 
@@ -44,8 +44,9 @@ def test_pipeline_end_to_end_beats_nearest_neighbour(tmp_path: Path) -> None:
     assert run.result.validation.valid, run.result.validation.to_json()
     assert sorted(run.order) == sorted(run.result.plan.order) and len(run.order) == 16
     agreement = run.agreement
-    assert agreement.demos == 20
-    assert agreement.next_task_learned > agreement.next_task_nearest, agreement
+    assert agreement.demos == 20 and set(agreement.methods) == set(METHODS)
+    learned, nearest = agreement.methods["learned"], agreement.methods["nearest_neighbour"]
+    assert learned["next_task_accuracy"] > nearest["next_task_accuracy"], agreement
     folder = run.folder
     assert {p.name for p in folder.iterdir()} >= {
         "plan.json",
@@ -62,4 +63,27 @@ def test_pipeline_end_to_end_beats_nearest_neighbour(tmp_path: Path) -> None:
     assert summary["valid"] and summary["unseen_part"] == "plate-b"
     assert any("training on 40 demos" in m for m in messages), messages
     cv = summary["cross_validation"]
-    assert cv["folds"] == 2 and set(cv["methods"]) >= {"learned", "nearest_neighbour"}
+    assert cv["folds"] == 2 and set(cv["methods"]) >= set(METHODS)
+    # the verdicts are the figures': each lead is learned's position accuracy minus the
+    # baseline's, met exactly when it reaches the target, on both scopes, as printed
+    leads = summary["leads"]
+    assert {(x["scope"], x["baseline"]) for x in leads} == {
+        (scope, b)
+        for scope in ("unseen part", "cross-validation")
+        for b in ("nearest_neighbour", "conditional_logit")
+    }
+    for x in leads:
+        methods = agreement.methods if x["scope"] == "unseen part" else cv["methods"]
+        assert x["learned"] == methods["learned"]["position_accuracy"]
+        assert x["baseline_value"] == methods[x["baseline"]]["position_accuracy"]
+        assert x["met"] == (x["learned"] - x["baseline_value"] >= TARGET_LEAD)
+    lines = comparison_lines(run)
+    unseen = [x for x in leads if x["scope"] == "unseen part"]
+    verdict = next(line for line in lines if "learned leads" in line)
+    assert (
+        f"NN by {unseen[0]['lead']:+.2f}" in verdict
+        and f"CL by {unseen[1]['lead']:+.2f}" in verdict
+    )
+    assert verdict.endswith(": met" if all(x["met"] for x in unseen) else ": NOT met")
+    row = next(line for line in lines if "position accuracy" in line).split()
+    assert float(row[2]) == round(learned["position_accuracy"], 2)

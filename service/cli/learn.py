@@ -349,8 +349,8 @@ def demo(
     For each family: ingest the shipped simulated demos into a fresh store, train the MaxEnt
     model, order the part of the example cell that no demo covered, plan and time every
     motion on the observed model, validate on the ground-truth cell, and write a report
-    folder (plan, validation, summary, plots). The summary compares the learned order's
-    agreement with the demonstrator on that unseen part against nearest neighbour.
+    folder (plan, validation, summary, plots). The summary sets the learned order beside
+    nearest neighbour and the conditional logit, on that unseen part and in cross-validation.
 
     Example: cellseq demo --out out/demo
     """

@@ -1,13 +1,15 @@
 """The main job, end to end, on the shipped example families.
 
-For each family: a fresh store, the shipped (simulated) demonstrations ingested, a MaxEnt
-model trained on them (features chosen automatically; leave-one-part-out figures of the
-model and nearest neighbour over the training parts), the part of the family's example
-cell — which no demonstration covered — ordered by the model, every motion planned and
-timed on the observed model, and the plan validated on the ground-truth cell. The report
-says how well the learned order agrees with the demonstrator's held-out demos on that unseen
-part, against the nearest-neighbour baseline, and writes a folder per family: plan,
-validation, summary, plots and the 3-D view of the plan (view.html).
+For each family: a fresh store, the shipped demonstrations ingested (simulated people with
+shop habits, service.demo.demogen), a MaxEnt model trained on them (features chosen
+automatically; leave-one-part-out figures of the model and the baselines over the training
+parts), the part of the family's example cell — which no demonstration covered — ordered by
+the model, every motion planned and timed on the observed model, and the plan validated on
+the ground-truth cell. The report sets the learned order beside nearest neighbour and the
+conditional logit, on that unseen part (against its held-out demos) and in cross-validation:
+position accuracy, Kendall τ and first task, as ratios, and whether learned leads both
+baselines by `TARGET_LEAD` position accuracy, computed from those figures. It writes a folder
+per family: plan, validation, summary, plots and the 3-D view of the plan (view.html).
 """
 
 from __future__ import annotations
@@ -31,8 +33,15 @@ from sequencing import (
     next_task_scores,
     sequence_part,
 )
-from sequencing.baselines import nearest_neighbour_scores
-from sequencing.metrics import kendall_tau, next_task_accuracy
+from sequencing.baselines import (
+    conditional_logit_order,
+    conditional_logit_scores,
+    nearest_neighbour_scores,
+    train_conditional_logit,
+)
+from sequencing.evaluation import order_scores
+from sequencing.metrics import next_task_accuracy
+from sequencing.tasks import TaskSet
 from sequencing.threads import set_torch_threads
 from service import store
 from service.learning.training import read_demos, train_model
@@ -46,6 +55,10 @@ from service.web.view3d.page import write_html
 
 DEMOS = EXAMPLE_CELLS / "demos"
 DEMO_FOLDS = 3  # each fold retrains on 20 demos of each other part: three keep the demo short
+METHODS = ("learned", "nearest_neighbour", "conditional_logit")
+BASELINES = METHODS[1:]
+SHOWN = ("position_accuracy", "kendall_tau", "first_task")  # the figures set side by side
+TARGET_LEAD = 0.15  # issue 27: learned ≥ each baseline + 0.15 position accuracy
 
 
 @dataclass(frozen=True)
@@ -79,13 +92,30 @@ FAMILIES = (
 
 @dataclass(frozen=True)
 class Agreement:
-    """How the learned model and the baseline match the demonstrator on the unseen part."""
+    """How each method's order matches the held-out demos of the unseen part: per method,
+    next-task accuracy (given the demonstrator's prefix) and the mean `order_scores` of the
+    one order it proposes against each demo."""
 
     demos: int
-    next_task_learned: float  # next-task accuracy given the demonstrator's prefix
-    next_task_nearest: float
-    tau_learned: float  # mean Kendall τ of the order each proposes against the demos
-    tau_nearest: float
+    methods: dict[str, dict[str, float]]
+
+
+@dataclass(frozen=True)
+class Lead:
+    """Learned against one baseline on one scope (the unseen part, or cross-validation)."""
+
+    scope: str
+    baseline: str
+    learned: float  # position accuracy
+    baseline_value: float
+
+    @property
+    def lead(self) -> float:
+        return self.learned - self.baseline_value
+
+    @property
+    def met(self) -> bool:
+        return self.lead >= TARGET_LEAD
 
 
 @dataclass(frozen=True)
@@ -115,6 +145,7 @@ class FamilyRun:
             "order": self.order,
             "agreement": asdict(self.agreement),
             "cross_validation": self.cross_validation,
+            "leads": [{**asdict(x), "lead": x.lead, "met": x.met} for x in self.leads()],
             "cycle_time": plan.cycle_time if plan else None,
             "views_taken": len(report.views) if report else 0,  # stops to look (plan.json)
             "view_time": report.view_time if report else 0.0,
@@ -122,6 +153,21 @@ class FamilyRun:
             "failure": self.failure,
             "seconds": self.seconds,
         }
+
+    def figures(self) -> dict[str, dict[str, dict[str, float]]]:
+        """scope ("unseen part", "cross-validation") -> method -> metric, as measured."""
+        scopes = {"unseen part": self.agreement.methods}
+        if self.cross_validation:
+            scopes["cross-validation"] = self.cross_validation["methods"]
+        return scopes
+
+    def leads(self) -> list[Lead]:
+        """Learned's position accuracy against each baseline's, per scope."""
+        return [
+            Lead(scope, b, m["learned"]["position_accuracy"], m[b]["position_accuracy"])
+            for scope, m in self.figures().items()
+            for b in BASELINES
+        ]
 
 
 def run_demo(
@@ -155,7 +201,7 @@ def _run(family: Family, folder: Path, say: Callable[[str], None]) -> FamilyRun:
     taskset = part_taskset(unseen)
     order = list(sequence_part(model, taskset).orders[0].ids)
     seconds["sequence"] = _lap(clock)
-    agreement = _agreement(model, unseen, family.heldout)
+    agreement = _agreement(model, data.tasksets, data.demos, unseen, family.heldout)
     say(f"{family.name}: observing, planning {len(order)} tasks, validating on the truth")
     clock = time.perf_counter()
     robot = load_robot(cell)
@@ -182,19 +228,76 @@ def _run(family: Family, folder: Path, say: Callable[[str], None]) -> FamilyRun:
     return run
 
 
-def _agreement(model: Model, part: Part, heldout: Path) -> Agreement:
-    """How well the learned order and nearest neighbour agree with the held-out demos."""
+def _agreement(
+    model: Model, tasksets: list[TaskSet], demos: dict, part: Part, heldout: Path
+) -> Agreement:
+    """The learned order, nearest neighbour and the conditional logit (trained on the same
+    demos and features as the model) against the held-out demos of the unseen part."""
     taskset = part_taskset(part)
-    demos = np.array(read_demos(heldout, {part.id: part})[part.id])
-    learned = np.array(sequence_part(model, taskset).orders[0].order)
-    nearest = nearest_neighbour_order(taskset)
-    return Agreement(
-        demos=len(demos),
-        next_task_learned=next_task_accuracy(next_task_scores(model, taskset, demos), demos),
-        next_task_nearest=next_task_accuracy(nearest_neighbour_scores(taskset, demos), demos),
-        tau_learned=float(np.mean([kendall_tau(learned, d) for d in demos])),
-        tau_nearest=float(np.mean([kendall_tau(nearest, d) for d in demos])),
-    )
+    held = np.array(read_demos(heldout, {part.id: part})[part.id])
+    logit = train_conditional_logit(tasksets, demos, tuple(model.spec.names))
+    proposed = {
+        "learned": (
+            sequence_part(model, taskset).orders[0].order,
+            next_task_scores(model, taskset, held),
+        ),
+        "nearest_neighbour": (
+            nearest_neighbour_order(taskset),
+            nearest_neighbour_scores(taskset, held),
+        ),
+        "conditional_logit": (
+            conditional_logit_order(logit, taskset),
+            conditional_logit_scores(logit, taskset, held),
+        ),
+    }
+    methods = {}
+    for name, (order, scores) in proposed.items():
+        rows = [order_scores(order, demo) for demo in held]
+        methods[name] = {
+            "next_task_accuracy": next_task_accuracy(scores, held),
+            **{key: float(np.mean([r[key] for r in rows])) for key in rows[0]},
+        }
+    return Agreement(demos=len(held), methods=methods)
+
+
+NAMES = {"learned": "learned", "nearest_neighbour": "NN", "conditional_logit": "CL"}
+LABELS = {
+    "position_accuracy": "position accuracy",
+    "kendall_tau": "Kendall τ",
+    "first_task": "first task",
+}
+
+
+def comparison_lines(run: FamilyRun) -> list[str]:
+    """The methods side by side per scope (`SHOWN` figures, learned's ratio to each baseline)
+    and, per scope, the verdict on `TARGET_LEAD`, computed from the figures above it."""
+    head = f"{'':20}" + "".join(f"{NAMES[m]:>9}" for m in METHODS)
+    head += "".join(f"{'learned ÷ ' + NAMES[b]:>14}" for b in BASELINES)
+    lines = []
+    leads = run.leads()
+    for scope, methods in run.figures().items():
+        count = run.agreement.demos if scope == "unseen part" else run.cross_validation["demos"]
+        where = f"unseen part {run.part}" if scope == "unseen part" else "cross-validation"
+        lines += [f"{run.family}, {where} ({count} demos):", head]
+        for key in SHOWN:
+            row = f"  {LABELS[key]:18}" + "".join(f"{methods[m][key]:9.2f}" for m in METHODS)
+            row += "".join(
+                f"{_ratio(methods['learned'][key], methods[b][key]):>14}" for b in BASELINES
+            )
+            lines.append(row)
+        mine = [x for x in leads if x.scope == scope]
+        gaps = " and ".join(f"{NAMES[x.baseline]} by {x.lead:+.2f}" for x in mine)
+        met = all(x.met for x in mine)
+        lines.append(
+            f"  learned leads {gaps} position accuracy (target ≥ +{TARGET_LEAD:.2f} over "
+            f"both): {'met' if met else 'NOT met'}"
+        )
+    return lines
+
+
+def _ratio(value: float, baseline: float) -> str:
+    """value ÷ baseline, or "-" where the baseline is not positive (a ratio says nothing)."""
+    return f"{value / baseline:.2f}×" if baseline > 0 else "-"
 
 
 def _write(run: FamilyRun, robot, cell) -> None:
