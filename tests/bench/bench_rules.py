@@ -132,7 +132,7 @@ RULES: dict[str, Callable[[str], rules.Rule]] = {
     "raster columns from the datum end": lambda f: rules.raster_columns(),
     "spiral inward": lambda f: rules.spiral_inward(),
     "alternate ends inward": lambda f: rules.alternate_ends(),
-    "attribute bands, highest first": lambda f: rules.attribute_bands(GREEDY_ATTRIBUTE[f]),
+    "attribute bands (highest first)": lambda f: rules.attribute_bands(GREEDY_ATTRIBUTE[f]),
 }
 QUICK_RULES = ("greedy (highest attribute on the frontier)", "centre-out", "corners/edges last")
 QUICK_FAMILIES = ("molds", "gen-panels")
