@@ -9,12 +9,13 @@ so one matrix-vector product scores all of them, and `Evidence` weighs the two k
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from sequencing.features import PartFeatures
-from sequencing.rollout import advance, start, step_features
+from sequencing.history import History, history_features
+from sequencing.rollout import Rollout, advance, start, step_features
 
 
 @dataclass(frozen=True)
@@ -31,14 +32,24 @@ class Choices:
     chosen_rows: np.ndarray  # (T,) row of the task done at each step
     steps: int
     starts: np.ndarray  # (T,) first row of each step
+    progress: np.ndarray  # (T,) share of the part's tasks done before each step
+    first: np.ndarray  # (T,) bool: the order's first step
 
     @classmethod
     def stack(
-        cls, part_id: str, blocks: Sequence[np.ndarray], chosen: Sequence[int], features: int
+        cls,
+        part_id: str,
+        blocks: Sequence[np.ndarray],
+        chosen: Sequence[int],
+        features: int,
+        progress: Sequence[float] = (),
     ) -> Choices:
-        """One step per block (its candidates' rows); `chosen` the row within each block."""
+        """One step per block (its candidates' rows); `chosen` the row within each block;
+        `progress` each step's share of tasks done (0 for every step when not given)."""
         sizes = np.array([len(b) for b in blocks], dtype=np.int64)
         starts = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64)
+        given = len(progress) > 0
+        done = np.asarray(progress, dtype=np.float64) if given else np.zeros(len(blocks))
         return cls(
             part_id=part_id,
             x=np.concatenate(blocks) if blocks else np.zeros((0, features)),
@@ -46,25 +57,46 @@ class Choices:
             chosen_rows=starts[: len(blocks)] + np.asarray(chosen, dtype=np.int64),
             steps=len(blocks),
             starts=starts if len(blocks) else np.zeros(0, np.int64),
+            progress=done,
+            first=(done == 0) & given,
         )
 
+    def columns(self, keep: np.ndarray) -> Choices:
+        """The same steps over the feature columns `keep` (indices)."""
+        return replace(self, x=self.x[:, keep])
 
-def step_choices(part_id: str, part: PartFeatures, orders: np.ndarray) -> Choices:
-    """Features of every allowed next task along the demos, steps with one option dropped."""
+
+def candidate_rows(
+    part: PartFeatures, roll: Rollout, hist: History, history: tuple[str, ...]
+) -> tuple[np.ndarray, np.ndarray]:
+    """(M, N, F) features of every next task, pair then set then history columns, and the
+    (M, N) mask of the tasks that may come next."""
+    pair, set_ = step_features(part, roll)
+    ok = part.allowed(roll.sets)
+    if not history:
+        return np.concatenate([pair, set_], axis=-1), ok
+    return np.concatenate([pair, set_, history_features(part, hist, ok, history)], axis=-1), ok
+
+
+def step_choices(
+    part_id: str, part: PartFeatures, orders: np.ndarray, history: tuple[str, ...] = ()
+) -> Choices:
+    """Features of every allowed next task along the demos (the spec's, then the `history`
+    features), steps with one option dropped."""
     d, k_max = orders.shape
-    roll, rows = start(part, d), np.arange(d)
-    blocks, chosen_rows = [], []
+    roll, rows, hist = start(part, d), np.arange(d), History.empty(d)
+    blocks, chosen_rows, progress = [], [], []
     for t in range(k_max):
-        pair, set_ = step_features(part, roll)
-        ok = part.allowed(roll.sets)
-        x = np.concatenate([pair, set_], axis=-1)
+        x, ok = candidate_rows(part, roll, hist, history)
         for j in np.flatnonzero(ok.sum(axis=1) > 1):
             cands = np.flatnonzero(ok[j])
             blocks.append(x[j, cands])
             chosen_rows.append(int(np.searchsorted(cands, orders[j, t])))
+            progress.append(t / max(part.n_active, 1))
+        hist = hist.extend(rows, orders[:, t], part.positions)
         roll = advance(part, roll, rows, orders[:, t], np.zeros(d))
-    features = part.pair.shape[-1] + len(part.spec.set_names)
-    return Choices.stack(part_id, blocks, chosen_rows, features)
+    features = part.pair.shape[-1] + len(part.spec.set_names) + len(history)
+    return Choices.stack(part_id, blocks, chosen_rows, features, progress)
 
 
 def _step_log_softmax(c: Choices, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

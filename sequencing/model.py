@@ -1,9 +1,10 @@
 """The learned sequencing model and its file format (JSON, so a database can keep it as a blob).
 
-Format version 1, one JSON object:
+Format version 2 (version 1 files read too: they lack what version 2 adds to
+training.decoding), one JSON object:
 
     format          "cellseq.sequencing.model"
-    format_version  1
+    format_version  2
     created_at      ISO-8601 UTC time of saving
     features        {"names": [...], "layout": [...pair names, ...set names],
                      "config": {"exact_limit": int, "is_samples": int}}
@@ -28,11 +29,15 @@ import torch
 
 from sequencing.errors import ModelFileError
 from sequencing.features import FeatureError, FeatureSpec, PartFeatures, compile_part, describe
+from sequencing.history import HISTORY_FEATURES
 from sequencing.rewards import DTYPE, LinearReward, MLPReward, Reward, load_state
+from sequencing.start import start_names
 from sequencing.tasks import TaskSet
 
 FORMAT = "cellseq.sequencing.model"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+READABLE_VERSIONS = (1, 2)  # 2 adds history step weights, the ranker and the start model
+HISTORY = set(HISTORY_FEATURES)
 # Bounds on what a model file may ask for: past them reading it would take minutes or all
 # the memory, not sequence anything better.
 MAX_HIDDEN = 4096  # MLP units
@@ -188,18 +193,67 @@ def _read_reward(reward_data: dict[str, Any], spec: FeatureSpec, get: Get, fail:
 
 
 def _check_decoding(decoding: Any, spec: FeatureSpec, fail: Fail) -> None:
-    """training.decoding (`sequencing.decoding`): a policy, and step weights the sequencer
-    can use when it says "steps"."""
-    if not isinstance(decoding, dict) or decoding.get("policy") not in ("plan", "steps"):
-        raise fail("training.decoding.policy", "expected 'plan' or 'steps'")
+    """training.decoding (`sequencing.decoding`): a policy, and the step weights, ranker and
+    start model the sequencer uses where they are given."""
+    policies = ("plan", "steps", "ranker")
+    if not isinstance(decoding, dict) or decoding.get("policy") not in policies:
+        raise fail("training.decoding.policy", f"expected one of {policies}")
     weights = decoding.get("step_weights")
-    if weights is None and decoding["policy"] == "plan":
-        return
-    field = "training.decoding.step_weights"
-    if not isinstance(weights, dict) or set(weights) != set(spec.layout):
-        raise fail(field, f"must have one weight per feature {spec.layout}")
-    if not all(_finite(weights[n]) for n in spec.layout):
-        raise fail(field, "weights must be finite numbers")
+    if weights is not None or decoding["policy"] == "steps":
+        field = "training.decoding.step_weights"
+        layout = set(spec.layout)
+        if not isinstance(weights, dict) or not layout <= set(weights) <= layout | HISTORY:
+            raise fail(field, f"must have one weight per feature {spec.layout} (and history)")
+        if not all(_finite(w) for w in weights.values()):
+            raise fail(field, "weights must be finite numbers")
+    if decoding.get("start") is not None:
+        _check_start(decoding["start"], fail)
+    if decoding.get("ranker") is not None or decoding["policy"] == "ranker":
+        _check_ranker(decoding.get("ranker"), fail)
+
+
+def _check_start(start: Any, fail: Fail) -> None:
+    """training.decoding.start (`sequencing.start`): first-task features, finite weights
+    over the columns built from them."""
+    first = start.get("first") if isinstance(start, dict) else None
+    if not isinstance(first, list) or not all(
+        isinstance(n, str) and n.startswith("first:") for n in first
+    ):
+        raise fail("training.decoding.start.first", "expected first:<quantity> feature names")
+    try:
+        FeatureSpec(tuple(first))
+    except FeatureError as exc:
+        raise fail("training.decoding.start.first", str(exc)) from exc
+    weights = start.get("weights")
+    if not isinstance(weights, dict) or not set(weights) <= set(start_names(first)):
+        raise fail("training.decoding.start.weights", "expected weights of start columns")
+    if not all(_finite(w) for w in weights.values()):
+        raise fail("training.decoding.start.weights", "weights must be finite numbers")
+
+
+def _check_ranker(ranker: Any, fail: Fail) -> None:
+    """training.decoding.ranker: LightGBM's model text over named candidate columns."""
+    if not isinstance(ranker, dict):
+        raise fail("training.decoding.ranker", "expected the ranker (model, features, history)")
+    names, history, text = ranker.get("features"), ranker.get("history"), ranker.get("model")
+    if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+        raise fail("training.decoding.ranker.features", "expected feature names")
+    try:
+        FeatureSpec(tuple(names))
+    except FeatureError as exc:
+        raise fail("training.decoding.ranker.features", str(exc)) from exc
+    if not isinstance(history, list) or not set(history) <= HISTORY:
+        raise fail("training.decoding.ranker.history", f"expected names among {sorted(HISTORY)}")
+    if not isinstance(text, str):
+        raise fail("training.decoding.ranker.model", "expected LightGBM's model text")
+    from sequencing.ranker import load_ranker
+
+    try:
+        booster = load_ranker(text)
+    except ValueError as exc:
+        raise fail("training.decoding.ranker.model", str(exc)) from exc
+    if booster.num_feature() != len(names) + len(history) + 1:
+        raise fail("training.decoding.ranker.model", "its columns do not match the features")
 
 
 def _finite(value: Any) -> bool:

@@ -17,8 +17,8 @@ then refits their weights (`training.train`).
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.optimize import minimize
@@ -26,6 +26,7 @@ from threadpoolctl import threadpool_limits
 
 from sequencing.choices import Choices, Evidence, heldout, nll_grad, step_choices
 from sequencing.features import FeatureSpec, compile_part
+from sequencing.history import HISTORY_NAMES
 from sequencing.tasks import TaskSet
 
 PATH_LENGTH = 8  # strengths on the path, geometric from λ_max down to λ_max × PATH_SPAN
@@ -64,12 +65,16 @@ def fit_l1(data: Evidence, strength: float, scale: np.ndarray, start_w: np.ndarr
     return np.where(np.abs(w) > 1e-8, w, 0.0)
 
 
-def fit_path(data: Evidence, strengths: np.ndarray, scale: np.ndarray) -> np.ndarray:
-    """(L, F) weights along the strength path, each fit warm-started from the last."""
+def fit_path(
+    data: Evidence, strengths: np.ndarray, scale: np.ndarray, start: np.ndarray | None = None
+) -> np.ndarray:
+    """(L, F) weights along the strength path, each fit warm-started from the last, or from
+    `start` (L, F) where given: a fold's fit from the same strength's fit on all parts,
+    which differs from it by one part's steps."""
     w = np.zeros(len(scale))
     out = []
-    for strength in strengths:
-        w = fit_l1(data, float(strength), scale, w)
+    for i, strength in enumerate(strengths):
+        w = fit_l1(data, float(strength), scale, w if start is None else start[i])
         out.append(w)
     return np.stack(out)
 
@@ -98,39 +103,51 @@ class Selection:
     """The outcome of the choice: features kept, the strength, and the CV record."""
 
     candidates: tuple[str, ...]
-    features: tuple[str, ...]
+    features: tuple[str, ...]  # the chosen (S, l) features: the lattice's
     weights: dict[str, float]  # step-model weights of the kept features on all parts
     strength: float
     folds: list[list[str]]
     path: list[dict[str, float | None]] = field(default_factory=list)  # None: no CV
+    history: tuple[str, ...] = ()  # the chosen history features (the step model's only)
+    # What the family choice reuses (not stored): every demo step over every candidate
+    # column (`layout`), their penalty scales.
+    data: dict[str, Choices] = field(default_factory=dict, repr=False)
+    layout: tuple[str, ...] = ()
+    scale: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
 
     def summary(self) -> dict[str, object]:
         return {
             "method": "L1 step-choice path, leave-one-part-out CV on per-step log-likelihood",
             "candidates": len(self.candidates),
-            "chosen": len(self.features),
+            "chosen": len(self.features) + len(self.history),
             "strength": self.strength,
             "weights": self.weights,
+            "history": list(self.history),
             "folds": len(self.folds),
             "path": self.path,
         }
 
 
 def demo_choices(
-    tasksets: Sequence[TaskSet], demos: dict[str, np.ndarray], spec: FeatureSpec
+    tasksets: Sequence[TaskSet],
+    demos: dict[str, np.ndarray],
+    spec: FeatureSpec,
+    history: tuple[str, ...] = (),
 ) -> dict[str, Choices]:
-    """The demos' steps under `spec`, keyed by part (by part#demo for a single part: its
-    demos are then the folds); at most MAX_DEMOS_PER_PART demos of a part, the first."""
+    """The demos' steps under `spec` (and the `history` features after its columns), keyed
+    by part (by part#demo for a single part: its demos are then the folds); at most
+    MAX_DEMOS_PER_PART demos of a part, the first."""
     shown = [ts for ts in tasksets if len(demos.get(ts.part_id, ()))]
     data = {}
     for ts in shown:
         part = compile_part(ts, spec)
         orders = demos[ts.part_id][:MAX_DEMOS_PER_PART]
         if len(shown) > 1:
-            data[ts.part_id] = step_choices(ts.part_id, part, orders)
+            data[ts.part_id] = step_choices(ts.part_id, part, orders, history)
         else:
             for j in range(len(orders)):
-                data[f"{ts.part_id}#{j}"] = step_choices(ts.part_id, part, orders[j : j + 1])
+                one = orders[j : j + 1]
+                data[f"{ts.part_id}#{j}"] = step_choices(ts.part_id, part, one, history)
     return data
 
 
@@ -141,6 +158,8 @@ def select_features(
     max_folds: int = 10,
     comparisons: Mapping[str, Sequence[Choices]] | None = None,
     weight: float = 0.0,
+    history: tuple[str, ...] = HISTORY_NAMES,
+    progress: Callable[[str, int, int], None] | None = None,
 ) -> Selection:
     """Choose among `candidates` on the demos (part id -> (D, K) orders), see module doc.
 
@@ -149,11 +168,16 @@ def select_features(
     single demonstrated part the folds are its demos. `comparisons` (part id -> preference
     factors under the candidates, `preferences.comparison_choices`), `weight` their worth in
     demo steps, enter every fit (a part's with its fold; parts with preferences only always
-    train); the strength is judged on held-out demo steps.
+    train); the strength is judged on held-out demo steps. The `history` features
+    (`history`) are candidates too, for the step model only; preferences do not see them
+    (their columns are zero in a comparison). `progress(stage, done, total)` is called
+    after each path fitted ("L1 path": the all-parts path, then each fold's).
     """
     spec = FeatureSpec(candidates)
-    compared = dict(comparisons or {}) if weight else {}
-    data = demo_choices(tasksets, demos, spec)
+    compared = {
+        pid: [_padded(c, len(history)) for c in cs] for pid, cs in (comparisons or {}).items()
+    } if weight else {}  # fmt: skip
+    data = demo_choices(tasksets, demos, spec, history)
 
     def evidence(keys: Sequence[str]) -> Evidence:
         held_parts = set(data) - set(keys)
@@ -168,21 +192,26 @@ def select_features(
     fold_ll = np.zeros((len(split), PATH_LENGTH))  # per fold: log-likelihood per step
     hits = np.zeros(PATH_LENGTH)
     steps = 0
+    full = fit_path(every, strengths, scale)
+    if progress is not None:
+        progress("L1 path", 1, len(split) + 1)
     for f, held in enumerate(split):
-        path = fit_path(evidence([k for k in data if k not in held]), strengths, scale)
+        path = fit_path(evidence([k for k in data if k not in held]), strengths, scale, full)
+        if progress is not None:
+            progress("L1 path", f + 2, len(split) + 1)
         test = [data[pid] for pid in held]
         for i, w in enumerate(path):
             total, counted, correct = heldout(test, w)
             fold_ll[f, i] = total / max(counted, 1)
             hits[i] += correct
         steps += sum(c.steps for c in test)
-    full = fit_path(every, strengths, scale)
     best = one_standard_error(fold_ll) if split else PATH_LENGTH - 1
     ll = fold_ll.mean(axis=0) if split else np.full(PATH_LENGTH, np.nan)  # one part: no CV
     while best < PATH_LENGTH - 1 and not full[best].any():
         best += 1  # nothing beat the uniform choice: keep the least-penalised features
-    layout = spec.layout
+    layout = spec.layout + history
     kept = [i for i in range(len(layout)) if full[best, i] != 0]
+    history_kept = tuple(layout[i] for i in kept if i >= len(spec.layout))
     records = [
         {
             "strength": float(s),
@@ -194,9 +223,20 @@ def select_features(
     ]
     return Selection(
         candidates=candidates,
-        features=tuple(layout[i] for i in kept),
+        features=tuple(layout[i] for i in kept if i < len(spec.layout)),
         weights={layout[i]: float(full[best, i]) for i in kept},
         strength=float(strengths[best]),
         folds=split,
         path=records,
+        history=history_kept,
+        data=data,
+        layout=layout,
+        scale=scale,
     )
+
+
+def _padded(c: Choices, extra: int) -> Choices:
+    """A comparison's rows with `extra` zero columns (the history features it lacks)."""
+    if not extra:
+        return c
+    return replace(c, x=np.concatenate([c.x, np.zeros((len(c.x), extra))], axis=1))

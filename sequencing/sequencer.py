@@ -25,12 +25,13 @@ import torch
 
 from sequencing import decoding as decodings
 from sequencing.beam import BeamResult, ScoredOrder, beam_search, future_bound
-from sequencing.features import PartFeatures, split_name
+from sequencing.features import FeatureSpec, PartFeatures, compile_part, split_name
 from sequencing.lattice import LatticeTooLarge
 from sequencing.model import Model
 from sequencing.rewards import LinearReward
 from sequencing.rollout import order_tensors
 from sequencing.softdp import best_order, compile_exact
+from sequencing.start import start_task
 from sequencing.tasks import TaskSet
 
 EXACT_BYTES = 512 * 2**20  # memory the exact pass may use
@@ -166,10 +167,11 @@ def sequence_part(
         ]
     method = "exact" if ex is not None else "beam"
     ranked = _rank(ordered, found)
-    if (decoding or decodings.policy(model)) == decodings.STEPS:
-        greedy = _step_first(model, ordered, part)
+    chosen = decoding or decodings.policy(model)
+    if chosen in (decodings.STEPS, decodings.RANKER):
+        greedy = _step_first(model, ordered, part, chosen)
         ranked = [greedy] + [o for o in ranked if not np.array_equal(o.order, greedy.order)]
-        method = decodings.STEPS
+        method = chosen
     back = [ScoredOrder(perm[o.order], o.ids, o.score) for o in ranked[:top_k]]
     first = back[0].score if back else 0.0
     gap: float | None
@@ -188,12 +190,29 @@ def sequence_part(
     )
 
 
-def _step_first(model: Model, taskset: TaskSet, part: PartFeatures) -> ScoredOrder:
-    """The step model's greedy order, scored by the model's reward like the others."""
-    weights = (model.training.get("decoding") or {}).get("step_weights")
-    if not weights:
-        raise ValueError("decoding 'steps': the model has no step model (named features)")
-    order = decodings.step_order(model, part, weights)
+def _step_first(model: Model, taskset: TaskSet, part: PartFeatures, how: str) -> ScoredOrder:
+    """The step model's (or the ranker's) order, from the start model's first task where
+    there is one, scored by the model's reward like the others."""
+    record = model.training.get("decoding") or {}
+    first = start_task(record.get("start"), taskset)
+    if how == decodings.RANKER:
+        if not record.get("ranker"):
+            raise ValueError("decoding 'ranker': the model has no ranker")
+        order = _ranker_order(record["ranker"], taskset, first)
+    else:
+        weights = record.get("step_weights")
+        if not weights:
+            raise ValueError("decoding 'steps': the model has no step model (named features)")
+        order = decodings.step_order(model, part, weights, first=first)
     with torch.no_grad():
         score = float(model.reward(*order_tensors(part, order[None])).sum())
     return ScoredOrder(order, tuple(taskset.ids[j] for j in order), score)
+
+
+def _ranker_order(record: dict, taskset: TaskSet, first: int | None) -> np.ndarray:
+    """The ranker's order (`ranker`), over the candidate columns it was fitted on."""
+    from sequencing.ranker import load_ranker, ranker_scorer
+
+    part = compile_part(taskset, FeatureSpec(tuple(record["features"])))
+    scorer = ranker_scorer(load_ranker(record["model"]), part.n_active)
+    return decodings.decode(part, tuple(record["history"]), scorer, 1, first)

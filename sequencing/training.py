@@ -10,7 +10,7 @@ better (`choose_decoding`).
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import replace
 
 import numpy as np
@@ -19,6 +19,7 @@ import torch
 from sequencing.candidates import candidate_features
 from sequencing.decoding import PLAN, STEPS, step_order
 from sequencing.errors import TrainingError
+from sequencing.families import FamilyChoice, choose_family
 from sequencing.features import BASE_FEATURES, FeatureSpec, quantity_of, split_name
 from sequencing.fitting import (
     FitPart,
@@ -73,11 +74,20 @@ def judged(
     return used, {ts.part_id: check_orders(ts, demos[ts.part_id]) for ts in demonstrated}
 
 
+Progress = Callable[[str, int, int], None]
+
+
+def _spec_of(selection: Selection) -> FeatureSpec:
+    """The lattice's features of a choice; `travel` when it kept history features only."""
+    return FeatureSpec(selection.features or ("travel",))
+
+
 def _choose(
     tasksets: Sequence[TaskSet],
     demos: Demos,
     prefs: Sequence[Preference],
     config: TrainConfig,
+    progress: Progress | None = None,
 ) -> tuple[FeatureSpec, Selection | None, WeightChoice | None]:
     """Features (named, or chosen on demos and preferences), the preference weight and the
     judge's rationality (chosen together unless the weight is given)."""
@@ -98,8 +108,10 @@ def _choose(
                     used, prefs, FeatureSpec(candidates), config.rationality()
                 )
             weight = config.preference_weight or 0.0
-            selection = select_features(used, stacked, candidates, config.max_folds, comps, weight)
-            spec = FeatureSpec(selection.features)
+            selection = select_features(
+                used, stacked, candidates, config.max_folds, comps, weight, progress=progress
+            )
+            spec = _spec_of(selection)
         return spec, selection, None
     candidates = candidate_features(used) if named is None else tuple(named)
     choice = choose_weight(
@@ -107,7 +119,7 @@ def _choose(
         rationalities=config.rationalities(),
     )  # fmt: skip
     if choice.selection is not None:
-        spec = FeatureSpec(choice.selection.features)
+        spec = _spec_of(choice.selection)
     return spec, choice.selection, choice
 
 
@@ -118,19 +130,29 @@ def train(
     validation: Demos | None = None,
     preferences: Sequence[Preference] = (),
     initial: Mapping[str, float] | None = None,
+    progress: Progress | None = None,
 ) -> Model:
     """Fit a reward to demos (part_id -> orders of task indices) and preferences of the parts.
 
     Features are `config.features`, or chosen among the candidates the parts support
-    (`selection.select_features`, preferences included), whose step-model weights start the
-    MaxEnt fit; with preferences alone (no demo anywhere) the base features. Held-out demos
+    (`selection.select_features`, preferences included, history features for the step
+    model), and the model family by leave-one-part-out CV (`families.choose_family`): the
+    plan is MaxEnt from the step model's (S, l) weights, the step model and the ranker keep
+    the step fit (MaxEnt runs for them too when there are preferences, which the reward
+    carries). With preferences alone (no demo anywhere) the base features. Held-out demos
     for early stopping are `validation` if given, else a random `config.holdout` share of
     `demos` (none by default). `initial`, weights of a linear reward over `config.features`,
-    starts the fit there, for `config.max_rounds` rounds (`refit.update`).
+    starts the fit there, for `config.max_rounds` rounds (`refit.update`). `progress`, if
+    given, is called as progress(stage, done, total) while training runs (stages "L1 path",
+    "fold", "MaxEnt").
     """
     rng = np.random.default_rng(config.seed)
     _check_parts(tasksets, demos, preferences)
-    spec, selection, choice = _choose(tasksets, demos, preferences, config)
+    spec, selection, choice = _choose(tasksets, demos, preferences, config, progress)
+    family = None
+    if selection is not None and selection.folds:
+        _, stacked = judged(tasksets, demos, preferences)
+        family = choose_family(tasksets, stacked, selection, progress)
     if choice is not None:
         config = replace(
             config, preference_weight=choice.weight, judge_rationality=choice.rationality
@@ -146,12 +168,19 @@ def train(
         config.reward, len(spec.pair_names), len(spec.set_names), config.hidden, config.seed
     )
     if isinstance(reward, LinearReward):
-        config = _start(reward, spec, config, selection, initial)
-    history = fit(reward, parts, compared, config, rng)
+        plan = family.plan_weights if family is not None else None
+        config = _start(reward, spec, config, selection, initial, plan)
+    history: list[dict[str, float | None]] = []
+    if family is None or family.policy == PLAN or compared or config.reward != "linear":
+        if progress is not None:
+            progress("MaxEnt", 0, 1)
+        history = fit(reward, parts, compared, config, rng)
+        if progress is not None:
+            progress("MaxEnt", 1, 1)
     model = Model(spec=spec, reward=reward, exact_limit=limit, is_samples=config.is_samples)
     _record(model, parts, compared, history, preferences, config, selection, choice)
     if isinstance(reward, LinearReward):
-        _record_linear(model, tasksets, parts, preferences, config, selection)
+        _record_linear(model, tasksets, parts, preferences, config, selection, family)
     return model
 
 
@@ -173,12 +202,14 @@ def _start(
     config: TrainConfig,
     selection: Selection | None,
     initial: Mapping[str, float] | None,
+    plan: Mapping[str, float] | None = None,
 ) -> TrainConfig:
-    """Start a linear reward at the feature choice's step-model weights, else at `initial`;
-    the config to fit with: after a choice, `refit_rounds` rounds."""
-    start = selection.weights if selection is not None else initial
+    """Start a linear reward at the family choice's plan weights (the step model's (S, l)
+    part), else the feature choice's step-model weights, else `initial`; the config to fit
+    with: after a choice, `refit_rounds` rounds."""
+    start = plan if plan is not None else selection.weights if selection is not None else initial
     if start is not None:
-        reward.set_weights(torch.tensor([start[n] for n in spec.layout], dtype=DTYPE))
+        reward.set_weights(torch.tensor([start.get(n, 0.0) for n in spec.layout], dtype=DTYPE))
     return config if selection is None else replace(config, max_rounds=config.refit_rounds)
 
 
@@ -195,8 +226,13 @@ def _record(
     """Keep with the model how it was fitted and what the fit reached (`Model.training`),
     and what it was fitted on (`Model.data`)."""
     with torch.no_grad():
-        train_ll, n_train = mean_log_likelihood(model.reward, parts, "train")
-        val_ll, n_val = mean_log_likelihood(model.reward, parts, "val")
+        if history:
+            train_ll, n_train = mean_log_likelihood(model.reward, parts, "train")
+            val_ll, n_val = mean_log_likelihood(model.reward, parts, "val")
+        else:  # no MaxEnt fit (a step family won): its likelihood is not the model's
+            n_train = sum(len(p.train_orders) for p in parts)
+            n_val = sum(len(p.val[0]) for p in parts if p.val is not None)
+            train_ll = val_ll = torch.tensor(float("nan"))
         pref_ll, n_factors = preference_log_likelihood(model.reward, compared)
     n_approx = sum(p.exact is None for p in parts)
     model.training = {
@@ -204,8 +240,8 @@ def _record(
         "l2": config.l2,
         "holdout": config.holdout,
         "rounds": len(history),
-        "train_log_likelihood_per_demo": float(train_ll) if n_train else None,
-        "validation_log_likelihood_per_demo": float(val_ll) if n_val else None,
+        "train_log_likelihood_per_demo": float(train_ll) if n_train and history else None,
+        "validation_log_likelihood_per_demo": float(val_ll) if n_val and history else None,
         "estimator": {"exact_parts": len(parts) - n_approx, "importance_sampled_parts": n_approx},
         "selection": selection.summary() if selection is not None else None,
         "preferences": _preference_summary(preferences, n_factors, pref_ll, config, choice),
@@ -226,14 +262,19 @@ def _record_linear(
     preferences: Sequence[Preference],
     config: TrainConfig,
     selection: Selection | None,
+    family: FamilyChoice | None = None,
 ) -> None:
     """What a linear reward keeps besides: its posterior, for active questions, and the
-    decoding that reproduces the demos it was fitted to better."""
+    decoding that reproduces the demos it was fitted to better (the family choice where it
+    ran, else `choose_decoding`)."""
     fitted = {p.taskset.part_id: p.train_orders for p in parts if len(p.train_orders)}
     model.training["posterior"] = posterior_record(
         model, tasksets, fitted, preferences, config.preference_weight or 0.0,
         config.rationality(), config.l2,
     )  # fmt: skip
+    if family is not None:
+        model.training["decoding"] = family.record()
+        return
     steps = selection.weights if selection is not None else None
     strength = selection.strength if selection is not None else 0.0
     model.training["decoding"] = choose_decoding(model, tasksets, fitted, steps, strength)

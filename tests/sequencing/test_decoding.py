@@ -16,6 +16,7 @@ from sequencing.model import Model, ModelFileError
 from sequencing.simulate.partgen import layup_mold
 from sequencing.simulate.rules import demonstrate, greedy_attribute, rule_order
 from sequencing.simulate.synthetic import random_plate
+from sequencing.start import start_task
 
 
 def _plates(seed: int, count: int) -> list:
@@ -46,13 +47,17 @@ def test_a_step_by_step_demonstrator_is_followed_step_by_step(greedy_model):
     model, held, refs = greedy_model
     chosen = model.training["decoding"]
     assert policy(model) == STEPS, chosen["demo_accuracy"]
-    assert chosen["demo_accuracy"][STEPS] > chosen["demo_accuracy"][PLAN]
+    # chosen by the folds: at least as accurate as the plan and the ranker there (a tie
+    # goes to the step model)
+    assert chosen["demo_accuracy"][STEPS] >= max(chosen["demo_accuracy"].values())
+    assert len(chosen["folds"]) == 6 and chosen["chosen_by"]
     steps = [sequence_part(model, ts) for ts in held]
     assert all(r.method == STEPS for r in steps)
     for ts, result in zip(held, steps, strict=True):
         weights = chosen["step_weights"]
+        first = start_task(chosen["start"], ts)
         np.testing.assert_array_equal(
-            result.orders[0].order, step_order(model, model.compile(ts), weights)
+            result.orders[0].order, step_order(model, model.compile(ts), weights, first=first)
         )
     followed = np.mean(
         [position_accuracy(r.orders[0].order, ref) for r, ref in zip(steps, refs, strict=True)]
@@ -63,7 +68,7 @@ def test_a_step_by_step_demonstrator_is_followed_step_by_step(greedy_model):
             for ts, ref in zip(held, refs, strict=True)
         ]
     )
-    assert followed > planned and followed >= 0.9
+    assert followed >= planned and followed >= 0.9
 
 
 def test_the_steps_order_comes_first_and_the_plans_follow(greedy_model):

@@ -1,0 +1,243 @@
+"""Which model family orders new parts: chosen by leave-one-part-out cross-validation.
+
+Three families read the same demo steps (`decoding`): the plan (a linear reward over the
+lattice's (S, l) features, best whole order; MaxEnt refits it after the choice), the step
+model (a conditional logit over the same features and the history features, decoded over
+full histories) and the ranker (gradient-boosted trees over every candidate column,
+`ranker`). Each fold leaves a part out, fits each family on the others and orders the part
+left out; the family whose orders agree with its demos at the most positions wins (ties to
+the step model, then the plan, then the ranker: the fewer parameters). Every fold reuses
+the demo steps the feature choice computed over every candidate column (`Selection.data`)
+and starts its fits at the weights fitted on all parts.
+
+The start model picks the first task (where to begin: a corner, the centre, a datum, the
+highest value) among the allowed tasks by a conditional logit over the first-task values of
+every candidate quantity (`first:<q>`), its L2 strength chosen by the same folds; the step
+model and the ranker start there.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from sequencing.choices import Choices, Evidence
+from sequencing.decoding import PLAN, RANKER, STEPS, decode, linear_scorer
+from sequencing.features import FeatureSpec, compile_part
+from sequencing.history import HISTORY_NAMES
+from sequencing.metrics import position_accuracy
+from sequencing.selection import Selection, fit_l1
+from sequencing.start import StartData, start_task
+from sequencing.tasks import TaskSet
+
+TIE_ORDER = (STEPS, PLAN, RANKER)
+Progress = Callable[[str, int, int], None]
+
+
+@dataclass
+class _Fold:
+    held: list[str]
+    steps: np.ndarray  # (F,) over the selection's layout
+    plan: np.ndarray
+    start: list[np.ndarray]  # along the start path
+    ranker: str | None
+
+
+@dataclass(frozen=True)
+class FamilyChoice:
+    """The chosen family, its parameters and the cross-validated figures."""
+
+    policy: str
+    step_weights: dict[str, float]
+    plan_weights: dict[str, float]
+    start: dict[str, Any] | None
+    ranker: dict[str, Any] | None
+    accuracy: dict[str, float] | None
+    folds: list[dict[str, Any]]
+
+    def record(self) -> dict[str, Any]:
+        """training.decoding in the model file."""
+        why = "fewer than two folds: the plan" if self.accuracy is None else (
+            "the best leave-one-part-out position accuracy (ties: steps, plan, ranker)"
+        )  # fmt: skip
+        return {
+            "policy": self.policy,
+            "step_weights": self.step_weights or None,
+            "start": self.start,
+            "ranker": self.ranker,
+            "demo_accuracy": self.accuracy,
+            "chosen_by": why,
+            "folds": self.folds,
+        }
+
+
+class _Data:
+    """The selection's cached steps, the column subsets of each family and the compiled
+    held-out parts, shared by every fold."""
+
+    def __init__(self, tasksets: Sequence[TaskSet], selection: Selection) -> None:
+        self.sel = selection
+        layout = selection.layout
+        self.index = {name: i for i, name in enumerate(layout)}
+        chosen = [*selection.features, *selection.history]
+        self.step_cols = np.array([self.index[n] for n in chosen], dtype=np.int64)
+        self.plan_cols = np.array([self.index[n] for n in selection.features], dtype=np.int64)
+        self.start = StartData(selection.data, layout)
+        self.parts = {ts.part_id: ts for ts in tasksets}
+        self.spec = FeatureSpec(selection.candidates)
+        self._compiled: dict[str, Any] = {}
+
+    def evidence(self, keys: Sequence[str], cols: np.ndarray) -> Evidence:
+        return Evidence([self.sel.data[k].columns(cols) for k in keys])
+
+    def compiled(self, part_id: str) -> Any:
+        if part_id not in self._compiled:
+            self._compiled[part_id] = compile_part(self.parts[part_id], self.spec)
+        return self._compiled[part_id]
+
+    def start_record(self, w: np.ndarray) -> dict[str, Any] | None:
+        return self.start.record(w, 0.0, ())
+
+    def chosen(self, part_id: str) -> Any:
+        """The part compiled over the chosen (S, l) features (the step model's columns)."""
+        key = f"{part_id}\0chosen"
+        if key not in self._compiled:
+            spec = FeatureSpec(self.sel.features or ("travel",))
+            self._compiled[key] = compile_part(self.parts[part_id], spec)
+        return self._compiled[key]
+
+    def full(self, cols: np.ndarray, w: np.ndarray) -> np.ndarray:
+        out = np.zeros(len(self.sel.layout))
+        out[cols] = w
+        return out
+
+
+def _fit_fold(d: _Data, train: list[str], held: list[str]) -> _Fold:
+    sel = d.sel
+    start_w = np.array([sel.weights.get(sel.layout[i], 0.0) for i in d.step_cols])
+    steps = fit_l1(d.evidence(train, d.step_cols), sel.strength, sel.scale[d.step_cols], start_w)
+    plan = np.zeros(0)
+    if len(d.plan_cols):
+        evidence = d.evidence(train, d.plan_cols)
+        plan = fit_l1(evidence, sel.strength, sel.scale[d.plan_cols], start_w[: len(d.plan_cols)])
+    data = [sel.data[k] for k in train]
+    starts = [d.start.fit(train, float(s)) for s in d.start.path]
+    ranker = _ranker_text(data)
+    return _Fold(held, d.full(d.step_cols, steps), d.full(d.plan_cols, plan), starts, ranker)
+
+
+def _ranker_text(data: Sequence[Choices]) -> str | None:
+    from sequencing.ranker import fit_ranker
+
+    return fit_ranker(data) if sum(c.steps for c in data) else None
+
+
+def _demos_of(key: str, demos: Mapping[str, np.ndarray]) -> tuple[str, np.ndarray]:
+    part_id, _, j = key.partition("#")
+    orders = demos[part_id]
+    return part_id, orders[int(j) : int(j) + 1] if j else orders
+
+
+def _score_fold(
+    d: _Data, fold: _Fold, demos: Mapping[str, np.ndarray], start_at: int
+) -> dict[str, list[float]]:
+    """Position accuracy per held-out demo of each family."""
+    from sequencing.beam import beam_search
+    from sequencing.model import Model
+    from sequencing.ranker import load_ranker, ranker_scorer
+
+    out: dict[str, list[float]] = {STEPS: [], PLAN: [], RANKER: []}
+    booster = load_ranker(fold.ranker) if fold.ranker else None
+    plan_model = None
+    if len(d.plan_cols):
+        names = {d.sel.layout[i]: float(fold.plan[i]) for i in d.plan_cols}
+        plan_model = Model.linear(names)
+    for key in fold.held:
+        part_id, orders = _demos_of(key, demos)
+        part = d.compiled(part_id)
+        first = start_task(d.start_record(fold.start[start_at]), d.parts[part_id])
+        chosen = d.chosen(part_id)
+        names = (*chosen.spec.layout, *d.sel.history)
+        w = np.array([fold.steps[d.index[n]] if n in d.index else 0.0 for n in names])
+        steps = decode(chosen, d.sel.history, linear_scorer(w), 1, first)
+        ranked = (
+            decode(part, HISTORY_NAMES, ranker_scorer(booster, part.n_active), 1, first)
+            if booster is not None else steps
+        )  # fmt: skip
+        # the plan by beam search alone (no exact pass, no window refinement): cheaper than
+        # the sequencer, and the plan's best order on the parts where it is exact
+        planned = (
+            beam_search(plan_model, d.parts[part_id], window=0).orders[0].order
+            if plan_model is not None else steps
+        )  # fmt: skip
+        for order, name in ((steps, STEPS), (planned, PLAN), (ranked, RANKER)):
+            out[name] += [position_accuracy(order, demo) for demo in orders]
+    return out
+
+
+def choose_family(
+    tasksets: Sequence[TaskSet],
+    demos: Mapping[str, np.ndarray],
+    selection: Selection,
+    progress: Progress | None = None,
+) -> FamilyChoice:
+    """The family (module doc) by leave-one-part-out CV over the selection's folds."""
+    d = _Data(tasksets, selection)
+    keys = list(selection.data)
+    split = selection.folds
+    fold_records: list[dict[str, Any]] = []
+    pooled: dict[str, list[float]] = {STEPS: [], PLAN: [], RANKER: []}
+    start_hits = np.zeros(len(d.start.path))
+    start_count = 0
+    fitted = []
+    for f, held in enumerate(split):
+        fold = _fit_fold(d, [k for k in keys if k not in held], held)
+        fitted.append(fold)
+        for i, w in enumerate(fold.start):
+            hits, count = d.start.hits(held, w)
+            start_hits[i] += hits
+        start_count += count
+        if progress is not None:
+            progress("fold", f + 1, 2 * len(split))
+    # the start strength with the most held-out first tasks right (ties: the stronger)
+    start_at = int(np.argmax(start_hits))
+    for f, fold in enumerate(fitted):
+        scores = _score_fold(d, fold, demos, start_at)
+        for name, values in scores.items():
+            pooled[name] += values
+        fold_records.append(
+            {"held_out": fold.held, **{n: float(np.mean(v)) for n, v in scores.items()}}
+        )
+        if progress is not None:
+            progress("fold", len(split) + f + 1, 2 * len(split))
+    sel = selection
+    all_data = list(sel.data.values())
+    strength = float(d.start.path[start_at]) if len(d.start.path) else 0.0
+    cv_first = start_hits / max(start_count, 1)
+    start = d.start.record(d.start.fit(keys, strength), strength, cv_first) if split else None
+    accuracy = {n: float(np.mean(v)) for n, v in pooled.items()} if split else None
+    chosen = PLAN
+    if accuracy is not None:
+        chosen = max(TIE_ORDER, key=lambda n: (accuracy[n], -TIE_ORDER.index(n)))
+    ranker = None
+    if chosen == RANKER:
+        text = _ranker_text(all_data)
+        ranker = {"model": text, "features": list(sel.candidates), "history": list(HISTORY_NAMES)}
+    plan_w = {sel.layout[i]: sel.weights.get(sel.layout[i], 0.0) for i in d.plan_cols}
+    if len(d.plan_cols) and sel.history:  # the (S, l) features refitted without the history
+        evidence = d.evidence(keys, d.plan_cols)
+        w0 = np.array(list(plan_w.values()))
+        fitted_w = fit_l1(evidence, sel.strength, sel.scale[d.plan_cols], w0)
+        plan_w = dict(zip(plan_w, fitted_w.tolist(), strict=True))
+    return FamilyChoice(
+        policy=chosen,
+        step_weights=dict(sel.weights),
+        plan_weights=plan_w,
+        start=start,
+        ranker=ranker,
+        accuracy=accuracy,
+        folds=fold_records,
+    )
