@@ -17,6 +17,7 @@ app = typer.Typer(
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
+    rich_markup_mode=None,  # click's help: paragraphs re-flowed to the terminal, not boxed
 )
 for group in (cell, learn, store, feedback, serve, view, operations):
     group.register(app)

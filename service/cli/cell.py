@@ -65,7 +65,8 @@ def register(app: typer.Typer) -> None:
 
 def check(
     cell: Annotated[
-        Path, typer.Argument(help="Cell YAML file, or a part file.", show_default=False)
+        Path,
+        typer.Argument(metavar="CELL", help="Cell YAML file, or a part file.", show_default=False),
     ],
     as_json: JsonFlag = False,
 ) -> None:
@@ -333,7 +334,8 @@ def _plan_summary(
 
 def plan_motion_command(
     scene: Annotated[
-        Path, typer.Argument(help="Scene YAML: a cell file; part and tools optional.")
+        Path,
+        typer.Argument(metavar="SCENE", help="Scene YAML: a cell file; part and tools optional."),
     ],
     start: Annotated[
         str, typer.Option(help="Start joint values, comma-separated.", show_default=False)
@@ -426,7 +428,9 @@ def plan_motion_command(
 
 
 def validate(
-    plan_file: Annotated[Path, typer.Argument(help="Plan JSON file.", show_default=False)],
+    plan_file: Annotated[
+        Path, typer.Argument(metavar="PLAN_FILE", help="Plan JSON file.", show_default=False)
+    ],
     cell: Annotated[Path, typer.Option("--cell", help="Cell YAML file.", show_default=False)],
     part: Annotated[
         Path | None,

@@ -82,7 +82,7 @@ def list_operations(
 
 @operations_app.command("get")
 def get_operation(
-    name: Annotated[str, typer.Argument(help="operations/...")],
+    name: Annotated[str, typer.Argument(metavar="NAME", help="operations/...")],
     server: ServerOption,
     as_json: JsonFlag = False,
 ) -> None:
@@ -97,7 +97,7 @@ def get_operation(
 
 @operations_app.command("wait")
 def wait_operation(
-    name: Annotated[str, typer.Argument(help="operations/...")],
+    name: Annotated[str, typer.Argument(metavar="NAME", help="operations/...")],
     server: ServerOption,
     as_json: JsonFlag = False,
 ) -> None:
@@ -109,7 +109,8 @@ def wait_operation(
 
 @operations_app.command("cancel")
 def cancel_operation(
-    name: Annotated[str, typer.Argument(help="operations/...")], server: ServerOption
+    name: Annotated[str, typer.Argument(metavar="NAME", help="operations/...")],
+    server: ServerOption,
 ) -> None:
     """Stop an operation (its worker is stopped; it ends CANCELLED)."""
     with _client(server) as client:
@@ -119,7 +120,8 @@ def cancel_operation(
 
 @operations_app.command("delete")
 def delete_operation(
-    name: Annotated[str, typer.Argument(help="operations/...")], server: ServerOption
+    name: Annotated[str, typer.Argument(metavar="NAME", help="operations/...")],
+    server: ServerOption,
 ) -> None:
     """Forget an operation that has ended."""
     from google.longrunning import operations_pb2

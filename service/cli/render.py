@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
+from rich import box
 from rich.console import Console
 from rich.table import Table
 
@@ -30,7 +31,7 @@ def print_check(report: CellCheck, detail: bool) -> None:
     if not detail:
         return
     table = Table(
-        "task", "tool", "status", "IK solutions", "clearance mm", "closest / colliding pair"
+        "task", "tool", "status", "IK", "clear mm", "closest / colliding pair", box=box.SIMPLE_HEAD
     )
     for t in report.tasks:
         if t.reachable:
@@ -50,7 +51,7 @@ def print_part_check(report: PartCheck) -> None:
         "tools": ", ".join(report.tools),
         "attributes": ", ".join(f"{k} ({n})" for k, n in report.attributes.items()) or "none",
         "categories": ", ".join(f"{k} ({n})" for k, n in report.categories.items()) or "none",
-        "neighbours": f"{report.edge_neighbors} edge pairs"
+        "neighbors": f"{report.edge_neighbors} edge pairs"
         + (" (weighted)" if report.weighted_edges else "")
         + f", {report.corner_neighbors} corner pairs",
         "precedence": f"{report.precedence} after-edges",
@@ -155,10 +156,12 @@ def print_validation(report: ValidationReport) -> None:
                 "yes" if c.hidden else "",
             )
         out.print(table)
-    limits = Table("limit", "worst ratio", "joint", "at s")
+    limits = Table("limit", "worst over the plan", "joint", "at s", box=box.SIMPLE_HEAD)
     for c in report.limits:
         style = "" if c.holds(report.limit_tolerance) else "[red]"
-        limits.add_row(c.quantity, f"{style}{c.worst_ratio:.4f}", c.joint, f"{c.t:.3f}")
+        limits.add_row(
+            c.quantity, f"{style}{limit_use(c.quantity, c.worst_ratio)}", c.joint, f"{c.t:.3f}"
+        )
     out.print(limits)
     for label, items in (
         ("task pose", report.task_pose_errors),
@@ -171,6 +174,16 @@ def print_validation(report: ValidationReport) -> None:
     ):
         for item in items:
             out.print(f"[red]{label}:[/] {item}")
+
+
+def limit_use(quantity: str, ratio: float) -> str:
+    """A limit check's worst ratio in words: a position's ratio is 1 + the excursion past its
+    range over the range (1: never outside), the others' the peak over the limit."""
+    if quantity == "position":
+        if ratio <= 1.0:
+            return "inside the range"
+        return f"{(ratio - 1.0) * 100:.2f} % of the range outside it"
+    return f"{ratio * 100:.1f} % of the limit"
 
 
 def why(report: ValidationReport) -> str:

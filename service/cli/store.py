@@ -9,10 +9,12 @@ from __future__ import annotations
 import json
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from datetime import UTC
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
+from rich import box
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
@@ -63,7 +65,9 @@ def _store(db: str | None, as_json: bool, must_exist: bool = True) -> Iterator[S
 
 
 def ingest_command(
-    demos: Annotated[Path, typer.Argument(help="Demo file, .jsonl or .csv.", show_default=False)],
+    demos: Annotated[
+        Path, typer.Argument(metavar="DEMOS", help="Demo file, .jsonl or .csv.", show_default=False)
+    ],
     part: Annotated[
         list[Path] | None,
         typer.Option(
@@ -218,22 +222,23 @@ def models_list(db: DbOption = None, as_json: JsonFlag = False) -> None:
     if as_json:
         print(json.dumps([i.to_json() for i in infos], indent=2))
         return
-    table = Table("model", "created", "reward", "train demos", "val LL/demo", "features")
+    table = Table(box=box.SIMPLE_HEAD, pad_edge=False, collapse_padding=True)
+    for column in ("model", "created (UTC)", "reward", "demos", "LL/demo"):
+        table.add_column(column, no_wrap=True)
     for i in infos:
         ll = "-" if i.validation_log_likelihood is None else f"{i.validation_log_likelihood:.3f}"
-        table.add_row(
-            i.ref,
-            i.created_at.isoformat(timespec="seconds"),
-            i.reward,
-            str(i.train_demos),
-            ll,
-            ", ".join(i.features),
-        )
+        created = i.created_at.astimezone(UTC).strftime("%Y-%m-%d %H:%M:%S")
+        table.add_row(i.ref, created, i.reward, str(i.train_demos), ll)
     out.print(table)
+    for i in infos:  # the names in full, wrapped between names, never inside one
+        out.print(f"{i.ref} features: {', '.join(i.features)}", highlight=False)
 
 
 RefArgument = Annotated[
-    str, typer.Argument(help="NAME (latest version) or NAME@VERSION.", show_default=False)
+    str,
+    typer.Argument(
+        metavar="REF", help="NAME (latest version) or NAME@VERSION.", show_default=False
+    ),
 ]
 
 

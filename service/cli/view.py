@@ -12,7 +12,9 @@ from service.cli.errors import fail_input
 
 
 def view(
-    cell: Annotated[Path, typer.Argument(help="Cell YAML file.", show_default=False)],
+    cell: Annotated[
+        Path, typer.Argument(metavar="CELL", help="Cell YAML file.", show_default=False)
+    ],
     out_file: Annotated[
         Path, typer.Option("--out", help="HTML file to write.", show_default=False)
     ],
