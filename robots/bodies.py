@@ -63,10 +63,12 @@ class Body:
 
 
 def environment_bodies(cell: Cell, include_hidden: bool = False) -> list[Body]:
-    """The part and the known obstacles; the hidden ones too for the ground-truth world."""
+    """The part and the known obstacles (grown by their padding); the hidden ones too, and
+    the known ones as they are, for the ground-truth world."""
     part = cell.part
     bodies = [_part_body(part)] if part else []
-    obstacles: list[Obstacle] = [*cell.obstacles, *(cell.hidden if include_hidden else [])]
+    known = cell.obstacles if include_hidden else [o.padded() for o in cell.obstacles]
+    obstacles: list[Obstacle] = [*known, *(cell.hidden if include_hidden else [])]
     bodies += [env_body(o.name, o.geometry, o.pose.matrix()) for o in obstacles]
     return bodies
 
