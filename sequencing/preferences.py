@@ -188,6 +188,35 @@ def preference_log_likelihood(
     return total, count
 
 
+def honoured(
+    tasksets: Sequence[TaskSet],
+    prefs: Sequence[Preference],
+    spec: FeatureSpec,
+    weights: Mapping[str, float],
+) -> tuple[int, int]:
+    """(factors the linear reward `weights` agrees with, factors it could): a factor is
+    agreed with when the chosen order's return is above every other's it was chosen among;
+    orders with the same features Φ as the chosen one (mirror images under the features) no
+    weights can tell from it, and are left out of its factor."""
+    w = np.array([weights.get(n, 0.0) for n in spec.layout])
+    by_id = {ts.part_id: ts for ts in tasksets}
+    agreed = decidable = 0
+    for part_id, of_part in by_part(prefs).items():
+        part = compile_part(by_id[part_id], spec)
+        for pref in of_part:
+            phi = order_returns_features(part, pref.checked(by_id[part_id]))
+            values = phi @ w
+            for best, among in pref.factors():
+                others = [
+                    i for i in among if i != best and not np.allclose(phi[i], phi[best], 1e-9, 1e-9)
+                ]
+                if not others:
+                    continue
+                decidable += 1
+                agreed += bool(values[best] > values[others].max())
+    return agreed, decidable
+
+
 def _scaled(comps: Sequence[Choices], factor: float) -> list[Choices]:
     """Comparisons under another rationality: β enters only as a factor on Φ."""
     return [replace(c, x=c.x * factor) for c in comps]

@@ -4,8 +4,11 @@ The best orders of a search differ mostly by a swap near the end, which an engin
 tell apart, so proposals come from a pool — the sequencer's best orders and orders drawn
 from the reward's step-by-step Boltzmann policy — taken best-first, each at normalised
 Kendall distance ≥ `min_distance` from those already taken (the pool's most distant order
-when none is far enough). Each proposal carries its return and, for a linear reward, the
-return split per feature (w_f · Φ_f(τ), scaled features), which sums to it.
+when none is far enough). Orders with the same return and the same summed features Φ count
+as one: on a symmetric part they are mirror images the model cannot tell apart (four of them
+were once `propose -k 4`'s whole answer), and a question between them teaches nothing.
+Each proposal carries its return and, for a linear reward, the return split per feature
+(w_f · Φ_f(τ), scaled features), which sums to it.
 """
 
 from __future__ import annotations
@@ -45,6 +48,15 @@ def kendall_distance(a: np.ndarray, b: np.ndarray) -> float:
     return discordant / (n * (n - 1) / 2)
 
 
+def distinct_returns(values: np.ndarray, phi: np.ndarray) -> np.ndarray:
+    """Indices of the orders to keep, one of each group with the same return and summed
+    features (module doc), the first of each."""
+    scale = max(1.0, float(np.abs(phi).max(initial=0.0)))
+    key = np.round(np.column_stack([values, phi]) / scale, 9)
+    _, first = np.unique(key, axis=0, return_index=True)
+    return np.sort(first)
+
+
 def returns(model: Model, part: PartFeatures, orders: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(k,) returns of the orders and (k, F) their summed features Φ (model layout)."""
     pair, set_ = order_features(part, orders)
@@ -71,6 +83,8 @@ def propose(
     drawn, _ = sample_sequential(part, model.reward, pool, np.random.default_rng(seed))
     candidates = np.unique(np.concatenate([np.stack(best), drawn]), axis=0)
     values, phi = returns(model, part, candidates)
+    kept = distinct_returns(values, phi)
+    candidates, values, phi = candidates[kept], values[kept], phi[kept]
     ranked = np.argsort(-values, kind="stable")
     chosen = [int(ranked[0])]
     while len(chosen) < min(k, len(candidates)):

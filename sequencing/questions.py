@@ -7,6 +7,10 @@ weights (BALD): H(E_w[p]) − E_w[H(p)], p = σ(β w·(Φ(a) − Φ(b))) the Bra
 that a is preferred, over posterior samples of w, β the judge's rationality the model was
 fitted with (1 before any answer). The random baseline picks a pair uniformly.
 
+A question already answered is not asked again: pairs (or, for a ranking, sets) of orders
+that an earlier answer about the part compared together are left out while others remain,
+so that the next question differs from the last even where the refit changed little.
+
 A ranking question is the same for k > 2 orders: the k proposals whose full ranking, a
 Plackett–Luce draw with the same β, shares the most information with w (exact over the k!
 rankings, so k ≤ MAX_RANKED). A ranking of 4 carries up to log2(24) ≈ 4.6 bits where a pick
@@ -16,6 +20,7 @@ carries one, at the cost of the engineer comparing four drawings instead of two.
 from __future__ import annotations
 
 import itertools
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -97,11 +102,13 @@ def ask(
     proposals: int = PROPOSALS,
     samples: int = SAMPLES,
     seed: int = 0,
+    answered: Sequence[Sequence[Sequence[int]]] = (),
 ) -> Question:
-    """The question to put to the expert about this part (module doc)."""
+    """The question to put to the expert about this part (module doc); `answered`: the
+    orders (task indices) of each earlier answer about it."""
     rng = np.random.default_rng(seed)
     offered, draws, phi = _pool(model, taskset, strategy, proposals, samples, rng, seed)
-    pairs = list(itertools.combinations(range(len(offered)), 2))
+    pairs = _unasked(offered, itertools.combinations(range(len(offered)), 2), answered)
     beta = judge_rationality(model)
     scored = [(*information(draws, phi[i], phi[j], beta), i, j) for i, j in pairs]
     if strategy == "active":
@@ -119,15 +126,19 @@ def ask_ranking(
     proposals: int = PROPOSALS,
     samples: int = SAMPLES,
     seed: int = 0,
+    answered: Sequence[Sequence[Sequence[int]]] = (),
 ) -> RankingQuestion:
     """The k proposals to put to the expert to rank (module doc): among `proposals` diverse
-    ones (at least k), the k whose ranking is expected to teach the most, or k at random."""
+    ones (at least k), the k whose ranking is expected to teach the most, or k at random;
+    sets an earlier answer (`answered`, as for `ask`) ranked are left out."""
     if not 2 <= k <= MAX_RANKED:
         raise QuestionError(f"orders to rank: 2 to {MAX_RANKED}, got {k}")
     rng = np.random.default_rng(seed)
     offered, draws, phi = _pool(model, taskset, strategy, max(proposals, k), samples, rng, seed)
     beta = judge_rationality(model)
-    sets = list(itertools.combinations(range(len(offered)), min(k, len(offered))))
+    sets = _unasked(
+        offered, itertools.combinations(range(len(offered)), min(k, len(offered))), answered
+    )
     if strategy == "active":
         scored = [(ranking_information(draws, phi[list(s)], beta), s) for s in sets]
         gain, best = max(scored, key=lambda t: t[0])
@@ -136,6 +147,23 @@ def ask_ranking(
         gain = ranking_information(draws, phi[list(best)], beta)
     shown = tuple(offered[i] for i in best)  # proposals come best return first
     return RankingQuestion(taskset.part_id, shown, gain, strategy)
+
+
+def _unasked(
+    offered: Sequence[Proposal],
+    choices: Iterable[tuple[int, ...]],
+    answered: Sequence[Sequence[Sequence[int]]],
+) -> list[tuple[int, ...]]:
+    """The choices (tuples of indices into `offered`) whose orders no earlier answer
+    compared all together; every choice when all were."""
+    done = [{tuple(int(t) for t in o) for o in orders} for orders in answered]
+    choices = list(choices)
+    fresh = [
+        c
+        for c in choices
+        if not any({tuple(int(t) for t in offered[i].order) for i in c} <= d for d in done)
+    ]
+    return fresh or choices
 
 
 def _pool(

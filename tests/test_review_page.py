@@ -214,3 +214,58 @@ def test_review_refuses_what_it_cannot_serve(tmp_path, feedback_store):
         ],
     )
     assert missing.exit_code == 2 and missing.stderr.strip()
+
+
+def test_an_engineer_corrects_an_order_by_dragging_and_typing_it(browser, review):
+    """Drag a task, type the order, submit: the correction is a demo of the part with the
+    reviewer and the order and model it corrected, the model refitted; a bad one is refused
+    naming its field, and nothing stored."""
+    from playwright.sync_api import expect
+
+    url, db, _ = review
+    page = browser.new_page(viewport={"width": 1280, "height": 900})
+    errors: list[str] = []
+    page.on("pageerror", lambda e: errors.append(f"page error: {e}"))
+    page.goto(url)
+    proposed = json.loads(page.locator("#shown").text_content())[0]
+    expect(page.locator("#correction")).to_be_hidden()
+    page.get_by_role("button", name="Correct order A").click()
+    items = page.locator("#corrected li")
+    expect(items).to_have_count(10)
+    items.nth(1).drag_to(items.nth(0))  # the second task dropped on the first: done first
+    dragged = [proposed[1], proposed[0], *proposed[2:]]
+    typed = page.get_by_label("Order (task ids)")
+    expect(typed).to_have_value(" ".join(dragged))
+    mine = [*dragged[:-2], dragged[-1], dragged[-2]]  # and the last two typed the other way
+    typed.fill(" ".join(mine))
+    expect(items.nth(9)).to_have_text(mine[9])
+    page.get_by_label("Comment (optional)").fill("start where the sheet is clamped")
+    page.get_by_role("button", name="Submit correction").click()
+    expect(page.locator("#model")).to_have_text("plates@2", timeout=120_000)
+    expect(page.locator("#answered")).to_have_text("1")
+    assert errors == []
+    page.close()
+
+    (stored,) = _corrections(db)
+    assert (stored.sequence, stored.proposed, stored.model) == (mine, proposed, "plates@1")
+    assert (stored.reviewer, stored.comment, stored.source) == (
+        "ada",
+        "start where the sheet is clamped",
+        "review page",
+    )
+    bad = {"sequence": [*mine[:-1], "x9"], "corrects": proposed, "reviewer": "ada"}
+    status, reply = _post(
+        url + "api/corrections", json.dumps(bad).encode(), {"Content-Type": "application/json"}
+    )
+    assert status == 400 and reply["errors"][0].startswith("sequence[9]: unknown task id 'x9'")
+    assert len(_corrections(db)) == 1
+
+
+def _corrections(db: str) -> list:
+    from service.store.corrections import load_corrections
+
+    store = open_store(db)
+    try:
+        return load_corrections(store, ["plate-b"])
+    finally:
+        store.close()

@@ -1,4 +1,4 @@
-"""The expert's commands: `cellseq propose`, `cellseq prefer`, `cellseq ask`.
+"""The expert's commands: `cellseq propose`, `cellseq prefer`, `cellseq correct`, `cellseq ask`.
 
 `register(app)` adds them to the `cellseq` app. Exit codes as everywhere: 0 ok, 1 failure,
 2 bad usage or bad input. Heavy imports (torch, the store) happen inside each command.
@@ -19,11 +19,12 @@ from service.cli.render import out
 
 
 def register(app: typer.Typer) -> None:
-    """Add `propose`, `prefer`, `ask` and `review` to `app`."""
+    """Add `propose`, `prefer`, `correct`, `ask` and `review` to `app`."""
     from service.cli.review import review_command
 
     app.command("propose")(propose_command)
     app.command("prefer")(prefer_command)
+    app.command("correct")(correct_command)
     app.command("ask")(ask_command)
     app.command("review")(review_command)
 
@@ -113,6 +114,50 @@ def prefer_command(
     verb = "would store" if dry_run else "stored"
     out.print(
         f"{preferences}: {report.records} preferences read, {report.valid} valid; "
+        f"{verb} [bold]{report.valid - report.duplicates}[/] new, {report.duplicates} duplicates"
+    )
+
+
+def correct_command(
+    corrections: Annotated[
+        Path, typer.Argument(help="Correction file, .jsonl (docs/formats.md).", show_default=False)
+    ],
+    part: Annotated[
+        list[Path] | None,
+        typer.Option(help="Part file or folder of the corrections' parts not yet stored."),
+    ] = None,
+    db: DbOption = None,
+    dry_run: Annotated[bool, typer.Option("--dry-run", help="Validate only.")] = False,
+    as_json: JsonFlag = False,
+) -> None:
+    """Store engineers' corrections of proposed orders as demos of their parts, all in one
+    transaction.
+
+    Each line is the engineer's own order of a part (`sequence`), who and when, and what it
+    corrects (`corrects`: the proposed order and the model that proposed it). Validated as a
+    demo is (known part, every task once, the precedence honoured), the proposed order too;
+    any bad line stores nothing (exit 2); storing the same file again adds nothing. Training
+    and refits learn from each as a demo and as a preference of it over the proposed order.
+
+    Example: cellseq correct corrections.jsonl --db sqlite:///cellseq.db
+    """
+    from service.store import StoreError, open_store
+    from service.store.corrections import ingest_corrections
+
+    try:
+        store = open_store(db, must_exist=False)
+        try:
+            report = ingest_corrections(store, corrections, part or [], dry_run)
+        finally:
+            store.close()
+    except (FileError, StoreError) as e:
+        fail_input(e, as_json)
+    if as_json:
+        print(json.dumps(report.to_json(), indent=2))
+        return
+    verb = "would store" if dry_run else "stored"
+    out.print(
+        f"{corrections}: {report.records} corrections read, {report.valid} valid; "
         f"{verb} [bold]{report.valid - report.duplicates}[/] new, {report.duplicates} duplicates"
     )
 

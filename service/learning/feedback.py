@@ -1,14 +1,16 @@
 """The expert in the loop: orders to review, the next question, an answer, the model updated.
 
-The pipeline stage behind `cellseq propose`, `cellseq ask`, `cellseq review` and the gRPC
-ProposeOrders / AskPreference / SubmitPreference calls. Parts and preferences are the store's; the
-answer is stored through `store.preferences.add_preference`, whose validation is the same as a
-preference file's, and the model is then refitted (`sequencing.refit.update`) on the store's demos
-and preferences with its features kept.
+The pipeline stage behind `cellseq propose`, `cellseq ask`, `cellseq review`, `cellseq correct`
+and the gRPC ProposeOrders / AskPreference / SubmitPreference calls. Parts and preferences are
+the store's; an answer is stored through `store.preferences.add_preference`, whose validation is
+the same as a preference file's, a correction (the engineer's own order in place of a proposed
+one) through `store.corrections.add_correction`, as a demo of the part; the model is then
+refitted (`sequencing.refit.update`) on the store's demos and preferences with its features kept.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from typing import Any
@@ -20,7 +22,7 @@ from sequencing.questions import Question, ask, ask_ranking
 from sequencing.refit import update
 from sequencing.trainconfig import TrainConfig
 from service.store import Store, load_training_data
-from service.store.preferences import add_preference
+from service.store.preferences import add_preference, load_preferences
 from service.tasksets import part_taskset
 
 TOP_CONTRIBUTIONS = 5  # features listed per proposal, by the size of their share
@@ -45,12 +47,37 @@ def proposals_for(
     return [proposal_json(part, p) for p in found]
 
 
+# The orders (task ids) of each earlier answer about a part
+Answered = Sequence[Sequence[Sequence[str]]]
+
+
+def answered_orders(store: Store, part_id: str) -> Answered:
+    """The orders each stored answer about the part compared, a correction's with the order
+    it corrected: questions not to ask again (`sequencing.questions`)."""
+    from service.store.corrections import load_corrections
+
+    answers: list[list[list[str]]] = [p.orders for p in load_preferences(store, [part_id])]
+    return answers + [[c.sequence, c.proposed] for c in load_corrections(store, [part_id])]
+
+
+def _indices(part: Part, answered: Answered) -> list[list[list[int]]]:
+    ts = part_taskset(part)
+    return [[ts.index_of(list(o)).tolist() for o in orders] for orders in answered]
+
+
 def ranking_for(
-    model: Model, part: Part, k: int = 4, strategy: str = "active", seed: int = 0
+    model: Model,
+    part: Part,
+    k: int = 4,
+    strategy: str = "active",
+    seed: int = 0,
+    answered: Answered = (),
 ) -> dict[str, Any]:
     """The k of the part's proposals to rank (`sequencing.questions.ask_ranking`), as the
-    CLI, the page and the API show them."""
-    q = ask_ranking(model, part_taskset(part), k, strategy, seed=seed)
+    CLI, the page and the API show them; sets an earlier answer ranked are not asked again."""
+    q = ask_ranking(
+        model, part_taskset(part), k, strategy, seed=seed, answered=_indices(part, answered)
+    )
     return {
         "part": q.part_id,
         "orders": [proposal_json(part, p) for p in q.proposals],
@@ -85,19 +112,34 @@ class QuestionView:
         }
 
 
-def question_for(model: Model, part: Part, strategy: str = "active", seed: int = 0) -> QuestionView:
-    """The pair of the part's proposals to put to the expert (`sequencing.questions`)."""
-    return QuestionView.of(part, ask(model, part_taskset(part), strategy=strategy, seed=seed))
+def question_for(
+    model: Model,
+    part: Part,
+    strategy: str = "active",
+    seed: int = 0,
+    answered: Answered = (),
+) -> QuestionView:
+    """The pair of the part's proposals to put to the expert (`sequencing.questions`), not
+    one an earlier answer compared."""
+    ts = part_taskset(part)
+    q = ask(model, ts, strategy=strategy, seed=seed, answered=_indices(part, answered))
+    return QuestionView.of(part, q)
 
 
 def question_json(
-    model: Model, part: Part, orders: int = 2, strategy: str = "active", seed: int = 0
+    model: Model,
+    part: Part,
+    orders: int = 2,
+    strategy: str = "active",
+    seed: int = 0,
+    answered: Answered = (),
 ) -> dict[str, Any]:
     """The question as the CLI, the page and the API show it: a pair to pick from
-    (`question_for`), or 3 to 5 orders to rank (`ranking_for`)."""
+    (`question_for`), or 3 to 5 orders to rank (`ranking_for`); `answered`: the orders of
+    the part's earlier answers (`answered_orders`), not asked again."""
     if orders == 2:
-        return question_for(model, part, strategy, seed).to_json()
-    return ranking_for(model, part, orders, strategy, seed)
+        return question_for(model, part, strategy, seed, answered).to_json()
+    return ranking_for(model, part, orders, strategy, seed, answered)
 
 
 def answer(
@@ -124,6 +166,39 @@ def answer(
     if comment:
         record["comment"] = comment
     return add_preference(store, record, source)
+
+
+def correct(
+    store: Store,
+    part_id: str,
+    sequence: list[str],
+    proposed: list[str],
+    model_ref: str | None,
+    reviewer: str,
+    comment: str | None,
+    source: str,
+    recorded_at: datetime | None = None,
+) -> tuple[bool, str]:
+    """Store an engineer's correction of a proposed order (by `model_ref`), judged at
+    `recorded_at` (default now), as a demo of the part; (whether it was new, its content
+    hash: a retry with the same time adds nothing). A bad correction (unknown part or task,
+    not every task once, precedence broken, the proposed order unchanged) raises FileError
+    with the field named, and nothing is stored."""
+    from service.store.corrections import add_correction
+
+    corrects: dict[str, Any] = {"order": proposed}
+    if model_ref:
+        corrects["model"] = model_ref
+    record: dict[str, Any] = {
+        "part": part_id,
+        "sequence": sequence,
+        "reviewer": reviewer,
+        "recorded_at": (recorded_at or datetime.now(UTC)).isoformat(),
+        "corrects": corrects,
+    }
+    if comment:
+        record["comment"] = comment
+    return add_correction(store, record, source)
 
 
 def updated_model(model: Model, store: Store, config: TrainConfig | None = None) -> Model:

@@ -68,6 +68,9 @@ class DemoRow(Base):
     content_hash: Mapped[str] = mapped_column(String(64), unique=True)
     ingested_at: Mapped[datetime] = mapped_column(DateTime(timezone=True))
     meta: Mapped[str | None] = mapped_column(Text)  # the demo line's `meta`, compact JSON
+    # A reviewer's correction: {"order": the proposed task ids, "model": the proposer's
+    # ref, "comment": why}, compact JSON; NULL for a demonstrated order
+    corrects: Mapped[str | None] = mapped_column(Text)
 
 
 class PreferenceRow(Base):

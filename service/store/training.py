@@ -34,8 +34,11 @@ class TrainingData:
 def load_training_data(store: Store, part_ids: list[str] | None = None) -> TrainingData:
     """Every stored demo and preference (of `part_ids`, or of all parts), as task indices.
 
-    The summary names the parts, demo, demonstrator and preference counts, and digests of
-    their content hashes, so a stored model says exactly which data it was trained on.
+    A correction (a demo with `corrects`, service.store.corrections) is a demo, and also
+    the preference it implies: the corrected order over the proposed one, so that it counts
+    as an answer does and not only as one demo among many. The summary names the parts,
+    demo, demonstrator, correction and preference counts, and digests of their content
+    hashes, so a stored model says exactly which data it was trained on.
     """
     with store.read() as conn:
         parts = stored_parts(conn, part_ids)
@@ -44,6 +47,7 @@ def load_training_data(store: Store, part_ids: list[str] | None = None) -> Train
             raise StoreError(f"parts not in the store: {', '.join(missing)}")
         query = (
             select(PartRow.part_id, DemoRow.sequence, DemoRow.demonstrator, DemoRow.content_hash)
+            .add_columns(DemoRow.corrects)
             .join(PartRow, DemoRow.part == PartRow.id)
             .where(PartRow.part_id.in_(list(parts)))
             .order_by(DemoRow.id)
@@ -69,6 +73,15 @@ def load_training_data(store: Store, part_ids: list[str] | None = None) -> Train
         )
         for r in pref_rows
     ]
+    corrected = [r for r in rows if r.corrects is not None]
+    prefs += [
+        Preference.pick(
+            r.part_id,
+            tasksets[r.part_id].index_of(json.loads(r.sequence)).tolist(),
+            tasksets[r.part_id].index_of(json.loads(r.corrects)["order"]).tolist(),
+        )
+        for r in corrected
+    ]
     digest = hashlib.sha256("".join(sorted(r.content_hash for r in rows)).encode()).hexdigest()
     summary = {
         "store": store.url,
@@ -77,9 +90,11 @@ def load_training_data(store: Store, part_ids: list[str] | None = None) -> Train
         "demonstrators": dict(sorted(Counter(r.demonstrator for r in rows).items())),
         "demos_digest": digest,
     }
-    if prefs:
+    if corrected:
+        summary["corrections"] = len(corrected)
+    if pref_rows:
         hashes = "".join(sorted(r.content_hash for r in pref_rows))
-        summary["preferences"] = len(prefs)
+        summary["preferences"] = len(pref_rows)
         summary["preferences_digest"] = hashlib.sha256(hashes.encode()).hexdigest()
     judged_parts = {p.part_id for p in prefs}
     used = [ts for pid, ts in tasksets.items() if pid in demos or pid in judged_parts]

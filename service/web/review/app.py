@@ -5,6 +5,9 @@
     GET  /api/question  what the page shows, as JSON (the drawings included)
     POST /api/answers   {"orders": [[ids]], "ranking": [i], "reviewer", "comment"}: stored,
                         201 {"new", "content_hash"}; 400 {"errors": ["field: problem"]}
+    POST /api/corrections  {"sequence": [ids], "corrects": [ids], "reviewer", "comment"}:
+                        the engineer's order in place of a proposed one, stored as a demo
+                        of the part (the session's model named as the proposer), as above
     POST /api/update    the model refitted on everything stored: 200 {"model", "stored"}
 
 A store that fails under a call (its database gone) is 503 {"errors": ["store failure: ..."]}.
@@ -59,12 +62,27 @@ def create_app(session: ReviewSession, hosts: frozenset[str] = LOCAL_HOSTS) -> F
     @app.post("/api/answers")
     def answers() -> Any:
         body = _json_body()
-        problems = _shape(body)
+        problems = _shape(body, _ANSWER)
         if problems:
             return jsonify({"errors": problems}), 400
         comment = body.get("comment") or None
         try:
             new, digest = session.submit(body["orders"], body["ranking"], body["reviewer"], comment)
+        except FileError as e:
+            return jsonify({"errors": [f"{i.field}: {i.message}" for i in e.issues]}), 400
+        return jsonify({"new": new, "content_hash": digest}), 201
+
+    @app.post("/api/corrections")
+    def corrections() -> Any:
+        body = _json_body()
+        problems = _shape(body, _CORRECTION)
+        if problems:
+            return jsonify({"errors": problems}), 400
+        comment = body.get("comment") or None
+        try:
+            new, digest = session.submit_correction(
+                body["sequence"], body["corrects"], body["reviewer"], comment
+            )
         except FileError as e:
             return jsonify({"errors": [f"{i.field}: {i.message}" for i in e.issues]}), 400
         return jsonify({"new": new, "content_hash": digest}), 201
@@ -98,11 +116,12 @@ def _json_body() -> dict[str, Any]:
     return body
 
 
-def _shape(body: dict[str, Any]) -> list[str]:
-    """What the store's validation cannot word well: the answer's keys and their JSON types
-    (a preference record's fields are then checked by `service.learning.feedback.answer`)."""
-    problems = [f"{k}: missing" for k in ("orders", "ranking", "reviewer") if k not in body]
-    problems += [f"{k}: unknown field" for k in sorted(body.keys() - _FIELDS)]
+def _shape(body: dict[str, Any], fields: tuple[str, ...]) -> list[str]:
+    """What the store's validation cannot word well: the keys of an answer or correction
+    (`fields`, the required ones, and a comment) and their JSON types (the record's fields
+    are then checked by `service.learning.feedback.answer` or `correct`)."""
+    problems = [f"{k}: missing" for k in fields if k not in body]
+    problems += [f"{k}: unknown field" for k in sorted(body.keys() - {*fields, "comment"})]
     if "reviewer" in body and not isinstance(body["reviewer"], str):
         problems.append("reviewer: expected a string")
     if body.get("comment") is not None and not isinstance(body["comment"], str):
@@ -110,4 +129,5 @@ def _shape(body: dict[str, Any]) -> list[str]:
     return problems
 
 
-_FIELDS = frozenset({"orders", "ranking", "reviewer", "comment"})
+_ANSWER = ("orders", "ranking", "reviewer")
+_CORRECTION = ("sequence", "corrects", "reviewer")

@@ -1,7 +1,8 @@
 """One engineer's review of one part: the model as it stands, the question put, the answers.
 
 The server process keeps the model: each answer is stored at once
-(`service.learning.feedback.answer`, validated as a preference file's line is), then the model is
+(`service.learning.feedback.answer`, validated as a preference file's line is; a correction,
+the engineer's own order in place of a proposed one, by `correct`, as a demo), then the model is
 refitted on every stored demo and preference (`updated_model`) and the next question is asked under
 the refit. A model that came from the store has each refit stored as the next version of its name,
 so the engineer's answers survive the server; a model file's refits live in the server alone (the
@@ -18,9 +19,15 @@ from typing import Any
 from robots.cell import Part
 from sequencing.model import Model
 from sequencing.questions import MAX_RANKED as MAX_ASKED
-from service.learning.feedback import answer, proposals_for, question_json, refit
+from service.learning.feedback import (
+    answer,
+    answered_orders,
+    correct,
+    proposals_for,
+    question_json,
+    refit,
+)
 from service.store import Store
-from service.store.preferences import load_preferences
 from service.web.review.drawing import PartPlan
 
 SOURCE = "review page"  # the stored preferences' source
@@ -54,7 +61,8 @@ class ReviewSession:
 
     def _ask(self, count: int) -> dict[str, Any]:
         if count <= MAX_ASKED:
-            extra = question_json(self.model, self.part, count, self.strategy)
+            asked = answered_orders(self.store, self.part.id)
+            extra = question_json(self.model, self.part, count, self.strategy, answered=asked)
             orders = extra.pop("orders")
             if count > 2:  # the page tells a ranking by its strategy
                 extra.update(asked=extra["strategy"], strategy="ranking")
@@ -77,6 +85,15 @@ class ReviewSession:
         """Store the answer; FileError (fields named) when it is not a valid preference."""
         return answer(self.store, self.part.id, orders, ranking, reviewer, comment, SOURCE)
 
+    def submit_correction(
+        self, order: list[str], proposed: list[str], reviewer: str, comment: str | None
+    ) -> tuple[bool, str]:
+        """Store the engineer's `order` in place of the `proposed` one (by this session's
+        model) as a demo of the part; FileError (fields named) when it is not a valid one."""
+        return correct(
+            self.store, self.part.id, order, proposed, self.model_label, reviewer, comment, SOURCE
+        )
+
     def update(self) -> dict[str, Any]:
         """Refit on everything stored, store the refit where the model came from the store,
         and forget the questions asked under the old model."""
@@ -94,8 +111,8 @@ class ReviewSession:
         }
 
     def answered(self) -> int:
-        """Preferences stored for this part (by anyone, from anywhere)."""
-        return len(load_preferences(self.store, [self.part.id]))
+        """Answers and corrections stored for this part (by anyone, from anywhere)."""
+        return len(answered_orders(self.store, self.part.id))
 
 
 def _common_start(orders: list[list[str]]) -> int:
