@@ -22,7 +22,7 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import ExitStack, contextmanager
 from pathlib import Path
 
@@ -36,7 +36,7 @@ from service.grpc.gen import planner_pb2 as pb
 from service.grpc.operations import SILENT_LIMIT
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "store"))
-from storetest import PostgresUnavailable, postgres_cluster
+from storetest import new_database
 
 ROOT = Path(__file__).resolve().parents[2]
 CELLS = ROOT / "robots" / "cells"
@@ -45,7 +45,8 @@ NGINX = shutil.which("nginx") or "/usr/sbin/nginx"
 PUBLISHED = "listen 8080 http2;"  # the line of deploy/nginx.conf that compose publishes
 REPLICAS = 3
 CLIENTS = 6
-PHASE_SECONDS = 12.0
+DOWN_SECONDS = 10.0  # the killed replica down under load: two of nginx's fail_timeouts
+PHASE_TIMEOUT = 60.0  # s for what a phase waits for (balance, the replica back) to be seen
 HOME = [0.0, -1.9, 1.9, -1.571, -1.571, 0.0]
 GOAL = [0.5, -1.5, 1.5, -1.571, -1.571, 0.0]
 
@@ -80,7 +81,8 @@ class Replica:
                     if client.healthy("cellseq.v1.PlannerService", timeout=1.0):
                         return
                 except grpc.RpcError:
-                    time.sleep(0.3)
+                    pass
+                time.sleep(0.2)
         raise AssertionError(f"replica :{self.port} never served")
 
     def kill(self) -> None:
@@ -179,6 +181,17 @@ class Load:
                         self.failed.append(f"{call}: {e.code().name} {e.details()}")
 
 
+def _until(condition: Callable[[], bool], timeout: float = PHASE_TIMEOUT) -> bool:
+    """Whether ``condition`` held within ``timeout`` (asked every 0.2 s): a phase lasts until
+    what it waits for is seen, not a fixed time."""
+    end = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > end:
+            return False
+        time.sleep(0.2)
+    return True
+
+
 def _log_lines(access: Path, start: int) -> list[str]:
     with access.open() as f:
         f.seek(start)
@@ -196,14 +209,10 @@ def _tried(lines: list[str], port: int) -> int:
 
 
 @pytest.fixture
-def deployment(tmp_path):
-    try:
-        cluster = postgres_cluster()
-        url = cluster.__enter__()
-    except PostgresUnavailable as e:
-        pytest.skip(f"no PostgreSQL server: {e}")
+def deployment(tmp_path, postgres_server):
+    """The replicas on a database of their own on the session's PostgreSQL server."""
+    url = new_database(postgres_server)
     with ExitStack() as stack:
-        stack.callback(cluster.__exit__, None, None, None)
         env = {**os.environ, "CELLSEQ_DB": url, "XDG_CACHE_HOME": str(tmp_path / "cache")}
         replicas = [
             Replica(_free_port(), env, tmp_path / f"replica-{k}.log") for k in range(REPLICAS)
@@ -299,43 +308,42 @@ def test_a_replica_killed_under_load_loses_no_call_and_comes_back(deployment):
         ("PlanMotion", pb.PlanMotionRequest(cell=cell, start=HOME, goal=GOAL)),
         ("ListModels", pb.ListModelsRequest()),
     ]
-    with Load(address, requests) as load, PlannerClient(address) as client:
-        time.sleep(PHASE_SECONDS)
-        before = _log_lines(access, 0)
-        assert all(_served_by(before, r.port) > 0 for r in replicas), "not balanced"
-        # an operation the victim runs (started on it directly), still running at the kill
-        with PlannerClient(f"127.0.0.1:{victim.port}") as direct:
-            request = pb.PlanCellRequest(cell=cell, world=pb.WORLD_MODEL_CAD)
-            orphan = direct.start_plan_cell(request).name
-        running = pb.OPERATION_STATE_RUNNING
-        end = time.monotonic() + 60
-        while metadata(client.operation(orphan)).state != running and time.monotonic() < end:
-            time.sleep(0.2)
-        killed_at = access.stat().st_size
-        victim.kill()
-        time.sleep(PHASE_SECONDS)
-        down = _log_lines(access, killed_at)
-        victim.start()
-        victim.wait_serving()
-        back_at = access.stat().st_size
-        time.sleep(PHASE_SECONDS)
-        after = _log_lines(access, back_at)
-        # a rolling update: another replica drains (SIGTERM) under the same load
-        drained = replicas[2].drain()
-        time.sleep(PHASE_SECONDS / 2)
+    with PlannerClient(address) as client:
+        with Load(address, requests) as load:
+            balanced = _until(
+                lambda: all(_served_by(_log_lines(access, 0), r.port) for r in replicas)
+            )
+            assert balanced, "not balanced"
+            # an operation the victim runs (started on it directly), still running at the kill
+            with PlannerClient(f"127.0.0.1:{victim.port}") as direct:
+                request = pb.PlanCellRequest(cell=cell, world=pb.WORLD_MODEL_CAD)
+                orphan = direct.start_plan_cell(request).name
+            running = pb.OPERATION_STATE_RUNNING
+            assert _until(lambda: metadata(client.operation(orphan)).state == running)
+            killed_at = access.stat().st_size
+            victim.kill()
+            time.sleep(DOWN_SECONDS)
+            down = _log_lines(access, killed_at)
+            victim.start()
+            victim.wait_serving()
+            back_at = access.stat().st_size
+            # back in once restarted
+            assert _until(lambda: _served_by(_log_lines(access, back_at), victim.port) > 0)
+            # a rolling update: another replica drains (SIGTERM) under the same load
+            drained = replicas[2].drain()
+            after_drain = load.served
+            assert _until(lambda: load.served >= after_drain + 4 * CLIENTS)
+        # the operation the victim was running: ended by the others once it stopped renewing
         aborted = client.wait(orphan, timeout=SILENT_LIMIT.total_seconds() + 30)
     print(
         f"served {load.served} calls, {len(load.failed)} failed; while the replica was down"
-        f" nginx tried it {_tried(down, victim.port)} times in {PHASE_SECONDS:.0f} s"
+        f" nginx tried it {_tried(down, victim.port)} times in {DOWN_SECONDS:.0f} s"
     )
     assert load.failed == [], load.failed[:5]
     assert drained == 0
     assert load.served > 100
     # out while dead: at most an in-flight call and one probe per fail_timeout (5 s) reach it
     assert _served_by(down, victim.port) == 0
-    assert _tried(down, victim.port) <= 2 + PHASE_SECONDS / 5 + 1
+    assert _tried(down, victim.port) <= 2 + DOWN_SECONDS / 5 + 1
     assert len(down) > 20  # the other replicas served meanwhile
-    # back in once restarted
-    assert _served_by(after, victim.port) > 0
-    # the operation it was running: ended by the others once it stopped renewing it
     assert aborted.done and aborted.error.code == code_pb2.ABORTED

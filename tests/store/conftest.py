@@ -7,22 +7,10 @@ Where no server can be started the PostgreSQL cases are skipped with the reason.
 
 from __future__ import annotations
 
-import itertools
-import os
 from pathlib import Path
 
 import pytest
-
-_databases = itertools.count()
-
-
-def _new_pg_database(server: str) -> str:
-    import psycopg
-
-    name = f"cellseq_test_{os.getpid()}_{next(_databases)}"
-    with psycopg.connect(server, autocommit=True) as conn:
-        conn.execute(f"CREATE DATABASE {name}")
-    return server.rsplit("/", 1)[0] + "/" + name
+from storetest import new_database
 
 
 @pytest.fixture(params=["sqlite", "postgresql"])
@@ -30,7 +18,7 @@ def db_url(request: pytest.FixtureRequest, tmp_path: Path) -> str:
     """An empty store URL: a SQLite file, then a database on the session's PostgreSQL."""
     if request.param == "sqlite":
         return f"sqlite:///{tmp_path / 'cellseq.db'}"
-    return _new_pg_database(request.getfixturevalue("postgres_server"))
+    return new_database(request.getfixturevalue("postgres_server"))
 
 
 @pytest.fixture

@@ -6,6 +6,7 @@ imports it too.
 
 from __future__ import annotations
 
+import itertools
 import json
 import os
 import shutil
@@ -118,6 +119,20 @@ def many_records(parts: list[Part], count: int, start: int = 0, per_part: int = 
 
 
 PG_BIN = Path(os.environ.get("CELLSEQ_PG_BIN", "/usr/lib/postgresql/15/bin"))
+
+
+_databases = itertools.count()
+
+
+def new_database(server: str) -> str:
+    """A fresh, empty database on the PostgreSQL ``server`` (the session's cluster, which
+    tests share: each takes a database of its own); its URL."""
+    import psycopg
+
+    name = f"cellseq_test_{os.getpid()}_{next(_databases)}"
+    with psycopg.connect(server, autocommit=True) as conn:
+        conn.execute(f"CREATE DATABASE {name}")
+    return server.rsplit("/", 1)[0] + "/" + name
 
 
 class PostgresUnavailable(RuntimeError):
