@@ -31,7 +31,8 @@ it says whether questions and updates work where the learner can express the exp
 they do on real experts.
 
     .venv/bin/python tests/bench/bench_preferences.py [--rules a,b] [--answers pick,rank]
-        [--refits update,retrain] [--seeds 2] [--jobs 2] [--hidden] [--no-write]
+        [--refits update,retrain] [--seeds 2] [--jobs 2] [--counts 1,5,10,20] [--hidden]
+        [--no-write]
 
 (docs/benchmarks/preferences.md: section preferences, and preferences-hidden for --hidden)
 """
@@ -133,14 +134,18 @@ def rank(expert: str, utility: np.ndarray, rng) -> tuple[int, ...]:
     return tuple(int(i) for i in np.argsort(-(utility + rng.gumbel(size=len(utility)))))
 
 
-def put(kind: str, expert: str, strategy: str, model, ts, setting, seed: int, rng) -> Preference:
-    """One question of the kind about the part, and the expert's answer to it."""
+def put(
+    kind: str, expert: str, strategy: str, model, ts, setting, seed: int, rng, answered
+) -> Preference:
+    """One question of the kind about the part (not one of the `answered` orders again, as
+    the review page asks), and the expert's answer to it."""
     if kind == "pick":
-        q = ask(model, ts, strategy, seed=seed)
+        q = ask(model, ts, strategy, seed=seed, answered=answered)
         a, b = q.first.order, q.second.order
         first = prefers_first(expert, utilities(expert, [a, b], ts, setting), rng)
         return Preference.pick(ts.part_id, *((a, b) if first else (b, a)))
-    orders = [p.order for p in ask_ranking(model, ts, RANKED, strategy, seed=seed).proposals]
+    asked = ask_ranking(model, ts, RANKED, strategy, seed=seed, answered=answered)
+    orders = [p.order for p in asked.proposals]
     ranking = rank(expert, utilities(expert, orders, ts, setting), rng)
     return Preference(ts.part_id, tuple(tuple(int(t) for t in o) for o in orders), ranking)
 
@@ -173,7 +178,14 @@ def setup(rule_key: str) -> dict[str, object]:
 
 
 def run(
-    rule_key: str, kind: str, expert: str, strategy: str, seed: int, setting: dict, refits
+    rule_key: str,
+    kind: str,
+    expert: str,
+    strategy: str,
+    seed: int,
+    setting: dict,
+    refits,
+    counts: tuple[int, ...] = COUNTS,
 ) -> dict:
     """Scores after each count of answers, per refit, for one kind of answer, expert,
     strategy and seed. Questions are asked under the updated model (the review page's
@@ -187,12 +199,13 @@ def run(
     rng = np.random.default_rng(
         [KEYS.index(rule_key), ANSWERS.index(kind), EXPERTS.index(expert), seed]
     )
-    for count in COUNTS:
+    for count in counts:
         while len(prefs) < count:
             ts = pool[len(prefs) % POOL]
             t0 = time.perf_counter()
             q_seed = 1000 * seed + len(prefs)
-            prefs.append(put(kind, expert, strategy, model, ts, setting, q_seed, rng))
+            answered = [p.orders for p in prefs if p.part_id == ts.part_id]
+            prefs.append(put(kind, expert, strategy, model, ts, setting, q_seed, rng, answered))
             seconds["ask"] += time.perf_counter() - t0
         parts = train_parts + pool[: min(count, POOL)]
         fitted = {}
@@ -220,8 +233,14 @@ def _pair(x) -> str:
     return "{:.2f} · {:.2f}".format(*x)
 
 
+def _counts(results: dict) -> tuple[int, ...]:
+    """The answer counts the runs were scored at (--counts), 0 not included."""
+    run = next(r for runs in results.values() for r in runs)
+    return tuple(sorted(c for c in next(iter(run["scores"].values())) if c))
+
+
 def _table(results: dict, settings: dict, rule_keys, kind: str, refit: str) -> list[str]:
-    counts = (0, *COUNTS)
+    counts = (0, *_counts(results))
     lines = [
         "",
         f"Answers *{kind}*, refit by *{refit}*:",
@@ -250,19 +269,19 @@ def _verdict(results: dict, settings: dict, rule_keys, kind: str, refit: str, ex
     act, rnd = (
         {
             c: np.mean([_mean(results[r, kind, expert, s], refit, c) for r in rule_keys])
-            for c in (0, *COUNTS)
+            for c in (0, *_counts(results))
         }
         for s in STRATEGIES
     )
     gain = act[10] - act[0]
-    ahead = all(act[c] >= rnd[c] for c in COUNTS)
+    ahead = all(act[c] >= rnd[c] for c in _counts(results))
     tau = np.mean([_mean(results[r, kind, expert, "active"], refit, 10, 1) for r in rule_keys])
     tau0 = np.mean([settings[r]["score"][1] for r in rule_keys])
     return (
         f"- {kind}, {refit}, {expert} expert: active {gain:+.2f} position accuracy "
         f"({tau - tau0:+.2f} τ) after 10 answers ({'met' if gain >= 0.15 else 'NOT met'}); "
         f"active ahead of random at every count: {'yes' if ahead else 'no'} ("
-        + ", ".join(f"n={c}: {act[c] - rnd[c]:+.2f}" for c in COUNTS)
+        + ", ".join(f"n={c}: {act[c] - rnd[c]:+.2f}" for c in _counts(results))
         + ")."
     )
 
@@ -302,8 +321,9 @@ def render(
     timing = f"- Seconds: training {train_s:.1f} per rule"
     for kind in kinds:
         runs = [run for key, rs in results.items() if key[1] == kind for run in rs]
-        per_ask = sum(r["seconds"]["ask"] for r in runs) / (len(runs) * COUNTS[-1])
-        per = {k: sum(r["seconds"][k] for r in runs) / (len(runs) * len(COUNTS)) for k in refits}
+        counts = _counts(results)
+        per_ask = sum(r["seconds"]["ask"] for r in runs) / (len(runs) * counts[-1])
+        per = {k: sum(r["seconds"][k] for r in runs) / (len(runs) * len(counts)) for k in refits}
         timing += f"; {kind}: a question {per_ask:.2f}, " + ", ".join(
             f"{'an' if k == 'update' else 'a'} {k} {v:.1f}" for k, v in per.items()
         )
@@ -326,11 +346,13 @@ def _setting(rule_key: str) -> dict[str, object]:
     return setup(rule_key)
 
 
-def job(key: tuple[str, str, str, str], seed: int, refits: list[str]) -> tuple[dict, dict]:
+def job(
+    key: tuple[str, str, str, str], seed: int, refits: list[str], counts: tuple[int, ...]
+) -> tuple[dict, dict]:
     """One run in a worker: (the rule's figures the report needs, the run)."""
     setting = _setting(key[0])
     summary = {k: setting[k] for k in ("score", "ten_demos", "train_seconds")}
-    return summary, run(*key, seed, setting, refits)
+    return summary, run(*key, seed, setting, refits, counts)
 
 
 def main() -> None:
@@ -346,8 +368,21 @@ def main() -> None:
         help="The diagnostic: an expert with a hidden reward in the learner's features, "
         "instead of the rules (its own table).",
     )
+    ap.add_argument(
+        "--counts",
+        default=",".join(map(str, COUNTS)),
+        help="Answer counts to score at, comma-separated, 10 among them (default 1,5,10,20).",
+    )
     ap.add_argument("--no-write", action="store_true")
     args = ap.parse_args()
+    try:
+        counts = tuple(sorted({int(c) for c in args.counts.split(",")}))
+    except ValueError:
+        raise SystemExit(
+            f"--counts: whole numbers separated by commas, got {args.counts!r}"
+        ) from None
+    if 10 not in counts or counts[0] < 1:
+        raise SystemExit(f"--counts: counts of at least 1, 10 among them, got {args.counts!r}")
     rule_keys = _choice(args.rules, tuple(RULES), "rules") if not args.hidden else list(REWARDS)
     kinds = _choice(args.answers, ANSWERS, "answers")
     refits = _choice(args.refits, REFITS, "refits")
@@ -363,7 +398,7 @@ def main() -> None:
     spawn = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(args.jobs, mp_context=spawn) as pool:
         running = {
-            pool.submit(job, key, seed, refits): (key, seed)
+            pool.submit(job, key, seed, refits, counts): (key, seed)
             for key in keys
             for seed in range(args.seeds)
         }
