@@ -7,10 +7,12 @@ semantic checks that need the whole file (ids, precedence, tools). See docs/form
 
 from __future__ import annotations
 
+import difflib
 import graphlib
 import json
 import math
 from collections.abc import Iterator
+from dataclasses import replace
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -25,11 +27,15 @@ from pydantic import (
 
 from robots.geometry import (
     SHAPE_TYPES,
+    Box,
+    Cylinder,
+    Mesh,
     Number,
     Point,
     Pose,
     Positive,
     Shape,
+    Sphere,
     Strict,
     Vec2,
     Vec3,
@@ -51,6 +57,7 @@ MAX_SENSOR_RANGE = 20.0  # m: farther than any depth camera reads
 MAX_PIXELS = 1 << 20  # per depth image
 MIN_VOXEL, MAX_VOXEL = 0.005, 0.5  # m
 MAX_VOXELS = 8_000_000  # in the unknown-space grid (about 80 MB of counters)
+MAX_PADDING = 0.5  # m around a known obstacle: more is a typo, and closes the cell
 Joint = Annotated[Number, Field(ge=-MAX_JOINT, le=MAX_JOINT)]
 Scaling = Annotated[Number, Field(ge=0.01, le=1)]  # of the robot's limits: 1 % at the least
 Pixels = Annotated[int, Field(strict=True, gt=0, le=4096)]
@@ -147,7 +154,32 @@ class PlacedShape(Strict):
 
 
 class Obstacle(PlacedShape):
+    """A body of the cell. ``padding`` (m) grows a known obstacle as the planner sees it, a
+    clearance its motions keep (as MoveIt's padding); the ground truth is never padded."""
+
     name: Annotated[str, Field(min_length=1)]
+    padding: Annotated[Number, Field(ge=0, le=MAX_PADDING)] = 0.0
+
+    @model_validator(mode="after")
+    def _padding_grows_a_primitive(self) -> Obstacle:
+        if self.padding and isinstance(self.geometry, Mesh):
+            raise ValueError("padding grows boxes, cylinders and spheres; grow a mesh in CAD")
+        return self
+
+    def padded(self) -> Obstacle:
+        """The obstacle grown by its padding on every side (itself where it has none)."""
+        pad, shape = self.padding, self.geometry
+        if not pad:
+            return self
+        if isinstance(shape, Box):
+            grown: Any = shape.model_copy(update={"size": tuple(x + 2 * pad for x in shape.size)})
+        elif isinstance(shape, Cylinder):
+            grown = shape.model_copy(
+                update={"radius": shape.radius + pad, "length": shape.length + 2 * pad}
+            )
+        else:
+            grown = shape.model_copy(update={"radius": shape.radius + pad})
+        return self.model_copy(update={"geometry": grown, "padding": 0.0})
 
 
 class Tool(Strict):
@@ -366,9 +398,9 @@ def load_cell(path: str | Path, scene: bool = False) -> Cell:
     cell = _validate(Cell, data, path, lines)
     issues = list(_cell_issues(cell, path, lines, part_file))
     if cell.part is None and not scene:
-        issues.append(Issue(path.name, None, "part", "required (a part and its tasks to plan)"))
+        issues.append(Issue(shown(path), None, "part", "required (a part and its tasks to plan)"))
     elif cell.part is not None and cell.part.geometry is None:
-        where = part_file.name if part_file else path.name
+        where = shown(part_file or path)
         field = "geometry" if part_file else "part.geometry"
         issues.append(Issue(where, None, field, "required in a cell (planning collides with it)"))
     if issues:
@@ -401,7 +433,7 @@ def _part_with_overrides(part: Part, overrides: dict[str, Any], path: Path, line
     if unknown:
         field = f"part.{sorted(unknown)[0]}"
         raise CellError(
-            [Issue(path.name, lines.get(field), field, "only 'pose' may be given beside 'file'")]
+            [Issue(shown(path), lines.get(field), field, "only 'pose' may be given beside 'file'")]
         )
     pose = _validate(Pose, overrides["pose"], path, lines, prefix=("part", "pose"))
     return part.model_copy(update={"pose": pose})
@@ -414,11 +446,11 @@ def _read_yaml(path: Path) -> tuple[Any, dict[str, int]]:
         why = e.strerror if isinstance(e, OSError) else "not UTF-8 text"
         raise CellError([Issue(str(path), None, "", f"cannot read file: {why}")]) from e
     try:
-        data, lines = load_yaml(text, path.name)
+        data, lines = load_yaml(text, shown(path))
     except FileError as e:
         raise CellError(e.issues) from e
     if not isinstance(data, dict):
-        raise CellError([Issue(path.name, 1, "", "expected a mapping at the top level")])
+        raise CellError([Issue(shown(path), 1, "", "expected a mapping at the top level")])
     return data, lines
 
 
@@ -426,11 +458,41 @@ def _validate(model, data: Any, path: Path, lines: dict[str, int], prefix: tuple
     try:
         return model.model_validate(data, context={"base_dir": path.parent})
     except ValidationError as e:
-        raise CellError(validation_issues(e, data, path.name, lines, prefix, SHAPE_TYPES)) from e
+        issues = validation_issues(e, data, shown(path), lines, prefix, SHAPE_TYPES)
+        raise CellError([_suggested(i) for i in issues]) from e
+
+
+def shown(path: Path) -> str:
+    """How an issue names a file: its path from the working folder where it lies inside it
+    (robots/cells/parts/plates/plate-a.yaml, not plate-a.yaml among several), else its name
+    (never a server's or a temporary folder's path)."""
+    try:
+        return str(path.resolve().relative_to(Path.cwd().resolve()))
+    except (ValueError, OSError):
+        return path.name
+
+
+def _field_names() -> frozenset[str]:
+    """Every key a cell or part file may use, for "did you mean" on an unknown one."""
+    models = (Cell, RobotSpec, Tool, PlacedShape, Obstacle, Part, Task, Neighbor, JointLimit)
+    models += (SensorMount, DepthSensor, Bounds, UnknownSpace, Annotation, Planning, Pose)
+    models += (Box, Cylinder, Sphere, Mesh)
+    return frozenset(name for m in models for name in m.model_fields)
+
+
+def _suggested(issue: Issue) -> Issue:
+    """An unknown field with the known one it most likely misspells (neighbours: neighbors)."""
+    if issue.message != "unknown field":
+        return issue
+    key = issue.field.rsplit(".", 1)[-1]
+    close = difflib.get_close_matches(key, _field_names(), n=1, cutoff=0.75)
+    if not close:
+        return issue
+    return replace(issue, message=f"unknown field; did you mean {close[0]!r}?")
 
 
 def _issue(path: Path, lines: dict[str, int], loc: tuple, message: str) -> Issue:
-    return Issue(path.name, nearest_line(lines, loc), dotted(loc), message)
+    return Issue(shown(path), nearest_line(lines, loc), dotted(loc), message)
 
 
 def _task_issues(tasks: list[Task], prefix: str, path: Path, lines) -> Iterator[Issue]:
@@ -495,7 +557,11 @@ def _cell_issues(cell: Cell, path: Path, lines, part_file: Path | None) -> Itera
     yield from _duplicates(
         [a.name for a in cell.annotations], "annotations", "annotation name", path, lines
     )
-    where = part_file.name if part_file else path.name
+    for k, o in enumerate(cell.hidden):
+        if o.padding:
+            message = "the ground truth is not padded (padding is for known obstacles)"
+            yield _issue(path, lines, ("hidden", k, "padding"), message)
+    where = shown(part_file or path)
     for i, t in enumerate(tasks):
         if t.tool not in tools:
             field = f"{'' if part_file else 'part.'}tasks[{i}].tool"

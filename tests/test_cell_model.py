@@ -262,3 +262,61 @@ def test_part_families() -> None:
         assert len(parts) >= 8 and max(counts) > 50 and len(set(counts)) >= 6 and len(sizes) >= 6
         assert any(t.after for p in parts for t in p.tasks), "families carry precedence"
         assert all(any(t.neighbors for t in p.tasks) for p in parts), "families carry adjacency"
+
+
+def test_an_unknown_field_names_the_one_it_likely_misspells(tmp_path: Path) -> None:
+    def change(d):
+        d["part"]["tasks"][0]["neighbours"] = ["b"]
+
+    errors = errors_of(write(tmp_path, mutated(change)))
+    assert "part.tasks[0].neighbours: unknown field; did you mean 'neighbors'?" in errors[0]
+
+
+def test_errors_name_a_file_by_its_path_from_the_working_folder(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    (tmp_path / "cells").mkdir()
+    path = write(tmp_path / "cells", mutated(_set(("part", "tasks", 2, "normal"), [0, 1])))
+    monkeypatch.chdir(tmp_path)
+    (error,) = errors_of(path)
+    assert error.startswith("cells/cell.yaml:")
+
+
+def test_padding_grows_a_known_obstacle_for_the_planner_only(tmp_path: Path) -> None:
+    import numpy as np
+
+    from robots.bodies import environment_bodies
+
+    def change(d):
+        box = {"type": "box", "size": [0.1, 0.1, 0.1]}
+        d["obstacles"] = [{"name": "post", "geometry": box, "pose": {"xyz": [0.4, 0.4, 0.3]}}]
+        d["obstacles"][0]["padding"] = 0.05
+
+    cell = load_cell(write(tmp_path, mutated(change)))
+    assert cell.obstacles[0].padded().geometry.size == pytest.approx((0.2, 0.2, 0.2))
+
+    def extents(include_hidden: bool) -> np.ndarray:
+        (post,) = [b for b in environment_bodies(cell, include_hidden) if b.name == "post"]
+        return post.mesh.extents
+
+    assert extents(False) == pytest.approx([0.2] * 3) and extents(True) == pytest.approx([0.1] * 3)
+
+
+@pytest.mark.parametrize(
+    ("obstacle", "where", "message"),
+    [
+        ({"type": "mesh", "file": "x.stl"}, "obstacles[0]", "grow a mesh in CAD"),
+        ({"type": "box", "size": [0.1, 0.1, 0.1]}, "hidden[0].padding", "not padded"),
+    ],
+)
+def test_padding_where_it_cannot_be(tmp_path: Path, obstacle, where, message) -> None:
+    import trimesh
+
+    trimesh.creation.box(extents=(0.1, 0.1, 0.1)).export(tmp_path / "x.stl")
+    kind = "hidden" if where.startswith("hidden") else "obstacles"
+
+    def change(d):
+        d[kind] = [{"name": "o", "geometry": obstacle, "padding": 0.01}]
+
+    errors = errors_of(write(tmp_path, mutated(change)))
+    assert any(where in e and message in e for e in errors), errors
