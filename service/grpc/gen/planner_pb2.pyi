@@ -453,7 +453,7 @@ class TaskOrder(_message.Message):
     def __init__(self, task_ids: _Optional[_Iterable[str]] = ...) -> None: ...
 
 class SubmitPreferenceRequest(_message.Message):
-    __slots__ = ("part_id", "orders", "ranking", "reviewer", "comment", "record_time", "model_ref", "strategy", "seed", "next_orders")
+    __slots__ = ("part_id", "orders", "ranking", "reviewer", "comment", "record_time", "model_ref", "strategy", "seed", "next_orders", "correction")
     PART_ID_FIELD_NUMBER: _ClassVar[int]
     ORDERS_FIELD_NUMBER: _ClassVar[int]
     RANKING_FIELD_NUMBER: _ClassVar[int]
@@ -464,6 +464,7 @@ class SubmitPreferenceRequest(_message.Message):
     STRATEGY_FIELD_NUMBER: _ClassVar[int]
     SEED_FIELD_NUMBER: _ClassVar[int]
     NEXT_ORDERS_FIELD_NUMBER: _ClassVar[int]
+    CORRECTION_FIELD_NUMBER: _ClassVar[int]
     part_id: str
     orders: _containers.RepeatedCompositeFieldContainer[TaskOrder]
     ranking: _containers.RepeatedScalarFieldContainer[int]
@@ -474,7 +475,18 @@ class SubmitPreferenceRequest(_message.Message):
     strategy: QuestionStrategy
     seed: int
     next_orders: int
-    def __init__(self, part_id: _Optional[str] = ..., orders: _Optional[_Iterable[_Union[TaskOrder, _Mapping]]] = ..., ranking: _Optional[_Iterable[int]] = ..., reviewer: _Optional[str] = ..., comment: _Optional[str] = ..., record_time: _Optional[_Union[datetime.datetime, _timestamp_pb2.Timestamp, _Mapping]] = ..., model_ref: _Optional[str] = ..., strategy: _Optional[_Union[QuestionStrategy, str]] = ..., seed: _Optional[int] = ..., next_orders: _Optional[int] = ...) -> None: ...
+    correction: Correction
+    def __init__(self, part_id: _Optional[str] = ..., orders: _Optional[_Iterable[_Union[TaskOrder, _Mapping]]] = ..., ranking: _Optional[_Iterable[int]] = ..., reviewer: _Optional[str] = ..., comment: _Optional[str] = ..., record_time: _Optional[_Union[datetime.datetime, _timestamp_pb2.Timestamp, _Mapping]] = ..., model_ref: _Optional[str] = ..., strategy: _Optional[_Union[QuestionStrategy, str]] = ..., seed: _Optional[int] = ..., next_orders: _Optional[int] = ..., correction: _Optional[_Union[Correction, _Mapping]] = ...) -> None: ...
+
+class Correction(_message.Message):
+    __slots__ = ("order", "proposed", "proposed_by")
+    ORDER_FIELD_NUMBER: _ClassVar[int]
+    PROPOSED_FIELD_NUMBER: _ClassVar[int]
+    PROPOSED_BY_FIELD_NUMBER: _ClassVar[int]
+    order: TaskOrder
+    proposed: TaskOrder
+    proposed_by: str
+    def __init__(self, order: _Optional[_Union[TaskOrder, _Mapping]] = ..., proposed: _Optional[_Union[TaskOrder, _Mapping]] = ..., proposed_by: _Optional[str] = ...) -> None: ...
 
 class SubmitPreferenceResponse(_message.Message):
     __slots__ = ("content_hash", "duplicate", "model", "next_question", "timings")

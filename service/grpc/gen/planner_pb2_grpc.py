@@ -154,9 +154,10 @@ class PlannerServiceServicer:
         raise NotImplementedError('Method not implemented!')
 
     def SubmitPreference(self, request, context):
-        """Store an engineer's answer (the orders compared, best first) in the store; with
-        model_ref, refit that model on every stored demo and preference, store the refit as its
-        next version and ask the next question under it.
+        """Store an engineer's answer (the orders compared, best first, or a correction: their own
+        order in place of a proposed one) in the store; with model_ref, refit that model on
+        every stored demo and preference, store the refit as its next version and ask the next
+        question under it (once per answer: a retried call returns the first call's refit).
         """
         context.set_code(grpc.StatusCode.UNIMPLEMENTED)
         context.set_details('Method not implemented!')
