@@ -1,22 +1,27 @@
 """Next-best views: where a camera on the robot should look to reveal what blocks a motion.
 
-A motion the conservative model refuses only for unknown space has a blocked region: the
-unknown voxels the robot's bodies would pass through along the path the optimistic model
-allows. Much of it is often the robot's own shadow: space the fixed cameras cannot see past
-the arm. Candidate view configurations are of two kinds: a mounted camera's optical axis
-aimed at parts of the region from a few distances (damped least squares on the point
+A motion the conservative model refuses only for unseen space has blocked regions: per way
+the optimistic model (unseen space free) allows, the unseen voxels the robot's bodies would
+pass through; a task has one per IK solution whose approach the optimistic model allows.
+Much of it is often the robot's own shadow: space the fixed cameras cannot see past the
+arm. Candidate view configurations are of two kinds: a mounted camera's optical axis aimed
+at parts of the regions from a few distances (damped least squares on the point
 ``distance`` ahead of the camera, from the current configuration, seeds about it and random
-seeds; the known-free ones nearest the robot kept), and
-small moves from the current configuration (random, and one joint at a time: a wrist turning
-in place), which shift the arm's shadow or turn the camera. Each is scored by
-the expected volume of the region that all cameras would see with the robot standing there
-(the fixed ones too: every stop captures with every camera): their rays are marched through
-the voxel model up to the first known surface (CAD, voxels with unexplained returns, the
-robot itself at that configuration), and an unknown voxel of the region counts with the
-probability that the unknown voxels the ray crossed before it were all empty (each is
-taken to be, independently, with ``SEE_THROUGH``). Only configurations free in the
-conservative model (known-free space) are candidates; which of them the robot can reach
-through known-free space is for the caller's motion planner to say, best first.
+seeds), and moves from the current configuration (random at several spreads, and one joint
+at a time: a wrist turning in place, the arm swung aside so that the fixed cameras see
+where it stood and behind it). Only configurations free in the conservative model
+(known-free space) are candidates.
+
+Each is scored by what every camera would see with the robot standing there (every stop
+captures with every camera, the fixed ones too): one ray per voxel of the regions, from the
+camera to the voxel's centre, inside its field of view and range, marched through the voxel
+model; known solid voxels (CAD, sensed obstacles) and the robot's own voxels at that
+configuration stop it, and each unseen voxel it crosses first lets it through with
+``SEE_THROUGH`` (independently). The space the robot filled when the cameras looked is free
+and clear once it has moved: that is how moving aside opens the arm's shadow. A region's
+worth is the expected share of its voxels seen; a candidate's score, per blocked motion or
+task, the best of its regions (one way or one IK solution opened is enough), averaged over
+them.
 """
 
 from __future__ import annotations
@@ -27,42 +32,36 @@ import numpy as np
 import pinocchio as pin
 import trimesh
 from scipy import ndimage
-from trimesh.ray.ray_pyembree import RayMeshIntersector
 
-from robots.bodies import environment_bodies
 from robots.cell import Cell, DepthSensor
 from robots.collision import CollisionWorld
-from robots.geometry import concatenate
-from robots.observation import UNKNOWN, Observation
+from robots.observation import Observation
 from robots.robot import Robot
-from robots.sensors import camera_rays, first_hits, robot_meshes, sensor_pose
-from robots.voxels import boundary_surface
+from robots.sensors import sensor_pose
 
-SEE_THROUGH = 0.8  # chance that an unknown voxel a ray crosses is empty
-DISTANCES = (0.25, 0.35, 0.55)  # m from the camera to the point it is aimed at
-TARGETS = 3  # points of the blocked region aimed at
-# Random starts of the aiming, besides the current configuration: most aimed configurations
-# meet the unknown or the robot itself, and with one start a region beside the shoulder was
-# never aimed at from known-free space.
-RANDOM_SEEDS = 8
-NEAR_SEEDS = 8  # starts about the current configuration (σ NEAR_SPREAD): known free nearby
-NEAR_SPREAD = 0.5  # rad
-AIMED_KEPT = 24  # known-free aimed configurations scored, the nearest the robot's first
-RAY_STRIDE = 3  # every third pixel in each direction when scoring
-LOCAL_MOVES = (0.1, 0.25, 0.5)  # rad: standard deviations of the small moves sampled
-LOCAL_SAMPLES = 6  # small moves per standard deviation
-JOINT_MOVES = (-0.6, 0.6)  # rad: one joint alone (a wrist turning in place)
+SEE_THROUGH = 0.8  # chance that an unseen voxel a ray crosses is empty
+DISTANCES = (0.25, 0.4, 0.6)  # m from the camera to the point it is aimed at
+TARGETS = 3  # points of the blocked regions aimed at
+AIM_STARTS = 5  # starts of the aiming: the current configuration, then random ones about it
+AIM_SPREAD = 0.6  # rad: standard deviation of the aiming's starts about the current one
+LOCAL_MOVES = (0.05, 0.15, 0.3, 0.6)  # rad: standard deviations of the moves sampled
+LOCAL_SAMPLES = 30  # moves per standard deviation
+JOINT_MOVES = (-1.0, -0.5, -0.2, 0.2, 0.5, 1.0)  # rad: one joint alone
+SCORED = 120  # known-free candidates scored, the nearest first
+RAY_VOXELS = 800  # region voxels a camera's rays are cast to (a random subset beyond)
 SURFACE_SPACING = 0.01  # m between the sample points of a robot body's surface
 
 
 @dataclass(frozen=True)
 class View:
-    """A configuration from which ``sensor`` is expected to see ``gain`` m³ of the region."""
+    """A configuration from which the cameras are expected to see ``gain`` m³ of the blocked
+    regions; ``score`` the expected share of the best region per blocked motion."""
 
     sensor: DepthSensor
     q: np.ndarray
-    pose: np.ndarray  # camera's optical frame in the world
+    pose: np.ndarray  # the mounted camera's optical frame in the world
     gain: float
+    score: float
     target: np.ndarray
 
 
@@ -71,11 +70,13 @@ class BodySamples:
 
     def __init__(self, world: CollisionWorld):
         self.world = world
-        self.points = []
-        for body in world.robot_bodies:
-            count = max(32, int(body.mesh.area / SURFACE_SPACING**2))
-            surface = trimesh.sample.sample_surface(body.mesh, count, seed=0)[0]
-            self.points.append(np.vstack([body.mesh.vertices, surface]))
+        points, body = [], []
+        for k, b in enumerate(world.robot_bodies):
+            count = max(32, int(b.mesh.area / SURFACE_SPACING**2))
+            surface = trimesh.sample.sample_surface(b.mesh, count, seed=0)[0]
+            points.append(np.vstack([b.mesh.vertices, surface]))
+            body.append(np.full(len(points[-1]), k))
+        self.points, self.body = np.vstack(points), np.concatenate(body)
 
     def voxels(self, configs: np.ndarray, observation: Observation, slack: int = 1) -> np.ndarray:
         """The voxels the robot's bodies touch at any of ``configs``, grown by ``slack``
@@ -83,91 +84,93 @@ class BodySamples:
         touched = np.zeros(observation.shape, dtype=bool)
         for q in np.atleast_2d(configs):
             rot, pos = self.world.body_poses(q)
-            for pts, r, p in zip(self.points, rot, pos, strict=True):
-                ijk, inside = observation.index(pts @ r.T + p)
-                touched[tuple(ijk[inside].T)] = True
+            points = np.einsum("pij,pj->pi", rot[self.body], self.points) + pos[self.body]
+            ijk, inside = observation.index(points)
+            touched[tuple(ijk[inside].T)] = True
         return ndimage.binary_dilation(touched, iterations=slack) if slack else touched
 
 
-def known_surfaces(
-    cell: Cell, obstacles: np.ndarray, observation: Observation
-) -> RayMeshIntersector:
-    """A ray intersector for what the model knows to be solid: CAD and sensed obstacles."""
-    meshes = [b.mesh.copy().apply_transform(b.placement) for b in environment_bodies(cell)]
-    if obstacles.any():
-        vertices, faces = boundary_surface(obstacles, observation.origin, observation.size)
-        meshes.append(trimesh.Trimesh(vertices, faces, process=False))
-    return RayMeshIntersector(concatenate(meshes))
+class Visibility:
+    """The chance that some camera sees each voxel of the blocked regions from a robot
+    configuration (module docstring): rays to the voxels' centres through the voxel model."""
 
+    def __init__(
+        self,
+        cell: Cell,
+        robot: Robot,
+        observation: Observation,
+        solid: np.ndarray,
+        unseen: np.ndarray,
+        regions: list[list[np.ndarray]],
+        samples: BodySamples,
+        rng: np.random.Generator,
+    ):
+        self.cell, self.robot, self.observation, self.samples = cell, robot, observation, samples
+        union = np.logical_or.reduce([r for group in regions for r in group])
+        cells = np.argwhere(union)
+        if len(cells) > RAY_VOXELS:
+            cells = cells[np.sort(rng.choice(len(cells), RAY_VOXELS, replace=False))]
+        self.weight = union.sum() / max(len(cells), 1)  # region voxels each ray stands for
+        self.centres = observation.origin + (cells + 0.5) * observation.size
+        self.flat = np.ravel_multi_index(tuple(cells.T), observation.shape)
+        # Per group (blocked motion or task), per region: which rays' voxels it holds.
+        self.members = [[region[tuple(cells.T)] for region in group] for group in regions]
+        log_pass = np.where(unseen, np.log(SEE_THROUGH), 0.0)
+        self.log_pass = np.where(solid, -np.inf, log_pass).ravel()
+        self.fixed = [
+            self._rays(s, s.pose.matrix()) for s in cell.sensors if s.mount is None
+        ]  # the robot's voxels are all that changes their view
+        self.mounted = [s for s in cell.sensors if s.mount is not None]
 
-def chance_seen(
-    observation: Observation,
-    state: np.ndarray,
-    occluders: list[RayMeshIntersector],
-    sensor: DepthSensor,
-    pose: np.ndarray,
-    region: np.ndarray,
-) -> np.ndarray:
-    """Per voxel (flattened), the chance that a view from ``pose`` sees it, for the unknown
-    voxels of ``region`` (0 elsewhere); ``occluders`` are ray intersectors of known surfaces.
-    Only rays through the region's bounding box are cast and marched, and no further than
-    it: the others see none of it (most of a fixed camera's rays, for a region by the arm)."""
-    origin, directions = camera_rays(sensor, pose)
-    w, h = sensor.resolution
-    directions = directions.reshape(h, w, 3)[::RAY_STRIDE, ::RAY_STRIDE].reshape(-1, 3)
-    near, far = sensor.range
-    cells = np.argwhere(region)
-    if not len(cells):
-        return np.zeros(state.size)
-    box = (
-        observation.origin + np.array([cells.min(axis=0), cells.max(axis=0) + 1]) * observation.size
-    )
-    enter, leave = _through_grid(observation, origin, directions)
-    first = max(near, float(enter.min()))  # where the samples start, as if every ray were cast
-    into, out_of = _through_box(box[0], box[1], origin, directions)
-    through = (out_of > into) & (into < far)
-    directions, enter, leave = directions[through], enter[through], leave[through]
-    if not len(directions):
-        return np.zeros(state.size)
-    depth = np.min([first_hits(o, origin, directions, far)[0] for o in occluders], axis=0)
-    stop = np.minimum(np.minimum(np.minimum(depth, far), leave), out_of[through])
-    if not np.any(stop > np.maximum(enter, near)):
-        return np.zeros(state.size)
-    steps = np.arange(first, float(stop.max()), observation.size / 2)
-    points = origin + steps[None, :, None] * directions[:, None, :]
-    alive = steps[None, :] < stop[:, None]
-    ijk, inside = observation.index(points.reshape(-1, 3))
-    inside = inside.reshape(alive.shape) & alive
-    flat = np.zeros(alive.shape, dtype=np.int64)
-    flat[inside] = np.ravel_multi_index(tuple(ijk.reshape(*alive.shape, 3)[inside].T), state.shape)
-    unknown = inside & (state.ravel()[flat] == UNKNOWN)
-    crossed = np.cumsum(unknown, axis=1) - unknown  # samples, two per voxel
-    chance = SEE_THROUGH ** (crossed / 2)
-    wanted = unknown & region.ravel()[flat]
-    best = np.zeros(state.size)
-    np.maximum.at(best, flat[wanted], chance[wanted])
-    return best
+    def _rays(self, sensor: DepthSensor, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Per ray: the chance it passes the model's voxels before its target (0 outside
+        the field of view and range), and the flat voxel indices it crosses (-1: none)."""
+        obs = self.observation
+        offset = self.centres - pose[:3, 3]
+        distance = np.linalg.norm(offset, axis=1)
+        local = offset @ pose[:3, :3]  # in the camera frame, optical axis z
+        half = np.tan(np.radians(np.asarray(sensor.fov_deg)) / 2)
+        near, far = sensor.range
+        with np.errstate(divide="ignore", invalid="ignore"):
+            in_view = (
+                (local[:, 2] > 0)
+                & (np.abs(local[:, 0] / local[:, 2]) <= half[0])
+                & (np.abs(local[:, 1] / local[:, 2]) <= half[1])
+                & (distance >= near)
+                & (distance <= far)
+            )
+        steps = np.arange(near, max(near, float(distance.max(initial=near))), obs.size / 2)
+        direction = offset / np.maximum(distance, 1e-9)[:, None]
+        points = pose[:3, 3] + steps[None, :, None] * direction[:, None, :]
+        ijk, inside = obs.index(points.reshape(-1, 3))
+        before = steps[None, :] < distance[:, None]
+        inside = inside.reshape(before.shape) & before
+        flat = np.full(before.shape, -1, dtype=np.int64)
+        voxels = ijk.reshape(*before.shape, 3)[inside]
+        flat[inside] = np.ravel_multi_index(tuple(voxels.T), obs.shape)
+        flat[flat == self.flat[:, None]] = -1  # the target voxel itself does not hide it
+        passed = np.where(flat >= 0, self.log_pass[flat], 0.0)
+        # Two samples a voxel: half the log each.
+        chance = np.where(in_view, np.exp(passed.sum(axis=1) / 2), 0.0)
+        return chance, flat
 
+    def chance(self, q: np.ndarray) -> np.ndarray:
+        """Per ray (region voxel), the chance that some camera sees it with the robot at ``q``."""
+        # The voxels about the robot's surface: a ray crossing a link passes at least one.
+        body = np.append(self.samples.voxels(q, self.observation, slack=1).ravel(), False)
+        best = np.zeros(len(self.centres))
+        for sensor in self.mounted:
+            chance, flat = self._rays(sensor, sensor_pose(sensor, self.robot, q))
+            best = np.maximum(best, chance * ~body[flat].any(axis=1))
+        for chance, flat in self.fixed:
+            best = np.maximum(best, chance * ~body[flat].any(axis=1))
+        return best
 
-def _through_grid(
-    observation: Observation, origin: np.ndarray, directions: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """Per ray, the distances where it enters and leaves the voxel grid's box."""
-    lo = observation.origin
-    return _through_box(lo, lo + np.array(observation.shape) * observation.size, origin, directions)
-
-
-def _through_box(
-    lo: np.ndarray, hi: np.ndarray, origin: np.ndarray, directions: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """Per ray, the distances where it enters and leaves the box [lo, hi] (slab test; it
-    leaves at 0 if it misses the box)."""
-    with np.errstate(divide="ignore", invalid="ignore"):
-        a = (lo - origin) / directions
-        b = (hi - origin) / directions
-    enter = np.nanmax(np.minimum(a, b), axis=1).clip(min=0.0)
-    leave = np.nanmin(np.maximum(a, b), axis=1)
-    return enter, np.where(leave > enter, leave, 0.0)
+    def score(self, seen: np.ndarray) -> float:
+        """The expected share of the best region per group, averaged over the groups."""
+        return float(
+            np.mean([max(seen[m].sum() / max(m.sum(), 1) for m in group) for group in self.members])
+        )
 
 
 def look_at(
@@ -218,18 +221,14 @@ def aim_points(region: np.ndarray, observation: Observation, count: int = TARGET
 
 def _aimed(
     robot: Robot,
-    world: CollisionWorld,
     mounted: list[DepthSensor],
     targets: np.ndarray,
     q_now: np.ndarray,
     rng: np.random.Generator,
-) -> list[tuple[DepthSensor, np.ndarray, np.ndarray]]:
-    """Known-free configurations aiming a mounted camera at one of ``targets``: up to
-    AIMED_KEPT, the nearest ``q_now`` (the cheapest to reach) first."""
-    near = np.clip(
-        q_now + rng.normal(0.0, NEAR_SPREAD, (NEAR_SEEDS, robot.nq)), robot.lower, robot.upper
-    )
-    starts = [q_now, *near, *rng.uniform(robot.lower, robot.upper, (RANDOM_SEEDS, robot.nq))]
+) -> list[np.ndarray]:
+    """Configurations aiming a mounted camera at one of ``targets`` from each distance."""
+    about = q_now + rng.normal(0.0, AIM_SPREAD, (AIM_STARTS - 1, robot.nq))
+    starts = [q_now, *np.clip(about, robot.lower, robot.upper)]
     found = []
     for sensor in mounted:
         for target in targets:
@@ -237,58 +236,53 @@ def _aimed(
                 for start in starts:
                     q = look_at(robot, sensor, target, distance, start)
                     if q is not None:
-                        found.append((sensor, q, target))
-    if not found:
-        return []
-    free = world.valid_mask(np.array([q for _, q, _ in found]))
-    kept = [f for f, ok in zip(found, free, strict=True) if ok]
-    kept.sort(key=lambda f: float(np.linalg.norm(f[1] - q_now)))
-    return kept[:AIMED_KEPT]
+                        found.append(q)
+    return found
+
+
+def _moves(robot: Robot, q_now: np.ndarray, rng: np.random.Generator) -> list[np.ndarray]:
+    """Moves from ``q_now``: random at each spread, and each joint alone."""
+    found = [
+        q
+        for sigma in LOCAL_MOVES
+        for q in q_now + rng.normal(0.0, sigma, (LOCAL_SAMPLES, robot.nq))
+    ]
+    for joint in range(robot.nq):
+        for delta in JOINT_MOVES:
+            q = q_now.copy()
+            q[joint] += delta
+            found.append(q)
+    return [np.clip(q, robot.lower, robot.upper) for q in found]
 
 
 def view_candidates(
     robot: Robot,
     cell: Cell,
     world: CollisionWorld,
-    observation: Observation,
-    obstacles: np.ndarray,
-    region: np.ndarray,
+    visibility: Visibility,
+    regions: list[list[np.ndarray]],
     q_now: np.ndarray,
     rng: np.random.Generator,
 ) -> list[View]:
-    """Views of ``region`` from configurations free in ``world``, most expected gain first
-    (views expected to see nothing left out). Without a camera on the robot: none."""
+    """Views of the blocked ``regions`` (per blocked motion or task, its alternatives) from
+    configurations free in ``world``, best score first (views expected to see nothing left
+    out). Without a camera on the robot: none."""
     mounted = [s for s in cell.sensors if s.mount is not None]
-    if not mounted or not region.any():
+    union = np.logical_or.reduce([r for group in regions for r in group])
+    if not mounted or not union.any():
         return []
-    found = _aimed(robot, world, mounted, aim_points(region, observation), q_now, rng)
-    centre = aim_points(region, observation, 1)[0]
-    for sigma in LOCAL_MOVES:
-        moves = q_now + rng.normal(0.0, sigma, (LOCAL_SAMPLES, robot.nq))
-        found += [(mounted[0], q, centre) for q in np.clip(moves, robot.lower, robot.upper)]
-    for joint in range(robot.nq):
-        for delta in JOINT_MOVES:
-            q = q_now.copy()
-            q[joint] = np.clip(q[joint] + delta, robot.lower[joint], robot.upper[joint])
-            found.append((mounted[0], q, centre))
-    free = world.valid_mask(np.array([q for _, q, _ in found]))
-    state = observation.state
-    known = known_surfaces(cell, obstacles, observation)
+    targets = aim_points(union, visibility.observation)
+    configs = np.array([*_aimed(robot, mounted, targets, q_now, rng), *_moves(robot, q_now, rng)])
+    configs = configs[world.valid_mask(configs)]
+    distance = np.linalg.norm(configs - q_now, axis=1)
+    size3 = visibility.observation.size**3
     views = []
-    for (sensor, q, target), ok in zip(found, free, strict=True):
-        if not ok:
-            continue
-        body = concatenate(robot_meshes(world, q))
-        occluders = [known, RayMeshIntersector(body)]
-        best = np.max(
-            [
-                chance_seen(observation, state, occluders, s, sensor_pose(s, robot, q), region)
-                for s in cell.sensors
-            ],
-            axis=0,
-        )
-        gain = float(best.sum() * observation.size**3)
+    for k in np.argsort(distance)[:SCORED]:  # the nearest: the cheapest to reach
+        seen = visibility.chance(configs[k])
+        gain = float(seen.sum() * visibility.weight * size3)
         if gain > 0:
-            views.append(View(sensor, q, sensor_pose(sensor, robot, q), gain, target))
-    # Equal gains: the view nearer the robot's configuration first (less to move).
-    return sorted(views, key=lambda v: (-v.gain, float(np.linalg.norm(v.q - q_now))))
+            q = configs[k]
+            pose = sensor_pose(mounted[0], robot, q)
+            views.append(View(mounted[0], q, pose, gain, visibility.score(seen), targets[0]))
+    # Equal scores: the view nearer the robot's configuration first (less to move).
+    return sorted(views, key=lambda v: (-round(v.score, 3), float(np.linalg.norm(v.q - q_now))))

@@ -131,31 +131,39 @@ class Observation:
         too_close = np.isfinite(depth) & (depth < near)  # no reading at all, like a real camera
         reach = np.where(hit, depth - self.size / 2, np.where(too_close, 0.0, far))
         steps = np.arange(near, far, self.size / 2)
+        free, centres = [], []
         for s in steps:  # one sweep per ray depth step, all rays at once
             alive = s < reach
             if not alive.any():
                 break
-            self._count(self.free_hits, origin + s * directions[alive], centres=True)
+            flat, central = self._flat(origin + s * directions[alive])
+            free.append(flat)
+            centres.append(flat[central])
+        self._add(self.free_hits, free)
+        self._add(self.centre_hits, centres)
         occupied = hit & ~image.on_robot
-        self._count(self.occupied_hits, origin + depth[occupied, None] * directions[occupied])
+        points = origin + depth[occupied, None] * directions[occupied]
+        self._add(self.occupied_hits, [self._flat(points)[0]])
         tolerance = max(EXPLAINED_SIGMAS * sensor.noise_std, EXPLAINED_FLOOR)
         with np.errstate(invalid="ignore"):  # inf - inf: neither sees anything
             unexplained = occupied & ~(np.abs(depth - image.expected) <= tolerance)
-        self._count(
-            self.unexplained_hits, origin + depth[unexplained, None] * directions[unexplained]
-        )
+        points = origin + depth[unexplained, None] * directions[unexplained]
+        self._add(self.unexplained_hits, [self._flat(points)[0]])
         self.views.append(f"{sensor.name}@{image.label}" if image.label else sensor.name)
 
-    def _count(self, counts: np.ndarray, points: np.ndarray, centres: bool = False) -> None:
-        """Add the points to ``counts`` per voxel (free samples: to ``centre_hits`` too,
-        those near their voxel's centre)."""
+    def _flat(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Flat voxel indices of the points inside the grid, and which of those lie near
+        their voxel's centre (within CENTRE_BAND per axis)."""
         ijk, inside = self.index(points)
-        if centres:
-            offset = (points - self.origin) / self.size - ijk - 0.5
-            central = inside & np.all(np.abs(offset) < CENTRE_BAND, axis=1)
-            np.add.at(self.centre_hits, tuple(ijk[central].T), 1)
-        ijk = ijk[inside]
-        np.add.at(counts, (ijk[:, 0], ijk[:, 1], ijk[:, 2]), 1)
+        offset = (points[inside] - self.origin) / self.size - ijk[inside] - 0.5
+        central = np.all(np.abs(offset) < CENTRE_BAND, axis=1)
+        return np.ravel_multi_index(tuple(ijk[inside].T), self.shape), central
+
+    def _add(self, counts: np.ndarray, flats: list[np.ndarray]) -> None:
+        """Add one count per flat index to ``counts``."""
+        if flats:
+            added = np.bincount(np.concatenate(flats), minlength=counts.size)
+            counts += added.reshape(self.shape).astype(counts.dtype)
 
 
 @dataclass(frozen=True)
@@ -182,29 +190,15 @@ def observed_model(
     else it is known to have been since (nothing moves in the cell): its volume is free."""
     policy = policy or cell.unknown_space.policy
     annotations = cell.annotations if annotations is None else annotations
-    state = observation.state
     bodies = environment_bodies(cell)
-    cad_voxels = cad_mask(cell, observation, bodies)
-    beside_cad = ndimage.binary_dilation(cad_voxels)  # rays stop at CAD: never carved free
-    unexplained = observation.unexplained_hits > 0
-    # Seen-through voxels are unknown only for touching a return (see Observation.state);
-    # beside returns that CAD explains, and no other, they are free.
-    seen_beside_cad = (
-        (observation.free_hits > 0)
-        & ndimage.binary_dilation(cad_voxels, iterations=2)
-        & ~ndimage.binary_dilation(unexplained)
-    )
-    free_zones = [_placed_mesh(a) for a in annotations if a.kind == "free"]
-    declared = _rasterize(free_zones, observation)
-    # Unseen space the robot itself fills is free (`robot_cleared`); what a camera saw is not.
-    cleared = robot_cleared(robot_at_observation, observation) | declared
+    declared = _rasterize([_placed_mesh(a) for a in annotations if a.kind == "free"], observation)
     grow = int(np.ceil(cell.unknown_space.margin / observation.size))
+    beside_cad = ndimage.binary_dilation(cad_mask(cell, observation, bodies))
     fields = []
-    kinds = [("voxels:occupied", unexplained & ~declared)]
+    kinds = [("voxels:occupied", (observation.unexplained_hits > 0) & ~declared)]
     if policy == "conservative":
-        kinds.append(
-            ("voxels:unknown", (state == UNKNOWN) & ~beside_cad & ~cleared & ~seen_beside_cad)
-        )
+        unknown = unseen(cell, observation, robot_at_observation, annotations)
+        kinds.append(("voxels:unknown", unknown))
     for name, mask in kinds:
         if grow:
             mask = mask | (ndimage.binary_dilation(mask, iterations=grow) & ~beside_cad)
@@ -215,6 +209,37 @@ def observed_model(
         if a.kind != "free"
     ]
     return ObservedModel(bodies, fields, policy)
+
+
+def unseen(
+    cell: Cell,
+    observation: Observation,
+    robot_at_observation: list[trimesh.Trimesh],
+    annotations: list[Annotation] | None = None,
+) -> np.ndarray:
+    """The voxels nothing the planner knows clears: no ray passed them (or only beside a
+    return and not through their centre), the robot's own volume did not fill them
+    (`robot_cleared`), no annotation declares them free, and they are not wholly inside CAD.
+    The conservative policy's unknown obstacles, before the safety margin grows them; what a
+    view is chosen to reveal. Voxels against a CAD surface count too (until 2026-12-23 they
+    did not, as if rays could never carve them: those a ray passed beside CAD's explained
+    returns are seen, `seen_beside_cad`; the rest, a table top in the arm's shadow, are as
+    unseen as any space). Inside a voxel whose CAD surface a camera saw, what stands less
+    than ``EXPLAINED_SIGMAS`` noise deviations (1 cm at 2 mm) off it is not told from CAD."""
+    annotations = cell.annotations if annotations is None else annotations
+    cad_voxels = cad_mask(cell, observation)
+    unexplained = observation.unexplained_hits > 0
+    # Seen-through voxels are unknown only for touching a return (see Observation.state);
+    # beside returns that CAD explains, and no other, they are free.
+    seen_beside_cad = (
+        (observation.free_hits > 0)
+        & ndimage.binary_dilation(cad_voxels, iterations=2)
+        & ~ndimage.binary_dilation(unexplained)
+    )
+    inside_cad = ndimage.binary_erosion(cad_voxels, border_value=1)
+    declared = _rasterize([_placed_mesh(a) for a in annotations if a.kind == "free"], observation)
+    cleared = robot_cleared(robot_at_observation, observation) | declared
+    return (observation.state == UNKNOWN) & ~inside_cad & ~cleared & ~seen_beside_cad
 
 
 _CAD_MASKS: dict[tuple, np.ndarray] = {}

@@ -15,7 +15,7 @@ from robots.collision import CollisionWorld
 from robots.geometry import Box
 from robots.kinematics import IKSolver, frame_pose, task_target
 from robots.motion import MotionOptions, densify
-from robots.nbv import chance_seen, known_surfaces, look_at
+from robots.nbv import BodySamples, Visibility, look_at
 from robots.observation import UNKNOWN, Observation, observed_model
 from robots.plots import plot_top_view
 from robots.robot import load_robot
@@ -164,23 +164,34 @@ def test_look_at_aims_the_mounted_camera(ur5, ur5_cell) -> None:
 
 
 def test_a_view_facing_the_unknown_region_is_worth_more(ur5, ur5_cell, ur5_world) -> None:
-    """All unknown: a camera looking at a region expects to see some of it (less behind the
-    unknown voxels its rays cross first), one looking away expects nothing."""
+    """All unseen: the wrist camera looking at a region expects to see some of it (less
+    behind the unseen voxels its rays cross first), one looking away expects nothing; a
+    region behind a solid wall is not seen at all."""
     camera = DepthSensor.model_validate(WRIST)
-    observation = Observation.for_cell(ur5_cell)
-    state = observation.state  # all unknown
+    cell = ur5_cell.model_copy(update={"sensors": [camera]})
+    observation = Observation.for_cell(cell)
+    everything = np.ones(observation.shape, dtype=bool)
     region = np.zeros(observation.shape, dtype=bool)
     lo = np.floor((np.array([0.4, -0.1, 0.9]) - observation.origin) / observation.size).astype(int)
     region[lo[0] : lo[0] + 5, lo[1] : lo[1] + 5, lo[2] : lo[2] + 5] = True
-    known = known_surfaces(ur5_cell, np.zeros(observation.shape, dtype=bool), observation)
+    samples = BodySamples(ur5_world)
+    rng = np.random.default_rng(0)
+    nothing = np.zeros(observation.shape, dtype=bool)
+    visibility = Visibility(cell, ur5, observation, nothing, everything, [[region]], samples, rng)
     facing = look_at(ur5, camera, np.array([0.45, -0.05, 0.95]), 0.45, ur5.home)
-    seen = chance_seen(
-        observation, state, [known], camera, sensor_pose(camera, ur5, facing), region
-    )
+    seen = visibility.chance(facing)
     assert seen.sum() > 1 and seen.max() <= 1.0
-    assert np.all(seen[~region.ravel()] == 0)
-    away = sensor_pose(camera, ur5, facing) @ np.diag([1.0, -1.0, -1.0, 1.0])  # turned round
-    assert chance_seen(observation, state, [known], camera, away, region).sum() == 0
+    assert 0 < visibility.score(seen) <= 1.0
+    assert seen.min() < seen.max(), "voxels behind unseen ones are less likely seen"
+    away = look_at(ur5, camera, np.array([0.45, -0.05, 0.95]) - [0, 0, 2.0], 0.45, ur5.home)
+    assert away is None or visibility.chance(away).sum() < seen.sum()
+    wall = np.zeros(observation.shape, dtype=bool)
+    pose = sensor_pose(camera, ur5, facing)
+    camera_voxel = np.floor((pose[:3, 3] - observation.origin) / observation.size).astype(int)
+    ahead = camera_voxel + np.round(pose[:3, 2] * 0.15 / observation.size).astype(int)
+    wall[tuple(slice(max(a - 6, 0), a + 7) for a in ahead)] = True  # a solid block before it
+    walled = Visibility(cell, ur5, observation, wall, everything, [[region]], samples, rng)
+    assert walled.chance(facing).sum() < 0.2 * seen.sum()
 
 
 def test_the_view_taker_offers_a_world_per_tool_of_the_part(panda, panda_cell) -> None:
@@ -235,6 +246,7 @@ def test_the_blocked_region_is_unseen_space_not_its_margin(ur5, ur5_cell, ur5_wo
     region = views.blocked_region("drill-5", configs)
     field = next(v.mask for v in views.model.voxels if v.name == "voxels:unknown")
     touched = views._samples["drill-5"].voxels(configs, observation, slack=3)
+    assert not (region & ~touched).any(), "every voxel of the region is within the margin"
     assert region.any()
     assert np.all(observation.state[region] == UNKNOWN)
     assert (field & touched & (observation.state != UNKNOWN)).any(), "the margin is in the field"

@@ -1,18 +1,22 @@
 """Active views: look with the robot's camera before committing to a motion through the unseen.
 
-Under the conservative policy unknown space is an obstacle, so a task or transit whose way
+Under the conservative policy unseen space is an obstacle, so a task or transit whose way
 no camera has seen is refused. ``ActiveViews`` is the cell plan's view taker for that case:
-if the optimistic model (unknown space free) allows the motion, the unknown voxels it would
-sweep are the blocked region (the goal's alone while unknown space refuses the goal: a way
-may go round what it has not seen, the goal cannot); ``robots.nbv`` proposes configurations
-from which a mounted camera would see most of that region, and the best one reachable
-through known-free space (planned in the conservative model, timed and re-checked as every
-motion) is added to the plan as a view segment, ending at rest for ``CAPTURE_TIME`` while
-the cameras capture: the mounted ones from there, the fixed ones with the robot now
-standing there. The views are rendered in the ground truth, fused into the same
-observation, the models rebuilt, and the plan resumes from the view, until the motion goes
-through or the budget is spent (then the plan fails as it would have without views: the
-robot never moves into what it has not seen).
+the ways the optimistic model (unseen space free) allows, the straight one and the one its
+planner finds, give blocked regions, the unseen voxels (`robots.observation.unseen`) each
+would sweep (the goal's alone while unseen space refuses the goal: a way may go round what
+it has not seen, the goal cannot); a blocked task gives one per IK solution whose approach
+the optimistic model allows. ``robots.nbv`` proposes and scores configurations from which
+the cameras would see most of the best region, and the best one reachable through
+known-free space (planned in the conservative model, timed and re-checked as every motion)
+is added to the plan as a view segment, ending at rest for ``CAPTURE_TIME`` while the
+cameras capture: the mounted ones from there, the fixed ones with the robot now standing
+there (its own shadow moves with it). Everything it chooses from is the planner's own model:
+the observation, CAD and the robot; only the images a view captures come from the scene
+(a real cell's cameras). The views are fused into the same observation, the models rebuilt,
+and the plan resumes from the view, until the motion goes through or the budget is spent
+(then the plan fails as it would have without views: the robot never moves into what it
+has not seen).
 """
 
 from __future__ import annotations
@@ -30,9 +34,16 @@ from robots.cartesian import approach_path
 from robots.cell import Annotation, Cell
 from robots.collision import CollisionWorld
 from robots.kinematics import IKSolver, task_target
-from robots.motion import MotionStatus, densify, plan_motion
-from robots.nbv import BodySamples, View, view_candidates
-from robots.observation import UNKNOWN, Observation, ObservedModel, observed_model
+from robots.motion import MotionStatus, densify, path_is_free, plan_motion
+from robots.nbv import BodySamples, View, Visibility, view_candidates
+from robots.observation import (
+    UNKNOWN,
+    Observation,
+    ObservedModel,
+    cad_mask,
+    observed_model,
+    unseen,
+)
 from robots.robot import Robot
 from robots.sensors import Scene, robot_meshes
 from robots.trajectory import Trajectory
@@ -47,6 +58,7 @@ CANDIDATE_ROUNDS = 2  # draws of candidate views before a blocked motion has no 
 REGION_STEP = 0.05  # rad between the configurations whose bodies make the blocked region
 NEW_VIEW = 0.2  # rad: a view this close (every joint) to one taken would see the same again
 WAY_TIME_FACTOR = 3  # × the motion time limit, for the way the optimistic model allows
+SOLUTIONS = 4  # IK solutions of a blocked task whose approaches are looked at
 
 
 @dataclass(frozen=True)
@@ -91,6 +103,7 @@ class ActiveViews:
         self._stalled: Counter[str] = Counter()  # per blocked motion or task set
         self._rng = np.random.default_rng(seed)
         self._samples: dict[str, BodySamples] = {}
+        self._solutions: dict[str, list[np.ndarray]] = {}  # IK solutions per task
         self.rebuild()
 
     def rebuild(self) -> None:
@@ -105,27 +118,35 @@ class ActiveViews:
         self.optimistic = ObservedModel(self.model.bodies, sensed, "optimistic")
         self.worlds = _Worlds(self.model, self.robot, self.cell)
         self._optimistic_worlds = _Worlds(self.optimistic, self.robot, self.cell)
+        self.unseen = unseen(
+            self.cell, self.observation, self.robot_at_observation, self.annotations
+        )
+        self.solid = cad_mask(self.cell, self.observation) | (self.observation.unexplained_hits > 0)
 
     def reveal_motion(self, builder, goal: np.ndarray, name: str) -> bool:
-        """Look along the way from where the robot is to ``goal``, if unknown space is all
-        that blocks it."""
+        """Look along the ways from where the robot is to ``goal``, if unseen space is all
+        that blocks them: the straight one and the one the optimistic model's planner finds."""
         reason = f"transit to {name}"
         if not self._allowed(reason):
             return False
         began = time.perf_counter()
-        longer = dataclasses.replace(
-            self.options.motion, time_limit=WAY_TIME_FACTOR * self.options.motion.time_limit
-        )
         if self._unseen_only(builder.tool, goal):  # no way around an unseen goal: it first
-            return self._look(builder, goal[None], reason, began)
-        way = plan_motion(self._optimistic(builder.tool), builder.q, goal, longer)
-        if way.ok:
-            path = way.path
-        elif way.status is MotionStatus.NO_SOLUTION:  # the straight way, then
-            path = np.array([builder.q, goal])
-        else:  # an end in collision with what is known: no view helps
-            return False
-        return self._look(builder, densify(path, REGION_STEP), reason, began)
+            return self._look(builder, [[goal[None]]], reason, began)
+        world = self._optimistic(builder.tool)
+        straight = np.array([builder.q, goal])
+        ways = [densify(straight, REGION_STEP)]
+        if not path_is_free(world, straight, self.options.motion.resolution):
+            longer = dataclasses.replace(
+                self.options.motion, time_limit=WAY_TIME_FACTOR * self.options.motion.time_limit
+            )
+            way = plan_motion(world, builder.q, goal, longer)
+            if way.ok:
+                ways.append(densify(way.path, REGION_STEP))
+            elif (
+                way.status is not MotionStatus.NO_SOLUTION
+            ):  # an end meets the known: no view helps
+                return False
+        return self._look(builder, [ways], reason, began)
 
     def _unseen_only(self, tool: str, q: np.ndarray) -> bool:
         """Whether ``q`` is refused, and only for unknown space."""
@@ -133,26 +154,31 @@ class ActiveViews:
         return bool(hits) and all(c.b == "voxels:unknown" for c in hits)
 
     def reveal_tasks(self, builder, tasks: list[str]) -> bool:
-        """Look at the approaches of tasks the conservative model leaves unreachable."""
+        """Look at the approaches of tasks the conservative model leaves unreachable: per
+        task, those of up to SOLUTIONS IK solutions the optimistic model allows (opening
+        any one of them is enough)."""
         reason = f"tasks {', '.join(tasks)}"
         if not self._allowed(reason):
             return False
         began = time.perf_counter()
         by_id = {t.id: t for t in self.cell.part.tasks}
-        configs = []
+        groups = []
         for task_id in tasks:
             task = by_id[task_id]
             world = self._optimistic(task.tool)
             target = task_target(self.cell, task)
-            solutions = IKSolver(self.robot, task.tool).solve(target)
-            for q in (q for q in solutions if world.is_valid(q)):
-                move = approach_path(world, q, self.options.standoff, target.x_axis)
-                if move.ok:
-                    configs.append(densify(move.path, REGION_STEP))
-                    break
-        if not configs:
+            if task_id not in self._solutions:  # the same for every model: solved once
+                self._solutions[task_id] = IKSolver(self.robot, task.tool).solve(target)
+            solutions = [q for q in self._solutions[task_id] if world.is_valid(q)]
+            moves = (
+                approach_path(world, q, self.options.standoff, target.x_axis) for q in solutions
+            )
+            paths = [densify(m.path, REGION_STEP) for m in moves if m.ok][:SOLUTIONS]
+            if paths:
+                groups.append(paths)
+        if not groups:
             return False
-        return self._look(builder, np.vstack(configs), reason, began)
+        return self._look(builder, groups, reason, began)
 
     def _allowed(self, reason: str) -> bool:
         return len(self.taken) < self.budget and self._stalled[reason] < STALLED_PER_BLOCK
@@ -160,14 +186,18 @@ class ActiveViews:
     def _optimistic(self, tool: str):
         return self._optimistic_worlds[tool]
 
-    def _look(self, builder, configs: np.ndarray, reason: str, began: float) -> bool:
-        """Choose a view of what ``configs`` would sweep, go there, capture, rebuild."""
-        region = self.blocked_region(builder.tool, configs)
-        if not region.any():
+    def _look(self, builder, ways: list[list[np.ndarray]], reason: str, began: float) -> bool:
+        """Choose a view of what the ``ways`` (per blocked motion or task, the configurations
+        of each alternative) would sweep, go there, capture, rebuild."""
+        groups = [[self.blocked_region(builder.tool, configs) for configs in g] for g in ways]
+        groups = [[r for r in g if r.any()] for g in groups]
+        groups = [g for g in groups if g]
+        if not groups:
             return False
+        region = np.logical_or.reduce([r for g in groups for r in g])
         world = self.worlds[builder.tool]
         name = f"view:{len(self.taken) + 1}"
-        view = self._go_to_view(builder, world, region, name)
+        view = self._go_to_view(builder, world, groups, name)
         if view is None:
             self._stalled[reason] = STALLED_PER_BLOCK  # no reachable view: nothing more to try
             return False
@@ -198,36 +228,55 @@ class ActiveViews:
         return True
 
     def blocked_region(self, tool: str, configs: np.ndarray) -> np.ndarray:
-        """The voxels no camera has seen that refuse the robot at any of ``configs``: those
-        its bodies touch, or lie within the safety margin of. Not the margin grown about them,
-        which is known free: counting it would make every view look as if it revealed much,
+        """The unseen voxels (`robots.observation.unseen`, before the safety margin grows
+        them) that refuse the robot at any of ``configs``: those its bodies' surface samples
+        fall in, or lie within the margin of (if none, a voxel further: a body that only
+        grazes a voxel may fall in none of them). Not the margin grown about them, which
+        may be known free: counting it would make every view look as if it revealed much,
         and a blocked motion would never be given up as stalled."""
-        unknown = next((v.mask for v in self.model.voxels if v.name == "voxels:unknown"), None)
-        if unknown is None:
+        if self.policy != "conservative":
             return np.zeros(self.observation.shape, dtype=bool)
         if tool not in self._samples:
             self._samples[tool] = BodySamples(self.worlds[tool])
         grown = int(np.ceil(self.cell.unknown_space.margin / self.observation.size))
-        touched = self._samples[tool].voxels(configs, self.observation, slack=1 + grown)
-        return touched & unknown & (self.observation.state == UNKNOWN)
+        samples = self._samples[tool]
+        region = samples.voxels(configs, self.observation, slack=grown) & self.unseen
+        if not region.any():  # the refusing voxel only grazed: its neighbours, then
+            region = samples.voxels(configs, self.observation, slack=1 + grown) & self.unseen
+        return region
 
     def _go_to_view(
-        self, builder, world: CollisionWorld, region: np.ndarray, name: str
+        self, builder, world: CollisionWorld, groups: list[list[np.ndarray]], name: str
     ) -> View | None:
-        """The best fresh view of ``region`` the robot reaches through known-free space, its
-        motion added to the plan; None if none in CANDIDATE_ROUNDS draws of candidates (the
-        aimed ones are random: a second draw often finds known-free space the first missed)."""
-        sensed = np.logical_or.reduce(
-            [v.mask for v in self.model.voxels if v.name == "voxels:occupied"]
-            or [np.zeros(self.observation.shape, dtype=bool)]
+        """The best fresh view of the blocked regions the robot reaches through known-free
+        space, its motion added to the plan; None if none in CANDIDATE_ROUNDS draws of
+        candidates (they are random: a second draw often finds known-free space the first
+        missed)."""
+        visibility = Visibility(
+            self.cell,
+            self.robot,
+            self.observation,
+            self.solid,
+            self.unseen,
+            groups,
+            self._samples[builder.tool],
+            self._rng,
         )
         been = [np.array(v.q) for v in self.taken]
         for _ in range(CANDIDATE_ROUNDS):
             candidates = view_candidates(
-                self.robot, self.cell, world, self.observation, sensed, region, builder.q, self._rng
+                self.robot, self.cell, world, visibility, groups, builder.q, self._rng
             )
             fresh = [v for v in candidates if all(np.max(np.abs(v.q - b)) > NEW_VIEW for b in been)]
-            for view in fresh[:REACH_TRIES]:
+            # The best few reached in a straight move through known-free space, else a search
+            # to the best: each search that fails spends the motion's whole time limit.
+            straight = [
+                v
+                for v in fresh[: 4 * REACH_TRIES]
+                if path_is_free(world, np.array([builder.q, v.q]), self.options.motion.resolution)
+            ]
+            searched = [v for v in fresh[:1] if not any(v is w for w in straight)]
+            for view in [*straight[:REACH_TRIES], *searched]:
                 motion = plan_motion(world, builder.q, view.q, self.options.motion)
                 if not motion.ok:
                     continue
