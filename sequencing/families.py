@@ -78,24 +78,33 @@ class _Data:
     """The selection's cached steps, the column subsets of each family and the compiled
     held-out parts, shared by every fold."""
 
-    def __init__(self, tasksets: Sequence[TaskSet], selection: Selection) -> None:
+    def __init__(
+        self, tasksets: Sequence[TaskSet], demos: Mapping[str, np.ndarray], selection: Selection
+    ) -> None:
         self.sel = selection
         layout = selection.layout
         self.index = {name: i for i, name in enumerate(layout)}
         chosen = [*selection.features, *selection.history]
         self.step_cols = np.array([self.index[n] for n in chosen], dtype=np.int64)
         self.plan_cols = np.array([self.index[n] for n in selection.features], dtype=np.int64)
-        self.start = StartData(selection.data, layout)
+        # the ranker's columns: the (S, l) features any strength of the path used, and every
+        # history feature (trees need no penalty to leave a column out)
+        ranked = [*(selection.screened or selection.features or ("travel",)), *HISTORY_NAMES]
+        self.rank_names = tuple(n for n in selection.layout if n in set(ranked))
+        self.rank_cols = np.array([self.index[n] for n in self.rank_names], dtype=np.int64)
+        self.rank_spec = FeatureSpec(tuple(n for n in self.rank_names if n not in HISTORY_NAMES))
+        quantities = [n.partition(":")[2] for n in selection.candidates if n.startswith("first:")]
+        self.start = StartData(tasksets, demos, list(selection.data), quantities)
         self.parts = {ts.part_id: ts for ts in tasksets}
-        self.spec = FeatureSpec(selection.candidates)
         self._compiled: dict[str, Any] = {}
 
     def evidence(self, keys: Sequence[str], cols: np.ndarray) -> Evidence:
         return Evidence([self.sel.data[k].columns(cols) for k in keys])
 
     def compiled(self, part_id: str) -> Any:
+        """The part compiled over the ranker's (S, l) columns."""
         if part_id not in self._compiled:
-            self._compiled[part_id] = compile_part(self.parts[part_id], self.spec)
+            self._compiled[part_id] = compile_part(self.parts[part_id], self.rank_spec)
         return self._compiled[part_id]
 
     def start_record(self, w: np.ndarray) -> dict[str, Any] | None:
@@ -123,9 +132,8 @@ def _fit_fold(d: _Data, train: list[str], held: list[str]) -> _Fold:
     if len(d.plan_cols):
         evidence = d.evidence(train, d.plan_cols)
         plan = fit_l1(evidence, sel.strength, sel.scale[d.plan_cols], start_w[: len(d.plan_cols)])
-    data = [sel.data[k] for k in train]
     starts = [d.start.fit(train, float(s)) for s in d.start.path]
-    ranker = _ranker_text(data)
+    ranker = _ranker_text([sel.data[k].columns(d.rank_cols) for k in train])
     return _Fold(held, d.full(d.step_cols, steps), d.full(d.plan_cols, plan), starts, ranker)
 
 
@@ -185,7 +193,7 @@ def choose_family(
     progress: Progress | None = None,
 ) -> FamilyChoice:
     """The family (module doc) by leave-one-part-out CV over the selection's folds."""
-    d = _Data(tasksets, selection)
+    d = _Data(tasksets, demos, selection)
     keys = list(selection.data)
     split = selection.folds
     fold_records: list[dict[str, Any]] = []
@@ -214,7 +222,7 @@ def choose_family(
         if progress is not None:
             progress("fold", len(split) + f + 1, 2 * len(split))
     sel = selection
-    all_data = list(sel.data.values())
+    all_data = [c.columns(d.rank_cols) for c in sel.data.values()]
     strength = float(d.start.path[start_at]) if len(d.start.path) else 0.0
     cv_first = start_hits / max(start_count, 1)
     start = d.start.record(d.start.fit(keys, strength), strength, cv_first) if split else None
@@ -225,7 +233,8 @@ def choose_family(
     ranker = None
     if chosen == RANKER:
         text = _ranker_text(all_data)
-        ranker = {"model": text, "features": list(sel.candidates), "history": list(HISTORY_NAMES)}
+        history = [n for n in d.rank_names if n in HISTORY_NAMES]
+        ranker = {"model": text, "features": list(d.rank_spec.names), "history": history}
     plan_w = {sel.layout[i]: sel.weights.get(sel.layout[i], 0.0) for i in d.plan_cols}
     if len(d.plan_cols) and sel.history:  # the (S, l) features refitted without the history
         evidence = d.evidence(keys, d.plan_cols)

@@ -109,6 +109,7 @@ class Selection:
     folds: list[list[str]]
     path: list[dict[str, float | None]] = field(default_factory=list)  # None: no CV
     history: tuple[str, ...] = ()  # the chosen history features (the step model's only)
+    screened: tuple[str, ...] = ()  # (S, l) features live at the path's weakest strength
     # What the family choice reuses (not stored): every demo step over every candidate
     # column (`layout`), their penalty scales.
     data: dict[str, Choices] = field(default_factory=dict, repr=False)
@@ -229,6 +230,7 @@ def select_features(
         folds=split,
         path=records,
         history=history_kept,
+        screened=tuple(layout[i] for i in np.flatnonzero(full[-1]) if i < len(spec.layout)),
         data=data,
         layout=layout,
         scale=scale,

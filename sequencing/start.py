@@ -7,7 +7,7 @@ allowed tasks at the first step, on columns built from each quantity's first-tas
 q_a (`first:<q>`): the value itself, whether it is the highest or the lowest of the allowed
 tasks (`top:<q>`, `bottom:<q>`: "start at the highest curvature", ties then broken by the
 other columns), and the nearness to each corner of the part's x-y extent in scaled
-coordinates (`datum:<corner>`, from `@x` and `@y`: "start at the lower left corner"). An L1
+in metres (`datum:<corner>`: "start at the lower left corner"). An L1
 path keeps it sparse, its strength chosen by leave-one-part-out first-task hits
 (`families`).
 """
@@ -37,54 +37,73 @@ def start_names(first: Sequence[str]) -> tuple[str, ...]:
     for name in first:
         q = name.partition(":")[2]
         names += [name, f"top:{q}", f"bottom:{q}"]
-    if "first:@x" in first and "first:@y" in first:
-        names += [f"datum:{c}" for c in CORNERS]
-    return tuple(names)
+    return (*names, *(f"datum:{c}" for c in CORNERS))
 
 
-def start_columns(values: np.ndarray, first: Sequence[str]) -> np.ndarray:
+def datums(taskset: TaskSet) -> np.ndarray:
+    """(N, 4) nearness of each task to each corner of the tasks' x-y bounding box, in metres:
+    1 - distance / the largest such distance (1 at the corner)."""
+    xy = taskset.positions[:, :2]
+    low, high = xy.min(axis=0), xy.max(axis=0)
+    cols = []
+    for cx, cy in CORNERS.values():
+        corner = np.array([low[0] if cx == 0 else high[0], low[1] if cy == 0 else high[1]])
+        d = np.linalg.norm(xy - corner, axis=1)
+        cols.append(1.0 - d / d.max() if d.max() > 0 else np.ones(len(d)))
+    return np.stack(cols, axis=1)
+
+
+def start_columns(values: np.ndarray, datum: np.ndarray, first: Sequence[str]) -> np.ndarray:
     """(C, S) start columns of one first step's C candidates from their (C, Q) first-task
-    values of the `first` features (0 where missing)."""
+    values of the `first` features (0 where missing) and their (C, 4) `datums`."""
     cols = []
     for j in range(len(first)):
         v = values[:, j]
         cols += [v, (v >= v.max() - TIE).astype(float), (v <= v.min() + TIE).astype(float)]
-    if "first:@x" in first and "first:@y" in first:
-        xy = values[:, [list(first).index("first:@x"), list(first).index("first:@y")]]
-        for c in CORNERS.values():
-            cols.append(1.0 - np.linalg.norm(xy - np.array(c), axis=1) / np.sqrt(2))
-    return np.stack(cols, axis=1) if cols else np.zeros((len(values), 0))
+    return np.concatenate([np.stack(cols, axis=1).reshape(len(values), -1), datum], axis=1)
 
 
-def first_steps(c: Choices, columns: np.ndarray, first: Sequence[str]) -> Choices:
-    """A part's first steps over the start columns, from the `columns` (the `first`
-    features) of its demo steps."""
-    keep = np.flatnonzero(c.first)
-    blocks = [start_columns(c.x[c.step_of == s][:, columns], first) for s in keep]
-    chosen = c.chosen_rows[keep] - c.starts[keep]
-    return Choices.stack(c.part_id, blocks, chosen, len(start_names(first)), np.zeros(len(keep)))
+def _first_rows(taskset: TaskSet, first: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """The tasks that may come first on a part, and their start columns."""
+    part = compile_part(taskset, FeatureSpec(first))
+    x, ok = candidate_rows(part, start(part, 1), History.empty(1), ())
+    allowed = np.flatnonzero(ok[0])
+    return allowed, start_columns(x[0, allowed], datums(taskset)[allowed], first)
 
 
 class StartData:
-    """The first steps of every part's demos over the start columns, and the L1 path."""
+    """The first steps of the demos over the start columns, and the L1 path. Keys are the
+    feature choice's folds' (a part, or part#demo for a single part)."""
 
-    def __init__(self, data: Mapping[str, Choices], layout: Sequence[str]) -> None:
-        cols = [i for i, n in enumerate(layout) if n.startswith("first:")]
-        self.first = tuple(layout[i] for i in cols)
+    def __init__(
+        self, tasksets: Sequence[TaskSet], demos: Mapping[str, np.ndarray], keys: Sequence[str],
+        quantities: Sequence[str],
+    ) -> None:  # fmt: skip
+        self.first = tuple(f"first:{q}" for q in quantities)
         self.names = start_names(self.first)
-        index = np.array(cols, np.int64)
-        self.steps = {k: first_steps(c, index, self.first) for k, c in data.items()}
+        by_id = {ts.part_id: ts for ts in tasksets}
+        self.steps: dict[str, Choices] = {}
+        for key in keys:
+            part_id, _, j = key.partition("#")
+            orders = demos[part_id][int(j) : int(j) + 1] if j else demos[part_id]
+            allowed, x = _first_rows(by_id[part_id], self.first)
+            blocks, chosen = [], []
+            for o in orders:
+                if len(allowed) > 1:
+                    blocks.append(x)
+                    chosen.append(int(np.searchsorted(allowed, o[0])))
+            self.steps[key] = Choices.stack(part_id, blocks, chosen, len(self.names))
         every = Evidence(list(self.steps.values()))
-        self.scale = every.scale() if self.count(list(self.steps)) else np.zeros(len(self.names))
-        top = lambda_max(every, self.scale) if self.count(list(self.steps)) else 0.0
-        self.path = top * PATH
+        live = self.count(keys) > 0
+        self.scale = every.scale() if live else np.zeros(len(self.names))
+        self.path = (lambda_max(every, self.scale) if live else 0.0) * PATH
 
     def count(self, keys: Sequence[str]) -> int:
         return sum(self.steps[k].steps for k in keys)
 
     def fit(self, keys: Sequence[str], strength: float) -> np.ndarray:
         """(S,) weights on the first steps of `keys` at an L1 strength."""
-        if not self.names or not self.count(keys):
+        if not self.count(keys):
             return np.zeros(len(self.names))
         evidence = Evidence([self.steps[k] for k in keys])
         return fit_l1(evidence, strength, self.scale, np.zeros(len(self.names)))
@@ -119,12 +138,8 @@ def start_task(record: Mapping[str, Any] | None, taskset: TaskSet) -> int | None
     if not record:
         return None
     first = tuple(record["first"])
-    part = compile_part(taskset, FeatureSpec(first))
-    x, ok = candidate_rows(part, start(part, 1), History.empty(1), ())
-    allowed = np.flatnonzero(ok[0])
+    allowed, x = _first_rows(taskset, first)
     if not len(allowed):
         return None
-    names = start_names(first)
-    w = np.array([record["weights"].get(n, 0.0) for n in names])
-    scores = start_columns(x[0, allowed], first) @ w
-    return int(allowed[int(np.argmax(scores))])
+    w = np.array([record["weights"].get(n, 0.0) for n in start_names(first)])
+    return int(allowed[int(np.argmax(x @ w))])

@@ -38,8 +38,8 @@ PARTS = Path(__file__).resolve().parents[2] / "robots" / "cells" / "parts"
 TRAIN_PARTS = 6
 NOISE = (0.0, 0.1)
 TARGETS = (
-    "Targets (issue 11): position accuracy ≥ 0.8 averaged over rules and ≥ 0.6 for each rule, "
-    "τ ≥ 0.8, first task ≥ 90 %, training ≤ 60 s for 10 parts × 1 demo of up to 60 tasks."
+    "Targets (issue 27): position accuracy ≥ 0.8 averaged over rules and ≥ 0.6 for each rule, "
+    "τ ≥ 0.85, first task ≥ 90 %, training ≤ 60 s for 10 parts × 1 demo of up to 60 tasks."
 )
 
 
@@ -226,7 +226,7 @@ def _verdicts(results: dict, name: str, rule_keys: list[str], families: list[str
         checks = {
             f"mean position accuracy {pos:.2f} ≥ 0.8": pos >= 0.8,
             f"worst rule {per_rule[:, 0].min():.2f} ≥ 0.6": per_rule[:, 0].min() >= 0.6,
-            f"τ {tau:.2f} ≥ 0.8": tau >= 0.8,
+            f"τ {tau:.2f} ≥ 0.85": tau >= 0.85,
             f"first task {100 * first:.0f} % ≥ 90 %": first >= 0.9,
         }
         marks = "; ".join(f"{text} {'met' if ok else 'NOT met'}" for text, ok in checks.items())
