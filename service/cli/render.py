@@ -261,8 +261,9 @@ def print_demo(runs: list[FamilyRun]) -> None:
     for r in runs:  # learned beside the baselines (service.demo.run.comparison_lines)
         out.print("\n".join(comparison_lines(r)), highlight=False)
     for r in runs:  # the stops to look, which the narrow table's column only counts
-        if r.result is not None and r.result.views_taken:
-            taken = r.result.views_taken
+        observed = r.result.observed if r.result is not None else None
+        if observed is not None and observed.views_taken:
+            taken = observed.views_taken
             seconds = sum(v.duration for v in taken)
             reasons = "; ".join(f"{v.name} ({v.sensor}) for {v.reason}" for v in taken)
             out.print(
