@@ -20,6 +20,7 @@ import fcl
 import numpy as np
 import pinocchio as pin
 import trimesh
+from scipy import ndimage
 
 from robots._statecheck import Checker
 from robots._statecheck import inside_mesh as _inside_mesh
@@ -53,7 +54,7 @@ def build(
     robot of pinocchio ``model``. Its certificate takes the
     world's ``reach`` radii and per coordinate whether it turns and which joint moves it,
     with robots.certify's slack and shortest step, and ``voxel_clear`` as a body's distance
-    bound to voxels where none lies that near its box."""
+    bound to voxels where none lies that near its box (with ``voxel_distances``')."""
     checker = Checker(nq, MARGIN)
     for j in range(1, model.njoints):
         axis, revolute = joint_axis(model, j)
@@ -75,9 +76,22 @@ def build(
             field.vertices,
             field.faces,
             field.anchors.astype(np.int32),
+            voxel_distances(field.mask, field.size),
             voxel_clear,
         )
     return checker
+
+
+def voxel_distances(mask: np.ndarray, size: float) -> np.ndarray:
+    """Per voxel of a field, a lower bound on the distance from any point of it to the
+    field's obstacle voxels (``mask``): the centre distance to the obstacle voxels grown by
+    one voxel along every axis (3×3×3), times the pitch, is the distance of the two cubes
+    (scipy's exact Euclidean transform); 0 in or next to them. The compiled checker settles
+    a body whose bounding ball stays beyond it with one lookup, and the certificate bounds
+    its distance to the voxels with it. Rounded down by 1 µm to float32."""
+    grown = ndimage.binary_dilation(mask, structure=np.ones((3, 3, 3), dtype=bool))
+    distances = ndimage.distance_transform_edt(~grown) * size
+    return np.maximum(distances - 1e-6, 0.0).astype(np.float32)
 
 
 def inside_mesh(m: trimesh.Trimesh, points: np.ndarray) -> np.ndarray:

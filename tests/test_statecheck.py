@@ -286,3 +286,24 @@ def test_clearances_are_python_fcls(ur5, ur5_cell, voxels: bool) -> None:
     assert np.all(got[~free] == 0.0)
     assert np.allclose(got[free], expected[free], atol=1e-6), np.abs(got - expected)[free].max()
     assert np.array_equal(slow.clearances(qs, skip), expected)
+
+
+def test_voxel_distances_bound_the_distance_to_the_voxels_from_below() -> None:
+    """For points anywhere (outside the grid too), the bound of the voxel holding them (or
+    the nearest voxel) never exceeds their distance to the nearest obstacle cube, and comes
+    within a voxel diagonal of it."""
+    from robots.statecheck import voxel_distances
+
+    rng = np.random.default_rng(4)
+    mask = rng.random((9, 7, 6)) < 0.03
+    size, origin = 0.02, np.array([0.1, -0.2, 0.3])
+    bound = voxel_distances(mask, size)
+    lo = origin + np.argwhere(mask) * size  # the obstacle cubes' min corners
+    points = origin + rng.uniform(-0.05, np.array(mask.shape) * size + 0.05, size=(3000, 3))
+    gaps = np.maximum(np.maximum(lo[None] - points[:, None], points[:, None] - lo[None] - size), 0)
+    true = np.linalg.norm(gaps, axis=2).min(axis=1)
+    cell = np.clip(np.floor((points - origin) / size).astype(int), 0, np.array(mask.shape) - 1)
+    got = bound[tuple(cell.T)]
+    assert np.all(got <= true)
+    inside = np.all((points >= origin) & (points < origin + np.array(mask.shape) * size), axis=1)
+    assert np.all(true[inside] - got[inside] <= np.sqrt(3) * size + 1e-9)

@@ -214,9 +214,24 @@ struct Voxels {
   Vec3 origin;
   double size;
   std::vector<char> mask, anchors;        // nx * ny * nz, x slowest
+  std::vector<size_t> anchor_list;        // the anchors' indices, ascending
   std::vector<int64_t> sums, anchor_sums;  // (nx + 1) * (ny + 1) * (nz + 1)
   std::shared_ptr<coal::CollisionGeometry> surface;
   double clear = 0;  // a body's box with no voxel within this is this far from the field
+  // Per voxel, a lower bound on the distance from any point of it to the obstacle voxels
+  // (robots.statecheck.voxel_distances); a point outside the grid takes its nearest voxel's.
+  std::vector<float> distances;
+
+  double bound(const Vec3& p) const {
+    int i[3], n[3] = {nx, ny, nz};
+    for (int k = 0; k < 3; ++k)
+      i[k] = std::clamp(static_cast<int>(std::floor((p[k] - origin[k]) / size)), 0, n[k] - 1);
+    return distances[at(i[0], i[1], i[2])];
+  }
+
+  // Whether the ball of centre ``c`` and radius ``r`` is farther than ``pad`` from every
+  // obstacle voxel, by the distance bounds.
+  bool ball_clear(const Vec3& c, double r, double pad) const { return bound(c) > r + pad; }
 
   size_t at(int x, int y, int z) const { return (static_cast<size_t>(x) * ny + y) * nz + z; }
 
@@ -494,7 +509,7 @@ class Checker {
   // near the body's box (robots.collision.VOXEL_CLEAR).
   void add_voxels(const Array<bool>& mask, const Array<double>& origin, double size,
                   const Array<double>& vertices, const Array<int>& faces,
-                  const Array<int>& anchors, double clear) {
+                  const Array<int>& anchors, const Array<float>& distances, double clear) {
     require(ready_, "set_pairs first");
     require(mask.ndim() == 3, "voxels: mask must be (nx, ny, nz)");
     require(size > 0 && clear >= 0, "voxels: size must be positive, clear not negative");
@@ -514,11 +529,17 @@ class Checker {
                   a(i, 2) < v.nz && v.mask[v.at(a(i, 0), a(i, 1), a(i, 2))],
               "voxels: an anchor must be an obstacle voxel");
       v.anchors[v.at(a(i, 0), a(i, 1), a(i, 2))] = 1;
+      v.anchor_list.push_back(v.at(a(i, 0), a(i, 1), a(i, 2)));
     }
+    std::sort(v.anchor_list.begin(), v.anchor_list.end());
+    v.anchor_list.erase(std::unique(v.anchor_list.begin(), v.anchor_list.end()),
+                        v.anchor_list.end());
     v.sums = summed(v.mask, v.nx, v.ny, v.nz);
     v.anchor_sums = summed(v.anchors, v.nx, v.ny, v.nz);
     v.surface = make_geometry("mesh", {}, vertices, faces);
     v.clear = clear;
+    require(distances.size() == mask.size(), "voxels: distances must be shaped as the mask");
+    v.distances.assign(distances.data(), distances.data() + distances.size());
     voxels_.push_back(std::move(v));
     int f = static_cast<int>(voxels_.size()) - 1;
     for (int g = 0; g < n_robot_; ++g) {
@@ -785,8 +806,11 @@ class Checker {
     auto [g, f] = vpairs_[k];
     const Voxels& v = voxels_[f];
     Vec3 pad = Vec3::Constant(kPad + margin_);
+    const Body& body = bodies_[g];
+    // The ball about the body's box clear of the voxels: its surface and inside too.
+    if (v.ball_clear(centre_[g], body.half.norm(), kPad + margin_)) return false;
     if (!v.any_within(lo_[g] - pad, hi_[g] + pad)) return false;
-    if (v.contains(pos_[g] + rot_[g] * bodies_[g].anchor)) return true;
+    if (v.contains(pos_[g] + rot_[g] * body.anchor)) return true;
     if (!bodies_[g].tree.empty()) {
       if (triangles_touch(bodies_[g].tree, v, g)) return true;
     } else {
@@ -805,14 +829,18 @@ class Checker {
     if (!v.any_in(v.anchor_sums, lo_[g], hi_[g])) return false;
     int a[3], b[3];
     v.range(lo_[g], hi_[g], a, b);
-    for (int x = a[0]; x < b[0]; ++x)
-      for (int y = a[1]; y < b[1]; ++y)
-        for (int z = a[2]; z < b[2]; ++z)
-          if (v.anchors[v.at(x, y, z)] &&
-              inside(bodies_[g], rot_[g].transpose() * (v.centre(x, y, z) - pos_[g])))
-            return true;
+    // The anchors of each x slice of the box: a run of the ascending list, from one search.
+    for (int x = a[0]; x < b[0]; ++x) {
+      auto it = std::lower_bound(v.anchor_list.begin(), v.anchor_list.end(), v.at(x, a[1], 0));
+      for (size_t end = v.at(x, b[1] - 1, v.nz); it != v.anchor_list.end() && *it < end; ++it) {
+        int y = static_cast<int>(*it / v.nz % v.ny), z = static_cast<int>(*it % v.nz);
+        if (y < a[1] || y >= b[1] || z < a[2] || z >= b[2]) continue;
+        if (inside(bodies_[g], rot_[g].transpose() * (v.centre(x, y, z) - pos_[g]))) return true;
+      }
+    }
     return false;
   }
+
 
   // Any triangle of a mesh body within ``margin_`` of an obstacle voxel (each voxel grown by
   // the margin): down the body's triangle tree, a node kept while its box, posed, has
@@ -829,7 +857,9 @@ class Checker {
     Vec3 pad = Vec3::Constant(margin_ + kPad);
     return tree.any_leaf(
         [&](const Vec3& lo, const Vec3& hi) {
-          Vec3 c = p + r * ((lo + hi) / 2), e = ar * ((hi - lo) / 2) + pad;
+          Vec3 c = p + r * ((lo + hi) / 2), half = (hi - lo) / 2;
+          if (v.ball_clear(c, half.norm(), margin_ + kPad)) return false;
+          Vec3 e = ar * half + pad;
           return v.any_within(c - e, c + e);
         },
         [&](int first, int count) {
@@ -869,7 +899,8 @@ class Checker {
       auto [g, f] = vpairs_[k];
       const Voxels& v = voxels_[f];
       Vec3 pad = Vec3::Constant(v.clear);
-      s.lower[p + k] = v.any_within(lo_[g] - pad, hi_[g] + pad) ? 0.0 : v.clear;
+      double near = v.any_within(lo_[g] - pad, hi_[g] + pad) ? 0.0 : v.clear;
+      s.lower[p + k] = std::max(near, v.bound(centre_[g]) - bodies_[g].half.norm());
     }
     s.spans.resize(static_cast<size_t>(n_robot_) * nq_);
     for (int g = 0; g < n_robot_; ++g) {
@@ -1001,7 +1032,7 @@ PYBIND11_MODULE(_statecheck, m) {
       .def("set_pairs", &Checker::set_pairs, py::arg("pairs"))
       .def("add_voxels", &Checker::add_voxels, py::arg("mask"), py::arg("origin"),
            py::arg("size"), py::arg("vertices"), py::arg("faces"), py::arg("anchors"),
-           py::arg("clear"))
+           py::arg("distances"), py::arg("clear"))
       .def("valid", &Checker::valid, py::arg("q"))
       .def("valid_mask", &Checker::valid_mask, py::arg("qs"))
       .def("path_free", &Checker::path_free, py::arg("path"), py::arg("resolution"),

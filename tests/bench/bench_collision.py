@@ -8,11 +8,13 @@ robot body's transform set, a DynamicAABBTree manager of the robot against one o
 cell, and the allowed self-collision pairs one by one. It answers the same question on the
 same geometry, so the ratio is like for like.
 
-Run: .venv/bin/python tests/bench/bench_collision.py  (docs/benchmarks/collision.md)
+Run: .venv/bin/python tests/bench/bench_collision.py  (docs/benchmarks/collision.md);
+--quick prints the observed-model table alone on a tenth of the configurations.
 """
 
 from __future__ import annotations
 
+import sys
 import time
 
 import fcl
@@ -37,6 +39,7 @@ MODULES = (
     "robots/observation.py",
 )
 TARGET = 50_000  # configurations per second, batched
+VOXEL_TARGET = 2.0  # an observed-model state check against a CAD-only one (issue 28, item 4)
 BATCH = 20_000
 SINGLE = 3_000
 SEGMENTS = 60  # certificates per voxel world
@@ -103,7 +106,8 @@ def rate(check, qs: np.ndarray) -> float:
 
 def voxel_worlds(cameras: tuple[str, ...] | None):
     """The compiled and the python-fcl world of the UR5 cell's conservative observed model,
-    the robot at home seen by ``cameras`` (all fixed ones: None)."""
+    the robot at home seen by ``cameras`` (all fixed ones: None), and the compiled world of
+    the same bodies without the voxel fields (CAD only)."""
     cell = load_cell(CELLS / "ur5-drill-plate.yaml")
     sensors = [
         s for s in cell.sensors if s.mount is None and (cameras is None or s.name in cameras)
@@ -116,44 +120,73 @@ def voxel_worlds(cameras: tuple[str, ...] | None):
         *Scene(cell, at_home).capture_all(sensors, robot, robot.home, np.random.default_rng(0))
     )
     model = observed_model(cell, observation, at_home, "conservative")
-    return tuple(
+    fast, slow = (
         CollisionWorld(robot, "drill-5", model.bodies, cell, voxels=model.voxels, native=native)
         for native in (True, False)
     )
+    return fast, slow, CollisionWorld(robot, "drill-5", model.bodies, cell)
 
 
-def voxel_table() -> list[str]:
-    """State checks and certificates in observed models: compiled against python-fcl."""
+def plan_states(robot) -> np.ndarray:
+    """The states a cell plan checks: the UR5 plate's CAD plan (nearest order), its timed
+    trajectories densified at the planner's 0.01 rad."""
+    from robots.motion import densify
+    from service.learning.ordering import resolve_order
+    from service.planning.cellplan import plan_cell
+
+    cell = load_cell(CELLS / "ur5-drill-plate.yaml")
+    plan = plan_cell(robot, cell, resolve_order("nearest", cell.part))
+    return np.vstack([densify(s.segment.trajectory.q, 0.01) for s in plan.segments])
+
+
+def per_state(check, qs: np.ndarray, repeats: int = 3) -> float:
+    """Seconds a configuration of ``check(qs)``, best of ``repeats``."""
+    return 1.0 / max(rate(check, qs) for _ in range(repeats))
+
+
+def voxel_table(quick: bool = False) -> tuple[list[str], list[float]]:
+    """State checks and certificates in observed models: compiled against python-fcl, and the
+    observed check's time against the CAD-only check of the same configurations."""
     table = [
         "| cameras | unknown voxels | configurations | free | compiled batched /s "
-        "| numpy + python-fcl batched /s | ratio | certificates /s compiled | python-fcl | ratio |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| CAD only /s | observed ÷ CAD (time) | numpy + python-fcl batched /s | ratio "
+        "| certificates /s compiled | python-fcl | ratio |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
+    ratios = []
+    batch = BATCH // 10 if quick else BATCH
     for label, cameras, spread in VOXEL_CASES:
-        fast, slow = voxel_worlds(cameras)
+        fast, slow, cad = voxel_worlds(cameras)
         robot, rng = fast.robot, np.random.default_rng(1)
-        qs = np.clip(
-            robot.home + rng.normal(0, spread, (BATCH, robot.nq)), robot.lower, robot.upper
+        about_home = np.clip(
+            robot.home + rng.normal(0, spread, (batch, robot.nq)), robot.lower, robot.upper
         )
-        mask, exact = fast.valid_mask(qs), slow.valid_mask(qs)
-        assert not np.any(mask & ~exact), "compiled checker free where python-fcl collides"
-        batched = max(rate(fast.valid_mask, qs) for _ in range(3))
-        numpy_fcl = rate(slow.valid_mask, qs)
-        ends = [b for b in qs[mask & exact]][:SEGMENTS]
-        timed = {}
-        for name, world in (("compiled", fast), ("python", slow)):
-            began = time.perf_counter()
-            verdicts = [certify(world, robot.home, b) for b in ends]
-            timed[name] = (len(ends) / (time.perf_counter() - began), verdicts)
-        unknown = next(v.count for v in fast.voxels if v.name == "voxels:unknown")
-        (cert_fast, _), (cert_slow, _) = timed["compiled"], timed["python"]
-        table.append(
-            f"| {label} | {unknown:,} | N(home, {spread} rad) | {mask.mean():.0%} "
-            f"| {batched:,.0f} | {numpy_fcl:,.0f} | {batched / numpy_fcl:.1f}× "
-            f"| {cert_fast:,.0f} | {cert_slow:,.0f} | {cert_fast / cert_slow:.1f}× |"
-        )
-        print(table[-1], flush=True)
-    return table
+        cases = [(f"N(home, {spread} rad)", about_home)]
+        if cameras is None:
+            cases.append(("the plate's plan states", plan_states(robot)[:batch]))
+        for name, qs in cases:
+            mask, exact = fast.valid_mask(qs), slow.valid_mask(qs)
+            assert not np.any(mask & ~exact), "compiled checker free where python-fcl collides"
+            observed, cad_only = per_state(fast.valid_mask, qs), per_state(cad.valid_mask, qs)
+            ratios.append(observed / cad_only)
+            numpy_fcl = rate(slow.valid_mask, qs)
+            ends = [b for b in qs[mask & exact]][: SEGMENTS // (6 if quick else 1)]
+            start = qs[0] if name.startswith("the plate") else robot.home
+            timed = {}
+            for route, world in (("compiled", fast), ("python", slow)):
+                began = time.perf_counter()
+                verdicts = [certify(world, start, b) for b in ends]
+                timed[route] = (len(ends) / (time.perf_counter() - began), verdicts)
+            unknown = next(v.count for v in fast.voxels if v.name == "voxels:unknown")
+            (cert_fast, _), (cert_slow, _) = timed["compiled"], timed["python"]
+            table.append(
+                f"| {label} | {unknown:,} | {name} | {mask.mean():.0%} | {1 / observed:,.0f} "
+                f"| {1 / cad_only:,.0f} | {observed / cad_only:.2f}× | {numpy_fcl:,.0f} "
+                f"| {1 / observed / numpy_fcl:.1f}× | {cert_fast:,.0f} | {cert_slow:,.0f} "
+                f"| {cert_fast / cert_slow:.1f}× |"
+            )
+            print(table[-1], flush=True)
+    return table, ratios
 
 
 def target_line(rows: list[tuple]) -> str:
@@ -166,6 +199,9 @@ def target_line(rows: list[tuple]) -> str:
 
 
 def main() -> None:
+    if "--quick" in sys.argv:  # the observed-model table alone, smaller, nothing written
+        voxel_table(quick=True)
+        return
     rows = []
     for path in sorted(CELLS.glob("*.yaml")):
         cell = load_cell(path)
@@ -215,6 +251,7 @@ def main() -> None:
             f"| {numpy_fcl:,.0f} | {base:,.0f} | {batched / numpy_fcl:.1f}× | {batched / base:.1f}× "
             f"| {single / base:.2f}× |"
         )
+    voxel_rows, ratios = voxel_table()
     body = "\n".join(
         [
             "## Collision checking",
@@ -237,13 +274,18 @@ def main() -> None:
             "",
             "Observed models (voxel fields): the UR5 cell's conservative model with the robot at",
             "home (unknown voxels are obstacles), seen by all five fixed cameras or by the front",
-            f"and top ones; {BATCH:,} configurations about home, batched as above (python-fcl",
-            "once); certificates: straight segments from home to the first",
-            f"{SEGMENTS} configurations both routes find free (`robots.certify.certify`).",
-            "Before the compiled checker took voxel fields, every observed model went the",
-            "python-fcl way.",
+            f"and top ones; {BATCH:,} configurations about home, and (all fixed cameras) the",
+            "states the UR5 plate's CAD plan checks (its timed trajectories at 0.01 rad), batched",
+            "as above (python-fcl once). 'CAD only': the same world's bodies without the voxel",
+            "fields, the same configurations; observed ÷ CAD is the time ratio a state (target",
+            f"≤ {VOXEL_TARGET}×). Certificates: straight segments from home (from the first plan",
+            f"state) to the first {SEGMENTS} configurations both routes find free",
+            "(`robots.certify.certify`).",
             "",
-            *voxel_table(),
+            *voxel_rows,
+            "",
+            f"Target observed ÷ CAD ≤ {VOXEL_TARGET}×: {verdict(max(ratios) <= VOXEL_TARGET)} "
+            f"(worst {max(ratios):.2f}×, best {min(ratios):.2f}×).",
         ]
     )
     write_section(SECTION, body)
