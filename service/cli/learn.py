@@ -26,6 +26,7 @@ if TYPE_CHECKING:
 class Decoding(StrEnum):
     plan = "plan"
     steps = "steps"
+    ranker = "ranker"
 
 
 FeaturesOption = Annotated[
@@ -69,7 +70,8 @@ DecodingOption = Annotated[
     Decoding | None,
     typer.Option(
         help="plan: the best whole order by the reward; steps: the best next task at each "
-        "step, as a model trained step by step reads its demos. Default: the model's own.",
+        "step by the step model; ranker: the next task its learned ranker puts first (both "
+        "as a model trained so reads its demos). Default: the one training chose.",
         show_default=False,
     ),
 ]
@@ -318,7 +320,7 @@ def sequence(
         report = {
             "part": part,
             "method": result.method,
-            "decoding": "steps" if result.method == "steps" else "plan",
+            "decoding": result.method if result.method in ("steps", "ranker") else "plan",
             "gap_bound": result.gap_bound,
             "explained": search_explained(result.method, result.gap_bound),
             "orders": orders,

@@ -79,13 +79,12 @@ def print_training(report: dict) -> None:
             out.print(f"{key}: {value:.3f}")
     decoding = report.get("decoding")
     if decoding and decoding["demo_accuracy"]:
-        accuracy = decoding["demo_accuracy"]
-        steps = decoding["policy"] == "steps"
-        why = "higher" if steps else "not higher: a plan unless steps do better"
+        accuracy, policy = decoding["demo_accuracy"], decoding["policy"]
+        shares = ", ".join(f"{name} {value:.3f}" for name, value in accuracy.items())
         out.print(
-            f"orders: {'step by step' if steps else 'as a plan'}; share of demo positions "
-            f"matched, a part left out: steps {accuracy['steps']:.3f} ({why}), "
-            f"plan {accuracy['plan']:.3f}"
+            f"orders: by {policy} ({DECODINGS.get(policy, policy)}), the family whose orders "
+            f"matched more demo positions with each part left out ({shares}; a tie goes "
+            "to steps, then plan)"
         )
     prefs = report.get("preferences")
     if prefs:
@@ -126,6 +125,13 @@ def print_orders(part: str, tasks: int, method: str, gap: float | None, orders: 
 def plural(count: int, noun: str, many: str | None = None) -> str:
     """ "1 answer", "2 answers" (``many`` for an irregular plural)."""
     return f"{count} {noun if count == 1 else many or noun + 's'}"
+
+
+DECODINGS = {
+    "plan": "the best whole order by the reward",
+    "steps": "the step model's best next task at each step",
+    "ranker": "the learned ranker's best next task at each step",
+}
 
 
 def print_observation(observation: dict) -> None:

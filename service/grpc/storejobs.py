@@ -17,6 +17,7 @@ from robots.geometry import resolving
 from robots.issues import FileError, Issue
 from service.grpc import inputs as inp
 from service.grpc.gen import planner_pb2 as pb
+from service.grpc.streamed import Streamed
 from service.store.db import StoreError
 
 PART_FILE = re.compile(r"^part-(\d+)\.yaml$")
@@ -100,8 +101,15 @@ def train(data: bytes, budget: float | None, emit) -> bytes:
         parts = len(training.tasksets)
         progress(pb.STAGE_LOADING, f"{demos} demos and {judged} preferences of {parts} parts")
         progress(pb.STAGE_TRAINING, "fitting the reward")
+        steps = Streamed(emit, began, {}, pb.Progress.SerializeToString, pb.STAGE_TRAINING)
         try:
-            model = fit(training.tasksets, training.demos, config, preferences=training.preferences)
+            model = fit(
+                training.tasksets,
+                training.demos,
+                config,
+                preferences=training.preferences,
+                progress=steps,  # "L1 path", "fold", "MaxEnt", each done of total
+            )
         except (TrainingError, ValueError) as e:
             raise inp.invalid("features", str(e)) from e
         progress(pb.STAGE_TRAINING, f"features: {', '.join(model.spec.names)}")

@@ -32,7 +32,7 @@ Progress = Callable[[str, int, int], None]  # (stage, done, total)
 
 
 class NoStepModel(ValueError):
-    """Step-by-step decoding asked of a model trained without a step model."""
+    """Step-by-step or ranker decoding asked of a model trained without that family."""
 
 
 class DemoFileError(FileError):
@@ -106,7 +106,7 @@ def train_model(
     most `folds`, each retrains on demos) go into ``model.training["cross_validation"]``.
     ``progress`` sees the stages as progress(stage, done, total)."""
     demos, preferences = data.demos, data.preferences
-    model = train(data.tasksets, demos, config, preferences=preferences)
+    model = train(data.tasksets, demos, config, preferences=preferences, progress=progress)
     if cross_validation:
         if progress is not None:
             progress("cross-validation", 0, 1)
@@ -157,8 +157,10 @@ def order_part(
     model's own. MissingFeatures when the part lacks what the model's features read (a model
     of another family), unless ``allow_missing``."""
     taskset = part_taskset(part, reachable=reachable)
-    if decoding == "steps" and not (model.training.get("decoding") or {}).get("step_weights"):
-        raise NoStepModel("decoding 'steps': this model has no step model (named features)")
+    needs = {"steps": "step_weights", "ranker": "ranker"}.get(decoding or "")
+    if needs and not (model.training.get("decoding") or {}).get(needs):
+        what = "step model (it was trained on named features)" if needs == "step_weights" else needs
+        raise NoStepModel(f"decoding {decoding!r}: this model has no {what}")
     if not allow_missing:
         check_fit(model_name, _read_features(model), taskset)
     return sequence_part(model, taskset, width=width, top_k=top_k, decoding=decoding)
@@ -194,9 +196,10 @@ def search_explained(method: str, gap: float | None) -> str:
             f"{how}; no order of this part can have a reward more than {gap:.3f} above it "
             "(a bound, not an estimate: the true shortfall is usually far smaller)"
         )
+    picks = "its step model's" if method == "steps" else "its learned ranker's"
     chosen = (
-        "step by step, the best next task at each step, as the model's demonstrators chose"
-        " (docs/sequencing.md, Decoding); --decoding plan picks the best whole order"
+        f"step by step, {picks} best next task at each step, as the model's demonstrators "
+        "chose (docs/sequencing.md, Decoding); --decoding plan picks the best whole order"
     )
     if gap is None:
         return chosen
