@@ -8,6 +8,8 @@ from typing import Annotated
 
 import typer
 
+from service.cli.options import DbOption
+
 
 def serve(
     port: Annotated[int, typer.Option(help="TCP port to listen on (0: any free port).")] = 50051,
@@ -61,6 +63,7 @@ def serve(
             resolve_path=True,
         ),
     ] = None,
+    db: DbOption = None,
 ) -> None:
     """Serve the Planner API over gRPC, with health checking and reflection, until SIGTERM.
 
@@ -76,6 +79,7 @@ def serve(
     # are not imported from there: that module loads the planning stack, a gigabyte the
     # server process does without).
     folders = {
+        "CELLSEQ_DB": db,  # the store: demos, models, operations (the start-up log names it)
         "CELLSEQ_DATA_DIR": data_dir,
         "CELLSEQ_CELLS_DIR": cells_dir,
         "CELLSEQ_PARTS_DIR": parts_dir,

@@ -59,12 +59,8 @@ class PlannerServer:
         self._server = server
         for name in ("", SERVICE):
             self.health.set(name, health_pb2.HealthCheckResponse.SERVING)
-        log.info(
-            "serving",
-            extra={
-                "fields": {"address": f"{self.host}:{self.port}", "pids": self.pool.stats().pids}
-            },
-        )
+        fields = {"address": f"{self.host}:{self.port}", "pids": self.pool.stats().pids}
+        log.info("serving", extra={"fields": {**fields, "store": _store_shown()}})
         return self.port
 
     def stop(self, grace: float = 30.0) -> None:
@@ -89,3 +85,13 @@ class PlannerServer:
             signal.signal(sig, lambda *_: done.set())
         done.wait()
         self.stop(grace)
+
+
+def _store_shown() -> str:
+    """The store the server uses ($CELLSEQ_DB, else the default file), its password hidden."""
+    from service.store.db import StoreError, resolve_url
+
+    try:
+        return resolve_url().render_as_string(hide_password=True)
+    except StoreError as e:
+        return f"unusable: {e}"
