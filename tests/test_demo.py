@@ -8,6 +8,7 @@ from pathlib import Path
 import yaml
 
 from robots import EXAMPLE_CELLS as CELLS
+from service.cli import render
 from service.demo.run import DEMOS, METHODS, TARGET_LEAD, Family, comparison_lines, run_demo
 
 PLATES = CELLS / "parts" / "plates"
@@ -79,11 +80,12 @@ def test_pipeline_end_to_end_beats_nearest_neighbour(tmp_path: Path) -> None:
         assert x["met"] == (x["learned"] - x["baseline_value"] >= TARGET_LEAD)
     lines = comparison_lines(run)
     unseen = [x for x in leads if x["scope"] == "unseen part"]
-    verdict = next(line for line in lines if "learned leads" in line)
-    assert (
-        f"NN by {unseen[0]['lead']:+.2f}" in verdict
-        and f"CL by {unseen[1]['lead']:+.2f}" in verdict
-    )
+    verdict = next(line for line in lines if "learned's lead" in line)
+    assert f"NN {unseen[0]['lead']:+.2f}" in verdict and f"CL {unseen[1]['lead']:+.2f}" in verdict
     assert verdict.endswith(": met" if all(x["met"] for x in unseen) else ": NOT met")
     row = next(line for line in lines if "position accuracy" in line).split()
     assert float(row[2]) == round(learned["position_accuracy"], 2)
+    with render.out.capture() as printed:  # what cellseq demo prints after the runs
+        render.print_demo([run])
+    shown = " ".join(printed.get().split())  # the console wraps long lines
+    assert " ".join(verdict.split()) in shown and "reports: " in shown

@@ -286,11 +286,11 @@ def comparison_lines(run: FamilyRun) -> list[str]:
             )
             lines.append(row)
         mine = [x for x in leads if x.scope == scope]
-        gaps = " and ".join(f"{NAMES[x.baseline]} by {x.lead:+.2f}" for x in mine)
+        gaps = ", ".join(f"{NAMES[x.baseline]} {x.lead:+.2f}" for x in mine)
         met = all(x.met for x in mine)
         lines.append(
-            f"  learned leads {gaps} position accuracy (target ≥ +{TARGET_LEAD:.2f} over "
-            f"both): {'met' if met else 'NOT met'}"
+            f"  learned's lead in position accuracy: {gaps} "
+            f"(target +{TARGET_LEAD:.2f} over both): {'met' if met else 'NOT met'}"
         )
     return lines
 
