@@ -48,11 +48,20 @@ def test_train_is_an_operation_with_progress_and_the_model_as_its_response(serve
     started = client.train(pb.TrainRequest(name="plates", cross_validation=True))
     assert started.name.startswith("operations/") and not started.done
     assert metadata(started).method == "Train"
-    stages = []
-    done = client.wait(
-        started.name, timeout=300, changed=lambda op: stages.append(metadata(op).progress.stage)
-    )
+    stages, seen, began = [], [], time.monotonic()
+
+    def changed(op) -> None:
+        progress = metadata(op).progress
+        stages.append(progress.stage)
+        seen.append((time.monotonic() - began, progress))
+
+    done = client.wait(started.name, timeout=300, changed=changed)
+    ended = time.monotonic() - began
     assert done.done and done.WhichOneof("result") == "response", done.error
+    # the learner's steps as they went (issue 29, item 1), well before the end
+    steps = [(t, p) for t, p in seen if p.stage == pb.STAGE_TRAINING and p.total]
+    assert steps and steps[0][0] < 0.8 * ended, [(t, p.step, p.done, p.total) for t, p in seen]
+    assert {p.step for _, p in steps} <= {"L1 path", "fold", "MaxEnt"}
     trained = response(done, pb.TrainResponse)
     assert trained.model.ref.startswith("plates@") and trained.model.train_demos > 0
     report = json.loads(trained.training_json)  # as `cellseq train --json` prints it
