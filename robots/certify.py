@@ -8,9 +8,12 @@ segment and compares that with the clearance at its ends (Quinlan's free bubbles
   dist(p, axis_j) ≤ ``r[g, j]``, a bound over all configurations for every point of body g
   (``reach_radii``); along a straight segment body g therefore moves at most
   ``D_g = Σ_j r[g, j]·|Δq_j|``;
-* a pair (g, h) cannot touch on the segment when ``d_a + d_b > D_g + D_h`` (``D = 0`` for
-  obstacles), d_a and d_b its distances at the two ends: every intermediate point is within
-  t·D of where it was at one end and (1 − t)·D of where it is at the other;
+* a pair (g, h) cannot come nearer than m on the segment when ``d_a + d_b > D_g + D_h + 2m``
+  (``D = 0`` for obstacles), d_a and d_b its distances at the two ends: every intermediate
+  point is within t·D of where it was at one end and (1 − t)·D of where it is at the other.
+  m is ``MARGIN``, the compiled state checker's own: a certified segment keeps the clearance
+  a checked state must have (a path on a public benchmark was certified 0.073 mm from a
+  panel, inside the 0.1 mm a state needs);
 * where that fails the segment is bisected, the midpoint checked and the halves certified in
   turn, down to ``MIN_STEP``; a segment still not certified there is refused.
 
@@ -29,6 +32,9 @@ MIN_STEP = 1e-5
 # m: the certificate demands this much more clearance than the motion bound, against the
 # tolerance of fcl's distance (GJK) and round-off.
 SLACK = 1e-4
+# m: the clearance a certified segment keeps everywhere: the compiled state checker's margin
+# (robots.statecheck.MARGIN), so that no point of a certified segment is a state it refuses.
+MARGIN = 1e-4
 _UNIT = {"X": 0, "Y": 1, "Z": 2}
 
 
@@ -148,13 +154,14 @@ def _add_states(world, states: dict[bytes, _State], qs: list[np.ndarray]) -> Non
 
 
 def _segment(world, sa: _State, sb: _State, reach, pair_bodies, a, b) -> bool | None:
-    """True: certified; None: not with these ends (bisect); False: an end is in contact.
+    """True: certified; None: not with these ends (bisect); False: an end is in contact
+    (nearer than MARGIN).
 
     Pairs whose cheap bounds fall short are refined at both ends, closest first, and the
     first that still falls short settles it: most segments that must be cut are cut after a
     distance or two, not after every pair's.
     """
-    need = _need(reach, np.minimum(sa.spans, sb.spans), pair_bodies, a, b) + SLACK
+    need = _need(reach, np.minimum(sa.spans, sb.spans), pair_bodies, a, b) + SLACK + 2 * MARGIN
     total = sa.lower + sb.lower
     short = np.flatnonzero(total <= need)
     for k in short[np.argsort(total[short])].tolist():
@@ -162,7 +169,7 @@ def _segment(world, sa: _State, sb: _State, reach, pair_bodies, a, b) -> bool | 
             if not s.refined[k]:
                 s.lower[k] = max(s.lower[k], world.pair_bound(s.rot, s.pos, k, need[k]))
                 s.refined[k] = True
-                if s.lower[k] <= 0:
+                if s.lower[k] <= MARGIN:
                     return False
         if sa.lower[k] + sb.lower[k] <= need[k]:
             return None

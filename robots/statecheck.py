@@ -25,14 +25,14 @@ from scipy import ndimage
 from robots._statecheck import Checker
 from robots._statecheck import inside_mesh as _inside_mesh
 from robots.bodies import Body
-from robots.certify import MIN_STEP, SLACK, joint_axis
+from robots.certify import MARGIN, MIN_STEP, SLACK, joint_axis
 from robots.voxels import VoxelField
 
-# m: bodies nearer than this are in collision for the compiled checker. coal's boolean test
+# MARGIN (robots.certify's, imported above), m: bodies nearer than this are in collision for
+# the compiled checker, and a certified segment keeps it everywhere. coal's boolean test
 # missed a 25 µm contact (a cylinder grazing a mesh) that its own distance and python-fcl
 # report; 0.1 mm keeps its answers on the safe side of python-fcl's
 # (tests/test_statecheck.py: never free where python-fcl finds a contact).
-MARGIN = 1e-4
 _NO_VERTICES = np.zeros((0, 3))
 _NO_FACES = np.zeros((0, 3), dtype=np.int32)
 

@@ -90,3 +90,39 @@ def test_the_direct_segment_through_a_sheet_is_not_taken(sheet_between_checks) -
 def test_a_free_segment_is_certified(ur5_world, ur5) -> None:
     goal = ur5.home + np.array([0.3, 0.0, 0.0, 0.0, 0.0, 0.5])
     assert certify(ur5_world, ur5.home, goal)
+
+
+def _bead_beside_the_bit(ur5, ur5_cell, gap: float):
+    """A 1 mm bead ``gap`` from the drill where it passes at the middle of a 0.3 rad turn of
+    the base (moved along the tool axis until python-fcl measures that gap), the compiled
+    world and the python-fcl one, the ends."""
+    from robots.geometry import Sphere
+
+    a = ur5.home.copy()
+    b = a + np.array([0.3, 0, 0, 0, 0, 0])
+    tip = frame_pose(ur5, (a + b) / 2, "tcp:drill-5")
+    offset = gap + 0.001
+    for _ in range(4):
+        centre = tip.translation + tip.rotation[:, 2] * offset
+        bead = Obstacle(
+            name="bead", geometry=Sphere(type="sphere", radius=0.001), pose={"xyz": tuple(centre)}
+        )
+        cell = ur5_cell.model_copy(update={"obstacles": [*ur5_cell.obstacles, bead]})
+        slow = CollisionWorld.for_cell(ur5, cell, "drill-5", native=False)
+        offset -= slow.clearance((a + b) / 2).distance - gap
+    return CollisionWorld.for_cell(ur5, cell, "drill-5"), slow, a, b
+
+
+@pytest.mark.parametrize("gap", [7.5e-5, 2e-3])
+def test_a_certified_segment_keeps_the_state_checks_margin(ur5, ur5_cell, gap: float) -> None:
+    """A segment passing 0.075 mm from an obstacle is free everywhere, yet nearer than the
+    0.1 mm the compiled state check demands: both certificates refuse it (on a public
+    benchmark one such path was certified); 2 mm from it, both certify it."""
+    from robots.statecheck import MARGIN
+
+    fast, slow, a, b = _bead_beside_the_bit(ur5, ur5_cell, gap)
+    states = densify(np.array([a, b]), 0.0005)
+    nearest = min(slow.clearance(q).distance for q in states)
+    assert 0 < nearest <= gap + 1e-9 and slow.valid_mask(states).all()
+    assert (nearest < MARGIN) == (gap < MARGIN) != fast.valid_mask(states).all()
+    assert certify(fast, a, b) == certify(slow, a, b) == (gap > MARGIN)

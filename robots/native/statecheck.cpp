@@ -961,7 +961,8 @@ class Checker {
     return distance(distances_, s, k);
   }
 
-  // robots.certify._segment: pairs short of clearance refined at both ends, closest first.
+  // robots.certify._segment: pairs short of clearance refined at both ends, closest first;
+  // clear by the state check's margin everywhere, as robots.certify demands.
   Verdict segment(State& sa, State& sb, const std::vector<double>& a,
                   const std::vector<double>& b) {
     std::vector<double> moves = body_motion(sa, sb, a, b);
@@ -971,7 +972,7 @@ class Checker {
     for (size_t k = 0; k < need.size(); ++k) {
       need[k] = (k < p ? moves[slot_[k].first] + moves[slot_[k].second]
                        : moves[vpairs_[k - p].first]) +
-                slack_;
+                slack_ + 2 * margin_;
       double total = sa.lower[k] + sb.lower[k];
       if (total <= need[k]) short_pairs.emplace_back(total, static_cast<int>(k));
     }
@@ -981,7 +982,7 @@ class Checker {
         if (s->refined[k]) continue;
         s->lower[k] = std::max(s->lower[k], pair_bound(*s, k, need[k]));
         s->refined[k] = 1;
-        if (s->lower[k] <= 0) return Verdict::kContact;
+        if (s->lower[k] <= margin_) return Verdict::kContact;
       }
       if (sa.lower[k] + sb.lower[k] <= need[k]) return Verdict::kSplit;
     }
