@@ -30,9 +30,17 @@ STRATEGIES = {
     pb.QUESTION_STRATEGY_RANDOM: "random",
 }
 SOURCE = "grpc:SubmitPreference"  # the stored preference's source
-# A preference record's fields (service.store.preffile) as SubmitPreferenceRequest names them.
+# A preference or correction record's fields (service.store.preffile, correctfile) as
+# SubmitPreferenceRequest names them.
 _ORDER = re.compile(r"\borders\[(\d+)\](?:\[(\d+)\])?")
-_RECORD_FIELDS = {"part": "part_id", "recorded_at": "record_time", "preferred": "ranking"}
+_CORRECTED = re.compile(r"\b(sequence|corrects\.order)\b(?:\[(\d+)\])?")
+_RECORD_FIELDS = {
+    "part": "part_id",
+    "recorded_at": "record_time",
+    "preferred": "ranking",
+    "corrects": "correction.proposed",
+    "corrects.model": "correction.proposed_by",
+}
 
 
 def propose_orders(data: bytes, budget: float | None, emit) -> bytes:
@@ -71,7 +79,7 @@ def ask_preference(data: bytes, budget: float | None, emit) -> bytes:
 
 def submit_preference(data: bytes, budget: float | None, emit) -> bytes:
     from sequencing import TrainingError
-    from service.learning.feedback import answer, refit
+    from service.learning.feedback import answered_orders, refit
     from service.store import modelstore
     from service.store.db import StoreError
     from service.store.parts import get_part
@@ -81,6 +89,8 @@ def submit_preference(data: bytes, budget: float | None, emit) -> bytes:
     next_orders = _asked_orders(req.next_orders, "next_orders")
     if not req.part_id.strip():
         raise inp.invalid("part_id", "required: the id of a stored part")
+    if req.HasField("correction") and (req.orders or req.ranking):
+        raise inp.invalid("correction", "give orders and ranking, or a correction, not both")
     judged = _record_time(req)
     with inp.job_store() as store:
         try:
@@ -89,27 +99,14 @@ def submit_preference(data: bytes, budget: float | None, emit) -> bytes:
             raise inp.RequestError("not_found", f"part_id: {e}") from e
         model, name = _refitted_model(store, req.model_ref) if req.model_ref else (None, None)
         began = time.perf_counter()
-        orders = [list(o.task_ids) for o in req.orders]
-        try:
-            new, digest = answer(
-                store,
-                req.part_id,
-                orders,
-                list(req.ranking),
-                req.reviewer,
-                req.comment or None,
-                SOURCE,
-                judged,
-            )
-        except FileError as e:
-            raise _answer_violations(e) from e
+        new, digest = _store_answer(store, req, judged)
         stored = time.perf_counter()
         out = pb.SubmitPreferenceResponse(content_hash=digest, duplicate=not new)
         out.timings.extend(convert.timings(storing=stored - began))
         if model is None:
             return out.SerializeToString()
         try:
-            updated_model, version = refit(model, store, name)
+            updated_model, version = refit(model, store, name, digest)
         except (TrainingError, ValueError) as e:
             raise inp.RequestError(
                 "failed_precondition", f"model_ref: the answer is stored ({digest}); refit: {e}"
@@ -117,13 +114,34 @@ def submit_preference(data: bytes, budget: float | None, emit) -> bytes:
         info = next(m for m in modelstore.list_models(store) if m.ref == f"{name}@{version}")
         updated = time.perf_counter()
         out.model.CopyFrom(_model(info))
+        asked = answered_orders(store, part.id)
         out.next_question.CopyFrom(
-            _question(updated_model, part, strategy, req.seed, "model_ref", next_orders)
+            _question(updated_model, part, strategy, req.seed, "model_ref", next_orders, asked)
         )
         out.timings.extend(
             convert.timings(updating=updated - stored, asking=time.perf_counter() - updated)
         )
     return out.SerializeToString()
+
+
+def _store_answer(store, req: pb.SubmitPreferenceRequest, judged: datetime | None):
+    """Store the request's answer, or its correction: (whether new, content hash); a bad
+    one is INVALID_ARGUMENT naming the request's fields, and nothing is stored."""
+    from service.learning.feedback import answer, correct
+
+    comment = req.comment or None
+    try:
+        if req.HasField("correction"):
+            c = req.correction
+            return correct(
+                store, req.part_id, list(c.order.task_ids), list(c.proposed.task_ids),
+                c.proposed_by or None, req.reviewer, comment, SOURCE, judged,
+            )  # fmt: skip
+        orders = [list(o.task_ids) for o in req.orders]
+        ranking = list(req.ranking)
+        return answer(store, req.part_id, orders, ranking, req.reviewer, comment, SOURCE, judged)
+    except FileError as e:
+        raise _answer_violations(e) from e
 
 
 def _record_time(req: pb.SubmitPreferenceRequest) -> datetime | None:
@@ -184,13 +202,15 @@ def _part_and_model(part_source: pb.PartSource, model_source: pb.ModelSource):
     return part, model
 
 
-def _question(model, part, strategy: str, seed: int, field: str, orders: int = 2) -> pb.Question:
+def _question(
+    model, part, strategy: str, seed: int, field: str, orders: int = 2, answered=()
+) -> pb.Question:
     from sequencing.posterior import PosteriorError
     from sequencing.questions import QuestionError
     from service.learning.feedback import question_json
 
     try:
-        view = question_json(model, part, orders, strategy, seed)
+        view = question_json(model, part, orders, strategy, seed, answered)
     except PosteriorError as e:
         raise inp.RequestError("failed_precondition", f"{field}: {e}") from e
     except QuestionError as e:
@@ -224,7 +244,14 @@ def _request_field(name: str) -> str:
         at = f"[{found.group(2)}]" if found.group(2) is not None else ""
         return f"orders[{found.group(1)}].task_ids{at}"
 
-    return _RECORD_FIELDS.get(name, _ORDER.sub(task_ids, name))
+    def corrected(found: re.Match) -> str:
+        at = f"[{found.group(2)}]" if found.group(2) is not None else ""
+        which = "order" if found.group(1) == "sequence" else "proposed"
+        return f"correction.{which}.task_ids{at}"
+
+    if name in _RECORD_FIELDS:
+        return _RECORD_FIELDS[name]
+    return _CORRECTED.sub(corrected, _ORDER.sub(task_ids, name))
 
 
 def _answer_violations(error: FileError) -> inp.RequestError:

@@ -210,12 +210,21 @@ def updated_model(model: Model, store: Store, config: TrainConfig | None = None)
     return update(model, data.tasksets, data.demos, data.preferences, config or TrainConfig())
 
 
-def refit(model: Model, store: Store, name: str | None) -> tuple[Model, int | None]:
+def refit(
+    model: Model, store: Store, name: str | None, answer: str | None = None
+) -> tuple[Model, int | None]:
     """After an answer: the model refitted on everything stored and, for a stored model's
-    ``name``, saved as that name's next version (returned; None for a model from a file)."""
-    from service.store.modelstore import save_model
+    ``name``, saved as that name's next version (returned; None for a model from a file).
+    With ``answer`` (the stored answer's content hash), a refit of ``name`` already stored
+    for it is returned as it is: a retried call refits and stores once."""
+    from service.store.modelstore import load_model, refit_version, save_model
 
+    if name is not None and answer is not None:
+        done = refit_version(store, name, answer)
+        if done is not None:
+            return load_model(store, f"{name}@{done}"), done
     updated = updated_model(model, store)
     if name is None:
         return updated, None
-    return updated, save_model(store, updated, name, load_training_data(store).summary)
+    summary = load_training_data(store).summary
+    return updated, save_model(store, updated, name, summary, refit_for=answer)

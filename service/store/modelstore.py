@@ -23,6 +23,7 @@ from service.store.tables import ModelRow
 
 NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,199}$")
 SAVE_ATTEMPTS = 5
+REFIT_FOR = "refit_for"  # a refit's training summary: the answer it was refitted after
 MODELS = ModelRow.__table__
 
 
@@ -64,9 +65,16 @@ def parse_ref(ref: str) -> tuple[str, int | None]:
 
 
 def save_model(
-    store: Store, model: Model, name: str, training_summary: dict[str, Any] | None = None
+    store: Store,
+    model: Model,
+    name: str,
+    training_summary: dict[str, Any] | None = None,
+    refit_for: str | None = None,
 ) -> int:
-    """Store `model` as the next version of `name`; returns that version."""
+    """Store `model` as the next version of `name`; returns that version. With `refit_for`
+    (the content hash of the answer the model was refitted after, kept in its training
+    summary), a version of `name` already stored for that answer is returned instead and
+    nothing stored: a retried answer refits once, also when two retries race."""
     if not NAME.match(name) or "@" in name:
         raise StoreError(f"model name {name!r}: letters, digits, '.', '_', '-' (max 200)")
     doc = model.to_dict()
@@ -78,12 +86,18 @@ def save_model(
         "reward": doc["reward"],
         "metrics": doc["training"],
         "data": doc["data"],
-        "training_summary": training_summary or {},
+        "training_summary": {
+            **(training_summary or {}),
+            **({REFIT_FOR: refit_for} if refit_for else {}),
+        },
         "created_at": datetime.fromisoformat(doc["created_at"]).astimezone(UTC),
     }
     for attempt in range(SAVE_ATTEMPTS):
         try:
             with store.write() as conn:
+                done = _refit_version(conn, name, refit_for) if refit_for else None
+                if done is not None:
+                    return done
                 latest = conn.scalar(
                     select(func.max(MODELS.c.version)).where(MODELS.c.name == name)
                 )
@@ -94,6 +108,21 @@ def save_model(
             if attempt == SAVE_ATTEMPTS - 1:
                 raise
     raise AssertionError("unreachable")
+
+
+def refit_version(store: Store, name: str, answer: str) -> int | None:
+    """The version of `name` stored as the refit after the answer of this content hash."""
+    with store.read() as conn:
+        return _refit_version(conn, name, answer)
+
+
+def _refit_version(conn: Connection, name: str, answer: str) -> int | None:
+    rows = conn.execute(
+        select(MODELS.c.version, MODELS.c.training_summary).where(MODELS.c.name == name)
+    ).all()
+    return next(
+        (r.version for r in rows if (r.training_summary or {}).get(REFIT_FOR) == answer), None
+    )
 
 
 def _row(conn: Connection, ref: str) -> Row:

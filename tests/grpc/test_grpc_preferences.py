@@ -18,7 +18,8 @@ from sequencing.model import Model
 from sequencing.simulate.synthetic import HIDDEN_WEIGHTS
 from service.grpc.client import field_violations, response
 from service.grpc.gen import planner_pb2 as pb
-from service.store import get_part, load_model, open_store
+from service.store import get_part, list_models, load_model, open_store
+from service.store.corrections import load_corrections
 from service.store.preferences import load_preferences
 
 PLATE_B = pb.PartSource(stored_id="plate-b")
@@ -141,11 +142,21 @@ def test_an_answer_is_stored_refits_the_model_and_asks_again(server):
     assert len(reply.next_question.orders) == 2
     assert {t.stage for t in reply.timings} == {"storing", "updating", "asking"}
 
-    request.model_ref = ""  # a retry of the same answer: stored once
-    again = client.stub.SubmitPreference(request, timeout=60)
-    assert again.duplicate and again.content_hash == reply.content_hash
-    assert len(_stored(db)) == len(stored)
-    assert not again.HasField("model") and not again.HasField("next_question")
+    versions = _versions(db)
+    again = client.stub.SubmitPreference(request, timeout=120)  # a retry: stored once,
+    assert again.duplicate and again.content_hash == reply.content_hash  # refitted once
+    assert len(_stored(db)) == len(stored) and _versions(db) == versions
+    assert again.model.ref == reply.model.ref
+    assert [o.task_ids for o in again.next_question.orders] == [
+        o.task_ids for o in reply.next_question.orders
+    ]
+    assert {tuple(o.task_ids) for o in reply.next_question.orders} != {
+        tuple(o.task_ids) for o in asked.orders
+    }  # the next question is not the one answered
+    request.model_ref = ""  # without a model: stored once, nothing refitted
+    alone = client.stub.SubmitPreference(request, timeout=60)
+    assert alone.duplicate and alone.content_hash == reply.content_hash
+    assert not alone.HasField("model") and not alone.HasField("next_question")
 
     trained = response(
         client.wait(client.train(pb.TrainRequest(name="judged")).name, 300), pb.TrainResponse
@@ -178,6 +189,76 @@ def test_the_next_question_after_an_answer_can_be_a_ranking(server):
     assert len(set(ranked)) == 4 and reply.next_question.p_first == 0
     rewards = [o.reward for o in reply.next_question.orders]
     assert rewards == sorted(rewards, reverse=True)
+
+
+def test_a_correction_is_stored_as_a_demo_once_and_refits_once(server):
+    client, db = server
+    asked = client.stub.AskPreference(
+        pb.AskPreferenceRequest(part=PLATE_B, model=MODEL), timeout=60
+    ).question
+    proposed = list(asked.orders[0].task_ids)
+    mine = _swapped(proposed, 0, 1)
+    request = pb.SubmitPreferenceRequest(
+        part_id="plate-b",
+        correction=pb.Correction(
+            order=pb.TaskOrder(task_ids=mine),
+            proposed=pb.TaskOrder(task_ids=proposed),
+            proposed_by="plates@1",
+        ),
+        reviewer="ada",
+        comment="start at the clamp",
+        model_ref="plates",
+    )
+    request.record_time.FromDatetime(datetime(2026, 12, 23, 12, 0, tzinfo=UTC))
+    reply = client.stub.SubmitPreference(request, timeout=120)
+    assert not reply.duplicate and reply.model.ref.startswith("plates@")
+    versions = _versions(db)
+    again = client.stub.SubmitPreference(request, timeout=120)
+    assert again.duplicate and again.content_hash == reply.content_hash
+    assert again.model.ref == reply.model.ref and _versions(db) == versions
+    store = open_store(db)
+    try:
+        (stored,) = load_corrections(store, ["plate-b"])
+    finally:
+        store.close()
+    assert (stored.sequence, stored.proposed, stored.model) == (mine, proposed, "plates@1")
+    assert (stored.reviewer, stored.comment, stored.content_hash) == (
+        "ada",
+        "start at the clamp",
+        reply.content_hash,
+    )
+
+    def refused(change: pb.SubmitPreferenceRequest) -> dict[str, str]:
+        with pytest.raises(grpc.RpcError) as caught:
+            client.stub.SubmitPreference(change, timeout=60)
+        assert caught.value.code() == grpc.StatusCode.INVALID_ARGUMENT
+        return dict(field_violations(caught.value))
+
+    unknown = pb.SubmitPreferenceRequest()
+    unknown.CopyFrom(request)
+    unknown.correction.order.task_ids[9] = "x9"
+    assert "unknown task id 'x9'" in refused(unknown)["correction.order.task_ids[9]"]
+    unchanged = pb.SubmitPreferenceRequest()
+    unchanged.CopyFrom(request)
+    unchanged.correction.order.CopyFrom(unchanged.correction.proposed)
+    assert "correction.proposed.task_ids" in refused(unchanged)["correction.order.task_ids"]
+    both = pb.SubmitPreferenceRequest()
+    both.CopyFrom(request)
+    both.ranking.append(0)
+    assert "correction" in refused(both)
+    store = open_store(db)
+    try:
+        assert len(load_corrections(store, ["plate-b"])) == 1
+    finally:
+        store.close()
+
+
+def _versions(db: str) -> list[str]:
+    store = open_store(db)
+    try:
+        return [m.ref for m in list_models(store)]
+    finally:
+        store.close()
 
 
 def _answer(db: str, **change) -> pb.SubmitPreferenceRequest:
