@@ -32,6 +32,7 @@ from sequencing.tasks import TaskSet
 PATH_LENGTH = 8  # strengths on the path, geometric from λ_max down to λ_max × PATH_SPAN
 PATH_SPAN = 1e-3
 MAX_DEMOS_PER_PART = 5
+MAX_DEMOS = 20  # in all: with many parts fewer demos of each (at least one) enter the choice
 MIN_SE_FOLDS = 5  # below this, the strength with the best mean (no one-standard-error rule)
 RIDGE = 1e-4  # a little L2 keeps separable (noise-free) demos from diverging at small λ
 
@@ -137,12 +138,14 @@ def demo_choices(
 ) -> dict[str, Choices]:
     """The demos' steps under `spec` (and the `history` features after its columns), keyed
     by part (by part#demo for a single part: its demos are then the folds); at most
-    MAX_DEMOS_PER_PART demos of a part, the first."""
+    MAX_DEMOS_PER_PART demos of a part, the first, and fewer where MAX_DEMOS would be
+    exceeded (the cost of every fit of the choice is linear in the steps)."""
     shown = [ts for ts in tasksets if len(demos.get(ts.part_id, ()))]
+    per_part = max(1, min(MAX_DEMOS_PER_PART, MAX_DEMOS // max(len(shown), 1)))
     data = {}
     for ts in shown:
         part = compile_part(ts, spec)
-        orders = demos[ts.part_id][:MAX_DEMOS_PER_PART]
+        orders = demos[ts.part_id][:per_part]
         if len(shown) > 1:
             data[ts.part_id] = step_choices(ts.part_id, part, orders, history)
         else:
@@ -164,7 +167,8 @@ def select_features(
 ) -> Selection:
     """Choose among `candidates` on the demos (part id -> (D, K) orders), see module doc.
 
-    At most `MAX_DEMOS_PER_PART` demos of a part (the first ones) enter the choice: with many
+    At most `MAX_DEMOS_PER_PART` demos of a part (the first ones; fewer with many parts,
+    `MAX_DEMOS` in all) enter the choice: with many
     demos per part the per-step data is plentiful and its cost is linear in them. With a
     single demonstrated part the folds are its demos. `comparisons` (part id -> preference
     factors under the candidates, `preferences.comparison_choices`), `weight` their worth in

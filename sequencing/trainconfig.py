@@ -35,7 +35,7 @@ class TrainConfig:
     holdout: float = 0.0
     exact_limit: int | None = None
     is_samples: int = 512
-    max_folds: int = 10
+    max_folds: int = 5
     refit_rounds: int = 1
     preference_weight: float | None = None
     judge_rationality: float | None = None

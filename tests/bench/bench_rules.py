@@ -306,7 +306,13 @@ def main() -> None:
         "--section", default=SECTION, help=f"the section written (default {SECTION})"
     )
     parser.add_argument("--no-write", action="store_true", help="print, leave docs alone")
+    parser.add_argument(
+        "--noise", help=f"comma-separated swap noise levels (default: {', '.join(map(str, NOISE))})"
+    )
     args = parser.parse_args()
+    if args.noise:  # the noise levels every table and verdict below goes over
+        global NOISE
+        NOISE = tuple(float(p) for p in args.noise.split(","))
     threads = set_torch_threads()
     rule_keys = args.rules.split(",") if args.rules else list(QUICK_RULES if args.quick else RULES)
     families = (
