@@ -297,6 +297,7 @@ def render(
 
 
 def main() -> None:
+    global NOISE
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="3 rules on 2 families")
     parser.add_argument("--rules", help="comma-separated rule names (default: all)")
@@ -311,7 +312,6 @@ def main() -> None:
     )
     args = parser.parse_args()
     if args.noise:  # the noise levels every table and verdict below goes over
-        global NOISE
         NOISE = tuple(float(p) for p in args.noise.split(","))
     threads = set_torch_threads()
     rule_keys = args.rules.split(",") if args.rules else list(QUICK_RULES if args.quick else RULES)
