@@ -31,14 +31,16 @@ lint: $(STAMP)
 	$(BIN)/lint-imports
 	$(BIN)/mypy robots sequencing
 
-# The suite on every core (pytest-xdist), a test file to a worker so that the servers and
-# stores a file's fixtures start are started once; TEST_WORKERS=0 runs it in one process.
+# The suite on every core (pytest-xdist), a test file (or the files that share a server,
+# tests/conftest.py's SHARED) to a worker so that the servers and stores its fixtures start
+# are started once, the longest first (LONGEST_FIRST there); TEST_WORKERS=0 runs it in one
+# process.
 TEST_WORKERS ?= auto
 
 # In CI ($CI set) a test whose system package is missing fails instead of skipping
 # (tests/systempkgs.py): the system target above has installed them.
 test: lint system
-	CELLSEQ_REQUIRE_SYSTEM=$(if $(CI),1,0) $(BIN)/pytest -n $(TEST_WORKERS) --dist loadfile
+	CELLSEQ_REQUIRE_SYSTEM=$(if $(CI),1,0) $(BIN)/pytest -n $(TEST_WORKERS) --dist loadgroup --no-loadscope-reorder
 
 system:
 	@missing=$$(for p in $(DEBIAN_PACKAGES); do \

@@ -19,6 +19,57 @@ from robots.cell import Cell, load_cell
 from robots.collision import CollisionWorld
 from robots.robot import Robot, load_robot
 
+TESTS = Path(__file__).parent
+
+# `make test` runs the suite on both cores with pytest-xdist's loadgroup: a unit runs on one
+# worker, so that the servers and stores its fixtures start are started once. A unit is a
+# test file, or the files of a SHARED group, whose session fixtures they share. Units are
+# handed out longest first (the slowest of the durations table of the whole run), so that no
+# minute-long unit starts last while the other worker has nothing left to do.
+SHARED = {
+    # tests/grpc/conftest.py's shipped_server
+    "grpc-shipped-server": (
+        "grpc/test_grpc_plan_size.py",
+        "grpc/test_grpc_motion.py",
+        "grpc/test_grpc_view.py",
+        "grpc/test_grpc_grpcurl.py",
+    ),
+}
+LONGEST_FIRST = (  # the units over 90 s of the table of 23 Dec 2026 (a loaded machine)
+    "test_observation.py",
+    "test_learning_cli.py",
+    "grpc/test_grpc_admission.py",
+    "test_kinematics.py",
+    "store/test_store_processes.py",
+    "test_review_page.py",
+    "grpc-shipped-server",
+    "grpc/test_grpc_operations.py",
+    "deploy/test_scaled_deployment.py",
+    "grpc/test_grpc_store_down.py",
+    "grpc/test_api_snippets.py",
+    "grpc/test_grpc_limits.py",
+    "test_views.py",
+    "grpc/test_grpc_serve.py",
+    "grpc/test_grpc_soak.py",
+)
+
+
+def _unit(item: pytest.Item) -> str:
+    """The file of ``item`` (relative to tests/), or the SHARED group it belongs to."""
+    path = item.path.relative_to(TESTS).as_posix()
+    return next((group for group, files in SHARED.items() if path in files), path)
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Under xdist: each test marked with its unit's group, and the longest units first."""
+    if not hasattr(config, "workerinput"):
+        return
+    rank = {unit: k for k, unit in enumerate(LONGEST_FIRST)}
+    units = {item.nodeid: _unit(item) for item in items}
+    items.sort(key=lambda item: rank.get(units[item.nodeid], len(rank)))  # stable: files stay
+    for item in items:
+        item.add_marker(pytest.mark.xdist_group(units[item.nodeid]))
+
 
 @pytest.fixture(scope="session")
 def ur5_cell() -> Cell:

@@ -9,8 +9,6 @@ from pathlib import Path
 
 import pytest
 
-from service.grpc.server import PlannerServer
-
 GRPCURL = "github.com/fullstorydev/grpcurl/cmd/grpcurl@v1.9.4"
 BIN = Path.home() / ".cache" / "cellseq" / "bin"
 
@@ -35,38 +33,33 @@ def grpcurl() -> str:
     return str(BIN / "grpcurl")
 
 
-def test_grpcurl_lists_and_describes_the_service() -> None:
+def test_grpcurl_lists_and_describes_the_service(shipped_server) -> None:
     tool = grpcurl()
-    server = PlannerServer("127.0.0.1", 0, 1, 2)
-    port = server.start()
-    try:
-        address = f"127.0.0.1:{port}"
-        listed = subprocess.run(
-            [tool, "-plaintext", address, "list"], capture_output=True, text=True, timeout=60
-        )
-        assert listed.returncode == 0, listed.stderr
-        services = {"cellseq.v1.PlannerService", "google.longrunning.Operations"}
-        assert services | {"grpc.health.v1.Health"} <= set(listed.stdout.split())
-        described = subprocess.run(
-            [tool, "-plaintext", address, "describe", "cellseq.v1.PlannerService"],
-            capture_output=True,
-            text=True,
-            timeout=60,
-        )
-        assert described.returncode == 0, described.stderr
-        for rpc in (
-            "IngestDemos",
-            "Train",
-            "ListModels",
-            "PlanSequence",
-            "PlanMotion",
-            "PlanCell",
-            "StartPlanCell",
-            "Validate",
-        ):
-            assert f"rpc {rpc} " in described.stdout
-        assert "returns ( stream .cellseq.v1.PlanCellResponse )" in described.stdout
-        train = "rpc Train ( .cellseq.v1.TrainRequest ) returns ( .google.longrunning.Operation )"
-        assert train in described.stdout
-    finally:
-        server.stop(grace=2.0)
+    address = f"127.0.0.1:{shipped_server[0].port}"
+    listed = subprocess.run(
+        [tool, "-plaintext", address, "list"], capture_output=True, text=True, timeout=60
+    )
+    assert listed.returncode == 0, listed.stderr
+    services = {"cellseq.v1.PlannerService", "google.longrunning.Operations"}
+    assert services | {"grpc.health.v1.Health"} <= set(listed.stdout.split())
+    described = subprocess.run(
+        [tool, "-plaintext", address, "describe", "cellseq.v1.PlannerService"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert described.returncode == 0, described.stderr
+    for rpc in (
+        "IngestDemos",
+        "Train",
+        "ListModels",
+        "PlanSequence",
+        "PlanMotion",
+        "PlanCell",
+        "StartPlanCell",
+        "Validate",
+    ):
+        assert f"rpc {rpc} " in described.stdout
+    assert "returns ( stream .cellseq.v1.PlanCellResponse )" in described.stdout
+    train = "rpc Train ( .cellseq.v1.TrainRequest ) returns ( .google.longrunning.Operation )"
+    assert train in described.stdout

@@ -7,7 +7,7 @@ import grpc
 import numpy as np
 import pytest
 import yaml
-from grpctest import GOAL, HOME, running, ur5
+from grpctest import GOAL, HOME, ur5
 
 from service.grpc.client import field_violations
 from service.grpc.gen import planner_pb2 as pb
@@ -17,9 +17,8 @@ END = [1.0, 0.3, 0.2, -1.5, 0.3, 2.0, 0.0]
 
 
 @pytest.fixture(scope="module")
-def client():
-    with running(workers=1, queue_size=4) as (_, client):
-        yield client
+def client(shipped_server):
+    return shipped_server[1]
 
 
 def _scene(**planning) -> pb.CellSource:

@@ -7,7 +7,7 @@ import json
 
 import pytest
 import yaml
-from grpctest import CELLS, UR5_CELL, part_path, running, ur5
+from grpctest import CELLS, UR5_CELL, part_path, ur5
 from typer.testing import CliRunner
 
 from service.cli.app import app
@@ -18,9 +18,8 @@ PLATE_F = CELLS / "parts" / "plates" / "plate-f.yaml"  # 60 holes, the largest p
 
 
 @pytest.fixture(scope="module")
-def client():
-    with running(workers=1, queue_size=2) as (_, client):
-        yield client
+def client(shipped_server):
+    return shipped_server[1]
 
 
 @pytest.fixture(scope="module")

@@ -6,16 +6,15 @@ from __future__ import annotations
 import json
 
 import pytest
-from grpctest import inline_cell, running, small_part
+from grpctest import inline_cell, small_part
 
 from service.grpc.gen import planner_pb2 as pb
 from service.web.view3d.page import scene_of
 
 
 @pytest.fixture(scope="module")
-def client():
-    with running(workers=1, queue_size=2) as (_, client):
-        yield client
+def client(shipped_server):
+    return shipped_server[1]
 
 
 def test_plan_cell_returns_the_view_when_asked(client):
