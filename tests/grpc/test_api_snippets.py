@@ -18,10 +18,10 @@ SNIPPETS = re.findall(r"```python\n(.*?)```", API_MD.read_text(), re.S)
 @pytest.fixture(scope="module")
 def address(tmp_path_factory):
     """A server on the shipped cells with the demos of two plates stored and a model
-    "plates" trained on them, as the snippets assume."""
+    "plates" trained on them, as the snippets assume (one worker: they call one at a time)."""
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("CELLSEQ_DB", str(tmp_path_factory.mktemp("store") / "cellseq.db"))
-        with running(workers=2, queue_size=4) as (server, client):
+        with running(workers=1, queue_size=4) as (server, client):
             store_small_plates(client)
             client.wait(client.train(pb.TrainRequest(name="plates")).name, timeout=300)
             yield f"127.0.0.1:{server.port}"
