@@ -89,16 +89,24 @@ def test_commands_load_only_what_they_use(args: list[str]) -> None:
 
 
 @pytest.fixture(scope="module")
-def cad_plan(tmp_path_factory) -> Path:
-    """A plan of the UR5 cell on its CAD model, made by the installed `cellseq` script."""
+def planned(tmp_path_factory) -> tuple[Path, set]:
+    """A plan of the UR5 cell on its CAD model in the nearest order, and whether making it
+    imported the learner."""
     plan = tmp_path_factory.mktemp("plan") / "plan.json"
-    cellseq = Path(sys.executable).with_name("cellseq")
-    args = ["plan", "--cell", str(UR5_CELL), "--world", "cad"]
-    made = subprocess.run(
-        [str(cellseq), *args, "--out", str(plan)], capture_output=True, text=True, timeout=300
-    )
-    assert made.returncode == 0, made.stderr
-    return plan
+    args = ["plan", "--cell", str(UR5_CELL), "--world", "cad", "--out", str(plan), "--quiet"]
+    code, heavy = loaded(args, heavy=("torch",))
+    assert code == 0 and plan.is_file()
+    return plan, heavy
+
+
+@pytest.fixture(scope="module")
+def cad_plan(planned) -> Path:
+    return planned[0]
+
+
+def test_planning_the_nearest_order_never_imports_the_learner(planned) -> None:
+    """Issue 29, item 2: `--order nearest` (the default) needs no torch."""
+    assert planned[1] == set()
 
 
 def test_validate_loads_no_learner_planner_or_plots(cad_plan: Path) -> None:

@@ -49,12 +49,13 @@ def model_file(small_family, tmp_path_factory) -> Path:
     report = json.loads(result.stdout)
     weights = report["reward"]["weights"]
     assert set(weights) == set(report["features"]) and weights, report
-    assert report["selection"]["chosen"] == len(weights) <= report["selection"]["candidates"]
+    # the reward's features, and the step model's history features beside them
+    assert len(weights) <= report["selection"]["chosen"] <= report["selection"]["candidates"]
+    stages = [line.split("] ", 1)[1] for line in result.stderr.splitlines()]
+    assert stages[0].startswith("L1 path (") and "cross-validation (1)" in stages, stages
     decoding = report["decoding"]
-    assert decoding["policy"] in ("plan", "steps") and set(decoding["demo_accuracy"]) == {
-        "plan",
-        "steps",
-    }
+    assert decoding["policy"] in ("plan", "steps", "ranker")
+    assert {"plan", "steps"} <= set(decoding["demo_accuracy"])
     cv = report["cross_validation"]
     assert cv["folds"] == 2 and cv["demos"] == 8
     methods = cv["methods"]
@@ -64,7 +65,8 @@ def model_file(small_family, tmp_path_factory) -> Path:
         > methods["nearest_neighbour"]["next_task_accuracy"]
     ), methods
     stored = json.loads(out.read_text())["training"]
-    assert stored["cross_validation"] == cv and stored["selection"]["chosen"] == len(weights)
+    assert stored["cross_validation"] == cv
+    assert stored["selection"]["chosen"] == report["selection"]["chosen"]
     return out
 
 
@@ -145,8 +147,8 @@ def test_sequence_lists_complete_orders_best_first(model_file) -> None:
     rewards = [o["reward"] for o in orders]
     assert rewards == sorted(rewards, reverse=True)  # best first by the reward shown
     chosen = [o for o in orders if o["chosen"]]
-    assert len(chosen) == 1 and (report["method"] == "steps" or chosen[0] is orders[0])
-    assert report["explained"] and report["decoding"] in ("plan", "steps")
+    assert len(chosen) == 1 and (report["method"] in ("steps", "ranker") or chosen[0] is orders[0])
+    assert report["explained"] and report["decoding"] in ("plan", "steps", "ranker")
     first = chosen[0]["order"]
     tacks = {"t0", "t1", "t2", "t3"}
     last_tack = max(first.index(t) for t in tacks)
@@ -164,7 +166,8 @@ def test_decoding_plan_chooses_the_best_whole_order(model_file) -> None:
     assert report["explained"].startswith("the exact optimum")
     text = runner.invoke(app, [*args, "--decoding", "plan"])
     assert "orders, best reward first (* the one the model chooses)" in text.stdout
-    assert text.stdout.splitlines()[2].startswith("*1. reward ")
+    listed = [line for line in text.stdout.splitlines() if line[1:3] == "1."]
+    assert listed[0].startswith("*1. reward "), text.stdout
 
 
 def test_a_model_refuses_a_part_lacking_what_its_features_read(tmp_path) -> None:

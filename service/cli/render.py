@@ -111,7 +111,8 @@ def print_orders(part: str, tasks: int, method: str, gap: float | None, orders: 
     """``cellseq sequence``: how the order was chosen, then the orders best first."""
     from service.learning.training import search_explained
 
-    out.print(f"part {part}, {plural(tasks, 'task')}: {search_explained(method, gap)}")
+    how = search_explained(method, gap)
+    out.print(f"part {part}, {plural(tasks, 'task')}: {how}", highlight=False, soft_wrap=True)
     out.print("orders, best reward first (* the one the model chooses):", highlight=False)
     for k, o in enumerate(orders, start=1):
         mark = "*" if o["chosen"] else " "
