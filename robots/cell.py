@@ -177,8 +177,10 @@ class Obstacle(PlacedShape):
             grown = shape.model_copy(
                 update={"radius": shape.radius + pad, "length": shape.length + 2 * pad}
             )
-        else:
+        elif isinstance(shape, Sphere):
             grown = shape.model_copy(update={"radius": shape.radius + pad})
+        else:  # a mesh: its padding is refused when the cell is read
+            raise ValueError(f"obstacle {self.name!r}: a mesh is not padded")
         return self.model_copy(update={"geometry": grown, "padding": 0.0})
 
 
@@ -474,9 +476,9 @@ def shown(path: Path) -> str:
 
 def _field_names() -> frozenset[str]:
     """Every key a cell or part file may use, for "did you mean" on an unknown one."""
-    models = (Cell, RobotSpec, Tool, PlacedShape, Obstacle, Part, Task, Neighbor, JointLimit)
-    models += (SensorMount, DepthSensor, Bounds, UnknownSpace, Annotation, Planning, Pose)
-    models += (Box, Cylinder, Sphere, Mesh)
+    models: tuple[type[Strict], ...] = (Cell, RobotSpec, Tool, PlacedShape, Obstacle, Part, Task)
+    models += (Neighbor, JointLimit, SensorMount, DepthSensor, Bounds, UnknownSpace, Annotation)
+    models += (Planning, Pose, Box, Cylinder, Sphere, Mesh)
     return frozenset(name for m in models for name in m.model_fields)
 
 
