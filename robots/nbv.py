@@ -37,7 +37,7 @@ from robots.cell import Cell, DepthSensor
 from robots.collision import CollisionWorld
 from robots.observation import Observation
 from robots.robot import Robot
-from robots.sensors import sensor_pose
+from robots.sensors import camera_rays, sensor_pose
 
 SEE_THROUGH = 0.8  # chance that an unseen voxel a ray crosses is empty
 DISTANCES = (0.25, 0.4, 0.6)  # m from the camera to the point it is aimed at
@@ -45,9 +45,9 @@ TARGETS = 3  # points of the blocked regions aimed at
 AIM_STARTS = 5  # starts of the aiming: the current configuration, then random ones about it
 AIM_SPREAD = 0.6  # rad: standard deviation of the aiming's starts about the current one
 LOCAL_MOVES = (0.05, 0.15, 0.3, 0.6)  # rad: standard deviations of the moves sampled
-LOCAL_SAMPLES = 30  # moves per standard deviation
+LOCAL_SAMPLES = 25  # moves per standard deviation
 JOINT_MOVES = (-1.0, -0.5, -0.2, 0.2, 0.5, 1.0)  # rad: one joint alone
-SCORED = 120  # known-free candidates scored, the nearest first
+SCORED = 80  # known-free candidates scored, the nearest first
 RAY_VOXELS = 800  # region voxels a camera's rays are cast to (a random subset beyond)
 SURFACE_SPACING = 0.01  # m between the sample points of a robot body's surface
 
@@ -117,9 +117,12 @@ class Visibility:
         self.members = [[region[tuple(cells.T)] for region in group] for group in regions]
         log_pass = np.where(unseen, np.log(SEE_THROUGH), 0.0)
         self.log_pass = np.where(solid, -np.inf, log_pass).ravel()
-        self.fixed = [
-            self._rays(s, s.pose.matrix()) for s in cell.sensors if s.mount is None
-        ]  # the robot's voxels are all that changes their view
+        # A fixed camera's view changes only with the robot's voxels; and it sees none of the
+        # voxels its pixel rays never pass (`passed`), however often it captures.
+        self.fixed = []
+        for s in (s for s in cell.sensors if s.mount is None):
+            chance, flat = self._rays(s, s.pose.matrix())
+            self.fixed.append((chance * passed(s, observation)[tuple(cells.T)], flat))
         self.mounted = [s for s in cell.sensors if s.mount is not None]
 
     def _rays(self, sensor: DepthSensor, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -171,6 +174,25 @@ class Visibility:
         return float(
             np.mean([max(seen[m].sum() / max(m.sum(), 1) for m in group) for group in self.members])
         )
+
+
+_PASSED: dict[tuple, np.ndarray] = {}
+
+
+def passed(sensor: DepthSensor, observation: Observation) -> np.ndarray:
+    """The voxels a fixed camera's pixel rays pass, sampled as fusion samples them (every
+    half voxel within range; nothing in the way): a voxel between its rays is never seen
+    by it, however often it captures (computed once per camera and grid)."""
+    key = (sensor.model_dump_json(), tuple(observation.origin), observation.size, observation.shape)
+    if key not in _PASSED:
+        origin, directions = camera_rays(sensor)
+        near, far = sensor.range
+        out = np.zeros(observation.shape, dtype=bool)
+        for s in np.arange(near, far, observation.size / 2):
+            ijk, inside = observation.index(origin + s * directions)
+            out[tuple(ijk[inside].T)] = True
+        _PASSED[key] = out
+    return _PASSED[key]
 
 
 def look_at(

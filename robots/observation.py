@@ -11,11 +11,11 @@ Each return is also compared with the depth the CAD model predicts along its ray
 differs by more than the sensor noise allows (EXPLAINED_SIGMAS standard deviations) is
 unexplained, something CAD lacks, however close to a CAD surface it lies. The planning
 obstacles are then: voxels with unexplained returns (the CAD bodies stay exact, as bodies),
-unknown voxels when the policy is conservative (except in the layer against CAD surfaces,
-which rays cannot carve) except the voxels the robot's own geometry touches at the
-observation pose (`robot_cleared`: its surface passes through them or their centre lies
-inside it, found exactly; it is there, so nothing else is, and its start stays valid),
-annotated free regions cleared, all grown by the safety margin. No voxel beyond the robot's
+and when the policy is conservative the unseen voxels (`unseen`: unknown, those against
+CAD surfaces too, but not the voxels the robot's own geometry touches at the observation
+pose (`robot_cleared`: its surface passes through them or their centre lies inside it,
+found exactly; it is there, so nothing else is, and its start stays valid), nor annotated
+free regions), all grown by the safety margin. No voxel beyond the robot's
 body is cleared: the rest of its shadow is unknown like any other unseen space, an obstacle
 to the conservative policy until a camera sees it. Annotated keep-out zones and sketched
 obstacles join the CAD bodies.

@@ -57,7 +57,6 @@ REACH_TRIES = 4  # best views tried in turn until one is reachable through known
 CANDIDATE_ROUNDS = 2  # draws of candidate views before a blocked motion has no view
 REGION_STEP = 0.05  # rad between the configurations whose bodies make the blocked region
 NEW_VIEW = 0.2  # rad: a view this close (every joint) to one taken would see the same again
-WAY_TIME_FACTOR = 3  # × the motion time limit, for the way the optimistic model allows
 SOLUTIONS = 4  # IK solutions of a blocked task whose approaches are looked at
 
 
@@ -136,10 +135,7 @@ class ActiveViews:
         straight = np.array([builder.q, goal])
         ways = [densify(straight, REGION_STEP)]
         if not path_is_free(world, straight, self.options.motion.resolution):
-            longer = dataclasses.replace(
-                self.options.motion, time_limit=WAY_TIME_FACTOR * self.options.motion.time_limit
-            )
-            way = plan_motion(world, builder.q, goal, longer)
+            way = plan_motion(world, builder.q, goal, self.options.motion)
             if way.ok:
                 ways.append(densify(way.path, REGION_STEP))
             elif (

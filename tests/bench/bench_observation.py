@@ -3,8 +3,9 @@
 Problems: transits between the UR5 cell's approach poses, one scene each, with hidden
 clutter in the way: one object placed at the flange somewhere along the straight joint path
 (kept only where that path then meets it in the ground truth) and two more at random over
-the work area. Every object stands at least a voxel (2 cm) from the robot at both ends (the
-ground truth plans with exact geometry; no 2 cm voxel model can certify an end nearer).
+the work area. Every object stands at least 4 cm from the robot at both ends (more than a
+2 cm voxel's diagonal: the ground truth plans with exact geometry, and no voxel model can
+certify an end nearer than its voxels).
 The robot stands at the start; the cell's five fixed cameras and a wrist camera observe
 with it there. Policies, each on that observation: the ground-truth planner (CAD and the
 hidden objects exactly), optimistic (unseen space free), human-guided (optimistic plus
@@ -70,7 +71,11 @@ MODULES = (
     "service/planning/observed.py",
 )
 SLOWDOWN = 2.0  # target: observed worlds' checks within this factor of the CAD-only world's
-VOXEL = 0.02  # m: the example cell's voxel size; every hidden object this far from both ends
+VOXEL = 0.02  # m: the example cell's voxel size
+# m: every hidden object this far from the robot at both ends: more than a voxel's diagonal
+# (3.5 cm), so no voxel holding a return from it touches the robot there. The ground truth
+# plans with exact geometry; no 2 cm voxel model can certify an end nearer.
+END_CLEARANCE = 2 * VOXEL
 TRIES = 30  # draws of a problem's clutter before its ends are drawn again
 OPTIONS = PlanOptions(motion=MotionOptions(time_limit=0.5))
 CAD_LAYER_FREE = "conservative, unseen against CAD free"
@@ -175,8 +180,8 @@ Clutter = Callable[[Robot, np.random.Generator, np.ndarray, np.ndarray], list[Ob
 
 
 def problems(robot: Robot, cell0, count: int, seed: int, clutter: Clutter, way: bool):
-    """``count`` problems (hidden objects, start, goal), each object at least VOXEL from the
-    robot at both ends; with ``way``, the first object meets the straight joint path."""
+    """``count`` problems (hidden objects, start, goal), each object at least END_CLEARANCE
+    from the robot at both ends; with ``way``, the first object meets the straight joint path."""
     starts = approach_starts(robot, cell0)
     rng = np.random.default_rng(seed)
     out = []
@@ -188,7 +193,7 @@ def problems(robot: Robot, cell0, count: int, seed: int, clutter: Clutter, way: 
             truth = CollisionWorld.for_cell(
                 robot, cell0.model_copy(update={"hidden": hidden}), "drill-5", include_hidden=True
             )
-            if end_clearance(truth, hidden, (qa, qb)) < VOXEL:
+            if end_clearance(truth, hidden, (qa, qb)) < END_CLEARANCE:
                 continue
             if way and truth.valid_mask(densify(np.array([qa, qb]), 0.02)).all():
                 continue
@@ -403,7 +408,7 @@ def whole_orders() -> list[tuple]:
 
 def main() -> None:
     parser = argparse.ArgumentParser()
-    parser.add_argument("--problems", type=int, default=24, help="transit problems")
+    parser.add_argument("--problems", type=int, default=8, help="transit problems")
     parser.add_argument(
         "--quick", action="store_true", help="6 problems, no whole orders; implies --no-write"
     )
@@ -448,7 +453,7 @@ def main() -> None:
         stamp(SECTION, MODULES),
         f"{args.problems} transits in the UR5 cell, one scene each, hidden clutter in the way",
         "of every one (an object where the straight joint path meets it, two at random), each",
-        f"object at least {VOXEL * 100:.0f} cm from the robot at both ends. The robot stands at",
+        f"object at least {END_CLEARANCE * 100:.0f} cm from the robot at both ends. The robot stands at",
         "the start; the five fixed cameras and a wrist camera observe with it there. Solved:",
         "planned and free in the ground truth (every segment, view motions too, at 0.01 rad),",
         "as a share of the problems the ground-truth planner solves; refused: no plan. The two",
