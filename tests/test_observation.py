@@ -231,6 +231,38 @@ def test_only_the_robots_own_volume_is_known_free(ur5, ur5_cell, observer) -> No
     )
 
 
+def test_unseen_space_against_cad_is_an_obstacle(ur5, ur5_cell, observer) -> None:
+    """A 1 cm cube on the table where neither the front nor the top camera sees (the arm's
+    shadow): its voxel touches the table's and stays unknown, and the conservative model
+    counts it (until 2026-12-23 unknown voxels against CAD were free, the cube with them);
+    a voxel against the table that rays passed beside CAD's own returns is not counted."""
+    two = [s for s in ur5_cell.sensors if s.name in ("cam-front", "cam-top")]
+    cell = ur5_cell.model_copy(update={"hidden": [], "sensors": two})
+    meshes = robot_meshes(observer, ur5.home)
+    empty = observe(cell, observer, ur5.home)
+    own = _rasterize(meshes, empty, exact=True)
+    table_layer = np.zeros(empty.shape, dtype=bool)
+    table_layer[:, :, 0] = True  # the grid starts on the table top (z 0.75)
+    for ijk in np.argwhere(table_layer & (empty.state == UNKNOWN) & ~own)[::7]:
+        centre = empty.origin + (ijk + 0.5) * empty.size
+        cube = Obstacle(
+            name="on-the-table",
+            geometry=Box(type="box", size=(0.01, 0.01, 0.01)),
+            pose={"xyz": [float(centre[0]), float(centre[1]), 0.755]},
+        )
+        hidden = cell.model_copy(update={"hidden": [cube]})
+        seen = observe(hidden, observer, ur5.home)
+        if seen.state[tuple(ijk)] == UNKNOWN and not seen.unexplained_hits.any():
+            break
+    else:
+        pytest.fail("no unseen voxel on the table to hide a cube in")
+    model = observed_model(hidden, seen, meshes, "conservative")
+    unknown = next(v for v in model.voxels if v.name == "voxels:unknown")
+    assert unknown.contains(np.array([[centre[0], centre[1], 0.755]]))[0]
+    passed = table_layer & (seen.free_hits > 0) & (seen.state != OCCUPIED)
+    assert passed.any() and not (unknown.mask & passed).any(), "rays passed them: seen"
+
+
 def test_cell_file_annotations_load(tmp_path) -> None:
     import yaml
 
