@@ -5,8 +5,9 @@ An answer must count: an engineer who said "B over A" and then sees the refitted
 prefer A has been ignored. Against many demos a preference factor worth a few demos barely
 moves the weights (8 demos' worth among 180 moved the review page's 67 % for A to 68 %), so
 the refit raises the preference weight, ×ESCALATION at a time up to one answer worth as much
-as every demo (MAX_SHARE), while that makes the refitted reward agree with more answers
-(`preferences.honoured`): answers that contradict each other or the demos stop it there.
+as every demo (MAX_SHARE), while the refitted reward disagrees with an answer
+(`preferences.honoured`), and keeps the least weight that honours the most answers: where
+answers contradict each other, or the demos beyond that, some stay unmet.
 """
 
 from __future__ import annotations
@@ -82,8 +83,6 @@ def update(
         fits.append(_Fit(weight, fitted, start, *honoured(used, preferences, spec, fitted.weights)))
         last = fits[-1]
         if not escalate or last.agreed == last.decidable or weight >= cap:
-            break
-        if len(fits) > 1 and last.agreed <= fits[-2].agreed:
             break
         weight = min(cap, weight * ESCALATION)
     kept = max(fits, key=lambda f: (f.agreed, -f.weight))  # the least weight that honours most
