@@ -112,7 +112,7 @@ class Visibility:
             cells = cells[np.sort(rng.choice(len(cells), RAY_VOXELS, replace=False))]
         self.weight = union.sum() / max(len(cells), 1)  # region voxels each ray stands for
         self.centres = observation.origin + (cells + 0.5) * observation.size
-        self.flat = np.ravel_multi_index(tuple(cells.T), observation.shape)
+        self.flat: np.ndarray = np.asarray(np.ravel_multi_index(tuple(cells.T), observation.shape))
         # Per group (blocked motion or task), per region: which rays' voxels it holds.
         self.members = [[region[tuple(cells.T)] for region in group] for group in regions]
         log_pass = np.where(unseen, np.log(SEE_THROUGH), 0.0)
@@ -120,7 +120,9 @@ class Visibility:
         # A fixed camera's view changes only with the robot's voxels; and it sees none of the
         # voxels its pixel rays never pass (`passed`), however often it captures.
         self.fixed = []
-        for s in (s for s in cell.sensors if s.mount is None):
+        for s in cell.sensors:
+            if s.pose is None:  # on the robot: its rays move with it (`chance`)
+                continue
             chance, flat = self._rays(s, s.pose.matrix())
             self.fixed.append((chance * passed(s, observation)[tuple(cells.T)], flat))
         self.mounted = [s for s in cell.sensors if s.mount is not None]
