@@ -120,7 +120,7 @@ def prefer_command(
 
 def correct_command(
     corrections: Annotated[
-        Path, typer.Argument(help="Correction file, .jsonl (docs/formats.md).", show_default=False)
+        Path, typer.Argument(help="Correction file, .jsonl (docs/review.md).", show_default=False)
     ],
     part: Annotated[
         list[Path] | None,
