@@ -46,12 +46,26 @@ def test_plan_motion_writes_a_path_from_start_to_goal(scene: Path, tmp_path: Pat
     assert np.allclose(path[-1], [float(v) for v in GOAL.split(",")])
 
 
+def test_plan_motion_time_gives_the_timed_path(scene: Path, tmp_path: Path) -> None:
+    """Issue 29, item 8: as gRPC PlanMotion, a trajectory timed within the robot's limits."""
+    args = ["plan-motion", str(scene), "--start", START, "--goal", GOAL, "--time", "--json"]
+    result = runner.invoke(app, args)
+    assert result.exit_code == 0, result.output
+    timed = json.loads(result.stdout)["trajectory"]
+    t, q = np.array(timed["t"]), np.array(timed["q"])
+    assert t[0] == 0 and np.all(np.diff(t) > 0) and timed["duration"] == pytest.approx(t[-1])
+    assert np.allclose(q[0], [float(v) for v in START.split(",")], atol=1e-9)
+    assert np.allclose(timed["qd"][-1], 0, atol=1e-6)
+    text = runner.invoke(app, args[:-1])
+    assert "timed: " in text.stdout and " s of motion" in text.stdout
+
+
 @pytest.mark.parametrize(
     ("args", "message"),
     [
         (["--start", "0,0,nan,0,0,0", "--goal", GOAL], "--start[2]: must be a finite number"),
         (["--start", START, "--goal", "1,2"], "goal: expected 6 joint positions"),
-        (["--start", START, "--goal", GOAL, "--time-limit", "0"], "time_limit: must be in"),
+        (["--start", START, "--goal", GOAL, "--time-limit", "0"], "--time-limit: must be a pos"),
         (["--start", START, "--goal", GOAL, "--tool", "drill"], "--tool: unknown 'drill'"),
         (["--start", START, "--goal", GOAL, "--goal-bias", "2"], "goal_bias: must be in [0, 1]"),
         (["--start", START, "--goal", GOAL, "--resolution", "1"], "resolution: must be in"),

@@ -424,6 +424,7 @@ def plan_motion_command(
             f"{result['planner']}: {plural(len(result['path']), 'waypoint')}, planning "
             f"{result['planning_time']:.3f} s, total {result['total_time']:.3f} s{timing}",
             highlight=False,
+            soft_wrap=True,
         )
 
 
