@@ -132,8 +132,8 @@ class Model:
         if get(data, "format", str, "format") != FORMAT:
             raise fail("format", f"expected {FORMAT!r}, got {data['format']!r}")
         version = get(data, "format_version", int, "format_version")
-        if version != FORMAT_VERSION:
-            raise fail("format_version", f"unsupported version {version}")
+        if version not in READABLE_VERSIONS:
+            raise fail("format_version", f"unsupported version {version} (reads 1 and 2)")
         features = get(data, "features", dict, "features")
         names = get(features, "names", list, "features.names")
         config = get(features, "config", dict, "features.config")
