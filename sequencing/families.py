@@ -161,8 +161,7 @@ def _score_fold(
     booster = load_ranker(fold.ranker) if fold.ranker else None
     plan_model = None
     if len(d.plan_cols):
-        names = {d.sel.layout[i]: float(fold.plan[i]) for i in d.plan_cols}
-        plan_model = Model.linear(names)
+        plan_model = Model.linear({d.sel.layout[i]: float(fold.plan[i]) for i in d.plan_cols})
     for key in fold.held:
         part_id, orders = _demos_of(key, demos)
         part = d.compiled(part_id)
@@ -224,7 +223,7 @@ def choose_family(
     sel = selection
     all_data = [c.columns(d.rank_cols) for c in sel.data.values()]
     strength = float(d.start.path[start_at]) if len(d.start.path) else 0.0
-    cv_first = start_hits / max(start_count, 1)
+    cv_first = (start_hits / max(start_count, 1)).tolist()
     start = d.start.record(d.start.fit(keys, strength), strength, cv_first) if split else None
     accuracy = {n: float(np.mean(v)) for n, v in pooled.items()} if split else None
     chosen = PLAN

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 import torch
@@ -209,7 +210,7 @@ def _step_first(model: Model, taskset: TaskSet, part: PartFeatures, how: str) ->
     return ScoredOrder(order, tuple(taskset.ids[j] for j in order), score)
 
 
-def _ranker_order(record: dict, taskset: TaskSet, first: int | None) -> np.ndarray:
+def _ranker_order(record: dict[str, Any], taskset: TaskSet, first: int | None) -> np.ndarray:
     """The ranker's order (`ranker`), over the candidate columns it was fitted on."""
     from sequencing.ranker import load_ranker, ranker_scorer
 
