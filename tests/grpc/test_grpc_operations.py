@@ -219,3 +219,22 @@ def test_cellseq_operations_cancel_and_unknown_names(served):
     assert waited.exit_code == 1 and "CANCELLED" in waited.stderr
     no_name = cli.invoke(app, ["train", "--server", address])
     assert no_name.exit_code == 2 and "--name" in no_name.stderr
+
+
+def test_an_id_not_stored_names_the_nearest_stored_ones(served):
+    """Issue 29, item 3, over gRPC: a mistyped part id or model name is NOT_FOUND with the
+    ids the store has that are nearest to it."""
+    _, client = served
+    request = pb.PlanSequenceRequest(
+        part=pb.PartSource(stored_id="plate-bb"), model=pb.ModelSource(ref="plates")
+    )
+    with pytest.raises(grpc.RpcError) as part:
+        client.plan_sequence(request, timeout=60)
+    assert part.value.code() == grpc.StatusCode.NOT_FOUND
+    assert "nearest stored: plate-b" in part.value.details()
+    request.part.stored_id = "plate-b"
+    request.model.ref = "platez"
+    with pytest.raises(grpc.RpcError) as model:
+        client.plan_sequence(request, timeout=60)
+    assert model.value.code() == grpc.StatusCode.NOT_FOUND
+    assert "model 'platez' is not in the store" in model.value.details()
