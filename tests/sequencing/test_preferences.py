@@ -16,8 +16,9 @@ from sequencing.preferences import (
     Preference,
     PreferenceError,
     comparison_choices,
+    honoured,
 )
-from sequencing.proposals import kendall_distance, propose, returns
+from sequencing.proposals import distinct_returns, kendall_distance, propose, returns
 from sequencing.questions import (
     MAX_RANKED,
     QuestionError,
@@ -192,6 +193,46 @@ def test_active_questions_pick_the_most_informative_pair() -> None:
     same = np.zeros((4, len(model.spec.layout)))
     gain, p = information(same, np.ones(len(model.spec.layout)), np.zeros(len(model.spec.layout)))
     assert gain == pytest.approx(0.0, abs=1e-12) and p == 0.5  # certain weights: nothing to learn
+
+
+def test_an_answered_question_is_not_asked_again() -> None:
+    parts = [plate(s, part_id=f"p{s}") for s in range(3)]
+    demos = {ts.part_id: [sequence_part(Model.linear(HIDDEN), ts).orders[0].order] for ts in parts}
+    model = train(parts, demos, TrainConfig(features=FEATURES))
+    first = ask(model, parts[0], "active", seed=0)
+    shown = {tuple(first.first.order), tuple(first.second.order)}
+    for strategy in ("active", "random"):
+        again = ask(model, parts[0], strategy, seed=0, answered=[list(shown)])
+        assert {tuple(again.first.order), tuple(again.second.order)} != shown
+    ranked = ask_ranking(model, parts[0], 3, seed=0)
+    asked = [[tuple(p.order) for p in ranked.proposals]]
+    other = ask_ranking(model, parts[0], 3, seed=0, answered=asked)
+    assert {tuple(p.order) for p in other.proposals} != set(asked[0])
+
+
+def test_orders_with_the_same_return_and_features_count_as_one() -> None:
+    values = np.array([2.0, 1.0, 1.0, 1.0])
+    phi = np.array([[1.0, 0.0], [0.5, 0.5], [0.5, 0.5], [0.0, 1.0]])  # 1 and 2: mirror images
+    assert distinct_returns(values, phi).tolist() == [0, 1, 3]
+    ts = plate(6, 3, 4)
+    model = Model.linear(HIDDEN)
+    found = propose(model, ts, k=6, min_distance=0.0)
+    _, summed = returns(model, model.compile(ts), np.stack([p.order for p in found]))
+    keys = {(round(p.reward, 9), *np.round(f, 9)) for p, f in zip(found, summed, strict=True)}
+    assert len(keys) == len(found)
+
+
+def test_honoured_counts_the_answers_the_weights_agree_with() -> None:
+    ts = plate(4)
+    truth = Model.linear(HIDDEN)
+    a, b = random_orders(ts, 2, np.random.default_rng(0))
+    value, _ = returns(truth, truth.compile(ts), np.array([a, b]))
+    better, worse = (a, b) if value[0] > value[1] else (b, a)
+    spec = truth.spec
+    assert honoured([ts], [Preference.pick("p", better, worse)], spec, truth.weights) == (1, 1)
+    assert honoured([ts], [Preference.pick("p", worse, better)], spec, truth.weights) == (0, 1)
+    flat = dict.fromkeys(truth.weights, 0.0)  # no weights: each answer unmet, still decidable
+    assert honoured([ts], [Preference.pick("p", better, worse)], spec, flat) == (0, 1)
 
 
 def test_ranking_questions_weigh_every_ranking_of_the_proposals() -> None:
