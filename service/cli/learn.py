@@ -282,13 +282,18 @@ def sequence(
     --model plates.model.json --top-k 3
     """
     from service.cli.preflight import ArgumentError
-    from service.learning.storeids import StoreError, check_ids
 
     try:  # paths, ids and options before the learner (torch) is imported
         part_file, model_file = _part_and_model(part, model)
-        check_ids(db, None if part_file else part, None if model_file else model)
-    except (ArgumentError, StoreError) as e:
+    except ArgumentError as e:
         fail_input(e, as_json)
+    if part_file is None or model_file is None:  # an id: the store's tables (SQLAlchemy)
+        from service.learning.storeids import StoreError, check_ids
+
+        try:
+            check_ids(db, None if part_file else part, None if model_file else model)
+        except StoreError as e:
+            fail_input(e, as_json)
     from sequencing.threads import set_torch_threads
     from service.learning.training import (
         order_part,
@@ -297,6 +302,7 @@ def sequence(
         resolve_part,
         search_explained,
     )
+    from service.store.db import StoreError
 
     set_torch_threads()
     try:
