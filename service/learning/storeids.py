@@ -23,7 +23,7 @@ def check_ids(db: str | None, part_id: str | None, model_ref: str | None) -> Non
     id; nothing is opened when neither is)."""
     if part_id is None and model_ref is None:
         return
-    store = open_store(db, must_exist=True)
+    store = open_store(db, must_exist=True, upgrade=False)  # reading two columns: no migration
     try:
         if part_id is not None:
             check_part(store, part_id)
