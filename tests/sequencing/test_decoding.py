@@ -50,7 +50,7 @@ def test_a_step_by_step_demonstrator_is_followed_step_by_step(greedy_model):
     # chosen by the folds: at least as accurate as the plan and the ranker there (a tie
     # goes to the step model)
     assert chosen["demo_accuracy"][STEPS] >= max(chosen["demo_accuracy"].values())
-    assert len(chosen["folds"]) == 6 and chosen["chosen_by"]
+    assert len(chosen["folds"]) == 5 and chosen["chosen_by"]  # 6 parts, at most 5 folds
     steps = [sequence_part(model, ts) for ts in held]
     assert all(r.method == STEPS for r in steps)
     for ts, result in zip(held, steps, strict=True):

@@ -9,6 +9,7 @@ import pytest
 
 from sequencing import TrainConfig, cross_validate, sequence_part, train
 from sequencing.candidates import candidate_features, candidate_quantities
+from sequencing.decoding import PLAN, policy
 from sequencing.metrics import position_accuracy
 from sequencing.selection import one_standard_error
 from sequencing.simulate.partgen import layup_mold
@@ -53,11 +54,13 @@ def test_one_demo_per_part_picks_out_a_greedy_rule(molds):
     demos = {ts.part_id: [rule_order(ts, rule)] for ts in train_parts}
     model = train(train_parts, demos, TrainConfig())
     chosen = model.training["selection"]
-    assert chosen["chosen"] == len(model.spec.names) < chosen["candidates"]
+    assert chosen["chosen"] == len(model.spec.names) + len(chosen["history"])
+    assert chosen["chosen"] < chosen["candidates"]
     assert any(n.endswith(":curvature") for n in model.spec.names), model.spec.names
     for ts in held:
         found = sequence_part(model, ts)
-        assert found.method == "exact"
+        # the family the folds chose: the plan (exact on 10-12 regions) or a step family
+        assert found.method == ("exact" if policy(model) == PLAN else policy(model))
         assert position_accuracy(found.orders[0].order, rule_order(ts, rule)) >= 0.6
     report = cross_validate(train_parts, demos, model, max_folds=3)
     methods = report["methods"]
