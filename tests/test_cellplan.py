@@ -7,6 +7,7 @@ import json
 
 import numpy as np
 import pytest
+from planpoints import ball, on_the_path
 
 from robots.motion import densify
 from robots.reachability import worlds_for
@@ -69,10 +70,14 @@ def test_planned_trajectories_pass_an_independent_dense_check(
 
 
 def test_a_plan_through_a_hidden_obstacle_fails_and_names_it(ur5, ur5_cell, cad_plan) -> None:
-    report = validate_plan(ur5, ur5_cell, segments(cad_plan))
+    """The CAD-only plan, with a hidden ball added on its way (so whatever way it took)."""
+    across = ball("unseen-ball", on_the_path(ur5, cad_plan))
+    cell = ur5_cell.model_copy(update={"hidden": [*ur5_cell.hidden, across]})
+    report = validate_plan(ur5, cell, segments(cad_plan))
     assert not report.valid
     assert report.collisions and all(c.hidden for c in report.collisions)
-    assert {c.b for c in report.collisions} <= {o.name for o in ur5_cell.hidden}
+    assert "unseen-ball" in {c.b for c in report.collisions}
+    assert {c.b for c in report.collisions} <= {o.name for o in cell.hidden}
     first = report.collisions[0]
     assert 0 <= first.t_start <= first.t_end <= report.cycle_time
 

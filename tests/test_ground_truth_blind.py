@@ -6,9 +6,10 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from robots.cell import Cell, Obstacle
-from robots.geometry import Pose, Sphere
-from robots.kinematics import frame_pose
+from planpoints import ball, on_the_path
+
+from robots.cell import Cell
+from robots.geometry import Pose
 from robots.robot import Robot
 from service.learning.ordering import resolve_order
 from service.planning.planfile import write_plan
@@ -34,14 +35,6 @@ def _plan(robot: Robot, cell: Cell, path: Path) -> tuple[bytes, ValidatedPlan]:
     return json.dumps(record, sort_keys=True).encode(), run
 
 
-def _across_the_path(robot: Robot, run: ValidatedPlan) -> Pose:
-    """A place on the flange's way, halfway along the plan's longest transit."""
-    transits = [s.segment for s in run.plan.segments if s.segment.kind == "transit"]
-    longest = max(transits, key=lambda s: len(s.trajectory.q))
-    q = longest.trajectory.q[len(longest.trajectory.q) // 2]
-    return Pose(xyz=tuple(float(v) for v in frame_pose(robot, q, robot.flange).translation))
-
-
 def test_moving_unseen_hidden_obstacles_leaves_the_plan_byte_identical(
     ur5: Robot, ur5_cell: Cell, tmp_path: Path
 ) -> None:
@@ -51,16 +44,12 @@ def test_moving_unseen_hidden_obstacles_leaves_the_plan_byte_identical(
     validation's contacts, as the old re-observation rounds did, replans around the ball and
     fails this test."""
     blind = ur5_cell.model_copy(update={"sensors": []})
-    far = Obstacle(
-        name="unseen-ball",
-        geometry=Sphere(type="sphere", radius=0.05),
-        pose=Pose(xyz=(20.0, 20.0, 0.5)),
-    )
+    far = ball("unseen-ball", Pose(xyz=(20.0, 20.0, 0.5)))
     elsewhere, run_elsewhere = _plan(
         ur5, blind.model_copy(update={"hidden": [far]}), tmp_path / "a"
     )
-    ball = far.model_copy(update={"pose": _across_the_path(ur5, run_elsewhere)})
-    in_the_way, run = _plan(ur5, blind.model_copy(update={"hidden": [ball]}), tmp_path / "b")
+    across = far.model_copy(update={"pose": on_the_path(ur5, run_elsewhere.plan)})
+    in_the_way, run = _plan(ur5, blind.model_copy(update={"hidden": [across]}), tmp_path / "b")
     assert run_elsewhere.validation.valid
     assert {e.b for e in run.validation.collisions} == {"unseen-ball"}
     assert in_the_way == elsewhere
