@@ -46,7 +46,7 @@ class BeamResult:
     blocked: tuple[str, ...]  # reachable ids that must follow an unreachable one
 
 
-def _excluded(taskset: TaskSet, active: np.ndarray) -> tuple[tuple[str, ...], tuple[str, ...]]:
+def excluded(taskset: TaskSet, active: np.ndarray) -> tuple[tuple[str, ...], tuple[str, ...]]:
     reach = np.ones(taskset.n, dtype=bool) if taskset.reachable is None else taskset.reachable
     unreachable = tuple(taskset.ids[i] for i in np.flatnonzero(~reach))
     blocked = tuple(taskset.ids[i] for i in np.flatnonzero(reach & ~active))
@@ -228,7 +228,7 @@ def beam_search(
             break
         found.setdefault(tuple(roll.orders[i].tolist()), float(roll.score[i]))
     ranked = sorted(found.items(), key=lambda kv: -kv[1])
-    unreachable, blocked = _excluded(taskset, part.active)
+    unreachable, blocked = excluded(taskset, part.active)
     return BeamResult(
         orders=[
             ScoredOrder(np.array(o, dtype=np.int64), tuple(taskset.ids[j] for j in o), s)

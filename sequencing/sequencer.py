@@ -25,7 +25,7 @@ import numpy as np
 import torch
 
 from sequencing import decoding as decodings
-from sequencing.beam import BeamResult, ScoredOrder, beam_search, future_bound
+from sequencing.beam import BeamResult, ScoredOrder, beam_search, excluded, future_bound
 from sequencing.features import FeatureSpec, PartFeatures, compile_part, split_name
 from sequencing.lattice import LatticeTooLarge
 from sequencing.model import Model
@@ -150,10 +150,14 @@ def sequence_part(
 ) -> SequenceResult:
     """The best orders of a part under the model (module doc), best first.
 
-    ``decoding``: "plan" (the best whole orders) or "steps" (the step model's greedy order
-    first, then the best whole orders; `decoding`); by default the model's own."""
+    ``decoding``: "plan" (the best whole orders), "steps" or "ranker" (that family's order
+    first, then the best whole orders; `decoding`); by default the model's own. A step
+    family asked for one order searches no plan: its gap is then the reward's bound."""
     ordered, perm = canonical(taskset)
     part = model.compile(ordered)
+    chosen = decoding or decodings.policy(model)
+    if chosen in (decodings.STEPS, decodings.RANKER) and top_k == 1:
+        return _steps_alone(model, ordered, perm, part, chosen)
     beam: BeamResult = beam_search(model, ordered, width=width, top_k=max(top_k, 4))
     found = list(beam.orders)
     try:
@@ -168,7 +172,6 @@ def sequence_part(
         ]
     method = "exact" if ex is not None else "beam"
     ranked = _rank(ordered, found)
-    chosen = decoding or decodings.policy(model)
     if chosen in (decodings.STEPS, decodings.RANKER):
         greedy = _step_first(model, ordered, part, chosen)
         ranked = [greedy] + [o for o in ranked if not np.array_equal(o.order, greedy.order)]
@@ -188,6 +191,22 @@ def sequence_part(
         gap_bound=gap,
         unreachable=beam.unreachable,
         blocked=beam.blocked,
+    )
+
+
+def _steps_alone(
+    model: Model, ordered: TaskSet, perm: np.ndarray, part: PartFeatures, how: str
+) -> SequenceResult:
+    """A step family's order alone (top_k 1): no plan searched for orders after it, so its
+    gap is the linear reward's bound (`_gap_bound`), not the distance to an optimum."""
+    first = _step_first(model, ordered, part, how)
+    unreachable, blocked = excluded(ordered, part.active)
+    return SequenceResult(
+        orders=[ScoredOrder(perm[first.order], first.ids, first.score)],
+        method=how,
+        gap_bound=_gap_bound(model, ordered, first.score),
+        unreachable=unreachable,
+        blocked=blocked,
     )
 
 
