@@ -6,6 +6,7 @@ one unmeasured run. Cold: the page cache dropped before each run (root only; els
 so the packages' files are read from disk as on a first call after boot.
 
     .venv/bin/python tests/bench/bench_cli_startup.py [--before REV] [--runs 5] [--no-write]
+        [--warm-only]
 (docs/benchmarks/cli-startup.md)
 """
 
@@ -63,6 +64,43 @@ def commands(plan: Path) -> dict[str, list[str]]:
     }
 
 
+FAIL_S = 1.0  # issue 29, item 2: a bad path, id or option fails within this, idle machine
+
+
+def failures(tmp: Path, store: Path) -> dict[str, list[str]]:
+    """Commands given a bad path, option or id (exit 2 expected)."""
+    out = str(tmp / "p.json")
+    return {
+        "plan --cell /nonexistent.yaml": ["plan", "--cell", "/nonexistent.yaml", "--out", out],
+        "plan --planner RRTstarr": ["plan", "--cell", CELL, "--planner", "RRTstarr", "--out", out],
+        "sequence --part plate-k.yaml (no file)": [
+            "sequence",
+            "--part",
+            "plate-k.yaml",
+            "--model",
+            "plates.model.json",
+        ],
+        "sequence --part plate-zz (not stored)": [
+            "sequence",
+            "--part",
+            "plate-zz",
+            "--model",
+            "plates",
+            "--db",
+            str(store),
+        ],
+        "train --demos nope.jsonl": [
+            "train",
+            "--demos",
+            "nope.jsonl",
+            "--parts",
+            ".",
+            "--out",
+            out,
+        ],
+    }
+
+
 def checkout(rev: str, into: Path) -> Path:
     """The tree of `rev` (git archive: no work tree, no git metadata touched)."""
     data = subprocess.run(["git", "archive", rev], cwd=ROOT, capture_output=True, check=True)
@@ -71,7 +109,9 @@ def checkout(rev: str, into: Path) -> Path:
     return into
 
 
-def run_once(tree: Path, args: list[str], env: dict[str, str], cold: bool) -> float:
+def run_once(
+    tree: Path, args: list[str], env: dict[str, str], cold: bool, codes: tuple[int, ...] = (0, 1)
+) -> float:
     if cold:
         os.sync()
         Path("/proc/sys/vm/drop_caches").write_text("3\n")
@@ -84,15 +124,22 @@ def run_once(tree: Path, args: list[str], env: dict[str, str], cold: bool) -> fl
         timeout=600,
     )
     elapsed = time.perf_counter() - start
-    if proc.returncode not in (0, 1):  # validate exits 1 for an invalid plan: still timed
+    if proc.returncode not in codes:  # validate exits 1 for an invalid plan: still timed
         raise RuntimeError(f"{args}: exit {proc.returncode}: {proc.stderr.decode()[-400:]}")
     return elapsed
 
 
-def median_of(tree: Path, args: list[str], env: dict[str, str], runs: int, cold: bool) -> float:
+def median_of(
+    tree: Path,
+    args: list[str],
+    env: dict[str, str],
+    runs: int,
+    cold: bool,
+    codes: tuple[int, ...] = (0, 1),
+) -> float:
     if not cold:
-        run_once(tree, args, env, cold=False)
-    return statistics.median(run_once(tree, args, env, cold) for _ in range(runs))
+        run_once(tree, args, env, cold=False, codes=codes)
+    return statistics.median(run_once(tree, args, env, cold, codes) for _ in range(runs))
 
 
 def can_drop_caches() -> bool:
@@ -104,8 +151,13 @@ def main() -> None:
     ap.add_argument("--before", default=BEFORE, help="Revision to compare with.")
     ap.add_argument("--runs", type=int, default=5)
     ap.add_argument("--no-write", action="store_true", help="Print only.")
+    ap.add_argument(
+        "--warm-only",
+        action="store_true",
+        help="No cold runs (the cache is shared: not on a busy machine).",
+    )
     args = ap.parse_args()
-    cold = can_drop_caches()
+    cold = can_drop_caches() and not args.warm_only
     with tempfile.TemporaryDirectory() as raw:
         tmp = Path(raw)
         env = {**os.environ, "XDG_DATA_HOME": str(tmp / "data"), "PYTHONDONTWRITEBYTECODE": "1"}
@@ -127,9 +179,48 @@ def main() -> None:
                     figures[name, "cold"] = median_of(tree, cli_args, env, args.runs, cold=True)
             rows.append((label, figures))
             print(label, {k: round(v, 3) for k, v in figures.items()}, flush=True)
-    print(render(rows, args, cold))
+        store = tmp / "store.db"
+        demos, parts = "robots/cells/demos/plates.jsonl", "robots/cells/parts/plates"
+        ingest = [sys.executable, "-c", HARNESS, str(ROOT), "ingest", demos, "--part", parts]
+        subprocess.run([*ingest, "--db", str(store)], cwd=ROOT, env=env, check=True)
+        failed = []
+        for label, cli_args in failures(tmp, store).items():
+            figures = {
+                name: median_of(tree, cli_args, env, args.runs, cold=False, codes=(1, 2))
+                for name, tree in (("before", before), ("now", ROOT))
+            }
+            failed.append((label, figures))
+            print(label, {k: round(v, 3) for k, v in figures.items()}, flush=True)
+    text = render(rows, args, cold) + "\n\n" + render_failures(failed, args)
+    print(text)
     if not args.no_write:
-        write_section(SECTION, render(rows, args, cold))
+        write_section(SECTION, text)
+
+
+def render_failures(rows: list, args: argparse.Namespace) -> str:
+    """Issue 29, item 2: seconds to fail on a bad argument, and the target."""
+    lines = [
+        "### Failing on a bad argument",
+        "",
+        f"Median of {args.runs} warm runs, seconds from start to the error (exit 2; `{args.before}`"
+        " may exit 1 or 2). Load average (1 min) when the table was written: "
+        f"{os.getloadavg()[0]:.2f} (the target is for an idle machine).",
+        "",
+        f"| command | {args.before} s | now s | ratio |",
+        "|---|---|---|---|",
+    ]
+    for label, f in rows:
+        lines.append(
+            f"| `cellseq {label}` | {f['before']:.2f} | {f['now']:.2f} | "
+            f"{f['before'] / f['now']:.1f}× |"
+        )
+    slowest, label = max((f["now"], label) for label, f in rows)
+    lines += [
+        "",
+        f"Target (issue 29, item 2): each ≤ {FAIL_S:g} s: {verdict(slowest <= FAIL_S)} "
+        f"(slowest `cellseq {label}`: {slowest:.2f} s).",
+    ]
+    return "\n".join(lines)
 
 
 def render(rows: list, args: argparse.Namespace, cold: bool) -> str:
