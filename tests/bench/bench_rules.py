@@ -268,7 +268,7 @@ def render(
         )
     lines += ["", TARGETS, *_verdicts(results, names[0], rule_keys, families), ""]
     lines += [
-        "Position accuracy per family (noise 0 / 0.1):",
+        f"Position accuracy per family (noise {' / '.join(f'{p:g}' for p in NOISE)}):",
         "",
         "| rule | family | " + " | ".join(names) + " |",
         "| --- " * (2 + len(names)) + "|",
