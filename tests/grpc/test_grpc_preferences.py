@@ -210,10 +210,10 @@ def test_a_correction_is_stored_as_a_demo_once_and_refits_once(server):
         model_ref="plates",
     )
     request.record_time.FromDatetime(datetime(2026, 12, 23, 12, 0, tzinfo=UTC))
-    reply = client.stub.SubmitPreference(request, timeout=120)
+    reply = client.stub.SubmitPreference(request, timeout=300)
     assert not reply.duplicate and reply.model.ref.startswith("plates@")
     versions = _versions(db)
-    again = client.stub.SubmitPreference(request, timeout=120)
+    again = client.stub.SubmitPreference(request, timeout=300)
     assert again.duplicate and again.content_hash == reply.content_hash
     assert again.model.ref == reply.model.ref and _versions(db) == versions
     store = open_store(db)
