@@ -45,7 +45,7 @@ NGINX = shutil.which("nginx") or "/usr/sbin/nginx"
 PUBLISHED = "listen 8080 http2;"  # the line of deploy/nginx.conf that compose publishes
 REPLICAS = 3
 CLIENTS = 6
-DOWN_SECONDS = 10.0  # the killed replica down under load: two of nginx's fail_timeouts
+DOWN_SECONDS = 10.0  # the killed replica down under load at least two of nginx's fail_timeouts
 PHASE_TIMEOUT = 60.0  # s for what a phase waits for (balance, the replica back) to be seen
 HOME = [0.0, -1.9, 1.9, -1.571, -1.571, 0.0]
 GOAL = [0.5, -1.5, 1.5, -1.571, -1.571, 0.0]
@@ -322,8 +322,15 @@ def test_a_replica_killed_under_load_loses_no_call_and_comes_back(deployment):
             assert _until(lambda: metadata(client.operation(orphan)).state == running)
             killed_at = access.stat().st_size
             victim.kill()
-            time.sleep(DOWN_SECONDS)
-            down = _log_lines(access, killed_at)
+            killed = time.monotonic()
+            # down for two fail_timeouts at least, and until the others served 20 calls
+            others_served = _until(
+                lambda: (
+                    time.monotonic() - killed >= DOWN_SECONDS
+                    and len(_log_lines(access, killed_at)) > 20
+                )
+            )
+            down, down_seconds = _log_lines(access, killed_at), time.monotonic() - killed
             victim.start()
             victim.wait_serving()
             back_at = access.stat().st_size
@@ -337,13 +344,13 @@ def test_a_replica_killed_under_load_loses_no_call_and_comes_back(deployment):
         aborted = client.wait(orphan, timeout=SILENT_LIMIT.total_seconds() + 30)
     print(
         f"served {load.served} calls, {len(load.failed)} failed; while the replica was down"
-        f" nginx tried it {_tried(down, victim.port)} times in {DOWN_SECONDS:.0f} s"
+        f" nginx tried it {_tried(down, victim.port)} times in {down_seconds:.0f} s"
     )
     assert load.failed == [], load.failed[:5]
     assert drained == 0
     assert load.served > 100
     # out while dead: at most an in-flight call and one probe per fail_timeout (5 s) reach it
     assert _served_by(down, victim.port) == 0
-    assert _tried(down, victim.port) <= 2 + DOWN_SECONDS / 5 + 1
-    assert len(down) > 20  # the other replicas served meanwhile
+    assert _tried(down, victim.port) <= 2 + down_seconds / 5 + 1
+    assert others_served, f"{len(down)} calls in {down_seconds:.0f} s while one replica was down"
     assert aborted.done and aborted.error.code == code_pb2.ABORTED
