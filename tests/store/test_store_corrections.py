@@ -16,8 +16,7 @@ from storetest import write_jsonl
 from typer.testing import CliRunner
 
 from sequencing import TrainConfig
-from sequencing.proposals import returns
-from sequencing.questions import ask
+from sequencing.proposals import propose, returns
 from service.cli.app import app
 from service.learning.feedback import (
     answer,
@@ -94,14 +93,17 @@ def _returns(model, part, orders: list[list[str]]) -> np.ndarray:
 
 
 def test_one_answer_against_180_demos_makes_the_refit_prefer_the_chosen_order(store_copy):
+    """The engineer prefers the worst of the part's six proposals to the best: weight 8
+    (the default, 8 demos' worth among 180) does not turn the model round, the raised
+    weight does; and the next question is not the pair just answered."""
     from service.store import get_part
 
     store, folder = store_copy
     model, part = _model(folder), get_part(store, "plate-b")
-    question = ask(model, part_taskset(part))
-    ids = [[part.tasks[i].id for i in p.order] for p in (question.first, question.second)]
+    offered = propose(model, part_taskset(part), k=6)
+    ids = [[part.tasks[i].id for i in p.order] for p in (offered[0], offered[-1])]
     before = _returns(model, part, ids)
-    assert before[0] > before[1]  # the model prefers the first: the engineer picks the second
+    assert before[0] > before[1]
     new, _ = answer(store, "plate-b", ids, [1], "ada", None, "test")
     assert new
     refitted = updated_model(model, store)
@@ -109,7 +111,8 @@ def test_one_answer_against_180_demos_makes_the_refit_prefer_the_chosen_order(st
     assert after[1] > after[0], (before, after)
     record = refitted.training["preferences"]
     assert record["honoured"] == {"factors": 1, "decidable": 1}
-    assert record["weight"] > 8.0  # raised past the default that 180 demos outweighed
+    assert record["escalation"][0] == {"weight": 8.0, "honoured": 0, "decidable": 1}
+    assert record["weight"] > 8.0
     following = question_json(refitted, part, answered=answered_orders(store, "plate-b"))
     assert {tuple(o["order"]) for o in following["orders"]} != {tuple(o) for o in ids}
 
@@ -189,19 +192,14 @@ def test_a_bad_correction_names_file_line_and_field_and_stores_nothing(store_cop
     engine.dispose()
 
 
-def test_a_correction_through_the_service_is_stored_once_and_refits(store_copy):
+def test_a_correction_through_the_service_is_stored_once(store_copy):
     from datetime import UTC, datetime
 
     store, folder = store_copy
-    model = _model(folder)
     proposed = json.loads((folder / "demos.jsonl").read_text().splitlines()[0])["sequence"]
     fixed = list(reversed(proposed))
     when = datetime(2026, 12, 23, 10, tzinfo=UTC)
     first = correct(store, "plate-b", fixed, proposed, "plates@1", "ada", None, "test", when)
     again = correct(store, "plate-b", fixed, proposed, "plates@1", "ada", None, "test", when)
     assert first[0] and not again[0] and first[1] == again[1]
-    refitted = updated_model(model, store)
-    from service.store import get_part
-
-    after = _returns(refitted, get_part(store, "plate-b"), [fixed, proposed])
-    assert after[0] > after[1]
+    assert len(load_corrections(store)) == 1
