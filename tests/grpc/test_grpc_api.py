@@ -119,11 +119,13 @@ def test_plan_cell_reports_its_stages_as_they_happen(client):
     steps = [(t, m.progress) for t, m in arrived[:-1] if m.progress.step]
     planned = [t for t, p in steps if p.step == "planning"]
     replayed = [t for t, p in steps if p.step == "replay"]
-    assert len(planned) >= 3 and len(replayed) >= 3
-    # the first task planned well before the end, the replay after the planning, its last
-    # message before the plan itself
+    # the replay is one compiled call a segment (well under a second for the plate): it may
+    # send a single message, at most one each 0.25 s
+    assert len(planned) >= 3 and replayed, [(t, p.step) for t, p in steps]
+    # the first task planned well before the end, the tasks' messages spread over the
+    # planning, the replay after it, its last message before the plan itself
     assert planned[0] < 0.6 * wall and planned[-1] <= replayed[0] <= replayed[-1] <= wall
-    assert replayed[-1] - replayed[0] > 0.1 * (wall - planned[0]), [t for t, _ in steps]
+    assert planned[-1] - planned[0] > 0.2 * wall, [t for t, _ in steps]
 
 
 def test_plan_sequence_returns_the_top_orders_best_first(client, models):

@@ -49,13 +49,14 @@ def test_train_is_an_operation_with_progress_and_the_model_as_its_response(serve
     assert started.name.startswith("operations/") and not started.done
     assert metadata(started).method == "Train"
     stages, seen, began = [], [], time.monotonic()
-
-    def changed(op) -> None:
-        progress = metadata(op).progress
-        stages.append(progress.stage)
-        seen.append((time.monotonic() - began, progress))
-
-    done = client.wait(started.name, timeout=300, changed=changed)
+    done = started
+    while not done.done and time.monotonic() - began < 300:  # asked often: a short fit is seen
+        time.sleep(0.05)
+        done = client.operation(started.name)
+        progress = metadata(done).progress
+        if not seen or progress != seen[-1][1]:
+            stages.append(progress.stage)
+            seen.append((time.monotonic() - began, progress))
     ended = time.monotonic() - began
     assert done.done and done.WhichOneof("result") == "response", done.error
     # the learner's steps as they went (issue 29, item 1), well before the end

@@ -204,7 +204,8 @@ def test_a_stored_part_cannot_change(sqlite_url: str, tmp_path: Path, records: l
 
 def test_unreadable_input_and_bad_store_url(tmp_path: Path, sqlite_url: str):
     result = cellseq("ingest", tmp_path / "none.jsonl", "--db", sqlite_url)
-    assert result.exit_code == 2 and "none.jsonl: cannot read: No such file" in result.stderr
+    missing = tmp_path / "none.jsonl"
+    assert result.exit_code == 2 and f"DEMOS: no such file: {missing}" in result.stderr
     wrong = tmp_path / "demos.txt"
     wrong.write_text("{}\n")
     result = cellseq("ingest", wrong, "--db", sqlite_url)
