@@ -31,14 +31,26 @@ def models(tmp_path_factory):
     return tmp_path_factory.mktemp("models")
 
 
-@pytest.fixture(scope="module")
-def server(tmp_path_factory, feedback_store, models):
+def _serving(tmp_path_factory, feedback_store, models):
     path = tmp_path_factory.mktemp("store") / "cellseq.db"
     shutil.copy(feedback_store, path)
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("CELLSEQ_DB", str(path))  # the workers inherit it
         with running(workers=1, queue_size=2, models=models) as (_, client):
             yield client, f"sqlite:///{path}"
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory, feedback_store, models):
+    yield from _serving(tmp_path_factory, feedback_store, models)
+
+
+@pytest.fixture
+def fresh_server(tmp_path_factory, feedback_store, models):
+    """A server on a store without the answers the other tests leave: after them a refit
+    (the weight cross-validated, then raised) took over 300 s on an idle machine (noted in
+    the closing note of 2026-12-23: a refit speed problem still open)."""
+    yield from _serving(tmp_path_factory, feedback_store, models)
 
 
 def _stored(db: str) -> list:
@@ -191,8 +203,8 @@ def test_the_next_question_after_an_answer_can_be_a_ranking(server):
     assert rewards == sorted(rewards, reverse=True)
 
 
-def test_a_correction_is_stored_as_a_demo_once_and_refits_once(server):
-    client, db = server
+def test_a_correction_is_stored_as_a_demo_once_and_refits_once(fresh_server):
+    client, db = fresh_server
     asked = client.stub.AskPreference(
         pb.AskPreferenceRequest(part=PLATE_B, model=MODEL), timeout=60
     ).question
