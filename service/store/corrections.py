@@ -13,7 +13,7 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -24,35 +24,10 @@ from robots.issues import FileError, Issue
 from service.store.correctfile import CorrectionRecord, check_correction
 from service.store.db import Store, StoreError
 from service.store.demofile import PartRules, jsonl_records
+from service.store.filereport import FileReport
 from service.store.parts import put_parts, read_part_files, rules_of_given, stored_parts
 from service.store.sql import insert_ignore
 from service.store.tables import DemoRow, PartRow
-
-
-@dataclass
-class CorrectionReport:
-    file: str
-    records: int = 0
-    valid: int = 0
-    invalid: list[Issue] = field(default_factory=list)
-    stored: int = 0
-    duplicates: int = 0
-    parts_added: list[str] = field(default_factory=list)
-    dry_run: bool = False
-    seconds: float = 0.0
-
-    def to_json(self) -> dict[str, object]:
-        return {
-            "file": self.file,
-            "dry_run": self.dry_run,
-            "records": self.records,
-            "valid": self.valid,
-            "stored": self.stored,
-            "duplicates": self.duplicates,
-            "parts_added": self.parts_added,
-            "errors": [str(i) for i in self.invalid],
-            "seconds": round(self.seconds, 3),
-        }
 
 
 @dataclass(frozen=True)
@@ -72,14 +47,14 @@ class StoredCorrection:
 
 def ingest_corrections(
     store: Store, path: Path, part_files: Sequence[Path] = (), dry_run: bool = False
-) -> CorrectionReport:
+) -> FileReport:
     """Validate every line of `path` and store the new corrections in one transaction."""
     start = time.perf_counter()
     if path.suffix.lower() != ".jsonl":
         msg = f"unsupported correction file type {path.suffix!r} (expected .jsonl)"
         raise FileError([Issue(str(path), None, "", msg)])
     given = read_part_files(list(part_files))
-    report = CorrectionReport(file=str(path), dry_run=dry_run)
+    report = FileReport(file=str(path), dry_run=dry_run)
     with store.read() as conn:
         rules = rules_of_given(conn, given)
         records = _validate(conn, path, rules, report)
@@ -103,7 +78,7 @@ def ingest_corrections(
 
 
 def _validate(
-    conn: Connection, path: Path, rules: dict[str, PartRules | None], report: CorrectionReport
+    conn: Connection, path: Path, rules: dict[str, PartRules | None], report: FileReport
 ) -> list[CorrectionRecord]:
     def rules_for(part_id: str) -> PartRules | None:
         if part_id not in rules:
