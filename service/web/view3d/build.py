@@ -49,7 +49,7 @@ def observed_at_home(robot: Robot, cell: Cell, summary: dict | None) -> VoxelVie
         if planned != views:
             note += (
                 f" The plan saw the cell in {planned} views, this model in {views}: views"
-                " taken while planning (re-observations, active views) are not replayed here."
+                " taken while planning (active views) are not replayed here."
             )
         counts = {v.name: int(v.count) for v in model.voxels}
         recorded = summary.get("voxels") or {}
