@@ -23,8 +23,8 @@ from sqlalchemy import Connection, select
 from robots.issues import FileError, Issue
 from service.store.correctfile import CorrectionRecord, check_correction
 from service.store.db import Store, StoreError
-from service.store.demofile import PartRules, jsonl_records
-from service.store.filereport import FileReport
+from service.store.demofile import PartRules
+from service.store.filereport import FileReport, feedback_records
 from service.store.parts import put_parts, read_part_files, rules_of_given, stored_parts
 from service.store.sql import insert_ignore
 from service.store.tables import DemoRow, PartRow
@@ -57,7 +57,7 @@ def ingest_corrections(
     report = FileReport(file=str(path), dry_run=dry_run)
     with store.read() as conn:
         rules = rules_of_given(conn, given)
-        records = _validate(conn, path, rules, report)
+        records = feedback_records(conn, path, "correction record", rules, check_correction, report)
     if report.invalid:
         raise FileError(report.invalid)
     unique = {r.demo.content_hash: r for r in records}
@@ -75,36 +75,6 @@ def ingest_corrections(
         report.duplicates += len(unique) - report.stored
     report.seconds = time.perf_counter() - start
     return report
-
-
-def _validate(
-    conn: Connection, path: Path, rules: dict[str, PartRules | None], report: FileReport
-) -> list[CorrectionRecord]:
-    def rules_for(part_id: str) -> PartRules | None:
-        if part_id not in rules:
-            found = stored_parts(conn, [part_id]).get(part_id)
-            rules[part_id] = found.rules() if found else None
-        return rules[part_id]
-
-    records = []
-    try:
-        for line, raw in jsonl_records(path, "correction record"):
-            report.records += 1
-            if isinstance(raw, Issue):
-                report.invalid.append(raw)
-                continue
-            result = check_correction(raw, str(path), line, rules_for)
-            if isinstance(result, CorrectionRecord):
-                records.append(result)
-            else:
-                report.invalid += result
-    except OSError as e:
-        raise FileError([Issue(str(path), None, "", f"cannot read: {e.strerror}")]) from e
-    except UnicodeDecodeError as e:
-        msg = f"not UTF-8 text ({e.reason} at byte {e.start})"
-        raise FileError([Issue(str(path), None, "", msg)]) from e
-    report.valid = len(records)
-    return records
 
 
 def add_correction(store: Store, record: dict[str, Any], source: str) -> tuple[bool, str]:

@@ -1,10 +1,19 @@
-"""The report of storing one feedback file (preference answers or corrections)."""
+"""Reading and reporting one feedback file (preference answers or corrections)."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TypeVar
 
-from robots.issues import Issue
+from sqlalchemy import Connection
+
+from robots.issues import FileError, Issue
+from service.store.demofile import PartRules, jsonl_records
+from service.store.parts import stored_parts
+
+R = TypeVar("R")  # a file's record type
 
 
 @dataclass
@@ -34,3 +43,38 @@ class FileReport:
             "errors": [str(i) for i in self.invalid],
             "seconds": round(self.seconds, 3),
         }
+
+
+def feedback_records(
+    conn: Connection,
+    path: Path,
+    what: str,
+    rules: dict[str, PartRules | None],
+    check: Callable[[dict, str, int, Callable[[str], PartRules | None]], R | list[Issue]],
+    report: FileReport,
+) -> list[R]:
+    """Every line of a JSONL feedback file through ``check``: its valid records, its problems
+    in ``report``; a part's rules from ``rules`` (the part files given), else from the store."""
+
+    def rules_for(part_id: str) -> PartRules | None:
+        if part_id not in rules:
+            found = stored_parts(conn, [part_id]).get(part_id)
+            rules[part_id] = found.rules() if found else None
+        return rules[part_id]
+
+    records: list[R] = []
+    try:
+        for line, raw in jsonl_records(path, what):
+            report.records += 1
+            result = [raw] if isinstance(raw, Issue) else check(raw, str(path), line, rules_for)
+            if isinstance(result, list):
+                report.invalid += result
+            else:
+                records.append(result)
+    except OSError as e:
+        raise FileError([Issue(str(path), None, "", f"cannot read: {e.strerror}")]) from e
+    except UnicodeDecodeError as e:
+        msg = f"not UTF-8 text ({e.reason} at byte {e.start})"
+        raise FileError([Issue(str(path), None, "", msg)]) from e
+    report.valid = len(records)
+    return records
