@@ -7,6 +7,7 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -97,25 +98,9 @@ def prefer_command(
 
     Example: cellseq prefer answers.jsonl --db sqlite:///cellseq.db
     """
-    from service.store import StoreError, open_store
     from service.store.preferences import ingest_preferences
 
-    try:
-        store = open_store(db, must_exist=False)
-        try:
-            report = ingest_preferences(store, preferences, part or [], dry_run)
-        finally:
-            store.close()
-    except (FileError, StoreError) as e:
-        fail_input(e, as_json)
-    if as_json:
-        print(json.dumps(report.to_json(), indent=2))
-        return
-    verb = "would store" if dry_run else "stored"
-    out.print(
-        f"{preferences}: {report.records} preferences read, {report.valid} valid; "
-        f"{verb} [bold]{report.valid - report.duplicates}[/] new, {report.duplicates} duplicates"
-    )
+    _store_file(ingest_preferences, preferences, "preferences", part, db, dry_run, as_json)
 
 
 def correct_command(
@@ -141,13 +126,28 @@ def correct_command(
 
     Example: cellseq correct corrections.jsonl --db sqlite:///cellseq.db
     """
-    from service.store import StoreError, open_store
     from service.store.corrections import ingest_corrections
+
+    _store_file(ingest_corrections, corrections, "corrections", part, db, dry_run, as_json)
+
+
+def _store_file(
+    ingest: Callable,
+    path: Path,
+    what: str,
+    part: list[Path] | None,
+    db: str | None,
+    dry_run: bool,
+    as_json: bool,
+) -> None:
+    """Store one feedback file with ``ingest`` (all of it or, on a bad line, nothing: exit 2)
+    and report what it stored."""
+    from service.store import StoreError, open_store
 
     try:
         store = open_store(db, must_exist=False)
         try:
-            report = ingest_corrections(store, corrections, part or [], dry_run)
+            report = ingest(store, path, part or [], dry_run)
         finally:
             store.close()
     except (FileError, StoreError) as e:
@@ -157,7 +157,7 @@ def correct_command(
         return
     verb = "would store" if dry_run else "stored"
     out.print(
-        f"{corrections}: {report.records} corrections read, {report.valid} valid; "
+        f"{path}: {report.records} {what} read, {report.valid} valid; "
         f"{verb} [bold]{report.valid - report.duplicates}[/] new, {report.duplicates} duplicates"
     )
 
