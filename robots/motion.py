@@ -146,11 +146,13 @@ class MotionResult:
 def densify(path: np.ndarray, resolution: float) -> np.ndarray:
     """The polyline through ``path`` with no joint moving more than ``resolution`` per step."""
     path = np.atleast_2d(path)
-    pieces = [path[:1]]
-    for a, b in itertools.pairwise(path):
-        steps = max(1, int(np.ceil(np.max(np.abs(b - a)) / resolution)))
-        pieces.append(a + np.linspace(0.0, 1.0, steps + 1)[1:, None] * (b - a))
-    return np.concatenate(pieces)
+    delta = np.diff(path, axis=0)  # one array expression: a timed path has thousands of pieces
+    steps = np.maximum(1, np.ceil(np.max(np.abs(delta), axis=1, initial=0.0) / resolution))
+    steps = steps.astype(int)
+    piece = np.repeat(np.arange(len(delta)), steps)
+    k = np.arange(1, len(piece) + 1) - np.repeat(np.cumsum(steps) - steps, steps)
+    fraction = np.where(k == steps[piece], 1.0, k * (1.0 / steps[piece]))  # as np.linspace
+    return np.concatenate([path[:1], path[piece] + fraction[:, None] * delta[piece]])
 
 
 def path_is_free(world: CollisionWorld, path: np.ndarray, resolution: float) -> bool:
