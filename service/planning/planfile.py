@@ -157,8 +157,8 @@ def write_plan(plan: CellPlan, path: str | Path, observation: dict | None = None
     os.umask(umask)
     os.fchmod(fd, 0o666 & ~umask)  # mkstemp makes it private; a plan is an ordinary file
     try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(plan_record(plan, observation), f, separators=(",", ":"))
+        with os.fdopen(fd, "w") as f:  # dumps: json's C encoder; dump would run the Python one
+            f.write(json.dumps(plan_record(plan, observation), separators=(",", ":")))
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
