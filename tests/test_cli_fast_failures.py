@@ -1,5 +1,5 @@
-"""A bad path, id or option fails at once (issue 29, item 2): before torch, OMPL, pinocchio
-or trimesh is imported, exit 2, the message naming the option and what is wrong.
+"""A bad path, id or option fails at once (issue 29, item 2): before torch, OMPL, pinocchio,
+trimesh or SQLAlchemy is imported, exit 2, the message naming the option and what is wrong.
 
 Each case runs `cellseq` in a fresh interpreter and reads which heavy packages it loaded:
 what a command never imports cannot cost it time, whatever the machine's load. The seconds
@@ -9,6 +9,7 @@ on an idle machine are in docs/benchmarks/cli-startup.md (tests/bench/bench_cli_
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -20,7 +21,8 @@ from service.cli import preflight
 
 UR5_CELL = str(CELLS / "ur5-drill-plate.yaml")
 PLATE = str(CELLS / "parts" / "plates" / "plate-a.yaml")
-HEAVY = ("torch", "ompl", "pinocchio", "trimesh", "matplotlib")
+# SQLAlchemy and Alembic too: with them, refusing an id the store lacks took 3 s (issue 29).
+HEAVY = ("torch", "ompl", "pinocchio", "trimesh", "matplotlib", "sqlalchemy", "alembic")
 
 # Runs the CLI, then prints the heavy packages it imported, whatever its exit code.
 RUN_AND_REPORT = """
@@ -33,12 +35,15 @@ app()
 """
 
 
-def run(args: list[str]) -> tuple[subprocess.CompletedProcess, set[str]]:
+def run(
+    args: list[str], env: dict[str, str] | None = None
+) -> tuple[subprocess.CompletedProcess, set[str]]:
     proc = subprocess.run(
         [sys.executable, "-c", RUN_AND_REPORT, ",".join(HEAVY), *args],
         capture_output=True,
         text=True,
         timeout=300,
+        env={**os.environ, **(env or {})},
     )
     line = [x for x in proc.stdout.splitlines() if x.startswith("LOADED=")]
     assert line, proc.stdout + proc.stderr
@@ -131,23 +136,41 @@ def test_a_bad_argument_fails_before_anything_heavy(case: str, tmp_path: Path) -
     assert heavy == set(), f"{case} imported {heavy}"
 
 
-STORED = {
+STORED = {  # STORE: the store fixture's file
     "sequence: part not stored": (
-        ["sequence", "--part", "plate-bb", "--model", "plates"],
+        ["sequence", "--part", "plate-bb", "--model", "plates", "--db", "STORE"],
         "part 'plate-bb' is not in the store; nearest stored: plate-b",
     ),
     "sequence: model not stored": (
-        ["sequence", "--part", "plate-b", "--model", "plates"],
+        ["sequence", "--part", "plate-b", "--model", "plates", "--db", "STORE"],
         "model 'plates' is not in the store (the store has none)",
     ),
-    "models show: not stored": (["models", "show", "plates@2"], "model 'plates' is not in"),
+    "sequence: no store there": (
+        ["sequence", "--part", "plate-b", "--model", "plates", "--db", "/nonexistent/x.db"],
+        "no store at /nonexistent/x.db",
+    ),
+    "sequence: a file that is no store": (
+        ["sequence", "--part", "plate-b", "--model", "plates", "--db", PLATE],
+        f"store {PLATE}: file is not a database",
+    ),
+    "plan: model not stored": (  # plan reads the store $CELLSEQ_DB names
+        ["plan", "--cell", UR5_CELL, "--order", "learned", "--model", "platez", "--out", "p.json"],
+        "--model: model 'platez' is not in the store",
+    ),
+    "models show: not stored": (["models", "show", "plates@2", "--db", "STORE"], "model 'plates'"),
+    "models export: not stored": (
+        ["models", "export", "plates", "--out", "m.json", "--db", "STORE"],
+        "model 'plates' is not in the store",
+    ),
 }
 
 
 @pytest.mark.parametrize("case", STORED, ids=list(STORED))
 def test_an_id_not_stored_names_the_nearest_before_anything_heavy(case: str, store: str) -> None:
+    """Read from the store's tables with the standard library: SQLAlchemy and Alembic alone
+    made this 3 s (issue 29)."""
     args, message = STORED[case]
-    proc, heavy = run([*args, "--db", store])
+    proc, heavy = run([store if a == "STORE" else a for a in args], {"CELLSEQ_DB": store})
     assert proc.returncode == 2 and message in proc.stderr, proc.stderr
     assert heavy == set(), f"{case} imported {heavy}"
 

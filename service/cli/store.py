@@ -234,6 +234,17 @@ def models_list(db: DbOption = None, as_json: JsonFlag = False) -> None:
         out.print(f"{i.ref} features: {', '.join(i.features)}", highlight=False)
 
 
+def _stored_model(ref: str, db: str | None, as_json: bool) -> None:
+    """Exit 2 naming the nearest stored names where the store lacks ``ref``: read from the
+    tables alone, before SQLAlchemy and the model's reader (torch) load."""
+    from service.learning.storeids import StoreError, check_ids
+
+    try:
+        check_ids(db, None, ref)
+    except StoreError as e:
+        fail(e, as_json, 2)
+
+
 RefArgument = Annotated[
     str,
     typer.Argument(
@@ -247,10 +258,8 @@ def models_show(ref: RefArgument, db: DbOption = None, as_json: JsonFlag = False
 
     Example: cellseq models show plates@2
     """
+    _stored_model(ref, db, as_json)
     with _store(db, as_json) as store:
-        from service.learning.storeids import check_model
-
-        check_model(store, ref)  # from the tables, before the model's reader (torch) loads
         from service.store import show_model
 
         shown = show_model(store, ref)
@@ -285,10 +294,8 @@ def models_export(
 
     Example: cellseq models export plates@2 --out plates-2.json
     """
+    _stored_model(ref, db, as_json)
     with _store(db, as_json) as store:
-        from service.learning.storeids import check_model
-
-        check_model(store, ref)  # from the tables, before the model's reader (torch) loads
         from service.store import export_model
 
         info = export_model(store, ref, out_file)

@@ -3,7 +3,7 @@
 See docs/store.md. Opening a store upgrades its schema to the latest Alembic migration.
 Every name loads on first use (PEP 562): models and training data need the learner (torch),
 and ingesting demos should not wait for it; `service.store.failure`, which the CLI's error
-reporting imports, should not wait for SQLAlchemy.
+reporting imports, and `StoreError`, should not wait for SQLAlchemy.
 """
 
 from __future__ import annotations
@@ -16,8 +16,8 @@ from typing import TYPE_CHECKING, Any
 # module is imported the package's attribute is the module.
 _LAZY = {
     "Store": "db",
-    "StoreError": "db",
-    "default_path": "db",
+    "StoreError": "location",
+    "default_path": "location",
     "open_store": "db",
     "resolve_url": "db",
     "get_part": "parts",
@@ -53,7 +53,8 @@ __all__ = [
 ]
 
 if TYPE_CHECKING:
-    from service.store.db import Store, StoreError, default_path, open_store, resolve_url
+    from service.store.db import Store, open_store, resolve_url
+    from service.store.location import StoreError, default_path
     from service.store.modelstore import (
         ModelInfo,
         export_model,

@@ -1,4 +1,5 @@
-"""Opening the store: where it lives, the engine, transactions, and upgrading to the schema head.
+"""Opening the store: the engine, transactions, and upgrading to the schema head (where the
+store lives is service.store.location's).
 
 SQLite (the embedded default) needs three things SQLAlchemy does not do by default: foreign
 keys switched on per connection, WAL so readers do not wait for an ingest, and write
@@ -9,7 +10,6 @@ when two ingests run together.
 
 from __future__ import annotations
 
-import os
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -24,21 +24,32 @@ from sqlalchemy import Connection, Engine, create_engine, event, text
 from sqlalchemy.engine import URL, make_url
 from sqlalchemy.exc import ArgumentError, NoSuchModuleError
 
-ENV_VAR = "CELLSEQ_DB"
+from service.store.location import (
+    BUSY_TIMEOUT_MS,
+    ENV_VAR,
+    StoreError,
+    default_path,
+    missing_store,
+    sqlite_file,
+    store_value,
+)
+
+__all__ = [  # where the store lives and its error are service.store.location's, shown here too
+    "ENV_VAR",
+    "Store",
+    "StoreError",
+    "alembic_config",
+    "current_revision",
+    "default_path",
+    "head_revision",
+    "open_store",
+    "resolve_url",
+    "upgrade_to_head",
+]
+
 MIGRATIONS = Path(__file__).parent / "migrations"
-BUSY_TIMEOUT_MS = 120_000
 CACHE_KIB = 64 * 1024  # page cache per connection: a 100k-demo ingest's indexes stay in memory
 _PG_MIGRATION_LOCK = 0x63656C6C  # any constant: serialises schema upgrades across processes
-
-
-class StoreError(ValueError):
-    """Bad store input: an unusable URL, an unknown model or part name, a conflicting part."""
-
-
-def default_path() -> Path:
-    """$XDG_DATA_HOME/cellseq/cellseq.db, else ~/.local/share/cellseq/cellseq.db."""
-    base = os.environ.get("XDG_DATA_HOME") or Path.home() / ".local" / "share"
-    return Path(base) / "cellseq" / "cellseq.db"
 
 
 def resolve_url(db: str | None = None) -> URL:
@@ -46,9 +57,10 @@ def resolve_url(db: str | None = None) -> URL:
 
     A value without ``://`` is a SQLite file path; ``postgresql://`` uses psycopg 3.
     """
-    value = db or os.environ.get(ENV_VAR) or str(default_path())
-    if "://" not in value:
-        return URL.create("sqlite", database=str(Path(value).expanduser()))
+    value = store_value(db)
+    path = sqlite_file(value)
+    if path is not None:
+        return URL.create("sqlite", database=str(path))
     try:
         url = make_url(value)
     except ArgumentError as e:
@@ -103,7 +115,7 @@ def open_store(db: str | None = None, upgrade: bool = True, must_exist: bool = F
             if url.database and url.database != ":memory:":
                 path = Path(url.database)
                 if must_exist and not path.is_file():
-                    raise StoreError(f"no store at {path} (cellseq ingest creates one; or --db)")
+                    raise missing_store(path)
                 path.parent.mkdir(parents=True, exist_ok=True)
             engine = create_engine(url, connect_args={"timeout": BUSY_TIMEOUT_MS / 1000})
             _sqlite_setup(engine)
