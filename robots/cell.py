@@ -18,6 +18,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import (
     Field,
+    PrivateAttr,
     ValidationError,
     ValidationInfo,
     field_validator,
@@ -366,6 +367,14 @@ class Cell(Strict):
     annotations: list[Annotation] = []
     planning: Planning = Planning()
     source: str = Field(default="", exclude=True)
+    _lines: dict[str, int] = PrivateAttr(default_factory=dict)  # field path -> its file line
+
+    def issue(self, field: str, message: str) -> Issue:
+        """A problem in the cell that only loading its robot finds (a home of the wrong length,
+        a joint the URDF lacks), named as the loader names the file's own: the file's path and
+        the line of ``field`` (a dotted path, ``robot.home``) or of its nearest enclosing one."""
+        file = shown(Path(self.source)) if self.source else "<cell>"
+        return Issue(file, _line_of(self._lines, field), field, message)
 
     def tool(self, name: str) -> Tool:
         return next(t for t in self.tools if t.name == name)
@@ -407,7 +416,9 @@ def load_cell(path: str | Path, scene: bool = False) -> Cell:
         issues.append(Issue(where, None, field, "required in a cell (planning collides with it)"))
     if issues:
         raise CellError(issues)
-    return cell.model_copy(update={"source": str(path.resolve())})
+    loaded = cell.model_copy(update={"source": str(path.resolve())})
+    loaded._lines = lines
+    return loaded
 
 
 def load_part(path: str | Path) -> Part:
@@ -491,6 +502,15 @@ def _suggested(issue: Issue) -> Issue:
     if not close:
         return issue
     return replace(issue, message=f"unknown field; did you mean {close[0]!r}?")
+
+
+def _line_of(lines: dict[str, int], field: str) -> int | None:
+    """The line of a dotted field path, or of its nearest enclosing field that has one."""
+    while field:
+        if field in lines:
+            return lines[field]
+        field = field[: max(field.rfind("."), field.rfind("["), 0)]
+    return None
 
 
 def _issue(path: Path, lines: dict[str, int], loc: tuple, message: str) -> Issue:

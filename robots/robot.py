@@ -17,7 +17,6 @@ import numpy as np
 import pinocchio as pin
 
 from robots.cell import Cell, CellError, RobotSpec, Tool
-from robots.issues import Issue
 
 # What a cell may leave out for a known arm: where tools mount and which joints stay still.
 ROBOT_DEFAULTS: dict[str, dict] = {
@@ -94,7 +93,7 @@ def load_robot(cell: Cell) -> Robot:
         raise _robot_error(cell, "robot.urdf", f"{urdf.name} has no moving joints")
     defaults = ROBOT_DEFAULTS.get(spec.model or "", {"flange": None, "locked_joints": {}})
     locked = spec.locked_joints if spec.locked_joints is not None else defaults["locked_joints"]
-    model, collision = _lock_joints(model, collision, locked, cell.source)
+    model, collision = _lock_joints(model, collision, locked, cell)
     _override_limits(model, spec.joint_limits, cell)
     flange = spec.flange or defaults["flange"]
     if flange is None or not model.existFrame(flange):
@@ -142,7 +141,7 @@ def model_files(spec: RobotSpec, base_dir: Path) -> tuple[Path, Path | None, lis
 
 
 def _lock_joints(
-    model: pin.Model, collision: pin.GeometryModel, locked: dict[str, float], source: str
+    model: pin.Model, collision: pin.GeometryModel, locked: dict[str, float], cell: Cell
 ):
     if not locked:
         return model, collision
@@ -150,16 +149,14 @@ def _lock_joints(
     ids = []
     for name, value in locked.items():
         if not model.existJointName(name):
-            raise CellError(
-                [Issue(Path(source).name, None, f"robot.locked_joints.{name}", "no such joint")]
-            )
+            raise _robot_error(cell, f"robot.locked_joints.{name}", "no such joint")
         jid = model.getJointId(name)
         i = model.joints[jid].idx_q
         lo, hi = model.lowerPositionLimit[i], model.upperPositionLimit[i]
         if not lo <= value <= hi:
             field = f"robot.locked_joints.{name}"
             message = f"{value:g} is outside the joint's limits [{lo:g}, {hi:g}]"
-            raise CellError([Issue(Path(source).name, None, field, message)])
+            raise _robot_error(cell, field, message)
         q[i] = value
         ids.append(jid)
     reduced, (geom,) = pin.buildReducedModel(model, [collision], ids, q)
@@ -243,6 +240,4 @@ def _srdf_disabled_pairs(srdf: Path, cell: Cell) -> frozenset[frozenset[str]]:
 
 
 def _robot_error(cell: Cell, field: str, message: str) -> CellError:
-    return CellError(
-        [Issue(Path(cell.source).name if cell.source else "<cell>", None, field, message)]
-    )
+    return CellError([cell.issue(field, message)])

@@ -247,11 +247,17 @@ def test_part_file_with_pose_override(tmp_path: Path) -> None:
     ],
     ids=["home length", "home limits", "flange", "acceleration"],
 )
-def test_robot_errors_name_the_field(tmp_path: Path, change, message: str) -> None:
-    cell = load_cell(write(tmp_path, mutated(change)))
+def test_robot_errors_name_the_field_and_its_line(tmp_path: Path, change, message: str) -> None:
+    """What only loading the robot finds is reported as the loader reports the file's own."""
+    path = write(tmp_path, mutated(change))
+    cell = load_cell(path)
     with pytest.raises(CellError) as e:
         load_robot(cell)
-    assert str(e.value) == f"cell.yaml: {message}"
+    key = message.split(":")[0].removeprefix("robot.")
+    text = path.read_text().splitlines()
+    robot = text.index("robot:")
+    line = next(n for n, x in enumerate(text[robot:], robot + 1) if x.startswith(f"  {key}:"))
+    assert str(e.value) == f"cell.yaml:{line}: {message}"
 
 
 def test_part_families() -> None:

@@ -7,6 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 import yaml
 from typer.testing import CliRunner
 
@@ -47,6 +48,38 @@ def test_check_invalid_file_exits_2_and_names_the_field(tmp_path: Path) -> None:
         "plate.yaml:" in result.stderr
         and "robot.base.xyz: expected 3 numbers, got 2" in result.stderr
     )
+
+
+def test_a_robot_error_names_the_cell_by_its_path_and_line(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """robot.home and robot.locked_joints are checked only once the robot's model is loaded,
+    yet reported as the loader reports the file's own problems (issue 29)."""
+    data = yaml.safe_load((CELLS / "ur5-drill-plate.yaml").read_text())
+    data["part"]["file"] = str(CELLS / "parts" / "plates" / "plate-a.yaml")
+    (tmp_path / "cells").mkdir()
+    monkeypatch.chdir(tmp_path)
+    for field, value, key, message in (
+        (
+            "home",
+            [0.0, -1.9, 1.9, -1.571, -1.571],
+            "  home:",
+            "robot.home: expected 6 joint values, got 5",
+        ),
+        (
+            "locked_joints",
+            {"elbow": 0.0},
+            "    elbow: 0.0",
+            "robot.locked_joints.elbow: no such joint",
+        ),
+    ):
+        bad = {**data, "robot": {**data["robot"], field: value}}
+        text = yaml.safe_dump(bad, sort_keys=False)
+        Path("cells/cell.yaml").write_text(text)
+        line = text.splitlines().index(key) + 1  # the field's own line
+        result = runner.invoke(app, ["check", "cells/cell.yaml"])
+        assert result.exit_code == 2, result.output
+        assert result.stderr.strip() == f"cells/cell.yaml:{line}: {message}"
 
 
 def test_check_invalid_file_as_json(tmp_path: Path) -> None:
