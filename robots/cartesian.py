@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from robots.collision import CollisionWorld, Contact
-from robots.kinematics import IKOptions, IKSolver, TaskTarget, frame_pose
+from robots.kinematics import IKSolver, TaskTarget, frame_pose
 from robots.motion import densify
 
 
@@ -44,21 +44,21 @@ def approach_path(
     if tool is None:
         raise ValueError("approach_path needs a tool: the collision world has none mounted")
     frame = robot.tool_frames[tool]
-    tracker = IKSolver(robot, tool, IKOptions(seeds=1, max_solutions=1))
-    fallback = IKSolver(robot, tool)  # seeded restarts, for where tracking stalls at a limit
+    solver = IKSolver(robot, tool)  # seeded restarts, for where tracking stalls at a limit
     pose = frame_pose(robot, q_task, frame)
     axis = pose.rotation[:, 2].copy()
     path = [q_task]
     for d in np.linspace(0.0, standoff, max(2, int(np.ceil(standoff / step)) + 1))[1:]:
         target = TaskTarget(pose.translation - d * axis, axis, x_axis)
-        found = tracker.solve(target, reference=path[-1]) or fallback.solve(
-            target, reference=path[-1]
-        )
-        if not found:
-            return LinearMove(None, f"no IK {d * 1000:.0f} mm above the task")
-        if np.max(np.abs(found[0] - path[-1])) > max_joint_step:
+        q = solver.descend(path[-1], target)  # tracking: from the point before
+        if q is None:
+            found = solver.solve(target, reference=path[-1])
+            if not found:
+                return LinearMove(None, f"no IK {d * 1000:.0f} mm above the task")
+            q = found[0]
+        if np.max(np.abs(q - path[-1])) > max_joint_step:
             return LinearMove(None, f"joint jump {d * 1000:.0f} mm above the task (singularity)")
-        path.append(found[0])
+        path.append(q)
     joint_path = np.array(path[::-1])
     dense = densify(joint_path, resolution)
     valid = world.valid_mask(dense)

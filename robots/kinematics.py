@@ -171,55 +171,61 @@ class IKSolver:
         self.frame = robot.tool_frames[tool]
         self.options = options or IKOptions()
         self._data = robot.model.createData()
+        o, lo, hi = self.options, robot.lower.copy(), robot.upper.copy()
+        self._limits = lo, hi
+        self._damping = o.damping**2 * np.eye(6)
+        self._middle, self._pull_gain = (lo + hi) / 2, o.limit_avoidance / ((hi - lo) / 2) ** 2
 
     def solve(
-        self, target: TaskTarget, reference: np.ndarray | None = None, seed: int = 0
+        self,
+        target: TaskTarget,
+        reference: np.ndarray | None = None,
+        seed: int = 0,
+        hints: list[np.ndarray] | tuple[np.ndarray, ...] = (),
     ) -> list[np.ndarray]:
-        """Distinct solutions found, closest to ``reference`` (default: home) first."""
+        """Distinct solutions found, closest to ``reference`` (default: home) first; the
+        descents start at the reference, then at ``hints`` (solutions of a nearby target),
+        then at random seeds."""
         ref = self.robot.home if reference is None else reference
         rng = np.random.default_rng(seed)
         lo, hi = _sampling_box(self.robot)
-        seeds = [ref, *rng.uniform(lo, hi, size=(self.options.seeds - 1, self.robot.nq))]
+        seeds = [ref, *hints, *rng.uniform(lo, hi, size=(self.options.seeds - 1, self.robot.nq))]
         found: list[np.ndarray] = []
         for q0 in seeds:
-            q = self._descend(np.asarray(q0, dtype=float), target)
+            q = self.descend(np.asarray(q0, dtype=float), target)
             if q is not None and all(np.max(np.abs(q - f)) > self.options.distinct for f in found):
                 found.append(q)
                 if len(found) >= self.options.max_solutions:
                     break
         return sorted(found, key=lambda q: float(np.linalg.norm(q - ref)))
 
-    def _descend(self, q: np.ndarray, target: TaskTarget) -> np.ndarray | None:
+    def descend(self, q: np.ndarray, target: TaskTarget) -> np.ndarray | None:
         """Damped least squares from ``q``; None when it does not converge.
 
         The step is Jᵀ(JJᵀ + λ²I)⁻¹e plus the null-space pull (I − J⁺J)g, written with one
         6×6 solve for both (J⁺J g = Jᵀ(JJᵀ + λ²I)⁻¹Jg): a call of the tracker's line is a few
-        such iterations, and per-iteration overhead was the cost of IK.
+        such iterations, and per-iteration overhead was the cost of IK. The pull is a
+        gradient step on Σ((q - mid)/half-range)²: redundant joints drift away from their
+        limits, so motions from this solution do not stall there.
         """
-        o, model, data = self.options, self.robot.model, self._data
-        damping = o.damping**2 * np.eye(6)
+        o, model, data, frame = self.options, self.robot.model, self._data, self.frame
+        lo, hi = self._limits
+        tolerances = o.position_tolerance**2, o.angle_tolerance**2
+        rhs = np.empty((6, 2))
         for _ in range(o.max_iterations):
-            jac = pin.computeFrameJacobian(model, data, q, self.frame, pin.LOCAL_WORLD_ALIGNED)
-            err, jac = self._residual(data.oMf[self.frame], target, jac)
-            if (
-                np.linalg.norm(err[:3]) < o.position_tolerance
-                and np.linalg.norm(err[3:]) < o.angle_tolerance
-            ):
+            jac = pin.computeFrameJacobian(model, data, q, frame, pin.LOCAL_WORLD_ALIGNED)
+            err, jac = self._residual(data.oMf[frame], target, jac)
+            if err[:3] @ err[:3] < tolerances[0] and err[3:] @ err[3:] < tolerances[1]:
                 return q
-            pull = self._away_from_limits(q)
-            y = np.linalg.solve(jac @ jac.T + damping, np.column_stack([err, jac @ pull]))
+            pull = self._pull_gain * (self._middle - q)
+            rhs[:, 0], rhs[:, 1] = err, jac @ pull
+            y = np.linalg.solve(jac @ jac.T + self._damping, rhs)
             dq = jac.T @ (y[:, 0] - y[:, 1]) + pull
-            step = np.max(np.abs(dq))
+            step = np.abs(dq).max()
             if step > o.max_step:
                 dq *= o.max_step / step
-            q = np.clip(q + dq, model.lowerPositionLimit, model.upperPositionLimit)
+            q = np.minimum(np.maximum(q + dq, lo), hi)
         return None
-
-    def _away_from_limits(self, q: np.ndarray) -> np.ndarray:
-        """A gradient step on Σ((q - mid)/half-range)², for the task's null space: redundant
-        joints drift away from their limits, so motions from this solution do not stall there."""
-        lo, hi = self.robot.lower, self.robot.upper
-        return -self.options.limit_avoidance * (q - (lo + hi) / 2) / ((hi - lo) / 2) ** 2
 
     @staticmethod
     def _residual(

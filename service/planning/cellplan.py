@@ -1,9 +1,10 @@
 """The cell plan: for a task order, every motion home → task 1 → … → task N → home, timed.
 
 Per task: the IK solution is chosen (among the collision-free ones whose straight approach
-works) so that joint travel over the whole order is least (a Viterbi pass over the
-solutions); the robot comes down a straight line along the normal from ``standoff`` above
-the task and goes back up the same line. Between tasks, OMPL plans the transit. A tool
+works) so that joint travel between the task poses over the whole order is least (a Viterbi
+pass over the solutions; an approach is computed only for a solution the pass picks); the
+robot comes down a straight line along the normal from ``standoff`` above the task and goes
+back up the same line. Between tasks, OMPL plans the transit. A tool
 change happens at home: the robot returns there, dwells ``tool_change_time`` seconds, and
 leaves with the next tool.
 
@@ -118,15 +119,7 @@ def plan_cell(
     builder = _Builder(
         robot, worlds or worlds_for(robot, cell), options, tool=tasks[order[0]].tool, views=views
     )
-    approaches, blocked = _approaches(robot, cell, builder.worlds, order, options.standoff)
-    while blocked:  # looked at from home, before the first task
-        if views is None or not views.reveal_tasks(builder, list(blocked)):
-            raise TaskUnreachable(next(iter(blocked.values())))
-        again, blocked = _approaches(robot, cell, builder.worlds, list(blocked), options.standoff)
-        approaches.update(again)
-    chosen = _least_travel(
-        robot.home, [tasks[t].tool for t in order], [approaches[t] for t in order]
-    )
+    chosen = _chosen_approaches(robot, cell, builder, order, options.standoff, views)
     report("planning", 0, len(order))
     for k, (task_id, path) in enumerate(zip(order, chosen, strict=True)):
         tool = tasks[task_id].tool
@@ -185,56 +178,123 @@ def replan_transit(
     return plan_transit(robot, worlds, seg.tool, *ends, options)
 
 
-def _approaches(
-    robot, cell, worlds, order, standoff
-) -> tuple[dict[str, list[np.ndarray]], dict[str, str]]:
-    """Per task of ``order``, the joint paths of the straight approaches that work, one per
-    IK solution; and the tasks with none, each with why."""
-    tasks = {t.id: t for t in cell.part.tasks}
-    report("IK", 0, len(order))
-    reach = {r.task: r for r in reach_tasks(robot, cell, worlds)}
-    out, blocked = {}, {}
-    for k, task_id in enumerate(order):
-        report("IK", k, len(order))
-        r = reach[task_id]
+def _chosen_approaches(
+    robot: Robot,
+    cell: Cell,
+    builder: _Builder,
+    order: list[str],
+    standoff: float,
+    views: ViewTaker | None,
+) -> list[np.ndarray]:
+    """Per task of ``order``, the joint path of its straight approach, for the IK solutions
+    (collision-free, approach working) whose joint travel over the order is least.
+
+    The approach of a solution is computed only once the travel picks it (most solutions are
+    never picked); one that fails drops its solution and the travel is chosen again. Tasks
+    with no solution left are looked at by ``views`` (from home, before the first task)."""
+    candidates: dict[str, list[_Candidate]] = {}
+    pending = list(dict.fromkeys(order))
+    while True:
+        blocked = _solve_tasks(robot, cell, builder.worlds, pending, candidates)
+        if not blocked:
+            worlds = builder.worlds
+            chosen, blocked = _least_travel(robot, cell, worlds, order, candidates, standoff)
+            if not blocked:
+                return chosen
+        if views is None or not views.reveal_tasks(builder, list(blocked)):
+            raise TaskUnreachable(next(iter(blocked.values())))
+        pending = list(blocked)
+
+
+@dataclass
+class _Candidate:
+    """A collision-free IK solution of a task, and its straight approach once computed."""
+
+    q: np.ndarray
+    path: np.ndarray | None = None
+
+
+def _solve_tasks(
+    robot: Robot,
+    cell: Cell,
+    worlds: dict[str, CollisionWorld],
+    tasks: list[str],
+    candidates: dict[str, list[_Candidate]],
+) -> dict[str, str]:
+    """The collision-free IK solutions of ``tasks`` into ``candidates``; the tasks with none,
+    each with why."""
+    report("IK", 0, len(tasks))
+    blocked = {}
+    for r in reach_tasks(robot, cell, worlds, tasks=tasks):
+        candidates[r.task] = [_Candidate(q) for q in r.solutions]
         if not r.reachable:
             why = "; ".join(str(c) for c in r.rejected[0]) if r.rejected else "no IK solution"
-            blocked[task_id] = f"task {task_id}: unreachable ({why})"
-            continue
-        x_axis = task_target(cell, tasks[task_id]).x_axis
-        moves = [approach_path(worlds[r.tool], q, standoff, x_axis) for q in r.solutions]
-        paths = [m.path for m in moves if m.ok]
-        if not paths:
-            blocked[task_id] = f"task {task_id}: no straight approach works ({moves[0].reason})"
-            continue
-        out[task_id] = paths
-    report("IK", len(order), len(order))
-    return out, blocked
+            blocked[r.task] = f"task {r.task}: unreachable ({why})"
+    report("IK", len(tasks), len(tasks))
+    return blocked
 
 
 def _least_travel(
-    home: np.ndarray, tools: list[str], options: list[list[np.ndarray]]
-) -> list[np.ndarray]:
-    """One approach per task minimising total joint travel (tool changes go through home)."""
+    robot: Robot,
+    cell: Cell,
+    worlds: dict[str, CollisionWorld],
+    order: list[str],
+    candidates: dict[str, list[_Candidate]],
+    standoff: float,
+) -> tuple[list[np.ndarray], dict[str, str]]:
+    """The approaches of the candidates of least joint travel between task poses, picked
+    again while a picked one has no straight approach; and the tasks whose every candidate
+    failed, each with why (then no approaches)."""
+    tasks = {t.id: t for t in cell.part.tasks}
+    blocked: dict[str, str] = {}
+    while True:
+        left = [t for t in order if t not in blocked]
+        if not left:
+            return [], blocked
+        tools = [tasks[t].tool for t in left]
+        picks = _viterbi(robot.home, tools, [[c.q for c in candidates[t]] for t in left])
+        failed = False
+        for task_id, k in zip(left, picks, strict=True):
+            pick = candidates[task_id][k]
+            if pick.path is not None:
+                continue
+            x_axis = task_target(cell, tasks[task_id]).x_axis
+            move = approach_path(worlds[tasks[task_id].tool], pick.q, standoff, x_axis)
+            if move.ok:
+                pick.path = move.path
+                continue
+            failed = True  # the travel changes with the pick gone: chosen again
+            candidates[task_id].remove(pick)
+            if not candidates[task_id]:
+                blocked[task_id] = f"task {task_id}: no straight approach works ({move.reason})"
+        if not failed:
+            if blocked:
+                return [], blocked
+            return [candidates[t][k].path for t, k in zip(left, picks, strict=True)], {}
+
+
+def _viterbi(home: np.ndarray, tools: list[str], options: list[list[np.ndarray]]) -> list[int]:
+    """Per task the index of the option minimising total joint travel from home, through one
+    option per task, back home (tool changes go through home)."""
 
     def hop(a: np.ndarray, b: np.ndarray, change: bool) -> float:
         return float(
             np.linalg.norm(a - home) + np.linalg.norm(home - b) if change else np.linalg.norm(a - b)
         )
 
-    cost = [np.array([hop(home, p[0], False) for p in options[0]])]
+    cost = [np.array([hop(home, p, False) for p in options[0]])]
     back: list[np.ndarray] = []
     for k in range(1, len(options)):
         change = tools[k] != tools[k - 1]
-        step = np.array([[hop(a[0], b[0], change) for b in options[k]] for a in options[k - 1]])
+        step = np.array([[hop(a, b, change) for b in options[k]] for a in options[k - 1]])
         total = cost[-1][:, None] + step
         back.append(np.argmin(total, axis=0))
         cost.append(total.min(axis=0))
-    final = cost[-1] + np.array([hop(p[0], home, False) for p in options[-1]])
+    final = cost[-1] + np.array([hop(p, home, False) for p in options[-1]])
     pick = [int(np.argmin(final))]
     for b in reversed(back):
         pick.append(int(b[pick[-1]]))
-    return [options[k][i] for k, i in enumerate(reversed(pick))]
+    return pick[::-1]
 
 
 class _Builder:
