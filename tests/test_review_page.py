@@ -179,6 +179,32 @@ def test_a_bad_answer_names_its_field(review):
     assert _preferences(db) == []
 
 
+def test_the_page_counts_answers_in_words_and_the_log_has_no_ansi_codes(review, tmp_path):
+    """`cellseq review` with its stderr in a file: werkzeug's request lines without the
+    colours it gives a 404 or a 400, and "1 answer" on the page (issue 29)."""
+    url = review[0]
+
+    def page() -> str:
+        with urllib.request.urlopen(url, timeout=60) as reply:
+            return reply.read().decode()
+
+    assert '<span id="answered">0</span> answers stored' in page()
+    with pytest.raises(urllib.error.HTTPError) as missing:
+        urllib.request.urlopen(url + "nope", timeout=30)
+    assert missing.value.code == 404
+    with urllib.request.urlopen(url + "api/question", timeout=60) as reply:
+        orders = [o["order"] for o in json.loads(reply.read())["orders"]]
+    json_body = {"Content-Type": "application/json"}
+    answer = json.dumps({"orders": orders, "ranking": [1], "reviewer": "ada"}).encode()
+    assert _post(url + "api/answers", answer, json_body)[0] == 201
+    assert '<span id="answered">1</span> answer stored' in page()
+    same = json.dumps({"orders": [orders[0]] * 2, "ranking": [0], "reviewer": "ada"}).encode()
+    assert _post(url + "api/answers", same, json_body)[0] == 400
+    log = (tmp_path / "review.log").read_text()
+    assert '"GET /nope HTTP/1.1" 404' in log and '"POST /api/answers HTTP/1.1" 400' in log, log
+    assert "\x1b[" not in log
+
+
 def test_review_refuses_what_it_cannot_serve(tmp_path, feedback_store):
     """Exit 2 naming the problem, before serving anything."""
     from typer.testing import CliRunner

@@ -1,14 +1,17 @@
 """`cellseq review`: serve the review page of one stored part on this machine.
 
-Registered by `service.cli.feedback.register`; imports only typer at the top, the model,
-the store and Flask when the command runs.
+Registered by `service.cli.feedback.register`; imports only typer and click at the top, the
+model, the store and Flask when the command runs.
 """
 
 from __future__ import annotations
 
+import logging
+import sys
 from pathlib import Path
 from typing import Annotated
 
+import click
 import typer
 
 from robots.issues import FileError
@@ -71,6 +74,8 @@ def review_command(
     except (FileError, StoreError, PosteriorError, QuestionError, ValueError) as e:
         store.close()
         fail_input(e, False)
+    if not sys.stderr.isatty():  # a pipe or a log file
+        logging.getLogger("werkzeug").addFilter(_unstyled)
     server = make_server("127.0.0.1", port, create_app(session), threaded=True)
     print(
         f"review page of part {part}, model {session.model_label}: "
@@ -118,3 +123,10 @@ def _session(store, part_id: str, spec: str, reviewer: str, strategy: str):
     return ReviewSession(
         store, part, PartPlan.of(drawn), found, label, name, reviewer=reviewer, strategy=strategy
     )
+
+
+def _unstyled(record: logging.LogRecord) -> bool:
+    """The request line without its ANSI colours: werkzeug colours a 404 yellow and a 400
+    red whatever its stream is, which puts escape codes into a log."""
+    record.msg, record.args = click.unstyle(record.getMessage()), ()
+    return True
