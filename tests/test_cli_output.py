@@ -3,6 +3,7 @@ names, no ANSI codes, help re-flowed by paragraph, plural forms."""
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import subprocess
@@ -74,6 +75,41 @@ def test_help_is_reflowed_by_paragraph() -> None:
     paragraph = lines[start:end]
     assert len(paragraph) >= 3 and all(len(x) > 60 for x in paragraph[:-1]), paragraph
     assert "Usage: cellseq check [OPTIONS] {CELL}" in cellseq("check", "--help").stdout
+
+
+def test_one_of_a_thing_is_said_in_the_singular(tmp_path: Path) -> None:
+    """Through the commands that count: ingest, demos coverage, prefer."""
+    task = {"kind": "drill", "tool": "drill-5", "normal": [0, 0, 1]}
+    tasks = [{**task, "id": i, "position": [x, 0, 0]} for i, x in (("a", 0.0), ("b", 0.1))]
+    two = tmp_path / "two.yaml"
+    two.write_text(json.dumps({"id": "two", "tasks": tasks}))
+    when = {"recorded_at": "2026-12-23T10:00:00Z"}
+    demo = tmp_path / "demo.jsonl"
+    demo.write_text(
+        json.dumps({"part": "two", "sequence": ["a", "b"], "demonstrator": "x", **when})
+    )
+    answer = tmp_path / "answer.jsonl"
+    orders = [["a", "b"], ["b", "a"]]
+    answer.write_text(
+        json.dumps({"part": "two", "orders": orders, "preferred": 0, "reviewer": "x", **when})
+    )
+    db = str(tmp_path / "cellseq.db")
+
+    def said(*args: str) -> str:
+        from typer.testing import CliRunner
+
+        from service.cli.app import app
+
+        done = CliRunner().invoke(app, list(args))
+        assert done.exit_code == 0, done.output
+        return " ".join(done.stdout.split())
+
+    assert "1 demo read, 1 valid" in said("ingest", str(demo), "--part", str(two), "--db", db)
+    again = said("ingest", str(demo), "--db", db)
+    assert "stored 0 new, 1 duplicate (0 repeated in the file, 1 stored)" in again
+    assert "1 demo of 1 part" in said("demos", "coverage", "--db", db)
+    preferred = said("prefer", str(answer), "--db", db)
+    assert "1 preference read, 1 valid; stored 1 new, 0 duplicates" in preferred
 
 
 def test_counts_take_the_plural_they_need() -> None:

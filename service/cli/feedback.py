@@ -16,7 +16,7 @@ import typer
 from robots.issues import FileError
 from service.cli.errors import fail_input
 from service.cli.options import DbOption, JsonFlag, ModelOption, PartOption
-from service.cli.render import out
+from service.cli.render import out, plural
 
 
 def register(app: typer.Typer) -> None:
@@ -76,7 +76,7 @@ def propose_command(
     if as_json:
         print(json.dumps({"part": found.id, "orders": orders}, indent=2))
         return
-    out.print(f"{len(orders)} proposals for part {found.id}:")
+    out.print(f"{plural(len(orders), 'proposal')} for part {found.id}:")
     _print_orders(orders)
 
 
@@ -100,7 +100,7 @@ def prefer_command(
     """
     from service.store.preferences import ingest_preferences
 
-    _store_file(ingest_preferences, preferences, "preferences", part, db, dry_run, as_json)
+    _store_file(ingest_preferences, preferences, "preference", part, db, dry_run, as_json)
 
 
 def correct_command(
@@ -128,7 +128,7 @@ def correct_command(
     """
     from service.store.corrections import ingest_corrections
 
-    _store_file(ingest_corrections, corrections, "corrections", part, db, dry_run, as_json)
+    _store_file(ingest_corrections, corrections, "correction", part, db, dry_run, as_json)
 
 
 def _store_file(
@@ -157,8 +157,9 @@ def _store_file(
         return
     verb = "would store" if dry_run else "stored"
     out.print(
-        f"{path}: {report.records} {what} read, {report.valid} valid; "
-        f"{verb} [bold]{report.valid - report.duplicates}[/] new, {report.duplicates} duplicates"
+        f"{path}: {plural(report.records, what)} read, {report.valid} valid; "
+        f"{verb} [bold]{report.valid - report.duplicates}[/] new, "
+        f"{plural(report.duplicates, 'duplicate')}"
     )
 
 

@@ -169,7 +169,7 @@ def _print_result(op, method: str) -> None:
         return
     plan = response(op, pb.CellPlan)
     print(
-        f"{pb.ResultCode.Name(plan.result_code)}: {len(plan.order)} tasks, cycle "
+        f"{pb.ResultCode.Name(plan.result_code)}: {render.plural(len(plan.order), 'task')}, cycle "
         f"{plan.cycle_time:.2f} s {plan.message}".rstrip()
     )
 

@@ -22,7 +22,7 @@ from robots.issues import FileError
 from sequencing.errors import ModelFileError
 from service.cli.errors import fail
 from service.cli.options import DbOption, JsonFlag
-from service.cli.render import err, out
+from service.cli.render import err, out, plural
 
 if TYPE_CHECKING:  # the store imports SQLAlchemy, Alembic and trimesh: loaded per command
     from service.store import Store
@@ -109,14 +109,14 @@ def ingest_command(
     for issue in report.invalid:
         err.print(str(issue), markup=False, highlight=False)
     skipped = f", {report.invalid_lines} invalid (skipped)" if report.invalid_lines else ""
-    out.print(f"{demos}: {report.records} demos read, {report.valid} valid{skipped}")
+    out.print(f"{demos}: {plural(report.records, 'demo')} read, {report.valid} valid{skipped}")
     dups = report.duplicates_in_file + report.duplicates_in_store
     detail = (
         f"{report.duplicates_in_file} repeated in the file, {report.duplicates_in_store} stored"
     )
     verb = "would store" if dry_run else "stored"
     out.print(
-        f"{verb} [bold]{report.new}[/] new, {dups} duplicates ({detail}) "
+        f"{verb} [bold]{report.new}[/] new, {plural(dups, 'duplicate')} ({detail}) "
         f"in {report.seconds:.2f} s -> {store.url}",
         soft_wrap=True,
     )
@@ -170,7 +170,7 @@ def coverage_command(db: DbOption = None, as_json: JsonFlag = False) -> None:
 
 
 def _print_coverage(report: dict[str, Any]) -> None:
-    out.print(f"{report['demos']} demos of {report['parts']} parts")
+    out.print(f"{plural(report['demos'], 'demo')} of {plural(report['parts'], 'part')}")
     agree = {a["part"]: a for a in report["agreement"]}
     table = Table("part", "demos", "demonstrators", "τ between", "τ within")
     for part, n in report["per_part"].items():
