@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -127,6 +128,10 @@ def test_plan_then_validate(tmp_path: Path) -> None:
     result = runner.invoke(app, ["validate", str(plan), "--cell", str(cell), "--plots", str(plots)])
     assert result.exit_code == 0, result.output
     assert "VALID" in result.stdout and (plots / "joints.png").stat().st_size > 10_000
+    # a position never out of its range in words, the other limits as a share (issue 29)
+    limits = {x.split()[0]: x for x in result.stdout.splitlines() if x.strip()}
+    assert "inside the range" in limits["position"], result.stdout
+    assert re.search(r"velocity +\d+\.\d % of the limit", limits["velocity"]), result.stdout
     other_part = runner.invoke(
         app, ["validate", str(plan), "--cell", str(CELLS / "ur5-drill-plate.yaml")]
     )
@@ -172,3 +177,75 @@ def test_plan_rejects_a_bad_order(tmp_path: Path) -> None:
     )
     assert result.exit_code == 2 and "unknown task ids ['zz']" in result.stderr
     assert not (tmp_path / "p.json").exists()
+
+
+def test_a_padding_grows_an_obstacle_by_as_much_for_the_planner(tmp_path: Path) -> None:
+    """Issue 29, item 8: each drill tip is 12 mm from the riser under the plate; padded by
+    4 mm, `cellseq check` finds it 8 mm away."""
+    data = yaml.safe_load((CELLS / "ur5-drill-plate.yaml").read_text())
+    data["part"]["file"] = str(CELLS / "parts" / "plates" / "plate-a.yaml")
+
+    def clearances(padding: float) -> dict[str, float]:
+        for o in data["obstacles"]:
+            if o["name"] == "riser":
+                o["padding"] = padding
+        path = tmp_path / "cell.yaml"
+        path.write_text(yaml.safe_dump(data))
+        result = runner.invoke(app, ["check", str(path), "--json"])
+        assert result.exit_code == 0, result.output
+        tasks = json.loads(result.stdout)["tasks"]
+        return {t["id"]: t["clearance"] for t in tasks if t["closest"].endswith("<-> riser")}
+
+    bare, padded = clearances(0.0), clearances(0.004)
+    assert len(bare) >= 20 and set(padded) == set(bare)
+    assert all(padded[t] == pytest.approx(bare[t] - 0.004, abs=2e-6) for t in bare)
+
+
+def test_a_misspelt_field_names_the_file_its_line_and_the_likely_spelling(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Issue 29, item 8: the cell and the part file it names, each by its path from the
+    working folder, with the line and the field a mistyped key most likely meant."""
+    part = yaml.safe_load((CELLS / "parts" / "plates" / "plate-b.yaml").read_text())
+    part["tasks"][0]["neighbours"] = part["tasks"][0].pop("neighbors")
+    data = yaml.safe_load((CELLS / "ur5-drill-plate.yaml").read_text())
+    data["robot"]["velocity_scalling"] = data["robot"].pop("velocity_scaling", 1.0)
+    data["part"]["file"] = "plate.yaml"
+    (tmp_path / "cells").mkdir()
+    monkeypatch.chdir(tmp_path)
+    Path("cells/plate.yaml").write_text(yaml.safe_dump(part, sort_keys=False))
+    Path("cells/cell.yaml").write_text(yaml.safe_dump(data, sort_keys=False))
+    line = Path("cells/plate.yaml").read_text().splitlines().index("  neighbours:") + 1
+    result = runner.invoke(app, ["check", "cells/cell.yaml"])
+    assert result.exit_code == 2, result.output
+    assert (
+        f"cells/plate.yaml:{line}: tasks[0].neighbours: unknown field; did you mean 'neighbors'?"
+        in result.stderr
+    ), result.stderr
+    del part["tasks"][0]["neighbours"]
+    Path("cells/plate.yaml").write_text(yaml.safe_dump(part, sort_keys=False))
+    text = Path("cells/cell.yaml").read_text().splitlines()
+    line = next(n for n, x in enumerate(text, 1) if x.startswith("  velocity_scalling:"))
+    result = runner.invoke(app, ["check", "cells/cell.yaml"])
+    assert result.exit_code == 2, result.output
+    assert result.stderr.strip() == (
+        f"cells/cell.yaml:{line}: robot.velocity_scalling: unknown field; "
+        "did you mean 'velocity_scaling'?"
+    )
+
+
+def test_a_given_prefix_is_completed_by_the_nearest_order(tmp_path: Path) -> None:
+    """Issue 29, item 6: `--order given:` takes the first tasks, nearest does the rest."""
+    data = yaml.safe_load((CELLS / "ur5-drill-plate.yaml").read_text())
+    part = yaml.safe_load((CELLS / "parts" / "plates" / "plate-a.yaml").read_text())
+    tasks = [{k: v for k, v in t.items() if k not in ("neighbors", "after")} for t in part["tasks"]]
+    data["part"] = {**part, "tasks": tasks[:4], "pose": data["part"]["pose"]}
+    cell = tmp_path / "cell.yaml"
+    cell.write_text(yaml.safe_dump(data))
+    ids = [t["id"] for t in tasks[:4]]
+    plan = tmp_path / "plan.json"
+    args = ["plan", "--cell", str(cell), "--world", "cad", "--out", str(plan), "--json"]
+    result = runner.invoke(app, [*args, "--order", f"given:{ids[2]}"])
+    assert result.exit_code == 0, result.output
+    order = json.loads(result.stdout)["order"]
+    assert order[0] == ids[2] and sorted(order) == sorted(ids), order
