@@ -28,6 +28,9 @@ from robots.trajectory import Trajectory
 RECHECK = 1e-5
 # A view is a motion to where a camera on the robot looks, ending at rest while it captures.
 SEGMENT_KINDS = ("transit", "approach", "retreat", "tool_change", "view")
+# The segments at a task: the straight line down to the task pose and back up. The others
+# (transits, tool changes at home, views) are the motions between tasks.
+AT_TASK = ("approach", "retreat")
 
 
 @dataclass(frozen=True)
@@ -76,8 +79,12 @@ class ValidationReport:
     samples: int
     cycle_time: float
     collisions: list[CollisionEvent] = field(default_factory=list)
-    min_clearance: float = float("inf")
+    min_clearance: float = float("inf")  # m, over the whole plan
     clearance_pair: str = ""
+    transit_clearance: float = float("inf")  # over the motions between tasks
+    transit_clearance_pair: str = ""
+    task_clearance: float = float("inf")  # over the approaches and retreats (AT_TASK)
+    task_clearance_pair: str = ""
     limits: list[LimitCheck] = field(default_factory=list)
     task_pose_errors: list[str] = field(default_factory=list)
     precedence_violations: list[str] = field(default_factory=list)
@@ -106,8 +113,9 @@ class ValidationReport:
 
     def to_json(self) -> dict:
         out = {"valid": self.valid, **asdict(self)}
-        if not np.isfinite(self.min_clearance):
-            out["min_clearance"] = None  # nothing was replayed
+        for name in ("min_clearance", "transit_clearance", "task_clearance"):
+            if not np.isfinite(out[name]):
+                out[name] = None  # no segment of the kind was replayed
         return out
 
 
@@ -141,17 +149,26 @@ def validate_plan(
     offset = 0.0
     fine: list[tuple[np.ndarray, ...]] = []  # replayed samples: t, q, qd
     stored: list[tuple[np.ndarray, ...]] = []  # the trajectories' own: t, q, qd, qdd
+    nearest = {"transit": _Nearest(), "task": _Nearest()}
     for k, seg in enumerate(segments):
         t, q, qd = resample(seg.trajectory, step, joint_step)
         report.samples += len(t)
         _collisions(report, truth[seg.tool], k, offset + t, q, hidden)
-        _clearance(report, truth[seg.tool], q[:: max(1, round(clearance_every / step))])
+        where = nearest["task" if seg.kind in AT_TASK else "transit"]
+        where.rank(truth[seg.tool], q[:: max(1, round(clearance_every / step))])
         fine.append((offset + t, q, qd))
         tr = seg.trajectory
         stored.append((offset + tr.t, tr.q, tr.qd, tr.qdd))
         offset += tr.duration
         if progress is not None:
             progress(k + 1, len(segments))
+    report.transit_clearance, report.transit_clearance_pair = nearest["transit"].measure()
+    report.task_clearance, report.task_clearance_pair = nearest["task"].measure()
+    report.min_clearance, report.clearance_pair = min(
+        (report.transit_clearance, report.transit_clearance_pair),
+        (report.task_clearance, report.task_clearance_pair),
+        key=lambda c: c[0],
+    )
     report.limits = _limits(robot, fine, stored)
     report.continuity_errors = _continuity(robot, segments, tol.continuity)
     _tasks(report, robot, cell, segments, tol)
@@ -231,18 +248,39 @@ def _collisions(
             )
 
 
-def _clearance(report: ValidationReport, world: CollisionWorld, q: np.ndarray) -> None:
-    """The closest approach over the samples ``q``: ranked by the compiled checker in one
-    call, the nearest (within ``RECHECK`` of the least) measured again by python-fcl, whose
-    figure and pair the report gives (the view finds the same approach with it)."""
-    skip = world.tool_part_pairs()
-    ranked = world.clearances(q, skip)
-    if not len(ranked) or ranked.min() - RECHECK >= report.min_clearance:
-        return
-    for config in q[ranked <= ranked.min() + RECHECK]:
-        c = world.clearance(config, skip=skip)
-        if c.distance < report.min_clearance:
-            report.min_clearance, report.clearance_pair = float(c.distance), str(c)
+class _Nearest:
+    """The closest approach over a set of segments: each segment's clearance samples ranked
+    by the compiled checker in one call; at the end, the samples within ``RECHECK`` of the
+    least measured again by python-fcl, whose figure and pair the report gives (the view finds
+    the same approach with it)."""
+
+    def __init__(self) -> None:
+        self.least = float("inf")
+        self.near: list[tuple[float, CollisionWorld, np.ndarray]] = []  # ranked, world, q
+        self.skips: dict[int, frozenset[int]] = {}  # per world, the tool-part pairs
+
+    def _skip(self, world: CollisionWorld) -> frozenset[int]:
+        if id(world) not in self.skips:
+            self.skips[id(world)] = world.tool_part_pairs()
+        return self.skips[id(world)]
+
+    def rank(self, world: CollisionWorld, q: np.ndarray) -> None:
+        ranked = world.clearances(q, self._skip(world))
+        if not len(ranked) or ranked.min() - RECHECK > self.least:
+            return
+        self.least = min(self.least, float(ranked.min()))
+        keep = ranked <= ranked.min() + RECHECK
+        self.near += [(float(r), world, c) for r, c in zip(ranked[keep], q[keep], strict=True)]
+        self.near = [n for n in self.near if n[0] <= self.least + RECHECK]
+
+    def measure(self) -> tuple[float, str]:
+        """The least distance (inf when nothing was ranked) and its pair."""
+        best = (float("inf"), "")
+        for _, world, config in self.near:
+            c = world.clearance(config, skip=self._skip(world))
+            if c.distance < best[0]:
+                best = (float(c.distance), str(c))
+        return best
 
 
 def _limits(
