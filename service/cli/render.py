@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING
 
 from rich import box
@@ -20,8 +21,8 @@ err = Console(stderr=True)
 
 def print_check(report: CellCheck, detail: bool) -> None:
     out.print(
-        f"cell [bold]{report.cell}[/]: robot {report.robot} ({report.dof} joints), "
-        f"part {report.part}, {len(report.tasks)} tasks, "
+        f"cell [bold]{report.cell}[/]: robot {report.robot} ({plural(report.dof, 'joint')}), "
+        f"part {report.part}, {plural(len(report.tasks), 'task')}, "
         f"[bold]{report.reachable}[/] reachable without collision"
     )
     if report.static_contacts:
@@ -46,7 +47,7 @@ def print_check(report: CellCheck, detail: bool) -> None:
 
 
 def print_part_check(report: PartCheck) -> None:
-    out.print(f"[green]valid[/] part {report.part}: {report.tasks} tasks")
+    out.print(f"[green]valid[/] part {report.part}: {plural(report.tasks, 'task')}")
     facts = {
         "tools": ", ".join(report.tools),
         "attributes": ", ".join(f"{k} ({n})" for k, n in report.attributes.items()) or "none",
@@ -91,7 +92,7 @@ def print_training(report: dict) -> None:
         choice = prefs["weight_choice"]
         how = "given" if choice is None else "cross-validated" if choice["scores"] else "default"
         out.print(
-            f"preferences: {prefs['count']} ({prefs['factors']} choices), weight "
+            f"preferences: {prefs['count']} ({plural(prefs['factors'], 'choice')}), weight "
             f"{prefs['weight']:g} demo steps each ({how}), log-likelihood per choice "
             f"{prefs['train_log_likelihood_per_factor']:.3f}"
         )
@@ -100,7 +101,8 @@ def print_training(report: dict) -> None:
         table = Table(
             "held out",
             *(m.replace("_", " ") for m in CV_METRICS),
-            title=f"leave-one-part-out: {cv['folds']} folds, {cv['demos']} demos",
+            title=f"leave-one-part-out: {plural(cv['folds'], 'fold')}, "
+            f"{plural(cv['demos'], 'demo')}",
         )
         for method, values in cv["methods"].items():
             table.add_row(method.replace("_", " "), *(f"{values[m]:.2f}" for m in CV_METRICS))
@@ -137,8 +139,8 @@ DECODINGS = {
 
 def print_observation(observation: dict) -> None:
     voxels = ", ".join(f"{k.removeprefix('voxels:')} {v}" for k, v in observation["voxels"].items())
-    views = len(observation["views"])
-    out.print(f"observed model ({observation['policy']}): {views} views, voxels: {voxels}")
+    views = plural(len(observation["views"]), "view")
+    out.print(f"observed model ({observation['policy']}): {views}, voxels: {voxels}")
     for v in observation.get("views_taken", []):
         seen = f"revealed {v['revealed_voxels']} of {v['region_voxels']} unknown voxels"
         out.print(f"  {v['name']} for {v['reason']}: {v['duration']:.2f} s, {seen}")
@@ -146,11 +148,12 @@ def print_observation(observation: dict) -> None:
 
 def print_validation(report: ValidationReport) -> None:
     verdict = "[green]VALID" if report.valid else "[red]INVALID"
-    step = f"{report.samples} samples at <= {report.step * 1000:g} ms"
+    step = f"{plural(report.samples, 'sample')} at <= {report.step * 1000:g} ms"
     out.print(f"{verdict}[/]  cycle time {report.cycle_time:.2f} s, {step}")
-    out.print(f"min clearance {report.min_clearance * 1000:.1f} mm ({report.clearance_pair})")
+    out.print(clearances(report), highlight=False, soft_wrap=True)
     if report.views:
-        out.print(f"{len(report.views)} views taken, {report.view_time:.2f} s of the cycle")
+        taken = plural(len(report.views), "view")
+        out.print(f"{taken} taken, {report.view_time:.2f} s of the cycle")
     if report.collisions:
         table = Table("segment", "from s", "to s", "robot", "obstacle", "hidden")
         for c in report.collisions:
@@ -183,6 +186,18 @@ def print_validation(report: ValidationReport) -> None:
             out.print(f"[red]{label}:[/] {item}")
 
 
+def clearances(report: ValidationReport) -> str:
+    """The least clearance on the motions between tasks and at the tasks, apart: at a task
+    the tool's tip is next to what holds the part, so one figure would hide the transits'."""
+
+    def figure(distance: float, pair: str) -> str:
+        return f"{distance * 1000:.1f} mm ({pair})" if math.isfinite(distance) else "-"
+
+    transit = figure(report.transit_clearance, report.transit_clearance_pair)
+    task = figure(report.task_clearance, report.task_clearance_pair)
+    return f"min clearance on transits {transit}, at tasks {task}"
+
+
 def limit_use(quantity: str, ratio: float) -> str:
     """A limit check's worst ratio in words: a position's ratio is 1 + the excursion past its
     range over the range (1: never outside), the others' the peak over the limit."""
@@ -198,7 +213,7 @@ def why(report: ValidationReport) -> str:
         first = report.collisions[0]
         hidden = " (hidden)" if first.hidden else ""
         at = f"{first.a} <-> {first.b}{hidden} at {first.t_start:.2f} s"
-        return f"{len(report.collisions)} collisions, first {at}"
+        return f"{plural(len(report.collisions), 'collision')}, first {at}"
     broken = [c.quantity for c in report.limits if not c.holds(report.limit_tolerance)]
     problems = (
         broken
@@ -229,6 +244,7 @@ def print_plan(summary: dict, report: ValidationReport) -> None:
     out.print(f"wall {summary['wall_time']:.2f} s: {laps}", highlight=False, soft_wrap=True)
     verdict = "[green]valid[/]" if report.valid else f"[red]invalid[/]: {why(report)}"
     out.print(f"in the ground-truth cell: {verdict}")
+    out.print(clearances(report), highlight=False, soft_wrap=True)
     if summary["validation"] is not None:
         out.print(f"validation -> {summary['validation']}")
     if summary["view"] is not None:
@@ -258,7 +274,7 @@ def print_demo(runs: list[FamilyRun]) -> None:
             views = f"{len(report.views)} ({report.view_time:.1f})"
         table.add_row(
             r.family,
-            f"{r.part} ({r.tasks} tasks)",
+            f"{r.part} ({plural(r.tasks, 'task')})",
             cycle,
             views,
             f"{r.seconds['plan_and_validate']:.1f}",
@@ -274,7 +290,7 @@ def print_demo(runs: list[FamilyRun]) -> None:
             seconds = sum(v.duration for v in taken)
             reasons = "; ".join(f"{v.name} ({v.sensor}) for {v.reason}" for v in taken)
             out.print(
-                f"{r.family}: {len(taken)} view{'s' * (len(taken) != 1)} taken, "
+                f"{r.family}: {plural(len(taken), 'view')} taken, "
                 f"{seconds:.1f} s of the "
                 f"{r.result.plan.cycle_time:.1f} s cycle: {reasons}"
             )
