@@ -128,3 +128,50 @@ def test_progress_on_a_terminal_shows_the_stage_and_its_count(planned) -> None:
     os.close(main)
     text = seen.decode(errors="replace")
     assert f"{segments}/{segments}" in text and "replay" in text, text[-2000:]
+
+
+def test_transit_and_task_clearance_are_reported_apart(planned) -> None:
+    """Issue 29, item 8: the least clearance on the motions between tasks apart from the one
+    at the tasks (where the drill tip is next to the riser), in the validation file and in
+    `plan`'s and `validate`'s printouts; the transit figure recomputed on the python-fcl
+    route over the transits' own samples."""
+    from robots.cell import load_cell
+    from robots.collision import CollisionWorld
+    from robots.robot import load_robot
+    from robots.validation import resample
+    from service.planning.planfile import plan_segments, read_plan
+
+    folder, proc, _ = planned
+    v = json.loads((folder / "validation.json").read_text())
+    assert v["min_clearance"] == min(v["transit_clearance"], v["task_clearance"])
+    assert v["task_clearance_pair"].startswith("tool:"), v["task_clearance_pair"]
+    cell = load_cell(CELL)
+    robot = load_robot(cell)
+    record = read_plan(folder / "plan.json")
+    segments = plan_segments(record, robot, cell, "plan.json")
+    truth = {
+        tool: CollisionWorld.for_cell(robot, cell, tool, include_hidden=True, native=False)
+        for tool in {s.tool for s in segments}
+    }
+    transit, at_tasks = [], []
+    for seg in segments:
+        world = truth[seg.tool]
+        skip = world.tool_part_pairs()
+        if seg.kind == "approach":  # its last state is the task pose
+            at_tasks.append(world.clearance(seg.trajectory.q[-1], skip).distance)
+        elif seg.kind == "transit":
+            _, q, _ = resample(seg.trajectory, 0.001, 0.005)
+            transit += [world.clearance(c, skip).distance for c in q[::50]]
+    assert v["transit_clearance"] == pytest.approx(min(transit), abs=1e-6)
+    assert v["task_clearance"] <= min(at_tasks) + 1e-6  # the file rounds q to 1e-7 rad
+    line = (
+        f"min clearance on transits {v['transit_clearance'] * 1000:.1f} mm "
+        f"({v['transit_clearance_pair']}), at tasks {v['task_clearance'] * 1000:.1f} mm "
+        f"({v['task_clearance_pair']})"
+    )
+    assert line in proc.stdout
+    shown = cellseq("validate", str(folder / "plan.json"), "--cell", str(CELL), "--quiet")
+    assert line in shown.stdout, shown.stdout
+    summary = cellseq("validate", str(folder / "plan.json"), "--cell", str(CELL), "--json")
+    replayed = json.loads(summary.stdout)  # from the file's q, rounded to 1e-7 rad
+    assert replayed["transit_clearance"] == pytest.approx(v["transit_clearance"], abs=1e-6)

@@ -328,8 +328,16 @@ def _plan_summary(
         "segments": len(result.segments),
         "tool_changes": sum(s.segment.kind == "tool_change" for s in result.segments),
         "valid": report.valid,
+        "clearance": {  # m in the ground truth, as the validation file's (None: no such motion)
+            "transit": _finite(report.transit_clearance),
+            "task": _finite(report.task_clearance),
+        },
         "observation": run.observation(),
     }
+
+
+def _finite(value: float) -> float | None:
+    return round(value, 6) if value != float("inf") else None
 
 
 def plan_motion_command(
