@@ -1,11 +1,13 @@
 """Worker processes for the CPU-bound jobs, with admission control and real cancellation.
 
 Not concurrent.futures.ProcessPoolExecutor: its futures cannot be stopped once running, and
-killing one of its processes breaks the whole pool. Here each worker is a spawned process
-with its own pipe; a job whose caller went away (cancelled, past its deadline) has its
-process terminated and replaced, so the CPU is free for the next request at once. The
-replacement takes work only once it has imported the planning stack, so no request waits
-on a process still starting.
+killing one of its processes breaks the whole pool. Here each worker is a process of its own
+with its own pipe, forked from a forkserver that imported the planning stack once (a clean
+process of multiprocessing's, not this gRPC server: forking a process with gRPC threads is
+unsafe), so a new worker is ready in milliseconds instead of seconds of imports. A job whose
+caller went away (cancelled, past its deadline) has its process terminated and replaced, so
+the CPU is free for the next request at once. The replacement takes work only once it is
+ready, so no request waits on a process still starting.
 
 Admission is first come, first served: a request that finds every worker busy waits in a
 bounded line and is handed the next free worker in its turn; past the line it is refused
@@ -20,6 +22,7 @@ import contextlib
 import importlib
 import logging
 import multiprocessing as mp
+import os
 import threading
 import time
 import traceback
@@ -32,15 +35,24 @@ from service.grpc.admission import JobTimes, place_frees
 log = logging.getLogger("cellseq.grpc.pool")
 POLL = 0.02  # s between checks of the caller while a job runs
 WAIT_POLL = 0.1  # s between checks of a waiting caller
-# What the jobs import on first use (the CLI loads the learner and the store lazily): a worker
-# imports it before it says it is ready, so no request pays for it.
+# What the jobs import (service.grpc.jobs and the CLI load the planning stack, the learner and
+# the store lazily): the forkserver imports it once, so a worker forked from it has it loaded
+# and no request, nor any replacement worker, pays for it.
 PRELOAD = (
+    "service.grpc.jobs",
     "sequencing.training",
     "sequencing.sequencer",
     "service.learning.training",
+    "service.learning.ordering",
     "service.learning.feedback",
     "service.store.modelstore",
     "service.store.training",
+    "robots.motion",
+    "robots.timing",
+    "robots.validation",
+    "service.planning.validated",
+    "service.planning.observed",
+    "service.web.view3d.build",
 )
 START_TIMEOUT = 120.0  # s for a worker to import the planning stack
 RETRY_BOUNDS = (0.5, 30.0)  # s: the retry delay a refused request is told
@@ -103,7 +115,8 @@ class WorkerPool:
         if workers < 1 or queue_size < 0:
             raise ValueError("workers must be >= 1 and queue_size >= 0")
         self.workers, self.queue_size = workers, queue_size
-        self._ctx = mp.get_context("spawn")
+        self._ctx = mp.get_context("forkserver")
+        self._ctx.set_forkserver_preload([__name__, *PRELOAD])
         self._idle: list[_Worker] = []
         self._line: collections.deque[_Ticket] = collections.deque()
         self._all: dict[int, _Worker] = {}
@@ -287,7 +300,8 @@ class WorkerPool:
 
     def _spawn(self) -> _Worker:
         parent, child = self._ctx.Pipe()
-        process = self._ctx.Process(target=_serve, args=(child, self.workers), daemon=True)
+        environ = dict(os.environ)  # as a spawned worker would inherit it now
+        process = self._ctx.Process(target=_serve, args=(child, self.workers, environ), daemon=True)
         process.start()
         child.close()
         worker = _Worker(process, parent)
@@ -345,8 +359,12 @@ def _check(deadline: float | None, is_active: Callable[[], bool]) -> None:
         raise Abandoned("deadline" if past else "cancelled")
 
 
-def _serve(conn: Connection, workers: int) -> None:
-    """A worker's loop: import once, then run jobs until told to stop (one of ``workers``)."""
+def _serve(conn: Connection, workers: int, environ: dict[str, str]) -> None:
+    """A worker's loop: import once, then run jobs until told to stop (one of ``workers``).
+    ``environ`` is the server's environment when it started the worker (the forkserver's own
+    is the one it had at the server's first worker: the served folders may have changed)."""
+    os.environ.clear()
+    os.environ.update(environ)
     from sequencing.threads import set_torch_threads
     from service.grpc.inputs import RequestError
     from service.grpc.jobs import JOBS

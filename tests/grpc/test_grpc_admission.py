@@ -57,11 +57,13 @@ def test_waiting_requests_are_served_in_the_order_they_came():
 
 
 def test_a_refused_request_is_retried_by_the_client_until_served():
+    """The refusal says when the busy worker should be free (from the time the same job
+    took before: without it the client would give up after 2 s of 0.5 s retries, on a
+    loaded machine before the job ends) and the client comes back then."""
+    request = pb.PlanCellRequest(cell=inline_cell(small_part(3)), world=pb.WORLD_MODEL_CAD)
     with running(workers=1, queue_size=0) as (server, client):
-        busy = client.plan_cell(
-            pb.PlanCellRequest(cell=inline_cell(small_part(3)), world=pb.WORLD_MODEL_CAD),
-            timeout=120,
-        )
+        list(client.plan_cell(request, timeout=120))  # the pool learns how long it takes
+        busy = client.plan_cell(request, timeout=120)
         next(busy)
         reply = client.plan_motion(_motion(), timeout=120)  # refused first, then served
         assert reply.result_code == pb.RESULT_CODE_SUCCESS
