@@ -61,7 +61,9 @@ def test_train_is_an_operation_with_progress_and_the_model_as_its_response(serve
     assert done.done and done.WhichOneof("result") == "response", done.error
     # the learner's steps as they went (issue 29, item 1), well before the end
     steps = [(t, p) for t, p in seen if p.stage == pb.STAGE_TRAINING and p.total]
-    assert steps and steps[0][0] < 0.8 * ended, [(t, p.step, p.done, p.total) for t, p in seen]
+    shown = [(round(t, 2), p.step, p.done, p.total) for t, p in seen]
+    assert len(steps) >= 4 and steps[0][0] < 0.8 * ended, shown
+    assert steps[-1][0] - steps[0][0] > 0.2 * ended, shown  # spread over the call
     assert {p.step for _, p in steps} <= {"L1 path", "fold", "MaxEnt"}
     trained = response(done, pb.TrainResponse)
     assert trained.model.ref.startswith("plates@") and trained.model.train_demos > 0
@@ -74,6 +76,28 @@ def test_train_is_an_operation_with_progress_and_the_model_as_its_response(serve
     # listed among the done ones, not among the running ones
     assert started.name in [op.name for op in client.list_operations(done=True).operations]
     assert started.name not in [op.name for op in client.list_operations(done=False).operations]
+
+
+def test_plan_cell_as_an_operation_reports_its_steps_as_they_happen(served):
+    """Issue 29, item 1: StartPlanCell's progress, read by polling the operation, shows the
+    tasks planned one by one over the call, as the PlanCell stream does, not all at its end."""
+    _, client = served
+    op = client.start_plan_cell(full_cell_request())
+    seen, began, done = [], time.monotonic(), op
+    while not done.done and time.monotonic() - began < 600:
+        time.sleep(0.05)
+        done = client.operation(op.name)
+        progress = metadata(done).progress
+        if not seen or progress != seen[-1][1]:
+            seen.append((time.monotonic() - began, progress))
+    ended = time.monotonic() - began
+    assert done.done and done.WhichOneof("result") == "response", done.error
+    assert response(done, pb.CellPlan).result_code == pb.RESULT_CODE_SUCCESS
+    shown = [(round(t, 2), p.step, p.done, p.total) for t, p in seen]
+    planned = [(t, p.done) for t, p in seen if p.step == "planning"]
+    assert len({d for _, d in planned}) >= 3, shown  # several counts, not only the last
+    assert planned[0][0] < 0.8 * ended and planned[-1][0] - planned[0][0] > 0.2 * ended, shown
+    assert [d for _, d in planned] == sorted(d for _, d in planned), shown
 
 
 def test_a_retry_with_the_same_request_id_gets_the_same_operation(served):
