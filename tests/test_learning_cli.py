@@ -80,11 +80,17 @@ def test_named_features_and_the_mlp_reward_train_and_report(small_family, tmp_pa
     report = json.loads(named.stdout)
     assert report["reward"]["weights"]["travel"] < 0 and report["selection"] is None
     assert report["decoding"] == {"policy": "plan", "demo_accuracy": None}  # no step model
+    assert named.stderr.strip(), "progress on stderr"  # (a line a stage: not a terminal)
     mlp = runner.invoke(
         app,
-        [*common, "--out", str(tmp_path / "m.json"), "--reward", "mlp", "--features", "travel"],
+        [
+            *common,
+            *("--out", str(tmp_path / "m.json"), "--reward", "mlp", "--features", "travel"),
+            "--quiet",
+        ],
     )
     assert mlp.exit_code == 0, mlp.output
+    assert mlp.stderr == ""  # --quiet: no progress
     report = json.loads(mlp.stdout)
     assert report["reward"]["kind"] == "mlp" and "tanh units" in report["reward"]["description"]
     assert report["likelihood"]["train log-likelihood per demo"] < 0
@@ -168,6 +174,23 @@ def test_decoding_plan_chooses_the_best_whole_order(model_file) -> None:
     assert "orders, best reward first (* the one the model chooses)" in text.stdout
     listed = [line for line in text.stdout.splitlines() if line[1:3] == "1."]
     assert listed[0].startswith("*1. reward "), text.stdout
+
+
+def test_decoding_steps_chooses_the_step_models_order(model_file) -> None:
+    """Issue 29, item 5: the step model's greedy order, marked among orders listed best first,
+    its gap to the best whole order said in words."""
+    args = ["sequence", "--part", str(PLATES / "plate-b.yaml"), "--model", str(model_file)]
+    result = runner.invoke(app, [*args, "--decoding", "steps", "--json"])
+    assert result.exit_code == 0, result.output
+    report = json.loads(result.stdout)
+    assert report["method"] == report["decoding"] == "steps"
+    rewards = [o["reward"] for o in report["orders"]]
+    assert rewards == sorted(rewards, reverse=True)
+    (chosen,) = [o for o in report["orders"] if o["chosen"]]
+    gap = report["gap_bound"]
+    assert report["explained"].startswith("step by step, its step model's best next task")
+    assert gap is not None and rewards[0] - chosen["reward"] <= gap + 1e-6
+    assert ("also the best whole order" in report["explained"]) == (gap == 0)
 
 
 def test_a_model_refuses_a_part_lacking_what_its_features_read(tmp_path) -> None:
