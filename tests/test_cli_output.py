@@ -78,11 +78,13 @@ def test_help_is_reflowed_by_paragraph() -> None:
 
 
 def test_one_of_a_thing_is_said_in_the_singular(tmp_path: Path) -> None:
-    """Through the commands that count: ingest, demos coverage, prefer."""
+    """Through the commands that count: ingest, demos coverage, prefer, check."""
     task = {"kind": "drill", "tool": "drill-5", "normal": [0, 0, 1]}
     tasks = [{**task, "id": i, "position": [x, 0, 0]} for i, x in (("a", 0.0), ("b", 0.1))]
     two = tmp_path / "two.yaml"
     two.write_text(json.dumps({"id": "two", "tasks": tasks}))
+    one = tmp_path / "one.yaml"
+    one.write_text(json.dumps({"id": "one", "tasks": tasks[:1]}))
     when = {"recorded_at": "2026-12-23T10:00:00Z"}
     demo = tmp_path / "demo.jsonl"
     demo.write_text(
@@ -110,6 +112,7 @@ def test_one_of_a_thing_is_said_in_the_singular(tmp_path: Path) -> None:
     assert "1 demo of 1 part" in said("demos", "coverage", "--db", db)
     preferred = said("prefer", str(answer), "--db", db)
     assert "1 preference read, 1 valid; stored 1 new, 0 duplicates" in preferred
+    assert "valid part one: 1 task" in said("check", str(one))
 
 
 def test_counts_take_the_plural_they_need() -> None:
