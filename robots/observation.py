@@ -131,12 +131,16 @@ class Observation:
         too_close = np.isfinite(depth) & (depth < near)  # no reading at all, like a real camera
         reach = np.where(hit, depth - self.size / 2, np.where(too_close, 0.0, far))
         steps = np.arange(near, far, self.size / 2)
+        # The rays farthest-reaching first, so those alive at a step are a prefix (a view, not
+        # a copy per step); the counts do not depend on the rays' order.
+        by_reach = np.argsort(-reach, kind="stable")
+        rays, reaches = directions.reshape(-1, 3)[by_reach], -reach.reshape(-1)[by_reach]
         free, centres = [], []
         for s in steps:  # one sweep per ray depth step, all rays at once
-            alive = s < reach
-            if not alive.any():
+            alive = int(np.searchsorted(reaches, -s, side="left"))  # those with s < reach
+            if not alive:
                 break
-            flat, central = self._flat(origin + s * directions[alive])
+            flat, central = self._flat(origin + s * rays[:alive])
             free.append(flat)
             centres.append(flat[central])
         self._add(self.free_hits, free)
@@ -154,10 +158,11 @@ class Observation:
     def _flat(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Flat voxel indices of the points inside the grid, and which of those lie near
         their voxel's centre (within CENTRE_BAND per axis)."""
-        ijk, inside = self.index(points)
-        offset = (points[inside] - self.origin) / self.size - ijk[inside] - 0.5
-        central = np.all(np.abs(offset) < CENTRE_BAND, axis=1)
-        return np.ravel_multi_index(tuple(ijk[inside].T), self.shape), central
+        scaled = (points - self.origin) / self.size  # as ``index``: 0 <= x < n iff its floor is
+        scaled = scaled[((scaled >= 0) & (scaled < self.shape)).all(axis=1)]
+        ijk = np.floor(scaled)
+        central = (np.abs(scaled - ijk - 0.5) < CENTRE_BAND).all(axis=1)
+        return np.ravel_multi_index(tuple(ijk.astype(int).T), self.shape), central
 
     def _add(self, counts: np.ndarray, flats: list[np.ndarray]) -> None:
         """Add one count per flat index to ``counts``."""
