@@ -36,8 +36,11 @@ DUPLICATE = 1e-7
 LIMIT_MARGIN = 0.99
 GRID_REFINEMENTS = 3
 # Grid points: GRID_PER_WAYPOINT per waypoint, within [MIN_GRID, MAX_GRID]. On the UR5
-# plate's 75 paths a minimum of 50 instead of 300 lengthened the cycle by 0.01 %.
-GRID_PER_WAYPOINT = 8
+# plate's 75 paths a minimum of 50 instead of 300 lengthened the cycle by 0.01 %, and 4 a
+# waypoint instead of 8 (its 11-waypoint approaches: 50 points, not 88) by 0.01 % more for a
+# fifth less of TOPPRA's time (the nearest order's CAD plan; the grid still doubles wherever
+# a sample exceeds a limit).
+GRID_PER_WAYPOINT = 4
 MIN_GRID, MAX_GRID = 50, 1000
 
 

@@ -19,6 +19,7 @@ worlds from what it saw, and the planning resumes from where the robot then stan
 
 from __future__ import annotations
 
+import itertools
 import time
 from dataclasses import dataclass, field
 from typing import Protocol
@@ -384,8 +385,8 @@ class _Builder:
 
     def _timed(self, path: np.ndarray) -> tuple[Trajectory, int]:
         world, resolution = self.worlds[self.tool], self.options.motion.resolution
-        candidates = [path, *(densify(path, spacing) for spacing in RETIME_SPACINGS)]
-        for retimes, candidate in enumerate(candidates):
+        denser = (densify(path, spacing) for spacing in RETIME_SPACINGS)  # made when needed
+        for retimes, candidate in enumerate(itertools.chain([path], denser)):
             trajectory = self.timer(candidate, self.options.dt)
             if np.all(world.valid_mask(densify(trajectory.q, resolution))):
                 return trajectory, retimes
