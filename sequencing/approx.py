@@ -25,7 +25,7 @@ import numpy as np
 import torch
 
 from sequencing.features import PartFeatures
-from sequencing.rewards import Reward
+from sequencing.rewards import ModelReward, Reward
 from sequencing.rollout import order_tensors, sample_sequential, sequential_log_prob
 
 
@@ -40,7 +40,7 @@ class SampledPart:
 
 def draw_samples(
     part: PartFeatures,
-    proposal: Reward,
+    proposal: ModelReward,
     count: int,
     rng: np.random.Generator,
     demos: np.ndarray | None = None,

@@ -121,13 +121,14 @@ class _FutureBound:
 
     @classmethod
     def of(cls, part: PartFeatures, reward: LinearReward) -> _FutureBound:
-        set_weights = reward.w_set.detach().numpy()
+        weights = reward.as_numpy()
+        set_weights = weights.w_set
         attr_cols = [i for i, n in enumerate(part.spec.set_names) if n.startswith("attr:")]
         attrs = [
             (abs(float(set_weights[i])), np.sign(set_weights[i]) * part.attr_set[:, j])
             for j, i in enumerate(attr_cols)
         ]
-        pair_reward = part.pair @ reward.w_pair.detach().numpy()
+        pair_reward = part.pair @ weights.w_pair
         return cls(near=_Neighbours.of(pair_reward), attrs=attrs, depth=part.n_active)
 
     def _pair_bound(self, todo: np.ndarray) -> np.ndarray:

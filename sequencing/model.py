@@ -25,12 +25,10 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-import torch
-
 from sequencing.errors import ModelFileError
 from sequencing.features import FeatureError, FeatureSpec, PartFeatures, compile_part, describe
 from sequencing.history import HISTORY_FEATURES
-from sequencing.rewards import DTYPE, LinearReward, MLPReward, Reward, load_state
+from sequencing.rewards import LinearReward, LinearWeights, ModelReward
 from sequencing.start import start_names
 from sequencing.tasks import TaskSet
 
@@ -52,7 +50,7 @@ Get = Callable[[Any, str, type | tuple[type, ...], str], Any]
 @dataclass
 class Model:
     spec: FeatureSpec
-    reward: Reward
+    reward: ModelReward  # a linear model's numpy weights; torch only for an MLP (`rewards`)
     exact_limit: int = 16
     is_samples: int = 512
     training: dict[str, Any] = field(default_factory=dict)
@@ -62,8 +60,8 @@ class Model:
     def linear(cls, weights: dict[str, float], exact_limit: int = 16) -> Model:
         """A linear model with the given weights (e.g. a demonstrator's hidden reward)."""
         spec = FeatureSpec(tuple(weights))
-        reward = LinearReward(len(spec.pair_names), len(spec.set_names))
-        reward.set_weights(torch.tensor([weights[n] for n in spec.layout], dtype=DTYPE))
+        reward = LinearWeights(len(spec.pair_names), len(spec.set_names))
+        reward.set_weights([weights[n] for n in spec.layout])
         return cls(spec=spec, reward=reward, exact_limit=exact_limit)
 
     def compile(self, taskset: TaskSet) -> PartFeatures:
@@ -74,7 +72,7 @@ class Model:
         """Feature weights by name (linear reward only)."""
         if not isinstance(self.reward, LinearReward):
             raise TypeError("only a linear reward has one weight per feature")
-        return dict(zip(self.spec.layout, self.reward.weights.tolist(), strict=True))
+        return dict(zip(self.spec.layout, self.reward.as_numpy().weights.tolist(), strict=True))
 
     def to_dict(self) -> dict[str, Any]:
         if isinstance(self.reward, LinearReward):
@@ -82,7 +80,7 @@ class Model:
         else:
             reward = {
                 "kind": "mlp",
-                "hidden": int(self.reward.b1.numel()),
+                "hidden": int(self.reward.b1.numel()),  # an MLP: its module (torch)
                 "parameters": self.reward.state(),
             }
         return {
@@ -163,9 +161,12 @@ class Model:
         )
 
 
-def _read_reward(reward_data: dict[str, Any], spec: FeatureSpec, get: Get, fail: Fail) -> Reward:
+def _read_reward(
+    reward_data: dict[str, Any], spec: FeatureSpec, get: Get, fail: Fail
+) -> ModelReward:
     """The reward of a model file's "reward" object, each field checked (`Model.from_dict`'s
-    ``get`` and ``fail``)."""
+    ``get`` and ``fail``): a linear reward as numpy weights, an MLP as its torch module (the
+    one model that imports torch to be read)."""
     kind = get(reward_data, "kind", str, "reward.kind")
     n_pair, n_set = len(spec.pair_names), len(spec.set_names)
     if kind == "linear":
@@ -175,10 +176,12 @@ def _read_reward(reward_data: dict[str, Any], spec: FeatureSpec, get: Get, fail:
             raise fail("reward.weights", f"must have one weight per feature {spec.layout}")
         if not all(_finite(weights[n]) for n in spec.layout):
             raise fail("reward.weights", "weights must be finite numbers")
-        linear = LinearReward(n_pair, n_set)
-        linear.set_weights(torch.tensor([float(weights[n]) for n in spec.layout], dtype=DTYPE))
+        linear = LinearWeights(n_pair, n_set)
+        linear.set_weights([float(weights[n]) for n in spec.layout])
         return linear
     if kind == "mlp":
+        from sequencing.trainable import MLPReward, load_state
+
         hidden = get(reward_data, "hidden", int, "reward.hidden")
         if not 1 <= hidden <= MAX_HIDDEN:
             raise fail("reward.hidden", f"expected 1 to {MAX_HIDDEN} units, got {hidden}")

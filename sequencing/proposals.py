@@ -16,8 +16,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import torch
 
+from sequencing import rewards
 from sequencing.features import PartFeatures
 from sequencing.model import Model
 from sequencing.rewards import LinearReward
@@ -60,9 +60,8 @@ def distinct_returns(values: np.ndarray, phi: np.ndarray) -> np.ndarray:
 def returns(model: Model, part: PartFeatures, orders: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(k,) returns of the orders and (k, F) their summed features Φ (model layout)."""
     pair, set_ = order_features(part, orders)
-    with torch.no_grad():
-        values = model.reward(torch.from_numpy(pair), torch.from_numpy(set_)).sum(dim=-1)
-    return values.numpy(), np.concatenate([pair, set_], axis=-1).sum(axis=1)
+    totals = rewards.values(model.reward, pair, set_).sum(axis=-1)
+    return totals, np.concatenate([pair, set_], axis=-1).sum(axis=1)
 
 
 def propose(
@@ -100,5 +99,5 @@ def propose(
 def _contributions(model: Model, phi: np.ndarray) -> dict[str, float] | None:
     if not isinstance(model.reward, LinearReward):
         return None
-    weights = model.reward.weights.detach().numpy()
+    weights = model.reward.as_numpy().weights
     return {n: float(w * x) for n, w, x in zip(model.spec.layout, weights, phi, strict=True)}

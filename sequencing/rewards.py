@@ -1,100 +1,93 @@
-"""Rewards r_ψ(S, l, a) of the feature vector φ = (pair terms, set terms), in torch float64.
+"""Rewards r_ψ(S, l, a) of the feature vector φ = (pair terms, set terms), evaluated in numpy.
 
-Both rewards take the pair and set features as separate tensors that broadcast against each
-other (e.g. pair (1, N, N, Fp) with set (M, 1, N, Fs) gives rewards (M, N, N)), so the lattice
-never materialises the full φ tensor for the linear reward.
+Every decoder (beam search, the exact passes, sampling, proposals) evaluates a reward through
+`values`, in numpy: a linear reward's own weights (`LinearWeights`, which is what a linear
+model file holds), so ordering a part with a linear model never imports torch (seconds and
+most of a gigabyte). The fits that differentiate a reward use it as a torch module
+(`sequencing.trainable`: `TorchLinear`, and `MLPReward`, the MLP's only form); a module turns
+into numpy at this boundary (`as_numpy`).
+
+The pair and set features come as separate arrays that broadcast against each other (e.g.
+pair (1, N, N, Fp) with set (M, 1, N, Fs) gives rewards (M, N, N)), so the lattice never
+materialises the full φ tensor for the linear reward.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from typing import Any
+from abc import ABC, abstractmethod
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any, TypeAlias
 
-import torch
-from torch import nn
+import numpy as np
+from numpy.typing import ArrayLike
 
-DTYPE = torch.float64
-# A parameter as `state()` writes it (`Tensor.tolist`): nested lists of floats, or a float.
+if TYPE_CHECKING:
+    from sequencing.trainable import MLPReward, TorchLinear
+
+# A parameter as `state()` writes it (`tolist`): nested lists of floats, or a float.
 ParameterValues = float | list[Any]
+# (pair, set) features -> rewards, in numpy.
+NumpyReward = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
 
-class LinearReward(nn.Module):
-    """r = w_pair · f(l, a) + w_set · g(S, a)."""
+class LinearReward(ABC):
+    """r = w_pair · f(l, a) + w_set · g(S, a), in either form: numpy weights
+    (`LinearWeights`) or the torch module a fit differentiates (`TorchLinear`)."""
 
     kind = "linear"
 
-    def __init__(self, n_pair: int, n_set: int) -> None:
-        super().__init__()
-        self.w_pair = nn.Parameter(torch.zeros(n_pair, dtype=DTYPE))
-        self.w_set = nn.Parameter(torch.zeros(n_set, dtype=DTYPE))
+    @abstractmethod
+    def as_numpy(self) -> LinearWeights:
+        """The weights as numpy arrays, which decoding evaluates."""
 
-    def forward(self, pair: torch.Tensor, set_: torch.Tensor) -> torch.Tensor:
+    @abstractmethod
+    def set_weights(self, weights: ArrayLike) -> None:
+        """Set all weights, given in φ layout (pair then set)."""
+
+    @abstractmethod
+    def state(self) -> dict[str, ParameterValues]:
+        """The parameters as a model file writes them."""
+
+
+class LinearWeights(LinearReward):
+    """A linear reward's weights as numpy arrays."""
+
+    def __init__(self, n_pair: int, n_set: int) -> None:
+        self.w_pair = np.zeros(n_pair)
+        self.w_set = np.zeros(n_set)
+
+    def __call__(self, pair: np.ndarray, set_: np.ndarray) -> np.ndarray:
         return pair @ self.w_pair + set_ @ self.w_set
 
     @property
-    def weights(self) -> torch.Tensor:
+    def weights(self) -> np.ndarray:
         """All weights in φ layout (pair then set)."""
-        return torch.cat([self.w_pair, self.w_set])
+        return np.concatenate([self.w_pair, self.w_set])
 
-    def set_weights(self, weights: torch.Tensor) -> None:
-        n_pair = self.w_pair.numel()
-        with torch.no_grad():
-            self.w_pair.copy_(weights[:n_pair])
-            self.w_set.copy_(weights[n_pair:])
+    def as_numpy(self) -> LinearWeights:
+        return self
+
+    def set_weights(self, weights: ArrayLike) -> None:
+        values = np.array(weights, dtype=np.float64)
+        n_pair = len(self.w_pair)
+        if values.shape != (n_pair + len(self.w_set),):
+            raise ValueError(f"expected {n_pair + len(self.w_set)} weights, got {values.shape}")
+        self.w_pair, self.w_set = values[:n_pair], values[n_pair:]
 
     def state(self) -> dict[str, ParameterValues]:
         return {"w_pair": self.w_pair.tolist(), "w_set": self.w_set.tolist()}
 
 
-class MLPReward(nn.Module):
-    """r = w2 · tanh(W1 φ + b1) + b2, with W1 split into its pair and set columns.
-
-    The split first layer lets pair and set terms broadcast before the nonlinearity, so the
-    hidden layer is the only (M, N, N, H) tensor.
-    """
-
-    kind = "mlp"
-
-    def __init__(self, n_pair: int, n_set: int, hidden: int, seed: int = 0) -> None:
-        super().__init__()
-        gen = torch.Generator().manual_seed(seed)
-        scale = 1.0 / max(1, n_pair + n_set) ** 0.5
-        self.w1_pair = nn.Parameter(torch.randn(n_pair, hidden, generator=gen, dtype=DTYPE) * scale)
-        self.w1_set = nn.Parameter(torch.randn(n_set, hidden, generator=gen, dtype=DTYPE) * scale)
-        self.b1 = nn.Parameter(torch.zeros(hidden, dtype=DTYPE))
-        self.w2 = nn.Parameter(torch.randn(hidden, generator=gen, dtype=DTYPE) / hidden**0.5)
-        self.b2 = nn.Parameter(torch.zeros((), dtype=DTYPE))
-
-    def forward(self, pair: torch.Tensor, set_: torch.Tensor) -> torch.Tensor:
-        hidden = torch.tanh(pair @ self.w1_pair + set_ @ self.w1_set + self.b1)
-        return hidden @ self.w2 + self.b2
-
-    def state(self) -> dict[str, ParameterValues]:
-        return {name: p.tolist() for name, p in self.named_parameters()}
+# What a fit differentiates (torch modules), and what a model holds (either form).
+Reward: TypeAlias = "TorchLinear | MLPReward"
+ModelReward: TypeAlias = "LinearReward | MLPReward"
 
 
-Reward = LinearReward | MLPReward
+def values(reward: ModelReward, pair: np.ndarray, set_: np.ndarray) -> np.ndarray:
+    """Rewards of the given features in numpy, without gradients (module doc)."""
+    return numpy_reward(reward)(pair, set_)
 
 
-def make_reward(kind: str, n_pair: int, n_set: int, hidden: int = 16, seed: int = 0) -> Reward:
-    if kind == "linear":
-        return LinearReward(n_pair, n_set)
-    if kind == "mlp":
-        return MLPReward(n_pair, n_set, hidden, seed)
-    raise ValueError(f"unknown reward kind {kind!r}; expected 'linear' or 'mlp'")
-
-
-def load_state(reward: Reward, state: Mapping[str, object]) -> None:
-    """Fill a reward's parameters from `state()` output; raises KeyError/ValueError on mismatch."""
-    params = dict(reward.named_parameters())
-    if set(state) != set(params):
-        raise ValueError(f"expected parameters {sorted(params)}, got {sorted(state)}")
-    with torch.no_grad():
-        for name, param in params.items():
-            value = torch.tensor(state[name], dtype=DTYPE)
-            if value.shape != param.shape:
-                raise ValueError(
-                    f"parameter {name!r}: expected shape {tuple(param.shape)}, "
-                    f"got {tuple(value.shape)}"
-                )
-            param.copy_(value)
+def numpy_reward(reward: ModelReward) -> NumpyReward:
+    """The reward as a numpy function: a linear reward's weights, an MLP's forward pass."""
+    return reward.as_numpy()

@@ -1,19 +1,23 @@
 """Partial orders in batch: the state (S, l) of many orders advanced together one step at a time.
 
 Beam search, sequential sampling (the importance-sampling proposal, the large-N demonstrator)
-and the per-step baselines all walk orders forward; this module is their shared step.
+and the per-step baselines all walk orders forward; this module is their shared step, in
+numpy (the reward's `values`).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import torch
 from scipy.special import logsumexp
 
 from sequencing.features import PartFeatures, SetState
-from sequencing.rewards import Reward
+from sequencing.rewards import ModelReward, values
+
+if TYPE_CHECKING:
+    import torch
 
 
 @dataclass(frozen=True)
@@ -40,12 +44,10 @@ def step_features(part: PartFeatures, roll: Rollout) -> tuple[np.ndarray, np.nda
     return pair, part.set_features(roll.sets)
 
 
-@torch.no_grad()
-def step_rewards(part: PartFeatures, reward: Reward, roll: Rollout) -> np.ndarray:
+def step_rewards(part: PartFeatures, reward: ModelReward, roll: Rollout) -> np.ndarray:
     """(M, N) rewards r(S, l, a), -inf for tasks that may not come next."""
     pair, set_ = step_features(part, roll)
-    values = reward(torch.from_numpy(pair), torch.from_numpy(set_)).numpy()
-    return np.where(part.allowed(roll.sets), values, -np.inf)
+    return np.where(part.allowed(roll.sets), values(reward, pair, set_), -np.inf)
 
 
 def advance(
@@ -79,13 +81,14 @@ def order_features(part: PartFeatures, orders: np.ndarray) -> tuple[np.ndarray, 
 
 
 def order_tensors(part: PartFeatures, orders: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
-    """`order_features` as the tensors a reward takes."""
+    """`order_features` as the torch tensors a fit differentiates the reward on."""
+    import torch
+
     pair, set_ = order_features(part, orders)
     return torch.from_numpy(pair), torch.from_numpy(set_)
 
 
-@torch.no_grad()
-def sequential_log_prob(part: PartFeatures, reward: Reward, orders: np.ndarray) -> np.ndarray:
+def sequential_log_prob(part: PartFeatures, reward: ModelReward, orders: np.ndarray) -> np.ndarray:
     """(D,) log-probability of given orders under step-by-step softmax of the reward."""
     d, k_max = orders.shape
     roll, rows, total = start(part, d), np.arange(d), np.zeros(d)
@@ -96,9 +99,8 @@ def sequential_log_prob(part: PartFeatures, reward: Reward, orders: np.ndarray) 
     return total
 
 
-@torch.no_grad()
 def sample_sequential(
-    part: PartFeatures, reward: Reward, count: int, rng: np.random.Generator
+    part: PartFeatures, reward: ModelReward, count: int, rng: np.random.Generator
 ) -> tuple[np.ndarray, np.ndarray]:
     """Orders drawn step by step from softmax of the immediate reward, with their log q."""
     roll = start(part, count)

@@ -1,5 +1,8 @@
 """What a trained model says of demonstrated orders: the log-likelihood of each, and the score
 of every candidate next task along them (the next-task accuracy of `evaluation`).
+
+In numpy, but for log Z above the exact limit: the importance-sampled estimate is the fit's
+own (`approx`, torch), imported only then.
 """
 
 from __future__ import annotations
@@ -7,14 +10,12 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-import torch
 
-from sequencing.approx import draw_samples, log_partition_is
 from sequencing.features import PartFeatures
 from sequencing.model import Model
-from sequencing.rewards import Reward
-from sequencing.rollout import advance, order_tensors, start, step_rewards
-from sequencing.softdp import compile_exact, log_partition, next_task_values
+from sequencing.rewards import ModelReward, values
+from sequencing.rollout import advance, order_features, start, step_rewards
+from sequencing.softdp import compile_exact, log_z, next_task_values
 from sequencing.tasks import TaskSet, check_orders
 
 
@@ -26,16 +27,17 @@ def log_likelihood(
     stacked = check_orders(taskset, orders)
     if not len(stacked):
         return np.zeros(0)
-    feats = order_tensors(part, stacked)
+    totals = values(model.reward, *order_features(part, stacked)).sum(axis=-1)
+    if part.n_active <= model.exact_limit:
+        return totals - log_z(model.reward, compile_exact(part))
+    import torch
+
+    from sequencing.approx import draw_samples, log_partition_is
+    from sequencing.trainable import as_module
+
+    samples = draw_samples(part, model.reward, model.is_samples, np.random.default_rng(seed))
     with torch.no_grad():
-        if part.n_active <= model.exact_limit:
-            log_z = log_partition(model.reward, compile_exact(part))
-        else:
-            samples = draw_samples(
-                part, model.reward, model.is_samples, np.random.default_rng(seed)
-            )
-            log_z = log_partition_is(model.reward, samples)
-        return (model.reward(*feats).sum(dim=-1) - log_z).numpy()
+        return totals - float(log_partition_is(as_module(model.reward), samples))
 
 
 def next_task_scores(model: Model, taskset: TaskSet, orders: Sequence[np.ndarray]) -> np.ndarray:
@@ -51,7 +53,7 @@ def next_task_scores(model: Model, taskset: TaskSet, orders: Sequence[np.ndarray
     return step_scores_along(part, model.reward, stacked)
 
 
-def step_scores_along(part: PartFeatures, reward: Reward, orders: np.ndarray) -> np.ndarray:
+def step_scores_along(part: PartFeatures, reward: ModelReward, orders: np.ndarray) -> np.ndarray:
     """(D, K, N) immediate rewards of every allowed next task along the given orders."""
     d, k_max = orders.shape
     roll, rows, out = start(part, d), np.arange(d), np.empty((d, k_max, part.n))

@@ -22,15 +22,14 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
-import torch
 
 from sequencing import decoding as decodings
 from sequencing.beam import BeamResult, ScoredOrder, beam_search, excluded, future_bound
 from sequencing.features import FeatureSpec, PartFeatures, compile_part, split_name
 from sequencing.lattice import LatticeTooLarge
 from sequencing.model import Model
-from sequencing.rewards import LinearReward
-from sequencing.rollout import order_tensors
+from sequencing.rewards import LinearReward, values
+from sequencing.rollout import order_features
 from sequencing.softdp import best_order, compile_exact
 from sequencing.start import start_task
 from sequencing.tasks import TaskSet
@@ -131,7 +130,7 @@ def _gap_bound(model: Model, taskset: TaskSet, best: float) -> float | None:
     part = model.compile(taskset)
     first, rest = future_bound(model, part)
     per_step = 0.0
-    for name, w in zip(model.spec.set_names, model.reward.w_set.tolist(), strict=True):
+    for name, w in zip(model.spec.set_names, model.reward.as_numpy().w_set.tolist(), strict=True):
         base, _ = split_name(name)
         if base == "attr":
             continue
@@ -224,8 +223,7 @@ def _step_first(model: Model, taskset: TaskSet, part: PartFeatures, how: str) ->
         if not weights:
             raise ValueError("decoding 'steps': the model has no step model (named features)")
         order = decodings.step_order(model, part, weights, first=first)
-    with torch.no_grad():
-        score = float(model.reward(*order_tensors(part, order[None])).sum())
+    score = float(values(model.reward, *order_features(part, order[None])).sum())
     return ScoredOrder(order, tuple(taskset.ids[j] for j in order), score)
 
 

@@ -1,42 +1,48 @@
-"""Exact dynamic programmes over the subset lattice (soft and max Held–Karp), in torch.
+"""Exact dynamic programmes over the subset lattice (soft and max Held–Karp), in numpy.
 
 α_k[S, l] is the log-sum of exp(reward) over all prefixes that do the set S (|S| = k) and end
 at l; β_k[S, l] the log-sum over all completions from (S, l). log Z = logsumexp_l α_K[all, l].
-All sums are logsumexp, so large rewards neither overflow nor produce NaN. The gradient of
-log Z (the expected feature counts) comes from torch autograd through the forward pass.
+All sums are logsumexp, so large rewards neither overflow nor produce NaN. A fit's gradient
+of log Z is the expected feature counts: `log_partition` gives it to torch as the edge
+marginals exp(α + r + β - log Z) times each edge reward's own gradient, so the passes
+themselves are numpy and decoding a linear model never imports torch.
 
-Tensors are over the lattice's own tasks (`cols`, local indices), so a window of 8 tasks of a
+Arrays are over the lattice's own tasks (`cols`, local indices), so a window of 8 tasks of a
 250-task part costs what an 8-task part does; functions take and return global task indices.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import torch
 
 from sequencing.features import PartFeatures, SetState
 from sequencing.lattice import Lattice, build_lattice
-from sequencing.rewards import DTYPE, Reward
+from sequencing.rewards import ModelReward, NumpyReward, Reward, numpy_reward
+
+if TYPE_CHECKING:
+    import torch
 
 NEG_INF = float("-inf")
 
 
 @dataclass(frozen=True)
 class ExactPart:
-    """A lattice with its features as torch tensors, reused across gradient steps."""
+    """A lattice with its features, reused across gradient steps."""
 
     part: PartFeatures
     lattice: Lattice
     cols: np.ndarray  # (K,) global index of each local task
-    pair: torch.Tensor  # (K, K, Fp)
-    sets: list[torch.Tensor]  # layer k: (M_k, K, Fs)
+    pair: np.ndarray  # (K, K, Fp)
+    sets: list[np.ndarray]  # layer k: (M_k, K, Fs)
     parent: list[np.ndarray]  # layer k: (M_k, K) row in layer k-1 of S minus a, or -1
-    from_parent: list[torch.Tensor]  # layer k: flat index into layer k-1's (M, K) values
-    from_child: list[torch.Tensor]  # layer k: flat index into layer k+1's (M, K) values
-    first_pair: torch.Tensor  # (1, K, Fp) pair features of the first step (zero at a start)
-    next_step: tuple[torch.Tensor, torch.Tensor] | None  # features into the task after, if any
+    from_parent: list[np.ndarray]  # layer k: flat index into layer k-1's (M, K) values
+    from_child: list[np.ndarray]  # layer k: flat index into layer k+1's (M, K) values
+    first_pair: np.ndarray  # (1, K, Fp) pair features of the first step (zero at a start)
+    next_step: tuple[np.ndarray, np.ndarray] | None  # features into the task after, if any
 
     @property
     def depth(self) -> int:
@@ -48,10 +54,10 @@ class ExactPart:
         return lookup[orders]
 
 
-def _flat_index(links: np.ndarray, rows_from: int) -> torch.Tensor:
+def _flat_index(links: np.ndarray, rows_from: int) -> np.ndarray:
     k = links.shape[1]
     cols = np.arange(k)[None, :]
-    return torch.from_numpy(np.where(links >= 0, links * k + cols, rows_from * k))
+    return np.where(links >= 0, links * k + cols, rows_from * k)
 
 
 def compile_exact(
@@ -73,103 +79,182 @@ def compile_exact(
     depth = lattice.depth
     parent = [p[:, cols] for p in lattice.parent]
     child = [c[:, cols] for c in lattice.child]
-    set_feats = [torch.from_numpy(part.set_features(s)[:, cols]) for s in lattice.sets]
-    pair = torch.from_numpy(part.pair[np.ix_(cols, cols)])
     fp = part.pair.shape[-1]
     first = part.pair[prev, cols][None] if prev >= 0 else np.zeros((1, len(cols), fp))
     next_step = None
     if next_ >= 0:
-        into = torch.from_numpy(part.pair[cols, next_])
-        next_step = (into, torch.from_numpy(part.set_features(lattice.sets[-1])[0, next_][None]))
+        next_step = (part.pair[cols, next_], part.set_features(lattice.sets[-1])[0, next_][None])
     return ExactPart(
         part=part,
         lattice=lattice,
         cols=cols,
-        pair=pair,
-        sets=set_feats,
+        pair=part.pair[np.ix_(cols, cols)],
+        sets=[part.set_features(s)[:, cols] for s in lattice.sets],
         parent=parent,
         from_parent=[_flat_index(parent[k], sizes[k - 1] if k else 1) for k in range(depth + 1)],
         from_child=[
             _flat_index(child[k], sizes[k + 1] if k < depth else 1) for k in range(depth + 1)
         ],
-        first_pair=torch.from_numpy(first),
+        first_pair=first,
         next_step=next_step,
     )
 
 
-def _gather(values: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
+def _gather(values: np.ndarray, index: np.ndarray) -> np.ndarray:
     """values (M, K) looked up at flat indices, -inf where the index is the padding slot."""
-    pad = torch.full((1,), NEG_INF, dtype=values.dtype)
-    return torch.cat([values.reshape(-1), pad])[index]
+    return np.append(values.ravel(), NEG_INF)[index]
 
 
-def first_rewards(reward: Reward, ex: ExactPart) -> torch.Tensor:
-    """(1, K) rewards of the first step (pair features from the task before, or zero)."""
-    return reward(ex.first_pair, ex.sets[0])
+@dataclass(frozen=True)
+class Steps:
+    """The rewards of the lattice's steps, each layer's computed when it is asked for."""
+
+    first: np.ndarray  # (1, K) rewards of the first step (pair features from the task before)
+    layer: Callable[[int], np.ndarray]  # k ≥ 1 -> (M_k, K, K) rewards r(S, l, a), S of layer k
+    into: np.ndarray | None  # (K,) rewards of the step into the task after, if any
+
+    @classmethod
+    def of(cls, reward: NumpyReward, ex: ExactPart) -> Steps:
+        return cls(
+            first=reward(ex.first_pair, ex.sets[0]),
+            layer=lambda k: reward(ex.pair[None], ex.sets[k][:, None]),
+            into=None if ex.next_step is None else reward(*ex.next_step),
+        )
+
+    def final(self, alpha: np.ndarray) -> np.ndarray:
+        """(K,) values of the complete set by last task, plus the step into the next task."""
+        return alpha[0] if self.into is None else alpha[0] + self.into
 
 
-def layer_rewards(reward: Reward, ex: ExactPart, k: int) -> torch.Tensor:
-    """(M_k, K, K) rewards r(S, l, a) for every set S of layer k ≥ 1."""
-    return reward(ex.pair[None], ex.sets[k][:, None])
+def _logsumexp(x: np.ndarray, axis: int) -> np.ndarray:
+    """log Σ exp(x) along axis, -inf where every term is. By hand: scipy.special.logsumexp's
+    checks and copies took two thirds of a fit's pass."""
+    return _soft(x, axis)[0]
 
 
-def final_values(reward: Reward, ex: ExactPart, alpha: torch.Tensor) -> torch.Tensor:
-    """(K,) values of the complete set by last task, plus the step into the next task if any."""
-    if ex.next_step is None:
-        return alpha[0]
-    return alpha[0] + reward(*ex.next_step)
+def _soft(x: np.ndarray, axis: int) -> tuple[np.ndarray, np.ndarray]:
+    """`_logsumexp` along axis, and the softmax weights of x along it (0 where all are -inf)."""
+    top = x.max(axis=axis, keepdims=True)
+    top[~np.isfinite(top)] = 0.0  # every term -inf (rewards are finite: never +inf)
+    e = np.exp(x - top)
+    s = e.sum(axis=axis, keepdims=True)
+    with np.errstate(divide="ignore"):
+        lse = np.log(s) + top
+    return np.squeeze(lse, axis), np.divide(e, s, out=np.zeros_like(e), where=s > 0)
 
 
-def forward(reward: Reward, ex: ExactPart) -> list[torch.Tensor]:
-    """α_k for k = 1..K (index 0, the empty set without a last task, is an empty tensor)."""
-    alphas = [torch.zeros(1, 0, dtype=DTYPE)]
+def _forward(steps: Steps, ex: ExactPart) -> list[np.ndarray]:
+    return _forward_soft(steps, ex, keep=False)[0]
+
+
+def _forward_soft(
+    steps: Steps, ex: ExactPart, keep: bool
+) -> tuple[list[np.ndarray], dict[int, np.ndarray]]:
+    """α_k, and with `keep` each layer's softmax weights over the last task l (M_k, K, K),
+    which the gradient of log Z is made of (`log_partition`)."""
+    alphas = [np.zeros((1, 0))]
+    soft: dict[int, np.ndarray] = {}
     if ex.depth == 0:
-        return alphas
-    alphas.append(_gather(first_rewards(reward, ex), ex.from_parent[1]))
+        return alphas, soft
+    alphas.append(_gather(steps.first, ex.from_parent[1]))
     for k in range(1, ex.depth):
-        total = alphas[-1][:, :, None] + layer_rewards(reward, ex, k)
-        alphas.append(_gather(torch.logsumexp(total, dim=1), ex.from_parent[k + 1]))
-    return alphas
+        total = alphas[-1][:, :, None] + steps.layer(k)
+        if keep:
+            lse, soft[k] = _soft(total, axis=1)
+        else:
+            lse = _logsumexp(total, axis=1)
+        alphas.append(_gather(lse, ex.from_parent[k + 1]))
+    return alphas, soft
 
 
-def log_partition(reward: Reward, ex: ExactPart) -> torch.Tensor:
-    """Exact log Z over all precedence-feasible orders of the lattice's tasks."""
-    if ex.depth == 0:
-        return torch.zeros((), dtype=DTYPE)
-    return torch.logsumexp(final_values(reward, ex, forward(reward, ex)[-1]), dim=0)
-
-
-def backward(reward: Reward, ex: ExactPart) -> list[torch.Tensor]:
-    """β_k for k = 0..K: soft value of completing from (S, l); β_0 (1, 1) equals log Z."""
-    k_max = ex.depth
-    k = len(ex.cols)
-    last = torch.zeros(1, k, dtype=DTYPE)
-    if ex.next_step is not None:
-        last = reward(*ex.next_step)[None]
-    betas: list[torch.Tensor] = [last]
-    for layer in range(k_max - 1, 0, -1):
+def _backward(steps: Steps, ex: ExactPart) -> list[np.ndarray]:
+    last = np.zeros((1, len(ex.cols))) if steps.into is None else steps.into[None]
+    betas = [last]
+    for layer in range(ex.depth - 1, 0, -1):
         ahead = _gather(betas[0], ex.from_child[layer])
-        betas.insert(0, torch.logsumexp(layer_rewards(reward, ex, layer) + ahead[:, None, :], 2))
-    if k_max:
+        betas.insert(0, _logsumexp(steps.layer(layer) + ahead[:, None, :], axis=2))
+    if ex.depth:
         ahead = _gather(betas[0], ex.from_child[0])
-        betas.insert(0, torch.logsumexp(first_rewards(reward, ex) + ahead, dim=1, keepdim=True))
+        betas.insert(0, _logsumexp(steps.first + ahead, axis=1)[:, None])
     return betas
 
 
-@torch.no_grad()
-def best_order(reward: Reward, ex: ExactPart) -> tuple[np.ndarray, float]:
+def forward(reward: ModelReward, ex: ExactPart) -> list[np.ndarray]:
+    """α_k for k = 1..K (index 0, the empty set without a last task, is an empty array)."""
+    return _forward(Steps.of(numpy_reward(reward), ex), ex)
+
+
+def backward(reward: ModelReward, ex: ExactPart) -> list[np.ndarray]:
+    """β_k for k = 0..K: soft value of completing from (S, l); β_0 (1, 1) equals log Z."""
+    return _backward(Steps.of(numpy_reward(reward), ex), ex)
+
+
+def log_z(reward: ModelReward, ex: ExactPart) -> float:
+    """Exact log Z over all precedence-feasible orders of the lattice's tasks."""
+    if ex.depth == 0:
+        return 0.0
+    steps = Steps.of(numpy_reward(reward), ex)
+    return float(_logsumexp(steps.final(_forward(steps, ex)[-1]), axis=0))
+
+
+def _scatter(adjoint: np.ndarray, index: np.ndarray, rows: int, k: int) -> np.ndarray:
+    """The adjoint of `_gather(values, index)` for values (rows, k): sums back per entry."""
+    flat = np.bincount(index.ravel(), weights=adjoint.ravel(), minlength=rows * k + 1)
+    return flat[:-1].reshape(rows, k)
+
+
+def log_partition(reward: Reward, ex: ExactPart) -> torch.Tensor:
+    """Exact log Z as a torch scalar, differentiable in the reward's parameters.
+
+    The module computes the step rewards; the forward pass runs in numpy on their values,
+    keeping each layer's softmax weights, and a reverse sweep turns these into each edge's
+    probability P(edge) (the adjoint of the pass, as autograd would compute it). log Z's
+    gradient is Σ P(edge) ∂r(edge)/∂ψ, so the scalar returned is log Z + Σ P r - Σ P r with
+    the second sum detached: log Z's value, that gradient (first derivatives, as L-BFGS needs).
+    """
+    import torch
+
+    if ex.depth == 0:
+        return torch.zeros((), dtype=torch.float64)
+    t = torch.from_numpy
+    first = reward(t(ex.first_pair), t(ex.sets[0]))
+    layers = {k: reward(t(ex.pair)[None], t(ex.sets[k])[:, None]) for k in range(1, ex.depth)}
+    into = None if ex.next_step is None else reward(t(ex.next_step[0]), t(ex.next_step[1]))
+    steps = Steps(
+        first=first.detach().numpy(),
+        layer=lambda k: layers[k].detach().numpy(),
+        into=None if into is None else into.detach().numpy(),
+    )
+    alphas, soft = _forward_soft(steps, ex, keep=True)
+    total, last = _soft(steps.final(alphas[-1]), axis=0)
+    k = len(ex.cols)
+    weighted = torch.zeros((), dtype=torch.float64) if into is None else (t(last) * into).sum()
+    adjoint = last[None]  # ∂ log Z / ∂ α_K
+    for layer in range(ex.depth - 1, 0, -1):
+        rows = len(alphas[layer])
+        edges = soft[layer] * _scatter(adjoint, ex.from_parent[layer + 1], rows, k)[:, None]
+        weighted = weighted + (t(edges) * layers[layer]).sum()
+        adjoint = edges.sum(axis=2)
+    weighted = weighted + (t(_scatter(adjoint, ex.from_parent[1], 1, k)) * first).sum()
+    return weighted - weighted.detach() + float(total)
+
+
+def best_order(reward: ModelReward, ex: ExactPart) -> tuple[np.ndarray, float]:
     """The highest-reward order (global indices) by max-product Held–Karp, and its reward."""
     k_max = ex.depth
     if k_max == 0:
         return np.zeros(0, dtype=np.int64), 0.0
-    alpha = _gather(first_rewards(reward, ex), ex.from_parent[1])
+    steps = Steps.of(numpy_reward(reward), ex)
+    alpha = _gather(steps.first, ex.from_parent[1])
     argbest = []
     for k in range(1, k_max):
-        best, arg = (alpha[:, :, None] + layer_rewards(reward, ex, k)).max(dim=1)
-        argbest.append(arg.numpy())
+        total = alpha[:, :, None] + steps.layer(k)
+        arg = total.argmax(axis=1)
+        argbest.append(arg)
+        best = np.take_along_axis(total, arg[:, None, :], axis=1)[:, 0]
         alpha = _gather(best, ex.from_parent[k + 1])
-    final = final_values(reward, ex, alpha)
-    last = int(torch.argmax(final))
+    final = steps.final(alpha)
+    last = int(np.argmax(final))
     score = float(final[last])
     order = [last]
     row = 0
@@ -180,24 +265,23 @@ def best_order(reward: Reward, ex: ExactPart) -> tuple[np.ndarray, float]:
     return ex.cols[np.array(order[::-1], dtype=np.int64)], score
 
 
-@torch.no_grad()
-def path_value(reward: Reward, ex: ExactPart, order: np.ndarray) -> float:
+def path_value(reward: ModelReward, ex: ExactPart, order: np.ndarray) -> float:
     """Total reward of one order (global indices) of the lattice's tasks."""
+    score = numpy_reward(reward)
     local = ex.local(order)
     masks = ex.lattice.prefix_masks(order[None])[0]
-    total = first_rewards(reward, ex)[0, local[0]]
+    total = float(score(ex.first_pair, ex.sets[0])[0, local[0]])
     for t in range(1, len(local)):
         row = int(ex.lattice.index(t, masks[t : t + 1])[0])
-        total = total + reward(ex.pair[local[t - 1], local[t]], ex.sets[t][row, local[t]])
+        total += float(score(ex.pair[local[t - 1], local[t]], ex.sets[t][row, local[t]]))
     if ex.next_step is not None:
         into, set_ = ex.next_step
-        total = total + reward(into[local[-1]], set_[0])
-    return float(total)
+        total += float(score(into[local[-1]], set_[0]))
+    return total
 
 
-@torch.no_grad()
 def sample_orders(
-    reward: Reward, ex: ExactPart, count: int, rng: np.random.Generator
+    reward: ModelReward, ex: ExactPart, count: int, rng: np.random.Generator
 ) -> np.ndarray:
     """Exact samples (global indices) from P(τ) ∝ exp(R(τ)) over a whole part's orders.
 
@@ -209,16 +293,18 @@ def sample_orders(
     orders = np.zeros((count, k_max), dtype=np.int64)
     if k_max == 0:
         return orders
-    alphas = forward(reward, ex)
+    score = numpy_reward(reward)
+    steps = Steps.of(score, ex)
+    alphas = _forward(steps, ex)
     rows = np.zeros(count, dtype=np.int64)
-    task = _categorical(final_values(reward, ex, alphas[-1]).expand(count, -1).numpy(), rng)
+    final = steps.final(alphas[-1])
+    task = _categorical(np.broadcast_to(final, (count, len(final))), rng)
     orders[:, -1] = task
     for k in range(k_max - 1, 0, -1):
         rows = ex.parent[k + 1][rows, task]
-        pair = ex.pair[:, torch.from_numpy(task)].transpose(0, 1)  # (count, K, Fp): f(l, task)
-        set_ = ex.sets[k][torch.from_numpy(rows), torch.from_numpy(task)][:, None, :]
-        logits = alphas[k][torch.from_numpy(rows)] + reward(pair, set_)
-        task = _categorical(logits.numpy(), rng)
+        pair = ex.pair[:, task].transpose(1, 0, 2)  # (count, K, Fp): f(l, task)
+        set_ = ex.sets[k][rows, task][:, None, :]
+        task = _categorical(alphas[k][rows] + score(pair, set_), rng)
         orders[:, k - 1] = task
     return ex.cols[orders]
 
@@ -228,24 +314,25 @@ def _categorical(logits: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     return np.argmax(logits + rng.gumbel(size=logits.shape), axis=1)
 
 
-@torch.no_grad()
-def next_task_values(reward: Reward, ex: ExactPart, orders: np.ndarray) -> np.ndarray:
+def next_task_values(reward: ModelReward, ex: ExactPart, orders: np.ndarray) -> np.ndarray:
     """(D, K, N) soft Q-values r(S_t, l_t, a) + β(S_t ∪ a, a) along each order's prefixes.
 
     orders are global task indices; -inf marks tasks that may not come next. argmax over the
     last axis is the MaxEnt model's prediction of the next task given the demonstrated prefix.
     """
     d, k_max = orders.shape
-    betas = backward(reward, ex)
+    score = numpy_reward(reward)
+    steps = Steps.of(score, ex)
+    betas = _backward(steps, ex)
     masks = ex.lattice.prefix_masks(orders)
     local = ex.local(orders)
     out = np.full((d, k_max, ex.part.n), NEG_INF)
     for t in range(k_max):
-        rows = torch.from_numpy(ex.lattice.index(t, masks[:, t]))
+        rows = ex.lattice.index(t, masks[:, t])
         ahead = _gather(betas[t + 1], ex.from_child[t])[rows]
         if t == 0:
-            now = first_rewards(reward, ex).expand(d, -1)
+            now = np.broadcast_to(steps.first, (d, len(ex.cols)))
         else:
-            now = reward(ex.pair[torch.from_numpy(local[:, t - 1])], ex.sets[t][rows])
-        out[:, t, ex.cols] = (now + ahead).numpy()
+            now = score(ex.pair[local[:, t - 1]], ex.sets[t][rows])
+        out[:, t, ex.cols] = now + ahead
     return out

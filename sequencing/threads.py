@@ -3,14 +3,18 @@
 The learner's tensors are small (one per layer of a part's lattice), so a second thread seldom
 helps, and on a busy machine its barrier waits made a pass 10–100× slower (docs/sequencing.md,
 "Torch threads"). So each concurrent job gets half of its share of the cores, at least one;
-``$CELLSEQ_TORCH_THREADS`` overrides that for every job.
+``$CELLSEQ_TORCH_THREADS`` overrides that for every job. Setting the count does not import
+torch: decoding a linear model never loads it, and `sequencing.trainable`, which a fit and an
+MLP model load torch through, applies the count when it does.
 """
 
 from __future__ import annotations
 
 import os
+import sys
 
 THREADS_ENV = "CELLSEQ_TORCH_THREADS"
+_requested: list[int] = []  # the count `set_torch_threads` last asked for, if it was called
 
 
 def torch_threads(jobs: int = 1) -> int:
@@ -25,9 +29,18 @@ def torch_threads(jobs: int = 1) -> int:
 
 
 def set_torch_threads(jobs: int = 1) -> int:
-    """Set torch's intra-op threads for this process (see `torch_threads`); returns the count."""
-    import torch
-
+    """Set torch's intra-op threads for this process (see `torch_threads`): now if torch is
+    loaded, else when it is (`apply_torch_threads`); returns the count."""
     threads = torch_threads(jobs)
-    torch.set_num_threads(threads)
+    _requested[:] = [threads]
+    if "torch" in sys.modules:
+        apply_torch_threads()
     return threads
+
+
+def apply_torch_threads() -> None:
+    """Give torch the count `set_torch_threads` asked for, if it was called."""
+    if _requested:
+        import torch
+
+        torch.set_num_threads(_requested[0])

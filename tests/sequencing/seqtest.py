@@ -11,10 +11,11 @@ import numpy as np
 import torch
 
 from sequencing.features import PartFeatures
-from sequencing.rewards import Reward
+from sequencing.rewards import ModelReward
 from sequencing.rollout import order_features
 from sequencing.simulate.synthetic import HIDDEN_WEIGHTS
 from sequencing.tasks import TaskSet, schedulable
+from sequencing.trainable import as_module
 
 HIDDEN = HIDDEN_WEIGHTS
 
@@ -33,7 +34,8 @@ def feasible_orders(taskset: TaskSet) -> np.ndarray:
     return np.array(keep, dtype=np.int64)
 
 
-def order_totals(part: PartFeatures, reward: Reward, orders: np.ndarray) -> torch.Tensor:
-    """Total reward of each order, differentiable in the reward's parameters."""
+def order_totals(part: PartFeatures, reward: ModelReward, orders: np.ndarray) -> torch.Tensor:
+    """Total reward of each order by the reward's torch module, differentiable in its
+    parameters (a linear model's weights copied into one)."""
     pair, set_ = order_features(part, orders)
-    return reward(torch.from_numpy(pair), torch.from_numpy(set_)).sum(dim=-1)
+    return as_module(reward)(torch.from_numpy(pair), torch.from_numpy(set_)).sum(dim=-1)

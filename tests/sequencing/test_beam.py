@@ -12,6 +12,7 @@ from seqtest import HIDDEN, feasible_orders, order_totals
 
 from sequencing.beam import _FutureBound, beam_search, exact_best
 from sequencing.model import Model
+from sequencing.rewards import values
 from sequencing.rollout import order_features
 from sequencing.simulate.synthetic import random_plate
 from sequencing.tasks import check_order
@@ -117,7 +118,5 @@ def test_ranking_bound_is_optimistic_for_pair_and_attr_rewards(weights, rng):
         for a in np.flatnonzero(todo):
             rest = [x for x in np.flatnonzero(todo) if x != a]
             orders = np.array([[*perm[:depth], a, *p] for p in itertools.permutations(rest)])
-            with torch.no_grad():
-                pair, set_ = order_features(part, orders)
-                steps = model.reward(torch.from_numpy(pair), torch.from_numpy(set_)).numpy()
+            steps = values(model.reward, *order_features(part, orders))
             assert ahead[a] >= steps[:, depth + 1 :].sum(axis=1).max() - 1e-9

@@ -11,7 +11,6 @@ from seqtest import HIDDEN, feasible_orders, order_totals
 
 from sequencing.features import FeatureSpec, compile_part
 from sequencing.lattice import LatticeTooLarge, build_lattice
-from sequencing.rewards import DTYPE, LinearReward, MLPReward
 from sequencing.rollout import order_features
 from sequencing.simulate.synthetic import random_plate
 from sequencing.softdp import (
@@ -22,12 +21,13 @@ from sequencing.softdp import (
     next_task_values,
     sample_orders,
 )
+from sequencing.trainable import DTYPE, MLPReward, TorchLinear
 
 SPEC = FeatureSpec((*HIDDEN, "nbr_done_count", "attr_change:diameter", "attr:curvature"))
 
 
 def _linear(rng, scale=1.0):
-    reward = LinearReward(len(SPEC.pair_names), len(SPEC.set_names))
+    reward = TorchLinear(len(SPEC.pair_names), len(SPEC.set_names))
     reward.set_weights(torch.tensor(rng.normal(size=len(SPEC.layout)) * 3 * scale, dtype=DTYPE))
     return reward
 
@@ -61,7 +61,7 @@ def test_precedence_and_mask_reduce_the_number_of_orders(rng):
     counts = {name: len(feasible_orders(ts)) for name, ts in cases.items()}
     assert counts["plain"] == 40320
     assert counts["precedence"] < 40320 and counts["reachability"] <= 5040
-    zero = LinearReward(len(SPEC.pair_names), len(SPEC.set_names))
+    zero = TorchLinear(len(SPEC.pair_names), len(SPEC.set_names))
     for name, ts in cases.items():
         with torch.no_grad():
             log_z = float(log_partition(zero, compile_exact(compile_part(ts, SPEC))))
