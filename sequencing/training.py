@@ -42,10 +42,11 @@ from sequencing.preferences import (
     preference_log_likelihood,
     step_weights,
 )
-from sequencing.rewards import DTYPE, LinearReward, make_reward
+from sequencing.rewards import LinearReward, Reward
 from sequencing.selection import Selection, select_features
 from sequencing.sequencer import sequence_part
 from sequencing.tasks import Demos, TaskSet, check_orders
+from sequencing.trainable import DTYPE, make_reward
 from sequencing.trainconfig import DEFAULT_CONFIG, TrainConfig
 
 
@@ -178,7 +179,7 @@ def train(
         if progress is not None:
             progress("MaxEnt", 1, 1)
     model = Model(spec=spec, reward=reward, exact_limit=limit, is_samples=config.is_samples)
-    _record(model, parts, compared, history, preferences, config, selection, choice)
+    _record(model, reward, parts, compared, history, preferences, config, selection, choice)
     if isinstance(reward, LinearReward):
         _record_linear(model, tasksets, parts, preferences, config, selection, family)
     return model
@@ -215,6 +216,7 @@ def _start(
 
 def _record(
     model: Model,
+    reward: Reward,
     parts: list[FitPart],
     compared: list[Compared],
     history: list[dict[str, float | None]],
@@ -227,13 +229,13 @@ def _record(
     and what it was fitted on (`Model.data`)."""
     with torch.no_grad():
         if history:
-            train_ll, n_train = mean_log_likelihood(model.reward, parts, "train")
-            val_ll, n_val = mean_log_likelihood(model.reward, parts, "val")
+            train_ll, n_train = mean_log_likelihood(reward, parts, "train")
+            val_ll, n_val = mean_log_likelihood(reward, parts, "val")
         else:  # no MaxEnt fit (a step family won): its likelihood is not the model's
             n_train = sum(len(p.train_orders) for p in parts)
             n_val = sum(len(p.val[0]) for p in parts if p.val is not None)
             train_ll = val_ll = torch.tensor(float("nan"))
-        pref_ll, n_factors = preference_log_likelihood(model.reward, compared)
+        pref_ll, n_factors = preference_log_likelihood(reward, compared)
     n_approx = sum(p.exact is None for p in parts)
     model.training = {
         "reward": config.reward,
