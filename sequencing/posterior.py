@@ -35,7 +35,7 @@ def posterior_precision(
 ) -> np.ndarray:
     """(F, F) Laplace precision of the linear weights (module doc), model layout."""
     assert isinstance(model.reward, LinearReward)
-    w = model.reward.weights.detach().numpy()
+    w = model.reward.as_numpy().weights
     steps = list(demo_choices(tasksets, demos, model.spec).values())
     precision = fisher(steps, w)
     if weight and comparisons:
@@ -69,6 +69,6 @@ def posterior_samples(model: Model, count: int, rng: np.random.Generator) -> np.
     if not stored:
         raise PosteriorError("the model has no stored posterior: retrain it with this version")
     precision = np.asarray(stored["precision"], dtype=float)
-    mean = model.reward.weights.detach().numpy()
+    mean = model.reward.as_numpy().weights
     cov = np.linalg.pinv(precision, hermitian=True)
     return rng.multivariate_normal(mean, (cov + cov.T) / 2, size=count, method="eigh")
