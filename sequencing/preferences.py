@@ -20,9 +20,9 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
-import torch
 
 from sequencing.choices import Choices, Evidence, heldout
 from sequencing.features import FeatureSpec, PartFeatures, compile_part
@@ -30,6 +30,9 @@ from sequencing.rewards import Reward
 from sequencing.rollout import order_features, order_tensors
 from sequencing.selection import Selection, demo_choices, fit_l1, select_features
 from sequencing.tasks import TaskSet, check_order
+
+if TYPE_CHECKING:
+    import torch
 
 # Worth of one preference factor (one choice among compared orders) in demo steps, the
 # candidates of the cross-validated choice; 0 is "demos alone".
@@ -169,6 +172,8 @@ def _compared_part(
             chosen.append(offset + best)
             masks.append(mask)
         offset += len(pref.orders)
+    import torch  # a fit's term: asking and proposing never import torch
+
     feats = order_tensors(part, np.concatenate(orders))
     masks_t = torch.from_numpy(np.stack(masks))
     return Compared(feats, torch.tensor(chosen), masks_t, rationality)
@@ -178,6 +183,8 @@ def preference_log_likelihood(
     reward: Reward, compared: Sequence[Compared]
 ) -> tuple[torch.Tensor, int]:
     """Summed Plackett–Luce log-likelihood of the preference factors, and their count."""
+    import torch
+
     total = torch.zeros((), dtype=torch.float64)
     count = 0
     for c in compared:
