@@ -12,10 +12,10 @@ import torch
 
 from sequencing.features import BASE_FEATURES, FeatureSpec, PartFeatures, compile_part
 from sequencing.model import Model
-from sequencing.rewards import LinearReward
 from sequencing.rollout import advance, start, step_features, step_rewards
 from sequencing.scoring import step_scores_along
 from sequencing.tasks import Demos, TaskSet, check_orders
+from sequencing.trainable import TorchLinear
 
 
 def _nn_scores(part: PartFeatures, taskset: TaskSet, roll_last: np.ndarray) -> np.ndarray:
@@ -88,7 +88,7 @@ def train_conditional_logit(
             )
     if not batches:
         raise ValueError("no demos for the given parts")
-    reward = LinearReward(len(spec.pair_names), len(spec.set_names))
+    reward = TorchLinear(len(spec.pair_names), len(spec.set_names))
     steps = sum(int(b[3].numel()) for b in batches)
     optimiser = torch.optim.LBFGS(
         reward.parameters(),
