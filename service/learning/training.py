@@ -14,13 +14,8 @@ import numpy as np
 from robots.cell import Part, load_part
 from robots.geometry import is_file
 from robots.issues import FileError, Issue
-from sequencing import (
-    Model,
-    TrainConfig,
-    train,
-)
+from sequencing import Model, TrainConfig
 from sequencing.beam import ScoredOrder
-from sequencing.evaluation import cross_validate
 from sequencing.sequencer import SequenceResult, sequence_part
 from service import store
 from service.learning import storeids
@@ -105,6 +100,9 @@ def train_model(
     of the model and the baselines on leave-one-part-out folds of the demonstrated parts (at
     most `folds`, each retrains on demos) go into ``model.training["cross_validation"]``.
     ``progress`` sees the stages as progress(stage, done, total)."""
+    from sequencing import train  # the fit imports torch; ordering a part does not
+    from sequencing.evaluation import cross_validate
+
     demos, preferences = data.demos, data.preferences
     model = train(data.tasksets, demos, config, preferences=preferences, progress=progress)
     if cross_validation:
