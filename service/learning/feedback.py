@@ -19,7 +19,6 @@ from robots.cell import Part
 from sequencing.model import Model
 from sequencing.proposals import Proposal, propose
 from sequencing.questions import Question, ask, ask_ranking
-from sequencing.refit import update
 from sequencing.trainconfig import TrainConfig
 from service.store import Store, load_training_data
 from service.store.preferences import add_preference, load_preferences
@@ -203,6 +202,8 @@ def correct(
 
 def updated_model(model: Model, store: Store, config: TrainConfig | None = None) -> Model:
     """The model refitted on every stored demo and preference, its features kept."""
+    from sequencing.refit import update  # the fit imports torch; proposing and asking do not
+
     data = load_training_data(store)
     known = {ts.part_id for ts in data.tasksets}
     if not known:
