@@ -97,7 +97,7 @@ def test_the_likelihood_is_plackett_luce_over_order_returns() -> None:
     expected = (value[2] - np.log(np.exp(value).sum())) + (
         value[0] - np.log(np.exp(value[[0, 1]]).sum())
     )
-    w = model.reward.weights.detach().numpy()
+    w = model.reward.as_numpy().weights
     ll, factors, _ = heldout([comparison_choices("p", part, ts, [pref])], w)
     assert factors == 2 and ll == pytest.approx(expected, rel=1e-9)
 
