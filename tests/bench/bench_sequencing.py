@@ -32,6 +32,7 @@ from sequencing.scoring import log_likelihood, next_task_scores
 from sequencing.simulate.demonstrator import Demonstrator
 from sequencing.simulate.synthetic import HIDDEN_WEIGHTS, random_plate
 from sequencing.softdp import compile_exact, log_partition
+from sequencing.trainable import as_module
 from sequencing.trainconfig import TrainConfig
 from sequencing.training import train
 
@@ -50,6 +51,7 @@ def _gradient_run(n: int, queue: mp.Queue) -> None:
     """
     torch.set_num_threads(THREADS)
     model = Model.linear(HIDDEN)
+    reward = as_module(model.reward)  # the fit's torch module of the weights
     part = model.compile(random_plate(np.random.default_rng(n), *GRID[n], precedence_edges=0))
     before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     start = time.perf_counter()
@@ -57,9 +59,9 @@ def _gradient_run(n: int, queue: mp.Queue) -> None:
     compile_s = time.perf_counter() - start
     times = []
     for _ in range(4):
-        model.reward.zero_grad()
+        reward.zero_grad()
         start = time.perf_counter()
-        log_partition(model.reward, ex).backward()
+        log_partition(reward, ex).backward()
         times.append(time.perf_counter() - start)
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     queue.put((n, ex.lattice.size, compile_s, min(times[1:]), (peak - before) / 1024, peak / 1024))
@@ -88,6 +90,7 @@ def exact_gradient() -> tuple[str, dict[int, float]]:
 def importance_error(repeats: int = 20, samples: int = 512) -> str:
     """log Ẑ - log Z over repeated draws, proposal = step softmax of the same reward."""
     model = Model.linear(HIDDEN)
+    reward = as_module(model.reward)
     rng = np.random.default_rng(1)
     lines = [
         f"| N | exact log Z | bias of log Ẑ | std of log Ẑ | IS time (s), {samples} samples |",
@@ -96,11 +99,11 @@ def importance_error(repeats: int = 20, samples: int = 512) -> str:
     for n in (8, 10, 12, 14, 16):
         part = model.compile(random_plate(rng, *GRID[n], precedence_edges=2))
         with torch.no_grad():
-            exact = float(log_partition(model.reward, compile_exact(part)))
+            exact = float(log_partition(reward, compile_exact(part)))
             errors, start = [], time.perf_counter()
             for _ in range(repeats):
                 draws = draw_samples(part, model.reward, samples, rng)
-                errors.append(float(log_partition_is(model.reward, draws)) - exact)
+                errors.append(float(log_partition_is(reward, draws)) - exact)
             took = (time.perf_counter() - start) / repeats
         lines.append(
             f"| {n} | {exact:.2f} | {np.mean(errors):+.3f} | {np.std(errors):.3f} | {took:.3f} |"
