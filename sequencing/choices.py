@@ -75,7 +75,8 @@ def candidate_rows(
     ok = part.allowed(roll.sets)
     if not history:
         return np.concatenate([pair, set_], axis=-1), ok
-    return np.concatenate([pair, set_, history_features(part, hist, ok, history)], axis=-1), ok
+    hist_x = history_features(part, hist, ok, history, roll.sets.done)
+    return np.concatenate([pair, set_, hist_x], axis=-1), ok
 
 
 def step_choices(

@@ -29,6 +29,7 @@ from sequencing.decoding import PLAN, RANKER, STEPS, decode, linear_scorer
 from sequencing.features import FeatureSpec, compile_part
 from sequencing.history import HISTORY_NAMES
 from sequencing.metrics import position_accuracy
+from sequencing.quantities import TOOL_PREFIX
 from sequencing.selection import Selection, fit_l1
 from sequencing.start import StartData, start_task
 from sequencing.tasks import TaskSet
@@ -94,6 +95,9 @@ class _Data:
         self.rank_cols = np.array([self.index[n] for n in self.rank_names], dtype=np.int64)
         self.rank_spec = FeatureSpec(tuple(n for n in self.rank_names if n not in HISTORY_NAMES))
         quantities = [n.partition(":")[2] for n in selection.candidates if n.startswith("first:")]
+        tools = sorted({t for ts in tasksets for t in ts.tools})
+        if len(tools) > 1:  # which tool the order starts with
+            quantities += [f"{TOOL_PREFIX}{t}" for t in tools]
         self.start = StartData(tasksets, demos, list(selection.data), quantities)
         self.parts = {ts.part_id: ts for ts in tasksets}
         self._compiled: dict[str, Any] = {}
@@ -108,7 +112,7 @@ class _Data:
         return self._compiled[part_id]
 
     def start_record(self, w: np.ndarray) -> dict[str, Any] | None:
-        return self.start.record(w, 0.0, ())
+        return self.start.record(w, 0, ())
 
     def chosen(self, part_id: str) -> Any:
         """The part compiled over the chosen (S, l) features (the step model's columns)."""
@@ -132,7 +136,7 @@ def _fit_fold(d: _Data, train: list[str], held: list[str]) -> _Fold:
     if len(d.plan_cols):
         evidence = d.evidence(train, d.plan_cols)
         plan = fit_l1(evidence, sel.strength, sel.scale[d.plan_cols], start_w[: len(d.plan_cols)])
-    starts = [d.start.fit(train, float(s)) for s in d.start.path]
+    starts = [d.start.fit_at(train, i) for i in range(d.start.choices)]
     ranker = _ranker_text([sel.data[k].columns(d.rank_cols) for k in train])
     return _Fold(held, d.full(d.step_cols, steps), d.full(d.plan_cols, plan), starts, ranker)
 
@@ -197,7 +201,7 @@ def choose_family(
     split = selection.folds
     fold_records: list[dict[str, Any]] = []
     pooled: dict[str, list[float]] = {STEPS: [], PLAN: [], RANKER: []}
-    start_hits = np.zeros(len(d.start.path))
+    start_hits = np.zeros(d.start.choices)
     start_count = 0
     fitted = []
     for f, held in enumerate(split):
@@ -209,7 +213,8 @@ def choose_family(
         start_count += count
         if progress is not None:
             progress("fold", f + 1, 2 * len(split))
-    # the start strength with the most held-out first tasks right (ties: the stronger)
+    # the start model with the most held-out first tasks right (ties: the stronger on the
+    # path, the list last)
     start_at = int(np.argmax(start_hits))
     for f, fold in enumerate(fitted):
         scores = _score_fold(d, fold, demos, start_at)
@@ -222,9 +227,8 @@ def choose_family(
             progress("fold", len(split) + f + 1, 2 * len(split))
     sel = selection
     all_data = [c.columns(d.rank_cols) for c in sel.data.values()]
-    strength = float(d.start.path[start_at]) if len(d.start.path) else 0.0
     cv_first = (start_hits / max(start_count, 1)).tolist()
-    start = d.start.record(d.start.fit(keys, strength), strength, cv_first) if split else None
+    start = d.start.record(d.start.fit_at(keys, start_at), start_at, cv_first) if split else None
     accuracy = {n: float(np.mean(v)) for n, v in pooled.items()} if split else None
     chosen = PLAN
     if accuracy is not None:

@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sequencing.quantities import GEOMETRIC, grid_labels, is_quantity, quantity
+from sequencing.quantities import GEOMETRIC, TOOL_PREFIX, grid_labels, is_quantity, quantity
 from sequencing.tasks import TaskSet, schedulable
 
 PAIR_FEATURES: dict[str, str] = {
@@ -140,7 +140,7 @@ def is_pair_feature(name: str) -> bool:
     raise FeatureError(
         f"unknown feature {name!r}; known: {known + params} "
         "(a quantity is an attribute name or one of @x @y @z @centre @boundary @corner @outline "
-        "@degree @extreme)"
+        "@degree @extreme @tool=<tool>)"
     )
 
 
@@ -164,6 +164,8 @@ def describe(name: str) -> str:
     if base in CATEGORY_PAIR_FEATURES:
         return text.replace("attribute c", f"attribute {arg!r}")
     what = GEOMETRIC.get(arg, f"attribute {arg!r}, min-max scaled on the part")
+    if arg.startswith(TOOL_PREFIX):
+        what = f"1 for the tasks of tool {arg[len(TOOL_PREFIX) :]!r}, else 0"
     return f"{text} Here q = {what}."
 
 

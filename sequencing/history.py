@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sequencing.features import PartFeatures
+from sequencing.quantities import OUTLINE_NEIGHBOURS
 
 RUN_COS = 0.7  # consecutive moves within ~45° of each other belong to one run
 
@@ -45,6 +46,25 @@ HISTORY_FEATURES: dict[str, str] = {
     "travel_rank": "rank of the distance from the last task to a among the tasks that may come "
     "next: 0 the nearest, 1 the farthest (ties share the mean rank; 0 at the first step or "
     "when a is the only one): nearest-next whatever the density of the part.",
+    "long_rank": "rank of a's coordinate along the long side of the tasks' x-y bounding box "
+    "among the tasks not yet done: 0 the lowest, 1 the highest (where the rest of the part "
+    "lies along it: working from one end, or from both ends in turn).",
+    "short_rank": "the same rank along the short side of the bounding box.",
+    "long_end": "|2 long_rank - 1|: 1 at either end of what is left along the long side.",
+    "last_long": "the last task's long_rank among the tasks not yet done and itself (the same "
+    "for every candidate of a step: which end the order is at; 0 at the first step).",
+    "d_long": "signed move from the last task to a along the long side of the bounding box, "
+    "divided by the part diameter (0 at the first step): the direction of a sweep in the "
+    "part's frame.",
+    "d_short": "the same across, along the short side.",
+    "rest_outline": "the widest angle around a in the x-y plane with none of its 8 nearest "
+    "tasks not yet done in it, divided by 360°: 0.5 on the outline of what is left, 0.125 "
+    "inside it (peeling a layout ring by ring).",
+    "rest_corner": "1 minus the distance from a to the nearest corner of the x-y bounding "
+    "box of the tasks not yet done, divided by the part diameter (the extremes of what is "
+    "left).",
+    "orbit": "signed angle about the centre of the tasks' bounding box from the last task to "
+    "a, divided by pi, positive counter-clockwise (0 at the first step): going round.",
 }
 HISTORY_NAMES = tuple(HISTORY_FEATURES)
 
@@ -122,19 +142,66 @@ def _ranks(values: np.ndarray, ok: np.ndarray) -> np.ndarray:
     return out
 
 
+def _frame(positions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The x-y bounding box's centre and its long and short side directions (x first on a
+    square box)."""
+    xy = positions[:, :2]
+    low, high = xy.min(axis=0), xy.max(axis=0)
+    long = 0 if high[0] - low[0] >= high[1] - low[1] else 1
+    axes = np.eye(3)
+    return (low + high) / 2, axes[long], axes[1 - long]
+
+
+def _open_angle_among(xy: np.ndarray, among: np.ndarray) -> np.ndarray:
+    """(M, N) per row, each task's widest empty angle (degrees) to its OUTLINE_NEIGHBOURS
+    nearest tasks marked in `among` (M, N) other than itself; 360 with none."""
+    m, n = among.shape
+    offsets = xy[None] - xy[:, None]  # (N, N, 2): from each task to each other
+    dist = np.linalg.norm(offsets, axis=2)
+    np.fill_diagonal(dist, np.inf)
+    angles = np.degrees(np.arctan2(offsets[..., 1], offsets[..., 0]))
+    out = np.full((m, n), 360.0)
+    k = min(OUTLINE_NEIGHBOURS, n - 1)
+    if k < 1:
+        return out
+    for j in range(m):
+        d = np.where(among[j][None, :], dist, np.inf)
+        nearest = np.argsort(d, axis=1)[:, :k]
+        rows = np.arange(n)[:, None]
+        live = np.isfinite(d[rows, nearest])
+        a = np.sort(np.where(live, angles[rows, nearest], np.inf), axis=1)
+        count = live.sum(axis=1)
+        first = a[:, :1] + 360.0
+        # the gap after each live angle, the last one wrapping round to the first
+        nxt = np.concatenate([a[:, 1:], np.full((n, 1), np.inf)], axis=1)
+        nxt = np.where(np.arange(k)[None, :] == (count - 1)[:, None], first, nxt)
+        with np.errstate(invalid="ignore"):  # inf - inf past the live angles, masked
+            gaps = np.where(live, nxt - a, 0.0)
+        out[j] = np.where(count > 0, gaps.max(axis=1), 360.0)
+    return out
+
+
 def history_features(
-    part: PartFeatures, hist: History, allowed: np.ndarray, names: tuple[str, ...]
+    part: PartFeatures,
+    hist: History,
+    allowed: np.ndarray,
+    names: tuple[str, ...],
+    done: np.ndarray | None = None,
 ) -> np.ndarray:
-    """(M, N, H) the named history features of every candidate next task."""
+    """(M, N, H) the named history features of every candidate next task; `done` (M, N) the
+    done sets (the features of what is left need them; none done when not given)."""
     m, n = allowed.shape
     out = np.zeros((m, n, len(names)))
     if not names:
         return out
     pos, diam = part.positions, part.diam
     has_last = hist.last >= 0
-    to = pos[None] - pos[np.maximum(hist.last, 0)][:, None]  # (M, N, 3) l -> a
+    last = np.maximum(hist.last, 0)
+    to = pos[None] - pos[last][:, None]  # (M, N, 3) l -> a
     u = _unit(to)
     has_move = (np.abs(hist.move).sum(axis=1) > 0)[:, None]
+    rest = part.active[None, :] & ~(np.zeros((m, n), bool) if done is None else done)
+    centre, long_axis, short_axis = _frame(pos)
     for i, name in enumerate(names):
         if name == "straight":
             col = np.where(has_move, (1 + np.einsum("mk,mnk->mn", hist.move, u)) / 2, 0.0)
@@ -158,10 +225,50 @@ def history_features(
         elif name == "travel_rank":
             dist = np.linalg.norm(to, axis=-1)
             col = np.where(has_last[:, None], _ranks(dist, allowed), 0.0)
+        elif name in ("long_rank", "short_rank", "long_end"):
+            axis = short_axis if name == "short_rank" else long_axis
+            col = _ranks(np.broadcast_to(pos @ axis, (m, n)), rest)
+            if name == "long_end":
+                col = np.abs(2 * col - 1)
+        elif name == "last_long":
+            with_last = rest.copy()
+            with_last[np.flatnonzero(has_last), hist.last[has_last]] = True
+            ranks = _ranks(np.broadcast_to(pos @ long_axis, (m, n)), with_last)
+            col = np.where(has_last, ranks[np.arange(m), last], 0.0)[:, None]
+        elif name in ("d_long", "d_short"):
+            axis = long_axis if name == "d_long" else short_axis
+            col = np.where(has_last[:, None], (to @ axis) / diam, 0.0)
+        elif name == "rest_outline":
+            col = _open_angle_among(pos[:, :2], rest) / 360.0
+        elif name == "rest_corner":
+            col = 1.0 - _rest_corner_distance(pos[:, :2], rest) / diam
+        elif name == "orbit":
+            rel = pos[:, :2] - centre
+            angle = np.arctan2(rel[:, 1], rel[:, 0])
+            turn = angle[None, :] - angle[last][:, None]
+            turn = (turn + np.pi) % (2 * np.pi) - np.pi
+            col = np.where(has_last[:, None], turn / np.pi, 0.0)
         else:
             raise ValueError(f"unknown history feature {name!r}")
         out[:, :, i] = np.where(allowed, col, 0.0)
     return out
+
+
+def _rest_corner_distance(xy: np.ndarray, rest: np.ndarray) -> np.ndarray:
+    """(M, N) distance from each task to the nearest corner of the bounding box of the
+    tasks marked in `rest` (M, N); 0 where none is marked."""
+    big = np.where(rest[..., None], xy[None], np.nan)  # (M, N, 2)
+    live = rest.any(axis=1)
+    filled = np.where(live[:, None, None], big, 0.0)
+    with np.errstate(all="ignore"):
+        low = np.nan_to_num(np.nanmin(filled, axis=1))  # (M, 2)
+        high = np.nan_to_num(np.nanmax(filled, axis=1))
+    corners = np.stack(
+        [low, high, np.stack([low[:, 0], high[:, 1]], 1), np.stack([high[:, 0], low[:, 1]], 1)],
+        axis=1,
+    )  # (M, 4, 2)
+    d = np.linalg.norm(xy[None, :, None, :] - corners[:, None], axis=-1).min(axis=2)
+    return np.where(live[:, None], d, 0.0)
 
 
 # A scorer of candidates: (step index, (M, N, F) features, (M, N) allowed) -> (M, N) scores.

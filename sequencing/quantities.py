@@ -103,8 +103,13 @@ def geometric(taskset: TaskSet, name: str) -> np.ndarray:
     raise KeyError(name)
 
 
+TOOL_PREFIX = "@tool="  # @tool=<t>: 1 for the tasks of tool t, else 0 (which tool first)
+
+
 def quantity(taskset: TaskSet, name: str) -> np.ndarray:
     """The named quantity of every task, in [0, 1], NaN where missing (see module doc)."""
+    if name.startswith(TOOL_PREFIX):
+        return (np.asarray(taskset.tools) == name[len(TOOL_PREFIX) :]).astype(np.float64)
     if name.startswith("@"):
         return geometric(taskset, name)
     if name not in taskset.attributes:
@@ -114,6 +119,8 @@ def quantity(taskset: TaskSet, name: str) -> np.ndarray:
 
 def is_quantity(name: str) -> bool:
     """Whether a name can be a quantity: a built-in one, or any attribute name."""
+    if name.startswith(TOOL_PREFIX):
+        return len(name) > len(TOOL_PREFIX)
     return name in GEOMETRIC or (bool(name) and not name.startswith("@"))
 
 

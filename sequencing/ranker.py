@@ -73,7 +73,8 @@ def ranker_scorer(booster: Any, n_active: int) -> Scorer:
         rows = x[ok]
         if len(rows):
             progress = np.full((len(rows), 1), t / max(n_active, 1))
-            out[ok] = booster.predict(np.concatenate([rows, progress], axis=1))
+            # one thread: LightGBM's pool costs more than a step's few dozen rows (12 -> 2 ms)
+            out[ok] = booster.predict(np.concatenate([rows, progress], axis=1), num_threads=1)
         return out
 
     return score

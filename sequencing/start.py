@@ -8,8 +8,12 @@ q_a (`first:<q>`): the value itself, whether it is the highest or the lowest of 
 tasks (`top:<q>`, `bottom:<q>`: "start at the highest curvature", ties then broken by the
 other columns), and the nearness to each corner of the part's x-y extent in scaled
 in metres (`datum:<corner>`: "start at the lower left corner"). An L1
-path keeps it sparse, its strength chosen by leave-one-part-out first-task hits
-(`families`).
+path keeps it sparse. Beside the path, a decision list of at most two columns ("the highest
+curvature, then the nearest to the lower left corner"), fitted by counting first tasks
+right: with one first step a part, a handful of examples picks one column more reliably
+than it weighs many. The path's strength or the list is chosen by leave-one-part-out
+first-task hits (`families`); the list is kept as weights (the second key's small enough
+to break only the first's ties), so a model file holds either the same way.
 """
 
 from __future__ import annotations
@@ -29,6 +33,7 @@ from sequencing.tasks import TaskSet
 PATH = np.geomspace(0.5, 1e-3, 6)  # L1 strengths / λ_max
 CORNERS = {"x0y0": (0.0, 0.0), "x1y1": (1.0, 1.0), "x0y1": (0.0, 1.0), "x1y0": (1.0, 0.0)}
 TIE = 1e-9
+SECOND_KEY = 1e-6  # a decision list's second key as a weight: it breaks the first's ties only
 
 
 def start_names(first: Sequence[str]) -> tuple[str, ...]:
@@ -98,6 +103,38 @@ class StartData:
         self.scale = every.scale() if live else np.zeros(len(self.names))
         self.path = (lambda_max(every, self.scale) if live else 0.0) * PATH
 
+    @property
+    def choices(self) -> int:
+        """How many start models the folds compare: the path's strengths, then the list."""
+        return len(self.path) + 1
+
+    def fit_at(self, keys: Sequence[str], i: int) -> np.ndarray:
+        """The i-th start model (`choices`) fitted on the first steps of `keys`."""
+        return self.fit(keys, float(self.path[i])) if i < len(self.path) else self.fit_list(keys)
+
+    def fit_list(self, keys: Sequence[str]) -> np.ndarray:
+        """(S,) the decision list (module doc) with the most first tasks right on `keys`, as
+        weights: every pair of signed columns is tried (a first key alone where a second
+        adds nothing; then the earlier columns, the highest value before the lowest)."""
+        w = np.zeros(len(self.names))
+        hits = np.zeros((2 * len(self.names),) * 2)
+        for c in (self.steps[k] for k in keys):
+            for s in range(c.steps):
+                x = c.x[c.step_of == s]
+                v = np.concatenate([x, -x], axis=1)  # (C, K): each column, highest or lowest
+                first = v >= v.max(axis=0) - TIE  # (C, K) the first key's top
+                second = np.where(first[:, :, None], v[:, None, :], -np.inf)  # (C, K, K)
+                top = second >= second.max(axis=0) - TIE
+                hits += top[c.chosen_rows[s] - c.starts[s]] / top.sum(axis=0)
+        if not hits.any():
+            return w
+        hits[np.diag_indices_from(hits)] += TIE  # a single key on a tie
+        k1, k2 = np.unravel_index(int(np.argmax(hits)), hits.shape)
+        for k, size in ((k1, 1.0), (k2, SECOND_KEY)):
+            if size == 1.0 or k2 != k1:
+                w[k % len(self.names)] += size * (1.0 if k < len(self.names) else -1.0)
+        return w
+
     def count(self, keys: Sequence[str]) -> int:
         return sum(self.steps[k].steps for k in keys)
 
@@ -108,26 +145,33 @@ class StartData:
         evidence = Evidence([self.steps[k] for k in keys])
         return fit_l1(evidence, strength, self.scale, np.zeros(len(self.names)))
 
-    def hits(self, keys: Sequence[str], w: np.ndarray) -> tuple[int, int]:
-        """(first tasks right, first steps) of weights on the parts `keys`."""
-        right = count = 0
+    def hits(self, keys: Sequence[str], w: np.ndarray) -> tuple[float, int]:
+        """(first tasks right, first steps) of weights on the parts `keys`; a first task
+        tied with others at the top counts as the chance of picking it among them (all
+        weights zero is a guess, not a hit)."""
+        right, count = 0.0, 0
         for k in keys:
             c = self.steps[k]
             for s in range(c.steps):
                 scores = c.x[c.step_of == s] @ w
-                right += int(scores[c.chosen_rows[s] - c.starts[s]] >= scores.max() - TIE)
+                top = scores >= scores.max() - TIE
+                if top[c.chosen_rows[s] - c.starts[s]]:
+                    right += 1.0 / int(top.sum())
                 count += 1
         return right, count
 
-    def record(self, w: np.ndarray, strength: float, cv: Sequence[float]) -> dict[str, Any] | None:
-        """training.decoding.start: the nonzero weights, what they are built from, the CV."""
+    def record(self, w: np.ndarray, chosen: int, cv: Sequence[float]) -> dict[str, Any] | None:
+        """training.decoding.start: the nonzero weights, what they are built from, which
+        of the `choices` they are and the CV of each (the path's, then the list's)."""
         weights = {n: float(v) for n, v in zip(self.names, w, strict=True) if v}
         if not weights:
             return None
+        on_path = chosen < len(self.path)
         return {
             "first": list(self.first),
             "weights": weights,
-            "strength": strength,
+            "kind": "L1 path" if on_path else "decision list",
+            "strength": float(self.path[chosen]) if on_path else 0.0,
             "path": [float(s) for s in self.path],
             "cv_first_task": [float(v) for v in cv],
         }

@@ -46,7 +46,7 @@ def _after(ts: TaskSet, prefix: list[int], scale: float = 1.0, shift: float = 0.
         rows, tasks = np.zeros(1, np.int64), np.array([task])
         hist = hist.extend(rows, tasks, part.positions)
         roll = advance(part, roll, rows, tasks, np.zeros(1))
-    x = history_features(part, hist, part.allowed(roll.sets), HISTORY_NAMES)[0]
+    x = history_features(part, hist, part.allowed(roll.sets), HISTORY_NAMES, roll.sets.done)[0]
     return {name: x[:, i] for i, name in enumerate(HISTORY_NAMES)}
 
 
@@ -67,6 +67,29 @@ def test_history_features_by_hand_on_a_serpentine_turn():
     # the turn at 3 was to the left (+x to +y): going on to the left (-x) turns the same way
     assert turned["turn_same"][6] == pytest.approx(1.0)
     assert turned["back_travel"][6] == pytest.approx(np.sqrt(2) / np.sqrt(9 + 1))
+
+
+def test_what_is_left_features_by_hand_on_a_grid():
+    ts = grid("g", 3, 4)  # x is the long side: columns 0-3, rows y = 0, 1, 2
+    start_ = _after(ts, [])
+    # ranks among twelve, each column of three sharing its mean rank
+    assert start_["long_rank"][0] == pytest.approx(1 / 11)
+    assert start_["long_rank"][3] == pytest.approx(10 / 11)
+    assert start_["long_end"][5] == pytest.approx(1 - 2 * 4 / 11)
+    assert start_["short_rank"][8] == pytest.approx(9.5 / 11) and start_["last_long"][0] == 0.0
+    # the inner two of the middle row are inside the outline of all twelve, the rest on it
+    assert start_["rest_outline"][5] == pytest.approx(0.125)  # eight neighbours all round
+    assert start_["rest_outline"][0] == pytest.approx(0.75)  # a corner: 270° open
+    after = _after(ts, [0, 4, 8])  # the first column done: column 1 is now the low end
+    assert after["long_rank"][1] == pytest.approx(1 / 8)  # three tied lowest of nine
+    assert after["last_long"][1] == 0.0  # the last task (8) is the lowest of what is left
+    assert after["rest_corner"][1] == pytest.approx(1.0)  # a corner of what is left
+    assert after["rest_outline"][5] == pytest.approx(0.5)  # now on the outline
+    assert after["d_long"][9] == pytest.approx(1 / np.sqrt(13))  # one pitch along x
+    assert after["d_short"][5] == pytest.approx(-1 / np.sqrt(13))
+    # 8 is at (0, 2), the centre at (1.5, 1): to 9 at (1, 2) turns clockwise about it, to
+    # 1 at (1, 0) counter-clockwise
+    assert after["orbit"][9] < 0 < after["orbit"][1]
 
 
 def test_history_features_do_not_change_when_the_part_is_scaled_and_moved():
@@ -168,3 +191,29 @@ def test_a_version_1_model_file_still_loads_and_an_unknown_version_is_named(serp
     assert sequence_part(loaded, held[0]).method in ("exact", "beam")
     with pytest.raises(ModelFileError, match="format_version"):
         Model.from_dict({**data, "format_version": 3}, source="new.json")
+
+
+def test_the_start_decision_list_takes_the_first_key_and_breaks_its_ties_with_the_second():
+    from sequencing.start import SECOND_KEY, StartData
+
+    rng = np.random.default_rng(3)
+    parts, demos = [], {}
+    for k in range(4):  # start at the highest band, among its tasks at the lowest depth
+        ts = grid(f"d{k}", 3, 3 + k)
+        band, depth = rng.integers(0, 3, ts.n).astype(float), rng.random(ts.n)
+        ts = TaskSet(**{**ts.__dict__, "attributes": {"band": band, "depth": depth}})
+        top = np.flatnonzero(band == band.max())
+        parts.append(ts)
+        demos[ts.part_id] = np.array([[top[np.argmin(depth[top])]]])
+    data = StartData(parts, demos, list(demos), ["band", "depth"])
+    assert data.choices == len(data.path) + 1
+    w = data.fit_list(list(demos))
+    keys = {n: v for n, v in zip(data.names, w, strict=True) if v}
+    assert data.hits(list(demos), w) == (4.0, 4)
+    assert len(keys) == 2 and sorted(map(abs, keys.values())) == [SECOND_KEY, 1.0], keys
+    record = data.record(w, len(data.path), [0.0] * data.choices)
+    assert record["kind"] == "decision list"
+    assert [start_task(record, ts) for ts in parts] == [int(demos[t.part_id][0, 0]) for t in parts]
+    # all weights zero ties every task: a guess, counted as the chance of it
+    right, count = data.hits(list(demos), np.zeros(len(data.names)))
+    assert count == 4 and right == pytest.approx(sum(1 / ts.n for ts in parts))
