@@ -989,6 +989,24 @@ class Checker {
     return Verdict::kFree;
   }
 
+  // A pair neither of whose bodies moves along a -> b is at the midpoint where it is at the
+  // ends: the midpoint takes an end's refined bound instead of computing it again (a wrist
+  // turning beside the voxels of its own shadow had every still link's distance to them
+  // computed again at every midpoint).
+  void inherit(State& sm, const State& sa, const State& sb, const std::vector<double>& a,
+               const std::vector<double>& b) const {
+    std::vector<double> moves = body_motion(sa, sb, a, b);
+    size_t p = pairs_.size();
+    for (size_t k = 0; k < sm.lower.size(); ++k) {
+      double moved = k < p ? moves[slot_[k].first] + moves[slot_[k].second]
+                           : moves[vpairs_[k - p].first];
+      if (moved != 0.0 || !(sa.refined[k] || sb.refined[k])) continue;
+      if (sa.refined[k]) sm.lower[k] = std::max(sm.lower[k], sa.lower[k]);
+      if (sb.refined[k]) sm.lower[k] = std::max(sm.lower[k], sb.lower[k]);
+      sm.refined[k] = 1;
+    }
+  }
+
   bool certify_segment(State& sa, State& sb, const std::vector<double>& a,
                        const std::vector<double>& b) {
     Verdict v = segment(sa, sb, a, b);
@@ -1001,6 +1019,7 @@ class Checker {
     }
     if (longest < min_step_) return false;
     State sm = state(m.data());
+    inherit(sm, sa, sb, a, b);
     return certify_segment(sa, sm, a, m) && certify_segment(sm, sb, m, b);
   }
 };
