@@ -8,7 +8,7 @@ compared with the rule's noiseless order there. Metrics are means over held-out 
 over families. Seeds are fixed, so a run is reproducible.
 
 Run: .venv/bin/python tests/bench/bench_rules.py [--quick] [--rules A,B] [--families A,B]
-     [--methods A,B] [--section NAME] [--no-write]
+     [--methods A,B] [--section NAME] [--noise P,Q] [--untuned A,B] [--no-write]
 (docs/benchmarks/rules.md: section rules is the generated families, rules-shipped the shipped)
 """
 
@@ -134,6 +134,9 @@ RULES: dict[str, Callable[[str], rules.Rule]] = {
     "alternate ends inward": lambda f: rules.alternate_ends(),
     "attribute bands (highest first)": lambda f: rules.attribute_bands(GREEDY_ATTRIBUTE[f]),
 }
+# Families whose cells were not looked at while the learner was last changed (--untuned):
+# their figures are the untuned ones.
+UNTUNED: tuple[str, ...] = ()
 QUICK_RULES = ("greedy (highest attribute on the frontier)", "centre-out", "corners/edges last")
 QUICK_FAMILIES = ("molds", "gen-panels")
 
@@ -267,6 +270,13 @@ def render(
             "noiseless order on their own parts (how much the noise alone moves an order)."
         )
     lines += ["", TARGETS, *_verdicts(results, names[0], rule_keys, families), ""]
+    if untuned := [f for f in UNTUNED if f in families]:
+        lines += [
+            f"Over the families not looked at while the learner was changed ({', '.join(untuned)};"
+            " the others' figures were measured on data it was tuned against):",
+            *_verdicts(results, names[0], rule_keys, untuned)[1:],
+            "",
+        ]
     lines += [
         f"Position accuracy per family (noise {' / '.join(f'{p:g}' for p in NOISE)}):",
         "",
@@ -297,7 +307,7 @@ def render(
 
 
 def main() -> None:
-    global NOISE
+    global NOISE, UNTUNED
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="3 rules on 2 families")
     parser.add_argument("--rules", help="comma-separated rule names (default: all)")
@@ -310,7 +320,13 @@ def main() -> None:
     parser.add_argument(
         "--noise", help=f"comma-separated swap noise levels (default: {', '.join(map(str, NOISE))})"
     )
+    parser.add_argument(
+        "--untuned",
+        help="comma-separated families not looked at while tuning: their verdicts apart",
+    )
     args = parser.parse_args()
+    if args.untuned:
+        UNTUNED = tuple(args.untuned.split(","))
     if args.noise:  # the noise levels every table and verdict below goes over
         NOISE = tuple(float(p) for p in args.noise.split(","))
     threads = set_torch_threads()
