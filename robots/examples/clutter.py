@@ -1,10 +1,12 @@
 """Randomized cluttered scenes and motion problems inside them, for tests and benchmarks.
 
-Four kinds of scene around a Panda or a UR5 standing at the origin: a shelf with cans on its
-boards, a cage of bars, a table with objects on it, a bin with objects in it. Every layout
-is drawn from a seed. The ends of a problem are grasp-like poses in the clutter (in front of
-a can on a shelf, among objects on a table, down in the bin, inside the cage) solved by IK,
-each kept only when the robot there is collision-free, so every problem has valid ends.
+Six kinds of scene around a Panda or a UR5 standing at the origin: a shelf with cans on its
+boards, a cage of bars, a table with objects on it, a bin with objects in it, a cage barred
+on every side but for a window in front (``cage_heavy``) and a shelf of narrow cubbies
+(``narrow_shelf``: low boards and dividers). Every layout is drawn from a seed. The ends of
+a problem are grasp-like poses in the clutter (in front of a can on a shelf, among objects
+on a table, down in the bin, inside the cage) solved by IK, each kept only when the robot
+there is collision-free, so every problem has valid ends.
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ from robots.kinematics import IKOptions, IKSolver, TaskTarget
 from robots.robot import Robot, load_robot
 
 ROBOTS = ("panda", "ur5")
-KINDS = ("shelf", "cage", "table", "bin")
+KINDS = ("shelf", "cage", "table", "bin", "cage_heavy", "narrow_shelf")
 TOOL = "grip"
 DOWN, FORWARD = np.array([0.0, 0.0, -1.0]), np.array([1.0, 0.0, 0.0])
 # The UR5 carries a small parallel gripper; the Panda's hand and fingers are its own links.
@@ -157,6 +159,34 @@ def _shelf(rng: np.random.Generator) -> list[Obstacle]:
     return out
 
 
+def _narrow_shelf(rng: np.random.Generator) -> list[Obstacle]:
+    """A shelf of cubbies 22-28 cm wide and 22-26 cm high, a can in most of them: each end
+    is in a box open only at its front, with little room to turn the wrist."""
+    front, cy = rng.uniform(0.45, 0.6), rng.uniform(-0.2, 0.2)
+    depth, t = 0.3, 0.02
+    cubby, gap = rng.uniform(0.22, 0.28), rng.uniform(0.22, 0.26)
+    columns = int(rng.integers(3, 5))
+    width = columns * cubby
+    z0 = rng.uniform(0.05, 0.2)
+    levels = [z0 + k * gap for k in range(4)]
+    top = levels[-1] + gap
+    cx = front + depth / 2
+    out = [_box(f"board{k}", (depth, width, t), (cx, cy, z)) for k, z in enumerate([*levels, top])]
+    for c in range(columns + 1):  # the sides and the dividers between the cubbies
+        y = cy - width / 2 + c * cubby
+        out.append(_box(f"divider{c}", (depth, t, top - z0), (cx, y, (top + z0) / 2)))
+    out.append(_box("back", (t, width, top), (front + depth, cy, top / 2)))
+    for k, z in enumerate(levels):
+        for c in range(columns):
+            if rng.random() < 0.25:
+                continue
+            r, h = rng.uniform(0.025, 0.04), rng.uniform(0.08, min(0.18, gap - 0.05))
+            x = rng.uniform(front + 0.12, front + depth - 0.06)
+            y = cy - width / 2 + (c + 0.5) * cubby + rng.uniform(-0.3, 0.3) * (cubby / 2 - r)
+            out.append(_can(f"can{k}.{c}", r, h, (x, y, z + t / 2 + h / 2)))
+    return out
+
+
 def _shelf_target(world: CollisionWorld, rng: np.random.Generator):
     """In front of a can, at its height, pointing into the shelf."""
     can = _env(world, "can")[rng.integers(len(_env(world, "can")))]
@@ -169,12 +199,56 @@ def _shelf_target(world: CollisionWorld, rng: np.random.Generator):
 
 
 def _cage(rng: np.random.Generator) -> list[Obstacle]:
+    centre, half = _cage_frame(rng)
+    out = _cage_edges(centre, half)
+    for k in range(int(rng.integers(2, 5))):  # extra bars across random faces but the front
+        axis, face = int(rng.integers(1, 3)), int(rng.choice([-1, 1]))
+        along = [a for a in range(3) if a != axis][int(rng.integers(2))]
+        out.append(_cage_bar(f"bar{k}", centre, half, axis, face, along, rng.uniform(-0.6, 0.6)))
+    return out
+
+
+def _cage_heavy(rng: np.random.Generator) -> list[Obstacle]:
+    """A cage barred on its back, sides, top and bottom every 8-12 cm both ways, and on its
+    front but for a window about a third of the face wide: every way in is through the
+    window, and ends inside and outside it are joined only through it."""
+    centre, half = _cage_frame(rng)
+    out = _cage_edges(centre, half)
+    k = 0
+    for axis in range(3):
+        for face in (-1, 1):
+            if (axis, face) == (0, -1):
+                continue  # the front: below
+            for along in (a for a in range(3) if a != axis):
+                rest = next(a for a in range(3) if a not in (axis, along))
+                count = int(2 * half[rest] / rng.uniform(0.08, 0.12))
+                for u in np.linspace(-1, 1, count + 1)[1:-1]:
+                    out.append(_cage_bar(f"bar{k}", centre, half, axis, face, along, u))
+                    k += 1
+    # The front: vertical bars but where the window is, and one across below and above it.
+    window = rng.uniform(-0.3, 0.3) * half[1], rng.uniform(0.45, 0.6) * half[1]
+    for u in np.linspace(-1, 1, int(2 * half[1] / 0.1) + 1)[1:-1]:
+        if abs(u * half[1] - window[0]) > window[1]:
+            out.append(_cage_bar(f"bar{k}", centre, half, 0, -1, 2, u))
+            k += 1
+    for u in (-0.6, 0.6):
+        out.append(_cage_bar(f"bar{k}", centre, half, 0, -1, 1, u))
+        k += 1
+    return out
+
+
+def _cage_frame(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """A cage's centre and half-extents."""
     cx, cy = rng.uniform(0.45, 0.6), rng.uniform(-0.25, 0.25)
     half = np.array([rng.uniform(0.15, 0.2), rng.uniform(0.15, 0.22), rng.uniform(0.16, 0.22)])
     cz = rng.uniform(0.05, 0.25) + half[2]
-    centre, t = np.array([cx, cy, cz]), 0.02
+    return np.array([cx, cy, cz]), half
+
+
+def _cage_edges(centre: np.ndarray, half: np.ndarray, t: float = 0.02) -> list[Obstacle]:
+    """The twelve edges of the cage's box."""
     out = []
-    for axis in range(3):  # the twelve edges
+    for axis in range(3):
         for k, (s, u) in enumerate(itertools.product((-1, 1), repeat=2)):
             size = np.full(3, t)
             size[axis] = 2 * half[axis] + t
@@ -182,17 +256,21 @@ def _cage(rng: np.random.Generator) -> list[Obstacle]:
             others = [a for a in range(3) if a != axis]
             offset[others[0]], offset[others[1]] = s * half[others[0]], u * half[others[1]]
             out.append(_box(f"edge{axis}.{k}", size, centre + offset))
-    for k in range(int(rng.integers(2, 5))):  # extra bars across random faces but the front
-        axis, face = int(rng.integers(1, 3)), int(rng.choice([-1, 1]))
-        along = [a for a in range(3) if a != axis][int(rng.integers(2))]
-        size = np.full(3, t)
-        size[along] = 2 * half[along]
-        offset = np.zeros(3)
-        offset[axis] = face * half[axis]
-        rest = next(a for a in range(3) if a not in (axis, along))
-        offset[rest] = rng.uniform(-0.6, 0.6) * half[rest]
-        out.append(_box(f"bar{k}", size, centre + offset))
     return out
+
+
+def _cage_bar(
+    name: str, centre, half, axis: int, face: int, along: int, u: float, t: float = 0.02
+) -> Obstacle:
+    """A bar in the face normal to ``axis`` on side ``face``, running ``along`` an axis, at
+    ``u`` (-1..1) of the face's half-extent across it."""
+    size = np.full(3, t)
+    size[along] = 2 * half[along]
+    offset = np.zeros(3)
+    offset[axis] = face * half[axis]
+    rest = next(a for a in range(3) if a not in (axis, along))
+    offset[rest] = u * half[rest]
+    return _box(name, size, centre + offset)
 
 
 def _cage_target(world: CollisionWorld, rng: np.random.Generator):
@@ -204,6 +282,20 @@ def _cage_target(world: CollisionWorld, rng: np.random.Generator):
     offset = rng.uniform(-0.35, 0.35, 3) * half
     if not inside:
         offset[0] = -half[0] - rng.uniform(0.08, 0.2)
+    return centre + offset, DOWN if rng.random() < 0.5 else FORWARD
+
+
+def _cage_heavy_target(world: CollisionWorld, rng: np.random.Generator):
+    """Inside the cage (half the time) or outside it, in front of it, beside it or above
+    it, pointing in or down: an end inside and one outside are joined only through the
+    window."""
+    edges = np.array([b.placement[:3, 3] for b in _env(world, "edge")])
+    lo, hi = edges.min(axis=0), edges.max(axis=0)
+    centre, half = (lo + hi) / 2, (hi - lo) / 2
+    offset = rng.uniform(-0.35, 0.35, 3) * half
+    if rng.random() >= 0.5:
+        axis, side = [(0, -1), (1, -1), (1, 1), (2, 1)][int(rng.integers(4))]
+        offset[axis] = side * (half[axis] + rng.uniform(0.08, 0.2))
     return centre + offset, DOWN if rng.random() < 0.5 else FORWARD
 
 
@@ -275,10 +367,19 @@ def _spread(rng: np.random.Generator, lo: float, hi: float, n: int, gap: float) 
     return out
 
 
-_BUILDERS = {"shelf": _shelf, "cage": _cage, "table": _table, "bin": _bin}
+_BUILDERS = {
+    "shelf": _shelf,
+    "cage": _cage,
+    "table": _table,
+    "bin": _bin,
+    "cage_heavy": _cage_heavy,
+    "narrow_shelf": _narrow_shelf,
+}
 _TARGETS = {
     "shelf": _shelf_target,
     "cage": _cage_target,
     "table": _table_target,
     "bin": _bin_target,
+    "cage_heavy": _cage_heavy_target,
+    "narrow_shelf": _shelf_target,
 }
