@@ -258,11 +258,9 @@ def _rest_corner_distance(xy: np.ndarray, rest: np.ndarray) -> np.ndarray:
     """(M, N) distance from each task to the nearest corner of the bounding box of the
     tasks marked in `rest` (M, N); 0 where none is marked."""
     big = np.where(rest[..., None], xy[None], np.nan)  # (M, N, 2)
-    live = rest.any(axis=1)
-    filled = np.where(live[:, None, None], big, 0.0)
-    with np.errstate(all="ignore"):
-        low = np.nan_to_num(np.nanmin(filled, axis=1))  # (M, 2)
-        high = np.nan_to_num(np.nanmax(filled, axis=1))
+    live = rest.sum(axis=1) > 0
+    filled = np.where(live[:, None, None], big, 0.0)  # no all-NaN row left to reduce
+    low, high = np.nanmin(filled, axis=1), np.nanmax(filled, axis=1)  # (M, 2)
     corners = np.stack(
         [low, high, np.stack([low[:, 0], high[:, 1]], 1), np.stack([high[:, 0], low[:, 1]], 1)],
         axis=1,
