@@ -174,22 +174,16 @@ class IKSolver:
         o, lo, hi = self.options, robot.lower.copy(), robot.upper.copy()
         self._limits = lo, hi
         self._damping = o.damping**2 * np.eye(6)
-        self._middle, self._pull_gain = (lo + hi) / 2, o.limit_avoidance / ((hi - lo) / 2) ** 2
+        self._middle, self._half_squared = (lo + hi) / 2, ((hi - lo) / 2) ** 2
 
     def solve(
-        self,
-        target: TaskTarget,
-        reference: np.ndarray | None = None,
-        seed: int = 0,
-        hints: list[np.ndarray] | tuple[np.ndarray, ...] = (),
+        self, target: TaskTarget, reference: np.ndarray | None = None, seed: int = 0
     ) -> list[np.ndarray]:
-        """Distinct solutions found, closest to ``reference`` (default: home) first; the
-        descents start at the reference, then at ``hints`` (solutions of a nearby target),
-        then at random seeds."""
+        """Distinct solutions found, closest to ``reference`` (default: home) first."""
         ref = self.robot.home if reference is None else reference
         rng = np.random.default_rng(seed)
         lo, hi = _sampling_box(self.robot)
-        seeds = [ref, *hints, *rng.uniform(lo, hi, size=(self.options.seeds - 1, self.robot.nq))]
+        seeds = [ref, *rng.uniform(lo, hi, size=(self.options.seeds - 1, self.robot.nq))]
         found: list[np.ndarray] = []
         for q0 in seeds:
             q = self.descend(np.asarray(q0, dtype=float), target)
@@ -210,14 +204,13 @@ class IKSolver:
         """
         o, model, data, frame = self.options, self.robot.model, self._data, self.frame
         lo, hi = self._limits
-        tolerances = o.position_tolerance**2, o.angle_tolerance**2
-        rhs = np.empty((6, 2))
+        rhs, norm = np.empty((6, 2)), np.linalg.norm
         for _ in range(o.max_iterations):
             jac = pin.computeFrameJacobian(model, data, q, frame, pin.LOCAL_WORLD_ALIGNED)
             err, jac = self._residual(data.oMf[frame], target, jac)
-            if err[:3] @ err[:3] < tolerances[0] and err[3:] @ err[3:] < tolerances[1]:
+            if norm(err[:3]) < o.position_tolerance and norm(err[3:]) < o.angle_tolerance:
                 return q
-            pull = self._pull_gain * (self._middle - q)
+            pull = -o.limit_avoidance * (q - self._middle) / self._half_squared
             rhs[:, 0], rhs[:, 1] = err, jac @ pull
             y = np.linalg.solve(jac @ jac.T + self._damping, rhs)
             dq = jac.T @ (y[:, 0] - y[:, 1]) + pull

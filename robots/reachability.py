@@ -38,25 +38,16 @@ def reach_tasks(
     tasks: list[str] | None = None,
 ) -> list[TaskReach]:
     """IK for every task of the part (or of ``tasks``, in the part's order); solutions that
-    collide are rejected with their contacts.
-
-    Each task's descents start from the reference, then from the solutions found for the
-    task before it with the same tool (a part's neighbouring tasks are near each other, and
-    a descent from a neighbour's solution converges in a few steps where a random seed may
-    take all its iterations), then from random seeds."""
+    collide are rejected with their contacts. Each task's seeds are its own (its index in the
+    part), so a task has the same solutions whichever others are solved with it."""
     solvers = {tool: IKSolver(robot, tool) for tool in worlds}
     wanted = None if tasks is None else set(tasks)
-    previous: dict[str, list[np.ndarray]] = {}
     out = []
     for k, task in enumerate(cell.require_part().tasks):
         if wanted is not None and task.id not in wanted:
             continue
         world = worlds[task.tool]
-        target = task_target(cell, task)
-        candidates = solvers[task.tool].solve(
-            target, reference, seed=k, hints=previous.get(task.tool, [])
-        )
-        previous[task.tool] = candidates
+        candidates = solvers[task.tool].solve(task_target(cell, task), reference, seed=k)
         mask = world.valid_mask(np.array(candidates)) if candidates else np.zeros(0, bool)
         out.append(
             TaskReach(

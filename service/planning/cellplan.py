@@ -197,17 +197,17 @@ def _chosen_approaches(
     pending = list(dict.fromkeys(order))
     while True:
         blocked = _solve_tasks(robot, cell, builder.worlds, pending, candidates)
+        reached = [t for t in order if t not in blocked]
+        chosen, stuck = _least_travel(robot, cell, builder.worlds, reached, candidates, standoff)
+        blocked |= stuck  # all the tasks views may open, in one look
         if not blocked:
-            worlds = builder.worlds
-            chosen, blocked = _least_travel(robot, cell, worlds, order, candidates, standoff)
-            if not blocked:
-                return chosen
+            return chosen
         if views is None or not views.reveal_tasks(builder, list(blocked)):
             raise TaskUnreachable(next(iter(blocked.values())))
         pending = list(blocked)
 
 
-@dataclass
+@dataclass(eq=False)  # one candidate is itself only: removed by identity, not by its arrays
 class _Candidate:
     """A collision-free IK solution of a task, and its straight approach once computed."""
 
@@ -225,12 +225,14 @@ def _solve_tasks(
     """The collision-free IK solutions of ``tasks`` into ``candidates``; the tasks with none,
     each with why."""
     report("IK", 0, len(tasks))
+    reach = {r.task: r for r in reach_tasks(robot, cell, worlds, tasks=tasks)}
     blocked = {}
-    for r in reach_tasks(robot, cell, worlds, tasks=tasks):
-        candidates[r.task] = [_Candidate(q) for q in r.solutions]
+    for task_id in tasks:  # in the order's order: the first blocked is the one reported
+        r = reach[task_id]
+        candidates[task_id] = [_Candidate(q) for q in r.solutions]
         if not r.reachable:
             why = "; ".join(str(c) for c in r.rejected[0]) if r.rejected else "no IK solution"
-            blocked[r.task] = f"task {r.task}: unreachable ({why})"
+            blocked[task_id] = f"task {task_id}: unreachable ({why})"
     report("IK", len(tasks), len(tasks))
     return blocked
 
