@@ -93,15 +93,13 @@ def _timed(call: Callable):
     return out, time.perf_counter() - wall, time.process_time() - cpu
 
 
-def selected(robot: str, quick: bool) -> tuple[list[Stored], dict[str, dict[str, int]]]:
-    """The problems that count, and per kind how many were dropped and why."""
-    stored = load(robot)
-    dropped = {k: {"straight free": 0, "stored": 0} for k in KINDS}
-    kept = []
-    for p in stored:
-        dropped[p.kind]["stored"] += 1
+def selected(robot: str, quick: bool) -> tuple[list[Stored], dict[str, int]]:
+    """The problems that count, and per kind how many were dropped as straight-free."""
+    kept: list[Stored] = []
+    dropped = dict.fromkeys(KINDS, 0)
+    for p in load(robot):
         if not p.blocked:
-            dropped[p.kind]["straight free"] += 1
+            dropped[p.kind] += 1
         elif not quick or sum(q.kind == p.kind for q in kept) < QUICK:
             kept.append(p)
     return kept, dropped
@@ -248,9 +246,9 @@ def table(rows: list[dict], dropped: dict, planner: str) -> list[str]:
         if not g:
             continue
         free = sum(
-            d[k]["straight free"]
+            n
             for r, d in dropped.items()
-            for k in d
+            for k, n in d.items()
             if robot in ("all", r) and kind in ("all", k)
         )
         f = figures(g)
