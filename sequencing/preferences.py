@@ -261,6 +261,7 @@ def choose_weight(
     seed: int = 0,
     strength: float = 0.0,
     rationalities: Sequence[float] = RATIONALITIES,
+    start: Mapping[str, float] | None = None,
 ) -> WeightChoice:
     """The weight among PREFERENCE_WEIGHTS and the rationality among `rationalities` that
     best predict held-out preferences.
@@ -269,7 +270,9 @@ def choose_weight(
     and every preference at β = 1 (`select`; else `candidates` are the features, at
     `strength`), then per β each fold refits at that strength without its preferences and
     scores them under β. Ties go to the smaller weight, then the larger β; weight 0 (demos
-    alone) competes. Fewer than MIN_CV_PREFERENCES: the defaults, untested.
+    alone) competes. Fewer than MIN_CV_PREFERENCES: the defaults, untested. Without a
+    feature choice the fold fits start from `start` (a refit's weights: each fold differs
+    from them by a few answers), each fold's fit from the last fold's.
     """
     spec = FeatureSpec(candidates)
     comps = comparisons_under(tasksets, prefs, spec)
@@ -294,14 +297,16 @@ def choose_weight(
         )
         selections[weight] = chosen
         at = chosen.strength if chosen else strength
-        start_w = np.array([chosen.weights.get(n, 0.0) if chosen else 0.0 for n in spec.layout])
+        given = chosen.weights if chosen else start or {}
+        warm = np.array([given.get(n, 0.0) for n in spec.layout])
         for beta in rationalities:
             judged = _scaled(flat, beta)
             scale = Evidence(steps, judged, weight).scale()
             total, count = 0.0, 0
             for f in range(k):
                 train = [c for c, g in zip(judged, fold_of, strict=True) if g != f]
-                w = fit_l1(Evidence(steps, train, weight), at, scale, start_w)
+                # each fit from the last: folds and βs differ by a few answers' worth
+                w = warm = fit_l1(Evidence(steps, train, weight), at, scale, warm)
                 ll, n, _ = heldout([c for c, g in zip(judged, fold_of, strict=True) if g == f], w)
                 total, count = total + ll, count + n
             scores[weight, beta] = total / max(count, 1)

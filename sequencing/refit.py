@@ -1,37 +1,62 @@
 """Refitting a trained model to new demos and preferences: the quick update between an
-expert's answers, which keeps the model's features instead of choosing them again.
+expert's answers, which keeps the model's features and family instead of choosing them again.
 
 An answer must count: an engineer who said "B over A" and then sees the refitted model still
 prefer A has been ignored. Against many demos a preference factor worth a few demos barely
 moves the weights (8 demos' worth among 180 moved the review page's 67 % for A to 68 %), so
 the refit raises the preference weight, ×ESCALATION at a time up to one answer worth as much
-as every demo (MAX_SHARE), while the refitted reward disagrees with an answer
+as every demo (MAX_SHARE), while the refitted weights disagree with an answer
 (`preferences.honoured`), and keeps the least weight that honours the most answers: where
 answers contradict each other, or the demos beyond that, some stay unmet.
+
+The escalation runs on the step model, the convex surrogate the feature choice fits (demo
+steps and answers computed once, each weight's fit started from the last's), so each step
+costs a fraction of a second; MaxEnt refits the reward once, at the weight kept, and is
+raised further only where it honours fewer answers than the surrogate did. (Each step of the
+escalation used to be a MaxEnt training run of its own, with the demo steps recomputed for
+each, and a cross-validated weight of 0 was "raised" ×4 for ever.)
+
+What the family choice made (`families`) is kept: the decoding policy, the start model and
+the ranker as trained (answers compare whole orders, not first tasks or next-task ranks),
+and the step model's weights, history features included, are refitted on the demos and the
+answers at the weight kept, an answer's orders scored by their summed step features.
 """
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
+from typing import Any
 
+import numpy as np
+
+from sequencing.choices import Choices, Evidence
+from sequencing.decoding import PLAN, split_weights
 from sequencing.errors import TrainingError
-from sequencing.features import FeatureSpec
+from sequencing.features import FeatureSpec, PartFeatures, compile_part
+from sequencing.history import History, history_features
 from sequencing.model import Model
+from sequencing.posterior import posterior_record
 from sequencing.preferences import (
     DEFAULT_WEIGHT,
+    PREFERENCE_WEIGHTS,
     Preference,
+    by_part,
     choose_weight,
     honoured,
-    step_weights,
+    order_returns_features,
 )
 from sequencing.rewards import LinearReward
+from sequencing.rollout import advance, start
+from sequencing.selection import demo_choices, fit_l1
 from sequencing.tasks import Demos, TaskSet
 from sequencing.trainconfig import DEFAULT_CONFIG, TrainConfig
-from sequencing.training import choose_decoding, judged, train
+from sequencing.training import judged, train
 
 ESCALATION = 4.0  # the preference weight's step while answers are not honoured
 MAX_SHARE = 1.0  # the largest weight: one preference factor worth this share of the demos
+FIRST_RAISE = min(w for w in PREFERENCE_WEIGHTS if w > 0)  # the step up from weight 0
 
 
 def update(
@@ -41,22 +66,23 @@ def update(
     preferences: Sequence[Preference],
     config: TrainConfig = DEFAULT_CONFIG,
 ) -> Model:
-    """The model refitted to demos and preferences with its features kept (`training.train`
-    would choose them again).
+    """The model refitted to demos and preferences with its features and family kept
+    (`training.train` would choose them again).
 
-    It repeats the fit that made the model, restricted to its features, so that without
-    preferences it gives the model back: a model whose features were chosen is refitted on
-    the step model at the chosen strength (an L1 fit whose other weights were zero has the
-    same optimum on its features alone), then MaxEnt for `refit_rounds` rounds; a model of
-    named features runs MaxEnt from its weights. The preference weight is cross-validated on
-    those features (no feature choice: cheap), then raised while that honours more answers
+    Without preferences it gives the model back: the reward is the step model's (S, l) fit
+    at the chosen strength (an L1 fit whose other weights were zero has the same optimum on
+    its features alone), then MaxEnt for `refit_rounds` rounds where training ran it; a model
+    of named features runs MaxEnt from its weights. The preference weight is cross-validated
+    on those features (no feature choice: cheap), then raised while that honours more answers
     (module doc); a weight given in `config` is kept as given.
     """
     if not isinstance(model.reward, LinearReward):
         raise TrainingError("an update refits a linear reward; retrain an MLP with `train`")
-    names = tuple(model.spec.names)
-    chosen = (model.training or {}).get("selection")
+    trained = model.training or {}
+    chosen = trained.get("selection")
+    decoding = dict(trained.get("decoding") or {})
     strength = float(chosen["strength"]) if chosen else 0.0
+    names = tuple(model.spec.names)
     used, stacked = judged(tasksets, demos, preferences)
     choice = None
     weight, beta = config.preference_weight, config.rationality()
@@ -64,63 +90,270 @@ def update(
     if weight is None and preferences and stacked:
         choice = choose_weight(
             used, stacked, preferences, names, False, config.max_folds, config.seed, strength,
-            config.rationalities(),
+            config.rationalities(), model.weights,
         )  # fmt: skip
         weight, beta = choice.weight, choice.rationality
     weight = DEFAULT_WEIGHT if weight is None else weight
-    config = replace(config, features=names, reward="linear", judge_rationality=beta)
-    spec = FeatureSpec(names)
+    steps = decoding.get("step_weights") or (chosen or {}).get("weights")
+    data = _Surrogate.of(model, used, stacked, preferences, beta, strength, steps)
     cap = max(DEFAULT_WEIGHT, MAX_SHARE * sum(len(v) for v in stacked.values()))
-    steps = chosen.get("weights") if chosen else None  # the feature choice's own weights
-    fits: list[_Fit] = []
-    while True:
-        start = (
-            step_weights(used, stacked, preferences, spec, strength, weight, beta, steps)
-            if chosen and stacked
-            else None
-        )
-        fitted = _fit(model, tasksets, demos, preferences, config, weight, start)
-        fits.append(_Fit(weight, fitted, start, *honoured(used, preferences, spec, fitted.weights)))
-        last = fits[-1]
-        if not escalate or last.agreed == last.decidable or weight >= cap:
-            break
-        weight = min(cap, weight * ESCALATION)
-    kept = max(fits, key=lambda f: (f.agreed, -f.weight))  # the least weight that honours most
-    updated = kept.model
+    fits = data.escalate(weight, cap if escalate else weight)
+    kept = max(fits, key=lambda f: (f.met(), -f.weight))  # the least weight that honours most
+    config = replace(config, features=names, reward="linear", judge_rationality=beta)
+    updated, tried = _maxent(model, used, demos, preferences, config, kept, cap, escalate, chosen)
     record = updated.training["preferences"]
     if record:
         if choice is not None:
             record["weight_choice"] = choice.summary()
-        record["honoured"] = {"factors": kept.agreed, "decidable": kept.decidable}
-        record["escalation"] = [
-            {"weight": f.weight, "honoured": f.agreed, "decidable": f.decidable} for f in fits
-        ]
+        record["honoured"] = {"factors": tried[-1].agreed, "decidable": tried[-1].decidable}
+        record["escalation"] = [f.summary() for f in fits + tried]
     updated.training["selection"] = chosen  # the choice the features came from
-    updated.training["decoding"] = choose_decoding(updated, tasksets, stacked, kept.start, strength)
+    updated.training["decoding"] = _decoding(decoding, kept, model, used, stacked, steps)
     return updated
 
 
 @dataclass
 class _Fit:
     weight: float
-    model: Model
-    start: Mapping[str, float] | None  # the step model's weights it started from
-    agreed: int  # preference factors the refit honours
+    agreed: int  # preference factors the fit honours
     decidable: int  # of those any weights could
+    plan: dict[str, float]  # the (S, l) weights the reward starts from
+    steps: dict[str, float] | None  # the step model's, history features included
+    fit: str  # "step model" (the surrogate) or "MaxEnt"
+    step_agreed: int = 0  # the same of the step model with its history features
+    step_decidable: int = 0
+
+    def met(self) -> int:
+        return self.agreed + self.step_agreed
+
+    def summary(self) -> dict[str, object]:
+        out: dict[str, object] = {
+            "weight": self.weight,
+            "fit": self.fit,
+            "honoured": self.agreed,
+            "decidable": self.decidable,
+        }
+        if self.steps is not None:
+            out["step_model"] = {"honoured": self.step_agreed, "decidable": self.step_decidable}
+        return out
 
 
-def _fit(
+@dataclass
+class _Surrogate:
+    """The step model's evidence, computed once an update: demo steps and preference factors
+    over the model's (S, l) features then the step model's history features."""
+
+    layout: tuple[str, ...]  # the (S, l) features' φ layout
+    history: tuple[str, ...]
+    demos: list[Choices]
+    comparisons: list[Choices]
+    strength: float
+    plan_start: np.ndarray  # the reward's weights over layout
+    start: np.ndarray  # the step model's weights over layout + history
+    stepped: bool  # the model has a step model
+
+    @classmethod
+    def of(
+        cls,
+        model: Model,
+        tasksets: Sequence[TaskSet],
+        demos: Mapping[str, np.ndarray],
+        prefs: Sequence[Preference],
+        beta: float,
+        strength: float,
+        steps: Mapping[str, float] | None,
+    ) -> _Surrogate:
+        spec = model.spec
+        history = split_weights(steps)[1] if steps else ()
+        names = (*spec.layout, *history)
+        start_w = np.array([(steps or {}).get(n, 0.0) for n in names])
+        return cls(
+            layout=spec.layout,
+            history=history,
+            demos=list(demo_choices(tasksets, demos, spec, history).values()),
+            comparisons=_comparisons(tasksets, prefs, spec, history, beta),
+            strength=strength,
+            plan_start=np.array([model.weights[n] for n in spec.layout]),
+            start=start_w,
+            stepped=bool(steps),
+        )
+
+    def escalate(self, weight: float, cap: float) -> list[_Fit]:
+        """Fits at `weight`, raised (module doc) while answers are unmet, up to `cap`."""
+        fits: list[_Fit] = []
+        plan_w, step_w = self.plan_start, self.start
+        while True:
+            plan_w = self._fit(weight, plan_w, len(self.layout))
+            plan = dict(zip(self.layout, plan_w.tolist(), strict=True))
+            fit = _Fit(weight, *_agreement(self.comparisons, plan_w, len(self.layout)), plan,
+                       None, "step model")  # fmt: skip
+            if self.stepped:
+                step_w = self._fit(weight, step_w, len(self.start))
+                fit.steps = dict(zip((*self.layout, *self.history), step_w.tolist(), strict=True))
+                fit.step_agreed, fit.step_decidable = _agreement(
+                    self.comparisons, step_w, len(self.start)
+                )
+            fits.append(fit)
+            if fit.met() == fit.decidable + fit.step_decidable or weight >= cap:
+                return fits
+            weight = min(cap, weight * ESCALATION if weight > 0 else FIRST_RAISE)
+
+    def _fit(self, weight: float, start_w: np.ndarray, columns: int) -> np.ndarray:
+        keep = np.arange(columns)
+        comps = [c.columns(keep) for c in self.comparisons] if weight else []
+        evidence = Evidence([c.columns(keep) for c in self.demos], comps, weight)
+        if not evidence.count() or not any(c.steps for c in [*evidence.steps, *comps]):
+            return start_w
+        return fit_l1(evidence, self.strength, evidence.scale(), start_w)
+
+
+def _maxent(
     model: Model,
     tasksets: Sequence[TaskSet],
     demos: Demos,
-    preferences: Sequence[Preference],
+    prefs: Sequence[Preference],
     config: TrainConfig,
-    weight: float,
-    start: Mapping[str, float] | None,
+    kept: _Fit,
+    cap: float,
+    escalate: bool,
+    chosen: Mapping[str, Any] | None,
+) -> tuple[Model, list[_Fit]]:
+    """The reward refitted by MaxEnt at the kept weight, from the surrogate's (S, l) weights
+    (a model of named features: from its own, for `max_rounds`), and raised while it honours
+    fewer answers than the surrogate did; (the model, its fits)."""
+    if not prefs and chosen and (model.training.get("decoding") or {}).get("policy") != PLAN:
+        return _given_back(model, tasksets, demos, config, kept), []  # training ran no MaxEnt
+    target, _ = _agreement_of(tasksets, prefs, model.spec, kept.plan)
+    initial: Mapping[str, float] = kept.plan if chosen else model.weights
+    rounds = config.refit_rounds if chosen else config.max_rounds
+    # answers accumulate: the weight the last refit needed is where this one starts
+    previous = float(((model.training or {}).get("preferences") or {}).get("weight") or 0.0)
+    weight, tried = max(kept.weight, previous) if escalate else kept.weight, []
+    while True:
+        fitted = train(
+            tasksets,
+            demos,
+            replace(config, preference_weight=weight, max_rounds=rounds),
+            preferences=prefs,
+            initial=initial,
+        )
+        agreed, decidable = _agreement_of(tasksets, prefs, model.spec, fitted.weights)
+        tried.append(_Fit(weight, agreed, decidable, fitted.weights, None, "MaxEnt"))
+        if not escalate or agreed >= target or weight >= cap:
+            return fitted, tried
+        weight, initial, rounds = min(cap, weight * ESCALATION), fitted.weights, config.refit_rounds
+
+
+def _given_back(
+    model: Model, tasksets: Sequence[TaskSet], demos: Demos, config: TrainConfig, kept: _Fit
 ) -> Model:
-    """MaxEnt at this preference weight: `refit_rounds` from the step model's weights, or
-    `max_rounds` from the model's own (named features)."""
-    rounds = config.max_rounds if start is None else config.refit_rounds
-    config = replace(config, preference_weight=weight, max_rounds=rounds)
-    initial = model.weights if start is None else start
-    return train(tasksets, demos, config, preferences=preferences, initial=initial)
+    """A step or ranker family's model refitted without answers: as training left it, the
+    reward the step model's (S, l) fit (no MaxEnt), its posterior on the demos given."""
+    updated = copy.deepcopy(model)
+    updated.reward.set_weights(np.array([kept.plan[n] for n in model.spec.layout]))
+    _, stacked = judged(tasksets, demos, ())
+    updated.training["preferences"] = None
+    updated.training["posterior"] = posterior_record(
+        updated, tasksets, stacked, (), 0.0, config.rationality(), config.l2
+    )
+    return updated
+
+
+def _agreement_of(
+    tasksets: Sequence[TaskSet],
+    prefs: Sequence[Preference],
+    spec: FeatureSpec,
+    weights: Mapping[str, float],
+) -> tuple[int, int]:
+    """`preferences.honoured` of (S, l) weights; (0, 0) without preferences."""
+    if not prefs:
+        return 0, 0
+    return honoured(tasksets, prefs, spec, weights)
+
+
+def _decoding(
+    trained: dict[str, Any],
+    kept: _Fit,
+    model: Model,
+    tasksets: Sequence[TaskSet],
+    demos: Mapping[str, np.ndarray],
+    steps: Mapping[str, float] | None,
+) -> dict[str, Any]:
+    """training.decoding after the refit: the family's record with the step model refitted
+    (start model, ranker and policy as trained); a model whose training recorded none, the
+    plan."""
+    if not trained:
+        return {"policy": "plan", "step_weights": None, "demo_accuracy": None}
+    out = dict(trained)
+    if steps and kept.steps is not None:
+        out["step_weights"] = kept.steps
+    out["refit"] = {
+        "step_weights": "refitted on the demos and answers" if steps else None,
+        "kept as trained": [k for k in ("policy", "start", "ranker") if trained.get(k)],
+        "preference_weight": kept.weight,
+    }
+    return out
+
+
+def _agreement(comparisons: Sequence[Choices], w: np.ndarray, columns: int) -> tuple[int, int]:
+    """(factors whose chosen order scores above every other, factors any weights could tell):
+    `preferences.honoured` on the surrogate's comparisons, orders with the chosen one's
+    features (mirror images) left out of its factor."""
+    agreed = decidable = 0
+    for c in comparisons:
+        x = c.x[:, :columns]
+        values = x @ w
+        for s in range(c.steps):
+            rows = np.flatnonzero(c.step_of == s)
+            best = int(c.chosen_rows[s])
+            others = [r for r in rows if r != best and not np.allclose(x[r], x[best], 1e-9, 1e-9)]
+            if others:
+                decidable += 1
+                agreed += bool(values[best] > values[others].max())
+    return agreed, decidable
+
+
+def _comparisons(
+    tasksets: Sequence[TaskSet],
+    prefs: Sequence[Preference],
+    spec: FeatureSpec,
+    history: tuple[str, ...],
+    beta: float,
+) -> list[Choices]:
+    """One softmax 'step' per Plackett–Luce factor over β Φ, Φ the orders' summed (S, l)
+    features then summed history features (`preferences.comparison_choices` with the step
+    model's history columns)."""
+    by_id = {ts.part_id: ts for ts in tasksets}
+    out = []
+    for part_id, of_part in by_part(prefs).items():
+        ts = by_id[part_id]
+        part = compile_part(ts, spec)
+        blocks, chosen = [], []
+        for pref in of_part:
+            orders = pref.checked(ts)
+            phi = np.concatenate(
+                [order_returns_features(part, orders), _history_sums(part, orders, history)],
+                axis=1,
+            )
+            for best, among in pref.factors():
+                rows = sorted(among)
+                blocks.append(beta * phi[rows])
+                chosen.append(rows.index(best))
+        out.append(Choices.stack(part_id, blocks, chosen, len(spec.layout) + len(history)))
+    return out
+
+
+def _history_sums(part: PartFeatures, orders: np.ndarray, names: tuple[str, ...]) -> np.ndarray:
+    """(k, H) the named history features summed along each order (what the step model scores
+    the order's tasks by besides its (S, l) features)."""
+    m = len(orders)
+    total = np.zeros((m, len(names)))
+    if not names:
+        return total
+    roll, hist, rows = start(part, m), History.empty(m), np.arange(m)
+    for t in range(orders.shape[1]):
+        tasks = orders[:, t]
+        total += history_features(part, hist, part.allowed(roll.sets), names)[rows, tasks]
+        hist = hist.extend(rows, tasks, part.positions)
+        roll = advance(part, roll, rows, tasks, np.zeros(m))
+    return total

@@ -155,17 +155,23 @@ def test_an_update_without_preferences_gives_the_model_back() -> None:
 
 def test_a_preference_worth_little_moves_the_weights_little() -> None:
     """The L1 penalties' scale counts a comparison's row at its worth: a whole order's Φ,
-    counted once, would move every weight however small the preference weight."""
+    counted once, would move every weight however small the preference weight. (Against
+    the refit at weight 0: with answers MaxEnt refits the reward, as training does.)"""
     parts = [plate(s, 3, 4, part_id=f"p{s}") for s in range(3)]
     truth = Model.linear(HIDDEN)
     demos = {ts.part_id: [sequence_part(truth, ts).orders[0].order] for ts in parts}
     model = train(parts, demos)
     prefs = true_preferences(parts, 2, seed=10)
+
+    def refit(weight: float) -> Model:
+        config = TrainConfig(preference_weight=weight, judge_rationality=1.0)
+        return update(model, parts, demos, prefs, config)
+
+    alone = refit(0.0).weights
     moved = {}
     for weight in (1e-6, 1.0):
-        config = TrainConfig(preference_weight=weight, judge_rationality=1.0)
-        updated = update(model, parts, demos, prefs, config)
-        moved[weight] = max(abs(updated.weights[n] - w) for n, w in model.weights.items())
+        updated = refit(weight)
+        moved[weight] = max(abs(updated.weights[n] - w) for n, w in alone.items())
     assert moved[1e-6] < 1e-3 < moved[1.0]
 
 
