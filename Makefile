@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint bench fuzz clean system
+.PHONY: demo test lint bench fuzz soak clean system
 
 # Debian packages the tests start for real: the PostgreSQL server of the store tests, the
 # gRPC load balancer of the deployment test, the browser of the page tests. Installed when
@@ -59,6 +59,13 @@ FUZZ_CASES ?= 10000
 fuzz: $(STAMP)
 	CELLSEQ_FUZZ_CASES=$(FUZZ_CASES) $(BIN)/pytest tests/fuzz -p no:cacheprovider -q \
 		--hypothesis-show-statistics --durations=0
+
+# The soak test for its full minute (tests/grpc/test_grpc_soak.py); the default test run
+# gives it 15 s, every client making every kind of call.
+SOAK_SECONDS ?= 60
+soak: $(STAMP)
+	CELLSEQ_SOAK_SECONDS=$(SOAK_SECONDS) $(BIN)/pytest tests/grpc/test_grpc_soak.py -m soak \
+		-p no:cacheprovider -q --durations=0
 
 # Every section of docs/benchmarks/ measured again with the command it records.
 bench: $(STAMP)

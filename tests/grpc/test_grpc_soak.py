@@ -1,8 +1,11 @@
-"""8 concurrent clients for 60 s: every call answers OK (a minute of the default run;
-``pytest -m "not soak"`` leaves it out)."""
+"""8 concurrent clients on a server of two workers and a queue of eight: every call answers
+OK, the three kinds of call side by side (client k starts with kind k mod 3), for
+``CELLSEQ_SOAK_SECONDS``: 15 s by default (`make test`), a minute in `make soak`
+(``pytest -m "not soak"`` leaves it out)."""
 
 from __future__ import annotations
 
+import os
 import time
 from concurrent.futures import ThreadPoolExecutor
 
@@ -12,11 +15,12 @@ from grpctest import GOAL, HOME, inline_cell, part_path, running, small_part, ur
 from sequencing import Model
 from service.grpc.gen import planner_pb2 as pb
 
-CLIENTS, SECONDS = 8, 60.0
+CLIENTS = 8
+SECONDS = float(os.environ.get("CELLSEQ_SOAK_SECONDS", "15"))
 
 
 @pytest.mark.soak
-def test_eight_clients_for_a_minute_get_no_errors(tmp_path):
+def test_eight_clients_under_sustained_load_get_no_errors(tmp_path):
     Model.linear({"travel": -5.0, "tool_change": -3.0}).save(tmp_path / "model.json")
     calls = [
         lambda c: c.plan_motion(pb.PlanMotionRequest(cell=ur5(), start=HOME, goal=GOAL), 60),
@@ -39,4 +43,4 @@ def test_eight_clients_for_a_minute_get_no_errors(tmp_path):
         with ThreadPoolExecutor(CLIENTS) as pool:
             results = [c for codes in pool.map(loop, range(CLIENTS)) for c in codes]
         assert server.pool.stats().rejected == 0 and server.pool.stats().terminated == 0
-    assert len(results) >= CLIENTS and set(results) == {"RESULT_CODE_SUCCESS"}
+    assert len(results) >= CLIENTS and set(results) == {"RESULT_CODE_SUCCESS"}, results
