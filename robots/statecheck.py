@@ -7,7 +7,10 @@ boxes and coal's narrow phase in one C++ call per state, per batch or per straig
 That is the planner's inner loop, and the segment certificate with the hull and mesh
 distances it needs runs there too; voxel fields as well (the same grid lookups and the same
 boundary surface as robots.voxels; a mesh body's triangles tested against the voxels the
-grid says they cover). Contact names and clearances stay in python-fcl.
+grid says they cover). Robot links with collision spheres (robots.spheres: their union
+holds the link) try them first: a pair or a voxel field they keep clear of needs no coal
+call and no triangle, an occupied voxel at a centre inside the link is a collision.
+Contact names and clearances stay in python-fcl.
 tests/test_statecheck.py holds both routes to the same answers.
 """
 
@@ -26,6 +29,7 @@ from robots._statecheck import Checker
 from robots._statecheck import inside_mesh as _inside_mesh
 from robots.bodies import Body
 from robots.certify import MARGIN, MIN_STEP, SLACK, joint_axis
+from robots.spheres import mesh_spheres
 from robots.voxels import VoxelField
 
 # MARGIN (robots.certify's, imported above), m: bodies nearer than this are in collision for
@@ -62,8 +66,11 @@ def build(
         checker.add_joint(
             int(model.parents[j]), model.joints[j].idx_q, revolute, m.rotation, m.translation, axis
         )
-    for body in robot_bodies:
+    for i, body in enumerate(robot_bodies):
         _add(checker, max(body.joint, 0), body)
+        found = mesh_spheres(body.mesh) if _takes_spheres(body) else None
+        if found is not None:
+            checker.set_spheres(i, *found)
     for body in env_bodies:
         _add(checker, -1, body)
     checker.set_pairs(np.asarray(pairs, dtype=np.int32).reshape(-1, 2))
@@ -126,6 +133,12 @@ def _add(checker: Checker, joint: int, body: Body) -> None:
         hull_faces,
         body.convex_exact,
     )
+
+
+def _takes_spheres(body: Body) -> bool:
+    """Whether the body's shape is its mesh exactly (a mesh or a box), so that spheres made
+    to hold the mesh hold the shape coal tests (a round primitive's mesh lies inside it)."""
+    return isinstance(body.geometry, fcl.BVHModel | fcl.Box)
 
 
 def _shape(body: Body) -> tuple[str, list[float], np.ndarray, np.ndarray]:

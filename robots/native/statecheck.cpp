@@ -40,6 +40,10 @@ namespace {
 
 // Box tests get this much slack so that the narrow phase, not round-off, decides contacts.
 constexpr double kPad = 1e-6;
+// Points inside a body looked up in the voxels before anything else (its largest spheres').
+constexpr size_t kWitnesses = 4;
+// Vertices of a mesh body looked up in the voxels before its triangles are walked.
+constexpr size_t kSurfacePoints = 32;
 
 // The ray p + t·d (t > 0) against a triangle (Möller–Trumbore): 0 if it misses, else +1
 // where it leaves through the triangle's front (d along the normal), -1 where it enters.
@@ -181,6 +185,74 @@ struct TriangleTree {
   }
 };
 
+// Spheres whose union holds a body (its frame), in a tree of bounding spheres: a node's
+// sphere holds its children's, so a node clear of an obstacle clears all its leaves.
+struct SphereTree {
+  struct Node {
+    Vec3 centre;
+    double radius;
+    int left = -1, right = -1;  // children; -1 for a leaf
+  };
+  std::vector<Node> nodes;  // nodes[0] the root (none for no spheres); leaves are the spheres
+
+  SphereTree() = default;
+  explicit SphereTree(std::vector<Node> spheres) {
+    if (!spheres.empty()) split(spheres, 0, static_cast<int>(spheres.size()));
+  }
+
+  bool empty() const { return nodes.empty(); }
+
+  // The node of spheres [first, first + count), split at the median along the widest spread
+  // of their centres; returns its index.
+  int split(std::vector<Node>& spheres, int first, int count) {
+    if (count == 1) {
+      nodes.push_back(spheres[first]);
+      return static_cast<int>(nodes.size()) - 1;
+    }
+    Vec3 lo = Vec3::Constant(std::numeric_limits<double>::infinity()), hi = -lo, mean = Vec3::Zero();
+    for (int i = first; i < first + count; ++i) {
+      lo = lo.cwiseMin(spheres[i].centre);
+      hi = hi.cwiseMax(spheres[i].centre);
+      mean += spheres[i].centre / count;
+    }
+    Node node{mean, 0.0};
+    for (int i = first; i < first + count; ++i)
+      node.radius = std::max(node.radius, (spheres[i].centre - mean).norm() + spheres[i].radius);
+    node.radius = node.radius * (1 + 1e-12) + 1e-12;
+    int axis;
+    (hi - lo).maxCoeff(&axis);
+    auto begin = spheres.begin() + first, middle = begin + count / 2;
+    std::nth_element(begin, middle, begin + count,
+                     [&](const Node& a, const Node& b) { return a.centre[axis] < b.centre[axis]; });
+    int index = static_cast<int>(nodes.size());
+    nodes.push_back(node);
+    int left = split(spheres, first, count / 2);
+    int right = split(spheres, first + count / 2, count - count / 2);
+    nodes[index].left = left;
+    nodes[index].right = right;
+    return index;
+  }
+
+  // Whether every leaf is ``apart(world centre, radius, leaf)``, posed by (rot, pos): a node
+  // for which ``apart`` holds (as a ball) is not opened.
+  template <typename Apart>
+  bool all_apart(const Mat3& rot, const Vec3& pos, Apart apart) const {
+    if (nodes.empty()) return false;
+    int stack[64], top = 0;
+    stack[top++] = 0;
+    while (top) {
+      const Node& n = nodes[stack[--top]];
+      Vec3 c = pos + rot * n.centre;
+      bool leaf = n.left < 0;
+      if (apart(c, n.radius, leaf)) continue;
+      if (leaf) return false;
+      stack[top++] = n.left;
+      stack[top++] = n.right;
+    }
+    return true;
+  }
+};
+
 struct Joint {
   int parent, idx_q;
   bool revolute;
@@ -202,6 +274,12 @@ struct Body {
   TriangleTree tree;
   std::string kind;  // box, sphere, cylinder, capsule or mesh
   std::vector<double> params;
+  // Spheres whose union holds the whole solid body (local frame; robots.spheres), none if
+  // it has none, also as a tree; the centres of the largest that lie inside the body.
+  std::vector<Vec3> sphere_centres, witnesses;
+  std::vector<double> sphere_radii;
+  SphereTree spheres;
+  std::vector<Vec3> surface_points;  // some of a mesh's vertices, spread over it
 };
 
 // Obstacle voxels of one kind (robots.voxels.VoxelField): the grid for "any voxel in this box?"
@@ -284,7 +362,7 @@ struct State {
   std::vector<Mat3> rot;
   std::vector<Vec3> pos;
   std::vector<double> lower, spans;
-  std::vector<char> refined;
+  std::vector<char> refined, sphered;  // per pair: bound by coal, by the spheres
 };
 
 enum class Verdict { kFree, kSplit, kContact };
@@ -427,6 +505,25 @@ bool inside(const Body& body, const Vec3& p) {
   return body.tree.inside(p);
 }
 
+// A lower bound on the distance from the ball (c, r) (body b's frame) to body b: exact for
+// a primitive, to the body's local box for a mesh (the box holds it); negative on overlap.
+double ball_gap(const Body& body, const Vec3& p, double r) {
+  const std::vector<double>& k = body.params;
+  if (body.kind == "box")
+    return (p.cwiseAbs() - Vec3(k[0], k[1], k[2]) / 2).cwiseMax(0.0).norm() - r;
+  if (body.kind == "sphere") return p.norm() - k[0] - r;
+  if (body.kind == "cylinder") {
+    double radial = std::max(p.head<2>().norm() - k[0], 0.0);
+    double axial = std::max(std::abs(p[2]) - k[1] / 2, 0.0);
+    return std::hypot(radial, axial) - r;
+  }
+  if (body.kind == "capsule") {
+    double z = std::clamp(p[2], -k[1] / 2, k[1] / 2);
+    return (p - Vec3(0, 0, z)).norm() - k[0] - r;
+  }
+  return ((p - body.center).cwiseAbs() - body.half).cwiseMax(0.0).norm() - r;
+}
+
 class Checker {
  public:
   // ``margin``: bodies nearer than this count as colliding. coal's boolean collision test
@@ -463,11 +560,51 @@ class Checker {
                                  : vec3(center);
     bodies_.push_back(Body{joint, mat3(rot), vec3(trans), vec3(center), vec3(half), geometry,
                            hull, kind != "mesh" || hull_exact, anchor, {}, kind, params});
-    if (kind == "mesh" && joint > 0)  // moving robot bodies meet voxels triangle by triangle
-      bodies_.back().tree = triangle_tree(vertices, faces);
+    if (kind == "mesh" && joint > 0) {  // moving robot bodies meet voxels triangle by triangle
+      Body& body = bodies_.back();
+      body.tree = triangle_tree(vertices, faces);
+      size_t n = body.tree.vertices.size(), step = (n + kSurfacePoints - 1) / kSurfacePoints;
+      for (size_t i = 0; i < n; i += step) body.surface_points.push_back(body.tree.vertices[i]);
+    }
     if (joint >= 0) n_robot_ = static_cast<int>(bodies_.size());
     return static_cast<int>(bodies_.size()) - 1;
   }
+
+  // Spheres (S, 4: centre, radius in the body's frame) whose union holds the whole solid
+  // body, and whether each centre lies inside it: then a pair or a voxel field the spheres
+  // keep clear of (by the margin) needs no coal call, and a voxel holding an inside centre
+  // is a collision.
+  void set_spheres(int body, const Array<double>& spheres, const Array<bool>& inside) {
+    require(body >= 0 && body < n_robot_, "spheres: not a robot body");
+    require(spheres.ndim() == 2 && spheres.shape(1) == 4 && spheres.shape(0) > 0,
+            "spheres must be (S > 0, 4)");
+    require(inside.ndim() == 1 && inside.shape(0) == spheres.shape(0),
+            "inside: one entry per sphere");
+    Body& b = bodies_[body];
+    auto s = spheres.unchecked<2>();
+    b.sphere_centres.clear();
+    b.sphere_radii.clear();
+    for (py::ssize_t i = 0; i < s.shape(0); ++i) {
+      require(s(i, 3) > 0, "spheres: radii must be positive");
+      b.sphere_centres.emplace_back(s(i, 0), s(i, 1), s(i, 2));
+      b.sphere_radii.push_back(s(i, 3));
+    }
+    std::vector<int> order;
+    for (py::ssize_t i = 0; i < s.shape(0); ++i)
+      if (inside.data()[i]) order.push_back(static_cast<int>(i));
+    std::sort(order.begin(), order.end(),
+              [&](int x, int y) { return b.sphere_radii[x] > b.sphere_radii[y]; });
+    b.witnesses.clear();
+    for (size_t i = 0; i < order.size() && i < kWitnesses; ++i)
+      b.witnesses.push_back(b.sphere_centres[order[i]]);
+    std::vector<SphereTree::Node> leaves;
+    for (size_t i = 0; i < b.sphere_centres.size(); ++i)
+      leaves.push_back({b.sphere_centres[i], b.sphere_radii[i]});
+    b.spheres = SphereTree(std::move(leaves));
+  }
+
+  // Whether the spheres are tried before coal (on by default; off only to measure them).
+  bool use_spheres = true;
 
   // The pairs to check, in the order to check them (again to reorder them: voxel fields stay).
   void set_pairs(const Array<int>& pairs) {
@@ -710,6 +847,8 @@ class Checker {
   std::vector<std::optional<coal::ComputeCollision>> vcolliders_;  // primitive bodies
   std::vector<coal::ComputeDistance> vdistances_, vhull_distances_;
   std::vector<Mat3> joint_rot_, rot_;
+  mutable std::vector<std::pair<Vec3, double>> near_;  // spheres_apart's scratch
+  std::vector<size_t> unsure_;         // free's voxel pairs left to their triangles
   std::vector<Vec3> joint_pos_, pos_, lo_, hi_, centre_;
 
   // The same states as robots.motion.densify: per segment, ceil(max |Δq| / resolution) steps.
@@ -736,6 +875,38 @@ class Checker {
     Vec3 h = rot_[i].cwiseAbs() * body.half;
     lo_[i] = centre_[i] - h;
     hi_[i] = centre_[i] + h;
+  }
+
+  // Whether body a's spheres keep it farther than the margin from body b: against b's
+  // shape (ball_gap) where b has no spheres, else each of a's spheres near b's box against
+  // b's spheres. False when neither has spheres.
+  bool spheres_apart(int a, int b) const {
+    if (bodies_[a].spheres.empty()) {
+      if (bodies_[b].spheres.empty()) return false;
+      std::swap(a, b);
+    }
+    const Body &ba = bodies_[a], &bb = bodies_[b];
+    double pad = margin_ + kPad;
+    Mat3 rt = rot_[b].transpose();
+    if (bb.spheres.empty())
+      return ba.spheres.all_apart(rot_[a], pos_[a], [&](const Vec3& c, double r, bool) {
+        return ball_gap(bb, rt * (c - pos_[b]), r) > pad;
+      });
+    std::vector<std::pair<Vec3, double>>& near = near_;
+    near.clear();  // a's spheres near b's box
+    ba.spheres.all_apart(rot_[a], pos_[a], [&](const Vec3& c, double r, bool leaf) {
+      Vec3 p = rt * (c - pos_[b]);
+      if (((p - bb.center).cwiseAbs() - bb.half).cwiseMax(0.0).norm() - r > pad) return true;
+      if (leaf) near.emplace_back(c, r);
+      return leaf;  // a leaf near the box is kept, not a reason to stop
+    });
+    for (const auto& [c, r] : near)
+      if (!bb.spheres.all_apart(rot_[b], pos_[b], [&](const Vec3& d, double s, bool) {
+            double reach = r + s + pad;
+            return (c - d).squaredNorm() > reach * reach;
+          }))
+        return false;
+    return true;
   }
 
   // Separating-axis test of two bodies' oriented boxes (Gottschalk, Lin, Manocha 1996), as
@@ -786,31 +957,58 @@ class Checker {
       if (bodies_[i].joint >= 0) place(i, joint_rot_[bodies_[i].joint], joint_pos_[bodies_[i].joint]);
   }
 
+  // The voxel fields' cheap tests first (a body clear of them, or a point of it in one),
+  // then the pairs, then the voxel tests that walk a body's triangles: a state that
+  // collides with voxels is mostly settled before any pair or triangle.
   bool free(const double* q) {
     pose(q);
+    unsure_.clear();
+    for (size_t k = 0; k < vpairs_.size(); ++k) {
+      Settled s = voxels_settled(k);
+      if (s == Settled::kHit) return false;
+      if (s == Settled::kUnsure) unsure_.push_back(k);
+    }
     for (size_t k = 0; k < pairs_.size(); ++k) {
       auto [a, b] = pairs_[k];
-      if (apart(a, b)) continue;
+      if (apart(a, b) || (use_spheres && spheres_apart(a, b))) continue;
       result_.clear();
       coal::Transform3s ta(rot_[a], pos_[a]), tb(rot_[b], pos_[b]);
       if (colliders_[k](ta, tb, request_, result_)) return false;
     }
-    for (size_t k = 0; k < vpairs_.size(); ++k)
+    for (size_t k : unsure_)
       if (touches_voxels(k)) return false;
     return true;
   }
 
-  // Body against voxels at the current pose: any voxel near its box, then inside them (its
-  // anchor in a voxel) or crossing their surface.
-  bool touches_voxels(size_t k) {
+  enum class Settled { kClear, kHit, kUnsure };
+
+  // Body against voxels at the current pose by lookups alone: clear when its bounding ball
+  // or its box keeps clear of them; a hit when a point inside it (its anchor, its largest
+  // spheres' centres) or a vertex of its surface lies in an obstacle voxel. (Its spheres
+  // against the voxels did not pay: the links they would clear lie within their overshoot
+  // of the unseen voxels about the arm; tests/bench/bench_checker.py.)
+  Settled voxels_settled(size_t k) const {
     auto [g, f] = vpairs_[k];
     const Voxels& v = voxels_[f];
     Vec3 pad = Vec3::Constant(kPad + margin_);
     const Body& body = bodies_[g];
     // The ball about the body's box clear of the voxels: its surface and inside too.
-    if (v.ball_clear(centre_[g], body.half.norm(), kPad + margin_)) return false;
-    if (!v.any_within(lo_[g] - pad, hi_[g] + pad)) return false;
-    if (v.contains(pos_[g] + rot_[g] * body.anchor)) return true;
+    if (v.ball_clear(centre_[g], body.half.norm(), kPad + margin_)) return Settled::kClear;
+    if (!v.any_within(lo_[g] - pad, hi_[g] + pad)) return Settled::kClear;
+    if (v.contains(pos_[g] + rot_[g] * body.anchor)) return Settled::kHit;
+    if (use_spheres)
+      for (const Vec3& p : body.witnesses)
+        if (v.contains(pos_[g] + rot_[g] * p)) return Settled::kHit;
+    for (const Vec3& p : body.surface_points)
+      if (v.contains(pos_[g] + rot_[g] * p)) return Settled::kHit;
+    return Settled::kUnsure;
+  }
+
+  // Body against voxels at the current pose, once voxels_settled is unsure: its surface
+  // crossing theirs, or holding some of them.
+  bool touches_voxels(size_t k) {
+    auto [g, f] = vpairs_[k];
+    const Voxels& v = voxels_[f];
     if (!bodies_[g].tree.empty()) {
       if (triangles_touch(bodies_[g].tree, v, g)) return true;
     } else {
@@ -890,6 +1088,7 @@ class Checker {
     size_t p = pairs_.size();
     s.lower.resize(p + vpairs_.size());
     s.refined.assign(p + vpairs_.size(), 0);
+    s.sphered.assign(p + vpairs_.size(), 0);
     for (size_t k = 0; k < p; ++k) {  // world-aligned box gaps
       auto [a, b] = pairs_[k];
       Vec3 gap = (lo_[a] - hi_[b]).cwiseMax(lo_[b] - hi_[a]).cwiseMax(0.0);
@@ -961,6 +1160,26 @@ class Checker {
     return distance(distances_, s, k);
   }
 
+  // A lower bound on distance pair k at state s from a body's spheres, where that is cheap:
+  // a robot body against the voxels (each sphere's distance bound) or against a body
+  // without spheres (ball_gap); 0 otherwise (two bodies with spheres: coal's hulls are
+  // cheaper than every sphere against every other).
+  double sphere_bound(const State& s, size_t k) const {
+    size_t p = pairs_.size();
+    int a = k < p ? pairs_[k].first : vpairs_[k - p].first;
+    int b = k < p ? pairs_[k].second : -1;
+    const Body& body = bodies_[a];
+    if (body.spheres.empty() || (b >= 0 && !bodies_[b].spheres.empty())) return 0;
+    double best = std::numeric_limits<double>::infinity();
+    for (size_t i = 0; i < body.sphere_centres.size(); ++i) {
+      Vec3 c = s.pos[a] + s.rot[a] * body.sphere_centres[i];
+      double r = body.sphere_radii[i];
+      best = std::min(best, b < 0 ? voxels_[vpairs_[k - p].second].bound(c) - r
+                                  : ball_gap(bodies_[b], s.rot[b].transpose() * (c - s.pos[b]), r));
+    }
+    return std::max(best, 0.0);
+  }
+
   // robots.certify._segment: pairs short of clearance refined at both ends, closest first;
   // clear by the state check's margin everywhere, as robots.certify demands.
   Verdict segment(State& sa, State& sb, const std::vector<double>& a,
@@ -978,6 +1197,14 @@ class Checker {
     }
     std::sort(short_pairs.begin(), short_pairs.end());
     for (auto [total, k] : short_pairs) {
+      if (use_spheres) {
+        for (State* s : {&sa, &sb}) {
+          if (s->sphered[k]) continue;
+          s->lower[k] = std::max(s->lower[k], sphere_bound(*s, k));
+          s->sphered[k] = 1;
+        }
+        if (sa.lower[k] + sb.lower[k] > need[k]) continue;
+      }
       for (State* s : {&sa, &sb}) {
         if (s->refined[k]) continue;
         s->lower[k] = std::max(s->lower[k], pair_bound(*s, k, need[k]));
@@ -1049,6 +1276,9 @@ PYBIND11_MODULE(_statecheck, m) {
            py::arg("center"), py::arg("half"), py::arg("kind"), py::arg("params"),
            py::arg("vertices"), py::arg("faces"), py::arg("hull_vertices"), py::arg("hull_faces"),
            py::arg("hull_exact"))
+      .def("set_spheres", &Checker::set_spheres, py::arg("body"), py::arg("spheres"),
+           py::arg("inside"))
+      .def_readwrite("use_spheres", &Checker::use_spheres)
       .def("set_pairs", &Checker::set_pairs, py::arg("pairs"))
       .def("add_voxels", &Checker::add_voxels, py::arg("mask"), py::arg("origin"),
            py::arg("size"), py::arg("vertices"), py::arg("faces"), py::arg("anchors"),
