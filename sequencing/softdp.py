@@ -136,11 +136,13 @@ def _soft(x: np.ndarray, axis: int) -> tuple[np.ndarray, np.ndarray]:
     """`_logsumexp` along axis, and the softmax weights of x along it (0 where all are -inf)."""
     top = x.max(axis=axis, keepdims=True)
     top[~np.isfinite(top)] = 0.0  # every term -inf (rewards are finite: never +inf)
-    e = np.exp(x - top)
+    e = np.subtract(x, top)
+    np.exp(e, out=e)
     s = e.sum(axis=axis, keepdims=True)
     with np.errstate(divide="ignore"):
         lse = np.log(s) + top
-    return np.squeeze(lse, axis), np.divide(e, s, out=np.zeros_like(e), where=s > 0)
+    np.divide(e, s, out=e, where=s > 0)  # where s is 0, e is too
+    return np.squeeze(lse, axis), e
 
 
 def _forward(steps: Steps, ex: ExactPart) -> list[np.ndarray]:
@@ -231,9 +233,9 @@ def log_partition(reward: Reward, ex: ExactPart) -> torch.Tensor:
     weighted = torch.zeros((), dtype=torch.float64) if into is None else (t(last) * into).sum()
     adjoint = last[None]  # ∂ log Z / ∂ α_K
     for layer in range(ex.depth - 1, 0, -1):
-        rows = len(alphas[layer])
-        edges = soft[layer] * _scatter(adjoint, ex.from_parent[layer + 1], rows, k)[:, None]
-        weighted = weighted + (t(edges) * layers[layer]).sum()
+        edges = soft.pop(layer)  # the softmax weights become the edges' probabilities
+        edges *= _scatter(adjoint, ex.from_parent[layer + 1], len(edges), k)[:, None]
+        weighted = weighted + torch.dot(t(edges).ravel(), layers[layer].reshape(-1))
         adjoint = edges.sum(axis=2)
     weighted = weighted + (t(_scatter(adjoint, ex.from_parent[1], 1, k)) * first).sum()
     return weighted - weighted.detach() + float(total)
