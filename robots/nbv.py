@@ -31,7 +31,6 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 import trimesh
-from scipy import ndimage
 
 from robots.cell import Cell, DepthSensor
 from robots.collision import CollisionWorld
@@ -82,12 +81,34 @@ class BodySamples:
         """The voxels the robot's bodies touch at any of ``configs``, grown by ``slack``
         voxels (a body near a voxel's face may be refused for it)."""
         touched = np.zeros(observation.shape, dtype=bool)
+        touched.ravel()[self.flat(configs, observation, slack)] = True
+        return touched
+
+    def flat(self, configs: np.ndarray, observation: Observation, slack: int = 1) -> np.ndarray:
+        """Flat indices of ``voxels``, ascending: the touched voxels grown by offsets within
+        ``slack`` steps along the axes, as scipy's binary dilation grows them, but about the
+        few hundred voxels a body touches rather than over the whole grid."""
+        shape = np.array(observation.shape)
+        flats = []
         for q in np.atleast_2d(configs):
             rot, pos = self.world.body_poses(q)
             points = np.einsum("pij,pj->pi", rot[self.body], self.points) + pos[self.body]
-            ijk, inside = observation.index(points)
-            touched[tuple(ijk[inside].T)] = True
-        return ndimage.binary_dilation(touched, iterations=slack) if slack else touched
+            cells, inside = observation.index(points)
+            flats.append(np.ravel_multi_index(tuple(cells[inside].T), observation.shape))
+        touched = np.unique(np.concatenate(flats))
+        if not slack:
+            return touched
+        cells = np.stack(np.unravel_index(touched, observation.shape), axis=1)
+        grown = (cells[:, None, :] + _offsets(slack)[None]).reshape(-1, 3)
+        grown = grown[np.all((grown >= 0) & (grown < shape), axis=1)]
+        return np.unique(np.ravel_multi_index(tuple(grown.T), observation.shape))
+
+
+def _offsets(slack: int) -> np.ndarray:
+    """Voxel offsets within ``slack`` steps along the axes (an L1 ball)."""
+    r = np.arange(-slack, slack + 1)
+    grid = np.stack(np.meshgrid(r, r, r, indexing="ij"), -1).reshape(-1, 3)
+    return grid[np.abs(grid).sum(axis=1) <= slack]
 
 
 class Visibility:
@@ -162,7 +183,8 @@ class Visibility:
     def chance(self, q: np.ndarray) -> np.ndarray:
         """Per ray (region voxel), the chance that some camera sees it with the robot at ``q``."""
         # The voxels about the robot's surface: a ray crossing a link passes at least one.
-        body = np.append(self.samples.voxels(q, self.observation, slack=1).ravel(), False)
+        body = np.zeros(self.log_pass.size + 1, dtype=bool)
+        body[self.samples.flat(q, self.observation, slack=1)] = True
         best = np.zeros(len(self.centres))
         for sensor in self.mounted:
             chance, flat = self._rays(sensor, sensor_pose(sensor, self.robot, q))

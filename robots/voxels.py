@@ -4,7 +4,9 @@ Thousands of voxels would make thousands of collision pairs. Instead the grid an
 any obstacle voxel inside this box?" in constant time from a summed-volume table, for every
 (configuration, robot body) at once. Only where it says yes does python-fcl test the body
 against the voxels' boundary surface (one triangle mesh, one call; the compiled checker,
-robots.statecheck, tests a mesh body's triangles against the voxels instead). A body that
+robots.statecheck, tests a mesh body's triangles against the voxels instead, and python-fcl's
+tree of that surface is built only when first asked for: 1.5 s for 40,000 unseen voxels, and
+every view rebuilds the fields). A body that
 crosses no boundary face is clear of the voxels, wholly inside them (one voxel lookup at
 any point of the body tells), or holds a connected set of them wholly inside itself (a
 small unseen pocket or a sensed bolt inside a link's volume: the set's anchor voxel has its
@@ -14,6 +16,7 @@ centre inside the body). The last was missed until 2026-12-18: such a state coun
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import fcl
 import numpy as np
@@ -28,7 +31,6 @@ class VoxelField:
     mask: np.ndarray  # (nx, ny, nz) bool
     origin: np.ndarray  # world position of the grid's min corner
     size: float
-    boundary: fcl.CollisionObject | None = field(init=False)  # None: no voxels, no surface
     vertices: np.ndarray = field(init=False)  # the boundary's triangles (the compiled checker's)
     faces: np.ndarray = field(init=False)
     # One voxel (i, j, k) of each connected set of voxels (26-neighbours): a set a body holds
@@ -40,15 +42,7 @@ class VoxelField:
     def __post_init__(self) -> None:
         self.mask = np.asarray(self.mask, dtype=bool)
         self.origin = np.asarray(self.origin, dtype=float)
-        self.boundary = None
-        vertices, faces = boundary_surface(self.mask, self.origin, self.size)
-        self.vertices, self.faces = vertices, faces
-        if len(faces):  # an empty BVH makes fcl print an error (collision worlds drop it)
-            model = fcl.BVHModel()
-            model.beginModel(len(vertices), len(faces))
-            model.addSubModel(vertices, faces)
-            model.endModel()
-            self.boundary = fcl.CollisionObject(model, fcl.Transform())
+        self.vertices, self.faces = boundary_surface(self.mask, self.origin, self.size)
         self._sums = _summed(self.mask)
         labels, _ = ndimage.label(self.mask, structure=np.ones((3, 3, 3), dtype=bool))
         flat = np.flatnonzero(labels)
@@ -57,6 +51,17 @@ class VoxelField:
         marked = np.zeros_like(self.mask)
         marked[tuple(self.anchors.T)] = True
         self._anchor_sums = _summed(marked)
+
+    @cached_property
+    def boundary(self) -> fcl.CollisionObject | None:
+        """The boundary surface in python-fcl (None: no voxels, no surface)."""
+        if not len(self.faces):  # an empty BVH makes fcl print an error (worlds drop it)
+            return None
+        model = fcl.BVHModel()
+        model.beginModel(len(self.vertices), len(self.faces))
+        model.addSubModel(self.vertices, self.faces)
+        model.endModel()
+        return fcl.CollisionObject(model, fcl.Transform())
 
     @property
     def count(self) -> int:

@@ -47,6 +47,7 @@ from robots.observation import (
 from robots.robot import Robot
 from robots.sensors import Scene, robot_meshes
 from robots.trajectory import Trajectory
+from robots.voxels import VoxelField
 from service.planning.cellplan import PlanningError, PlanOptions
 
 VIEW_BUDGET = 16  # views per plan
@@ -114,9 +115,11 @@ class ActiveViews:
             self.cell, self.observation, self.robot_at_observation, self.policy, self.annotations
         )
         sensed = [v for v in self.model.voxels if v.name != "voxels:unknown"]
-        self.optimistic = ObservedModel(self.model.bodies, sensed, "optimistic")
         self.worlds = _Worlds(self.model, self.robot, self.cell)
-        self._optimistic_worlds = _Worlds(self.optimistic, self.robot, self.cell)
+        if not hasattr(self, "optimistic") or not _same(self.optimistic.voxels, sensed):
+            # What was sensed seldom changes with a view: its worlds are kept until it does.
+            self.optimistic = ObservedModel(self.model.bodies, sensed, "optimistic")
+            self._optimistic_worlds = _Worlds(self.optimistic, self.robot, self.cell)
         self.unseen = unseen(
             self.cell, self.observation, self.robot_at_observation, self.annotations
         )
@@ -145,9 +148,9 @@ class ActiveViews:
         return self._look(builder, [ways], reason, began)
 
     def _unseen_only(self, tool: str, q: np.ndarray) -> bool:
-        """Whether ``q`` is refused, and only for unknown space."""
-        hits = self.worlds[tool].collisions(q)
-        return bool(hits) and all(c.b == "voxels:unknown" for c in hits)
+        """Whether ``q`` is refused, and only for unknown space: the optimistic model, the
+        same without the unknown voxels, allows it."""
+        return not self.worlds[tool].is_valid(q) and self._optimistic(tool).is_valid(q)
 
     def reveal_tasks(self, builder, tasks: list[str]) -> bool:
         """Look at the approaches of tasks the conservative model leaves unreachable: per
@@ -304,6 +307,13 @@ class _Worlds(Mapping):
 
     def __len__(self) -> int:
         return len(self.tools)
+
+
+def _same(a: list[VoxelField], b: list[VoxelField]) -> bool:
+    """Whether two lists of voxel fields hold the same voxels under the same names."""
+    return [v.name for v in a] == [v.name for v in b] and all(
+        np.array_equal(x.mask, y.mask) for x, y in zip(a, b, strict=True)
+    )
 
 
 def _hold(builder, seconds: float) -> None:

@@ -6,9 +6,11 @@ clutter in the way: one object placed at the flange somewhere along the straight
 the work area. Every object stands at least 4 cm from the robot at both ends (more than a
 2 cm voxel's diagonal: the ground truth plans with exact geometry, and no voxel model can
 certify an end nearer than its voxels).
-The robot stands at the start; the cell's five fixed cameras and a wrist camera observe
-with it there. Policies, each on that observation: the ground-truth planner (CAD and the
-hidden objects exactly), optimistic (unseen space free), human-guided (optimistic plus
+The robot stands at the start; two of the cell's fixed cameras (front and top, which leave
+much of the cell unseen: with all five the object in the way is seen and no policy meets
+it) and a wrist camera observe with it there. Policies, each on that observation: the
+ground-truth planner (CAD and the hidden objects exactly), CAD only (no sensing: the plan
+the object is in the way of), optimistic (unseen space free), human-guided (optimistic plus
 every hidden object sketched as a box annotation 1 cm larger, as a person would),
 conservative (unseen space an obstacle), the conservative policy with each of its two
 former assumptions put back (unseen voxels against CAD surfaces free; unseen space within
@@ -36,6 +38,7 @@ from report import COLLISION_CHECKER, stamp, verdict, write_section
 from scipy import ndimage
 
 from robots import EXAMPLE_CELLS as CELLS
+from robots.bodies import environment_bodies
 from robots.cartesian import approach_path
 from robots.cell import Annotation, DepthSensor, Obstacle, load_cell
 from robots.collision import CollisionWorld
@@ -70,6 +73,7 @@ MODULES = (
     "service/planning/cellplan.py",
     "service/planning/observed.py",
 )
+CAMERAS = "two fixed + wrist"
 SLOWDOWN = 2.0  # target: observed worlds' checks within this factor of the CAD-only world's
 VOXEL = 0.02  # m: the example cell's voxel size
 # m: every hidden object this far from the robot at both ends: more than a voxel's diagonal
@@ -81,7 +85,10 @@ OPTIONS = PlanOptions(motion=MotionOptions(time_limit=0.5))
 CAD_LAYER_FREE = "conservative, unseen against CAD free"
 ARM_4CM_FREE = "conservative, 4 cm about the arm free"
 VIEWS = "conservative + views"
+CAD_ONLY = "CAD only"
+FIXED_TWO = ("cam-front", "cam-top")  # the fixed cameras that leave clutter unseen
 POLICIES = (
+    CAD_ONLY,
     "optimistic",
     "human-guided",
     "conservative",
@@ -223,7 +230,9 @@ def solve(robot, cell, truth, hidden, qa, qb, policies, seed: int) -> dict[str, 
     for policy in policies:
         began = time.perf_counter()
         views = None
-        if policy == "optimistic":
+        if policy == CAD_ONLY:
+            model = ObservedModel(environment_bodies(cell), [], "cad")
+        elif policy == "optimistic":
             model = observed_model(cell, observation, at_start, "optimistic")
         elif policy == "human-guided":
             sketches = [sketch(o) for o in hidden]
@@ -336,6 +345,45 @@ def policy_table(rows: list[dict]) -> list[str]:
     return table
 
 
+def separates(rows: list[dict]) -> list[str]:
+    """Issue 28 item 5's verdict from the rows: the clutter is in the way of most CAD-only
+    plans, optimistic collides, conservative refuses and never collides, and conservative +
+    views never collides and solves more than conservative alone."""
+    solvable = {r["id"] for r in rows if r["policy"] == "ground truth" and r["ok"]}
+
+    def of(policy: str) -> tuple[int, int, int, int]:
+        mine = [r for r in rows if r["policy"] == policy]
+        hits = sum(r["ok"] and r["collides"] for r in mine)
+        refused = sum(not r["ok"] for r in mine)
+        solved = sum(r["ok"] and not r["collides"] for r in mine if r["id"] in solvable)
+        return len(mine), hits, refused, solved
+
+    n, cad_hits, _, _ = of(CAD_ONLY)
+    _, opt_hits, _, _ = of("optimistic")
+    _, con_hits, con_refused, con_solved = of("conservative")
+    _, views_hits, _, views_solved = of(VIEWS)
+    met = (
+        cad_hits > n / 2
+        and opt_hits > 0
+        and con_hits == 0
+        and con_refused > 0
+        and views_hits == 0
+        and views_solved > con_solved
+    )
+    share = len(solvable) or 1
+    return [
+        f"- Clutter in the way of the CAD-only plan: {cad_hits} of {n} problems.",
+        f"- Optimistic: {opt_hits} plans collide in the ground truth.",
+        f"- Conservative: {con_hits} collide, {con_refused} refused, solves "
+        f"{con_solved / share:.0%} of the ground truth's {len(solvable)}.",
+        f"- Conservative + views: {views_hits} collide, solves {views_solved / share:.0%}.",
+        "",
+        "The benchmark separates the policies (clutter in the way of most CAD-only plans,",
+        "optimistic collides, conservative refuses without colliding, views solve more than",
+        f"conservative without colliding): {verdict(met)}.",
+    ]
+
+
 def check_rates() -> list[tuple[str, str, float, float]]:
     """Configurations per second near the tasks, observed worlds against the CAD world."""
     out = []
@@ -419,17 +467,12 @@ def main() -> None:
     began = time.perf_counter()
     rows = run_problems(
         lambda robot, cell: problems(robot, cell, args.problems, 11, in_the_way, way=True),
-        {"five fixed + wrist": (None, True)},
+        {CAMERAS: (FIXED_TWO, True)},
         POLICIES,
     )
     table = policy_table(rows)
     print("\n".join(table), f"\n{time.perf_counter() - began:.0f} s", flush=True)
-    by_policy = {
-        p: [r for r in rows if r["policy"] == p and r["ok"]] for p in ("optimistic", VIEWS)
-    }
-    separated = any(r["collides"] for r in by_policy["optimistic"]) and not any(
-        r["collides"] for r in by_policy[VIEWS]
-    )
+    separation = separates(rows)
     rates = ["| cell | model | CAD-only /s | observed /s | slowdown |", "|---|---|---|---|---|"]
     measured = check_rates()
     worst = max(base / observed for *_, base, observed in measured)
@@ -454,16 +497,19 @@ def main() -> None:
         f"{args.problems} transits in the UR5 cell, one scene each, hidden clutter in the way",
         "of every one (an object where the straight joint path meets it, two at random), each",
         f"object at least {END_CLEARANCE * 100:.0f} cm from the robot at both ends. The robot stands at",
-        "the start; the five fixed cameras and a wrist camera observe with it there. Solved:",
-        "planned and free in the ground truth (every segment, view motions too, at 0.01 rad),",
-        "as a share of the problems the ground-truth planner solves; refused: no plan. The two",
-        "middle conservative rows put back one former assumption each: unseen voxels against",
-        "CAD surfaces free (until 2026-12-23), unseen space within 4 cm (two voxels) of the arm",
-        f"at its start free (until issue 16's review). Views: at most {VIEW_BUDGET} a problem.",
+        "the start; two fixed cameras (front, top) and a wrist camera observe with it there",
+        "(with all five fixed cameras the object in the way is seen, and no policy meets it).",
+        "CAD only plans without sensing: its collisions count the problems whose clutter is in",
+        "the way of the plan CAD alone gives. Solved: planned and free in the ground truth",
+        "(every segment, view motions too, at 0.01 rad), as a share of the problems the",
+        "ground-truth planner solves; refused: no plan. The two middle conservative rows put",
+        "back one former assumption each: unseen voxels against CAD surfaces free (until",
+        "2026-12-23), unseen space within 4 cm (two voxels) of the arm at its start free",
+        f"(until issue 16's review). Views: at most {VIEW_BUDGET} a problem.",
         "",
         *table,
         "",
-        f"Optimistic collides where conservative + views does not: {verdict(separated)}.",
+        *separation,
         "",
         "Collision checks near the tasks (task IK solutions + N(0, 0.15 rad), 20,000",
         "configurations, best of 3), observed worlds against the CAD-only world:",

@@ -27,7 +27,15 @@ import argparse
 import time
 
 import numpy as np
-from bench_observation import VIEWS, in_the_way, policy_table, problems, run_problems, with_cameras
+from bench_observation import (
+    FIXED_TWO,
+    VIEWS,
+    in_the_way,
+    policy_table,
+    problems,
+    run_problems,
+    with_cameras,
+)
 from report import COLLISION_CHECKER, stamp, verdict, write_section
 from scipy import ndimage
 
@@ -53,7 +61,6 @@ MODULES = (
 )
 TARGET = 0.90  # issue 28: share of the ground truth's solved transits VIEWS solves, 0 collisions
 VIEW_SECONDS = 1.0  # issue 28: median seconds to plan a view
-FIXED_TWO = ("cam-front", "cam-top")
 CAMERA_SETS = {"two fixed + wrist": (FIXED_TWO, True), "five fixed + wrist": (None, True)}
 POLICIES = ("conservative", VIEWS)
 # Near-CAD clutter: (x, y) ranges on a CAD top surface at height z (m).
