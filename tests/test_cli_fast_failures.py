@@ -22,7 +22,7 @@ from service.cli import preflight
 UR5_CELL = str(CELLS / "ur5-drill-plate.yaml")
 PLATE = str(CELLS / "parts" / "plates" / "plate-a.yaml")
 # SQLAlchemy and Alembic too: with them, refusing an id the store lacks took 3 s (issue 29).
-HEAVY = ("torch", "ompl", "pinocchio", "trimesh", "matplotlib", "sqlalchemy", "alembic")
+HEAVY = ("torch", "ompl", "pinocchio", "trimesh", "matplotlib", "sqlalchemy", "alembic", "flask")
 
 # Runs the CLI, then prints the heavy packages it imported, whatever its exit code.
 RUN_AND_REPORT = """
@@ -125,6 +125,31 @@ CASES = {
     ),
     "view: no cell": (["view", "/nope.yaml", "--out", "v.html"], "no such file: /nope.yaml"),
     "ingest: no demos": (["ingest", "nope.jsonl"], "no such file: nope.jsonl"),
+    "prefer: no answers": (["prefer", "nope.jsonl"], "PREFERENCES: no such file: nope.jsonl"),
+    "correct: no part folder": (
+        ["correct", PLATE, "--part", "/nonexistent"],
+        "--part: no such file or folder: /nonexistent",
+    ),
+    "propose: no part file": (
+        ["propose", "--part", "plate-k.yaml", "--model", "m.json"],
+        "--part: no such file: plate-k.yaml",
+    ),
+    "review: a part file": (
+        ["review", "--part", PLATE, "--model", "plates"],
+        "--part: the id of a stored part, not a file",
+    ),
+    "review: bad strategy": (
+        ["review", "--part", "plate-b", "--model", "plates", "--strategy", "best"],
+        "--strategy: 'active' or 'random'",
+    ),
+    "models list: no store": (
+        ["models", "list", "--db", "/nonexistent/x.db"],
+        "no store at /nonexistent/x.db",
+    ),
+    "demos coverage: no store": (
+        ["demos", "coverage", "--db", "sqlite:////nonexistent/x.db"],
+        "no store at /nonexistent/x.db",
+    ),
 }
 
 
@@ -149,15 +174,19 @@ STORED = {  # STORE: the store fixture's file
         ["sequence", "--part", "plate-b", "--model", "plates", "--db", "/nonexistent/x.db"],
         "no store at /nonexistent/x.db",
     ),
-    "sequence: a file that is no store": (
-        ["sequence", "--part", "plate-b", "--model", "plates", "--db", PLATE],
-        f"store {PLATE}: file is not a database",
-    ),
     "plan: model not stored": (  # plan reads the store $CELLSEQ_DB names
         ["plan", "--cell", UR5_CELL, "--order", "learned", "--model", "platez", "--out", "p.json"],
         "--model: model 'platez' is not in the store",
     ),
     "models show: not stored": (["models", "show", "plates@2", "--db", "STORE"], "model 'plates'"),
+    "ask: part not stored": (
+        ["ask", "--part", "plate-bb", "--model", "plates", "--db", "sqlite:///STORE"],
+        "part 'plate-bb' is not in the store; nearest stored: plate-b",
+    ),
+    "review: model not stored": (
+        ["review", "--part", "plate-b", "--model", "plates", "--db", "STORE"],
+        "model 'plates' is not in the store",
+    ),
     "models export: not stored": (
         ["models", "export", "plates", "--out", "m.json", "--db", "STORE"],
         "model 'plates' is not in the store",
@@ -170,9 +199,18 @@ def test_an_id_not_stored_names_the_nearest_before_anything_heavy(case: str, sto
     """Read from the store's tables with the standard library: SQLAlchemy and Alembic alone
     made this 3 s (issue 29)."""
     args, message = STORED[case]
-    proc, heavy = run([store if a == "STORE" else a for a in args], {"CELLSEQ_DB": store})
+    proc, heavy = run([a.replace("STORE", store) for a in args], {"CELLSEQ_DB": store})
     assert proc.returncode == 2 and message in proc.stderr, proc.stderr
     assert heavy == set(), f"{case} imported {heavy}"
+
+
+def test_a_file_that_is_no_store_is_a_store_failure_before_anything_heavy() -> None:
+    """As tests/store/test_store_unreachable.py has it for a store opened in full: exit 1,
+    one line."""
+    proc, heavy = run(["sequence", "--part", "plate-b", "--model", "plates", "--db", PLATE])
+    assert proc.returncode == 1, proc.stderr
+    assert proc.stderr.strip() == "store failure: DatabaseError: file is not a database"
+    assert heavy == set(), heavy
 
 
 def test_the_planners_spelled_out_are_the_motion_planners() -> None:

@@ -218,7 +218,7 @@ def test_review_refuses_what_it_cannot_serve(tmp_path, feedback_store):
     cases = {
         "plate-z|plates": "part 'plate-z' is not in the store",
         "plate-b|molds": "model 'molds' is not in the store",
-        "plate-b|plates@7": "model 'plates@7' is not in the store (versions: 1)",
+        "plate-b|plates@7": "model 'plates@7' is not in the store; stored: plates@1",
     }
     old = tmp_path / "hidden.model.json"  # weights alone: no posterior to ask with
     Model.linear(HIDDEN_WEIGHTS).save(old)

@@ -62,6 +62,7 @@ def propose_command(
     Example: cellseq propose --part robots/cells/parts/plates/plate-b.yaml
     --model plates.model.json -k 4
     """
+    _stored_or_files(part, model, db, as_json)
     from sequencing.threads import set_torch_threads
     from service.learning.feedback import proposals_for
     from service.learning.training import resolve_model, resolve_part
@@ -98,6 +99,7 @@ def prefer_command(
 
     Example: cellseq prefer answers.jsonl --db sqlite:///cellseq.db
     """
+    _existing(preferences, "PREFERENCES", part, as_json)  # before the store is imported
     from service.store.preferences import ingest_preferences
 
     _store_file(ingest_preferences, preferences, "preference", part, db, dry_run, as_json)
@@ -126,6 +128,7 @@ def correct_command(
 
     Example: cellseq correct corrections.jsonl --db sqlite:///cellseq.db
     """
+    _existing(corrections, "CORRECTIONS", part, as_json)  # before the store is imported
     from service.store.corrections import ingest_corrections
 
     _store_file(ingest_corrections, corrections, "correction", part, db, dry_run, as_json)
@@ -186,6 +189,7 @@ def ask_command(
 
     Example: cellseq ask --part plate-b --model plates@1 --db sqlite:///cellseq.db
     """
+    _stored_or_files(part, model, db, as_json)
     from sequencing.posterior import PosteriorError
     from sequencing.questions import QuestionError
     from sequencing.threads import set_torch_threads
@@ -212,3 +216,24 @@ def ask_command(
         count = len(report["orders"])  # fewer where the part has fewer distinct proposals
         out.print(f"part {found.id}: rank these {count} orders, best first ({gain})")
     _print_orders(report["orders"])
+
+
+def _existing(path: Path, flag: str, part: list[Path] | None, as_json: bool) -> None:
+    """Exit 2 where the file or a --part path does not exist."""
+    from service.cli.preflight import ArgumentError, existing_file, existing_paths
+
+    try:
+        existing_file(path, flag)
+        existing_paths(part, "--part")
+    except ArgumentError as e:
+        fail_input(e, as_json)
+
+
+def _stored_or_files(part: str, model: str, db: str | None, as_json: bool) -> None:
+    """Exit 2 where --part or --model names no file and no stored id, before the learner."""
+    from service.cli.preflight import ArgumentError, stored_or_files
+
+    try:
+        stored_or_files(part, model, db)
+    except ArgumentError as e:
+        fail_input(e, as_json)

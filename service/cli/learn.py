@@ -281,19 +281,12 @@ def sequence(
     Example: cellseq sequence --part robots/cells/parts/plates/plate-a.yaml
     --model plates.model.json --top-k 3
     """
-    from service.cli.preflight import ArgumentError
+    from service.cli.preflight import ArgumentError, stored_or_files
 
-    try:  # paths, ids and options before the learner (torch) is imported
-        part_file, model_file = _part_and_model(part, model)
+    try:  # paths and ids before the learner (torch) is imported
+        stored_or_files(part, model, db)
     except ArgumentError as e:
         fail_input(e, as_json)
-    if part_file is None or model_file is None:  # an id: the store's tables (SQLAlchemy)
-        from service.learning.storeids import StoreError, check_ids
-
-        try:
-            check_ids(db, None if part_file else part, None if model_file else model)
-        except StoreError as e:
-            fail_input(e, as_json)
     from sequencing.threads import set_torch_threads
     from service.learning.training import (
         order_part,
@@ -337,16 +330,6 @@ def sequence(
     render.print_orders(found.id, len(found.tasks), result.method, result.gap_bound, orders)
     if result.unreachable:
         out.print(f"unreachable, left out: {', '.join(result.unreachable)}")
-
-
-def _part_and_model(part: str, model: str) -> tuple[Path | None, Path | None]:
-    """The part and model files named, None for each that is a stored id."""
-    from service.cli.preflight import file_or_id
-
-    return (
-        file_or_id(part, "--part", "the id of a stored part"),
-        file_or_id(model, "--model", "a stored model, NAME or NAME@VERSION"),
-    )
 
 
 def demo(

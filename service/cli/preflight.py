@@ -4,7 +4,7 @@ Loading a cell imports pinocchio and trimesh, ordering imports torch, planning O
 each. A mistyped path, an unknown option value or an id the store does not have should fail
 at once (tests/test_cli_fast_failures.py holds every command to a second), so each command
 first runs the checks here, which need only the standard library, and the store's tables
-where an id must be looked up (service.learning.storeids).
+where an id must be looked up (service.learning.storeids, with sqlite3 for a SQLite store).
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ FILE_SUFFIXES = (".yaml", ".yml", ".json", ".jsonl", ".csv")
 # holds the two equal).
 PLANNERS = ("RRTConnect", "RRT", "PRM", "PRMstar", "BITstar", "InformedRRTstar")
 ORDERS = ("nearest", "learned", "given:ID,ID,...")
+PART_ID, MODEL_REF = "the id of a stored part", "a stored model, NAME or NAME@VERSION"
 
 
 class ArgumentError(ValueError):
@@ -63,6 +64,37 @@ def file_or_id(spec: str, flag: str, what: str) -> Path | None:
     if looks_like_path(spec):
         raise ArgumentError(f"{flag}: no such file: {spec} (else give {what})")
     return None
+
+
+def existing_paths(paths: list[Path] | None, flag: str) -> None:
+    """ArgumentError "FLAG: no such file or folder: PATH" for the first of ``paths`` missing."""
+    for path in paths or []:
+        if not (_is(path, "file") or _is(path, "dir")):
+            raise ArgumentError(f"{flag}: no such file or folder: {path}")
+
+
+def stored_or_files(part: str | None, model: str | None, db: str | None) -> None:
+    """``--part`` and ``--model`` each a file, or else an id in the store ``db``: a value that
+    looks like a path and names no file is "no such file", an id the store lacks names the
+    nearest stored ids. Read from the store's tables alone, before the learner loads."""
+    from service.learning.storeids import StoreError, check_ids
+
+    part_id = part if part is None or file_or_id(part, "--part", PART_ID) is None else None
+    model_ref = model if model is None or file_or_id(model, "--model", MODEL_REF) is None else None
+    try:
+        check_ids(db, part_id, model_ref)
+    except StoreError as e:
+        raise ArgumentError(str(e)) from None
+
+
+def existing_store(db: str | None) -> None:
+    """ArgumentError where the store ``db`` names is a SQLite file that does not exist (a
+    database URL is tried when it is opened)."""
+    from service.store.location import missing_store, sqlite_file, store_value
+
+    path = sqlite_file(store_value(db))
+    if path is not None and not _is(path, "file"):
+        raise ArgumentError(str(missing_store(path)))
 
 
 def looks_like_path(spec: str) -> bool:

@@ -53,6 +53,7 @@ def review_command(
     Example: cellseq review --db sqlite:///cellseq.db --part plate-b --model plates
     --reviewer ada
     """
+    _checked(part, model, db, strategy)
     from werkzeug.serving import make_server
 
     from sequencing.posterior import PosteriorError
@@ -62,8 +63,6 @@ def review_command(
     from service.web.review.app import create_app
 
     set_torch_threads()
-    if strategy not in ("active", "random"):
-        fail_input(ValueError(f"--strategy: 'active' or 'random', got {strategy!r}"), False)
     try:
         store = open_store(db, must_exist=True)
     except StoreError as e:
@@ -89,6 +88,23 @@ def review_command(
     finally:
         server.server_close()
         store.close()
+
+
+def _checked(part: str, model: str, db: str | None, strategy: str) -> None:
+    """Exit 2 on a bad option, a part that is no stored id, or a model that is neither a
+    file nor a stored model: before the learner, the store's SQLAlchemy and Flask load."""
+    from service.cli.preflight import ArgumentError, looks_like_path, stored_or_files
+
+    try:
+        if strategy not in ("active", "random"):
+            raise ArgumentError(f"--strategy: 'active' or 'random', got {strategy!r}")
+        if looks_like_path(part):
+            raise ArgumentError(
+                f"--part: the id of a stored part, not a file: {part} (ingest stores a part)"
+            )
+        stored_or_files(part, model, db)
+    except ArgumentError as e:
+        fail_input(e, False)
 
 
 def _session(store, part_id: str, spec: str, reviewer: str, strategy: str):

@@ -47,6 +47,13 @@ def register(app: typer.Typer) -> None:
 def _store(db: str | None, as_json: bool, must_exist: bool = True) -> Iterator[Store]:
     """The open store (created only where `must_exist` is off: ingest); store errors mapped
     to exit codes (2 bad input, 1 failure)."""
+    from service.cli.preflight import ArgumentError, existing_store
+
+    if must_exist:
+        try:  # a mistyped --db before SQLAlchemy and Alembic are imported
+            existing_store(db)
+        except ArgumentError as e:
+            fail(e, as_json, 2)
     from sqlalchemy.exc import SQLAlchemyError
 
     from service.store import StoreError, open_store
@@ -90,13 +97,11 @@ def ingest_command(
 
     Example: cellseq ingest demos.jsonl --part robots/cells/parts/plates/plate-a.yaml
     """
-    from service.cli.preflight import ArgumentError, existing_file
+    from service.cli.preflight import ArgumentError, existing_file, existing_paths
 
     try:  # before the store and the part loader are imported
         existing_file(demos, "DEMOS")
-        for given in part or []:
-            if not given.exists():
-                raise ArgumentError(f"--part: no such file or folder: {given}")
+        existing_paths(part, "--part")
     except ArgumentError as e:
         fail(e, as_json, 2)
     with _store(db, as_json, must_exist=False) as store, _progress(demos, as_json) as progress:

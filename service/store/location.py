@@ -15,6 +15,7 @@ from contextlib import closing, contextmanager
 from pathlib import Path
 
 ENV_VAR = "CELLSEQ_DB"
+SQLITE_URL = "sqlite:///"  # then the file's path: sqlite:///rel.db, sqlite:////abs.db
 BUSY_TIMEOUT_MS = 120_000  # how long a connection waits for another's write lock
 
 
@@ -34,7 +35,11 @@ def store_value(db: str | None = None) -> str:
 
 
 def sqlite_file(value: str) -> Path | None:
-    """The SQLite file a store value names (a value without ``://``), else None (a URL)."""
+    """The SQLite file a store value names: a path (no ``://``) or a ``sqlite:///PATH`` URL
+    without options; else None (another database, memory, or options for SQLAlchemy)."""
+    if value.startswith(SQLITE_URL) and "?" not in value:
+        rest = value.removeprefix(SQLITE_URL)
+        return Path(rest) if rest not in ("", ":memory:") else None
     return None if "://" in value else Path(value).expanduser()
 
 
@@ -45,12 +50,10 @@ def missing_store(path: Path) -> StoreError:
 @contextmanager
 def read_sqlite(path: Path) -> Iterator[sqlite3.Connection]:
     """A read-only connection to the SQLite store at `path`, which must exist: nothing is
-    created, migrated or written. Any SQLite error in the block is a StoreError naming it."""
+    created, migrated or written. A file that is no store raises sqlite3's error, which the
+    CLI reports as a store failure (service.store.failure), as it does SQLAlchemy's."""
     if not path.is_file():
         raise missing_store(path)
     uri = f"{path.resolve().as_uri()}?mode=ro"
-    try:
-        with closing(sqlite3.connect(uri, uri=True, timeout=BUSY_TIMEOUT_MS / 1000)) as conn:
-            yield conn
-    except sqlite3.Error as e:  # a file that is no database, or not a store
-        raise StoreError(f"store {path}: {e}") from e
+    with closing(sqlite3.connect(uri, uri=True, timeout=BUSY_TIMEOUT_MS / 1000)) as conn:
+        yield conn
