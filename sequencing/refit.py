@@ -157,7 +157,7 @@ class _Surrogate:
         cls,
         model: Model,
         tasksets: Sequence[TaskSet],
-        demos: Mapping[str, np.ndarray],
+        demos: dict[str, np.ndarray],
         prefs: Sequence[Preference],
         beta: float,
         strength: float,
@@ -250,6 +250,7 @@ def _given_back(
     """A step or ranker family's model refitted without answers: as training left it, the
     reward the step model's (S, l) fit (no MaxEnt), its posterior on the demos given."""
     updated = copy.deepcopy(model)
+    assert isinstance(updated.reward, LinearReward)  # `update` refits linear rewards only
     updated.reward.set_weights(np.array([kept.plan[n] for n in model.spec.layout]))
     _, stacked = judged(tasksets, demos, ())
     updated.training["preferences"] = None
