@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import pytest
@@ -97,20 +98,23 @@ def test_named_features_and_the_mlp_reward_train_and_report(small_family, tmp_pa
 
 
 def test_mlp_reward_reports_held_out_likelihood_and_cross_validation(small_family, tmp_path):
-    """What an MLP reward can report: its shape, train and held-out likelihood, CV metrics."""
+    """What an MLP reward can report, in the table form (the JSON form of an MLP's report is
+    the test above's): its shape, train and held-out likelihood, CV metrics; the model file
+    keeps the same figures. One training: an MLP with two CV folds is the slow part."""
     parts, demos = small_family
+    out = tmp_path / "m.json"
     args = ["train", "--demos", str(demos), "--parts", str(parts), "--reward", "mlp"]
-    args += ["--features", "travel,tool_change", "--holdout", "0.25", "--out", str(tmp_path / "m")]
-    result = runner.invoke(app, [*args, "--json"])
-    assert result.exit_code == 0, result.output
-    report = json.loads(result.stdout)
-    assert report["likelihood"]["held-out log-likelihood per demo"] < 0
-    cv = report["cross_validation"]
-    assert cv["folds"] == 2 and set(cv["methods"]) >= {"learned", "nearest_neighbour"}
-    assert 0 <= cv["methods"]["learned"]["next_task_accuracy"] <= 1
-    table = runner.invoke(app, args)  # the table form says the same
+    args += ["--features", "travel,tool_change", "--holdout", "0.25", "--out", str(out)]
+    table = runner.invoke(app, args)
     assert table.exit_code == 0, table.output
     assert "tanh units" in table.stdout and "leave-one-part-out: 2 folds" in table.stdout
+    held_out = re.search(r"held-out log-likelihood per demo: (-?\d+\.\d+)", table.stdout)
+    assert held_out and float(held_out[1]) < 0, table.stdout
+    training = json.loads(out.read_text())["training"]
+    assert abs(training["validation_log_likelihood_per_demo"] - float(held_out[1])) <= 5e-4
+    cv = training["cross_validation"]
+    assert cv["folds"] == 2 and set(cv["methods"]) >= {"learned", "nearest_neighbour"}
+    assert 0 <= cv["methods"]["learned"]["next_task_accuracy"] <= 1
 
 
 @pytest.mark.parametrize(
@@ -303,8 +307,10 @@ def test_train_and_sequence_from_the_store(small_family, tmp_path) -> None:
     db = f"sqlite:///{tmp_path / 'store.db'}"
     ingest = runner.invoke(app, ["ingest", str(demos), "--part", str(parts), "--db", db])
     assert ingest.exit_code == 0, ingest.output
-    for version in (1, 2):
-        trained = runner.invoke(app, ["train", "--db", db, "--name", "plates", "--no-cv", "--json"])
+    # version 1 with its features chosen, version 2 on named ones (no choice to make)
+    for version, named in ((1, []), (2, ["--features", "travel,tool_change"])):
+        args = ["train", "--db", db, "--name", "plates", "--no-cv", *named, "--json"]
+        trained = runner.invoke(app, args)
         assert trained.exit_code == 0, trained.output
         report = json.loads(trained.stdout)
         assert report["stored"] == f"plates@{version}" and report["data"]["demos"] == 8
