@@ -35,11 +35,12 @@ SHARED = {
         "grpc/test_grpc_grpcurl.py",
     ),
 }
-LONGEST_FIRST = (  # the units over 90 s of the table of 23 Dec 2026 (a loaded machine)
+# The units over 90 s of the table of 23 Dec 2026 (a loaded machine), less the soak (15 s
+# since) and test_kinematics.py (its IK round trips halved: 29 CPU s before, measured alone).
+LONGEST_FIRST = (
     "test_observation.py",
     "test_learning_cli.py",
     "grpc/test_grpc_admission.py",
-    "test_kinematics.py",
     "store/test_store_processes.py",
     "test_review_page.py",
     "grpc-shipped-server",
@@ -50,7 +51,6 @@ LONGEST_FIRST = (  # the units over 90 s of the table of 23 Dec 2026 (a loaded m
     "grpc/test_grpc_limits.py",
     "test_views.py",
     "grpc/test_grpc_serve.py",
-    "grpc/test_grpc_soak.py",
 )
 
 

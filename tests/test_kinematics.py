@@ -102,7 +102,8 @@ def _reachable_targets(robot, tool: str, n: int, fixed_yaw: bool, seed: int) -> 
 def test_ik_round_trip_within_1mm_and_half_a_degree(request, robot_name, tool, fixed_yaw) -> None:
     robot = request.getfixturevalue(robot_name)
     solver = IKSolver(robot, tool)
-    targets = _reachable_targets(robot, tool, 100, fixed_yaw, seed=3)
+    # 50 targets: every one is solved today (100 of 100 too); a solver solving 90 % fails
+    targets = _reachable_targets(robot, tool, 50, fixed_yaw, seed=3)
     good = 0
     for k, target in enumerate(targets):
         solutions = solver.solve(target, seed=k)
@@ -111,7 +112,7 @@ def test_ik_round_trip_within_1mm_and_half_a_degree(request, robot_name, tool, f
         if solutions:
             dp, da = pose_error(frame_pose(robot, solutions[0], robot.tool_frames[tool]), target)
             good += dp < 1e-3 and da < np.radians(0.5)
-    assert good >= 95, f"{good}/100 poses solved"
+    assert good >= 0.95 * len(targets), f"{good}/{len(targets)} poses solved"
 
 
 def test_ik_solutions_are_distinct_and_closest_first(ur5, ur5_cell) -> None:
