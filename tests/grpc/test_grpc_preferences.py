@@ -45,14 +45,6 @@ def server(tmp_path_factory, feedback_store, models):
     yield from _serving(tmp_path_factory, feedback_store, models)
 
 
-@pytest.fixture
-def fresh_server(tmp_path_factory, feedback_store, models):
-    """A server on a store without the answers the other tests leave: after them a refit
-    (the weight cross-validated, then raised) took over 300 s on an idle machine (noted in
-    the closing note of 2026-12-23: a refit speed problem still open)."""
-    yield from _serving(tmp_path_factory, feedback_store, models)
-
-
 def _stored(db: str) -> list:
     store = open_store(db)
     try:
@@ -203,8 +195,10 @@ def test_the_next_question_after_an_answer_can_be_a_ranking(server):
     assert rewards == sorted(rewards, reverse=True)
 
 
-def test_a_correction_is_stored_as_a_demo_once_and_refits_once(fresh_server):
-    client, db = fresh_server
+def test_a_correction_is_stored_as_a_demo_once_and_refits_once(server):
+    """After the other tests' answers (a refit there once ran for ever: a cross-validated
+    preference weight of 0 was raised ×4 at a time)."""
+    client, db = server
     asked = client.stub.AskPreference(
         pb.AskPreferenceRequest(part=PLATE_B, model=MODEL), timeout=60
     ).question
@@ -222,10 +216,10 @@ def test_a_correction_is_stored_as_a_demo_once_and_refits_once(fresh_server):
         model_ref="plates",
     )
     request.record_time.FromDatetime(datetime(2026, 12, 23, 12, 0, tzinfo=UTC))
-    reply = client.stub.SubmitPreference(request, timeout=300)
+    reply = client.stub.SubmitPreference(request, timeout=120)
     assert not reply.duplicate and reply.model.ref.startswith("plates@")
     versions = _versions(db)
-    again = client.stub.SubmitPreference(request, timeout=300)
+    again = client.stub.SubmitPreference(request, timeout=120)
     assert again.duplicate and again.content_hash == reply.content_hash
     assert again.model.ref == reply.model.ref and _versions(db) == versions
     store = open_store(db)

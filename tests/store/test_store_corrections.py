@@ -111,10 +111,91 @@ def test_one_answer_against_180_demos_makes_the_refit_prefer_the_chosen_order(st
     assert after[1] > after[0], (before, after)
     record = refitted.training["preferences"]
     assert record["honoured"] == {"factors": 1, "decidable": 1}
-    assert record["escalation"][0] == {"weight": 8.0, "honoured": 0, "decidable": 1}
+    at_default = [e for e in record["escalation"] if (e["weight"], e["fit"]) == (8.0, "MaxEnt")]
+    assert at_default and at_default[0]["honoured"] == 0  # the default weight is not enough
     assert record["weight"] > 8.0
     following = question_json(refitted, part, answered=answered_orders(store, "plate-b"))
     assert {tuple(o["order"]) for o in following["orders"]} != {tuple(o) for o in ids}
+
+
+def _answer_questions(store, model, count: int) -> None:
+    """`count` answers, round the parts: each the part's next question (not one answered
+    before), the second order preferred."""
+    from service.store import get_part
+
+    for k in range(count):
+        part_id = ("plate-b", "plate-h", "plate-c", "plate-d")[k % 4]
+        part = get_part(store, part_id)
+        asked = question_json(model, part, answered=answered_orders(store, part_id), seed=k)
+        answer(store, part_id, [o["order"] for o in asked["orders"]], [1], "ada", None, "test")
+
+
+def test_a_refit_keeps_the_start_model_and_the_history_weights(store_copy):
+    """The family training chose survives an answer: its policy, its start model and the
+    step model's history weights, refitted so that the step model honours the answer;
+    with the answer worth nothing the refit orders every part as the model did."""
+    from sequencing import sequence_part
+    from sequencing.refit import update
+
+    store, folder = store_copy
+    model = _model(folder)
+    trained = model.training["decoding"]
+    history = sorted(set(trained["step_weights"]) - set(model.spec.layout))
+    assert trained["start"] and history  # what the refit must keep
+    _answer_questions(store, model, 1)
+    refitted = updated_model(model, store)
+    decoding = refitted.training["decoding"]
+    assert decoding["policy"] == trained["policy"] and decoding["start"] == trained["start"]
+    assert sorted(set(decoding["step_weights"]) - set(refitted.spec.layout)) == history
+    assert decoding["step_weights"] != trained["step_weights"]  # refitted, not copied
+    kept = decoding["refit"]["preference_weight"]  # the step model's fit kept
+    (fit,) = [
+        e
+        for e in refitted.training["preferences"]["escalation"]
+        if (e["weight"], e["fit"]) == (kept, "step model")
+    ]
+    assert fit["step_model"] == {"honoured": 1, "decidable": 1}
+    data = load_training_data(store)
+    alone = update(
+        model, data.tasksets, data.demos, data.preferences, TrainConfig(preference_weight=0.0)
+    )
+    for ts in data.tasksets:
+        before, after = (sequence_part(m, ts).orders[0].order for m in (model, alone))
+        assert np.array_equal(before, after), ts.part_id
+
+
+def test_a_refit_after_ten_answers_costs_about_what_one_does(store_copy, monkeypatch):
+    """The refit's slowness (issue 27, item 3): each step of the weight escalation was a
+    MaxEnt training run, and a cross-validated weight of 0 was raised for ever. Now, from
+    the model refitted at nine answers, the tenth runs MaxEnt at most twice and costs at
+    most twice a one-answer refit's CPU time and two seconds."""
+    import time
+
+    from sequencing import refit
+
+    store, folder = store_copy
+    model = _model(folder)
+    _answer_questions(store, model, 10)
+    data = load_training_data(store)
+
+    def timed(start, count):
+        t = time.process_time()
+        out = refit.update(start, data.tasksets, data.demos, data.preferences[:count])
+        return out, time.process_time() - t
+
+    timed(model, 1)  # the first MaxEnt fit of a process imports torch's optimiser modules
+    _, one = timed(model, 1)
+    nine, _ = timed(model, 9)
+    fits = []
+    real = refit.train
+    monkeypatch.setattr(refit, "train", lambda *a, **k: fits.append(k) or real(*a, **k))
+    ten, cost = timed(nine, 10)
+    assert len(fits) <= 2, fits
+    assert cost <= 2 * one + 2.0, (cost, one)
+    record = ten.training["preferences"]
+    assert record["count"] == 10 and record["weight"] >= nine.training["preferences"]["weight"]
+    raised = [e["weight"] for e in record["escalation"] if e["fit"] == "MaxEnt"]
+    assert raised == sorted(set(raised))  # each MaxEnt fit at a higher weight
 
 
 def test_a_correction_is_a_demo_with_its_reviewer_and_what_it_corrected(store_copy, tmp_path):
