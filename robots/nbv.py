@@ -47,7 +47,7 @@ LOCAL_MOVES = (0.05, 0.15, 0.3, 0.6)  # rad: standard deviations of the moves sa
 LOCAL_SAMPLES = 25  # moves per standard deviation
 JOINT_MOVES = (-1.0, -0.5, -0.2, 0.2, 0.5, 1.0)  # rad: one joint alone
 SCORED = 80  # known-free candidates scored, the nearest first
-RAY_VOXELS = 800  # region voxels a camera's rays are cast to (a random subset beyond)
+RAY_VOXELS = 400  # region voxels a camera's rays are cast to (a random subset beyond)
 SURFACE_SPACING = 0.01  # m between the sample points of a robot body's surface
 
 
@@ -144,13 +144,18 @@ class Visibility:
         for s in cell.sensors:
             if s.pose is None:  # on the robot: its rays move with it (`chance`)
                 continue
-            chance, flat = self._rays(s, s.pose.matrix())
-            self.fixed.append((chance * passed(s, observation)[tuple(cells.T)], flat))
+            rows, chance, flat = self._rays(s, s.pose.matrix())
+            chance = chance * passed(s, observation)[tuple(cells[rows].T)]
+            keep = chance > 0
+            self.fixed.append((rows[keep], chance[keep], flat[keep]))
         self.mounted = [s for s in cell.sensors if s.mount is not None]
 
-    def _rays(self, sensor: DepthSensor, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Per ray: the chance it passes the model's voxels before its target (0 outside
-        the field of view and range), and the flat voxel indices it crosses (-1: none)."""
+    def _rays(
+        self, sensor: DepthSensor, pose: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The rays inside the field of view and range (indices), for each the chance it
+        passes the model's voxels before its target and the flat voxel indices it crosses
+        (-1: none); the rest are never marched."""
         obs = self.observation
         offset = self.centres - pose[:3, 3]
         distance = np.linalg.norm(offset, axis=1)
@@ -165,6 +170,8 @@ class Visibility:
                 & (distance >= near)
                 & (distance <= far)
             )
+        rows = np.flatnonzero(in_view)
+        offset, distance = offset[rows], distance[rows]
         steps = np.arange(near, max(near, float(distance.max(initial=near))), obs.size / 2)
         direction = offset / np.maximum(distance, 1e-9)[:, None]
         points = pose[:3, 3] + steps[None, :, None] * direction[:, None, :]
@@ -174,11 +181,10 @@ class Visibility:
         flat = np.full(before.shape, -1, dtype=np.int64)
         voxels = ijk.reshape(*before.shape, 3)[inside]
         flat[inside] = np.ravel_multi_index(tuple(voxels.T), obs.shape)
-        flat[flat == self.flat[:, None]] = -1  # the target voxel itself does not hide it
+        flat[flat == self.flat[rows, None]] = -1  # the target voxel itself does not hide it
         passed = np.where(flat >= 0, self.log_pass[flat], 0.0)
         # Two samples a voxel: half the log each.
-        chance = np.where(in_view, np.exp(passed.sum(axis=1) / 2), 0.0)
-        return chance, flat
+        return rows, np.exp(passed.sum(axis=1) / 2), flat
 
     def chance(self, q: np.ndarray) -> np.ndarray:
         """Per ray (region voxel), the chance that some camera sees it with the robot at ``q``."""
@@ -186,11 +192,9 @@ class Visibility:
         body = np.zeros(self.log_pass.size + 1, dtype=bool)
         body[self.samples.flat(q, self.observation, slack=1)] = True
         best = np.zeros(len(self.centres))
-        for sensor in self.mounted:
-            chance, flat = self._rays(sensor, sensor_pose(sensor, self.robot, q))
-            best = np.maximum(best, chance * ~body[flat].any(axis=1))
-        for chance, flat in self.fixed:
-            best = np.maximum(best, chance * ~body[flat].any(axis=1))
+        mounted = [self._rays(s, sensor_pose(s, self.robot, q)) for s in self.mounted]
+        for rows, chance, flat in [*mounted, *self.fixed]:
+            best[rows] = np.maximum(best[rows], chance * ~body[flat].any(axis=1))
         return best
 
     def score(self, seen: np.ndarray) -> float:

@@ -59,6 +59,9 @@ CANDIDATE_ROUNDS = 2  # draws of candidate views before a blocked motion has no 
 REGION_STEP = 0.05  # rad between the configurations whose bodies make the blocked region
 NEW_VIEW = 0.2  # rad: a view this close (every joint) to one taken would see the same again
 SOLUTIONS = 4  # IK solutions of a blocked task whose approaches are looked at
+WEAK = 0.1  # a view expected to see less of its blocked motions' regions: look at a way first
+VANTAGE = 0.3  # a vantage sees at least this expected share of the blocked regions
+VANTAGES = 2  # vantages whose ways are looked at
 
 
 @dataclass(frozen=True)
@@ -101,6 +104,7 @@ class ActiveViews:
         self.budget = budget
         self.taken: list[ViewTaken] = []
         self._stalled: Counter[str] = Counter()  # per blocked motion or task set
+        self.gave_up: dict[str, str] = {}  # per blocked motion or task set: why no more views
         self._rng = np.random.default_rng(seed)
         self._samples: dict[str, BodySamples] = {}
         self._solutions: dict[str, list[np.ndarray]] = {}  # IK solutions per task
@@ -180,6 +184,8 @@ class ActiveViews:
         return self._look(builder, groups, reason, began)
 
     def _allowed(self, reason: str) -> bool:
+        if len(self.taken) >= self.budget:
+            self.gave_up[reason] = f"view budget ({self.budget}) spent"
         return len(self.taken) < self.budget and self._stalled[reason] < STALLED_PER_BLOCK
 
     def _optimistic(self, tool: str):
@@ -193,13 +199,17 @@ class ActiveViews:
         groups = [g for g in groups if g]
         if not groups:
             return False
-        region = np.logical_or.reduce([r for g in groups for r in g])
         world = self.worlds[builder.tool]
         name = f"view:{len(self.taken) + 1}"
-        view = self._go_to_view(builder, world, groups, name)
+        view = self._go_to_view(builder, world, groups, name, least=WEAK, rounds=1)
+        if view is None:  # nothing seen well from known-free space: look at the way there
+            groups = [g + self._vantage_ways(builder, groups) for g in groups]
+            view = self._go_to_view(builder, world, groups, name)
         if view is None:
             self._stalled[reason] = STALLED_PER_BLOCK  # no reachable view: nothing more to try
+            self.gave_up[reason] = "no view reachable through known-free space"
             return False
+        region = np.logical_or.reduce([r for g in groups for r in g])
         _hold(builder, CAPTURE_TIME)
         planning_time = time.perf_counter() - began
         scene = self.scene.with_robot(robot_meshes(world, view.q))
@@ -210,6 +220,8 @@ class ActiveViews:
         builder.worlds = self.worlds
         revealed = int((region & (self.observation.state != UNKNOWN)).sum())
         self._stalled[reason] += revealed < max(1, STALLED * region.sum())
+        if self._stalled[reason] >= STALLED_PER_BLOCK:
+            self.gave_up[reason] = f"{STALLED_PER_BLOCK} views revealed little"
         self.taken.append(
             ViewTaken(
                 name=name,
@@ -244,29 +256,72 @@ class ActiveViews:
             region = samples.voxels(configs, self.observation, slack=1 + grown) & self.unseen
         return region
 
-    def _go_to_view(
-        self, builder, world: CollisionWorld, groups: list[list[np.ndarray]], name: str
-    ) -> View | None:
-        """The best fresh view of the blocked regions the robot reaches through known-free
-        space, its motion added to the plan; None if none in CANDIDATE_ROUNDS draws of
-        candidates (they are random: a second draw often finds known-free space the first
-        missed)."""
-        visibility = Visibility(
+    def _vantage_ways(self, builder, groups: list[list[np.ndarray]]) -> list[np.ndarray]:
+        """Where the cameras would see the blocked regions well (score at least VANTAGE)
+        only from space not yet seen free, the way there is what to look at first: per such
+        vantage, up to VANTAGES, the unseen voxels the straight move to it would sweep (that
+        the optimistic model allows). A view of a way opens known-free space toward its
+        vantage; the next view may then be taken from nearer it (frontier exploration)."""
+        optimistic = self._optimistic(builder.tool)
+        candidates = view_candidates(
+            self.robot,
+            self.cell,
+            optimistic,
+            self._visibility(builder.tool, groups),
+            groups,
+            builder.q,
+            self._rng,
+        )
+        ways = []
+        for v in candidates:
+            if v.score < VANTAGE or len(ways) == VANTAGES:
+                break
+            way = np.array([builder.q, v.q])
+            if self.worlds[builder.tool].is_valid(v.q) or not path_is_free(
+                optimistic, way, self.options.motion.resolution
+            ):
+                continue
+            region = self.blocked_region(builder.tool, densify(way, REGION_STEP))
+            if region.any():
+                ways.append(region)
+        return ways
+
+    def _visibility(self, tool: str, groups: list[list[np.ndarray]]) -> Visibility:
+        return Visibility(
             self.cell,
             self.robot,
             self.observation,
             self.solid,
             self.unseen,
             groups,
-            self._samples[builder.tool],
+            self._samples[tool],
             self._rng,
         )
+
+    def _go_to_view(
+        self,
+        builder,
+        world: CollisionWorld,
+        groups: list[list[np.ndarray]],
+        name: str,
+        least: float = 0.0,
+        rounds: int = CANDIDATE_ROUNDS,
+    ) -> View | None:
+        """The best fresh view of the blocked regions (its score above ``least``) the robot
+        reaches through known-free space, its motion added to the plan; None if none in
+        ``rounds`` draws of candidates (they are random: a second draw often finds
+        known-free space the first missed)."""
+        visibility = self._visibility(builder.tool, groups)
         been = [np.array(v.q) for v in self.taken]
-        for _ in range(CANDIDATE_ROUNDS):
+        for _ in range(rounds):
             candidates = view_candidates(
                 self.robot, self.cell, world, visibility, groups, builder.q, self._rng
             )
-            fresh = [v for v in candidates if all(np.max(np.abs(v.q - b)) > NEW_VIEW for b in been)]
+            fresh = [
+                v
+                for v in candidates
+                if v.score > least and all(np.max(np.abs(v.q - b)) > NEW_VIEW for b in been)
+            ]
             # The best few reached in a straight move through known-free space, else a search
             # to the best: each search that fails spends the motion's whole time limit.
             straight = [

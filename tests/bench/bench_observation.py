@@ -263,6 +263,9 @@ def plan_and_check(robot, truth, worlds, qa, qb, views, began: float) -> dict:
         )
     except PlanningError as error:
         segments, why = None, cause(str(error))
+        if views is not None and views.gave_up:  # why the views stopped looking
+            why += f" ({list(views.gave_up.values())[-1]})"
+
     row = {"ok": segments is not None, "plan_s": time.perf_counter() - began, "why": why}
     row["views"] = len(views.taken) if views else 0
     row["view_s"] = [v.planning_time for v in views.taken] if views else []
