@@ -169,18 +169,21 @@ def approach_starts(robot: Robot, cell) -> list[np.ndarray]:
     return starts
 
 
-def end_clearance(truth: CollisionWorld, hidden: list[Obstacle], qs) -> float:
-    """The least distance (m) from the robot at any of ``qs`` to a hidden object."""
+def end_clearance(robot_at: list, hidden: list[Obstacle]) -> float:
+    """The least distance (m) from the robot (one collision manager per end) to a hidden
+    object."""
     objects = trimesh.collision.CollisionManager()
     for h in hidden:
         objects.add_object(h.name, h.geometry.mesh().apply_transform(h.pose.matrix()))
-    gaps = []
-    for q in qs:
-        body = trimesh.collision.CollisionManager()
-        for k, mesh in enumerate(robot_meshes(truth, q)):
-            body.add_object(str(k), mesh)
-        gaps.append(body.min_distance_other(objects))
-    return float(min(gaps))
+    return float(min(body.min_distance_other(objects) for body in robot_at))
+
+
+def robot_manager(world: CollisionWorld, q: np.ndarray):
+    """The robot's meshes at ``q`` in one trimesh collision manager."""
+    body = trimesh.collision.CollisionManager()
+    for k, mesh in enumerate(robot_meshes(world, q)):
+        body.add_object(str(k), mesh)
+    return body
 
 
 Clutter = Callable[[Robot, np.random.Generator, np.ndarray, np.ndarray], list[Obstacle]]
@@ -188,22 +191,29 @@ Clutter = Callable[[Robot, np.random.Generator, np.ndarray, np.ndarray], list[Ob
 
 def problems(robot: Robot, cell0, count: int, seed: int, clutter: Clutter, way: bool):
     """``count`` problems (hidden objects, start, goal), each object at least END_CLEARANCE
-    from the robot at both ends; with ``way``, the first object meets the straight joint path."""
+    from the robot at both ends; with ``way``, the first object meets the straight joint path
+    (the ground-truth world built only for clutter clear of both ends)."""
     starts = approach_starts(robot, cell0)
+    cad = CollisionWorld.for_cell(robot, cell0, "drill-5")
     rng = np.random.default_rng(seed)
     out = []
     while len(out) < count:
         i, j = rng.choice(len(starts), size=2, replace=False)
         qa, qb = starts[i], starts[j]
+        robot_at = [robot_manager(cad, qa), robot_manager(cad, qb)]
         for _ in range(TRIES):
             hidden = clutter(robot, rng, qa, qb)
-            truth = CollisionWorld.for_cell(
-                robot, cell0.model_copy(update={"hidden": hidden}), "drill-5", include_hidden=True
-            )
-            if end_clearance(truth, hidden, (qa, qb)) < END_CLEARANCE:
+            if end_clearance(robot_at, hidden) < END_CLEARANCE:
                 continue
-            if way and truth.valid_mask(densify(np.array([qa, qb]), 0.02)).all():
-                continue
+            if way:
+                truth = CollisionWorld.for_cell(
+                    robot,
+                    cell0.model_copy(update={"hidden": hidden}),
+                    "drill-5",
+                    include_hidden=True,
+                )
+                if truth.valid_mask(densify(np.array([qa, qb]), 0.02)).all():
+                    continue
             out.append((hidden, qa, qb))
             break
     return out
