@@ -1,4 +1,4 @@
-"""Errors a caller catches without importing the learner (torch comes with sequencing.model)."""
+"""Errors a caller catches without importing the learner (torch comes with the fits)."""
 
 
 class ModelFileError(ValueError):
