@@ -13,12 +13,17 @@ from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from contextvars import ContextVar
 from pathlib import Path
-from typing import Annotated, Literal, cast
+from typing import TYPE_CHECKING, Annotated, Literal, cast
 
 import numpy as np
-import pinocchio as pin
-import trimesh
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationInfo, field_validator
+
+if TYPE_CHECKING:
+    import pinocchio as pin
+    import trimesh
+
+# trimesh and pinocchio are imported where a shape becomes a mesh or a pose a transform: reading
+# a part or cell file, as ordering a part does, needs neither (1-3 s of imports between them).
 
 # Bounds where physics puts them: a typo of 1e308 is refused here, naming its field, rather
 # than overflowing somewhere in the planner.
@@ -76,6 +81,8 @@ class Pose(Strict):
     rpy: Angles = (0.0, 0.0, 0.0)
 
     def se3(self) -> pin.SE3:
+        import pinocchio as pin
+
         return pin.SE3(pin.rpy.rpyToMatrix(*self.rpy), np.array(self.xyz))
 
     def matrix(self) -> np.ndarray:
@@ -94,6 +101,8 @@ class Box(Strict):
         return v
 
     def mesh(self) -> trimesh.Trimesh:
+        import trimesh
+
         return trimesh.creation.box(extents=self.size)
 
 
@@ -103,6 +112,8 @@ class Cylinder(Strict):
     length: Length
 
     def mesh(self) -> trimesh.Trimesh:
+        import trimesh
+
         return trimesh.creation.cylinder(radius=self.radius, height=self.length, sections=32)
 
 
@@ -111,6 +122,8 @@ class Sphere(Strict):
     radius: Length
 
     def mesh(self) -> trimesh.Trimesh:
+        import trimesh
+
         return trimesh.creation.icosphere(subdivisions=3, radius=self.radius)
 
 
@@ -207,6 +220,8 @@ def is_file(path: Path) -> bool:
 @functools.lru_cache(maxsize=64)
 def _read_mesh(path: str, mtime_ns: int, size: int) -> trimesh.Trimesh:
     """The mesh in a file (cached per file version); ValueError when it holds no usable one."""
+    import trimesh
+
     name = Path(path).name
     try:
         tm = trimesh.load(path, force="mesh")
@@ -243,10 +258,14 @@ def look_at_rpy(eye: np.ndarray, target: np.ndarray) -> list[float]:
     x = np.cross(z, [0.0, 0.0, 1.0])
     x /= np.linalg.norm(x)
     y = np.cross(z, x)
+    import pinocchio as pin
+
     return [round(float(v), 5) for v in pin.rpy.matrixToRpy(np.column_stack([x, y, z]))]
 
 
 def concatenate(meshes: Sequence[trimesh.Trimesh]) -> trimesh.Trimesh:
     """The meshes as one. trimesh.util.concatenate returns a Trimesh for meshes (an empty one
     for none) but is annotated to return any geometry, a path or a point cloud too."""
+    import trimesh
+
     return cast(trimesh.Trimesh, trimesh.util.concatenate(meshes))
