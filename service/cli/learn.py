@@ -295,7 +295,7 @@ def sequence(
         resolve_part,
         search_explained,
     )
-    from service.store.db import StoreError
+    from service.store.location import StoreError
 
     set_torch_threads()
     try:
