@@ -11,7 +11,6 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.special import logsumexp
 
 from sequencing.features import PartFeatures, SetState
 from sequencing.rewards import ModelReward, values
@@ -94,7 +93,7 @@ def sequential_log_prob(part: PartFeatures, reward: ModelReward, orders: np.ndar
     roll, rows, total = start(part, d), np.arange(d), np.zeros(d)
     for t in range(k_max):
         logits = step_rewards(part, reward, roll)
-        total += (logits - logsumexp(logits, axis=1, keepdims=True))[rows, orders[:, t]]
+        total += (logits - np.logaddexp.reduce(logits, axis=1, keepdims=True))[rows, orders[:, t]]
         roll = advance(part, roll, rows, orders[:, t], np.zeros(d))
     return total
 
@@ -107,7 +106,7 @@ def sample_sequential(
     rows = np.arange(count)
     for _ in range(part.n_active):
         logits = step_rewards(part, reward, roll)
-        logp = logits - logsumexp(logits, axis=1, keepdims=True)
+        logp = logits - np.logaddexp.reduce(logits, axis=1, keepdims=True)
         task = np.argmax(logits + rng.gumbel(size=logits.shape), axis=1)
         roll = advance(part, roll, rows, task, logp[rows, task])
     return roll.orders, roll.score
