@@ -145,7 +145,9 @@ def ask_ranking(
     else:
         best = sets[int(rng.integers(len(sets)))]
         gain = ranking_information(draws, phi[list(best)], beta)
-    shown = tuple(offered[i] for i in best)  # proposals come best return first
+    # best return first (`propose` keeps its most distant order where none is far enough,
+    # which need not come in return order)
+    shown = tuple(sorted((offered[i] for i in best), key=lambda p: -p.reward))
     return RankingQuestion(taskset.part_id, shown, gain, strategy)
 
 
