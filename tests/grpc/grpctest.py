@@ -102,6 +102,13 @@ def full_cell_request() -> pb.PlanCellRequest:
     return pb.PlanCellRequest(cell=ur5(), world=pb.WORLD_MODEL_CAD)
 
 
+def long_cell_request() -> pb.PlanCellRequest:
+    """All 60 tasks of plate-f on the CAD model: a job still running when a test cancels it
+    or stops its server from another replica, seconds later (plate-a's may be done by then)."""
+    part = part_path(PARTS / "plates" / "plate-f.yaml")
+    return pb.PlanCellRequest(cell=ur5(), part=part, world=pb.WORLD_MODEL_CAD)
+
+
 def eventually(condition: Callable[[], bool], timeout: float = 10.0) -> bool:
     end = time.monotonic() + timeout
     while time.monotonic() < end:

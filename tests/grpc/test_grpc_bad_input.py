@@ -120,12 +120,14 @@ def test_a_urdf_that_is_no_urdf_names_robot_urdf_without_server_paths(client, fo
     folder = folders["cells"] / "no-urdf"
     folder.mkdir()
     (folder / "robot.urdf").write_text("<html>not a robot</html>")
-    (folder / "cell.yaml").write_text(yaml.safe_dump(doc))
+    text = yaml.safe_dump(doc)
+    (folder / "cell.yaml").write_text(text)
+    line = 1 + text.splitlines().index("  urdf: robot.urdf")
     request = pb.PlanMotionRequest(
         cell=pb.CellSource(path="no-urdf/cell.yaml"), start=HOME, goal=GOAL
     )
     fields = _refused(lambda: client.plan_motion(request, timeout=30))
-    assert fields["cell.robot.urdf"] == "robot.urdf is not a usable URDF model"
+    assert fields["cell.robot.urdf"] == f"line {line}: robot.urdf is not a usable URDF model"
 
 
 def test_deeply_nested_json_in_a_plan_or_demos_is_invalid(client):

@@ -11,7 +11,13 @@ import grpc
 import pytest
 from google.longrunning import operations_pb2
 from google.rpc import code_pb2
-from grpctest import eventually, full_cell_request, running, store_small_plates
+from grpctest import (
+    eventually,
+    full_cell_request,
+    long_cell_request,
+    running,
+    store_small_plates,
+)
 from sqlalchemy import update
 from typer.testing import CliRunner
 
@@ -62,8 +68,11 @@ def test_train_is_an_operation_with_progress_and_the_model_as_its_response(serve
     # the learner's steps as they went (issue 29, item 1), well before the end
     steps = [(t, p) for t, p in seen if p.stage == pb.STAGE_TRAINING and p.total]
     shown = [(round(t, 2), p.step, p.done, p.total) for t, p in seen]
+    # Each entry is a poll that saw a change: four steps seen at four polls, the first well
+    # before the end, were reported as they went, not at the end. (Not a share of the call:
+    # the last step, MaxEnt, is one long step and storing follows; on an idle machine the
+    # steps before it are a fifth of the call or less.)
     assert len(steps) >= 4 and steps[0][0] < 0.8 * ended, shown
-    assert steps[-1][0] - steps[0][0] > 0.2 * ended, shown  # spread over the call
     assert {p.step for _, p in steps} <= {"L1 path", "fold", "MaxEnt"}
     trained = response(done, pb.TrainResponse)
     assert trained.model.ref.startswith("plates@") and trained.model.train_demos > 0
@@ -96,7 +105,12 @@ def test_plan_cell_as_an_operation_reports_its_steps_as_they_happen(served):
     shown = [(round(t, 2), p.step, p.done, p.total) for t, p in seen]
     planned = [(t, p.done) for t, p in seen if p.step == "planning"]
     assert len({d for _, d in planned}) >= 3, shown  # several counts, not only the last
-    assert planned[0][0] < 0.8 * ended and planned[-1][0] - planned[0][0] > 0.2 * ended, shown
+    # Over the planning stage, not the call (timing and the replay follow it): its messages
+    # span most of the time from its first to the next stage's first, as they would not if
+    # they were sent at its end.
+    after = next((t for t, p in seen if t > planned[-1][0] and p.step != "planning"), ended)
+    assert planned[0][0] < 0.8 * ended, shown
+    assert planned[-1][0] - planned[0][0] > 0.5 * (after - planned[0][0]), shown
     assert [d for _, d in planned] == sorted(d for _, d in planned), shown
 
 
@@ -133,7 +147,7 @@ def test_unknown_names_are_not_found_and_bad_requests_invalid(served):
 def test_cancel_stops_the_work_and_frees_the_worker(served):
     server, client = served
     before = server.pool.stats().terminated
-    op = client.start_plan_cell(full_cell_request())
+    op = client.start_plan_cell(long_cell_request())
     assert eventually(lambda: _state(client, op.name) == pb.OPERATION_STATE_RUNNING, 60)
     delete = operations_pb2.DeleteOperationRequest(name=op.name)
     code = _code(lambda: client.operations.DeleteOperation(delete, timeout=10))
@@ -190,7 +204,7 @@ def test_another_replica_answers_cancels_and_a_stopping_one_aborts(served):
     port = other.start()
     try:
         with PlannerClient(f"127.0.0.1:{port}") as second:
-            op = first.start_plan_cell(full_cell_request())
+            op = first.start_plan_cell(long_cell_request())
             assert eventually(lambda: _state(second, op.name) == pb.OPERATION_STATE_RUNNING, 60)
             began = time.monotonic()
             second.cancel(op.name)  # asked of the replica that does not run it
@@ -198,7 +212,7 @@ def test_another_replica_answers_cancels_and_a_stopping_one_aborts(served):
             assert done.error.code == code_pb2.CANCELLED
             assert time.monotonic() - began < RENEW_SECONDS + 5
             # a replica stopped with an operation running: the operation ends ABORTED
-            running_there = second.start_plan_cell(full_cell_request())
+            running_there = second.start_plan_cell(long_cell_request())
             assert eventually(
                 lambda: _state(first, running_there.name) == pb.OPERATION_STATE_RUNNING, 60
             )
@@ -237,7 +251,7 @@ def test_cellseq_operations_cancel_and_unknown_names(served):
     unknown = "operations/0123456789abcdef0123456789abcdef"
     missing = cli.invoke(app, ["operations", "get", unknown, "--server", address])
     assert missing.exit_code == 2 and "NOT_FOUND" in missing.stderr
-    op = client.start_plan_cell(full_cell_request())
+    op = client.start_plan_cell(long_cell_request())
     cancelled = cli.invoke(app, ["operations", "cancel", op.name, "--server", address])
     assert cancelled.exit_code == 0, cancelled.output
     waited = cli.invoke(app, ["operations", "wait", op.name, "--server", address])
