@@ -21,7 +21,6 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-from scipy.optimize import minimize
 from threadpoolctl import threadpool_limits
 
 from sequencing.choices import Choices, Evidence, heldout, nll_grad, step_choices
@@ -45,7 +44,11 @@ def lambda_max(data: Evidence, scale: np.ndarray) -> float:
 
 
 def fit_l1(data: Evidence, strength: float, scale: np.ndarray, start_w: np.ndarray) -> np.ndarray:
-    """argmin_w nll(w) + strength·Σ scale_f |w_f| + RIDGE·‖w‖², from start_w."""
+    """argmin_w nll(w) + strength·Σ scale_f |w_f| + RIDGE·‖w‖², from start_w. (scipy.optimize
+    is imported here, for fits: ordering and asking import this module too, and it takes
+    0.3-0.6 s to import.)"""
+    from scipy.optimize import minimize
+
     f = len(scale)
     dead = scale <= 0  # constant within every step: no signal, kept at zero
 
