@@ -114,9 +114,8 @@ def feedback_store(tmp_path_factory):
     plate-b and plate-h cut to their first 10 tasks, two shipped demos of each (their orders
     of those tasks) and a linear model trained on them, stored as plates@1 (a 10-task exact
     lattice trains in seconds; 16 tasks take half a minute)."""
-    import json
-
-    import yaml
+    sys.path.insert(0, str(TESTS / "bench"))
+    from smallplates import write_small_plates
 
     from sequencing import TrainConfig
     from sequencing.threads import set_torch_threads
@@ -126,26 +125,11 @@ def feedback_store(tmp_path_factory):
 
     set_torch_threads()
     folder = tmp_path_factory.mktemp("feedback")
-    kept: dict[str, list[str]] = {}
-    for part_id in ("plate-b", "plate-h"):
-        doc = yaml.safe_load((CELLS / "parts" / "plates" / f"{part_id}.yaml").read_text())
-        tasks = doc["tasks"][:10]
-        kept[part_id] = [t["id"] for t in tasks]
-        for t in tasks:
-            for relation in ("neighbors", "after"):
-                t[relation] = [n for n in t.get(relation, []) if n in kept[part_id]]
-        (folder / f"{part_id}.yaml").write_text(yaml.safe_dump({**doc, "tasks": tasks}))
-    demos = []
-    for line in (CELLS / "demos" / "plates.jsonl").read_text().splitlines():
-        demo = json.loads(line)
-        ids = kept.get(demo["part"], [])
-        if ids and sum(d["part"] == demo["part"] for d in demos) < 2:
-            demos.append({**demo, "sequence": [t for t in demo["sequence"] if t in ids]})
-    (folder / "demos.jsonl").write_text("".join(json.dumps(d) + "\n" for d in demos))
+    parts = write_small_plates(folder)
     path = folder / "cellseq.db"
     store = open_store(f"sqlite:///{path}")
     try:
-        ingest(store, folder / "demos.jsonl", [folder / f"{p}.yaml" for p in kept])
+        ingest(store, folder / "demos.jsonl", parts)
         data = load_training_data(store)
         save_model(store, train_model(data, TrainConfig(), False), "plates", data.summary)
     finally:

@@ -28,8 +28,8 @@ import time
 from io import BytesIO
 from pathlib import Path
 
-import yaml
 from report import stamp, verdict, write_section
+from smallplates import write_small_plates
 
 SECTION = "inference"
 MODULES = (
@@ -65,22 +65,7 @@ def checkout(rev: str, into: Path) -> Path:
 def train_model(folder: Path, tree: Path) -> Path:
     """A linear model trained on plate-b and plate-h cut to 10 tasks, two demos each, by
     ``tree``'s code (the earlier revision's, whose model files today's code reads too)."""
-    kept: dict[str, list[str]] = {}
-    for part_id in ("plate-b", "plate-h"):
-        doc = yaml.safe_load((CELLS / "parts" / "plates" / f"{part_id}.yaml").read_text())
-        doc["tasks"] = doc["tasks"][:10]
-        kept[part_id] = [t["id"] for t in doc["tasks"]]
-        for t in doc["tasks"]:
-            for relation in ("neighbors", "after"):
-                t[relation] = [n for n in t.get(relation, []) if n in kept[part_id]]
-        (folder / f"{part_id}.yaml").write_text(yaml.safe_dump(doc))
-    demos = []
-    for line in (CELLS / "demos" / "plates.jsonl").read_text().splitlines():
-        demo = json.loads(line)
-        ids = kept.get(demo["part"], [])
-        if ids and sum(d["part"] == demo["part"] for d in demos) < 2:
-            demos.append({**demo, "sequence": [t for t in demo["sequence"] if t in ids]})
-    (folder / "demos.jsonl").write_text("".join(json.dumps(d) + "\n" for d in demos))
+    write_small_plates(folder)
     model = folder / "linear.model.json"
     train = ["train", "--demos", str(folder / "demos.jsonl"), "--parts", str(folder)]
     subprocess.run(
