@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from observedworlds import conservative_model
 
 from robots import EXAMPLE_CELLS
 from robots.bodies import robot_bodies
@@ -131,20 +132,8 @@ def test_spheres_never_free_where_coal_collides_in_clutter(
 def test_spheres_settle_most_pairs_and_voxels_in_an_observed_model(ur5, ur5_cell) -> None:
     """In the UR5 cell's conservative observed model (all fixed cameras and two of them):
     the same answers with and without the spheres, both answers in number."""
-    from robots.observation import Observation, observed_model
-    from robots.sensors import Scene, robot_meshes
-
     for cameras in (None, ("cam-front", "cam-top")):
-        sensors = [s for s in ur5_cell.sensors if s.mount is None]
-        sensors = [s for s in sensors if cameras is None or s.name in cameras]
-        cell = ur5_cell.model_copy(update={"sensors": sensors})
-        cad = CollisionWorld.for_cell(ur5, cell, "drill-5")
-        at_home = robot_meshes(cad, ur5.home)
-        observation = Observation.for_cell(cell)
-        observation.integrate(
-            *Scene(cell, at_home).capture_all(sensors, ur5, ur5.home, np.random.default_rng(0))
-        )
-        model = observed_model(cell, observation, at_home, "conservative")
+        cell, model = conservative_model(ur5, ur5_cell, cameras)
         world = CollisionWorld(ur5, "drill-5", model.bodies, cell, voxels=model.voxels)
         spread = 0.1 if cameras is None else 0.02
         free = _agree(world, _states(ur5, 9, 3000, ur5.home, spread))

@@ -6,6 +6,7 @@ import itertools
 
 import numpy as np
 import pytest
+from observedworlds import conservative_model
 
 from robots.collision import CollisionWorld
 from robots.examples.clutter import TOOL, problems, scene
@@ -167,20 +168,7 @@ def _observed_worlds(ur5, ur5_cell, cameras: tuple[str, ...] | None):
     """The compiled and the python-fcl world of the UR5 cell's conservative model, the robot
     at home and observed by ``cameras`` (all fixed ones: None): tens of thousands of unknown
     voxels around the arm's own shadow, with two cameras."""
-    from robots.observation import Observation, observed_model
-    from robots.sensors import Scene, robot_meshes
-
-    sensors = [s for s in ur5_cell.sensors if s.mount is None]
-    if cameras is not None:
-        sensors = [s for s in sensors if s.name in cameras]
-    cell = ur5_cell.model_copy(update={"sensors": sensors})
-    cad = CollisionWorld.for_cell(ur5, cell, "drill-5")
-    at_home = robot_meshes(cad, ur5.home)
-    observation = Observation.for_cell(cell)
-    observation.integrate(
-        *Scene(cell, at_home).capture_all(sensors, ur5, ur5.home, np.random.default_rng(0))
-    )
-    model = observed_model(cell, observation, at_home, "conservative")
+    cell, model = conservative_model(ur5, ur5_cell, cameras)
     fast = CollisionWorld(ur5, "drill-5", model.bodies, cell, voxels=model.voxels)
     slow = CollisionWorld(ur5, "drill-5", model.bodies, cell, voxels=model.voxels, native=False)
     return fast, slow
