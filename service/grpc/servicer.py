@@ -103,6 +103,9 @@ class Planner:
         try:
             _parsed(METHODS[job][0], request, context)
             yield from self.pool.run(job, request, deadline, context.is_active, _attempt(context))
+            if deadline is not None and time.monotonic() > deadline:
+                # done, but after the client stopped waiting: log what the client saw
+                outcome, detail = grpc.StatusCode.DEADLINE_EXCEEDED, "deadline exceeded"
         except PoolFull as e:
             outcome, detail = grpc.StatusCode.RESOURCE_EXHAUSTED, str(e)
             context.abort_with_status(_retry_later(detail, e.retry_after))

@@ -7,7 +7,7 @@ joint-space segment is blocked count (the others are dropped, and counted). Each
 
 * ``cellseq``: ``plan_motion`` with its defaults but a 10 s limit (certified motions,
   RRTConnect range 1 rad), on the collision world's compiled checker (robots.statecheck);
-* ``VAMP`` (where ``import vamp`` works; tests/bench/vamp/build.sh builds it): its
+* ``VAMP`` (where ``import vamp`` works; tests/bench/vampbuild/build.sh builds it): its
   RRT-Connect and simplifier with its defaults, on the same obstacles as its cuboids and
   capsules (tests/bench/vampclutter.py);
 * ``baseline`` (with ``--baseline``): OMPL RRTConnect with its defaults, every state checked
@@ -360,7 +360,7 @@ def main() -> None:
     ]
     if why_not is None:
         body += [
-            "VAMP 0.6.4 (built by `tests/bench/vamp/build.sh`) on the same problems: its",
+            "VAMP 0.6.4 (built by `tests/bench/vampbuild/build.sh`) on the same problems: its",
             "RRT-Connect (its range for the robot, its iteration limit) and its simplifier",
             "with their defaults, a seeded sampler, on the same obstacles as its cuboids",
             "(boxes: exact) and capsules (the cans: containing them), its floor lowered under",

@@ -1,6 +1,6 @@
 """VAMP 0.6.4 (the fastest published motion planner) on the clutter benchmark's scenes.
 
-VAMP is a benchmark companion, built into the venv by tests/bench/vamp/build.sh; where it
+VAMP is a benchmark companion, built into the venv by tests/bench/vampbuild/build.sh; where it
 is not installed, ``available()`` says why and the benchmark runs cellseq alone. Its Panda
 and UR5 are its own sphere models of the same arms: the Panda's end-effector frame is
 cellseq's ``panda_hand_tcp`` in the same world frame; its UR5 stands 0.9144 m up and turned
@@ -34,7 +34,7 @@ def available() -> str | None:
     try:
         import vamp  # noqa: F401
     except ImportError as e:
-        return f"VAMP is not installed ({e}); tests/bench/vamp/build.sh builds it"
+        return f"VAMP is not installed ({e}); tests/bench/vampbuild/build.sh builds it"
     return None
 
 

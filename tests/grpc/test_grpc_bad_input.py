@@ -20,6 +20,7 @@ from grpctest import (
     PLATE_A,
     UR5_CELL,
     eventually,
+    long_cell_request,
     part_path,
     running,
     small_part,
@@ -258,7 +259,7 @@ def test_ingest_errors_name_request_fields_not_server_paths(client):
 
 
 def test_a_deadline_expiry_is_logged_as_a_deadline(client, caplog):
-    request = pb.PlanCellRequest(cell=ur5(), world=pb.WORLD_MODEL_CAD)
+    request = long_cell_request()  # seconds of work: still running at the deadline
     with caplog.at_level(logging.INFO, logger="cellseq.grpc"):
         _refused(lambda: client.final_plan(request, timeout=1.0), grpc.StatusCode.DEADLINE_EXCEEDED)
         assert eventually(lambda: any(r.getMessage() == "rpc" for r in caplog.records))

@@ -13,7 +13,7 @@
 #
 # Sources of the dependencies: $VAMP_MIRROR/<owner>+<name>/repo bare git directories (the
 # default, /work/.mirror, is where this workplace's fetch tool puts them) or, where that is
-# missing and GitHub is reachable, a clone. Usage: tests/bench/vamp/build.sh [WORKDIR]
+# missing and GitHub is reachable, a clone. Usage: tests/bench/vampbuild/build.sh [WORKDIR]
 set -euo pipefail
 
 VERSION=0.6.4
