@@ -22,12 +22,12 @@ from collections.abc import Callable, Mapping
 from typing import Any
 
 import numpy as np
-from scipy.special import logsumexp
 
 from sequencing.choices import candidate_rows
 from sequencing.features import PartFeatures
 from sequencing.history import HISTORY_NAMES, History
 from sequencing.rollout import advance, start
+from sequencing.softdp import logsumexp
 
 PLAN, STEPS, RANKER = "plan", "steps", "ranker"
 POLICIES = (PLAN, STEPS, RANKER)
@@ -76,7 +76,7 @@ def decode(
         scores = np.where(ok, scorer(t, x, ok), -np.inf)
         if t == 0 and first is not None and ok[0, first]:
             scores = np.where(np.arange(n) == first, 0.0, -np.inf)[None]
-        logp = scores - logsumexp(scores, axis=1, keepdims=True)
+        logp = scores - logsumexp(scores, axis=1)[:, None]
         total = (roll.score[:, None] + logp).ravel()
         flat = np.argsort(-total, kind="stable")[:width]
         flat = flat[np.isfinite(total[flat])]

@@ -13,8 +13,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import connected_components
 
 from sequencing.features import PartFeatures, SetState
 
@@ -62,11 +60,12 @@ def _more_sets_than(part: PartFeatures, tasks: np.ndarray, max_sets: int) -> boo
     sequencing call on a 24-hole plate."""
     idx = np.flatnonzero(tasks)
     links = part.precedence[np.ix_(idx, idx)] > 0
-    groups, label = connected_components(csr_matrix(links | links.T), directed=False)
-    if groups == 1:
+    label = _group_of(links | links.T)
+    groups = np.unique(label)
+    if len(groups) == 1:
         return False  # one group: only building it counts its sets
     total = 1
-    for g in range(groups):
+    for g in groups:
         members = np.zeros_like(tasks)
         members[idx[label == g]] = True
         try:
@@ -77,6 +76,19 @@ def _more_sets_than(part: PartFeatures, tasks: np.ndarray, max_sets: int) -> boo
         if total > max_sets:
             return True
     return False
+
+
+def _group_of(links: np.ndarray) -> np.ndarray:
+    """(K,) each task's connected group of the symmetric (K, K) links, named by its lowest
+    task: the reachability closure by repeated boolean squaring (log K products of a part's
+    few hundred tasks at most). scipy.sparse.csgraph would do it, but its import took a third
+    of `cellseq sequence`'s second."""
+    reach = links | np.eye(len(links), dtype=bool)
+    while True:
+        grown = reach @ reach
+        if np.array_equal(grown, reach):
+            return np.argmax(reach, axis=1)
+        reach = grown
 
 
 def build_lattice(

@@ -14,7 +14,7 @@ Arrays are over the lattice's own tasks (`cols`, local indices), so a window of 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -27,6 +27,7 @@ if TYPE_CHECKING:
     import torch
 
 NEG_INF = float("-inf")
+FEATURE_BATCH = 4096  # sets whose features are computed in one call
 
 
 @dataclass(frozen=True)
@@ -52,6 +53,37 @@ class ExactPart:
         lookup = np.full(self.part.n, -1, dtype=np.int64)
         lookup[self.cols] = np.arange(len(self.cols))
         return lookup[orders]
+
+
+def _layer_features(
+    part: PartFeatures, layers: list[SetState], cols: np.ndarray, next_: int
+) -> tuple[list[np.ndarray], np.ndarray | None]:
+    """Each layer's (M_k, K, Fs) set features over cols, and the full set's (Fs,) features
+    for the task next_ after it (None if next_ < 0). Layers are joined into batches of up to
+    FEATURE_BATCH sets: a window's nine small layers cost one pass of the per-feature numpy
+    work instead of nine (two thirds of a 60-task part's refinement), while a whole part's
+    large layers stay apart."""
+    out: list[np.ndarray] = []
+    into: np.ndarray | None = None
+    batch: list[SetState] = []
+    for k, layer in enumerate(layers):
+        batch.append(layer)
+        rows = sum(len(s.done) for s in batch)
+        if k + 1 < len(layers) and rows + len(layers[k + 1].done) <= FEATURE_BATCH:
+            continue
+        feats = part.set_features(batch[0] if len(batch) == 1 else _joined(batch))
+        out += [f[:, cols] for f in np.split(feats, np.cumsum([len(s.done) for s in batch])[:-1])]
+        if k + 1 == len(layers) and next_ >= 0:
+            into = feats[-1, next_]
+        batch = []
+    return out, into
+
+
+def _joined(layers: list[SetState]) -> SetState:
+    """The sets of several layers as one batch (rows in layer order)."""
+    return SetState(
+        **{f.name: np.concatenate([getattr(s, f.name) for s in layers]) for f in fields(SetState)}
+    )
 
 
 def _flat_index(links: np.ndarray, rows_from: int) -> np.ndarray:
@@ -81,15 +113,14 @@ def compile_exact(
     child = [c[:, cols] for c in lattice.child]
     fp = part.pair.shape[-1]
     first = part.pair[prev, cols][None] if prev >= 0 else np.zeros((1, len(cols), fp))
-    next_step = None
-    if next_ >= 0:
-        next_step = (part.pair[cols, next_], part.set_features(lattice.sets[-1])[0, next_][None])
+    sets, into = _layer_features(part, lattice.sets, cols, next_)
+    next_step = None if into is None else (part.pair[cols, next_], into[None])
     return ExactPart(
         part=part,
         lattice=lattice,
         cols=cols,
         pair=part.pair[np.ix_(cols, cols)],
-        sets=[part.set_features(s)[:, cols] for s in lattice.sets],
+        sets=sets,
         parent=parent,
         from_parent=[_flat_index(parent[k], sizes[k - 1] if k else 1) for k in range(depth + 1)],
         from_child=[
@@ -126,14 +157,14 @@ class Steps:
         return alpha[0] if self.into is None else alpha[0] + self.into
 
 
-def _logsumexp(x: np.ndarray, axis: int) -> np.ndarray:
+def logsumexp(x: np.ndarray, axis: int) -> np.ndarray:
     """log Σ exp(x) along axis, -inf where every term is. By hand: scipy.special.logsumexp's
     checks and copies took two thirds of a fit's pass."""
     return _soft(x, axis)[0]
 
 
 def _soft(x: np.ndarray, axis: int) -> tuple[np.ndarray, np.ndarray]:
-    """`_logsumexp` along axis, and the softmax weights of x along it (0 where all are -inf)."""
+    """`logsumexp` along axis, and the softmax weights of x along it (0 where all are -inf)."""
     top = x.max(axis=axis, keepdims=True)
     top[~np.isfinite(top)] = 0.0  # every term -inf (rewards are finite: never +inf)
     e = np.subtract(x, top)
@@ -164,7 +195,7 @@ def _forward_soft(
         if keep:
             lse, soft[k] = _soft(total, axis=1)
         else:
-            lse = _logsumexp(total, axis=1)
+            lse = logsumexp(total, axis=1)
         alphas.append(_gather(lse, ex.from_parent[k + 1]))
     return alphas, soft
 
@@ -174,10 +205,10 @@ def _backward(steps: Steps, ex: ExactPart) -> list[np.ndarray]:
     betas = [last]
     for layer in range(ex.depth - 1, 0, -1):
         ahead = _gather(betas[0], ex.from_child[layer])
-        betas.insert(0, _logsumexp(steps.layer(layer) + ahead[:, None, :], axis=2))
+        betas.insert(0, logsumexp(steps.layer(layer) + ahead[:, None, :], axis=2))
     if ex.depth:
         ahead = _gather(betas[0], ex.from_child[0])
-        betas.insert(0, _logsumexp(steps.first + ahead, axis=1)[:, None])
+        betas.insert(0, logsumexp(steps.first + ahead, axis=1)[:, None])
     return betas
 
 
@@ -196,7 +227,7 @@ def log_z(reward: ModelReward, ex: ExactPart) -> float:
     if ex.depth == 0:
         return 0.0
     steps = Steps.of(numpy_reward(reward), ex)
-    return float(_logsumexp(steps.final(_forward(steps, ex)[-1]), axis=0))
+    return float(logsumexp(steps.final(_forward(steps, ex)[-1]), axis=0))
 
 
 def _scatter(adjoint: np.ndarray, index: np.ndarray, rows: int, k: int) -> np.ndarray:

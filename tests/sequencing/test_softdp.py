@@ -188,3 +188,27 @@ def test_a_lattice_too_large_is_refused_as_building_it_would(edges, rng):
     assert build_lattice(part, size).masks  # exactly at the limit: built
     with pytest.raises(LatticeTooLarge):
         build_lattice(part, size - 1)
+
+
+def test_features_batched_across_layers_equal_one_layer_at_a_time(rng, monkeypatch):
+    """compile_exact joins small layers into one set_features call (FEATURE_BATCH); a window
+    with a task after it, and a whole part, must get the features layer by layer would."""
+    import sequencing.softdp as softdp
+
+    ts = random_plate(rng, 3, 4, precedence_edges=3)
+    part = compile_part(ts, SPEC)
+    tasks = np.zeros(part.n, dtype=bool)
+    tasks[[1, 2, 5, 6, 9]] = True
+    base = part.empty(1).extend(np.zeros(1, dtype=np.int64), np.array([0]), part)
+    cases = [{}, {"base": base, "tasks": tasks, "prev": 0, "next_": 3}]
+    batched = [compile_exact(part, **kw) for kw in cases]
+    monkeypatch.setattr(softdp, "FEATURE_BATCH", 1)
+    for kw, joined in zip(cases, batched, strict=True):
+        alone = compile_exact(part, **kw)
+        assert len(alone.sets) == len(joined.sets)
+        for a, b in zip(alone.sets, joined.sets, strict=True):
+            np.testing.assert_array_equal(a, b)
+        if alone.next_step is not None:
+            assert joined.next_step is not None
+            for a, b in zip(alone.next_step, joined.next_step, strict=True):
+                np.testing.assert_array_equal(a, b)
