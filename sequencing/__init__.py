@@ -1,9 +1,9 @@
 """cellseq.sequencing: learn the order of work on a part from demonstrations, and plan orders.
 
 Sees the physical world only through arrays (`TaskSet`); never imports robots/ or service/.
-The names below load on first use (PEP 562): training imports torch (`trainable`), the
-decoders scipy, and a caller that only reads task sets or catches an error should not wait
-for them. Ordering a part with a linear model never imports torch.
+The names below load on first use (PEP 562): training imports torch (`trainable`) and scipy,
+the ranker lightgbm, and a caller that only reads task sets or catches an error should not
+wait for them. Ordering a part with a linear model imports neither torch nor scipy.
 """
 
 from __future__ import annotations
