@@ -7,17 +7,12 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-
-from rich.progress import (
-    BarColumn,
-    MofNCompleteColumn,
-    Progress,
-    TaskID,
-    TextColumn,
-    TimeElapsedColumn,
-)
+from typing import TYPE_CHECKING
 
 from service.cli.render import err
+
+if TYPE_CHECKING:
+    from rich.progress import TaskID
 
 Listener = Callable[[str, int, int], None]  # (stage, done, total), as service.planning.progress
 
@@ -36,7 +31,10 @@ def shown(quiet: bool) -> Iterator[Listener | None]:
 
 @contextmanager
 def _live() -> Iterator[Listener]:
-    """Rich's progress: a row per stage with its bar and count, gone when the command ends."""
+    """Rich's progress: a row per stage with its bar and count, gone when the command ends.
+    Imported here: a command that fails early, or runs in a pipe, does not wait for it."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
     columns = (
         TextColumn("{task.description}"),
         BarColumn(),

@@ -15,11 +15,11 @@ from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 from rich import box
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
 from robots.issues import FileError
 from sequencing.errors import ModelFileError
+from service.cli import progress as shown_progress
 from service.cli.errors import fail
 from service.cli.options import DbOption, JsonFlag
 from service.cli.render import err, out, plural
@@ -131,31 +131,16 @@ def ingest_command(
 
 @contextmanager
 def _progress(demos: Path, as_json: bool) -> Iterator[Callable[[str, int, int], None] | None]:
-    """A rich progress bar on stderr for large files; None (no bar) otherwise."""
+    """The command's progress (`service.cli.progress`) for large files; None otherwise, where
+    reading is over before a bar would help."""
     try:
         from service.store.demofile import count_lines
 
         large = count_lines(demos) >= PROGRESS_LINES
     except OSError:
         large = False
-    if as_json or not large:
-        yield None
-        return
-    columns = (
-        TextColumn("{task.description}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeRemainingColumn(),
-    )
-    with Progress(*columns, console=err, transient=True) as bar:
-        tasks: dict[str, Any] = {}
-
-        def update(phase: str, done: int, total: int) -> None:
-            if phase not in tasks:
-                tasks[phase] = bar.add_task(phase, total=total)
-            bar.update(tasks[phase], completed=done)
-
-        yield update
+    with shown_progress.shown(quiet=as_json or not large) as listener:
+        yield listener
 
 
 def coverage_command(db: DbOption = None, as_json: JsonFlag = False) -> None:
