@@ -56,6 +56,9 @@ services:
     profiles: [scaled]
     environment:
       CELLSEQ_DB: postgresql://cellseq:cellseq@postgres:5432/cellseq
+      # s without renewal before any replica ends a killed replica's operation ABORTED
+      # (cellseq serve --silent-limit; at least 6): the same for every replica
+      CELLSEQ_SILENT_LIMIT: "30"
     volumes:
       - ${CELLSEQ_DATA:-./data}:/srv/cellseq:ro
     depends_on:

@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import os
+from datetime import timedelta
 from pathlib import Path
 from typing import Annotated
 
 import typer
 
 from service.cli.options import DbOption
+
+SILENT_LIMIT_HINT = "'--silent-limit' ($CELLSEQ_SILENT_LIMIT)"
 
 
 def serve(
@@ -23,6 +26,16 @@ def serve(
     grace: Annotated[
         float, typer.Option(help="Seconds in-flight requests get to finish on SIGTERM.")
     ] = 30.0,
+    silent_limit: Annotated[
+        float | None,
+        typer.Option(
+            help="Seconds an operation's record may go without renewal (its server was killed) "
+            "before any replica ends it ABORTED; the same on every replica sharing the store. "
+            "Default 30, at least 6 (a running operation's record is renewed every 2 s).",
+            envvar="CELLSEQ_SILENT_LIMIT",
+            show_default=False,
+        ),
+    ] = None,
     data_dir: Annotated[
         Path | None,
         typer.Option(
@@ -73,6 +86,7 @@ def serve(
     Example: cellseq serve --port 50051 --workers 2 --data-dir /srv/cellseq
     """
     from service.grpc import logs
+    from service.grpc.operations import checked_silent_limit
     from service.grpc.server import PlannerServer
 
     # For service.grpc.inputs.Roots in the workers, which inherit the environment (its names
@@ -86,10 +100,24 @@ def serve(
         "CELLSEQ_MODELS_DIR": models_dir,
     }
     os.environ.update({var: str(path) for var, path in folders.items() if path is not None})
+    limit = {}
+    if silent_limit is not None:
+        try:
+            limit["silent_limit"] = checked_silent_limit(_seconds(silent_limit))
+        except ValueError as e:
+            raise typer.BadParameter(str(e), param_hint=SILENT_LIMIT_HINT) from e
     logs.configure()
-    server = PlannerServer(host, port, workers, queue)
+    server = PlannerServer(host, port, workers, queue, **limit)
     server.start()
     server.serve_forever(grace)
+
+
+def _seconds(value: float) -> timedelta:
+    """``--silent-limit`` as a timedelta; ValueError where it is no number of seconds."""
+    try:
+        return timedelta(seconds=value)
+    except (ValueError, OverflowError) as e:  # NaN, infinite, past timedelta's range
+        raise ValueError(f"{value}: not a number of seconds") from e
 
 
 def register(app: typer.Typer) -> None:

@@ -6,7 +6,8 @@ balancer the Get, Wait, Cancel, List and Delete calls (the google.longrunning.Op
 service) reach any replica, and each answers from the store. A cancel asked of another
 replica is seen here within ``RENEW_SECONDS``. The server running an operation renews its
 record while it runs; one whose server was killed stops being renewed and is ended as
-ABORTED after ``SILENT_LIMIT`` by whichever replica looks next.
+ABORTED after its silent limit (``SILENT_LIMIT`` unless the server was given another:
+``cellseq serve --silent-limit``) by whichever replica looks next.
 """
 
 from __future__ import annotations
@@ -39,6 +40,8 @@ log = logging.getLogger("cellseq.grpc.operations")
 PREFIX = "operations/"
 RENEW_SECONDS = 2.0  # a running operation's record renewed, and cancel requests read, this often
 SILENT_LIMIT = timedelta(seconds=30)  # not renewed for this long: its server stopped
+# A shorter limit would end an operation whose server is alive after one slow renewal.
+MIN_SILENT_LIMIT = timedelta(seconds=3 * RENEW_SECONDS)
 MAX_SECONDS = 3600.0  # an operation's own deadline
 MAX_WAIT_SECONDS = 60.0  # WaitOperation holds a call at most this long (the client asks again)
 WAIT_POLL = 0.5  # s between reads of the store while waiting on another replica's operation
@@ -58,6 +61,17 @@ STATES = {
     "failed": pb.OPERATION_STATE_FAILED,
     "cancelled": pb.OPERATION_STATE_CANCELLED,
 }
+
+
+def checked_silent_limit(limit: timedelta) -> timedelta:
+    """``limit``; ValueError where it is below MIN_SILENT_LIMIT."""
+    if limit < MIN_SILENT_LIMIT:
+        raise ValueError(
+            f"silent limit {limit.total_seconds():g} s: at least "
+            f"{MIN_SILENT_LIMIT.total_seconds():g} s (records are renewed every "
+            f"{RENEW_SECONDS:g} s)"
+        )
+    return limit
 
 
 class OperationError(Exception):
@@ -120,8 +134,14 @@ class _Local:
 class OperationManager:
     """Starts operations on the pool and answers for every operation in the store."""
 
-    def __init__(self, pool: WorkerPool, runner: str | None = None):
+    def __init__(
+        self,
+        pool: WorkerPool,
+        runner: str | None = None,
+        silent_limit: timedelta = SILENT_LIMIT,
+    ):
         self.pool = pool
+        self.silent_limit = checked_silent_limit(silent_limit)
         self.runner = runner or f"{socket.gethostname()}:{os.getpid()}"
         self._store: Store | None = None
         self._lock = threading.Lock()
@@ -366,9 +386,9 @@ class OperationManager:
         aborted = errors.status(
             grpc.StatusCode.ABORTED,
             "the server running it stopped (no sign of life for "
-            f"{SILENT_LIMIT.total_seconds():.0f} s); start it again",
+            f"{self.silent_limit.total_seconds():g} s); start it again",
         )
-        for name in self._db(records.expire, SILENT_LIMIT, aborted.SerializeToString()):
+        for name in self._db(records.expire, self.silent_limit, aborted.SerializeToString()):
             log.warning("operation expired", extra={"fields": {"name": name}})
 
     def _tidy(self) -> None:

@@ -6,12 +6,13 @@ import logging
 import signal
 import threading
 from concurrent.futures import ThreadPoolExecutor
+from datetime import timedelta
 
 import grpc
 from grpc_health.v1 import health, health_pb2, health_pb2_grpc
 from grpc_reflection.v1alpha import reflection
 
-from service.grpc.operations import MAX_WAITERS, OperationManager
+from service.grpc.operations import MAX_WAITERS, SILENT_LIMIT, OperationManager
 from service.grpc.pool import WorkerPool
 from service.grpc.servicer import OPERATIONS, SERVICE, Operations, Planner
 from service.grpc.undecodable import RefuseUndecodable
@@ -24,11 +25,16 @@ SPARE_THREADS = 8  # beyond the admitted jobs: health checks, reflection, reject
 
 class PlannerServer:
     def __init__(
-        self, host: str = "127.0.0.1", port: int = 50051, workers: int = 2, queue_size: int = 8
+        self,
+        host: str = "127.0.0.1",
+        port: int = 50051,
+        workers: int = 2,
+        queue_size: int = 8,
+        silent_limit: timedelta = SILENT_LIMIT,
     ):
         self.host, self.port = host, port
         self.pool = WorkerPool(workers, queue_size)
-        self.operations = OperationManager(self.pool)
+        self.operations = OperationManager(self.pool, silent_limit=silent_limit)
         self.health = health.HealthServicer()
         self._server: grpc.Server | None = None
         self._stopped = threading.Event()
@@ -60,6 +66,7 @@ class PlannerServer:
         for name in ("", SERVICE):
             self.health.set(name, health_pb2.HealthCheckResponse.SERVING)
         fields = {"address": f"{self.host}:{self.port}", "pids": self.pool.stats().pids}
+        fields["silent_limit_seconds"] = self.operations.silent_limit.total_seconds()
         log.info("serving", extra={"fields": {**fields, "store": _store_shown()}})
         return self.port
 

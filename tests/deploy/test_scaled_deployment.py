@@ -6,7 +6,8 @@ planners.conf, the replicas' addresses, are this machine's).
 Under load from retrying clients one replica is killed (SIGKILL, it and its workers): no
 call is lost, nginx takes the replica out (passive checks: its failed calls) and back in
 once it is restarted (as Docker's restart policy would), and an operation the killed
-replica was running is reported ABORTED by the others. Then another replica drains
+replica was running is reported ABORTED by the others (after their silent limit, set short
+here so that it has passed while the replica is down). Then another replica drains
 (SIGTERM, a rolling update): no call is lost either.
 """
 
@@ -33,7 +34,7 @@ from google.rpc import code_pb2
 
 from service.grpc.client import PlannerClient, metadata, response
 from service.grpc.gen import planner_pb2 as pb
-from service.grpc.operations import SILENT_LIMIT
+from service.grpc.operations import MIN_SILENT_LIMIT
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "store"))
 from storetest import new_database
@@ -46,6 +47,9 @@ PUBLISHED = "listen 8080 http2;"  # the line of deploy/nginx.conf that compose p
 REPLICAS = 3
 CLIENTS = 6
 DOWN_SECONDS = 10.0  # the killed replica down under load at least two of nginx's fail_timeouts
+# The replicas' $CELLSEQ_SILENT_LIMIT (s; compose's is 30), at most DOWN_SECONDS: the killed
+# replica's operation is ended by the others while it is down, not 30 s after the kill.
+SILENT_SECONDS = 10.0
 PHASE_TIMEOUT = 60.0  # s for what a phase waits for (balance, the replica back) to be seen
 HOME = [0.0, -1.9, 1.9, -1.571, -1.571, 0.0]
 GOAL = [0.5, -1.5, 1.5, -1.571, -1.571, 0.0]
@@ -214,6 +218,7 @@ def deployment(tmp_path, postgres_server):
     url = new_database(postgres_server)
     with ExitStack() as stack:
         env = {**os.environ, "CELLSEQ_DB": url, "XDG_CACHE_HOME": str(tmp_path / "cache")}
+        env["CELLSEQ_SILENT_LIMIT"] = f"{SILENT_SECONDS:g}"
         replicas = [
             Replica(_free_port(), env, tmp_path / f"replica-{k}.log") for k in range(REPLICAS)
         ]
@@ -231,7 +236,10 @@ def test_the_topology_is_the_one_compose_deploys():
     compose = yaml.safe_load((ROOT / "compose.yaml").read_text())
     services = compose["services"]
     assert services["planner-pg"]["deploy"]["replicas"] == REPLICAS
-    assert services["planner-pg"]["environment"]["CELLSEQ_DB"].startswith("postgresql://")
+    environment = services["planner-pg"]["environment"]
+    assert environment["CELLSEQ_DB"].startswith("postgresql://")
+    # one silent limit for every replica, one the server accepts
+    assert float(environment["CELLSEQ_SILENT_LIMIT"]) >= MIN_SILENT_LIMIT.total_seconds()
     mounts = {m.split(":")[0]: m.split(":")[1] for m in services["nginx"]["volumes"]}
     assert mounts == {
         "./deploy/nginx.conf": "/etc/nginx/nginx.conf",
@@ -341,7 +349,7 @@ def test_a_replica_killed_under_load_loses_no_call_and_comes_back(deployment):
             after_drain = load.served
             assert _until(lambda: load.served >= after_drain + 4 * CLIENTS)
         # the operation the victim was running: ended by the others once it stopped renewing
-        aborted = client.wait(orphan, timeout=SILENT_LIMIT.total_seconds() + 30)
+        aborted = client.wait(orphan, timeout=SILENT_SECONDS + 30)
     print(
         f"served {load.served} calls, {len(load.failed)} failed; while the replica was down"
         f" nginx tried it {_tried(down, victim.port)} times in {down_seconds:.0f} s"
@@ -354,3 +362,4 @@ def test_a_replica_killed_under_load_loses_no_call_and_comes_back(deployment):
     assert _tried(down, victim.port) <= 2 + down_seconds / 5 + 1
     assert others_served, f"{len(down)} calls in {down_seconds:.0f} s while one replica was down"
     assert aborted.done and aborted.error.code == code_pb2.ABORTED
+    assert f"no sign of life for {SILENT_SECONDS:g} s" in aborted.error.message  # the setting

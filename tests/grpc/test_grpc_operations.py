@@ -24,7 +24,7 @@ from typer.testing import CliRunner
 from service.cli.app import app
 from service.grpc.client import PlannerClient, field_violations, metadata, response
 from service.grpc.gen import planner_pb2 as pb
-from service.grpc.operations import RENEW_SECONDS, SILENT_LIMIT
+from service.grpc.operations import MIN_SILENT_LIMIT, RENEW_SECONDS, SILENT_LIMIT
 from service.grpc.server import PlannerServer
 from service.store import operations as records
 from service.store.db import open_store
@@ -179,23 +179,56 @@ def test_pages_of_operations(served):
     assert second.operations[0].name != first.operations[0].name
 
 
-def test_an_operation_whose_server_stopped_renewing_is_aborted(served):
-    _, client = served
+def _silent(name: str, seconds: float) -> None:
+    """A running operation of a server elsewhere, last renewed ``seconds`` ago."""
     store = open_store()
     try:
-        record, _ = records.create(store, "operations/gone", "Train", "elsewhere:1", None, "x")
+        records.create(store, name, "Train", "elsewhere:1", None, "x")
         with store.write() as conn:
-            old = records.now() - SILENT_LIMIT - timedelta(seconds=1)
             conn.execute(
                 update(records.TABLE)
-                .where(records.TABLE.c.name == record.name)
-                .values(state="running", updated_at=old)
+                .where(records.TABLE.c.name == name)
+                .values(state="running", updated_at=records.now() - timedelta(seconds=seconds))
             )
     finally:
         store.close()
+
+
+def test_an_operation_whose_server_stopped_renewing_is_aborted(served):
+    _, client = served
+    _silent("operations/gone", SILENT_LIMIT.total_seconds() + 1)
     op = client.operation("operations/gone")
     assert op.done and op.error.code == code_pb2.ABORTED
+    assert "no sign of life for 30 s" in op.error.message
     assert metadata(op).state == pb.OPERATION_STATE_FAILED
+
+
+def test_the_silent_limit_is_a_server_option_with_a_floor(served):
+    _, client = served
+    _silent("operations/quiet", 8.0)
+    assert not client.operation("operations/quiet").done  # 8 s: within the default limit
+    shorter = PlannerServer("127.0.0.1", 0, 1, 0, silent_limit=timedelta(seconds=7))
+    port = shorter.start()
+    try:
+        with PlannerClient(f"127.0.0.1:{port}") as other:
+            op = other.operation("operations/quiet")
+    finally:
+        shorter.stop(grace=0.5)
+    assert op.done and op.error.code == code_pb2.ABORTED
+    assert "no sign of life for 7 s" in op.error.message
+    floor = f"at least {MIN_SILENT_LIMIT.total_seconds():g} s"
+    with pytest.raises(ValueError, match=floor):
+        PlannerServer(silent_limit=MIN_SILENT_LIMIT - timedelta(milliseconds=1))
+    cli = CliRunner()
+    for args, env, reason in (
+        (["--silent-limit", "5"], {}, floor),
+        ([], {"CELLSEQ_SILENT_LIMIT": "2"}, floor),
+        (["--silent-limit", "nan"], {}, "nan: not a number of seconds"),
+    ):
+        refused = cli.invoke(app, ["serve", "--port", "0", *args], env=env)
+        assert refused.exit_code == 2, refused.output
+        shown = " ".join(refused.output.split())
+        assert "'--silent-limit' ($CELLSEQ_SILENT_LIMIT)" in shown and reason in shown, shown
 
 
 def test_another_replica_answers_cancels_and_a_stopping_one_aborts(served):
