@@ -7,9 +7,13 @@ boxes and coal's narrow phase in one C++ call per state, per batch or per straig
 That is the planner's inner loop, and the segment certificate with the hull and mesh
 distances it needs runs there too; voxel fields as well (the same grid lookups and the same
 boundary surface as robots.voxels; a mesh body's triangles tested against the voxels the
-grid says they cover). Robot links with collision spheres (robots.spheres: their union
-holds the link) try them first: a pair or a voxel field they keep clear of needs no coal
-call and no triangle, an occupied voxel at a centre inside the link is a collision.
+grid says they cover), and per link that few joints move (the UR5's shoulder, upper arm and
+forearm) cells of those joints proven clear of a field once, with the margin grown by how far
+the link moves within the cell, so that states there need no triangle; a cell not clear keeps
+the triangle that last hit in it, tried first. Robot links with collision spheres
+(robots.spheres: their union holds the link) try them first: a pair or a voxel field they
+keep clear of needs no coal call and no triangle, an occupied voxel at a centre inside the
+link is a collision.
 Contact names and clearances stay in python-fcl.
 tests/test_statecheck.py holds both routes to the same answers.
 """

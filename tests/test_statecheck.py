@@ -295,3 +295,61 @@ def test_voxel_distances_bound_the_distance_to_the_voxels_from_below() -> None:
     assert np.all(got <= true)
     inside = np.all((points >= origin) & (points < origin + np.array(mask.shape) * size), axis=1)
     assert np.all(true[inside] - got[inside] <= np.sqrt(3) * size + 1e-9)
+
+
+def _observed_model(robot, cell, cameras: tuple[str, ...] | None, policy: str):
+    """tests/observedworlds.py's model of what ``cameras`` see, the robot at home, under
+    ``policy`` (that module builds the conservative one alone)."""
+    if policy == "conservative":
+        return conservative_model(robot, cell, cameras)
+    from robots.observation import Observation, observed_model
+    from robots.sensors import Scene, robot_meshes
+
+    sensors = [
+        s for s in cell.sensors if s.mount is None and (cameras is None or s.name in cameras)
+    ]
+    seen = cell.model_copy(update={"sensors": sensors})
+    at_home = robot_meshes(CollisionWorld.for_cell(robot, seen, "drill-5"), robot.home)
+    observation = Observation.for_cell(seen)
+    rng = np.random.default_rng(0)
+    observation.integrate(*Scene(seen, at_home).capture_all(sensors, robot, robot.home, rng))
+    return seen, observed_model(seen, observation, at_home, policy)
+
+
+@pytest.mark.parametrize(
+    ("policy", "cameras"),
+    [("conservative", None), ("conservative", ("cam-front", "cam-top")), ("optimistic", None)],
+)
+def test_voxel_cells_keep_every_answer(ur5, ur5_cell, policy: str, cameras) -> None:
+    """The voxel clearance cells and the triangles that hit last (``use_cells``) change no
+    answer: on random configurations about home and across the joint range, states and
+    straight motions, in the conservative and the optimistic model, the checker with them
+    answers as with them off (the cells filled in between), and they were used."""
+    seen, model = _observed_model(ur5, ur5_cell, cameras, policy)
+    world = CollisionWorld(ur5, "drill-5", model.bodies, seen, voxels=model.voxels)
+    checker = world.native
+    assert checker is not None and world.voxels
+    rng = np.random.default_rng(3)
+    qs = np.vstack(
+        [_configurations(ur5, ur5.home[None], 1500, 0, seed=3)]
+        + [
+            np.clip(ur5.home + rng.normal(0, s, (1500, ur5.nq)), ur5.lower, ur5.upper)
+            for s in (0.005, 0.02, 0.1, 0.4)
+        ]
+    )
+    paths = [np.array([qs[i], qs[i + 1]]) for i in range(0, 600, 2)]
+    answers = {}
+    for use in (True, False, True):
+        checker.use_cells = use
+        states = checker.valid_mask(qs)
+        motions = [checker.path_free(p, 0.01, 8) for p in paths]
+        answers.setdefault(use, []).append((states, motions))
+    (on, motions_on), (off, motions_off), (again, motions_again) = (
+        answers[True][0],
+        answers[False][0],
+        answers[True][1],
+    )
+    assert np.array_equal(on, off) and np.array_equal(again, off)
+    assert motions_on == motions_off == motions_again
+    assert 0.02 < off.mean() < 0.98, "the sample should hold both answers in number"
+    assert checker.cell_count > 0, "the cells were not used"

@@ -28,6 +28,7 @@
 #include <optional>
 #include <stdexcept>
 #include <string>
+#include <unordered_map>
 #include <vector>
 
 namespace py = pybind11;
@@ -44,6 +45,12 @@ constexpr double kPad = 1e-6;
 constexpr size_t kWitnesses = 4;
 // Vertices of a mesh body looked up in the voxels before its triangles are walked.
 constexpr size_t kSurfacePoints = 32;
+// Voxel clearance cells (Checker::cell_entry): bodies moved by at most this many joint
+// coordinates get them, each cell this far (m) from its centre in body motion, at most
+// kCellLimit cells a (body, voxel field), after which states are tested one by one.
+constexpr size_t kCellCoords = 3;
+constexpr double kCellMotion = 4e-3;
+constexpr size_t kCellLimit = 1 << 18;
 
 // The ray p + t·d (t > 0) against a triangle (Möller–Trumbore): 0 if it misses, else +1
 // where it leaves through the triangle's front (d along the normal), -1 where it enters.
@@ -367,6 +374,22 @@ struct State {
 
 enum class Verdict { kFree, kSplit, kContact };
 
+// Cells of the joint coordinates a body's pose depends on (a box of ``width`` about
+// ``(i + 0.5)·width`` per coordinate), each found clear of one voxel field or not at its
+// centre: clear when, with the margin grown by ``motion`` (how far any point of the body
+// moves within the cell: reach · width / 2 summed over the coordinates), its surface meets
+// no voxel and holds none and it lies in none. Then at every state of the cell its surface
+// keeps the margin from the voxels, and what lies inside what cannot change without the
+// surfaces meeting: the state's own test would find it clear. A cell not clear keeps a
+// triangle to try first (Checker::free): the last that hit in it.
+constexpr int kClearCell = -2;
+struct Cells {
+  std::vector<int> coords;  // none: no cells for this (body, field)
+  std::vector<double> width;
+  double motion = 0;
+  std::unordered_map<uint64_t, int> cells;  // kClearCell, or a triangle to try first (-1: none)
+};
+
 void require(bool ok, const std::string& what) {
   if (!ok) throw std::invalid_argument(what);
 }
@@ -605,6 +628,16 @@ class Checker {
 
   // Whether the spheres are tried before coal (on by default; off only to measure them).
   bool use_spheres = true;
+  // Whether voxel clearance cells and the triangles that hit last are tried (Cells; on by
+  // default; off to measure them and to compare answers).
+  bool use_cells = true;
+
+  // How many voxel clearance cells have been filled, over all (body, voxel field) pairs.
+  size_t cell_count() const {
+    size_t n = 0;
+    for (const Cells& c : cells_) n += c.cells.size();
+    return n;
+  }
 
   // The pairs to check, in the order to check them (again to reorder them: voxel fields stay).
   void set_pairs(const Array<int>& pairs) {
@@ -688,6 +721,8 @@ class Checker {
       else
         vcolliders_.emplace_back(std::nullopt);
       vdistances_.emplace_back(bodies_[g].geometry.get(), voxels_[f].surface.get());
+      cells_.push_back(cells_of(g));
+      last_hit_.push_back(-1);
       vhull_distances_.emplace_back(bodies_[g].hull.get(), voxels_[f].surface.get());
     }
   }
@@ -849,6 +884,10 @@ class Checker {
   std::vector<Mat3> joint_rot_, rot_;
   mutable std::vector<std::pair<Vec3, double>> near_;  // spheres_apart's scratch
   std::vector<size_t> unsure_;         // free's voxel pairs left to their triangles
+  std::vector<Cells> cells_;           // per voxel pair (cell_entry)
+  std::vector<int> last_hit_;          // per voxel pair: the triangle that hit last, or -1
+  std::vector<int*> unsure_hit_;       // per unsure_ entry: where its hitting triangle goes
+  std::vector<double> cell_q_;         // cell_entry's scratch configuration
   std::vector<Vec3> joint_pos_, pos_, lo_, hi_, centre_;
 
   // The same states as robots.motion.densify: per segment, ceil(max |Δq| / resolution) steps.
@@ -963,10 +1002,21 @@ class Checker {
   bool free(const double* q) {
     pose(q);
     unsure_.clear();
+    unsure_hit_.clear();
     for (size_t k = 0; k < vpairs_.size(); ++k) {
       Settled s = voxels_settled(k);
       if (s == Settled::kHit) return false;
-      if (s == Settled::kUnsure) unsure_.push_back(k);
+      if (s == Settled::kClear) continue;
+      int* cell = use_cells ? cell_entry(k, q) : nullptr;
+      if (cell != nullptr && *cell == kClearCell) continue;
+      int* hit = cell != nullptr ? cell : &last_hit_[k];
+      // The triangle that hit last (in this cell) first: nearby states mostly hit there too.
+      auto [g, f] = vpairs_[k];
+      if (use_cells && *hit >= 0 &&
+          triangle_touches(bodies_[g].tree, *hit, voxels_[f], rot_[g], pos_[g], margin_))
+        return false;
+      unsure_.push_back(k);
+      unsure_hit_.push_back(hit);
     }
     for (size_t k = 0; k < pairs_.size(); ++k) {
       auto [a, b] = pairs_[k];
@@ -975,8 +1025,8 @@ class Checker {
       coal::Transform3s ta(rot_[a], pos_[a]), tb(rot_[b], pos_[b]);
       if (colliders_[k](ta, tb, request_, result_)) return false;
     }
-    for (size_t k : unsure_)
-      if (touches_voxels(k)) return false;
+    for (size_t i = 0; i < unsure_.size(); ++i)
+      if (touches_voxels(unsure_[i], *unsure_hit_[i])) return false;
     return true;
   }
 
@@ -1005,77 +1055,167 @@ class Checker {
   }
 
   // Body against voxels at the current pose, once voxels_settled is unsure: its surface
-  // crossing theirs, or holding some of them.
-  bool touches_voxels(size_t k) {
+  // crossing theirs, or holding some of them. A mesh's triangle that hits goes to ``hit``.
+  bool touches_voxels(size_t k, int& hit) {
     auto [g, f] = vpairs_[k];
     const Voxels& v = voxels_[f];
-    if (!bodies_[g].tree.empty()) {
-      if (triangles_touch(bodies_[g].tree, v, g)) return true;
+    const TriangleTree& tree = bodies_[g].tree;
+    if (!tree.empty()) {
+      int found = triangles_touch(tree, v, rot_[g], pos_[g], margin_);
+      if (found >= 0) {
+        hit = found;
+        return true;
+      }
     } else {
       result_.clear();
       coal::Transform3s tb(rot_[g], pos_[g]);
       if ((*vcolliders_[k])(tb, coal::Transform3s::Identity(), request_, result_)) return true;
     }
-    return holds_voxels(g, v);
+    return holds_voxels(g, v, rot_[g], pos_[g], lo_[g], hi_[g]);
+  }
+
+  // Voxel pair k's entry for the cell that holds q (Cells), its verdict found at its first
+  // query; nullptr where the pair has no cells, or no room for more.
+  int* cell_entry(size_t k, const double* q) {
+    Cells& c = cells_[k];
+    if (c.coords.empty()) return nullptr;
+    uint64_t key = 0;
+    std::vector<double>& qc = cell_q_;
+    qc.assign(q, q + nq_);
+    for (size_t i = 0; i < c.coords.size(); ++i) {
+      double index = std::floor(q[c.coords[i]] / c.width[i]);
+      if (std::abs(index) >= (1 << 20)) return nullptr;
+      key = key << 21 | static_cast<uint64_t>(static_cast<int64_t>(index) + (1 << 20));
+      qc[c.coords[i]] = (index + 0.5) * c.width[i];
+    }
+    auto found = c.cells.find(key);
+    if (found != c.cells.end()) return &found->second;
+    if (c.cells.size() >= kCellLimit) return nullptr;
+    auto [g, f] = vpairs_[k];
+    const Voxels& v = voxels_[f];
+    const Body& body = bodies_[g];
+    Mat3 r;
+    Vec3 p;
+    chain_pose(g, qc.data(), r, p);
+    double grown = margin_ + c.motion;
+    Vec3 centre = p + r * body.center, h = r.cwiseAbs() * body.half;
+    Vec3 pad = Vec3::Constant(grown + kPad);
+    int entry = kClearCell;
+    if (v.any_within(centre - h - pad, centre + h + pad)) {
+      int near = triangles_touch(body.tree, v, r, p, grown);  // a guess at where states hit
+      if (near >= 0 || holds_voxels(g, v, r, p, centre - h, centre + h)) entry = near;
+    }
+    return &c.cells.emplace(key, entry).first->second;
+  }
+
+  // Body g's world pose at configuration q, from its own joint chain (the current state,
+  // pose()'s, left as it is).
+  void chain_pose(int g, const double* q, Mat3& r, Vec3& p) const {
+    int chain[64], n = 0;
+    for (int j = bodies_[g].joint; j > 0; j = joints_[j].parent) chain[n++] = j;
+    Mat3 jr = Mat3::Identity();
+    Vec3 jp = Vec3::Zero();
+    while (n--) {
+      const Joint& jt = joints_[chain[n]];
+      jp += jr * jt.trans;
+      jr = jr * jt.rot;
+      double value = q[jt.idx_q];
+      if (jt.revolute)
+        jr = jr * Eigen::AngleAxisd(value, jt.axis).toRotationMatrix();
+      else
+        jp += jr * jt.axis * value;
+    }
+    r = jr * bodies_[g].rot;
+    p = jp + jr * bodies_[g].trans;
+  }
+
+  // The cells of a moving mesh body against a voxel field (Cells), where its pose depends
+  // on few enough coordinates that moved by reach the certificate's radii; none otherwise.
+  Cells cells_of(int g) const {
+    Cells c;
+    if (!certifying_ || bodies_[g].tree.empty()) return c;
+    std::vector<int> coords;
+    for (int j = bodies_[g].joint; j > 0; j = joints_[j].parent) coords.push_back(joints_[j].idx_q);
+    if (coords.size() > kCellCoords) return c;
+    for (int i : coords) {
+      double reach = reach_[g * nq_ + i];
+      if (!(reach > 0) || !std::isfinite(reach) || !revolute_[i]) return c;
+      c.width.push_back(2 * kCellMotion / (coords.size() * reach));
+      c.motion += reach * c.width.back() / 2;
+    }
+    c.coords = coords;
+    return c;
   }
 
   // Whether a connected set of the voxels lies wholly inside body g (its surface meeting
   // none of them): a set's anchor voxel within the body's box with its centre inside it.
   // (For a primitive coal already finds the voxels' surface inside the solid shape; the test
   // is kept for every body alike.)
-  bool holds_voxels(int g, const Voxels& v) const {
-    if (!v.any_in(v.anchor_sums, lo_[g], hi_[g])) return false;
+  bool holds_voxels(int g, const Voxels& v, const Mat3& r, const Vec3& p, const Vec3& lo,
+                    const Vec3& hi) const {
+    if (!v.any_in(v.anchor_sums, lo, hi)) return false;
     int a[3], b[3];
-    v.range(lo_[g], hi_[g], a, b);
+    v.range(lo, hi, a, b);
     // The anchors of each x slice of the box: a run of the ascending list, from one search.
     for (int x = a[0]; x < b[0]; ++x) {
       auto it = std::lower_bound(v.anchor_list.begin(), v.anchor_list.end(), v.at(x, a[1], 0));
       for (size_t end = v.at(x, b[1] - 1, v.nz); it != v.anchor_list.end() && *it < end; ++it) {
         int y = static_cast<int>(*it / v.nz % v.ny), z = static_cast<int>(*it % v.nz);
         if (y < a[1] || y >= b[1] || z < a[2] || z >= b[2]) continue;
-        if (inside(bodies_[g], rot_[g].transpose() * (v.centre(x, y, z) - pos_[g]))) return true;
+        if (inside(bodies_[g], r.transpose() * (v.centre(x, y, z) - p))) return true;
       }
     }
     return false;
   }
 
 
-  // Any triangle of a mesh body within ``margin_`` of an obstacle voxel (each voxel grown by
-  // the margin): down the body's triangle tree, a node kept while its box, posed, has
-  // voxels near it (the summed-volume table), then each leaf triangle against the voxels
-  // its box covers. Several times cheaper than coal's mesh against the voxels' surface,
-  // and the same answer where the body's surface meets the voxels (a body wholly inside
-  // them meets them too: the anchor lookup before it is a shortcut; voxels wholly inside
-  // the body are `holds_voxels`').
-  bool triangles_touch(const TriangleTree& tree, const Voxels& v, int g) const {
-    const Mat3& r = rot_[g];
-    const Vec3& p = pos_[g];
+  // The first triangle of a mesh body (posed by r, p) within ``margin`` of an obstacle voxel
+  // (each voxel grown by the margin along every axis), -1 for none: down the body's triangle
+  // tree, a node kept while its box, posed, has voxels near it (the summed-volume table),
+  // then each leaf triangle against the voxels its box covers. Several times cheaper than
+  // coal's mesh against the voxels' surface, and the same answer where the body's surface
+  // meets the voxels (a body wholly inside them meets them too: the anchor lookup before
+  // it is a shortcut; voxels wholly inside the body are `holds_voxels`').
+  int triangles_touch(const TriangleTree& tree, const Voxels& v, const Mat3& r, const Vec3& p,
+                      double margin) const {
     Mat3 ar = r.cwiseAbs();
-    double h = v.size / 2 + margin_;
-    Vec3 pad = Vec3::Constant(margin_ + kPad);
-    return tree.any_leaf(
+    Vec3 pad = Vec3::Constant(margin + kPad);
+    int hit = -1;
+    tree.any_leaf(
         [&](const Vec3& lo, const Vec3& hi) {
           Vec3 c = p + r * ((lo + hi) / 2), half = (hi - lo) / 2;
-          if (v.ball_clear(c, half.norm(), margin_ + kPad)) return false;
+          if (v.ball_clear(c, half.norm(), margin + kPad)) return false;
           Vec3 e = ar * half + pad;
           return v.any_within(c - e, c + e);
         },
         [&](int first, int count) {
-          for (int i = first; i < first + count; ++i) {
-            const auto& t = tree.triangles[i];
-            Vec3 a = p + r * tree.vertices[t[0]], b = p + r * tree.vertices[t[1]],
-                 c = p + r * tree.vertices[t[2]];
-            int lo[3], hi[3];
-            if (!v.range(a.cwiseMin(b).cwiseMin(c) - pad, a.cwiseMax(b).cwiseMax(c) + pad, lo, hi))
-              continue;
-            for (int x = lo[0]; x < hi[0]; ++x)
-              for (int y = lo[1]; y < hi[1]; ++y)
-                for (int z = lo[2]; z < hi[2]; ++z)
-                  if (v.mask[v.at(x, y, z)] && triangle_box(a, b, c, v.centre(x, y, z), h))
-                    return true;
-          }
+          for (int i = first; i < first + count; ++i)
+            if (triangle_touches(tree, i, v, r, p, margin)) {
+              hit = i;
+              return true;
+            }
           return false;
         });
+    return hit;
+  }
+
+  // Whether triangle i of the tree (posed by r, p) lies within ``margin`` of an obstacle
+  // voxel, as triangles_touch tests each.
+  bool triangle_touches(const TriangleTree& tree, int i, const Voxels& v, const Mat3& r,
+                        const Vec3& p, double margin) const {
+    const auto& t = tree.triangles[i];
+    Vec3 a = p + r * tree.vertices[t[0]], b = p + r * tree.vertices[t[1]],
+         c = p + r * tree.vertices[t[2]];
+    Vec3 pad = Vec3::Constant(margin + kPad);
+    double h = v.size / 2 + margin;
+    int lo[3], hi[3];
+    if (!v.range(a.cwiseMin(b).cwiseMin(c) - pad, a.cwiseMax(b).cwiseMax(c) + pad, lo, hi))
+      return false;
+    for (int x = lo[0]; x < hi[0]; ++x)
+      for (int y = lo[1]; y < hi[1]; ++y)
+        for (int z = lo[2]; z < hi[2]; ++z)
+          if (v.mask[v.at(x, y, z)] && triangle_box(a, b, c, v.centre(x, y, z), h)) return true;
+    return false;
   }
 
   // ----------------------------------------------------------------- the certificate
@@ -1279,6 +1419,8 @@ PYBIND11_MODULE(_statecheck, m) {
       .def("set_spheres", &Checker::set_spheres, py::arg("body"), py::arg("spheres"),
            py::arg("inside"))
       .def_readwrite("use_spheres", &Checker::use_spheres)
+      .def_readwrite("use_cells", &Checker::use_cells)
+      .def_property_readonly("cell_count", &Checker::cell_count)
       .def("set_pairs", &Checker::set_pairs, py::arg("pairs"))
       .def("add_voxels", &Checker::add_voxels, py::arg("mask"), py::arg("origin"),
            py::arg("size"), py::arg("vertices"), py::arg("faces"), py::arg("anchors"),

@@ -7,7 +7,8 @@ voxel fields of tests/bench/bench_collision.py). 'CAD only' is the observed worl
 without its voxel fields, on the same configurations. Each world is one compiled checker;
 ``use_spheres`` switches the prefilter off on the same object, so the two columns are the
 same code, states and machine, the prefilter the only difference (their answers are
-asserted equal). Motions: straight segments from a free state to another, densified at
+asserted equal). The voxel clearance cells (``use_cells``) fill on a world's first call of
+the states: that call is timed apart. Motions: straight segments from a free state to another, densified at
 the planner's 0.01 rad in one ``path_free`` call, and the segment certificate
 (``robots.certify.certify``) of the same segments.
 
@@ -80,10 +81,15 @@ def row(label: str, world: CollisionWorld, qs: np.ndarray, cad: CollisionWorld |
     """One table row's figures: µs a state (spheres, coal alone), CAD only's, µs a motion,
     ms a certificate; the mask."""
     checker = world.native
-    mask = checker.valid_mask(qs)
+    began = time.process_time()
+    mask = checker.valid_mask(qs)  # the first call: the voxel cells filled as it goes
+    first = (time.process_time() - began) / len(qs)
     checker.use_spheres = False
     assert np.array_equal(mask, checker.valid_mask(qs)), "the spheres changed an answer"
     checker.use_spheres = True
+    checker.use_cells = False
+    assert np.array_equal(mask, checker.valid_mask(qs)), "the voxel cells changed an answer"
+    checker.use_cells = True
     state = both(world, lambda: per_call(world.valid_mask, qs))
     cad_state = both(cad, lambda: per_call(cad.valid_mask, qs)) if cad is not None else None
     segments = motions(world, qs, MOTIONS, rng)
@@ -96,6 +102,7 @@ def row(label: str, world: CollisionWorld, qs: np.ndarray, cad: CollisionWorld |
     return {
         "label": label,
         "free": mask.mean(),
+        "first": first,
         "state": state,
         "cad": cad_state,
         "motion": motion,
@@ -139,9 +146,12 @@ def _line(r: dict) -> str:
     cad = ""
     if r["cad"] is not None:
         (k, k0) = r["cad"]
-        cad = f" | {k * 1e6:.1f} | {k0 * 1e6:.1f} | {s / k:.2f}× | {s0 / k0:.2f}×"
+        cad = (
+            f" | {k * 1e6:.1f} | {k0 * 1e6:.1f} | {s / k:.2f}× | {s0 / k0:.2f}×"
+            f" | {r['first'] * 1e6:.1f} | {r['first'] / k:.2f}×"
+        )
     else:
-        cad = " | | | | "
+        cad = " | | | | | | "
     return (
         f"| {r['label']} | {r['free']:.0%} | {s * 1e6:.1f} | {s0 * 1e6:.1f} | {s0 / s:.1f}×"
         f"{cad} | {m * 1e6:.0f} | {m0 * 1e6:.0f} | {m0 / m:.1f}× | {c * 1e3:.2f} | {c0 * 1e3:.2f} |"
@@ -156,6 +166,7 @@ def main() -> None:
     observed = [r for r in rows if r["cad"] is not None]
     ratios = [r["state"][0] / r["cad"][0] for r in observed]
     before = [r["state"][1] / r["cad"][1] for r in observed]
+    firsts = [r["first"] / r["cad"][0] for r in observed]
     if quick:
         return
     load_after = os.getloadavg()
@@ -170,20 +181,24 @@ def main() -> None:
             f"States: {n:,} a row, `valid_mask` in one call, best of {REPEATS}; 'spheres': the",
             "collision spheres tried before coal (robots.spheres), 'coal alone': the same checker",
             "with `use_spheres` off (same answers, asserted). 'CAD only': the observed world's",
-            "bodies without its voxel fields, same states. Motions: "
-            f"{MOTIONS} straight segments between",
+            "bodies without its voxel fields, same states; 'first call': the observed world's",
+            "first `valid_mask` of the row's states, its voxel clearance cells (robots/native:",
+            "a link's clearance of the voxels proven over a cell of the joints that move it)",
+            "filled as it goes, the best of the repeats after it reusing them (`use_cells` off:",
+            f"same answers, asserted). Motions: {MOTIONS} straight segments between",
             "free states (N(0, 0.15 rad) steps), each densified at 0.01 rad in one `path_free`",
             f"call; certificates: the first {CERTIFICATES} of them (`robots.certify.certify`).",
             "",
             "| states | free | µs a state, spheres | coal alone | gain | CAD only, spheres "
-            "| coal alone | observed ÷ CAD, spheres | coal alone | µs a motion, spheres "
+            "| coal alone | observed ÷ CAD, spheres | coal alone | first call µs "
+            "| first ÷ CAD | µs a motion, spheres "
             "| coal alone | gain | ms a certificate, spheres | coal alone |",
-            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
             *(_line(r) for r in rows),
             "",
             f"Target observed ÷ CAD ≤ {TARGET}× (time a state, spheres on in both): "
             f"{verdict(max(ratios) <= TARGET)} (worst {max(ratios):.2f}×, best {min(ratios):.2f}×; "
-            f"coal alone: worst {max(before):.2f}×).",
+            f"coal alone: worst {max(before):.2f}×; first call: worst {max(firsts):.2f}×).",
         ]
     )
     write_section(SECTION, body, area="collision")
