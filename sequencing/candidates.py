@@ -19,7 +19,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from sequencing.quantities import GEOMETRIC, is_grid, quantity
+from sequencing.quantities import GEOMETRIC, GRID_QUANTITIES, is_grid, quantity
 from sequencing.tasks import TaskSet
 
 QUANTITY_FAMILIES = ("attr", "attr_change", "rank", "first")
@@ -49,6 +49,9 @@ def candidate_quantities(tasksets: Sequence[TaskSet]) -> list[str]:
     kept: list[str] = []
     seen: list[list[np.ndarray]] = []
     for name in [*attributes, *GEOMETRIC]:
+        axis = GRID_QUANTITIES.get(name)
+        if axis is not None and not any(is_grid(ts.positions, axis) for ts in tasksets):
+            continue  # rows of a scatter: one a task, @x or @y again
         values = [quantity(ts, name) for ts in tasksets]
         if not any(_varies(v) for v in values):
             continue

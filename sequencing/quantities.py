@@ -35,7 +35,12 @@ GEOMETRIC: dict[str, str] = {
     "outline's shape",
     "@extreme": "1 for the task nearest each corner of the x-y bounding box of the part's "
     "tasks (the extremes a sheet is tacked at), else 0",
+    "@row": "the task's row (`grid_labels` along part-frame y: rows of a hole or region grid, "
+    "counted up from the lowest y), divided by the part's highest row; a candidate only where "
+    "some part is grid-like along y (`is_grid`)",
+    "@column": "the task's column, as @row along part-frame x",
 }
+GRID_QUANTITIES = {"@row": 1, "@column": 0}  # the axis whose coordinate groups the tasks
 OUTLINE_NEIGHBOURS = 8  # PCL's boundary estimation looks at a handful of nearest points
 GRID_TOLERANCE = 0.35  # coordinates within this share of the typical spacing share a row
 
@@ -98,6 +103,8 @@ def geometric(taskset: TaskSet, name: str) -> np.ndarray:
         return out
     if name == "@outline":
         return _open_angle(xy) / 360.0
+    if name in GRID_QUANTITIES:
+        return _share_of_max(grid_labels(pos, GRID_QUANTITIES[name]).astype(np.float64))
     if name == "@degree":
         return _share_of_max(taskset.adjacency.sum(axis=1).astype(np.float64))
     raise KeyError(name)

@@ -1,17 +1,31 @@
-"""A nonlinear ranker of the next task in context: gradient-boosted trees (LightGBM).
+"""A nonlinear ranker of the next task in context: priority keys, then gradient-boosted trees.
 
 A linear step model weighs its features against each other the same way at every step; a
-rule often does not ("the extremes first, the farthest of them next; then the nearest"),
-which is an interaction between features and with how far the order has come. The ranker
-scores each allowed candidate from the same columns as the step model (the candidate (S, l)
-features and the history features) plus the share of tasks done, with LightGBM's LambdaRank
-objective: each demo step is a query whose one relevant item is the task done. It is one of
-the families the cross-validation chooses among (`families`); LightGBM is imported only here.
+rule often does not. People state an order as priorities: "the frontier first, among it the
+highest curvature, then the nearest"; "this tool's tasks, then the nearest"; "the lowest row
+left, then along it". That is a lexicographic order over a few candidate columns, which no
+weighted sum reproduces when the first key comes in bands (a weight large enough to keep the
+band first also overrides the nearness within it). So the ranker has two parts:
+
+- *Keys*: up to MAX_KEYS signed columns, each with a tolerance: at each step the candidates
+  within `tolerance` × the step's range of the best on the first key stay, then the best of
+  those on the second, and so on (`Key`). They are fitted greedily by the expected share of
+  demo steps whose task is picked (a pick among t tied candidates counts 1/t), the first two
+  together (a band that only the second key resolves scores nothing alone).
+- *Trees*: LightGBM's LambdaRank over the candidate columns and the share of tasks done (each
+  demo step a query whose one relevant item is the task done) ranks what the keys leave tied.
+
+Whether the keys go first is chosen by leave-one-part-out next-task hits among the parts the
+ranker is fitted on (keys then trees, or the trees alone); the model family itself is chosen
+against the step model and the plan by the families' folds (`families`). The columns are the
+step model's (S, l) features and the history features. LightGBM is imported only here.
 """
 
 from __future__ import annotations
 
+import json
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -35,38 +49,210 @@ PARAMS: dict[str, Any] = {
     "seed": 0,
 }
 ROUNDS = 80
+MAX_KEYS = 4
+TOLERANCES = (0.0, 0.25)  # a key's top: within this share of the step's range of the best
+KEEP = 0.8  # a first key must keep the task done among its top at this share of steps
+FIRST_KEYS = 24  # first keys tried in pairs (of those that KEEP, the ones picking most alone)
+EPS = 1e-9
+LEVEL = 1e3  # a score step per key passed: far above any tree score
+
+
+@dataclass(frozen=True)
+class Key:
+    """Prefer high sign × column; candidates within tolerance × the step's range tie."""
+
+    column: int
+    sign: float
+    tolerance: float
+
+
+@dataclass(frozen=True)
+class Ranker:
+    """The keys (empty: the trees alone) and the LightGBM booster that breaks their ties."""
+
+    keys: tuple[Key, ...]
+    booster: Any
+
+    def num_feature(self) -> int:
+        return int(self.booster.num_feature())
+
+
+@dataclass(frozen=True)
+class _Steps:
+    """The steps of several parts' Choices stacked, over every signed column and tolerance."""
+
+    values: np.ndarray  # (C, K) sign × column of every key
+    tolerance: np.ndarray  # (K,)
+    span: np.ndarray  # (T, K) each step's range of each key over its candidates
+    step_of: np.ndarray  # (C,)
+    starts: np.ndarray  # (T,)
+    chosen: np.ndarray  # (T,) rows of the tasks done
+
+    @classmethod
+    def of(cls, data: Sequence[Choices]) -> _Steps:
+        used = [c for c in data if c.steps]
+        x = np.concatenate([c.x for c in used])
+        offsets = np.cumsum([0] + [len(c.x) for c in used[:-1]])
+        step_offsets = np.cumsum([0] + [c.steps for c in used[:-1]])
+        starts = np.concatenate([c.starts + o for c, o in zip(used, offsets, strict=True)])
+        step_of = np.concatenate([c.step_of + o for c, o in zip(used, step_offsets, strict=True)])
+        chosen = np.concatenate([c.chosen_rows + o for c, o in zip(used, offsets, strict=True)])
+        signed = np.concatenate([x, -x], axis=1)
+        values = np.tile(signed, len(TOLERANCES))
+        tolerance = np.repeat(np.array(TOLERANCES), signed.shape[1])
+        span = np.maximum.reduceat(values, starts) - np.minimum.reduceat(values, starts)
+        return cls(values, tolerance, span, step_of, starts, chosen)
+
+    def key(self, k: int, columns: int) -> Key:
+        signed = k % (2 * columns)
+        return Key(signed % columns, -1.0 if signed >= columns else 1.0, self.tolerance[k])
+
+    def narrow(self, current: np.ndarray, keys: np.ndarray) -> np.ndarray:
+        """(C, len(keys)) the candidates in `current` (C,) at the top of each key."""
+        v = self.values[:, keys]
+        best = np.maximum.reduceat(np.where(current[:, None], v, -np.inf), self.starts)
+        low = best - self.tolerance[keys] * self.span[:, keys] - EPS
+        return current[:, None] & (v >= low[self.step_of])
+
+    def hits(self, top: np.ndarray) -> np.ndarray:
+        """(K,) expected share of steps whose task done a uniform pick in each top picks."""
+        size = np.add.reduceat(top.astype(np.float64), self.starts)
+        return (top[self.chosen] / np.maximum(size, 1.0)).mean(axis=0)
+
+
+def fit_keys(data: Sequence[Choices]) -> tuple[Key, ...]:
+    """The priority keys (module doc) over the steps of `data`."""
+    steps = _Steps.of(data)
+    columns = data[0].x.shape[1]
+    every = np.arange(steps.values.shape[1])
+    all_rows = np.ones(len(steps.values), dtype=bool)
+    first = steps.narrow(all_rows, every)
+    keep = first[steps.chosen].mean(axis=0)
+    single = steps.hits(first)
+    kept = np.flatnonzero(keep >= KEEP)  # of those, the ones that narrow the most
+    tried = [int(k) for k in kept[np.argsort(-single[kept], kind="stable")][:FIRST_KEYS]]
+    best_hits, chosen = float(single.max()), [int(np.argmax(single))]
+    for k1 in tried:
+        pair = steps.hits(steps.narrow(first[:, k1], every))
+        if pair.max() > best_hits + EPS:
+            best_hits, chosen = float(pair.max()), [k1, int(np.argmax(pair))]
+    current = all_rows
+    for k in chosen:
+        current = steps.narrow(current, np.array([k]))[:, 0]
+    while len(chosen) < MAX_KEYS:
+        more = steps.hits(steps.narrow(current, every))
+        if more.max() <= best_hits + 0.5 / len(steps.chosen):  # not half a step better
+            break
+        best_hits = float(more.max())
+        chosen.append(int(np.argmax(more)))
+        current = steps.narrow(current, np.array(chosen[-1:]))[:, 0]
+    return tuple(steps.key(k, columns) for k in chosen)
+
+
+def key_levels(keys: Sequence[Key], x: np.ndarray, ok: np.ndarray) -> np.ndarray:
+    """(M, N) how many keys each allowed candidate stays at the top of, in turn."""
+    current = ok.copy()
+    level = np.zeros(ok.shape)
+    allowed_values = [np.where(ok, key.sign * x[..., key.column], np.nan) for key in keys]
+    for key, v in zip(keys, allowed_values, strict=True):
+        span = np.nanmax(v, axis=1, keepdims=True) - np.nanmin(v, axis=1, keepdims=True)
+        best = np.max(np.where(current, v, -np.inf), axis=1, keepdims=True)
+        current = current & (v >= best - key.tolerance * span - EPS)
+        level += current
+    return level
 
 
 def _rows(c: Choices) -> np.ndarray:
     return np.concatenate([c.x, c.progress[c.step_of][:, None]], axis=1)
 
 
-def fit_ranker(data: Sequence[Choices], rounds: int = ROUNDS) -> str:
-    """A LambdaRank booster over the steps of `data` (columns: theirs, then progress),
-    returned as LightGBM's model text (what the model file keeps)."""
+def _booster(data: Sequence[Choices], rounds: int) -> Any:
     import lightgbm
 
     used = [c for c in data if c.steps]
     x = np.concatenate([_rows(c) for c in used])
     y = np.concatenate([np.isin(np.arange(len(c.x)), c.chosen_rows).astype(float) for c in used])
     groups = np.concatenate([np.bincount(c.step_of, minlength=c.steps) for c in used])
-    booster = lightgbm.train(PARAMS, lightgbm.Dataset(x, y, group=groups), num_boost_round=rounds)
-    return str(booster.model_to_string())
+    return lightgbm.train(PARAMS, lightgbm.Dataset(x, y, group=groups), num_boost_round=rounds)
 
 
-def load_ranker(text: str) -> Any:
-    """The booster of a model text (`fit_ranker`); ValueError when LightGBM cannot read it."""
+def _next_task_hits(ranker: Ranker, data: Sequence[Choices]) -> float:
+    """Steps of `data` whose task done the ranker scores highest (ties shared)."""
+    hits = 0.0
+    for c in data:
+        if not c.steps:
+            continue
+        trees = ranker.booster.predict(_rows(c), num_threads=1)
+        for s in range(c.steps):
+            rows = np.flatnonzero(c.step_of == s)
+            x = c.x[rows][None]
+            score = (
+                trees[rows] + LEVEL * key_levels(ranker.keys, x, np.ones((1, len(rows)), bool))[0]
+            )
+            top = score >= score.max() - EPS
+            hits += top[c.chosen_rows[s] - c.starts[s]] / top.sum()
+    return hits
+
+
+def _keys_help(data: Sequence[Choices], rounds: int) -> bool:
+    """Whether keys then trees pick more held-out demo steps than the trees alone, leaving
+    out one part at a time (three folds at most); with fewer than two parts, yes."""
+    parts = sorted({c.part_id for c in data if c.steps})
+    if len(parts) < 2:
+        return True
+    folds = [parts[i :: min(3, len(parts))] for i in range(min(3, len(parts)))]
+    with_keys = alone = 0.0
+    for held in folds:
+        train = [c for c in data if c.part_id not in held and c.steps]
+        test = [c for c in data if c.part_id in held]
+        booster = _booster(train, rounds)
+        with_keys += _next_task_hits(Ranker(fit_keys(train), booster), test)
+        alone += _next_task_hits(Ranker((), booster), test)
+    return with_keys >= alone
+
+
+def fit_ranker(data: Sequence[Choices], rounds: int = ROUNDS) -> str:
+    """The ranker (module doc) over the steps of `data` (columns: theirs, then progress for
+    the trees), as JSON text holding the keys and LightGBM's model text (what the model file
+    keeps)."""
+    keys = fit_keys(data) if _keys_help(data, rounds) else ()
+    booster = _booster(data, rounds)
+    return json.dumps(
+        {
+            "keys": [
+                {"column": k.column, "sign": k.sign, "tolerance": float(k.tolerance)} for k in keys
+            ],
+            "trees": booster.model_to_string(),
+        }
+    )
+
+
+def load_ranker(text: str) -> Ranker:
+    """The ranker of a model text (`fit_ranker`; LightGBM's model text alone: trees without
+    keys); ValueError when it cannot be read."""
     import lightgbm
 
     try:
-        return lightgbm.Booster(model_str=text)
+        record = json.loads(text)
+    except ValueError:
+        record = {"keys": [], "trees": text}
+    try:
+        keys = tuple(
+            Key(int(k["column"]), float(k["sign"]), float(k["tolerance"])) for k in record["keys"]
+        )
+        booster = lightgbm.Booster(model_str=record["trees"])
+    except (KeyError, TypeError) as exc:
+        raise ValueError(f"not a ranker (keys and trees): {exc}") from exc
     except lightgbm.basic.LightGBMError as exc:
         raise ValueError(f"not a LightGBM model ({exc})") from exc
+    if any(not 0 <= k.column < booster.num_feature() - 1 for k in keys):
+        raise ValueError("a key's column is not among the trees' columns")
+    return Ranker(keys, booster)
 
 
-def ranker_scorer(booster: Any, n_active: int) -> Scorer:
-    """Scores of every allowed candidate: the booster on its columns and the step's
-    progress (t / n_active)."""
+def ranker_scorer(ranker: Ranker, n_active: int) -> Scorer:
+    """Scores of every allowed candidate: LEVEL per key it stays at the top of, plus the
+    trees on its columns and the step's progress (t / n_active)."""
 
     def score(t: int, x: np.ndarray, ok: np.ndarray) -> np.ndarray:
         out = np.full(ok.shape, -np.inf)
@@ -74,7 +260,8 @@ def ranker_scorer(booster: Any, n_active: int) -> Scorer:
         if len(rows):
             progress = np.full((len(rows), 1), t / max(n_active, 1))
             # one thread: LightGBM's pool costs more than a step's few dozen rows (12 -> 2 ms)
-            out[ok] = booster.predict(np.concatenate([rows, progress], axis=1), num_threads=1)
+            trees = ranker.booster.predict(np.concatenate([rows, progress], axis=1), num_threads=1)
+            out[ok] = trees + LEVEL * key_levels(ranker.keys, x, ok)[ok]
         return out
 
     return score

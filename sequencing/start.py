@@ -129,6 +129,10 @@ class StartData:
         if not hits.any():
             return w
         hits[np.diag_indices_from(hits)] += TIE  # a single key on a tie
+        # lists equally right: those with a corner of the part (a datum people measure from)
+        # before those that happen to fit as well (say the lowest boundary distance)
+        datum = np.array([n.startswith("datum:") for n in self.names] + [False] * len(self.names))
+        hits += 0.5 * TIE * (datum[:, None] | datum[None, :])
         k1, k2 = np.unravel_index(int(np.argmax(hits)), hits.shape)
         for k, size in ((k1, 1.0), (k2, SECOND_KEY)):
             if size == 1.0 or k2 != k1:

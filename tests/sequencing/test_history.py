@@ -217,3 +217,39 @@ def test_the_start_decision_list_takes_the_first_key_and_breaks_its_ties_with_th
     # all weights zero ties every task: a guess, counted as the chance of it
     right, count = data.hits(list(demos), np.zeros(len(data.names)))
     assert count == 4 and right == pytest.approx(sum(1 / ts.n for ts in parts))
+
+
+def test_the_rankers_keys_learn_a_tool_band_then_the_nearest_and_order_a_new_part_by_it():
+    """A weighted sum cannot keep a band first and the nearest within it; priority keys can."""
+    from sequencing.decoding import decode
+    from sequencing.ranker import Key, fit_keys, key_levels, load_ranker, ranker_scorer
+    from sequencing.simulate.rules import tool_then_nearest
+
+    rng = np.random.default_rng(5)
+    parts = []
+    for k in range(5):
+        ts = grid(f"t{k}", 4, 5, jitter=0.2, seed=20 + k)
+        tools = tuple(str(t) for t in rng.choice(["a-drill", "b-drill"], ts.n))
+        parts.append(TaskSet(**{**ts.__dict__, "tools": tools}))
+    spec, rule = FeatureSpec(("travel", "tool_change", "axis_sweep")), tool_then_nearest()
+    data = [
+        step_choices(ts.part_id, compile_part(ts, spec), rule_order(ts, rule)[None],
+                     HISTORY_NAMES)
+        for ts in parts[:4]
+    ]  # fmt: skip
+    keys = fit_keys(data)
+    names = (*spec.layout, *HISTORY_NAMES)
+    first = keys[0]
+    assert (names[first.column], first.sign) == ("tool_change", -1.0), keys
+    assert names[keys[1].column] in ("travel", "travel_rank") and keys[1].sign == -1.0, keys
+    # in turn: the first key keeps the lowest values of its column, the next the nearest of them
+    x = np.array([[[0.0, 0.5], [0.0, 0.2], [1.0, 0.1]]])
+    levels = key_levels((Key(0, -1.0, 0.0), Key(1, -1.0, 0.0)), x, np.ones((1, 3), bool))
+    np.testing.assert_array_equal(levels, [[1.0, 2.0, 0.0]])
+    ranker = load_ranker(fit_ranker(data))
+    assert ranker.keys == keys
+    held = parts[4]
+    part = compile_part(held, spec)
+    ref = rule_order(held, rule)
+    order = decode(part, HISTORY_NAMES, ranker_scorer(ranker, part.n_active), 1, int(ref[0]))
+    np.testing.assert_array_equal(order, ref)
