@@ -18,13 +18,13 @@ scores the same factors under its own reward (`compare`, `preference_log_likelih
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from sequencing.choices import Choices, Evidence, heldout
+from sequencing.choices import Choices, Evidence, heldout, step_choices
 from sequencing.features import FeatureSpec, PartFeatures, compile_part
 from sequencing.rewards import Reward
 from sequencing.rollout import order_features, order_tensors
@@ -108,6 +108,149 @@ def comparison_choices(
             blocks.append(phi[rows])
             chosen.append(rows.index(best))
     return Choices.stack(part_id, blocks, chosen, part.pair.shape[-1] + len(part.spec.set_names))
+
+
+@dataclass(frozen=True)
+class OrderSteps:
+    """Compared orders as a step model decodes them: each order's steps that had a choice,
+    rows as in `Choices`; the first step left out where a start model picks the first task
+    (the decoder never scores it, so weights moved there would change no decoded order).
+
+    A step model orders a part by its own likelihood ℓ_w(τ) = Σ_t log softmax(w·φ_t)[τ_t],
+    not by the summed scores w·Φ(τ) (the normalisers differ along the two orders, and a
+    feature constant among a step's candidates moves w·Φ without moving any choice), so a
+    preference is honoured by the step model when ℓ_w of the chosen order is the highest.
+    """
+
+    steps: Choices
+    member: np.ndarray  # (k, T) 1 where step t belongs to order i
+    drop_first: bool
+
+    @classmethod
+    def of(
+        cls,
+        part: PartFeatures,
+        orders: np.ndarray,
+        history: tuple[str, ...],
+        drop_first: bool,
+    ) -> OrderSteps:
+        blocks, chosen, owner = [], [], []
+        for i, order in enumerate(orders):
+            c = step_choices("", part, order[None], history)
+            for s in range(c.steps):
+                if drop_first and c.first[s]:
+                    continue
+                end = c.starts[s + 1] if s + 1 < c.steps else len(c.x)
+                blocks.append(c.x[c.starts[s] : end])
+                chosen.append(int(c.chosen_rows[s] - c.starts[s]))
+                owner.append(i)
+        width = part.pair.shape[-1] + len(part.spec.set_names) + len(history)
+        steps = Choices.stack("", blocks, chosen, width)
+        member = np.zeros((len(orders), len(blocks)))
+        member[owner, np.arange(len(blocks))] = 1.0
+        return cls(steps, member, drop_first)
+
+    def log_likelihood(self, w: np.ndarray) -> np.ndarray:
+        """ℓ of each order: (k,) for weights (F,), (S, k) for samples (S, F)."""
+        c = self.steps
+        if not c.steps:
+            return np.zeros(self.member.shape[0] if w.ndim == 1 else (len(w), len(self.member)))
+        logits = c.x @ np.atleast_2d(w).T  # (C, S)
+        top = np.maximum.reduceat(logits, c.starts, axis=0)
+        norm = top + np.log(np.add.reduceat(np.exp(logits - top[c.step_of]), c.starts, axis=0))
+        out = (self.member @ (logits[c.chosen_rows] - norm)).T  # (S, k)
+        return out[0] if w.ndim == 1 else out
+
+    def gradient(self, w: np.ndarray) -> np.ndarray:
+        """(k, F) ∇ℓ of each order at w: Σ_t φ_t(τ_t) − E_p[φ_t]."""
+        c = self.steps
+        if not c.steps:
+            return np.zeros((self.member.shape[0], c.x.shape[1]))
+        logits = c.x @ w
+        p = np.exp(logits - np.maximum.reduceat(logits, c.starts)[c.step_of])
+        p /= np.add.reduceat(p, c.starts)[c.step_of]
+        expected = np.add.reduceat(p[:, None] * c.x, c.starts, axis=0)
+        return self.member @ (c.x[c.chosen_rows] - expected)
+
+
+@dataclass(frozen=True)
+class StepComparison:
+    """One preference as the step model scores it: its orders' `OrderSteps` and its
+    Plackett–Luce factors over β ℓ_w (`factors`)."""
+
+    orders: OrderSteps
+    factors: tuple[tuple[int, tuple[int, ...]], ...]
+    rationality: float
+
+    def loss_grad(self, w: np.ndarray) -> tuple[float, np.ndarray]:
+        """Negative log-likelihood of the factors and its gradient in w."""
+        u = self.rationality * self.orders.log_likelihood(w)
+        grad_l = self.rationality * self.orders.gradient(w)
+        loss, grad = 0.0, np.zeros(len(w))
+        for best, among in self.factors:
+            rows = list(among)
+            top = u[rows].max()
+            p = np.exp(u[rows] - top)
+            p /= p.sum()
+            loss += float(top + np.log(np.exp(u[rows] - top).sum()) - u[best])
+            grad += p @ grad_l[rows] - grad_l[best]
+        return loss, grad
+
+    def agreement(self, w: np.ndarray) -> tuple[int, int]:
+        """(factors whose chosen order ℓ_w ranks above every other, factors the weights
+        could tell: orders with the chosen one's ℓ and ∇ℓ at w (mirror images under the
+        features) left out of its factor)."""
+        values, grads = self.orders.log_likelihood(w), self.orders.gradient(w)
+        agreed = decidable = 0
+        for best, among in self.factors:
+            others = [
+                i
+                for i in among
+                if i != best
+                and not (
+                    np.isclose(values[i], values[best], 1e-9, 1e-9)
+                    and np.allclose(grads[i], grads[best], 1e-9, 1e-9)
+                )
+            ]
+            if others:
+                decidable += 1
+                agreed += bool(values[best] > values[others].max())
+        return agreed, decidable
+
+    def fisher(self, w: np.ndarray) -> np.ndarray:
+        """(F, F) Gauss–Newton curvature of the factors at w: Σ_factors Cov_p(β ∇ℓ)."""
+        u = self.rationality * self.orders.log_likelihood(w)
+        g = self.rationality * self.orders.gradient(w)
+        out = np.zeros((len(w), len(w)))
+        for _, among in self.factors:
+            rows = list(among)
+            p = np.exp(u[rows] - u[rows].max())
+            p /= p.sum()
+            mean = p @ g[rows]
+            out += (g[rows] * p[:, None]).T @ g[rows] - np.outer(mean, mean)
+        return out
+
+
+def step_comparisons(
+    tasksets: Sequence[TaskSet],
+    prefs: Sequence[Preference],
+    spec: FeatureSpec,
+    history: tuple[str, ...],
+    rationality: float,
+    first_picked: Collection[str],
+) -> list[StepComparison]:
+    """Each preference as the step model over `spec` and `history` scores it; on the parts
+    `first_picked` the start model picks the first task (`OrderSteps`)."""
+    by_id = {ts.part_id: ts for ts in tasksets}
+    out = []
+    for part_id, of_part in by_part(prefs).items():
+        part = compile_part(by_id[part_id], spec)
+        drop = part_id in first_picked
+        for pref in of_part:
+            steps = OrderSteps.of(part, pref.checked(by_id[part_id]), history, drop)
+            factors = tuple((b, tuple(a)) for b, a in pref.factors())
+            out.append(StepComparison(steps, factors, rationality))
+    return out
 
 
 def by_part(prefs: Sequence[Preference]) -> dict[str, list[Preference]]:

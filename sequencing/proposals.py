@@ -84,15 +84,30 @@ def propose(
     values, phi = returns(model, part, candidates)
     kept = distinct_returns(values, phi)
     candidates, values, phi = candidates[kept], values[kept], phi[kept]
-    ranked = np.argsort(-values, kind="stable")
-    chosen = [int(ranked[0])]
-    while len(chosen) < min(k, len(candidates)):
-        rest = [i for i in ranked if i not in chosen]
-        far = {i: min(kendall_distance(candidates[i], candidates[j]) for j in chosen) for i in rest}
-        ok = [i for i in rest if far[i] >= min_distance]
-        chosen.append(int(ok[0]) if ok else max(rest, key=far.__getitem__))
+    chosen = diverse(candidates, np.argsort(-values, kind="stable"), k, min_distance)
     return [
         Proposal(candidates[i], float(values[i]), _contributions(model, phi[i])) for i in chosen
+    ]
+
+
+def diverse(orders: np.ndarray, ranked: np.ndarray, k: int, min_distance: float) -> list[int]:
+    """Up to k indices into `orders`, taken in the priority order `ranked`, each at least
+    `min_distance` from those taken (the most distant one where none is far enough)."""
+    chosen = [int(ranked[0])]
+    while len(chosen) < min(k, len(orders)):
+        rest = [int(i) for i in ranked if i not in chosen]
+        far = {i: min(kendall_distance(orders[i], orders[j]) for j in chosen) for i in rest}
+        ok = [i for i in rest if far[i] >= min_distance]
+        chosen.append(ok[0] if ok else max(rest, key=far.__getitem__))
+    return chosen
+
+
+def as_proposals(model: Model, part: PartFeatures, orders: np.ndarray) -> list[Proposal]:
+    """The orders as proposals: each with its return and per-feature split under the reward."""
+    values, phi = returns(model, part, orders)
+    return [
+        Proposal(o, float(v), _contributions(model, f))
+        for o, v, f in zip(orders, values, phi, strict=True)
     ]
 
 

@@ -3,9 +3,18 @@
 The reward's uncertainty is the Laplace posterior stored with a trained linear model
 (`posterior`). A question is the pair among the
 part's diverse proposals that maximises the mutual information between the answer and the
-weights (BALD): H(E_w[p]) − E_w[H(p)], p = σ(β w·(Φ(a) − Φ(b))) the Bradley–Terry chance
+weights (BALD): H(E_w[p]) − E_w[H(p)], p = σ(β (u_w(a) − u_w(b))) the Bradley–Terry chance
 that a is preferred, over posterior samples of w, β the judge's rationality the model was
 fitted with (1 before any answer). The random baseline picks a pair uniformly.
+
+What is uncertain is what orders the part: a model that plans scores an order by its return,
+u_w = w·Φ, and its proposals are the best returns; a model that decodes with its step model
+(`decoding`) orders the part by that model's likelihood, u_w = ℓ_w (`preferences.OrderSteps`),
+so the question is about the step model's weights (`posterior.step_posterior_samples`) and
+the orders it is chosen among are the ones the step model would decode: its own, its greedy
+orders under posterior samples of its weights (orders the model may come to give after an
+answer), then the plan's proposals, diverse as `proposals.diverse` takes them. An answer
+between two of them says which way the decoded order should move.
 
 A question already answered is not asked again: pairs (or, for a ranking, sets) of orders
 that an earlier answer about the part compared together are left out while others remain,
@@ -25,15 +34,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sequencing import decoding
 from sequencing.model import Model
-from sequencing.posterior import posterior_samples
-from sequencing.preferences import DEFAULT_RATIONALITY
-from sequencing.proposals import Proposal, propose, returns
+from sequencing.posterior import posterior_samples, step_posterior_samples
+from sequencing.preferences import DEFAULT_RATIONALITY, OrderSteps
+from sequencing.proposals import MIN_DISTANCE, Proposal, as_proposals, diverse, propose, returns
+from sequencing.sequencer import canonical
+from sequencing.start import start_task
 from sequencing.tasks import TaskSet
 
 SAMPLES = 128  # posterior samples per question
 PROPOSALS = 6  # proposals the pair is chosen among (15 pairs)
 MAX_RANKED = 5  # orders a ranking question weighs exactly (120 rankings)
+DECODED = 16  # posterior samples a step model's greedy order is decoded under, per question
 
 
 class QuestionError(ValueError):
@@ -68,15 +81,24 @@ def ranking_probabilities(
 ) -> tuple[np.ndarray, np.ndarray]:
     """((k!, k) every ranking of the k orders, best first; (S, k!) its Plackett–Luce
     probability under each sample of w)."""
-    perms = np.array(list(itertools.permutations(range(len(phi)))))
-    u = (rationality * (samples @ phi.T))[:, perms]  # (S, k!, k) utilities in ranked order
-    below = np.logaddexp.accumulate(u[..., ::-1], axis=-1)[..., ::-1]
-    return perms, np.exp((u - below).sum(axis=-1))
+    return _rankings(rationality * (samples @ phi.T))
+
+
+def _rankings(u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """`ranking_probabilities` from (S, k) utilities of the orders under each sample."""
+    perms = np.array(list(itertools.permutations(range(u.shape[1]))))
+    ranked = u[:, perms]  # (S, k!, k) utilities in ranked order
+    below = np.logaddexp.accumulate(ranked[..., ::-1], axis=-1)[..., ::-1]
+    return perms, np.exp((ranked - below).sum(axis=-1))
 
 
 def ranking_information(samples: np.ndarray, phi: np.ndarray, rationality: float = 1.0) -> float:
     """Mutual information of the expert's ranking of the orders (rows of Φ) with w."""
-    _, p = ranking_probabilities(samples, phi, rationality)
+    return _ranking_information(rationality * (samples @ phi.T))
+
+
+def _ranking_information(u: np.ndarray) -> float:
+    _, p = _rankings(u)
     return float(_entropy(p.mean(axis=0)) - _entropy(p).mean())
 
 
@@ -84,7 +106,12 @@ def information(
     samples: np.ndarray, phi_a: np.ndarray, phi_b: np.ndarray, rationality: float = 1.0
 ) -> tuple[float, float]:
     """(mutual information of the answer with w, predictive P(a ≻ b))."""
-    perms, p = ranking_probabilities(samples, np.stack([phi_a, phi_b]), rationality)
+    return _information(rationality * (samples @ np.stack([phi_a, phi_b]).T))
+
+
+def _information(u: np.ndarray) -> tuple[float, float]:
+    """`information` from (S, 2) utilities of the pair under each sample."""
+    perms, p = _rankings(u)
     mean = p.mean(axis=0)
     return float(_entropy(mean) - _entropy(p).mean()), float(mean[perms[:, 0] == 0][0])
 
@@ -107,10 +134,9 @@ def ask(
     """The question to put to the expert about this part (module doc); `answered`: the
     orders (task indices) of each earlier answer about it."""
     rng = np.random.default_rng(seed)
-    offered, draws, phi = _pool(model, taskset, strategy, proposals, samples, rng, seed)
+    offered, u = _pool(model, taskset, strategy, proposals, samples, rng, seed)
     pairs = _unasked(offered, itertools.combinations(range(len(offered)), 2), answered)
-    beta = judge_rationality(model)
-    scored = [(*information(draws, phi[i], phi[j], beta), i, j) for i, j in pairs]
+    scored = [(*_information(u[:, [i, j]]), i, j) for i, j in pairs]
     if strategy == "active":
         gain, p_first, i, j = max(scored, key=lambda s: s[0])
     else:
@@ -134,17 +160,16 @@ def ask_ranking(
     if not 2 <= k <= MAX_RANKED:
         raise QuestionError(f"orders to rank: 2 to {MAX_RANKED}, got {k}")
     rng = np.random.default_rng(seed)
-    offered, draws, phi = _pool(model, taskset, strategy, max(proposals, k), samples, rng, seed)
-    beta = judge_rationality(model)
+    offered, u = _pool(model, taskset, strategy, max(proposals, k), samples, rng, seed)
     sets = _unasked(
         offered, itertools.combinations(range(len(offered)), min(k, len(offered))), answered
     )
     if strategy == "active":
-        scored = [(ranking_information(draws, phi[list(s)], beta), s) for s in sets]
+        scored = [(_ranking_information(u[:, list(s)]), s) for s in sets]
         gain, best = max(scored, key=lambda t: t[0])
     else:
         best = sets[int(rng.integers(len(sets)))]
-        gain = ranking_information(draws, phi[list(best)], beta)
+        gain = _ranking_information(u[:, list(best)])
     # best return first (`propose` keeps its most distant order where none is far enough,
     # which need not come in return order)
     shown = tuple(sorted((offered[i] for i in best), key=lambda p: -p.reward))
@@ -176,14 +201,63 @@ def _pool(
     samples: int,
     rng: np.random.Generator,
     seed: int,
-) -> tuple[list[Proposal], np.ndarray, np.ndarray]:
-    """The diverse proposals a question is chosen among, posterior samples of w, and the
-    proposals' summed features Φ."""
+) -> tuple[list[Proposal], np.ndarray]:
+    """The diverse orders a question is chosen among, and (S, k) their β-scaled utilities
+    under posterior samples of the weights (module doc)."""
     if strategy not in ("active", "random"):
         raise QuestionError(f"strategy: 'active' or 'random', got {strategy!r}")
-    offered = propose(model, taskset, k=proposals, seed=seed)
+    beta = judge_rationality(model)
+    if decoding.policy(model) == decoding.STEPS:
+        offered, u = _step_pool(model, taskset, proposals, samples, rng, seed)
+    else:
+        offered = propose(model, taskset, k=proposals, seed=seed)
+        draws = posterior_samples(model, samples, rng)
+        _, phi = returns(model, model.compile(taskset), np.stack([p.order for p in offered]))
+        u = draws @ phi.T
     if len(offered) < 2:
         raise QuestionError(f"part {taskset.part_id}: fewer than two orders to compare")
-    draws = posterior_samples(model, samples, rng)
-    _, phi = returns(model, model.compile(taskset), np.stack([p.order for p in offered]))
-    return offered, draws, phi
+    return offered, beta * u
+
+
+def _step_pool(
+    model: Model,
+    taskset: TaskSet,
+    proposals: int,
+    samples: int,
+    rng: np.random.Generator,
+    seed: int,
+) -> tuple[list[Proposal], np.ndarray]:
+    """A step model's orders to ask about (module doc) and (S, k) their likelihoods ℓ_w
+    under its posterior samples; decoded on the part in canonical task order, as the
+    sequencer decodes, and returned in the part's own indices."""
+    record = model.training["decoding"]
+    weights = record["step_weights"]
+    names, draws = step_posterior_samples(model, weights, samples, rng)
+    ordered, perm = canonical(taskset)
+    part = model.compile(ordered)
+    first = start_task(record.get("start"), ordered)
+    own = decoding.step_order(model, part, weights, first=first)
+    decoded = [
+        decoding.step_order(model, part, dict(zip(names, d.tolist(), strict=True)), first=first)
+        for d in draws[:DECODED]
+    ]
+    back = np.empty_like(perm)
+    back[perm] = np.arange(len(perm))
+    planned = [back[p.order] for p in propose(model, taskset, k=proposals, seed=seed)]
+    # priority: the model's own order, then the decoded ones by how many samples gave each
+    found, counts = np.unique(np.stack(decoded), axis=0, return_counts=True)
+    by_count = [found[i] for i in np.argsort(-counts, kind="stable")]
+    candidates: list[np.ndarray] = []
+    for order in [own, *by_count, *planned]:
+        if not any(np.array_equal(order, c) for c in candidates):
+            candidates.append(order)
+    orders = np.stack(candidates)
+    chosen = orders[diverse(orders, np.arange(len(orders)), proposals, MIN_DISTANCE)]
+    _, history = decoding.split_weights(weights)
+    steps = OrderSteps.of(part, chosen, history, first is not None)
+    columns = (*part.spec.layout, *history)
+    w = np.stack(
+        [draws[:, names.index(n)] if n in names else np.zeros(len(draws)) for n in columns], axis=1
+    )
+    offered = as_proposals(model, model.compile(taskset), perm[chosen])
+    return offered, steps.log_likelihood(w)

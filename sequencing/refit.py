@@ -30,26 +30,28 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
-from sequencing.choices import Choices, Evidence
+from sequencing.choices import Choices, Evidence, nll_grad, penalty_scale
 from sequencing.decoding import PLAN, split_weights
 from sequencing.errors import TrainingError
-from sequencing.features import FeatureSpec, PartFeatures, compile_part
-from sequencing.history import History, history_features
+from sequencing.features import FeatureSpec, compile_part
 from sequencing.model import Model
-from sequencing.posterior import posterior_record
+from sequencing.posterior import posterior_record, step_posterior_record
 from sequencing.preferences import (
     DEFAULT_WEIGHT,
     PREFERENCE_WEIGHTS,
     Preference,
+    StepComparison,
     by_part,
     choose_weight,
     honoured,
     order_returns_features,
+    step_comparisons,
 )
 from sequencing.rewards import LinearReward
-from sequencing.rollout import advance, start
-from sequencing.selection import demo_choices, fit_l1
+from sequencing.selection import RIDGE, demo_choices, fit_l1
+from sequencing.start import start_task
 from sequencing.tasks import Demos, TaskSet
 from sequencing.trainconfig import DEFAULT_CONFIG, TrainConfig
 from sequencing.training import judged, train
@@ -96,8 +98,10 @@ def update(
     weight = DEFAULT_WEIGHT if weight is None else weight
     steps = decoding.get("step_weights") or (chosen or {}).get("weights")
     data = _Surrogate.of(model, used, stacked, preferences, beta, strength, steps)
-    cap = max(DEFAULT_WEIGHT, MAX_SHARE * sum(len(v) for v in stacked.values()))
+    # the surrogate's weight is in demo steps, MaxEnt's in demos (`fitting`)
+    cap = max(DEFAULT_WEIGHT, MAX_SHARE * data.demo_steps())
     fits = data.escalate(weight, cap if escalate else weight)
+    cap = max(DEFAULT_WEIGHT, MAX_SHARE * sum(len(v) for v in stacked.values()))
     kept = max(fits, key=lambda f: (f.met(), -f.weight))  # the least weight that honours most
     config = replace(config, features=names, reward="linear", judge_rationality=beta)
     updated, tried = _maxent(model, used, demos, preferences, config, kept, cap, escalate, chosen)
@@ -108,7 +112,7 @@ def update(
         record["honoured"] = {"factors": tried[-1].agreed, "decidable": tried[-1].decidable}
         record["escalation"] = [f.summary() for f in fits + tried]
     updated.training["selection"] = chosen  # the choice the features came from
-    updated.training["decoding"] = _decoding(decoding, kept, model, used, stacked, steps)
+    updated.training["decoding"] = _decoding(decoding, kept, steps, data)
     return updated
 
 
@@ -146,7 +150,8 @@ class _Surrogate:
     layout: tuple[str, ...]  # the (S, l) features' φ layout
     history: tuple[str, ...]
     demos: list[Choices]
-    comparisons: list[Choices]
+    comparisons: list[Choices]  # the plan's: softmax factors over summed features
+    stepwise: list[StepComparison]  # the step model's: factors over its likelihood ℓ_w
     strength: float
     plan_start: np.ndarray  # the reward's weights over layout
     start: np.ndarray  # the step model's weights over layout + history
@@ -167,11 +172,16 @@ class _Surrogate:
         history = split_weights(steps)[1] if steps else ()
         names = (*spec.layout, *history)
         start_w = np.array([(steps or {}).get(n, 0.0) for n in names])
+        record = ((model.training or {}).get("decoding") or {}).get("start")
+        picked = {ts.part_id for ts in tasksets if start_task(record, ts) is not None}
         return cls(
             layout=spec.layout,
             history=history,
             demos=list(demo_choices(tasksets, demos, spec, history).values()),
-            comparisons=_comparisons(tasksets, prefs, spec, history, beta),
+            comparisons=_comparisons(tasksets, prefs, spec, beta),
+            stepwise=step_comparisons(tasksets, prefs, spec, history, beta, picked)
+            if steps
+            else [],
             strength=strength,
             plan_start=np.array([model.weights[n] for n in spec.layout]),
             start=start_w,
@@ -188,23 +198,70 @@ class _Surrogate:
             fit = _Fit(weight, *_agreement(self.comparisons, plan_w, len(self.layout)), plan,
                        None, "step model")  # fmt: skip
             if self.stepped:
-                step_w = self._fit(weight, step_w, len(self.start))
+                step_w = self._fit_steps(weight, step_w)
                 fit.steps = dict(zip((*self.layout, *self.history), step_w.tolist(), strict=True))
-                fit.step_agreed, fit.step_decidable = _agreement(
-                    self.comparisons, step_w, len(self.start)
-                )
+                met = [c.agreement(step_w) for c in self.stepwise]
+                fit.step_agreed = sum(a for a, _ in met)
+                fit.step_decidable = sum(d for _, d in met)
             fits.append(fit)
             if fit.met() == fit.decidable + fit.step_decidable or weight >= cap:
                 return fits
             weight = min(cap, weight * ESCALATION if weight > 0 else FIRST_RAISE)
 
+    def posterior(self, fit: _Fit) -> dict[str, Any]:
+        """The step model's Laplace posterior at the fit's weights."""
+        names = (*self.layout, *self.history)
+        assert fit.steps is not None
+        w = np.array([fit.steps[n] for n in names])
+        return step_posterior_record(self.demos, self.stepwise, names, w, fit.weight, RIDGE)
+
+    def demo_steps(self) -> int:
+        return sum(c.steps for c in self.demos)
+
     def _fit(self, weight: float, start_w: np.ndarray, columns: int) -> np.ndarray:
+        """The plan's (S, l) weights: the step softmax on the demos, answers over summed
+        features (what MaxEnt's plan scores an order by)."""
         keep = np.arange(columns)
         comps = [c.columns(keep) for c in self.comparisons] if weight else []
         evidence = Evidence([c.columns(keep) for c in self.demos], comps, weight)
         if not evidence.count() or not any(c.steps for c in [*evidence.steps, *comps]):
             return start_w
         return fit_l1(evidence, self.strength, evidence.scale(), start_w)
+
+    def _fit_steps(self, weight: float, start_w: np.ndarray) -> np.ndarray:
+        """The step model's weights: the demos' steps and the answers over its likelihood
+        ℓ_w (`preferences.OrderSteps`), the same L1 strength and penalty scale as the
+        feature choice (the answered orders' steps counted `weight` times), by L-BFGS-B on
+        w = u − v as `selection.fit_l1` (whose loss is softmax choices only: a factor over
+        ℓ_w is not one)."""
+        from scipy.optimize import minimize
+
+        answers = self.stepwise if weight else []
+        data = [*self.demos, *(c.orders.steps for c in answers)]
+        if not any(c.steps for c in data):
+            return start_w
+        demos = Evidence(self.demos)
+        count = max(demos.count(), 1.0)
+        scale = penalty_scale(data, [1.0] * len(self.demos) + [weight] * len(answers))
+        f = len(start_w)
+
+        def objective(uv: np.ndarray) -> tuple[float, np.ndarray]:
+            w = uv[:f] - uv[f:]
+            loss, grad = nll_grad(demos, w) if self.demos else (0.0, np.zeros(f))
+            for c in answers:
+                extra, extra_grad = c.loss_grad(w)
+                loss, grad = loss + weight * extra / count, grad + weight * extra_grad / count
+            loss += RIDGE * float(w @ w) + self.strength * float(scale @ (uv[:f] + uv[f:]))
+            grad = grad + 2 * RIDGE * w
+            penalty = self.strength * scale
+            return loss, np.concatenate([grad + penalty, -grad + penalty])
+
+        uv0 = np.concatenate([np.maximum(start_w, 0), np.maximum(-start_w, 0)])
+        bounds = [(0.0, 0.0) if scale[i % f] <= 0 else (0.0, None) for i in range(2 * f)]
+        with threadpool_limits(limits=1, user_api="blas"):
+            result = minimize(objective, uv0, jac=True, method="L-BFGS-B", bounds=bounds)
+        w = result.x[:f] - result.x[f:]
+        return np.where(np.abs(w) > 1e-8, w, 0.0)
 
 
 def _maxent(
@@ -228,7 +285,7 @@ def _maxent(
     rounds = config.refit_rounds if chosen else config.max_rounds
     # answers accumulate: the weight the last refit needed is where this one starts
     previous = float(((model.training or {}).get("preferences") or {}).get("weight") or 0.0)
-    weight, tried = max(kept.weight, previous) if escalate else kept.weight, []
+    weight, tried = min(cap, max(kept.weight, previous)) if escalate else kept.weight, []
     while True:
         fitted = train(
             tasksets,
@@ -275,19 +332,18 @@ def _agreement_of(
 def _decoding(
     trained: dict[str, Any],
     kept: _Fit,
-    model: Model,
-    tasksets: Sequence[TaskSet],
-    demos: Mapping[str, np.ndarray],
     steps: Mapping[str, float] | None,
+    data: _Surrogate,
 ) -> dict[str, Any]:
     """training.decoding after the refit: the family's record with the step model refitted
-    (start model, ranker and policy as trained); a model whose training recorded none, the
-    plan."""
+    and its posterior (`posterior.step_posterior_record`, for the next question); start
+    model, ranker and policy as trained. A model whose training recorded none, the plan."""
     if not trained:
         return {"policy": "plan", "step_weights": None, "demo_accuracy": None}
     out = dict(trained)
     if steps and kept.steps is not None:
         out["step_weights"] = kept.steps
+        out["step_posterior"] = data.posterior(kept)
     out["refit"] = {
         "step_weights": "refitted on the demos and answers" if steps else None,
         "kept as trained": [k for k in ("policy", "start", "ranker") if trained.get(k)],
@@ -318,12 +374,10 @@ def _comparisons(
     tasksets: Sequence[TaskSet],
     prefs: Sequence[Preference],
     spec: FeatureSpec,
-    history: tuple[str, ...],
     beta: float,
 ) -> list[Choices]:
     """One softmax 'step' per Plackett–Luce factor over β Φ, Φ the orders' summed (S, l)
-    features then summed history features (`preferences.comparison_choices` with the step
-    model's history columns)."""
+    features (`preferences.comparison_choices`), the plan's view of the answers."""
     by_id = {ts.part_id: ts for ts in tasksets}
     out = []
     for part_id, of_part in by_part(prefs).items():
@@ -331,30 +385,10 @@ def _comparisons(
         part = compile_part(ts, spec)
         blocks, chosen = [], []
         for pref in of_part:
-            orders = pref.checked(ts)
-            phi = np.concatenate(
-                [order_returns_features(part, orders), _history_sums(part, orders, history)],
-                axis=1,
-            )
+            phi = order_returns_features(part, pref.checked(ts))
             for best, among in pref.factors():
                 rows = sorted(among)
                 blocks.append(beta * phi[rows])
                 chosen.append(rows.index(best))
-        out.append(Choices.stack(part_id, blocks, chosen, len(spec.layout) + len(history)))
+        out.append(Choices.stack(part_id, blocks, chosen, len(spec.layout)))
     return out
-
-
-def _history_sums(part: PartFeatures, orders: np.ndarray, names: tuple[str, ...]) -> np.ndarray:
-    """(k, H) the named history features summed along each order (what the step model scores
-    the order's tasks by besides its (S, l) features)."""
-    m = len(orders)
-    total = np.zeros((m, len(names)))
-    if not names:
-        return total
-    roll, hist, rows = start(part, m), History.empty(m), np.arange(m)
-    for t in range(orders.shape[1]):
-        tasks = orders[:, t]
-        total += history_features(part, hist, part.allowed(roll.sets), names)[rows, tasks]
-        hist = hist.extend(rows, tasks, part.positions)
-        roll = advance(part, roll, rows, tasks, np.zeros(m))
-    return total

@@ -19,7 +19,10 @@ Target: +0.15 mean position accuracy after 10 active answers over the model at 0
 at or above random at every count 1..10. --quick: three rules on the shipped molds, one seed.
 
     .venv/bin/python tests/bench/bench_preferences.py [--quick] [--rules A,B]
-        [--families A,B] [--seeds 1] [--jobs 2] [--no-write]
+        [--families A,B] [--cells 'FAMILY:RULE;FAMILY:RULE'] [--seeds 1] [--jobs 2]
+        [--no-write]
+
+(--cells: those cells alone, in place of every family × rule.)
 
 (docs/benchmarks/preferences.md: section preferences)
 """
@@ -177,6 +180,16 @@ def _choice(raw: str | None, allowed, default, name: str) -> list[str]:
     return chosen
 
 
+def _cell(raw: str) -> tuple[str, str]:
+    family, _, rule = raw.strip().partition(":")
+    if family not in FAMILIES or rule not in RULES:
+        raise SystemExit(
+            f"--cells: {raw!r} is not FAMILY:RULE (families {', '.join(FAMILIES)}; "
+            f"rules {', '.join(RULES)})"
+        )
+    return family, rule
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument(
@@ -186,6 +199,9 @@ def main() -> None:
     ap.add_argument("--families", help="Comma-separated families (default: all; --quick: molds).")
     ap.add_argument(
         "--seeds", type=int, default=None, help="Seeds per cell (default 2; --quick 1)."
+    )
+    ap.add_argument(
+        "--cells", help="Semicolon-separated FAMILY:RULE cells (in place of --rules, --families)."
     )
     ap.add_argument("--jobs", type=int, default=1, help="Runs at once (processes).")
     ap.add_argument("--no-write", action="store_true")
@@ -198,6 +214,8 @@ def main() -> None:
     if seeds < 1:
         raise SystemExit(f"--seeds: at least 1, got {seeds}")
     cells = [(f, r) for f in families for r in rule_keys]
+    if args.cells:
+        cells = [_cell(c) for c in args.cells.split(";") if c.strip()]
     results: dict = {(*c, s): [None] * seeds for c in cells for s in STRATEGIES}
     spawn = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(args.jobs, mp_context=spawn) as pool:

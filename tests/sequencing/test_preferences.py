@@ -8,11 +8,12 @@ import pytest
 from seqtest import HIDDEN
 
 from sequencing import Model, TrainConfig, sequence_part, train
-from sequencing.choices import heldout
+from sequencing.choices import heldout, step_choices
 from sequencing.errors import TrainingError
 from sequencing.preferences import (
     PREFERENCE_WEIGHTS,
     RATIONALITIES,
+    OrderSteps,
     Preference,
     PreferenceError,
     comparison_choices,
@@ -296,3 +297,66 @@ def test_a_given_rationality_is_used_and_a_bad_one_refused() -> None:
     for bad in (0.0, -1.0, float("nan")):
         with pytest.raises(TrainingError, match="judge_rationality"):
             TrainConfig(judge_rationality=bad)
+
+
+STEP_HISTORY = ("straight", "travel_rank")
+
+
+def step_model(parts, demos) -> Model:
+    """A model trained on named features whose decoding is a step model over them and two
+    history features (as `families` records one), the step model fitted on the demos by a
+    refit without answers."""
+    model = train(parts, demos, TrainConfig(features=FEATURES))
+    weights = {**model.weights, "straight": 0.5, "travel_rank": -1.0}
+    model.training["decoding"] = {"policy": "steps", "step_weights": weights}
+    return update(model, parts, demos, [])
+
+
+def test_an_order_is_scored_as_the_step_model_decodes_it() -> None:
+    """ℓ_w(τ) is the sum of the step softmax's log-probabilities along τ (what the decoder
+    maximises step by step), the first step left out where the start model picks it, and
+    its gradient is that sum's."""
+    ts = plate(3, 3, 4)
+    part = Model.linear(HIDDEN).compile(ts)
+    orders = np.array(random_orders(ts, 3, np.random.default_rng(4)))
+    w = np.random.default_rng(5).normal(size=len(part.spec.layout) + len(STEP_HISTORY))
+    steps = OrderSteps.of(part, orders, STEP_HISTORY, drop_first=False)
+    later = OrderSteps.of(part, orders, STEP_HISTORY, drop_first=True)
+    for i, order in enumerate(orders):
+        c = step_choices("p", part, order[None], STEP_HISTORY)
+        ll, _, _ = heldout([c], w)
+        assert steps.log_likelihood(w)[i] == pytest.approx(ll, rel=1e-9)
+        first, _, _ = heldout([step_choices("p", part, order[None, :1], STEP_HISTORY)], w)
+        assert later.log_likelihood(w)[i] == pytest.approx(ll - first, rel=1e-9)
+    samples = np.stack([w, 2 * w])
+    assert steps.log_likelihood(samples)[1] == pytest.approx(steps.log_likelihood(2 * w))
+    eps, e0 = 1e-6, np.eye(len(w))[0]
+    numeric = (steps.log_likelihood(w + eps * e0) - steps.log_likelihood(w - eps * e0)) / (2 * eps)
+    assert steps.gradient(w)[:, 0] == pytest.approx(numeric, rel=1e-5, abs=1e-7)
+
+
+def test_an_answer_moves_the_order_a_step_model_decodes() -> None:
+    """A step model decodes its own likelihood, not the summed scores w·Φ: an answer against
+    the order it gives is honoured on that likelihood and the refitted model gives another
+    order; the next question is about the step model (its posterior stored by the refit)."""
+    parts = [plate(s, 3, 4, part_id=f"p{s}") for s in range(3)]
+    truth = Model.linear(HIDDEN)
+    demos = {ts.part_id: [sequence_part(truth, ts).orders[0].order] for ts in parts}
+    model = step_model(parts, demos)
+    ts = parts[0]
+    own = sequence_part(model, ts).orders[0].order
+    other = own[::-1].copy()
+    pref = Preference.pick(ts.part_id, other, own)
+    updated = update(model, parts, demos, [pref])
+    decoding = updated.training["decoding"]
+    steps = [e for e in updated.training["preferences"]["escalation"] if e["fit"] != "MaxEnt"]
+    assert steps[-1]["step_model"] == {"honoured": 1, "decidable": 1}
+    assert decoding["step_posterior"]["names"]
+    part = updated.compile(ts)
+    history = tuple(n for n in decoding["step_weights"] if n in STEP_HISTORY)
+    w = np.array([decoding["step_weights"][n] for n in (*part.spec.layout, *history)])
+    ll = OrderSteps.of(part, np.stack([other, own]), history, False).log_likelihood(w)
+    assert ll[0] > ll[1]
+    assert not np.array_equal(sequence_part(updated, ts).orders[0].order, own)
+    q = ask(updated, ts, "active", seed=0)
+    assert q.information > 0 and not np.array_equal(q.first.order, q.second.order)
