@@ -1,4 +1,5 @@
-"""Joint-space motion planning between two configurations with OMPL, checked by python-fcl.
+"""Joint-space motion planning between two configurations: RRT-Connect in the compiled
+checker, or OMPL's planners.
 
 Two checks of a straight joint-space motion: the discrete one, states ``resolution`` apart
 through ``CollisionWorld.valid_mask`` as one batch (OMPL calls back into Python per motion,
@@ -8,6 +9,12 @@ and a bound on how far the robot moves. The direct segment tried before any plan
 every path returned pass both, segment by segment, so a returned path is collision-free at
 any resolution. The search itself checks discretely; only when its path fails the
 certificate does a second search certify every motion it accepts.
+
+RRT-Connect (the default) runs inside the compiled checker (robots/native/statecheck.cpp):
+search, restarts, certificate and shortcuts in one C++ call, every motion checked there with
+no Python call per state or per motion; its random numbers come from the request's seed
+alone. The other planners (and RRT-Connect with intermediate states, or on a world without
+the compiled checker) are OMPL's, a Python callback per motion.
 
 OMPL's random numbers come from one process-wide seed generator that hands each new
 sampler a seed; re-seeding it before each search makes the same request with the same seed
@@ -60,6 +67,8 @@ COARSE = 8  # discrete checks: every 8th state first, the rest only if those are
 # as many, ... (see _restarts); chosen on tests/bench/bench_clutter.py.
 RESTARTING = ("RRTConnect", "RRT")
 RESTART_CHECKS = 400
+# Random shortcuts the compiled RRT-Connect tries after its vertex reduction.
+SHORTCUTS = 30
 
 
 class MotionStatus(StrEnum):
@@ -213,7 +222,14 @@ def plan_motion(
         if path_is_certified(world, direct, options.resolution):
             spent = time.perf_counter() - began
             return MotionResult(MotionStatus.SUCCESS, direct, "direct", spent, total_time=spent)
-    result = _plan_with_ompl(world, start, goal, options)
+    if (
+        world.native is not None
+        and options.planner == "RRTConnect"
+        and not options.intermediate_states
+    ):
+        result = _plan_native(world, start, goal, options)
+    else:
+        result = _plan_with_ompl(world, start, goal, options)
     return _with_total(result, time.perf_counter() - began)
 
 
@@ -250,6 +266,38 @@ def _with_total(result: MotionResult, total: float) -> MotionResult:
         result.detail,
         total,
     )
+
+
+def _plan_native(
+    world: CollisionWorld, start: np.ndarray, goal: np.ndarray, options: MotionOptions
+) -> MotionResult:
+    """RRT-Connect in the compiled checker, one call: OMPL's search with the same range,
+    restarts and discrete motion checks, then vertex reduction and ``SHORTCUTS`` random
+    shortcuts (discrete), the short path certified segment by segment, else the search's
+    own, else a search that certifies every motion it accepts."""
+    assert world.native is not None
+    low, high = _planning_box(world.robot.lower, world.robot.upper, start, goal)
+    step = options.range if options.range is not None else 0.2 * float(np.linalg.norm(high - low))
+    path, planning_time, simplify_time, detail = world.native.plan(
+        start,
+        goal,
+        low,
+        high,
+        step,
+        options.resolution,
+        COARSE,
+        options.seed,
+        RESTART_CHECKS,
+        options.time_limit,
+        options.simplify_time if options.simplify else 0.0,
+        SHORTCUTS,
+    )
+    if not len(path):
+        return MotionResult(
+            MotionStatus.NO_SOLUTION, None, options.planner, planning_time, detail=detail
+        )
+    path[0], path[-1] = start, goal
+    return MotionResult(MotionStatus.SUCCESS, path, options.planner, planning_time, simplify_time)
 
 
 def _plan_with_ompl(

@@ -1,4 +1,5 @@
-"""OMPL planning between configurations and the straight approach to a task."""
+"""Planning between configurations (the compiled RRT-Connect, OMPL's planners) and the
+straight approach to a task."""
 
 from __future__ import annotations
 
@@ -13,7 +14,14 @@ from robots.cell import Obstacle
 from robots.collision import CollisionWorld
 from robots.geometry import Box, Sphere
 from robots.kinematics import IKSolver, frame_pose, task_target
-from robots.motion import MotionOptions, MotionStatus, densify, path_is_free, plan_motion
+from robots.motion import (
+    MotionOptions,
+    MotionStatus,
+    densify,
+    path_is_certified,
+    path_is_free,
+    plan_motion,
+)
 
 
 @pytest.fixture(scope="module")
@@ -47,6 +55,36 @@ def test_planners_go_around_the_obstacle(
     dense = densify(result.path, 0.002)
     gm = coal_oracle(ur5, cell, "drill-5", False)
     assert coal_free(ur5, gm, dense).all(), "independent dense re-check found a collision"
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3, 4, 5])
+def test_the_compiled_rrt_connect_returns_certified_paths(ur5, blocked, seed: int) -> None:
+    """RRT-Connect in the compiled checker: from start to goal within the joint limits, every
+    segment certified and free at 0.001 rad, the same path for the same seed; a world without
+    the compiled checker plans with OMPL's RRT-Connect instead, and finds a way too."""
+    cell, world, qa, qb = blocked
+    options = MotionOptions(seed=seed, try_direct=False)
+    result = plan_motion(world, qa, qb, options)
+    assert result.ok and result.planner == "RRTConnect", result.describe()
+    path = result.path
+    assert np.array_equal(path[0], qa) and np.array_equal(path[-1], qb)
+    assert all(ur5.within_limits(q) for q in path)
+    assert path_is_certified(world, path, options.resolution)
+    assert world.valid_mask(densify(path, 0.001)).all()
+    assert np.array_equal(plan_motion(world, qa, qb, options).path, path)
+    python = CollisionWorld.for_cell(ur5, cell, "drill-5", native=False)
+    other = plan_motion(python, qa, qb, MotionOptions(seed=seed, try_direct=False, time_limit=5.0))
+    assert other.ok and path_is_certified(python, other.path, options.resolution)
+
+
+def test_the_compiled_planner_refuses_bad_arguments(ur5, blocked) -> None:
+    _, world, qa, qb = blocked
+    good = (qa, qb, ur5.lower, ur5.upper, 1.0, 0.02, 8, 1, 400, 1.0, 0.1, 10)
+    for k, bad in ((4, -1.0), (5, 0.0), (9, 0.0), (2, ur5.lower[:3])):
+        args = list(good)
+        args[k] = bad
+        with pytest.raises(ValueError):
+            world.native.plan(*args)
 
 
 def test_free_straight_segment_needs_no_planner(ur5_world, ur5) -> None:

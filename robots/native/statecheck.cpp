@@ -1,6 +1,7 @@
 // Collision checks of robot configurations in C++: forward kinematics, a box broad phase and
-// coal's narrow phase, with no Python call per state or per pair; and the segment certificate
-// of robots/certify.py (the same bounds, the same bisection) on coal's distances.
+// coal's narrow phase, with no Python call per state or per pair; the segment certificate
+// of robots/certify.py (the same bounds, the same bisection) on coal's distances; and
+// robots.motion's default planner, RRT-Connect with its shortcuts, on those checks.
 //
 // robots/statecheck.py builds a Checker from a CollisionWorld (the same joints, bodies,
 // placements and pairs, pairs likeliest-to-hit first) and uses it for states, straight
@@ -21,11 +22,13 @@
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <array>
+#include <chrono>
 #include <cmath>
 #include <cstdint>
 #include <limits>
 #include <memory>
 #include <optional>
+#include <random>
 #include <stdexcept>
 #include <string>
 #include <unordered_map>
@@ -857,6 +860,268 @@ class Checker {
     return certify_segment(sa, sb, qa, qb);
   }
 
+  // ------------------------------------------------------------- the motion planner
+
+  // Whether the straight motion a -> b is free at states no more than ``resolution`` apart on
+  // any joint (b included, a not: the caller has it), every ``coarse``-th state first, those
+  // in bisection order (the middle one, then the quarters' ...: a blocked motion is mostly
+  // refused after a few); with ``certified`` also certified free between them
+  // (robots.certify).
+  bool motion_free(const double* a, const double* b, double resolution, int coarse,
+                   bool certified) {
+    double longest = 0;
+    for (int i = 0; i < nq_; ++i) longest = std::max(longest, std::abs(b[i] - a[i]));
+    long steps = std::max(1L, static_cast<long>(std::ceil(longest / resolution)));
+    std::vector<double>& q = motion_q_;
+    q.resize(nq_);
+    auto at = [&](long t) {
+      double f = static_cast<double>(t) / steps;
+      for (int i = 0; i < nq_; ++i) q[i] = t == steps ? b[i] : a[i] + f * (b[i] - a[i]);
+      return free(q.data());
+    };
+    long n = (steps - 1) / coarse + 1;  // the coarse states steps - c·coarse, c in [0, n)
+    std::vector<std::pair<long, long>>& spans = motion_spans_;
+    spans.assign(1, {0, n});
+    for (size_t i = 0; i < spans.size(); ++i) {
+      auto [lo, hi] = spans[i];
+      long mid = lo + (hi - lo) / 2;
+      if (!at(steps - mid * coarse)) return false;
+      if (lo < mid) spans.emplace_back(lo, mid);
+      if (mid + 1 < hi) spans.emplace_back(mid + 1, hi);
+    }
+    for (long t = 1; t <= steps; ++t)
+      if ((steps - t) % coarse && !at(t)) return false;
+    if (!certified) return true;
+    std::vector<double> qa(a, a + nq_), qb(b, b + nq_);
+    State sa = state(qa.data()), sb = state(qb.data());
+    return certify_segment(sa, sb, qa, qb);
+  }
+
+  using Clock = std::chrono::steady_clock;
+  using Path = std::vector<std::vector<double>>;
+
+  // What a search is asked: the bounds it samples, its step, its checks.
+  struct Search {
+    std::vector<double> low, high;
+    double range, resolution;
+    int coarse;
+    bool certified;
+    Clock::time_point deadline;
+  };
+
+  // RRT-Connect (Kuffner & LaValle 2000, as OMPL's RRTConnect: two trees, each round one
+  // grown a step of at most ``range`` (Euclidean, rad) towards a uniform sample, the other
+  // then grown towards the new state until it reaches it or is blocked), every motion by
+  // motion_free. A search is stopped after ``checks`` motion checks and started afresh from
+  // a seed of its own with twice as many, until the deadline: its times to a path in
+  // clutter are heavy-tailed, and a new tree often succeeds at once where one went astray.
+  // The path from a to b, empty where none was found.
+  Path rrt_connect(const std::vector<double>& a, const std::vector<double>& b, const Search& s,
+                   uint64_t seed, double checks) {
+    for (uint64_t attempt = 0;; ++attempt) {
+      std::mt19937_64 rng((seed - 1 + attempt * 7919) % 4294967295ULL + 1);
+      Path path = rrt_connect_once(a, b, s, rng, checks);
+      if (!path.empty() || Clock::now() >= s.deadline) return path;
+      checks *= 2;
+    }
+  }
+
+  struct Tree {
+    std::vector<double> q;  // the nodes' states, nq each
+    std::vector<int> parent;
+  };
+
+  Path rrt_connect_once(const std::vector<double>& a, const std::vector<double>& b,
+                        const Search& s, std::mt19937_64& rng, double checks) {
+    Tree trees[2] = {{a, {-1}}, {b, {-1}}};
+    std::uniform_real_distribution<double> unit(0.0, 1.0);
+    std::vector<double> sample(nq_), step(nq_), target(nq_);
+    double made = 0;
+    auto nearest = [&](const Tree& t, const double* q) {
+      int best = 0;
+      double best_d = std::numeric_limits<double>::infinity();
+      for (size_t n = 0; n < t.parent.size(); ++n) {
+        const double* p = &t.q[n * nq_];
+        double d = 0;
+        for (int i = 0; i < nq_; ++i) d += (p[i] - q[i]) * (p[i] - q[i]);
+        if (d < best_d) best_d = d, best = static_cast<int>(n);
+      }
+      return best;
+    };
+    // A step from node n of t towards q, at most range long, into ``step``: whether it is q.
+    auto steer = [&](const Tree& t, int n, const double* q) {
+      const double* p = &t.q[n * nq_];
+      double d = 0;
+      for (int i = 0; i < nq_; ++i) d += (q[i] - p[i]) * (q[i] - p[i]);
+      d = std::sqrt(d);
+      bool reach = d <= s.range;
+      for (int i = 0; i < nq_; ++i) step[i] = reach ? q[i] : p[i] + (q[i] - p[i]) * s.range / d;
+      return reach;
+    };
+    // ``step`` as a child of node n of t where the motion is free: its index, else -1.
+    auto grow = [&](Tree& t, int n) {
+      ++made;
+      if (!motion_free(&t.q[n * nq_], step.data(), s.resolution, s.coarse, s.certified))
+        return -1;
+      t.q.insert(t.q.end(), step.begin(), step.end());
+      t.parent.push_back(n);
+      return static_cast<int>(t.parent.size()) - 1;
+    };
+    auto stop = [&] { return made >= checks || Clock::now() >= s.deadline; };
+    for (int from = 0; !stop(); from = 1 - from) {
+      for (int i = 0; i < nq_; ++i) sample[i] = s.low[i] + unit(rng) * (s.high[i] - s.low[i]);
+      Tree &t = trees[from], &other = trees[1 - from];
+      int n = nearest(t, sample.data());
+      steer(t, n, sample.data());
+      int added = grow(t, n);
+      if (added < 0) continue;
+      std::copy_n(&t.q[added * nq_], nq_, target.begin());
+      for (int m = nearest(other, target.data()); !stop();) {
+        bool reached = steer(other, m, target.data());
+        int next = grow(other, m);
+        if (next < 0) break;
+        if (reached) return from == 0 ? joined(trees[0], added, trees[1], next)
+                                       : joined(trees[0], next, trees[1], added);
+        m = next;
+      }
+    }
+    return {};
+  }
+
+  // Root of ``ta`` to its node ``na``, then node ``nb`` of ``tb`` (the same state) to its root.
+  Path joined(const Tree& ta, int na, const Tree& tb, int nb) const {
+    Path path;
+    for (int n = na; n >= 0; n = ta.parent[n])
+      path.emplace_back(&ta.q[n * nq_], &ta.q[n * nq_] + nq_);
+    std::reverse(path.begin(), path.end());
+    for (int n = tb.parent[nb]; n >= 0; n = tb.parent[n])
+      path.emplace_back(&tb.q[n * nq_], &tb.q[n * nq_] + nq_);
+    return path;
+  }
+
+  // Shorter paths by straight shortcuts whose motion is free (motion_free, discrete):
+  // first each waypoint joined to the farthest later one it can be (vertex reduction; the
+  // farthest tried first: a blocked motion costs a few states), then shortcuts between points drawn at random
+  // along the path (as OMPL's rope shortcutting), ``tries`` of them, until the deadline.
+  void shortcut(Path& path, const Search& s, std::mt19937_64& rng, int tries,
+                Clock::time_point deadline) {
+    auto free_between = [&](const std::vector<double>& a, const std::vector<double>& b) {
+      return Clock::now() < deadline &&
+             motion_free(a.data(), b.data(), s.resolution, s.coarse, false);
+    };
+    Path reduced = {path.front()};
+    for (size_t i = 0; i + 1 < path.size();) {
+      size_t j = path.size() - 1;
+      while (j > i + 1 && !free_between(path[i], path[j])) --j;
+      reduced.push_back(path[j]);
+      i = j;
+    }
+    path = std::move(reduced);
+    std::uniform_real_distribution<double> unit(0.0, 1.0);
+    std::vector<double> p(nq_), q(nq_);
+    for (int k = 0; k < tries && path.size() > 2 && Clock::now() < deadline; ++k) {
+      // Two points on different segments i < j, at fractions u, v along them.
+      std::uniform_int_distribution<size_t> segment(0, path.size() - 2);
+      size_t i = segment(rng), j = segment(rng);
+      if (i == j) continue;
+      if (i > j) std::swap(i, j);
+      double u = unit(rng), v = unit(rng);
+      for (int d = 0; d < nq_; ++d) {
+        p[d] = path[i][d] + u * (path[i + 1][d] - path[i][d]);
+        q[d] = path[j][d] + v * (path[j + 1][d] - path[j][d]);
+      }
+      if (!free_between(p, q)) continue;
+      Path next(path.begin(), path.begin() + i + 1);
+      next.push_back(p);
+      next.push_back(q);
+      next.insert(next.end(), path.begin() + j + 1, path.end());
+      path = std::move(next);
+    }
+  }
+
+  // Whether every segment of the path is certified free (robots.certify).
+  bool certified(const Path& path) {
+    for (size_t i = 0; i + 1 < path.size(); ++i) {
+      std::vector<double> a = path[i], b = path[i + 1];
+      State sa = state(a.data()), sb = state(b.data());
+      if (!certify_segment(sa, sb, a, b)) return false;
+    }
+    return true;
+  }
+
+  // The motion planner's one call (robots.motion): RRT-Connect from a to b with discrete
+  // motion checks, its path then certified segment by segment; where that fails and time is
+  // left, a search that certifies every motion it accepts; then, for ``simplify_time``
+  // seconds at most, shortcuts (``tries`` random ones). Returns the path (K, nq; none: 0
+  // rows), the search's and the simplification's seconds, and why there is no path.
+  py::tuple plan(const Array<double>& start, const Array<double>& goal, const Array<double>& low,
+                 const Array<double>& high, double range, double resolution, int coarse,
+                 uint64_t seed, double checks, double time_limit, double simplify_time,
+                 int tries) {
+    require(ready_ && certifying_, "set_pairs and set_certificate first");
+    for (const auto* v : {&start, &goal, &low, &high})
+      require(v->ndim() == 1 && v->shape(0) == nq_, "start, goal, low, high: nq entries each");
+    require(range > 0 && resolution > 0 && coarse >= 1 && checks >= 1 && seed >= 1,
+            "range, resolution, coarse, checks and seed must be positive");
+    require(time_limit > 0 && simplify_time >= 0 && tries >= 0, "bad time limit or tries");
+    auto vec = [&](const Array<double>& v) { return std::vector<double>(v.data(), v.data() + nq_); };
+    std::vector<double> a = vec(start), b = vec(goal);
+    Clock::time_point began = Clock::now();
+    auto seconds = [](Clock::time_point from) {
+      return std::chrono::duration<double>(Clock::now() - from).count();
+    };
+    Search s{vec(low), vec(high), range, resolution, coarse, false,
+             began + std::chrono::duration_cast<Clock::duration>(
+                         std::chrono::duration<double>(time_limit))};
+    // Discrete search; its path shortened discretely; the short path certified, else the
+    // search's own, else a search certifying every motion it accepts (its path shortened
+    // and certified again, else kept as it is: certified).
+    Path path = rrt_connect(a, b, s, seed, checks);
+    std::string detail;
+    double planning = seconds(began), simplifying = 0;
+    bool unchanged = false;  // the last shortened path was the one found
+    auto shortened = [&](const Path& found) {
+      Clock::time_point from = Clock::now();
+      Path out = found;
+      if (simplify_time > 0) {
+        std::mt19937_64 rng(seed);
+        shortcut(out, s, rng, tries,
+                 from + std::chrono::duration_cast<Clock::duration>(
+                            std::chrono::duration<double>(simplify_time)));
+      }
+      unchanged = out == found;
+      bool ok = certified(out);
+      simplifying += seconds(from);
+      return ok ? out : Path();
+    };
+    if (!path.empty()) {
+      Path best = shortened(path);
+      if (!best.empty()) {
+        path = std::move(best);
+      } else if (unchanged || !certified(path)) {
+        path.clear();
+        if (Clock::now() >= s.deadline) {
+          detail = "the path found is not free between its checks and no time is left";
+        } else {
+          Clock::time_point again = Clock::now();
+          s.certified = true;
+          path = rrt_connect(a, b, s, seed, checks);
+          planning += seconds(again);
+          s.certified = false;
+          if (!path.empty()) {
+            Path shorter = shortened(path);
+            if (!shorter.empty()) path = std::move(shorter);
+          }
+        }
+      }
+    }
+    py::array_t<double> out({static_cast<py::ssize_t>(path.size()), static_cast<py::ssize_t>(nq_)});
+    auto o = out.mutable_unchecked<2>();
+    for (size_t k = 0; k < path.size(); ++k)
+      for (int i = 0; i < nq_; ++i) o(k, i) = path[k][i];
+    return py::make_tuple(out, planning, simplifying, detail);
+  }
+
   int n_bodies() const { return static_cast<int>(bodies_.size()); }
 
  private:
@@ -888,6 +1153,8 @@ class Checker {
   std::vector<int> last_hit_;          // per voxel pair: the triangle that hit last, or -1
   std::vector<int*> unsure_hit_;       // per unsure_ entry: where its hitting triangle goes
   std::vector<double> cell_q_;         // cell_entry's scratch configuration
+  std::vector<double> motion_q_;       // motion_free's scratch configuration
+  std::vector<std::pair<long, long>> motion_spans_;  // and its bisection order
   std::vector<Vec3> joint_pos_, pos_, lo_, hi_, centre_;
 
   // The same states as robots.motion.densify: per segment, ceil(max |Δq| / resolution) steps.
@@ -1434,5 +1701,9 @@ PYBIND11_MODULE(_statecheck, m) {
       .def("certify", &Checker::certify, py::arg("a"), py::arg("b"))
       .def("clearances", &Checker::clearances, py::arg("qs"), py::arg("skip"))
       .def("pair_hits", &Checker::pair_hits, py::arg("qs"))
+      .def("plan", &Checker::plan, py::arg("start"), py::arg("goal"), py::arg("low"),
+           py::arg("high"), py::arg("range"), py::arg("resolution"), py::arg("coarse"),
+           py::arg("seed"), py::arg("checks"), py::arg("time_limit"), py::arg("simplify_time"),
+           py::arg("tries"))
       .def_property_readonly("n_bodies", &Checker::n_bodies);
 }
