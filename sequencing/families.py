@@ -33,6 +33,7 @@ from sequencing.quantities import TOOL_PREFIX
 from sequencing.selection import Selection, fit_l1
 from sequencing.start import StartData, start_task
 from sequencing.tasks import TaskSet
+from sequencing.threads import fold_map
 
 TIE_ORDER = (STEPS, PLAN, RANKER)
 Progress = Callable[[str, int, int], None]
@@ -203,28 +204,29 @@ def choose_family(
     pooled: dict[str, list[float]] = {STEPS: [], PLAN: [], RANKER: []}
     start_hits = np.zeros(d.start.choices)
     start_count = 0
-    fitted = []
-    for f, held in enumerate(split):
-        fold = _fit_fold(d, [k for k in keys if k not in held], held)
-        fitted.append(fold)
+
+    def tick(offset: int) -> Callable[[int], None]:
+        return lambda f: progress("fold", offset + f + 1, 2 * len(split)) if progress else None
+
+    # the folds on the job's cores (`threads.fold_map`): each reads the shared data only
+    fitted = fold_map(
+        lambda held: _fit_fold(d, [k for k in keys if k not in held], held), split, tick(0)
+    )
+    for fold in fitted:
         for i, w in enumerate(fold.start):
-            hits, count = d.start.hits(held, w)
+            hits, count = d.start.hits(fold.held, w)
             start_hits[i] += hits
         start_count += count
-        if progress is not None:
-            progress("fold", f + 1, 2 * len(split))
     # the start model with the most held-out first tasks right (ties: the stronger on the
     # path, the list last)
     start_at = int(np.argmax(start_hits))
-    for f, fold in enumerate(fitted):
-        scores = _score_fold(d, fold, demos, start_at)
+    scored = fold_map(lambda fold: _score_fold(d, fold, demos, start_at), fitted, tick(len(split)))
+    for fold, scores in zip(fitted, scored, strict=True):
         for name, values in scores.items():
             pooled[name] += values
         fold_records.append(
             {"held_out": fold.held, **{n: float(np.mean(v)) for n, v in scores.items()}}
         )
-        if progress is not None:
-            progress("fold", len(split) + f + 1, 2 * len(split))
     sel = selection
     all_data = [c.columns(d.rank_cols) for c in sel.data.values()]
     cv_first = (start_hits / max(start_count, 1)).tolist()

@@ -17,16 +17,20 @@ then refits their weights (`training.train`).
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
+from contextvars import ContextVar
 from dataclasses import dataclass, field, replace
+from functools import partial
 
 import numpy as np
 from threadpoolctl import threadpool_limits
 
 from sequencing.choices import Choices, Evidence, heldout, nll_grad, step_choices
-from sequencing.features import FeatureSpec, compile_part
+from sequencing.features import FeatureSpec, PartFeatures, compile_part
 from sequencing.history import HISTORY_NAMES
 from sequencing.tasks import TaskSet
+from sequencing.threads import fold_map
 
 PATH_LENGTH = 8  # strengths on the path, geometric from λ_max down to λ_max × PATH_SPAN
 PATH_SPAN = 1e-3
@@ -133,6 +137,53 @@ class Selection:
         }
 
 
+# A training run's demo steps by (part, orders), each over the columns it was computed for:
+# the feature choice computes every candidate column once, and the family folds, the
+# posterior, the refits of the cross-validation and the preference weight's folds take the
+# columns they need from it (a column does not depend on the others computed beside it).
+_Cache = dict[
+    tuple[int, str, tuple[int, ...], bytes], list[tuple[TaskSet, dict[str, int], Choices]]
+]
+_STEPS: ContextVar[_Cache | None] = ContextVar("demo_steps", default=None)
+
+
+@contextmanager
+def cached_steps() -> Iterator[None]:
+    """Within it, `demo_choices` computes each part's demo steps once (see _STEPS); nested
+    uses share the outermost cache, which is dropped on leaving it."""
+    if _STEPS.get() is not None:
+        yield
+        return
+    token = _STEPS.set({})
+    try:
+        yield
+    finally:
+        _STEPS.reset(token)
+
+
+def _part_steps(
+    ts: TaskSet,
+    compiled: Callable[[], PartFeatures],
+    orders: np.ndarray,
+    spec: FeatureSpec,
+    history: tuple[str, ...],
+) -> Choices:
+    """step_choices of the orders, from the cache where it holds their columns."""
+    cache = _STEPS.get()
+    if cache is None:
+        return step_choices(ts.part_id, compiled(), orders, history)
+    names = (*spec.layout, *history)
+    entries = cache.setdefault((id(ts), orders.dtype.str, orders.shape, orders.tobytes()), [])
+    for kept_ts, index, choices in entries:
+        if kept_ts is ts and all(n in index for n in names):
+            if len(names) == len(index) and all(index[n] == i for i, n in enumerate(names)):
+                return choices
+            return choices.columns(np.array([index[n] for n in names], dtype=np.int64))
+    choices = step_choices(ts.part_id, compiled(), orders, history)
+    entries.append((ts, {n: i for i, n in enumerate(names)}, choices))
+    return choices
+
+
 def demo_choices(
     tasksets: Sequence[TaskSet],
     demos: dict[str, np.ndarray],
@@ -142,19 +193,20 @@ def demo_choices(
     """The demos' steps under `spec` (and the `history` features after its columns), keyed
     by part (by part#demo for a single part: its demos are then the folds); at most
     MAX_DEMOS_PER_PART demos of a part, the first, and fewer where MAX_DEMOS would be
-    exceeded (the cost of every fit of the choice is linear in the steps)."""
+    exceeded (the cost of every fit of the choice is linear in the steps). Within
+    `cached_steps` each part's steps are computed once."""
     shown = [ts for ts in tasksets if len(demos.get(ts.part_id, ()))]
     per_part = max(1, min(MAX_DEMOS_PER_PART, MAX_DEMOS // max(len(shown), 1)))
     data = {}
     for ts in shown:
-        part = compile_part(ts, spec)
-        orders = demos[ts.part_id][:per_part]
+        compiled = partial(compile_part, ts, spec)  # only where the cache lacks the steps
+        orders = np.ascontiguousarray(demos[ts.part_id][:per_part])
         if len(shown) > 1:
-            data[ts.part_id] = step_choices(ts.part_id, part, orders, history)
+            data[ts.part_id] = _part_steps(ts, compiled, orders, spec, history)
         else:
             for j in range(len(orders)):
                 one = orders[j : j + 1]
-                data[f"{ts.part_id}#{j}"] = step_choices(ts.part_id, part, one, history)
+                data[f"{ts.part_id}#{j}"] = _part_steps(ts, compiled, one, spec, history)
     return data
 
 
@@ -203,10 +255,17 @@ def select_features(
     full = fit_path(every, strengths, scale)
     if progress is not None:
         progress("L1 path", 1, len(split) + 1)
-    for f, held in enumerate(split):
-        path = fit_path(evidence([k for k in data if k not in held]), strengths, scale, full)
+
+    def fold_path(held: list[str]) -> np.ndarray:
+        return fit_path(evidence([k for k in data if k not in held]), strengths, scale, full)
+
+    def done(f: int) -> None:
         if progress is not None:
             progress("L1 path", f + 2, len(split) + 1)
+
+    # the folds on the job's cores (`threads.fold_map`), each from the path on all parts
+    paths = fold_map(fold_path, split, done)
+    for f, (held, path) in enumerate(zip(split, paths, strict=True)):
         test = [data[pid] for pid in held]
         for i, w in enumerate(path):
             total, counted, correct = heldout(test, w)

@@ -43,7 +43,7 @@ from sequencing.preferences import (
     step_weights,
 )
 from sequencing.rewards import LinearReward, Reward
-from sequencing.selection import Selection, select_features
+from sequencing.selection import Selection, cached_steps, select_features
 from sequencing.sequencer import sequence_part
 from sequencing.tasks import Demos, TaskSet, check_orders
 from sequencing.trainable import DTYPE, make_reward
@@ -145,8 +145,21 @@ def train(
     `demos` (none by default). `initial`, weights of a linear reward over `config.features`,
     starts the fit there, for `config.max_rounds` rounds (`refit.update`). `progress`, if
     given, is called as progress(stage, done, total) while training runs (stages "L1 path",
-    "fold", "MaxEnt").
+    "fold", "MaxEnt"). Each part's demo steps are computed once (`selection.cached_steps`).
     """
+    with cached_steps():
+        return _train(tasksets, demos, config, validation, preferences, initial, progress)
+
+
+def _train(
+    tasksets: Sequence[TaskSet],
+    demos: Demos,
+    config: TrainConfig,
+    validation: Demos | None,
+    preferences: Sequence[Preference],
+    initial: Mapping[str, float] | None,
+    progress: Progress | None,
+) -> Model:
     rng = np.random.default_rng(config.seed)
     _check_parts(tasksets, demos, preferences)
     spec, selection, choice = _choose(tasksets, demos, preferences, config, progress)

@@ -102,16 +102,18 @@ def train_model(
     ``progress`` sees the stages as progress(stage, done, total)."""
     from sequencing import train  # the fit imports torch; ordering a part does not
     from sequencing.evaluation import cross_validate
+    from sequencing.selection import cached_steps
 
     demos, preferences = data.demos, data.preferences
-    model = train(data.tasksets, demos, config, preferences=preferences, progress=progress)
-    if cross_validation:
-        if progress is not None:
-            progress("cross-validation", 0, 1)
-        report = cross_validate(data.tasksets, data.demos, model, config, folds)
-        model.training["cross_validation"] = report
-        if progress is not None:
-            progress("cross-validation", 1, 1)
+    with cached_steps():  # the folds' refits reuse the training's demo steps
+        model = train(data.tasksets, demos, config, preferences=preferences, progress=progress)
+        if cross_validation:
+            if progress is not None:
+                progress("cross-validation", 0, 1)
+            report = cross_validate(data.tasksets, data.demos, model, config, folds)
+            model.training["cross_validation"] = report
+            if progress is not None:
+                progress("cross-validation", 1, 1)
     return model
 
 

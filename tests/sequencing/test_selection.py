@@ -66,3 +66,39 @@ def test_one_demo_per_part_picks_out_a_greedy_rule(molds):
     methods = report["methods"]
     assert report["folds"] == 3 and report["demos"] == 6
     assert methods["learned"]["kendall_tau"] > methods["nearest_neighbour"]["kendall_tau"]
+
+
+def test_cached_demo_steps_are_the_columns_computed_afresh(molds, monkeypatch):
+    """Within `cached_steps` a part's steps are computed once, over every column asked first,
+    and a later spec's (a subset, in another layout, with fewer history features) are those
+    columns: equal to the steps computed for that spec alone."""
+    from sequencing import selection
+    from sequencing.features import FeatureSpec
+    from sequencing.history import HISTORY_NAMES
+
+    parts = molds[:3]
+    rule = greedy_attribute("curvature")
+    demos = {ts.part_id: np.stack([rule_order(ts, rule)]) for ts in parts}
+    candidates = candidate_features(parts)
+    chosen = FeatureSpec((candidates[-1], "travel", candidates[3]))
+    history = HISTORY_NAMES[1:3]
+    fresh = selection.demo_choices(parts, demos, chosen, history)
+    computed = []
+    counted = selection.step_choices
+
+    def counting(*args, **kwargs):
+        computed.append(args[0])
+        return counted(*args, **kwargs)
+
+    monkeypatch.setattr(selection, "step_choices", counting)
+    with selection.cached_steps():
+        selection.demo_choices(parts, demos, FeatureSpec(candidates), HISTORY_NAMES)
+        with selection.cached_steps():  # nested: the same cache
+            cached = selection.demo_choices(parts, demos, chosen, history)
+    assert computed == [ts.part_id for ts in parts]  # once each, for the first call
+    for pid, steps in fresh.items():
+        for name in ("x", "step_of", "chosen_rows", "starts", "progress", "first"):
+            assert np.array_equal(getattr(steps, name), getattr(cached[pid], name)), name
+    with selection.cached_steps():  # a new cache: computed again
+        selection.demo_choices(parts, demos, chosen, history)
+    assert len(computed) == 2 * len(parts)
