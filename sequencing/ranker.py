@@ -87,6 +87,7 @@ class _Steps:
     step_of: np.ndarray  # (C,)
     starts: np.ndarray  # (T,)
     chosen: np.ndarray  # (T,) rows of the tasks done
+    keys: np.ndarray  # (K,) each key's index among every signed column at every tolerance
 
     @classmethod
     def of(cls, data: Sequence[Choices]) -> _Steps:
@@ -98,13 +99,23 @@ class _Steps:
         step_of = np.concatenate([c.step_of + o for c, o in zip(used, step_offsets, strict=True)])
         chosen = np.concatenate([c.chosen_rows + o for c, o in zip(used, offsets, strict=True)])
         signed = np.concatenate([x, -x], axis=1)
-        values = np.tile(signed, len(TOLERANCES))
-        tolerance = np.repeat(np.array(TOLERANCES), signed.shape[1])
-        span = np.maximum.reduceat(values, starts) - np.minimum.reduceat(values, starts)
-        return cls(values, tolerance, span, step_of, starts, chosen)
+        high, low = np.maximum.reduceat(signed, starts), np.minimum.reduceat(signed, starts)
+        # no key over a column constant within every step (it never narrows), nor a
+        # tolerance over one with two values a step (its top is the exact key's)
+        live = (high > low).any(axis=0)
+        graded = ~((signed == high[step_of]) | (signed == low[step_of])).all(axis=0)
+        keys = np.concatenate(
+            [np.flatnonzero(live & (graded | (tol == 0))) + i * signed.shape[1]
+             for i, tol in enumerate(TOLERANCES)]
+        )  # fmt: skip
+        column = keys % signed.shape[1]
+        tolerance = np.array(TOLERANCES)[keys // signed.shape[1]]
+        return cls(
+            signed[:, column], tolerance, (high - low)[:, column], step_of, starts, chosen, keys
+        )
 
     def key(self, k: int, columns: int) -> Key:
-        signed = k % (2 * columns)
+        signed = int(self.keys[k]) % (2 * columns)
         return Key(signed % columns, -1.0 if signed >= columns else 1.0, self.tolerance[k])
 
     def narrow(self, current: np.ndarray, keys: np.ndarray) -> np.ndarray:
@@ -116,7 +127,7 @@ class _Steps:
 
     def hits(self, top: np.ndarray) -> np.ndarray:
         """(K,) expected share of steps whose task done a uniform pick in each top picks."""
-        size = np.add.reduceat(top.astype(np.float64), self.starts)
+        size = np.add.reduceat(top, self.starts, axis=0, dtype=np.int64)
         return (top[self.chosen] / np.maximum(size, 1.0)).mean(axis=0)
 
 
