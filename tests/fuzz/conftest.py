@@ -40,11 +40,17 @@ def small_cell(small_cell_doc, work_dir):
 
 
 @pytest.fixture(scope="session")
-def small_plan_doc(small_cell) -> dict:
+def small_robot(small_cell):
+    """The small cell's robot, built once: the cases fuzz the documents read against it, not
+    its URDF (test_fuzz_files.py's cell cases build theirs)."""
+    return load_robot(small_cell)
+
+
+@pytest.fixture(scope="session")
+def small_plan_doc(small_cell, small_robot) -> dict:
     """A plan of the small cell (CAD world), as its JSON document."""
     from service.planning.cellplan import plan_cell
     from service.planning.planfile import plan_record
 
-    robot = load_robot(small_cell)
     order = [t.id for t in small_cell.part.tasks]
-    return json.loads(json.dumps(plan_record(plan_cell(robot, small_cell, order))))
+    return json.loads(json.dumps(plan_record(plan_cell(small_robot, small_cell, order))))

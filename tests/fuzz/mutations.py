@@ -3,8 +3,9 @@
 Two layers, as in the fuzzing that found issue 13's crashes: edits of the parsed tree
 (deleted or duplicated entries, swapped types, huge and non-finite numbers, unicode, deep
 nesting), then edits of the text (byte flips, truncation, duplicated or dropped lines, an
-alias bomb). Paths are drawn by a random walk from the root, so a document of a hundred
-thousand numbers costs no more per case than a small one.
+alias bomb). Paths are drawn by a random walk from the root, and an edit copies only the
+containers on its path, so a document of a hundred thousand numbers costs little more per
+case than a small one.
 """
 
 from __future__ import annotations
@@ -63,18 +64,26 @@ def _path(draw: st.DrawFn, doc: Any) -> list:
     return path
 
 
+def _copied_along(doc: dict | list, keys: list) -> tuple[dict | list, dict | list]:
+    """A copy of ``doc`` in which the containers from the root down ``keys`` are copies (the
+    rest shared with ``doc``, which an edit there leaves as it was); its root and the last
+    of them."""
+    root = node = copy.copy(doc)
+    for key in keys:
+        node[key] = copy.copy(node[key])
+        node = node[key]
+    return root, node
+
+
 @st.composite
 def mutated_tree(draw: st.DrawFn, doc: Any, edits: int = 3) -> Any:
-    """A deep copy of ``doc`` with 1 to ``edits`` random edits."""
-    doc = copy.deepcopy(doc)
+    """``doc`` with 1 to ``edits`` random edits (``doc`` itself unchanged)."""
     for _ in range(draw(st.integers(1, edits))):
         path = draw(_path(doc))
         if not path:
             return draw(VALUES)
         *up, last = path
-        parent = doc
-        for key in up:
-            parent = parent[key]
+        doc, parent = _copied_along(doc, up)
         old = parent[last]
         op = draw(st.sampled_from(["replace", "delete", "duplicate", "scale", "nest"]))
         if op == "delete":

@@ -219,14 +219,13 @@ def test_model_files(data, model_doc, work_dir) -> None:
 
 @given(data=st.data())
 @fuzz_settings(short=40)
-def test_plan_files(data, small_plan_doc, small_cell, work_dir) -> None:
+def test_plan_files(data, small_plan_doc, small_cell, small_robot, work_dir) -> None:
     """Read and fitted to the cell: what `cellseq validate` does before the replay."""
-    robot = load_robot(small_cell)
     path = work_dir / "plan.json"
     path.write_text(data.draw(json_documents(small_plan_doc)), encoding="utf-8", errors="replace")
     began = time.process_time()
     try:
-        plan_segments(read_plan(path), robot, small_cell, path.name)
+        plan_segments(read_plan(path), small_robot, small_cell, path.name)
     except PlanFileError as e:
         assert str(e).startswith((path.name, str(path))), str(e)
     _within(began, PARSE_SECONDS)
@@ -234,17 +233,16 @@ def test_plan_files(data, small_plan_doc, small_cell, work_dir) -> None:
 
 @given(data=st.data())
 @fuzz_settings(short=10, long_share=0.05)
-def test_plan_replays(data, small_plan_doc, small_cell, work_dir) -> None:
+def test_plan_replays(data, small_plan_doc, small_cell, small_robot, work_dir) -> None:
     """Read, fitted and replayed, as `cellseq validate` does: fewer cases in the long run,
     since a plan that reads is replayed for about a second."""
-    robot = load_robot(small_cell)
     path = work_dir / "replayed.json"
     path.write_text(data.draw(json_documents(small_plan_doc)), encoding="utf-8", errors="replace")
     began = time.process_time()
     try:
         record = read_plan(path)
-        segments = plan_segments(record, robot, small_cell, path.name)
+        segments = plan_segments(record, small_robot, small_cell, path.name)
     except PlanFileError:
         return
-    validate_plan(robot, small_cell, segments, order=record.order)
+    validate_plan(small_robot, small_cell, segments, order=record.order)
     _within(began, REPLAY_SECONDS)

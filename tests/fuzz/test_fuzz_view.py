@@ -13,7 +13,6 @@ from hypothesis import given
 from hypothesis import strategies as st
 from mutations import fuzz_settings, json_documents
 
-from robots.robot import load_robot
 from robots.validation import validate_plan
 from service.planning.planfile import plan_segments, read_plan
 from service.web.view3d.scene import validation_marks
@@ -25,13 +24,12 @@ FIT_SECONDS = 10.0
 
 
 @pytest.fixture(scope="module")
-def small_plan(small_plan_doc, small_cell, work_dir):
-    robot = load_robot(small_cell)
+def small_plan(small_plan_doc, small_cell, small_robot, work_dir):
     path = work_dir / "view-plan.json"
     path.write_text(json.dumps(small_plan_doc))
-    segments = plan_segments(read_plan(path), robot, small_cell, path.name)
-    report = validate_plan(robot, small_cell, segments)
-    return robot, segments, json.loads(json.dumps(report.to_json()))
+    segments = plan_segments(read_plan(path), small_robot, small_cell, path.name)
+    report = validate_plan(small_robot, small_cell, segments)
+    return small_robot, segments, json.loads(json.dumps(report.to_json()))
 
 
 @given(data=st.data())

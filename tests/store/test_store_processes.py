@@ -15,7 +15,7 @@ from sqlalchemy.engine import make_url
 from storetest import PLATES, counts, many_records, plates, snapshot, write_jsonl
 
 from service.store import open_store
-from service.store.ingest import ingest
+from service.store.ingest import BATCH, ingest
 
 CELLSEQ = str(Path(sys.executable).with_name("cellseq"))
 PARTS = [a for p in PLATES[:3] for a in ("--part", str(p))]
@@ -62,7 +62,8 @@ def parts():
 
 def test_killed_ingest_leaves_the_store_as_it_was(db_url: str, tmp_path: Path, parts):
     small = write_jsonl(tmp_path / "small.jsonl", many_records(parts, 50))
-    big = write_jsonl(tmp_path / "big.jsonl", many_records(parts, 40_000, start=50))
+    records = many_records(parts, 40_000, start=50)
+    big = write_jsonl(tmp_path / "big.jsonl", records)
     store = open_store(db_url)
     assert ingest(store, small, PLATES[:3]).stored == 50
     before = snapshot(db_url)
@@ -76,10 +77,13 @@ def test_killed_ingest_leaves_the_store_as_it_was(db_url: str, tmp_path: Path, p
     proc.send_signal(signal.SIGKILL)
     assert proc.wait(timeout=30) == -signal.SIGKILL
     assert snapshot(db_url) == before
-    # the store is usable, and nothing of the killed run is left to count as a duplicate
-    assert ingest(store, big).stored == 40_000
+    # the store is usable, and nothing of the killed run is left to count as a duplicate: the
+    # first batches of its file, those it was writing when it was killed, are new (the rest
+    # of the file would be validated for seconds to show what the snapshot has shown)
+    first = write_jsonl(tmp_path / "first.jsonl", records[: 2 * BATCH])
+    assert ingest(store, first).stored == 2 * BATCH
     store.close()
-    assert counts(db_url)["demos"] == 40_050
+    assert counts(db_url)["demos"] == 50 + 2 * BATCH
 
 
 def test_two_ingests_at_once_store_each_demo_once(db_url: str, tmp_path: Path, parts):
