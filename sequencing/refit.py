@@ -5,9 +5,11 @@ An answer must count: an engineer who said "B over A" and then sees the refitted
 prefer A has been ignored. Against many demos a preference factor worth a few demos barely
 moves the weights (8 demos' worth among 180 moved the review page's 67 % for A to 68 %), so
 the refit raises the preference weight, ×ESCALATION at a time up to one answer worth as much
-as every demo (MAX_SHARE), while the refitted weights disagree with an answer
+as every demo step (MAX_SHARE), while the refitted weights disagree with an answer
 (`preferences.honoured`), and keeps the least weight that honours the most answers: where
-answers contradict each other, or the demos beyond that, some stay unmet.
+answers contradict each other, or the demos beyond that, some stay unmet. (The cap was once
+counted in demos, not demo steps: on six demos of 16-60 tasks an answer could never be
+worth more than 8 of their 186 steps.)
 
 The escalation runs on the step model, the convex surrogate the feature choice fits (demo
 steps and answers computed once, each weight's fit started from the last's), so each step
@@ -19,7 +21,13 @@ each, and a cross-validated weight of 0 was "raised" ×4 for ever.)
 What the family choice made (`families`) is kept: the decoding policy, the start model and
 the ranker as trained (answers compare whole orders, not first tasks or next-task ranks),
 and the step model's weights, history features included, are refitted on the demos and the
-answers at the weight kept, an answer's orders scored by their summed step features.
+answers at the least weight that honours the most of them for the step model. The step model
+scores an answer's orders as it decodes them, by its likelihood ℓ_w(τ), the first step left
+out where the start model picks it (`preferences.OrderSteps`): scored by summed features
+w·Φ, as the plan is, an answer was "honoured" by weights on features that are the same for
+every candidate of a step (or on the first step the start model overrides), and the decoded
+order stayed where it was. Its Laplace posterior is stored for the next question
+(`posterior.step_posterior_record`).
 """
 
 from __future__ import annotations
@@ -102,7 +110,10 @@ def update(
     cap = max(DEFAULT_WEIGHT, MAX_SHARE * data.demo_steps())
     fits = data.escalate(weight, cap if escalate else weight)
     cap = max(DEFAULT_WEIGHT, MAX_SHARE * sum(len(v) for v in stacked.values()))
-    kept = max(fits, key=lambda f: (f.met(), -f.weight))  # the least weight that honours most
+    # each model its least weight that honours the most answers: the plan's for MaxEnt, the
+    # step model's for the decoding (the two honour an answer at different weights)
+    kept = max(fits, key=lambda f: (f.agreed, -f.weight))
+    kept_steps = max(fits, key=lambda f: (f.step_agreed, -f.weight))
     config = replace(config, features=names, reward="linear", judge_rationality=beta)
     updated, tried = _maxent(model, used, demos, preferences, config, kept, cap, escalate, chosen)
     record = updated.training["preferences"]
@@ -112,7 +123,7 @@ def update(
         record["honoured"] = {"factors": tried[-1].agreed, "decidable": tried[-1].decidable}
         record["escalation"] = [f.summary() for f in fits + tried]
     updated.training["selection"] = chosen  # the choice the features came from
-    updated.training["decoding"] = _decoding(decoding, kept, steps, data)
+    updated.training["decoding"] = _decoding(decoding, kept_steps, steps, data)
     return updated
 
 
