@@ -183,9 +183,9 @@ def test_a_refit_after_ten_answers_costs_about_what_one_does(store_copy, monkeyp
         out = refit.update(start, data.tasksets, data.demos, data.preferences[:count])
         return out, time.process_time() - t
 
-    timed(model, 1)  # the first MaxEnt fit of a process imports torch's optimiser modules
-    _, one = timed(model, 1)
+    # first, untimed: a process's first MaxEnt fit imports torch's optimiser modules
     nine, _ = timed(model, 9)
+    _, one = timed(model, 1)
     fits = []
     real = refit.train
     monkeypatch.setattr(refit, "train", lambda *a, **k: fits.append(k) or real(*a, **k))
