@@ -7,25 +7,29 @@ Much of it is often the robot's own shadow: space the fixed cameras cannot see p
 arm. Candidate view configurations are of two kinds: a mounted camera's optical axis aimed
 at parts of the regions from a few distances (damped least squares on the point
 ``distance`` ahead of the camera, from the current configuration, seeds about it and random
-seeds), and moves from the current configuration (random at several spreads, and one joint
+seeds), moves from the current configuration (random at several spreads, and one joint
 at a time: a wrist turning in place, the arm swung aside so that the fixed cameras see
-where it stood and behind it). Only configurations free in the conservative model
-(known-free space) are candidates.
+where it stood and behind it), and the nodes of a tree explored from the current
+configuration in short straight steps through known-free space (`explore`: where the arm
+stands in its own shadow the moves open to it are a narrow pocket random draws seldom hit).
+Only configurations free in the conservative model (known-free space) are candidates.
 
 Each is scored by what every camera would see with the robot standing there (every stop
 captures with every camera, the fixed ones too): one ray per voxel of the regions, from the
 camera to the voxel's centre, inside its field of view and range, marched through the voxel
 model; known solid voxels (CAD, sensed obstacles) and the robot's own voxels at that
-configuration stop it, and each unseen voxel it crosses first lets it through with
-``SEE_THROUGH`` (independently). The space the robot filled when the cameras looked is free
-and clear once it has moved: that is how moving aside opens the arm's shadow. A region's
-worth is the expected share of its voxels seen; a candidate's score, per blocked motion or
-task, the best of its regions (one way or one IK solution opened is enough), averaged over
-them.
+configuration (those its surface or volume is in, out to OCCLUDER_REACH beyond the grid:
+not those beside it, or no view would look into the arm's shadow) stop it, and each
+unseen voxel it crosses first lets it through with ``SEE_THROUGH`` (independently). The
+space the robot filled when the cameras looked is free and clear once it has moved: that
+is how moving aside opens the arm's shadow. A region's worth is the expected share of its
+voxels seen; a candidate's score, per blocked motion or task, the best of its regions (one
+way or one IK solution opened is enough), averaged over them.
 """
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -34,9 +38,11 @@ import trimesh
 
 from robots.cell import Cell, DepthSensor
 from robots.collision import CollisionWorld
+from robots.motion import densify
 from robots.observation import Observation
 from robots.robot import Robot
 from robots.sensors import camera_rays, sensor_pose
+from robots.statecheck import inside_mesh
 
 SEE_THROUGH = 0.8  # chance that an unseen voxel a ray crosses is empty
 DISTANCES = (0.25, 0.4, 0.6)  # m from the camera to the point it is aimed at
@@ -47,8 +53,12 @@ LOCAL_MOVES = (0.05, 0.15, 0.3, 0.6)  # rad: standard deviations of the moves sa
 LOCAL_SAMPLES = 25  # moves per standard deviation
 JOINT_MOVES = (-1.0, -0.5, -0.2, 0.2, 0.5, 1.0)  # rad: one joint alone
 SCORED = 80  # known-free candidates scored, the nearest first
+EXPLORE_DRAWS = 150  # draws growing the tree of known-free moves from the robot's configuration
+EXPLORE_STEP = 0.15  # rad: the tree's longest edge (largest joint move, checked every resolution)
 RAY_VOXELS = 400  # region voxels a camera's rays are cast to (a random subset beyond)
 SURFACE_SPACING = 0.01  # m between the sample points of a robot body's surface
+OCCLUDER_REACH = 0.6  # m beyond the voxel grid a robot link still hides voxels from a camera
+INTERIOR_SPACING = 0.015  # m between the sample points inside a robot body (a grid)
 
 
 @dataclass(frozen=True)
@@ -61,47 +71,73 @@ class View:
     pose: np.ndarray  # the mounted camera's optical frame in the world
     gain: float
     score: float
-    target: np.ndarray
+    path: np.ndarray | None = None  # a way there through free space found by `explore`
 
 
 class BodySamples:
-    """Points on each robot body's surface (body frame), to find the voxels it passes."""
+    """Points on each robot body's surface and inside it (body frame), to find the voxels it
+    passes: a voxel wholly inside a link is the link's too (it refuses the robot there, and
+    no camera sees it past the link)."""
 
     def __init__(self, world: CollisionWorld):
         self.world = world
-        points, body = [], []
-        for k, b in enumerate(world.robot_bodies):
+        points, bounds = [], [0]
+        for b in world.robot_bodies:
             count = max(32, int(b.mesh.area / SURFACE_SPACING**2))
             surface = trimesh.sample.sample_surface(b.mesh, count, seed=0)[0]
-            points.append(np.vstack([b.mesh.vertices, surface]))
-            body.append(np.full(len(points[-1]), k))
-        self.points, self.body = np.vstack(points), np.concatenate(body)
+            lo, hi = b.mesh.bounds
+            axes = [
+                np.arange(a, z, INTERIOR_SPACING) + INTERIOR_SPACING / 2
+                for a, z in zip(lo, hi, strict=True)
+            ]
+            grid = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+            inside = grid[inside_mesh(b.mesh, grid)] if len(grid) else grid
+            points.append(np.vstack([b.mesh.vertices, surface, inside]))
+            bounds.append(bounds[-1] + len(points[-1]))
+        self.points = np.vstack(points)
+        self._slices = [slice(a, b) for a, b in itertools.pairwise(bounds)]
 
     def voxels(self, configs: np.ndarray, observation: Observation, slack: int = 1) -> np.ndarray:
         """The voxels the robot's bodies touch at any of ``configs``, grown by ``slack``
-        voxels (a body near a voxel's face may be refused for it)."""
-        touched = np.zeros(observation.shape, dtype=bool)
-        touched.ravel()[self.flat(configs, observation, slack)] = True
-        return touched
-
-    def flat(self, configs: np.ndarray, observation: Observation, slack: int = 1) -> np.ndarray:
-        """Flat indices of ``voxels``, ascending: the touched voxels grown by offsets within
-        ``slack`` steps along the axes, as scipy's binary dilation grows them, but about the
-        few hundred voxels a body touches rather than over the whole grid."""
+        voxels along the axes (an L1 ball, as scipy's binary dilation grows them; a body near
+        a voxel's face may be refused for it). Marked in a grid padded by ``slack`` about the
+        few hundred voxels a body touches: no sort, no dilation over the whole grid."""
         shape = np.array(observation.shape)
-        flats = []
+        grid = self._marked(configs, observation, slack, 0)
+        padded = shape + 2 * slack
+        if slack:
+            s0, s1 = int(padded[1] * padded[2]), int(padded[2])
+            touched = np.flatnonzero(grid)
+            for di, dj, dk in _offsets(slack).tolist():
+                grid[touched + (di * s0 + dj * s1 + dk)] = True
+        cube = grid.reshape(tuple(padded))
+        return cube[tuple(slice(slack, slack + n) for n in shape)]
+
+    def beyond(self, q: np.ndarray, observation: Observation, pad: int) -> np.ndarray:
+        """Flat over the grid grown by ``pad`` voxels on every side: the voxels the robot's
+        bodies touch at ``q``, out to ``pad`` beyond the grid too (a link above the grid
+        still hides what lies under it from a camera above)."""
+        return self._marked(q, observation, pad, pad)
+
+    def _marked(
+        self, configs: np.ndarray, observation: Observation, pad: int, beyond: int
+    ) -> np.ndarray:
+        """Flat over the grid padded by ``pad``: the voxels the bodies' points fall in at any
+        of ``configs``, out to ``beyond`` voxels outside the grid."""
+        shape = np.array(observation.shape)
+        padded = shape + 2 * pad
+        grid = np.zeros(int(padded.prod()), dtype=bool)
+        s0, s1 = int(padded[1] * padded[2]), int(padded[2])
         for q in np.atleast_2d(configs):
             rot, pos = self.world.body_poses(q)
-            points = np.einsum("pij,pj->pi", rot[self.body], self.points) + pos[self.body]
-            cells, inside = observation.index(points)
-            flats.append(np.ravel_multi_index(tuple(cells[inside].T), observation.shape))
-        touched = np.unique(np.concatenate(flats))
-        if not slack:
-            return touched
-        cells = np.stack(np.unravel_index(touched, observation.shape), axis=1)
-        grown = (cells[:, None, :] + _offsets(slack)[None]).reshape(-1, 3)
-        grown = grown[np.all((grown >= 0) & (grown < shape), axis=1)]
-        return np.unique(np.ravel_multi_index(tuple(grown.T), observation.shape))
+            points = np.vstack(
+                [self.points[s] @ rot[k].T + pos[k] for k, s in enumerate(self._slices)]
+            )
+            ijk = np.floor((points - observation.origin) / observation.size).astype(np.int64)
+            inside = np.all((ijk >= -beyond) & (ijk < shape + beyond), axis=1)
+            ijk = ijk[inside] + pad
+            grid[ijk[:, 0] * s0 + ijk[:, 1] * s1 + ijk[:, 2]] = True
+        return grid
 
 
 def _offsets(slack: int) -> np.ndarray:
@@ -134,6 +170,11 @@ class Visibility:
         self.weight = union.sum() / max(len(cells), 1)  # region voxels each ray stands for
         self.centres = observation.origin + (cells + 0.5) * observation.size
         self.flat: np.ndarray = np.asarray(np.ravel_multi_index(tuple(cells.T), observation.shape))
+        self.pad = int(np.ceil(OCCLUDER_REACH / observation.size))
+        self.padded = tuple(int(n) + 2 * self.pad for n in observation.shape)
+        self.padded_flat: np.ndarray = np.asarray(
+            np.ravel_multi_index(tuple((cells + self.pad).T), self.padded)
+        )
         # Per group (blocked motion or task), per region: which rays' voxels it holds.
         self.members = [[region[tuple(cells.T)] for region in group] for group in regions]
         log_pass = np.where(unseen, np.log(SEE_THROUGH), 0.0)
@@ -154,8 +195,9 @@ class Visibility:
         self, sensor: DepthSensor, pose: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The rays inside the field of view and range (indices), for each the chance it
-        passes the model's voxels before its target and the flat voxel indices it crosses
-        (-1: none); the rest are never marched."""
+        passes the model's voxels before its target and the voxels it crosses, flat over the
+        grid padded by ``pad`` (-1: none; the robot may hide the target from outside the
+        grid); the rest are never marched."""
         obs = self.observation
         offset = self.centres - pose[:3, 3]
         distance = np.linalg.norm(offset, axis=1)
@@ -183,18 +225,26 @@ class Visibility:
         flat[inside] = np.ravel_multi_index(tuple(voxels.T), obs.shape)
         flat[flat == self.flat[rows, None]] = -1  # the target voxel itself does not hide it
         passed = np.where(flat >= 0, self.log_pass[flat], 0.0)
+        grown = ijk.reshape(*before.shape, 3) + self.pad
+        near = np.all((grown >= 0) & (grown < self.padded), axis=-1) & before
+        occluders = np.full(before.shape, -1, dtype=np.int64)
+        occluders[near] = np.ravel_multi_index(tuple(grown[near].T), self.padded)
+        occluders[occluders == self.padded_flat[rows, None]] = -1
         # Two samples a voxel: half the log each.
-        return rows, np.exp(passed.sum(axis=1) / 2), flat
+        return rows, np.exp(passed.sum(axis=1) / 2), occluders
 
     def chance(self, q: np.ndarray) -> np.ndarray:
         """Per ray (region voxel), the chance that some camera sees it with the robot at ``q``."""
-        # The voxels about the robot's surface: a ray crossing a link passes at least one.
-        body = np.zeros(self.log_pass.size + 1, dtype=bool)
-        body[self.samples.flat(q, self.observation, slack=1)] = True
+        # The voxels the robot's surface passes: a ray crossing a link passes one (ray samples
+        # are half a voxel apart). Not those beside them: a voxel the robot stands beside
+        # at ``q`` is seen past it, and that is how the robot's own shadow is looked into.
+        # One the robot's body is in is not seen at all.
+        body = np.append(self.samples.beyond(q, self.observation, self.pad), False)
         best = np.zeros(len(self.centres))
         mounted = [self._rays(s, sensor_pose(s, self.robot, q)) for s in self.mounted]
-        for rows, chance, flat in [*mounted, *self.fixed]:
-            best[rows] = np.maximum(best[rows], chance * ~body[flat].any(axis=1))
+        for rows, chance, occluders in [*mounted, *self.fixed]:
+            best[rows] = np.maximum(best[rows], chance * ~body[occluders].any(axis=1))
+        best[body[self.padded_flat]] = 0.0
         return best
 
     def score(self, seen: np.ndarray) -> float:
@@ -305,34 +355,94 @@ def _moves(robot: Robot, q_now: np.ndarray, rng: np.random.Generator) -> list[np
     return [np.clip(q, robot.lower, robot.upper) for q in found]
 
 
-def view_candidates(
+def explore(
+    world: CollisionWorld,
+    q_now: np.ndarray,
+    rng: np.random.Generator,
+    resolution: float,
+    draws: int = EXPLORE_DRAWS,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Configurations reached from ``q_now`` through ``world``'s free space in straight
+    steps of at most EXPLORE_STEP (a rapidly-exploring tree: each draw, a random
+    configuration or one about a node, extends the node nearest it), and each one's parent
+    (-1 at ``q_now``). Where the robot stands in its own shadow its known-free moves are a
+    narrow pocket a random draw seldom hits: the tree walks out along it."""
+    robot = world.robot
+    nodes, parents = [np.asarray(q_now, dtype=float)], [-1]
+    for _ in range(draws):
+        if rng.random() < 0.3:
+            toward = rng.uniform(robot.lower, robot.upper)
+        else:
+            toward = nodes[rng.integers(len(nodes))] + rng.normal(0.0, 2 * EXPLORE_STEP, robot.nq)
+        near = int(np.argmin(np.linalg.norm(np.array(nodes) - toward, axis=1)))
+        step = toward - nodes[near]
+        step *= min(1.0, EXPLORE_STEP / max(float(np.max(np.abs(step))), 1e-12))
+        new = np.clip(nodes[near] + step, robot.lower, robot.upper)
+        edge = densify(np.array([nodes[near], new]), resolution)[1:]
+        if world.is_valid(new) and np.all(world.valid_mask(edge[:-1])):
+            nodes.append(new)
+            parents.append(near)
+    return np.array(nodes), np.array(parents)
+
+
+def tree_path(nodes: np.ndarray, parents: np.ndarray, k: int) -> np.ndarray:
+    """The tree's way from its root to node ``k``."""
+    chain = [k]
+    while parents[chain[-1]] >= 0:
+        chain.append(int(parents[chain[-1]]))
+    return nodes[chain[::-1]]
+
+
+@dataclass(frozen=True)
+class Drawn:
+    """Configurations free in the world a view may be taken from, the nearest the robot's
+    first, and per configuration the explored way there (None: not found by `explore`)."""
+
+    configs: np.ndarray
+    paths: list[np.ndarray | None]
+
+
+def draw_views(
     robot: Robot,
     cell: Cell,
     world: CollisionWorld,
-    visibility: Visibility,
-    regions: list[list[np.ndarray]],
+    observation: Observation,
+    region: np.ndarray,
     q_now: np.ndarray,
     rng: np.random.Generator,
-) -> list[View]:
-    """Views of the blocked ``regions`` (per blocked motion or task, its alternatives) from
-    configurations free in ``world``, best score first (views expected to see nothing left
-    out). Without a camera on the robot: none."""
+    resolution: float,
+) -> Drawn:
+    """Up to SCORED configurations free in ``world``, nearest ``q_now`` first (the cheapest
+    to reach): a mounted camera aimed at ``region`` (`_aimed`), moves (`_moves`) and the
+    nodes of a tree explored from ``q_now`` (`explore`, with the way there). Drawn once,
+    they are ranked for every set of regions a view is then chosen for (`rank_views`).
+    Without a camera on the robot: none."""
     mounted = [s for s in cell.sensors if s.mount is not None]
-    union = np.logical_or.reduce([r for group in regions for r in group])
-    if not mounted or not union.any():
-        return []
-    targets = aim_points(union, visibility.observation)
+    if not mounted or not region.any():
+        return Drawn(np.zeros((0, robot.nq)), [])
+    targets = aim_points(region, observation)
     configs = np.array([*_aimed(robot, mounted, targets, q_now, rng), *_moves(robot, q_now, rng)])
     configs = configs[world.valid_mask(configs)]
-    distance = np.linalg.norm(configs - q_now, axis=1)
+    nodes, parents = explore(world, q_now, rng, resolution)
+    paths = [None] * len(configs) + [tree_path(nodes, parents, k) for k in range(1, len(nodes))]
+    configs = np.vstack([configs, nodes[1:]])
+    nearest = np.argsort(np.linalg.norm(configs - q_now, axis=1), kind="stable")[:SCORED]
+    return Drawn(configs[nearest], [paths[k] for k in nearest])
+
+
+def rank_views(
+    robot: Robot, cell: Cell, visibility: Visibility, drawn: Drawn, q_now: np.ndarray
+) -> list[View]:
+    """Views from the ``drawn`` configurations of the regions ``visibility`` was made for,
+    best score first (views expected to see nothing left out)."""
+    mounted = [s for s in cell.sensors if s.mount is not None]
     size3 = visibility.observation.size**3
     views = []
-    for k in np.argsort(distance)[:SCORED]:  # the nearest: the cheapest to reach
-        seen = visibility.chance(configs[k])
+    for q, path in zip(drawn.configs, drawn.paths, strict=True):
+        seen = visibility.chance(q)
         gain = float(seen.sum() * visibility.weight * size3)
         if gain > 0:
-            q = configs[k]
             pose = sensor_pose(mounted[0], robot, q)
-            views.append(View(mounted[0], q, pose, gain, visibility.score(seen), targets[0]))
+            views.append(View(mounted[0], q, pose, gain, visibility.score(seen), path))
     # Equal scores: the view nearer the robot's configuration first (less to move).
     return sorted(views, key=lambda v: (-round(v.score, 3), float(np.linalg.norm(v.q - q_now))))

@@ -14,8 +14,8 @@ from robots.cell import CellError, DepthSensor, Obstacle, load_cell
 from robots.collision import CollisionWorld
 from robots.geometry import Box
 from robots.kinematics import IKSolver, frame_pose, task_target
-from robots.motion import MotionOptions, densify
-from robots.nbv import BodySamples, Visibility, look_at
+from robots.motion import MotionOptions, densify, path_is_free
+from robots.nbv import EXPLORE_STEP, BodySamples, Visibility, explore, look_at, tree_path
 from robots.observation import UNKNOWN, Observation, observed_model
 from robots.plots import plot_top_view
 from robots.robot import load_robot
@@ -280,3 +280,49 @@ def test_an_unseen_goal_is_looked_at_before_the_way_to_it(ur5, ur5_cell, ur5_wor
             ur5, views.worlds, "drill-5", ("home", ur5.home), ("g", goal), options, views
         )
     assert views.taken and views.taken[0].region_voxels == region.sum()
+
+
+def test_the_explored_tree_moves_only_through_free_space(ur5, ur5_cell, ur5_world) -> None:
+    """Every node the tree reaches is free, every edge free at the motion's resolution and
+    no longer than its step, and each node's way leads back to where the robot stands; in
+    the conservative model of two fixed cameras, where the arm at home stands in its own
+    shadow, it reaches fewer nodes than in the optimistic one."""
+    fixed = [s for s in ur5_cell.sensors if s.name in ("cam-front", "cam-top")]
+    cell = ur5_cell.model_copy(update={"sensors": fixed})
+    at_home = robot_meshes(ur5_world, ur5.home)
+    observation = observe(cell, ur5_world, ur5.home)
+    shadowed = observed_model(cell, observation, at_home, "conservative")
+    shadowed_nodes, _ = explore(
+        shadowed.world(ur5, cell, "drill-5"), ur5.home, np.random.default_rng(0), 0.02, draws=100
+    )
+    world = observed_model(cell, observation, at_home, "optimistic").world(ur5, cell, "drill-5")
+    nodes, parents = explore(world, ur5.home, np.random.default_rng(0), 0.02, draws=100)
+    assert len(shadowed_nodes) < len(nodes) > 10
+    assert np.array_equal(nodes[0], ur5.home) and parents[0] == -1
+    assert world.valid_mask(nodes).all()
+    for k in range(1, len(nodes)):
+        edge = nodes[[parents[k], k]]
+        assert np.max(np.abs(edge[1] - edge[0])) <= EXPLORE_STEP + 1e-9
+        assert path_is_free(world, edge, 0.02)
+    way = tree_path(nodes, parents, len(nodes) - 1)
+    np.testing.assert_array_equal(way[0], ur5.home)
+    np.testing.assert_array_equal(way[-1], nodes[-1])
+
+
+def test_a_voxel_inside_a_link_is_the_links_and_hidden_by_it(ur5, ur5_cell, ur5_world) -> None:
+    """The body's voxels hold the voxels wholly inside a link, not only those its surface
+    passes; and no camera is expected to see a voxel the robot stands in."""
+    samples = BodySamples(ur5_world)
+    observation = Observation.for_cell(ur5_cell)
+    k = next(i for i, b in enumerate(ur5_world.robot_bodies) if b.link == "upper_arm_link")
+    rot, pos = ur5_world.body_poses(ur5.home)
+    centre = rot[k] @ ur5_world.robot_bodies[k].mesh.centroid + pos[k]
+    ijk = tuple(np.floor((centre - observation.origin) / observation.size).astype(int))
+    assert samples.voxels(ur5.home, observation, slack=0)[ijk]
+    region = np.zeros(observation.shape, dtype=bool)
+    region[ijk] = True
+    everything = np.ones(observation.shape, dtype=bool)
+    nothing = np.zeros(observation.shape, dtype=bool)
+    rng = np.random.default_rng(0)
+    args = (ur5_cell, ur5, observation, nothing, everything, [[region]], samples, rng)
+    assert Visibility(*args).chance(ur5.home).max() == 0.0

@@ -7,9 +7,15 @@ planner finds, give blocked regions, the unseen voxels (`robots.observation.unse
 would sweep (the goal's alone while unseen space refuses the goal: a way may go round what
 it has not seen, the goal cannot); a blocked task gives one per IK solution whose approach
 the optimistic model allows. ``robots.nbv`` proposes and scores configurations from which
-the cameras would see most of the best region, and the best one reachable through
-known-free space (planned in the conservative model, timed and re-checked as every motion)
-is added to the plan as a view segment, ending at rest for ``CAPTURE_TIME`` while the
+the cameras would see most of the best region (aimed, moved, and the nodes of a tree
+explored through known-free space), and the best one reachable through known-free space
+(straight, along the explored tree, or planned in the conservative model; certified, timed
+and re-checked as every motion) is added to the plan as a view segment. Where none is
+expected to see the regions well (WEAK), the view is chosen for them and for the robot's
+own surroundings too (the unseen voxels within SHADOW voxels of its bodies): standing in its
+shadow the robot can hardly move, and a view of where it stands, the fixed cameras looking
+past it once it has moved aside, widens the known-free space the next view is taken from.
+Each view ends at rest for ``CAPTURE_TIME`` while the
 cameras capture: the mounted ones from there, the fixed ones with the robot now standing
 there (its own shadow moves with it). Everything it chooses from is the planner's own model:
 the observation, CAD and the robot; only the images a view captures come from the scene
@@ -22,9 +28,10 @@ has not seen).
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import time
 from collections import Counter
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -34,8 +41,8 @@ from robots.cartesian import approach_path
 from robots.cell import Annotation, Cell
 from robots.collision import CollisionWorld
 from robots.kinematics import IKSolver, task_target
-from robots.motion import MotionStatus, densify, path_is_free, plan_motion
-from robots.nbv import BodySamples, View, Visibility, view_candidates
+from robots.motion import MotionStatus, densify, path_is_certified, path_is_free, plan_motion
+from robots.nbv import BodySamples, Drawn, View, Visibility, draw_views, rank_views
 from robots.observation import (
     UNKNOWN,
     Observation,
@@ -51,17 +58,17 @@ from robots.voxels import VoxelField
 from service.planning.cellplan import PlanningError, PlanOptions
 
 VIEW_BUDGET = 16  # views per plan
-STALLED_PER_BLOCK = 3  # views that revealed little, for one blocked motion, before giving up
-STALLED = 0.05  # a view revealed little: under this share of the region's unknown voxels
+STALLED_PER_BLOCK = 3  # views in a row that revealed little, for one blocked motion: give up
+STALLED = 0.05  # a view revealed little: under this share of each blocked group's unseen voxels
 CAPTURE_TIME = 0.2  # s at rest at a view while the cameras capture
 REACH_TRIES = 4  # best views tried in turn until one is reachable through known-free space
-CANDIDATE_ROUNDS = 2  # draws of candidate views before a blocked motion has no view
+REDRAWS = 1  # draws of candidate views after the first before a blocked motion has no view
 REGION_STEP = 0.05  # rad between the configurations whose bodies make the blocked region
-NEW_VIEW = 0.2  # rad: a view this close (every joint) to one taken would see the same again
+NEW_VIEW = 0.05  # rad: a view this close (every joint) to one taken would see the same again
 SOLUTIONS = 4  # IK solutions of a blocked task whose approaches are looked at
-WEAK = 0.1  # a view expected to see less of its blocked motions' regions: look at a way first
-VANTAGE = 0.3  # a vantage sees at least this expected share of the blocked regions
-VANTAGES = 2  # vantages whose ways are looked at
+# Tuned by hand (issue 28 item 2), see docs/benchmarks/views.md for on which problems:
+WEAK = 0.1  # a view expected to see less of its blocked motions' regions: widen known-free first
+SHADOW = 3  # voxels about the robot's bodies whose unseen ones a widening view looks at
 
 
 @dataclass(frozen=True)
@@ -201,10 +208,14 @@ class ActiveViews:
             return False
         world = self.worlds[builder.tool]
         name = f"view:{len(self.taken) + 1}"
-        view = self._go_to_view(builder, world, groups, name, least=WEAK, rounds=1)
-        if view is None:  # nothing seen well from known-free space: look at the way there
-            groups = [g + self._vantage_ways(builder, groups) for g in groups]
-            view = self._go_to_view(builder, world, groups, name)
+        drawn = self._draw(world, builder.q, groups)
+        view = self._go_to_view(builder, world, groups, name, [drawn], least=WEAK)
+        if view is None:  # nothing seen well from known-free space: widen it first
+            shadow = self._surroundings(builder.tool, builder.q)
+            groups = [*groups, [shadow]] if shadow.any() else groups
+            redrawn = (self._draw(world, builder.q, groups) for _ in range(REDRAWS))
+            draws = itertools.chain([drawn], redrawn)  # drawn again only where needed
+            view = self._go_to_view(builder, world, groups, name, draws)
         if view is None:
             self._stalled[reason] = STALLED_PER_BLOCK  # no reachable view: nothing more to try
             self.gave_up[reason] = "no view reachable through known-free space"
@@ -218,8 +229,13 @@ class ActiveViews:
         )
         self.rebuild()
         builder.worlds = self.worlds
-        revealed = int((region & (self.observation.state != UNKNOWN)).sum())
-        self._stalled[reason] += revealed < max(1, STALLED * region.sum())
+        known = self.observation.state != UNKNOWN
+        revealed = int((region & known).sum())
+        # Little: under STALLED of every region (one way or solution opened is enough, and a
+        # small goal's few voxels count as much as the wide surroundings a widening view
+        # looks at). Views in a row: one that reveals enough starts the count again.
+        little = max((r & known).sum() / r.sum() for g in groups for r in g) < STALLED
+        self._stalled[reason] = self._stalled[reason] + 1 if little else 0
         if self._stalled[reason] >= STALLED_PER_BLOCK:
             self.gave_up[reason] = f"{STALLED_PER_BLOCK} views revealed little"
         self.taken.append(
@@ -256,35 +272,14 @@ class ActiveViews:
             region = samples.voxels(configs, self.observation, slack=1 + grown) & self.unseen
         return region
 
-    def _vantage_ways(self, builder, groups: list[list[np.ndarray]]) -> list[np.ndarray]:
-        """Where the cameras would see the blocked regions well (score at least VANTAGE)
-        only from space not yet seen free, the way there is what to look at first: per such
-        vantage, up to VANTAGES, the unseen voxels the straight move to it would sweep (that
-        the optimistic model allows). A view of a way opens known-free space toward its
-        vantage; the next view may then be taken from nearer it (frontier exploration)."""
-        optimistic = self._optimistic(builder.tool)
-        candidates = view_candidates(
-            self.robot,
-            self.cell,
-            optimistic,
-            self._visibility(builder.tool, groups),
-            groups,
-            builder.q,
-            self._rng,
-        )
-        ways = []
-        for v in candidates:
-            if v.score < VANTAGE or len(ways) == VANTAGES:
-                break
-            way = np.array([builder.q, v.q])
-            if self.worlds[builder.tool].is_valid(v.q) or not path_is_free(
-                optimistic, way, self.options.motion.resolution
-            ):
-                continue
-            region = self.blocked_region(builder.tool, densify(way, REGION_STEP))
-            if region.any():
-                ways.append(region)
-        return ways
+    def _surroundings(self, tool: str, q: np.ndarray) -> np.ndarray:
+        """The unseen voxels within SHADOW voxels of the robot's bodies at ``q``: standing in
+        its own shadow the robot can hardly move, and what it sees there (with the fixed
+        cameras, once it has moved within known-free space and looks back) widens the
+        known-free space it can move through to see more."""
+        if tool not in self._samples:
+            self._samples[tool] = BodySamples(self.worlds[tool])
+        return self._samples[tool].voxels(q, self.observation, slack=SHADOW) & self.unseen
 
     def _visibility(self, tool: str, groups: list[list[np.ndarray]]) -> Visibility:
         return Visibility(
@@ -304,42 +299,69 @@ class ActiveViews:
         world: CollisionWorld,
         groups: list[list[np.ndarray]],
         name: str,
+        draws: Iterable[Drawn],
         least: float = 0.0,
-        rounds: int = CANDIDATE_ROUNDS,
     ) -> View | None:
         """The best fresh view of the blocked regions (its score above ``least``) the robot
-        reaches through known-free space, its motion added to the plan; None if none in
-        ``rounds`` draws of candidates (they are random: a second draw often finds
-        known-free space the first missed)."""
+        reaches through known-free space, its motion added to the plan; None if none among
+        the ``draws`` of candidates (they are random: a second draw often finds known-free
+        space the first missed; each is drawn only when the one before has no view)."""
         visibility = self._visibility(builder.tool, groups)
         been = [np.array(v.q) for v in self.taken]
-        for _ in range(rounds):
-            candidates = view_candidates(
-                self.robot, self.cell, world, visibility, groups, builder.q, self._rng
-            )
+        resolution = self.options.motion.resolution
+        for drawn in draws:
+            candidates = rank_views(self.robot, self.cell, visibility, drawn, builder.q)
             fresh = [
                 v
                 for v in candidates
                 if v.score > least and all(np.max(np.abs(v.q - b)) > NEW_VIEW for b in been)
             ]
-            # The best few reached in a straight move through known-free space, else a search
-            # to the best: each search that fails spends the motion's whole time limit.
-            straight = [
-                v
-                for v in fresh[: 4 * REACH_TRIES]
-                if path_is_free(world, np.array([builder.q, v.q]), self.options.motion.resolution)
-            ]
-            searched = [v for v in fresh[:1] if not any(v is w for w in straight)]
-            for view in [*straight[:REACH_TRIES], *searched]:
-                motion = plan_motion(world, builder.q, view.q, self.options.motion)
-                if not motion.ok:
-                    continue
+            # The best few reached in a straight move or along the explored tree through
+            # known-free space, else a search to the best: each search that fails spends the
+            # motion's whole time limit.
+            ways = [(v, self._way(world, builder.q, v)) for v in fresh[: 4 * REACH_TRIES]]
+            reached = [(v, way) for v, way in ways if way is not None]
+            searched = [(v, None) for v in fresh[:1] if not any(v is w for w, _ in reached)]
+            for view, way in [*reached[:REACH_TRIES], *searched]:
+                if way is None or len(way) == 2 or not path_is_certified(world, way, resolution):
+                    motion = plan_motion(world, builder.q, view.q, self.options.motion)
+                    if not motion.ok:
+                        continue
+                    way, planner = motion.path, motion.planner
+                else:
+                    planner = "explored"
                 try:
-                    builder.add("view", builder.at, name, motion.path, motion.planner)
+                    builder.add("view", builder.at, name, way, planner)
                 except PlanningError:  # the timed curve leaves known-free space
                     continue
                 return view
         return None
+
+    def _draw(self, world: CollisionWorld, q: np.ndarray, groups: list[list[np.ndarray]]) -> Drawn:
+        region = np.logical_or.reduce([r for g in groups for r in g])
+        resolution = self.options.motion.resolution
+        return draw_views(
+            self.robot, self.cell, world, self.observation, region, q, self._rng, resolution
+        )
+
+    def _way(self, world: CollisionWorld, q: np.ndarray, view: View) -> np.ndarray | None:
+        """A way from ``q`` to the view free at the motion's resolution: the straight move,
+        else the explored tree's (each corner skipped where a straight move spares it)."""
+        resolution = self.options.motion.resolution
+        if path_is_free(world, np.array([q, view.q]), resolution):
+            return np.array([q, view.q])
+        if view.path is None:
+            return None
+        way, k = [view.path[0]], 0
+        while k < len(view.path) - 1:
+            far = next(
+                j
+                for j in range(len(view.path) - 1, k, -1)
+                if j == k + 1 or path_is_free(world, view.path[[k, j]], resolution)
+            )
+            way.append(view.path[far])
+            k = far
+        return np.array(way)
 
 
 class _Worlds(Mapping):
