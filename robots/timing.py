@@ -35,6 +35,12 @@ DUPLICATE = 1e-7
 # most GRID_REFINEMENTS times.
 LIMIT_MARGIN = 0.99
 GRID_REFINEMENTS = 3
+# Where the finest grid still exceeds a limit, the path is retimed under velocity and
+# acceleration limits lowered by the excess, at most SLOWDOWNS times. A chord-length spline
+# through uneven waypoints (a step of 2 mrad between steps of 0.5 rad, as a planner's
+# shortcut leaves them by its goal) bends within one grid interval of any grid tried: the
+# UR5 plate's observed plan had a transit home 26 % over the acceleration limit at 96105cb.
+SLOWDOWNS = 3
 # Grid points: GRID_PER_WAYPOINT per waypoint, within [MIN_GRID, MAX_GRID]. On the UR5
 # plate's 75 paths a minimum of 50 instead of 300 lengthened the cycle by 0.01 %, and 4 a
 # waypoint instead of 8 (its 11-waypoint approaches: 50 points, not 88) by 0.01 % more for a
@@ -54,15 +60,20 @@ class Timer:
     def __init__(self, robot: Robot, torque: bool = True):
         self.robot, self.torque = robot, torque
         self._data = robot.model.createData()
-        self._constraints = [
-            constraint.JointVelocityConstraint(_symmetric(robot.velocity_limits * LIMIT_MARGIN)),
+        self._torque = [self._torque_constraint()] if torque else []
+        self._constraints = self._slowed(1.0)
+
+    def _slowed(self, scale: float) -> list[constraint.Constraint]:
+        """The constraints with the velocity and acceleration limits times ``scale``."""
+        robot, margin = self.robot, LIMIT_MARGIN * scale
+        return [
+            constraint.JointVelocityConstraint(_symmetric(robot.velocity_limits * margin)),
             constraint.JointAccelerationConstraint(
-                _symmetric(robot.acceleration_limits * LIMIT_MARGIN),
+                _symmetric(robot.acceleration_limits * margin),
                 constraint.DiscretizationType.Interpolation,
             ),
+            *self._torque,
         ]
-        if torque:
-            self._constraints.append(self._torque_constraint())
 
     def __call__(self, path: np.ndarray, dt: float = 0.004) -> Trajectory:
         """The fastest rest-to-rest trajectory along ``path``, sampled every ``dt`` s."""
@@ -73,11 +84,20 @@ class Timer:
         chord = np.concatenate([[0.0], np.cumsum(steps)])
         spline = ta.SplineInterpolator(chord / chord[-1], waypoints)
         size = int(np.clip(GRID_PER_WAYPOINT * len(waypoints), MIN_GRID, MAX_GRID))
-        for _ in range(GRID_REFINEMENTS + 1):
-            trajectory = self._solve(spline, size, dt)
-            if self.worst_ratio(trajectory) <= 1.0:
+        for refinement in range(GRID_REFINEMENTS + 1):
+            if refinement:
+                size *= 2  # the grid was too coarse for this path's curvature: refine, retime
+            trajectory = self._solve(self._constraints, spline, size, dt)
+            worst = self.worst_ratio(trajectory)
+            if worst <= 1.0:
+                return trajectory
+        scale = 1.0
+        for _ in range(SLOWDOWNS):  # the finest grid too: slower, by the excess
+            scale /= worst
+            trajectory = self._solve(self._slowed(scale), spline, size, dt)
+            worst = self.worst_ratio(trajectory)
+            if worst <= 1.0:
                 break
-            size *= 2  # the grid was too coarse for this path's curvature: refine, retime
         return trajectory
 
     def worst_ratio(self, traj: Trajectory) -> float:
@@ -97,9 +117,15 @@ class Timer:
             worst = max(worst, float(np.max(np.abs(tau) / robot.effort_limits)))
         return worst
 
-    def _solve(self, spline: ta.SplineInterpolator, size: int, dt: float) -> Trajectory:
+    def _solve(
+        self,
+        constraints: list[constraint.Constraint],
+        spline: ta.SplineInterpolator,
+        size: int,
+        dt: float,
+    ) -> Trajectory:
         grid = np.linspace(0.0, 1.0, size)
-        instance = algo.TOPPRA(self._constraints, spline, gridpoints=grid)
+        instance = algo.TOPPRA(constraints, spline, gridpoints=grid)
         _, sd, _ = instance.compute_parameterization(0.0, 0.0)
         if sd is None or not np.all(np.isfinite(sd)):
             raise TimingError("TOPPRA found no feasible parameterization for this path")

@@ -100,3 +100,24 @@ def test_one_timer_gives_each_path_what_a_fresh_one_gives(ur5) -> None:
     for path in paths + paths[:1]:
         reused, fresh = timer(path, dt=0.002), time_parameterize(ur5, path, dt=0.002)
         assert np.array_equal(reused.t, fresh.t) and np.array_equal(reused.qdd, fresh.qdd)
+
+
+# A transit home of the UR5 plate's observed plan at 96105cb (rounded): the planner's last
+# waypoint 6 mrad from home after steps of 0.4-0.9 rad, a 2 mrad step in the middle. The
+# chord-length spline bends within one interval of every grid tried; the doubled grids left
+# the acceleration 1.6 % over the limit (26 % on the plan's densified retime of it).
+UNEVEN_TRANSIT = [
+    [-0.3089, -1.5019, 1.8691, -1.9381, -1.5708, 0.0],
+    [-0.483, -1.6135, 1.873, -1.7745, -1.4909, -0.3564],
+    [-0.6867, -1.745, 1.8771, -1.5819, -1.3979, -0.7717],
+    [-0.6962, -1.7515, 1.8772, -1.5724, -1.3937, -0.7905],
+    [-0.6968, -1.7527, 1.8769, -1.5706, -1.3939, -0.7901],
+    [-0.6162, -1.9645, 1.8389, -1.3116, -1.4607, -0.5435],
+    [-0.0035, -1.9025, 1.8992, -1.5667, -1.5709, -0.0014],
+    [0.0, -1.9, 1.9, -1.571, -1.571, 0.0],
+]
+
+
+def test_limits_hold_on_a_path_whose_spline_bends_between_grid_points(ur5) -> None:
+    traj = time_parameterize(ur5, np.array(UNEVEN_TRANSIT))
+    assert all(r <= 1.0 + 1e-9 for r in ratios(ur5, traj).values()), ratios(ur5, traj)
