@@ -61,8 +61,14 @@ CELL = "robots/cells/ur5-drill-plate.yaml"
 BEFORE = "421d482"  # main before this work on the plan command (issue 30, item 2)
 WALL_TARGET = {"observed": 5.0, "cad": 3.0}  # s, median of 5 runs, idle 2-core machine
 TOPPRA_TARGET_MS = 15.0  # a segment
+STAMPS = ("BEGAN", "EXITING")
+# The command's own laps start inside `plan`; the harness also stamps the wall clock on its
+# first line and at exit (its atexit hook, registered first, runs after the libraries'), so
+# that the interpreter's start, the CLI's import and the teardown are figures too.
 HARNESS = (
-    "import sys; sys.path.insert(0, sys.argv[1]); sys.argv = ['cellseq', *sys.argv[2:]]; "
+    "import atexit, sys, time; print('BEGAN', time.time(), file=sys.stderr); "
+    "atexit.register(lambda: print('EXITING', time.time(), file=sys.stderr)); "
+    "sys.path.insert(0, sys.argv[1]); sys.argv = ['cellseq', *sys.argv[2:]]; "
     "from service.cli.app import app; app()"
 )
 
@@ -86,7 +92,7 @@ def run_once(tree: Path, world: str, folder: Path) -> dict:
         args += ["--world", "cad"]
     load = os.getloadavg()[0]
     used = resource.getrusage(resource.RUSAGE_CHILDREN)
-    began = time.perf_counter()
+    began, spawned = time.perf_counter(), time.time()
     proc = subprocess.run(
         [sys.executable, "-c", HARNESS, str(tree), *args],
         cwd=ROOT,
@@ -94,11 +100,20 @@ def run_once(tree: Path, world: str, folder: Path) -> dict:
         text=True,
         timeout=600,
     )
-    wall = time.perf_counter() - began
+    wall, ended = time.perf_counter() - began, time.time()
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     if proc.returncode != 0:
         raise RuntimeError(f"{tree} {world}: exit {proc.returncode}: {proc.stderr[-600:]}")
     summary = json.loads(proc.stdout)
+    stamps = dict(line.split() for line in proc.stderr.splitlines() if line.startswith(STAMPS))
+    interpreter = float(stamps["BEGAN"]) - spawned
+    teardown = ended - float(stamps["EXITING"])
+    laps = {
+        "interpreter": interpreter,  # python's own start, to the harness's first line
+        "CLI": wall - interpreter - summary["wall_time"] - teardown,  # its import, arguments
+        **summary["seconds"],
+        "exit": teardown,  # the interpreter's teardown: modules freed, the last collections
+    }
     timed = summary["segments"] - summary["tool_changes"]
     return {
         "wall": wall,
@@ -106,7 +121,7 @@ def run_once(tree: Path, world: str, folder: Path) -> dict:
         "load": load,
         "toppra_ms": summary["timing_time"] / timed * 1000,
         "validation": summary["validation_time"],
-        "laps": summary["seconds"],
+        "laps": laps,
         "valid": summary["valid"],
         "clearance": summary.get("clearance"),
         "cycle": summary["cycle_time"],
@@ -156,7 +171,13 @@ def render(results: dict, args: argparse.Namespace, trees: list[str]) -> str:
                 f"- {world}: wall {median(now, 'wall') / median(was, 'wall'):.2f}×, "
                 f"CPU {median(now, 'cpu') / median(was, 'cpu'):.2f}×"
             )
-    lines += ["", "Where today's wall time goes (the command's own laps, medians, s):", ""]
+    lines += [
+        "",
+        "Where today's wall time goes (medians, s): the interpreter's start and the CLI's "
+        "import before the command (from the harness's first-line stamp), the command's own "
+        "laps, and the interpreter's teardown after it ('exit', from its atexit stamp):",
+        "",
+    ]
     names = list(results["observed", "now"][0]["laps"])
     lines.append("| world | " + " | ".join(names) + " |")
     lines.append("|---|" + "---|" * len(names))
