@@ -15,8 +15,8 @@ from service.learning.ordering import resolve_order
 from service.planning.planfile import write_plan
 from service.planning.validated import ValidatedPlan, plan_and_validate
 
-# Wall-clock fields of a plan file: the only bytes two runs of one request may differ in.
-WALL_CLOCK = {"created", "planning_time", "timing_time"}
+# Clock fields of a plan file: the only bytes two runs of one request may differ in.
+WALL_CLOCK = {"created", "planning_time", "planning_cpu", "timing_time"}
 
 
 def _without_wall_clock(value):

@@ -85,6 +85,8 @@ class ViewTaken:
     revealed_voxels: int  # of those, known (free or occupied) after it
     duration: float  # s: the motion there and the capture
     planning_time: float  # s: choosing the view and planning the motion
+    planning_cpu: float  # s of the process's CPU time for the same (the wall time on a loaded
+    # machine is mostly waiting)
 
 
 class ActiveViews:
@@ -142,7 +144,7 @@ class ActiveViews:
         reason = f"transit to {name}"
         if not self._allowed(reason):
             return False
-        began = time.perf_counter()
+        began = (time.perf_counter(), time.process_time())
         if self._unseen_only(builder.tool, goal):  # no way around an unseen goal: it first
             return self._look(builder, [[goal[None]]], reason, began)
         world = self._optimistic(builder.tool)
@@ -170,7 +172,7 @@ class ActiveViews:
         reason = f"tasks {', '.join(tasks)}"
         if not self._allowed(reason):
             return False
-        began = time.perf_counter()
+        began = (time.perf_counter(), time.process_time())
         by_id = {t.id: t for t in self.cell.part.tasks}
         groups = []
         for task_id in tasks:
@@ -198,7 +200,9 @@ class ActiveViews:
     def _optimistic(self, tool: str):
         return self._optimistic_worlds[tool]
 
-    def _look(self, builder, ways: list[list[np.ndarray]], reason: str, began: float) -> bool:
+    def _look(
+        self, builder, ways: list[list[np.ndarray]], reason: str, began: tuple[float, float]
+    ) -> bool:
         """Choose a view of what the ``ways`` (per blocked motion or task, the configurations
         of each alternative) would sweep, go there, capture, rebuild."""
         groups = [[self.blocked_region(builder.tool, configs) for configs in g] for g in ways]
@@ -222,7 +226,8 @@ class ActiveViews:
             return False
         region = np.logical_or.reduce([r for g in groups for r in g])
         _hold(builder, CAPTURE_TIME)
-        planning_time = time.perf_counter() - began
+        planning_time = time.perf_counter() - began[0]
+        planning_cpu = time.process_time() - began[1]
         scene = self.scene.with_robot(robot_meshes(world, view.q))
         self.observation.integrate(
             *scene.capture_all(self.cell.sensors, self.robot, view.q, self._rng, label=name)
@@ -250,6 +255,7 @@ class ActiveViews:
                 revealed_voxels=revealed,
                 duration=round(builder.segments[-1].segment.trajectory.duration, 6),
                 planning_time=round(planning_time, 4),
+                planning_cpu=round(planning_cpu, 4),
             )
         )
         return True

@@ -279,6 +279,7 @@ def plan_and_check(robot, truth, worlds, qa, qb, views, began: float) -> dict:
     row = {"ok": segments is not None, "plan_s": time.perf_counter() - began, "why": why}
     row["views"] = len(views.taken) if views else 0
     row["view_s"] = [v.planning_time for v in views.taken] if views else []
+    row["view_cpu"] = [v.planning_cpu for v in views.taken] if views else []
     if segments is not None:
         row["collides"] = any(
             not truth.valid_mask(densify(s.segment.trajectory.q, 0.01)).all() for s in segments

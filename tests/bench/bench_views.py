@@ -96,7 +96,7 @@ def views_target(families: dict[str, list[dict]]) -> list[str]:
     lines = []
     for label in CAMERA_SETS:
         parts, met = [], True
-        view_s = []
+        view_s, view_cpu = [], []
         for name, rows in families.items():
             solvable = {r["id"] for r in rows if r["policy"] == "ground truth" and r["ok"]}
             mine = [r for r in rows if (r["set"], r["policy"]) == (label, VIEWS)]
@@ -104,13 +104,15 @@ def views_target(families: dict[str, list[dict]]) -> list[str]:
             share /= max(len(solvable), 1)
             hits = sum(r["collides"] for r in mine if r["ok"])
             view_s += [s for r in mine for s in r["view_s"]]
+            view_cpu += [s for r in mine for s in r["view_cpu"]]
             met &= share >= TARGET and hits == 0
             parts.append(f"{name} {share:.0%}, {hits} collisions")
         median = float(np.median(view_s)) if view_s else float("nan")
+        cpu = float(np.median(view_cpu)) if view_cpu else float("nan")
         met &= bool(view_s) and median <= VIEW_SECONDS
         lines.append(
             f"- {label}: {'; '.join(parts)}; a view planned in {median:.2f} s median "
-            f"(of {len(view_s)}): {verdict(met)}."
+            f"(of {len(view_s)}; {cpu:.2f} s of CPU time): {verdict(met)}."
         )
     return lines
 
@@ -221,8 +223,11 @@ def main() -> None:
         "in the ground truth (every segment, view motions too, at 0.01 rad), as a share of the",
         "problems the ground-truth planner solves; added cycle: the plan's duration (views",
         f"included) minus the ground-truth plan's. Views: at most {VIEW_BUDGET} per problem; a",
-        f"motion is given up after {STALLED_PER_BLOCK} views that each revealed under "
-        f"{STALLED:.0%} of its unseen region. Views are chosen from the planner's own model.",
+        f"motion is given up after {STALLED_PER_BLOCK} views in a row that each revealed under "
+        f"{STALLED:.0%} of every unseen region it was taken for. Views are chosen from the",
+        "planner's own model. A view's planning time is wall time (the target's); its CPU time",
+        "(the process's) is given beside it, the wall time on a loaded machine being mostly",
+        "waiting.",
         "",
     ]
     for name, table in tables.items():
