@@ -9,6 +9,7 @@ ones (the file fuzzers' strategies), the rest any value of their type.
 
 from __future__ import annotations
 
+import importlib
 import json
 import time
 
@@ -26,6 +27,7 @@ from sequencing.simulate.synthetic import HIDDEN_WEIGHTS
 from service.grpc.gen import planner_pb2 as pb
 from service.grpc.inputs import RequestError
 from service.grpc.jobs import JOBS
+from service.grpc.pool import PRELOAD
 
 # What the API may answer besides a response (docs/api.md): INTERNAL is not among them.
 DOCUMENTED = {"invalid_argument", "not_found", "failed_precondition", "unavailable"}
@@ -38,7 +40,12 @@ CELL_NAME = "small-cell.yaml"  # the small cell, in the work folder (tests/fuzz/
 @pytest.fixture(scope="module", autouse=True)
 def served(tmp_path_factory, work_dir):
     """A fresh store, and the folders the jobs may read as a server's (docs/api.md, "Files
-    on the server"): the work folder for cells and models, the shipped plates for parts."""
+    on the server"): the work folder for cells and models, the shipped plates for parts.
+    The modules a server's workers have imported before any job (its forkserver's preload)
+    are imported here too: the first Train would otherwise spend its stated time on the
+    learner's imports (29 s at load 14)."""
+    for module in PRELOAD:
+        importlib.import_module(module)
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("CELLSEQ_DB", str(tmp_path_factory.mktemp("store") / "cellseq.db"))
         mp.delenv("CELLSEQ_DATA_DIR", raising=False)
