@@ -110,7 +110,9 @@ def certify(world, a: np.ndarray, b: np.ndarray) -> bool:
 
     ``world`` is a ``CollisionWorld``; ``a`` and ``b`` should be collision-free states (the
     caller's discrete check establishes it; a contact found at any state fails here). Its
-    compiled checker, where it has one, runs the same steps on coal's distances.
+    compiled checker, where it has one, runs the same steps on coal's distances, but takes
+    an end's hull distance where it makes up the need with the other end's bound (measuring
+    that end exactly if a shorter segment asks more of it).
     """
     if world.native is not None:
         return world.native.certify(np.asarray(a, float), np.asarray(b, float))

@@ -372,10 +372,13 @@ struct State {
   std::vector<Mat3> rot;
   std::vector<Vec3> pos;
   std::vector<double> lower, spans;
-  std::vector<char> refined, sphered;  // per pair: bound by coal, by the spheres
+  std::vector<char> refined, sphered;  // per pair: bound by coal (kHull, kExact), by the spheres
 };
 
 enum class Verdict { kFree, kSplit, kContact };
+// How far a state's bound on a pair is refined: not by coal, by the hulls (enough for the
+// segment it was asked for, not necessarily for shorter ones), to the distance itself.
+constexpr char kHull = 1, kExact = 2;
 
 // Cells of the joint coordinates a body's pose depends on (a box of ``width`` about
 // ``(i + 0.5)·width`` per coordinate), each found clear of one voxel field or not at its
@@ -1553,17 +1556,22 @@ class Checker {
     return which[k](tb, coal::Transform3s::Identity(), distance_request_, distance_result_);
   }
 
-  // CollisionWorld.pair_bound: the hulls' distance where exact or large enough, else exact.
-  double pair_bound(const State& s, int k, double need) {
+  // CollisionWorld.pair_bound: the hulls' distance where exact or large enough, else exact;
+  // ``exact``: whether it is the distance itself.
+  double pair_bound(const State& s, int k, double need, bool& exact) {
     size_t p = pairs_.size();
     if (static_cast<size_t>(k) >= p) {
       double d = voxel_distance(vhull_distances_, s, k - p);
-      if (d >= need || bodies_[vpairs_[k - p].first].hull_exact) return d;
+      exact = bodies_[vpairs_[k - p].first].hull_exact;
+      if (d >= need || exact) return d;
+      exact = true;
       return voxel_distance(vdistances_, s, k - p);
     }
     double d = distance(hull_distances_, s, k);
     auto [a, b] = pairs_[k];
-    if (d >= need || (bodies_[a].hull_exact && bodies_[b].hull_exact)) return d;
+    exact = bodies_[a].hull_exact && bodies_[b].hull_exact;
+    if (d >= need || exact) return d;
+    exact = true;
     return distance(distances_, s, k);
   }
 
@@ -1613,10 +1621,16 @@ class Checker {
         if (sa.lower[k] + sb.lower[k] > need[k]) continue;
       }
       for (State* s : {&sa, &sb}) {
-        if (s->refined[k]) continue;
-        s->lower[k] = std::max(s->lower[k], pair_bound(*s, k, need[k]));
-        s->refined[k] = 1;
-        if (s->lower[k] <= margin_) return Verdict::kContact;
+        if (s->refined[k] == kExact) continue;
+        // The hulls' distance is enough where it makes up the need with the other end's
+        // bound; an end whose hulls were enough for a longer segment is measured exactly.
+        double other = (s == &sa ? sb : sa).lower[k];
+        double want = s->refined[k] == kHull ? std::numeric_limits<double>::infinity()
+                                             : std::max(need[k] - other, 2 * margin_);
+        bool exact;
+        s->lower[k] = std::max(s->lower[k], pair_bound(*s, k, want, exact));
+        s->refined[k] = exact ? kExact : kHull;
+        if (exact && s->lower[k] <= margin_) return Verdict::kContact;
       }
       if (sa.lower[k] + sb.lower[k] <= need[k]) return Verdict::kSplit;
     }
@@ -1637,7 +1651,7 @@ class Checker {
       if (moved != 0.0 || !(sa.refined[k] || sb.refined[k])) continue;
       if (sa.refined[k]) sm.lower[k] = std::max(sm.lower[k], sa.lower[k]);
       if (sb.refined[k]) sm.lower[k] = std::max(sm.lower[k], sb.lower[k]);
-      sm.refined[k] = 1;
+      sm.refined[k] = std::max(sa.refined[k], sb.refined[k]);
     }
   }
 
