@@ -6,7 +6,8 @@ both ends grasp-like IK solutions inside the clutter. Only problems whose straig
 joint-space segment is blocked count (the others are dropped, and counted). Each is planned by
 
 * ``cellseq``: ``plan_motion`` with its defaults but a 10 s limit (certified motions,
-  RRTConnect range 1 rad), on the collision world's compiled checker (robots.statecheck);
+  RRT-Connect with range 1 rad and its shortcuts, all inside the collision world's
+  compiled checker, robots.statecheck);
 * ``VAMP`` (where ``import vamp`` works; tests/bench/vampbuild/build.sh builds it): its
   RRT-Connect and simplifier with its defaults, on the same obstacles as its cuboids and
   capsules (tests/bench/vampclutter.py);
@@ -340,8 +341,8 @@ def main() -> None:
         "IK solutions among the objects, checked collision-free. Only problems whose straight",
         "joint-space segment is blocked (it collides on the dense re-check) count; the others",
         "are dropped and counted ('straight free'). 'cellseq' is `plan_motion` with its",
-        "defaults and a 10 s limit (certified motions on the compiled checker, RRTConnect",
-        "range 1 rad); times are per problem, end checks, search, simplification and",
+        "defaults and a 10 s limit (certified motions; RRT-Connect, range 1 rad, and its",
+        "shortcuts inside the compiled checker); times are per problem, end checks, search, simplification and",
         "certificate included: wall-clock first, then the process's CPU time, which on a",
         "shared machine is what the work cost where wall-clock includes waiting for a core.",
         f"Every returned path is re-checked with states {DENSE_STEP} rad apart by pinocchio +",
