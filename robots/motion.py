@@ -67,8 +67,9 @@ COARSE = 8  # discrete checks: every 8th state first, the rest only if those are
 # as many, ... (see _restarts); chosen on tests/bench/bench_clutter.py.
 RESTARTING = ("RRTConnect", "RRT")
 RESTART_CHECKS = 400
-# Random shortcuts the compiled RRT-Connect tries after its vertex reduction.
-SHORTCUTS = 30
+# Random shortcuts the compiled RRT-Connect tries after its vertex reduction: on
+# tests/bench/bench_clutter.py's problems 10 cost a third less CPU than 30 for paths as short.
+SHORTCUTS = 10
 
 
 class MotionStatus(StrEnum):
