@@ -25,8 +25,8 @@ import atexit, sys
 heavy = sys.argv[1].split(",")
 atexit.register(lambda: print("LOADED=" + ",".join(m for m in heavy if m in sys.modules)))
 sys.argv = ["cellseq", *sys.argv[2:]]
-from service.cli.app import app
-app()
+from service.cli.app import main
+main()
 """
 
 

@@ -22,7 +22,7 @@ from robots import EXAMPLE_CELLS as CELLS
 PLATE_F = CELLS / "parts" / "plates" / "plate-f.yaml"  # 60 tasks: beam search and refinement
 # Prints, at exit, whether torch was imported.
 REPORT = "import atexit, sys\natexit.register(lambda: print(f\"TORCH={'torch' in sys.modules}\"))"
-CLI = REPORT + "\nsys.argv = ['cellseq', *sys.argv[1:]]\nfrom service.cli.app import app\napp()\n"
+CLI = REPORT + "\nsys.argv = ['cellseq', *sys.argv[1:]]\nfrom service.cli.app import main\nmain()\n"
 
 
 def torch_loaded(code: str, args: list[str], env: dict[str, str] | None = None) -> bool:

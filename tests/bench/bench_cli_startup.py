@@ -44,7 +44,7 @@ tests/test_cli_startup.py); what they still take is the cell, the robot and the 
 world they need (trimesh, pinocchio, python-fcl) and, for `validate`, the 1 ms replay itself."""
 HARNESS = (
     "import sys; sys.path.insert(0, sys.argv[1]); sys.argv = ['cellseq', *sys.argv[2:]]; "
-    "from service.cli.app import app; app()"
+    "import service.cli.app as cli; getattr(cli, 'main', cli.app)()"  # as the console script runs (main, where the revision has one)
 )
 
 

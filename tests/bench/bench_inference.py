@@ -50,7 +50,7 @@ WALL_S, RSS_MB = 1.0, 300.0  # issue 29, item 2 (on an idle machine)
 HARNESS = (
     "import atexit, sys; sys.path.insert(0, sys.argv[1]); sys.argv = ['cellseq', *sys.argv[2:]]; "
     "atexit.register(lambda: print('TORCH=%s' % ('torch' in sys.modules), file=sys.stderr)); "
-    "from service.cli.app import app; app()"
+    "import service.cli.app as cli; getattr(cli, 'main', cli.app)()"  # as the console script runs (main, where the revision has one)
 )
 
 

@@ -69,7 +69,7 @@ HARNESS = (
     "import atexit, sys, time; print('BEGAN', time.time(), file=sys.stderr); "
     "atexit.register(lambda: print('EXITING', time.time(), file=sys.stderr)); "
     "sys.path.insert(0, sys.argv[1]); sys.argv = ['cellseq', *sys.argv[2:]]; "
-    "from service.cli.app import app; app()"
+    "import service.cli.app as cli; getattr(cli, 'main', cli.app)()"  # as the console script runs (main, where the revision has one)
 )
 
 
