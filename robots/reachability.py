@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -17,11 +18,19 @@ class TaskReach:
     task: str
     tool: str
     solutions: list[np.ndarray]  # collision-free IK solutions, closest to the reference first
-    rejected: list[list[Contact]]  # for each IK solution that collides, what it hits
+    colliding: list[np.ndarray]  # the IK solutions that collide, in the same order
+    world: CollisionWorld = field(repr=False, compare=False)
 
     @property
     def reachable(self) -> bool:
         return bool(self.solutions)
+
+    @cached_property
+    def rejected(self) -> list[list[Contact]]:
+        """For each colliding solution, what it hits. Named when asked: a plan asks only of
+        blocked tasks, and naming contacts in an observed world builds python-fcl trees of
+        its voxel surface (0.14 s of an observed plan, loaded)."""
+        return [self.world.collisions(q) for q in self.colliding]
 
 
 def worlds_for(robot: Robot, cell: Cell, include_hidden: bool = False) -> dict[str, CollisionWorld]:
@@ -38,8 +47,9 @@ def reach_tasks(
     tasks: list[str] | None = None,
 ) -> list[TaskReach]:
     """IK for every task of the part (or of ``tasks``, in the part's order); solutions that
-    collide are rejected with their contacts. Each task's seeds are its own (its index in the
-    part), so a task has the same solutions whichever others are solved with it."""
+    collide are rejected, their contacts named when asked. Each task's seeds are its own
+    (its index in the part), so a task has the same solutions whichever others are solved
+    with it."""
     solvers = {tool: IKSolver(robot, tool) for tool in worlds}
     wanted = None if tasks is None else set(tasks)
     out = []
@@ -54,9 +64,8 @@ def reach_tasks(
                 task=task.id,
                 tool=task.tool,
                 solutions=[q for q, ok in zip(candidates, mask, strict=True) if ok],
-                rejected=[
-                    world.collisions(q) for q, ok in zip(candidates, mask, strict=True) if not ok
-                ],
+                colliding=[q for q, ok in zip(candidates, mask, strict=True) if not ok],
+                world=world,
             )
         )
     return out
