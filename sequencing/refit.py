@@ -106,13 +106,15 @@ def update(
     weight = DEFAULT_WEIGHT if weight is None else weight
     steps = decoding.get("step_weights") or (chosen or {}).get("weights")
     data = _Surrogate.of(model, used, stacked, preferences, beta, strength, steps)
-    # the surrogate's weight is in demo steps, MaxEnt's in demos (`fitting`)
-    cap = max(DEFAULT_WEIGHT, MAX_SHARE * data.demo_steps())
-    fits = data.escalate(weight, cap if escalate else weight)
+    # the step fit's weight is in demo steps, MaxEnt's in demos (`fitting`), so the step
+    # model's cap is every demo step, the plan's (which MaxEnt starts from) every demo
+    steps_cap = max(DEFAULT_WEIGHT, MAX_SHARE * data.demo_steps())
     cap = max(DEFAULT_WEIGHT, MAX_SHARE * sum(len(v) for v in stacked.values()))
+    fits = data.escalate(weight, (steps_cap if data.stepped else cap) if escalate else weight)
     # each model its least weight that honours the most answers: the plan's for MaxEnt, the
     # step model's for the decoding (the two honour an answer at different weights)
-    kept = max(fits, key=lambda f: (f.agreed, -f.weight))
+    planned = [f for f in fits if f.weight <= cap] or fits[:1]
+    kept = max(planned, key=lambda f: (f.agreed, -f.weight))
     kept_steps = max(fits, key=lambda f: (f.step_agreed, -f.weight))
     config = replace(config, features=names, reward="linear", judge_rationality=beta)
     updated, tried = _maxent(model, used, demos, preferences, config, kept, cap, escalate, chosen)
