@@ -8,9 +8,9 @@ helps, and on a busy machine its barrier waits made a pass 10–100× slower (do
 torch: decoding a linear model never loads it, and `sequencing.trainable`, which a fit and an
 MLP model load torch through, applies the count when it does.
 
-A fit's folds are another matter: each is seconds of numpy, SciPy and LightGBM work that
-releases the GIL for most of it, with no barrier per operation, so ``fold_map`` runs them on
-the job's whole share of the cores.
+A fit's folds are another matter: each is seconds of numpy, SciPy and LightGBM work, whose
+large array operations and tree training release the GIL, with no barrier per operation, so
+``fold_map`` runs them on the job's whole share of the cores.
 """
 
 from __future__ import annotations
