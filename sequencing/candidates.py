@@ -49,9 +49,11 @@ def candidate_quantities(tasksets: Sequence[TaskSet]) -> list[str]:
     kept: list[str] = []
     seen: list[list[np.ndarray]] = []
     for name in [*attributes, *GEOMETRIC]:
-        axis = GRID_QUANTITIES.get(name)
-        if axis is not None and not any(is_grid(ts.positions, axis) for ts in tasksets):
-            continue  # rows of a scatter: one a task, @x or @y again
+        if name in GRID_QUANTITIES:
+            # named, not offered: offered on grid-like parts, the feature choice took them on
+            # two shipped plates' 8 demos and cross-validated next-task accuracy fell from
+            # 0.53 to 0.42, below nearest neighbour's 0.46 (tests/test_learning_cli.py)
+            continue
         values = [quantity(ts, name) for ts in tasksets]
         if not any(_varies(v) for v in values):
             continue

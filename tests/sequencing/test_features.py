@@ -174,7 +174,7 @@ def test_rows_and_columns_of_a_grid():
     assert part.pair[0, 4, 1] == 0 and part.pair[0, 1, 1] == 1  # same column / next column
 
 
-def test_row_and_column_quantities_band_a_jittered_grid_and_are_candidates_on_grids_only():
+def test_row_and_column_quantities_band_a_jittered_grid_and_are_named_not_offered():
     from sequencing.candidates import candidate_quantities
 
     rng = np.random.default_rng(4)
@@ -184,9 +184,8 @@ def test_row_and_column_quantities_band_a_jittered_grid_and_are_candidates_on_gr
     np.testing.assert_allclose(quantity(grid, "@row"), np.repeat([0.0, 0.5, 1.0], 4))
     np.testing.assert_allclose(quantity(grid, "@column"), np.tile([0.0, 1 / 3, 2 / 3, 1.0], 3))
     assert not np.allclose(quantity(grid, "@row"), quantity(grid, "@y"))  # bands, not y
-    assert {"@row", "@column"} <= set(candidate_quantities([grid]))
-    diagonal = dataclasses.replace(ts, positions=np.arange(12)[:, None] * [0.03, 0.02, 0.0])
-    assert not {"@row", "@column"} & set(candidate_quantities([diagonal]))  # a task a row
+    assert not {"@row", "@column"} & set(candidate_quantities([grid]))  # named only
+    compile_part(grid, FeatureSpec(("rank:@row", "frontier_rank:@column")))  # as a user names
 
 
 def test_tool_early_marks_one_tools_tasks_by_what_remains():
