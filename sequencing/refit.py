@@ -293,7 +293,7 @@ def _maxent(
     fewer answers than the surrogate did; (the model, its fits)."""
     if not prefs and chosen and (model.training.get("decoding") or {}).get("policy") != PLAN:
         return _given_back(model, tasksets, demos, config, kept), []  # training ran no MaxEnt
-    target, _ = _agreement_of(tasksets, prefs, model.spec, kept.plan)
+    target, _ = honoured(tasksets, prefs, model.spec, kept.plan)
     initial: Mapping[str, float] = kept.plan if chosen else model.weights
     rounds = config.refit_rounds if chosen else config.max_rounds
     # answers accumulate: the weight the last refit needed is where this one starts
@@ -307,7 +307,7 @@ def _maxent(
             preferences=prefs,
             initial=initial,
         )
-        agreed, decidable = _agreement_of(tasksets, prefs, model.spec, fitted.weights)
+        agreed, decidable = honoured(tasksets, prefs, model.spec, fitted.weights)
         tried.append(_Fit(weight, agreed, decidable, fitted.weights, None, "MaxEnt"))
         if not escalate or agreed >= target or weight >= cap:
             return fitted, tried
@@ -328,18 +328,6 @@ def _given_back(
         updated, tasksets, stacked, (), 0.0, config.rationality(), config.l2
     )
     return updated
-
-
-def _agreement_of(
-    tasksets: Sequence[TaskSet],
-    prefs: Sequence[Preference],
-    spec: FeatureSpec,
-    weights: Mapping[str, float],
-) -> tuple[int, int]:
-    """`preferences.honoured` of (S, l) weights; (0, 0) without preferences."""
-    if not prefs:
-        return 0, 0
-    return honoured(tasksets, prefs, spec, weights)
 
 
 def _decoding(
