@@ -85,6 +85,7 @@ def propose(
     kept = distinct_returns(values, phi)
     candidates, values, phi = candidates[kept], values[kept], phi[kept]
     chosen = diverse(candidates, np.argsort(-values, kind="stable"), k, min_distance)
+    chosen.sort(key=lambda i: -values[i])  # a fallback (the most distant) may outrank later picks
     return [
         Proposal(candidates[i], float(values[i]), _contributions(model, phi[i])) for i in chosen
     ]

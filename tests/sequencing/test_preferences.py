@@ -189,6 +189,15 @@ def test_proposals_are_diverse_and_explained() -> None:
             assert kendall_distance(found[i].order, found[j].order) >= 0.15
 
 
+def test_proposals_stay_best_first_where_none_is_far_enough() -> None:
+    """No two orders of a part are a Kendall distance of 1 apart but an order and its
+    reverse: from the third on, each pick is the most distant one left, not the next best."""
+    ts = plate(6, 3, 4)
+    found = propose(Model.linear(HIDDEN), ts, k=5, min_distance=1.0)
+    assert len(found) == 5
+    assert [p.reward for p in found] == sorted((p.reward for p in found), reverse=True)
+
+
 def test_active_questions_pick_the_most_informative_pair() -> None:
     parts = [plate(s, part_id=f"p{s}") for s in range(3)]
     demos = {ts.part_id: [sequence_part(Model.linear(HIDDEN), ts).orders[0].order] for ts in parts}
