@@ -17,8 +17,8 @@ from grpctest import (
     GOAL,
     HOME,
     eventually,
-    full_cell_request,
     inline_cell,
+    long_cell_request,
     running,
     small_part,
     ur5,
@@ -37,7 +37,7 @@ def _motion() -> pb.PlanMotionRequest:
 
 def test_waiting_requests_are_served_in_the_order_they_came():
     with running(workers=1, queue_size=4) as (server, client):
-        busy = client.plan_cell(full_cell_request(), timeout=120)
+        busy = client.plan_cell(long_cell_request(), timeout=120)
         next(busy)  # the worker is taken
         finished: list[int] = []
 
@@ -181,7 +181,7 @@ def _list_models_server(list_models) -> Iterator[int]:
 def test_a_replaced_worker_takes_work_only_when_ready():
     with running(workers=2, queue_size=2) as (server, client):
         with pytest.raises(grpc.RpcError) as caught:
-            client.final_plan(full_cell_request(), timeout=0.5)
+            client.final_plan(long_cell_request(), timeout=0.5)
         assert caught.value.code() == grpc.StatusCode.DEADLINE_EXCEEDED
         assert eventually(lambda: server.pool.stats().terminated == 1)
         began = time.monotonic()

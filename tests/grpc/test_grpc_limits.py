@@ -7,7 +7,7 @@ import time
 
 import grpc
 import pytest
-from grpctest import GOAL, HOME, eventually, full_cell_request, running, ur5
+from grpctest import GOAL, HOME, eventually, long_cell_request, running, ur5
 
 from service.grpc.client import PlannerClient, retry_delay
 from service.grpc.gen import planner_pb2 as pb
@@ -34,7 +34,7 @@ def test_a_short_deadline_is_deadline_exceeded_and_frees_the_worker(one_worker):
     [pid] = server.pool.stats().pids
     began = time.monotonic()
     with pytest.raises(grpc.RpcError) as caught:
-        client.final_plan(full_cell_request(), timeout=1.0)
+        client.final_plan(long_cell_request(), timeout=1.0)
     assert caught.value.code() == grpc.StatusCode.DEADLINE_EXCEEDED
     assert eventually(lambda: not _alive(pid), timeout=5)
     reply = client.plan_motion(pb.PlanMotionRequest(cell=ur5(), start=HOME, goal=GOAL), timeout=60)
@@ -48,7 +48,7 @@ def test_cancelling_plan_cell_midway_stops_its_work(one_worker):
     server, client = one_worker
     [pid] = server.pool.stats().pids
     before = server.pool.stats().terminated
-    call = client.plan_cell(full_cell_request(), timeout=120)
+    call = client.plan_cell(long_cell_request(), timeout=120)
     first = next(call)
     assert first.progress.stage == pb.STAGE_SEQUENCING
     assert server.pool.stats().running == 1
@@ -63,15 +63,15 @@ def test_cancelling_plan_cell_midway_stops_its_work(one_worker):
 
 def test_a_full_queue_answers_resource_exhausted(one_worker):
     server, client = one_worker
-    running_call = client.plan_cell(full_cell_request(), timeout=120)
+    running_call = client.plan_cell(long_cell_request(), timeout=120)
     next(running_call)  # on the worker
-    queued = client.plan_cell(full_cell_request(), timeout=120)
+    queued = client.plan_cell(long_cell_request(), timeout=120)
     assert eventually(lambda: server.pool.stats().admitted == 2)
     with (
         PlannerClient(f"127.0.0.1:{server.port}", retries=False) as once,
         pytest.raises(grpc.RpcError) as caught,
     ):
-        once.final_plan(full_cell_request(), timeout=30)
+        once.final_plan(long_cell_request(), timeout=30)
     assert caught.value.code() == grpc.StatusCode.RESOURCE_EXHAUSTED
     assert 0.5 <= retry_delay(caught.value) <= 30
     pushback = dict(caught.value.trailing_metadata())["grpc-retry-pushback-ms"]
