@@ -36,8 +36,8 @@ GEOMETRIC: dict[str, str] = {
     "@extreme": "1 for the task nearest each corner of the x-y bounding box of the part's "
     "tasks (the extremes a sheet is tacked at), else 0",
     "@row": "the task's row (`grid_labels` along part-frame y: rows of a hole or region grid, "
-    "counted up from the lowest y), divided by the part's highest row; a candidate only where "
-    "some part is grid-like along y (`is_grid`)",
+    "counted up from the lowest y), divided by the part's highest row; named in --features, "
+    "not offered to the feature choice (`candidates`)",
     "@column": "the task's column, as @row along part-frame x",
 }
 GRID_QUANTITIES = {"@row": 1, "@column": 0}  # the axis whose coordinate groups the tasks
