@@ -18,12 +18,15 @@ from __future__ import annotations
 
 import numpy as np
 import pinocchio as pin
-import toppra as ta
-import toppra.algorithm as algo
-import toppra.constraint as constraint
 
+from robots.deferred import deferred
 from robots.robot import Robot
 from robots.trajectory import Trajectory
+
+with deferred("matplotlib", "matplotlib.pyplot"):  # toppra's plots, which nothing here draws
+    import toppra as ta
+    import toppra.algorithm as algo
+    import toppra.constraint as constraint
 
 ta.setup_logging("WARNING")
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from dataclasses import replace
 
 import numpy as np
@@ -121,3 +123,18 @@ UNEVEN_TRANSIT = [
 def test_limits_hold_on_a_path_whose_spline_bends_between_grid_points(ur5) -> None:
     traj = time_parameterize(ur5, np.array(UNEVEN_TRANSIT))
     assert all(r <= 1.0 + 1e-9 for r in ratios(ur5, traj).values()), ratios(ur5, traj)
+
+
+def test_timing_loads_matplotlib_only_when_toppra_plots() -> None:
+    """toppra imports pyplot for its plots; importing the timing must not load matplotlib, and
+    toppra's plots (and every other importer) still get the real pyplot."""
+    script = (
+        "import sys, robots.timing\n"
+        "assert not any(m.split('.')[0] == 'matplotlib' for m in sys.modules), 'loaded'\n"
+        "import toppra.algorithm.algorithm as algorithm\n"
+        "plot = algorithm.plt.plot\n"
+        "import matplotlib.pyplot as plt\n"
+        "assert plot is plt.plot and type(plt) is type(sys), type(plt)\n"
+    )
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
