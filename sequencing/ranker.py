@@ -18,7 +18,8 @@ band first also overrides the nearness within it). So the ranker has two parts:
 Whether the keys go first is chosen by leave-one-part-out next-task hits among the parts the
 ranker is fitted on (keys then trees, or the trees alone); the model family itself is chosen
 against the step model and the plan by the families' folds (`families`). The columns are the
-step model's (S, l) features and the history features. LightGBM is imported only here.
+step model's (S, l) features and the history features. LightGBM's package is imported only
+here, to fit; a loaded ranker scores through its C API (`lgbmtrees`).
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ import numpy as np
 
 from sequencing.choices import Choices
 from sequencing.decoding import Scorer
+from sequencing.lgbmtrees import Trees
 
 PARAMS: dict[str, Any] = {
     "objective": "lambdarank",
@@ -68,7 +70,8 @@ class Key:
 
 @dataclass(frozen=True)
 class Ranker:
-    """The keys (empty: the trees alone) and the LightGBM booster that breaks their ties."""
+    """The keys (empty: the trees alone) and the trees that break their ties: a LightGBM
+    booster while fitting, `lgbmtrees.Trees` once loaded (both score rows by `predict`)."""
 
     keys: tuple[Key, ...]
     booster: Any
@@ -240,9 +243,8 @@ def fit_ranker(data: Sequence[Choices], rounds: int = ROUNDS) -> str:
 
 def load_ranker(text: str) -> Ranker:
     """The ranker of a model text (`fit_ranker`; LightGBM's model text alone: trees without
-    keys); ValueError when it cannot be read."""
-    import lightgbm
-
+    keys), its trees scored through LightGBM's C API (`lgbmtrees`: decoding does not import
+    LightGBM's package); ValueError when it cannot be read."""
     try:
         record = json.loads(text)
     except ValueError:
@@ -251,10 +253,13 @@ def load_ranker(text: str) -> Ranker:
         keys = tuple(
             Key(int(k["column"]), float(k["sign"]), float(k["tolerance"])) for k in record["keys"]
         )
-        booster = lightgbm.Booster(model_str=record["trees"])
+        if not isinstance(record["trees"], str):
+            raise TypeError("its trees are not LightGBM's model text")
     except (KeyError, TypeError) as exc:
         raise ValueError(f"not a ranker (keys and trees): {exc}") from exc
-    except lightgbm.basic.LightGBMError as exc:
+    try:
+        booster = Trees(record["trees"])
+    except ValueError as exc:
         raise ValueError(f"not a LightGBM model ({exc})") from exc
     if any(not 0 <= k.column < booster.num_feature() - 1 for k in keys):
         raise ValueError("a key's column is not among the trees' columns")
