@@ -26,6 +26,11 @@ from robots.trajectory import Trajectory
 # m: clearance samples the compiled checker ranks this near the least are measured again with
 # python-fcl (coal's and python-fcl's distances differ by round-off, far less than this).
 RECHECK = 1e-5
+# m: near samples of one world the compiled checker ranks this close to each other are one
+# measurement. A pair whose distance no joint changes (the UR5's shoulder over its table,
+# turning about the vertical) ties at every sample of every transit: the observed plate plan
+# had 453 samples within 1e-17 m of its least, 0.36 s of python-fcl for one figure (loaded).
+TIE = 1e-9
 # A view is a motion to where a camera on the robot looks, ending at rest while it captures.
 SEGMENT_KINDS = ("transit", "approach", "retreat", "tool_change", "view")
 # The segments at a task: the straight line down to the task pose and back up. The others
@@ -274,9 +279,15 @@ class _Nearest:
         self.near = [n for n in self.near if n[0] <= self.least + RECHECK]
 
     def measure(self) -> tuple[float, str]:
-        """The least distance (inf when nothing was ranked) and its pair."""
+        """The least distance (inf when nothing was ranked) and its pair: the near samples
+        measured in the order ranked, a sample that ties (``TIE``) with one measured in its
+        world aside (its figure differs by round-off)."""
         best = (float("inf"), "")
-        for _, world, config in self.near:
+        measured: list[tuple[float, CollisionWorld]] = []
+        for ranked, world, config in sorted(self.near, key=lambda n: n[0]):
+            if any(w is world and ranked - r <= TIE for r, w in measured):
+                continue
+            measured.append((ranked, world))
             c = world.clearance(config, skip=self._skip(world))
             if c.distance < best[0]:
                 best = (float(c.distance), str(c))

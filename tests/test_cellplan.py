@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from planpoints import ball, on_the_path
 
+from robots import validation
 from robots.motion import densify
 from robots.reachability import worlds_for
 from robots.trajectory import Trajectory
@@ -80,6 +81,22 @@ def test_a_plan_through_a_hidden_obstacle_fails_and_names_it(ur5, ur5_cell, cad_
     assert {c.b for c in report.collisions} <= {o.name for o in cell.hidden}
     first = report.collisions[0]
     assert 0 <= first.t_start <= first.t_end <= report.cycle_time
+
+
+def test_the_replay_measures_tied_clearance_samples_once(ur5, ur5_world, monkeypatch) -> None:
+    """Samples the compiled checker ranks alike (a robot at rest; a pair no joint moves) are
+    one python-fcl measurement, with that measurement's figure."""
+    skip = ur5_world.tool_part_pairs()
+    expected = ur5_world.clearance(ur5.home, skip)
+    measured, clearance = [], ur5_world.clearance
+    monkeypatch.setattr(
+        ur5_world, "clearance", lambda q, skip=frozenset(): measured.append(q) or clearance(q, skip)
+    )
+    near = validation._Nearest()
+    for _ in range(3):  # three segments at rest at home
+        near.rank(ur5_world, np.repeat(ur5.home[None], 20, axis=0))
+    assert len(near.near) == 60
+    assert near.measure() == (expected.distance, str(expected)) and len(measured) == 1
 
 
 def test_precedence_and_completeness_are_checked(ur5, ur5_cell, truth_plan) -> None:
