@@ -255,16 +255,19 @@ def refine(
     stride = max(1, window // 2)
     starts = np.arange(0, max(1, k_max - window + stride), stride)
     dirty = np.ones(len(starts), dtype=bool)
+    # the done set before each window start: a SetState depends on the set alone, so it
+    # stays valid until a re-ordered window straddles that start (kept across passes)
+    before: dict[int, SetState] = {0: part.empty(1)}
     for _ in range(MAX_PASSES):
         changed = np.zeros(len(starts), dtype=bool)
-        base: SetState = part.empty(1)
-        done_to = 0
         for i in np.flatnonzero(dirty):
             s = int(starts[i])
             stop = min(s + window, k_max)
-            for task in order[done_to:s]:
+            known = max(k for k in before if k <= s)
+            base = before[known]
+            for task in order[known:s]:
                 base = base.extend(np.zeros(1, dtype=np.int64), np.array([task]), part)
-            done_to = s
+            before[s] = base
             tasks = np.zeros(part.n, dtype=bool)
             tasks[order[s:stop]] = True
             ex = compile_exact(
@@ -280,6 +283,7 @@ def refine(
                 order[s:stop] = best
                 score += gain
                 changed[i] = True
+                before = {k: v for k, v in before.items() if not s < k < stop}
         if not changed.any():
             break
         near = np.abs(starts[:, None] - starts[None, changed]) <= window
