@@ -1,5 +1,6 @@
-"""``cellseq serve`` as a process: it serves its data folder, logs JSON lines, and drains on
-SIGTERM."""
+"""``cellseq serve`` as a process: it uses the store named and its start-up log says which
+(issue 29, item 8, its password hidden), it serves its data folder, logs JSON lines, and
+drains on SIGTERM. One process for the module: each start imports the planning stack."""
 
 from __future__ import annotations
 
@@ -10,9 +11,10 @@ import socket
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
-import grpc
+import pytest
 from grpc_health.v1 import health_pb2, health_pb2_grpc
 from grpctest import CELLS, GOAL, HOME, inline_cell, small_part
 
@@ -20,6 +22,7 @@ from service.grpc.client import PlannerClient
 from service.grpc.gen import planner_pb2 as pb
 
 CELLSEQ = Path(sys.executable).parent / "cellseq"
+START_SECONDS = 180.0  # for the planning stack's imports on a loaded machine
 
 
 def _free_port() -> int:
@@ -28,47 +31,66 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def _wait_healthy(client: PlannerClient, timeout: float = 90.0) -> None:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        try:
-            if client.healthy(timeout=1.0):
-                return
-        except grpc.RpcError:
-            time.sleep(0.2)
-    raise AssertionError("server never became healthy")
+def _first_line(path: Path, proc: subprocess.Popen) -> dict:
+    """The server's first log line, "serving", which it writes once it listens (its
+    workers ready): read as it comes, not found by health checks that a client's reconnect
+    backoff would space out."""
+    end = time.monotonic() + START_SECONDS
+    while time.monotonic() < end and proc.poll() is None:
+        text = path.read_text()
+        if "\n" in text:
+            return json.loads(text.splitlines()[0])
+        time.sleep(0.05)
+    raise AssertionError(f"no log line; exit {proc.poll()}: {path.read_text()}")
 
 
-def test_sigterm_drains_the_request_in_flight_then_exits(tmp_path):
-    port = _free_port()
-    log = (tmp_path / "serve.log").open("w")
-    shutil.copytree(CELLS, tmp_path / "data" / "cells")  # --data-dir: its cells/ is served
-    command = [str(CELLSEQ), "serve", "--port", str(port), "--workers", "1"]
-    proc = subprocess.Popen([*command, "--data-dir", str(tmp_path / "data")], stderr=log)
+class Served:
+    """The ``cellseq serve`` process, its port, log and store file."""
+
+    def __init__(self, folder: Path):
+        self.port, self.log, self.db = _free_port(), folder / "serve.log", folder / "served.db"
+        shutil.copytree(CELLS, folder / "data" / "cells")  # --data-dir: its cells/ is served
+        command = [str(CELLSEQ), "serve", "--port", str(self.port), "--workers", "1"]
+        command += ["--data-dir", str(folder / "data"), "--db", str(self.db)]
+        with self.log.open("w") as sink:
+            self.proc = subprocess.Popen(command, stderr=sink)
+        self.first = _first_line(self.log, self.proc)
+
+
+@pytest.fixture(scope="module")
+def served(tmp_path_factory) -> Iterator[Served]:
+    server = Served(tmp_path_factory.mktemp("serve"))
     try:
-        with PlannerClient(f"127.0.0.1:{port}") as client:
-            _wait_healthy(client)
-            cell = pb.CellSource(path="ur5-drill-plate.yaml")
-            reply = client.plan_motion(
-                pb.PlanMotionRequest(cell=cell, start=HOME, goal=GOAL), timeout=60
-            )
-            assert reply.result_code == pb.RESULT_CODE_SUCCESS
-            call = client.plan_cell(
-                pb.PlanCellRequest(cell=inline_cell(small_part(3))), timeout=120
-            )
-            assert next(call).progress.stage == pb.STAGE_SEQUENCING
-            watch = health_pb2_grpc.HealthStub(client.channel).Watch(
-                health_pb2.HealthCheckRequest(service="cellseq.v1.PlannerService"), timeout=60
-            )
-            assert next(watch).status == health_pb2.HealthCheckResponse.SERVING
-            proc.send_signal(signal.SIGTERM)
-            assert next(watch).status == health_pb2.HealthCheckResponse.NOT_SERVING
-            *_, last = call  # the plan in flight still arrives
-            assert last.plan.result_code == pb.RESULT_CODE_SUCCESS
-        assert proc.wait(timeout=60) == 0
+        yield server
     finally:
-        proc.kill()
-    lines = [json.loads(line) for line in (tmp_path / "serve.log").read_text().splitlines()]
+        server.proc.kill()
+        server.proc.wait(30)
+
+
+def test_serve_uses_the_store_given_and_logs_it(served: Served) -> None:
+    first = served.first
+    assert first["msg"] == "serving" and first["store"] == f"sqlite:///{served.db}", first
+
+
+def test_sigterm_drains_the_request_in_flight_then_exits(served: Served):
+    proc = served.proc
+    with PlannerClient(f"127.0.0.1:{served.port}") as client:
+        assert client.healthy(timeout=10.0)
+        cell = pb.CellSource(path="ur5-drill-plate.yaml")
+        reply = client.plan_motion(pb.PlanMotionRequest(cell=cell, start=HOME, goal=GOAL), 60)
+        assert reply.result_code == pb.RESULT_CODE_SUCCESS
+        call = client.plan_cell(pb.PlanCellRequest(cell=inline_cell(small_part(3))), timeout=120)
+        assert next(call).progress.stage == pb.STAGE_SEQUENCING
+        watch = health_pb2_grpc.HealthStub(client.channel).Watch(
+            health_pb2.HealthCheckRequest(service="cellseq.v1.PlannerService"), timeout=60
+        )
+        assert next(watch).status == health_pb2.HealthCheckResponse.SERVING
+        proc.send_signal(signal.SIGTERM)
+        assert next(watch).status == health_pb2.HealthCheckResponse.NOT_SERVING
+        *_, last = call  # the plan in flight still arrives
+        assert last.plan.result_code == pb.RESULT_CODE_SUCCESS
+    assert proc.wait(timeout=60) == 0
+    lines = [json.loads(line) for line in served.log.read_text().splitlines()]
     messages = [entry["msg"] for entry in lines]
     assert messages[0] == "serving" and "draining" in messages and messages[-1] == "stopped"
     rpc = [e for e in lines if e["msg"] == "rpc"][-1]
