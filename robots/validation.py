@@ -139,47 +139,104 @@ def validate_plan(
     ``order``, the task order a plan file states, is checked against the part and against
     the tasks the segments do. ``progress``, if given, is called after each segment's
     replay with (segments done, total), so a caller can show how far a long replay is."""
-    tol = tolerances or Tolerances()
-    truth = {
-        tool: CollisionWorld.for_cell(robot, cell, tool, include_hidden=True)
-        for tool in {s.tool for s in segments}
-    }
-    hidden = {o.name for o in cell.hidden}
-    report = ValidationReport(
-        step=step, samples=0, cycle_time=sum(s.trajectory.duration for s in segments)
-    )
-    report.limit_tolerance = tol.limit_ratio
-    report.views = [s.end for s in segments if s.kind == "view"]
-    report.view_time = sum(s.trajectory.duration for s in segments if s.kind == "view")
-    offset = 0.0
-    fine: list[tuple[np.ndarray, ...]] = []  # replayed samples: t, q, qd
-    stored: list[tuple[np.ndarray, ...]] = []  # the trajectories' own: t, q, qd, qdd
-    nearest = {"transit": _Nearest(), "task": _Nearest()}
+    replay = Replay(robot, cell, step, joint_step, clearance_every)
+    replays = []
     for k, seg in enumerate(segments):
-        t, q, qd = resample(seg.trajectory, step, joint_step)
-        report.samples += len(t)
-        _collisions(report, truth[seg.tool], k, offset + t, q, hidden)
-        where = nearest["task" if seg.kind in AT_TASK else "transit"]
-        where.rank(truth[seg.tool], q[:: max(1, round(clearance_every / step))])
-        fine.append((offset + t, q, qd))
-        tr = seg.trajectory
-        stored.append((offset + tr.t, tr.q, tr.qd, tr.qdd))
-        offset += tr.duration
+        replays.append(replay.segment(seg))
         if progress is not None:
             progress(k + 1, len(segments))
-    report.transit_clearance, report.transit_clearance_pair = nearest["transit"].measure()
-    report.task_clearance, report.task_clearance_pair = nearest["task"].measure()
-    report.min_clearance, report.clearance_pair = min(
-        (report.transit_clearance, report.transit_clearance_pair),
-        (report.task_clearance, report.task_clearance_pair),
-        key=lambda c: c[0],
-    )
-    report.limits = _limits(robot, fine, stored)
-    report.continuity_errors = _continuity(robot, segments, tol.continuity)
-    _tasks(report, robot, cell, segments, tol)
-    if order is not None:
-        report.order_errors = order_errors(order, cell, segments)
-    return report
+    return replay.report(segments, replays, tolerances, order)
+
+
+@dataclass(frozen=True)
+class SegmentReplay:
+    """One segment replayed on its own, its times from its own start: a plan's report is
+    assembled from these, so each segment can be replayed as soon as it is planned."""
+
+    t: np.ndarray  # the replayed samples (``resample``)
+    q: np.ndarray
+    qd: np.ndarray
+    collisions: tuple[tuple[float, float, str, str], ...]  # first and last time, the pair
+    ranked: np.ndarray  # the compiled checker's clearance of each clearance sample
+    near: np.ndarray  # those samples' configurations
+
+
+class Replay:
+    """The ground-truth cell (its worlds built per tool when first needed) replaying segments
+    one at a time, and the report of a plan from its segments' replays."""
+
+    def __init__(
+        self,
+        robot: Robot,
+        cell: Cell,
+        step: float = 0.001,
+        joint_step: float = 0.005,
+        clearance_every: float = 0.05,
+    ):
+        self.robot, self.cell = robot, cell
+        self.step, self.joint_step = step, joint_step
+        self.every = max(1, round(clearance_every / step))  # replayed samples a clearance one
+        self.truth: dict[str, CollisionWorld] = {}
+        self.skips: dict[str, frozenset[int]] = {}  # per tool, the tool-part pairs
+
+    def world(self, tool: str) -> CollisionWorld:
+        if tool not in self.truth:
+            world = CollisionWorld.for_cell(self.robot, self.cell, tool, include_hidden=True)
+            self.truth[tool], self.skips[tool] = world, world.tool_part_pairs()
+        return self.truth[tool]
+
+    def segment(self, seg: Segment) -> SegmentReplay:
+        t, q, qd = resample(seg.trajectory, self.step, self.joint_step)
+        world = self.world(seg.tool)
+        near = q[:: self.every]
+        ranked = world.clearances(near, self.skips[seg.tool])
+        return SegmentReplay(t, q, qd, _collisions(world, t, q), ranked, near)
+
+    def report(
+        self,
+        segments: list[Segment],
+        replays: list[SegmentReplay],
+        tolerances: Tolerances | None = None,
+        order: list[str] | None = None,
+    ) -> ValidationReport:
+        """The plan's report from each of its ``segments``' replay, in plan order."""
+        tol, robot, cell = tolerances or Tolerances(), self.robot, self.cell
+        hidden = {o.name for o in cell.hidden}
+        report = ValidationReport(
+            step=self.step, samples=0, cycle_time=sum(s.trajectory.duration for s in segments)
+        )
+        report.limit_tolerance = tol.limit_ratio
+        report.views = [s.end for s in segments if s.kind == "view"]
+        report.view_time = sum(s.trajectory.duration for s in segments if s.kind == "view")
+        offset = 0.0
+        fine: list[tuple[np.ndarray, ...]] = []  # replayed samples: t, q, qd
+        stored: list[tuple[np.ndarray, ...]] = []  # the trajectories' own: t, q, qd, qdd
+        nearest = {"transit": _Nearest(), "task": _Nearest()}
+        for k, (seg, run) in enumerate(zip(segments, replays, strict=True)):
+            report.samples += len(run.t)
+            report.collisions += [
+                CollisionEvent(k, offset + first, offset + last, a, b, b in hidden)
+                for first, last, a, b in run.collisions
+            ]
+            where = nearest["task" if seg.kind in AT_TASK else "transit"]
+            where.rank(self.world(seg.tool), run.ranked, run.near, self.skips[seg.tool])
+            fine.append((offset + run.t, run.q, run.qd))
+            tr = seg.trajectory
+            stored.append((offset + tr.t, tr.q, tr.qd, tr.qdd))
+            offset += tr.duration
+        report.transit_clearance, report.transit_clearance_pair = nearest["transit"].measure()
+        report.task_clearance, report.task_clearance_pair = nearest["task"].measure()
+        report.min_clearance, report.clearance_pair = min(
+            (report.transit_clearance, report.transit_clearance_pair),
+            (report.task_clearance, report.task_clearance_pair),
+            key=lambda c: c[0],
+        )
+        report.limits = _limits(robot, fine, stored)
+        report.continuity_errors = _continuity(robot, segments, tol.continuity)
+        _tasks(report, robot, cell, segments, tol)
+        if order is not None:
+            report.order_errors = order_errors(order, cell, segments)
+        return report
 
 
 def order_errors(order: list[str], cell: Cell, segments: list[Segment]) -> list[str]:
@@ -239,38 +296,36 @@ def hermite(traj: Trajectory, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _collisions(
-    report: ValidationReport, world: CollisionWorld, k: int, t, q, hidden: set[str]
-) -> None:
-    """One event per pair and run of consecutive colliding samples."""
+    world: CollisionWorld, t: np.ndarray, q: np.ndarray
+) -> tuple[tuple[float, float, str, str], ...]:
+    """One event per pair and run of consecutive colliding samples: its first and last time."""
     bad = ~world.valid_mask(q)
     if not bad.any():
-        return
+        return ()
     edges = np.flatnonzero(np.diff(np.concatenate([[0], bad.astype(int), [0]])))
-    for first, stop in zip(edges[::2], edges[1::2], strict=True):
-        for c in world.collisions(q[first]):
-            report.collisions.append(
-                CollisionEvent(k, float(t[first]), float(t[stop - 1]), c.a, c.b, c.b in hidden)
-            )
+    return tuple(
+        (float(t[first]), float(t[stop - 1]), c.a, c.b)
+        for first, stop in zip(edges[::2], edges[1::2], strict=True)
+        for c in world.collisions(q[first])
+    )
 
 
 class _Nearest:
-    """The closest approach over a set of segments: each segment's clearance samples ranked
-    by the compiled checker in one call; at the end, the samples within ``RECHECK`` of the
-    least measured again by python-fcl, whose figure and pair the report gives (the view finds
-    the same approach with it)."""
+    """The closest approach over a set of segments: each segment's clearance samples as the
+    compiled checker ranked them (one call a segment); at the end, the samples within
+    ``RECHECK`` of the least measured again by python-fcl, whose figure and pair the report
+    gives (the view finds the same approach with it)."""
 
     def __init__(self) -> None:
         self.least = float("inf")
         self.near: list[tuple[float, CollisionWorld, np.ndarray]] = []  # ranked, world, q
         self.skips: dict[int, frozenset[int]] = {}  # per world, the tool-part pairs
 
-    def _skip(self, world: CollisionWorld) -> frozenset[int]:
-        if id(world) not in self.skips:
-            self.skips[id(world)] = world.tool_part_pairs()
-        return self.skips[id(world)]
-
-    def rank(self, world: CollisionWorld, q: np.ndarray) -> None:
-        ranked = world.clearances(q, self._skip(world))
+    def rank(
+        self, world: CollisionWorld, ranked: np.ndarray, q: np.ndarray, skip: frozenset[int]
+    ) -> None:
+        """Samples ``q`` of ``world`` (pairs in ``skip`` aside) that the checker ranked."""
+        self.skips[id(world)] = skip
         if not len(ranked) or ranked.min() - RECHECK > self.least:
             return
         self.least = min(self.least, float(ranked.min()))
@@ -288,7 +343,7 @@ class _Nearest:
             if any(w is world and ranked - r <= TIE for r, w in measured):
                 continue
             measured.append((ranked, world))
-            c = world.clearance(config, skip=self._skip(world))
+            c = world.clearance(config, skip=self.skips[id(world)])
             if c.distance < best[0]:
                 best = (float(c.distance), str(c))
         return best

@@ -92,9 +92,9 @@ def test_the_replay_measures_tied_clearance_samples_once(ur5, ur5_world, monkeyp
     monkeypatch.setattr(
         ur5_world, "clearance", lambda q, skip=frozenset(): measured.append(q) or clearance(q, skip)
     )
-    near = validation._Nearest()
+    near, still = validation._Nearest(), np.repeat(ur5.home[None], 20, axis=0)
     for _ in range(3):  # three segments at rest at home
-        near.rank(ur5_world, np.repeat(ur5.home[None], 20, axis=0))
+        near.rank(ur5_world, ur5_world.clearances(still, skip), still, skip)
     assert len(near.near) == 60
     assert near.measure() == (expected.distance, str(expected)) and len(measured) == 1
 
