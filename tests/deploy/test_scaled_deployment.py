@@ -77,16 +77,19 @@ class Replica:
             )
 
     def wait_serving(self, timeout: float = 180.0) -> None:
+        """Until its health check says SERVING, asked every 0.1 s on a new channel: one
+        channel that kept failing to connect would retry only after its reconnect backoff,
+        seconds after the replica listens."""
         end = time.monotonic() + timeout
-        with PlannerClient(f"127.0.0.1:{self.port}", retries=False) as client:
-            while time.monotonic() < end:
-                assert self.proc is not None and self.proc.poll() is None, self.log.read_text()
+        while time.monotonic() < end:
+            assert self.proc is not None and self.proc.poll() is None, self.log.read_text()
+            with PlannerClient(f"127.0.0.1:{self.port}", retries=False) as client:
                 try:
                     if client.healthy("cellseq.v1.PlannerService", timeout=1.0):
                         return
                 except grpc.RpcError:
                     pass
-                time.sleep(0.2)
+            time.sleep(0.1)
         raise AssertionError(f"replica :{self.port} never served")
 
     def kill(self) -> None:
@@ -102,14 +105,26 @@ class Replica:
         self.proc.send_signal(signal.SIGTERM)
         return self.proc.wait(60)
 
-    def stop(self) -> None:
+    def terminate(self) -> None:
+        """SIGTERM to the replica and its workers, if it runs (``reap`` waits for them)."""
         if self.proc is not None and self.proc.poll() is None:
             os.killpg(self.proc.pid, signal.SIGTERM)
+
+    def reap(self) -> None:
+        if self.proc is not None:
             try:
                 self.proc.wait(30)
             except subprocess.TimeoutExpired:
                 os.killpg(self.proc.pid, signal.SIGKILL)
                 self.proc.wait(10)
+
+
+def _stop(replicas: list[Replica]) -> None:
+    """Stop the replicas side by side: each drains and exits in its own time."""
+    for r in replicas:
+        r.terminate()
+    for r in replicas:
+        r.reap()
 
 
 @contextmanager
@@ -222,8 +237,8 @@ def deployment(tmp_path, postgres_server):
         replicas = [
             Replica(_free_port(), env, tmp_path / f"replica-{k}.log") for k in range(REPLICAS)
         ]
+        stack.callback(_stop, replicas)
         for r in replicas:
-            stack.callback(r.stop)
             r.start()
         for r in replicas:
             r.wait_serving()
