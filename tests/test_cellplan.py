@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import json
+import os
 
 import numpy as np
 import pytest
@@ -15,6 +17,7 @@ from robots.reachability import worlds_for
 from robots.trajectory import Trajectory
 from robots.validation import Segment, validate_plan
 from service.learning.ordering import OrderError, resolve_order
+from service.planning.alongside import ReplayAlongside, ReplayFailed
 from service.planning.cellplan import plan_cell
 from service.planning.planfile import PlanFileError, plan_segments, read_plan, write_plan
 
@@ -202,3 +205,43 @@ def test_timed_trajectories_are_continuous(truth_plan) -> None:
     segs = segments(truth_plan)
     for a, b in itertools.pairwise(segs):
         assert np.allclose(a.trajectory.q[-1], b.trajectory.q[0], atol=1e-9)
+
+
+def test_the_replay_alongside_reports_what_the_replay_in_process_does(
+    ur5, ur5_cell, truth_plan
+) -> None:
+    """Segments sent as planned, one replaced after it was sent (as a view's hold replaces
+    the last), one never sent: the report is the finished plan's, as validate_plan gives it."""
+    first, *rest = truth_plan.segments
+    tr, zero = first.segment.trajectory, np.zeros((1, len(ur5.home)))
+    longer = Trajectory(  # held 0.5 s at its end: 500 samples more to replay
+        np.append(tr.t, tr.t[-1] + 0.5),
+        np.vstack([tr.q, tr.q[-1:]]),
+        np.vstack([tr.qd, zero]),
+        np.vstack([tr.qdd, zero]),
+    )
+    held = dataclasses.replace(first, segment=dataclasses.replace(first.segment, trajectory=longer))
+    final = [held, *rest]
+    with ReplayAlongside(ur5, ur5_cell) as replay:
+        for planned in truth_plan.segments[:-1]:
+            replay.send(planned)
+        report = replay.report(final)
+    expected = validate_plan(ur5, ur5_cell, [p.segment for p in final])
+    assert report.to_json() == expected.to_json()
+    assert report.samples > validate_plan(ur5, ur5_cell, segments(truth_plan)).samples
+
+
+def test_a_failed_replay_alongside_says_why_and_leaves_no_process(ur5, ur5_cell, truth_plan):
+    broken = dataclasses.replace(
+        truth_plan.segments[0], segment=dataclasses.replace(segments(truth_plan)[0], tool="nope")
+    )
+    with ReplayAlongside(ur5, ur5_cell) as replay:
+        replay.send(broken)
+        with pytest.raises(ReplayFailed, match="in tool_bodies"):
+            replay.report([broken])
+    with pytest.raises(ChildProcessError):
+        os.waitpid(replay.pid, os.WNOHANG)  # reaped
+    with ReplayAlongside(ur5, ur5_cell) as unused:  # a plan that failed: nothing to report
+        unused.send(truth_plan.segments[0])
+    with pytest.raises(ChildProcessError):
+        os.waitpid(unused.pid, os.WNOHANG)

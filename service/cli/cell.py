@@ -195,7 +195,9 @@ def plan(
             fail_input(e, as_json)
         policy = unknown_space.value if unknown_space else None
         try:
-            run = plan_and_validate(robot, cell_model, tasks, options, world.value, policy)
+            run = plan_and_validate(  # the replay in a second process, as the plan is made
+                robot, cell_model, tasks, options, world.value, policy, alongside=True
+            )
         except PlanningError as e:
             fail(str(e), as_json)
         clock.split_plan(run)
@@ -228,8 +230,9 @@ class _Clock:
 
     def split_plan(self, run: ValidatedPlan) -> None:
         """The plan-and-validate lap in its parts: OMPL's planning, TOPPRA's timing and the
-        replay as the plan measured them, and the rest: IK and approaches, the cameras and
-        the observed model, the checks of the timed motions."""
+        replay's wait after the plan (it runs alongside) as the plan measured them, and the
+        rest: IK and approaches, the cameras and the observed model, the checks of the timed
+        motions."""
         now = time.perf_counter()
         plan = run.plan
         known = {

@@ -36,7 +36,7 @@ from robots.robot import Robot
 from robots.timing import Timer
 from robots.trajectory import Trajectory
 from robots.validation import Segment
-from service.planning.progress import report
+from service.planning.progress import planned, report
 
 # Densify-and-retime spacings (rad) tried in turn when the timed curve leaves free space.
 RETIME_SPACINGS = (0.1, 0.03, 0.01)
@@ -366,6 +366,7 @@ class _Builder:
         self.segments.append(
             PlannedSegment(Segment("tool_change", "home", "home", tool, still), "dwell")
         )
+        planned(self.segments[-1])
         self.tool = tool
 
     def add(
@@ -383,6 +384,7 @@ class _Builder:
         timing_time = time.perf_counter() - began
         segment = Segment(kind, start, end, self.tool, trajectory)
         self.segments.append(PlannedSegment(segment, planner, planning_time, timing_time, retimes))
+        planned(self.segments[-1])
         self.q, self.at = path[-1].copy(), end
 
     def _timed(self, path: np.ndarray) -> tuple[Trajectory, int]:
