@@ -109,6 +109,17 @@ def coal_free():
 
 
 @pytest.fixture(scope="session")
+def forked_cli():
+    """`cellseq` runs forked from an interpreter that imported the CLI alone
+    (tests/cliforks.py), for the tests of what each command imports."""
+    from cliforks import ForkedCli
+
+    cli = ForkedCli()
+    yield cli
+    cli.close()
+
+
+@pytest.fixture(scope="session")
 def feedback_store(tmp_path_factory):
     """A SQLite store for the expert-in-the-loop tests to copy: the shipped 16-hole plates
     plate-b and plate-h cut to their first 10 tasks, two shipped demos of each (their orders

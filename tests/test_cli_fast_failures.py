@@ -1,20 +1,21 @@
 """A bad path, id or option fails at once (issue 29, item 2): before torch, OMPL, pinocchio,
 trimesh or SQLAlchemy is imported, exit 2, the message naming the option and what is wrong.
 
-Each case runs `cellseq` in a fresh interpreter and reads which heavy packages it loaded:
-what a command never imports cannot cost it time, whatever the machine's load. The seconds
+Each case runs `cellseq` and reads which heavy packages it loaded (in a process forked from
+one that imported the CLI's app alone, tests/cliforks.py): what a command never imports
+cannot cost it time, whatever the machine's load. The seconds
 on an idle machine are in docs/benchmarks/cli-startup.md (tests/bench/bench_cli_startup.py).
 """
 
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+from cliforks import ForkedCli
 
 from robots import EXAMPLE_CELLS as CELLS
 from service.cli import preflight
@@ -24,30 +25,11 @@ PLATE = str(CELLS / "parts" / "plates" / "plate-a.yaml")
 # SQLAlchemy and Alembic too: with them, refusing an id the store lacks took 3 s (issue 29).
 HEAVY = ("torch", "ompl", "pinocchio", "trimesh", "matplotlib", "sqlalchemy", "alembic", "flask")
 
-# Runs the CLI, then prints the heavy packages it imported, whatever its exit code.
-RUN_AND_REPORT = """
-import atexit, sys
-heavy = sys.argv[1].split(",")
-atexit.register(lambda: print("LOADED=" + ",".join(m for m in heavy if m in sys.modules)))
-sys.argv = ["cellseq", *sys.argv[2:]]
-from service.cli.app import app
-app()
-"""
-
 
 def run(
-    args: list[str], env: dict[str, str] | None = None
+    cli: ForkedCli, args: list[str], env: dict[str, str] | None = None
 ) -> tuple[subprocess.CompletedProcess, set[str]]:
-    proc = subprocess.run(
-        [sys.executable, "-c", RUN_AND_REPORT, ",".join(HEAVY), *args],
-        capture_output=True,
-        text=True,
-        timeout=300,
-        env={**os.environ, **(env or {})},
-    )
-    line = [x for x in proc.stdout.splitlines() if x.startswith("LOADED=")]
-    assert line, proc.stdout + proc.stderr
-    return proc, {m for m in line[-1].removeprefix("LOADED=").split(",") if m}
+    return cli.run(args, HEAVY, env)
 
 
 @pytest.fixture(scope="module")
@@ -154,9 +136,9 @@ CASES = {
 
 
 @pytest.mark.parametrize("case", CASES, ids=list(CASES))
-def test_a_bad_argument_fails_before_anything_heavy(case: str, tmp_path: Path) -> None:
+def test_a_bad_argument_fails_before_anything_heavy(case: str, forked_cli: ForkedCli) -> None:
     args, message = CASES[case]
-    proc, heavy = run(args)
+    proc, heavy = run(forked_cli, args)
     assert proc.returncode == 2 and message in proc.stderr, proc.stderr
     assert heavy == set(), f"{case} imported {heavy}"
 
@@ -195,19 +177,24 @@ STORED = {  # STORE: the store fixture's file
 
 
 @pytest.mark.parametrize("case", STORED, ids=list(STORED))
-def test_an_id_not_stored_names_the_nearest_before_anything_heavy(case: str, store: str) -> None:
+def test_an_id_not_stored_names_the_nearest_before_anything_heavy(
+    case: str, store: str, forked_cli: ForkedCli
+) -> None:
     """Read from the store's tables with the standard library: SQLAlchemy and Alembic alone
     made this 3 s (issue 29)."""
     args, message = STORED[case]
-    proc, heavy = run([a.replace("STORE", store) for a in args], {"CELLSEQ_DB": store})
+    proc, heavy = run(forked_cli, [a.replace("STORE", store) for a in args], {"CELLSEQ_DB": store})
     assert proc.returncode == 2 and message in proc.stderr, proc.stderr
     assert heavy == set(), f"{case} imported {heavy}"
 
 
-def test_a_file_that_is_no_store_is_a_store_failure_before_anything_heavy() -> None:
+def test_a_file_that_is_no_store_is_a_store_failure_before_anything_heavy(
+    forked_cli: ForkedCli,
+) -> None:
     """As tests/store/test_store_unreachable.py has it for a store opened in full: exit 1,
     one line."""
-    proc, heavy = run(["sequence", "--part", "plate-b", "--model", "plates", "--db", PLATE])
+    args = ["sequence", "--part", "plate-b", "--model", "plates", "--db", PLATE]
+    proc, heavy = run(forked_cli, args)
     assert proc.returncode == 1, proc.stderr
     assert proc.stderr.strip() == "store failure: DatabaseError: file is not a database"
     assert heavy == set(), heavy

@@ -1,8 +1,10 @@
 """The command line imports only what a command uses (issue 17).
 
-Each case runs `cellseq` in a fresh interpreter and reads which heavy packages it loaded:
-`--help` must not pay for the learner, the planner or the plotting, and checking, ingesting
-or validating must not either. tests/bench/bench_cli_startup.py measures the seconds.
+Each case runs `cellseq` and reads which heavy packages it loaded: `--help` must not pay
+for the learner, the planner or the plotting, and checking, ingesting or validating must not
+either. A case's process is forked from one that imported the CLI's app alone
+(tests/cliforks.py), which a fresh interpreter checks below loads nothing heavy.
+tests/bench/bench_cli_startup.py measures the seconds.
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from cliforks import ForkedCli
 
 from robots import EXAMPLE_CELLS as CELLS
 
@@ -19,28 +22,13 @@ UR5_CELL = CELLS / "ur5-drill-plate.yaml"
 DEMOS, PLATES = CELLS / "demos", CELLS / "parts" / "plates"
 LEARNER_PLANNER_PLOTS = ("torch", "ompl", "matplotlib")
 
-# Runs the CLI, then prints the heavy packages it imported, whatever its exit code.
-RUN_AND_REPORT = """
-import atexit, sys
-heavy = sys.argv[1].split(",")
-atexit.register(lambda: print("LOADED=" + ",".join(m for m in heavy if m in sys.modules)))
-sys.argv = ["cellseq", *sys.argv[2:]]
-from service.cli.app import main
-main()
-"""
 
-
-def loaded(args: list[str], heavy: tuple[str, ...] = LEARNER_PLANNER_PLOTS) -> tuple[int, set]:
+def loaded(
+    cli: ForkedCli, args: list[str], heavy: tuple[str, ...] = LEARNER_PLANNER_PLOTS
+) -> tuple[int, set]:
     """Exit code of `cellseq ARGS` and which of `heavy` it imported."""
-    proc = subprocess.run(
-        [sys.executable, "-c", RUN_AND_REPORT, ",".join(heavy), *args],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
-    line = [x for x in proc.stdout.splitlines() if x.startswith("LOADED=")]
-    assert line, proc.stdout + proc.stderr
-    return proc.returncode, {m for m in line[-1].removeprefix("LOADED=").split(",") if m}
+    proc, imported = cli.run(args, heavy)
+    return proc.returncode, imported
 
 
 def test_importing_the_cli_loads_no_learner_planner_or_plots() -> None:
@@ -68,8 +56,10 @@ def command_paths() -> list[list[str]]:
 
 
 @pytest.mark.parametrize("path", command_paths(), ids=" ".join)
-def test_every_commands_help_loads_no_learner_planner_or_plots(path: list[str]) -> None:
-    code, heavy = loaded([*path, "--help"])
+def test_every_commands_help_loads_no_learner_planner_or_plots(
+    path: list[str], forked_cli: ForkedCli
+) -> None:
+    code, heavy = loaded(forked_cli, [*path, "--help"])
     assert code == 0 and heavy == set()
 
 
@@ -83,18 +73,18 @@ def test_every_commands_help_loads_no_learner_planner_or_plots(path: list[str]) 
     ],
     ids=["help", "check-cell", "check-part", "ingest"],
 )
-def test_commands_load_only_what_they_use(args: list[str]) -> None:
-    code, heavy = loaded(args)
+def test_commands_load_only_what_they_use(args: list[str], forked_cli: ForkedCli) -> None:
+    code, heavy = loaded(forked_cli, args)
     assert code == 0 and heavy == set()
 
 
 @pytest.fixture(scope="module")
-def planned(tmp_path_factory) -> tuple[Path, set]:
+def planned(tmp_path_factory, forked_cli: ForkedCli) -> tuple[Path, set]:
     """A plan of the UR5 cell on its CAD model in the nearest order, and whether making it
     imported the learner."""
     plan = tmp_path_factory.mktemp("plan") / "plan.json"
     args = ["plan", "--cell", str(UR5_CELL), "--world", "cad", "--out", str(plan), "--quiet"]
-    code, heavy = loaded(args, heavy=("torch",))
+    code, heavy = loaded(forked_cli, args, heavy=("torch",))
     assert code == 0 and plan.is_file()
     return plan, heavy
 
@@ -109,13 +99,15 @@ def test_planning_the_nearest_order_never_imports_the_learner(planned) -> None:
     assert planned[1] == set()
 
 
-def test_validate_loads_no_learner_planner_or_plots(cad_plan: Path) -> None:
-    code, heavy = loaded(["validate", str(cad_plan), "--cell", str(UR5_CELL)])
+def test_validate_loads_no_learner_planner_or_plots(cad_plan: Path, forked_cli: ForkedCli) -> None:
+    code, heavy = loaded(forked_cli, ["validate", str(cad_plan), "--cell", str(UR5_CELL)])
     assert code in (0, 1) and heavy == set()
 
 
-def test_validate_loads_matplotlib_when_it_draws(cad_plan: Path, tmp_path: Path) -> None:
+def test_validate_loads_matplotlib_when_it_draws(
+    cad_plan: Path, tmp_path: Path, forked_cli: ForkedCli
+) -> None:
     """The guard is not vacuous: the same command asked for plots does load it."""
     args = ["validate", str(cad_plan), "--cell", str(UR5_CELL)]
-    _, heavy = loaded([*args, "--plots", str(tmp_path / "plots")])
+    _, heavy = loaded(forked_cli, [*args, "--plots", str(tmp_path / "plots")])
     assert heavy == {"matplotlib"}
