@@ -6,7 +6,6 @@ Orders are arrays of task indices. Comparisons are over the tasks both orders co
 from __future__ import annotations
 
 import numpy as np
-from scipy.stats import kendalltau
 
 
 def _check_pair(predicted: np.ndarray, demo: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -28,13 +27,36 @@ def position_accuracy(predicted: np.ndarray, demo: np.ndarray) -> float:
 
 
 def kendall_tau(predicted: np.ndarray, demo: np.ndarray) -> float:
-    """Kendall's τ between the positions the two orders give each task (1 = same order)."""
+    """Kendall's τ between the positions the two orders give each task (1 = same order).
+
+    Two permutations have no ties, so τ = (P − 2D) / P over the P pairs, D of them discordant,
+    computed as scipy.stats.kendalltau computes it (the same float), without importing
+    scipy.stats (0.9 s of CPU, idle, in every training run's cross-validation)."""
     pred, ref = _check_pair(predicted, demo)
     if len(ref) < 2:
         return 1.0
     rank_pred = np.empty(pred.max() + 1, dtype=np.int64)
     rank_pred[pred] = np.arange(len(pred))
-    return float(kendalltau(np.arange(len(ref)), rank_pred[ref]).statistic)
+    pairs = len(ref) * (len(ref) - 1) // 2
+    tau = (pairs - 2 * inversions(rank_pred[ref])) / np.sqrt(pairs) / np.sqrt(pairs)
+    return float(min(1.0, max(-1.0, tau)))
+
+
+def inversions(perm: np.ndarray) -> int:
+    """Pairs i < j with perm[i] > perm[j] of a permutation of 0..n-1, in O(n log² n): a pair
+    is decided by the highest bit where its two values differ, so at each bit b it counts,
+    among the values sharing the bits above b, the 1-at-b values before each 0-at-b value."""
+    perm = np.asarray(perm, dtype=np.int64)
+    total = 0
+    for b in range(max(int(perm.max()).bit_length(), 1)):
+        order = np.argsort(perm >> (b + 1), kind="stable")  # by the bits above, in turn
+        prefix, bit = (perm >> (b + 1))[order], (perm[order] >> b) & 1
+        ones = np.cumsum(bit)  # 1-at-b values so far, this one included
+        starts = np.flatnonzero(np.r_[True, prefix[1:] != prefix[:-1]])
+        sizes = np.diff(np.r_[starts, len(perm)])
+        before_group = np.repeat(ones[starts] - bit[starts], sizes)
+        total += int(((ones - before_group) * (bit == 0)).sum())
+    return total
 
 
 def next_task_hits(scores: np.ndarray, demos: np.ndarray) -> tuple[int, int]:

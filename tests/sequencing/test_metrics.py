@@ -36,3 +36,23 @@ def test_next_task_hits_skip_forced_steps():
     scores[0, 0] = [1.0, 0.0, inf]
     assert next_task_accuracy(scores, demos) == 0.0
     assert mean_log_likelihood(np.array([-1.0, -3.0])) == -2.0
+
+
+def test_kendall_tau_is_scipys_number():
+    """Without scipy.stats, the same float as scipy.stats.kendalltau on random permutations
+    of many lengths (and the inversion count a brute-force count)."""
+    from scipy.stats import kendalltau
+
+    from sequencing.metrics import inversions
+
+    rng = np.random.default_rng(7)
+    for n in [*range(2, 30), 64, 257, 1000]:
+        for _ in range(5):
+            predicted, demo = rng.permutation(n), rng.permutation(n)
+            position = np.empty(n, dtype=np.int64)
+            position[predicted] = np.arange(n)
+            expected = float(kendalltau(np.arange(n), position[demo]).statistic)
+            assert kendall_tau(predicted, demo) == expected
+            if n < 30:
+                brute = sum(int(a > b) for i, a in enumerate(demo) for b in demo[i + 1 :])
+                assert inversions(demo) == brute
