@@ -12,6 +12,7 @@ task gives ``x_axis``.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -204,11 +205,13 @@ class IKSolver:
         """
         o, model, data, frame = self.options, self.robot.model, self._data, self.frame
         lo, hi = self._limits
-        rhs, norm = np.empty((6, 2)), np.linalg.norm
+        goal = None if target.x_axis is None else _target_rotation(target)
+        rhs, sqrt = np.empty((6, 2)), math.sqrt
         for _ in range(o.max_iterations):
             jac = pin.computeFrameJacobian(model, data, q, frame, pin.LOCAL_WORLD_ALIGNED)
-            err, jac = self._residual(data.oMf[frame], target, jac)
-            if norm(err[:3]) < o.position_tolerance and norm(err[3:]) < o.angle_tolerance:
+            err = self._residual(data.oMf[frame], target, goal, jac)
+            ep, ew = err[:3], err[3:]  # norm(x) is sqrt(x·x), without its checks
+            if sqrt(ep.dot(ep)) < o.position_tolerance and sqrt(ew.dot(ew)) < o.angle_tolerance:
                 return q
             pull = -o.limit_avoidance * (q - self._middle) / self._half_squared
             rhs[:, 0], rhs[:, 1] = err, jac @ pull
@@ -222,29 +225,24 @@ class IKSolver:
 
     @staticmethod
     def _residual(
-        pose: pin.SE3, target: TaskTarget, jac: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """The pose error (position, rotation) and the Jacobian of the constrained directions
-        (``jac``: the frame's, world-aligned at the frame)."""
+        pose: pin.SE3, target: TaskTarget, goal: np.ndarray | None, jac: np.ndarray
+    ) -> np.ndarray:
+        """The pose error (position, rotation); ``jac`` (the frame's, world-aligned at the
+        frame) becomes the Jacobian of the constrained directions, in place. ``goal``: the
+        target rotation where the task fixes the spin (``x_axis``)."""
         ep = target.position - pose.translation
-        if target.x_axis is not None:
-            ew = pin.log3(_target_rotation(target) @ pose.rotation.T)
-            return np.concatenate([ep, ew]), jac
+        if goal is not None:
+            return np.concatenate([ep, pin.log3(goal @ pose.rotation.T)])
         z, axis = pose.rotation[:, 2], target.axis
-        cross = np.array(
-            [
-                z[1] * axis[2] - z[2] * axis[1],
-                z[2] * axis[0] - z[0] * axis[2],
-                z[0] * axis[1] - z[1] * axis[0],
-            ]
-        )
+        (z0, z1, z2), (a0, a1, a2) = z.tolist(), axis.tolist()
+        cross = np.array([z1 * a2 - z2 * a1, z2 * a0 - z0 * a2, z0 * a1 - z1 * a0])
         s, c = float(np.sqrt(cross @ cross)), float(z @ axis)
         if s < 1e-12:
             # Aligned, or exactly opposite: then any perpendicular axis turns it round.
             cross, s = (np.zeros(3), 1.0) if c > 0 else (pose.rotation[:, 0], 1.0)
         ew = np.arctan2(s, c) * cross / s
-        turn = jac[3:] - np.outer(z, z @ jac[3:])  # spin about the tool axis is free
-        return np.concatenate([ep, ew]), np.vstack([jac[:3], turn])
+        jac[3:] -= z[:, None] * (z @ jac[3:])  # spin about the tool axis is free
+        return np.concatenate([ep, ew])
 
 
 def _sampling_box(robot: Robot) -> tuple[np.ndarray, np.ndarray]:
