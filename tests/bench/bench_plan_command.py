@@ -8,7 +8,9 @@ wall time a user waits, and the CPU time (user + sys of the child, from the kern
 bounds it from below on an idle machine. Runs alternate between the worlds and revisions, so
 a change in the machine's load falls on all alike; the 1-minute load average is recorded
 before each run. TOPPRA's time per segment is the plan's own timing time over its timed
-segments (tool changes are dwells, not timed).
+segments (tool changes are dwells, not timed). The command replays the plan in the ground
+truth in a second process as the plan is made (service.planning.alongside): 'validation' is
+the wait for its report after the plan, and the CPU figure includes that process.
 
 Targets (issue 30, item 2): median wall of 5 runs ≤ 5 s observed, ≤ 3 s CAD-only, on an idle
 2-core machine; TOPPRA ≤ 15 ms a segment. The verdicts below are this run's figures against
@@ -45,6 +47,8 @@ MODULES = (
     "service/planning/cellplan.py",
     "service/planning/observed.py",
     "service/planning/planfile.py",
+    "service/planning/alongside.py",
+    "robots/deferred.py",
     "robots/validation.py",
     "robots/timing.py",
     "robots/kinematics.py",
@@ -146,8 +150,10 @@ def render(results: dict, args: argparse.Namespace, trees: list[str]) -> str:
             if args.before
             else ""
         )
-        + "CPU is the child's user + sys time. Load: the 1-minute load average before each run, "
-        "median (the targets are for an idle machine: 2 cores, load below 1).",
+        + "CPU is the child's user + sys time, with the process that replays the plan alongside "
+        "(its 'validation' is the wait for that replay's report after the plan). Load: the "
+        "1-minute load average before each run, median (the targets are for an idle machine: "
+        "2 cores, load below 1).",
         "",
         "| world | revision | wall s median | min | CPU s median | load | TOPPRA ms/segment "
         "| validation s | cycle s | valid |",
