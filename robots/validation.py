@@ -159,6 +159,7 @@ class SegmentReplay:
     collisions: tuple[tuple[float, float, str, str], ...]  # first and last time, the pair
     ranked: np.ndarray  # the compiled checker's clearance of each clearance sample
     near: np.ndarray  # those samples' configurations
+    tau: np.ndarray  # the joint torques at the trajectory's own samples
 
 
 class Replay:
@@ -178,6 +179,7 @@ class Replay:
         self.every = max(1, round(clearance_every / step))  # replayed samples a clearance one
         self.truth: dict[str, CollisionWorld] = {}
         self.skips: dict[str, frozenset[int]] = {}  # per tool, the tool-part pairs
+        self._data = robot.model.createData()
 
     def world(self, tool: str) -> CollisionWorld:
         if tool not in self.truth:
@@ -190,7 +192,11 @@ class Replay:
         world = self.world(seg.tool)
         near = q[:: self.every]
         ranked = world.clearances(near, self.skips[seg.tool])
-        return SegmentReplay(t, q, qd, _collisions(world, t, q), ranked, near)
+        tr, model, data = seg.trajectory, self.robot.model, self._data
+        tau = np.array(
+            [pin.rnea(model, data, a, b, c) for a, b, c in zip(tr.q, tr.qd, tr.qdd, strict=True)]
+        ).reshape(-1, self.robot.nq)
+        return SegmentReplay(t, q, qd, _collisions(world, t, q), ranked, near, tau)
 
     def report(
         self,
@@ -210,7 +216,7 @@ class Replay:
         report.view_time = sum(s.trajectory.duration for s in segments if s.kind == "view")
         offset = 0.0
         fine: list[tuple[np.ndarray, ...]] = []  # replayed samples: t, q, qd
-        stored: list[tuple[np.ndarray, ...]] = []  # the trajectories' own: t, q, qd, qdd
+        stored: list[tuple[np.ndarray, ...]] = []  # the trajectories' own: t, qdd, torque
         nearest = {"transit": _Nearest(), "task": _Nearest()}
         for k, (seg, run) in enumerate(zip(segments, replays, strict=True)):
             report.samples += len(run.t)
@@ -222,7 +228,7 @@ class Replay:
             where.rank(self.world(seg.tool), run.ranked, run.near, self.skips[seg.tool])
             fine.append((offset + run.t, run.q, run.qd))
             tr = seg.trajectory
-            stored.append((offset + tr.t, tr.q, tr.qd, tr.qdd))
+            stored.append((offset + tr.t, tr.qdd, run.tau))
             offset += tr.duration
         report.transit_clearance, report.transit_clearance_pair = nearest["transit"].measure()
         report.task_clearance, report.task_clearance_pair = nearest["task"].measure()
@@ -355,11 +361,7 @@ def _limits(
     """Worst ratio to each limit: position and velocity over the fine replay, acceleration
     and torque over the stored samples."""
     t, q, qd = (np.concatenate([tr[i] for tr in fine]) for i in range(3))
-    ts, qs, qds, qdds = (np.concatenate([tr[i] for tr in stored]) for i in range(4))
-    data = robot.model.createData()
-    tau = np.array(
-        [pin.rnea(robot.model, data, a, b, c) for a, b, c in zip(qs, qds, qdds, strict=True)]
-    )
+    ts, qdds, tau = (np.concatenate([tr[i] for tr in stored]) for i in range(3))
     excursion = np.maximum(q - robot.upper, robot.lower - q).clip(min=0.0)
     ratios = {
         "position": (t, 1.0 + excursion / (robot.upper - robot.lower)),
