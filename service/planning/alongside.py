@@ -13,6 +13,7 @@ server's, whose threads a fork would copy half of.
 
 from __future__ import annotations
 
+import logging
 import os
 import pickle
 import socket
@@ -44,6 +45,7 @@ class ReplayAlongside:
             ours.close()
             code = 1
             try:
+                _quiet()
                 _serve(theirs.makefile("rb"), theirs.makefile("wb"), robot, cell)
                 code = 0
             finally:
@@ -83,6 +85,14 @@ class ReplayAlongside:
             stream.close()
         self.sock.close()
         os.waitpid(self.pid, 0)
+
+
+def _quiet() -> None:
+    """The child says nothing but its report: its standard streams and logging go nowhere,
+    so no warning waits on a stream lock another thread of the parent (the progress display)
+    held when it forked."""
+    sys.stdout = sys.stderr = open(os.devnull, "w")  # noqa: SIM115  for the process's life
+    logging.disable(logging.CRITICAL)
 
 
 def _write(out: BinaryIO, message: object) -> None:
