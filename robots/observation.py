@@ -43,6 +43,7 @@ UNKNOWN, FREE, OCCUPIED = 0, 1, 2
 # own surface: at 5 σ a noise-only return is called unexplained about once in two million
 # rays, while anything standing 5 σ (1 cm at 2 mm noise) off a CAD surface is seen.
 EXPLAINED_SIGMAS = 5.0
+FUSE_CHUNK = 1 << 19  # ray samples fused at once (bounds the arrays, 12 MB of points)
 EXPLAINED_FLOOR = 1e-3  # m: a noiseless camera still differs from CAD by float rounding
 # A free ray sample this close to a voxel's centre (per axis, in voxels) lies within 0.22
 # voxel (4.3 mm at 2 cm) of it: a voxel beside a return is then free, its centre inside
@@ -125,22 +126,24 @@ class Observation:
     def _fuse(self, image: DepthImage) -> None:
         """Count one image's free samples and returns (module docstring) into the grid."""
         sensor = image.sensor
-        origin, directions, depth = image.origin, image.directions, image.depth
+        origin, directions, depth = image.origin, image.directions.reshape(-1, 3), image.depth
         near, far = sensor.range
         hit = np.isfinite(depth) & (depth >= near)
         too_close = np.isfinite(depth) & (depth < near)  # no reading at all, like a real camera
-        reach = np.where(hit, depth - self.size / 2, np.where(too_close, 0.0, far))
+        reach = np.where(hit, depth - self.size / 2, np.where(too_close, 0.0, far)).reshape(-1)
         steps = np.arange(near, far, self.size / 2)
-        # The rays farthest-reaching first, so those alive at a step are a prefix (a view, not
-        # a copy per step); the counts do not depend on the rays' order.
-        by_reach = np.argsort(-reach, kind="stable")
-        rays, reaches = directions.reshape(-1, 3)[by_reach], -reach.reshape(-1)[by_reach]
+        # Per ray the samples (steps) before its reach, only those about the grid: a camera
+        # a metre off it would sample as much outside as in.
+        first, last = self._within(origin, directions, steps)
+        last = np.minimum(last, np.searchsorted(steps, reach, side="left"))  # those s < reach
+        counts = np.maximum(last - first, 0)
+        ray = np.repeat(np.arange(len(directions)), counts)
+        begins = np.cumsum(counts) - counts  # each ray's first sample among all
+        step = np.arange(int(counts.sum())) + np.repeat(first - begins, counts)
         free, centres = [], []
-        for s in steps:  # one sweep per ray depth step, all rays at once
-            alive = int(np.searchsorted(reaches, -s, side="left"))  # those with s < reach
-            if not alive:
-                break
-            flat, central = self._flat(origin + s * rays[:alive])
+        for a in range(0, len(ray), FUSE_CHUNK):
+            chunk = slice(a, a + FUSE_CHUNK)
+            flat, central = self._sampled(origin, directions, steps[step[chunk]], ray[chunk])
             free.append(flat)
             centres.append(flat[central])
         self._add(self.free_hits, free)
@@ -154,6 +157,43 @@ class Observation:
         points = origin + depth[unexplained, None] * directions[unexplained]
         self._add(self.unexplained_hits, [self._flat(points)[0]])
         self.views.append(f"{sensor.name}@{image.label}" if image.label else sensor.name)
+
+    def _within(
+        self, origin: np.ndarray, directions: np.ndarray, steps: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Per ray, the first and one past the last index of ``steps`` (distances along it)
+        whose sample may lie in the grid: the ray's span through the grid's box, a step wider
+        at each end (which samples lie inside is `_flat`'s to say)."""
+        lo, hi = self.origin, self.origin + np.array(self.shape) * self.size
+        with np.errstate(divide="ignore", invalid="ignore"):
+            a, b = (lo - origin) / directions, (hi - origin) / directions
+        inside = (origin >= lo) & (origin <= hi)  # an axis the ray runs parallel to
+        a = np.where(directions == 0, np.where(inside, -np.inf, np.inf), a)
+        b = np.where(directions == 0, np.where(inside, np.inf, -np.inf), b)
+        enter = np.minimum(a, b).max(axis=1)
+        leave = np.maximum(a, b).min(axis=1)
+        step = steps[1] - steps[0] if len(steps) > 1 else self.size
+        first = np.searchsorted(steps, enter - step, side="left")
+        last = np.searchsorted(steps, leave + step, side="right")
+        return first, np.where(leave >= enter, last, first)
+
+    def _sampled(
+        self, origin: np.ndarray, directions: np.ndarray, distances: np.ndarray, ray: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """`_flat` of the points ``distances`` along the rays ``ray`` (indices into
+        ``directions``), an axis at a time (the same arithmetic: the same voxels, faster on
+        the million samples of an image than rows of three)."""
+        flat = np.zeros(len(ray), dtype=np.int64)
+        inside = np.ones(len(ray), dtype=bool)
+        central = np.ones(len(ray), dtype=bool)
+        for axis, n in enumerate(self.shape):
+            point = origin[axis] + distances * directions[ray, axis]
+            scaled = (point - self.origin[axis]) / self.size
+            inside &= (scaled >= 0) & (scaled < n)
+            cell = np.floor(scaled)
+            central &= np.abs(scaled - cell - 0.5) < CENTRE_BAND
+            flat = flat * n + cell.astype(np.int64)
+        return flat[inside], central[inside]
 
     def _flat(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Flat voxel indices of the points inside the grid, and which of those lie near
@@ -189,10 +229,12 @@ def observed_model(
     robot_at_observation: list[trimesh.Trimesh],
     policy: str | None = None,
     annotations: list[Annotation] | None = None,
+    unknown: np.ndarray | None = None,
 ) -> ObservedModel:
     """CAD bodies, annotations, and the voxels the policy turns into obstacles.
     ``robot_at_observation``: the robot's meshes where it stood for the views, and wherever
-    else it is known to have been since (nothing moves in the cell): its volume is free."""
+    else it is known to have been since (nothing moves in the cell): its volume is free.
+    ``unknown``: `unseen` of the same arguments where the caller has it already."""
     policy = policy or cell.unknown_space.policy
     annotations = cell.annotations if annotations is None else annotations
     bodies = environment_bodies(cell)
@@ -202,7 +244,8 @@ def observed_model(
     fields = []
     kinds = [("voxels:occupied", (observation.unexplained_hits > 0) & ~declared)]
     if policy == "conservative":
-        unknown = unseen(cell, observation, robot_at_observation, annotations)
+        if unknown is None:
+            unknown = unseen(cell, observation, robot_at_observation, annotations, bodies)
         kinds.append(("voxels:unknown", unknown))
     for name, mask in kinds:
         if grow:
@@ -221,6 +264,7 @@ def unseen(
     observation: Observation,
     robot_at_observation: list[trimesh.Trimesh],
     annotations: list[Annotation] | None = None,
+    bodies: list[Body] | None = None,
 ) -> np.ndarray:
     """The voxels nothing the planner knows clears: no ray passed them (or only beside a
     return and not through their centre), the robot's own volume did not fill them
@@ -230,9 +274,10 @@ def unseen(
     did not, as if rays could never carve them: those a ray passed beside CAD's explained
     returns are seen, `seen_beside_cad`; the rest, a table top in the arm's shadow, are as
     unseen as any space). Inside a voxel whose CAD surface a camera saw, what stands less
-    than ``EXPLAINED_SIGMAS`` noise deviations (1 cm at 2 mm) off it is not told from CAD."""
+    than ``EXPLAINED_SIGMAS`` noise deviations (1 cm at 2 mm) off it is not told from CAD.
+    ``bodies``: the cell's environment bodies where the caller has them (`cad_mask`)."""
     annotations = cell.annotations if annotations is None else annotations
-    cad_voxels = cad_mask(cell, observation)
+    cad_voxels = cad_mask(cell, observation, bodies)
     unexplained = observation.unexplained_hits > 0
     # Seen-through voxels are unknown only for touching a return (see Observation.state);
     # beside returns that CAD explains, and no other, they are free.
@@ -261,7 +306,7 @@ def robot_cleared(meshes: list[trimesh.Trimesh], observation: Observation) -> np
         tuple(observation.origin.tolist()),
         observation.size,
         observation.shape,
-        hashlib.sha1(b"".join(m.vertices.tobytes() for m in meshes)).hexdigest(),
+        _mesh_key(*meshes),
     )
     if key not in _ROBOT_MASKS:
         if len(_ROBOT_MASKS) >= 8:
@@ -279,7 +324,7 @@ def cad_mask(cell: Cell, observation: Observation, bodies: list[Body] | None = N
         tuple(observation.origin.tolist()),
         observation.size,
         observation.shape,
-        tuple((b.name, b.mesh.identifier_hash, b.placement.tobytes()) for b in bodies),
+        tuple((b.name, _mesh_key(b.mesh), b.placement.tobytes()) for b in bodies),
     )
     if key not in _CAD_MASKS:
         if len(_CAD_MASKS) >= 8:
@@ -287,6 +332,16 @@ def cad_mask(cell: Cell, observation: Observation, bodies: list[Body] | None = N
         cad = [b.mesh.copy().apply_transform(b.placement) for b in bodies]
         _CAD_MASKS[key] = _rasterize(cad, observation)
     return _CAD_MASKS[key]
+
+
+def _mesh_key(*meshes: trimesh.Trimesh) -> str:
+    """A digest of meshes' vertices and faces: a cache key (trimesh's own identifier hash
+    computes the meshes' moments, 2 ms a body, and every view's rebuild asks)."""
+    digest = hashlib.sha1()
+    for m in meshes:
+        digest.update(m.vertices.tobytes())
+        digest.update(m.faces.tobytes())
+    return digest.hexdigest()
 
 
 def _placed_mesh(a: Annotation) -> trimesh.Trimesh:

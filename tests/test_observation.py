@@ -90,6 +90,30 @@ def test_a_voxel_beside_a_return_is_free_only_where_a_ray_passed_its_centre(
     assert np.all(observation.state[beside & (observation.centre_hits == 0)] != FREE)
 
 
+def test_fusion_counts_every_sample_in_the_grid(ur5, ur5_cell, observer) -> None:
+    """Fusion samples each ray only about the grid's box: the counts are those of every
+    half-voxel step of every ray up to its return, a camera far off the grid and one inside
+    it."""
+    from robots.sensors import Scene
+
+    far = camera(ur5_cell, "far", [2.5, 0.3, 2.4], [0.5, 0.0, 0.8])  # 2 m off the grid
+    inside = camera(ur5_cell, "inside", [0.3, 0.1, 1.2], [0.5, 0.0, 0.75])
+    scene = Scene(ur5_cell, robot_meshes(observer, ur5.home))
+    for image in scene.capture_all([far, inside], ur5, ur5.home, np.random.default_rng(0)):
+        fused = Observation.for_cell(ur5_cell)
+        fused.integrate(image)
+        near, span = image.sensor.range
+        reach = np.where(np.isfinite(image.depth), image.depth - fused.size / 2, span)
+        reach = np.where(image.depth < near, 0.0, reach)
+        free = np.zeros(fused.shape, dtype=np.int32)
+        for s in np.arange(near, span, fused.size / 2):
+            points = image.origin + s * image.directions[s < reach]
+            ijk, within = fused.index(points)
+            np.add.at(free, tuple(ijk[within].T), 1)
+        assert free.sum() > 10_000
+        assert np.array_equal(fused.free_hits, free), image.sensor.name
+
+
 def test_hidden_obstacle_behind_the_part_is_unknown_to_a_camera_in_front(
     ur5, ur5_cell, observer
 ) -> None:

@@ -124,8 +124,16 @@ class ActiveViews:
         and the optimistic ones (the same without unknown voxels) that say where the way may
         be. Under the optimistic policy unknown space blocks nothing, and there is nothing to
         look at."""
+        self.unseen = unseen(
+            self.cell, self.observation, self.robot_at_observation, self.annotations
+        )
         self.model = observed_model(
-            self.cell, self.observation, self.robot_at_observation, self.policy, self.annotations
+            self.cell,
+            self.observation,
+            self.robot_at_observation,
+            self.policy,
+            self.annotations,
+            self.unseen,
         )
         sensed = [v for v in self.model.voxels if v.name != "voxels:unknown"]
         self.worlds = _Worlds(self.model, self.robot, self.cell)
@@ -133,9 +141,6 @@ class ActiveViews:
             # What was sensed seldom changes with a view: its worlds are kept until it does.
             self.optimistic = ObservedModel(self.model.bodies, sensed, "optimistic")
             self._optimistic_worlds = _Worlds(self.optimistic, self.robot, self.cell)
-        self.unseen = unseen(
-            self.cell, self.observation, self.robot_at_observation, self.annotations
-        )
         self.solid = cad_mask(self.cell, self.observation) | (self.observation.unexplained_hits > 0)
 
     def reveal_motion(self, builder, goal: np.ndarray, name: str) -> bool:
