@@ -4,7 +4,8 @@ on them."""
 
 from __future__ import annotations
 
-import json
+import sys
+import tempfile
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -16,6 +17,9 @@ import yaml
 from service.grpc.client import PlannerClient
 from service.grpc.gen import planner_pb2 as pb
 from service.grpc.server import PlannerServer
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
+from smallplates import write_small_plates
 
 CELLS = Path(__file__).resolve().parents[2] / "robots" / "cells"
 PARTS = CELLS / "parts"
@@ -118,13 +122,15 @@ def eventually(condition: Callable[[], bool], timeout: float = 10.0) -> bool:
     return condition()
 
 
-SMALL_PLATES = ("plate-b", "plate-h")  # 16 holes each: the exact lattice trains in seconds
-
-
 def store_small_plates(client: PlannerClient) -> None:
-    """Store the shipped demos of two small plates, and the plates, through IngestDemos."""
-    lines = (CELLS / "demos" / "plates.jsonl").read_text().splitlines()
-    demos = "\n".join(x for x in lines if json.loads(x)["part"] in SMALL_PLATES) + "\n"
-    parts = [(PARTS / "plates" / f"{p}.yaml").read_text() for p in SMALL_PLATES]
-    request = pb.IngestDemosRequest(demos_jsonl=demos, part_yamls=parts)
+    """Store plate-b and plate-h cut to their first 10 tasks, with every shipped demo of
+    each cut alike (tests/bench/smallplates.py), through IngestDemos: the tests that train
+    on them are about operations and the API, and a 10-task exact lattice trains in a third
+    of the time the whole 16-hole plates take."""
+    every = len((CELLS / "demos" / "plates.jsonl").read_text().splitlines())
+    with tempfile.TemporaryDirectory() as folder:
+        parts = write_small_plates(Path(folder), tasks=10, demos_each=every)
+        demos = (Path(folder) / "demos.jsonl").read_text()
+        yamls = [p.read_text() for p in parts]
+    request = pb.IngestDemosRequest(demos_jsonl=demos, part_yamls=yamls)
     client.stub.IngestDemos(request, timeout=120)
