@@ -8,14 +8,16 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-import torch
+from threadpoolctl import threadpool_limits
 
+from sequencing.choices import Evidence, nll_grad
 from sequencing.features import BASE_FEATURES, FeatureSpec, PartFeatures, compile_part
 from sequencing.model import Model
-from sequencing.rollout import advance, start, step_features, step_rewards
+from sequencing.rewards import LinearWeights
+from sequencing.rollout import advance, start, step_rewards
 from sequencing.scoring import step_scores_along
+from sequencing.selection import part_steps
 from sequencing.tasks import Demos, TaskSet, check_orders
-from sequencing.trainable import TorchLinear
 
 
 def _nn_scores(part: PartFeatures, taskset: TaskSet, roll_last: np.ndarray) -> np.ndarray:
@@ -48,20 +50,6 @@ def nearest_neighbour_scores(taskset: TaskSet, orders: np.ndarray) -> np.ndarray
     return out
 
 
-def _candidates(part: PartFeatures, orders: np.ndarray) -> tuple[np.ndarray, ...]:
-    """Features of every candidate at every step of the orders: (D, K, N, F) and allowed."""
-    d, k_max = orders.shape
-    roll, rows = start(part, d), np.arange(d)
-    pairs, sets, allowed = [], [], []
-    for t in range(k_max):
-        pair, set_ = step_features(part, roll)
-        pairs.append(pair)
-        sets.append(set_)
-        allowed.append(part.allowed(roll.sets))
-        roll = advance(part, roll, rows, orders[:, t], np.zeros(d))
-    return np.stack(pairs, 1), np.stack(sets, 1), np.stack(allowed, 1)
-
-
 def train_conditional_logit(
     tasksets: Sequence[TaskSet],
     demos: Demos,
@@ -70,48 +58,44 @@ def train_conditional_logit(
 ) -> Model:
     """Behaviour cloning: P(a | S, l) = softmax over allowed a of w·φ(S, l, a), fitted per step.
 
-    The same features as MaxEnt, but no look-ahead: each step is a separate choice.
+    The same features as MaxEnt, but no look-ahead: each step is a separate choice. The
+    objective, the mean negative log-likelihood per demo position plus l2·‖w‖², is convex:
+    L-BFGS on the demo steps (numpy, `choices`; within a training run's `cached_steps` each
+    part's steps are computed once for every fold). No torch: it was torch's L-BFGS, whose
+    first use imports torch._dynamo (1.8 s CPU idle) in every cross-validation.
     """
+    from scipy.optimize import minimize
+
     spec = FeatureSpec(features)
-    batches = []
+    data, positions = [], 0
     for ts in tasksets:
         stacked = check_orders(ts, demos.get(ts.part_id, []))
         if len(stacked):
-            pair, set_, allowed = _candidates(compile_part(ts, spec), stacked)
-            batches.append(
-                (
-                    torch.from_numpy(pair),
-                    torch.from_numpy(set_),
-                    torch.from_numpy(allowed),
-                    torch.from_numpy(stacked),
-                )
-            )
-    if not batches:
+            data.append(part_steps(ts, stacked, spec))
+            positions += stacked.size
+    if not data:
         raise ValueError("no demos for the given parts")
-    reward = TorchLinear(len(spec.pair_names), len(spec.set_names))
-    steps = sum(int(b[3].numel()) for b in batches)
-    optimiser = torch.optim.LBFGS(
-        reward.parameters(),
-        max_iter=200,
-        line_search_fn="strong_wolfe",
-        tolerance_grad=1e-10,
-        tolerance_change=1e-13,
-    )
+    evidence = Evidence(data)
+    per_position = evidence.count() / positions  # steps with one option: log-probability 0
 
-    def closure() -> torch.Tensor:
-        optimiser.zero_grad()
-        nll = torch.zeros((), dtype=torch.float64)
-        for pair, set_, allowed, orders in batches:
-            logits = reward(pair, set_).masked_fill(~allowed, float("-inf"))
-            logp = torch.log_softmax(logits, dim=-1)
-            nll = nll - logp.gather(-1, orders[..., None]).sum()
-        loss = nll / steps + l2 * (reward.weights**2).sum()
-        loss.backward()
-        return loss
+    def objective(w: np.ndarray) -> tuple[float, np.ndarray]:
+        loss, grad = nll_grad(evidence, w)
+        return loss * per_position + l2 * float(w @ w), grad * per_position + 2 * l2 * w
 
-    loss = float(optimiser.step(closure).detach())
+    with threadpool_limits(limits=1, user_api="blas"):  # small products (`selection.fit_l1`)
+        result = minimize(
+            objective, np.zeros(len(spec.layout)), jac=True, method="L-BFGS-B",
+            options={"maxiter": 200, "gtol": 1e-10, "ftol": 1e-13},
+        )  # fmt: skip
+    reward = LinearWeights(len(spec.pair_names), len(spec.set_names))
+    reward.set_weights(result.x)
     model = Model(spec=spec, reward=reward)
-    model.training = {"objective": "conditional_logit", "l2": l2, "loss": loss, "steps": steps}
+    model.training = {
+        "objective": "conditional_logit",
+        "l2": l2,
+        "loss": float(result.fun),
+        "steps": positions,
+    }
     return model
 
 

@@ -133,6 +133,23 @@ class _Steps:
         size = np.add.reduceat(top, self.starts, axis=0, dtype=np.int64)
         return (top[self.chosen] / np.maximum(size, 1.0)).mean(axis=0)
 
+    def hits_within(self, current: np.ndarray) -> np.ndarray:
+        """(K,) `hits` of every key's top among the candidates in `current` (C,), as
+        hits(narrow(current, every key)) but on current's rows alone: the same figures, with
+        a fraction of the work where current is a key's top (most of the key search)."""
+        rows = np.flatnonzero(current)
+        step = self.step_of[rows]
+        starts = np.flatnonzero(np.r_[True, step[1:] != step[:-1]])
+        present = step[starts]  # steps with a row in current
+        v = self.values[rows]
+        low = np.maximum.reduceat(v, starts) - self.tolerance * self.span[present] - EPS
+        top = v >= np.repeat(low, np.diff(np.r_[starts, len(rows)]), axis=0)
+        size = np.zeros((len(self.chosen), v.shape[1]), dtype=np.int64)
+        size[present] = np.add.reduceat(top, starts, axis=0, dtype=np.int64)
+        at = np.minimum(np.searchsorted(rows, self.chosen), len(rows) - 1)
+        picked = np.where((rows[at] == self.chosen)[:, None], top[at], False)
+        return (picked / np.maximum(size, 1.0)).mean(axis=0)
+
 
 def fit_keys(data: Sequence[Choices]) -> tuple[Key, ...]:
     """The priority keys (module doc) over the steps of `data`."""
@@ -147,14 +164,14 @@ def fit_keys(data: Sequence[Choices]) -> tuple[Key, ...]:
     tried = [int(k) for k in kept[np.argsort(-single[kept], kind="stable")][:FIRST_KEYS]]
     best_hits, chosen = float(single.max()), [int(np.argmax(single))]
     for k1 in tried:
-        pair = steps.hits(steps.narrow(first[:, k1], every))
+        pair = steps.hits_within(first[:, k1])
         if pair.max() > best_hits + EPS:
             best_hits, chosen = float(pair.max()), [k1, int(np.argmax(pair))]
     current = all_rows
     for k in chosen:
         current = steps.narrow(current, np.array([k]))[:, 0]
     while len(chosen) < MAX_KEYS:
-        more = steps.hits(steps.narrow(current, every))
+        more = steps.hits_within(current)
         if more.max() <= best_hits + 0.5 / len(steps.chosen):  # not half a step better
             break
         best_hits = float(more.max())

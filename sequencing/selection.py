@@ -184,6 +184,15 @@ def _part_steps(
     return choices
 
 
+def part_steps(
+    ts: TaskSet, orders: np.ndarray, spec: FeatureSpec, history: tuple[str, ...] = ()
+) -> Choices:
+    """Every demo step of one part's orders (D, K) under `spec` (then the `history`
+    features): `choices.step_choices`, computed once within `cached_steps`."""
+    compiled = partial(compile_part, ts, spec)  # only where the cache lacks the steps
+    return _part_steps(ts, compiled, np.ascontiguousarray(orders), spec, history)
+
+
 def demo_choices(
     tasksets: Sequence[TaskSet],
     demos: dict[str, np.ndarray],

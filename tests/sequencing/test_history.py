@@ -253,3 +253,20 @@ def test_the_rankers_keys_learn_a_tool_band_then_the_nearest_and_order_a_new_par
     ref = rule_order(held, rule)
     order = decode(part, HISTORY_NAMES, ranker_scorer(ranker, part.n_active), 1, int(ref[0]))
     np.testing.assert_array_equal(order, ref)
+
+
+def test_the_key_searchs_hits_within_a_top_equal_those_over_every_row():
+    """`hits_within` (the key search's shortcut) gives the figures of narrowing every row,
+    on steps of random candidates with tied values, for tops of every key and tolerance."""
+    from sequencing.choices import Choices
+    from sequencing.ranker import _Steps
+
+    rng = np.random.default_rng(3)
+    blocks = [rng.integers(0, 4, (int(rng.integers(2, 9)), 5)) / 3.0 for _ in range(40)]
+    chosen = [int(rng.integers(len(b))) for b in blocks]
+    steps = _Steps.of([Choices.stack("p", blocks, chosen, 5)])
+    every = np.arange(steps.values.shape[1])
+    first = steps.narrow(np.ones(len(steps.values), bool), every)
+    for k in every:
+        expected = steps.hits(steps.narrow(first[:, k], every))
+        np.testing.assert_array_equal(steps.hits_within(first[:, k]), expected)
