@@ -37,6 +37,8 @@ from service.grpc.gen import planner_pb2 as pb
 from service.grpc.operations import MIN_SILENT_LIMIT
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "store"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
+from smallplates import write_small_plates
 from storetest import new_database
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -227,6 +229,17 @@ def _tried(lines: list[str], port: int) -> int:
     return sum(f"127.0.0.1:{port}" in line.split("upstream=", 1)[-1] for line in lines)
 
 
+def _small_plate_b(folder: Path) -> tuple[str, str]:
+    """plate-b cut to its first 10 tasks and every shipped demo of it cut alike: the part's
+    YAML and the demos' JSON lines."""
+    every = len((CELLS / "demos" / "plates.jsonl").read_text().splitlines())
+    folder.mkdir()
+    parts = write_small_plates(folder, tasks=10, demos_each=every)
+    lines = (folder / "demos.jsonl").read_text().splitlines(keepends=True)
+    demos = "".join(x for x in lines if json.loads(x)["part"] == "plate-b")
+    return next(p for p in parts if p.stem == "plate-b").read_text(), demos
+
+
 @pytest.fixture
 def deployment(tmp_path, postgres_server):
     """The replicas on a database of their own on the session's PostgreSQL server."""
@@ -297,14 +310,13 @@ def test_docker_compose_accepts_both_profiles():
 
 
 @pytest.mark.deploy
-def test_a_replica_killed_under_load_loses_no_call_and_comes_back(deployment):
+def test_a_replica_killed_under_load_loses_no_call_and_comes_back(deployment, tmp_path):
     address, replicas, access = deployment
     victim = replicas[1]
     with PlannerClient(address) as client:
         # the store behind the balancer: parts and demos in, a model trained as an operation
-        lines = (CELLS / "demos" / "plates.jsonl").read_text().splitlines()
-        demos = "\n".join(x for x in lines if json.loads(x)["part"] == "plate-b") + "\n"
-        part = (CELLS / "parts" / "plates" / "plate-b.yaml").read_text()
+        # (plate-b cut to 10 tasks, its shipped demos cut alike: a third of the training)
+        part, demos = _small_plate_b(tmp_path / "plates")
         client.stub.IngestDemos(
             pb.IngestDemosRequest(demos_jsonl=demos, part_yamls=[part]), timeout=120
         )
