@@ -273,7 +273,8 @@ def _plan_native(
     world: CollisionWorld, start: np.ndarray, goal: np.ndarray, options: MotionOptions
 ) -> MotionResult:
     """RRT-Connect in the compiled checker, one call: OMPL's search with the same range,
-    restarts and discrete motion checks, then vertex reduction and ``SHORTCUTS`` random
+    restarts and discrete motion checks (lazy: a tree motion's coarse states as it grows,
+    the rest only where the vertex-reduced path keeps it), then ``SHORTCUTS`` random
     shortcuts (discrete), the short path certified segment by segment, else the search's
     own, else a search that certifies every motion it accepts."""
     assert world.native is not None

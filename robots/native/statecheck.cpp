@@ -865,13 +865,18 @@ class Checker {
 
   // ------------------------------------------------------------- the motion planner
 
+  // Which states of a straight motion motion_free tests: its coarse ones (every
+  // ``coarse``-th, b included), the others, or all of them.
+  enum class Pass { kCoarse, kFine, kAll };
+
   // Whether the straight motion a -> b is free at states no more than ``resolution`` apart on
   // any joint (b included, a not: the caller has it), every ``coarse``-th state first, those
   // in bisection order (the middle one, then the quarters' ...: a blocked motion is mostly
   // refused after a few); with ``certified`` also certified free between them
-  // (robots.certify).
+  // (robots.certify). ``pass`` picks the coarse states, the rest (and the certificate) or
+  // all: a lazy search tests the coarse ones of every motion, the rest only on its path.
   bool motion_free(const double* a, const double* b, double resolution, int coarse,
-                   bool certified) {
+                   bool certified, Pass pass = Pass::kAll) {
     double longest = 0;
     for (int i = 0; i < nq_; ++i) longest = std::max(longest, std::abs(b[i] - a[i]));
     long steps = std::max(1L, static_cast<long>(std::ceil(longest / resolution)));
@@ -882,15 +887,18 @@ class Checker {
       for (int i = 0; i < nq_; ++i) q[i] = t == steps ? b[i] : a[i] + f * (b[i] - a[i]);
       return free(q.data());
     };
-    long n = (steps - 1) / coarse + 1;  // the coarse states steps - c·coarse, c in [0, n)
-    std::vector<std::pair<long, long>>& spans = motion_spans_;
-    spans.assign(1, {0, n});
-    for (size_t i = 0; i < spans.size(); ++i) {
-      auto [lo, hi] = spans[i];
-      long mid = lo + (hi - lo) / 2;
-      if (!at(steps - mid * coarse)) return false;
-      if (lo < mid) spans.emplace_back(lo, mid);
-      if (mid + 1 < hi) spans.emplace_back(mid + 1, hi);
+    if (pass != Pass::kFine) {
+      long n = (steps - 1) / coarse + 1;  // the coarse states steps - c·coarse, c in [0, n)
+      std::vector<std::pair<long, long>>& spans = motion_spans_;
+      spans.assign(1, {0, n});
+      for (size_t i = 0; i < spans.size(); ++i) {
+        auto [lo, hi] = spans[i];
+        long mid = lo + (hi - lo) / 2;
+        if (!at(steps - mid * coarse)) return false;
+        if (lo < mid) spans.emplace_back(lo, mid);
+        if (mid + 1 < hi) spans.emplace_back(mid + 1, hi);
+      }
+      if (pass == Pass::kCoarse) return true;
     }
     for (long t = 1; t <= steps; ++t)
       if ((steps - t) % coarse && !at(t)) return false;
@@ -914,10 +922,13 @@ class Checker {
 
   // RRT-Connect (Kuffner & LaValle 2000, as OMPL's RRTConnect: two trees, each round one
   // grown a step of at most ``range`` (Euclidean, rad) towards a uniform sample, the other
-  // then grown towards the new state until it reaches it or is blocked), every motion by
-  // motion_free. A search is stopped after ``checks`` motion checks and started afresh from
-  // a seed of its own with twice as many, until the deadline: its times to a path in
-  // clutter are heavy-tailed, and a new tree often succeeds at once where one went astray.
+  // then grown towards the new state until it reaches it or is blocked), lazily: a motion
+  // joins a tree when its coarse states are free, the rest are tested only for the motions
+  // left on a path once the trees meet (``reduced``), a blocked one cut off its tree and
+  // the search going on. A search is stopped after ``checks`` motion checks and started
+  // afresh from a seed of its own with twice as many, until the deadline: its times to a
+  // path in clutter are heavy-tailed, and a new tree often succeeds at once where one went
+  // astray.
   // The path from a to b, empty where none was found.
   Path rrt_connect(const std::vector<double>& a, const std::vector<double>& b, const Search& s,
                    uint64_t seed, double checks) {
@@ -932,11 +943,14 @@ class Checker {
   struct Tree {
     std::vector<double> q;  // the nodes' states, nq each
     std::vector<int> parent;
+    // Per node: whether the motion from its parent has had all its states tested (the
+    // search tests only the coarse ones as it grows), and whether it was cut off the tree.
+    std::vector<char> tested, dead;
   };
 
   Path rrt_connect_once(const std::vector<double>& a, const std::vector<double>& b,
                         const Search& s, std::mt19937_64& rng, double checks) {
-    Tree trees[2] = {{a, {-1}}, {b, {-1}}};
+    Tree trees[2] = {{a, {-1}, {1}, {0}}, {b, {-1}, {1}, {0}}};
     std::uniform_real_distribution<double> unit(0.0, 1.0);
     std::vector<double> sample(nq_), step(nq_), target(nq_);
     double made = 0;
@@ -944,6 +958,7 @@ class Checker {
       int best = 0;
       double best_d = std::numeric_limits<double>::infinity();
       for (size_t n = 0; n < t.parent.size(); ++n) {
+        if (t.dead[n]) continue;
         const double* p = &t.q[n * nq_];
         double d = 0;
         for (int i = 0; i < nq_; ++i) d += (p[i] - q[i]) * (p[i] - q[i]);
@@ -961,14 +976,32 @@ class Checker {
       for (int i = 0; i < nq_; ++i) step[i] = reach ? q[i] : p[i] + (q[i] - p[i]) * s.range / d;
       return reach;
     };
-    // ``step`` as a child of node n of t where the motion is free: its index, else -1.
+    // ``step`` as a child of node n of t where the motion's coarse states are free: its
+    // index, else -1.
     auto grow = [&](Tree& t, int n) {
       ++made;
-      if (!motion_free(&t.q[n * nq_], step.data(), s.resolution, s.coarse, s.certified))
+      if (!motion_free(&t.q[n * nq_], step.data(), s.resolution, s.coarse, s.certified,
+                       Pass::kCoarse))
         return -1;
       t.q.insert(t.q.end(), step.begin(), step.end());
       t.parent.push_back(n);
+      t.tested.push_back(0);
+      t.dead.push_back(0);
       return static_cast<int>(t.parent.size()) - 1;
+    };
+    // Whether the motion into node n of t from its parent is free at all its states; if it
+    // is not, n is cut off the tree with the nodes below it.
+    auto tested = [&](Tree& t, int n) {
+      if (t.tested[n]) return true;
+      if (!motion_free(&t.q[t.parent[n] * nq_], &t.q[n * nq_], s.resolution, s.coarse,
+                       s.certified, Pass::kFine)) {
+        t.dead[n] = 1;
+        for (size_t m = n + 1; m < t.parent.size(); ++m)
+          if (t.dead[t.parent[m]]) t.dead[m] = 1;
+        return false;
+      }
+      t.tested[n] = 1;
+      return true;
     };
     auto stop = [&] { return made >= checks || Clock::now() >= s.deadline; };
     for (int from = 0; !stop(); from = 1 - from) {
@@ -983,43 +1016,58 @@ class Checker {
         bool reached = steer(other, m, target.data());
         int next = grow(other, m);
         if (next < 0) break;
-        if (reached) return from == 0 ? joined(trees[0], added, trees[1], next)
-                                       : joined(trees[0], next, trees[1], added);
+        if (reached) {
+          Path path = from == 0 ? reduced(trees, added, next, s, tested)
+                                : reduced(trees, next, added, s, tested);
+          if (path.empty()) break;
+          return path;
+        }
         m = next;
       }
     }
     return {};
   }
 
-  // Root of ``ta`` to its node ``na``, then node ``nb`` of ``tb`` (the same state) to its root.
-  Path joined(const Tree& ta, int na, const Tree& tb, int nb) const {
-    Path path;
-    for (int n = na; n >= 0; n = ta.parent[n])
-      path.emplace_back(&ta.q[n * nq_], &ta.q[n * nq_] + nq_);
-    std::reverse(path.begin(), path.end());
-    for (int n = tb.parent[nb]; n >= 0; n = tb.parent[n])
-      path.emplace_back(&tb.q[n * nq_], &tb.q[n * nq_] + nq_);
-    return path;
+  // The path through the trees, root of trees[0] to its node na, then node nb of trees[1]
+  // (the same state) to its root, shortened as it is tested: each waypoint joined to the
+  // farthest later one whose motion is free at all its states (vertex reduction, the
+  // farthest tried first: a blocked motion costs a few states), else to the next by the
+  // tree's own motion, whose states beyond the coarse ones ``tested`` tests only then (a
+  // lazy search: the reduction cuts most tree motions out of a path untested). Empty where
+  // a tree's motion is not free (``tested`` has cut it off its tree).
+  template <typename Tested>
+  Path reduced(Tree (&trees)[2], int na, int nb, const Search& s, Tested& tested) {
+    std::vector<std::pair<int, int>> ways;  // the waypoints: (tree, node)
+    for (int n = na; n >= 0; n = trees[0].parent[n]) ways.emplace_back(0, n);
+    std::reverse(ways.begin(), ways.end());
+    size_t junction = ways.size() - 1;  // na: the motion on is trees[1]'s into nb
+    for (int n = trees[1].parent[nb]; n >= 0; n = trees[1].parent[n]) ways.emplace_back(1, n);
+    auto q = [&](size_t i) { return &trees[ways[i].first].q[ways[i].second * nq_]; };
+    Path out = {std::vector<double>(q(0), q(0) + nq_)};
+    for (size_t i = 0; i + 1 < ways.size();) {
+      size_t j = ways.size() - 1;
+      while (j > i + 1 && !motion_free(q(i), q(j), s.resolution, s.coarse, s.certified)) --j;
+      if (j == i + 1) {  // the tree's motion from i to i + 1, as that tree grew it
+        bool ok = i < junction    ? tested(trees[0], ways[i + 1].second)
+                  : i == junction ? tested(trees[1], nb)
+                                  : tested(trees[1], ways[i].second);
+        if (!ok) return {};
+      }
+      out.emplace_back(q(j), q(j) + nq_);
+      i = j;
+    }
+    return out;
   }
 
-  // Shorter paths by straight shortcuts whose motion is free (motion_free, discrete):
-  // first each waypoint joined to the farthest later one it can be (vertex reduction; the
-  // farthest tried first: a blocked motion costs a few states), then shortcuts between points drawn at random
-  // along the path (as OMPL's rope shortcutting), ``tries`` of them, until the deadline.
+  // Shorter paths by straight shortcuts whose motion is free (motion_free, discrete)
+  // between points drawn at random along the path (as OMPL's rope shortcutting), ``tries``
+  // of them, until the deadline (the search's path comes vertex-reduced: ``reduced``).
   void shortcut(Path& path, const Search& s, std::mt19937_64& rng, int tries,
                 Clock::time_point deadline) {
     auto free_between = [&](const std::vector<double>& a, const std::vector<double>& b) {
       return Clock::now() < deadline &&
              motion_free(a.data(), b.data(), s.resolution, s.coarse, false);
     };
-    Path reduced = {path.front()};
-    for (size_t i = 0; i + 1 < path.size();) {
-      size_t j = path.size() - 1;
-      while (j > i + 1 && !free_between(path[i], path[j])) --j;
-      reduced.push_back(path[j]);
-      i = j;
-    }
-    path = std::move(reduced);
     std::uniform_real_distribution<double> unit(0.0, 1.0);
     std::vector<double> p(nq_), q(nq_);
     for (int k = 0; k < tries && path.size() > 2 && Clock::now() < deadline; ++k) {
@@ -1044,18 +1092,22 @@ class Checker {
 
   // Whether every segment of the path is certified free (robots.certify).
   bool certified(const Path& path) {
+    if (path.size() < 2) return true;
+    // A waypoint's state (its pairs' bounds, refined by the segment before) serves the
+    // segment after it too.
+    State sa = state(path[0].data());
     for (size_t i = 0; i + 1 < path.size(); ++i) {
-      std::vector<double> a = path[i], b = path[i + 1];
-      State sa = state(a.data()), sb = state(b.data());
-      if (!certify_segment(sa, sb, a, b)) return false;
+      State sb = state(path[i + 1].data());
+      if (!certify_segment(sa, sb, path[i], path[i + 1])) return false;
+      sa = std::move(sb);
     }
     return true;
   }
 
   // The motion planner's one call (robots.motion): RRT-Connect from a to b with discrete
-  // motion checks, its path then certified segment by segment; where that fails and time is
-  // left, a search that certifies every motion it accepts; then, for ``simplify_time``
-  // seconds at most, shortcuts (``tries`` random ones). Returns the path (K, nq; none: 0
+  // motion checks (lazy, its path vertex-reduced), its path then certified segment by
+  // segment; where that fails and time is left, a search that certifies every motion it
+  // accepts; then, for ``simplify_time`` seconds at most, shortcuts (``tries`` random ones). Returns the path (K, nq; none: 0
   // rows), the search's and the simplification's seconds, and why there is no path.
   py::tuple plan(const Array<double>& start, const Array<double>& goal, const Array<double>& low,
                  const Array<double>& high, double range, double resolution, int coarse,
@@ -1076,9 +1128,9 @@ class Checker {
     Search s{vec(low), vec(high), range, resolution, coarse, false,
              began + std::chrono::duration_cast<Clock::duration>(
                          std::chrono::duration<double>(time_limit))};
-    // Discrete search; its path shortened discretely; the short path certified, else the
-    // search's own, else a search certifying every motion it accepts (its path shortened
-    // and certified again, else kept as it is: certified).
+    // Discrete search (its path vertex-reduced); the path shortened discretely; the short
+    // path certified, else the search's own, else a search certifying every motion it
+    // accepts (its path shortened and certified again, else kept as it is: certified).
     Path path = rrt_connect(a, b, s, seed, checks);
     std::string detail;
     double planning = seconds(began), simplifying = 0;
