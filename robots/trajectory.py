@@ -24,6 +24,12 @@ class Trajectory:
     def duration(self) -> float:
         return float(self.t[-1])
 
+    def reversed(self) -> Trajectory:
+        """The same motion backwards: q(T - t), so the velocities flip sign and the
+        accelerations do not."""
+        t = self.t[-1] - self.t[::-1]
+        return Trajectory(t, self.q[::-1].copy(), -self.qd[::-1], self.qdd[::-1].copy())
+
     @classmethod
     def still(cls, q: np.ndarray) -> Trajectory:
         zeros = np.zeros((1, len(q)))

@@ -245,3 +245,20 @@ def test_a_failed_replay_alongside_says_why_and_leaves_no_process(ur5, ur5_cell,
         unused.send(truth_plan.segments[0])
     with pytest.raises(ChildProcessError):
         os.waitpid(unused.pid, os.WNOHANG)
+
+
+def test_each_retreat_is_its_approach_reversed_in_time(truth_plan) -> None:
+    planned = truth_plan.segments
+    pairs = [(a, r) for a, r in itertools.pairwise(planned) if a.segment.kind == "approach"]
+    assert len(pairs) == len(truth_plan.order) and all(
+        r.segment.kind == "retreat" for _, r in pairs
+    )
+    for approach, retreat in pairs:
+        back = approach.segment.trajectory.reversed()
+        there = retreat.segment.trajectory
+        assert np.array_equal(there.t, back.t) and np.array_equal(there.q, back.q)
+        assert np.array_equal(there.qd, back.qd) and np.array_equal(there.qdd, back.qdd)
+        assert (retreat.segment.start, retreat.segment.end) == (
+            approach.segment.end,
+            approach.segment.start,
+        )

@@ -138,3 +138,19 @@ def test_timing_loads_matplotlib_only_when_toppra_plots() -> None:
     )
     done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
+
+
+def test_a_timed_motion_reversed_is_the_reversed_path_timed(ur5) -> None:
+    """What a cell plan's retreat relies on (its approach reversed in time, not timed again):
+    under symmetric limits, with torques that a velocity's sign does not change, the reversal
+    keeps every limit ratio, and TOPPRA's own timing of the reversed path is as fast within its
+    grid's discretization (here 1.4e-4 of the duration; the plate's straight lines: 1e-11 s)."""
+    path = awkward_path(ur5, np.random.default_rng(11))
+    forward = time_parameterize(ur5, path, dt=0.001)
+    back = forward.reversed()
+    assert back.t[0] == 0.0 and np.all(np.diff(back.t) > 0) and back.duration == forward.duration
+    assert np.array_equal(back.q[0], forward.q[-1]) and np.array_equal(back.q[-1], forward.q[0])
+    assert np.allclose(back.qd[[0, -1]], 0.0, atol=1e-9)
+    assert ratios(ur5, back) == pytest.approx(ratios(ur5, forward), rel=1e-9)
+    retimed = time_parameterize(ur5, path[::-1], dt=0.001)
+    assert back.duration == pytest.approx(retimed.duration, rel=1e-3)

@@ -4,11 +4,11 @@ Per task: the IK solution is chosen (among the collision-free ones whose straigh
 works) so that joint travel between the task poses over the whole order is least (a Viterbi
 pass over the solutions; an approach is computed only for a solution the pass picks); the
 robot comes down a straight line along the normal from ``standoff`` above the task and goes
-back up the same line. Between tasks, OMPL plans the transit. A tool
-change happens at home: the robot returns there, dwells ``tool_change_time`` seconds, and
-leaves with the next tool.
+back up the same line (the approach's timed motion reversed in time). Between tasks, OMPL
+plans the transit. A tool change happens at home: the robot returns there, dwells
+``tool_change_time`` seconds, and leaves with the next tool.
 
-Every motion is timed by TOPPRA and the timed curve is checked again for collision: the
+Every other motion is timed by TOPPRA and the timed curve is checked again for collision: the
 smooth spline may leave the checked polyline. Where it collides, the path is densified
 (the spline then hugs the polyline) and retimed.
 
@@ -129,7 +129,7 @@ def plan_cell(
             builder.tool_change(tool)
         builder.transit(path[0], f"above:{task_id}")
         builder.add("approach", f"above:{task_id}", task_id, path, "linear")
-        builder.add("retreat", task_id, f"above:{task_id}", path[::-1], "linear")
+        builder.retrace("retreat", f"above:{task_id}", path[::-1])
         report("planning", k + 1, len(order))
     builder.transit(robot.home, "home")
     return CellPlan(
@@ -384,6 +384,27 @@ class _Builder:
         timing_time = time.perf_counter() - began
         segment = Segment(kind, start, end, self.tool, trajectory)
         self.segments.append(PlannedSegment(segment, planner, planning_time, timing_time, retimes))
+        planned(self.segments[-1])
+        self.q, self.at = path[-1].copy(), end
+
+    def retrace(self, kind: str, end: str, path: np.ndarray) -> None:
+        """The last segment's motion backwards, to ``end`` along ``path`` (its path reversed):
+        its trajectory reversed in time, not timed again. The velocity and acceleration limits
+        are symmetric and the joint torques do not change when every velocity flips sign (the
+        velocity terms are quadratic in it), so the reversed motion keeps every limit and is as
+        fast, up to TOPPRA's discretization: timed anew, each of the UR5 plate's 24 retreats took
+        its approach's duration to 1e-11 s, and a third of the plan's timing time. It is checked
+        in the world as every timed motion is; where the check refuses it (round-off), ``path``
+        is timed anew."""
+        last = self.segments[-1]
+        began = time.perf_counter()
+        back = last.segment.trajectory.reversed()
+        world, resolution = self.worlds[self.tool], self.options.motion.resolution
+        if not np.all(world.valid_mask(densify(back.q, resolution))):
+            return self.add(kind, self.at, end, path, last.planner)
+        segment = Segment(kind, self.at, end, self.tool, back)
+        spent = time.perf_counter() - began
+        self.segments.append(PlannedSegment(segment, last.planner, 0.0, spent, last.retimes))
         planned(self.segments[-1])
         self.q, self.at = path[-1].copy(), end
 

@@ -7,10 +7,11 @@ Each run is the installed command's harness in a fresh process (`--quiet --json
 wall time a user waits, and the CPU time (user + sys of the child, from the kernel) that
 bounds it from below on an idle machine. Runs alternate between the worlds and revisions, so
 a change in the machine's load falls on all alike; the 1-minute load average is recorded
-before each run. TOPPRA's time per segment is the plan's own timing time over its timed
-segments (tool changes are dwells, not timed). The command replays the plan in the ground
-truth in a second process as the plan is made (service.planning.alongside): 'validation' is
-the wait for its report after the plan, and the CPU figure includes that process.
+before each run. TOPPRA's time per segment is the plan's own timing time over the segments
+TOPPRA timed (tool changes are dwells; today a retreat is its approach reversed in time, in
+the earlier revision it was timed). The command replays the plan in the ground truth in a
+second process as the plan is made (service.planning.alongside): 'validation' is the wait
+for its report after the plan, and the CPU figure includes that process.
 
 Targets (issue 30, item 2): median wall of 5 runs ≤ 5 s observed, ≤ 3 s CAD-only, on an idle
 2-core machine; TOPPRA ≤ 15 ms a segment. The verdicts below are this run's figures against
@@ -88,8 +89,9 @@ def checkout(rev: str, into: Path) -> Path:
     return into
 
 
-def run_once(tree: Path, world: str, folder: Path) -> dict:
-    """One `cellseq plan` in a fresh process: wall and CPU seconds, load, and its summary."""
+def run_once(tree: Path, world: str, folder: Path, retraced: bool) -> dict:
+    """One `cellseq plan` in a fresh process: wall and CPU seconds, load, and its summary;
+    ``retraced``: the revision's retreats are their approaches reversed, not timed."""
     args = ["plan", "--cell", CELL, "--out", str(folder / "plan.json")]
     args += ["--validation", str(folder / "validation.json"), "--quiet", "--json"]
     if world == "cad":
@@ -119,6 +121,8 @@ def run_once(tree: Path, world: str, folder: Path) -> dict:
         "exit": teardown,  # the interpreter's teardown: modules freed, the last collections
     }
     timed = summary["segments"] - summary["tool_changes"]
+    if retraced:  # a retreat per task, its approach reversed (service.planning.cellplan)
+        timed -= len(summary["order"])
     return {
         "wall": wall,
         "cpu": (after.ru_utime - used.ru_utime) + (after.ru_stime - used.ru_stime),
@@ -237,7 +241,7 @@ def main() -> None:
                 for world in ("observed", "cad"):
                     folder = tmp / f"{name}-{world}"
                     folder.mkdir(exist_ok=True)
-                    run = run_once(tree, world, folder)
+                    run = run_once(tree, world, folder, retraced=name == "now")
                     print(name, world, k, {x: run[x] for x in ("wall", "cpu", "load")}, flush=True)
                     if k > 0:  # the first is unmeasured: the page cache warm for both
                         results.setdefault((world, name), []).append(run)
