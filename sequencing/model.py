@@ -213,6 +213,45 @@ def _check_decoding(decoding: Any, spec: FeatureSpec, fail: Fail) -> None:
         _check_start(decoding["start"], fail)
     if decoding.get("ranker") is not None or decoding["policy"] == "ranker":
         _check_ranker(decoding.get("ranker"), fail)
+    if decoding.get("ranker_correction") is not None:
+        ranker = decoding.get("ranker") or {}
+        columns = [
+            *FeatureSpec(tuple(ranker.get("features", ()))).layout,
+            *ranker.get("history", ()),
+        ]
+        _check_correction(decoding["ranker_correction"], columns, fail)
+
+
+def _check_correction(correction: Any, columns: list[str], fail: Fail) -> None:
+    """training.decoding.ranker_correction (`sequencing.correction`): two positive
+    temperatures, finite weights over the ranker's columns in their order, their square
+    precision."""
+    field = "training.decoding.ranker_correction"
+    if not isinstance(correction, dict):
+        raise fail(field, "expected temperatures, weights, precision and preference_weight")
+    temperatures, weights = correction.get("temperatures"), correction.get("weights")
+    if (
+        not isinstance(temperatures, list)
+        or len(temperatures) != 2
+        or not all(_finite(t) and t > 0 for t in temperatures)
+    ):
+        raise fail(f"{field}.temperatures", "expected two positive numbers (keys, trees)")
+    if not isinstance(weights, dict) or not all(_finite(w) for w in weights.values()):
+        raise fail(f"{field}.weights", "expected finite weights by feature name")
+    if list(weights) != columns:
+        raise fail(f"{field}.weights", f"expected one weight per ranker column, in order {columns}")
+    precision = correction.get("precision")
+    if (
+        not isinstance(precision, list)
+        or not all(
+            isinstance(row, list) and len(row) == len(weights) and all(_finite(v) for v in row)
+            for row in precision
+        )
+        or len(precision) != len(weights)
+    ):
+        raise fail(f"{field}.precision", "expected a square matrix, one row per weight")
+    if not _finite(correction.get("preference_weight")):
+        raise fail(f"{field}.preference_weight", "expected a number")
 
 
 def _check_start(start: Any, fail: Fail) -> None:

@@ -18,7 +18,7 @@ scores the same factors under its own reward (`compare`, `preference_log_likelih
 
 from __future__ import annotations
 
-from collections.abc import Collection, Mapping, Sequence
+from collections.abc import Callable, Collection, Mapping, Sequence
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
@@ -44,6 +44,13 @@ RATIONALITIES = (1.0, 0.25, 0.0625)
 DEFAULT_RATIONALITY = 1.0
 MIN_CV_PREFERENCES = 3
 MAX_PREFERENCE_FOLDS = 5
+ESCALATION = 4.0  # a refit's preference weight's step while answers are not honoured
+FIRST_RAISE = min(w for w in PREFERENCE_WEIGHTS if w > 0)  # the step up from weight 0
+
+
+def raised(weight: float, cap: float) -> float:
+    """The next preference weight of a refit's escalation (`refit`), at most `cap`."""
+    return min(cap, weight * ESCALATION if weight > 0 else FIRST_RAISE)
 
 
 class PreferenceError(ValueError):
@@ -133,10 +140,15 @@ class OrderSteps:
         orders: np.ndarray,
         history: tuple[str, ...],
         drop_first: bool,
+        offset: Callable[[Choices], np.ndarray] | None = None,
     ) -> OrderSteps:
+        """`offset`: columns put before the features, computed on each order's steps (the
+        ranker's scores, whose correction is fitted on them: `correction`)."""
         blocks, chosen, owner = [], [], []
         for i, order in enumerate(orders):
             c = step_choices("", part, order[None], history)
+            if offset is not None:
+                c = replace(c, x=np.column_stack([offset(c), c.x]))
             for s in range(c.steps):
                 if drop_first and c.first[s]:
                     continue
@@ -145,6 +157,7 @@ class OrderSteps:
                 chosen.append(int(c.chosen_rows[s] - c.starts[s]))
                 owner.append(i)
         width = part.pair.shape[-1] + len(part.spec.set_names) + len(history)
+        width = blocks[0].shape[1] if blocks else width  # with the offset's columns
         steps = Choices.stack("", blocks, chosen, width)
         member = np.zeros((len(orders), len(blocks)))
         member[owner, np.arange(len(blocks))] = 1.0
@@ -238,16 +251,17 @@ def step_comparisons(
     history: tuple[str, ...],
     rationality: float,
     first_picked: Collection[str],
+    offset: Callable[[Choices], np.ndarray] | None = None,
 ) -> list[StepComparison]:
     """Each preference as the step model over `spec` and `history` scores it; on the parts
-    `first_picked` the start model picks the first task (`OrderSteps`)."""
+    `first_picked` the start model picks the first task; `offset` as `OrderSteps.of`."""
     by_id = {ts.part_id: ts for ts in tasksets}
     out = []
     for part_id, of_part in by_part(prefs).items():
         part = compile_part(by_id[part_id], spec)
         drop = part_id in first_picked
         for pref in of_part:
-            steps = OrderSteps.of(part, pref.checked(by_id[part_id]), history, drop)
+            steps = OrderSteps.of(part, pref.checked(by_id[part_id]), history, drop, offset)
             factors = tuple((b, tuple(a)) for b, a in pref.factors())
             out.append(StepComparison(steps, factors, rationality))
     return out

@@ -1,24 +1,29 @@
 """Active questions: the proposals whose answer is expected to teach the most.
 
 The reward's uncertainty is the Laplace posterior stored with a trained linear model
-(`posterior`). A question is the pair among the
-part's diverse proposals that maximises the mutual information between the answer and the
-weights (BALD): H(E_w[p]) − E_w[H(p)], p = σ(β (u_w(a) − u_w(b))) the Bradley–Terry chance
-that a is preferred, over posterior samples of w, β the judge's rationality the model was
-fitted with (1 before any answer). The random baseline picks a pair uniformly.
+(`posterior`). A question is the model's own order (the first proposal) and the other of
+the part's diverse proposals that maximises the mutual information between the answer and
+the weights (BALD): H(E_w[p]) − E_w[H(p)], p = σ(β (u_w(a) − u_w(b))) the Bradley–Terry
+chance that a is preferred, over posterior samples of w, β the judge's rationality the
+model was fitted with (1 before any answer). The random baseline picks the other uniformly.
+(Asked between two orders both far from the one shown, an answer moved a refit toward the
+less wrong of two wrong orders, and turned orders that were right.)
 
 What is uncertain is what orders the part: a model that plans scores an order by its return,
 u_w = w·Φ, and its proposals are the best returns; a model that decodes with its step model
 (`decoding`) orders the part by that model's likelihood, u_w = ℓ_w (`preferences.OrderSteps`),
 so the question is about the step model's weights (`posterior.step_posterior_samples`) and
 the orders it is chosen among are the ones the step model would decode: its own, its greedy
-orders under posterior samples of its weights (orders the model may come to give after an
-answer), then the plan's proposals, diverse as `proposals.diverse` takes them. An answer
-between two of them says which way the decoded order should move.
+orders under posterior samples of its weights and its own order turned at one step (orders
+the model may come to give after an answer), then, where those are too few, the plan's
+proposals, diverse as `proposals.diverse` takes them. An answer between two of them says
+which way the decoded order should move. A ranker with a refit's correction (`correction`)
+is asked the same way about the correction's weights, ℓ under the corrected scores.
 
 A question already answered is not asked again: pairs (or, for a ranking, sets) of orders
-that an earlier answer about the part compared together are left out while others remain,
-so that the next question differs from the last even where the refit changed little.
+that an earlier answer about the part compared together are left out while others remain
+(with the model's own order first, then any), so that the next question differs from the
+last even where the refit changed little.
 
 A ranking question is the same for k > 2 orders: the k proposals whose full ranking, a
 Plackett–Luce draw with the same β, shares the most information with w (exact over the k!
@@ -29,12 +34,13 @@ carries one, at the cost of the engineer comparing four drawings instead of two.
 from __future__ import annotations
 
 import itertools
-from collections.abc import Iterable, Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from sequencing import decoding
+from sequencing.correction import Correction, RankerColumns
 from sequencing.model import Model
 from sequencing.posterior import posterior_samples, step_posterior_samples
 from sequencing.preferences import DEFAULT_RATIONALITY, OrderSteps
@@ -46,7 +52,8 @@ from sequencing.tasks import TaskSet
 SAMPLES = 128  # posterior samples per question
 PROPOSALS = 6  # proposals the pair is chosen among (15 pairs)
 MAX_RANKED = 5  # orders a ranking question weighs exactly (120 rankings)
-DECODED = 16  # posterior samples a step model's greedy order is decoded under, per question
+DECODED = 8  # posterior samples a step model's greedy order is decoded under, per question
+BRANCHES = 8  # its order turned at one step, at as many steps (`_Reading.branches`)
 
 
 class QuestionError(ValueError):
@@ -135,7 +142,7 @@ def ask(
     orders (task indices) of each earlier answer about it."""
     rng = np.random.default_rng(seed)
     offered, u = _pool(model, taskset, strategy, proposals, samples, rng, seed)
-    pairs = _unasked(offered, itertools.combinations(range(len(offered)), 2), answered)
+    pairs = _unasked(offered, 2, answered)
     scored = [(*_information(u[:, [i, j]]), i, j) for i, j in pairs]
     if strategy == "active":
         gain, p_first, i, j = max(scored, key=lambda s: s[0])
@@ -161,9 +168,7 @@ def ask_ranking(
         raise QuestionError(f"orders to rank: 2 to {MAX_RANKED}, got {k}")
     rng = np.random.default_rng(seed)
     offered, u = _pool(model, taskset, strategy, max(proposals, k), samples, rng, seed)
-    sets = _unasked(
-        offered, itertools.combinations(range(len(offered)), min(k, len(offered))), answered
-    )
+    sets = _unasked(offered, min(k, len(offered)), answered)
     if strategy == "active":
         scored = [(_ranking_information(u[:, list(s)]), s) for s in sets]
         gain, best = max(scored, key=lambda t: t[0])
@@ -177,20 +182,20 @@ def ask_ranking(
 
 
 def _unasked(
-    offered: Sequence[Proposal],
-    choices: Iterable[tuple[int, ...]],
-    answered: Sequence[Sequence[Sequence[int]]],
+    offered: Sequence[Proposal], k: int, answered: Sequence[Sequence[Sequence[int]]]
 ) -> list[tuple[int, ...]]:
-    """The choices (tuples of indices into `offered`) whose orders no earlier answer
-    compared all together; every choice when all were."""
+    """The choices of k of the `offered` orders (tuples of indices) to ask among: those
+    with the model's own order (the first) whose orders no earlier answer compared all
+    together; where every such choice was answered, any such choice of the others; where
+    all were, every choice."""
     done = [{tuple(int(t) for t in o) for o in orders} for orders in answered]
-    choices = list(choices)
-    fresh = [
-        c
-        for c in choices
-        if not any({tuple(int(t) for t in offered[i].order) for i in c} <= d for d in done)
-    ]
-    return fresh or choices
+    every = list(itertools.combinations(range(len(offered)), k))
+
+    def fresh(c: tuple[int, ...]) -> bool:
+        return not any({tuple(int(t) for t in offered[i].order) for i in c} <= d for d in done)
+
+    own = [c for c in every if 0 in c and fresh(c)]
+    return own or [c for c in every if fresh(c)] or every
 
 
 def _pool(
@@ -207,8 +212,11 @@ def _pool(
     if strategy not in ("active", "random"):
         raise QuestionError(f"strategy: 'active' or 'random', got {strategy!r}")
     beta = judge_rationality(model)
-    if decoding.policy(model) == decoding.STEPS:
-        offered, u = _step_pool(model, taskset, proposals, samples, rng, seed)
+    policy = decoding.policy(model)
+    record = (model.training or {}).get("decoding") or {}
+    if policy == decoding.STEPS or (policy == decoding.RANKER and record.get("ranker_correction")):
+        reading = _step_reading if policy == decoding.STEPS else _ranker_reading
+        offered, u = _step_pool(model, taskset, proposals, samples, rng, seed, reading)
     else:
         offered = propose(model, taskset, k=proposals, seed=seed)
         draws = posterior_samples(model, samples, rng)
@@ -219,6 +227,110 @@ def _pool(
     return offered, beta * u
 
 
+@dataclass(frozen=True)
+class _Reading:
+    """A step reading of the model (its step model, or its ranker with the correction) on a
+    part in canonical task order: its order under given weights, its posterior samples, and
+    the likelihoods ℓ of orders under them."""
+
+    own: np.ndarray  # the model's order
+    draws: np.ndarray  # (S, F) posterior samples
+    order: Callable[[np.ndarray], np.ndarray]  # weights (F,) -> the greedy order under them
+    likelihoods: Callable[[np.ndarray], np.ndarray]  # (k, n) orders -> (S, k) ℓ under draws
+    decode: Callable[[decoding.Scorer], np.ndarray]  # the greedy order under a scorer
+    scorer: decoding.Scorer  # the model's own
+
+    def branches(self, count: int) -> list[np.ndarray]:
+        """The model's order turned at one step: the runner-up taken at each of the `count`
+        steps whose best two candidates are nearest, the rest greedy (orders one answer
+        may give: a posterior that the demos pin down decodes its own order under most
+        samples)."""
+        margins: dict[int, float] = {}
+
+        def recording(t: int, x: np.ndarray, ok: np.ndarray) -> np.ndarray:
+            z = self.scorer(t, x, ok)
+            top = np.sort(z[0][ok[0]])[::-1]
+            if len(top) > 1:
+                margins[t] = float(top[0] - top[1])
+            return z
+
+        self.decode(recording)
+        margins.pop(0, None)  # the first task may be the start model's
+
+        def turned(at: int) -> decoding.Scorer:
+            def score(t: int, x: np.ndarray, ok: np.ndarray) -> np.ndarray:
+                z = self.scorer(t, x, ok)
+                if t != at:
+                    return z
+                second = np.argsort(-np.where(ok[0], z[0], -np.inf), kind="stable")[1]
+                return np.where(np.arange(z.shape[1]) == second, 0.0, -np.inf)[None]
+
+            return score
+
+        return [self.decode(turned(t)) for t in sorted(margins, key=margins.__getitem__)[:count]]
+
+
+def _step_reading(
+    model: Model, ordered: TaskSet, samples: int, rng: np.random.Generator
+) -> _Reading:
+    """The step model's reading: weights over its posterior's names (`posterior`)."""
+    record = model.training["decoding"]
+    weights = record["step_weights"]
+    names, draws = step_posterior_samples(model, weights, samples, rng)
+    part = model.compile(ordered)
+    first = start_task(record.get("start"), ordered)
+    _, history = decoding.split_weights(weights)
+    columns = (*part.spec.layout, *history)
+    lifted = np.stack(
+        [draws[:, names.index(n)] if n in names else np.zeros(len(draws)) for n in columns], axis=1
+    )
+
+    def order(w: np.ndarray) -> np.ndarray:
+        return decoding.step_order(
+            model, part, dict(zip(names, w.tolist(), strict=True)), first=first
+        )
+
+    def likelihoods(orders: np.ndarray) -> np.ndarray:
+        return OrderSteps.of(part, orders, history, first is not None).log_likelihood(lifted)
+
+    mean = np.array([weights.get(n, 0.0) for n in columns])
+
+    def decode(scorer: decoding.Scorer) -> np.ndarray:
+        return decoding.decode(part, history, scorer, 1, first)
+
+    own = decoding.step_order(model, part, weights, first=first)
+    return _Reading(own, draws, order, likelihoods, decode, decoding.linear_scorer(mean))
+
+
+def _ranker_reading(
+    model: Model, ordered: TaskSet, samples: int, rng: np.random.Generator
+) -> _Reading:
+    """The ranker's reading: its correction's weights, drawn from their stored posterior,
+    the ranker's score a fixed column at the correction's temperature (`correction`)."""
+    record = model.training["decoding"]
+    columns = RankerColumns.of(record["ranker"])
+    fitted = Correction.read(record["ranker_correction"])
+    assert fitted is not None  # `_pool` asks a ranker only with its correction
+    draws = fitted.samples(samples, rng)
+    part = columns.compile(ordered)
+    first = start_task(record.get("start"), ordered)
+
+    def order(c: np.ndarray) -> np.ndarray:
+        return columns.order(part, replace(fitted, c=c), first)
+
+    def likelihoods(orders: np.ndarray) -> np.ndarray:
+        steps = OrderSteps.of(part, orders, columns.history, first is not None, columns.scores)
+        return steps.log_likelihood(
+            np.column_stack([np.tile(fitted.temperatures, (len(draws), 1)), draws])
+        )
+
+    def decode(scorer: decoding.Scorer) -> np.ndarray:
+        return decoding.decode(part, columns.history, scorer, 1, first)
+
+    own = columns.order(part, fitted, first)
+    return _Reading(own, draws, order, likelihoods, decode, columns.scorer(part, fitted))
+
+
 def _step_pool(
     model: Model,
     taskset: TaskSet,
@@ -226,38 +338,29 @@ def _step_pool(
     samples: int,
     rng: np.random.Generator,
     seed: int,
+    reading: Callable[[Model, TaskSet, int, np.random.Generator], _Reading],
 ) -> tuple[list[Proposal], np.ndarray]:
-    """A step model's orders to ask about (module doc) and (S, k) their likelihoods ℓ_w
+    """A step reading's orders to ask about (module doc) and (S, k) their likelihoods ℓ
     under its posterior samples; decoded on the part in canonical task order, as the
     sequencer decodes, and returned in the part's own indices."""
-    record = model.training["decoding"]
-    weights = record["step_weights"]
-    names, draws = step_posterior_samples(model, weights, samples, rng)
     ordered, perm = canonical(taskset)
-    part = model.compile(ordered)
-    first = start_task(record.get("start"), ordered)
-    own = decoding.step_order(model, part, weights, first=first)
-    decoded = [
-        decoding.step_order(model, part, dict(zip(names, d.tolist(), strict=True)), first=first)
-        for d in draws[:DECODED]
-    ]
+    read = reading(model, ordered, samples, rng)
+    decoded = [read.order(d) for d in read.draws[:DECODED]]
     back = np.empty_like(perm)
     back[perm] = np.arange(len(perm))
-    planned = [back[p.order] for p in propose(model, taskset, k=proposals, seed=seed)]
-    # priority: the model's own order, then the decoded ones by how many samples gave each
+    # priority: the model's own order, then the decoded ones by how many samples gave each;
+    # the plan's proposals only where those are fewer than asked
     found, counts = np.unique(np.stack(decoded), axis=0, return_counts=True)
     by_count = [found[i] for i in np.argsort(-counts, kind="stable")]
     candidates: list[np.ndarray] = []
-    for order in [own, *by_count, *planned]:
+    for order in [read.own, *by_count, *read.branches(BRANCHES)]:
         if not any(np.array_equal(order, c) for c in candidates):
             candidates.append(order)
+    if len(candidates) < proposals:
+        for p in propose(model, taskset, k=proposals, seed=seed):
+            if not any(np.array_equal(back[p.order], c) for c in candidates):
+                candidates.append(back[p.order])
     orders = np.stack(candidates)
     chosen = orders[diverse(orders, np.arange(len(orders)), proposals, MIN_DISTANCE)]
-    _, history = decoding.split_weights(weights)
-    steps = OrderSteps.of(part, chosen, history, first is not None)
-    columns = (*part.spec.layout, *history)
-    w = np.stack(
-        [draws[:, names.index(n)] if n in names else np.zeros(len(draws)) for n in columns], axis=1
-    )
     offered = as_proposals(model, model.compile(taskset), perm[chosen])
-    return offered, steps.log_likelihood(w)
+    return offered, read.likelihoods(chosen)

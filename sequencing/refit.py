@@ -13,15 +13,20 @@ worth more than 8 of their 186 steps.)
 
 The escalation runs on the step model, the convex surrogate the feature choice fits (demo
 steps and answers computed once, each weight's fit started from the last's), so each step
-costs a fraction of a second; MaxEnt refits the reward once, at the weight kept, and is
-raised further only where it honours fewer answers than the surrogate did. (Each step of the
-escalation used to be a MaxEnt training run of its own, with the demo steps recomputed for
-each, and a cross-validated weight of 0 was "raised" ×4 for ever.)
+costs a fraction of a second; for a model that plans, MaxEnt refits the reward once, at the
+weight kept, and is raised further only where it honours fewer answers than the surrogate
+did. (Each step of the escalation used to be a MaxEnt training run of its own, with the demo
+steps recomputed for each, and a cross-validated weight of 0 was "raised" ×4 for ever.) A
+step or ranker family's reward is the surrogate's fit at the weight kept, as training leaves
+those families' reward (no MaxEnt: their orders do not come from it; it scores the plan's
+proposals), which makes their refit a few seconds, not a training run.
 
 What the family choice made (`families`) is kept: the decoding policy, the start model and
 the ranker as trained (answers compare whole orders, not first tasks or next-task ranks),
 and the step model's weights, history features included, are refitted on the demos and the
-answers at the least weight that honours the most of them for the step model. The step model
+answers at the least weight that honours the most of them for the step model. The ranker's
+candidate scores get a linear correction fitted on the answers (`correction`), stored with
+its posterior, which the sequencer adds where it decodes the ranker. The step model
 scores an answer's orders as it decodes them, by its likelihood ℓ_w(τ), the first step left
 out where the start model picks it (`preferences.OrderSteps`): scored by summed features
 w·Φ, as the plan is, an answer was "honoured" by weights on features that are the same for
@@ -40,6 +45,7 @@ from typing import Any
 import numpy as np
 from threadpoolctl import threadpool_limits
 
+from sequencing import correction
 from sequencing.choices import Choices, Evidence, nll_grad, penalty_scale
 from sequencing.decoding import PLAN, split_weights
 from sequencing.errors import TrainingError
@@ -48,13 +54,13 @@ from sequencing.model import Model
 from sequencing.posterior import posterior_record, step_posterior_record
 from sequencing.preferences import (
     DEFAULT_WEIGHT,
-    PREFERENCE_WEIGHTS,
     Preference,
     StepComparison,
     by_part,
     choose_weight,
     honoured,
     order_returns_features,
+    raised,
     step_comparisons,
 )
 from sequencing.rewards import LinearReward
@@ -64,9 +70,7 @@ from sequencing.tasks import Demos, TaskSet
 from sequencing.trainconfig import DEFAULT_CONFIG, TrainConfig
 from sequencing.training import judged, train
 
-ESCALATION = 4.0  # the preference weight's step while answers are not honoured
 MAX_SHARE = 1.0  # the largest weight: one preference factor worth this share of the demos
-FIRST_RAISE = min(w for w in PREFERENCE_WEIGHTS if w > 0)  # the step up from weight 0
 
 
 def update(
@@ -123,9 +127,15 @@ def update(
         if choice is not None:
             record["weight_choice"] = choice.summary()
         record["honoured"] = {"factors": tried[-1].agreed, "decidable": tried[-1].decidable}
-        record["escalation"] = [f.summary() for f in fits + tried]
+        record["escalation"] = [f.summary() for f in fits + [t for t in tried if t not in fits]]
     updated.training["selection"] = chosen  # the choice the features came from
     updated.training["decoding"] = _decoding(decoding, kept_steps, steps, data)
+    if decoding.get("ranker"):
+        fitted = correction.refit(
+            decoding, tasksets, stacked, preferences, beta, None if escalate else weight,
+            data.picked,
+        )  # fmt: skip
+        updated.training["decoding"]["ranker_correction"] = fitted.record()
     return updated
 
 
@@ -169,6 +179,7 @@ class _Surrogate:
     plan_start: np.ndarray  # the reward's weights over layout
     start: np.ndarray  # the step model's weights over layout + history
     stepped: bool  # the model has a step model
+    picked: tuple[str, ...]  # the parts whose first task the start model picks
 
     @classmethod
     def of(
@@ -199,6 +210,7 @@ class _Surrogate:
             plan_start=np.array([model.weights[n] for n in spec.layout]),
             start=start_w,
             stepped=bool(steps),
+            picked=tuple(sorted(picked)),
         )
 
     def escalate(self, weight: float, cap: float) -> list[_Fit]:
@@ -219,7 +231,7 @@ class _Surrogate:
             fits.append(fit)
             if fit.met() == fit.decidable + fit.step_decidable or weight >= cap:
                 return fits
-            weight = min(cap, weight * ESCALATION if weight > 0 else FIRST_RAISE)
+            weight = raised(weight, cap)
 
     def posterior(self, fit: _Fit) -> dict[str, Any]:
         """The step model's Laplace posterior at the fit's weights."""
@@ -291,8 +303,8 @@ def _maxent(
     """The reward refitted by MaxEnt at the kept weight, from the surrogate's (S, l) weights
     (a model of named features: from its own, for `max_rounds`), and raised while it honours
     fewer answers than the surrogate did; (the model, its fits)."""
-    if not prefs and chosen and (model.training.get("decoding") or {}).get("policy") != PLAN:
-        return _given_back(model, tasksets, demos, config, kept), []  # training ran no MaxEnt
+    if chosen and (model.training.get("decoding") or {}).get("policy") != PLAN:
+        return _given_back(model, tasksets, demos, prefs, config, kept), [kept]  # no MaxEnt
     target, _ = honoured(tasksets, prefs, model.spec, kept.plan)
     initial: Mapping[str, float] = kept.plan if chosen else model.weights
     rounds = config.refit_rounds if chosen else config.max_rounds
@@ -311,21 +323,38 @@ def _maxent(
         tried.append(_Fit(weight, agreed, decidable, fitted.weights, None, "MaxEnt"))
         if not escalate or agreed >= target or weight >= cap:
             return fitted, tried
-        weight, initial, rounds = min(cap, weight * ESCALATION), fitted.weights, config.refit_rounds
+        weight, initial, rounds = raised(weight, cap), fitted.weights, config.refit_rounds
 
 
 def _given_back(
-    model: Model, tasksets: Sequence[TaskSet], demos: Demos, config: TrainConfig, kept: _Fit
+    model: Model,
+    tasksets: Sequence[TaskSet],
+    demos: Demos,
+    prefs: Sequence[Preference],
+    config: TrainConfig,
+    kept: _Fit,
 ) -> Model:
-    """A step or ranker family's model refitted without answers: as training left it, the
-    reward the step model's (S, l) fit (no MaxEnt), its posterior on the demos given."""
+    """A step or ranker family's model refitted as training leaves these families (no
+    MaxEnt: their orders come from the step model or the ranker, the reward only scores the
+    plan's proposals): the reward the step model's (S, l) fit at the kept weight, its
+    posterior on the demos and the answers at that weight."""
     updated = copy.deepcopy(model)
     assert isinstance(updated.reward, LinearReward)  # `update` refits linear rewards only
     updated.reward.set_weights(np.array([kept.plan[n] for n in model.spec.layout]))
-    _, stacked = judged(tasksets, demos, ())
-    updated.training["preferences"] = None
+    used, stacked = judged(tasksets, demos, prefs)
+    beta = config.rationality()
+    updated.training["preferences"] = (
+        {
+            "count": len(prefs),
+            "factors": sum(len(p.factors()) for p in prefs),
+            "weight": kept.weight,
+            "rationality": beta,
+        }
+        if prefs
+        else None
+    )
     updated.training["posterior"] = posterior_record(
-        updated, tasksets, stacked, (), 0.0, config.rationality(), config.l2
+        updated, used, stacked, prefs, kept.weight, beta, config.l2
     )
     return updated
 
@@ -348,6 +377,7 @@ def _decoding(
     out["refit"] = {
         "step_weights": "refitted on the demos and answers" if steps else None,
         "kept as trained": [k for k in ("policy", "start", "ranker") if trained.get(k)],
+        "ranker_correction": "fitted on the answers" if trained.get("ranker") else None,
         "preference_weight": kept.weight,
     }
     return out

@@ -25,7 +25,7 @@ import numpy as np
 
 from sequencing import decoding as decodings
 from sequencing.beam import BeamResult, ScoredOrder, beam_search, excluded, future_bound
-from sequencing.features import FeatureSpec, PartFeatures, compile_part, split_name
+from sequencing.features import PartFeatures, split_name
 from sequencing.lattice import LatticeTooLarge
 from sequencing.model import Model
 from sequencing.rewards import LinearReward, values
@@ -217,7 +217,7 @@ def _step_first(model: Model, taskset: TaskSet, part: PartFeatures, how: str) ->
     if how == decodings.RANKER:
         if not record.get("ranker"):
             raise ValueError("decoding 'ranker': the model has no ranker")
-        order = _ranker_order(record["ranker"], taskset, first)
+        order = _ranker_order(record, taskset, first)
     else:
         weights = record.get("step_weights")
         if not weights:
@@ -227,10 +227,11 @@ def _step_first(model: Model, taskset: TaskSet, part: PartFeatures, how: str) ->
     return ScoredOrder(order, tuple(taskset.ids[j] for j in order), score)
 
 
-def _ranker_order(record: dict[str, Any], taskset: TaskSet, first: int | None) -> np.ndarray:
-    """The ranker's order (`ranker`), over the candidate columns it was fitted on."""
-    from sequencing.ranker import load_ranker, ranker_scorer
+def _ranker_order(decoding: dict[str, Any], taskset: TaskSet, first: int | None) -> np.ndarray:
+    """The ranker's order (`ranker`) over the candidate columns it was fitted on, with the
+    correction a refit fitted on the answers (`correction`) where there is one."""
+    from sequencing.correction import Correction, RankerColumns
 
-    part = compile_part(taskset, FeatureSpec(tuple(record["features"])))
-    scorer = ranker_scorer(load_ranker(record["model"]), part.n_active)
-    return decodings.decode(part, tuple(record["history"]), scorer, 1, first)
+    columns = RankerColumns.of(decoding["ranker"])
+    correction = Correction.read(decoding.get("ranker_correction"))
+    return columns.order(columns.compile(taskset), correction, first)

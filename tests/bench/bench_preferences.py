@@ -5,9 +5,12 @@ Protocol (issue 27, item 3), per family and rule of the rule benchmark (tests/be
 bench_rules.py: its families, its rules from sequencing.simulate.rules, which the library
 never imports): train the model on its 6 training parts × 1 noiseless rule demo with the
 defaults (`sequencing.train`: features, family and start model chosen). Then the engineer
-reviews the benchmark's held-out parts: question k is about held-out part k mod H, a pair of
-the part's diverse proposals under the current model, chosen by BALD (active) or uniformly
-(random), not a pair an earlier answer compared (`questions.ask`, as the review page asks).
+reviews the benchmark's held-out parts: question k is about held-out part k mod H, the
+model's own order of the part and another of its diverse proposals, chosen by BALD (active)
+or uniformly (random), not a pair an earlier answer compared (`questions.ask`, as the review
+page asks). The model at 0 is the trained one refitted without answers (its orders
+unchanged: what a refit stores for questions, a ranker's correction prior or a step model's
+posterior, training does not store yet).
 The expert is the rule demonstrator itself: of the two orders it prefers the one nearer its
 own noiseless order of the part (Kendall τ; ties by a fair coin). After each answer the model
 is refitted as SubmitPreference does (`refit.update`: features and family kept, the weight
@@ -64,10 +67,15 @@ def setup(family: str, rule_key: str) -> dict[str, object]:
     refs = {ts.part_id: rules.rule_order(ts, rule) for ts in train_parts + held}
     demos = {ts.part_id: [refs[ts.part_id]] for ts in train_parts}
     start = time.perf_counter()
-    base = sequencing.train(train_parts, demos)
+    trained = sequencing.train(train_parts, demos)
+    seconds = time.perf_counter() - start
+    # refitted without answers: the same orders, with what a refit stores for the next
+    # question (a ranker's correction prior, a step model's posterior), which training
+    # does not store
+    base = update(trained, train_parts + held, demos, [])
     return {
         "train": train_parts, "held": held, "refs": refs, "demos": demos, "base": base,
-        "train_seconds": time.perf_counter() - start,
+        "train_seconds": seconds,
     }  # fmt: skip
 
 

@@ -9,7 +9,9 @@ from seqtest import HIDDEN
 
 from sequencing import Model, TrainConfig, sequence_part, train
 from sequencing.choices import heldout, step_choices
+from sequencing.correction import RankerColumns
 from sequencing.errors import TrainingError
+from sequencing.history import HISTORY_NAMES
 from sequencing.preferences import (
     PREFERENCE_WEIGHTS,
     RATIONALITIES,
@@ -29,7 +31,9 @@ from sequencing.questions import (
     judge_rationality,
     ranking_information,
 )
+from sequencing.ranker import fit_ranker
 from sequencing.refit import update
+from sequencing.selection import demo_choices
 from sequencing.simulate.synthetic import random_plate
 
 FEATURES = tuple(HIDDEN)
@@ -369,3 +373,51 @@ def test_an_answer_moves_the_order_a_step_model_decodes() -> None:
     assert not np.array_equal(sequence_part(updated, ts).orders[0].order, own)
     q = ask(updated, ts, "active", seed=0)
     assert q.information > 0 and not np.array_equal(q.first.order, q.second.order)
+
+
+def ranker_model(parts, demos) -> Model:
+    """A model trained on named features whose decoding is a ranker over them and every
+    history feature (as `families` records one), refitted without answers (which stores
+    the correction's temperature and prior)."""
+    model = train(parts, demos, TrainConfig(features=FEATURES))
+    data = list(demo_choices(parts, demos, model.spec, HISTORY_NAMES).values())
+    model.training["decoding"] = {
+        "policy": "ranker",
+        "ranker": {
+            "model": fit_ranker(data),
+            "features": list(model.spec.names),
+            "history": list(HISTORY_NAMES),
+        },
+    }
+    return update(model, parts, demos, [])
+
+
+def test_an_answer_moves_the_order_a_ranker_decodes(tmp_path) -> None:
+    """The ranker is kept as trained and its scores corrected on the answers (`correction`):
+    without answers the correction is zero and every order the ranker's; an answer against
+    the order it gives is honoured on the corrected likelihood, the refitted model gives
+    another order, nearer the chosen one, and keeps it through its file; the next question
+    is about the correction (its posterior stored) and not the pair just answered."""
+    parts = [plate(s, 3, 4, part_id=f"p{s}") for s in range(3)]
+    truth = Model.linear(HIDDEN)
+    demos = {ts.part_id: [sequence_part(truth, ts).orders[0].order] for ts in parts}
+    model = ranker_model(parts, demos)
+    decoding = model.training["decoding"]
+    fitted = decoding["ranker_correction"]
+    assert min(fitted["temperatures"]) > 0 and not any(fitted["weights"].values())
+    columns = RankerColumns.of(decoding["ranker"])
+    ts = parts[0]
+    own = sequence_part(model, ts).orders[0].order
+    assert np.array_equal(own, columns.order(columns.compile(ts), None, None))
+    other = own[::-1].copy()
+    updated = update(model, parts, demos, [Preference.pick(ts.part_id, other, own)])
+    fitted = updated.training["decoding"]["ranker_correction"]
+    assert fitted["honoured"] == {"factors": 1, "decidable": 1}
+    after = sequence_part(updated, ts).orders[0].order
+    assert kendall_distance(after, other) < kendall_distance(own, other)
+    updated.save(tmp_path / "m.json")
+    again = Model.load(tmp_path / "m.json")
+    assert np.array_equal(sequence_part(again, ts).orders[0].order, after)
+    q = ask(again, ts, "active", seed=0, answered=[(tuple(other), tuple(own))])
+    assert q.information > 0
+    assert {tuple(q.first.order), tuple(q.second.order)} != {tuple(other), tuple(own)}
