@@ -268,6 +268,14 @@ struct Joint {
   bool revolute;
   Mat3 rot;  // placement in the parent joint's frame
   Vec3 trans, axis;
+  // rot·K and rot·K² for K the cross-product matrix of the (unit) axis, for ``turned``.
+  Mat3 turn_sin, turn_cos;
+
+  // The placement of a revolute joint turned by v: rot·(I + sin v·K + (1 - cos v)·K²)
+  // (Rodrigues) without a product of rotations.
+  Mat3 turned(double v) const {
+    return rot + std::sin(v) * turn_sin + (1 - std::cos(v)) * turn_cos;
+  }
 };
 
 struct Body {
@@ -570,7 +578,12 @@ class Checker {
                  const Array<double>& trans, const Array<double>& axis) {
     require(parent >= 0 && parent < static_cast<int>(joints_.size()), "joint: bad parent");
     require(idx_q >= 0 && idx_q < nq_, "joint: bad idx_q");
-    joints_.push_back(Joint{parent, idx_q, revolute, mat3(rot), vec3(trans), vec3(axis)});
+    Mat3 r = mat3(rot), k;
+    Vec3 u = vec3(axis);
+    require(u.norm() > 0, "joint: zero axis");
+    Vec3 n = u.normalized();
+    k << 0, -n.z(), n.y(), n.z(), 0, -n.x(), -n.y(), n.x(), 0;
+    joints_.push_back(Joint{parent, idx_q, revolute, r, vec3(trans), u, r * k, r * k * k});
   }
 
   // A body on a joint (robot, joint >= 0) or fixed in the world (joint = -1), robot bodies
@@ -1107,8 +1120,9 @@ class Checker {
   // The motion planner's one call (robots.motion): RRT-Connect from a to b with discrete
   // motion checks (lazy, its path vertex-reduced), its path then certified segment by
   // segment; where that fails and time is left, a search that certifies every motion it
-  // accepts; then, for ``simplify_time`` seconds at most, shortcuts (``tries`` random ones). Returns the path (K, nq; none: 0
-  // rows), the search's and the simplification's seconds, and why there is no path.
+  // accepts; then, for ``simplify_time`` seconds at most, shortcuts (``tries`` random
+  // ones). Returns the path (K, nq; none: 0 rows), the search's and the simplification's
+  // seconds, and why there is no path.
   py::tuple plan(const Array<double>& start, const Array<double>& goal, const Array<double>& low,
                  const Array<double>& high, double range, double resolution, int coarse,
                  uint64_t seed, double checks, double time_limit, double simplify_time,
@@ -1305,13 +1319,12 @@ class Checker {
       const Joint& jt = joints_[j];
       const Mat3& rp = joint_rot_[jt.parent];
       joint_pos_[j] = joint_pos_[jt.parent] + rp * jt.trans;
-      Mat3 r = rp * jt.rot;
       double v = q[jt.idx_q];
       if (jt.revolute) {
-        joint_rot_[j] = r * Eigen::AngleAxisd(v, jt.axis).toRotationMatrix();
+        joint_rot_[j] = rp * jt.turned(v);
       } else {
-        joint_rot_[j] = r;
-        joint_pos_[j] += r * jt.axis * v;
+        joint_rot_[j] = rp * jt.rot;
+        joint_pos_[j] += joint_rot_[j] * jt.axis * v;
       }
     }
     for (size_t i = 0; i < bodies_.size(); ++i)
@@ -1440,12 +1453,13 @@ class Checker {
     while (n--) {
       const Joint& jt = joints_[chain[n]];
       jp += jr * jt.trans;
-      jr = jr * jt.rot;
       double value = q[jt.idx_q];
-      if (jt.revolute)
-        jr = jr * Eigen::AngleAxisd(value, jt.axis).toRotationMatrix();
-      else
+      if (jt.revolute) {
+        jr = jr * jt.turned(value);
+      } else {
+        jr = jr * jt.rot;
         jp += jr * jt.axis * value;
+      }
     }
     r = jr * bodies_[g].rot;
     p = jp + jr * bodies_[g].trans;
