@@ -8,7 +8,8 @@ all parts (the choice itself is not repeated per fold, which makes the figure sl
 optimistic); nearest neighbour and the conditional logit on the same features run on the
 same folds. Each fold refits the model the way it was fitted (`refit.update`: for chosen
 features the step model at the chosen strength and one MaxEnt round, not a full MaxEnt run),
-so at most `max_folds` folds (default 5; parts grouped round-robin above that) bound the cost.
+so at most `max_folds` folds (default 5; parts grouped round-robin above that) bound the cost;
+they run on the job's cores (`threads.fold_map`).
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ from sequencing.scoring import next_task_scores
 from sequencing.selection import folds
 from sequencing.sequencer import sequence_part
 from sequencing.tasks import Demos, TaskSet, check_orders
+from sequencing.threads import fold_map
 from sequencing.trainconfig import TrainConfig
 from sequencing.training import train
 
@@ -122,14 +124,19 @@ def cross_validate(
     split = folds([ts.part_id for ts in used], max_folds)
     results: dict[str, dict[str, float]] = {}
     for name, method in methods.items():
-        rows: list[dict[str, float]] = []
-        hits, counted = 0, 0
-        for held_ids in split:
+
+        def fold(
+            held_ids: list[str], method: Method = method
+        ) -> tuple[list[dict[str, float]], int, int]:
             train_parts = [ts for ts in used if ts.part_id not in held_ids]
             held = [ts for ts in used if ts.part_id in held_ids]
             train_demos = {ts.part_id: demos[ts.part_id] for ts in train_parts}
             predict, scores = method(train_parts, train_demos)
-            fold_rows, h, c = _score_fold(predict, scores, held, demos)
+            return _score_fold(predict, scores, held, demos)
+
+        rows: list[dict[str, float]] = []
+        hits, counted = 0, 0
+        for fold_rows, h, c in fold_map(fold, split):  # the folds on the job's cores
             rows, hits, counted = rows + fold_rows, hits + h, counted + c
         summary = {key: float(np.mean([r[key] for r in rows])) for key in METRICS[1:]}
         results[name] = {"next_task_accuracy": hits / counted if counted else 1.0, **summary}

@@ -34,6 +34,7 @@ import numpy as np
 from sequencing.choices import Choices
 from sequencing.decoding import Scorer
 from sequencing.lgbmtrees import Trees
+from sequencing.threads import fold_map
 
 PARAMS: dict[str, Any] = {
     "objective": "lambdarank",
@@ -44,7 +45,7 @@ PARAMS: dict[str, Any] = {
     "lambdarank_truncation_level": 3,
     "feature_fraction": 0.8,
     "bagging_fraction": 1.0,
-    "num_threads": 1,
+    "num_threads": 1,  # the model text records it; folds run side by side (`threads`)
     "deterministic": True,
     "force_row_wise": True,
     "verbose": -1,
@@ -232,14 +233,16 @@ def _keys_help(data: Sequence[Choices], rounds: int) -> bool:
     if len(parts) < 2:
         return True
     folds = [parts[i :: min(3, len(parts))] for i in range(min(3, len(parts)))]
-    with_keys = alone = 0.0
-    for held in folds:
+
+    def fold(held: list[str]) -> tuple[float, float]:
         train = [c for c in data if c.part_id not in held and c.steps]
         test = [c for c in data if c.part_id in held]
         booster = _booster(train, rounds)
-        with_keys += _next_task_hits(Ranker(fit_keys(train), booster), test)
-        alone += _next_task_hits(Ranker((), booster), test)
-    return with_keys >= alone
+        with_keys = _next_task_hits(Ranker(fit_keys(train), booster), test)
+        return with_keys, _next_task_hits(Ranker((), booster), test)
+
+    hits = fold_map(fold, folds)  # on this thread within a family fold's (`threads`)
+    return sum(h[0] for h in hits) >= sum(h[1] for h in hits)
 
 
 def fit_ranker(data: Sequence[Choices], rounds: int = ROUNDS) -> str:

@@ -25,6 +25,8 @@ from typing import TypeVar
 THREADS_ENV = "CELLSEQ_TORCH_THREADS"
 _requested: list[int] = []  # the count `set_torch_threads` last asked for, if it was called
 _jobs: list[int] = []  # the concurrent jobs it was told of
+# Set in a fold's thread: a fold_map within it runs on that thread (its cores are taken).
+_IN_FOLD: contextvars.ContextVar[bool] = contextvars.ContextVar("in_fold", default=False)
 T = TypeVar("T")
 R = TypeVar("R")
 
@@ -65,8 +67,15 @@ def apply_torch_threads() -> None:
 
 def fold_threads() -> int:
     """Threads for a fit's folds: the cores over the concurrent jobs `set_torch_threads` was
-    told of (one job when it was not called), at least one."""
+    told of (one job when it was not called), at least one; one within a fold's thread."""
+    if _IN_FOLD.get():
+        return 1
     return max(1, _cores() // (_jobs[0] if _jobs else 1))
+
+
+def _in_fold(fn: Callable[[T], R], item: T) -> R:
+    _IN_FOLD.set(True)  # in this call's own copy of the context
+    return fn(item)
 
 
 def fold_map(
@@ -76,7 +85,7 @@ def fold_map(
     caller's context (its caches, `selection.cached_steps`), BLAS at one thread meanwhile
     (its setting is the process's: set here, not by each thread); ``done(i)`` in the
     caller's thread as the i-th result is in, in order. fn must not depend on the order of
-    the calls."""
+    the calls. Within a fold's thread, fold_map runs its calls there, one after another."""
     todo = list(items)
     threads = min(fold_threads(), len(todo))
     if threads <= 1:
@@ -89,7 +98,7 @@ def fold_map(
     from threadpoolctl import threadpool_limits
 
     with threadpool_limits(limits=1, user_api="blas"), ThreadPoolExecutor(threads) as pool:
-        futures = [pool.submit(contextvars.copy_context().run, fn, item) for item in todo]
+        futures = [pool.submit(contextvars.copy_context().run, _in_fold, fn, item) for item in todo]
         out = []
         for i, future in enumerate(futures):
             out.append(future.result())
