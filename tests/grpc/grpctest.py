@@ -4,6 +4,7 @@ on them."""
 
 from __future__ import annotations
 
+import json
 import sys
 import tempfile
 import time
@@ -122,15 +123,23 @@ def eventually(condition: Callable[[], bool], timeout: float = 10.0) -> bool:
     return condition()
 
 
-def store_small_plates(client: PlannerClient) -> None:
-    """Store plate-b and plate-h cut to their first 10 tasks, with every shipped demo of
-    each cut alike (tests/bench/smallplates.py), through IngestDemos: the tests that train
-    on them are about operations and the API, and a 10-task exact lattice trains in a third
-    of the time the whole 16-hole plates take."""
-    every = len((CELLS / "demos" / "plates.jsonl").read_text().splitlines())
-    with tempfile.TemporaryDirectory() as folder:
-        parts = write_small_plates(Path(folder), tasks=10, demos_each=every)
-        demos = (Path(folder) / "demos.jsonl").read_text()
-        yamls = [p.read_text() for p in parts]
+SMALL_PLATES = ("plate-b", "plate-h")  # 16 holes each
+
+
+def store_small_plates(client: PlannerClient, tasks: int | None = 10) -> None:
+    """Store plate-b and plate-h with their shipped demos through IngestDemos, cut to their
+    first ``tasks`` tasks and the demos alike (tests/bench/smallplates.py; None: as shipped).
+    The 10-task cuts are for tests of operations and the CLI against a server, not of the
+    learner: their exact lattice trains in a third of the time."""
+    if tasks is None:
+        lines = (CELLS / "demos" / "plates.jsonl").read_text().splitlines()
+        demos = "\n".join(x for x in lines if json.loads(x)["part"] in SMALL_PLATES) + "\n"
+        yamls = [(PARTS / "plates" / f"{p}.yaml").read_text() for p in SMALL_PLATES]
+    else:
+        every = len((CELLS / "demos" / "plates.jsonl").read_text().splitlines())
+        with tempfile.TemporaryDirectory() as folder:
+            parts = write_small_plates(Path(folder), tasks=tasks, demos_each=every)
+            demos = (Path(folder) / "demos.jsonl").read_text()
+            yamls = [p.read_text() for p in parts]
     request = pb.IngestDemosRequest(demos_jsonl=demos, part_yamls=yamls)
     client.stub.IngestDemos(request, timeout=120)

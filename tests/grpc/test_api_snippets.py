@@ -22,7 +22,9 @@ def address(tmp_path_factory):
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("CELLSEQ_DB", str(tmp_path_factory.mktemp("store") / "cellseq.db"))
         with running(workers=1, queue_size=4) as (server, client):
-            store_small_plates(client)
+            # as shipped: with the snippets' preference a fit on the 10-task cuts took
+            # longer, not shorter (10 s against 4 s)
+            store_small_plates(client, tasks=None)
             client.wait(client.train(pb.TrainRequest(name="plates")).name, timeout=300)
             yield f"127.0.0.1:{server.port}"
 

@@ -54,13 +54,14 @@ class Served:
         command += ["--data-dir", str(folder / "data"), "--db", str(self.db)]
         with self.log.open("w") as sink:
             self.proc = subprocess.Popen(command, stderr=sink)
-        self.first = _first_line(self.log, self.proc)
+        self.first: dict = {}
 
 
 @pytest.fixture(scope="module")
 def served(tmp_path_factory) -> Iterator[Served]:
     server = Served(tmp_path_factory.mktemp("serve"))
     try:
+        server.first = _first_line(server.log, server.proc)
         yield server
     finally:
         server.proc.kill()
