@@ -90,7 +90,11 @@ class ReplayAlongside:
 def _quiet() -> None:
     """The child says nothing but its report: its standard streams and logging go nowhere,
     so no warning waits on a stream lock another thread of the parent (the progress display)
-    held when it forked."""
+    held when it forked, and it holds no pipe a reader of the parent's output waits on."""
+    nowhere = os.open(os.devnull, os.O_WRONLY)
+    for fd in (1, 2):
+        os.dup2(nowhere, fd)
+    os.close(nowhere)
     sys.stdout = sys.stderr = open(os.devnull, "w")  # noqa: SIM115  for the process's life
     logging.disable(logging.CRITICAL)
 
