@@ -335,8 +335,8 @@ def clutter_in_the_way(robot, rng: np.random.Generator, problems, count: int) ->
 def test_conservative_plans_never_meet_hidden_clutter(ur5, ur5_cell, observer) -> None:
     """≥ 100 transits in cells with hidden clutter placed in their way, seen by the cell's
     cameras: the conservative model's plans are free in the ground truth, while the same
-    problems planned blind (CAD alone) collide. The optimistic policy's collision rate is
-    measured in tests/bench/bench_observation.py."""
+    problems planned blind (CAD alone) collide (planned blind until one does). The
+    optimistic policy's collision rate is measured in tests/bench/bench_observation.py."""
     rng = np.random.default_rng(5)
     starts = []
     for reach in reach_tasks(ur5, ur5_cell, worlds_for(ur5, ur5_cell)):
@@ -366,6 +366,8 @@ def test_conservative_plans_never_meet_hidden_clutter(ur5, ur5_cell, observer) -
             if not (truth.is_valid(qa) and truth.is_valid(qb)):
                 continue
             for policy, world in worlds.items():
+                if policy == "cad" and collided["cad"]:
+                    continue  # one blind plan meeting the clutter is all the claim needs
                 try:  # as a cell plan plans a transit: OMPL, TOPPRA, the timed curve re-checked
                     transit = plan_transit(
                         ur5, {"drill-5": world}, "drill-5", ("a", qa), ("b", qb), options
