@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
+from functools import cached_property
 
 import numpy as np
 
@@ -65,6 +66,11 @@ class Choices:
         """The same steps over the feature columns `keep` (indices)."""
         return replace(self, x=self.x[:, keep])
 
+    @cached_property
+    def chosen_sum(self) -> np.ndarray:
+        """(F,) the features of the tasks done, summed: every gradient's constant term."""
+        return self.x[self.chosen_rows].sum(axis=0)
+
 
 def candidate_rows(
     part: PartFeatures, roll: Rollout, hist: History, history: tuple[str, ...]
@@ -118,7 +124,7 @@ def _summed_nll_grad(data: Sequence[Choices], w: np.ndarray) -> tuple[float, np.
             continue
         logp, p = _step_log_softmax(c, w)
         loss -= float(logp[c.chosen_rows].sum())
-        grad += p @ c.x - c.x[c.chosen_rows].sum(axis=0)
+        grad += p @ c.x - c.chosen_sum
     return loss, grad
 
 

@@ -21,6 +21,7 @@ set features are those of the empty done set.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -354,21 +355,53 @@ class Quantity:
             starts=np.flatnonzero(new_group),
         )
 
+
+@dataclass(frozen=True)
+class RankTable:
+    """Several quantities' `Quantity.ranks` at once (one set of array operations for all of
+    them, not one per column: a step's arrays are small, so the calls' overhead dominated).
+    Per quantity q and sorted position p: order[q, p], and where p's tie group starts and
+    ends (the sorted positions [start, end)).
+
+    A rank is that of a task's value among the tasks marked (M, N), in [0, 1]: 0 lowest, 1
+    highest, ties the mean rank, 1 for a lone task; 0 where a task is not marked or lacks
+    the value. O(M Q N): counts of marked tasks below each tie group."""
+
+    order: np.ndarray  # (Q, N)
+    present: np.ndarray  # (Q, N) by task
+    start: np.ndarray  # (Q, N)
+    end: np.ndarray  # (Q, N)
+
+    @classmethod
+    def of(cls, quantities: list[Quantity], n: int) -> RankTable:
+        starts, ends = [], []
+        for q in quantities:
+            bounds = np.append(q.starts, n)
+            starts.append(bounds[q.group])
+            ends.append(bounds[q.group + 1])
+        rows = (
+            np.stack(a) if quantities else np.zeros((0, n), np.int64)
+            for a in ([q.order for q in quantities], [q.present for q in quantities], starts, ends)
+        )
+        return cls(*rows)
+
     def ranks(self, among: np.ndarray) -> np.ndarray:
-        """(M, N) rank of each task's value among the tasks marked in `among` (M, N), in
-        [0, 1]: 0 lowest, 1 highest, ties the mean rank, 1 for a lone task; 0 where a task is
-        not marked or lacks the value. O(M N): counts of marked tasks below each tie group."""
-        counts = (among & self.present[None, :])[:, self.order].astype(np.int64)
-        m = len(counts)
-        before = np.concatenate([np.zeros((m, 1), np.int64), np.cumsum(counts, 1)], axis=1)
-        group_start = before[:, self.starts]
-        group_end = np.concatenate([group_start[:, 1:], before[:, -1:]], axis=1)
-        below = group_start[:, self.group]
-        ties = group_end[:, self.group] - below - counts
-        total = before[:, -1:]
+        """(M, Q, N) the rank of each task's value of each quantity among the tasks marked
+        in `among` (M, N)."""
+        m, (k, n) = len(among), self.order.shape
+        marked = among[:, None, :] & self.present[None]  # (M, Q, N) by task
+        counts = np.take_along_axis(marked, np.broadcast_to(self.order, (m, k, n)), axis=2)
+        counts = counts.astype(np.int64)
+        before = np.concatenate([np.zeros((m, k, 1), np.int64), np.cumsum(counts, 2)], axis=2)
+        below = np.take_along_axis(before, np.broadcast_to(self.start, (m, k, n)), axis=2)
+        ties = np.take_along_axis(before, np.broadcast_to(self.end, (m, k, n)), axis=2)
+        ties = ties - below - counts
+        total = before[:, :, -1:]
         rank = np.where(total > 1, (below + 0.5 * ties) / np.maximum(total - 1, 1), 1.0)
         out = np.empty(counts.shape)
-        out[:, self.order] = np.where(counts > 0, rank, 0.0)
+        np.put_along_axis(
+            out, np.broadcast_to(self.order, (m, k, n)), np.where(counts > 0, rank, 0.0), axis=2
+        )
         return out
 
 
@@ -443,8 +476,27 @@ class PartFeatures:
             return np.zeros((m, n, 0))
         context = _SetContext(self, sets)
         out = np.empty((m, n, len(self.spec.set_names)))
+        ranked = set()
+        for base, (cols, table) in self.rank_tables.items():  # every rank column at once
+            among = context.allowed if base == "rank" else context.frontier
+            out[:, :, cols] = table.ranks(among).transpose(0, 2, 1)
+            ranked.update(cols)
         for i, name in enumerate(self.spec.set_names):
-            out[:, :, i] = context.column(name)
+            if i not in ranked:
+                out[:, :, i] = context.column(name)
+        return out
+
+    @cached_property
+    def rank_tables(self) -> dict[str, tuple[list[int], RankTable]]:
+        """The `rank` and `frontier_rank` set columns (indices), each base's with the
+        RankTable of their quantities."""
+        out = {}
+        for base in ("rank", "frontier_rank"):
+            named = [(i, arg) for i, (b, arg) in enumerate(map(split_name, self.spec.set_names))
+                     if b == base and arg is not None]  # fmt: skip
+            if named:
+                table = RankTable.of([self.quantities[q] for _, q in named], self.n)
+                out[base] = ([i for i, _ in named], table)
         return out
 
 
@@ -480,10 +532,6 @@ class _SetContext:
             steps = float(part.n_active - 1)
             remaining = _safe_div(steps - sets.n_done.astype(np.float64), steps)
             return filled * remaining[:, None]
-        if base == "rank":
-            return q.ranks(self.allowed)
-        if base == "frontier_rank":
-            return q.ranks(self.frontier)
         if base == "first":
             return np.where(self.started, 0.0, filled)
         if base.startswith("vs_rest"):

@@ -226,3 +226,28 @@ def test_outline_follows_the_layout_not_its_bounding_box():
     assert np.all(inside <= 0.25)
     assert np.median(inside) == pytest.approx(0.125)  # 8 neighbours 45° apart
     assert boundary[at[3, 2]] > boundary[at[1, 1]]  # the bounding box calls it deeper inside
+
+
+def test_rank_tables_rank_each_quantity_among_the_marked_tasks():
+    """RankTable against the definition: among the marked tasks with the value, (lower +
+    half the equal others) / (count - 1), 1 alone, 0 unmarked or missing; ties and NaN."""
+    from sequencing.features import Quantity, RankTable
+
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        n, m = int(rng.integers(1, 20)), int(rng.integers(1, 4))
+        values = rng.integers(0, 4, (int(rng.integers(1, 5)), n)) / 3.0
+        values[rng.random(values.shape) < 0.2] = np.nan
+        among = rng.random((m, n)) < 0.6
+        got = RankTable.of([Quantity.of(v) for v in values], n).ranks(among)
+        for j, k, a in np.ndindex(m, len(values), n):
+            v = values[k]
+            live = among[j] & ~np.isnan(v)
+            if not live[a]:
+                assert got[j, k, a] == 0.0
+                continue
+            others = v[live]
+            below, equal = int((others < v[a]).sum()), int((others == v[a]).sum()) - 1
+            total = len(others)
+            expected = (below + 0.5 * equal) / (total - 1) if total > 1 else 1.0
+            assert got[j, k, a] == expected
