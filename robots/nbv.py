@@ -114,20 +114,28 @@ class BodySamples:
         return cube[tuple(slice(slack, slack + n) for n in shape)]
 
     def beyond(self, q: np.ndarray, observation: Observation, pad: int) -> np.ndarray:
-        """Flat over the grid grown by ``pad`` voxels on every side: the voxels the robot's
-        bodies touch at ``q``, out to ``pad`` beyond the grid too (a link above the grid
-        still hides what lies under it from a camera above)."""
-        return self._marked(q, observation, pad, pad)
+        """Flat indices into the grid grown by ``pad`` voxels on every side: the voxels the
+        robot's bodies touch at ``q``, out to ``pad`` beyond the grid too (a link above the
+        grid still hides what lies under it from a camera above); repeats left in."""
+        return self._touched(q, observation, pad, pad)
 
     def _marked(
         self, configs: np.ndarray, observation: Observation, pad: int, beyond: int
     ) -> np.ndarray:
         """Flat over the grid padded by ``pad``: the voxels the bodies' points fall in at any
         of ``configs``, out to ``beyond`` voxels outside the grid."""
+        grid = np.zeros(int(np.prod(np.array(observation.shape) + 2 * pad)), dtype=bool)
+        grid[self._touched(configs, observation, pad, beyond)] = True
+        return grid
+
+    def _touched(
+        self, configs: np.ndarray, observation: Observation, pad: int, beyond: int
+    ) -> np.ndarray:
+        """`_marked`'s voxels as flat indices into the padded grid."""
         shape = np.array(observation.shape)
         padded = shape + 2 * pad
-        grid = np.zeros(int(padded.prod()), dtype=bool)
         s0, s1 = int(padded[1] * padded[2]), int(padded[2])
+        flats = []
         for q in np.atleast_2d(configs):
             rot, pos = self.world.body_poses(q)
             points = np.vstack(
@@ -136,8 +144,8 @@ class BodySamples:
             ijk = np.floor((points - observation.origin) / observation.size).astype(np.int64)
             inside = np.all((ijk >= -beyond) & (ijk < shape + beyond), axis=1)
             ijk = ijk[inside] + pad
-            grid[ijk[:, 0] * s0 + ijk[:, 1] * s1 + ijk[:, 2]] = True
-        return grid
+            flats.append(ijk[:, 0] * s0 + ijk[:, 1] * s1 + ijk[:, 2])
+        return np.concatenate(flats)
 
 
 def _offsets(slack: int) -> np.ndarray:
@@ -172,6 +180,7 @@ class Visibility:
         self.flat: np.ndarray = np.asarray(np.ravel_multi_index(tuple(cells.T), observation.shape))
         self.pad = int(np.ceil(OCCLUDER_REACH / observation.size))
         self.padded = tuple(int(n) + 2 * self.pad for n in observation.shape)
+        self._body = np.zeros(int(np.prod(self.padded)) + 1, dtype=bool)
         self.padded_flat: np.ndarray = np.asarray(
             np.ravel_multi_index(tuple((cells + self.pad).T), self.padded)
         )
@@ -239,12 +248,15 @@ class Visibility:
         # are half a voxel apart). Not those beside them: a voxel the robot stands beside
         # at ``q`` is seen past it, and that is how the robot's own shadow is looked into.
         # One the robot's body is in is not seen at all.
-        body = np.append(self.samples.beyond(q, self.observation, self.pad), False)
+        touched = self.samples.beyond(q, self.observation, self.pad)
+        body = self._body  # the padded grid and a last False for the index -1 (no voxel)
+        body[touched] = True
         best = np.zeros(len(self.centres))
         mounted = [self._rays(s, sensor_pose(s, self.robot, q)) for s in self.mounted]
         for rows, chance, occluders in [*mounted, *self.fixed]:
             best[rows] = np.maximum(best[rows], chance * ~body[occluders].any(axis=1))
         best[body[self.padded_flat]] = 0.0
+        body[touched] = False  # cleared for the next configuration (no new grid per call)
         return best
 
     def score(self, seen: np.ndarray) -> float:
