@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import pytest
@@ -75,6 +76,21 @@ def test_the_compiled_rrt_connect_returns_certified_paths(ur5, blocked, seed: in
     python = CollisionWorld.for_cell(ur5, cell, "drill-5", native=False)
     other = plan_motion(python, qa, qb, MotionOptions(seed=seed, try_direct=False, time_limit=5.0))
     assert other.ok and path_is_certified(python, other.path, options.resolution)
+
+
+def test_compiled_searches_in_threads_share_a_world(blocked) -> None:
+    """The compiled RRT-Connect plans without the GIL, the world's checker taken by one call
+    at a time: searches in threads on one world give the paths each gives alone, and state
+    checks from another thread meanwhile the answers they give alone."""
+    _, world, qa, qb = blocked
+    options = [MotionOptions(seed=seed, try_direct=False) for seed in (1, 2, 3, 4)]
+    alone = [plan_motion(world, qa, qb, o).path for o in options]
+    with ThreadPoolExecutor(4) as pool:
+        futures = [pool.submit(plan_motion, world, qa, qb, o) for o in options]
+        checks = [world.is_valid(qa) and world.is_valid(qb) for _ in range(100)]
+        together = [f.result().path for f in futures]
+    assert all(checks)
+    assert all(np.array_equal(a, b) for a, b in zip(alone, together, strict=True))
 
 
 def test_the_compiled_planner_refuses_bad_arguments(ur5, blocked) -> None:

@@ -27,6 +27,7 @@
 #include <cstdint>
 #include <limits>
 #include <memory>
+#include <mutex>
 #include <optional>
 #include <random>
 #include <stdexcept>
@@ -576,6 +577,7 @@ class Checker {
   // placement and axis in the joint's own frame.
   void add_joint(int parent, int idx_q, bool revolute, const Array<double>& rot,
                  const Array<double>& trans, const Array<double>& axis) {
+    Lock lock(busy_);
     require(parent >= 0 && parent < static_cast<int>(joints_.size()), "joint: bad parent");
     require(idx_q >= 0 && idx_q < nq_, "joint: bad idx_q");
     Mat3 r = mat3(rot), k;
@@ -593,6 +595,7 @@ class Checker {
                const std::vector<double>& params, const Array<double>& vertices,
                const Array<int>& faces, const Array<double>& hull_vertices,
                const Array<int>& hull_faces, bool hull_exact) {
+    Lock lock(busy_);
     require(joint >= -1 && joint < static_cast<int>(joints_.size()), "body: bad joint");
     require(joint == -1 || bodies_.empty() || bodies_.back().joint >= 0,
             "body: robot bodies come before the environment's");
@@ -617,6 +620,7 @@ class Checker {
   // keep clear of (by the margin) needs no coal call, and a voxel holding an inside centre
   // is a collision.
   void set_spheres(int body, const Array<double>& spheres, const Array<bool>& inside) {
+    Lock lock(busy_);
     require(body >= 0 && body < n_robot_, "spheres: not a robot body");
     require(spheres.ndim() == 2 && spheres.shape(1) == 4 && spheres.shape(0) > 0,
             "spheres must be (S > 0, 4)");
@@ -653,6 +657,7 @@ class Checker {
 
   // How many voxel clearance cells have been filled, over all (body, voxel field) pairs.
   size_t cell_count() const {
+    Lock lock(busy_);
     size_t n = 0;
     for (const Cells& c : cells_) n += c.cells.size();
     return n;
@@ -660,6 +665,7 @@ class Checker {
 
   // The pairs to check, in the order to check them (again to reorder them: voxel fields stay).
   void set_pairs(const Array<int>& pairs) {
+    Lock lock(busy_);
     require(pairs.ndim() == 2 && pairs.shape(1) == 2, "pairs must be (P, 2)");
     auto p = pairs.unchecked<2>();
     pairs_.clear();
@@ -699,6 +705,7 @@ class Checker {
   void add_voxels(const Array<bool>& mask, const Array<double>& origin, double size,
                   const Array<double>& vertices, const Array<int>& faces,
                   const Array<int>& anchors, const Array<float>& distances, double clear) {
+    Lock lock(busy_);
     require(ready_, "set_pairs first");
     require(mask.ndim() == 3, "voxels: mask must be (nx, ny, nz)");
     require(size > 0 && clear >= 0, "voxels: size must be positive, clear not negative");
@@ -747,12 +754,14 @@ class Checker {
   }
 
   bool valid(const Array<double>& q) {
+    Lock lock(busy_);
     require(ready_, "set_pairs first");
     require(q.ndim() == 1 && q.shape(0) == nq_, "q must have nq entries");
     return free(q.data());
   }
 
   py::array_t<bool> valid_mask(const Array<double>& qs) {
+    Lock lock(busy_);
     require(ready_, "set_pairs first");
     require(qs.ndim() == 2 && qs.shape(1) == nq_, "qs must be (B, nq)");
     py::array_t<bool> out(qs.shape(0));
@@ -764,6 +773,7 @@ class Checker {
   // Per pair (P, 2): at how many of the configurations ``qs`` its boxes overlap, and at how
   // many of those its bodies collide; for ranking the pairs (robots.collision).
   py::array_t<int> pair_hits(const Array<double>& qs) {
+    Lock lock(busy_);
     require(ready_, "set_pairs first");
     require(qs.ndim() == 2 && qs.shape(1) == nq_, "qs must be (B, nq)");
     py::array_t<int> out({static_cast<py::ssize_t>(pairs_.size()), py::ssize_t{2}});
@@ -786,6 +796,7 @@ class Checker {
   // True when the polyline's states no more than ``resolution`` apart on any joint (both
   // ends of every segment included) are all free; every ``coarse``-th state is tried first.
   bool path_free(const Array<double>& path, double resolution, int coarse) {
+    Lock lock(busy_);
     require(ready_, "set_pairs first");
     require(path.ndim() == 2 && path.shape(1) == nq_ && path.shape(0) >= 1, "path must be (K, nq)");
     require(resolution > 0 && coarse >= 1, "resolution and coarse must be positive");
@@ -802,6 +813,7 @@ class Checker {
   // whether its joint turns and which joint it is, the slack and the shortest bisection step.
   void set_certificate(const Array<double>& reach, const Array<bool>& revolute,
                        const Array<int>& q_joint, double slack, double min_step) {
+    Lock lock(busy_);
     require(reach.ndim() == 2 && reach.shape(0) == n_robot_ && reach.shape(1) == nq_,
             "reach must be (robot bodies, nq)");
     require(revolute.size() == nq_ && q_joint.size() == nq_, "revolute, q_joint: nq entries");
@@ -821,6 +833,7 @@ class Checker {
   // the configuration is not free (the margin included). What robots.validation ranks its
   // clearance samples by: coal's distances, python-fcl's within round-off.
   py::array_t<double> clearances(const Array<double>& qs, const Array<bool>& skip) {
+    Lock lock(busy_);
     require(ready_, "set_pairs first");
     require(qs.ndim() == 2 && qs.shape(1) == nq_, "qs must be (B, nq)");
     require(skip.ndim() == 1 && skip.shape(0) == static_cast<py::ssize_t>(pairs_.size()),
@@ -869,6 +882,7 @@ class Checker {
 
   // True when the straight segment a -> b is collision-free at every point (robots.certify).
   bool certify(const Array<double>& a, const Array<double>& b) {
+    Lock lock(busy_);
     require(ready_ && certifying_, "set_pairs and set_certificate first");
     require(a.size() == nq_ && b.size() == nq_, "a, b must have nq entries");
     std::vector<double> qa(a.data(), a.data() + nq_), qb(b.data(), b.data() + nq_);
@@ -1134,52 +1148,60 @@ class Checker {
             "range, resolution, coarse, checks and seed must be positive");
     require(time_limit > 0 && simplify_time >= 0 && tries >= 0, "bad time limit or tries");
     auto vec = [&](const Array<double>& v) { return std::vector<double>(v.data(), v.data() + nq_); };
-    std::vector<double> a = vec(start), b = vec(goal);
-    Clock::time_point began = Clock::now();
-    auto seconds = [](Clock::time_point from) {
-      return std::chrono::duration<double>(Clock::now() - from).count();
-    };
-    Search s{vec(low), vec(high), range, resolution, coarse, false,
-             began + std::chrono::duration_cast<Clock::duration>(
-                         std::chrono::duration<double>(time_limit))};
-    // Discrete search (its path vertex-reduced); the path shortened discretely; the short
-    // path certified, else the search's own, else a search certifying every motion it
-    // accepts (its path shortened and certified again, else kept as it is: certified).
-    Path path = rrt_connect(a, b, s, seed, checks);
+    std::vector<double> a = vec(start), b = vec(goal), lo = vec(low), hi = vec(high);
+    Path path;
     std::string detail;
-    double planning = seconds(began), simplifying = 0;
-    bool unchanged = false;  // the last shortened path was the one found
-    auto shortened = [&](const Path& found) {
-      Clock::time_point from = Clock::now();
-      Path out = found;
-      if (simplify_time > 0) {
-        std::mt19937_64 rng(seed);
-        shortcut(out, s, rng, tries,
-                 from + std::chrono::duration_cast<Clock::duration>(
-                            std::chrono::duration<double>(simplify_time)));
-      }
-      unchanged = out == found;
-      bool ok = certified(out);
-      simplifying += seconds(from);
-      return ok ? out : Path();
-    };
-    if (!path.empty()) {
-      Path best = shortened(path);
-      if (!best.empty()) {
-        path = std::move(best);
-      } else if (unchanged || !certified(path)) {
-        path.clear();
-        if (Clock::now() >= s.deadline) {
-          detail = "the path found is not free between its checks and no time is left";
-        } else {
-          Clock::time_point again = Clock::now();
-          s.certified = true;
-          path = rrt_connect(a, b, s, seed, checks);
-          planning += seconds(again);
-          s.certified = false;
-          if (!path.empty()) {
-            Path shorter = shortened(path);
-            if (!shorter.empty()) path = std::move(shorter);
+    double planning = 0, simplifying = 0;
+    {
+      // No Python object is touched until the path is found: the GIL is free for other
+      // threads meanwhile, this checker's other calls waiting (busy_).
+      py::gil_scoped_release release;
+      Lock lock(busy_);
+      Clock::time_point began = Clock::now();
+      auto seconds = [](Clock::time_point from) {
+        return std::chrono::duration<double>(Clock::now() - from).count();
+      };
+      Search s{lo, hi, range, resolution, coarse, false,
+               began + std::chrono::duration_cast<Clock::duration>(
+                           std::chrono::duration<double>(time_limit))};
+      // Discrete search (its path vertex-reduced); the path shortened discretely; the short
+      // path certified, else the search's own, else a search certifying every motion it
+      // accepts (its path shortened and certified again, else kept as it is: certified).
+      path = rrt_connect(a, b, s, seed, checks);
+      planning = seconds(began);
+      bool unchanged = false;  // the last shortened path was the one found
+      auto shortened = [&](const Path& found) {
+        Clock::time_point from = Clock::now();
+        Path out = found;
+        if (simplify_time > 0) {
+          std::mt19937_64 rng(seed);
+          shortcut(out, s, rng, tries,
+                   from + std::chrono::duration_cast<Clock::duration>(
+                              std::chrono::duration<double>(simplify_time)));
+        }
+        unchanged = out == found;
+        bool ok = certified(out);
+        simplifying += seconds(from);
+        return ok ? out : Path();
+      };
+      if (!path.empty()) {
+        Path best = shortened(path);
+        if (!best.empty()) {
+          path = std::move(best);
+        } else if (unchanged || !certified(path)) {
+          path.clear();
+          if (Clock::now() >= s.deadline) {
+            detail = "the path found is not free between its checks and no time is left";
+          } else {
+            Clock::time_point again = Clock::now();
+            s.certified = true;
+            path = rrt_connect(a, b, s, seed, checks);
+            planning += seconds(again);
+            s.certified = false;
+            if (!path.empty()) {
+              Path shorter = shortened(path);
+              if (!shorter.empty()) path = std::move(shorter);
+            }
           }
         }
       }
@@ -1194,6 +1216,9 @@ class Checker {
   int n_bodies() const { return static_cast<int>(bodies_.size()); }
 
  private:
+  using Lock = std::lock_guard<std::mutex>;
+  // Held by every call: plan runs without the GIL, so another Python thread could call in.
+  mutable std::mutex busy_;
   int nq_, n_robot_ = 0;
   double margin_;
   bool ready_ = false, certifying_ = false;
