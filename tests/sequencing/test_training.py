@@ -127,7 +127,8 @@ def test_training_above_the_exact_limit_uses_importance_sampling(world):
 
 
 def test_mlp_reward_fits_better_than_no_reward(world):
-    parts = world["parts"][:3]
+    # three parts of 8-10 tasks: their lattices a quarter of a 12-task part's, the MLP's cost
+    parts = [world["parts"][i] for i in (0, 1, 7)]
     demos = {p.part_id: world["demos"][p.part_id] for p in parts}
     model = train(
         parts, demos, TrainConfig(features=FEATURES, reward="mlp", hidden=8, max_rounds=3)
