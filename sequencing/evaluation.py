@@ -26,7 +26,13 @@ from sequencing.baselines import (
     nearest_neighbour_scores,
     train_conditional_logit,
 )
-from sequencing.metrics import exact_match, kendall_tau, next_task_hits, position_accuracy
+from sequencing.metrics import (
+    METRICS,
+    exact_match,
+    kendall_tau,
+    next_task_hits,
+    position_accuracy,
+)
 from sequencing.model import Model
 from sequencing.refit import update
 from sequencing.rewards import LinearReward
@@ -38,7 +44,6 @@ from sequencing.threads import fold_map
 from sequencing.trainconfig import TrainConfig
 from sequencing.training import train
 
-METRICS = ("next_task_accuracy", "position_accuracy", "kendall_tau", "exact", "first_task")
 # What a method fitted on a fold gives: (predict order, next-task scores along demos).
 Fitted = tuple[Callable[[TaskSet], np.ndarray], Callable[[TaskSet, np.ndarray], np.ndarray]]
 Method = Callable[[Sequence[TaskSet], Demos], Fitted]  # fitted on (train parts, train demos)

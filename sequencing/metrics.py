@@ -7,6 +7,10 @@ from __future__ import annotations
 
 import numpy as np
 
+# The cross-validation report's figures (`evaluation.cross_validate`), named here so that a
+# report can be shown without importing the learner.
+METRICS = ("next_task_accuracy", "position_accuracy", "kendall_tau", "exact", "first_task")
+
 
 def _check_pair(predicted: np.ndarray, demo: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     pred, ref = np.asarray(predicted, dtype=np.int64), np.asarray(demo, dtype=np.int64)
@@ -43,20 +47,10 @@ def kendall_tau(predicted: np.ndarray, demo: np.ndarray) -> float:
 
 
 def inversions(perm: np.ndarray) -> int:
-    """Pairs i < j with perm[i] > perm[j] of a permutation of 0..n-1, in O(n log² n): a pair
-    is decided by the highest bit where its two values differ, so at each bit b it counts,
-    among the values sharing the bits above b, the 1-at-b values before each 0-at-b value."""
-    perm = np.asarray(perm, dtype=np.int64)
-    total = 0
-    for b in range(max(int(perm.max()).bit_length(), 1)):
-        order = np.argsort(perm >> (b + 1), kind="stable")  # by the bits above, in turn
-        prefix, bit = (perm >> (b + 1))[order], (perm[order] >> b) & 1
-        ones = np.cumsum(bit)  # 1-at-b values so far, this one included
-        starts = np.flatnonzero(np.r_[True, prefix[1:] != prefix[:-1]])
-        sizes = np.diff(np.r_[starts, len(perm)])
-        before_group = np.repeat(ones[starts] - bit[starts], sizes)
-        total += int(((ones - before_group) * (bit == 0)).sum())
-    return total
+    """Pairs i < j with perm[i] > perm[j] (the discordant pairs): an n × n comparison, as
+    orders here are of tens to hundreds of tasks."""
+    perm = np.asarray(perm)
+    return int(np.triu(perm[:, None] > perm[None, :], k=1).sum())
 
 
 def next_task_hits(scores: np.ndarray, demos: np.ndarray) -> tuple[int, int]:

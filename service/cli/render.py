@@ -64,7 +64,7 @@ def print_part_check(report: PartCheck) -> None:
 
 
 def print_training(report: dict) -> None:
-    from sequencing.evaluation import METRICS as CV_METRICS
+    from sequencing.metrics import METRICS as CV_METRICS
 
     out.print(f"trained -> {report.get('model', '')} {report.get('stored', '')}".rstrip())
     reward = report["reward"]
