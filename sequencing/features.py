@@ -369,40 +369,40 @@ class RankTable:
 
     order: np.ndarray  # (Q, N)
     present: np.ndarray  # (Q, N) by task
-    start: np.ndarray  # (Q, N)
-    end: np.ndarray  # (Q, N)
+    start: np.ndarray  # (Q, N) by task: where its tie group starts in the sorted order
+    end: np.ndarray  # (Q, N) by task: where its tie group ends
 
     @classmethod
     def of(cls, quantities: list[Quantity], n: int) -> RankTable:
         starts, ends = [], []
         for q in quantities:
             bounds = np.append(q.starts, n)
-            starts.append(bounds[q.group])
-            ends.append(bounds[q.group + 1])
+            start, end = np.empty(n, np.int64), np.empty(n, np.int64)
+            start[q.order], end[q.order] = bounds[q.group], bounds[q.group + 1]
+            starts.append(start)
+            ends.append(end)
         rows = (
             np.stack(a) if quantities else np.zeros((0, n), np.int64)
             for a in ([q.order for q in quantities], [q.present for q in quantities], starts, ends)
         )
         return cls(*rows)
 
-    def ranks(self, among: np.ndarray) -> np.ndarray:
-        """(M, Q, N) the rank of each task's value of each quantity among the tasks marked
-        in `among` (M, N)."""
+    def ranks(self, among: np.ndarray, cols: np.ndarray) -> np.ndarray:
+        """(M, Q, C) the rank of the value of each quantity of each task in `cols` (C,) among
+        the tasks marked in `among` (M, N): counted over every task, kept for `cols` only."""
         m, (k, n) = len(among), self.order.shape
         marked = among[:, None, :] & self.present[None]  # (M, Q, N) by task
         counts = np.take_along_axis(marked, np.broadcast_to(self.order, (m, k, n)), axis=2)
-        counts = counts.astype(np.int64)
-        before = np.concatenate([np.zeros((m, k, 1), np.int64), np.cumsum(counts, 2)], axis=2)
-        below = np.take_along_axis(before, np.broadcast_to(self.start, (m, k, n)), axis=2)
-        ties = np.take_along_axis(before, np.broadcast_to(self.end, (m, k, n)), axis=2)
-        ties = ties - below - counts
+        before = np.zeros((m, k, n + 1), np.int64)
+        np.cumsum(counts, axis=2, out=before[:, :, 1:])
+        c = len(cols)
+        below = np.take_along_axis(before, np.broadcast_to(self.start[:, cols], (m, k, c)), axis=2)
+        upto = np.take_along_axis(before, np.broadcast_to(self.end[:, cols], (m, k, c)), axis=2)
+        mine = marked[:, :, cols]
+        ties = upto - below - mine
         total = before[:, :, -1:]
         rank = np.where(total > 1, (below + 0.5 * ties) / np.maximum(total - 1, 1), 1.0)
-        out = np.empty(counts.shape)
-        np.put_along_axis(
-            out, np.broadcast_to(self.order, (m, k, n)), np.where(counts > 0, rank, 0.0), axis=2
-        )
-        return out
+        return np.where(mine, rank, 0.0)
 
 
 @dataclass(frozen=True)
@@ -469,17 +469,20 @@ class PartFeatures:
         touching = allowed & (sets.nbr_count > 0)
         return np.where(touching.any(axis=1, keepdims=True), touching, allowed)
 
-    def set_features(self, sets: SetState) -> np.ndarray:
-        """(M, N, Fs) set features g(S, a) for every set in the batch and every task a."""
+    def set_features(self, sets: SetState, tasks: np.ndarray | None = None) -> np.ndarray:
+        """(M, C, Fs) set features g(S, a) for every set in the batch and every task a of
+        `tasks` (C task indices; all N by default): a window of the refinement needs its
+        few tasks' features, not the whole part's."""
         m, n = sets.done.shape
+        tasks = np.arange(n) if tasks is None else np.asarray(tasks, dtype=np.int64)
         if not self.spec.set_names:
-            return np.zeros((m, n, 0))
-        context = _SetContext(self, sets)
-        out = np.empty((m, n, len(self.spec.set_names)))
+            return np.zeros((m, len(tasks), 0))
+        context = _SetContext(self, sets, tasks)
+        out = np.empty((m, len(tasks), len(self.spec.set_names)))
         ranked = set()
         for base, (cols, table) in self.rank_tables.items():  # every rank column at once
             among = context.allowed if base == "rank" else context.frontier
-            out[:, :, cols] = table.ranks(among).transpose(0, 2, 1)
+            out[:, :, cols] = table.ranks(among, tasks).transpose(0, 2, 1)
             ranked.update(cols)
         for i, name in enumerate(self.spec.set_names):
             if i not in ranked:
@@ -501,10 +504,11 @@ class PartFeatures:
 
 
 class _SetContext:
-    """One batch of sets, with the shared intermediates (allowed, frontier) computed once."""
+    """One batch of sets, with the shared intermediates (allowed, frontier) computed once;
+    its columns are those of the tasks `tasks`."""
 
-    def __init__(self, part: PartFeatures, sets: SetState) -> None:
-        self.part, self.sets = part, sets
+    def __init__(self, part: PartFeatures, sets: SetState, tasks: np.ndarray) -> None:
+        self.part, self.sets, self.tasks = part, sets, tasks
         self.started = (sets.n_done > 0)[:, None]
         self._allowed: np.ndarray | None = None
         self._frontier: np.ndarray | None = None
@@ -527,7 +531,7 @@ class _SetContext:
         if arg is None:
             return self._structure(base)
         q = part.quantities[f"tool={arg}" if base == "tool_early" else arg]
-        present, filled = q.present[None, :], q.filled[None, :]
+        present, filled = q.present[None, self.tasks], q.filled[None, self.tasks]
         if base in ("attr", "tool_early"):
             steps = float(part.n_active - 1)
             remaining = _safe_div(steps - sets.n_done.astype(np.float64), steps)
@@ -538,7 +542,8 @@ class _SetContext:
             return np.where(present, filled - self._rest_stat(base, q), 0.0)
         col = part.spec.stat_quantities.index(arg)
         if base == "nbr_mean":
-            return _safe_div(sets.nbr_q[:, :, col], sets.nbr_q_count[:, :, col])
+            at = self.tasks
+            return _safe_div(sets.nbr_q[:, at, col], sets.nbr_q_count[:, at, col])
         count = sets.q_count[:, col : col + 1]
         stat = {
             "vs_done_mean": _safe_div(sets.q_sum[:, col : col + 1], count),
@@ -560,22 +565,23 @@ class _SetContext:
         return np.where(rest.any(axis=1, keepdims=True), stat, 0.0)
 
     def _structure(self, base: str) -> np.ndarray:
-        part, sets = self.part, self.sets
+        part, sets, at = self.part, self.sets, self.tasks
         if base == "nbr_done_count":
-            return _safe_div(sets.nbr_count, part.adjacency.sum(axis=0).max())
+            return _safe_div(sets.nbr_count[:, at], part.adjacency.sum(axis=0).max())
         if base == "nbr_done_frac":
-            return _safe_div(sets.nbr_count, part.adjacency.sum(axis=0)[None, :])
+            return _safe_div(sets.nbr_count[:, at], part.adjacency.sum(axis=0)[None, at])
         if base == "dist_to_done":
-            near = np.where(np.isinf(sets.mindist), 0.0, sets.mindist)
+            mindist = sets.mindist[:, at]
+            near = np.where(np.isinf(mindist), 0.0, mindist)
             return np.minimum(near / part.diam, 1.0)
         if base == "on_frontier":
-            return (sets.nbr_count > 0).astype(np.float64)
+            return (sets.nbr_count[:, at] > 0).astype(np.float64)
         if base == "edge_done_share":
-            return _safe_div(sets.nbr_weight, part.weights.sum(axis=0)[None, :])
+            return _safe_div(sets.nbr_weight[:, at], part.weights.sum(axis=0)[None, at])
         if base == "corner_done_frac":
-            return _safe_div(sets.corner_count, part.corners.sum(axis=0)[None, :])
+            return _safe_div(sets.corner_count[:, at], part.corners.sum(axis=0)[None, at])
         centroid = _safe_div(sets.pos_sum, sets.n_done[:, None].astype(np.float64))
-        gap = np.linalg.norm(part.positions[None, :, :] - centroid[:, None, :], axis=-1)
+        gap = np.linalg.norm(part.positions[None, at, :] - centroid[:, None, :], axis=-1)
         return np.where(self.started, np.minimum(gap / part.diam, 1.0), 0.0)
 
 

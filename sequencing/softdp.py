@@ -58,11 +58,11 @@ class ExactPart:
 def _layer_features(
     part: PartFeatures, layers: list[SetState], cols: np.ndarray, next_: int
 ) -> tuple[list[np.ndarray], np.ndarray | None]:
-    """Each layer's (M_k, K, Fs) set features over cols, and the full set's (Fs,) features
-    for the task next_ after it (None if next_ < 0). Layers are joined into batches of up to
-    FEATURE_BATCH sets: a window's nine small layers cost one pass of the per-feature numpy
-    work instead of nine (two thirds of a 60-task part's refinement), while a whole part's
-    large layers stay apart."""
+    """Each layer's (M_k, K, Fs) set features over cols (computed for those tasks alone),
+    and the full set's (Fs,) features for the task next_ after it (None if next_ < 0).
+    Layers are joined into batches of up to FEATURE_BATCH sets: a window's nine small layers
+    cost one pass of the per-feature numpy work instead of nine (two thirds of a 60-task
+    part's refinement), while a whole part's large layers stay apart."""
     out: list[np.ndarray] = []
     into: np.ndarray | None = None
     batch: list[SetState] = []
@@ -71,10 +71,12 @@ def _layer_features(
         rows = sum(len(s.done) for s in batch)
         if k + 1 < len(layers) and rows + len(layers[k + 1].done) <= FEATURE_BATCH:
             continue
-        feats = part.set_features(batch[0] if len(batch) == 1 else _joined(batch))
-        out += [f[:, cols] for f in np.split(feats, np.cumsum([len(s.done) for s in batch])[:-1])]
-        if k + 1 == len(layers) and next_ >= 0:
-            into = feats[-1, next_]
+        last = k + 1 == len(layers) and next_ >= 0  # the full set's features into next_
+        tasks = np.append(cols, next_) if last else cols
+        feats = part.set_features(batch[0] if len(batch) == 1 else _joined(batch), tasks)
+        if last:
+            into, feats = feats[-1, -1], feats[:, :-1]
+        out += np.split(feats, np.cumsum([len(s.done) for s in batch])[:-1])
         batch = []
     return out, into
 

@@ -239,15 +239,29 @@ def test_rank_tables_rank_each_quantity_among_the_marked_tasks():
         values = rng.integers(0, 4, (int(rng.integers(1, 5)), n)) / 3.0
         values[rng.random(values.shape) < 0.2] = np.nan
         among = rng.random((m, n)) < 0.6
-        got = RankTable.of([Quantity.of(v) for v in values], n).ranks(among)
-        for j, k, a in np.ndindex(m, len(values), n):
-            v = values[k]
+        tasks = rng.permutation(n)[: int(rng.integers(1, n + 1))]  # the columns asked for
+        got = RankTable.of([Quantity.of(v) for v in values], n).ranks(among, tasks)
+        for j, k, c in np.ndindex(m, len(values), len(tasks)):
+            v, a = values[k], tasks[c]
             live = among[j] & ~np.isnan(v)
             if not live[a]:
-                assert got[j, k, a] == 0.0
+                assert got[j, k, c] == 0.0
                 continue
             others = v[live]
             below, equal = int((others < v[a]).sum()), int((others == v[a]).sum()) - 1
             total = len(others)
             expected = (below + 0.5 * equal) / (total - 1) if total > 1 else 1.0
-            assert got[j, k, a] == expected
+            assert got[j, k, c] == expected
+
+
+def test_set_features_of_some_tasks_are_those_columns_of_all(rng):
+    """A window's features (`set_features` for its tasks alone) equal the whole part's at
+    those tasks, for every set feature, on sets reached along random orders."""
+    spec = FeatureSpec(ALL)
+    part = compile_part(random_plate(rng, 3, 4, joint_cost=True), spec)
+    sets = part.empty(6)
+    for order in _orders(part, rng, 6).T[:7]:  # six sets of each size up to 7
+        sets = sets.extend(np.arange(6), order, part)
+        full = part.set_features(sets)
+        for tasks in (rng.permutation(part.n)[:5], np.array([3]), np.arange(part.n)):
+            assert np.array_equal(part.set_features(sets, tasks), full[:, tasks], equal_nan=True)
