@@ -132,12 +132,16 @@ def is_quantity(name: str) -> bool:
 
 
 def typical_spacing(positions: np.ndarray) -> float:
-    """Median distance from each task to its nearest other task (0 for a single task)."""
+    """Median distance from each task to its nearest other task (0 for a single task); the
+    two middle values' mean by hand, as np.median's NaN check imports numpy.ma (20 ms of a
+    `cellseq sequence`)."""
     if len(positions) < 2:
         return 0.0
     dist = np.linalg.norm(positions[:, None] - positions[None], axis=-1)
     np.fill_diagonal(dist, np.inf)
-    return float(np.median(dist.min(axis=1)))
+    nearest = np.sort(dist.min(axis=1))
+    n = len(nearest)
+    return float((nearest[(n - 1) // 2] + nearest[n // 2]) / 2)
 
 
 def grid_labels(positions: np.ndarray, axis: int) -> np.ndarray:

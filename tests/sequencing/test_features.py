@@ -265,3 +265,15 @@ def test_set_features_of_some_tasks_are_those_columns_of_all(rng):
         full = part.set_features(sets)
         for tasks in (rng.permutation(part.n)[:5], np.array([3]), np.arange(part.n)):
             assert np.array_equal(part.set_features(sets, tasks), full[:, tasks], equal_nan=True)
+
+
+def test_typical_spacing_is_the_median_nearest_distance(rng):
+    """The median taken by hand (np.median imports numpy.ma) is np.median's float."""
+    from sequencing.quantities import typical_spacing
+
+    for n in (1, 2, 3, 8, 13, 60):
+        positions = rng.normal(size=(n, 3))
+        dist = np.linalg.norm(positions[:, None] - positions[None], axis=-1)
+        np.fill_diagonal(dist, np.inf)
+        expected = float(np.median(dist.min(axis=1))) if n > 1 else 0.0
+        assert typical_spacing(positions) == expected
