@@ -89,9 +89,11 @@ def test_train_is_an_operation_with_progress_and_the_model_as_its_response(serve
 
 def test_plan_cell_as_an_operation_reports_its_steps_as_they_happen(served):
     """Issue 29, item 1: StartPlanCell's progress, read by polling the operation, shows the
-    tasks planned one by one over the call, as the PlanCell stream does, not all at its end."""
+    tasks planned one by one over the call, as the PlanCell stream does, not all at its end.
+    Plate-f's 60 tasks: with the lazy compiled search plate-a's 24 plan in about 0.25 s on
+    an idle machine, five polls, which can see as few as two counts."""
     _, client = served
-    op = client.start_plan_cell(full_cell_request())
+    op = client.start_plan_cell(long_cell_request())
     seen, began, done = [], time.monotonic(), op
     while not done.done and time.monotonic() - began < 600:
         time.sleep(0.05)
@@ -101,7 +103,11 @@ def test_plan_cell_as_an_operation_reports_its_steps_as_they_happen(served):
             seen.append((time.monotonic() - began, progress))
     ended = time.monotonic() - began
     assert done.done and done.WhichOneof("result") == "response", done.error
-    assert response(done, pb.CellPlan).result_code == pb.RESULT_CODE_SUCCESS
+    # a plan of every task; its ground-truth verdict is not this test's: the CAD world does
+    # not know the cell's hidden cable, which a transit of plate-f's may meet
+    plan = response(done, pb.CellPlan)
+    valid_or_not = (pb.RESULT_CODE_SUCCESS, pb.RESULT_CODE_INVALID_MOTION_PLAN)
+    assert plan.part == "plate-f" and plan.result_code in valid_or_not, plan.message
     shown = [(round(t, 2), p.step, p.done, p.total) for t, p in seen]
     planned = [(t, p.done) for t, p in seen if p.step == "planning"]
     assert len({d for _, d in planned}) >= 3, shown  # several counts, not only the last
