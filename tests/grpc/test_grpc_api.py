@@ -20,6 +20,7 @@ from grpctest import (
     PARTS,
     PLATE_A,
     inline_cell,
+    long_cell_request,
     part_path,
     running,
     small_part,
@@ -109,13 +110,18 @@ def test_plan_cell_streams_each_stage_then_a_valid_plan_that_validate_accepts(cl
 
 
 def test_plan_cell_reports_its_stages_as_they_happen(client):
-    """Issue 29, item 1: the stream's messages come over the call, not all at its end."""
-    request = pb.PlanCellRequest(cell=ur5(), world=pb.WORLD_MODEL_CAD)
+    """Issue 29, item 1: the stream's messages come over the call, not all at its end.
+    Plate-f's 60 tasks: a step sends at most one message each 0.25 s between its first and
+    last, and plate-a's 24 plan in about 0.25 s on an idle machine (two messages)."""
+    request = long_cell_request()
     began, arrived = time.perf_counter(), []
     for message in client.plan_cell(request, timeout=600):
         arrived.append((time.perf_counter() - began, message))
     wall, (_, last) = arrived[-1][0], arrived[-1]
-    assert last.plan.result_code == pb.RESULT_CODE_SUCCESS, last.plan.message
+    # a plan of every task; its ground-truth verdict is not this test's: the CAD world does
+    # not know the cell's hidden cable, which a transit of plate-f's may meet
+    valid_or_not = (pb.RESULT_CODE_SUCCESS, pb.RESULT_CODE_INVALID_MOTION_PLAN)
+    assert last.plan.part == "plate-f" and last.plan.result_code in valid_or_not, last.plan.message
     steps = [(t, m.progress) for t, m in arrived[:-1] if m.progress.step]
     planned = [t for t, p in steps if p.step == "planning"]
     replayed = [t for t, p in steps if p.step == "replay"]
@@ -123,9 +129,10 @@ def test_plan_cell_reports_its_stages_as_they_happen(client):
     # send a single message, at most one each 0.25 s
     assert len(planned) >= 3 and replayed, [(t, p.step) for t, p in steps]
     # the first task planned well before the end, the tasks' messages spread over the
-    # planning, the replay after it, its last message before the plan itself
+    # planning (from its first message to the replay's first), the replay after it, its last
+    # message before the plan itself
     assert planned[0] < 0.6 * wall and planned[-1] <= replayed[0] <= replayed[-1] <= wall
-    assert planned[-1] - planned[0] > 0.2 * wall, [t for t, _ in steps]
+    assert planned[-1] - planned[0] > 0.5 * (replayed[0] - planned[0]), [t for t, _ in steps]
 
 
 def test_plan_sequence_returns_the_top_orders_best_first(client, models):
