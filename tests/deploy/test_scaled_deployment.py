@@ -49,6 +49,7 @@ PUBLISHED = "listen 8080 http2;"  # the line of deploy/nginx.conf that compose p
 REPLICAS = 3
 CLIENTS = 6
 DOWN_SECONDS = 10.0  # the killed replica down under load at least two of nginx's fail_timeouts
+LOGGED_SECONDS = 0.5  # s for nginx to log the calls the killed replica had answered
 # The replicas' $CELLSEQ_SILENT_LIMIT (s; compose's is 30), at most DOWN_SECONDS: the killed
 # replica's operation is ended by the others while it is down, not 30 s after the kill.
 SILENT_SECONDS = 10.0
@@ -355,9 +356,12 @@ def test_a_replica_killed_under_load_loses_no_call_and_comes_back(deployment, tm
                 orphan = direct.start_plan_cell(request).name
             running = pb.OPERATION_STATE_RUNNING
             assert _until(lambda: metadata(client.operation(orphan)).state == running)
-            killed_at = access.stat().st_size
             victim.kill()
             killed = time.monotonic()
+            # nginx logs a call once it has passed the answer on: one the victim answered just
+            # before the kill can be logged just after it (the idle full run saw one)
+            time.sleep(LOGGED_SECONDS)
+            killed_at = access.stat().st_size
             # down for two fail_timeouts at least, and until the others served 20 calls
             others_served = _until(
                 lambda: (
