@@ -20,6 +20,7 @@ from sequencing.simulate.demonstrator import Demonstrator
 from sequencing.simulate.synthetic import random_plate
 from sequencing.softdp import compile_exact, log_partition
 from sequencing.tasks import TaskSetError
+from sequencing.trainable import TorchLinear
 from sequencing.trainconfig import TrainConfig
 from sequencing.training import train
 
@@ -107,11 +108,13 @@ def test_importance_sampled_log_partition_is_close_to_exact(world):
     model = world["demonstrator"].model()
     rng = np.random.default_rng(5)
     part = model.compile(random_plate(rng, 3, 4))
+    # the torch estimators take the torch reward training fits, with the demonstrator's weights
+    reward = TorchLinear(len(model.reward.w_pair), len(model.reward.w_set))
+    reward.set_weights(model.reward.weights)
     with torch.no_grad():
-        exact = float(log_partition(model.reward, compile_exact(part)))
+        exact = float(log_partition(reward, compile_exact(part)))
         errors = [
-            float(log_partition_is(model.reward, draw_samples(part, model.reward, 512, rng)))
-            - exact
+            float(log_partition_is(reward, draw_samples(part, model.reward, 512, rng))) - exact
             for _ in range(8)
         ]
     assert abs(np.mean(errors)) < 0.2 and np.std(errors) < 0.3
