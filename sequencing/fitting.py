@@ -9,6 +9,9 @@ held-out demos' log-likelihood decides early stopping, and importance samples ar
 from the current reward. Expert preferences add their Plackett–Luce log-likelihood under the
 same reward (`preferences.preference_log_likelihood`), each factor worth `preference_weight`
 demo steps; a part with preferences and no demos needs no log Z.
+
+Torch is imported where a fit runs, not with this module: a training whose family is the
+step model or the ranker prepares its parts here and runs no MaxEnt (`training.train`).
 """
 
 from __future__ import annotations
@@ -16,12 +19,11 @@ from __future__ import annotations
 import copy
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Literal
+from functools import cached_property
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
-import torch
 
-from sequencing.approx import SampledPart, draw_samples, log_partition_is
 from sequencing.errors import TrainingError
 from sequencing.features import FeatureSpec, PartFeatures, compile_part
 from sequencing.preferences import Compared, preference_log_likelihood
@@ -31,19 +33,36 @@ from sequencing.softdp import ExactPart, compile_exact, log_partition
 from sequencing.tasks import Demos, TaskSet, check_orders
 from sequencing.trainconfig import TrainConfig
 
+if TYPE_CHECKING:
+    import torch
+
+    from sequencing.approx import SampledPart
+
 
 @dataclass
 class FitPart:
     """A part as the fit scores it: its exact lattice or, above the limit, the importance
-    samples of the current round, and the features of its train and held-out demos."""
+    samples of the current round, and the features of its train and held-out demos (each
+    computed when a fit first reads it)."""
 
     taskset: TaskSet
     features: PartFeatures
-    exact: ExactPart | None
-    train: tuple[torch.Tensor, torch.Tensor] | None
-    val: tuple[torch.Tensor, torch.Tensor] | None
+    is_exact: bool  # log Z by the lattice (at most the exact limit of schedulable tasks)
     train_orders: np.ndarray
+    val_orders: np.ndarray
     samples: SampledPart | None = None
+
+    @cached_property
+    def exact(self) -> ExactPart | None:
+        return compile_exact(self.features) if self.is_exact else None
+
+    @cached_property
+    def train(self) -> tuple[torch.Tensor, torch.Tensor] | None:
+        return order_tensors(self.features, self.train_orders) if len(self.train_orders) else None
+
+    @cached_property
+    def val(self) -> tuple[torch.Tensor, torch.Tensor] | None:
+        return order_tensors(self.features, self.val_orders) if len(self.val_orders) else None
 
 
 def split_holdout(demos: Demos, fraction: float, rng: np.random.Generator) -> tuple[Demos, Demos]:
@@ -71,16 +90,15 @@ def prepare_parts(
         if not len(tr) and not len(va):
             continue
         feats = compile_part(ts, spec)
-        exact = compile_exact(feats) if feats.n_active <= limit else None
-        train_f = order_tensors(feats, tr) if len(tr) else None
-        val_f = order_tensors(feats, va) if len(va) else None
-        parts.append(FitPart(ts, feats, exact, train_f, val_f, tr))
+        parts.append(FitPart(ts, feats, feats.n_active <= limit, tr, va))
     return parts
 
 
 def _log_z(reward: Reward, part: FitPart) -> torch.Tensor:
     if part.exact is not None:
         return log_partition(reward, part.exact)
+    from sequencing.approx import log_partition_is
+
     assert part.samples is not None
     return log_partition_is(reward, part.samples)
 
@@ -89,6 +107,8 @@ def mean_log_likelihood(
     reward: Reward, parts: list[FitPart], which: Literal["train", "val"]
 ) -> tuple[torch.Tensor, int]:
     """Mean log-likelihood of the train or the held-out demos, and their count."""
+    import torch
+
     total = torch.zeros((), dtype=torch.float64)
     count = 0
     for part in parts:
@@ -147,7 +167,11 @@ def fit(
     Importance samples are re-drawn from the current reward at the start of each round, and
     the optimiser restarted, since the objective changes with them.
     """
-    approximate = [p for p in parts if p.exact is None]
+    import torch
+
+    from sequencing.approx import draw_samples
+
+    approximate = [p for p in parts if not p.is_exact]
     best_state, best_val, stale = copy.deepcopy(reward.state_dict()), -np.inf, 0
     history: list[dict[str, float | None]] = []
     optimiser = None
@@ -190,7 +214,7 @@ def part_summary(part: FitPart) -> dict[str, object]:
         "part_id": part.taskset.part_id,
         "tasks": part.taskset.n,
         "schedulable": part.features.n_active,
-        "train_demos": 0 if part.train is None else int(part.train[0].shape[0]),
-        "validation_demos": 0 if part.val is None else int(part.val[0].shape[0]),
-        "estimator": "exact" if part.exact is not None else "importance_sampling",
+        "train_demos": len(part.train_orders),
+        "validation_demos": len(part.val_orders),
+        "estimator": "exact" if part.is_exact else "importance_sampling",
     }

@@ -88,7 +88,9 @@ def update(
     its features alone), then MaxEnt for `refit_rounds` rounds where training ran it; a model
     of named features runs MaxEnt from its weights. The preference weight is cross-validated
     on those features (no feature choice: cheap), then raised while that honours more answers
-    (module doc); a weight given in `config` is kept as given.
+    (module doc); a weight given in `config` is kept as given. Without
+    `config.posteriors` the refit leaves out what only the next question reads (the
+    posteriors, and without answers the ranker's zero correction): the same orders.
     """
     if not isinstance(model.reward, LinearReward):
         raise TrainingError("an update refits a linear reward; retrain an MLP with `train`")
@@ -129,8 +131,10 @@ def update(
         record["honoured"] = {"factors": tried[-1].agreed, "decidable": tried[-1].decidable}
         record["escalation"] = [f.summary() for f in fits + [t for t in tried if t not in fits]]
     updated.training["selection"] = chosen  # the choice the features came from
-    updated.training["decoding"] = _decoding(decoding, kept_steps, steps, data)
-    if decoding.get("ranker"):
+    updated.training["decoding"] = _decoding(decoding, kept_steps, steps, data, config.posteriors)
+    # without answers the correction is zero, the ranker's own orders: only a question reads
+    # its posterior
+    if decoding.get("ranker") and (preferences or config.posteriors):
         fitted = correction.refit(
             decoding, tasksets, stacked, preferences, beta, None if escalate else weight,
             data.picked,
@@ -353,9 +357,12 @@ def _given_back(
         if prefs
         else None
     )
-    updated.training["posterior"] = posterior_record(
-        updated, used, stacked, prefs, kept.weight, beta, config.l2
-    )
+    if config.posteriors:
+        updated.training["posterior"] = posterior_record(
+            updated, used, stacked, prefs, kept.weight, beta, config.l2
+        )
+    else:  # the model's own is not this fit's
+        updated.training.pop("posterior", None)
     return updated
 
 
@@ -364,16 +371,22 @@ def _decoding(
     kept: _Fit,
     steps: Mapping[str, float] | None,
     data: _Surrogate,
+    posterior: bool,
 ) -> dict[str, Any]:
     """training.decoding after the refit: the family's record with the step model refitted
-    and its posterior (`posterior.step_posterior_record`, for the next question); start
-    model, ranker and policy as trained. A model whose training recorded none, the plan."""
+    and, where `posterior`, its posterior (`posterior.step_posterior_record`, for the next
+    question); start model, ranker and policy as trained. A model whose training recorded
+    none, the plan."""
     if not trained:
         return {"policy": "plan", "step_weights": None, "demo_accuracy": None}
     out = dict(trained)
+    if not posterior:  # the model's own records for questions are not this fit's
+        out.pop("step_posterior", None)
+        out.pop("ranker_correction", None)
     if steps and kept.steps is not None:
         out["step_weights"] = kept.steps
-        out["step_posterior"] = data.posterior(kept)
+        if posterior:
+            out["step_posterior"] = data.posterior(kept)
     out["refit"] = {
         "step_weights": "refitted on the demos and answers" if steps else None,
         "kept as trained": [k for k in ("policy", "start", "ranker") if trained.get(k)],

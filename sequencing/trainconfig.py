@@ -22,7 +22,10 @@ class TrainConfig:
     linear reward, 12 for the MLP, lower with many features (`limit`). preference_weight:
     worth of one preference factor in demo steps; judge_rationality: β of the judge's
     answers (1 = as rational as the demonstrator); None chooses each by cross-validation
-    (`preferences.choose_weight`).
+    (`preferences.choose_weight`). posteriors: keep with the model what the next question
+    reads (the Laplace posteriors, a ranker's correction without answers); False for a model
+    that only orders parts (the cross-validation report's fold refits), whose orders are the
+    same without them.
     """
 
     features: tuple[str, ...] | None = None
@@ -40,6 +43,7 @@ class TrainConfig:
     preference_weight: float | None = None
     judge_rationality: float | None = None
     seed: int = 0
+    posteriors: bool = True
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.holdout < 1.0:

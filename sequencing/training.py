@@ -14,7 +14,6 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import replace
 
 import numpy as np
-import torch
 
 from sequencing.candidates import candidate_features
 from sequencing.decoding import PLAN, STEPS, step_order
@@ -42,11 +41,10 @@ from sequencing.preferences import (
     preference_log_likelihood,
     step_weights,
 )
-from sequencing.rewards import LinearReward, Reward
+from sequencing.rewards import LinearReward, LinearWeights, Reward
 from sequencing.selection import Selection, cached_steps, select_features
 from sequencing.sequencer import sequence_part
 from sequencing.tasks import Demos, TaskSet, check_orders
-from sequencing.trainable import DTYPE, make_reward
 from sequencing.trainconfig import DEFAULT_CONFIG, TrainConfig
 
 
@@ -176,23 +174,26 @@ def _train(
     limit = config.limit(len(spec.names))
     parts = prepare_parts(tasksets, demos, validation, spec, limit)
     compared = compare(tasksets, preferences, spec, config.rationality())
-    if not any(p.train is not None for p in parts) and not compared:
+    if not any(len(p.train_orders) for p in parts) and not compared:
         raise TrainingError("no training demos")
-    reward = make_reward(
-        config.reward, len(spec.pair_names), len(spec.set_names), config.hidden, config.seed
-    )
+    # MaxEnt for the plan, for preferences (which the reward carries) and for an MLP; a step
+    # or ranker family keeps the step fit's (S, l) weights, in numpy (no torch)
+    maxent = family is None or family.policy == PLAN or bool(compared) or config.reward != "linear"
+    fitted = _module(spec, config) if maxent else None
+    n_pair, n_set = len(spec.pair_names), len(spec.set_names)
+    reward = fitted if fitted is not None else LinearWeights(n_pair, n_set)
     if isinstance(reward, LinearReward):
         plan = family.plan_weights if family is not None else None
         config = _start(reward, spec, config, selection, initial, plan)
     history: list[dict[str, float | None]] = []
-    if family is None or family.policy == PLAN or compared or config.reward != "linear":
+    if fitted is not None:
         if progress is not None:
             progress("MaxEnt", 0, 1)
-        history = fit(reward, parts, compared, config, rng)
+        history = fit(fitted, parts, compared, config, rng)
         if progress is not None:
             progress("MaxEnt", 1, 1)
     model = Model(spec=spec, reward=reward, exact_limit=limit, is_samples=config.is_samples)
-    _record(model, reward, parts, compared, history, preferences, config, selection, choice)
+    _record(model, fitted, parts, compared, history, preferences, config, selection, choice)
     if isinstance(reward, LinearReward):
         _record_linear(model, tasksets, parts, preferences, config, selection, family)
     return model
@@ -210,6 +211,15 @@ def _check_parts(
         raise TrainingError(f"demos or preferences for unknown parts {unknown}")
 
 
+def _module(spec: FeatureSpec, config: TrainConfig) -> Reward:
+    """The reward as the torch module MaxEnt fits (`trainable`, which imports torch)."""
+    from sequencing.trainable import make_reward
+
+    return make_reward(
+        config.reward, len(spec.pair_names), len(spec.set_names), config.hidden, config.seed
+    )
+
+
 def _start(
     reward: LinearReward,
     spec: FeatureSpec,
@@ -223,13 +233,13 @@ def _start(
     with: after a choice, `refit_rounds` rounds."""
     start = plan if plan is not None else selection.weights if selection is not None else initial
     if start is not None:
-        reward.set_weights(torch.tensor([start.get(n, 0.0) for n in spec.layout], dtype=DTYPE))
+        reward.set_weights(np.array([start.get(n, 0.0) for n in spec.layout]))
     return config if selection is None else replace(config, max_rounds=config.refit_rounds)
 
 
 def _record(
     model: Model,
-    reward: Reward,
+    fitted: Reward | None,
     parts: list[FitPart],
     compared: list[Compared],
     history: list[dict[str, float | None]],
@@ -238,25 +248,29 @@ def _record(
     selection: Selection | None,
     choice: WeightChoice | None,
 ) -> None:
-    """Keep with the model how it was fitted and what the fit reached (`Model.training`),
-    and what it was fitted on (`Model.data`)."""
-    with torch.no_grad():
-        if history:
-            train_ll, n_train = mean_log_likelihood(reward, parts, "train")
-            val_ll, n_val = mean_log_likelihood(reward, parts, "val")
-        else:  # no MaxEnt fit (a step family won): its likelihood is not the model's
-            n_train = sum(len(p.train_orders) for p in parts)
-            n_val = sum(len(p.val[0]) for p in parts if p.val is not None)
-            train_ll = val_ll = torch.tensor(float("nan"))
-        pref_ll, n_factors = preference_log_likelihood(reward, compared)
-    n_approx = sum(p.exact is None for p in parts)
+    """Keep with the model how it was fitted and what the fit reached (`Model.training`;
+    `fitted`, the module MaxEnt fitted, None where it did not run), and what it was fitted
+    on (`Model.data`)."""
+    n_train = sum(len(p.train_orders) for p in parts)
+    n_val = sum(len(p.val_orders) for p in parts)
+    train_ll = val_ll = pref_ll = None  # no MaxEnt fit (a step family won): not the model's
+    n_factors = 0
+    if fitted is not None:
+        import torch
+
+        with torch.no_grad():
+            train_ll = float(mean_log_likelihood(fitted, parts, "train")[0])
+            val_ll = float(mean_log_likelihood(fitted, parts, "val")[0])
+            total, n_factors = preference_log_likelihood(fitted, compared)
+            pref_ll = float(total)
+    n_approx = sum(not p.is_exact for p in parts)
     model.training = {
         "reward": config.reward,
         "l2": config.l2,
         "holdout": config.holdout,
         "rounds": len(history),
-        "train_log_likelihood_per_demo": float(train_ll) if n_train and history else None,
-        "validation_log_likelihood_per_demo": float(val_ll) if n_val and history else None,
+        "train_log_likelihood_per_demo": train_ll if n_train and history else None,
+        "validation_log_likelihood_per_demo": val_ll if n_val and history else None,
         "estimator": {"exact_parts": len(parts) - n_approx, "importance_sampled_parts": n_approx},
         "selection": selection.summary() if selection is not None else None,
         "preferences": _preference_summary(preferences, n_factors, pref_ll, config, choice),
@@ -279,14 +293,15 @@ def _record_linear(
     selection: Selection | None,
     family: FamilyChoice | None = None,
 ) -> None:
-    """What a linear reward keeps besides: its posterior, for active questions, and the
-    decoding that reproduces the demos it was fitted to better (the family choice where it
-    ran, else `choose_decoding`)."""
+    """What a linear reward keeps besides: its posterior, for active questions (where
+    `config.posteriors`), and the decoding that reproduces the demos it was fitted to better
+    (the family choice where it ran, else `choose_decoding`)."""
     fitted = {p.taskset.part_id: p.train_orders for p in parts if len(p.train_orders)}
-    model.training["posterior"] = posterior_record(
-        model, tasksets, fitted, preferences, config.preference_weight or 0.0,
-        config.rationality(), config.l2,
-    )  # fmt: skip
+    if config.posteriors:
+        model.training["posterior"] = posterior_record(
+            model, tasksets, fitted, preferences, config.preference_weight or 0.0,
+            config.rationality(), config.l2,
+        )  # fmt: skip
     if family is not None:
         model.training["decoding"] = family.record()
         return
@@ -298,12 +313,13 @@ def _record_linear(
 def _preference_summary(
     prefs: Sequence[Preference],
     factors: int,
-    log_likelihood: torch.Tensor,
+    log_likelihood: float | None,
     config: TrainConfig,
     choice: WeightChoice | None,
 ) -> dict[str, object] | None:
-    """The preferences' share of the training record (None without preferences)."""
-    if not prefs:
+    """The preferences' share of the training record (None without preferences, with
+    which MaxEnt runs and `log_likelihood` is its)."""
+    if not prefs or log_likelihood is None:
         return None
     return {
         "count": len(prefs),
@@ -311,7 +327,7 @@ def _preference_summary(
         "weight": config.preference_weight,
         "rationality": config.rationality(),
         "weight_choice": choice.summary() if choice is not None else None,
-        "train_log_likelihood_per_factor": float(log_likelihood) / max(factors, 1),
+        "train_log_likelihood_per_factor": log_likelihood / max(factors, 1),
     }
 
 

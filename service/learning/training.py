@@ -7,6 +7,7 @@ problem`` before anything is trained, so a bad file never yields a half-informed
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -110,7 +111,9 @@ def train_model(
         if cross_validation:
             if progress is not None:
                 progress("cross-validation", 0, 1)
-            report = cross_validate(data.tasksets, data.demos, model, config, folds)
+            # the folds' models only order their held-out parts: no posteriors for questions
+            orders_only = replace(config, posteriors=False)
+            report = cross_validate(data.tasksets, data.demos, model, orders_only, folds)
             model.training["cross_validation"] = report
             if progress is not None:
                 progress("cross-validation", 1, 1)
