@@ -9,16 +9,21 @@ import socket
 import sys
 from collections.abc import Iterator
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import pytest
-from coaloracle import build_coal_oracle, oracle_free
 from systempkgs import missing
 
 from robots import EXAMPLE_CELLS as CELLS
-from robots.cell import Cell, load_cell
-from robots.collision import CollisionWorld
-from robots.robot import Robot, load_robot
 
+if TYPE_CHECKING:
+    from robots.cell import Cell
+    from robots.collision import CollisionWorld
+    from robots.robot import Robot
+
+# The fixtures import the robot stack (pinocchio, coal, trimesh, scipy) when a test first asks
+# for them: `make test`'s controller process loads this file too, before it starts the
+# workers, and runs no test (2 s of imports there delayed every worker's start).
 TESTS = Path(__file__).parent
 
 # `make test` runs the suite on both cores with pytest-xdist's loadgroup: a unit runs on one
@@ -35,22 +40,31 @@ SHARED = {
         "grpc/test_grpc_grpcurl.py",
     ),
 }
-# The units over 90 s of the table of 23 Dec 2026 (a loaded machine), less the soak (15 s
-# since) and test_kinematics.py (its IK round trips halved: 29 CPU s before, measured alone).
+# The units longest first: seconds estimated from the idle full run at 9bf0ccc (its 30
+# slowest durations), then the slow units of the table of 23 Dec (loaded) without a figure
+# there; the rest follow in collection order. The deployment first of all: one test of 43 s,
+# much of it waiting on its replicas and nginx, which must not start late.
 LONGEST_FIRST = (
-    "test_observation.py",
-    "test_learning_cli.py",
+    "deploy/test_scaled_deployment.py",  # 44
+    "test_learning_cli.py",  # 62
+    "test_observation.py",  # 25
+    "store/test_store_processes.py",  # 25
+    "sequencing/test_decoding.py",  # 21
+    "grpc/test_api_snippets.py",  # 20
+    "sequencing/test_preferences.py",  # 18
+    "grpc/test_grpc_soak.py",  # 17
+    "store/test_store_corrections.py",  # 16
     "grpc/test_grpc_admission.py",
-    "store/test_store_processes.py",
     "test_review_page.py",
     "grpc-shipped-server",
     "grpc/test_grpc_operations.py",
-    "deploy/test_scaled_deployment.py",
-    "grpc/test_grpc_store_down.py",
-    "grpc/test_api_snippets.py",
-    "grpc/test_grpc_limits.py",
     "test_views.py",
+    "grpc/test_grpc_store_down.py",
+    "grpc/test_grpc_limits.py",
     "grpc/test_grpc_serve.py",
+    "grpc/test_grpc_store.py",
+    "test_demo.py",
+    "test_view_browser.py",
 )
 
 
@@ -73,38 +87,52 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
 
 @pytest.fixture(scope="session")
 def ur5_cell() -> Cell:
+    from robots.cell import load_cell
+
     return load_cell(CELLS / "ur5-drill-plate.yaml")
 
 
 @pytest.fixture(scope="session")
 def panda_cell() -> Cell:
+    from robots.cell import load_cell
+
     return load_cell(CELLS / "panda-layup-mold.yaml")
 
 
 @pytest.fixture(scope="session")
 def ur5(ur5_cell: Cell) -> Robot:
+    from robots.robot import load_robot
+
     return load_robot(ur5_cell)
 
 
 @pytest.fixture(scope="session")
 def panda(panda_cell: Cell) -> Robot:
+    from robots.robot import load_robot
+
     return load_robot(panda_cell)
 
 
 @pytest.fixture(scope="session")
 def ur5_world(ur5: Robot, ur5_cell: Cell) -> CollisionWorld:
+    from robots.collision import CollisionWorld
+
     return CollisionWorld.for_cell(ur5, ur5_cell, "drill-5")
 
 
 @pytest.fixture(scope="session")
 def coal_oracle():
     """build(robot, cell, tool, include_hidden) -> a pinocchio GeometryModel with pairs."""
+    from coaloracle import build_coal_oracle
+
     return build_coal_oracle
 
 
 @pytest.fixture(scope="session")
 def coal_free():
     """free(robot, geometry_model, qs) -> bool mask from the oracle."""
+    from coaloracle import oracle_free
+
     return oracle_free
 
 
