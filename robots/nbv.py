@@ -11,8 +11,13 @@ seeds), moves from the current configuration (random at several spreads, and one
 at a time: a wrist turning in place, the arm swung aside so that the fixed cameras see
 where it stood and behind it), and the nodes of a tree explored from the current
 configuration in short straight steps through known-free space (`explore`: where the arm
-stands in its own shadow the moves open to it are a narrow pocket random draws seldom hit).
-Only configurations free in the conservative model (known-free space) are candidates.
+stands in its own shadow the moves open to it are a narrow pocket random draws seldom hit;
+given the blocked motion's goal, part of its draws grow toward it, and the nodes nearest
+the goal, the known-free frontier toward it, are candidates too, the camera aimed from the
+nearest). Only configurations free in the conservative model (known-free space) are
+candidates. Scouts (`draw_scouts`) are drawn over the whole joint range and need only be
+free in the optimistic model: what blocks a goal beside the base or behind the arm is
+often seen only from far in joint space, and the views before open the way there.
 
 Each is scored by what every camera would see with the robot standing there (every stop
 captures with every camera, the fixed ones too): one ray per voxel of the regions, from the
@@ -38,7 +43,7 @@ import trimesh
 
 from robots.cell import Cell, DepthSensor
 from robots.collision import CollisionWorld
-from robots.motion import densify
+from robots.motion import densify, path_is_free
 from robots.observation import Observation
 from robots.robot import Robot
 from robots.sensors import camera_rays, sensor_pose
@@ -55,6 +60,10 @@ JOINT_MOVES = (-1.0, -0.5, -0.2, 0.2, 0.5, 1.0)  # rad: one joint alone
 SCORED = 80  # known-free candidates scored, the nearest first
 EXPLORE_DRAWS = 150  # draws growing the tree of known-free moves from the robot's configuration
 EXPLORE_STEP = 0.15  # rad: the tree's longest edge (largest joint move, checked every resolution)
+TOWARD = 0.2  # share of the tree's draws aimed at the blocked motion's goal
+TOWARD_SCORED = 20  # tree nodes nearest the goal scored beside the SCORED nearest the robot
+SCOUT_SAMPLES = 300  # configurations over the whole joint range a scout view is drawn from
+SCOUT_AIMS = 4  # random starts over the joint range the camera is aimed from, for a scout
 RAY_VOXELS = 400  # region voxels a camera's rays are cast to (a random subset beyond)
 SURFACE_SPACING = 0.01  # m between the sample points of a robot body's surface
 OCCLUDER_REACH = 0.6  # m beyond the voxel grid a robot link still hides voxels from a camera
@@ -337,9 +346,11 @@ def _aimed(
     targets: np.ndarray,
     q_now: np.ndarray,
     rng: np.random.Generator,
+    count: int = AIM_STARTS,
 ) -> list[np.ndarray]:
-    """Configurations aiming a mounted camera at one of ``targets`` from each distance."""
-    about = q_now + rng.normal(0.0, AIM_SPREAD, (AIM_STARTS - 1, robot.nq))
+    """Configurations aiming a mounted camera at one of ``targets`` from each distance,
+    from ``q_now`` and ``count`` - 1 random starts about it."""
+    about = q_now + rng.normal(0.0, AIM_SPREAD, (count - 1, robot.nq))
     starts = [q_now, *np.clip(about, robot.lower, robot.upper)]
     found = []
     for sensor in mounted:
@@ -373,6 +384,7 @@ def explore(
     rng: np.random.Generator,
     resolution: float,
     draws: int = EXPLORE_DRAWS,
+    toward: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Configurations reached from ``q_now`` through ``world``'s free space in straight
     steps of at most EXPLORE_STEP (a rapidly-exploring tree: each draw, a random
@@ -381,13 +393,17 @@ def explore(
     narrow pocket a random draw seldom hits: the tree walks out along it."""
     robot = world.robot
     nodes, parents = [np.asarray(q_now, dtype=float)], [-1]
+    goals = np.zeros((0, robot.nq)) if toward is None else np.atleast_2d(toward)
     for _ in range(draws):
-        if rng.random() < 0.3:
-            toward = rng.uniform(robot.lower, robot.upper)
+        draw = rng.random()
+        if len(goals) and draw < TOWARD:
+            target = goals[rng.integers(len(goals))]
+        elif draw < (TOWARD if len(goals) else 0.0) + 0.3:
+            target = rng.uniform(robot.lower, robot.upper)
         else:
-            toward = nodes[rng.integers(len(nodes))] + rng.normal(0.0, 2 * EXPLORE_STEP, robot.nq)
-        near = int(np.argmin(np.linalg.norm(np.array(nodes) - toward, axis=1)))
-        step = toward - nodes[near]
+            target = nodes[rng.integers(len(nodes))] + rng.normal(0.0, 2 * EXPLORE_STEP, robot.nq)
+        near = int(np.argmin(np.linalg.norm(np.array(nodes) - target, axis=1)))
+        step = target - nodes[near]
         step *= min(1.0, EXPLORE_STEP / max(float(np.max(np.abs(step))), 1e-12))
         new = np.clip(nodes[near] + step, robot.lower, robot.upper)
         edge = densify(np.array([nodes[near], new]), resolution)[1:]
@@ -423,23 +439,66 @@ def draw_views(
     q_now: np.ndarray,
     rng: np.random.Generator,
     resolution: float,
+    toward: np.ndarray | None = None,
 ) -> Drawn:
     """Up to SCORED configurations free in ``world``, nearest ``q_now`` first (the cheapest
     to reach): a mounted camera aimed at ``region`` (`_aimed`), moves (`_moves`) and the
-    nodes of a tree explored from ``q_now`` (`explore`, with the way there). Drawn once,
-    they are ranked for every set of regions a view is then chosen for (`rank_views`).
-    Without a camera on the robot: none."""
+    nodes of a tree explored from ``q_now`` (`explore`, with the way there); and, given the
+    blocked motion's goals ``toward``, the TOWARD_SCORED tree nodes nearest them and the
+    camera aimed from the nearest (the known-free frontier toward the goal looks at what
+    blocks the way on from there). Drawn once, they are ranked for every set of regions a
+    view is then chosen for (`rank_views`). Without a camera on the robot: none."""
     mounted = [s for s in cell.sensors if s.mount is not None]
     if not mounted or not region.any():
         return Drawn(np.zeros((0, robot.nq)), [])
     targets = aim_points(region, observation)
     configs = np.array([*_aimed(robot, mounted, targets, q_now, rng), *_moves(robot, q_now, rng)])
     configs = configs[world.valid_mask(configs)]
-    nodes, parents = explore(world, q_now, rng, resolution)
+    nodes, parents = explore(world, q_now, rng, resolution, toward=toward)
     paths = [None] * len(configs) + [tree_path(nodes, parents, k) for k in range(1, len(nodes))]
     configs = np.vstack([configs, nodes[1:]])
-    nearest = np.argsort(np.linalg.norm(configs - q_now, axis=1), kind="stable")[:SCORED]
-    return Drawn(configs[nearest], [paths[k] for k in nearest])
+    order = list(np.argsort(np.linalg.norm(configs - q_now, axis=1), kind="stable")[:SCORED])
+    if toward is not None and len(nodes) > 1:
+        goals = np.atleast_2d(toward)
+        gap = np.min(np.linalg.norm(nodes[1:, None] - goals[None], axis=2), axis=1)
+        frontier = np.argsort(gap, kind="stable")
+        tree = len(configs) - len(nodes) + 1  # index of the tree's first node in configs
+        order += [tree + k for k in frontier[:TOWARD_SCORED] if tree + k not in order]
+        edge = frontier[0] + 1  # the nearest node: aimed from, reached along the tree
+        for q in _aimed(robot, mounted, targets, nodes[edge], rng, count=1):
+            if path_is_free(world, np.array([nodes[edge], q]), resolution):
+                configs = np.vstack([configs, q])
+                paths.append(np.vstack([tree_path(nodes, parents, edge), q]))
+                order.append(len(configs) - 1)
+    return Drawn(configs[order], [paths[k] for k in order])
+
+
+def draw_scouts(
+    robot: Robot,
+    cell: Cell,
+    world: CollisionWorld,
+    observation: Observation,
+    region: np.ndarray,
+    rng: np.random.Generator,
+) -> Drawn:
+    """Configurations over the whole joint range free in ``world`` (the optimistic one:
+    unseen space free), random and a mounted camera aimed at ``region`` from random starts:
+    what blocks a goal beside the base or behind the arm is often seen only with the arm
+    far from where it stands (the elbow flipped, the wrist turned over); such a scout view
+    is reached, if at all, through space other views open first. No ways there."""
+    mounted = [s for s in cell.sensors if s.mount is not None]
+    if not mounted or not region.any():
+        return Drawn(np.zeros((0, robot.nq)), [])
+    targets = aim_points(region, observation)
+    aimed = [
+        q
+        for start in rng.uniform(robot.lower, robot.upper, (SCOUT_AIMS, robot.nq))
+        for q in _aimed(robot, mounted, targets, start, rng, count=1)
+    ]
+    spread = rng.uniform(robot.lower, robot.upper, (SCOUT_SAMPLES, robot.nq))
+    configs = np.array([*aimed, *spread])
+    configs = configs[world.valid_mask(configs)]
+    return Drawn(configs, [None] * len(configs))
 
 
 def rank_views(

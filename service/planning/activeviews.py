@@ -11,10 +11,13 @@ the cameras would see most of the best region (aimed, moved, and the nodes of a 
 explored through known-free space), and the best one reachable through known-free space
 (straight, along the explored tree, or planned in the conservative model; certified, timed
 and re-checked as every motion) is added to the plan as a view segment. Where none is
-expected to see the regions well (WEAK), the view is chosen for them and for the robot's
-own surroundings too (the unseen voxels within SHADOW voxels of its bodies): standing in its
-shadow the robot can hardly move, and a view of where it stands, the fixed cameras looking
-past it once it has moved aside, widens the known-free space the next view is taken from.
+expected to see the regions well (WEAK), the view is chosen for them and for what widens the
+known-free space the next view is taken from: the robot's own surroundings (the unseen
+voxels within SHADOW voxels of its bodies: standing in its shadow the robot can hardly move,
+and a view of where it stands, the fixed cameras looking past it once it has moved aside,
+opens them), and the stretch of unseen space where the optimistic way to a scout view
+first meets it (a configuration anywhere the optimistic model allows from which the
+cameras would see the regions well: views in a chain walk the known-free space out to it).
 Each view ends at rest for ``CAPTURE_TIME`` while the
 cameras capture: the mounted ones from there, the fixed ones with the robot now standing
 there (its own shadow moves with it). Everything it chooses from is the planner's own model:
@@ -28,7 +31,6 @@ has not seen).
 from __future__ import annotations
 
 import dataclasses
-import itertools
 import time
 from collections import Counter
 from collections.abc import Iterable, Iterator, Mapping
@@ -42,7 +44,15 @@ from robots.cell import Annotation, Cell
 from robots.collision import CollisionWorld
 from robots.kinematics import IKSolver, task_target
 from robots.motion import MotionStatus, densify, path_is_certified, path_is_free, plan_motion
-from robots.nbv import BodySamples, Drawn, View, Visibility, draw_views, rank_views
+from robots.nbv import (
+    BodySamples,
+    Drawn,
+    View,
+    Visibility,
+    draw_scouts,
+    draw_views,
+    rank_views,
+)
 from robots.observation import (
     UNKNOWN,
     Observation,
@@ -62,12 +72,14 @@ STALLED_PER_BLOCK = 3  # views in a row that revealed little, for one blocked mo
 STALLED = 0.05  # a view revealed little: under this share of each blocked group's unseen voxels
 CAPTURE_TIME = 0.2  # s at rest at a view while the cameras capture
 REACH_TRIES = 4  # best views tried in turn until one is reachable through known-free space
-REDRAWS = 1  # draws of candidate views after the first before a blocked motion has no view
+WIDEN_TRIES = 3  # scout views and draws of widening views before a blocked motion has no view
 REGION_STEP = 0.05  # rad between the configurations whose bodies make the blocked region
 NEW_VIEW = 0.05  # rad: a view this close (every joint) to one taken would see the same again
 SOLUTIONS = 4  # IK solutions of a blocked task whose approaches are looked at
 # Tuned by hand (issue 28 item 2), see docs/benchmarks/views.md for on which problems:
 WEAK = 0.1  # a view expected to see less of its blocked motions' regions: widen known-free first
+SCOUT_STEPS = 10  # configurations (REGION_STEP apart) of a scout's way, from where it first meets
+# unseen space, whose unseen voxels a widening view looks at (every other try: the whole way's)
 SHADOW = 3  # voxels about the robot's bodies whose unseen ones a widening view looks at
 
 
@@ -151,7 +163,7 @@ class ActiveViews:
             return False
         began = (time.perf_counter(), time.process_time())
         if self._unseen_only(builder.tool, goal):  # no way around an unseen goal: it first
-            return self._look(builder, [[goal[None]]], reason, began)
+            return self._look(builder, [[goal[None]]], reason, began, goal[None])
         world = self._optimistic(builder.tool)
         straight = np.array([builder.q, goal])
         ways = [densify(straight, REGION_STEP)]
@@ -163,7 +175,7 @@ class ActiveViews:
                 way.status is not MotionStatus.NO_SOLUTION
             ):  # an end meets the known: no view helps
                 return False
-        return self._look(builder, [ways], reason, began)
+        return self._look(builder, [ways], reason, began, goal[None])
 
     def _unseen_only(self, tool: str, q: np.ndarray) -> bool:
         """Whether ``q`` is refused, and only for unknown space: the optimistic model, the
@@ -195,7 +207,8 @@ class ActiveViews:
                 groups.append(paths)
         if not groups:
             return False
-        return self._look(builder, groups, reason, began)
+        goals = np.array([p[0] for g in groups for p in g])
+        return self._look(builder, groups, reason, began, goals)
 
     def _allowed(self, reason: str) -> bool:
         if len(self.taken) >= self.budget:
@@ -206,10 +219,16 @@ class ActiveViews:
         return self._optimistic_worlds[tool]
 
     def _look(
-        self, builder, ways: list[list[np.ndarray]], reason: str, began: tuple[float, float]
+        self,
+        builder,
+        ways: list[list[np.ndarray]],
+        reason: str,
+        began: tuple[float, float],
+        goals: np.ndarray,
     ) -> bool:
         """Choose a view of what the ``ways`` (per blocked motion or task, the configurations
-        of each alternative) would sweep, go there, capture, rebuild."""
+        of each alternative) would sweep, go there, capture, rebuild. ``goals``: where the
+        blocked motions end (the known-free tree the views are drawn from grows toward them)."""
         groups = [[self.blocked_region(builder.tool, configs) for configs in g] for g in ways]
         groups = [[r for r in g if r.any()] for g in groups]
         groups = [g for g in groups if g]
@@ -217,14 +236,22 @@ class ActiveViews:
             return False
         world = self.worlds[builder.tool]
         name = f"view:{len(self.taken) + 1}"
-        drawn = self._draw(world, builder.q, groups)
+        drawn = self._draw(world, builder.q, groups, goals)
         view = self._go_to_view(builder, world, groups, name, [drawn], least=WEAK)
-        if view is None:  # nothing seen well from known-free space: widen it first
+        if view is None:
             shadow = self._surroundings(builder.tool, builder.q)
-            groups = [*groups, [shadow]] if shadow.any() else groups
-            redrawn = (self._draw(world, builder.q, groups) for _ in range(REDRAWS))
-            draws = itertools.chain([drawn], redrawn)  # drawn again only where needed
-            view = self._go_to_view(builder, world, groups, name, draws)
+        for attempt in range(WIDEN_TRIES if view is None else 0):
+            # Nothing seen well from known-free space: widen it first, toward a scout view
+            # (each try draws its own, and candidates again).
+            stretch = SCOUT_STEPS if attempt % 2 == 0 else None  # then the whole way
+            scout, toward = self._scout(builder.tool, builder.q, groups, stretch)
+            wide = [*groups, *([r] for r in (shadow, scout) if r.any())]
+            redrawn = self._draw(world, builder.q, wide, np.vstack([goals, toward]))
+            draws = [drawn, redrawn] if attempt == 0 else [redrawn]
+            view = self._go_to_view(builder, world, wide, name, draws)
+            if view is not None:
+                groups = wide
+                break
         if view is None:
             self._stalled[reason] = STALLED_PER_BLOCK  # no reachable view: nothing more to try
             self.gave_up[reason] = "no view reachable through known-free space"
@@ -292,6 +319,37 @@ class ActiveViews:
             self._samples[tool] = BodySamples(self.worlds[tool])
         return self._samples[tool].voxels(q, self.observation, slack=SHADOW) & self.unseen
 
+    def _scout(
+        self, tool: str, q: np.ndarray, groups: list[list[np.ndarray]], stretch: int | None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The unseen voxels on the optimistic model's way from ``q`` to a scout view (the
+        best of the blocked regions from anywhere the optimistic model allows, out of reach
+        through known-free space), and the scout's configuration (none: no rows). A view of
+        them opens the way toward it, and the view after may be taken from nearer (views in
+        a chain). ``stretch``: only those of so many configurations (REGION_STEP apart) from
+        where the way first meets unseen space (None: the whole way's); the nearest stretch
+        is the one the next move needs, the whole way may hold more that one view sees."""
+        world = self._optimistic(tool)
+        region = np.logical_or.reduce([r for g in groups for r in g])
+        drawn = draw_scouts(self.robot, self.cell, world, self.observation, region, self._rng)
+        ranked = rank_views(self.robot, self.cell, self._visibility(tool, groups), drawn, q)
+        none = (np.zeros(self.observation.shape, dtype=bool), np.zeros((0, len(q))))
+        if not ranked or ranked[0].score <= WEAK:
+            return none
+        goal = ranked[0].q
+        way = np.array([q, goal])
+        if not path_is_free(world, way, self.options.motion.resolution):
+            motion = plan_motion(world, q, goal, self.options.motion)
+            if not motion.ok or motion.path is None:
+                return none
+            way = motion.path
+        configs = densify(way, REGION_STEP)
+        for k, config in enumerate(configs):  # where the way first meets the unseen on
+            if self.blocked_region(tool, config[None]).any():
+                end = None if stretch is None else k + stretch
+                return self.blocked_region(tool, configs[k:end]), goal[None]
+        return none
+
     def _visibility(self, tool: str, groups: list[list[np.ndarray]]) -> Visibility:
         return Visibility(
             self.cell,
@@ -348,11 +406,17 @@ class ActiveViews:
                 return view
         return None
 
-    def _draw(self, world: CollisionWorld, q: np.ndarray, groups: list[list[np.ndarray]]) -> Drawn:
+    def _draw(
+        self,
+        world: CollisionWorld,
+        q: np.ndarray,
+        groups: list[list[np.ndarray]],
+        goals: np.ndarray,
+    ) -> Drawn:
         region = np.logical_or.reduce([r for g in groups for r in g])
         resolution = self.options.motion.resolution
         return draw_views(
-            self.robot, self.cell, world, self.observation, region, q, self._rng, resolution
+            self.robot, self.cell, world, self.observation, region, q, self._rng, resolution, goals
         )
 
     def _way(self, world: CollisionWorld, q: np.ndarray, view: View) -> np.ndarray | None:
