@@ -3,17 +3,22 @@
 An order's first task decides much of the rest (a row-by-row order begun at the wrong corner
 is wrong at every position), and there is one first step a demo, so it has its own small
 model rather than one step among many of the step model. It is a conditional logit over the
-allowed tasks at the first step, on columns built from each quantity's first-task value
-q_a (`first:<q>`): the value itself, whether it is the highest or the lowest of the allowed
-tasks (`top:<q>`, `bottom:<q>`: "start at the highest curvature", ties then broken by the
-other columns), and the nearness to each corner of the part's x-y extent in scaled
-in metres (`datum:<corner>`: "start at the lower left corner"). An L1
-path keeps it sparse. Beside the path, a decision list of at most two columns ("the highest
-curvature, then the nearest to the lower left corner"), fitted by counting first tasks
-right: with one first step a part, a handful of examples picks one column more reliably
-than it weighs many. The path's strength or the list is chosen by leave-one-part-out
-first-task hits (`families`); the list is kept as weights (the second key's small enough
-to break only the first's ties), so a model file holds either the same way.
+allowed tasks at the first step, on columns built from *sources*: each quantity's first-task
+value q_a (`first:<q>`) and the task's coordinate along the long and the short side of the
+part's x-y bounding box (`value:@long-side`, `value:@short-side`: the part's own frame, so
+"the low end of the long side" transfers between parts turned either way). Per source: the
+value itself, whether it is the highest or the lowest of the allowed tasks (`top:`,
+`bottom:`: "start at the highest curvature"), and whether it lies in the band at either
+extreme (`upper:`, `lower:`: within BAND_SHARE of the allowed tasks' range of a quantity, or
+within half the part's pitch of a side's extreme: "in the first column", "among the least
+open tasks"); beside them the nearness to each corner of the bounding box in metres
+(`datum:<corner>`: "start at the lower left corner"). An L1 path keeps it sparse. Beside the
+path, a decision list of at most two columns ("in the first column, then the nearest to the
+lower left corner"), fitted by counting first tasks right: with one first step a part, a
+handful of examples picks one column more reliably than it weighs many. The path's strength
+or the list is chosen by leave-one-part-out first-task hits (`families`); the list is kept
+as weights (the second key's small enough to break only the first's ties), so a model file
+holds either the same way.
 """
 
 from __future__ import annotations
@@ -36,12 +41,21 @@ TIE = 1e-9
 SECOND_KEY = 1e-6  # a decision list's second key as a weight: it breaks the first's ties only
 
 
+SIDES = ("@long-side", "@short-side")
+KINDS = ("top", "bottom", "upper", "lower")  # the columns of a source beside its value
+BAND_SHARE = 0.2  # a quantity's band at an extreme: this share of the allowed tasks' range
+BAND_PITCHES = 0.5  # a side's band at an extreme: this many pitches (a row, not the next)
+
+
 def start_names(first: Sequence[str]) -> tuple[str, ...]:
-    """The start model's columns built from the `first:<q>` features named."""
+    """The start model's columns built from the `first:<q>` features named, the sides and
+    the corners."""
     names: list[str] = []
-    for name in first:
-        q = name.partition(":")[2]
-        names += [name, f"top:{q}", f"bottom:{q}"]
+    for source, value in [
+        *((n.partition(":")[2], n) for n in first),
+        *((s, f"value:{s}") for s in SIDES),
+    ]:
+        names += [value, *(f"{kind}:{source}" for kind in KINDS)]
     return (*names, *(f"datum:{c}" for c in CORNERS))
 
 
@@ -58,14 +72,51 @@ def datums(taskset: TaskSet) -> np.ndarray:
     return np.stack(cols, axis=1)
 
 
-def start_columns(values: np.ndarray, datum: np.ndarray, first: Sequence[str]) -> np.ndarray:
+def sides(taskset: TaskSet) -> tuple[np.ndarray, np.ndarray]:
+    """(N, 2) each task's coordinate along the long and the short side of the tasks' x-y
+    bounding box (x first on a square box), 0 at its low end and 1 at its high end; and (2,)
+    the side bands' widths on that scale (BAND_PITCHES of the part's pitch, the median
+    distance from a task to its nearest other)."""
+    xy = taskset.positions[:, :2]
+    low, high = xy.min(axis=0), xy.max(axis=0)
+    long = 0 if high[0] - low[0] >= high[1] - low[1] else 1
+    span = (high - low)[[long, 1 - long]]
+    coords = np.divide(xy - low, high - low, out=np.zeros_like(xy), where=high > low)
+    if len(xy) < 2:
+        return coords[:, [long, 1 - long]], np.zeros(2)
+    d = np.linalg.norm(xy[:, None] - xy[None], axis=2)
+    np.fill_diagonal(d, np.inf)
+    pitch = float(np.median(d.min(axis=1)))
+    band = np.divide(BAND_PITCHES * pitch, span, out=np.zeros(2), where=span > 0)
+    return coords[:, [long, 1 - long]], band
+
+
+def _source_columns(v: np.ndarray, band: float) -> list[np.ndarray]:
+    """A source's columns over one first step's candidates: value, top, bottom, upper and
+    lower band (`band` wide, in the value's units)."""
+    high, low = v.max(), v.min()
+    return [
+        v,
+        (v >= high - TIE).astype(float),
+        (v <= low + TIE).astype(float),
+        (v >= high - band - TIE).astype(float),
+        (v <= low + band + TIE).astype(float),
+    ]
+
+
+def start_columns(
+    values: np.ndarray, side: np.ndarray, band: np.ndarray, datum: np.ndarray
+) -> np.ndarray:  # fmt: skip
     """(C, S) start columns of one first step's C candidates from their (C, Q) first-task
-    values of the `first` features (0 where missing) and their (C, 4) `datums`."""
-    cols = []
-    for j in range(len(first)):
+    values of the `first` features (0 where missing), their (C, 2) `sides` coordinates with
+    the sides' band widths, and their (C, 4) `datums`."""
+    cols: list[np.ndarray] = []
+    for j in range(values.shape[1]):
         v = values[:, j]
-        cols += [v, (v >= v.max() - TIE).astype(float), (v <= v.min() + TIE).astype(float)]
-    return np.concatenate([np.stack(cols, axis=1).reshape(len(values), -1), datum], axis=1)
+        cols += _source_columns(v, BAND_SHARE * (v.max() - v.min()))
+    for j in range(side.shape[1]):
+        cols += _source_columns(side[:, j], float(band[j]))
+    return np.concatenate([np.stack(cols, axis=1), datum], axis=1)
 
 
 def _first_rows(taskset: TaskSet, first: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
@@ -73,7 +124,8 @@ def _first_rows(taskset: TaskSet, first: tuple[str, ...]) -> tuple[np.ndarray, n
     part = compile_part(taskset, FeatureSpec(first))
     x, ok = candidate_rows(part, start(part, 1), History.empty(1), ())
     allowed = np.flatnonzero(ok[0])
-    return allowed, start_columns(x[0, allowed], datums(taskset)[allowed], first)
+    side, band = sides(taskset)
+    return allowed, start_columns(x[0, allowed], side[allowed], band, datums(taskset)[allowed])
 
 
 class StartData:
@@ -105,12 +157,14 @@ class StartData:
 
     @property
     def choices(self) -> int:
-        """How many start models the folds compare: the path's strengths, then the list."""
+        """How many start models the folds compare: the list, then the path's strengths (the
+        folds take the first of those equally right: with a handful of first steps, two
+        columns that fit are likelier to transfer than a weighing of many that fit as well)."""
         return len(self.path) + 1
 
     def fit_at(self, keys: Sequence[str], i: int) -> np.ndarray:
         """The i-th start model (`choices`) fitted on the first steps of `keys`."""
-        return self.fit(keys, float(self.path[i])) if i < len(self.path) else self.fit_list(keys)
+        return self.fit_list(keys) if i == 0 else self.fit(keys, float(self.path[i - 1]))
 
     def fit_list(self, keys: Sequence[str]) -> np.ndarray:
         """(S,) the decision list (module doc) with the most first tasks right on `keys`, as
@@ -166,16 +220,16 @@ class StartData:
 
     def record(self, w: np.ndarray, chosen: int, cv: Sequence[float]) -> dict[str, Any] | None:
         """training.decoding.start: the nonzero weights, what they are built from, which
-        of the `choices` they are and the CV of each (the path's, then the list's)."""
+        of the `choices` they are and the CV of each (the list's, then the path's)."""
         weights = {n: float(v) for n, v in zip(self.names, w, strict=True) if v}
         if not weights:
             return None
-        on_path = chosen < len(self.path)
+        on_path = chosen > 0
         return {
             "first": list(self.first),
             "weights": weights,
             "kind": "L1 path" if on_path else "decision list",
-            "strength": float(self.path[chosen]) if on_path else 0.0,
+            "strength": float(self.path[chosen - 1]) if on_path else 0.0,
             "path": [float(s) for s in self.path],
             "cv_first_task": [float(v) for v in cv],
         }

@@ -1,0 +1,89 @@
+"""The start model's columns: the part's own frame (long and short side), the bands at a
+source's extremes, and the decision list that reads them on parts turned either way."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sequencing import TaskSet
+from sequencing.start import StartData, sides, start_names, start_task
+
+
+def _holes(part_id: str, xy: np.ndarray) -> TaskSet:
+    n = len(xy)
+    return TaskSet(
+        part_id=part_id,
+        ids=tuple(f"h{i}" for i in range(n)),
+        positions=np.column_stack([xy, np.zeros(n)]),
+        normals=np.tile([0.0, 0.0, 1.0], (n, 1)),
+        tools=("drill",) * n,
+        kinds=("drill",) * n,
+        adjacency=np.zeros((n, n), dtype=bool),
+        precedence=np.zeros((n, n), dtype=bool),
+    )
+
+
+def _short_first_column(part_id: str, cols: int, rows: int, missing: int, turned: bool) -> TaskSet:
+    """A cols × rows grid of unit pitch, long along x (along y when `turned`), whose first
+    column (lowest along the long side) lacks its `missing` lowest holes: the task nearest
+    the box's lower left corner is then in the second column, not the first."""
+    c, r = np.divmod(np.arange(cols * rows), rows)
+    keep = ~((c == 0) & (r < missing))
+    xy = np.column_stack([c, r])[keep].astype(float)
+    return _holes(part_id, xy[:, ::-1] if turned else xy)
+
+
+def _first_column_lowest(ts: TaskSet) -> int:
+    """The demonstrator: the first column along the long side, its lowest hole across."""
+    coords, _ = sides(ts)
+    column = np.flatnonzero(coords[:, 0] <= coords[:, 0].min() + 1e-9)
+    return int(column[np.argmin(coords[column, 1])])
+
+
+def test_sides_are_the_boxs_long_and_short_side_whichever_way_the_part_is_turned():
+    ts = _short_first_column("a", 6, 3, 0, turned=False)
+    coords, band = sides(ts)
+    turned, turned_band = sides(_short_first_column("b", 6, 3, 0, turned=True))
+    np.testing.assert_allclose(coords, turned)  # the same holes in the part's own frame
+    np.testing.assert_allclose(band, turned_band)
+    # half a unit pitch on sides of 5 and 2 pitches
+    np.testing.assert_allclose(band, [0.5 / 5, 0.5 / 2])
+    assert coords[:, 0].max() == 1.0 and coords[:, 1].max() == 1.0
+
+
+def test_the_start_learns_the_first_column_along_the_long_side_on_parts_turned_either_way():
+    shapes = ((5, 4, 1), (6, 5, 3), (7, 6, 2), (8, 4, 3), (6, 3, 2))  # cols, rows, missing
+    parts = [
+        _short_first_column(f"p{k}", c, r, m, turned=k % 2 == 1)
+        for k, (c, r, m) in enumerate(shapes)
+    ]
+    demos = {ts.part_id: np.array([[_first_column_lowest(ts)]]) for ts in parts}
+    data = StartData(parts, demos, list(demos), ["@x", "@y"])
+    w = data.fit_list(list(demos))
+    assert data.hits(list(demos), w) == (5.0, 5)
+    record = data.record(w, 0, [0.0] * data.choices)
+    assert record is not None and record["kind"] == "decision list"
+    assert set(record["weights"]) <= set(start_names(record["first"]))
+    # neither the corner nearest the box's origin nor x or y alone: the long side's band
+    for k, turned in ((7, False), (8, True)):
+        held = _short_first_column(f"h{k}", k, 5, 2, turned)
+        assert start_task(record, held) == _first_column_lowest(held)
+        xy = held.positions[:, :2]
+        assert int(np.argmin(np.linalg.norm(xy - xy.min(axis=0), axis=1))) != start_task(
+            record, held
+        )
+
+
+def test_a_band_holds_the_tasks_within_its_width_of_the_extreme_and_a_lone_task_is_its_own():
+    from sequencing.start import start_columns
+
+    values = np.array([[0.0], [0.2], [0.5], [1.0]])
+    side = np.zeros((4, 2))
+    cols = start_columns(values, side, np.zeros(2), np.zeros((4, 4)))
+    names = start_names(["first:q"])
+    col = dict(zip(names, cols.T, strict=True))
+    np.testing.assert_array_equal(col["lower:q"], [1, 1, 0, 0])  # within a fifth of the range
+    np.testing.assert_array_equal(col["upper:q"], [0, 0, 0, 1])
+    np.testing.assert_array_equal(col["bottom:q"], [1, 0, 0, 0])
+    lone = start_columns(values[:1], side[:1], np.zeros(2), np.zeros((1, 4)))
+    assert lone[0, names.index("top:q")] == lone[0, names.index("upper:q")] == 1.0
