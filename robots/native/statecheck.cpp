@@ -1,5 +1,7 @@
-// Collision checks of robot configurations in C++: forward kinematics, a box broad phase and
-// coal's narrow phase, with no Python call per state or per pair; the segment certificate
+// Collision checks of robot configurations in C++: forward kinematics, a box broad phase (per
+// robot body a tree of the fixed environment's boxes, built once: a state visits the few
+// pairs whose boxes meet, not the hundreds of a cluttered cell) and coal's narrow phase,
+// with no Python call per state or per pair; the segment certificate
 // of robots/certify.py (the same bounds, the same bisection) on coal's distances; and
 // robots.motion's default planner, RRT-Connect with its shortcuts, on those checks.
 //
@@ -261,6 +263,87 @@ struct SphereTree {
       stack[top++] = n.right;
     }
     return true;
+  }
+};
+
+// Fixed world-aligned boxes (the environment's, which never move) in a tree, each leaf an
+// item (a pair index): which items' boxes a query box comes within ``pad`` of, without
+// testing them all. A node's box is the exact union of its items' (no growth: a node that
+// a query box clears by the pad, each of its items' boxes clears too, in floating point).
+struct BoxTree {
+  static constexpr int kLeaf = 2;
+  struct Node {
+    Vec3 lo, hi;
+    int left = -1, right = -1;  // children; -1 for a leaf
+    int first = 0, count = 0;   // a leaf's items: items[first, first + count)
+  };
+  struct Item {
+    Vec3 lo, hi;
+    int id;
+  };
+  std::vector<Item> items;  // in leaf order
+  std::vector<Node> nodes;  // nodes[0] the root (none for no items)
+
+  BoxTree() = default;
+  explicit BoxTree(std::vector<Item> all) : items(std::move(all)) {
+    if (!items.empty()) split(0, static_cast<int>(items.size()));
+  }
+
+  // The node of items [first, first + count), split at the median of the box centres along
+  // their widest spread; returns its index.
+  int split(int first, int count) {
+    int index = static_cast<int>(nodes.size());
+    nodes.emplace_back();
+    Vec3 lo = items[first].lo, hi = items[first].hi;
+    Vec3 clo = Vec3::Constant(std::numeric_limits<double>::infinity()), chi = -clo;
+    for (int i = first; i < first + count; ++i) {
+      lo = lo.cwiseMin(items[i].lo);
+      hi = hi.cwiseMax(items[i].hi);
+      Vec3 c = items[i].lo + items[i].hi;
+      clo = clo.cwiseMin(c);
+      chi = chi.cwiseMax(c);
+    }
+    nodes[index].lo = lo;
+    nodes[index].hi = hi;
+    if (count <= kLeaf) {
+      nodes[index].first = first;
+      nodes[index].count = count;
+      return index;
+    }
+    int axis;
+    (chi - clo).maxCoeff(&axis);
+    auto begin = items.begin() + first, middle = begin + count / 2;
+    std::nth_element(begin, middle, begin + count, [&](const Item& a, const Item& b) {
+      return a.lo[axis] + a.hi[axis] < b.lo[axis] + b.hi[axis];
+    });
+    int left = split(first, count / 2);
+    int right = split(first + count / 2, count - count / 2);
+    nodes[index].left = left;
+    nodes[index].right = right;
+    return index;
+  }
+
+  // Appends to ``out`` the ids of the items whose box is not farther than ``pad`` from the
+  // box [lo, hi] along some axis (the test of Checker::apart's world-aligned boxes).
+  void near(const Vec3& lo, const Vec3& hi, double pad, std::vector<int>& out) const {
+    if (nodes.empty()) return;
+    int stack[64], top = 0;
+    stack[top++] = 0;
+    while (top) {
+      const Node& n = nodes[stack[--top]];
+      if ((lo.array() - n.hi.array() > pad).any() || (n.lo.array() - hi.array() > pad).any())
+        continue;
+      if (n.left >= 0) {
+        stack[top++] = n.left;
+        stack[top++] = n.right;
+        continue;
+      }
+      for (int i = n.first; i < n.first + n.count; ++i) {
+        const Item& it = items[i];
+        if (!((lo.array() - it.hi.array() > pad).any() || (it.lo.array() - hi.array() > pad).any()))
+          out.push_back(it.id);
+      }
+    }
   }
 };
 
@@ -693,6 +776,22 @@ class Checker {
     joint_pos_[0].setZero();
     for (size_t i = 0; i < bodies_.size(); ++i)
       if (bodies_[i].joint < 0) place(i, Mat3::Identity(), Vec3::Zero());
+    // Per robot body, its pairs with the (fixed) environment in a tree of the environment
+    // bodies' boxes; the other pairs (robot with robot) in a list.
+    std::vector<std::vector<BoxTree::Item>> items(n_robot_);
+    robot_pairs_.clear();
+    for (size_t k = 0; k < pairs_.size(); ++k) {
+      auto [a, b] = pairs_[k];
+      bool fixed_a = bodies_[a].joint < 0, fixed_b = bodies_[b].joint < 0;
+      if (fixed_a != fixed_b) {
+        int fixed = fixed_a ? a : b;
+        items[fixed_a ? b : a].push_back({lo_[fixed], hi_[fixed], static_cast<int>(k)});
+      } else {
+        robot_pairs_.push_back(static_cast<int>(k));
+      }
+    }
+    env_trees_.clear();
+    for (auto& list : items) env_trees_.emplace_back(std::move(list));
     ready_ = true;
   }
 
@@ -1243,6 +1342,9 @@ class Checker {
   std::vector<Mat3> joint_rot_, rot_;
   mutable std::vector<std::pair<Vec3, double>> near_;  // spheres_apart's scratch
   std::vector<size_t> unsure_;         // free's voxel pairs left to their triangles
+  std::vector<BoxTree> env_trees_;     // per robot body: its pairs with the environment
+  std::vector<int> robot_pairs_;       // the pairs of two robot bodies
+  std::vector<int> near_pairs_;        // near_pairs' answer
   std::vector<Cells> cells_;           // per voxel pair (cell_entry)
   std::vector<int> last_hit_;          // per voxel pair: the triangle that hit last, or -1
   std::vector<int*> unsure_hit_;       // per unsure_ entry: where its hitting triangle goes
@@ -1333,6 +1435,25 @@ class Checker {
     return false;
   }
 
+  // The pairs whose world-aligned boxes at the current pose are not apart (the margin
+  // kept), in the order to check them: each robot body's environment tree queried, the
+  // pairs of two robot bodies tested one by one. The pairs ``apart`` would not dismiss by
+  // those boxes, without testing the hundreds that are far apart.
+  const std::vector<int>& near_pairs() {
+    std::vector<int>& out = near_pairs_;
+    out.clear();
+    double pad = kPad + margin_;
+    for (int k : robot_pairs_) {
+      auto [a, b] = pairs_[k];
+      if (!((lo_[a].array() - hi_[b].array() > pad).any() ||
+            (lo_[b].array() - hi_[a].array() > pad).any()))
+        out.push_back(k);
+    }
+    for (int g = 0; g < n_robot_; ++g) env_trees_[g].near(lo_[g], hi_[g], pad, out);
+    std::sort(out.begin(), out.end());
+    return out;
+  }
+
   // Whether two posed bodies' world-aligned or oriented boxes are apart (the margin kept).
   bool apart(int a, int b) const {
     return (lo_[a].array() - hi_[b].array() > kPad + margin_).any() ||
@@ -1378,9 +1499,9 @@ class Checker {
       unsure_.push_back(k);
       unsure_hit_.push_back(hit);
     }
-    for (size_t k = 0; k < pairs_.size(); ++k) {
+    for (int k : near_pairs()) {
       auto [a, b] = pairs_[k];
-      if (apart(a, b) || (use_spheres && spheres_apart(a, b))) continue;
+      if (boxes_apart(a, b) || (use_spheres && spheres_apart(a, b))) continue;
       result_.clear();
       coal::Transform3s ta(rot_[a], pos_[a]), tb(rot_[b], pos_[b]);
       if (colliders_[k](ta, tb, request_, result_)) return false;
