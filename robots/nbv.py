@@ -60,10 +60,11 @@ JOINT_MOVES = (-1.0, -0.5, -0.2, 0.2, 0.5, 1.0)  # rad: one joint alone
 SCORED = 80  # known-free candidates scored, the nearest first
 EXPLORE_DRAWS = 150  # draws growing the tree of known-free moves from the robot's configuration
 EXPLORE_STEP = 0.15  # rad: the tree's longest edge (largest joint move, checked every resolution)
-TOWARD = 0.2  # share of the tree's draws aimed at the blocked motion's goal
-TOWARD_SCORED = 20  # tree nodes nearest the goal scored beside the SCORED nearest the robot
-SCOUT_SAMPLES = 300  # configurations over the whole joint range a scout view is drawn from
+TOWARD = 0.2  # share of the tree's draws aimed at the blocked motion's goal (of 0.3 random)
+TOWARD_SCORED = 12  # tree nodes nearest the goal scored beside the SCORED nearest the robot
+SCOUT_SAMPLES = 200  # configurations over the whole joint range a scout view is drawn from
 SCOUT_AIMS = 4  # random starts over the joint range the camera is aimed from, for a scout
+SCOUT_SCORED = 40  # of those free, the aimed first, scored
 RAY_VOXELS = 400  # region voxels a camera's rays are cast to (a random subset beyond)
 SURFACE_SPACING = 0.01  # m between the sample points of a robot body's surface
 OCCLUDER_REACH = 0.6  # m beyond the voxel grid a robot link still hides voxels from a camera
@@ -347,15 +348,16 @@ def _aimed(
     q_now: np.ndarray,
     rng: np.random.Generator,
     count: int = AIM_STARTS,
+    distances: tuple[float, ...] = DISTANCES,
 ) -> list[np.ndarray]:
-    """Configurations aiming a mounted camera at one of ``targets`` from each distance,
-    from ``q_now`` and ``count`` - 1 random starts about it."""
+    """Configurations aiming a mounted camera at one of ``targets`` from each of
+    ``distances``, from ``q_now`` and ``count`` - 1 random starts about it."""
     about = q_now + rng.normal(0.0, AIM_SPREAD, (count - 1, robot.nq))
     starts = [q_now, *np.clip(about, robot.lower, robot.upper)]
     found = []
     for sensor in mounted:
         for target in targets:
-            for distance in DISTANCES:
+            for distance in distances:
                 for start in starts:
                     q = look_at(robot, sensor, target, distance, start)
                     if q is not None:
@@ -398,7 +400,7 @@ def explore(
         draw = rng.random()
         if len(goals) and draw < TOWARD:
             target = goals[rng.integers(len(goals))]
-        elif draw < (TOWARD if len(goals) else 0.0) + 0.3:
+        elif draw < 0.3:  # the goal's share is taken from the random configurations
             target = rng.uniform(robot.lower, robot.upper)
         else:
             target = nodes[rng.integers(len(nodes))] + rng.normal(0.0, 2 * EXPLORE_STEP, robot.nq)
@@ -465,7 +467,7 @@ def draw_views(
         tree = len(configs) - len(nodes) + 1  # index of the tree's first node in configs
         order += [tree + k for k in frontier[:TOWARD_SCORED] if tree + k not in order]
         edge = frontier[0] + 1  # the nearest node: aimed from, reached along the tree
-        for q in _aimed(robot, mounted, targets, nodes[edge], rng, count=1):
+        for q in _aimed(robot, mounted, targets, nodes[edge], rng, 1, DISTANCES[1:2]):
             if path_is_free(world, np.array([nodes[edge], q]), resolution):
                 configs = np.vstack([configs, q])
                 paths.append(np.vstack([tree_path(nodes, parents, edge), q]))
@@ -481,8 +483,9 @@ def draw_scouts(
     region: np.ndarray,
     rng: np.random.Generator,
 ) -> Drawn:
-    """Configurations over the whole joint range free in ``world`` (the optimistic one:
-    unseen space free), random and a mounted camera aimed at ``region`` from random starts:
+    """Up to SCOUT_SCORED configurations over the whole joint range free in ``world`` (the
+    optimistic one: unseen space free), a mounted camera aimed at ``region`` from random
+    starts (at the middle distance) first, then random ones:
     what blocks a goal beside the base or behind the arm is often seen only with the arm
     far from where it stands (the elbow flipped, the wrist turned over); such a scout view
     is reached, if at all, through space other views open first. No ways there."""
@@ -493,11 +496,11 @@ def draw_scouts(
     aimed = [
         q
         for start in rng.uniform(robot.lower, robot.upper, (SCOUT_AIMS, robot.nq))
-        for q in _aimed(robot, mounted, targets, start, rng, count=1)
+        for q in _aimed(robot, mounted, targets, start, rng, 1, DISTANCES[1:2])
     ]
     spread = rng.uniform(robot.lower, robot.upper, (SCOUT_SAMPLES, robot.nq))
     configs = np.array([*aimed, *spread])
-    configs = configs[world.valid_mask(configs)]
+    configs = configs[world.valid_mask(configs)][:SCOUT_SCORED]
     return Drawn(configs, [None] * len(configs))
 
 
