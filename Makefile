@@ -38,9 +38,13 @@ lint: $(STAMP)
 TEST_WORKERS ?= auto
 
 # In CI ($CI set) a test whose system package is missing fails instead of skipping
-# (tests/systempkgs.py): the system target above has installed them.
+# (tests/systempkgs.py): the system target above has installed them. Bytecode is written
+# even where $PYTHONDONTWRITEBYTECODE is set: without it each worker rewrote the asserts of
+# every test module (2 CPU s at load 12) and every process, the CLI's and servers' ones too,
+# compiled again each module edited since its bytecode was last written.
 test: lint system
-	CELLSEQ_REQUIRE_SYSTEM=$(if $(CI),1,0) $(BIN)/pytest -n $(TEST_WORKERS) --dist loadgroup --no-loadscope-reorder
+	PYTHONDONTWRITEBYTECODE= CELLSEQ_REQUIRE_SYSTEM=$(if $(CI),1,0) \
+		$(BIN)/pytest -n $(TEST_WORKERS) --dist loadgroup --no-loadscope-reorder
 
 system:
 	@missing=$$(for p in $(DEBIAN_PACKAGES); do \
