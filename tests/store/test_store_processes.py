@@ -8,6 +8,8 @@ import sqlite3
 import subprocess
 import sys
 import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
@@ -30,24 +32,33 @@ def _ingest(path: Path, db_url: str) -> subprocess.Popen:
     )
 
 
-def _writing(db_url: str) -> bool:
-    """True while another process holds an open write transaction on the store."""
+@contextmanager
+def _writing(db_url: str) -> Iterator[Callable[[], bool]]:
+    """A probe: True while another process holds an open write transaction on the store. One
+    connection for every probe (asked each 10 ms): a PostgreSQL connection a probe was a
+    server process forked each time, beside the ingest being watched."""
     url = make_url(db_url)
     if url.get_backend_name() == "sqlite":
         conn = sqlite3.connect(url.database, timeout=0, isolation_level=None)
+
+        def probe() -> bool:
+            try:
+                conn.execute("BEGIN IMMEDIATE")
+                conn.execute("ROLLBACK")
+                return False
+            except sqlite3.OperationalError:
+                return True
+
         try:
-            conn.execute("BEGIN IMMEDIATE")
-            conn.execute("ROLLBACK")
-            return False
-        except sqlite3.OperationalError:
-            return True
+            yield probe
         finally:
             conn.close()
+        return
     import psycopg
 
-    with psycopg.connect(db_url, autocommit=True) as conn:
-        return bool(
-            conn.execute(
+    with psycopg.connect(db_url, autocommit=True) as pg:  # a statement, a fresh snapshot
+        yield lambda: bool(
+            pg.execute(
                 "SELECT count(*) FROM pg_stat_activity WHERE datname = current_database() "
                 "AND pid <> pg_backend_pid() AND xact_start IS NOT NULL "
                 "AND query ILIKE 'INSERT INTO demos%'"
@@ -67,12 +78,15 @@ def test_killed_ingest_leaves_the_store_as_it_was(db_url: str, tmp_path: Path, p
     store = open_store(db_url)
     assert ingest(store, small, PLATES[:3]).stored == 50
     before = snapshot(db_url)
-    proc = _ingest(big, db_url)
-    deadline = time.monotonic() + 60
-    while not _writing(db_url):
-        assert proc.poll() is None, f"ingest ended before it was seen writing: {proc.stderr.read()}"
-        assert time.monotonic() < deadline, "ingest never started writing"
-        time.sleep(0.01)
+    with _writing(db_url) as writing:
+        proc = _ingest(big, db_url)
+        deadline = time.monotonic() + 60
+        while not writing():
+            assert proc.poll() is None, (
+                f"ingest ended before it was seen writing: {proc.stderr.read()}"
+            )
+            assert time.monotonic() < deadline, "ingest never started writing"
+            time.sleep(0.01)
     time.sleep(0.1)  # inside the write phase (0.5 s or more for this file)
     proc.send_signal(signal.SIGKILL)
     assert proc.wait(timeout=30) == -signal.SIGKILL
