@@ -231,11 +231,11 @@ def _tried(lines: list[str], port: int) -> int:
 
 
 def _small_plate_b(folder: Path) -> tuple[str, str]:
-    """plate-b cut to its first 10 tasks and every shipped demo of it cut alike: the part's
-    YAML and the demos' JSON lines."""
-    every = len((CELLS / "demos" / "plates.jsonl").read_text().splitlines())
+    """plate-b cut to its first 10 tasks and two of its shipped demos cut alike (the
+    operation is what is tested, not the learner: 0.7 s of training, 3.2 s with all 20
+    demos): the part's YAML and the demos' JSON lines."""
     folder.mkdir()
-    parts = write_small_plates(folder, tasks=10, demos_each=every)
+    parts = write_small_plates(folder, tasks=10, demos_each=2)
     lines = (folder / "demos.jsonl").read_text().splitlines(keepends=True)
     demos = "".join(x for x in lines if json.loads(x)["part"] == "plate-b")
     return next(p for p in parts if p.stem == "plate-b").read_text(), demos
@@ -316,7 +316,7 @@ def test_a_replica_killed_under_load_loses_no_call_and_comes_back(deployment, tm
     victim = replicas[1]
     with PlannerClient(address) as client:
         # the store behind the balancer: parts and demos in, a model trained as an operation
-        # (plate-b cut to 10 tasks, its shipped demos cut alike: a third of the training)
+        # (plate-b cut to 10 tasks, two of its shipped demos cut alike)
         part, demos = _small_plate_b(tmp_path / "plates")
         client.stub.IngestDemos(
             pb.IngestDemosRequest(demos_jsonl=demos, part_yamls=[part]), timeout=120
