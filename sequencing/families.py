@@ -7,8 +7,9 @@ full histories) and the ranker (gradient-boosted trees over every candidate colu
 `ranker`). Each fold leaves a part out, fits each family on the others and orders the part
 left out; the family whose orders agree with its demos at the most positions wins (ties to
 the step model, then the plan, then the ranker: the fewer parameters). Every fold reuses
-the demo steps the feature choice computed over every candidate column (`Selection.data`)
-and starts its fits at the weights fitted on all parts.
+the demo steps the feature choice computed over every candidate column (`Selection.data`),
+starts its fits at the weights fitted on all parts, and fits its ranker with the choice of
+keys or trees alone made once on all parts (`ranker.keys_help`).
 
 The start model picks the first task (where to begin: a corner, the centre, a datum, the
 highest value) among the allowed tasks by a conditional logit over the first-task values of
@@ -129,7 +130,7 @@ class _Data:
         return out
 
 
-def _fit_fold(d: _Data, train: list[str], held: list[str]) -> _Fold:
+def _fit_fold(d: _Data, train: list[str], held: list[str], keys: bool) -> _Fold:
     sel = d.sel
     start_w = np.array([sel.weights.get(sel.layout[i], 0.0) for i in d.step_cols])
     steps = fit_l1(d.evidence(train, d.step_cols), sel.strength, sel.scale[d.step_cols], start_w)
@@ -138,14 +139,21 @@ def _fit_fold(d: _Data, train: list[str], held: list[str]) -> _Fold:
         evidence = d.evidence(train, d.plan_cols)
         plan = fit_l1(evidence, sel.strength, sel.scale[d.plan_cols], start_w[: len(d.plan_cols)])
     starts = [d.start.fit_at(train, i) for i in range(d.start.choices)]
-    ranker = _ranker_text([sel.data[k].columns(d.rank_cols) for k in train])
+    ranker = _ranker_text([sel.data[k].columns(d.rank_cols) for k in train], keys)
     return _Fold(held, d.full(d.step_cols, steps), d.full(d.plan_cols, plan), starts, ranker)
 
 
-def _ranker_text(data: Sequence[Choices]) -> str | None:
+def _ranker_text(data: Sequence[Choices], keys: bool) -> str | None:
     from sequencing.ranker import fit_ranker
 
-    return fit_ranker(data) if sum(c.steps for c in data) else None
+    return fit_ranker(data, keys=keys) if sum(c.steps for c in data) else None
+
+
+def _keys_first(data: Sequence[Choices]) -> bool:
+    """Whether the ranker's keys go first (`ranker.keys_help`) on every part's steps."""
+    from sequencing.ranker import keys_help
+
+    return keys_help(data) if sum(c.steps for c in data) else True
 
 
 def _demos_of(key: str, demos: Mapping[str, np.ndarray]) -> tuple[str, np.ndarray]:
@@ -208,9 +216,13 @@ def choose_family(
     def tick(offset: int) -> Callable[[int], None]:
         return lambda f: progress("fold", offset + f + 1, 2 * len(split)) if progress else None
 
+    all_data = [c.columns(d.rank_cols) for c in selection.data.values()]
+    keys_first = _keys_first(all_data) if split else True
     # the folds on the job's cores (`threads.fold_map`): each reads the shared data only
     fitted = fold_map(
-        lambda held: _fit_fold(d, [k for k in keys if k not in held], held), split, tick(0)
+        lambda held: _fit_fold(d, [k for k in keys if k not in held], held, keys_first),
+        split,
+        tick(0),
     )
     for fold in fitted:
         for i, w in enumerate(fold.start):
@@ -228,7 +240,6 @@ def choose_family(
             {"held_out": fold.held, **{n: float(np.mean(v)) for n, v in scores.items()}}
         )
     sel = selection
-    all_data = [c.columns(d.rank_cols) for c in sel.data.values()]
     cv_first = (start_hits / max(start_count, 1)).tolist()
     start = d.start.record(d.start.fit_at(keys, start_at), start_at, cv_first) if split else None
     accuracy = {n: float(np.mean(v)) for n, v in pooled.items()} if split else None
@@ -237,7 +248,7 @@ def choose_family(
         chosen = max(TIE_ORDER, key=lambda n: (accuracy[n], -TIE_ORDER.index(n)))
     ranker = None
     if chosen == RANKER:
-        text = _ranker_text(all_data)
+        text = _ranker_text(all_data, keys_first)
         history = [n for n in d.rank_names if n in HISTORY_NAMES]
         ranker = {"model": text, "features": list(d.rank_spec.names), "history": history}
     plan_w = {sel.layout[i]: sel.weights.get(sel.layout[i], 0.0) for i in d.plan_cols}

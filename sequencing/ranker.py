@@ -15,9 +15,11 @@ band first also overrides the nearness within it). So the ranker has two parts:
 - *Trees*: LightGBM's LambdaRank over the candidate columns and the share of tasks done (each
   demo step a query whose one relevant item is the task done) ranks what the keys leave tied.
 
-Whether the keys go first is chosen by leave-one-part-out next-task hits among the parts the
-ranker is fitted on (keys then trees, or the trees alone); the model family itself is chosen
-against the step model and the plan by the families' folds (`families`). The columns are the
+Whether the keys go first is chosen by leave-one-part-out next-task hits among the parts
+(keys then trees, or the trees alone: `keys_help`), once a training on all its parts: the
+families' folds (`families`), which choose the model family itself against the step model
+and the plan, fit their rankers with that choice, as they take the features and the L1
+strength chosen on all parts. The columns are the
 step model's (S, l) features and the history features. LightGBM's package is imported only
 here, to fit; a loaded ranker scores through its C API (`lgbmtrees`).
 """
@@ -226,7 +228,7 @@ def _next_task_hits(ranker: Ranker, data: Sequence[Choices]) -> float:
     return hits
 
 
-def _keys_help(data: Sequence[Choices], rounds: int) -> bool:
+def keys_help(data: Sequence[Choices], rounds: int = ROUNDS) -> bool:
     """Whether keys then trees pick more held-out demo steps than the trees alone, leaving
     out one part at a time (three folds at most); with fewer than two parts, yes."""
     parts = sorted({c.part_id for c in data if c.steps})
@@ -245,16 +247,19 @@ def _keys_help(data: Sequence[Choices], rounds: int) -> bool:
     return sum(h[0] for h in hits) >= sum(h[1] for h in hits)
 
 
-def fit_ranker(data: Sequence[Choices], rounds: int = ROUNDS) -> str:
+def fit_ranker(data: Sequence[Choices], rounds: int = ROUNDS, keys: bool | None = None) -> str:
     """The ranker (module doc) over the steps of `data` (columns: theirs, then progress for
     the trees), as JSON text holding the keys and LightGBM's model text (what the model file
-    keeps)."""
-    keys = fit_keys(data) if _keys_help(data, rounds) else ()
+    keeps). `keys`: whether keys go first, as `keys_help` chose (None: chosen on `data`)."""
+    if keys is None:
+        keys = keys_help(data, rounds)
+    fitted = fit_keys(data) if keys else ()
     booster = _booster(data, rounds)
     return json.dumps(
         {
             "keys": [
-                {"column": k.column, "sign": k.sign, "tolerance": float(k.tolerance)} for k in keys
+                {"column": k.column, "sign": k.sign, "tolerance": float(k.tolerance)}
+                for k in fitted
             ],
             "trees": booster.model_to_string(),
         }

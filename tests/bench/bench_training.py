@@ -8,8 +8,9 @@ cross-validation report of the model and the baselines) on
   7 smallest shipped molds (12–30 regions) with their first demo (target ≤ 20 s);
 - 10 generated molds of 60 regions × 1 demo (target ≤ 60 s).
 
-Each case runs in a process of its own, so its wall time includes the learner's imports
-(torch) as the command's does, and its peak resident set (os.wait4) is its own. The generated
+Each case runs in a process of its own, so its wall time includes the learner's imports as
+the command's does (torch only where MaxEnt runs: the plan family, preferences, an MLP),
+and its peak resident set (os.wait4) is its own. The generated
 cases run what the command runs after reading its files (`service.learning.training
 .train_model` with cross-validation): their "train" column is that call alone. Generated demos
 are a rule's orders with swap noise 0.1 (`sequencing.simulate.rules`). The load average is
@@ -132,7 +133,7 @@ def child(name: str) -> None:
     set_torch_threads()
     data = CASES[name].data()
     start = time.perf_counter()
-    import sequencing.evaluation  # noqa: F401  (the learner and torch, as train_model imports)
+    import sequencing.evaluation  # noqa: F401  (the learner, as train_model imports it)
 
     imported = time.perf_counter()
     model = train_model(data, TrainConfig(), cross_validation=True)

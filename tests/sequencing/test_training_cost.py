@@ -75,6 +75,23 @@ def test_a_refit_without_posteriors_orders_as_the_full_refit_and_keeps_none():
             )
 
 
+def test_the_rankers_keys_or_trees_choice_is_made_once_not_per_family_fold(monkeypatch):
+    """Three LightGBM fits choose keys or trees alone on all parts (`ranker.keys_help`),
+    then one a family fold and one for the final ranker: not the choice's three again in
+    every fold (24 fits of a 5-fold training before)."""
+    from sequencing import ranker
+
+    fits = []
+    booster = ranker._booster
+    monkeypatch.setattr(ranker, "_booster", lambda *a: fits.append(1) or booster(*a))
+    parts, demos = _molds()
+    model = train(parts, demos)
+    decoding = model.training["decoding"]
+    folds = len(decoding["folds"])
+    assert folds == len(parts)
+    assert len(fits) == 3 + folds + (decoding["policy"] == "ranker")
+
+
 _NO_TORCH = """
 import sys
 import numpy as np
