@@ -254,14 +254,23 @@ def test_the_blocked_region_is_unseen_space_not_its_margin(ur5, ur5_cell, ur5_wo
 
 def test_an_unseen_goal_is_looked_at_before_the_way_to_it(ur5, ur5_cell, ur5_world) -> None:
     """A way may go round what no camera has seen, a goal cannot: while unknown space alone
-    refuses the goal, the first view is chosen for the goal's unseen voxels, not the way's.
-    (Three fixed cameras: with two, the arm's own shadow at home leaves it no move.)"""
+    refuses the goal, the first view is chosen for the goal's unseen voxels, not the way's
+    (those the view taker is asked to look at first; where no view sees them well, it adds
+    what widens known-free space, never the way's). (Three fixed cameras: with two, the
+    arm's own shadow at home leaves it no move.)"""
     fixed = [s for s in ur5_cell.sensors if s.name in ("cam-front", "cam-top", "cam-back")]
     cell = ur5_cell.model_copy(update={"sensors": [*fixed, DepthSensor.model_validate(WRIST)]})
     at_home = robot_meshes(ur5_world, ur5.home)
     observation = observe(cell, ur5_world, ur5.home)
     options = PlanOptions(motion=MotionOptions(time_limit=0.5))
-    views = ActiveViews(ur5, cell, observation, Scene(cell, at_home), at_home, options)
+    asked: list[list[list[np.ndarray]]] = []
+
+    class Recorded(ActiveViews):
+        def _look(self, builder, ways, *args):
+            asked.append(ways)
+            return super()._look(builder, ways, *args)
+
+    views = Recorded(ur5, cell, observation, Scene(cell, at_home), at_home, options)
     world = views.worlds["drill-5"]
     goals = []
     for task in cell.part.tasks:
@@ -279,7 +288,9 @@ def test_an_unseen_goal_is_looked_at_before_the_way_to_it(ur5, ur5_cell, ur5_wor
         plan_transit_looking(
             ur5, views.worlds, "drill-5", ("home", ur5.home), ("g", goal), options, views
         )
-    assert views.taken and views.taken[0].region_voxels == region.sum()
+    assert views.taken and views.taken[0].region_voxels >= region.sum()
+    (first,) = asked[0]  # one blocked motion, its one configuration: the goal
+    assert len(first) == 1 and np.array_equal(first[0], goal[None])
 
 
 def test_the_explored_tree_moves_only_through_free_space(ur5, ur5_cell, ur5_world) -> None:
