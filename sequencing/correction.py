@@ -18,9 +18,11 @@ a key at 2 nats and the trees' whole range at 0.03: the trees' choices cost noth
 turn, and one answer on one plate turned the orders of two training plates.)
 
 c is the MAP fit of the answers under a prior that keeps the ranker's decisions: each answer
-is a Plackett–Luce factor over its orders' likelihoods ℓ(τ) = Σ_t log softmax(z_t)[τ_t], as
-the step model scores its answers (`preferences.StepComparison`: summed scores would be
-moved by columns equal for every candidate of a step, which move no choice); the prior is
+is a Plackett–Luce factor over its orders' likelihoods ℓ(τ) = log softmax(z_t)[τ_t] at the
+step t where they part, as the step model scores its answers (`preferences.StepComparison`,
+`OrderSteps.diverging`: "b over a" says b's task there is chosen over a's in that context,
+a step preference that carries to other parts; over their whole orders the fit could meet
+the answer on any step after, in contexts no other part shares); the prior is
 the Bregman divergence from c = 0 of the negative log-likelihood of the demos' steps and of
 the ranker's own (uncorrected) order of every part given, NLL(c) − NLL(0) − ∇NLL(0)·c: least
 at c = 0 (no answers, no correction, even where the gradient there is not zero), and what
@@ -32,6 +34,17 @@ the rule bench's centre-out cell turned plate-j's order). Plus the step model's 
 Each answer counts `weight` prior steps; the weight is the least that honours the most
 answers (`refit`).
 
+Each part answers are about has its own c, fitted on its answers under the prior of its
+own steps (its demos and the ranker's own order of it), and looked up when it is decoded
+by its task positions (`fingerprint`); every other part keeps c = 0, the ranker's order. One
+c shared by every part was fitted on a few pairs and carried where it did not hold: on the
+rule bench's centre-out cell, one answer on plate-g took it from 0.16 to 1.00 position
+accuracy and plate-j from 1.00 to 0.05 (its order there a tie the ranker broke by task order,
+which no prior over the shared c kept), and active questions fell 0.11 after ten answers
+where random rose 0.09. Answers teach other parts through what is stored: a corrected order
+is a demo of its part for the next training. An answer the ranker already agrees with leaves
+its part's c at 0 (pushed further, it turned other choices of the part).
+
 Its Laplace posterior, the prior's Fisher at the fit + weight × the answers' + the ridge,
 with its covariance scaled by the κ that maximises the evidence lower bound (`_Data._scale`),
 is stored with it for the next question (`questions`).
@@ -39,6 +52,7 @@ is stored with it for the next question (`questions`).
 
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from typing import Any
@@ -53,6 +67,7 @@ from sequencing.preferences import (
     FIRST_RAISE,
     Preference,
     StepComparison,
+    by_part,
     raised,
     step_comparisons,
 )
@@ -111,6 +126,7 @@ class RankerColumns:
 
     def scorer(self, part: PartFeatures, correction: Correction | None) -> Scorer:
         """Candidate scores for `decoding.decode`: the ranker's, corrected (module doc)."""
+        correction = correction.of_part(part) if correction is not None else None
         if correction is None or not correction.c.any():
             return ranker_scorer(self.ranker, part.n_active)
         (keys, trees), c = correction.temperatures, correction.c
@@ -144,6 +160,13 @@ class Correction:
     precision: np.ndarray
     weight: float  # one answer's worth in demo steps at the fit
     honoured: tuple[int, int] = (0, 0)  # (factors met, factors decidable)
+    parts: tuple[tuple[str, str, Correction], ...] = ()  # (part id, `fingerprint`, its c)
+
+    def of_part(self, part: PartFeatures) -> Correction:
+        """The correction of the part compiled as `part`: its own where answers are about
+        it, else this one (zero after a refit)."""
+        key = fingerprint(part) if self.parts else ""
+        return next((c for _, f, c in self.parts if f == key), self)
 
     @property
     def w(self) -> np.ndarray:
@@ -158,6 +181,11 @@ class Correction:
             "precision": self.precision.round(9).tolist(),
             "preference_weight": self.weight,
             "honoured": {"factors": self.honoured[0], "decidable": self.honoured[1]},
+            **(
+                {"parts": {p: {"fingerprint": f, **c.record()} for p, f, c in self.parts}}
+                if self.parts
+                else {}
+            ),
         }
 
     @classmethod
@@ -171,6 +199,14 @@ class Correction:
             np.array([record["weights"][n] for n in names], dtype=float),
             np.asarray(record["precision"], dtype=float),
             float(record["preference_weight"]),
+            (
+                int(record.get("honoured", {}).get("factors", 0)),
+                int(record.get("honoured", {}).get("decidable", 0)),
+            ),
+            tuple(
+                (p, str(r["fingerprint"]), _read_part(r))
+                for p, r in (record.get("parts") or {}).items()
+            ),
         )
 
     def samples(self, count: int, rng: np.random.Generator) -> np.ndarray:
@@ -189,32 +225,65 @@ def refit(
     first_picked: Sequence[str],
 ) -> Correction:
     """The correction of the ranker in the decoding `record` on the demos and answers (α
-    on the demos, module doc): c at `weight`, or where it is None at the least weight that
-    honours the most answers, from FIRST_RAISE ×ESCALATION up to one answer worth every step
-    of the prior (the weight a refit cross-validates is the step model's, not this fit's;
-    the least weight moves the orders no answer spoke about least)."""
+    on the demos, module doc): zero on the parts no answer is about, with the posterior of
+    the demos' and every part's own order, and for each part answers are about its own c,
+    fitted on its answers under the prior of its own steps (`_part`)."""
     columns = RankerColumns.of(record["ranker"])
-    demo_steps = demo_choices(tasksets, demos, columns.spec, columns.history).values()
-    steps = [columns.with_scores(c) for c in demo_steps]
-    alpha = temperatures(steps)
-    steps += [columns.with_scores(c) for c in _own_steps(columns, record, tasksets)]
-    answers = step_comparisons(
-        tasksets, prefs, columns.spec, columns.history, rationality, first_picked, columns.scores
-    )
-    data = _Data(steps, answers, alpha)
-    if not answers:
-        return data.correction(np.zeros(len(columns.names)), 0.0, columns.names)
+    shown = demo_choices(tasksets, demos, columns.spec, columns.history).values()
+    demo_steps = [columns.with_scores(c) for c in shown]
+    alpha = temperatures(demo_steps)
+    own = [columns.with_scores(c) for c in _own_steps(columns, record, tasksets)]
+    zero = np.zeros(len(columns.names))
+    base = _Data(demo_steps + own, [], alpha).correction(zero, 0.0, columns.names)
+    by_id = {ts.part_id: ts for ts in tasksets}
+    parts = []
+    for part_id, of_part in by_part(prefs).items():
+        ts = by_id[part_id]
+        answers = step_comparisons(
+            [ts], of_part, columns.spec, columns.history, rationality, first_picked,
+            columns.scores,
+        )  # fmt: skip
+        prior = [c for c in demo_steps + own if c.part_id == part_id]
+        fitted = _part(_Data(prior, answers, alpha), weight, columns.names)
+        parts.append((part_id, fingerprint(columns.compile(ts)), fitted))
+    met = (sum(p[2].honoured[0] for p in parts), sum(p[2].honoured[1] for p in parts))
+    return replace(base, parts=tuple(parts), honoured=met)
+
+
+def _part(data: _Data, weight: float | None, names: tuple[str, ...]) -> Correction:
+    """One part's c at `weight`, or where it is None at the least weight that honours the
+    most of its answers, from 0 (c = 0: the ranker's own order, where it already agrees with
+    every answer, which a correction pushed further would only turn elsewhere on the part),
+    then FIRST_RAISE ×ESCALATION up to one answer worth every step of the part's prior."""
+    fits, c = [data.correction(np.zeros(len(names)), 0.0, names)], np.zeros(len(names))
+    if weight is None and fits[0].honoured[0] == fits[0].honoured[1]:
+        return fits[0]  # the ranker already orders as answered: nothing to correct
     cap = MAX_SHARE * data.count() if weight is None else weight
     at = FIRST_RAISE if weight is None else weight
-    fits, c = [], np.zeros(len(columns.names))
+    fits = [] if weight is not None else fits
     while True:
         c = data.fit(at, c)
-        fits.append(data.correction(c, at, columns.names))
+        fits.append(data.correction(c, at, names))
         met, decidable = fits[-1].honoured
         if met == decidable or at >= cap:
             break
         at = raised(at, cap)
     return max(fits, key=lambda f: (f.honoured[0], -f.weight))
+
+
+def fingerprint(part: PartFeatures) -> str:
+    """The part's task positions, sorted and rounded to a micrometre, hashed: which part a
+    correction is about, whatever order its tasks are listed in (the decoder is given the
+    compiled part, not its id)."""
+    positions = np.round(np.asarray(part.positions, dtype=float), 6) + 0.0
+    ordered = positions[np.lexsort(positions.T[::-1])]
+    return hashlib.sha256(ordered.tobytes()).hexdigest()[:16]
+
+
+def _read_part(record: Mapping[str, Any]) -> Correction:
+    out = Correction.read(record)
+    assert out is not None  # a part's record is never empty
+    return out
 
 
 def _own_steps(

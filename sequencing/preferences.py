@@ -163,6 +163,33 @@ class OrderSteps:
         member[owner, np.arange(len(blocks))] = 1.0
         return cls(steps, member, drop_first)
 
+    @classmethod
+    def diverging(
+        cls,
+        part: PartFeatures,
+        orders: np.ndarray,
+        history: tuple[str, ...],
+        drop_first: bool,
+        offset: Callable[[Choices], np.ndarray] | None = None,
+    ) -> OrderSteps:
+        """The orders' one step where they part: the step after their common prefix, the
+        same candidates in the same context for every order, each its own task chosen, so
+        ℓ(a) − ℓ(b) = z(a's task) − z(b's task) there (`LOCAL`). Where they part at the
+        first task and the start model picks it, their whole orders (`of`)."""
+        same = np.all(orders == orders[:1], axis=0)
+        at = int(np.argmin(same)) if not same.all() else len(same)
+        if at >= orders.shape[1] or (at == 0 and drop_first):
+            return cls.of(part, orders, history, drop_first, offset)
+        blocks, chosen = [], []
+        for order in orders:
+            c = step_choices("", part, order[None, : at + 1], history)
+            if offset is not None:
+                c = replace(c, x=np.column_stack([offset(c), c.x]))
+            blocks.append(c.x[c.starts[-1] :])
+            chosen.append(int(c.chosen_rows[-1] - c.starts[-1]))
+        steps = Choices.stack("", blocks, chosen, blocks[0].shape[1])
+        return cls(steps, np.eye(len(orders)), drop_first)
+
     def log_likelihood(self, w: np.ndarray) -> np.ndarray:
         """ℓ of each order: (k,) for weights (F,), (S, k) for samples (S, F)."""
         c = self.steps
@@ -188,8 +215,8 @@ class OrderSteps:
 
 @dataclass(frozen=True)
 class StepComparison:
-    """One preference as the step model scores it: its orders' `OrderSteps` and its
-    Plackett–Luce factors over β ℓ_w (`factors`)."""
+    """One preference as the step model scores it: its orders' `OrderSteps` where they part
+    (`OrderSteps.diverging`) and its Plackett–Luce factors over β ℓ_w (`factors`)."""
 
     orders: OrderSteps
     factors: tuple[tuple[int, tuple[int, ...]], ...]
@@ -253,15 +280,17 @@ def step_comparisons(
     first_picked: Collection[str],
     offset: Callable[[Choices], np.ndarray] | None = None,
 ) -> list[StepComparison]:
-    """Each preference as the step model over `spec` and `history` scores it; on the parts
-    `first_picked` the start model picks the first task; `offset` as `OrderSteps.of`."""
+    """Each preference as the step model over `spec` and `history` scores it, at the step
+    where its orders part (`OrderSteps.diverging`); on the parts `first_picked` the start
+    model picks the first task; `offset` as `OrderSteps.of`."""
     by_id = {ts.part_id: ts for ts in tasksets}
     out = []
     for part_id, of_part in by_part(prefs).items():
         part = compile_part(by_id[part_id], spec)
         drop = part_id in first_picked
         for pref in of_part:
-            steps = OrderSteps.of(part, pref.checked(by_id[part_id]), history, drop, offset)
+            orders = pref.checked(by_id[part_id])
+            steps = OrderSteps.diverging(part, orders, history, drop, offset)
             factors = tuple((b, tuple(a)) for b, a in pref.factors())
             out.append(StepComparison(steps, factors, rationality))
     return out

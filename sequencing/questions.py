@@ -11,13 +11,15 @@ less wrong of two wrong orders, and turned orders that were right.)
 
 What is uncertain is what orders the part: a model that plans scores an order by its return,
 u_w = w·Φ, and its proposals are the best returns; a model that decodes with its step model
-(`decoding`) orders the part by that model's likelihood, u_w = ℓ_w (`preferences.OrderSteps`),
-so the question is about the step model's weights (`posterior.step_posterior_samples`) and
-the orders it is chosen among are the ones the step model would decode: its own, its greedy
-orders under posterior samples of its weights and its own order turned at one step (orders
-the model may come to give after an answer), then, where those are too few, the plan's
-proposals, diverse as `proposals.diverse` takes them. An answer between two of them says
-which way the decoded order should move. A ranker with a refit's correction (`correction`)
+(`decoding`) orders the part by that model's likelihood, u_w = ℓ_w at the step where the
+compared orders part, as an answer is fitted (`preferences.OrderSteps.diverging`), so the
+information is about the one choice the answer will teach, and the question is about the
+step model's weights (`posterior.step_posterior_samples`) and the orders it is chosen among
+are the ones the step model would decode: its own, its greedy orders under posterior samples
+of its weights and its own order turned at one step (orders the model may come to give
+after an answer), then, where those are too few, the plan's proposals, diverse as
+`proposals.diverse` takes them. An answer between two of them says which way the decoded
+order should move. A ranker with a refit's correction (`correction`)
 is asked the same way about the correction's weights, ℓ under the corrected scores.
 
 A question already answered is not asked again: pairs (or, for a ranking, sets) of orders
@@ -54,6 +56,7 @@ PROPOSALS = 6  # proposals the pair is chosen among (15 pairs)
 MAX_RANKED = 5  # orders a ranking question weighs exactly (120 rankings)
 DECODED = 8  # posterior samples a step model's greedy order is decoded under, per question
 BRANCHES = 8  # its order turned at one step, at as many steps (`_Reading.branches`)
+Utilities = Callable[[tuple[int, ...]], np.ndarray]
 
 
 class QuestionError(ValueError):
@@ -143,7 +146,7 @@ def ask(
     rng = np.random.default_rng(seed)
     offered, u = _pool(model, taskset, strategy, proposals, samples, rng, seed)
     pairs = _unasked(offered, 2, answered)
-    scored = [(*_information(u[:, [i, j]]), i, j) for i, j in pairs]
+    scored = [(*_information(u((i, j))), i, j) for i, j in pairs]
     if strategy == "active":
         gain, p_first, i, j = max(scored, key=lambda s: s[0])
     else:
@@ -170,11 +173,11 @@ def ask_ranking(
     offered, u = _pool(model, taskset, strategy, max(proposals, k), samples, rng, seed)
     sets = _unasked(offered, min(k, len(offered)), answered)
     if strategy == "active":
-        scored = [(_ranking_information(u[:, list(s)]), s) for s in sets]
+        scored = [(_ranking_information(u(s)), s) for s in sets]
         gain, best = max(scored, key=lambda t: t[0])
     else:
         best = sets[int(rng.integers(len(sets)))]
-        gain = _ranking_information(u[:, list(best)])
+        gain = _ranking_information(u(best))
     # best return first (`propose` keeps its most distant order where none is far enough,
     # which need not come in return order)
     shown = tuple(sorted((offered[i] for i in best), key=lambda p: -p.reward))
@@ -206,9 +209,9 @@ def _pool(
     samples: int,
     rng: np.random.Generator,
     seed: int,
-) -> tuple[list[Proposal], np.ndarray]:
-    """The diverse orders a question is chosen among, and (S, k) their β-scaled utilities
-    under posterior samples of the weights (module doc)."""
+) -> tuple[list[Proposal], Utilities]:
+    """The diverse orders a question is chosen among, and their β-scaled utilities under
+    posterior samples of the weights, (S, len(c)) for a choice c of them (module doc)."""
     if strategy not in ("active", "random"):
         raise QuestionError(f"strategy: 'active' or 'random', got {strategy!r}")
     beta = judge_rationality(model)
@@ -216,15 +219,19 @@ def _pool(
     record = (model.training or {}).get("decoding") or {}
     if policy == decoding.STEPS or (policy == decoding.RANKER and record.get("ranker_correction")):
         reading = _step_reading if policy == decoding.STEPS else _ranker_reading
-        offered, u = _step_pool(model, taskset, proposals, samples, rng, seed, reading)
+        offered, of = _step_pool(model, taskset, proposals, samples, rng, seed, reading)
     else:
         offered = propose(model, taskset, k=proposals, seed=seed)
         draws = posterior_samples(model, samples, rng)
         _, phi = returns(model, model.compile(taskset), np.stack([p.order for p in offered]))
         u = draws @ phi.T
+
+        def of(c: tuple[int, ...]) -> np.ndarray:
+            return u[:, list(c)]
+
     if len(offered) < 2:
         raise QuestionError(f"part {taskset.part_id}: fewer than two orders to compare")
-    return offered, beta * u
+    return offered, lambda c: beta * of(c)
 
 
 @dataclass(frozen=True)
@@ -236,7 +243,8 @@ class _Reading:
     own: np.ndarray  # the model's order
     draws: np.ndarray  # (S, F) posterior samples
     order: Callable[[np.ndarray], np.ndarray]  # weights (F,) -> the greedy order under them
-    likelihoods: Callable[[np.ndarray], np.ndarray]  # (k, n) orders -> (S, k) ℓ under draws
+    likelihoods: Callable[[np.ndarray], np.ndarray]  # (k, n) orders -> (S, k) ℓ under draws,
+    # as an answer about them is fitted (`preferences.step_comparisons`)
     decode: Callable[[decoding.Scorer], np.ndarray]  # the greedy order under a scorer
     scorer: decoding.Scorer  # the model's own
 
@@ -291,7 +299,7 @@ def _step_reading(
         )
 
     def likelihoods(orders: np.ndarray) -> np.ndarray:
-        return OrderSteps.of(part, orders, history, first is not None).log_likelihood(lifted)
+        return OrderSteps.diverging(part, orders, history, first is not None).log_likelihood(lifted)
 
     mean = np.array([weights.get(n, 0.0) for n in columns])
 
@@ -309,17 +317,20 @@ def _ranker_reading(
     the ranker's score a fixed column at the correction's temperature (`correction`)."""
     record = model.training["decoding"]
     columns = RankerColumns.of(record["ranker"])
-    fitted = Correction.read(record["ranker_correction"])
-    assert fitted is not None  # `_pool` asks a ranker only with its correction
-    draws = fitted.samples(samples, rng)
+    stored = Correction.read(record["ranker_correction"])
+    assert stored is not None  # `_pool` asks a ranker only with its correction
     part = columns.compile(ordered)
+    fitted = stored.of_part(part)  # the part's own where answers are about it
+    draws = fitted.samples(samples, rng)
     first = start_task(record.get("start"), ordered)
 
     def order(c: np.ndarray) -> np.ndarray:
         return columns.order(part, replace(fitted, c=c), first)
 
     def likelihoods(orders: np.ndarray) -> np.ndarray:
-        steps = OrderSteps.of(part, orders, columns.history, first is not None, columns.scores)
+        steps = OrderSteps.diverging(
+            part, orders, columns.history, first is not None, columns.scores
+        )
         return steps.log_likelihood(
             np.column_stack([np.tile(fitted.temperatures, (len(draws), 1)), draws])
         )
@@ -339,10 +350,11 @@ def _step_pool(
     rng: np.random.Generator,
     seed: int,
     reading: Callable[[Model, TaskSet, int, np.random.Generator], _Reading],
-) -> tuple[list[Proposal], np.ndarray]:
-    """A step reading's orders to ask about (module doc) and (S, k) their likelihoods ℓ
-    under its posterior samples; decoded on the part in canonical task order, as the
-    sequencer decodes, and returned in the part's own indices."""
+) -> tuple[list[Proposal], Utilities]:
+    """A step reading's orders to ask about (module doc) and their likelihoods ℓ under its
+    posterior samples, (S, len(c)) for a choice c of them, as an answer about those orders
+    would be fitted; decoded on the part in canonical task order, as the sequencer decodes,
+    and returned in the part's own indices."""
     ordered, perm = canonical(taskset)
     read = reading(model, ordered, samples, rng)
     decoded = [read.order(d) for d in read.draws[:DECODED]]
@@ -363,4 +375,4 @@ def _step_pool(
     orders = np.stack(candidates)
     chosen = orders[diverse(orders, np.arange(len(orders)), proposals, MIN_DISTANCE)]
     offered = as_proposals(model, model.compile(taskset), perm[chosen])
-    return offered, read.likelihoods(chosen)
+    return offered, lambda c: read.likelihoods(chosen[list(c)])

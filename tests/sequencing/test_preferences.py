@@ -3,13 +3,15 @@ diverse proposals and active questions."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from seqtest import HIDDEN
 
 from sequencing import Model, TrainConfig, sequence_part, train
 from sequencing.choices import heldout, step_choices
-from sequencing.correction import RankerColumns
+from sequencing.correction import RankerColumns, fingerprint
 from sequencing.errors import TrainingError
 from sequencing.history import HISTORY_NAMES
 from sequencing.preferences import (
@@ -348,6 +350,40 @@ def test_an_order_is_scored_as_the_step_model_decodes_it() -> None:
     assert steps.gradient(w)[:, 0] == pytest.approx(numeric, rel=1e-5, abs=1e-7)
 
 
+def test_a_part_is_known_by_its_task_positions_in_any_order() -> None:
+    """A correction is looked up by the part's positions, not by how its tasks are listed."""
+    ts = plate(3, 3, 4)
+    part = Model.linear(HIDDEN).compile(ts)
+    shuffled = replace(part, positions=part.positions[::-1].copy())
+    moved = replace(part, positions=part.positions + 1e-3)
+    assert fingerprint(shuffled) == fingerprint(part) != fingerprint(moved)
+
+
+def test_an_answer_is_scored_where_its_orders_part() -> None:
+    """Orders that share a prefix are compared at the step after it, in its one context:
+    ℓ(a) − ℓ(b) is a's task's score there minus b's (what one step's choice says, and what
+    carries to other parts); parting at a first task the start model picks, whole orders."""
+    ts = plate(3, 3, 4)
+    part = Model.linear(HIDDEN).compile(ts)
+    rng = np.random.default_rng(6)
+    w = rng.normal(size=len(part.spec.layout) + len(STEP_HISTORY))
+    a = np.array(random_orders(ts, 1, rng)[0])
+    b = a.copy()
+    b[[4, 7]] = b[[7, 4]]  # the same first four tasks
+    steps = OrderSteps.diverging(part, np.stack([a, b]), STEP_HISTORY, drop_first=True)
+    c = step_choices("p", part, a[None, :5], STEP_HISTORY)
+    block = c.x[c.starts[-1] :]
+    allowed = sorted(set(range(ts.n)) - set(a[:4].tolist()))
+    z = block @ w
+    ll = steps.log_likelihood(w)
+    assert ll[0] - ll[1] == pytest.approx(z[allowed.index(a[4])] - z[allowed.index(a[7])])
+    assert steps.steps.steps == 2
+    first = np.stack([a, np.roll(a, 1)])
+    whole = OrderSteps.of(part, first, STEP_HISTORY, drop_first=True)
+    parted = OrderSteps.diverging(part, first, STEP_HISTORY, drop_first=True)
+    assert parted.log_likelihood(w) == pytest.approx(whole.log_likelihood(w))
+
+
 def test_an_answer_moves_the_order_a_step_model_decodes() -> None:
     """A step model decodes its own likelihood, not the summed scores w·Φ: an answer against
     the order it gives is honoured on that likelihood and the refitted model gives another
@@ -413,8 +449,16 @@ def test_an_answer_moves_the_order_a_ranker_decodes(tmp_path) -> None:
     updated = update(model, parts, demos, [Preference.pick(ts.part_id, other, own)])
     fitted = updated.training["decoding"]["ranker_correction"]
     assert fitted["honoured"] == {"factors": 1, "decidable": 1}
+    assert list(fitted["parts"]) == [ts.part_id] and any(fitted["parts"]["p0"]["weights"].values())
     after = sequence_part(updated, ts).orders[0].order
     assert kendall_distance(after, other) < kendall_distance(own, other)
+    for rest in parts[1:]:  # no answer is about them: their orders stay the ranker's
+        assert np.array_equal(
+            sequence_part(updated, rest).orders[0].order, sequence_part(model, rest).orders[0].order
+        )
+    agreed = update(model, parts, demos, [Preference.pick(ts.part_id, own, other)])
+    kept = agreed.training["decoding"]["ranker_correction"]["parts"]["p0"]
+    assert not any(kept["weights"].values())  # the ranker already agrees: nothing corrected
     updated.save(tmp_path / "m.json")
     again = Model.load(tmp_path / "m.json")
     assert np.array_equal(sequence_part(again, ts).orders[0].order, after)
