@@ -3,13 +3,15 @@
 `cross_validate` holds out one group of parts at a time (the same folds as the feature
 choice), trains on the rest, orders each held-out part and compares with its demos: next-task
 accuracy (given the expert's prefix), position accuracy, Kendall τ, exact-order and
-first-task rates. The learned model is retrained per fold on the features already chosen on
-all parts (the choice itself is not repeated per fold, which makes the figure slightly
+first-task rates. The learned model is refitted per fold with the features and the family
+chosen on all parts (the choices are not repeated per fold, which makes the figure slightly
 optimistic); nearest neighbour and the conditional logit on the same features run on the
 same folds. Each fold refits the model the way it was fitted (`refit.update`: for chosen
-features the step model at the chosen strength and one MaxEnt round, not a full MaxEnt run),
-so at most `max_folds` folds (default 5; parts grouped round-robin above that) bound the cost;
-they run on the job's cores (`threads.fold_map`).
+features the step model at the chosen strength and one MaxEnt round, not a full MaxEnt run)
+and fits its start model and ranker on the fold's parts (`foldfit`: `update` keeps them as
+trained, having seen the held-out demos), so at most `max_folds` folds (default 5; parts
+grouped round-robin above that) bound the cost; they run on the job's cores
+(`threads.fold_map`).
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from sequencing.baselines import (
     nearest_neighbour_scores,
     train_conditional_logit,
 )
+from sequencing.foldfit import refit_decoders
 from sequencing.metrics import (
     METRICS,
     exact_match,
@@ -66,6 +69,9 @@ def _learned(config: TrainConfig, trained: Model) -> Method:
     def fit(parts: Sequence[TaskSet], demos: Demos) -> Fitted:
         if isinstance(trained.reward, LinearReward):
             model = update(trained, parts, demos, (), config)
+            decoding = model.training.get("decoding")
+            if decoding:  # update keeps them as trained: on every part, the held-out too
+                model.training["decoding"] = refit_decoders(decoding, parts, demos)
         else:
             model = train(parts, demos, config)
         return (
