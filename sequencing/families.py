@@ -69,6 +69,7 @@ class FamilyChoice:
         return {
             "policy": self.policy,
             "step_weights": self.step_weights or None,
+            "plan_weights": self.plan_weights or None,  # where MaxEnt starts (`refit`)
             "start": self.start,
             "ranker": self.ranker,
             "demo_accuracy": self.accuracy,

@@ -209,6 +209,13 @@ def _check_decoding(decoding: Any, spec: FeatureSpec, fail: Fail) -> None:
             raise fail(field, f"must have one weight per feature {spec.layout} (and history)")
         if not all(_finite(w) for w in weights.values()):
             raise fail(field, "weights must be finite numbers")
+    plan = decoding.get("plan_weights")
+    if plan is not None and (
+        not isinstance(plan, dict)
+        or set(plan) != set(spec.layout)
+        or not all(_finite(w) for w in plan.values())
+    ):
+        raise fail("training.decoding.plan_weights", f"expected a finite weight per {spec.layout}")
     if decoding.get("start") is not None:
         _check_start(decoding["start"], fail)
     if decoding.get("ranker") is not None or decoding["policy"] == "ranker":

@@ -310,7 +310,12 @@ def _maxent(
     if chosen and (model.training.get("decoding") or {}).get("policy") != PLAN:
         return _given_back(model, tasksets, demos, prefs, config, kept), [kept]  # no MaxEnt
     target, _ = honoured(tasksets, prefs, model.spec, kept.plan)
-    initial: Mapping[str, float] = kept.plan if chosen else model.weights
+    # without answers MaxEnt starts where training started it (the family's plan weights):
+    # the same fit, the model given back
+    trained_start = (model.training.get("decoding") or {}).get("plan_weights")
+    initial: Mapping[str, float] = model.weights
+    if chosen:
+        initial = trained_start if trained_start and not prefs else kept.plan
     rounds = config.refit_rounds if chosen else config.max_rounds
     # answers accumulate: the weight the last refit needed is where this one starts
     previous = float(((model.training or {}).get("preferences") or {}).get("weight") or 0.0)
