@@ -25,10 +25,12 @@ What the family choice made (`families`) is kept: the decoding policy, the start
 the ranker as trained (answers compare whole orders, not first tasks or next-task ranks),
 and the step model's weights, history features included, are refitted on the demos and the
 answers at the least weight that honours the most of them for the step model. The ranker's
-candidate scores get a linear correction fitted on the answers (`correction`), stored with
+candidate scores get a linear correction fitted on the answers, per part answered
+(`correction`), stored with
 its posterior, which the sequencer adds where it decodes the ranker. The step model
-scores an answer's orders as it decodes them, by its likelihood ℓ_w(τ), the first step left
-out where the start model picks it (`preferences.OrderSteps`): scored by summed features
+scores an answer's orders as it decodes them, by its likelihood ℓ_w(τ) at the step where
+the orders part (the first step left out where the start model picks it:
+`preferences.OrderSteps`): scored by summed features
 w·Φ, as the plan is, an answer was "honoured" by weights on features that are the same for
 every candidate of a step (or on the first step the start model overrides), and the decoded
 order stayed where it was. Its Laplace posterior is stored for the next question
