@@ -34,6 +34,7 @@
 #include <random>
 #include <stdexcept>
 #include <string>
+#include <tuple>
 #include <unordered_map>
 #include <vector>
 
@@ -458,13 +459,16 @@ struct Voxels {
   }
 };
 
-// One configuration as the certificate sees it: body poses, per pair a distance lower bound
-// (refined lazily) and per body and coordinate how far the body reaches from that joint.
+// One configuration as the certificate sees it: the robot bodies' poses and boxes (the
+// environment's are fixed: the checker's), per pair a distance lower bound (taken lazily:
+// a pair's box gap only once a segment asks for it, then refined) and per body and
+// coordinate how far the body reaches from that joint.
 struct State {
   std::vector<Mat3> rot;
-  std::vector<Vec3> pos;
-  std::vector<double> lower, spans;
+  std::vector<Vec3> pos, lo, hi;
+  std::vector<double> lower, spans;    // lower: < 0 for a pair whose box gap is not taken yet
   std::vector<char> refined, sphered;  // per pair: bound by coal (kHull, kExact), by the spheres
+  std::vector<int> refined_pairs;      // the pairs with ``refined`` set, for inherit
 };
 
 enum class Verdict { kFree, kSplit, kContact };
@@ -1345,6 +1349,14 @@ class Checker {
   std::vector<BoxTree> env_trees_;     // per robot body: its pairs with the environment
   std::vector<int> robot_pairs_;       // the pairs of two robot bodies
   std::vector<int> near_pairs_;        // near_pairs' answer
+  std::vector<int> cert_near_;         // segment's environment pairs near a body's sweep
+  std::vector<double> dq_, moves_;     // body_motion's answer (moves_) and scratch
+  std::vector<std::tuple<double, int, double>> short_pairs_;  // segment's (total, pair, need)
+  struct Midpoint {
+    std::vector<double> q;
+    State state;
+  };
+  std::vector<std::unique_ptr<Midpoint>> midpoints_;  // certify_segment's, per depth
   std::vector<Cells> cells_;           // per voxel pair (cell_entry)
   std::vector<int> last_hit_;          // per voxel pair: the triangle that hit last, or -1
   std::vector<int*> unsure_hit_;       // per unsure_ entry: where its hitting triangle goes
@@ -1703,19 +1715,23 @@ class Checker {
   // ----------------------------------------------------------------- the certificate
 
   State state(const double* q) {
-    pose(q);
     State s;
-    s.rot = rot_;
-    s.pos = pos_;
+    state(q, s);
+    return s;
+  }
+
+  // The state at q into s (its buffers reused).
+  void state(const double* q, State& s) {
+    pose(q);
+    s.refined_pairs.clear();
+    s.rot.assign(rot_.begin(), rot_.begin() + n_robot_);
+    s.pos.assign(pos_.begin(), pos_.begin() + n_robot_);
+    s.lo.assign(lo_.begin(), lo_.begin() + n_robot_);
+    s.hi.assign(hi_.begin(), hi_.begin() + n_robot_);
     size_t p = pairs_.size();
-    s.lower.resize(p + vpairs_.size());
+    s.lower.assign(p + vpairs_.size(), -1.0);
     s.refined.assign(p + vpairs_.size(), 0);
     s.sphered.assign(p + vpairs_.size(), 0);
-    for (size_t k = 0; k < p; ++k) {  // world-aligned box gaps
-      auto [a, b] = pairs_[k];
-      Vec3 gap = (lo_[a] - hi_[b]).cwiseMax(lo_[b] - hi_[a]).cwiseMax(0.0);
-      s.lower[k] = gap.norm();
-    }
     for (size_t k = 0; k < vpairs_.size(); ++k) {  // no voxel within `clear` of the box
       auto [g, f] = vpairs_[k];
       const Voxels& v = voxels_[f];
@@ -1732,31 +1748,50 @@ class Checker {
                                    ? (centre - joint_pos_[q_joint_[i]]).norm() + extent
                                    : std::numeric_limits<double>::infinity();
     }
-    return s;
+  }
+
+  // Body i's pose and world-aligned box at state s (an environment body's are fixed).
+  const Mat3& rot_at(const State& s, int i) const { return i < n_robot_ ? s.rot[i] : rot_[i]; }
+  const Vec3& pos_at(const State& s, int i) const { return i < n_robot_ ? s.pos[i] : pos_[i]; }
+  const Vec3& lo_at(const State& s, int i) const { return i < n_robot_ ? s.lo[i] : lo_[i]; }
+  const Vec3& hi_at(const State& s, int i) const { return i < n_robot_ ? s.hi[i] : hi_[i]; }
+
+  // Pair k's lower bound at s: its world-aligned box gap (a lower bound of the distance:
+  // every point of a body is inside its box) until refined.
+  double& lower(State& s, size_t k) const {
+    double& l = s.lower[k];
+    if (l < 0 && k < pairs_.size()) {
+      auto [a, b] = pairs_[k];
+      Vec3 gap = (lo_at(s, a) - hi_at(s, b)).cwiseMax(lo_at(s, b) - hi_at(s, a)).cwiseMax(0.0);
+      l = gap.norm();
+    }
+    return l;
   }
 
   // robots.certify.body_motion: how far any point of each robot body moves along a -> b,
-  // then a last slot of 0 for the environment.
-  std::vector<double> body_motion(const State& sa, const State& sb, const std::vector<double>& a,
-                                  const std::vector<double>& b) const {
-    std::vector<double> dq(nq_), moves(n_robot_ + 1, 0.0);
-    for (int i = 0; i < nq_; ++i) dq[i] = std::abs(b[i] - a[i]);
+  // then a last slot of 0 for the environment (into moves_).
+  const std::vector<double>& body_motion(const State& sa, const State& sb,
+                                         const std::vector<double>& a,
+                                         const std::vector<double>& b) {
+    dq_.resize(nq_);
+    moves_.assign(n_robot_ + 1, 0.0);
+    for (int i = 0; i < nq_; ++i) dq_[i] = std::abs(b[i] - a[i]);
     for (int g = 0; g < n_robot_; ++g) {
       const double* r = reach_.data() + g * nq_;
       double beyond = 0;  // Σ over later coordinates of reach·|Δq|
       for (int i = nq_ - 1; i >= 0; --i) {
         double span = std::min(sa.spans[g * nq_ + i], sb.spans[g * nq_ + i]);
-        moves[g] += std::min(r[i], span + beyond) * dq[i];
-        beyond += r[i] * dq[i];
+        moves_[g] += std::min(r[i], span + beyond) * dq_[i];
+        beyond += r[i] * dq_[i];
       }
     }
-    return moves;
+    return moves_;
   }
 
   double distance(const std::vector<coal::ComputeDistance>& which, const State& s, int k) {
     auto [a, b] = pairs_[k];
     distance_result_.clear();
-    coal::Transform3s ta(s.rot[a], s.pos[a]), tb(s.rot[b], s.pos[b]);
+    coal::Transform3s ta(rot_at(s, a), pos_at(s, a)), tb(rot_at(s, b), pos_at(s, b));
     return which[k](ta, tb, distance_request_, distance_result_);
   }
 
@@ -1799,38 +1834,57 @@ class Checker {
     if (body.spheres.empty() || (b >= 0 && !bodies_[b].spheres.empty())) return 0;
     double best = std::numeric_limits<double>::infinity();
     for (size_t i = 0; i < body.sphere_centres.size(); ++i) {
-      Vec3 c = s.pos[a] + s.rot[a] * body.sphere_centres[i];
+      Vec3 c = pos_at(s, a) + rot_at(s, a) * body.sphere_centres[i];
       double r = body.sphere_radii[i];
       best = std::min(best, b < 0 ? voxels_[vpairs_[k - p].second].bound(c) - r
-                                  : ball_gap(bodies_[b], s.rot[b].transpose() * (c - s.pos[b]), r));
+                                  : ball_gap(bodies_[b], rot_at(s, b).transpose() * (c - pos_at(s, b)), r));
     }
     return std::max(best, 0.0);
   }
 
   // robots.certify._segment: pairs short of clearance refined at both ends, closest first;
-  // clear by the state check's margin everywhere, as robots.certify demands.
+  // clear by the state check's margin everywhere, as robots.certify demands. A pair is short
+  // when its bounds at the two ends sum to no more than its need (the bodies' motions, the
+  // slack and twice the margin). An environment pair is looked at only where the robot
+  // body's tree finds the environment body's box within half the body's largest need of
+  // the union of its boxes at the ends: any other is not short, as a box farther than that
+  // along an axis has a box gap beyond half that need at each end, and the bounds are at
+  // least the box gaps (the half grown by 1e-9 of itself against the rounding of the gaps'
+  // norms and sums).
   Verdict segment(State& sa, State& sb, const std::vector<double>& a,
                   const std::vector<double>& b) {
-    std::vector<double> moves = body_motion(sa, sb, a, b);
-    std::vector<std::pair<double, int>> short_pairs;
+    const std::vector<double>& moves = body_motion(sa, sb, a, b);
+    auto& short_pairs = short_pairs_;
+    short_pairs.clear();
     size_t p = pairs_.size();
-    std::vector<double> need(p + vpairs_.size());
-    for (size_t k = 0; k < need.size(); ++k) {
-      need[k] = (k < p ? moves[slot_[k].first] + moves[slot_[k].second]
-                       : moves[vpairs_[k - p].first]) +
-                slack_ + 2 * margin_;
-      double total = sa.lower[k] + sb.lower[k];
-      if (total <= need[k]) short_pairs.emplace_back(total, static_cast<int>(k));
+    auto consider = [&](size_t k) {
+      double need = (k < p ? moves[slot_[k].first] + moves[slot_[k].second]
+                           : moves[vpairs_[k - p].first]) +
+                    slack_ + 2 * margin_;
+      double total = lower(sa, k) + lower(sb, k);
+      if (total <= need) short_pairs.emplace_back(total, static_cast<int>(k), need);
+    };
+    for (int k : robot_pairs_) consider(k);
+    for (size_t k = 0; k < vpairs_.size(); ++k) consider(p + k);
+    double still = moves[n_robot_];  // the largest motion of an environment body
+    for (int g = 0; g < n_robot_; ++g)
+      if (bodies_[g].joint < 0) still = std::max(still, moves[g]);
+    for (int g = 0; g < n_robot_; ++g) {
+      double reach = (moves[g] + still + slack_ + 2 * margin_) / 2 * (1 + 1e-9);
+      cert_near_.clear();
+      env_trees_[g].near(sa.lo[g].cwiseMin(sb.lo[g]), sa.hi[g].cwiseMax(sb.hi[g]), reach,
+                         cert_near_);
+      for (int k : cert_near_) consider(k);
     }
     std::sort(short_pairs.begin(), short_pairs.end());
-    for (auto [total, k] : short_pairs) {
+    for (auto [total, k, need] : short_pairs) {
       if (use_spheres) {
         for (State* s : {&sa, &sb}) {
           if (s->sphered[k]) continue;
           s->lower[k] = std::max(s->lower[k], sphere_bound(*s, k));
           s->sphered[k] = 1;
         }
-        if (sa.lower[k] + sb.lower[k] > need[k]) continue;
+        if (sa.lower[k] + sb.lower[k] > need) continue;
       }
       for (State* s : {&sa, &sb}) {
         if (s->refined[k] == kExact) continue;
@@ -1838,49 +1892,57 @@ class Checker {
         // bound; an end whose hulls were enough for a longer segment is measured exactly.
         double other = (s == &sa ? sb : sa).lower[k];
         double want = s->refined[k] == kHull ? std::numeric_limits<double>::infinity()
-                                             : std::max(need[k] - other, 2 * margin_);
+                                             : std::max(need - other, 2 * margin_);
         bool exact;
         s->lower[k] = std::max(s->lower[k], pair_bound(*s, k, want, exact));
+        if (!s->refined[k]) s->refined_pairs.push_back(k);
         s->refined[k] = exact ? kExact : kHull;
         if (exact && s->lower[k] <= margin_) return Verdict::kContact;
       }
-      if (sa.lower[k] + sb.lower[k] <= need[k]) return Verdict::kSplit;
+      if (sa.lower[k] + sb.lower[k] <= need) return Verdict::kSplit;
     }
     return Verdict::kFree;
   }
 
-  // A pair neither of whose bodies moves along a -> b is at the midpoint where it is at the
-  // ends: the midpoint takes an end's refined bound instead of computing it again (a wrist
-  // turning beside the voxels of its own shadow had every still link's distance to them
-  // computed again at every midpoint).
-  void inherit(State& sm, const State& sa, const State& sb, const std::vector<double>& a,
-               const std::vector<double>& b) const {
-    std::vector<double> moves = body_motion(sa, sb, a, b);
+  // A pair neither of whose bodies moves along a -> b (``moves``: body_motion's) is at the
+  // midpoint where it is at the ends: the midpoint takes an end's refined bound instead of
+  // computing it again (a wrist turning beside the voxels of its own shadow had every still
+  // link's distance to them computed again at every midpoint).
+  void inherit(State& sm, const State& sa, const State& sb, const std::vector<double>& moves) {
     size_t p = pairs_.size();
-    for (size_t k = 0; k < sm.lower.size(); ++k) {
-      double moved = k < p ? moves[slot_[k].first] + moves[slot_[k].second]
-                           : moves[vpairs_[k - p].first];
-      if (moved != 0.0 || !(sa.refined[k] || sb.refined[k])) continue;
-      if (sa.refined[k]) sm.lower[k] = std::max(sm.lower[k], sa.lower[k]);
-      if (sb.refined[k]) sm.lower[k] = std::max(sm.lower[k], sb.lower[k]);
-      sm.refined[k] = std::max(sa.refined[k], sb.refined[k]);
-    }
+    for (const State* end : {&sa, &sb})
+      for (int k : end->refined_pairs) {
+        double moved = static_cast<size_t>(k) < p ? moves[slot_[k].first] + moves[slot_[k].second]
+                                                  : moves[vpairs_[k - p].first];
+        if (moved != 0.0) continue;
+        double& l = lower(sm, k);
+        if (sa.refined[k]) l = std::max(l, sa.lower[k]);
+        if (sb.refined[k]) l = std::max(l, sb.lower[k]);
+        if (!sm.refined[k]) sm.refined_pairs.push_back(k);
+        sm.refined[k] = std::max(sa.refined[k], sb.refined[k]);
+      }
   }
 
+  // ``depth``: the bisection's, whose midpoint (its configuration and state) is
+  // midpoints_[depth], kept from call to call so that no bisection allocates anew.
   bool certify_segment(State& sa, State& sb, const std::vector<double>& a,
-                       const std::vector<double>& b) {
+                       const std::vector<double>& b, size_t depth = 0) {
     Verdict v = segment(sa, sb, a, b);
     if (v != Verdict::kSplit) return v == Verdict::kFree;
+    if (midpoints_.size() <= depth) midpoints_.push_back(std::make_unique<Midpoint>());
+    Midpoint& mid = *midpoints_[depth];
+    std::vector<double>& m = mid.q;
+    m.resize(nq_);
     double longest = 0;
-    std::vector<double> m(nq_);
     for (int i = 0; i < nq_; ++i) {
       longest = std::max(longest, std::abs(b[i] - a[i]));
       m[i] = (a[i] + b[i]) / 2;
     }
     if (longest < min_step_) return false;
-    State sm = state(m.data());
-    inherit(sm, sa, sb, a, b);
-    return certify_segment(sa, sm, a, m) && certify_segment(sm, sb, m, b);
+    State& sm = mid.state;
+    state(m.data(), sm);
+    inherit(sm, sa, sb, moves_);  // segment's body_motion of a -> b
+    return certify_segment(sa, sm, a, m, depth + 1) && certify_segment(sm, sb, m, b, depth + 1);
   }
 };
 
