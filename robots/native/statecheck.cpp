@@ -1837,7 +1837,8 @@ class Checker {
       Vec3 c = pos_at(s, a) + rot_at(s, a) * body.sphere_centres[i];
       double r = body.sphere_radii[i];
       best = std::min(best, b < 0 ? voxels_[vpairs_[k - p].second].bound(c) - r
-                                  : ball_gap(bodies_[b], rot_at(s, b).transpose() * (c - pos_at(s, b)), r));
+                                  : ball_gap(bodies_[b],
+                                             rot_at(s, b).transpose() * (c - pos_at(s, b)), r));
     }
     return std::max(best, 0.0);
   }
