@@ -98,8 +98,10 @@ def test_an_active_question_is_a_pair_of_proposals(server):
     assert question.orders[0].task_ids != question.orders[1].task_ids
     assert question.information > 0 and 0 < question.p_first < 1
     assert question.strategy == pb.QUESTION_STRATEGY_ACTIVE
+    # the same seed: the same proposals and posterior samples, so the information of every
+    # pair is the same estimate and the random pick is one of the pairs active chose among
     request = pb.AskPreferenceRequest(
-        part=PLATE_B, model=MODEL, strategy=pb.QUESTION_STRATEGY_RANDOM, seed=3
+        part=PLATE_B, model=MODEL, strategy=pb.QUESTION_STRATEGY_RANDOM
     )
     random = client.stub.AskPreference(request, timeout=60).question
     assert random.strategy == pb.QUESTION_STRATEGY_RANDOM
