@@ -74,6 +74,50 @@ int ray_winding(const Vec3& p, const Vec3& d, const Vec3& a, const Vec3& b, cons
   return det < 0 ? 1 : -1;
 }
 
+// A node of a bounding-box tree (TriangleTree, BoxTree): its box, and its children or, for a
+// leaf, its items' range in the tree's item order.
+struct TreeNode {
+  Vec3 lo, hi;
+  int left = -1, right = -1;  // children; -1 for a leaf
+  int first = 0, count = 0;   // a leaf's items: items[first, first + count)
+};
+
+// Builds the node of items [first, first + count) of ``items`` into ``nodes`` and returns its
+// index: its box the union of ``bounds(item, lo, hi)`` grown by ``grow``, leaves of at most
+// ``leaf`` items, else a median split on the widest spread of ``key(item)`` (a centre).
+template <typename T, typename Bounds, typename Key>
+int median_split(std::vector<T>& items, std::vector<TreeNode>& nodes, int first, int count,
+                 int leaf, double grow, const Bounds& bounds, const Key& key) {
+  int index = static_cast<int>(nodes.size());
+  nodes.emplace_back();
+  Vec3 lo = Vec3::Constant(std::numeric_limits<double>::infinity()), hi = -lo;
+  Vec3 clo = lo, chi = hi;
+  for (int i = first; i < first + count; ++i) {
+    bounds(items[i], lo, hi);
+    Vec3 c = key(items[i]);
+    clo = clo.cwiseMin(c);
+    chi = chi.cwiseMax(c);
+  }
+  nodes[index].lo = lo - Vec3::Constant(grow);
+  nodes[index].hi = hi + Vec3::Constant(grow);
+  if (count <= leaf) {
+    nodes[index].first = first;
+    nodes[index].count = count;
+    return index;
+  }
+  int axis;
+  (chi - clo).maxCoeff(&axis);
+  auto begin = items.begin() + first, middle = begin + count / 2;
+  std::nth_element(begin, middle, begin + count,
+                   [&](const T& a, const T& b) { return key(a)[axis] < key(b)[axis]; });
+  int left = median_split(items, nodes, first, count / 2, leaf, grow, bounds, key);
+  int right =
+      median_split(items, nodes, first + count / 2, count - count / 2, leaf, grow, bounds, key);
+  nodes[index].left = left;
+  nodes[index].right = right;
+  return index;
+}
+
 // A triangle mesh with a bounding-box tree over its triangles (its own frame): which
 // triangles a box or a ray can meet without testing them all. Leaves hold at most kLeaf
 // triangles; a node's box is its triangles' bounds grown by kGrow, so that round-off in a
@@ -81,11 +125,7 @@ int ray_winding(const Vec3& p, const Vec3& d, const Vec3& a, const Vec3& b, cons
 struct TriangleTree {
   static constexpr int kLeaf = 4;
   static constexpr double kGrow = 1e-9;
-  struct Node {
-    Vec3 lo, hi;
-    int left = -1, right = -1;  // children; -1 for a leaf
-    int first = 0, count = 0;   // a leaf's triangles: order[first, first + count)
-  };
+  using Node = TreeNode;
   std::vector<Vec3> vertices;
   std::vector<std::array<int, 3>> triangles;  // in leaf order
   std::vector<Node> nodes;                    // nodes[0] the root (none for no triangles)
@@ -93,49 +133,22 @@ struct TriangleTree {
   TriangleTree() = default;
   TriangleTree(std::vector<Vec3> v, std::vector<std::array<int, 3>> t)
       : vertices(std::move(v)), triangles(std::move(t)) {
-    if (!triangles.empty()) split(0, static_cast<int>(triangles.size()));
+    if (triangles.empty()) return;
+    auto bounds = [&](const std::array<int, 3>& tri, Vec3& lo, Vec3& hi) {
+      for (int k : tri) {
+        lo = lo.cwiseMin(vertices[k]);
+        hi = hi.cwiseMax(vertices[k]);
+      }
+    };
+    auto centroid = [&](const std::array<int, 3>& tri) { return this->centroid(tri); };
+    median_split(triangles, nodes, 0, static_cast<int>(triangles.size()), kLeaf, kGrow, bounds,
+                 centroid);
   }
 
   bool empty() const { return triangles.empty(); }
 
   Vec3 centroid(const std::array<int, 3>& t) const {
     return (vertices[t[0]] + vertices[t[1]] + vertices[t[2]]) / 3;
-  }
-
-  // Builds the node of triangles [first, first + count) (median split on the widest axis of
-  // their centroids) and returns its index.
-  int split(int first, int count) {
-    int index = static_cast<int>(nodes.size());
-    nodes.emplace_back();
-    Vec3 lo = Vec3::Constant(std::numeric_limits<double>::infinity()), hi = -lo;
-    Vec3 clo = lo, chi = hi;
-    for (int i = first; i < first + count; ++i) {
-      for (int k : triangles[i]) {
-        lo = lo.cwiseMin(vertices[k]);
-        hi = hi.cwiseMax(vertices[k]);
-      }
-      Vec3 c = centroid(triangles[i]);
-      clo = clo.cwiseMin(c);
-      chi = chi.cwiseMax(c);
-    }
-    nodes[index].lo = lo - Vec3::Constant(kGrow);
-    nodes[index].hi = hi + Vec3::Constant(kGrow);
-    if (count <= kLeaf) {
-      nodes[index].first = first;
-      nodes[index].count = count;
-      return index;
-    }
-    int axis;
-    (chi - clo).maxCoeff(&axis);
-    auto begin = triangles.begin() + first, middle = begin + count / 2;
-    std::nth_element(begin, middle, begin + count, [&](const auto& a, const auto& b) {
-      return centroid(a)[axis] < centroid(b)[axis];
-    });
-    int left = split(first, count / 2);
-    int right = split(first + count / 2, count - count / 2);
-    nodes[index].left = left;
-    nodes[index].right = right;
-    return index;
   }
 
   // Calls ``leaf(first, count)`` for every leaf whose box ``keep(lo, hi)`` accepts, its
@@ -273,11 +286,7 @@ struct SphereTree {
 // a query box clears by the pad, each of its items' boxes clears too, in floating point).
 struct BoxTree {
   static constexpr int kLeaf = 2;
-  struct Node {
-    Vec3 lo, hi;
-    int left = -1, right = -1;  // children; -1 for a leaf
-    int first = 0, count = 0;   // a leaf's items: items[first, first + count)
-  };
+  using Node = TreeNode;
   struct Item {
     Vec3 lo, hi;
     int id;
@@ -286,42 +295,15 @@ struct BoxTree {
   std::vector<Node> nodes;  // nodes[0] the root (none for no items)
 
   BoxTree() = default;
+  // Split at the median of the box centres along their widest spread.
   explicit BoxTree(std::vector<Item> all) : items(std::move(all)) {
-    if (!items.empty()) split(0, static_cast<int>(items.size()));
-  }
-
-  // The node of items [first, first + count), split at the median of the box centres along
-  // their widest spread; returns its index.
-  int split(int first, int count) {
-    int index = static_cast<int>(nodes.size());
-    nodes.emplace_back();
-    Vec3 lo = items[first].lo, hi = items[first].hi;
-    Vec3 clo = Vec3::Constant(std::numeric_limits<double>::infinity()), chi = -clo;
-    for (int i = first; i < first + count; ++i) {
-      lo = lo.cwiseMin(items[i].lo);
-      hi = hi.cwiseMax(items[i].hi);
-      Vec3 c = items[i].lo + items[i].hi;
-      clo = clo.cwiseMin(c);
-      chi = chi.cwiseMax(c);
-    }
-    nodes[index].lo = lo;
-    nodes[index].hi = hi;
-    if (count <= kLeaf) {
-      nodes[index].first = first;
-      nodes[index].count = count;
-      return index;
-    }
-    int axis;
-    (chi - clo).maxCoeff(&axis);
-    auto begin = items.begin() + first, middle = begin + count / 2;
-    std::nth_element(begin, middle, begin + count, [&](const Item& a, const Item& b) {
-      return a.lo[axis] + a.hi[axis] < b.lo[axis] + b.hi[axis];
-    });
-    int left = split(first, count / 2);
-    int right = split(first + count / 2, count - count / 2);
-    nodes[index].left = left;
-    nodes[index].right = right;
-    return index;
+    if (items.empty()) return;
+    auto bounds = [](const Item& it, Vec3& lo, Vec3& hi) {
+      lo = lo.cwiseMin(it.lo);
+      hi = hi.cwiseMax(it.hi);
+    };
+    auto centre = [](const Item& it) -> Vec3 { return it.lo + it.hi; };  // twice the centre
+    median_split(items, nodes, 0, static_cast<int>(items.size()), kLeaf, 0.0, bounds, centre);
   }
 
   // Appends to ``out`` the ids of the items whose box is not farther than ``pad`` from the
