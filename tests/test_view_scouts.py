@@ -4,20 +4,14 @@ and scouts are drawn over the whole joint range wherever the world given allows 
 from __future__ import annotations
 
 import numpy as np
+from test_views import WRIST as WRIST_RECORD
 
 from robots.cell import DepthSensor
 from robots.nbv import draw_scouts, explore
 from robots.observation import observed_model, unseen
 from robots.sensors import observe, robot_meshes
 
-WRIST = DepthSensor(
-    name="cam-wrist",
-    mount={"link": "tool0", "pose": {"xyz": [0.0, -0.07, 0.03], "rpy": [-0.17, 0.0, 0.0]}},
-    fov_deg=(80.0, 60.0),
-    resolution=(96, 72),
-    range=(0.1, 1.5),
-    noise_std=0.002,
-)
+WRIST = DepthSensor.model_validate(WRIST_RECORD)  # test_views' wrist camera
 
 
 def test_the_explored_tree_grows_toward_the_goal_it_is_given(ur5, ur5_world) -> None:

@@ -9,12 +9,9 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from test_history import _with_ranker
 
 from sequencing import Model, TrainConfig, sequence_part, train
-from sequencing.choices import step_choices
-from sequencing.features import FeatureSpec, compile_part
-from sequencing.history import HISTORY_NAMES
-from sequencing.ranker import fit_ranker
 from sequencing.refit import update
 from sequencing.simulate import partgen, rules
 
@@ -38,21 +35,7 @@ def _molds(count: int = 4) -> tuple[list, dict[str, list[np.ndarray]]]:
 
 def _as_ranker(model: Model, parts: list, demos: dict) -> Model:
     """The model with its decoding switched to a ranker fitted on the demos."""
-    names = tuple(model.spec.names)
-    spec = FeatureSpec(names)
-    data = [
-        step_choices(ts.part_id, compile_part(ts, spec), np.stack(demos[ts.part_id]),
-                     HISTORY_NAMES)
-        for ts in parts
-    ]  # fmt: skip
-    record = model.to_dict()
-    record["training"]["decoding"] = {
-        **record["training"]["decoding"],
-        "policy": "ranker",
-        "ranker": {"model": fit_ranker(data), "features": list(names),
-                   "history": list(HISTORY_NAMES)},
-    }  # fmt: skip
-    return Model.from_dict(record)
+    return Model.from_dict(_with_ranker(model, parts, demos))
 
 
 def test_a_refit_without_posteriors_orders_as_the_full_refit_and_keeps_none():
