@@ -5,7 +5,8 @@ next-task ranks. A cross-validation fold must not keep them: they have seen the 
 the parts it holds out. `refit_decoders` fits both on the fold's parts with what training
 chose for them (the start model's quantities and kind, decision list or L1 strength; the
 ranker's columns and whether its keys go first, as `families`' folds take that choice).
-Within `selection.cached_steps` the steps are the training's, their columns taken.
+Within `selection.cached_steps` a part's steps are the training's, their columns taken, where
+the fold reads as many of its demos as training did (`selection.demo_choices` caps them).
 """
 
 from __future__ import annotations
