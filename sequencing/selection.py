@@ -193,6 +193,22 @@ def part_steps(
     return _part_steps(ts, compiled, np.ascontiguousarray(orders), spec, history)
 
 
+def consensus_demos(orders: np.ndarray, n: int) -> np.ndarray:
+    """The ``n`` of a part's demo orders nearest the others: the least mean Spearman
+    footrule distance (how far each task's position moves) to the part's demos, ties in
+    stored order. Where demonstrators' habits differ (the shipped molds: three of every four
+    demos one person's, the fourth another's), a step model fitted to all of them blends the
+    habits into orders neither person makes, and one fitted to the first few follows
+    whoever happens to be stored first; the consensus is the habit most of the demos share,
+    and a demo spoiled by slips sits far from it too."""
+    d = len(orders)
+    if n >= d:
+        return orders
+    positions = np.argsort(orders, axis=1)  # (D, K): where each task came
+    distance = np.abs(positions[:, None, :] - positions[None, :, :]).sum(axis=2).mean(axis=1)
+    return orders[np.sort(np.argsort(distance, kind="stable")[:n])]
+
+
 def demo_choices(
     tasksets: Sequence[TaskSet],
     demos: dict[str, np.ndarray],
@@ -201,15 +217,15 @@ def demo_choices(
 ) -> dict[str, Choices]:
     """The demos' steps under `spec` (and the `history` features after its columns), keyed
     by part (by part#demo for a single part: its demos are then the folds); at most
-    MAX_DEMOS_PER_PART demos of a part, the first, and fewer where MAX_DEMOS would be
-    exceeded (the cost of every fit of the choice is linear in the steps). Within
-    `cached_steps` each part's steps are computed once."""
+    MAX_DEMOS_PER_PART demos of a part, fewer where MAX_DEMOS would be exceeded (the cost
+    of every fit of the choice is linear in the steps), those nearest the part's others
+    (`consensus_demos`). Within `cached_steps` each part's steps are computed once."""
     shown = [ts for ts in tasksets if len(demos.get(ts.part_id, ()))]
     per_part = max(1, min(MAX_DEMOS_PER_PART, MAX_DEMOS // max(len(shown), 1)))
     data = {}
     for ts in shown:
         compiled = partial(compile_part, ts, spec)  # only where the cache lacks the steps
-        orders = np.ascontiguousarray(demos[ts.part_id][:per_part])
+        orders = np.ascontiguousarray(consensus_demos(demos[ts.part_id], per_part))
         if len(shown) > 1:
             data[ts.part_id] = _part_steps(ts, compiled, orders, spec, history)
         else:
@@ -231,7 +247,7 @@ def select_features(
 ) -> Selection:
     """Choose among `candidates` on the demos (part id -> (D, K) orders), see module doc.
 
-    At most `MAX_DEMOS_PER_PART` demos of a part (the first ones; fewer with many parts,
+    At most `MAX_DEMOS_PER_PART` demos of a part (`consensus_demos`; fewer with many parts,
     `MAX_DEMOS` in all) enter the choice: with many
     demos per part the per-step data is plentiful and its cost is linear in them. With a
     single demonstrated part the folds are its demos. `comparisons` (part id -> preference

@@ -11,7 +11,7 @@ from sequencing import TrainConfig, cross_validate, sequence_part, train
 from sequencing.candidates import candidate_features, candidate_quantities
 from sequencing.decoding import PLAN, policy
 from sequencing.metrics import position_accuracy
-from sequencing.selection import one_standard_error
+from sequencing.selection import consensus_demos, one_standard_error
 from sequencing.simulate.partgen import layup_mold
 from sequencing.simulate.rules import greedy_attribute, rule_order
 from sequencing.simulate.synthetic import random_plate
@@ -102,3 +102,19 @@ def test_cached_demo_steps_are_the_columns_computed_afresh(molds, monkeypatch):
     with selection.cached_steps():  # a new cache: computed again
         selection.demo_choices(parts, demos, chosen, history)
     assert len(computed) == 2 * len(parts)
+
+
+def test_the_choice_reads_the_demos_most_of_a_part_share_not_the_first_ones():
+    rng = np.random.default_rng(0)
+    habit_a, habit_b = np.arange(12), np.arange(12)[::-1]
+    orders = []
+    for i in range(20):  # as the shipped molds: every fourth demo from the third another's
+        order = (habit_b if i % 4 == 2 else habit_a).copy()
+        j = rng.integers(11)
+        order[[j, j + 1]] = order[[j + 1, j]]  # a slip
+        orders.append(order)
+    orders = np.array(orders)
+    picked = consensus_demos(orders, 4)
+    assert len(picked) == 4 and all((o[:6] == habit_a[:6]).sum() >= 4 for o in picked)
+    assert not any(np.array_equal(o, habit_b) for o in picked)
+    assert consensus_demos(orders[:3], 4).tolist() == orders[:3].tolist()
