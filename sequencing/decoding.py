@@ -91,7 +91,11 @@ def step_order(
     first: int | None = None,
 ) -> np.ndarray:  # fmt: skip
     """The step model's order on a part the model compiled (`decode`); `weights` over the
-    model's features and any history features."""
+    model's features and any history features, plus the part's offset where a refit fitted
+    one on answers about it (`offsets`)."""
+    from sequencing.offsets import offset_weights
+
     _, history = split_weights(weights)
+    weights = offset_weights((model.training or {}).get("decoding"), part, weights)
     w = np.array([weights.get(n, 0.0) for n in (*part.spec.layout, *history)])
     return decode(part, history, linear_scorer(w), width, first)

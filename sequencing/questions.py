@@ -41,10 +41,10 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from sequencing import decoding
+from sequencing import decoding, offsets
 from sequencing.correction import Correction, RankerColumns
 from sequencing.model import Model
-from sequencing.posterior import posterior_samples, step_posterior_samples
+from sequencing.posterior import posterior_samples
 from sequencing.preferences import DEFAULT_RATIONALITY, OrderSteps
 from sequencing.proposals import MIN_DISTANCE, Proposal, as_proposals, diverse, propose, returns
 from sequencing.sequencer import canonical
@@ -220,6 +220,8 @@ def _pool(
     if policy == decoding.STEPS or (policy == decoding.RANKER and record.get("ranker_correction")):
         reading = _step_reading if policy == decoding.STEPS else _ranker_reading
         offered, of = _step_pool(model, taskset, proposals, samples, rng, seed, reading)
+        if policy == decoding.STEPS:  # its answers are fitted over one step's logits
+            beta = float((record.get("step_posterior") or {}).get("rationality", beta))
     else:
         offered = propose(model, taskset, k=proposals, seed=seed)
         draws = posterior_samples(model, samples, rng)
@@ -281,32 +283,42 @@ class _Reading:
 def _step_reading(
     model: Model, ordered: TaskSet, samples: int, rng: np.random.Generator
 ) -> _Reading:
-    """The step model's reading: weights over its posterior's names (`posterior`)."""
+    """The step model's reading of the part as it is decoded, the shared weights plus the
+    part's offset (`offsets`): its weights drawn from the offset's stored posterior, or for a
+    part no answer is about from the Laplace posterior of its own order's steps."""
     record = model.training["decoding"]
     weights = record["step_weights"]
-    names, draws = step_posterior_samples(model, weights, samples, rng)
     part = model.compile(ordered)
     first = start_task(record.get("start"), ordered)
     _, history = decoding.split_weights(weights)
     columns = (*part.spec.layout, *history)
-    lifted = np.stack(
-        [draws[:, names.index(n)] if n in names else np.zeros(len(draws)) for n in columns], axis=1
-    )
-
-    def order(w: np.ndarray) -> np.ndarray:
-        return decoding.step_order(
-            model, part, dict(zip(names, w.tolist(), strict=True)), first=first
+    given = offsets.offset_weights(record, part, weights)
+    mean = np.array([given.get(n, 0.0) for n in columns])
+    active = np.flatnonzero([weights.get(n, 0.0) for n in columns])
+    own = decoding.decode(part, history, decoding.linear_scorer(mean), 1, first)
+    stored = offsets.part_record(record, part)
+    if stored is not None:
+        precision = np.asarray(stored["precision"], dtype=float)
+    else:
+        steps = offsets.own_steps(ordered.part_id, part, own, history)
+        shared = offsets.shared_precision(record, [columns[int(i)] for i in active])
+        precision = offsets.prior_precision(shared, steps, active, mean[active])
+    cov = np.linalg.pinv(precision, hermitian=True)
+    draws = np.tile(mean, (samples, 1))
+    if len(active):
+        draws[:, active] = rng.multivariate_normal(
+            mean[active], (cov + cov.T) / 2, size=samples, method="eigh"
         )
 
-    def likelihoods(orders: np.ndarray) -> np.ndarray:
-        return OrderSteps.diverging(part, orders, history, first is not None).log_likelihood(lifted)
+    def order(w: np.ndarray) -> np.ndarray:
+        return decoding.decode(part, history, decoding.linear_scorer(w), 1, first)
 
-    mean = np.array([weights.get(n, 0.0) for n in columns])
+    def likelihoods(orders: np.ndarray) -> np.ndarray:
+        return OrderSteps.diverging(part, orders, history, first is not None).log_likelihood(draws)
 
     def decode(scorer: decoding.Scorer) -> np.ndarray:
         return decoding.decode(part, history, scorer, 1, first)
 
-    own = decoding.step_order(model, part, weights, first=first)
     return _Reading(own, draws, order, likelihoods, decode, decoding.linear_scorer(mean))
 
 
@@ -365,7 +377,7 @@ def _step_pool(
     found, counts = np.unique(np.stack(decoded), axis=0, return_counts=True)
     by_count = [found[i] for i in np.argsort(-counts, kind="stable")]
     candidates: list[np.ndarray] = []
-    for order in [read.own, *by_count, *read.branches(BRANCHES)]:
+    for order in [read.own, *read.branches(BRANCHES), *by_count]:
         if not any(np.array_equal(order, c) for c in candidates):
             candidates.append(order)
     if len(candidates) < proposals:

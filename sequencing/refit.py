@@ -45,19 +45,19 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
-from threadpoolctl import threadpool_limits
 
 from sequencing import correction
-from sequencing.choices import Choices, Evidence, nll_grad, penalty_scale
-from sequencing.decoding import PLAN, split_weights
+from sequencing.choices import Choices, Evidence
+from sequencing.correction import fingerprint
+from sequencing.decoding import PLAN, decode, linear_scorer, split_weights
 from sequencing.errors import TrainingError
 from sequencing.features import FeatureSpec, compile_part
 from sequencing.model import Model
-from sequencing.posterior import posterior_record, step_posterior_record
+from sequencing.offsets import PartOffset, own_steps, shared_record
+from sequencing.posterior import posterior_record
 from sequencing.preferences import (
     DEFAULT_WEIGHT,
     Preference,
-    StepComparison,
     by_part,
     choose_weight,
     honoured,
@@ -66,7 +66,7 @@ from sequencing.preferences import (
     step_comparisons,
 )
 from sequencing.rewards import LinearReward
-from sequencing.selection import RIDGE, demo_choices, fit_l1
+from sequencing.selection import demo_choices, fit_l1
 from sequencing.start import start_task
 from sequencing.tasks import Demos, TaskSet
 from sequencing.trainconfig import DEFAULT_CONFIG, TrainConfig
@@ -113,12 +113,19 @@ def update(
         weight, beta = choice.weight, choice.rationality
     weight = DEFAULT_WEIGHT if weight is None else weight
     steps = decoding.get("step_weights") or (chosen or {}).get("weights")
-    data = _Surrogate.of(model, used, stacked, preferences, beta, strength, steps)
+    # the step model's answers are factors over one step's logits, not over whole orders'
+    # summed features (where the β chosen above lives): as rational as a demonstrator's step
+    # unless a β is given
+    data = _Surrogate.of(
+        model, used, stacked, preferences, (beta, config.rationality()), strength, steps
+    )
     # the step fit's weight is in demo steps, MaxEnt's in demos (`fitting`), so the step
     # model's cap is every demo step, the plan's (which MaxEnt starts from) every demo
     steps_cap = max(DEFAULT_WEIGHT, MAX_SHARE * data.demo_steps())
     cap = max(DEFAULT_WEIGHT, MAX_SHARE * sum(len(v) for v in stacked.values()))
-    fits = data.escalate(weight, (steps_cap if data.stepped else cap) if escalate else weight)
+    fits, offsets = data.escalate(
+        weight, (steps_cap if data.stepped else cap) if escalate else weight
+    )
     # each model its least weight that honours the most answers: the plan's for MaxEnt, the
     # step model's for the decoding (the two honour an answer at different weights)
     planned = [f for f in fits if f.weight <= cap] or fits[:1]
@@ -133,7 +140,9 @@ def update(
         record["honoured"] = {"factors": tried[-1].agreed, "decidable": tried[-1].decidable}
         record["escalation"] = [f.summary() for f in fits + [t for t in tried if t not in fits]]
     updated.training["selection"] = chosen  # the choice the features came from
-    updated.training["decoding"] = _decoding(decoding, kept_steps, steps, data, config.posteriors)
+    updated.training["decoding"] = _decoding(
+        decoding, kept_steps, steps, data, offsets, config.posteriors
+    )
     # without answers the correction is zero, the ranker's own orders: only a question reads
     # its posterior
     if decoding.get("ranker") and (preferences or config.posteriors):
@@ -153,7 +162,7 @@ class _Fit:
     plan: dict[str, float]  # the (S, l) weights the reward starts from
     steps: dict[str, float] | None  # the step model's, history features included
     fit: str  # "step model" (the surrogate) or "MaxEnt"
-    step_agreed: int = 0  # the same of the step model with its history features
+    step_agreed: int = 0  # the same of the step model, each answered part's offset added
     step_decidable: int = 0
 
     def met(self) -> int:
@@ -171,6 +180,16 @@ class _Fit:
         return out
 
 
+@dataclass(frozen=True)
+class _Kept:
+    """A part's offset kept by the escalation: δ, its weight, its answers' factors met."""
+
+    delta: np.ndarray
+    weight: float
+    met: int
+    decidable: int
+
+
 @dataclass
 class _Surrogate:
     """The step model's evidence, computed once an update: demo steps and preference factors
@@ -180,10 +199,11 @@ class _Surrogate:
     history: tuple[str, ...]
     demos: list[Choices]
     comparisons: list[Choices]  # the plan's: softmax factors over summed features
-    stepwise: list[StepComparison]  # the step model's: factors over its likelihood ℓ_w
     strength: float
     plan_start: np.ndarray  # the reward's weights over layout
-    start: np.ndarray  # the step model's weights over layout + history
+    steps: np.ndarray  # the step model's shared weights over layout + history, on the demos
+    beta: float  # the judge's rationality over one step's logits (the offsets' answers)
+    offsets: list[PartOffset]  # each answered part's, over the step model's likelihood ℓ
     stepped: bool  # the model has a step model
     picked: tuple[str, ...]  # the parts whose first task the start model picks
 
@@ -194,57 +214,62 @@ class _Surrogate:
         tasksets: Sequence[TaskSet],
         demos: dict[str, np.ndarray],
         prefs: Sequence[Preference],
-        beta: float,
+        beta: tuple[float, float],
         strength: float,
         steps: Mapping[str, float] | None,
     ) -> _Surrogate:
+        """`beta`: the judge's rationality over summed features (the plan's comparisons),
+        then over one step's logits (the step model's answers)."""
         spec = model.spec
         history = split_weights(steps)[1] if steps else ()
         names = (*spec.layout, *history)
         start_w = np.array([(steps or {}).get(n, 0.0) for n in names])
         record = ((model.training or {}).get("decoding") or {}).get("start")
         picked = {ts.part_id for ts in tasksets if start_task(record, ts) is not None}
+        shown = list(demo_choices(tasksets, demos, spec, history).values())
+        shared = _shared_steps(shown, strength, start_w) if steps else start_w
         return cls(
             layout=spec.layout,
             history=history,
-            demos=list(demo_choices(tasksets, demos, spec, history).values()),
-            comparisons=_comparisons(tasksets, prefs, spec, beta),
-            stepwise=step_comparisons(tasksets, prefs, spec, history, beta, picked)
-            if steps
-            else [],
+            demos=shown,
+            comparisons=_comparisons(tasksets, prefs, spec, beta[0]),
             strength=strength,
             plan_start=np.array([model.weights[n] for n in spec.layout]),
-            start=start_w,
+            steps=shared,
+            beta=beta[1],
+            offsets=_part_offsets(tasksets, shown, prefs, spec, history, shared, beta[1], record)
+            if steps
+            else [],
             stepped=bool(steps),
             picked=tuple(sorted(picked)),
         )
 
-    def escalate(self, weight: float, cap: float) -> list[_Fit]:
-        """Fits at `weight`, raised (module doc) while answers are unmet, up to `cap`."""
+    def escalate(self, weight: float, cap: float) -> tuple[list[_Fit], list[_Kept]]:
+        """Fits at `weight`, raised (module doc) while answers are unmet, up to `cap`; and
+        each answered part's offset at the least weight that honours the most of its
+        answers (0 where the shared weights already honour them all: `offsets`)."""
         fits: list[_Fit] = []
-        plan_w, step_w = self.plan_start, self.start
+        plan_w = self.plan_start
+        zero = [np.zeros(len(o.active)) for o in self.offsets]
+        kept = [_Kept(d, 0.0, *o.agreement(d)) for o, d in zip(self.offsets, zero, strict=True)]
+        deltas = zero
+        steps = dict(zip((*self.layout, *self.history), self.steps.tolist(), strict=True))
         while True:
             plan_w = self._fit(weight, plan_w, len(self.layout))
             plan = dict(zip(self.layout, plan_w.tolist(), strict=True))
             fit = _Fit(weight, *_agreement(self.comparisons, plan_w, len(self.layout)), plan,
-                       None, "step model")  # fmt: skip
-            if self.stepped:
-                step_w = self._fit_steps(weight, step_w)
-                fit.steps = dict(zip((*self.layout, *self.history), step_w.tolist(), strict=True))
-                met = [c.agreement(step_w) for c in self.stepwise]
-                fit.step_agreed = sum(a for a, _ in met)
-                fit.step_decidable = sum(d for _, d in met)
+                       steps if self.stepped else None, "step model")  # fmt: skip
+            for i, o in enumerate(self.offsets):
+                if kept[i].met < kept[i].decidable:  # a part whose answers are all met rests
+                    deltas[i] = o.fit(weight, deltas[i])
+                    now = _Kept(deltas[i], weight, *o.agreement(deltas[i]))
+                    kept[i] = now if now.met > kept[i].met else kept[i]
+                fit.step_agreed += kept[i].met
+                fit.step_decidable += kept[i].decidable
             fits.append(fit)
             if fit.met() == fit.decidable + fit.step_decidable or weight >= cap:
-                return fits
+                return fits, kept
             weight = raised(weight, cap)
-
-    def posterior(self, fit: _Fit) -> dict[str, Any]:
-        """The step model's Laplace posterior at the fit's weights."""
-        names = (*self.layout, *self.history)
-        assert fit.steps is not None
-        w = np.array([fit.steps[n] for n in names])
-        return step_posterior_record(self.demos, self.stepwise, names, w, fit.weight, RIDGE)
 
     def demo_steps(self) -> int:
         return sum(c.steps for c in self.demos)
@@ -259,40 +284,60 @@ class _Surrogate:
             return start_w
         return fit_l1(evidence, self.strength, evidence.scale(), start_w)
 
-    def _fit_steps(self, weight: float, start_w: np.ndarray) -> np.ndarray:
-        """The step model's weights: the demos' steps and the answers over its likelihood
-        ℓ_w (`preferences.OrderSteps`), the same L1 strength and penalty scale as the
-        feature choice (the answered orders' steps counted `weight` times), by L-BFGS-B on
-        w = u − v as `selection.fit_l1` (whose loss is softmax choices only: a factor over
-        ℓ_w is not one)."""
-        from scipy.optimize import minimize
 
-        answers = self.stepwise if weight else []
-        data = [*self.demos, *(c.orders.steps for c in answers)]
-        if not any(c.steps for c in data):
-            return start_w
-        demos = Evidence(self.demos)
-        count = max(demos.count(), 1.0)
-        scale = penalty_scale(data, [1.0] * len(self.demos) + [weight] * len(answers))
-        f = len(start_w)
+def _shared_steps(demos: Sequence[Choices], strength: float, start: np.ndarray) -> np.ndarray:
+    """The step model's shared weights: the L1 fit on the demos' steps alone, at the feature
+    choice's strength and penalty scale, from the trained weights (answers move only the
+    offsets of the parts they are about: `offsets`)."""
+    evidence = Evidence(list(demos))
+    if not any(c.steps for c in demos):
+        return start
+    return fit_l1(evidence, strength, evidence.scale(), start)
 
-        def objective(uv: np.ndarray) -> tuple[float, np.ndarray]:
-            w = uv[:f] - uv[f:]
-            loss, grad = nll_grad(demos, w) if self.demos else (0.0, np.zeros(f))
-            for c in answers:
-                extra, extra_grad = c.loss_grad(w)
-                loss, grad = loss + weight * extra / count, grad + weight * extra_grad / count
-            loss += RIDGE * float(w @ w) + self.strength * float(scale @ (uv[:f] + uv[f:]))
-            grad = grad + 2 * RIDGE * w
-            penalty = self.strength * scale
-            return loss, np.concatenate([grad + penalty, -grad + penalty])
 
-        uv0 = np.concatenate([np.maximum(start_w, 0), np.maximum(-start_w, 0)])
-        bounds = [(0.0, 0.0) if scale[i % f] <= 0 else (0.0, None) for i in range(2 * f)]
-        with threadpool_limits(limits=1, user_api="blas"):
-            result = minimize(objective, uv0, jac=True, method="L-BFGS-B", bounds=bounds)
-        w = result.x[:f] - result.x[f:]
-        return np.where(np.abs(w) > 1e-8, w, 0.0)
+def _part_offsets(
+    tasksets: Sequence[TaskSet],
+    demos: Sequence[Choices],
+    prefs: Sequence[Preference],
+    spec: FeatureSpec,
+    history: tuple[str, ...],
+    w: np.ndarray,
+    beta: float,
+    start: Mapping[str, Any] | None,
+) -> list[PartOffset]:
+    """Each answered part's offset data (`offsets`): its demos' steps and the step model's
+    own order of it under the shared weights `w` (decoded as the sequencer decodes it:
+    canonical task order, the start model's first task) over w's active columns, and its
+    answers scored where their orders part."""
+    from sequencing.sequencer import canonical
+
+    by_id = {ts.part_id: ts for ts in tasksets}
+    active = np.flatnonzero(w)
+    shared = np.asarray(shared_record(demos, [""] * len(w), w, beta)["precision"], dtype=float)
+    out = []
+    for part_id, of_part in by_part(prefs).items():
+        ts = by_id[part_id]
+        ordered, _ = canonical(ts)
+        part = compile_part(ordered, spec)
+        first = start_task(start, ordered)
+        own = decode(part, history, linear_scorer(w), 1, first)
+        shown = [c for c in demos if c.part_id.partition("#")[0] == part_id]
+        prior = [c.columns(active) for c in [*shown, own_steps(part_id, part, own, history)]]
+        picked = [part_id] if first is not None else []
+        answers = step_comparisons([ts], of_part, spec, history, beta, picked)
+        out.append(
+            PartOffset(
+                part_id,
+                fingerprint(part),
+                active,
+                w[active],
+                tuple(prior),
+                shared,
+                tuple(answers),
+                len(w),
+            )
+        )
+    return out
 
 
 def _maxent(
@@ -378,24 +423,33 @@ def _decoding(
     kept: _Fit,
     steps: Mapping[str, float] | None,
     data: _Surrogate,
+    offsets: Sequence[_Kept],
     posterior: bool,
 ) -> dict[str, Any]:
-    """training.decoding after the refit: the family's record with the step model refitted
-    and, where `posterior`, its posterior (`posterior.step_posterior_record`, for the next
-    question); start model, ranker and policy as trained. A model whose training recorded
-    none, the plan."""
+    """training.decoding after the refit: the family's record with the step model's shared
+    weights refitted on the demos and each answered part's offset (`offsets`, with its
+    posterior for the next question); start model, ranker and policy as trained. A model
+    whose training recorded none, the plan."""
     if not trained:
         return {"policy": "plan", "step_weights": None, "demo_accuracy": None}
     out = dict(trained)
-    if not posterior:  # the model's own records for questions are not this fit's
-        out.pop("step_posterior", None)
-        out.pop("ranker_correction", None)
+    out.pop("ranker_correction", None)  # the model's own is not this fit's
+    out.pop("step_offsets", None)
+    out.pop("step_posterior", None)
     if steps and kept.steps is not None:
+        names = (*data.layout, *data.history)
         out["step_weights"] = kept.steps
-        if posterior:
-            out["step_posterior"] = data.posterior(kept)
+        if posterior:  # H, for questions about parts no answer is about
+            out["step_posterior"] = shared_record(data.demos, names, data.steps, data.beta)
+        if data.offsets:
+            out["step_offsets"] = {
+                o.part_id: o.record(names, k.delta, k.weight)
+                for o, k in zip(data.offsets, offsets, strict=True)
+            }
     out["refit"] = {
-        "step_weights": "refitted on the demos and answers" if steps else None,
+        "step_weights": "refitted on the demos; answered parts' offsets on the answers"
+        if steps
+        else None,
         "kept as trained": [k for k in ("policy", "start", "ranker") if trained.get(k)],
         "ranker_correction": "fitted on the answers" if trained.get("ranker") else None,
         "preference_weight": kept.weight,

@@ -14,6 +14,7 @@ from sequencing.choices import heldout, step_choices
 from sequencing.correction import RankerColumns, fingerprint
 from sequencing.errors import TrainingError
 from sequencing.history import HISTORY_NAMES
+from sequencing.offsets import offset_weights
 from sequencing.preferences import (
     PREFERENCE_WEIGHTS,
     RATIONALITIES,
@@ -384,10 +385,13 @@ def test_an_answer_is_scored_where_its_orders_part() -> None:
     assert parted.log_likelihood(w) == pytest.approx(whole.log_likelihood(w))
 
 
-def test_an_answer_moves_the_order_a_step_model_decodes() -> None:
+def test_an_answer_moves_the_order_a_step_model_decodes(tmp_path) -> None:
     """A step model decodes its own likelihood, not the summed scores w·Φ: an answer against
-    the order it gives is honoured on that likelihood and the refitted model gives another
-    order; the next question is about the step model (its posterior stored by the refit)."""
+    the order it gives is honoured on that likelihood by an offset of that part's weights
+    (`offsets`), and the refitted model gives another order there and, with the file, keeps
+    it; the shared weights stay the demos' and every other part's order is unchanged; an
+    answer the model already agrees with offsets nothing; the next question is about the
+    part's weights as decoded (its offset's posterior stored by the refit)."""
     parts = [plate(s, 3, 4, part_id=f"p{s}") for s in range(3)]
     truth = Model.linear(HIDDEN)
     demos = {ts.part_id: [sequence_part(truth, ts).orders[0].order] for ts in parts}
@@ -400,15 +404,31 @@ def test_an_answer_moves_the_order_a_step_model_decodes() -> None:
     decoding = updated.training["decoding"]
     steps = [e for e in updated.training["preferences"]["escalation"] if e["fit"] != "MaxEnt"]
     assert steps[-1]["step_model"] == {"honoured": 1, "decidable": 1}
-    assert decoding["step_posterior"]["names"]
+    assert decoding["step_weights"] == model.training["decoding"]["step_weights"]
+    (offset,) = decoding["step_offsets"].values()
+    assert offset["honoured"] == {"factors": 1, "decidable": 1}
+    assert any(offset["weights"].values()) and offset["precision"]
     part = updated.compile(ts)
     history = tuple(n for n in decoding["step_weights"] if n in STEP_HISTORY)
-    w = np.array([decoding["step_weights"][n] for n in (*part.spec.layout, *history)])
-    ll = OrderSteps.of(part, np.stack([other, own]), history, False).log_likelihood(w)
+    given = offset_weights(decoding, part, decoding["step_weights"])
+    w = np.array([given[n] for n in (*part.spec.layout, *history)])
+    ll = OrderSteps.diverging(part, np.stack([other, own]), history, False).log_likelihood(w)
     assert ll[0] > ll[1]
-    assert not np.array_equal(sequence_part(updated, ts).orders[0].order, own)
-    q = ask(updated, ts, "active", seed=0)
+    after = sequence_part(updated, ts).orders[0].order
+    assert not np.array_equal(after, own)
+    for rest in parts[1:]:  # no answer is about them: their orders stay the model's
+        assert np.array_equal(
+            sequence_part(updated, rest).orders[0].order, sequence_part(model, rest).orders[0].order
+        )
+    updated.save(tmp_path / "m.json")
+    assert np.array_equal(sequence_part(Model.load(tmp_path / "m.json"), ts).orders[0].order, after)
+    agreed = update(model, parts, demos, [Preference.pick(ts.part_id, own, other)])
+    assert not any(agreed.training["decoding"]["step_offsets"]["p0"]["weights"].values())
+    assert np.array_equal(sequence_part(agreed, ts).orders[0].order, own)
+    q = ask(updated, ts, "active", seed=0, answered=[(tuple(other), tuple(own))])
     assert q.information > 0 and not np.array_equal(q.first.order, q.second.order)
+    assert np.array_equal(q.first.order, after)  # asked about the order decoded
+    assert {tuple(q.first.order), tuple(q.second.order)} != {tuple(other), tuple(own)}
 
 
 def ranker_model(parts, demos) -> Model:
