@@ -15,9 +15,11 @@ stands in its own shadow the moves open to it are a narrow pocket random draws s
 given the blocked motion's goal, part of its draws grow toward it, and the nodes nearest
 the goal, the known-free frontier toward it, are candidates too, the camera aimed from the
 nearest). Only configurations free in the conservative model (known-free space) are
-candidates. Scouts (`draw_scouts`) are drawn over the whole joint range and need only be
-free in the optimistic model: what blocks a goal beside the base or behind the arm is
-often seen only from far in joint space, and the views before open the way there.
+candidates. Far configurations (`draw_far`) are drawn over the whole joint range, each
+joint on the turn nearest the robot's: what blocks a goal beside the base or behind the arm
+is often seen only from far in joint space. Those free in the conservative model are
+candidates a search may reach; scouts need only be free in the optimistic model, and the
+views before open the way there.
 
 Each is scored by what every camera would see with the robot standing there (every stop
 captures with every camera, the fixed ones too): one ray per voxel of the regions, from the
@@ -53,6 +55,7 @@ SEE_THROUGH = 0.8  # chance that an unseen voxel a ray crosses is empty
 DISTANCES = (0.25, 0.4, 0.6)  # m from the camera to the point it is aimed at
 TARGETS = 3  # points of the blocked regions aimed at
 AIM_STARTS = 5  # starts of the aiming: the current configuration, then random ones about it
+HELD = (0, 1)  # joints (a serial arm's base and shoulder) held in one aim from where it stands
 AIM_SPREAD = 0.6  # rad: standard deviation of the aiming's starts about the current one
 LOCAL_MOVES = (0.05, 0.15, 0.3, 0.6)  # rad: standard deviations of the moves sampled
 LOCAL_SAMPLES = 25  # moves per standard deviation
@@ -65,6 +68,8 @@ TOWARD_SCORED = 12  # tree nodes nearest the goal scored beside the SCORED neare
 SCOUT_SAMPLES = 200  # configurations over the whole joint range a scout view is drawn from
 SCOUT_AIMS = 4  # random starts over the joint range the camera is aimed from, for a scout
 SCOUT_SCORED = 40  # of those free, the aimed first, scored
+FAR_SAMPLES = 4000  # random configurations a far known-free view is drawn from (few are free)
+FAR_SCORED = 40  # of those free, the aimed first, then the nearest, scored
 RAY_VOXELS = 400  # region voxels a camera's rays are cast to (a random subset beyond)
 SURFACE_SPACING = 0.01  # m between the sample points of a robot body's surface
 OCCLUDER_REACH = 0.6  # m beyond the voxel grid a robot link still hides voxels from a camera
@@ -303,9 +308,11 @@ def look_at(
     start: np.ndarray,
     iterations: int = 80,
     tolerance: float = 0.01,
+    held: tuple[int, ...] = (),
 ) -> np.ndarray | None:
     """A configuration whose mounted camera has ``target`` on its optical axis, ``distance``
-    ahead (damped least squares from ``start``), or None."""
+    ahead (damped least squares from ``start``, the joints ``held`` kept as they start), or
+    None."""
     if sensor.mount is None:
         raise ValueError(f"sensor {sensor.name!r} is fixed in the cell: the robot cannot aim it")
     model, data = robot.model, robot.model.createData()
@@ -322,6 +329,7 @@ def look_at(
             return q
         jac = pin.computeFrameJacobian(model, data, q, frame, pin.LOCAL_WORLD_ALIGNED)
         point = jac[:3] - pin.skew(arm) @ jac[3:]  # velocity of the aimed-at point
+        point[:, list(held)] = 0.0
         dq = point.T @ np.linalg.solve(point @ point.T + 1e-4 * np.eye(3), error)
         step = np.max(np.abs(dq))
         if step > 0.3:
@@ -351,15 +359,18 @@ def _aimed(
     distances: tuple[float, ...] = DISTANCES,
 ) -> list[np.ndarray]:
     """Configurations aiming a mounted camera at one of ``targets`` from each of
-    ``distances``, from ``q_now`` and ``count`` - 1 random starts about it."""
+    ``distances``, from ``q_now`` (also with the base and shoulder held: the pocket a robot
+    stands in in its own shadow is often flat in them) and ``count`` - 1 random starts
+    about it."""
     about = q_now + rng.normal(0.0, AIM_SPREAD, (count - 1, robot.nq))
-    starts = [q_now, *np.clip(about, robot.lower, robot.upper)]
+    about = np.clip(about, robot.lower, robot.upper)
+    starts = [(q_now, ()), (q_now, HELD), *((q, ()) for q in about)]
     found = []
     for sensor in mounted:
         for target in targets:
             for distance in distances:
-                for start in starts:
-                    q = look_at(robot, sensor, target, distance, start)
+                for start, held in starts:
+                    q = look_at(robot, sensor, target, distance, start, held=held)
                     if q is not None:
                         found.append(q)
     return found
@@ -392,7 +403,9 @@ def explore(
     steps of at most EXPLORE_STEP (a rapidly-exploring tree: each draw, a random
     configuration or one about a node, extends the node nearest it), and each one's parent
     (-1 at ``q_now``). Where the robot stands in its own shadow its known-free moves are a
-    narrow pocket a random draw seldom hits: the tree walks out along it."""
+    narrow pocket a random draw seldom hits, often flat (the shoulder held by what it has
+    not seen, the wrist free to turn): the tree walks out along it, some draws moving only
+    some joints."""
     robot = world.robot
     nodes, parents = [np.asarray(q_now, dtype=float)], [-1]
     goals = np.zeros((0, robot.nq)) if toward is None else np.atleast_2d(toward)
@@ -402,8 +415,11 @@ def explore(
             target = goals[rng.integers(len(goals))]
         elif draw < 0.3:  # the goal's share is taken from the random configurations
             target = rng.uniform(robot.lower, robot.upper)
-        else:
-            target = nodes[rng.integers(len(nodes))] + rng.normal(0.0, 2 * EXPLORE_STEP, robot.nq)
+        else:  # about a node; half of these move only some joints (a pocket may be flat)
+            move = rng.normal(0.0, 2 * EXPLORE_STEP, robot.nq)
+            if rng.random() < 0.5:
+                move *= rng.permutation(robot.nq) < rng.integers(1, robot.nq)
+            target = nodes[rng.integers(len(nodes))] + move
         near = int(np.argmin(np.linalg.norm(np.array(nodes) - target, axis=1)))
         step = target - nodes[near]
         step *= min(1.0, EXPLORE_STEP / max(float(np.max(np.abs(step))), 1e-12))
@@ -475,20 +491,25 @@ def draw_views(
     return Drawn(configs[order], [paths[k] for k in order])
 
 
-def draw_scouts(
+def draw_far(
     robot: Robot,
     cell: Cell,
     world: CollisionWorld,
     observation: Observation,
     region: np.ndarray,
+    q_now: np.ndarray,
     rng: np.random.Generator,
+    samples: int = SCOUT_SAMPLES,
+    scored: int = SCOUT_SCORED,
 ) -> Drawn:
-    """Up to SCOUT_SCORED configurations over the whole joint range free in ``world`` (the
-    optimistic one: unseen space free), a mounted camera aimed at ``region`` from random
-    starts (at the middle distance) first, then random ones:
-    what blocks a goal beside the base or behind the arm is often seen only with the arm
-    far from where it stands (the elbow flipped, the wrist turned over); such a scout view
-    is reached, if at all, through space other views open first. No ways there."""
+    """Up to ``scored`` configurations over the whole joint range free in ``world``, a
+    mounted camera aimed at ``region`` from random starts (at the middle distance) first,
+    then ``samples`` random ones, the nearest ``q_now`` first; each joint on the turn
+    (2π apart, within its limits) nearest ``q_now``: the same pose, a shorter way there.
+    What blocks a goal beside the base or behind the arm is often seen only with the arm
+    far from where it stands (the elbow flipped, the wrist turned over). In the known-free
+    world they are views a search may reach; in the optimistic one, scouts: reached, if at
+    all, through space other views open first. No ways there."""
     mounted = [s for s in cell.sensors if s.mount is not None]
     if not mounted or not region.any():
         return Drawn(np.zeros((0, robot.nq)), [])
@@ -498,10 +519,23 @@ def draw_scouts(
         for start in rng.uniform(robot.lower, robot.upper, (SCOUT_AIMS, robot.nq))
         for q in _aimed(robot, mounted, targets, start, rng, 1, DISTANCES[1:2])
     ]
-    spread = rng.uniform(robot.lower, robot.upper, (SCOUT_SAMPLES, robot.nq))
-    configs = np.array([*aimed, *spread])
-    configs = configs[world.valid_mask(configs)][:SCOUT_SCORED]
+    spread = rng.uniform(robot.lower, robot.upper, (samples, robot.nq))
+    configs = nearest_turn(robot, np.array([*aimed, *spread]), q_now)
+    free = world.valid_mask(configs)
+    first = np.arange(len(configs)) < len(aimed)
+    gap = np.linalg.norm(configs - q_now, axis=1)
+    order = np.lexsort((gap, ~first))  # aimed first, then the nearest
+    configs = configs[order[free[order]]][:scored]
     return Drawn(configs, [None] * len(configs))
+
+
+def nearest_turn(robot: Robot, configs: np.ndarray, q_now: np.ndarray) -> np.ndarray:
+    """Each joint of ``configs`` moved by whole turns toward ``q_now`` where its limits
+    allow (a revolute joint a turn away stands the same)."""
+    turn = 2 * np.pi
+    moved = configs - turn * np.round((configs - q_now) / turn)
+    inside = (moved >= robot.lower) & (moved <= robot.upper)
+    return np.where(inside, moved, configs)
 
 
 def rank_views(

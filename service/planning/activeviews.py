@@ -2,35 +2,40 @@
 
 Under the conservative policy unseen space is an obstacle, so a task or transit whose way
 no camera has seen is refused. ``ActiveViews`` is the cell plan's view taker for that case:
-the ways the optimistic model (unseen space free) allows, the straight one and the one its
-planner finds, give blocked regions, the unseen voxels (`robots.observation.unseen`) each
-would sweep (the goal's alone while unseen space refuses the goal: a way may go round what
-it has not seen, the goal cannot); a blocked task gives one per IK solution whose approach
-the optimistic model allows. ``robots.nbv`` proposes and scores configurations from which
-the cameras would see most of the best region (aimed, moved, and the nodes of a tree
-explored through known-free space), and the best one reachable through known-free space
-(straight, along the explored tree, or planned in the conservative model; certified, timed
-and re-checked as every motion) is added to the plan as a view segment. Where none is
-expected to see the regions well (WEAK), the view is chosen for them and for what widens the
-known-free space the next view is taken from: the robot's own surroundings (the unseen
-voxels within SHADOW voxels of its bodies: standing in its shadow the robot can hardly move,
-and a view of where it stands, the fixed cameras looking past it once it has moved aside,
-opens them), and the stretch of unseen space where the optimistic way to a scout view
-first meets it (a configuration anywhere the optimistic model allows from which the
-cameras would see the regions well: views in a chain walk the known-free space out to it).
-Each view ends at rest for ``CAPTURE_TIME`` while the
-cameras capture: the mounted ones from there, the fixed ones with the robot now standing
-there (its own shadow moves with it). Everything it chooses from is the planner's own model:
-the observation, CAD and the robot; only the images a view captures come from the scene
-(a real cell's cameras). The views are fused into the same observation, the models rebuilt,
-and the plan resumes from the view, until the motion goes through or the budget is spent
-(then the plan fails as it would have without views: the robot never moves into what it
-has not seen).
+the way the optimistic model (unseen space free) allows, the straight one or, where sensed
+clutter refuses that (no view opens it), the one its planner finds, gives a blocked region,
+the unseen voxels (`robots.observation.unseen`) it would sweep (the goal's alone while
+unseen space refuses the goal: a way may go round what it has not seen, the goal cannot);
+a blocked task gives one per IK solution whose approach the optimistic model allows.
+``robots.nbv`` proposes and scores configurations from which the cameras would see most of
+the best region (aimed, moved, and the nodes of a tree explored through known-free space),
+and the best one reachable through known-free space (straight, along the explored tree, or
+planned in the conservative model; certified, timed and re-checked as every motion) is
+added to the plan as a view segment. Where none near is expected to see the regions well
+(WEAK), known-free configurations over the whole joint range are drawn and the best few
+searched for (what lies behind the elbow or beside the base is often seen only with the
+arm turned far from where it stands). Where none of those is reached either, the view is
+chosen for the regions and for what widens the known-free space the next view is taken
+from: the robot's own surroundings (the unseen voxels within SHADOW voxels of its bodies:
+standing in its shadow the robot can hardly move, and a view of where it stands, the fixed
+cameras looking past it once it has moved aside, opens them), the voxels that refuse each
+joint's move out of where it stands (any one seen lets it out), and the stretch of unseen
+space where the optimistic way to a scout view first meets it (a configuration anywhere the
+optimistic model allows from which the cameras would see the regions well: views in a
+chain walk the known-free space out to it). Each view ends at rest for ``CAPTURE_TIME``
+while the cameras capture: the mounted ones from there, the fixed ones with the robot now
+standing there (its own shadow moves with it). Everything it chooses from is the planner's
+own model: the observation, CAD and the robot; only the images a view captures come from
+the scene (a real cell's cameras). The views are fused into the same observation, the
+models rebuilt, and the plan resumes from the view, until the motion goes through or the
+budget is spent (then the plan fails as it would have without views: the robot never moves
+into what it has not seen).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import time
 from collections import Counter
 from collections.abc import Iterable, Iterator, Mapping
@@ -45,11 +50,13 @@ from robots.collision import CollisionWorld
 from robots.kinematics import IKSolver, task_target
 from robots.motion import MotionStatus, densify, path_is_certified, path_is_free, plan_motion
 from robots.nbv import (
+    FAR_SAMPLES,
+    FAR_SCORED,
     BodySamples,
     Drawn,
     View,
     Visibility,
-    draw_scouts,
+    draw_far,
     draw_views,
     rank_views,
 )
@@ -81,6 +88,7 @@ WEAK = 0.1  # a view expected to see less of its blocked motions' regions: widen
 SCOUT_STEPS = 10  # configurations (REGION_STEP apart) of a scout's way, from where it first meets
 # unseen space, whose unseen voxels a widening view looks at (every other try: the whole way's)
 SHADOW = 3  # voxels about the robot's bodies whose unseen ones a widening view looks at
+EXIT = 0.2  # rad: a joint's move out of where the robot stands, whose unseen blockers it looks at
 
 
 @dataclass(frozen=True)
@@ -165,17 +173,16 @@ class ActiveViews:
         if self._unseen_only(builder.tool, goal):  # no way around an unseen goal: it first
             return self._look(builder, [[goal[None]]], reason, began, goal[None])
         world = self._optimistic(builder.tool)
-        straight = np.array([builder.q, goal])
-        ways = [densify(straight, REGION_STEP)]
-        if not path_is_free(world, straight, self.options.motion.resolution):
-            way = plan_motion(world, builder.q, goal, self.options.motion)
-            if way.ok:
-                ways.append(densify(way.path, REGION_STEP))
-            elif (
-                way.status is not MotionStatus.NO_SOLUTION
-            ):  # an end meets the known: no view helps
+        way = np.array([builder.q, goal])
+        if not path_is_free(world, way, self.options.motion.resolution):
+            # Sensed clutter refuses the straight way: no view opens it. The planner's way
+            # round, or, if it finds none in its time, still the straight one's surroundings.
+            found = plan_motion(world, builder.q, goal, self.options.motion)
+            if found.ok:
+                way = found.path
+            elif found.status is not MotionStatus.NO_SOLUTION:  # an end meets the known
                 return False
-        return self._look(builder, [ways], reason, began, goal[None])
+        return self._look(builder, [[densify(way, REGION_STEP)]], reason, began, goal[None])
 
     def _unseen_only(self, tool: str, q: np.ndarray) -> bool:
         """Whether ``q`` is refused, and only for unknown space: the optimistic model, the
@@ -238,14 +245,19 @@ class ActiveViews:
         name = f"view:{len(self.taken) + 1}"
         drawn = self._draw(world, builder.q, groups, goals)
         view = self._go_to_view(builder, world, groups, name, [drawn], least=WEAK)
+        if view is None:  # far in joint space, searched for
+            far = self._far(world, builder.q, groups)
+            view = self._go_to_view(builder, world, groups, name, [far], WEAK, REACH_TRIES)
         if view is None:
             shadow = self._surroundings(builder.tool, builder.q)
+            exits = self._exits(builder.tool, builder.q)
         for attempt in range(WIDEN_TRIES if view is None else 0):
             # Nothing seen well from known-free space: widen it first, toward a scout view
             # (each try draws its own, and candidates again).
             stretch = SCOUT_STEPS if attempt % 2 == 0 else None  # then the whole way
             scout, toward = self._scout(builder.tool, builder.q, groups, stretch)
             wide = [*groups, *([r] for r in (shadow, scout) if r.any())]
+            wide += [exits] if exits else []  # any one exit opened is enough
             redrawn = self._draw(world, builder.q, wide, np.vstack([goals, toward]))
             draws = [drawn, redrawn] if attempt == 0 else [redrawn]
             view = self._go_to_view(builder, world, wide, name, draws)
@@ -256,7 +268,7 @@ class ActiveViews:
             self._stalled[reason] = STALLED_PER_BLOCK  # no reachable view: nothing more to try
             self.gave_up[reason] = "no view reachable through known-free space"
             return False
-        region = np.logical_or.reduce([r for g in groups for r in g])
+        region = _union(groups)
         _hold(builder, CAPTURE_TIME)
         planning_time = time.perf_counter() - began[0]
         planning_cpu = time.process_time() - began[1]
@@ -319,6 +331,26 @@ class ActiveViews:
             self._samples[tool] = BodySamples(self.worlds[tool])
         return self._samples[tool].voxels(q, self.observation, slack=SHADOW) & self.unseen
 
+    def _exits(self, tool: str, q: np.ndarray) -> list[np.ndarray]:
+        """Per joint move of EXIT from ``q`` (each joint alone, both ways) refused only for
+        unseen space, the unseen voxels that refuse it: a view of any one of them lets the
+        robot out of where it stands. Caged in its own shadow (the shoulder held by a few
+        voxels behind the elbow no fixed camera sees), the wide surroundings a view looks at
+        seldom show the few that hold it."""
+        world, optimistic = self.worlds[tool], self._optimistic(tool)
+        regions = []
+        for joint, sign in itertools.product(range(len(q)), (-1.0, 1.0)):
+            end = q.copy()
+            end[joint] += sign * EXIT
+            end = np.clip(end, self.robot.lower, self.robot.upper)
+            configs = densify(np.array([q, end]), REGION_STEP)[1:]
+            refused = configs[~world.valid_mask(configs)]
+            if len(refused) and optimistic.valid_mask(refused).all():
+                region = self.blocked_region(tool, refused)
+                if region.any():
+                    regions.append(region)
+        return regions
+
     def _scout(
         self, tool: str, q: np.ndarray, groups: list[list[np.ndarray]], stretch: int | None
     ) -> tuple[np.ndarray, np.ndarray]:
@@ -330,8 +362,8 @@ class ActiveViews:
         where the way first meets unseen space (None: the whole way's); the nearest stretch
         is the one the next move needs, the whole way may hold more that one view sees."""
         world = self._optimistic(tool)
-        region = np.logical_or.reduce([r for g in groups for r in g])
-        drawn = draw_scouts(self.robot, self.cell, world, self.observation, region, self._rng)
+        region = _union(groups)
+        drawn = draw_far(self.robot, self.cell, world, self.observation, region, q, self._rng)
         ranked = rank_views(self.robot, self.cell, self._visibility(tool, groups), drawn, q)
         none = (np.zeros(self.observation.shape, dtype=bool), np.zeros((0, len(q))))
         if not ranked or ranked[0].score <= WEAK:
@@ -370,6 +402,7 @@ class ActiveViews:
         name: str,
         draws: Iterable[Drawn],
         least: float = 0.0,
+        searches: int = 1,
     ) -> View | None:
         """The best fresh view of the blocked regions (its score above ``least``) the robot
         reaches through known-free space, its motion added to the plan; None if none among
@@ -390,7 +423,7 @@ class ActiveViews:
             # motion's whole time limit.
             ways = [(v, self._way(world, builder.q, v)) for v in fresh[: 4 * REACH_TRIES]]
             reached = [(v, way) for v, way in ways if way is not None]
-            searched = [(v, None) for v in fresh[:1] if not any(v is w for w, _ in reached)]
+            searched = [(v, None) for v in fresh[:searches] if not any(v is w for w, _ in reached)]
             for view, way in [*reached[:REACH_TRIES], *searched]:
                 if way is None or len(way) == 2 or not path_is_certified(world, way, resolution):
                     motion = plan_motion(world, builder.q, view.q, self.options.motion)
@@ -413,10 +446,24 @@ class ActiveViews:
         groups: list[list[np.ndarray]],
         goals: np.ndarray,
     ) -> Drawn:
-        region = np.logical_or.reduce([r for g in groups for r in g])
+        region = _union(groups)
         resolution = self.options.motion.resolution
         return draw_views(
             self.robot, self.cell, world, self.observation, region, q, self._rng, resolution, goals
+        )
+
+    def _far(self, world: CollisionWorld, q: np.ndarray, groups: list[list[np.ndarray]]) -> Drawn:
+        region = _union(groups)
+        return draw_far(
+            self.robot,
+            self.cell,
+            world,
+            self.observation,
+            region,
+            q,
+            self._rng,
+            FAR_SAMPLES,
+            FAR_SCORED,
         )
 
     def _way(self, world: CollisionWorld, q: np.ndarray, view: View) -> np.ndarray | None:
@@ -459,6 +506,11 @@ class _Worlds(Mapping):
 
     def __len__(self) -> int:
         return len(self.tools)
+
+
+def _union(groups: list[list[np.ndarray]]) -> np.ndarray:
+    """Every blocked region of every group, as one mask."""
+    return np.logical_or.reduce([r for g in groups for r in g])
 
 
 def _same(a: list[VoxelField], b: list[VoxelField]) -> bool:
