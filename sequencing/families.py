@@ -12,9 +12,10 @@ starts its fits at the weights fitted on all parts, and fits its ranker with the
 keys or trees alone made once on all parts (`ranker.keys_help`).
 
 The start model picks the first task (where to begin: a corner, the centre, a datum, the
-highest value) among the allowed tasks by a conditional logit over the first-task values of
-every candidate quantity (`first:<q>`), its L2 strength chosen by the same folds; the step
-model and the ranker start there.
+highest value) among the allowed tasks (`start`): a two-key decision list or an L1 logit
+over columns of every candidate quantity's first-task value, the list or the logit's
+strength chosen by the same folds' first tasks right with the one-standard-error rule; the
+step model and the ranker start there.
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ from sequencing.features import FeatureSpec, compile_part
 from sequencing.history import HISTORY_NAMES
 from sequencing.metrics import position_accuracy
 from sequencing.quantities import TOOL_PREFIX
-from sequencing.selection import Selection, fit_l1
+from sequencing.selection import Selection, fit_l1, one_standard_error
 from sequencing.start import StartData, start_task
 from sequencing.tasks import TaskSet
 from sequencing.threads import fold_map
@@ -225,14 +226,21 @@ def choose_family(
         split,
         tick(0),
     )
+    fold_rates = []
     for fold in fitted:
+        rates = []
         for i, w in enumerate(fold.start):
             hits, count = d.start.hits(fold.held, w)
             start_hits[i] += hits
+            rates.append(hits / max(count, 1))
         start_count += count
-    # the start model with the most held-out first tasks right (ties: the stronger on the
-    # path, the list last)
-    start_at = int(np.argmax(start_hits))
+        if count:
+            fold_rates.append(rates)
+    # the simplest start model (the list, then the path from its strongest strength) whose
+    # held-out first tasks right are within one standard error of the best's: one first
+    # step a part gives a handful of folds, which cannot tell a two-key list from a weighing
+    # of many columns that happens to fit one fold more
+    start_at = one_standard_error(np.array(fold_rates)) if fold_rates else 0
     scored = fold_map(lambda fold: _score_fold(d, fold, demos, start_at), fitted, tick(len(split)))
     for fold, scores in zip(fitted, scored, strict=True):
         for name, values in scores.items():

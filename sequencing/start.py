@@ -16,7 +16,8 @@ open tasks"); beside them the nearness to each corner of the bounding box in met
 path, a decision list of at most two columns ("in the first column, then the nearest to the
 lower left corner"), fitted by counting first tasks right: with one first step a part, a
 handful of examples picks one column more reliably than it weighs many. The path's strength
-or the list is chosen by leave-one-part-out first-task hits (`families`); the list is kept
+or the list is chosen by leave-one-part-out first-task hits with the one-standard-error rule
+(`families`: the simplest within one standard error of the best); the list is kept
 as weights (the second key's small enough to break only the first's ties), so a model file
 holds either the same way.
 """
@@ -39,6 +40,9 @@ PATH = np.geomspace(0.5, 1e-3, 6)  # L1 strengths / λ_max
 CORNERS = {"x0y0": (0.0, 0.0), "x1y1": (1.0, 1.0), "x0y1": (0.0, 1.0), "x1y0": (1.0, 0.0)}
 TIE = 1e-9
 SECOND_KEY = 1e-6  # a decision list's second key as a weight: it breaks the first's ties only
+# scores within this tie: the second key's TIE at its weight (a list's second key told two
+# tasks 1e-4 apart on its scale from each other, but a score tie of TIE called them level)
+SCORE_TIE = TIE * SECOND_KEY
 
 
 SIDES = ("@long-side", "@short-side")
@@ -157,9 +161,10 @@ class StartData:
 
     @property
     def choices(self) -> int:
-        """How many start models the folds compare: the list, then the path's strengths (the
-        folds take the first of those equally right: with a handful of first steps, two
-        columns that fit are likelier to transfer than a weighing of many that fit as well)."""
+        """How many start models the folds compare: the list, then the path's strengths from
+        the strongest, simplest first (the folds take the first within one standard error
+        of the best: with a handful of first steps, two columns that fit are likelier to
+        transfer than a weighing of many that fits a fold more)."""
         return len(self.path) + 1
 
     def fit_at(self, keys: Sequence[str], i: int) -> np.ndarray:
@@ -187,6 +192,12 @@ class StartData:
         # before those that happen to fit as well (say the lowest boundary distance)
         datum = np.array([n.startswith("datum:") for n in self.names] + [False] * len(self.names))
         hits += 0.5 * TIE * (datum[:, None] | datum[None, :])
+        # then a source's value as the second key before its top, bottom or bands: where
+        # "the nearest the centre of all" breaks the first key's ties, "the nearest the
+        # centre among them" breaks them the same way, and it breaks them where the other
+        # cannot (the nearest of all is not among them)
+        graded = np.tile([n.partition(":")[0] not in KINDS for n in self.names], 2)
+        hits += 0.25 * TIE * graded[None, :]
         k1, k2 = np.unravel_index(int(np.argmax(hits)), hits.shape)
         for k, size in ((k1, 1.0), (k2, SECOND_KEY)):
             if size == 1.0 or k2 != k1:
@@ -212,7 +223,7 @@ class StartData:
             c = self.steps[k]
             for s in range(c.steps):
                 scores = c.x[c.step_of == s] @ w
-                top = scores >= scores.max() - TIE
+                top = scores >= scores.max() - SCORE_TIE
                 if top[c.chosen_rows[s] - c.starts[s]]:
                     right += 1.0 / int(top.sum())
                 count += 1

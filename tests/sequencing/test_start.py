@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from sequencing import TaskSet
-from sequencing.start import StartData, sides, start_names, start_task
+from sequencing.start import SECOND_KEY, StartData, sides, start_names, start_task
 
 
 def _holes(part_id: str, xy: np.ndarray) -> TaskSet:
@@ -87,3 +87,40 @@ def test_a_band_holds_the_tasks_within_its_width_of_the_extreme_and_a_lone_task_
     np.testing.assert_array_equal(col["bottom:q"], [1, 0, 0, 0])
     lone = start_columns(values[:1], side[:1], np.zeros(2), np.zeros((1, 4)))
     assert lone[0, names.index("top:q")] == lone[0, names.index("upper:q")] == 1.0
+
+
+def _ring_part(part_id: str, rng: np.random.Generator, band_holds: str) -> TaskSet:
+    """Points round the box's centre (0.5, 0.5), one at it (task 0); the next two at radii
+    0.2 and 0.2 + 1e-5 (a gap a second key must still tell), then seven farther out. `band`
+    is 1 on the centre's point and those two ("centre"), on the two and the farthest
+    ("ring": the nearest of all is out of the band), or on the farthest alone ("lone")."""
+    angles = rng.uniform(0, 2 * np.pi, 9)
+    radii = np.r_[0.2, 0.2 + 1e-5, rng.uniform(0.25, 0.45, 7)]
+    xy = np.r_[[[0.5, 0.5]], 0.5 + radii[:, None] * np.c_[np.cos(angles), np.sin(angles)]]
+    xy = np.r_[xy, [[0.0, 0.0], [1.0, 1.0]]]  # the box's corners: its centre stays (0.5, 0.5)
+    far = 2 + int(np.argmax(radii[2:]))
+    band = np.zeros(len(xy))
+    band[{"centre": [0, 1, 2], "ring": [1, 2, far], "lone": [far]}[band_holds]] = 1.0
+    ts = _holes(part_id, xy)
+    return TaskSet(**{**ts.__dict__, "attributes": {"band": band}})
+
+
+def test_a_lists_second_key_tells_tasks_a_hair_apart_and_is_the_value_not_its_extreme():
+    """Start in the band, nearest the centre among it. On the training parts the band holds
+    one task, or the nearest of all: 'the nearest of all' (bottom:@centre) fits as well as
+    'the nearest among them' (the value) as the second key; the value is kept, right on a
+    part whose nearest of all is out of the band, where it tells two tasks 1e-5 apart (a
+    score tie scaled to the second key's weight)."""
+    rng = np.random.default_rng(7)
+    parts = [_ring_part(f"r{k}", rng, "lone" if k % 2 else "centre") for k in range(4)]
+    demos = {ts.part_id: np.array([[int(np.argmax(ts.attributes["band"]))]]) for ts in parts}
+    data = StartData(parts, demos, list(demos), ["band", "@centre"])
+    w = data.fit_list(list(demos))
+    assert data.hits(list(demos), w) == (4.0, 4)
+    keys = {n: float(v) for n, v in zip(data.names, w, strict=True) if v}
+    assert len(keys) == 2 and keys["first:@centre"] == -SECOND_KEY, keys
+    record = data.record(w, 0, [0.0] * data.choices)
+    held = _ring_part("held", rng, "ring")
+    assert start_task(record, held) == 1  # the band's nearest to the centre, by 1e-5
+    tight = StartData([held], {"held": np.array([[1]])}, ["held"], ["band", "@centre"])
+    assert tight.hits(["held"], w) == (1.0, 1)  # a hit, not half of one
