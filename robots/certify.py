@@ -19,7 +19,9 @@ segment and compares that with the clearance at its ends (Quinlan's free bubbles
 
 Distances need not be exact: any lower bound that is large enough will do, so each pair's
 world-aligned box gap is used first, then the convex hulls' distance (GJK), and python-fcl's
-exact mesh distance only where both fall short (``CollisionWorld.pair_bound``).
+exact mesh distance only where both fall short (``CollisionWorld.pair_bound``). The compiled
+checker skips the exact distance also where the hulls' nearest points lie on both bodies'
+surfaces: the bodies are then as near as their hulls (on the UR5's links, three times in four).
 """
 
 from __future__ import annotations
@@ -191,6 +193,8 @@ def body_motion(reach: np.ndarray, spans: np.ndarray, a: np.ndarray, b: np.ndarr
     joint j's axis along the whole segment: ``reach`` in any configuration, or the distance
     from the joint's origin at an end (``spans``, the smaller of both ends) plus what the
     joints beyond j can add (their |Δq|·reach), which is far tighter when the arm is folded.
+    The compiled checker's spans are the distances from the joint's axis, tighter still (a
+    link above the base is near the base joint's axis, far from its origin).
     """
     dq = np.abs(b - a)
     w = reach * dq

@@ -1721,14 +1721,22 @@ class Checker {
       double near = v.any_within(lo_[g] - pad, hi_[g] + pad) ? 0.0 : v.clear;
       s.lower[p + k] = std::max(near, v.bound(centre_[g]) - bodies_[g].half.norm());
     }
+    // Per body and coordinate, the farthest any point of the body is from the joint's axis
+    // (its box's centre off the axis, plus the box's half diagonal): what a point's speed
+    // per unit of that joint's speed is at s, before the joints beyond it move the body.
     s.spans.resize(static_cast<size_t>(n_robot_) * nq_);
     for (int g = 0; g < n_robot_; ++g) {
       Vec3 centre = (lo_[g] + hi_[g]) / 2;
       double extent = bodies_[g].half.norm();
-      for (int i = 0; i < nq_; ++i)
-        s.spans[g * nq_ + i] = revolute_[i]
-                                   ? (centre - joint_pos_[q_joint_[i]]).norm() + extent
-                                   : std::numeric_limits<double>::infinity();
+      for (int i = 0; i < nq_; ++i) {
+        if (!revolute_[i]) {
+          s.spans[g * nq_ + i] = std::numeric_limits<double>::infinity();
+          continue;
+        }
+        int j = q_joint_[i];
+        Vec3 axis = (joint_rot_[j] * joints_[j].axis).normalized(), off = centre - joint_pos_[j];
+        s.spans[g * nq_ + i] = (off - off.dot(axis) * axis).norm() + extent;
+      }
     }
   }
 
@@ -1786,14 +1794,20 @@ class Checker {
   }
 
   // CollisionWorld.pair_bound: the hulls' distance where exact or large enough, else exact;
-  // ``exact``: whether it is the distance itself.
+  // ``exact``: whether it is the distance itself. The hulls' distance is the bodies' own too
+  // where its nearest points lie on the bodies' surfaces (a mesh's hull touching it there):
+  // the bodies are no farther apart than those points, nor nearer than their hulls. On the
+  // UR5's links that holds for three of four the hulls fall short at, each saving a mesh
+  // distance that costs some twenty hull distances.
   double pair_bound(const State& s, int k, double need, bool& exact) {
     size_t p = pairs_.size();
     if (static_cast<size_t>(k) >= p) {
+      int g = vpairs_[k - p].first;
       double d = voxel_distance(vhull_distances_, s, k - p);
-      exact = bodies_[vpairs_[k - p].first].hull_exact;
+      exact = bodies_[g].hull_exact;
       if (d >= need || exact) return d;
       exact = true;
+      if (d > 0 && on_surface(s, g, distance_result_.nearest_points[0])) return d;
       return voxel_distance(vdistances_, s, k - p);
     }
     double d = distance(hull_distances_, s, k);
@@ -1801,7 +1815,61 @@ class Checker {
     exact = bodies_[a].hull_exact && bodies_[b].hull_exact;
     if (d >= need || exact) return d;
     exact = true;
+    if (d > 0 && on_surface(s, a, distance_result_.nearest_points[0]) &&
+        on_surface(s, b, distance_result_.nearest_points[1]))
+      return d;
     return distance(distances_, s, k);
+  }
+
+  // Whether the world point p lies on body i's surface at state s: on the shape itself where
+  // its hull is exact, else within kOnSurface of one of its mesh's triangles (the body's
+  // triangle tree; a mesh without one: never).
+  bool on_surface(const State& s, int i, const Vec3& p) const {
+    const Body& body = bodies_[i];
+    if (body.hull_exact) return true;
+    const TriangleTree& t = body.tree;
+    if (t.empty()) return false;
+    Vec3 x = rot_at(s, i).transpose() * (p - pos_at(s, i));
+    return t.any_leaf(
+        [&](const Vec3& lo, const Vec3& hi) {
+          return (x.array() >= lo.array() - kOnSurface).all() &&
+                 (x.array() <= hi.array() + kOnSurface).all();
+        },
+        [&](int first, int count) {
+          for (int j = first; j < first + count; ++j) {
+            const auto& tri = t.triangles[j];
+            Vec3 c = closest_on_triangle(x, t.vertices[tri[0]], t.vertices[tri[1]],
+                                         t.vertices[tri[2]]);
+            if ((c - x).squaredNorm() <= kOnSurface * kOnSurface) return true;
+          }
+          return false;
+        });
+  }
+
+  // m: a point this near a mesh's triangle is on its surface (on_surface). GJK's nearest
+  // points sit on the hull within round-off; a point off the mesh is off by far more.
+  static constexpr double kOnSurface = 1e-6;
+
+  // The point of triangle abc nearest to p (Ericson, Real-Time Collision Detection, 5.1.5).
+  static Vec3 closest_on_triangle(const Vec3& p, const Vec3& a, const Vec3& b, const Vec3& c) {
+    Vec3 ab = b - a, ac = c - a, ap = p - a;
+    double d1 = ab.dot(ap), d2 = ac.dot(ap);
+    if (d1 <= 0 && d2 <= 0) return a;
+    Vec3 bp = p - b;
+    double d3 = ab.dot(bp), d4 = ac.dot(bp);
+    if (d3 >= 0 && d4 <= d3) return b;
+    double vc = d1 * d4 - d3 * d2;
+    if (vc <= 0 && d1 >= 0 && d3 <= 0) return a + d1 / (d1 - d3) * ab;
+    Vec3 cp = p - c;
+    double d5 = ab.dot(cp), d6 = ac.dot(cp);
+    if (d6 >= 0 && d5 <= d6) return c;
+    double vb = d5 * d2 - d1 * d6;
+    if (vb <= 0 && d2 >= 0 && d6 <= 0) return a + d2 / (d2 - d6) * ac;
+    double va = d3 * d6 - d5 * d4;
+    if (va <= 0 && d4 - d3 >= 0 && d5 - d6 >= 0)
+      return b + (d4 - d3) / ((d4 - d3) + (d5 - d6)) * (c - b);
+    double denom = 1 / (va + vb + vc);
+    return a + ab * (vb * denom) + ac * (vc * denom);
   }
 
   // A lower bound on distance pair k at state s from a body's spheres, where that is cheap:
