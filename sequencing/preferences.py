@@ -134,36 +134,6 @@ class OrderSteps:
     drop_first: bool
 
     @classmethod
-    def of(
-        cls,
-        part: PartFeatures,
-        orders: np.ndarray,
-        history: tuple[str, ...],
-        drop_first: bool,
-        offset: Callable[[Choices], np.ndarray] | None = None,
-    ) -> OrderSteps:
-        """`offset`: columns put before the features, computed on each order's steps (the
-        ranker's scores, whose correction is fitted on them: `correction`)."""
-        blocks, chosen, owner = [], [], []
-        for i, order in enumerate(orders):
-            c = step_choices("", part, order[None], history)
-            if offset is not None:
-                c = replace(c, x=np.column_stack([offset(c), c.x]))
-            for s in range(c.steps):
-                if drop_first and c.first[s]:
-                    continue
-                end = c.starts[s + 1] if s + 1 < c.steps else len(c.x)
-                blocks.append(c.x[c.starts[s] : end])
-                chosen.append(int(c.chosen_rows[s] - c.starts[s]))
-                owner.append(i)
-        width = part.pair.shape[-1] + len(part.spec.set_names) + len(history)
-        width = blocks[0].shape[1] if blocks else width  # with the offset's columns
-        steps = Choices.stack("", blocks, chosen, width)
-        member = np.zeros((len(orders), len(blocks)))
-        member[owner, np.arange(len(blocks))] = 1.0
-        return cls(steps, member, drop_first)
-
-    @classmethod
     def diverging(
         cls,
         part: PartFeatures,
@@ -171,20 +141,22 @@ class OrderSteps:
         history: tuple[str, ...],
         drop_first: bool,
         offset: Callable[[Choices], np.ndarray] | None = None,
+        whole: bool = False,
     ) -> OrderSteps:
         """The orders' one step where they part: the step after their common prefix, the
         same candidates in the same context for every order, each its own task chosen, so
         ℓ(a) − ℓ(b) = z(a's task) − z(b's task) there (`LOCAL`). Where they part at the
-        first task and the start model picks it, their whole orders (`of`)."""
+        first task and the start model picks it, or with `whole`, every step of each
+        order (their whole likelihoods). `offset`: columns put before the features,
+        computed on each order's steps (the ranker's scores, whose correction is fitted on
+        them: `correction`)."""
         same = np.all(orders == orders[:1], axis=0)
         at = int(np.argmin(same)) if not same.all() else len(same)
-        if at >= orders.shape[1] or (at == 0 and drop_first):
-            return cls.of(part, orders, history, drop_first, offset)
+        if whole or at >= orders.shape[1] or (at == 0 and drop_first):
+            return cls(*_every_step(part, orders, history, drop_first, offset), drop_first)
         blocks, chosen = [], []
         for order in orders:
-            c = step_choices("", part, order[None, : at + 1], history)
-            if offset is not None:
-                c = replace(c, x=np.column_stack([offset(c), c.x]))
+            c = _with_offset(step_choices("", part, order[None, : at + 1], history), offset)
             blocks.append(c.x[c.starts[-1] :])
             chosen.append(int(c.chosen_rows[-1] - c.starts[-1]))
         steps = Choices.stack("", blocks, chosen, blocks[0].shape[1])
@@ -211,6 +183,36 @@ class OrderSteps:
         p /= np.add.reduceat(p, c.starts)[c.step_of]
         expected = np.add.reduceat(p[:, None] * c.x, c.starts, axis=0)
         return self.member @ (c.x[c.chosen_rows] - expected)
+
+
+def _with_offset(c: Choices, offset: Callable[[Choices], np.ndarray] | None) -> Choices:
+    """`c` with the offset's columns before its features (`OrderSteps.diverging`)."""
+    return c if offset is None else replace(c, x=np.column_stack([offset(c), c.x]))
+
+
+def _every_step(
+    part: PartFeatures,
+    orders: np.ndarray,
+    history: tuple[str, ...],
+    skip_first: bool,
+    offset: Callable[[Choices], np.ndarray] | None,
+) -> tuple[Choices, np.ndarray]:
+    """Every step with a choice of each order, stacked, and the (k, T) steps' owners."""
+    blocks, chosen, owner = [], [], []
+    for i, order in enumerate(orders):
+        c = _with_offset(step_choices("", part, order[None], history), offset)
+        for s in range(c.steps):
+            if skip_first and c.first[s]:
+                continue
+            end = c.starts[s + 1] if s + 1 < c.steps else len(c.x)
+            blocks.append(c.x[c.starts[s] : end])
+            chosen.append(int(c.chosen_rows[s] - c.starts[s]))
+            owner.append(i)
+    width = part.pair.shape[-1] + len(part.spec.set_names) + len(history)
+    width = blocks[0].shape[1] if blocks else width  # with the offset's columns
+    member = np.zeros((len(orders), len(blocks)))
+    member[owner, np.arange(len(blocks))] = 1.0
+    return Choices.stack("", blocks, chosen, width), member
 
 
 @dataclass(frozen=True)
@@ -282,7 +284,7 @@ def step_comparisons(
 ) -> list[StepComparison]:
     """Each preference as the step model over `spec` and `history` scores it, at the step
     where its orders part (`OrderSteps.diverging`); on the parts `first_picked` the start
-    model picks the first task; `offset` as `OrderSteps.of`."""
+    model picks the first task; `offset` as `OrderSteps.diverging`."""
     by_id = {ts.part_id: ts for ts in tasksets}
     out = []
     for part_id, of_part in by_part(prefs).items():

@@ -355,7 +355,8 @@ def _maxent(
     (a model of named features: from its own, for `max_rounds`), and raised while it honours
     fewer answers than the surrogate did; (the model, its fits)."""
     if chosen and (model.training.get("decoding") or {}).get("policy") != PLAN:
-        return _given_back(model, tasksets, demos, prefs, config, kept), [kept]  # no MaxEnt
+        evidence = (*judged(tasksets, demos, prefs), list(prefs))
+        return _given_back(model, evidence, config, kept), [kept]  # no MaxEnt
     target, _ = honoured(tasksets, prefs, model.spec, kept.plan)
     # without answers MaxEnt starts where training started it (the family's plan weights):
     # the same fit, the model given back
@@ -383,21 +384,17 @@ def _maxent(
 
 
 def _given_back(
-    model: Model,
-    tasksets: Sequence[TaskSet],
-    demos: Demos,
-    prefs: Sequence[Preference],
-    config: TrainConfig,
-    kept: _Fit,
-) -> Model:
+    model: Model, evidence: tuple[list[TaskSet], dict[str, np.ndarray], list[Preference]],
+    config: TrainConfig, kept: _Fit,
+) -> Model:  # fmt: skip
     """A step or ranker family's model refitted as training leaves these families (no
     MaxEnt: their orders come from the step model or the ranker, the reward only scores the
     plan's proposals): the reward the step model's (S, l) fit at the kept weight, its
-    posterior on the demos and the answers at that weight."""
+    posterior on the demos and the answers (`training.judged`'s) at that weight."""
     updated = copy.deepcopy(model)
     assert isinstance(updated.reward, LinearReward)  # `update` refits linear rewards only
     updated.reward.set_weights(np.array([kept.plan[n] for n in model.spec.layout]))
-    used, stacked = judged(tasksets, demos, prefs)
+    used, stacked, prefs = evidence
     beta = config.rationality()
     updated.training["preferences"] = (
         {

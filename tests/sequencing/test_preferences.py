@@ -336,8 +336,8 @@ def test_an_order_is_scored_as_the_step_model_decodes_it() -> None:
     part = Model.linear(HIDDEN).compile(ts)
     orders = np.array(random_orders(ts, 3, np.random.default_rng(4)))
     w = np.random.default_rng(5).normal(size=len(part.spec.layout) + len(STEP_HISTORY))
-    steps = OrderSteps.of(part, orders, STEP_HISTORY, drop_first=False)
-    later = OrderSteps.of(part, orders, STEP_HISTORY, drop_first=True)
+    steps = OrderSteps.diverging(part, orders, STEP_HISTORY, drop_first=False, whole=True)
+    later = OrderSteps.diverging(part, orders, STEP_HISTORY, drop_first=True, whole=True)
     for i, order in enumerate(orders):
         c = step_choices("p", part, order[None], STEP_HISTORY)
         ll, _, _ = heldout([c], w)
@@ -380,7 +380,7 @@ def test_an_answer_is_scored_where_its_orders_part() -> None:
     assert ll[0] - ll[1] == pytest.approx(z[allowed.index(a[4])] - z[allowed.index(a[7])])
     assert steps.steps.steps == 2
     first = np.stack([a, np.roll(a, 1)])
-    whole = OrderSteps.of(part, first, STEP_HISTORY, drop_first=True)
+    whole = OrderSteps.diverging(part, first, STEP_HISTORY, drop_first=True, whole=True)
     parted = OrderSteps.diverging(part, first, STEP_HISTORY, drop_first=True)
     assert parted.log_likelihood(w) == pytest.approx(whole.log_likelihood(w))
 
