@@ -274,7 +274,9 @@ def _plan_native(
 ) -> MotionResult:
     """RRT-Connect in the compiled checker, one call: OMPL's search with the same range,
     restarts and discrete motion checks (lazy: a tree motion's coarse states as it grows,
-    the rest only where the vertex-reduced path keeps it), then ``SHORTCUTS`` random
+    the rest only where the vertex-reduced path keeps it), nine samples in ten drawn within
+    1 rad of the start-goal range of each joint (statecheck.cpp's kNearMargin; the tenth
+    anywhere in the planning box), then ``SHORTCUTS`` random
     shortcuts (discrete), the short path certified segment by segment, else the search's
     own, else a search that certifies every motion it accepts."""
     assert world.native is not None

@@ -1033,7 +1033,8 @@ class Checker {
   };
 
   // RRT-Connect (Kuffner & LaValle 2000, as OMPL's RRTConnect: two trees, each round one
-  // grown a step of at most ``range`` (Euclidean, rad) towards a uniform sample, the other
+  // grown a step of at most ``range`` (Euclidean, rad) towards a sample (uniform in the near
+  // box kNearShare of the time, else in the search's bounds: see kNearMargin), the other
   // then grown towards the new state until it reaches it or is blocked), lazily: a motion
   // joins a tree when its coarse states are free, the rest are tested only for the motions
   // left on a path once the trees meet (``reduced``), a blocked one cut off its tree and
@@ -1052,6 +1053,14 @@ class Checker {
     }
   }
 
+  // Samples are drawn kNearShare of the time from the search's bounds cut to kNearMargin rad
+  // beyond the start-goal range of each joint, else from all of them (every state keeps a
+  // chance). Chosen on tests/bench/bench_clutter.py: in cages and narrow shelves the way
+  // mostly lies near that range, and far samples grow the trees into the clutter around it;
+  // there a fifth to a half fewer problems took more than 50 ms (CPU) than with uniform
+  // samples (on two sets of seeds), the hardest (through a cage's window) no faster.
+  static constexpr double kNearMargin = 1.0, kNearShare = 0.9;
+
   struct Tree {
     std::vector<double> q;  // the nodes' states, nq each
     std::vector<int> parent;
@@ -1064,7 +1073,11 @@ class Checker {
                         const Search& s, std::mt19937_64& rng, double checks) {
     Tree trees[2] = {{a, {-1}, {1}, {0}}, {b, {-1}, {1}, {0}}};
     std::uniform_real_distribution<double> unit(0.0, 1.0);
-    std::vector<double> sample(nq_), step(nq_), target(nq_);
+    std::vector<double> sample(nq_), step(nq_), target(nq_), near_low(nq_), near_high(nq_);
+    for (int i = 0; i < nq_; ++i) {
+      near_low[i] = std::max(s.low[i], std::min(a[i], b[i]) - kNearMargin);
+      near_high[i] = std::min(s.high[i], std::max(a[i], b[i]) + kNearMargin);
+    }
     double made = 0;
     auto nearest = [&](const Tree& t, const double* q) {
       int best = 0;
@@ -1117,7 +1130,10 @@ class Checker {
     };
     auto stop = [&] { return made >= checks || Clock::now() >= s.deadline; };
     for (int from = 0; !stop(); from = 1 - from) {
-      for (int i = 0; i < nq_; ++i) sample[i] = s.low[i] + unit(rng) * (s.high[i] - s.low[i]);
+      bool near = unit(rng) < kNearShare;
+      const std::vector<double>& lo = near ? near_low : s.low;
+      const std::vector<double>& hi = near ? near_high : s.high;
+      for (int i = 0; i < nq_; ++i) sample[i] = lo[i] + unit(rng) * (hi[i] - lo[i]);
       Tree &t = trees[from], &other = trees[1 - from];
       int n = nearest(t, sample.data());
       steer(t, n, sample.data());
