@@ -403,9 +403,7 @@ def explore(
     steps of at most EXPLORE_STEP (a rapidly-exploring tree: each draw, a random
     configuration or one about a node, extends the node nearest it), and each one's parent
     (-1 at ``q_now``). Where the robot stands in its own shadow its known-free moves are a
-    narrow pocket a random draw seldom hits, often flat (the shoulder held by what it has
-    not seen, the wrist free to turn): the tree walks out along it, some draws moving only
-    some joints."""
+    narrow pocket a random draw seldom hits: the tree walks out along it."""
     robot = world.robot
     nodes, parents = [np.asarray(q_now, dtype=float)], [-1]
     goals = np.zeros((0, robot.nq)) if toward is None else np.atleast_2d(toward)
@@ -415,11 +413,8 @@ def explore(
             target = goals[rng.integers(len(goals))]
         elif draw < 0.3:  # the goal's share is taken from the random configurations
             target = rng.uniform(robot.lower, robot.upper)
-        else:  # about a node; half of these move only some joints (a pocket may be flat)
-            move = rng.normal(0.0, 2 * EXPLORE_STEP, robot.nq)
-            if rng.random() < 0.5:
-                move *= rng.permutation(robot.nq) < rng.integers(1, robot.nq)
-            target = nodes[rng.integers(len(nodes))] + move
+        else:
+            target = nodes[rng.integers(len(nodes))] + rng.normal(0.0, 2 * EXPLORE_STEP, robot.nq)
         near = int(np.argmin(np.linalg.norm(np.array(nodes) - target, axis=1)))
         step = target - nodes[near]
         step *= min(1.0, EXPLORE_STEP / max(float(np.max(np.abs(step))), 1e-12))
