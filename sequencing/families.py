@@ -13,9 +13,9 @@ keys or trees alone made once on all parts (`ranker.keys_help`).
 
 The start model picks the first task (where to begin: a corner, the centre, a datum, the
 highest value) among the allowed tasks (`start`): a two-key decision list or an L1 logit
-over columns of every candidate quantity's first-task value, the list or the logit's
-strength chosen by the same folds' first tasks right with the one-standard-error rule; the
-step model and the ranker start there.
+over columns of every candidate quantity's first-task value, chosen by the same folds' first
+tasks right (the list within one standard error of the best, else the logit's best
+strength); the step model and the ranker start there.
 """
 
 from __future__ import annotations
@@ -236,11 +236,14 @@ def choose_family(
         start_count += count
         if count:
             fold_rates.append(rates)
-    # the simplest start model (the list, then the path from its strongest strength) whose
-    # held-out first tasks right are within one standard error of the best's: one first
-    # step a part gives a handful of folds, which cannot tell a two-key list from a weighing
-    # of many columns that happens to fit one fold more
-    start_at = one_standard_error(np.array(fold_rates)) if fold_rates else 0
+    # the list where its held-out first tasks right are within one standard error of the
+    # best's (one first step a part gives a handful of folds, which cannot tell a two-key
+    # list from a weighing of many columns that happens to fit one fold more), else the
+    # path's strength with the most (the whole path under the rule took its strongest
+    # strength, half right, where the best had two in three: generated molds' tacks)
+    start_at = 0
+    if fold_rates and one_standard_error(np.array(fold_rates)) > 0:
+        start_at = 1 + int(np.argmax(start_hits[1:]))
     scored = fold_map(lambda fold: _score_fold(d, fold, demos, start_at), fitted, tick(len(split)))
     for fold, scores in zip(fitted, scored, strict=True):
         for name, values in scores.items():

@@ -16,8 +16,8 @@ open tasks"); beside them the nearness to each corner of the bounding box in met
 path, a decision list of at most two columns ("in the first column, then the nearest to the
 lower left corner"), fitted by counting first tasks right: with one first step a part, a
 handful of examples picks one column more reliably than it weighs many. The path's strength
-or the list is chosen by leave-one-part-out first-task hits with the one-standard-error rule
-(`families`: the simplest within one standard error of the best); the list is kept
+or the list is chosen by leave-one-part-out first-task hits (`families`: the list where it is
+within one standard error of the best, else the path's best strength); the list is kept
 as weights (the second key's small enough to break only the first's ties), so a model file
 holds either the same way.
 """
@@ -162,9 +162,9 @@ class StartData:
     @property
     def choices(self) -> int:
         """How many start models the folds compare: the list, then the path's strengths from
-        the strongest, simplest first (the folds take the first within one standard error
-        of the best: with a handful of first steps, two columns that fit are likelier to
-        transfer than a weighing of many that fits a fold more)."""
+        the strongest (the folds take the list within one standard error of the best: with
+        a handful of first steps, two columns that fit are likelier to transfer than a
+        weighing of many that fits a fold more)."""
         return len(self.path) + 1
 
     def fit_at(self, keys: Sequence[str], i: int) -> np.ndarray:
