@@ -74,6 +74,14 @@ int ray_winding(const Vec3& p, const Vec3& d, const Vec3& a, const Vec3& b, cons
   return det < 0 ? 1 : -1;
 }
 
+// r·x + t written out: Eigen makes the product of a 3×3 and a vector a call at -O2, and
+// the voxel tests pose thousands of points a state.
+inline Vec3 posed(const Mat3& r, const Vec3& t, const Vec3& x) {
+  return Vec3(t[0] + r(0, 0) * x[0] + r(0, 1) * x[1] + r(0, 2) * x[2],
+              t[1] + r(1, 0) * x[0] + r(1, 1) * x[1] + r(1, 2) * x[2],
+              t[2] + r(2, 0) * x[0] + r(2, 1) * x[1] + r(2, 2) * x[2]);
+}
+
 // A node of a bounding-box tree (TriangleTree, BoxTree): its box, and its children or, for a
 // leaf, its items' range in the tree's item order.
 struct TreeNode {
@@ -365,6 +373,48 @@ struct Body {
   std::vector<double> sphere_radii;
   SphereTree spheres;
   std::vector<Vec3> surface_points;  // some of a mesh's vertices, spread over it
+  double radius = 0;                 // half.norm(): the ball about its box
+};
+
+// Per voxel of a grid, a lower bound on the distance from any point of it to obstacle voxels
+// in eighths of the pitch (rounded down, at most 255, 5.1 m at 2 cm voxels): the state
+// check's "is this ball clear of them?" from a table a quarter the size of the float bounds
+// (the certificate's), which stays in cache. A point outside the grid takes its nearest
+// voxel's bound (its distance to anything in the grid is no less than its projection's).
+struct Eighths {
+  int nx = 0, ny = 0, nz = 0;
+  Vec3 origin = Vec3::Zero();
+  double size = 0, inv = 0, eighth = 0;
+  std::vector<uint8_t> steps;
+
+  Eighths() = default;
+  Eighths(int x, int y, int z, const Vec3& o, double pitch, const std::vector<float>& bounds)
+      : nx(x), ny(y), nz(z), origin(o), size(pitch), inv(1 / pitch), eighth(pitch / 8) {
+    steps.resize(bounds.size());
+    for (size_t i = 0; i < bounds.size(); ++i) {
+      double q = std::min(std::floor(bounds[i] / eighth), 255.0);
+      while (q > 0 && q * eighth > bounds[i]) --q;  // never above the float bound
+      steps[i] = static_cast<uint8_t>(q);
+    }
+  }
+
+  bool same_grid(const Eighths& o) const {
+    return nx == o.nx && ny == o.ny && nz == o.nz && origin == o.origin && size == o.size;
+  }
+
+  // Where both are bounds of the same grid: the smaller, a bound to both fields' voxels.
+  void merge(const Eighths& o) {
+    for (size_t i = 0; i < steps.size(); ++i) steps[i] = std::min(steps[i], o.steps[i]);
+  }
+
+  // Whether the ball of centre ``c`` and radius ``r`` is farther than ``pad`` from every
+  // obstacle voxel, by the bounds.
+  bool ball_clear(const Vec3& c, double r, double pad) const {
+    int i[3], n[3] = {nx, ny, nz};
+    for (int k = 0; k < 3; ++k)
+      i[k] = std::clamp(static_cast<int>(std::floor((c[k] - origin[k]) * inv)), 0, n[k] - 1);
+    return steps[(static_cast<size_t>(i[0]) * ny + i[1]) * nz + i[2]] * eighth > r + pad;
+  }
 };
 
 // Obstacle voxels of one kind (robots.voxels.VoxelField): the grid for "any voxel in this box?"
@@ -375,26 +425,27 @@ struct Body {
 struct Voxels {
   int nx, ny, nz;
   Vec3 origin;
-  double size;
+  double size, inv;  // inv: 1 / size (a product is cheaper than a division)
   std::vector<char> mask, anchors;        // nx * ny * nz, x slowest
+  // The mask as bits, a z column in ``words`` 64-bit words per (x, y): the voxels a
+  // triangle's box covers by a word a column, each obstacle voxel found by its bit.
+  int words = 0;
+  std::vector<uint64_t> bits;
   std::vector<size_t> anchor_list;        // the anchors' indices, ascending
-  std::vector<int64_t> sums, anchor_sums;  // (nx + 1) * (ny + 1) * (nz + 1)
+  std::vector<int32_t> sums, anchor_sums;  // (nx + 1) * (ny + 1) * (nz + 1)
   std::shared_ptr<coal::CollisionGeometry> surface;
   double clear = 0;  // a body's box with no voxel within this is this far from the field
   // Per voxel, a lower bound on the distance from any point of it to the obstacle voxels
   // (robots.statecheck.voxel_distances); a point outside the grid takes its nearest voxel's.
   std::vector<float> distances;
+  Eighths near;  // the same bounds, compact
 
   double bound(const Vec3& p) const {
     int i[3], n[3] = {nx, ny, nz};
     for (int k = 0; k < 3; ++k)
-      i[k] = std::clamp(static_cast<int>(std::floor((p[k] - origin[k]) / size)), 0, n[k] - 1);
+      i[k] = std::clamp(static_cast<int>(std::floor((p[k] - origin[k]) * inv)), 0, n[k] - 1);
     return distances[at(i[0], i[1], i[2])];
   }
-
-  // Whether the ball of centre ``c`` and radius ``r`` is farther than ``pad`` from every
-  // obstacle voxel, by the distance bounds.
-  bool ball_clear(const Vec3& c, double r, double pad) const { return bound(c) > r + pad; }
 
   size_t at(int x, int y, int z) const { return (static_cast<size_t>(x) * ny + y) * nz + z; }
 
@@ -406,19 +457,19 @@ struct Voxels {
   bool range(const Vec3& lo, const Vec3& hi, int a[3], int b[3]) const {
     int n[3] = {nx, ny, nz};
     for (int i = 0; i < 3; ++i) {
-      a[i] = std::clamp(static_cast<int>(std::floor((lo[i] - origin[i]) / size)), 0, n[i]);
-      b[i] = std::clamp(static_cast<int>(std::floor((hi[i] - origin[i]) / size)) + 1, 0, n[i]);
+      a[i] = std::clamp(static_cast<int>(std::floor((lo[i] - origin[i]) * inv)), 0, n[i]);
+      b[i] = std::clamp(static_cast<int>(std::floor((hi[i] - origin[i]) * inv)) + 1, 0, n[i]);
       if (b[i] <= a[i]) return false;
     }
     return true;
   }
 
-  static int64_t sum(const std::vector<int64_t>& s, int ny, int nz, int x, int y, int z) {
+  static int64_t sum(const std::vector<int32_t>& s, int ny, int nz, int x, int y, int z) {
     return s[(static_cast<size_t>(x) * (ny + 1) + y) * (nz + 1) + z];
   }
 
   // Whether the world box [lo, hi] overlaps a voxel set in ``table``'s summed volumes.
-  bool any_in(const std::vector<int64_t>& table, const Vec3& lo, const Vec3& hi) const {
+  bool any_in(const std::vector<int32_t>& table, const Vec3& lo, const Vec3& hi) const {
     int a[3], b[3];
     if (!range(lo, hi, a, b)) return false;
     auto s = [&](int x, int y, int z) { return sum(table, ny, nz, x, y, z); };
@@ -430,10 +481,29 @@ struct Voxels {
 
   bool any_within(const Vec3& lo, const Vec3& hi) const { return any_in(sums, lo, hi); }
 
+  // Calls ``test(x, y, z)`` for the obstacle voxels of the index range [a, b) in x, y, z
+  // order until one returns true; whether one did.
+  template <typename Test>
+  bool any_voxel(const int a[3], const int b[3], Test test) const {
+    int w0 = a[2] >> 6, w1 = (b[2] - 1) >> 6;
+    for (int x = a[0]; x < b[0]; ++x)
+      for (int y = a[1]; y < b[1]; ++y) {
+        const uint64_t* column = &bits[(static_cast<size_t>(x) * ny + y) * words];
+        for (int w = w0; w <= w1; ++w) {
+          int from = std::max(a[2] - 64 * w, 0), to = std::min(b[2] - 64 * w, 64);
+          uint64_t word = column[w] & (to == 64 ? ~uint64_t{0} : (uint64_t{1} << to) - 1) &
+                          ~((uint64_t{1} << from) - 1);
+          for (; word; word &= word - 1)
+            if (test(x, y, 64 * w + __builtin_ctzll(word))) return true;
+        }
+      }
+    return false;
+  }
+
   bool contains(const Vec3& p) const {
     int i[3], n[3] = {nx, ny, nz};
     for (int k = 0; k < 3; ++k) {
-      double f = std::floor((p[k] - origin[k]) / size);
+      double f = std::floor((p[k] - origin[k]) * inv);
       if (f < 0 || f >= n[k]) return false;
       i[k] = static_cast<int>(f);
     }
@@ -542,33 +612,50 @@ Vec3 vec3(const Array<double>& a) {
   return Vec3(a.data()[0], a.data()[1], a.data()[2]);
 }
 
-// Whether triangle (a, b, c) and the axis-aligned box of centre ``centre`` and half-size
-// ``h`` overlap (closed sets): the separating-axis test of Akenine-Möller (2001), the box's
-// three axes, the triangle's normal and the nine edge cross products.
-bool triangle_box(Vec3 a, Vec3 b, Vec3 c, const Vec3& centre, double h) {
-  a -= centre;
-  b -= centre;
-  c -= centre;
-  const Vec3 e[3] = {b - a, c - b, a - c};
-  for (int i = 0; i < 3; ++i) {
-    double lo = std::min({a[i], b[i], c[i]}), hi = std::max({a[i], b[i], c[i]});
-    if (lo > h || hi < -h) return false;
+// A triangle (a, b, c) prepared for overlap tests against many axis-aligned cubes (closed
+// sets): the separating-axis test of Akenine-Möller (2001), the cubes' three axes, the
+// triangle's normal, the nine edge cross products, the normal before the edges (of the
+// voxels about a triangle, most lie off its plane).
+struct TriangleBox {
+  Vec3 a, b, c, lo, hi, n;
+  Vec3 e[3];
+  double n1;  // |n|₁
+
+  TriangleBox(const Vec3& a_, const Vec3& b_, const Vec3& c_)
+      : a(a_), b(b_), c(c_), lo(a.cwiseMin(b).cwiseMin(c)), hi(a.cwiseMax(b).cwiseMax(c)),
+        e{b - a, c - b, a - c} {
+    n = e[0].cross(e[1]);
+    n1 = n.cwiseAbs().sum();
   }
-  for (const Vec3& edge : e)
-    for (int i = 0; i < 3; ++i) {
-      Vec3 axis = Vec3::Unit(i).cross(edge);
-      double pa = axis.dot(a), pb = axis.dot(b), pc = axis.dot(c);
-      double r = h * axis.cwiseAbs().sum();
-      if (std::min({pa, pb, pc}) > r || std::max({pa, pb, pc}) < -r) return false;
+
+  // Whether the triangle meets the cube of centre ``centre`` and half-size ``h``.
+  bool overlaps(const Vec3& centre, double h) const {
+    if (((lo - centre).array() > h).any() || ((hi - centre).array() < -h).any()) return false;
+    Vec3 pa = a - centre;
+    if (std::abs(n.dot(pa)) > h * n1) return false;
+    Vec3 pb = b - centre, pc = c - centre;
+    for (const Vec3& edge : e) {
+      // The axes unit_i × edge: (0, -e_z, e_y), (e_z, 0, -e_x), (-e_y, e_x, 0).
+      double ax = std::abs(edge[0]), ay = std::abs(edge[1]), az = std::abs(edge[2]);
+      auto apart = [&](double qa, double qb, double qc, double r) {
+        return std::min({qa, qb, qc}) > r || std::max({qa, qb, qc}) < -r;
+      };
+      if (apart(edge[2] * -pa[1] + edge[1] * pa[2], edge[2] * -pb[1] + edge[1] * pb[2],
+                edge[2] * -pc[1] + edge[1] * pc[2], h * (az + ay)) ||
+          apart(edge[2] * pa[0] - edge[0] * pa[2], edge[2] * pb[0] - edge[0] * pb[2],
+                edge[2] * pc[0] - edge[0] * pc[2], h * (az + ax)) ||
+          apart(edge[0] * pa[1] - edge[1] * pa[0], edge[0] * pb[1] - edge[1] * pb[0],
+                edge[0] * pc[1] - edge[1] * pc[0], h * (ay + ax)))
+        return false;
     }
-  Vec3 n = e[0].cross(e[1]);
-  return std::abs(n.dot(a)) <= h * n.cwiseAbs().sum();
-}
+    return true;
+  }
+};
 
 // Summed volumes of a 0/1 grid (nx, ny, nz), padded with a zero plane in front of each axis.
-std::vector<int64_t> summed(const std::vector<char>& mask, int nx, int ny, int nz) {
-  std::vector<int64_t> s(static_cast<size_t>(nx + 1) * (ny + 1) * (nz + 1), 0);
-  auto at = [&](int x, int y, int z) -> int64_t& {
+std::vector<int32_t> summed(const std::vector<char>& mask, int nx, int ny, int nz) {
+  std::vector<int32_t> s(static_cast<size_t>(nx + 1) * (ny + 1) * (nz + 1), 0);
+  auto at = [&](int x, int y, int z) -> int32_t& {
     return s[(static_cast<size_t>(x) * (ny + 1) + y) * (nz + 1) + z];
   };
   for (int x = 1; x <= nx; ++x)
@@ -674,6 +761,7 @@ class Checker {
                                  : vec3(center);
     bodies_.push_back(Body{joint, mat3(rot), vec3(trans), vec3(center), vec3(half), geometry,
                            hull, kind != "mesh" || hull_exact, anchor, {}, kind, params});
+    bodies_.back().radius = bodies_.back().half.norm();
     if (kind == "mesh" && joint > 0) {  // moving robot bodies meet voxels triangle by triangle
       Body& body = bodies_.back();
       body.tree = triangle_tree(vertices, faces);
@@ -796,12 +884,14 @@ class Checker {
     require(size > 0 && clear >= 0, "voxels: size must be positive, clear not negative");
     require(faces.shape(0) > 0, "voxels: an empty field blocks nothing; leave it out");
     require(anchors.ndim() == 2 && anchors.shape(1) == 3, "voxels: anchors must be (K, 3)");
+    require(mask.size() < (int64_t{1} << 31), "voxels: at most 2^31 voxels");
     Voxels v;
     v.nx = static_cast<int>(mask.shape(0));
     v.ny = static_cast<int>(mask.shape(1));
     v.nz = static_cast<int>(mask.shape(2));
     v.origin = vec3(origin);
     v.size = size;
+    v.inv = 1 / size;
     v.mask.assign(mask.data(), mask.data() + mask.size());
     v.anchors.assign(v.mask.size(), 0);
     auto a = anchors.unchecked<2>();
@@ -815,16 +905,33 @@ class Checker {
     std::sort(v.anchor_list.begin(), v.anchor_list.end());
     v.anchor_list.erase(std::unique(v.anchor_list.begin(), v.anchor_list.end()),
                         v.anchor_list.end());
+    v.words = (v.nz + 63) / 64;
+    v.bits.assign(static_cast<size_t>(v.nx) * v.ny * v.words, 0);
+    for (int x = 0; x < v.nx; ++x)
+      for (int y = 0; y < v.ny; ++y)
+        for (int z = 0; z < v.nz; ++z)
+          if (v.mask[v.at(x, y, z)])
+            v.bits[(static_cast<size_t>(x) * v.ny + y) * v.words + z / 64] |= uint64_t{1} << (z % 64);
     v.sums = summed(v.mask, v.nx, v.ny, v.nz);
     v.anchor_sums = summed(v.anchors, v.nx, v.ny, v.nz);
     v.surface = make_geometry("mesh", {}, vertices, faces);
     v.clear = clear;
     require(distances.size() == mask.size(), "voxels: distances must be shaped as the mask");
     v.distances.assign(distances.data(), distances.data() + distances.size());
+    v.near = Eighths(v.nx, v.ny, v.nz, v.origin, v.size, v.distances);
+    // Fields on the first one's grid share a bound to all their voxels: one lookup a body.
+    if (voxels_.empty()) fields_near_ = v.near;
+    bool shared = fields_near_.same_grid(v.near);
+    if (shared && !voxels_.empty()) fields_near_.merge(v.near);
+    in_fields_near_.push_back(shared);
     voxels_.push_back(std::move(v));
     int f = static_cast<int>(voxels_.size()) - 1;
     for (int g = 0; g < n_robot_; ++g) {
       if (bodies_[g].joint <= 0) continue;
+      auto it = std::find_if(voxel_bodies_.begin(), voxel_bodies_.end(),
+                             [&](const auto& b) { return b.first == g; });
+      if (it == voxel_bodies_.end()) it = voxel_bodies_.insert(it, {g, {}});
+      it->second.push_back(vpairs_.size());
       vpairs_.emplace_back(g, f);
       if (bodies_[g].tree.empty())  // mesh bodies test their triangles instead
         vcolliders_.emplace_back(std::in_place, bodies_[g].geometry.get(),
@@ -1323,6 +1430,11 @@ class Checker {
   coal::CollisionResult result_;
   std::vector<Voxels> voxels_;
   std::vector<std::pair<int, int>> vpairs_;  // (moving robot body, voxel field)
+  // Per moving body, its voxel pairs; the bound to the voxels of every field on the first
+  // field's grid, and per field whether it is on that grid.
+  std::vector<std::pair<int, std::vector<size_t>>> voxel_bodies_;
+  Eighths fields_near_;
+  std::vector<char> in_fields_near_;
   std::vector<std::optional<coal::ComputeCollision>> vcolliders_;  // primitive bodies
   std::vector<coal::ComputeDistance> vdistances_, vhull_distances_;
   std::vector<Mat3> joint_rot_, rot_;
@@ -1342,6 +1454,12 @@ class Checker {
   std::vector<Cells> cells_;           // per voxel pair (cell_entry)
   std::vector<int> last_hit_;          // per voxel pair: the triangle that hit last, or -1
   std::vector<int*> unsure_hit_;       // per unsure_ entry: where its hitting triangle goes
+  // The voxel test that found free()'s last hit: its voxel pair (-1: none), and its mesh
+  // triangle or (triangle -1) a point of the body (its frame) that lay in a voxel.
+  struct RecentHit {
+    int pair, triangle;
+    Vec3 point;
+  } recent_{-1, -1, Vec3::Zero()};
   std::vector<double> cell_q_;         // cell_entry's scratch configuration
   std::vector<double> motion_q_;       // motion_free's scratch configuration
   std::vector<std::pair<long, long>> motion_spans_;  // and its bisection order
@@ -1471,28 +1589,12 @@ class Checker {
       if (bodies_[i].joint >= 0) place(i, joint_rot_[bodies_[i].joint], joint_pos_[bodies_[i].joint]);
   }
 
-  // The voxel fields' cheap tests first (a body clear of them, or a point of it in one),
-  // then the pairs, then the voxel tests that walk a body's triangles: a state that
-  // collides with voxels is mostly settled before any pair or triangle.
+  // The voxel fields' cheap tests first (voxel_lookups_hit), then the pairs, then the voxel
+  // tests that walk a body's triangles: a state that collides with voxels is mostly
+  // settled before any pair or triangle.
   bool free(const double* q) {
     pose(q);
-    unsure_.clear();
-    unsure_hit_.clear();
-    for (size_t k = 0; k < vpairs_.size(); ++k) {
-      Settled s = voxels_settled(k);
-      if (s == Settled::kHit) return false;
-      if (s == Settled::kClear) continue;
-      int* cell = use_cells ? cell_entry(k, q) : nullptr;
-      if (cell != nullptr && *cell == kClearCell) continue;
-      int* hit = cell != nullptr ? cell : &last_hit_[k];
-      // The triangle that hit last (in this cell) first: nearby states mostly hit there too.
-      auto [g, f] = vpairs_[k];
-      if (use_cells && *hit >= 0 &&
-          triangle_touches(bodies_[g].tree, *hit, voxels_[f], rot_[g], pos_[g], margin_))
-        return false;
-      unsure_.push_back(k);
-      unsure_hit_.push_back(hit);
-    }
+    if (voxel_lookups_hit(q)) return false;
     for (int k : near_pairs()) {
       auto [a, b] = pairs_[k];
       if (boxes_apart(a, b) || (use_spheres && spheres_apart(a, b))) continue;
@@ -1500,36 +1602,93 @@ class Checker {
       coal::Transform3s ta(rot_[a], pos_[a]), tb(rot_[b], pos_[b]);
       if (colliders_[k](ta, tb, request_, result_)) return false;
     }
+    return !voxel_triangles_hit();
+  }
+
+  // Whether the posed state (configuration q) collides with the voxels by their cheap
+  // tests: first the test that found the last colliding state's hit (states in a batch or
+  // along a motion mostly collide where the one before did); then per body, the body that
+  // hit last first, one lookup clearing it of every field, per field a lookup, the summed
+  // volumes, points inside it, its clearance cell and the triangle that hit last there;
+  // then the vertices of the bodies still unsure. The (body, field) pairs these leave
+  // unsure go to unsure_ for voxel_triangles_hit.
+  bool voxel_lookups_hit(const double* q) {
+    if (use_cells && recent_.pair >= 0 && hits_again()) return true;
+    unsure_.clear();
+    unsure_hit_.clear();
+    for (size_t b = 0; b < voxel_bodies_.size(); ++b) {
+      const auto& [g, pairs] = voxel_bodies_[b];
+      const Body& body = bodies_[g];
+      // The ball about the body's box clear of the voxels: its surface and inside too.
+      bool far = fields_near_.ball_clear(centre_[g], body.radius, kPad + margin_);
+      for (size_t k : pairs) {
+        int f = vpairs_[k].second;
+        if (far && in_fields_near_[f]) continue;
+        const Voxels& v = voxels_[f];
+        if (v.near.ball_clear(centre_[g], body.radius, kPad + margin_)) continue;
+        Vec3 pad = Vec3::Constant(kPad + margin_);
+        if (!v.any_within(lo_[g] - pad, hi_[g] + pad)) continue;
+        bool hit = inside_hit(k, body.anchor);
+        if (use_spheres)
+          for (size_t i = 0; !hit && i < body.witnesses.size(); ++i)
+            hit = inside_hit(k, body.witnesses[i]);
+        int* cell = !hit && use_cells ? cell_entry(k, q) : nullptr;
+        if (cell != nullptr && *cell == kClearCell) continue;
+        int* last = cell != nullptr ? cell : &last_hit_[k];
+        // The triangle that hit last (in this cell) first: nearby states mostly hit there too.
+        if (!hit && use_cells && *last >= 0 &&
+            triangle_touches(body.tree, *last, v, rot_[g], pos_[g], margin_)) {
+          recent_ = {static_cast<int>(k), *last, Vec3::Zero()};
+          hit = true;
+        }
+        if (hit) {
+          if (b > 0) std::swap(voxel_bodies_[b], voxel_bodies_[b - 1]);  // earlier next time
+          return true;
+        }
+        unsure_.push_back(k);
+        unsure_hit_.push_back(last);
+      }
+    }
+    for (size_t k : unsure_)
+      for (const Vec3& p : bodies_[vpairs_[k].first].surface_points)
+        if (inside_hit(k, p)) return true;
+    return false;
+  }
+
+  // Whether a (body, field) pair voxel_lookups_hit left unsure collides, by its triangles
+  // (touches_voxels); a triangle that hits is kept as the test to try first (recent_).
+  bool voxel_triangles_hit() {
     for (size_t i = 0; i < unsure_.size(); ++i)
-      if (touches_voxels(unsure_[i], *unsure_hit_[i])) return false;
+      if (touches_voxels(unsure_[i], *unsure_hit_[i])) {
+        if (*unsure_hit_[i] >= 0)
+          recent_ = {static_cast<int>(unsure_[i]), *unsure_hit_[i], Vec3::Zero()};
+        return true;
+      }
+    return false;
+  }
+
+  // Whether point p of voxel pair k's body (its frame), posed, lies in an obstacle voxel of
+  // the pair's field: a collision, kept as the test to try first (recent_).
+  bool inside_hit(size_t k, const Vec3& p) {
+    auto [g, f] = vpairs_[k];
+    if (!voxels_[f].contains(posed(rot_[g], pos_[g], p))) return false;
+    recent_ = {static_cast<int>(k), -1, p};
     return true;
   }
 
-  enum class Settled { kClear, kHit, kUnsure };
-
-  // Body against voxels at the current pose by lookups alone: clear when its bounding ball
-  // or its box keeps clear of them; a hit when a point inside it (its anchor, its largest
-  // spheres' centres) or a vertex of its surface lies in an obstacle voxel. (Its spheres
-  // against the voxels did not pay: the links they would clear lie within their overshoot
-  // of the unseen voxels about the arm; tests/bench/bench_checker.py.)
-  Settled voxels_settled(size_t k) const {
-    auto [g, f] = vpairs_[k];
+  // Whether recent_'s test finds the current state colliding too; if not it is dropped.
+  bool hits_again() {
+    auto [g, f] = vpairs_[recent_.pair];
     const Voxels& v = voxels_[f];
-    Vec3 pad = Vec3::Constant(kPad + margin_);
-    const Body& body = bodies_[g];
-    // The ball about the body's box clear of the voxels: its surface and inside too.
-    if (v.ball_clear(centre_[g], body.half.norm(), kPad + margin_)) return Settled::kClear;
-    if (!v.any_within(lo_[g] - pad, hi_[g] + pad)) return Settled::kClear;
-    if (v.contains(pos_[g] + rot_[g] * body.anchor)) return Settled::kHit;
-    if (use_spheres)
-      for (const Vec3& p : body.witnesses)
-        if (v.contains(pos_[g] + rot_[g] * p)) return Settled::kHit;
-    for (const Vec3& p : body.surface_points)
-      if (v.contains(pos_[g] + rot_[g] * p)) return Settled::kHit;
-    return Settled::kUnsure;
+    bool hit = recent_.triangle >= 0
+                   ? triangle_touches(bodies_[g].tree, recent_.triangle, v, rot_[g], pos_[g],
+                                      margin_)
+                   : v.contains(posed(rot_[g], pos_[g], recent_.point));
+    if (!hit) recent_.pair = -1;
+    return hit;
   }
 
-  // Body against voxels at the current pose, once voxels_settled is unsure: its surface
+  // Body against voxels at the current pose, once free's lookups are unsure: its surface
   // crossing theirs, or holding some of them. A mesh's triangle that hits goes to ``hit``.
   bool touches_voxels(size_t k, int& hit) {
     auto [g, f] = vpairs_[k];
@@ -1659,8 +1818,8 @@ class Checker {
     int hit = -1;
     tree.any_leaf(
         [&](const Vec3& lo, const Vec3& hi) {
-          Vec3 c = p + r * ((lo + hi) / 2), half = (hi - lo) / 2;
-          if (v.ball_clear(c, half.norm(), margin + kPad)) return false;
+          Vec3 c = posed(r, p, (lo + hi) / 2), half = (hi - lo) / 2;
+          if (v.near.ball_clear(c, half.norm(), margin + kPad)) return false;
           Vec3 e = ar * half + pad;
           return v.any_within(c - e, c + e);
         },
@@ -1676,22 +1835,24 @@ class Checker {
   }
 
   // Whether triangle i of the tree (posed by r, p) lies within ``margin`` of an obstacle
-  // voxel, as triangles_touch tests each.
+  // voxel (each voxel grown by the margin along every axis), as triangles_touch tests
+  // each: none where the distance bounds keep its bounding ball farther than that (√3 times
+  // the margin: the grown voxel's corners), else each obstacle voxel its box covers.
   bool triangle_touches(const TriangleTree& tree, int i, const Voxels& v, const Mat3& r,
                         const Vec3& p, double margin) const {
     const auto& t = tree.triangles[i];
-    Vec3 a = p + r * tree.vertices[t[0]], b = p + r * tree.vertices[t[1]],
-         c = p + r * tree.vertices[t[2]];
+    Vec3 a = posed(r, p, tree.vertices[t[0]]), b = posed(r, p, tree.vertices[t[1]]),
+         c = posed(r, p, tree.vertices[t[2]]);
+    Vec3 mid = (a + b + c) / 3;
+    double reach = std::sqrt(std::max({(a - mid).squaredNorm(), (b - mid).squaredNorm(),
+                                       (c - mid).squaredNorm()}));
+    if (v.near.ball_clear(mid, reach, std::sqrt(3.0) * margin + kPad)) return false;
+    TriangleBox box(a, b, c);
     Vec3 pad = Vec3::Constant(margin + kPad);
     double h = v.size / 2 + margin;
     int lo[3], hi[3];
-    if (!v.range(a.cwiseMin(b).cwiseMin(c) - pad, a.cwiseMax(b).cwiseMax(c) + pad, lo, hi))
-      return false;
-    for (int x = lo[0]; x < hi[0]; ++x)
-      for (int y = lo[1]; y < hi[1]; ++y)
-        for (int z = lo[2]; z < hi[2]; ++z)
-          if (v.mask[v.at(x, y, z)] && triangle_box(a, b, c, v.centre(x, y, z), h)) return true;
-    return false;
+    if (!v.range(box.lo - pad, box.hi + pad, lo, hi)) return false;
+    return v.any_voxel(lo, hi, [&](int x, int y, int z) { return box.overlaps(v.centre(x, y, z), h); });
   }
 
   // ----------------------------------------------------------------- the certificate
