@@ -35,7 +35,6 @@
 #include <stdexcept>
 #include <string>
 #include <tuple>
-#include <unordered_map>
 #include <vector>
 
 namespace py = pybind11;
@@ -536,12 +535,60 @@ constexpr char kHull = 1, kExact = 2;
 // keeps the margin from the voxels, and what lies inside what cannot change without the
 // surfaces meeting: the state's own test would find it clear. A cell not clear keeps a
 // triangle to try first (Checker::free): the last that hit in it.
-constexpr int kClearCell = -2;
+struct Cell {
+  bool clear = false;
+  int hit = -1;  // a triangle to try first (-1: none)
+};
+// The cells met so far by key, in one open-addressing table (linear probing, at most half
+// full): a lookup is one or two cache lines, not a bucket and a node. A pointer into it
+// holds until the next insert.
+class CellTable {
+ public:
+  size_t size() const { return count_; }
+
+  Cell* find(uint64_t key) {
+    if (keys_.empty()) return nullptr;
+    for (size_t i = slot(key);; i = (i + 1) & (keys_.size() - 1)) {
+      if (keys_[i] == key + 1) return &cells_[i];
+      if (keys_[i] == 0) return nullptr;
+    }
+  }
+
+  Cell* insert(uint64_t key, const Cell& cell) {  // key not in the table
+    if (2 * (count_ + 1) > keys_.size()) grow();
+    size_t i = slot(key);
+    while (keys_[i] != 0) i = (i + 1) & (keys_.size() - 1);
+    keys_[i] = key + 1;  // 0 marks an empty slot
+    cells_[i] = cell;
+    ++count_;
+    return &cells_[i];
+  }
+
+ private:
+  std::vector<uint64_t> keys_;
+  std::vector<Cell> cells_;
+  size_t count_ = 0;
+
+  size_t slot(uint64_t key) const {
+    return (key * 0x9E3779B97F4A7C15ULL >> 20) & (keys_.size() - 1);
+  }
+
+  void grow() {
+    std::vector<uint64_t> keys = std::move(keys_);
+    std::vector<Cell> cells = std::move(cells_);
+    keys_.assign(std::max<size_t>(64, 2 * keys.size()), 0);
+    cells_.assign(keys_.size(), Cell());
+    count_ = 0;
+    for (size_t i = 0; i < keys.size(); ++i)
+      if (keys[i] != 0) insert(keys[i] - 1, cells[i]);
+  }
+};
+
 struct Cells {
   std::vector<int> coords;  // none: no cells for this (body, field)
   std::vector<double> width;
   double motion = 0;
-  std::unordered_map<uint64_t, int> cells;  // kClearCell, or a triangle to try first (-1: none)
+  CellTable cells;
 };
 
 void require(bool ok, const std::string& what) {
@@ -1628,13 +1675,14 @@ class Checker {
         if (v.near.ball_clear(centre_[g], body.radius, kPad + margin_)) continue;
         Vec3 pad = Vec3::Constant(kPad + margin_);
         if (!v.any_within(lo_[g] - pad, hi_[g] + pad)) continue;
+        // A clear cell first (no lookup can hit there), then points inside the body.
+        Cell* cell = use_cells ? cell_entry(k, q) : nullptr;
+        if (cell != nullptr && cell->clear) continue;
         bool hit = inside_hit(k, body.anchor);
         if (use_spheres)
           for (size_t i = 0; !hit && i < body.witnesses.size(); ++i)
             hit = inside_hit(k, body.witnesses[i]);
-        int* cell = !hit && use_cells ? cell_entry(k, q) : nullptr;
-        if (cell != nullptr && *cell == kClearCell) continue;
-        int* last = cell != nullptr ? cell : &last_hit_[k];
+        int* last = cell != nullptr ? &cell->hit : &last_hit_[k];
         // The triangle that hit last (in this cell) first: nearby states mostly hit there too.
         if (!hit && use_cells && *last >= 0 &&
             triangle_touches(body.tree, *last, v, rot_[g], pos_[g], margin_)) {
@@ -1710,7 +1758,7 @@ class Checker {
 
   // Voxel pair k's entry for the cell that holds q (Cells), its verdict found at its first
   // query; nullptr where the pair has no cells, or no room for more.
-  int* cell_entry(size_t k, const double* q) {
+  Cell* cell_entry(size_t k, const double* q) {
     Cells& c = cells_[k];
     if (c.coords.empty()) return nullptr;
     uint64_t key = 0;
@@ -1722,8 +1770,7 @@ class Checker {
       key = key << 21 | static_cast<uint64_t>(static_cast<int64_t>(index) + (1 << 20));
       qc[c.coords[i]] = (index + 0.5) * c.width[i];
     }
-    auto found = c.cells.find(key);
-    if (found != c.cells.end()) return &found->second;
+    if (Cell* found = c.cells.find(key)) return found;
     if (c.cells.size() >= kCellLimit) return nullptr;
     auto [g, f] = vpairs_[k];
     const Voxels& v = voxels_[f];
@@ -1732,14 +1779,15 @@ class Checker {
     Vec3 p;
     chain_pose(g, qc.data(), r, p);
     double grown = margin_ + c.motion;
-    Vec3 centre = p + r * body.center, h = r.cwiseAbs() * body.half;
+    Vec3 centre = posed(r, p, body.center), h = r.cwiseAbs() * body.half;
     Vec3 pad = Vec3::Constant(grown + kPad);
-    int entry = kClearCell;
+    Cell cell;
+    cell.clear = true;
     if (v.any_within(centre - h - pad, centre + h + pad)) {
-      int near = triangles_touch(body.tree, v, r, p, grown);  // a guess at where states hit
-      if (near >= 0 || holds_voxels(g, v, r, p, centre - h, centre + h)) entry = near;
+      cell.hit = triangles_touch(body.tree, v, r, p, grown);  // a guess at where states hit
+      cell.clear = cell.hit < 0 && !holds_voxels(g, v, r, p, centre - h, centre + h);
     }
-    return &c.cells.emplace(key, entry).first->second;
+    return c.cells.insert(key, cell);
   }
 
   // Body g's world pose at configuration q, from its own joint chain (the current state,
@@ -1813,16 +1861,9 @@ class Checker {
   // it is a shortcut; voxels wholly inside the body are `holds_voxels`').
   int triangles_touch(const TriangleTree& tree, const Voxels& v, const Mat3& r, const Vec3& p,
                       double margin) const {
-    Mat3 ar = r.cwiseAbs();
-    Vec3 pad = Vec3::Constant(margin + kPad);
     int hit = -1;
     tree.any_leaf(
-        [&](const Vec3& lo, const Vec3& hi) {
-          Vec3 c = posed(r, p, (lo + hi) / 2), half = (hi - lo) / 2;
-          if (v.near.ball_clear(c, half.norm(), margin + kPad)) return false;
-          Vec3 e = ar * half + pad;
-          return v.any_within(c - e, c + e);
-        },
+        [&](const Vec3& lo, const Vec3& hi) { return node_near(v, r, p, lo, hi, margin); },
         [&](int first, int count) {
           for (int i = first; i < first + count; ++i)
             if (triangle_touches(tree, i, v, r, p, margin)) {
@@ -1832,6 +1873,18 @@ class Checker {
           return false;
         });
     return hit;
+  }
+
+  // Whether a node of a body's triangle tree (its box [lo, hi] in the body's frame, posed by
+  // r, p) may hold a triangle within ``margin`` of an obstacle voxel along every axis: its
+  // bounding ball not clear of them by √3 times the margin (a grown voxel's corners) by
+  // the distance bounds, and voxels near its box by the summed volumes.
+  bool node_near(const Voxels& v, const Mat3& r, const Vec3& p, const Vec3& lo, const Vec3& hi,
+                 double margin) const {
+    Vec3 c = posed(r, p, (lo + hi) / 2), half = (hi - lo) / 2;
+    if (v.near.ball_clear(c, half.norm(), std::sqrt(3.0) * margin + kPad)) return false;
+    Vec3 e = r.cwiseAbs() * half + Vec3::Constant(margin + kPad);
+    return v.any_within(c - e, c + e);
   }
 
   // Whether triangle i of the tree (posed by r, p) lies within ``margin`` of an obstacle
