@@ -1889,23 +1889,23 @@ class Checker {
 
   // Whether triangle i of the tree (posed by r, p) lies within ``margin`` of an obstacle
   // voxel (each voxel grown by the margin along every axis), as triangles_touch tests
-  // each: none where the distance bounds keep its bounding ball farther than that (√3 times
-  // the margin: the grown voxel's corners), else each obstacle voxel its box covers.
+  // each: every obstacle voxel its box covers, the triangle prepared for the overlap tests
+  // (TriangleBox) only where there is one (mostly there is none).
   bool triangle_touches(const TriangleTree& tree, int i, const Voxels& v, const Mat3& r,
                         const Vec3& p, double margin) const {
     const auto& t = tree.triangles[i];
     Vec3 a = posed(r, p, tree.vertices[t[0]]), b = posed(r, p, tree.vertices[t[1]]),
          c = posed(r, p, tree.vertices[t[2]]);
-    Vec3 mid = (a + b + c) / 3;
-    double reach = std::sqrt(std::max({(a - mid).squaredNorm(), (b - mid).squaredNorm(),
-                                       (c - mid).squaredNorm()}));
-    if (v.near.ball_clear(mid, reach, std::sqrt(3.0) * margin + kPad)) return false;
-    TriangleBox box(a, b, c);
     Vec3 pad = Vec3::Constant(margin + kPad);
     double h = v.size / 2 + margin;
     int lo[3], hi[3];
-    if (!v.range(box.lo - pad, box.hi + pad, lo, hi)) return false;
-    return v.any_voxel(lo, hi, [&](int x, int y, int z) { return box.overlaps(v.centre(x, y, z), h); });
+    if (!v.range(a.cwiseMin(b).cwiseMin(c) - pad, a.cwiseMax(b).cwiseMax(c) + pad, lo, hi))
+      return false;
+    std::optional<TriangleBox> box;
+    return v.any_voxel(lo, hi, [&](int x, int y, int z) {
+      if (!box) box.emplace(a, b, c);
+      return box->overlaps(v.centre(x, y, z), h);
+    });
   }
 
   // ----------------------------------------------------------------- the certificate
