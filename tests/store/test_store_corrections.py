@@ -133,7 +133,8 @@ def _answer_questions(store, model, count: int) -> None:
 
 def test_a_refit_keeps_the_start_model_and_the_history_weights(store_copy):
     """The family training chose survives an answer: its policy, its start model and the
-    step model's history weights, refitted so that the step model honours the answer;
+    step model's history weights, with the answered part's offset fitted so that the step
+    model honours the answer;
     with the answer worth nothing the refit orders every part as the model did."""
     from sequencing import sequence_part
     from sequencing.refit import update
@@ -148,7 +149,10 @@ def test_a_refit_keeps_the_start_model_and_the_history_weights(store_copy):
     decoding = refitted.training["decoding"]
     assert decoding["policy"] == trained["policy"] and decoding["start"] == trained["start"]
     assert sorted(set(decoding["step_weights"]) - set(refitted.spec.layout)) == history
-    assert decoding["step_weights"] != trained["step_weights"]  # refitted, not copied
+    # the shared weights stay the demos' fit; the answer moves its own part's offset only
+    assert decoding["step_weights"] == trained["step_weights"]
+    (answered,) = decoding["step_offsets"]
+    assert answered == "plate-b" and any(decoding["step_offsets"][answered]["weights"].values())
     kept = decoding["refit"]["preference_weight"]  # the step model's fit kept
     (fit,) = [
         e
