@@ -141,7 +141,7 @@ def is_pair_feature(name: str) -> bool:
     raise FeatureError(
         f"unknown feature {name!r}; known: {known + params} "
         "(a quantity is an attribute name or one of @x @y @z @centre @boundary @corner @outline "
-        "@edge_class @degree @extreme @row @column @tool=<tool>)"
+        "@degree @extreme @row @column @tool=<tool>)"
     )
 
 

@@ -33,10 +33,6 @@ GEOMETRIC: dict[str, str] = {
     "nearest tasks in it (PCL's boundary angle criterion), divided by 360°: 0.125 "
     "inside a square grid, 0.5 on the outline, 0.75 at a convex corner of it, whatever the "
     "outline's shape",
-    "@edge_class": "the task's place in the outline of the layout: 0 inside it, 0.5 on an "
-    "edge, 1 at a corner (the widest empty angle around the task among its 6 nearest tasks "
-    "over 150° an edge, over 240° a corner): 'the interior first, edges after, corners "
-    "last' as the bands it is stated in, not a continuous angle",
     "@extreme": "1 for the task nearest each corner of the x-y bounding box of the part's "
     "tasks (the extremes a sheet is tacked at), else 0",
     "@row": "the task's row (`grid_labels` along part-frame y: rows of a hole or region grid, "
@@ -46,14 +42,6 @@ GEOMETRIC: dict[str, str] = {
 }
 GRID_QUANTITIES = {"@row": 1, "@column": 0}  # the axis whose coordinate groups the tasks
 OUTLINE_NEIGHBOURS = 8  # PCL's boundary estimation looks at a handful of nearest points
-# @edge_class: the first ring around a task (a hexagonal grid's six, a square grid's four
-# sides and two corners); a gap over EDGE_ANGLE is an edge, over CORNER_ANGLE a corner.
-# These are the rule benchmark's corners-last demonstrator's own constants (rules.open_side,
-# rules.edge_class), taken from it: banded, an edge of the learner's that is not the rule's
-# moves every later task of the order (with 8 neighbours and 135°/225°, 13 % of the
-# generated panels' tasks change band and that rule's position accuracy falls to 0.1).
-EDGE_NEIGHBOURS = 6
-EDGE_ANGLE, CORNER_ANGLE = 150.0, 240.0
 GRID_TOLERANCE = 0.35  # coordinates within this share of the typical spacing share a row
 
 
@@ -115,9 +103,6 @@ def geometric(taskset: TaskSet, name: str) -> np.ndarray:
         return out
     if name == "@outline":
         return _open_angle(xy) / 360.0
-    if name == "@edge_class":
-        angle = _open_angle(xy, EDGE_NEIGHBOURS)
-        return ((angle > EDGE_ANGLE).astype(np.float64) + (angle > CORNER_ANGLE)) / 2
     if name in GRID_QUANTITIES:
         return _share_of_max(grid_labels(pos, GRID_QUANTITIES[name]).astype(np.float64))
     if name == "@degree":

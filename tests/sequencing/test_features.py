@@ -228,29 +228,6 @@ def test_outline_follows_the_layout_not_its_bounding_box():
     assert boundary[at[3, 2]] > boundary[at[1, 1]]  # the bounding box calls it deeper inside
 
 
-def test_edge_class_bands_the_layout_into_interior_edges_and_corners():
-    """The L of grid points again: its convex corners are corners (1), its sides edges (0.5),
-    the points all round inside interior (0), and so is the notch's inner corner, whose first
-    ring lacks one diagonal (a band is the widest empty angle among the 6 nearest)."""
-    from sequencing.quantities import CORNER_ANGLE, EDGE_ANGLE, EDGE_NEIGHBOURS, _open_angle
-
-    cells = [(c, r) for r in range(6) for c in range(6) if not (c >= 3 and r >= 3)]
-    ts = random_plate(np.random.default_rng(1), 1, len(cells))
-    ts = dataclasses.replace(ts, positions=np.array([[c, r, 0.0] for c, r in cells]) * 0.05)
-    band = quantity(ts, "@edge_class")
-    at = {cell: k for k, cell in enumerate(cells)}
-    for corner in ((0, 0), (5, 0), (0, 5), (5, 2), (2, 5)):
-        assert band[at[corner]] == 1.0, corner
-    for edge in ((0, 3), (3, 0), (5, 1), (4, 2), (2, 4)):
-        assert band[at[edge]] == 0.5, edge
-    for inner in ((1, 1), (2, 2), (1, 4), (4, 1)):
-        assert band[at[inner]] == 0.0, inner
-    angle = _open_angle(ts.positions[:, :2], EDGE_NEIGHBOURS)
-    expected = ((angle > EDGE_ANGLE).astype(float) + (angle > CORNER_ANGLE)) / 2
-    np.testing.assert_array_equal(band, expected)
-    assert set(np.unique(band)) == {0.0, 0.5, 1.0}
-
-
 def test_rank_tables_rank_each_quantity_among_the_marked_tasks():
     """RankTable against the definition: among the marked tasks with the value, (lower +
     half the equal others) / (count - 1), 1 alone, 0 unmarked or missing; ties and NaN."""
