@@ -21,9 +21,17 @@ def load_json(text: str | bytes) -> Any:
         value = json.loads(text, parse_int=_integer)
     except RecursionError:
         raise BadDocument(f"nested deeper than {MAX_DEPTH} levels") from None
-    if depth(value) > MAX_DEPTH:
+    if _openings(text) > MAX_DEPTH and depth(value) > MAX_DEPTH:
         raise BadDocument(f"nested deeper than {MAX_DEPTH} levels")
     return value
+
+
+def _openings(text: str | bytes) -> int:
+    """The '[' and '{' in the text (within strings too): no document nests deeper, so one with
+    at most MAX_DEPTH of them, as every demo line, needs no walk of what it parsed to."""
+    if isinstance(text, bytes):
+        return text.count(b"[") + text.count(b"{")
+    return text.count("[") + text.count("{")
 
 
 def _integer(digits: str) -> int:

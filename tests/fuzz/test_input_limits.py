@@ -229,3 +229,16 @@ def test_file_names_no_file_system_takes_are_not_found(small_cell_doc, tmp_path)
     doc = json.loads(json.dumps(small_cell_doc))
     doc["robot"] = {"urdf": "r" * 5000 + ".urdf", "home": [0.0] * 6}
     assert "robot.urdf: file not found" in _cell_error(doc, tmp_path)
+
+
+def test_nesting_is_refused_past_the_limit_whether_or_not_the_brackets_are_counted():
+    """load_json walks a parsed document only where it has more opening brackets than the
+    limit: a document at the limit, one past it, and one with many brackets side by side."""
+    from robots.safejson import MAX_DEPTH, BadDocument, load_json
+
+    assert load_json("[" * MAX_DEPTH + "]" * MAX_DEPTH) is not None
+    with pytest.raises(BadDocument, match="nested deeper than"):
+        load_json(("[" * (MAX_DEPTH + 1) + "]" * (MAX_DEPTH + 1)).encode())
+    wide = "[" + ",".join(["[{}]"] * (2 * MAX_DEPTH)) + "]"
+    assert len(load_json(wide)) == 2 * MAX_DEPTH  # 257 openings, three levels deep
+    assert load_json('{"a": "[[[[", "b": [1]}')["a"] == "[[[["  # brackets in strings
