@@ -204,9 +204,20 @@ def consensus_demos(orders: np.ndarray, n: int) -> np.ndarray:
     d = len(orders)
     if n >= d:
         return orders
+    return orders[np.sort(np.argsort(_footrule_to_all(orders), kind="stable")[:n])]
+
+
+def _footrule_to_all(orders: np.ndarray) -> np.ndarray:
+    """Per demo, the summed footrule distance to every demo of the part, in O(D log D · K)
+    from each task's sorted positions (a part may hold thousands of demos: the pairwise
+    D × D × K array would not fit)."""
     positions = np.argsort(orders, axis=1)  # (D, K): where each task came
-    distance = np.abs(positions[:, None, :] - positions[None, :, :]).sum(axis=2).mean(axis=1)
-    return orders[np.sort(np.argsort(distance, kind="stable")[:n])]
+    ranks = np.argsort(np.argsort(positions, axis=0, kind="stable"), axis=0)
+    upto = np.take_along_axis(np.cumsum(np.sort(positions, axis=0), axis=0), ranks, axis=0)
+    below = upto - positions  # per task, the sum of the positions sorted before this one
+    above = positions.sum(axis=0) - upto  # and of those sorted after it
+    after = len(orders) - 1 - ranks
+    return (positions * ranks - below + above - positions * after).sum(axis=1)
 
 
 def demo_choices(

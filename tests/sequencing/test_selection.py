@@ -118,3 +118,14 @@ def test_the_choice_reads_the_demos_most_of_a_part_share_not_the_first_ones():
     assert len(picked) == 4 and all((o[:6] == habit_a[:6]).sum() >= 4 for o in picked)
     assert not any(np.array_equal(o, habit_b) for o in picked)
     assert consensus_demos(orders[:3], 4).tolist() == orders[:3].tolist()
+
+
+def test_the_consensus_distances_are_the_pairwise_footrule_sums():
+    from sequencing.selection import _footrule_to_all
+
+    rng = np.random.default_rng(3)
+    orders = np.array([rng.permutation(15) for _ in range(30)])
+    orders[1] = orders[0]  # ties in every column
+    positions = np.argsort(orders, axis=1)
+    pairwise = np.abs(positions[:, None, :] - positions[None, :, :]).sum(axis=(1, 2))
+    assert np.array_equal(_footrule_to_all(orders), pairwise)
