@@ -27,7 +27,7 @@ from typing import Any
 
 from sequencing.errors import ModelFileError
 from sequencing.features import FeatureError, FeatureSpec, PartFeatures, compile_part, describe
-from sequencing.history import HISTORY_FEATURES
+from sequencing.history import HISTORY_FEATURES, HISTORY_NAMES
 from sequencing.rewards import LinearReward, LinearWeights, ModelReward
 from sequencing.start import start_names
 from sequencing.tasks import TaskSet
@@ -216,6 +216,16 @@ def _check_decoding(decoding: Any, spec: FeatureSpec, fail: Fail) -> None:
         or not all(_finite(w) for w in plan.values())
     ):
         raise fail("training.decoding.plan_weights", f"expected a finite weight per {spec.layout}")
+    if weights is not None:
+        columns = [*spec.layout, *(n for n in HISTORY_NAMES if n in weights)]
+        if decoding.get("step_posterior") is not None:
+            _check_step_posterior(decoding["step_posterior"], columns, fail)
+        if decoding.get("step_offsets") is not None:
+            _check_offsets(decoding["step_offsets"], columns, fail)
+    else:
+        for name in ("step_posterior", "step_offsets"):
+            if decoding.get(name) is not None:
+                raise fail(f"training.decoding.{name}", "given without step_weights")
     if decoding.get("start") is not None:
         _check_start(decoding["start"], fail)
     if decoding.get("ranker") is not None or decoding["policy"] == "ranker":
@@ -229,11 +239,13 @@ def _check_decoding(decoding: Any, spec: FeatureSpec, fail: Fail) -> None:
         _check_correction(decoding["ranker_correction"], columns, fail)
 
 
-def _check_correction(correction: Any, columns: list[str], fail: Fail) -> None:
+def _check_correction(
+    correction: Any, columns: list[str], fail: Fail,
+    field: str = "training.decoding.ranker_correction",
+) -> None:  # fmt: skip
     """training.decoding.ranker_correction (`sequencing.correction`): two positive
     temperatures, finite weights over the ranker's columns in their order, their square
-    precision."""
-    field = "training.decoding.ranker_correction"
+    precision; each answered part's own the same, with its fingerprint."""
     if not isinstance(correction, dict):
         raise fail(field, "expected temperatures, weights, precision and preference_weight")
     temperatures, weights = correction.get("temperatures"), correction.get("weights")
@@ -247,18 +259,69 @@ def _check_correction(correction: Any, columns: list[str], fail: Fail) -> None:
         raise fail(f"{field}.weights", "expected finite weights by feature name")
     if list(weights) != columns:
         raise fail(f"{field}.weights", f"expected one weight per ranker column, in order {columns}")
-    precision = correction.get("precision")
-    if (
-        not isinstance(precision, list)
-        or not all(
-            isinstance(row, list) and len(row) == len(weights) and all(_finite(v) for v in row)
-            for row in precision
-        )
-        or len(precision) != len(weights)
-    ):
-        raise fail(f"{field}.precision", "expected a square matrix, one row per weight")
+    _check_square(correction.get("precision"), len(weights), f"{field}.precision", fail)
     if not _finite(correction.get("preference_weight")):
         raise fail(f"{field}.preference_weight", "expected a number")
+    parts = correction.get("parts")
+    if parts is not None and field.endswith("ranker_correction"):
+        if not isinstance(parts, dict):
+            raise fail(f"{field}.parts", "expected each answered part's correction by part id")
+        for part_id, record in parts.items():
+            if not isinstance(record, dict) or not isinstance(record.get("fingerprint"), str):
+                raise fail(f"{field}.parts.{part_id}.fingerprint", "expected the part's hash")
+            _check_correction(record, columns, fail, f"{field}.parts.{part_id}")
+
+
+def _check_square(matrix: Any, size: int, field: str, fail: Fail) -> None:
+    """A size × size matrix of finite numbers (a stored Laplace precision)."""
+    if (
+        not isinstance(matrix, list)
+        or len(matrix) != size
+        or not all(
+            isinstance(row, list) and len(row) == size and all(_finite(v) for v in row)
+            for row in matrix
+        )
+    ):
+        raise fail(field, f"expected a {size} x {size} matrix of finite numbers")
+
+
+def _check_step_posterior(posterior: Any, columns: list[str], fail: Fail) -> None:
+    """training.decoding.step_posterior (`offsets.shared_record`): the step model's columns
+    it is over, its square precision, and the answers' rationality."""
+    field = "training.decoding.step_posterior"
+    if not isinstance(posterior, dict):
+        raise fail(field, "expected names, precision and rationality")
+    names = posterior.get("names")
+    if not isinstance(names, list) or not all(isinstance(n, str) and n in columns for n in names):
+        raise fail(f"{field}.names", f"expected step model columns among {columns}")
+    _check_square(posterior.get("precision"), len(names), f"{field}.precision", fail)
+    beta: Any = posterior.get("rationality")
+    if not _finite(beta) or beta <= 0:
+        raise fail(f"{field}.rationality", "expected a positive number")
+
+
+def _check_offsets(offsets: Any, columns: list[str], fail: Fail) -> None:
+    """training.decoding.step_offsets (`offsets.PartOffset.record`): per answered part its
+    fingerprint, finite offsets of step model columns, its weight and square precision."""
+    field = "training.decoding.step_offsets"
+    if not isinstance(offsets, dict):
+        raise fail(field, "expected each answered part's offset by part id")
+    for part_id, record in offsets.items():
+        at = f"{field}.{part_id}"
+        if not isinstance(record, dict):
+            raise fail(at, "expected fingerprint, weights, preference_weight and precision")
+        if not isinstance(record.get("fingerprint"), str):
+            raise fail(f"{at}.fingerprint", "expected the part's hash (a string)")
+        weights = record.get("weights")
+        if (
+            not isinstance(weights, dict)
+            or not set(weights) <= set(columns)
+            or not all(_finite(w) for w in weights.values())
+        ):
+            raise fail(f"{at}.weights", f"expected finite offsets of columns among {columns}")
+        _check_square(record.get("precision"), len(weights), f"{at}.precision", fail)
+        if not _finite(record.get("preference_weight")):
+            raise fail(f"{at}.preference_weight", "expected a number")
 
 
 def _check_start(start: Any, fail: Fail) -> None:

@@ -88,3 +88,69 @@ def test_bad_mlp_parameters_and_non_json_are_reported(trained, tmp_path):
         Model.load(path)
     with pytest.raises(ModelFileError, match="cannot read"):
         Model.load(tmp_path / "missing.json")
+
+
+def _with_step_records(model) -> dict:
+    """The model's file with a step model, its posterior and one part's offset, as a refit
+    writes them (`offsets.shared_record`, `PartOffset.record`)."""
+    data = model.to_dict()
+    names = list(model.spec.layout)
+    data["training"]["decoding"] = {
+        "policy": "steps",
+        "step_weights": {**model.weights, "straight": 0.5},
+        "step_posterior": {
+            "method": "test",
+            "names": names[:2],
+            "precision": [[1.0, 0.0], [0.0, 1.0]],
+            "rationality": 1.0,
+        },
+        "step_offsets": {
+            "p0": {
+                "fingerprint": "abc",
+                "weights": {names[0]: 0.1, "straight": -0.2},
+                "preference_weight": 8.0,
+                "honoured": {"factors": 1, "decidable": 1},
+                "precision": [[2.0, 0.0], [0.0, 2.0]],
+            }
+        },
+    }
+    return data
+
+
+def test_stored_step_posterior_and_offsets_are_read_and_checked(trained, tmp_path):
+    """What a refit stores for the step model's decoding and questions is checked when the
+    file is read, each problem naming its field."""
+    good = _with_step_records(trained[1])
+    assert Model.from_dict(good).training["decoding"]["step_offsets"]["p0"]["fingerprint"]
+    at = "training.decoding"
+    edits = [
+        (lambda d: d["step_posterior"].update(names=["nope"]), f"{at}.step_posterior.names"),
+        (lambda d: d["step_posterior"].update(precision=[[1.0]]), f"{at}.step_posterior.precision"),
+        (lambda d: d["step_posterior"].update(rationality=0), f"{at}.step_posterior.rationality"),
+        (lambda d: d.update(step_offsets=[1]), f"{at}.step_offsets"),
+        (lambda d: d["step_offsets"]["p0"].pop("fingerprint"), f"{at}.step_offsets.p0.fingerprint"),
+        (
+            lambda d: d["step_offsets"]["p0"]["weights"].update(straight=float("nan")),
+            f"{at}.step_offsets.p0.weights",
+        ),
+        (
+            lambda d: d["step_offsets"]["p0"]["weights"].update(travle=1.0),
+            f"{at}.step_offsets.p0.weights",
+        ),
+        (
+            lambda d: d["step_offsets"]["p0"].update(precision=[[1.0, "x"], [0.0, 1.0]]),
+            f"{at}.step_offsets.p0.precision",
+        ),
+        (
+            lambda d: d["step_offsets"]["p0"].pop("preference_weight"),
+            f"{at}.step_offsets.p0.preference_weight",
+        ),
+        (lambda d: d.update(policy="plan", step_weights=None), f"{at}.step_posterior"),
+    ]
+    for edit, field in edits:
+        data = _with_step_records(trained[1])
+        edit(data["training"]["decoding"])
+        path = tmp_path / "bad.json"
+        path.write_text(json.dumps(data))
+        with pytest.raises(ModelFileError, match=re.escape(f"bad.json: field '{field}'")):
+            Model.load(path)
