@@ -47,7 +47,11 @@ def _start(
     else:
         w = data.fit(keys, float(record["strength"]))
     weights = {n: float(v) for n, v in zip(data.names, w, strict=True) if v}
-    return {**record, "weights": weights} if weights else None
+    if not weights:
+        return None
+    bounds = {n: b for n, b in w.bounds.items() if n in weights}  # the refit's, not training's
+    kept = {k: v for k, v in record.items() if k != "bounds"}
+    return {**kept, "weights": weights, **({"bounds": bounds} if bounds else {})}
 
 
 def _ranker(

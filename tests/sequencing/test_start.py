@@ -124,3 +124,57 @@ def test_a_lists_second_key_tells_tasks_a_hair_apart_and_is_the_value_not_its_ex
     assert start_task(record, held) == 1  # the band's nearest to the centre, by 1e-5
     tight = StartData([held], {"held": np.array([[1]])}, ["held"], ["band", "@centre"])
     assert tight.hits(["held"], w) == (1.0, 1)  # a hit, not half of one
+
+
+def _open_part(part_id: str, rng: np.random.Generator) -> tuple[TaskSet, int]:
+    """Random points and an `open` attribute; the demonstrator starts among the tasks with
+    `open` at most 0.4 (the habit's bound, neither the part's least open task nor a fixed
+    share of its range), at the one nearest the box's centre: (part, its first task)."""
+    n = 30
+    xy = rng.uniform(0, 1, (n, 2))
+    xy[:2] = [[0.0, 0.0], [1.0, 1.0]]  # the box is the unit square on every part
+    openness = np.r_[0.0, 1.0, rng.uniform(0, 1, n - 2)]  # its range 0 to 1: unscaled
+    ts = TaskSet(**{**_holes(part_id, xy).__dict__, "attributes": {"open": openness}})
+    inside = np.flatnonzero(openness <= 0.4)
+    centre = np.linalg.norm(xy - 0.5, axis=1)
+    return ts, int(inside[np.argmin(centre[inside])])
+
+
+def test_a_bounded_first_key_learns_the_demos_bound_and_the_nearest_the_centre_within_it():
+    rng = np.random.default_rng(11)
+    made = [_open_part(f"o{k}", rng) for k in range(6)]
+    parts = [ts for ts, _ in made]
+    demos = {ts.part_id: np.array([[first]]) for ts, first in made}
+    quantities = ["open", "@centre"]
+    data = StartData(parts, demos, list(demos), quantities)
+    keys = list(demos)
+    w = data.fit_list(keys)
+    assert data.hits(keys, w) == (6.0, 6)
+    weights = {n: float(v) for n, v in zip(data.names, w, strict=True) if v}
+    assert weights == {"atmost:open": 1.0, "first:@centre": -SECOND_KEY}, weights
+    # the bound is a demo's own first-task value, the loosest that fits them all
+    assert w.bounds["atmost:open"] == max(ts.attributes["open"][f] for ts, f in made)
+    # no list of unbounded columns gets them all: the lowest `open`, the nearest the centre
+    plain = StartData(parts, demos, keys, quantities)
+    for name in ("bottom:open", "first:@centre"):
+        v = np.zeros(len(plain.names))
+        v[plain.names.index(name)] = -1.0 if name.startswith("first:") else 1.0
+        assert plain.hits(keys, v)[0] < 6
+    record = data.record(w, 0, [0.0] * data.choices)
+    assert record is not None and record["bounds"] == w.bounds
+    held = [_open_part(f"h{k}", rng) for k in range(8)]
+    right = sum(start_task(record, ts) == first for ts, first in held)
+    assert right >= 7, right  # a held-out part whose tasks all lie far from 0.4 may miss
+
+
+def test_a_bounded_column_without_its_bound_is_named():
+    import pytest
+
+    rng = np.random.default_rng(2)
+    ts, _ = _open_part("o", rng)
+    record = {"first": ["first:open"], "weights": {"atmost:open": 1.0}, "kind": "decision list"}
+    with pytest.raises(ValueError, match=r"training\.decoding\.start\.bounds.*atmost:open"):
+        start_task(record, ts)
+    with pytest.raises(ValueError, match=r"training\.decoding\.start\.bounds"):
+        start_task({**record, "bounds": {"atmost:open": "high"}}, ts)
+    assert start_task({**record, "bounds": {"atmost:open": 2.0}}, ts) is not None
