@@ -178,3 +178,23 @@ def test_a_bounded_column_without_its_bound_is_named():
     with pytest.raises(ValueError, match=r"training\.decoding\.start\.bounds"):
         start_task({**record, "bounds": {"atmost:open": "high"}}, ts)
     assert start_task({**record, "bounds": {"atmost:open": 2.0}}, ts) is not None
+
+
+def test_a_folds_refit_of_a_bounded_list_fits_its_own_bound():
+    from sequencing.foldfit import refit_decoders
+
+    rng = np.random.default_rng(11)
+    made = [_open_part(f"o{k}", rng) for k in range(6)]
+    parts = [ts for ts, _ in made]
+    demos = {ts.part_id: np.array([[first]]) for ts, first in made}
+    data = StartData(parts, demos, list(demos), ["open", "@centre"])
+    record = data.record(data.fit_list(list(demos)), 0, [0.0] * data.choices)
+    assert record is not None
+    few = parts[:3]  # the first three parts' demos alone: their own loosest bound
+    orders = {  # whole orders, as a model's demos are: the first task, then the rest
+        ts.part_id: np.array([[f, *(j for j in range(ts.n) if j != f)]]) for ts, f in made[:3]
+    }
+    refit = refit_decoders({"start": record}, few, orders)
+    bound = max(ts.attributes["open"][f] for ts, f in made[:3])
+    assert refit["start"]["bounds"] == {"atmost:open": bound} != record["bounds"]
+    assert [start_task(refit["start"], ts) for ts in few] == [f for _, f in made[:3]]
