@@ -15,8 +15,9 @@ stands in its own shadow the moves open to it are a narrow pocket random draws s
 given the blocked motion's goal, part of its draws grow toward it, and the nodes nearest
 the goal, the known-free frontier toward it, are candidates too, the camera aimed from the
 nearest). Only configurations free in the conservative model (known-free space) are
-candidates. Far configurations (`draw_far`) are drawn over the whole joint range, each
-joint on the turn nearest the robot's: what blocks a goal beside the base or behind the arm
+candidates. Far configurations (`draw_far`) are drawn over the whole joint range (and the
+camera aimed from random starts, some with the base held where it stands), each joint on
+the turn nearest the robot's: what blocks a goal beside the base or behind the arm
 is often seen only from far in joint space. Those free in the conservative model are
 candidates a search may reach; scouts need only be free in the optimistic model, and the
 views before open the way there.
@@ -24,10 +25,12 @@ views before open the way there.
 Each is scored by what every camera would see with the robot standing there (every stop
 captures with every camera, the fixed ones too): one ray per voxel of the regions, from the
 camera to the voxel's centre, inside its field of view and range, marched through the voxel
-model; known solid voxels (CAD, sensed obstacles) and the robot's own voxels at that
-configuration (those its surface or volume is in, out to OCCLUDER_REACH beyond the grid:
-not those beside it, or no view would look into the arm's shadow) stop it, and each
-unseen voxel it crosses first lets it through with ``SEE_THROUGH`` (independently). The
+model at fusion's samples (`robots.observation.sample_steps`; a ray reaching the robot is
+free up to its surface there too); known solid voxels (CAD, sensed obstacles) and the
+robot's own voxels at that configuration (those its surface or volume is in, out to
+OCCLUDER_REACH beyond the grid: not those beside it, or no view would look into the arm's
+shadow) stop it, and each unseen voxel it crosses first lets it through with
+``SEE_THROUGH`` (independently). The
 space the robot filled when the cameras looked is free and clear once it has moved: that
 is how moving aside opens the arm's shadow. A region's worth is the expected share of its
 voxels seen; a candidate's score, per blocked motion or task, the best of its regions (one
@@ -46,7 +49,7 @@ import trimesh
 from robots.cell import Cell, DepthSensor
 from robots.collision import CollisionWorld
 from robots.motion import densify, path_is_free
-from robots.observation import Observation
+from robots.observation import Observation, sample_steps
 from robots.robot import Robot
 from robots.sensors import camera_rays, sensor_pose
 from robots.statecheck import inside_mesh
@@ -65,6 +68,8 @@ EXPLORE_DRAWS = 150  # draws growing the tree of known-free moves from the robot
 EXPLORE_STEP = 0.15  # rad: the tree's longest edge (largest joint move, checked every resolution)
 TOWARD = 0.2  # share of the tree's draws aimed at the blocked motion's goal (of 0.3 random)
 TOWARD_SCORED = 12  # tree nodes nearest the goal scored beside the SCORED nearest the robot
+BASE = (0,)  # a serial arm's base joint
+BASE_AIMS = 12  # random starts a far known-free view is aimed from with the base held
 SCOUT_SAMPLES = 200  # configurations over the whole joint range a scout view is drawn from
 SCOUT_AIMS = 4  # random starts over the joint range the camera is aimed from, for a scout
 SCOUT_SCORED = 40  # of those free, the aimed first, scored
@@ -238,7 +243,7 @@ class Visibility:
             )
         rows = np.flatnonzero(in_view)
         offset, distance = offset[rows], distance[rows]
-        steps = np.arange(near, max(near, float(distance.max(initial=near))), obs.size / 2)
+        steps = sample_steps(near, max(near, float(distance.max(initial=near))), obs.size)
         direction = offset / np.maximum(distance, 1e-9)[:, None]
         points = pose[:3, 3] + steps[None, :, None] * direction[:, None, :]
         ijk, inside = obs.index(points.reshape(-1, 3))
@@ -293,7 +298,7 @@ def passed(sensor: DepthSensor, observation: Observation) -> np.ndarray:
         origin, directions = camera_rays(sensor)
         near, far = sensor.range
         out = np.zeros(observation.shape, dtype=bool)
-        for s in np.arange(near, far, observation.size / 2):
+        for s in sample_steps(near, far, observation.size):
             ijk, inside = observation.index(origin + s * directions)
             out[tuple(ijk[inside].T)] = True
         _PASSED[key] = out
@@ -496,9 +501,12 @@ def draw_far(
     rng: np.random.Generator,
     samples: int = SCOUT_SAMPLES,
     scored: int = SCOUT_SCORED,
+    based: int = 0,
 ) -> Drawn:
     """Up to ``scored`` configurations over the whole joint range free in ``world``, a
-    mounted camera aimed at ``region`` from random starts (at the middle distance) first,
+    mounted camera aimed at ``region`` from random starts (at the middle distance), and from
+    ``based`` random starts with the base held where it stands (at the nearest distance: a
+    robot whose base turn its own shadow holds reaches these by folding the arm) first,
     then ``samples`` random ones, the nearest ``q_now`` first; each joint on the turn
     (2π apart, within its limits) nearest ``q_now``: the same pose, a shorter way there.
     What blocks a goal beside the base or behind the arm is often seen only with the arm
@@ -514,6 +522,15 @@ def draw_far(
         for start in rng.uniform(robot.lower, robot.upper, (SCOUT_AIMS, robot.nq))
         for q in _aimed(robot, mounted, targets, start, rng, 1, DISTANCES[1:2])
     ]
+    starts = rng.uniform(robot.lower, robot.upper, (based, robot.nq))
+    starts[:, BASE] = q_now[BASE]
+    held = [
+        look_at(robot, sensor, target, DISTANCES[0], start, held=BASE)
+        for start in starts
+        for sensor in mounted
+        for target in targets
+    ]
+    aimed += [q for q in held if q is not None]
     spread = rng.uniform(robot.lower, robot.upper, (samples, robot.nq))
     configs = nearest_turn(robot, np.array([*aimed, *spread]), q_now)
     free = world.valid_mask(configs)

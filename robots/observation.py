@@ -1,11 +1,14 @@
 """What the planner may know of the cell: CAD geometry exactly, the rest only as sensed.
 
 Depth images (simulated ones: robots.sensors) are fused into per-voxel evidence. Along
-every ray the voxels before the first return are free; the voxel of the return is
-occupied, unless the return is on the robot (self-filtering: it occludes, but is no
-obstacle). Views fuse by counting: a voxel any view saw occupied is occupied; one any view
-saw through is free, unless it touches an occupied one (it may straddle that surface) and
-no ray passed its very centre; the rest is unknown.
+every ray the voxels before the first return are free (sampled every half voxel, up to half
+a voxel short of the return); the voxel of the return is occupied, unless the return is on
+the robot (self-filtering: it occludes, but is no obstacle), and then the ray is free up to
+the robot's surface as its own model places it, the last voxel's length sampled finely: the
+voxel just in front of the arm is seen, as the view model (robots.nbv) expects. Views fuse
+by counting: a voxel any view saw occupied is occupied; one any view saw through is free,
+unless it touches an occupied one (it may straddle that surface) and no ray passed its very
+centre; the rest is unknown.
 
 Each return is also compared with the depth the CAD model predicts along its ray: one that
 differs by more than the sensor noise allows (EXPLAINED_SIGMAS standard deviations) is
@@ -57,13 +60,22 @@ CENTRE_BAND = 0.125
 # this, a start whose surface happened to pass within 0.1 mm of an unseen voxel was in
 # collision with it, and could not move at all.
 ROBOT_PAD = 5e-4
+END_SAMPLES = 8  # samples over the last voxel's length of a ray that ends on the robot
+
+
+def sample_steps(near: float, far: float, size: float) -> np.ndarray:
+    """The distances along a camera ray that fusion samples (every half voxel over the
+    sensor's range): one ray model, fusion's and the view model's (robots.nbv)."""
+    return np.arange(near, far, size / 2)
 
 
 @dataclass(frozen=True)
 class DepthImage:
     """One depth view as a camera returns it, per pixel ray: the depth of its first return
     (noise included; inf where none lies within range), whether that return is on the robot,
-    and the depth CAD predicts along the ray (inf where it predicts nothing)."""
+    the depth CAD predicts along the ray (inf where it predicts nothing), and the depth the
+    robot's own model predicts there at the configuration it was captured at (its
+    kinematics, known like CAD; inf where the ray misses the robot)."""
 
     sensor: DepthSensor
     origin: np.ndarray  # (3,): the camera's optical centre
@@ -71,6 +83,7 @@ class DepthImage:
     depth: np.ndarray  # (N,)
     on_robot: np.ndarray  # (N,) bool
     expected: np.ndarray  # (N,)
+    robot_depth: np.ndarray  # (N,)
     label: str = ""  # the stop the view was taken at, for its name
 
 
@@ -131,7 +144,10 @@ class Observation:
         hit = np.isfinite(depth) & (depth >= near)
         too_close = np.isfinite(depth) & (depth < near)  # no reading at all, like a real camera
         reach = np.where(hit, depth - self.size / 2, np.where(too_close, 0.0, far)).reshape(-1)
-        steps = np.arange(near, far, self.size / 2)
+        # A ray that ends on the robot ends on a surface its own model knows: free up to it.
+        on_robot = hit & image.on_robot & np.isfinite(image.robot_depth)
+        reach[on_robot] = image.robot_depth[on_robot] - ROBOT_PAD
+        steps = sample_steps(near, far, self.size)
         # Per ray the samples (steps) before its reach, only those about the grid: a camera
         # a metre off it would sample as much outside as in.
         first, last = self._within(origin, directions, steps)
@@ -146,6 +162,17 @@ class Observation:
             flat, central = self._sampled(origin, directions, steps[step[chunk]], ray[chunk])
             free.append(flat)
             centres.append(flat[central])
+        # Its last voxel's length before the robot's surface finely: the voxel just in front
+        # of the robot is cleared wherever the ray crosses it (half-voxel steps skip a short
+        # crossing), as the view model (robots.nbv) expects of a ray reaching the robot.
+        ends = np.flatnonzero(on_robot)
+        back = reach[ends, None] - np.arange(END_SAMPLES) * (self.size / END_SAMPLES)
+        keep = back >= near
+        flat, central = self._sampled(
+            origin, directions, back[keep], np.repeat(ends, END_SAMPLES)[keep.ravel()]
+        )
+        free.append(flat)
+        centres.append(flat[central])
         self._add(self.free_hits, free)
         self._add(self.centre_hits, centres)
         occupied = hit & ~image.on_robot

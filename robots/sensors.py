@@ -4,9 +4,11 @@ The true scene is the part, the known obstacles, the hidden ones and the robot i
 observation pose, ray-cast with trimesh (Embree); a camera fixed in the cell looks from its
 pose, one mounted on a robot link from where that link is at the robot's configuration.
 Each pixel ray returns the depth of its first surface (with the sensor's noise), whether
-that surface is the robot's, and the depth the CAD model predicts along the ray (the same
-camera rendered in the CAD scene). The planner's model (robots.observation) fuses these
-images; nothing here decides what they mean.
+that surface is the robot's, the depth the CAD model predicts along the ray (the same
+camera rendered in the CAD scene), and the depth the robot's own model predicts there (the
+robot alone at its configuration: known from its kinematics, as a real self-filter renders
+it). The planner's model (robots.observation) fuses these images; nothing here decides what
+they mean.
 """
 
 from __future__ import annotations
@@ -43,6 +45,8 @@ class Scene:
         n_world = sum(len(m.faces) for m in world)
         self.robot_face = np.arange(len(self.mesh.faces)) >= n_world
         self._rays = RayMeshIntersector(self.mesh)
+        # The robot's own model alone: where each ray meets its surface (fusion clears up to it)
+        self._robot = RayMeshIntersector(concatenate(robot_meshes)) if robot_meshes else None
         if _cad is None:
             cad = [b.mesh.copy().apply_transform(b.placement) for b in environment_bodies(cell)]
             _cad = RayMeshIntersector(concatenate(cad))
@@ -78,9 +82,12 @@ class Scene:
         origin, directions = camera_rays(sensor, pose)
         depth, on_robot = self.cast(origin, directions, sensor.range[1])
         expected = self.expected(origin, directions, sensor.range[1])
+        robot_depth = np.full(len(directions), np.inf)
+        if self._robot is not None:
+            robot_depth = first_hits(self._robot, origin, directions, sensor.range[1])[0]
         if sensor.noise_std > 0:
             depth = depth + rng.normal(0.0, sensor.noise_std, size=depth.shape)
-        return DepthImage(sensor, origin, directions, depth, on_robot, expected, label)
+        return DepthImage(sensor, origin, directions, depth, on_robot, expected, robot_depth, label)
 
     def capture_all(
         self,

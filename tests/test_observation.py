@@ -18,6 +18,7 @@ from robots.motion import MotionOptions, densify
 from robots.observation import (
     FREE,
     OCCUPIED,
+    ROBOT_PAD,
     UNKNOWN,
     Observation,
     _rasterize,
@@ -92,26 +93,40 @@ def test_a_voxel_beside_a_return_is_free_only_where_a_ray_passed_its_centre(
 
 def test_fusion_counts_every_sample_in_the_grid(ur5, ur5_cell, observer) -> None:
     """Fusion samples each ray only about the grid's box: the counts are those of every
-    half-voxel step of every ray up to its return, a camera far off the grid and one inside
-    it."""
+    half-voxel step of every ray up to half a voxel short of its return, or, where the return
+    is on the robot, up to ROBOT_PAD short of the robot model's surface and over the last
+    voxel's length before that every eighth of a voxel; a camera far off the grid (which
+    sees the arm) and one inside it."""
     from robots.sensors import Scene
 
     far = camera(ur5_cell, "far", [2.5, 0.3, 2.4], [0.5, 0.0, 0.8])  # 2 m off the grid
     inside = camera(ur5_cell, "inside", [0.3, 0.1, 1.2], [0.5, 0.0, 0.75])
     scene = Scene(ur5_cell, robot_meshes(observer, ur5.home))
+    arm = 0  # rays ending on the robot
     for image in scene.capture_all([far, inside], ur5, ur5.home, np.random.default_rng(0)):
         fused = Observation.for_cell(ur5_cell)
         fused.integrate(image)
         near, span = image.sensor.range
+        robot = image.on_robot & (image.depth >= near)
+        arm += int(robot.sum())
         reach = np.where(np.isfinite(image.depth), image.depth - fused.size / 2, span)
         reach = np.where(image.depth < near, 0.0, reach)
+        reach = np.where(robot, image.robot_depth - ROBOT_PAD, reach)
         free = np.zeros(fused.shape, dtype=np.int32)
-        for s in np.arange(near, span, fused.size / 2):
-            points = image.origin + s * image.directions[s < reach]
+        samples = [
+            image.origin + s * image.directions[s < reach]
+            for s in np.arange(near, span, fused.size / 2)
+        ]
+        for k in range(8):
+            s = reach - k * fused.size / 8
+            ends = robot & (s >= near)
+            samples.append(image.origin + s[ends, None] * image.directions[ends])
+        for points in samples:
             ijk, within = fused.index(points)
             np.add.at(free, tuple(ijk[within].T), 1)
         assert free.sum() > 10_000
         assert np.array_equal(fused.free_hits, free), image.sensor.name
+    assert arm > 50, "the cameras see the arm"
 
 
 def test_hidden_obstacle_behind_the_part_is_unknown_to_a_camera_in_front(
@@ -207,6 +222,36 @@ def _distance_to(meshes) -> callable:
         )
 
     return distance
+
+
+def test_a_ray_that_ends_on_the_robot_clears_the_voxel_just_in_front_of_it(
+    ur5, ur5_cell, observer
+) -> None:
+    """Fusion clears a ray up to the robot's surface as its own model places it: the voxels
+    holding a point 2 mm in front of the robot along the rays whose return is on the robot
+    have a free sample, but for a ray's corner clip under an eighth of a voxel (the view
+    model expects a view to see there; half a voxel short of the return, as for other
+    surfaces, left 17 % of them unknown: the arm's own shadow a voxel deep)."""
+    from robots.sensors import Scene
+
+    meshes = robot_meshes(observer, ur5.home)
+    scene = Scene(ur5_cell, meshes)
+    fixed = [s for s in ur5_cell.sensors if s.mount is None]
+    images = scene.capture_all(fixed, ur5, ur5.home, np.random.default_rng(0))
+    fused = Observation.for_cell(ur5_cell)
+    fused.integrate(*images)
+    points = np.vstack(
+        [
+            i.origin + (i.robot_depth[r] - 0.002)[:, None] * i.directions[r]
+            for i in images
+            for r in [i.on_robot & (i.depth >= i.sensor.range[0])]
+        ]
+    )
+    assert len(points) > 500, "the fixed cameras see the arm"
+    ijk, inside = fused.index(points)
+    assert inside.sum() > 500
+    seen = fused.free_hits[tuple(ijk[inside].T)] > 0
+    assert seen.mean() > 0.995, f"{(~seen).sum()} of {len(seen)} voxels just in front unseen"
 
 
 def test_only_the_robots_own_volume_is_known_free(ur5, ur5_cell, observer) -> None:

@@ -50,6 +50,7 @@ from robots.collision import CollisionWorld
 from robots.kinematics import IKSolver, task_target
 from robots.motion import MotionStatus, densify, path_is_certified, path_is_free, plan_motion
 from robots.nbv import (
+    BASE_AIMS,
     FAR_SAMPLES,
     FAR_SCORED,
     BodySamples,
@@ -464,6 +465,7 @@ class ActiveViews:
             self._rng,
             FAR_SAMPLES,
             FAR_SCORED,
+            BASE_AIMS,
         )
 
     def _way(self, world: CollisionWorld, q: np.ndarray, view: View) -> np.ndarray | None:
