@@ -186,6 +186,7 @@ class Visibility:
         observation: Observation,
         solid: np.ndarray,
         unseen: np.ndarray,
+        centre_only: np.ndarray,
         regions: list[list[np.ndarray]],
         samples: BodySamples,
         rng: np.random.Generator,
@@ -198,6 +199,9 @@ class Visibility:
         self.weight = union.sum() / max(len(cells), 1)  # region voxels each ray stands for
         self.centres = observation.origin + (cells + 0.5) * observation.size
         self.flat: np.ndarray = np.asarray(np.ravel_multi_index(tuple(cells.T), observation.shape))
+        # Fusion frees a voxel beside a return only where a ray passes its very centre
+        # (`robots.observation.centre_only`): no view is counted on to reveal one.
+        self.revealable = ~centre_only[tuple(cells.T)]
         self.pad = int(np.ceil(OCCLUDER_REACH / observation.size))
         self.padded = tuple(int(n) + 2 * self.pad for n in observation.shape)
         self._body = np.zeros(int(np.prod(self.padded)) + 1, dtype=bool)
@@ -275,7 +279,7 @@ class Visibility:
         mounted = [self._rays(s, sensor_pose(s, self.robot, q)) for s in self.mounted]
         for rows, chance, occluders in [*mounted, *self.fixed]:
             best[rows] = np.maximum(best[rows], chance * ~body[occluders].any(axis=1))
-        best[body[self.padded_flat]] = 0.0
+        best[body[self.padded_flat] | ~self.revealable] = 0.0
         body[touched] = False  # cleared for the next configuration (no new grid per call)
         return best
 

@@ -299,24 +299,31 @@ def unseen(
     The conservative policy's unknown obstacles, before the safety margin grows them; what a
     view is chosen to reveal. Voxels against a CAD surface count too (until 2026-12-23 they
     did not, as if rays could never carve them: those a ray passed beside CAD's explained
-    returns are seen, `seen_beside_cad`; the rest, a table top in the arm's shadow, are as
+    returns are seen, `centre_only`; the rest, a table top in the arm's shadow, are as
     unseen as any space). Inside a voxel whose CAD surface a camera saw, what stands less
     than ``EXPLAINED_SIGMAS`` noise deviations (1 cm at 2 mm) off it is not told from CAD.
     ``bodies``: the cell's environment bodies where the caller has them (`cad_mask`)."""
     annotations = cell.annotations if annotations is None else annotations
     cad_voxels = cad_mask(cell, observation, bodies)
-    unexplained = observation.unexplained_hits > 0
     # Seen-through voxels are unknown only for touching a return (see Observation.state);
     # beside returns that CAD explains, and no other, they are free.
-    seen_beside_cad = (
-        (observation.free_hits > 0)
-        & ndimage.binary_dilation(cad_voxels, iterations=2)
-        & ~ndimage.binary_dilation(unexplained)
-    )
+    seen_beside_cad = (observation.free_hits > 0) & ~centre_only(observation, cad_voxels)
     inside_cad = ndimage.binary_erosion(cad_voxels, border_value=1)
     declared = _rasterize([_placed_mesh(a) for a in annotations if a.kind == "free"], observation)
     cleared = robot_cleared(robot_at_observation, observation) | declared
     return (observation.state == UNKNOWN) & ~inside_cad & ~cleared & ~seen_beside_cad
+
+
+def centre_only(observation: Observation, cad_voxels: np.ndarray) -> np.ndarray:
+    """The voxels a ray's free sample does not reveal: beside a return (they may straddle its
+    surface) but for those within two voxels of CAD (``cad_voxels``) and beside no
+    unexplained return (CAD's own surfaces, which the model holds exactly). Only a ray
+    through their very centre (CENTRE_BAND) frees them, and pixel rays seldom pass so near:
+    what a view is expected to reveal (robots.nbv) leaves them out, as fusion does."""
+    explained = ndimage.binary_dilation(cad_voxels, iterations=2) & ~ndimage.binary_dilation(
+        observation.unexplained_hits > 0
+    )
+    return ndimage.binary_dilation(observation.occupied_hits > 0) & ~explained
 
 
 _CAD_MASKS: dict[tuple, np.ndarray] = {}

@@ -22,7 +22,10 @@ from robots.observation import (
     UNKNOWN,
     Observation,
     _rasterize,
+    cad_mask,
+    centre_only,
     observed_model,
+    unseen,
 )
 from robots.reachability import reach_tasks, worlds_for
 from robots.sensors import observe, robot_meshes
@@ -252,6 +255,30 @@ def test_a_ray_that_ends_on_the_robot_clears_the_voxel_just_in_front_of_it(
     assert inside.sum() > 500
     seen = fused.free_hits[tuple(ijk[inside].T)] > 0
     assert seen.mean() > 0.995, f"{(~seen).sum()} of {len(seen)} voxels just in front unseen"
+
+
+def test_beside_sensed_clutter_only_a_ray_through_a_voxels_centre_frees_it(
+    ur5, ur5_cell, observer
+) -> None:
+    """`centre_only` is what fusion leaves unknown for all the rays through it: the voxels
+    beside a sensed box that rays passed, but not through their centres, are centre-only and
+    unseen; those beside the table's own (explained) returns that rays passed are neither."""
+    box = Obstacle(
+        name="box", geometry=Box(type="box", size=(0.06, 0.06, 0.06)), pose={"xyz": [0.6, 0.2, 1.1]}
+    )
+    cell = ur5_cell.model_copy(update={"hidden": [box]})
+    observation = observe(cell, observer, ur5.home)
+    cad = cad_mask(cell, observation)
+    only = centre_only(observation, cad)
+    gone = unseen(cell, observation, robot_meshes(observer, ur5.home))
+    sensed = ndimage.binary_dilation(observation.unexplained_hits > 0)
+    passed = (observation.free_hits > 0) & (observation.centre_hits == 0)
+    beside_box = sensed & passed & (observation.occupied_hits == 0)
+    assert beside_box.sum() > 5
+    assert only[beside_box].all() and gone[beside_box].all()
+    table = ndimage.binary_dilation(observation.occupied_hits > 0) & cad & ~sensed & passed
+    assert table.sum() > 100
+    assert not only[table].any() and not gone[table].any()
 
 
 def test_only_the_robots_own_volume_is_known_free(ur5, ur5_cell, observer) -> None:

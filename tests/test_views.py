@@ -177,7 +177,9 @@ def test_a_view_facing_the_unknown_region_is_worth_more(ur5, ur5_cell, ur5_world
     samples = BodySamples(ur5_world)
     rng = np.random.default_rng(0)
     nothing = np.zeros(observation.shape, dtype=bool)
-    visibility = Visibility(cell, ur5, observation, nothing, everything, [[region]], samples, rng)
+    visibility = Visibility(
+        cell, ur5, observation, nothing, everything, nothing, [[region]], samples, rng
+    )
     facing = look_at(ur5, camera, np.array([0.45, -0.05, 0.95]), 0.45, ur5.home)
     seen = visibility.chance(facing)
     assert seen.sum() > 1 and seen.max() <= 1.0
@@ -190,8 +192,14 @@ def test_a_view_facing_the_unknown_region_is_worth_more(ur5, ur5_cell, ur5_world
     camera_voxel = np.floor((pose[:3, 3] - observation.origin) / observation.size).astype(int)
     ahead = camera_voxel + np.round(pose[:3, 2] * 0.15 / observation.size).astype(int)
     wall[tuple(slice(max(a - 6, 0), a + 7) for a in ahead)] = True  # a solid block before it
-    walled = Visibility(cell, ur5, observation, wall, everything, [[region]], samples, rng)
+    walled = Visibility(cell, ur5, observation, wall, everything, nothing, [[region]], samples, rng)
     assert walled.chance(facing).sum() < 0.2 * seen.sum()
+    # Beside a return fusion frees a voxel only for a ray through its very centre: a view
+    # is not counted on to reveal one.
+    beside = Visibility(
+        cell, ur5, observation, nothing, everything, region, [[region]], samples, rng
+    )
+    assert beside.chance(facing).max() == 0.0
 
 
 def test_the_view_taker_offers_a_world_per_tool_of_the_part(panda, panda_cell) -> None:
@@ -335,5 +343,5 @@ def test_a_voxel_inside_a_link_is_the_links_and_hidden_by_it(ur5, ur5_cell, ur5_
     everything = np.ones(observation.shape, dtype=bool)
     nothing = np.zeros(observation.shape, dtype=bool)
     rng = np.random.default_rng(0)
-    args = (ur5_cell, ur5, observation, nothing, everything, [[region]], samples, rng)
+    args = (ur5_cell, ur5, observation, nothing, everything, nothing, [[region]], samples, rng)
     assert Visibility(*args).chance(ur5.home).max() == 0.0

@@ -66,6 +66,7 @@ from robots.observation import (
     Observation,
     ObservedModel,
     cad_mask,
+    centre_only,
     observed_model,
     unseen,
 )
@@ -162,7 +163,9 @@ class ActiveViews:
             # What was sensed seldom changes with a view: its worlds are kept until it does.
             self.optimistic = ObservedModel(self.model.bodies, sensed, "optimistic")
             self._optimistic_worlds = _Worlds(self.optimistic, self.robot, self.cell)
-        self.solid = cad_mask(self.cell, self.observation) | (self.observation.unexplained_hits > 0)
+        cad = cad_mask(self.cell, self.observation)
+        self.solid = cad | (self.observation.unexplained_hits > 0)
+        self.centre_only = centre_only(self.observation, cad)
 
     def reveal_motion(self, builder, goal: np.ndarray, name: str) -> bool:
         """Look along the ways from where the robot is to ``goal``, if unseen space is all
@@ -390,6 +393,7 @@ class ActiveViews:
             self.observation,
             self.solid,
             self.unseen,
+            self.centre_only,
             groups,
             self._samples[tool],
             self._rng,
