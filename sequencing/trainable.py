@@ -9,6 +9,7 @@ imports torch: training does, and inference only for an MLP model.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 
 import numpy as np
@@ -20,6 +21,7 @@ from sequencing.rewards import LinearReward, LinearWeights, ModelReward, Paramet
 from sequencing.threads import apply_torch_threads
 
 DTYPE = torch.float64
+UNITS_BLOCK = 1 << 18  # hidden units (of all rows) an MLP's numpy evaluation makes at once
 apply_torch_threads()  # the count asked for before torch was loaded
 
 
@@ -75,8 +77,11 @@ class MLPReward(nn.Module):
         self.b2 = nn.Parameter(torch.zeros((), dtype=DTYPE))
 
     def forward(self, pair: torch.Tensor, set_: torch.Tensor) -> torch.Tensor:
-        hidden = torch.tanh(pair @ self.w1_pair + set_ @ self.w1_set + self.b1)
-        return hidden @ self.w2 + self.b2
+        return self.head(pair @ self.w1_pair, set_ @ self.w1_set)
+
+    def head(self, pair_units: torch.Tensor, set_units: torch.Tensor) -> torch.Tensor:
+        """The reward from the first layer's pair and set terms (broadcast against each other)."""
+        return torch.tanh(pair_units + set_units + self.b1) @ self.w2 + self.b2
 
     def as_numpy(self) -> MLPValues:
         return MLPValues(self)
@@ -86,14 +91,35 @@ class MLPReward(nn.Module):
 
 
 class MLPValues:
-    """An MLP's rewards of numpy features, as numpy (its forward pass without gradients)."""
+    """An MLP's rewards of numpy features, as numpy (its forward pass without gradients).
+
+    Without set features the reward of (S, l, a) is that of (l, a): the hidden layer is
+    evaluated once per pair and the rewards broadcast over the sets. Otherwise it is
+    evaluated a block of leading rows at a time: a 16-task lattice layer's (M, N, N, H)
+    units are 400 MB in one piece, and written to memory and read back they took three
+    times as long as in blocks that stay in the cache. The values are the same either way."""
 
     def __init__(self, module: MLPReward) -> None:
         self.module = module
 
     def __call__(self, pair: np.ndarray, set_: np.ndarray) -> np.ndarray:
+        m = self.module
         with torch.no_grad():
-            return self.module(torch.from_numpy(pair), torch.from_numpy(set_)).numpy()
+            p = torch.from_numpy(pair) @ m.w1_pair
+            s = torch.from_numpy(set_) @ m.w1_set
+            shape = np.broadcast_shapes(pair.shape[:-1], set_.shape[:-1])
+            if set_.shape[-1] == 0:
+                return np.broadcast_to(m.head(p, torch.zeros((), dtype=DTYPE)), shape).copy()
+            p = p.reshape((1,) * (len(shape) - p.dim() + 1) + p.shape)
+            s = s.reshape((1,) * (len(shape) - s.dim() + 1) + s.shape)
+            rows = max(1, UNITS_BLOCK // max(1, math.prod(shape[1:]) * len(m.b1)))
+            if not shape or shape[0] <= rows:
+                return m.head(p, s).numpy()
+            blocks = [
+                m.head(p if len(p) == 1 else p[i : i + rows], s if len(s) == 1 else s[i : i + rows])
+                for i in range(0, shape[0], rows)
+            ]
+            return torch.cat(blocks).numpy()
 
 
 def make_reward(kind: str, n_pair: int, n_set: int, hidden: int = 16, seed: int = 0) -> Reward:
