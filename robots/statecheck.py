@@ -10,12 +10,15 @@ boundary surface as robots.voxels; a mesh body's triangles tested against the vo
 grid says they cover), and per link that few joints move (the UR5's shoulder, upper arm and
 forearm) cells of those joints proven clear of a field once, with the margin grown by how far
 the link moves within the cell, so that states there need no triangle; a cell not clear keeps
-the triangle that last hit in it, tried first; the test that found the last colliding state's
-voxel hit is tried before anything else, and the link that hit before the others (a batch or
-a motion's states mostly collide where the one before did). Robot links with collision spheres
-(robots.spheres: their union holds the link) try them first: a pair or a voxel field they
-keep clear of needs no coal call and no triangle, an occupied voxel at a centre inside the
-link is a collision.
+the triangle that last hit in it, tried first, and once a state there needs the triangles, the
+list of those that could come within the margin anywhere in the cell (the state tests those,
+not the tree). The tests that found the latest colliding states' voxel hits (four) are tried
+before anything else, each on its own link's pose, before the robot is posed; then the link
+that hit before the others (a batch or a motion's states mostly collide where one before did).
+Robot links with collision spheres (robots.spheres: their union holds the link) try them
+first: a pair they keep clear of needs no coal call, an occupied voxel at a centre inside the
+link is a collision; a primitive body (the tool's cylinders) whose every nearby voxel lies
+apart from it along a separating axis needs no coal call against the voxels' surface.
 Contact names and clearances stay in python-fcl.
 tests/test_statecheck.py holds both routes to the same answers.
 """

@@ -321,10 +321,11 @@ def _observed_model(robot, cell, cameras: tuple[str, ...] | None, policy: str):
     [("conservative", None), ("conservative", ("cam-front", "cam-top")), ("optimistic", None)],
 )
 def test_voxel_cells_keep_every_answer(ur5, ur5_cell, policy: str, cameras) -> None:
-    """The voxel clearance cells and the triangles that hit last (``use_cells``) change no
-    answer: on random configurations about home and across the joint range, states and
-    straight motions, in the conservative and the optimistic model, the checker with them
-    answers as with them off (the cells filled in between), and they were used."""
+    """The voxel clearance cells, their triangle lists and the tests that hit last
+    (``use_cells``), and the spheres and the primitives' separating axes (``use_spheres``),
+    change no answer: on random configurations about home and across the joint range, states
+    and straight motions, in the conservative and the optimistic model, the checker with them
+    answers as with them all off (the cells filled in between), and the cells were used."""
     seen, model = _observed_model(ur5, ur5_cell, cameras, policy)
     world = CollisionWorld(ur5, "drill-5", model.bodies, seen, voxels=model.voxels)
     checker = world.native
@@ -340,7 +341,7 @@ def test_voxel_cells_keep_every_answer(ur5, ur5_cell, policy: str, cameras) -> N
     paths = [np.array([qs[i], qs[i + 1]]) for i in range(0, 600, 2)]
     answers = {}
     for use in (True, False, True):
-        checker.use_cells = use
+        checker.use_cells = checker.use_spheres = use
         states = checker.valid_mask(qs)
         motions = [checker.path_free(p, 0.01, 8) for p in paths]
         answers.setdefault(use, []).append((states, motions))

@@ -57,6 +57,12 @@ constexpr size_t kSurfacePoints = 32;
 constexpr size_t kCellCoords = 3;
 constexpr double kCellMotion = 4e-3;
 constexpr size_t kCellLimit = 1 << 18;
+// Triangle numbers a checker keeps in its cells' lists of triangles (Cell::list), all cells
+// together; cells met after that walk the triangle tree.
+constexpr size_t kListLimit = 1 << 22;
+// Voxel tests that found the latest colliding states, kept to try before the next state is
+// posed (Checker::recent_hits).
+constexpr size_t kRecent = 4;
 
 // The ray p + t·d (t > 0) against a triangle (Möller–Trumbore): 0 if it misses, else +1
 // where it leaves through the triangle's front (d along the normal), -1 where it enters.
@@ -534,10 +540,16 @@ constexpr char kHull = 1, kExact = 2;
 // no voxel and holds none and it lies in none. Then at every state of the cell its surface
 // keeps the margin from the voxels, and what lies inside what cannot change without the
 // surfaces meeting: the state's own test would find it clear. A cell not clear keeps a
-// triangle to try first (Checker::free): the last that hit in it.
+// triangle to try first (Checker::free): the last that hit in it; and, once a state of it
+// needs its triangles walked, the list of those that meet a voxel at the cell's centre with
+// the margin grown by ``motion``: no other comes within the margin of a voxel anywhere in
+// the cell (each point of it stays within ``motion`` of where it is at the centre), so a
+// state there tests those alone, without the tree.
 struct Cell {
   bool clear = false;
-  int hit = -1;  // a triangle to try first (-1: none)
+  int hit = -1;   // a triangle to try first (-1: none)
+  int list = -1;  // its triangles' first entry in Checker::cell_lists_; -1: not made yet
+  int count = 0;  // and how many
 };
 // The cells met so far by key, in one open-addressing table (linear probing, at most half
 // full): a lookup is one or two cache lines, not a bucket and a node. A pointer into it
@@ -744,6 +756,35 @@ bool inside(const Body& body, const Vec3& p) {
     return (p - Vec3(0, 0, z)).norm() <= k[0];
   }
   return body.tree.inside(p);
+}
+
+// How far a primitive body (box, sphere, cylinder or capsule: symmetric about its origin)
+// reaches along direction w (its frame, any length): the largest w·x over the body.
+double support(const Body& body, const Vec3& w) {
+  const std::vector<double>& k = body.params;
+  if (body.kind == "box")
+    return (std::abs(w[0]) * k[0] + std::abs(w[1]) * k[1] + std::abs(w[2]) * k[2]) / 2;
+  if (body.kind == "sphere") return k[0] * w.norm();
+  if (body.kind == "cylinder") return k[0] * w.head<2>().norm() + k[1] / 2 * std::abs(w[2]);
+  return k[0] * w.norm() + k[1] / 2 * std::abs(w[2]);  // capsule
+}
+
+// The point of a primitive body nearest p (its frame); p itself where it lies inside.
+Vec3 nearest(const Body& body, const Vec3& p) {
+  const std::vector<double>& k = body.params;
+  if (body.kind == "box") {
+    Vec3 half = Vec3(k[0], k[1], k[2]) / 2;
+    return p.cwiseMax(-half).cwiseMin(half);
+  }
+  if (body.kind == "sphere") return p.norm() <= k[0] ? p : Vec3(p * (k[0] / p.norm()));
+  if (body.kind == "cylinder") {
+    Vec3 q(p[0], p[1], std::clamp(p[2], -k[1] / 2, k[1] / 2));
+    double radial = p.head<2>().norm();
+    if (radial > k[0]) q.head<2>() *= k[0] / radial;
+    return q;
+  }
+  Vec3 axis(0, 0, std::clamp(p[2], -k[1] / 2, k[1] / 2)), d = p - axis;  // capsule
+  return d.norm() <= k[0] ? p : Vec3(axis + d * (k[0] / d.norm()));
 }
 
 // A lower bound on the distance from the ball (c, r) (body b's frame) to body b: exact for
@@ -1517,12 +1558,18 @@ class Checker {
   std::vector<Cells> cells_;           // per voxel pair (cell_entry)
   std::vector<int> last_hit_;          // per voxel pair: the triangle that hit last, or -1
   std::vector<int*> unsure_hit_;       // per unsure_ entry: where its hitting triangle goes
-  // The voxel test that found free()'s last hit: its voxel pair (-1: none), and its mesh
-  // triangle or (triangle -1) a point of the body (its frame) that lay in a voxel.
+  std::vector<Cell*> unsure_cell_;     // per unsure_ entry: its cell (nullptr: none)
+  std::vector<int> cell_lists_;        // the cells' lists of triangles (Cell::list)
+  // A voxel test that found a colliding state: its voxel pair, and its mesh triangle or
+  // (triangle -1) a point of the body (its frame) that lay in a voxel.
   struct RecentHit {
     int pair, triangle;
     Vec3 point;
-  } recent_{-1, -1, Vec3::Zero()};
+    bool operator==(const RecentHit& o) const {
+      return pair == o.pair && triangle == o.triangle && (triangle >= 0 || point == o.point);
+    }
+  };
+  std::vector<RecentHit> recent_;  // the latest hits' tests, the latest first (kRecent)
   std::vector<double> cell_q_;         // cell_entry's scratch configuration
   std::vector<double> motion_q_;       // motion_free's scratch configuration
   std::vector<std::pair<long, long>> motion_spans_;  // and its bisection order
@@ -1652,10 +1699,13 @@ class Checker {
       if (bodies_[i].joint >= 0) place(i, joint_rot_[bodies_[i].joint], joint_pos_[bodies_[i].joint]);
   }
 
-  // The voxel fields' cheap tests first (voxel_lookups_hit), then the pairs, then the voxel
-  // tests that walk a body's triangles: a state that collides with voxels is mostly
-  // settled before any pair or triangle.
+  // The tests that found the latest colliding states first, each on its own body's pose
+  // (recent_hits: no need to pose the whole robot where one hits), then the voxel fields'
+  // cheap tests (voxel_lookups_hit), then the pairs, then the voxel tests that walk a
+  // body's triangles: a state that collides with voxels is mostly settled before any pair
+  // or triangle.
   bool free(const double* q) {
+    if (use_cells && !recent_.empty() && recent_hits(q)) return false;
     pose(q);
     if (voxel_lookups_hit(q)) return false;
     for (int k : near_pairs()) {
@@ -1665,20 +1715,20 @@ class Checker {
       coal::Transform3s ta(rot_[a], pos_[a]), tb(rot_[b], pos_[b]);
       if (colliders_[k](ta, tb, request_, result_)) return false;
     }
-    return !voxel_triangles_hit();
+    if (voxel_triangles_hit(q)) return false;
+    recent_.clear();  // the next states are likely free too: they pay for no recent test
+    return true;
   }
 
   // Whether the posed state (configuration q) collides with the voxels by their cheap
-  // tests: first the test that found the last colliding state's hit (states in a batch or
-  // along a motion mostly collide where the one before did); then per body, the body that
-  // hit last first, one lookup clearing it of every field, per field a lookup, the summed
-  // volumes, points inside it, its clearance cell and the triangle that hit last there;
-  // then the vertices of the bodies still unsure. The (body, field) pairs these leave
-  // unsure go to unsure_ for voxel_triangles_hit.
+  // tests: per body, the body that hit last first, one lookup clearing it of every field,
+  // per field a lookup, the summed volumes, its clearance cell, points inside it and the
+  // triangle that hit last there; then the vertices of the bodies still unsure. The
+  // (body, field) pairs these leave unsure go to unsure_ for voxel_triangles_hit.
   bool voxel_lookups_hit(const double* q) {
-    if (use_cells && recent_.pair >= 0 && hits_again()) return true;
     unsure_.clear();
     unsure_hit_.clear();
+    unsure_cell_.clear();
     for (size_t b = 0; b < voxel_bodies_.size(); ++b) {
       const auto& [g, pairs] = voxel_bodies_[b];
       const Body& body = bodies_[g];
@@ -1702,7 +1752,7 @@ class Checker {
         // The triangle that hit last (in this cell) first: nearby states mostly hit there too.
         if (!hit && use_cells && *last >= 0 &&
             triangle_touches(body.tree, *last, v, rot_[g], pos_[g], margin_)) {
-          recent_ = {static_cast<int>(k), *last, Vec3::Zero()};
+          remember({static_cast<int>(k), *last, Vec3::Zero()});
           hit = true;
         }
         if (hit) {
@@ -1711,6 +1761,7 @@ class Checker {
         }
         unsure_.push_back(k);
         unsure_hit_.push_back(last);
+        unsure_cell_.push_back(cell);
       }
     }
     for (size_t k : unsure_)
@@ -1721,11 +1772,11 @@ class Checker {
 
   // Whether a (body, field) pair voxel_lookups_hit left unsure collides, by its triangles
   // (touches_voxels); a triangle that hits is kept as the test to try first (recent_).
-  bool voxel_triangles_hit() {
+  bool voxel_triangles_hit(const double* q) {
     for (size_t i = 0; i < unsure_.size(); ++i)
-      if (touches_voxels(unsure_[i], *unsure_hit_[i])) {
+      if (touches_voxels(unsure_[i], *unsure_hit_[i], unsure_cell_[i], q)) {
         if (*unsure_hit_[i] >= 0)
-          recent_ = {static_cast<int>(unsure_[i]), *unsure_hit_[i], Vec3::Zero()};
+          remember({static_cast<int>(unsure_[i]), *unsure_hit_[i], Vec3::Zero()});
         return true;
       }
     return false;
@@ -1736,35 +1787,70 @@ class Checker {
   bool inside_hit(size_t k, const Vec3& p) {
     auto [g, f] = vpairs_[k];
     if (!voxels_[f].contains(posed(rot_[g], pos_[g], p))) return false;
-    recent_ = {static_cast<int>(k), -1, p};
+    remember({static_cast<int>(k), -1, p});
     return true;
   }
 
-  // Whether recent_'s test finds the current state colliding too; if not it is dropped.
-  bool hits_again() {
-    auto [g, f] = vpairs_[recent_.pair];
-    const Voxels& v = voxels_[f];
-    bool hit = recent_.triangle >= 0
-                   ? triangle_touches(bodies_[g].tree, recent_.triangle, v, rot_[g], pos_[g],
-                                      margin_)
-                   : v.contains(posed(rot_[g], pos_[g], recent_.point));
-    if (!hit) recent_.pair = -1;
-    return hit;
+  // A hit's test kept to try first (recent_): the latest first, the oldest dropped.
+  void remember(const RecentHit& hit) {
+    auto it = std::find(recent_.begin(), recent_.end(), hit);
+    if (it == recent_.end()) {
+      if (recent_.size() < kRecent) recent_.push_back(hit);
+      it = recent_.end() - 1;
+      *it = hit;
+    }
+    std::rotate(recent_.begin(), it, it + 1);
+  }
+
+  // Whether one of recent_'s tests finds configuration q colliding (states in a batch or
+  // along a motion mostly collide where one of the latest did), each on its body's pose
+  // from its own joint chain; the one that hits goes first.
+  bool recent_hits(const double* q) {
+    int posed_body[kRecent], n = 0;
+    Mat3 rots[kRecent];
+    Vec3 poss[kRecent];
+    for (size_t i = 0; i < recent_.size(); ++i) {
+      auto [g, f] = vpairs_[recent_[i].pair];
+      int j = 0;
+      while (j < n && posed_body[j] != g) ++j;
+      if (j == n) {
+        chain_pose(g, q, rots[n], poss[n]);
+        posed_body[n++] = g;
+      }
+      const Voxels& v = voxels_[f];
+      bool hit = recent_[i].triangle >= 0
+                     ? triangle_touches(bodies_[g].tree, recent_[i].triangle, v, rots[j],
+                                        poss[j], margin_)
+                     : v.contains(posed(rots[j], poss[j], recent_[i].point));
+      if (hit) {
+        std::rotate(recent_.begin(), recent_.begin() + i, recent_.begin() + i + 1);
+        return true;
+      }
+    }
+    return false;
   }
 
   // Body against voxels at the current pose, once free's lookups are unsure: its surface
   // crossing theirs, or holding some of them. A mesh's triangle that hits goes to ``hit``.
-  bool touches_voxels(size_t k, int& hit) {
+  // A mesh of a cell (``cell``, q in it) tests its cell's list of triangles (made at the
+  // first such state) instead of walking its tree.
+  bool touches_voxels(size_t k, int& hit, Cell* cell, const double* q) {
     auto [g, f] = vpairs_[k];
     const Voxels& v = voxels_[f];
     const TriangleTree& tree = bodies_[g].tree;
     if (!tree.empty()) {
-      int found = triangles_touch(tree, v, rot_[g], pos_[g], margin_);
+      if (cell != nullptr && cell->list == -1) list_triangles(k, *cell, q);
+      int found = cell != nullptr && cell->list >= 0
+                      ? listed_touch(tree, v, cell_lists_.data() + cell->list, cell->count,
+                                     rot_[g], pos_[g])
+                      : triangles_touch(tree, v, rot_[g], pos_[g], margin_);
       if (found >= 0) {
         hit = found;
         return true;
       }
     } else {
+      if (use_spheres && primitive_apart(bodies_[g], v, rot_[g], pos_[g], lo_[g], hi_[g]))
+        return false;
       result_.clear();
       coal::Transform3s tb(rot_[g], pos_[g]);
       if ((*vcolliders_[k])(tb, coal::Transform3s::Identity(), request_, result_)) return true;
@@ -1772,20 +1858,38 @@ class Checker {
     return holds_voxels(g, v, rot_[g], pos_[g], lo_[g], hi_[g]);
   }
 
+  // Whether each obstacle voxel near a primitive body's box [lo, hi] (the body posed by r,
+  // p), grown by the margin along every axis, lies apart from the body along one of a few
+  // axes (separating axes: the body's extent by its support, the cube's by its half-size):
+  // first the direction from the body's point nearest the voxel's centre to that centre,
+  // then the body's axis, then the grid's three. Then no voxel comes within the margin of
+  // it, none holds it and it holds none: coal's test of the voxels' surface is not needed.
+  bool primitive_apart(const Body& body, const Voxels& v, const Mat3& r, const Vec3& p,
+                       const Vec3& lo, const Vec3& hi) const {
+    Vec3 pad = Vec3::Constant(margin_ + kPad);
+    int a[3], b[3];
+    if (!v.range(lo - pad, hi + pad, a, b)) return true;
+    double h = v.size / 2 + margin_ + kPad;
+    Mat3 rt = r.transpose();
+    auto apart = [&](const Vec3& c, const Vec3& w) {  // cube (centre c, body frame) along w
+      double reach = support(body, w) + h * (r * w).cwiseAbs().sum();
+      return std::abs(w.dot(c)) > reach;
+    };
+    return !v.any_voxel(a, b, [&](int x, int y, int z) {
+      Vec3 c = rt * (v.centre(x, y, z) - p), w = c - nearest(body, c);
+      bool separated = (w.squaredNorm() > 0 && apart(c, w)) || apart(c, Vec3::UnitZ()) ||
+                       apart(c, rt.col(0)) || apart(c, rt.col(1)) || apart(c, rt.col(2));
+      return !separated;
+    });
+  }
+
   // Voxel pair k's entry for the cell that holds q (Cells), its verdict found at its first
   // query; nullptr where the pair has no cells, or no room for more.
   Cell* cell_entry(size_t k, const double* q) {
     Cells& c = cells_[k];
-    if (c.coords.empty()) return nullptr;
-    uint64_t key = 0;
+    uint64_t key;
     std::vector<double>& qc = cell_q_;
-    qc.assign(q, q + nq_);
-    for (size_t i = 0; i < c.coords.size(); ++i) {
-      double index = std::floor(q[c.coords[i]] / c.width[i]);
-      if (std::abs(index) >= (1 << 20)) return nullptr;
-      key = key << 21 | static_cast<uint64_t>(static_cast<int64_t>(index) + (1 << 20));
-      qc[c.coords[i]] = (index + 0.5) * c.width[i];
-    }
+    if (!cell_centre(c, q, key, qc)) return nullptr;
     if (Cell* found = c.cells.find(key)) return found;
     if (c.cells.size() >= kCellLimit) return nullptr;
     auto [g, f] = vpairs_[k];
@@ -1804,6 +1908,62 @@ class Checker {
       cell.clear = cell.hit < 0 && !holds_voxels(g, v, r, p, centre - h, centre + h);
     }
     return c.cells.insert(key, cell);
+  }
+
+  // The key of the cell of ``c`` that holds q, and its centre (q with the cell's coordinates
+  // at their cell's middle) into qc; false where ``c`` has no cells or q lies too far out.
+  bool cell_centre(const Cells& c, const double* q, uint64_t& key, std::vector<double>& qc) const {
+    if (c.coords.empty()) return false;
+    key = 0;
+    qc.assign(q, q + nq_);
+    for (size_t i = 0; i < c.coords.size(); ++i) {
+      double index = std::floor(q[c.coords[i]] / c.width[i]);
+      if (std::abs(index) >= (1 << 20)) return false;
+      key = key << 21 | static_cast<uint64_t>(static_cast<int64_t>(index) + (1 << 20));
+      qc[c.coords[i]] = (index + 0.5) * c.width[i];
+    }
+    return true;
+  }
+
+  // Makes the list of triangles of voxel pair k's cell that holds q (Cell::list): those
+  // triangles_touch finds at the cell's centre with the margin grown by the cell's motion,
+  // all of them; none (list -2) once the checker keeps kListLimit.
+  void list_triangles(size_t k, Cell& cell, const double* q) {
+    const Cells& c = cells_[k];
+    uint64_t key;
+    std::vector<double>& qc = cell_q_;
+    cell.list = -2;
+    if (!cell_centre(c, q, key, qc)) return;
+    auto [g, f] = vpairs_[k];
+    const Voxels& v = voxels_[f];
+    const TriangleTree& tree = bodies_[g].tree;
+    Mat3 r;
+    Vec3 p;
+    chain_pose(g, qc.data(), r, p);
+    double grown = margin_ + c.motion;
+    size_t first = cell_lists_.size();
+    tree.any_leaf(
+        [&](const Vec3& lo, const Vec3& hi) { return node_near(v, r, p, lo, hi, grown); },
+        [&](int from, int count) {
+          for (int i = from; i < from + count; ++i)
+            if (triangle_touches(tree, i, v, r, p, grown)) cell_lists_.push_back(i);
+          return false;
+        });
+    if (cell_lists_.size() > kListLimit) {
+      cell_lists_.resize(first);
+      return;
+    }
+    cell.list = static_cast<int>(first);
+    cell.count = static_cast<int>(cell_lists_.size() - first);
+  }
+
+  // The first of ``count`` triangles (indices into the tree) within the margin of an
+  // obstacle voxel at pose (r, p), as triangles_touch tests each; -1 for none.
+  int listed_touch(const TriangleTree& tree, const Voxels& v, const int* triangles, int count,
+                   const Mat3& r, const Vec3& p) const {
+    for (int i = 0; i < count; ++i)
+      if (triangle_touches(tree, triangles[i], v, r, p, margin_)) return triangles[i];
+    return -1;
   }
 
   // Body g's world pose at configuration q, from its own joint chain (the current state,
