@@ -10,12 +10,18 @@ answers, the ranker's decoding scores a candidate task a at a step as
 k the keys a passes and t the trees' score (the ranker's own score is LEVEL k + t), x the
 candidate columns the ranker was fitted on ((S, l) features, then history features), α the
 temperatures that make softmax(α_k LEVEL k + α_t t) a next-task model, c the correction.
-With c = 0 the decoding is the ranker's own, so a model without answers orders as trained.
+z is the one score of a corrected part: its decoding, the fit of its answers and the check
+that they are honoured all read it (the decoding once took the ranker's own score where c
+was 0 while the answers were judged under z, and an answer judged met at c = 0 was not met
+by the order shown). A part no answer is about decodes with the ranker's own score.
 
 The two temperatures are the demo steps' maximum likelihood, each with the step model's
-ridge on α times its score's spread within a step. (One temperature on the ranker's sum put
-a key at 2 nats and the trees' whole range at 0.03: the trees' choices cost nothing to
-turn, and one answer on one plate turned the orders of two training plates.)
+ridge on α times its score's spread within a step, under the bound that a key passed
+outweighs the trees' spread within any step of the demos and the ranker's own orders
+(α_k LEVEL > α_t spread: the ranker's order, keys first): so z with c = 0 decodes the
+ranker's own order, and a model without answers orders as trained. (One temperature on the
+ranker's sum put a key at 2 nats and the trees' whole range at 0.03: the trees' choices cost
+nothing to turn, and one answer on one plate turned the orders of two training plates.)
 
 c is the MAP fit of the answers under a prior that keeps the ranker's decisions: each answer
 is a Plackett–Luce factor over its orders' likelihoods ℓ(τ) = log softmax(z_t)[τ_t] at the
@@ -80,6 +86,7 @@ MIN_TEMPERATURE = 1e-9  # α > 0: with c = 0 each step's best candidate is the r
 SCALES = tuple(4.0**-k for k in range(8))  # the Laplace covariance's scales tried (`_scale`)
 SCALE_DRAWS = 64
 MAX_SHARE = 1.0  # the largest answer weight: one answer worth every step of the prior
+KEY_MARGIN = 1.01  # α_k LEVEL ≥ KEY_MARGIN α_t × the trees' largest spread within a step
 
 
 @dataclass(frozen=True)
@@ -125,9 +132,10 @@ class RankerColumns:
         return replace(c, x=np.column_stack([self.scores(c), c.x]))
 
     def scorer(self, part: PartFeatures, correction: Correction | None) -> Scorer:
-        """Candidate scores for `decoding.decode`: the ranker's, corrected (module doc)."""
+        """Candidate scores for `decoding.decode`: z (module doc) where the part has a
+        correction (`Correction.of_part`), else the ranker's own."""
         correction = correction.of_part(part) if correction is not None else None
-        if correction is None or not correction.c.any():
+        if correction is None:
             return ranker_scorer(self.ranker, part.n_active)
         (keys, trees), c = correction.temperatures, correction.c
 
@@ -162,11 +170,13 @@ class Correction:
     honoured: tuple[int, int] = (0, 0)  # (factors met, factors decidable)
     parts: tuple[tuple[str, str, Correction], ...] = ()  # (part id, `fingerprint`, its c)
 
-    def of_part(self, part: PartFeatures) -> Correction:
+    def of_part(self, part: PartFeatures) -> Correction | None:
         """The correction of the part compiled as `part`: its own where answers are about
-        it, else this one (zero after a refit)."""
+        it, else this one where it corrects anything (a question's draw of c), else None:
+        the ranker's own scores (a refit's c is zero on the parts no answer is about)."""
         key = fingerprint(part) if self.parts else ""
-        return next((c for _, f, c in self.parts if f == key), self)
+        own = next((c for _, f, c in self.parts if f == key), None)
+        return own if own is not None else (self if self.c.any() else None)
 
     @property
     def w(self) -> np.ndarray:
@@ -231,8 +241,8 @@ def refit(
     columns = RankerColumns.of(record["ranker"])
     shown = demo_choices(tasksets, demos, columns.spec, columns.history).values()
     demo_steps = [columns.with_scores(c) for c in shown]
-    alpha = temperatures(demo_steps)
     own = [columns.with_scores(c) for c in _own_steps(columns, record, tasksets)]
+    alpha = temperatures(demo_steps, demo_steps + own)
     zero = np.zeros(len(columns.names))
     base = _Data(demo_steps + own, [], alpha).correction(zero, 0.0, columns.names)
     by_id = {ts.part_id: ts for ts in tasksets}
@@ -302,29 +312,48 @@ def _own_steps(
     return out
 
 
-def temperatures(steps: Sequence[Choices]) -> tuple[float, float]:
+def temperatures(steps: Sequence[Choices], decoded: Sequence[Choices] = ()) -> tuple[float, float]:
     """(α of the keys' levels, α of the trees): the demo steps' maximum likelihood under
     softmax(α · the ranker's scores), its two scores the first two columns, with the ridge on
-    each α × its score's spread within a step (module doc)."""
+    each α × its score's spread within a step, and α_k ≥ r α_t, r the trees' largest spread
+    within a step of `steps` and `decoded` over LEVEL (× KEY_MARGIN), so that the keys still
+    go first (module doc): fitted as α_k = e + r α_t, e ≥ 0, over the columns (keys, r keys
+    + trees)."""
     from scipy.optimize import minimize
 
     scores = [c.columns(np.arange(2)) for c in steps if c.steps]
     if not scores:
         return 1.0, 1.0
-    spread = penalty_scale(scores)
+    ratio = KEY_MARGIN * _tree_spread([*steps, *decoded]) / LEVEL
+    lifted = [replace(c, x=c.x @ np.array([[1.0, ratio], [0.0, 1.0]])) for c in scores]
+    spread = penalty_scale(lifted)
     live = spread > 0  # a score alike for every candidate: its α orders nothing
     scale = np.where(live, spread, 1.0)
-    evidence = Evidence(scores)
+    evidence = Evidence(lifted)
 
     def loss(a: np.ndarray) -> tuple[float, np.ndarray]:
         value, grad = nll_grad(evidence, a / scale)
         return value + RIDGE * float(a @ a), grad / scale + 2 * RIDGE * a
 
-    bounds = [(MIN_TEMPERATURE, None) if ok else (1.0, 1.0) for ok in live]
+    bounds = [
+        ((0.0 if i == 0 else MIN_TEMPERATURE), None) if ok else (1.0, 1.0)
+        for i, ok in enumerate(live)
+    ]
     with threadpool_limits(limits=1, user_api="blas"):
         best = minimize(loss, scale, jac=True, method="L-BFGS-B", bounds=bounds)
-    keys, trees = (best.x / scale).tolist()
-    return keys, trees
+    extra, trees = (best.x / scale).tolist()
+    return max(extra + ratio * trees, MIN_TEMPERATURE), trees
+
+
+def _tree_spread(steps: Sequence[Choices]) -> float:
+    """The trees' score's largest range among one step's candidates (its second column)."""
+    out = 0.0
+    for c in steps:
+        if c.steps:
+            trees = c.x[:, 1]
+            span = np.maximum.reduceat(trees, c.starts) - np.minimum.reduceat(trees, c.starts)
+            out = max(out, float(span.max()))
+    return out
 
 
 @dataclass(frozen=True)
@@ -365,15 +394,18 @@ class _Data:
 
     def correction(self, c: np.ndarray, weight: float, names: tuple[str, ...]) -> Correction:
         """The fit `c` at `weight` with its posterior precision: the Laplace precision at c
-        divided by the scale κ of its covariance that fits the posterior best (`_scale`)."""
+        divided by the scale κ of its covariance that fits the posterior best (`_scale`); the
+        answers in it at least at FIRST_RAISE (an answer the ranker already honours, c = 0
+        at weight 0, is still evidence for the next question: `offsets.PartOffset.record`)."""
         w = self._w(c)
+        evidence = max(weight, FIRST_RAISE) if self.answers else 0.0
         precision = fisher(self.steps, w)[2:, 2:] if self.steps else np.zeros((len(c),) * 2)
-        for a in self.answers if weight else ():
-            precision += weight * a.fisher(w)[2:, 2:]
+        for a in self.answers:
+            precision += evidence * a.fisher(w)[2:, 2:]
         precision += 2 * RIDGE * self.count() * np.eye(len(c))
         met = [a.agreement(w) for a in self.answers]
         honoured = (sum(m for m, _ in met), sum(d for _, d in met))
-        precision = precision / self._scale(c, precision, weight)
+        precision = precision / self._scale(c, precision, evidence)
         return Correction(self.alpha, names, c, precision, weight, honoured)
 
     def log_posterior(self, c: np.ndarray, weight: float) -> np.ndarray:

@@ -37,7 +37,7 @@ from threadpoolctl import threadpool_limits
 
 from sequencing.choices import Choices, Evidence, fisher, nll_grad, step_choices
 from sequencing.features import PartFeatures
-from sequencing.preferences import StepComparison
+from sequencing.preferences import FIRST_RAISE, StepComparison
 from sequencing.selection import RIDGE
 
 
@@ -105,14 +105,17 @@ class PartOffset:
 
     def record(self, names: Sequence[str], delta: np.ndarray, weight: float) -> dict[str, Any]:
         """What the model file keeps of the fit: δ by feature name, the weight, the answers
-        honoured, and the posterior's precision (`questions` reads it)."""
+        honoured, and the posterior's precision (`questions` reads it), the answers in it at
+        least at FIRST_RAISE: an answer the shared weights already honour (weight 0, δ 0) is
+        still evidence, and a posterior without it asked the next question as if it had not
+        been given."""
         met, decidable = self.agreement(delta)
         return {
             "fingerprint": self.fingerprint,
             "weights": {names[int(i)]: float(d) for i, d in zip(self.active, delta, strict=True)},
             "preference_weight": weight,
             "honoured": {"factors": met, "decidable": decidable},
-            "precision": self.precision(delta, weight).round(9).tolist(),
+            "precision": self.precision(delta, max(weight, FIRST_RAISE)).round(9).tolist(),
         }
 
 

@@ -14,13 +14,24 @@ u_w = w·Φ, and its proposals are the best returns; a model that decodes with i
 (`decoding`) orders the part by that model's likelihood, u_w = ℓ_w at the step where the
 compared orders part, as an answer is fitted (`preferences.OrderSteps.diverging`), so the
 information is about the one choice the answer will teach, and the question is about the
-step model's weights (`posterior.step_posterior_samples`) and the orders it is chosen among
-are the ones the step model would decode: its own, its greedy orders under posterior samples
-of its weights and its own order turned at one step (orders the model may come to give
-after an answer), then, where those are too few, the plan's proposals, diverse as
-`proposals.diverse` takes them. An answer between two of them says which way the decoded
-order should move. A ranker with a refit's correction (`correction`)
-is asked the same way about the correction's weights, ℓ under the corrected scores.
+step model's weights (the part's offset's posterior, `offsets`) and the orders it is chosen
+among are the ones the step model would decode: its own; its own order with the task a
+posterior draw's greedy order takes where it first parts from it, the rest greedy (what the
+model gives after an answer preferring that draw's order: the answer is fitted at that
+step); its own order turned at its nearest steps; the draws' orders; then, where those are
+too few, the plan's proposals, diverse as `proposals.diverse` takes them. A ranker with a
+refit's correction (`correction`) is asked the same way about the correction's weights, ℓ
+under the corrected scores.
+
+Of those pairs with the model's own order, the active question is the one whose answer is
+expected to put the most tasks in place, the draws' orders standing for the expert's:
+E_d[p_d (agreement of the order after "the other" with d's − of its own)], p_d the chance
+under draw d that the other is preferred. An answer preferring the model's own order leaves
+it as it is, so a pair whose other order is unlikely to win, or would change little if it
+did, is worth little whatever its BALD information (the model's order against one turned at
+a near tie, which the expert mostly declined, was most of the active questions: ten answers
+mostly confirmed). Ties, and a pool where no answer is expected to help (draws that all
+decode the model's order), go to BALD.
 
 A question already answered is not asked again: pairs (or, for a ranking, sets) of orders
 that an earlier answer about the part compared together are left out while others remain
@@ -36,6 +47,7 @@ carries one, at the cost of the engineer comparing four drawings instead of two.
 from __future__ import annotations
 
 import itertools
+from collections import Counter
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 
@@ -56,6 +68,7 @@ PROPOSALS = 6  # proposals the pair is chosen among (15 pairs)
 MAX_RANKED = 5  # orders a ranking question weighs exactly (120 rankings)
 DECODED = 8  # posterior samples a step model's greedy order is decoded under, per question
 BRANCHES = 8  # its order turned at one step, at as many steps (`_Reading.branches`)
+MIN_GAIN = 1e-3  # an expected gain in tasks in place below which a question is chosen by BALD
 Utilities = Callable[[tuple[int, ...]], np.ndarray]
 
 
@@ -144,11 +157,19 @@ def ask(
     """The question to put to the expert about this part (module doc); `answered`: the
     orders (task indices) of each earlier answer about it."""
     rng = np.random.default_rng(seed)
-    offered, u = _pool(model, taskset, strategy, proposals, samples, rng, seed)
+    pool = _pool(model, taskset, strategy, proposals, samples, rng, seed)
+    offered, u = pool.offered, pool.utilities
     pairs = _unasked(offered, 2, answered)
     scored = [(*_information(u((i, j))), i, j) for i, j in pairs]
     if strategy == "active":
-        gain, p_first, i, j = max(scored, key=lambda s: s[0])
+        value = {(i, j): pool.gain(i, j, u((i, j))) for _, _, i, j in scored}
+        best = max(value.values())
+        if best > MIN_GAIN:  # the pair whose answer is expected to put most tasks right
+            gain, p_first, i, j = max(
+                (s for s in scored if value[s[2], s[3]] >= best - MIN_GAIN), key=lambda s: s[0]
+            )
+        else:  # no answer is expected to help: the one that teaches the weights most
+            gain, p_first, i, j = max(scored, key=lambda s: s[0])
     else:
         gain, p_first, i, j = scored[int(rng.integers(len(scored)))]
     return Question(taskset.part_id, offered[i], offered[j], gain, p_first, strategy)
@@ -170,7 +191,8 @@ def ask_ranking(
     if not 2 <= k <= MAX_RANKED:
         raise QuestionError(f"orders to rank: 2 to {MAX_RANKED}, got {k}")
     rng = np.random.default_rng(seed)
-    offered, u = _pool(model, taskset, strategy, max(proposals, k), samples, rng, seed)
+    pool = _pool(model, taskset, strategy, max(proposals, k), samples, rng, seed)
+    offered, u = pool.offered, pool.utilities
     sets = _unasked(offered, min(k, len(offered)), answered)
     if strategy == "active":
         scored = [(_ranking_information(u(s)), s) for s in sets]
@@ -209,7 +231,7 @@ def _pool(
     samples: int,
     rng: np.random.Generator,
     seed: int,
-) -> tuple[list[Proposal], Utilities]:
+) -> _Pool:
     """The diverse orders a question is chosen among, and their β-scaled utilities under
     posterior samples of the weights, (S, len(c)) for a choice c of them (module doc)."""
     if strategy not in ("active", "random"):
@@ -219,7 +241,7 @@ def _pool(
     record = (model.training or {}).get("decoding") or {}
     if policy == decoding.STEPS or (policy == decoding.RANKER and record.get("ranker_correction")):
         reading = _step_reading if policy == decoding.STEPS else _ranker_reading
-        offered, of = _step_pool(model, taskset, proposals, samples, rng, seed, reading)
+        offered, of, gain = _step_pool(model, taskset, proposals, samples, rng, seed, reading)
         if policy == decoding.STEPS:  # its answers are fitted over one step's logits
             beta = float((record.get("step_posterior") or {}).get("rationality", beta))
     else:
@@ -231,9 +253,28 @@ def _pool(
         def of(c: tuple[int, ...]) -> np.ndarray:
             return u[:, list(c)]
 
+        gain = None
     if len(offered) < 2:
         raise QuestionError(f"part {taskset.part_id}: fewer than two orders to compare")
-    return offered, lambda c: beta * of(c)
+    return _Pool(offered, lambda c: beta * of(c), gain)
+
+
+Gain = Callable[[int, int, np.ndarray], float]
+
+
+@dataclass(frozen=True)
+class _Pool:
+    """The orders a question is chosen among, their utilities under posterior samples,
+    and where the model reads step by step the expected gain of asking a pair (`expected_gain`)."""
+
+    offered: list[Proposal]
+    utilities: Utilities
+    expected: Gain | None
+
+    def gain(self, i: int, j: int, u: np.ndarray) -> float:
+        """The expected gain of asking orders i and j, their utilities `u`; 0 where the
+        model's posterior orders no part (a planning model's)."""
+        return 0.0 if self.expected is None else self.expected(i, j, u)
 
 
 @dataclass(frozen=True)
@@ -250,34 +291,40 @@ class _Reading:
     decode: Callable[[decoding.Scorer], np.ndarray]  # the greedy order under a scorer
     scorer: decoding.Scorer  # the model's own
 
+    def forced(self, at: int, task: int) -> np.ndarray:
+        """The model's order with `task` taken at step `at`, greedy elsewhere: what it
+        comes to give where an answer prefers an order that takes `task` there (the answer
+        is fitted at the step where the orders part: `preferences.OrderSteps.diverging`)."""
+
+        def score(t: int, x: np.ndarray, ok: np.ndarray) -> np.ndarray:
+            z = self.scorer(t, x, ok)
+            return z if t != at else np.where(np.arange(z.shape[1]) == task, 0.0, -np.inf)[None]
+
+        return self.decode(score)
+
     def branches(self, count: int) -> list[np.ndarray]:
         """The model's order turned at one step: the runner-up taken at each of the `count`
         steps whose best two candidates are nearest, the rest greedy (orders one answer
         may give: a posterior that the demos pin down decodes its own order under most
         samples)."""
         margins: dict[int, float] = {}
+        runner_up: dict[int, int] = {}
 
         def recording(t: int, x: np.ndarray, ok: np.ndarray) -> np.ndarray:
             z = self.scorer(t, x, ok)
-            top = np.sort(z[0][ok[0]])[::-1]
-            if len(top) > 1:
-                margins[t] = float(top[0] - top[1])
+            if ok[0].sum() > 1:
+                ranked = np.argsort(-np.where(ok[0], z[0], -np.inf), kind="stable")
+                margins[t] = float(z[0][ranked[0]] - z[0][ranked[1]])
+                runner_up[t] = int(ranked[1])
             return z
 
         self.decode(recording)
         margins.pop(0, None)  # the first task may be the start model's
 
-        def turned(at: int) -> decoding.Scorer:
-            def score(t: int, x: np.ndarray, ok: np.ndarray) -> np.ndarray:
-                z = self.scorer(t, x, ok)
-                if t != at:
-                    return z
-                second = np.argsort(-np.where(ok[0], z[0], -np.inf), kind="stable")[1]
-                return np.where(np.arange(z.shape[1]) == second, 0.0, -np.inf)[None]
-
-            return score
-
-        return [self.decode(turned(t)) for t in sorted(margins, key=margins.__getitem__)[:count]]
+        return [
+            self.forced(t, int(runner_up[t]))
+            for t in sorted(margins, key=margins.__getitem__)[:count]
+        ]
 
 
 def _step_reading(
@@ -332,7 +379,7 @@ def _ranker_reading(
     stored = Correction.read(record["ranker_correction"])
     assert stored is not None  # `_pool` asks a ranker only with its correction
     part = columns.compile(ordered)
-    fitted = stored.of_part(part)  # the part's own where answers are about it
+    fitted = stored.of_part(part) or stored  # the part's own where answers are about it
     draws = fitted.samples(samples, rng)
     first = start_task(record.get("start"), ordered)
 
@@ -350,8 +397,8 @@ def _ranker_reading(
     def decode(scorer: decoding.Scorer) -> np.ndarray:
         return decoding.decode(part, columns.history, scorer, 1, first)
 
-    own = columns.order(part, fitted, first)
-    return _Reading(own, draws, order, likelihoods, decode, columns.scorer(part, fitted))
+    own = columns.order(part, stored, first)  # as the sequencer decodes it
+    return _Reading(own, draws, order, likelihoods, decode, columns.scorer(part, stored))
 
 
 def _step_pool(
@@ -362,22 +409,41 @@ def _step_pool(
     rng: np.random.Generator,
     seed: int,
     reading: Callable[[Model, TaskSet, int, np.random.Generator], _Reading],
-) -> tuple[list[Proposal], Utilities]:
-    """A step reading's orders to ask about (module doc) and their likelihoods ℓ under its
+) -> tuple[list[Proposal], Utilities, Gain]:
+    """A step reading's orders to ask about (module doc), their likelihoods ℓ under its
     posterior samples, (S, len(c)) for a choice c of them, as an answer about those orders
-    would be fitted; decoded on the part in canonical task order, as the sequencer decodes,
-    and returned in the part's own indices."""
+    would be fitted, and the expected gain of a pair (`expected_gain`); decoded on the part in
+    canonical task order, as the sequencer decodes, and returned in the part's own
+    indices."""
     ordered, perm = canonical(taskset)
     read = reading(model, ordered, samples, rng)
-    decoded = [read.order(d) for d in read.draws[:DECODED]]
+    decoded = np.stack([read.order(d) for d in read.draws[:DECODED]])
     back = np.empty_like(perm)
     back[perm] = np.arange(len(perm))
-    # priority: the model's own order, then the decoded ones by how many samples gave each;
-    # the plan's proposals only where those are fewer than asked
-    found, counts = np.unique(np.stack(decoded), axis=0, return_counts=True)
+    forced: dict[tuple[int, int], np.ndarray] = {}
+
+    def moved(at: int, task: int) -> np.ndarray:
+        if (at, task) not in forced:
+            forced[at, task] = read.forced(at, task)
+        return forced[at, task]
+
+    def outcome(order: np.ndarray) -> np.ndarray:
+        """The model's order after an answer preferring `order` to its own (`forced`)."""
+        at = _parting(read.own, order)
+        return read.own if at is None else moved(at, int(order[at]))
+
+    # priority: the model's own order; what it would give where a posterior draw's order
+    # won, by how many draws part from it there; its order turned at its nearest steps; the
+    # draws' orders by how many gave each; the plan's proposals only where those are fewer
+    # than asked
+    found, counts = np.unique(decoded, axis=0, return_counts=True)
     by_count = [found[i] for i in np.argsort(-counts, kind="stable")]
+    partings = [_parting(read.own, o) for o in decoded]
+    keys = [(t, int(o[t])) for t, o in zip(partings, decoded, strict=True) if t is not None]
+    where = [k for k, _ in sorted(Counter(keys).items(), key=lambda kc: -kc[1])]
+    turns = [moved(t, task) for t, task in where]
     candidates: list[np.ndarray] = []
-    for order in [read.own, *read.branches(BRANCHES), *by_count]:
+    for order in [read.own, *turns, *read.branches(BRANCHES), *by_count]:
         if not any(np.array_equal(order, c) for c in candidates):
             candidates.append(order)
     if len(candidates) < proposals:
@@ -387,4 +453,27 @@ def _step_pool(
     orders = np.stack(candidates)
     chosen = orders[diverse(orders, np.arange(len(orders)), proposals, MIN_DISTANCE)]
     offered = as_proposals(model, model.compile(taskset), perm[chosen])
-    return offered, lambda c: read.likelihoods(chosen[list(c)])
+
+    def gain(i: int, j: int, u: np.ndarray) -> float:
+        if i != 0:  # a pair without the model's own order: no gain is read
+            return 0.0
+        return expected_gain(read.own, outcome(chosen[j]), decoded, u[: len(decoded)])
+
+    return offered, lambda c: read.likelihoods(chosen[list(c)]), gain
+
+
+def _parting(own: np.ndarray, order: np.ndarray) -> int | None:
+    """The first step where `order` leaves the model's own, or None (the same order)."""
+    differ = np.flatnonzero(own != order)
+    return int(differ[0]) if len(differ) else None
+
+
+def expected_gain(own: np.ndarray, moved: np.ndarray, truths: np.ndarray, u: np.ndarray) -> float:
+    """The expected gain in tasks in place of asking the model's own order against another,
+    the posterior draws' orders `truths` (D, n) standing for the expert's: under draw d the
+    other is preferred with the Bradley–Terry chance p_d from `u` (D, 2), and then the model
+    gives `moved` (its order after that answer); preferred, its own stays. E_d[p_d (share of
+    `moved` in d's places − share of its own)]."""
+    other = 1.0 / (1.0 + np.exp(np.clip(u[:, 0] - u[:, 1], -50, 50)))
+    better = (moved[None] == truths).mean(axis=1) - (own[None] == truths).mean(axis=1)
+    return float(np.mean(other * better))

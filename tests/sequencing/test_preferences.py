@@ -10,8 +10,8 @@ import pytest
 from seqtest import HIDDEN
 
 from sequencing import Model, TrainConfig, sequence_part, train
-from sequencing.choices import heldout, step_choices
-from sequencing.correction import RankerColumns, fingerprint
+from sequencing.choices import Choices, heldout, step_choices
+from sequencing.correction import KEY_MARGIN, RankerColumns, fingerprint, temperatures
 from sequencing.errors import TrainingError
 from sequencing.history import HISTORY_NAMES
 from sequencing.offsets import offset_weights
@@ -30,11 +30,12 @@ from sequencing.questions import (
     QuestionError,
     ask,
     ask_ranking,
+    expected_gain,
     information,
     judge_rationality,
     ranking_information,
 )
-from sequencing.ranker import fit_ranker
+from sequencing.ranker import LEVEL, fit_ranker
 from sequencing.refit import update
 from sequencing.selection import demo_choices
 from sequencing.simulate.synthetic import random_plate
@@ -479,9 +480,39 @@ def test_an_answer_moves_the_order_a_ranker_decodes(tmp_path) -> None:
     agreed = update(model, parts, demos, [Preference.pick(ts.part_id, own, other)])
     kept = agreed.training["decoding"]["ranker_correction"]["parts"]["p0"]
     assert not any(kept["weights"].values())  # the ranker already agrees: nothing corrected
+    # the part is decoded by the score its answer was judged under, which at c = 0 gives
+    # the ranker's own order (its keys still first)
+    for part in parts:
+        assert np.array_equal(
+            sequence_part(agreed, part).orders[0].order, sequence_part(model, part).orders[0].order
+        )
     updated.save(tmp_path / "m.json")
     again = Model.load(tmp_path / "m.json")
     assert np.array_equal(sequence_part(again, ts).orders[0].order, after)
     q = ask(again, ts, "active", seed=0, answered=[(tuple(other), tuple(own))])
     assert q.information > 0
     assert {tuple(q.first.order), tuple(q.second.order)} != {tuple(other), tuple(own)}
+
+
+def test_the_corrected_rankers_temperatures_keep_its_keys_first() -> None:
+    """Demo steps whose chosen task fails the key the other passes would put the trees above
+    the key; the temperatures keep a key passed worth more than the trees' spread in any
+    step, so z at c = 0 orders as the ranker does (`correction`)."""
+    blocks = [np.array([[LEVEL, 0.0], [0.0, 5.0]]) for _ in range(20)]
+    steps = [Choices.stack("p", blocks, [1] * 20, 2)]
+    keys, trees = temperatures(steps)
+    assert keys * LEVEL >= KEY_MARGIN * trees * 5.0 * (1 - 1e-9) and trees > 0
+    wider = [Choices.stack("q", [np.array([[0.0, 0.0], [0.0, 50.0]])], [0], 2)]
+    keys, trees = temperatures(steps, wider)  # a spread of 50 in a step decoded
+    assert keys * LEVEL >= KEY_MARGIN * trees * 50.0 * (1 - 1e-9)
+
+
+def test_the_expected_gain_of_a_question_counts_tasks_put_in_place() -> None:
+    """Asking the model's order against another is worth the chance the other wins times
+    the tasks it then puts in the draws' places; nothing where the draws give its own."""
+    own, moved = np.array([0, 1, 2, 3]), np.array([1, 0, 2, 3])
+    even = np.zeros((2, 2))  # p = 1/2 under each draw
+    assert expected_gain(own, moved, np.stack([moved, moved]), even) == pytest.approx(0.25)
+    assert expected_gain(own, moved, np.stack([own, own]), even) == pytest.approx(-0.25)
+    sure = np.array([[0.0, 40.0], [0.0, 40.0]])  # the other all but certain to win
+    assert expected_gain(own, moved, np.stack([moved, own]), sure) == pytest.approx(0.0, abs=1e-9)
