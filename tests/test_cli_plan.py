@@ -51,6 +51,13 @@ def planned(tmp_path_factory) -> tuple[Path, subprocess.CompletedProcess, float]
     return folder, proc, time.perf_counter() - began
 
 
+@pytest.fixture(scope="module")
+def validated_quietly(planned) -> subprocess.CompletedProcess:
+    """`cellseq validate` of the plan with --quiet (one replay for the tests that read it)."""
+    folder, _, _ = planned
+    return cellseq("validate", str(folder / "plan.json"), "--cell", str(CELL), "--quiet")
+
+
 def test_plan_prints_the_verdict_and_writes_the_validation_of_its_replay(planned) -> None:
     folder, proc, _ = planned
     validation = json.loads((folder / "validation.json").read_text())
@@ -95,9 +102,9 @@ def test_progress_in_a_pipe_is_one_line_a_stage_without_ansi(planned) -> None:
     assert "\x1b[" not in proc.stdout + proc.stderr
 
 
-def test_quiet_shows_no_progress(planned) -> None:
+def test_quiet_shows_no_progress(planned, validated_quietly) -> None:
     folder, _, _ = planned
-    quiet = cellseq("validate", str(folder / "plan.json"), "--cell", str(CELL), "--quiet")
+    quiet = validated_quietly
     assert quiet.returncode in (0, 1) and quiet.stderr == ""
     loud = cellseq("validate", str(folder / "plan.json"), "--cell", str(CELL))
     assert re.fullmatch(r"\[\s*[\d.]+ s\] replay \(\d+\)\n", loud.stderr), loud.stderr
@@ -130,7 +137,7 @@ def test_progress_on_a_terminal_shows_the_stage_and_its_count(planned) -> None:
     assert f"{segments}/{segments}" in text and "replay" in text, text[-2000:]
 
 
-def test_transit_and_task_clearance_are_reported_apart(planned) -> None:
+def test_transit_and_task_clearance_are_reported_apart(planned, validated_quietly) -> None:
     """Issue 29, item 8: the least clearance on the motions between tasks apart from the one
     at the tasks (where the drill tip is next to the riser), in the validation file and in
     `plan`'s and `validate`'s printouts; the transit figure recomputed on the python-fcl
@@ -170,7 +177,7 @@ def test_transit_and_task_clearance_are_reported_apart(planned) -> None:
         f"({v['task_clearance_pair']})"
     )
     assert line in proc.stdout
-    shown = cellseq("validate", str(folder / "plan.json"), "--cell", str(CELL), "--quiet")
+    shown = validated_quietly
     assert line in shown.stdout, shown.stdout
     summary = cellseq("validate", str(folder / "plan.json"), "--cell", str(CELL), "--json")
     replayed = json.loads(summary.stdout)  # from the file's q, rounded to 1e-7 rad
