@@ -8,11 +8,12 @@ import json
 import grpc
 import pytest
 from grpctest import CELLS, part_path, running
+from smallplates import PARTS, write_small_plates
 
 from service.grpc.client import field_violations, response
 from service.grpc.gen import planner_pb2 as pb
 
-PARTS = ("plate-b", "plate-h")  # 16 holes each: the exact lattice trains in seconds
+TASKS = 10  # plate-b and plate-h cut to their first holes: the store is tested, not the learner
 
 
 @pytest.fixture(scope="module")
@@ -23,19 +24,12 @@ def client(tmp_path_factory):
             yield client
 
 
-def _demos() -> str:
-    lines = (CELLS / "demos" / "plates.jsonl").read_text().splitlines()
-    return "\n".join(x for x in lines if json.loads(x)["part"] in PARTS) + "\n"
-
-
-def _parts() -> list[str]:
-    return [(CELLS / "parts" / "plates" / f"{p}.yaml").read_text() for p in PARTS]
-
-
-def test_ingest_train_list_then_sequence_a_stored_part(client):
-    demos = _demos()
+def test_ingest_train_list_then_sequence_a_stored_part(client, tmp_path):
+    every = len((CELLS / "demos" / "plates.jsonl").read_text().splitlines())
+    parts = [p.read_text() for p in write_small_plates(tmp_path, TASKS, demos_each=every)]
+    demos = (tmp_path / "demos.jsonl").read_text()
     stored = client.stub.IngestDemos(
-        pb.IngestDemosRequest(demos_jsonl=demos, part_yamls=_parts()), timeout=120
+        pb.IngestDemosRequest(demos_jsonl=demos, part_yamls=parts), timeout=120
     )
     assert stored.stored == len(demos.splitlines()) > 0 and sorted(stored.parts_added) == sorted(
         PARTS
@@ -59,7 +53,7 @@ def test_ingest_train_list_then_sequence_a_stored_part(client):
         ),
         timeout=60,
     )
-    assert reply.result_code == pb.RESULT_CODE_SUCCESS and len(reply.orders[0].task_ids) == 16
+    assert reply.result_code == pb.RESULT_CODE_SUCCESS and len(reply.orders[0].task_ids) == TASKS
 
 
 def test_a_demo_for_an_unknown_part_names_its_line(client):
