@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import re
+import sys
 from pathlib import Path
 
 import pytest
@@ -11,6 +12,9 @@ from typer.testing import CliRunner
 
 from robots import EXAMPLE_CELLS as CELLS
 from service.cli.app import app
+
+sys.path.insert(0, str(Path(__file__).parent / "bench"))
+from smallplates import write_small_plates
 
 runner = CliRunner()
 PLATES = CELLS / "parts" / "plates"
@@ -37,6 +41,15 @@ def small_family(tmp_path_factory) -> tuple[Path, Path]:
     demos = folder / "demos.jsonl"
     demos.write_text("\n".join(lines) + "\n")
     return parts, demos
+
+
+@pytest.fixture(scope="module")
+def cut_family(tmp_path_factory) -> tuple[Path, Path]:
+    """plate-b and plate-h cut to their first 10 holes, four demos each cut alike
+    (tests/bench/smallplates.py): for the tests of the store's commands, not of the learner."""
+    folder = tmp_path_factory.mktemp("cut")
+    write_small_plates(folder, tasks=10, demos_each=4)
+    return folder, folder / "demos.jsonl"
 
 
 @pytest.fixture(scope="module")
@@ -302,8 +315,8 @@ def test_a_precedence_violation_is_named(small_family, tmp_path) -> None:
     )
 
 
-def test_train_and_sequence_from_the_store(small_family, tmp_path) -> None:
-    parts, demos = small_family
+def test_train_and_sequence_from_the_store(cut_family, tmp_path) -> None:
+    parts, demos = cut_family
     db = f"sqlite:///{tmp_path / 'store.db'}"
     ingest = runner.invoke(app, ["ingest", str(demos), "--part", str(parts), "--db", db])
     assert ingest.exit_code == 0, ingest.output
