@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
-import json
+import sys
+from pathlib import Path
 
 from typer.testing import CliRunner
 
-from robots import EXAMPLE_CELLS as CELLS
 from service.cli.app import app
 from service.store.db import default_path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
+from smallplates import write_small_plates
 
 runner = CliRunner()
 
@@ -18,11 +21,10 @@ def test_training_and_reading_leave_the_default_location_untouched(tmp_path, mon
     monkeypatch.delenv("CELLSEQ_DB", raising=False)
     parts = tmp_path / "parts"
     parts.mkdir()
-    plate = CELLS / "parts" / "plates" / "plate-b.yaml"
-    (parts / plate.name).write_text(plate.read_text())
-    lines = [x for x in (CELLS / "demos" / "plates.jsonl").read_text().splitlines()]
-    demos = tmp_path / "demos.jsonl"
-    demos.write_text("\n".join(x for x in lines if json.loads(x)["part"] == "plate-b") + "\n")
+    # plate-b and plate-h cut to their first 10 holes, two demos each: what is tested is
+    # where the commands write, not the learner
+    plate = write_small_plates(parts)[0]
+    demos = parts / "demos.jsonl"
     model = tmp_path / "model.json"
     trained = runner.invoke(
         app,
