@@ -12,7 +12,7 @@ forearm) cells of those joints proven clear of a field once, with the margin gro
 the link moves within the cell, so that states there need no triangle; a cell not clear keeps
 the triangle that last hit in it, tried first, and once a state there needs the triangles, the
 list of those that could come within the margin anywhere in the cell (the state tests those,
-not the tree). The tests that found the latest colliding states' voxel hits (four) are tried
+not the tree). The tests that found the latest colliding states' voxel hits (eight) are tried
 before anything else, each on its own link's pose, before the robot is posed; then the link
 that hit before the others (a batch or a motion's states mostly collide where one before did).
 Robot links with collision spheres (robots.spheres: their union holds the link) try them

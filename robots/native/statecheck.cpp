@@ -62,7 +62,7 @@ constexpr size_t kCellLimit = 1 << 18;
 constexpr size_t kListLimit = 1 << 22;
 // Voxel tests that found the latest colliding states, kept to try before the next state is
 // posed (Checker::recent_hits).
-constexpr size_t kRecent = 4;
+constexpr size_t kRecent = 8;
 
 // The ray p + t·d (t > 0) against a triangle (Möller–Trumbore): 0 if it misses, else +1
 // where it leaves through the triangle's front (d along the normal), -1 where it enters.
@@ -77,6 +77,13 @@ int ray_winding(const Vec3& p, const Vec3& d, const Vec3& a, const Vec3& b, cons
   double w = d.dot(q) / det;
   if (w < 0 || u + w > 1 || e2.dot(q) / det <= 0) return 0;
   return det < 0 ? 1 : -1;
+}
+
+// The index of the voxel at ``f`` voxels from a grid's origin along an axis of ``n``, clamped
+// to the grid: the floor of f clamped to [0, n - 1], by a cast of f clamped first (a cast is
+// the floor of a positive number; std::floor is a dozen instructions without SSE4.1).
+inline int cell_index(double f, int n) {
+  return static_cast<int>(std::clamp(f, 0.0, static_cast<double>(n - 1)));
 }
 
 // r·x + t written out: Eigen makes the product of a 3×3 and a vector a call at -O2, and
@@ -416,8 +423,7 @@ struct Eighths {
   // obstacle voxel, by the bounds.
   bool ball_clear(const Vec3& c, double r, double pad) const {
     int i[3], n[3] = {nx, ny, nz};
-    for (int k = 0; k < 3; ++k)
-      i[k] = std::clamp(static_cast<int>(std::floor((c[k] - origin[k]) * inv)), 0, n[k] - 1);
+    for (int k = 0; k < 3; ++k) i[k] = cell_index((c[k] - origin[k]) * inv, n[k]);
     return steps[(static_cast<size_t>(i[0]) * ny + i[1]) * nz + i[2]] * eighth > r + pad;
   }
 };
@@ -447,8 +453,7 @@ struct Voxels {
 
   double bound(const Vec3& p) const {
     int i[3], n[3] = {nx, ny, nz};
-    for (int k = 0; k < 3; ++k)
-      i[k] = std::clamp(static_cast<int>(std::floor((p[k] - origin[k]) * inv)), 0, n[k] - 1);
+    for (int k = 0; k < 3; ++k) i[k] = cell_index((p[k] - origin[k]) * inv, n[k]);
     return distances[at(i[0], i[1], i[2])];
   }
 
@@ -461,9 +466,9 @@ struct Voxels {
   // The voxel index range [a, b) a world box [lo, hi] overlaps; false when empty.
   bool range(const Vec3& lo, const Vec3& hi, int a[3], int b[3]) const {
     int n[3] = {nx, ny, nz};
-    for (int i = 0; i < 3; ++i) {
-      a[i] = std::clamp(static_cast<int>(std::floor((lo[i] - origin[i]) * inv)), 0, n[i]);
-      b[i] = std::clamp(static_cast<int>(std::floor((hi[i] - origin[i]) * inv)) + 1, 0, n[i]);
+    for (int i = 0; i < 3; ++i) {  // clamped before the cast, which then is the floor
+      a[i] = static_cast<int>(std::clamp((lo[i] - origin[i]) * inv, 0.0, double(n[i])));
+      b[i] = static_cast<int>(std::clamp((hi[i] - origin[i]) * inv + 1, 0.0, double(n[i])));
       if (b[i] <= a[i]) return false;
     }
     return true;
@@ -508,9 +513,9 @@ struct Voxels {
   bool contains(const Vec3& p) const {
     int i[3], n[3] = {nx, ny, nz};
     for (int k = 0; k < 3; ++k) {
-      double f = std::floor((p[k] - origin[k]) * inv);
-      if (f < 0 || f >= n[k]) return false;
-      i[k] = static_cast<int>(f);
+      double f = (p[k] - origin[k]) * inv;
+      if (!(f >= 0 && f < n[k])) return false;
+      i[k] = static_cast<int>(f);  // the floor, f being positive
     }
     return mask[(static_cast<size_t>(i[0]) * ny + i[1]) * nz + i[2]];
   }
