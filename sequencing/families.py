@@ -141,21 +141,24 @@ def _fit_fold(d: _Data, train: list[str], held: list[str], keys: bool) -> _Fold:
         evidence = d.evidence(train, d.plan_cols)
         plan = fit_l1(evidence, sel.strength, sel.scale[d.plan_cols], start_w[: len(d.plan_cols)])
     starts = [d.start.fit_at(train, i) for i in range(d.start.choices)]
-    ranker = _ranker_text([sel.data[k].columns(d.rank_cols) for k in train], keys)
+    ranker = _ranker_text([sel.data[k].columns(d.rank_cols) for k in train], keys, d.rank_names)
     return _Fold(held, d.full(d.step_cols, steps), d.full(d.plan_cols, plan), starts, ranker)
 
 
-def _ranker_text(data: Sequence[Choices], keys: bool) -> str | None:
-    from sequencing.ranker import fit_ranker
+def _ranker_text(data: Sequence[Choices], keys: bool, names: Sequence[str]) -> str | None:
+    """The ranker over the columns `names` (its keys prefer those over the part's frame)."""
+    from sequencing.ranker import fit_ranker, frame_columns
 
-    return fit_ranker(data, keys=keys) if sum(c.steps for c in data) else None
+    if not sum(c.steps for c in data):
+        return None
+    return fit_ranker(data, keys=keys, frame=frame_columns(names))
 
 
-def _keys_first(data: Sequence[Choices]) -> bool:
+def _keys_first(data: Sequence[Choices], names: Sequence[str]) -> bool:
     """Whether the ranker's keys go first (`ranker.keys_help`) on every part's steps."""
-    from sequencing.ranker import keys_help
+    from sequencing.ranker import frame_columns, keys_help
 
-    return keys_help(data) if sum(c.steps for c in data) else True
+    return keys_help(data, frame=frame_columns(names)) if sum(c.steps for c in data) else True
 
 
 def _demos_of(key: str, demos: Mapping[str, np.ndarray]) -> tuple[str, np.ndarray]:
@@ -219,7 +222,7 @@ def choose_family(
         return lambda f: progress("fold", offset + f + 1, 2 * len(split)) if progress else None
 
     all_data = [c.columns(d.rank_cols) for c in selection.data.values()]
-    keys_first = _keys_first(all_data) if split else True
+    keys_first = _keys_first(all_data, d.rank_names) if split else True
     # the folds on the job's cores (`threads.fold_map`): each reads the shared data only
     fitted = fold_map(
         lambda held: _fit_fold(d, [k for k in keys if k not in held], held, keys_first),
@@ -260,7 +263,7 @@ def choose_family(
         chosen = max(TIE_ORDER, key=lambda n: (accuracy[n], -TIE_ORDER.index(n)))
     ranker = None
     if chosen == RANKER:
-        text = _ranker_text(all_data, keys_first)
+        text = _ranker_text(all_data, keys_first, d.rank_names)
         history = [n for n in d.rank_names if n in HISTORY_NAMES]
         ranker = {"model": text, "features": list(d.rank_spec.names), "history": history}
     plan_w = {sel.layout[i]: sel.weights.get(sel.layout[i], 0.0) for i in d.plan_cols}

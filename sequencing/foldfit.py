@@ -57,7 +57,7 @@ def _start(
 def _ranker(
     record: Mapping[str, Any], shown: Sequence[TaskSet], demos: Mapping[str, np.ndarray]
 ) -> dict[str, Any] | None:
-    from sequencing.ranker import fit_ranker, load_ranker  # lightgbm: where a ranker is fitted
+    from sequencing.ranker import fit_ranker, frame_columns, load_ranker  # lightgbm: fits
 
     spec = FeatureSpec(tuple(record["features"]))
     steps = demo_choices(shown, dict(demos), spec, tuple(record["history"]))
@@ -65,4 +65,5 @@ def _ranker(
     if not sum(c.steps for c in data):
         return None
     keys = bool(load_ranker(record["model"]).keys)  # training's choice, as its folds take it
-    return {**record, "model": fit_ranker(data, keys=keys)}
+    names = (*spec.layout, *record["history"])  # the columns of `data`, as training's
+    return {**record, "model": fit_ranker(data, keys=keys, frame=frame_columns(names))}

@@ -11,7 +11,11 @@ band first also overrides the nearness within it). So the ranker has two parts:
   within `tolerance` × the step's range of the best on the first key stay, then the best of
   those on the second, and so on (`Key`). They are fitted greedily by the expected share of
   demo steps whose task is picked (a pick among t tied candidates counts 1/t), the first two
-  together (a band that only the second key resolves scores nothing alone).
+  together (a band that only the second key resolves scores nothing alone). Keys equally
+  right: one over the part's own frame (`frame_columns`: x, y, along the bounding box's
+  sides) before one that happens to fit as well, as people break a tie from a datum (a
+  mirror-symmetric pair of tasks the other keys tie is told apart by x, not by a height
+  that one noisy demo step favours).
 - *Trees*: LightGBM's LambdaRank over the candidate columns and the share of tasks done (each
   demo step a query whose one relevant item is the task done) ranks what the keys leave tied.
 
@@ -60,6 +64,25 @@ KEEP = 0.8  # a first key must keep the task done among its top at this share of
 FIRST_KEYS = 24  # first keys tried in pairs (of those that KEEP, the ones picking most alone)
 EPS = 1e-9
 LEVEL = 1e3  # a score step per key passed: far above any tree score
+FRAME_QUANTITIES = ("@x", "@y")  # columns over these measure from the part's own frame
+FRAME_BASES = ("attr", "rank", "frontier_rank")  # ... those that grade the candidates by it
+FRAME_HISTORY = ("long_rank", "short_rank", "d_long", "d_short")
+
+
+def frame_columns(names: Sequence[str]) -> np.ndarray:
+    """(columns,) which named columns grade a step's candidates by where they lie in the
+    part's own frame: its x or y (`rank:@x`, `attr:@y`; not `first:@x`, which grades the
+    first step only, nor a change from the last task) and their positions and moves along
+    the bounding box's sides (history features); the keys prefer them among keys equally
+    right."""
+    return np.array(
+        [
+            n in FRAME_HISTORY
+            or (n.partition(":")[0] in FRAME_BASES and n.partition(":")[2] in FRAME_QUANTITIES)
+            for n in names
+        ],
+        bool,
+    )
 
 
 @dataclass(frozen=True)
@@ -154,10 +177,21 @@ class _Steps:
         return (picked / np.maximum(size, 1.0)).mean(axis=0)
 
 
-def fit_keys(data: Sequence[Choices]) -> tuple[Key, ...]:
-    """The priority keys (module doc) over the steps of `data`."""
+def _best(hits: np.ndarray, frame: np.ndarray) -> int:
+    """The key with the most hits; among those within EPS of it, the first over the frame."""
+    tied = hits >= hits.max() - EPS
+    return int(np.argmax(tied & frame)) if (tied & frame).any() else int(np.argmax(hits))
+
+
+def fit_keys(data: Sequence[Choices], frame: np.ndarray | None = None) -> tuple[Key, ...]:
+    """The priority keys (module doc) over the steps of `data`; `frame` (columns,) the
+    columns over the part's own frame (`frame_columns`; None: none preferred)."""
     steps = _Steps.of(data)
     columns = data[0].x.shape[1]
+    over_frame = np.zeros(columns, bool) if frame is None else np.asarray(frame, bool)
+    if over_frame.shape != (columns,):
+        raise ValueError(f"frame marks {over_frame.shape} columns, the steps have {columns}")
+    is_frame = over_frame[steps.keys % (2 * columns) % columns]
     every = np.arange(steps.values.shape[1])
     all_rows = np.ones(len(steps.values), dtype=bool)
     first = steps.narrow(all_rows, every)
@@ -165,11 +199,11 @@ def fit_keys(data: Sequence[Choices]) -> tuple[Key, ...]:
     single = steps.hits(first)
     kept = np.flatnonzero(keep >= KEEP)  # of those, the ones that narrow the most
     tried = [int(k) for k in kept[np.argsort(-single[kept], kind="stable")][:FIRST_KEYS]]
-    best_hits, chosen = float(single.max()), [int(np.argmax(single))]
+    best_hits, chosen = float(single.max()), [_best(single, is_frame)]
     for k1 in tried:
         pair = steps.hits_within(first[:, k1])
         if pair.max() > best_hits + EPS:
-            best_hits, chosen = float(pair.max()), [k1, int(np.argmax(pair))]
+            best_hits, chosen = float(pair.max()), [k1, _best(pair, is_frame)]
     current = all_rows
     for k in chosen:
         current = steps.narrow(current, np.array([k]))[:, 0]
@@ -178,7 +212,7 @@ def fit_keys(data: Sequence[Choices]) -> tuple[Key, ...]:
         if more.max() <= best_hits + 0.5 / len(steps.chosen):  # not half a step better
             break
         best_hits = float(more.max())
-        chosen.append(int(np.argmax(more)))
+        chosen.append(_best(more, is_frame))
         current = steps.narrow(current, np.array(chosen[-1:]))[:, 0]
     return tuple(steps.key(k, columns) for k in chosen)
 
@@ -228,9 +262,12 @@ def _next_task_hits(ranker: Ranker, data: Sequence[Choices]) -> float:
     return hits
 
 
-def keys_help(data: Sequence[Choices], rounds: int = ROUNDS) -> bool:
+def keys_help(
+    data: Sequence[Choices], rounds: int = ROUNDS, frame: np.ndarray | None = None
+) -> bool:
     """Whether keys then trees pick more held-out demo steps than the trees alone, leaving
-    out one part at a time (three folds at most); with fewer than two parts, yes."""
+    out one part at a time (three folds at most); with fewer than two parts, yes. `frame`:
+    as `fit_keys`."""
     parts = sorted({c.part_id for c in data if c.steps})
     if len(parts) < 2:
         return True
@@ -240,20 +277,26 @@ def keys_help(data: Sequence[Choices], rounds: int = ROUNDS) -> bool:
         train = [c for c in data if c.part_id not in held and c.steps]
         test = [c for c in data if c.part_id in held]
         booster = _booster(train, rounds)
-        with_keys = _next_task_hits(Ranker(fit_keys(train), booster), test)
+        with_keys = _next_task_hits(Ranker(fit_keys(train, frame), booster), test)
         return with_keys, _next_task_hits(Ranker((), booster), test)
 
     hits = fold_map(fold, folds)  # on this thread within a family fold's (`threads`)
     return sum(h[0] for h in hits) >= sum(h[1] for h in hits)
 
 
-def fit_ranker(data: Sequence[Choices], rounds: int = ROUNDS, keys: bool | None = None) -> str:
+def fit_ranker(
+    data: Sequence[Choices],
+    rounds: int = ROUNDS,
+    keys: bool | None = None,
+    frame: np.ndarray | None = None,
+) -> str:
     """The ranker (module doc) over the steps of `data` (columns: theirs, then progress for
     the trees), as JSON text holding the keys and LightGBM's model text (what the model file
-    keeps). `keys`: whether keys go first, as `keys_help` chose (None: chosen on `data`)."""
+    keeps). `keys`: whether keys go first, as `keys_help` chose (None: chosen on `data`);
+    `frame`: as `fit_keys`."""
     if keys is None:
-        keys = keys_help(data, rounds)
-    fitted = fit_keys(data) if keys else ()
+        keys = keys_help(data, rounds, frame)
+    fitted = fit_keys(data, frame) if keys else ()
     booster = _booster(data, rounds)
     return json.dumps(
         {
