@@ -6,9 +6,9 @@ bench_rules.py: its families, its rules from sequencing.simulate.rules, which th
 never imports): train the model on its 6 training parts × 1 noiseless rule demo with the
 defaults (`sequencing.train`: features, family and start model chosen). Then the engineer
 reviews the benchmark's held-out parts: question k is about held-out part k mod H, the
-model's own order of the part and another of its diverse proposals, chosen by BALD (active)
-or uniformly (random), not a pair an earlier answer compared (`questions.ask`, as the review
-page asks). The model at 0 is the trained one refitted without answers (its orders
+model's own order of the part and another of its diverse proposals, chosen by the expected
+tasks put in place, BALD on ties (active), or uniformly (random), not a pair an earlier
+answer compared (`questions.ask`, as the review page asks). The model at 0 is the trained one refitted without answers (its orders
 unchanged: what a refit stores for questions, a ranker's correction prior or a step model's
 posterior, training does not store yet).
 The expert is the rule demonstrator itself: of the two orders it prefers the one nearer its
