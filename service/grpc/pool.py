@@ -349,14 +349,20 @@ def _ready(worker: _Worker, timeout: float) -> bool:
         return False
 
 
-def _check(deadline: float | None, is_active: Callable[[], bool]) -> None:
-    """Raise Abandoned when the caller is gone: "deadline" when its deadline passed (gRPC
-    then also marks the call inactive), "cancelled" when it went away before."""
+def gone_reason(deadline: float | None) -> str:
+    """Why a caller known to be gone went: "deadline" when its deadline has passed (within
+    gRPC's slack), "cancelled" when it went away before."""
     past = deadline is not None and time.monotonic() >= deadline - DEADLINE_SLACK
+    return "deadline" if past else "cancelled"
+
+
+def _check(deadline: float | None, is_active: Callable[[], bool]) -> None:
+    """Raise Abandoned when the caller is gone (gRPC also marks a call past its deadline
+    inactive)."""
     if deadline is not None and time.monotonic() >= deadline:
         raise Abandoned("deadline")
     if not is_active():
-        raise Abandoned("deadline" if past else "cancelled")
+        raise Abandoned(gone_reason(deadline))
 
 
 def _serve(conn: Connection, workers: int, environ: dict[str, str]) -> None:

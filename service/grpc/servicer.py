@@ -18,7 +18,7 @@ from grpc_status import rpc_status
 from service.grpc.errors import MAX_MESSAGE_CHARS, STATUS, bad_request, shortened
 from service.grpc.gen import planner_pb2 as pb
 from service.grpc.operations import OperationError, OperationManager
-from service.grpc.pool import Abandoned, JobFailed, PoolFull, WorkerPool
+from service.grpc.pool import Abandoned, JobFailed, PoolFull, WorkerPool, gone_reason
 
 log = logging.getLogger("cellseq.grpc")
 SERVICE = pb.DESCRIPTOR.services_by_name["PlannerService"].full_name
@@ -110,11 +110,11 @@ class Planner:
             outcome, detail = grpc.StatusCode.RESOURCE_EXHAUSTED, str(e)
             context.abort_with_status(_retry_later(detail, e.retry_after))
         except Abandoned as e:
-            if e.reason == "deadline":
-                outcome, detail = grpc.StatusCode.DEADLINE_EXCEEDED, "deadline exceeded"
-            else:
-                outcome, detail = grpc.StatusCode.CANCELLED, "cancelled by the client"
+            outcome, detail = _gone(e.reason)
             context.abort(outcome, detail)
+        except GeneratorExit:  # gRPC dropped the stream while a message waited: caller gone
+            outcome, detail = _gone(gone_reason(deadline))
+            raise
         except JobFailed as e:
             outcome, detail = STATUS[e.code], str(e)
             if e.violations:
@@ -183,6 +183,13 @@ class Operations:
             m.delete(request.name)
             return empty_pb2.Empty()
         return m.list(request)
+
+
+def _gone(reason: str) -> tuple[grpc.StatusCode, str]:
+    """The status a caller that went away saw, and its log detail, by the pool's reason."""
+    if reason == "deadline":
+        return grpc.StatusCode.DEADLINE_EXCEEDED, "deadline exceeded"
+    return grpc.StatusCode.CANCELLED, "cancelled by the client"
 
 
 def _abort(context: grpc.ServicerContext, error: OperationError) -> None:
