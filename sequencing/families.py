@@ -33,7 +33,7 @@ from sequencing.history import HISTORY_NAMES
 from sequencing.metrics import position_accuracy
 from sequencing.quantities import TOOL_PREFIX
 from sequencing.selection import Selection, fit_l1, one_standard_error
-from sequencing.start import StartData, start_task
+from sequencing.start import StartData, StartWeights, start_task
 from sequencing.tasks import TaskSet
 from sequencing.threads import fold_map
 
@@ -46,7 +46,7 @@ class _Fold:
     held: list[str]
     steps: np.ndarray  # (F,) over the selection's layout
     plan: np.ndarray
-    start: list[np.ndarray]  # along the start path
+    start: list[StartWeights]  # along the start path
     ranker: str | None
 
 
@@ -115,7 +115,7 @@ class _Data:
             self._compiled[part_id] = compile_part(self.parts[part_id], self.rank_spec)
         return self._compiled[part_id]
 
-    def start_record(self, w: np.ndarray) -> dict[str, Any] | None:
+    def start_record(self, w: StartWeights) -> dict[str, Any] | None:
         return self.start.record(w, 0, ())
 
     def chosen(self, part_id: str) -> Any:

@@ -46,7 +46,7 @@ def _start(
         w = data.fit_list(keys)
     else:
         w = data.fit(keys, float(record["strength"]))
-    weights = {n: float(v) for n, v in zip(data.names, w, strict=True) if v}
+    weights = {n: float(v) for n, v in zip(data.names, w.weights, strict=True) if v}
     if not weights:
         return None
     bounds = {n: b for n, b in w.bounds.items() if n in weights}  # the refit's, not training's

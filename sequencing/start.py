@@ -29,6 +29,7 @@ holds either the same way, with the bounds beside the weights (`StartWeights`).
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -57,24 +58,23 @@ BAND_SHARE = 0.2  # a quantity's band at an extreme: this share of the allowed t
 BAND_PITCHES = 0.5  # a side's band at an extreme: this many pitches (a row, not the next)
 
 
-class StartWeights(np.ndarray):
-    """(S,) start model weights over `start_names`, with the bound of each bounded column
-    they weigh (`bounds`, by column name): a plain array is weights without bounds."""
+@dataclass(frozen=True, eq=False)
+class StartWeights:
+    """A fitted start model: (S,) weights over `start_names` and the bound of each bounded
+    column they weigh (`bounds`, by column name). A plain value, not an ndarray subclass: the
+    bounds cannot be dropped by numpy arithmetic, and it pickles as its two fields. No ``==``:
+    arrays compare elementwise (compare `weights` and `bounds`)."""
 
-    bounds: dict[str, float]
+    weights: np.ndarray
+    bounds: Mapping[str, float] = field(default_factory=dict)
 
-    @classmethod
-    def of(cls, w: np.ndarray, bounds: Mapping[str, float]) -> StartWeights:
-        out = np.asarray(w, dtype=np.float64).view(cls)
-        out.bounds = dict(bounds)
-        return out
-
-    def __array_finalize__(self, obj: Any) -> None:
-        self.bounds = dict(getattr(obj, "bounds", {}))
-
-
-def _bounds(w: np.ndarray) -> dict[str, float]:
-    return dict(getattr(w, "bounds", {}))
+    def __post_init__(self) -> None:
+        w = np.array(self.weights, dtype=np.float64)  # a copy: the caller's array stays its own
+        if w.ndim != 1:
+            raise ValueError(f"start weights: expected one weight a column, got shape {w.shape}")
+        w.flags.writeable = False
+        object.__setattr__(self, "weights", w)
+        object.__setattr__(self, "bounds", {n: float(b) for n, b in self.bounds.items()})
 
 
 def start_names(first: Sequence[str]) -> tuple[str, ...]:
@@ -227,7 +227,7 @@ class StartData:
         weighing of many that fits a fold more)."""
         return len(self.path) + 1
 
-    def fit_at(self, keys: Sequence[str], i: int) -> np.ndarray:
+    def fit_at(self, keys: Sequence[str], i: int) -> StartWeights:
         """The i-th start model (`choices`) fitted on the first steps of `keys`."""
         return self.fit_list(keys) if i == 0 else self.fit(keys, float(self.path[i - 1]))
 
@@ -250,7 +250,7 @@ class StartData:
             top = second >= second.max(axis=0) - TIE
             hits += (top[chosen] / top.sum(axis=0)).sum(axis=0)
         if not hits.any():
-            return StartWeights.of(w, {})
+            return StartWeights(w)
         best = float(hits.max())
         hits[np.diag_indices_from(hits)] += TIE  # a single key on a tie
         # lists equally right: those with a datum of the part (one people measure from)
@@ -269,7 +269,7 @@ class StartData:
         for k, size in ((k1, 1.0), (k2, SECOND_KEY)):
             if size == 1.0 or k2 != k1:
                 w[k % s] += size * (1.0 if k < s else -1.0)
-        return StartWeights.of(w, {})
+        return StartWeights(w)
 
     def _datums(self) -> np.ndarray:
         """(2S,) the signed columns that measure from a datum of the part's bounding box: the
@@ -338,7 +338,7 @@ class StartData:
         w[i] = 1.0
         k = int(second_cols[c2])
         w[k % len(self.names)] += SECOND_KEY * (1.0 if k < len(self.names) else -1.0)
-        return StartWeights.of(w, {self.names[i]: bound})
+        return StartWeights(w, {self.names[i]: bound})
 
     def count(self, keys: Sequence[str]) -> int:
         return sum(self.steps[k].steps for k in keys)
@@ -347,37 +347,34 @@ class StartData:
         """(S,) weights on the first steps of `keys` at an L1 strength (no bounded columns:
         their columns are 0 here, so the path leaves them out)."""
         if not self.count(keys):
-            return StartWeights.of(np.zeros(len(self.names)), {})
+            return StartWeights(np.zeros(len(self.names)))
         evidence = Evidence([self.steps[k] for k in keys])
-        return StartWeights.of(
-            fit_l1(evidence, strength, self.scale, np.zeros(len(self.names))), {}
-        )
+        return StartWeights(fit_l1(evidence, strength, self.scale, np.zeros(len(self.names))))
 
-    def hits(self, keys: Sequence[str], w: np.ndarray) -> tuple[float, int]:
+    def hits(self, keys: Sequence[str], w: StartWeights) -> tuple[float, int]:
         """(first tasks right, first steps) of weights on the parts `keys`; a first task
         tied with others at the top counts as the chance of picking it among them (all
         weights zero is a guess, not a hit)."""
         right, count = 0.0, 0
-        bounds = _bounds(w)
         for k in keys:
             x, chosen = self.blocks[k]
             if not len(chosen):
                 continue
-            scores = bounded_columns(x, self.names, bounds) @ np.asarray(w)
+            scores = bounded_columns(x, self.names, w.bounds) @ w.weights
             top = scores >= scores.max() - SCORE_TIE
             right += float((top[chosen] / int(top.sum())).sum())
             count += len(chosen)
         return right, count
 
-    def record(self, w: np.ndarray, chosen: int, cv: Sequence[float]) -> dict[str, Any] | None:
+    def record(self, w: StartWeights, chosen: int, cv: Sequence[float]) -> dict[str, Any] | None:
         """training.decoding.start: the nonzero weights, what they are built from, the bounds
         of the bounded columns they weigh, which of the `choices` they are and the CV of each
         (the list's, then the path's)."""
-        weights = {n: float(v) for n, v in zip(self.names, w, strict=True) if v}
+        weights = {n: float(v) for n, v in zip(self.names, w.weights, strict=True) if v}
         if not weights:
             return None
         on_path = chosen > 0
-        bounds = {n: b for n, b in _bounds(w).items() if n in weights}
+        bounds = {n: b for n, b in w.bounds.items() if n in weights}
         return {
             "first": list(self.first),
             "weights": weights,

@@ -194,7 +194,7 @@ def test_a_version_1_model_file_still_loads_and_an_unknown_version_is_named(serp
 
 
 def test_the_start_decision_list_takes_the_first_key_and_breaks_its_ties_with_the_second():
-    from sequencing.start import SECOND_KEY, StartData
+    from sequencing.start import SECOND_KEY, StartData, StartWeights
 
     rng = np.random.default_rng(3)
     parts, demos = [], {}
@@ -208,15 +208,15 @@ def test_the_start_decision_list_takes_the_first_key_and_breaks_its_ties_with_th
     data = StartData(parts, demos, list(demos), ["band", "depth"])
     assert data.choices == len(data.path) + 1
     w = data.fit_list(list(demos))
-    np.testing.assert_array_equal(data.fit_at(list(demos), 0), w)  # the list comes first
-    keys = {n: v for n, v in zip(data.names, w, strict=True) if v}
+    np.testing.assert_array_equal(data.fit_at(list(demos), 0).weights, w.weights)  # list first
+    keys = {n: v for n, v in zip(data.names, w.weights, strict=True) if v}
     assert data.hits(list(demos), w) == (4.0, 4)
     assert len(keys) == 2 and sorted(map(abs, keys.values())) == [SECOND_KEY, 1.0], keys
     record = data.record(w, 0, [0.0] * data.choices)
     assert record["kind"] == "decision list"
     assert [start_task(record, ts) for ts in parts] == [int(demos[t.part_id][0, 0]) for t in parts]
     # all weights zero ties every task: a guess, counted as the chance of it
-    right, count = data.hits(list(demos), np.zeros(len(data.names)))
+    right, count = data.hits(list(demos), StartWeights(np.zeros(len(data.names))))
     assert count == 4 and right == pytest.approx(sum(1 / ts.n for ts in parts))
 
 

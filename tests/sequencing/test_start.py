@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from sequencing import TaskSet
-from sequencing.start import SECOND_KEY, StartData, sides, start_names, start_task
+from sequencing.start import SECOND_KEY, StartData, StartWeights, sides, start_names, start_task
 
 
 def _holes(part_id: str, xy: np.ndarray) -> TaskSet:
@@ -117,7 +117,7 @@ def test_a_lists_second_key_tells_tasks_a_hair_apart_and_is_the_value_not_its_ex
     data = StartData(parts, demos, list(demos), ["band", "@centre"])
     w = data.fit_list(list(demos))
     assert data.hits(list(demos), w) == (4.0, 4)
-    keys = {n: float(v) for n, v in zip(data.names, w, strict=True) if v}
+    keys = {n: float(v) for n, v in zip(data.names, w.weights, strict=True) if v}
     assert len(keys) == 2 and keys["first:@centre"] == -SECOND_KEY, keys
     record = data.record(w, 0, [0.0] * data.choices)
     held = _ring_part("held", rng, "ring")
@@ -150,7 +150,7 @@ def test_a_bounded_first_key_learns_the_demos_bound_and_the_nearest_the_centre_w
     keys = list(demos)
     w = data.fit_list(keys)
     assert data.hits(keys, w) == (6.0, 6)
-    weights = {n: float(v) for n, v in zip(data.names, w, strict=True) if v}
+    weights = {n: float(v) for n, v in zip(data.names, w.weights, strict=True) if v}
     assert weights == {"atmost:open": 1.0, "first:@centre": -SECOND_KEY}, weights
     # the bound is a demo's own first-task value, the loosest that fits them all
     assert w.bounds["atmost:open"] == max(ts.attributes["open"][f] for ts, f in made)
@@ -159,7 +159,7 @@ def test_a_bounded_first_key_learns_the_demos_bound_and_the_nearest_the_centre_w
     for name in ("bottom:open", "first:@centre"):
         v = np.zeros(len(plain.names))
         v[plain.names.index(name)] = -1.0 if name.startswith("first:") else 1.0
-        assert plain.hits(keys, v)[0] < 6
+        assert plain.hits(keys, StartWeights(v))[0] < 6
     record = data.record(w, 0, [0.0] * data.choices)
     assert record is not None and record["bounds"] == w.bounds
     held = [_open_part(f"h{k}", rng) for k in range(8)]
@@ -198,3 +198,87 @@ def test_a_folds_refit_of_a_bounded_list_fits_its_own_bound():
     bound = max(ts.attributes["open"][f] for ts, f in made[:3])
     assert refit["start"]["bounds"] == {"atmost:open": bound} != record["bounds"]
     assert [start_task(refit["start"], ts) for ts in few] == [f for _, f in made[:3]]
+
+
+# training.decoding.start as the code before `StartWeights` became a dataclass wrote it (the
+# ndarray subclass, commit f580875), for `_open_part`'s six parts of default_rng(11): a
+# decision list with a bound, in a model file of format_version 2 (`Model.save`'s indent)
+OLD_START_RECORD = """{
+  "first": [
+    "first:open",
+    "first:@centre"
+  ],
+  "weights": {
+    "atmost:open": 1.0,
+    "first:@centre": -1e-06
+  },
+  "bounds": {
+    "atmost:open": 0.3722558832875904
+  },
+  "kind": "decision list",
+  "strength": 0.0,
+  "path": [
+    1.2998673672393635,
+    0.3750637056816174,
+    0.10822087457921604,
+    0.03122604911452627,
+    0.009009963623876216,
+    0.0025997347344787268
+  ],
+  "cv_first_task": [
+    0.0,
+    0.0,
+    0.0,
+    0.0,
+    0.0,
+    0.0,
+    0.0
+  ]
+}"""
+
+
+def test_a_model_file_written_before_start_weights_were_a_dataclass_loads_and_starts_the_same(
+    tmp_path,
+):
+    import json
+
+    from sequencing.model import Model
+
+    rng = np.random.default_rng(11)
+    made = [_open_part(f"o{k}", rng) for k in range(6)]
+    file = tmp_path / "old.json"
+    model = Model.linear({"travel": 1.0}).to_dict()
+    model["training"] = {"decoding": {"policy": "plan", "start": json.loads(OLD_START_RECORD)}}
+    file.write_text(json.dumps(model, indent=2) + "\n")
+    loaded = Model.load(file).training["decoding"]["start"]
+    assert [start_task(loaded, ts) for ts, _ in made] == [f for _, f in made]
+    # the same demos fitted now write the same record: the fields the weights and bounds
+    # make byte for byte, in the same order (the path's strengths are the L1 path's numbers,
+    # not this module's: close, to the last bits a machine's BLAS may round differently)
+    demos = {ts.part_id: np.array([[first]]) for ts, first in made}
+    data = StartData([ts for ts, _ in made], demos, list(demos), ["open", "@centre"])
+    record = data.record(data.fit_list(list(demos)), 0, [0.0] * data.choices)
+    assert record is not None and list(record) == list(loaded)
+    exact = ("first", "weights", "bounds", "kind", "strength", "cv_first_task")
+    assert json.dumps({k: record[k] for k in exact}, indent=2) == json.dumps(
+        {k: loaded[k] for k in exact}, indent=2
+    )
+    np.testing.assert_allclose(record["path"], loaded["path"], rtol=1e-12)
+
+
+def test_start_weights_keep_their_bounds_through_a_pickle_and_do_not_share_the_callers_array():
+    import pickle
+
+    import pytest
+
+    w = np.array([1.0, 0.0, -1e-6])
+    fitted = StartWeights(w, {"atmost:open": 0.25})
+    w[0] = 5.0  # the caller's array, not the model's
+    again = pickle.loads(pickle.dumps(fitted))
+    np.testing.assert_array_equal(again.weights, [1.0, 0.0, -1e-6])
+    assert again.bounds == {"atmost:open": 0.25}
+    assert StartWeights(np.zeros(2)).bounds == {}
+    with pytest.raises(ValueError, match="read-only"):
+        fitted.weights[0] = 2.0
+    with pytest.raises(ValueError, match="one weight a column"):
+        StartWeights(np.zeros((2, 2)))
