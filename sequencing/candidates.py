@@ -22,7 +22,7 @@ import numpy as np
 from sequencing.quantities import GEOMETRIC, GRID_QUANTITIES, is_grid, quantity
 from sequencing.tasks import TaskSet
 
-QUANTITY_FAMILIES = ("attr", "attr_change", "rank", "first")
+QUANTITY_FAMILIES = ("attr", "attr_change", "rank", "first", "value")
 ADJACENCY_FAMILIES = ("frontier_rank",)
 ATTRIBUTE_FAMILIES = (
     "vs_done_mean",

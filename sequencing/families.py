@@ -146,19 +146,22 @@ def _fit_fold(d: _Data, train: list[str], held: list[str], keys: bool) -> _Fold:
 
 
 def _ranker_text(data: Sequence[Choices], keys: bool, names: Sequence[str]) -> str | None:
-    """The ranker over the columns `names` (its keys prefer those over the part's frame)."""
-    from sequencing.ranker import fit_ranker, frame_columns
+    """The ranker over the columns `names` (its keys prefer those over the part's frame, and
+    band the quantities' own values)."""
+    from sequencing.ranker import band_columns, fit_ranker, frame_columns
 
     if not sum(c.steps for c in data):
         return None
-    return fit_ranker(data, keys=keys, frame=frame_columns(names))
+    return fit_ranker(data, keys=keys, frame=frame_columns(names), bands=band_columns(names))
 
 
 def _keys_first(data: Sequence[Choices], names: Sequence[str]) -> bool:
     """Whether the ranker's keys go first (`ranker.keys_help`) on every part's steps."""
-    from sequencing.ranker import frame_columns, keys_help
+    from sequencing.ranker import band_columns, frame_columns, keys_help
 
-    return keys_help(data, frame=frame_columns(names)) if sum(c.steps for c in data) else True
+    if not sum(c.steps for c in data):
+        return True
+    return keys_help(data, frame=frame_columns(names), bands=band_columns(names))
 
 
 def _demos_of(key: str, demos: Mapping[str, np.ndarray]) -> tuple[str, np.ndarray]:

@@ -80,6 +80,9 @@ QUANTITY_SET_FEATURES: dict[str, str] = {
     "and touch a done task (all that may come next when none touches one, as at the first "
     "step); 0 for tasks off the frontier.",
     "first": "q_a at the first step of the order, 0 at every other step: where orders start.",
+    "value": "q_a itself at every step. Its sum is the same over every order, so a linear "
+    "MaxEnt reward cannot use it; the step model and the ranker can ('the tasks with q below "
+    "a bound first': the ranker's band keys are over these columns).",
     "nbr_mean": "mean q over a's done edge neighbours (0 when none is done).",
     "vs_done_mean": "q_a minus the mean of q over the done tasks (0 at the first step).",
     "vs_done_max": "q_a minus the largest q over the done tasks (0 at the first step).",
@@ -140,8 +143,7 @@ def is_pair_feature(name: str) -> bool:
     params += ["cat_change:<category>", "tool_early:<tool>"]
     raise FeatureError(
         f"unknown feature {name!r}; known: {known + params} "
-        "(a quantity is an attribute name or one of @x @y @z @centre @boundary @corner @outline "
-        "@degree @extreme @row @column @tool=<tool>)"
+        f"(a quantity is an attribute name or one of {' '.join(GEOMETRIC)} @tool=<tool>)"
     )
 
 
@@ -538,6 +540,8 @@ class _SetContext:
             return filled * remaining[:, None]
         if base == "first":
             return np.where(self.started, 0.0, filled)
+        if base == "value":
+            return np.repeat(filled, len(sets.n_done), axis=0)
         if base.startswith("vs_rest"):
             return np.where(present, filled - self._rest_stat(base, q), 0.0)
         col = part.spec.stat_quantities.index(arg)

@@ -57,7 +57,8 @@ def _start(
 def _ranker(
     record: Mapping[str, Any], shown: Sequence[TaskSet], demos: Mapping[str, np.ndarray]
 ) -> dict[str, Any] | None:
-    from sequencing.ranker import fit_ranker, frame_columns, load_ranker  # lightgbm: fits
+    # imported here: fitting imports lightgbm
+    from sequencing.ranker import band_columns, fit_ranker, frame_columns, load_ranker
 
     spec = FeatureSpec(tuple(record["features"]))
     steps = demo_choices(shown, dict(demos), spec, tuple(record["history"]))
@@ -66,4 +67,5 @@ def _ranker(
         return None
     keys = bool(load_ranker(record["model"]).keys)  # training's choice, as its folds take it
     names = (*spec.layout, *record["history"])  # the columns of `data`, as training's
-    return {**record, "model": fit_ranker(data, keys=keys, frame=frame_columns(names))}
+    model = fit_ranker(data, keys=keys, frame=frame_columns(names), bands=band_columns(names))
+    return {**record, "model": model}

@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -64,6 +64,9 @@ KEEP = 0.8  # a first key must keep the task done among its top at this share of
 FIRST_KEYS = 24  # first keys tried in pairs (of those that KEEP, the ones picking most alone)
 EPS = 1e-9
 LEVEL = 1e3  # a score step per key passed: far above any tree score
+MAX_CUTS = 2  # cuts of a band key: three bands, as "inside, then edges, then corners"
+CUT_CANDIDATES = 48  # cut points tried per band column: midpoints of its values, thinned
+SECOND_KEYS = 3  # a band is judged followed by the best of the keys picking most alone
 FRAME_QUANTITIES = ("@x", "@y")  # columns over these measure from the part's own frame
 FRAME_BASES = ("attr", "rank", "frontier_rank")  # ... those that grade the candidates by it
 FRAME_HISTORY = ("long_rank", "short_rank", "d_long", "d_short")
@@ -85,13 +88,29 @@ def frame_columns(names: Sequence[str]) -> np.ndarray:
     )
 
 
+def band_columns(names: Sequence[str]) -> np.ndarray:
+    """(columns,) which named columns band keys may cut: a quantity's own value at a task
+    (`value:q`), the same at every step, so that a bound on it means the same throughout."""
+    return np.array([n.partition(":")[0] == "value" for n in names], bool)
+
+
 @dataclass(frozen=True)
 class Key:
-    """Prefer high sign × column; candidates within tolerance × the step's range tie."""
+    """Prefer high sign × column; candidates within tolerance × the step's range tie. A band
+    key has cuts: it grades a candidate by how many cuts its column exceeds, so with sign -1
+    the candidates below the first cut go first, then those below the second, and so on."""
 
     column: int
     sign: float
     tolerance: float
+    cuts: tuple[float, ...] = ()
+
+    def values(self, x: np.ndarray) -> np.ndarray:
+        """sign × the key's grade of every row of x (..., columns)."""
+        v = x[..., self.column]
+        if self.cuts:
+            v = (v[..., None] > np.asarray(self.cuts)).sum(axis=-1).astype(np.float64)
+        return self.sign * v
 
 
 @dataclass(frozen=True)
@@ -110,6 +129,7 @@ class Ranker:
 class _Steps:
     """The steps of several parts' Choices stacked, over every signed column and tolerance."""
 
+    raw: np.ndarray  # (C, F) the columns themselves
     values: np.ndarray  # (C, K) sign × column of every key
     tolerance: np.ndarray  # (K,)
     span: np.ndarray  # (T, K) each step's range of each key over its candidates
@@ -117,6 +137,7 @@ class _Steps:
     starts: np.ndarray  # (T,)
     chosen: np.ndarray  # (T,) rows of the tasks done
     keys: np.ndarray  # (K,) each key's index among every signed column at every tolerance
+    bands: tuple[Key, ...] = ()  # keys past the signed columns' (`with_bands`)
 
     @classmethod
     def of(cls, data: Sequence[Choices]) -> _Steps:
@@ -140,12 +161,38 @@ class _Steps:
         column = keys % signed.shape[1]
         tolerance = np.array(TOLERANCES)[keys // signed.shape[1]]
         return cls(
-            signed[:, column], tolerance, (high - low)[:, column], step_of, starts, chosen, keys
+            x, signed[:, column], tolerance, (high - low)[:, column], step_of, starts, chosen, keys
         )
 
     def key(self, k: int, columns: int) -> Key:
+        if k >= len(self.keys):
+            return self.bands[k - len(self.keys)]
         signed = int(self.keys[k]) % (2 * columns)
         return Key(signed % columns, -1.0 if signed >= columns else 1.0, self.tolerance[k])
+
+    def with_bands(self, x: np.ndarray, bands: Sequence[Key]) -> _Steps:
+        """These steps with band keys over x's columns after the others."""
+        if not bands:
+            return self
+        v = np.stack([b.values(x) for b in bands], axis=1)
+        span = np.maximum.reduceat(v, self.starts) - np.minimum.reduceat(v, self.starts)
+        return replace(
+            self,
+            values=np.concatenate([self.values, v], axis=1),
+            tolerance=np.concatenate([self.tolerance, np.zeros(len(bands))]),
+            span=np.concatenate([self.span, span], axis=1),
+            bands=tuple(bands),
+        )
+
+    def pair_hits(self, top: np.ndarray, second: np.ndarray) -> np.ndarray:
+        """(B,) `hits` of each second key (S,) within each top (C, B): the best over them."""
+        best = np.zeros(top.shape[1])
+        for k in second:
+            v = self.values[:, k][:, None]
+            high = np.maximum.reduceat(np.where(top, v, -np.inf), self.starts)
+            low = high - self.tolerance[k] * self.span[:, k][:, None] - EPS
+            best = np.maximum(best, self.hits(top & (v >= low[self.step_of])))
+        return best
 
     def narrow(self, current: np.ndarray, keys: np.ndarray) -> np.ndarray:
         """(C, len(keys)) the candidates in `current` (C,) at the top of each key."""
@@ -183,22 +230,74 @@ def _best(hits: np.ndarray, frame: np.ndarray) -> int:
     return int(np.argmax(tied & frame)) if (tied & frame).any() else int(np.argmax(hits))
 
 
-def fit_keys(data: Sequence[Choices], frame: np.ndarray | None = None) -> tuple[Key, ...]:
+def _cut_hits(
+    steps: _Steps, second: np.ndarray, x: np.ndarray, level: np.ndarray, cuts: np.ndarray,
+    sign: float,
+) -> np.ndarray:  # fmt: skip
+    """(len(cuts),) `pair_hits` of the bands (as `Key.values`) of x (C,) over the cuts
+    counted in `level` (C,) and each one of `cuts`."""
+    grade = sign * (level[:, None] + (x[:, None] > cuts[None, :]))
+    top = grade >= np.maximum.reduceat(grade, steps.starts)[steps.step_of] - EPS
+    return steps.pair_hits(top, second)
+
+
+def _band_keys(steps: _Steps, columns: np.ndarray, single: np.ndarray) -> list[Key]:
+    """Per band column and sign, the cuts (at most MAX_CUTS, added greedily) whose bands, then
+    the best of the SECOND_KEYS keys picking most alone, pick the most demo steps; none where
+    no cut helps by half a step. A cut is a midpoint between two of the column's values: the
+    best of CUT_CANDIDATES spread over them, then the best between that one's neighbours."""
+    second = np.argsort(-single, kind="stable")[:SECOND_KEYS]
+    everything = np.ones((len(steps.raw), 1), bool)
+    floor = float(steps.pair_hits(everything, second)[0])  # the second key alone
+    out = []
+    for column in np.flatnonzero(columns):
+        x = steps.raw[:, column]
+        values = np.unique(x)
+        mids = (values[1:] + values[:-1]) / 2
+        coarse = np.unique(np.linspace(0, len(mids) - 1, CUT_CANDIDATES).round().astype(int))
+        for sign in (-1.0, 1.0):
+            cuts: list[float] = []
+            best, level = floor, np.zeros(len(x))
+            while len(cuts) < MAX_CUTS and len(mids):
+                j = int(np.argmax(_cut_hits(steps, second, x, level, mids[coarse], sign)))
+                fine = np.arange(coarse[max(j - 1, 0)], coarse[min(j + 1, len(coarse) - 1)] + 1)
+                found = _cut_hits(steps, second, x, level, mids[fine], sign)
+                if found.max() <= best + 0.5 / len(steps.chosen):
+                    break
+                b = int(fine[np.argmax(found)])
+                best, level = float(found.max()), level + (x > mids[b])
+                cuts.append(float(mids[b]))
+            if cuts:
+                out.append(Key(int(column), sign, 0.0, tuple(sorted(cuts))))
+    return out
+
+
+def fit_keys(
+    data: Sequence[Choices], frame: np.ndarray | None = None, bands: np.ndarray | None = None
+) -> tuple[Key, ...]:
     """The priority keys (module doc) over the steps of `data`; `frame` (columns,) the
-    columns over the part's own frame (`frame_columns`; None: none preferred)."""
+    columns over the part's own frame (`frame_columns`; None: none preferred); `bands`
+    (columns,) those band keys may cut (`band_columns`; None: none)."""
     steps = _Steps.of(data)
     columns = data[0].x.shape[1]
     over_frame = np.zeros(columns, bool) if frame is None else np.asarray(frame, bool)
-    if over_frame.shape != (columns,):
-        raise ValueError(f"frame marks {over_frame.shape} columns, the steps have {columns}")
-    is_frame = over_frame[steps.keys % (2 * columns) % columns]
-    every = np.arange(steps.values.shape[1])
+    band_mask = np.zeros(columns, bool) if bands is None else np.asarray(bands, bool)
+    for what, mask in (("frame", over_frame), ("bands", band_mask)):
+        if mask.shape != (columns,):
+            raise ValueError(f"{what} marks {mask.shape} columns, the steps have {columns}")
     all_rows = np.ones(len(steps.values), dtype=bool)
+    plain = steps.hits(steps.narrow(all_rows, np.arange(steps.values.shape[1])))
+    steps = steps.with_bands(steps.raw, _band_keys(steps, band_mask, plain))
+    is_frame = np.concatenate(
+        [over_frame[steps.keys % (2 * columns) % columns], np.zeros(len(steps.bands), bool)]
+    )
+    every = np.arange(steps.values.shape[1])
     first = steps.narrow(all_rows, every)
     keep = first[steps.chosen].mean(axis=0)
     single = steps.hits(first)
     kept = np.flatnonzero(keep >= KEEP)  # of those, the ones that narrow the most
     tried = [int(k) for k in kept[np.argsort(-single[kept], kind="stable")][:FIRST_KEYS]]
+    tried += [k for k in range(len(steps.keys), len(every)) if k not in tried]  # every band
     best_hits, chosen = float(single.max()), [_best(single, is_frame)]
     for k1 in tried:
         pair = steps.hits_within(first[:, k1])
@@ -221,7 +320,7 @@ def key_levels(keys: Sequence[Key], x: np.ndarray, ok: np.ndarray) -> np.ndarray
     """(M, N) how many keys each allowed candidate stays at the top of, in turn."""
     current = ok.copy()
     level = np.zeros(ok.shape)
-    allowed_values = [np.where(ok, key.sign * x[..., key.column], np.nan) for key in keys]
+    allowed_values = [np.where(ok, key.values(x), np.nan) for key in keys]
     for key, v in zip(keys, allowed_values, strict=True):
         span = np.nanmax(v, axis=1, keepdims=True) - np.nanmin(v, axis=1, keepdims=True)
         best = np.max(np.where(current, v, -np.inf), axis=1, keepdims=True)
@@ -263,11 +362,14 @@ def _next_task_hits(ranker: Ranker, data: Sequence[Choices]) -> float:
 
 
 def keys_help(
-    data: Sequence[Choices], rounds: int = ROUNDS, frame: np.ndarray | None = None
+    data: Sequence[Choices],
+    rounds: int = ROUNDS,
+    frame: np.ndarray | None = None,
+    bands: np.ndarray | None = None,
 ) -> bool:
     """Whether keys then trees pick more held-out demo steps than the trees alone, leaving
-    out one part at a time (three folds at most); with fewer than two parts, yes. `frame`:
-    as `fit_keys`."""
+    out one part at a time (three folds at most); with fewer than two parts, yes. `frame`,
+    `bands`: as `fit_keys`."""
     parts = sorted({c.part_id for c in data if c.steps})
     if len(parts) < 2:
         return True
@@ -277,7 +379,7 @@ def keys_help(
         train = [c for c in data if c.part_id not in held and c.steps]
         test = [c for c in data if c.part_id in held]
         booster = _booster(train, rounds)
-        with_keys = _next_task_hits(Ranker(fit_keys(train, frame), booster), test)
+        with_keys = _next_task_hits(Ranker(fit_keys(train, frame, bands), booster), test)
         return with_keys, _next_task_hits(Ranker((), booster), test)
 
     hits = fold_map(fold, folds)  # on this thread within a family fold's (`threads`)
@@ -289,19 +391,21 @@ def fit_ranker(
     rounds: int = ROUNDS,
     keys: bool | None = None,
     frame: np.ndarray | None = None,
+    bands: np.ndarray | None = None,
 ) -> str:
     """The ranker (module doc) over the steps of `data` (columns: theirs, then progress for
     the trees), as JSON text holding the keys and LightGBM's model text (what the model file
     keeps). `keys`: whether keys go first, as `keys_help` chose (None: chosen on `data`);
-    `frame`: as `fit_keys`."""
+    `frame`, `bands`: as `fit_keys`."""
     if keys is None:
-        keys = keys_help(data, rounds, frame)
-    fitted = fit_keys(data, frame) if keys else ()
+        keys = keys_help(data, rounds, frame, bands)
+    fitted = fit_keys(data, frame, bands) if keys else ()
     booster = _booster(data, rounds)
     return json.dumps(
         {
             "keys": [
                 {"column": k.column, "sign": k.sign, "tolerance": float(k.tolerance)}
+                | ({"cuts": list(k.cuts)} if k.cuts else {})
                 for k in fitted
             ],
             "trees": booster.model_to_string(),
@@ -319,7 +423,13 @@ def load_ranker(text: str) -> Ranker:
         record = {"keys": [], "trees": text}
     try:
         keys = tuple(
-            Key(int(k["column"]), float(k["sign"]), float(k["tolerance"])) for k in record["keys"]
+            Key(
+                int(k["column"]),
+                float(k["sign"]),
+                float(k["tolerance"]),
+                tuple(sorted(float(c) for c in k.get("cuts", ()))),
+            )
+            for k in record["keys"]
         )
         if not isinstance(record["trees"], str):
             raise TypeError("its trees are not LightGBM's model text")

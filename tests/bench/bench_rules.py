@@ -8,7 +8,7 @@ compared with the rule's noiseless order there. Metrics are means over held-out 
 over families. Seeds are fixed, so a run is reproducible.
 
 Run: .venv/bin/python tests/bench/bench_rules.py [--quick] [--rules A,B] [--families A,B]
-     [--methods A,B] [--section NAME] [--noise P,Q] [--untuned A,B] [--no-write]
+     [--methods A,B] [--section NAME] [--noise P,Q] [--untuned A,B] [--orders] [--no-write]
 (docs/benchmarks/rules.md: section rules is the generated families, rules-shipped the shipped)
 """
 
@@ -137,6 +137,7 @@ RULES: dict[str, Callable[[str], rules.Rule]] = {
 # Families whose cells were not looked at while the learner was last changed (--untuned):
 # their figures are the untuned ones.
 UNTUNED: tuple[str, ...] = ()
+SHOW_ORDERS = False  # --orders: print each held-out part's orders (reporting only)
 QUICK_RULES = ("greedy (highest attribute on the frontier)", "centre-out", "corners/edges last")
 QUICK_FAMILIES = ("molds", "gen-panels")
 
@@ -180,14 +181,28 @@ def run_cell(
                 trained = method.train(train_parts, demos)
                 shared[key] = (trained, time.perf_counter() - start)
             model, seconds = shared[key]
-        scores = np.stack(
-            [
-                _scores(method.order(model, ts), ref)
-                for ts, ref in zip(held_out, references, strict=True)
-            ]
-        )
+        orders = [method.order(model, ts) for ts in held_out]
+        scores = np.stack([_scores(o, r) for o, r in zip(orders, references, strict=True)])
+        if SHOW_ORDERS:
+            _print_orders(
+                f"{family} / {rule_key} / {noise:g} / {name}", held_out, orders, references
+            )
         out[name] = (scores, seconds)
     return out
+
+
+def _print_orders(
+    title: str, parts: list[TaskSet], orders: list[np.ndarray], references: list[np.ndarray]
+) -> None:
+    """Each part's reference order and, under it, the method's: a task in its reference place
+    as '.', else its id, so the misplaced tasks stand out."""
+    for ts, order, ref in zip(parts, orders, references, strict=True):
+        print(f"{title} / {ts.part_id}: position accuracy {position_accuracy(order, ref):.2f}")
+        print("  rule  : " + " ".join(ts.ids[i] for i in ref))
+        marks = (
+            "." * len(ts.ids[i]) if i == j else ts.ids[i] for i, j in zip(order, ref, strict=True)
+        )
+        print("  method: " + " ".join(marks), flush=True)
 
 
 def training_at_target_size(methods: dict[str, Method]) -> dict[str, float]:
@@ -307,7 +322,7 @@ def render(
 
 
 def main() -> None:
-    global NOISE, UNTUNED
+    global NOISE, UNTUNED, SHOW_ORDERS
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="3 rules on 2 families")
     parser.add_argument("--rules", help="comma-separated rule names (default: all)")
@@ -321,10 +336,14 @@ def main() -> None:
         "--noise", help=f"comma-separated swap noise levels (default: {', '.join(map(str, NOISE))})"
     )
     parser.add_argument(
+        "--orders", action="store_true", help="print each held-out part's orders against the rule's"
+    )
+    parser.add_argument(
         "--untuned",
         help="comma-separated families not looked at while tuning: their verdicts apart",
     )
     args = parser.parse_args()
+    SHOW_ORDERS = args.orders
     if args.untuned:
         UNTUNED = tuple(args.untuned.split(","))
     if args.noise:  # the noise levels every table and verdict below goes over
