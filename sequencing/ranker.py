@@ -68,7 +68,7 @@ MAX_CUTS = 2  # cuts of a band key: three bands, as "inside, then edges, then co
 CUT_CANDIDATES = 48  # cut points tried per band column: midpoints of its values, thinned
 SECOND_KEYS = 3  # a band is judged followed by the best of the keys picking most alone
 FRAME_QUANTITIES = ("@x", "@y")  # columns over these measure from the part's own frame
-FRAME_BASES = ("attr", "rank", "frontier_rank")  # ... those that grade the candidates by it
+FRAME_BASES = ("attr", "rank", "frontier_rank", "value")  # ... those that grade candidates by it
 FRAME_HISTORY = ("long_rank", "short_rank", "d_long", "d_short")
 
 

@@ -37,7 +37,9 @@ def test_keys_equally_right_take_the_one_over_the_parts_frame():
 
 def test_frame_columns_are_those_grading_candidates_by_x_y_or_the_sides():
     names = ["rank:@x", "attr:@y", "frontier_rank:@x", "first:@x", "attr_change:@x",
-             "attr:height", "travel", "long_rank", "d_short", "long_end"]  # fmt: skip
+             "attr:height", "travel", "long_rank", "d_short", "long_end", "value:@y",
+             "value:height"]  # fmt: skip
     np.testing.assert_array_equal(
-        frame_columns(names), [True, True, True, False, False, False, False, True, True, False]
+        frame_columns(names),
+        [True, True, True, False, False, False, False, True, True, False, True, False],
     )
