@@ -52,9 +52,13 @@ constexpr size_t kWitnesses = 4;
 // Vertices of a mesh body looked up in the voxels before its triangles are walked.
 constexpr size_t kSurfacePoints = 32;
 // Voxel clearance cells (Checker::cell_entry): bodies moved by at most this many joint
-// coordinates get them, each cell this far (m) from its centre in body motion, at most
-// kCellLimit cells a (body, voxel field), after which states are tested one by one.
-constexpr size_t kCellCoords = 3;
+// coordinates get them (the UR5's links up to the second wrist, which five move), each cell
+// this far (m) from its centre in body motion, at most kCellLimit cells a (body, voxel
+// field), after which states are tested one by one.
+constexpr size_t kCellCoords = 5;
+// Cells of at most this many coordinates get their verdict at their first query, the
+// narrower cells of more at their second (Cells::lazy).
+constexpr size_t kEagerCoords = 3;
 constexpr double kCellMotion = 4e-3;
 constexpr size_t kCellLimit = 1 << 18;
 // Triangle numbers a checker keeps in its cells' lists of triangles (Cell::list), all cells
@@ -544,13 +548,21 @@ constexpr char kHull = 1, kExact = 2;
 // moves within the cell: reach · width / 2 summed over the coordinates), its surface meets
 // no voxel and holds none and it lies in none. Then at every state of the cell its surface
 // keeps the margin from the voxels, and what lies inside what cannot change without the
-// surfaces meeting: the state's own test would find it clear. A cell not clear keeps a
+// surfaces meeting: the state's own test would find it clear. A cell of more than
+// kEagerCoords coordinates gets its verdict the second time a state falls in it (the first
+// only enters it in the table): it is narrow along each (the motion is shared among them),
+// neighbouring states of a motion seldom share it, and a state met once is cheaper tested
+// on its own than with a verdict at the cell's grown margin first. A cell not clear keeps a
 // triangle to try first (Checker::free): the last that hit in it; and, once a state of it
 // needs its triangles walked, the list of those that meet a voxel at the cell's centre with
 // the margin grown by ``motion``: no other comes within the margin of a voxel anywhere in
 // the cell (each point of it stays within ``motion`` of where it is at the centre), so a
 // state there tests those alone, without the tree.
+// A cell's key: 21 bits a coordinate (its cell index, offset to be positive).
+using CellKey = unsigned __int128;
+static_assert(21 * kCellCoords < 128, "a cell key holds every coordinate's index");
 struct Cell {
+  bool made = false;  // its verdict found (clear, hit)
   bool clear = false;
   int hit = -1;   // a triangle to try first (-1: none)
   int list = -1;  // its triangles' first entry in Checker::cell_lists_; -1: not made yet
@@ -563,7 +575,7 @@ class CellTable {
  public:
   size_t size() const { return count_; }
 
-  Cell* find(uint64_t key) {
+  Cell* find(CellKey key) {
     if (keys_.empty()) return nullptr;
     for (size_t i = slot(key);; i = (i + 1) & (keys_.size() - 1)) {
       if (keys_[i] == key + 1) return &cells_[i];
@@ -571,7 +583,7 @@ class CellTable {
     }
   }
 
-  Cell* insert(uint64_t key, const Cell& cell) {  // key not in the table
+  Cell* insert(CellKey key, const Cell& cell) {  // key not in the table
     if (2 * (count_ + 1) > keys_.size()) grow();
     size_t i = slot(key);
     while (keys_[i] != 0) i = (i + 1) & (keys_.size() - 1);
@@ -582,16 +594,18 @@ class CellTable {
   }
 
  private:
-  std::vector<uint64_t> keys_;
+  std::vector<CellKey> keys_;
   std::vector<Cell> cells_;
   size_t count_ = 0;
 
-  size_t slot(uint64_t key) const {
-    return (key * 0x9E3779B97F4A7C15ULL >> 20) & (keys_.size() - 1);
+  size_t slot(CellKey key) const {
+    uint64_t folded =
+        static_cast<uint64_t>(key) ^ static_cast<uint64_t>(key >> 64) * 0xC2B2AE3D27D4EB4FULL;
+    return (folded * 0x9E3779B97F4A7C15ULL >> 20) & (keys_.size() - 1);
   }
 
   void grow() {
-    std::vector<uint64_t> keys = std::move(keys_);
+    std::vector<CellKey> keys = std::move(keys_);
     std::vector<Cell> cells = std::move(cells_);
     keys_.assign(std::max<size_t>(64, 2 * keys.size()), 0);
     cells_.assign(keys_.size(), Cell());
@@ -606,6 +620,8 @@ struct Cells {
   std::vector<double> width;
   double motion = 0;
   CellTable cells;
+  size_t made = 0;    // how many of them have their verdict
+  bool lazy = false;  // verdicts at a cell's second query (more than kEagerCoords coordinates)
 };
 
 void require(bool ok, const std::string& what) {
@@ -905,11 +921,11 @@ class Checker {
   // default; off to measure them and to compare answers).
   bool use_cells = true;
 
-  // How many voxel clearance cells have been filled, over all (body, voxel field) pairs.
+  // How many voxel clearance cells have their verdict, over all (body, voxel field) pairs.
   size_t cell_count() const {
     Lock lock(busy_);
     size_t n = 0;
-    for (const Cells& c : cells_) n += c.cells.size();
+    for (const Cells& c : cells_) n += c.made;
     return n;
   }
 
@@ -1889,14 +1905,20 @@ class Checker {
   }
 
   // Voxel pair k's entry for the cell that holds q (Cells), its verdict found at its first
-  // query; nullptr where the pair has no cells, or no room for more.
+  // query (at its second for a lazy pair: nullptr at the first); nullptr where the pair has
+  // no cells or no room for more.
   Cell* cell_entry(size_t k, const double* q) {
     Cells& c = cells_[k];
-    uint64_t key;
+    CellKey key;
     std::vector<double>& qc = cell_q_;
     if (!cell_centre(c, q, key, qc)) return nullptr;
-    if (Cell* found = c.cells.find(key)) return found;
-    if (c.cells.size() >= kCellLimit) return nullptr;
+    Cell* cell = c.cells.find(key);
+    if (cell == nullptr) {
+      if (c.cells.size() >= kCellLimit) return nullptr;
+      cell = c.cells.insert(key, Cell());
+      if (c.lazy) return nullptr;
+    }
+    if (cell->made) return cell;
     auto [g, f] = vpairs_[k];
     const Voxels& v = voxels_[f];
     const Body& body = bodies_[g];
@@ -1906,25 +1928,25 @@ class Checker {
     double grown = margin_ + c.motion;
     Vec3 centre = posed(r, p, body.center), h = r.cwiseAbs() * body.half;
     Vec3 pad = Vec3::Constant(grown + kPad);
-    Cell cell;
-    cell.clear = true;
+    cell->made = cell->clear = true;
+    ++c.made;
     if (v.any_within(centre - h - pad, centre + h + pad)) {
-      cell.hit = triangles_touch(body.tree, v, r, p, grown);  // a guess at where states hit
-      cell.clear = cell.hit < 0 && !holds_voxels(g, v, r, p, centre - h, centre + h);
+      cell->hit = triangles_touch(body.tree, v, r, p, grown);  // a guess at where states hit
+      cell->clear = cell->hit < 0 && !holds_voxels(g, v, r, p, centre - h, centre + h);
     }
-    return c.cells.insert(key, cell);
+    return cell;
   }
 
   // The key of the cell of ``c`` that holds q, and its centre (q with the cell's coordinates
   // at their cell's middle) into qc; false where ``c`` has no cells or q lies too far out.
-  bool cell_centre(const Cells& c, const double* q, uint64_t& key, std::vector<double>& qc) const {
+  bool cell_centre(const Cells& c, const double* q, CellKey& key, std::vector<double>& qc) const {
     if (c.coords.empty()) return false;
     key = 0;
     qc.assign(q, q + nq_);
     for (size_t i = 0; i < c.coords.size(); ++i) {
       double index = std::floor(q[c.coords[i]] / c.width[i]);
       if (std::abs(index) >= (1 << 20)) return false;
-      key = key << 21 | static_cast<uint64_t>(static_cast<int64_t>(index) + (1 << 20));
+      key = key << 21 | static_cast<CellKey>(static_cast<int64_t>(index) + (1 << 20));
       qc[c.coords[i]] = (index + 0.5) * c.width[i];
     }
     return true;
@@ -1935,7 +1957,7 @@ class Checker {
   // all of them; none (list -2) once the checker keeps kListLimit.
   void list_triangles(size_t k, Cell& cell, const double* q) {
     const Cells& c = cells_[k];
-    uint64_t key;
+    CellKey key;
     std::vector<double>& qc = cell_q_;
     cell.list = -2;
     if (!cell_centre(c, q, key, qc)) return;
@@ -2008,6 +2030,7 @@ class Checker {
       c.motion += reach * c.width.back() / 2;
     }
     c.coords = coords;
+    c.lazy = coords.size() > kEagerCoords;
     return c;
   }
 
