@@ -354,3 +354,50 @@ def test_voxel_cells_keep_every_answer(ur5, ur5_cell, policy: str, cameras) -> N
     assert motions_on == motions_off == motions_again
     assert 0.02 < off.mean() < 0.98, "the sample should hold both answers in number"
     assert checker.cell_count > 0, "the cells were not used"
+
+
+def test_a_sphere_tool_among_voxels_keeps_every_answer(ur5, ur5_cell) -> None:
+    """A tool of a sphere and a box beside a scatter of voxels: the separating axes that
+    spare a primitive coal's test of the voxels' surface (``use_spheres``) change no answer,
+    on states that bring the sphere near the voxels, and the compiled checker is never free
+    where python-fcl finds a contact. (Tools are boxes, cylinders, spheres or meshes; the
+    drill's cylinders are tested above.)"""
+    from robots.bodies import environment_bodies
+    from robots.cell import PlacedShape
+    from robots.geometry import Box, Pose, Sphere
+    from robots.voxels import VoxelField
+
+    shapes = [
+        PlacedShape(geometry=Sphere(type="sphere", radius=0.035), pose=Pose(xyz=[0, 0, 0.05])),
+        PlacedShape(geometry=Box(type="box", size=[0.02, 0.03, 0.04]), pose=Pose(xyz=[0, 0, 0.11])),
+    ]
+    tools = [
+        t.model_copy(update={"shapes": shapes}) if t.name == "drill-5" else t
+        for t in ur5_cell.tools
+    ]
+    cell = ur5_cell.model_copy(update={"tools": tools})
+    cad = CollisionWorld.for_cell(ur5, cell, "drill-5")
+    sphere = next(i for i, b in enumerate(cad.robot_bodies) if b.name == "drill-5[0]")
+    centre = cad.body_poses(ur5.home)[1][sphere]
+    rng = np.random.default_rng(9)
+    mask = rng.random((8, 8, 8)) < 0.04  # 1 cm voxels from 3 mm beside the sphere on
+    field = VoxelField("voxels:scatter", mask, centre + np.array([0.038, -0.04, -0.04]), 0.01)
+    fast, slow = (
+        CollisionWorld(ur5, "drill-5", environment_bodies(cell), cell, [field], native)
+        for native in (True, False)
+    )
+    checker = fast.native
+    assert checker is not None
+    qs = np.clip(ur5.home + rng.normal(0, 0.03, (3000, ur5.nq)), ur5.lower, ur5.upper)
+    on = checker.valid_mask(qs)
+    checker.use_spheres = False
+    off = checker.valid_mask(qs)
+    checker.use_spheres = True
+    assert np.array_equal(on, off)
+    expected = slow.valid_mask(qs)
+    assert not np.any(on & ~expected), "free where python-fcl finds a contact"
+    assert 0.1 < on.mean() < 0.9, "the sample should hold both answers in number"
+    pad = 0.035 + 2 * MARGIN  # the sphere's box, grown by more than the margin
+    centres = np.array([fast.body_poses(q)[1][sphere] for q in qs])
+    near = np.array([field.any_within(c - pad, c + pad) for c in centres])
+    assert (near & on).sum() > 100 and (near & ~on).sum() > 100, "the sphere seldom near"
