@@ -139,9 +139,16 @@ def plan_states(robot) -> np.ndarray:
     return np.vstack([densify(s.segment.trajectory.q, 0.01) for s in plan.segments])
 
 
-def per_state(check, qs: np.ndarray, repeats: int = 3) -> float:
-    """Seconds a configuration of ``check(qs)``, best of ``repeats``."""
-    return 1.0 / max(rate(check, qs) for _ in range(repeats))
+def per_state(check, qs: np.ndarray, repeats: int = 5) -> float:
+    """CPU seconds a configuration of ``check(qs)``, best of ``repeats``: the process's CPU
+    time, which on a shared machine is what the work cost (wall-clock adds the wait for a
+    core, and a ratio of two wall times swung by 10 % between runs)."""
+    best = np.inf
+    for _ in range(repeats):
+        start = time.process_time()
+        check(qs)
+        best = min(best, time.process_time() - start)
+    return best / len(qs)
 
 
 def voxel_table(quick: bool = False) -> tuple[list[str], list[float]]:
@@ -169,7 +176,7 @@ def voxel_table(quick: bool = False) -> tuple[list[str], list[float]]:
             assert not np.any(mask & ~exact), "compiled checker free where python-fcl collides"
             observed, cad_only = per_state(fast.valid_mask, qs), per_state(cad.valid_mask, qs)
             ratios.append(observed / cad_only)
-            numpy_fcl = rate(slow.valid_mask, qs)
+            numpy_fcl = 1 / per_state(slow.valid_mask, qs, repeats=1)
             ends = [b for b in qs[mask & exact]][: SEGMENTS // (6 if quick else 1)]
             start = qs[0] if name.startswith("the plate") else robot.home
             timed = {}
@@ -278,8 +285,9 @@ def main() -> None:
             "states the UR5 plate's CAD plan checks (its timed trajectories at 0.01 rad), batched",
             "as above (python-fcl once). 'CAD only': the same world's bodies without the voxel",
             "fields, the same configurations; observed ÷ CAD is the time ratio a state (target",
-            f"≤ {VOXEL_TARGET}×). Certificates: straight segments from home (from the first plan",
-            f"state) to the first {SEGMENTS} configurations both routes find free",
+            f"≤ {VOXEL_TARGET}×). State rates here are the process's CPU time (best of 5;",
+            "python-fcl once), not wall-clock. Certificates: straight segments from home (from",
+            f"the first plan state) to the first {SEGMENTS} configurations both routes find free",
             "(`robots.certify.certify`).",
             "",
             *voxel_rows,
