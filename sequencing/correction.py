@@ -281,10 +281,10 @@ def _part(data: _Data, weight: float | None, names: tuple[str, ...]) -> Correcti
     return max(fits, key=lambda f: (f.honoured[0], -f.weight))
 
 
-def fingerprint(part: PartFeatures) -> str:
+def fingerprint(part: PartFeatures | TaskSet) -> str:
     """The part's task positions, sorted and rounded to a micrometre, hashed: which part a
     correction is about, whatever order its tasks are listed in (the decoder is given the
-    compiled part, not its id)."""
+    compiled part, not its id); the same of a part and of the part compiled."""
     positions = np.round(np.asarray(part.positions, dtype=float), 6) + 0.0
     ordered = positions[np.lexsort(positions.T[::-1])]
     return hashlib.sha256(ordered.tobytes()).hexdigest()[:16]

@@ -228,6 +228,10 @@ def _check_decoding(decoding: Any, spec: FeatureSpec, fail: Fail) -> None:
                 raise fail(f"training.decoding.{name}", "given without step_weights")
     if decoding.get("start") is not None:
         _check_start(decoding["start"], fail)
+    if decoding.get("answered") is not None:
+        from sequencing.answered import check_answered
+
+        check_answered(decoding["answered"], fail)
     if decoding.get("ranker") is not None or decoding["policy"] == "ranker":
         _check_ranker(decoding.get("ranker"), fail)
     if decoding.get("ranker_correction") is not None:

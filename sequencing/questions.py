@@ -15,23 +15,35 @@ u_w = w·Φ, and its proposals are the best returns; a model that decodes with i
 compared orders part, as an answer is fitted (`preferences.OrderSteps.diverging`), so the
 information is about the one choice the answer will teach, and the question is about the
 step model's weights (the part's offset's posterior, `offsets`) and the orders it is chosen
-among are the ones the step model would decode: its own; its own order with the task a
-posterior draw's greedy order takes where it first parts from it, the rest greedy (what the
-model gives after an answer preferring that draw's order: the answer is fitted at that
-step); its own order turned at its nearest steps; the draws' orders; then, where those are
-too few, the plan's proposals, diverse as `proposals.diverse` takes them. A ranker with a
-refit's correction (`correction`) is asked the same way about the correction's weights, ℓ
-under the corrected scores.
+among are the ones the step model would decode from the order shown (its own, or on an
+answered part the best order the answers rank, `answered`): that order up to the step where
+a posterior draw's greedy order first parts from it, the draw's task there, the rest greedy;
+that order turned at the steps where the model's scores put another task nearest its own;
+the draws' orders; then, where those are too few, the plan's proposals, diverse as
+`proposals.diverse` takes them. A ranker with a refit's correction (`correction`) is asked
+the same way about the correction's weights, ℓ under the corrected scores.
 
-Of those pairs with the model's own order, the active question is the one whose answer is
-expected to put the most tasks in place, the draws' orders standing for the expert's:
-E_d[p_d (agreement of the order after "the other" with d's − of its own)], p_d the chance
-under draw d that the other is preferred. An answer preferring the model's own order leaves
-it as it is, so a pair whose other order is unlikely to win, or would change little if it
-did, is worth little whatever its BALD information (the model's order against one turned at
-a near tie, which the expert mostly declined, was most of the active questions: ten answers
-mostly confirmed). Ties, and a pool where no answer is expected to help (draws that all
-decode the model's order), go to BALD.
+Of those pairs with the order shown, the active question is the one whose answer is expected
+to put the most tasks in place, the orders of other posterior draws standing for the
+expert's: E_d[p_d (agreement of the other with d's order − of the order shown)], p_d the
+chance that an expert whose order is d's prefers the other, by Mallows' model: the log-odds
+PER_PAIR per task pair the order shown has the other way round from d's beyond the other's
+(an engineer prefers the order nearer the one in mind; with the Bradley–Terry chance over
+the step likelihoods where the two part, which the answer is fitted by, every gain in the
+pool of the rule bench's tool-grouped plate-i at its second question was negative, the
+perfect order's −0.12, and BALD asked an order with 0.35 of its tasks in place against the
+shown one's 0.54, which the expert took). An answer preferring the other shows it
+(`answered`), one preferring the order shown leaves it. So a pair whose other order is
+unlikely to win, or would change little if it did, is worth little whatever its BALD
+information (the model's order against one turned at a near tie, which the expert mostly
+declined, was most of the active questions: ten answers mostly confirmed). The draws
+standing for the expert are DECODED apart from those the offered orders come from (an
+offered order that was a draw's agreed with itself, and orders far from the one shown won:
+on the rule bench's tool-grouped cell plate-g's order, τ 0.93 to the rule's, was asked
+against orders of τ −0.15 and −0.48), and only those whose order agrees with every answer
+about the part (no nearer an order an answer was against than to the order it chose). Ties,
+and a pool where no answer is expected to help (draws that all decode the order shown, or
+none that agrees with the answers), go to BALD.
 
 A question already answered is not asked again: pairs (or, for a ranking, sets) of orders
 that an earlier answer about the part compared together are left out while others remain
@@ -49,16 +61,25 @@ from __future__ import annotations
 import itertools
 from collections import Counter
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from sequencing import decoding, offsets
+from sequencing.answered import answered_choices, answered_order
 from sequencing.correction import Correction, RankerColumns
 from sequencing.model import Model
 from sequencing.posterior import posterior_samples
 from sequencing.preferences import DEFAULT_RATIONALITY, OrderSteps
-from sequencing.proposals import MIN_DISTANCE, Proposal, as_proposals, diverse, propose, returns
+from sequencing.proposals import (
+    MIN_DISTANCE,
+    Proposal,
+    as_proposals,
+    diverse,
+    kendall_distance,
+    propose,
+    returns,
+)
 from sequencing.sequencer import canonical
 from sequencing.start import start_task
 from sequencing.tasks import TaskSet
@@ -66,9 +87,10 @@ from sequencing.tasks import TaskSet
 SAMPLES = 128  # posterior samples per question
 PROPOSALS = 6  # proposals the pair is chosen among (15 pairs)
 MAX_RANKED = 5  # orders a ranking question weighs exactly (120 rankings)
-DECODED = 8  # posterior samples a step model's greedy order is decoded under, per question
+DECODED = 8  # posterior samples a step reading's orders come from, as many for the expert's
 BRANCHES = 8  # its order turned at one step, at as many steps (`_Reading.branches`)
 MIN_GAIN = 1e-3  # an expected gain in tasks in place below which a question is chosen by BALD
+PER_PAIR = 1.0  # the expert's log-odds per task pair an order has the other way round (Mallows)
 Utilities = Callable[[tuple[int, ...]], np.ndarray]
 
 
@@ -280,43 +302,55 @@ class _Pool:
 @dataclass(frozen=True)
 class _Reading:
     """A step reading of the model (its step model, or its ranker with the correction) on a
-    part in canonical task order: its order under given weights, its posterior samples, and
-    the likelihoods ℓ of orders under them."""
+    part in canonical task order: the order it shows, its order under given weights, its
+    posterior samples, and the likelihoods ℓ of orders under them."""
 
-    own: np.ndarray  # the model's order
+    own: np.ndarray  # the order the model shows: its decoded one, or the best answered
     draws: np.ndarray  # (S, F) posterior samples
     order: Callable[[np.ndarray], np.ndarray]  # weights (F,) -> the greedy order under them
     likelihoods: Callable[[np.ndarray], np.ndarray]  # (k, n) orders -> (S, k) ℓ under draws,
     # as an answer about them is fitted (`preferences.step_comparisons`)
-    decode: Callable[[decoding.Scorer], np.ndarray]  # the greedy order under a scorer
+    decode: Callable[[decoding.Scorer], np.ndarray]  # the greedy order under a scorer that
+    # takes the first task itself (no start model)
     scorer: decoding.Scorer  # the model's own
+    decoded: dict[int, np.ndarray] = field(default_factory=dict, compare=False)
+
+    def order_of(self, rows: Sequence[int] | np.ndarray) -> np.ndarray:
+        """(k, n) the greedy orders under the posterior draws `rows`, each decoded once."""
+        for i in rows:
+            if int(i) not in self.decoded:
+                self.decoded[int(i)] = self.order(self.draws[int(i)])
+        return np.array([self.decoded[int(i)] for i in rows], dtype=np.int64).reshape(
+            -1, len(self.own)
+        )
 
     def forced(self, at: int, task: int) -> np.ndarray:
-        """The model's order with `task` taken at step `at`, greedy elsewhere: what it
-        comes to give where an answer prefers an order that takes `task` there (the answer
-        is fitted at the step where the orders part: `preferences.OrderSteps.diverging`)."""
+        """The order shown up to step `at`, `task` there, greedy after: the order an answer
+        preferring a turn of that step shows (`answered`)."""
 
         def score(t: int, x: np.ndarray, ok: np.ndarray) -> np.ndarray:
-            z = self.scorer(t, x, ok)
-            return z if t != at else np.where(np.arange(z.shape[1]) == task, 0.0, -np.inf)[None]
+            if t > at:
+                return self.scorer(t, x, ok)
+            return _only(int(self.own[t]) if t < at else task, ok.shape[1])
 
         return self.decode(score)
 
     def branches(self, count: int) -> list[np.ndarray]:
-        """The model's order turned at one step: the runner-up taken at each of the `count`
-        steps whose best two candidates are nearest, the rest greedy (orders one answer
-        may give: a posterior that the demos pin down decodes its own order under most
-        samples)."""
+        """The order shown turned at one step: the model's best other task taken at each of
+        the `count` steps where the model's scores put it nearest the shown order's, the
+        rest greedy (orders one answer may give: a posterior that the demos pin down decodes
+        its own order under most samples)."""
         margins: dict[int, float] = {}
         runner_up: dict[int, int] = {}
 
         def recording(t: int, x: np.ndarray, ok: np.ndarray) -> np.ndarray:
             z = self.scorer(t, x, ok)
-            if ok[0].sum() > 1:
-                ranked = np.argsort(-np.where(ok[0], z[0], -np.inf), kind="stable")
-                margins[t] = float(z[0][ranked[0]] - z[0][ranked[1]])
-                runner_up[t] = int(ranked[1])
-            return z
+            others = ok[0].copy()
+            others[int(self.own[t])] = False
+            if others.any():
+                runner_up[t] = int(np.argmax(np.where(others, z[0], -np.inf)))
+                margins[t] = float(z[0][int(self.own[t])] - z[0][runner_up[t]])
+            return _only(int(self.own[t]), ok.shape[1])
 
         self.decode(recording)
         margins.pop(0, None)  # the first task may be the start model's
@@ -325,6 +359,11 @@ class _Reading:
             self.forced(t, int(runner_up[t]))
             for t in sorted(margins, key=margins.__getitem__)[:count]
         ]
+
+
+def _only(task: int, n: int) -> np.ndarray:
+    """(1, n) scores that leave the decoder `task` alone."""
+    return np.where(np.arange(n) == task, 0.0, -np.inf)[None]
 
 
 def _step_reading(
@@ -364,7 +403,7 @@ def _step_reading(
         return OrderSteps.diverging(part, orders, history, first is not None).log_likelihood(draws)
 
     def decode(scorer: decoding.Scorer) -> np.ndarray:
-        return decoding.decode(part, history, scorer, 1, first)
+        return decoding.decode(part, history, scorer, 1)
 
     return _Reading(own, draws, order, likelihoods, decode, decoding.linear_scorer(mean))
 
@@ -395,7 +434,7 @@ def _ranker_reading(
         )
 
     def decode(scorer: decoding.Scorer) -> np.ndarray:
-        return decoding.decode(part, columns.history, scorer, 1, first)
+        return decoding.decode(part, columns.history, scorer, 1)
 
     own = columns.order(part, stored, first)  # as the sequencer decodes it
     return _Reading(own, draws, order, likelihoods, decode, columns.scorer(part, stored))
@@ -417,7 +456,12 @@ def _step_pool(
     indices."""
     ordered, perm = canonical(taskset)
     read = reading(model, ordered, samples, rng)
-    decoded = np.stack([read.order(d) for d in read.draws[:DECODED]])
+    record = (model.training or {}).get("decoding")
+    kept = answered_order(record, ordered)
+    if kept is not None:  # the order the part is shown (`answered`)
+        read = replace(read, own=kept)
+    decoded = read.order_of(range(min(DECODED, len(read.draws))))
+    truths = _truths(read, answered_choices(record, ordered))
     back = np.empty_like(perm)
     back[perm] = np.arange(len(perm))
     forced: dict[tuple[int, int], np.ndarray] = {}
@@ -427,13 +471,8 @@ def _step_pool(
             forced[at, task] = read.forced(at, task)
         return forced[at, task]
 
-    def outcome(order: np.ndarray) -> np.ndarray:
-        """The model's order after an answer preferring `order` to its own (`forced`)."""
-        at = _parting(read.own, order)
-        return read.own if at is None else moved(at, int(order[at]))
-
-    # priority: the model's own order; what it would give where a posterior draw's order
-    # won, by how many draws part from it there; its order turned at its nearest steps; the
+    # priority: the order shown; it turned where a posterior draw's order parts from it, to
+    # the draw's task there, by how many draws part there; turned at its nearest steps; the
     # draws' orders by how many gave each; the plan's proposals only where those are fewer
     # than asked
     found, counts = np.unique(decoded, axis=0, return_counts=True)
@@ -457,9 +496,25 @@ def _step_pool(
     def gain(i: int, j: int, u: np.ndarray) -> float:
         if i != 0:  # a pair without the model's own order: no gain is read
             return 0.0
-        return expected_gain(read.own, outcome(chosen[j]), decoded, u[: len(decoded)])
+        return expected_gain(read.own, chosen[j], truths)
 
     return offered, lambda c: read.likelihoods(chosen[list(c)]), gain
+
+
+def _truths(read: _Reading, choices: Sequence[tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
+    """(D, n) the orders standing for the expert's in `expected_gain`: the greedy orders of
+    DECODED posterior draws apart from those the offered orders come from (an offered order
+    that is a draw's agreed with itself as the expert's, and the draws' farthest orders won),
+    those of them that agree with every answer about the part: no nearer (Kendall) an order
+    the answer was against than the order it chose (an order the answers refute does not
+    stand for the expert)."""
+    rows = np.arange(DECODED, min(2 * DECODED, len(read.draws)))
+
+    def agrees(order: np.ndarray) -> bool:
+        return all(kendall_distance(order, c) <= kendall_distance(order, r) for c, r in choices)
+
+    kept = [o for o in read.order_of(rows) if agrees(o)]
+    return np.array(kept, dtype=np.int64).reshape(-1, len(read.own))
 
 
 def _parting(own: np.ndarray, order: np.ndarray) -> int | None:
@@ -468,12 +523,19 @@ def _parting(own: np.ndarray, order: np.ndarray) -> int | None:
     return int(differ[0]) if len(differ) else None
 
 
-def expected_gain(own: np.ndarray, moved: np.ndarray, truths: np.ndarray, u: np.ndarray) -> float:
-    """The expected gain in tasks in place of asking the model's own order against another,
-    the posterior draws' orders `truths` (D, n) standing for the expert's: under draw d the
-    other is preferred with the Bradley–Terry chance p_d from `u` (D, 2), and then the model
-    gives `moved` (its order after that answer); preferred, its own stays. E_d[p_d (share of
-    `moved` in d's places − share of its own)]."""
-    other = 1.0 / (1.0 + np.exp(np.clip(u[:, 0] - u[:, 1], -50, 50)))
-    better = (moved[None] == truths).mean(axis=1) - (own[None] == truths).mean(axis=1)
-    return float(np.mean(other * better))
+def expected_gain(
+    own: np.ndarray, other: np.ndarray, truths: np.ndarray, per_pair: float = PER_PAIR
+) -> float:
+    """The expected gain in tasks in place of asking the order shown, `own`, against
+    `other`, the orders `truths` (D, n) standing for the expert's: under truth d the expert
+    prefers the other with the Mallows chance σ(per_pair (D(own, d) − D(other, d))), D the
+    task pairs an order has the other way round from d, and the part then shows the other
+    (`answered`); preferred, its own stays. E_d[p_d (share of the other in d's places −
+    share of its own)]."""
+    if not len(truths):
+        return 0.0
+    pairs = len(own) * (len(own) - 1) / 2
+    apart = np.array([[kendall_distance(o, t) for o in (own, other)] for t in truths]) * pairs
+    p = 1.0 / (1.0 + np.exp(np.clip(per_pair * (apart[:, 1] - apart[:, 0]), -50, 50)))
+    better = (other[None] == truths).mean(axis=1) - (own[None] == truths).mean(axis=1)
+    return float(np.mean(p * better))

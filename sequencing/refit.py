@@ -47,6 +47,7 @@ from typing import Any
 import numpy as np
 
 from sequencing import correction
+from sequencing.answered import answered_record
 from sequencing.choices import Choices, Evidence
 from sequencing.correction import fingerprint
 from sequencing.decoding import PLAN, decode, linear_scorer, split_weights
@@ -143,6 +144,9 @@ def update(
     updated.training["decoding"] = _decoding(
         decoding, kept_steps, steps, data, offsets, config.posteriors
     )
+    # the order each answered part is shown (`answered`), unless answers are worth nothing
+    if preferences and config.preference_weight != 0:
+        updated.training["decoding"]["answered"] = answered_record(tasksets, preferences)
     # without answers the correction is zero, the ranker's own orders: only a question reads
     # its posterior
     if decoding.get("ranker") and (preferences or config.posteriors):
@@ -431,6 +435,7 @@ def _decoding(
         return {"policy": "plan", "step_weights": None, "demo_accuracy": None}
     out = dict(trained)
     out.pop("ranker_correction", None)  # the model's own is not this fit's
+    out.pop("answered", None)
     out.pop("step_offsets", None)
     out.pop("step_posterior", None)
     if steps and kept.steps is not None:

@@ -12,7 +12,8 @@ optimum. Beyond it beam search runs and, for a linear reward, reports an upper b
 gap between its best order and the optimum (`gap_bound`).
 
 A model trained to read its demos step by step (`decoding`) puts its step model's greedy
-order first, the best whole orders after it; the gap is then that order's.
+order first, the best whole orders after it; the gap is then that order's. On a part the
+expert's answers are about, the best order they rank comes first (`answered`).
 """
 
 from __future__ import annotations
@@ -175,6 +176,10 @@ def sequence_part(
         greedy = _step_first(model, ordered, part, chosen)
         ranked = [greedy] + [o for o in ranked if not np.array_equal(o.order, greedy.order)]
         method = chosen
+    else:
+        kept = _answered(model, ordered, part)
+        if kept is not None:  # the engineer's choice first (`answered`)
+            ranked = [kept] + [o for o in ranked if not np.array_equal(o.order, kept.order)]
     back = [ScoredOrder(perm[o.order], o.ids, o.score) for o in ranked[:top_k]]
     first = back[0].score if back else 0.0
     gap: float | None
@@ -209,9 +214,24 @@ def _steps_alone(
     )
 
 
+def _answered(model: Model, taskset: TaskSet, part: PartFeatures) -> ScoredOrder | None:
+    """The part's best answered order (`answered`), scored by the model's reward, or None."""
+    from sequencing.answered import answered_order
+
+    order = answered_order(model.training.get("decoding"), taskset)
+    if order is None:
+        return None
+    score = float(values(model.reward, *order_features(part, order[None])).sum())
+    return ScoredOrder(order, tuple(taskset.ids[j] for j in order), score)
+
+
 def _step_first(model: Model, taskset: TaskSet, part: PartFeatures, how: str) -> ScoredOrder:
     """The step model's (or the ranker's) order, from the start model's first task where
-    there is one, scored by the model's reward like the others."""
+    there is one, scored by the model's reward like the others; on a part answers are about,
+    the best order they rank (`answered`)."""
+    kept = _answered(model, taskset, part)
+    if kept is not None:
+        return kept
     record = model.training.get("decoding") or {}
     first = start_task(record.get("start"), taskset)
     if how == decodings.RANKER:

@@ -416,7 +416,7 @@ def test_an_answer_moves_the_order_a_step_model_decodes(tmp_path) -> None:
     ll = OrderSteps.diverging(part, np.stack([other, own]), history, False).log_likelihood(w)
     assert ll[0] > ll[1]
     after = sequence_part(updated, ts).orders[0].order
-    assert not np.array_equal(after, own)
+    assert np.array_equal(after, other)  # the order chosen is shown (`answered`)
     for rest in parts[1:]:  # no answer is about them: their orders stay the model's
         assert np.array_equal(
             sequence_part(updated, rest).orders[0].order, sequence_part(model, rest).orders[0].order
@@ -427,8 +427,8 @@ def test_an_answer_moves_the_order_a_step_model_decodes(tmp_path) -> None:
     assert not any(agreed.training["decoding"]["step_offsets"]["p0"]["weights"].values())
     assert np.array_equal(sequence_part(agreed, ts).orders[0].order, own)
     q = ask(updated, ts, "active", seed=0, answered=[(tuple(other), tuple(own))])
-    assert q.information > 0 and not np.array_equal(q.first.order, q.second.order)
-    assert np.array_equal(q.first.order, after)  # asked about the order decoded
+    assert not np.array_equal(q.first.order, q.second.order)
+    assert np.array_equal(q.first.order, after)  # asked about the order shown
     assert {tuple(q.first.order), tuple(q.second.order)} != {tuple(other), tuple(own)}
 
 
@@ -508,11 +508,15 @@ def test_the_corrected_rankers_temperatures_keep_its_keys_first() -> None:
 
 
 def test_the_expected_gain_of_a_question_counts_tasks_put_in_place() -> None:
-    """Asking the model's order against another is worth the chance the other wins times
-    the tasks it then puts in the draws' places; nothing where the draws give its own."""
-    own, moved = np.array([0, 1, 2, 3]), np.array([1, 0, 2, 3])
-    even = np.zeros((2, 2))  # p = 1/2 under each draw
-    assert expected_gain(own, moved, np.stack([moved, moved]), even) == pytest.approx(0.25)
-    assert expected_gain(own, moved, np.stack([own, own]), even) == pytest.approx(-0.25)
-    sure = np.array([[0.0, 40.0], [0.0, 40.0]])  # the other all but certain to win
-    assert expected_gain(own, moved, np.stack([moved, own]), sure) == pytest.approx(0.0, abs=1e-9)
+    """Asking the order shown against another is worth the chance the other wins, the
+    expert's order one of the truths and nearer one order than the other by task pairs
+    (Mallows), times the tasks it then puts in place; nothing where the truths give its own."""
+    own, moved = np.array([0, 1, 2, 3]), np.array([1, 0, 2, 3])  # one pair apart
+    win = 1 / (1 + np.exp(-1.0))  # the other one pair nearer the truth: σ(1)
+    assert expected_gain(own, moved, np.stack([moved, moved])) == pytest.approx(win * 0.5)
+    assert expected_gain(own, moved, np.stack([own, own])) == pytest.approx(-(1 - win) * 0.5)
+    assert expected_gain(own, moved, np.zeros((0, 4), dtype=int)) == 0.0
+    far = np.array([3, 2, 0, 1])  # nearer `moved` by one pair, no task in place for either
+    assert expected_gain(own, moved, far[None], per_pair=50.0) == pytest.approx(0.0)
+    sure = expected_gain(own, moved, np.stack([moved, own]), per_pair=50.0)
+    assert sure == pytest.approx(0.25)  # won under the first truth alone: half its tasks
