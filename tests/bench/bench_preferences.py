@@ -7,7 +7,8 @@ never imports): train the model on its 6 training parts × 1 noiseless rule demo
 defaults (`sequencing.train`: features, family and start model chosen). Then the engineer
 reviews the benchmark's held-out parts: question k is about held-out part k mod H, the
 model's own order of the part and another of its diverse proposals, chosen by the expected
-tasks put in place, BALD on ties (active), or uniformly (random), not a pair an earlier
+tasks put in place (other posterior draws' orders agreeing with the answers for the
+expert's, Mallows' chance of an answer), BALD on ties (active), or uniformly (random), not a pair an earlier
 answer compared (`questions.ask`, as the review page asks). The model at 0 is the trained one refitted without answers (its orders
 unchanged: what a refit stores for questions, a ranker's correction prior or a step model's
 posterior, training does not store yet).
@@ -15,7 +16,8 @@ The expert is the rule demonstrator itself: of the two orders it prefers the one
 own noiseless order of the part (Kendall τ; ties by a fair coin). After each answer the model
 is refitted as SubmitPreference does (`refit.update`: features and family kept, the weight
 cross-validated and raised until the answers are honoured), and its order of every held-out
-part (`sequence_part`) is scored against the rule's noiseless order. Seeds are fixed (the
+part (`sequence_part`: on an answered part the best order its answers rank, `answered`) is
+scored against the rule's noiseless order. Seeds are fixed (the
 question and coin seeds per run), so a run is reproducible.
 
 Target: +0.15 mean position accuracy after 10 active answers over the model at 0, and active
