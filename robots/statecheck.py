@@ -7,13 +7,15 @@ boxes and coal's narrow phase in one C++ call per state, per batch or per straig
 That is the planner's inner loop, and the segment certificate with the hull and mesh
 distances it needs runs there too; voxel fields as well (the same grid lookups and the same
 boundary surface as robots.voxels; a mesh body's triangles tested against the voxels the
-grid says they cover), and per link that few joints move (the UR5's links up to the second
-wrist, which five move) cells of those joints proven clear of a field once (a cell of more
-than three at the second state in it: neighbouring states seldom share so narrow a cell),
-with the margin grown by how far the link moves within the cell, so that states there need
-no triangle; a cell not clear keeps the triangle that last hit in it, tried first, and once
-a state there needs the triangles, the list of those that could come within the margin
-anywhere in the cell (the state tests those, not the tree). The tests that found the latest
+grid says they cover; fields on one grid, the occupied and the unknown voxels, tested as
+their union: whether a state collides does not ask which it meets), and per link that few
+joints move (the UR5's links up to the second wrist, which five move) cells of those joints
+proven clear of the voxels once (a cell of more than three at the second state in it:
+neighbouring states seldom share so narrow a cell), with the margin grown by how far the
+link moves within the cell, so that states there need no triangle; a cell not clear keeps
+the triangle that last hit in it, tried first, and once a state there needs the triangles,
+the list of those that could come within the margin anywhere in the cell (the state tests
+those, not the tree). The tests that found the latest
 colliding states' voxel hits (eight) are tried before anything else, each on its own link's
 pose, before the robot is posed; then the link that hit before the others (a batch or a
 motion's states mostly collide where one before did).

@@ -432,6 +432,8 @@ struct Eighths {
   }
 };
 
+std::vector<int32_t> summed(const std::vector<char>& mask, int nx, int ny, int nz);
+
 // Obstacle voxels of one kind (robots.voxels.VoxelField): the grid for "any voxel in this box?"
 // from a summed-volume table, the closed surface bounding the voxels for the narrow phase. A
 // body whose surface meets no voxel is clear of them, wholly inside them (one of its points,
@@ -512,6 +514,24 @@ struct Voxels {
         }
       }
     return false;
+  }
+
+  // This grid's voxels and those of ``o`` (on the same grid) as one set: a body meets it
+  // where it meets either, and holds a connected set of it wholly inside where it holds one
+  // of either's (each union component wholly inside is made of components wholly inside).
+  // The state check's (Checker::checks_); no surface or distance bounds of its own.
+  void unite(const Voxels& o) {
+    for (size_t i = 0; i < mask.size(); ++i) {
+      mask[i] = mask[i] || o.mask[i];
+      anchors[i] = anchors[i] || o.anchors[i];
+    }
+    for (size_t i = 0; i < bits.size(); ++i) bits[i] |= o.bits[i];
+    anchor_list.insert(anchor_list.end(), o.anchor_list.begin(), o.anchor_list.end());
+    std::sort(anchor_list.begin(), anchor_list.end());
+    anchor_list.erase(std::unique(anchor_list.begin(), anchor_list.end()), anchor_list.end());
+    sums = summed(mask, nx, ny, nz);
+    anchor_sums = summed(anchors, nx, ny, nz);
+    near.merge(o.near);
   }
 
   bool contains(const Vec3& p) const {
@@ -1028,19 +1048,10 @@ class Checker {
     require(distances.size() == mask.size(), "voxels: distances must be shaped as the mask");
     v.distances.assign(distances.data(), distances.data() + distances.size());
     v.near = Eighths(v.nx, v.ny, v.nz, v.origin, v.size, v.distances);
-    // Fields on the first one's grid share a bound to all their voxels: one lookup a body.
-    if (voxels_.empty()) fields_near_ = v.near;
-    bool shared = fields_near_.same_grid(v.near);
-    if (shared && !voxels_.empty()) fields_near_.merge(v.near);
-    in_fields_near_.push_back(shared);
     voxels_.push_back(std::move(v));
     int f = static_cast<int>(voxels_.size()) - 1;
     for (int g = 0; g < n_robot_; ++g) {
       if (bodies_[g].joint <= 0) continue;
-      auto it = std::find_if(voxel_bodies_.begin(), voxel_bodies_.end(),
-                             [&](const auto& b) { return b.first == g; });
-      if (it == voxel_bodies_.end()) it = voxel_bodies_.insert(it, {g, {}});
-      it->second.push_back(vpairs_.size());
       vpairs_.emplace_back(g, f);
       if (bodies_[g].tree.empty())  // mesh bodies test their triangles instead
         vcolliders_.emplace_back(std::in_place, bodies_[g].geometry.get(),
@@ -1048,9 +1059,52 @@ class Checker {
       else
         vcolliders_.emplace_back(std::nullopt);
       vdistances_.emplace_back(bodies_[g].geometry.get(), voxels_[f].surface.get());
-      cells_.push_back(cells_of(g));
-      last_hit_.push_back(-1);
       vhull_distances_.emplace_back(bodies_[g].hull.get(), voxels_[f].surface.get());
+    }
+    make_checks();
+  }
+
+  // The state check's voxels (checks_): the fields on one grid as their union, one check
+  // where they were several (one lookup, one table, one triangle walk a body, not one per
+  // field: whether a state collides does not ask which field it meets), per moving body
+  // a check pair with its cells; the cells and the latest hits start afresh.
+  void make_checks() {
+    checks_.clear();
+    check_fields_.clear();
+    cpairs_.clear();
+    cpair_fields_.clear();
+    voxel_bodies_.clear();
+    cells_.clear();
+    last_hit_.clear();
+    recent_.clear();
+    cell_lists_.clear();
+    for (size_t f = 0; f < voxels_.size(); ++f) {
+      size_t c = 0;
+      while (c < checks_.size() && !checks_[c].near.same_grid(voxels_[f].near)) ++c;
+      if (c < checks_.size()) {
+        checks_[c].unite(voxels_[f]);
+        check_fields_[c].push_back(static_cast<int>(f));
+        continue;
+      }
+      checks_.push_back(voxels_[f]);
+      checks_.back().surface.reset();
+      checks_.back().distances = {};
+      check_fields_.push_back({static_cast<int>(f)});
+    }
+    for (int g = 0; g < n_robot_; ++g) {
+      if (bodies_[g].joint <= 0) continue;
+      voxel_bodies_.push_back({g, {}});
+      for (size_t c = 0; c < checks_.size(); ++c) {
+        voxel_bodies_.back().second.push_back(cpairs_.size());
+        cpairs_.emplace_back(g, static_cast<int>(c));
+        std::vector<size_t> pairs;  // the voxel pairs (g, f) of the check's fields
+        for (int f : check_fields_[c])
+          for (size_t k = 0; k < vpairs_.size(); ++k)
+            if (vpairs_[k] == std::make_pair(g, f)) pairs.push_back(k);
+        cpair_fields_.push_back(std::move(pairs));
+        cells_.push_back(cells_of(g));
+        last_hit_.push_back(-1);
+      }
     }
   }
 
@@ -1555,11 +1609,14 @@ class Checker {
   coal::CollisionResult result_;
   std::vector<Voxels> voxels_;
   std::vector<std::pair<int, int>> vpairs_;  // (moving robot body, voxel field)
-  // Per moving body, its voxel pairs; the bound to the voxels of every field on the first
-  // field's grid, and per field whether it is on that grid.
+  // The state check's (make_checks): the fields on a grid as one, and per check its fields;
+  // the check pairs (moving robot body, check), per check pair the voxel pairs of its
+  // fields; per moving body its check pairs.
+  std::vector<Voxels> checks_;
+  std::vector<std::vector<int>> check_fields_;
+  std::vector<std::pair<int, int>> cpairs_;
+  std::vector<std::vector<size_t>> cpair_fields_;
   std::vector<std::pair<int, std::vector<size_t>>> voxel_bodies_;
-  Eighths fields_near_;
-  std::vector<char> in_fields_near_;
   std::vector<std::optional<coal::ComputeCollision>> vcolliders_;  // primitive bodies
   std::vector<coal::ComputeDistance> vdistances_, vhull_distances_;
   std::vector<Mat3> joint_rot_, rot_;
@@ -1576,8 +1633,8 @@ class Checker {
     State state;
   };
   std::vector<std::unique_ptr<Midpoint>> midpoints_;  // certify_segment's, per depth
-  std::vector<Cells> cells_;           // per voxel pair (cell_entry)
-  std::vector<int> last_hit_;          // per voxel pair: the triangle that hit last, or -1
+  std::vector<Cells> cells_;           // per check pair (cell_entry)
+  std::vector<int> last_hit_;          // per check pair: the triangle that hit last, or -1
   std::vector<int*> unsure_hit_;       // per unsure_ entry: where its hitting triangle goes
   std::vector<Cell*> unsure_cell_;     // per unsure_ entry: its cell (nullptr: none)
   std::vector<int> cell_lists_;        // the cells' lists of triangles (Cell::list)
@@ -1753,12 +1810,9 @@ class Checker {
     for (size_t b = 0; b < voxel_bodies_.size(); ++b) {
       const auto& [g, pairs] = voxel_bodies_[b];
       const Body& body = bodies_[g];
-      // The ball about the body's box clear of the voxels: its surface and inside too.
-      bool far = fields_near_.ball_clear(centre_[g], body.radius, kPad + margin_);
       for (size_t k : pairs) {
-        int f = vpairs_[k].second;
-        if (far && in_fields_near_[f]) continue;
-        const Voxels& v = voxels_[f];
+        const Voxels& v = checks_[cpairs_[k].second];
+        // The ball about the body's box clear of the voxels: its surface and inside too.
         if (v.near.ball_clear(centre_[g], body.radius, kPad + margin_)) continue;
         Vec3 pad = Vec3::Constant(kPad + margin_);
         if (!v.any_within(lo_[g] - pad, hi_[g] + pad)) continue;
@@ -1786,7 +1840,7 @@ class Checker {
       }
     }
     for (size_t k : unsure_)
-      for (const Vec3& p : bodies_[vpairs_[k].first].surface_points)
+      for (const Vec3& p : bodies_[cpairs_[k].first].surface_points)
         if (inside_hit(k, p)) return true;
     return false;
   }
@@ -1806,8 +1860,8 @@ class Checker {
   // Whether point p of voxel pair k's body (its frame), posed, lies in an obstacle voxel of
   // the pair's field: a collision, kept as the test to try first (recent_).
   bool inside_hit(size_t k, const Vec3& p) {
-    auto [g, f] = vpairs_[k];
-    if (!voxels_[f].contains(posed(rot_[g], pos_[g], p))) return false;
+    auto [g, c] = cpairs_[k];
+    if (!checks_[c].contains(posed(rot_[g], pos_[g], p))) return false;
     remember({static_cast<int>(k), -1, p});
     return true;
   }
@@ -1831,14 +1885,14 @@ class Checker {
     Mat3 rots[kRecent];
     Vec3 poss[kRecent];
     for (size_t i = 0; i < recent_.size(); ++i) {
-      auto [g, f] = vpairs_[recent_[i].pair];
+      auto [g, c] = cpairs_[recent_[i].pair];
       int j = 0;
       while (j < n && posed_body[j] != g) ++j;
       if (j == n) {
         chain_pose(g, q, rots[n], poss[n]);
         posed_body[n++] = g;
       }
-      const Voxels& v = voxels_[f];
+      const Voxels& v = checks_[c];
       bool hit = recent_[i].triangle >= 0
                      ? triangle_touches(bodies_[g].tree, recent_[i].triangle, v, rots[j],
                                         poss[j], margin_)
@@ -1856,8 +1910,8 @@ class Checker {
   // A mesh of a cell (``cell``, q in it) tests its cell's list of triangles (made at the
   // first such state) instead of walking its tree.
   bool touches_voxels(size_t k, int& hit, Cell* cell, const double* q) {
-    auto [g, f] = vpairs_[k];
-    const Voxels& v = voxels_[f];
+    auto [g, c] = cpairs_[k];
+    const Voxels& v = checks_[c];
     const TriangleTree& tree = bodies_[g].tree;
     if (!tree.empty()) {
       if (cell != nullptr && cell->list == -1) list_triangles(k, *cell, q);
@@ -1869,14 +1923,23 @@ class Checker {
         hit = found;
         return true;
       }
-    } else {
-      if (use_spheres && primitive_apart(bodies_[g], v, rot_[g], pos_[g], lo_[g], hi_[g]))
-        return false;
+      return holds_voxels(g, v, rot_[g], pos_[g], lo_[g], hi_[g]);
+    }
+    // A primitive: apart from all the check's voxels, else field by field, coal against
+    // its surface.
+    if (use_spheres && primitive_apart(bodies_[g], v, rot_[g], pos_[g], lo_[g], hi_[g]))
+      return false;
+    for (size_t p : cpair_fields_[k]) {
+      const Voxels& field = voxels_[vpairs_[p].second];
+      if (use_spheres && primitive_apart(bodies_[g], field, rot_[g], pos_[g], lo_[g], hi_[g]))
+        continue;
       result_.clear();
       coal::Transform3s tb(rot_[g], pos_[g]);
-      if ((*vcolliders_[k])(tb, coal::Transform3s::Identity(), request_, result_)) return true;
+      if ((*vcolliders_[p])(tb, coal::Transform3s::Identity(), request_, result_) ||
+          holds_voxels(g, field, rot_[g], pos_[g], lo_[g], hi_[g]))
+        return true;
     }
-    return holds_voxels(g, v, rot_[g], pos_[g], lo_[g], hi_[g]);
+    return false;
   }
 
   // Whether each obstacle voxel near a primitive body's box [lo, hi] (the body posed by r,
@@ -1919,8 +1982,8 @@ class Checker {
       if (c.lazy) return nullptr;
     }
     if (cell->made) return cell;
-    auto [g, f] = vpairs_[k];
-    const Voxels& v = voxels_[f];
+    auto [g, check] = cpairs_[k];
+    const Voxels& v = checks_[check];
     const Body& body = bodies_[g];
     Mat3 r;
     Vec3 p;
@@ -1961,8 +2024,8 @@ class Checker {
     std::vector<double>& qc = cell_q_;
     cell.list = -2;
     if (!cell_centre(c, q, key, qc)) return;
-    auto [g, f] = vpairs_[k];
-    const Voxels& v = voxels_[f];
+    auto [g, check] = cpairs_[k];
+    const Voxels& v = checks_[check];
     const TriangleTree& tree = bodies_[g].tree;
     Mat3 r;
     Vec3 p;
