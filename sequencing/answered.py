@@ -3,13 +3,13 @@
 A refit's correction (a ranker's `correction`, a step model's `offsets`) is fitted at the
 step where each answer's orders part, and the order it decodes can leave the chosen one
 anywhere else. On the rule bench's tool-grouped cell an answer confirming a part's order
-(itself the chosen order of an earlier answer, all tasks in place) turned the part back to
-the order that earlier answer had rejected: no correction honoured the three answers at
-their steps, and the least weight honouring the most of them was a correction of 0, which
-honoured the two confirmations. An answer preferring B to A gave an order that was neither,
-further from the expert's than both. Later answers undid earlier ones, and ten answers
-gained nothing. An engineer who said "B over A" and is then shown a third order, or A again,
-has been ignored.
+(itself the chosen order of an earlier answer, all tasks in place) put the part back at the
+τ and tasks in place of the order that earlier answer had rejected (the escalation keeps the
+least weight that honours the most answers at their steps, and a correction that honours the
+two confirmations there need not decode the chosen order). An answer preferring B to A gave
+an order that was neither, further from the expert's than both. Later answers undid earlier
+ones, and ten answers gained nothing. An engineer who said "B over A" and is then shown a
+third order, or A again, has been ignored.
 
 So a part's answers bind the order it is shown: the best order they rank, an order some
 answer chose and no answer ranked below another (the latest such; where every chosen order

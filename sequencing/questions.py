@@ -38,12 +38,10 @@ unlikely to win, or would change little if it did, is worth little whatever its 
 information (the model's order against one turned at a near tie, which the expert mostly
 declined, was most of the active questions: ten answers mostly confirmed). The draws
 standing for the expert are DECODED apart from those the offered orders come from (an
-offered order that was a draw's agreed with itself, and orders far from the one shown won:
-on the rule bench's tool-grouped cell plate-g's order, τ 0.93 to the rule's, was asked
-against orders of τ −0.15 and −0.48), and only those whose order agrees with every answer
-about the part (no nearer an order an answer was against than to the order it chose). Ties,
-and a pool where no answer is expected to help (draws that all decode the order shown, or
-none that agrees with the answers), go to BALD.
+offered order that was a draw's counted itself as the expert's), and only those whose order
+agrees with every answer about the part (no nearer an order an answer was against than to
+the order it chose). Ties, and a pool where no answer is expected to help (draws that all
+decode the order shown, or none that agrees with the answers), go to BALD.
 
 A question already answered is not asked again: pairs (or, for a ranking, sets) of orders
 that an earlier answer about the part compared together are left out while others remain
