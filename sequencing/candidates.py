@@ -23,6 +23,10 @@ from sequencing.quantities import GEOMETRIC, GRID_QUANTITIES, is_grid, quantity
 from sequencing.tasks import TaskSet
 
 QUANTITY_FAMILIES = ("attr", "attr_change", "rank", "first", "value")
+# Columns for the ranker alone (its band keys and trees), kept out of the step model's L1
+# choice: offered there, value:<q> cut two shipped plates' cross-validated next-task accuracy
+# to nearest neighbour's (tests/test_learning_cli.py).
+RANKER_ONLY = ("value",)
 ADJACENCY_FAMILIES = ("frontier_rank",)
 ATTRIBUTE_FAMILIES = (
     "vs_done_mean",
@@ -32,6 +36,11 @@ ATTRIBUTE_FAMILIES = (
     "vs_rest_max",
     "vs_rest_min",
 )
+
+
+def ranker_only(name: str) -> bool:
+    """Whether a candidate feature is the ranker's alone (`RANKER_ONLY`)."""
+    return name.partition(":")[0] in RANKER_ONLY
 
 
 def _varies(values: np.ndarray) -> bool:

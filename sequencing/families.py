@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from sequencing.candidates import ranker_only
 from sequencing.choices import Choices, Evidence
 from sequencing.decoding import PLAN, RANKER, STEPS, decode, linear_scorer
 from sequencing.features import FeatureSpec, compile_part
@@ -92,9 +93,10 @@ class _Data:
         chosen = [*selection.features, *selection.history]
         self.step_cols = np.array([self.index[n] for n in chosen], dtype=np.int64)
         self.plan_cols = np.array([self.index[n] for n in selection.features], dtype=np.int64)
-        # the ranker's columns: the (S, l) features any strength of the path used, and every
-        # history feature (trees need no penalty to leave a column out)
-        ranked = [*(selection.screened or selection.features or ("travel",)), *HISTORY_NAMES]
+        # the ranker's columns: the (S, l) features any strength of the path used, every
+        # history feature (trees need no penalty to leave a column out) and the ranker's own
+        own = [n for n in selection.candidates if ranker_only(n)]
+        ranked = [*(selection.screened or selection.features or ("travel",)), *HISTORY_NAMES, *own]
         self.rank_names = tuple(n for n in selection.layout if n in set(ranked))
         self.rank_cols = np.array([self.index[n] for n in self.rank_names], dtype=np.int64)
         self.rank_spec = FeatureSpec(tuple(n for n in self.rank_names if n not in HISTORY_NAMES))

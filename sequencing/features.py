@@ -80,9 +80,10 @@ QUANTITY_SET_FEATURES: dict[str, str] = {
     "and touch a done task (all that may come next when none touches one, as at the first "
     "step); 0 for tasks off the frontier.",
     "first": "q_a at the first step of the order, 0 at every other step: where orders start.",
-    "value": "q_a itself at every step. Its sum is the same over every order, so a linear "
-    "MaxEnt reward cannot use it; the step model and the ranker can ('the tasks with q below "
-    "a bound first': the ranker's band keys are over these columns).",
+    "value": "q_a itself at every step, a column of the ranker's alone (its band keys cut it: "
+    "'the tasks with q below a bound first'); its sum is the same over every order, so a "
+    "linear MaxEnt reward cannot use it, and the feature choice leaves it out of the step "
+    "model.",
     "nbr_mean": "mean q over a's done edge neighbours (0 when none is done).",
     "vs_done_mean": "q_a minus the mean of q over the done tasks (0 at the first step).",
     "vs_done_max": "q_a minus the largest q over the done tasks (0 at the first step).",

@@ -26,6 +26,7 @@ from functools import partial
 import numpy as np
 from threadpoolctl import threadpool_limits
 
+from sequencing.candidates import ranker_only
 from sequencing.choices import Choices, Evidence, heldout, nll_grad, step_choices
 from sequencing.features import FeatureSpec, PartFeatures, compile_part
 from sequencing.history import HISTORY_NAMES
@@ -281,7 +282,8 @@ def select_features(
         return Evidence([data[k] for k in keys], comps, weight)
 
     every = evidence(list(data))
-    scale = every.scale()
+    # the ranker's own columns stay out of the path: a zero scale keeps a weight at zero
+    scale = np.where([ranker_only(n) for n in spec.layout + history], 0.0, every.scale())
     top = lambda_max(every, scale)
     strengths = top * np.geomspace(1.0, PATH_SPAN, PATH_LENGTH)
     split = folds(list(data), max_folds) if len(data) > 1 else []
