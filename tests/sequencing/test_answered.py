@@ -39,7 +39,9 @@ def test_the_best_answered_order_is_the_latest_chosen_one_never_ranked_below_ano
     assert best_answered([ranking]) == c
 
 
-def _model_and_parts():
+@pytest.fixture(scope="module")
+def trained():
+    """A step-policy model on three plates (refitted without answers), its parts and demos."""
     parts = [plate(s, f"p{s}") for s in range(3)]
     truth = Model.linear(HIDDEN)
     demos = {ts.part_id: [sequence_part(truth, ts).orders[0].order] for ts in parts}
@@ -49,11 +51,11 @@ def _model_and_parts():
     return update(model, parts, demos, []), parts, demos
 
 
-def test_a_later_answer_cannot_undo_an_earlier_one(tmp_path) -> None:
+def test_a_later_answer_cannot_undo_an_earlier_one(trained, tmp_path) -> None:
     """The part shows the order its answers chose, through its model file and whatever
     order its tasks are listed in; an answer confirming it keeps it; every other part keeps
     the model's order; a part whose tasks changed is no longer bound."""
-    model, parts, demos = _model_and_parts()
+    model, parts, demos = trained
     ts = parts[0]
     own = sequence_part(model, ts).orders[0].order
     chosen = own[::-1].copy()
@@ -95,8 +97,8 @@ def test_a_later_answer_cannot_undo_an_earlier_one(tmp_path) -> None:
          "answered.p0.choices[0]"),
     ],
 )  # fmt: skip
-def test_a_bad_answered_record_is_refused_naming_its_field(tmp_path, entry, field) -> None:
-    model, _, _ = _model_and_parts()
+def test_a_bad_answered_record_is_refused_naming_its_field(trained, tmp_path, entry, field) -> None:
+    model, _, _ = trained
     path = tmp_path / "m.json"
     model.save(path)
     data = json.loads(path.read_text())
