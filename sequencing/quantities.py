@@ -33,10 +33,6 @@ GEOMETRIC: dict[str, str] = {
     "nearest tasks in it (PCL's boundary angle criterion), divided by 360°: 0.125 "
     "inside a square grid, 0.5 on the outline, 0.75 at a convex corner of it, whatever the "
     "outline's shape",
-    "@outline6": "as @outline over the task's 6 nearest tasks (a hexagonal lattice's ring): "
-    "1/6 inside a hexagonal patch, 0.5 along a row or an outline, 1 at a row's end, 0.75 at a "
-    "rectangular group's corner; it sees the outline of a small group or a short row, which "
-    "8 neighbours reach past",
     "@extreme": "1 for the task nearest each corner of the x-y bounding box of the part's "
     "tasks (the extremes a sheet is tacked at), else 0",
     "@row": "the task's row (`grid_labels` along part-frame y: rows of a hole or region grid, "
@@ -107,8 +103,6 @@ def geometric(taskset: TaskSet, name: str) -> np.ndarray:
         return out
     if name == "@outline":
         return _open_angle(xy) / 360.0
-    if name == "@outline6":
-        return _open_angle(xy, 6) / 360.0
     if name in GRID_QUANTITIES:
         return _share_of_max(grid_labels(pos, GRID_QUANTITIES[name]).astype(np.float64))
     if name == "@degree":

@@ -228,26 +228,6 @@ def test_outline_follows_the_layout_not_its_bounding_box():
     assert boundary[at[3, 2]] > boundary[at[1, 1]]  # the bounding box calls it deeper inside
 
 
-def _at(points: list[tuple[float, float]]) -> TaskSet:
-    ts = random_plate(np.random.default_rng(2), 1, len(points))
-    return dataclasses.replace(ts, positions=np.array([[x, y, 0.0] for x, y in points]))
-
-
-def test_outline6_on_hand_made_layouts():
-    """@outline6: the widest empty angle among the 6 nearest tasks / 360°, by geometry."""
-    row = quantity(_at([(float(i), 0.0) for i in range(9)]), "@outline6")
-    np.testing.assert_allclose(row, [1.0] + [0.5] * 7 + [1.0])  # ends see one side only
-    # a hexagonal patch: an inner task's 6 nearest are 60° apart
-    hexes = [(c + 0.5 * (r % 2), r * np.sqrt(3) / 2) for r in range(5) for c in range(5)]
-    assert quantity(_at(hexes), "@outline6")[12] == pytest.approx(60 / 360)
-    # a 2 x 4 block's corner at (0, 0), and one task far off on the other side: the corner's 6
-    # nearest lie in the block (empty 90°..360°); its 8 nearest reach the far task at 225°,
-    # which halves that gap, so @outline calls the corner an inner task (135°)
-    block = [(float(c), float(r)) for r in range(2) for c in range(4)] + [(-5.0, -5.0)]
-    assert quantity(_at(block), "@outline6")[0] == pytest.approx(0.75)
-    assert quantity(_at(block), "@outline")[0] == pytest.approx(135 / 360)
-
-
 def test_value_is_the_quantity_at_every_step():
     """value:v is v (scaled) whatever is done, 0 where a task lacks v."""
     part = compile_part(_line([3.0, 1.0, np.nan, 0.0]), FeatureSpec(("value:v", "attr:v")))

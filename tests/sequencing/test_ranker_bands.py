@@ -57,5 +57,5 @@ def test_band_keys_survive_the_model_text_and_masks_are_checked():
 
 
 def test_band_columns_are_the_quantities_own_values():
-    names = ["value:@outline6", "attr:@outline6", "rank:curvature", "value:curvature", "travel"]
+    names = ["value:@outline", "attr:@outline", "rank:curvature", "value:curvature", "travel"]
     assert band_columns(names).tolist() == [True, False, False, True, False]
