@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from sequencing.correction import fingerprint
+from sequencing.correction import fingerprint, record_of_part
 from sequencing.preferences import Preference, by_part
 from sequencing.tasks import TaskSet, TaskSetError, check_order
 
@@ -84,7 +84,7 @@ def answered_record(
 def answered_order(decoding: Mapping[str, Any] | None, taskset: TaskSet) -> np.ndarray | None:
     """The part's best answered order in its own task indices, or None: no answer is about
     it, or it has changed since (other tasks, an order its precedence now refuses)."""
-    record = _of_part(decoding, taskset)
+    record = record_of_part(decoding, "answered", taskset)
     return None if record is None else _indices(taskset, record["order"])
 
 
@@ -93,7 +93,7 @@ def answered_choices(
 ) -> list[tuple[np.ndarray, np.ndarray]]:
     """The part's answers as (chosen order, an order it was chosen over) pairs in its own
     task indices; none where no answer is about it or it has changed since."""
-    record = _of_part(decoding, taskset)
+    record = record_of_part(decoding, "answered", taskset)
     out = []
     for choice in (record or {}).get("choices", []):
         chosen = _indices(taskset, choice["chosen"])
@@ -102,14 +102,6 @@ def answered_choices(
             if chosen is not None and other is not None:
                 out.append((chosen, other))
     return out
-
-
-def _of_part(decoding: Mapping[str, Any] | None, taskset: TaskSet) -> dict[str, Any] | None:
-    stored = (decoding or {}).get("answered")
-    if not stored:
-        return None
-    key = fingerprint(taskset)
-    return next((r for r in stored.values() if r["fingerprint"] == key), None)
 
 
 def _indices(taskset: TaskSet, ids: Sequence[str]) -> np.ndarray | None:

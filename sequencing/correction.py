@@ -290,6 +290,19 @@ def fingerprint(part: PartFeatures | TaskSet) -> str:
     return hashlib.sha256(ordered.tobytes()).hexdigest()[:16]
 
 
+def record_of_part(
+    decoding: Mapping[str, Any] | None, key: str, part: PartFeatures | TaskSet
+) -> dict[str, Any] | None:
+    """The record of ``part`` among the per-part records stored under ``decoding[key]``
+    (each carrying its part's `fingerprint`), or None: how a model file's per-part
+    adjustments find the part they are about."""
+    stored = (decoding or {}).get(key)
+    if not stored:
+        return None
+    mark = fingerprint(part)
+    return next((r for r in stored.values() if r["fingerprint"] == mark), None)
+
+
 def _read_part(record: Mapping[str, Any]) -> Correction:
     out = Correction.read(record)
     assert out is not None  # a part's record is never empty

@@ -167,13 +167,9 @@ def shared_precision(decoding: Mapping[str, Any] | None, names: Sequence[str]) -
 
 def part_record(decoding: Mapping[str, Any] | None, part: PartFeatures) -> dict[str, Any] | None:
     """The stored offset of the part compiled as `part` (`PartOffset.record`), or None."""
-    stored = (decoding or {}).get("step_offsets")
-    if not stored:
-        return None
-    from sequencing.correction import fingerprint
+    from sequencing.correction import record_of_part
 
-    key = fingerprint(part)
-    return next((r for r in stored.values() if r["fingerprint"] == key), None)
+    return record_of_part(decoding, "step_offsets", part)
 
 
 def offset_weights(

@@ -25,7 +25,7 @@ import sys
 import time
 
 import numpy as np
-from bench_collision import VOXEL_CASES, plan_states, voxel_worlds
+from bench_collision import VOXEL_CASES, per_state, plan_states, voxel_worlds
 from report import COLLISION_CHECKER, stamp, verdict, write_section
 
 from robots import EXAMPLE_CELLS as CELLS
@@ -84,17 +84,6 @@ class Recorder:
         return self._checker.plan(*args)
 
 
-def per_call(check, items, repeats: int = REPEATS) -> float:
-    """CPU seconds an item of ``check(items)``, best of ``repeats``: the process's CPU time,
-    which on the shared machine is what the work cost (wall-clock adds the wait for a core)."""
-    best = np.inf
-    for _ in range(repeats):
-        start = time.process_time()
-        check(items)
-        best = min(best, time.process_time() - start)
-    return best / len(items)
-
-
 def both(world: CollisionWorld, measure) -> tuple[float, float]:
     """``measure()`` with the spheres, then without them (coal alone), on one checker."""
     checker = world.native
@@ -133,15 +122,18 @@ def row(label: str, world: CollisionWorld, qs: np.ndarray, cad: CollisionWorld |
     checker.use_cells = False
     assert np.array_equal(mask, checker.valid_mask(qs)), "the voxel cells changed an answer"
     checker.use_cells = True
-    state = both(world, lambda: per_call(world.valid_mask, qs))
-    cad_state = both(cad, lambda: per_call(cad.valid_mask, qs)) if cad is not None else None
+    state = both(world, lambda: per_state(world.valid_mask, qs, REPEATS))
+    cad_state = (
+        both(cad, lambda: per_state(cad.valid_mask, qs, REPEATS)) if cad is not None else None
+    )
     segments = motions(world, qs, MOTIONS, rng)
     paths = [np.array(s) for s in segments]
     motion = both(
-        world, lambda: per_call(lambda ps: [checker.path_free(p, 0.01, 8) for p in ps], paths)
+        world,
+        lambda: per_state(lambda ps: [checker.path_free(p, 0.01, 8) for p in ps], paths, REPEATS),
     )
     ends = segments[:CERTIFICATES]
-    cert = both(world, lambda: per_call(lambda ss: [certify(world, a, b) for a, b in ss], ends, 1))
+    cert = both(world, lambda: per_state(lambda ss: [certify(world, a, b) for a, b in ss], ends, 1))
     return {
         "label": label,
         "free": mask.mean(),
